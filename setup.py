@@ -1,0 +1,39 @@
+"""ament_python package shimmy_ros; also a plain pip package (`pip install -e '.[ros,test]'`)."""
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = 'shimmy_ros'
+
+# The ROS executables (`ros2 run shimmy_ros NAME`) and the umbrella command `shimmy`.
+EXECUTABLES = ['plant', 'controller', 'rig']
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', glob('config/*.yaml')),
+    ],
+    python_requires='>=3.10',
+    # numpy/scipy only: rclpy and the messages come from the ROS install, or from the
+    # extra `ros` in a plain venv, so a real ROS install is never overridden.
+    install_requires=['setuptools', 'numpy', 'scipy', 'PyYAML'],
+    extras_require={
+        'ros': ['ros-jazzy-rclpy[fastrtps]', 'ros-jazzy-common-interfaces'],
+        'test': ['pytest', 'rosbags', 'colcon-common-extensions'],
+        'plot': ['matplotlib'],
+    },
+    zip_safe=True,
+    maintainer='shimmy_ros developers',
+    maintainer_email='shimmy_ros@example.com',
+    description='Real-time wheel-shimmy test rig on ROS 2',
+    license='Apache-2.0',
+    tests_require=['pytest'],
+    entry_points={
+        'console_scripts': [f'{name} = {package_name}.{name}:main' for name in EXECUTABLES]
+        + [f'shimmy = {package_name}.cli:main'],
+    },
+)

@@ -1,0 +1,100 @@
+"""Measuring modes from recorded signals (pure numpy; no ROS).
+
+:func:`measure_shimmy` fits the fork angle delta(t) with a sum of damped exponentials
+(matrix-pencil method) and returns the least-damped oscillatory mode: its growth rate
+(real part, 1/s) and angular frequency (rad/s), which is what the model's eigenvalue predicts.
+Unlike fitting peaks, it separates the shimmy mode from the other decaying modes that
+dominate the first few hundred milliseconds.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+
+
+@dataclass
+class Mode:
+    growth: float      #: real part [1/s]; > 0 grows
+    omega: float       #: angular frequency [rad/s]
+    amplitude: float   #: initial amplitude of this mode in the signal
+
+    @property
+    def period(self) -> float:
+        return 2 * np.pi / self.omega if self.omega > 0 else float('inf')
+
+
+def uniform(t: np.ndarray, x: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Resample (t, x) on a uniform grid of step dt (linear interpolation over gaps)."""
+    t = np.asarray(t, dtype=float)
+    x = np.asarray(x, dtype=float)
+    grid = np.arange(t[0], t[-1] + 0.5 * dt, dt)
+    grid = grid[grid <= t[-1] + 1e-12]
+    return grid, np.interp(grid, t, x)
+
+
+def matrix_pencil(x: np.ndarray, dt: float, max_order: int = 10,
+                  rel_tol: float = 1e-7) -> tuple[np.ndarray, np.ndarray]:
+    """Continuous-time poles s_i [1/s] and complex amplitudes of x[n] ~ sum a_i exp(s_i n dt)."""
+    x = np.asarray(x, dtype=float)
+    n = len(x)
+    L = n // 3
+    H = np.lib.stride_tricks.sliding_window_view(x, L + 1)  # (n-L, L+1) Hankel
+    _, sv, Vh = np.linalg.svd(H, full_matrices=False)
+    order = int(np.sum(sv > rel_tol * sv[0]))
+    order = max(1, min(order, max_order))
+    V = Vh[:order].conj().T
+    V1, V2 = V[:-1], V[1:]
+    z = np.linalg.eigvals(np.linalg.pinv(V1) @ V2)
+    z = z[np.abs(z) > 1e-12]
+    s = np.log(z.astype(complex)) / dt
+    Z = np.power.outer(z, np.arange(n)).T  # (n, order)
+    amps, *_ = np.linalg.lstsq(Z, x.astype(complex), rcond=None)
+    return s, amps
+
+
+def measure_shimmy(t, delta, min_periods: float = 1.5, fit_rate_hz: float = 200.0,
+                   skip: float = 0.0, min_omega: float = 1.0,
+                   min_rel_amplitude: float = 0.05) -> Optional[Mode]:
+    """Least-damped oscillatory mode of delta(t), or None if the signal is too short or flat.
+
+    ``t`` [s] and ``delta`` [rad] may be unevenly sampled (gaps are interpolated); they are
+    resampled at ``fit_rate_hz`` for the fit. ``skip`` [s] drops the start of the signal.
+    Modes whose initial amplitude is below ``min_rel_amplitude`` of the largest oscillatory
+    one are ignored (fit noise).
+    """
+    t = np.asarray(t, dtype=float)
+    delta = np.asarray(delta, dtype=float)
+    keep = t >= t[0] + skip if len(t) else t
+    t, delta = t[keep], delta[keep]
+    if len(t) < 20 or t[-1] - t[0] <= 0 or not np.all(np.isfinite(delta)):
+        return None
+    dt = 1.0 / fit_rate_hz
+    tu, xu = uniform(t, delta, dt)
+    if len(tu) < 20 or np.max(np.abs(xu)) == 0:
+        return None
+    s, a = matrix_pencil(xu, dt)
+    osc = (s.imag > min_omega)
+    if not np.any(osc):
+        return None
+    # a conjugate pair carries twice the amplitude of one pole
+    mag = np.abs(a) * 2
+    s, mag = s[osc], mag[osc]
+    significant = mag >= min_rel_amplitude * mag.max()
+    s, mag = s[significant], mag[significant]
+    i = int(np.argmax(s.real))
+    mode = Mode(growth=float(s[i].real), omega=float(s[i].imag), amplitude=float(mag[i]))
+    if (t[-1] - t[0]) < min_periods * mode.period:
+        return None
+    return mode
+
+
+def envelope_amplitude(t, x, window: float) -> float:
+    """Largest |x| over the last ``window`` seconds of the signal."""
+    t = np.asarray(t, dtype=float)
+    x = np.asarray(x, dtype=float)
+    if len(t) == 0:
+        return float('nan')
+    sel = t >= t[-1] - window
+    return float(np.max(np.abs(x[sel])))

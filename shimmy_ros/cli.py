@@ -1,0 +1,42 @@
+"""``shimmy``: one command whose subcommands start each executable of the package.
+
+``shimmy plant --ros-args -p k:=30000`` does exactly what
+``ros2 run shimmy_ros plant --ros-args -p k:=30000`` does on a ROS install: both call the
+same ``main`` with the same arguments.
+"""
+from __future__ import annotations
+
+import importlib
+import sys
+
+#: subcommand -> (module, help); the ROS executables are the same names in setup.py
+COMMANDS = {
+    'plant': ('shimmy_ros.plant', 'real-time shimmy plant node'),
+    'controller': ('shimmy_ros.controller', 'damping controller node T = -lambda delta_dot'),
+    'rig': ('shimmy_ros.rig', 'plant + controller in one process; prints a summary'),
+    'param': ('shimmy_ros.paramcli', 'list|get|set|describe parameters, as ros2 param'),
+}
+
+
+def usage() -> str:
+    rows = '\n'.join(f'  {name:<12}{help_}' for name, (_, help_) in COMMANDS.items())
+    return f'usage: shimmy COMMAND [args] [--ros-args ...]\n\ncommands:\n{rows}\n'
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if not argv or argv[0] in ('-h', '--help', 'help'):
+        sys.stdout.write(usage())
+        return 0 if argv else 2
+    name, rest = argv[0], argv[1:]
+    if name not in COMMANDS:
+        sys.stderr.write(f"shimmy: unknown command '{name}'\n" + usage())
+        return 2
+    module = importlib.import_module(COMMANDS[name][0])
+    if name == 'param':
+        return module.main(rest)
+    return module.main([f'shimmy {name}'] + rest)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,373 @@
+"""The wheel-shimmy model: equations of motion, both tyre models, linearisation, integrator.
+
+Pure Python/numpy/scipy; no ROS import. This is the single source of truth for the physics:
+the real-time plant integrates :func:`derivatives`, and every eigenvalue, transfer function and
+gain margin elsewhere comes from :func:`linearise`, the numerical Jacobian of that same
+function. The equations are never typed a second time.
+
+Coordinates (seed, section 1): the king pin moves forward at ``x_dot = v`` (held by F_x,
+eq. 28) and laterally by ``y`` against a spring ``k``; the fork turns by ``delta`` about the
+king pin; its centre of mass is ``f`` behind the king pin, the tyre contact point ``e`` behind
+it; ``Y`` is the tyre side force (along e_theta) and ``T`` a torque on the fork about the king
+pin (the damping torque of section 10, positive in the sense of delta).
+
+State vector (always this full order, SI units)::
+
+    y [m], y_dot [m/s], delta [rad], delta_dot [rad/s], Y [N]
+
+* ``relaxed`` tyre (eq. 26): ``Y`` is a state with first-order lag, relaxation length sigma.
+* ``nonholonomic`` tyre (section 3): no side slip, v_lat = 0 (eq. 29). Eq. (30) taken
+  literally would make Y decay and never enforce the constraint; here Y is the constraint
+  force (a Lagrange multiplier), so the dynamic state is (y, delta, delta_dot) and
+  ``y_dot`` and ``Y`` follow algebraically from it.
+
+All functions accept numpy arrays for parameters and states (broadcasting), so a sweep of
+10,000 parameter sets is one vectorised call, not a Python loop.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields, replace
+from typing import Sequence
+
+import numpy as np
+from scipy.linalg import expm
+
+TYRE_MODELS = ('relaxed', 'nonholonomic')
+
+#: indices into the full state vector
+Y_POS, Y_DOT, DELTA, DELTA_DOT, Y_FORCE = range(5)
+STATE_NAMES = ('y', 'y_dot', 'delta', 'delta_dot', 'Y')
+#: the dynamic (integrated) components of each tyre model, as indices into the full state
+DYNAMIC_STATES = {
+    'relaxed': (Y_POS, Y_DOT, DELTA, DELTA_DOT, Y_FORCE),
+    'nonholonomic': (Y_POS, DELTA, DELTA_DOT),
+}
+#: typical magnitudes of the state components, for finite-difference step sizes
+_STATE_SCALE = {Y_POS: 1e-2, Y_DOT: 1e-1, DELTA: 1e-2, DELTA_DOT: 1e-1, Y_FORCE: 1e2}
+
+
+@dataclass(frozen=True)
+class ShimmyParams:
+    """Physical parameters (seed Table 1 and section 10 defaults), SI units.
+
+    Fields may be floats or numpy arrays of one shape (a batch of parameter sets).
+    """
+
+    m: float = 200.0          #: fork mass [kg]
+    Izz: float = 150.0        #: fork yaw inertia about its centre of mass [kg m^2]
+    e: float = 1.0            #: king pin to tyre contact point [m]
+    f: float = 0.6            #: king pin to centre of mass [m]
+    C: float = 40000.0        #: tyre cornering stiffness [N/rad]
+    k: float = 60000.0        #: lateral king-pin spring stiffness [N/m]
+    v: float = 10.0           #: forward speed [m/s]
+    sigma: float = 0.2        #: tyre relaxation length [m]
+    tyre_model: str = 'relaxed'  #: 'relaxed' | 'nonholonomic'
+
+    def with_(self, **changes) -> 'ShimmyParams':
+        """A copy with some fields changed."""
+        return replace(self, **changes)
+
+    def as_dict(self) -> dict:
+        return {f_.name: getattr(self, f_.name) for f_ in fields(self)}
+
+
+def _xp(*values):
+    """numpy for array arguments, math for plain floats (10x faster in the real-time loop)."""
+    return np if any(isinstance(v, np.ndarray) for v in values) else math
+
+
+# --------------------------------------------------------------------------------------------
+# Equations of motion
+# --------------------------------------------------------------------------------------------
+
+def _fork_terms(y, delta, delta_dot, T, p: ShimmyParams, xp):
+    """Common pieces of eqs. (24), (25) with F_x from eq. (28) substituted.
+
+    With x_ddot = 0, eq. (28) gives F_x = m (f delta_ddot sin + f delta_dot^2 cos) + Y sin.
+    Putting it in (25) moves m f^2 sin^2 delta_ddot to the left:
+
+        (Izz + m f^2 sin^2) delta_ddot = -f k y cos - m f^2 delta_dot^2 sin cos
+                                          - (f sin^2 + e - f) Y + T
+        m y_ddot - m f cos delta_ddot  = Y cos - k y - m f delta_dot^2 sin          (24)
+
+    Returns (s, c, inertia, torque_without_Y, Y_lever, lateral_without_Y).
+    """
+    s = xp.sin(delta)
+    c = xp.cos(delta)
+    inertia = p.Izz + p.m * p.f * p.f * s * s
+    torque_without_Y = -p.f * p.k * y * c - p.m * p.f * p.f * delta_dot * delta_dot * s * c + T
+    Y_lever = p.f * s * s + (p.e - p.f)
+    lateral_without_Y = -p.k * y - p.m * p.f * delta_dot * delta_dot * s
+    return s, c, inertia, torque_without_Y, Y_lever, lateral_without_Y
+
+
+def relaxed_derivatives(x: Sequence, T, p: ShimmyParams):
+    """Time derivative of the full state for the relaxed tyre (eqs. 23-26, 28).
+
+    Tyre (eq. 26): sigma / |v_long| * Y_dot + Y = -C v_lat / |v_long|, with
+    v_lat = -v sin(delta) - e delta_dot + y_dot cos(delta) (eq. 20) and
+    v_long = v cos(delta) + y_dot sin(delta) (eq. 21).
+    """
+    y, y_dot, delta, delta_dot, Y = x
+    xp = _xp(y, y_dot, delta, delta_dot, Y, T, p.k, p.v, p.sigma, p.C, p.m)
+    s, c, inertia, torque0, lever, lateral0 = _fork_terms(y, delta, delta_dot, T, p, xp)
+    delta_ddot = (torque0 - lever * Y) / inertia
+    y_ddot = (lateral0 + Y * c + p.m * p.f * c * delta_ddot) / p.m
+    v_lat = -p.v * s - p.e * delta_dot + y_dot * c
+    v_long = p.v * c + y_dot * s
+    Y_dot = (-p.C * v_lat - abs(v_long) * Y) / p.sigma
+    return (y_dot, y_ddot, delta_dot, delta_ddot, Y_dot)
+
+
+def nonholonomic_solution(y, delta, delta_dot, T, p: ShimmyParams):
+    """No side slip (eq. 29): returns (y_dot, y_ddot, delta_ddot, Y) for the given state.
+
+    The constraint v_lat = y_dot cos - v sin - e delta_dot = 0 fixes y_dot; its time
+    derivative, cos y_ddot - e delta_ddot = y_dot sin delta_dot + v cos delta_dot, closes
+    the three equations (24), (25)+(28) and the constraint for y_ddot, delta_ddot and the
+    constraint force Y, solved here in closed form.
+    """
+    xp = _xp(y, delta, delta_dot, T, p.k, p.v, p.m)
+    s, c, inertia, torque0, lever, lateral0 = _fork_terms(y, delta, delta_dot, T, p, xp)
+    y_dot = (p.v * s + p.e * delta_dot) / c
+    r3 = (y_dot * s + p.v * c) * delta_dot
+    # y_ddot = (r3 + e delta_ddot) / c ; Y = Y0 + Y1 delta_ddot from eq. (24)
+    Y0 = (p.m * r3 / c - lateral0) / c
+    Y1 = p.m * (p.e / c - p.f * c) / c
+    delta_ddot = (torque0 - lever * Y0) / (inertia + lever * Y1)
+    y_ddot = (r3 + p.e * delta_ddot) / c
+    Y = Y0 + Y1 * delta_ddot
+    return y_dot, y_ddot, delta_ddot, Y
+
+
+def nonholonomic_derivatives(x: Sequence, T, p: ShimmyParams):
+    """Time derivative of the dynamic state (y, delta, delta_dot) of the no-slip model."""
+    y, delta, delta_dot = x
+    y_dot, _, delta_ddot, _ = nonholonomic_solution(y, delta, delta_dot, T, p)
+    return (y_dot, delta_dot, delta_ddot)
+
+
+def dynamic_derivatives(x: Sequence, T, p: ShimmyParams):
+    """Derivative of the dynamic state of ``p.tyre_model`` (5 or 3 components)."""
+    if p.tyre_model == 'relaxed':
+        return relaxed_derivatives(x, T, p)
+    if p.tyre_model == 'nonholonomic':
+        return nonholonomic_derivatives(x, T, p)
+    raise ValueError(f"unknown tyre_model {p.tyre_model!r}; expected one of {TYRE_MODELS}")
+
+
+def to_dynamic(full: Sequence, tyre_model: str) -> np.ndarray:
+    """The dynamic components of a full state vector."""
+    return np.asarray([full[i] for i in DYNAMIC_STATES[tyre_model]], dtype=float)
+
+
+def to_full(dyn: Sequence, T, p: ShimmyParams) -> np.ndarray:
+    """Full state (y, y_dot, delta, delta_dot, Y) from the dynamic state of ``p.tyre_model``."""
+    if p.tyre_model == 'relaxed':
+        return np.asarray(dyn, dtype=float)
+    y, delta, delta_dot = dyn
+    y_dot, _, _, Y = nonholonomic_solution(y, delta, delta_dot, T, p)
+    return np.array([y, y_dot, delta, delta_dot, Y], dtype=float)
+
+
+def fork_steer_accel(full: Sequence, T, p: ShimmyParams) -> float:
+    """delta_ddot [rad/s^2] at a full state (used for the F_x readout)."""
+    dyn = to_dynamic(full, p.tyre_model)
+    d = dynamic_derivatives(dyn, T, p)
+    return float(d[-1])
+
+
+def forward_force(full: Sequence, T, p: ShimmyParams) -> float:
+    """F_x [N] that holds the forward speed at v (eq. 28)."""
+    y, y_dot, delta, delta_dot, Y = full
+    dd = fork_steer_accel(full, T, p)
+    return p.m * p.f * (dd * math.sin(delta) + delta_dot ** 2 * math.cos(delta)) + Y * math.sin(delta)
+
+
+# --------------------------------------------------------------------------------------------
+# Linearisation (numerical Jacobian of the very functions above)
+# --------------------------------------------------------------------------------------------
+
+@dataclass
+class LinearModel:
+    """x_dot = A x + B T, delta_dot = c x, about the straight run, for ``p.tyre_model``.
+
+    ``A`` has shape (..., n, n), ``B`` (..., n), ``c`` (n,) picks delta_dot; the leading
+    dimensions are those of a batch of parameters.
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    c: np.ndarray
+    state_names: tuple
+
+    def closed_loop(self, lam) -> np.ndarray:
+        """A of the loop closed by T = -lam * delta_dot (lam [N m s/rad], scalar or batch)."""
+        lam = np.asarray(lam, dtype=float)[..., None, None]
+        return self.A - lam * self.B[..., :, None] * self.c[None, :]
+
+
+def jacobian(fun, x0: Sequence, T0=0.0, scales: Sequence | None = None):
+    """Central-difference Jacobian of ``fun(x, T) -> tuple`` at (x0, T0).
+
+    Returns (A, B): dfun/dx with shape (..., n, n) and dfun/dT with shape (..., n).
+    Works for batched outputs (parameters as arrays).
+    """
+    n = len(x0)
+    scales = scales if scales is not None else [1.0] * n
+    cols = []
+    for j in range(n):
+        h = 1e-6 * (scales[j] + abs(float(np.max(np.abs(x0[j])))))
+        xp = list(x0)
+        xm = list(x0)
+        xp[j] = x0[j] + h
+        xm[j] = x0[j] - h
+        fp = np.broadcast_arrays(*fun(xp, T0))
+        fm = np.broadcast_arrays(*fun(xm, T0))
+        cols.append((np.stack(fp, -1) - np.stack(fm, -1)) / (2 * h))
+    A = np.stack(cols, -1)
+    hT = 1e-3 * (1.0 + abs(T0))
+    fp = np.broadcast_arrays(*fun(list(x0), T0 + hT))
+    fm = np.broadcast_arrays(*fun(list(x0), T0 - hT))
+    B = (np.stack(fp, -1) - np.stack(fm, -1)) / (2 * hT)
+    return A, B
+
+
+def linearise(p: ShimmyParams) -> LinearModel:
+    """Linear model about the straight run (all states zero, T = 0) of ``p.tyre_model``.
+
+    Parameters in ``p`` may be arrays: A then has shape (N, n, n).
+    """
+    idx = DYNAMIC_STATES[p.tyre_model]
+    x0 = [0.0] * len(idx)
+    scales = [_STATE_SCALE[i] for i in idx]
+    A, B = jacobian(lambda x, T: dynamic_derivatives(x, T, p), x0, 0.0, scales)
+    shape = np.broadcast_shapes(*(np.shape(getattr(p, n)) for n in
+                                  ('m', 'Izz', 'e', 'f', 'C', 'k', 'v', 'sigma')))
+    A = np.broadcast_to(A, shape + A.shape[-2:]).copy()
+    B = np.broadcast_to(B, shape + B.shape[-1:]).copy()
+    c = np.zeros(len(idx))
+    c[idx.index(DELTA_DOT)] = 1.0
+    return LinearModel(A=A, B=B, c=c, state_names=tuple(STATE_NAMES[i] for i in idx))
+
+
+def eigenvalues(p: ShimmyParams, lam=0.0) -> np.ndarray:
+    """Eigenvalues [1/s] of the linearised model, loop closed by T = -lam delta_dot.
+
+    Sorted by descending real part; batch shape (..., n) when parameters are arrays.
+    """
+    lin = linearise(p)
+    ev = np.linalg.eigvals(lin.closed_loop(lam))
+    order = np.argsort(-ev.real - 1e-9 * np.abs(ev.imag), axis=-1)
+    return np.take_along_axis(ev, order, -1)
+
+
+def shimmy_eigenvalue(p: ShimmyParams, lam=0.0):
+    """The least-damped oscillatory eigenvalue (Im > 0) [1/s]: the shimmy mode."""
+    ev = eigenvalues(p, lam)
+    osc = np.where(ev.imag > 1e-6, ev.real, -np.inf)
+    i = np.argmax(osc, axis=-1)
+    return np.take_along_axis(ev, np.asarray(i)[..., None], -1)[..., 0]
+
+
+# --------------------------------------------------------------------------------------------
+# Integrator
+# --------------------------------------------------------------------------------------------
+
+class Integrator:
+    """Fixed-step exponential Rosenbrock-Euler integrator for the dynamic state.
+
+    One step of length h: x+ = x + h phi1(h J) f(x), with J the Jacobian of f at x and
+    phi1(z) = (e^z - 1)/z, evaluated by one matrix exponential of the augmented matrix
+    [[hJ, h f], [0, 0]]. It is exact for linear dynamics, so the eigenvalues of the
+    linearisation are reproduced whatever the step, and it is stable for any stiffness
+    (the tyre pole v/sigma can reach 1e5 1/s within the allowed parameters); for the
+    nonlinear terms it is second-order accurate. T is held constant over the step (ZOH).
+    """
+
+    def step(self, dyn: np.ndarray, T: float, p: ShimmyParams, h: float) -> np.ndarray:
+        idx = DYNAMIC_STATES[p.tyre_model]
+        x = [float(v) for v in dyn]
+        n = len(x)
+        fx = dynamic_derivatives(x, T, p)
+        # Central-difference Jacobian on plain floats (the real-time path: no numpy per entry)
+        aug = np.zeros((n + 1, n + 1))
+        for j in range(n):
+            hj = 1e-6 * (_STATE_SCALE[idx[j]] + abs(x[j]))
+            xp = x.copy()
+            xm = x.copy()
+            xp[j] += hj
+            xm[j] -= hj
+            fp = dynamic_derivatives(xp, T, p)
+            fm = dynamic_derivatives(xm, T, p)
+            scale = h / (2.0 * hj)
+            for i in range(n):
+                aug[i, j] = (fp[i] - fm[i]) * scale
+        for i in range(n):
+            aug[i, n] = h * fx[i]
+        return np.asarray(dyn, dtype=float) + expm(aug)[:n, n]
+
+
+def simulate(p: ShimmyParams, duration: float, dt: float = 1e-3, delta0: float = 0.01,
+             y0: float = 0.0, lam: float = 0.0, torque_limit: float = math.inf):
+    """Offline nonlinear simulation with T = -lam delta_dot (saturated), as fast as possible.
+
+    Uses the plant's own :class:`Simulator`. Returns (t [s], states (N, 5)).
+    """
+    sim = Simulator(p, dt=dt, delta0=delta0, y0=y0)
+    n = int(round(duration / dt))
+    t = np.empty(n + 1)
+    xs = np.empty((n + 1, 5))
+    t[0], xs[0] = 0.0, sim.state
+    for i in range(1, n + 1):
+        T = min(max(-lam * sim.state[DELTA_DOT], -torque_limit), torque_limit)
+        sim.step(T)
+        t[i], xs[i] = sim.time, sim.state
+    return t, xs
+
+
+class Simulator:
+    """The plant's physics, stepped one fixed step at a time; no notion of wall clock.
+
+    ``state`` is always the full state (y, y_dot, delta, delta_dot, Y). Parameters may be
+    changed between steps (:meth:`set_params`): the state carries over unchanged, except
+    that switching to the no-slip tyre puts y_dot and Y on the constraint (they are no longer
+    free there).
+    """
+
+    def __init__(self, p: ShimmyParams, dt: float, delta0: float = 0.01, y0: float = 0.0):
+        self.p = p
+        self.dt = float(dt)
+        self.integrator = Integrator()
+        self.delta0 = float(delta0)
+        self.y0 = float(y0)
+        self.steps = 0
+        self.torque = 0.0
+        self.reset()
+
+    @property
+    def time(self) -> float:
+        """Simulated time since start [s] (exact multiple of dt)."""
+        return self.steps * self.dt
+
+    def initial_state(self) -> np.ndarray:
+        full = np.array([self.y0, 0.0, self.delta0, 0.0, 0.0])
+        return to_full(to_dynamic(full, self.p.tyre_model), 0.0, self.p)
+
+    def reset(self) -> None:
+        """Back to (y0, delta0) at rest; simulated time goes on."""
+        self.state = self.initial_state()
+
+    def set_params(self, p: ShimmyParams) -> None:
+        self.p = p
+        self.state = to_full(to_dynamic(self.state, p.tyre_model), self.torque, p)
+
+    def step(self, T: float = 0.0) -> np.ndarray:
+        """Advance one step of dt with torque T [N m] held; returns the new full state."""
+        self.torque = float(T)
+        dyn = to_dynamic(self.state, self.p.tyre_model)
+        dyn = self.integrator.step(dyn, self.torque, self.p, self.dt)
+        self.state = to_full(dyn, self.torque, self.p)
+        self.steps += 1
+        return self.state

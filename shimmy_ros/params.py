@@ -1,0 +1,199 @@
+"""The one table of node parameters, and everything derived from it (no ROS import).
+
+Each :class:`Param` row gives the name, the node that owns it, type, default, unit, allowed
+range and description. From this table come: the ROS parameter descriptors
+(:mod:`shimmy_ros.ros_params`), validation with a reason (:func:`validate`), the parameters
+file ``config/shimmy.yaml`` (:func:`yaml_text`) and the README table (:func:`markdown_table`).
+``python -m shimmy_ros.params yaml|markdown`` prints them; a test checks both are current.
+"""
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import dataclass
+from typing import Any, Optional, Sequence
+
+from .model import ShimmyParams, TYRE_MODELS
+
+_D = ShimmyParams()
+
+
+@dataclass(frozen=True)
+class Param:
+    name: str
+    node: str                       #: 'plant' | 'controller' | 'rig'
+    default: Any
+    unit: str
+    description: str
+    min: Optional[float] = None     #: inclusive bounds (numbers)
+    max: Optional[float] = None
+    choices: Sequence[str] = ()     #: allowed strings
+    read_only: bool = False         #: set at start-up only
+    positive: bool = False          #: strictly > 0 (in addition to min/max)
+
+    @property
+    def type(self) -> type:
+        return type(self.default)
+
+    def full_description(self) -> str:
+        unit = f' [{self.unit}]' if self.unit else ''
+        return f'{self.description}{unit}'
+
+    def constraint_text(self) -> str:
+        if self.choices:
+            return 'one of: ' + ', '.join(self.choices)
+        parts = []
+        if self.positive:
+            parts.append('> 0')
+        if self.min is not None and self.max is not None:
+            parts.append(f'in [{_fmt(self.min)}, {_fmt(self.max)}]')
+        if self.read_only:
+            parts.append('read-only (set at start-up)')
+        return ', '.join(parts)
+
+
+def _fmt(x) -> str:
+    return f'{x:g}' if isinstance(x, float) else str(x)
+
+
+TABLE: tuple[Param, ...] = (
+    # plant: model (seed Table 1 and section 10)
+    Param('k', 'plant', _D.k, 'N/m', 'Lateral king-pin spring stiffness', 1.0, 1e7, positive=True),
+    Param('v', 'plant', _D.v, 'm/s', 'Forward speed, held constant by F_x (eq. 28)', 0.1, 100.0,
+          positive=True),
+    Param('sigma', 'plant', _D.sigma, 'm', 'Tyre relaxation length (eq. 26)', 1e-3, 10.0,
+          positive=True),
+    Param('m', 'plant', _D.m, 'kg', 'Fork mass', 1.0, 1e4, positive=True),
+    Param('Izz', 'plant', _D.Izz, 'kg m^2', 'Fork yaw inertia about its centre of mass', 0.1, 1e4,
+          positive=True),
+    Param('e', 'plant', _D.e, 'm', 'King pin to tyre contact point', 0.01, 10.0, positive=True),
+    Param('f', 'plant', _D.f, 'm', 'King pin to fork centre of mass', 0.0, 10.0),
+    Param('C', 'plant', _D.C, 'N/rad', 'Tyre cornering stiffness', 1.0, 1e8, positive=True),
+    Param('tyre_model', 'plant', _D.tyre_model, '',
+          'Tyre model: relaxed (eq. 26) or nonholonomic (no side slip, section 3)',
+          choices=TYRE_MODELS),
+    # plant: initial state and timing
+    Param('delta0', 'plant', 0.01, 'rad', 'Initial fork angle (start and ~/reset)', -0.5, 0.5),
+    Param('y0', 'plant', 0.0, 'm', 'Initial king-pin displacement (start and ~/reset)', -0.5, 0.5),
+    Param('rate_hz', 'plant', 1000.0, 'Hz', 'Physics step rate (fixed step 1/rate_hz)',
+          10.0, 10000.0, read_only=True, positive=True),
+    Param('publish_rate_hz', 'plant', 1000.0, 'Hz',
+          'State publish rate; the controller closes the loop at this rate', 1.0, 10000.0,
+          read_only=True, positive=True),
+    Param('torque_timeout', 'plant', 0.5, 's',
+          'steer_torque older than this is dropped to 0 (0 = hold forever)', 0.0, 60.0),
+    Param('max_catchup_steps', 'plant', 50, '',
+          'Most physics steps one late timer callback may run to catch up', 1, 10000),
+    # controller
+    Param('lambda', 'controller', 0.0, 'N m s/rad', 'Damping gain of T = -lambda * delta_dot',
+          0.0, 1e6),
+    Param('torque_limit', 'controller', 2000.0, 'N m', 'Saturation of the damping torque',
+          0.0, 1e6),
+    Param('enabled', 'controller', True, '', 'Publish the damping torque (false: publish 0)'),
+    # rig (the composed process)
+    Param('duration', 'rig', 10.0, 's', 'Length of the run; 0 = until Ctrl-C', 0.0, 86400.0),
+)
+
+BY_NAME = {p.name: p for p in TABLE}
+NODES = ('plant', 'controller', 'rig')
+
+
+def for_node(node: str) -> list[Param]:
+    return [p for p in TABLE if p.node == node]
+
+
+def defaults(node: str) -> dict:
+    return {p.name: p.default for p in for_node(node)}
+
+
+def coerce(param: Param, value):
+    """Accept an integer for a float parameter (``k:=30000``); anything else is left as is."""
+    if param.type is float and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    return value
+
+
+def validate(name: str, value) -> Optional[str]:
+    """None if ``value`` is acceptable for parameter ``name``, else the reason it is not."""
+    param = BY_NAME.get(name)
+    if param is None:
+        return f"unknown parameter '{name}'"
+    value = coerce(param, value)
+    expected = param.type
+    if expected is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return f'{name} must be a number [{param.unit}], got {type(value).__name__} {value!r}'
+        if not math.isfinite(value):
+            return f'{name} must be finite, got {value}'
+    elif not isinstance(value, expected) or (expected is int and isinstance(value, bool)):
+        return f'{name} must be of type {expected.__name__}, got {type(value).__name__} {value!r}'
+    if param.choices and value not in param.choices:
+        return f"{name} must be one of {', '.join(param.choices)}; got {value!r}"
+    if param.positive and value <= 0:
+        return f'{name} must be > 0 [{param.unit}], got {value}'
+    if param.min is not None and value < param.min:
+        return f'{name} = {value} is below the minimum {_fmt(param.min)} {param.unit}'.rstrip()
+    if param.max is not None and value > param.max:
+        return f'{name} = {value} is above the maximum {_fmt(param.max)} {param.unit}'.rstrip()
+    return None
+
+
+def model_params(values: dict) -> ShimmyParams:
+    """ShimmyParams from a plant parameter dict (unknown keys ignored)."""
+    keys = ShimmyParams.__dataclass_fields__.keys()
+    return ShimmyParams(**{k: values[k] for k in keys if k in values})
+
+
+# --------------------------------------------------------------------------------------------
+# Generated text: config/shimmy.yaml and the README table
+# --------------------------------------------------------------------------------------------
+
+def _yaml_value(v) -> str:
+    if isinstance(v, bool):
+        return 'true' if v else 'false'
+    if isinstance(v, float):
+        return repr(v)
+    if isinstance(v, str):
+        return f"'{v}'"
+    return str(v)
+
+
+def yaml_text() -> str:
+    lines = ['# ROS 2 parameters file with the defaults of shimmy_ros.',
+             '# Generated by `python -m shimmy_ros.params yaml`; edit the table in params.py.',
+             '# Use: shimmy rig --ros-args --params-file config/shimmy.yaml',
+             '#  or: ros2 run shimmy_ros plant --ros-args --params-file config/shimmy.yaml']
+    for node in NODES:
+        lines.append(f'/{node}:')
+        lines.append('  ros__parameters:')
+        for p in for_node(node):
+            unit = f' [{p.unit}]' if p.unit else ''
+            lines.append(f'    {p.name}: {_yaml_value(p.default)}  # {p.description}{unit}')
+    return '\n'.join(lines) + '\n'
+
+
+def markdown_table() -> str:
+    rows = ['| node | parameter | default | unit | allowed | description |',
+            '|---|---|---|---|---|---|']
+    for p in TABLE:
+        default = _yaml_value(p.default).strip("'")
+        rows.append(f'| {p.node} | `{p.name}` | {default} | {p.unit} | {p.constraint_text()} '
+                    f'| {p.description} |')
+    return '\n'.join(rows) + '\n'
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    what = argv[0] if argv else 'yaml'
+    if what == 'yaml':
+        sys.stdout.write(yaml_text())
+    elif what == 'markdown':
+        sys.stdout.write(markdown_table())
+    else:
+        print('usage: python -m shimmy_ros.params yaml|markdown', file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,28 @@
+"""QoS profiles of the rig's topics (one place, so every node and the recorder agree).
+
+* Control loop (``fork_rate``, ``steer_torque``): best effort, keep last 1, volatile, as in
+  ros2/demos pendulum_control. Only the newest sample matters to a 1 kHz loop: a
+  retransmitted or queued old sample would be applied late, which is worse than a drop.
+  Best-effort subscribers (``ros2 topic echo`` adapts to it, a recorder, Foxglove) match it.
+* Monitoring (``joint_states`` and the Float64 readouts): reliable, keep last 100, volatile.
+  Reliable publishers match both reliable subscribers (robot_state_publisher, default
+  ``ros2 topic echo``, PlotJuggler) and best-effort ones; the depth absorbs a slow
+  subscriber's scheduling jitter so a recorder misses nothing at the full rate.
+"""
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+CONTROL_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=1,
+    reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
+
+MONITOR_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=100,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+#: a subscriber that keeps everything it is sent, for recorders and test probes
+RECORD_QOS_BEST_EFFORT = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=1000,
+    reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
+RECORD_QOS_RELIABLE = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=1000,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)

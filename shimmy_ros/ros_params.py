@@ -1,0 +1,91 @@
+"""ROS side of the parameter table: descriptors, declaration and validation callbacks.
+
+Every node declares its rows of :data:`shimmy_ros.params.TABLE` through
+:func:`declare_from_table`, which gives each a descriptor (type, unit, range, read-only),
+accepts integers for float parameters (``-p k:=30000`` on the command line, ``ros2 param
+set /plant k 30000`` at run time, both of which ROS would otherwise refuse as INTEGER),
+refuses bad values with a reason (the range check is rclpy's own, from the descriptor; the
+rest is :func:`shimmy_ros.params.validate`), and never lets a bad start-up override crash
+the node: it is logged and the default used.
+"""
+from __future__ import annotations
+
+from typing import Callable, List
+
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                ParameterType, SetParametersResult)
+from rclpy.parameter import Parameter
+
+from . import params as table
+
+_ROS_TYPE = {float: ParameterType.PARAMETER_DOUBLE, int: ParameterType.PARAMETER_INTEGER,
+             bool: ParameterType.PARAMETER_BOOL, str: ParameterType.PARAMETER_STRING}
+
+
+def descriptor(p: table.Param) -> ParameterDescriptor:
+    d = ParameterDescriptor(name=p.name, type=_ROS_TYPE[p.type],
+                            description=p.full_description(), read_only=p.read_only)
+    if p.type is float and p.min is not None:
+        d.floating_point_range = [FloatingPointRange(from_value=float(p.min),
+                                                     to_value=float(p.max), step=0.0)]
+    elif p.type is int and p.min is not None:
+        d.integer_range = [IntegerRange(from_value=int(p.min), to_value=int(p.max), step=1)]
+    constraint = p.constraint_text()
+    if constraint:
+        d.additional_constraints = constraint
+    return d
+
+
+def _coerce_list(parameters: List[Parameter]) -> List[Parameter]:
+    out = []
+    for prm in parameters:
+        row = table.BY_NAME.get(prm.name)
+        if row is not None and row.type is float and prm.type_ == Parameter.Type.INTEGER:
+            prm = Parameter(prm.name, Parameter.Type.DOUBLE, float(prm.value))
+        out.append(prm)
+    return out
+
+
+def declare_from_table(node, kind: str,
+                       on_change: Callable[[dict], None] | None = None) -> dict:
+    """Declare the parameters of ``kind`` on ``node``; returns {name: value}.
+
+    ``on_change(changed)`` is called after a successful set with {name: new value}.
+    """
+    rows = table.for_node(kind)
+    overrides = node._parameter_overrides  # rclpy keeps start-up overrides here
+    for row in rows:
+        if row.name in overrides:
+            raw = overrides[row.name].value
+            value = table.coerce(row, raw)
+            reason = table.validate(row.name, value)
+            if reason is not None:
+                node.get_logger().error(
+                    f'ignoring start-up value {row.name}:={raw!r}: {reason}; '
+                    f'using the default {row.default!r}')
+                del overrides[row.name]
+            else:
+                overrides[row.name] = Parameter(row.name, value=value)
+        node.declare_parameter(row.name, row.default, descriptor(row))
+
+    names = {row.name for row in rows}
+
+    def validate(parameters: List[Parameter]) -> SetParametersResult:
+        for prm in parameters:
+            if prm.name not in names:
+                continue
+            reason = table.validate(prm.name, prm.value)
+            if reason is not None:
+                node.get_logger().warning(f'rejected {prm.name} = {prm.value!r}: {reason}')
+                return SetParametersResult(successful=False, reason=reason)
+        return SetParametersResult(successful=True)
+
+    node.add_pre_set_parameters_callback(_coerce_list)
+    node.add_on_set_parameters_callback(validate)
+    if on_change is not None:
+        def post(parameters: List[Parameter]) -> None:
+            changed = {p.name: p.value for p in parameters if p.name in names}
+            if changed:
+                on_change(changed)
+        node.add_post_set_parameters_callback(post)
+    return {row.name: node.get_parameter(row.name).value for row in rows}
