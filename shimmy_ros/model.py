@@ -175,7 +175,7 @@ def fork_steer_accel(full: Sequence, T, p: ShimmyParams) -> float:
     """delta_ddot [rad/s^2] at a full state (used for the F_x readout)."""
     dyn = to_dynamic(full, p.tyre_model)
     d = dynamic_derivatives(dyn, T, p)
-    return float(d[-1])
+    return float(d[DYNAMIC_STATES[p.tyre_model].index(DELTA_DOT)])
 
 
 def forward_force(full: Sequence, T, p: ShimmyParams) -> float:

@@ -23,6 +23,9 @@ class WallClockPacer:
         self.slips = 0        #: times the backlog was given up
         self.slipped_s = 0.0  #: simulated time given up in total [s]
         self.max_due = 0      #: largest number of steps due in one call
+        self.calls = 0        #: calls that ran at least one step
+        self.lateness_sum = 0.0  #: sum over those calls of how late the first due step was [s]
+        self.lateness_max = 0.0
 
     def start(self, now: float) -> None:
         self.t0 = float(now)
@@ -36,6 +39,10 @@ class WallClockPacer:
         if n <= 0:
             return 0
         self.max_due = max(self.max_due, n)
+        late = now - (self.t0 + (self.done + 1) * self.dt)
+        self.calls += 1
+        self.lateness_sum += late
+        self.lateness_max = max(self.lateness_max, late)
         if n > self.max_backlog_steps:
             lost = n - self.max_catchup
             self.t0 += lost * self.dt
@@ -47,6 +54,11 @@ class WallClockPacer:
             n = self.max_catchup
         self.done += n
         return n
+
+    @property
+    def mean_lateness(self) -> float:
+        """Mean delay of a step behind its wall-clock time [s]."""
+        return self.lateness_sum / self.calls if self.calls else 0.0
 
     def pacing_error(self, now: float) -> float:
         """Wall time minus the wall time the current simulated step belongs to [s] (>= 0 late)."""

@@ -170,6 +170,8 @@ class PlantNode(Node):
             'steps': self.sim.steps,
             'published': self.published,
             'pacing_error_ms': 1e3 * self.pacer.pacing_error(now),
+            'mean_lateness_ms': 1e3 * self.pacer.mean_lateness,
+            'max_lateness_ms': 1e3 * self.pacer.lateness_max,
             'overruns': self.pacer.overruns,
             'slips': self.pacer.slips,
             'max_steps_due': self.pacer.max_due,

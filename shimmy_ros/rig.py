@@ -81,8 +81,9 @@ def summary_text(plant: PlantNode, controller: ControllerNode, monitor: RunMonit
                  f'(period {2 * np.pi / pred.imag:.3f} s) -> '
                  f'{"unstable" if pred.real > 0 else "stable"}')
     d = plant.diagnostics()
-    lines.append(f'pacing: {d["overruns"]} overruns, {d["slips"]} slips, max {d["max_steps_due"]} '
-                 f'steps due at once, mean step {d["mean_step_us"]:.0f} us')
+    lines.append(f'pacing: steps late by {d["mean_lateness_ms"]:.2f} ms on average, '
+                 f'{d["max_lateness_ms"]:.1f} ms at most; {d["overruns"]} overruns, '
+                 f'{d["slips"]} slips; mean step {d["mean_step_us"]:.0f} us')
     return '\n'.join(lines)
 
 

@@ -1,0 +1,129 @@
+"""Test session set-up: a ROS domain of its own, loopback-only discovery, rclpy helpers.
+
+The domain id is chosen before rclpy is imported, by taking an exclusive lock on
+/tmp/shimmy_ros_domain_<id>.lock: two test sessions running at once on one machine never
+share a domain, so their nodes never see each other.
+"""
+import fcntl
+import os
+import random
+import time
+
+import pytest
+
+
+def _claim_domain() -> int:
+    ids = list(range(1, 101))
+    random.Random(os.getpid()).shuffle(ids)
+    for i in ids:
+        fh = open(f'/tmp/shimmy_ros_domain_{i}.lock', 'w')
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            fh.close()
+            continue
+        globals()['_DOMAIN_LOCK'] = fh  # held until the session ends
+        return i
+    raise RuntimeError('no free ROS_DOMAIN_ID')
+
+
+os.environ['ROS_DOMAIN_ID'] = str(_claim_domain())
+os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+os.environ.setdefault('RCUTILS_LOGGING_BUFFERED_STREAM', '1')
+
+import rclpy  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+
+
+@pytest.fixture(scope='session')
+def ros():
+    """rclpy initialised once for the session."""
+    rclpy.init()
+    yield
+    rclpy.try_shutdown()
+
+
+class Spinner:
+    """A single-threaded executor spun from the test thread."""
+
+    def __init__(self):
+        self.executor = SingleThreadedExecutor()
+        self.nodes = []
+
+    def add(self, node):
+        self.nodes.append(node)
+        self.executor.add_node(node)
+        return node
+
+    def spin_for(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def spin_until(self, predicate, timeout: float) -> bool:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if predicate():
+                return True
+            self.executor.spin_once(timeout_sec=0.01)
+        return predicate()
+
+    def wait_future(self, future, timeout: float = 10.0):
+        assert self.spin_until(future.done, timeout), 'service call timed out'
+        return future.result()
+
+    def close(self):
+        self.executor.shutdown()
+        for node in self.nodes:
+            node.destroy_node()
+
+
+@pytest.fixture
+def spinner(ros):
+    s = Spinner()
+    yield s
+    s.close()
+
+
+import threading  # noqa: E402
+from contextlib import contextmanager  # noqa: E402
+
+import numpy as np  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+
+from shimmy_ros.qos import RECORD_QOS_RELIABLE  # noqa: E402
+
+
+class JointProbe(Node):
+    """Collects joint_states: stamp [s], y, delta, delta_dot, torque."""
+
+    def __init__(self, name='probe', topic='joint_states', **kwargs):
+        super().__init__(name, **kwargs)
+        self.rows = []
+        self.create_subscription(JointState, topic, self._cb, RECORD_QOS_RELIABLE)
+
+    def _cb(self, msg):
+        s = msg.header.stamp
+        self.rows.append((s.sec + 1e-9 * s.nanosec, msg.position[0], msg.position[1],
+                          msg.velocity[1], msg.effort[1]))
+
+    def array(self):
+        return np.array(self.rows)
+
+
+@contextmanager
+def background(spinner):
+    """Spin the executor in a thread (for subprocesses talking to in-process nodes)."""
+    stop = threading.Event()
+
+    def loop():
+        while not stop.is_set():
+            spinner.executor.spin_once(timeout_sec=0.01)
+    th = threading.Thread(target=loop, daemon=True)
+    th.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        th.join(5)

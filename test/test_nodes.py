@@ -1,0 +1,193 @@
+"""Plant and controller spun in-process, talking over real topics and parameter services."""
+import math
+
+import numpy as np
+import pytest
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+from std_msgs.msg import Float64
+from std_srvs.srv import Trigger
+
+from conftest import JointProbe
+from shimmy_ros.analysis import measure_shimmy
+from shimmy_ros.controller import ControllerNode
+from shimmy_ros.model import ShimmyParams, shimmy_eigenvalue
+from shimmy_ros.plant import PlantNode
+from shimmy_ros.qos import RECORD_QOS_BEST_EFFORT
+
+LAM_CRIT = 114.78
+P = ShimmyParams()
+
+
+def _rig(spinner):
+    plant = spinner.add(PlantNode())
+    controller = spinner.add(ControllerNode())
+    probe = spinner.add(JointProbe())
+    client = spinner.add(JointProbe('test_client', topic='unused'))
+    return plant, controller, probe, client
+
+
+def _set(spinner, client_node, target, **values):
+    client = AsyncParameterClient(client_node, target)
+    assert spinner.spin_until(lambda: client.services_are_ready(), 10.0)
+    params = [Parameter(k, value=v) for k, v in values.items()]
+    return spinner.wait_future(client.set_parameters(params)).results
+
+
+def _segment_mode(data, t0, t1):
+    t = data[:, 0]
+    sel = (t >= t0) & (t < t1)
+    return measure_shimmy(t[sel], data[sel, 2])
+
+
+def test_lambda_set_live_on_controller_turns_growth_into_decay(spinner):
+    plant, controller, probe, client = _rig(spinner)
+    spinner.spin_until(lambda: len(probe.rows) > 0, 10.0)
+    spinner.spin_for(3.0)
+    t_switch = probe.rows[-1][0]
+    res = _set(spinner, client, '/controller', **{'lambda': 5 * LAM_CRIT})
+    assert res[0].successful, res[0].reason
+    assert controller.values['lambda'] == pytest.approx(573.9)
+    spinner.spin_for(3.0)
+    data = probe.array()
+    # samples are stamped with simulated time: exactly one step apart
+    assert np.allclose(np.diff(data[:, 0]), 1e-3, atol=2e-6)
+    before = _segment_mode(data, data[0, 0], t_switch)
+    after = _segment_mode(data, t_switch + 0.05, math.inf)
+    lam0 = shimmy_eigenvalue(P)
+    assert before.growth == pytest.approx(0.35, abs=0.02)
+    assert before.growth == pytest.approx(lam0.real, abs=0.01)
+    assert before.omega == pytest.approx(17.1, abs=0.05)
+    lam5 = shimmy_eigenvalue(P, 5 * LAM_CRIT)
+    assert after.growth < 0
+    assert after.growth == pytest.approx(lam5.real, rel=0.1)
+    # the applied torque is the damping law on a recent fork-rate sample (the loop closes
+    # over DDS: usually the previous sample, a few steps late when the executor is busy)
+    late = data[data[:, 0] > t_switch + 0.1]
+    T, rate = late[10:, 4], late[:, 3]
+    lags = np.array([np.abs(T + 573.9 * rate[10 - lag:len(rate) - lag]) for lag in range(1, 11)])
+    matched = np.min(lags, axis=0) < 1e-9 + 1e-9 * np.abs(T)
+    assert matched.mean() > 0.9
+
+
+def test_k_set_live_on_plant_turns_growth_into_decay(spinner):
+    plant, controller, probe, client = _rig(spinner)
+    spinner.spin_until(lambda: len(probe.rows) > 0, 10.0)
+    spinner.spin_for(2.5)
+    t_switch = probe.rows[-1][0]
+    state_before = plant.sim.state.copy()
+    res = _set(spinner, client, '/plant', k=100000)  # an integer, as `ros2 param set` sends
+    assert res[0].successful, res[0].reason
+    assert plant.sim.p.k == 100000.0
+    # applied at the next step, no reset: the state went on from where it was
+    assert abs(plant.sim.state[2] - state_before[2]) < 0.01
+    spinner.spin_for(2.5)
+    data = probe.array()
+    before = _segment_mode(data, data[0, 0], t_switch)
+    after = _segment_mode(data, t_switch + 0.05, math.inf)
+    assert before.growth > 0.3
+    assert after.growth < 0
+    assert after.growth == pytest.approx(shimmy_eigenvalue(P.with_(k=100000.0)).real, rel=0.05)
+    assert after.omega == pytest.approx(21.83, abs=0.1)
+    # no jump in the published state at the switch
+    i = np.searchsorted(data[:, 0], t_switch)
+    jumps = np.abs(np.diff(data[i - 5:i + 5, 2]))
+    assert np.max(jumps) < 5 * np.median(np.abs(np.diff(data[:i, 2])[-50:])) + 1e-6
+
+
+@pytest.mark.parametrize('name, value', [('k', -1.0), ('sigma', 0.0), ('v', 0.0),
+                                         ('k', 'stiff'), ('tyre_model', 'pneumatic'),
+                                         ('rate_hz', 500.0), ('lambda', -1.0)])
+def test_bad_values_are_refused_with_a_reason_and_the_node_goes_on(spinner, name, value):
+    plant, controller, probe, client = _rig(spinner)
+    target = controller if name == 'lambda' else plant
+    before = target.get_parameter(name).value
+    spinner.spin_until(lambda: len(probe.rows) > 10, 10.0)
+    res = _set(spinner, client, '/' + target.get_name(), **{name: value})
+    assert not res[0].successful
+    reason = res[0].reason
+    assert ('type' in reason.lower()) if value == 'stiff' else (name in reason), reason
+    assert target.get_parameter(name).value == before
+    n = len(probe.rows)
+    spinner.spin_for(0.3)
+    assert len(probe.rows) > n + 100  # still stepping and publishing
+
+
+def test_tyre_model_switch_live_keeps_the_state(spinner):
+    plant, controller, probe, client = _rig(spinner)
+    spinner.spin_until(lambda: len(probe.rows) > 100, 10.0)
+    before = plant.sim.state.copy()
+    res = _set(spinner, client, '/plant', tyre_model='nonholonomic')
+    assert res[0].successful
+    after = plant.sim.state
+    assert abs(after[0] - before[0]) < 1e-3 and abs(after[2] - before[2]) < 1e-3
+    spinner.spin_for(0.5)
+    y, y_dot, delta, delta_dot, Y = plant.sim.state
+    assert abs(-P.v * math.sin(delta) - P.e * delta_dot + y_dot * math.cos(delta)) < 1e-9
+
+
+def test_reset_service_returns_to_the_initial_state_and_time_goes_on(spinner):
+    plant, controller, probe, client = _rig(spinner)
+    spinner.spin_for(0.5)
+    cli = client.create_client(Trigger, '/plant/reset')
+    assert cli.wait_for_service(timeout_sec=5.0)
+    t_before = plant.sim.time
+    resp = spinner.wait_future(cli.call_async(Trigger.Request()))
+    assert resp.success and 'reset' in resp.message
+    assert plant.sim.time >= t_before
+    n = len(probe.rows)
+    spinner.spin_until(lambda: len(probe.rows) > n + 50, 5.0)
+    # the first sample after the reset is (close to) delta0 = 0.01
+    deltas = np.array([r[2] for r in probe.rows[n:]])
+    assert np.min(np.abs(deltas - 0.01)) < 1e-4
+
+
+def test_bad_torque_message_is_ignored_with_a_warning(spinner):
+    plant = spinner.add(PlantNode())
+    probe = spinner.add(JointProbe())
+    client = spinner.add(JointProbe('test_client', topic='unused'))
+    pub = client.create_publisher(Float64, 'steer_torque', 10)
+    spinner.spin_until(lambda: pub.get_subscription_count() > 0, 5.0)
+    pub.publish(Float64(data=20.0))
+    assert spinner.spin_until(lambda: plant.sim.torque == 20.0, 2.0)
+    for bad in (float('nan'), float('inf')):
+        pub.publish(Float64(data=bad))
+        spinner.spin_for(0.1)
+    assert plant.bad_torque_msgs == 2
+    assert plant.sim.torque == 20.0  # the last good command is kept
+    assert math.isfinite(plant.sim.torque)
+    n = len(probe.rows)
+    spinner.spin_for(0.2)
+    assert len(probe.rows) > n
+
+
+def test_torque_times_out_to_zero(spinner):
+    plant = spinner.add(PlantNode(parameter_overrides=[Parameter('torque_timeout', value=0.2)]))
+    client = spinner.add(JointProbe('test_client', topic='unused'))
+    pub = client.create_publisher(Float64, 'steer_torque', 10)
+    spinner.spin_for(0.3)
+    pub.publish(Float64(data=50.0))
+    assert spinner.spin_until(lambda: plant.sim.torque == 50.0, 2.0)
+    spinner.spin_for(0.4)
+    assert plant.sim.torque == 0.0 and plant.torque_timed_out
+
+
+def test_controller_saturates_and_can_be_disabled(spinner):
+    controller = spinner.add(ControllerNode(parameter_overrides=[
+        Parameter('lambda', value=1000.0), Parameter('torque_limit', value=5.0)]))
+    client = spinner.add(JointProbe('test_client', topic='unused'))
+    got = []
+    client.create_subscription(Float64, 'steer_torque', lambda m: got.append(m.data),
+                             RECORD_QOS_BEST_EFFORT)  # a reliable one would not match
+    pub = client.create_publisher(Float64, 'fork_rate', 10)
+    spinner.spin_until(lambda: pub.get_subscription_count() > 0, 5.0)
+    spinner.spin_for(0.2)
+    pub.publish(Float64(data=0.002))
+    assert spinner.spin_until(lambda: len(got) >= 1, 3.0)
+    pub.publish(Float64(data=-1.0))
+    assert spinner.spin_until(lambda: len(got) >= 2, 3.0)
+    assert got[:2] == pytest.approx([-2.0, 5.0])
+    _set(spinner, client, '/controller', enabled=False)
+    pub.publish(Float64(data=1.0))
+    assert spinner.spin_until(lambda: len(got) >= 3, 3.0)
+    assert got[2] == 0.0
