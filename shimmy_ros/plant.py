@@ -70,6 +70,7 @@ class PlantNode(Node):
         self.published = 0           #: joint_states messages published
         self.step_time_total = 0.0
         self.start_ns = None         #: ROS time [ns] of simulated time 0
+        self.end_step = None         #: stop stepping at this step count (None: never)
 
         self.timer = self.create_timer(self.sim.dt, self._on_timer)
         self.diag_timer = self.create_timer(1.0, self._publish_diagnostics)
@@ -124,8 +125,22 @@ class PlantNode(Node):
         if self.start_ns is None:
             self.start_ns = self.get_clock().now().nanoseconds
         n = self.pacer.due(time.monotonic())
+        if self.end_step is not None:
+            remaining = self.end_step - self.sim.steps
+            if remaining <= 0:
+                self.timer.cancel()
+                return
+            n = min(n, remaining)
         if n:
             self.advance(n)
+
+    def stop_at(self, sim_time: float) -> None:
+        """Stop stepping once simulated time reaches sim_time [s] (the rig's duration)."""
+        self.end_step = int(round(sim_time / self.sim.dt))
+
+    @property
+    def finished(self) -> bool:
+        return self.end_step is not None and self.sim.steps >= self.end_step
 
     def advance(self, n: int) -> None:
         """Run n physics steps, publishing every publish_every-th (wall-clock free)."""

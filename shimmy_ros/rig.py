@@ -9,6 +9,7 @@ shimmy mode beside the model's eigenvalue for the parameters in force at the end
 from __future__ import annotations
 
 import sys
+import time
 
 import numpy as np
 from rcl_interfaces.msg import ParameterEvent
@@ -97,9 +98,18 @@ def main(args=None) -> int:
         nodes['monitor'] = RunMonitor()
         return list(nodes.values())
 
+    drain_until = []
+
     def until(_executor) -> bool:
-        duration = nodes['monitor'].values['duration']
-        return duration > 0 and nodes['plant'].sim.time >= duration
+        # at the end of the run, let the last messages arrive (0.1 s), then stop
+        plant, duration = nodes['plant'], nodes['monitor'].values['duration']
+        if duration <= 0:
+            return False
+        if plant.end_step is None or plant.end_step != int(round(duration / plant.sim.dt)):
+            plant.stop_at(duration)  # (again if duration was changed live)
+        if plant.finished and not drain_until:
+            drain_until.append(time.monotonic() + 0.1)
+        return bool(drain_until) and time.monotonic() > drain_until[0]
 
     def on_exit(_nodes) -> int:
         print(summary_text(nodes['plant'], nodes['controller'], nodes['monitor']), flush=True)

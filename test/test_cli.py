@@ -1,0 +1,95 @@
+"""The executables through `shimmy`, and `shimmy param` as `ros2 param` does it."""
+import os
+import shutil
+import subprocess
+import sys
+import time
+
+import pytest
+
+from conftest import background
+from shimmy_ros.controller import ControllerNode
+from shimmy_ros.plant import PlantNode
+
+SHIMMY = [shutil.which('shimmy')] if shutil.which('shimmy') else \
+    [sys.executable, '-m', 'shimmy_ros.cli']
+
+
+def shimmy(*args, timeout=60):
+    return subprocess.run(SHIMMY + list(args), capture_output=True, text=True, timeout=timeout,
+                          env=os.environ.copy())
+
+
+@pytest.fixture
+def live_nodes(spinner):
+    plant = spinner.add(PlantNode())
+    controller = spinner.add(ControllerNode())
+    with background(spinner):
+        yield plant, controller
+
+
+def test_param_set_get_describe_list_like_ros2_param(live_nodes):
+    plant, controller = live_nodes
+    r = shimmy('param', 'set', '/controller', 'lambda', '573.9')
+    assert (r.returncode, r.stdout.strip()) == (0, 'Set parameter successful'), r.stderr
+    assert controller.values['lambda'] == 573.9
+    r = shimmy('param', 'set', '/plant', 'k', '100000')  # YAML integer, accepted for a double
+    assert r.stdout.strip() == 'Set parameter successful', r.stderr
+    r = shimmy('param', 'get', '/plant', 'k')
+    assert (r.returncode, r.stdout.strip()) == (0, 'Double value is: 100000.0')
+    r = shimmy('param', 'get', 'plant', 'tyre_model')
+    assert r.stdout.strip() == 'String value is: relaxed'
+    r = shimmy('param', 'set', '/plant', 'sigma', '0')
+    assert r.returncode == 0 and r.stdout == ''
+    assert r.stderr.startswith('Setting parameter failed:') and 'sigma' in r.stderr
+    assert plant.sim.p.sigma == 0.2
+    r = shimmy('param', 'describe', '/plant', 'k')
+    assert r.returncode == 0
+    assert 'Parameter name: k\n  Type: double\n  Description: Lateral king-pin spring ' \
+           'stiffness [N/m]\n  Constraints:\n    Min value: 1.0\n    Max value: 10000000.0' \
+           in r.stdout
+    r = shimmy('param', 'list', '/controller')
+    names = r.stdout.split()
+    assert {'lambda', 'torque_limit', 'enabled'} <= set(names)
+    assert r.stdout.startswith('  ')
+
+
+def test_param_on_a_missing_node_says_node_not_found():
+    r = shimmy('param', 'get', '/no_such_node', 'k', '--timeout', '1')
+    assert (r.returncode, r.stderr.strip()) == (1, 'Node not found')
+
+
+def test_shimmy_plant_is_the_plant_executable_with_ros_args(spinner):
+    proc = subprocess.Popen(SHIMMY + ['plant', '--ros-args', '-p', 'k:=30000',
+                                      '-r', '__node:=plant_cli'],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        r = None
+        for _ in range(3):
+            r = shimmy('param', 'get', '/plant_cli', 'k', '--timeout', '10')
+            if r.returncode == 0:
+                break
+            time.sleep(1)
+        assert r.stdout.strip() == 'Double value is: 30000.0', r.stderr
+    finally:
+        proc.terminate()
+        out, _ = proc.communicate(timeout=20)
+    assert proc.returncode in (0, -15), out
+    assert 'Traceback' not in out
+
+
+def test_rig_runs_for_duration_and_prints_a_summary():
+    r = shimmy('rig', '--ros-args', '-p', 'duration:=2.5', '-p', 'lambda:=573.9', timeout=120)
+    assert r.returncode == 0, r.stderr
+    out = r.stdout
+    assert 'lambda=573.9' in out and 'k=60000' in out
+    assert 'final amplitudes' in out
+    line = next(ln for ln in out.splitlines() if 'measured growth' in ln)
+    growth = float(line.split('measured growth')[1].split()[0])
+    assert growth == pytest.approx(-1.367, rel=0.1)
+    assert 'model eigenvalue: -1.3673' in out
+
+
+def test_unknown_command_is_a_usage_error():
+    r = shimmy('fly')
+    assert r.returncode == 2 and 'unknown command' in r.stderr
