@@ -26,6 +26,11 @@ def run_nodes(make_nodes, args=None, until=None, on_exit=None) -> int:
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        # SIGINT/SIGTERM shut the context down under a running callback (e.g. "publisher's
+        # context is invalid"): that is a normal end of the run, not a crash
+        if rclpy.ok():
+            raise
     finally:
         if on_exit is not None and nodes:
             rc = on_exit(nodes) or 0

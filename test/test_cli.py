@@ -93,3 +93,16 @@ def test_rig_runs_for_duration_and_prints_a_summary():
 def test_unknown_command_is_a_usage_error():
     r = shimmy('fly')
     assert r.returncode == 2 and 'unknown command' in r.stderr
+
+
+@pytest.mark.parametrize('sig', ['SIGINT', 'SIGTERM'])
+def test_executables_end_cleanly_on_a_signal_while_stepping(sig):
+    import signal
+    for exe in ('plant', 'rig'):
+        proc = subprocess.Popen(SHIMMY + [exe, '--ros-args', '-p', 'duration:=0'],
+                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        time.sleep(2.0)
+        proc.send_signal(getattr(signal, sig))
+        out, _ = proc.communicate(timeout=20)
+        assert proc.returncode == 0, out
+        assert 'Traceback' not in out, out
