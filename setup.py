@@ -6,7 +6,7 @@ from setuptools import find_packages, setup
 package_name = 'shimmy_ros'
 
 # The ROS executables (`ros2 run shimmy_ros NAME`) and the umbrella command `shimmy`.
-EXECUTABLES = ['plant', 'controller', 'rig']
+EXECUTABLES = ['plant', 'controller', 'rig', 'recorder', 'replay']
 
 setup(
     name=package_name,
@@ -20,7 +20,8 @@ setup(
     python_requires='>=3.10',
     # numpy/scipy only: rclpy and the messages come from the ROS install, or from the
     # extra `ros` in a plain venv, so a real ROS install is never overridden.
-    install_requires=['setuptools', 'numpy', 'scipy', 'PyYAML'],
+    install_requires=['setuptools', 'numpy', 'scipy', 'PyYAML', 'mcap>=1.5', 'mcap-ros2-support',
+                      'zstandard'],
     extras_require={
         'ros': ['ros-jazzy-rclpy[fastrtps]', 'ros-jazzy-common-interfaces'],
         'test': ['pytest', 'rosbags', 'colcon-common-extensions'],

@@ -27,3 +27,18 @@
 /rig:
   ros__parameters:
     duration: 10.0  # Length of the run; 0 = until Ctrl-C [s]
+    record: true  # Record the run to MCAP (a recorder process beside the rig)
+    output: ''  # MCAP file of the run; '' = runs/shimmy_<date>_<time>.mcap; never overwritten
+/recorder:
+  ros__parameters:
+    output: ''  # MCAP file to write; '' = runs/shimmy_<date>_<time>.mcap; never overwritten
+    topics: ['joint_states', 'king_pin_displacement', 'fork_angle', 'fork_rate', 'tyre_force', 'steer_torque', '/parameter_events', '/rosout', '/diagnostics']  # Topics to record (relative names resolve in the recorder namespace)
+    flush_period: 0.5  # Close the chunk and flush to disk at least this often (data at risk on a crash) [s]
+/replay:
+  ros__parameters:
+    file: ''  # MCAP file to republish
+    rate: 1.0  # Speed factor on the recorded log time
+    loop: false  # Start again at the end
+    start_offset: 0.0  # Skip this much of the start of the file [s]
+    delay: 1.0  # Wait this long after creating the publishers (discovery) before the first message [s]
+    topics: ['*']  # Topics to republish, as fnmatch patterns (['*'] = all recorded topics)

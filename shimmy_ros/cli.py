@@ -14,8 +14,15 @@ COMMANDS = {
     'plant': ('shimmy_ros.plant', 'real-time shimmy plant node'),
     'controller': ('shimmy_ros.controller', 'damping controller node T = -lambda delta_dot'),
     'rig': ('shimmy_ros.rig', 'plant + controller in one process; prints a summary'),
+    'recorder': ('shimmy_ros.recorder', 'record the rig topics to one rosbag2-compatible MCAP'),
+    'replay': ('shimmy_ros.replay', 'republish a recording: FILE [--rate R] [--loop] ...'),
+    'report': ('shimmy_ros.report', 'segments of a run, measured vs model: FILE [--json] '
+               '[--plot PNG]'),
+    'info': ('shimmy_ros.report:info_main', 'like ros2 bag info: FILE'),
     'param': ('shimmy_ros.paramcli', 'list|get|set|describe parameters, as ros2 param'),
 }
+#: plain command-line tools (argv without the program name); the rest are ROS executables
+TOOLS = {'param', 'report', 'info'}
 
 
 def usage() -> str:
@@ -32,10 +39,11 @@ def main(argv=None) -> int:
     if name not in COMMANDS:
         sys.stderr.write(f"shimmy: unknown command '{name}'\n" + usage())
         return 2
-    module = importlib.import_module(COMMANDS[name][0])
-    if name == 'param':
-        return module.main(rest)
-    return module.main([f'shimmy {name}'] + rest)
+    module_name, _, func = COMMANDS[name][0].partition(':')
+    entry = getattr(importlib.import_module(module_name), func or 'main')
+    if name in TOOLS:
+        return entry(rest)
+    return entry([f'shimmy {name}'] + rest)
 
 
 if __name__ == '__main__':

@@ -17,6 +17,12 @@ from .model import ShimmyParams, TYRE_MODELS
 
 _D = ShimmyParams()
 
+#: what the recorder records by default: the plant's and controller's topics, then the
+#: standard ones (parameter changes, logs, diagnostics)
+RIG_TOPICS = ('joint_states', 'king_pin_displacement', 'fork_angle', 'fork_rate',
+              'tyre_force', 'steer_torque')
+DEFAULT_TOPICS = RIG_TOPICS + ('/parameter_events', '/rosout', '/diagnostics')
+
 
 @dataclass(frozen=True)
 class Param:
@@ -92,10 +98,37 @@ TABLE: tuple[Param, ...] = (
     Param('enabled', 'controller', True, '', 'Publish the damping torque (false: publish 0)'),
     # rig (the composed process)
     Param('duration', 'rig', 10.0, 's', 'Length of the run; 0 = until Ctrl-C', 0.0, 86400.0),
+    Param('record', 'rig', True, '', 'Record the run to MCAP (a recorder process beside the rig)'),
+    Param('output', 'rig', '', '',
+          "MCAP file of the run; '' = runs/shimmy_<date>_<time>.mcap; never overwritten"),
+    # recorder
+    Param('output', 'recorder', '', '',
+          "MCAP file to write; '' = runs/shimmy_<date>_<time>.mcap; never overwritten"),
+    Param('topics', 'recorder', list(DEFAULT_TOPICS), '',
+          'Topics to record (relative names resolve in the recorder namespace)'),
+    Param('flush_period', 'recorder', 0.5, 's',
+          'Close the chunk and flush to disk at least this often (data at risk on a crash)',
+          0.05, 60.0),
+    # replay
+    Param('file', 'replay', '', '', 'MCAP file to republish'),
+    Param('rate', 'replay', 1.0, '', 'Speed factor on the recorded log time', 0.01, 100.0,
+          positive=True),
+    Param('loop', 'replay', False, '', 'Start again at the end'),
+    Param('start_offset', 'replay', 0.0, 's', 'Skip this much of the start of the file',
+          0.0, 1e6),
+    Param('delay', 'replay', 1.0, 's',
+          'Wait this long after creating the publishers (discovery) before the first message',
+          0.0, 60.0),
+    Param('topics', 'replay', ['*'], '',
+          "Topics to republish, as fnmatch patterns (['*'] = all recorded topics)"),
 )
 
-BY_NAME = {p.name: p for p in TABLE}
-NODES = ('plant', 'controller', 'rig')
+BY_NODE = {(p.node, p.name): p for p in TABLE}
+#: first row of each name (names shared by two nodes, like `topics`, mean the same kind)
+BY_NAME: dict = {}
+for _p in TABLE:
+    BY_NAME.setdefault(_p.name, _p)
+NODES = ('plant', 'controller', 'rig', 'recorder', 'replay')
 
 
 def for_node(node: str) -> list[Param]:
@@ -113,9 +146,9 @@ def coerce(param: Param, value):
     return value
 
 
-def validate(name: str, value) -> Optional[str]:
-    """None if ``value`` is acceptable for parameter ``name``, else the reason it is not."""
-    param = BY_NAME.get(name)
+def validate(name, value, node: Optional[str] = None) -> Optional[str]:
+    """None if ``value`` is acceptable for parameter ``name`` (of ``node``), else the reason."""
+    param = BY_NODE.get((node, name)) if node else BY_NAME.get(name)
     if param is None:
         return f"unknown parameter '{name}'"
     value = coerce(param, value)
@@ -125,6 +158,9 @@ def validate(name: str, value) -> Optional[str]:
             return f'{name} must be a number [{param.unit}], got {type(value).__name__} {value!r}'
         if not math.isfinite(value):
             return f'{name} must be finite, got {value}'
+    elif expected is list:
+        if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) for v in value):
+            return f'{name} must be a list of strings, got {value!r}'
     elif not isinstance(value, expected) or (expected is int and isinstance(value, bool)):
         return f'{name} must be of type {expected.__name__}, got {type(value).__name__} {value!r}'
     if param.choices and value not in param.choices:
@@ -155,6 +191,8 @@ def _yaml_value(v) -> str:
         return repr(v)
     if isinstance(v, str):
         return f"'{v}'"
+    if isinstance(v, (list, tuple)):
+        return '[' + ', '.join(_yaml_value(x) for x in v) + ']'
     return str(v)
 
 
@@ -176,7 +214,7 @@ def markdown_table() -> str:
     rows = ['| node | parameter | default | unit | allowed | description |',
             '|---|---|---|---|---|---|']
     for p in TABLE:
-        default = _yaml_value(p.default).strip("'")
+        default = _yaml_value(p.default).strip("'").replace('|', '\\|')
         rows.append(f'| {p.node} | `{p.name}` | {default} | {p.unit} | {p.constraint_text()} '
                     f'| {p.description} |')
     return '\n'.join(rows) + '\n'

@@ -39,7 +39,7 @@ def stamp_from_ns(ns: int) -> TimeMsg:
 
 
 class PlantNode(Node):
-    def __init__(self, node_name: str = 'plant', **kwargs):
+    def __init__(self, node_name: str = 'plant', autostart: bool = True, **kwargs):
         super().__init__(node_name, **kwargs)
         self.values = declare_from_table(self, 'plant', self._on_params_changed)
         v = self.values
@@ -73,6 +73,9 @@ class PlantNode(Node):
         self.end_step = None         #: stop stepping at this step count (None: never)
 
         self.timer = self.create_timer(self.sim.dt, self._on_timer)
+        self.started = autostart
+        if not autostart:
+            self.timer.cancel()  # start() begins stepping (the rig waits for its recorder)
         self.diag_timer = self.create_timer(1.0, self._publish_diagnostics)
         self.get_logger().info(
             f'plant running: {self.sim.p.tyre_model} tyre, k={self.sim.p.k:g} N/m, '
@@ -133,6 +136,11 @@ class PlantNode(Node):
             n = min(n, remaining)
         if n:
             self.advance(n)
+
+    def start(self) -> None:
+        if not self.started:
+            self.started = True
+            self.timer.reset()
 
     def stop_at(self, sim_time: float) -> None:
         """Stop stepping once simulated time reaches sim_time [s] (the rig's duration)."""

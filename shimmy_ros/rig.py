@@ -1,86 +1,100 @@
-"""The rig: plant + controller (+ a run monitor) composed in one process, one executor.
+"""The rig: plant + controller composed in one process and one executor, recorded to MCAP.
 
 ``shimmy rig --ros-args -p duration:=10 -p k:=60000 -p lambda:=573.9`` (or
 ``ros2 run shimmy_ros rig ...``): every ``-p`` goes to the node that declares it. The run
 ends by itself after ``duration`` seconds of simulated time (0: at Ctrl-C) and prints a
-summary: parameters, final amplitudes, and the measured growth rate and frequency of the
-shimmy mode beside the model's eigenvalue for the parameters in force at the end.
+summary: parameters, final amplitudes, and the run report's table (each segment between
+parameter changes: measured growth rate and frequency of the shimmy mode beside the model's
+eigenvalue). With ``record`` (default true) a recorder runs beside the rig in a process of
+its own (so it has a core of its own); the plant starts stepping once the recorder's
+subscriptions have matched, so the file holds the run from its first step.
 """
 from __future__ import annotations
 
+import signal
+import subprocess
 import sys
+import threading
 import time
+from pathlib import Path
 
 import numpy as np
 from rcl_interfaces.msg import ParameterEvent
 from rclpy.node import Node
+from rclpy.parameter import parameter_value_to_python
 from sensor_msgs.msg import JointState
 
 from . import params as table
-from .analysis import envelope_amplitude, measure_shimmy
+from .analysis import envelope_amplitude
+from .bag import default_output, unique_path
 from .controller import ControllerNode
-from .model import shimmy_eigenvalue
 from .plant import PlantNode
 from .qos import RECORD_QOS_RELIABLE
+from .recorder import READY_LINE
+from .report import Change, RunData, load_run, segments, table_text
 from .ros_params import declare_from_table
+
+RECORDER_WAIT_S = 20.0
 
 
 class RunMonitor(Node):
-    """Keeps the run's joint states and the times of parameter changes, for the summary."""
+    """The rig's own node: its parameters, and the run's joint states and parameter changes."""
 
     def __init__(self, node_name: str = 'rig', **kwargs):
         super().__init__(node_name, **kwargs)
         self.values = declare_from_table(self, 'rig', lambda c: self.values.update(c))
-        self.t, self.y, self.delta = [], [], []
-        self.changes = []   # (ROS time [s], node, {name: value})
+        self.rows = []      # (stamp ns, y, delta)
+        self.events = []    # (stamp ns, node, {name: value})
         self.create_subscription(JointState, 'joint_states', self._on_joint, RECORD_QOS_RELIABLE)
         self.create_subscription(ParameterEvent, '/parameter_events', self._on_event, 100)
 
     def _on_joint(self, msg: JointState) -> None:
-        self.t.append(msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec)
-        self.y.append(msg.position[0])
-        self.delta.append(msg.position[1])
+        s = msg.header.stamp
+        self.rows.append((s.sec * 1_000_000_000 + s.nanosec, msg.position[0], msg.position[1]))
 
     def _on_event(self, msg: ParameterEvent) -> None:
-        changed = {p.name: p for p in msg.changed_parameters}
-        if changed and msg.node.rsplit('/', 1)[-1] in ('plant', 'controller'):
-            self.changes.append((msg.stamp.sec + 1e-9 * msg.stamp.nanosec, msg.node,
-                                 sorted(changed)))
+        node = msg.node.rsplit('/', 1)[-1]
+        if msg.changed_parameters and node in ('plant', 'controller'):
+            self.events.append((msg.stamp.sec * 1_000_000_000 + msg.stamp.nanosec, node,
+                                {p.name: parameter_value_to_python(p.value)
+                                 for p in msg.changed_parameters}))
+
+    def run_data(self, initial: dict) -> RunData:
+        """The same RunData the report reads from a file, from what this node received."""
+        run = RunData(initial=dict(initial))
+        if self.rows:
+            arr = np.array(self.rows, dtype=float)
+            run.t0_ns = int(arr[0, 0])
+            run.t = (arr[:, 0] - run.t0_ns) * 1e-9
+            run.y, run.delta = arr[:, 1], arr[:, 2]
+        run.changes = [Change((s - run.t0_ns) * 1e-9, n, v) for s, n, v in sorted(self.events)]
+        return run
 
 
-def summary_text(plant: PlantNode, controller: ControllerNode, monitor: RunMonitor) -> str:
+def summary_text(plant: PlantNode, controller: ControllerNode, run: RunData,
+                 source: str) -> str:
     p = table.model_params(plant.values)
     lam = controller.values['lambda']
-    t = np.asarray(monitor.t)
     lines = [f'shimmy rig: {plant.sim.time:.3f} s simulated in {plant.sim.steps} steps of '
-             f'{plant.sim.dt * 1e3:g} ms, {len(t)} joint states received']
-    lines.append(f'parameters: k={p.k:g} N/m, v={p.v:g} m/s, sigma={p.sigma:g} m, '
+             f'{plant.sim.dt * 1e3:g} ms; {len(run.t)} joint states in {source}']
+    lines.append(f'parameters at the end: k={p.k:g} N/m, v={p.v:g} m/s, sigma={p.sigma:g} m, '
                  f'tyre_model={p.tyre_model}, lambda={lam:g} N m s/rad, '
                  f'torque_limit={controller.values["torque_limit"]:g} N m, '
                  f'm={p.m:g} kg, Izz={p.Izz:g} kg m^2, e={p.e:g} m, f={p.f:g} m, C={p.C:g} N/rad')
-    if len(t) < 2:
+    if len(run.t) < 2:
         lines.append('no data received')
         return '\n'.join(lines)
-    t = t - t[0]
-    y = np.asarray(monitor.y)
-    delta = np.asarray(monitor.delta)
-    lines.append(f'final amplitudes (last 0.5 s): y {envelope_amplitude(t, y, 0.5):.4g} m, '
-                 f'delta {envelope_amplitude(t, delta, 0.5):.4g} rad')
-    t_from = 0.0
-    if monitor.changes and plant.start_ns is not None:
-        t_from = max(0.0, monitor.changes[-1][0] - plant.start_ns * 1e-9)
-    sel = t >= t_from
-    mode = measure_shimmy(t[sel], delta[sel])
-    pred = complex(shimmy_eigenvalue(p, lam))
-    where = f' since the last parameter change at t={t_from:.2f} s' if t_from > 0 else ''
-    if mode is None:
-        lines.append(f'shimmy mode{where}: too little data to measure')
-    else:
-        lines.append(f'shimmy mode of delta{where}: measured growth {mode.growth:+.4f} 1/s, '
-                     f'omega {mode.omega:.4f} rad/s (period {mode.period:.3f} s)')
-    lines.append(f'model eigenvalue: {pred.real:+.4f} {pred.imag:+.4f}i 1/s '
-                 f'(period {2 * np.pi / pred.imag:.3f} s) -> '
-                 f'{"unstable" if pred.real > 0 else "stable"}')
+    lines.append(f'final amplitudes (last 0.5 s): y {envelope_amplitude(run.t, run.y, 0.5):.4g} m, '
+                 f'delta {envelope_amplitude(run.t, run.delta, 0.5):.4g} rad')
+    segs = segments(run)
+    lines.append(table_text(segs))
+    last = segs[-1]
+    re = last.predicted['re']
+    verdict = 'marginally stable' if abs(re) < 1e-3 else \
+        'unstable (shimmy grows)' if re > 0 else 'stable (shimmy decays)'
+    if last.measured:
+        lines.append(f'last segment: measured growth {last.measured["growth"]:+.4f} 1/s, model '
+                     f'{last.predicted["re"]:+.4f} 1/s: {verdict}')
     d = plant.diagnostics()
     lines.append(f'pacing: steps late by {d["mean_lateness_ms"]:.2f} ms on average, '
                  f'{d["max_lateness_ms"]:.1f} ms at most; {d["overruns"]} overruns, '
@@ -88,33 +102,108 @@ def summary_text(plant: PlantNode, controller: ControllerNode, monitor: RunMonit
     return '\n'.join(lines)
 
 
+def _ros_args(args: list) -> list:
+    return args[args.index('--ros-args'):] if '--ros-args' in args else []
+
+
+class Recording:
+    """The recorder process beside the rig."""
+
+    def __init__(self, output: str, args: list):
+        self.path = unique_path(Path(output)) if output else default_output()
+        cmd = [sys.executable, '-m', 'shimmy_ros.recorder'] + (_ros_args(args) or ['--ros-args']) \
+            + ['-p', f'output:={self.path}']
+        self.proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                                     text=True)
+        self.ready = threading.Event()
+        threading.Thread(target=self._watch, daemon=True).start()
+
+    def _watch(self) -> None:
+        for line in self.proc.stdout:
+            if line.startswith(READY_LINE):
+                self.ready.set()
+            else:
+                sys.stdout.write(line)
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def finish(self, timeout: float = 30.0) -> bool:
+        """SIGINT the recorder and wait for it to close the file cleanly."""
+        if self.alive():
+            self.proc.send_signal(signal.SIGINT)
+        try:
+            self.proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+        return self.path.exists()
+
+
 def main(args=None) -> int:
     from .spin import run_nodes
+    args = list(sys.argv if args is None else args)
     nodes = {}
+    state = {'recording': None, 'wait_until': None, 'drain_until': None}
 
     def make():
-        nodes['plant'] = PlantNode()
+        nodes['monitor'] = monitor = RunMonitor()
+        if monitor.values['record']:
+            state['recording'] = Recording(monitor.values['output'], args)
+            state['wait_until'] = time.monotonic() + RECORDER_WAIT_S
+        nodes['plant'] = PlantNode(autostart=state['recording'] is None)
         nodes['controller'] = ControllerNode()
-        nodes['monitor'] = RunMonitor()
-        return list(nodes.values())
+        nodes['initial'] = {('plant', k): v for k, v in nodes['plant'].values.items()}
+        nodes['initial'].update({('controller', k): v
+                                 for k, v in nodes['controller'].values.items()})
+        return [monitor, nodes['plant'], nodes['controller']]
 
-    drain_until = []
+    def recorder_ready() -> bool:
+        plant, rec = nodes['plant'], state['recording']
+        if not rec.alive():
+            plant.get_logger().error('the recorder exited; running without a recording')
+            state['recording'] = None
+            return True
+        matched = rec.ready.is_set() and plant.pub_joint.get_subscription_count() >= 2 and \
+            plant.pub_rate.get_subscription_count() >= 2
+        if not matched and time.monotonic() > state['wait_until']:
+            plant.get_logger().warning('recorder not matched after '
+                                       f'{RECORDER_WAIT_S:g} s; starting anyway')
+            return True
+        return matched
 
     def until(_executor) -> bool:
-        # at the end of the run, let the last messages arrive (0.1 s), then stop
         plant, duration = nodes['plant'], nodes['monitor'].values['duration']
+        if not plant.started:
+            if recorder_ready():
+                plant.start()
+            return False
         if duration <= 0:
             return False
-        if plant.end_step is None or plant.end_step != int(round(duration / plant.sim.dt)):
+        if plant.end_step != int(round(duration / plant.sim.dt)):
             plant.stop_at(duration)  # (again if duration was changed live)
-        if plant.finished and not drain_until:
-            drain_until.append(time.monotonic() + 0.1)
-        return bool(drain_until) and time.monotonic() > drain_until[0]
+        if plant.finished and state['drain_until'] is None:
+            state['drain_until'] = time.monotonic() + 0.1  # let the last messages arrive
+        return state['drain_until'] is not None and time.monotonic() > state['drain_until']
 
     def on_exit(_nodes) -> int:
-        print(summary_text(nodes['plant'], nodes['controller'], nodes['monitor']), flush=True)
+        rec = state['recording']
+        run, source = None, 'this process'
+        if rec is not None and rec.finish():
+            try:
+                run, source = load_run(rec.path), str(rec.path)
+            except (OSError, ValueError) as exc:
+                print(f'cannot read the recording {rec.path}: {exc}', file=sys.stderr)
+        if run is None or len(run.t) == 0:
+            run = nodes['monitor'].run_data(nodes['initial'])
+            source = 'this process'
+        print(summary_text(nodes['plant'], nodes['controller'], run, source), flush=True)
+        if rec is not None:
+            print(f'recording: {rec.path}  (shimmy report {rec.path} --plot run.png; '
+                  f'shimmy replay {rec.path})', flush=True)
         return 0
 
+    # a Ctrl-C reaches the recorder too (same process group): it closes its file itself
     return run_nodes(make, args, until=until, on_exit=on_exit)
 
 

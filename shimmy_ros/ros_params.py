@@ -19,7 +19,8 @@ from rclpy.parameter import Parameter
 from . import params as table
 
 _ROS_TYPE = {float: ParameterType.PARAMETER_DOUBLE, int: ParameterType.PARAMETER_INTEGER,
-             bool: ParameterType.PARAMETER_BOOL, str: ParameterType.PARAMETER_STRING}
+             bool: ParameterType.PARAMETER_BOOL, str: ParameterType.PARAMETER_STRING,
+             list: ParameterType.PARAMETER_STRING_ARRAY}
 
 
 def descriptor(p: table.Param) -> ParameterDescriptor:
@@ -39,7 +40,7 @@ def descriptor(p: table.Param) -> ParameterDescriptor:
 def _coerce_list(parameters: List[Parameter]) -> List[Parameter]:
     out = []
     for prm in parameters:
-        row = table.BY_NAME.get(prm.name)
+        row = table.BY_NAME.get(prm.name)  # float-typed names are unique in the table
         if row is not None and row.type is float and prm.type_ == Parameter.Type.INTEGER:
             prm = Parameter(prm.name, Parameter.Type.DOUBLE, float(prm.value))
         out.append(prm)
@@ -58,7 +59,7 @@ def declare_from_table(node, kind: str,
         if row.name in overrides:
             raw = overrides[row.name].value
             value = table.coerce(row, raw)
-            reason = table.validate(row.name, value)
+            reason = table.validate(row.name, value, kind)
             if reason is not None:
                 node.get_logger().error(
                     f'ignoring start-up value {row.name}:={raw!r}: {reason}; '
@@ -74,7 +75,7 @@ def declare_from_table(node, kind: str,
         for prm in parameters:
             if prm.name not in names:
                 continue
-            reason = table.validate(prm.name, prm.value)
+            reason = table.validate(prm.name, prm.value, kind)
             if reason is not None:
                 node.get_logger().warning(f'rejected {prm.name} = {prm.value!r}: {reason}')
                 return SetParametersResult(successful=False, reason=reason)
@@ -84,8 +85,12 @@ def declare_from_table(node, kind: str,
     node.add_on_set_parameters_callback(validate)
     if on_change is not None:
         def post(parameters: List[Parameter]) -> None:
-            changed = {p.name: p.value for p in parameters if p.name in names}
+            changed = {p.name: _plain(p.value) for p in parameters if p.name in names}
             if changed:
                 on_change(changed)
         node.add_post_set_parameters_callback(post)
-    return {row.name: node.get_parameter(row.name).value for row in rows}
+    return {row.name: _plain(node.get_parameter(row.name).value) for row in rows}
+
+
+def _plain(value):
+    return list(value) if isinstance(value, (list, tuple)) else value

@@ -1,0 +1,317 @@
+"""MCAP files as rosbag2 (Jazzy) writes and reads them: the writer and reader (no rclpy).
+
+Writer (:class:`BagWriter`): profile ``ros2``; schemas ``pkg/msg/Type`` with encoding
+``ros2msg`` and the text of :func:`shimmy_ros.msgdefs.full_text`; channels with message
+encoding ``cdr`` and metadata ``offered_qos_profiles`` (YAML, rosbag2 metadata version 9)
+and ``topic_type_hash``; log time = receive time, publish time = source time; zstd chunks
+closed and flushed at least every ``flush_period`` seconds, so a killed recorder loses at
+most that much; on :meth:`close` a ``rosbag2`` metadata record, then summary and indexes.
+
+Reader (:func:`read_messages`, :func:`bag_info`): reads finished files and also files whose
+writer was killed (no summary), up to their last complete chunk.
+"""
+from __future__ import annotations
+
+import os
+import struct
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterator, Optional
+
+import yaml
+from mcap.exceptions import McapError
+from mcap.records import Channel, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader
+from mcap.writer import CompressionType, Writer
+
+from . import __version__
+from .msgdefs import full_text
+
+INFINITE_NS = 9223372036854775807
+_HISTORY = {0: 'system_default', 1: 'keep_last', 2: 'keep_all', 3: 'unknown'}
+_RELIABILITY = {0: 'system_default', 1: 'reliable', 2: 'best_effort', 3: 'unknown',
+                4: 'best_available'}
+_DURABILITY = {0: 'system_default', 1: 'transient_local', 2: 'volatile', 3: 'unknown',
+               4: 'best_available'}
+_LIVELINESS = {0: 'system_default', 1: 'automatic', 3: 'manual_by_topic', 4: 'unknown',
+               5: 'best_available'}
+
+
+def _duration(ns: int) -> dict:
+    ns = INFINITE_NS if ns <= 0 or ns >= INFINITE_NS else int(ns)
+    return {'sec': ns // 1_000_000_000, 'nsec': ns % 1_000_000_000}
+
+
+def qos_entry(history=3, depth=0, reliability=1, durability=2, deadline_ns=0, lifespan_ns=0,
+              liveliness=1, liveliness_lease_ns=0, avoid_ros_namespace_conventions=False) -> dict:
+    """One offered QoS profile in rosbag2's (version 9) YAML shape, from rmw enum values."""
+    return {
+        'history': _HISTORY.get(history, 'unknown'), 'depth': int(depth),
+        'reliability': _RELIABILITY.get(reliability, 'unknown'),
+        'durability': _DURABILITY.get(durability, 'unknown'),
+        'deadline': _duration(deadline_ns), 'lifespan': _duration(lifespan_ns),
+        'liveliness': _LIVELINESS.get(liveliness, 'unknown'),
+        'liveliness_lease_duration': _duration(liveliness_lease_ns),
+        'avoid_ros_namespace_conventions': bool(avoid_ros_namespace_conventions),
+    }
+
+
+def qos_yaml(profiles: list[dict]) -> str:
+    return yaml.safe_dump(profiles, sort_keys=False, default_flow_style=False)
+
+
+def parse_qos_yaml(text: str) -> list[dict]:
+    try:
+        data = yaml.safe_load(text) if text else []
+    except yaml.YAMLError:
+        return []
+    return data if isinstance(data, list) else []
+
+
+def unique_path(path: Path) -> Path:
+    """``path``, or ``path`` with _1, _2 ... before the suffix if it exists: never overwrite."""
+    if not path.exists():
+        return path
+    i = 1
+    while True:
+        candidate = path.with_name(f'{path.stem}_{i}{path.suffix}')
+        if not candidate.exists():
+            return candidate
+        i += 1
+
+
+def default_output(directory: str = 'runs') -> Path:
+    stamp = time.strftime('%Y%m%d_%H%M%S')
+    return unique_path(Path(directory) / f'shimmy_{stamp}.mcap')
+
+
+@dataclass
+class _Topic:
+    name: str
+    type: str
+    channel_id: int
+    qos: list
+    type_hash: str
+    count: int = 0
+
+
+class BagWriter:
+    """Write ROS 2 messages (raw CDR bytes) into one rosbag2-compatible MCAP file."""
+
+    def __init__(self, path, flush_period: float = 0.5, chunk_size: int = 4 * 1024 * 1024):
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._fh = open(self.path, 'xb')  # exclusive: never overwrite a run
+        self._writer = Writer(self._fh, chunk_size=chunk_size,
+                              compression=CompressionType.ZSTD)
+        self._writer.start(profile='ros2', library=f'shimmy_ros {__version__}')
+        self.flush_period = float(flush_period)
+        self._last_flush = time.monotonic()
+        self._schemas: dict[str, int] = {}
+        self.topics: dict[str, _Topic] = {}
+        self.first_ns: Optional[int] = None
+        self.last_ns: Optional[int] = None
+        self.closed = False
+
+    def add_topic(self, name: str, type_name: str, qos_profiles: list[dict],
+                  type_hash: str = '') -> None:
+        if name in self.topics:
+            return
+        if type_name not in self._schemas:
+            self._schemas[type_name] = self._writer.register_schema(
+                name=type_name, encoding='ros2msg', data=full_text(type_name).encode())
+        cid = self._writer.register_channel(
+            topic=name, message_encoding='cdr', schema_id=self._schemas[type_name],
+            metadata={'offered_qos_profiles': qos_yaml(qos_profiles),
+                      'topic_type_hash': type_hash})
+        self.topics[name] = _Topic(name, type_name, cid, qos_profiles, type_hash)
+
+    def write(self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int,
+              sequence: int = 0) -> None:
+        t = self.topics[topic]
+        self._writer.add_message(channel_id=t.channel_id, log_time=int(log_time_ns),
+                                 data=data, publish_time=int(publish_time_ns),
+                                 sequence=int(sequence) & 0xFFFFFFFF)
+        t.count += 1
+        if self.first_ns is None or log_time_ns < self.first_ns:
+            self.first_ns = log_time_ns
+        if self.last_ns is None or log_time_ns > self.last_ns:
+            self.last_ns = log_time_ns
+
+    def add_metadata(self, name: str, data: dict) -> None:
+        self._writer.add_metadata(name=name, data={k: str(v) for k, v in data.items()})
+
+    def maybe_flush(self, now: Optional[float] = None) -> bool:
+        """Close the open chunk and flush to disk if flush_period has passed."""
+        now = time.monotonic() if now is None else now
+        if now - self._last_flush < self.flush_period:
+            return False
+        self.flush()
+        return True
+
+    def flush(self) -> None:
+        self._writer.flush()
+        self._fh.flush()
+        os.fsync(self._fh.fileno())
+        self._last_flush = time.monotonic()
+
+    @property
+    def message_count(self) -> int:
+        return sum(t.count for t in self.topics.values())
+
+    def rosbag2_metadata(self) -> str:
+        start = self.first_ns or 0
+        duration = (self.last_ns or start) - start
+        topics = [{'topic_metadata': {'name': t.name, 'type': t.type,
+                                      'serialization_format': 'cdr',
+                                      'offered_qos_profiles': t.qos,
+                                      'type_description_hash': t.type_hash},
+                   'message_count': t.count} for t in self.topics.values()]
+        info = {'rosbag2_bagfile_information': {
+            'version': 9, 'storage_identifier': 'mcap',
+            'duration': {'nanoseconds': duration},
+            'starting_time': {'nanoseconds_since_epoch': start},
+            'message_count': self.message_count,
+            'topics_with_message_count': topics,
+            'compression_format': '', 'compression_mode': '',
+            'relative_file_paths': [self.path.name],
+            'files': [{'path': self.path.name,
+                       'starting_time': {'nanoseconds_since_epoch': start},
+                       'duration': {'nanoseconds': duration},
+                       'message_count': self.message_count}],
+            'custom_data': None, 'ros_distro': 'jazzy'}}
+        return yaml.safe_dump(info, sort_keys=False)
+
+    def close(self) -> None:
+        if self.closed:
+            return
+        self.closed = True
+        self._writer.add_metadata(name='rosbag2',
+                                  data={'serialized_metadata': self.rosbag2_metadata()})
+        self._writer.finish()
+        self._fh.close()
+
+
+# --------------------------------------------------------------------------------------------
+# Reading (finished or not)
+# --------------------------------------------------------------------------------------------
+
+@dataclass
+class RecordedMessage:
+    topic: str
+    type: str
+    log_time: int       #: receive time [ns]
+    publish_time: int   #: source time [ns]
+    data: bytes
+    channel: Channel
+    schema: Optional[Schema]
+
+
+@dataclass
+class BagContents:
+    schemas: dict = field(default_factory=dict)
+    channels: dict = field(default_factory=dict)
+    metadata: list = field(default_factory=list)
+    profile: str = ''
+    complete: bool = False   #: the file ended with a footer (writer finished cleanly)
+
+
+def read_records(path) -> Iterator[object]:
+    """Every record of the file, stopping quietly at a truncated end (killed writer)."""
+    with open(path, 'rb') as fh:
+        reader = StreamReader(fh, skip_magic=False, emit_chunks=False, validate_crcs=True)
+        try:
+            yield from reader.records
+        except (McapError, EOFError, ValueError, struct.error):
+            return  # an unfinished file: everything up to the last complete chunk was read
+
+
+def read_messages(path, topics: Optional[set] = None,
+                  contents: Optional[BagContents] = None) -> Iterator[RecordedMessage]:
+    """Messages in file order (log-time order within a chunk); optional topic filter.
+
+    ``contents``, if given, is filled with schemas, channels, metadata and completeness.
+    """
+    contents = contents if contents is not None else BagContents()
+    from mcap.records import Footer, Header
+    for rec in read_records(path):
+        if isinstance(rec, Header):
+            contents.profile = rec.profile
+        elif isinstance(rec, Schema):
+            contents.schemas[rec.id] = rec
+        elif isinstance(rec, Channel):
+            contents.channels[rec.id] = rec
+        elif isinstance(rec, Metadata):
+            contents.metadata.append(rec)
+        elif isinstance(rec, Footer):
+            contents.complete = True
+        elif isinstance(rec, Message):
+            ch = contents.channels.get(rec.channel_id)
+            if ch is None or (topics is not None and ch.topic not in topics):
+                continue
+            schema = contents.schemas.get(ch.schema_id)
+            yield RecordedMessage(ch.topic, schema.name if schema else '', rec.log_time,
+                                  rec.publish_time, rec.data, ch, schema)
+
+
+@dataclass
+class TopicInfo:
+    topic: str
+    type: str
+    count: int
+    first_ns: int
+    last_ns: int
+    qos: list
+
+    @property
+    def rate_hz(self) -> float:
+        span = (self.last_ns - self.first_ns) * 1e-9
+        return (self.count - 1) / span if self.count > 1 and span > 0 else 0.0
+
+
+def bag_info(path) -> dict:
+    """What ``ros2 bag info`` tells: duration, start/end, messages, topics with counts."""
+    contents = BagContents()
+    topics: dict[str, TopicInfo] = {}
+    first = last = None
+    n = 0
+    for m in read_messages(path, contents=contents):
+        n += 1
+        first = m.log_time if first is None else min(first, m.log_time)
+        last = m.log_time if last is None else max(last, m.log_time)
+        t = topics.get(m.topic)
+        if t is None:
+            t = topics[m.topic] = TopicInfo(
+                m.topic, m.type, 0, m.log_time, m.log_time,
+                parse_qos_yaml(m.channel.metadata.get('offered_qos_profiles', '')))
+        t.count += 1
+        t.first_ns = min(t.first_ns, m.log_time)
+        t.last_ns = max(t.last_ns, m.log_time)
+    for ch in contents.channels.values():  # topics without messages
+        if ch.topic not in topics:
+            sch = contents.schemas.get(ch.schema_id)
+            topics[ch.topic] = TopicInfo(ch.topic, sch.name if sch else '', 0, 0, 0, [])
+    return {'path': str(path), 'size': os.path.getsize(path), 'profile': contents.profile,
+            'complete': contents.complete, 'messages': n, 'start_ns': first or 0,
+            'end_ns': last or 0, 'duration_s': ((last or 0) - (first or 0)) * 1e-9,
+            'topics': sorted(topics.values(), key=lambda t: t.topic)}
+
+
+def info_text(path) -> str:
+    info = bag_info(path)
+    fmt_t = lambda ns: time.strftime('%b %d %Y %H:%M:%S', time.localtime(ns * 1e-9)) + \
+        f'.{int(ns % 1_000_000_000):09d} ({ns * 1e-9:.9f})'  # noqa: E731
+    lines = [f"Files:             {info['path']}",
+             f"Bag size:          {info['size'] / 1024:.1f} KiB",
+             'Storage id:        mcap',
+             f"Duration:          {info['duration_s']:.9f}s",
+             f"Start:             {fmt_t(info['start_ns'])}",
+             f"End:               {fmt_t(info['end_ns'])}",
+             f"Messages:          {info['messages']}",
+             f"Finished cleanly:  {'yes' if info['complete'] else 'no (read up to the last complete chunk)'}"]
+    for i, t in enumerate(info['topics']):
+        head = 'Topic information: ' if i == 0 else '                   '
+        lines.append(f'{head}Topic: {t.topic} | Type: {t.type} | Count: {t.count} | '
+                     f'Rate: {t.rate_hz:.1f} Hz | Serialization Format: cdr')
+    return '\n'.join(lines)

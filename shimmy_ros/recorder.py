@@ -1,0 +1,203 @@
+"""Recorder node: the rig's topics into one rosbag2-compatible MCAP file.
+
+Thin adapter around :class:`shimmy_ros.bag.BagWriter`. Subscribes with ``raw=True`` so the
+exact wire bytes are stored (``serialize_message`` pads buffers, which strict CDR readers
+reject). The rig's own topics are subscribed at once with their known types and QoS, so
+nothing is missed while discovery runs; other topics are subscribed when discovery shows
+them, with a QoS that matches every publisher (best effort if any publisher is). The
+offered QoS and type hash of each topic come from its discovered publishers when its first
+message arrives. Parameters in force at the start are snapshotted from the plant and the
+controller into an MCAP metadata record; every later change is in ``/parameter_events``.
+"""
+from __future__ import annotations
+
+import importlib
+import json
+import sys
+from pathlib import Path
+
+from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.msg import Log, ParameterEvent
+from rclpy.node import Node
+from rclpy.parameter_client import AsyncParameterClient
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, HistoryPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+
+from .bag import BagWriter, default_output, qos_entry, unique_path
+from .qos import RECORD_QOS_BEST_EFFORT, RECORD_QOS_RELIABLE
+from .ros_params import declare_from_table
+
+#: topics whose type and publisher QoS are known in advance (subscribed before discovery)
+KNOWN = {
+    'joint_states': (JointState, RECORD_QOS_RELIABLE),
+    'king_pin_displacement': (Float64, RECORD_QOS_RELIABLE),
+    'fork_angle': (Float64, RECORD_QOS_RELIABLE),
+    'fork_rate': (Float64, RECORD_QOS_BEST_EFFORT),
+    'tyre_force': (Float64, RECORD_QOS_RELIABLE),
+    'steer_torque': (Float64, RECORD_QOS_BEST_EFFORT),
+    'parameter_events': (ParameterEvent, RECORD_QOS_RELIABLE),
+    'rosout': (Log, RECORD_QOS_RELIABLE),
+    'diagnostics': (DiagnosticArray, RECORD_QOS_RELIABLE),
+}
+SNAPSHOT_NODES = ('plant', 'controller')
+READY_LINE = 'shimmy recorder: matched all'
+
+
+def import_message_type(type_name: str):
+    """The Python class of 'pkg/msg/Type'."""
+    pkg, ns, name = type_name.split('/')
+    return getattr(importlib.import_module(f'{pkg}.{ns}'), name)
+
+
+def type_name_of(msg_type) -> str:
+    module = msg_type.__module__.split('.')
+    return f'{module[0]}/{module[1]}/{msg_type.__name__}'
+
+
+class RecorderNode(Node):
+    def __init__(self, node_name: str = 'recorder', **kwargs):
+        super().__init__(node_name, **kwargs)
+        self.values = declare_from_table(self, 'recorder')
+        out = self.values['output']
+        path = default_output() if not out else unique_path(Path(out))
+        if out and str(path) != out:
+            self.get_logger().warning(f'{out} exists: writing {path} instead (never overwrite)')
+        self.writer = BagWriter(path, flush_period=self.values['flush_period'])
+        self.path = path
+        self.subscriptions_by_topic = {}
+        self.pending = []            # (full name) waiting for discovery
+        for name in self.values['topics']:
+            full = self.resolve_topic_name(name)
+            known = KNOWN.get(full.rsplit('/', 1)[-1])
+            if known is not None:
+                self._subscribe(full, *known)
+            else:
+                self.pending.append(full)
+        self._snapshotted = set()
+        self._param_clients = {}
+        self.create_timer(min(0.1, self.writer.flush_period / 2), self._on_flush_timer)
+        self.create_timer(0.5, self._on_discovery_timer)
+        self.all_matched = False
+        self._match_timer = self.create_timer(0.05, self._on_match_timer)
+        self.get_logger().info(f'recording {len(self.values["topics"])} topics to {path}')
+
+    # ---------------------------------------------------------------- subscriptions
+    def _subscribe(self, topic: str, msg_type, qos: QoSProfile) -> None:
+        type_name = type_name_of(msg_type)
+
+        def on_message(data: bytes, info: dict) -> None:
+            if topic not in self.writer.topics:
+                self._register(topic, type_name)
+            self.writer.write(topic, data, info['received_timestamp'],
+                              info['source_timestamp'],
+                              info.get('publication_sequence_number') or 0)
+
+        self.subscriptions_by_topic[topic] = self.create_subscription(
+            msg_type, topic, on_message, qos, raw=True)
+
+    def _register(self, topic: str, type_name: str) -> None:
+        from .msgdefs import type_hash
+        infos = self.get_publishers_info_by_topic(topic)
+        qos = [qos_entry(int(i.qos_profile.history), i.qos_profile.depth,
+                         int(i.qos_profile.reliability), int(i.qos_profile.durability),
+                         i.qos_profile.deadline.nanoseconds, i.qos_profile.lifespan.nanoseconds,
+                         int(i.qos_profile.liveliness),
+                         i.qos_profile.liveliness_lease_duration.nanoseconds,
+                         i.qos_profile.avoid_ros_namespace_conventions) for i in infos]
+        hashes = [str(i.topic_type_hash) for i in infos]
+        h = hashes[0] if hashes and hashes[0].startswith('RIHS') else type_hash(type_name)
+        self.writer.add_topic(topic, type_name, qos, h)
+
+    def _on_discovery_timer(self) -> None:
+        if self.pending:
+            types = dict(self.get_topic_names_and_types())
+            for topic in list(self.pending):
+                if topic in types and self.get_publishers_info_by_topic(topic):
+                    try:
+                        msg_type = import_message_type(types[topic][0])
+                    except (ImportError, AttributeError, ValueError) as exc:
+                        self.get_logger().warning(f'cannot record {topic}: {exc}')
+                        self.pending.remove(topic)
+                        continue
+                    infos = self.get_publishers_info_by_topic(topic)
+                    best_effort = any(i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT
+                                      for i in infos)
+                    latched = all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                                  for i in infos)
+                    qos = QoSProfile(
+                        history=HistoryPolicy.KEEP_LAST, depth=1000,
+                        reliability=ReliabilityPolicy.BEST_EFFORT if best_effort
+                        else ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched
+                        else DurabilityPolicy.VOLATILE)
+                    self._subscribe(topic, msg_type, qos)
+                    self.pending.remove(topic)
+        self._snapshot_parameters()
+
+    def _snapshot_parameters(self) -> None:
+        """Write the parameters of /plant and /controller once, when they appear."""
+        ns = self.get_namespace().rstrip('/')
+        present = {(n_ns.rstrip('/') + '/' + n) for n, n_ns in
+                   self.get_node_names_and_namespaces()}
+        for name in SNAPSHOT_NODES:
+            full = f'{ns}/{name}'
+            if full in self._snapshotted or full not in present:
+                continue
+            client = self._param_clients.get(full)
+            if client is None:
+                client = self._param_clients[full] = AsyncParameterClient(self, full)
+            if not client.services_are_ready():
+                continue
+            self._snapshotted.add(full)
+            listed = client.list_parameters()
+
+            def got_names(fut, full=full, client=client):
+                names = list(fut.result().result.names)
+                client.get_parameters(names).add_done_callback(
+                    lambda f2: self._write_snapshot(full, names, f2.result().values))
+            listed.add_done_callback(got_names)
+
+    def _write_snapshot(self, node: str, names, values) -> None:
+        from rclpy.parameter import parameter_value_to_python
+        data = {n: parameter_value_to_python(v) for n, v in zip(names, values)}
+        self.writer.add_metadata('shimmy_parameters', {
+            'node': node, 'time_ns': self.get_clock().now().nanoseconds,
+            'values': json.dumps(data, default=list)})
+
+    def _on_match_timer(self) -> None:
+        """Say once, on stdout, when every subscription has matched a publisher.
+
+        Matching is seen from each side on its own: a best-effort publisher that sees this
+        subscriber may still send before this subscriber knows it, and those samples are
+        dropped here. The rig starts the plant only after this line.
+        """
+        if not self.pending and all(s.get_publisher_count() > 0
+                                    for s in self.subscriptions_by_topic.values()):
+            self.all_matched = True
+            self._match_timer.cancel()
+            print(f'{READY_LINE} {len(self.subscriptions_by_topic)} topics', flush=True)
+
+    # ---------------------------------------------------------------- flushing, closing
+    def _on_flush_timer(self) -> None:
+        self.writer.maybe_flush()
+
+    def close(self) -> None:
+        if not self.writer.closed:
+            self.writer.close()
+            counts = ', '.join(f'{t.name} {t.count}' for t in self.writer.topics.values())
+            print(f'recorded {self.writer.message_count} messages to {self.path}: {counts}',
+                  file=sys.stderr, flush=True)
+
+    def destroy_node(self):
+        self.close()
+        return super().destroy_node()
+
+
+def main(args=None) -> int:
+    from .spin import run_nodes
+    return run_nodes(lambda: [RecorderNode()], args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

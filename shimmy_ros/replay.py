@@ -1,0 +1,216 @@
+"""Replay node: republish a recording onto its topics, paced by the recorded log time.
+
+``shimmy replay FILE.mcap [--rate R] [--loop] [--start-offset S] [--topics PATTERN ...]``
+or ``ros2 run shimmy_ros replay --ros-args -p file:=FILE.mcap -p rate:=4.0``.
+Raw CDR bytes are republished with their original types and QoS (reliability, durability
+and depth of the first offered profile). Files whose recorder was killed are replayed up to
+their last complete chunk. Messages go out from a pacing thread (``publish`` is
+thread-safe), so parameter services stay responsive.
+"""
+from __future__ import annotations
+
+import argparse
+import fnmatch
+import queue
+import sys
+import threading
+import time
+
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from .bag import BagContents, parse_qos_yaml, read_messages
+from .recorder import import_message_type
+from .ros_params import declare_from_table
+
+#: messages read ahead of the pacing thread, and the most kept in memory
+READ_AHEAD = 20000
+PRELOAD_MAX = 1_000_000
+
+
+def qos_from_recorded(profiles: list) -> QoSProfile:
+    p = profiles[0] if profiles else {}
+    reliability = ReliabilityPolicy.BEST_EFFORT if p.get('reliability') == 'best_effort' \
+        else ReliabilityPolicy.RELIABLE
+    durability = DurabilityPolicy.TRANSIENT_LOCAL if p.get('durability') == 'transient_local' \
+        else DurabilityPolicy.VOLATILE
+    # discovery reports depth 0 (history unknown); keep 1 s at 1 kHz for late subscribers
+    depth = max(int(p.get('depth') or 0), 1000)
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=reliability,
+                      durability=durability)
+
+
+class ReplayNode(Node):
+    def __init__(self, node_name: str = 'replay', **kwargs):
+        super().__init__(node_name, **kwargs)
+        self.values = declare_from_table(self, 'replay', lambda c: self.values.update(c))
+        self.path = self.values['file']
+        if not self.path:
+            raise SystemExit('replay: parameter file is empty (-p file:=run.mcap)')
+        self.publishers_by_topic = {}
+        self.preloaded = None
+        self.published = 0
+        self.lateness = []  #: delay of each publish behind its due time [s]
+        self.loops = 0
+        self.done = threading.Event()
+        self._stop = threading.Event()
+        self._prepare()
+        # the pacing thread must get the GIL back within a fraction of a millisecond when a
+        # message is due, not after CPython's default 5 ms switch interval
+        sys.setswitchinterval(min(sys.getswitchinterval(), 0.0002))
+        self.thread = threading.Thread(target=self._run, name='replay', daemon=True)
+        self.thread.start()
+
+    def _selected(self, topic: str) -> bool:
+        return any(fnmatch.fnmatchcase(topic, pat) for pat in self.values['topics'])
+
+    def _prepare(self) -> None:
+        """Create a publisher for every selected channel; keep the messages if few enough.
+
+        One pass over the file. Up to PRELOAD_MAX messages are kept in memory, so playback
+        never waits for a chunk to be decompressed; a longer file is streamed again at each
+        loop from a read-ahead thread.
+        """
+        contents = BagContents()
+        kept = []
+        for m in read_messages(self.path, contents=contents):
+            if kept is not None and self._selected(m.topic):
+                kept.append((m.log_time, m.topic, m.data))
+                if len(kept) > PRELOAD_MAX:
+                    kept = None
+        self.preloaded = kept
+        schemas = contents.schemas
+        for ch in contents.channels.values():
+            if not self._selected(ch.topic) or ch.topic in self.publishers_by_topic:
+                continue
+            schema = schemas.get(ch.schema_id)
+            try:
+                msg_type = import_message_type(schema.name)
+            except (AttributeError, ImportError, ValueError) as exc:
+                self.get_logger().warning(f'skipping {ch.topic}: no type {schema.name!r} ({exc})')
+                continue
+            qos = qos_from_recorded(parse_qos_yaml(ch.metadata.get('offered_qos_profiles', '')))
+            self.publishers_by_topic[ch.topic] = self.create_publisher(msg_type, ch.topic, qos)
+        self.get_logger().info(f'replaying {len(self.publishers_by_topic)} topics of {self.path}')
+
+    def _run(self) -> None:
+        time.sleep(self.values['delay'])  # let discovery match the subscribers
+        try:
+            while not self._stop.is_set():
+                self._play_once()
+                self.loops += 1
+                if not self.values['loop']:
+                    break
+        finally:
+            self.done.set()
+
+    def _messages(self):
+        if self.preloaded is not None:
+            yield from self.preloaded
+            return
+        for m in read_messages(self.path, topics=set(self.publishers_by_topic)):
+            yield m.log_time, m.topic, m.data
+
+    def _read_ahead(self, out: queue.Queue) -> None:
+        """Reader thread: decompressing a chunk takes tens of ms; never on the pacing path."""
+        try:
+            for m in self._messages():
+                while not self._stop.is_set():
+                    try:
+                        out.put(m, timeout=0.1)
+                        break
+                    except queue.Full:
+                        continue
+                if self._stop.is_set():
+                    return
+        finally:
+            out.put(None)
+
+    def _play_once(self) -> None:
+        pending: queue.Queue = queue.Queue(maxsize=READ_AHEAD)
+        reader = threading.Thread(target=self._read_ahead, args=(pending,), daemon=True)
+        reader.start()
+        first = None
+        t0 = None
+        while not self._stop.is_set():
+            item = pending.get()
+            if item is None:
+                break
+            log_time, topic, data = item
+            if first is None:
+                first = log_time + int(self.values['start_offset'] * 1e9)
+            if log_time < first:
+                continue
+            if t0 is None:
+                t0 = time.monotonic()
+            due = t0 + (log_time - first) * 1e-9 / self.values['rate']
+            wait = due - time.monotonic()
+            if wait > 0:
+                self._stop.wait(wait)
+            self.publishers_by_topic[topic].publish(data)
+            self.published += 1
+            self.lateness.append(time.monotonic() - due)
+        reader.join(timeout=5)
+
+    def summary(self) -> str:
+        import numpy as np
+        late = np.asarray(self.lateness) * 1e3
+        if late.size == 0:
+            return f'replayed 0 messages of {self.path}'
+        return (f'replayed {self.published} messages of {self.path} in {self.loops} pass(es); '
+                f'publish behind schedule: median {np.median(late):.3f} ms, p99 '
+                f'{np.percentile(late, 99):.3f} ms, max {late.max():.1f} ms')
+
+    def stop(self) -> None:
+        self._stop.set()
+        self.thread.join(timeout=5)
+
+    def destroy_node(self):
+        self.stop()
+        return super().destroy_node()
+
+
+def cli_to_ros_args(argv) -> list:
+    """``shimmy replay FILE --rate 4 ...`` -> ROS arguments for the replay node."""
+    ap = argparse.ArgumentParser(prog='shimmy replay', description='Republish a recording')
+    ap.add_argument('file')
+    ap.add_argument('--rate', type=float, default=1.0, help='speed factor (default 1)')
+    ap.add_argument('--loop', action='store_true', help='start again at the end')
+    ap.add_argument('--start-offset', type=float, default=0.0, metavar='S',
+                    help='skip the first S seconds')
+    ap.add_argument('--topics', nargs='+', default=['*'], metavar='PATTERN',
+                    help='topics to republish (fnmatch patterns; default all)')
+    ap.add_argument('--delay', type=float, default=1.0, metavar='S',
+                    help='wait S seconds for discovery before the first message (default 1)')
+    a = ap.parse_args(argv)
+    topics = '[' + ','.join(f'"{t}"' for t in a.topics) + ']'
+    return ['--ros-args', '-p', f'file:={a.file}', '-p', f'rate:={a.rate}',
+            '-p', f'loop:={str(a.loop).lower()}', '-p', f'start_offset:={a.start_offset}',
+            '-p', f'topics:={topics}', '-p', f'delay:={a.delay}']
+
+
+def main(args=None) -> int:
+    from .spin import run_nodes
+    args = sys.argv if args is None else args
+    if '--ros-args' not in args[1:2] and len(args) > 1 and not args[1].startswith('-'):
+        extra = []
+        if '--ros-args' in args:
+            i = args.index('--ros-args')
+            args, extra = args[:i], args[i + 1:]
+        args = [args[0]] + cli_to_ros_args(args[1:]) + extra
+    nodes = []
+
+    def make():
+        nodes.append(ReplayNode())
+        return nodes
+
+    def on_exit(_nodes) -> int:
+        print(nodes[0].summary(), flush=True)
+        return 0
+
+    return run_nodes(make, args, until=lambda _e: bool(nodes) and nodes[0].done.is_set(),
+                     on_exit=on_exit)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,230 @@
+"""Run report: split a recorded run at every parameter change, measure, compare with the model.
+
+``shimmy report FILE.mcap [--json] [--plot FILE.png]`` and ``shimmy info FILE.mcap``.
+No rclpy: messages are decoded with mcap_ros2 from the schemas embedded in the file.
+
+For each segment between parameter changes (of /plant or /controller, from
+``/parameter_events``): the parameters in force, the measured growth rate and frequency of the
+shimmy mode from the recorded fork angle (:func:`shimmy_ros.analysis.measure_shimmy` on the
+``joint_states`` samples, stamped with simulated time), and the model's eigenvalue for those
+parameters. Times are seconds from the start of the file (first message log time).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from dataclasses import asdict, dataclass, field
+from typing import Optional
+
+import numpy as np
+
+from . import params as table
+from .analysis import measure_shimmy
+from .bag import BagContents, info_text, read_messages
+from .model import shimmy_eigenvalue
+
+#: the parameters a segment reports (the JSON keys of "parameters")
+REPORTED = ('k', 'v', 'sigma', 'lambda')
+#: a segment shorter than this after a change is reported but not measured [s]
+MIN_SEGMENT_S = 0.5
+
+
+@dataclass
+class Change:
+    t: float           #: [s] from the start of the file
+    node: str          #: short node name ('plant' | 'controller')
+    values: dict       #: {name: new value}
+
+
+@dataclass
+class RunData:
+    t0_ns: int = 0
+    t: np.ndarray = field(default_factory=lambda: np.zeros(0))       #: [s] from t0
+    y: np.ndarray = field(default_factory=lambda: np.zeros(0))       #: [m]
+    delta: np.ndarray = field(default_factory=lambda: np.zeros(0))   #: [rad]
+    initial: dict = field(default_factory=dict)    #: {(node, name): value} at the start
+    changes: list = field(default_factory=list)    #: [Change], in time order
+    complete: bool = True
+
+
+@dataclass
+class Segment:
+    t_start: float
+    t_end: float
+    parameters: dict
+    measured: Optional[dict]
+    predicted: dict
+    all_parameters: dict
+
+
+def _value(pv):
+    """Python value of a decoded rcl_interfaces/ParameterValue."""
+    return {1: pv.bool_value, 2: pv.integer_value, 3: pv.double_value,
+            4: pv.string_value}.get(pv.type)
+
+
+def load_run(path) -> RunData:
+    from mcap_ros2.decoder import DecoderFactory
+    factory = DecoderFactory()
+    decoders = {}
+    contents = BagContents()
+    run = RunData()
+    rows, events = [], []
+    first_log = None
+    for m in read_messages(path, contents=contents):
+        first_log = m.log_time if first_log is None else min(first_log, m.log_time)
+        name = m.topic.rsplit('/', 1)[-1]
+        if name not in ('joint_states', 'parameter_events'):
+            continue
+        dec = decoders.get(m.channel.id)
+        if dec is None:
+            dec = decoders[m.channel.id] = factory.decoder_for('cdr', m.schema)
+        msg = dec(m.data)
+        if name == 'joint_states':
+            if len(msg.position) >= 2:
+                rows.append((msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec,
+                             msg.position[0], msg.position[1]))
+        else:
+            node = msg.node.rsplit('/', 1)[-1]
+            stamp = msg.stamp.sec * 1_000_000_000 + msg.stamp.nanosec
+            new = {p.name: _value(p.value) for p in msg.new_parameters}
+            changed = {p.name: _value(p.value) for p in msg.changed_parameters}
+            events.append((stamp, node, new, changed))
+    run.complete = contents.complete
+    run.t0_ns = first_log or 0
+    # initial values: the recorder's snapshot, then declarations seen in parameter_events
+    snapshots = []
+    for md in contents.metadata:
+        if md.name == 'shimmy_parameters':
+            node = md.metadata.get('node', '').rsplit('/', 1)[-1]
+            snapshots.append((int(md.metadata.get('time_ns', 0)), node,
+                              json.loads(md.metadata.get('values', '{}'))))
+    for stamp, node, values in snapshots:
+        for k, v in values.items():
+            changed_before = any(n == node and k in ch and s < stamp
+                                 for s, n, _, ch in events)
+            if not changed_before:
+                run.initial[(node, k)] = v
+    for stamp, node, new, changed in sorted(events, key=lambda e: e[0]):
+        for k, v in new.items():
+            run.initial[(node, k)] = v
+        if changed and node in ('plant', 'controller'):
+            run.changes.append(Change((stamp - run.t0_ns) * 1e-9, node, changed))
+    if rows:
+        arr = np.array(sorted(rows), dtype=float)
+        run.t = (arr[:, 0] - run.t0_ns) * 1e-9
+        run.y, run.delta = arr[:, 1], arr[:, 2]
+    return run
+
+
+def _params_at(initial: dict, changes: list, upto: int) -> dict:
+    """All parameters {(node, name): value} in force after the first ``upto`` changes."""
+    out = {key: row.default for key, row in table.BY_NODE.items()
+           if key[0] in ('plant', 'controller')}
+    out.update(initial)
+    for ch in changes[:upto]:
+        for k, v in ch.values.items():
+            out[(ch.node, k)] = v
+    return out
+
+
+def segments(run: RunData) -> list:
+    if len(run.t) == 0:
+        return []
+    bounds = [run.t[0]] + [c.t for c in run.changes if run.t[0] < c.t < run.t[-1]] + [run.t[-1]]
+    n_before = sum(1 for c in run.changes if c.t <= run.t[0])
+    out = []
+    for i in range(len(bounds) - 1):
+        t_start, t_end = bounds[i], bounds[i + 1]
+        values = _params_at(run.initial, run.changes, n_before + i)
+        plant = {k: v for (n, k), v in values.items() if n == 'plant'}
+        ctrl = {k: v for (n, k), v in values.items() if n == 'controller'}
+        lam = float(ctrl.get('lambda', 0.0)) if ctrl.get('enabled', True) else 0.0
+        p = table.model_params(plant)
+        pred = complex(shimmy_eigenvalue(p, lam))
+        sel = (run.t >= t_start) & (run.t <= t_end)
+        mode = measure_shimmy(run.t[sel], run.delta[sel]) \
+            if (t_end - t_start) >= MIN_SEGMENT_S else None
+        shown = {k: float(plant[k]) for k in ('k', 'v', 'sigma')}
+        shown['lambda'] = lam
+        out.append(Segment(
+            t_start=float(t_start), t_end=float(t_end), parameters=shown,
+            measured=None if mode is None else {'growth': mode.growth, 'omega': mode.omega},
+            predicted={'re': pred.real, 'im': pred.imag},
+            all_parameters={f'{n}/{k}': v for (n, k), v in sorted(values.items())}))
+    return out
+
+
+def report_dict(path, run: RunData, segs: list) -> dict:
+    """The JSON of ``shimmy report --json``."""
+    return {'file': str(path), 'complete': run.complete,
+            'segments': [{k: v for k, v in asdict(s).items() if k != 'all_parameters'}
+                         for s in segs]}
+
+
+def table_text(segs: list) -> str:
+    head = (f'{"segment":>7} {"t_start":>8} {"t_end":>8} {"k":>8} {"v":>6} {"sigma":>6} '
+            f'{"lambda":>8} | {"growth":>8} {"omega":>8} | {"model re":>8} {"model im":>8} '
+            f'| {"growth err":>10}')
+    lines = [head, '-' * len(head)]
+    for i, s in enumerate(segs):
+        p, pr, me = s.parameters, s.predicted, s.measured
+        if me is None:
+            meas = f'{"-":>8} {"-":>8}'
+            err = f'{"-":>10}'
+        else:
+            meas = f'{me["growth"]:+8.4f} {me["omega"]:8.3f}'
+            err = f'{me["growth"] - pr["re"]:+10.4f}'
+        lines.append(f'{i + 1:7d} {s.t_start:8.3f} {s.t_end:8.3f} {p["k"]:8.0f} {p["v"]:6.2f} '
+                     f'{p["sigma"]:6.3f} {p["lambda"]:8.2f} | {meas} | {pr["re"]:+8.4f} '
+                     f'{pr["im"]:8.3f} | {err}')
+    lines.append('growth [1/s] and omega [rad/s] measured from the recorded fork angle; '
+                 'model = least-damped eigenvalue for the parameters in force')
+    return '\n'.join(lines)
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    ap = argparse.ArgumentParser(prog='shimmy report',
+                                 description='Segments of a recorded run, measured vs model')
+    ap.add_argument('file')
+    ap.add_argument('--json', action='store_true', help='machine-readable output on stdout')
+    ap.add_argument('--plot', metavar='FILE.png', help='draw y and delta with the segments')
+    a = ap.parse_args(argv)
+    try:
+        run = load_run(a.file)
+    except (OSError, ValueError) as exc:
+        print(f'shimmy report: {a.file}: {exc}', file=sys.stderr)
+        return 2
+    segs = segments(run)
+    if a.json:
+        print(json.dumps(report_dict(a.file, run, segs), indent=2))
+    else:
+        note = '' if run.complete else ' (unfinished file: read up to the last complete chunk)'
+        print(f'{a.file}{note}: {len(run.t)} joint states, {len(run.changes)} parameter '
+              f'changes, {len(segs)} segments')
+        print(table_text(segs))
+    if a.plot:
+        from .plots import plot_run
+        plot_run(run, segs, a.plot)
+        if not a.json:
+            print(f'plot written to {a.plot}')
+    return 0
+
+
+def info_main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    ap = argparse.ArgumentParser(prog='shimmy info', description='Like ros2 bag info')
+    ap.add_argument('file')
+    a = ap.parse_args(argv)
+    try:
+        print(info_text(a.file))
+    except (OSError, ValueError) as exc:
+        print(f'shimmy info: {a.file}: {exc}', file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

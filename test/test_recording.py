@@ -1,0 +1,252 @@
+"""Recording to MCAP, read back by two independent readers; replay; killed recorder; report."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from mcap.reader import make_reader
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+from std_msgs.msg import Float64
+
+from shimmy_ros.bag import BagWriter, bag_info, read_messages
+from shimmy_ros.controller import ControllerNode
+from shimmy_ros.model import ShimmyParams, shimmy_eigenvalue
+from shimmy_ros.plant import PlantNode
+from shimmy_ros.recorder import RecorderNode
+from shimmy_ros.report import load_run, report_dict, segments
+
+SHIMMY = [sys.executable, '-m', 'shimmy_ros.cli']
+RIG_TOPICS = ['/joint_states', '/king_pin_displacement', '/fork_angle', '/fork_rate',
+              '/tyre_force', '/steer_torque']
+
+
+@pytest.fixture(scope='module')
+def rig_file(tmp_path_factory):
+    """A 3 s run of the rig as a user makes it: `shimmy rig` (recorder in its own process)."""
+    out = tmp_path_factory.mktemp('rig') / 'run.mcap'
+    r = subprocess.run(SHIMMY + ['rig', '--ros-args', '-p', 'duration:=3',
+                                 '-p', f'output:={out}'],
+                       capture_output=True, text=True, timeout=180)
+    assert r.returncode == 0, r.stderr
+    assert out.exists(), r.stdout + r.stderr
+    return out, r.stdout
+
+
+def test_rig_records_every_message_at_the_full_rate(rig_file):
+    path, stdout = rig_file
+    counts = {t.topic: t.count for t in bag_info(path)['topics']}
+    # 3 s at 1 kHz: every published state is in the file, none dropped
+    for topic in RIG_TOPICS[:5]:
+        assert counts[topic] == 3000, (topic, counts)
+    assert counts['/steer_torque'] > 1500  # the controller answers most (best effort, depth 1)
+    assert '/diagnostics' in counts and '/rosout' in counts
+    assert f'3000 joint states in {path}' in stdout
+    assert 'growth err' in stdout  # the report table is printed at the end
+
+
+def test_file_read_with_mcap_crc_validation(rig_file):
+    path, _ = rig_file
+    with open(path, 'rb') as fh:
+        reader = make_reader(fh, validate_crcs=True)
+        assert reader.get_header().profile == 'ros2'
+        summary = reader.get_summary()
+        for schema in summary.schemas.values():
+            assert schema.encoding == 'ros2msg'
+            assert schema.name.count('/') == 2 and '/msg/' in schema.name
+        js = next(s for s in summary.schemas.values() if s.name == 'sensor_msgs/msg/JointState')
+        text = js.data.decode()
+        assert text.startswith('# This is a message that holds data')
+        assert '\n' + '=' * 80 + '\nMSG: std_msgs/Header\n' in text
+        assert '\n' + '=' * 80 + '\nMSG: builtin_interfaces/Time\n' in text
+        for ch in summary.channels.values():
+            assert ch.message_encoding == 'cdr'
+            qos = yaml.safe_load(ch.metadata['offered_qos_profiles'])
+            assert isinstance(qos, list) and qos and 'reliability' in qos[0]
+            assert ch.metadata['topic_type_hash'].startswith('RIHS01_')
+        fork_rate = next(c for c in summary.channels.values() if c.topic == '/fork_rate')
+        assert yaml.safe_load(fork_rate.metadata['offered_qos_profiles'])[0]['reliability'] \
+            == 'best_effort'
+        n = 0
+        stats = summary.statistics.channel_message_counts
+        for schema, channel, message in reader.iter_messages():
+            assert message.log_time >= message.publish_time > 0  # receive after send
+            n += 1
+        assert n == sum(stats.values())
+        meta = {m.name: m.metadata for m in reader.iter_metadata()}
+        info = yaml.safe_load(meta['rosbag2']['serialized_metadata'])
+        bag = info['rosbag2_bagfile_information']
+        assert bag['storage_identifier'] == 'mcap' and bag['message_count'] == n
+        assert 'shimmy_parameters' in meta
+
+
+def test_file_read_with_rosbags_strict_cdr(rig_file):
+    from rosbags.highlevel import AnyReader
+    path, _ = rig_file
+    counts = {}
+    with AnyReader([Path(path)]) as reader:
+        for conn, ts, raw in reader.messages():
+            msg = reader.deserialize(raw, conn.msgtype)  # strict: raises on a size mismatch
+            counts[conn.topic] = counts.get(conn.topic, 0) + 1
+            if conn.topic == '/joint_states':
+                assert list(msg.name) == ['king_pin_lateral', 'fork_steer']
+        qos = {c.topic: c.ext.offered_qos_profiles for c in reader.connections}
+    assert counts == {t.topic: t.count for t in bag_info(path)['topics'] if t.count}
+    assert qos['/fork_rate'][0].reliability.name == 'BEST_EFFORT'
+
+
+def test_writer_never_overwrites(tmp_path):
+    p = tmp_path / 'a.mcap'
+    p.write_bytes(b'old run')
+    with pytest.raises(FileExistsError):
+        BagWriter(p)
+    assert p.read_bytes() == b'old run'
+
+
+def test_recorder_output_that_exists_goes_to_a_new_name(ros, tmp_path):
+    p = tmp_path / 'run.mcap'
+    p.write_bytes(b'old run')
+    rec = RecorderNode(parameter_overrides=[Parameter('output', value=str(p))])
+    try:
+        assert rec.path == tmp_path / 'run_1.mcap'
+    finally:
+        rec.destroy_node()
+    assert p.read_bytes() == b'old run' and (tmp_path / 'run_1.mcap').exists()
+
+
+# ------------------------------------------------------------------------------ replay
+
+def _replay_into_subscriber(spinner, path, rate, topic='/fork_angle'):
+    """`shimmy replay` in a process of its own, into a fresh subscriber in this one."""
+    from conftest import JointProbe
+    sink = spinner.add(JointProbe('sink', topic='unused'))
+    got = []
+    sink.create_subscription(Float64, topic,
+                             lambda m, info: got.append((m.data, info['received_timestamp'])),
+                             10000)
+    proc = subprocess.Popen(SHIMMY + ['replay', str(path), '--rate', str(rate), '--topics', topic,
+                                      '--delay', '2'], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    assert spinner.spin_until(lambda: proc.poll() is not None, 90.0), 'replay did not end'
+    spinner.spin_for(0.3)
+    out = proc.stdout.read()
+    assert proc.returncode == 0 and 'Traceback' not in out, out
+    line = next(ln for ln in out.splitlines() if ln.startswith('replayed '))
+    median = float(line.split('median ')[1].split(' ms')[0])
+    assert median < 1.0, line  # the replay itself keeps to the schedule
+    return got
+
+
+@pytest.mark.parametrize('rate', [1.0, 4.0])
+def test_replay_same_messages_same_order_timing_scaled(spinner, rig_file, rate):
+    path, _ = rig_file
+    recorded = [(float(np.frombuffer(m.data[4:12], '<f8')[0]), m.log_time)
+                for m in read_messages(path, topics={'/fork_angle'})]
+    got = _replay_into_subscriber(spinner, path, rate)
+    assert [g[0] for g in got] == [r[0] for r in recorded]  # same messages, same order
+    rec_t = (np.array([r[1] for r in recorded]) - recorded[0][1]) * 1e-9 / rate
+    got_t = (np.array([g[1] for g in got]) - got[0][1]) * 1e-9
+    offset = got_t - rec_t
+    err = np.abs(offset - np.median(offset))  # (the first message is as late as any other)
+    # on arrival: this VM stalls every thread for up to ~60 ms a few times a minute (a plain
+    # 1 ms sleep loop shows it), and DDS delivery adds its own; judge the bulk
+    assert np.median(err) < 0.001 and np.percentile(err, 75) < 0.005, \
+        (np.median(err), np.percentile(err, 75), err.max())
+    assert got_t[-1] == pytest.approx(rec_t[-1], rel=0.02, abs=0.08)
+
+
+def test_replay_cli_options_map_to_parameters():
+    from shimmy_ros.replay import cli_to_ros_args
+    args = cli_to_ros_args(['r.mcap', '--rate', '4', '--loop', '--start-offset', '1.5',
+                            '--topics', '/fork_*'])
+    assert args == ['--ros-args', '-p', 'file:=r.mcap', '-p', 'rate:=4.0', '-p', 'loop:=true',
+                    '-p', 'start_offset:=1.5', '-p', 'topics:=["/fork_*"]', '-p', 'delay:=1.0']
+
+
+# ------------------------------------------------------------------------------ killed recorder
+
+def test_recorder_killed_with_sigkill_still_replays_and_reports(spinner, tmp_path):
+    out = tmp_path / 'killed.mcap'
+    proc = subprocess.Popen(SHIMMY + ['recorder', '--ros-args', '-p', f'output:={out}',
+                                      '-p', 'flush_period:=0.5'],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        plant = spinner.add(PlantNode())
+        spinner.spin_until(lambda: plant.pub_joint.get_subscription_count() >= 1, 20.0)
+        t_start = plant.sim.time
+        spinner.spin_for(3.0)
+        t_kill = plant.sim.time
+        proc.send_signal(signal.SIGKILL)
+        plant.timer.cancel()  # (so the replay's sink hears only the replay)
+        proc.wait(10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    info = bag_info(out)
+    assert not info['complete']  # no summary, no footer
+    counts = {t.topic: t.count for t in info['topics']}
+    # everything up to the last flush (at most flush_period + one flush timer tick lost)
+    assert counts['/joint_states'] >= (t_kill - t_start - 0.7) * 1000
+    run = load_run(out)
+    segs = segments(run)
+    assert len(segs) == 1 and segs[0].measured['growth'] == pytest.approx(0.3462, abs=0.01)
+    got = _replay_into_subscriber(spinner, out, 2.0)
+    rec = [float(np.frombuffer(m.data[4:12], '<f8')[0]) for m in read_messages(out, topics={'/fork_angle'})]
+    assert [g[0] for g in got] == rec[len(rec) - len(got):], (len(got), len(rec))
+    assert len(got) == counts['/fork_angle']
+
+
+# ------------------------------------------------------------------------------ report
+
+def test_report_splits_at_a_live_lambda_change(spinner, tmp_path):
+    out = tmp_path / 'tuned.mcap'
+    rec = spinner.add(RecorderNode(parameter_overrides=[Parameter('output', value=str(out))]))
+    spinner.spin_for(0.3)
+    plant = spinner.add(PlantNode())
+    spinner.add(ControllerNode())
+    spinner.spin_for(3.0)
+    client = AsyncParameterClient(rec, '/controller')
+    res = spinner.wait_future(client.set_parameters([Parameter('lambda', value=573.9)]))
+    assert res.results[0].successful
+    spinner.spin_for(3.0)
+    plant.timer.cancel()
+    spinner.spin_for(0.2)
+    rec.close()
+    r = subprocess.run(SHIMMY + ['report', str(out), '--json'], capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode == 0, r.stderr
+    data = json.loads(r.stdout)
+    segs = data['segments']
+    assert len(segs) == 2
+    assert [s['parameters']['lambda'] for s in segs] == [0.0, 573.9]
+    assert segs[0]['parameters'] == {'k': 60000.0, 'v': 10.0, 'sigma': 0.2, 'lambda': 0.0}
+    p = ShimmyParams()
+    for s, lam in zip(segs, (0.0, 573.9)):
+        pred = shimmy_eigenvalue(p, lam)
+        assert s['predicted']['re'] == pytest.approx(pred.real, abs=1e-6)
+        assert s['predicted']['im'] == pytest.approx(pred.imag, abs=1e-6)
+        assert s['measured']['growth'] == pytest.approx(pred.real, rel=0.05)
+        assert s['measured']['omega'] == pytest.approx(pred.imag, rel=0.01)
+    assert segs[0]['measured']['growth'] > 0 > segs[1]['measured']['growth']
+    assert segs[0]['t_end'] == segs[1]['t_start'] and segs[0]['t_start'] < 0.5
+    png = tmp_path / 'run.png'
+    r = subprocess.run(SHIMMY + ['report', str(out), '--plot', str(png)], capture_output=True,
+                       text=True, timeout=60)
+    assert r.returncode == 0 and 'growth err' in r.stdout
+    assert png.stat().st_size > 20000
+    r = subprocess.run(SHIMMY + ['info', str(out)], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0
+    assert 'Topic: /joint_states | Type: sensor_msgs/msg/JointState | Count: 6' in r.stdout
+    assert report_dict(out, load_run(out), segments(load_run(out)))['complete']
+
+
+def test_report_on_a_missing_file_is_a_clear_error(tmp_path):
+    r = subprocess.run(SHIMMY + ['report', str(tmp_path / 'none.mcap')], capture_output=True,
+                       text=True, timeout=60)
+    assert r.returncode == 2 and 'Traceback' not in r.stderr and 'none.mcap' in r.stderr
