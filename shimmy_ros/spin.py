@@ -1,6 +1,7 @@
 """Process entry helper shared by the executables: init, spin, clean shutdown on Ctrl-C."""
 from __future__ import annotations
 
+import signal
 import sys
 
 import rclpy
@@ -32,6 +33,9 @@ def run_nodes(make_nodes, args=None, until=None, on_exit=None) -> int:
         if rclpy.ok():
             raise
     finally:
+        # a second Ctrl-C (or the rig's SIGINT after the terminal's) must not abort the
+        # clean-up: that is where a recording gets its summary and indexes
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
         if on_exit is not None and nodes:
             rc = on_exit(nodes) or 0
         executor.shutdown()

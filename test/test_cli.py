@@ -79,15 +79,17 @@ def test_shimmy_plant_is_the_plant_executable_with_ros_args(spinner):
 
 
 def test_rig_runs_for_duration_and_prints_a_summary():
-    r = shimmy('rig', '--ros-args', '-p', 'duration:=2.5', '-p', 'lambda:=573.9', timeout=120)
+    r = shimmy('rig', '--ros-args', '-p', 'duration:=2.5', '-p', 'lambda:=573.9',
+               '-p', 'record:=false', timeout=120)
     assert r.returncode == 0, r.stderr
     out = r.stdout
+    assert 'shimmy rig: 2.500 s simulated in 2500 steps' in out
     assert 'lambda=573.9' in out and 'k=60000' in out
-    assert 'final amplitudes' in out
-    line = next(ln for ln in out.splitlines() if 'measured growth' in ln)
+    assert 'final amplitudes' in out and 'growth err' in out
+    line = next(ln for ln in out.splitlines() if ln.startswith('last segment'))
     growth = float(line.split('measured growth')[1].split()[0])
     assert growth == pytest.approx(-1.367, rel=0.1)
-    assert 'model eigenvalue: -1.3673' in out
+    assert 'model -1.3673 1/s: stable' in line
 
 
 def test_unknown_command_is_a_usage_error():
@@ -99,7 +101,8 @@ def test_unknown_command_is_a_usage_error():
 def test_executables_end_cleanly_on_a_signal_while_stepping(sig):
     import signal
     for exe in ('plant', 'rig'):
-        proc = subprocess.Popen(SHIMMY + [exe, '--ros-args', '-p', 'duration:=0'],
+        proc = subprocess.Popen(SHIMMY + [exe, '--ros-args', '-p', 'duration:=0',
+                                          '-p', 'record:=false'],
                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         time.sleep(2.0)
         proc.send_signal(getattr(signal, sig))

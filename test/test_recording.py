@@ -250,3 +250,18 @@ def test_report_on_a_missing_file_is_a_clear_error(tmp_path):
     r = subprocess.run(SHIMMY + ['report', str(tmp_path / 'none.mcap')], capture_output=True,
                        text=True, timeout=60)
     assert r.returncode == 2 and 'Traceback' not in r.stderr and 'none.mcap' in r.stderr
+
+
+def test_rig_stopped_with_ctrl_c_still_finishes_its_recording(tmp_path):
+    out = tmp_path / 'ctrlc.mcap'
+    proc = subprocess.Popen(SHIMMY + ['rig', '--ros-args', '-p', 'duration:=0',
+                                      '-p', f'output:={out}'],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            start_new_session=True)
+    time.sleep(6.0)
+    os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C in a terminal does: the whole group
+    text, _ = proc.communicate(timeout=60)
+    assert proc.returncode == 0 and 'Traceback' not in text, text
+    info = bag_info(out)
+    assert info['complete'] and info['messages'] > 1000
+    assert f'joint states in {out}' in text
