@@ -39,3 +39,151 @@ def plot_run(run, segs, path) -> None:
     ax_y.set_title('Recorded run: segments split at parameter changes')
     fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+UNITS = {'k': 'N/m', 'v': 'm/s', 'sigma': 'm', 'lambda': 'N m s/rad', 'm': 'kg',
+         'Izz': 'kg m$^2$', 'e': 'm', 'f': 'm', 'C': 'N/rad'}
+LABELS = {'k': 'stiffness k', 'v': 'forward speed v', 'sigma': 'relaxation length $\\sigma$',
+          'lambda': 'damping gain $\\lambda$', 'm': 'mass m', 'Izz': 'inertia $I_{zz}$',
+          'e': 'caster e', 'f': 'offset f', 'C': 'cornering stiffness C'}
+
+
+def _label(name: str) -> str:
+    return f'{LABELS.get(name, name)} [{UNITS.get(name, "")}]'
+
+
+def plot_eig(rows, path, subtitle) -> None:
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7, 5), constrained_layout=True)
+    re = [r['re'] for r in rows]
+    im = [r['im'] for r in rows]
+    ax.scatter(re, im, s=50, c=['tab:red' if r > 0 else 'tab:blue' for r in re], zorder=3)
+    for r in rows:
+        if r['im'] > 0:
+            ax.annotate(f"{r['re']:+.4f}{r['im']:+.4f}i\n{r['freq_hz']:.3f} Hz", (r['re'], r['im']),
+                        textcoords='offset points', xytext=(6, 4), fontsize=8)
+    ax.axvline(0, color='k', lw=0.8)
+    ax.axhline(0, color='0.6', lw=0.5)
+    ax.set_xlabel('real part [1/s]')
+    ax.set_ylabel('imaginary part [rad/s]')
+    ax.set_title(f'Eigenvalues of the linearised model\n{subtitle}', fontsize=10)
+    ax.grid(True, alpha=0.3)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_sweep(param, values, ev, crossings, path) -> None:
+    """Root-locus scatter coloured by the parameter (seed Figs. 7, 11, 12)."""
+    import numpy as np
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(8, 5.5), constrained_layout=True)
+    colour = np.repeat(values, ev.shape[1])
+    z = ev.ravel()
+    upper = z.imag >= -1e-9
+    sc = ax.scatter(z.real[upper], z.imag[upper], c=colour[upper], cmap='jet', s=14)
+    cb = fig.colorbar(sc, ax=ax)
+    cb.set_label(_label(param))
+    ax.axvline(0, color='k', lw=1.0, label='stability boundary (Re = 0)')
+    for c in crossings:
+        ax.plot([0], [c.omega], 'k*', ms=12, zorder=4)
+        ax.annotate(f'{param} = {c.value:.6g}\n$\\omega$ = {c.omega:.4g} rad/s', (0, c.omega),
+                    textcoords='offset points', xytext=(8, -14), fontsize=8)
+    ax.set_xlabel('real part [1/s]')
+    ax.set_ylabel('imaginary part [rad/s]')
+    ax.set_ylim(bottom=0)
+    ax.set_title(f'Eigenvalues for various {LABELS.get(param, param)}')
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc='lower left', fontsize=8)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_critical(param, grid, growth, crossings, path) -> None:
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(8, 4.5), constrained_layout=True)
+    ax.plot(grid, growth, color='tab:blue')
+    ax.axhline(0, color='k', lw=0.8)
+    for c in crossings:
+        ax.axvline(c.value, color='tab:red', ls='--', lw=0.9)
+        ax.annotate(f'{c.value:.6g} ({c.direction})', (c.value, 0), textcoords='offset points',
+                    xytext=(5, 8), fontsize=8, color='tab:red')
+    if grid[0] > 0 and grid[-1] / grid[0] > 20:
+        ax.set_xscale('log')
+    ax.set_xlabel(_label(param))
+    ax.set_ylabel('growth rate of the least-damped mode [1/s]')
+    ax.set_title(f'Stability crossings in {LABELS.get(param, param)}')
+    ax.grid(True, alpha=0.3)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_nyquist(p, m, path) -> None:
+    """Nyquist of T -> delta_dot with the critical point and the crossing (Figs. 16-17)."""
+    import numpy as np
+    from .stability import open_loop_response
+    plt = _pyplot()
+    w = np.unique(np.concatenate([np.geomspace(1e-2, 1e4, 20000),
+                                  np.linspace(0.5, 2, 4001) * m.omega_crossover]))
+    G = open_loop_response(p, w)
+    fig, (ax, zoom) = plt.subplots(1, 2, figsize=(12, 5), constrained_layout=True)
+    a = m.real_axis_crossing
+    for axis in (ax, zoom):
+        axis.plot(G.real, G.imag, color='tab:blue', label='$\\omega > 0$')
+        axis.plot(G.real, -G.imag, color='tab:blue', ls='--', lw=0.8, label='$\\omega < 0$')
+        axis.plot([a], [0], 'o', color='tab:red', ms=7,
+                  label=f'crossing a = {a:.5f} at $\\omega$ = {m.omega_crossover:.4f} rad/s')
+        axis.plot([-1.0 / m.lambda_critical], [0], 'kx', ms=10,
+                  label=f'-1/$\\lambda_c$, $\\lambda_c$ = {m.lambda_critical:.4f} N m s/rad')
+        axis.axhline(0, color='0.6', lw=0.5)
+        axis.axvline(0, color='0.6', lw=0.5)
+        axis.set_xlabel('Re G(j$\\omega$) [rad/(N m s)]')
+        axis.set_ylabel('Im G(j$\\omega$) [rad/(N m s)]')
+        axis.grid(True, alpha=0.3)
+    ax.set_title('Nyquist diagram of the open loop T $\\to$ $\\dot\\delta$')
+    span = 0.25 * abs(a)
+    zoom.set_xlim(a - span, a + span)
+    zoom.set_ylim(-span, span)
+    zoom.set_title('zoom: where the locus crosses the negative real axis')
+    zoom.legend(fontsize=8, loc='upper left')
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_chart(xn, xv, yn, yv, growth, boundary, path) -> None:
+    import numpy as np
+    from matplotlib.colors import TwoSlopeNorm
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(8, 6), constrained_layout=True)
+    lim = max(abs(float(np.min(growth))), abs(float(np.max(growth))), 1e-9)
+    norm = TwoSlopeNorm(vmin=-lim, vcenter=0.0, vmax=lim)
+    mesh = ax.pcolormesh(xv, yv, growth, cmap='RdBu_r', norm=norm, shading='nearest')
+    cb = fig.colorbar(mesh, ax=ax)
+    cb.set_label('growth rate of the least-damped mode [1/s] (red: unstable)')
+    if boundary:
+        bx, by = zip(*boundary)
+        ax.plot(bx, by, 'k.', ms=3, label='exact stability boundary (root finding)')
+        ax.legend(loc='upper right', fontsize=8)
+    ax.set_xlabel(_label(xn))
+    ax.set_ylabel(_label(yn))
+    ax.set_title('Stability chart')
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_response(t, x, p, lam, path) -> None:
+    """The seed's two panels: king-pin displacement y and fork angle delta (Figs. 8-19)."""
+    plt = _pyplot()
+    fig, (ax_y, ax_d) = plt.subplots(2, 1, sharex=True, figsize=(9, 6), constrained_layout=True)
+    label = f'k = {p.k:g} N/m, v = {p.v:g} m/s, $\\sigma$ = {p.sigma:g} m, $\\lambda$ = {lam:g}'
+    ax_y.plot(t, x[:, 0], color='tab:red', label=label)
+    ax_d.plot(t, x[:, 2], color='tab:blue', label=label)
+    ax_y.set_ylabel('lateral displacement y [m]')
+    ax_d.set_ylabel('fork rotation $\\delta$ [rad]')
+    ax_d.set_xlabel('time [s]')
+    ax_y.set_title('Lateral displacement y vs. time')
+    ax_d.set_title('Fork rotation $\\delta$ vs. time')
+    for ax in (ax_y, ax_d):
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc='upper left', fontsize=8)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)

@@ -1,0 +1,334 @@
+"""``shimmy analyze eig|sweep|critical|margin|chart|response|tune``: the seed's offline study.
+
+All commands take the model parameters as options (defaults as the plant), ``--json`` for
+machine-readable output on stdout and ``--plot FILE.png`` for a figure. Bad options give a
+one-line error on stderr and exit code 2.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+
+import numpy as np
+
+from . import params as table
+from . import stability as st
+from .analysis import measure_shimmy
+from .model import DELTA, ShimmyParams, shimmy_eigenvalue, simulate
+
+
+class UsageError(Exception):
+    pass
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, exit 2, no usage block
+        raise UsageError(message)
+
+
+def parse_range(text: str, name: str = 'range') -> np.ndarray:
+    """START:STOP:STEP, STOP included when it falls on a step (5000:100000:5000 is 20 values).
+
+    Note the order: MATLAB writes START:STEP:STOP; a range that is empty as given but valid
+    in MATLAB's order gets a hint.
+    """
+    try:
+        start, stop, step = (float(x) for x in text.split(':'))
+    except ValueError:
+        raise UsageError(f'{name}: expected START:STOP:STEP, got {text!r}') from None
+    if step <= 0 or stop < start or not all(map(math.isfinite, (start, stop, step))):
+        hint = ''
+        if 0 < stop and start <= step:  # MATLAB order?
+            hint = f'; MATLAB order START:STEP:STOP? here it is {start:g}:{step:g}:{stop:g}'
+        raise UsageError(f'{name}: empty range {text!r} (need START <= STOP and STEP > 0{hint})')
+    n = int(math.floor((stop - start) / step + 1e-9)) + 1
+    if n > 2_000_000:
+        raise UsageError(f'{name}: {n} points is too many (at most 2,000,000)')
+    return start + step * np.arange(n)
+
+
+#: the linearisation describes the response while |delta| stays below this [rad]
+SMALL_ANGLE = 0.05
+
+
+def linear_window(t, delta, min_time: float = 1.0) -> float:
+    """End [s] of the part of a response where the eigenvalues apply (small angles)."""
+    big = np.nonzero(np.abs(delta) > SMALL_ANGLE)[0]
+    if len(big) == 0 or t[big[0]] < min_time:
+        return float(t[-1])
+    return float(t[big[0]])
+
+
+def _check_values(param: str, values) -> None:
+    node = 'controller' if param == 'lambda' else 'plant'
+    for v in (np.min(values), np.max(values)):
+        reason = table.validate(param, float(v), node)
+        if reason:
+            raise UsageError(reason)
+
+
+def _parser() -> argparse.ArgumentParser:
+    common = _Parser(add_help=False)
+    d = ShimmyParams()
+    for name in ('k', 'v', 'sigma', 'm', 'Izz', 'e', 'f', 'C'):
+        common.add_argument(f'--{name}', type=float, default=getattr(d, name),
+                            help=f'{table.BY_NAME[name].description} [{st.UNITS[name]}] '
+                                 f'(default {getattr(d, name):g})')
+    common.add_argument('--lambda', dest='lam', type=float, default=0.0,
+                        help='damping gain of T = -lambda delta_dot [N m s/rad] (default 0)')
+    common.add_argument('--tyre-model', default='relaxed', choices=('relaxed', 'nonholonomic'))
+    common.add_argument('--json', action='store_true', help='machine-readable output on stdout')
+    common.add_argument('--plot', metavar='FILE.png', help='write a figure')
+
+    ap = _Parser(prog='shimmy analyze', description=__doc__.split('\n')[0])
+    sub = ap.add_subparsers(dest='cmd', required=True, parser_class=_Parser)
+    sub.add_parser('eig', parents=[common], help='eigenvalues of the linearised model')
+    p = sub.add_parser('sweep', parents=[common], help='eigenvalues over a range of PARAM')
+    p.add_argument('param', choices=st.SWEEPABLE)
+    p.add_argument('range', metavar='START:STOP:STEP')
+    p = sub.add_parser('critical', parents=[common], help='exact stability crossings in PARAM')
+    p.add_argument('param', choices=st.SWEEPABLE)
+    p.add_argument('--min', type=float)
+    p.add_argument('--max', type=float)
+    sub.add_parser('margin', parents=[common], help='gain margin of T -> delta_dot; Nyquist')
+    p = sub.add_parser('chart', parents=[common],
+                       help='stability map over two of k, v, sigma, lambda')
+    for name in ('k', 'v', 'sigma', 'lambda'):
+        p.add_argument(f'--{name}-range', metavar='START:STOP:STEP')
+    p = sub.add_parser('response', parents=[common], help='offline nonlinear simulation')
+    p.add_argument('--duration', type=float, default=4.0, help='[s] (default 4)')
+    p.add_argument('--delta0', type=float, default=0.01, help='initial fork angle [rad]')
+    p.add_argument('--y0', type=float, default=0.0, help='initial king-pin displacement [m]')
+    p.add_argument('--dt', type=float, default=1e-3, help='fixed step [s] (default 0.001)')
+    p = sub.add_parser('tune', parents=[common], help='lambda for a multiple of the critical '
+                       'gain, or for a damping ratio of the shimmy mode')
+    g = p.add_mutually_exclusive_group(required=True)
+    g.add_argument('--factor', type=float)
+    g.add_argument('--zeta', type=float)
+    return ap
+
+
+def _model(a) -> ShimmyParams:
+    for name in ('k', 'v', 'sigma', 'm', 'Izz', 'e', 'f', 'C'):
+        _check_values(name, [getattr(a, name)])
+    _check_values('lambda', [a.lam])
+    return ShimmyParams(k=a.k, v=a.v, sigma=a.sigma, m=a.m, Izz=a.Izz, e=a.e, f=a.f, C=a.C,
+                        tyre_model=a.tyre_model)
+
+
+def _ev_list(ev) -> list:
+    return [{'re': float(z.real), 'im': float(z.imag)} for z in ev]
+
+
+def _fmt_ev(d: dict) -> str:
+    per = f'{d["period_s"]:8.4f}' if d['period_s'] else f'{"-":>8}'
+    zeta = f'{d["zeta"]:+8.4f}' if d['zeta'] is not None else f'{"-":>8}'
+    return (f'{d["re"]:+12.4f} {d["im"]:+12.4f}i  {d["freq_hz"]:8.4f} {per} {zeta}')
+
+
+# --------------------------------------------------------------------------------------------
+
+def cmd_eig(a, p):
+    rows = st.eig_table(p, a.lam)
+    if a.plot:
+        from .plots import plot_eig
+        plot_eig(rows, a.plot, f'k={p.k:g} N/m, v={p.v:g} m/s, sigma={p.sigma:g} m, '
+                               f'lambda={a.lam:g} N m s/rad')
+    if a.json:
+        return {'eigenvalues': rows}
+    loop = f'closed loop, lambda = {a.lam:g} N m s/rad' if a.lam else 'open loop'
+    print(f'eigenvalues ({loop}; {p.tyre_model} tyre; k={p.k:g} N/m, v={p.v:g} m/s, '
+          f'sigma={p.sigma:g} m), by real part:')
+    print(f'{"re [1/s]":>12} {"im [rad/s]":>13}  {"f [Hz]":>8} {"T [s]":>8} {"zeta":>8}')
+    for d in rows:
+        print(_fmt_ev(d))
+    g = rows[0]['re']
+    print('stable' if g < 0 else 'unstable' if g > 0 else 'marginally stable')
+
+
+def cmd_sweep(a, p):
+    values = parse_range(a.range, a.param)
+    _check_values(a.param, values)
+    ev = st.batch_eigenvalues(p, a.lam, a.param, values)
+    cross = st.crossings(p, a.param, values[0], values[-1], lam=a.lam) if len(values) > 1 else []
+    if a.plot:
+        from .plots import plot_sweep
+        plot_sweep(a.param, values, ev, cross, a.plot)
+    if a.json:
+        return {'parameter': a.param, 'records': [
+            {'value': float(v), 'eigenvalues': _ev_list(e)} for v, e in zip(values, ev)],
+            'crossings': [c.__dict__ for c in cross]}
+    unit = st.UNITS[a.param]
+    print(f'{a.param} [{unit}]   least-damped eigenvalue [1/s]   stable')
+    step = max(1, len(values) // 40)
+    for v, e in list(zip(values, ev))[::step]:
+        print(f'{v:12.6g}   {e[0].real:+10.4f} {e[0].imag:+10.4f}i   '
+              f'{"yes" if e[0].real < 0 else "no"}')
+    if step > 1:
+        print(f'({len(values)} values; every {step}th shown; --json for all)')
+    _print_crossings(a.param, cross)
+
+
+def _print_crossings(param, cross):
+    unit = st.UNITS[param]
+    if not cross:
+        print(f'no crossing of the imaginary axis: the stability does not change with {param} '
+              'in this range')
+    for c in cross:
+        print(f'crossing at {param} = {c.value:.9g} {unit}, omega = {c.omega:.6g} rad/s '
+              f'({c.direction})')
+
+
+def cmd_critical(a, p):
+    lo, hi = st.SEARCH_RANGE[a.param]
+    lo = a.min if a.min is not None else lo
+    hi = a.max if a.max is not None else hi
+    if not lo < hi:
+        raise UsageError(f'empty range: --min {lo:g} must be below --max {hi:g}')
+    _check_values(a.param, [lo, hi])
+    cross = st.crossings(p, a.param, lo, hi, lam=a.lam)
+    if a.plot:
+        from .plots import plot_critical
+        grid = st.search_grid(lo, hi, 2001)
+        plot_critical(a.param, grid, st.growth_rate(p, a.lam, a.param, grid), cross, a.plot)
+    if a.json:
+        return {'parameter': a.param, 'range': [lo, hi],
+                'crossings': [c.__dict__ for c in cross]}
+    print(f'searching {a.param} in [{lo:g}, {hi:g}] {st.UNITS[a.param]}')
+    _print_crossings(a.param, cross)
+
+
+def cmd_margin(a, p):
+    m = st.margin(p)
+    if a.plot:
+        from .plots import plot_nyquist
+        plot_nyquist(p, m, a.plot)
+    poles = _ev_list(m.closed_loop_poles)
+    if a.json:
+        return {'lambda_critical': m.lambda_critical, 'omega_crossover': m.omega_crossover,
+                'real_axis_crossing': m.real_axis_crossing, 'closed_loop_poles': poles}
+    print('open loop T -> delta_dot (torque on the fork [N m] to fork rate [rad/s])')
+    print(f'Nyquist crosses the negative real axis at {m.real_axis_crossing:.6g} '
+          f'(omega = {m.omega_crossover:.6f} rad/s)')
+    print(f'critical gain lambda = 1/|a| = {m.lambda_critical:.6f} N m s/rad '
+          '(the loop T = -lambda delta_dot is on the stability limit)')
+    print('closed-loop poles at that gain:')
+    for z in poles:
+        print(f'  {z["re"]:+12.4f} {z["im"]:+12.4f}i')
+
+
+def cmd_chart(a, p):
+    given = [(n, getattr(a, f'{n}_range')) for n in ('k', 'v', 'sigma', 'lambda')
+             if getattr(a, f'{n}_range')]
+    if len(given) != 2:
+        raise UsageError('chart needs exactly two of --k-range --v-range --sigma-range '
+                         '--lambda-range')
+    (xn, xr), (yn, yr) = given
+    xv, yv = parse_range(xr, xn), parse_range(yr, yn)
+    if len(xv) < 2 or len(yv) < 2:
+        raise UsageError('chart needs at least two values in each range')
+    if len(xv) * len(yv) > 1_000_000:
+        raise UsageError(f'{len(xv) * len(yv)} grid points is too many (at most 1,000,000)')
+    _check_values(xn, xv)
+    _check_values(yn, yv)
+    g = st.chart(p, a.lam, xn, xv, yn, yv)
+    bx = np.linspace(xv[0], xv[-1], min(len(xv), 60))
+    by = np.linspace(yv[0], yv[-1], min(len(yv), 60))
+    boundary = st.chart_boundary(p, a.lam, xn, bx, yn, by)
+    if a.plot:
+        from .plots import plot_chart
+        plot_chart(xn, xv, yn, yv, g, boundary, a.plot)
+    if a.json:
+        return {'x': {'name': xn, 'values': xv.tolist()}, 'y': {'name': yn, 'values': yv.tolist()},
+                'growth': g.tolist(), 'boundary': [{'x': x, 'y': y} for x, y in boundary]}
+    frac = float(np.mean(g < 0))
+    print(f'stability chart over {xn} x {yn}: {g.shape[1]} x {g.shape[0]} points, '
+          f'{100 * frac:.1f}% stable; growth rate of the least-damped mode from '
+          f'{g.min():+.4f} to {g.max():+.4f} 1/s; {len(boundary)} exact boundary points')
+
+
+def cmd_response(a, p):
+    if not (0 < a.duration <= 3600):
+        raise UsageError(f'--duration must be in (0, 3600] s, got {a.duration:g}')
+    if not (1e-5 <= a.dt <= 0.1):
+        raise UsageError(f'--dt must be in [1e-5, 0.1] s, got {a.dt:g}')
+    for name in ('delta0', 'y0'):
+        reason = table.validate(name, getattr(a, name), 'plant')
+        if reason:
+            raise UsageError(reason)
+    t, x = simulate(p, a.duration, dt=a.dt, delta0=a.delta0, y0=a.y0, lam=a.lam)
+    t_fit = linear_window(t, x[:, DELTA])
+    sel = t <= t_fit
+    mode = measure_shimmy(t[sel], x[sel, DELTA])
+    pred = complex(shimmy_eigenvalue(p, a.lam))
+    if a.plot:
+        from .plots import plot_response
+        plot_response(t, x, p, a.lam, a.plot)
+    measured = None if mode is None else {'growth': mode.growth, 'omega': mode.omega,
+                                          'period_s': mode.period, 'fit_until_s': t_fit}
+    predicted = {'re': pred.real, 'im': pred.imag, 'period_s': 2 * math.pi / pred.imag}
+    if a.json:
+        return {'measured': measured, 'predicted': predicted,
+                'max_abs_delta': float(np.max(np.abs(x[:, DELTA]))),
+                'max_abs_y': float(np.max(np.abs(x[:, 0])))}
+    print(f'nonlinear response, {a.duration:g} s from delta0 = {a.delta0:g} rad '
+          f'(k={p.k:g} N/m, v={p.v:g} m/s, sigma={p.sigma:g} m, lambda={a.lam:g})')
+    if measured:
+        window = '' if t_fit >= t[-1] else \
+            f' (fitted up to t = {t_fit:.2f} s, while |delta| < {SMALL_ANGLE:g} rad)'
+        print(f'measured: period {measured["period_s"]:.4f} s, growth {measured["growth"]:+.4f} '
+              f'1/s, omega {measured["omega"]:.4f} rad/s{window}')
+    print(f'model:    period {predicted["period_s"]:.4f} s, growth {pred.real:+.4f} 1/s, '
+          f'omega {pred.imag:.4f} rad/s')
+    print(f'max |delta| {np.max(np.abs(x[:, DELTA])):.4g} rad, max |y| '
+          f'{np.max(np.abs(x[:, 0])):.4g} m')
+
+
+def cmd_tune(a, p):
+    if a.factor is not None:
+        if not a.factor > 0:
+            raise UsageError(f'--factor must be > 0, got {a.factor:g}')
+        lam = st.tune_factor(p, a.factor)
+        how = f'{a.factor:g} x the critical gain'
+    else:
+        if not 0 < a.zeta < 1:
+            raise UsageError(f'--zeta must be in (0, 1), got {a.zeta:g}')
+        lam = st.tune_zeta(p, a.zeta)
+        how = f'damping ratio {a.zeta:g} of the shimmy mode'
+    mode = complex(shimmy_eigenvalue(p, lam))
+    zeta = -mode.real / abs(mode)
+    if a.json:
+        return {'lambda': lam, 'shimmy_mode': {'re': mode.real, 'im': mode.imag, 'zeta': zeta}}
+    print(f'lambda = {lam:.6g} N m s/rad ({how})')
+    print(f'shimmy mode: {mode.real:+.4f} {mode.imag:+.4f}i 1/s, zeta = {zeta:.4f}')
+    print(f'set it live: shimmy param set /controller lambda {lam:.6g}')
+
+
+COMMANDS = {'eig': cmd_eig, 'sweep': cmd_sweep, 'critical': cmd_critical,
+            'margin': cmd_margin, 'chart': cmd_chart, 'response': cmd_response,
+            'tune': cmd_tune}
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    try:
+        a = _parser().parse_args(argv)
+        p = _model(a)
+        out = COMMANDS[a.cmd](a, p)
+    except UsageError as exc:
+        print(f'shimmy analyze: error: {exc}', file=sys.stderr)
+        return 2
+    except ValueError as exc:
+        print(f'shimmy analyze: {exc}', file=sys.stderr)
+        return 1
+    if a.json and out is not None:
+        print(json.dumps(out, indent=1))
+    if a.plot and not a.json:
+        print(f'figure written to {a.plot}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

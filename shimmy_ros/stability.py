@@ -1,0 +1,238 @@
+"""Stability analysis of the linearised shimmy model (pure numpy/scipy; no ROS).
+
+Everything here comes from :func:`shimmy_ros.model.linearise`, the Jacobian of the very
+equations the plant integrates, and is vectorised over parameter values: a sweep is one
+batched eigenvalue call. What the seed does with ``linmod`` + ``eig`` loops, ``margin``
+and ``nyquist`` (sections 6-10), and more: exact crossings by root finding, stability charts
+over a plane of two parameters, and tuning of the damping gain.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+from scipy.optimize import brentq
+
+from .model import ShimmyParams, linearise
+
+#: parameters that can be swept or searched; 'lambda' is the controller gain
+SWEEPABLE = ('k', 'v', 'sigma', 'lambda', 'm', 'Izz', 'e', 'f', 'C')
+UNITS = {'k': 'N/m', 'v': 'm/s', 'sigma': 'm', 'lambda': 'N m s/rad', 'm': 'kg',
+         'Izz': 'kg m^2', 'e': 'm', 'f': 'm', 'C': 'N/rad'}
+#: default search ranges of `critical` (wide, searched on a geometric grid)
+SEARCH_RANGE = {'k': (1e3, 1e6), 'v': (0.1, 100.0), 'sigma': (1e-3, 10.0),
+                'lambda': (0.0, 1e4), 'm': (1.0, 1e4), 'Izz': (0.1, 1e4), 'e': (0.01, 10.0),
+                'f': (0.0, 10.0), 'C': (10.0, 1e8)}
+OSC = 1e-6  #: |Im| above this counts as oscillatory [rad/s]
+
+
+def batch_eigenvalues(p: ShimmyParams, lam, param: Optional[str] = None, values=None):
+    """Eigenvalues (N, n) of the (closed-loop) linear model for N values of ``param``.
+
+    Sorted by descending real part in each row. ``lam`` is the damping gain [N m s/rad]
+    (scalar, or an array broadcast with the values).
+    """
+    if param is None:
+        values = np.zeros(1)
+    values = np.atleast_1d(np.asarray(values, dtype=float))
+    if param == 'lambda':
+        lin = linearise(p)
+        A = lin.closed_loop(values)
+    else:
+        pp = p.with_(**{param: values}) if param else p
+        lin = linearise(pp)
+        A = lin.closed_loop(np.broadcast_to(np.asarray(lam, dtype=float), values.shape))
+    A = np.broadcast_to(A, values.shape + A.shape[-2:])
+    ev = np.linalg.eigvals(A)
+    order = np.argsort(-ev.real - 1e-9 * ev.imag, axis=-1)
+    return np.take_along_axis(ev, order, -1)
+
+
+def describe(ev: complex) -> dict:
+    """One eigenvalue with frequency [Hz], period [s] and damping ratio."""
+    re, im = float(ev.real), float(ev.imag)
+    mag = math.hypot(re, im)
+    osc = abs(im) > OSC
+    return {'re': re, 'im': im,
+            'freq_hz': abs(im) / (2 * math.pi) if osc else 0.0,
+            'period_s': 2 * math.pi / abs(im) if osc else None,
+            'zeta': -re / mag if mag > 0 else None}
+
+
+def eig_table(p: ShimmyParams, lam: float = 0.0) -> list:
+    return [describe(z) for z in batch_eigenvalues(p, lam)[0]]
+
+
+def growth_rate(p: ShimmyParams, lam, param: Optional[str] = None, values=None) -> np.ndarray:
+    """Real part of the least-damped eigenvalue [1/s] for each value (> 0: unstable)."""
+    return batch_eigenvalues(p, lam, param, values)[..., 0].real
+
+
+def search_grid(lo: float, hi: float, n: int = 4001) -> np.ndarray:
+    if lo > 0 and hi / lo > 20:
+        return np.geomspace(lo, hi, n)
+    return np.linspace(lo, hi, n)
+
+
+@dataclass
+class Crossing:
+    value: float       #: parameter value at the crossing
+    omega: float       #: crossing frequency [rad/s] (0 for a real eigenvalue through 0)
+    direction: str     #: 'destabilising' (unstable above) | 'stabilising' (stable above)
+
+
+def _scalar_growth(p, lam, param):
+    def g(x):
+        return float(growth_rate(p, lam, param, [x])[0])
+    return g
+
+
+def crossings(p: ShimmyParams, param: str, lo: float, hi: float, lam: float = 0.0,
+              n: int = 4001) -> list:
+    """Every value of ``param`` in [lo, hi] where an eigenvalue crosses the imaginary axis.
+
+    A batched grid finds the sign changes of the largest real part; each is refined by
+    Brent's method to ~1e-12 relative, far beyond the six significant figures promised.
+    """
+    grid = search_grid(lo, hi, n)
+    g = growth_rate(p, lam, param, grid)
+    f = _scalar_growth(p, lam, param)
+    out = []
+    for i in np.nonzero(np.sign(g[:-1]) * np.sign(g[1:]) < 0)[0]:
+        a, b = grid[i], grid[i + 1]
+        x = brentq(f, a, b, xtol=1e-14 * max(abs(a), 1.0), rtol=4e-16 * 8, maxiter=200)
+        ev = batch_eigenvalues(p, lam, param, [x])[0]
+        k = int(np.argmin(np.abs(ev.real)))
+        out.append(Crossing(value=float(x), omega=float(abs(ev[k].imag)),
+                            direction='destabilising' if g[i + 1] > g[i] else 'stabilising'))
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# Open loop T -> delta_dot: Nyquist and gain margin (section 10)
+# --------------------------------------------------------------------------------------------
+
+def open_loop_response(p: ShimmyParams, omega) -> np.ndarray:
+    """G(j omega) of the open loop from torque T [N m] to delta_dot [rad/s]."""
+    lin = linearise(p)
+    omega = np.atleast_1d(np.asarray(omega, dtype=float))
+    n = lin.A.shape[-1]
+    M = 1j * omega[:, None, None] * np.eye(n) - lin.A
+    x = np.linalg.solve(M, np.broadcast_to(lin.B, omega.shape + (n,))[..., None])[..., 0]
+    return x @ lin.c
+
+
+@dataclass
+class Margin:
+    lambda_critical: float
+    omega_crossover: float
+    real_axis_crossing: float       #: G(j omega_crossover), real and negative [rad/(N m s)]
+    closed_loop_poles: np.ndarray
+    phase_crossovers: list          #: every (omega, Re G) with Im G = 0, Re G < 0
+
+
+def margin(p: ShimmyParams, w_lo: float = 1e-2, w_hi: float = 1e4) -> Margin:
+    """The damping gain lambda that brings T = -lambda delta_dot to the stability limit.
+
+    The closed loop's characteristic equation is 1 + lambda G(s) = 0: on the imaginary axis
+    it holds where G(j omega) is real and negative, at lambda = -1 / G(j omega) (the seed's
+    lambda = 1/a, which MATLAB's ``margin`` reports as the gain margin). Of those phase
+    crossovers, the critical gain is the one at which the closed loop is on the limit
+    (checked by its eigenvalues), the smallest such gain.
+    """
+    w = np.geomspace(w_lo, w_hi, 20001)
+    G = open_loop_response(p, w)
+    im = G.imag
+    found = []
+    for i in np.nonzero(np.sign(im[:-1]) * np.sign(im[1:]) < 0)[0]:
+        wc = brentq(lambda x: open_loop_response(p, [x])[0].imag, w[i], w[i + 1],
+                    xtol=1e-14 * w[i], rtol=1e-15, maxiter=200)
+        re = open_loop_response(p, [wc])[0].real
+        if re < 0:
+            found.append((float(wc), float(re)))
+    candidates = []
+    for wc, re in found:
+        lam = -1.0 / re
+        poles = batch_eigenvalues(p, lam)[0]
+        if abs(poles[0].real) < 1e-6 * max(1.0, abs(poles[0])):
+            candidates.append((lam, wc, re, poles))
+    if not candidates:
+        raise ValueError('no gain puts the closed loop on the stability limit '
+                         '(no phase crossover of T -> delta_dot on the negative real axis)')
+    lam, wc, re, poles = min(candidates, key=lambda c: c[0])
+    return Margin(lambda_critical=float(lam), omega_crossover=float(wc),
+                  real_axis_crossing=float(re), closed_loop_poles=poles,
+                  phase_crossovers=found)
+
+
+def tune_factor(p: ShimmyParams, factor: float) -> float:
+    """lambda = factor x the critical gain [N m s/rad]."""
+    return factor * margin(p).lambda_critical
+
+
+def shimmy_zeta(p: ShimmyParams, lam) -> np.ndarray:
+    """Damping ratio of the least-damped oscillatory mode for each lam."""
+    ev = batch_eigenvalues(p, 0.0, 'lambda', lam)
+    re = np.where(np.abs(ev.imag) > OSC, ev.real, -np.inf)
+    i = np.argmax(re, axis=-1)
+    z = np.take_along_axis(ev, i[..., None], -1)[..., 0]
+    return -z.real / np.abs(z)
+
+
+def tune_zeta(p: ShimmyParams, zeta: float, lam_max: float = 1e5) -> float:
+    """Smallest lambda [N m s/rad] that gives the shimmy mode the damping ratio ``zeta``."""
+    grid = np.concatenate([[0.0], np.geomspace(1e-3, lam_max, 4000)])
+    z = shimmy_zeta(p, grid) - zeta
+    idx = np.nonzero(np.sign(z[:-1]) * np.sign(z[1:]) <= 0)[0]
+    if len(idx) == 0:
+        raise ValueError(f'no lambda in [0, {lam_max:g}] gives the shimmy mode zeta = {zeta:g} '
+                         f'(it reaches at most {np.max(z + zeta):.4f})')
+    i = idx[0]
+    return float(brentq(lambda x: float(shimmy_zeta(p, [x])[0]) - zeta, grid[i], grid[i + 1],
+                        xtol=1e-12, maxiter=200))
+
+
+# --------------------------------------------------------------------------------------------
+# Stability chart over two parameters
+# --------------------------------------------------------------------------------------------
+
+def chart(p: ShimmyParams, lam: float, x_param: str, x_values, y_param: str, y_values):
+    """Growth rate [1/s] of the least-damped mode on the grid (len(y), len(x)), batched."""
+    X, Yv = np.meshgrid(np.asarray(x_values, float), np.asarray(y_values, float))
+    flat = {x_param: X.ravel(), y_param: Yv.ravel()}
+    lam_v = flat.pop('lambda', lam)
+    pp = p.with_(**flat) if flat else p
+    lin = linearise(pp)
+    A = lin.closed_loop(np.broadcast_to(np.asarray(lam_v, float), X.ravel().shape))
+    A = np.broadcast_to(A, X.ravel().shape + A.shape[-2:])
+    g = np.max(np.linalg.eigvals(A).real, axis=-1)
+    return g.reshape(X.shape)
+
+
+def _line_crossings(p, lam, fixed_param, fixed_value, free_param, lo, hi, n):
+    if fixed_param == 'lambda':
+        px, lam_x = p, fixed_value
+    else:
+        px, lam_x = p.with_(**{fixed_param: float(fixed_value)}), lam
+    return [c.value for c in crossings(px, free_param, lo, hi, lam=lam_x, n=n)]
+
+
+def chart_boundary(p: ShimmyParams, lam: float, x_param: str, x_values, y_param: str,
+                   y_values, n: int = 801) -> list:
+    """Exact boundary points (x, y) of the stable region, found by root finding.
+
+    Along every grid line in both directions (x fixed: crossings in y; y fixed: crossings
+    in x), so that both steep and flat parts of the boundary are found. Sorted along x.
+    """
+    x_values = np.asarray(x_values, float)
+    y_values = np.asarray(y_values, float)
+    pts = set()
+    for x in x_values:
+        for y in _line_crossings(p, lam, x_param, x, y_param, y_values[0], y_values[-1], n):
+            pts.add((float(x), float(y)))
+    for y in y_values:
+        for x in _line_crossings(p, lam, y_param, y, x_param, x_values[0], x_values[-1], n):
+            pts.add((float(x), float(y)))
+    return sorted(pts)
