@@ -12,6 +12,7 @@ Service ``~/reset`` (std_srvs/Trigger): back to (y0, delta0) at rest, the run go
 """
 from __future__ import annotations
 
+import collections
 import math
 import sys
 import time
@@ -39,8 +40,12 @@ def stamp_from_ns(ns: int) -> TimeMsg:
 
 
 class PlantNode(Node):
-    def __init__(self, node_name: str = 'plant', autostart: bool = True, **kwargs):
+    def __init__(self, node_name: str = 'plant', autostart: bool = True, history: int = 0,
+                 **kwargs):
         super().__init__(node_name, **kwargs)
+        #: (stamp ns, y, delta) of the last `history` published states, for an in-process
+        #: summary without a subscription (the rig); 0 = keep none
+        self.history = collections.deque(maxlen=history) if history else None
         self.values = declare_from_table(self, 'plant', self._on_params_changed)
         v = self.values
         self.sim = Simulator(table.model_params(v), dt=1.0 / v['rate_hz'],
@@ -178,6 +183,9 @@ class PlantNode(Node):
         js.velocity = [float(x[Y_DOT]), float(x[DELTA_DOT])]
         js.effort = [float(-self.sim.p.k * x[Y_POS]), float(T)]
         self.pub_joint.publish(js)
+        if self.history is not None:
+            self.history.append((self.start_ns + int(round(self.sim.time * 1e9)),
+                                 float(x[Y_POS]), float(x[DELTA])))
         self.pub_y.publish(Float64(data=float(x[Y_POS])))
         self.pub_delta.publish(Float64(data=float(x[DELTA])))
         self.pub_rate.publish(Float64(data=float(x[DELTA_DOT])))

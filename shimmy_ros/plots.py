@@ -144,6 +144,8 @@ def plot_nyquist(p, m, path) -> None:
     zoom.set_xlim(a - span, a + span)
     zoom.set_ylim(-span, span)
     zoom.set_title('zoom: where the locus crosses the negative real axis')
+    from matplotlib.ticker import MaxNLocator
+    zoom.xaxis.set_major_locator(MaxNLocator(5))
     zoom.legend(fontsize=8, loc='upper left')
     fig.savefig(path, dpi=120)
     plt.close(fig)

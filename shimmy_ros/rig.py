@@ -22,14 +22,12 @@ import numpy as np
 from rcl_interfaces.msg import ParameterEvent
 from rclpy.node import Node
 from rclpy.parameter import parameter_value_to_python
-from sensor_msgs.msg import JointState
 
 from . import params as table
 from .analysis import envelope_amplitude
 from .bag import default_output, unique_path
 from .controller import ControllerNode
 from .plant import PlantNode
-from .qos import RECORD_QOS_RELIABLE
 from .recorder import READY_LINE
 from .report import Change, RunData, load_run, segments, table_text
 from .ros_params import declare_from_table
@@ -37,20 +35,23 @@ from .ros_params import declare_from_table
 RECORDER_WAIT_S = 20.0
 
 
+#: states the rig keeps in memory for its summary when it does not record (10 min at 1 kHz)
+HISTORY = 600_000
+
+
 class RunMonitor(Node):
-    """The rig's own node: its parameters, and the run's joint states and parameter changes."""
+    """The rig's own node: its parameters, and the run's parameter changes.
+
+    The states come from the plant object itself (no 1 kHz subscription in the executor
+    that also closes the control loop).
+    """
 
     def __init__(self, node_name: str = 'rig', **kwargs):
         super().__init__(node_name, **kwargs)
         self.values = declare_from_table(self, 'rig', lambda c: self.values.update(c))
-        self.rows = []      # (stamp ns, y, delta)
+        self.rows = []      # (stamp ns, y, delta), filled by the rig from the plant
         self.events = []    # (stamp ns, node, {name: value})
-        self.create_subscription(JointState, 'joint_states', self._on_joint, RECORD_QOS_RELIABLE)
         self.create_subscription(ParameterEvent, '/parameter_events', self._on_event, 100)
-
-    def _on_joint(self, msg: JointState) -> None:
-        s = msg.header.stamp
-        self.rows.append((s.sec * 1_000_000_000 + s.nanosec, msg.position[0], msg.position[1]))
 
     def _on_event(self, msg: ParameterEvent) -> None:
         node = msg.node.rsplit('/', 1)[-1]
@@ -151,7 +152,7 @@ def main(args=None) -> int:
         if monitor.values['record']:
             state['recording'] = Recording(monitor.values['output'], args)
             state['wait_until'] = time.monotonic() + RECORDER_WAIT_S
-        nodes['plant'] = PlantNode(autostart=state['recording'] is None)
+        nodes['plant'] = PlantNode(autostart=state['recording'] is None, history=HISTORY)
         nodes['controller'] = ControllerNode()
         nodes['initial'] = {('plant', k): v for k, v in nodes['plant'].values.items()}
         nodes['initial'].update({('controller', k): v
@@ -164,7 +165,7 @@ def main(args=None) -> int:
             plant.get_logger().error('the recorder exited; running without a recording')
             state['recording'] = None
             return True
-        matched = rec.ready.is_set() and plant.pub_joint.get_subscription_count() >= 2 and \
+        matched = rec.ready.is_set() and plant.pub_joint.get_subscription_count() >= 1 and \
             plant.pub_rate.get_subscription_count() >= 2
         if not matched and time.monotonic() > state['wait_until']:
             plant.get_logger().warning('recorder not matched after '
@@ -195,6 +196,7 @@ def main(args=None) -> int:
             except (OSError, ValueError) as exc:
                 print(f'cannot read the recording {rec.path}: {exc}', file=sys.stderr)
         if run is None or len(run.t) == 0:
+            nodes['monitor'].rows = list(nodes['plant'].history)
             run = nodes['monitor'].run_data(nodes['initial'])
             source = 'this process'
         print(summary_text(nodes['plant'], nodes['controller'], run, source), flush=True)
