@@ -164,3 +164,16 @@ def test_bad_options_give_one_line_and_exit_2(argv, words):
     assert r.returncode == 2
     assert 'Traceback' not in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and words in r.stderr, r.stderr
+
+
+def test_nonholonomic_critical_gain_matches_routh(capsys):
+    # no-slip model: J s^3 + ((e-f) m v + lam) s^2 + e^2 k s + e k v = 0, J = Izz + m (e-f)^2;
+    # Routh-Hurwitz puts the limit at lam = J v / e - (e - f) m v (= 1020 with Table 1)
+    p = ShimmyParams()
+    J = p.Izz + p.m * (p.e - p.f) ** 2
+    expected = J * p.v / p.e - (p.e - p.f) * p.m * p.v
+    out = run_json(capsys, 'margin', '--tyre-model', 'nonholonomic')
+    assert out['lambda_critical'] == pytest.approx(expected, rel=1e-9)
+    out = run_json(capsys, 'critical', 'lambda', '--tyre-model', 'nonholonomic', '--v', '20')
+    assert out['crossings'][0]['value'] == pytest.approx(J * 20 / p.e - (p.e - p.f) * p.m * 20,
+                                                         rel=1e-9)
