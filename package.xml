@@ -15,6 +15,9 @@
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <!-- mcap, mcap-ros2-support, zstandard (recorder, replay, report) are not rosdep keys:
+       pip install mcap mcap-ros2-support zstandard (setup.py lists them) -->
 
   <test_depend>python3-pytest</test_depend>
 

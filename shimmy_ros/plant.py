@@ -17,7 +17,6 @@ import math
 import sys
 import time
 
-import rclpy
 from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
@@ -64,7 +63,8 @@ class PlantNode(Node):
         self.pub_rate = self.create_publisher(Float64, 'fork_rate', CONTROL_QOS)
         self.pub_Y = self.create_publisher(Float64, 'tyre_force', MONITOR_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_subscription(Float64, 'steer_torque', self._on_torque, CONTROL_QOS)
+        self.torque_sub = self.create_subscription(Float64, 'steer_torque', self._on_torque,
+                                                   CONTROL_QOS)
         self.create_service(Trigger, '~/reset', self._on_reset)
 
         self.torque = 0.0            #: last commanded torque [N m]
@@ -155,8 +155,24 @@ class PlantNode(Node):
     def finished(self) -> bool:
         return self.end_step is not None and self.sim.steps >= self.end_step
 
+    def poll_torque(self) -> None:
+        """Take a steer_torque that has arrived but not been dispatched yet.
+
+        In a single-threaded executor a due timer is served before a ready subscription, so
+        the controller's answer to the last state would otherwise wait one more step. The
+        executor's own take then finds nothing and skips (rclpy handles that).
+        """
+        try:
+            with self.torque_sub.handle:
+                taken = self.torque_sub.handle.take_message(Float64, False)
+        except Exception:  # noqa: BLE001 - never let this optimisation stop the plant
+            return
+        if taken is not None:
+            self._on_torque(taken[0])
+
     def advance(self, n: int) -> None:
         """Run n physics steps, publishing every publish_every-th (wall-clock free)."""
+        self.poll_torque()
         T = self.applied_torque(time.monotonic())
         t_cpu = time.perf_counter()
         for _ in range(n):

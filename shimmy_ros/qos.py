@@ -19,10 +19,13 @@ MONITOR_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=100,
     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
-#: a subscriber that keeps everything it is sent, for recorders and test probes
-RECORD_QOS_BEST_EFFORT = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=1000,
-    reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
-RECORD_QOS_RELIABLE = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=1000,
-    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+
+def record_qos(reliability: ReliabilityPolicy) -> QoSProfile:
+    """A subscriber that keeps everything it is sent (1 s at 1 kHz), for recorders and probes."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=reliability,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+RECORD_QOS_BEST_EFFORT = record_qos(ReliabilityPolicy.BEST_EFFORT)
+RECORD_QOS_RELIABLE = record_qos(ReliabilityPolicy.RELIABLE)

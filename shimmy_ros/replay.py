@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import fnmatch
+import os
 import queue
 import sys
 import threading
@@ -47,6 +48,8 @@ class ReplayNode(Node):
         self.path = self.values['file']
         if not self.path:
             raise SystemExit('replay: parameter file is empty (-p file:=run.mcap)')
+        if not os.path.isfile(self.path):
+            raise SystemExit(f'replay: no such file: {self.path}')
         self.publishers_by_topic = {}
         self.preloaded = None
         self.published = 0

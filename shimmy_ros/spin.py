@@ -27,6 +27,12 @@ def run_nodes(make_nodes, args=None, until=None, on_exit=None) -> int:
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except SystemExit as exc:  # a node refused its start-up input: say why, exit 2
+        if isinstance(exc.code, str):
+            print(exc.code, file=sys.stderr)
+            rc = 2
+        else:
+            raise
     except Exception:
         # SIGINT/SIGTERM shut the context down under a running callback (e.g. "publisher's
         # context is invalid"): that is a normal end of the run, not a crash

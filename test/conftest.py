@@ -4,10 +4,15 @@ The domain id is chosen before rclpy is imported, by taking an exclusive lock on
 /tmp/shimmy_ros_domain_<id>.lock: two test sessions running at once on one machine never
 share a domain, so their nodes never see each other.
 """
-import fcntl
 import os
-import random
-import time
+
+# before numpy is imported by anything: one BLAS thread (see shimmy_ros/__init__.py)
+for _var in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS'):
+    os.environ.setdefault(_var, '1')
+
+import fcntl  # noqa: E402
+import random  # noqa: E402
+import time  # noqa: E402
 
 import pytest
 

@@ -173,7 +173,7 @@ def test_torque_times_out_to_zero(spinner):
 
 
 def test_controller_saturates_and_can_be_disabled(spinner):
-    controller = spinner.add(ControllerNode(parameter_overrides=[
+    spinner.add(ControllerNode(parameter_overrides=[
         Parameter('lambda', value=1000.0), Parameter('torque_limit', value=5.0)]))
     client = spinner.add(JointProbe('test_client', topic='unused'))
     got = []

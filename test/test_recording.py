@@ -265,3 +265,9 @@ def test_rig_stopped_with_ctrl_c_still_finishes_its_recording(tmp_path):
     info = bag_info(out)
     assert info['complete'] and info['messages'] > 1000
     assert f'joint states in {out}' in text
+
+
+def test_replay_of_a_missing_file_is_a_clear_error(tmp_path):
+    r = subprocess.run(SHIMMY + ['replay', str(tmp_path / 'none.mcap')], capture_output=True,
+                       text=True, timeout=60)
+    assert r.returncode == 2 and 'no such file' in r.stderr and 'Traceback' not in r.stderr
