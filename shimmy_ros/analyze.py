@@ -69,14 +69,29 @@ def _check_values(param: str, values) -> None:
             raise UsageError(reason)
 
 
+class RangeArg(str):
+    """A START:STOP:STEP given where a number may stand (the axes of `chart`)."""
+
+
+def number(text: str):
+    """A float, or for k, v, sigma, lambda a START:STOP:STEP range (chart axes)."""
+    if ':' in text:
+        return RangeArg(text)
+    return float(text)
+
+
+AXES = ('k', 'v', 'sigma', 'lambda')
+
+
 def _parser() -> argparse.ArgumentParser:
     common = _Parser(add_help=False)
     d = ShimmyParams()
     for name in ('k', 'v', 'sigma', 'm', 'Izz', 'e', 'f', 'C'):
-        common.add_argument(f'--{name}', type=float, default=getattr(d, name),
+        common.add_argument(f'--{name}', type=number if name in AXES else float,
+                            default=getattr(d, name),
                             help=f'{table.BY_NAME[name].description} [{st.UNITS[name]}] '
                                  f'(default {getattr(d, name):g})')
-    common.add_argument('--lambda', dest='lam', type=float, default=0.0,
+    common.add_argument('--lambda', dest='lam', type=number, default=0.0,
                         help='damping gain of T = -lambda delta_dot [N m s/rad] (default 0)')
     common.add_argument('--tyre-model', default='relaxed', choices=('relaxed', 'nonholonomic'))
     common.add_argument('--json', action='store_true', help='machine-readable output on stdout')
@@ -94,9 +109,11 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--max', type=float)
     sub.add_parser('margin', parents=[common], help='gain margin of T -> delta_dot; Nyquist')
     p = sub.add_parser('chart', parents=[common],
-                       help='stability map over two of k, v, sigma, lambda')
-    for name in ('k', 'v', 'sigma', 'lambda'):
-        p.add_argument(f'--{name}-range', metavar='START:STOP:STEP')
+                       help='stability map over two of k, v, sigma, lambda: '
+                            '--k START:STOP:STEP --v START:STOP:STEP')
+    for name in AXES:
+        p.add_argument(f'--{name}-range', metavar='START:STOP:STEP', help=f'same as --{name} '
+                       'START:STOP:STEP')
     p = sub.add_parser('response', parents=[common], help='offline nonlinear simulation')
     p.add_argument('--duration', type=float, default=4.0, help='[s] (default 4)')
     p.add_argument('--delta0', type=float, default=0.01, help='initial fork angle [rad]')
@@ -110,7 +127,19 @@ def _parser() -> argparse.ArgumentParser:
     return ap
 
 
+def _axis_attr(name: str) -> str:
+    return 'lam' if name == 'lambda' else name
+
+
 def _model(a) -> ShimmyParams:
+    d = ShimmyParams()
+    for name in AXES:  # a range stands only for an axis of `chart`; the model takes defaults
+        value = getattr(a, _axis_attr(name))
+        if isinstance(value, RangeArg):
+            if a.cmd != 'chart':
+                raise UsageError(f'--{name} takes a number here (START:STOP:STEP is for chart)')
+            setattr(a, f'{name}_range', value)
+            setattr(a, _axis_attr(name), 0.0 if name == 'lambda' else getattr(d, name))
     for name in ('k', 'v', 'sigma', 'm', 'Izz', 'e', 'f', 'C'):
         _check_values(name, [getattr(a, name)])
     _check_values('lambda', [a.lam])
@@ -223,8 +252,8 @@ def cmd_chart(a, p):
     given = [(n, getattr(a, f'{n}_range')) for n in ('k', 'v', 'sigma', 'lambda')
              if getattr(a, f'{n}_range')]
     if len(given) != 2:
-        raise UsageError('chart needs exactly two of --k-range --v-range --sigma-range '
-                         '--lambda-range')
+        raise UsageError('chart needs exactly two axes of k, v, sigma, lambda, each as '
+                         'START:STOP:STEP (e.g. --k 10000:150000:2000 --v 1:50:1)')
     (xn, xr), (yn, yr) = given
     xv, yv = parse_range(xr, xn), parse_range(yr, yn)
     if len(xv) < 2 or len(yv) < 2:

@@ -124,7 +124,7 @@ def test_tune(capsys):
 
 
 def test_chart_growth_and_exact_boundary(capsys):
-    out = run_json(capsys, 'chart', '--k-range', '40000:100000:5000', '--v-range', '5:30:5')
+    out = run_json(capsys, 'chart', '--k', '40000:100000:5000', '--v', '5:30:5')
     g = np.array(out['growth'])
     assert g.shape == (6, 13)
     ks = np.array(out['x']['values'])
@@ -156,6 +156,8 @@ def test_plots_are_written(tmp_path, capsys, argv):
     (['sweep', 'q', '1:2:1'], "invalid choice: 'q'"),
     (['critical', 'k', '--min', '5', '--max', '1'], 'empty range'),
     (['chart', '--k-range', '1000:2000:500'], 'exactly two'),
+    (['eig', '--k', '1000:2000:500'], 'takes a number here'),
+    (['eig', '--k', 'stiff'], "invalid number value: 'stiff'"),
     (['tune'], 'one of the arguments'),
 ])
 def test_bad_options_give_one_line_and_exit_2(argv, words):
