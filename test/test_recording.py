@@ -271,3 +271,34 @@ def test_replay_of_a_missing_file_is_a_clear_error(tmp_path):
     r = subprocess.run(SHIMMY + ['replay', str(tmp_path / 'none.mcap')], capture_output=True,
                        text=True, timeout=60)
     assert r.returncode == 2 and 'no such file' in r.stderr and 'Traceback' not in r.stderr
+
+
+def _synthetic(path, n=100, period_ns=5_000_000):
+    """A small recording written with the project's writer: /fork_angle = 0, 1, 2, ..."""
+    import struct
+    w = BagWriter(path)
+    from shimmy_ros.bag import qos_entry
+    w.add_topic('/fork_angle', 'std_msgs/msg/Float64', [qos_entry(1, 10, 1, 2)])
+    t0 = 1_000_000_000_000
+    for i in range(n):
+        w.write('/fork_angle', b'\x00\x01\x00\x00' + struct.pack('<d', float(i)),
+                t0 + i * period_ns, t0 + i * period_ns)
+    w.close()
+
+
+def test_replay_start_offset_and_loop(spinner, tmp_path):
+    from conftest import JointProbe
+    from shimmy_ros.replay import ReplayNode
+    path = tmp_path / 'small.mcap'
+    _synthetic(path)  # 100 messages over 0.5 s
+    sink = spinner.add(JointProbe('sink', topic='unused'))
+    got = []
+    sink.create_subscription(Float64, '/fork_angle', lambda m: got.append(m.data), 1000)
+    replay = spinner.add(ReplayNode(parameter_overrides=[
+        Parameter('file', value=str(path)), Parameter('start_offset', value=0.25),
+        Parameter('loop', value=True), Parameter('delay', value=1.0)]))
+    assert spinner.spin_until(lambda: replay.loops >= 2, 20.0)
+    replay.stop()
+    spinner.spin_for(0.2)
+    assert got[:50] == [float(i) for i in range(50, 100)]  # skipped the first 0.25 s
+    assert got[50:100] == [float(i) for i in range(50, 100)]  # and went round again
