@@ -20,7 +20,7 @@ def test_colcon_build_installs_executables_and_ament_marker(tmp_path):
                        cwd=tmp_path, capture_output=True, text=True, timeout=300, env=env)
     assert r.returncode == 0, r.stdout + r.stderr
     prefix = tmp_path / 'install' / 'shimmy_ros'
-    for exe in ('plant', 'controller', 'rig', 'shimmy'):
+    for exe in ('plant', 'controller', 'rig', 'recorder', 'replay', 'shimmy'):
         assert os.access(prefix / 'lib' / 'shimmy_ros' / exe, os.X_OK), exe
     assert (prefix / 'share' / 'ament_index' / 'resource_index' / 'packages' /
             'shimmy_ros').exists()
