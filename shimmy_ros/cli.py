@@ -7,6 +7,7 @@ same ``main`` with the same arguments.
 from __future__ import annotations
 
 import importlib
+import os
 import sys
 
 #: subcommand -> (module, help); the ROS executables are the same names in setup.py
@@ -42,9 +43,13 @@ def main(argv=None) -> int:
         return 2
     module_name, _, func = COMMANDS[name][0].partition(':')
     entry = getattr(importlib.import_module(module_name), func or 'main')
-    if name in TOOLS:
-        return entry(rest)
-    return entry([f'shimmy {name}'] + rest)
+    try:
+        if name in TOOLS:
+            return entry(rest)
+        return entry([f'shimmy {name}'] + rest)
+    except BrokenPipeError:  # `shimmy ... | head`: the reader left, not an error of ours
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
 
 
 if __name__ == '__main__':
