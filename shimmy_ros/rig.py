@@ -49,7 +49,6 @@ class RunMonitor(Node):
     def __init__(self, node_name: str = 'rig', **kwargs):
         super().__init__(node_name, **kwargs)
         self.values = declare_from_table(self, 'rig', lambda c: self.values.update(c))
-        self.rows = []      # (stamp ns, y, delta), filled by the rig from the plant
         self.events = []    # (stamp ns, node, {name: value})
         self.create_subscription(ParameterEvent, '/parameter_events', self._on_event, 100)
 
@@ -60,11 +59,11 @@ class RunMonitor(Node):
                                 {p.name: parameter_value_to_python(p.value)
                                  for p in msg.changed_parameters}))
 
-    def run_data(self, initial: dict) -> RunData:
-        """The same RunData the report reads from a file, from what this node received."""
+    def run_data(self, initial: dict, rows) -> RunData:
+        """The same RunData the report reads from a file, from rows (stamp ns, y, delta)."""
         run = RunData(initial=dict(initial))
-        if self.rows:
-            arr = np.array(self.rows, dtype=float)
+        if rows:
+            arr = np.array(rows, dtype=float)
             run.t0_ns = int(arr[0, 0])
             run.t = (arr[:, 0] - run.t0_ns) * 1e-9
             run.y, run.delta = arr[:, 1], arr[:, 2]
@@ -196,8 +195,7 @@ def main(args=None) -> int:
             except (OSError, ValueError) as exc:
                 print(f'cannot read the recording {rec.path}: {exc}', file=sys.stderr)
         if run is None or len(run.t) == 0:
-            nodes['monitor'].rows = list(nodes['plant'].history)
-            run = nodes['monitor'].run_data(nodes['initial'])
+            run = nodes['monitor'].run_data(nodes['initial'], list(nodes['plant'].history))
             source = 'this process'
         print(summary_text(nodes['plant'], nodes['controller'], run, source), flush=True)
         if rec is not None:
