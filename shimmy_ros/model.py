@@ -255,11 +255,12 @@ def linearise(p: ShimmyParams) -> LinearModel:
 def eigenvalues(p: ShimmyParams, lam=0.0) -> np.ndarray:
     """Eigenvalues [1/s] of the linearised model, loop closed by T = -lam delta_dot.
 
-    Sorted by descending real part; batch shape (..., n) when parameters are arrays.
+    Sorted by descending real part (of a conjugate pair, +Im first); batch shape (..., n)
+    when parameters or ``lam`` are arrays.
     """
     lin = linearise(p)
     ev = np.linalg.eigvals(lin.closed_loop(lam))
-    order = np.argsort(-ev.real - 1e-9 * np.abs(ev.imag), axis=-1)
+    order = np.argsort(-ev.real - 1e-9 * ev.imag, axis=-1)
     return np.take_along_axis(ev, order, -1)
 
 

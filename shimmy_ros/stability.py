@@ -15,7 +15,7 @@ from typing import Optional
 import numpy as np
 from scipy.optimize import brentq
 
-from .model import ShimmyParams, linearise
+from .model import ShimmyParams, eigenvalues, linearise
 
 #: parameters that can be swept or searched; 'lambda' is the controller gain
 SWEEPABLE = ('k', 'v', 'sigma', 'lambda', 'm', 'Izz', 'e', 'f', 'C')
@@ -34,20 +34,16 @@ def batch_eigenvalues(p: ShimmyParams, lam, param: Optional[str] = None, values=
     Sorted by descending real part in each row. ``lam`` is the damping gain [N m s/rad]
     (scalar, or an array broadcast with the values).
     """
-    if param is None:
-        values = np.zeros(1)
-    values = np.atleast_1d(np.asarray(values, dtype=float))
-    if param == 'lambda':
-        lin = linearise(p)
-        A = lin.closed_loop(values)
-    else:
-        pp = p.with_(**{param: values}) if param else p
-        lin = linearise(pp)
-        A = lin.closed_loop(np.broadcast_to(np.asarray(lam, dtype=float), values.shape))
-    A = np.broadcast_to(A, values.shape + A.shape[-2:])
-    ev = np.linalg.eigvals(A)
-    order = np.argsort(-ev.real - 1e-9 * ev.imag, axis=-1)
-    return np.take_along_axis(ev, order, -1)
+    values = np.atleast_1d(np.asarray(0.0 if param is None else values, dtype=float))
+    return _eigenvalues_at(p, lam, {param: values} if param else {}, values.shape)
+
+
+def _eigenvalues_at(p: ShimmyParams, lam, arrays: dict, shape) -> np.ndarray:
+    """:func:`model.eigenvalues` with some parameters (maybe 'lambda') given as arrays."""
+    arrays = dict(arrays)
+    lam = np.broadcast_to(np.asarray(arrays.pop('lambda', lam), dtype=float), shape)
+    ev = eigenvalues(p.with_(**arrays) if arrays else p, lam)
+    return np.broadcast_to(ev, shape + ev.shape[-1:])
 
 
 def describe(ev: complex) -> dict:
@@ -201,14 +197,8 @@ def tune_zeta(p: ShimmyParams, zeta: float, lam_max: float = 1e5) -> float:
 def chart(p: ShimmyParams, lam: float, x_param: str, x_values, y_param: str, y_values):
     """Growth rate [1/s] of the least-damped mode on the grid (len(y), len(x)), batched."""
     X, Yv = np.meshgrid(np.asarray(x_values, float), np.asarray(y_values, float))
-    flat = {x_param: X.ravel(), y_param: Yv.ravel()}
-    lam_v = flat.pop('lambda', lam)
-    pp = p.with_(**flat) if flat else p
-    lin = linearise(pp)
-    A = lin.closed_loop(np.broadcast_to(np.asarray(lam_v, float), X.ravel().shape))
-    A = np.broadcast_to(A, X.ravel().shape + A.shape[-2:])
-    g = np.max(np.linalg.eigvals(A).real, axis=-1)
-    return g.reshape(X.shape)
+    ev = _eigenvalues_at(p, lam, {x_param: X.ravel(), y_param: Yv.ravel()}, X.ravel().shape)
+    return ev[..., 0].real.reshape(X.shape)
 
 
 def _line_crossings(p, lam, fixed_param, fixed_value, free_param, lo, hi, n):
