@@ -192,18 +192,19 @@ class PlantNode(Node):
         T = self.sim.torque
         if self.start_ns is None:
             self.start_ns = self.get_clock().now().nanoseconds
+        stamp_ns = self.start_ns + int(round(self.sim.time * 1e9))  # simulated time
+        y, delta = float(x[Y_POS]), float(x[DELTA])
         js = JointState()
-        js.header.stamp = stamp_from_ns(self.start_ns + int(round(self.sim.time * 1e9)))
+        js.header.stamp = stamp_from_ns(stamp_ns)
         js.name = JOINT_NAMES
-        js.position = [float(x[Y_POS]), float(x[DELTA])]
+        js.position = [y, delta]
         js.velocity = [float(x[Y_DOT]), float(x[DELTA_DOT])]
         js.effort = [float(-self.sim.p.k * x[Y_POS]), float(T)]
         self.pub_joint.publish(js)
         if self.history is not None:
-            self.history.append((self.start_ns + int(round(self.sim.time * 1e9)),
-                                 float(x[Y_POS]), float(x[DELTA])))
-        self.pub_y.publish(Float64(data=float(x[Y_POS])))
-        self.pub_delta.publish(Float64(data=float(x[DELTA])))
+            self.history.append((stamp_ns, y, delta))
+        self.pub_y.publish(Float64(data=y))
+        self.pub_delta.publish(Float64(data=delta))
         self.pub_rate.publish(Float64(data=float(x[DELTA_DOT])))
         self.pub_Y.publish(Float64(data=float(x[Y_FORCE])))
         self.published += 1
