@@ -21,10 +21,11 @@ MONITOR_QOS = QoSProfile(
 
 
 
-def record_qos(reliability: ReliabilityPolicy) -> QoSProfile:
+def record_qos(reliability: ReliabilityPolicy,
+               durability: DurabilityPolicy = DurabilityPolicy.VOLATILE) -> QoSProfile:
     """A subscriber that keeps everything it is sent (1 s at 1 kHz), for recorders and probes."""
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=reliability,
-                      durability=DurabilityPolicy.VOLATILE)
+                      durability=durability)
 
 
 RECORD_QOS_BEST_EFFORT = record_qos(ReliabilityPolicy.BEST_EFFORT)

@@ -20,12 +20,12 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import Log, ParameterEvent
 from rclpy.node import Node
 from rclpy.parameter_client import AsyncParameterClient
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, HistoryPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
 from .bag import BagWriter, default_output, qos_entry, unique_path
-from .qos import RECORD_QOS_BEST_EFFORT, RECORD_QOS_RELIABLE
+from .qos import RECORD_QOS_BEST_EFFORT, RECORD_QOS_RELIABLE, record_qos
 from .ros_params import declare_from_table
 
 #: topics whose type and publisher QoS are known in advance (subscribed before discovery)
@@ -113,26 +113,23 @@ class RecorderNode(Node):
         if self.pending:
             types = dict(self.get_topic_names_and_types())
             for topic in list(self.pending):
-                if topic in types and self.get_publishers_info_by_topic(topic):
-                    try:
-                        msg_type = import_message_type(types[topic][0])
-                    except (ImportError, AttributeError, ValueError) as exc:
-                        self.get_logger().warning(f'cannot record {topic}: {exc}')
-                        self.pending.remove(topic)
-                        continue
-                    infos = self.get_publishers_info_by_topic(topic)
-                    best_effort = any(i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT
-                                      for i in infos)
-                    latched = all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                infos = self.get_publishers_info_by_topic(topic) if topic in types else []
+                if not infos:
+                    continue
+                self.pending.remove(topic)
+                try:
+                    msg_type = import_message_type(types[topic][0])
+                except (ImportError, AttributeError, ValueError) as exc:
+                    self.get_logger().warning(f'cannot record {topic}: {exc}')
+                    continue
+                # match every publisher: best effort if any is, latched only if all are
+                best_effort = any(i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT
                                   for i in infos)
-                    qos = QoSProfile(
-                        history=HistoryPolicy.KEEP_LAST, depth=1000,
-                        reliability=ReliabilityPolicy.BEST_EFFORT if best_effort
-                        else ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched
-                        else DurabilityPolicy.VOLATILE)
-                    self._subscribe(topic, msg_type, qos)
-                    self.pending.remove(topic)
+                latched = all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                              for i in infos)
+                self._subscribe(topic, msg_type, record_qos(
+                    ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
+                    DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE))
         self._snapshot_parameters()
 
     def _snapshot_parameters(self) -> None:

@@ -302,3 +302,20 @@ def test_replay_start_offset_and_loop(spinner, tmp_path):
     spinner.spin_for(0.2)
     assert got[:50] == [float(i) for i in range(50, 100)]  # skipped the first 0.25 s
     assert got[50:100] == [float(i) for i in range(50, 100)]  # and went round again
+
+
+def test_recorder_subscribes_to_an_unknown_topic_once_discovery_shows_it(spinner, tmp_path):
+    from rclpy.node import Node
+    from std_msgs.msg import String
+    out = tmp_path / 'chatter.mcap'
+    rec = spinner.add(RecorderNode(parameter_overrides=[
+        Parameter('output', value=str(out)), Parameter('topics', value=['/chatter'])]))
+    talker = spinner.add(Node('talker'))
+    pub = talker.create_publisher(String, '/chatter', 10)
+    for i in range(30):
+        pub.publish(String(data=f'hello {i}'))
+        spinner.spin_for(0.1)
+    rec.close()
+    topics = {t.topic: t for t in bag_info(out)['topics']}
+    assert topics['/chatter'].type == 'std_msgs/msg/String'
+    assert 10 <= topics['/chatter'].count <= 30  # from the first discovery poll on
