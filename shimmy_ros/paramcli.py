@@ -18,6 +18,8 @@ from rcl_interfaces.msg import ParameterType
 from rclpy.parameter import get_parameter_value
 from rclpy.parameter_client import AsyncParameterClient
 
+from .spin import split_ros_args
+
 _TYPE_STRING = {
     ParameterType.PARAMETER_BOOL: 'boolean', ParameterType.PARAMETER_INTEGER: 'integer',
     ParameterType.PARAMETER_DOUBLE: 'double', ParameterType.PARAMETER_STRING: 'string',
@@ -189,10 +191,7 @@ def run(args, node) -> int:
 
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    ros_args = []
-    if '--ros-args' in argv:
-        i = argv.index('--ros-args')
-        argv, ros_args = argv[:i], argv[i:]
+    argv, ros_args = split_ros_args(argv)
     args = _parser().parse_args(argv)
     rclpy.init(args=['shimmy_param'] + ros_args)
     node = rclpy.create_node(f'shimmy_param_{int(time.time() * 1e3) % 100000000}',

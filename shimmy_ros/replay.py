@@ -193,14 +193,11 @@ def cli_to_ros_args(argv) -> list:
 
 
 def main(args=None) -> int:
-    from .spin import run_nodes
+    from .spin import run_nodes, split_ros_args
     args = sys.argv if args is None else args
-    if '--ros-args' not in args[1:2] and len(args) > 1 and not args[1].startswith('-'):
-        extra = []
-        if '--ros-args' in args:
-            i = args.index('--ros-args')
-            args, extra = args[:i], args[i + 1:]
-        args = [args[0]] + cli_to_ros_args(args[1:]) + extra
+    if len(args) > 1 and not args[1].startswith('-'):  # shimmy replay FILE [options]
+        head, ros_args = split_ros_args(args)
+        args = [head[0]] + cli_to_ros_args(head[1:]) + ros_args[1:]
     nodes = []
 
     def make():

@@ -31,6 +31,7 @@ from .plant import PlantNode
 from .recorder import READY_LINE
 from .report import Change, RunData, load_run, segments, table_text
 from .ros_params import declare_from_table
+from .spin import split_ros_args
 
 RECORDER_WAIT_S = 20.0
 
@@ -102,17 +103,13 @@ def summary_text(plant: PlantNode, controller: ControllerNode, run: RunData,
     return '\n'.join(lines)
 
 
-def _ros_args(args: list) -> list:
-    return args[args.index('--ros-args'):] if '--ros-args' in args else []
-
-
 class Recording:
     """The recorder process beside the rig."""
 
     def __init__(self, output: str, args: list):
         self.path = unique_path(Path(output)) if output else default_output()
-        cmd = [sys.executable, '-m', 'shimmy_ros.recorder'] + (_ros_args(args) or ['--ros-args']) \
-            + ['-p', f'output:={self.path}']
+        cmd = [sys.executable, '-m', 'shimmy_ros.recorder'] + \
+            (split_ros_args(args)[1] or ['--ros-args']) + ['-p', f'output:={self.path}']
         self.proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                                      text=True)
         self.ready = threading.Event()

@@ -8,6 +8,14 @@ import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
 
+def split_ros_args(argv: list) -> tuple[list, list]:
+    """(arguments before ``--ros-args``, ``--ros-args`` and what follows it)."""
+    if '--ros-args' not in argv:
+        return list(argv), []
+    i = argv.index('--ros-args')
+    return list(argv[:i]), list(argv[i:])
+
+
 def run_nodes(make_nodes, args=None, until=None, on_exit=None) -> int:
     """rclpy.init(args), spin the nodes ``make_nodes()`` returns, shut down cleanly.
 
