@@ -102,7 +102,7 @@ def _fork_terms(y, delta, delta_dot, T, p: ShimmyParams, xp):
     return s, c, inertia, torque_without_Y, Y_lever, lateral_without_Y
 
 
-def relaxed_derivatives(x: Sequence, T, p: ShimmyParams):
+def relaxed_derivatives(x: Sequence, T, p: ShimmyParams, xp=None):
     """Time derivative of the full state for the relaxed tyre (eqs. 23-26, 28).
 
     Tyre (eq. 26): sigma / |v_long| * Y_dot + Y = -C v_lat / |v_long|, with
@@ -110,7 +110,7 @@ def relaxed_derivatives(x: Sequence, T, p: ShimmyParams):
     v_long = v cos(delta) + y_dot sin(delta) (eq. 21).
     """
     y, y_dot, delta, delta_dot, Y = x
-    xp = _xp(y, y_dot, delta, delta_dot, Y, T, p.k, p.v, p.sigma, p.C, p.m)
+    xp = xp or _xp(y, y_dot, delta, delta_dot, Y, T, p.k, p.v, p.sigma, p.C, p.m)
     s, c, inertia, torque0, lever, lateral0 = _fork_terms(y, delta, delta_dot, T, p, xp)
     delta_ddot = (torque0 - lever * Y) / inertia
     y_ddot = (lateral0 + Y * c + p.m * p.f * c * delta_ddot) / p.m
@@ -120,7 +120,7 @@ def relaxed_derivatives(x: Sequence, T, p: ShimmyParams):
     return (y_dot, y_ddot, delta_dot, delta_ddot, Y_dot)
 
 
-def nonholonomic_solution(y, delta, delta_dot, T, p: ShimmyParams):
+def nonholonomic_solution(y, delta, delta_dot, T, p: ShimmyParams, xp=None):
     """No side slip (eq. 29): returns (y_dot, y_ddot, delta_ddot, Y) for the given state.
 
     The constraint v_lat = y_dot cos - v sin - e delta_dot = 0 fixes y_dot; its time
@@ -128,7 +128,7 @@ def nonholonomic_solution(y, delta, delta_dot, T, p: ShimmyParams):
     the three equations (24), (25)+(28) and the constraint for y_ddot, delta_ddot and the
     constraint force Y, solved here in closed form.
     """
-    xp = _xp(y, delta, delta_dot, T, p.k, p.v, p.m)
+    xp = xp or _xp(y, delta, delta_dot, T, p.k, p.v, p.m)
     s, c, inertia, torque0, lever, lateral0 = _fork_terms(y, delta, delta_dot, T, p, xp)
     y_dot = (p.v * s + p.e * delta_dot) / c
     r3 = (y_dot * s + p.v * c) * delta_dot
@@ -141,10 +141,10 @@ def nonholonomic_solution(y, delta, delta_dot, T, p: ShimmyParams):
     return y_dot, y_ddot, delta_ddot, Y
 
 
-def nonholonomic_derivatives(x: Sequence, T, p: ShimmyParams):
+def nonholonomic_derivatives(x: Sequence, T, p: ShimmyParams, xp=None):
     """Time derivative of the dynamic state (y, delta, delta_dot) of the no-slip model."""
     y, delta, delta_dot = x
-    y_dot, _, delta_ddot, _ = nonholonomic_solution(y, delta, delta_dot, T, p)
+    y_dot, _, delta_ddot, _ = nonholonomic_solution(y, delta, delta_dot, T, p, xp)
     return (y_dot, delta_dot, delta_ddot)
 
 
@@ -277,37 +277,75 @@ def shimmy_eigenvalue(p: ShimmyParams, lam=0.0):
 # --------------------------------------------------------------------------------------------
 
 class Integrator:
-    """Fixed-step exponential Rosenbrock-Euler integrator for the dynamic state.
+    """Fixed-step exponential integrator (ETD2RK, Cox & Matthews 2002) for the dynamic state.
 
-    One step of length h: x+ = x + h phi1(h J) f(x), with J the Jacobian of f at x and
-    phi1(z) = (e^z - 1)/z, evaluated by one matrix exponential of the augmented matrix
-    [[hJ, h f], [0, 0]]. It is exact for linear dynamics, so the eigenvalues of the
-    linearisation are reproduced whatever the step, and it is stable for any stiffness
-    (the tyre pole v/sigma can reach 1e5 1/s within the allowed parameters); for the
-    nonlinear terms it is second-order accurate. T is held constant over the step (ZOH).
+    The derivative is split as f(x, T) = A x + g(x, T), with ``A`` the linearisation about
+    the straight run (:func:`linearise`, the numerical Jacobian of the same derivative
+    function) and g the rest (the torque and every nonlinear term). With E = e^{hA} and
+    h phi1(hA), h phi2(hA) from one matrix exponential per parameter set, one step of h is::
+
+        a  = x + h phi1 f(x)                    (exponential Euler)
+        x+ = a + h phi2 (g(a) - g(x))           = x + G1 f(x) + G2 f(a)
+
+    with G1 = h phi1 - h phi2 E and G2 = h phi2. It is exact for linear dynamics (the
+    eigenvalues of the linearisation are reproduced whatever the step), stable for any
+    stiffness of the linear part (the tyre pole v/sigma reaches 1e5 1/s within the allowed
+    parameters), and second order in the nonlinear terms. T is held over the step (ZOH).
+
+    A step is two derivative evaluations and three small matrix-vector products on plain
+    floats: no numpy call and no matrix exponential in the real-time loop (the matrices
+    are recomputed only when the parameters change).
     """
 
-    def step(self, dyn: np.ndarray, T: float, p: ShimmyParams, h: float) -> np.ndarray:
-        idx = DYNAMIC_STATES[p.tyre_model]
-        x = [float(v) for v in dyn]
-        n = len(x)
-        fx = dynamic_derivatives(x, T, p)
-        # Central-difference Jacobian on plain floats (the real-time path: no numpy per entry)
-        aug = np.zeros((n + 1, n + 1))
-        for j in range(n):
-            hj = 1e-6 * (_STATE_SCALE[idx[j]] + abs(x[j]))
-            xp = x.copy()
-            xm = x.copy()
-            xp[j] += hj
-            xm[j] -= hj
-            fp = dynamic_derivatives(xp, T, p)
-            fm = dynamic_derivatives(xm, T, p)
-            scale = h / (2.0 * hj)
-            for i in range(n):
-                aug[i, j] = (fp[i] - fm[i]) * scale
-        for i in range(n):
-            aug[i, n] = h * fx[i]
-        return np.asarray(dyn, dtype=float) + expm(aug)[:n, n]
+    def __init__(self, p: ShimmyParams, h: float):
+        self.p = p
+        self.h = float(h)
+        lin = linearise(p)
+        A = lin.A
+        n = A.shape[0]
+        # exp([[hA, I, 0], [0, 0, I], [0, 0, 0]]) = [[E, phi1, phi2], [0, I, I], [0, 0, I]]
+        block = np.zeros((3 * n, 3 * n))
+        block[:n, :n] = self.h * A
+        block[:n, n:2 * n] = np.eye(n)
+        block[n:2 * n, 2 * n:] = np.eye(n)
+        ex = expm(block)
+        E, phi1, phi2 = ex[:n, :n], ex[:n, n:2 * n], ex[:n, 2 * n:]
+        # the matrices as tuples of row tuples: the step is pure Python float arithmetic
+        rows = lambda M: tuple(tuple(float(v) for v in r) for r in M)  # noqa: E731
+        self.M1 = rows(self.h * phi1)
+        self.G1 = rows(self.h * phi1 - self.h * phi2 @ E)
+        self.G2 = rows(self.h * phi2)
+        self.n = n
+        self._affine = _affine_map(n)
+        self._affine2 = _affine_map(2 * n)
+        self.G = tuple(r1 + r2 for r1, r2 in zip(self.G1, self.G2))  # [G1 G2] row by row
+        if p.tyre_model == 'relaxed':
+            self._f = lambda x, T: relaxed_derivatives(x, T, p, math)  # floats only here
+        else:
+            self._f = lambda x, T: nonholonomic_derivatives(x, T, p, math)
+
+    def step(self, dyn: Sequence, T: float) -> list:
+        """One step of h from the dynamic state ``dyn`` with torque T [N m] held."""
+        f = self._f
+        fx = f(dyn, T)
+        fa = f(self._affine(dyn, self.M1, fx), T)
+        return self._affine2(dyn, self.G, fx + fa)
+
+
+def _affine_map(n: int):
+    """``(x, M, v) -> [x_i + sum_j M[i][j] v[j]]`` for a vector v of length n, unrolled.
+
+    Written out term by term (``r0*v0 + r1*v1 + ...``) it is 2-3x faster on plain floats
+    than ``sum(map(mul, row, v))`` or a numpy call, which is what the step budget needs.
+    """
+    vs = ', '.join(f'v{j}' for j in range(n))
+    rs = ', '.join(f'r{j}' for j in range(n))
+    terms = ' + '.join(f'r{j} * v{j}' for j in range(n))
+    code = (f'def affine(x, M, v):\n    {vs}, = v\n'
+            f'    return [xi + {terms} for xi, ({rs},) in zip(x, M)]\n')
+    namespace: dict = {}
+    exec(code, namespace)  # noqa: S102 - generated from n only
+    return namespace['affine']
 
 
 def simulate(p: ShimmyParams, duration: float, dt: float = 1e-3, delta0: float = 0.01,
@@ -340,7 +378,7 @@ class Simulator:
     def __init__(self, p: ShimmyParams, dt: float, delta0: float = 0.01, y0: float = 0.0):
         self.p = p
         self.dt = float(dt)
-        self.integrator = Integrator()
+        self.integrator = Integrator(p, self.dt)
         self.delta0 = float(delta0)
         self.y0 = float(y0)
         self.steps = 0
@@ -362,13 +400,18 @@ class Simulator:
 
     def set_params(self, p: ShimmyParams) -> None:
         self.p = p
+        self.integrator = Integrator(p, self.dt)
         self.state = to_full(to_dynamic(self.state, p.tyre_model), self.torque, p)
 
     def step(self, T: float = 0.0) -> np.ndarray:
         """Advance one step of dt with torque T [N m] held; returns the new full state."""
-        self.torque = float(T)
-        dyn = to_dynamic(self.state, self.p.tyre_model)
-        dyn = self.integrator.step(dyn, self.torque, self.p, self.dt)
-        self.state = to_full(dyn, self.torque, self.p)
+        self.torque = T = float(T)
+        full = self.state.tolist()
+        if self.p.tyre_model == 'relaxed':
+            self.state = np.array(self.integrator.step(full, T))
+        else:
+            y, delta, delta_dot = self.integrator.step([full[0], full[2], full[3]], T)
+            y_dot, _, _, Y = nonholonomic_solution(y, delta, delta_dot, T, self.p, math)
+            self.state = np.array([y, y_dot, delta, delta_dot, Y])
         self.steps += 1
         return self.state
