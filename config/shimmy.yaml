@@ -17,8 +17,10 @@
     y0: 0.0  # Initial king-pin displacement (start and ~/reset) [m]
     rate_hz: 1000.0  # Physics step rate (fixed step 1/rate_hz) [Hz]
     publish_rate_hz: 1000.0  # State publish rate; the controller closes the loop at this rate [Hz]
-    torque_timeout: 0.5  # steer_torque older than this is dropped to 0 (0 = hold forever) [s]
-    max_catchup_steps: 50  # Most physics steps one late timer callback may run to catch up
+    torque_timeout: 0.5  # steer_torque older than this (simulated time) is dropped to 0 (0 = hold forever) [s]
+    max_catchup_steps: 50  # Most physics steps one late callback may run to catch up
+    real_time_factor: 1.0  # Simulated seconds per wall second: 1 = real time; off 1 the plant publishes /clock and each step waits for the answer to the last state (lockstep); 0 = as fast as the loop goes
+    answer_timeout: 0.1  # Lockstep: longest wall-clock wait for the answer to a state before the step runs with the torque held (a miss); in real time the wait ends half a step past the step's slot [s]
 /controller:
   ros__parameters:
     lambda: 0.0  # Damping gain of T = -lambda * delta_dot [N m s/rad]
@@ -26,7 +28,7 @@
     enabled: true  # Publish the damping torque (false: publish 0)
 /rig:
   ros__parameters:
-    duration: 10.0  # Length of the run; 0 = until Ctrl-C [s]
+    duration: 10.0  # Length of the run in simulated time; 0 = until Ctrl-C [s]
     record: true  # Record the run to MCAP (a recorder process beside the rig)
     output: ''  # MCAP file of the run; '' = runs/shimmy_<date>_<time>.mcap; never overwritten
 /recorder:

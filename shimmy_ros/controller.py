@@ -27,7 +27,8 @@ class ControllerNode(Node):
         super().__init__(node_name, **kwargs)
         self.values = declare_from_table(self, 'controller', self.values_changed)
         self.pub = self.create_publisher(Float64, 'steer_torque', CONTROL_QOS)
-        self.create_subscription(Float64, 'fork_rate', self._on_rate, CONTROL_QOS)
+        self.rate_sub = self.create_subscription(Float64, 'fork_rate', self._on_rate,
+                                                 CONTROL_QOS)
         self.bad_msgs = 0
         self.handled = 0
         self.get_logger().info(f'controller running: lambda={self.values["lambda"]:g} N m s/rad')

@@ -87,9 +87,18 @@ TABLE: tuple[Param, ...] = (
           'State publish rate; the controller closes the loop at this rate', 1.0, 10000.0,
           read_only=True, positive=True),
     Param('torque_timeout', 'plant', 0.5, 's',
-          'steer_torque older than this is dropped to 0 (0 = hold forever)', 0.0, 60.0),
+          'steer_torque older than this (simulated time) is dropped to 0 (0 = hold forever)',
+          0.0, 60.0),
     Param('max_catchup_steps', 'plant', 50, '',
-          'Most physics steps one late timer callback may run to catch up', 1, 10000),
+          'Most physics steps one late callback may run to catch up', 1, 10000),
+    Param('real_time_factor', 'plant', 1.0, '',
+          'Simulated seconds per wall second: 1 = real time; off 1 the plant publishes /clock '
+          'and each step waits for the answer to the last state (lockstep); 0 = as fast as '
+          'the loop goes', 0.0, 1000.0, read_only=True),
+    Param('answer_timeout', 'plant', 0.1, 's',
+          'Lockstep: longest wall-clock wait for the answer to a state before the step runs '
+          'with the torque held (a miss); in real time the wait ends half a step past the '
+          "step's slot", 1e-4, 10.0),
     # controller
     Param('lambda', 'controller', 0.0, 'N m s/rad', 'Damping gain of T = -lambda * delta_dot',
           0.0, 1e6),
@@ -97,7 +106,8 @@ TABLE: tuple[Param, ...] = (
           0.0, 1e6),
     Param('enabled', 'controller', True, '', 'Publish the damping torque (false: publish 0)'),
     # rig (the composed process)
-    Param('duration', 'rig', 10.0, 's', 'Length of the run; 0 = until Ctrl-C', 0.0, 86400.0),
+    Param('duration', 'rig', 10.0, 's', 'Length of the run in simulated time; 0 = until Ctrl-C',
+          0.0, 86400.0),
     Param('record', 'rig', True, '', 'Record the run to MCAP (a recorder process beside the rig)'),
     Param('output', 'rig', '', '',
           "MCAP file of the run; '' = runs/shimmy_<date>_<time>.mcap; never overwritten"),

@@ -1,14 +1,20 @@
-"""Plant node: integrates the shimmy model in real time and publishes its state.
+"""Plant node: integrates the shimmy model and publishes its state, in real time or lockstep.
 
 Thin adapter around :class:`shimmy_ros.model.Simulator` (the physics) and
-:class:`shimmy_ros.pacing.WallClockPacer` (how many steps are due on the wall clock).
+:class:`shimmy_ros.stepping.StepScheduler` (when the next step may run: its wall-clock slot,
+and the controller's answer to the last state).
 
 Topics (relative names, so namespaces and remapping work):
   publishes  ``joint_states`` (sensor_msgs/JointState), ``king_pin_displacement`` [m],
              ``fork_angle`` [rad], ``fork_rate`` [rad/s], ``tyre_force`` [N] (std_msgs/Float64),
-             ``/diagnostics`` (pacing error, overruns, step time) at 1 Hz
+             ``/diagnostics`` (timing, answered/missed, latency) at 1 Hz, and off real time
+             ``/clock`` (rosgraph_msgs/Clock, the simulated time)
   subscribes ``steer_torque`` (std_msgs/Float64, N m)
 Service ``~/reset`` (std_srvs/Trigger): back to (y0, delta0) at rest, the run goes on.
+
+Stepping is event-driven, all in the executor's thread: a wall-clock timer takes the steps
+whose slot has come, and the torque callback takes the next one as soon as the answer it
+waited for is in (lockstep runs entirely on answers: one round trip per step).
 """
 from __future__ import annotations
 
@@ -19,19 +25,25 @@ import time
 
 from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
 from . import params as table
 from .model import DELTA, DELTA_DOT, Simulator, Y_DOT, Y_FORCE, Y_POS
-from .pacing import WallClockPacer
-from .qos import CONTROL_QOS, MONITOR_QOS
+from .qos import CLOCK_QOS, CONTROL_QOS, MONITOR_QOS
 from .ros_params import declare_from_table
+from .stepping import StepScheduler, window_percentiles
 
 JOINT_NAMES = ['king_pin_lateral', 'fork_steer']
 _MODEL_KEYS = ('m', 'Izz', 'e', 'f', 'C', 'k', 'v', 'sigma', 'tyre_model')
+#: wall-clock period of the timer when steps have no slots (real_time_factor 0) [s]
+FREE_RUN_TICK = 1e-3
+#: simulated time between two /clock messages off real time [s]
+CLOCK_PERIOD = 0.01
 
 
 def stamp_from_ns(ns: int) -> TimeMsg:
@@ -55,7 +67,9 @@ class PlantNode(Node):
             self.get_logger().warning(
                 f'publish_rate_hz {v["publish_rate_hz"]} does not divide rate_hz '
                 f'{v["rate_hz"]}: publishing every {self.publish_every} steps')
-        self.pacer = WallClockPacer(self.sim.dt, v['max_catchup_steps'])
+        self.scheduler = StepScheduler(self.sim.dt, v['real_time_factor'], v['answer_timeout'],
+                                       v['max_catchup_steps'])
+        self.lockstep = self.scheduler.lockstep
 
         self.pub_joint = self.create_publisher(JointState, 'joint_states', MONITOR_QOS)
         self.pub_y = self.create_publisher(Float64, 'king_pin_displacement', MONITOR_QOS)
@@ -63,27 +77,43 @@ class PlantNode(Node):
         self.pub_rate = self.create_publisher(Float64, 'fork_rate', CONTROL_QOS)
         self.pub_Y = self.create_publisher(Float64, 'tyre_force', MONITOR_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.pub_clock = self.create_publisher(ClockMsg, '/clock', CLOCK_QOS) \
+            if self.lockstep else None
+        #: /clock goes out every CLOCK_PERIOD of simulated time (every node that uses sim
+        #: time takes each one in a Python callback: at every step that would cost more
+        #: than the step itself)
+        self.clock_every = max(1, int(round(CLOCK_PERIOD / self.sim.dt)))
         self.torque_sub = self.create_subscription(Float64, 'steer_torque', self._on_torque,
                                                    CONTROL_QOS)
         self.create_service(Trigger, '~/reset', self._on_reset)
 
         self.torque = 0.0            #: last commanded torque [N m]
-        self.torque_stamp = None     #: wall time it arrived [s]
+        self.torque_time = None      #: simulated time it arrived [s]
         self.torque_timed_out = False
         self.bad_torque_msgs = 0
         self.state_resets = 0        #: non-finite states recovered by a reset
         self.published = 0           #: joint_states messages published
-        self.step_time_total = 0.0
-        self.start_ns = None         #: ROS time [ns] of simulated time 0
+        self.step_time_total = 0.0   #: CPU time in steps and publishing [s]
+        #: ROS time [ns] of simulated time 0: the wall clock at the start in real time, 0 in
+        #: lockstep (so two runs stamp their states alike)
+        self.start_ns = 0 if self.lockstep else None
         self.end_step = None         #: stop stepping at this step count (None: never)
+        self.end_wall = None         #: monotonic time the last step ran [s]
+        self._last_window = {}
 
-        self.timer = self.create_timer(self.sim.dt, self._on_timer)
+        # a steady clock: stepping follows the wall clock even when the node uses sim time
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        period = self.scheduler.wall_dt or FREE_RUN_TICK
+        self.timer = self.create_timer(period, self._on_timer, clock=steady)
         self.started = autostart
         if not autostart:
             self.timer.cancel()  # start() begins stepping (the rig waits for its recorder)
-        self.diag_timer = self.create_timer(1.0, self._publish_diagnostics)
+        self.diag_timer = self.create_timer(1.0, self._publish_diagnostics, clock=steady)
+        mode = 'real time' if not self.lockstep else \
+            f'lockstep, real_time_factor {v["real_time_factor"]:g}' + \
+            (' (as fast as the loop goes)' if v['real_time_factor'] == 0 else '')
         self.get_logger().info(
-            f'plant running: {self.sim.p.tyre_model} tyre, k={self.sim.p.k:g} N/m, '
+            f'plant running ({mode}): {self.sim.p.tyre_model} tyre, k={self.sim.p.k:g} N/m, '
             f'v={self.sim.p.v:g} m/s, sigma={self.sim.p.sigma:g} m, step {self.sim.dt*1e3:g} ms')
 
     # ---------------------------------------------------------------- parameters
@@ -94,7 +124,9 @@ class PlantNode(Node):
         if 'delta0' in changed or 'y0' in changed:
             self.sim.delta0, self.sim.y0 = self.values['delta0'], self.values['y0']
         if 'max_catchup_steps' in changed:
-            self.pacer.max_catchup = int(changed['max_catchup_steps'])
+            self.scheduler.max_catchup = int(changed['max_catchup_steps'])
+        if 'answer_timeout' in changed:
+            self.scheduler.answer_timeout = float(changed['answer_timeout'])
 
     # ---------------------------------------------------------------- inputs
     def _on_torque(self, msg: Float64) -> None:
@@ -106,8 +138,11 @@ class PlantNode(Node):
                 throttle_duration_sec=1.0)
             return
         self.torque = T
-        self.torque_stamp = time.monotonic()
+        self.torque_time = self.sim.time
         self.torque_timed_out = False
+        now = time.monotonic()
+        if self.scheduler.torque_arrived(now) and self.started:
+            self._run(now)   # the step that waited for this answer
 
     def _on_reset(self, request, response):
         self.sim.reset()
@@ -117,10 +152,12 @@ class PlantNode(Node):
         self.get_logger().info(response.message)
         return response
 
-    def applied_torque(self, now_mono: float) -> float:
+    def applied_torque(self) -> float:
+        """The torque for the next step [N m]: the last one, or 0 once it is older than
+        torque_timeout of simulated time."""
         timeout = self.values['torque_timeout']
-        if self.torque_stamp is not None and timeout > 0 and \
-                now_mono - self.torque_stamp > timeout:
+        if self.torque_time is not None and timeout > 0 and \
+                self.sim.time - self.torque_time > timeout:
             if not self.torque_timed_out:
                 self.get_logger().warning(
                     f'no steer_torque for {timeout} s: applying 0 N m until one arrives')
@@ -130,22 +167,13 @@ class PlantNode(Node):
 
     # ---------------------------------------------------------------- stepping
     def _on_timer(self) -> None:
-        if self.start_ns is None:
-            self.start_ns = self.get_clock().now().nanoseconds
-        n = self.pacer.due(time.monotonic())
-        if self.end_step is not None:
-            remaining = self.end_step - self.sim.steps
-            if remaining <= 0:
-                self.timer.cancel()
-                return
-            n = min(n, remaining)
-        if n:
-            self.advance(n)
+        self._run(time.monotonic())
 
     def start(self) -> None:
         if not self.started:
             self.started = True
             self.timer.reset()
+            self._run(time.monotonic())
 
     def stop_at(self, sim_time: float) -> None:
         """Stop stepping once simulated time reaches sim_time [s] (the rig's duration)."""
@@ -155,26 +183,40 @@ class PlantNode(Node):
     def finished(self) -> bool:
         return self.end_step is not None and self.sim.steps >= self.end_step
 
-    def poll_torque(self) -> None:
-        """Take a steer_torque that has arrived but not been dispatched yet.
-
-        In a single-threaded executor a due timer is served before a ready subscription, so
-        the controller's answer to the last state would otherwise wait one more step. The
-        executor's own take then finds nothing and skips (rclpy handles that).
-        """
-        try:
-            with self.torque_sub.handle:
-                taken = self.torque_sub.handle.take_message(Float64, False)
-        except Exception:  # noqa: BLE001 - never let this optimisation stop the plant
-            return
-        if taken is not None:
-            self._on_torque(taken[0])
+    def _run(self, now: float) -> None:
+        """Take every step that may run now: those whose slot has come, each after the
+        answer to the state before it (or after the wait for it is over)."""
+        sched = self.scheduler
+        if sched.t0 is None:
+            # slots on the timer's own schedule, so a tick never comes just before its slot
+            nxt = self.timer.time_until_next_call() if sched.wall_dt else None
+            nominal = now + 1e-9 * nxt - sched.wall_dt if nxt is not None else now
+            sched.start(min(now, nominal))
+            if self.start_ns is None:
+                self.start_ns = self.get_clock().now().nanoseconds
+        t_cpu = time.perf_counter()
+        for _ in range(sched.max_catchup):
+            if self.finished:
+                self.timer.cancel()
+                if self.end_wall is None:
+                    self.end_wall = now
+                    self._publish_diagnostics()   # the final counts, for the recording
+                break
+            if not sched.may_step(now):
+                break
+            self.advance(1)
+            sched.stepped(now)
+            if self.sim.steps % self.publish_every == 0:
+                sched.state_published(time.monotonic())
+            if sched.pending_since is not None:
+                break   # the torque callback takes the next step
+            now = time.monotonic()
+        self.step_time_total += time.perf_counter() - t_cpu
 
     def advance(self, n: int) -> None:
-        """Run n physics steps, publishing every publish_every-th (wall-clock free)."""
-        self.poll_torque()
-        T = self.applied_torque(time.monotonic())
-        t_cpu = time.perf_counter()
+        """Run n physics steps with the applied torque, publishing every publish_every-th
+        (no pacing, no waiting: :meth:`_run` decides when)."""
+        T = self.applied_torque()
         for _ in range(n):
             state = self.sim.step(T)
             if not all(map(math.isfinite, state)):
@@ -185,57 +227,67 @@ class PlantNode(Node):
                 self.sim.reset()
             if self.sim.steps % self.publish_every == 0:
                 self.publish_state()
-        self.step_time_total += time.perf_counter() - t_cpu
 
     def publish_state(self) -> None:
-        x = self.sim.state
+        y, y_dot, delta, delta_dot, Y = self.sim.state.tolist()
         T = self.sim.torque
         if self.start_ns is None:
             self.start_ns = self.get_clock().now().nanoseconds
-        stamp_ns = self.start_ns + int(round(self.sim.time * 1e9))  # simulated time
-        y, delta = float(x[Y_POS]), float(x[DELTA])
+        stamp_ns = self.start_ns + self.sim.steps * int(round(self.sim.dt * 1e9))
+        stamp = stamp_from_ns(stamp_ns)
+        if self.pub_clock is not None and self.sim.steps % self.clock_every == 0:
+            self.pub_clock.publish(ClockMsg(clock=stamp))
         js = JointState()
-        js.header.stamp = stamp_from_ns(stamp_ns)
+        js.header.stamp = stamp
         js.name = JOINT_NAMES
         js.position = [y, delta]
-        js.velocity = [float(x[Y_DOT]), float(x[DELTA_DOT])]
-        js.effort = [float(-self.sim.p.k * x[Y_POS]), float(T)]
+        js.velocity = [y_dot, delta_dot]
+        js.effort = [-self.sim.p.k * y, T]
+        self.pub_rate.publish(Float64(data=delta_dot))   # first: the controller waits on it
         self.pub_joint.publish(js)
         if self.history is not None:
             self.history.append((stamp_ns, y, delta))
         self.pub_y.publish(Float64(data=y))
         self.pub_delta.publish(Float64(data=delta))
-        self.pub_rate.publish(Float64(data=float(x[DELTA_DOT])))
-        self.pub_Y.publish(Float64(data=float(x[Y_FORCE])))
+        self.pub_Y.publish(Float64(data=Y))
         self.published += 1
 
     # ---------------------------------------------------------------- diagnostics
     def diagnostics(self) -> dict:
-        now = time.monotonic()
         steps = max(1, self.sim.steps)
-        return {
-            'sim_time_s': self.sim.time,
-            'steps': self.sim.steps,
-            'published': self.published,
-            'pacing_error_ms': 1e3 * self.pacer.pacing_error(now),
-            'mean_lateness_ms': 1e3 * self.pacer.mean_lateness,
-            'max_lateness_ms': 1e3 * self.pacer.lateness_max,
-            'overruns': self.pacer.overruns,
-            'slips': self.pacer.slips,
-            'max_steps_due': self.pacer.max_due,
+        t0 = self.scheduler.t0
+        wall = ((self.end_wall or time.monotonic()) - t0) if t0 is not None else 0.0
+        d = {'sim_time_s': self.sim.time, 'wall_s': wall,
+             'speed': self.sim.time / wall if wall > 0 else math.nan,
+             'steps': self.sim.steps, 'published': self.published,
+             'real_time_factor': self.scheduler.real_time_factor}
+        d.update(self.scheduler.counts())
+        d.update({f'window_{k}': v for k, v in self._last_window.items()})
+        d.update({
+            'slipped_s': self.scheduler.slipped_s,
             'mean_step_us': 1e6 * self.step_time_total / steps,
             'torque_Nm': self.sim.torque,
             'bad_torque_msgs': self.bad_torque_msgs,
             'state_resets': self.state_resets,
-        }
+        })
+        return d
 
     def _publish_diagnostics(self) -> None:
+        w = window_percentiles(self.scheduler.latency.take_window())
+        self._last_window = {'latency_p50_ms': 1e3 * w['p50'], 'latency_p99_ms': 1e3 * w['p99'],
+                             'latency_max_ms': 1e3 * w['max']}
         d = self.diagnostics()
-        late = d['overruns'] > 0 or d['slips'] > 0
+        problems = []
+        if d['missed']:
+            problems.append(f'{d["missed"]} states unanswered')
+        if d['slips']:
+            problems.append(f'{d["slips"]} slips')
+        if self.scheduler.late_steps:
+            problems.append(f'{self.scheduler.late_steps} steps late')
         status = DiagnosticStatus(
-            level=DiagnosticStatus.WARN if late else DiagnosticStatus.OK,
-            name=f'{self.get_name()}: real-time pacing',
-            message='late steps caught up' if late else 'on time',
+            level=DiagnosticStatus.WARN if problems else DiagnosticStatus.OK,
+            name=f'{self.get_name()}: control loop',
+            message='; '.join(problems) if problems else 'every state answered, on time',
             hardware_id='shimmy_ros')
         status.values = [KeyValue(key=k, value=f'{v:.6g}' if isinstance(v, float) else str(v))
                          for k, v in d.items()]

@@ -30,3 +30,8 @@ def record_qos(reliability: ReliabilityPolicy,
 
 RECORD_QOS_BEST_EFFORT = record_qos(ReliabilityPolicy.BEST_EFFORT)
 RECORD_QOS_RELIABLE = record_qos(ReliabilityPolicy.RELIABLE)
+
+#: /clock as rclpy's TimeSource subscribes it (and rclcpp's ClockQoS): newest only
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                       reliability=ReliabilityPolicy.BEST_EFFORT,
+                       durability=DurabilityPolicy.VOLATILE)

@@ -14,6 +14,7 @@ from __future__ import annotations
 import importlib
 import json
 import sys
+import time
 from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -86,12 +87,18 @@ class RecorderNode(Node):
     def _subscribe(self, topic: str, msg_type, qos: QoSProfile) -> None:
         type_name = type_name_of(msg_type)
 
-        def on_message(data: bytes, info: dict) -> None:
+        # message-only callback: the EventsExecutor of rclpy 7.1.x fails on callbacks that
+        # also take the MessageInfo, so the log and publish times are the receive time here
+        # and the sequence is the recorder's own count per topic
+        write = self.writer.write
+        count = [0]
+
+        def on_message(data: bytes) -> None:
             if topic not in self.writer.topics:
                 self._register(topic, type_name)
-            self.writer.write(topic, data, info['received_timestamp'],
-                              info['source_timestamp'],
-                              info.get('publication_sequence_number') or 0)
+            now = time.time_ns()
+            count[0] += 1
+            write(topic, data, now, now, count[0])
 
         self.subscriptions_by_topic[topic] = self.create_subscription(
             msg_type, topic, on_message, qos, raw=True)

@@ -7,7 +7,7 @@ For each segment between parameter changes (of /plant or /controller, from
 ``/parameter_events``): the parameters in force, the measured growth rate and frequency of the
 shimmy mode from the recorded fork angle (:func:`shimmy_ros.analysis.measure_shimmy` on the
 ``joint_states`` samples, stamped with simulated time), and the model's eigenvalue for those
-parameters. Times are seconds from the start of the file (first message log time).
+parameters. Times are seconds from the first joint state (its stamp).
 """
 from __future__ import annotations
 
@@ -32,7 +32,7 @@ MIN_SEGMENT_S = 0.5
 
 @dataclass
 class Change:
-    t: float           #: [s] from the start of the file
+    t: float           #: [s] from the first joint state
     node: str          #: short node name ('plant' | 'controller')
     values: dict       #: {name: new value}
 
@@ -46,6 +46,9 @@ class RunData:
     initial: dict = field(default_factory=dict)    #: {(node, name): value} at the start
     changes: list = field(default_factory=list)    #: [Change], in time order
     complete: bool = True
+    #: the plant's last control-loop report on /diagnostics ({key: value}; answered, missed,
+    #: latency_p99_ms, ...), {} when the recording has none
+    loop: dict = field(default_factory=dict)
 
 
 @dataclass
@@ -56,6 +59,28 @@ class Segment:
     measured: Optional[dict]
     predicted: dict
     all_parameters: dict
+
+
+def _loop_values(key_values) -> dict:
+    out = {}
+    for kv in key_values:
+        try:
+            out[kv.key] = float(kv.value) if '.' in kv.value or 'e' in kv.value or \
+                kv.value in ('nan', 'inf') else int(kv.value)
+        except ValueError:
+            out[kv.key] = kv.value
+    return out
+
+
+def loop_text(loop: dict) -> str:
+    """One line on the control loop from the plant's last /diagnostics report."""
+    if not loop or 'answered' not in loop:
+        return 'control loop: no report from the plant in this recording'
+    decided = loop['answered'] + loop['missed']
+    return (f'control loop (plant /diagnostics at {loop.get("sim_time_s", 0.0):.3f} s): '
+            f'{loop["answered"]} of {decided} states answered, {loop["missed"]} missed; '
+            f'latency p50 {loop["latency_p50_ms"]:.3f} ms, p99 {loop["latency_p99_ms"]:.3f} ms, '
+            f'max {loop["latency_max_ms"]:.3f} ms')
 
 
 def _value(pv):
@@ -75,13 +100,17 @@ def load_run(path) -> RunData:
     for m in read_messages(path, contents=contents):
         first_log = m.log_time if first_log is None else min(first_log, m.log_time)
         name = m.topic.rsplit('/', 1)[-1]
-        if name not in ('joint_states', 'parameter_events'):
+        if name not in ('joint_states', 'parameter_events', 'diagnostics'):
             continue
         dec = decoders.get(m.channel.id)
         if dec is None:
             dec = decoders[m.channel.id] = factory.decoder_for('cdr', m.schema)
         msg = dec(m.data)
-        if name == 'joint_states':
+        if name == 'diagnostics':
+            for status in msg.status:
+                if status.name.endswith('control loop'):
+                    run.loop = _loop_values(status.values)
+        elif name == 'joint_states':
             if len(msg.position) >= 2:
                 rows.append((msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec,
                              msg.position[0], msg.position[1]))
@@ -92,7 +121,9 @@ def load_run(path) -> RunData:
             changed = {p.name: _value(p.value) for p in msg.changed_parameters}
             events.append((stamp, node, new, changed))
     run.complete = contents.complete
-    run.t0_ns = first_log or 0
+    # times from the first state: stamps and parameter events share the plants' clock (the
+    # wall clock in real time, simulated time from 0 in lockstep); log times are wall
+    run.t0_ns = min(r[0] for r in rows) if rows else (first_log or 0)
     # initial values: the recorder's snapshot, then declarations seen in parameter_events
     snapshots = []
     for md in contents.metadata:
@@ -159,6 +190,9 @@ def segments(run: RunData) -> list:
 def report_dict(path, run: RunData, segs: list) -> dict:
     """The JSON of ``shimmy report --json``."""
     return {'file': str(path), 'complete': run.complete,
+            'control_loop': {k: run.loop[k] for k in ('answered', 'missed', 'latency_p50_ms',
+                                                       'latency_p99_ms', 'latency_max_ms')
+                             if k in run.loop},
             'segments': [{k: v for k, v in asdict(s).items() if k != 'all_parameters'}
                          for s in segs]}
 
@@ -205,6 +239,7 @@ def main(argv=None) -> int:
         print(f'{a.file}{note}: {len(run.t)} joint states, {len(run.changes)} parameter '
               f'changes, {len(segs)} segments')
         print(table_text(segs))
+        print(loop_text(run.loop))
     if a.plot:
         from .plots import plot_run
         plot_run(run, segs, a.plot)

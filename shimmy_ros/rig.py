@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 from rcl_interfaces.msg import ParameterEvent
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.parameter import parameter_value_to_python
 
 from . import params as table
@@ -96,20 +97,38 @@ def summary_text(plant: PlantNode, controller: ControllerNode, run: RunData,
     if last.measured:
         lines.append(f'last segment: measured growth {last.measured["growth"]:+.4f} 1/s, model '
                      f'{last.predicted["re"]:+.4f} 1/s: {verdict}')
-    d = plant.diagnostics()
-    lines.append(f'pacing: steps late by {d["mean_lateness_ms"]:.2f} ms on average, '
-                 f'{d["max_lateness_ms"]:.1f} ms at most; {d["overruns"]} overruns, '
-                 f'{d["slips"]} slips; mean step {d["mean_step_us"]:.0f} us')
+    lines.extend(loop_lines(plant.diagnostics()))
     return '\n'.join(lines)
+
+
+def loop_lines(d: dict) -> list:
+    """The control loop's counts and latency, and the timing, from plant diagnostics."""
+    decided = d['answered'] + d['missed']
+    pct = f' ({d["answered_pct"]:.2f}%)' if decided else ''
+    lines = [f'control loop: {d["answered"]} of {decided} states answered{pct}, '
+             f'{d["missed"]} missed; latency state -> torque p50 {d["latency_p50_ms"]:.3f} ms, '
+             f'p99 {d["latency_p99_ms"]:.3f} ms, max {d["latency_max_ms"]:.3f} ms']
+    if d['real_time_factor'] == 1.0:
+        lines.append(f'timing: {d["on_time_pct"]:.2f}% of steps within 1 ms of their slot; '
+                     f'mean lateness {d["mean_lateness_ms"]:.3f} ms, max '
+                     f'{d["max_lateness_ms"]:.1f} ms; {d["slips"]} slips; mean step + publish '
+                     f'{d["mean_step_us"]:.0f} us')
+    else:
+        lines.append(f'timing: lockstep, real_time_factor {d["real_time_factor"]:g}: '
+                     f'{d["sim_time_s"]:.3f} s simulated in {d["wall_s"]:.3f} s '
+                     f'({d["speed"]:.1f}x real time); mean step + publish '
+                     f'{d["mean_step_us"]:.0f} us')
+    return lines
 
 
 class Recording:
     """The recorder process beside the rig."""
 
-    def __init__(self, output: str, args: list):
+    def __init__(self, output: str, args: list, use_sim_time: bool = False):
         self.path = unique_path(Path(output)) if output else default_output()
         cmd = [sys.executable, '-m', 'shimmy_ros.recorder'] + \
-            (split_ros_args(args)[1] or ['--ros-args']) + ['-p', f'output:={self.path}']
+            (split_ros_args(args)[1] or ['--ros-args']) + ['-p', f'output:={self.path}'] + \
+            (['-p', 'use_sim_time:=true'] if use_sim_time else [])
         self.proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                                      text=True)
         self.ready = threading.Event()
@@ -145,18 +164,37 @@ def main(args=None) -> int:
 
     def make():
         nodes['monitor'] = monitor = RunMonitor()
+        nodes['plant'] = plant = PlantNode(autostart=False, history=HISTORY)
+        sim_time = [Parameter('use_sim_time', value=True)] if plant.lockstep else []
+        for node in (monitor, plant):   # off real time every node runs on /clock
+            node.set_parameters(sim_time)
         if monitor.values['record']:
-            state['recording'] = Recording(monitor.values['output'], args)
+            state['recording'] = Recording(monitor.values['output'], args, plant.lockstep)
             state['wait_until'] = time.monotonic() + RECORDER_WAIT_S
-        nodes['plant'] = PlantNode(autostart=state['recording'] is None, history=HISTORY)
-        nodes['controller'] = ControllerNode()
+        nodes['controller'] = ControllerNode(parameter_overrides=sim_time)
+        state['match_wait_until'] = time.monotonic() + RECORDER_WAIT_S
         nodes['initial'] = {('plant', k): v for k, v in nodes['plant'].values.items()}
         nodes['initial'].update({('controller', k): v
                                  for k, v in nodes['controller'].values.items()})
         return [monitor, nodes['plant'], nodes['controller']]
 
+    def loop_ready() -> bool:
+        """Plant and controller see each other (the first state gets its answer)."""
+        plant, controller = nodes['plant'], nodes['controller']
+        matched = plant.pub_rate.get_subscription_count() >= 1 and \
+            plant.torque_sub.get_publisher_count() >= 1 and \
+            controller.rate_sub.get_publisher_count() >= 1 and \
+            controller.pub.get_subscription_count() >= 1
+        if not matched and time.monotonic() > state['match_wait_until']:
+            plant.get_logger().warning('plant and controller not matched after '
+                                       f'{RECORDER_WAIT_S:g} s; starting anyway')
+            return True
+        return matched
+
     def recorder_ready() -> bool:
         plant, rec = nodes['plant'], state['recording']
+        if rec is None:
+            return True
         if not rec.alive():
             plant.get_logger().error('the recorder exited; running without a recording')
             state['recording'] = None
@@ -172,7 +210,7 @@ def main(args=None) -> int:
     def until(_executor) -> bool:
         plant, duration = nodes['plant'], nodes['monitor'].values['duration']
         if not plant.started:
-            if recorder_ready():
+            if loop_ready() and recorder_ready():
                 plant.start()
             return False
         if duration <= 0:

@@ -1,6 +1,14 @@
-"""Process entry helper shared by the executables: init, spin, clean shutdown on Ctrl-C."""
+"""Process entry helper shared by the executables: init, spin, clean shutdown on Ctrl-C.
+
+The executor is rclpy's ``EventsExecutor`` (``rclpy.experimental``, C++) where the installed
+rclpy has it: at 1 kHz it costs a quarter of what ``SingleThreadedExecutor`` does, and a
+publish-subscribe-answer round trip between two nodes of one process takes ~30 us against
+~300 us. Where it is missing (rclpy before 7.1.4), the standard executor serves and the log
+says so. ``SHIMMY_EXECUTOR=single`` forces the standard one (for comparisons).
+"""
 from __future__ import annotations
 
+import os
 import signal
 import sys
 
@@ -16,6 +24,21 @@ def split_ros_args(argv: list) -> tuple[list, list]:
     return list(argv[:i]), list(argv[i:])
 
 
+def make_executor(logger=None):
+    """(executor, name): the EventsExecutor if this rclpy has it, else SingleThreadedExecutor."""
+    if os.environ.get('SHIMMY_EXECUTOR', '').lower() != 'single':
+        try:
+            from rclpy.experimental import EventsExecutor
+        except ImportError as exc:
+            if logger is not None:
+                logger.warning(f'rclpy.experimental.EventsExecutor is not available ({exc}); '
+                               'using SingleThreadedExecutor: the 1 kHz loop costs ~4x more CPU '
+                               'and its round trip is ~10x slower')
+        else:
+            return EventsExecutor(), 'EventsExecutor'
+    return SingleThreadedExecutor(), 'SingleThreadedExecutor'
+
+
 def run_nodes(make_nodes, args=None, until=None, on_exit=None) -> int:
     """rclpy.init(args), spin the nodes ``make_nodes()`` returns, shut down cleanly.
 
@@ -26,9 +49,12 @@ def run_nodes(make_nodes, args=None, until=None, on_exit=None) -> int:
     rc = 0
     rclpy.init(args=sys.argv if args is None else args)
     nodes = []
-    executor = SingleThreadedExecutor()
+    executor = None
     try:
         nodes = make_nodes()
+        executor, name = make_executor(nodes[0].get_logger() if nodes else None)
+        if nodes:
+            nodes[0].get_logger().debug(f'executor: {name}')
         for node in nodes:
             executor.add_node(node)
         while rclpy.ok() and not (until and until(executor)):
@@ -52,7 +78,8 @@ def run_nodes(make_nodes, args=None, until=None, on_exit=None) -> int:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         if on_exit is not None and nodes:
             rc = on_exit(nodes) or 0
-        executor.shutdown()
+        if executor is not None:
+            executor.shutdown()
         for node in nodes:
             node.destroy_node()
         if rclpy.ok():
