@@ -33,6 +33,7 @@ from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
 from . import params as table
+from . import wire
 from .model import DELTA, DELTA_DOT, Simulator, Y_DOT, Y_FORCE, Y_POS
 from .qos import CLOCK_QOS, CONTROL_QOS, MONITOR_QOS
 from .ros_params import declare_from_table
@@ -87,6 +88,11 @@ class PlantNode(Node):
                                                    CONTROL_QOS)
         self.create_service(Trigger, '~/reset', self._on_reset)
 
+        self.wire = wire.JointStateWire(JOINT_NAMES)
+        if not wire.check(self.wire, JOINT_NAMES):
+            self.get_logger().warning('packed CDR differs from rclpy serialization here: '
+                                      'publishing message objects (slower)')
+            self.wire = None
         self.torque = 0.0            #: last commanded torque [N m]
         self.torque_time = None      #: simulated time it arrived [s]
         self.torque_timed_out = False
@@ -237,19 +243,26 @@ class PlantNode(Node):
         stamp = stamp_from_ns(stamp_ns)
         if self.pub_clock is not None and self.sim.steps % self.clock_every == 0:
             self.pub_clock.publish(ClockMsg(clock=stamp))
-        js = JointState()
-        js.header.stamp = stamp
-        js.name = JOINT_NAMES
-        js.position = [y, delta]
-        js.velocity = [y_dot, delta_dot]
-        js.effort = [-self.sim.p.k * y, T]
-        self.pub_rate.publish(Float64(data=delta_dot))   # first: the controller waits on it
-        self.pub_joint.publish(js)
+        position, velocity, effort = [y, delta], [y_dot, delta_dot], [-self.sim.p.k * y, T]
+        if self.wire is not None:   # the same bytes rclpy would send, packed directly
+            f64 = wire.float64
+            self.pub_rate.publish(f64(delta_dot))   # first: the controller waits on it
+            self.pub_joint.publish(self.wire.pack(stamp.sec, stamp.nanosec, position,
+                                                  velocity, effort))
+            self.pub_y.publish(f64(y))
+            self.pub_delta.publish(f64(delta))
+            self.pub_Y.publish(f64(Y))
+        else:
+            self.pub_rate.publish(Float64(data=delta_dot))
+            js = JointState(name=JOINT_NAMES, position=position, velocity=velocity,
+                            effort=effort)
+            js.header.stamp = stamp
+            self.pub_joint.publish(js)
+            self.pub_y.publish(Float64(data=y))
+            self.pub_delta.publish(Float64(data=delta))
+            self.pub_Y.publish(Float64(data=Y))
         if self.history is not None:
             self.history.append((stamp_ns, y, delta))
-        self.pub_y.publish(Float64(data=y))
-        self.pub_delta.publish(Float64(data=delta))
-        self.pub_Y.publish(Float64(data=Y))
         self.published += 1
 
     # ---------------------------------------------------------------- diagnostics

@@ -1,0 +1,85 @@
+"""The plant's messages as CDR bytes, packed directly (ROS is imported only by `check`).
+
+Building a ``sensor_msgs/JointState`` in Python and letting rclpy serialize it costs ~10 us
+(every field assignment is type-checked); the plant sends one per step, with four Float64s.
+Its layout never changes (two fixed joint names, three arrays of two doubles), so the bytes
+are a template with the stamp and six doubles packed in: ~1 us. The plant checks the
+template against rclpy's own serialization at start-up (:func:`check`) and falls back to
+message objects if they ever disagree.
+
+CDR (XCDR1, little endian): a 4-byte encapsulation header, then each field aligned to its
+size counted from the end of the header.
+"""
+from __future__ import annotations
+
+import struct
+
+ENCAPSULATION = b'\x00\x01\x00\x00'   # CDR_LE, no options
+
+_FLOAT64 = struct.Struct('<4sd')
+
+
+def float64(value: float) -> bytes:
+    """std_msgs/Float64 {data: value}."""
+    return _FLOAT64.pack(ENCAPSULATION, value)
+
+
+class JointStateWire:
+    """sensor_msgs/JointState with fixed names, empty frame_id and 2-element arrays."""
+
+    def __init__(self, names):
+        body = bytearray()
+
+        def align(n):
+            while len(body) % n:
+                body.append(0)
+
+        def string(s):
+            align(4)
+            raw = s.encode() + b'\x00'
+            body.extend(struct.pack('<I', len(raw)))
+            body.extend(raw)
+
+        body.extend(b'\x00' * 8)          # stamp: sec (int32), nanosec (uint32)
+        string('')                        # frame_id
+        align(4)
+        body.extend(struct.pack('<I', len(names)))
+        for name in names:
+            string(name)
+        self.offsets = []
+        n = len(names)
+        for _ in range(3):                # position, velocity, effort
+            align(4)
+            body.extend(struct.pack('<I', n))
+            align(8)
+            self.offsets.append(len(body) + 4)
+            body.extend(b'\x00' * (8 * n))
+        self.n = n
+        self.template = bytes(ENCAPSULATION + body)
+        self._stamp = struct.Struct('<iI')
+        self._doubles = struct.Struct(f'<{n}d')
+
+    def pack(self, sec: int, nanosec: int, position, velocity, effort) -> bytes:
+        buf = bytearray(self.template)
+        self._stamp.pack_into(buf, 4, sec, nanosec)
+        for off, values in zip(self.offsets, (position, velocity, effort)):
+            self._doubles.pack_into(buf, off, *values)
+        return bytes(buf)
+
+
+def check(wire: JointStateWire, names) -> bool:
+    """True if rclpy reads our bytes back as the message they stand for, and they are as long
+    as rclpy's own serialization (whose padding bytes are left uninitialised, so the bytes
+    themselves are compared by decoding, not one by one)."""
+    from rclpy.serialization import deserialize_message, serialize_message
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64
+    vals = ([1.5, -2.25], [3.0, 4.125], [-5.5, 6.0])
+    ours = wire.pack(123, 456789, *vals)
+    msg = deserialize_message(ours, JointState)
+    ok_js = (msg.header.stamp.sec, msg.header.stamp.nanosec) == (123, 456789) and \
+        msg.header.frame_id == '' and list(msg.name) == list(names) and \
+        [list(msg.position), list(msg.velocity), list(msg.effort)] == [list(v) for v in vals]
+    ok_js = ok_js and len(serialize_message(msg)) == len(ours)
+    ok_f = deserialize_message(float64(-0.125), Float64).data == -0.125
+    return ok_js and ok_f

@@ -1,0 +1,248 @@
+"""The closed loop: every state answered, latency counted, lockstep, /clock, determinism.
+
+The nodes spin under the executor the executables use (``spin.make_executor``: rclpy's
+EventsExecutor here). Figures are checked with wide margins; speed lives in bench/.
+"""
+import math
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from shimmy_ros.controller import ControllerNode
+from shimmy_ros.model import ShimmyParams, shimmy_eigenvalue
+from shimmy_ros.plant import PlantNode
+from shimmy_ros.qos import RECORD_QOS_BEST_EFFORT, RECORD_QOS_RELIABLE
+from shimmy_ros.spin import make_executor
+from shimmy_ros.stepping import LatencyStats, StepScheduler, window_percentiles
+
+LAM = 573.9
+
+
+# ---------------------------------------------------------------- the scheduler alone
+
+def test_real_time_step_waits_half_a_step_past_its_slot_for_the_answer():
+    s = StepScheduler(dt=1e-3)
+    s.start(0.0)
+    assert not s.may_step(0.0009)           # slot of step 1 is 0.001
+    assert s.may_step(0.001)
+    s.stepped(0.001)
+    s.state_published(0.001)
+    assert not s.may_step(0.0012)           # step 2 not due yet
+    assert not s.may_step(0.0021)           # due, but waiting for the answer (until 0.0025)
+    assert s.torque_arrived(0.0022)
+    assert s.latency.count == 1 and s.latency.max == pytest.approx(0.0012)
+    assert s.may_step(0.0022)
+    s.stepped(0.0022)
+    s.state_published(0.0022)
+    assert not s.may_step(0.0034)           # no answer: wait until 0.0035
+    assert s.may_step(0.0036) and s.missed == 1 and s.answered == 1
+    assert s.torque_arrived(0.004) is False and s.extra == 1   # late: answers nothing
+
+
+def test_lockstep_waits_answer_timeout_then_stops_waiting_until_an_answer_comes():
+    s = StepScheduler(dt=1e-3, real_time_factor=0.0, answer_timeout=0.05)
+    s.start(0.0)
+    assert s.may_step(0.0)                  # no slots: due at once
+    s.stepped(0.0)
+    s.state_published(0.0)
+    assert not s.may_step(0.049)
+    assert s.may_step(0.051) and s.missed == 1
+    s.stepped(0.051)
+    s.state_published(0.051)                # free run: nothing pending
+    assert s.pending_since is None and s.may_step(0.051)
+    s.torque_arrived(0.052)                 # the controller is back
+    s.stepped(0.052)
+    s.state_published(0.052)
+    assert s.pending_since == 0.052
+
+
+def test_latency_percentiles_are_exact_to_the_microsecond():
+    stats = LatencyStats()
+    values = [i * 1e-6 for i in range(1, 1001)]   # 1 .. 1000 us
+    for v in values:
+        stats.add(v)
+    assert stats.percentile(50) == pytest.approx(500e-6, abs=1.01e-6)
+    assert stats.percentile(99) == pytest.approx(990e-6, abs=1.01e-6)
+    assert stats.max == pytest.approx(1e-3)
+    w = window_percentiles(stats.take_window())
+    assert w['p50'] == pytest.approx(500e-6) and w['max'] == pytest.approx(1e-3)
+    assert stats.take_window() == []
+    stats.add(5.0)                                 # beyond the histogram: still the max
+    assert stats.percentile(100) == 5.0
+
+
+# ---------------------------------------------------------------- nodes under the executor
+
+class Loop:
+    """Nodes under the executables' executor, spun from the test thread."""
+
+    def __init__(self):
+        self.executor, self.name = make_executor()
+        self.nodes = []
+
+    def add(self, node):
+        self.nodes.append(node)
+        self.executor.add_node(node)
+        return node
+
+    def spin_until(self, predicate, timeout):
+        end = time.monotonic() + timeout
+        while time.monotonic() < end and not predicate():
+            self.executor.spin_once(timeout_sec=0.01)
+        return predicate()
+
+    def close(self):
+        self.executor.shutdown()
+        for node in self.nodes:
+            node.destroy_node()
+
+
+@pytest.fixture
+def loop(ros):
+    lp = Loop()
+    yield lp
+    lp.close()
+
+
+def _probe(loop, raw=False):
+    rows = []
+    node = loop.add(Node('probe_host'))
+    node.create_subscription(JointState, 'joint_states', rows.append, RECORD_QOS_RELIABLE,
+                             raw=raw)
+    return node, rows
+
+
+def _decode(rows):
+    return np.array([(r.header.stamp.sec + 1e-9 * r.header.stamp.nanosec, r.position[1],
+                      r.velocity[1], r.effort[1]) for r in rows])
+
+
+def _start_matched(loop, plant, controller):
+    assert loop.spin_until(lambda: plant.pub_rate.get_subscription_count() >= 1 and
+                           controller.pub.get_subscription_count() >= 1 and
+                           plant.pub_joint.get_subscription_count() >= 1, 10.0)
+    end = time.monotonic() + 0.3   # both sides of each match
+    loop.spin_until(lambda: time.monotonic() > end, 1.0)
+    plant.start()
+
+
+def test_executor_is_the_events_executor_where_rclpy_has_it():
+    try:
+        from rclpy.experimental import EventsExecutor  # noqa: F401
+    except ImportError:
+        pytest.skip('this rclpy has no EventsExecutor')
+    ex, name = make_executor()
+    assert name == 'EventsExecutor'
+    ex.shutdown()
+
+
+def test_real_time_every_state_answered_and_applied_in_the_next_step(loop):
+    plant = loop.add(PlantNode(autostart=False))
+    controller = loop.add(ControllerNode(parameter_overrides=[Parameter('lambda', value=LAM)]))
+    _, rows = _probe(loop)
+    _start_matched(loop, plant, controller)
+    assert loop.spin_until(lambda: plant.sim.time >= 2.0, 10.0)
+    s = plant.scheduler
+    assert s.answered + s.missed >= 1900
+    assert s.answered / (s.answered + s.missed) > 0.99, plant.diagnostics()
+    assert s.latency.count == s.answered and 0 < s.latency.percentile(50) < 0.005
+    loop.spin_until(lambda: len(rows) >= plant.published, 2.0)
+    data = _decode(rows)
+    # the torque applied in step n+1 (its effort) is the damping law on state n's delta_dot
+    T_next, rate = data[1:, 3], data[:-1, 2]
+    matched = np.abs(T_next + LAM * rate) <= 1e-9 * (1 + np.abs(T_next))
+    assert matched.mean() > 0.99
+    d = plant.diagnostics()
+    assert d['answered'] == s.answered and d['missed'] == s.missed
+    assert d['on_time_pct'] > 90.0
+
+
+def test_lockstep_publishes_clock_and_waits_for_every_answer(loop):
+    plant = loop.add(PlantNode(autostart=False, parameter_overrides=[
+        Parameter('real_time_factor', value=0.0)]))
+    controller = loop.add(ControllerNode(parameter_overrides=[Parameter('lambda', value=LAM)]))
+    host, rows = _probe(loop)
+    clocks = []
+    host.create_subscription(Clock, '/clock', lambda m: clocks.append(
+        m.clock.sec + 1e-9 * m.clock.nanosec), RECORD_QOS_BEST_EFFORT)
+    _start_matched(loop, plant, controller)
+    plant.stop_at(2.0)
+    t0 = time.monotonic()
+    assert loop.spin_until(lambda: plant.finished, 30.0)
+    wall = time.monotonic() - t0
+    loop.spin_until(lambda: plant.scheduler.answered == 2000, 1.0)   # the last answer
+    assert plant.scheduler.missed == 0 and plant.scheduler.answered == 2000
+    assert wall < 2.0 * 0.8   # faster than real time, with a wide margin (bench: >10x)
+    loop.spin_until(lambda: len(rows) >= 2000, 2.0)
+    data = _decode(rows)
+    assert data[0, 0] == pytest.approx(0.001) and data[-1, 0] == pytest.approx(2.0)
+    assert np.all(np.abs(data[1:, 3] + LAM * data[:-1, 2]) <= 1e-9 * (1 + np.abs(data[1:, 3])))
+    # /clock carries the simulated time, in step with the stamps
+    assert clocks and clocks == sorted(clocks) and 1.9 <= clocks[-1] <= 2.0
+    # and the decay is the model's
+    from shimmy_ros.analysis import measure_shimmy
+    mode = measure_shimmy(data[:, 0], data[:, 1])
+    assert mode.growth == pytest.approx(shimmy_eigenvalue(ShimmyParams(), LAM).real, rel=0.02)
+
+
+def _lockstep_run(seconds=1.0):
+    """Raw joint_states bytes of a lockstep run at k = 30000, lambda = 200 (own executor)."""
+    loop = Loop()
+    try:
+        plant = loop.add(PlantNode(autostart=False, parameter_overrides=[
+            Parameter('real_time_factor', value=0.0), Parameter('k', value=30000.0)]))
+        controller = loop.add(ControllerNode(parameter_overrides=[
+            Parameter('lambda', value=200.0)]))
+        _, rows = _probe(loop, raw=True)
+        _start_matched(loop, plant, controller)
+        plant.stop_at(seconds)
+        assert loop.spin_until(lambda: plant.finished, 30.0)
+        loop.spin_until(lambda: len(rows) >= plant.published, 2.0)
+        assert plant.scheduler.missed == 0
+        return rows
+    finally:
+        loop.close()
+
+
+def test_lockstep_runs_are_identical_bit_for_bit(ros):
+    first = _lockstep_run()
+    second = _lockstep_run()
+    assert len(first) == len(second) == 1000
+    assert first == second
+
+
+def test_lockstep_without_a_controller_never_hangs(loop):
+    plant = loop.add(PlantNode(parameter_overrides=[
+        Parameter('real_time_factor', value=0.0), Parameter('answer_timeout', value=0.05)]))
+    assert loop.spin_until(lambda: plant.sim.time >= 1.0, 10.0)
+    assert plant.scheduler.missed >= 1 and plant.scheduler.answered == 0
+
+
+def test_rig_lockstep_prints_the_same_report_as_real_time(tmp_path):
+    def run(rtf):
+        out = tmp_path / f'rtf{rtf}.mcap'
+        proc = subprocess.run(
+            [sys.executable, '-m', 'shimmy_ros.rig', '--ros-args', '-p', 'duration:=3',
+             '-p', f'real_time_factor:={rtf}', '-p', f'output:={out}', '-p', 'lambda:=200.0',
+             '-p', 'k:=30000'], capture_output=True, text=True, timeout=120)
+        assert proc.returncode == 0, proc.stderr
+        return proc.stdout
+    lock, real = run(0.0), run(1.0)
+
+    def row(text):
+        line = next(ln for ln in text.splitlines() if ln.strip().startswith('1 '))
+        return line.split('|')[1:]   # measured and model columns
+    assert row(lock)[1] == row(real)[1]     # the model's eigenvalue
+    g_lock, g_real = (float(row(t)[0].split()[0]) for t in (lock, real))
+    assert g_lock == pytest.approx(g_real, abs=2e-3)
+    assert 'states answered (100.00%), 0 missed' in lock
+    assert 'lockstep, real_time_factor 0' in lock
+    assert 'control loop:' in real and 'of their slot' in real
+    assert not math.isnan(g_lock)
