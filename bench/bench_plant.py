@@ -1,6 +1,8 @@
-"""Benchmark: cost of one physics step, offline simulation speed, and the real-time rig.
+"""Benchmark: cost of one physics step, offline simulation speed, a batched eigen sweep.
 
-    .venv/bin/python bench/bench_plant.py [--rig-seconds 5]
+    .venv/bin/python bench/bench_plant.py
+
+(The real-time loop, lockstep and their baselines: bench/bench_loop.py.)
 
 Prints the numbers quoted in the README (no pass/fail: targets are read, not asserted).
 """
@@ -42,37 +44,8 @@ def bench_sweep():
     print(f'eigenvalue sweep, 10,000 values of k: {time.perf_counter() - t0:.3f} s')
 
 
-def bench_rig(seconds: float):
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-
-    from shimmy_ros.controller import ControllerNode
-    from shimmy_ros.plant import PlantNode
-    rclpy.init()
-    ex = SingleThreadedExecutor()
-    plant, controller = PlantNode(), ControllerNode()
-    ex.add_node(plant)
-    ex.add_node(controller)
-    c0, t0 = time.process_time(), time.monotonic()
-    while plant.sim.time < seconds:
-        ex.spin_once(timeout_sec=0.1)
-    cpu = (time.process_time() - c0) / (time.monotonic() - t0)
-    d = plant.diagnostics()
-    print(f'rig (plant + controller, one process, 1 kHz, {seconds:g} s): steps late by '
-          f'{d["mean_lateness_ms"]:.3f} ms mean, {d["max_lateness_ms"]:.1f} ms max; '
-          f'{d["overruns"]} overruns, {d["slips"]} slips; step+publish {d["mean_step_us"]:.0f} us; '
-          f'CPU {cpu:.2f} cores; controller answered {controller.handled}/{d["published"]}')
-    ex.shutdown()
-    plant.destroy_node()
-    controller.destroy_node()
-    rclpy.try_shutdown()
-
-
 if __name__ == '__main__':
-    ap = argparse.ArgumentParser()
-    ap.add_argument('--rig-seconds', type=float, default=5.0)
-    a = ap.parse_args()
+    argparse.ArgumentParser(description=__doc__).parse_args()
     bench_step()
     bench_offline()
     bench_sweep()
-    bench_rig(a.rig_seconds)

@@ -12,8 +12,8 @@ that torque. :class:`StepScheduler` decides when step n+1 may run, from two thin
   time the wait ends half a step after the step's slot (so a step is never more than half
   a step late for it); off real time (lockstep) it ends ``answer_timeout`` wall seconds
   after the state was published. An answer that does not come in time is *missed*: the step
-  runs with the last torque held. In lockstep the plant then stops waiting until an answer
-  arrives again, so a dead controller slows nothing down (and never hangs the plant).
+  runs with the last torque held, and the plant stops waiting until an answer arrives
+  again, so a dead (or not yet started) controller neither hangs nor delays the plant.
 
 An *answer* is the first torque that arrives after a state was published and before the
 next step (``std_msgs/Float64`` carries no stamp, so arrival order is the identity; a
@@ -98,7 +98,7 @@ class StepScheduler:
         self.latency = LatencyStats()
         self.pending_since = None  #: publication time of the state awaiting its answer
         self.deadline = math.inf
-        self.free_run = False     #: lockstep only: a miss stops the waiting until an answer
+        self.free_run = False     #: after a miss: no waiting until an answer comes again
         # timeliness
         self.on_time = 0          #: steps started within 1 ms of their slot
         self.late_steps = 0       #: steps started later than that
@@ -149,12 +149,11 @@ class StepScheduler:
         if due <= 0:
             return False
         if self.pending_since is not None:
-            if now < self.deadline:
+            if now < self.deadline and not self.free_run:
                 return False
             self.missed += 1
             self.pending_since = None
-            if self.lockstep:
-                self.free_run = True
+            self.free_run = True
         self._give_up_backlog(due)
         return True
 
@@ -175,8 +174,7 @@ class StepScheduler:
     def state_published(self, now: float) -> None:
         """The state the next step needs an answer to has gone out."""
         self.published += 1
-        if not self.wait_for_answers or self.free_run:
-            self.pending_since = None
+        if not self.wait_for_answers:
             return
         self.pending_since = now
         if self.lockstep:
@@ -186,9 +184,9 @@ class StepScheduler:
 
     def torque_arrived(self, now: float) -> bool:
         """A torque has arrived; True if it answers the pending state."""
+        self.free_run = False
         if self.pending_since is None:
             self.extra += 1
-            self.free_run = False
             return False
         self.latency.add(now - self.pending_since)
         self.answered += 1

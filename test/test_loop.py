@@ -44,6 +44,9 @@ def test_real_time_step_waits_half_a_step_past_its_slot_for_the_answer():
     assert not s.may_step(0.0034)           # no answer: wait until 0.0035
     assert s.may_step(0.0036) and s.missed == 1 and s.answered == 1
     assert s.torque_arrived(0.004) is False and s.extra == 1   # late: answers nothing
+    s.stepped(0.004)
+    s.state_published(0.004)
+    assert not s.may_step(0.0044)           # the controller answered again: waiting again
 
 
 def test_lockstep_waits_answer_timeout_then_stops_waiting_until_an_answer_comes():
@@ -55,12 +58,15 @@ def test_lockstep_waits_answer_timeout_then_stops_waiting_until_an_answer_comes(
     assert not s.may_step(0.049)
     assert s.may_step(0.051) and s.missed == 1
     s.stepped(0.051)
-    s.state_published(0.051)                # free run: nothing pending
-    assert s.pending_since is None and s.may_step(0.051)
-    s.torque_arrived(0.052)                 # the controller is back
+    s.state_published(0.051)                # free run: no waiting, the state counts missed
+    assert s.may_step(0.051) and s.missed == 2
+    s.stepped(0.051)
+    s.state_published(0.051)
+    assert s.torque_arrived(0.052)          # the controller is back: answered, waiting again
+    assert s.may_step(0.052)
     s.stepped(0.052)
     s.state_published(0.052)
-    assert s.pending_since == 0.052
+    assert not s.may_step(0.053) and s.answered == 1
 
 
 def test_latency_percentiles_are_exact_to_the_microsecond():
