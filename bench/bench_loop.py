@@ -196,15 +196,17 @@ DIAG = r'''
 import sys, time, rclpy
 from rclpy.node import Node
 from diagnostic_msgs.msg import DiagnosticArray
-rclpy.init(); n = Node('bench_diag'); last = {}
+rclpy.init(); n = Node('bench_diag'); last = {}; first = {}
 def cb(m):
     for s in m.status:
         if s.name.endswith('control loop'):
             last.clear(); last.update({kv.key: kv.value for kv in s.values})
+            if not first: first.update(last)
 n.create_subscription(DiagnosticArray, '/diagnostics', cb, 10)
 end = time.monotonic() + float(sys.argv[1])
 while time.monotonic() < end: rclpy.spin_once(n, timeout_sec=0.1)
 print('DIAG ' + ' '.join(f'{k}={v}' for k, v in last.items()))
+print('DIAG0 ' + ' '.join(f'{k}={v}' for k, v in first.items()))
 '''
 
 
@@ -237,14 +239,23 @@ def bench_separate(seconds, b):
         except subprocess.TimeoutExpired:
             p.kill()
     m = re.search(r'DIAG (.*)', text)
+    m0 = re.search(r'DIAG0 (.*)', text)
     d = dict(kv.split('=', 1) for kv in m.group(1).split()) if m and m.group(1) else {}
-    if not d:
+    d0 = dict(kv.split('=', 1) for kv in m0.group(1).split()) if m0 and m0.group(1) else {}
+    if not d or not d0:
         print('  no /diagnostics from the plant')
         return
-    ans, mis = int(d['answered']), int(d['missed'])
+    # the measurement window only (from the first report in it to the last): the plant's
+    # start, before the controller is discovered, is left out
+    delta = {k: int(d[k]) - int(d0[k]) for k in ('answered', 'missed', 'steps_on_time',
+                                                 'steps_late')}
+    ans, mis = delta['answered'], delta['missed']
     row('states answered (separate processes)', f'{100 * ans / max(1, ans + mis):.2f}% '
-        f'({ans}/{ans + mis})', '>= 99.9%')
-    row('steps on time (separate processes)', f'{float(d["on_time_pct"]):.2f}%', '>= 99.9%')
+        f'({ans}/{ans + mis})', '>= 99.9%', f'whole run incl. start-up: {d["answered"]}/'
+        f'{int(d["answered"]) + int(d["missed"])}')
+    timed = delta['steps_on_time'] + delta['steps_late']
+    row('steps on time (separate processes)',
+        f'{100 * delta["steps_on_time"] / max(1, timed):.2f}%', '>= 99.9%')
     p99 = float(d['latency_p99_ms'])
     row('closed-loop latency (separate processes)',
         f'p50 {float(d["latency_p50_ms"]):.3f} ms, p99 {p99:.3f} ms, '

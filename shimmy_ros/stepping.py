@@ -211,6 +211,8 @@ class StepScheduler:
             'latency_p50_ms': 1e3 * lat['p50'],
             'latency_p99_ms': 1e3 * lat['p99'],
             'latency_max_ms': 1e3 * lat['max'],
+            'steps_on_time': self.on_time,
+            'steps_late': self.late_steps,
             'on_time_pct': 100.0 * self.on_time / timed if self.steps_timed else math.nan,
             'mean_lateness_ms': 1e3 * self.lateness_sum / timed,
             'max_lateness_ms': 1e3 * self.lateness_max,
