@@ -59,7 +59,7 @@ mode, dur = sys.argv[1], float(sys.argv[2])
 rclpy.init(); ex = EventsExecutor()
 lat, state = [], {'sent': None, 'n': 0}
 nodes = []
-if mode in ('echo', 'same'):
+if mode in ('echo', 'same', 'pingpong'):
     e = Node('bare_echo'); pe = e.create_publisher(Float64, 'bare_pong', Q)
     e.create_subscription(Float64, 'bare_ping', lambda m: pe.publish(m), Q); nodes.append(e)
 if mode in ('ping', 'same', 'pingpong'):
@@ -75,9 +75,6 @@ if mode in ('ping', 'same', 'pingpong'):
             return
         state['sent'] = time.perf_counter(); pp.publish(Float64(data=state['sent']))
     p.create_timer(0.001, tick); nodes.append(p)
-if mode == 'pingpong':
-    e = Node('bare_echo'); pe = e.create_publisher(Float64, 'bare_pong', Q)
-    e.create_subscription(Float64, 'bare_ping', lambda m: pe.publish(m), Q); nodes.append(e)
 if mode == 'timer':
     t = Node('bare_timer'); t.create_timer(0.001, lambda: None); nodes.append(t)
 for n in nodes: ex.add_node(n)

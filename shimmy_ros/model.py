@@ -162,12 +162,13 @@ def to_dynamic(full: Sequence, tyre_model: str) -> np.ndarray:
     return np.asarray([full[i] for i in DYNAMIC_STATES[tyre_model]], dtype=float)
 
 
-def to_full(dyn: Sequence, T, p: ShimmyParams) -> np.ndarray:
-    """Full state (y, y_dot, delta, delta_dot, Y) from the dynamic state of ``p.tyre_model``."""
+def to_full(dyn: Sequence, T, p: ShimmyParams, xp=None) -> np.ndarray:
+    """Full state (y, y_dot, delta, delta_dot, Y) from the dynamic state of ``p.tyre_model``
+    (``xp=math`` when ``dyn`` holds plain floats: skips the array check)."""
     if p.tyre_model == 'relaxed':
         return np.asarray(dyn, dtype=float)
     y, delta, delta_dot = dyn
-    y_dot, _, _, Y = nonholonomic_solution(y, delta, delta_dot, T, p)
+    y_dot, _, _, Y = nonholonomic_solution(y, delta, delta_dot, T, p, xp)
     return np.array([y, y_dot, delta, delta_dot, Y], dtype=float)
 
 
@@ -313,12 +314,11 @@ class Integrator:
         # the matrices as tuples of row tuples: the step is pure Python float arithmetic
         rows = lambda M: tuple(tuple(float(v) for v in r) for r in M)  # noqa: E731
         self.M1 = rows(self.h * phi1)
-        self.G1 = rows(self.h * phi1 - self.h * phi2 @ E)
-        self.G2 = rows(self.h * phi2)
+        G1, G2 = rows(self.h * phi1 - self.h * phi2 @ E), rows(self.h * phi2)
+        self.G = tuple(r1 + r2 for r1, r2 in zip(G1, G2))  # [G1 G2] row by row
         self.n = n
         self._affine = _affine_map(n)
         self._affine2 = _affine_map(2 * n)
-        self.G = tuple(r1 + r2 for r1, r2 in zip(self.G1, self.G2))  # [G1 G2] row by row
         if p.tyre_model == 'relaxed':
             self._f = lambda x, T: relaxed_derivatives(x, T, p, math)  # floats only here
         else:
@@ -407,11 +407,7 @@ class Simulator:
         """Advance one step of dt with torque T [N m] held; returns the new full state."""
         self.torque = T = float(T)
         full = self.state.tolist()
-        if self.p.tyre_model == 'relaxed':
-            self.state = np.array(self.integrator.step(full, T))
-        else:
-            y, delta, delta_dot = self.integrator.step([full[0], full[2], full[3]], T)
-            y_dot, _, _, Y = nonholonomic_solution(y, delta, delta_dot, T, self.p, math)
-            self.state = np.array([y, y_dot, delta, delta_dot, Y])
+        dyn = [full[i] for i in DYNAMIC_STATES[self.p.tyre_model]]
+        self.state = to_full(self.integrator.step(dyn, T), T, self.p, math)
         self.steps += 1
         return self.state

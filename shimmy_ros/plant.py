@@ -34,7 +34,7 @@ from std_srvs.srv import Trigger
 
 from . import params as table
 from . import wire
-from .model import DELTA, DELTA_DOT, Simulator, Y_DOT, Y_FORCE, Y_POS
+from .model import Simulator
 from .qos import CLOCK_QOS, CONTROL_QOS, MONITOR_QOS
 from .ros_params import declare_from_table
 from .stepping import StepScheduler, window_percentiles
@@ -70,7 +70,7 @@ class PlantNode(Node):
                 f'{v["rate_hz"]}: publishing every {self.publish_every} steps')
         self.scheduler = StepScheduler(self.sim.dt, v['real_time_factor'], v['answer_timeout'],
                                        v['max_catchup_steps'])
-        self.lockstep = self.scheduler.lockstep
+        self.dt_ns = int(round(self.sim.dt * 1e9))   #: the step in stamp units [ns]
 
         self.pub_joint = self.create_publisher(JointState, 'joint_states', MONITOR_QOS)
         self.pub_y = self.create_publisher(Float64, 'king_pin_displacement', MONITOR_QOS)
@@ -121,6 +121,11 @@ class PlantNode(Node):
         self.get_logger().info(
             f'plant running ({mode}): {self.sim.p.tyre_model} tyre, k={self.sim.p.k:g} N/m, '
             f'v={self.sim.p.v:g} m/s, sigma={self.sim.p.sigma:g} m, step {self.sim.dt*1e3:g} ms')
+
+    @property
+    def lockstep(self) -> bool:
+        """Off real time: /clock, stamps from 0, every step waits for its answer."""
+        return self.scheduler.lockstep
 
     # ---------------------------------------------------------------- parameters
     def _on_params_changed(self, changed: dict) -> None:
@@ -210,57 +215,52 @@ class PlantNode(Node):
                 break
             if not sched.may_step(now):
                 break
-            self.advance(1)
+            published = self._step()
             sched.stepped(now)
-            if self.sim.steps % self.publish_every == 0:
+            if published:
                 sched.state_published(time.monotonic())
             if sched.pending_since is not None:
                 break   # the torque callback takes the next step
             now = time.monotonic()
         self.step_time_total += time.perf_counter() - t_cpu
 
-    def advance(self, n: int) -> None:
-        """Run n physics steps with the applied torque, publishing every publish_every-th
-        (no pacing, no waiting: :meth:`_run` decides when)."""
-        T = self.applied_torque()
-        for _ in range(n):
-            state = self.sim.step(T)
-            if not all(map(math.isfinite, state)):
-                self.state_resets += 1
-                self.get_logger().error(
-                    f'state became non-finite at t={self.sim.time:.3f} s; reset to initial '
-                    f'state ({self.state_resets} so far)')
-                self.sim.reset()
-            if self.sim.steps % self.publish_every == 0:
-                self.publish_state()
+    def _step(self) -> bool:
+        """One physics step with the applied torque; True if its state was published
+        (every publish_every-th). No pacing, no waiting: :meth:`_run` decides when."""
+        state = self.sim.step(self.applied_torque())
+        if not all(map(math.isfinite, state)):
+            self.state_resets += 1
+            self.get_logger().error(
+                f'state became non-finite at t={self.sim.time:.3f} s; reset to initial '
+                f'state ({self.state_resets} so far)')
+            self.sim.reset()
+        if self.sim.steps % self.publish_every:
+            return False
+        self.publish_state()
+        return True
 
     def publish_state(self) -> None:
+        """Publish the current state (start_ns is set: :meth:`_run` runs first)."""
         y, y_dot, delta, delta_dot, Y = self.sim.state.tolist()
-        T = self.sim.torque
-        if self.start_ns is None:
-            self.start_ns = self.get_clock().now().nanoseconds
-        stamp_ns = self.start_ns + self.sim.steps * int(round(self.sim.dt * 1e9))
+        stamp_ns = self.start_ns + self.sim.steps * self.dt_ns
         stamp = stamp_from_ns(stamp_ns)
         if self.pub_clock is not None and self.sim.steps % self.clock_every == 0:
             self.pub_clock.publish(ClockMsg(clock=stamp))
-        position, velocity, effort = [y, delta], [y_dot, delta_dot], [-self.sim.p.k * y, T]
+        position, velocity, effort = [y, delta], [y_dot, delta_dot], [-self.sim.p.k * y,
+                                                                     self.sim.torque]
         if self.wire is not None:   # the same bytes rclpy would send, packed directly
             f64 = wire.float64
-            self.pub_rate.publish(f64(delta_dot))   # first: the controller waits on it
-            self.pub_joint.publish(self.wire.pack(stamp.sec, stamp.nanosec, position,
-                                                  velocity, effort))
-            self.pub_y.publish(f64(y))
-            self.pub_delta.publish(f64(delta))
-            self.pub_Y.publish(f64(Y))
+            joint = self.wire.pack(stamp.sec, stamp.nanosec, position, velocity, effort)
         else:
-            self.pub_rate.publish(Float64(data=delta_dot))
-            js = JointState(name=JOINT_NAMES, position=position, velocity=velocity,
-                            effort=effort)
-            js.header.stamp = stamp
-            self.pub_joint.publish(js)
-            self.pub_y.publish(Float64(data=y))
-            self.pub_delta.publish(Float64(data=delta))
-            self.pub_Y.publish(Float64(data=Y))
+            f64 = lambda value: Float64(data=value)  # noqa: E731
+            joint = JointState(name=JOINT_NAMES, position=position, velocity=velocity,
+                               effort=effort)
+            joint.header.stamp = stamp
+        self.pub_rate.publish(f64(delta_dot))   # first: the controller waits on it
+        self.pub_joint.publish(joint)
+        self.pub_y.publish(f64(y))
+        self.pub_delta.publish(f64(delta))
+        self.pub_Y.publish(f64(Y))
         if self.history is not None:
             self.history.append((stamp_ns, y, delta))
         self.published += 1

@@ -64,11 +64,12 @@ class Segment:
 def _loop_values(key_values) -> dict:
     out = {}
     for kv in key_values:
-        try:
-            out[kv.key] = float(kv.value) if '.' in kv.value or 'e' in kv.value or \
-                kv.value in ('nan', 'inf') else int(kv.value)
-        except ValueError:
-            out[kv.key] = kv.value
+        for kind in (int, float, str):   # as the plant wrote them: counts, figures, words
+            try:
+                out[kv.key] = kind(kv.value)
+                break
+            except ValueError:
+                continue
     return out
 
 

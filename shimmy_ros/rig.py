@@ -21,8 +21,7 @@ from pathlib import Path
 import numpy as np
 from rcl_interfaces.msg import ParameterEvent
 from rclpy.node import Node
-from rclpy.parameter import Parameter
-from rclpy.parameter import parameter_value_to_python
+from rclpy.parameter import Parameter, parameter_value_to_python
 
 from . import params as table
 from .analysis import envelope_amplitude
@@ -121,6 +120,15 @@ def loop_lines(d: dict) -> list:
     return lines
 
 
+def matched_or_given_up(matched: bool, wait_until: float, node, what: str) -> bool:
+    """True once ``what`` has matched, or (with a warning) once the wait for it is over."""
+    if not matched and time.monotonic() > wait_until:
+        node.get_logger().warning(f'{what} not matched after {RECORDER_WAIT_S:g} s; '
+                                  'starting anyway')
+        return True
+    return matched
+
+
 class Recording:
     """The recorder process beside the rig."""
 
@@ -185,11 +193,8 @@ def main(args=None) -> int:
             plant.torque_sub.get_publisher_count() >= 1 and \
             controller.rate_sub.get_publisher_count() >= 1 and \
             controller.pub.get_subscription_count() >= 1
-        if not matched and time.monotonic() > state['match_wait_until']:
-            plant.get_logger().warning('plant and controller not matched after '
-                                       f'{RECORDER_WAIT_S:g} s; starting anyway')
-            return True
-        return matched
+        return matched_or_given_up(matched, state['match_wait_until'], plant,
+                                   'plant and controller')
 
     def recorder_ready() -> bool:
         plant, rec = nodes['plant'], state['recording']
@@ -201,11 +206,7 @@ def main(args=None) -> int:
             return True
         matched = rec.ready.is_set() and plant.pub_joint.get_subscription_count() >= 1 and \
             plant.pub_rate.get_subscription_count() >= 2
-        if not matched and time.monotonic() > state['wait_until']:
-            plant.get_logger().warning('recorder not matched after '
-                                       f'{RECORDER_WAIT_S:g} s; starting anyway')
-            return True
-        return matched
+        return matched_or_given_up(matched, state['wait_until'], plant, 'recorder')
 
     def until(_executor) -> bool:
         plant, duration = nodes['plant'], nodes['monitor'].values['duration']

@@ -81,13 +81,12 @@ def window_percentiles(values: list) -> dict:
 
 class StepScheduler:
     def __init__(self, dt: float, real_time_factor: float = 1.0, answer_timeout: float = 0.1,
-                 max_catchup: int = 50, max_backlog_s: float = 0.5, wait_for_answers=True):
+                 max_catchup: int = 50, max_backlog_s: float = 0.5):
         self.dt = float(dt)                     #: simulated step [s]
         self.real_time_factor = float(real_time_factor)
         self.answer_timeout = float(answer_timeout)
         self.max_catchup = int(max_catchup)
         self.max_backlog_s = float(max_backlog_s)
-        self.wait_for_answers = wait_for_answers
         self.t0 = None            #: wall time of simulated time 0 [s]
         self.done = 0             #: steps taken since t0
         # the control loop
@@ -174,8 +173,6 @@ class StepScheduler:
     def state_published(self, now: float) -> None:
         """The state the next step needs an answer to has gone out."""
         self.published += 1
-        if not self.wait_for_answers:
-            return
         self.pending_since = now
         if self.lockstep:
             self.deadline = now + self.answer_timeout

@@ -49,10 +49,10 @@ def ros():
 
 
 class Spinner:
-    """A single-threaded executor spun from the test thread."""
+    """An executor (default: single-threaded) spun from the test thread."""
 
-    def __init__(self):
-        self.executor = SingleThreadedExecutor()
+    def __init__(self, executor=None):
+        self.executor = executor if executor is not None else SingleThreadedExecutor()
         self.nodes = []
 
     def add(self, node):

@@ -15,6 +15,7 @@ from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
+from conftest import Spinner
 from shimmy_ros.controller import ControllerNode
 from shimmy_ros.model import ShimmyParams, shimmy_eigenvalue
 from shimmy_ros.plant import PlantNode
@@ -86,28 +87,9 @@ def test_latency_percentiles_are_exact_to_the_microsecond():
 
 # ---------------------------------------------------------------- nodes under the executor
 
-class Loop:
-    """Nodes under the executables' executor, spun from the test thread."""
-
-    def __init__(self):
-        self.executor, self.name = make_executor()
-        self.nodes = []
-
-    def add(self, node):
-        self.nodes.append(node)
-        self.executor.add_node(node)
-        return node
-
-    def spin_until(self, predicate, timeout):
-        end = time.monotonic() + timeout
-        while time.monotonic() < end and not predicate():
-            self.executor.spin_once(timeout_sec=0.01)
-        return predicate()
-
-    def close(self):
-        self.executor.shutdown()
-        for node in self.nodes:
-            node.destroy_node()
+def Loop():
+    """Nodes under the executables' own executor (spin.make_executor), spun from the test."""
+    return Spinner(make_executor()[0])
 
 
 @pytest.fixture
