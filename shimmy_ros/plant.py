@@ -219,7 +219,7 @@ class PlantNode(Node):
             sched.stepped(now)
             if published:
                 sched.state_published(time.monotonic())
-            if sched.pending_since is not None:
+            if sched.waiting:
                 break   # the torque callback takes the next step
             now = time.monotonic()
         self.step_time_total += time.perf_counter() - t_cpu

@@ -179,6 +179,11 @@ class StepScheduler:
         else:   # real time: half a step past the next step's slot (or past now, when late)
             self.deadline = max(self.slot(self.done + 1), now) + 0.5 * self.wall_dt
 
+    @property
+    def waiting(self) -> bool:
+        """The next step waits for the answer to the last state (not after a miss)."""
+        return self.pending_since is not None and not self.free_run
+
     def torque_arrived(self, now: float) -> bool:
         """A torque has arrived; True if it answers the pending state."""
         self.free_run = False

@@ -213,6 +213,14 @@ def test_lockstep_without_a_controller_never_hangs(loop):
     assert plant.scheduler.missed >= 1 and plant.scheduler.answered == 0
 
 
+def test_real_time_plant_without_a_controller_keeps_to_its_slots(loop):
+    plant = loop.add(PlantNode())
+    assert loop.spin_until(lambda: plant.sim.time >= 1.5, 10.0)
+    s = plant.scheduler
+    assert s.answered == 0 and s.missed >= 1400        # nothing answers: every state missed
+    assert plant.diagnostics()['on_time_pct'] > 90.0   # and no step waits for it
+
+
 def test_rig_lockstep_prints_the_same_report_as_real_time(tmp_path):
     def run(rtf):
         out = tmp_path / f'rtf{rtf}.mcap'
