@@ -6,7 +6,9 @@ reject). The rig's own topics are subscribed at once with their known types and 
 nothing is missed while discovery runs; other topics are subscribed when discovery shows
 them, with a QoS that matches every publisher (best effort if any publisher is). The
 offered QoS and type hash of each topic come from its discovered publishers when its first
-message arrives. Parameters in force at the start are snapshotted from the plant and the
+message arrives. The subscriptions are served by :class:`shimmy_ros.capture.Capture` (a
+thread draining a wait set), so every message keeps its DDS receive time, source time and
+sequence number. Parameters in force at the start are snapshotted from the plant and the
 controller into an MCAP metadata record; every later change is in ``/parameter_events``.
 """
 from __future__ import annotations
@@ -14,7 +16,7 @@ from __future__ import annotations
 import importlib
 import json
 import sys
-import time
+import threading
 from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -26,6 +28,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
 from .bag import BagWriter, default_output, qos_entry, unique_path
+from .capture import Capture
 from .qos import RECORD_QOS_BEST_EFFORT, RECORD_QOS_RELIABLE, record_qos
 from .ros_params import declare_from_table
 
@@ -65,8 +68,11 @@ class RecorderNode(Node):
         if out and str(path) != out:
             self.get_logger().warning(f'{out} exists: writing {path} instead (never overwrite)')
         self.writer = BagWriter(path, flush_period=self.values['flush_period'])
+        self._write_lock = threading.Lock()   # the capture thread writes, this one snapshots
         self.path = path
         self.subscriptions_by_topic = {}
+        self._type_names = {}
+        self.capture = Capture(self, self._on_message, self._on_capture_idle)
         self.pending = []            # (full name) waiting for discovery
         for name in self.values['topics']:
             full = self.resolve_topic_name(name)
@@ -77,7 +83,6 @@ class RecorderNode(Node):
                 self.pending.append(full)
         self._snapshotted = set()
         self._param_clients = {}
-        self.create_timer(min(0.1, self.writer.flush_period / 2), self._on_flush_timer)
         self.create_timer(0.5, self._on_discovery_timer)
         self.all_matched = False
         self._match_timer = self.create_timer(0.05, self._on_match_timer)
@@ -85,23 +90,22 @@ class RecorderNode(Node):
 
     # ---------------------------------------------------------------- subscriptions
     def _subscribe(self, topic: str, msg_type, qos: QoSProfile) -> None:
-        type_name = type_name_of(msg_type)
+        self._type_names[topic] = type_name_of(msg_type)
+        self.subscriptions_by_topic[topic] = self.capture.subscribe(topic, msg_type, qos)
 
-        # message-only callback: the EventsExecutor of rclpy 7.1.x fails on callbacks that
-        # also take the MessageInfo, so the log and publish times are the receive time here
-        # and the sequence is the recorder's own count per topic
-        write = self.writer.write
-        count = [0]
-
-        def on_message(data: bytes) -> None:
+    def _on_message(self, topic: str, data: bytes, info: dict) -> None:
+        """(capture thread) one message, with the DDS receive and source times."""
+        with self._write_lock:
             if topic not in self.writer.topics:
-                self._register(topic, type_name)
-            now = time.time_ns()
-            count[0] += 1
-            write(topic, data, now, now, count[0])
+                self._register(topic, self._type_names[topic])
+            self.writer.write(topic, data, info['received_timestamp'], info['source_timestamp'],
+                              info.get('publication_sequence_number') or 0)
 
-        self.subscriptions_by_topic[topic] = self.create_subscription(
-            msg_type, topic, on_message, qos, raw=True)
+    def _on_capture_idle(self) -> None:
+        """(capture thread) after each batch: close the chunk if flush_period has passed."""
+        with self._write_lock:
+            if not self.writer.closed:
+                self.writer.maybe_flush()
 
     def _register(self, topic: str, type_name: str) -> None:
         from .msgdefs import type_hash
@@ -165,9 +169,10 @@ class RecorderNode(Node):
     def _write_snapshot(self, node: str, names, values) -> None:
         from rclpy.parameter import parameter_value_to_python
         data = {n: parameter_value_to_python(v) for n, v in zip(names, values)}
-        self.writer.add_metadata('shimmy_parameters', {
-            'node': node, 'time_ns': self.get_clock().now().nanoseconds,
-            'values': json.dumps(data, default=list)})
+        with self._write_lock:
+            self.writer.add_metadata('shimmy_parameters', {
+                'node': node, 'time_ns': self.get_clock().now().nanoseconds,
+                'values': json.dumps(data, default=list)})
 
     def _on_match_timer(self) -> None:
         """Say once, on stdout, when every subscription has matched a publisher.
@@ -182,11 +187,9 @@ class RecorderNode(Node):
             self._match_timer.cancel()
             print(f'{READY_LINE} {len(self.subscriptions_by_topic)} topics', flush=True)
 
-    # ---------------------------------------------------------------- flushing, closing
-    def _on_flush_timer(self) -> None:
-        self.writer.maybe_flush()
-
+    # ---------------------------------------------------------------- closing
     def close(self) -> None:
+        self.capture.stop()   # its last batch is in the file before the summary
         if not self.writer.closed:
             self.writer.close()
             counts = ', '.join(f'{t.name} {t.count}' for t in self.writer.topics.values())

@@ -1,0 +1,95 @@
+"""The recorder's subscriptions, served by a thread of their own that drains a wait set.
+
+Why not the executor: rclpy 7.1.6's ``EventsExecutor`` fails on callbacks that take the
+``MessageInfo``, and without it a recorder only has the time its callback ran, which lags
+the arrival by milliseconds (tens after a flush) and bunches up messages that came apart.
+``SingleThreadedExecutor`` gives the info but costs ~60% of a core at the rig's rate, as it
+rebuilds its wait set for every message. Here one persistent wait set over the raw
+subscriptions wakes once per batch, and every ready message is taken with its info: the
+DDS receive time (log time), the source time (publish time) and the publication sequence
+number, as rosbag2 records them. This is what ``rclpy.wait_for_message`` does for one
+message, kept open.
+
+The subscriptions belong to a hidden node (``_<recorder>_capture``) that no executor spins,
+so nothing else takes their messages; the recorder node keeps its parameters, timers and
+discovery on the executor. ``on_message(topic, data, info)`` runs in the capture thread.
+"""
+from __future__ import annotations
+
+import threading
+
+from rclpy.guard_condition import GuardCondition
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.node import Node
+
+#: longest wait before the thread looks at its flags again [ns]
+_WAIT_NS = 50_000_000
+
+
+class Capture:
+    def __init__(self, owner: Node, on_message, on_idle=None):
+        self.node = Node(f'_{owner.get_name()}_capture', namespace=owner.get_namespace(),
+                         context=owner.context)
+        self.on_message = on_message      #: (topic, bytes, info dict) -> None
+        self.on_idle = on_idle            #: () -> None, after each batch and each wait
+        self._subs = []                   #: (subscription, topic)
+        self._lock = threading.Lock()
+        self._changed = GuardCondition(None, None, context=owner.context)
+        self._stop = False
+        self.thread = threading.Thread(target=self._run, name='capture', daemon=True)
+        self.thread.start()
+
+    def subscribe(self, topic: str, msg_type, qos):
+        """A raw subscription whose messages go to on_message (callable from any thread)."""
+        sub = self.node.create_subscription(msg_type, topic, lambda _m: None, qos, raw=True)
+        with self._lock:
+            self._subs = self._subs + [(sub, topic)]
+        self._changed.trigger()
+        return sub
+
+    def _run(self) -> None:
+        context = self.node.context
+        subs, wait_set = None, None
+        while not self._stop and context.ok():
+            try:
+                subs, wait_set = self._take_batch(context, subs, wait_set)
+            except Exception:   # noqa: BLE001 - the context went down under the wait (Ctrl-C)
+                if context.ok():
+                    raise
+                break
+
+    def _take_batch(self, context, subs, wait_set):
+        """One wait, then every message that is in; returns the (possibly new) wait set."""
+        if subs is not self._subs:   # a subscription was added: a wait set of the new size
+            subs = self._subs
+            wait_set = _rclpy.WaitSet(len(subs), 1, 0, 0, 0, 0, context.handle)
+        wait_set.clear_entities()
+        for sub, _ in subs:
+            wait_set.add_subscription(sub.handle)
+        wait_set.add_guard_condition(self._changed.handle)
+        wait_set.wait(_WAIT_NS)
+        ready = wait_set.get_ready_entities('subscription')
+        for sub, topic in subs:
+            if sub.handle.pointer not in ready:
+                continue
+            while True:   # the whole batch: one wake for everything that arrived
+                with sub.handle:
+                    taken = sub.handle.take_message(sub.msg_type, True)
+                if taken is None:
+                    break
+                self.on_message(topic, taken[0], taken[1])
+        if self.on_idle is not None:
+            self.on_idle()
+        return subs, wait_set
+
+    def stop(self) -> None:
+        """End the thread (the last batch is written) and destroy the hidden node; once."""
+        if self._stop:
+            return
+        self._stop = True
+        try:
+            self._changed.trigger()
+        except Exception:  # noqa: BLE001 - context already shut down: the wait ends by itself
+            pass
+        self.thread.join(timeout=5)
+        self.node.destroy_node()
