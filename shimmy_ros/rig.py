@@ -19,6 +19,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import rclpy
 from rcl_interfaces.msg import ParameterEvent
 from rclpy.node import Node
 from rclpy.parameter import Parameter, parameter_value_to_python
@@ -34,6 +35,8 @@ from .ros_params import declare_from_table
 from .spin import split_ros_args
 
 RECORDER_WAIT_S = 20.0
+#: after a signal, how long the recorder may take to stop on its own before it is told [s]
+RECORDER_OWN_STOP_S = 3.0
 
 
 #: states the rig keeps in memory for its summary when it does not record (10 min at 1 kHz)
@@ -152,8 +155,18 @@ class Recording:
     def alive(self) -> bool:
         return self.proc.poll() is None
 
-    def finish(self, timeout: float = 30.0) -> bool:
-        """SIGINT the recorder and wait for it to close the file cleanly."""
+    def finish(self, timeout: float = 30.0, signalled: bool = False) -> bool:
+        """SIGINT the recorder and wait for it to close the file cleanly.
+
+        ``signalled``: the rig was stopped by a signal, which a Ctrl-C in a terminal also
+        sent to the recorder (same process group); it gets a moment to end on that one
+        first, since a second SIGINT in the middle of its clean-up would only race it.
+        """
+        if signalled:
+            try:
+                self.proc.wait(timeout=RECORDER_OWN_STOP_S)
+            except subprocess.TimeoutExpired:
+                pass
         if self.alive():
             self.proc.send_signal(signal.SIGINT)
         try:
@@ -225,7 +238,7 @@ def main(args=None) -> int:
     def on_exit(_nodes) -> int:
         rec = state['recording']
         run, source = None, 'this process'
-        if rec is not None and rec.finish():
+        if rec is not None and rec.finish(signalled=not rclpy.ok()):
             try:
                 run, source = load_run(rec.path), str(rec.path)
             except (OSError, ValueError) as exc:

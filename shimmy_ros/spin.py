@@ -39,6 +39,16 @@ def make_executor(logger=None):
     return SingleThreadedExecutor(), 'SingleThreadedExecutor'
 
 
+def _ignore_sigint() -> None:
+    """SIGINT ignored from now on, even if one lands while this is being set up."""
+    while True:
+        try:
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+            return
+        except KeyboardInterrupt:
+            continue   # it asked for the end that is already under way
+
+
 def run_nodes(make_nodes, args=None, until=None, on_exit=None) -> int:
     """rclpy.init(args), spin the nodes ``make_nodes()`` returns, shut down cleanly.
 
@@ -75,7 +85,7 @@ def run_nodes(make_nodes, args=None, until=None, on_exit=None) -> int:
     finally:
         # a second Ctrl-C (or the rig's SIGINT after the terminal's) must not abort the
         # clean-up: that is where a recording gets its summary and indexes
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        _ignore_sigint()
         if on_exit is not None and nodes:
             rc = on_exit(nodes) or 0
         if executor is not None:

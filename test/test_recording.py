@@ -183,7 +183,11 @@ def test_recorder_killed_with_sigkill_still_replays_and_reports(spinner, tmp_pat
         spinner.spin_for(3.0)
         t_kill = plant.sim.time
         proc.send_signal(signal.SIGKILL)
-        plant.timer.cancel()  # (so the replay's sink hears only the replay)
+        # the replay's sink hears only the replay, and this process's executor serves the
+        # sink alone (a single-threaded executor takes one message per wait)
+        spinner.executor.remove_node(plant)
+        spinner.nodes.remove(plant)
+        plant.destroy_node()
         proc.wait(10)
     finally:
         if proc.poll() is None:
