@@ -21,6 +21,7 @@ from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import Log, ParameterEvent
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -83,9 +84,12 @@ class RecorderNode(Node):
                 self.pending.append(full)
         self._snapshotted = set()
         self._param_clients = {}
-        self.create_timer(0.5, self._on_discovery_timer)
+        # steady-clock timers: under use_sim_time a ROS-time timer waits for /clock, which
+        # the plant sends only once it starts, and it starts only once this node is matched
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(0.5, self._on_discovery_timer, clock=steady)
         self.all_matched = False
-        self._match_timer = self.create_timer(0.05, self._on_match_timer)
+        self._match_timer = self.create_timer(0.05, self._on_match_timer, clock=steady)
         self.get_logger().info(f'recording {len(self.values["topics"])} topics to {path}')
 
     # ---------------------------------------------------------------- subscriptions
