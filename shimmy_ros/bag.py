@@ -206,6 +206,36 @@ class RecordedMessage:
     data: bytes
     channel: Channel
     schema: Optional[Schema]
+    sequence: int = 0   #: the publisher's sequence number (0 = unknown)
+
+
+class SequenceGaps:
+    """Messages lost between publisher and file, from gaps in the publication sequence
+    numbers (each DDS writer counts 1, 2, 3, ... and the recorder stores the number).
+
+    Counted only on topics with one publisher (their QoS list in the channel has one entry):
+    two publishers' numbers interleave. A number that goes back starts a new series (the
+    publisher restarted).
+    """
+
+    def __init__(self):
+        self.last: dict = {}
+        self.lost: dict = {}
+        self._judged: dict = {}   #: channel id -> one publisher
+
+    def add(self, m: 'RecordedMessage') -> None:
+        judged = self._judged.get(m.channel.id)
+        if judged is None:
+            qos = parse_qos_yaml(m.channel.metadata.get('offered_qos_profiles', ''))
+            judged = self._judged[m.channel.id] = len(qos) <= 1
+        if not m.sequence or not judged:
+            return
+        prev = self.last.get(m.topic)
+        if prev is not None and m.sequence > prev + 1:
+            self.lost[m.topic] = self.lost.get(m.topic, 0) + m.sequence - prev - 1
+        self.last[m.topic] = m.sequence
+
+
 
 
 @dataclass
@@ -252,7 +282,7 @@ def read_messages(path, topics: Optional[set] = None,
                 continue
             schema = contents.schemas.get(ch.schema_id)
             yield RecordedMessage(ch.topic, schema.name if schema else '', rec.log_time,
-                                  rec.publish_time, rec.data, ch, schema)
+                                  rec.publish_time, rec.data, ch, schema, rec.sequence)
 
 
 @dataclass
@@ -263,6 +293,7 @@ class TopicInfo:
     first_ns: int
     last_ns: int
     qos: list
+    lost: int = 0   #: messages missing from the publisher's sequence (see SequenceGaps)
 
     @property
     def rate_hz(self) -> float:
@@ -276,8 +307,10 @@ def bag_info(path) -> dict:
     topics: dict[str, TopicInfo] = {}
     first = last = None
     n = 0
+    gaps = SequenceGaps()
     for m in read_messages(path, contents=contents):
         n += 1
+        gaps.add(m)
         first = m.log_time if first is None else min(first, m.log_time)
         last = m.log_time if last is None else max(last, m.log_time)
         t = topics.get(m.topic)
@@ -292,6 +325,8 @@ def bag_info(path) -> dict:
         if ch.topic not in topics:
             sch = contents.schemas.get(ch.schema_id)
             topics[ch.topic] = TopicInfo(ch.topic, sch.name if sch else '', 0, 0, 0, [])
+    for topic, lost in gaps.lost.items():
+        topics[topic].lost = lost
     return {'path': str(path), 'size': os.path.getsize(path), 'profile': contents.profile,
             'complete': contents.complete, 'messages': n, 'start_ns': first or 0,
             'end_ns': last or 0, 'duration_s': ((last or 0) - (first or 0)) * 1e-9,
@@ -313,5 +348,6 @@ def info_text(path) -> str:
     for i, t in enumerate(info['topics']):
         head = 'Topic information: ' if i == 0 else '                   '
         lines.append(f'{head}Topic: {t.topic} | Type: {t.type} | Count: {t.count} | '
-                     f'Rate: {t.rate_hz:.1f} Hz | Serialization Format: cdr')
+                     f'Rate: {t.rate_hz:.1f} Hz | Serialization Format: cdr' +
+                     (f' | Lost: {t.lost}' if t.lost else ''))
     return '\n'.join(lines)

@@ -5,8 +5,9 @@ Thin adapter around :class:`shimmy_ros.model.Simulator` (the physics) and
 and the controller's answer to the last state).
 
 Topics (relative names, so namespaces and remapping work):
-  publishes  ``joint_states`` (sensor_msgs/JointState), ``king_pin_displacement`` [m],
-             ``fork_angle`` [rad], ``fork_rate`` [rad/s], ``tyre_force`` [N] (std_msgs/Float64),
+  publishes  ``joint_states`` (sensor_msgs/JointState), ``fork_rate`` [rad/s], ``tyre_force``
+             [N] (std_msgs/Float64), and while subscribed ``king_pin_displacement`` [m] and
+             ``fork_angle`` [rad] (readouts of the joint_states positions),
              ``/diagnostics`` (timing, answered/missed, latency) at 1 Hz, and off real time
              ``/clock`` (rosgraph_msgs/Clock, the simulated time)
   subscribes ``steer_torque`` (std_msgs/Float64, N m)
@@ -258,9 +259,13 @@ class PlantNode(Node):
             joint.header.stamp = stamp
         self.pub_rate.publish(f64(delta_dot))   # first: the controller waits on it
         self.pub_joint.publish(joint)
-        self.pub_y.publish(f64(y))
-        self.pub_delta.publish(f64(delta))
         self.pub_Y.publish(f64(Y))
+        # readouts of joint_states positions: sent only while someone listens (a check is
+        # 0.7 us, a publish with a subscriber in another process ~25 us)
+        if self.pub_y.get_subscription_count():
+            self.pub_y.publish(f64(y))
+        if self.pub_delta.get_subscription_count():
+            self.pub_delta.publish(f64(delta))
         if self.history is not None:
             self.history.append((stamp_ns, y, delta))
         self.published += 1

@@ -21,7 +21,7 @@ import numpy as np
 
 from . import params as table
 from .analysis import measure_shimmy
-from .bag import BagContents, info_text, read_messages
+from .bag import BagContents, SequenceGaps, info_text, read_messages
 from .model import shimmy_eigenvalue
 
 #: the parameters a segment reports (the JSON keys of "parameters")
@@ -49,6 +49,17 @@ class RunData:
     #: the plant's last control-loop report on /diagnostics ({key: value}; answered, missed,
     #: latency_p99_ms, ...), {} when the recording has none
     loop: dict = field(default_factory=dict)
+    #: {topic: messages missing from its publisher's sequence numbers} (lost in transit)
+    lost: dict = field(default_factory=dict)
+
+
+def lost_text(lost: dict) -> str:
+    """One line naming what the recording lost in transit, '' when nothing was."""
+    if not any(lost.values()):
+        return ''
+    parts = ', '.join(f'{t} {n}' for t, n in sorted(lost.items()) if n)
+    return (f'WARNING: messages lost between publisher and recording (gaps in their sequence '
+            f'numbers): {parts}')
 
 
 @dataclass
@@ -98,7 +109,9 @@ def load_run(path) -> RunData:
     run = RunData()
     rows, events = [], []
     first_log = None
+    gaps = SequenceGaps()
     for m in read_messages(path, contents=contents):
+        gaps.add(m)
         first_log = m.log_time if first_log is None else min(first_log, m.log_time)
         name = m.topic.rsplit('/', 1)[-1]
         if name not in ('joint_states', 'parameter_events', 'diagnostics'):
@@ -122,6 +135,7 @@ def load_run(path) -> RunData:
             changed = {p.name: _value(p.value) for p in msg.changed_parameters}
             events.append((stamp, node, new, changed))
     run.complete = contents.complete
+    run.lost = dict(gaps.lost)
     # times from the first state: stamps and parameter events share the plants' clock (the
     # wall clock in real time, simulated time from 0 in lockstep); log times are wall
     run.t0_ns = min(r[0] for r in rows) if rows else (first_log or 0)
@@ -190,7 +204,7 @@ def segments(run: RunData) -> list:
 
 def report_dict(path, run: RunData, segs: list) -> dict:
     """The JSON of ``shimmy report --json``."""
-    return {'file': str(path), 'complete': run.complete,
+    return {'file': str(path), 'complete': run.complete, 'lost_messages': dict(run.lost),
             'control_loop': {k: run.loop[k] for k in ('answered', 'missed', 'latency_p50_ms',
                                                        'latency_p99_ms', 'latency_max_ms')
                              if k in run.loop},
@@ -241,6 +255,8 @@ def main(argv=None) -> int:
               f'changes, {len(segs)} segments')
         print(table_text(segs))
         print(loop_text(run.loop))
+        if lost_text(run.lost):
+            print(lost_text(run.lost))
     if a.plot:
         from .plots import plot_run
         plot_run(run, segs, a.plot)

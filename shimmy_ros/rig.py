@@ -30,7 +30,7 @@ from .bag import default_output, unique_path
 from .controller import ControllerNode
 from .plant import PlantNode
 from .recorder import READY_LINE
-from .report import Change, RunData, load_run, segments, table_text
+from .report import Change, RunData, load_run, lost_text, segments, table_text
 from .ros_params import declare_from_table
 from .spin import split_ros_args
 
@@ -100,6 +100,8 @@ def summary_text(plant: PlantNode, controller: ControllerNode, run: RunData,
         lines.append(f'last segment: measured growth {last.measured["growth"]:+.4f} 1/s, model '
                      f'{last.predicted["re"]:+.4f} 1/s: {verdict}')
     lines.extend(loop_lines(plant.diagnostics()))
+    if lost_text(run.lost):
+        lines.append(lost_text(run.lost))
     return '\n'.join(lines)
 
 

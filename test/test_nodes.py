@@ -191,3 +191,24 @@ def test_controller_saturates_and_can_be_disabled(spinner):
     pub.publish(Float64(data=1.0))
     assert spinner.spin_until(lambda: len(got) >= 3, 3.0)
     assert got[2] == 0.0
+
+
+def test_readouts_are_sent_while_subscribed_and_repeat_joint_states(spinner):
+    """fork_angle and king_pin_displacement cost a publish only while someone listens."""
+    plant = spinner.add(PlantNode())
+    probe = spinner.add(JointProbe())
+    spinner.spin_for(0.3)
+    assert plant.pub_delta.get_subscription_count() == 0   # nothing sent so far
+    got = {'fork_angle': [], 'king_pin_displacement': []}
+    for topic, values in got.items():
+        probe.create_subscription(Float64, topic, lambda m, v=values: v.append(m.data),
+                                  RECORD_QOS_BEST_EFFORT)
+    assert spinner.spin_until(lambda: all(len(v) > 200 for v in got.values()), 10.0)
+    spinner.spin_for(0.05)
+    rows = probe.array()
+    # each readout is a position of a published joint state, in order
+    for topic, col in (('king_pin_displacement', 1), ('fork_angle', 2)):
+        values = got[topic][5:-5]
+        positions = list(rows[:, col])
+        i = positions.index(values[0])
+        assert positions[i:i + len(values)] == values, topic

@@ -15,7 +15,7 @@ from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from std_msgs.msg import Float64
 
-from shimmy_ros.bag import BagWriter, bag_info, read_messages
+from shimmy_ros.bag import BagWriter, bag_info, info_text, read_messages
 from shimmy_ros.controller import ControllerNode
 from shimmy_ros.model import ShimmyParams, shimmy_eigenvalue
 from shimmy_ros.plant import PlantNode
@@ -23,8 +23,7 @@ from shimmy_ros.recorder import RecorderNode
 from shimmy_ros.report import load_run, report_dict, segments
 
 SHIMMY = [sys.executable, '-m', 'shimmy_ros.cli']
-RIG_TOPICS = ['/joint_states', '/king_pin_displacement', '/fork_angle', '/fork_rate',
-              '/tyre_force', '/steer_torque']
+RIG_TOPICS = ['/joint_states', '/fork_rate', '/tyre_force', '/steer_torque']
 
 
 @pytest.fixture(scope='module')
@@ -43,9 +42,12 @@ def test_rig_records_every_message_at_the_full_rate(rig_file):
     path, stdout = rig_file
     counts = {t.topic: t.count for t in bag_info(path)['topics']}
     # 3 s at 1 kHz: every published state is in the file, none dropped
-    for topic in RIG_TOPICS[:5]:
+    for topic in RIG_TOPICS[:3]:
         assert counts[topic] == 3000, (topic, counts)
-    assert counts['/steer_torque'] > 1500  # the controller answers most (best effort, depth 1)
+    # every state is answered; the recorder's best-effort copy of the answers may lose a few
+    assert counts['/steer_torque'] >= 2950, counts
+    # the readouts repeat joint_states: not recorded unless asked for
+    assert '/fork_angle' not in counts and '/king_pin_displacement' not in counts
     assert '/diagnostics' in counts and '/rosout' in counts
     assert f'3000 joint states in {path}' in stdout
     assert 'growth err' in stdout  # the report table is printed at the end
@@ -122,7 +124,7 @@ def test_recorder_output_that_exists_goes_to_a_new_name(ros, tmp_path):
 
 # ------------------------------------------------------------------------------ replay
 
-def _replay_into_subscriber(spinner, path, rate, topic='/fork_angle'):
+def _replay_into_subscriber(spinner, path, rate, topic='/tyre_force'):
     """`shimmy replay` in a process of its own, into a fresh subscriber in this one."""
     from conftest import JointProbe
     sink = spinner.add(JointProbe('sink', topic='unused'))
@@ -147,7 +149,7 @@ def _replay_into_subscriber(spinner, path, rate, topic='/fork_angle'):
 def test_replay_same_messages_same_order_timing_scaled(spinner, rig_file, rate):
     path, _ = rig_file
     recorded = [(float(np.frombuffer(m.data[4:12], '<f8')[0]), m.log_time)
-                for m in read_messages(path, topics={'/fork_angle'})]
+                for m in read_messages(path, topics={'/tyre_force'})]
     got = _replay_into_subscriber(spinner, path, rate)
     assert [g[0] for g in got] == [r[0] for r in recorded]  # same messages, same order
     rec_t = (np.array([r[1] for r in recorded]) - recorded[0][1]) * 1e-9 / rate
@@ -201,9 +203,10 @@ def test_recorder_killed_with_sigkill_still_replays_and_reports(spinner, tmp_pat
     segs = segments(run)
     assert len(segs) == 1 and segs[0].measured['growth'] == pytest.approx(0.3462, abs=0.01)
     got = _replay_into_subscriber(spinner, out, 2.0)
-    rec = [float(np.frombuffer(m.data[4:12], '<f8')[0]) for m in read_messages(out, topics={'/fork_angle'})]
+    rec = [float(np.frombuffer(m.data[4:12], '<f8')[0])
+           for m in read_messages(out, topics={'/tyre_force'})]
     assert [g[0] for g in got] == rec[len(rec) - len(got):], (len(got), len(rec))
-    assert len(got) == counts['/fork_angle']
+    assert len(got) == counts['/tyre_force']
 
 
 # ------------------------------------------------------------------------------ report
@@ -323,3 +326,32 @@ def test_recorder_subscribes_to_an_unknown_topic_once_discovery_shows_it(spinner
     topics = {t.topic: t for t in bag_info(out)['topics']}
     assert topics['/chatter'].type == 'std_msgs/msg/String'
     assert 10 <= topics['/chatter'].count <= 30  # from the first discovery poll on
+
+
+def test_messages_lost_in_transit_are_counted_from_sequence_gaps(tmp_path):
+    """A gap in a publisher's sequence numbers is a loss, named by info, report and JSON;
+    a topic with two publishers (interleaved numbers) is not judged."""
+    import struct
+    from shimmy_ros.bag import qos_entry
+    path = tmp_path / 'gappy.mcap'
+    w = BagWriter(path)
+    w.add_topic('/tyre_force', 'std_msgs/msg/Float64', [qos_entry(1, 10, 1, 2)])
+    w.add_topic('/rosout_like', 'std_msgs/msg/Float64', [qos_entry(1, 10, 1, 2)] * 2)
+    t0 = 1_000_000_000_000
+    sent = [s for s in range(1, 201) if not 50 <= s < 57 and s != 120]   # 8 lost
+    for i, seq in enumerate(sent):
+        data = b'\x00\x01\x00\x00' + struct.pack('<d', float(seq))
+        w.write('/tyre_force', data, t0 + i * 1_000_000, t0 + i * 1_000_000, seq)
+        w.write('/rosout_like', data, t0 + i * 1_000_000, t0 + i * 1_000_000, seq * 3)
+    w.close()
+    topics = {t.topic: t for t in bag_info(path)['topics']}
+    assert topics['/tyre_force'].lost == 8 and topics['/rosout_like'].lost == 0
+    assert 'Lost: 8' in info_text(path)
+    assert load_run(path).lost == {'/tyre_force': 8}
+    r = subprocess.run(SHIMMY + ['report', str(path)], capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode == 0 and 'lost between publisher and recording' in r.stdout and \
+        '/tyre_force 8' in r.stdout, r.stdout + r.stderr
+    r = subprocess.run(SHIMMY + ['report', str(path), '--json'], capture_output=True,
+                       text=True, timeout=60)
+    assert json.loads(r.stdout)['lost_messages'] == {'/tyre_force': 8}
