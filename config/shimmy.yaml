@@ -21,11 +21,13 @@
     max_catchup_steps: 50  # Most physics steps one late callback may run to catch up
     real_time_factor: 1.0  # Simulated seconds per wall second: 1 = real time; off 1 the plant publishes /clock and each step waits for the answer to the last state (lockstep); 0 = as fast as the loop goes
     answer_timeout: 0.1  # Lockstep: longest wall-clock wait for the answer to a state before the step runs with the torque held (a miss); in real time the wait ends half a step past the step's slot [s]
+    realtime_priority: 50  # SCHED_FIFO priority of the process running this node (1-98; 0 = the normal scheduler). Set at start by `shimmy plant`, `ros2 run` and the rig; needs root, CAP_SYS_NICE or an rtprio limit, else a warning and normal scheduling
 /controller:
   ros__parameters:
     lambda: 0.0  # Damping gain of T = -lambda * delta_dot [N m s/rad]
     torque_limit: 2000.0  # Saturation of the damping torque [N m]
     enabled: true  # Publish the damping torque (false: publish 0)
+    realtime_priority: 50  # SCHED_FIFO priority of the process running this node (1-98; 0 = the normal scheduler). Set at start by `shimmy controller`, `ros2 run` and the rig; needs root, CAP_SYS_NICE or an rtprio limit, else a warning and normal scheduling
 /rig:
   ros__parameters:
     duration: 10.0  # Length of the run in simulated time; 0 = until Ctrl-C [s]
@@ -34,7 +36,7 @@
 /recorder:
   ros__parameters:
     output: ''  # MCAP file to write; '' = runs/shimmy_<date>_<time>.mcap; never overwritten
-    topics: ['joint_states', 'king_pin_displacement', 'fork_angle', 'fork_rate', 'tyre_force', 'steer_torque', '/parameter_events', '/rosout', '/diagnostics']  # Topics to record (relative names resolve in the recorder namespace)
+    topics: ['joint_states', 'fork_rate', 'tyre_force', 'steer_torque', '/parameter_events', '/rosout', '/diagnostics']  # Topics to record (relative names resolve in the recorder namespace)
     flush_period: 0.5  # Close the chunk and flush to disk at least this often (data at risk on a crash) [s]
 /replay:
   ros__parameters:

@@ -18,9 +18,11 @@ from .model import ShimmyParams, TYRE_MODELS
 _D = ShimmyParams()
 
 #: what the recorder records by default: the plant's and controller's topics, then the
-#: standard ones (parameter changes, logs, diagnostics)
-RIG_TOPICS = ('joint_states', 'king_pin_displacement', 'fork_angle', 'fork_rate',
-              'tyre_force', 'steer_torque')
+#: standard ones (parameter changes, logs, diagnostics). ``king_pin_displacement`` and
+#: ``fork_angle`` are left out: they repeat ``joint_states`` positions exactly, and each
+#: extra topic costs the plant and the recorder ~25 us a step; add them to ``topics`` to
+#: have them (the plant sends them only while someone subscribes)
+RIG_TOPICS = ('joint_states', 'fork_rate', 'tyre_force', 'steer_torque')
 DEFAULT_TOPICS = RIG_TOPICS + ('/parameter_events', '/rosout', '/diagnostics')
 
 
@@ -99,12 +101,22 @@ TABLE: tuple[Param, ...] = (
           'Lockstep: longest wall-clock wait for the answer to a state before the step runs '
           'with the torque held (a miss); in real time the wait ends half a step past the '
           "step's slot", 1e-4, 10.0),
+    Param('realtime_priority', 'plant', 50, '',
+          'SCHED_FIFO priority of the process running this node (1-98; 0 = the normal '
+          'scheduler). Set at start by `shimmy plant`, `ros2 run` and the rig; needs root, '
+          'CAP_SYS_NICE or an rtprio limit, else a warning and normal scheduling', 0, 98,
+          read_only=True),
     # controller
     Param('lambda', 'controller', 0.0, 'N m s/rad', 'Damping gain of T = -lambda * delta_dot',
           0.0, 1e6),
     Param('torque_limit', 'controller', 2000.0, 'N m', 'Saturation of the damping torque',
           0.0, 1e6),
     Param('enabled', 'controller', True, '', 'Publish the damping torque (false: publish 0)'),
+    Param('realtime_priority', 'controller', 50, '',
+          'SCHED_FIFO priority of the process running this node (1-98; 0 = the normal '
+          'scheduler). Set at start by `shimmy controller`, `ros2 run` and the rig; needs root, '
+          'CAP_SYS_NICE or an rtprio limit, else a warning and normal scheduling', 0, 98,
+          read_only=True),
     # rig (the composed process)
     Param('duration', 'rig', 10.0, 's', 'Length of the run in simulated time; 0 = until Ctrl-C',
           0.0, 86400.0),

@@ -39,6 +39,35 @@ def make_executor(logger=None):
     return SingleThreadedExecutor(), 'SingleThreadedExecutor'
 
 
+def set_realtime_priority(priority: int, logger=None) -> bool:
+    """Every thread of this process (DDS's receive threads too, which carry the loop's
+    messages) under SCHED_FIFO at ``priority``; 0 leaves the scheduler alone.
+
+    As ros2/demos pendulum_control does: on a busy machine a normal-priority 1 kHz loop is
+    late by milliseconds whenever another process holds the core. Child processes (the rig's
+    recorder) start back at normal priority (SCHED_RESET_ON_FORK). Refused without root,
+    CAP_SYS_NICE or an rtprio limit: then a warning, and the run goes on.
+    """
+    if priority <= 0 or not hasattr(os, 'sched_setscheduler'):
+        return False
+    policy = os.SCHED_FIFO | getattr(os, 'SCHED_RESET_ON_FORK', 0)
+    try:
+        for tid in sorted(int(t) for t in os.listdir('/proc/self/task')):
+            try:
+                os.sched_setscheduler(tid, policy, os.sched_param(priority))
+            except ProcessLookupError:
+                pass   # a thread that just ended
+    except (PermissionError, OSError) as exc:
+        if logger is not None:
+            logger.warning(f'realtime_priority {priority} refused by the OS ({exc.strerror}; '
+                           'needs root, CAP_SYS_NICE or `ulimit -r`): normal scheduling, so '
+                           'steps may run late while other processes hold the cores')
+        return False
+    if logger is not None:
+        logger.info(f'SCHED_FIFO priority {priority} for this process')
+    return True
+
+
 def _ignore_sigint() -> None:
     """SIGINT ignored from now on, even if one lands while this is being set up."""
     while True:
@@ -67,6 +96,12 @@ def run_nodes(make_nodes, args=None, until=None, on_exit=None) -> int:
             nodes[0].get_logger().debug(f'executor: {name}')
         for node in nodes:
             executor.add_node(node)
+        # real time only: in lockstep nothing waits on the wall clock, and a SCHED_FIFO loop
+        # running flat out would starve the recorder beside it
+        priority = max((getattr(node, 'values', {}).get('realtime_priority', 0)
+                        for node in nodes), default=0)
+        if priority and not any(getattr(node, 'lockstep', False) for node in nodes):
+            set_realtime_priority(priority, nodes[0].get_logger())
         while rclpy.ok() and not (until and until(executor)):
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
