@@ -98,13 +98,21 @@ def bare(mode, seconds, echo=False):
         fh.write(BARE)
     helper = subprocess.Popen([PY, path, 'echo', str(seconds + 4)], stdout=subprocess.PIPE,
                               text=True) if echo else None
-    out = subprocess.run([PY, path, mode, str(seconds)], capture_output=True, text=True,
-                         timeout=seconds + 60).stdout
+    proc = subprocess.Popen([PY, path, mode, str(seconds)], stdout=subprocess.PIPE, text=True)
+    echo_cpu = None
+    if helper:   # the answering process's CPU over (about) the pinger's measured window
+        time.sleep(2.5)
+        c0, t0 = cpu_s(helper.pid), time.monotonic()
+    out = proc.communicate(timeout=seconds + 60)[0]
     if helper:
+        echo_cpu = (cpu_s(helper.pid) - c0) / (time.monotonic() - t0)
         helper.kill()
         helper.wait()
     m = re.search(r'RESULT (.*)', out)
-    return {k: float(v) for k, v in (kv.split('=') for kv in m.group(1).split())}
+    res = {k: float(v) for k, v in (kv.split('=') for kv in m.group(1).split())}
+    if echo_cpu is not None:
+        res['echo_cpu'] = echo_cpu
+    return res
 
 
 def bench_bare(seconds):
@@ -115,7 +123,10 @@ def bench_bare(seconds):
     print(f'  round trip at 1 kHz, one process: p50 {b["same"]["p50"]:.3f} ms, '
           f'p99 {b["same"]["p99"]:.3f} ms')
     print(f'  round trip at 1 kHz, two processes: p50 {b["cross"]["p50"]:.3f} ms, '
-          f'p99 {b["cross"]["p99"]:.3f} ms')
+          f'p99 {b["cross"]["p99"]:.3f} ms; CPU of the pinging process (1 kHz timer, '
+          f'a publish, an answer taken: the least a plant does) {100 * b["cross"]["cpu"]:.1f}%, '
+          f'of the answering one (the least a controller does) '
+          f'{100 * b["cross"]["echo_cpu"]:.1f}%')
     print(f'  back-to-back round trips, one process: {b["pingpong"]["rate"]:.0f}/s')
     from shimmy_ros.model import ShimmyParams, linearise
     A = linearise(ShimmyParams(k=np.linspace(5000, 100000, 10000))).A
@@ -259,8 +270,11 @@ def bench_separate(seconds, b):
         f'max {float(d["latency_max_ms"]):.3f} ms', '< 1 ms, <= 2x bare p99',
         f'bare two-process p99 {b["cross"]["p99"]:.3f} ms: ratio {p99 / b["cross"]["p99"]:.2f}')
     row('plant CPU (own process)', f'{100 * cpu["plant"]:.0f}% of a core', '< 25%',
-        f'bare 1 kHz timer {100 * b["timer"]["cpu"]:.1f}%')
-    row('controller CPU', f'{100 * cpu["controller"]:.0f}% of a core', '< 10%')
+        f'bare pinger (timer + publish + answer) {100 * b["cross"]["cpu"]:.1f}%: ratio '
+        f'{cpu["plant"] / b["cross"]["cpu"]:.2f}')
+    row('controller CPU', f'{100 * cpu["controller"]:.0f}% of a core', '< 10%',
+        f'bare answering node {100 * b["cross"]["echo_cpu"]:.1f}%: ratio '
+        f'{cpu["controller"] / b["cross"]["echo_cpu"]:.2f}')
     row('recorder CPU (rig full rate)', f'{100 * cpu["recorder"]:.0f}% of a core', '< 20%')
 
 
