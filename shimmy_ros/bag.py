@@ -13,20 +13,19 @@ writer was killed (no summary), up to their last complete chunk.
 from __future__ import annotations
 
 import os
-import struct
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterator, Optional
 
 import yaml
-from mcap.exceptions import McapError
 from mcap.records import Channel, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 from . import __version__
 from .msgdefs import full_text
+from .salvage import Damage, UnusableFile  # noqa: F401 - UnusableFile: for the commands
+from .salvage import read_records as _salvage_records
 
 INFINITE_NS = 9223372036854775807
 _HISTORY = {0: 'system_default', 1: 'keep_last', 2: 'keep_all', 3: 'unknown'}
@@ -103,8 +102,10 @@ class BagWriter:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._fh = open(self.path, 'xb')  # exclusive: never overwrite a run
+        # data CRCs too: the DataEnd record then covers the chunk headers and message
+        # indexes, which the chunks' own CRCs do not, so any damaged byte can be named
         self._writer = Writer(self._fh, chunk_size=chunk_size,
-                              compression=CompressionType.ZSTD)
+                              compression=CompressionType.ZSTD, enable_data_crcs=True)
         self._writer.start(profile='ros2', library=f'shimmy_ros {__version__}')
         self.flush_period = float(flush_period)
         self._last_flush = time.monotonic()
@@ -207,6 +208,7 @@ class RecordedMessage:
     channel: Channel
     schema: Optional[Schema]
     sequence: int = 0   #: the publisher's sequence number (0 = unknown)
+    after_skip: bool = False   #: the read skipped damaged data just before this message
 
 
 class SequenceGaps:
@@ -224,6 +226,8 @@ class SequenceGaps:
         self._judged: dict = {}   #: channel id -> one publisher
 
     def add(self, m: 'RecordedMessage') -> None:
+        if m.after_skip:   # a gap across a skipped chunk is damage, not a loss in transit
+            self.last.clear()
         judged = self._judged.get(m.channel.id)
         if judged is None:
             qos = parse_qos_yaml(m.channel.metadata.get('offered_qos_profiles', ''))
@@ -245,16 +249,14 @@ class BagContents:
     metadata: list = field(default_factory=list)
     profile: str = ''
     complete: bool = False   #: the file ended with a footer (writer finished cleanly)
+    damage: Damage = field(default_factory=Damage)   #: what a read skipped
 
 
-def read_records(path) -> Iterator[object]:
-    """Every record of the file, stopping quietly at a truncated end (killed writer)."""
-    with open(path, 'rb') as fh:
-        reader = StreamReader(fh, skip_magic=False, emit_chunks=False, validate_crcs=True)
-        try:
-            yield from reader.records
-        except (McapError, EOFError, ValueError, struct.error):
-            return  # an unfinished file: everything up to the last complete chunk was read
+def read_records(path, damage: Optional[Damage] = None) -> Iterator[object]:
+    """Every intact record of the file (see :mod:`shimmy_ros.salvage`: a damaged or cut
+    file is read as far as it is intact, and ``damage`` says what was skipped; a file that
+    is no recording raises UnusableFile)."""
+    yield from _salvage_records(path, damage)
 
 
 def read_messages(path, topics: Optional[set] = None,
@@ -264,8 +266,9 @@ def read_messages(path, topics: Optional[set] = None,
     ``contents``, if given, is filled with schemas, channels, metadata and completeness.
     """
     contents = contents if contents is not None else BagContents()
-    from mcap.records import Footer, Header
-    for rec in read_records(path):
+    from mcap.records import Header
+    events = 0
+    for rec in read_records(path, contents.damage):
         if isinstance(rec, Header):
             contents.profile = rec.profile
         elif isinstance(rec, Schema):
@@ -274,15 +277,16 @@ def read_messages(path, topics: Optional[set] = None,
             contents.channels[rec.id] = rec
         elif isinstance(rec, Metadata):
             contents.metadata.append(rec)
-        elif isinstance(rec, Footer):
-            contents.complete = True
         elif isinstance(rec, Message):
             ch = contents.channels.get(rec.channel_id)
             if ch is None or (topics is not None and ch.topic not in topics):
                 continue
             schema = contents.schemas.get(ch.schema_id)
+            skipped = contents.damage.events != events
+            events = contents.damage.events
             yield RecordedMessage(ch.topic, schema.name if schema else '', rec.log_time,
-                                  rec.publish_time, rec.data, ch, schema, rec.sequence)
+                                  rec.publish_time, rec.data, ch, schema, rec.sequence, skipped)
+    contents.complete = contents.damage.finished
 
 
 @dataclass
@@ -328,13 +332,19 @@ def bag_info(path) -> dict:
     for topic, lost in gaps.lost.items():
         topics[topic].lost = lost
     return {'path': str(path), 'size': os.path.getsize(path), 'profile': contents.profile,
-            'complete': contents.complete, 'messages': n, 'start_ns': first or 0,
+            'complete': contents.complete, 'damage': contents.damage, 'messages': n, 'start_ns': first or 0,
             'end_ns': last or 0, 'duration_s': ((last or 0) - (first or 0)) * 1e-9,
             'topics': sorted(topics.values(), key=lambda t: t.topic)}
 
 
-def info_text(path) -> str:
-    info = bag_info(path)
+def _unfinished(damage: Damage) -> str:
+    if damage.damaged:
+        return 'no (damaged: read what is intact, see the lines below)'
+    return 'no (the writer did not close it: read up to its last complete chunk)'
+
+
+def info_text(path, info: Optional[dict] = None) -> str:
+    info = bag_info(path) if info is None else info
     fmt_t = lambda ns: time.strftime('%b %d %Y %H:%M:%S', time.localtime(ns * 1e-9)) + \
         f'.{int(ns % 1_000_000_000):09d} ({ns * 1e-9:.9f})'  # noqa: E731
     lines = [f"Files:             {info['path']}",
@@ -344,10 +354,12 @@ def info_text(path) -> str:
              f"Start:             {fmt_t(info['start_ns'])}",
              f"End:               {fmt_t(info['end_ns'])}",
              f"Messages:          {info['messages']}",
-             f"Finished cleanly:  {'yes' if info['complete'] else 'no (read up to the last complete chunk)'}"]
+             f"Finished cleanly:  {'yes' if info['complete'] else _unfinished(info['damage'])}"]
     for i, t in enumerate(info['topics']):
         head = 'Topic information: ' if i == 0 else '                   '
         lines.append(f'{head}Topic: {t.topic} | Type: {t.type} | Count: {t.count} | '
                      f'Rate: {t.rate_hz:.1f} Hz | Serialization Format: cdr' +
                      (f' | Lost: {t.lost}' if t.lost else ''))
+    lines.extend(f'Damaged:           {line}' for line in
+                 info['damage'].lines(info['start_ns'] or None))
     return '\n'.join(lines)

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import fnmatch
-import os
 import queue
 import sys
 import threading
@@ -20,7 +19,7 @@ import time
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from .bag import BagContents, parse_qos_yaml, read_messages
+from .bag import BagContents, UnusableFile, parse_qos_yaml, read_messages
 from .recorder import import_message_type
 from .ros_params import declare_from_table
 
@@ -48,8 +47,6 @@ class ReplayNode(Node):
         self.path = self.values['file']
         if not self.path:
             raise SystemExit('replay: parameter file is empty (-p file:=run.mcap)')
-        if not os.path.isfile(self.path):
-            raise SystemExit(f'replay: no such file: {self.path}')
         self.publishers_by_topic = {}
         self.preloaded = None
         self.published = 0
@@ -76,12 +73,20 @@ class ReplayNode(Node):
         """
         contents = BagContents()
         kept = []
-        for m in read_messages(self.path, contents=contents):
-            if kept is not None and self._selected(m.topic):
-                kept.append((m.log_time, m.topic, m.data))
-                if len(kept) > PRELOAD_MAX:
-                    kept = None
+        first = None
+        try:
+            for m in read_messages(self.path, contents=contents):
+                first = m.log_time if first is None else min(first, m.log_time)
+                if kept is not None and self._selected(m.topic):
+                    kept.append((m.log_time, m.topic, m.data))
+                    if len(kept) > PRELOAD_MAX:
+                        kept = None
+        except UnusableFile as exc:
+            raise SystemExit(f'shimmy replay: {self.path}: {exc}') from None
         self.preloaded = kept
+        self.damage = contents.damage
+        for line in contents.damage.lines(first):
+            self.get_logger().warning(f'{self.path}: {line}')
         schemas = contents.schemas
         for ch in contents.channels.values():
             if not self._selected(ch.topic) or ch.topic in self.publishers_by_topic:
@@ -206,7 +211,7 @@ def main(args=None) -> int:
 
     def on_exit(_nodes) -> int:
         print(nodes[0].summary(), flush=True)
-        return 0
+        return 1 if nodes[0].damage.damaged else 0   # played, but only the intact part
 
     return run_nodes(make, args, until=lambda _e: bool(nodes) and nodes[0].done.is_set(),
                      on_exit=on_exit)

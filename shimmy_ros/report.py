@@ -21,7 +21,8 @@ import numpy as np
 
 from . import params as table
 from .analysis import measure_shimmy
-from .bag import BagContents, SequenceGaps, info_text, read_messages
+from .bag import BagContents, SequenceGaps, UnusableFile, bag_info, info_text, read_messages
+from .salvage import Damage
 from .model import shimmy_eigenvalue
 
 #: the parameters a segment reports (the JSON keys of "parameters")
@@ -51,6 +52,9 @@ class RunData:
     loop: dict = field(default_factory=dict)
     #: {topic: messages missing from its publisher's sequence numbers} (lost in transit)
     lost: dict = field(default_factory=dict)
+    #: what the read skipped in a damaged file (shimmy_ros.salvage.Damage)
+    damage: Optional[Damage] = None
+    first_log_ns: Optional[int] = None
 
 
 def lost_text(lost: dict) -> str:
@@ -136,6 +140,7 @@ def load_run(path) -> RunData:
             events.append((stamp, node, new, changed))
     run.complete = contents.complete
     run.lost = dict(gaps.lost)
+    run.damage, run.first_log_ns = contents.damage, first_log
     # times from the first state: stamps and parameter events share the plants' clock (the
     # wall clock in real time, simulated time from 0 in lockstep); log times are wall
     run.t0_ns = min(r[0] for r in rows) if rows else (first_log or 0)
@@ -243,8 +248,13 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     try:
         run = load_run(a.file)
-    except (OSError, ValueError) as exc:
+    except (UnusableFile, OSError, ValueError) as exc:
         print(f'shimmy report: {a.file}: {exc}', file=sys.stderr)
+        return 2
+    damaged = _say_damage('report', a.file, run.damage, run.first_log_ns)
+    if len(run.t) == 0:
+        print(f'shimmy report: {a.file}: no joint_states in this recording: nothing to '
+              'report', file=sys.stderr)
         return 2
     segs = segments(run)
     if a.json:
@@ -262,7 +272,16 @@ def main(argv=None) -> int:
         plot_run(run, segs, a.plot)
         if not a.json:
             print(f'plot written to {a.plot}')
-    return 0
+    return 1 if damaged else 0
+
+
+def _say_damage(command: str, path, damage, first_ns) -> bool:
+    """One stderr line per skipped part of a damaged file; True if there was any."""
+    if damage is None:
+        return False
+    for line in damage.lines(first_ns):
+        print(f'shimmy {command}: {path}: {line}', file=sys.stderr)
+    return damage.damaged
 
 
 def info_main(argv=None) -> int:
@@ -271,11 +290,12 @@ def info_main(argv=None) -> int:
     ap.add_argument('file')
     a = ap.parse_args(argv)
     try:
-        print(info_text(a.file))
-    except (OSError, ValueError) as exc:
+        info = bag_info(a.file)
+        print(info_text(a.file, info))
+    except (UnusableFile, OSError, ValueError) as exc:
         print(f'shimmy info: {a.file}: {exc}', file=sys.stderr)
         return 2
-    return 0
+    return 1 if _say_damage('info', a.file, info['damage'], info['start_ns'] or None) else 0
 
 
 if __name__ == '__main__':

@@ -26,7 +26,7 @@ from rclpy.parameter import Parameter, parameter_value_to_python
 
 from . import params as table
 from .analysis import envelope_amplitude
-from .bag import default_output, unique_path
+from .bag import UnusableFile, default_output, unique_path
 from .controller import ControllerNode
 from .plant import PlantNode
 from .recorder import READY_LINE
@@ -243,7 +243,7 @@ def main(args=None) -> int:
         if rec is not None and rec.finish(signalled=not rclpy.ok()):
             try:
                 run, source = load_run(rec.path), str(rec.path)
-            except (OSError, ValueError) as exc:
+            except (UnusableFile, OSError, ValueError) as exc:
                 print(f'cannot read the recording {rec.path}: {exc}', file=sys.stderr)
         if run is None or len(run.t) == 0:
             run = nodes['monitor'].run_data(nodes['initial'], list(nodes['plant'].history))

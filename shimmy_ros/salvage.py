@@ -1,0 +1,354 @@
+"""Reading an MCAP file that may be damaged: everything intact is read, the rest is named.
+
+No ROS. The ``mcap`` library's stream reader stops (or raises) at the first bad byte; a
+recording of a long run with one bad chunk still holds everything else. This walker reads
+the file record by record itself:
+
+* a file that cannot be a recording (missing, a directory, unreadable, empty, not MCAP)
+  raises :class:`UnusableFile` with one line saying why;
+* a chunk whose data does not decompress or fails its CRC is skipped, and the message
+  indexes that follow it say how many messages and what time span were lost;
+* a record whose length runs past the end is where the file was cut (truncated), unless
+  a valid chunk follows further on (then the length itself was damaged: the bytes between
+  are skipped and reading resumes there);
+* schemas and channels also come from the summary section when it is intact, so messages
+  in good chunks stay readable when the chunk that defined their channel is the bad one.
+
+What was skipped is in :class:`Damage`, in words (:meth:`Damage.lines`).
+"""
+from __future__ import annotations
+
+import mmap
+import os
+import struct
+import zlib
+from dataclasses import dataclass, field
+from io import BytesIO
+from typing import Iterator, Optional
+
+from mcap.data_stream import ReadDataStream
+from mcap.opcode import Opcode
+from mcap.records import (Channel, Chunk, DataEnd, Footer, Header, Message, MessageIndex,
+                          Metadata, Schema)
+
+MAGIC = b'\x89MCAP0\r\n'
+_U64 = struct.Struct('<Q')
+_KNOWN = {int(op) for op in Opcode}
+_READERS = {Opcode.HEADER: Header, Opcode.SCHEMA: Schema, Opcode.CHANNEL: Channel,
+            Opcode.METADATA: Metadata, Opcode.MESSAGE_INDEX: MessageIndex,
+            Opcode.DATA_END: DataEnd, Opcode.FOOTER: Footer}
+
+
+class UnusableFile(Exception):
+    """The input is not a recording at all (exit code 2); str() is one line."""
+
+
+@dataclass
+class SkippedChunk:
+    number: int            #: 1-based, in file order
+    reason: str
+    messages: Optional[int]  #: from the message indexes after it (None: unknown)
+    start_ns: int
+    end_ns: int
+
+
+@dataclass
+class Damage:
+    """What a read skipped or could not reach; empty for an intact file."""
+    size: int = 0
+    chunks: int = 0                       #: chunks met in the data section
+    skipped: list = field(default_factory=list)   #: [SkippedChunk]
+    cut_at: Optional[int] = None          #: byte offset where a record runs past the end
+    resynced: list = field(default_factory=list)  #: [(from_byte, to_byte)] skipped bad bytes
+    unknown_channel_messages: int = 0     #: messages whose channel definition was lost
+    finished: bool = False                #: the file has its footer (writer closed it)
+    notes: list = field(default_factory=list)     #: damage outside the chunks, in words
+    last_log_ns: Optional[int] = None     #: log time of the last message read
+
+    @property
+    def damaged(self) -> bool:
+        """Parts were skipped or a record is cut: the output covers only the intact part."""
+        return bool(self.skipped or self.cut_at is not None or self.resynced or
+                    self.unknown_channel_messages or self.notes)
+
+    @property
+    def events(self) -> int:
+        """Grows whenever something is skipped (readers reset per-message tracking)."""
+        return len(self.skipped) + len(self.resynced) + self.unknown_channel_messages
+
+    def lines(self, first_log_ns: Optional[int] = None) -> list:
+        out = []
+        for s in self.skipped:
+            n = 'an unknown number of' if s.messages is None else str(s.messages)
+            span = max(0, s.end_ns - s.start_ns) * 1e-9
+            out.append(f'chunk {s.number} of {self.chunks} is corrupt ({s.reason}): skipped {n} '
+                       f'messages, {span:.2f} s')
+        for a, b in self.resynced:
+            out.append(f'bad record at byte {a}: skipped {b - a} bytes to the next intact chunk')
+        if self.unknown_channel_messages:
+            out.append(f'{self.unknown_channel_messages} messages skipped: the chunk that '
+                       'defined their channel is corrupt')
+        out.extend(self.notes)
+        if self.cut_at is not None:
+            upto = ''
+            if self.last_log_ns is not None and first_log_ns is not None:
+                upto = f', {(self.last_log_ns - first_log_ns) * 1e-9:.2f} s of messages'
+            out.append(f'truncated: the file ends inside a record at byte {self.cut_at} of '
+                       f'{self.size}; read up to there{upto}')
+        elif not self.finished and not self.notes:
+            span = ''
+            if self.last_log_ns is not None and first_log_ns is not None:
+                span = f' ({(self.last_log_ns - first_log_ns) * 1e-9:.2f} s of messages)'
+            out.append(f'unfinished: the file ends at byte {self.size} without its summary (the '
+                       f'writer was stopped before closing it); read everything up to there'
+                       f'{span}')
+        return out
+
+
+def _open(path) -> tuple:
+    """(mmap or bytes, size); raises UnusableFile with the reason."""
+    p = os.fspath(path)
+    if os.path.isdir(p):
+        raise UnusableFile('is a directory, not an MCAP recording')
+    try:
+        fh = open(p, 'rb')
+    except FileNotFoundError:
+        raise UnusableFile('no such file') from None
+    except PermissionError:
+        raise UnusableFile('cannot be read: permission denied') from None
+    except OSError as exc:
+        raise UnusableFile(f'cannot be read: {exc.strerror or exc}') from None
+    with fh:
+        size = os.fstat(fh.fileno()).st_size
+        if size == 0:
+            raise UnusableFile('is empty (0 bytes): not an MCAP recording')
+        try:
+            data = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ)
+        except (OSError, ValueError):
+            data = fh.read()
+    if data[:8] != MAGIC:
+        head = bytes(data[:8])
+        what = 'text' if all(32 <= c < 127 or c in (9, 10, 13) for c in head) else 'binary data'
+        raise UnusableFile(f'is not an MCAP file (starts with {what} {head!r}, not the MCAP '
+                           'magic)')
+    if size < 8 + 9:
+        raise UnusableFile(f'is cut short ({size} bytes): no record after the MCAP magic')
+    return data, size
+
+
+def _parse(cls, content: bytes):
+    stream = ReadDataStream(BytesIO(content))
+    return cls.read(stream, len(content)) if cls is Message else cls.read(stream)
+
+
+def _chunk_at(data, pos: int, size: int) -> Optional[tuple]:
+    """(Chunk, end) if a well-formed chunk record starts at pos, else None."""
+    if pos + 9 > size or data[pos] != Opcode.CHUNK:
+        return None
+    length = _U64.unpack_from(data, pos + 1)[0]
+    end = pos + 9 + length
+    if end > size or length < 8 * 3 + 4 + 4 + 8:
+        return None
+    c = pos + 9
+    start_ns, end_ns, usize = struct.unpack_from('<QQQ', data, c)
+    crc, clen = struct.unpack_from('<II', data, c + 24)
+    if clen > 16 or c + 32 + clen + 8 > end:
+        return None
+    try:
+        compression = bytes(data[c + 32:c + 32 + clen]).decode()
+    except UnicodeDecodeError:
+        return None
+    if compression not in ('', 'zstd', 'lz4'):
+        return None
+    dlen = _U64.unpack_from(data, c + 32 + clen)[0]
+    if c + 32 + clen + 8 + dlen != end:
+        return None
+    body = bytes(data[c + 40 + clen:end])
+    return Chunk(compression=compression, data=body, message_end_time=end_ns,
+                 message_start_time=start_ns, uncompressed_crc=crc, uncompressed_size=usize), end
+
+
+def _chunk_records(chunk: Chunk) -> list:
+    """The records in a chunk; raises ValueError (with the reason) if it is corrupt."""
+    try:
+        if chunk.compression == 'zstd':
+            import zstandard
+            raw = zstandard.ZstdDecompressor().decompress(chunk.data,
+                                                          max_output_size=chunk.uncompressed_size)
+        elif chunk.compression == 'lz4':
+            import lz4.frame
+            raw = lz4.frame.decompress(chunk.data)
+        else:
+            raw = chunk.data
+    except Exception as exc:  # noqa: BLE001 - any decoder error means this chunk is lost
+        raise ValueError(f'{chunk.compression} data does not decompress: '
+                         f'{str(exc).splitlines()[0] if str(exc) else type(exc).__name__}') \
+            from None
+    if len(raw) != chunk.uncompressed_size:
+        raise ValueError(f'{len(raw)} bytes decompressed, {chunk.uncompressed_size} expected')
+    if chunk.uncompressed_crc and zlib.crc32(raw) != chunk.uncompressed_crc:
+        raise ValueError('CRC mismatch')
+    out, pos, n = [], 0, len(raw)
+    while pos < n:
+        if pos + 9 > n:
+            raise ValueError('a record is cut at the end of the chunk')
+        op = raw[pos]
+        length = _U64.unpack_from(raw, pos + 1)[0]
+        end = pos + 9 + length
+        if end > n:
+            raise ValueError('bad record length inside the chunk')
+        cls = {Opcode.SCHEMA: Schema, Opcode.CHANNEL: Channel, Opcode.MESSAGE: Message}.get(op)
+        if cls is not None:
+            try:
+                out.append(_parse(cls, raw[pos + 9:end]))
+            except Exception:  # noqa: BLE001
+                raise ValueError(f'a malformed {cls.__name__} record') from None
+        pos = end
+    return out
+
+
+def _summary_definitions(data, size: int) -> list:
+    """Schemas and channels of an intact summary section ([] if there is none)."""
+    try:
+        if bytes(data[size - 8:]) != MAGIC or data[size - 8 - 29] != Opcode.FOOTER:
+            return []
+        footer = _parse(Footer, bytes(data[size - 8 - 20:size - 8]))
+        pos, end = footer.summary_start, size - 8 - 29
+        if not 8 <= pos <= end:
+            return []
+        out = []
+        while pos + 9 <= end:
+            op = data[pos]
+            length = _U64.unpack_from(data, pos + 1)[0]
+            if pos + 9 + length > end:
+                return out
+            if op in (Opcode.SCHEMA, Opcode.CHANNEL):
+                out.append(_parse(Schema if op == Opcode.SCHEMA else Channel,
+                                  bytes(data[pos + 9:pos + 9 + length])))
+            pos += 9 + length
+        return out
+    except Exception:  # noqa: BLE001 - a damaged summary is only a lost shortcut
+        return []
+
+
+def _next_chunk(data, pos: int, size: int) -> Optional[int]:
+    """Offset of the next well-formed chunk record after pos, or None."""
+    p = pos
+    while True:
+        p = data.find(bytes([Opcode.CHUNK]), p + 1)
+        if p < 0 or p + 9 > size:
+            return None
+        if _chunk_at(data, p, size) is not None:
+            return p
+
+
+def read_records(path, damage: Optional[Damage] = None) -> Iterator[object]:
+    """Every intact record (chunk contents broken out), in file order.
+
+    Raises :class:`UnusableFile` before yielding anything if the file is not a recording;
+    ``damage`` (if given) is filled as the read goes.
+    """
+    damage = damage if damage is not None else Damage()
+    data, size = _open(path)
+    damage.size = size
+    known_channels = set()
+    for rec in _summary_definitions(data, size):
+        if isinstance(rec, Channel):
+            known_channels.add(rec.id)
+        yield rec
+    pending_skip: Optional[SkippedChunk] = None
+    pos = 8
+    while pos < size:
+        if pos + 9 > size:
+            damage.cut_at = pos
+            break
+        op = data[pos]
+        length = _U64.unpack_from(data, pos + 1)[0]
+        end = pos + 9 + length
+        if op not in _KNOWN or op == 0 or end > size:
+            nxt = _next_chunk(data, pos, size)
+            if nxt is None:
+                damage.cut_at = pos
+                break
+            damage.resynced.append((pos, nxt))
+            pos = nxt
+            continue
+        if op == Opcode.CHUNK:
+            damage.chunks += 1
+            pending_skip = None
+            parsed = _chunk_at(data, pos, size)
+            try:
+                if parsed is None:
+                    raise ValueError('malformed chunk header')
+                records = _chunk_records(parsed[0])
+            except ValueError as exc:
+                chunk = parsed[0] if parsed else None
+                pending_skip = SkippedChunk(damage.chunks, str(exc), None,
+                                            chunk.message_start_time if chunk else 0,
+                                            chunk.message_end_time if chunk else 0)
+                damage.skipped.append(pending_skip)
+            else:
+                for rec in records:
+                    if isinstance(rec, Channel):
+                        known_channels.add(rec.id)
+                    elif isinstance(rec, Message):
+                        if rec.channel_id not in known_channels:
+                            damage.unknown_channel_messages += 1
+                            continue
+                        damage.last_log_ns = rec.log_time if damage.last_log_ns is None \
+                            else max(damage.last_log_ns, rec.log_time)
+                    yield rec
+        elif op == Opcode.MESSAGE_INDEX:
+            if pending_skip is not None:   # the index of a skipped chunk: what was lost
+                try:
+                    idx = _parse(MessageIndex, bytes(data[pos + 9:end]))
+                    pending_skip.messages = (pending_skip.messages or 0) + len(idx.records)
+                except Exception:  # noqa: BLE001
+                    pass
+        elif op in _READERS and op != Opcode.MESSAGE_INDEX:
+            try:
+                rec = _parse(_READERS[op], bytes(data[pos + 9:end]))
+            except Exception:  # noqa: BLE001 - a damaged record outside chunks: skip it
+                rec = None
+            if isinstance(rec, Channel):
+                known_channels.add(rec.id)
+            if rec is not None:
+                yield rec
+            if op == Opcode.DATA_END:
+                _check_data_end(data, pos, size, rec, damage)
+                break
+        elif op == Opcode.MESSAGE:   # unchunked messages (other writers)
+            try:
+                rec = _parse(Message, bytes(data[pos + 9:end]))
+            except Exception:  # noqa: BLE001
+                rec = None
+            if rec is not None and rec.channel_id in known_channels:
+                yield rec
+        pos = end
+
+
+def _check_data_end(data, pos: int, size: int, data_end, damage: Damage) -> None:
+    """The CRCs that cover what is outside the chunks: the data section's (in DataEnd) and
+    the summary's (in the footer); sets damage.finished when the footer is intact."""
+    crc = getattr(data_end, 'data_section_crc', 0)
+    if crc and zlib.crc32(data[:pos]) != crc and not damage.skipped and not damage.resynced:
+        damage.notes.append('data section CRC mismatch: a record outside the chunks is '
+                            'damaged (the chunks themselves are intact and were read)')
+    ok = size >= pos + 8 + 37 and bytes(data[size - 8:]) == MAGIC and \
+        data[size - 8 - 29] == Opcode.FOOTER
+    if not ok:
+        damage.notes.append(f'truncated or damaged after the data section (byte {pos} of '
+                            f'{size}): its summary and footer are missing; all the data was '
+                            'read')
+        return
+    try:
+        footer = _parse(Footer, bytes(data[size - 8 - 20:size - 8]))
+    except Exception:  # noqa: BLE001
+        damage.notes.append('the footer is damaged')
+        return
+    if footer.summary_crc and footer.summary_start and \
+            zlib.crc32(data[footer.summary_start:size - 8 - 4]) != footer.summary_crc:
+        damage.notes.append('summary section CRC mismatch: the index at the end of the file '
+                            'is damaged (the data was read without it)')
+        return
+    damage.finished = True
