@@ -80,6 +80,25 @@ def unique_path(path: Path) -> Path:
         i += 1
 
 
+def output_problem(path: Path) -> Optional[str]:
+    """Why a recording cannot be written at ``path`` (None: it can). Tries for real:
+    makes the missing folders and creates and removes the file, since permission bits
+    say nothing to root and nothing about /proc, a read-only mount or a full disk."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(path, 'xb') as fh:
+            fh.write(b'\0' * 4096)   # a full disk refuses here, not at the open
+            fh.flush()
+            os.fsync(fh.fileno())
+        path.unlink()
+    except FileExistsError:
+        return 'the file exists (a recording is never overwritten)'
+    except OSError as exc:
+        where = f' ({exc.filename})' if exc.filename and str(exc.filename) != str(path) else ''
+        return f'{exc.strerror or exc}{where}'
+    return None
+
+
 def default_output(directory: str = 'runs') -> Path:
     stamp = time.strftime('%Y%m%d_%H%M%S')
     return unique_path(Path(directory) / f'shimmy_{stamp}.mcap')
@@ -114,6 +133,10 @@ class BagWriter:
         self.first_ns: Optional[int] = None
         self.last_ns: Optional[int] = None
         self.closed = False
+        #: messages, and the last log time, safely on disk at the last flush
+        self.flushed_count = 0
+        self.flushed_last_ns: Optional[int] = None
+        self._inode = os.fstat(self._fh.fileno()).st_ino
 
     def add_topic(self, name: str, type_name: str, qos_profiles: list[dict],
                   type_hash: str = '') -> None:
@@ -152,10 +175,35 @@ class BagWriter:
         return True
 
     def flush(self) -> None:
+        """Close the chunk and put it on disk; raises OSError if the file cannot take it
+        or is gone (a removed file or folder would otherwise swallow writes silently)."""
         self._writer.flush()
         self._fh.flush()
         os.fsync(self._fh.fileno())
         self._last_flush = time.monotonic()
+        try:
+            same = os.stat(self.path).st_ino == self._inode
+        except OSError:
+            same = False
+        if not same:
+            raise OSError(2, 'the file (or its folder) was removed during the run', str(self.path))
+        self.flushed_count = self.message_count
+        self.flushed_last_ns = self.last_ns
+
+    def kept_text(self) -> str:
+        """What is safely in the file: messages and span up to the last flush."""
+        span = 0.0 if self.flushed_last_ns is None or self.first_ns is None else \
+            (self.flushed_last_ns - self.first_ns) * 1e-9
+        return f'kept {self.flushed_count} messages ({span:.2f} s) up to the last flush'
+
+    def abandon(self) -> None:
+        """After a failed write: no more writes; close the handle, ignoring further errors
+        (the file reads as unfinished, up to its last complete chunk)."""
+        self.closed = True
+        try:
+            self._fh.close()
+        except OSError:
+            pass
 
     @property
     def message_count(self) -> int:

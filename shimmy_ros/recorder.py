@@ -13,13 +13,14 @@ controller into an MCAP metadata record; every later change is in ``/parameter_e
 """
 from __future__ import annotations
 
+import errno
 import importlib
 import json
 import sys
 import threading
 from pathlib import Path
 
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import Log, ParameterEvent
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -28,7 +29,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
-from .bag import BagWriter, default_output, qos_entry, unique_path
+from .bag import BagWriter, default_output, output_problem, qos_entry, unique_path
 from .capture import Capture
 from .qos import RECORD_QOS_BEST_EFFORT, RECORD_QOS_RELIABLE, record_qos
 from .ros_params import declare_from_table
@@ -47,6 +48,7 @@ KNOWN = {
 }
 SNAPSHOT_NODES = ('plant', 'controller')
 READY_LINE = 'shimmy recorder: matched all'
+STOPPED_LINE = 'shimmy recorder: stopped:'
 
 
 def import_message_type(type_name: str):
@@ -68,7 +70,15 @@ class RecorderNode(Node):
         path = default_output() if not out else unique_path(Path(out))
         if out and str(path) != out:
             self.get_logger().warning(f'{out} exists: writing {path} instead (never overwrite)')
-        self.writer = BagWriter(path, flush_period=self.values['flush_period'])
+        try:
+            self.writer = BagWriter(path, flush_period=self.values['flush_period'])
+        except OSError as exc:   # refused before anything runs: exit 2 with the reason
+            raise SystemExit(f'shimmy recorder: cannot write {path}: '
+                             f'{output_problem(path) or exc.strerror or exc}') from None
+        #: why the recording stopped during the run (None while it goes on)
+        self.failure = None
+        self._closed = False
+        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._write_lock = threading.Lock()   # the capture thread writes, this one snapshots
         self.path = path
         self.subscriptions_by_topic = {}
@@ -100,16 +110,47 @@ class RecorderNode(Node):
     def _on_message(self, topic: str, data: bytes, info: dict) -> None:
         """(capture thread) one message, with the DDS receive and source times."""
         with self._write_lock:
-            if topic not in self.writer.topics:
-                self._register(topic, self._type_names[topic])
-            self.writer.write(topic, data, info['received_timestamp'], info['source_timestamp'],
-                              info.get('publication_sequence_number') or 0)
+            if self.writer.closed:
+                return
+            try:
+                if topic not in self.writer.topics:
+                    self._register(topic, self._type_names[topic])
+                self.writer.write(topic, data, info['received_timestamp'],
+                                  info['source_timestamp'],
+                                  info.get('publication_sequence_number') or 0)
+            except OSError as exc:
+                self._fail(exc)
 
     def _on_capture_idle(self) -> None:
         """(capture thread) after each batch: close the chunk if flush_period has passed."""
         with self._write_lock:
             if not self.writer.closed:
-                self.writer.maybe_flush()
+                try:
+                    self.writer.maybe_flush()
+                except OSError as exc:
+                    self._fail(exc)
+
+    def _fail(self, exc: OSError) -> None:
+        """A write failed (disk full, file size limit, file or folder removed): stop
+        recording, keep what is on disk, say so in the log, on stdout (for the rig) and as
+        ERROR on /diagnostics. The process then ends with exit code 1."""
+        self.writer.abandon()
+        reason = exc.strerror or str(exc)
+        if exc.errno is not None and exc.errno in errno.errorcode:
+            reason += f' ({errno.errorcode[exc.errno]})'
+        self.failure = (f'recording stopped: {reason} writing {self.path}; '
+                        f'{self.writer.kept_text()}')
+        self.get_logger().error(self.failure)
+        print(f'{STOPPED_LINE} {self.failure}', flush=True)
+        status = DiagnosticStatus(level=DiagnosticStatus.ERROR,
+                                  name=f'{self.get_name()}: recording', message=self.failure,
+                                  hardware_id='shimmy_ros')
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        try:
+            self.pub_diag.publish(msg)
+        except Exception:  # noqa: BLE001 - shutting down: the log and stdout have it
+            pass
 
     def _register(self, topic: str, type_name: str) -> None:
         from .msgdefs import type_hash
@@ -193,9 +234,19 @@ class RecorderNode(Node):
 
     # ---------------------------------------------------------------- closing
     def close(self) -> None:
+        """Stop capturing and finish the file (once); a failure is said on stderr."""
+        if self._closed:
+            return
+        self._closed = True
         self.capture.stop()   # its last batch is in the file before the summary
-        if not self.writer.closed:
-            self.writer.close()
+        if self.failure is None and not self.writer.closed:
+            try:
+                self.writer.close()
+            except OSError as exc:   # the summary did not fit (disk full at the very end)
+                self._fail(exc)
+        if self.failure is not None:
+            print(self.failure, file=sys.stderr, flush=True)
+        else:
             counts = ', '.join(f'{t.name} {t.count}' for t in self.writer.topics.values())
             print(f'recorded {self.writer.message_count} messages to {self.path}: {counts}',
                   file=sys.stderr, flush=True)
@@ -207,7 +258,20 @@ class RecorderNode(Node):
 
 def main(args=None) -> int:
     from .spin import run_nodes
-    return run_nodes(lambda: [RecorderNode()], args)
+    nodes = []
+
+    def make():
+        nodes.append(RecorderNode())
+        return nodes
+
+    def failed(_executor=None) -> bool:
+        return bool(nodes) and nodes[0].failure is not None
+
+    def on_exit(_nodes) -> int:
+        nodes[0].close()   # the file finished (or its failure known) before the exit code
+        return 1 if failed() else 0
+
+    return run_nodes(make, args, until=failed, on_exit=on_exit)
 
 
 if __name__ == '__main__':

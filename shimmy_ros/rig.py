@@ -17,6 +17,7 @@ import sys
 import threading
 import time
 from pathlib import Path
+from typing import Optional
 
 import numpy as np
 import rclpy
@@ -26,10 +27,10 @@ from rclpy.parameter import Parameter, parameter_value_to_python
 
 from . import params as table
 from .analysis import envelope_amplitude
-from .bag import UnusableFile, default_output, unique_path
+from .bag import UnusableFile, default_output, output_problem, unique_path
 from .controller import ControllerNode
 from .plant import PlantNode
-from .recorder import READY_LINE
+from .recorder import READY_LINE, STOPPED_LINE
 from .report import Change, RunData, load_run, lost_text, segments, table_text
 from .ros_params import declare_from_table
 from .spin import split_ros_args
@@ -102,6 +103,8 @@ def summary_text(plant: PlantNode, controller: ControllerNode, run: RunData,
     lines.extend(loop_lines(plant.diagnostics()))
     if lost_text(run.lost):
         lines.append(lost_text(run.lost))
+    if run.damage is not None:
+        lines.extend(f'recording: {line}' for line in run.damage.lines(run.first_log_ns))
     return '\n'.join(lines)
 
 
@@ -137,8 +140,9 @@ def matched_or_given_up(matched: bool, wait_until: float, node, what: str) -> bo
 class Recording:
     """The recorder process beside the rig."""
 
-    def __init__(self, output: str, args: list, use_sim_time: bool = False):
-        self.path = unique_path(Path(output)) if output else default_output()
+    def __init__(self, path: Path, args: list, use_sim_time: bool = False):
+        self.path = path
+        self.failure = None   #: the recorder's words when its recording stopped early
         cmd = [sys.executable, '-m', 'shimmy_ros.recorder'] + \
             (split_ros_args(args)[1] or ['--ros-args']) + ['-p', f'output:={self.path}'] + \
             (['-p', 'use_sim_time:=true'] if use_sim_time else [])
@@ -151,8 +155,19 @@ class Recording:
         for line in self.proc.stdout:
             if line.startswith(READY_LINE):
                 self.ready.set()
+            elif line.startswith(STOPPED_LINE):
+                self.failure = line[len(STOPPED_LINE):].strip()
             else:
                 sys.stdout.write(line)
+
+    def problem(self) -> Optional[str]:
+        """Why the recording is not going on (None while it is)."""
+        if self.failure:
+            return self.failure
+        if not self.alive():
+            return (f'recording stopped: the recorder exited with code {self.proc.returncode} '
+                    f'(its messages are above); {self.path} holds what it had flushed')
+        return None
 
     def alive(self) -> bool:
         return self.proc.poll() is None
@@ -183,16 +198,23 @@ def main(args=None) -> int:
     from .spin import run_nodes
     args = list(sys.argv if args is None else args)
     nodes = {}
-    state = {'recording': None, 'wait_until': None, 'drain_until': None}
+    state = {'recording': None, 'wait_until': None, 'drain_until': None, 'failed': None}
 
     def make():
         nodes['monitor'] = monitor = RunMonitor()
+        path = None
+        if monitor.values['record']:   # refused before anything runs
+            out = monitor.values['output']
+            path = unique_path(Path(out)) if out else default_output()
+            problem = output_problem(path)
+            if problem:
+                raise SystemExit(f'shimmy rig: cannot record to {path}: {problem}')
         nodes['plant'] = plant = PlantNode(autostart=False, history=HISTORY)
         sim_time = [Parameter('use_sim_time', value=True)] if plant.lockstep else []
         for node in (monitor, plant):   # off real time every node runs on /clock
             node.set_parameters(sim_time)
-        if monitor.values['record']:
-            state['recording'] = Recording(monitor.values['output'], args, plant.lockstep)
+        if path is not None:
+            state['recording'] = Recording(path, args, plant.lockstep)
             state['wait_until'] = time.monotonic() + RECORDER_WAIT_S
         nodes['controller'] = ControllerNode(parameter_overrides=sim_time)
         state['match_wait_until'] = time.monotonic() + RECORDER_WAIT_S
@@ -215,16 +237,17 @@ def main(args=None) -> int:
         plant, rec = nodes['plant'], state['recording']
         if rec is None:
             return True
-        if not rec.alive():
-            plant.get_logger().error('the recorder exited; running without a recording')
-            state['recording'] = None
-            return True
         matched = rec.ready.is_set() and plant.pub_joint.get_subscription_count() >= 1 and \
             plant.pub_rate.get_subscription_count() >= 2
         return matched_or_given_up(matched, state['wait_until'], plant, 'recorder')
 
     def until(_executor) -> bool:
         plant, duration = nodes['plant'], nodes['monitor'].values['duration']
+        rec = state['recording']
+        if rec is not None and state['failed'] is None and rec.problem():
+            state['failed'] = rec.problem()   # no recording: the run ends here, code 1
+            plant.get_logger().error(state['failed'])
+            return True
         if not plant.started:
             if loop_ready() and recorder_ready():
                 plant.start()
@@ -249,6 +272,9 @@ def main(args=None) -> int:
             run = nodes['monitor'].run_data(nodes['initial'], list(nodes['plant'].history))
             source = 'this process'
         print(summary_text(nodes['plant'], nodes['controller'], run, source), flush=True)
+        if state['failed']:
+            print(state['failed'], flush=True)
+            return 1
         if rec is not None:
             print(f'recording: {rec.path}  (shimmy report {rec.path} --plot run.png; '
                   f'shimmy replay {rec.path})', flush=True)

@@ -337,12 +337,17 @@ def test_messages_lost_in_transit_are_counted_from_sequence_gaps(tmp_path):
     w = BagWriter(path)
     w.add_topic('/tyre_force', 'std_msgs/msg/Float64', [qos_entry(1, 10, 1, 2)])
     w.add_topic('/rosout_like', 'std_msgs/msg/Float64', [qos_entry(1, 10, 1, 2)] * 2)
+    w.add_topic('/joint_states', 'sensor_msgs/msg/JointState', [qos_entry(1, 10, 1, 2)])
+    from shimmy_ros.wire import JointStateWire
+    joints = JointStateWire(['king_pin_lateral', 'fork_steer'])
     t0 = 1_000_000_000_000
     sent = [s for s in range(1, 201) if not 50 <= s < 57 and s != 120]   # 8 lost
     for i, seq in enumerate(sent):
         data = b'\x00\x01\x00\x00' + struct.pack('<d', float(seq))
         w.write('/tyre_force', data, t0 + i * 1_000_000, t0 + i * 1_000_000, seq)
         w.write('/rosout_like', data, t0 + i * 1_000_000, t0 + i * 1_000_000, seq * 3)
+        js = joints.pack(1000, i * 1_000_000, [0.0, 0.01 * np.cos(17 * i * 1e-3)], [0, 0], [0, 0])
+        w.write('/joint_states', js, t0 + i * 1_000_000, t0 + i * 1_000_000, i + 1)
     w.close()
     topics = {t.topic: t for t in bag_info(path)['topics']}
     assert topics['/tyre_force'].lost == 8 and topics['/rosout_like'].lost == 0
