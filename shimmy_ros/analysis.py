@@ -14,11 +14,21 @@ from typing import Optional
 import numpy as np
 
 
+#: a fit below this quality is not one decaying or growing mode (see :func:`fit_quality`)
+GOOD_FIT = 0.95
+
+
 @dataclass
 class Mode:
     growth: float      #: real part [1/s]; > 0 grows
     omega: float       #: angular frequency [rad/s]
     amplitude: float   #: initial amplitude of this mode in the signal
+    quality: float = float('nan')   #: R^2 of this one mode against the signal (fit_quality)
+
+    @property
+    def ok(self) -> bool:
+        """The signal is this one mode (quality >= GOOD_FIT): its growth can be trusted."""
+        return bool(self.quality >= GOOD_FIT)
 
     @property
     def period(self) -> float:
@@ -87,7 +97,28 @@ def measure_shimmy(t, delta, min_periods: float = 1.5, fit_rate_hz: float = 200.
     mode = Mode(growth=float(s[i].real), omega=float(s[i].imag), amplitude=float(mag[i]))
     if (t[-1] - t[0]) < min_periods * mode.period:
         return None
+    mode.quality = fit_quality(tu, xu, complex(s[i]))
     return mode
+
+
+def fit_quality(t, x, s: complex, settle: float = 0.15) -> float:
+    """R^2 of the best single mode ``Re(c e^{s t}) + offset`` against x(t), after the first
+    ``settle`` seconds (where the model's fast real modes die out; none when the signal is
+    short). 1 = the signal is that mode; a segment in which the loop changed (a controller
+    that stopped) or that is mostly noise scores far lower."""
+    t = np.asarray(t, dtype=float)
+    x = np.asarray(x, dtype=float)
+    if t[-1] - t[0] > 4 * settle:
+        keep = t >= t[0] + settle
+        t, x = t[keep], x[keep]
+    tau = t - t[0]
+    e = np.exp(s.real * tau)
+    basis = np.column_stack([e * np.cos(s.imag * tau), e * np.sin(s.imag * tau),
+                             np.ones_like(tau)])
+    coef, *_ = np.linalg.lstsq(basis, x, rcond=None)
+    resid = x - basis @ coef
+    total = np.sum((x - x.mean()) ** 2)
+    return float(1.0 - np.sum(resid ** 2) / total) if total > 0 else float('nan')
 
 
 def envelope_amplitude(t, x, window: float) -> float:

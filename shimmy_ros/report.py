@@ -20,7 +20,7 @@ from typing import Optional
 import numpy as np
 
 from . import params as table
-from .analysis import measure_shimmy
+from .analysis import GOOD_FIT, measure_shimmy
 from .bag import BagContents, SequenceGaps, UnusableFile, bag_info, info_text, read_messages
 from .salvage import Damage
 from .model import shimmy_eigenvalue
@@ -55,6 +55,9 @@ class RunData:
     #: what the read skipped in a damaged file (shimmy_ros.salvage.Damage)
     damage: Optional[Damage] = None
     first_log_ns: Optional[int] = None
+    #: times [s, run time base] at which steer_torque messages arrived; None when the
+    #: recording has no steer_torque topic (nothing known about the controller)
+    torque_t: Optional[np.ndarray] = None
 
 
 def lost_text(lost: dict) -> str:
@@ -74,6 +77,7 @@ class Segment:
     measured: Optional[dict]
     predicted: dict
     all_parameters: dict
+    note: str = ''   #: why the loop differs from the parameters (e.g. controller gone)
 
 
 def _loop_values(key_values) -> dict:
@@ -112,12 +116,16 @@ def load_run(path) -> RunData:
     contents = BagContents()
     run = RunData()
     rows, events = [], []
+    torque_log = []
     first_log = None
     gaps = SequenceGaps()
     for m in read_messages(path, contents=contents):
         gaps.add(m)
         first_log = m.log_time if first_log is None else min(first_log, m.log_time)
         name = m.topic.rsplit('/', 1)[-1]
+        if name == 'steer_torque':
+            torque_log.append(m.log_time)
+            continue
         if name not in ('joint_states', 'parameter_events', 'diagnostics'):
             continue
         dec = decoders.get(m.channel.id)
@@ -131,7 +139,7 @@ def load_run(path) -> RunData:
         elif name == 'joint_states':
             if len(msg.position) >= 2:
                 rows.append((msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec,
-                             msg.position[0], msg.position[1]))
+                             msg.position[0], msg.position[1], m.log_time))
         else:
             node = msg.node.rsplit('/', 1)[-1]
             stamp = msg.stamp.sec * 1_000_000_000 + msg.stamp.nanosec
@@ -166,7 +174,34 @@ def load_run(path) -> RunData:
         arr = np.array(sorted(rows), dtype=float)
         run.t = (arr[:, 0] - run.t0_ns) * 1e-9
         run.y, run.delta = arr[:, 1], arr[:, 2]
+        if any(ch.topic.rsplit('/', 1)[-1] == 'steer_torque'
+               for ch in contents.channels.values()):
+            # arrival (log) times onto the states' time base, through the states' own log
+            # times: the same in real time and in lockstep, where stamps are simulated time
+            by_log = np.argsort(arr[:, 3], kind='stable')
+            run.torque_t = np.interp(np.sort(np.array(torque_log, dtype=float)),
+                                     arr[by_log, 3], run.t[by_log])
     return run
+
+
+#: no steer_torque for this long means the controller is gone (it answers every state) [s]
+TORQUE_GAP_S = 0.05
+
+
+def torque_events(run: RunData) -> list:
+    """[(t [s], present)] where the torque stops (False) or resumes (True), from the
+    arrivals of steer_torque; [] when the recording says nothing about the controller."""
+    if run.torque_t is None or len(run.t) == 0:
+        return []
+    tt, t0, t1 = run.torque_t, run.t[0], run.t[-1]
+    if len(tt) == 0:
+        return [(t0, False)]
+    out = [] if tt[0] - t0 <= TORQUE_GAP_S else [(t0, False), (float(tt[0]), True)]
+    for i in np.nonzero(np.diff(tt) > TORQUE_GAP_S)[0]:
+        out += [(float(tt[i]), False), (float(tt[i + 1]), True)]
+    if t1 - tt[-1] > TORQUE_GAP_S:
+        out.append((float(tt[-1]), False))
+    return out
 
 
 def _params_at(initial: dict, changes: list, upto: int) -> dict:
@@ -181,17 +216,23 @@ def _params_at(initial: dict, changes: list, upto: int) -> dict:
 
 
 def segments(run: RunData) -> list:
+    """The run cut where a parameter changes and where the controller's torque stops or
+    resumes; each piece measured (with the fit's quality) beside the model's eigenvalue."""
     if len(run.t) == 0:
         return []
-    bounds = [run.t[0]] + [c.t for c in run.changes if run.t[0] < c.t < run.t[-1]] + [run.t[-1]]
-    n_before = sum(1 for c in run.changes if c.t <= run.t[0])
+    t0, t1 = run.t[0], run.t[-1]
+    torque = torque_events(run)
+    cuts = sorted({c.t for c in run.changes if t0 < c.t < t1} |
+                  {t for t, _ in torque if t0 < t < t1})
+    bounds = [t0] + cuts + [t1]
     out = []
-    for i in range(len(bounds) - 1):
-        t_start, t_end = bounds[i], bounds[i + 1]
-        values = _params_at(run.initial, run.changes, n_before + i)
+    for t_start, t_end in zip(bounds[:-1], bounds[1:]):
+        values = _params_at(run.initial, run.changes,
+                            sum(1 for c in run.changes if c.t <= t_start))
+        present = _torque_present(torque, 0.5 * (t_start + t_end))
         plant = {k: v for (n, k), v in values.items() if n == 'plant'}
         ctrl = {k: v for (n, k), v in values.items() if n == 'controller'}
-        lam = float(ctrl.get('lambda', 0.0)) if ctrl.get('enabled', True) else 0.0
+        lam = float(ctrl.get('lambda', 0.0)) if ctrl.get('enabled', True) and present else 0.0
         p = table.model_params(plant)
         pred = complex(shimmy_eigenvalue(p, lam))
         sel = (run.t >= t_start) & (run.t <= t_end)
@@ -199,12 +240,22 @@ def segments(run: RunData) -> list:
             if (t_end - t_start) >= MIN_SEGMENT_S else None
         shown = {k: float(plant[k]) for k in ('k', 'v', 'sigma')}
         shown['lambda'] = lam
+        measured = None if mode is None else {
+            'growth': mode.growth, 'omega': mode.omega, 'quality': mode.quality, 'ok': mode.ok}
         out.append(Segment(
-            t_start=float(t_start), t_end=float(t_end), parameters=shown,
-            measured=None if mode is None else {'growth': mode.growth, 'omega': mode.omega},
+            t_start=float(t_start), t_end=float(t_end), parameters=shown, measured=measured,
             predicted={'re': pred.real, 'im': pred.imag},
-            all_parameters={f'{n}/{k}': v for (n, k), v in sorted(values.items())}))
+            all_parameters={f'{n}/{k}': v for (n, k), v in sorted(values.items())},
+            note='' if present else 'no steer_torque: controller gone, open loop'))
     return out
+
+
+def _torque_present(events: list, t: float) -> bool:
+    state = True
+    for when, present in events:
+        if when <= t:
+            state = present
+    return state
 
 
 def report_dict(path, run: RunData, segs: list) -> dict:
@@ -220,21 +271,32 @@ def report_dict(path, run: RunData, segs: list) -> dict:
 def table_text(segs: list) -> str:
     head = (f'{"segment":>7} {"t_start":>8} {"t_end":>8} {"k":>8} {"v":>6} {"sigma":>6} '
             f'{"lambda":>8} | {"growth":>8} {"omega":>8} | {"model re":>8} {"model im":>8} '
-            f'| {"growth err":>10}')
+            f'| {"growth err":>10} {"fit":>5}')
     lines = [head, '-' * len(head)]
+    notes = []
     for i, s in enumerate(segs):
         p, pr, me = s.parameters, s.predicted, s.measured
+        fit = f'{"-":>5}'
         if me is None:
             meas = f'{"-":>8} {"-":>8}'
             err = f'{"-":>10}'
+        elif not me['ok']:   # not one mode: no growth printed as if measured
+            meas = f'{"(poor":>8} {"fit)":>8}'
+            err = f'{"-":>10}'
+            fit = f'{me["quality"]:5.2f}'
         else:
             meas = f'{me["growth"]:+8.4f} {me["omega"]:8.3f}'
             err = f'{me["growth"] - pr["re"]:+10.4f}'
+            fit = f'{me["quality"]:5.2f}'
+        if s.note:
+            notes.append(f'segment {i + 1}: {s.note}')
         lines.append(f'{i + 1:7d} {s.t_start:8.3f} {s.t_end:8.3f} {p["k"]:8.0f} {p["v"]:6.2f} '
                      f'{p["sigma"]:6.3f} {p["lambda"]:8.2f} | {meas} | {pr["re"]:+8.4f} '
-                     f'{pr["im"]:8.3f} | {err}')
+                     f'{pr["im"]:8.3f} | {err} {fit}')
     lines.append('growth [1/s] and omega [rad/s] measured from the recorded fork angle; '
-                 'model = least-damped eigenvalue for the parameters in force')
+                 'model = least-damped eigenvalue for the parameters in force; fit = R^2 of '
+                 f'that one mode (below {GOOD_FIT} the segment is not one mode: no growth shown)')
+    lines.extend(notes)
     return '\n'.join(lines)
 
 

@@ -97,8 +97,12 @@ def summary_text(plant: PlantNode, controller: ControllerNode, run: RunData,
     re = last.predicted['re']
     verdict = 'marginally stable' if abs(re) < 1e-3 else \
         'unstable (shimmy grows)' if re > 0 else 'stable (shimmy decays)'
-    if last.measured:
+    if last.measured and last.measured['ok']:
         lines.append(f'last segment: measured growth {last.measured["growth"]:+.4f} 1/s, model '
+                     f'{last.predicted["re"]:+.4f} 1/s: {verdict}')
+    elif last.measured:
+        lines.append(f'last segment: the fork angle is not one mode (fit quality '
+                     f'{last.measured["quality"]:.2f}): no growth measured; model '
                      f'{last.predicted["re"]:+.4f} 1/s: {verdict}')
     lines.extend(loop_lines(plant.diagnostics()))
     if lost_text(run.lost):
