@@ -13,6 +13,7 @@ from rclpy.node import Node
 from std_msgs.msg import Float64
 
 from .qos import CONTROL_QOS
+from .graph import warn_of_same_name
 from .ros_params import declare_from_table
 
 
@@ -30,6 +31,7 @@ class ControllerNode(Node):
         self.rate_sub = self.create_subscription(Float64, 'fork_rate', self._on_rate,
                                                  CONTROL_QOS)
         self.bad_msgs = 0
+        warn_of_same_name(self)
         self.handled = 0
         self.get_logger().info(f'controller running: lambda={self.values["lambda"]:g} N m s/rad')
 

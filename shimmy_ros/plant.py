@@ -37,6 +37,7 @@ from . import params as table
 from . import wire
 from .model import Simulator
 from .qos import CLOCK_QOS, CONTROL_QOS, MONITOR_QOS
+from .graph import warn_of_same_name
 from .ros_params import declare_from_table
 from .stepping import StepScheduler, window_percentiles
 
@@ -116,6 +117,7 @@ class PlantNode(Node):
         if not autostart:
             self.timer.cancel()  # start() begins stepping (the rig waits for its recorder)
         self.diag_timer = self.create_timer(1.0, self._publish_diagnostics, clock=steady)
+        warn_of_same_name(self)
         mode = 'real time' if not self.lockstep else \
             f'lockstep, real_time_factor {v["real_time_factor"]:g}' + \
             (' (as fast as the loop goes)' if v['real_time_factor'] == 0 else '')

@@ -5,8 +5,10 @@ Every node declares its rows of :data:`shimmy_ros.params.TABLE` through
 accepts integers for float parameters (``-p k:=30000`` on the command line, ``ros2 param
 set /plant k 30000`` at run time, both of which ROS would otherwise refuse as INTEGER),
 refuses bad values with a reason (the range check is rclpy's own, from the descriptor; the
-rest is :func:`shimmy_ros.params.validate`), and never lets a bad start-up override crash
-the node: it is logged and the default used.
+rest is :func:`shimmy_ros.params.validate`). Start-up values (``-p``, ``--params-file``)
+that are out of range, of the wrong type or of a name no shimmy node has (a typo) are
+refused before the node runs: :class:`StartupRefused` names each with its reason, and the
+executables exit 2 with that message.
 """
 from __future__ import annotations
 
@@ -47,6 +49,14 @@ def _coerce_list(parameters: List[Parameter]) -> List[Parameter]:
     return out
 
 
+#: start-up names that are not ours but belong to ROS itself
+_ROS_OWN = ('use_sim_time', 'start_type_description_service', 'qos_overrides.')
+
+
+class StartupRefused(SystemExit):
+    """Bad start-up parameters; str() names each with its reason (exit code 2)."""
+
+
 def declare_from_table(node, kind: str,
                        on_change: Callable[[dict], None] | None = None) -> dict:
     """Declare the parameters of ``kind`` on ``node``; returns {name: value}.
@@ -55,18 +65,27 @@ def declare_from_table(node, kind: str,
     """
     rows = table.for_node(kind)
     overrides = node._parameter_overrides  # rclpy keeps start-up overrides here
+    problems = []
     for row in rows:
         if row.name in overrides:
             raw = overrides[row.name].value
             value = table.coerce(row, raw)
             reason = table.validate(row.name, value, kind)
             if reason is not None:
-                node.get_logger().error(
-                    f'ignoring start-up value {row.name}:={raw!r}: {reason}; '
-                    f'using the default {row.default!r}')
+                problems.append(f'{row.name}:={raw!r}: {reason}')
                 del overrides[row.name]
             else:
                 overrides[row.name] = Parameter(row.name, value=value)
+    # a name no shimmy node has is a typo (names of the other nodes' rows are fine: a
+    # '/**' section of a parameters file, or the rig's one process, gives every node all)
+    for name in overrides:
+        if name not in table.BY_NAME and not name.startswith(_ROS_OWN):
+            problems.append(f'{name}: no such parameter (this node has: '
+                            f'{", ".join(r.name for r in rows)})')
+    if problems:
+        raise StartupRefused(f'{node.get_fully_qualified_name()}: refused start-up '
+                             'parameters: ' + '; '.join(problems))
+    for row in rows:
         node.declare_parameter(row.name, row.default, descriptor(row))
 
     names = {row.name for row in rows}

@@ -1,5 +1,7 @@
 """The parameter table, the generated YAML file and README table, and start-up overrides."""
 import pathlib
+import subprocess
+import sys
 
 import pytest
 import rclpy
@@ -90,17 +92,52 @@ def test_params_file_is_usable_with_ros_args(ros, tmp_path):
         rclpy.try_shutdown(context=ctx)
 
 
-def test_start_up_overrides_integer_accepted_bad_value_logged_and_default_used(ros):
-    ctx = _context(['-p', 'k:=30000', '-p', 'sigma:=-1.0', '-p', 'tyre_model:=nonholonomic'])
+def test_start_up_overrides_integer_accepted(ros):
+    ctx = _context(['-p', 'k:=30000', '-p', 'tyre_model:=nonholonomic'])
     try:
         plant = PlantNode(context=ctx)
         assert plant.get_parameter('k').value == 30000.0
         assert plant.get_parameter('k').type_ == Parameter.Type.DOUBLE
-        assert plant.get_parameter('sigma').value == 0.2
         assert plant.sim.p.tyre_model == 'nonholonomic'
         plant.destroy_node()
     finally:
         rclpy.try_shutdown(context=ctx)
+
+
+@pytest.mark.parametrize('args, words', [
+    (['-p', 'sigma:=-1.0'], ["sigma:=-1.0", 'sigma']),
+    (['-p', 'tyre_model:=magic'], ["tyre_model:='magic'", 'relaxed']),
+    (['-p', 'k:=stiff'], ["k:='stiff'", 'must be a number']),
+    (['-p', 'lamda:=500.0'], ['lamda: no such parameter', 'k, v, sigma']),
+])
+def test_bad_start_up_parameters_are_refused_with_name_and_reason(ros, args, words):
+    from shimmy_ros.ros_params import StartupRefused
+    ctx = _context(args)
+    try:
+        with pytest.raises(StartupRefused) as err:
+            PlantNode(context=ctx)
+        text = str(err.value)
+        assert text.startswith('/plant: refused start-up parameters: ')
+        assert all(w in text for w in words), text
+    finally:
+        rclpy.try_shutdown(context=ctx)
+
+
+def test_a_bad_parameters_file_is_refused_by_the_executable(tmp_path):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('/controller:\n  ros__parameters:\n    lamda: 500.0\n    torque_limit: -3.0\n')
+    r = subprocess.run([sys.executable, '-m', 'shimmy_ros.cli', 'controller', '--ros-args',
+                        '--params-file', str(bad)], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and 'Traceback' not in r.stderr, r.stderr
+    assert 'lamda: no such parameter' in r.stderr and 'torque_limit:=-3.0' in r.stderr
+    # the shipped file and a '/**' section that gives every node every name are fine
+    ok = tmp_path / 'ok.yaml'
+    ok.write_text('/**:\n  ros__parameters:\n    lambda: 200.0\n    k: 30000.0\n')
+    r = subprocess.run([sys.executable, '-m', 'shimmy_ros.cli', 'rig', '--ros-args',
+                        '--params-file', str(ok), '-p', 'duration:=0.3', '-p', 'record:=false'],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0 and 'k=30000' in r.stdout and 'lambda=200' in r.stdout, \
+        r.stdout + r.stderr
 
 
 def test_descriptors_carry_units_ranges_and_read_only(ros):

@@ -1,0 +1,106 @@
+"""Processes come and go: a controller killed and restarted, SIGTERM, a second plant."""
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+from rclpy.parameter import Parameter
+
+from shimmy_ros.bag import bag_info
+from shimmy_ros.model import ShimmyParams, shimmy_eigenvalue
+from shimmy_ros.plant import PlantNode
+from shimmy_ros.recorder import RecorderNode
+
+SHIMMY = [sys.executable, '-m', 'shimmy_ros.cli']
+LAM = 573.9
+
+
+def _controller():
+    return subprocess.Popen(SHIMMY + ['controller', '--ros-args', '-p', f'lambda:={LAM}'],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+def test_controller_killed_and_restarted_open_loop_between_and_the_report_shows_it(
+        spinner, tmp_path):
+    out = tmp_path / 'gone.mcap'
+    rec = spinner.add(RecorderNode(parameter_overrides=[Parameter('output', value=str(out))]))
+    plant = spinner.add(PlantNode(parameter_overrides=[Parameter('delta0', value=0.05)]))
+    ctl = _controller()
+    try:
+        assert spinner.spin_until(lambda: plant.scheduler.answered > 100, 30.0)
+        spinner.spin_for(3.0)
+        ctl.send_signal(signal.SIGKILL)   # gone without a word: the torque times out
+        ctl.wait(10)
+        spinner.spin_for(2.5)
+        assert plant.torque_timed_out and plant.applied_torque() == 0.0
+        ctl = _controller()
+        assert spinner.spin_until(lambda: not plant.torque_timed_out, 30.0)
+        spinner.spin_for(3.5)
+    finally:
+        ctl.kill()
+        ctl.wait(10)
+    plant.timer.cancel()
+    spinner.spin_for(0.2)
+    rec.close()
+    r = subprocess.run(SHIMMY + ['report', str(out), '--json'], capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode == 0, r.stderr
+    segs = json.loads(r.stdout)['segments']
+    p = ShimmyParams()
+    closed, open_ = shimmy_eigenvalue(p, LAM), shimmy_eigenvalue(p, 0.0)
+    kinds = [(s['parameters']['lambda'], bool(s['note'])) for s in segs]
+    # ... open loop until the first answer, closed, open (killed), closed (restarted)
+    i = kinds.index((LAM, False))
+    assert kinds[i:i + 3] == [(LAM, False), (0.0, True), (LAM, False)], kinds
+    first, gone, back = segs[i:i + 3]
+    assert 'controller gone' in gone['note'] and gone['predicted']['re'] == \
+        pytest.approx(open_.real, abs=1e-9)
+    assert 2.0 < gone['t_end'] - gone['t_start'] < 6.0
+    for s in (first, back):
+        assert s['measured']['ok'] and s['measured']['quality'] > 0.95
+        assert s['measured']['growth'] == pytest.approx(closed.real, rel=0.05), s
+    r = subprocess.run(SHIMMY + ['report', str(out)], capture_output=True, text=True,
+                       timeout=60)
+    assert f'segment {i + 2}: no steer_torque: controller gone, open loop' in r.stdout
+
+
+@pytest.mark.parametrize('sig', [signal.SIGTERM, signal.SIGINT])
+def test_a_signal_ends_every_executable_cleanly(tmp_path, sig):
+    out = tmp_path / 'term.mcap'
+    procs = {name: subprocess.Popen(SHIMMY + [name] + args, stdout=subprocess.PIPE,
+                                    stderr=subprocess.PIPE, text=True)
+             for name, args in (('recorder', ['--ros-args', '-p', f'output:={out}']),
+                                ('plant', []), ('controller', []))}
+    time.sleep(4.0)
+    for p in procs.values():
+        assert p.poll() is None
+        p.send_signal(sig)
+    for name, p in procs.items():
+        stdout, stderr = p.communicate(timeout=30)
+        assert p.returncode == 0 and 'Traceback' not in stderr, (name, stderr)
+    info = bag_info(out)
+    assert info['complete'] and info['messages'] > 1000
+    rig = subprocess.Popen(SHIMMY + ['rig', '--ros-args', '-p', 'duration:=0', '-p',
+                                     f'output:={tmp_path / "rig.mcap"}'],
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(5.0)
+    rig.send_signal(sig)
+    stdout, stderr = rig.communicate(timeout=60)
+    assert rig.returncode == 0 and 'growth err' in stdout and 'Traceback' not in stderr, stderr
+    assert bag_info(tmp_path / 'rig.mcap')['complete']
+
+
+def test_a_second_plant_of_the_same_name_is_told_it_collides():
+    first = subprocess.Popen(SHIMMY + ['plant'], stdout=subprocess.PIPE,
+                             stderr=subprocess.STDOUT, text=True)
+    second = subprocess.Popen(SHIMMY + ['plant'], stdout=subprocess.PIPE,
+                              stderr=subprocess.STDOUT, text=True)
+    time.sleep(5.0)
+    for p in (first, second):
+        p.send_signal(signal.SIGINT)
+    outs = [p.communicate(timeout=30)[0] for p in (first, second)]
+    told = [o for o in outs if 'another node named /plant is running' in o]
+    assert told, outs
+    assert 'ROS_DOMAIN_ID' in told[0] and '__ns:=' in told[0]
