@@ -24,7 +24,7 @@ setup(
                       'zstandard'],
     extras_require={
         'ros': ['ros-jazzy-rclpy[fastrtps]', 'ros-jazzy-common-interfaces'],
-        'test': ['pytest', 'rosbags', 'colcon-common-extensions'],
+        'test': ['pytest', 'rosbags', 'colcon-common-extensions', 'hypothesis'],
         'plot': ['matplotlib'],
     },
     zip_safe=True,

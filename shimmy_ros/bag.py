@@ -271,6 +271,9 @@ class SequenceGaps:
     def __init__(self):
         self.last: dict = {}
         self.lost: dict = {}
+        #: {topic: publisher messages before the first one in the file} (the recorder
+        #: matched that publisher after it had started sending)
+        self.before_first: dict = {}
         self._judged: dict = {}   #: channel id -> one publisher
 
     def add(self, m: 'RecordedMessage') -> None:
@@ -283,6 +286,8 @@ class SequenceGaps:
         if not m.sequence or not judged:
             return
         prev = self.last.get(m.topic)
+        if prev is None and m.topic not in self.before_first:
+            self.before_first[m.topic] = m.sequence - 1
         if prev is not None and m.sequence > prev + 1:
             self.lost[m.topic] = self.lost.get(m.topic, 0) + m.sequence - prev - 1
         self.last[m.topic] = m.sequence

@@ -230,7 +230,10 @@ class PlantNode(Node):
     def _step(self) -> bool:
         """One physics step with the applied torque; True if its state was published
         (every publish_every-th). No pacing, no waiting: :meth:`_run` decides when."""
-        state = self.sim.step(self.applied_torque())
+        try:
+            state = self.sim.step(self.applied_torque())
+        except (ValueError, OverflowError, ZeroDivisionError):
+            state = (math.nan,)   # blew up inside the step (math.sin(inf)): as non-finite
         if not all(map(math.isfinite, state)):
             self.state_resets += 1
             self.get_logger().error(

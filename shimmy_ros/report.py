@@ -52,6 +52,8 @@ class RunData:
     loop: dict = field(default_factory=dict)
     #: {topic: messages missing from its publisher's sequence numbers} (lost in transit)
     lost: dict = field(default_factory=dict)
+    #: joint_states the plant had sent before the recording's first one (0: none missed)
+    states_before_first: int = 0
     #: what the read skipped in a damaged file (shimmy_ros.salvage.Damage)
     damage: Optional[Damage] = None
     first_log_ns: Optional[int] = None
@@ -60,13 +62,20 @@ class RunData:
     torque_t: Optional[np.ndarray] = None
 
 
-def lost_text(lost: dict) -> str:
-    """One line naming what the recording lost in transit, '' when nothing was."""
-    if not any(lost.values()):
-        return ''
-    parts = ', '.join(f'{t} {n}' for t, n in sorted(lost.items()) if n)
-    return (f'WARNING: messages lost between publisher and recording (gaps in their sequence '
-            f'numbers): {parts}')
+def lost_text(lost: dict, states_before_first: int = 0) -> str:
+    """What the recording lost in transit, '' when nothing was: gaps in the publishers'
+    sequence numbers, and joint states sent before the recording's first one."""
+    lines = []
+    if any(lost.values()):
+        parts = ', '.join(f'{t} {n}' for t, n in sorted(lost.items()) if n)
+        lines.append(f'WARNING: messages lost between publisher and recording (gaps in their '
+                     f'sequence numbers): {parts}')
+    if states_before_first:
+        lines.append(f'WARNING: the recording starts at the plant\'s joint state '
+                     f'{states_before_first + 1}: the {states_before_first} before it were sent '
+                     'before the recorder matched the plant (start the recorder first, or '
+                     'use shimmy rig, which waits for it)')
+    return '\n'.join(lines)
 
 
 @dataclass
@@ -148,6 +157,8 @@ def load_run(path) -> RunData:
             events.append((stamp, node, new, changed))
     run.complete = contents.complete
     run.lost = dict(gaps.lost)
+    run.states_before_first = next((n for t, n in gaps.before_first.items()
+                                    if t.rsplit('/', 1)[-1] == 'joint_states'), 0)
     run.damage, run.first_log_ns = contents.damage, first_log
     # times from the first state: stamps and parameter events share the plants' clock (the
     # wall clock in real time, simulated time from 0 in lockstep); log times are wall
@@ -261,6 +272,7 @@ def _torque_present(events: list, t: float) -> bool:
 def report_dict(path, run: RunData, segs: list) -> dict:
     """The JSON of ``shimmy report --json``."""
     return {'file': str(path), 'complete': run.complete, 'lost_messages': dict(run.lost),
+            'states_before_first': run.states_before_first,
             'control_loop': {k: run.loop[k] for k in ('answered', 'missed', 'latency_p50_ms',
                                                        'latency_p99_ms', 'latency_max_ms')
                              if k in run.loop},
@@ -327,8 +339,8 @@ def main(argv=None) -> int:
               f'changes, {len(segs)} segments')
         print(table_text(segs))
         print(loop_text(run.loop))
-        if lost_text(run.lost):
-            print(lost_text(run.lost))
+        if lost_text(run.lost, run.states_before_first):
+            print(lost_text(run.lost, run.states_before_first))
     if a.plot:
         from .plots import plot_run
         plot_run(run, segs, a.plot)

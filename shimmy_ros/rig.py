@@ -105,8 +105,8 @@ def summary_text(plant: PlantNode, controller: ControllerNode, run: RunData,
                      f'{last.measured["quality"]:.2f}): no growth measured; model '
                      f'{last.predicted["re"]:+.4f} 1/s: {verdict}')
     lines.extend(loop_lines(plant.diagnostics()))
-    if lost_text(run.lost):
-        lines.append(lost_text(run.lost))
+    if lost_text(run.lost, run.states_before_first):
+        lines.append(lost_text(run.lost, run.states_before_first))
     if run.damage is not None:
         lines.extend(f'recording: {line}' for line in run.damage.lines(run.first_log_ns))
     return '\n'.join(lines)

@@ -104,3 +104,30 @@ def test_a_second_plant_of_the_same_name_is_told_it_collides():
     told = [o for o in outs if 'another node named /plant is running' in o]
     assert told, outs
     assert 'ROS_DOMAIN_ID' in told[0] and '__ns:=' in told[0]
+
+
+def test_a_recorder_restarted_on_a_new_file_both_files_whole_and_the_late_start_named(
+        spinner, tmp_path):
+    plant = spinner.add(PlantNode())
+    files = [tmp_path / 'first.mcap', tmp_path / 'second.mcap']
+    for path in files:
+        rec = subprocess.Popen(SHIMMY + ['recorder', '--ros-args', '-p', f'output:={path}'],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        assert spinner.spin_until(lambda: plant.pub_joint.get_subscription_count() >= 1, 20.0)
+        spinner.spin_for(2.5)
+        rec.send_signal(signal.SIGINT)
+        while rec.poll() is None:
+            spinner.spin_for(0.1)
+        assert rec.returncode == 0, rec.stderr.read()
+        assert spinner.spin_until(lambda: plant.pub_joint.get_subscription_count() == 0, 10.0)
+    for path in files:
+        r = subprocess.run(SHIMMY + ['report', str(path), '--json'], capture_output=True,
+                           text=True, timeout=60)
+        assert r.returncode == 0, r.stderr
+        data = json.loads(r.stdout)
+        assert data['complete'] and data['segments'][0]['measured']['ok']
+    # the second file starts well into the plant's run, and says so
+    assert data['states_before_first'] > 2000
+    r = subprocess.run(SHIMMY + ['report', str(files[1])], capture_output=True, text=True,
+                       timeout=60)
+    assert 'before the recorder matched the plant' in r.stdout

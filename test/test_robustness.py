@@ -1,0 +1,124 @@
+"""Bad input never crashes a node: property-based parameter and message values, and a storm
+of parameter calls from several clients while the loop runs."""
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings, strategies as st
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+from std_msgs.msg import Float64
+
+from conftest import JointProbe
+from shimmy_ros import params as table
+from shimmy_ros.controller import ControllerNode
+from shimmy_ros.plant import PlantNode
+
+ROWS = [r for r in table.TABLE if r.node in ('plant', 'controller')]
+VALUES = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True), st.floats(-1e7, 1e7),
+    st.integers(-10**12, 10**12), st.booleans(), st.text(max_size=12),
+    st.sampled_from(['relaxed', 'nonholonomic', '', 'pneumatic']),
+    st.lists(st.text(max_size=5), max_size=3))
+SETTINGS = settings(max_examples=300, deadline=None,
+                    suppress_health_check=[HealthCheck.function_scoped_fixture])
+
+
+@pytest.fixture(scope='module')
+def nodes(ros):
+    plant, controller = PlantNode(autostart=False), ControllerNode()
+    plant.start_ns = 0   # stepped by hand here: _step publishes as in a run
+    yield plant, controller
+    plant.destroy_node()
+    controller.destroy_node()
+
+
+def _as_parameter(name, value):
+    try:
+        return Parameter(name, value=value)
+    except TypeError:   # a type ROS parameters cannot hold at all
+        return None
+
+
+@SETTINGS
+@given(row=st.sampled_from(ROWS), value=VALUES)
+def test_any_value_of_any_parameter_is_taken_or_refused_with_a_reason(nodes, row, value):
+    plant, controller = nodes
+    node = plant if row.node == 'plant' else controller
+    prm = _as_parameter(row.name, value)
+    if prm is None:
+        return
+    before = node.get_parameter(row.name).value
+    result = node.set_parameters([prm])[0]   # the same callbacks the parameter service runs
+    if result.successful:
+        assert table.validate(row.name, node.values[row.name], row.node) is None
+        assert not row.read_only
+    else:
+        assert result.reason, (row.name, value)
+        assert node.get_parameter(row.name).value == before   # state unchanged on refusal
+    # the plant steps on with whatever was accepted, and never holds a non-finite state
+    for _ in range(5):
+        plant._step()
+        assert all(map(math.isfinite, plant.sim.state))
+
+
+@SETTINGS
+@given(x=st.floats(allow_nan=True, allow_infinity=True))
+def test_any_message_value_is_used_or_ignored_never_published_non_finite(nodes, x):
+    plant, controller = nodes
+    sent = []
+    pub = controller.pub
+    controller.pub = type('P', (), {'publish': lambda self, m: sent.append(m.data)})()
+    try:
+        controller._on_rate(Float64(data=x))     # the controller's input
+    finally:
+        controller.pub = pub
+    assert all(math.isfinite(T) and abs(T) <= controller.values['torque_limit'] for T in sent)
+    assert len(sent) == (1 if math.isfinite(x) else 0)
+    torque = plant.torque
+    plant._on_torque(Float64(data=x))            # the plant's input
+    assert plant.torque == (x if math.isfinite(x) else torque)
+    for _ in range(3):   # a huge finite torque blows the state up: reset, counted, go on
+        plant._step()
+        assert all(map(math.isfinite, plant.sim.state))
+    plant.sim.reset()
+
+
+def test_a_storm_of_parameter_calls_while_the_loop_runs(spinner):
+    plant = spinner.add(PlantNode())
+    controller = spinner.add(ControllerNode())
+    probe = spinner.add(JointProbe())
+    clients = [spinner.add(JointProbe(f'storm_{i}', topic='unused')) for i in range(3)]
+    assert spinner.spin_until(lambda: len(probe.rows) > 100, 10.0)
+    # each client owns a parameter (so 'the last valid value' has one order), mixes valid
+    # and invalid values, and does not wait for answers
+    plan = [(clients[0], '/plant', 'k', [50000.0, -1.0, 'x', 70000.0, 0.0, 65000.0]),
+            (clients[1], '/controller', 'lambda', [100.0, -5.0, float('nan'), 200.0, 300.0]),
+            (clients[2], '/plant', 'sigma', [0.3, 0.0, 99.0, 0.25, float('inf')])]
+    calls = []
+    for node, target, name, values in plan:
+        client = AsyncParameterClient(node, target)
+        assert spinner.spin_until(client.services_are_ready, 10.0)
+        calls.append((client, name, values))
+    futures = []
+    published0, steps0 = plant.published, plant.sim.steps
+    for rnd in range(60):   # ~3 s: 3 clients x 5-6 values every 50 ms, ~330 calls a second
+        for client, name, values in calls:
+            for v in values:
+                futures.append((name, v, client.set_parameters([Parameter(name, value=v)])))
+        spinner.spin_for(0.05)
+    assert spinner.spin_until(lambda: all(f.done() for _, _, f in futures), 30.0)
+    refused = [(n, v, f.result().results[0]) for n, v, f in futures
+               if not f.result().results[0].successful]
+    assert len(futures) > 900 and len(refused) > 300
+    assert all(r.reason for _, _, r in refused)
+    # the last valid value of each, in each client's order
+    assert plant.get_parameter('k').value == 65000.0 and plant.sim.p.k == 65000.0
+    assert controller.get_parameter('lambda').value == 300.0
+    assert plant.get_parameter('sigma').value == 0.25 and plant.sim.p.sigma == 0.25
+    # the loop kept going: the states went out, the plant never blew up
+    spinner.spin_for(0.2)
+    steps = plant.sim.steps - steps0
+    assert plant.published - published0 == steps and steps > 2500
+    assert plant.state_resets == 0
+    assert np.all(np.isfinite(probe.array()))
