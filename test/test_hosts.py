@@ -1,0 +1,129 @@
+"""The rig as a distributed ROS system: plant and controller in two network namespaces
+joined by a veth pair (as two hosts would be), over DDS (UDP, no shared memory). And
+private by default: with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST a node in the other
+namespace neither sees nor drives the rig."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from shimmy_ros.model import ShimmyParams, shimmy_eigenvalue
+
+SHIMMY = [sys.executable, '-m', 'shimmy_ros.cli']
+LAM = 573.9
+TAG = f'shm{os.getpid() % 100000}'
+NS = (f'{TAG}a', f'{TAG}b')
+ADDR = ('10.231.7.1', '10.231.7.2')
+
+
+def _ip(*args):
+    return subprocess.run(['ip', *args], capture_output=True, text=True)
+
+
+@pytest.fixture(scope='module')
+def two_hosts():
+    if os.geteuid() != 0 or _ip('netns', 'add', NS[0]).returncode != 0:
+        pytest.skip('ip netns is not permitted here (needs root and CAP_SYS_ADMIN)')
+    try:
+        assert _ip('netns', 'add', NS[1]).returncode == 0
+        veth = (f'{TAG}x', f'{TAG}y')
+        assert _ip('link', 'add', veth[0], 'type', 'veth', 'peer', 'name', veth[1]).returncode == 0
+        for ns, dev, addr in zip(NS, veth, ADDR):
+            assert _ip('link', 'set', dev, 'netns', ns).returncode == 0
+            for cmd in (['addr', 'add', f'{addr}/24', 'dev', dev], ['link', 'set', dev, 'up'],
+                        ['link', 'set', 'lo', 'up'],
+                        ['route', 'add', '224.0.0.0/4', 'dev', dev]):   # DDS discovery
+                r = _ip('-n', ns, *cmd)
+                assert r.returncode == 0, (cmd, r.stderr)
+        yield NS
+    finally:
+        for ns in NS:
+            _ip('netns', 'del', ns)
+
+
+def _in(ns, args, discovery):
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE=discovery,
+               FASTDDS_BUILTIN_TRANSPORTS='UDPv4')   # as between two hosts: no shared memory
+    return subprocess.Popen(['ip', 'netns', 'exec', ns] + SHIMMY + args, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _stop(procs):
+    for p in procs:
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+    return [p.communicate(timeout=30) for p in procs]
+
+
+def test_plant_and_controller_on_two_hosts_close_the_loop(two_hosts, tmp_path):
+    out = tmp_path / 'two_hosts.mcap'
+    rec = _in(two_hosts[0], ['recorder', '--ros-args', '-p', f'output:={out}'], 'SUBNET')
+    ctl = _in(two_hosts[1], ['controller', '--ros-args', '-p', f'lambda:={LAM}'], 'SUBNET')
+    time.sleep(2.0)
+    plant = _in(two_hosts[0], ['plant', '--ros-args', '-p', 'delta0:=0.05'], 'SUBNET')
+    time.sleep(8.0)
+    outs = _stop([plant, ctl, rec])
+    assert all(p.returncode == 0 for p in (plant, ctl, rec)), outs
+    r = subprocess.run(SHIMMY + ['report', str(out), '--json'], capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode == 0, r.stderr
+    data = json.loads(r.stdout)
+    closed = [s for s in data['segments'] if s['parameters']['lambda'] == LAM and
+              s['measured'] and s['measured']['ok'] and s['t_end'] - s['t_start'] > 3.0]
+    assert closed, data['segments']
+    model = shimmy_eigenvalue(ShimmyParams(), LAM)
+    assert closed[0]['measured']['growth'] == pytest.approx(model.real, rel=0.05)
+    assert closed[0]['predicted']['re'] == pytest.approx(model.real, abs=1e-9)
+    loop = data['control_loop']   # (the counts include the start, before discovery across)
+    assert loop['answered'] > 0.5 * (loop['answered'] + loop['missed'])
+
+
+PROBE = r'''
+import sys, time, rclpy
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+rclpy.init(); n = Node('probe_' + sys.argv[1])
+efforts = []
+if sys.argv[1] == 'drive':   # on the other host: try to drive the plant
+    pub = n.create_publisher(Float64, 'steer_torque', 10)
+else:                        # beside the plant: what torque does it apply?
+    n.create_subscription(JointState, 'joint_states', lambda m: efforts.append(m.effort[1]), 100)
+end = time.monotonic() + 7.0
+while time.monotonic() < end:
+    if sys.argv[1] == 'drive':
+        pub.publish(Float64(data=123.0))
+    rclpy.spin_once(n, timeout_sec=0.02)
+print('NODES', sorted(n.get_node_names()))
+print('EFFORT', max(efforts, default=0.0))
+'''
+
+
+def _probe(ns, path, mode, discovery):
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE=discovery,
+               FASTDDS_BUILTIN_TRANSPORTS='UDPv4')
+    return subprocess.Popen(['ip', 'netns', 'exec', ns, sys.executable, str(path), mode],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+@pytest.mark.parametrize('discovery, reachable', [('LOCALHOST', False), ('SUBNET', True)])
+def test_the_rig_is_private_to_its_host_unless_opened(two_hosts, tmp_path, discovery,
+                                                      reachable):
+    path = tmp_path / 'probe.py'
+    path.write_text(PROBE)
+    plant = _in(two_hosts[0], ['plant', '--ros-args', '-p', 'torque_timeout:=0.0'], discovery)
+    time.sleep(1.0)
+    watch = _probe(two_hosts[0], path, 'watch', discovery)   # same host as the plant
+    drive = _probe(two_hosts[1], path, 'drive', discovery)   # the other host
+    drive_out, _ = drive.communicate(timeout=60)
+    watch_out, _ = watch.communicate(timeout=60)
+    _stop([plant])
+    sees_plant = 'plant' in drive_out.split('NODES', 1)[1].split('\n')[0]
+    applied = float(watch_out.split('EFFORT', 1)[1].strip())
+    assert sees_plant == reachable, drive_out
+    assert (applied == 123.0) == reachable, watch_out   # driven only when opened
+    assert "'plant'" in watch_out   # the same host always sees it
