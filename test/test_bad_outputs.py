@@ -53,7 +53,7 @@ def test_file_size_limit_stops_the_recording_and_the_rig_says_so(tmp_path):
 def test_disk_full_stops_the_recording_and_the_rig_says_so(tmp_path):
     small = tmp_path / 'small'
     small.mkdir()
-    if subprocess.run(['mount', '-t', 'tmpfs', '-o', 'size=300k', 'tmpfs', str(small)],
+    if shutil.which('mount') is None or subprocess.run(['mount', '-t', 'tmpfs', '-o', 'size=300k', 'tmpfs', str(small)],
                       capture_output=True).returncode != 0:
         pytest.skip('mount -t tmpfs is not permitted here')
     try:

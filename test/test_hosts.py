@@ -4,6 +4,7 @@ private by default: with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST a node in the o
 namespace neither sees nor drives the rig."""
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -26,7 +27,8 @@ def _ip(*args):
 
 @pytest.fixture(scope='module')
 def two_hosts():
-    if os.geteuid() != 0 or _ip('netns', 'add', NS[0]).returncode != 0:
+    if os.geteuid() != 0 or shutil.which('ip') is None or \
+            _ip('netns', 'add', NS[0]).returncode != 0:
         pytest.skip('ip netns is not permitted here (needs root and CAP_SYS_ADMIN)')
     try:
         assert _ip('netns', 'add', NS[1]).returncode == 0

@@ -12,9 +12,13 @@ from std_msgs.msg import Float64
 from conftest import JointProbe
 from shimmy_ros import params as table
 from shimmy_ros.controller import ControllerNode
+from shimmy_ros.bag import BagWriter
 from shimmy_ros.plant import PlantNode
+from shimmy_ros.recorder import RecorderNode
+from shimmy_ros.replay import ReplayNode
+from shimmy_ros.rig import RunMonitor
 
-ROWS = [r for r in table.TABLE if r.node in ('plant', 'controller')]
+ROWS = list(table.TABLE)   # every parameter of every node
 VALUES = st.one_of(
     st.floats(allow_nan=True, allow_infinity=True), st.floats(-1e7, 1e7),
     st.integers(-10**12, 10**12), st.booleans(), st.text(max_size=12),
@@ -25,12 +29,20 @@ SETTINGS = settings(max_examples=300, deadline=None,
 
 
 @pytest.fixture(scope='module')
-def nodes(ros):
+def nodes(ros, tmp_path_factory):
     plant, controller = PlantNode(autostart=False), ControllerNode()
     plant.start_ns = 0   # stepped by hand here: _step publishes as in a run
-    yield plant, controller
-    plant.destroy_node()
-    controller.destroy_node()
+    folder = tmp_path_factory.mktemp('props')
+    recorder = RecorderNode(parameter_overrides=[Parameter('output',
+                                                           value=str(folder / 'r.mcap'))])
+    small = folder / 'small.mcap'
+    w = BagWriter(small)
+    w.close()
+    replay = ReplayNode(parameter_overrides=[Parameter('file', value=str(small))])
+    others = {'rig': RunMonitor(), 'recorder': recorder, 'replay': replay}
+    yield plant, controller, others
+    for node in [plant, controller] + list(others.values()):
+        node.destroy_node()
 
 
 def _as_parameter(name, value):
@@ -43,15 +55,17 @@ def _as_parameter(name, value):
 @SETTINGS
 @given(row=st.sampled_from(ROWS), value=VALUES)
 def test_any_value_of_any_parameter_is_taken_or_refused_with_a_reason(nodes, row, value):
-    plant, controller = nodes
-    node = plant if row.node == 'plant' else controller
+    plant, controller, others = nodes
+    node = {'plant': plant, 'controller': controller}.get(row.node) or others[row.node]
     prm = _as_parameter(row.name, value)
     if prm is None:
         return
     before = node.get_parameter(row.name).value
     result = node.set_parameters([prm])[0]   # the same callbacks the parameter service runs
     if result.successful:
-        assert table.validate(row.name, node.values[row.name], row.node) is None
+        now = node.get_parameter(row.name).value
+        assert table.validate(row.name, list(now) if isinstance(now, (list, tuple)) else now,
+                              row.node) is None
         assert not row.read_only
     else:
         assert result.reason, (row.name, value)
@@ -65,7 +79,7 @@ def test_any_value_of_any_parameter_is_taken_or_refused_with_a_reason(nodes, row
 @SETTINGS
 @given(x=st.floats(allow_nan=True, allow_infinity=True))
 def test_any_message_value_is_used_or_ignored_never_published_non_finite(nodes, x):
-    plant, controller = nodes
+    plant, controller, _ = nodes
     sent = []
     pub = controller.pub
     controller.pub = type('P', (), {'publish': lambda self, m: sent.append(m.data)})()
