@@ -60,6 +60,7 @@ class RunData:
     #: times [s, run time base] at which steer_torque messages arrived; None when the
     #: recording has no steer_torque topic (nothing known about the controller)
     torque_t: Optional[np.ndarray] = None
+    torque_seq: Optional[np.ndarray] = None   #: their publication sequence numbers
 
 
 def lost_text(lost: dict, states_before_first: int = 0) -> str:
@@ -133,7 +134,7 @@ def load_run(path) -> RunData:
         first_log = m.log_time if first_log is None else min(first_log, m.log_time)
         name = m.topic.rsplit('/', 1)[-1]
         if name == 'steer_torque':
-            torque_log.append(m.log_time)
+            torque_log.append((m.log_time, m.sequence))
             continue
         if name not in ('joint_states', 'parameter_events', 'diagnostics'):
             continue
@@ -190,13 +191,17 @@ def load_run(path) -> RunData:
             # arrival (log) times onto the states' time base, through the states' own log
             # times: the same in real time and in lockstep, where stamps are simulated time
             by_log = np.argsort(arr[:, 3], kind='stable')
-            run.torque_t = np.interp(np.sort(np.array(torque_log, dtype=float)),
+            torque_log.sort()
+            run.torque_t = np.interp(np.array([t for t, _ in torque_log], dtype=float),
                                      arr[by_log, 3], run.t[by_log])
+            run.torque_seq = np.array([q for _, q in torque_log], dtype=float)
     return run
 
 
-#: no steer_torque for this long means the controller is gone (it answers every state) [s]
-TORQUE_GAP_S = 0.05
+#: no steer_torque for longer than the plant's torque_timeout (or this, when that is 0 or
+#: unknown) means the controller is gone: within it the plant holds the last torque, so a
+#: hiccup of a few steps is still the closed loop [s]
+TORQUE_GAP_S = 0.5
 
 
 def torque_events(run: RunData) -> list:
@@ -207,10 +212,18 @@ def torque_events(run: RunData) -> list:
     tt, t0, t1 = run.torque_t, run.t[0], run.t[-1]
     if len(tt) == 0:
         return [(t0, False)]
-    out = [] if tt[0] - t0 <= TORQUE_GAP_S else [(t0, False), (float(tt[0]), True)]
-    for i in np.nonzero(np.diff(tt) > TORQUE_GAP_S)[0]:
+    limit = float(run.initial.get(('plant', 'torque_timeout'), 0.0) or 0.0) or TORQUE_GAP_S
+    out = [] if tt[0] - t0 <= limit else [(t0, False), (float(tt[0]), True)]
+    gaps = np.diff(tt)
+    seq = run.torque_seq
+    for i in np.nonzero(gaps > limit)[0]:
+        # the same controller kept sending and the recording lost them (its sequence
+        # numbers went on over the gap): not a controller that went away (a restarted
+        # one counts from 1 again; a stopped one sends nothing)
+        if seq is not None and seq[i] > 0 and seq[i + 1] > seq[i] + 1:
+            continue
         out += [(float(tt[i]), False), (float(tt[i + 1]), True)]
-    if t1 - tt[-1] > TORQUE_GAP_S:
+    if t1 - tt[-1] > limit:
         out.append((float(tt[-1]), False))
     return out
 
