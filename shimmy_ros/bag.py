@@ -259,6 +259,11 @@ class RecordedMessage:
     after_skip: bool = False   #: the read skipped damaged data just before this message
 
 
+#: topics every node publishes on (their numbers interleave even when the recorder saw one
+#: publisher when it registered the topic)
+SHARED_TOPICS = ('rosout', 'parameter_events', 'diagnostics')
+
+
 class SequenceGaps:
     """Messages lost between publisher and file, from gaps in the publication sequence
     numbers (each DDS writer counts 1, 2, 3, ... and the recorder stores the number).
@@ -282,7 +287,8 @@ class SequenceGaps:
         judged = self._judged.get(m.channel.id)
         if judged is None:
             qos = parse_qos_yaml(m.channel.metadata.get('offered_qos_profiles', ''))
-            judged = self._judged[m.channel.id] = len(qos) <= 1
+            shared = m.topic.rsplit('/', 1)[-1] in SHARED_TOPICS
+            judged = self._judged[m.channel.id] = len(qos) <= 1 and not shared
         if not m.sequence or not judged:
             return
         prev = self.last.get(m.topic)

@@ -28,8 +28,10 @@ _WAIT_NS = 50_000_000
 
 class Capture:
     def __init__(self, owner: Node, on_message, on_idle=None):
+        # no global arguments: a launch file's `-r __node:=recorder` would otherwise give
+        # this node the recorder's own name too
         self.node = Node(f'_{owner.get_name()}_capture', namespace=owner.get_namespace(),
-                         context=owner.context)
+                         context=owner.context, use_global_arguments=False)
         self.on_message = on_message      #: (topic, bytes, info dict) -> None
         self.on_idle = on_idle            #: () -> None, after each batch and each wait
         self._subs = []                   #: (subscription, topic)
