@@ -47,6 +47,10 @@ _MODEL_KEYS = ('m', 'Izz', 'e', 'f', 'C', 'k', 'v', 'sigma', 'tyre_model')
 FREE_RUN_TICK = 1e-3
 #: simulated time between two /clock messages off real time [s]
 CLOCK_PERIOD = 0.01
+#: longest wait for wait_for_matches subscribers before the first step [s]
+MATCH_WAIT_S = 20.0
+#: and then this long, for the other side of each match [s]
+MATCH_SETTLE_S = 0.5
 
 
 def stamp_from_ns(ns: int) -> TimeMsg:
@@ -114,7 +118,12 @@ class PlantNode(Node):
         period = self.scheduler.wall_dt or FREE_RUN_TICK
         self.timer = self.create_timer(period, self._on_timer, clock=steady)
         self.started = autostart
-        if not autostart:
+        if autostart and v['wait_for_matches'] > 0:
+            self.started = False
+            self._match_deadline = time.monotonic() + MATCH_WAIT_S
+            self._matched_at = None
+            self._match_timer = self.create_timer(0.01, self._await_matches, clock=steady)
+        if not self.started:
             self.timer.cancel()  # start() begins stepping (the rig waits for its recorder)
         self.diag_timer = self.create_timer(1.0, self._publish_diagnostics, clock=steady)
         warn_of_same_name(self)
@@ -180,6 +189,30 @@ class PlantNode(Node):
         return self.torque
 
     # ---------------------------------------------------------------- stepping
+    def _await_matches(self) -> None:
+        """Start once fork_rate has wait_for_matches subscribers (or the wait is over)."""
+        want = self.values['wait_for_matches']
+        have = self.pub_rate.get_subscription_count()
+        # the controller's answers reach us, and a recorder (want >= 2) has the monitor
+        # topics too, or its file would start a few states late
+        matched = have >= want and self.torque_sub.get_publisher_count() >= 1 and \
+            (want < 2 or min(self.pub_joint.get_subscription_count(),
+                             self.pub_Y.get_subscription_count()) >= want - 1)
+        now = time.monotonic()
+        if not matched and now < self._match_deadline:
+            return
+        if matched and self._matched_at is None:
+            # matching is seen from each side on its own: the subscribers learn of this
+            # publisher a moment after it learns of them, and drop what comes before
+            self._matched_at = now
+        if matched and now < self._matched_at + MATCH_SETTLE_S:
+            return
+        self._match_timer.cancel()
+        if not matched:
+            self.get_logger().warning(f'{have} of {want} fork_rate subscribers after '
+                                      f'{MATCH_WAIT_S:g} s: starting anyway')
+        self.start()
+
     def _on_timer(self) -> None:
         self._run(time.monotonic())
 

@@ -1,0 +1,73 @@
+"""The rig as three processes: plant, controller and recorder (`ros2 launch shimmy_ros
+rig.launch.py`). Every launch argument sets the parameter of the same name; one left unset
+keeps the value of `params_file` (default: the installed config/shimmy.yaml).
+
+    ros2 launch shimmy_ros rig.launch.py lambda:=573.9 k:=30000 output:=run.mcap
+    ros2 launch shimmy_ros rig.launch.py namespace:=rig2     # a second rig beside the first
+    ros2 launch shimmy_ros rig.launch.py --show-args
+"""
+import os
+
+import yaml
+from ament_index_python.packages import get_package_share_directory
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import Node
+
+from shimmy_ros import params as table
+
+#: launch arguments named as the parameters they set (the table's rows)
+ARGS = table.launch_arguments()
+
+
+def _value(text: str):
+    return yaml.safe_load(text) if text != '' else None
+
+
+def _nodes(context):
+    get = lambda name: LaunchConfiguration(name).perform(context)  # noqa: E731
+    ns = get('namespace')
+    params_file = get('params_file')
+    record = _value(get('record'))
+    given = {r.name: _value(get(r.name)) for r in ARGS if get(r.name) != ''}
+    files = [params_file] if params_file else []
+
+    def overrides(node):
+        rows = {r.name for r in table.for_node(node)}
+        return {k: v for k, v in given.items() if k in rows}
+
+    plant = overrides('plant')
+    # the first step waits for the controller and the recorder to match: the file then
+    # holds every state, as with `shimmy rig`
+    plant.setdefault('wait_for_matches', 2 if record else 1)
+    actions = [
+        Node(package='shimmy_ros', executable='plant', name='plant', namespace=ns,
+             parameters=files + [plant], output='screen', emulate_tty=True),
+        Node(package='shimmy_ros', executable='controller', name='controller', namespace=ns,
+             parameters=files + [overrides('controller')], output='screen', emulate_tty=True),
+    ]
+    if record:
+        actions.append(Node(package='shimmy_ros', executable='recorder', name='recorder',
+                            namespace=ns, parameters=files + [overrides('recorder')],
+                            output='screen', emulate_tty=True))
+    return actions
+
+
+def generate_launch_description():
+    share = get_package_share_directory('shimmy_ros')
+    args = [
+        DeclareLaunchArgument('params_file', default_value=os.path.join(share, 'config',
+                                                                        'shimmy.yaml'),
+                              description='Parameters file for all three nodes'),
+        DeclareLaunchArgument('namespace', default_value='',
+                              description='Namespace of the rig (two rigs side by side)'),
+        DeclareLaunchArgument('record', default_value='true',
+                              description='Start the recorder beside plant and controller'),
+    ]
+    for r in ARGS:
+        args.append(DeclareLaunchArgument(
+            r.name, default_value='',
+            description=f'{table.launch_description_text(r)} (unset: the params_file value, '
+                        f'default {r.default!r})'))
+    return LaunchDescription(args + [OpaqueFunction(function=_nodes)])
