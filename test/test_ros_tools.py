@@ -171,8 +171,8 @@ def test_ros2_launch_xml_front_end_and_show_args(ws):
         assert wait_for_node(ws, '/xmlrig/controller'), stop(launch)
         r = ros2(ws, 'param', 'get', '/xmlrig/controller', 'lambda')
         assert 'Double value is: 200.0' in r.stdout, r.stdout + r.stderr
-        r = ros2(ws, 'node', 'list', '--no-daemon')
-        assert '/xmlrig/plant' in r.stdout and '/xmlrig/recorder' not in r.stdout
+        assert wait_for_node(ws, '/xmlrig/plant')
+        assert '/xmlrig/recorder' not in ros2(ws, 'node', 'list').stdout.split()
     finally:
         log = stop(launch)
     assert launch.returncode == 0 and 'Traceback' not in log, log
