@@ -33,9 +33,10 @@ def _nodes(context):
     given = {r.name: _value(get(r.name)) for r in ARGS if get(r.name) != ''}
     files = [params_file] if params_file else []
 
+    by_name = {r.name: r for r in ARGS}
+
     def overrides(node):
-        rows = {r.name for r in table.for_node(node)}
-        return {k: v for k, v in given.items() if k in rows}
+        return {k: v for k, v in given.items() if node in table.launch_nodes(by_name[k])}
 
     plant = overrides('plant')
     # the first step waits for the controller and the recorder to match: the file then

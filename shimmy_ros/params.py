@@ -132,6 +132,11 @@ TABLE: tuple[Param, ...] = (
           "MCAP file to write; '' = runs/shimmy_<date>_<time>.mcap; never overwritten"),
     Param('topics', 'recorder', list(DEFAULT_TOPICS), '',
           'Topics to record (relative names resolve in the recorder namespace)'),
+    Param('realtime_priority', 'recorder', 10, '',
+          'SCHED_FIFO priority of the recorder process (0 = the normal scheduler): below '
+          "the loop's (plant and controller, 50), above every normal process, so a busy "
+          'machine does not starve its DDS receive thread; needs root, CAP_SYS_NICE or an '
+          'rtprio limit, else a warning', 0, 98, read_only=True),
     Param('flush_period', 'recorder', 0.5, 's',
           'Close the chunk and flush to disk at least this often (data at risk on a crash)',
           0.05, 60.0),
@@ -259,8 +264,16 @@ def launch_arguments() -> list:
     return out
 
 
+def launch_nodes(p: Param) -> list:
+    """The nodes a launch argument sets (the recorder's only through `output`: it keeps
+    its own realtime_priority, below the loop's)."""
+    if p.name == 'output':
+        return ['recorder']
+    return [n for n in ('plant', 'controller') if (n, p.name) in BY_NODE]
+
+
 def launch_description_text(p: Param) -> str:
-    nodes = [n for n in ('plant', 'controller', 'recorder') if (n, p.name) in BY_NODE]
+    nodes = launch_nodes(p)
     constraint = p.constraint_text()
     return (f'{"/".join(nodes)}: {p.full_description()}'
             f'{"; " + constraint if constraint else ""}')
@@ -291,7 +304,7 @@ def launch_xml_text() -> str:
                      f'namespace="$(var namespace)" output="screen"{cond}>')
         lines.append('    <param from="$(var params_file)"/>')
         for p in launch_arguments():
-            if (node, p.name) in BY_NODE:
+            if node in launch_nodes(p):
                 lines.append(f'    <param name="{p.name}" value="$(var {p.name})"/>')
         if node == 'plant':
             lines.append('    <!-- the first step waits for controller and recorder -->')

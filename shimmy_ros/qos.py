@@ -4,10 +4,12 @@
   ros2/demos pendulum_control. Only the newest sample matters to a 1 kHz loop: a
   retransmitted or queued old sample would be applied late, which is worse than a drop.
   Best-effort subscribers (``ros2 topic echo`` adapts to it, a recorder, Foxglove) match it.
-* Monitoring (``joint_states`` and the Float64 readouts): reliable, keep last 100, volatile.
+* Monitoring (``joint_states`` and the Float64 readouts): reliable, keep last 1000, volatile.
   Reliable publishers match both reliable subscribers (robot_state_publisher, default
-  ``ros2 topic echo``, PlotJuggler) and best-effort ones; the depth absorbs a slow
-  subscriber's scheduling jitter so a recorder misses nothing at the full rate.
+  ``ros2 topic echo``, PlotJuggler) and best-effort ones; the depth (1 s at 1 kHz: a
+  writer overwrites what a reader has not acknowledged yet) absorbs a subscriber starved
+  for up to a second, so a recorder misses nothing at the full rate (100 lost 132 states
+  in a launched rig under load).
 """
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -16,7 +18,7 @@ CONTROL_QOS = QoSProfile(
     reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
 
 MONITOR_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=100,
+    history=HistoryPolicy.KEEP_LAST, depth=1000,
     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 
