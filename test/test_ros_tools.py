@@ -153,7 +153,14 @@ def test_ros2_launch_rig_closes_the_loop_tunes_live_and_stops_cleanly(ws, tmp_pa
                         '--json'], capture_output=True, text=True, timeout=60)
     assert r.returncode == 0, r.stderr
     data = json.loads(r.stdout)
-    assert data['complete'] and data['states_before_first'] == 0 and not data['lost_messages']
+    assert data['complete'] and data['states_before_first'] == 0
+    lost = data['lost_messages']
+    # the reliable monitor topics lose nothing; the control topics are best effort by design
+    # (a late sample is worse than none for the loop), and the recorder's copy of them may
+    # lose a few when the machine is loaded (CI: 128 of ~9000 fork_rate once)
+    assert not lost.get('/joint_states') and not lost.get('/tyre_force'), lost
+    states = data['control_loop']['answered'] + data['control_loop']['missed']
+    assert all(n < 0.05 * states for n in lost.values()), lost
     by_lam = {s['parameters']['lambda']: s for s in data['segments'] if s['measured']}
     for lam in (LAM, 1000.0):
         model = shimmy_eigenvalue(ShimmyParams(), lam)
