@@ -90,6 +90,16 @@ def spinner(ros):
     s.close()
 
 
+@pytest.fixture
+def loop(ros):
+    """Nodes under the executables' own executor (spin.make_executor: the EventsExecutor),
+    which answers every state; the default spinner's single-threaded one misses some."""
+    from shimmy_ros.spin import make_executor
+    lp = Spinner(make_executor()[0])
+    yield lp
+    lp.close()
+
+
 import threading  # noqa: E402
 from contextlib import contextmanager  # noqa: E402
 

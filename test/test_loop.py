@@ -92,13 +92,6 @@ def Loop():
     return Spinner(make_executor()[0])
 
 
-@pytest.fixture
-def loop(ros):
-    lp = Loop()
-    yield lp
-    lp.close()
-
-
 def _probe(loop, raw=False):
     rows = []
     node = loop.add(Node('probe_host'))

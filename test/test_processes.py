@@ -23,7 +23,8 @@ def _controller():
 
 
 def test_controller_killed_and_restarted_open_loop_between_and_the_report_shows_it(
-        spinner, tmp_path):
+        loop, tmp_path):
+    spinner = loop   # the executables' executor: every state answered while a controller is
     out = tmp_path / 'gone.mcap'
     rec = spinner.add(RecorderNode(parameter_overrides=[Parameter('output', value=str(out))]))
     plant = spinner.add(PlantNode(parameter_overrides=[Parameter('delta0', value=0.05)]))
