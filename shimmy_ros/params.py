@@ -60,6 +60,15 @@ class Param:
         return ', '.join(parts)
 
 
+def _loop_priority(node: str) -> 'Param':
+    """The realtime_priority row of a node of the control loop (plant, controller)."""
+    return Param('realtime_priority', node, 50, '',
+                 'SCHED_FIFO priority of the process running this node (1-98; 0 = the normal '
+                 f'scheduler). Set at start by `shimmy {node}`, `ros2 run` and the rig; needs '
+                 'root, CAP_SYS_NICE or an rtprio limit, else a warning and normal scheduling',
+                 0, 98, read_only=True)
+
+
 def _fmt(x) -> str:
     return f'{x:g}' if isinstance(x, float) else str(x)
 
@@ -105,22 +114,14 @@ TABLE: tuple[Param, ...] = (
           'Hold the first step until fork_rate has this many subscribers (the controller, '
           'and a recorder: 2), up to 20 s; 0 = start at once. The rig waits by itself; '
           'rig.launch.py sets it so a recording has every state', 0, 100, read_only=True),
-    Param('realtime_priority', 'plant', 50, '',
-          'SCHED_FIFO priority of the process running this node (1-98; 0 = the normal '
-          'scheduler). Set at start by `shimmy plant`, `ros2 run` and the rig; needs root, '
-          'CAP_SYS_NICE or an rtprio limit, else a warning and normal scheduling', 0, 98,
-          read_only=True),
+    _loop_priority('plant'),
     # controller
     Param('lambda', 'controller', 0.0, 'N m s/rad', 'Damping gain of T = -lambda * delta_dot',
           0.0, 1e6),
     Param('torque_limit', 'controller', 2000.0, 'N m', 'Saturation of the damping torque',
           0.0, 1e6),
     Param('enabled', 'controller', True, '', 'Publish the damping torque (false: publish 0)'),
-    Param('realtime_priority', 'controller', 50, '',
-          'SCHED_FIFO priority of the process running this node (1-98; 0 = the normal '
-          'scheduler). Set at start by `shimmy controller`, `ros2 run` and the rig; needs root, '
-          'CAP_SYS_NICE or an rtprio limit, else a warning and normal scheduling', 0, 98,
-          read_only=True),
+    _loop_priority('controller'),
     # rig (the composed process)
     Param('duration', 'rig', 10.0, 's', 'Length of the run in simulated time; 0 = until Ctrl-C',
           0.0, 86400.0),

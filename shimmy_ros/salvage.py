@@ -35,7 +35,7 @@ MAGIC = b'\x89MCAP0\r\n'
 _U64 = struct.Struct('<Q')
 _KNOWN = {int(op) for op in Opcode}
 _READERS = {Opcode.HEADER: Header, Opcode.SCHEMA: Schema, Opcode.CHANNEL: Channel,
-            Opcode.METADATA: Metadata, Opcode.MESSAGE_INDEX: MessageIndex,
+            Opcode.METADATA: Metadata,
             Opcode.DATA_END: DataEnd, Opcode.FOOTER: Footer}
 
 
@@ -305,7 +305,7 @@ def read_records(path, damage: Optional[Damage] = None) -> Iterator[object]:
                     pending_skip.messages = (pending_skip.messages or 0) + len(idx.records)
                 except Exception:  # noqa: BLE001
                     pass
-        elif op in _READERS and op != Opcode.MESSAGE_INDEX:
+        elif op in _READERS:
             try:
                 rec = _parse(_READERS[op], bytes(data[pos + 9:end]))
             except Exception:  # noqa: BLE001 - a damaged record outside chunks: skip it
