@@ -142,3 +142,14 @@ def background(spinner):
     finally:
         stop.set()
         th.join(5)
+
+
+def report_json(path) -> dict:
+    """`shimmy report FILE --json` run as a user runs it (exit 0 asserted), parsed."""
+    import json
+    import subprocess
+    import sys
+    r = subprocess.run([sys.executable, '-m', 'shimmy_ros.cli', 'report', str(path), '--json'],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    return json.loads(r.stdout)

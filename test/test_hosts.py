@@ -2,7 +2,6 @@
 joined by a veth pair (as two hosts would be), over DDS (UDP, no shared memory). And
 private by default: with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST a node in the other
 namespace neither sees nor drives the rig."""
-import json
 import os
 import shutil
 import signal
@@ -12,6 +11,7 @@ import time
 
 import pytest
 
+from conftest import report_json
 from shimmy_ros.model import ShimmyParams, shimmy_eigenvalue
 
 SHIMMY = [sys.executable, '-m', 'shimmy_ros.cli']
@@ -70,10 +70,7 @@ def test_plant_and_controller_on_two_hosts_close_the_loop(two_hosts, tmp_path):
     time.sleep(8.0)
     outs = _stop([plant, ctl, rec])
     assert all(p.returncode == 0 for p in (plant, ctl, rec)), outs
-    r = subprocess.run(SHIMMY + ['report', str(out), '--json'], capture_output=True, text=True,
-                       timeout=60)
-    assert r.returncode == 0, r.stderr
-    data = json.loads(r.stdout)
+    data = report_json(out)
     closed = [s for s in data['segments'] if s['parameters']['lambda'] == LAM and
               s['measured'] and s['measured']['ok'] and s['t_end'] - s['t_start'] > 3.0]
     assert closed, data['segments']

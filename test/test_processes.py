@@ -1,5 +1,4 @@
 """Processes come and go: a controller killed and restarted, SIGTERM, a second plant."""
-import json
 import signal
 import subprocess
 import sys
@@ -8,6 +7,7 @@ import time
 import pytest
 from rclpy.parameter import Parameter
 
+from conftest import report_json
 from shimmy_ros.bag import bag_info
 from shimmy_ros.model import ShimmyParams, shimmy_eigenvalue
 from shimmy_ros.plant import PlantNode
@@ -45,10 +45,7 @@ def test_controller_killed_and_restarted_open_loop_between_and_the_report_shows_
     plant.timer.cancel()
     spinner.spin_for(0.2)
     rec.close()
-    r = subprocess.run(SHIMMY + ['report', str(out), '--json'], capture_output=True, text=True,
-                       timeout=60)
-    assert r.returncode == 0, r.stderr
-    segs = json.loads(r.stdout)['segments']
+    segs = report_json(out)['segments']
     p = ShimmyParams()
     closed, open_ = shimmy_eigenvalue(p, LAM), shimmy_eigenvalue(p, 0.0)
     kinds = [(s['parameters']['lambda'], bool(s['note'])) for s in segs]
@@ -122,10 +119,7 @@ def test_a_recorder_restarted_on_a_new_file_both_files_whole_and_the_late_start_
         assert rec.returncode == 0, rec.stderr.read()
         assert spinner.spin_until(lambda: plant.pub_joint.get_subscription_count() == 0, 10.0)
     for path in files:
-        r = subprocess.run(SHIMMY + ['report', str(path), '--json'], capture_output=True,
-                           text=True, timeout=60)
-        assert r.returncode == 0, r.stderr
-        data = json.loads(r.stdout)
+        data = report_json(path)
         assert data['complete'] and data['segments'][0]['measured']['ok']
     # the second file starts well into the plant's run, and says so
     assert data['states_before_first'] > 2000

@@ -1,5 +1,4 @@
 """Recording to MCAP, read back by two independent readers; replay; killed recorder; report."""
-import json
 import os
 import signal
 import subprocess
@@ -15,6 +14,7 @@ from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from std_msgs.msg import Float64
 
+from conftest import report_json
 from shimmy_ros.bag import BagWriter, bag_info, info_text, read_messages
 from shimmy_ros.controller import ControllerNode
 from shimmy_ros.model import ShimmyParams, shimmy_eigenvalue
@@ -225,10 +225,7 @@ def test_report_splits_at_a_live_lambda_change(spinner, tmp_path):
     plant.timer.cancel()
     spinner.spin_for(0.2)
     rec.close()
-    r = subprocess.run(SHIMMY + ['report', str(out), '--json'], capture_output=True, text=True,
-                       timeout=60)
-    assert r.returncode == 0, r.stderr
-    data = json.loads(r.stdout)
+    data = report_json(out)
     segs = data['segments']
     assert len(segs) == 2
     assert [s['parameters']['lambda'] for s in segs] == [0.0, 573.9]
@@ -357,6 +354,4 @@ def test_messages_lost_in_transit_are_counted_from_sequence_gaps(tmp_path):
                        timeout=60)
     assert r.returncode == 0 and 'lost between publisher and recording' in r.stdout and \
         '/tyre_force 8' in r.stdout, r.stdout + r.stderr
-    r = subprocess.run(SHIMMY + ['report', str(path), '--json'], capture_output=True,
-                       text=True, timeout=60)
-    assert json.loads(r.stdout)['lost_messages'] == {'/tyre_force': 8}
+    assert report_json(path)['lost_messages'] == {'/tyre_force': 8}

@@ -5,7 +5,6 @@ Needs the `ros2` command line: from ../shared/ros2-jazzy-tools (`.ci/run` instal
 the venv when that folder is there) or a ROS 2 Jazzy install. Skipped, with that reason,
 where neither exists.
 """
-import json
 import os
 import re
 import shutil
@@ -18,6 +17,7 @@ from pathlib import Path
 import pytest
 import yaml
 
+from conftest import report_json
 from shimmy_ros.model import ShimmyParams, shimmy_eigenvalue
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -149,10 +149,7 @@ def test_ros2_launch_rig_closes_the_loop_tunes_live_and_stops_cleanly(ws, tmp_pa
     assert launch.returncode == 0 and 'Traceback' not in log, log
     for name in ('plant', 'controller', 'recorder'):
         assert re.search(rf'\[{name}-\d+\]: process has finished cleanly', log), log
-    r = subprocess.run([sys.executable, '-m', 'shimmy_ros.cli', 'report', str(out_file),
-                        '--json'], capture_output=True, text=True, timeout=60)
-    assert r.returncode == 0, r.stderr
-    data = json.loads(r.stdout)
+    data = report_json(out_file)
     assert data['complete'] and data['states_before_first'] == 0
     lost = data['lost_messages']
     # the reliable monitor topics lose nothing; the control topics are best effort by design
