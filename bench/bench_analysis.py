@@ -1,4 +1,19 @@
-"""Benchmark: the analysis commands' own work (no plotting), best of 5.
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Benchmark: the analysis commands' own work (no plotting), best of 5.
 
     .venv/bin/python bench/bench_analysis.py
 
@@ -7,7 +22,6 @@ Target (issue): a 10,000-point eigenvalue sweep in well under a second.
 import time
 
 import numpy as np
-
 from shimmy_ros import stability as st
 from shimmy_ros.model import ShimmyParams, simulate
 

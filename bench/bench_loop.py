@@ -1,4 +1,19 @@
-"""Benchmark of the closed loop (issue 7): each figure beside its target and a bare baseline.
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Benchmark of the closed loop (issue 7): each figure beside its target and a bare baseline.
 
     .venv/bin/python bench/bench_loop.py [--seconds 20] [--lockstep-seconds 10]
 
@@ -48,7 +63,7 @@ def children(pid):
 
 
 # ------------------------------------------------------------------ bare baselines
-BARE = r'''
+BARE = r"""
 import sys, time, rclpy
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
@@ -71,7 +86,8 @@ if mode in ('ping', 'same', 'pingpong'):
                 state['sent'] = time.perf_counter(); pp.publish(Float64(data=state['sent']))
     p.create_subscription(Float64, 'bare_pong', pong, Q)
     def tick():
-        if mode == 'pingpong' and state['sent'] is not None and time.perf_counter() - state['sent'] < 0.01:
+        sent = state['sent']
+        if mode == 'pingpong' and sent is not None and time.perf_counter() - sent < 0.01:
             return
         state['sent'] = time.perf_counter(); pp.publish(Float64(data=state['sent']))
     p.create_timer(0.001, tick); nodes.append(p)
@@ -89,7 +105,7 @@ import numpy as np
 a = np.array(lat) * 1e3 if lat else np.array([np.nan])
 print(f'RESULT cpu={(time.process_time() - c0) / el:.4f} n={len(lat)} rate={len(lat) / el:.1f} '
       f'p50={np.percentile(a, 50):.4f} p99={np.percentile(a, 99):.4f} max={a.max():.4f}')
-'''
+"""
 
 
 def bare(mode, seconds, echo=False):
@@ -128,13 +144,14 @@ def bench_bare(seconds):
           f'of the answering one (the least a controller does) '
           f'{100 * b["cross"]["echo_cpu"]:.1f}%')
     print(f'  back-to-back round trips, one process: {b["pingpong"]["rate"]:.0f}/s')
-    from shimmy_ros.model import ShimmyParams, linearise
+    from shimmy_ros.model import linearise, ShimmyParams
     A = linearise(ShimmyParams(k=np.linspace(5000, 100000, 10000))).A
     np.linalg.eigvals(A[:10])
     t0 = time.perf_counter()
     np.linalg.eigvals(A)
     b['eigvals_s'] = time.perf_counter() - t0
-    print(f'  numpy.linalg.eigvals of 10,000 5x5 matrices (batched): {1e3 * b["eigvals_s"]:.1f} ms')
+    print(f'  numpy.linalg.eigvals of 10,000 5x5 matrices (batched): {1e3 * b["eigvals_s"]:.1f}'
+          ' ms')
     return b
 
 
@@ -200,7 +217,7 @@ def bench_composed(seconds, b):
         row('recorder CPU (composed rig)', f'{100 * cpu.get(1, np.nan):.0f}% of a core', '< 20%')
 
 
-DIAG = r'''
+DIAG = r"""
 import sys, time, rclpy
 from rclpy.node import Node
 from diagnostic_msgs.msg import DiagnosticArray
@@ -215,7 +232,7 @@ end = time.monotonic() + float(sys.argv[1])
 while time.monotonic() < end: rclpy.spin_once(n, timeout_sec=0.1)
 print('DIAG ' + ' '.join(f'{k}={v}' for k, v in last.items()))
 print('DIAG0 ' + ' '.join(f'{k}={v}' for k, v in first.items()))
-'''
+"""
 
 
 def bench_separate(seconds, b):

@@ -1,4 +1,19 @@
-"""Benchmark: cost of one physics step, offline simulation speed, a batched eigen sweep.
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Benchmark: cost of one physics step, offline simulation speed, a batched eigen sweep.
 
     .venv/bin/python bench/bench_plant.py
 
@@ -13,8 +28,7 @@ import time
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
 import numpy as np  # noqa: E402
-
-from shimmy_ros.model import ShimmyParams, Simulator, eigenvalues, simulate  # noqa: E402
+from shimmy_ros.model import eigenvalues, ShimmyParams, simulate, Simulator  # noqa: E402
 
 
 def bench_step():

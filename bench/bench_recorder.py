@@ -1,10 +1,25 @@
-"""Benchmark: the MCAP writer and reader on the rig's traffic (no ROS, no network).
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Benchmark: the MCAP writer and reader on the rig's traffic (no ROS, no network).
 
     .venv/bin/python bench/bench_recorder.py [--seconds 10]
 
 Writes what a rig run of SECONDS at 1 kHz sends (5 Float64 topics as real CDR, and a
-joint_states payload of about the real size, zeros), then reads it back; prints write and read throughput, bytes per simulated second
-and the peak memory of the writer (tracemalloc).
+joint_states payload of about the real size, zeros), then reads it back; prints write and
+read throughput, bytes per simulated second and the peak memory of the writer (tracemalloc).
 """
 import argparse
 import os
@@ -13,7 +28,7 @@ import tempfile
 import time
 import tracemalloc
 
-from shimmy_ros.bag import BagWriter, bag_info, qos_entry
+from shimmy_ros.bag import bag_info, BagWriter, qos_entry
 
 JS = (b'\x00\x01\x00\x00' + b'\x00' * 8 + b'\x01\x00\x00\x00\x00' + b'\x00' * 3 +
       b'\x02\x00\x00\x00' + b'\x11\x00\x00\x00king_pin_lateral\x00' + b'\x00' * 3 +

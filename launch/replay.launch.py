@@ -1,17 +1,32 @@
-"""A recording republished, for a controller under test (`ros2 launch shimmy_ros
-replay.launch.py file:=run.mcap`): the replay sends the recorded fork_rate (by default) at
-its recorded pace, and a controller beside it answers on steer_torque.
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+A recording republished, for a controller under test.
+
+`ros2 launch shimmy_ros replay.launch.py file:=run.mcap`: the replay sends the recorded fork_rate
+(by default) at its recorded pace, and a controller beside it answers on steer_torque.
 
     ros2 launch shimmy_ros replay.launch.py file:=run.mcap lambda:=573.9 rate:=2.0
     ros2 launch shimmy_ros replay.launch.py file:=run.mcap controller:=false topics:="['*']"
 """
-import yaml
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
-
 from shimmy_ros import params as table
+import yaml
 
 REPLAY = table.for_node('replay')
 
@@ -37,7 +52,7 @@ def generate_launch_description():
             for r in REPLAY if r.name != 'topics']
     args += [
         DeclareLaunchArgument('topics', default_value='',
-                              description="replay: topics to republish, fnmatch patterns "
+                              description='replay: topics to republish, fnmatch patterns '
                                           "(default ['/fork_rate', '/joint_states'])"),
         DeclareLaunchArgument('controller', default_value='true',
                               description='Start a controller that answers the replayed '

@@ -1,6 +1,23 @@
-"""The rig as three processes: plant, controller and recorder (`ros2 launch shimmy_ros
-rig.launch.py`). Every launch argument sets the parameter of the same name; one left unset
-keeps the value of `params_file` (default: the installed config/shimmy.yaml).
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The rig as three processes: plant, controller and recorder.
+
+`ros2 launch shimmy_ros rig.launch.py`. Every launch argument sets
+the parameter of the same name; one left unset keeps the value of `params_file` (default: the
+installed config/shimmy.yaml).
 
     ros2 launch shimmy_ros rig.launch.py lambda:=573.9 k:=30000 output:=run.mcap
     ros2 launch shimmy_ros rig.launch.py namespace:=rig2     # a second rig beside the first
@@ -8,14 +25,13 @@ keeps the value of `params_file` (default: the installed config/shimmy.yaml).
 """
 import os
 
-import yaml
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
-
 from shimmy_ros import params as table
+import yaml
 
 #: launch arguments named as the parameters they set (the table's rows)
 ARGS = table.launch_arguments()

@@ -1,4 +1,19 @@
-"""Measuring modes from recorded signals (pure numpy; no ROS).
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Measuring modes from recorded signals (pure numpy; no ROS).
 
 :func:`measure_shimmy` fits the fork angle delta(t) with a sum of damped exponentials
 (matrix-pencil method) and returns the least-damped oscillatory mode: its growth rate
@@ -13,7 +28,6 @@ from typing import Optional
 
 import numpy as np
 
-
 #: a fit below this quality is not one decaying or growing mode (see :func:`fit_quality`)
 GOOD_FIT = 0.95
 
@@ -27,7 +41,7 @@ class Mode:
 
     @property
     def ok(self) -> bool:
-        """The signal is this one mode (quality >= GOOD_FIT): its growth can be trusted."""
+        """Say if the signal is this one mode (quality >= GOOD_FIT): its growth can be trusted."""
         return bool(self.quality >= GOOD_FIT)
 
     @property
@@ -67,7 +81,8 @@ def matrix_pencil(x: np.ndarray, dt: float, max_order: int = 10,
 def measure_shimmy(t, delta, min_periods: float = 1.5, fit_rate_hz: float = 200.0,
                    skip: float = 0.0, min_omega: float = 1.0,
                    min_rel_amplitude: float = 0.05) -> Optional[Mode]:
-    """Least-damped oscillatory mode of delta(t), or None if the signal is too short or flat.
+    """
+    Least-damped oscillatory mode of delta(t), or None if the signal is too short or flat.
 
     ``t`` [s] and ``delta`` [rad] may be unevenly sampled (gaps are interpolated); they are
     resampled at ``fit_rate_hz`` for the fit. ``skip`` [s] drops the start of the signal.
@@ -102,10 +117,13 @@ def measure_shimmy(t, delta, min_periods: float = 1.5, fit_rate_hz: float = 200.
 
 
 def fit_quality(t, x, s: complex, settle: float = 0.15) -> float:
-    """R^2 of the best single mode ``Re(c e^{s t}) + offset`` against x(t), after the first
-    ``settle`` seconds (where the model's fast real modes die out; none when the signal is
-    short). 1 = the signal is that mode; a segment in which the loop changed (a controller
-    that stopped) or that is mostly noise scores far lower."""
+    """
+    R^2 of the best single mode ``Re(c e^{s t}) + offset`` against x(t) after ``settle`` s.
+
+    ``settle`` skips the start, where the model's fast real modes die out (nothing is skipped when
+    the signal is short). 1 = the signal is that mode; a segment in which the loop changed (a
+    controller that stopped) or that is mostly noise scores far lower.
+    """
     t = np.asarray(t, dtype=float)
     x = np.asarray(x, dtype=float)
     if t[-1] - t[0] > 4 * settle:

@@ -1,4 +1,19 @@
-"""``shimmy analyze eig|sweep|critical|margin|chart|response|tune``: the seed's offline study.
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+``shimmy analyze eig|sweep|critical|margin|chart|response|tune``: the seed's offline study.
 
 All commands take the model parameters as options (defaults as the plant), ``--json`` for
 machine-readable output on stdout and ``--plot FILE.png`` for a figure. Bad options give a
@@ -16,7 +31,7 @@ import numpy as np
 from . import params as table
 from . import stability as st
 from .analysis import measure_shimmy
-from .model import DELTA, ShimmyParams, shimmy_eigenvalue, simulate
+from .model import DELTA, shimmy_eigenvalue, ShimmyParams, simulate
 
 
 class UsageError(Exception):
@@ -29,7 +44,8 @@ class _Parser(argparse.ArgumentParser):
 
 
 def parse_range(text: str, name: str = 'range') -> np.ndarray:
-    """START:STOP:STEP, STOP included when it falls on a step (5000:100000:5000 is 20 values).
+    """
+    START:STOP:STEP, STOP included when it falls on a step (5000:100000:5000 is 20 values).
 
     Note the order: MATLAB writes START:STEP:STOP; a range that is empty as given but valid
     in MATLAB's order gets a hint.
@@ -74,7 +90,7 @@ class RangeArg(str):
 
 
 def number(text: str):
-    """A float, or for k, v, sigma, lambda a START:STOP:STEP range (chart axes)."""
+    """Parse a float, or for k, v, sigma, lambda a START:STOP:STEP range (chart axes)."""
     if ':' in text:
         return RangeArg(text)
     return float(text)

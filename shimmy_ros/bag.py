@@ -1,4 +1,19 @@
-"""MCAP files as rosbag2 (Jazzy) writes and reads them: the writer and reader (no rclpy).
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+MCAP files as rosbag2 (Jazzy) writes and reads them: the writer and reader (no rclpy).
 
 Writer (:class:`BagWriter`): profile ``ros2``; schemas ``pkg/msg/Type`` with encoding
 ``ros2msg`` and the text of :func:`shimmy_ros.msgdefs.full_text`; channels with message
@@ -12,20 +27,21 @@ writer was killed (no summary), up to their last complete chunk.
 """
 from __future__ import annotations
 
-import os
-import time
 from dataclasses import dataclass, field
+import os
 from pathlib import Path
+import time
 from typing import Iterator, Optional
 
-import yaml
 from mcap.records import Channel, Message, Metadata, Schema
 from mcap.writer import CompressionType, Writer
+import yaml
 
 from . import __version__
 from .msgdefs import full_text
-from .salvage import Damage, UnusableFile  # noqa: F401 - UnusableFile: for the commands
+from .salvage import Damage
 from .salvage import read_records as _salvage_records
+from .salvage import UnusableFile  # noqa: F401 - for the commands
 
 INFINITE_NS = 9223372036854775807
 _HISTORY = {0: 'system_default', 1: 'keep_last', 2: 'keep_all', 3: 'unknown'}
@@ -81,9 +97,12 @@ def unique_path(path: Path) -> Path:
 
 
 def output_problem(path: Path) -> Optional[str]:
-    """Why a recording cannot be written at ``path`` (None: it can). Tries for real:
-    makes the missing folders and creates and removes the file, since permission bits
-    say nothing to root and nothing about /proc, a read-only mount or a full disk."""
+    """
+    Say why a recording cannot be written at ``path`` (None: it can).
+
+    Tries for real: makes the missing folders and creates and removes the file, since permission
+    bits say nothing to root and nothing about /proc, a read-only mount or a full disk.
+    """
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         with open(path, 'xb') as fh:
@@ -107,7 +126,7 @@ def default_output(directory: str = 'runs') -> Path:
 @dataclass
 class _Topic:
     name: str
-    type: str
+    type: str  # noqa: A003 - the name rosbag2 gives it
     channel_id: int
     qos: list
     type_hash: str
@@ -175,8 +194,12 @@ class BagWriter:
         return True
 
     def flush(self) -> None:
-        """Close the chunk and put it on disk; raises OSError if the file cannot take it
-        or is gone (a removed file or folder would otherwise swallow writes silently)."""
+        """
+        Close the chunk and put it on disk.
+
+        Raises OSError if the file cannot take it or is gone (a removed file or folder would
+        otherwise swallow writes silently).
+        """
         self._writer.flush()
         self._fh.flush()
         os.fsync(self._fh.fileno())
@@ -191,14 +214,18 @@ class BagWriter:
         self.flushed_last_ns = self.last_ns
 
     def kept_text(self) -> str:
-        """What is safely in the file: messages and span up to the last flush."""
+        """Say what is safely in the file: messages and span up to the last flush."""
         span = 0.0 if self.flushed_last_ns is None or self.first_ns is None else \
             (self.flushed_last_ns - self.first_ns) * 1e-9
         return f'kept {self.flushed_count} messages ({span:.2f} s) up to the last flush'
 
     def abandon(self) -> None:
-        """After a failed write: no more writes; close the handle, ignoring further errors
-        (the file reads as unfinished, up to its last complete chunk)."""
+        """
+        Stop writing after a failed write.
+
+        Closes the handle, ignoring further errors (the file reads as unfinished, up to its last
+        complete chunk).
+        """
         self.closed = True
         try:
             self._fh.close()
@@ -249,7 +276,7 @@ class BagWriter:
 @dataclass
 class RecordedMessage:
     topic: str
-    type: str
+    type: str  # noqa: A003 - the name rosbag2 gives it
     log_time: int       #: receive time [ns]
     publish_time: int   #: source time [ns]
     data: bytes
@@ -265,8 +292,10 @@ SHARED_TOPICS = ('rosout', 'parameter_events', 'diagnostics')
 
 
 class SequenceGaps:
-    """Messages lost between publisher and file, from gaps in the publication sequence
-    numbers (each DDS writer counts 1, 2, 3, ... and the recorder stores the number).
+    """
+    Messages lost between publisher and file, from gaps in the publication sequence numbers.
+
+    Each DDS writer counts 1, 2, 3, ... and the recorder stores the number.
 
     Counted only on topics with one publisher (their QoS list in the channel has one entry):
     two publishers' numbers interleave. A number that goes back starts a new series (the
@@ -299,8 +328,6 @@ class SequenceGaps:
         self.last[m.topic] = m.sequence
 
 
-
-
 @dataclass
 class BagContents:
     schemas: dict = field(default_factory=dict)
@@ -312,15 +339,19 @@ class BagContents:
 
 
 def read_records(path, damage: Optional[Damage] = None) -> Iterator[object]:
-    """Every intact record of the file (see :mod:`shimmy_ros.salvage`: a damaged or cut
-    file is read as far as it is intact, and ``damage`` says what was skipped; a file that
-    is no recording raises UnusableFile)."""
+    """
+    Read every intact record of the file (see :mod:`shimmy_ros.salvage`).
+
+    A damaged or cut file is read as far as it is intact, and ``damage`` says what was skipped; a
+    file that is no recording raises UnusableFile.
+    """
     yield from _salvage_records(path, damage)
 
 
 def read_messages(path, topics: Optional[set] = None,
                   contents: Optional[BagContents] = None) -> Iterator[RecordedMessage]:
-    """Messages in file order (log-time order within a chunk); optional topic filter.
+    """
+    Messages in file order (log-time order within a chunk); optional topic filter.
 
     ``contents``, if given, is filled with schemas, channels, metadata and completeness.
     """
@@ -351,7 +382,7 @@ def read_messages(path, topics: Optional[set] = None,
 @dataclass
 class TopicInfo:
     topic: str
-    type: str
+    type: str  # noqa: A003 - the name rosbag2 gives it
     count: int
     first_ns: int
     last_ns: int
@@ -365,7 +396,7 @@ class TopicInfo:
 
 
 def bag_info(path) -> dict:
-    """What ``ros2 bag info`` tells: duration, start/end, messages, topics with counts."""
+    """Tell what ``ros2 bag info`` tells: duration, start/end, messages, topics with counts."""
     contents = BagContents()
     topics: dict[str, TopicInfo] = {}
     first = last = None
@@ -391,8 +422,9 @@ def bag_info(path) -> dict:
     for topic, lost in gaps.lost.items():
         topics[topic].lost = lost
     return {'path': str(path), 'size': os.path.getsize(path), 'profile': contents.profile,
-            'complete': contents.complete, 'damage': contents.damage, 'messages': n, 'start_ns': first or 0,
-            'end_ns': last or 0, 'duration_s': ((last or 0) - (first or 0)) * 1e-9,
+            'complete': contents.complete, 'damage': contents.damage, 'messages': n,
+            'start_ns': first or 0, 'end_ns': last or 0,
+            'duration_s': ((last or 0) - (first or 0)) * 1e-9,
             'topics': sorted(topics.values(), key=lambda t: t.topic)}
 
 

@@ -1,4 +1,19 @@
-"""The recorder's subscriptions, served by a thread of their own that drains a wait set.
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The recorder's subscriptions, served by a thread of their own that drains a wait set.
 
 Why not the executor: rclpy 7.1.6's ``EventsExecutor`` fails on callbacks that take the
 ``MessageInfo``, and without it a recorder only has the time its callback ran, which lags
@@ -42,7 +57,7 @@ class Capture:
         self.thread.start()
 
     def subscribe(self, topic: str, msg_type, qos):
-        """A raw subscription whose messages go to on_message (callable from any thread)."""
+        """Add a raw subscription whose messages go to on_message (callable from any thread)."""
         sub = self.node.create_subscription(msg_type, topic, lambda _m: None, qos, raw=True)
         with self._lock:
             self._subs = self._subs + [(sub, topic)]

@@ -1,4 +1,19 @@
-"""Controller node: the damping law T = -lambda * delta_dot of the seed's section 10.
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Controller node: the damping law T = -lambda * delta_dot of the seed's section 10.
 
 Subscribes ``fork_rate`` [rad/s] and publishes ``steer_torque`` [N m] from within the
 subscription callback (lowest latency: one hop per sample). Parameters ``lambda``
@@ -12,8 +27,8 @@ import sys
 from rclpy.node import Node
 from std_msgs.msg import Float64
 
-from .qos import CONTROL_QOS
 from .graph import warn_of_same_name
+from .qos import CONTROL_QOS
 from .ros_params import declare_from_table
 
 

@@ -1,3 +1,17 @@
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
 """Checks on the ROS graph a node joins (what else is running in its domain)."""
 from __future__ import annotations
 
@@ -17,9 +31,12 @@ def same_name_count(node) -> int:
 
 
 def warn_of_same_name(node) -> None:
-    """Say (once, as an error) if another node with this name and namespace is running in
-    the domain: their topics, services and parameters collide, and ``ros2 param`` or the
-    rig's controller would reach either of them."""
+    """
+    Say (once, as an error) if another node with this name and namespace is running in the domain.
+
+    Their topics, services and parameters collide, and ``ros2 param`` or the rig's controller would
+    reach either of them.
+    """
     steady = Clock(clock_type=ClockType.STEADY_TIME)
     state = {'told': False, 'timers': []}
 

@@ -1,4 +1,19 @@
-"""The wheel-shimmy model: equations of motion, both tyre models, linearisation, integrator.
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The wheel-shimmy model: equations of motion, both tyre models, linearisation, integrator.
 
 Pure Python/numpy/scipy; no ROS import. This is the single source of truth for the physics:
 the real-time plant integrates :func:`derivatives`, and every eigenvalue, transfer function and
@@ -26,8 +41,8 @@ All functions accept numpy arrays for parameters and states (broadcasting), so a
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, fields, replace
+import math
 from typing import Sequence
 
 import numpy as np
@@ -49,7 +64,8 @@ _STATE_SCALE = {Y_POS: 1e-2, Y_DOT: 1e-1, DELTA: 1e-2, DELTA_DOT: 1e-1, Y_FORCE:
 
 @dataclass(frozen=True)
 class ShimmyParams:
-    """Physical parameters (seed Table 1 and section 10 defaults), SI units.
+    """
+    Physical parameters (seed Table 1 and section 10 defaults), SI units.
 
     Fields may be floats or numpy arrays of one shape (a batch of parameter sets).
     """
@@ -65,7 +81,7 @@ class ShimmyParams:
     tyre_model: str = 'relaxed'  #: 'relaxed' | 'nonholonomic'
 
     def with_(self, **changes) -> 'ShimmyParams':
-        """A copy with some fields changed."""
+        """Return a copy with some fields changed."""
         return replace(self, **changes)
 
     def as_dict(self) -> dict:
@@ -73,7 +89,7 @@ class ShimmyParams:
 
 
 def _xp(*values):
-    """numpy for array arguments, math for plain floats (10x faster in the real-time loop)."""
+    """Pick numpy for array arguments, math for plain floats (10x faster in the real-time loop)."""
     return np if any(isinstance(v, np.ndarray) for v in values) else math
 
 
@@ -82,7 +98,8 @@ def _xp(*values):
 # --------------------------------------------------------------------------------------------
 
 def _fork_terms(y, delta, delta_dot, T, p: ShimmyParams, xp):
-    """Common pieces of eqs. (24), (25) with F_x from eq. (28) substituted.
+    """
+    Compute the common pieces of eqs. (24), (25) with F_x from eq. (28) substituted.
 
     With x_ddot = 0, eq. (28) gives F_x = m (f delta_ddot sin + f delta_dot^2 cos) + Y sin.
     Putting it in (25) moves m f^2 sin^2 delta_ddot to the left:
@@ -103,7 +120,8 @@ def _fork_terms(y, delta, delta_dot, T, p: ShimmyParams, xp):
 
 
 def relaxed_derivatives(x: Sequence, T, p: ShimmyParams, xp=None):
-    """Time derivative of the full state for the relaxed tyre (eqs. 23-26, 28).
+    """
+    Time derivative of the full state for the relaxed tyre (eqs. 23-26, 28).
 
     Tyre (eq. 26): sigma / |v_long| * Y_dot + Y = -C v_lat / |v_long|, with
     v_lat = -v sin(delta) - e delta_dot + y_dot cos(delta) (eq. 20) and
@@ -121,7 +139,8 @@ def relaxed_derivatives(x: Sequence, T, p: ShimmyParams, xp=None):
 
 
 def nonholonomic_solution(y, delta, delta_dot, T, p: ShimmyParams, xp=None):
-    """No side slip (eq. 29): returns (y_dot, y_ddot, delta_ddot, Y) for the given state.
+    """
+    No side slip (eq. 29): returns (y_dot, y_ddot, delta_ddot, Y) for the given state.
 
     The constraint v_lat = y_dot cos - v sin - e delta_dot = 0 fixes y_dot; its time
     derivative, cos y_ddot - e delta_ddot = y_dot sin delta_dot + v cos delta_dot, closes
@@ -149,22 +168,25 @@ def nonholonomic_derivatives(x: Sequence, T, p: ShimmyParams, xp=None):
 
 
 def dynamic_derivatives(x: Sequence, T, p: ShimmyParams):
-    """Derivative of the dynamic state of ``p.tyre_model`` (5 or 3 components)."""
+    """Return the derivative of the dynamic state of ``p.tyre_model`` (5 or 3 components)."""
     if p.tyre_model == 'relaxed':
         return relaxed_derivatives(x, T, p)
     if p.tyre_model == 'nonholonomic':
         return nonholonomic_derivatives(x, T, p)
-    raise ValueError(f"unknown tyre_model {p.tyre_model!r}; expected one of {TYRE_MODELS}")
+    raise ValueError(f'unknown tyre_model {p.tyre_model!r}; expected one of {TYRE_MODELS}')
 
 
 def to_dynamic(full: Sequence, tyre_model: str) -> np.ndarray:
-    """The dynamic components of a full state vector."""
+    """Return the dynamic components of a full state vector."""
     return np.asarray([full[i] for i in DYNAMIC_STATES[tyre_model]], dtype=float)
 
 
 def to_full(dyn: Sequence, T, p: ShimmyParams, xp=None) -> np.ndarray:
-    """Full state (y, y_dot, delta, delta_dot, Y) from the dynamic state of ``p.tyre_model``
-    (``xp=math`` when ``dyn`` holds plain floats: skips the array check)."""
+    """
+    Full state (y, y_dot, delta, delta_dot, Y) from the dynamic state of ``p.tyre_model``.
+
+    ``xp=math`` when ``dyn`` holds plain floats: skips the array check.
+    """
     if p.tyre_model == 'relaxed':
         return np.asarray(dyn, dtype=float)
     y, delta, delta_dot = dyn
@@ -183,7 +205,8 @@ def forward_force(full: Sequence, T, p: ShimmyParams) -> float:
     """F_x [N] that holds the forward speed at v (eq. 28)."""
     y, y_dot, delta, delta_dot, Y = full
     dd = fork_steer_accel(full, T, p)
-    return p.m * p.f * (dd * math.sin(delta) + delta_dot ** 2 * math.cos(delta)) + Y * math.sin(delta)
+    return (p.m * p.f * (dd * math.sin(delta) + delta_dot ** 2 * math.cos(delta))
+            + Y * math.sin(delta))
 
 
 # --------------------------------------------------------------------------------------------
@@ -192,7 +215,8 @@ def forward_force(full: Sequence, T, p: ShimmyParams) -> float:
 
 @dataclass
 class LinearModel:
-    """x_dot = A x + B T, delta_dot = c x, about the straight run, for ``p.tyre_model``.
+    """
+    x_dot = A x + B T, delta_dot = c x, about the straight run, for ``p.tyre_model``.
 
     ``A`` has shape (..., n, n), ``B`` (..., n), ``c`` (n,) picks delta_dot; the leading
     dimensions are those of a batch of parameters.
@@ -204,13 +228,14 @@ class LinearModel:
     state_names: tuple
 
     def closed_loop(self, lam) -> np.ndarray:
-        """A of the loop closed by T = -lam * delta_dot (lam [N m s/rad], scalar or batch)."""
+        """Return A of the loop closed by T = -lam delta_dot (lam [N m s/rad], scalar or batch)."""
         lam = np.asarray(lam, dtype=float)[..., None, None]
         return self.A - lam * self.B[..., :, None] * self.c[None, :]
 
 
 def jacobian(fun, x0: Sequence, T0=0.0, scales: Sequence | None = None):
-    """Central-difference Jacobian of ``fun(x, T) -> tuple`` at (x0, T0).
+    """
+    Central-difference Jacobian of ``fun(x, T) -> tuple`` at (x0, T0).
 
     Returns (A, B): dfun/dx with shape (..., n, n) and dfun/dT with shape (..., n).
     Works for batched outputs (parameters as arrays).
@@ -236,7 +261,8 @@ def jacobian(fun, x0: Sequence, T0=0.0, scales: Sequence | None = None):
 
 
 def linearise(p: ShimmyParams) -> LinearModel:
-    """Linear model about the straight run (all states zero, T = 0) of ``p.tyre_model``.
+    """
+    Linear model about the straight run (all states zero, T = 0) of ``p.tyre_model``.
 
     Parameters in ``p`` may be arrays: A then has shape (N, n, n).
     """
@@ -254,7 +280,8 @@ def linearise(p: ShimmyParams) -> LinearModel:
 
 
 def eigenvalues(p: ShimmyParams, lam=0.0) -> np.ndarray:
-    """Eigenvalues [1/s] of the linearised model, loop closed by T = -lam delta_dot.
+    """
+    Eigenvalues [1/s] of the linearised model, loop closed by T = -lam delta_dot.
 
     Sorted by descending real part (of a conjugate pair, +Im first); batch shape (..., n)
     when parameters or ``lam`` are arrays.
@@ -266,7 +293,7 @@ def eigenvalues(p: ShimmyParams, lam=0.0) -> np.ndarray:
 
 
 def shimmy_eigenvalue(p: ShimmyParams, lam=0.0):
-    """The least-damped oscillatory eigenvalue (Im > 0) [1/s]: the shimmy mode."""
+    """Return the least-damped oscillatory eigenvalue (Im > 0) [1/s]: the shimmy mode."""
     ev = eigenvalues(p, lam)
     osc = np.where(ev.imag > 1e-6, ev.real, -np.inf)
     i = np.argmax(osc, axis=-1)
@@ -278,7 +305,8 @@ def shimmy_eigenvalue(p: ShimmyParams, lam=0.0):
 # --------------------------------------------------------------------------------------------
 
 class Integrator:
-    """Fixed-step exponential integrator (ETD2RK, Cox & Matthews 2002) for the dynamic state.
+    """
+    Fixed-step exponential integrator (ETD2RK, Cox & Matthews 2002) for the dynamic state.
 
     The derivative is split as f(x, T) = A x + g(x, T), with ``A`` the linearisation about
     the straight run (:func:`linearise`, the numerical Jacobian of the same derivative
@@ -333,7 +361,8 @@ class Integrator:
 
 
 def _affine_map(n: int):
-    """``(x, M, v) -> [x_i + sum_j M[i][j] v[j]]`` for a vector v of length n, unrolled.
+    """
+    ``(x, M, v) -> [x_i + sum_j M[i][j] v[j]]`` for a vector v of length n, unrolled.
 
     Written out term by term (``r0*v0 + r1*v1 + ...``) it is 2-3x faster on plain floats
     than ``sum(map(mul, row, v))`` or a numpy call, which is what the step budget needs.
@@ -350,7 +379,8 @@ def _affine_map(n: int):
 
 def simulate(p: ShimmyParams, duration: float, dt: float = 1e-3, delta0: float = 0.01,
              y0: float = 0.0, lam: float = 0.0, torque_limit: float = math.inf):
-    """Offline nonlinear simulation with T = -lam delta_dot (saturated), as fast as possible.
+    """
+    Offline nonlinear simulation with T = -lam delta_dot (saturated), as fast as possible.
 
     Uses the plant's own :class:`Simulator`. Returns (t [s], states (N, 5)).
     """
@@ -367,7 +397,8 @@ def simulate(p: ShimmyParams, duration: float, dt: float = 1e-3, delta0: float =
 
 
 class Simulator:
-    """The plant's physics, stepped one fixed step at a time; no notion of wall clock.
+    """
+    The plant's physics, stepped one fixed step at a time; no notion of wall clock.
 
     ``state`` is always the full state (y, y_dot, delta, delta_dot, Y). Parameters may be
     changed between steps (:meth:`set_params`): the state carries over unchanged, except
@@ -387,7 +418,7 @@ class Simulator:
 
     @property
     def time(self) -> float:
-        """Simulated time since start [s] (exact multiple of dt)."""
+        """Return the simulated time since start [s] (exact multiple of dt)."""
         return self.steps * self.dt
 
     def initial_state(self) -> np.ndarray:

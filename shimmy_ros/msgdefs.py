@@ -1,4 +1,19 @@
-"""Message definitions as rosbag2 embeds them in MCAP schemas (no rclpy import).
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Message definitions as rosbag2 embeds them in MCAP schemas (no rclpy import).
 
 rosbag2's MCAP plugin (Jazzy, ``message_definition_cache.cpp``) stores for each type the
 text of its ``.msg`` file, then each dependency once, depth first in sorted order, after a
@@ -8,12 +23,12 @@ line of 80 ``=`` and ``MSG: pkg/Type``. The ``.msg`` files are found under
 """
 from __future__ import annotations
 
+from functools import lru_cache
 import json
 import os
+from pathlib import Path
 import re
 import sys
-from functools import lru_cache
-from pathlib import Path
 
 _TYPE_RE = re.compile(r'^([a-zA-Z][a-zA-Z0-9_]*)/((?:msg|srv)/)?([a-zA-Z][a-zA-Z0-9_]*)$')
 _FIELD_RE = re.compile(r'(?:^|\n)\s*([a-zA-Z0-9_/]+)(?:\[[^\]]*\])?\s+')
@@ -62,7 +77,7 @@ def _dependencies(text: str, package: str) -> list[str]:
 
 @lru_cache(maxsize=None)
 def full_text(type_name: str) -> str:
-    """The ``ros2msg`` schema text of ``type_name`` (``pkg/msg/Type``), as rosbag2 builds it."""
+    """Return the ``ros2msg`` schema text of ``type_name`` (``pkg/msg/Type``), as rosbag2 does."""
     seen = set()
 
     def append(name: str, depth: int) -> str:

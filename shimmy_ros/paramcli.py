@@ -1,4 +1,19 @@
-"""``shimmy param list|get|set|describe NODE [NAME] [VALUE]``: ``ros2 param`` without ros2cli.
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+``shimmy param list|get|set|describe NODE [NAME] [VALUE]``: ``ros2 param`` without ros2cli.
 
 Same syntax, output wording and exit codes as ``ros2 param`` (Jazzy), over the standard
 parameter services of any node: ``Set parameter successful`` / ``Setting parameter failed:
@@ -12,9 +27,9 @@ import argparse
 import sys
 import time
 
-import rclpy
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType
+import rclpy
 from rclpy.parameter import get_parameter_value
 from rclpy.parameter_client import AsyncParameterClient
 

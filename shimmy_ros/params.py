@@ -1,4 +1,19 @@
-"""The one table of node parameters, and everything derived from it (no ROS import).
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The one table of node parameters, and everything derived from it (no ROS import).
 
 Each :class:`Param` row gives the name, the node that owns it, type, default, unit, allowed
 range and description. From this table come: the ROS parameter descriptors
@@ -8,9 +23,9 @@ file ``config/shimmy.yaml`` (:func:`yaml_text`) and the README table (:func:`mar
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
 import math
 import sys
-from dataclasses import dataclass
 from typing import Any, Optional, Sequence
 
 from .model import ShimmyParams, TYRE_MODELS
@@ -33,14 +48,14 @@ class Param:
     default: Any
     unit: str
     description: str
-    min: Optional[float] = None     #: inclusive bounds (numbers)
-    max: Optional[float] = None
+    min: Optional[float] = None  # noqa: A003 - inclusive bounds (numbers), as a descriptor has
+    max: Optional[float] = None  # noqa: A003
     choices: Sequence[str] = ()     #: allowed strings
     read_only: bool = False         #: set at start-up only
     positive: bool = False          #: strictly > 0 (in addition to min/max)
 
     @property
-    def type(self) -> type:
+    def type(self) -> type:  # noqa: A003 - the value type, as in a descriptor
         return type(self.default)
 
     def full_description(self) -> str:
@@ -61,7 +76,7 @@ class Param:
 
 
 def _loop_priority(node: str) -> 'Param':
-    """The realtime_priority row of a node of the control loop (plant, controller)."""
+    """Make the realtime_priority row of a node of the control loop (plant, controller)."""
     return Param('realtime_priority', node, 50, '',
                  'SCHED_FIFO priority of the process running this node (1-98; 0 = the normal '
                  f'scheduler). Set at start by `shimmy {node}`, `ros2 run` and the rig; needs '
@@ -207,7 +222,7 @@ def validate(name, value, node: Optional[str] = None) -> Optional[str]:
 
 
 def model_params(values: dict) -> ShimmyParams:
-    """ShimmyParams from a plant parameter dict (unknown keys ignored)."""
+    """Make ShimmyParams from a plant parameter dict (unknown keys ignored)."""
     keys = ShimmyParams.__dataclass_fields__.keys()
     return ShimmyParams(**{k: values[k] for k in keys if k in values})
 
@@ -253,9 +268,12 @@ def markdown_table() -> str:
 
 
 def launch_arguments() -> list:
-    """The rows that are launch arguments of rig.launch.*: every plant and controller
-    parameter (a name both have, like realtime_priority, once: it sets both) and the
-    recorder's output."""
+    """
+    Return the rows that are launch arguments of rig.launch.*.
+
+    Every plant and controller parameter (a name both have, like realtime_priority, once: it sets
+    both) and the recorder's output.
+    """
     out, seen = [], set()
     for p in TABLE:
         if (p.node in ('plant', 'controller') or (p.node, p.name) == ('recorder', 'output')) \
@@ -266,8 +284,11 @@ def launch_arguments() -> list:
 
 
 def launch_nodes(p: Param) -> list:
-    """The nodes a launch argument sets (the recorder's only through `output`: it keeps
-    its own realtime_priority, below the loop's)."""
+    """
+    Return the nodes a launch argument sets.
+
+    The recorder's only through `output`: it keeps its own realtime_priority, below the loop's.
+    """
     if p.name == 'output':
         return ['recorder']
     return [n for n in ('plant', 'controller') if (n, p.name) in BY_NODE]
@@ -281,9 +302,13 @@ def launch_description_text(p: Param) -> str:
 
 
 def launch_xml_text() -> str:
-    """launch/rig.launch.xml: the rig of rig.launch.py in the XML front end. XML cannot
-    leave a parameter out when its argument is unset, so here every argument defaults to
-    the table's value (the installed shimmy.yaml holds the same) and is always passed."""
+    """
+    launch/rig.launch.xml.
+
+    The rig of rig.launch.py in the XML front end. XML cannot leave a parameter out when its
+    argument is unset, so here every argument defaults to the table's value (the installed
+    shimmy.yaml holds the same) and is always passed.
+    """
     esc = lambda t: (t.replace('&', '&amp;').replace('"', '&quot;')  # noqa: E731
                      .replace('<', '&lt;').replace('>', '&gt;'))
     val = lambda v: _yaml_value(v).strip("'")  # noqa: E731
@@ -309,8 +334,9 @@ def launch_xml_text() -> str:
                 lines.append(f'    <param name="{p.name}" value="$(var {p.name})"/>')
         if node == 'plant':
             lines.append('    <!-- the first step waits for controller and recorder -->')
+            record_is_true = '&quot;$(var record)&quot; == &quot;true&quot;'
             lines.append('    <param name="wait_for_matches" '
-                         'value="$(eval \'1 + int(&quot;$(var record)&quot; == &quot;true&quot;)\')"/>')
+                         f'value="$(eval \'1 + int({record_is_true})\')"/>')
         lines.append('  </node>')
     lines.append('</launch>')
     return '\n'.join(lines) + '\n'

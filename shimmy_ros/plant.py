@@ -1,4 +1,19 @@
-"""Plant node: integrates the shimmy model and publishes its state, in real time or lockstep.
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Plant node: integrates the shimmy model and publishes its state, in real time or lockstep.
 
 Thin adapter around :class:`shimmy_ros.model.Simulator` (the physics) and
 :class:`shimmy_ros.stepping.StepScheduler` (when the next step may run: its wall-clock slot,
@@ -35,9 +50,9 @@ from std_srvs.srv import Trigger
 
 from . import params as table
 from . import wire
+from .graph import warn_of_same_name
 from .model import Simulator
 from .qos import CLOCK_QOS, CONTROL_QOS, MONITOR_QOS
-from .graph import warn_of_same_name
 from .ros_params import declare_from_table
 from .stepping import StepScheduler, window_percentiles
 
@@ -176,8 +191,11 @@ class PlantNode(Node):
         return response
 
     def applied_torque(self) -> float:
-        """The torque for the next step [N m]: the last one, or 0 once it is older than
-        torque_timeout of simulated time."""
+        """
+        Return the torque for the next step [N m].
+
+        The last one, or 0 once it is older than torque_timeout of simulated time.
+        """
         timeout = self.values['torque_timeout']
         if self.torque_time is not None and timeout > 0 and \
                 self.sim.time - self.torque_time > timeout:
@@ -231,8 +249,12 @@ class PlantNode(Node):
         return self.end_step is not None and self.sim.steps >= self.end_step
 
     def _run(self, now: float) -> None:
-        """Take every step that may run now: those whose slot has come, each after the
-        answer to the state before it (or after the wait for it is over)."""
+        """
+        Take every step that may run now.
+
+        Those whose slot has come, each after the answer to the state before it (or after the wait
+        for it is over).
+        """
         sched = self.scheduler
         if sched.t0 is None:
             # slots on the timer's own schedule, so a tick never comes just before its slot
@@ -261,8 +283,12 @@ class PlantNode(Node):
         self.step_time_total += time.perf_counter() - t_cpu
 
     def _step(self) -> bool:
-        """One physics step with the applied torque; True if its state was published
-        (every publish_every-th). No pacing, no waiting: :meth:`_run` decides when."""
+        """
+        One physics step with the applied torque.
+
+        True if its state was published (every publish_every-th). No pacing, no waiting:
+        :meth:`_run` decides when.
+        """
         try:
             state = self.sim.step(self.applied_torque())
         except (ValueError, OverflowError, ZeroDivisionError):
@@ -285,8 +311,8 @@ class PlantNode(Node):
         stamp = stamp_from_ns(stamp_ns)
         if self.pub_clock is not None and self.sim.steps % self.clock_every == 0:
             self.pub_clock.publish(ClockMsg(clock=stamp))
-        position, velocity, effort = [y, delta], [y_dot, delta_dot], [-self.sim.p.k * y,
-                                                                     self.sim.torque]
+        position, velocity = [y, delta], [y_dot, delta_dot]
+        effort = [-self.sim.p.k * y, self.sim.torque]
         if self.wire is not None:   # the same bytes rclpy would send, packed directly
             f64 = wire.float64
             joint = self.wire.pack(stamp.sec, stamp.nanosec, position, velocity, effort)

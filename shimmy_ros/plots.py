@@ -1,3 +1,17 @@
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
 """Figures (matplotlib, imported only here and only when a plot is asked for: extra `plot`)."""
 from __future__ import annotations
 
@@ -33,7 +47,7 @@ def plot_run(run, segs, path) -> None:
                 + f'model {s.predicted["re"]:+.3f} 1/s')
         ax_d.text(s.t_start + 0.01 * (run.t[-1] - run.t[0] + 1e-9), 0.97, text,
                   transform=ax_d.get_xaxis_transform(), va='top', fontsize=8,
-                  bbox=dict(boxstyle='round', fc='white', ec='0.7', alpha=0.9))
+                  bbox={'boxstyle': 'round', 'fc': 'white', 'ec': '0.7', 'alpha': 0.9})
     for ax in (ax_y, ax_d):
         ax.grid(True, alpha=0.3)
     ax_y.set_title('Recorded run: segments split at parameter changes')
@@ -60,8 +74,9 @@ def plot_eig(rows, path, subtitle) -> None:
     ax.scatter(re, im, s=50, c=['tab:red' if r > 0 else 'tab:blue' for r in re], zorder=3)
     for r in rows:
         if r['im'] > 0:
-            ax.annotate(f"{r['re']:+.4f}{r['im']:+.4f}i\n{r['freq_hz']:.3f} Hz", (r['re'], r['im']),
-                        textcoords='offset points', xytext=(6, 4), fontsize=8)
+            label = f"{r['re']:+.4f}{r['im']:+.4f}i\n{r['freq_hz']:.3f} Hz"
+            ax.annotate(label, (r['re'], r['im']), textcoords='offset points', xytext=(6, 4),
+                        fontsize=8)
     ax.axvline(0, color='k', lw=0.8)
     ax.axhline(0, color='0.6', lw=0.5)
     ax.set_xlabel('real part [1/s]')
@@ -120,6 +135,7 @@ def plot_critical(param, grid, growth, crossings, path) -> None:
 def plot_nyquist(p, m, path) -> None:
     """Nyquist of T -> delta_dot with the critical point and the crossing (Figs. 16-17)."""
     import numpy as np
+
     from .stability import open_loop_response
     plt = _pyplot()
     w = np.unique(np.concatenate([np.geomspace(1e-2, 1e4, 20000),
@@ -152,8 +168,8 @@ def plot_nyquist(p, m, path) -> None:
 
 
 def plot_chart(xn, xv, yn, yv, growth, boundary, path) -> None:
-    import numpy as np
     from matplotlib.colors import TwoSlopeNorm
+    import numpy as np
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(8, 6), constrained_layout=True)
     lim = max(abs(float(np.min(growth))), abs(float(np.max(growth))), 1e-9)
@@ -173,7 +189,7 @@ def plot_chart(xn, xv, yn, yv, growth, boundary, path) -> None:
 
 
 def plot_response(t, x, p, lam, path) -> None:
-    """The seed's two panels: king-pin displacement y and fork angle delta (Figs. 8-19)."""
+    """Draw the seed's two panels: king-pin displacement y and fork angle delta (Figs. 8-19)."""
     plt = _pyplot()
     fig, (ax_y, ax_d) = plt.subplots(2, 1, sharex=True, figsize=(9, 6), constrained_layout=True)
     label = f'k = {p.k:g} N/m, v = {p.v:g} m/s, $\\sigma$ = {p.sigma:g} m, $\\lambda$ = {lam:g}'

@@ -1,4 +1,19 @@
-"""QoS profiles of the rig's topics (one place, so every node and the recorder agree).
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+QoS profiles of the rig's topics (one place, so every node and the recorder agree).
 
 * Control loop (``fork_rate``, ``steer_torque``): best effort, keep last 1, volatile, as in
   ros2/demos pendulum_control. Only the newest sample matters to a 1 kHz loop: a
@@ -22,10 +37,9 @@ MONITOR_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 
-
 def record_qos(reliability: ReliabilityPolicy,
                durability: DurabilityPolicy = DurabilityPolicy.VOLATILE) -> QoSProfile:
-    """A subscriber that keeps everything it is sent (1 s at 1 kHz), for recorders and probes."""
+    """Make a QoS that keeps everything it is sent (1 s at 1 kHz), for recorders and probes."""
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=reliability,
                       durability=durability)
 

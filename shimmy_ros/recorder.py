@@ -1,4 +1,19 @@
-"""Recorder node: the rig's topics into one rosbag2-compatible MCAP file.
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Recorder node: the rig's topics into one rosbag2-compatible MCAP file.
 
 Thin adapter around :class:`shimmy_ros.bag.BagWriter`. Subscribes with ``raw=True`` so the
 exact wire bytes are stored (``serialize_message`` pads buffers, which strict CDR readers
@@ -16,9 +31,9 @@ from __future__ import annotations
 import errno
 import importlib
 import json
+from pathlib import Path
 import sys
 import threading
-from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import Log, ParameterEvent
@@ -31,7 +46,7 @@ from std_msgs.msg import Float64
 
 from .bag import BagWriter, default_output, output_problem, qos_entry, unique_path
 from .capture import Capture
-from .qos import RECORD_QOS_BEST_EFFORT, RECORD_QOS_RELIABLE, record_qos
+from .qos import record_qos, RECORD_QOS_BEST_EFFORT, RECORD_QOS_RELIABLE
 from .ros_params import declare_from_table
 
 #: topics whose type and publisher QoS are known in advance (subscribed before discovery)
@@ -52,7 +67,7 @@ STOPPED_LINE = 'shimmy recorder: stopped:'
 
 
 def import_message_type(type_name: str):
-    """The Python class of 'pkg/msg/Type'."""
+    """Import the Python class of 'pkg/msg/Type'."""
     pkg, ns, name = type_name.split('/')
     return getattr(importlib.import_module(f'{pkg}.{ns}'), name)
 
@@ -131,9 +146,12 @@ class RecorderNode(Node):
                     self._fail(exc)
 
     def _fail(self, exc: OSError) -> None:
-        """A write failed (disk full, file size limit, file or folder removed): stop
-        recording, keep what is on disk, say so in the log, on stdout (for the rig) and as
-        ERROR on /diagnostics. The process then ends with exit code 1."""
+        """
+        Stop after a failed write (disk full, file size limit, file or folder removed).
+
+        Stop recording, keep what is on disk, say so in the log, on stdout (for the rig) and as
+        ERROR on /diagnostics. The process then ends with exit code 1.
+        """
         self.writer.abandon()
         reason = exc.strerror or str(exc)
         if exc.errno is not None and exc.errno in errno.errorcode:
@@ -220,7 +238,8 @@ class RecorderNode(Node):
                 'values': json.dumps(data, default=list)})
 
     def _on_match_timer(self) -> None:
-        """Say once, on stdout, when every subscription has matched a publisher.
+        """
+        Say once, on stdout, when every subscription has matched a publisher.
 
         Matching is seen from each side on its own: a best-effort publisher that sees this
         subscriber may still send before this subscriber knows it, and those samples are

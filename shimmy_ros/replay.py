@@ -1,4 +1,19 @@
-"""Replay node: republish a recording onto its topics, paced by the recorded log time.
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Replay node: republish a recording onto its topics, paced by the recorded log time.
 
 ``shimmy replay FILE.mcap [--rate R] [--loop] [--start-offset S] [--topics PATTERN ...]``
 or ``ros2 run shimmy_ros replay --ros-args -p file:=FILE.mcap -p rate:=4.0``.
@@ -19,7 +34,7 @@ import time
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from .bag import BagContents, UnusableFile, parse_qos_yaml, read_messages
+from .bag import BagContents, parse_qos_yaml, read_messages, UnusableFile
 from .recorder import import_message_type
 from .ros_params import declare_from_table
 
@@ -65,7 +80,8 @@ class ReplayNode(Node):
         return any(fnmatch.fnmatchcase(topic, pat) for pat in self.values['topics'])
 
     def _prepare(self) -> None:
-        """Create a publisher for every selected channel; keep the messages if few enough.
+        """
+        Create a publisher for every selected channel; keep the messages if few enough.
 
         One pass over the file. Up to PRELOAD_MAX messages are kept in memory, so playback
         never waits for a chunk to be decompressed; a longer file is streamed again at each

@@ -1,4 +1,19 @@
-"""Run report: split a recorded run at every parameter change, measure, compare with the model.
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Run report: split a recorded run at every parameter change, measure, compare with the model.
 
 ``shimmy report FILE.mcap [--json] [--plot FILE.png]`` and ``shimmy info FILE.mcap``.
 No rclpy: messages are decoded with mcap_ros2 from the schemas embedded in the file.
@@ -12,21 +27,23 @@ parameters. Times are seconds from the first joint state (its stamp).
 from __future__ import annotations
 
 import argparse
+from dataclasses import asdict, dataclass, field
 import json
 import sys
-from dataclasses import asdict, dataclass, field
 from typing import Optional
 
 import numpy as np
 
 from . import params as table
 from .analysis import GOOD_FIT, measure_shimmy
-from .bag import BagContents, SequenceGaps, UnusableFile, bag_info, info_text, read_messages
-from .salvage import Damage
+from .bag import bag_info, BagContents, info_text, read_messages, SequenceGaps, UnusableFile
 from .model import shimmy_eigenvalue
+from .salvage import Damage
 
 #: the parameters a segment reports (the JSON keys of "parameters")
 REPORTED = ('k', 'v', 'sigma', 'lambda')
+#: the control loop's figures the report's JSON carries over from the plant's diagnostics
+LOOP_KEYS = ('answered', 'missed', 'latency_p50_ms', 'latency_p99_ms', 'latency_max_ms')
 #: a segment shorter than this after a change is reported but not measured [s]
 MIN_SEGMENT_S = 0.5
 
@@ -64,15 +81,19 @@ class RunData:
 
 
 def lost_text(lost: dict, states_before_first: int = 0) -> str:
-    """What the recording lost in transit, '' when nothing was: gaps in the publishers'
-    sequence numbers, and joint states sent before the recording's first one."""
+    """
+    Say what the recording lost in transit, '' when nothing was.
+
+    Gaps in the publishers' sequence numbers, and joint states sent before the recording's first
+    one.
+    """
     lines = []
     if any(lost.values()):
         parts = ', '.join(f'{t} {n}' for t, n in sorted(lost.items()) if n)
         lines.append(f'WARNING: messages lost between publisher and recording (gaps in their '
                      f'sequence numbers): {parts}')
     if states_before_first:
-        lines.append(f'WARNING: the recording starts at the plant\'s joint state '
+        lines.append("WARNING: the recording starts at the plant's joint state "
                      f'{states_before_first + 1}: the {states_before_first} before it were sent '
                      'before the recorder matched the plant (start the recorder first, or '
                      'use shimmy rig, which waits for it)')
@@ -205,8 +226,11 @@ TORQUE_GAP_S = 0.5
 
 
 def torque_events(run: RunData) -> list:
-    """[(t [s], present)] where the torque stops (False) or resumes (True), from the
-    arrivals of steer_torque; [] when the recording says nothing about the controller."""
+    """
+    Find where the torque stops (False) or resumes (True): [(t [s], present)].
+
+    From the arrivals of steer_torque; [] when the recording says nothing about the controller.
+    """
     if run.torque_t is None or len(run.t) == 0:
         return []
     tt, t0, t1 = run.torque_t, run.t[0], run.t[-1]
@@ -240,8 +264,11 @@ def _params_at(initial: dict, changes: list, upto: int) -> dict:
 
 
 def segments(run: RunData) -> list:
-    """The run cut where a parameter changes and where the controller's torque stops or
-    resumes; each piece measured (with the fit's quality) beside the model's eigenvalue."""
+    """
+    Cut the run where a parameter changes and where the controller's torque stops or resumes.
+
+    Each piece measured (with the fit's quality) beside the model's eigenvalue.
+    """
     if len(run.t) == 0:
         return []
     t0, t1 = run.t[0], run.t[-1]
@@ -283,12 +310,10 @@ def _torque_present(events: list, t: float) -> bool:
 
 
 def report_dict(path, run: RunData, segs: list) -> dict:
-    """The JSON of ``shimmy report --json``."""
+    """Build the JSON of ``shimmy report --json``."""
     return {'file': str(path), 'complete': run.complete, 'lost_messages': dict(run.lost),
             'states_before_first': run.states_before_first,
-            'control_loop': {k: run.loop[k] for k in ('answered', 'missed', 'latency_p50_ms',
-                                                       'latency_p99_ms', 'latency_max_ms')
-                             if k in run.loop},
+            'control_loop': {k: run.loop[k] for k in LOOP_KEYS if k in run.loop},
             'segments': [{k: v for k, v in asdict(s).items() if k != 'all_parameters'}
                          for s in segs]}
 

@@ -1,4 +1,19 @@
-"""The rig: plant + controller composed in one process and one executor, recorded to MCAP.
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The rig: plant + controller composed in one process and one executor, recorded to MCAP.
 
 ``shimmy rig --ros-args -p duration:=10 -p k:=60000 -p lambda:=573.9`` (or
 ``ros2 run shimmy_ros rig ...``): every ``-p`` goes to the node that declares it. The run
@@ -11,27 +26,27 @@ subscriptions have matched, so the file holds the run from its first step.
 """
 from __future__ import annotations
 
+from pathlib import Path
 import signal
 import subprocess
 import sys
 import threading
 import time
-from pathlib import Path
 from typing import Optional
 
 import numpy as np
-import rclpy
 from rcl_interfaces.msg import ParameterEvent
+import rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter, parameter_value_to_python
 
 from . import params as table
 from .analysis import envelope_amplitude
-from .bag import UnusableFile, default_output, output_problem, unique_path
+from .bag import default_output, output_problem, unique_path, UnusableFile
 from .controller import ControllerNode
 from .plant import PlantNode
 from .recorder import READY_LINE, STOPPED_LINE
-from .report import Change, RunData, load_run, lost_text, segments, table_text
+from .report import Change, load_run, lost_text, RunData, segments, table_text
 from .ros_params import declare_from_table
 from .spin import split_ros_args
 
@@ -45,7 +60,8 @@ HISTORY = 600_000
 
 
 class RunMonitor(Node):
-    """The rig's own node: its parameters, and the run's parameter changes.
+    """
+    The rig's own node: its parameters, and the run's parameter changes.
 
     The states come from the plant object itself (no 1 kHz subscription in the executor
     that also closes the control loop).
@@ -65,7 +81,7 @@ class RunMonitor(Node):
                                  for p in msg.changed_parameters}))
 
     def run_data(self, initial: dict, rows) -> RunData:
-        """The same RunData the report reads from a file, from rows (stamp ns, y, delta)."""
+        """Build the RunData the report reads from a file, from rows (stamp ns, y, delta)."""
         run = RunData(initial=dict(initial))
         if rows:
             arr = np.array(rows, dtype=float)
@@ -89,8 +105,8 @@ def summary_text(plant: PlantNode, controller: ControllerNode, run: RunData,
     if len(run.t) < 2:
         lines.append('no data received')
         return '\n'.join(lines)
-    lines.append(f'final amplitudes (last 0.5 s): y {envelope_amplitude(run.t, run.y, 0.5):.4g} m, '
-                 f'delta {envelope_amplitude(run.t, run.delta, 0.5):.4g} rad')
+    y_end, delta_end = (envelope_amplitude(run.t, x, 0.5) for x in (run.y, run.delta))
+    lines.append(f'final amplitudes (last 0.5 s): y {y_end:.4g} m, delta {delta_end:.4g} rad')
     segs = segments(run)
     lines.append(table_text(segs))
     last = segs[-1]
@@ -113,7 +129,7 @@ def summary_text(plant: PlantNode, controller: ControllerNode, run: RunData,
 
 
 def loop_lines(d: dict) -> list:
-    """The control loop's counts and latency, and the timing, from plant diagnostics."""
+    """Say the control loop's counts and latency, and the timing, from plant diagnostics."""
     decided = d['answered'] + d['missed']
     pct = f' ({d["answered_pct"]:.2f}%)' if decided else ''
     lines = [f'control loop: {d["answered"]} of {decided} states answered{pct}, '
@@ -133,7 +149,7 @@ def loop_lines(d: dict) -> list:
 
 
 def matched_or_given_up(matched: bool, wait_until: float, node, what: str) -> bool:
-    """True once ``what`` has matched, or (with a warning) once the wait for it is over."""
+    """Say if ``what`` has matched, or (with a warning) if the wait for it is over."""
     if not matched and time.monotonic() > wait_until:
         node.get_logger().warning(f'{what} not matched after {RECORDER_WAIT_S:g} s; '
                                   'starting anyway')
@@ -177,7 +193,8 @@ class Recording:
         return self.proc.poll() is None
 
     def finish(self, timeout: float = 30.0, signalled: bool = False) -> bool:
-        """SIGINT the recorder and wait for it to close the file cleanly.
+        """
+        SIGINT the recorder and wait for it to close the file cleanly.
 
         ``signalled``: the rig was stopped by a signal, which a Ctrl-C in a terminal also
         sent to the recorder (same process group); it gets a moment to end on that one

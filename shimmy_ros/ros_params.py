@@ -1,4 +1,19 @@
-"""ROS side of the parameter table: descriptors, declaration and validation callbacks.
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+ROS side of the parameter table: descriptors, declaration and validation callbacks.
 
 Every node declares its rows of :data:`shimmy_ros.params.TABLE` through
 :func:`declare_from_table`, which gives each a descriptor (type, unit, range, read-only),
@@ -59,7 +74,8 @@ class StartupRefused(SystemExit):
 
 def declare_from_table(node, kind: str,
                        on_change: Callable[[dict], None] | None = None) -> dict:
-    """Declare the parameters of ``kind`` on ``node``; returns {name: value}.
+    """
+    Declare the parameters of ``kind`` on ``node``; returns {name: value}.
 
     ``on_change(changed)`` is called after a successful set with {name: new value}.
     """

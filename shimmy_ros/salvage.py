@@ -1,4 +1,19 @@
-"""Reading an MCAP file that may be damaged: everything intact is read, the rest is named.
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Reading an MCAP file that may be damaged: everything intact is read, the rest is named.
 
 No ROS. The ``mcap`` library's stream reader stops (or raises) at the first bad byte; a
 recording of a long run with one bad chunk still holds everything else. This walker reads
@@ -18,18 +33,18 @@ What was skipped is in :class:`Damage`, in words (:meth:`Damage.lines`).
 """
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+from io import BytesIO
 import mmap
 import os
 import struct
-import zlib
-from dataclasses import dataclass, field
-from io import BytesIO
 from typing import Iterator, Optional
+import zlib
 
 from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
-from mcap.records import (Channel, Chunk, DataEnd, Footer, Header, Message, MessageIndex,
-                          Metadata, Schema)
+from mcap.records import (Channel, Chunk, DataEnd, Footer, Header, Message, MessageIndex, Metadata,
+                          Schema)
 
 MAGIC = b'\x89MCAP0\r\n'
 _U64 = struct.Struct('<Q')
@@ -55,6 +70,7 @@ class SkippedChunk:
 @dataclass
 class Damage:
     """What a read skipped or could not reach; empty for an intact file."""
+
     size: int = 0
     chunks: int = 0                       #: chunks met in the data section
     skipped: list = field(default_factory=list)   #: [SkippedChunk]
@@ -169,7 +185,7 @@ def _chunk_at(data, pos: int, size: int) -> Optional[tuple]:
 
 
 def _chunk_records(chunk: Chunk) -> list:
-    """The records in a chunk; raises ValueError (with the reason) if it is corrupt."""
+    """Read the records in a chunk; raises ValueError (with the reason) if it is corrupt."""
     try:
         if chunk.compression == 'zstd':
             import zstandard
@@ -243,7 +259,8 @@ def _next_chunk(data, pos: int, size: int) -> Optional[int]:
 
 
 def read_records(path, damage: Optional[Damage] = None) -> Iterator[object]:
-    """Every intact record (chunk contents broken out), in file order.
+    """
+    Every intact record (chunk contents broken out), in file order.
 
     Raises :class:`UnusableFile` before yielding anything if the file is not a recording;
     ``damage`` (if given) is filled as the read goes.
@@ -328,8 +345,12 @@ def read_records(path, damage: Optional[Damage] = None) -> Iterator[object]:
 
 
 def _check_data_end(data, pos: int, size: int, data_end, damage: Damage) -> None:
-    """The CRCs that cover what is outside the chunks: the data section's (in DataEnd) and
-    the summary's (in the footer); sets damage.finished when the footer is intact."""
+    """
+    Check the CRCs that cover what is outside the chunks.
+
+    The data section's (in DataEnd) and the summary's (in the footer); sets damage.finished when
+    the footer is intact.
+    """
     crc = getattr(data_end, 'data_section_crc', 0)
     if crc and zlib.crc32(data[:pos]) != crc and not damage.skipped and not damage.resynced:
         damage.notes.append('data section CRC mismatch: a record outside the chunks is '

@@ -1,4 +1,19 @@
-"""Process entry helper shared by the executables: init, spin, clean shutdown on Ctrl-C.
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Process entry helper shared by the executables: init, spin, clean shutdown on Ctrl-C.
 
 The executor is rclpy's ``EventsExecutor`` (``rclpy.experimental``, C++) where the installed
 rclpy has it: at 1 kHz it costs a quarter of what ``SingleThreadedExecutor`` does, and a
@@ -40,8 +55,10 @@ def make_executor(logger=None):
 
 
 def set_realtime_priority(priority: int, logger=None) -> bool:
-    """Every thread of this process (DDS's receive threads too, which carry the loop's
-    messages) under SCHED_FIFO at ``priority``; 0 leaves the scheduler alone.
+    """
+    Put every thread of this process under SCHED_FIFO at ``priority``; 0 leaves them alone.
+
+    Every thread: DDS's receive threads too, which carry the loop's messages.
 
     As ros2/demos pendulum_control does: on a busy machine a normal-priority 1 kHz loop is
     late by milliseconds whenever another process holds the core. Child processes (the rig's
@@ -79,7 +96,8 @@ def _ignore_sigint() -> None:
 
 
 def run_nodes(make_nodes, args=None, until=None, on_exit=None) -> int:
-    """rclpy.init(args), spin the nodes ``make_nodes()`` returns, shut down cleanly.
+    """
+    rclpy.init(args), spin the nodes ``make_nodes()`` returns, shut down cleanly.
 
     ``until(executor)``, if given, is called between spins and ends the run when true;
     ``on_exit(nodes)`` runs after the last spin, before the nodes are destroyed (also on

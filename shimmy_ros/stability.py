@@ -1,4 +1,19 @@
-"""Stability analysis of the linearised shimmy model (pure numpy/scipy; no ROS).
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Stability analysis of the linearised shimmy model (pure numpy/scipy; no ROS).
 
 Everything here comes from :func:`shimmy_ros.model.linearise`, the Jacobian of the very
 equations the plant integrates, and is vectorised over parameter values: a sweep is one
@@ -8,14 +23,14 @@ over a plane of two parameters, and tuning of the damping gain.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 from typing import Optional
 
 import numpy as np
 from scipy.optimize import brentq
 
-from .model import ShimmyParams, eigenvalues, linearise
+from .model import eigenvalues, linearise, ShimmyParams
 
 #: parameters that can be swept or searched; 'lambda' is the controller gain
 SWEEPABLE = ('k', 'v', 'sigma', 'lambda', 'm', 'Izz', 'e', 'f', 'C')
@@ -29,7 +44,8 @@ OSC = 1e-6  #: |Im| above this counts as oscillatory [rad/s]
 
 
 def batch_eigenvalues(p: ShimmyParams, lam, param: Optional[str] = None, values=None):
-    """Eigenvalues (N, n) of the (closed-loop) linear model for N values of ``param``.
+    """
+    Eigenvalues (N, n) of the (closed-loop) linear model for N values of ``param``.
 
     Sorted by descending real part in each row. ``lam`` is the damping gain [N m s/rad]
     (scalar, or an array broadcast with the values).
@@ -87,7 +103,8 @@ def _scalar_growth(p, lam, param):
 
 def crossings(p: ShimmyParams, param: str, lo: float, hi: float, lam: float = 0.0,
               n: int = 4001) -> list:
-    """Every value of ``param`` in [lo, hi] where an eigenvalue crosses the imaginary axis.
+    """
+    Every value of ``param`` in [lo, hi] where an eigenvalue crosses the imaginary axis.
 
     A batched grid finds the sign changes of the largest real part; each is refined by
     Brent's method to ~1e-12 relative, far beyond the six significant figures promised.
@@ -130,7 +147,8 @@ class Margin:
 
 
 def margin(p: ShimmyParams, w_lo: float = 1e-2, w_hi: float = 1e4) -> Margin:
-    """The damping gain lambda that brings T = -lambda delta_dot to the stability limit.
+    """
+    Find the damping gain lambda that brings T = -lambda delta_dot to the stability limit.
 
     The closed loop's characteristic equation is 1 + lambda G(s) = 0: on the imaginary axis
     it holds where G(j omega) is real and negative, at lambda = -1 / G(j omega) (the seed's
@@ -164,7 +182,7 @@ def margin(p: ShimmyParams, w_lo: float = 1e-2, w_hi: float = 1e4) -> Margin:
 
 
 def tune_factor(p: ShimmyParams, factor: float) -> float:
-    """lambda = factor x the critical gain [N m s/rad]."""
+    """Return lambda = factor x the critical gain [N m s/rad]."""
     return factor * margin(p).lambda_critical
 
 
@@ -211,7 +229,8 @@ def _line_crossings(p, lam, fixed_param, fixed_value, free_param, lo, hi, n):
 
 def chart_boundary(p: ShimmyParams, lam: float, x_param: str, x_values, y_param: str,
                    y_values, n: int = 801) -> list:
-    """Exact boundary points (x, y) of the stable region, found by root finding.
+    """
+    Exact boundary points (x, y) of the stable region, found by root finding.
 
     Along every grid line in both directions (x fixed: crossings in y; y fixed: crossings
     in x), so that both steep and flat parts of the boundary are found. Sorted along x.

@@ -1,4 +1,19 @@
-"""When the plant takes its next step, and how the control loop around it is doing (no ROS).
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+When the plant takes its next step, and how the control loop around it is doing (no ROS).
 
 The plant publishes state n and the controller answers it with a torque; step n+1 uses
 that torque. :class:`StepScheduler` decides when step n+1 may run, from two things:
@@ -28,8 +43,12 @@ import math
 
 
 class LatencyStats:
-    """Latencies [s] in 1 us bins up to 100 ms (and one overflow bin): exact percentiles at
-    constant memory for any run length, and a window of the latest values for live reports."""
+    """
+    Latencies [s] in 1 us bins up to 100 ms (and one overflow bin).
+
+    Exact percentiles at constant memory for any run length, and a window of the latest values for
+    live reports.
+    """
 
     BIN_S = 1e-6
     BINS = 100_000
@@ -49,7 +68,7 @@ class LatencyStats:
         self.window.append(seconds)
 
     def percentile(self, q: float) -> float:
-        """The q-th percentile [s] (0 < q <= 100), to the bin (1 us); NaN when empty."""
+        """Return the q-th percentile [s] (0 < q <= 100), to the bin (1 us); NaN when empty."""
         if not self.count:
             return math.nan
         rank = max(1, math.ceil(q / 100.0 * self.count))
@@ -125,7 +144,7 @@ class StepScheduler:
         return self.t0 + k * self.wall_dt
 
     def steps_due(self, now: float) -> int:
-        """Steps whose slot has come and that have not run (any number; no side effect)."""
+        """Count the steps whose slot has come and that have not run (no side effect)."""
         if self.t0 is None:
             self.start(now)
         if self.wall_dt == 0.0:
@@ -142,8 +161,11 @@ class StepScheduler:
 
     # ------------------------------------------------------------------ the loop
     def may_step(self, now: float) -> bool:
-        """True if the next step may run now (its slot has come, and its torque is in or
-        the wait for it is over); counts a miss when the wait is over."""
+        """
+        Say if the next step may run now; counts a miss when the wait is over.
+
+        It may when its slot has come, and its torque is in or the wait for it is over.
+        """
         due = self.steps_due(now)
         if due <= 0:
             return False
@@ -157,7 +179,7 @@ class StepScheduler:
         return True
 
     def stepped(self, now: float) -> None:
-        """A step has run (its timeliness is recorded against its slot)."""
+        """Note that a step has run (its timeliness is recorded against its slot)."""
         self.done += 1
         if self.wall_dt:
             late = now - self.slot(self.done)
@@ -171,7 +193,7 @@ class StepScheduler:
             self.on_time += 1
 
     def state_published(self, now: float) -> None:
-        """The state the next step needs an answer to has gone out."""
+        """Note that the state the next step needs an answer to has gone out."""
         self.published += 1
         self.pending_since = now
         if self.lockstep:
@@ -181,11 +203,11 @@ class StepScheduler:
 
     @property
     def waiting(self) -> bool:
-        """The next step waits for the answer to the last state (not after a miss)."""
+        """Say if the next step waits for the answer to the last state (not after a miss)."""
         return self.pending_since is not None and not self.free_run
 
     def torque_arrived(self, now: float) -> bool:
-        """A torque has arrived; True if it answers the pending state."""
+        """Note that a torque has arrived; True if it answers the pending state."""
         self.free_run = False
         if self.pending_since is None:
             self.extra += 1

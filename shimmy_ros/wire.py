@@ -1,4 +1,19 @@
-"""The plant's messages as CDR bytes, packed directly (ROS is imported only by `check`).
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The plant's messages as CDR bytes, packed directly (ROS is imported only by `check`).
 
 Building a ``sensor_msgs/JointState`` in Python and letting rclpy serialize it costs ~10 us
 (every field assignment is type-checked); the plant sends one per step, with four Float64s.
@@ -68,9 +83,12 @@ class JointStateWire:
 
 
 def check(wire: JointStateWire, names) -> bool:
-    """True if rclpy reads our bytes back as the message they stand for, and they are as long
-    as rclpy's own serialization (whose padding bytes are left uninitialised, so the bytes
-    themselves are compared by decoding, not one by one)."""
+    """
+    Say if rclpy reads our bytes back as the message they stand for, at rclpy's length.
+
+    rclpy leaves its serialization's padding bytes uninitialised, so the bytes themselves are
+    compared by decoding, not one by one.
+    """
     from rclpy.serialization import deserialize_message, serialize_message
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64

@@ -1,20 +1,34 @@
-"""Test session set-up: a ROS domain of its own, loopback-only discovery, rclpy helpers.
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Test session set-up: a ROS domain of its own, loopback-only discovery, rclpy helpers.
 
 The domain id is chosen before rclpy is imported, by taking an exclusive lock on
 /tmp/shimmy_ros_domain_<id>.lock: two test sessions running at once on one machine never
 share a domain, so their nodes never see each other.
 """
+from contextlib import contextmanager
+import fcntl
 import os
+import random
+import threading
+import time
 
 # before numpy is imported by anything: one BLAS thread (see shimmy_ros/__init__.py)
 for _var in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS'):
     os.environ.setdefault(_var, '1')
-
-import fcntl  # noqa: E402
-import random  # noqa: E402
-import time  # noqa: E402
-
-import pytest
 
 
 def _claim_domain() -> int:
@@ -36,13 +50,18 @@ os.environ['ROS_DOMAIN_ID'] = str(_claim_domain())
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 os.environ.setdefault('RCUTILS_LOGGING_BUFFERED_STREAM', '1')
 
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
 import rclpy  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from shimmy_ros.qos import RECORD_QOS_RELIABLE  # noqa: E402
 
 
 @pytest.fixture(scope='session')
 def ros():
-    """rclpy initialised once for the session."""
+    """Initialise rclpy once for the session."""
     rclpy.init()
     yield
     rclpy.try_shutdown()
@@ -92,22 +111,15 @@ def spinner(ros):
 
 @pytest.fixture
 def loop(ros):
-    """Nodes under the executables' own executor (spin.make_executor: the EventsExecutor),
-    which answers every state; the default spinner's single-threaded one misses some."""
+    """
+    Spin nodes under the executables' own executor (spin.make_executor: the EventsExecutor).
+
+    It answers every state; the default spinner's single-threaded one misses some.
+    """
     from shimmy_ros.spin import make_executor
     lp = Spinner(make_executor()[0])
     yield lp
     lp.close()
-
-
-import threading  # noqa: E402
-from contextlib import contextmanager  # noqa: E402
-
-import numpy as np  # noqa: E402
-from rclpy.node import Node  # noqa: E402
-from sensor_msgs.msg import JointState  # noqa: E402
-
-from shimmy_ros.qos import RECORD_QOS_RELIABLE  # noqa: E402
 
 
 class JointProbe(Node):

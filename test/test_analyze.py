@@ -1,3 +1,17 @@
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
 """`shimmy analyze`: the seed's numbers from every command, boundaries checked by simulation."""
 import json
 import subprocess
@@ -5,7 +19,6 @@ import sys
 
 import numpy as np
 import pytest
-
 from shimmy_ros.analysis import measure_shimmy
 from shimmy_ros.analyze import main
 from shimmy_ros.model import DELTA, ShimmyParams, simulate

@@ -1,6 +1,23 @@
-"""Damaged, cut and wrong input files: every reading command answers with what is wrong,
-reads what is intact, and never shows a traceback (exit 0 read in full, 1 damaged: the
-intact part was read, 2 unusable)."""
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Damaged, cut and wrong input files.
+
+Every reading command answers with what is wrong, reads what is intact, and never shows a traceback
+(exit 0 read in full, 1 damaged: the intact part was read, 2 unusable).
+"""
 import contextlib
 import io
 import os
@@ -10,9 +27,9 @@ import subprocess
 import sys
 
 import pytest
-
 from shimmy_ros.bag import bag_info
-from shimmy_ros.report import info_main, main as report_main
+from shimmy_ros.report import info_main
+from shimmy_ros.report import main as report_main
 from shimmy_ros.salvage import MAGIC
 
 SHIMMY = [sys.executable, '-m', 'shimmy_ros.cli']
@@ -21,7 +38,7 @@ COMMANDS = {'info': info_main, 'report': report_main}
 
 @pytest.fixture(scope='module')
 def good(tmp_path_factory):
-    """A real recording: 2 s of `shimmy rig` (several chunks: flushed every 0.2 s)."""
+    """Record 2 s of `shimmy rig`: a real recording (several chunks, flushed every 0.2 s)."""
     out = tmp_path_factory.mktemp('good') / 'run.mcap'
     r = subprocess.run(SHIMMY + ['rig', '--ros-args', '-p', 'duration:=2', '-p',
                                  f'output:={out}', '-p', 'flush_period:=0.2'],

@@ -1,5 +1,23 @@
-"""Outputs that cannot be written: refused before the run; a write that fails during the
-run stops the recording cleanly, keeps what was flushed, and ends the rig with code 1."""
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Outputs that cannot be written.
+
+Refused before the run; a write that fails during the run stops the recording cleanly, keeps what
+was flushed, and ends the rig with code 1.
+"""
 import os
 import resource
 import shutil
@@ -7,9 +25,8 @@ import subprocess
 import sys
 import time
 
-import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-
+import pytest
 from shimmy_ros.bag import bag_info
 from shimmy_ros.plant import PlantNode
 from shimmy_ros.report import load_run
@@ -53,8 +70,8 @@ def test_file_size_limit_stops_the_recording_and_the_rig_says_so(tmp_path):
 def test_disk_full_stops_the_recording_and_the_rig_says_so(tmp_path):
     small = tmp_path / 'small'
     small.mkdir()
-    if shutil.which('mount') is None or subprocess.run(['mount', '-t', 'tmpfs', '-o', 'size=300k', 'tmpfs', str(small)],
-                      capture_output=True).returncode != 0:
+    mount = ['mount', '-t', 'tmpfs', '-o', 'size=300k', 'tmpfs', str(small)]
+    if shutil.which('mount') is None or subprocess.run(mount, capture_output=True).returncode:
         pytest.skip('mount -t tmpfs is not permitted here')
     try:
         out = small / 'x.mcap'

@@ -1,3 +1,17 @@
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
 """The executables through `shimmy`, and `shimmy param` as `ros2 param` does it."""
 import os
 import shutil
@@ -5,9 +19,8 @@ import subprocess
 import sys
 import time
 
-import pytest
-
 from conftest import background
+import pytest
 from shimmy_ros.controller import ControllerNode
 from shimmy_ros.plant import PlantNode
 

@@ -1,7 +1,24 @@
-"""The rig as a distributed ROS system: plant and controller in two network namespaces
-joined by a veth pair (as two hosts would be), over DDS (UDP, no shared memory). And
-private by default: with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST a node in the other
-namespace neither sees nor drives the rig."""
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The rig as a distributed ROS system.
+
+Plant and controller in two network namespaces joined by a veth pair (as two hosts would be), over
+DDS (UDP, no shared memory). And private by default: with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST a
+node in the other namespace neither sees nor drives the rig.
+"""
 import os
 import shutil
 import signal
@@ -9,10 +26,9 @@ import subprocess
 import sys
 import time
 
-import pytest
-
 from conftest import report_json
-from shimmy_ros.model import ShimmyParams, shimmy_eigenvalue
+import pytest
+from shimmy_ros.model import shimmy_eigenvalue, ShimmyParams
 
 SHIMMY = [sys.executable, '-m', 'shimmy_ros.cli']
 LAM = 573.9
@@ -81,7 +97,7 @@ def test_plant_and_controller_on_two_hosts_close_the_loop(two_hosts, tmp_path):
     assert loop['answered'] > 0.5 * (loop['answered'] + loop['missed'])
 
 
-PROBE = r'''
+PROBE = r"""
 import sys, time, rclpy
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -99,7 +115,7 @@ while time.monotonic() < end:
     rclpy.spin_once(n, timeout_sec=0.02)
 print('NODES', sorted(n.get_node_names()))
 print('EFFORT', max(efforts, default=0.0))
-'''
+"""
 
 
 def _probe(ns, path, mode, discovery):

@@ -1,4 +1,19 @@
-"""The closed loop: every state answered, latency counted, lockstep, /clock, determinism.
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The closed loop: every state answered, latency counted, lockstep, /clock, determinism.
 
 The nodes spin under the executor the executables use (``spin.make_executor``: rclpy's
 EventsExecutor here). Figures are checked with wide margins; speed lives in bench/.
@@ -8,16 +23,15 @@ import subprocess
 import sys
 import time
 
+from conftest import Spinner
 import numpy as np
 import pytest
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-
-from conftest import Spinner
 from shimmy_ros.controller import ControllerNode
-from shimmy_ros.model import ShimmyParams, shimmy_eigenvalue
+from shimmy_ros.model import shimmy_eigenvalue, ShimmyParams
 from shimmy_ros.plant import PlantNode
 from shimmy_ros.qos import RECORD_QOS_BEST_EFFORT, RECORD_QOS_RELIABLE
 from shimmy_ros.spin import make_executor

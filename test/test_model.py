@@ -1,3 +1,17 @@
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
 """The model against the seed's numbers, all computed from the nonlinear equations."""
 import math
 
@@ -5,11 +19,10 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
-
 from shimmy_ros.analysis import measure_shimmy
-from shimmy_ros.model import (DELTA, DELTA_DOT, ShimmyParams, Simulator, eigenvalues,
-                              forward_force, linearise,
-                              relaxed_derivatives, shimmy_eigenvalue, simulate)
+from shimmy_ros.model import (DELTA, DELTA_DOT, eigenvalues, forward_force, linearise,
+                              relaxed_derivatives, shimmy_eigenvalue, ShimmyParams, simulate,
+                              Simulator)
 from shimmy_ros.params import BY_NAME
 
 P = ShimmyParams()
@@ -165,11 +178,11 @@ def test_integrator_is_exact_for_the_linear_part_at_any_step():
     assert mode.omega == pytest.approx(lam.imag, abs=2e-3)
 
 
-CORNERS = [dict(v=BY_NAME['v'].max, sigma=BY_NAME['sigma'].min),
-           dict(v=BY_NAME['v'].min, sigma=BY_NAME['sigma'].max),
-           dict(C=BY_NAME['C'].max, sigma=BY_NAME['sigma'].min, k=BY_NAME['k'].max),
-           dict(C=BY_NAME['C'].min, k=BY_NAME['k'].min, m=BY_NAME['m'].min),
-           dict(Izz=BY_NAME['Izz'].min, m=BY_NAME['m'].max, v=BY_NAME['v'].max)]
+CORNERS = [{'v': BY_NAME['v'].max, 'sigma': BY_NAME['sigma'].min},
+           {'v': BY_NAME['v'].min, 'sigma': BY_NAME['sigma'].max},
+           {'C': BY_NAME['C'].max, 'sigma': BY_NAME['sigma'].min, 'k': BY_NAME['k'].max},
+           {'C': BY_NAME['C'].min, 'k': BY_NAME['k'].min, 'm': BY_NAME['m'].min},
+           {'Izz': BY_NAME['Izz'].min, 'm': BY_NAME['m'].max, 'v': BY_NAME['v'].max}]
 
 
 @pytest.mark.parametrize('corner', CORNERS)

@@ -1,19 +1,32 @@
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
 """Plant and controller spun in-process, talking over real topics and parameter services."""
 import math
 
+from conftest import JointProbe
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
-from std_msgs.msg import Float64
-from std_srvs.srv import Trigger
-
-from conftest import JointProbe
 from shimmy_ros.analysis import measure_shimmy
 from shimmy_ros.controller import ControllerNode
-from shimmy_ros.model import ShimmyParams, shimmy_eigenvalue
+from shimmy_ros.model import shimmy_eigenvalue, ShimmyParams
 from shimmy_ros.plant import PlantNode
 from shimmy_ros.qos import RECORD_QOS_BEST_EFFORT
+from std_msgs.msg import Float64
+from std_srvs.srv import Trigger
 
 LAM_CRIT = 114.78
 P = ShimmyParams()
@@ -178,7 +191,7 @@ def test_controller_saturates_and_can_be_disabled(spinner):
     client = spinner.add(JointProbe('test_client', topic='unused'))
     got = []
     client.create_subscription(Float64, 'steer_torque', lambda m: got.append(m.data),
-                             RECORD_QOS_BEST_EFFORT)  # a reliable one would not match
+                               RECORD_QOS_BEST_EFFORT)  # a reliable one would not match
     pub = client.create_publisher(Float64, 'fork_rate', 10)
     spinner.spin_until(lambda: pub.get_subscription_count() > 0, 5.0)
     spinner.spin_for(0.2)

@@ -1,3 +1,17 @@
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
 """The parameter table, the generated YAML file and README table, and start-up overrides."""
 import pathlib
 import subprocess
@@ -5,13 +19,12 @@ import sys
 
 import pytest
 import rclpy
-import yaml
 from rclpy.parameter import Parameter
-
 from shimmy_ros import params as table
 from shimmy_ros.controller import ControllerNode
 from shimmy_ros.model import ShimmyParams
 from shimmy_ros.plant import PlantNode
+import yaml
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 YAML = ROOT / 'config' / 'shimmy.yaml'
@@ -105,7 +118,7 @@ def test_start_up_overrides_integer_accepted(ros):
 
 
 @pytest.mark.parametrize('args, words', [
-    (['-p', 'sigma:=-1.0'], ["sigma:=-1.0", 'sigma']),
+    (['-p', 'sigma:=-1.0'], ['sigma:=-1.0', 'sigma']),
     (['-p', 'tyre_model:=magic'], ["tyre_model:='magic'", 'relaxed']),
     (['-p', 'k:=stiff'], ["k:='stiff'", 'must be a number']),
     (['-p', 'lamda:=500.0'], ['lamda: no such parameter', 'k, v, sigma']),

@@ -1,15 +1,28 @@
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
 """Processes come and go: a controller killed and restarted, SIGTERM, a second plant."""
 import signal
 import subprocess
 import sys
 import time
 
+from conftest import report_json
 import pytest
 from rclpy.parameter import Parameter
-
-from conftest import report_json
 from shimmy_ros.bag import bag_info
-from shimmy_ros.model import ShimmyParams, shimmy_eigenvalue
+from shimmy_ros.model import shimmy_eigenvalue, ShimmyParams
 from shimmy_ros.plant import PlantNode
 from shimmy_ros.recorder import RecorderNode
 

@@ -1,26 +1,39 @@
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
 """Recording to MCAP, read back by two independent readers; replay; killed recorder; report."""
 import os
+from pathlib import Path
 import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
-
-import numpy as np
-import pytest
-import yaml
-from mcap.reader import make_reader
-from rclpy.parameter import Parameter
-from rclpy.parameter_client import AsyncParameterClient
-from std_msgs.msg import Float64
 
 from conftest import report_json
-from shimmy_ros.bag import BagWriter, bag_info, info_text, read_messages
+from mcap.reader import make_reader
+import numpy as np
+import pytest
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+from shimmy_ros.bag import bag_info, BagWriter, info_text, read_messages
 from shimmy_ros.controller import ControllerNode
-from shimmy_ros.model import ShimmyParams, shimmy_eigenvalue
+from shimmy_ros.model import shimmy_eigenvalue, ShimmyParams
 from shimmy_ros.plant import PlantNode
 from shimmy_ros.recorder import RecorderNode
 from shimmy_ros.report import load_run, report_dict, segments
+from std_msgs.msg import Float64
+import yaml
 
 SHIMMY = [sys.executable, '-m', 'shimmy_ros.cli']
 RIG_TOPICS = ['/joint_states', '/fork_rate', '/tyre_force', '/steer_torque']
@@ -28,7 +41,7 @@ RIG_TOPICS = ['/joint_states', '/fork_rate', '/tyre_force', '/steer_torque']
 
 @pytest.fixture(scope='module')
 def rig_file(tmp_path_factory):
-    """A 3 s run of the rig as a user makes it: `shimmy rig` (recorder in its own process)."""
+    """Record a 3 s run of the rig as a user makes it: `shimmy rig` (recorder in a process)."""
     out = tmp_path_factory.mktemp('rig') / 'run.mcap'
     r = subprocess.run(SHIMMY + ['rig', '--ros-args', '-p', 'duration:=3',
                                  '-p', f'output:={out}'],
@@ -278,7 +291,7 @@ def test_replay_of_a_missing_file_is_a_clear_error(tmp_path):
 
 
 def _synthetic(path, n=100, period_ns=5_000_000):
-    """A small recording written with the project's writer: /fork_angle = 0, 1, 2, ..."""
+    """Write a small recording with the project's writer: /fork_angle = 0, 1, 2, ..."""
     import struct
     w = BagWriter(path)
     from shimmy_ros.bag import qos_entry
@@ -326,9 +339,13 @@ def test_recorder_subscribes_to_an_unknown_topic_once_discovery_shows_it(spinner
 
 
 def test_messages_lost_in_transit_are_counted_from_sequence_gaps(tmp_path):
-    """A gap in a publisher's sequence numbers is a loss, named by info, report and JSON;
-    a topic with two publishers (interleaved numbers) is not judged."""
+    """
+    A gap in a publisher's sequence numbers is a loss, named by info, report and JSON.
+
+    A topic with two publishers (interleaved numbers) is not judged.
+    """
     import struct
+
     from shimmy_ros.bag import qos_entry
     path = tmp_path / 'gappy.mcap'
     w = BagWriter(path)

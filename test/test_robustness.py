@@ -1,22 +1,40 @@
-"""Bad input never crashes a node: property-based parameter and message values, and a storm
-of parameter calls from several clients while the loop runs."""
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Bad input never crashes a node.
+
+Property-based parameter and message values, and a storm of parameter calls from several clients
+while the loop runs.
+"""
 import math
 
+from conftest import JointProbe
+from hypothesis import given, HealthCheck, settings
+from hypothesis import strategies as st
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings, strategies as st
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
-from std_msgs.msg import Float64
-
-from conftest import JointProbe
 from shimmy_ros import params as table
-from shimmy_ros.controller import ControllerNode
 from shimmy_ros.bag import BagWriter
+from shimmy_ros.controller import ControllerNode
 from shimmy_ros.plant import PlantNode
 from shimmy_ros.recorder import RecorderNode
 from shimmy_ros.replay import ReplayNode
 from shimmy_ros.rig import RunMonitor
+from std_msgs.msg import Float64
 
 ROWS = list(table.TABLE)   # every parameter of every node
 VALUES = st.one_of(

@@ -1,24 +1,40 @@
-"""The package under the real ROS 2 tools, as a ROS user drives it: colcon build, ros2 run,
-ros2 launch (Python and XML), ros2 param / topic / service, and shimmy param beside them.
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The package under the real ROS 2 tools, as a ROS user drives it.
+
+That is: colcon build, ros2 run, ros2 launch (Python and XML), ros2 param / topic / service,
+and shimmy param beside them.
 
 Needs the `ros2` command line: from ../shared/ros2-jazzy-tools (`.ci/run` installs it into
 the venv when that folder is there) or a ROS 2 Jazzy install. Skipped, with that reason,
 where neither exists.
 """
 import os
+from pathlib import Path
 import re
 import shutil
 import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
-
-import pytest
-import yaml
 
 from conftest import report_json
-from shimmy_ros.model import ShimmyParams, shimmy_eigenvalue
+import pytest
+from shimmy_ros.model import shimmy_eigenvalue, ShimmyParams
+import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
@@ -40,7 +56,7 @@ pytestmark = pytest.mark.skipif(
 
 @pytest.fixture(scope='module')
 def ws(tmp_path_factory):
-    """colcon build of this package; the environment of its sourced install/setup.bash."""
+    """Build this package with colcon; return the environment of its sourced install/setup.bash."""
     top = tmp_path_factory.mktemp('ws')
     env = dict(os.environ)
     env['AMENT_PREFIX_PATH'] = os.pathsep.join(
