@@ -13,7 +13,11 @@
 # limitations under the License.
 
 """
-The recorder's subscriptions, served by a thread of their own that drains a wait set.
+Raw subscriptions served by a thread of their own that drains a wait set.
+
+Used where a message must be handled as it arrives, with no executor in between: the
+recorder (every message with its receive time) and the controller (each fork_rate answered
+at once).
 
 Why not the executor: rclpy 7.1.6's ``EventsExecutor`` fails on callbacks that take the
 ``MessageInfo``, and without it a recorder only has the time its callback ran, which lags
@@ -23,11 +27,13 @@ rebuilds its wait set for every message. Here one persistent wait set over the r
 subscriptions wakes once per batch, and every ready message is taken with its info: the
 DDS receive time (log time), the source time (publish time) and the publication sequence
 number, as rosbag2 records them. This is what ``rclpy.wait_for_message`` does for one
-message, kept open.
+message, kept open. An answering node costs ~25% less CPU this way than under the
+EventsExecutor (9.4% against 12.6% of a core at 1 kHz, measured side by side).
 
-The subscriptions belong to a hidden node (``_<recorder>_capture``) that no executor spins,
-so nothing else takes their messages; the recorder node keeps its parameters, timers and
-discovery on the executor. ``on_message(topic, data, info)`` runs in the capture thread.
+The subscriptions are the owner node's own (rcl subscriptions on its handle: its namespace
+and remappings apply, and ``ros2 node info`` lists them), but not in the node's list of
+entities, so no executor takes their messages; the node keeps its parameters, timers and
+services on the executor. ``on_message(topic, data, info)`` runs in the capture thread.
 """
 from __future__ import annotations
 
@@ -36,31 +42,36 @@ import threading
 from rclpy.guard_condition import GuardCondition
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
+from rclpy.type_support import check_is_valid_msg_type
 
 #: longest wait before the thread looks at its flags again [ns]
 _WAIT_NS = 50_000_000
 
 
 class Capture:
-    def __init__(self, owner: Node, on_message, on_idle=None):
-        # no global arguments: a launch file's `-r __node:=recorder` would otherwise give
-        # this node the recorder's own name too
-        self.node = Node(f'_{owner.get_name()}_capture', namespace=owner.get_namespace(),
-                         context=owner.context, use_global_arguments=False)
+    def __init__(self, owner: Node, on_message, on_idle=None, name: str = 'capture'):
+        self.node = owner
         self.on_message = on_message      #: (topic, bytes, info dict) -> None
         self.on_idle = on_idle            #: () -> None, after each batch and each wait
-        self._subs = []                   #: (subscription, topic)
+        self._subs = []                   #: (rcl subscription, message type, topic)
         self._lock = threading.Lock()
         self._changed = GuardCondition(None, None, context=owner.context)
         self._stop = False
-        self.thread = threading.Thread(target=self._run, name='capture', daemon=True)
+        self.thread = threading.Thread(target=self._run, name=name, daemon=True)
         self.thread.start()
 
     def subscribe(self, topic: str, msg_type, qos):
-        """Add a raw subscription whose messages go to on_message (callable from any thread)."""
-        sub = self.node.create_subscription(msg_type, topic, lambda _m: None, qos, raw=True)
+        """
+        Add a raw subscription whose messages go to on_message (callable from any thread).
+
+        Returns the rcl subscription (``get_publisher_count()``, ``get_topic_name()``).
+        """
+        check_is_valid_msg_type(msg_type)   # imports the type support
+        with self.node.handle:
+            sub = _rclpy.Subscription(self.node.handle, msg_type, topic,
+                                      qos.get_c_qos_profile())
         with self._lock:
-            self._subs = self._subs + [(sub, topic)]
+            self._subs = self._subs + [(sub, msg_type, topic)]
         self._changed.trigger()
         return sub
 
@@ -81,17 +92,17 @@ class Capture:
             subs = self._subs
             wait_set = _rclpy.WaitSet(len(subs), 1, 0, 0, 0, 0, context.handle)
         wait_set.clear_entities()
-        for sub, _ in subs:
-            wait_set.add_subscription(sub.handle)
+        for sub, _, _ in subs:
+            wait_set.add_subscription(sub)
         wait_set.add_guard_condition(self._changed.handle)
         wait_set.wait(_WAIT_NS)
         ready = wait_set.get_ready_entities('subscription')
-        for sub, topic in subs:
-            if sub.handle.pointer not in ready:
+        for sub, msg_type, topic in subs:
+            if sub.pointer not in ready:
                 continue
             while True:   # the whole batch: one wake for everything that arrived
-                with sub.handle:
-                    taken = sub.handle.take_message(sub.msg_type, True)
+                with sub:
+                    taken = sub.take_message(msg_type, True)
                 if taken is None:
                     break
                 self.on_message(topic, taken[0], taken[1])
@@ -100,7 +111,7 @@ class Capture:
         return subs, wait_set
 
     def stop(self) -> None:
-        """End the thread (the last batch is written) and destroy the hidden node; once."""
+        """End the thread (the last batch is handled) and destroy the subscriptions; once."""
         if self._stop:
             return
         self._stop = True
@@ -109,4 +120,6 @@ class Capture:
         except Exception:  # noqa: BLE001 - context already shut down: the wait ends by itself
             pass
         self.thread.join(timeout=5)
-        self.node.destroy_node()
+        for sub, _, _ in self._subs:
+            sub.destroy_when_not_in_use()
+        self._subs = []

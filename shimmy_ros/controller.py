@@ -15,9 +15,14 @@
 """
 Controller node: the damping law T = -lambda * delta_dot of the seed's section 10.
 
-Subscribes ``fork_rate`` [rad/s] and publishes ``steer_torque`` [N m] from within the
-subscription callback (lowest latency: one hop per sample). Parameters ``lambda``
-[N m s/rad], ``torque_limit`` [N m] (saturation), ``enabled``; all live.
+Subscribes ``fork_rate`` [rad/s] and publishes ``steer_torque`` [N m] as each sample
+arrives (lowest latency: one hop per sample). In its own process the samples are taken raw
+by a thread of their own (:class:`shimmy_ros.capture.Capture`), not through the executor:
+at 1 kHz that costs a quarter less CPU, and the executor is left with the parameter
+services. Beside the plant in one process (the composed rig) it answers from the executor
+they share instead: a second thread would have to win the GIL from the plant for every
+sample, which doubles the loop's latency there. Parameters
+``lambda`` [N m s/rad], ``torque_limit`` [N m] (saturation), ``enabled``; all live.
 """
 from __future__ import annotations
 
@@ -27,6 +32,8 @@ import sys
 from rclpy.node import Node
 from std_msgs.msg import Float64
 
+from . import wire
+from .capture import Capture
 from .graph import warn_of_same_name
 from .qos import CONTROL_QOS
 from .ros_params import declare_from_table
@@ -39,31 +46,55 @@ def damping_torque(delta_dot: float, lam: float, torque_limit: float) -> float:
 
 
 class ControllerNode(Node):
-    def __init__(self, node_name: str = 'controller', **kwargs):
+    def __init__(self, node_name: str = 'controller', answer_in_thread: bool = True,
+                 **kwargs):
         super().__init__(node_name, **kwargs)
         self.values = declare_from_table(self, 'controller', self.values_changed)
         self.pub = self.create_publisher(Float64, 'steer_torque', CONTROL_QOS)
-        self.rate_sub = self.create_subscription(Float64, 'fork_rate', self._on_rate,
-                                                 CONTROL_QOS)
         self.bad_msgs = 0
-        warn_of_same_name(self)
         self.handled = 0
+        self.capture = None
+        if answer_in_thread:
+            self.capture = Capture(self, self._on_rate_raw, name='controller')
+            self.rate_sub = self.capture.subscribe('fork_rate', Float64, CONTROL_QOS)
+        else:
+            self.rate_sub = self.create_subscription(
+                Float64, 'fork_rate', lambda data: self._on_rate_raw(None, data, None),
+                CONTROL_QOS, raw=True)
+        warn_of_same_name(self)
         self.get_logger().info(f'controller running: lambda={self.values["lambda"]:g} N m s/rad')
 
     def values_changed(self, changed: dict) -> None:
         self.values.update(changed)
         self.get_logger().info('controller: ' + ', '.join(f'{k}={v}' for k, v in changed.items()))
 
-    def _on_rate(self, msg: Float64) -> None:
-        if not math.isfinite(msg.data):
-            self.bad_msgs += 1
-            self.get_logger().warning(f'ignoring non-finite fork_rate {msg.data!r}',
-                                      throttle_duration_sec=1.0)
+    def _on_rate_raw(self, _topic: str, data: bytes, _info) -> None:
+        """Answer one serialized fork_rate sample."""
+        try:
+            delta_dot = wire.float64_value(data)
+        except ValueError as exc:
+            self._bad(f'ignoring a malformed fork_rate: {exc}')
+            return
+        self.answer(delta_dot)
+
+    def answer(self, delta_dot: float) -> None:
+        """Publish the torque for one fork_rate sample [rad/s]; non-finite ones are ignored."""
+        if not math.isfinite(delta_dot):
+            self._bad(f'ignoring non-finite fork_rate {delta_dot!r}')
             return
         v = self.values
-        T = damping_torque(msg.data, v['lambda'], v['torque_limit']) if v['enabled'] else 0.0
-        self.pub.publish(Float64(data=T))
+        T = damping_torque(delta_dot, v['lambda'], v['torque_limit']) if v['enabled'] else 0.0
+        self.pub.publish(wire.float64(T))
         self.handled += 1
+
+    def _bad(self, text: str) -> None:
+        self.bad_msgs += 1
+        self.get_logger().warning(text, throttle_duration_sec=1.0)
+
+    def destroy_node(self):
+        if self.capture is not None:
+            self.capture.stop()   # its subscription goes before the node does
+        return super().destroy_node()
 
 
 def main(args=None) -> int:

@@ -39,6 +39,17 @@ def float64(value: float) -> bytes:
     return _FLOAT64.pack(ENCAPSULATION, value)
 
 
+def float64_value(data: bytes) -> float:
+    """
+    Read the value of a serialized std_msgs/Float64.
+
+    Either byte order (the encapsulation says which); ValueError if it is not 12 bytes.
+    """
+    if len(data) != 12:
+        raise ValueError(f'a Float64 is 12 bytes, not {len(data)}')
+    return struct.unpack_from('<d' if data[1] & 1 else '>d', data, 4)[0]
+
+
 class JointStateWire:
     """sensor_msgs/JointState with fixed names, empty frame_id and 2-element arrays."""
 

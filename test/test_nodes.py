@@ -206,6 +206,27 @@ def test_controller_saturates_and_can_be_disabled(spinner):
     assert got[2] == 0.0
 
 
+def test_controller_subscription_is_its_own_and_follows_remapping(spinner):
+    """The answering thread's subscription is the node's: graph tools see it, remaps apply."""
+    controller = spinner.add(ControllerNode(
+        namespace='rigA', cli_args=['--ros-args', '-r', 'fork_rate:=rate_in']))
+    client = spinner.add(JointProbe('remap_client', topic='unused'))
+
+    def subscribed():
+        return dict(client.get_subscriber_names_and_types_by_node('controller', '/rigA'))
+    assert spinner.spin_until(lambda: '/rigA/rate_in' in subscribed(), 5.0), subscribed()
+    assert '/rigA/fork_rate' not in subscribed()
+    got = []
+    client.create_subscription(Float64, '/rigA/steer_torque', lambda m: got.append(m.data),
+                               RECORD_QOS_BEST_EFFORT)
+    pub = client.create_publisher(Float64, '/rigA/rate_in', 10)
+    spinner.spin_until(lambda: pub.get_subscription_count() > 0, 5.0)
+    spinner.spin_for(0.2)
+    pub.publish(Float64(data=0.01))
+    assert spinner.spin_until(lambda: got, 3.0)
+    assert got[0] == pytest.approx(-0.01 * controller.values['lambda'])
+
+
 def test_readouts_are_sent_while_subscribed_and_repeat_joint_states(spinner):
     """fork_angle and king_pin_displacement cost a publish only while someone listens."""
     plant = spinner.add(PlantNode())

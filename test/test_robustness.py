@@ -19,6 +19,7 @@ Property-based parameter and message values, and a storm of parameter calls from
 while the loop runs.
 """
 import math
+import threading
 
 from conftest import JointProbe
 from hypothesis import given, HealthCheck, settings
@@ -34,6 +35,7 @@ from shimmy_ros.plant import PlantNode
 from shimmy_ros.recorder import RecorderNode
 from shimmy_ros.replay import ReplayNode
 from shimmy_ros.rig import RunMonitor
+from shimmy_ros.wire import float64_value
 from std_msgs.msg import Float64
 
 ROWS = list(table.TABLE)   # every parameter of every node
@@ -100,9 +102,14 @@ def test_any_message_value_is_used_or_ignored_never_published_non_finite(nodes, 
     plant, controller, _ = nodes
     sent = []
     pub = controller.pub
-    controller.pub = type('P', (), {'publish': lambda self, m: sent.append(m.data)})()
+    me = threading.get_ident()   # not the answers its thread gives the plant's states
+
+    def publish(_self, m):
+        if threading.get_ident() == me:
+            sent.append(float64_value(m))
+    controller.pub = type('P', (), {'publish': publish})()
     try:
-        controller._on_rate(Float64(data=x))     # the controller's input
+        controller.answer(x)     # the controller's input
     finally:
         controller.pub = pub
     assert all(math.isfinite(T) and abs(T) <= controller.values['torque_limit'] for T in sent)
