@@ -38,6 +38,7 @@ services on the executor. ``on_message(topic, data, info)`` runs in the capture 
 from __future__ import annotations
 
 import threading
+import traceback
 
 from rclpy.guard_condition import GuardCondition
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
@@ -81,10 +82,14 @@ class Capture:
         while not self._stop and context.ok():
             try:
                 subs, wait_set = self._take_batch(context, subs, wait_set)
-            except Exception:   # noqa: BLE001 - the context went down under the wait (Ctrl-C)
-                if context.ok():
-                    raise
-                break
+            except Exception:   # noqa: BLE001
+                if not context.ok():
+                    break   # the context went down under the wait (Ctrl-C)
+                # a failing callback must not end the thread (and with it the node's work)
+                self.node.get_logger().error(
+                    f'{self.thread.name} thread: {traceback.format_exc()}',
+                    throttle_duration_sec=1.0)
+                subs = None
 
     def _take_batch(self, context, subs, wait_set):
         """One wait, then every message that is in; returns the (possibly new) wait set."""

@@ -21,10 +21,12 @@ import pytest
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from shimmy_ros.analysis import measure_shimmy
+from shimmy_ros.capture import Capture
 from shimmy_ros.controller import ControllerNode
 from shimmy_ros.model import shimmy_eigenvalue, ShimmyParams
 from shimmy_ros.plant import PlantNode
-from shimmy_ros.qos import RECORD_QOS_BEST_EFFORT
+from shimmy_ros.qos import RECORD_QOS_BEST_EFFORT, RECORD_QOS_RELIABLE
+from shimmy_ros.wire import float64_value
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
@@ -225,6 +227,28 @@ def test_controller_subscription_is_its_own_and_follows_remapping(spinner):
     pub.publish(Float64(data=0.01))
     assert spinner.spin_until(lambda: got, 3.0)
     assert got[0] == pytest.approx(-0.01 * controller.values['lambda'])
+
+
+def test_a_failing_capture_callback_is_logged_and_the_thread_goes_on(spinner):
+    node = spinner.add(JointProbe('capture_host', topic='unused'))
+    got = []
+
+    def on_message(_topic, data, _info):
+        got.append(float64_value(data))
+        if len(got) == 1:
+            raise RuntimeError('a bug in a callback')
+    capture = Capture(node, on_message)
+    try:
+        capture.subscribe('capture_in', Float64, RECORD_QOS_RELIABLE)
+        pub = node.create_publisher(Float64, 'capture_in', RECORD_QOS_RELIABLE)
+        assert spinner.spin_until(lambda: pub.get_subscription_count() > 0, 5.0)
+        pub.publish(Float64(data=1.0))
+        assert spinner.spin_until(lambda: len(got) >= 1, 3.0)
+        pub.publish(Float64(data=2.0))
+        assert spinner.spin_until(lambda: len(got) >= 2, 3.0), 'the thread ended'
+        assert got == [1.0, 2.0] and capture.thread.is_alive()
+    finally:
+        capture.stop()
 
 
 def test_readouts_are_sent_while_subscribed_and_repeat_joint_states(spinner):
