@@ -74,6 +74,20 @@ mode, dur = sys.argv[1], float(sys.argv[2])
 rclpy.init(); ex = EventsExecutor()
 lat, state = [], {'sent': None, 'n': 0}
 nodes = []
+if mode == 'wsecho':   # answers from a wait-set thread, as shimmy controller does
+    import threading
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+    from rclpy.type_support import check_is_valid_msg_type
+    check_is_valid_msg_type(Float64)
+    e = Node('bare_echo'); pe = e.create_publisher(Float64, 'bare_pong', Q)
+    sub = _rclpy.Subscription(e.handle, Float64, 'bare_ping', Q.get_c_qos_profile())
+    ws = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, e.context.handle)
+    def serve():
+        while rclpy.ok():
+            ws.clear_entities(); ws.add_subscription(sub); ws.wait(50_000_000)
+            while (t := sub.take_message(Float64, True)) is not None:
+                pe.publish(t[0])
+    threading.Thread(target=serve, daemon=True).start(); nodes.append(e)
 if mode in ('echo', 'same', 'pingpong'):
     e = Node('bare_echo'); pe = e.create_publisher(Float64, 'bare_pong', Q)
     e.create_subscription(Float64, 'bare_ping', lambda m: pe.publish(m), Q); nodes.append(e)
@@ -108,11 +122,11 @@ print(f'RESULT cpu={(time.process_time() - c0) / el:.4f} n={len(lat)} rate={len(
 """
 
 
-def bare(mode, seconds, echo=False):
+def bare(mode, seconds, echo=False, helper_mode='echo'):
     path = os.path.join(tempfile.gettempdir(), 'shimmy_bench_bare.py')
     with open(path, 'w') as fh:
         fh.write(BARE)
-    helper = subprocess.Popen([PY, path, 'echo', str(seconds + 4)], stdout=subprocess.PIPE,
+    helper = subprocess.Popen([PY, path, helper_mode, str(seconds + 4)], stdout=subprocess.PIPE,
                               text=True) if echo else None
     proc = subprocess.Popen([PY, path, mode, str(seconds)], stdout=subprocess.PIPE, text=True)
     echo_cpu = None
@@ -134,7 +148,8 @@ def bare(mode, seconds, echo=False):
 def bench_bare(seconds):
     print('bare baselines (rclpy EventsExecutor, Fast DDS, best effort keep last 1):')
     b = {'timer': bare('timer', seconds), 'same': bare('same', seconds),
-         'cross': bare('ping', seconds, echo=True), 'pingpong': bare('pingpong', seconds)}
+         'cross': bare('ping', seconds, echo=True), 'pingpong': bare('pingpong', seconds),
+         'cross_ws': bare('ping', seconds, echo=True, helper_mode='wsecho')}
     print(f'  1 kHz timer, nothing else: {100 * b["timer"]["cpu"]:.1f}% of a core')
     print(f'  round trip at 1 kHz, one process: p50 {b["same"]["p50"]:.3f} ms, '
           f'p99 {b["same"]["p99"]:.3f} ms')
@@ -142,7 +157,8 @@ def bench_bare(seconds):
           f'p99 {b["cross"]["p99"]:.3f} ms; CPU of the pinging process (1 kHz timer, '
           f'a publish, an answer taken: the least a plant does) {100 * b["cross"]["cpu"]:.1f}%, '
           f'of the answering one (the least a controller does) '
-          f'{100 * b["cross"]["echo_cpu"]:.1f}%')
+          f'{100 * b["cross"]["echo_cpu"]:.1f}%; answering from a wait-set thread '
+          f'{100 * b["cross_ws"]["echo_cpu"]:.1f}%')
     print(f'  back-to-back round trips, one process: {b["pingpong"]["rate"]:.0f}/s')
     from shimmy_ros.model import linearise, ShimmyParams
     A = linearise(ShimmyParams(k=np.linspace(5000, 100000, 10000))).A
@@ -289,9 +305,10 @@ def bench_separate(seconds, b):
     row('plant CPU (own process)', f'{100 * cpu["plant"]:.0f}% of a core', '< 25%',
         f'bare pinger (timer + publish + answer) {100 * b["cross"]["cpu"]:.1f}%: ratio '
         f'{cpu["plant"] / b["cross"]["cpu"]:.2f}')
+    ws_cpu = b['cross_ws']['echo_cpu']
     row('controller CPU', f'{100 * cpu["controller"]:.0f}% of a core', '< 10%',
-        f'bare answering node {100 * b["cross"]["echo_cpu"]:.1f}%: ratio '
-        f'{cpu["controller"] / b["cross"]["echo_cpu"]:.2f}')
+        f'bare answering node {100 * b["cross"]["echo_cpu"]:.1f}% (EventsExecutor), '
+        f'{100 * ws_cpu:.1f}% (wait-set thread): ratio {cpu["controller"] / ws_cpu:.2f}')
     row('recorder CPU (rig full rate)', f'{100 * cpu["recorder"]:.0f}% of a core', '< 20%')
 
 
