@@ -35,11 +35,13 @@ COMMANDS = {
     'report': ('shimmy_ros.report', 'segments of a run, measured vs model: FILE [--json] '
                '[--plot PNG]'),
     'info': ('shimmy_ros.report:info_main', 'like ros2 bag info: FILE'),
+    'identify': ('shimmy_ros.identify_cli', 'model parameters with confidence from a recording: '
+                 'FILE [--params k,sigma,C] [--json]'),
     'analyze': ('shimmy_ros.analyze', 'eig|sweep|critical|margin|chart|response|tune'),
     'param': ('shimmy_ros.paramcli', 'list|get|set|describe parameters, as ros2 param'),
 }
 #: plain command-line tools (argv without the program name); the rest are ROS executables
-TOOLS = {'param', 'report', 'info', 'analyze'}
+TOOLS = {'param', 'report', 'info', 'analyze', 'identify'}
 
 
 def usage() -> str:

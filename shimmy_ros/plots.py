@@ -205,3 +205,30 @@ def plot_response(t, x, p, lam, path) -> None:
         ax.legend(loc='upper left', fontsize=8)
     fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+def plot_identification(fits, path) -> None:
+    """Measured and fitted delta(t) and y(t), and their residuals, for each fitted stretch."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(4, 1, sharex=True, figsize=(10, 9), constrained_layout=True)
+    ax_d, ax_rd, ax_y, ax_ry = axes
+    for i, f in enumerate(fits):
+        label = ', '.join(f'{n}={e.value:.4g}' for n, e in f.estimates.items())
+        ax_d.plot(f.t, f.measured_delta, '.', color='tab:blue', ms=2,
+                  label='measured' if i == 0 else None)
+        ax_d.plot(f.t, f.fitted_delta, color='k', lw=0.9, label=f'fit: {label}')
+        ax_rd.plot(f.t, f.measured_delta - f.fitted_delta, color='tab:blue', lw=0.6)
+        ax_y.plot(f.t, f.measured_y, '.', color='tab:red', ms=2)
+        ax_y.plot(f.t, f.fitted_y, color='k', lw=0.9)
+        ax_ry.plot(f.t, f.measured_y - f.fitted_y, color='tab:red', lw=0.6)
+    ax_d.set_ylabel('fork angle $\\delta$ [rad]')
+    ax_rd.set_ylabel('$\\delta$ residual [rad]')
+    ax_y.set_ylabel('king-pin displacement y [m]')
+    ax_ry.set_ylabel('y residual [m]')
+    ax_ry.set_xlabel('time from the start of the recording [s]')
+    ax_d.legend(fontsize=8, loc='upper right')
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    ax_d.set_title('shimmy identify: the recording and the identified model')
+    fig.savefig(path, dpi=120)
+    plt.close(fig)

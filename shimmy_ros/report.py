@@ -29,6 +29,7 @@ from __future__ import annotations
 import argparse
 from dataclasses import asdict, dataclass, field
 import json
+import math
 import sys
 from typing import Optional
 
@@ -78,6 +79,10 @@ class RunData:
     #: recording has no steer_torque topic (nothing known about the controller)
     torque_t: Optional[np.ndarray] = None
     torque_seq: Optional[np.ndarray] = None   #: their publication sequence numbers
+    #: the steer joint's effort in each state [N m]: the torque the plant applied in the
+    #: step that led to it (NaN where a state carries no effort)
+    effort: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    topic: str = ''                            #: the joint_states topic read
 
 
 def lost_text(lost: dict, states_before_first: int = 0) -> str:
@@ -140,7 +145,17 @@ def _value(pv):
             4: pv.string_value}.get(pv.type)
 
 
-def load_run(path) -> RunData:
+#: the plant's joint names: lateral (y) and steer (delta)
+JOINTS = ('king_pin_lateral', 'fork_steer')
+
+
+def load_run(path, topic: str = 'joint_states', joints=JOINTS) -> RunData:
+    """
+    Read a recorded run: the states of ``joints`` (lateral, steer) on ``topic``, and more.
+
+    ``topic`` matches the recorded topic's full name or its last part. A state whose names
+    are empty is read by position (lateral first); one without the joints is skipped.
+    """
     from mcap_ros2.decoder import DecoderFactory
     factory = DecoderFactory()
     decoders = {}
@@ -154,6 +169,10 @@ def load_run(path) -> RunData:
         gaps.add(m)
         first_log = m.log_time if first_log is None else min(first_log, m.log_time)
         name = m.topic.rsplit('/', 1)[-1]
+        if m.topic == topic or name == topic.rsplit('/', 1)[-1] and '/' not in topic.strip('/'):
+            name = 'joint_states'
+        elif name == 'joint_states':
+            continue   # another joint_states topic than the one asked for
         if name == 'steer_torque':
             torque_log.append((m.log_time, m.sequence))
             continue
@@ -168,9 +187,17 @@ def load_run(path) -> RunData:
                 if status.name.endswith('control loop'):
                     run.loop = _loop_values(status.values)
         elif name == 'joint_states':
-            if len(msg.position) >= 2:
+            names = list(msg.name)
+            if names:
+                if joints[0] not in names or joints[1] not in names:
+                    continue
+                i, j = names.index(joints[0]), names.index(joints[1])
+            else:
+                i, j = 0, 1
+            if len(msg.position) > max(i, j):
+                effort = msg.effort[j] if len(msg.effort) > j else math.nan
                 rows.append((msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec,
-                             msg.position[0], msg.position[1], m.log_time))
+                             msg.position[i], msg.position[j], m.log_time, effort))
         else:
             node = msg.node.rsplit('/', 1)[-1]
             stamp = msg.stamp.sec * 1_000_000_000 + msg.stamp.nanosec
@@ -206,7 +233,8 @@ def load_run(path) -> RunData:
     if rows:
         arr = np.array(sorted(rows), dtype=float)
         run.t = (arr[:, 0] - run.t0_ns) * 1e-9
-        run.y, run.delta = arr[:, 1], arr[:, 2]
+        run.y, run.delta, run.effort = arr[:, 1], arr[:, 2], arr[:, 4]
+        run.topic = topic
         if any(ch.topic.rsplit('/', 1)[-1] == 'steer_torque'
                for ch in contents.channels.values()):
             # arrival (log) times onto the states' time base, through the states' own log

@@ -1,0 +1,411 @@
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Identifying the rig's model parameters from a recorded run (pure numpy/scipy; no ROS).
+
+The model is the plant's own: :func:`shimmy_ros.model.dynamic_derivatives`, integrated
+over the recorded time base with the recorded torque as input (held over each interval, as
+the plant applies it), by a fixed-step RK4 batched over parameter sets (one batch gives a
+residual and its whole Jacobian). Unknowns: the chosen parameters (as logarithms: positive,
+and scaled alike), the initial dynamic state, and a constant offset in each signal.
+Residuals are ``delta`` and ``y`` scaled by their noise (from the second differences),
+under a soft-L1 loss (a few outliers do not pull the fit). Starts: the linear model's
+shimmy eigenvalue matched to the mode measured in the data over a grid from half to twice
+the defaults (a plain start from the defaults can lock onto a wrong frequency), best few
+refined. Uncertainty: the covariance from the Jacobian at the optimum, scaled by the
+residual; derived figures carry it through their gradient.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import itertools
+import math
+from typing import Optional
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from .analysis import measure_shimmy
+from .model import dynamic_derivatives, DYNAMIC_STATES, eigenvalues, ShimmyParams
+from .stability import margin
+
+#: parameters that can be identified (the model's own) and their default search ranges
+IDENTIFIABLE = ('k', 'v', 'sigma', 'C', 'm', 'Izz', 'e', 'f')
+#: parameters a tyre model does not contain (no side slip: no tyre force, so no C, sigma)
+UNUSED = {'relaxed': (), 'nonholonomic': ('sigma', 'C')}
+#: longest RK4 step [s]: the model's modes are below ~100 1/s at up to twice the defaults
+MAX_STEP = 5e-3
+#: the relative standard error above which a parameter counts as not separated
+SEPARABLE_RSE = 0.05
+#: function evaluations from each start, and to refine the best one
+COARSE_NFEV, REFINE_NFEV = 12, 100
+#: the least noise assumed, relative to a signal's range: a noise-free recording (the
+#: simulated rig's) is fitted to the integrators' agreement (RK4 here, the plant's ETD2RK
+#: at 1 ms: ~3e-7 of the range), not to rounding
+NOISE_FLOOR = 1e-5
+#: RK4 step [s] while the starts are compared
+COARSE_STEP = 0.02
+#: mean squared scaled residual below which a start has found the noise floor
+GOOD_CHI2 = 4.0
+Z95 = 1.959963984540054
+
+
+@dataclass
+class Recording:
+    """One stretch of a run: samples of y [m] and delta [rad], and the torque input [N m]."""
+
+    t: np.ndarray            #: sample times [s]
+    y: np.ndarray
+    delta: np.ndarray
+    torque: np.ndarray       #: torque applied over the interval ending at each sample [N m]
+
+
+@dataclass
+class Estimate:
+    value: float
+    stderr: float
+    ci95: tuple
+
+
+@dataclass
+class Fit:
+    tyre_model: str
+    estimates: dict                      #: {name: Estimate}
+    fixed: dict                          #: {name: value} not estimated
+    correlation: np.ndarray
+    names: list
+    rms_residual: dict                   #: {'delta': rad, 'y': m}
+    cost: float
+    params: ShimmyParams                 #: the model at the estimate
+    n_residuals: int                     #: compared values (delta and y)
+    n_unknowns: int                      #: parameters, initial state and offsets
+    x0: list                             #: estimated initial dynamic state
+    covariance: np.ndarray               #: of the log-parameters
+    warnings: list = field(default_factory=list)
+    derived: dict = field(default_factory=dict)
+    t: Optional[np.ndarray] = None       #: the compared samples, and the fit at them
+    fitted_y: Optional[np.ndarray] = None
+    fitted_delta: Optional[np.ndarray] = None
+    measured_y: Optional[np.ndarray] = None
+    measured_delta: Optional[np.ndarray] = None
+
+
+def noise_sd(x: np.ndarray) -> float:
+    """Estimate white noise's standard deviation from second differences (robust, MAD)."""
+    if len(x) < 5:
+        return float(np.std(x)) or 1.0
+    d2 = np.diff(x, 2)
+    return float(np.median(np.abs(d2 - np.median(d2))) / 0.6745 / math.sqrt(6.0))
+
+
+def held_mean(t: np.ndarray, torque: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """
+    Mean of a held input over each interval between consecutive ``edges``.
+
+    ``torque[j]`` holds over (t[j-1], t[j]] (the first one also before t[0]).
+    """
+    span = np.diff(t)
+    F = np.concatenate([[0.0], np.cumsum(torque[1:] * span)])   # integral up to t[j]
+
+    def integral(x):
+        j = np.clip(np.searchsorted(t, x, side='left'), 1, len(t) - 1)
+        return F[j - 1] + torque[j] * (x - t[j - 1])
+    lo, hi = edges[:-1], edges[1:]
+    width = np.where(hi > lo, hi - lo, 1.0)
+    return (integral(hi) - integral(lo)) / width
+
+
+def blocks(t: np.ndarray, max_step: Optional[float] = None) -> np.ndarray:
+    """
+    Start indices of consecutive blocks of samples, each spanning less than ~max_step.
+
+    The fit compares the model with each block's mean (at its mean time): every sample
+    counts, and a 1 kHz recording costs no more RK4 steps than a 200 Hz one.
+    """
+    max_step = MAX_STEP if max_step is None else max_step
+    starts = [0]
+    for i in range(1, len(t)):
+        if t[i] - t[starts[-1]] >= max_step * 0.999:
+            starts.append(i)
+    return np.array(starts)
+
+
+def simulate_batch(p: ShimmyParams, x0: np.ndarray, t: np.ndarray, torque: np.ndarray,
+                   max_step: Optional[float] = None) -> np.ndarray:
+    """
+    Integrate a batch of models (array fields of ``p``) over the times ``t``.
+
+    ``x0``: (n_dyn, N) initial dynamic states at t[0]; ``torque[i]``: held over (t[i-1],
+    t[i]]. Returns the dynamic states (n_dyn, N, len(t)); NaN where a run blew up.
+    """
+    max_step = MAX_STEP if max_step is None else max_step
+    X = np.array(x0, dtype=float)
+    out = np.empty(X.shape + (len(t),))
+    out[..., 0] = X
+
+    def f(x, T):
+        return np.array(dynamic_derivatives(x, T, p))
+    with np.errstate(all='ignore'):
+        for i in range(1, len(t)):
+            span = t[i] - t[i - 1]
+            n = max(1, int(math.ceil(span / max_step - 1e-9)))
+            h, T = span / n, torque[i]
+            for _ in range(n):
+                k1 = f(X, T)
+                k2 = f(X + 0.5 * h * k1, T)
+                k3 = f(X + 0.5 * h * k2, T)
+                k4 = f(X + h * k3, T)
+                X = X + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            out[..., i] = X
+    return out
+
+
+def _position_rows(tyre_model: str):
+    order = DYNAMIC_STATES[tyre_model]
+    return order.index(0), order.index(2)      # y and delta in the dynamic state
+
+
+class _Problem:
+    """Unknowns theta = [log params..., x0..., offset_y, offset_delta] and their residuals."""
+
+    def __init__(self, rec: Recording, names, fixed: dict, tyre_model: str,
+                 max_step: Optional[float] = None):
+        self.max_step = MAX_STEP if max_step is None else max_step
+        self.names = list(names)
+        self.fixed = dict(fixed)
+        self.tyre_model = tyre_model
+        start = blocks(rec.t, self.max_step)
+        n = np.diff(np.append(start, len(rec.t)))
+
+        def mean(x):
+            return np.add.reduceat(x, start) / n
+        self.t0 = float(rec.t[0])
+        self.t = mean(rec.t) - self.t0
+        self.y, self.delta = mean(rec.y), mean(rec.delta)
+        # the torque between block means: each sample's torque holds over the interval that
+        # ends at it (as the plant applies it), so its mean over (t_c[i-1], t_c[i]] is exact
+        self.torque = np.concatenate([[rec.torque[0]],
+                                      held_mean(rec.t, rec.torque, mean(rec.t))])
+        # residuals in units of the noise of a block mean
+        self.w = np.sqrt(n)
+        self.sd_y = max(noise_sd(rec.y), NOISE_FLOOR * np.ptp(rec.y), 1e-12)
+        self.sd_delta = max(noise_sd(rec.delta), NOISE_FLOOR * np.ptp(rec.delta), 1e-12)
+        self.n_dyn = len(DYNAMIC_STATES[tyre_model])
+        self.rows = _position_rows(tyre_model)
+        self.n_p = len(self.names)
+
+    def params(self, theta: np.ndarray) -> ShimmyParams:
+        """Make the batch of models for theta of shape (n_theta, N)."""
+        values = dict(self.fixed)
+        for i, name in enumerate(self.names):
+            values[name] = np.exp(theta[i])
+        return ShimmyParams(**{**values, 'tyre_model': self.tyre_model})
+
+    def residuals_batch(self, theta: np.ndarray) -> np.ndarray:
+        """(m, N) scaled residuals for N unknown vectors (columns of theta)."""
+        p = self.params(theta)
+        x0 = theta[self.n_p:self.n_p + self.n_dyn]
+        off_y, off_d = theta[-2], theta[-1]
+        X = simulate_batch(p, x0, self.t, self.torque, self.max_step)
+        ry = (X[self.rows[0]] + off_y[:, None] - self.y[None, :]) * (self.w / self.sd_y)
+        rd = (X[self.rows[1]] + off_d[:, None] - self.delta[None, :]) * (self.w / self.sd_delta)
+        r = np.concatenate([rd, ry], axis=1).T
+        return np.where(np.isfinite(r), r, 1e6)
+
+    def theta0(self, values: dict) -> np.ndarray:
+        x0 = np.zeros(self.n_dyn)
+        order = DYNAMIC_STATES[self.tyre_model]
+        k = min(len(self.t), 5)
+        vy = np.polyfit(self.t[:k], self.y[:k], 1)[0] if k >= 2 else 0.0
+        vd = np.polyfit(self.t[:k], self.delta[:k], 1)[0] if k >= 2 else 0.0
+        # the tyre force as if settled (sigma -> 0: Y = -C v_lat / v), so a run that starts
+        # mid-oscillation starts near its real Y
+        p = {**self.fixed, **values}
+        v_lat = -p['v'] * math.sin(self.delta[0]) - p['e'] * vd + vy * math.cos(self.delta[0])
+        Y0 = -p['C'] * v_lat / max(abs(p['v']), 1e-6)
+        start = {0: self.y[0], 1: vy, 2: self.delta[0], 3: vd, 4: Y0}
+        for j, s in enumerate(order):
+            x0[j] = start[s]
+        logs = [math.log(values[n]) for n in self.names]
+        return np.concatenate([logs, x0, [0.0, 0.0]])
+
+    def steps(self, theta: np.ndarray) -> np.ndarray:
+        """Forward-difference steps for each unknown."""
+        h = np.empty_like(theta)
+        h[:self.n_p] = 1e-6
+        scale = np.array([1e-4, 1e-3, 1e-4, 1e-3, 10.0])
+        order = DYNAMIC_STATES[self.tyre_model]
+        h[self.n_p:self.n_p + self.n_dyn] = [scale[s] * 1e-3 for s in order]
+        h[-2:] = [1e-7, 1e-7]
+        return h
+
+
+def _starts(prob: _Problem, defaults: dict, rec: Recording, n_best: int = 3,
+            lam: float = 0.0) -> list:
+    """Parameter values to start from: the linear model's mode matched to the measured one."""
+    mode = measure_shimmy(rec.t - rec.t[0], rec.delta)
+    factors = np.geomspace(0.5, 2.0, 7)
+    combos = list(itertools.product(factors, repeat=len(prob.names)))
+    if len(combos) > 400:
+        rng = np.random.default_rng(0)
+        combos = [tuple(rng.choice(factors, len(prob.names))) for _ in range(400)]
+    cands = [{n: defaults[n] * f for n, f in zip(prob.names, c)} for c in combos]
+    if mode is None or not prob.names:
+        return [dict(defaults)]
+    target = complex(mode.growth, mode.omega)
+    scored = []
+    for c in cands:
+        values = {**prob.fixed, **c, 'tyre_model': prob.tyre_model}
+        try:
+            ev = eigenvalues(ShimmyParams(**values), lam)
+        except (ValueError, np.linalg.LinAlgError):
+            continue
+        osc = [e for e in ev if e.imag > 1.0]
+        if not osc:
+            continue
+        best = min(osc, key=lambda e: abs(e - target))
+        scored.append((abs(best - target) / abs(target), c))
+    scored.sort(key=lambda s: s[0])
+    return [c for _, c in scored[:n_best]] or [dict(defaults)]
+
+
+def fit(rec: Recording, names, fixed: dict, tyre_model: str = 'relaxed',
+        starts: Optional[list] = None, lam: float = 0.0) -> Fit:
+    """
+    Least-squares estimate of ``names`` (the rest from ``fixed``) from one recording.
+
+    ``lam``: the damping gain the recorded torque came from (0: open loop), for matching
+    the starts' linear model to the measured mode; the fit itself uses the recorded torque.
+    """
+    names = list(names)
+    defaults = ShimmyParams().as_dict()
+    fixed = {k: v for k, v in {**defaults, **fixed}.items()
+             if k not in names and k != 'tyre_model'}
+    prob = _Problem(rec, names, fixed, tyre_model)
+    if len(prob.t) < 3 * (prob.n_p + prob.n_dyn + 2):
+        raise ValueError(f'{len(prob.t)} samples (at most one per {MAX_STEP * 1e3:g} ms) are '
+                         f'too few to fit {prob.n_p + prob.n_dyn + 2} unknowns')
+    cache = {}
+
+    def batch(theta):
+        key = (id(prob_now), theta.tobytes())
+        if key not in cache:
+            h = prob_now.steps(theta)
+            cols = np.column_stack([theta] + [theta + h[j] * np.eye(len(theta))[j]
+                                              for j in range(len(theta))])
+            R = prob_now.residuals_batch(cols)
+            J = (R[:, 1:] - R[:, :1]) / h[None, :]
+            cache.clear()
+            cache[key] = (R[:, 0], J)
+        return cache[key]
+
+    def solve(theta0, max_nfev):
+        with np.errstate(over='ignore', invalid='ignore'):
+            return least_squares(lambda th: batch(th)[0], theta0, jac=lambda th: batch(th)[1],
+                                 loss='soft_l1', f_scale=3.0, x_scale='jac', max_nfev=max_nfev,
+                                 method='trf')
+    # a few iterations from each start; the first whose residuals are the noise ends the
+    # search, else the best is refined
+    # the starts are told apart with coarser steps (a quarter of the cost, a bias of ~2%
+    # that the refinement removes)
+    coarse = _Problem(rec, names, fixed, tyre_model, COARSE_STEP)
+    if len(coarse.t) < 3 * (coarse.n_p + coarse.n_dyn + 2):
+        coarse = prob
+    prob_now = coarse
+    tried = []
+    for start in (starts or _starts(prob, {**defaults, **fixed}, rec, lam=lam)):
+        res = solve(coarse.theta0({**defaults, **start}), COARSE_NFEV)
+        tried.append(res)
+        if 2.0 * res.cost / len(res.fun) < GOOD_CHI2:
+            break
+    # refine the best; if its residuals are still far above the noise (a wrong minimum),
+    # the others too, and keep the lowest
+    prob_now = prob
+    best = None
+    for res in sorted(tried, key=lambda r: r.cost):
+        final = solve(res.x, REFINE_NFEV)
+        if best is None or final.cost < best.cost:
+            best = final
+        if 2.0 * best.cost / len(best.fun) < GOOD_CHI2:
+            break
+    theta = best.x
+    r, J = batch(theta)
+    m, n = J.shape
+    dof = max(1, m - n)
+    s2 = float(np.sum(r ** 2) / dof)
+    try:
+        cov = np.linalg.pinv(J.T @ J) * s2
+    except np.linalg.LinAlgError:
+        cov = np.full((n, n), np.nan)
+    cp = cov[:prob.n_p, :prob.n_p]
+    sd = np.sqrt(np.maximum(np.diag(cp), 0.0))
+    with np.errstate(invalid='ignore', divide='ignore'):
+        corr = cp / np.outer(sd, sd)
+    estimates, warnings = {}, []
+    for i, name in enumerate(names):
+        value = math.exp(theta[i])
+        se = value * sd[i]   # d(exp u) = exp(u) du
+        estimates[name] = Estimate(value, se, (value - Z95 * se, value + Z95 * se))
+        if not (sd[i] <= SEPARABLE_RSE):
+            warnings.append(f'{name}: relative standard error {100 * sd[i]:.1f}% '
+                            f'(> {100 * SEPARABLE_RSE:g}%): the data do not pin it down')
+    p = prob.params(theta[:, None])
+    values = {k: (float(np.ravel(v)[0]) if k != 'tyre_model' else v)
+              for k, v in p.as_dict().items()}
+    point = ShimmyParams(**values)
+    n_dyn = prob.n_dyn
+    X = simulate_batch(prob.params(theta[:, None]), theta[prob.n_p:prob.n_p + n_dyn, None],
+                       prob.t, prob.torque)
+    fy = X[prob.rows[0], 0] + theta[-2]
+    fd = X[prob.rows[1], 0] + theta[-1]
+    out = Fit(tyre_model=tyre_model, estimates=estimates, fixed=fixed, correlation=corr,
+              names=names, rms_residual={'delta': float(np.sqrt(np.mean((fd - prob.delta) ** 2))),
+                                         'y': float(np.sqrt(np.mean((fy - prob.y) ** 2)))},
+              cost=float(best.cost), params=point, n_residuals=m, n_unknowns=n,
+              x0=list(theta[prob.n_p:prob.n_p + n_dyn]),
+              covariance=cp, warnings=warnings, t=prob.t + prob.t0, fitted_y=fy,
+              fitted_delta=fd, measured_y=prob.y, measured_delta=prob.delta)
+    if warnings and len(names) > 1:
+        out.warnings.append('parameters this correlated are told apart by a second run at '
+                            'another speed v (or another k), fitted together')
+    out.derived = derived(point, names, cp)
+    return out
+
+
+def bic(f: Fit) -> float:
+    """Bayesian information criterion of a fit: lower is better, fewer unknowns preferred."""
+    return 2.0 * f.cost + f.n_unknowns * math.log(max(2, f.n_residuals))
+
+
+def derived(p: ShimmyParams, names, cov_log: np.ndarray) -> dict:
+    """Eigenvalues and lambda_critical of the identified model, with 95% intervals."""
+    ev = eigenvalues(p)
+    out = {'eigenvalues': [{'re': float(e.real), 'im': float(e.imag)} for e in ev]}
+
+    def lam_crit(q):
+        try:
+            return margin(q).lambda_critical
+        except ValueError:
+            return math.nan
+    lam = lam_crit(p)
+    grad = []
+    for name in names:
+        h = 1e-4
+        grad.append((lam_crit(p.with_(**{name: getattr(p, name) * math.exp(h)})) - lam) / h)
+    g = np.array(grad)
+    se = float(math.sqrt(max(g @ cov_log @ g, 0.0))) if len(g) else 0.0
+    out['lambda_critical'] = {'value': lam, 'stderr': se,
+                              'ci95': [lam - Z95 * se, lam + Z95 * se]}
+    return out

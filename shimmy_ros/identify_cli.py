@@ -1,0 +1,241 @@
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+``shimmy identify FILE.mcap``: the rig's parameters, with confidence, from a recording.
+
+Reads the states (``joint_states``, or ``--topic`` with ``--joints``), the torque input
+(the steer joint's effort; zero where the states carry none), and the parameters the
+recording holds; fits :mod:`shimmy_ros.identification` to each report segment (or to the
+stretch asked for) and prints each estimate with its standard error, 95% interval and
+correlations, and what follows from the identified model. Exit 0; 1 for a damaged file
+(the intact part was used); 2 when nothing can be fitted (no file, no such joints, too few
+samples), with one line saying why.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+
+import numpy as np
+
+from . import identification as ident
+from .bag import UnusableFile
+from .model import ShimmyParams
+from .report import _say_damage, JOINTS, load_run, segments
+
+#: the seed's choice in section 10: lambda = 5 x the critical gain (573.9 N m s/rad)
+TUNE_FACTOR = 5.0
+
+
+def _parse_sets(items) -> dict:
+    out = {}
+    for item in items or []:
+        name, sep, value = item.partition('=')
+        if not sep or name not in ShimmyParams().as_dict() or name == 'tyre_model':
+            raise ValueError(f'--set {item}: expected NAME=VALUE with NAME one of '
+                             f'{", ".join(ident.IDENTIFIABLE)}')
+        out[name] = float(value)
+    return out
+
+
+def _recorded_at(run, t: float) -> dict:
+    """Return the plant parameters the recording says were in force at t (no defaults)."""
+    out = {k: v for (node, k), v in run.initial.items() if node == 'plant'}
+    for ch in run.changes:
+        if ch.t <= t and ch.node == 'plant':
+            out.update(ch.values)
+    return out
+
+
+def _stretches(run, a) -> list:
+    """[(t_start, t_end, recorded plant parameters, lambda, note)] to fit."""
+    segs = segments(run)
+    if a.segment is not None:
+        if not 1 <= a.segment <= len(segs):
+            raise ValueError(f'--segment {a.segment}: the recording has {len(segs)} '
+                             'segments (1 to {})'.format(len(segs)))
+        segs = [segs[a.segment - 1]]
+    out = []
+    for s in segs:
+        t0 = max(s.t_start, a.t_from) if a.t_from is not None else s.t_start
+        t1 = min(s.t_end, a.t_to) if a.t_to is not None else s.t_end
+        if t1 - t0 <= 0:
+            continue
+        out.append((t0, t1, _recorded_at(run, t0), s.parameters.get('lambda', 0.0), s.note))
+    return out
+
+
+def identify_stretch(run, t0, t1, names, recorded, sets, tyre_model, lam=0.0):
+    sel = (run.t >= t0) & (run.t <= t1)
+    torque = np.nan_to_num(run.effort[sel], nan=0.0) if len(run.effort) else \
+        np.zeros(int(sel.sum()))
+    rec = ident.Recording(t=run.t[sel], y=run.y[sel], delta=run.delta[sel], torque=torque)
+    defaults = ShimmyParams().as_dict()
+    fixed, source = {}, {}
+    for name in ident.IDENTIFIABLE:
+        if name in names:
+            continue
+        if name in sets:
+            fixed[name], source[name] = sets[name], '--set'
+        elif name in recorded:
+            fixed[name], source[name] = float(recorded[name]), 'recording'
+        else:
+            fixed[name], source[name] = defaults[name], 'default'
+    models = ('relaxed', 'nonholonomic') if tyre_model == 'auto' else (tyre_model,)
+    fits = {}
+    for model in models:
+        use = [n for n in names if n not in ident.UNUSED[model]]
+        fits[model] = ident.fit(rec, use, fixed, model, lam=lam)
+    # the data's verdict: the lower information criterion (no side slip has one unknown,
+    # sigma, fewer, so a relaxed fit must be clearly better to win)
+    best = min(fits, key=lambda m: ident.bic(fits[m]))
+    return fits, best, source, rec
+
+
+def segment_dict(t0, t1, fit, source, others) -> dict:
+    d = {'t_start': t0, 't_end': t1, 'tyre_model': fit.tyre_model,
+         'estimates': {n: {'value': e.value, 'stderr': e.stderr, 'ci95': list(e.ci95)}
+                       for n, e in fit.estimates.items()},
+         'fixed': {n: v for n, v in fit.fixed.items() if n in ident.IDENTIFIABLE},
+         'fixed_from': {n: source[n] for n in fit.fixed if n in source},
+         'correlation': {'names': fit.names,
+                         'matrix': [[None if not math.isfinite(x) else float(x) for x in row]
+                                    for row in np.atleast_2d(fit.correlation)]},
+         'rms_residual': fit.rms_residual,
+         'derived': fit.derived, 'warnings': fit.warnings}
+    lc = fit.derived['lambda_critical']
+    d['derived']['lambda_tuned'] = {'factor': TUNE_FACTOR, 'value': TUNE_FACTOR * lc['value'],
+                                    'ci95': [TUNE_FACTOR * x for x in lc['ci95']]}
+    if others:
+        d['tyre_models'] = {m: {'rms_residual': f.rms_residual, 'bic': ident.bic(f)}
+                            for m, f in others.items()}
+    return d
+
+
+def text(d: dict) -> str:
+    lines = [f'segment {d["t_start"]:.3f}-{d["t_end"]:.3f} s, {d["tyre_model"]} tyre:']
+    for n, e in d['estimates'].items():
+        rse = e['stderr'] / e['value'] if e['value'] else math.nan
+        lines.append(f'  {n:<6} = {e["value"]:.6g} +/- {e["stderr"]:.3g} ({100 * rse:.2f}%), '
+                     f'95% [{e["ci95"][0]:.6g}, {e["ci95"][1]:.6g}]')
+    fixed = ', '.join(f'{n}={v:g} ({d["fixed_from"].get(n, "")})' for n, v in d['fixed'].items())
+    lines.append(f'  fixed: {fixed}')
+    c = d['correlation']
+    if len(c['names']) > 1:
+        lines.append('  correlation: ' + '; '.join(
+            f'{a}-{b} {c["matrix"][i][j]:+.3f}' for i, a in enumerate(c['names'])
+            for j, b in enumerate(c['names']) if j > i and c['matrix'][i][j] is not None))
+    r = d['rms_residual']
+    lines.append(f'  rms residual: delta {r["delta"]:.3g} rad, y {r["y"]:.3g} m')
+    for m, f in d.get('tyre_models', {}).items():
+        lines.append(f'    {m:<12} rms delta {f["rms_residual"]["delta"]:.3g} rad, y '
+                     f'{f["rms_residual"]["y"]:.3g} m')
+    osc = [e for e in d['derived']['eigenvalues'] if e['im'] > 0]
+    if osc:
+        s = max(osc, key=lambda e: e['re'])
+        lines.append(f'  shimmy mode {s["re"]:+.4f} {s["im"]:+.4f}i 1/s '
+                     f'({s["im"] / (2 * math.pi):.3f} Hz)')
+    lc = d['derived']['lambda_critical']
+    lines.append(f'  lambda_critical = {lc["value"]:.5g} N m s/rad, 95% '
+                 f'[{lc["ci95"][0]:.5g}, {lc["ci95"][1]:.5g}]')
+    lt = d['derived']['lambda_tuned']
+    lines.append(f'  damping for {lt["factor"]:g} x critical (shimmy analyze tune --factor '
+                 f'{lt["factor"]:g}): lambda = {lt["value"]:.5g}, 95% [{lt["ci95"][0]:.5g}, '
+                 f'{lt["ci95"][1]:.5g}]')
+    for w in d['warnings']:
+        lines.append(f'  WARNING: {w}')
+    return '\n'.join(lines)
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    ap = argparse.ArgumentParser(prog='shimmy identify', description='Model parameters, with '
+                                 'confidence, from a recording')
+    ap.add_argument('file')
+    ap.add_argument('--params', default='k,sigma,C', help='parameters to estimate '
+                    f'(default k,sigma,C; any of {",".join(ident.IDENTIFIABLE)})')
+    ap.add_argument('--set', action='append', metavar='NAME=VALUE',
+                    help="a parameter not estimated (over the recording's and the default)")
+    ap.add_argument('--from', dest='t_from', type=float, help='start of the stretch [s]')
+    ap.add_argument('--to', dest='t_to', type=float, help='end of the stretch [s]')
+    ap.add_argument('--segment', type=int, help="one of the report's segments (1, 2, ...)")
+    ap.add_argument('--topic', default='joint_states', help='sensor_msgs/JointState topic')
+    ap.add_argument('--joints', default=','.join(JOINTS), metavar='LATERAL,STEER',
+                    help=f'joint names of y and delta (default {",".join(JOINTS)})')
+    ap.add_argument('--tyre-model', default='relaxed',
+                    choices=('relaxed', 'nonholonomic', 'auto'))
+    ap.add_argument('--json', action='store_true')
+    ap.add_argument('--plot', metavar='FILE.png')
+    a = ap.parse_args(argv)
+    try:
+        names = [n.strip() for n in a.params.split(',') if n.strip()]
+        bad = [n for n in names if n not in ident.IDENTIFIABLE]
+        if bad or not names:
+            raise ValueError(f'--params {a.params}: not model parameters: '
+                             f'{", ".join(bad) or "none given"} (any of '
+                             f'{", ".join(ident.IDENTIFIABLE)})')
+        sets = _parse_sets(a.set)
+        joints = tuple(j.strip() for j in a.joints.split(','))
+        if len(joints) != 2:
+            raise ValueError(f'--joints {a.joints}: expected LATERAL,STEER')
+        run = load_run(a.file, topic=a.topic, joints=joints)
+    except (UnusableFile, OSError, ValueError) as exc:
+        print(f'shimmy identify: {a.file}: {exc}', file=sys.stderr)
+        return 2
+    damaged = _say_damage('identify', a.file, run.damage, run.first_log_ns)
+    if len(run.t) < 10:
+        print(f'shimmy identify: {a.file}: {len(run.t)} states of joints {joints[0]}, '
+              f'{joints[1]} on {a.topic}: too few to fit', file=sys.stderr)
+        return 2
+    out = {'file': str(a.file), 'tyre_model': a.tyre_model, 'segments': []}
+    try:
+        stretches = _stretches(run, a)
+        fits = []
+        for t0, t1, recorded, lam, _note in stretches:
+            try:
+                fs, best, source, rec = identify_stretch(run, t0, t1, names, recorded, sets,
+                                                         a.tyre_model, lam)
+            except ValueError as exc:
+                print(f'shimmy identify: segment {t0:.3f}-{t1:.3f} s: {exc}', file=sys.stderr)
+                continue
+            others = fs if len(fs) > 1 else None
+            out['segments'].append(segment_dict(t0, t1, fs[best], source, others))
+            fits.append(fs[best])
+    except ValueError as exc:
+        print(f'shimmy identify: {a.file}: {exc}', file=sys.stderr)
+        return 2
+    if not out['segments']:
+        print(f'shimmy identify: {a.file}: no segment could be fitted', file=sys.stderr)
+        return 2
+    if a.tyre_model == 'auto':
+        out['tyre_model'] = out['segments'][0]['tyre_model']
+    if a.json:
+        print(json.dumps(out, indent=2))
+    else:
+        print(f'{a.file}: {len(run.t)} states; estimating {", ".join(names)}')
+        for d in out['segments']:
+            print(text(d))
+    if a.plot:
+        from .plots import plot_identification
+        plot_identification(fits, a.plot)
+        if not a.json:
+            print(f'plot written to {a.plot}')
+    return 1 if damaged else 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

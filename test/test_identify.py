@@ -1,0 +1,201 @@
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+"""
+shimmy identify: parameters with confidence from recordings made by the plant's own code.
+
+Recordings come from :class:`shimmy_ros.model.Simulator` (what the plant node steps) at
+1 kHz, with Gaussian noise of 1% of each signal's amplitude added to the positions, as a
+rig's sensors would give them; the CLI tests write them as MCAP with the project's writer.
+"""
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from shimmy_ros import identification as ident
+from shimmy_ros.bag import BagWriter, qos_entry
+from shimmy_ros.model import shimmy_eigenvalue, ShimmyParams, Simulator
+from shimmy_ros.wire import JointStateWire
+
+NAMES = ['k', 'sigma', 'C']
+
+
+def simulate_run(p, seconds=4.0, delta0=0.01, lam=0.0, noise=0.01, seed=0, rate=250.0):
+    """(t, y, delta, torque) as the plant publishes them, decimated to rate, with noise."""
+    sim = Simulator(p, dt=1e-3, delta0=delta0)
+    rows, T = [], 0.0
+    for _ in range(int(round(seconds / 1e-3))):
+        state = sim.step(T)
+        rows.append((sim.time, state[0], state[2], T))
+        T = -lam * state[3]   # the controller's answer, applied in the next step
+    a = np.array(rows)
+    every = int(round(1000.0 / rate))
+    a = a[every - 1::every]
+    rng = np.random.default_rng(seed)
+    y = a[:, 1] + noise * 0.5 * np.ptp(a[:, 1]) * rng.standard_normal(len(a))
+    d = a[:, 2] + noise * 0.5 * np.ptp(a[:, 2]) * rng.standard_normal(len(a))
+    return a[:, 0], y, d, a[:, 3]
+
+
+def write_mcap(path, t, y, delta, torque, names=('king_pin_lateral', 'fork_steer')):
+    w = BagWriter(path)
+    w.add_topic('/joint_states', 'sensor_msgs/msg/JointState', [qos_entry(1, 1000, 1, 2)])
+    wire = JointStateWire(list(names))
+    t0 = 1_700_000_000_000_000_000
+    for ti, yi, di, Ti in zip(t, y, delta, torque):
+        ns = t0 + int(round(ti * 1e9))
+        data = wire.pack(ns // 10**9, ns % 10**9, [yi, di], [0.0, 0.0], [0.0, Ti])
+        w.write('/joint_states', data, ns, ns)
+    w.close()
+
+
+def identify(*args):
+    out = subprocess.run([sys.executable, '-m', 'shimmy_ros.identify_cli', *map(str, args)],
+                         capture_output=True, text=True, timeout=300)
+    return out
+
+
+def periods(p, seconds):
+    """Periods of the shimmy mode the run shows: until it has decayed to 5%, if it does."""
+    s = complex(shimmy_eigenvalue(p))
+    if s.real < 0:
+        seconds = min(seconds, math.log(20.0) / -s.real)
+    return seconds * s.imag / (2 * math.pi)
+
+
+def test_randomised_rigs_true_values_in_their_intervals_and_within_2_percent():
+    rng = np.random.default_rng(20261213)
+    inside, trials = dict.fromkeys(NAMES, 0), 0
+    for trial in range(10):
+        true = {n: ShimmyParams().as_dict()[n] * float(np.exp(rng.uniform(-0.4, 0.4)))
+                for n in NAMES}
+        p = ShimmyParams(**true)
+        # the oscillation ends near 0.05 rad, whether it grows or decays (a linear regime)
+        growth = complex(shimmy_eigenvalue(p)).real
+        delta0 = min(0.02, 0.05 * math.exp(-4.0 * growth))
+        t, y, d, T = simulate_run(p, delta0=delta0, seed=trial, rate=1000.0)   # plant rate
+        f = ident.fit(ident.Recording(t, y, d, T), NAMES, {})
+        trials += 1
+        for n in NAMES:
+            e = f.estimates[n]
+            inside[n] += e.ci95[0] <= true[n] <= e.ci95[1]
+            if periods(p, t[-1] - t[0]) >= 3:
+                assert abs(e.value / true[n] - 1) < 0.02, (trial, n, e.value, true[n])
+    assert trials >= 8
+    for n in NAMES:
+        assert inside[n] >= 0.9 * trials, (n, inside[n], trials)
+
+
+def test_the_issue_case_found_from_no_initial_guess():
+    # a plain start from the defaults fits the wrong frequency here
+    true = {'k': 72000.0, 'sigma': 0.25, 'C': 45000.0}
+    t, y, d, T = simulate_run(ShimmyParams(v=12.0, **true))
+    f = ident.fit(ident.Recording(t, y, d, T), NAMES, {'v': 12.0})
+    for n in NAMES:
+        assert f.estimates[n].value == pytest.approx(true[n], rel=0.002)
+    assert np.min(np.abs(f.correlation[np.triu_indices(3, 1)])) > 0.95
+
+
+def test_resampled_with_a_gap_and_starting_mid_oscillation():
+    true = {'k': 65000.0, 'sigma': 0.25, 'C': 45000.0}   # grows at 0.47 1/s
+    p = ShimmyParams(**true)
+    t, y, d, T = simulate_run(p, seconds=6.0, delta0=0.003, rate=1000.0, seed=3)
+    keep = (t >= 1.23) & ~((t > 3.0) & (t < 3.2))        # mid-oscillation, a 0.2 s gap
+    t, y, d, T = t[keep], y[keep], d[keep], T[keep]
+    grid = np.arange(t[0], t[-1], 1 / 250.0)               # resampled to 250 Hz
+    grid = grid[~((grid > 3.0) & (grid < 3.2))]
+    f = ident.fit(ident.Recording(grid, np.interp(grid, t, y), np.interp(grid, t, d),
+                                  np.interp(grid, t, T)), NAMES, {})
+    for n in NAMES:
+        e = f.estimates[n]
+        assert abs(e.value / true[n] - 1) < 0.02, (n, e.value)
+        assert e.ci95[0] <= true[n] <= e.ci95[1] or abs(e.value / true[n] - 1) < 0.005
+
+
+def test_little_signal_gives_wide_intervals_and_the_warning_not_false_precision():
+    p = ShimmyParams()
+    # damped at 5 x the critical gain it decays in ~0.2 s; 0.5 s of it, noisy
+    t, y, d, T = simulate_run(p, seconds=0.5, lam=573.9, seed=5, noise=0.1, rate=1000.0)
+    f = ident.fit(ident.Recording(t, y, d, T), NAMES, {}, lam=573.9)
+    assert f.warnings, 'no separability warning'
+    rse = {n: e.stderr / e.value for n, e in f.estimates.items()}
+    assert max(rse.values()) > ident.SEPARABLE_RSE, rse
+    for n in NAMES:   # wide, but honest: the truth inside
+        e = f.estimates[n]
+        assert e.ci95[0] <= getattr(p, n) <= e.ci95[1], (n, e)
+        assert (rse[n] > ident.SEPARABLE_RSE) == any(w.startswith(f'{n}:') for w in f.warnings)
+
+
+def test_cli_json_shape_and_what_follows(tmp_path):
+    true = {'k': 72000.0, 'sigma': 0.25, 'C': 45000.0}
+    p = ShimmyParams(**true)
+    path = tmp_path / 'rig.mcap'
+    write_mcap(path, *simulate_run(p, seed=7))
+    out = identify(path, '--json')
+    assert out.returncode == 0, out.stderr
+    d = json.loads(out.stdout)
+    assert d['file'] == str(path) and d['tyre_model'] == 'relaxed'
+    seg = d['segments'][0]
+    assert set(seg['estimates']) == set(NAMES)
+    for n in NAMES:
+        e = seg['estimates'][n]
+        assert set(e) == {'value', 'stderr', 'ci95'}
+        assert e['value'] == pytest.approx(true[n], rel=0.02)
+    assert seg['fixed']['v'] == 10.0 and seg['fixed_from']['v'] == 'default'
+    assert seg['correlation']['names'] == NAMES
+    assert np.array(seg['correlation']['matrix']).shape == (3, 3)
+    assert set(seg['rms_residual']) == {'delta', 'y'}
+    lc = seg['derived']['lambda_critical']
+    from shimmy_ros.stability import margin
+    exact = margin(p).lambda_critical
+    assert lc['ci95'][0] - 0.01 * exact <= exact <= lc['ci95'][1] + 0.01 * exact
+    assert lc['value'] == pytest.approx(exact, rel=0.02)
+    assert {'re', 'im'} <= set(seg['derived']['eigenvalues'][0])
+    text = identify(path, '--set', 'v=10')
+    assert text.returncode == 0 and 'lambda_critical' in text.stdout
+    assert 'v=10 (--set)' in text.stdout
+
+
+def test_no_slip_recording_is_told_apart_by_auto(tmp_path):
+    p = ShimmyParams(tyre_model='nonholonomic', k=20000.0, v=5.0)   # grows at 1.18 1/s
+    path = tmp_path / 'noslip.mcap'
+    write_mcap(path, *simulate_run(p, seconds=2.5, delta0=0.002, seed=11))
+    out = identify(path, '--tyre-model', 'auto', '--set', 'v=5', '--json')
+    assert out.returncode == 0, out.stderr
+    seg = json.loads(out.stdout)['segments'][0]
+    assert seg['tyre_model'] == 'nonholonomic', seg['tyre_models']
+    assert set(seg['tyre_models']) == {'relaxed', 'nonholonomic'}
+    assert set(seg['estimates']) == {'k'}   # no tyre force: no C, no sigma to estimate
+    assert seg['estimates']['k']['value'] == pytest.approx(20000.0, rel=0.02)
+
+
+def test_bad_input_is_one_line_and_exit_2(tmp_path):
+    path = tmp_path / 'other.mcap'
+    t, y, d, T = simulate_run(ShimmyParams(), seconds=1.0)
+    write_mcap(path, t, y, d, T, names=('a', 'b'))
+    out = identify(path)
+    assert out.returncode == 2 and len(out.stderr.strip().splitlines()) == 1, out.stderr
+    assert 'king_pin_lateral' in out.stderr
+    ok = identify(path, '--joints', 'a,b', '--json')          # named as they are: it fits
+    assert ok.returncode == 0, ok.stderr
+    short = tmp_path / 'short.mcap'
+    write_mcap(short, t[:8], y[:8], d[:8], T[:8])
+    out = identify(short)
+    assert out.returncode == 2 and 'too few' in out.stderr
+    out = identify(tmp_path / 'missing.mcap')
+    assert out.returncode == 2 and len(out.stderr.strip().splitlines()) == 1
+    out = identify(path, '--params', 'k,lamda')
+    assert out.returncode == 2 and 'lamda' in out.stderr
