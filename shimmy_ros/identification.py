@@ -56,9 +56,16 @@ COARSE_NFEV, REFINE_NFEV = 12, 100
 #: at 1 ms: ~3e-7 of the range), not to rounding
 NOISE_FLOOR = 1e-5
 #: RK4 step [s] while the starts are compared
-COARSE_STEP = 0.02
-#: mean squared scaled residual below which a start has found the noise floor
-GOOD_CHI2 = 4.0
+COARSE_STEP = 0.01
+#: the range searched, relative to each parameter's default (Table 1)
+BOUNDS = (0.25, 4.0)
+#: mean squared scaled residual below which a fit has found the noise floor, and below
+#: which a coarse one (biased by its longer steps) is near the optimum
+GOOD_CHI2, COARSE_GOOD_CHI2 = 4.0, 50.0
+#: residual (in noise units) beyond which the soft-L1 loss treats it as an outlier
+F_SCALE = 3.0
+#: relative cost change that ends the polish with the fine steps
+POLISH_FTOL = 1e-6
 Z95 = 1.959963984540054
 
 
@@ -311,13 +318,26 @@ def fit(rec: Recording, names, fixed: dict, tyre_model: str = 'relaxed',
             cache[key] = (R[:, 0], J)
         return cache[key]
 
-    def solve(theta0, max_nfev):
+    # the parameters stay within BOUNDS x their defaults: outside them no rig is meant,
+    # and RK4 at these steps stops being stable (sigma -> 0 makes the tyre lag stiff)
+    n_theta = prob.n_p + prob.n_dyn + 2
+    lo, hi = np.full(n_theta, -np.inf), np.full(n_theta, np.inf)
+    for i, name in enumerate(names):
+        lo[i] = math.log(defaults[name] * BOUNDS[0])
+        hi[i] = math.log(defaults[name] * BOUNDS[1])
+
+    def solve(theta0, max_nfev, loss='soft_l1', ftol=1e-8, w=1.0):
+        theta0 = np.clip(theta0, lo + 1e-9, hi - 1e-9)
         with np.errstate(over='ignore', invalid='ignore'):
-            return least_squares(lambda th: batch(th)[0], theta0, jac=lambda th: batch(th)[1],
-                                 loss='soft_l1', f_scale=3.0, x_scale='jac', max_nfev=max_nfev,
-                                 method='trf')
-    # a few iterations from each start; the first whose residuals are the noise ends the
-    # search, else the best is refined
+            return least_squares(lambda th: w * batch(th)[0],
+                                 theta0, jac=lambda th: np.atleast_2d(w).T * batch(th)[1],
+                                 loss=loss, f_scale=F_SCALE, x_scale='jac', max_nfev=max_nfev,
+                                 method='trf', bounds=(lo, hi), ftol=ftol)
+
+    def robust_weights(theta):
+        """sqrt(rho'(z)) of the soft-L1 loss at theta: an outlier's weight is small."""
+        r0 = batch(theta)[0]
+        return (1.0 + (r0 / F_SCALE) ** 2) ** -0.25
     # the starts are told apart with coarser steps (a quarter of the cost, a bias of ~2%
     # that the refinement removes)
     coarse = _Problem(rec, names, fixed, tyre_model, COARSE_STEP)
@@ -326,22 +346,34 @@ def fit(rec: Recording, names, fixed: dict, tyre_model: str = 'relaxed',
     prob_now = coarse
     tried = []
     for start in (starts or _starts(prob, {**defaults, **fixed}, rec, lam=lam)):
-        res = solve(coarse.theta0({**defaults, **start}), COARSE_NFEV)
+        # plain least squares far from the optimum (a robust loss treats every residual
+        # as an outlier there and crawls)
+        res = solve(coarse.theta0({**defaults, **start}), COARSE_NFEV, 'linear')
         tried.append(res)
-        if 2.0 * res.cost / len(res.fun) < GOOD_CHI2:
-            break
-    # refine the best; if its residuals are still far above the noise (a wrong minimum),
-    # the others too, and keep the lowest
-    prob_now = prob
+        if 2.0 * res.cost / len(res.fun) < COARSE_GOOD_CHI2:
+            break   # near the optimum: the coarse steps' bias is all that is left
+    # refine the best, converged with the coarse steps and then polished with the fine
+    # ones; if its residuals are still far above the noise (a wrong minimum), the others
+    # too, and keep the lowest
     best = None
     for res in sorted(tried, key=lambda r: r.cost):
-        final = solve(res.x, REFINE_NFEV)
-        if best is None or final.cost < best.cost:
-            best = final
-        if 2.0 * best.cost / len(best.fun) < GOOD_CHI2:
+        prob_now = coarse
+        near = solve(res.x, REFINE_NFEV) if coarse is not prob else res
+        prob_now = prob
+        # the polish: least squares weighted by the robust loss's weights where it
+        # starts (one reweighting step: a robust loss itself crawls here, 23 evaluations
+        # against 4); from near the optimum a cost change of 1e-6 is a parameter change
+        # of well under a tenth of its standard error
+        w = robust_weights(near.x)
+        final = solve(near.x, REFINE_NFEV, 'linear', POLISH_FTOL, w)
+        if best is None or final.cost < best[0].cost:
+            best = (final, w)
+        if 2.0 * best[0].cost / len(best[0].fun) < GOOD_CHI2:
             break
+    best, w = best
     theta = best.x
     r, J = batch(theta)
+    r, J = w * r, np.atleast_2d(w).T * J
     m, n = J.shape
     dof = max(1, m - n)
     s2 = float(np.sum(r ** 2) / dof)

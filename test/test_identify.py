@@ -125,6 +125,17 @@ def test_resampled_with_a_gap_and_starting_mid_oscillation():
         assert e.ci95[0] <= true[n] <= e.ci95[1] or abs(e.value / true[n] - 1) < 0.005
 
 
+def test_a_few_outliers_and_constant_offsets_do_not_pull_the_fit():
+    true = {'k': 72000.0, 'sigma': 0.25, 'C': 45000.0}
+    t, y, d, T = simulate_run(ShimmyParams(v=12.0, **true), rate=1000.0, seed=13)
+    y, d = y + 0.002, d - 0.003                     # sensors zeroed off the straight run
+    spikes = np.random.default_rng(1).choice(len(t), 12, replace=False)
+    d[spikes] += 20 * np.ptp(d)                     # a few wild samples
+    f = ident.fit(ident.Recording(t, y, d, T), NAMES, {'v': 12.0})
+    for n in NAMES:
+        assert f.estimates[n].value == pytest.approx(true[n], rel=0.01), n
+
+
 def test_little_signal_gives_wide_intervals_and_the_warning_not_false_precision():
     p = ShimmyParams()
     # damped at 5 x the critical gain it decays in ~0.2 s; 0.5 s of it, noisy

@@ -1,0 +1,70 @@
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+"""
+Benchmark: shimmy identify's fit on a 10 s recording at 1 kHz, three parameters.
+
+    .venv/bin/python bench/bench_identify.py [--seconds 10]
+
+The recording comes from the plant's Simulator (1 kHz, k=72000, sigma=0.25, C=45000,
+v=12, a growing shimmy) with 1% noise. Printed beside a bare scipy solve_ivp of the same
+run (RK45, the same model function), measured in the same process: the ratio holds on a
+noisy machine. Target (issue 10): under 5 s.
+"""
+import argparse
+import math
+import time
+
+import numpy as np
+from scipy.integrate import solve_ivp
+from shimmy_ros import identification as ident
+from shimmy_ros.model import relaxed_derivatives, shimmy_eigenvalue, ShimmyParams, Simulator
+
+
+def recording(p, seconds, noise=0.01, seed=1):
+    growth = complex(shimmy_eigenvalue(p)).real
+    sim = Simulator(p, dt=1e-3, delta0=min(0.02, 0.05 * math.exp(-seconds * growth)))
+    rows = []
+    for _ in range(int(round(seconds * 1000))):
+        s = sim.step(0.0)
+        rows.append((sim.time, s[0], s[2]))
+    a = np.array(rows)
+    rng = np.random.default_rng(seed)
+    y = a[:, 1] + noise * 0.5 * np.ptp(a[:, 1]) * rng.standard_normal(len(a))
+    d = a[:, 2] + noise * 0.5 * np.ptp(a[:, 2]) * rng.standard_normal(len(a))
+    return ident.Recording(a[:, 0], y, d, np.zeros(len(a))), sim
+
+
+if __name__ == '__main__':
+    ap = argparse.ArgumentParser()
+    ap.add_argument('--seconds', type=float, default=10.0)
+    a = ap.parse_args()
+    true = {'k': 72000.0, 'sigma': 0.25, 'C': 45000.0}
+    p = ShimmyParams(v=12.0, **true)
+    rec, sim = recording(p, a.seconds)
+    t0 = time.perf_counter()
+    sol = solve_ivp(lambda t, x: relaxed_derivatives(x, 0.0, p), (0.0, a.seconds),
+                    [0.0, 0.0, float(rec.delta[0]), 0.0, 0.0], rtol=1e-8, atol=1e-10,
+                    t_eval=rec.t)
+    bare = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    f = ident.fit(rec, list(true), {'v': 12.0})
+    took = time.perf_counter() - t0
+    print(f'recording: {a.seconds:g} s at 1 kHz ({len(rec.t)} states), 1% noise')
+    print(f'  bare solve_ivp of the same run (RK45, rtol 1e-8): {bare:.2f} s '
+          f'({sol.nfev} model calls)')
+    print(f'  shimmy identify fit, k, sigma, C: {took:.2f} s   [target < 5 s]   '
+          f'ratio to the bare solve_ivp {took / bare:.1f}')
+    for n, e in f.estimates.items():
+        print(f'    {n} = {e.value:.6g} +/- {e.stderr:.3g} (true {true[n]:g}, '
+              f'error {100 * (e.value / true[n] - 1):+.3f}%)')
