@@ -39,7 +39,7 @@ from scipy.optimize import least_squares
 
 from .analysis import measure_shimmy
 from .model import dynamic_derivatives, DYNAMIC_STATES, eigenvalues, ShimmyParams
-from .stability import margin
+from .stability import crossings, margin, SEARCH_RANGE
 
 #: parameters that can be identified (the model's own) and their default search ranges
 IDENTIFIABLE = ('k', 'v', 'sigma', 'C', 'm', 'Izz', 'e', 'f')
@@ -259,6 +259,56 @@ class _Problem:
         return h
 
 
+class _Joint:
+    """
+    Several stretches of one rig fitted together.
+
+    The parameters are shared, and each stretch has its own initial state and offsets:
+    theta = [log params..., (x0..., offset_y, offset_delta) per part].
+    """
+
+    def __init__(self, parts: list):
+        self.parts = parts
+        first = parts[0]
+        self.names, self.n_p, self.n_dyn, self.rows = first.names, first.n_p, first.n_dyn, \
+            first.rows
+        self.per = self.n_dyn + 2
+        self.n_theta = self.n_p + len(parts) * self.per
+        self.m = 2 * sum(len(q.t) for q in parts)
+
+    def _part(self, theta, i):
+        own = slice(self.n_p + i * self.per, self.n_p + (i + 1) * self.per)
+        return np.concatenate([theta[:self.n_p], theta[own]])
+
+    def params(self, theta):
+        return self.parts[0].params(theta)
+
+    def residuals_batch(self, theta):
+        return np.concatenate([q.residuals_batch(self._part(theta, i))
+                               for i, q in enumerate(self.parts)])
+
+    def theta0(self, values: dict) -> np.ndarray:
+        return np.concatenate([self.parts[0].theta0(values)[:self.n_p]]
+                              + [q.theta0(values)[self.n_p:] for q in self.parts])
+
+    def steps(self, theta):
+        return np.concatenate([self.parts[0].steps(self._part(theta, 0))[:self.n_p]]
+                              + [q.steps(self._part(theta, i))[self.n_p:]
+                                 for i, q in enumerate(self.parts)])
+
+    def fitted(self, theta):
+        """(t, measured y, fitted y, measured delta, fitted delta), all parts in turn."""
+        cols = [[], [], [], [], []]
+        for i, q in enumerate(self.parts):
+            th = self._part(theta, i)
+            X = simulate_batch(q.params(th[:, None]), th[q.n_p:q.n_p + q.n_dyn, None], q.t,
+                               q.torque, q.max_step)
+            for c, v in zip(cols, (q.t + q.t0, q.y, X[q.rows[0], 0] + th[-2], q.delta,
+                                   X[q.rows[1], 0] + th[-1])):
+                c.append(v)
+        return [np.concatenate(c) for c in cols]
+
+
 def _starts(prob: _Problem, defaults: dict, rec: Recording, n_best: int = 3,
             lam: float = 0.0) -> list:
     """Parameter values to start from: the linear model's mode matched to the measured one."""
@@ -288,22 +338,26 @@ def _starts(prob: _Problem, defaults: dict, rec: Recording, n_best: int = 3,
     return [c for _, c in scored[:n_best]] or [dict(defaults)]
 
 
-def fit(rec: Recording, names, fixed: dict, tyre_model: str = 'relaxed',
+def fit(rec, names, fixed: dict, tyre_model: str = 'relaxed',
         starts: Optional[list] = None, lam: float = 0.0) -> Fit:
     """
-    Least-squares estimate of ``names`` (the rest from ``fixed``) from one recording.
+    Least-squares estimate of ``names`` (the rest from ``fixed``) from a recording.
 
-    ``lam``: the damping gain the recorded torque came from (0: open loop), for matching
-    the starts' linear model to the measured mode; the fit itself uses the recorded torque.
+    ``rec``: a :class:`Recording`, or a list of them (stretches of one rig, fitted
+    together: the parameters shared, each stretch with its own initial state and offsets).
+    ``lam``: the damping gain the (first) recorded torque came from (0: open loop), for
+    matching the starts' linear model to the measured mode; the fit itself uses the
+    recorded torque.
     """
+    recs = list(rec) if isinstance(rec, (list, tuple)) else [rec]
     names = list(names)
     defaults = ShimmyParams().as_dict()
     fixed = {k: v for k, v in {**defaults, **fixed}.items()
              if k not in names and k != 'tyre_model'}
-    prob = _Problem(rec, names, fixed, tyre_model)
-    if len(prob.t) < 3 * (prob.n_p + prob.n_dyn + 2):
-        raise ValueError(f'{len(prob.t)} samples (at most one per {MAX_STEP * 1e3:g} ms) are '
-                         f'too few to fit {prob.n_p + prob.n_dyn + 2} unknowns')
+    prob = _Joint([_Problem(r, names, fixed, tyre_model) for r in recs])
+    if prob.m < 6 * prob.n_theta:
+        raise ValueError(f'{prob.m // 2} samples (at most one per {MAX_STEP * 1e3:g} ms) are '
+                         f'too few to fit {prob.n_theta} unknowns')
     cache = {}
 
     def batch(theta):
@@ -320,7 +374,7 @@ def fit(rec: Recording, names, fixed: dict, tyre_model: str = 'relaxed',
 
     # the parameters stay within BOUNDS x their defaults: outside them no rig is meant,
     # and RK4 at these steps stops being stable (sigma -> 0 makes the tyre lag stiff)
-    n_theta = prob.n_p + prob.n_dyn + 2
+    n_theta = prob.n_theta
     lo, hi = np.full(n_theta, -np.inf), np.full(n_theta, np.inf)
     for i, name in enumerate(names):
         lo[i] = math.log(defaults[name] * BOUNDS[0])
@@ -340,12 +394,14 @@ def fit(rec: Recording, names, fixed: dict, tyre_model: str = 'relaxed',
         return (1.0 + (r0 / F_SCALE) ** 2) ** -0.25
     # the starts are told apart with coarser steps (a quarter of the cost, a bias of ~2%
     # that the refinement removes)
-    coarse = _Problem(rec, names, fixed, tyre_model, COARSE_STEP)
-    if len(coarse.t) < 3 * (coarse.n_p + coarse.n_dyn + 2):
+    coarse = _Joint([_Problem(r, names, fixed, tyre_model, COARSE_STEP) for r in recs])
+    if coarse.m < 6 * coarse.n_theta:
         coarse = prob
     prob_now = coarse
     tried = []
-    for start in (starts or _starts(prob, {**defaults, **fixed}, rec, lam=lam)):
+    longest = max(range(len(recs)), key=lambda i: recs[i].t[-1] - recs[i].t[0])
+    for start in (starts or _starts(prob.parts[longest], {**defaults, **fixed}, recs[longest],
+                                    lam=lam)):
         # plain least squares far from the optimum (a robust loss treats every residual
         # as an outlier there and crawls)
         res = solve(coarse.theta0({**defaults, **start}), COARSE_NFEV, 'linear')
@@ -397,18 +453,14 @@ def fit(rec: Recording, names, fixed: dict, tyre_model: str = 'relaxed',
     values = {k: (float(np.ravel(v)[0]) if k != 'tyre_model' else v)
               for k, v in p.as_dict().items()}
     point = ShimmyParams(**values)
-    n_dyn = prob.n_dyn
-    X = simulate_batch(prob.params(theta[:, None]), theta[prob.n_p:prob.n_p + n_dyn, None],
-                       prob.t, prob.torque)
-    fy = X[prob.rows[0], 0] + theta[-2]
-    fd = X[prob.rows[1], 0] + theta[-1]
+    t_all, my, fy, md, fd = prob.fitted(theta)
     out = Fit(tyre_model=tyre_model, estimates=estimates, fixed=fixed, correlation=corr,
-              names=names, rms_residual={'delta': float(np.sqrt(np.mean((fd - prob.delta) ** 2))),
-                                         'y': float(np.sqrt(np.mean((fy - prob.y) ** 2)))},
+              names=names, rms_residual={'delta': float(np.sqrt(np.mean((fd - md) ** 2))),
+                                         'y': float(np.sqrt(np.mean((fy - my) ** 2)))},
               cost=float(best.cost), params=point, n_residuals=m, n_unknowns=n,
-              x0=list(theta[prob.n_p:prob.n_p + n_dyn]),
-              covariance=cp, warnings=warnings, t=prob.t + prob.t0, fitted_y=fy,
-              fitted_delta=fd, measured_y=prob.y, measured_delta=prob.delta)
+              x0=list(theta[prob.n_p:prob.n_p + prob.n_dyn]),
+              covariance=cp, warnings=warnings, t=t_all, fitted_y=fy,
+              fitted_delta=fd, measured_y=my, measured_delta=md)
     if warnings and len(names) > 1:
         out.warnings.append('parameters this correlated are told apart by a second run at '
                             'another speed v (or another k), fitted together')
@@ -422,7 +474,13 @@ def bic(f: Fit) -> float:
 
 
 def derived(p: ShimmyParams, names, cov_log: np.ndarray) -> dict:
-    """Eigenvalues and lambda_critical of the identified model, with 95% intervals."""
+    """
+    Return what follows from the identified model, each with a 95% interval.
+
+    Its eigenvalues (open loop), ``lambda_critical`` (gain margin), and the critical ``k``
+    and ``sigma`` (where the shimmy mode crosses into instability or out of it, open
+    loop), the intervals carried from the log-parameters' covariance by the gradient.
+    """
     ev = eigenvalues(p)
     out = {'eigenvalues': [{'re': float(e.real), 'im': float(e.imag)} for e in ev]}
 
@@ -431,13 +489,29 @@ def derived(p: ShimmyParams, names, cov_log: np.ndarray) -> dict:
             return margin(q).lambda_critical
         except ValueError:
             return math.nan
-    lam = lam_crit(p)
+
+    def first_crossing(param):
+        def at(q):
+            lo, hi = SEARCH_RANGE[param]
+            found = crossings(q, param, lo, hi, n=801)
+            return found[0].value if found else math.nan
+        return at
+    figures = {'lambda_critical': lam_crit, 'k_critical': first_crossing('k')}
+    if p.tyre_model == 'relaxed':
+        figures['sigma_critical'] = first_crossing('sigma')
+    for key, fun in figures.items():
+        out[key] = with_interval(fun, p, names, cov_log)
+    return out
+
+
+def with_interval(fun, p: ShimmyParams, names, cov_log: np.ndarray) -> dict:
+    """fun(p) with its standard error and 95% interval from the log-parameters' covariance."""
+    value = fun(p)
     grad = []
     for name in names:
         h = 1e-4
-        grad.append((lam_crit(p.with_(**{name: getattr(p, name) * math.exp(h)})) - lam) / h)
+        grad.append((fun(p.with_(**{name: getattr(p, name) * math.exp(h)})) - value) / h)
     g = np.array(grad)
-    se = float(math.sqrt(max(g @ cov_log @ g, 0.0))) if len(g) else 0.0
-    out['lambda_critical'] = {'value': lam, 'stderr': se,
-                              'ci95': [lam - Z95 * se, lam + Z95 * se]}
-    return out
+    se = float(math.sqrt(max(g @ cov_log @ g, 0.0))) if len(g) and np.all(np.isfinite(g)) \
+        else (0.0 if not len(g) else math.nan)
+    return {'value': value, 'stderr': se, 'ci95': [value - Z95 * se, value + Z95 * se]}

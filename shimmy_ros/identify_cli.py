@@ -62,7 +62,13 @@ def _recorded_at(run, t: float) -> dict:
 
 
 def _stretches(run, a) -> list:
-    """[(t_start, t_end, recorded plant parameters, lambda, note)] to fit."""
+    """
+    Group the stretches to fit: [([(t_start, t_end), ...], recorded plant parameters, lambda)].
+
+    Each report segment (or the one asked for, cut to --from/--to); consecutive ones in which
+    the recording's plant parameters did not change are fitted together (a change of lambda
+    alone does not part them: the torque is an input).
+    """
     segs = segments(run)
     if a.segment is not None:
         if not 1 <= a.segment <= len(segs):
@@ -75,15 +81,41 @@ def _stretches(run, a) -> list:
         t1 = min(s.t_end, a.t_to) if a.t_to is not None else s.t_end
         if t1 - t0 <= 0:
             continue
-        out.append((t0, t1, _recorded_at(run, t0), s.parameters.get('lambda', 0.0), s.note))
+        recorded = _recorded_at(run, t0)
+        if out and out[-1][1] == recorded:
+            out[-1][0].append((t0, t1))
+        else:
+            out.append(([(t0, t1)], recorded, s.parameters.get('lambda', 0.0)))
     return out
 
 
-def identify_stretch(run, t0, t1, names, recorded, sets, tyre_model, lam=0.0):
-    sel = (run.t >= t0) & (run.t <= t1)
-    torque = np.nan_to_num(run.effort[sel], nan=0.0) if len(run.effort) else \
-        np.zeros(int(sel.sum()))
-    rec = ident.Recording(t=run.t[sel], y=run.y[sel], delta=run.delta[sel], torque=torque)
+def torque_input(run, sel) -> tuple:
+    """
+    Return the torque input of the selected states [N m], and where it came from.
+
+    The steer joint's effort (what the plant applied); else the last ``steer_torque`` that
+    had arrived (the plant applies it in the next step); else zero.
+    """
+    effort = run.effort[sel] if len(run.effort) else np.full(int(sel.sum()), np.nan)
+    if np.all(np.isfinite(effort)):
+        return effort, 'effort'
+    if run.torque_t is not None and len(run.torque_t):
+        t = run.t[sel]
+        i = np.searchsorted(run.torque_t, t, side='left') - 1   # arrived before this state
+        held = np.where(i >= 0, run.torque_value[np.maximum(i, 0)], 0.0)
+        return np.where(np.isfinite(effort), effort, np.nan_to_num(held)), 'steer_torque'
+    return np.nan_to_num(effort, nan=0.0), 'zero'
+
+
+def identify_stretch(run, parts, names, recorded, sets, tyre_model, lam=0.0):
+    """Fit ``names`` to the stretches ``parts`` [(t0, t1)] together (parameters shared)."""
+    recs, sources = [], set()
+    for t0, t1 in parts:
+        sel = (run.t >= t0) & (run.t <= t1)
+        torque, source = torque_input(run, sel)
+        sources.add(source)
+        recs.append(ident.Recording(t=run.t[sel], y=run.y[sel], delta=run.delta[sel],
+                                    torque=torque))
     defaults = ShimmyParams().as_dict()
     fixed, source = {}, {}
     for name in ident.IDENTIFIABLE:
@@ -99,19 +131,32 @@ def identify_stretch(run, t0, t1, names, recorded, sets, tyre_model, lam=0.0):
     fits = {}
     for model in models:
         use = [n for n in names if n not in ident.UNUSED[model]]
-        fits[model] = ident.fit(rec, use, fixed, model, lam=lam)
-    # the data's verdict: the lower information criterion (no side slip has one unknown,
-    # sigma, fewer, so a relaxed fit must be clearly better to win)
+        fits[model] = ident.fit(recs, use, fixed, model, lam=lam)
+    # the data's verdict: the lower information criterion (no side slip has two unknowns,
+    # C and sigma, fewer, so a relaxed fit must be clearly better to win)
     best = min(fits, key=lambda m: ident.bic(fits[m]))
-    return fits, best, source, rec
+    source['torque'] = '+'.join(sorted(sources))
+    return fits, best, source
 
 
-def segment_dict(t0, t1, fit, source, others) -> dict:
-    d = {'t_start': t0, 't_end': t1, 'tyre_model': fit.tyre_model,
+def _finite(x):
+    """Return the same structure with NaN and infinities as None (JSON has no NaN)."""
+    if isinstance(x, dict):
+        return {k: _finite(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_finite(v) for v in x]
+    if isinstance(x, (float, np.floating)):
+        return float(x) if math.isfinite(x) else None
+    return x
+
+
+def segment_dict(parts, fit, source, others) -> dict:
+    d = {'t_start': parts[0][0], 't_end': parts[-1][1], 'parts': [list(q) for q in parts],
+         'tyre_model': fit.tyre_model, 'torque_from': source.get('torque', ''),
          'estimates': {n: {'value': e.value, 'stderr': e.stderr, 'ci95': list(e.ci95)}
                        for n, e in fit.estimates.items()},
          'fixed': {n: v for n, v in fit.fixed.items() if n in ident.IDENTIFIABLE},
-         'fixed_from': {n: source[n] for n in fit.fixed if n in source},
+         'fixed_from': {n: source[n] for n in fit.fixed if n in source and n != 'torque'},
          'correlation': {'names': fit.names,
                          'matrix': [[None if not math.isfinite(x) else float(x) for x in row]
                                     for row in np.atleast_2d(fit.correlation)]},
@@ -123,11 +168,14 @@ def segment_dict(t0, t1, fit, source, others) -> dict:
     if others:
         d['tyre_models'] = {m: {'rms_residual': f.rms_residual, 'bic': ident.bic(f)}
                             for m, f in others.items()}
-    return d
+    return _finite(d)
 
 
 def text(d: dict) -> str:
-    lines = [f'segment {d["t_start"]:.3f}-{d["t_end"]:.3f} s, {d["tyre_model"]} tyre:']
+    parts = ', '.join(f'{a:.3f}-{b:.3f}' for a, b in d['parts'])
+    shared = f' (segments {parts} s fitted together)' if len(d['parts']) > 1 else ''
+    lines = [f'{d["t_start"]:.3f}-{d["t_end"]:.3f} s{shared}, {d["tyre_model"]} tyre, torque '
+             f'from {d["torque_from"]}:']
     for n, e in d['estimates'].items():
         rse = e['stderr'] / e['value'] if e['value'] else math.nan
         lines.append(f'  {n:<6} = {e["value"]:.6g} +/- {e["stderr"]:.3g} ({100 * rse:.2f}%), '
@@ -149,13 +197,23 @@ def text(d: dict) -> str:
         s = max(osc, key=lambda e: e['re'])
         lines.append(f'  shimmy mode {s["re"]:+.4f} {s["im"]:+.4f}i 1/s '
                      f'({s["im"] / (2 * math.pi):.3f} Hz)')
-    lc = d['derived']['lambda_critical']
-    lines.append(f'  lambda_critical = {lc["value"]:.5g} N m s/rad, 95% '
-                 f'[{lc["ci95"][0]:.5g}, {lc["ci95"][1]:.5g}]')
+    for key, unit in (('lambda_critical', 'N m s/rad'), ('k_critical', 'N/m'),
+                      ('sigma_critical', 'm')):
+        c = d['derived'].get(key)
+        if c is None:
+            continue
+        if c['value'] is None:
+            lines.append(f'  {key}: no crossing in the search range')
+        elif c['ci95'][0] is None:
+            lines.append(f'  {key} = {c["value"]:.5g} {unit}')
+        else:
+            lines.append(f'  {key} = {c["value"]:.5g} {unit}, 95% [{c["ci95"][0]:.5g}, '
+                         f'{c["ci95"][1]:.5g}]')
     lt = d['derived']['lambda_tuned']
-    lines.append(f'  damping for {lt["factor"]:g} x critical (shimmy analyze tune --factor '
-                 f'{lt["factor"]:g}): lambda = {lt["value"]:.5g}, 95% [{lt["ci95"][0]:.5g}, '
-                 f'{lt["ci95"][1]:.5g}]')
+    if lt['value'] is not None:
+        lines.append(f'  damping for {lt["factor"]:g} x critical (shimmy analyze tune '
+                     f'--factor {lt["factor"]:g}): lambda = {lt["value"]:.5g}, 95% '
+                     f'[{lt["ci95"][0]:.5g}, {lt["ci95"][1]:.5g}]')
     for w in d['warnings']:
         lines.append(f'  WARNING: {w}')
     return '\n'.join(lines)
@@ -205,15 +263,16 @@ def main(argv=None) -> int:
     try:
         stretches = _stretches(run, a)
         fits = []
-        for t0, t1, recorded, lam, _note in stretches:
+        for parts, recorded, lam in stretches:
             try:
-                fs, best, source, rec = identify_stretch(run, t0, t1, names, recorded, sets,
-                                                         a.tyre_model, lam)
+                fs, best, source = identify_stretch(run, parts, names, recorded, sets,
+                                                    a.tyre_model, lam)
             except ValueError as exc:
-                print(f'shimmy identify: segment {t0:.3f}-{t1:.3f} s: {exc}', file=sys.stderr)
+                print(f'shimmy identify: {parts[0][0]:.3f}-{parts[-1][1]:.3f} s: {exc}',
+                      file=sys.stderr)
                 continue
             others = fs if len(fs) > 1 else None
-            out['segments'].append(segment_dict(t0, t1, fs[best], source, others))
+            out['segments'].append(segment_dict(parts, fs[best], source, others))
             fits.append(fs[best])
     except ValueError as exc:
         print(f'shimmy identify: {a.file}: {exc}', file=sys.stderr)

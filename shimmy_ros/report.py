@@ -30,6 +30,7 @@ import argparse
 from dataclasses import asdict, dataclass, field
 import json
 import math
+import struct
 import sys
 from typing import Optional
 
@@ -79,6 +80,7 @@ class RunData:
     #: recording has no steer_torque topic (nothing known about the controller)
     torque_t: Optional[np.ndarray] = None
     torque_seq: Optional[np.ndarray] = None   #: their publication sequence numbers
+    torque_value: Optional[np.ndarray] = None   #: their torques [N m]
     #: the steer joint's effort in each state [N m]: the torque the plant applied in the
     #: step that led to it (NaN where a state carries no effort)
     effort: np.ndarray = field(default_factory=lambda: np.zeros(0))
@@ -174,7 +176,9 @@ def load_run(path, topic: str = 'joint_states', joints=JOINTS) -> RunData:
         elif name == 'joint_states':
             continue   # another joint_states topic than the one asked for
         if name == 'steer_torque':
-            torque_log.append((m.log_time, m.sequence))
+            value = struct.unpack_from('<d' if m.data[1:2] == b'\x01' else '>d', m.data, 4)[0] \
+                if len(m.data) >= 12 else math.nan
+            torque_log.append((m.log_time, m.sequence, value))
             continue
         if name not in ('joint_states', 'parameter_events', 'diagnostics'):
             continue
@@ -241,9 +245,10 @@ def load_run(path, topic: str = 'joint_states', joints=JOINTS) -> RunData:
             # times: the same in real time and in lockstep, where stamps are simulated time
             by_log = np.argsort(arr[:, 3], kind='stable')
             torque_log.sort()
-            run.torque_t = np.interp(np.array([t for t, _ in torque_log], dtype=float),
+            run.torque_t = np.interp(np.array([t for t, _, _ in torque_log], dtype=float),
                                      arr[by_log, 3], run.t[by_log])
-            run.torque_seq = np.array([q for _, q in torque_log], dtype=float)
+            run.torque_seq = np.array([q for _, q, _ in torque_log], dtype=float)
+            run.torque_value = np.array([v for _, _, v in torque_log], dtype=float)
     return run
 
 

@@ -160,6 +160,13 @@ def test_cli_json_shape_and_what_follows(tmp_path):
     d = json.loads(out.stdout)
     assert d['file'] == str(path) and d['tyre_model'] == 'relaxed'
     seg = d['segments'][0]
+    assert seg['torque_from'] == 'effort' and seg['parts'] == [[seg['t_start'], seg['t_end']]]
+    assert set(seg['derived']) >= {'eigenvalues', 'lambda_critical', 'k_critical',
+                                   'sigma_critical', 'lambda_tuned'}
+    kc = seg['derived']['k_critical']
+    from shimmy_ros.stability import crossings
+    exact_k = crossings(p, 'k', 1e3, 1e6)[0].value
+    assert kc['ci95'][0] - 0.01 * exact_k <= exact_k <= kc['ci95'][1] + 0.01 * exact_k
     assert set(seg['estimates']) == set(NAMES)
     for n in NAMES:
         e = seg['estimates'][n]
@@ -191,6 +198,53 @@ def test_no_slip_recording_is_told_apart_by_auto(tmp_path):
     assert set(seg['tyre_models']) == {'relaxed', 'nonholonomic'}
     assert set(seg['estimates']) == {'k'}   # no tyre force: no C, no sigma to estimate
     assert seg['estimates']['k']['value'] == pytest.approx(20000.0, rel=0.02)
+
+
+def test_stretches_of_one_rig_are_fitted_together_with_their_own_initial_states():
+    true = {'k': 72000.0, 'sigma': 0.25, 'C': 45000.0}
+    p = ShimmyParams(v=12.0, **true)
+    a = ident.Recording(*simulate_run(p, seconds=2.0, rate=1000.0, seed=21))
+    b = ident.Recording(*simulate_run(p, seconds=2.0, delta0=-0.015, lam=20.0, rate=1000.0,
+                                      seed=22))
+    b.t = b.t + 2.5                                   # later in the run, damped a little
+    f = ident.fit([a, b], NAMES, {'v': 12.0})
+    alone = ident.fit(a, NAMES, {'v': 12.0})
+    for n in NAMES:
+        assert f.estimates[n].value == pytest.approx(true[n], rel=0.01), n
+        assert f.estimates[n].stderr < alone.estimates[n].stderr   # more data, surer
+    assert f.n_unknowns == 3 + 2 * 7                  # shared parameters, own x0 + offsets
+
+
+def test_torque_from_steer_torque_when_the_states_carry_no_effort(tmp_path):
+    """A recording by another writer (mcap_ros2): states without effort, torques apart."""
+    from mcap_ros2.writer import Writer
+    from shimmy_ros.msgdefs import full_text
+    true = {'k': 72000.0, 'sigma': 0.25, 'C': 45000.0}
+    t, y, d, T = simulate_run(ShimmyParams(v=12.0, **true), lam=60.0, rate=1000.0, seed=31)
+    path = tmp_path / 'other_writer.mcap'
+    t0 = 1_700_000_000_000_000_000
+    with open(path, 'wb') as fh:
+        w = Writer(fh)
+        js = w.register_msgdef('sensor_msgs/msg/JointState',
+                               full_text('sensor_msgs/msg/JointState'))
+        f64 = w.register_msgdef('std_msgs/msg/Float64', full_text('std_msgs/msg/Float64'))
+        for i, ti in enumerate(t):
+            ns = t0 + int(round(ti * 1e9))
+            w.write_message('/joint_states', js, {
+                'header': {'stamp': {'sec': ns // 10**9, 'nanosec': ns % 10**9},
+                           'frame_id': ''},
+                'name': ['king_pin_lateral', 'fork_steer'], 'position': [y[i], d[i]],
+                'velocity': [], 'effort': []}, log_time=ns, publish_time=ns)
+            if i + 1 < len(t):   # the answer to this state: the torque of the next step
+                w.write_message('/steer_torque', f64, {'data': float(T[i + 1])},
+                                log_time=ns + 200_000, publish_time=ns + 150_000)
+        w.finish()
+    out = identify(path, '--set', 'v=12', '--json')
+    assert out.returncode == 0, out.stderr
+    seg = json.loads(out.stdout)['segments'][0]
+    assert seg['torque_from'] == 'steer_torque'
+    for n in NAMES:
+        assert seg['estimates'][n]['value'] == pytest.approx(true[n], rel=0.02), n
 
 
 def test_bad_input_is_one_line_and_exit_2(tmp_path):
