@@ -33,16 +33,17 @@ from shimmy_ros.wire import JointStateWire
 NAMES = ['k', 'sigma', 'C']
 
 
-def simulate_run(p, seconds=4.0, delta0=0.01, lam=0.0, noise=0.01, seed=0, rate=250.0):
+def simulate_run(p, seconds=4.0, delta0=0.01, lam=0.0, noise=0.01, seed=0, rate=250.0,
+                 plant_rate=1000.0):
     """(t, y, delta, torque) as the plant publishes them, decimated to rate, with noise."""
-    sim = Simulator(p, dt=1e-3, delta0=delta0)
+    sim = Simulator(p, dt=1.0 / plant_rate, delta0=delta0)
     rows, T = [], 0.0
-    for _ in range(int(round(seconds / 1e-3))):
+    for _ in range(int(round(seconds * plant_rate))):
         state = sim.step(T)
         rows.append((sim.time, state[0], state[2], T))
         T = -lam * state[3]   # the controller's answer, applied in the next step
     a = np.array(rows)
-    every = int(round(1000.0 / rate))
+    every = int(round(plant_rate / rate))
     a = a[every - 1::every]
     rng = np.random.default_rng(seed)
     y = a[:, 1] + noise * 0.5 * np.ptp(a[:, 1]) * rng.standard_normal(len(a))
@@ -123,6 +124,16 @@ def test_resampled_with_a_gap_and_starting_mid_oscillation():
         e = f.estimates[n]
         assert abs(e.value / true[n] - 1) < 0.02, (n, e.value)
         assert e.ci95[0] <= true[n] <= e.ci95[1] or abs(e.value / true[n] - 1) < 0.005
+
+
+@pytest.mark.parametrize('rate', [100.0, 10000.0])
+def test_any_sample_rate_from_100_hz_to_10_khz(rate):
+    true = {'k': 72000.0, 'sigma': 0.25, 'C': 45000.0}
+    t, y, d, T = simulate_run(ShimmyParams(v=12.0, **true), rate=rate, plant_rate=max(rate, 1e3),
+                              seed=41)
+    f = ident.fit(ident.Recording(t, y, d, T), NAMES, {'v': 12.0})
+    for n in NAMES:
+        assert f.estimates[n].value == pytest.approx(true[n], rel=0.01), (rate, n)
 
 
 def test_a_few_outliers_and_constant_offsets_do_not_pull_the_fit():
