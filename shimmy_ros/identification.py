@@ -482,7 +482,7 @@ def derived(p: ShimmyParams, names, cov_log: np.ndarray) -> dict:
     loop), the intervals carried from the log-parameters' covariance by the gradient.
     """
     ev = eigenvalues(p)
-    out = {'eigenvalues': [{'re': float(e.real), 'im': float(e.imag)} for e in ev]}
+    out = {'eigenvalues': eigenvalue_intervals(p, ev, names, cov_log)}
 
     def lam_crit(q):
         try:
@@ -501,6 +501,26 @@ def derived(p: ShimmyParams, names, cov_log: np.ndarray) -> dict:
         figures['sigma_critical'] = first_crossing('sigma')
     for key, fun in figures.items():
         out[key] = with_interval(fun, p, names, cov_log)
+    return out
+
+
+def eigenvalue_intervals(p: ShimmyParams, ev, names, cov_log: np.ndarray) -> list:
+    """Each eigenvalue's real and imaginary part [1/s] with its 95% interval."""
+    h = 1e-4
+    grads = []
+    for name in names:
+        moved = eigenvalues(p.with_(**{name: getattr(p, name) * math.exp(h)}))
+        # each eigenvalue follows to its nearest neighbour after the small step
+        grads.append([(moved[np.argmin(np.abs(moved - e))] - e) / h for e in ev])
+    G = np.array(grads, dtype=complex).reshape(len(names), len(ev))
+    out = []
+    for i, e in enumerate(ev):
+        row = {'re': float(e.real), 'im': float(e.imag)}
+        for part, g in (('re', G[:, i].real), ('im', G[:, i].imag)):
+            se = float(math.sqrt(max(g @ cov_log @ g, 0.0))) if len(g) else 0.0
+            value = row[part]
+            row[f'{part}_ci95'] = [value - Z95 * se, value + Z95 * se]
+        out.append(row)
     return out
 
 

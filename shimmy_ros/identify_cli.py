@@ -196,7 +196,9 @@ def text(d: dict) -> str:
     if osc:
         s = max(osc, key=lambda e: e['re'])
         lines.append(f'  shimmy mode {s["re"]:+.4f} {s["im"]:+.4f}i 1/s '
-                     f'({s["im"] / (2 * math.pi):.3f} Hz)')
+                     f'({s["im"] / (2 * math.pi):.3f} Hz), 95% re [{s["re_ci95"][0]:+.4f}, '
+                     f'{s["re_ci95"][1]:+.4f}], im [{s["im_ci95"][0]:.4f}, '
+                     f'{s["im_ci95"][1]:.4f}]')
     for key, unit in (('lambda_critical', 'N m s/rad'), ('k_critical', 'N/m'),
                       ('sigma_critical', 'm')):
         c = d['derived'].get(key)

@@ -192,7 +192,12 @@ def test_cli_json_shape_and_what_follows(tmp_path):
     exact = margin(p).lambda_critical
     assert lc['ci95'][0] - 0.01 * exact <= exact <= lc['ci95'][1] + 0.01 * exact
     assert lc['value'] == pytest.approx(exact, rel=0.02)
-    assert {'re', 'im'} <= set(seg['derived']['eigenvalues'][0])
+    assert {'re', 'im', 're_ci95', 'im_ci95'} <= set(seg['derived']['eigenvalues'][0])
+    exact_mode = complex(shimmy_eigenvalue(p))
+    mode = max((e for e in seg['derived']['eigenvalues'] if e['im'] > 0), key=lambda e: e['re'])
+    tol = 0.01 * abs(exact_mode)
+    assert mode['re_ci95'][0] - tol <= exact_mode.real <= mode['re_ci95'][1] + tol
+    assert mode['im_ci95'][0] - tol <= exact_mode.imag <= mode['im_ci95'][1] + tol
     text = identify(path, '--set', 'v=10')
     assert text.returncode == 0 and 'lambda_critical' in text.stdout
     assert 'v=10 (--set)' in text.stdout
