@@ -198,9 +198,11 @@ def test_cli_json_shape_and_what_follows(tmp_path):
     tol = 0.01 * abs(exact_mode)
     assert mode['re_ci95'][0] - tol <= exact_mode.real <= mode['re_ci95'][1] + tol
     assert mode['im_ci95'][0] - tol <= exact_mode.imag <= mode['im_ci95'][1] + tol
-    text = identify(path, '--set', 'v=10')
+    png = tmp_path / 'fit.png'
+    text = identify(path, '--set', 'v=10', '--plot', png)
     assert text.returncode == 0 and 'lambda_critical' in text.stdout
     assert 'v=10 (--set)' in text.stdout
+    assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
 
 
 def test_no_slip_recording_is_told_apart_by_auto(tmp_path):
