@@ -23,9 +23,11 @@ and scaled alike), the initial dynamic state, and a constant offset in each sign
 Residuals are ``delta`` and ``y`` scaled by their noise (from the second differences),
 under a soft-L1 loss (a few outliers do not pull the fit). Starts: the linear model's
 shimmy eigenvalue matched to the mode measured in the data over a grid from half to twice
-the defaults (a plain start from the defaults can lock onto a wrong frequency), best few
-refined. Uncertainty: the covariance from the Jacobian at the optimum, scaled by the
-residual; derived figures carry it through their gradient.
+the defaults (a plain start from the defaults can lock onto a wrong frequency), compared
+with coarse steps and plain least squares; the best refined with the robust loss, then
+polished with the fine steps, weighted by that loss. Uncertainty: the covariance from the
+Jacobian at the optimum, scaled by the residual; derived figures carry it through their
+gradient. Several stretches of one rig (:class:`_Joint`) share the parameters.
 """
 from __future__ import annotations
 
@@ -41,7 +43,7 @@ from .analysis import measure_shimmy
 from .model import dynamic_derivatives, DYNAMIC_STATES, eigenvalues, ShimmyParams
 from .stability import crossings, margin, SEARCH_RANGE
 
-#: parameters that can be identified (the model's own) and their default search ranges
+#: parameters that can be identified: the model's own
 IDENTIFIABLE = ('k', 'v', 'sigma', 'C', 'm', 'Izz', 'e', 'f')
 #: parameters a tyre model does not contain (no side slip: no tyre force, so no C, sigma)
 UNUSED = {'relaxed': (), 'nonholonomic': ('sigma', 'C')}
