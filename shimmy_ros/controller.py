@@ -52,7 +52,6 @@ class ControllerNode(Node):
         self.values = declare_from_table(self, 'controller', self.values_changed)
         self.pub = self.create_publisher(Float64, 'steer_torque', CONTROL_QOS)
         self.bad_msgs = 0
-        self.handled = 0
         self.capture = None
         if answer_in_thread:
             self.capture = Capture(self, self._on_rate_raw, name='controller')
@@ -85,7 +84,6 @@ class ControllerNode(Node):
         v = self.values
         T = damping_torque(delta_dot, v['lambda'], v['torque_limit']) if v['enabled'] else 0.0
         self.pub.publish(wire.float64(T))
-        self.handled += 1
 
     def _bad(self, text: str) -> None:
         self.bad_msgs += 1

@@ -40,7 +40,8 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from .analysis import measure_shimmy
-from .model import dynamic_derivatives, DYNAMIC_STATES, eigenvalues, ShimmyParams
+from .model import (_STATE_SCALE, DELTA, DELTA_DOT, dynamic_derivatives, DYNAMIC_STATES,
+                    eigenvalues, ShimmyParams, Y_DOT, Y_FORCE, Y_POS)
 from .stability import crossings, margin, SEARCH_RANGE
 
 #: parameters that can be identified: the model's own
@@ -57,6 +58,9 @@ COARSE_NFEV, REFINE_NFEV = 12, 100
 #: simulated rig's) is fitted to the integrators' agreement (RK4 here, the plant's ETD2RK
 #: at 1 ms: ~3e-7 of the range), not to rounding
 NOISE_FLOOR = 1e-5
+#: forward-difference steps of the initial state, relative to the model's typical
+#: magnitude of each component (model._STATE_SCALE)
+X0_STEP = {Y_POS: 1e-5, Y_DOT: 1e-5, DELTA: 1e-5, DELTA_DOT: 1e-5, Y_FORCE: 1e-4}
 #: RK4 step [s] while the starts are compared
 COARSE_STEP = 0.01
 #: the range searched, relative to each parameter's default (Table 1)
@@ -183,7 +187,7 @@ def simulate_batch(p: ShimmyParams, x0: np.ndarray, t: np.ndarray, torque: np.nd
 
 def _position_rows(tyre_model: str):
     order = DYNAMIC_STATES[tyre_model]
-    return order.index(0), order.index(2)      # y and delta in the dynamic state
+    return order.index(Y_POS), order.index(DELTA)   # y and delta in the dynamic state
 
 
 class _Problem:
@@ -244,7 +248,7 @@ class _Problem:
         p = {**self.fixed, **values}
         v_lat = -p['v'] * math.sin(self.delta[0]) - p['e'] * vd + vy * math.cos(self.delta[0])
         Y0 = -p['C'] * v_lat / max(abs(p['v']), 1e-6)
-        start = {0: self.y[0], 1: vy, 2: self.delta[0], 3: vd, 4: Y0}
+        start = {Y_POS: self.y[0], Y_DOT: vy, DELTA: self.delta[0], DELTA_DOT: vd, Y_FORCE: Y0}
         for j, s in enumerate(order):
             x0[j] = start[s]
         logs = [math.log(values[n]) for n in self.names]
@@ -254,9 +258,8 @@ class _Problem:
         """Forward-difference steps for each unknown."""
         h = np.empty_like(theta)
         h[:self.n_p] = 1e-6
-        scale = np.array([1e-4, 1e-3, 1e-4, 1e-3, 10.0])
         order = DYNAMIC_STATES[self.tyre_model]
-        h[self.n_p:self.n_p + self.n_dyn] = [scale[s] * 1e-3 for s in order]
+        h[self.n_p:self.n_p + self.n_dyn] = [_STATE_SCALE[s] * X0_STEP[s] for s in order]
         h[-2:] = [1e-7, 1e-7]
         return h
 

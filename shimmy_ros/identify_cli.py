@@ -35,7 +35,7 @@ import numpy as np
 from . import identification as ident
 from .bag import UnusableFile
 from .model import ShimmyParams
-from .report import _say_damage, JOINTS, load_run, segments
+from .report import _params_at, _say_damage, JOINTS, load_run, segments
 
 #: the seed's choice in section 10: lambda = 5 x the critical gain (573.9 N m s/rad)
 TUNE_FACTOR = 5.0
@@ -45,7 +45,7 @@ def _parse_sets(items) -> dict:
     out = {}
     for item in items or []:
         name, sep, value = item.partition('=')
-        if not sep or name not in ShimmyParams().as_dict() or name == 'tyre_model':
+        if not sep or name not in ident.IDENTIFIABLE:
             raise ValueError(f'--set {item}: expected NAME=VALUE with NAME one of '
                              f'{", ".join(ident.IDENTIFIABLE)}')
         out[name] = float(value)
@@ -54,11 +54,9 @@ def _parse_sets(items) -> dict:
 
 def _recorded_at(run, t: float) -> dict:
     """Return the plant parameters the recording says were in force at t (no defaults)."""
-    out = {k: v for (node, k), v in run.initial.items() if node == 'plant'}
-    for ch in run.changes:
-        if ch.t <= t and ch.node == 'plant':
-            out.update(ch.values)
-    return out
+    values = _params_at(run.initial, run.changes, sum(1 for c in run.changes if c.t <= t),
+                        defaults=False)
+    return {k: v for (node, k), v in values.items() if node == 'plant'}
 
 
 def _stretches(run, a) -> list:
@@ -161,7 +159,7 @@ def segment_dict(parts, fit, source, others) -> dict:
                          'matrix': [[None if not math.isfinite(x) else float(x) for x in row]
                                     for row in np.atleast_2d(fit.correlation)]},
          'rms_residual': fit.rms_residual,
-         'derived': fit.derived, 'warnings': fit.warnings}
+         'derived': dict(fit.derived), 'warnings': fit.warnings}
     lc = fit.derived['lambda_critical']
     d['derived']['lambda_tuned'] = {'factor': TUNE_FACTOR, 'value': TUNE_FACTOR * lc['value'],
                                     'ci95': [TUNE_FACTOR * x for x in lc['ci95']]}

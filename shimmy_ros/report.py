@@ -30,7 +30,6 @@ import argparse
 from dataclasses import asdict, dataclass, field
 import json
 import math
-import struct
 import sys
 from typing import Optional
 
@@ -41,6 +40,7 @@ from .analysis import GOOD_FIT, measure_shimmy
 from .bag import bag_info, BagContents, info_text, read_messages, SequenceGaps, UnusableFile
 from .model import shimmy_eigenvalue
 from .salvage import Damage
+from .wire import float64_value
 
 #: the parameters a segment reports (the JSON keys of "parameters")
 REPORTED = ('k', 'v', 'sigma', 'lambda')
@@ -171,13 +171,17 @@ def load_run(path, topic: str = 'joint_states', joints=JOINTS) -> RunData:
         gaps.add(m)
         first_log = m.log_time if first_log is None else min(first_log, m.log_time)
         name = m.topic.rsplit('/', 1)[-1]
-        if m.topic == topic or name == topic.rsplit('/', 1)[-1] and '/' not in topic.strip('/'):
+        # a bare name matches that last part in any namespace; a path, only itself
+        bare = topic.strip('/')
+        if m.topic == topic or ('/' not in bare and name == bare):
             name = 'joint_states'
         elif name == 'joint_states':
             continue   # another joint_states topic than the one asked for
         if name == 'steer_torque':
-            value = struct.unpack_from('<d' if m.data[1:2] == b'\x01' else '>d', m.data, 4)[0] \
-                if len(m.data) >= 12 else math.nan
+            try:
+                value = float64_value(m.data)
+            except ValueError:
+                value = math.nan
             torque_log.append((m.log_time, m.sequence, value))
             continue
         if name not in ('joint_states', 'parameter_events', 'diagnostics'):
@@ -285,10 +289,14 @@ def torque_events(run: RunData) -> list:
     return out
 
 
-def _params_at(initial: dict, changes: list, upto: int) -> dict:
-    """All parameters {(node, name): value} in force after the first ``upto`` changes."""
+def _params_at(initial: dict, changes: list, upto: int, defaults: bool = True) -> dict:
+    """
+    All parameters {(node, name): value} in force after the first ``upto`` changes.
+
+    With ``defaults`` False, only what the recording itself says (no table defaults).
+    """
     out = {key: row.default for key, row in table.BY_NODE.items()
-           if key[0] in ('plant', 'controller')}
+           if key[0] in ('plant', 'controller')} if defaults else {}
     out.update(initial)
     for ch in changes[:upto]:
         for k, v in ch.values.items():
