@@ -74,7 +74,18 @@ def _stop(procs):
     for p in procs:
         if p.poll() is None:
             p.send_signal(signal.SIGINT)
-    return [p.communicate(timeout=30) for p in procs]
+    outs, hung = [], []
+    for p in procs:
+        try:
+            outs.append(p.communicate(timeout=30))
+        except subprocess.TimeoutExpired:
+            # kill it, so that a hang fails this test alone and does not load the machine
+            # for every test after it
+            p.kill()
+            outs.append(p.communicate())
+            hung.append(p.args)
+    assert not hung, f'no clean end within 30 s of SIGINT: {hung}'
+    return outs
 
 
 def test_plant_and_controller_on_two_hosts_close_the_loop(two_hosts, tmp_path):
