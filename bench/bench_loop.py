@@ -305,10 +305,11 @@ def bench_separate(seconds, b):
     row('plant CPU (own process)', f'{100 * cpu["plant"]:.0f}% of a core', '< 25%',
         f'bare pinger (timer + publish + answer) {100 * b["cross"]["cpu"]:.1f}%: ratio '
         f'{cpu["plant"] / b["cross"]["cpu"]:.2f}')
-    ws_cpu = b['cross_ws']['echo_cpu']
+    echo_cpu = b['cross']['echo_cpu']
     row('controller CPU', f'{100 * cpu["controller"]:.0f}% of a core', '< 10%',
-        f'bare answering node {100 * b["cross"]["echo_cpu"]:.1f}% (EventsExecutor), '
-        f'{100 * ws_cpu:.1f}% (wait-set thread): ratio {cpu["controller"] / ws_cpu:.2f}')
+        f'bare answering node {100 * echo_cpu:.1f}% (EventsExecutor; '
+        f'{100 * b["cross_ws"]["echo_cpu"]:.1f}% from a wait-set thread): ratio '
+        f'{cpu["controller"] / echo_cpu:.2f}')
     row('recorder CPU (rig full rate)', f'{100 * cpu["recorder"]:.0f}% of a core', '< 20%')
 
 

@@ -15,9 +15,8 @@
 """
 Raw subscriptions served by a thread of their own that drains a wait set.
 
-Used where a message must be handled as it arrives, with no executor in between: the
-recorder (every message with its receive time) and the controller (each fork_rate answered
-at once).
+Used where every message must be taken with its receive time, with no executor in between:
+the recorder's subscriptions.
 
 Why not the executor: rclpy 7.1.6's ``EventsExecutor`` fails on callbacks that take the
 ``MessageInfo``, and without it a recorder only has the time its callback ran, which lags
@@ -27,8 +26,7 @@ rebuilds its wait set for every message. Here one persistent wait set over the r
 subscriptions wakes once per batch, and every ready message is taken with its info: the
 DDS receive time (log time), the source time (publish time) and the publication sequence
 number, as rosbag2 records them. This is what ``rclpy.wait_for_message`` does for one
-message, kept open. An answering node costs ~25% less CPU this way than under the
-EventsExecutor (9.4% against 12.6% of a core at 1 kHz, measured side by side).
+message, kept open.
 
 The subscriptions are the owner node's own (rcl subscriptions on its handle: its namespace
 and remappings apply, and ``ros2 node info`` lists them), but not in the node's list of

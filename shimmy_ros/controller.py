@@ -16,13 +16,13 @@
 Controller node: the damping law T = -lambda * delta_dot of the seed's section 10.
 
 Subscribes ``fork_rate`` [rad/s] and publishes ``steer_torque`` [N m] as each sample
-arrives (lowest latency: one hop per sample). In its own process the samples are taken raw
-by a thread of their own (:class:`shimmy_ros.capture.Capture`), not through the executor:
-at 1 kHz that costs a quarter less CPU, and the executor is left with the parameter
-services. Beside the plant in one process (the composed rig) it answers from the executor
-they share instead: a second thread would have to win the GIL from the plant for every
-sample, which doubles the loop's latency there. Parameters
-``lambda`` [N m s/rad], ``torque_limit`` [N m] (saturation), ``enabled``; all live.
+arrives (lowest latency: one hop per sample), from the executor, taking the samples raw
+(no deserialisation). Answering from a wait-set thread of its own was measured cheaper
+(9.7% against 11.4% of a core for a bare answering node) and dropped: beside the plant in
+one process it must win the GIL from the plant for every sample (p50 latency 0.07 ->
+0.20 ms), and under ros2 launch its closed-loop decay came out 10-25% short in some runs.
+Parameters ``lambda`` [N m s/rad], ``torque_limit`` [N m] (saturation), ``enabled``; all
+live.
 """
 from __future__ import annotations
 
@@ -33,7 +33,6 @@ from rclpy.node import Node
 from std_msgs.msg import Float64
 
 from . import wire
-from .capture import Capture
 from .graph import warn_of_same_name
 from .qos import CONTROL_QOS
 from .ros_params import declare_from_table
@@ -46,20 +45,13 @@ def damping_torque(delta_dot: float, lam: float, torque_limit: float) -> float:
 
 
 class ControllerNode(Node):
-    def __init__(self, node_name: str = 'controller', answer_in_thread: bool = True,
-                 **kwargs):
+    def __init__(self, node_name: str = 'controller', **kwargs):
         super().__init__(node_name, **kwargs)
         self.values = declare_from_table(self, 'controller', self.values_changed)
         self.pub = self.create_publisher(Float64, 'steer_torque', CONTROL_QOS)
         self.bad_msgs = 0
-        self.capture = None
-        if answer_in_thread:
-            self.capture = Capture(self, self._on_rate_raw, name='controller')
-            self.rate_sub = self.capture.subscribe('fork_rate', Float64, CONTROL_QOS)
-        else:
-            self.rate_sub = self.create_subscription(
-                Float64, 'fork_rate', lambda data: self._on_rate_raw(None, data, None),
-                CONTROL_QOS, raw=True)
+        self.rate_sub = self.create_subscription(Float64, 'fork_rate', self._on_rate_raw,
+                                                 CONTROL_QOS, raw=True)
         warn_of_same_name(self)
         self.get_logger().info(f'controller running: lambda={self.values["lambda"]:g} N m s/rad')
 
@@ -67,7 +59,7 @@ class ControllerNode(Node):
         self.values.update(changed)
         self.get_logger().info('controller: ' + ', '.join(f'{k}={v}' for k, v in changed.items()))
 
-    def _on_rate_raw(self, _topic: str, data: bytes, _info) -> None:
+    def _on_rate_raw(self, data: bytes) -> None:
         """Answer one serialized fork_rate sample."""
         try:
             delta_dot = wire.float64_value(data)
@@ -88,11 +80,6 @@ class ControllerNode(Node):
     def _bad(self, text: str) -> None:
         self.bad_msgs += 1
         self.get_logger().warning(text, throttle_duration_sec=1.0)
-
-    def destroy_node(self):
-        if self.capture is not None:
-            self.capture.stop()   # its subscription goes before the node does
-        return super().destroy_node()
 
 
 def main(args=None) -> int:

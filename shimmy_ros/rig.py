@@ -237,7 +237,7 @@ def main(args=None) -> int:
         if path is not None:
             state['recording'] = Recording(path, args, plant.lockstep)
             state['wait_until'] = time.monotonic() + RECORDER_WAIT_S
-        nodes['controller'] = ControllerNode(parameter_overrides=sim_time, answer_in_thread=False)
+        nodes['controller'] = ControllerNode(parameter_overrides=sim_time)
         state['match_wait_until'] = time.monotonic() + RECORDER_WAIT_S
         nodes['initial'] = {('plant', k): v for k, v in nodes['plant'].values.items()}
         nodes['initial'].update({('controller', k): v

@@ -209,7 +209,7 @@ def test_controller_saturates_and_can_be_disabled(spinner):
 
 
 def test_controller_subscription_is_its_own_and_follows_remapping(spinner):
-    """The answering thread's subscription is the node's: graph tools see it, remaps apply."""
+    """The raw subscription is the node's: graph tools see it, remaps apply."""
     controller = spinner.add(ControllerNode(
         namespace='rigA', cli_args=['--ros-args', '-r', 'fork_rate:=rate_in']))
     client = spinner.add(JointProbe('remap_client', topic='unused'))

@@ -19,7 +19,6 @@ Property-based parameter and message values, and a storm of parameter calls from
 while the loop runs.
 """
 import math
-import threading
 
 from conftest import JointProbe
 from hypothesis import given, HealthCheck, settings
@@ -102,12 +101,7 @@ def test_any_message_value_is_used_or_ignored_never_published_non_finite(nodes, 
     plant, controller, _ = nodes
     sent = []
     pub = controller.pub
-    me = threading.get_ident()   # not the answers its thread gives the plant's states
-
-    def publish(_self, m):
-        if threading.get_ident() == me:
-            sent.append(float64_value(m))
-    controller.pub = type('P', (), {'publish': publish})()
+    controller.pub = type('P', (), {'publish': lambda self, m: sent.append(float64_value(m))})()
     try:
         controller.answer(x)     # the controller's input
     finally:
