@@ -152,6 +152,10 @@ def test_ros2_launch_rig_closes_the_loop_tunes_live_and_stops_cleanly(ws, tmp_pa
                    'delta0:=0.05', f'output:={out_file}')
     try:
         assert wait_for_node(ws, '/controller'), stop(launch)
+        # the plant steps once controller and recorder have matched, which on a loaded
+        # machine can take seconds: the 4 s at the first lambda count from its first state
+        first = ros2(ws, 'topic', 'echo', '--once', '/joint_states', timeout=60)
+        assert first.returncode == 0, first.stdout + first.stderr + stop(launch)
         time.sleep(4.0)
         r = ros2(ws, 'param', 'set', '/controller', 'lambda', '1000.0')
         assert r.stdout.strip() == 'Set parameter successful', r.stdout + r.stderr
