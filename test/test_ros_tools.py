@@ -154,7 +154,8 @@ def test_ros2_launch_rig_closes_the_loop_tunes_live_and_stops_cleanly(ws, tmp_pa
         assert wait_for_node(ws, '/controller'), stop(launch)
         # the plant steps once controller and recorder have matched, which on a loaded
         # machine can take seconds: the 4 s at the first lambda count from its first state
-        first = ros2(ws, 'topic', 'echo', '--once', '/joint_states', timeout=60)
+        first = ros2(ws, 'topic', 'echo', '--once', '/joint_states',
+                     'sensor_msgs/msg/JointState', timeout=60)   # typed: waits for it
         assert first.returncode == 0, first.stdout + first.stderr + stop(launch)
         time.sleep(4.0)
         r = ros2(ws, 'param', 'set', '/controller', 'lambda', '1000.0')
