@@ -55,20 +55,31 @@ def _segment_mode(data, t0, t1):
     return measure_shimmy(t[sel], data[sel, 2])
 
 
+def _spin_sim_for(spinner, probe, seconds):
+    """Spin until the probe has `seconds` more of simulated time (wall time varies with load)."""
+    t_end = probe.rows[-1][0] + seconds
+    assert spinner.spin_until(lambda: probe.rows[-1][0] >= t_end, 10.0 * seconds + 10.0)
+
+
 def test_lambda_set_live_on_controller_turns_growth_into_decay(spinner):
     plant, controller, probe, client = _rig(spinner)
     spinner.spin_until(lambda: len(probe.rows) > 0, 10.0)
-    spinner.spin_for(3.0)
-    t_switch = probe.rows[-1][0]
+    _spin_sim_for(spinner, probe, 3.0)
+    t_asked = probe.rows[-1][0]
     res = _set(spinner, client, '/controller', **{'lambda': 5 * LAM_CRIT})
     assert res[0].successful, res[0].reason
     assert controller.values['lambda'] == pytest.approx(573.9)
-    spinner.spin_for(3.0)
+    _spin_sim_for(spinner, probe, 3.0)
     data = probe.array()
     # samples are stamped with simulated time: exactly one step apart
     assert np.allclose(np.diff(data[:, 0]), 1e-3, atol=2e-6)
-    before = _segment_mode(data, data[0, 0], t_switch)
+    # lambda was 0 until the change arrived: the first non-zero applied torque marks it (the
+    # parameter service call itself can take a second of simulated time under load)
+    assert not np.any(data[data[:, 0] <= t_asked, 4])
+    t_switch = data[np.flatnonzero(data[:, 4])[0], 0]
+    before = _segment_mode(data, data[0, 0], t_asked)
     after = _segment_mode(data, t_switch + 0.05, math.inf)
+    assert t_switch - t_asked < 5.0
     lam0 = shimmy_eigenvalue(P)
     assert before.growth == pytest.approx(0.35, abs=0.02)
     assert before.growth == pytest.approx(lam0.real, abs=0.01)
@@ -88,26 +99,29 @@ def test_lambda_set_live_on_controller_turns_growth_into_decay(spinner):
 def test_k_set_live_on_plant_turns_growth_into_decay(spinner):
     plant, controller, probe, client = _rig(spinner)
     spinner.spin_until(lambda: len(probe.rows) > 0, 10.0)
-    spinner.spin_for(2.5)
-    t_switch = probe.rows[-1][0]
+    _spin_sim_for(spinner, probe, 2.5)
+    t_asked = probe.rows[-1][0]
     state_before = plant.sim.state.copy()
     res = _set(spinner, client, '/plant', k=100000)  # an integer, as `ros2 param set` sends
     assert res[0].successful, res[0].reason
     assert plant.sim.p.k == 100000.0
+    # the stamp of the state at or just after the change (the same executor steps the plant)
+    t_applied = 1e-9 * (plant.start_ns + plant.sim.steps * plant.dt_ns)
     # applied at the next step, no reset: the state went on from where it was
     assert abs(plant.sim.state[2] - state_before[2]) < 0.01
-    spinner.spin_for(2.5)
+    _spin_sim_for(spinner, probe, 2.5)
     data = probe.array()
-    before = _segment_mode(data, data[0, 0], t_switch)
-    after = _segment_mode(data, t_switch + 0.05, math.inf)
+    before = _segment_mode(data, data[0, 0], t_asked)
+    after = _segment_mode(data, t_applied + 0.05, math.inf)
     assert before.growth > 0.3
     assert after.growth < 0
     assert after.growth == pytest.approx(shimmy_eigenvalue(P.with_(k=100000.0)).real, rel=0.05)
     assert after.omega == pytest.approx(21.83, abs=0.1)
-    # no jump in the published state at the switch
-    i = np.searchsorted(data[:, 0], t_switch)
-    jumps = np.abs(np.diff(data[i - 5:i + 5, 2]))
-    assert np.max(jumps) < 5 * np.median(np.abs(np.diff(data[:i, 2])[-50:])) + 1e-6
+    # no jump in the published state at the switch: each step moves delta by its rate * dt
+    near = (data[:, 0] > t_asked - 0.01) & (data[:, 0] < t_applied + 0.01)
+    d_delta = np.abs(np.diff(data[near, 2]))
+    rate = np.maximum(np.abs(data[near, 3][1:]), np.abs(data[near, 3][:-1]))
+    assert np.all(d_delta <= 1.1 * rate * 1e-3 + 1e-9)
 
 
 @pytest.mark.parametrize('name, value', [('k', -1.0), ('sigma', 0.0), ('v', 0.0),
