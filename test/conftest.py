@@ -139,6 +139,18 @@ class JointProbe(Node):
         return np.array(self.rows)
 
 
+def spin_sim_for(spinner, probe, seconds):
+    """
+    Spin until `probe` (a JointProbe) has `seconds` more of simulated time.
+
+    Waiting on simulated rather than wall time keeps a test's windows the same length on a
+    loaded machine, where the real-time plant falls behind.
+    """
+    assert spinner.spin_until(lambda: probe.rows, 10.0), 'no joint_states arrived'
+    t_end = probe.rows[-1][0] + seconds
+    assert spinner.spin_until(lambda: probe.rows[-1][0] >= t_end, 10.0 * seconds + 10.0)
+
+
 @contextmanager
 def background(spinner):
     """Spin the executor in a thread (for subprocesses talking to in-process nodes)."""

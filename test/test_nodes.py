@@ -15,7 +15,7 @@
 """Plant and controller spun in-process, talking over real topics and parameter services."""
 import math
 
-from conftest import JointProbe
+from conftest import JointProbe, spin_sim_for
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
@@ -55,21 +55,15 @@ def _segment_mode(data, t0, t1):
     return measure_shimmy(t[sel], data[sel, 2])
 
 
-def _spin_sim_for(spinner, probe, seconds):
-    """Spin until the probe has `seconds` more of simulated time (wall time varies with load)."""
-    t_end = probe.rows[-1][0] + seconds
-    assert spinner.spin_until(lambda: probe.rows[-1][0] >= t_end, 10.0 * seconds + 10.0)
-
-
 def test_lambda_set_live_on_controller_turns_growth_into_decay(spinner):
     plant, controller, probe, client = _rig(spinner)
     spinner.spin_until(lambda: len(probe.rows) > 0, 10.0)
-    _spin_sim_for(spinner, probe, 3.0)
+    spin_sim_for(spinner, probe, 3.0)
     t_asked = probe.rows[-1][0]
     res = _set(spinner, client, '/controller', **{'lambda': 5 * LAM_CRIT})
     assert res[0].successful, res[0].reason
     assert controller.values['lambda'] == pytest.approx(573.9)
-    _spin_sim_for(spinner, probe, 3.0)
+    spin_sim_for(spinner, probe, 3.0)
     data = probe.array()
     # samples are stamped with simulated time: exactly one step apart
     assert np.allclose(np.diff(data[:, 0]), 1e-3, atol=2e-6)
@@ -99,7 +93,7 @@ def test_lambda_set_live_on_controller_turns_growth_into_decay(spinner):
 def test_k_set_live_on_plant_turns_growth_into_decay(spinner):
     plant, controller, probe, client = _rig(spinner)
     spinner.spin_until(lambda: len(probe.rows) > 0, 10.0)
-    _spin_sim_for(spinner, probe, 2.5)
+    spin_sim_for(spinner, probe, 2.5)
     t_asked = probe.rows[-1][0]
     state_before = plant.sim.state.copy()
     res = _set(spinner, client, '/plant', k=100000)  # an integer, as `ros2 param set` sends
@@ -109,7 +103,7 @@ def test_k_set_live_on_plant_turns_growth_into_decay(spinner):
     t_applied = 1e-9 * (plant.start_ns + plant.sim.steps * plant.dt_ns)
     # applied at the next step, no reset: the state went on from where it was
     assert abs(plant.sim.state[2] - state_before[2]) < 0.01
-    _spin_sim_for(spinner, probe, 2.5)
+    spin_sim_for(spinner, probe, 2.5)
     data = probe.array()
     before = _segment_mode(data, data[0, 0], t_asked)
     after = _segment_mode(data, t_applied + 0.05, math.inf)

@@ -20,7 +20,7 @@ import subprocess
 import sys
 import time
 
-from conftest import report_json
+from conftest import JointProbe, report_json, spin_sim_for
 from mcap.reader import make_reader
 import numpy as np
 import pytest
@@ -230,11 +230,12 @@ def test_report_splits_at_a_live_lambda_change(spinner, tmp_path):
     spinner.spin_for(0.3)
     plant = spinner.add(PlantNode())
     spinner.add(ControllerNode())
-    spinner.spin_for(3.0)
+    probe = spinner.add(JointProbe())
+    spin_sim_for(spinner, probe, 3.0)
     client = AsyncParameterClient(rec, '/controller')
     res = spinner.wait_future(client.set_parameters([Parameter('lambda', value=573.9)]))
     assert res.results[0].successful
-    spinner.spin_for(3.0)
+    spin_sim_for(spinner, probe, 3.0)
     plant.timer.cancel()
     spinner.spin_for(0.2)
     rec.close()
