@@ -20,7 +20,8 @@ from setuptools import find_packages, setup
 package_name = 'shimmy_ros'
 
 # The ROS executables (`ros2 run shimmy_ros NAME`) and the umbrella command `shimmy`.
-EXECUTABLES = ['plant', 'controller', 'rig', 'recorder', 'replay']
+EXECUTABLES = {'plant': 'plant', 'controller': 'controller', 'rig': 'rig', 'recorder': 'recorder',
+               'replay': 'replay', 'foxglove': 'foxglove_bridge'}   # name: module
 
 setup(
     name=package_name,
@@ -30,13 +31,16 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
+        ('share/' + package_name + '/config/foxglove', glob('config/foxglove/*.json')),
         ('share/' + package_name + '/launch', glob('launch/*.launch.*')),
     ],
     python_requires='>=3.10',
     # numpy/scipy only: rclpy and the messages come from the ROS install, or from the
     # extra `ros` in a plain venv, so a real ROS install is never overridden.
     install_requires=['setuptools', 'numpy', 'scipy', 'PyYAML', 'mcap>=1.5', 'mcap-ros2-support',
-                      'zstandard'],
+                      'zstandard',
+                      # the Foxglove WebSocket server of `shimmy foxglove` (Rust, in-process)
+                      'foxglove-sdk>=0.30,<0.31'],
     extras_require={
         'ros': ['ros-jazzy-rclpy[fastrtps]', 'ros-jazzy-common-interfaces'],
         'test': ['pytest', 'rosbags', 'colcon-common-extensions', 'hypothesis',
@@ -53,7 +57,8 @@ setup(
     license='Apache-2.0',
     tests_require=['pytest'],
     entry_points={
-        'console_scripts': [f'{name} = {package_name}.{name}:main' for name in EXECUTABLES]
+        'console_scripts': [f'{name} = {package_name}.{module}:main'
+                            for name, module in EXECUTABLES.items()]
         + [f'shimmy = {package_name}.cli:main'],
     },
 )

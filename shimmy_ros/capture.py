@@ -53,6 +53,7 @@ class Capture:
         self.on_message = on_message      #: (topic, bytes, info dict) -> None
         self.on_idle = on_idle            #: () -> None, after each batch and each wait
         self._subs = []                   #: (rcl subscription, message type, topic)
+        self._retired = []                #: unsubscribed, destroyed by the thread
         self._lock = threading.Lock()
         self._changed = GuardCondition(None, None, context=owner.context)
         self._stop = False
@@ -74,6 +75,13 @@ class Capture:
         self._changed.trigger()
         return sub
 
+    def unsubscribe(self, sub) -> None:
+        """Remove a subscription ``subscribe`` returned (callable from any thread)."""
+        with self._lock:
+            self._subs = [entry for entry in self._subs if entry[0] is not sub]
+            self._retired = self._retired + [sub]
+        self._changed.trigger()
+
     def _run(self) -> None:
         context = self.node.context
         subs, wait_set = None, None
@@ -91,8 +99,13 @@ class Capture:
 
     def _take_batch(self, context, subs, wait_set):
         """One wait, then every message that is in; returns the (possibly new) wait set."""
-        if subs is not self._subs:   # a subscription was added: a wait set of the new size
-            subs = self._subs
+        if subs is not self._subs:   # one was added or removed: a wait set of the new size
+            if wait_set is not None:
+                wait_set.clear_entities()
+            with self._lock:
+                subs, retired, self._retired = self._subs, self._retired, []
+            for sub in retired:   # no wait set holds them any more
+                sub.destroy_when_not_in_use()
             wait_set = _rclpy.WaitSet(len(subs), 1, 0, 0, 0, 0, context.handle)
         wait_set.clear_entities()
         for sub, _, _ in subs:
@@ -123,6 +136,6 @@ class Capture:
         except Exception:  # noqa: BLE001 - context already shut down: the wait ends by itself
             pass
         self.thread.join(timeout=5)
-        for sub, _, _ in self._subs:
+        for sub in [entry[0] for entry in self._subs] + self._retired:
             sub.destroy_when_not_in_use()
-        self._subs = []
+        self._subs, self._retired = [], []

@@ -31,6 +31,8 @@ COMMANDS = {
     'controller': ('shimmy_ros.controller', 'damping controller node T = -lambda delta_dot'),
     'rig': ('shimmy_ros.rig', 'plant + controller in one process; prints a summary'),
     'recorder': ('shimmy_ros.recorder', 'record the rig topics to one rosbag2-compatible MCAP'),
+    'foxglove': ('shimmy_ros.foxglove_bridge', 'serve the rig to Foxglove (WebSocket, port '
+                 '8765): topics, parameters, /plant/reset'),
     'replay': ('shimmy_ros.replay', 'republish a recording: FILE [--rate R] [--loop] ...'),
     'report': ('shimmy_ros.report', 'segments of a run, measured vs model: FILE [--json] '
                '[--plot PNG]'),

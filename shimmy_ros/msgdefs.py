@@ -75,24 +75,39 @@ def _dependencies(text: str, package: str) -> list[str]:
     return sorted(deps)
 
 
-@lru_cache(maxsize=None)
-def full_text(type_name: str) -> str:
-    """Return the ``ros2msg`` schema text of ``type_name`` (``pkg/msg/Type``), as rosbag2 does."""
+def _with_dependencies(text: str, package: str, what: str) -> str:
+    """``text`` followed by the definition of each type it uses, once, as rosbag2 does."""
     seen = set()
 
-    def append(name: str, depth: int) -> str:
+    def append(text: str, package: str, depth: int) -> str:
         if depth <= 0:
-            raise RecursionError(f'definition of {type_name} nests too deep')
-        text = _msg_text(name)
-        package = name.split('/')[0]
+            raise RecursionError(f'definition of {what} nests too deep')
         result = text
         for dep in _dependencies(text, package):
             if dep not in seen:
                 seen.add(dep)
-                result += '\n' + DELIMITER + f'MSG: {dep}\n' + append(dep, depth - 1)
+                result += '\n' + DELIMITER + f'MSG: {dep}\n' + \
+                    append(_msg_text(dep), dep.split('/')[0], depth - 1)
         return result
 
-    return append(type_name, 50)
+    return append(text, package, 50)
+
+
+@lru_cache(maxsize=None)
+def full_text(type_name: str) -> str:
+    """Return the ``ros2msg`` schema text of ``type_name`` (``pkg/msg/Type``), as rosbag2 does."""
+    return _with_dependencies(_msg_text(type_name), type_name.split('/')[0], type_name)
+
+
+@lru_cache(maxsize=None)
+def service_texts(type_name: str) -> tuple:
+    """Return the ``ros2msg`` texts (request, response) of service ``pkg/srv/Type``."""
+    text = interface_file(type_name, '.srv').read_text()
+    parts = re.split(r'^---[ \t]*$', text, maxsplit=1, flags=re.M)
+    request, response = parts if len(parts) == 2 else (text, '')
+    package = type_name.split('/')[0]
+    return (_with_dependencies(request.strip('\n') + '\n', package, type_name),
+            _with_dependencies(response.strip('\n') + '\n', package, type_name))
 
 
 @lru_cache(maxsize=None)

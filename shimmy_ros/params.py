@@ -44,7 +44,7 @@ DEFAULT_TOPICS = RIG_TOPICS + ('/parameter_events', '/rosout', '/diagnostics')
 @dataclass(frozen=True)
 class Param:
     name: str
-    node: str                       #: 'plant' | 'controller' | 'rig'
+    node: str                       #: one of NODES
     default: Any
     unit: str
     description: str
@@ -143,6 +143,9 @@ TABLE: tuple[Param, ...] = (
     Param('record', 'rig', True, '', 'Record the run to MCAP (a recorder process beside the rig)'),
     Param('output', 'rig', '', '',
           "MCAP file of the run; '' = runs/shimmy_<date>_<time>.mcap; never overwritten"),
+    Param('foxglove', 'rig', False, '',
+          'Serve the rig on a Foxglove WebSocket (a `shimmy foxglove` process beside the rig, '
+          'with its default host and port)'),
     # recorder
     Param('output', 'recorder', '', '',
           "MCAP file to write; '' = runs/shimmy_<date>_<time>.mcap; never overwritten"),
@@ -156,6 +159,24 @@ TABLE: tuple[Param, ...] = (
     Param('flush_period', 'recorder', 0.5, 's',
           'Close the chunk and flush to disk at least this often (data at risk on a crash)',
           0.05, 60.0),
+    # foxglove (the WebSocket bridge)
+    Param('host', 'foxglove', '127.0.0.1', '',
+          'Address the Foxglove WebSocket server listens on; anything but loopback serves '
+          'other machines (a warning says so)', read_only=True),
+    Param('port', 'foxglove', 8765, '', 'TCP port of the Foxglove WebSocket server (0 = any '
+          'free port, said in the log)', 0, 65535, read_only=True),
+    Param('topics', 'foxglove', list(RIG_TOPICS + ('fork_angle', 'king_pin_displacement',
+                                                   '/parameter_events', '/rosout',
+                                                   '/diagnostics')), '',
+          'Topics to forward, one channel each (relative names resolve in the bridge '
+          'namespace)', read_only=True),
+    Param('max_rate_hz', 'foxglove', 0.0, 'Hz',
+          'Forward at most this many messages a second per channel (for slow links); '
+          '0 = every message', 0.0, 1e6),
+    Param('nodes', 'foxglove', ['plant', 'controller'], '',
+          'Nodes whose parameters the Parameters panel lists and sets', read_only=True),
+    Param('services', 'foxglove', ['plant/reset'], '',
+          'ROS services offered to the Service Call panel', read_only=True),
     # replay
     Param('file', 'replay', '', '', 'MCAP file to republish'),
     Param('rate', 'replay', 1.0, '', 'Speed factor on the recorded log time', 0.01, 100.0,
@@ -175,7 +196,7 @@ BY_NODE = {(p.node, p.name): p for p in TABLE}
 BY_NAME: dict = {}
 for _p in TABLE:
     BY_NAME.setdefault(_p.name, _p)
-NODES = ('plant', 'controller', 'rig', 'recorder', 'replay')
+NODES = ('plant', 'controller', 'rig', 'recorder', 'foxglove', 'replay')
 
 
 def for_node(node: str) -> list[Param]:

@@ -50,6 +50,18 @@ def float64_value(data: bytes) -> float:
     return struct.unpack_from('<d' if data[1] & 1 else '>d', data, 4)[0]
 
 
+def header_stamp_ns(data: bytes) -> int:
+    """
+    Read the stamp [ns] of a serialized message that starts with a std_msgs/Header.
+
+    Either byte order; ValueError if it is too short to hold one.
+    """
+    if len(data) < 12:
+        raise ValueError(f'{len(data)} bytes hold no header stamp')
+    sec, nanosec = struct.unpack_from('<iI' if data[1] & 1 else '>iI', data, 4)
+    return sec * 1_000_000_000 + nanosec
+
+
 class JointStateWire:
     """sensor_msgs/JointState with fixed names, empty frame_id and 2-element arrays."""
 

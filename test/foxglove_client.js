@@ -1,0 +1,221 @@
+// Copyright 2026 The shimmy_ros authors
+//
+// Licensed under the Apache License, Version 2.0 (the "License");
+// you may not use this file except in compliance with the License.
+// You may obtain a copy of the License at
+//
+//     http://www.apache.org/licenses/LICENSE-2.0
+//
+// Unless required by applicable law or agreed to in writing, software
+// distributed under the License is distributed on an "AS IS" BASIS,
+// WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+// See the License for the specific language governing permissions and
+// limitations under the License.
+
+// A Foxglove WebSocket client that is not ours, for the tests: @foxglove/ws-protocol's
+// FoxgloveClient over `ws`, schemas parsed by @foxglove/rosmsg, CDR decoded by
+// @foxglove/rosmsg2-serialization. Foxglove's playback messages (not in ws-protocol 0.8) are
+// written and read here from the protocol's layout.
+//
+//   node foxglove_client.js URL 'PLAN'
+//
+// PLAN is a JSON list of steps run in order:
+//   {"op": "subscribe", "topics": [...]}          subscribe to these channels
+//   {"op": "sleep", "s": 5}
+//   {"op": "getParameters", "names": [...], "id": "g1"}
+//   {"op": "setParameters", "parameters": [{"name": ..., "value": ..., "type": ...}], "id": "s1"}
+//   {"op": "subscribeParameterUpdates", "names": [...]}
+//   {"op": "callService", "name": "/plant/reset", "hex": ""}   (request CDR bytes, hex)
+//   {"op": "sendText", "text": "..."} / {"op": "sendBinary", "hex": "..."}
+//   {"op": "playback", "command": "play"|"pause", "speed": 2, "seek": NS|null, "id": "p1"}
+//   {"op": "stall"}                                 stop reading the socket (a slow client)
+//   {"op": "count"}                                 print the messages received per topic
+// Each event is one JSON line on stdout: {"ev": "message", "topic", "t", "msg"} (t: the log
+// time in ns, as a string), "advertise", "parameterValues", "status", "serviceResponse",
+// "serviceFailure", "time", "playbackState", "error", "counts", "done".
+'use strict';
+const WebSocket = require('ws');
+const { FoxgloveClient } = require('@foxglove/ws-protocol');
+const { parse } = require('@foxglove/rosmsg');
+const { MessageReader } = require('@foxglove/rosmsg2-serialization');
+
+const [url, planText] = process.argv.slice(2);
+const plan = JSON.parse(planText);
+const quiet = new Set(plan.filter((s) => s.op === 'quiet').flatMap((s) => s.topics));
+const out = (obj) => process.stdout.write(JSON.stringify(obj, (k, v) => {
+  if (typeof v === 'bigint') {
+    return v.toString();
+  }
+  return ArrayBuffer.isView(v) ? Array.from(v) : v;   // float64[] decode to Float64Array
+}) + '\n');
+
+const ws = new WebSocket(url, ['foxglove.sdk.v1']);
+const client = new FoxgloveClient({ ws });
+const channels = new Map();      // topic -> channel
+const readers = new Map();       // subscription id -> {topic, reader}
+const services = new Map();      // name -> service
+const counts = {};
+let callId = 1;
+const serviceNames = new Map();  // call id -> service name
+
+client.on('error', (e) => out({ ev: 'error', message: String(e && e.message || e) }));
+client.on('advertise', (list) => {
+  for (const ch of list) {
+    channels.set(ch.topic, ch);
+  }
+  out({ ev: 'advertise', channels: list.map((c) => ({ id: c.id, topic: c.topic,
+    encoding: c.encoding, schemaName: c.schemaName, schemaEncoding: c.schemaEncoding,
+    schemaParses: (() => { try { parse(c.schema, { ros2: true }); return true; }
+      catch (e) { return String(e); } })() })) });
+});
+client.on('advertiseServices', (list) => {
+  for (const s of list) {
+    services.set(s.name, s);
+  }
+  out({ ev: 'advertiseServices', services: list.map((s) => s.name) });
+});
+client.on('message', ({ subscriptionId, timestamp, data }) => {
+  const sub = readers.get(subscriptionId);
+  if (!sub) {
+    return;
+  }
+  counts[sub.topic] = (counts[sub.topic] || 0) + 1;
+  if (quiet.has(sub.topic)) {
+    return;
+  }
+  const bytes = new Uint8Array(data.buffer, data.byteOffset, data.byteLength);
+  let msg;
+  try {
+    msg = sub.reader.readMessage(bytes);
+  } catch (e) {
+    out({ ev: 'error', message: `decode ${sub.topic}: ${e}` });
+    return;
+  }
+  out({ ev: 'message', topic: sub.topic, t: timestamp, msg });
+});
+client.on('parameterValues', (e) => out({ ev: 'parameterValues', id: e.id,
+  parameters: e.parameters }));
+client.on('status', (e) => out({ ev: 'status', level: e.level, message: e.message }));
+client.on('time', (e) => out({ ev: 'time', t: e.timestamp }));
+client.on('serviceCallResponse', (e) => {
+  const name = serviceNames.get(e.callId);
+  const s = services.get(name);
+  let msg = null;
+  try {
+    const defs = parse(s.response ? s.response.schema : s.responseSchema, { ros2: true });
+    msg = new MessageReader(defs).readMessage(
+      new Uint8Array(e.data.buffer, e.data.byteOffset, e.data.byteLength));
+  } catch (err) {
+    msg = { decodeError: String(err) };
+  }
+  out({ ev: 'serviceResponse', name, encoding: e.encoding, msg });
+});
+client.on('serviceCallFailure', (e) => out({ ev: 'serviceFailure',
+  name: serviceNames.get(e.callId), message: e.message }));
+ws.on('message', (data, isBinary) => {   // what ws-protocol 0.8 does not know: playback
+  if (isBinary && data[0] === 5) {
+    const b = Buffer.from(data);   // op, status u8, time u64, speed f32, seek u8, id
+    const n = b.readUInt32LE(15);
+    out({ ev: 'playbackState', status: b.readUInt8(1), t: b.readBigUInt64LE(2),
+      speed: b.readFloatLE(10), didSeek: b.readUInt8(14) === 1,
+      id: b.subarray(19, 19 + n).toString() });
+  }
+});
+ws.on('close', (code, reason) => out({ ev: 'close', code, reason: String(reason) }));
+
+const sleep = (s) => new Promise((r) => setTimeout(r, 1000 * s));
+
+async function waitFor(pred, s) {
+  const end = Date.now() + 1000 * s;
+  while (!pred() && Date.now() < end) {
+    await sleep(0.02);
+  }
+  return pred();
+}
+
+function playbackRequest(step) {
+  const id = Buffer.from(step.id || 'p');
+  const b = Buffer.alloc(1 + 1 + 4 + 1 + 8 + 4 + id.length);
+  let o = b.writeUInt8(3, 0);                       // opcode: playback control request
+  o = b.writeUInt8(step.command === 'pause' ? 1 : 0, o);
+  o = b.writeFloatLE(step.speed || 1.0, o);
+  o = b.writeUInt8(step.seek != null ? 1 : 0, o);
+  o = b.writeBigUInt64LE(BigInt(step.seek != null ? step.seek : 0), o);
+  o = b.writeUInt32LE(id.length, o);
+  id.copy(b, o);
+  return b;
+}
+
+async function run() {
+  await new Promise((resolve, reject) => {
+    ws.once('open', resolve);
+    ws.once('error', reject);
+  });
+  for (const step of plan) {
+    switch (step.op) {
+      case 'subscribe':
+        if (!await waitFor(() => step.topics.every((t) => channels.has(t)), 10)) {
+          out({ ev: 'error', message: `not advertised: ${step.topics.filter(
+            (t) => !channels.has(t))}` });
+        }
+        for (const topic of step.topics.filter((t) => channels.has(t))) {
+          const ch = channels.get(topic);
+          const reader = new MessageReader(parse(ch.schema, { ros2: true }));
+          readers.set(client.subscribe(ch.id), { topic, reader });
+        }
+        break;
+      case 'sleep':
+        await sleep(step.s);
+        break;
+      case 'getParameters':
+        client.getParameters(step.names || [], step.id);
+        break;
+      case 'setParameters':
+        client.setParameters(step.parameters, step.id);
+        break;
+      case 'subscribeParameterUpdates':
+        client.subscribeParameterUpdates(step.names);
+        break;
+      case 'callService': {
+        await waitFor(() => services.has(step.name), 10);
+        const s = services.get(step.name);
+        if (!s) {
+          out({ ev: 'error', message: `no service ${step.name}` });
+          break;
+        }
+        const id = callId++;
+        serviceNames.set(id, step.name);
+        client.sendServiceCallRequest({ serviceId: s.id, callId: id, encoding: 'cdr',
+          data: new DataView(Uint8Array.from(Buffer.from(step.hex || '', 'hex')).buffer) });
+        break;
+      }
+      case 'sendText':
+        ws.send(step.text);
+        break;
+      case 'sendBinary':
+        ws.send(Buffer.from(step.hex, 'hex'));
+        break;
+      case 'playback':
+        ws.send(playbackRequest(step));
+        break;
+      case 'stall':
+        ws._socket.pause();   // the kernel's buffers fill; the server's backlog for us too
+        break;
+      case 'count':
+        out({ ev: 'counts', counts });
+        break;
+      case 'quiet':
+        break;
+      default:
+        out({ ev: 'error', message: `unknown step ${step.op}` });
+    }
+  }
+  out({ ev: 'done', counts });
+  ws.close();
+  setTimeout(() => process.exit(0), 200);
+}
+
+run().catch((e) => {
+  out({ ev: 'error', message: String(e && e.stack || e) });
+  process.exit(1);
+});
