@@ -48,10 +48,14 @@ _WAIT_NS = 50_000_000
 
 
 class Capture:
-    def __init__(self, owner: Node, on_message, on_idle=None, name: str = 'capture'):
+    def __init__(self, owner: Node, on_message, on_idle=None, name: str = 'capture',
+                 ordered: bool = False):
         self.node = owner
         self.on_message = on_message      #: (topic, bytes, info dict) -> None
         self.on_idle = on_idle            #: () -> None, after each batch and each wait
+        #: hand each batch over in publication (source time) order across topics, not topic
+        #: by topic
+        self.ordered = ordered
         self._subs = []                   #: (rcl subscription, message type, topic)
         self._retired = []                #: unsubscribed, destroyed by the thread
         self._lock = threading.Lock()
@@ -113,6 +117,7 @@ class Capture:
         wait_set.add_guard_condition(self._changed.handle)
         wait_set.wait(_WAIT_NS)
         ready = wait_set.get_ready_entities('subscription')
+        batch = [] if self.ordered else None
         for sub, msg_type, topic in subs:
             if sub.pointer not in ready:
                 continue
@@ -121,7 +126,14 @@ class Capture:
                     taken = sub.take_message(msg_type, True)
                 if taken is None:
                     break
-                self.on_message(topic, taken[0], taken[1])
+                if batch is None:
+                    self.on_message(topic, taken[0], taken[1])
+                else:
+                    batch.append((taken[1]['source_timestamp'], topic, taken[0], taken[1]))
+        if batch:
+            batch.sort(key=lambda m: m[0])
+            for _, topic, data, info in batch:
+                self.on_message(topic, data, info)
         if self.on_idle is not None:
             self.on_idle()
         return subs, wait_set

@@ -138,6 +138,8 @@ class FoxgloveBridge(Node):
         self.values = v = declare_from_table(self, 'foxglove')
         self.add_on_set_parameters_callback(self._on_rate_change)
         self.sim_time_ns = 0                 #: the rig's simulated time [ns]
+        self._state_source_ns = None         #: publication time of that state [ns]
+        self._step_ns = 0                    #: the plant's step, from its stamps [ns]
         self._last_time_sent = 0.0
         self.forwarded: dict[str, _Forwarded] = {}
         self.by_channel: dict[int, _Forwarded] = {}
@@ -164,7 +166,7 @@ class FoxgloveBridge(Node):
         except RuntimeError as exc:   # address in use, bad host: exit 2 with the reason
             raise SystemExit(f'shimmy foxglove: cannot serve on {host}:{port}: {exc}') from None
         self.port = self.server.port
-        self.capture = Capture(self, self._on_message, name='foxglove capture')
+        self.capture = Capture(self, self._on_message, name='foxglove capture', ordered=True)
         self.pending = []
         for name in v['topics']:
             full = self.resolve_topic_name(name)
@@ -228,11 +230,14 @@ class FoxgloveBridge(Node):
                 stamp = header_stamp_ns(data)
             except ValueError:
                 stamp = None
-            if stamp is not None and topic.endswith('joint_states'):
+            if stamp is not None and topic == self.time_topic:
+                if 0 < stamp - self.sim_time_ns < 1_000_000_000:
+                    self._step_ns = stamp - self.sim_time_ns
                 self.sim_time_ns = stamp
+                self._state_source_ns = info['source_timestamp']
             log_time = stamp if stamp is not None else self.sim_time_ns
         else:
-            log_time = self.sim_time_ns
+            log_time = self._unstamped_time(info['source_timestamp'])
         now = time.monotonic()
         if now - self._last_time_sent >= TIME_PERIOD_S and self.sim_time_ns:
             self._last_time_sent = now
@@ -246,6 +251,20 @@ class FoxgloveBridge(Node):
             fwd.next_time = max(fwd.next_time + fwd.min_interval, now)
         fwd.channel.log(data, log_time=log_time)
         fwd.count += 1
+
+    def _unstamped_time(self, source_ns: int) -> int:
+        """
+        Return the simulated time of the step a message without a stamp belongs to [ns].
+
+        Messages come in publication order (the capture sorts each batch by source time). The
+        plant sends ``fork_rate`` just before the state of its step and the readouts just
+        after it, each step one step of wall time after the last in real time: a message
+        published more than half a step after the last state is the next step's.
+        """
+        if self._state_source_ns is None or not self._step_ns:
+            return self.sim_time_ns
+        ahead = (source_ns - self._state_source_ns) * 2 > self._step_ns
+        return self.sim_time_ns + (self._step_ns if ahead else 0)
 
     def _on_rate_change(self, params):
         for p in params:

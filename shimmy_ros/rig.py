@@ -22,7 +22,8 @@ summary: parameters, final amplitudes, and the run report's table (each segment 
 parameter changes: measured growth rate and frequency of the shimmy mode beside the model's
 eigenvalue). With ``record`` (default true) a recorder runs beside the rig in a process of
 its own (so it has a core of its own); the plant starts stepping once the recorder's
-subscriptions have matched, so the file holds the run from its first step.
+subscriptions have matched, so the file holds the run from its first step. With
+``foxglove:=true`` a Foxglove bridge (:mod:`shimmy_ros.foxglove_bridge`) runs beside it too.
 """
 from __future__ import annotations
 
@@ -215,6 +216,25 @@ class Recording:
         return self.path.exists()
 
 
+class Bridge:
+    """The Foxglove bridge beside the rig (``foxglove:=true``), in a process of its own."""
+
+    def __init__(self, args: list):
+        cmd = [sys.executable, '-m', 'shimmy_ros.foxglove_bridge'] + \
+            (split_ros_args(args)[1] or ['--ros-args'])
+        self.proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL)
+
+    def finish(self, timeout: float = 10.0) -> None:
+        """SIGINT the bridge (unless a Ctrl-C already reached it) and wait for it."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+        try:
+            self.proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+
+
 def main(args=None) -> int:
     from .spin import run_nodes
     args = list(sys.argv if args is None else args)
@@ -234,6 +254,8 @@ def main(args=None) -> int:
         sim_time = [Parameter('use_sim_time', value=True)] if plant.lockstep else []
         for node in (monitor, plant):   # off real time every node runs on /clock
             node.set_parameters(sim_time)
+        if monitor.values['foxglove']:
+            state['bridge'] = Bridge(args)
         if path is not None:
             state['recording'] = Recording(path, args, plant.lockstep)
             state['wait_until'] = time.monotonic() + RECORDER_WAIT_S
@@ -282,6 +304,8 @@ def main(args=None) -> int:
         return state['drain_until'] is not None and time.monotonic() > state['drain_until']
 
     def on_exit(_nodes) -> int:
+        if state.get('bridge') is not None:
+            state['bridge'].finish()
         rec = state['recording']
         run, source = None, 'this process'
         if rec is not None and rec.finish(signalled=not rclpy.ok()):

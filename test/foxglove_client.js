@@ -25,10 +25,12 @@
 //   {"op": "getParameters", "names": [...], "id": "g1"}
 //   {"op": "setParameters", "parameters": [{"name": ..., "value": ..., "type": ...}], "id": "s1"}
 //   {"op": "subscribeParameterUpdates", "names": [...]}
-//   {"op": "callService", "name": "/plant/reset", "hex": ""}   (request CDR bytes, hex)
+//   {"op": "callService", "name": "/plant/reset", "request": {}}   (or "hex": CDR bytes)
 //   {"op": "sendText", "text": "..."} / {"op": "sendBinary", "hex": "..."}
-//   {"op": "playback", "command": "play"|"pause", "speed": 2, "seek": NS|null, "id": "p1"}
-//   {"op": "stall"}                                 stop reading the socket (a slow client)
+//   {"op": "playback", "command": "play"|"pause", "speed": 2, "seek": "NS"|null, "id": "p1"}
+//   {"op": "stall"} / {"op": "resume"}              stop (start again) reading the socket
+//   {"op": "sendHuge", "mb": 80}                    one text message of that size
+//   {"op": "quiet", "topics": [...]}                count these topics' messages, print none
 //   {"op": "count"}                                 print the messages received per topic
 // Each event is one JSON line on stdout: {"ev": "message", "topic", "t", "msg"} (t: the log
 // time in ns, as a string), "advertise", "parameterValues", "status", "serviceResponse",
@@ -37,7 +39,7 @@
 const WebSocket = require('ws');
 const { FoxgloveClient } = require('@foxglove/ws-protocol');
 const { parse } = require('@foxglove/rosmsg');
-const { MessageReader } = require('@foxglove/rosmsg2-serialization');
+const { MessageReader, MessageWriter } = require('@foxglove/rosmsg2-serialization');
 
 const [url, planText] = process.argv.slice(2);
 const plan = JSON.parse(planText);
@@ -58,7 +60,12 @@ const counts = {};
 let callId = 1;
 const serviceNames = new Map();  // call id -> service name
 
-client.on('error', (e) => out({ ev: 'error', message: String(e && e.message || e) }));
+client.on('error', (e) => {
+  const message = String(e && e.message || e);
+  if (!/opcode in binary message: 5$/.test(message)) {   // playback state: read below
+    out({ ev: 'error', message });
+  }
+});
 client.on('advertise', (list) => {
   for (const ch of list) {
     channels.set(ch.topic, ch);
@@ -113,8 +120,8 @@ client.on('serviceCallResponse', (e) => {
 client.on('serviceCallFailure', (e) => out({ ev: 'serviceFailure',
   name: serviceNames.get(e.callId), message: e.message }));
 ws.on('message', (data, isBinary) => {   // what ws-protocol 0.8 does not know: playback
-  if (isBinary && data[0] === 5) {
-    const b = Buffer.from(data);   // op, status u8, time u64, speed f32, seek u8, id
+  const b = isBinary ? Buffer.from(data) : null;
+  if (b && b[0] === 5) {   // op, status u8, time u64, speed f32, seek u8, id
     const n = b.readUInt32LE(15);
     out({ ev: 'playbackState', status: b.readUInt8(1), t: b.readBigUInt64LE(2),
       speed: b.readFloatLE(10), didSeek: b.readUInt8(14) === 1,
@@ -185,8 +192,12 @@ async function run() {
         }
         const id = callId++;
         serviceNames.set(id, step.name);
+        // as the Service Call panel does: the request (JSON) written in the request schema
+        const bytes = step.request !== undefined
+          ? new MessageWriter(parse(s.request.schema, { ros2: true })).writeMessage(step.request)
+          : Uint8Array.from(Buffer.from(step.hex || '', 'hex'));
         client.sendServiceCallRequest({ serviceId: s.id, callId: id, encoding: 'cdr',
-          data: new DataView(Uint8Array.from(Buffer.from(step.hex || '', 'hex')).buffer) });
+          data: new DataView(bytes.buffer, bytes.byteOffset, bytes.byteLength) });
         break;
       }
       case 'sendText':
@@ -200,6 +211,12 @@ async function run() {
         break;
       case 'stall':
         ws._socket.pause();   // the kernel's buffers fill; the server's backlog for us too
+        break;
+      case 'resume':
+        ws._socket.resume();
+        break;
+      case 'sendHuge':
+        ws.send('y'.repeat(step.mb * 1024 * 1024));
         break;
       case 'count':
         out({ ev: 'counts', counts });

@@ -22,6 +22,7 @@ Needs the `ros2` command line: from ../shared/ros2-jazzy-tools (`.ci/run` instal
 the venv when that folder is there) or a ROS 2 Jazzy install. Skipped, with that reason,
 where neither exists.
 """
+import json
 import os
 from pathlib import Path
 import re
@@ -106,10 +107,24 @@ def wait_for_node(ws, name, timeout=30.0):
 def test_colcon_build_and_ros2_pkg_executables(ws):
     r = ros2(ws, 'pkg', 'executables', 'shimmy_ros')
     assert r.returncode == 0, r.stderr
-    for exe in ('plant', 'controller', 'rig', 'recorder', 'replay'):
+    for exe in ('plant', 'controller', 'rig', 'recorder', 'replay', 'foxglove'):
         assert f'shimmy_ros {exe}' in r.stdout
     for f in ('rig.launch.py', 'rig.launch.xml', 'replay.launch.py'):
         assert (ws['share'] / 'launch' / f).exists()
+    layout = json.loads((ws['share'] / 'config' / 'foxglove' / 'shimmy.json').read_text())
+    assert 'configById' in layout and 'layout' in layout
+
+
+def test_ros2_run_foxglove_serves_and_ends_cleanly(ws):
+    bridge = start(ws, 'run', 'shimmy_ros', 'foxglove', '--ros-args', '-p', 'port:=0')
+    try:
+        assert wait_for_node(ws, '/foxglove'), stop(bridge)
+        r = ros2(ws, 'param', 'get', '/foxglove', 'host')
+        assert 'String value is: 127.0.0.1' in r.stdout, r.stdout + r.stderr
+    finally:
+        log = stop(bridge)
+    assert bridge.returncode == 0 and 'Traceback' not in log, log
+    assert re.search(r'Foxglove WebSocket on ws://127\.0\.0\.1:\d+', log), log
 
 
 def test_ros2_run_plant_with_a_parameters_file_and_the_topic_service_param_tools(ws, tmp_path):

@@ -1,0 +1,547 @@
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+`shimmy foxglove` and `shimmy replay --foxglove` against a Foxglove client that is not ours.
+
+The client is @foxglove/ws-protocol (npm) in a Node script (foxglove_client.js), with
+@foxglove/rosmsg to parse the advertised schemas and @foxglove/rosmsg2-serialization to
+decode the CDR. The npm packages are installed into a temporary folder once per session;
+without node, npm or the registry the tests skip and say why. The rig and the bridge run as
+the user runs them: separate processes.
+"""
+import json
+from pathlib import Path
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+from conftest import JointProbe
+import numpy as np
+import pytest
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+from shimmy_ros.analysis import measure_shimmy
+from shimmy_ros.bag import read_messages
+from shimmy_ros.model import shimmy_eigenvalue, ShimmyParams
+
+HERE = Path(__file__).resolve().parent
+CLIENT = HERE / 'foxglove_client.js'
+SHIMMY = [sys.executable, '-m', 'shimmy_ros.cli']
+NPM_PACKAGES = ['@foxglove/ws-protocol@0.8', 'ws@8', '@foxglove/rosmsg@5',
+                '@foxglove/rosmsg2-serialization@3']
+LAM = 573.9
+P = ShimmyParams()
+
+
+@pytest.fixture(scope='session')
+def node_modules(tmp_path_factory):
+    """Install the npm client packages into a temporary folder (skip if that cannot be done)."""
+    node, npm = shutil.which('node'), shutil.which('npm')
+    if node is None or npm is None:
+        pytest.skip('node and npm are needed for the Foxglove client tests (not found)')
+    top = tmp_path_factory.mktemp('npm')
+    try:
+        r = subprocess.run([npm, 'install', '--silent', '--no-audit', '--no-fund',
+                            '--prefix', str(top)] + NPM_PACKAGES,
+                           capture_output=True, text=True, timeout=300)
+    except subprocess.TimeoutExpired:
+        pytest.skip('npm install of the Foxglove client timed out (no registry here?)')
+    if r.returncode != 0:
+        pytest.skip(f'npm install of the Foxglove client failed: {r.stderr.strip()[-300:]}')
+    return top / 'node_modules'
+
+
+class Client:
+    """The npm Foxglove client running a plan; its events, as they come."""
+
+    def __init__(self, node_modules, url, plan):
+        env = dict(__import__('os').environ, NODE_PATH=str(node_modules))
+        self.proc = subprocess.Popen(['node', str(CLIENT), url, json.dumps(plan)], env=env,
+                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        self.events = []
+        self.reader = threading.Thread(target=self._read, daemon=True)
+        self.reader.start()
+
+    def _read(self):
+        for line in self.proc.stdout:
+            self.events.append(json.loads(line))
+
+    def wait(self, timeout=60):
+        try:
+            self.proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            raise AssertionError(f'the Foxglove client did not finish in {timeout} s')
+        self.reader.join(5)
+        assert self.proc.returncode == 0, self.proc.stderr.read()
+        return self
+
+    def of(self, ev, **match):
+        return [e for e in self.events if e['ev'] == ev and
+                all(e.get(k) == v for k, v in match.items())]
+
+    def messages(self, topic):
+        return [e for e in self.events if e['ev'] == 'message' and e['topic'] == topic]
+
+    def first(self, ev, timeout=30.0, **match):
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            found = self.of(ev, **match)
+            if found:
+                return found[0]
+            time.sleep(0.02)
+        raise AssertionError(f'no {ev} {match} from the client in {timeout} s: '
+                             f'{[e for e in self.events if e["ev"] != "message"][-5:]}')
+
+
+def run_client(node_modules, url, plan, timeout=60):
+    return Client(node_modules, url, plan).wait(timeout)
+
+
+class Proc:
+    """A shimmy process, its output collected; ended with SIGINT like a Ctrl-C."""
+
+    def __init__(self, args):
+        self.proc = subprocess.Popen(SHIMMY + args, stdout=subprocess.PIPE,
+                                     stderr=subprocess.STDOUT, text=True)
+        self.lines = []
+        threading.Thread(target=self._read, daemon=True).start()
+
+    def _read(self):
+        for line in self.proc.stdout:
+            self.lines.append(line)
+
+    def wait_for(self, pattern, timeout=30.0):
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            for line in self.lines:
+                m = re.search(pattern, line)
+                if m:
+                    return m
+            assert self.proc.poll() is None, ''.join(self.lines)
+            time.sleep(0.05)
+        raise AssertionError(f'no {pattern!r} in {timeout} s:\n' + ''.join(self.lines))
+
+    def stop(self, timeout=30):
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+        try:
+            self.proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+            raise AssertionError('no clean end within 30 s of SIGINT:\n' + ''.join(self.lines))
+        time.sleep(0.1)
+        return ''.join(self.lines)
+
+
+@pytest.fixture
+def rig_and_bridge():
+    """`shimmy rig` (no recording, until stopped) and `shimmy foxglove` on a free port."""
+    rig = Proc(['rig', '--ros-args', '-p', 'duration:=0.0', '-p', 'record:=false'])
+    bridge = Proc(['foxglove', '--ros-args', '-p', 'port:=0'])
+    port = int(bridge.wait_for(r'Foxglove WebSocket on ws://127\.0\.0\.1:(\d+)').group(1))
+    bridge.wait_for(r'offering service /plant/reset')
+    yield rig, bridge, f'ws://127.0.0.1:{port}'
+    bridge.stop()
+    rig.stop()
+
+
+def _steps_without_gaps(messages):
+    stamps = np.array([int(e['t']) for e in messages])
+    return stamps, np.diff(stamps)
+
+
+def test_channels_schemas_and_full_rate_messages_as_the_plant_published(
+        node_modules, rig_and_bridge, spinner):
+    rig, bridge, url = rig_and_bridge
+    probe = spinner.add(JointProbe())
+    spinner.spin_until(lambda: len(probe.rows) > 100, 20.0)
+    client = Client(node_modules, url, [
+        {'op': 'subscribe', 'topics': ['/joint_states', '/fork_angle']},
+        {'op': 'sleep', 's': 5.0}])
+    while client.proc.poll() is None:
+        spinner.spin_for(0.05)
+    client.wait()
+    spinner.spin_for(0.3)
+    advertised = {c['topic']: c for e in client.of('advertise') for c in e['channels']}
+    for topic, type_name in (('/joint_states', 'sensor_msgs/msg/JointState'),
+                             ('/fork_angle', 'std_msgs/msg/Float64'),
+                             ('/steer_torque', 'std_msgs/msg/Float64'),
+                             ('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray'),
+                             ('/parameter_events', 'rcl_interfaces/msg/ParameterEvent')):
+        ch = advertised[topic]
+        assert (ch['encoding'], ch['schemaEncoding'], ch['schemaName']) == \
+            ('cdr', 'ros2msg', type_name)
+        assert ch['schemaParses'] is True, ch
+    assert not client.of('error')
+    joints = client.messages('/joint_states')
+    stamps, steps = _steps_without_gaps(joints)
+    # 5 s at the full rate, no gaps: every step of the plant, 1 ms apart
+    assert len(joints) > 4500 and np.all(steps == 1_000_000), np.unique(steps)
+    # the log time is the message's own stamp (simulated time), and the decoded values are
+    # the ones an rclpy subscriber got from the plant
+    base = int(joints[0]['t'])   # (the probe's stamps are float seconds: steps from here)
+    by_step = {round((r[0] - base * 1e-9) * 1e3): r for r in probe.rows}
+    for e in joints:
+        s = e['msg']['header']['stamp']
+        assert int(e['t']) == s['sec'] * 1_000_000_000 + s['nanosec']
+        row = by_step[(int(e['t']) - base) // 1_000_000]
+        assert e['msg']['name'] == ['king_pin_lateral', 'fork_steer']
+        assert e['msg']['position'] == [row[1], row[2]]
+        assert e['msg']['velocity'][1] == row[3] and e['msg']['effort'][1] == row[4]
+    # fork_angle (no header) is logged at the simulated time of its step: delta of that state
+    delta_at = {int(e['t']): e['msg']['position'][1] for e in joints}
+    angles = client.messages('/fork_angle')
+    assert len(angles) > 4500
+    same = [delta_at[int(e['t'])] == e['msg']['data'] for e in angles if int(e['t']) in delta_at]
+    assert len(same) > 4400 and np.mean(same) > 0.99
+    # the server's time follows the rig's simulated time
+    times = [int(e['t']) for e in client.of('time')]
+    assert len(times) > 50 and times == sorted(times)
+    assert stamps[0] - 50_000_000 <= times[-1] <= stamps[-1] + 50_000_000
+
+
+def test_lambda_set_from_foxglove_damps_sigma_refused_reset_called(
+        node_modules, rig_and_bridge, spinner):
+    rig, bridge, url = rig_and_bridge
+    watched = ['/controller.lambda', '/plant.sigma', '/plant.k']
+    client = Client(node_modules, url, [
+        {'op': 'subscribe', 'topics': ['/fork_angle', '/steer_torque']},
+        {'op': 'getParameters', 'names': [], 'id': 'all'},
+        {'op': 'subscribeParameterUpdates', 'names': watched},
+        {'op': 'sleep', 's': 2.0},
+        {'op': 'setParameters', 'id': 'lam',
+         'parameters': [{'name': '/controller.lambda', 'value': LAM, 'type': 'float64'}]},
+        {'op': 'sleep', 's': 3.0},
+        {'op': 'setParameters', 'id': 'sigma',
+         'parameters': [{'name': '/plant.sigma', 'value': 0.0, 'type': 'float64'}]},
+        {'op': 'callService', 'name': '/plant/reset', 'request': {}},
+        {'op': 'callService', 'name': '/plant/reset', 'hex': '00'},   # not CDR: refused
+        {'op': 'sleep', 's': 1.5},   # k set by `ros2 param set`-like client meanwhile
+        {'op': 'sleep', 's': 1.5}])
+    # a change made elsewhere (as `ros2 param set` makes it) shows up in the panel
+    client.first('serviceResponse', timeout=60)
+    helper = spinner.add(JointProbe('test_param_client', topic='unused'))
+    pc = AsyncParameterClient(helper, '/plant')
+    assert spinner.spin_until(pc.services_are_ready, 10.0)
+    res = spinner.wait_future(pc.set_parameters([Parameter('k', value=65000.0)]))
+    assert res.results[0].successful
+    while client.proc.poll() is None:
+        spinner.spin_for(0.05)
+    client.wait()
+    assert not client.of('error'), client.of('error')
+    # the Parameters panel lists both nodes' parameters with their values and types
+    listed = {p['name']: p for p in client.first('parameterValues', id='all')['parameters']}
+    assert listed['/controller.lambda']['value'] == 0.0
+    assert listed['/controller.lambda'].get('type') == 'float64'
+    assert listed['/plant.k']['value'] == 60000.0 and listed['/plant.tyre_model']['value'] == \
+        'relaxed'
+    # lambda set through the controller's own parameter service
+    answer = client.first('parameterValues', id='lam')['parameters']
+    assert answer == [{'name': '/controller.lambda', 'type': 'float64', 'value': LAM}]
+    # ... and the forwarded fork angle decays as the model says from the first damped step
+    torques = [(int(e['t']), e['msg']['data']) for e in client.messages('/steer_torque')]
+    t_switch = next(t for t, T in torques if T != 0.0)
+    angles = np.array([(int(e['t']), e['msg']['data']) for e in client.messages('/fork_angle')])
+    t = (angles[:, 0] - t_switch) * 1e-9
+    sel = (t > 0.05) & (t < 2.5)
+    mode = measure_shimmy(t[sel], angles[sel, 1])
+    model = shimmy_eigenvalue(P, LAM)
+    assert mode.growth < 0 and mode.growth == pytest.approx(model.real, rel=0.1)
+    assert mode.omega == pytest.approx(model.imag, rel=0.02)
+    # an out-of-range sigma is refused with the plant's reason, the value stays
+    status = [s for s in client.of('status') if 'sigma' in s['message']]
+    assert len(status) == 1 and status[0]['level'] == 2, client.of('status')
+    assert 'out of range' in status[0]['message'] and '0.001' in status[0]['message']
+    assert client.first('parameterValues', id='sigma')['parameters'] == \
+        [{'name': '/plant.sigma', 'type': 'float64', 'value': 0.2}]
+    res = spinner.wait_future(pc.get_parameters(['sigma']))
+    assert res.values[0].double_value == 0.2
+    assert 'refused from Foxglove: /plant.sigma: Parameter sigma out of range' in \
+        ''.join(bridge.lines)
+    # the reset service, from the Service Call panel's side
+    reset = client.first('serviceResponse')
+    assert reset['name'] == '/plant/reset' and reset['msg']['success'] is True
+    assert 'reset' in reset['msg']['message']
+    failed = client.first('serviceFailure')
+    assert failed['name'] == '/plant/reset' and 'not a CDR' in failed['message'], failed
+    # updates pushed to the subscribed panel: lambda (from here), k (from elsewhere)
+    pushed = [p for e in client.of('parameterValues') if e.get('id') is None
+              for p in e['parameters']]
+    assert {'name': '/plant.k', 'type': 'float64', 'value': 65000.0} in pushed
+    assert {'name': '/controller.lambda', 'type': 'float64', 'value': LAM} in pushed
+
+
+@pytest.fixture(scope='module')
+def recording(tmp_path_factory):
+    out = tmp_path_factory.mktemp('fx') / 'run.mcap'
+    r = subprocess.run(SHIMMY + ['rig', '--ros-args', '-p', 'duration:=3.0',
+                                 '-p', f'output:={out}'],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr
+    return out
+
+
+def test_replay_seek_to_the_middle_and_play_at_2x(node_modules, recording):
+    recorded = [m for m in read_messages(recording) if m.topic == '/joint_states']
+    times = [m.log_time for m in recorded]
+    mid = (times[0] + times[-1]) // 2
+    server = Proc(['replay', str(recording), '--foxglove', '--port', '0'])
+    try:
+        port = server.wait_for(r'on ws://127\.0\.0\.1:(\d+) with playback').group(1)
+        client = run_client(node_modules, f'ws://127.0.0.1:{port}', [
+            {'op': 'subscribe', 'topics': ['/joint_states']},
+            {'op': 'sleep', 's': 0.5},   # paused at the start: nothing yet
+            {'op': 'count'},
+            {'op': 'playback', 'command': 'play', 'speed': 2.0, 'seek': str(mid), 'id': 'go'},
+            {'op': 'sleep', 's': 0.5},
+            {'op': 'playback', 'command': 'pause', 'speed': 2.0, 'seek': None, 'id': 'stop'},
+            {'op': 'sleep', 's': 0.3}])
+    finally:
+        out = server.stop()
+    assert 'Traceback' not in out, out
+    assert client.first('counts')['counts'] == {}
+    state = client.first('playbackState', id='go')
+    assert (state['status'], state['speed'], state['didSeek']) == (0, 2.0, True)
+    assert int(state['t']) == mid
+    assert client.first('playbackState', id='stop')['status'] == 1
+    got = [int(e['t']) for e in client.messages('/joint_states')]
+    # the recording's messages from that point, in order, none left out
+    i0 = next(i for i, t in enumerate(times) if t >= mid)
+    assert got == times[i0:i0 + len(got)]
+    assert [e['msg']['position'][1] for e in client.messages('/joint_states')][:50] == \
+        [_delta(recorded[i].data) for i in range(i0, i0 + 50)]
+    # 0.5 s of wall time at 2x: about 1 s of the recording, then paused
+    span = (got[-1] - got[0]) * 1e-9
+    assert 0.7 < span < 1.3, span
+
+
+def _delta(data):
+    from rclpy.serialization import deserialize_message
+    from sensor_msgs.msg import JointState
+    return deserialize_message(bytes(data), JointState).position[1]
+
+
+class SlowClient:
+    """
+    A WebSocket client that subscribes and then reads nothing, with a 4 KiB receive buffer.
+
+    (Written here, not with the npm client: Node cannot make its socket's buffer small, and
+    loopback's default buffers hold a minute of the rig's messages.)
+    """
+
+    def __init__(self, url, topics):
+        import base64
+        import os
+        import socket
+        host, port = url.split('//')[1].split(':')
+        self.sock = socket.socket()
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+        self.sock.connect((host, int(port)))
+        key = base64.b64encode(os.urandom(16)).decode()
+        self.sock.sendall((f'GET / HTTP/1.1\r\nHost: {host}:{port}\r\nUpgrade: websocket\r\n'
+                           f'Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\n'
+                           'Sec-WebSocket-Version: 13\r\n'
+                           'Sec-WebSocket-Protocol: foxglove.sdk.v1\r\n\r\n').encode())
+        self.buf = b''
+        while b'\r\n\r\n' not in self.buf:
+            self.buf += self.sock.recv(4096)
+        head, self.buf = self.buf.split(b'\r\n\r\n', 1)
+        assert b' 101 ' in head.split(b'\r\n')[0], head
+        channels = {}
+        while not all(t in channels for t in topics):
+            op, payload = self.frame()
+            if op == 1:
+                msg = json.loads(payload)
+                if msg.get('op') == 'advertise':
+                    channels.update({c['topic']: c['id'] for c in msg['channels']})
+        self.send_text(json.dumps({'op': 'subscribe', 'subscriptions': [
+            {'id': i + 1, 'channelId': channels[t]} for i, t in enumerate(topics)]}))
+
+    def _read(self, n):
+        while len(self.buf) < n:
+            chunk = self.sock.recv(65536)
+            if not chunk:
+                raise EOFError('closed by the server')
+            self.buf += chunk
+        out, self.buf = self.buf[:n], self.buf[n:]
+        return out
+
+    def frame(self):
+        import struct
+        b0, b1 = self._read(2)
+        n = b1 & 0x7f
+        if n == 126:
+            n = struct.unpack('>H', self._read(2))[0]
+        elif n == 127:
+            n = struct.unpack('>Q', self._read(8))[0]
+        return b0 & 0x0f, self._read(n)
+
+    def send_text(self, text):
+        import os
+        import struct
+        data = text.encode()
+        mask = os.urandom(4)
+        head = bytes([0x81]) + (bytes([0x80 | len(data)]) if len(data) < 126 else
+                                bytes([0x80 | 126]) + struct.pack('>H', len(data)))
+        self.sock.sendall(head + mask + bytes(c ^ mask[i % 4] for i, c in enumerate(data)))
+
+    def stamps_for(self, seconds):
+        """Read for a while now: the stamps [ns] of the joint states that still come."""
+        from shimmy_ros.wire import header_stamp_ns
+        self.sock.settimeout(0.2)
+        stamps, end = [], time.monotonic() + seconds
+        while time.monotonic() < end:
+            try:
+                op, payload = self.frame()
+            except (TimeoutError, OSError, EOFError):
+                continue
+            # message data: op, subscription id, time, CDR; subscription 1 is joint_states
+            if op == 2 and payload[0] == 1 and payload[1:5] == b'\x01\x00\x00\x00':
+                stamps.append(header_stamp_ns(payload[13:]))
+        return np.array(stamps)
+
+
+def test_ten_clients_one_slow_the_rest_and_the_loop_keep_full_rate(node_modules, rig_and_bridge):
+    rig, bridge, url = rig_and_bridge
+    # every 1 kHz topic, ~330 kB/s: it has to fill the kernel's send buffer for this socket
+    # (up to tcp_wmem's max) before the server's backlog for it fills and drops
+    slow = SlowClient(url, ['/joint_states', '/fork_rate', '/tyre_force', '/steer_torque',
+                            '/fork_angle', '/king_pin_displacement'])
+    wmem_max = int(Path('/proc/sys/net/ipv4/tcp_wmem').read_text().split()[2])
+    stall = 3.0 + 1.5 * wmem_max / 330e3
+    if stall > 60:
+        pytest.skip(f'tcp_wmem max {wmem_max} B: the slow client would need {stall:.0f} s')
+    t0 = time.monotonic()
+    time.sleep(1.0)
+    others = [Client(node_modules, url, [
+        {'op': 'quiet', 'topics': ['/fork_rate']},
+        {'op': 'subscribe', 'topics': ['/joint_states', '/fork_rate']},
+        {'op': 'sleep', 's': 5.0}]) for _ in range(9)]
+    for c in others:
+        c.wait()
+    time.sleep(max(0.0, stall - (time.monotonic() - t0)))
+    late = slow.stamps_for(4.0)
+    out = bridge.stop()
+    for c in others:
+        assert not c.of('error'), c.of('error')
+        stamps, steps = _steps_without_gaps(c.messages('/joint_states'))
+        assert len(stamps) > 4500 and np.all(steps == 1_000_000), np.unique(steps)
+        assert c.of('counts') == [] and c.first('done')['counts']['/fork_rate'] > 4500
+    # the slow one was not waited for: what it reads now skips what its backlog dropped
+    assert len(late) > 0 and np.max(np.diff(late)) > 10_000_000, np.diff(late).max()
+    assert 'Traceback' not in out
+    # the rig answered every state meanwhile
+    log = rig.stop()
+    m = re.search(r'control loop: (\d+) of (\d+) states answered', log)
+    assert m and int(m.group(1)) >= 0.99 * int(m.group(2)), log[-2000:]
+
+
+def test_bad_client_input_is_refused_and_the_bridge_keeps_serving(node_modules, rig_and_bridge):
+    rig, bridge, url = rig_and_bridge
+    bad = run_client(node_modules, url, [
+        {'op': 'sendText', 'text': '{"op": "subscribe", "subscriptions": '
+                                   '[{"id": 7, "channelId": 99999}]}'},
+        {'op': 'sendText', 'text': '{this is not json'},
+        {'op': 'sendText', 'text': '{"op": "unsubscribe", "subscriptionIds": [12345]}'},
+        {'op': 'sendBinary', 'hex': 'ff00112233'},
+        {'op': 'setParameters', 'id': 'typ',
+         'parameters': [{'name': '/controller.lambda', 'value': 'fast'}]},
+        {'op': 'setParameters', 'id': 'who', 'parameters': [{'name': '/nobody.k', 'value': 1}]},
+        {'op': 'setParameters', 'id': 'obj',
+         'parameters': [{'name': '/plant.k', 'value': {'a': 1}}]},
+        {'op': 'sleep', 's': 0.5},
+        {'op': 'subscribe', 'topics': ['/joint_states']},
+        {'op': 'sleep', 's': 1.0}])
+    messages = [s['message'] for s in bad.of('status')]
+    assert any('lambda' in m and 'type' in m.lower() for m in messages), messages
+    assert any('/nobody.k' in m and 'no such node' in m for m in messages), messages
+    assert any('/plant.k' in m for m in messages), messages
+    assert bad.first('parameterValues', id='typ')['parameters'] == \
+        [{'name': '/controller.lambda', 'type': 'float64', 'value': 0.0}]
+    assert len(bad.messages('/joint_states')) > 500   # the same connection is still served
+    huge = run_client(node_modules, url, [{'op': 'sendText', 'text': 'x' * 100},
+                                          {'op': 'sleep', 's': 0.2},
+                                          {'op': 'sendHuge', 'mb': 80},
+                                          {'op': 'sleep', 's': 1.0}])
+    assert huge.of('close'), 'a message over the size limit ends that connection'
+    after = run_client(node_modules, url, [{'op': 'subscribe', 'topics': ['/joint_states']},
+                                           {'op': 'sleep', 's': 1.0}])
+    assert len(after.messages('/joint_states')) > 500
+    out = bridge.stop()
+    assert 'Traceback' not in out
+    assert 'refused from Foxglove: /controller.lambda' in out
+    assert re.search(r'(?i)invalid message', out), out[-3000:]
+
+
+def test_shipped_layout_shows_the_rig_topics_parameters_and_diagnostics():
+    from shimmy_ros import params
+    from shimmy_ros.msgdefs import full_text
+    layout = json.loads((HERE.parent / 'config' / 'foxglove' / 'shimmy.json').read_text())
+    assert set(layout) >= {'configById', 'layout', 'globalVariables', 'userNodes',
+                           'playbackConfig'}
+    panels = layout['configById']
+
+    def leaves(node):
+        return [node] if isinstance(node, str) else leaves(node['first']) + \
+            leaves(node['second'])
+    assert sorted(leaves(layout['layout'])) == sorted(panels)   # every panel placed, once
+    kinds = {k.split('!')[0] for k in panels}
+    assert kinds == {'Plot', 'Parameters', 'DiagnosticSummary', 'CallService'}
+    forwarded = {'/' + t.lstrip('/') for t in params.BY_NODE[('foxglove', 'topics')].default}
+    types = {'/fork_angle': 'std_msgs/msg/Float64',
+             '/king_pin_displacement': 'std_msgs/msg/Float64',
+             '/steer_torque': 'std_msgs/msg/Float64',
+             '/joint_states': 'sensor_msgs/msg/JointState'}
+    plotted = []
+    for key, cfg in panels.items():
+        if not key.startswith('Plot!'):
+            continue
+        paths = [p['value'] for p in cfg['paths']] + \
+            ([cfg['xAxisPath']['value']] if cfg['xAxisVal'] == 'custom' else [])
+        for path in paths:
+            m = re.fullmatch(r'(/\w+)\.(\w+)(\[\d\])?', path)
+            topic, field = m.group(1), m.group(2)
+            assert topic in forwarded, path
+            assert re.search(rf'^\w+(\[\])? {field}\b', full_text(types[topic]), re.M), path
+            plotted.append(path)
+    assert {'/fork_angle.data', '/king_pin_displacement.data', '/steer_torque.data'} <= \
+        set(plotted)
+    phase = next(c for c in panels.values() if c.get('xAxisVal') == 'custom')
+    # delta (the steer joint's position) against y (the lateral joint's): JOINTS order
+    assert phase['xAxisPath']['value'] == '/joint_states.position[0]'
+    assert [p['value'] for p in phase['paths']] == ['/joint_states.position[1]']
+    diag = next(c for k, c in panels.items() if k.startswith('DiagnosticSummary!'))
+    assert diag['topicToRender'] == '/diagnostics' and '/diagnostics' in forwarded
+    call = next(c for k, c in panels.items() if k.startswith('CallService!'))
+    assert call['serviceName'] == '/' + params.BY_NODE[('foxglove', 'services')].default[0]
+
+
+def test_rig_with_foxglove_true_starts_the_bridge_beside_it_and_ends_it(node_modules):
+    rig = Proc(['rig', '--ros-args', '-p', 'duration:=6.0', '-p', 'record:=false',
+                '-p', 'foxglove:=true', '-p', 'port:=0'])
+    port = rig.wait_for(r'Foxglove WebSocket on ws://127\.0\.0\.1:(\d+)').group(1)
+    client = run_client(node_modules, f'ws://127.0.0.1:{port}', [
+        {'op': 'subscribe', 'topics': ['/joint_states']}, {'op': 'sleep', 's': 1.0}])
+    assert len(client.messages('/joint_states')) > 800
+    assert rig.proc.wait(timeout=60) == 0
+    out = rig.stop()
+    assert 'control loop:' in out and 'foxglove: forwarded /joint_states' in out, out
+    assert 'Traceback' not in out
