@@ -21,6 +21,7 @@ installed config/shimmy.yaml).
 
     ros2 launch shimmy_ros rig.launch.py lambda:=573.9 k:=30000 output:=run.mcap
     ros2 launch shimmy_ros rig.launch.py namespace:=rig2     # a second rig beside the first
+    ros2 launch shimmy_ros rig.launch.py foxglove:=true      # and watch it in Foxglove
     ros2 launch shimmy_ros rig.launch.py --show-args
 """
 import os
@@ -68,6 +69,10 @@ def _nodes(context):
         actions.append(Node(package='shimmy_ros', executable='recorder', name='recorder',
                             namespace=ns, parameters=files + [overrides('recorder')],
                             output='screen', emulate_tty=True))
+    if _value(get('foxglove')):
+        actions.append(Node(package='shimmy_ros', executable='foxglove', name='foxglove',
+                            namespace=ns, parameters=files + [{'port': _value(get('port'))}],
+                            output='screen', emulate_tty=True))
     return actions
 
 
@@ -81,6 +86,10 @@ def generate_launch_description():
                               description='Namespace of the rig (two rigs side by side)'),
         DeclareLaunchArgument('record', default_value='true',
                               description='Start the recorder beside plant and controller'),
+        DeclareLaunchArgument('foxglove', default_value='false',
+                              description='Start the Foxglove bridge (shimmy foxglove) too'),
+        DeclareLaunchArgument('port', default_value='8765',
+                              description='TCP port of the Foxglove bridge'),
     ]
     for r in ARGS:
         args.append(DeclareLaunchArgument(

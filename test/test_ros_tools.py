@@ -127,6 +127,17 @@ def test_ros2_run_foxglove_serves_and_ends_cleanly(ws):
     assert re.search(r'Foxglove WebSocket on ws://127\.0\.0\.1:\d+', log), log
 
 
+def test_ros2_launch_rig_with_foxglove_starts_the_bridge(ws):
+    launch = start(ws, 'launch', 'shimmy_ros', 'rig.launch.py', 'record:=false',
+                   'foxglove:=true', 'port:=0')
+    try:
+        assert wait_for_node(ws, '/foxglove'), stop(launch)
+    finally:
+        log = stop(launch)
+    assert launch.returncode == 0 and 'Traceback' not in log, log
+    assert re.search(r'\[foxglove-\d+\]: process has finished cleanly', log), log
+
+
 def test_ros2_run_plant_with_a_parameters_file_and_the_topic_service_param_tools(ws, tmp_path):
     plant = start(ws, 'run', 'shimmy_ros', 'plant', '--ros-args', '--params-file',
                   str(ws['share'] / 'config' / 'shimmy.yaml'), '-p', 'k:=30000')
@@ -205,6 +216,7 @@ def test_ros2_launch_xml_front_end_and_show_args(ws):
     r = ros2(ws, 'launch', 'shimmy_ros', 'rig.launch.py', '--show-args')
     assert r.returncode == 0 and "'lambda':" in r.stdout and 'Damping gain' in r.stdout
     assert "'namespace':" in r.stdout and "'params_file':" in r.stdout
+    assert "'foxglove':" in r.stdout
     launch = start(ws, 'launch', 'shimmy_ros', 'rig.launch.xml', 'lambda:=200.0',
                    'record:=false', 'namespace:=xmlrig')
     try:
