@@ -135,8 +135,7 @@ class FoxgloveBridge(Node):
     def __init__(self, node_name: str = 'foxglove', **kwargs):
         super().__init__(node_name, **kwargs)
         from .capture import Capture
-        self.values = v = declare_from_table(self, 'foxglove')
-        self.add_on_set_parameters_callback(self._on_rate_change)
+        self.values = v = declare_from_table(self, 'foxglove', self._on_change)
         self.sim_time_ns = 0                 #: the rig's simulated time [ns]
         self._state_source_ns = None         #: publication time of that state [ns]
         self._step_ns = 0                    #: the plant's step, from its stamps [ns]
@@ -266,13 +265,13 @@ class FoxgloveBridge(Node):
         ahead = (source_ns - self._state_source_ns) * 2 > self._step_ns
         return self.sim_time_ns + (self._step_ns if ahead else 0)
 
-    def _on_rate_change(self, params):
-        for p in params:
-            if p.name == 'max_rate_hz':
-                for fwd in self.forwarded.values():
-                    fwd.min_interval = 1.0 / p.value if p.value > 0 else 0.0
-        from rcl_interfaces.msg import SetParametersResult
-        return SetParametersResult(successful=True)
+    def _on_change(self, changed: dict) -> None:
+        """After a successful set (validated): max_rate_hz applies from the next message."""
+        self.values.update(changed)
+        if 'max_rate_hz' in changed:
+            rate = changed['max_rate_hz']
+            for fwd in list(self.forwarded.values()):
+                fwd.min_interval = 1.0 / rate if rate > 0 else 0.0
 
     def _on_discovery_timer(self) -> None:
         if self.pending:

@@ -545,3 +545,53 @@ def test_rig_with_foxglove_true_starts_the_bridge_beside_it_and_ends_it(node_mod
     out = rig.stop()
     assert 'control loop:' in out and 'foxglove: forwarded /joint_states' in out, out
     assert 'Traceback' not in out
+
+
+def test_max_rate_hz_limits_each_channel_and_changes_live(node_modules, spinner):
+    rig = Proc(['rig', '--ros-args', '-p', 'duration:=0.0', '-p', 'record:=false'])
+    bridge = Proc(['foxglove', '--ros-args', '-p', 'port:=0', '-p', 'max_rate_hz:=50.0'])
+    try:
+        port = bridge.wait_for(r'Foxglove WebSocket on ws://127\.0\.0\.1:(\d+)').group(1)
+        url = f'ws://127.0.0.1:{port}'
+        plan = [{'op': 'subscribe', 'topics': ['/joint_states', '/fork_angle']},
+                {'op': 'sleep', 's': 0.5}, {'op': 'count'}, {'op': 'sleep', 's': 2.0}]
+        limited = run_client(node_modules, url, plan)
+        helper = spinner.add(JointProbe('test_rate_client', topic='unused'))
+        pc = AsyncParameterClient(helper, '/foxglove')
+        assert spinner.spin_until(pc.services_are_ready, 10.0)
+        res = spinner.wait_future(pc.set_parameters([Parameter('max_rate_hz', value=-1.0)]))
+        assert not res.results[0].successful and 'max_rate_hz' in res.results[0].reason
+        res = spinner.wait_future(pc.set_parameters([Parameter('max_rate_hz', value=0.0)]))
+        assert res.results[0].successful
+        full = run_client(node_modules, url, plan)
+    finally:
+        bridge.stop()
+        rig.stop()
+    for topic in ('/joint_states', '/fork_angle'):
+        t = np.array([int(e['t']) for e in limited.messages(topic)[5:]]) * 1e-9
+        # 50 a second, evenly: every 20th step
+        assert np.median(np.diff(t)) == pytest.approx(0.02, abs=0.0015), topic
+        assert 100 <= len(t) <= 130, len(t)   # 2.5 s
+        _, steps = _steps_without_gaps(full.messages(topic)[5:])
+        assert len(steps) > 1800 and np.all(steps == 1_000_000), np.unique(steps)
+
+
+def test_server_time_is_simulated_time_in_lockstep_too(node_modules):
+    rig = Proc(['rig', '--ros-args', '-p', 'duration:=0.0', '-p', 'record:=false',
+                '-p', 'real_time_factor:=0.0'])
+    bridge = Proc(['foxglove', '--ros-args', '-p', 'port:=0'])
+    try:
+        port = bridge.wait_for(r'Foxglove WebSocket on ws://127\.0\.0\.1:(\d+)').group(1)
+        client = run_client(node_modules, f'ws://127.0.0.1:{port}', [
+            {'op': 'quiet', 'topics': ['/fork_angle']},
+            {'op': 'subscribe', 'topics': ['/joint_states', '/fork_angle']},
+            {'op': 'sleep', 's': 1.5}])
+    finally:
+        bridge.stop()
+        rig.stop()
+    stamps = [int(e['t']) for e in client.messages('/joint_states')]
+    times = [int(e['t']) for e in client.of('time')]
+    # lockstep stamps count from 0 (simulated time), faster than the wall clock
+    assert len(stamps) > 500 and stamps == sorted(stamps) and stamps[-1] < 3600 * 10 ** 9
+    assert (stamps[-1] - stamps[0]) * 1e-9 > 1.5
+    assert times and all(t < 3600 * 10 ** 9 for t in times) and times == sorted(times)
