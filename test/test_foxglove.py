@@ -595,3 +595,18 @@ def test_server_time_is_simulated_time_in_lockstep_too(node_modules):
     assert len(stamps) > 500 and stamps == sorted(stamps) and stamps[-1] < 3600 * 10 ** 9
     assert (stamps[-1] - stamps[0]) * 1e-9 > 1.5
     assert times and all(t < 3600 * 10 ** 9 for t in times) and times == sorted(times)
+
+
+def test_host_other_than_loopback_warns_and_a_bad_address_is_refused():
+    open_bridge = Proc(['foxglove', '--ros-args', '-p', 'port:=0', '-p', 'host:=0.0.0.0'])
+    try:
+        open_bridge.wait_for(r'Foxglove WebSocket on ws://0\.0\.0\.0:\d+')
+        warning = open_bridge.wait_for(r'WARN.*serving on 0\.0\.0\.0: other machines')
+        assert warning
+    finally:
+        out = open_bridge.stop()
+    assert 'Traceback' not in out
+    r = subprocess.run(SHIMMY + ['foxglove', '--ros-args', '-p', 'host:=no.such.host.invalid',
+                                 '-p', 'port:=0'], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and 'Traceback' not in r.stderr, r.stdout + r.stderr
+    assert 'cannot serve on no.such.host.invalid' in r.stdout + r.stderr
