@@ -333,7 +333,7 @@ class FoxgloveBridge(Node):
             out.setdefault(key, []).append(param if key else full)
         return out
 
-    def get_parameters(self, names) -> list:
+    def panel_parameters(self, names) -> list:
         """
         Foxglove parameters of the target nodes: all of them if ``names`` is empty.
 
@@ -360,7 +360,7 @@ class FoxgloveBridge(Node):
                 out.append(to_foxglove(f'{node}.{name}', parameter_value_to_python(value)))
         return out
 
-    def set_parameters(self, params) -> list:
+    def set_panel_parameters(self, params) -> list:
         """
         Set Foxglove parameters through the nodes' services; the values now in force.
 
@@ -391,7 +391,7 @@ class FoxgloveBridge(Node):
         for text in refusals:
             self.get_logger().warning(f'refused from Foxglove: {text}')
             self.server.publish_status(f'Setting parameter failed: {text}', StatusLevel.Error)
-        return self.get_parameters([p.name for p in params])
+        return self.panel_parameters([p.name for p in params])
 
     def _on_parameter_event(self, msg: ParameterEvent) -> None:
         if msg.node not in self._targets:
@@ -423,10 +423,10 @@ class _Listener:
         self.bridge = bridge
 
     def on_get_parameters(self, client, param_names, request_id=None):
-        return self.bridge.get_parameters(param_names)
+        return self.bridge.panel_parameters(param_names)
 
     def on_set_parameters(self, client, parameters, request_id=None):
-        return self.bridge.set_parameters(parameters)
+        return self.bridge.set_panel_parameters(parameters)
 
     def on_parameters_subscribe(self, param_names):
         return None

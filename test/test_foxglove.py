@@ -573,7 +573,10 @@ def test_max_rate_hz_limits_each_channel_and_changes_live(node_modules, spinner)
         assert np.median(np.diff(t)) == pytest.approx(0.02, abs=0.0015), topic
         assert 100 <= len(t) <= 130, len(t)   # 2.5 s
         _, steps = _steps_without_gaps(full.messages(topic)[5:])
-        assert len(steps) > 1800 and np.all(steps == 1_000_000), np.unique(steps)
+        # every step again (fork_angle has no stamp: its step is told from when it was sent,
+        # which can land it one step off now and then)
+        assert len(steps) > 1800 and np.sum(steps) == 1_000_000 * len(steps)
+        assert np.mean(steps == 1_000_000) >= (1.0 if topic == '/joint_states' else 0.98)
 
 
 def test_server_time_is_simulated_time_in_lockstep_too(node_modules):

@@ -146,14 +146,19 @@ def test_real_time_every_state_answered_and_applied_in_the_next_step(loop):
     assert loop.spin_until(lambda: plant.sim.time >= 2.0, 10.0)
     s = plant.scheduler
     assert s.answered + s.missed >= 1900
-    assert s.answered / (s.answered + s.missed) > 0.99, plant.diagnostics()
+    # a state goes unanswered only when the machine stalled the loop past its slots (this VM
+    # stalls up to 64 ms a few times a minute; the plant then catches up without waiting,
+    # CI once: 64 missed of 2000): never while the loop keeps its wall-clock slots
+    assert s.missed <= s.late_steps, plant.diagnostics()
+    answered = s.answered / (s.answered + s.missed)
+    assert answered > 0.95, plant.diagnostics()
     assert s.latency.count == s.answered and 0 < s.latency.percentile(50) < 0.005
     loop.spin_until(lambda: len(rows) >= plant.published, 2.0)
     data = _decode(rows)
     # the torque applied in step n+1 (its effort) is the damping law on state n's delta_dot
     T_next, rate = data[1:, 3], data[:-1, 2]
     matched = np.abs(T_next + LAM * rate) <= 1e-9 * (1 + np.abs(T_next))
-    assert matched.mean() > 0.99
+    assert matched.mean() > answered - 0.01
     d = plant.diagnostics()
     assert d['answered'] == s.answered and d['missed'] == s.missed
     # every step is timed against its wall-clock slot, and the share is what the counts say

@@ -30,6 +30,7 @@ from rclpy.parameter_client import AsyncParameterClient
 from shimmy_ros import params as table
 from shimmy_ros.bag import BagWriter
 from shimmy_ros.controller import ControllerNode
+from shimmy_ros.foxglove_bridge import FoxgloveBridge
 from shimmy_ros.plant import PlantNode
 from shimmy_ros.recorder import RecorderNode
 from shimmy_ros.replay import ReplayNode
@@ -58,7 +59,8 @@ def nodes(ros, tmp_path_factory):
     w = BagWriter(small)
     w.close()
     replay = ReplayNode(parameter_overrides=[Parameter('file', value=str(small))])
-    others = {'rig': RunMonitor(), 'recorder': recorder, 'replay': replay}
+    bridge = FoxgloveBridge(parameter_overrides=[Parameter('port', value=0)])
+    others = {'rig': RunMonitor(), 'recorder': recorder, 'replay': replay, 'foxglove': bridge}
     yield plant, controller, others
     for node in [plant, controller] + list(others.values()):
         node.destroy_node()
