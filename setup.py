@@ -20,8 +20,9 @@ from setuptools import find_packages, setup
 package_name = 'shimmy_ros'
 
 # The ROS executables (`ros2 run shimmy_ros NAME`) and the umbrella command `shimmy`.
-EXECUTABLES = {'plant': 'plant', 'controller': 'controller', 'rig': 'rig', 'recorder': 'recorder',
-               'replay': 'replay', 'foxglove': 'foxglove_bridge'}   # name: module
+EXECUTABLES = {name: f'nodes.{name}'
+               for name in ('plant', 'controller', 'rig', 'recorder', 'replay')}
+EXECUTABLES['foxglove'] = 'nodes.foxglove_bridge'   # name: module
 
 setup(
     name=package_name,
@@ -59,6 +60,6 @@ setup(
     entry_points={
         'console_scripts': [f'{name} = {package_name}.{module}:main'
                             for name, module in EXECUTABLES.items()]
-        + [f'shimmy = {package_name}.cli:main'],
+        + [f'shimmy = {package_name}.cli.main:main'],
     },
 )

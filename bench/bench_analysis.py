@@ -22,8 +22,8 @@ Target (issue): a 10,000-point eigenvalue sweep in well under a second.
 import time
 
 import numpy as np
-from shimmy_ros import stability as st
-from shimmy_ros.model import ShimmyParams, simulate
+from shimmy_ros.physics import stability as st
+from shimmy_ros.physics.model import ShimmyParams, simulate
 
 P = ShimmyParams()
 

@@ -51,8 +51,8 @@ TOPICS = ['/joint_states', '/fork_rate', '/tyre_force', '/steer_torque', '/fork_
 BARE = r"""
 import sys, time, rclpy
 from rclpy.node import Node
-from shimmy_ros.capture import Capture
-from shimmy_ros.recorder import KNOWN
+from shimmy_ros.nodes.capture import Capture
+from shimmy_ros.nodes.recorder import KNOWN
 rclpy.init()
 node = Node('bare_capture')
 n = [0]
@@ -110,7 +110,7 @@ def main():
     a = ap.parse_args()
     s = a.seconds
     modules = npm_modules()
-    rig = subprocess.Popen([PY, '-m', 'shimmy_ros.cli', 'rig', '--ros-args', '-p',
+    rig = subprocess.Popen([PY, '-m', 'shimmy_ros.cli.main', 'rig', '--ros-args', '-p',
                             'duration:=0.0', '-p', 'record:=false'], stdout=subprocess.PIPE,
                            stderr=subprocess.STDOUT, text=True)
     time.sleep(4.0)
@@ -128,7 +128,7 @@ def main():
                      f'{100 * (cpu_s(rig.pid) - r0) / dt:.1f}%'))
         bare.send_signal(signal.SIGINT)
         taken = int(bare.communicate(timeout=30)[0].split()[-1])
-        bridge = subprocess.Popen([PY, '-m', 'shimmy_ros.cli', 'foxglove', '--ros-args', '-p',
+        bridge = subprocess.Popen([PY, '-m', 'shimmy_ros.cli.main', 'foxglove', '--ros-args', '-p',
                                    'port:=0'], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                   text=True)
         port = None

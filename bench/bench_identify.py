@@ -27,8 +27,9 @@ import time
 
 import numpy as np
 from scipy.integrate import solve_ivp
-from shimmy_ros import identification as ident
-from shimmy_ros.model import relaxed_derivatives, shimmy_eigenvalue, ShimmyParams, Simulator
+from shimmy_ros.physics import identification as ident
+from shimmy_ros.physics.model import (relaxed_derivatives, shimmy_eigenvalue, ShimmyParams,
+                                      Simulator)
 
 
 def recording(p, seconds, noise=0.01, seed=1):

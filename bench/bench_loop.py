@@ -160,7 +160,7 @@ def bench_bare(seconds):
           f'{100 * b["cross"]["echo_cpu"]:.1f}%; answering from a wait-set thread '
           f'{100 * b["cross_ws"]["echo_cpu"]:.1f}%')
     print(f'  back-to-back round trips, one process: {b["pingpong"]["rate"]:.0f}/s')
-    from shimmy_ros.model import linearise, ShimmyParams
+    from shimmy_ros.physics.model import linearise, ShimmyParams
     A = linearise(ShimmyParams(k=np.linspace(5000, 100000, 10000))).A
     np.linalg.eigvals(A[:10])
     t0 = time.perf_counter()
@@ -193,7 +193,7 @@ def summary_figures(text):
 
 def run_rig(args, seconds):
     out = os.path.join(tempfile.mkdtemp(), 'bench.mcap')
-    proc = subprocess.Popen([PY, '-m', 'shimmy_ros.rig', '--ros-args', '-p',
+    proc = subprocess.Popen([PY, '-m', 'shimmy_ros.nodes.rig', '--ros-args', '-p',
                              f'duration:={seconds}', '-p', f'output:={out}'] + args,
                             stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     cpu = {}
@@ -257,13 +257,13 @@ def bench_separate(seconds, b):
     diag_path = os.path.join(tempfile.gettempdir(), 'shimmy_bench_diag.py')
     with open(diag_path, 'w') as fh:
         fh.write(DIAG)
-    rec = subprocess.Popen([PY, '-m', 'shimmy_ros.recorder', '--ros-args', '-p',
+    rec = subprocess.Popen([PY, '-m', 'shimmy_ros.nodes.recorder', '--ros-args', '-p',
                             f'output:={out}'], stdout=subprocess.DEVNULL,
                            stderr=subprocess.DEVNULL)
-    ctl = subprocess.Popen([PY, '-m', 'shimmy_ros.controller', '--ros-args', '-p',
+    ctl = subprocess.Popen([PY, '-m', 'shimmy_ros.nodes.controller', '--ros-args', '-p',
                             'lambda:=573.9'], stderr=subprocess.DEVNULL)
     time.sleep(2.0)
-    plant = subprocess.Popen([PY, '-m', 'shimmy_ros.plant'], stderr=subprocess.DEVNULL)
+    plant = subprocess.Popen([PY, '-m', 'shimmy_ros.nodes.plant'], stderr=subprocess.DEVNULL)
     time.sleep(3.0)   # discovery and start-up
     diag = subprocess.Popen([PY, diag_path, str(seconds)], stdout=subprocess.PIPE, text=True)
     procs = {'plant': plant, 'controller': ctl, 'recorder': rec}
@@ -326,7 +326,7 @@ def bench_lockstep(seconds, b):
 
 
 def bench_model(b):
-    from shimmy_ros.model import ShimmyParams, simulate
+    from shimmy_ros.physics.model import ShimmyParams, simulate
     simulate(ShimmyParams(), 0.1)
     t0 = time.perf_counter()
     simulate(ShimmyParams(), 10.0, dt=1e-3, lam=200.0)

@@ -28,7 +28,7 @@ import time
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
 import numpy as np  # noqa: E402
-from shimmy_ros.model import eigenvalues, ShimmyParams, simulate, Simulator  # noqa: E402
+from shimmy_ros.physics.model import eigenvalues, ShimmyParams, simulate, Simulator  # noqa: E402
 
 
 def bench_step():

@@ -28,7 +28,7 @@ import tempfile
 import time
 import tracemalloc
 
-from shimmy_ros.bag import bag_info, BagWriter, qos_entry
+from shimmy_ros.recording.bag import bag_info, BagWriter, qos_entry
 
 JS = (b'\x00\x01\x00\x00' + b'\x00' * 8 + b'\x01\x00\x00\x00\x00' + b'\x00' * 3 +
       b'\x02\x00\x00\x00' + b'\x11\x00\x00\x00king_pin_lateral\x00' + b'\x00' * 3 +

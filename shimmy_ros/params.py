@@ -17,7 +17,7 @@ The one table of node parameters, and everything derived from it (no ROS import)
 
 Each :class:`Param` row gives the name, the node that owns it, type, default, unit, allowed
 range and description. From this table come: the ROS parameter descriptors
-(:mod:`shimmy_ros.ros_params`), validation with a reason (:func:`validate`), the parameters
+(:mod:`shimmy_ros.nodes.ros_params`), validation with a reason (:func:`validate`), the parameters
 file ``config/shimmy.yaml`` (:func:`yaml_text`) and the README table (:func:`markdown_table`).
 ``python -m shimmy_ros.params yaml|markdown`` prints them; a test checks both are current.
 """
@@ -28,7 +28,7 @@ import math
 import sys
 from typing import Any, Optional, Sequence
 
-from .model import ShimmyParams, TYRE_MODELS
+from shimmy_ros.physics.model import ShimmyParams, TYRE_MODELS
 
 _D = ShimmyParams()
 

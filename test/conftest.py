@@ -56,7 +56,7 @@ import rclpy  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
-from shimmy_ros.qos import RECORD_QOS_RELIABLE  # noqa: E402
+from shimmy_ros.nodes.qos import RECORD_QOS_RELIABLE  # noqa: E402
 
 
 @pytest.fixture(scope='session')
@@ -116,7 +116,7 @@ def loop(ros):
 
     It answers every state; the default spinner's single-threaded one misses some.
     """
-    from shimmy_ros.spin import make_executor
+    from shimmy_ros.nodes.spin import make_executor
     lp = Spinner(make_executor()[0])
     yield lp
     lp.close()
@@ -173,7 +173,8 @@ def report_json(path) -> dict:
     import json
     import subprocess
     import sys
-    r = subprocess.run([sys.executable, '-m', 'shimmy_ros.cli', 'report', str(path), '--json'],
+    r = subprocess.run([sys.executable, '-m', 'shimmy_ros.cli.main', 'report', str(path),
+                        '--json'],
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 0, r.stderr
     return json.loads(r.stdout)

@@ -19,9 +19,9 @@ import sys
 
 import numpy as np
 import pytest
-from shimmy_ros.analysis import measure_shimmy
-from shimmy_ros.analyze import main
-from shimmy_ros.model import DELTA, ShimmyParams, simulate
+from shimmy_ros.cli.analyze import main
+from shimmy_ros.physics.model import DELTA, ShimmyParams, simulate
+from shimmy_ros.physics.modes import measure_shimmy
 
 
 def run_json(capsys, *argv):
@@ -98,7 +98,7 @@ def test_critical_exact_and_checked_by_simulation_either_side(capsys, param, ext
     above = _growth_nonlinear(base.with_(**{param: c['value'] * (1 + 1e-2)}))
     assert below * above < 0
     assert (above > 0) == (c['direction'] == 'destabilising')
-    from shimmy_ros.stability import growth_rate
+    from shimmy_ros.physics.stability import growth_rate
     g = growth_rate(base, 0.0, param, [c['value'] * (1 - 1e-6), c['value'] * (1 + 1e-6)])
     assert g[0] * g[1] < 0
     assert c['omega'] > 10
@@ -174,7 +174,7 @@ def test_plots_are_written(tmp_path, capsys, argv):
     (['tune'], 'one of the arguments'),
 ])
 def test_bad_options_give_one_line_and_exit_2(argv, words):
-    r = subprocess.run([sys.executable, '-m', 'shimmy_ros.cli', 'analyze'] + argv,
+    r = subprocess.run([sys.executable, '-m', 'shimmy_ros.cli.main', 'analyze'] + argv,
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2
     assert 'Traceback' not in r.stderr

@@ -27,12 +27,12 @@ import subprocess
 import sys
 
 import pytest
-from shimmy_ros.bag import bag_info
-from shimmy_ros.report import info_main
-from shimmy_ros.report import main as report_main
-from shimmy_ros.salvage import MAGIC
+from shimmy_ros.recording.bag import bag_info
+from shimmy_ros.recording.report import info_main
+from shimmy_ros.recording.report import main as report_main
+from shimmy_ros.recording.salvage import MAGIC
 
-SHIMMY = [sys.executable, '-m', 'shimmy_ros.cli']
+SHIMMY = [sys.executable, '-m', 'shimmy_ros.cli.main']
 COMMANDS = {'info': info_main, 'report': report_main}
 
 

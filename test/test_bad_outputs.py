@@ -27,11 +27,11 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import pytest
-from shimmy_ros.bag import bag_info
-from shimmy_ros.plant import PlantNode
-from shimmy_ros.report import load_run
+from shimmy_ros.nodes.plant import PlantNode
+from shimmy_ros.recording.bag import bag_info
+from shimmy_ros.recording.report import load_run
 
-SHIMMY = [sys.executable, '-m', 'shimmy_ros.cli']
+SHIMMY = [sys.executable, '-m', 'shimmy_ros.cli.main']
 
 
 @pytest.mark.parametrize('command', ['rig', 'recorder'])

@@ -21,11 +21,11 @@ import time
 
 from conftest import background
 import pytest
-from shimmy_ros.controller import ControllerNode
-from shimmy_ros.plant import PlantNode
+from shimmy_ros.nodes.controller import ControllerNode
+from shimmy_ros.nodes.plant import PlantNode
 
 SHIMMY = [shutil.which('shimmy')] if shutil.which('shimmy') else \
-    [sys.executable, '-m', 'shimmy_ros.cli']
+    [sys.executable, '-m', 'shimmy_ros.cli.main']
 
 
 def shimmy(*args, timeout=60):

@@ -36,13 +36,13 @@ import numpy as np
 import pytest
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
-from shimmy_ros.analysis import measure_shimmy
-from shimmy_ros.bag import read_messages
-from shimmy_ros.model import shimmy_eigenvalue, ShimmyParams
+from shimmy_ros.physics.model import shimmy_eigenvalue, ShimmyParams
+from shimmy_ros.physics.modes import measure_shimmy
+from shimmy_ros.recording.bag import read_messages
 
 HERE = Path(__file__).resolve().parent
 CLIENT = HERE / 'foxglove_client.js'
-SHIMMY = [sys.executable, '-m', 'shimmy_ros.cli']
+SHIMMY = [sys.executable, '-m', 'shimmy_ros.cli.main']
 NPM_PACKAGES = ['@foxglove/ws-protocol@0.8', 'ws@8', '@foxglove/rosmsg@5',
                 '@foxglove/rosmsg2-serialization@3']
 LAM = 573.9
@@ -405,7 +405,7 @@ class SlowClient:
 
     def stamps_for(self, seconds):
         """Read for a while now: the stamps [ns] of the joint states that still come."""
-        from shimmy_ros.wire import header_stamp_ns
+        from shimmy_ros.nodes.wire import header_stamp_ns
         self.sock.settimeout(0.2)
         stamps, end = [], time.monotonic() + seconds
         while time.monotonic() < end:
@@ -493,7 +493,7 @@ def test_bad_client_input_is_refused_and_the_bridge_keeps_serving(node_modules, 
 
 def test_shipped_layout_shows_the_rig_topics_parameters_and_diagnostics():
     from shimmy_ros import params
-    from shimmy_ros.msgdefs import full_text
+    from shimmy_ros.recording.msgdefs import full_text
     layout = json.loads((HERE.parent / 'config' / 'foxglove' / 'shimmy.json').read_text())
     assert set(layout) >= {'configById', 'layout', 'globalVariables', 'userNodes',
                            'playbackConfig'}

@@ -28,9 +28,9 @@ import time
 
 from conftest import report_json
 import pytest
-from shimmy_ros.model import shimmy_eigenvalue, ShimmyParams
+from shimmy_ros.physics.model import shimmy_eigenvalue, ShimmyParams
 
-SHIMMY = [sys.executable, '-m', 'shimmy_ros.cli']
+SHIMMY = [sys.executable, '-m', 'shimmy_ros.cli.main']
 LAM = 573.9
 TAG = f'shm{os.getpid() % 100000}'
 NS = (f'{TAG}a', f'{TAG}b')

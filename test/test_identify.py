@@ -14,7 +14,7 @@
 """
 shimmy identify: parameters with confidence from recordings made by the plant's own code.
 
-Recordings come from :class:`shimmy_ros.model.Simulator` (what the plant node steps) at
+Recordings come from :class:`shimmy_ros.physics.model.Simulator` (what the plant node steps) at
 1 kHz, with Gaussian noise of 1% of each signal's amplitude added to the positions, as a
 rig's sensors would give them; the CLI tests write them as MCAP with the project's writer.
 """
@@ -25,10 +25,10 @@ import sys
 
 import numpy as np
 import pytest
-from shimmy_ros import identification as ident
-from shimmy_ros.bag import BagWriter, qos_entry
-from shimmy_ros.model import shimmy_eigenvalue, ShimmyParams, Simulator
-from shimmy_ros.wire import JointStateWire
+from shimmy_ros.nodes.wire import JointStateWire
+from shimmy_ros.physics import identification as ident
+from shimmy_ros.physics.model import shimmy_eigenvalue, ShimmyParams, Simulator
+from shimmy_ros.recording.bag import BagWriter, qos_entry
 
 NAMES = ['k', 'sigma', 'C']
 
@@ -64,7 +64,7 @@ def write_mcap(path, t, y, delta, torque, names=('king_pin_lateral', 'fork_steer
 
 
 def identify(*args):
-    out = subprocess.run([sys.executable, '-m', 'shimmy_ros.identify_cli', *map(str, args)],
+    out = subprocess.run([sys.executable, '-m', 'shimmy_ros.cli.identify', *map(str, args)],
                          capture_output=True, text=True, timeout=300)
     return out
 
@@ -175,7 +175,7 @@ def test_cli_json_shape_and_what_follows(tmp_path):
     assert set(seg['derived']) >= {'eigenvalues', 'lambda_critical', 'k_critical',
                                    'sigma_critical', 'lambda_tuned'}
     kc = seg['derived']['k_critical']
-    from shimmy_ros.stability import crossings
+    from shimmy_ros.physics.stability import crossings
     exact_k = crossings(p, 'k', 1e3, 1e6)[0].value
     assert kc['ci95'][0] - 0.01 * exact_k <= exact_k <= kc['ci95'][1] + 0.01 * exact_k
     assert set(seg['estimates']) == set(NAMES)
@@ -188,7 +188,7 @@ def test_cli_json_shape_and_what_follows(tmp_path):
     assert np.array(seg['correlation']['matrix']).shape == (3, 3)
     assert set(seg['rms_residual']) == {'delta', 'y'}
     lc = seg['derived']['lambda_critical']
-    from shimmy_ros.stability import margin
+    from shimmy_ros.physics.stability import margin
     exact = margin(p).lambda_critical
     assert lc['ci95'][0] - 0.01 * exact <= exact <= lc['ci95'][1] + 0.01 * exact
     assert lc['value'] == pytest.approx(exact, rel=0.02)
@@ -236,7 +236,7 @@ def test_stretches_of_one_rig_are_fitted_together_with_their_own_initial_states(
 def test_torque_from_steer_torque_when_the_states_carry_no_effort(tmp_path):
     """A recording by another writer (mcap_ros2): states without effort, torques apart."""
     from mcap_ros2.writer import Writer
-    from shimmy_ros.msgdefs import full_text
+    from shimmy_ros.recording.msgdefs import full_text
     true = {'k': 72000.0, 'sigma': 0.25, 'C': 45000.0}
     t, y, d, T = simulate_run(ShimmyParams(v=12.0, **true), lam=60.0, rate=1000.0, seed=31)
     path = tmp_path / 'other_writer.mcap'

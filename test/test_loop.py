@@ -30,12 +30,12 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from shimmy_ros.controller import ControllerNode
-from shimmy_ros.model import shimmy_eigenvalue, ShimmyParams
-from shimmy_ros.plant import PlantNode
-from shimmy_ros.qos import RECORD_QOS_BEST_EFFORT, RECORD_QOS_RELIABLE
-from shimmy_ros.spin import make_executor
-from shimmy_ros.stepping import LatencyStats, StepScheduler, window_percentiles
+from shimmy_ros.nodes.controller import ControllerNode
+from shimmy_ros.nodes.plant import PlantNode
+from shimmy_ros.nodes.qos import RECORD_QOS_BEST_EFFORT, RECORD_QOS_RELIABLE
+from shimmy_ros.nodes.spin import make_executor
+from shimmy_ros.nodes.stepping import LatencyStats, StepScheduler, window_percentiles
+from shimmy_ros.physics.model import shimmy_eigenvalue, ShimmyParams
 
 LAM = 573.9
 
@@ -192,7 +192,7 @@ def test_lockstep_publishes_clock_and_waits_for_every_answer(loop):
     # /clock carries the simulated time, in step with the stamps
     assert clocks and clocks == sorted(clocks) and 1.9 <= clocks[-1] <= 2.0
     # and the decay is the model's
-    from shimmy_ros.analysis import measure_shimmy
+    from shimmy_ros.physics.modes import measure_shimmy
     mode = measure_shimmy(data[:, 0], data[:, 1])
     assert mode.growth == pytest.approx(shimmy_eigenvalue(ShimmyParams(), LAM).real, rel=0.02)
 
@@ -242,7 +242,7 @@ def test_rig_lockstep_prints_the_same_report_as_real_time(tmp_path):
     def run(rtf):
         out = tmp_path / f'rtf{rtf}.mcap'
         proc = subprocess.run(
-            [sys.executable, '-m', 'shimmy_ros.rig', '--ros-args', '-p', 'duration:=3',
+            [sys.executable, '-m', 'shimmy_ros.nodes.rig', '--ros-args', '-p', 'duration:=3',
              '-p', f'real_time_factor:={rtf}', '-p', f'output:={out}', '-p', 'lambda:=200.0',
              '-p', 'k:=30000'], capture_output=True, text=True, timeout=120)
         assert proc.returncode == 0, proc.stderr

@@ -20,13 +20,13 @@ import numpy as np
 import pytest
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
-from shimmy_ros.analysis import measure_shimmy
-from shimmy_ros.capture import Capture
-from shimmy_ros.controller import ControllerNode
-from shimmy_ros.model import shimmy_eigenvalue, ShimmyParams
-from shimmy_ros.plant import PlantNode
-from shimmy_ros.qos import RECORD_QOS_BEST_EFFORT, RECORD_QOS_RELIABLE
-from shimmy_ros.wire import float64_value
+from shimmy_ros.nodes.capture import Capture
+from shimmy_ros.nodes.controller import ControllerNode
+from shimmy_ros.nodes.plant import PlantNode
+from shimmy_ros.nodes.qos import RECORD_QOS_BEST_EFFORT, RECORD_QOS_RELIABLE
+from shimmy_ros.nodes.wire import float64_value
+from shimmy_ros.physics.model import shimmy_eigenvalue, ShimmyParams
+from shimmy_ros.physics.modes import measure_shimmy
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 

@@ -21,9 +21,9 @@ import pytest
 import rclpy
 from rclpy.parameter import Parameter
 from shimmy_ros import params as table
-from shimmy_ros.controller import ControllerNode
-from shimmy_ros.model import ShimmyParams
-from shimmy_ros.plant import PlantNode
+from shimmy_ros.nodes.controller import ControllerNode
+from shimmy_ros.nodes.plant import PlantNode
+from shimmy_ros.physics.model import ShimmyParams
 import yaml
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -124,7 +124,7 @@ def test_start_up_overrides_integer_accepted(ros):
     (['-p', 'lamda:=500.0'], ['lamda: no such parameter', 'k, v, sigma']),
 ])
 def test_bad_start_up_parameters_are_refused_with_name_and_reason(ros, args, words):
-    from shimmy_ros.ros_params import StartupRefused
+    from shimmy_ros.nodes.ros_params import StartupRefused
     ctx = _context(args)
     try:
         with pytest.raises(StartupRefused) as err:
@@ -139,14 +139,14 @@ def test_bad_start_up_parameters_are_refused_with_name_and_reason(ros, args, wor
 def test_a_bad_parameters_file_is_refused_by_the_executable(tmp_path):
     bad = tmp_path / 'bad.yaml'
     bad.write_text('/controller:\n  ros__parameters:\n    lamda: 500.0\n    torque_limit: -3.0\n')
-    r = subprocess.run([sys.executable, '-m', 'shimmy_ros.cli', 'controller', '--ros-args',
+    r = subprocess.run([sys.executable, '-m', 'shimmy_ros.cli.main', 'controller', '--ros-args',
                         '--params-file', str(bad)], capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and 'Traceback' not in r.stderr, r.stderr
     assert 'lamda: no such parameter' in r.stderr and 'torque_limit:=-3.0' in r.stderr
     # the shipped file and a '/**' section that gives every node every name are fine
     ok = tmp_path / 'ok.yaml'
     ok.write_text('/**:\n  ros__parameters:\n    lambda: 200.0\n    k: 30000.0\n')
-    r = subprocess.run([sys.executable, '-m', 'shimmy_ros.cli', 'rig', '--ros-args',
+    r = subprocess.run([sys.executable, '-m', 'shimmy_ros.cli.main', 'rig', '--ros-args',
                         '--params-file', str(ok), '-p', 'duration:=0.3', '-p', 'record:=false'],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0 and 'k=30000' in r.stdout and 'lambda=200' in r.stdout, \

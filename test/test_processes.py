@@ -21,12 +21,12 @@ import time
 from conftest import report_json
 import pytest
 from rclpy.parameter import Parameter
-from shimmy_ros.bag import bag_info
-from shimmy_ros.model import shimmy_eigenvalue, ShimmyParams
-from shimmy_ros.plant import PlantNode
-from shimmy_ros.recorder import RecorderNode
+from shimmy_ros.nodes.plant import PlantNode
+from shimmy_ros.nodes.recorder import RecorderNode
+from shimmy_ros.physics.model import shimmy_eigenvalue, ShimmyParams
+from shimmy_ros.recording.bag import bag_info
 
-SHIMMY = [sys.executable, '-m', 'shimmy_ros.cli']
+SHIMMY = [sys.executable, '-m', 'shimmy_ros.cli.main']
 LAM = 573.9
 
 

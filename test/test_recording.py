@@ -26,16 +26,16 @@ import numpy as np
 import pytest
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
-from shimmy_ros.bag import bag_info, BagWriter, info_text, read_messages
-from shimmy_ros.controller import ControllerNode
-from shimmy_ros.model import shimmy_eigenvalue, ShimmyParams
-from shimmy_ros.plant import PlantNode
-from shimmy_ros.recorder import RecorderNode
-from shimmy_ros.report import load_run, report_dict, segments
+from shimmy_ros.nodes.controller import ControllerNode
+from shimmy_ros.nodes.plant import PlantNode
+from shimmy_ros.nodes.recorder import RecorderNode
+from shimmy_ros.physics.model import shimmy_eigenvalue, ShimmyParams
+from shimmy_ros.recording.bag import bag_info, BagWriter, info_text, read_messages
+from shimmy_ros.recording.report import load_run, report_dict, segments
 from std_msgs.msg import Float64
 import yaml
 
-SHIMMY = [sys.executable, '-m', 'shimmy_ros.cli']
+SHIMMY = [sys.executable, '-m', 'shimmy_ros.cli.main']
 RIG_TOPICS = ['/joint_states', '/fork_rate', '/tyre_force', '/steer_torque']
 
 
@@ -177,7 +177,7 @@ def test_replay_same_messages_same_order_timing_scaled(spinner, rig_file, rate):
 
 
 def test_replay_cli_options_map_to_parameters():
-    from shimmy_ros.replay import cli_to_ros_args
+    from shimmy_ros.nodes.replay import cli_to_ros_args
     args = cli_to_ros_args(['r.mcap', '--rate', '4', '--loop', '--start-offset', '1.5',
                             '--topics', '/fork_*'])
     assert args == ['--ros-args', '-p', 'file:=r.mcap', '-p', 'rate:=4.0', '-p', 'loop:=true',
@@ -295,7 +295,7 @@ def _synthetic(path, n=100, period_ns=5_000_000):
     """Write a small recording with the project's writer: /fork_angle = 0, 1, 2, ..."""
     import struct
     w = BagWriter(path)
-    from shimmy_ros.bag import qos_entry
+    from shimmy_ros.recording.bag import qos_entry
     w.add_topic('/fork_angle', 'std_msgs/msg/Float64', [qos_entry(1, 10, 1, 2)])
     t0 = 1_000_000_000_000
     for i in range(n):
@@ -306,7 +306,7 @@ def _synthetic(path, n=100, period_ns=5_000_000):
 
 def test_replay_start_offset_and_loop(spinner, tmp_path):
     from conftest import JointProbe
-    from shimmy_ros.replay import ReplayNode
+    from shimmy_ros.nodes.replay import ReplayNode
     path = tmp_path / 'small.mcap'
     _synthetic(path)  # 100 messages over 0.5 s
     sink = spinner.add(JointProbe('sink', topic='unused'))
@@ -347,13 +347,13 @@ def test_messages_lost_in_transit_are_counted_from_sequence_gaps(tmp_path):
     """
     import struct
 
-    from shimmy_ros.bag import qos_entry
+    from shimmy_ros.recording.bag import qos_entry
     path = tmp_path / 'gappy.mcap'
     w = BagWriter(path)
     w.add_topic('/tyre_force', 'std_msgs/msg/Float64', [qos_entry(1, 10, 1, 2)])
     w.add_topic('/rosout_like', 'std_msgs/msg/Float64', [qos_entry(1, 10, 1, 2)] * 2)
     w.add_topic('/joint_states', 'sensor_msgs/msg/JointState', [qos_entry(1, 10, 1, 2)])
-    from shimmy_ros.wire import JointStateWire
+    from shimmy_ros.nodes.wire import JointStateWire
     joints = JointStateWire(['king_pin_lateral', 'fork_steer'])
     t0 = 1_000_000_000_000
     sent = [s for s in range(1, 201) if not 50 <= s < 57 and s != 120]   # 8 lost

@@ -28,14 +28,14 @@ import pytest
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from shimmy_ros import params as table
-from shimmy_ros.bag import BagWriter
-from shimmy_ros.controller import ControllerNode
-from shimmy_ros.foxglove_bridge import FoxgloveBridge
-from shimmy_ros.plant import PlantNode
-from shimmy_ros.recorder import RecorderNode
-from shimmy_ros.replay import ReplayNode
-from shimmy_ros.rig import RunMonitor
-from shimmy_ros.wire import float64_value
+from shimmy_ros.nodes.controller import ControllerNode
+from shimmy_ros.nodes.foxglove_bridge import FoxgloveBridge
+from shimmy_ros.nodes.plant import PlantNode
+from shimmy_ros.nodes.recorder import RecorderNode
+from shimmy_ros.nodes.replay import ReplayNode
+from shimmy_ros.nodes.rig import RunMonitor
+from shimmy_ros.nodes.wire import float64_value
+from shimmy_ros.recording.bag import BagWriter
 from std_msgs.msg import Float64
 
 ROWS = list(table.TABLE)   # every parameter of every node

@@ -34,7 +34,7 @@ import time
 
 from conftest import report_json
 import pytest
-from shimmy_ros.model import shimmy_eigenvalue, ShimmyParams
+from shimmy_ros.physics.model import shimmy_eigenvalue, ShimmyParams
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -245,7 +245,7 @@ def test_shimmy_param_says_what_ros2_param_says(ws):
         assert wait_for_node(ws, '/controller'), stop(launch)
         for call in CALLS:
             real = ros2(ws, 'param', *call)
-            ours = subprocess.run([sys.executable, '-m', 'shimmy_ros.cli', 'param', *call],
+            ours = subprocess.run([sys.executable, '-m', 'shimmy_ros.cli.main', 'param', *call],
                                   env=ws['env'], capture_output=True, text=True, timeout=60)
             assert (ours.returncode, ours.stdout, ours.stderr) == \
                 (real.returncode, real.stdout, real.stderr), call

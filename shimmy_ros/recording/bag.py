@@ -16,7 +16,7 @@
 MCAP files as rosbag2 (Jazzy) writes and reads them: the writer and reader (no rclpy).
 
 Writer (:class:`BagWriter`): profile ``ros2``; schemas ``pkg/msg/Type`` with encoding
-``ros2msg`` and the text of :func:`shimmy_ros.msgdefs.full_text`; channels with message
+``ros2msg`` and the text of :func:`shimmy_ros.recording.msgdefs.full_text`; channels with message
 encoding ``cdr`` and metadata ``offered_qos_profiles`` (YAML, rosbag2 metadata version 9)
 and ``topic_type_hash``; log time = receive time, publish time = source time; zstd chunks
 closed and flushed at least every ``flush_period`` seconds, so a killed recorder loses at
@@ -35,13 +35,12 @@ from typing import Iterator, Optional
 
 from mcap.records import Channel, Message, Metadata, Schema
 from mcap.writer import CompressionType, Writer
+from shimmy_ros import __version__
+from shimmy_ros.recording.msgdefs import full_text
+from shimmy_ros.recording.salvage import Damage
+from shimmy_ros.recording.salvage import read_records as _salvage_records
+from shimmy_ros.recording.salvage import UnusableFile  # noqa: F401 - for the commands
 import yaml
-
-from . import __version__
-from .msgdefs import full_text
-from .salvage import Damage
-from .salvage import read_records as _salvage_records
-from .salvage import UnusableFile  # noqa: F401 - for the commands
 
 INFINITE_NS = 9223372036854775807
 _HISTORY = {0: 'system_default', 1: 'keep_last', 2: 'keep_all', 3: 'unknown'}
@@ -340,7 +339,7 @@ class BagContents:
 
 def read_records(path, damage: Optional[Damage] = None) -> Iterator[object]:
     """
-    Read every intact record of the file (see :mod:`shimmy_ros.salvage`).
+    Read every intact record of the file (see :mod:`shimmy_ros.recording.salvage`).
 
     A damaged or cut file is read as far as it is intact, and ``damage`` says what was skipped; a
     file that is no recording raises UnusableFile.

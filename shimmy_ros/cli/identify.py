@@ -17,7 +17,7 @@
 
 Reads the states (``joint_states``, or ``--topic`` with ``--joints``), the torque input
 (the steer joint's effort; zero where the states carry none), and the parameters the
-recording holds; fits :mod:`shimmy_ros.identification` to each report segment (or to the
+recording holds; fits :mod:`shimmy_ros.physics.identification` to each report segment (or to the
 stretch asked for) and prints each estimate with its standard error, 95% interval and
 correlations, and what follows from the identified model. Exit 0; 1 for a damaged file
 (the intact part was used); 2 when nothing can be fitted (no file, no such joints, too few
@@ -31,11 +31,10 @@ import math
 import sys
 
 import numpy as np
-
-from . import identification as ident
-from .bag import UnusableFile
-from .model import ShimmyParams
-from .report import _params_at, _say_damage, JOINTS, load_run, segments
+from shimmy_ros.physics import identification as ident
+from shimmy_ros.physics.model import ShimmyParams
+from shimmy_ros.recording.bag import UnusableFile
+from shimmy_ros.recording.report import _params_at, _say_damage, JOINTS, load_run, segments
 
 #: the seed's choice in section 10: lambda = 5 x the critical gain (573.9 N m s/rad)
 TUNE_FACTOR = 5.0
@@ -289,7 +288,7 @@ def main(argv=None) -> int:
         for d in out['segments']:
             print(text(d))
     if a.plot:
-        from .plots import plot_identification
+        from shimmy_ros.plots import plot_identification
         plot_identification(fits, a.plot)
         if not a.json:
             print(f'plot written to {a.plot}')

@@ -30,12 +30,11 @@ import math
 import sys
 
 from rclpy.node import Node
+from shimmy_ros.nodes import wire
+from shimmy_ros.nodes.graph import warn_of_same_name
+from shimmy_ros.nodes.qos import CONTROL_QOS
+from shimmy_ros.nodes.ros_params import declare_from_table
 from std_msgs.msg import Float64
-
-from . import wire
-from .graph import warn_of_same_name
-from .qos import CONTROL_QOS
-from .ros_params import declare_from_table
 
 
 def damping_torque(delta_dot: float, lam: float, torque_limit: float) -> float:
@@ -83,7 +82,7 @@ class ControllerNode(Node):
 
 
 def main(args=None) -> int:
-    from .spin import run_nodes
+    from shimmy_ros.nodes.spin import run_nodes
     return run_nodes(lambda: [ControllerNode()], args)
 
 

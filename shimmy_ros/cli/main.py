@@ -27,20 +27,22 @@ import sys
 
 #: subcommand -> (module, help); the ROS executables are the same names in setup.py
 COMMANDS = {
-    'plant': ('shimmy_ros.plant', 'real-time shimmy plant node'),
-    'controller': ('shimmy_ros.controller', 'damping controller node T = -lambda delta_dot'),
-    'rig': ('shimmy_ros.rig', 'plant + controller in one process; prints a summary'),
-    'recorder': ('shimmy_ros.recorder', 'record the rig topics to one rosbag2-compatible MCAP'),
-    'foxglove': ('shimmy_ros.foxglove_bridge', 'serve the rig to Foxglove (WebSocket, port '
+    'plant': ('shimmy_ros.nodes.plant', 'real-time shimmy plant node'),
+    'controller': ('shimmy_ros.nodes.controller', 'damping controller node T = -lambda delta_dot'),
+    'rig': ('shimmy_ros.nodes.rig', 'plant + controller in one process; prints a summary'),
+    'recorder': ('shimmy_ros.nodes.recorder',
+                 'record the rig topics to one rosbag2-compatible MCAP'),
+    'foxglove': ('shimmy_ros.nodes.foxglove_bridge', 'serve the rig to Foxglove (WebSocket, port '
                  '8765): topics, parameters, /plant/reset'),
-    'replay': ('shimmy_ros.replay', 'republish a recording: FILE [--rate R] [--loop] ...'),
-    'report': ('shimmy_ros.report', 'segments of a run, measured vs model: FILE [--json] '
+    'replay': ('shimmy_ros.nodes.replay', 'republish a recording: FILE [--rate R] [--loop] ...'),
+    'report': ('shimmy_ros.recording.report', 'segments of a run, measured vs model: FILE '
+               '[--json] '
                '[--plot PNG]'),
-    'info': ('shimmy_ros.report:info_main', 'like ros2 bag info: FILE'),
-    'identify': ('shimmy_ros.identify_cli', 'model parameters with confidence from a recording: '
+    'info': ('shimmy_ros.recording.report:info_main', 'like ros2 bag info: FILE'),
+    'identify': ('shimmy_ros.cli.identify', 'model parameters with confidence from a recording: '
                  'FILE [--params k,sigma,C] [--json]'),
-    'analyze': ('shimmy_ros.analyze', 'eig|sweep|critical|margin|chart|response|tune'),
-    'param': ('shimmy_ros.paramcli', 'list|get|set|describe parameters, as ros2 param'),
+    'analyze': ('shimmy_ros.cli.analyze', 'eig|sweep|critical|margin|chart|response|tune'),
+    'param': ('shimmy_ros.cli.param', 'list|get|set|describe parameters, as ros2 param'),
 }
 #: plain command-line tools (argv without the program name); the rest are ROS executables
 TOOLS = {'param', 'report', 'info', 'analyze', 'identify'}

@@ -15,7 +15,7 @@
 """
 Stability analysis of the linearised shimmy model (pure numpy/scipy; no ROS).
 
-Everything here comes from :func:`shimmy_ros.model.linearise`, the Jacobian of the very
+Everything here comes from :func:`shimmy_ros.physics.model.linearise`, the Jacobian of the very
 equations the plant integrates, and is vectorised over parameter values: a sweep is one
 batched eigenvalue call. What the seed does with ``linmod`` + ``eig`` loops, ``margin``
 and ``nyquist`` (sections 6-10), and more: exact crossings by root finding, stability charts
@@ -29,8 +29,7 @@ from typing import Optional
 
 import numpy as np
 from scipy.optimize import brentq
-
-from .model import eigenvalues, linearise, ShimmyParams
+from shimmy_ros.physics.model import eigenvalues, linearise, ShimmyParams
 
 #: parameters that can be swept or searched; 'lambda' is the controller gain
 SWEEPABLE = ('k', 'v', 'sigma', 'lambda', 'm', 'Izz', 'e', 'f', 'C')

@@ -15,7 +15,7 @@
 """
 Identifying the rig's model parameters from a recorded run (pure numpy/scipy; no ROS).
 
-The model is the plant's own: :func:`shimmy_ros.model.dynamic_derivatives`, integrated
+The model is the plant's own: :func:`shimmy_ros.physics.model.dynamic_derivatives`, integrated
 over the recorded time base with the recorded torque as input (held over each interval, as
 the plant applies it), by a fixed-step RK4 batched over parameter sets (one batch gives a
 residual and its whole Jacobian). Unknowns: the chosen parameters (as logarithms: positive,
@@ -38,11 +38,11 @@ from typing import Optional
 
 import numpy as np
 from scipy.optimize import least_squares
-
-from .analysis import measure_shimmy
-from .model import (_STATE_SCALE, DELTA, DELTA_DOT, dynamic_derivatives, DYNAMIC_STATES,
-                    eigenvalues, ShimmyParams, Y_DOT, Y_FORCE, Y_POS)
-from .stability import crossings, margin, SEARCH_RANGE
+from shimmy_ros.physics.model import (_STATE_SCALE, DELTA, DELTA_DOT, dynamic_derivatives,
+                                      DYNAMIC_STATES, eigenvalues, ShimmyParams, Y_DOT, Y_FORCE,
+                                      Y_POS)
+from shimmy_ros.physics.modes import measure_shimmy
+from shimmy_ros.physics.stability import crossings, margin, SEARCH_RANGE
 
 #: parameters that can be identified: the model's own
 IDENTIFIABLE = ('k', 'v', 'sigma', 'C', 'm', 'Izz', 'e', 'f')

@@ -44,8 +44,10 @@ import time
 
 import foxglove
 from foxglove import Channel, Schema
-from foxglove.websocket import (Capability, MessageSchema, Parameter as FxParameter,
-                                ParameterType as FxType, Service, ServiceSchema, StatusLevel)
+from foxglove.websocket import Capability, MessageSchema
+from foxglove.websocket import Parameter as FxParameter
+from foxglove.websocket import ParameterType as FxType
+from foxglove.websocket import Service, ServiceSchema, StatusLevel
 from rcl_interfaces.msg import ParameterEvent
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -53,12 +55,11 @@ from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
-
-from .msgdefs import DefinitionNotFound, full_text, service_texts
-from .qos import record_qos, RECORD_QOS_RELIABLE
-from .recorder import import_message_type, KNOWN, type_name_of
-from .ros_params import declare_from_table
-from .wire import header_stamp_ns
+from shimmy_ros.nodes.qos import record_qos, RECORD_QOS_RELIABLE
+from shimmy_ros.nodes.recorder import import_message_type, KNOWN, type_name_of
+from shimmy_ros.nodes.ros_params import declare_from_table
+from shimmy_ros.nodes.wire import header_stamp_ns
+from shimmy_ros.recording.msgdefs import DefinitionNotFound, full_text, service_texts
 
 #: how long a Foxglove request waits for a ROS parameter or service answer [s]
 ROS_CALL_TIMEOUT_S = 3.0
@@ -134,7 +135,7 @@ class _Forwarded:
 class FoxgloveBridge(Node):
     def __init__(self, node_name: str = 'foxglove', **kwargs):
         super().__init__(node_name, **kwargs)
-        from .capture import Capture
+        from shimmy_ros.nodes.capture import Capture
         self.values = v = declare_from_table(self, 'foxglove', self._on_change)
         self.sim_time_ns = 0                 #: the rig's simulated time [ns]
         self._state_source_ns = None         #: publication time of that state [ns]
@@ -464,7 +465,7 @@ class _ServiceCall:
 
 
 def main(args=None) -> int:
-    from .spin import run_nodes
+    from shimmy_ros.nodes.spin import run_nodes
     nodes = []
 
     def make():

@@ -23,7 +23,7 @@ parameter changes: measured growth rate and frequency of the shimmy mode beside 
 eigenvalue). With ``record`` (default true) a recorder runs beside the rig in a process of
 its own (so it has a core of its own); the plant starts stepping once the recorder's
 subscriptions have matched, so the file holds the run from its first step. With
-``foxglove:=true`` a Foxglove bridge (:mod:`shimmy_ros.foxglove_bridge`) runs beside it too.
+``foxglove:=true`` a Foxglove bridge (:mod:`shimmy_ros.nodes.foxglove_bridge`) runs beside it too.
 """
 from __future__ import annotations
 
@@ -40,16 +40,15 @@ from rcl_interfaces.msg import ParameterEvent
 import rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter, parameter_value_to_python
-
-from . import params as table
-from .analysis import envelope_amplitude
-from .bag import default_output, output_problem, unique_path, UnusableFile
-from .controller import ControllerNode
-from .plant import PlantNode
-from .recorder import READY_LINE, STOPPED_LINE
-from .report import Change, load_run, lost_text, RunData, segments, table_text
-from .ros_params import declare_from_table
-from .spin import split_ros_args
+from shimmy_ros import params as table
+from shimmy_ros.nodes.controller import ControllerNode
+from shimmy_ros.nodes.plant import PlantNode
+from shimmy_ros.nodes.recorder import READY_LINE, STOPPED_LINE
+from shimmy_ros.nodes.ros_params import declare_from_table
+from shimmy_ros.nodes.spin import split_ros_args
+from shimmy_ros.physics.modes import envelope_amplitude
+from shimmy_ros.recording.bag import default_output, output_problem, unique_path, UnusableFile
+from shimmy_ros.recording.report import Change, load_run, lost_text, RunData, segments, table_text
 
 RECORDER_WAIT_S = 20.0
 #: after a signal, how long the recorder may take to stop on its own before it is told [s]
@@ -164,7 +163,7 @@ class Recording:
     def __init__(self, path: Path, args: list, use_sim_time: bool = False):
         self.path = path
         self.failure = None   #: the recorder's words when its recording stopped early
-        cmd = [sys.executable, '-m', 'shimmy_ros.recorder'] + \
+        cmd = [sys.executable, '-m', 'shimmy_ros.nodes.recorder'] + \
             (split_ros_args(args)[1] or ['--ros-args']) + ['-p', f'output:={self.path}'] + \
             (['-p', 'use_sim_time:=true'] if use_sim_time else [])
         self.proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
@@ -220,7 +219,7 @@ class Bridge:
     """The Foxglove bridge beside the rig (``foxglove:=true``), in a process of its own."""
 
     def __init__(self, args: list):
-        cmd = [sys.executable, '-m', 'shimmy_ros.foxglove_bridge'] + \
+        cmd = [sys.executable, '-m', 'shimmy_ros.nodes.foxglove_bridge'] + \
             (split_ros_args(args)[1] or ['--ros-args'])
         self.proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL)
 
@@ -236,7 +235,7 @@ class Bridge:
 
 
 def main(args=None) -> int:
-    from .spin import run_nodes
+    from shimmy_ros.nodes.spin import run_nodes
     args = list(sys.argv if args is None else args)
     nodes = {}
     state = {'recording': None, 'wait_until': None, 'drain_until': None, 'failed': None}

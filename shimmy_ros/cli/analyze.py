@@ -27,11 +27,10 @@ import math
 import sys
 
 import numpy as np
-
-from . import params as table
-from . import stability as st
-from .analysis import measure_shimmy
-from .model import DELTA, shimmy_eigenvalue, ShimmyParams, simulate
+from shimmy_ros import params as table
+from shimmy_ros.physics import stability as st
+from shimmy_ros.physics.model import DELTA, shimmy_eigenvalue, ShimmyParams, simulate
+from shimmy_ros.physics.modes import measure_shimmy
 
 
 class UsageError(Exception):
@@ -178,7 +177,7 @@ def _fmt_ev(d: dict) -> str:
 def cmd_eig(a, p):
     rows = st.eig_table(p, a.lam)
     if a.plot:
-        from .plots import plot_eig
+        from shimmy_ros.plots import plot_eig
         plot_eig(rows, a.plot, f'k={p.k:g} N/m, v={p.v:g} m/s, sigma={p.sigma:g} m, '
                                f'lambda={a.lam:g} N m s/rad')
     if a.json:
@@ -199,7 +198,7 @@ def cmd_sweep(a, p):
     ev = st.batch_eigenvalues(p, a.lam, a.param, values)
     cross = st.crossings(p, a.param, values[0], values[-1], lam=a.lam) if len(values) > 1 else []
     if a.plot:
-        from .plots import plot_sweep
+        from shimmy_ros.plots import plot_sweep
         plot_sweep(a.param, values, ev, cross, a.plot)
     if a.json:
         return {'parameter': a.param, 'records': [
@@ -235,7 +234,7 @@ def cmd_critical(a, p):
     _check_values(a.param, [lo, hi])
     cross = st.crossings(p, a.param, lo, hi, lam=a.lam)
     if a.plot:
-        from .plots import plot_critical
+        from shimmy_ros.plots import plot_critical
         grid = st.search_grid(lo, hi, 2001)
         plot_critical(a.param, grid, st.growth_rate(p, a.lam, a.param, grid), cross, a.plot)
     if a.json:
@@ -248,7 +247,7 @@ def cmd_critical(a, p):
 def cmd_margin(a, p):
     m = st.margin(p)
     if a.plot:
-        from .plots import plot_nyquist
+        from shimmy_ros.plots import plot_nyquist
         plot_nyquist(p, m, a.plot)
     poles = _ev_list(m.closed_loop_poles)
     if a.json:
@@ -283,7 +282,7 @@ def cmd_chart(a, p):
     by = np.linspace(yv[0], yv[-1], min(len(yv), 60))
     boundary = st.chart_boundary(p, a.lam, xn, bx, yn, by)
     if a.plot:
-        from .plots import plot_chart
+        from shimmy_ros.plots import plot_chart
         plot_chart(xn, xv, yn, yv, g, boundary, a.plot)
     if a.json:
         return {'x': {'name': xn, 'values': xv.tolist()}, 'y': {'name': yn, 'values': yv.tolist()},
@@ -309,7 +308,7 @@ def cmd_response(a, p):
     mode = measure_shimmy(t[sel], x[sel, DELTA])
     pred = complex(shimmy_eigenvalue(p, a.lam))
     if a.plot:
-        from .plots import plot_response
+        from shimmy_ros.plots import plot_response
         plot_response(t, x, p, a.lam, a.plot)
     measured = None if mode is None else {'growth': mode.growth, 'omega': mode.omega,
                                           'period_s': mode.period, 'fit_until_s': t_fit}

@@ -32,8 +32,7 @@ from rcl_interfaces.msg import ParameterType
 import rclpy
 from rclpy.parameter import get_parameter_value
 from rclpy.parameter_client import AsyncParameterClient
-
-from .spin import split_ros_args
+from shimmy_ros.nodes.spin import split_ros_args
 
 _TYPE_STRING = {
     ParameterType.PARAMETER_BOOL: 'boolean', ParameterType.PARAMETER_INTEGER: 'integer',

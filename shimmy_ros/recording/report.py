@@ -20,7 +20,7 @@ No rclpy: messages are decoded with mcap_ros2 from the schemas embedded in the f
 
 For each segment between parameter changes (of /plant or /controller, from
 ``/parameter_events``): the parameters in force, the measured growth rate and frequency of the
-shimmy mode from the recorded fork angle (:func:`shimmy_ros.analysis.measure_shimmy` on the
+shimmy mode from the recorded fork angle (:func:`shimmy_ros.physics.modes.measure_shimmy` on the
 ``joint_states`` samples, stamped with simulated time), and the model's eigenvalue for those
 parameters. Times are seconds from the first joint state (its stamp).
 """
@@ -34,13 +34,13 @@ import sys
 from typing import Optional
 
 import numpy as np
-
-from . import params as table
-from .analysis import GOOD_FIT, measure_shimmy
-from .bag import bag_info, BagContents, info_text, read_messages, SequenceGaps, UnusableFile
-from .model import shimmy_eigenvalue
-from .salvage import Damage
-from .wire import float64_value
+from shimmy_ros import params as table
+from shimmy_ros.nodes.wire import float64_value
+from shimmy_ros.physics.model import shimmy_eigenvalue
+from shimmy_ros.physics.modes import GOOD_FIT, measure_shimmy
+from shimmy_ros.recording.bag import (bag_info, BagContents, info_text, read_messages,
+                                      SequenceGaps, UnusableFile)
+from shimmy_ros.recording.salvage import Damage
 
 #: the parameters a segment reports (the JSON keys of "parameters")
 REPORTED = ('k', 'v', 'sigma', 'lambda')
@@ -73,7 +73,7 @@ class RunData:
     lost: dict = field(default_factory=dict)
     #: joint_states the plant had sent before the recording's first one (0: none missed)
     states_before_first: int = 0
-    #: what the read skipped in a damaged file (shimmy_ros.salvage.Damage)
+    #: what the read skipped in a damaged file (shimmy_ros.recording.salvage.Damage)
     damage: Optional[Damage] = None
     first_log_ns: Optional[int] = None
     #: times [s, run time base] at which steer_torque messages arrived; None when the
@@ -421,7 +421,7 @@ def main(argv=None) -> int:
         if lost_text(run.lost, run.states_before_first):
             print(lost_text(run.lost, run.states_before_first))
     if a.plot:
-        from .plots import plot_run
+        from shimmy_ros.plots import plot_run
         plot_run(run, segs, a.plot)
         if not a.json:
             print(f'plot written to {a.plot}')

@@ -15,16 +15,17 @@
 """
 Recorder node: the rig's topics into one rosbag2-compatible MCAP file.
 
-Thin adapter around :class:`shimmy_ros.bag.BagWriter`. Subscribes with ``raw=True`` so the
-exact wire bytes are stored (``serialize_message`` pads buffers, which strict CDR readers
-reject). The rig's own topics are subscribed at once with their known types and QoS, so
-nothing is missed while discovery runs; other topics are subscribed when discovery shows
-them, with a QoS that matches every publisher (best effort if any publisher is). The
-offered QoS and type hash of each topic come from its discovered publishers when its first
-message arrives. The subscriptions are served by :class:`shimmy_ros.capture.Capture` (a
-thread draining a wait set), so every message keeps its DDS receive time, source time and
-sequence number. Parameters in force at the start are snapshotted from the plant and the
-controller into an MCAP metadata record; every later change is in ``/parameter_events``.
+Thin adapter around :class:`shimmy_ros.recording.bag.BagWriter`. Subscribes with
+``raw=True`` so the exact wire bytes are stored (``serialize_message`` pads buffers, which
+strict CDR readers reject). The rig's own topics are subscribed at once with their known
+types and QoS, so nothing is missed while discovery runs; other topics are subscribed when
+discovery shows them, with a QoS that matches every publisher (best effort if any publisher
+is). The offered QoS and type hash of each topic come from its discovered publishers when
+its first message arrives. The subscriptions are served by
+:class:`shimmy_ros.nodes.capture.Capture` (a thread draining a wait set), so every message
+keeps its DDS receive time, source time and sequence number. Parameters in force at the
+start are snapshotted from the plant and the controller into an MCAP metadata record; every
+later change is in ``/parameter_events``.
 """
 from __future__ import annotations
 
@@ -42,12 +43,12 @@ from rclpy.node import Node
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
+from shimmy_ros.nodes.capture import Capture
+from shimmy_ros.nodes.qos import record_qos, RECORD_QOS_BEST_EFFORT, RECORD_QOS_RELIABLE
+from shimmy_ros.nodes.ros_params import declare_from_table
+from shimmy_ros.recording.bag import (BagWriter, default_output, output_problem, qos_entry,
+                                      unique_path)
 from std_msgs.msg import Float64
-
-from .bag import BagWriter, default_output, output_problem, qos_entry, unique_path
-from .capture import Capture
-from .qos import record_qos, RECORD_QOS_BEST_EFFORT, RECORD_QOS_RELIABLE
-from .ros_params import declare_from_table
 
 #: topics whose type and publisher QoS are known in advance (subscribed before discovery)
 KNOWN = {
@@ -171,7 +172,7 @@ class RecorderNode(Node):
             pass
 
     def _register(self, topic: str, type_name: str) -> None:
-        from .msgdefs import type_hash
+        from shimmy_ros.recording.msgdefs import type_hash
         infos = self.get_publishers_info_by_topic(topic)
         qos = [qos_entry(int(i.qos_profile.history), i.qos_profile.depth,
                          int(i.qos_profile.reliability), int(i.qos_profile.durability),
@@ -276,7 +277,7 @@ class RecorderNode(Node):
 
 
 def main(args=None) -> int:
-    from .spin import run_nodes
+    from shimmy_ros.nodes.spin import run_nodes
     nodes = []
 
     def make():

@@ -15,8 +15,8 @@
 """
 Plant node: integrates the shimmy model and publishes its state, in real time or lockstep.
 
-Thin adapter around :class:`shimmy_ros.model.Simulator` (the physics) and
-:class:`shimmy_ros.stepping.StepScheduler` (when the next step may run: its wall-clock slot,
+Thin adapter around :class:`shimmy_ros.physics.model.Simulator` (the physics) and
+:class:`shimmy_ros.nodes.stepping.StepScheduler` (when the next step may run: its wall-clock slot,
 and the controller's answer to the last state).
 
 Topics (relative names, so namespaces and remapping work):
@@ -45,16 +45,15 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
+from shimmy_ros import params as table
+from shimmy_ros.nodes import wire
+from shimmy_ros.nodes.graph import warn_of_same_name
+from shimmy_ros.nodes.qos import CLOCK_QOS, CONTROL_QOS, MONITOR_QOS
+from shimmy_ros.nodes.ros_params import declare_from_table
+from shimmy_ros.nodes.stepping import StepScheduler, window_percentiles
+from shimmy_ros.physics.model import Simulator
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
-
-from . import params as table
-from . import wire
-from .graph import warn_of_same_name
-from .model import Simulator
-from .qos import CLOCK_QOS, CONTROL_QOS, MONITOR_QOS
-from .ros_params import declare_from_table
-from .stepping import StepScheduler, window_percentiles
 
 JOINT_NAMES = ['king_pin_lateral', 'fork_steer']
 _MODEL_KEYS = ('m', 'Izz', 'e', 'f', 'C', 'k', 'v', 'sigma', 'tyre_model')
@@ -379,7 +378,7 @@ class PlantNode(Node):
 
 
 def main(args=None) -> int:
-    from .spin import run_nodes
+    from shimmy_ros.nodes.spin import run_nodes
     return run_nodes(lambda: [PlantNode()], args)
 
 

@@ -18,7 +18,7 @@ Replay node: republish a recording onto its topics, paced by the recorded log ti
 ``shimmy replay FILE.mcap [--rate R] [--loop] [--start-offset S] [--topics PATTERN ...]``
 or ``ros2 run shimmy_ros replay --ros-args -p file:=FILE.mcap -p rate:=4.0``.
 (``shimmy replay FILE.mcap --foxglove`` serves it to Foxglove instead:
-:mod:`shimmy_ros.foxglove_playback`.)
+:mod:`shimmy_ros.recording.foxglove_playback`.)
 Raw CDR bytes are republished with their original types and QoS (reliability, durability
 and depth of the first offered profile). Files whose recorder was killed are replayed up to
 their last complete chunk. Messages go out from a pacing thread (``publish`` is
@@ -35,10 +35,9 @@ import time
 
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-
-from .bag import BagContents, parse_qos_yaml, read_messages, UnusableFile
-from .recorder import import_message_type
-from .ros_params import declare_from_table
+from shimmy_ros.nodes.recorder import import_message_type
+from shimmy_ros.nodes.ros_params import declare_from_table
+from shimmy_ros.recording.bag import BagContents, parse_qos_yaml, read_messages, UnusableFile
 
 #: messages read ahead of the pacing thread, and the most kept in memory
 READ_AHEAD = 20000
@@ -216,10 +215,10 @@ def cli_to_ros_args(argv) -> list:
 
 
 def main(args=None) -> int:
-    from .spin import run_nodes, split_ros_args
+    from shimmy_ros.nodes.spin import run_nodes, split_ros_args
     args = sys.argv if args is None else args
     if '--foxglove' in args[1:]:   # to Foxglove, with its playback controls: no ROS here
-        from .foxglove_playback import main as serve
+        from shimmy_ros.recording.foxglove_playback import main as serve
         return serve(args[1:])
     if len(args) > 1 and not args[1].startswith('-'):  # shimmy replay FILE [options]
         head, ros_args = split_ros_args(args)

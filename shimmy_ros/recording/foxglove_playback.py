@@ -33,9 +33,8 @@ import time
 
 import foxglove
 from foxglove import Channel, Schema
-from foxglove.websocket import (Capability, PlaybackCommand, PlaybackState, PlaybackStatus)
-
-from .bag import BagContents, read_messages, UnusableFile
+from foxglove.websocket import Capability, PlaybackCommand, PlaybackState, PlaybackStatus
+from shimmy_ros.recording.bag import BagContents, read_messages, UnusableFile
 
 MIN_SPEED, MAX_SPEED = 0.01, 100.0
 TIME_PERIOD_S = 1 / 60      #: the server's time is sent this often while playing [s]
