@@ -52,7 +52,7 @@ BARE = r"""
 import sys, time, rclpy
 from rclpy.node import Node
 from shimmy_ros.nodes.capture import Capture
-from shimmy_ros.nodes.recorder import KNOWN
+from shimmy_ros.nodes.topics import KNOWN
 rclpy.init()
 node = Node('bare_capture')
 n = [0]
@@ -72,11 +72,12 @@ print(n[0], flush=True)
 """
 
 
-def share(pid, seconds):
-    """Percent of one core the process used over the next ``seconds``."""
-    c0, t0 = cpu_s(pid), time.monotonic()
+def shares(pids, seconds):
+    """Percent of one core each process used over the next ``seconds``, as text."""
+    c0, t0 = [cpu_s(p) for p in pids], time.monotonic()
     time.sleep(seconds)
-    return 100.0 * (cpu_s(pid) - c0) / (time.monotonic() - t0)
+    dt = time.monotonic() - t0
+    return [f'{100.0 * (cpu_s(p) - c) / dt:.1f}%' for p, c in zip(pids, c0)]
 
 
 def npm_modules() -> Path:
@@ -116,16 +117,11 @@ def main():
     time.sleep(4.0)
     rows = []
     try:
-        rows.append(('rig alone', '', f'{share(rig.pid, s):.1f}%'))
+        rows.append(('rig alone', '', shares([rig.pid], s)[0]))
         bare = subprocess.Popen([PY, '-c', BARE] + TOPICS, stdout=subprocess.PIPE, text=True)
         bare.stdout.readline()
         time.sleep(2.0)
-        c0, r0, t0 = cpu_s(bare.pid), cpu_s(rig.pid), time.monotonic()
-        time.sleep(s)
-        dt = time.monotonic() - t0
-        rows.append(('bare capture of the 6 topics (baseline)',
-                     f'{100 * (cpu_s(bare.pid) - c0) / dt:.1f}%',
-                     f'{100 * (cpu_s(rig.pid) - r0) / dt:.1f}%'))
+        rows.append(('bare capture of the 6 topics (baseline)', *shares([bare.pid, rig.pid], s)))
         bare.send_signal(signal.SIGINT)
         taken = int(bare.communicate(timeout=30)[0].split()[-1])
         bridge = subprocess.Popen([PY, '-m', 'shimmy_ros.cli.main', 'foxglove', '--ros-args', '-p',
@@ -137,22 +133,14 @@ def main():
             port = m and m.group(1)
         url = f'ws://127.0.0.1:{port}'
         time.sleep(2.0)
-        c0, r0, t0 = cpu_s(bridge.pid), cpu_s(rig.pid), time.monotonic()
-        time.sleep(s)
-        dt = time.monotonic() - t0
         rows.append(('bridge, no client (joint_states only)',
-                     f'{100 * (cpu_s(bridge.pid) - c0) / dt:.1f}%',
-                     f'{100 * (cpu_s(rig.pid) - r0) / dt:.1f}%'))
+                     *shares([bridge.pid, rig.pid], s)))
         got = {}
         for n in (1, 10):
             procs = clients(modules, url, n, s)
             time.sleep(2.0)
-            c0, r0, t0 = cpu_s(bridge.pid), cpu_s(rig.pid), time.monotonic()
-            time.sleep(s)
-            dt = time.monotonic() - t0
             rows.append((f'bridge, {n} client(s) on the 6 topics',
-                         f'{100 * (cpu_s(bridge.pid) - c0) / dt:.1f}%',
-                         f'{100 * (cpu_s(rig.pid) - r0) / dt:.1f}%'))
+                         *shares([bridge.pid, rig.pid], s)))
             got[n] = counts(procs)
         bridge.send_signal(signal.SIGINT)
         bridge.communicate(timeout=30)

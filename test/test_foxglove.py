@@ -613,3 +613,15 @@ def test_host_other_than_loopback_warns_and_a_bad_address_is_refused():
                                  '-p', 'port:=0'], capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and 'Traceback' not in r.stderr, r.stdout + r.stderr
     assert 'cannot serve on no.such.host.invalid' in r.stdout + r.stderr
+
+
+def test_replay_foxglove_of_a_missing_or_empty_file_is_one_line_and_exit_2(tmp_path):
+    from shimmy_ros.recording.bag import BagWriter
+    empty = tmp_path / 'empty.mcap'
+    BagWriter(empty).close()
+    for path, words in ((tmp_path / 'none.mcap', 'no such file'), (empty, 'no messages')):
+        r = subprocess.run(SHIMMY + ['replay', str(path), '--foxglove', '--port', '0'],
+                           capture_output=True, text=True, timeout=60)
+        assert r.returncode == 2 and 'Traceback' not in r.stderr, r.stderr
+        assert len(r.stderr.splitlines()) == 1 and str(path) in r.stderr, r.stderr
+        assert words in r.stderr, r.stderr

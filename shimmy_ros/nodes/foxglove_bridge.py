@@ -53,11 +53,10 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
-from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
-from shimmy_ros.nodes.qos import record_qos, RECORD_QOS_RELIABLE
-from shimmy_ros.nodes.recorder import import_message_type, KNOWN, type_name_of
+from shimmy_ros.nodes.qos import RECORD_QOS_RELIABLE
 from shimmy_ros.nodes.ros_params import declare_from_table
+from shimmy_ros.nodes.topics import discover, import_message_type, known, type_name_of
 from shimmy_ros.nodes.wire import header_stamp_ns
 from shimmy_ros.recording.msgdefs import DefinitionNotFound, full_text, service_texts
 
@@ -170,9 +169,9 @@ class FoxgloveBridge(Node):
         self.pending = []
         for name in v['topics']:
             full = self.resolve_topic_name(name)
-            known = KNOWN.get(full.rsplit('/', 1)[-1])
-            if known is not None:
-                self._forward(full, *known)
+            kind = known(full)
+            if kind is not None:
+                self._forward(full, *kind)
             else:
                 self.pending.append(full)
         self.create_subscription(ParameterEvent, '/parameter_events', self._on_parameter_event,
@@ -275,23 +274,8 @@ class FoxgloveBridge(Node):
                 fwd.min_interval = 1.0 / rate if rate > 0 else 0.0
 
     def _on_discovery_timer(self) -> None:
-        if self.pending:
-            types = dict(self.get_topic_names_and_types())
-            for topic in list(self.pending):
-                infos = self.get_publishers_info_by_topic(topic) if topic in types else []
-                if not infos:
-                    continue
-                self.pending.remove(topic)
-                try:
-                    msg_type = import_message_type(types[topic][0])
-                except (ImportError, AttributeError, ValueError) as exc:
-                    self.get_logger().warning(f'cannot forward {topic}: {exc}')
-                    continue
-                best_effort = any(i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT
-                                  for i in infos)
-                self._forward(topic, msg_type, record_qos(
-                    ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
-                    DurabilityPolicy.VOLATILE))
+        for topic, msg_type, qos in discover(self, self.pending, 'forward'):
+            self._forward(topic, msg_type, qos)
         self._offer_services()
 
     # ------------------------------------------------------------------ services

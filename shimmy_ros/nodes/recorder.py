@@ -30,52 +30,25 @@ later change is in ``/parameter_events``.
 from __future__ import annotations
 
 import errno
-import importlib
 import json
 from pathlib import Path
 import sys
 import threading
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from rcl_interfaces.msg import Log, ParameterEvent
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter_client import AsyncParameterClient
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from sensor_msgs.msg import JointState
+from rclpy.qos import QoSProfile
 from shimmy_ros.nodes.capture import Capture
-from shimmy_ros.nodes.qos import record_qos, RECORD_QOS_BEST_EFFORT, RECORD_QOS_RELIABLE
 from shimmy_ros.nodes.ros_params import declare_from_table
+from shimmy_ros.nodes.topics import discover, known, type_name_of
 from shimmy_ros.recording.bag import (BagWriter, default_output, output_problem, qos_entry,
                                       unique_path)
-from std_msgs.msg import Float64
 
-#: topics whose type and publisher QoS are known in advance (subscribed before discovery)
-KNOWN = {
-    'joint_states': (JointState, RECORD_QOS_RELIABLE),
-    'king_pin_displacement': (Float64, RECORD_QOS_RELIABLE),
-    'fork_angle': (Float64, RECORD_QOS_RELIABLE),
-    'fork_rate': (Float64, RECORD_QOS_BEST_EFFORT),
-    'tyre_force': (Float64, RECORD_QOS_RELIABLE),
-    'steer_torque': (Float64, RECORD_QOS_BEST_EFFORT),
-    'parameter_events': (ParameterEvent, RECORD_QOS_RELIABLE),
-    'rosout': (Log, RECORD_QOS_RELIABLE),
-    'diagnostics': (DiagnosticArray, RECORD_QOS_RELIABLE),
-}
 SNAPSHOT_NODES = ('plant', 'controller')
 READY_LINE = 'shimmy recorder: matched all'
 STOPPED_LINE = 'shimmy recorder: stopped:'
-
-
-def import_message_type(type_name: str):
-    """Import the Python class of 'pkg/msg/Type'."""
-    pkg, ns, name = type_name.split('/')
-    return getattr(importlib.import_module(f'{pkg}.{ns}'), name)
-
-
-def type_name_of(msg_type) -> str:
-    module = msg_type.__module__.split('.')
-    return f'{module[0]}/{module[1]}/{msg_type.__name__}'
 
 
 class RecorderNode(Node):
@@ -103,9 +76,9 @@ class RecorderNode(Node):
         self.pending = []            # (full name) waiting for discovery
         for name in self.values['topics']:
             full = self.resolve_topic_name(name)
-            known = KNOWN.get(full.rsplit('/', 1)[-1])
-            if known is not None:
-                self._subscribe(full, *known)
+            kind = known(full)
+            if kind is not None:
+                self._subscribe(full, *kind)
             else:
                 self.pending.append(full)
         self._snapshotted = set()
@@ -185,26 +158,8 @@ class RecorderNode(Node):
         self.writer.add_topic(topic, type_name, qos, h)
 
     def _on_discovery_timer(self) -> None:
-        if self.pending:
-            types = dict(self.get_topic_names_and_types())
-            for topic in list(self.pending):
-                infos = self.get_publishers_info_by_topic(topic) if topic in types else []
-                if not infos:
-                    continue
-                self.pending.remove(topic)
-                try:
-                    msg_type = import_message_type(types[topic][0])
-                except (ImportError, AttributeError, ValueError) as exc:
-                    self.get_logger().warning(f'cannot record {topic}: {exc}')
-                    continue
-                # match every publisher: best effort if any is, latched only if all are
-                best_effort = any(i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT
-                                  for i in infos)
-                latched = all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
-                              for i in infos)
-                self._subscribe(topic, msg_type, record_qos(
-                    ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
-                    DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE))
+        for topic, msg_type, qos in discover(self, self.pending, 'record'):
+            self._subscribe(topic, msg_type, qos)
         self._snapshot_parameters()
 
     def _snapshot_parameters(self) -> None:

@@ -35,8 +35,8 @@ import time
 
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from shimmy_ros.nodes.recorder import import_message_type
 from shimmy_ros.nodes.ros_params import declare_from_table
+from shimmy_ros.nodes.topics import import_message_type
 from shimmy_ros.recording.bag import BagContents, parse_qos_yaml, read_messages, UnusableFile
 
 #: messages read ahead of the pacing thread, and the most kept in memory
@@ -207,6 +207,9 @@ def cli_to_ros_args(argv) -> list:
                     help='topics to republish (fnmatch patterns; default all)')
     ap.add_argument('--delay', type=float, default=1.0, metavar='S',
                     help='wait S seconds for discovery before the first message (default 1)')
+    ap.add_argument('--foxglove', action='store_true',
+                    help='serve it to Foxglove with its playback controls instead of '
+                         'republishing (options: shimmy replay FILE --foxglove --help)')
     a = ap.parse_args(argv)
     topics = '[' + ','.join(f'"{t}"' for t in a.topics) + ']'
     return ['--ros-args', '-p', f'file:={a.file}', '-p', f'rate:={a.rate}',
@@ -220,7 +223,8 @@ def main(args=None) -> int:
     if '--foxglove' in args[1:]:   # to Foxglove, with its playback controls: no ROS here
         from shimmy_ros.recording.foxglove_playback import main as serve
         return serve(args[1:])
-    if len(args) > 1 and not args[1].startswith('-'):  # shimmy replay FILE [options]
+    if len(args) > 1 and (not args[1].startswith('-') or args[1] in ('-h', '--help')):
+        # shimmy replay FILE [options]
         head, ros_args = split_ros_args(args)
         args = [head[0]] + cli_to_ros_args(head[1:]) + ros_args[1:]
     nodes = []

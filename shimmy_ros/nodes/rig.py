@@ -200,18 +200,7 @@ class Recording:
         sent to the recorder (same process group); it gets a moment to end on that one
         first, since a second SIGINT in the middle of its clean-up would only race it.
         """
-        if signalled:
-            try:
-                self.proc.wait(timeout=RECORDER_OWN_STOP_S)
-            except subprocess.TimeoutExpired:
-                pass
-        if self.alive():
-            self.proc.send_signal(signal.SIGINT)
-        try:
-            self.proc.wait(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            self.proc.wait()
+        interrupt_and_wait(self.proc, timeout, RECORDER_OWN_STOP_S if signalled else 0.0)
         return self.path.exists()
 
 
@@ -223,15 +212,31 @@ class Bridge:
             (split_ros_args(args)[1] or ['--ros-args'])
         self.proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL)
 
-    def finish(self, timeout: float = 10.0) -> None:
-        """SIGINT the bridge (unless a Ctrl-C already reached it) and wait for it."""
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
+    def finish(self, timeout: float = 10.0, signalled: bool = False) -> None:
+        """SIGINT the bridge and wait for it (as :meth:`Recording.finish`)."""
+        interrupt_and_wait(self.proc, timeout, RECORDER_OWN_STOP_S if signalled else 0.0)
+
+
+def interrupt_and_wait(proc: subprocess.Popen, timeout: float, own_stop_s: float = 0.0) -> None:
+    """
+    SIGINT a child process and wait for it to end; kill it after ``timeout`` seconds.
+
+    ``own_stop_s``: first wait that long for it to end on a Ctrl-C that reached it too (a
+    terminal signals the whole process group), since a second SIGINT in the middle of its
+    clean-up would only race it.
+    """
+    if own_stop_s:
         try:
-            self.proc.wait(timeout=timeout)
+            proc.wait(timeout=own_stop_s)
         except subprocess.TimeoutExpired:
-            self.proc.kill()
-            self.proc.wait()
+            pass
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+    try:
+        proc.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
 
 
 def main(args=None) -> int:
@@ -304,7 +309,7 @@ def main(args=None) -> int:
 
     def on_exit(_nodes) -> int:
         if state.get('bridge') is not None:
-            state['bridge'].finish()
+            state['bridge'].finish(signalled=not rclpy.ok())
         rec = state['recording']
         run, source = None, 'this process'
         if rec is not None and rec.finish(signalled=not rclpy.ok()):

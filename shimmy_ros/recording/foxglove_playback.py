@@ -190,7 +190,7 @@ def main(argv=None) -> int:
     try:
         player = Player(a.file, a.topics)
     except (UnusableFile, OSError) as exc:
-        print(f'shimmy replay: {exc}', file=sys.stderr)
+        print(f'shimmy replay: {a.file}: {exc}', file=sys.stderr)
         return 2
     for line in player.damage.lines(player.times[0]):
         print(f'shimmy replay: {a.file}: {line}', file=sys.stderr)

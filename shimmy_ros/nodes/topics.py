@@ -1,0 +1,92 @@
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+
+"""
+The rig's topics as a subscriber sees them: known types and QoS, and discovery of the rest.
+
+Shared by the nodes that take topics raw (recorder, Foxglove bridge) and the replay.
+"""
+from __future__ import annotations
+
+import importlib
+
+from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.msg import Log, ParameterEvent
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from shimmy_ros.nodes.qos import record_qos, RECORD_QOS_BEST_EFFORT, RECORD_QOS_RELIABLE
+from std_msgs.msg import Float64
+
+#: topics whose type and publisher QoS are known in advance (subscribed before discovery)
+KNOWN = {
+    'joint_states': (JointState, RECORD_QOS_RELIABLE),
+    'king_pin_displacement': (Float64, RECORD_QOS_RELIABLE),
+    'fork_angle': (Float64, RECORD_QOS_RELIABLE),
+    'fork_rate': (Float64, RECORD_QOS_BEST_EFFORT),
+    'tyre_force': (Float64, RECORD_QOS_RELIABLE),
+    'steer_torque': (Float64, RECORD_QOS_BEST_EFFORT),
+    'parameter_events': (ParameterEvent, RECORD_QOS_RELIABLE),
+    'rosout': (Log, RECORD_QOS_RELIABLE),
+    'diagnostics': (DiagnosticArray, RECORD_QOS_RELIABLE),
+}
+
+
+def known(topic: str):
+    """(message type, QoS) of one of the rig's topics by its full name, else None."""
+    return KNOWN.get(topic.rsplit('/', 1)[-1])
+
+
+def import_message_type(type_name: str):
+    """Import the Python class of 'pkg/msg/Type' (or 'pkg/srv/Type')."""
+    pkg, ns, name = type_name.split('/')
+    return getattr(importlib.import_module(f'{pkg}.{ns}'), name)
+
+
+def type_name_of(msg_type) -> str:
+    module = msg_type.__module__.split('.')
+    return f'{module[0]}/{module[1]}/{msg_type.__name__}'
+
+
+def matching_qos(infos) -> QoSProfile:
+    """Return a QoS that matches every publisher: best effort if any is, latched if all are."""
+    best_effort = any(i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for i in infos)
+    latched = all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos)
+    return record_qos(ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
+                      DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+
+
+def discover(node, pending: list, what: str) -> list:
+    """
+    Return (topic, message type, QoS) for each topic of ``pending`` that has publishers now.
+
+    Found topics leave ``pending``; one whose type cannot be imported leaves it with a
+    warning ("cannot {what} TOPIC: ...").
+    """
+    if not pending:
+        return []
+    types = dict(node.get_topic_names_and_types())
+    found = []
+    for topic in list(pending):
+        infos = node.get_publishers_info_by_topic(topic) if topic in types else []
+        if not infos:
+            continue
+        pending.remove(topic)
+        try:
+            msg_type = import_message_type(types[topic][0])
+        except (ImportError, AttributeError, ValueError) as exc:
+            node.get_logger().warning(f'cannot {what} {topic}: {exc}')
+            continue
+        found.append((topic, msg_type, matching_qos(infos)))
+    return found
