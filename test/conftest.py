@@ -168,6 +168,20 @@ def background(spinner):
         th.join(5)
 
 
+@pytest.fixture(scope='session')
+def rig_file(tmp_path_factory):
+    """Record a 3 s run of the rig as a user makes it: `shimmy rig` (recorder in a process)."""
+    import subprocess
+    import sys
+    out = tmp_path_factory.mktemp('rig') / 'run.mcap'
+    r = subprocess.run([sys.executable, '-m', 'shimmy_ros.cli.main', 'rig', '--ros-args',
+                        '-p', 'duration:=3', '-p', f'output:={out}'],
+                       capture_output=True, text=True, timeout=180)
+    assert r.returncode == 0, r.stderr
+    assert out.exists(), r.stdout + r.stderr
+    return out, r.stdout
+
+
 def report_json(path) -> dict:
     """`shimmy report FILE --json` run as a user runs it (exit 0 asserted), parsed."""
     import json

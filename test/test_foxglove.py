@@ -289,17 +289,8 @@ def test_lambda_set_from_foxglove_damps_sigma_refused_reset_called(
     assert {'name': '/controller.lambda', 'type': 'float64', 'value': LAM} in pushed
 
 
-@pytest.fixture(scope='module')
-def recording(tmp_path_factory):
-    out = tmp_path_factory.mktemp('fx') / 'run.mcap'
-    r = subprocess.run(SHIMMY + ['rig', '--ros-args', '-p', 'duration:=3.0',
-                                 '-p', f'output:={out}'],
-                       capture_output=True, text=True, timeout=120)
-    assert r.returncode == 0, r.stdout + r.stderr
-    return out
-
-
-def test_replay_seek_to_the_middle_and_play_at_2x(node_modules, recording):
+def test_replay_seek_to_the_middle_and_play_at_2x(node_modules, rig_file):
+    recording, _ = rig_file
     recorded = [m for m in read_messages(recording) if m.topic == '/joint_states']
     times = [m.log_time for m in recorded]
     mid = (times[0] + times[-1]) // 2

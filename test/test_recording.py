@@ -39,18 +39,6 @@ SHIMMY = [sys.executable, '-m', 'shimmy_ros.cli.main']
 RIG_TOPICS = ['/joint_states', '/fork_rate', '/tyre_force', '/steer_torque']
 
 
-@pytest.fixture(scope='module')
-def rig_file(tmp_path_factory):
-    """Record a 3 s run of the rig as a user makes it: `shimmy rig` (recorder in a process)."""
-    out = tmp_path_factory.mktemp('rig') / 'run.mcap'
-    r = subprocess.run(SHIMMY + ['rig', '--ros-args', '-p', 'duration:=3',
-                                 '-p', f'output:={out}'],
-                       capture_output=True, text=True, timeout=180)
-    assert r.returncode == 0, r.stderr
-    assert out.exists(), r.stdout + r.stderr
-    return out, r.stdout
-
-
 def test_rig_records_every_message_at_the_full_rate(rig_file):
     path, stdout = rig_file
     counts = {t.topic: t.count for t in bag_info(path)['topics']}

@@ -16,7 +16,7 @@
 Raw subscriptions served by a thread of their own that drains a wait set.
 
 Used where every message must be taken with its receive time, with no executor in between:
-the recorder's subscriptions.
+the recorder's subscriptions and the Foxglove bridge's.
 
 Why not the executor: rclpy 7.1.6's ``EventsExecutor`` fails on callbacks that take the
 ``MessageInfo``, and without it a recorder only has the time its callback ran, which lags

@@ -54,9 +54,10 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.serialization import deserialize_message, serialize_message
+from shimmy_ros.nodes.capture import Capture
 from shimmy_ros.nodes.qos import RECORD_QOS_RELIABLE
 from shimmy_ros.nodes.ros_params import declare_from_table
-from shimmy_ros.nodes.topics import discover, import_message_type, known, type_name_of
+from shimmy_ros.nodes.topics import discover, import_message_type, resolve, type_name_of
 from shimmy_ros.nodes.wire import header_stamp_ns
 from shimmy_ros.recording.msgdefs import DefinitionNotFound, full_text, service_texts
 
@@ -105,11 +106,11 @@ def from_foxglove(param: FxParameter):
         return list(value)
     if isinstance(value, list):
         kinds = {type(v) for v in value}
-        if value and (len(kinds) > 1 and kinds != {int, float}):
-            raise ValueError('an array must hold one type')
         if kinds == {int, float}:
             return [float(v) for v in value]
-        if value and not kinds <= {bool, int, float, str}:
+        if len(kinds) > 1:
+            raise ValueError('an array must hold one type')
+        if not kinds <= {bool, int, float, str}:
             raise ValueError('an array of arrays or objects is not a ROS parameter type')
         return value
     raise ValueError(f'a {type(value).__name__} is not a ROS parameter type')
@@ -118,13 +119,11 @@ def from_foxglove(param: FxParameter):
 class _Forwarded:
     """One forwarded topic: its Foxglove channel, ROS subscription and rate limit."""
 
-    def __init__(self, topic: str, msg_type, qos, channel: Channel, stamped: bool,
-                 max_rate_hz: float):
+    def __init__(self, topic: str, msg_type, qos, channel: Channel, stamped: bool):
         self.topic, self.msg_type, self.qos = topic, msg_type, qos
         self.channel = channel
         self.stamped = stamped
-        self.min_interval = 1.0 / max_rate_hz if max_rate_hz > 0 else 0.0
-        self.next_time = 0.0
+        self.next_time = 0.0  #: wall time [s] before which max_rate_hz drops the next one
         self.clients = set()  #: ids of the Foxglove clients subscribed
         self.sub = None       #: the raw ROS subscription, while someone watches
         self.count = 0        #: messages logged to the server
@@ -134,8 +133,8 @@ class _Forwarded:
 class FoxgloveBridge(Node):
     def __init__(self, node_name: str = 'foxglove', **kwargs):
         super().__init__(node_name, **kwargs)
-        from shimmy_ros.nodes.capture import Capture
-        self.values = v = declare_from_table(self, 'foxglove', self._on_change)
+        # the values in force, max_rate_hz live (post-set: after validation)
+        self.values = v = declare_from_table(self, 'foxglove', lambda c: self.values.update(c))
         self.sim_time_ns = 0                 #: the rig's simulated time [ns]
         self._state_source_ns = None         #: publication time of that state [ns]
         self._step_ns = 0                    #: the plant's step, from its stamps [ns]
@@ -166,14 +165,9 @@ class FoxgloveBridge(Node):
             raise SystemExit(f'shimmy foxglove: cannot serve on {host}:{port}: {exc}') from None
         self.port = self.server.port
         self.capture = Capture(self, self._on_message, name='foxglove capture', ordered=True)
-        self.pending = []
-        for name in v['topics']:
-            full = self.resolve_topic_name(name)
-            kind = known(full)
-            if kind is not None:
-                self._forward(full, *kind)
-            else:
-                self.pending.append(full)
+        ready, self.pending = resolve(self, v['topics'])
+        for topic, msg_type, qos in ready:
+            self._forward(topic, msg_type, qos)
         self.create_subscription(ParameterEvent, '/parameter_events', self._on_parameter_event,
                                  RECORD_QOS_RELIABLE)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -196,8 +190,7 @@ class FoxgloveBridge(Node):
             self.get_logger().warning(f'cannot forward {topic}: {exc}')
             return
         channel = Channel(topic, message_encoding='cdr', schema=schema, context=self.fx_context)
-        fwd = _Forwarded(topic, msg_type, qos, channel, type_name in STAMPED,
-                         self.values['max_rate_hz'])
+        fwd = _Forwarded(topic, msg_type, qos, channel, type_name in STAMPED)
         with self._lock:
             self.forwarded[topic] = fwd
             self.by_channel[channel.id()] = fwd
@@ -243,11 +236,12 @@ class FoxgloveBridge(Node):
             self.server.broadcast_time(self.sim_time_ns)
         if not fwd.channel.has_sinks():
             return
-        if fwd.min_interval:
+        rate = self.values['max_rate_hz']
+        if rate > 0:
             if now < fwd.next_time:
                 fwd.dropped += 1
                 return
-            fwd.next_time = max(fwd.next_time + fwd.min_interval, now)
+            fwd.next_time = max(fwd.next_time + 1.0 / rate, now)
         fwd.channel.log(data, log_time=log_time)
         fwd.count += 1
 
@@ -264,14 +258,6 @@ class FoxgloveBridge(Node):
             return self.sim_time_ns
         ahead = (source_ns - self._state_source_ns) * 2 > self._step_ns
         return self.sim_time_ns + (self._step_ns if ahead else 0)
-
-    def _on_change(self, changed: dict) -> None:
-        """After a successful set (validated): max_rate_hz applies from the next message."""
-        self.values.update(changed)
-        if 'max_rate_hz' in changed:
-            rate = changed['max_rate_hz']
-            for fwd in list(self.forwarded.values()):
-                fwd.min_interval = 1.0 / rate if rate > 0 else 0.0
 
     def _on_discovery_timer(self) -> None:
         for topic, msg_type, qos in discover(self, self.pending, 'forward'):
@@ -310,12 +296,12 @@ class FoxgloveBridge(Node):
 
     # ------------------------------------------------------------------ parameters
     def _split(self, names) -> dict:
-        """'/plant.k' names -> {full node name: [parameter names]} (unknown nodes -> None key)."""
+        """'/plant.k' names -> {full node name: [parameter names]}; other nodes left out."""
         out: dict = {}
         for full in names:
             node, dot, param = full.partition('.')
-            key = node if dot and node in self._targets else None
-            out.setdefault(key, []).append(param if key else full)
+            if dot and node in self._targets:
+                out.setdefault(node, []).append(param)
         return out
 
     def panel_parameters(self, names) -> list:
@@ -327,8 +313,6 @@ class FoxgloveBridge(Node):
         wanted = self._split(names) if names else {n: [] for n in self._targets}
         out = []
         for node, params in wanted.items():
-            if node is None:
-                continue
             client = self._targets[node]
             try:
                 if not client.services_are_ready():

@@ -42,7 +42,7 @@ from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import QoSProfile
 from shimmy_ros.nodes.capture import Capture
 from shimmy_ros.nodes.ros_params import declare_from_table
-from shimmy_ros.nodes.topics import discover, known, type_name_of
+from shimmy_ros.nodes.topics import discover, resolve, type_name_of
 from shimmy_ros.recording.bag import (BagWriter, default_output, output_problem, qos_entry,
                                       unique_path)
 
@@ -73,14 +73,9 @@ class RecorderNode(Node):
         self.subscriptions_by_topic = {}
         self._type_names = {}
         self.capture = Capture(self, self._on_message, self._on_capture_idle)
-        self.pending = []            # (full name) waiting for discovery
-        for name in self.values['topics']:
-            full = self.resolve_topic_name(name)
-            kind = known(full)
-            if kind is not None:
-                self._subscribe(full, *kind)
-            else:
-                self.pending.append(full)
+        ready, self.pending = resolve(self, self.values['topics'])   # pending: for discovery
+        for topic, msg_type, qos in ready:
+            self._subscribe(topic, msg_type, qos)
         self._snapshotted = set()
         self._param_clients = {}
         # steady-clock timers: under use_sim_time a ROS-time timer waits for /clock, which

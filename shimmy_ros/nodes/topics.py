@@ -48,6 +48,24 @@ def known(topic: str):
     return KNOWN.get(topic.rsplit('/', 1)[-1])
 
 
+def resolve(node, names) -> tuple:
+    """
+    Sort the topic names a node was given into ([(full name, type, QoS)], [full name]).
+
+    The first list holds the rig's own topics (subscribed at once), the second the others,
+    for :func:`discover`. Relative names resolve in the node's namespace.
+    """
+    ready, pending = [], []
+    for name in names:
+        full = node.resolve_topic_name(name)
+        kind = known(full)
+        if kind is not None:
+            ready.append((full, *kind))
+        else:
+            pending.append(full)
+    return ready, pending
+
+
 def import_message_type(type_name: str):
     """Import the Python class of 'pkg/msg/Type' (or 'pkg/srv/Type')."""
     pkg, ns, name = type_name.split('/')

@@ -58,11 +58,10 @@ class Player:
         rows = [(m.log_time, m.topic, m.data) for m in read_messages(path, contents=contents)
                 if any(fnmatch.fnmatchcase(m.topic, p) for p in topics)]
         if not rows:
-            raise UnusableFile(f'{path}: no messages to play')
+            raise UnusableFile('no messages to play')
         rows.sort(key=lambda r: r[0])   # stable: the file's order among equal times
         self.path = path
-        self.times = [r[0] for r in rows]
-        self.rows = rows
+        self.rows = rows                     #: (log time [ns], topic, CDR bytes)
         self.damage = contents.damage
         self.context = foxglove.Context()
         self.channels = {}
@@ -75,7 +74,7 @@ class Player:
             self.channels[ch.topic] = Channel(ch.topic, message_encoding=ch.message_encoding,
                                               schema=schema, context=self.context)
         self.index = 0                       #: the next message to send
-        self.current = self.times[0]         #: playback time [ns]
+        self.current = rows[0][0]            #: playback time [ns]
         self.speed = 1.0
         self.status = PlaybackStatus.Paused
         self.sent = 0
@@ -87,7 +86,7 @@ class Player:
 
     @property
     def time_range(self) -> tuple:
-        return self.times[0], self.times[-1]
+        return self.rows[0][0], self.rows[-1][0]
 
     def serve(self, host: str = '127.0.0.1', port: int = 8765):
         self.server = foxglove.start_server(
@@ -113,7 +112,7 @@ class Player:
             if did_seek:
                 lo, hi = self.time_range
                 self.current = max(lo, min(int(request.seek_time), hi))
-                self.index = bisect.bisect_left(self.times, self.current)
+                self.index = bisect.bisect_left(self.rows, self.current, key=lambda r: r[0])
                 if self.status == PlaybackStatus.Ended:
                     self.status = PlaybackStatus.Paused
             self.speed = clamp_speed(float(request.playback_speed))
@@ -130,7 +129,7 @@ class Player:
         """While playing, the playback time runs with the wall clock (times the speed)."""
         if self.status == PlaybackStatus.Playing:
             wall0, log0 = self._anchor
-            upto = self.times[self.index] if self.index < len(self.times) else self.time_range[1]
+            upto = self.rows[self.index][0] if self.index < len(self.rows) else self.time_range[1]
             self.current = min(log0 + int((time.monotonic() - wall0) * self.speed * 1e9), upto)
 
     # ------------------------------------------------------------ the playing thread
@@ -192,7 +191,7 @@ def main(argv=None) -> int:
     except (UnusableFile, OSError) as exc:
         print(f'shimmy replay: {a.file}: {exc}', file=sys.stderr)
         return 2
-    for line in player.damage.lines(player.times[0]):
+    for line in player.damage.lines(player.time_range[0]):
         print(f'shimmy replay: {a.file}: {line}', file=sys.stderr)
     if a.host not in ('127.0.0.1', 'localhost', '::1'):
         print(f'shimmy replay: serving on {a.host}: other machines can connect',
