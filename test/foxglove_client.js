@@ -229,10 +229,12 @@ async function run() {
   }
   out({ ev: 'done', counts });
   ws.close();
-  setTimeout(() => process.exit(0), 200);
+  // exit once stdout has taken every line: to a pipe that a busy reader has let fill, the
+  // writes are queued, and an exit before they drain cuts the last lines off
+  setTimeout(() => process.stdout.write('', () => process.exit(0)), 200);
 }
 
 run().catch((e) => {
   out({ ev: 'error', message: String(e && e.stack || e) });
-  process.exit(1);
+  process.stdout.write('', () => process.exit(1));
 });
