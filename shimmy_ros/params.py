@@ -28,9 +28,8 @@ import math
 import sys
 from typing import Any, Optional, Sequence
 
-from shimmy_ros.physics.model import ShimmyParams, TYRE_MODELS
-
-_D = ShimmyParams()
+from shimmy_ros.physics import parameters as model
+from shimmy_ros.physics.model import ShimmyParams
 
 #: what the recorder records by default: the plant's and controller's topics, then the
 #: standard ones (parameter changes, logs, diagnostics). ``king_pin_displacement`` and
@@ -88,22 +87,19 @@ def _fmt(x) -> str:
     return f'{x:g}' if isinstance(x, float) else str(x)
 
 
+def _model_rows() -> tuple:
+    """Make the plant's rows of the model's parameters: ShimmyParams' fields, as declared."""
+    rows = []
+    for name in model.NAMES:
+        i = model.INFO[name]
+        rows.append(Param(name, 'plant', getattr(model.DEFAULTS, name), i.unit, i.description,
+                          i.min, i.max, choices=tuple(i.choices), positive=i.positive))
+    return tuple(rows)
+
+
 TABLE: tuple[Param, ...] = (
-    # plant: model (seed Table 1 and section 10)
-    Param('k', 'plant', _D.k, 'N/m', 'Lateral king-pin spring stiffness', 1.0, 1e7, positive=True),
-    Param('v', 'plant', _D.v, 'm/s', 'Forward speed, held constant by F_x (eq. 28)', 0.1, 100.0,
-          positive=True),
-    Param('sigma', 'plant', _D.sigma, 'm', 'Tyre relaxation length (eq. 26)', 1e-3, 10.0,
-          positive=True),
-    Param('m', 'plant', _D.m, 'kg', 'Fork mass', 1.0, 1e4, positive=True),
-    Param('Izz', 'plant', _D.Izz, 'kg m^2', 'Fork yaw inertia about its centre of mass', 0.1, 1e4,
-          positive=True),
-    Param('e', 'plant', _D.e, 'm', 'King pin to tyre contact point', 0.01, 10.0, positive=True),
-    Param('f', 'plant', _D.f, 'm', 'King pin to fork centre of mass', 0.0, 10.0),
-    Param('C', 'plant', _D.C, 'N/rad', 'Tyre cornering stiffness', 1.0, 1e8, positive=True),
-    Param('tyre_model', 'plant', _D.tyre_model, '',
-          'Tyre model: relaxed (eq. 26) or nonholonomic (no side slip, section 3)',
-          choices=TYRE_MODELS),
+    # plant: the model (seed Table 1 and section 10), from physics.parameters
+    *_model_rows(),
     # plant: initial state and timing
     Param('delta0', 'plant', 0.01, 'rad', 'Initial fork angle (start and ~/reset)', -0.5, 0.5),
     Param('y0', 'plant', 0.0, 'm', 'Initial king-pin displacement (start and ~/reset)', -0.5, 0.5),
@@ -244,8 +240,7 @@ def validate(name, value, node: Optional[str] = None) -> Optional[str]:
 
 def model_params(values: dict) -> ShimmyParams:
     """Make ShimmyParams from a plant parameter dict (unknown keys ignored)."""
-    keys = ShimmyParams.__dataclass_fields__.keys()
-    return ShimmyParams(**{k: values[k] for k in keys if k in values})
+    return ShimmyParams(**{k: values[k] for k in model.NAMES if k in values})
 
 
 # --------------------------------------------------------------------------------------------

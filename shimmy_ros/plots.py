@@ -15,6 +15,10 @@
 """Figures (matplotlib, imported only here and only when a plot is asked for: extra `plot`)."""
 from __future__ import annotations
 
+import re
+
+from shimmy_ros import params as table
+
 
 def _pyplot():
     try:
@@ -55,15 +59,23 @@ def plot_run(run, segs, path) -> None:
     plt.close(fig)
 
 
-UNITS = {'k': 'N/m', 'v': 'm/s', 'sigma': 'm', 'lambda': 'N m s/rad', 'm': 'kg',
-         'Izz': 'kg m$^2$', 'e': 'm', 'f': 'm', 'C': 'N/rad'}
+#: axis names in mathtext where the parameter table's description is too long for an axis
 LABELS = {'k': 'stiffness k', 'v': 'forward speed v', 'sigma': 'relaxation length $\\sigma$',
           'lambda': 'damping gain $\\lambda$', 'm': 'mass m', 'Izz': 'inertia $I_{zz}$',
           'e': 'caster e', 'f': 'offset f', 'C': 'cornering stiffness C'}
 
 
+def _name(name: str) -> str:
+    """Return what an axis calls a parameter: its short label, else the table's description."""
+    row = table.BY_NAME.get(name)
+    return LABELS.get(name) or (f'{row.description} {name}' if row else name)
+
+
 def _label(name: str) -> str:
-    return f'{LABELS.get(name, name)} [{UNITS.get(name, "")}]'
+    """Return an axis label: the parameter's name and its unit from the table (mathtext)."""
+    row = table.BY_NAME.get(name)
+    unit = re.sub(r'\^(\d)', r'$^\1$', row.unit) if row else ''
+    return f'{_name(name)} [{unit}]'
 
 
 def plot_eig(rows, path, subtitle) -> None:
@@ -106,7 +118,7 @@ def plot_sweep(param, values, ev, crossings, path) -> None:
     ax.set_xlabel('real part [1/s]')
     ax.set_ylabel('imaginary part [rad/s]')
     ax.set_ylim(bottom=0)
-    ax.set_title(f'Eigenvalues for various {LABELS.get(param, param)}')
+    ax.set_title(f'Eigenvalues for various {_name(param)}')
     ax.grid(True, alpha=0.3)
     ax.legend(loc='lower left', fontsize=8)
     fig.savefig(path, dpi=120)
@@ -126,7 +138,7 @@ def plot_critical(param, grid, growth, crossings, path) -> None:
         ax.set_xscale('log')
     ax.set_xlabel(_label(param))
     ax.set_ylabel('growth rate of the least-damped mode [1/s]')
-    ax.set_title(f'Stability crossings in {LABELS.get(param, param)}')
+    ax.set_title(f'Stability crossings in {_name(param)}')
     ax.grid(True, alpha=0.3)
     fig.savefig(path, dpi=120)
     plt.close(fig)

@@ -28,6 +28,7 @@ import sys
 
 import numpy as np
 from shimmy_ros import params as table
+from shimmy_ros.physics import parameters as model
 from shimmy_ros.physics import stability as st
 from shimmy_ros.physics.model import DELTA, shimmy_eigenvalue, ShimmyParams, simulate
 from shimmy_ros.physics.modes import measure_shimmy
@@ -98,17 +99,26 @@ def number(text: str):
 AXES = ('k', 'v', 'sigma', 'lambda')
 
 
+def unit(name: str) -> str:
+    """Return the unit of a parameter (of the model, or lambda) from the parameter table."""
+    return table.BY_NAME[name].unit
+
+
+def _help(name: str, default) -> str:
+    row = table.BY_NAME[name]
+    return f'{row.description} [{row.unit}] (default {default:g})'
+
+
 def _parser() -> argparse.ArgumentParser:
     common = _Parser(add_help=False)
-    d = ShimmyParams()
-    for name in ('k', 'v', 'sigma', 'm', 'Izz', 'e', 'f', 'C'):
+    for name in model.NUMERIC:
+        default = getattr(model.DEFAULTS, name)
         common.add_argument(f'--{name}', type=number if name in AXES else float,
-                            default=getattr(d, name),
-                            help=f'{table.BY_NAME[name].description} [{st.UNITS[name]}] '
-                                 f'(default {getattr(d, name):g})')
+                            default=default, help=_help(name, default))
     common.add_argument('--lambda', dest='lam', type=number, default=0.0,
-                        help='damping gain of T = -lambda delta_dot [N m s/rad] (default 0)')
-    common.add_argument('--tyre-model', default='relaxed', choices=('relaxed', 'nonholonomic'))
+                        help=_help('lambda', 0.0))
+    common.add_argument('--tyre-model', default=model.DEFAULTS.tyre_model,
+                        choices=model.TYRE_MODELS)
     common.add_argument('--json', action='store_true', help='machine-readable output on stdout')
     common.add_argument('--plot', metavar='FILE.png', help='write a figure')
 
@@ -131,8 +141,9 @@ def _parser() -> argparse.ArgumentParser:
                        'START:STOP:STEP')
     p = sub.add_parser('response', parents=[common], help='offline nonlinear simulation')
     p.add_argument('--duration', type=float, default=4.0, help='[s] (default 4)')
-    p.add_argument('--delta0', type=float, default=0.01, help='initial fork angle [rad]')
-    p.add_argument('--y0', type=float, default=0.0, help='initial king-pin displacement [m]')
+    for name in ('delta0', 'y0'):
+        default = table.BY_NODE[('plant', name)].default
+        p.add_argument(f'--{name}', type=float, default=default, help=_help(name, default))
     p.add_argument('--dt', type=float, default=1e-3, help='fixed step [s] (default 0.001)')
     p = sub.add_parser('tune', parents=[common], help='lambda for a multiple of the critical '
                        'gain, or for a damping ratio of the shimmy mode')
@@ -147,7 +158,7 @@ def _axis_attr(name: str) -> str:
 
 
 def _model(a) -> ShimmyParams:
-    d = ShimmyParams()
+    d = model.DEFAULTS
     for name in AXES:  # a range stands only for an axis of `chart`; the model takes defaults
         value = getattr(a, _axis_attr(name))
         if isinstance(value, RangeArg):
@@ -155,10 +166,10 @@ def _model(a) -> ShimmyParams:
                 raise UsageError(f'--{name} takes a number here (START:STOP:STEP is for chart)')
             setattr(a, f'{name}_range', value)
             setattr(a, _axis_attr(name), 0.0 if name == 'lambda' else getattr(d, name))
-    for name in ('k', 'v', 'sigma', 'm', 'Izz', 'e', 'f', 'C'):
+    for name in model.NUMERIC:
         _check_values(name, [getattr(a, name)])
     _check_values('lambda', [a.lam])
-    return ShimmyParams(k=a.k, v=a.v, sigma=a.sigma, m=a.m, Izz=a.Izz, e=a.e, f=a.f, C=a.C,
+    return ShimmyParams(**{name: getattr(a, name) for name in model.NUMERIC},
                         tyre_model=a.tyre_model)
 
 
@@ -204,8 +215,7 @@ def cmd_sweep(a, p):
         return {'parameter': a.param, 'records': [
             {'value': float(v), 'eigenvalues': _ev_list(e)} for v, e in zip(values, ev)],
             'crossings': [c.__dict__ for c in cross]}
-    unit = st.UNITS[a.param]
-    print(f'{a.param} [{unit}]   least-damped eigenvalue [1/s]   stable')
+    print(f'{a.param} [{unit(a.param)}]   least-damped eigenvalue [1/s]   stable')
     step = max(1, len(values) // 40)
     for v, e in list(zip(values, ev))[::step]:
         print(f'{v:12.6g}   {e[0].real:+10.4f} {e[0].imag:+10.4f}i   '
@@ -216,17 +226,16 @@ def cmd_sweep(a, p):
 
 
 def _print_crossings(param, cross):
-    unit = st.UNITS[param]
     if not cross:
         print(f'no crossing of the imaginary axis: the stability does not change with {param} '
               'in this range')
     for c in cross:
-        print(f'crossing at {param} = {c.value:.9g} {unit}, omega = {c.omega:.6g} rad/s '
+        print(f'crossing at {param} = {c.value:.9g} {unit(param)}, omega = {c.omega:.6g} rad/s '
               f'({c.direction})')
 
 
 def cmd_critical(a, p):
-    lo, hi = st.SEARCH_RANGE[a.param]
+    lo, hi = st.search_range(a.param)
     lo = a.min if a.min is not None else lo
     hi = a.max if a.max is not None else hi
     if not lo < hi:
@@ -240,7 +249,7 @@ def cmd_critical(a, p):
     if a.json:
         return {'parameter': a.param, 'range': [lo, hi],
                 'crossings': [c.__dict__ for c in cross]}
-    print(f'searching {a.param} in [{lo:g}, {hi:g}] {st.UNITS[a.param]}')
+    print(f'searching {a.param} in [{lo:g}, {hi:g}] {unit(a.param)}')
     _print_crossings(a.param, cross)
 
 
@@ -264,7 +273,7 @@ def cmd_margin(a, p):
 
 
 def cmd_chart(a, p):
-    given = [(n, getattr(a, f'{n}_range')) for n in ('k', 'v', 'sigma', 'lambda')
+    given = [(n, getattr(a, f'{n}_range')) for n in AXES
              if getattr(a, f'{n}_range')]
     if len(given) != 2:
         raise UsageError('chart needs exactly two axes of k, v, sigma, lambda, each as '

@@ -32,7 +32,7 @@ import sys
 
 import numpy as np
 from shimmy_ros.physics import identification as ident
-from shimmy_ros.physics.model import ShimmyParams
+from shimmy_ros.physics.parameters import DEFAULTS, TYRE_MODELS, unused_by
 from shimmy_ros.recording.bag import UnusableFile
 from shimmy_ros.recording.report import _params_at, _say_damage, JOINTS, load_run, segments
 
@@ -113,7 +113,7 @@ def identify_stretch(run, parts, names, recorded, sets, tyre_model, lam=0.0):
         sources.add(source)
         recs.append(ident.Recording(t=run.t[sel], y=run.y[sel], delta=run.delta[sel],
                                     torque=torque))
-    defaults = ShimmyParams().as_dict()
+    defaults = DEFAULTS.as_dict()
     fixed, source = {}, {}
     for name in ident.IDENTIFIABLE:
         if name in names:
@@ -124,10 +124,10 @@ def identify_stretch(run, parts, names, recorded, sets, tyre_model, lam=0.0):
             fixed[name], source[name] = float(recorded[name]), 'recording'
         else:
             fixed[name], source[name] = defaults[name], 'default'
-    models = ('relaxed', 'nonholonomic') if tyre_model == 'auto' else (tyre_model,)
+    models = TYRE_MODELS if tyre_model == 'auto' else (tyre_model,)
     fits = {}
     for model in models:
-        use = [n for n in names if n not in ident.UNUSED[model]]
+        use = [n for n in names if n not in unused_by(model)]
         fits[model] = ident.fit(recs, use, fixed, model, lam=lam)
     # the data's verdict: the lower information criterion (no side slip has two unknowns,
     # C and sigma, fewer, so a relaxed fit must be clearly better to win)
@@ -233,8 +233,7 @@ def main(argv=None) -> int:
     ap.add_argument('--topic', default='joint_states', help='sensor_msgs/JointState topic')
     ap.add_argument('--joints', default=','.join(JOINTS), metavar='LATERAL,STEER',
                     help=f'joint names of y and delta (default {",".join(JOINTS)})')
-    ap.add_argument('--tyre-model', default='relaxed',
-                    choices=('relaxed', 'nonholonomic', 'auto'))
+    ap.add_argument('--tyre-model', default=DEFAULTS.tyre_model, choices=TYRE_MODELS + ('auto',))
     ap.add_argument('--json', action='store_true')
     ap.add_argument('--plot', metavar='FILE.png')
     a = ap.parse_args(argv)

@@ -51,12 +51,12 @@ from shimmy_ros.nodes.graph import warn_of_same_name
 from shimmy_ros.nodes.qos import CLOCK_QOS, CONTROL_QOS, MONITOR_QOS
 from shimmy_ros.nodes.ros_params import declare_from_table
 from shimmy_ros.nodes.stepping import StepScheduler, window_percentiles
+from shimmy_ros.physics import parameters as model
 from shimmy_ros.physics.model import Simulator
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
 JOINT_NAMES = ['king_pin_lateral', 'fork_steer']
-_MODEL_KEYS = ('m', 'Izz', 'e', 'f', 'C', 'k', 'v', 'sigma', 'tyre_model')
 #: wall-clock period of the timer when steps have no slots (real_time_factor 0) [s]
 FREE_RUN_TICK = 1e-3
 #: simulated time between two /clock messages off real time [s]
@@ -156,7 +156,7 @@ class PlantNode(Node):
     # ---------------------------------------------------------------- parameters
     def _on_params_changed(self, changed: dict) -> None:
         self.values.update(changed)
-        if any(k in _MODEL_KEYS for k in changed):
+        if any(k in model.NAMES for k in changed):
             self.sim.set_params(table.model_params(self.values))  # state carries over
         if 'delta0' in changed or 'y0' in changed:
             self.sim.delta0, self.sim.y0 = self.values['delta0'], self.values['y0']

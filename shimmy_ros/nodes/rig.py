@@ -46,6 +46,7 @@ from shimmy_ros.nodes.plant import PlantNode
 from shimmy_ros.nodes.recorder import READY_LINE, STOPPED_LINE
 from shimmy_ros.nodes.ros_params import declare_from_table
 from shimmy_ros.nodes.spin import split_ros_args
+from shimmy_ros.physics import parameters as model
 from shimmy_ros.physics.modes import envelope_amplitude
 from shimmy_ros.recording.bag import default_output, output_problem, unique_path, UnusableFile
 from shimmy_ros.recording.report import Change, load_run, lost_text, RunData, segments, table_text
@@ -92,16 +93,23 @@ class RunMonitor(Node):
         return run
 
 
+#: the controller's parameters the summary names beside the model's
+CONTROLLER_SHOWN = ('lambda', 'torque_limit')
+
+
+def parameters_text(plant_values: dict, controller_values: dict) -> str:
+    """Name the model's and the damper's parameters in force, with their units."""
+    shown = [(table.BY_NODE[('plant', n)], plant_values[n]) for n in model.NAMES] + \
+        [(table.BY_NODE[('controller', n)], controller_values[n]) for n in CONTROLLER_SHOWN]
+    return ', '.join(f'{row.name}={value:g} {row.unit}'.rstrip() if isinstance(value, float)
+                     else f'{row.name}={value}' for row, value in shown)
+
+
 def summary_text(plant: PlantNode, controller: ControllerNode, run: RunData,
                  source: str) -> str:
-    p = table.model_params(plant.values)
-    lam = controller.values['lambda']
     lines = [f'shimmy rig: {plant.sim.time:.3f} s simulated in {plant.sim.steps} steps of '
              f'{plant.sim.dt * 1e3:g} ms; {len(run.t)} joint states in {source}']
-    lines.append(f'parameters at the end: k={p.k:g} N/m, v={p.v:g} m/s, sigma={p.sigma:g} m, '
-                 f'tyre_model={p.tyre_model}, lambda={lam:g} N m s/rad, '
-                 f'torque_limit={controller.values["torque_limit"]:g} N m, '
-                 f'm={p.m:g} kg, Izz={p.Izz:g} kg m^2, e={p.e:g} m, f={p.f:g} m, C={p.C:g} N/rad')
+    lines.append('parameters at the end: ' + parameters_text(plant.values, controller.values))
     if len(run.t) < 2:
         lines.append('no data received')
         return '\n'.join(lines)

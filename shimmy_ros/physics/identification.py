@@ -38,17 +38,19 @@ from typing import Optional
 
 import numpy as np
 from scipy.optimize import least_squares
-from shimmy_ros.physics.model import (_STATE_SCALE, DELTA, DELTA_DOT, dynamic_derivatives,
-                                      DYNAMIC_STATES, eigenvalues, ShimmyParams, Y_DOT, Y_FORCE,
+from shimmy_ros.physics import parameters
+from shimmy_ros.physics.model import (DELTA, DELTA_DOT, dynamic_derivatives, DYNAMIC_STATES,
+                                      eigenvalues, ShimmyParams, STATE_SCALE, Y_DOT, Y_FORCE,
                                       Y_POS)
 from shimmy_ros.physics.modes import measure_shimmy
-from shimmy_ros.physics.stability import crossings, margin, SEARCH_RANGE
+from shimmy_ros.physics.stability import crossings, margin, search_range
 
-#: parameters that can be identified: the model's own
-IDENTIFIABLE = ('k', 'v', 'sigma', 'C', 'm', 'Izz', 'e', 'f')
-#: parameters a tyre model does not contain (no side slip: no tyre force, so no C, sigma)
-UNUSED = {'relaxed': (), 'nonholonomic': ('sigma', 'C')}
-#: longest RK4 step [s]: the model's modes are below ~100 1/s at up to twice the defaults
+#: parameters that can be identified: the model's numeric ones
+IDENTIFIABLE = parameters.NUMERIC
+#: longest RK4 step [s]: with k, sigma and C anywhere within BOUNDS of their defaults the
+#: fastest mode is below 200 1/s (h |lambda| < 1, well inside RK4's stability region); a fit
+#: that also frees v can reach 800 1/s, where RK4 blows up: the residuals' NaN guard then
+#: turns the search away from there
 MAX_STEP = 5e-3
 #: the relative standard error above which a parameter counts as not separated
 SEPARABLE_RSE = 0.05
@@ -59,7 +61,7 @@ COARSE_NFEV, REFINE_NFEV = 12, 100
 #: at 1 ms: ~3e-7 of the range), not to rounding
 NOISE_FLOOR = 1e-5
 #: forward-difference steps of the initial state, relative to the model's typical
-#: magnitude of each component (model._STATE_SCALE)
+#: magnitude of each component (model.STATE_SCALE)
 X0_STEP = {Y_POS: 1e-5, Y_DOT: 1e-5, DELTA: 1e-5, DELTA_DOT: 1e-5, Y_FORCE: 1e-4}
 #: RK4 step [s] while the starts are compared
 COARSE_STEP = 0.01
@@ -259,7 +261,7 @@ class _Problem:
         h = np.empty_like(theta)
         h[:self.n_p] = 1e-6
         order = DYNAMIC_STATES[self.tyre_model]
-        h[self.n_p:self.n_p + self.n_dyn] = [_STATE_SCALE[s] * X0_STEP[s] for s in order]
+        h[self.n_p:self.n_p + self.n_dyn] = [STATE_SCALE[s] * X0_STEP[s] for s in order]
         h[-2:] = [1e-7, 1e-7]
         return h
 
@@ -497,7 +499,7 @@ def derived(p: ShimmyParams, names, cov_log: np.ndarray) -> dict:
 
     def first_crossing(param):
         def at(q):
-            lo, hi = SEARCH_RANGE[param]
+            lo, hi = search_range(param)
             found = crossings(q, param, lo, hi, n=801)
             return found[0].value if found else math.nan
         return at

@@ -16,9 +16,9 @@
 The wheel-shimmy model: equations of motion, both tyre models, linearisation, integrator.
 
 Pure Python/numpy/scipy; no ROS import. This is the single source of truth for the physics:
-the real-time plant integrates :func:`derivatives`, and every eigenvalue, transfer function and
-gain margin elsewhere comes from :func:`linearise`, the numerical Jacobian of that same
-function. The equations are never typed a second time.
+the real-time plant integrates :func:`dynamic_derivatives`, and every eigenvalue, transfer
+function and gain margin elsewhere comes from :func:`linearise`, the numerical Jacobian of
+that same function. The equations are never typed a second time.
 
 Coordinates (seed, section 1): the king pin moves forward at ``x_dot = v`` (held by F_x,
 eq. 28) and laterally by ``y`` against a spring ``k``; the fork turns by ``delta`` about the
@@ -41,14 +41,14 @@ All functions accept numpy arrays for parameters and states (broadcasting), so a
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass
 import math
 from typing import Sequence
 
 import numpy as np
 from scipy.linalg import expm
-
-TYRE_MODELS = ('relaxed', 'nonholonomic')
+# the model's parameters (their one table) are ShimmyParams' fields, in physics.parameters
+from shimmy_ros.physics.parameters import NUMERIC, ShimmyParams, TYRE_MODELS
 
 #: indices into the full state vector
 Y_POS, Y_DOT, DELTA, DELTA_DOT, Y_FORCE = range(5)
@@ -59,33 +59,7 @@ DYNAMIC_STATES = {
     'nonholonomic': (Y_POS, DELTA, DELTA_DOT),
 }
 #: typical magnitudes of the state components, for finite-difference step sizes
-_STATE_SCALE = {Y_POS: 1e-2, Y_DOT: 1e-1, DELTA: 1e-2, DELTA_DOT: 1e-1, Y_FORCE: 1e2}
-
-
-@dataclass(frozen=True)
-class ShimmyParams:
-    """
-    Physical parameters (seed Table 1 and section 10 defaults), SI units.
-
-    Fields may be floats or numpy arrays of one shape (a batch of parameter sets).
-    """
-
-    m: float = 200.0          #: fork mass [kg]
-    Izz: float = 150.0        #: fork yaw inertia about its centre of mass [kg m^2]
-    e: float = 1.0            #: king pin to tyre contact point [m]
-    f: float = 0.6            #: king pin to centre of mass [m]
-    C: float = 40000.0        #: tyre cornering stiffness [N/rad]
-    k: float = 60000.0        #: lateral king-pin spring stiffness [N/m]
-    v: float = 10.0           #: forward speed [m/s]
-    sigma: float = 0.2        #: tyre relaxation length [m]
-    tyre_model: str = 'relaxed'  #: 'relaxed' | 'nonholonomic'
-
-    def with_(self, **changes) -> 'ShimmyParams':
-        """Return a copy with some fields changed."""
-        return replace(self, **changes)
-
-    def as_dict(self) -> dict:
-        return {f_.name: getattr(self, f_.name) for f_ in fields(self)}
+STATE_SCALE = {Y_POS: 1e-2, Y_DOT: 1e-1, DELTA: 1e-2, DELTA_DOT: 1e-1, Y_FORCE: 1e2}
 
 
 def _xp(*values):
@@ -195,7 +169,7 @@ def to_full(dyn: Sequence, T, p: ShimmyParams, xp=None) -> np.ndarray:
 
 
 def fork_steer_accel(full: Sequence, T, p: ShimmyParams) -> float:
-    """delta_ddot [rad/s^2] at a full state (used for the F_x readout)."""
+    """delta_ddot [rad/s^2] at a full state (for :func:`forward_force`)."""
     dyn = to_dynamic(full, p.tyre_model)
     d = dynamic_derivatives(dyn, T, p)
     return float(d[DYNAMIC_STATES[p.tyre_model].index(DELTA_DOT)])
@@ -268,10 +242,9 @@ def linearise(p: ShimmyParams) -> LinearModel:
     """
     idx = DYNAMIC_STATES[p.tyre_model]
     x0 = [0.0] * len(idx)
-    scales = [_STATE_SCALE[i] for i in idx]
+    scales = [STATE_SCALE[i] for i in idx]
     A, B = jacobian(lambda x, T: dynamic_derivatives(x, T, p), x0, 0.0, scales)
-    shape = np.broadcast_shapes(*(np.shape(getattr(p, n)) for n in
-                                  ('m', 'Izz', 'e', 'f', 'C', 'k', 'v', 'sigma')))
+    shape = np.broadcast_shapes(*(np.shape(getattr(p, n)) for n in NUMERIC))
     A = np.broadcast_to(A, shape + A.shape[-2:]).copy()
     B = np.broadcast_to(B, shape + B.shape[-1:]).copy()
     c = np.zeros(len(idx))

@@ -29,16 +29,15 @@ from typing import Optional
 
 import numpy as np
 from scipy.optimize import brentq
+from shimmy_ros.physics import parameters
 from shimmy_ros.physics.model import eigenvalues, linearise, ShimmyParams
 
-#: parameters that can be swept or searched; 'lambda' is the controller gain
-SWEEPABLE = ('k', 'v', 'sigma', 'lambda', 'm', 'Izz', 'e', 'f', 'C')
-UNITS = {'k': 'N/m', 'v': 'm/s', 'sigma': 'm', 'lambda': 'N m s/rad', 'm': 'kg',
-         'Izz': 'kg m^2', 'e': 'm', 'f': 'm', 'C': 'N/rad'}
-#: default search ranges of `critical` (wide, searched on a geometric grid)
-SEARCH_RANGE = {'k': (1e3, 1e6), 'v': (0.1, 100.0), 'sigma': (1e-3, 10.0),
-                'lambda': (0.0, 1e4), 'm': (1.0, 1e4), 'Izz': (0.1, 1e4), 'e': (0.01, 10.0),
-                'f': (0.0, 10.0), 'C': (10.0, 1e8)}
+#: parameters that can be swept or searched: the model's numeric ones, and 'lambda', the
+#: damping gain of T = -lambda delta_dot [N m s/rad]
+SWEEPABLE = parameters.NUMERIC + ('lambda',)
+#: default search range of `critical` in lambda [N m s/rad] (the model's parameters have theirs
+#: in physics.parameters)
+LAMBDA_SEARCH_RANGE = (0.0, 1e4)
 OSC = 1e-6  #: |Im| above this counts as oscillatory [rad/s]
 
 
@@ -79,6 +78,11 @@ def eig_table(p: ShimmyParams, lam: float = 0.0) -> list:
 def growth_rate(p: ShimmyParams, lam, param: Optional[str] = None, values=None) -> np.ndarray:
     """Real part of the least-damped eigenvalue [1/s] for each value (> 0: unstable)."""
     return batch_eigenvalues(p, lam, param, values)[..., 0].real
+
+
+def search_range(param: str) -> tuple:
+    """Return the default range [lo, hi] of a crossing search in ``param`` (wide)."""
+    return LAMBDA_SEARCH_RANGE if param == 'lambda' else parameters.search_range(param)
 
 
 def search_grid(lo: float, hi: float, n: int = 4001) -> np.ndarray:

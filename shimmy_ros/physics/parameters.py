@@ -1,0 +1,111 @@
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The model's parameters (seed Table 1 and section 10): one field each, with its unit and range.
+
+Pure Python; no ROS. Each field of :class:`ShimmyParams` is the one row of its parameter:
+name, default, unit, description, allowed range, and the tyre models that use it. Everything
+else reads them from here: the plant's parameter table (:mod:`shimmy_ros.params`, and from it
+the ROS descriptors, ``config/shimmy.yaml``, the README table and the launch files), the
+command-line options of ``shimmy analyze`` and ``shimmy identify``, the search ranges of the
+stability study and the units of every printout. Adding a model parameter is one field here
+and its use in the equations.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields, replace
+from typing import Optional, Sequence
+
+TYRE_MODELS = ('relaxed', 'nonholonomic')
+
+
+@dataclass(frozen=True)
+class ParameterInfo:
+    """What is known of one model parameter besides its default."""
+
+    unit: str
+    description: str
+    min: Optional[float] = None  # noqa: A003 - inclusive bounds, as a ROS descriptor has them
+    max: Optional[float] = None  # noqa: A003
+    positive: bool = False                 #: strictly > 0 (in addition to min/max)
+    choices: Sequence[str] = ()            #: allowed strings
+    #: the tyre models whose equations use it (None: every model)
+    tyre_models: Optional[Sequence[str]] = None
+    #: default range of a search for a stability crossing in it (None: [min, max])
+    search: Optional[tuple] = None
+
+
+def parameter(default, unit: str, description: str, min=None, max=None,  # noqa: A002
+              **info):
+    """Declare one model parameter: a dataclass field whose metadata is its ParameterInfo."""
+    return field(default=default, metadata={'info': ParameterInfo(unit, description, min, max,
+                                                                  **info)})
+
+
+@dataclass(frozen=True)
+class ShimmyParams:
+    """
+    Physical parameters of the model, SI units.
+
+    Numeric fields may be floats or numpy arrays of one shape (a batch of parameter sets).
+    """
+
+    k: float = parameter(60000.0, 'N/m', 'Lateral king-pin spring stiffness', 1.0, 1e7,
+                         positive=True, search=(1e3, 1e6))
+    v: float = parameter(10.0, 'm/s', 'Forward speed, held constant by F_x (eq. 28)', 0.1, 100.0,
+                         positive=True)
+    sigma: float = parameter(0.2, 'm', 'Tyre relaxation length (eq. 26)', 1e-3, 10.0,
+                             positive=True, tyre_models=('relaxed',))
+    m: float = parameter(200.0, 'kg', 'Fork mass', 1.0, 1e4, positive=True)
+    Izz: float = parameter(150.0, 'kg m^2', 'Fork yaw inertia about its centre of mass', 0.1, 1e4,
+                           positive=True)
+    e: float = parameter(1.0, 'm', 'King pin to tyre contact point', 0.01, 10.0, positive=True)
+    f: float = parameter(0.6, 'm', 'King pin to fork centre of mass', 0.0, 10.0)
+    C: float = parameter(40000.0, 'N/rad', 'Tyre cornering stiffness', 1.0, 1e8, positive=True,
+                         tyre_models=('relaxed',), search=(10.0, 1e8))
+    tyre_model: str = parameter('relaxed', '', 'Tyre model: relaxed (eq. 26) or nonholonomic '
+                                '(no side slip, section 3)', choices=TYRE_MODELS)
+
+    def with_(self, **changes) -> 'ShimmyParams':
+        """Return a copy with some fields changed."""
+        return replace(self, **changes)
+
+    def as_dict(self) -> dict:
+        return {name: getattr(self, name) for name in NAMES}
+
+
+#: every model parameter, in the table's order
+NAMES = tuple(f_.name for f_ in fields(ShimmyParams))
+#: the numeric ones (all but the tyre model's name): what can be swept, varied or identified
+NUMERIC = tuple(f_.name for f_ in fields(ShimmyParams) if isinstance(f_.default, float))
+DEFAULTS = ShimmyParams()
+INFO = {f_.name: f_.metadata['info'] for f_ in fields(ShimmyParams)}
+
+
+def unit(name: str) -> str:
+    """Return the unit of model parameter ``name`` ('' when it has none)."""
+    return INFO[name].unit
+
+
+def search_range(name: str) -> tuple:
+    """Return the default range [lo, hi] a search for a stability crossing in ``name`` covers."""
+    info = INFO[name]
+    return info.search if info.search is not None else (info.min, info.max)
+
+
+def unused_by(tyre_model: str) -> tuple:
+    """Return the numeric parameters that the equations of ``tyre_model`` do not contain."""
+    return tuple(n for n in NUMERIC if INFO[n].tyre_models is not None and
+                 tyre_model not in INFO[n].tyre_models)
