@@ -28,22 +28,15 @@ import math
 import sys
 from typing import Any, Optional, Sequence
 
+from shimmy_ros import names
 from shimmy_ros.physics import parameters as model
 from shimmy_ros.physics.model import ShimmyParams
-
-#: what the recorder records by default: the plant's and controller's topics, then the
-#: standard ones (parameter changes, logs, diagnostics). ``king_pin_displacement`` and
-#: ``fork_angle`` are left out: they repeat ``joint_states`` positions exactly, and each
-#: extra topic costs the plant and the recorder ~25 us a step; add them to ``topics`` to
-#: have them (the plant sends them only while someone subscribes)
-RIG_TOPICS = ('joint_states', 'fork_rate', 'tyre_force', 'steer_torque')
-DEFAULT_TOPICS = RIG_TOPICS + ('/parameter_events', '/rosout', '/diagnostics')
 
 
 @dataclass(frozen=True)
 class Param:
     name: str
-    node: str                       #: one of NODES
+    node: str                       #: one of names.NODES
     default: Any
     unit: str
     description: str
@@ -145,7 +138,7 @@ TABLE: tuple[Param, ...] = (
     # recorder
     Param('output', 'recorder', '', '',
           "MCAP file to write; '' = runs/shimmy_<date>_<time>.mcap; never overwritten"),
-    Param('topics', 'recorder', list(DEFAULT_TOPICS), '',
+    Param('topics', 'recorder', [t.name for t in names.RECORDED], '',
           'Topics to record (relative names resolve in the recorder namespace)'),
     Param('realtime_priority', 'recorder', 10, '',
           'SCHED_FIFO priority of the recorder process (0 = the normal scheduler): below '
@@ -161,17 +154,15 @@ TABLE: tuple[Param, ...] = (
           'other machines (a warning says so)', read_only=True),
     Param('port', 'foxglove', 8765, '', 'TCP port of the Foxglove WebSocket server (0 = any '
           'free port, said in the log)', 0, 65535, read_only=True),
-    Param('topics', 'foxglove', list(RIG_TOPICS + ('fork_angle', 'king_pin_displacement',
-                                                   '/parameter_events', '/rosout',
-                                                   '/diagnostics')), '',
+    Param('topics', 'foxglove', [t.name for t in names.FORWARDED], '',
           'Topics to forward, one channel each (relative names resolve in the bridge '
           'namespace)', read_only=True),
     Param('max_rate_hz', 'foxglove', 0.0, 'Hz',
           'Forward at most this many messages a second per channel (for slow links); '
           '0 = every message', 0.0, 1e6),
-    Param('nodes', 'foxglove', ['plant', 'controller'], '',
+    Param('nodes', 'foxglove', list(names.LOOP_NODES), '',
           'Nodes whose parameters the Parameters panel lists and sets', read_only=True),
-    Param('services', 'foxglove', ['plant/reset'], '',
+    Param('services', 'foxglove', [f'{names.PLANT}/{names.RESET}'], '',
           'ROS services offered to the Service Call panel', read_only=True),
     # replay
     Param('file', 'replay', '', '', 'MCAP file to republish'),
@@ -192,7 +183,7 @@ BY_NODE = {(p.node, p.name): p for p in TABLE}
 BY_NAME: dict = {}
 for _p in TABLE:
     BY_NAME.setdefault(_p.name, _p)
-NODES = ('plant', 'controller', 'rig', 'recorder', 'foxglove', 'replay')
+NODES = names.NODES
 
 
 def for_node(node: str) -> list[Param]:

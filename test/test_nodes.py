@@ -24,9 +24,9 @@ from shimmy_ros.nodes.capture import Capture
 from shimmy_ros.nodes.controller import ControllerNode
 from shimmy_ros.nodes.plant import PlantNode
 from shimmy_ros.nodes.qos import RECORD_QOS_BEST_EFFORT, RECORD_QOS_RELIABLE
-from shimmy_ros.nodes.wire import float64_value
 from shimmy_ros.physics.model import shimmy_eigenvalue, ShimmyParams
 from shimmy_ros.physics.modes import measure_shimmy
+from shimmy_ros.recording.cdr import float64_value
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
@@ -264,7 +264,7 @@ def test_readouts_are_sent_while_subscribed_and_repeat_joint_states(spinner):
     plant = spinner.add(PlantNode())
     probe = spinner.add(JointProbe())
     spinner.spin_for(0.3)
-    assert plant.pub_delta.get_subscription_count() == 0   # nothing sent so far
+    assert plant.pub_fork_angle.get_subscription_count() == 0   # nothing sent so far
     got = {'fork_angle': [], 'king_pin_displacement': []}
     for topic, values in got.items():
         probe.create_subscription(Float64, topic, lambda m, v=values: v.append(m.data),

@@ -34,8 +34,8 @@ from shimmy_ros.nodes.plant import PlantNode
 from shimmy_ros.nodes.recorder import RecorderNode
 from shimmy_ros.nodes.replay import ReplayNode
 from shimmy_ros.nodes.rig import RunMonitor
-from shimmy_ros.nodes.wire import float64_value
 from shimmy_ros.recording.bag import BagWriter
+from shimmy_ros.recording.cdr import float64_value
 from std_msgs.msg import Float64
 
 ROWS = list(table.TABLE)   # every parameter of every node
@@ -102,12 +102,13 @@ def test_any_value_of_any_parameter_is_taken_or_refused_with_a_reason(nodes, row
 def test_any_message_value_is_used_or_ignored_never_published_non_finite(nodes, x):
     plant, controller, _ = nodes
     sent = []
-    pub = controller.pub
-    controller.pub = type('P', (), {'publish': lambda self, m: sent.append(float64_value(m))})()
+    pub = controller.pub_steer_torque
+    controller.pub_steer_torque = type(
+        'P', (), {'publish': lambda self, m: sent.append(float64_value(m))})()
     try:
         controller.answer(x)     # the controller's input
     finally:
-        controller.pub = pub
+        controller.pub_steer_torque = pub
     assert all(math.isfinite(T) and abs(T) <= controller.values['torque_limit'] for T in sent)
     assert len(sent) == (1 if math.isfinite(x) else 0)
     torque = plant.torque

@@ -30,11 +30,11 @@ import math
 import sys
 
 from rclpy.node import Node
-from shimmy_ros.nodes import wire
+from shimmy_ros import names
 from shimmy_ros.nodes.graph import warn_of_same_name
-from shimmy_ros.nodes.qos import CONTROL_QOS
 from shimmy_ros.nodes.ros_params import declare_from_table
-from std_msgs.msg import Float64
+from shimmy_ros.nodes.topics import publisher, subscription
+from shimmy_ros.recording import cdr
 
 
 def damping_torque(delta_dot: float, lam: float, torque_limit: float) -> float:
@@ -44,24 +44,23 @@ def damping_torque(delta_dot: float, lam: float, torque_limit: float) -> float:
 
 
 class ControllerNode(Node):
-    def __init__(self, node_name: str = 'controller', **kwargs):
+    def __init__(self, node_name: str = names.CONTROLLER, **kwargs):
         super().__init__(node_name, **kwargs)
-        self.values = declare_from_table(self, 'controller', self.values_changed)
-        self.pub = self.create_publisher(Float64, 'steer_torque', CONTROL_QOS)
+        self.values = declare_from_table(self, names.CONTROLLER, self._on_params_changed)
+        self.pub_steer_torque = publisher(self, names.STEER_TORQUE)
         self.bad_msgs = 0
-        self.rate_sub = self.create_subscription(Float64, 'fork_rate', self._on_rate_raw,
-                                                 CONTROL_QOS, raw=True)
+        self.sub_fork_rate = subscription(self, names.FORK_RATE, self._on_rate_raw, raw=True)
         warn_of_same_name(self)
         self.get_logger().info(f'controller running: lambda={self.values["lambda"]:g} N m s/rad')
 
-    def values_changed(self, changed: dict) -> None:
+    def _on_params_changed(self, changed: dict) -> None:
         self.values.update(changed)
         self.get_logger().info('controller: ' + ', '.join(f'{k}={v}' for k, v in changed.items()))
 
     def _on_rate_raw(self, data: bytes) -> None:
         """Answer one serialized fork_rate sample."""
         try:
-            delta_dot = wire.float64_value(data)
+            delta_dot = cdr.float64_value(data)
         except ValueError as exc:
             self._bad(f'ignoring a malformed fork_rate: {exc}')
             return
@@ -74,7 +73,7 @@ class ControllerNode(Node):
             return
         v = self.values
         T = damping_torque(delta_dot, v['lambda'], v['torque_limit']) if v['enabled'] else 0.0
-        self.pub.publish(wire.float64(T))
+        self.pub_steer_torque.publish(cdr.float64(T))
 
     def _bad(self, text: str) -> None:
         self.bad_msgs += 1

@@ -45,18 +45,19 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
+from shimmy_ros import names
 from shimmy_ros import params as table
 from shimmy_ros.nodes import wire
 from shimmy_ros.nodes.graph import warn_of_same_name
-from shimmy_ros.nodes.qos import CLOCK_QOS, CONTROL_QOS, MONITOR_QOS
 from shimmy_ros.nodes.ros_params import declare_from_table
 from shimmy_ros.nodes.stepping import StepScheduler, window_percentiles
+from shimmy_ros.nodes.topics import publisher, subscription
 from shimmy_ros.physics import parameters as model
 from shimmy_ros.physics.model import Simulator
+from shimmy_ros.recording import cdr
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
-JOINT_NAMES = ['king_pin_lateral', 'fork_steer']
 #: wall-clock period of the timer when steps have no slots (real_time_factor 0) [s]
 FREE_RUN_TICK = 1e-3
 #: simulated time between two /clock messages off real time [s]
@@ -72,13 +73,22 @@ def stamp_from_ns(ns: int) -> TimeMsg:
 
 
 class PlantNode(Node):
-    def __init__(self, node_name: str = 'plant', autostart: bool = True, history: int = 0,
+    def __init__(self, node_name: str = names.PLANT, autostart: bool = True, history: int = 0,
                  **kwargs):
         super().__init__(node_name, **kwargs)
         #: (stamp ns, y, delta) of the last `history` published states, for an in-process
         #: summary without a subscription (the rig); 0 = keep none
         self.history = collections.deque(maxlen=history) if history else None
-        self.values = declare_from_table(self, 'plant', self._on_params_changed)
+        self.values = declare_from_table(self, names.PLANT, self._on_params_changed)
+        self._make_physics()
+        self._make_topics()
+        self._make_counters()
+        self._make_timers(autostart)
+        warn_of_same_name(self)
+        self._log_start()
+
+    def _make_physics(self) -> None:
+        """Make the simulator, the publish decimation and the step scheduler."""
         v = self.values
         self.sim = Simulator(table.model_params(v), dt=1.0 / v['rate_hz'],
                              delta0=v['delta0'], y0=v['y0'])
@@ -91,28 +101,29 @@ class PlantNode(Node):
         self.scheduler = StepScheduler(self.sim.dt, v['real_time_factor'], v['answer_timeout'],
                                        v['max_catchup_steps'])
         self.dt_ns = int(round(self.sim.dt * 1e9))   #: the step in stamp units [ns]
-
-        self.pub_joint = self.create_publisher(JointState, 'joint_states', MONITOR_QOS)
-        self.pub_y = self.create_publisher(Float64, 'king_pin_displacement', MONITOR_QOS)
-        self.pub_delta = self.create_publisher(Float64, 'fork_angle', MONITOR_QOS)
-        self.pub_rate = self.create_publisher(Float64, 'fork_rate', CONTROL_QOS)
-        self.pub_Y = self.create_publisher(Float64, 'tyre_force', MONITOR_QOS)
-        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.pub_clock = self.create_publisher(ClockMsg, '/clock', CLOCK_QOS) \
-            if self.lockstep else None
         #: /clock goes out every CLOCK_PERIOD of simulated time (every node that uses sim
         #: time takes each one in a Python callback: at every step that would cost more
         #: than the step itself)
         self.clock_every = max(1, int(round(CLOCK_PERIOD / self.sim.dt)))
-        self.torque_sub = self.create_subscription(Float64, 'steer_torque', self._on_torque,
-                                                   CONTROL_QOS)
-        self.create_service(Trigger, '~/reset', self._on_reset)
 
-        self.wire = wire.JointStateWire(JOINT_NAMES)
-        if not wire.check(self.wire, JOINT_NAMES):
+    def _make_topics(self) -> None:
+        """Make the publishers, the torque subscription, the reset service, the packed state."""
+        self.pub_joint_states = publisher(self, names.JOINT_STATES)
+        self.pub_displacement = publisher(self, names.KING_PIN_DISPLACEMENT)
+        self.pub_fork_angle = publisher(self, names.FORK_ANGLE)
+        self.pub_fork_rate = publisher(self, names.FORK_RATE)
+        self.pub_tyre_force = publisher(self, names.TYRE_FORCE)
+        self.pub_diagnostics = publisher(self, names.DIAGNOSTICS)
+        self.pub_clock = publisher(self, names.CLOCK) if self.lockstep else None
+        self.sub_steer_torque = subscription(self, names.STEER_TORQUE, self._on_torque)
+        self.create_service(Trigger, f'~/{names.RESET}', self._on_reset)
+        self.wire = cdr.JointStateWire(names.JOINTS)
+        if not wire.matches_rclpy(self.wire, names.JOINTS):
             self.get_logger().warning('packed CDR differs from rclpy serialization here: '
                                       'publishing message objects (slower)')
             self.wire = None
+
+    def _make_counters(self) -> None:
         self.torque = 0.0            #: last commanded torque [N m]
         self.torque_time = None      #: simulated time it arrived [s]
         self.torque_timed_out = False
@@ -127,12 +138,14 @@ class PlantNode(Node):
         self.end_wall = None         #: monotonic time the last step ran [s]
         self._last_window = {}
 
+    def _make_timers(self, autostart: bool) -> None:
+        """Make the stepping timer (held until start() where it must wait) and diagnostics'."""
         # a steady clock: stepping follows the wall clock even when the node uses sim time
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         period = self.scheduler.wall_dt or FREE_RUN_TICK
         self.timer = self.create_timer(period, self._on_timer, clock=steady)
         self.started = autostart
-        if autostart and v['wait_for_matches'] > 0:
+        if autostart and self.values['wait_for_matches'] > 0:
             self.started = False
             self._match_deadline = time.monotonic() + MATCH_WAIT_S
             self._matched_at = None
@@ -140,13 +153,16 @@ class PlantNode(Node):
         if not self.started:
             self.timer.cancel()  # start() begins stepping (the rig waits for its recorder)
         self.diag_timer = self.create_timer(1.0, self._publish_diagnostics, clock=steady)
-        warn_of_same_name(self)
+
+    def _log_start(self) -> None:
+        rtf = self.values['real_time_factor']
         mode = 'real time' if not self.lockstep else \
-            f'lockstep, real_time_factor {v["real_time_factor"]:g}' + \
-            (' (as fast as the loop goes)' if v['real_time_factor'] == 0 else '')
+            f'lockstep, real_time_factor {rtf:g}' + \
+            (' (as fast as the loop goes)' if rtf == 0 else '')
+        p = self.sim.p
         self.get_logger().info(
-            f'plant running ({mode}): {self.sim.p.tyre_model} tyre, k={self.sim.p.k:g} N/m, '
-            f'v={self.sim.p.v:g} m/s, sigma={self.sim.p.sigma:g} m, step {self.sim.dt*1e3:g} ms')
+            f'plant running ({mode}): {p.tyre_model} tyre, k={p.k:g} N/m, '
+            f'v={p.v:g} m/s, sigma={p.sigma:g} m, step {self.sim.dt*1e3:g} ms')
 
     @property
     def lockstep(self) -> bool:
@@ -209,12 +225,12 @@ class PlantNode(Node):
     def _await_matches(self) -> None:
         """Start once fork_rate has wait_for_matches subscribers (or the wait is over)."""
         want = self.values['wait_for_matches']
-        have = self.pub_rate.get_subscription_count()
+        have = self.pub_fork_rate.get_subscription_count()
         # the controller's answers reach us, and a recorder (want >= 2) has the monitor
         # topics too, or its file would start a few states late
-        matched = have >= want and self.torque_sub.get_publisher_count() >= 1 and \
-            (want < 2 or min(self.pub_joint.get_subscription_count(),
-                             self.pub_Y.get_subscription_count()) >= want - 1)
+        matched = have >= want and self.sub_steer_torque.get_publisher_count() >= 1 and \
+            (want < 2 or min(self.pub_joint_states.get_subscription_count(),
+                             self.pub_tyre_force.get_subscription_count()) >= want - 1)
         now = time.monotonic()
         if not matched and now < self._match_deadline:
             return
@@ -313,22 +329,22 @@ class PlantNode(Node):
         position, velocity = [y, delta], [y_dot, delta_dot]
         effort = [-self.sim.p.k * y, self.sim.torque]
         if self.wire is not None:   # the same bytes rclpy would send, packed directly
-            f64 = wire.float64
+            f64 = cdr.float64
             joint = self.wire.pack(stamp.sec, stamp.nanosec, position, velocity, effort)
         else:
             f64 = lambda value: Float64(data=value)  # noqa: E731
-            joint = JointState(name=JOINT_NAMES, position=position, velocity=velocity,
+            joint = JointState(name=list(names.JOINTS), position=position, velocity=velocity,
                                effort=effort)
             joint.header.stamp = stamp
-        self.pub_rate.publish(f64(delta_dot))   # first: the controller waits on it
-        self.pub_joint.publish(joint)
-        self.pub_Y.publish(f64(Y))
+        self.pub_fork_rate.publish(f64(delta_dot))   # first: the controller waits on it
+        self.pub_joint_states.publish(joint)
+        self.pub_tyre_force.publish(f64(Y))
         # readouts of joint_states positions: sent only while someone listens (a check is
         # 0.7 us, a publish with a subscriber in another process ~25 us)
-        if self.pub_y.get_subscription_count():
-            self.pub_y.publish(f64(y))
-        if self.pub_delta.get_subscription_count():
-            self.pub_delta.publish(f64(delta))
+        if self.pub_displacement.get_subscription_count():
+            self.pub_displacement.publish(f64(y))
+        if self.pub_fork_angle.get_subscription_count():
+            self.pub_fork_angle.publish(f64(delta))
         if self.history is not None:
             self.history.append((stamp_ns, y, delta))
         self.published += 1
@@ -374,7 +390,7 @@ class PlantNode(Node):
                          for k, v in d.items()]
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.get_clock().now().to_msg()
-        self.pub_diag.publish(msg)
+        self.pub_diagnostics.publish(msg)
 
 
 def main(args=None) -> int:

@@ -15,18 +15,24 @@
 """
 QoS profiles of the rig's topics (one place, so every node and the recorder agree).
 
+Each topic of :data:`shimmy_ros.names.TOPICS` names its class; :data:`PUBLISHED` gives the
+profile its publisher offers and :data:`RECORDED` the one a recorder (or any reader that
+must miss nothing) subscribes with.
+
 * Control loop (``fork_rate``, ``steer_torque``): best effort, keep last 1, volatile, as in
   ros2/demos pendulum_control. Only the newest sample matters to a 1 kHz loop: a
   retransmitted or queued old sample would be applied late, which is worse than a drop.
   Best-effort subscribers (``ros2 topic echo`` adapts to it, a recorder, Foxglove) match it.
-* Monitoring (``joint_states`` and the Float64 readouts): reliable, keep last 1000, volatile.
+* Monitoring (``joint_states``, ``tyre_force`` and the readouts): reliable, keep last 1000,
+  volatile.
   Reliable publishers match both reliable subscribers (robot_state_publisher, default
   ``ros2 topic echo``, PlotJuggler) and best-effort ones; the depth (1 s at 1 kHz: a
   writer overwrites what a reader has not acknowledged yet) absorbs a subscriber starved
   for up to a second, so a recorder misses nothing at the full rate (100 lost 132 states
   in a launched rig under load).
 """
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_parameter_events, QoSProfile,
+                       ReliabilityPolicy)
 
 CONTROL_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=1,
@@ -51,3 +57,12 @@ RECORD_QOS_RELIABLE = record_qos(ReliabilityPolicy.RELIABLE)
 CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                        reliability=ReliabilityPolicy.BEST_EFFORT,
                        durability=DurabilityPolicy.VOLATILE)
+
+#: the profile each QoS class of names.Topic is published with ('default': ROS's own, depth 10)
+PUBLISHED = {'control': CONTROL_QOS, 'monitor': MONITOR_QOS, 'default': 10, 'clock': CLOCK_QOS,
+             'events': qos_profile_parameter_events}
+#: the profile a recorder subscribes to each class with: it matches the publisher's
+#: reliability (a reliable reader does not match a best-effort writer) and keeps 1 s of it
+RECORDED = {'control': RECORD_QOS_BEST_EFFORT, 'monitor': RECORD_QOS_RELIABLE,
+            'default': RECORD_QOS_RELIABLE, 'clock': RECORD_QOS_BEST_EFFORT,
+            'events': RECORD_QOS_RELIABLE}

@@ -40,21 +40,23 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import QoSProfile
+from shimmy_ros import names
 from shimmy_ros.nodes.capture import Capture
 from shimmy_ros.nodes.ros_params import declare_from_table
-from shimmy_ros.nodes.topics import discover, resolve, type_name_of
+from shimmy_ros.nodes.topics import discover, publisher, resolve, type_name_of
 from shimmy_ros.recording.bag import (BagWriter, default_output, output_problem, qos_entry,
                                       unique_path)
 
-SNAPSHOT_NODES = ('plant', 'controller')
+#: the nodes whose parameters are snapshotted at the start of a recording
+SNAPSHOT_NODES = names.LOOP_NODES
 READY_LINE = 'shimmy recorder: matched all'
 STOPPED_LINE = 'shimmy recorder: stopped:'
 
 
 class RecorderNode(Node):
-    def __init__(self, node_name: str = 'recorder', **kwargs):
+    def __init__(self, node_name: str = names.RECORDER, **kwargs):
         super().__init__(node_name, **kwargs)
-        self.values = declare_from_table(self, 'recorder')
+        self.values = declare_from_table(self, names.RECORDER)
         out = self.values['output']
         path = default_output() if not out else unique_path(Path(out))
         if out and str(path) != out:
@@ -67,7 +69,7 @@ class RecorderNode(Node):
         #: why the recording stopped during the run (None while it goes on)
         self.failure = None
         self._closed = False
-        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.pub_diagnostics = publisher(self, names.DIAGNOSTICS)
         self._write_lock = threading.Lock()   # the capture thread writes, this one snapshots
         self.path = path
         self.subscriptions_by_topic = {}
@@ -135,7 +137,7 @@ class RecorderNode(Node):
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.get_clock().now().to_msg()
         try:
-            self.pub_diag.publish(msg)
+            self.pub_diagnostics.publish(msg)
         except Exception:  # noqa: BLE001 - shutting down: the log and stdout have it
             pass
 

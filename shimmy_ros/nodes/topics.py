@@ -20,32 +20,41 @@ Shared by the nodes that take topics raw (recorder, Foxglove bridge) and the rep
 """
 from __future__ import annotations
 
+from functools import lru_cache
 import importlib
 
-from diagnostic_msgs.msg import DiagnosticArray
-from rcl_interfaces.msg import Log, ParameterEvent
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from sensor_msgs.msg import JointState
-from shimmy_ros.nodes.qos import record_qos, RECORD_QOS_BEST_EFFORT, RECORD_QOS_RELIABLE
-from std_msgs.msg import Float64
+from shimmy_ros import names
+from shimmy_ros.nodes.qos import PUBLISHED, record_qos, RECORDED
 
-#: topics whose type and publisher QoS are known in advance (subscribed before discovery)
-KNOWN = {
-    'joint_states': (JointState, RECORD_QOS_RELIABLE),
-    'king_pin_displacement': (Float64, RECORD_QOS_RELIABLE),
-    'fork_angle': (Float64, RECORD_QOS_RELIABLE),
-    'fork_rate': (Float64, RECORD_QOS_BEST_EFFORT),
-    'tyre_force': (Float64, RECORD_QOS_RELIABLE),
-    'steer_torque': (Float64, RECORD_QOS_BEST_EFFORT),
-    'parameter_events': (ParameterEvent, RECORD_QOS_RELIABLE),
-    'rosout': (Log, RECORD_QOS_RELIABLE),
-    'diagnostics': (DiagnosticArray, RECORD_QOS_RELIABLE),
-}
+
+@lru_cache(maxsize=None)
+def import_message_type(type_name: str):
+    """Import the Python class of 'pkg/msg/Type' (or 'pkg/srv/Type')."""
+    pkg, ns, name = type_name.split('/')
+    return getattr(importlib.import_module(f'{pkg}.{ns}'), name)
+
+
+def message_type(topic: names.Topic):
+    """Return the message class of one of the rig's topics."""
+    return import_message_type(topic.type)
+
+
+def publisher(node, topic: names.Topic):
+    """Make ``node``'s publisher of one of the rig's topics: its type, name and QoS."""
+    return node.create_publisher(message_type(topic), topic.name, PUBLISHED[topic.qos])
+
+
+def subscription(node, topic: names.Topic, callback, **kwargs):
+    """Make ``node``'s subscription to one of the rig's topics, as its publisher offers it."""
+    return node.create_subscription(message_type(topic), topic.name, callback,
+                                    PUBLISHED[topic.qos], **kwargs)
 
 
 def known(topic: str):
-    """(message type, QoS) of one of the rig's topics by its full name, else None."""
-    return KNOWN.get(topic.rsplit('/', 1)[-1])
+    """(message type, recording QoS) of one of the rig's topics by its full name, else None."""
+    entry = names.BY_SHORT.get(topic.rsplit('/', 1)[-1])
+    return None if entry is None else (message_type(entry), RECORDED[entry.qos])
 
 
 def resolve(node, names) -> tuple:
@@ -64,12 +73,6 @@ def resolve(node, names) -> tuple:
         else:
             pending.append(full)
     return ready, pending
-
-
-def import_message_type(type_name: str):
-    """Import the Python class of 'pkg/msg/Type' (or 'pkg/srv/Type')."""
-    pkg, ns, name = type_name.split('/')
-    return getattr(importlib.import_module(f'{pkg}.{ns}'), name)
 
 
 def type_name_of(msg_type) -> str:

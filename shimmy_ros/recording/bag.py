@@ -35,10 +35,11 @@ from typing import Iterator, Optional
 
 from mcap.records import Channel, Message, Metadata, Schema
 from mcap.writer import CompressionType, Writer
-from shimmy_ros import __version__
+from shimmy_ros import __version__, names
 from shimmy_ros.recording.msgdefs import full_text
-from shimmy_ros.recording.salvage import Damage
-from shimmy_ros.recording.salvage import read_records as _salvage_records
+from shimmy_ros.recording.salvage import Damage, read_records
+# the reader walks the file with salvage's reader: a damaged or cut file is read as far as it
+# is intact, and Damage says what was skipped; a file that is no recording raises UnusableFile
 from shimmy_ros.recording.salvage import UnusableFile  # noqa: F401 - for the commands
 import yaml
 
@@ -287,7 +288,7 @@ class RecordedMessage:
 
 #: topics every node publishes on (their numbers interleave even when the recorder saw one
 #: publisher when it registered the topic)
-SHARED_TOPICS = ('rosout', 'parameter_events', 'diagnostics')
+SHARED_TOPICS = tuple(t.short for t in names.SHARED)
 
 
 class SequenceGaps:
@@ -335,16 +336,6 @@ class BagContents:
     profile: str = ''
     complete: bool = False   #: the file ended with a footer (writer finished cleanly)
     damage: Damage = field(default_factory=Damage)   #: what a read skipped
-
-
-def read_records(path, damage: Optional[Damage] = None) -> Iterator[object]:
-    """
-    Read every intact record of the file (see :mod:`shimmy_ros.recording.salvage`).
-
-    A damaged or cut file is read as far as it is intact, and ``damage`` says what was skipped; a
-    file that is no recording raises UnusableFile.
-    """
-    yield from _salvage_records(path, damage)
 
 
 def read_messages(path, topics: Optional[set] = None,

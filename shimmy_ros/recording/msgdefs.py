@@ -121,3 +121,18 @@ def type_hash(type_name: str) -> str:
         if entry.get('type_name') == type_name:
             return entry.get('hash_string', '')
     return ''
+
+
+@lru_cache(maxsize=None)
+def starts_with_header(type_name: str) -> bool:
+    """Say if messages of ``type_name`` begin with a std_msgs/Header (their bytes hold a stamp)."""
+    try:
+        text = _msg_text(type_name)
+    except (DefinitionNotFound, OSError):
+        return False
+    for line in text.splitlines():
+        line = line.split('#', 1)[0].strip()
+        if not line or '=' in line:   # blank, comment, or a constant
+            continue
+        return line.split()[0] in ('std_msgs/Header', 'Header')
+    return False
