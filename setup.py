@@ -20,9 +20,9 @@ from setuptools import find_packages, setup
 package_name = 'shimmy_ros'
 
 # The ROS executables (`ros2 run shimmy_ros NAME`) and the umbrella command `shimmy`.
-EXECUTABLES = {name: f'nodes.{name}'
-               for name in ('plant', 'controller', 'rig', 'recorder', 'replay')}
+EXECUTABLES = {name: f'nodes.{name}' for name in ('plant', 'controller', 'rig', 'recorder')}
 EXECUTABLES['foxglove'] = 'nodes.foxglove_bridge'   # name: module
+EXECUTABLES['replay'] = 'cli.replay'   # FILE [--rate R] ... as well as --ros-args
 
 setup(
     name=package_name,

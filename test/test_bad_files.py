@@ -22,17 +22,17 @@ import contextlib
 import io
 import os
 import random
+import re
 import struct
 import subprocess
-import sys
 
 import pytest
+from shimmy_ros.cli.report import info_main
+from shimmy_ros.cli.report import main as report_main
 from shimmy_ros.recording.bag import bag_info
-from shimmy_ros.recording.report import info_main
-from shimmy_ros.recording.report import main as report_main
 from shimmy_ros.recording.salvage import MAGIC
+from support import SHIMMY
 
-SHIMMY = [sys.executable, '-m', 'shimmy_ros.cli.main']
 COMMANDS = {'info': info_main, 'report': report_main}
 
 
@@ -63,6 +63,19 @@ def _records(data):
         out.append((pos, op, pos + 9 + length))
         pos += 9 + length
     return out
+
+
+def _chunks(data):
+    """(offset, end, messages, start ns, end ns) of each chunk, its count from its indexes."""
+    out = []
+    for pos, op, end in _records(data):
+        if op == 0x06:   # chunk: message start and end time lead its content
+            start_ns, end_ns = struct.unpack_from('<QQ', data, pos + 9)
+            out.append([pos, end, 0, start_ns, end_ns])
+        elif op == 0x07 and out:   # a message index of the chunk before: 16 bytes a message
+            n = struct.unpack_from('<I', data, pos + 9 + 2)[0]
+            out[-1][2] += n // 16
+    return [tuple(c) for c in out]
 
 
 def test_the_good_file_reads_clean(good, tmp_path):
@@ -98,13 +111,14 @@ def test_unusable_input_is_one_line_and_exit_2(good, tmp_path, kind):
 
 def test_cut_anywhere_reads_the_intact_part_and_says_so(good, tmp_path):
     records = _records(good)
-    chunk_ends = [end for _, op, end in records if op == 0x06]
+    chunks = _chunks(good)
     rng = random.Random(3)
     offsets = set()
     for _, _, end in records[:: max(1, len(records) // 40)]:   # record boundaries
         offsets.update({end, end + 1, end - 1})
     offsets.update(rng.randrange(9, len(good)) for _ in range(40))   # inside records
     full = bag_info(_write(tmp_path / 'full.mcap', good))['messages']
+    data_end = next(pos for pos, op, _ in records if op == 0x0F)
     for cut in sorted(o for o in offsets if 9 <= o < len(good) - 1):
         p = _write(tmp_path / 'cut.mcap', good[:cut])
         for command in COMMANDS:
@@ -112,16 +126,20 @@ def test_cut_anywhere_reads_the_intact_part_and_says_so(good, tmp_path):
             if command == 'report' and rc == 2:   # cut before the first joint state
                 assert 'no joint_states' in err or 'is cut short' in err, err
                 continue
-            assert rc in (0, 1), (cut, command, err)
-            assert str(p) in err and ('truncated' in err or 'unfinished' in err), (cut, err)
             # a cut inside a record is damage; at a record boundary of the data section the
             # file is only unfinished (as a killed writer leaves it)
-            data_end = next(pos for pos, op, _ in records if op == 0x0F)
             at_boundary = cut in {end for _, _, end in records} and cut <= data_end
             assert rc == (0 if at_boundary else 1), (cut, command, err)
-        info = bag_info(p)
-        read_upto = sum(1 for e in chunk_ends if e <= cut)
-        assert info['messages'] <= full and (read_upto == 0 or info['messages'] > 0)
+            assert err and all(str(p) in line for line in err.splitlines()), (cut, err)
+            if at_boundary:
+                assert 'unfinished: the file ends at byte' in err and 'truncated' not in err, \
+                    (cut, err)
+            else:
+                assert 'truncated' in err and 'unfinished' not in err, (cut, err)
+        # every message of every chunk that ends before the cut, and none other
+        expected = full if cut > data_end else \
+            sum(n for _, end, n, _, _ in chunks if end <= cut)
+        assert bag_info(p)['messages'] == expected, cut
 
 
 def _write(path, data):
@@ -167,11 +185,15 @@ def test_a_corrupt_chunk_is_skipped_with_its_count_and_span(good, tmp_path):
     b = bytearray(good)
     b[(pos + end) // 2] ^= 0xFF   # inside the compressed data
     p = _write(tmp_path / 'chunk.mcap', bytes(b))
+    _, _, n, start_ns, end_ns = _chunks(good)[3]
+    # the reason is what the damaged bytes do: stop decompressing, or decompress to the wrong
+    # size or the wrong CRC; the count and span come from the chunk's index and header
+    said = (rf'chunk 4 of {len(chunks)} is corrupt \((zstd data does not decompress: .+|'
+            rf'\d+ bytes decompressed, \d+ expected|CRC mismatch)\): skipped {n} messages, '
+            rf'{(end_ns - start_ns) * 1e-9:.2f} s$')
     for command in COMMANDS:
         rc, out, err = _run(command, p)
-        assert rc == 1 and f'chunk 4 of {len(chunks)} is corrupt' in err, err
-        assert 'skipped' in err and ' messages, ' in err and err.rstrip().endswith('s') or \
-            'CRC' in err, err
+        assert rc == 1 and re.search(said, err, re.M), (said, err)
     # the replay plays what is intact, and says the same
     r = subprocess.run(SHIMMY + ['replay', str(p), '--topics', '/tyre_force', '--delay', '0',
                                  '--rate', '20'], capture_output=True, text=True, timeout=120)

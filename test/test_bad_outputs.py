@@ -22,16 +22,14 @@ import os
 import resource
 import shutil
 import subprocess
-import sys
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import pytest
 from shimmy_ros.nodes.plant import PlantNode
 from shimmy_ros.recording.bag import bag_info
-from shimmy_ros.recording.report import load_run
-
-SHIMMY = [sys.executable, '-m', 'shimmy_ros.cli.main']
+from shimmy_ros.recording.run import load_run
+from support import SHIMMY
 
 
 @pytest.mark.parametrize('command', ['rig', 'recorder'])
@@ -99,7 +97,8 @@ def test_a_removed_folder_stops_the_recorder_with_error_on_diagnostics(spinner, 
                                       'flush_period:=0.2'],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        assert spinner.spin_until(lambda: plant.pub_joint.get_subscription_count() >= 1, 20.0)
+        assert spinner.spin_until(
+            lambda: plant.pub_joint_states.get_subscription_count() >= 1, 20.0)
         spinner.spin_for(1.0)
         shutil.rmtree(folder)
         assert spinner.spin_until(lambda: proc.poll() is not None, 20.0), 'recorder kept going'

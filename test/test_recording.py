@@ -17,7 +17,6 @@ import os
 from pathlib import Path
 import signal
 import subprocess
-import sys
 import time
 
 from conftest import JointProbe, report_json, spin_sim_for
@@ -31,11 +30,12 @@ from shimmy_ros.nodes.plant import PlantNode
 from shimmy_ros.nodes.recorder import RecorderNode
 from shimmy_ros.physics.model import shimmy_eigenvalue, ShimmyParams
 from shimmy_ros.recording.bag import bag_info, BagWriter, info_text, read_messages
-from shimmy_ros.recording.report import load_run, report_dict, segments
+from shimmy_ros.recording.report import report_dict, segments
+from shimmy_ros.recording.run import load_run
 from std_msgs.msg import Float64
+from support import SHIMMY
 import yaml
 
-SHIMMY = [sys.executable, '-m', 'shimmy_ros.cli.main']
 RIG_TOPICS = ['/joint_states', '/fork_rate', '/tyre_force', '/steer_torque']
 
 
@@ -165,7 +165,7 @@ def test_replay_same_messages_same_order_timing_scaled(spinner, rig_file, rate):
 
 
 def test_replay_cli_options_map_to_parameters():
-    from shimmy_ros.nodes.replay import cli_to_ros_args
+    from shimmy_ros.cli.replay import cli_to_ros_args
     args = cli_to_ros_args(['r.mcap', '--rate', '4', '--loop', '--start-offset', '1.5',
                             '--topics', '/fork_*'])
     assert args == ['--ros-args', '-p', 'file:=r.mcap', '-p', 'rate:=4.0', '-p', 'loop:=true',
@@ -181,7 +181,8 @@ def test_recorder_killed_with_sigkill_still_replays_and_reports(spinner, tmp_pat
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         plant = spinner.add(PlantNode())
-        spinner.spin_until(lambda: plant.pub_joint.get_subscription_count() >= 1, 20.0)
+        spinner.spin_until(lambda: plant.pub_joint_states.get_subscription_count() >= 1,
+                           20.0)
         t_start = plant.sim.time
         spinner.spin_for(3.0)
         t_kill = plant.sim.time
@@ -341,7 +342,7 @@ def test_messages_lost_in_transit_are_counted_from_sequence_gaps(tmp_path):
     w.add_topic('/tyre_force', 'std_msgs/msg/Float64', [qos_entry(1, 10, 1, 2)])
     w.add_topic('/rosout_like', 'std_msgs/msg/Float64', [qos_entry(1, 10, 1, 2)] * 2)
     w.add_topic('/joint_states', 'sensor_msgs/msg/JointState', [qos_entry(1, 10, 1, 2)])
-    from shimmy_ros.nodes.wire import JointStateWire
+    from shimmy_ros.recording.cdr import JointStateWire
     joints = JointStateWire(['king_pin_lateral', 'fork_steer'])
     t0 = 1_000_000_000_000
     sent = [s for s in range(1, 201) if not 50 <= s < 57 and s != 120]   # 8 lost

@@ -31,10 +31,13 @@ import math
 import sys
 
 import numpy as np
+from shimmy_ros import names
+from shimmy_ros.cli.report import say_damage
 from shimmy_ros.physics import identification as ident
 from shimmy_ros.physics.parameters import DEFAULTS, TYRE_MODELS, unused_by
 from shimmy_ros.recording.bag import UnusableFile
-from shimmy_ros.recording.report import _params_at, _say_damage, JOINTS, load_run, segments
+from shimmy_ros.recording.report import segments
+from shimmy_ros.recording.run import changes_until, load_run, params_at
 
 #: the seed's choice in section 10: lambda = 5 x the critical gain (573.9 N m s/rad)
 TUNE_FACTOR = 5.0
@@ -53,9 +56,8 @@ def _parse_sets(items) -> dict:
 
 def _recorded_at(run, t: float) -> dict:
     """Return the plant parameters the recording says were in force at t (no defaults)."""
-    values = _params_at(run.initial, run.changes, sum(1 for c in run.changes if c.t <= t),
-                        defaults=False)
-    return {k: v for (node, k), v in values.items() if node == 'plant'}
+    values = params_at(run.initial, run.changes, changes_until(run.changes, t), defaults=False)
+    return {k: v for (node, k), v in values.items() if node == names.PLANT}
 
 
 def _stretches(run, a) -> list:
@@ -100,23 +102,24 @@ def torque_input(run, sel) -> tuple:
         t = run.t[sel]
         i = np.searchsorted(run.torque_t, t, side='left') - 1   # arrived before this state
         held = np.where(i >= 0, run.torque_value[np.maximum(i, 0)], 0.0)
-        return np.where(np.isfinite(effort), effort, np.nan_to_num(held)), 'steer_torque'
+        held = np.where(np.isfinite(effort), effort, np.nan_to_num(held))
+        return held, names.STEER_TORQUE.name
     return np.nan_to_num(effort, nan=0.0), 'zero'
 
 
-def identify_stretch(run, parts, names, recorded, sets, tyre_model, lam=0.0):
-    """Fit ``names`` to the stretches ``parts`` [(t0, t1)] together (parameters shared)."""
+def identify_stretch(run, parts, estimated, recorded, sets, tyre_model, lam=0.0):
+    """Fit ``estimated`` to the stretches ``parts`` [(t0, t1)] together (parameters shared)."""
     recs, sources = [], set()
     for t0, t1 in parts:
         sel = (run.t >= t0) & (run.t <= t1)
         torque, source = torque_input(run, sel)
         sources.add(source)
-        recs.append(ident.Recording(t=run.t[sel], y=run.y[sel], delta=run.delta[sel],
-                                    torque=torque))
+        recs.append(ident.Stretch(t=run.t[sel], y=run.y[sel], delta=run.delta[sel],
+                                  torque=torque))
     defaults = DEFAULTS.as_dict()
     fixed, source = {}, {}
     for name in ident.IDENTIFIABLE:
-        if name in names:
+        if name in estimated:
             continue
         if name in sets:
             fixed[name], source[name] = sets[name], '--set'
@@ -127,7 +130,7 @@ def identify_stretch(run, parts, names, recorded, sets, tyre_model, lam=0.0):
     models = TYRE_MODELS if tyre_model == 'auto' else (tyre_model,)
     fits = {}
     for model in models:
-        use = [n for n in names if n not in unused_by(model)]
+        use = [n for n in estimated if n not in unused_by(model)]
         fits[model] = ident.fit(recs, use, fixed, model, lam=lam)
     # the data's verdict: the lower information criterion (no side slip has two unknowns,
     # C and sigma, fewer, so a relaxed fit must be clearly better to win)
@@ -218,8 +221,7 @@ def text(d: dict) -> str:
     return '\n'.join(lines)
 
 
-def main(argv=None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
+def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog='shimmy identify', description='Model parameters, with '
                                  'confidence, from a recording')
     ap.add_argument('file')
@@ -230,61 +232,76 @@ def main(argv=None) -> int:
     ap.add_argument('--from', dest='t_from', type=float, help='start of the stretch [s]')
     ap.add_argument('--to', dest='t_to', type=float, help='end of the stretch [s]')
     ap.add_argument('--segment', type=int, help="one of the report's segments (1, 2, ...)")
-    ap.add_argument('--topic', default='joint_states', help='sensor_msgs/JointState topic')
-    ap.add_argument('--joints', default=','.join(JOINTS), metavar='LATERAL,STEER',
-                    help=f'joint names of y and delta (default {",".join(JOINTS)})')
+    ap.add_argument('--topic', default=names.JOINT_STATES.name,
+                    help=f'{names.JOINT_STATES.type} topic')
+    ap.add_argument('--joints', default=','.join(names.JOINTS), metavar='LATERAL,STEER',
+                    help=f'joint names of y and delta (default {",".join(names.JOINTS)})')
     ap.add_argument('--tyre-model', default=DEFAULTS.tyre_model, choices=TYRE_MODELS + ('auto',))
     ap.add_argument('--json', action='store_true')
     ap.add_argument('--plot', metavar='FILE.png')
-    a = ap.parse_args(argv)
+    return ap
+
+
+def _read(a) -> tuple:
+    """(parameters to estimate, --set values, the run) as asked; ValueError if asked wrong."""
+    estimated = [n.strip() for n in a.params.split(',') if n.strip()]
+    bad = [n for n in estimated if n not in ident.IDENTIFIABLE]
+    if bad or not estimated:
+        raise ValueError(f'--params {a.params}: not model parameters: '
+                         f'{", ".join(bad) or "none given"} (any of '
+                         f'{", ".join(ident.IDENTIFIABLE)})')
+    sets = _parse_sets(a.set)
+    joints = tuple(j.strip() for j in a.joints.split(','))
+    if len(joints) != 2:
+        raise ValueError(f'--joints {a.joints}: expected LATERAL,STEER')
+    return estimated, sets, load_run(a.file, topic=a.topic, joints=joints)
+
+
+def _fit_all(run, a, estimated, sets) -> tuple:
+    """Fit every stretch: (its JSON dicts, the fits); a stretch that cannot be fitted is said."""
+    dicts, fits = [], []
+    for parts, recorded, lam in _stretches(run, a):
+        try:
+            fs, best, source = identify_stretch(run, parts, estimated, recorded, sets,
+                                                a.tyre_model, lam)
+        except ValueError as exc:
+            print(f'shimmy identify: {parts[0][0]:.3f}-{parts[-1][1]:.3f} s: {exc}',
+                  file=sys.stderr)
+            continue
+        dicts.append(segment_dict(parts, fs[best], source, fs if len(fs) > 1 else None))
+        fits.append(fs[best])
+    return dicts, fits
+
+
+def main(argv=None) -> int:
+    a = _parser().parse_args(sys.argv[1:] if argv is None else argv)
     try:
-        names = [n.strip() for n in a.params.split(',') if n.strip()]
-        bad = [n for n in names if n not in ident.IDENTIFIABLE]
-        if bad or not names:
-            raise ValueError(f'--params {a.params}: not model parameters: '
-                             f'{", ".join(bad) or "none given"} (any of '
-                             f'{", ".join(ident.IDENTIFIABLE)})')
-        sets = _parse_sets(a.set)
-        joints = tuple(j.strip() for j in a.joints.split(','))
-        if len(joints) != 2:
-            raise ValueError(f'--joints {a.joints}: expected LATERAL,STEER')
-        run = load_run(a.file, topic=a.topic, joints=joints)
+        estimated, sets, run = _read(a)
     except (UnusableFile, OSError, ValueError) as exc:
         print(f'shimmy identify: {a.file}: {exc}', file=sys.stderr)
         return 2
-    damaged = _say_damage('identify', a.file, run.damage, run.first_log_ns)
+    damaged = say_damage('identify', a.file, run.damage, run.first_log_ns)
     if len(run.t) < 10:
-        print(f'shimmy identify: {a.file}: {len(run.t)} states of joints {joints[0]}, '
-              f'{joints[1]} on {a.topic}: too few to fit', file=sys.stderr)
+        joints = ', '.join(j.strip() for j in a.joints.split(','))
+        print(f'shimmy identify: {a.file}: {len(run.t)} states of joints {joints} on '
+              f'{a.topic}: too few to fit', file=sys.stderr)
         return 2
-    out = {'file': str(a.file), 'tyre_model': a.tyre_model, 'segments': []}
     try:
-        stretches = _stretches(run, a)
-        fits = []
-        for parts, recorded, lam in stretches:
-            try:
-                fs, best, source = identify_stretch(run, parts, names, recorded, sets,
-                                                    a.tyre_model, lam)
-            except ValueError as exc:
-                print(f'shimmy identify: {parts[0][0]:.3f}-{parts[-1][1]:.3f} s: {exc}',
-                      file=sys.stderr)
-                continue
-            others = fs if len(fs) > 1 else None
-            out['segments'].append(segment_dict(parts, fs[best], source, others))
-            fits.append(fs[best])
+        segs, fits = _fit_all(run, a, estimated, sets)
     except ValueError as exc:
         print(f'shimmy identify: {a.file}: {exc}', file=sys.stderr)
         return 2
-    if not out['segments']:
+    if not segs:
         print(f'shimmy identify: {a.file}: no segment could be fitted', file=sys.stderr)
         return 2
+    out = {'file': str(a.file), 'tyre_model': a.tyre_model, 'segments': segs}
     if a.tyre_model == 'auto':
-        out['tyre_model'] = out['segments'][0]['tyre_model']
+        out['tyre_model'] = segs[0]['tyre_model']
     if a.json:
         print(json.dumps(out, indent=2))
     else:
-        print(f'{a.file}: {len(run.t)} states; estimating {", ".join(names)}')
-        for d in out['segments']:
+        print(f'{a.file}: {len(run.t)} states; estimating {", ".join(estimated)}')
+        for d in segs:
             print(text(d))
     if a.plot:
         from shimmy_ros.plots import plot_identification

@@ -34,11 +34,10 @@ COMMANDS = {
                  'record the rig topics to one rosbag2-compatible MCAP'),
     'foxglove': ('shimmy_ros.nodes.foxglove_bridge', 'serve the rig to Foxglove (WebSocket, port '
                  '8765): topics, parameters, /plant/reset'),
-    'replay': ('shimmy_ros.nodes.replay', 'republish a recording: FILE [--rate R] [--loop] ...'),
-    'report': ('shimmy_ros.recording.report', 'segments of a run, measured vs model: FILE '
-               '[--json] '
+    'replay': ('shimmy_ros.cli.replay', 'republish a recording: FILE [--rate R] [--loop] ...'),
+    'report': ('shimmy_ros.cli.report', 'segments of a run, measured vs model: FILE [--json] '
                '[--plot PNG]'),
-    'info': ('shimmy_ros.recording.report:info_main', 'like ros2 bag info: FILE'),
+    'info': ('shimmy_ros.cli.report:info_main', 'like ros2 bag info: FILE'),
     'identify': ('shimmy_ros.cli.identify', 'model parameters with confidence from a recording: '
                  'FILE [--params k,sigma,C] [--json]'),
     'analyze': ('shimmy_ros.cli.analyze', 'eig|sweep|critical|margin|chart|response|tune'),

@@ -15,10 +15,9 @@
 """
 Replay node: republish a recording onto its topics, paced by the recorded log time.
 
+``ros2 run shimmy_ros replay --ros-args -p file:=FILE.mcap -p rate:=4.0``, or
 ``shimmy replay FILE.mcap [--rate R] [--loop] [--start-offset S] [--topics PATTERN ...]``
-or ``ros2 run shimmy_ros replay --ros-args -p file:=FILE.mcap -p rate:=4.0``.
-(``shimmy replay FILE.mcap --foxglove`` serves it to Foxglove instead:
-:mod:`shimmy_ros.recording.foxglove_playback`.)
+(:mod:`shimmy_ros.cli.replay`, which also serves a file to Foxglove with ``--foxglove``).
 Raw CDR bytes are republished with their original types and QoS (reliability, durability
 and depth of the first offered profile). Files whose recorder was killed are replayed up to
 their last complete chunk. Messages go out from a pacing thread (``publish`` is
@@ -26,7 +25,6 @@ thread-safe), so parameter services stay responsive.
 """
 from __future__ import annotations
 
-import argparse
 import fnmatch
 import queue
 import sys
@@ -35,7 +33,9 @@ import time
 
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from shimmy_ros import names
 from shimmy_ros.nodes.ros_params import declare_from_table
+from shimmy_ros.nodes.stepping import LatencyStats
 from shimmy_ros.nodes.topics import import_message_type
 from shimmy_ros.recording.bag import BagContents, parse_qos_yaml, read_messages, UnusableFile
 
@@ -57,25 +57,26 @@ def qos_from_recorded(profiles: list) -> QoSProfile:
 
 
 class ReplayNode(Node):
-    def __init__(self, node_name: str = 'replay', **kwargs):
+    def __init__(self, node_name: str = names.REPLAY, **kwargs):
         super().__init__(node_name, **kwargs)
-        self.values = declare_from_table(self, 'replay', lambda c: self.values.update(c))
+        self.values = declare_from_table(self, names.REPLAY, self._on_params_changed)
         self.path = self.values['file']
         if not self.path:
             raise SystemExit('replay: parameter file is empty (-p file:=run.mcap)')
         self.publishers_by_topic = {}
         self.preloaded = None
         self.published = 0
-        self.lateness = []  #: delay of each publish behind its due time [s]
+        #: delay of each publish behind its due time [s] (constant memory for any length)
+        self.lateness = LatencyStats(window=False)
         self.loops = 0
         self.done = threading.Event()
         self._stop = threading.Event()
         self._prepare()
-        # the pacing thread must get the GIL back within a fraction of a millisecond when a
-        # message is due, not after CPython's default 5 ms switch interval
-        sys.setswitchinterval(min(sys.getswitchinterval(), 0.0002))
         self.thread = threading.Thread(target=self._run, name='replay', daemon=True)
         self.thread.start()
+
+    def _on_params_changed(self, changed: dict) -> None:
+        self.values.update(changed)
 
     def _selected(self, topic: str) -> bool:
         return any(fnmatch.fnmatchcase(topic, pat) for pat in self.values['topics'])
@@ -174,17 +175,16 @@ class ReplayNode(Node):
                 self._stop.wait(wait)
             self.publishers_by_topic[topic].publish(data)
             self.published += 1
-            self.lateness.append(time.monotonic() - due)
+            self.lateness.add(time.monotonic() - due)
         reader.join(timeout=5)
 
     def summary(self) -> str:
-        import numpy as np
-        late = np.asarray(self.lateness) * 1e3
-        if late.size == 0:
+        late = self.lateness
+        if late.count == 0:
             return f'replayed 0 messages of {self.path}'
         return (f'replayed {self.published} messages of {self.path} in {self.loops} pass(es); '
-                f'publish behind schedule: median {np.median(late):.3f} ms, p99 '
-                f'{np.percentile(late, 99):.3f} ms, max {late.max():.1f} ms')
+                f'publish behind schedule: median {1e3 * late.percentile(50):.3f} ms, p99 '
+                f'{1e3 * late.percentile(99):.3f} ms, max {1e3 * late.max:.1f} ms')
 
     def stop(self) -> None:
         self._stop.set()
@@ -195,38 +195,14 @@ class ReplayNode(Node):
         return super().destroy_node()
 
 
-def cli_to_ros_args(argv) -> list:
-    """``shimmy replay FILE --rate 4 ...`` -> ROS arguments for the replay node."""
-    ap = argparse.ArgumentParser(prog='shimmy replay', description='Republish a recording')
-    ap.add_argument('file')
-    ap.add_argument('--rate', type=float, default=1.0, help='speed factor (default 1)')
-    ap.add_argument('--loop', action='store_true', help='start again at the end')
-    ap.add_argument('--start-offset', type=float, default=0.0, metavar='S',
-                    help='skip the first S seconds')
-    ap.add_argument('--topics', nargs='+', default=['*'], metavar='PATTERN',
-                    help='topics to republish (fnmatch patterns; default all)')
-    ap.add_argument('--delay', type=float, default=1.0, metavar='S',
-                    help='wait S seconds for discovery before the first message (default 1)')
-    ap.add_argument('--foxglove', action='store_true',
-                    help='serve it to Foxglove with its playback controls instead of '
-                         'republishing (options: shimmy replay FILE --foxglove --help)')
-    a = ap.parse_args(argv)
-    topics = '[' + ','.join(f'"{t}"' for t in a.topics) + ']'
-    return ['--ros-args', '-p', f'file:={a.file}', '-p', f'rate:={a.rate}',
-            '-p', f'loop:={str(a.loop).lower()}', '-p', f'start_offset:={a.start_offset}',
-            '-p', f'topics:={topics}', '-p', f'delay:={a.delay}']
-
-
 def main(args=None) -> int:
-    from shimmy_ros.nodes.spin import run_nodes, split_ros_args
-    args = sys.argv if args is None else args
-    if '--foxglove' in args[1:]:   # to Foxglove, with its playback controls: no ROS here
-        from shimmy_ros.recording.foxglove_playback import main as serve
-        return serve(args[1:])
-    if len(args) > 1 and (not args[1].startswith('-') or args[1] in ('-h', '--help')):
-        # shimmy replay FILE [options]
-        head, ros_args = split_ros_args(args)
-        args = [head[0]] + cli_to_ros_args(head[1:]) + ros_args[1:]
+    """``ros2 run shimmy_ros replay --ros-args -p file:=FILE.mcap ...`` (the ROS way)."""
+    from shimmy_ros.nodes.spin import run_nodes
+
+    # the pacing thread must get the GIL back within a fraction of a millisecond when a
+    # message is due, not after CPython's default 5 ms switch interval (a setting of the
+    # process, so here and not in the node)
+    sys.setswitchinterval(min(sys.getswitchinterval(), 0.0002))
     nodes = []
 
     def make():

@@ -53,11 +53,12 @@ class LatencyStats:
     BIN_S = 1e-6
     BINS = 100_000
 
-    def __init__(self):
+    def __init__(self, window: bool = True):
         self.hist = [0] * (self.BINS + 1)
         self.count = 0
         self.max = 0.0
-        self.window: list = []     #: values since the last :meth:`take_window`
+        #: values since the last :meth:`take_window` (None: no window kept)
+        self.window: list | None = [] if window else None
 
     def add(self, seconds: float) -> None:
         i = int(seconds / self.BIN_S)
@@ -65,7 +66,8 @@ class LatencyStats:
         self.count += 1
         if seconds > self.max:
             self.max = seconds
-        self.window.append(seconds)
+        if self.window is not None:
+            self.window.append(seconds)
 
     def percentile(self, q: float) -> float:
         """Return the q-th percentile [s] (0 < q <= 100), to the bin (1 us); NaN when empty."""
@@ -80,7 +82,7 @@ class LatencyStats:
         return self.max
 
     def take_window(self) -> list:
-        w, self.window = self.window, []
+        w, self.window = self.window or [], []
         return w
 
     def summary(self) -> dict:

@@ -15,76 +15,33 @@
 """
 Run report: split a recorded run at every parameter change, measure, compare with the model.
 
-``shimmy report FILE.mcap [--json] [--plot FILE.png]`` and ``shimmy info FILE.mcap``.
-No rclpy: messages are decoded with mcap_ros2 from the schemas embedded in the file.
-
+What ``shimmy report FILE.mcap`` prints (:mod:`shimmy_ros.cli.report`), and the rig's summary.
 For each segment between parameter changes (of /plant or /controller, from
-``/parameter_events``): the parameters in force, the measured growth rate and frequency of the
-shimmy mode from the recorded fork angle (:func:`shimmy_ros.physics.modes.measure_shimmy` on the
-``joint_states`` samples, stamped with simulated time), and the model's eigenvalue for those
-parameters. Times are seconds from the first joint state (its stamp).
+``/parameter_events``) and the controller's comings and goings: the parameters in force, the
+measured growth rate and frequency of the shimmy mode from the recorded fork angle
+(:func:`shimmy_ros.physics.modes.measure_shimmy` on the ``joint_states`` samples, stamped with
+simulated time), and the model's eigenvalue for those parameters. Times are seconds from the
+first joint state (its stamp). No rclpy.
 """
 from __future__ import annotations
 
-import argparse
-from dataclasses import asdict, dataclass, field
-import json
-import math
-import sys
+from dataclasses import asdict, dataclass
 from typing import Optional
 
 import numpy as np
+from shimmy_ros import names
 from shimmy_ros import params as table
-from shimmy_ros.nodes.wire import float64_value
 from shimmy_ros.physics.model import shimmy_eigenvalue
 from shimmy_ros.physics.modes import GOOD_FIT, measure_shimmy
-from shimmy_ros.recording.bag import (bag_info, BagContents, info_text, read_messages,
-                                      SequenceGaps, UnusableFile)
-from shimmy_ros.recording.salvage import Damage
+from shimmy_ros.recording.run import changes_until, params_at, RunData
 
-#: the parameters a segment reports (the JSON keys of "parameters")
+#: the parameters a segment reports (the JSON keys of "parameters"): the plant's first, then
+#: the damping gain in force (0 where the torque is absent)
 REPORTED = ('k', 'v', 'sigma', 'lambda')
 #: the control loop's figures the report's JSON carries over from the plant's diagnostics
 LOOP_KEYS = ('answered', 'missed', 'latency_p50_ms', 'latency_p99_ms', 'latency_max_ms')
 #: a segment shorter than this after a change is reported but not measured [s]
 MIN_SEGMENT_S = 0.5
-
-
-@dataclass
-class Change:
-    t: float           #: [s] from the first joint state
-    node: str          #: short node name ('plant' | 'controller')
-    values: dict       #: {name: new value}
-
-
-@dataclass
-class RunData:
-    t0_ns: int = 0
-    t: np.ndarray = field(default_factory=lambda: np.zeros(0))       #: [s] from t0
-    y: np.ndarray = field(default_factory=lambda: np.zeros(0))       #: [m]
-    delta: np.ndarray = field(default_factory=lambda: np.zeros(0))   #: [rad]
-    initial: dict = field(default_factory=dict)    #: {(node, name): value} at the start
-    changes: list = field(default_factory=list)    #: [Change], in time order
-    complete: bool = True
-    #: the plant's last control-loop report on /diagnostics ({key: value}; answered, missed,
-    #: latency_p99_ms, ...), {} when the recording has none
-    loop: dict = field(default_factory=dict)
-    #: {topic: messages missing from its publisher's sequence numbers} (lost in transit)
-    lost: dict = field(default_factory=dict)
-    #: joint_states the plant had sent before the recording's first one (0: none missed)
-    states_before_first: int = 0
-    #: what the read skipped in a damaged file (shimmy_ros.recording.salvage.Damage)
-    damage: Optional[Damage] = None
-    first_log_ns: Optional[int] = None
-    #: times [s, run time base] at which steer_torque messages arrived; None when the
-    #: recording has no steer_torque topic (nothing known about the controller)
-    torque_t: Optional[np.ndarray] = None
-    torque_seq: Optional[np.ndarray] = None   #: their publication sequence numbers
-    torque_value: Optional[np.ndarray] = None   #: their torques [N m]
-    #: the steer joint's effort in each state [N m]: the torque the plant applied in the
-    #: step that led to it (NaN where a state carries no effort)
-    effort: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    topic: str = ''                            #: the joint_states topic read
 
 
 def lost_text(lost: dict, states_before_first: int = 0) -> str:
@@ -118,142 +75,41 @@ class Segment:
     note: str = ''   #: why the loop differs from the parameters (e.g. controller gone)
 
 
-def _loop_values(key_values) -> dict:
-    out = {}
-    for kv in key_values:
-        for kind in (int, float, str):   # as the plant wrote them: counts, figures, words
-            try:
-                out[kv.key] = kind(kv.value)
-                break
-            except ValueError:
-                continue
-    return out
-
-
-def loop_text(loop: dict) -> str:
-    """One line on the control loop from the plant's last /diagnostics report."""
-    if not loop or 'answered' not in loop:
-        return 'control loop: no report from the plant in this recording'
-    decided = loop['answered'] + loop['missed']
-    return (f'control loop (plant /diagnostics at {loop.get("sim_time_s", 0.0):.3f} s): '
-            f'{loop["answered"]} of {decided} states answered, {loop["missed"]} missed; '
-            f'latency p50 {loop["latency_p50_ms"]:.3f} ms, p99 {loop["latency_p99_ms"]:.3f} ms, '
-            f'max {loop["latency_max_ms"]:.3f} ms')
-
-
-def _value(pv):
-    """Python value of a decoded rcl_interfaces/ParameterValue."""
-    return {1: pv.bool_value, 2: pv.integer_value, 3: pv.double_value,
-            4: pv.string_value}.get(pv.type)
-
-
-#: the plant's joint names: lateral (y) and steer (delta)
-JOINTS = ('king_pin_lateral', 'fork_steer')
-
-
-def load_run(path, topic: str = 'joint_states', joints=JOINTS) -> RunData:
+def loop_lines(d: dict, source: str = '') -> list:
     """
-    Read a recorded run: the states of ``joints`` (lateral, steer) on ``topic``, and more.
+    Say the control loop's counts and latency, and its timing, from the plant's diagnostics.
 
-    ``topic`` matches the recorded topic's full name or its last part. A state whose names
-    are empty is read by position (lateral first); one without the joints is skipped.
+    ``d``: :meth:`PlantNode.diagnostics` live (the rig), or the plant's last /diagnostics
+    report read from a recording (``source`` then says where it came from).
     """
-    from mcap_ros2.decoder import DecoderFactory
-    factory = DecoderFactory()
-    decoders = {}
-    contents = BagContents()
-    run = RunData()
-    rows, events = [], []
-    torque_log = []
-    first_log = None
-    gaps = SequenceGaps()
-    for m in read_messages(path, contents=contents):
-        gaps.add(m)
-        first_log = m.log_time if first_log is None else min(first_log, m.log_time)
-        name = m.topic.rsplit('/', 1)[-1]
-        # a bare name matches that last part in any namespace; a path, only itself
-        bare = topic.strip('/')
-        if m.topic == topic or ('/' not in bare and name == bare):
-            name = 'joint_states'
-        elif name == 'joint_states':
-            continue   # another joint_states topic than the one asked for
-        if name == 'steer_torque':
-            try:
-                value = float64_value(m.data)
-            except ValueError:
-                value = math.nan
-            torque_log.append((m.log_time, m.sequence, value))
-            continue
-        if name not in ('joint_states', 'parameter_events', 'diagnostics'):
-            continue
-        dec = decoders.get(m.channel.id)
-        if dec is None:
-            dec = decoders[m.channel.id] = factory.decoder_for('cdr', m.schema)
-        msg = dec(m.data)
-        if name == 'diagnostics':
-            for status in msg.status:
-                if status.name.endswith('control loop'):
-                    run.loop = _loop_values(status.values)
-        elif name == 'joint_states':
-            names = list(msg.name)
-            if names:
-                if joints[0] not in names or joints[1] not in names:
-                    continue
-                i, j = names.index(joints[0]), names.index(joints[1])
-            else:
-                i, j = 0, 1
-            if len(msg.position) > max(i, j):
-                effort = msg.effort[j] if len(msg.effort) > j else math.nan
-                rows.append((msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec,
-                             msg.position[i], msg.position[j], m.log_time, effort))
-        else:
-            node = msg.node.rsplit('/', 1)[-1]
-            stamp = msg.stamp.sec * 1_000_000_000 + msg.stamp.nanosec
-            new = {p.name: _value(p.value) for p in msg.new_parameters}
-            changed = {p.name: _value(p.value) for p in msg.changed_parameters}
-            events.append((stamp, node, new, changed))
-    run.complete = contents.complete
-    run.lost = dict(gaps.lost)
-    run.states_before_first = next((n for t, n in gaps.before_first.items()
-                                    if t.rsplit('/', 1)[-1] == 'joint_states'), 0)
-    run.damage, run.first_log_ns = contents.damage, first_log
-    # times from the first state: stamps and parameter events share the plants' clock (the
-    # wall clock in real time, simulated time from 0 in lockstep); log times are wall
-    run.t0_ns = min(r[0] for r in rows) if rows else (first_log or 0)
-    # initial values: the recorder's snapshot, then declarations seen in parameter_events
-    snapshots = []
-    for md in contents.metadata:
-        if md.name == 'shimmy_parameters':
-            node = md.metadata.get('node', '').rsplit('/', 1)[-1]
-            snapshots.append((int(md.metadata.get('time_ns', 0)), node,
-                              json.loads(md.metadata.get('values', '{}'))))
-    for stamp, node, values in snapshots:
-        for k, v in values.items():
-            changed_before = any(n == node and k in ch and s < stamp
-                                 for s, n, _, ch in events)
-            if not changed_before:
-                run.initial[(node, k)] = v
-    for stamp, node, new, changed in sorted(events, key=lambda e: e[0]):
-        for k, v in new.items():
-            run.initial[(node, k)] = v
-        if changed and node in ('plant', 'controller'):
-            run.changes.append(Change((stamp - run.t0_ns) * 1e-9, node, changed))
-    if rows:
-        arr = np.array(sorted(rows), dtype=float)
-        run.t = (arr[:, 0] - run.t0_ns) * 1e-9
-        run.y, run.delta, run.effort = arr[:, 1], arr[:, 2], arr[:, 4]
-        run.topic = topic
-        if any(ch.topic.rsplit('/', 1)[-1] == 'steer_torque'
-               for ch in contents.channels.values()):
-            # arrival (log) times onto the states' time base, through the states' own log
-            # times: the same in real time and in lockstep, where stamps are simulated time
-            by_log = np.argsort(arr[:, 3], kind='stable')
-            torque_log.sort()
-            run.torque_t = np.interp(np.array([t for t, _, _ in torque_log], dtype=float),
-                                     arr[by_log, 3], run.t[by_log])
-            run.torque_seq = np.array([q for _, q, _ in torque_log], dtype=float)
-            run.torque_value = np.array([v for _, _, v in torque_log], dtype=float)
-    return run
+    where = f' ({source})' if source else ''
+    if 'answered' not in d:
+        return [f'control loop: no report from the plant{where}']
+    decided = d['answered'] + d['missed']
+    pct = f' ({100.0 * d["answered"] / decided:.2f}%)' if decided else ''
+    lines = [f'control loop{where}: {d["answered"]} of {decided} states answered{pct}, '
+             f'{d["missed"]} missed; latency state -> torque p50 {d["latency_p50_ms"]:.3f} ms, '
+             f'p99 {d["latency_p99_ms"]:.3f} ms, max {d["latency_max_ms"]:.3f} ms']
+    if 'mean_step_us' not in d:   # a report older than the timing figures
+        return lines
+    if d['real_time_factor'] == 1.0:
+        lines.append(f'timing: {d["on_time_pct"]:.2f}% of steps within 1 ms of their slot; '
+                     f'mean lateness {d["mean_lateness_ms"]:.3f} ms, max '
+                     f'{d["max_lateness_ms"]:.1f} ms; {d["slips"]} slips; mean step + publish '
+                     f'{d["mean_step_us"]:.0f} us')
+    else:
+        lines.append(f'timing: lockstep, real_time_factor {d["real_time_factor"]:g}: '
+                     f'{d["sim_time_s"]:.3f} s simulated in {d["wall_s"]:.3f} s '
+                     f'({d["speed"]:.1f}x real time); mean step + publish '
+                     f'{d["mean_step_us"]:.0f} us')
+    return lines
+
+
+def recorded_loop_lines(loop: dict) -> list:
+    """:func:`loop_lines` of the plant's last /diagnostics report in a recording."""
+    if 'answered' not in loop:
+        return ['control loop: no report from the plant in this recording']
+    return loop_lines(loop, f'plant /diagnostics at {loop.get("sim_time_s", 0.0):.3f} s')
 
 
 #: no steer_torque for longer than the plant's torque_timeout (or this, when that is 0 or
@@ -273,7 +129,8 @@ def torque_events(run: RunData) -> list:
     tt, t0, t1 = run.torque_t, run.t[0], run.t[-1]
     if len(tt) == 0:
         return [(t0, False)]
-    limit = float(run.initial.get(('plant', 'torque_timeout'), 0.0) or 0.0) or TORQUE_GAP_S
+    timeout = run.initial.get((names.PLANT, 'torque_timeout'), 0.0)
+    limit = float(timeout or 0.0) or TORQUE_GAP_S
     out = [] if tt[0] - t0 <= limit else [(t0, False), (float(tt[0]), True)]
     gaps = np.diff(tt)
     seq = run.torque_seq
@@ -286,21 +143,6 @@ def torque_events(run: RunData) -> list:
         out += [(float(tt[i]), False), (float(tt[i + 1]), True)]
     if t1 - tt[-1] > limit:
         out.append((float(tt[-1]), False))
-    return out
-
-
-def _params_at(initial: dict, changes: list, upto: int, defaults: bool = True) -> dict:
-    """
-    All parameters {(node, name): value} in force after the first ``upto`` changes.
-
-    With ``defaults`` False, only what the recording itself says (no table defaults).
-    """
-    out = {key: row.default for key, row in table.BY_NODE.items()
-           if key[0] in ('plant', 'controller')} if defaults else {}
-    out.update(initial)
-    for ch in changes[:upto]:
-        for k, v in ch.values.items():
-            out[(ch.node, k)] = v
     return out
 
 
@@ -319,19 +161,17 @@ def segments(run: RunData) -> list:
     bounds = [t0] + cuts + [t1]
     out = []
     for t_start, t_end in zip(bounds[:-1], bounds[1:]):
-        values = _params_at(run.initial, run.changes,
-                            sum(1 for c in run.changes if c.t <= t_start))
+        values = params_at(run.initial, run.changes, changes_until(run.changes, t_start))
         present = _torque_present(torque, 0.5 * (t_start + t_end))
-        plant = {k: v for (n, k), v in values.items() if n == 'plant'}
-        ctrl = {k: v for (n, k), v in values.items() if n == 'controller'}
+        plant = {k: v for (n, k), v in values.items() if n == names.PLANT}
+        ctrl = {k: v for (n, k), v in values.items() if n == names.CONTROLLER}
         lam = float(ctrl.get('lambda', 0.0)) if ctrl.get('enabled', True) and present else 0.0
         p = table.model_params(plant)
         pred = complex(shimmy_eigenvalue(p, lam))
         sel = (run.t >= t_start) & (run.t <= t_end)
         mode = measure_shimmy(run.t[sel], run.delta[sel]) \
             if (t_end - t_start) >= MIN_SEGMENT_S else None
-        shown = {k: float(plant[k]) for k in ('k', 'v', 'sigma')}
-        shown['lambda'] = lam
+        shown = {k: lam if k == 'lambda' else float(plant[k]) for k in REPORTED}
         measured = None if mode is None else {
             'growth': mode.growth, 'omega': mode.omega, 'quality': mode.quality, 'ok': mode.ok}
         out.append(Segment(
@@ -389,67 +229,3 @@ def table_text(segs: list) -> str:
                  f'that one mode (below {GOOD_FIT} the segment is not one mode: no growth shown)')
     lines.extend(notes)
     return '\n'.join(lines)
-
-
-def main(argv=None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
-    ap = argparse.ArgumentParser(prog='shimmy report',
-                                 description='Segments of a recorded run, measured vs model')
-    ap.add_argument('file')
-    ap.add_argument('--json', action='store_true', help='machine-readable output on stdout')
-    ap.add_argument('--plot', metavar='FILE.png', help='draw y and delta with the segments')
-    a = ap.parse_args(argv)
-    try:
-        run = load_run(a.file)
-    except (UnusableFile, OSError, ValueError) as exc:
-        print(f'shimmy report: {a.file}: {exc}', file=sys.stderr)
-        return 2
-    damaged = _say_damage('report', a.file, run.damage, run.first_log_ns)
-    if len(run.t) == 0:
-        print(f'shimmy report: {a.file}: no joint_states in this recording: nothing to '
-              'report', file=sys.stderr)
-        return 2
-    segs = segments(run)
-    if a.json:
-        print(json.dumps(report_dict(a.file, run, segs), indent=2))
-    else:
-        note = '' if run.complete else ' (unfinished file: read up to the last complete chunk)'
-        print(f'{a.file}{note}: {len(run.t)} joint states, {len(run.changes)} parameter '
-              f'changes, {len(segs)} segments')
-        print(table_text(segs))
-        print(loop_text(run.loop))
-        if lost_text(run.lost, run.states_before_first):
-            print(lost_text(run.lost, run.states_before_first))
-    if a.plot:
-        from shimmy_ros.plots import plot_run
-        plot_run(run, segs, a.plot)
-        if not a.json:
-            print(f'plot written to {a.plot}')
-    return 1 if damaged else 0
-
-
-def _say_damage(command: str, path, damage, first_ns) -> bool:
-    """One stderr line per skipped part of a damaged file; True if there was any."""
-    if damage is None:
-        return False
-    for line in damage.lines(first_ns):
-        print(f'shimmy {command}: {path}: {line}', file=sys.stderr)
-    return damage.damaged
-
-
-def info_main(argv=None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
-    ap = argparse.ArgumentParser(prog='shimmy info', description='Like ros2 bag info')
-    ap.add_argument('file')
-    a = ap.parse_args(argv)
-    try:
-        info = bag_info(a.file)
-        print(info_text(a.file, info))
-    except (UnusableFile, OSError, ValueError) as exc:
-        print(f'shimmy info: {a.file}: {exc}', file=sys.stderr)
-        return 2
-    return 1 if _say_damage('info', a.file, info['damage'], info['start_ns'] or None) else 0
-
-
-if __name__ == '__main__':
-    sys.exit(main())

@@ -1,0 +1,101 @@
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+``shimmy report FILE.mcap [--json] [--plot FILE.png]`` and ``shimmy info FILE.mcap``.
+
+The report (:mod:`shimmy_ros.recording.report`) splits a recorded run at every parameter
+change and compares each piece with the model; info is what ``ros2 bag info`` tells. Exit 0;
+1 for a damaged file (what was intact was used, and each skipped part named on stderr);
+2 with one line when the file is no recording, or holds no joint states to report.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from shimmy_ros.recording.bag import bag_info, info_text, UnusableFile
+from shimmy_ros.recording.report import (lost_text, recorded_loop_lines, report_dict, segments,
+                                         table_text)
+from shimmy_ros.recording.run import load_run
+
+
+def say_damage(command: str, path, damage, first_ns) -> bool:
+    """One stderr line per skipped part of a damaged file; True if there was any."""
+    if damage is None:
+        return False
+    for line in damage.lines(first_ns):
+        print(f'shimmy {command}: {path}: {line}', file=sys.stderr)
+    return damage.damaged
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    ap = argparse.ArgumentParser(prog='shimmy report',
+                                 description='Segments of a recorded run, measured vs model')
+    ap.add_argument('file')
+    ap.add_argument('--json', action='store_true', help='machine-readable output on stdout')
+    ap.add_argument('--plot', metavar='FILE.png', help='draw y and delta with the segments')
+    a = ap.parse_args(argv)
+    try:
+        run = load_run(a.file)
+    except (UnusableFile, OSError, ValueError) as exc:
+        print(f'shimmy report: {a.file}: {exc}', file=sys.stderr)
+        return 2
+    damaged = say_damage('report', a.file, run.damage, run.first_log_ns)
+    if len(run.t) == 0:
+        print(f'shimmy report: {a.file}: no joint_states in this recording: nothing to '
+              'report', file=sys.stderr)
+        return 2
+    segs = segments(run)
+    if a.json:
+        print(json.dumps(report_dict(a.file, run, segs), indent=2))
+    else:
+        print_report(a.file, run, segs)
+    if a.plot:
+        from shimmy_ros.plots import plot_run
+        plot_run(run, segs, a.plot)
+        if not a.json:
+            print(f'plot written to {a.plot}')
+    return 1 if damaged else 0
+
+
+def print_report(path, run, segs) -> None:
+    """Print the report as text: a header, the segments' table, the loop, what was lost."""
+    note = '' if run.complete else ' (unfinished file: read up to the last complete chunk)'
+    print(f'{path}{note}: {len(run.t)} joint states, {len(run.changes)} parameter '
+          f'changes, {len(segs)} segments')
+    print(table_text(segs))
+    print('\n'.join(recorded_loop_lines(run.loop)))
+    if lost_text(run.lost, run.states_before_first):
+        print(lost_text(run.lost, run.states_before_first))
+
+
+def info_main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    ap = argparse.ArgumentParser(prog='shimmy info', description='Like ros2 bag info')
+    ap.add_argument('file')
+    a = ap.parse_args(argv)
+    try:
+        info = bag_info(a.file)
+        print(info_text(a.file, info))
+    except (UnusableFile, OSError, ValueError) as exc:
+        print(f'shimmy info: {a.file}: {exc}', file=sys.stderr)
+        return 2
+    return 1 if say_damage('info', a.file, info['damage'], info['start_ns'] or None) else 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
