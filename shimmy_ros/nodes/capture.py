@@ -39,9 +39,9 @@ import threading
 import traceback
 
 from rclpy.guard_condition import GuardCondition
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.type_support import check_is_valid_msg_type
+from shimmy_ros.nodes import rclpy_internals
 
 #: longest wait before the thread looks at its flags again [ns]
 _WAIT_NS = 50_000_000
@@ -61,6 +61,12 @@ class Capture:
         self._lock = threading.Lock()
         self._changed = GuardCondition(None, None, context=owner.context)
         self._stop = False
+        unchecked = rclpy_internals.unchecked_version()
+        if unchecked:
+            owner.get_logger().warning(
+                f'rclpy {unchecked}: the raw capture uses rclpy internals checked against '
+                f'{", ".join(rclpy_internals.CHECKED)} only (shimmy_ros/nodes/rclpy_internals.py)',
+                once=True)
         self.thread = threading.Thread(target=self._run, name=name, daemon=True)
         self.thread.start()
 
@@ -71,9 +77,7 @@ class Capture:
         Returns the rcl subscription (``get_publisher_count()``, ``get_topic_name()``).
         """
         check_is_valid_msg_type(msg_type)   # imports the type support
-        with self.node.handle:
-            sub = _rclpy.Subscription(self.node.handle, msg_type, topic,
-                                      qos.get_c_qos_profile())
+        sub = rclpy_internals.raw_subscription(self.node, msg_type, topic, qos)
         with self._lock:
             self._subs = self._subs + [(sub, msg_type, topic)]
         self._changed.trigger()
@@ -110,7 +114,7 @@ class Capture:
                 subs, retired, self._retired = self._subs, self._retired, []
             for sub in retired:   # no wait set holds them any more
                 sub.destroy_when_not_in_use()
-            wait_set = _rclpy.WaitSet(len(subs), 1, 0, 0, 0, 0, context.handle)
+            wait_set = rclpy_internals.wait_set(len(subs), 1, context)
         wait_set.clear_entities()
         for sub, _, _ in subs:
             wait_set.add_subscription(sub)

@@ -33,6 +33,7 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
                                 ParameterType, SetParametersResult)
 from rclpy.parameter import Parameter
 from shimmy_ros import params as table
+from shimmy_ros.nodes.rclpy_internals import startup_overrides
 
 _ROS_TYPE = {float: ParameterType.PARAMETER_DOUBLE, int: ParameterType.PARAMETER_INTEGER,
              bool: ParameterType.PARAMETER_BOOL, str: ParameterType.PARAMETER_STRING,
@@ -77,32 +78,12 @@ def declare_from_table(node, kind: str,
     Declare the parameters of ``kind`` on ``node``; returns {name: value}.
 
     ``on_change(changed)`` is called after a successful set with {name: new value}.
+    Bad start-up values raise :class:`StartupRefused` before anything is declared.
     """
     rows = table.for_node(kind)
-    overrides = node._parameter_overrides  # rclpy keeps start-up overrides here
-    problems = []
-    for row in rows:
-        if row.name in overrides:
-            raw = overrides[row.name].value
-            value = table.coerce(row, raw)
-            reason = table.validate(row.name, value, kind)
-            if reason is not None:
-                problems.append(f'{row.name}:={raw!r}: {reason}')
-                del overrides[row.name]
-            else:
-                overrides[row.name] = Parameter(row.name, value=value)
-    # a name no shimmy node has is a typo (names of the other nodes' rows are fine: a
-    # '/**' section of a parameters file, or the rig's one process, gives every node all)
-    for name in overrides:
-        if name not in table.BY_NAME and not name.startswith(_ROS_OWN):
-            problems.append(f'{name}: no such parameter (this node has: '
-                            f'{", ".join(r.name for r in rows)})')
-    if problems:
-        raise StartupRefused(f'{node.get_fully_qualified_name()}: refused start-up '
-                             'parameters: ' + '; '.join(problems))
+    check_startup_values(node, kind, rows)
     for row in rows:
         node.declare_parameter(row.name, row.default, descriptor(row))
-
     names = {row.name for row in rows}
 
     def validate(parameters: List[Parameter]) -> SetParametersResult:
@@ -124,6 +105,36 @@ def declare_from_table(node, kind: str,
                 on_change(changed)
         node.add_post_set_parameters_callback(post)
     return {row.name: _plain(node.get_parameter(row.name).value) for row in rows}
+
+
+def check_startup_values(node, kind: str, rows) -> None:
+    """
+    Check the start-up overrides of ``node`` (``-p``, ``--params-file``) against the table.
+
+    Integers for float rows become floats; every value out of range, of the wrong type or of a
+    name no shimmy node has (a typo) is named with its reason in one :class:`StartupRefused`.
+    Names of the other nodes' rows are fine: a '/**' section of a parameters file, or the rig's
+    one process, gives every node all of them.
+    """
+    overrides = startup_overrides(node)
+    problems = []
+    for row in rows:
+        if row.name in overrides:
+            raw = overrides[row.name].value
+            value = table.coerce(row, raw)
+            reason = table.validate(row.name, value, kind)
+            if reason is not None:
+                problems.append(f'{row.name}:={raw!r}: {reason}')
+                del overrides[row.name]
+            else:
+                overrides[row.name] = Parameter(row.name, value=value)
+    for name in overrides:
+        if name not in table.BY_NAME and not name.startswith(_ROS_OWN):
+            problems.append(f'{name}: no such parameter (this node has: '
+                            f'{", ".join(r.name for r in rows)})')
+    if problems:
+        raise StartupRefused(f'{node.get_fully_qualified_name()}: refused start-up '
+                             'parameters: ' + '; '.join(problems))
 
 
 def _plain(value):

@@ -1,0 +1,80 @@
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The rclpy internals this package leans on, in one place; checked against rclpy 7.1.6.
+
+rclpy 7.1.6 is Jazzy's, from PyPI (``ros-jazzy-rclpy``; its egg-info says 7.1.5). What is used,
+and why the public API does not serve:
+
+* :func:`raw_subscription` and :func:`wait_set`: rcl subscriptions on a node's handle that are
+  not in the node's entity list (so no executor takes their messages), drained by a thread of
+  their own through a persistent wait set (:mod:`shimmy_ros.nodes.capture`). The public
+  ``create_subscription`` puts them on the executor, whose EventsExecutor cannot hand over the
+  message info (receive time, source time, sequence number) in 7.1.6. This is what
+  ``rclpy.wait_for_message`` does for one message, kept open.
+* :func:`startup_overrides`: the node's ``-p``/``--params-file`` values before they are
+  declared (``Node._parameter_overrides``), so bad ones are refused with the name and
+  reason of each (:mod:`shimmy_ros.nodes.ros_params`) instead of the first failing declare.
+
+A newer rclpy may move them: :func:`unchecked_version` says when the running one is not one
+of :data:`CHECKED`, and the suite's tests of the capture and of start-up refusals fail where
+one of them no longer works.
+"""
+from __future__ import annotations
+
+from importlib import metadata
+from typing import Optional
+
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+
+#: the rclpy versions these internals were checked against
+CHECKED = ('7.1.6',)
+
+
+def rclpy_version() -> str:
+    """Return the running rclpy's version ('' when no distribution says it)."""
+    for dist in ('ros-jazzy-rclpy', 'rclpy'):
+        try:
+            return metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            continue
+    return ''
+
+
+def unchecked_version() -> Optional[str]:
+    """Say which rclpy runs when it is not one these internals were checked against."""
+    version = rclpy_version()
+    return None if version in CHECKED else (version or 'of unknown version')
+
+
+def raw_subscription(node, msg_type, topic: str, qos):
+    """
+    Make an rcl subscription on ``node``'s handle, outside its entity list.
+
+    Its namespace and remappings apply and ``ros2 node info`` lists it, but no executor takes
+    its messages: ``take_message(msg_type, True)`` gives (bytes, info dict).
+    """
+    with node.handle:
+        return _rclpy.Subscription(node.handle, msg_type, topic, qos.get_c_qos_profile())
+
+
+def wait_set(subscriptions: int, guard_conditions: int, context):
+    """Make an rcl wait set for that many subscriptions and guard conditions."""
+    return _rclpy.WaitSet(subscriptions, guard_conditions, 0, 0, 0, 0, context.handle)
+
+
+def startup_overrides(node) -> dict:
+    """Return the node's start-up parameter overrides {name: Parameter} (editable in place)."""
+    return node._parameter_overrides
