@@ -23,39 +23,40 @@ parameter changes: measured growth rate and frequency of the shimmy mode beside 
 eigenvalue). With ``record`` (default true) a recorder runs beside the rig in a process of
 its own (so it has a core of its own); the plant starts stepping once the recorder's
 subscriptions have matched, so the file holds the run from its first step. With
-``foxglove:=true`` a Foxglove bridge (:mod:`shimmy_ros.nodes.foxglove_bridge`) runs beside it too.
+``foxglove:=true`` a Foxglove bridge (:mod:`shimmy_ros.nodes.foxglove_bridge`) runs beside
+it too. Every ROS wire of the composed rig is made in :class:`Rig`; its children are
+:mod:`shimmy_ros.nodes.children`.
 """
 from __future__ import annotations
 
 from pathlib import Path
-import signal
-import subprocess
 import sys
-import threading
 import time
 from typing import Optional
 
 import numpy as np
-from rcl_interfaces.msg import ParameterEvent
 import rclpy
 from rclpy.node import Node
-from rclpy.parameter import Parameter, parameter_value_to_python
+from rclpy.parameter import Parameter
+from shimmy_ros import names
 from shimmy_ros import params as table
+from shimmy_ros.nodes.children import BridgeProcess, RecorderProcess
 from shimmy_ros.nodes.controller import ControllerNode
 from shimmy_ros.nodes.plant import PlantNode
-from shimmy_ros.nodes.recorder import READY_LINE, STOPPED_LINE
 from shimmy_ros.nodes.ros_params import declare_from_table
-from shimmy_ros.nodes.spin import split_ros_args
+from shimmy_ros.nodes.topics import subscription
 from shimmy_ros.physics import parameters as model
 from shimmy_ros.physics.modes import envelope_amplitude
 from shimmy_ros.recording.bag import default_output, output_problem, unique_path, UnusableFile
-from shimmy_ros.recording.report import Change, load_run, lost_text, RunData, segments, table_text
+from shimmy_ros.recording.report import loop_lines, lost_text, segments, table_text
+from shimmy_ros.recording.run import Change, load_run, parameter_event, RunData
 
+#: longest wait for the recorder to match the plant's topics before the first step [s]
 RECORDER_WAIT_S = 20.0
-#: after a signal, how long the recorder may take to stop on its own before it is told [s]
-RECORDER_OWN_STOP_S = 3.0
-
-
+#: longest wait for plant and controller to see each other before the first step [s]
+LOOP_MATCH_WAIT_S = 20.0
+#: after the last step, how long the last messages get to arrive [s]
+DRAIN_S = 0.1
 #: states the rig keeps in memory for its summary when it does not record (10 min at 1 kHz)
 HISTORY = 600_000
 
@@ -68,18 +69,19 @@ class RunMonitor(Node):
     that also closes the control loop).
     """
 
-    def __init__(self, node_name: str = 'rig', **kwargs):
+    def __init__(self, node_name: str = names.RIG, **kwargs):
         super().__init__(node_name, **kwargs)
-        self.values = declare_from_table(self, 'rig', lambda c: self.values.update(c))
+        self.values = declare_from_table(self, names.RIG, self._on_params_changed)
         self.events = []    # (stamp ns, node, {name: value})
-        self.create_subscription(ParameterEvent, '/parameter_events', self._on_event, 100)
+        subscription(self, names.PARAMETER_EVENTS, self._on_event)
 
-    def _on_event(self, msg: ParameterEvent) -> None:
-        node = msg.node.rsplit('/', 1)[-1]
-        if msg.changed_parameters and node in ('plant', 'controller'):
-            self.events.append((msg.stamp.sec * 1_000_000_000 + msg.stamp.nanosec, node,
-                                {p.name: parameter_value_to_python(p.value)
-                                 for p in msg.changed_parameters}))
+    def _on_params_changed(self, changed: dict) -> None:
+        self.values.update(changed)
+
+    def _on_event(self, msg) -> None:
+        e = parameter_event(msg)
+        if e.changed and e.node in names.LOOP_NODES:
+            self.events.append((e.stamp_ns, e.node, e.changed))
 
     def run_data(self, initial: dict, rows) -> RunData:
         """Build the RunData the report reads from a file, from rows (stamp ns, y, delta)."""
@@ -136,209 +138,160 @@ def summary_text(plant: PlantNode, controller: ControllerNode, run: RunData,
     return '\n'.join(lines)
 
 
-def loop_lines(d: dict) -> list:
-    """Say the control loop's counts and latency, and the timing, from plant diagnostics."""
-    decided = d['answered'] + d['missed']
-    pct = f' ({d["answered_pct"]:.2f}%)' if decided else ''
-    lines = [f'control loop: {d["answered"]} of {decided} states answered{pct}, '
-             f'{d["missed"]} missed; latency state -> torque p50 {d["latency_p50_ms"]:.3f} ms, '
-             f'p99 {d["latency_p99_ms"]:.3f} ms, max {d["latency_max_ms"]:.3f} ms']
-    if d['real_time_factor'] == 1.0:
-        lines.append(f'timing: {d["on_time_pct"]:.2f}% of steps within 1 ms of their slot; '
-                     f'mean lateness {d["mean_lateness_ms"]:.3f} ms, max '
-                     f'{d["max_lateness_ms"]:.1f} ms; {d["slips"]} slips; mean step + publish '
-                     f'{d["mean_step_us"]:.0f} us')
-    else:
-        lines.append(f'timing: lockstep, real_time_factor {d["real_time_factor"]:g}: '
-                     f'{d["sim_time_s"]:.3f} s simulated in {d["wall_s"]:.3f} s '
-                     f'({d["speed"]:.1f}x real time); mean step + publish '
-                     f'{d["mean_step_us"]:.0f} us')
-    return lines
+def recording_path(values: dict) -> Optional[Path]:
+    """
+    Return the file the rig records to (None: record:=false).
 
-
-def matched_or_given_up(matched: bool, wait_until: float, node, what: str) -> bool:
-    """Say if ``what`` has matched, or (with a warning) if the wait for it is over."""
-    if not matched and time.monotonic() > wait_until:
-        node.get_logger().warning(f'{what} not matched after {RECORDER_WAIT_S:g} s; '
-                                  'starting anyway')
-        return True
-    return matched
-
-
-class Recording:
-    """The recorder process beside the rig."""
-
-    def __init__(self, path: Path, args: list, use_sim_time: bool = False):
-        self.path = path
-        self.failure = None   #: the recorder's words when its recording stopped early
-        cmd = [sys.executable, '-m', 'shimmy_ros.nodes.recorder'] + \
-            (split_ros_args(args)[1] or ['--ros-args']) + ['-p', f'output:={self.path}'] + \
-            (['-p', 'use_sim_time:=true'] if use_sim_time else [])
-        self.proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                                     text=True)
-        self.ready = threading.Event()
-        threading.Thread(target=self._watch, daemon=True).start()
-
-    def _watch(self) -> None:
-        for line in self.proc.stdout:
-            if line.startswith(READY_LINE):
-                self.ready.set()
-            elif line.startswith(STOPPED_LINE):
-                self.failure = line[len(STOPPED_LINE):].strip()
-            else:
-                sys.stdout.write(line)
-
-    def problem(self) -> Optional[str]:
-        """Why the recording is not going on (None while it is)."""
-        if self.failure:
-            return self.failure
-        if not self.alive():
-            return (f'recording stopped: the recorder exited with code {self.proc.returncode} '
-                    f'(its messages are above); {self.path} holds what it had flushed')
+    Refused before anything runs (SystemExit, exit code 2) if it cannot be written.
+    """
+    if not values['record']:
         return None
-
-    def alive(self) -> bool:
-        return self.proc.poll() is None
-
-    def finish(self, timeout: float = 30.0, signalled: bool = False) -> bool:
-        """
-        SIGINT the recorder and wait for it to close the file cleanly.
-
-        ``signalled``: the rig was stopped by a signal, which a Ctrl-C in a terminal also
-        sent to the recorder (same process group); it gets a moment to end on that one
-        first, since a second SIGINT in the middle of its clean-up would only race it.
-        """
-        interrupt_and_wait(self.proc, timeout, RECORDER_OWN_STOP_S if signalled else 0.0)
-        return self.path.exists()
+    out = values['output']
+    path = unique_path(Path(out)) if out else default_output()
+    problem = output_problem(path)
+    if problem:
+        raise SystemExit(f'shimmy rig: cannot record to {path}: {problem}')
+    return path
 
 
-class Bridge:
-    """The Foxglove bridge beside the rig (``foxglove:=true``), in a process of its own."""
+class Rig:
+    """
+    The composed rig's run: its nodes and children, when it starts, and when it ends.
+
+    Plant, controller and the rig's own node share one executor (:func:`run_nodes`); the
+    recorder and the Foxglove bridge are processes beside it. The plant's first step waits
+    until plant and controller see each other and the recorder has matched every topic
+    (each wait bounded); the run ends after ``duration`` s of simulated time, when the
+    recording fails, or at Ctrl-C.
+    """
 
     def __init__(self, args: list):
-        cmd = [sys.executable, '-m', 'shimmy_ros.nodes.foxglove_bridge'] + \
-            (split_ros_args(args)[1] or ['--ros-args'])
-        self.proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL)
+        self.args = args
+        self.monitor: Optional[RunMonitor] = None
+        self.plant: Optional[PlantNode] = None
+        self.controller: Optional[ControllerNode] = None
+        self.recorder: Optional[RecorderProcess] = None
+        self.bridge: Optional[BridgeProcess] = None
+        self.initial = {}            #: {(node, name): value} at the start
+        self.failed = None           #: why the recording stopped during the run
+        self.drain_until = None      #: monotonic time the run ends, after its last step
+        self.loop_wait_until = self.recorder_wait_until = None
 
-    def finish(self, timeout: float = 10.0, signalled: bool = False) -> None:
-        """SIGINT the bridge and wait for it (as :meth:`Recording.finish`)."""
-        interrupt_and_wait(self.proc, timeout, RECORDER_OWN_STOP_S if signalled else 0.0)
+    # ------------------------------------------------------------------ start
+    def make_nodes(self) -> list:
+        """Make the rig's nodes and its children beside them: every ROS wire of the rig is here."""
+        self.monitor = RunMonitor()
+        path = recording_path(self.monitor.values)
+        self.plant = PlantNode(autostart=False, history=HISTORY)
+        # off real time every node runs on /clock, the recorder too
+        sim_time = [Parameter('use_sim_time', value=True)] if self.plant.lockstep else []
+        for node in (self.monitor, self.plant):
+            node.set_parameters(sim_time)
+        if self.monitor.values['foxglove']:
+            self.bridge = BridgeProcess(self.args)
+        if path is not None:
+            self.recorder = RecorderProcess(path, self.args, self.plant.lockstep)
+            self.recorder_wait_until = time.monotonic() + RECORDER_WAIT_S
+        self.controller = ControllerNode(parameter_overrides=sim_time)
+        self.loop_wait_until = time.monotonic() + LOOP_MATCH_WAIT_S
+        self.initial = {(names.PLANT, k): v for k, v in self.plant.values.items()}
+        self.initial.update({(names.CONTROLLER, k): v for k, v in self.controller.values.items()})
+        return [self.monitor, self.plant, self.controller]
 
+    def _matched_or_given_up(self, matched: bool, wait_until: float, wait_s: float,
+                             what: str) -> bool:
+        """Say if ``what`` has matched, or (with a warning) if the wait for it is over."""
+        if not matched and time.monotonic() > wait_until:
+            self.plant.get_logger().warning(f'{what} not matched after {wait_s:g} s; '
+                                            'starting anyway')
+            return True
+        return matched
 
-def interrupt_and_wait(proc: subprocess.Popen, timeout: float, own_stop_s: float = 0.0) -> None:
-    """
-    SIGINT a child process and wait for it to end; kill it after ``timeout`` seconds.
+    def loop_ready(self) -> bool:
+        """Say if plant and controller see each other (the first state gets its answer)."""
+        plant, controller = self.plant, self.controller
+        matched = plant.pub_fork_rate.get_subscription_count() >= 1 and \
+            plant.sub_steer_torque.get_publisher_count() >= 1 and \
+            controller.sub_fork_rate.get_publisher_count() >= 1 and \
+            controller.pub_steer_torque.get_subscription_count() >= 1
+        return self._matched_or_given_up(matched, self.loop_wait_until, LOOP_MATCH_WAIT_S,
+                                         'plant and controller')
 
-    ``own_stop_s``: first wait that long for it to end on a Ctrl-C that reached it too (a
-    terminal signals the whole process group), since a second SIGINT in the middle of its
-    clean-up would only race it.
-    """
-    if own_stop_s:
-        try:
-            proc.wait(timeout=own_stop_s)
-        except subprocess.TimeoutExpired:
-            pass
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-    try:
-        proc.wait(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait()
+    def recorder_ready(self) -> bool:
+        """Say if the recorder has matched the plant's topics (or there is none)."""
+        if self.recorder is None:
+            return True
+        matched = self.recorder.ready.is_set() and \
+            self.plant.pub_joint_states.get_subscription_count() >= 1 and \
+            self.plant.pub_fork_rate.get_subscription_count() >= 2
+        return self._matched_or_given_up(matched, self.recorder_wait_until, RECORDER_WAIT_S,
+                                         'recorder')
+
+    # ------------------------------------------------------------------ run
+    def until(self, _executor) -> bool:
+        """Between spins: start the plant when all is matched; True when the run is over."""
+        if self._recording_failed():
+            return True
+        if not self.plant.started:
+            if self.loop_ready() and self.recorder_ready():
+                self.plant.start()
+            return False
+        return self._duration_over()
+
+    def _recording_failed(self) -> bool:
+        """Say if the recording stopped during the run: the run ends here then (exit code 1)."""
+        if self.recorder is None or self.failed is not None:
+            return False
+        self.failed = self.recorder.problem()
+        if self.failed:
+            self.plant.get_logger().error(self.failed)
+        return self.failed is not None
+
+    def _duration_over(self) -> bool:
+        duration = self.monitor.values['duration']
+        if duration <= 0:
+            return False
+        if self.plant.end_step != int(round(duration / self.plant.sim.dt)):
+            self.plant.stop_at(duration)  # (again if duration was changed live)
+        if self.plant.finished and self.drain_until is None:
+            self.drain_until = time.monotonic() + DRAIN_S  # let the last messages arrive
+        return self.drain_until is not None and time.monotonic() > self.drain_until
+
+    # ------------------------------------------------------------------ end
+    def on_exit(self, _nodes) -> int:
+        """Stop the children, read the recording back and print the summary; the exit code."""
+        # a Ctrl-C reaches the children too (same process group): they end by themselves
+        signalled = not rclpy.ok()
+        if self.bridge is not None:
+            self.bridge.finish(signalled=signalled)
+        run, source = self._finished_run(signalled)
+        print(summary_text(self.plant, self.controller, run, source), flush=True)
+        if self.failed:
+            print(self.failed, flush=True)
+            return 1
+        if self.recorder is not None:
+            path = self.recorder.path
+            print(f'recording: {path}  (shimmy report {path} --plot run.png; '
+                  f'shimmy replay {path})', flush=True)
+        return 0
+
+    def _finished_run(self, signalled: bool) -> tuple:
+        """(RunData, source): the recording read back, else the states kept in memory."""
+        rec = self.recorder
+        if rec is not None and rec.finish(signalled=signalled):
+            try:
+                run = load_run(rec.path)
+                if len(run.t):
+                    return run, str(rec.path)
+            except (UnusableFile, OSError, ValueError) as exc:
+                print(f'cannot read the recording {rec.path}: {exc}', file=sys.stderr)
+        return self.monitor.run_data(self.initial, list(self.plant.history)), 'this process'
 
 
 def main(args=None) -> int:
     from shimmy_ros.nodes.spin import run_nodes
-    args = list(sys.argv if args is None else args)
-    nodes = {}
-    state = {'recording': None, 'wait_until': None, 'drain_until': None, 'failed': None}
-
-    def make():
-        nodes['monitor'] = monitor = RunMonitor()
-        path = None
-        if monitor.values['record']:   # refused before anything runs
-            out = monitor.values['output']
-            path = unique_path(Path(out)) if out else default_output()
-            problem = output_problem(path)
-            if problem:
-                raise SystemExit(f'shimmy rig: cannot record to {path}: {problem}')
-        nodes['plant'] = plant = PlantNode(autostart=False, history=HISTORY)
-        sim_time = [Parameter('use_sim_time', value=True)] if plant.lockstep else []
-        for node in (monitor, plant):   # off real time every node runs on /clock
-            node.set_parameters(sim_time)
-        if monitor.values['foxglove']:
-            state['bridge'] = Bridge(args)
-        if path is not None:
-            state['recording'] = Recording(path, args, plant.lockstep)
-            state['wait_until'] = time.monotonic() + RECORDER_WAIT_S
-        nodes['controller'] = ControllerNode(parameter_overrides=sim_time)
-        state['match_wait_until'] = time.monotonic() + RECORDER_WAIT_S
-        nodes['initial'] = {('plant', k): v for k, v in nodes['plant'].values.items()}
-        nodes['initial'].update({('controller', k): v
-                                 for k, v in nodes['controller'].values.items()})
-        return [monitor, nodes['plant'], nodes['controller']]
-
-    def loop_ready() -> bool:
-        """Plant and controller see each other (the first state gets its answer)."""
-        plant, controller = nodes['plant'], nodes['controller']
-        matched = plant.pub_rate.get_subscription_count() >= 1 and \
-            plant.torque_sub.get_publisher_count() >= 1 and \
-            controller.rate_sub.get_publisher_count() >= 1 and \
-            controller.pub.get_subscription_count() >= 1
-        return matched_or_given_up(matched, state['match_wait_until'], plant,
-                                   'plant and controller')
-
-    def recorder_ready() -> bool:
-        plant, rec = nodes['plant'], state['recording']
-        if rec is None:
-            return True
-        matched = rec.ready.is_set() and plant.pub_joint.get_subscription_count() >= 1 and \
-            plant.pub_rate.get_subscription_count() >= 2
-        return matched_or_given_up(matched, state['wait_until'], plant, 'recorder')
-
-    def until(_executor) -> bool:
-        plant, duration = nodes['plant'], nodes['monitor'].values['duration']
-        rec = state['recording']
-        if rec is not None and state['failed'] is None and rec.problem():
-            state['failed'] = rec.problem()   # no recording: the run ends here, code 1
-            plant.get_logger().error(state['failed'])
-            return True
-        if not plant.started:
-            if loop_ready() and recorder_ready():
-                plant.start()
-            return False
-        if duration <= 0:
-            return False
-        if plant.end_step != int(round(duration / plant.sim.dt)):
-            plant.stop_at(duration)  # (again if duration was changed live)
-        if plant.finished and state['drain_until'] is None:
-            state['drain_until'] = time.monotonic() + 0.1  # let the last messages arrive
-        return state['drain_until'] is not None and time.monotonic() > state['drain_until']
-
-    def on_exit(_nodes) -> int:
-        if state.get('bridge') is not None:
-            state['bridge'].finish(signalled=not rclpy.ok())
-        rec = state['recording']
-        run, source = None, 'this process'
-        if rec is not None and rec.finish(signalled=not rclpy.ok()):
-            try:
-                run, source = load_run(rec.path), str(rec.path)
-            except (UnusableFile, OSError, ValueError) as exc:
-                print(f'cannot read the recording {rec.path}: {exc}', file=sys.stderr)
-        if run is None or len(run.t) == 0:
-            run = nodes['monitor'].run_data(nodes['initial'], list(nodes['plant'].history))
-            source = 'this process'
-        print(summary_text(nodes['plant'], nodes['controller'], run, source), flush=True)
-        if state['failed']:
-            print(state['failed'], flush=True)
-            return 1
-        if rec is not None:
-            print(f'recording: {rec.path}  (shimmy report {rec.path} --plot run.png; '
-                  f'shimmy replay {rec.path})', flush=True)
-        return 0
-
-    # a Ctrl-C reaches the recorder too (same process group): it closes its file itself
-    return run_nodes(make, args, until=until, on_exit=on_exit)
+    rig = Rig(list(sys.argv if args is None else args))
+    return run_nodes(rig.make_nodes, rig.args, until=rig.until, on_exit=rig.on_exit)
 
 
 if __name__ == '__main__':
