@@ -35,6 +35,11 @@ foxglove:=true``. A Foxglove WebSocket server (the Foxglove SDK's, in-process) w
 The server's own per-client backlog drops the oldest data for a client that does not read;
 the rig and the other clients go on. Malformed client input is refused by the server
 (logged), and parameter or service requests that fail here are refused with the reason.
+
+The node keeps its four jobs apart: :class:`TopicForwarder` (channels and their ROS
+subscriptions), :class:`SimClock` (the rig's simulated time), :class:`ServiceOffer` (the
+Service Call panel) and :class:`PanelParameters` (the Parameters panel); :class:`Listener`
+(the SDK's ``ServerListener``) hands the server's callbacks to them.
 """
 from __future__ import annotations
 
@@ -47,27 +52,25 @@ from foxglove import Channel, Schema
 from foxglove.websocket import Capability, MessageSchema
 from foxglove.websocket import Parameter as FxParameter
 from foxglove.websocket import ParameterType as FxType
-from foxglove.websocket import Service, ServiceSchema, StatusLevel
-from rcl_interfaces.msg import ParameterEvent
+from foxglove.websocket import ServerListener, Service, ServiceSchema, StatusLevel
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.serialization import deserialize_message, serialize_message
+from shimmy_ros import names
 from shimmy_ros.nodes.capture import Capture
-from shimmy_ros.nodes.qos import RECORD_QOS_RELIABLE
+from shimmy_ros.nodes.qos import RECORDED
 from shimmy_ros.nodes.ros_params import declare_from_table
 from shimmy_ros.nodes.topics import discover, import_message_type, resolve, type_name_of
-from shimmy_ros.nodes.wire import header_stamp_ns
-from shimmy_ros.recording.msgdefs import DefinitionNotFound, full_text, service_texts
+from shimmy_ros.recording.cdr import header_stamp_ns
+from shimmy_ros.recording.msgdefs import (DefinitionNotFound, full_text, service_texts,
+                                          starts_with_header)
 
 #: how long a Foxglove request waits for a ROS parameter or service answer [s]
 ROS_CALL_TIMEOUT_S = 3.0
 #: the server's time is sent at most this often [s of wall time]
 TIME_PERIOD_S = 0.02
-LOOPBACK = ('127.0.0.1', 'localhost', '::1')
-#: types whose messages start with a std_msgs/Header (their stamp is simulated time)
-STAMPED = {'sensor_msgs/msg/JointState', 'diagnostic_msgs/msg/DiagnosticArray'}
 
 
 def wait_future(future, timeout: float = ROS_CALL_TIMEOUT_S):
@@ -116,6 +119,52 @@ def from_foxglove(param: FxParameter):
     raise ValueError(f'a {type(value).__name__} is not a ROS parameter type')
 
 
+# ---------------------------------------------------------------------------------- time
+
+class SimClock:
+    """
+    The rig's simulated time [ns], from the stamps of its joint states.
+
+    Every forwarded message is logged at it (a stamped one at its own stamp), and the server's
+    time follows it, so Foxglove's plots line up with a recording, in lockstep too.
+    """
+
+    def __init__(self):
+        self.sim_time_ns = 0                 #: the stamp of the last joint state [ns]
+        self._state_source_ns = None         #: publication time of that state [ns]
+        self._step_ns = 0                    #: the plant's step, from its stamps [ns]
+        self._last_time_sent = 0.0
+
+    def on_state(self, stamp_ns: int, source_ns: int) -> None:
+        """Take a joint state published at ``source_ns``, stamped ``stamp_ns``."""
+        if 0 < stamp_ns - self.sim_time_ns < 1_000_000_000:
+            self._step_ns = stamp_ns - self.sim_time_ns
+        self.sim_time_ns = stamp_ns
+        self._state_source_ns = source_ns
+
+    def unstamped_time(self, source_ns: int) -> int:
+        """
+        Return the simulated time of the step a message without a stamp belongs to [ns].
+
+        Messages come in publication order (the capture sorts each batch by source time). The
+        plant sends ``fork_rate`` just before the state of its step and the readouts just
+        after it, each step one step of wall time after the last in real time: a message
+        published more than half a step after the last state is the next step's.
+        """
+        if self._state_source_ns is None or not self._step_ns:
+            return self.sim_time_ns
+        ahead = (source_ns - self._state_source_ns) * 2 > self._step_ns
+        return self.sim_time_ns + (self._step_ns if ahead else 0)
+
+    def broadcast(self, server, now: float) -> None:
+        """Send the server's time, at most every TIME_PERIOD_S of wall time."""
+        if now - self._last_time_sent >= TIME_PERIOD_S and self.sim_time_ns:
+            self._last_time_sent = now
+            server.broadcast_time(self.sim_time_ns)
+
+
+# ---------------------------------------------------------------------------------- topics
+
 class _Forwarded:
     """One forwarded topic: its Foxglove channel, ROS subscription and rate limit."""
 
@@ -130,67 +179,43 @@ class _Forwarded:
         self.dropped = 0      #: messages left out by max_rate_hz
 
 
-class FoxgloveBridge(Node):
-    def __init__(self, node_name: str = 'foxglove', **kwargs):
-        super().__init__(node_name, **kwargs)
-        # the values in force, max_rate_hz live (post-set: after validation)
-        self.values = v = declare_from_table(self, 'foxglove', lambda c: self.values.update(c))
-        self.sim_time_ns = 0                 #: the rig's simulated time [ns]
-        self._state_source_ns = None         #: publication time of that state [ns]
-        self._step_ns = 0                    #: the plant's step, from its stamps [ns]
-        self._last_time_sent = 0.0
+class TopicForwarder:
+    """
+    ROS topics as Foxglove channels: the exact CDR bytes, with the recorder's schemas.
+
+    A topic is subscribed in ROS (raw, by the capture thread) only while a client watches its
+    channel; the time topic always, for the clock.
+    """
+
+    def __init__(self, node: Node, clock: SimClock, context, values: dict):
+        self.node, self.clock, self.context, self.values = node, clock, context, values
+        self.server = None                   #: set by start(), once the server runs
+        self.capture = None                  #: likewise: nothing is taken before there is a server
+        self.time_topic = node.resolve_topic_name(names.JOINT_STATES.name)
         self.forwarded: dict[str, _Forwarded] = {}
         self.by_channel: dict[int, _Forwarded] = {}
         self._lock = threading.Lock()
-        self.time_topic = self.resolve_topic_name('joint_states')
-        self.fx_context = foxglove.Context()    # a server of its own (two bridges, one process)
-        self._targets = {}                   #: full node name -> AsyncParameterClient
-        ns = self.get_namespace().rstrip('/')
-        for name in v['nodes']:
-            full = name if name.startswith('/') else f'{ns}/{name}'
-            self._targets[full] = AsyncParameterClient(self, full)
-        self._service_names = [self.resolve_service_name(s) for s in v['services']]
-        self._services_offered = set()
-        host, port = v['host'], v['port']
-        if host not in LOOPBACK:
-            self.get_logger().warning(
-                f'serving on {host}: other machines can watch the rig and set its parameters')
-        try:
-            self.server = foxglove.start_server(
-                name=f'shimmy_ros {self.get_fully_qualified_name()}', host=host, port=port,
-                capabilities=[Capability.Parameters, Capability.Services, Capability.Time],
-                server_listener=_Listener(self), supported_encodings=['cdr'],
-                context=self.fx_context)
-        except RuntimeError as exc:   # address in use, bad host: exit 2 with the reason
-            raise SystemExit(f'shimmy foxglove: cannot serve on {host}:{port}: {exc}') from None
-        self.port = self.server.port
-        self.capture = Capture(self, self._on_message, name='foxglove capture', ordered=True)
-        ready, self.pending = resolve(self, v['topics'])
-        for topic, msg_type, qos in ready:
-            self._forward(topic, msg_type, qos)
-        self.create_subscription(ParameterEvent, '/parameter_events', self._on_parameter_event,
-                                 RECORD_QOS_RELIABLE)
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(0.5, self._on_discovery_timer, clock=steady)
-        self.get_logger().info(
-            f'Foxglove WebSocket on ws://{host}:{self.port} (protocol foxglove.sdk.v1): '
-            f'{len(v["topics"])} topics, parameters of {", ".join(self._targets)}')
 
-    # ------------------------------------------------------------------ topics
-    def _forward(self, topic: str, msg_type, qos) -> None:
-        """
-        Advertise ``topic`` to Foxglove; subscribe in ROS once a client watches it.
+    def start(self, server) -> None:
+        """Serve ``server``: the capture thread that takes the ROS messages starts here."""
+        self.server = server
+        self.capture = Capture(self.node, self.on_message, name='foxglove capture',
+                               ordered=True)
 
-        ``joint_states`` is always subscribed: its stamps are the server's time.
-        """
+    def stop(self) -> None:
+        if self.capture is not None:
+            self.capture.stop()
+
+    def forward(self, topic: str, msg_type, qos) -> None:
+        """Advertise ``topic`` to Foxglove; subscribe in ROS once a client watches it."""
         type_name = type_name_of(msg_type)
         try:
             schema = Schema(name=type_name, encoding='ros2msg', data=full_text(type_name).encode())
         except (DefinitionNotFound, OSError) as exc:
-            self.get_logger().warning(f'cannot forward {topic}: {exc}')
+            self.node.get_logger().warning(f'cannot forward {topic}: {exc}')
             return
-        channel = Channel(topic, message_encoding='cdr', schema=schema, context=self.fx_context)
-        fwd = _Forwarded(topic, msg_type, qos, channel, type_name in STAMPED)
+        channel = Channel(topic, message_encoding='cdr', schema=schema, context=self.context)
+        fwd = _Forwarded(topic, msg_type, qos, channel, starts_with_header(type_name))
         with self._lock:
             self.forwarded[topic] = fwd
             self.by_channel[channel.id()] = fwd
@@ -212,209 +237,92 @@ class FoxgloveBridge(Node):
                 self.capture.unsubscribe(fwd.sub)
                 fwd.sub = None
 
-    def _on_message(self, topic: str, data: bytes, info: dict) -> None:
-        """(capture thread) log one message at the rig's simulated time."""
+    def on_message(self, topic: str, data: bytes, info: dict) -> None:
+        """(capture thread) Log one message at the rig's simulated time."""
         fwd = self.forwarded.get(topic)
         if fwd is None:
             return
-        if fwd.stamped:
-            try:
-                stamp = header_stamp_ns(data)
-            except ValueError:
-                stamp = None
-            if stamp is not None and topic == self.time_topic:
-                if 0 < stamp - self.sim_time_ns < 1_000_000_000:
-                    self._step_ns = stamp - self.sim_time_ns
-                self.sim_time_ns = stamp
-                self._state_source_ns = info['source_timestamp']
-            log_time = stamp if stamp is not None else self.sim_time_ns
-        else:
-            log_time = self._unstamped_time(info['source_timestamp'])
+        log_time = self._log_time(fwd, data, info['source_timestamp'])
         now = time.monotonic()
-        if now - self._last_time_sent >= TIME_PERIOD_S and self.sim_time_ns:
-            self._last_time_sent = now
-            self.server.broadcast_time(self.sim_time_ns)
-        if not fwd.channel.has_sinks():
+        self.clock.broadcast(self.server, now)
+        if not fwd.channel.has_sinks() or self._over_rate(fwd, now):
             return
-        rate = self.values['max_rate_hz']
-        if rate > 0:
-            if now < fwd.next_time:
-                fwd.dropped += 1
-                return
-            fwd.next_time = max(fwd.next_time + 1.0 / rate, now)
         fwd.channel.log(data, log_time=log_time)
         fwd.count += 1
 
-    def _unstamped_time(self, source_ns: int) -> int:
-        """
-        Return the simulated time of the step a message without a stamp belongs to [ns].
+    def _log_time(self, fwd: _Forwarded, data: bytes, source_ns: int) -> int:
+        """Return a message's own stamp (the time topic's moves the clock), else its step's."""
+        if not fwd.stamped:
+            return self.clock.unstamped_time(source_ns)
+        try:
+            stamp = header_stamp_ns(data)
+        except ValueError:
+            return self.clock.sim_time_ns
+        if fwd.topic == self.time_topic:
+            self.clock.on_state(stamp, source_ns)
+        return stamp
 
-        Messages come in publication order (the capture sorts each batch by source time). The
-        plant sends ``fork_rate`` just before the state of its step and the readouts just
-        after it, each step one step of wall time after the last in real time: a message
-        published more than half a step after the last state is the next step's.
-        """
-        if self._state_source_ns is None or not self._step_ns:
-            return self.sim_time_ns
-        ahead = (source_ns - self._state_source_ns) * 2 > self._step_ns
-        return self.sim_time_ns + (self._step_ns if ahead else 0)
+    def _over_rate(self, fwd: _Forwarded, now: float) -> bool:
+        """Say if max_rate_hz leaves this message out (counted)."""
+        rate = self.values['max_rate_hz']
+        if rate <= 0:
+            return False
+        if now < fwd.next_time:
+            fwd.dropped += 1
+            return True
+        fwd.next_time = max(fwd.next_time + 1.0 / rate, now)
+        return False
 
-    def _on_discovery_timer(self) -> None:
-        for topic, msg_type, qos in discover(self, self.pending, 'forward'):
-            self._forward(topic, msg_type, qos)
-        self._offer_services()
-
-    # ------------------------------------------------------------------ services
-    def _offer_services(self) -> None:
-        wanted = [s for s in self._service_names if s not in self._services_offered]
-        if not wanted:
-            return
-        types = dict(self.get_service_names_and_types())
-        for name in wanted:
-            if name not in types:
-                continue
-            type_name = types[name][0]
-            try:
-                srv_type = import_message_type(type_name)
-                request_text, response_text = service_texts(type_name)
-            except (ImportError, AttributeError, ValueError, DefinitionNotFound, OSError) as exc:
-                self.get_logger().warning(f'cannot offer {name}: {exc}')
-                self._services_offered.add(name)
-                continue
-            client = self.create_client(srv_type, name)
-
-            def schema(text, part):
-                return MessageSchema(encoding='cdr', schema=Schema(
-                    name=f'{type_name}_{part}', encoding='ros2msg', data=text.encode()))
-            service = Service(name, schema=ServiceSchema(
-                type_name, request=schema(request_text, 'Request'),
-                response=schema(response_text, 'Response')),
-                handler=_ServiceCall(self, client, srv_type, name))
-            self.server.add_services([service])
-            self._services_offered.add(name)
-            self.get_logger().info(f'offering service {name} ({type_name})')
-
-    # ------------------------------------------------------------------ parameters
-    def _split(self, names) -> dict:
-        """'/plant.k' names -> {full node name: [parameter names]}; other nodes left out."""
-        out: dict = {}
-        for full in names:
-            node, dot, param = full.partition('.')
-            if dot and node in self._targets:
-                out.setdefault(node, []).append(param)
-        return out
-
-    def panel_parameters(self, names) -> list:
-        """
-        Foxglove parameters of the target nodes: all of them if ``names`` is empty.
-
-        (server thread) A node that does not answer is left out, with a warning.
-        """
-        wanted = self._split(names) if names else {n: [] for n in self._targets}
-        out = []
-        for node, params in wanted.items():
-            client = self._targets[node]
-            try:
-                if not client.services_are_ready():
-                    continue
-                if not params:
-                    params = list(wait_future(client.list_parameters()).result.names)
-                values = wait_future(client.get_parameters(params)).values
-            except TimeoutError as exc:
-                self.get_logger().warning(f'parameters of {node}: {exc}')
-                continue
-            for name, value in zip(params, values):
-                if value.type == 0:   # PARAMETER_NOT_SET: no such parameter
-                    continue
-                out.append(to_foxglove(f'{node}.{name}', parameter_value_to_python(value)))
-        return out
-
-    def set_panel_parameters(self, params) -> list:
-        """
-        Set Foxglove parameters through the nodes' services; the values now in force.
-
-        (server thread) Each refusal is logged and sent to the clients as an error status
-        with the node's reason.
-        """
-        by_node: dict = {}
-        refusals = []
-        for p in params:
-            node, dot, name = p.name.partition('.')
-            if not dot or node not in self._targets:
-                refusals.append(f'{p.name}: no such node (parameters here belong to '
-                                f'{", ".join(self._targets)})')
-                continue
-            try:
-                by_node.setdefault(node, []).append(Parameter(name, value=from_foxglove(p)))
-            except (ValueError, TypeError) as exc:
-                refusals.append(f'{p.name}: {exc}')
-        for node, ros_params in by_node.items():
-            try:
-                results = wait_future(self._targets[node].set_parameters(ros_params)).results
-            except TimeoutError as exc:
-                refusals.append(f'{node}: {exc}')
-                continue
-            for param, result in zip(ros_params, results):
-                if not result.successful:
-                    refusals.append(f'{node}.{param.name}: {result.reason}')
-        for text in refusals:
-            self.get_logger().warning(f'refused from Foxglove: {text}')
-            self.server.publish_status(f'Setting parameter failed: {text}', StatusLevel.Error)
-        return self.panel_parameters([p.name for p in params])
-
-    def _on_parameter_event(self, msg: ParameterEvent) -> None:
-        if msg.node not in self._targets:
-            return
-        changed = [to_foxglove(f'{msg.node}.{p.name}', parameter_value_to_python(p.value))
-                   for p in list(msg.new_parameters) + list(msg.changed_parameters)]
-        if changed:
-            self.server.publish_parameter_values(changed)
-
-    # ------------------------------------------------------------------ closing
     def summary(self) -> str:
         parts = [f'{t} {f.count}' + (f' ({f.dropped} over max_rate_hz)' if f.dropped else '')
                  for t, f in self.forwarded.items() if f.count or f.dropped]
         return 'foxglove: forwarded ' + (', '.join(parts) or 'nothing')
 
-    def close(self) -> None:
-        self.capture.stop()
-        self.server.stop()
 
-    def destroy_node(self):
-        self.close()
-        return super().destroy_node()
+# ---------------------------------------------------------------------------------- services
+
+class ServiceOffer:
+    """ROS services for the Service Call panel, offered once they appear in the graph."""
+
+    def __init__(self, node: Node, service_names):
+        self.node = node
+        self.server = None                   #: set once the server runs
+        self.wanted = [node.resolve_service_name(s) for s in service_names]
+        self.offered = set()
+
+    def offer_new(self) -> None:
+        """Offer each wanted service that the graph now has (a type we cannot load: skipped)."""
+        if self.server is None:
+            return
+        types = dict(self.node.get_service_names_and_types())
+        for name in [s for s in self.wanted if s not in self.offered and s in types]:
+            self.offered.add(name)
+            try:
+                self.server.add_services([self._service(name, types[name][0])])
+            except (ImportError, AttributeError, ValueError, DefinitionNotFound, OSError) as exc:
+                self.node.get_logger().warning(f'cannot offer {name}: {exc}')
+                continue
+            self.node.get_logger().info(f'offering service {name} ({types[name][0]})')
+
+    def _service(self, name: str, type_name: str) -> Service:
+        srv_type = import_message_type(type_name)
+        request_text, response_text = service_texts(type_name)
+
+        def schema(text, part):
+            return MessageSchema(encoding='cdr', schema=Schema(
+                name=f'{type_name}_{part}', encoding='ros2msg', data=text.encode()))
+        return Service(name, schema=ServiceSchema(
+            type_name, request=schema(request_text, 'Request'),
+            response=schema(response_text, 'Response')),
+            handler=ServiceCall(self.node, self.node.create_client(srv_type, name), srv_type,
+                                name))
 
 
-class _Listener:
-    """The server's callbacks (foxglove.websocket.ServerListener), run in its threads."""
-
-    def __init__(self, bridge: FoxgloveBridge):
-        self.bridge = bridge
-
-    def on_get_parameters(self, client, param_names, request_id=None):
-        return self.bridge.panel_parameters(param_names)
-
-    def on_set_parameters(self, client, parameters, request_id=None):
-        return self.bridge.set_panel_parameters(parameters)
-
-    def on_parameters_subscribe(self, param_names):
-        return None
-
-    def on_parameters_unsubscribe(self, param_names):
-        return None
-
-    def on_subscribe(self, client, channel):
-        self.bridge.watch(channel.id, client.id, True)
-
-    def on_unsubscribe(self, client, channel):
-        self.bridge.watch(channel.id, client.id, False)
-
-
-class _ServiceCall:
+class ServiceCall:
     """A Foxglove service call (CDR in, CDR out) answered by a ROS service."""
 
-    def __init__(self, bridge: FoxgloveBridge, client, srv_type, name: str):
-        self.bridge, self.client, self.srv_type, self.name = bridge, client, srv_type, name
+    def __init__(self, node: Node, client, srv_type, name: str):
+        self.node, self.client, self.srv_type, self.name = node, client, srv_type, name
 
     def __call__(self, request) -> bytes:
         """Answer one call (in a server thread); raise to refuse: the client gets the message."""
@@ -423,13 +331,195 @@ class _ServiceCall:
             ros_request = deserialize_message(payload, self.srv_type.Request) if payload \
                 else self.srv_type.Request()
         except Exception as exc:  # noqa: BLE001 - any undecodable payload is refused
-            self.bridge.get_logger().warning(f'{self.name}: bad request from Foxglove: {exc}')
+            self.node.get_logger().warning(f'{self.name}: bad request from Foxglove: {exc}')
             raise ValueError(f'{self.name}: the request is not a CDR '
                              f'{type_name_of(self.srv_type)} request: {exc}') from None
         if not self.client.service_is_ready():
             raise RuntimeError(f'{self.name} is not available')
         response = wait_future(self.client.call_async(ros_request))
         return serialize_message(response)
+
+
+# ---------------------------------------------------------------------------------- parameters
+
+class PanelParameters:
+    """
+    The Parameters panel: the parameters of the target nodes, through their ROS services.
+
+    Named as foxglove_bridge names them: the node's full name, a dot, the parameter
+    (``/plant.k``). Setting goes through the node's own service, so its validation applies.
+    """
+
+    def __init__(self, node: Node, node_names):
+        self.node = node
+        self.server = None                   #: set once the server runs
+        ns = node.get_namespace().rstrip('/')
+        self.targets = {}                    #: full node name -> AsyncParameterClient
+        for name in node_names:
+            full = name if name.startswith('/') else f'{ns}/{name}'
+            self.targets[full] = AsyncParameterClient(node, full)
+
+    def _split(self, full_names) -> dict:
+        """'/plant.k' names -> {full node name: [parameter names]}; other nodes left out."""
+        out: dict = {}
+        for full in full_names:
+            node, dot, param = full.partition('.')
+            if dot and node in self.targets:
+                out.setdefault(node, []).append(param)
+        return out
+
+    def get(self, full_names) -> list:
+        """
+        Foxglove parameters of the target nodes: all of them if ``full_names`` is empty.
+
+        (server thread) A node that does not answer is left out, with a warning.
+        """
+        wanted = self._split(full_names) if full_names else {n: [] for n in self.targets}
+        out = []
+        for node, params in wanted.items():
+            client = self.targets[node]
+            try:
+                if not client.services_are_ready():
+                    continue
+                if not params:
+                    params = list(wait_future(client.list_parameters()).result.names)
+                values = wait_future(client.get_parameters(params)).values
+            except TimeoutError as exc:
+                self.node.get_logger().warning(f'parameters of {node}: {exc}')
+                continue
+            for name, value in zip(params, values):
+                if value.type == 0:   # PARAMETER_NOT_SET: no such parameter
+                    continue
+                out.append(to_foxglove(f'{node}.{name}', parameter_value_to_python(value)))
+        return out
+
+    def set(self, params) -> list:  # noqa: A003 - the panel's verb
+        """
+        Set Foxglove parameters through the nodes' services; the values now in force.
+
+        (server thread) Each refusal is logged and sent to the clients as an error status
+        with the node's reason.
+        """
+        by_node, refusals = self._ros_parameters(params)
+        for node, ros_params in by_node.items():
+            try:
+                results = wait_future(self.targets[node].set_parameters(ros_params)).results
+            except TimeoutError as exc:
+                refusals.append(f'{node}: {exc}')
+                continue
+            for param, result in zip(ros_params, results):
+                if not result.successful:
+                    refusals.append(f'{node}.{param.name}: {result.reason}')
+        for text in refusals:
+            self.node.get_logger().warning(f'refused from Foxglove: {text}')
+            self.server.publish_status(f'Setting parameter failed: {text}', StatusLevel.Error)
+        return self.get([p.name for p in params])
+
+    def _ros_parameters(self, params) -> tuple:
+        """({node: [rclpy Parameter]}, [refusals]) of Foxglove parameters to set."""
+        by_node: dict = {}
+        refusals = []
+        for p in params:
+            node, dot, name = p.name.partition('.')
+            if not dot or node not in self.targets:
+                refusals.append(f'{p.name}: no such node (parameters here belong to '
+                                f'{", ".join(self.targets)})')
+                continue
+            try:
+                by_node.setdefault(node, []).append(Parameter(name, value=from_foxglove(p)))
+            except (ValueError, TypeError) as exc:
+                refusals.append(f'{p.name}: {exc}')
+        return by_node, refusals
+
+    def on_event(self, msg) -> None:
+        """Pass a /parameter_events message on: changes made elsewhere reach the panel."""
+        if msg.node not in self.targets or self.server is None:
+            return
+        changed = [to_foxglove(f'{msg.node}.{p.name}', parameter_value_to_python(p.value))
+                   for p in list(msg.new_parameters) + list(msg.changed_parameters)]
+        if changed:
+            self.server.publish_parameter_values(changed)
+
+
+# ---------------------------------------------------------------------------------- the server
+
+class Listener(ServerListener):
+    """The server's callbacks, run in its threads, handed to the bridge's parts."""
+
+    def __init__(self, topics: TopicForwarder, parameters: PanelParameters):
+        self.topics, self.parameters = topics, parameters
+
+    def on_get_parameters(self, client, param_names, request_id=None):
+        return self.parameters.get(param_names)
+
+    def on_set_parameters(self, client, parameters, request_id=None):
+        return self.parameters.set(parameters)
+
+    def on_subscribe(self, client, channel):
+        self.topics.watch(channel.id, client.id, True)
+
+    def on_unsubscribe(self, client, channel):
+        self.topics.watch(channel.id, client.id, False)
+
+
+class FoxgloveBridge(Node):
+    def __init__(self, node_name: str = names.FOXGLOVE, **kwargs):
+        super().__init__(node_name, **kwargs)
+        # the values in force, max_rate_hz live (post-set: after validation)
+        self.values = v = declare_from_table(self, names.FOXGLOVE, self._on_params_changed)
+        self.fx_context = foxglove.Context()    # a server of its own (two bridges, one process)
+        self.clock = SimClock()
+        self.topics = TopicForwarder(self, self.clock, self.fx_context, v)
+        self.parameters = PanelParameters(self, v['nodes'])
+        self.offer = ServiceOffer(self, v['services'])
+        self.server = self._start_server(v['host'], v['port'])
+        self.topics.start(self.server)
+        self.parameters.server = self.offer.server = self.server
+        self.port = self.server.port
+        ready, self.pending = resolve(self, v['topics'])
+        for topic, msg_type, qos in ready:
+            self.topics.forward(topic, msg_type, qos)
+        self.create_subscription(import_message_type(names.PARAMETER_EVENTS.type),
+                                 names.PARAMETER_EVENTS.name, self.parameters.on_event,
+                                 RECORDED[names.PARAMETER_EVENTS.qos])
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(0.5, self._on_discovery_timer, clock=steady)
+        self.get_logger().info(
+            f'Foxglove WebSocket on ws://{v["host"]}:{self.port} (protocol foxglove.sdk.v1): '
+            f'{len(v["topics"])} topics, parameters of {", ".join(self.parameters.targets)}')
+
+    def _on_params_changed(self, changed: dict) -> None:
+        self.values.update(changed)
+
+    def _start_server(self, host: str, port: int):
+        """Start the Foxglove WebSocket server; SystemExit (exit 2) with the reason if not."""
+        if names.serves_other_machines(host):
+            self.get_logger().warning(
+                f'serving on {host}: other machines can watch the rig and set its parameters')
+        try:
+            return foxglove.start_server(
+                name=f'shimmy_ros {self.get_fully_qualified_name()}', host=host, port=port,
+                capabilities=[Capability.Parameters, Capability.Services, Capability.Time],
+                server_listener=Listener(self.topics, self.parameters),
+                supported_encodings=['cdr'], context=self.fx_context)
+        except RuntimeError as exc:   # address in use, bad host
+            raise SystemExit(f'shimmy foxglove: cannot serve on {host}:{port}: {exc}') from None
+
+    def _on_discovery_timer(self) -> None:
+        for topic, msg_type, qos in discover(self, self.pending, 'forward'):
+            self.topics.forward(topic, msg_type, qos)
+        self.offer.offer_new()
+
+    def summary(self) -> str:
+        return self.topics.summary()
+
+    def close(self) -> None:
+        self.topics.stop()
+        self.server.stop()
+
+    def destroy_node(self):
+        self.close()
+        return super().destroy_node()
 
 
 def main(args=None) -> int:
