@@ -43,7 +43,7 @@ def recording(p, seconds, noise=0.01, seed=1):
     rng = np.random.default_rng(seed)
     y = a[:, 1] + noise * 0.5 * np.ptp(a[:, 1]) * rng.standard_normal(len(a))
     d = a[:, 2] + noise * 0.5 * np.ptp(a[:, 2]) * rng.standard_normal(len(a))
-    return ident.Recording(a[:, 0], y, d, np.zeros(len(a))), sim
+    return ident.Stretch(a[:, 0], y, d, np.zeros(len(a))), sim
 
 
 if __name__ == '__main__':

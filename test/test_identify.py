@@ -25,10 +25,10 @@ import sys
 
 import numpy as np
 import pytest
-from shimmy_ros.nodes.wire import JointStateWire
 from shimmy_ros.physics import identification as ident
 from shimmy_ros.physics.model import shimmy_eigenvalue, ShimmyParams, Simulator
 from shimmy_ros.recording.bag import BagWriter, qos_entry
+from shimmy_ros.recording.cdr import JointStateWire
 
 NAMES = ['k', 'sigma', 'C']
 
@@ -88,7 +88,7 @@ def test_randomised_rigs_true_values_in_their_intervals_and_within_2_percent():
         growth = complex(shimmy_eigenvalue(p)).real
         delta0 = min(0.02, 0.05 * math.exp(-4.0 * growth))
         t, y, d, T = simulate_run(p, delta0=delta0, seed=trial, rate=1000.0)   # plant rate
-        f = ident.fit(ident.Recording(t, y, d, T), NAMES, {})
+        f = ident.fit(ident.Stretch(t, y, d, T), NAMES, {})
         trials += 1
         for n in NAMES:
             e = f.estimates[n]
@@ -104,7 +104,7 @@ def test_the_issue_case_found_from_no_initial_guess():
     # a plain start from the defaults fits the wrong frequency here
     true = {'k': 72000.0, 'sigma': 0.25, 'C': 45000.0}
     t, y, d, T = simulate_run(ShimmyParams(v=12.0, **true))
-    f = ident.fit(ident.Recording(t, y, d, T), NAMES, {'v': 12.0})
+    f = ident.fit(ident.Stretch(t, y, d, T), NAMES, {'v': 12.0})
     for n in NAMES:
         assert f.estimates[n].value == pytest.approx(true[n], rel=0.002)
     assert np.min(np.abs(f.correlation[np.triu_indices(3, 1)])) > 0.95
@@ -118,12 +118,12 @@ def test_resampled_with_a_gap_and_starting_mid_oscillation():
     t, y, d, T = t[keep], y[keep], d[keep], T[keep]
     grid = np.arange(t[0], t[-1], 1 / 250.0)               # resampled to 250 Hz
     grid = grid[~((grid > 3.0) & (grid < 3.2))]
-    f = ident.fit(ident.Recording(grid, np.interp(grid, t, y), np.interp(grid, t, d),
-                                  np.interp(grid, t, T)), NAMES, {})
+    f = ident.fit(ident.Stretch(grid, np.interp(grid, t, y), np.interp(grid, t, d),
+                                np.interp(grid, t, T)), NAMES, {})
     for n in NAMES:
         e = f.estimates[n]
         assert abs(e.value / true[n] - 1) < 0.02, (n, e.value)
-        assert e.ci95[0] <= true[n] <= e.ci95[1] or abs(e.value / true[n] - 1) < 0.005
+        assert e.ci95[0] <= true[n] <= e.ci95[1], (n, e.value, e.ci95)
 
 
 @pytest.mark.parametrize('rate', [100.0, 10000.0])
@@ -131,7 +131,7 @@ def test_any_sample_rate_from_100_hz_to_10_khz(rate):
     true = {'k': 72000.0, 'sigma': 0.25, 'C': 45000.0}
     t, y, d, T = simulate_run(ShimmyParams(v=12.0, **true), rate=rate, plant_rate=max(rate, 1e3),
                               seed=41)
-    f = ident.fit(ident.Recording(t, y, d, T), NAMES, {'v': 12.0})
+    f = ident.fit(ident.Stretch(t, y, d, T), NAMES, {'v': 12.0})
     for n in NAMES:
         assert f.estimates[n].value == pytest.approx(true[n], rel=0.01), (rate, n)
 
@@ -142,7 +142,7 @@ def test_a_few_outliers_and_constant_offsets_do_not_pull_the_fit():
     y, d = y + 0.002, d - 0.003                     # sensors zeroed off the straight run
     spikes = np.random.default_rng(1).choice(len(t), 12, replace=False)
     d[spikes] += 20 * np.ptp(d)                     # a few wild samples
-    f = ident.fit(ident.Recording(t, y, d, T), NAMES, {'v': 12.0})
+    f = ident.fit(ident.Stretch(t, y, d, T), NAMES, {'v': 12.0})
     for n in NAMES:
         assert f.estimates[n].value == pytest.approx(true[n], rel=0.01), n
 
@@ -151,7 +151,7 @@ def test_little_signal_gives_wide_intervals_and_the_warning_not_false_precision(
     p = ShimmyParams()
     # damped at 5 x the critical gain it decays in ~0.2 s; 0.5 s of it, noisy
     t, y, d, T = simulate_run(p, seconds=0.5, lam=573.9, seed=5, noise=0.1, rate=1000.0)
-    f = ident.fit(ident.Recording(t, y, d, T), NAMES, {}, lam=573.9)
+    f = ident.fit(ident.Stretch(t, y, d, T), NAMES, {}, lam=573.9)
     assert f.warnings, 'no separability warning'
     rse = {n: e.stderr / e.value for n, e in f.estimates.items()}
     assert max(rse.values()) > ident.SEPARABLE_RSE, rse
@@ -221,9 +221,9 @@ def test_no_slip_recording_is_told_apart_by_auto(tmp_path):
 def test_stretches_of_one_rig_are_fitted_together_with_their_own_initial_states():
     true = {'k': 72000.0, 'sigma': 0.25, 'C': 45000.0}
     p = ShimmyParams(v=12.0, **true)
-    a = ident.Recording(*simulate_run(p, seconds=2.0, rate=1000.0, seed=21))
-    b = ident.Recording(*simulate_run(p, seconds=2.0, delta0=-0.015, lam=20.0, rate=1000.0,
-                                      seed=22))
+    a = ident.Stretch(*simulate_run(p, seconds=2.0, rate=1000.0, seed=21))
+    b = ident.Stretch(*simulate_run(p, seconds=2.0, delta0=-0.015, lam=20.0, rate=1000.0,
+                                    seed=22))
     b.t = b.t + 2.5                                   # later in the run, damped a little
     f = ident.fit([a, b], NAMES, {'v': 12.0})
     alone = ident.fit(a, NAMES, {'v': 12.0})

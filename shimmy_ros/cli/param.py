@@ -105,17 +105,23 @@ def _wait_for_node(node, target: str, timeout: float) -> bool:
     return target in _node_names(node)
 
 
-def run(args, node) -> int:
-    """Execute a parsed ``shimmy param`` command with ``node``; returns the exit code."""
+def _targets(args, node):
+    """Return the full names of the nodes asked about; None (said as ros2 param does) if absent."""
     if args.verb == 'list' and not args.node_name:
         rclpy.spin_once(node, timeout_sec=min(args.timeout, 1.0))
-        targets = sorted(_node_names(node) - {node.get_fully_qualified_name()})
-    else:
-        target = absolute_node_name(args.node_name)
-        if not _wait_for_node(node, target, args.timeout):
-            print('Node not found', file=sys.stderr)
-            return 1
-        targets = [target]
+        return sorted(_node_names(node) - {node.get_fully_qualified_name()})
+    target = absolute_node_name(args.node_name)
+    if not _wait_for_node(node, target, args.timeout):
+        print('Node not found', file=sys.stderr)
+        return None
+    return [target]
+
+
+def run(args, node) -> int:
+    """Execute a parsed ``shimmy param`` command with ``node``; returns the exit code."""
+    targets = _targets(args, node)
+    if targets is None:
+        return 1
     clients = {t: AsyncParameterClient(node, t) for t in targets}
     for t, client in clients.items():
         if not client.wait_for_services(timeout_sec=args.timeout):
@@ -123,84 +129,95 @@ def run(args, node) -> int:
                   file=sys.stderr)
             return 1
     if args.verb == 'list':
-        for t in targets:
-            resp = _wait(node, clients[t].list_parameters())
-            if resp is None:
-                print(f"Exception while calling service of node '{t}': timeout",
-                      file=sys.stderr)
-                continue
-            if not args.node_name:
-                print(f'{t}:')
-            names = sorted(resp.result.names)
-            types = {}
-            if args.param_type:
-                d = _wait(node, clients[t].describe_parameters(names))
-                types = {x.name: _TYPE_STRING.get(x.type, '?') for x in d.descriptors}
-            for n in names:
-                print(f'  {n} (type: {types[n]})' if args.param_type else f'  {n}')
-        return 0
-    client = clients[targets[0]]
-    if args.verb == 'get':
-        resp = _wait(node, client.get_parameters([args.parameter_name]))
-        if resp is None or not resp.values:
-            print('Parameter not set', file=sys.stderr)
-            return 1
-        pv = resp.values[0]
-        if pv.type == ParameterType.PARAMETER_NOT_SET:
-            print('Parameter not set.')
-            return 0
-        label, field = _GET_LABEL[pv.type]
-        value = getattr(pv, field)
-        if not isinstance(value, (bool, int, float, str)):
-            value = list(value)
-        print(value if args.hide_type else f'{label} {value}')
-        return 0
-    if args.verb == 'set':
-        pv = args.params_and_values
-        if len(pv) % 2:
-            print('Parameters must be provided as name/value pairs: name value [name value ...]. '
-                  f'Got {len(pv)} argument(s).', file=sys.stderr)
-            return 1
-        pairs = list(zip(pv[::2], pv[1::2]))
-        msgs = [ParameterMsg(name=n, value=get_parameter_value(string_value=v))
-                for n, v in pairs]
-        resp = _wait(node, client.set_parameters(msgs))
+        return list_parameters(args, node, clients)
+    verb = {'get': get_parameter, 'set': set_parameters, 'describe': describe_parameters}
+    return verb[args.verb](args, node, clients[targets[0]])
+
+
+def list_parameters(args, node, clients: dict) -> int:
+    """``list [NODE] [--param-type]``: each node's parameter names (a node per heading)."""
+    for t, client in clients.items():
+        resp = _wait(node, client.list_parameters())
         if resp is None:
-            print('Setting parameter failed: no response from the node', file=sys.stderr)
-            return 1
-        multi = len(pairs) > 1
-        for (name, _), result in zip(pairs, resp.results):
-            ok = result.successful
-            msg = 'Set parameter successful' if ok else 'Setting parameter failed'
-            if result.reason:
-                msg += ': ' + result.reason
-            if multi:
-                msg = f'{name}: {msg}'
-            print(msg, file=sys.stdout if ok else sys.stderr)
+            print(f"Exception while calling service of node '{t}': timeout", file=sys.stderr)
+            continue
+        if not args.node_name:
+            print(f'{t}:')
+        names = sorted(resp.result.names)
+        types = {}
+        if args.param_type:
+            d = _wait(node, client.describe_parameters(names))
+            types = {x.name: _TYPE_STRING.get(x.type, '?') for x in d.descriptors}
+        for n in names:
+            print(f'  {n} (type: {types[n]})' if args.param_type else f'  {n}')
+    return 0
+
+
+def get_parameter(args, node, client) -> int:
+    """``get NODE NAME [--hide-type]``: its value, labelled with its type as ros2 param does."""
+    resp = _wait(node, client.get_parameters([args.parameter_name]))
+    if resp is None or not resp.values:
+        print('Parameter not set', file=sys.stderr)
+        return 1
+    pv = resp.values[0]
+    if pv.type == ParameterType.PARAMETER_NOT_SET:
+        print('Parameter not set.')
         return 0
-    if args.verb == 'describe':
-        resp = _wait(node, client.describe_parameters(args.parameter_names))
-        if resp is None:
-            print('Exception while calling service: timeout', file=sys.stderr)
-            return 1
-        for d in resp.descriptors:
-            print('Parameter name:', d.name)
-            print('  Type:', _TYPE_STRING.get(d.type, '?'))
-            if d.description:
-                print('  Description:', d.description)
-            print('  Constraints:')
-            if d.read_only:
-                print('    Read only: true')
-            ranges = list(d.floating_point_range) + list(d.integer_range)
-            if ranges:
-                print('    Min value:', ranges[0].from_value)
-                print('    Max value:', ranges[0].to_value)
-                if ranges[0].step:
-                    print('    Step:', ranges[0].step)
-            if d.additional_constraints:
-                print('    Additional constraints:', d.additional_constraints)
-        return 0
-    return 2
+    label, field = _GET_LABEL[pv.type]
+    value = getattr(pv, field)
+    if not isinstance(value, (bool, int, float, str)):
+        value = list(value)
+    print(value if args.hide_type else f'{label} {value}')
+    return 0
+
+
+def set_parameters(args, node, client) -> int:
+    """``set NODE NAME VALUE [NAME VALUE ...]``: values parsed as YAML; each result said."""
+    pv = args.params_and_values
+    if len(pv) % 2:
+        print('Parameters must be provided as name/value pairs: name value [name value ...]. '
+              f'Got {len(pv)} argument(s).', file=sys.stderr)
+        return 1
+    pairs = list(zip(pv[::2], pv[1::2]))
+    msgs = [ParameterMsg(name=n, value=get_parameter_value(string_value=v)) for n, v in pairs]
+    resp = _wait(node, client.set_parameters(msgs))
+    if resp is None:
+        print('Setting parameter failed: no response from the node', file=sys.stderr)
+        return 1
+    for (name, _), result in zip(pairs, resp.results):
+        ok = result.successful
+        msg = 'Set parameter successful' if ok else 'Setting parameter failed'
+        if result.reason:
+            msg += ': ' + result.reason
+        if len(pairs) > 1:
+            msg = f'{name}: {msg}'
+        print(msg, file=sys.stdout if ok else sys.stderr)
+    return 0
+
+
+def describe_parameters(args, node, client) -> int:
+    """``describe NODE NAME...``: type, description and constraints, as ros2 param prints them."""
+    resp = _wait(node, client.describe_parameters(args.parameter_names))
+    if resp is None:
+        print('Exception while calling service: timeout', file=sys.stderr)
+        return 1
+    for d in resp.descriptors:
+        print('Parameter name:', d.name)
+        print('  Type:', _TYPE_STRING.get(d.type, '?'))
+        if d.description:
+            print('  Description:', d.description)
+        print('  Constraints:')
+        if d.read_only:
+            print('    Read only: true')
+        ranges = list(d.floating_point_range) + list(d.integer_range)
+        if ranges:
+            print('    Min value:', ranges[0].from_value)
+            print('    Max value:', ranges[0].to_value)
+            if ranges[0].step:
+                print('    Step:', ranges[0].step)
+        if d.additional_constraints:
+            print('    Additional constraints:', d.additional_constraints)
+    return 0
 
 
 def main(argv=None) -> int:

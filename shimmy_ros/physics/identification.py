@@ -78,7 +78,7 @@ Z95 = 1.959963984540054
 
 
 @dataclass
-class Recording:
+class Stretch:
     """One stretch of a run: samples of y [m] and delta [rad], and the torque input [N m]."""
 
     t: np.ndarray            #: sample times [s]
@@ -195,7 +195,7 @@ def _position_rows(tyre_model: str):
 class _Problem:
     """Unknowns theta = [log params..., x0..., offset_y, offset_delta] and their residuals."""
 
-    def __init__(self, rec: Recording, names, fixed: dict, tyre_model: str,
+    def __init__(self, rec: Stretch, names, fixed: dict, tyre_model: str,
                  max_step: Optional[float] = None):
         self.max_step = MAX_STEP if max_step is None else max_step
         self.names = list(names)
@@ -282,6 +282,7 @@ class _Joint:
         self.per = self.n_dyn + 2
         self.n_theta = self.n_p + len(parts) * self.per
         self.m = 2 * sum(len(q.t) for q in parts)
+        self._last = None   #: (theta bytes, residuals, Jacobian) of the last evaluation
 
     def _part(self, theta, i):
         own = slice(self.n_p + i * self.per, self.n_p + (i + 1) * self.per)
@@ -303,6 +304,22 @@ class _Joint:
                               + [q.steps(self._part(theta, i))[self.n_p:]
                                  for i, q in enumerate(self.parts)])
 
+    def residuals_and_jacobian(self, theta: np.ndarray) -> tuple:
+        """
+        (residuals, forward-difference Jacobian) at theta: one batched integration.
+
+        The last answer is kept: the solver asks for the residuals and then the Jacobian at
+        the same point.
+        """
+        key = theta.tobytes()
+        if self._last is None or self._last[0] != key:
+            h = self.steps(theta)
+            cols = np.column_stack([theta] + [theta + h[j] * np.eye(len(theta))[j]
+                                              for j in range(len(theta))])
+            R = self.residuals_batch(cols)
+            self._last = (key, R[:, 0], (R[:, 1:] - R[:, :1]) / h[None, :])
+        return self._last[1], self._last[2]
+
     def fitted(self, theta):
         """(t, measured y, fitted y, measured delta, fitted delta), all parts in turn."""
         cols = [[], [], [], [], []]
@@ -316,7 +333,7 @@ class _Joint:
         return [np.concatenate(c) for c in cols]
 
 
-def _starts(prob: _Problem, defaults: dict, rec: Recording, n_best: int = 3,
+def _starts(prob: _Problem, defaults: dict, rec: Stretch, n_best: int = 3,
             lam: float = 0.0) -> list:
     """Parameter values to start from: the linear model's mode matched to the measured one."""
     mode = measure_shimmy(rec.t - rec.t[0], rec.delta)
@@ -345,106 +362,94 @@ def _starts(prob: _Problem, defaults: dict, rec: Recording, n_best: int = 3,
     return [c for _, c in scored[:n_best]] or [dict(defaults)]
 
 
-def fit(rec, names, fixed: dict, tyre_model: str = 'relaxed',
-        starts: Optional[list] = None, lam: float = 0.0) -> Fit:
+class _Solver:
+    """Least squares on one problem, the parameters kept within BOUNDS x their defaults."""
+
+    def __init__(self, problem: _Joint, lo: np.ndarray, hi: np.ndarray):
+        self.problem, self.lo, self.hi = problem, lo, hi
+
+    def solve(self, theta0, max_nfev: int, loss: str = 'soft_l1', ftol: float = 1e-8, w=1.0):
+        rj = self.problem.residuals_and_jacobian
+        theta0 = np.clip(theta0, self.lo + 1e-9, self.hi - 1e-9)
+        with np.errstate(over='ignore', invalid='ignore'):
+            return least_squares(lambda th: w * rj(th)[0], theta0,
+                                 jac=lambda th: np.atleast_2d(w).T * rj(th)[1],
+                                 loss=loss, f_scale=F_SCALE, x_scale='jac', max_nfev=max_nfev,
+                                 method='trf', bounds=(self.lo, self.hi), ftol=ftol)
+
+    def robust_weights(self, theta) -> np.ndarray:
+        """sqrt(rho'(z)) of the soft-L1 loss at theta: an outlier's weight is small."""
+        r0 = self.problem.residuals_and_jacobian(theta)[0]
+        return (1.0 + (r0 / F_SCALE) ** 2) ** -0.25
+
+
+def _bounds(names, defaults: dict, n_theta: int) -> tuple:
     """
-    Least-squares estimate of ``names`` (the rest from ``fixed``) from a recording.
+    Bounds of the unknowns: each parameter within BOUNDS x its default, the rest free.
 
-    ``rec``: a :class:`Recording`, or a list of them (stretches of one rig, fitted
-    together: the parameters shared, each stretch with its own initial state and offsets).
-    ``lam``: the damping gain the (first) recorded torque came from (0: open loop), for
-    matching the starts' linear model to the measured mode; the fit itself uses the
-    recorded torque.
+    Outside them no rig is meant, and RK4 at these steps stops being stable (sigma -> 0 makes
+    the tyre lag stiff).
     """
-    recs = list(rec) if isinstance(rec, (list, tuple)) else [rec]
-    names = list(names)
-    defaults = ShimmyParams().as_dict()
-    fixed = {k: v for k, v in {**defaults, **fixed}.items()
-             if k not in names and k != 'tyre_model'}
-    prob = _Joint([_Problem(r, names, fixed, tyre_model) for r in recs])
-    if prob.m < 6 * prob.n_theta:
-        raise ValueError(f'{prob.m // 2} samples (at most one per {MAX_STEP * 1e3:g} ms) are '
-                         f'too few to fit {prob.n_theta} unknowns')
-    cache = {}
-
-    def batch(theta):
-        key = (id(prob_now), theta.tobytes())
-        if key not in cache:
-            h = prob_now.steps(theta)
-            cols = np.column_stack([theta] + [theta + h[j] * np.eye(len(theta))[j]
-                                              for j in range(len(theta))])
-            R = prob_now.residuals_batch(cols)
-            J = (R[:, 1:] - R[:, :1]) / h[None, :]
-            cache.clear()
-            cache[key] = (R[:, 0], J)
-        return cache[key]
-
-    # the parameters stay within BOUNDS x their defaults: outside them no rig is meant,
-    # and RK4 at these steps stops being stable (sigma -> 0 makes the tyre lag stiff)
-    n_theta = prob.n_theta
     lo, hi = np.full(n_theta, -np.inf), np.full(n_theta, np.inf)
     for i, name in enumerate(names):
         lo[i] = math.log(defaults[name] * BOUNDS[0])
         hi[i] = math.log(defaults[name] * BOUNDS[1])
+    return lo, hi
 
-    def solve(theta0, max_nfev, loss='soft_l1', ftol=1e-8, w=1.0):
-        theta0 = np.clip(theta0, lo + 1e-9, hi - 1e-9)
-        with np.errstate(over='ignore', invalid='ignore'):
-            return least_squares(lambda th: w * batch(th)[0],
-                                 theta0, jac=lambda th: np.atleast_2d(w).T * batch(th)[1],
-                                 loss=loss, f_scale=F_SCALE, x_scale='jac', max_nfev=max_nfev,
-                                 method='trf', bounds=(lo, hi), ftol=ftol)
 
-    def robust_weights(theta):
-        """sqrt(rho'(z)) of the soft-L1 loss at theta: an outlier's weight is small."""
-        r0 = batch(theta)[0]
-        return (1.0 + (r0 / F_SCALE) ** 2) ** -0.25
-    # the starts are told apart with coarser steps (a quarter of the cost, a bias of ~2%
-    # that the refinement removes)
-    coarse = _Joint([_Problem(r, names, fixed, tyre_model, COARSE_STEP) for r in recs])
-    if coarse.m < 6 * coarse.n_theta:
-        coarse = prob
-    prob_now = coarse
+def _search_starts(coarse: _Solver, starts: list) -> list:
+    """
+    Plain least squares from each start, with the coarse steps: the results, best last found.
+
+    Plain, not robust: far from the optimum a robust loss treats every residual as an outlier
+    and crawls. A start that lands near the optimum (only the coarse steps' bias left) ends
+    the search.
+    """
     tried = []
-    longest = max(range(len(recs)), key=lambda i: recs[i].t[-1] - recs[i].t[0])
-    for start in (starts or _starts(prob.parts[longest], {**defaults, **fixed}, recs[longest],
-                                    lam=lam)):
-        # plain least squares far from the optimum (a robust loss treats every residual
-        # as an outlier there and crawls)
-        res = solve(coarse.theta0({**defaults, **start}), COARSE_NFEV, 'linear')
+    for start in starts:
+        res = coarse.solve(coarse.problem.theta0(start), COARSE_NFEV, 'linear')
         tried.append(res)
         if 2.0 * res.cost / len(res.fun) < COARSE_GOOD_CHI2:
-            break   # near the optimum: the coarse steps' bias is all that is left
-    # refine the best, converged with the coarse steps and then polished with the fine
-    # ones; if its residuals are still far above the noise (a wrong minimum), the others
-    # too, and keep the lowest
+            break
+    return tried
+
+
+def _refine(tried: list, coarse: _Solver, fine: _Solver) -> tuple:
+    """
+    Refine the best start, converged with the coarse steps and then polished with the fine.
+
+    If its residuals are still far above the noise (a wrong minimum), the others too; the
+    lowest is kept. The polish is least squares weighted by the robust loss's weights where it
+    starts (one reweighting step: a robust loss itself crawls here, 23 evaluations against
+    4); from near the optimum a cost change of 1e-6 is a parameter change of well under a
+    tenth of its standard error. Returns (result, weights).
+    """
     best = None
     for res in sorted(tried, key=lambda r: r.cost):
-        prob_now = coarse
-        near = solve(res.x, REFINE_NFEV) if coarse is not prob else res
-        prob_now = prob
-        # the polish: least squares weighted by the robust loss's weights where it
-        # starts (one reweighting step: a robust loss itself crawls here, 23 evaluations
-        # against 4); from near the optimum a cost change of 1e-6 is a parameter change
-        # of well under a tenth of its standard error
-        w = robust_weights(near.x)
-        final = solve(near.x, REFINE_NFEV, 'linear', POLISH_FTOL, w)
+        near = coarse.solve(res.x, REFINE_NFEV) if coarse.problem is not fine.problem else res
+        w = fine.robust_weights(near.x)
+        final = fine.solve(near.x, REFINE_NFEV, 'linear', POLISH_FTOL, w)
         if best is None or final.cost < best[0].cost:
             best = (final, w)
         if 2.0 * best[0].cost / len(best[0].fun) < GOOD_CHI2:
             break
-    best, w = best
-    theta = best.x
-    r, J = batch(theta)
+    return best
+
+
+def _covariance(problem: _Joint, theta, w) -> np.ndarray:
+    """Covariance of the unknowns: the weighted Jacobian at the optimum, scaled by the residual."""
+    r, J = problem.residuals_and_jacobian(theta)
     r, J = w * r, np.atleast_2d(w).T * J
     m, n = J.shape
-    dof = max(1, m - n)
-    s2 = float(np.sum(r ** 2) / dof)
+    s2 = float(np.sum(r ** 2) / max(1, m - n))
     try:
-        cov = np.linalg.pinv(J.T @ J) * s2
+        return np.linalg.pinv(J.T @ J) * s2
     except np.linalg.LinAlgError:
-        cov = np.full((n, n), np.nan)
-    cp = cov[:prob.n_p, :prob.n_p]
+        return np.full((n, n), np.nan)
+
+
+def _estimates(names, theta, cp: np.ndarray) -> tuple:
+    """({name: Estimate}, warnings, correlation) from the log-parameters and their covariance."""
     sd = np.sqrt(np.maximum(np.diag(cp), 0.0))
     with np.errstate(invalid='ignore', divide='ignore'):
         corr = cp / np.outer(sd, sd)
@@ -456,23 +461,64 @@ def fit(rec, names, fixed: dict, tyre_model: str = 'relaxed',
         if not (sd[i] <= SEPARABLE_RSE):
             warnings.append(f'{name}: relative standard error {100 * sd[i]:.1f}% '
                             f'(> {100 * SEPARABLE_RSE:g}%): the data do not pin it down')
-    p = prob.params(theta[:, None])
-    values = {k: (float(np.ravel(v)[0]) if k != 'tyre_model' else v)
-              for k, v in p.as_dict().items()}
-    point = ShimmyParams(**values)
-    t_all, my, fy, md, fd = prob.fitted(theta)
+    if warnings and len(names) > 1:
+        warnings.append('parameters this correlated are told apart by a second run at '
+                        'another speed v (or another k), fitted together')
+    return estimates, warnings, corr
+
+
+def _result(problem: _Joint, best, w, names, fixed: dict, tyre_model: str) -> Fit:
+    """Make the Fit at the optimum: estimates with their intervals, residuals, what follows."""
+    theta = best.x
+    cov = _covariance(problem, theta, w)
+    cp = cov[:problem.n_p, :problem.n_p]
+    estimates, warnings, corr = _estimates(names, theta, cp)
+    p = problem.params(theta[:, None])
+    point = ShimmyParams(**{k: (float(np.ravel(v)[0]) if k != 'tyre_model' else v)
+                            for k, v in p.as_dict().items()})
+    t_all, my, fy, md, fd = problem.fitted(theta)
     out = Fit(tyre_model=tyre_model, estimates=estimates, fixed=fixed, correlation=corr,
               names=names, rms_residual={'delta': float(np.sqrt(np.mean((fd - md) ** 2))),
                                          'y': float(np.sqrt(np.mean((fy - my) ** 2)))},
-              cost=float(best.cost), params=point, n_residuals=m, n_unknowns=n,
-              x0=list(theta[prob.n_p:prob.n_p + prob.n_dyn]),
+              cost=float(best.cost), params=point, n_residuals=len(best.fun),
+              n_unknowns=problem.n_theta, x0=list(theta[problem.n_p:problem.n_p + problem.n_dyn]),
               covariance=cp, warnings=warnings, t=t_all, fitted_y=fy,
               fitted_delta=fd, measured_y=my, measured_delta=md)
-    if warnings and len(names) > 1:
-        out.warnings.append('parameters this correlated are told apart by a second run at '
-                            'another speed v (or another k), fitted together')
     out.derived = derived(point, names, cp)
     return out
+
+
+def fit(rec, names, fixed: dict, tyre_model: str = 'relaxed',
+        starts: Optional[list] = None, lam: float = 0.0) -> Fit:
+    """
+    Least-squares estimate of ``names`` (the rest from ``fixed``) from a recording.
+
+    ``rec``: a :class:`Stretch`, or a list of them (stretches of one rig, fitted together:
+    the parameters shared, each stretch with its own initial state and offsets). ``lam``: the
+    damping gain the (first) recorded torque came from (0: open loop), for matching the
+    starts' linear model to the measured mode; the fit itself uses the recorded torque.
+    """
+    recs = list(rec) if isinstance(rec, (list, tuple)) else [rec]
+    names = list(names)
+    defaults = ShimmyParams().as_dict()
+    fixed = {k: v for k, v in {**defaults, **fixed}.items()
+             if k not in names and k != 'tyre_model'}
+    fine = _Joint([_Problem(r, names, fixed, tyre_model) for r in recs])
+    if fine.m < 6 * fine.n_theta:
+        raise ValueError(f'{fine.m // 2} samples (at most one per {MAX_STEP * 1e3:g} ms) are '
+                         f'too few to fit {fine.n_theta} unknowns')
+    # the starts are told apart with coarser steps (a quarter of the cost, a bias of ~2%
+    # that the refinement removes)
+    coarse = _Joint([_Problem(r, names, fixed, tyre_model, COARSE_STEP) for r in recs])
+    if coarse.m < 6 * coarse.n_theta:
+        coarse = fine
+    lo, hi = _bounds(names, defaults, fine.n_theta)
+    longest = max(range(len(recs)), key=lambda i: recs[i].t[-1] - recs[i].t[0])
+    starts = starts or _starts(fine.parts[longest], {**defaults, **fixed}, recs[longest],
+                               lam=lam)
+    tried = _search_starts(_Solver(coarse, lo, hi), [{**defaults, **s} for s in starts])
+    best, w = _refine(tried, _Solver(coarse, lo, hi), _Solver(fine, lo, hi))
+    return _result(fine, best, w, names, fixed, tyre_model)
 
 
 def bic(f: Fit) -> float:

@@ -142,14 +142,22 @@ def _open(path) -> tuple:
             data = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ)
         except (OSError, ValueError):
             data = fh.read()
-    if data[:8] != MAGIC:
-        head = bytes(data[:8])
-        what = 'text' if all(32 <= c < 127 or c in (9, 10, 13) for c in head) else 'binary data'
-        raise UnusableFile(f'is not an MCAP file (starts with {what} {head!r}, not the MCAP '
-                           'magic)')
-    if size < 8 + 9:
-        raise UnusableFile(f'is cut short ({size} bytes): no record after the MCAP magic')
+    problem = _not_a_recording(bytes(data[:8]), size)
+    if problem:
+        if isinstance(data, mmap.mmap):
+            data.close()
+        raise UnusableFile(problem)
     return data, size
+
+
+def _not_a_recording(head: bytes, size: int) -> Optional[str]:
+    """Say why a file that starts with ``head`` cannot be a recording (None: it may be)."""
+    if head != MAGIC:
+        what = 'text' if all(32 <= c < 127 or c in (9, 10, 13) for c in head) else 'binary data'
+        return f'is not an MCAP file (starts with {what} {head!r}, not the MCAP magic)'
+    if size < 8 + 9:
+        return f'is cut short ({size} bytes): no record after the MCAP magic'
+    return None
 
 
 def _parse(cls, content: bytes):
@@ -267,81 +275,120 @@ def read_records(path, damage: Optional[Damage] = None) -> Iterator[object]:
     """
     damage = damage if damage is not None else Damage()
     data, size = _open(path)
-    damage.size = size
-    known_channels = set()
-    for rec in _summary_definitions(data, size):
-        if isinstance(rec, Channel):
-            known_channels.add(rec.id)
-        yield rec
-    pending_skip: Optional[SkippedChunk] = None
-    pos = 8
-    while pos < size:
-        if pos + 9 > size:
-            damage.cut_at = pos
-            break
-        op = data[pos]
-        length = _U64.unpack_from(data, pos + 1)[0]
-        end = pos + 9 + length
-        if op not in _KNOWN or op == 0 or end > size:
-            nxt = _next_chunk(data, pos, size)
-            if nxt is None:
-                damage.cut_at = pos
-                break
-            damage.resynced.append((pos, nxt))
-            pos = nxt
-            continue
-        if op == Opcode.CHUNK:
-            damage.chunks += 1
-            pending_skip = None
-            parsed = _chunk_at(data, pos, size)
-            try:
-                if parsed is None:
-                    raise ValueError('malformed chunk header')
-                records = _chunk_records(parsed[0])
-            except ValueError as exc:
-                chunk = parsed[0] if parsed else None
-                pending_skip = SkippedChunk(damage.chunks, str(exc), None,
-                                            chunk.message_start_time if chunk else 0,
-                                            chunk.message_end_time if chunk else 0)
-                damage.skipped.append(pending_skip)
-            else:
-                for rec in records:
-                    if isinstance(rec, Channel):
-                        known_channels.add(rec.id)
-                    elif isinstance(rec, Message):
-                        if rec.channel_id not in known_channels:
-                            damage.unknown_channel_messages += 1
-                            continue
-                        damage.last_log_ns = rec.log_time if damage.last_log_ns is None \
-                            else max(damage.last_log_ns, rec.log_time)
-                    yield rec
-        elif op == Opcode.MESSAGE_INDEX:
-            if pending_skip is not None:   # the index of a skipped chunk: what was lost
-                try:
-                    idx = _parse(MessageIndex, bytes(data[pos + 9:end]))
-                    pending_skip.messages = (pending_skip.messages or 0) + len(idx.records)
-                except Exception:  # noqa: BLE001
-                    pass
-        elif op in _READERS:
-            try:
-                rec = _parse(_READERS[op], bytes(data[pos + 9:end]))
-            except Exception:  # noqa: BLE001 - a damaged record outside chunks: skip it
-                rec = None
+    try:
+        yield from _Walker(data, size, damage).records()
+    finally:
+        if isinstance(data, mmap.mmap):
+            data.close()   # every record yielded holds copies of its bytes, not views
+
+
+class _Walker:
+    """One walk over a file's records: what is intact is yielded, the rest noted in ``damage``."""
+
+    def __init__(self, data, size: int, damage: Damage):
+        self.data, self.size, self.damage = data, size, damage
+        damage.size = size
+        self.known_channels = set()
+        #: the last chunk skipped, until its message indexes have said what it held
+        self.pending_skip: Optional[SkippedChunk] = None
+
+    def records(self) -> Iterator[object]:
+        for rec in _summary_definitions(self.data, self.size):
             if isinstance(rec, Channel):
-                known_channels.add(rec.id)
-            if rec is not None:
-                yield rec
-            if op == Opcode.DATA_END:
-                _check_data_end(data, pos, size, rec, damage)
-                break
-        elif op == Opcode.MESSAGE:   # unchunked messages (other writers)
-            try:
-                rec = _parse(Message, bytes(data[pos + 9:end]))
-            except Exception:  # noqa: BLE001
-                rec = None
-            if rec is not None and rec.channel_id in known_channels:
-                yield rec
-        pos = end
+                self.known_channels.add(rec.id)
+            yield rec
+        pos = 8
+        while pos < self.size:
+            if pos + 9 > self.size:
+                self.damage.cut_at = pos
+                return
+            op = self.data[pos]
+            end = pos + 9 + _U64.unpack_from(self.data, pos + 1)[0]
+            if op not in _KNOWN or op == 0 or end > self.size:
+                pos = self._resync(pos)
+                if pos is None:
+                    return
+                continue
+            if op == Opcode.CHUNK:
+                yield from self._chunk(pos)
+            elif op == Opcode.MESSAGE_INDEX:
+                self._message_index(pos, end)
+            elif op in _READERS:
+                rec = self._record(op, pos, end)
+                if rec is not None:
+                    yield rec
+                if op == Opcode.DATA_END:
+                    _check_data_end(self.data, pos, self.size, rec, self.damage)
+                    return
+            elif op == Opcode.MESSAGE:   # unchunked messages (other writers)
+                rec = self._unchunked_message(pos, end)
+                if rec is not None:
+                    yield rec
+            pos = end
+
+    def _resync(self, pos: int) -> Optional[int]:
+        """Skip a bad record at pos: the next intact chunk's offset, None where the file ends."""
+        nxt = _next_chunk(self.data, pos, self.size)
+        if nxt is None:
+            self.damage.cut_at = pos
+        else:
+            self.damage.resynced.append((pos, nxt))
+        return nxt
+
+    def _chunk(self, pos: int) -> Iterator[object]:
+        """Yield the records of the chunk at pos; a corrupt chunk is skipped and noted."""
+        damage = self.damage
+        damage.chunks += 1
+        self.pending_skip = None
+        parsed = _chunk_at(self.data, pos, self.size)
+        try:
+            if parsed is None:
+                raise ValueError('malformed chunk header')
+            records = _chunk_records(parsed[0])
+        except ValueError as exc:
+            chunk = parsed[0] if parsed else None
+            self.pending_skip = SkippedChunk(damage.chunks, str(exc), None,
+                                             chunk.message_start_time if chunk else 0,
+                                             chunk.message_end_time if chunk else 0)
+            damage.skipped.append(self.pending_skip)
+            return
+        for rec in records:
+            if isinstance(rec, Channel):
+                self.known_channels.add(rec.id)
+            elif isinstance(rec, Message):
+                if rec.channel_id not in self.known_channels:
+                    damage.unknown_channel_messages += 1
+                    continue
+                damage.last_log_ns = rec.log_time if damage.last_log_ns is None \
+                    else max(damage.last_log_ns, rec.log_time)
+            yield rec
+
+    def _message_index(self, pos: int, end: int) -> None:
+        """Count the messages a skipped chunk held, from its message index."""
+        if self.pending_skip is None:
+            return
+        try:
+            idx = _parse(MessageIndex, bytes(self.data[pos + 9:end]))
+            self.pending_skip.messages = (self.pending_skip.messages or 0) + len(idx.records)
+        except Exception:  # noqa: BLE001 - a damaged index only leaves the count unknown
+            pass
+
+    def _record(self, op: int, pos: int, end: int):
+        """Read a record outside the chunks (header, schema, channel, ...); None if damaged."""
+        try:
+            rec = _parse(_READERS[op], bytes(self.data[pos + 9:end]))
+        except Exception:  # noqa: BLE001 - a damaged record outside chunks: skip it
+            return None
+        if isinstance(rec, Channel):
+            self.known_channels.add(rec.id)
+        return rec
+
+    def _unchunked_message(self, pos: int, end: int):
+        try:
+            rec = _parse(Message, bytes(self.data[pos + 9:end]))
+        except Exception:  # noqa: BLE001
+            return None
+        return rec if rec.channel_id in self.known_channels else None
 
 
 def _check_data_end(data, pos: int, size: int, data_end, damage: Damage) -> None:
