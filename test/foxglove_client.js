@@ -22,6 +22,7 @@
 // PLAN is a JSON list of steps run in order:
 //   {"op": "subscribe", "topics": [...]}          subscribe to these channels
 //   {"op": "sleep", "s": 5}
+//   {"op": "waitFor", "topic": "/joint_states", "s": 20}   until one of its messages came
 //   {"op": "getParameters", "names": [...], "id": "g1"}
 //   {"op": "setParameters", "parameters": [{"name": ..., "value": ..., "type": ...}], "id": "s1"}
 //   {"op": "subscribeParameterUpdates", "names": [...]}
@@ -174,6 +175,13 @@ async function run() {
       case 'sleep':
         await sleep(step.s);
         break;
+      case 'waitFor': {   // until a message of the topic has come, at most s seconds
+        const end = Date.now() + 1000 * step.s;
+        while (!counts[step.topic] && Date.now() < end) {
+          await sleep(0.02);
+        }
+        break;
+      }
       case 'getParameters':
         client.getParameters(step.names || [], step.id);
         break;

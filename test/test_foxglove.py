@@ -24,14 +24,11 @@ the user runs them: separate processes.
 import json
 from pathlib import Path
 import re
-import shutil
-import signal
 import subprocess
-import sys
-import threading
 import time
 
 from conftest import JointProbe
+from foxglove_clients import Client, install_npm_client, run_client, SlowClient
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
@@ -39,12 +36,9 @@ from rclpy.parameter_client import AsyncParameterClient
 from shimmy_ros.physics.model import shimmy_eigenvalue, ShimmyParams
 from shimmy_ros.physics.modes import measure_shimmy
 from shimmy_ros.recording.bag import read_messages
+from support import SHIMMY, shimmy
 
 HERE = Path(__file__).resolve().parent
-CLIENT = HERE / 'foxglove_client.js'
-SHIMMY = [sys.executable, '-m', 'shimmy_ros.cli.main']
-NPM_PACKAGES = ['@foxglove/ws-protocol@0.8', 'ws@8', '@foxglove/rosmsg@5',
-                '@foxglove/rosmsg2-serialization@3']
 LAM = 573.9
 P = ShimmyParams()
 
@@ -52,110 +46,17 @@ P = ShimmyParams()
 @pytest.fixture(scope='session')
 def node_modules(tmp_path_factory):
     """Install the npm client packages into a temporary folder (skip if that cannot be done)."""
-    node, npm = shutil.which('node'), shutil.which('npm')
-    if node is None or npm is None:
-        pytest.skip('node and npm are needed for the Foxglove client tests (not found)')
-    top = tmp_path_factory.mktemp('npm')
-    try:
-        r = subprocess.run([npm, 'install', '--silent', '--no-audit', '--no-fund',
-                            '--prefix', str(top)] + NPM_PACKAGES,
-                           capture_output=True, text=True, timeout=300)
-    except subprocess.TimeoutExpired:
-        pytest.skip('npm install of the Foxglove client timed out (no registry here?)')
-    if r.returncode != 0:
-        pytest.skip(f'npm install of the Foxglove client failed: {r.stderr.strip()[-300:]}')
-    return top / 'node_modules'
-
-
-class Client:
-    """The npm Foxglove client running a plan; its events, as they come."""
-
-    def __init__(self, node_modules, url, plan):
-        env = dict(__import__('os').environ, NODE_PATH=str(node_modules))
-        self.proc = subprocess.Popen(['node', str(CLIENT), url, json.dumps(plan)], env=env,
-                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        self.events = []
-        self.reader = threading.Thread(target=self._read, daemon=True)
-        self.reader.start()
-
-    def _read(self):
-        for line in self.proc.stdout:
-            self.events.append(json.loads(line))
-
-    def wait(self, timeout=60):
-        try:
-            self.proc.wait(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            raise AssertionError(f'the Foxglove client did not finish in {timeout} s')
-        self.reader.join(5)
-        assert self.proc.returncode == 0, self.proc.stderr.read()
-        return self
-
-    def of(self, ev, **match):
-        return [e for e in self.events if e['ev'] == ev and
-                all(e.get(k) == v for k, v in match.items())]
-
-    def messages(self, topic):
-        return [e for e in self.events if e['ev'] == 'message' and e['topic'] == topic]
-
-    def first(self, ev, timeout=30.0, **match):
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            found = self.of(ev, **match)
-            if found:
-                return found[0]
-            time.sleep(0.02)
-        raise AssertionError(f'no {ev} {match} from the client in {timeout} s: '
-                             f'{[e for e in self.events if e["ev"] != "message"][-5:]}')
-
-
-def run_client(node_modules, url, plan, timeout=60):
-    return Client(node_modules, url, plan).wait(timeout)
-
-
-class Proc:
-    """A shimmy process, its output collected; ended with SIGINT like a Ctrl-C."""
-
-    def __init__(self, args):
-        self.proc = subprocess.Popen(SHIMMY + args, stdout=subprocess.PIPE,
-                                     stderr=subprocess.STDOUT, text=True)
-        self.lines = []
-        threading.Thread(target=self._read, daemon=True).start()
-
-    def _read(self):
-        for line in self.proc.stdout:
-            self.lines.append(line)
-
-    def wait_for(self, pattern, timeout=30.0):
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            for line in self.lines:
-                m = re.search(pattern, line)
-                if m:
-                    return m
-            assert self.proc.poll() is None, ''.join(self.lines)
-            time.sleep(0.05)
-        raise AssertionError(f'no {pattern!r} in {timeout} s:\n' + ''.join(self.lines))
-
-    def stop(self, timeout=30):
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
-        try:
-            self.proc.wait(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            self.proc.wait()
-            raise AssertionError('no clean end within 30 s of SIGINT:\n' + ''.join(self.lines))
-        time.sleep(0.1)
-        return ''.join(self.lines)
+    modules, why_not = install_npm_client(tmp_path_factory.mktemp('npm'))
+    if modules is None:
+        pytest.skip(why_not)
+    return modules
 
 
 @pytest.fixture
 def rig_and_bridge():
     """`shimmy rig` (no recording, until stopped) and `shimmy foxglove` on a free port."""
-    rig = Proc(['rig', '--ros-args', '-p', 'duration:=0.0', '-p', 'record:=false'])
-    bridge = Proc(['foxglove', '--ros-args', '-p', 'port:=0'])
+    rig = shimmy('rig', '--ros-args', '-p', 'duration:=0.0', '-p', 'record:=false')
+    bridge = shimmy('foxglove', '--ros-args', '-p', 'port:=0')
     port = int(bridge.wait_for(r'Foxglove WebSocket on ws://127\.0\.0\.1:(\d+)').group(1))
     bridge.wait_for(r'offering service /plant/reset')
     yield rig, bridge, f'ws://127.0.0.1:{port}'
@@ -275,7 +176,7 @@ def test_lambda_set_from_foxglove_damps_sigma_refused_reset_called(
     res = spinner.wait_future(pc.get_parameters(['sigma']))
     assert res.values[0].double_value == 0.2
     assert 'refused from Foxglove: /plant.sigma: Parameter sigma out of range' in \
-        ''.join(bridge.lines)
+        bridge.output
     # the reset service, from the Service Call panel's side
     reset = client.first('serviceResponse')
     assert reset['name'] == '/plant/reset' and reset['msg']['success'] is True
@@ -294,7 +195,7 @@ def test_replay_seek_to_the_middle_and_play_at_2x(node_modules, rig_file):
     recorded = [m for m in read_messages(recording) if m.topic == '/joint_states']
     times = [m.log_time for m in recorded]
     mid = (times[0] + times[-1]) // 2
-    server = Proc(['replay', str(recording), '--foxglove', '--port', '0'])
+    server = shimmy('replay', str(recording), '--foxglove', '--port', '0')
     try:
         port = server.wait_for(r'on ws://127\.0\.0\.1:(\d+) with playback').group(1)
         client = run_client(node_modules, f'ws://127.0.0.1:{port}', [
@@ -328,86 +229,6 @@ def _delta(data):
     from rclpy.serialization import deserialize_message
     from sensor_msgs.msg import JointState
     return deserialize_message(bytes(data), JointState).position[1]
-
-
-class SlowClient:
-    """
-    A WebSocket client that subscribes and then reads nothing, with a 4 KiB receive buffer.
-
-    (Written here, not with the npm client: Node cannot make its socket's buffer small, and
-    loopback's default buffers hold a minute of the rig's messages.)
-    """
-
-    def __init__(self, url, topics):
-        import base64
-        import os
-        import socket
-        host, port = url.split('//')[1].split(':')
-        self.sock = socket.socket()
-        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
-        self.sock.connect((host, int(port)))
-        key = base64.b64encode(os.urandom(16)).decode()
-        self.sock.sendall((f'GET / HTTP/1.1\r\nHost: {host}:{port}\r\nUpgrade: websocket\r\n'
-                           f'Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\n'
-                           'Sec-WebSocket-Version: 13\r\n'
-                           'Sec-WebSocket-Protocol: foxglove.sdk.v1\r\n\r\n').encode())
-        self.buf = b''
-        while b'\r\n\r\n' not in self.buf:
-            self.buf += self.sock.recv(4096)
-        head, self.buf = self.buf.split(b'\r\n\r\n', 1)
-        assert b' 101 ' in head.split(b'\r\n')[0], head
-        channels = {}
-        while not all(t in channels for t in topics):
-            op, payload = self.frame()
-            if op == 1:
-                msg = json.loads(payload)
-                if msg.get('op') == 'advertise':
-                    channels.update({c['topic']: c['id'] for c in msg['channels']})
-        self.send_text(json.dumps({'op': 'subscribe', 'subscriptions': [
-            {'id': i + 1, 'channelId': channels[t]} for i, t in enumerate(topics)]}))
-
-    def _read(self, n):
-        while len(self.buf) < n:
-            chunk = self.sock.recv(65536)
-            if not chunk:
-                raise EOFError('closed by the server')
-            self.buf += chunk
-        out, self.buf = self.buf[:n], self.buf[n:]
-        return out
-
-    def frame(self):
-        import struct
-        b0, b1 = self._read(2)
-        n = b1 & 0x7f
-        if n == 126:
-            n = struct.unpack('>H', self._read(2))[0]
-        elif n == 127:
-            n = struct.unpack('>Q', self._read(8))[0]
-        return b0 & 0x0f, self._read(n)
-
-    def send_text(self, text):
-        import os
-        import struct
-        data = text.encode()
-        mask = os.urandom(4)
-        head = bytes([0x81]) + (bytes([0x80 | len(data)]) if len(data) < 126 else
-                                bytes([0x80 | 126]) + struct.pack('>H', len(data)))
-        self.sock.sendall(head + mask + bytes(c ^ mask[i % 4] for i, c in enumerate(data)))
-
-    def stamps_for(self, seconds):
-        """Read for a while now: the stamps [ns] of the joint states that still come."""
-        from shimmy_ros.nodes.wire import header_stamp_ns
-        self.sock.settimeout(0.2)
-        stamps, end = [], time.monotonic() + seconds
-        while time.monotonic() < end:
-            try:
-                op, payload = self.frame()
-            except (TimeoutError, OSError, EOFError):
-                continue
-            # message data: op, subscription id, time, CDR; subscription 1 is joint_states
-            if op == 2 and payload[0] == 1 and payload[1:5] == b'\x01\x00\x00\x00':
-                stamps.append(header_stamp_ns(payload[13:]))
-        return np.array(stamps)
 
 
 def test_ten_clients_one_slow_the_rest_and_the_loop_keep_full_rate(node_modules, rig_and_bridge):
@@ -526,21 +347,26 @@ def test_shipped_layout_shows_the_rig_topics_parameters_and_diagnostics():
 
 
 def test_rig_with_foxglove_true_starts_the_bridge_beside_it_and_ends_it(node_modules):
-    rig = Proc(['rig', '--ros-args', '-p', 'duration:=6.0', '-p', 'record:=false',
-                '-p', 'foxglove:=true', '-p', 'port:=0'])
+    rig = shimmy('rig', '--ros-args', '-p', 'duration:=6.0', '-p', 'record:=false',
+                 '-p', 'foxglove:=true', '-p', 'port:=0')
     port = rig.wait_for(r'Foxglove WebSocket on ws://127\.0\.0\.1:(\d+)').group(1)
+    # once the bridge has found the plant (discovery takes a while on a busy machine), a
+    # second of the rig at the full rate
     client = run_client(node_modules, f'ws://127.0.0.1:{port}', [
-        {'op': 'subscribe', 'topics': ['/joint_states']}, {'op': 'sleep', 's': 1.0}])
+        {'op': 'subscribe', 'topics': ['/joint_states']},
+        {'op': 'waitFor', 'topic': '/joint_states', 's': 20.0}, {'op': 'count'},
+        {'op': 'sleep', 's': 1.0}])
+    assert client.first('counts')['counts'].get('/joint_states'), 'no joint state in 20 s'
     assert len(client.messages('/joint_states')) > 800
-    assert rig.proc.wait(timeout=60) == 0
-    out = rig.stop()
+    out = rig.wait(timeout=60)
+    assert rig.returncode == 0, out
     assert 'control loop:' in out and 'foxglove: forwarded /joint_states' in out, out
     assert 'Traceback' not in out
 
 
 def test_max_rate_hz_limits_each_channel_and_changes_live(node_modules, spinner):
-    rig = Proc(['rig', '--ros-args', '-p', 'duration:=0.0', '-p', 'record:=false'])
-    bridge = Proc(['foxglove', '--ros-args', '-p', 'port:=0', '-p', 'max_rate_hz:=50.0'])
+    rig = shimmy('rig', '--ros-args', '-p', 'duration:=0.0', '-p', 'record:=false')
+    bridge = shimmy('foxglove', '--ros-args', '-p', 'port:=0', '-p', 'max_rate_hz:=50.0')
     try:
         port = bridge.wait_for(r'Foxglove WebSocket on ws://127\.0\.0\.1:(\d+)').group(1)
         url = f'ws://127.0.0.1:{port}'
@@ -571,9 +397,9 @@ def test_max_rate_hz_limits_each_channel_and_changes_live(node_modules, spinner)
 
 
 def test_server_time_is_simulated_time_in_lockstep_too(node_modules):
-    rig = Proc(['rig', '--ros-args', '-p', 'duration:=0.0', '-p', 'record:=false',
-                '-p', 'real_time_factor:=0.0'])
-    bridge = Proc(['foxglove', '--ros-args', '-p', 'port:=0'])
+    rig = shimmy('rig', '--ros-args', '-p', 'duration:=0.0', '-p', 'record:=false',
+                 '-p', 'real_time_factor:=0.0')
+    bridge = shimmy('foxglove', '--ros-args', '-p', 'port:=0')
     try:
         port = bridge.wait_for(r'Foxglove WebSocket on ws://127\.0\.0\.1:(\d+)').group(1)
         client = run_client(node_modules, f'ws://127.0.0.1:{port}', [
@@ -592,7 +418,7 @@ def test_server_time_is_simulated_time_in_lockstep_too(node_modules):
 
 
 def test_host_other_than_loopback_warns_and_a_bad_address_is_refused():
-    open_bridge = Proc(['foxglove', '--ros-args', '-p', 'port:=0', '-p', 'host:=0.0.0.0'])
+    open_bridge = shimmy('foxglove', '--ros-args', '-p', 'port:=0', '-p', 'host:=0.0.0.0')
     try:
         open_bridge.wait_for(r'Foxglove WebSocket on ws://0\.0\.0\.0:\d+')
         warning = open_bridge.wait_for(r'WARN.*serving on 0\.0\.0\.0: other machines')

@@ -21,7 +21,6 @@ node in the other namespace neither sees nor drives the rig.
 """
 import os
 import shutil
-import signal
 import subprocess
 import sys
 import time
@@ -29,8 +28,8 @@ import time
 from conftest import report_json
 import pytest
 from shimmy_ros.physics.model import shimmy_eigenvalue, ShimmyParams
+from support import Proc, SHIMMY, stop_all
 
-SHIMMY = [sys.executable, '-m', 'shimmy_ros.cli.main']
 LAM = 573.9
 TAG = f'shm{os.getpid() % 100000}'
 NS = (f'{TAG}a', f'{TAG}b')
@@ -63,29 +62,14 @@ def two_hosts():
             _ip('netns', 'del', ns)
 
 
+def _env(discovery):
+    # as between two hosts: no shared memory
+    return dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE=discovery,
+                FASTDDS_BUILTIN_TRANSPORTS='UDPv4')
+
+
 def _in(ns, args, discovery):
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE=discovery,
-               FASTDDS_BUILTIN_TRANSPORTS='UDPv4')   # as between two hosts: no shared memory
-    return subprocess.Popen(['ip', 'netns', 'exec', ns] + SHIMMY + args, env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-
-
-def _stop(procs):
-    for p in procs:
-        if p.poll() is None:
-            p.send_signal(signal.SIGINT)
-    outs, hung = [], []
-    for p in procs:
-        try:
-            outs.append(p.communicate(timeout=30))
-        except subprocess.TimeoutExpired:
-            # kill it, so that a hang fails this test alone and does not load the machine
-            # for every test after it
-            p.kill()
-            outs.append(p.communicate())
-            hung.append(p.args)
-    assert not hung, f'no clean end within 30 s of SIGINT: {hung}'
-    return outs
+    return Proc(['ip', 'netns', 'exec', ns] + SHIMMY + args, env=_env(discovery))
 
 
 def test_plant_and_controller_on_two_hosts_close_the_loop(two_hosts, tmp_path):
@@ -95,7 +79,7 @@ def test_plant_and_controller_on_two_hosts_close_the_loop(two_hosts, tmp_path):
     time.sleep(2.0)
     plant = _in(two_hosts[0], ['plant', '--ros-args', '-p', 'delta0:=0.05'], 'SUBNET')
     time.sleep(8.0)
-    outs = _stop([plant, ctl, rec])
+    outs = stop_all([plant, ctl, rec])
     assert all(p.returncode == 0 for p in (plant, ctl, rec)), outs
     data = report_json(out)
     closed = [s for s in data['segments'] if s['parameters']['lambda'] == LAM and
@@ -130,10 +114,7 @@ print('EFFORT', max(efforts, default=0.0))
 
 
 def _probe(ns, path, mode, discovery):
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE=discovery,
-               FASTDDS_BUILTIN_TRANSPORTS='UDPv4')
-    return subprocess.Popen(['ip', 'netns', 'exec', ns, sys.executable, str(path), mode],
-                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return Proc(['ip', 'netns', 'exec', ns, sys.executable, str(path), mode], env=_env(discovery))
 
 
 @pytest.mark.parametrize('discovery, reachable', [('LOCALHOST', False), ('SUBNET', True)])
@@ -145,11 +126,11 @@ def test_the_rig_is_private_to_its_host_unless_opened(two_hosts, tmp_path, disco
     time.sleep(1.0)
     watch = _probe(two_hosts[0], path, 'watch', discovery)   # same host as the plant
     drive = _probe(two_hosts[1], path, 'drive', discovery)   # the other host
-    drive_out, _ = drive.communicate(timeout=60)
-    watch_out, _ = watch.communicate(timeout=60)
-    _stop([plant])
+    drive_out = drive.wait(timeout=60)
+    watch_out = watch.wait(timeout=60)
+    stop_all([plant])
     sees_plant = 'plant' in drive_out.split('NODES', 1)[1].split('\n')[0]
-    applied = float(watch_out.split('EFFORT', 1)[1].strip())
+    applied = float(watch_out.split('EFFORT', 1)[1].split()[0])
     assert sees_plant == reachable, drive_out
     assert (applied == 123.0) == reachable, watch_out   # driven only when opened
     assert "'plant'" in watch_out   # the same host always sees it

@@ -26,6 +26,7 @@ import time
 from conftest import Spinner
 import numpy as np
 import pytest
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
@@ -120,21 +121,28 @@ def _decode(rows):
 
 
 def _start_matched(loop, plant, controller):
-    assert loop.spin_until(lambda: plant.pub_rate.get_subscription_count() >= 1 and
-                           controller.pub.get_subscription_count() >= 1 and
-                           plant.pub_joint.get_subscription_count() >= 1, 10.0)
+    assert loop.spin_until(lambda: plant.pub_fork_rate.get_subscription_count() >= 1 and
+                           controller.pub_steer_torque.get_subscription_count() >= 1 and
+                           plant.pub_joint_states.get_subscription_count() >= 1, 10.0)
     end = time.monotonic() + 0.3   # both sides of each match
     loop.spin_until(lambda: time.monotonic() > end, 1.0)
     plant.start()
 
 
-def test_executor_is_the_events_executor_where_rclpy_has_it():
+def test_executor_is_the_events_executor_where_rclpy_has_it(ros, monkeypatch):
     try:
-        from rclpy.experimental import EventsExecutor  # noqa: F401
+        from rclpy.experimental import EventsExecutor
     except ImportError:
         pytest.skip('this rclpy has no EventsExecutor')
     ex, name = make_executor()
-    assert name == 'EventsExecutor'
+    reference = EventsExecutor()   # (a factory: the C++ class is its product's type)
+    assert type(ex) is type(reference) and name == 'EventsExecutor'
+    for e in (ex, reference):
+        e.shutdown()
+    # SHIMMY_EXECUTOR=single forces the standard one (for comparisons), as the README says
+    monkeypatch.setenv('SHIMMY_EXECUTOR', 'single')
+    ex, name = make_executor()
+    assert type(ex) is SingleThreadedExecutor and name == 'SingleThreadedExecutor'
     ex.shutdown()
 
 

@@ -15,7 +15,6 @@
 """Processes come and go: a controller killed and restarted, SIGTERM, a second plant."""
 import signal
 import subprocess
-import sys
 import time
 
 from conftest import report_json
@@ -25,8 +24,8 @@ from shimmy_ros.nodes.plant import PlantNode
 from shimmy_ros.nodes.recorder import RecorderNode
 from shimmy_ros.physics.model import shimmy_eigenvalue, ShimmyParams
 from shimmy_ros.recording.bag import bag_info
+from support import SHIMMY
 
-SHIMMY = [sys.executable, '-m', 'shimmy_ros.cli.main']
 LAM = 573.9
 
 
@@ -124,13 +123,15 @@ def test_a_recorder_restarted_on_a_new_file_both_files_whole_and_the_late_start_
     for path in files:
         rec = subprocess.Popen(SHIMMY + ['recorder', '--ros-args', '-p', f'output:={path}'],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        assert spinner.spin_until(lambda: plant.pub_joint.get_subscription_count() >= 1, 20.0)
+        assert spinner.spin_until(
+            lambda: plant.pub_joint_states.get_subscription_count() >= 1, 20.0)
         spinner.spin_for(2.5)
         rec.send_signal(signal.SIGINT)
         while rec.poll() is None:
             spinner.spin_for(0.1)
         assert rec.returncode == 0, rec.stderr.read()
-        assert spinner.spin_until(lambda: plant.pub_joint.get_subscription_count() == 0, 10.0)
+        assert spinner.spin_until(
+            lambda: plant.pub_joint_states.get_subscription_count() == 0, 10.0)
     for path in files:
         data = report_json(path)
         assert data['complete'] and data['segments'][0]['measured']['ok']

@@ -27,7 +27,6 @@ import os
 from pathlib import Path
 import re
 import shutil
-import signal
 import subprocess
 import sys
 import time
@@ -35,6 +34,7 @@ import time
 from conftest import report_json
 import pytest
 from shimmy_ros.physics.model import shimmy_eigenvalue, ShimmyParams
+from support import Proc, SHIMMY
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -81,16 +81,8 @@ def ros2(ws, *args, timeout=60):
 
 
 def start(ws, *args):
-    return subprocess.Popen([ROS2, *args], env=ws['env'], stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True, start_new_session=True)
-
-
-def stop(proc, timeout=30):
-    """SIGINT as a terminal's Ctrl-C does (to the whole process group)."""
-    if proc.poll() is None:
-        os.killpg(proc.pid, signal.SIGINT)
-    out, _ = proc.communicate(timeout=timeout)
-    return out
+    """``ros2 ARGS`` running in a process group of its own: a stop reaches its children."""
+    return Proc([ROS2, *args], env=ws['env'], group=True)
 
 
 def wait_for_node(ws, name, timeout=30.0):
@@ -118,11 +110,11 @@ def test_colcon_build_and_ros2_pkg_executables(ws):
 def test_ros2_run_foxglove_serves_and_ends_cleanly(ws):
     bridge = start(ws, 'run', 'shimmy_ros', 'foxglove', '--ros-args', '-p', 'port:=0')
     try:
-        assert wait_for_node(ws, '/foxglove'), stop(bridge)
+        assert wait_for_node(ws, '/foxglove'), bridge.stop()
         r = ros2(ws, 'param', 'get', '/foxglove', 'host')
         assert 'String value is: 127.0.0.1' in r.stdout, r.stdout + r.stderr
     finally:
-        log = stop(bridge)
+        log = bridge.stop()
     assert bridge.returncode == 0 and 'Traceback' not in log, log
     assert re.search(r'Foxglove WebSocket on ws://127\.0\.0\.1:\d+', log), log
 
@@ -131,9 +123,12 @@ def test_ros2_launch_rig_with_foxglove_starts_the_bridge(ws):
     launch = start(ws, 'launch', 'shimmy_ros', 'rig.launch.py', 'record:=false',
                    'foxglove:=true', 'port:=0')
     try:
-        assert wait_for_node(ws, '/foxglove'), stop(launch)
+        # the whole rig up (a stop while the plant is still importing is not this test's
+        # subject: its KeyboardInterrupt would be printed as a traceback)
+        for node in ('/foxglove', '/plant', '/controller'):
+            assert wait_for_node(ws, node), launch.stop()
     finally:
-        log = stop(launch)
+        log = launch.stop()
     assert launch.returncode == 0 and 'Traceback' not in log, log
     assert re.search(r'\[foxglove-\d+\]: process has finished cleanly', log), log
 
@@ -142,12 +137,12 @@ def test_ros2_run_plant_with_a_parameters_file_and_the_topic_service_param_tools
     plant = start(ws, 'run', 'shimmy_ros', 'plant', '--ros-args', '--params-file',
                   str(ws['share'] / 'config' / 'shimmy.yaml'), '-p', 'k:=30000')
     try:
-        assert wait_for_node(ws, '/plant'), stop(plant)
+        assert wait_for_node(ws, '/plant'), plant.stop()
         r = ros2(ws, 'topic', 'echo', '--once', '/joint_states', 'sensor_msgs/msg/JointState')
         assert r.returncode == 0 and 'fork_steer' in r.stdout, r.stdout + r.stderr
         hz = start(ws, 'topic', 'hz', '/fork_rate')
         time.sleep(6.0)
-        rates = [float(x) for x in re.findall(r'average rate: ([\d.]+)', stop(hz))]
+        rates = [float(x) for x in re.findall(r'average rate: ([\d.]+)', hz.stop())]
         assert rates and 900 < rates[-1] < 1100, rates
         r = ros2(ws, 'service', 'call', '/plant/reset', 'std_srvs/srv/Trigger')
         assert r.returncode == 0 and 'success=True' in r.stdout, r.stdout + r.stderr
@@ -159,16 +154,16 @@ def test_ros2_run_plant_with_a_parameters_file_and_the_topic_service_param_tools
         r = ros2(ws, 'param', 'load', '/plant', str(dump))
         assert r.returncode == 0 and 'Set parameter k successful' in r.stdout, r.stdout
     finally:
-        out = stop(plant)
+        out = plant.stop()
     assert 'Traceback' not in out, out
     # the dump is a parameters file a plant starts from
     plant = start(ws, 'run', 'shimmy_ros', 'plant', '--ros-args', '--params-file', str(dump))
     try:
-        assert wait_for_node(ws, '/plant'), stop(plant)
+        assert wait_for_node(ws, '/plant'), plant.stop()
         r = ros2(ws, 'param', 'get', '/plant', 'k')
         assert 'Double value is: 30000.0' in r.stdout, r.stdout + r.stderr
     finally:
-        out = stop(plant)
+        out = plant.stop()
     assert 'refused' not in out and 'Traceback' not in out, out
 
 
@@ -177,12 +172,12 @@ def test_ros2_launch_rig_closes_the_loop_tunes_live_and_stops_cleanly(ws, tmp_pa
     launch = start(ws, 'launch', 'shimmy_ros', 'rig.launch.py', f'lambda:={LAM}',
                    'delta0:=0.05', f'output:={out_file}')
     try:
-        assert wait_for_node(ws, '/controller'), stop(launch)
+        assert wait_for_node(ws, '/controller'), launch.stop()
         # the plant steps once controller and recorder have matched, which on a loaded
         # machine can take seconds: the 4 s at the first lambda count from its first state
         first = ros2(ws, 'topic', 'echo', '--once', '/joint_states',
                      'sensor_msgs/msg/JointState', timeout=60)   # typed: waits for it
-        assert first.returncode == 0, first.stdout + first.stderr + stop(launch)
+        assert first.returncode == 0, first.stdout + first.stderr + launch.stop()
         time.sleep(4.0)
         r = ros2(ws, 'param', 'set', '/controller', 'lambda', '1000.0')
         assert r.stdout.strip() == 'Set parameter successful', r.stdout + r.stderr
@@ -192,7 +187,7 @@ def test_ros2_launch_rig_closes_the_loop_tunes_live_and_stops_cleanly(ws, tmp_pa
             r.stdout + r.stderr
         time.sleep(4.0)
     finally:
-        log = stop(launch)
+        log = launch.stop()
     assert launch.returncode == 0 and 'Traceback' not in log, log
     for name in ('plant', 'controller', 'recorder'):
         assert re.search(rf'\[{name}-\d+\]: process has finished cleanly', log), log
@@ -220,13 +215,13 @@ def test_ros2_launch_xml_front_end_and_show_args(ws):
     launch = start(ws, 'launch', 'shimmy_ros', 'rig.launch.xml', 'lambda:=200.0',
                    'record:=false', 'namespace:=xmlrig')
     try:
-        assert wait_for_node(ws, '/xmlrig/controller'), stop(launch)
+        assert wait_for_node(ws, '/xmlrig/controller'), launch.stop()
         r = ros2(ws, 'param', 'get', '/xmlrig/controller', 'lambda')
         assert 'Double value is: 200.0' in r.stdout, r.stdout + r.stderr
         assert wait_for_node(ws, '/xmlrig/plant')
         assert '/xmlrig/recorder' not in ros2(ws, 'node', 'list').stdout.split()
     finally:
-        log = stop(launch)
+        log = launch.stop()
     assert launch.returncode == 0 and 'Traceback' not in log, log
 
 
@@ -242,12 +237,12 @@ def test_shimmy_param_says_what_ros2_param_says(ws):
     """Its README promise: same words on stdout and stderr, same exit codes."""
     launch = start(ws, 'launch', 'shimmy_ros', 'rig.launch.py', 'record:=false')
     try:
-        assert wait_for_node(ws, '/controller'), stop(launch)
+        assert wait_for_node(ws, '/controller'), launch.stop()
         for call in CALLS:
             real = ros2(ws, 'param', *call)
-            ours = subprocess.run([sys.executable, '-m', 'shimmy_ros.cli.main', 'param', *call],
+            ours = subprocess.run(SHIMMY + ['param', *call],
                                   env=ws['env'], capture_output=True, text=True, timeout=60)
             assert (ours.returncode, ours.stdout, ours.stderr) == \
                 (real.returncode, real.stdout, real.stderr), call
     finally:
-        stop(launch)
+        launch.stop()
