@@ -82,8 +82,8 @@ STEER_TORQUE = Topic('steer_torque', 'std_msgs/msg/Float64', 'control', 'N m', '
 DIAGNOSTICS = Topic(
     '/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', 'default', '',
     'control loop: answered, missed, latency p50/p99/max, steps on time, slips, step time '
-    '(1 Hz)', 'plant →')
-CLOCK = Topic('/clock', 'rosgraph_msgs/msg/Clock', 'clock', 's',
+    '(1 Hz); the recorder\'s state', 'plant, recorder →')
+CLOCK = Topic('/clock', 'rosgraph_msgs/msg/Clock', 'clock', '',
               'simulated time, off real time only (`real_time_factor` ≠ 1)',
               'plant → every node with `use_sim_time`')
 PARAMETER_EVENTS = Topic('/parameter_events', 'rcl_interfaces/msg/ParameterEvent', 'events',

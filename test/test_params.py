@@ -20,6 +20,7 @@ import sys
 import pytest
 import rclpy
 from rclpy.parameter import Parameter
+from shimmy_ros import names
 from shimmy_ros import params as table
 from shimmy_ros.nodes.controller import ControllerNode
 from shimmy_ros.nodes.plant import PlantNode
@@ -32,7 +33,7 @@ YAML = ROOT / 'config' / 'shimmy.yaml'
 
 def test_yaml_file_is_generated_from_the_table():
     assert YAML.read_text() == table.yaml_text(), \
-        'config/shimmy.yaml is stale: python -m shimmy_ros.params yaml > config/shimmy.yaml'
+        'config/shimmy.yaml is stale: python -m shimmy_ros.params write'
     data = yaml.safe_load(YAML.read_text())
     assert data['/plant']['ros__parameters']['k'] == 60000.0
     assert data['/controller']['ros__parameters']['lambda'] == 0.0
@@ -40,7 +41,35 @@ def test_yaml_file_is_generated_from_the_table():
 
 def test_readme_parameter_table_is_generated_from_the_table():
     assert table.markdown_table() in (ROOT / 'README.md').read_text(), \
-        'README table is stale: python -m shimmy_ros.params markdown'
+        'README table is stale: python -m shimmy_ros.params write'
+
+
+def test_readme_topic_table_is_generated_from_the_names():
+    readme = (ROOT / 'README.md').read_text()
+    assert '<!-- topics table: generated -->\n' + table.topics_table() in readme, \
+        'README topic table is stale: python -m shimmy_ros.params write'
+    for t in names.TOPICS:   # every topic of the rig, with its type
+        assert f'| `{t.name}` | {t.type.replace("/msg/", "/")} |' in readme, t.name
+
+
+def test_write_regenerates_every_generated_file_and_nothing_else(tmp_path):
+    files = sorted({name for name, _, _ in table.GENERATED})
+    for name in files:
+        (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
+        text = (ROOT / name).read_text()
+        if name == 'README.md':   # stale tables: write puts the current ones back
+            text = text.replace('| `fork_rate` |', '| `fork_rate_old` |')
+            text = text.replace('| plant | `k` |', '| plant | `k_old` |')
+        (tmp_path / name).write_text(text)
+    written = table.write_generated(tmp_path)
+    assert sorted(written) == sorted(str(tmp_path / n) for n in files)
+    for name in files:
+        assert (tmp_path / name).read_text() == (ROOT / name).read_text(), name
+
+
+def test_every_row_belongs_to_a_node_of_the_package():
+    assert {p.node for p in table.TABLE} <= set(names.NODES)
+    assert table.NODES == names.NODES
 
 
 def test_defaults_are_the_model_defaults():

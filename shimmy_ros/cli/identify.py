@@ -34,7 +34,7 @@ import numpy as np
 from shimmy_ros import names
 from shimmy_ros.cli.report import say_damage
 from shimmy_ros.physics import identification as ident
-from shimmy_ros.physics.parameters import DEFAULTS, TYRE_MODELS, unused_by
+from shimmy_ros.physics.parameters import DEFAULTS, NUMERIC, TYRE_MODELS, unused_by
 from shimmy_ros.recording.bag import UnusableFile
 from shimmy_ros.recording.report import segments
 from shimmy_ros.recording.run import changes_until, load_run, params_at
@@ -47,9 +47,9 @@ def _parse_sets(items) -> dict:
     out = {}
     for item in items or []:
         name, sep, value = item.partition('=')
-        if not sep or name not in ident.IDENTIFIABLE:
+        if not sep or name not in NUMERIC:
             raise ValueError(f'--set {item}: expected NAME=VALUE with NAME one of '
-                             f'{", ".join(ident.IDENTIFIABLE)}')
+                             f'{", ".join(NUMERIC)}')
         out[name] = float(value)
     return out
 
@@ -118,7 +118,7 @@ def identify_stretch(run, parts, estimated, recorded, sets, tyre_model, lam=0.0)
                                   torque=torque))
     defaults = DEFAULTS.as_dict()
     fixed, source = {}, {}
-    for name in ident.IDENTIFIABLE:
+    for name in NUMERIC:
         if name in estimated:
             continue
         if name in sets:
@@ -155,7 +155,7 @@ def segment_dict(parts, fit, source, others) -> dict:
          'tyre_model': fit.tyre_model, 'torque_from': source.get('torque', ''),
          'estimates': {n: {'value': e.value, 'stderr': e.stderr, 'ci95': list(e.ci95)}
                        for n, e in fit.estimates.items()},
-         'fixed': {n: v for n, v in fit.fixed.items() if n in ident.IDENTIFIABLE},
+         'fixed': {n: v for n, v in fit.fixed.items() if n in NUMERIC},
          'fixed_from': {n: source[n] for n in fit.fixed if n in source and n != 'torque'},
          'correlation': {'names': fit.names,
                          'matrix': [[None if not math.isfinite(x) else float(x) for x in row]

@@ -45,8 +45,9 @@ from shimmy_ros.physics.model import (DELTA, DELTA_DOT, dynamic_derivatives, DYN
 from shimmy_ros.physics.modes import measure_shimmy
 from shimmy_ros.physics.stability import crossings, margin, search_range
 
-#: parameters that can be identified: the model's numeric ones
-IDENTIFIABLE = parameters.NUMERIC
+#: parameters that can be identified: the model's numeric ones with a positive default (the
+#: fit moves their logarithms, within BOUNDS x the default)
+IDENTIFIABLE = tuple(n for n in parameters.NUMERIC if getattr(parameters.DEFAULTS, n) > 0)
 #: longest RK4 step [s]: with k, sigma and C anywhere within BOUNDS of their defaults the
 #: fastest mode is below 200 1/s (h |lambda| < 1, well inside RK4's stability region); a fit
 #: that also frees v can reach 800 1/s, where RK4 blows up: the residuals' NaN guard then
