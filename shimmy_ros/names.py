@@ -82,7 +82,7 @@ STEER_TORQUE = Topic('steer_torque', 'std_msgs/msg/Float64', 'control', 'N m', '
 DIAGNOSTICS = Topic(
     '/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', 'default', '',
     'control loop: answered, missed, latency p50/p99/max, steps on time, slips, step time '
-    '(1 Hz); the recorder\'s state', 'plant, recorder →')
+    "(1 Hz); the recorder's state", 'plant, recorder →')
 CLOCK = Topic('/clock', 'rosgraph_msgs/msg/Clock', 'clock', '',
               'simulated time, off real time only (`real_time_factor` ≠ 1)',
               'plant → every node with `use_sim_time`')
