@@ -12,4 +12,4 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Model and analysis, no ROS: equations, linear study, modes in signals, identification."""
+"""Model and analysis, no ROS: parameters, equations, linear study, modes, identification."""

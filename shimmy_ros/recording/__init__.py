@@ -12,4 +12,4 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""MCAP recordings: writer, reader, damaged files, definitions, run report, Foxglove playback."""
+"""MCAP recordings, no ROS: writer, readers, damaged files, CDR, runs, report, playback."""
