@@ -20,16 +20,30 @@ Measuring modes from recorded signals (pure numpy; no ROS).
 (real part, 1/s) and angular frequency (rad/s), which is what the model's eigenvalue predicts.
 Unlike fitting peaks, it separates the shimmy mode from the other decaying modes that
 dominate the first few hundred milliseconds.
+
+Its cost grows linearly with the signal, whatever its length: non-finite samples are dropped
+(and counted), a gap in the time stamps splits the signal into pieces instead of being
+interpolated across, and each piece is fitted in windows of at most :data:`WINDOW_S` with a
+pencil of at most :data:`MAX_PENCIL` columns; a long single-mode signal gives the median of
+its windows. :func:`measure` also says why there is no measurement when there is none.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
+import math
 from typing import Optional
 
 import numpy as np
 
 #: a fit below this quality is not one decaying or growing mode (see :func:`fit_quality`)
 GOOD_FIT = 0.95
+#: the longest stretch one pencil fits [s]; a longer piece is fitted window by window
+WINDOW_S = 10.0
+#: the most columns of the pencil (its Hankel matrix is (n - L) x (L + 1)): enough for the
+#: model's modes at 200 Hz, and the SVD's cost stays linear in n
+MAX_PENCIL = 200
+#: a step between samples longer than this many times the typical one is a gap
+GAP_FACTOR = 20.0
 
 
 @dataclass
@@ -38,6 +52,8 @@ class Mode:
     omega: float       #: angular frequency [rad/s]
     amplitude: float   #: initial amplitude of this mode in the signal
     quality: float = float('nan')   #: R^2 of this one mode against the signal (fit_quality)
+    windows: int = 1   #: windows fitted (their median, when more than one)
+    dropped: int = 0   #: non-finite samples left out
 
     @property
     def ok(self) -> bool:
@@ -63,7 +79,7 @@ def matrix_pencil(x: np.ndarray, dt: float, max_order: int = 10,
     """Continuous-time poles s_i [1/s] and complex amplitudes of x[n] ~ sum a_i exp(s_i n dt)."""
     x = np.asarray(x, dtype=float)
     n = len(x)
-    L = n // 3
+    L = min(n // 3, MAX_PENCIL)
     H = np.lib.stride_tricks.sliding_window_view(x, L + 1)  # (n-L, L+1) Hankel
     _, sv, Vh = np.linalg.svd(H, full_matrices=False)
     order = int(np.sum(sv > rel_tol * sv[0]))
@@ -78,31 +94,40 @@ def matrix_pencil(x: np.ndarray, dt: float, max_order: int = 10,
     return s, amps
 
 
-def measure_shimmy(t, delta, min_periods: float = 1.5, fit_rate_hz: float = 200.0,
-                   skip: float = 0.0, min_omega: float = 1.0,
-                   min_rel_amplitude: float = 0.05) -> Optional[Mode]:
-    """
-    Least-damped oscillatory mode of delta(t), or None if the signal is too short or flat.
+def pieces(t: np.ndarray, gap_factor: float = GAP_FACTOR) -> list:
+    """Slices of ``t`` between its gaps (a step over gap_factor x the median step)."""
+    if len(t) < 3:
+        return [slice(0, len(t))]
+    steps = np.diff(t)
+    typical = float(np.median(steps))
+    cuts = np.nonzero(steps > gap_factor * max(typical, 1e-9))[0] + 1
+    bounds = [0, *cuts.tolist(), len(t)]
+    return [slice(a, b) for a, b in zip(bounds[:-1], bounds[1:])]
 
-    ``t`` [s] and ``delta`` [rad] may be unevenly sampled (gaps are interpolated); they are
-    resampled at ``fit_rate_hz`` for the fit. ``skip`` [s] drops the start of the signal.
-    Modes whose initial amplitude is below ``min_rel_amplitude`` of the largest oscillatory
-    one are ignored (fit noise).
-    """
-    t = np.asarray(t, dtype=float)
-    delta = np.asarray(delta, dtype=float)
-    keep = t >= t[0] + skip if len(t) else t
-    t, delta = t[keep], delta[keep]
-    if len(t) < 20 or t[-1] - t[0] <= 0 or not np.all(np.isfinite(delta)):
-        return None
+
+def windows(t: np.ndarray, length: float = WINDOW_S) -> list:
+    """Slices of ``t`` (one piece, sorted) into equal windows of at most ``length`` seconds."""
+    span = t[-1] - t[0]
+    n = max(1, int(math.ceil(span / length - 1e-9)))
+    edges = np.searchsorted(t, t[0] + span * np.arange(1, n) / n)
+    bounds = [0, *edges.tolist(), len(t)]
+    return [slice(a, b) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
+
+
+def _fit_window(t, delta, fit_rate_hz, min_omega, min_rel_amplitude, min_periods):
+    """(Mode, '') of one window, or (None, why not)."""
+    if len(t) < 20 or t[-1] - t[0] <= 0:
+        return None, f'{len(t)} samples over {t[-1] - t[0] if len(t) else 0:.3f} s: too few'
     dt = 1.0 / fit_rate_hz
     tu, xu = uniform(t, delta, dt)
-    if len(tu) < 20 or np.max(np.abs(xu)) == 0:
-        return None
+    if len(tu) < 20:
+        return None, f'{t[-1] - t[0]:.3f} s is too short to fit'
+    if np.max(np.abs(xu)) == 0:
+        return None, 'the fork angle is flat (all zero)'
     s, a = matrix_pencil(xu, dt)
     osc = (s.imag > min_omega)
     if not np.any(osc):
-        return None
+        return None, 'no oscillation in the fork angle'
     # a conjugate pair carries twice the amplitude of one pole
     mag = np.abs(a) * 2
     s, mag = s[osc], mag[osc]
@@ -111,9 +136,66 @@ def measure_shimmy(t, delta, min_periods: float = 1.5, fit_rate_hz: float = 200.
     i = int(np.argmax(s.real))
     mode = Mode(growth=float(s[i].real), omega=float(s[i].imag), amplitude=float(mag[i]))
     if (t[-1] - t[0]) < min_periods * mode.period:
-        return None
+        return None, (f'{t[-1] - t[0]:.2f} s is under {min_periods:g} periods of the mode '
+                      f'({mode.period:.2f} s)')
     mode.quality = fit_quality(tu, xu, complex(s[i]))
-    return mode
+    return mode, ''
+
+
+def _combined(modes: list) -> Mode:
+    """One Mode of a signal's windows: the median of the good ones (else of all), in order."""
+    if len(modes) == 1:
+        return modes[0]
+    good = [m for m in modes if m.ok] or modes
+    return Mode(growth=float(np.median([m.growth for m in good])),
+                omega=float(np.median([m.omega for m in good])), amplitude=modes[0].amplitude,
+                quality=float(np.median([m.quality for m in good])), windows=len(modes))
+
+
+def measure(t, delta, min_periods: float = 1.5, fit_rate_hz: float = 200.0,
+            skip: float = 0.0, min_omega: float = 1.0,
+            min_rel_amplitude: float = 0.05) -> tuple:
+    """
+    (Mode, '') of the least-damped oscillatory mode of delta(t), or (None, why there is none).
+
+    ``t`` [s] and ``delta`` [rad] may be unevenly sampled (small gaps are interpolated, large
+    ones split the signal); they are resampled at ``fit_rate_hz`` for the fit. ``skip`` [s]
+    drops the start of the signal. Modes whose initial amplitude is below
+    ``min_rel_amplitude`` of the largest oscillatory one are ignored (fit noise).
+    """
+    t = np.asarray(t, dtype=float)
+    delta = np.asarray(delta, dtype=float)
+    finite = np.isfinite(t) & np.isfinite(delta)
+    dropped = int(np.size(t) - np.count_nonzero(finite))
+    t, delta = t[finite], delta[finite]
+    if len(t) and skip:
+        keep = t >= t[0] + skip
+        t, delta = t[keep], delta[keep]
+    if len(t) < 20:
+        return None, f'{len(t)} finite samples: too few to fit' + \
+            (f' ({dropped} non-finite left out)' if dropped else '')
+    order = np.argsort(t, kind='stable')
+    t, delta = t[order], delta[order]
+    modes, why = [], ''
+    for piece in pieces(t):
+        tp, dp = t[piece], delta[piece]
+        for w in windows(tp):
+            mode, why_not = _fit_window(tp[w], dp[w], fit_rate_hz, min_omega,
+                                        min_rel_amplitude, min_periods)
+            if mode is None:
+                why = why or why_not
+            else:
+                modes.append(mode)
+    if not modes:
+        return None, why
+    out = _combined(modes)
+    out.dropped = dropped
+    return out, ''
+
+
+def measure_shimmy(t, delta, **options) -> Optional[Mode]:
+    """Least-damped oscillatory mode of delta(t), or None (:func:`measure` says why)."""
+    return measure(t, delta, **options)[0]
 
 
 def fit_quality(t, x, s: complex, settle: float = 0.15) -> float:
