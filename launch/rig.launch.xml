@@ -26,7 +26,7 @@
   <arg name="lambda" default="0.0" description="controller: Damping gain of T = -lambda * delta_dot [N m s/rad]; in [0, 1e+06]"/>
   <arg name="torque_limit" default="2000.0" description="controller: Saturation of the damping torque [N m]; in [0, 1e+06]"/>
   <arg name="enabled" default="true" description="controller: Publish the damping torque (false: publish 0)"/>
-  <arg name="output" default="" description="recorder: MCAP file to write; '' = runs/shimmy_&lt;date&gt;_&lt;time&gt;.mcap; never overwritten"/>
+  <arg name="output" default="" description="recorder: MCAP file to write; '' = runs/shimmy_&lt;date&gt;_&lt;time&gt;.mcap; never overwritten; read-only (set at start-up)"/>
   <node pkg="shimmy_ros" exec="plant" name="plant" namespace="$(var namespace)" output="screen">
     <param from="$(var params_file)"/>
     <param name="k" value="$(var k)"/>

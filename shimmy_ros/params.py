@@ -134,17 +134,21 @@ TABLE: tuple[Param, ...] = (
     # rig (the composed process)
     Param('duration', 'rig', 10.0, 's', 'Length of the run in simulated time; 0 = until Ctrl-C',
           0.0, 86400.0),
-    Param('record', 'rig', True, '', 'Record the run to MCAP (a recorder process beside the rig)'),
+    Param('record', 'rig', True, '', 'Record the run to MCAP (a recorder process beside the rig)',
+          read_only=True),
     Param('output', 'rig', '', '',
-          "MCAP file of the run; '' = runs/shimmy_<date>_<time>.mcap; never overwritten"),
+          "MCAP file of the run; '' = runs/shimmy_<date>_<time>.mcap; never overwritten",
+          read_only=True),
     Param('foxglove', 'rig', False, '',
           'Serve the rig on a Foxglove WebSocket (a `shimmy foxglove` process beside the rig, '
-          'with its default host and port)'),
+          'with its default host and port)', read_only=True),
     # recorder
     Param('output', 'recorder', '', '',
-          "MCAP file to write; '' = runs/shimmy_<date>_<time>.mcap; never overwritten"),
+          "MCAP file to write; '' = runs/shimmy_<date>_<time>.mcap; never overwritten",
+          read_only=True),
     Param('topics', 'recorder', [t.name for t in names.RECORDED], '',
-          'Topics to record (relative names resolve in the recorder namespace)'),
+          'Topics to record (relative names resolve in the recorder namespace)',
+          read_only=True),
     Param('realtime_priority', 'recorder', 10, '',
           'SCHED_FIFO priority of the recorder process (0 = the normal scheduler): below '
           "the loop's (plant and controller, 50), above every normal process, so a busy "
@@ -170,7 +174,7 @@ TABLE: tuple[Param, ...] = (
     Param('services', 'foxglove', [f'{names.PLANT}/{names.RESET}'], '',
           'ROS services offered to the Service Call panel', read_only=True),
     # replay
-    Param('file', 'replay', '', '', 'MCAP file to republish'),
+    Param('file', 'replay', '', '', 'MCAP file to republish', read_only=True),
     Param('rate', 'replay', 1.0, '', 'Speed factor on the recorded log time', 0.01, 100.0,
           positive=True),
     Param('loop', 'replay', False, '', 'Start again at the end'),
@@ -178,9 +182,10 @@ TABLE: tuple[Param, ...] = (
           0.0, 1e6),
     Param('delay', 'replay', 1.0, 's',
           'Wait this long after creating the publishers (discovery) before the first message',
-          0.0, 60.0),
+          0.0, 60.0, read_only=True),
     Param('topics', 'replay', ['*'], '',
-          "Topics to republish, as fnmatch patterns (['*'] = all recorded topics)"),
+          "Topics to republish, as fnmatch patterns (['*'] = all recorded topics)",
+          read_only=True),
 )
 
 BY_NODE = {(p.node, p.name): p for p in TABLE}

@@ -32,8 +32,9 @@ import sys
 
 import numpy as np
 from shimmy_ros import names
-from shimmy_ros.cli.report import say_damage
+from shimmy_ros.cli.report import say_problems
 from shimmy_ros.physics import identification as ident
+from shimmy_ros.physics import modes
 from shimmy_ros.physics.parameters import DEFAULTS, NUMERIC, TYRE_MODELS, unused_by
 from shimmy_ros.recording.bag import UnusableFile
 from shimmy_ros.recording.report import segments
@@ -107,11 +108,61 @@ def torque_input(run, sel) -> tuple:
     return np.nan_to_num(effort, nan=0.0), 'zero'
 
 
-def identify_stretch(run, parts, estimated, recorded, sets, tyre_model, lam=0.0):
+#: the most seconds of a stretch fitted by default (--max-seconds): a long recording is fitted
+#: on its stretches with the most motion, so the cost does not grow with its length
+MAX_FIT_S = 20.0
+#: a piece between gaps with fewer samples than this is not fitted
+MIN_PIECE_SAMPLES = 50
+
+
+def finite_samples(run) -> np.ndarray:
+    """Say which states have a finite time, y and delta (the others are left out)."""
+    return np.isfinite(run.t) & np.isfinite(run.y) & np.isfinite(run.delta)
+
+
+def fitted_parts(run, parts, usable: np.ndarray, max_seconds: float) -> tuple:
+    """
+    Return ([(t0, t1)] to fit, notes) for the stretches ``parts``.
+
+    Each is split at its gaps (a gap is not integrated across); pieces too short are left out;
+    past ``max_seconds`` in all (0: no limit), the windows with the most motion of delta are
+    kept, and a note says so.
+    """
+    pieces, total = [], 0.0
+    for t0, t1 in parts:
+        idx = np.nonzero((run.t >= t0) & (run.t <= t1) & usable)[0]
+        for piece in modes.pieces(run.t[idx]):
+            i = idx[piece]
+            if len(i) >= MIN_PIECE_SAMPLES:
+                pieces.append((float(run.t[i[0]]), float(run.t[i[-1]])))
+                total += run.t[i[-1]] - run.t[i[0]]
+    if not max_seconds or total <= max_seconds:
+        return pieces, []
+    windows = []
+    for a, b in pieces:
+        n = max(1, int(np.ceil((b - a) / max_seconds - 1e-9)))
+        for k in range(n):
+            lo, hi = a + k * (b - a) / n, a + (k + 1) * (b - a) / n
+            sel = (run.t >= lo) & (run.t <= hi) & usable
+            windows.append((float(np.var(run.delta[sel])) if sel.any() else 0.0, lo, hi))
+    kept, used = [], 0.0
+    for _, lo, hi in sorted(windows, reverse=True):   # whole windows, the liveliest first
+        if used + (hi - lo) <= max_seconds * (1 + 1e-9):
+            kept.append((lo, hi))
+            used += hi - lo
+    kept.sort()
+    where = ', '.join(f'{lo:.1f}-{hi:.1f}' for lo, hi in kept)
+    return kept, [f'fitted {used:.1f} s of {total:.1f} s (the stretch with the most motion: '
+                  f'{where} s); --max-seconds or --from/--to fit more or another']
+
+
+def identify_stretch(run, parts, estimated, recorded, sets, tyre_model, lam=0.0,
+                     usable=None):
     """Fit ``estimated`` to the stretches ``parts`` [(t0, t1)] together (parameters shared)."""
+    usable = finite_samples(run) if usable is None else usable
     recs, sources = [], set()
     for t0, t1 in parts:
-        sel = (run.t >= t0) & (run.t <= t1)
+        sel = (run.t >= t0) & (run.t <= t1) & usable
         torque, source = torque_input(run, sel)
         sources.add(source)
         recs.append(ident.Stretch(t=run.t[sel], y=run.y[sel], delta=run.delta[sel],
@@ -171,22 +222,40 @@ def segment_dict(parts, fit, source, others) -> dict:
     return _finite(d)
 
 
+def _num(x, spec: str) -> str:
+    """A figure as text; '-' for one that does not exist (None: NaN in the JSON)."""
+    return '-' if x is None else format(x, spec)
+
+
+def _nan(x):
+    """The same structure with None (NaN in the JSON) back as NaN, which formats as 'nan'."""
+    if isinstance(x, dict):
+        return {k: _nan(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_nan(v) for v in x]
+    return math.nan if x is None else x
+
+
 def text(d: dict) -> str:
+    """The segment's fit as text (a figure that does not exist prints as '-' or nan)."""
+    estimates, d = d['estimates'], _nan(d)
+    d['estimates'] = estimates
     parts = ', '.join(f'{a:.3f}-{b:.3f}' for a, b in d['parts'])
     shared = f' (segments {parts} s fitted together)' if len(d['parts']) > 1 else ''
     lines = [f'{d["t_start"]:.3f}-{d["t_end"]:.3f} s{shared}, {d["tyre_model"]} tyre, torque '
              f'from {d["torque_from"]}:']
     for n, e in d['estimates'].items():
-        rse = e['stderr'] / e['value'] if e['value'] else math.nan
-        lines.append(f'  {n:<6} = {e["value"]:.6g} +/- {e["stderr"]:.3g} ({100 * rse:.2f}%), '
-                     f'95% [{e["ci95"][0]:.6g}, {e["ci95"][1]:.6g}]')
+        rse = e['stderr'] / e['value'] if e['value'] and e['stderr'] is not None else None
+        lines.append(f'  {n:<6} = {_num(e["value"], ".6g")} +/- {_num(e["stderr"], ".3g")} '
+                     f'({_num(rse and 100 * rse, ".2f")}%), 95% [{_num(e["ci95"][0], ".6g")}, '
+                     f'{_num(e["ci95"][1], ".6g")}]')
     fixed = ', '.join(f'{n}={v:g} ({d["fixed_from"].get(n, "")})' for n, v in d['fixed'].items())
     lines.append(f'  fixed: {fixed}')
     c = d['correlation']
     if len(c['names']) > 1:
         lines.append('  correlation: ' + '; '.join(
             f'{a}-{b} {c["matrix"][i][j]:+.3f}' for i, a in enumerate(c['names'])
-            for j, b in enumerate(c['names']) if j > i and c['matrix'][i][j] is not None))
+            for j, b in enumerate(c['names']) if j > i and not math.isnan(c['matrix'][i][j])))
     r = d['rms_residual']
     lines.append(f'  rms residual: delta {r["delta"]:.3g} rad, y {r["y"]:.3g} m')
     for m, f in d.get('tyre_models', {}).items():
@@ -204,15 +273,15 @@ def text(d: dict) -> str:
         c = d['derived'].get(key)
         if c is None:
             continue
-        if c['value'] is None:
+        if math.isnan(c['value']):
             lines.append(f'  {key}: no crossing in the search range')
-        elif c['ci95'][0] is None:
+        elif math.isnan(c['ci95'][0]):
             lines.append(f'  {key} = {c["value"]:.5g} {unit}')
         else:
             lines.append(f'  {key} = {c["value"]:.5g} {unit}, 95% [{c["ci95"][0]:.5g}, '
                          f'{c["ci95"][1]:.5g}]')
     lt = d['derived']['lambda_tuned']
-    if lt['value'] is not None:
+    if not math.isnan(lt['value']):
         lines.append(f'  damping for {lt["factor"]:g} x critical (shimmy analyze tune '
                      f'--factor {lt["factor"]:g}): lambda = {lt["value"]:.5g}, 95% '
                      f'[{lt["ci95"][0]:.5g}, {lt["ci95"][1]:.5g}]')
@@ -232,6 +301,11 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument('--from', dest='t_from', type=float, help='start of the stretch [s]')
     ap.add_argument('--to', dest='t_to', type=float, help='end of the stretch [s]')
     ap.add_argument('--segment', type=int, help="one of the report's segments (1, 2, ...)")
+    ap.add_argument('--max-seconds', type=float, default=MAX_FIT_S, metavar='S',
+                    help=f'fit at most S seconds of each stretch, those with the most motion '
+                         f'(default {MAX_FIT_S:g}; 0 = all of it)')
+    ap.add_argument('--channel', type=int, metavar='ID',
+                    help='the MCAP channel of the states, where several carry the topic')
     ap.add_argument('--topic', default=names.JOINT_STATES.name,
                     help=f'{names.JOINT_STATES.type} topic')
     ap.add_argument('--joints', default=','.join(names.JOINTS), metavar='LATERAL,STEER',
@@ -254,21 +328,31 @@ def _read(a) -> tuple:
     joints = tuple(j.strip() for j in a.joints.split(','))
     if len(joints) != 2:
         raise ValueError(f'--joints {a.joints}: expected LATERAL,STEER')
-    return estimated, sets, load_run(a.file, topic=a.topic, joints=joints)
+    return estimated, sets, load_run(a.file, topic=a.topic, joints=joints, channel=a.channel)
 
 
 def _fit_all(run, a, estimated, sets) -> tuple:
     """Fit every stretch: (its JSON dicts, the fits); a stretch that cannot be fitted is said."""
+    usable = finite_samples(run)
+    dropped = int(len(run.t) - np.count_nonzero(usable))
     dicts, fits = [], []
     for parts, recorded, lam in _stretches(run, a):
-        try:
-            fs, best, source = identify_stretch(run, parts, estimated, recorded, sets,
-                                                a.tyre_model, lam)
-        except ValueError as exc:
-            print(f'shimmy identify: {parts[0][0]:.3f}-{parts[-1][1]:.3f} s: {exc}',
-                  file=sys.stderr)
+        where = f'{parts[0][0]:.3f}-{parts[-1][1]:.3f} s'
+        fit_parts, notes = fitted_parts(run, parts, usable, a.max_seconds)
+        if not fit_parts:
+            print(f'shimmy identify: {where}: no stretch of {MIN_PIECE_SAMPLES} finite samples '
+                  'between gaps to fit', file=sys.stderr)
             continue
-        dicts.append(segment_dict(parts, fs[best], source, fs if len(fs) > 1 else None))
+        try:
+            fs, best, source = identify_stretch(run, fit_parts, estimated, recorded, sets,
+                                                a.tyre_model, lam, usable)
+        except ValueError as exc:
+            print(f'shimmy identify: {where}: {exc}', file=sys.stderr)
+            continue
+        if dropped:
+            notes.append(f'{dropped} non-finite samples (NaN or inf) of the recording left out')
+        fs[best].warnings = notes + fs[best].warnings
+        dicts.append(segment_dict(fit_parts, fs[best], source, fs if len(fs) > 1 else None))
         fits.append(fs[best])
     return dicts, fits
 
@@ -280,7 +364,7 @@ def main(argv=None) -> int:
     except (UnusableFile, OSError, ValueError) as exc:
         print(f'shimmy identify: {a.file}: {exc}', file=sys.stderr)
         return 2
-    damaged = say_damage('identify', a.file, run.damage, run.first_log_ns)
+    damaged = say_problems('identify', a.file, run)
     if len(run.t) < 10:
         joints = ', '.join(j.strip() for j in a.joints.split(','))
         print(f'shimmy identify: {a.file}: {len(run.t)} states of joints {joints} on '

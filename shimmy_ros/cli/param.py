@@ -180,6 +180,13 @@ def set_parameters(args, node, client) -> int:
         return 1
     pairs = list(zip(pv[::2], pv[1::2]))
     msgs = [ParameterMsg(name=n, value=get_parameter_value(string_value=v)) for n, v in pairs]
+    for (name, text), msg in zip(pairs, msgs):
+        why = unsendable(msg.value)
+        if why:   # rclpy would fail to serialize it (ros2 param shows a traceback here)
+            kind = _declared_type(node, client, name)
+            print(f'Setting parameter failed: cannot set {name} to {text}: '
+                  f'{f"not {_a(kind)} ({why})" if kind else why}', file=sys.stderr)
+            return 1
     resp = _wait(node, client.set_parameters(msgs))
     if resp is None:
         print('Setting parameter failed: no response from the node', file=sys.stderr)
@@ -193,6 +200,36 @@ def set_parameters(args, node, client) -> int:
             msg = f'{name}: {msg}'
         print(msg, file=sys.stdout if ok else sys.stderr)
     return 0
+
+
+_INT64 = (-2 ** 63, 2 ** 63 - 1)
+
+
+def unsendable(pv) -> str:
+    """Say why a ParameterValue made from YAML cannot be sent ('' if it can)."""
+    if pv.type == ParameterType.PARAMETER_INTEGER and \
+            not _INT64[0] <= pv.integer_value <= _INT64[1]:
+        return f'{pv.integer_value} is outside the 64-bit integer range'
+    if pv.type == ParameterType.PARAMETER_INTEGER_ARRAY and \
+            any(not _INT64[0] <= v <= _INT64[1] for v in pv.integer_array_value):
+        return 'an element is outside the 64-bit integer range'
+    if pv.type == ParameterType.PARAMETER_STRING and not isinstance(pv.string_value, str):
+        kind = type(pv.string_value)
+        what = {dict: 'a YAML mapping', bytes: 'binary data'}.get(kind, f'a {kind.__name__}')
+        return f'{what} is not a parameter value'
+    return ''
+
+
+def _a(noun: str) -> str:
+    return ('an ' if noun[:1] in 'aeiou' else 'a ') + noun
+
+
+def _declared_type(node, client, name: str) -> str:
+    """The declared type of parameter ``name`` of the node ('' when it cannot be had)."""
+    resp = _wait(node, client.describe_parameters([name]), timeout=3.0)
+    if resp is None or not resp.descriptors or resp.descriptors[0].type == 0:
+        return ''
+    return _TYPE_STRING.get(resp.descriptors[0].type, '')
 
 
 def describe_parameters(args, node, client) -> int:

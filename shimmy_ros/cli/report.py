@@ -27,8 +27,8 @@ import json
 import sys
 
 from shimmy_ros.recording.bag import bag_info, info_text, UnusableFile
-from shimmy_ros.recording.report import (lost_text, recorded_loop_lines, report_dict, segments,
-                                         table_text)
+from shimmy_ros.recording.report import (assumed_text, lost_text, recorded_loop_lines,
+                                         report_dict, segments, table_text)
 from shimmy_ros.recording.run import load_run
 
 
@@ -41,6 +41,14 @@ def say_damage(command: str, path, damage, first_ns) -> bool:
     return damage.damaged
 
 
+def say_problems(command: str, path, run) -> bool:
+    """say_damage, and a line for each thing of the run that could not be read; True if any."""
+    damaged = say_damage(command, path, run.damage, run.first_log_ns)
+    for line in run.problems:
+        print(f'shimmy {command}: {path}: {line}', file=sys.stderr)
+    return damaged or bool(run.problems)
+
+
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     ap = argparse.ArgumentParser(prog='shimmy report',
@@ -48,13 +56,15 @@ def main(argv=None) -> int:
     ap.add_argument('file')
     ap.add_argument('--json', action='store_true', help='machine-readable output on stdout')
     ap.add_argument('--plot', metavar='FILE.png', help='draw y and delta with the segments')
+    ap.add_argument('--channel', type=int, metavar='ID',
+                    help='the MCAP channel of the states, where several carry joint_states')
     a = ap.parse_args(argv)
     try:
-        run = load_run(a.file)
+        run = load_run(a.file, channel=a.channel)
     except (UnusableFile, OSError, ValueError) as exc:
         print(f'shimmy report: {a.file}: {exc}', file=sys.stderr)
         return 2
-    damaged = say_damage('report', a.file, run.damage, run.first_log_ns)
+    damaged = say_problems('report', a.file, run)
     if len(run.t) == 0:
         print(f'shimmy report: {a.file}: no joint_states in this recording: nothing to '
               'report', file=sys.stderr)
@@ -78,6 +88,8 @@ def print_report(path, run, segs) -> None:
     print(f'{path}{note}: {len(run.t)} joint states, {len(run.changes)} parameter '
           f'changes, {len(segs)} segments')
     print(table_text(segs))
+    if assumed_text(run):
+        print(assumed_text(run))
     print('\n'.join(recorded_loop_lines(run.loop)))
     if lost_text(run.lost, run.states_before_first):
         print(lost_text(run.lost, run.states_before_first))

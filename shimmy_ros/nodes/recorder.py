@@ -56,7 +56,7 @@ STOPPED_LINE = 'shimmy recorder: stopped:'
 class RecorderNode(Node):
     def __init__(self, node_name: str = names.RECORDER, **kwargs):
         super().__init__(node_name, **kwargs)
-        self.values = declare_from_table(self, names.RECORDER)
+        self.values = declare_from_table(self, names.RECORDER, self._on_params_changed)
         out = self.values['output']
         path = default_output() if not out else unique_path(Path(out))
         if out and str(path) != out:
@@ -87,6 +87,13 @@ class RecorderNode(Node):
         self.all_matched = False
         self._match_timer = self.create_timer(0.05, self._on_match_timer, clock=steady)
         self.get_logger().info(f'recording {len(self.values["topics"])} topics to {path}')
+
+    def _on_params_changed(self, changed: dict) -> None:
+        """flush_period applies to the next flush (the rest is read-only)."""
+        self.values.update(changed)
+        if 'flush_period' in changed:
+            with self._write_lock:
+                self.writer.flush_period = float(changed['flush_period'])
 
     # ---------------------------------------------------------------- subscriptions
     def _subscribe(self, topic: str, msg_type, qos: QoSProfile) -> None:

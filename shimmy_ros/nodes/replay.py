@@ -64,7 +64,9 @@ class ReplayNode(Node):
         if not self.path:
             raise SystemExit('replay: parameter file is empty (-p file:=run.mcap)')
         self.publishers_by_topic = {}
+        self.unplayable = {}     #: topic -> why it is not replayed
         self.preloaded = None
+        self.skipped = 0         #: messages of topics that are not replayed
         self.published = 0
         #: delay of each publish behind its due time [s] (constant memory for any length)
         self.lateness = LatencyStats(window=False)
@@ -85,39 +87,63 @@ class ReplayNode(Node):
         """
         Create a publisher for every selected channel; keep the messages if few enough.
 
-        One pass over the file. Up to PRELOAD_MAX messages are kept in memory, so playback
-        never waits for a chunk to be decompressed; a longer file is streamed again at each
-        loop from a read-ahead thread.
+        One pass over the file. Up to PRELOAD_MAX messages are kept in memory, in log-time
+        order (MCAP does not require a file to be in it; ros2 bag play replays in it), so
+        playback never waits for a chunk to be decompressed; a longer file is streamed again
+        at each loop from a read-ahead thread, in log-time order through the file's index.
         """
         contents = BagContents()
-        kept = []
-        first = None
+        kept, first, latest, self.in_order = [], None, None, True
         try:
             for m in read_messages(self.path, contents=contents):
                 first = m.log_time if first is None else min(first, m.log_time)
+                if latest is not None and m.log_time < latest:
+                    self.in_order = False
+                latest = m.log_time if latest is None else max(latest, m.log_time)
                 if kept is not None and self._selected(m.topic):
                     kept.append((m.log_time, m.topic, m.data))
                     if len(kept) > PRELOAD_MAX:
                         kept = None
         except UnusableFile as exc:
             raise SystemExit(f'shimmy replay: {self.path}: {exc}') from None
-        self.preloaded = kept
         self.damage = contents.damage
         for line in contents.damage.lines(first):
             self.get_logger().warning(f'{self.path}: {line}')
-        schemas = contents.schemas
+        self._make_publishers(contents)
+        if kept is not None:
+            self.preloaded = [r for r in kept if r[1] in self.publishers_by_topic]
+            self.preloaded.sort(key=lambda r: r[0])   # stable: file order among equal times
+            self.skipped = len(kept) - len(self.preloaded)
+        elif not self.in_order and not contents.complete:
+            self.get_logger().warning(
+                f'{self.path} is not in log-time order, has no index (unfinished) and holds '
+                f'more than {PRELOAD_MAX} messages: replayed in file order')
+        self.get_logger().info(f'replaying {len(self.publishers_by_topic)} topics of {self.path}')
+
+    def _make_publishers(self, contents: BagContents) -> None:
+        """A publisher per selected topic whose type can be had; the others are named."""
         for ch in contents.channels.values():
             if not self._selected(ch.topic) or ch.topic in self.publishers_by_topic:
                 continue
-            schema = schemas.get(ch.schema_id)
+            schema = contents.schemas.get(ch.schema_id)
+            if schema is None:
+                self._unplayable(ch.topic, 'its channel has no schema, so no type')
+                continue
             try:
                 msg_type = import_message_type(schema.name)
             except (AttributeError, ImportError, ValueError) as exc:
-                self.get_logger().warning(f'skipping {ch.topic}: no type {schema.name!r} ({exc})')
+                self._unplayable(ch.topic, f'no type {schema.name!r} here ({exc})')
+                continue
+            if ch.message_encoding != 'cdr':
+                self._unplayable(ch.topic, f'its messages are {ch.message_encoding!r}, not cdr')
                 continue
             qos = qos_from_recorded(parse_qos_yaml(ch.metadata.get('offered_qos_profiles', '')))
             self.publishers_by_topic[ch.topic] = self.create_publisher(msg_type, ch.topic, qos)
-        self.get_logger().info(f'replaying {len(self.publishers_by_topic)} topics of {self.path}')
+
+    def _unplayable(self, topic: str, why: str) -> None:
+        if topic not in self.unplayable:
+            self.unplayable[topic] = why
+            self.get_logger().warning(f'not replaying {topic}: {why}')
 
     def _run(self) -> None:
         time.sleep(self.values['delay'])  # let discovery match the subscribers
@@ -134,7 +160,15 @@ class ReplayNode(Node):
         if self.preloaded is not None:
             yield from self.preloaded
             return
-        for m in read_messages(self.path, topics=set(self.publishers_by_topic)):
+        topics = set(self.publishers_by_topic)
+        if not self.in_order and self.damage.finished:   # through the index, in log-time order
+            from mcap.reader import make_reader
+            with open(self.path, 'rb') as fh:
+                for _, ch, m in make_reader(fh).iter_messages(topics=topics,
+                                                              log_time_order=True):
+                    yield m.log_time, ch.topic, m.data
+            return
+        for m in read_messages(self.path, topics=topics):
             yield m.log_time, m.topic, m.data
 
     def _read_ahead(self, out: queue.Queue) -> None:
@@ -180,11 +214,13 @@ class ReplayNode(Node):
 
     def summary(self) -> str:
         late = self.lateness
+        left = f'; {self.skipped} messages of {", ".join(sorted(self.unplayable))} not ' \
+            'replayed (no type)' if self.unplayable else ''
         if late.count == 0:
-            return f'replayed 0 messages of {self.path}'
+            return f'replayed 0 messages of {self.path}{left}'
         return (f'replayed {self.published} messages of {self.path} in {self.loops} pass(es); '
                 f'publish behind schedule: median {1e3 * late.percentile(50):.3f} ms, p99 '
-                f'{1e3 * late.percentile(99):.3f} ms, max {1e3 * late.max:.1f} ms')
+                f'{1e3 * late.percentile(99):.3f} ms, max {1e3 * late.max:.1f} ms{left}')
 
     def stop(self) -> None:
         self._stop.set()

@@ -88,6 +88,10 @@ def declare_from_table(node, kind: str,
 
     def validate(parameters: List[Parameter]) -> SetParametersResult:
         for prm in parameters:
+            if not prm.name:   # rclpy would create a parameter named '' (undeclared names
+                reason = "a parameter needs a name: '' is not one"   # are refused by rclpy)
+                node.get_logger().warning(f'rejected a parameter named {prm.name!r}: {reason}')
+                return SetParametersResult(successful=False, reason=reason)
             if prm.name not in names:
                 continue
             reason = table.validate(prm.name, prm.value, kind)

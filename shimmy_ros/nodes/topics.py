@@ -30,8 +30,18 @@ from shimmy_ros.nodes.qos import PUBLISHED, record_qos, RECORDED
 
 @lru_cache(maxsize=None)
 def import_message_type(type_name: str):
-    """Import the Python class of 'pkg/msg/Type' (or 'pkg/srv/Type')."""
-    pkg, ns, name = type_name.split('/')
+    """
+    Import the Python class of 'pkg/msg/Type' (or 'pkg/srv/Type').
+
+    ROS 1's 'pkg/Type' (as some writers name schemas) means 'pkg/msg/Type'. ValueError for a
+    name of neither form, ImportError or AttributeError where the type is not installed.
+    """
+    parts = type_name.split('/')
+    if len(parts) == 2:
+        parts.insert(1, 'msg')
+    if len(parts) != 3 or not all(parts):
+        raise ValueError(f'{type_name!r} is no message type name (pkg/msg/Type)')
+    pkg, ns, name = parts
     return getattr(importlib.import_module(f'{pkg}.{ns}'), name)
 
 

@@ -468,6 +468,23 @@ def _estimates(names, theta, cp: np.ndarray) -> tuple:
     return estimates, warnings, corr
 
 
+def _check_moved(problem: _Joint, best, starts: list) -> None:
+    """
+    Refuse a fit that never left its start: its figures would be the start, with no error.
+
+    That is a fit whose residuals do not depend on a parameter at all (its Jacobian column is
+    zero: no finite residual moves with it), or that ended exactly where it began.
+    """
+    r, J = problem.residuals_and_jacobian(best.x)
+    n_p = problem.n_p
+    dead = [problem.names[i] for i in range(n_p) if not np.any(J[:, i])]
+    if dead or not np.all(np.isfinite(r)):
+        raise ValueError(f'the fit cannot move from its start: the residuals do not depend on '
+                         f'{", ".join(dead) or "the parameters"} (no finite sample to fit?)')
+    if n_p and any(np.array_equal(best.x[:n_p], problem.theta0(s)[:n_p]) for s in starts):
+        raise ValueError('the fit did not move from its start: no estimate')
+
+
 def _result(problem: _Joint, best, w, names, fixed: dict, tyre_model: str) -> Fit:
     """Make the Fit at the optimum: estimates with their intervals, residuals, what follows."""
     theta = best.x
@@ -517,8 +534,10 @@ def fit(rec, names, fixed: dict, tyre_model: str = 'relaxed',
     longest = max(range(len(recs)), key=lambda i: recs[i].t[-1] - recs[i].t[0])
     starts = starts or _starts(fine.parts[longest], {**defaults, **fixed}, recs[longest],
                                lam=lam)
-    tried = _search_starts(_Solver(coarse, lo, hi), [{**defaults, **s} for s in starts])
+    starts = [{**defaults, **s} for s in starts]
+    tried = _search_starts(_Solver(coarse, lo, hi), starts)
     best, w = _refine(tried, _Solver(coarse, lo, hi), _Solver(fine, lo, hi))
+    _check_moved(fine, best, starts)
     return _result(fine, best, w, names, fixed, tyre_model)
 
 

@@ -297,13 +297,15 @@ class SequenceGaps:
 
     Each DDS writer counts 1, 2, 3, ... and the recorder stores the number.
 
-    Counted only on topics with one publisher (their QoS list in the channel has one entry):
-    two publishers' numbers interleave. A number that goes back starts a new series (the
-    publisher restarted).
+    Counted per channel (two channels of one topic are two publishers, each with its own
+    count; other writers make one channel per publisher), and only on channels with one
+    publisher (their QoS list has one entry): two publishers' numbers interleave. A number
+    that goes back starts a new series (the publisher restarted). ``lost`` sums a topic's
+    channels.
     """
 
     def __init__(self):
-        self.last: dict = {}
+        self.last: dict = {}      #: channel id -> the last sequence number seen
         self.lost: dict = {}
         #: {topic: publisher messages before the first one in the file} (the recorder
         #: matched that publisher after it had started sending)
@@ -320,12 +322,12 @@ class SequenceGaps:
             judged = self._judged[m.channel.id] = len(qos) <= 1 and not shared
         if not m.sequence or not judged:
             return
-        prev = self.last.get(m.topic)
+        prev = self.last.get(m.channel.id)
         if prev is None and m.topic not in self.before_first:
             self.before_first[m.topic] = m.sequence - 1
         if prev is not None and m.sequence > prev + 1:
             self.lost[m.topic] = self.lost.get(m.topic, 0) + m.sequence - prev - 1
-        self.last[m.topic] = m.sequence
+        self.last[m.channel.id] = m.sequence
 
 
 @dataclass
@@ -347,26 +349,26 @@ def read_messages(path, topics: Optional[set] = None,
     """
     contents = contents if contents is not None else BagContents()
     from mcap.records import Header
+    damage, channels, schemas = contents.damage, contents.channels, contents.schemas
     events = 0
-    for rec in read_records(path, contents.damage):
-        if isinstance(rec, Header):
-            contents.profile = rec.profile
-        elif isinstance(rec, Schema):
-            contents.schemas[rec.id] = rec
-        elif isinstance(rec, Channel):
-            contents.channels[rec.id] = rec
-        elif isinstance(rec, Metadata):
-            contents.metadata.append(rec)
-        elif isinstance(rec, Message):
-            ch = contents.channels.get(rec.channel_id)
+    for rec in read_records(path, damage):
+        if type(rec) is Message:   # the bulk: checked first
+            ch = channels.get(rec.channel_id)
             if ch is None or (topics is not None and ch.topic not in topics):
                 continue
-            schema = contents.schemas.get(ch.schema_id)
-            skipped = contents.damage.events != events
-            events = contents.damage.events
+            schema = schemas.get(ch.schema_id)
+            skipped, events = damage.events != events, damage.events
             yield RecordedMessage(ch.topic, schema.name if schema else '', rec.log_time,
                                   rec.publish_time, rec.data, ch, schema, rec.sequence, skipped)
-    contents.complete = contents.damage.finished
+        elif isinstance(rec, Header):
+            contents.profile = rec.profile
+        elif isinstance(rec, Schema):
+            schemas[rec.id] = rec
+        elif isinstance(rec, Channel):
+            channels[rec.id] = rec
+        elif isinstance(rec, Metadata):
+            contents.metadata.append(rec)
+    contents.complete = damage.finished
 
 
 @dataclass
@@ -378,6 +380,7 @@ class TopicInfo:
     last_ns: int
     qos: list
     lost: int = 0   #: messages missing from the publisher's sequence (see SequenceGaps)
+    encoding: str = 'cdr'   #: the channel's message encoding (its first channel's)
 
     @property
     def rate_hz(self) -> float:
@@ -401,14 +404,16 @@ def bag_info(path) -> dict:
         if t is None:
             t = topics[m.topic] = TopicInfo(
                 m.topic, m.type, 0, m.log_time, m.log_time,
-                parse_qos_yaml(m.channel.metadata.get('offered_qos_profiles', '')))
+                parse_qos_yaml(m.channel.metadata.get('offered_qos_profiles', '')),
+                encoding=m.channel.message_encoding or 'unknown')
         t.count += 1
         t.first_ns = min(t.first_ns, m.log_time)
         t.last_ns = max(t.last_ns, m.log_time)
     for ch in contents.channels.values():  # topics without messages
         if ch.topic not in topics:
             sch = contents.schemas.get(ch.schema_id)
-            topics[ch.topic] = TopicInfo(ch.topic, sch.name if sch else '', 0, 0, 0, [])
+            topics[ch.topic] = TopicInfo(ch.topic, sch.name if sch else '', 0, 0, 0, [],
+                                         encoding=ch.message_encoding or 'unknown')
     for topic, lost in gaps.lost.items():
         topics[topic].lost = lost
     return {'path': str(path), 'size': os.path.getsize(path), 'profile': contents.profile,
@@ -439,7 +444,7 @@ def info_text(path, info: Optional[dict] = None) -> str:
     for i, t in enumerate(info['topics']):
         head = 'Topic information: ' if i == 0 else '                   '
         lines.append(f'{head}Topic: {t.topic} | Type: {t.type} | Count: {t.count} | '
-                     f'Rate: {t.rate_hz:.1f} Hz | Serialization Format: cdr' +
+                     f'Rate: {t.rate_hz:.1f} Hz | Serialization Format: {t.encoding}' +
                      (f' | Lost: {t.lost}' if t.lost else ''))
     lines.extend(f'Damaged:           {line}' for line in
                  info['damage'].lines(info['start_ns'] or None))

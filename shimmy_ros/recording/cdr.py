@@ -104,3 +104,110 @@ class JointStateWire:
         for off, values in zip(self.offsets, (position, velocity, effort)):
             self._doubles.pack_into(buf, off, *values)
         return bytes(buf)
+
+
+def _align(pos: int, n: int) -> int:
+    """Offset ``pos`` moved up to a multiple of ``n`` counted from the end of the header."""
+    return 4 + ((pos - 4 + n - 1) // n) * n
+
+
+def joint_state(data: bytes) -> tuple:
+    """
+    Read a serialized sensor_msgs/JointState: (stamp ns, names, position, velocity, effort).
+
+    Any writer's: either byte order, any names and array lengths. ValueError (with the reason)
+    if the bytes are cut short or do not hold one.
+    """
+    try:
+        end = '<' if data[1] & 1 else '>'
+        sec, nanosec = struct.unpack_from(end + 'iI', data, 4)
+        pos = 12
+        frame_len = struct.unpack_from(end + 'I', data, pos)[0]
+        pos = _align(pos + 4 + frame_len, 4)
+        count = struct.unpack_from(end + 'I', data, pos)[0]
+        pos += 4
+        if count > len(data):
+            raise ValueError(f'{count} names in {len(data)} bytes')
+        joint_names = []
+        for _ in range(count):
+            pos = _align(pos, 4)
+            n = struct.unpack_from(end + 'I', data, pos)[0]
+            pos += 4
+            if n == 0 or pos + n > len(data):
+                raise ValueError('a name runs past the end')
+            joint_names.append(data[pos:pos + n - 1].decode())
+            pos += n
+        arrays = []
+        for _ in range(3):
+            pos = _align(pos, 4)
+            n = struct.unpack_from(end + 'I', data, pos)[0]
+            pos += 4
+            if n:
+                pos = _align(pos, 8)
+                arrays.append(struct.unpack_from(f'{end}{n}d', data, pos))
+                pos += 8 * n
+            else:
+                arrays.append(())
+    except (struct.error, IndexError, UnicodeDecodeError) as exc:
+        raise ValueError(f'not a JointState ({len(data)} bytes): {exc}') from None
+    return (sec * 1_000_000_000 + nanosec, tuple(joint_names), *arrays)
+
+
+class JointStateReader:
+    """
+    :func:`joint_state` for a stream of messages, fast for the common case.
+
+    A recording's joint states nearly always share one layout (the same names and array
+    lengths): once one has been read, a message of the same length whose bytes up to the
+    arrays are the same, and whose array lengths are too, is read at the known offsets in one
+    unpack (~1 us instead of ~4).
+    """
+
+    def __init__(self):
+        self._layouts = {}   #: payload length -> (head end, head bytes, Struct, names, lengths)
+
+    def read(self, data: bytes) -> tuple:
+        layout = self._layouts.get(len(data))
+        if layout is not None and data[12:layout[0]] == layout[1]:
+            _, _, fields, joint_names, lengths = layout
+            sec, nanosec, *rest = fields.unpack_from(data, 4)
+            arrays, i = [], 0
+            for n in lengths:
+                if rest[i] != n:
+                    break
+                arrays.append(tuple(rest[i + 1:i + 1 + n]))
+                i += 1 + n
+            else:
+                return (sec * 1_000_000_000 + nanosec, joint_names, *arrays)
+        out = joint_state(data)
+        self._learn(data, out)
+        return out
+
+    def _learn(self, data: bytes, parsed: tuple) -> None:
+        """Keep the layout of a message read the slow way: the offsets of its arrays."""
+        try:
+            end = '<' if data[1] & 1 else '>'
+            pos = 12
+            frame_len = struct.unpack_from(end + 'I', data, pos)[0]
+            pos = _align(pos + 4 + frame_len, 4)
+            count = struct.unpack_from(end + 'I', data, pos)[0]
+            pos += 4
+            for _ in range(count):
+                pos = _align(pos, 4)
+                pos += 4 + struct.unpack_from(end + 'I', data, pos)[0]
+            head_end, fmt, at = pos, end + 'iI', 12   # at: where the format has got to
+            for values in parsed[2:]:
+                pos = _align(pos, 4)
+                fmt += (f'{pos - at}x' if pos > at else '') + 'I'
+                pos += 4
+                at = pos
+                if values:
+                    pos = _align(pos, 8)
+                    fmt += (f'{pos - at}x' if pos > at else '') + f'{len(values)}d'
+                    pos += 8 * len(values)
+                    at = pos
+            fields = struct.Struct(fmt)
+        except (struct.error, IndexError):
+            return
+        self._layouts[len(data)] = (head_end, data[12:head_end], fields, parsed[1],
+                                    tuple(len(v) for v in parsed[2:]))

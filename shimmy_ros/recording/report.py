@@ -31,8 +31,9 @@ from typing import Optional
 import numpy as np
 from shimmy_ros import names
 from shimmy_ros import params as table
+from shimmy_ros.physics import parameters as model_parameters
 from shimmy_ros.physics.model import shimmy_eigenvalue
-from shimmy_ros.physics.modes import GOOD_FIT, measure_shimmy
+from shimmy_ros.physics.modes import GOOD_FIT, measure
 from shimmy_ros.recording.run import changes_until, params_at, RunData
 
 #: the parameters a segment reports (the JSON keys of "parameters"): the plant's first, then
@@ -169,16 +170,23 @@ def segments(run: RunData) -> list:
         p = table.model_params(plant)
         pred = complex(shimmy_eigenvalue(p, lam))
         sel = (run.t >= t_start) & (run.t <= t_end)
-        mode = measure_shimmy(run.t[sel], run.delta[sel]) \
-            if (t_end - t_start) >= MIN_SEGMENT_S else None
+        if t_end - t_start >= MIN_SEGMENT_S:
+            mode, why = measure(run.t[sel], run.delta[sel])
+        else:
+            mode, why = None, f'{t_end - t_start:.3f} s is under the {MIN_SEGMENT_S:g} s measured'
         shown = {k: lam if k == 'lambda' else float(plant[k]) for k in REPORTED}
         measured = None if mode is None else {
             'growth': mode.growth, 'omega': mode.omega, 'quality': mode.quality, 'ok': mode.ok}
+        notes = [] if present else ['no steer_torque: controller gone, open loop']
+        if mode is None:
+            notes.append(f'not measured: {why}')
+        elif mode.dropped:
+            notes.append(f'{mode.dropped} non-finite samples of delta left out')
         out.append(Segment(
             t_start=float(t_start), t_end=float(t_end), parameters=shown, measured=measured,
             predicted={'re': pred.real, 'im': pred.imag},
             all_parameters={f'{n}/{k}': v for (n, k), v in sorted(values.items())},
-            note='' if present else 'no steer_torque: controller gone, open loop'))
+            note='; '.join(notes)))
     return out
 
 
@@ -190,10 +198,25 @@ def _torque_present(events: list, t: float) -> bool:
     return state
 
 
+def assumed_text(run: RunData) -> str:
+    """Say which model and loop parameters the recording lacks ('' when it has them all)."""
+    assumed = [name for name in run.assumed() if name.split('/')[1] in _SHOWN]
+    if not assumed:
+        return ''
+    return ('parameters not in the recording, the table\'s defaults assumed: ' +
+            ', '.join(assumed))
+
+
+#: the parameters whose absence from a recording the report names (those its model uses)
+_SHOWN = set(model_parameters.NAMES) | {'lambda', 'enabled'}
+
+
 def report_dict(path, run: RunData, segs: list) -> dict:
     """Build the JSON of ``shimmy report --json``."""
     return {'file': str(path), 'complete': run.complete, 'lost_messages': dict(run.lost),
             'states_before_first': run.states_before_first,
+            'assumed_parameters': [n for n in run.assumed() if n.split('/')[1] in _SHOWN],
+            'problems': list(run.problems),
             'control_loop': {k: run.loop[k] for k in LOOP_KEYS if k in run.loop},
             'segments': [{k: v for k, v in asdict(s).items() if k != 'all_parameters'}
                          for s in segs]}

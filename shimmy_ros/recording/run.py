@@ -26,16 +26,19 @@ rig's own node) or mcap_ros2 decoded it from a file.
 """
 from __future__ import annotations
 
+from array import array
 from dataclasses import dataclass, field
 import json
 import math
+import struct
+from types import SimpleNamespace
 from typing import Optional
 
 import numpy as np
 from shimmy_ros import names
 from shimmy_ros import params as table
 from shimmy_ros.recording.bag import BagContents, read_messages, SequenceGaps
-from shimmy_ros.recording.cdr import float64_value
+from shimmy_ros.recording.cdr import float64_value, JointStateReader
 from shimmy_ros.recording.salvage import Damage
 
 
@@ -74,6 +77,13 @@ class RunData:
     #: step that led to it (NaN where a state carries no effort)
     effort: np.ndarray = field(default_factory=lambda: np.zeros(0))
     topic: str = ''                            #: the joint_states topic read
+    #: what could not be read, in words (undecodable messages, channels without a schema)
+    problems: list = field(default_factory=list)
+
+    def assumed(self) -> list:
+        """The loop nodes' parameters the recording does not hold: table defaults are used."""
+        return [f'{node}/{row.name}' for (node, _), row in table.BY_NODE.items()
+                if node in names.LOOP_NODES and (node, row.name) not in self.initial]
 
 
 # ------------------------------------------------------------------------ parameter events
@@ -132,42 +142,89 @@ def changes_until(changes: list, t: float) -> int:
 
 # ------------------------------------------------------------------------ reading a file
 
+class _States:
+    """The joint states read from one channel, in arrays (a long run holds millions)."""
+
+    def __init__(self):
+        self.stamp = array('q')     #: [ns]
+        self.y = array('d')
+        self.delta = array('d')
+        self.log = array('q')       #: log time [ns]
+        self.effort = array('d')
+
+    def __len__(self) -> int:
+        return len(self.stamp)
+
+    def span(self) -> tuple:
+        return min(self.stamp), max(self.stamp)
+
+    def extend(self, other: '_States') -> None:
+        for name in ('stamp', 'y', 'delta', 'log', 'effort'):
+            getattr(self, name).extend(getattr(other, name))
+
+
 class _Decoder:
     """
     One pass over a recording: the states of two joints, torques, parameter events, loop reports.
 
     ``topic`` matches the states' topic by its full name, or a bare name by its last part in
     any namespace. A state whose names are empty is read by position (lateral first); one
-    without the joints is skipped.
+    without the joints is skipped. Messages are CDR (the JointStates read by
+    :func:`shimmy_ros.recording.cdr.joint_state`, the rest by mcap_ros2 from the file's
+    schema) or JSON; a message that cannot be decoded is left out and counted, and a channel
+    that cannot be decoded at all (no schema, an unknown encoding) is named in ``problems``.
     """
 
     def __init__(self, topic: str, joints):
         from mcap_ros2.decoder import DecoderFactory
-        self.topic, self.joints = topic, joints
+        self.topic, self.joints = topic, tuple(joints)
         self.factory = DecoderFactory()
         self.decoders = {}
         self.contents = BagContents()
         self.gaps = SequenceGaps()
-        self.rows = []        #: (stamp ns, y, delta, log time ns, effort)
-        self.torques = []     #: (log time ns, sequence, torque)
+        self.states = {}      #: channel id -> _States
+        self.torques = (array('q'), array('q'), array('d'))   #: log time, sequence, torque
         self.events = []      #: [ParameterEvent]
         self.loop = {}
         self.first_log = None
+        self.undecodable = {}   #: topic -> messages that could not be decoded
+        self.unreadable = {}    #: channel id -> why none of its messages can be decoded
+        self.kinds = {}         #: channel id -> what it carries (see _kind)
+        self.joint_states = JointStateReader()
 
     def read(self, path) -> '_Decoder':
         handlers = {names.JOINT_STATES.short: self._joint_state,
                     names.PARAMETER_EVENTS.short: self._parameter_event,
                     names.DIAGNOSTICS.short: self._diagnostics}
+        torque, kinds = names.STEER_TORQUE.short, self.kinds
         for m in read_messages(path, contents=self.contents):
             self.gaps.add(m)
-            self.first_log = m.log_time if self.first_log is None else \
-                min(self.first_log, m.log_time)
-            kind = self._kind(m.topic)
-            if kind == names.STEER_TORQUE.short:
-                self._torque(m)
-            elif kind in handlers:
-                handlers[kind](m, self._decode(m))
+            if self.first_log is None or m.log_time < self.first_log:
+                self.first_log = m.log_time
+            kind = kinds.get(m.channel.id)
+            if kind is None:
+                kind = kinds[m.channel.id] = self._kind(m.topic)
+            if not kind:
+                continue
+            try:
+                if kind == torque:
+                    self._torque(m)
+                elif kind in handlers:
+                    handlers[kind](m)
+            except _Unreadable as exc:
+                self.unreadable.setdefault(m.channel.id, [m.topic, str(exc), 0])[2] += 1
+            except (ValueError, TypeError, KeyError, AttributeError, IndexError,
+                    struct.error, UnicodeDecodeError):
+                self.undecodable[m.topic] = self.undecodable.get(m.topic, 0) + 1
         return self
+
+    def problems(self) -> list:
+        """What was left out, in words (one line each)."""
+        lines = [f'{n} messages on {topic} could not be decoded (cut short or malformed): left '
+                 'out' for topic, n in sorted(self.undecodable.items())]
+        for cid, (topic, why, count) in sorted(self.unreadable.items()):
+            lines.append(f'channel {cid} ({topic}): {why}: its {count} messages were left out')
+        return lines
 
     def _kind(self, topic: str) -> str:
         """Return what a recorded topic carries: the last part of its name ('' to skip it)."""
@@ -177,41 +234,87 @@ class _Decoder:
             return names.JOINT_STATES.short
         if short == names.JOINT_STATES.short:
             return ''   # another joint_states topic than the one asked for
-        return short
+        known = (names.STEER_TORQUE.short, names.PARAMETER_EVENTS.short, names.DIAGNOSTICS.short)
+        return short if short in known else ''   # the rest is not read
 
     def _decode(self, m):
+        """The message as an object with the fields of its type (CDR or JSON)."""
+        encoding = m.channel.message_encoding
+        if encoding == 'json':
+            return json.loads(m.data, object_hook=_json_fields)
+        if encoding != 'cdr':
+            raise _Unreadable(f'message encoding {encoding!r} is not one this reader knows '
+                              '(cdr, json)')
+        if m.schema is None or not m.schema.data:
+            raise _Unreadable('it has no schema, so its cdr cannot be decoded')
         dec = self.decoders.get(m.channel.id)
         if dec is None:
-            dec = self.decoders[m.channel.id] = self.factory.decoder_for('cdr', m.schema)
+            try:
+                dec = self.decoders[m.channel.id] = self.factory.decoder_for('cdr', m.schema)
+            except Exception as exc:  # noqa: BLE001 - any schema mcap_ros2 cannot read
+                raise _Unreadable(f'its schema {m.schema.name!r} cannot be read ({exc})') \
+                    from None
+        if dec is None:
+            raise _Unreadable(f'its schema encoding {m.schema.encoding!r} is not ros2msg')
         return dec(m.data)
 
     def _torque(self, m) -> None:
         try:
-            value = float64_value(m.data)
-        except ValueError:
+            value = float64_value(m.data) if m.channel.message_encoding == 'cdr' else \
+                float(self._decode(m).data)
+        except (ValueError, TypeError, AttributeError):
             value = math.nan
-        self.torques.append((m.log_time, m.sequence, value))
+        log, seq, torque = self.torques
+        log.append(m.log_time)
+        seq.append(m.sequence)
+        torque.append(value)
 
-    def _joint_state(self, m, msg) -> None:
-        names_in = list(msg.name)
+    def _joint_state(self, m) -> None:
+        if m.channel.message_encoding == 'cdr' and m.schema is not None and \
+                m.schema.name.replace('/msg/', '/') == 'sensor_msgs/JointState':
+            stamp, names_in, position, _, effort = self.joint_states.read(m.data)
+        else:
+            msg = self._decode(m)
+            stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            names_in, position, effort = tuple(msg.name), msg.position, msg.effort
         if names_in:
             if self.joints[0] not in names_in or self.joints[1] not in names_in:
                 return
             i, j = names_in.index(self.joints[0]), names_in.index(self.joints[1])
         else:
             i, j = 0, 1
-        if len(msg.position) > max(i, j):
-            effort = msg.effort[j] if len(msg.effort) > j else math.nan
-            self.rows.append((msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec,
-                              msg.position[i], msg.position[j], m.log_time, effort))
+        if len(position) > max(i, j):
+            st = self.states.get(m.channel.id)
+            if st is None:
+                st = self.states[m.channel.id] = _States()
+            st.stamp.append(int(stamp))
+            st.y.append(float(position[i]))
+            st.delta.append(float(position[j]))
+            st.log.append(m.log_time)
+            st.effort.append(float(effort[j]) if len(effort) > j else math.nan)
 
-    def _parameter_event(self, m, msg) -> None:
-        self.events.append(parameter_event(msg))
+    def _parameter_event(self, m) -> None:
+        self.events.append(parameter_event(self._decode(m)))
 
-    def _diagnostics(self, m, msg) -> None:
-        for status in msg.status:
+    def _diagnostics(self, m) -> None:
+        for status in self._decode(m).status:
             if status.name.endswith('control loop'):
                 self.loop = loop_values(status.values)
+
+
+class _Unreadable(Exception):
+    """None of a channel's messages can be decoded (no schema, unknown encoding)."""
+
+
+class _Fields(SimpleNamespace):
+    """A JSON object read as a message: its keys as attributes."""
+
+
+def _json_fields(obj: dict):
+    """A JSON message's object as a message object (Foxglove writes ``nsec`` for ``nanosec``)."""
+    if 'nsec' in obj and 'nanosec' not in obj:
+        obj = {**obj, 'nanosec': obj['nsec']}
+    return _Fields(**{str(k): v for k, v in obj.items()})
 
 
 def loop_values(key_values) -> dict:
@@ -250,44 +353,91 @@ def _parameter_history(run: RunData, metadata: list, events: list) -> None:
             run.changes.append(Change((e.stamp_ns - run.t0_ns) * 1e-9, e.node, e.changed))
 
 
-def _align(run: RunData, rows: list, torques: list, has_torque_topic: bool) -> None:
+def _chosen_states(d: _Decoder, channel: Optional[int]) -> Optional[_States]:
+    """
+    Return the states to read: the channel asked for, else the one channel that has any.
+
+    Channels one after the other in time (a publisher that came back) are read as one; two
+    at the same time are two publishers, perhaps two rigs, which one run cannot mix:
+    ValueError, saying how to choose.
+    """
+    chans = d.states
+    topic_of = {cid: d.contents.channels[cid].topic for cid in chans}
+    if channel is not None:
+        if channel not in chans:
+            have = ', '.join(f'{cid} ({topic_of[cid]})' for cid in sorted(chans)) or 'none'
+            raise ValueError(f'--channel {channel}: no joint states of {", ".join(d.joints)} '
+                             f'on it (channels with them: {have})')
+        return chans[channel]
+    if len(chans) <= 1:
+        return next(iter(chans.values()), None)
+    spans = sorted((st.span(), cid) for cid, st in chans.items())
+    if any(later[0][0] <= earlier[0][1] for earlier, later in zip(spans, spans[1:])):
+        which = ', '.join(f'{cid}: {len(chans[cid])} states' for _, cid in spans)
+        raise ValueError(f'{topic_of[spans[0][1]]} has {len(chans)} channels of joint states '
+                         f'at the same time ({which}): two publishers, perhaps two rigs, which '
+                         'one run cannot mix; choose one with --channel ID')
+    merged = _States()
+    for _, cid in spans:
+        merged.extend(chans[cid])
+    return merged
+
+
+def _align(run: RunData, st: _States, torques: tuple, has_torque_topic: bool) -> None:
     """
     Put the states in stamp order on the run's time base, and the torque arrivals onto it.
 
     Arrival (log) times go onto the states' time base through the states' own log times: the
-    same in real time and in lockstep, where stamps are simulated time.
+    same in real time and in lockstep, where stamps are simulated time. Times stay integer
+    nanoseconds until they are made relative (float64 holds 1.7e18 ns only to 256 ns).
     """
-    arr = np.array(sorted(rows), dtype=float)
-    run.t = (arr[:, 0] - run.t0_ns) * 1e-9
-    run.y, run.delta, run.effort = arr[:, 1], arr[:, 2], arr[:, 4]
+    stamp = np.frombuffer(st.stamp, dtype=np.int64)
+    order = np.argsort(stamp, kind='stable')
+    run.t0_ns = int(stamp[order[0]])
+    run.t = (stamp[order] - run.t0_ns) * 1e-9
+    run.y = np.frombuffer(st.y)[order]
+    run.delta = np.frombuffer(st.delta)[order]
+    run.effort = np.frombuffer(st.effort)[order]
     if not has_torque_topic:
         return
-    by_log = np.argsort(arr[:, 3], kind='stable')
-    torques = sorted(torques)
-    run.torque_t = np.interp(np.array([t for t, _, _ in torques], dtype=float),
-                             arr[by_log, 3], run.t[by_log])
-    run.torque_seq = np.array([q for _, q, _ in torques], dtype=float)
-    run.torque_value = np.array([v for _, _, v in torques], dtype=float)
+    log = np.frombuffer(st.log, dtype=np.int64)[order]
+    by_log = np.argsort(log, kind='stable')
+    log_times, sequences, values = torques
+    t_log = np.frombuffer(log_times, dtype=np.int64)
+    seq, value = np.frombuffer(sequences, dtype=np.int64), np.frombuffer(values)
+    by_arrival = np.argsort(t_log, kind='stable')
+    ref = int(log[by_log[0]])
+    run.torque_t = np.interp((t_log[by_arrival] - ref).astype(float),
+                             (log[by_log] - ref).astype(float), run.t[by_log])
+    run.torque_seq = seq[by_arrival].astype(float)
+    run.torque_value = value[by_arrival]
 
 
-def load_run(path, topic: str = names.JOINT_STATES.name, joints=names.JOINTS) -> RunData:
+def load_run(path, topic: str = names.JOINT_STATES.name, joints=names.JOINTS,
+             channel: Optional[int] = None) -> RunData:
     """
     Read a recorded run: the states of ``joints`` (lateral, steer) on ``topic``, and more.
 
-    ``topic`` matches the recorded topic's full name or its last part.
+    ``topic`` matches the recorded topic's full name or its last part; ``channel`` picks one
+    of several channels that carry it (ValueError, saying so, when they overlap and none is
+    picked). What could not be decoded is in ``problems``.
     """
     d = _Decoder(topic, joints).read(path)
     run = RunData(complete=d.contents.complete, loop=d.loop, lost=dict(d.gaps.lost),
-                  damage=d.contents.damage, first_log_ns=d.first_log)
+                  damage=d.contents.damage, first_log_ns=d.first_log, problems=d.problems())
     run.states_before_first = next((n for t, n in d.gaps.before_first.items()
                                     if t.rsplit('/', 1)[-1] == names.JOINT_STATES.short), 0)
+    states = _chosen_states(d, channel)
+    if states is not None and len(states) > 1 and min(states.stamp) == max(states.stamp):
+        raise ValueError(f'its {len(states)} joint states are all stamped '
+                         f'{states.stamp[0] * 1e-9:.9f} s: their stamps give no time base')
     # times from the first state: stamps and parameter events share the plant's clock (the
     # wall clock in real time, simulated time from 0 in lockstep); log times are wall
-    run.t0_ns = min(r[0] for r in d.rows) if d.rows else (d.first_log or 0)
+    run.t0_ns = min(states.stamp) if states else (d.first_log or 0)
     _parameter_history(run, d.contents.metadata, d.events)
-    if d.rows:
+    if states:
         run.topic = topic
         has_torque = any(ch.topic.rsplit('/', 1)[-1] == names.STEER_TORQUE.short
                          for ch in d.contents.channels.values())
-        _align(run, d.rows, d.torques, has_torque)
+        _align(run, states, d.torques, has_torque)
     return run

@@ -48,6 +48,8 @@ from mcap.records import (Channel, Chunk, DataEnd, Footer, Header, Message, Mess
 
 MAGIC = b'\x89MCAP0\r\n'
 _U64 = struct.Struct('<Q')
+#: a Message record's fixed fields: channel id, sequence, log time, publish time
+_MESSAGE_HEAD = struct.Struct('<HIQQ')
 _KNOWN = {int(op) for op in Opcode}
 _READERS = {Opcode.HEADER: Header, Opcode.SCHEMA: Schema, Opcode.CHANNEL: Channel,
             Opcode.METADATA: Metadata,
@@ -87,10 +89,8 @@ class Damage:
         return bool(self.skipped or self.cut_at is not None or self.resynced or
                     self.unknown_channel_messages or self.notes)
 
-    @property
-    def events(self) -> int:
-        """Grows whenever something is skipped (readers reset per-message tracking)."""
-        return len(self.skipped) + len(self.resynced) + self.unknown_channel_messages
+    #: grows whenever something is skipped (readers reset per-message tracking)
+    events: int = 0
 
     def lines(self, first_log_ns: Optional[int] = None) -> list:
         out = []
@@ -221,7 +221,16 @@ def _chunk_records(chunk: Chunk) -> list:
         end = pos + 9 + length
         if end > n:
             raise ValueError('bad record length inside the chunk')
-        cls = {Opcode.SCHEMA: Schema, Opcode.CHANNEL: Channel, Opcode.MESSAGE: Message}.get(op)
+        if op == Opcode.MESSAGE:   # the bulk of a file: read directly, 2-3x faster
+            if end - pos < 9 + 22:
+                raise ValueError('a malformed Message record')
+            channel_id, sequence, log_time, publish_time = _MESSAGE_HEAD.unpack_from(raw, pos + 9)
+            out.append(Message(channel_id=channel_id, log_time=log_time,
+                               data=raw[pos + 9 + 22:end], publish_time=publish_time,
+                               sequence=sequence))
+            pos = end
+            continue
+        cls = {Opcode.SCHEMA: Schema, Opcode.CHANNEL: Channel}.get(op)
         if cls is not None:
             try:
                 out.append(_parse(cls, raw[pos + 9:end]))
@@ -333,6 +342,7 @@ class _Walker:
             self.damage.cut_at = pos
         else:
             self.damage.resynced.append((pos, nxt))
+            self.damage.events += 1
         return nxt
 
     def _chunk(self, pos: int) -> Iterator[object]:
@@ -351,6 +361,7 @@ class _Walker:
                                              chunk.message_start_time if chunk else 0,
                                              chunk.message_end_time if chunk else 0)
             damage.skipped.append(self.pending_skip)
+            damage.events += 1
             return
         for rec in records:
             if isinstance(rec, Channel):
@@ -358,6 +369,7 @@ class _Walker:
             elif isinstance(rec, Message):
                 if rec.channel_id not in self.known_channels:
                     damage.unknown_channel_messages += 1
+                    damage.events += 1
                     continue
                 damage.last_log_ns = rec.log_time if damage.last_log_ns is None \
                     else max(damage.last_log_ns, rec.log_time)
