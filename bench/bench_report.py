@@ -27,7 +27,6 @@ targets: report and identify under 60 s and 1 GB for 1000 s.
 """
 import argparse
 import json
-import os
 from pathlib import Path
 import resource
 import subprocess
@@ -46,7 +45,7 @@ T0_NS = 1_700_000_000_000_000_000
 
 
 def write_recording(path: Path, seconds: float) -> None:
-    """A recording of `seconds` of a marginal rig, laid out as the recorder writes one."""
+    """Write a recording of `seconds` of a marginal rig, laid out as the recorder writes one."""
     p = ShimmyParams(k=K_MARGINAL)
     t, x = simulate(p, seconds, dt=1e-3, delta0=0.01)
     wire = JointStateWire(names.JOINTS)

@@ -56,5 +56,6 @@
     rate: 1.0  # Speed factor on the recorded log time
     loop: false  # Start again at the end
     start_offset: 0.0  # Skip this much of the start of the file [s]
+    max_gap: 10.0  # A silence in the recording longer than this is cut to it (said in the log); 0 = every silence as recorded [s]
     delay: 1.0  # Wait this long after creating the publishers (discovery) before the first message [s]
     topics: ['*']  # Topics to republish, as fnmatch patterns (['*'] = all recorded topics)

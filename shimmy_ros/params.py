@@ -180,6 +180,9 @@ TABLE: tuple[Param, ...] = (
     Param('loop', 'replay', False, '', 'Start again at the end'),
     Param('start_offset', 'replay', 0.0, 's', 'Skip this much of the start of the file',
           0.0, 1e6),
+    Param('max_gap', 'replay', 10.0, 's',
+          'A silence in the recording longer than this is cut to it (said in the log); '
+          '0 = every silence as recorded', 0.0, 1e9),
     Param('delay', 'replay', 1.0, 's',
           'Wait this long after creating the publishers (discovery) before the first message',
           0.0, 60.0, read_only=True),

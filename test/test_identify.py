@@ -25,30 +25,13 @@ import sys
 
 import numpy as np
 import pytest
+from recordings import simulate_run
 from shimmy_ros.physics import identification as ident
-from shimmy_ros.physics.model import shimmy_eigenvalue, ShimmyParams, Simulator
+from shimmy_ros.physics.model import shimmy_eigenvalue, ShimmyParams
 from shimmy_ros.recording.bag import BagWriter, qos_entry
 from shimmy_ros.recording.cdr import JointStateWire
 
 NAMES = ['k', 'sigma', 'C']
-
-
-def simulate_run(p, seconds=4.0, delta0=0.01, lam=0.0, noise=0.01, seed=0, rate=250.0,
-                 plant_rate=1000.0):
-    """(t, y, delta, torque) as the plant publishes them, decimated to rate, with noise."""
-    sim = Simulator(p, dt=1.0 / plant_rate, delta0=delta0)
-    rows, T = [], 0.0
-    for _ in range(int(round(seconds * plant_rate))):
-        state = sim.step(T)
-        rows.append((sim.time, state[0], state[2], T))
-        T = -lam * state[3]   # the controller's answer, applied in the next step
-    a = np.array(rows)
-    every = int(round(plant_rate / rate))
-    a = a[every - 1::every]
-    rng = np.random.default_rng(seed)
-    y = a[:, 1] + noise * 0.5 * np.ptp(a[:, 1]) * rng.standard_normal(len(a))
-    d = a[:, 2] + noise * 0.5 * np.ptp(a[:, 2]) * rng.standard_normal(len(a))
-    return a[:, 0], y, d, a[:, 3]
 
 
 def write_mcap(path, t, y, delta, torque, names=('king_pin_lateral', 'fork_steer')):

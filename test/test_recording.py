@@ -169,7 +169,8 @@ def test_replay_cli_options_map_to_parameters():
     args = cli_to_ros_args(['r.mcap', '--rate', '4', '--loop', '--start-offset', '1.5',
                             '--topics', '/fork_*'])
     assert args == ['--ros-args', '-p', 'file:=r.mcap', '-p', 'rate:=4.0', '-p', 'loop:=true',
-                    '-p', 'start_offset:=1.5', '-p', 'topics:=["/fork_*"]', '-p', 'delay:=1.0']
+                    '-p', 'start_offset:=1.5', '-p', 'topics:=["/fork_*"]', '-p', 'delay:=1.0',
+                    '-p', 'max_gap:=10.0']
 
 
 # ------------------------------------------------------------------------------ killed recorder

@@ -32,7 +32,7 @@ import sys
 
 import numpy as np
 from shimmy_ros import names
-from shimmy_ros.cli.report import say_problems
+from shimmy_ros.cli.report import no_states, say_problems
 from shimmy_ros.physics import identification as ident
 from shimmy_ros.physics import modes
 from shimmy_ros.physics.parameters import DEFAULTS, NUMERIC, TYRE_MODELS, unused_by
@@ -223,12 +223,12 @@ def segment_dict(parts, fit, source, others) -> dict:
 
 
 def _num(x, spec: str) -> str:
-    """A figure as text; '-' for one that does not exist (None: NaN in the JSON)."""
+    """Format a figure; '-' for one that does not exist (None: NaN in the JSON)."""
     return '-' if x is None else format(x, spec)
 
 
 def _nan(x):
-    """The same structure with None (NaN in the JSON) back as NaN, which formats as 'nan'."""
+    """Return the same structure with None (NaN in the JSON) back as NaN (prints 'nan')."""
     if isinstance(x, dict):
         return {k: _nan(v) for k, v in x.items()}
     if isinstance(x, list):
@@ -237,7 +237,7 @@ def _nan(x):
 
 
 def text(d: dict) -> str:
-    """The segment's fit as text (a figure that does not exist prints as '-' or nan)."""
+    """Say a segment's fit in words (a figure that does not exist prints as '-' or nan)."""
     estimates, d = d['estimates'], _nan(d)
     d['estimates'] = estimates
     parts = ', '.join(f'{a:.3f}-{b:.3f}' for a, b in d['parts'])
@@ -332,29 +332,34 @@ def _read(a) -> tuple:
 
 
 def _fit_all(run, a, estimated, sets) -> tuple:
-    """Fit every stretch: (its JSON dicts, the fits); a stretch that cannot be fitted is said."""
+    """
+    Fit every stretch: (its JSON dicts, the fits, why each that could not be fitted was not).
+
+    The reasons are '<t0>-<t1> s: <why>'.
+    """
     usable = finite_samples(run)
     dropped = int(len(run.t) - np.count_nonzero(usable))
-    dicts, fits = [], []
+    dicts, fits, failed = [], [], []
     for parts, recorded, lam in _stretches(run, a):
         where = f'{parts[0][0]:.3f}-{parts[-1][1]:.3f} s'
         fit_parts, notes = fitted_parts(run, parts, usable, a.max_seconds)
         if not fit_parts:
-            print(f'shimmy identify: {where}: no stretch of {MIN_PIECE_SAMPLES} finite samples '
-                  'between gaps to fit', file=sys.stderr)
+            failed.append(f'{where}: no stretch of {MIN_PIECE_SAMPLES} finite samples '
+                          f'between gaps to fit' + (f' ({dropped} non-finite samples)'
+                                                    if dropped else ''))
             continue
         try:
             fs, best, source = identify_stretch(run, fit_parts, estimated, recorded, sets,
                                                 a.tyre_model, lam, usable)
         except ValueError as exc:
-            print(f'shimmy identify: {where}: {exc}', file=sys.stderr)
+            failed.append(f'{where}: {exc}')
             continue
         if dropped:
             notes.append(f'{dropped} non-finite samples (NaN or inf) of the recording left out')
         fs[best].warnings = notes + fs[best].warnings
         dicts.append(segment_dict(fit_parts, fs[best], source, fs if len(fs) > 1 else None))
         fits.append(fs[best])
-    return dicts, fits
+    return dicts, fits, failed
 
 
 def main(argv=None) -> int:
@@ -365,19 +370,26 @@ def main(argv=None) -> int:
         print(f'shimmy identify: {a.file}: {exc}', file=sys.stderr)
         return 2
     damaged = say_problems('identify', a.file, run)
+    if len(run.t) == 0:
+        no_states('identify', a.file, run, 'fit')
+        return 2
     if len(run.t) < 10:
         joints = ', '.join(j.strip() for j in a.joints.split(','))
         print(f'shimmy identify: {a.file}: {len(run.t)} states of joints {joints} on '
               f'{a.topic}: too few to fit', file=sys.stderr)
         return 2
     try:
-        segs, fits = _fit_all(run, a, estimated, sets)
+        segs, fits, failed = _fit_all(run, a, estimated, sets)
     except ValueError as exc:
         print(f'shimmy identify: {a.file}: {exc}', file=sys.stderr)
         return 2
-    if not segs:
-        print(f'shimmy identify: {a.file}: no segment could be fitted', file=sys.stderr)
+    if not segs:   # one line: the reason of the first
+        why = f': {failed[0]}' + (f' (and {len(failed) - 1} more)' if len(failed) > 1 else '') \
+            if failed else ''
+        print(f'shimmy identify: {a.file}: no segment could be fitted{why}', file=sys.stderr)
         return 2
+    for line in failed:
+        print(f'shimmy identify: {a.file}: {line}', file=sys.stderr)
     out = {'file': str(a.file), 'tyre_model': a.tyre_model, 'segments': segs}
     if a.tyre_model == 'auto':
         out['tyre_model'] = segs[0]['tyre_model']

@@ -225,7 +225,7 @@ def _a(noun: str) -> str:
 
 
 def _declared_type(node, client, name: str) -> str:
-    """The declared type of parameter ``name`` of the node ('' when it cannot be had)."""
+    """Return the declared type of the node's parameter ``name`` ('' if it cannot be had)."""
     resp = _wait(node, client.describe_parameters([name]), timeout=3.0)
     if resp is None or not resp.descriptors or resp.descriptors[0].type == 0:
         return ''

@@ -24,6 +24,7 @@ and ``replay --ros-args -p file:=FILE``.
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 import time
 
@@ -44,6 +45,9 @@ def cli_to_ros_args(argv) -> list:
                     help='skip the first S seconds')
     ap.add_argument('--topics', nargs='+', default=['*'], metavar='PATTERN',
                     help='topics to republish (fnmatch patterns; default all)')
+    ap.add_argument('--max-gap', type=float, default=10.0, metavar='S',
+                    help='cut a silence in the recording longer than S seconds to S '
+                         '(default 10; 0 = as recorded)')
     ap.add_argument('--delay', type=float, default=1.0, metavar='S',
                     help='wait S seconds for discovery before the first message (default 1)')
     ap.add_argument('--foxglove', action='store_true',
@@ -53,7 +57,7 @@ def cli_to_ros_args(argv) -> list:
     topics = '[' + ','.join(f'"{t}"' for t in a.topics) + ']'
     return ['--ros-args', '-p', f'file:={a.file}', '-p', f'rate:={a.rate}',
             '-p', f'loop:={str(a.loop).lower()}', '-p', f'start_offset:={a.start_offset}',
-            '-p', f'topics:={topics}', '-p', f'delay:={a.delay}']
+            '-p', f'topics:={topics}', '-p', f'delay:={a.delay}', '-p', f'max_gap:={a.max_gap}']
 
 
 def foxglove_main(argv) -> int:
@@ -76,6 +80,8 @@ def foxglove_main(argv) -> int:
         return 2
     for line in source.damage.lines(source.time_range[0]):
         print(f'shimmy replay: {a.file}: {line}', file=sys.stderr)
+    for topic, why in source.unplayable.items():
+        print(f'shimmy replay: {a.file}: not serving {topic}: {why}', file=sys.stderr)
     if names.serves_other_machines(a.host):
         print(f'shimmy replay: serving on {a.host}: other machines can connect',
               file=sys.stderr)
@@ -89,6 +95,8 @@ def foxglove_main(argv) -> int:
     print(f'serving {len(source.rows)} messages ({(hi - lo) * 1e-9:.1f} s) of {a.file} on '
           f'ws://{a.host}:{server.port} with playback controls; paused at the start; Ctrl-C '
           'ends', flush=True)
+    # SIGTERM ends it as Ctrl-C does: the server stopped, the count said, exit 0
+    signal.signal(signal.SIGTERM, _interrupt)
     try:
         while True:
             time.sleep(0.5)
@@ -98,6 +106,10 @@ def foxglove_main(argv) -> int:
         playback.stop()
         print(f'sent {playback.sent} messages', flush=True)
     return 0
+
+
+def _interrupt(_signum, _frame):
+    raise KeyboardInterrupt
 
 
 def main(args=None) -> int:

@@ -27,8 +27,8 @@ import json
 import sys
 
 from shimmy_ros.recording.bag import bag_info, info_text, UnusableFile
-from shimmy_ros.recording.report import (assumed_text, lost_text, recorded_loop_lines,
-                                         report_dict, segments, table_text)
+from shimmy_ros.recording.report import (assumed_text, lost_text, recorded_loop_lines, report_dict,
+                                         segments, table_text)
 from shimmy_ros.recording.run import load_run
 
 
@@ -42,11 +42,22 @@ def say_damage(command: str, path, damage, first_ns) -> bool:
 
 
 def say_problems(command: str, path, run) -> bool:
-    """say_damage, and a line for each thing of the run that could not be read; True if any."""
+    """
+    say_damage, and a line for each thing of the run that could not be read; True if any.
+
+    A run without states says nothing of them here: :func:`no_states` says it in its one line.
+    """
     damaged = say_damage(command, path, run.damage, run.first_log_ns)
-    for line in run.problems:
-        print(f'shimmy {command}: {path}: {line}', file=sys.stderr)
+    if len(run.t):
+        for line in run.problems:
+            print(f'shimmy {command}: {path}: {line}', file=sys.stderr)
     return damaged or bool(run.problems)
+
+
+def no_states(command: str, path, run, what: str) -> None:
+    """Say in one line that a run has no joint states to use, and what kept them out."""
+    why = '; '.join(run.problems) if run.problems else 'none in this recording'
+    print(f'shimmy {command}: {path}: no joint_states to {what}: {why}', file=sys.stderr)
 
 
 def main(argv=None) -> int:
@@ -66,8 +77,7 @@ def main(argv=None) -> int:
         return 2
     damaged = say_problems('report', a.file, run)
     if len(run.t) == 0:
-        print(f'shimmy report: {a.file}: no joint_states in this recording: nothing to '
-              'report', file=sys.stderr)
+        no_states('report', a.file, run, 'report')
         return 2
     segs = segments(run)
     if a.json:

@@ -26,6 +26,7 @@ thread-safe), so parameter services stay responsive.
 from __future__ import annotations
 
 import fnmatch
+import json
 import queue
 import sys
 import threading
@@ -33,11 +34,13 @@ import time
 
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import serialize_message
 from shimmy_ros import names
 from shimmy_ros.nodes.ros_params import declare_from_table
 from shimmy_ros.nodes.stepping import LatencyStats
-from shimmy_ros.nodes.topics import import_message_type
+from shimmy_ros.nodes.topics import import_message_type, message_from_dict
 from shimmy_ros.recording.bag import BagContents, parse_qos_yaml, read_messages, UnusableFile
+from shimmy_ros.recording.salvage import recording_file
 
 #: messages read ahead of the pacing thread, and the most kept in memory
 READ_AHEAD = 20000
@@ -65,6 +68,8 @@ class ReplayNode(Node):
             raise SystemExit('replay: parameter file is empty (-p file:=run.mcap)')
         self.publishers_by_topic = {}
         self.unplayable = {}     #: topic -> why it is not replayed
+        self.from_json = {}      #: topic -> its message type, for a json channel
+        self.bad_json = 0        #: json messages that did not fit their type
         self.preloaded = None
         self.skipped = 0         #: messages of topics that are not replayed
         self.published = 0
@@ -111,7 +116,7 @@ class ReplayNode(Node):
             self.get_logger().warning(f'{self.path}: {line}')
         self._make_publishers(contents)
         if kept is not None:
-            self.preloaded = [r for r in kept if r[1] in self.publishers_by_topic]
+            self.preloaded = [r for r in map(self._playable, kept) if r is not None]
             self.preloaded.sort(key=lambda r: r[0])   # stable: file order among equal times
             self.skipped = len(kept) - len(self.preloaded)
         elif not self.in_order and not contents.complete:
@@ -121,7 +126,7 @@ class ReplayNode(Node):
         self.get_logger().info(f'replaying {len(self.publishers_by_topic)} topics of {self.path}')
 
     def _make_publishers(self, contents: BagContents) -> None:
-        """A publisher per selected topic whose type can be had; the others are named."""
+        """Make a publisher per selected topic whose type can be had; name the others."""
         for ch in contents.channels.values():
             if not self._selected(ch.topic) or ch.topic in self.publishers_by_topic:
                 continue
@@ -134,11 +139,30 @@ class ReplayNode(Node):
             except (AttributeError, ImportError, ValueError) as exc:
                 self._unplayable(ch.topic, f'no type {schema.name!r} here ({exc})')
                 continue
-            if ch.message_encoding != 'cdr':
-                self._unplayable(ch.topic, f'its messages are {ch.message_encoding!r}, not cdr')
+            if ch.message_encoding == 'json':   # Foxglove's JSON: made into the ROS message
+                self.from_json[ch.topic] = msg_type
+            elif ch.message_encoding != 'cdr':
+                self._unplayable(ch.topic, f'its messages are {ch.message_encoding!r}, not cdr '
+                                 'or json')
                 continue
             qos = qos_from_recorded(parse_qos_yaml(ch.metadata.get('offered_qos_profiles', '')))
             self.publishers_by_topic[ch.topic] = self.create_publisher(msg_type, ch.topic, qos)
+
+    def _playable(self, row: tuple):
+        """Return the row (log time, topic, CDR bytes) as published; None if it cannot be."""
+        if row[1] not in self.publishers_by_topic:
+            return None
+        msg_type = self.from_json.get(row[1])
+        if msg_type is None:
+            return row
+        try:
+            data = serialize_message(message_from_dict(msg_type, json.loads(row[2])))
+        except (ValueError, TypeError, AttributeError, AssertionError) as exc:
+            self.bad_json += 1
+            self.get_logger().warning(f'a json message on {row[1]} does not fit '
+                                      f'{msg_type.__name__}: {exc}', throttle_duration_sec=1.0)
+            return None
+        return row[0], row[1], data
 
     def _unplayable(self, topic: str, why: str) -> None:
         if topic not in self.unplayable:
@@ -163,13 +187,13 @@ class ReplayNode(Node):
         topics = set(self.publishers_by_topic)
         if not self.in_order and self.damage.finished:   # through the index, in log-time order
             from mcap.reader import make_reader
-            with open(self.path, 'rb') as fh:
-                for _, ch, m in make_reader(fh).iter_messages(topics=topics,
-                                                              log_time_order=True):
-                    yield m.log_time, ch.topic, m.data
+            with open(recording_file(self.path), 'rb') as fh:
+                rows = ((m.log_time, ch.topic, m.data) for _, ch, m in
+                        make_reader(fh).iter_messages(topics=topics, log_time_order=True))
+                yield from filter(None, map(self._playable, rows))
             return
-        for m in read_messages(self.path, topics=topics):
-            yield m.log_time, m.topic, m.data
+        rows = ((m.log_time, m.topic, m.data) for m in read_messages(self.path, topics=topics))
+        yield from filter(None, map(self._playable, rows))
 
     def _read_ahead(self, out: queue.Queue) -> None:
         """Reader thread: decompressing a chunk takes tens of ms; never on the pacing path."""
@@ -190,8 +214,8 @@ class ReplayNode(Node):
         pending: queue.Queue = queue.Queue(maxsize=READ_AHEAD)
         reader = threading.Thread(target=self._read_ahead, args=(pending,), daemon=True)
         reader.start()
-        first = None
-        t0 = None
+        first = last = None
+        t0, cut = None, 0   # cut: silence left out so far [ns of the recording]
         while not self._stop.is_set():
             item = pending.get()
             if item is None:
@@ -203,7 +227,9 @@ class ReplayNode(Node):
                 continue
             if t0 is None:
                 t0 = time.monotonic()
-            due = t0 + (log_time - first) * 1e-9 / self.values['rate']
+            cut += self._silence_cut(last, log_time)
+            last = log_time
+            due = t0 + (log_time - first - cut) * 1e-9 / self.values['rate']
             wait = due - time.monotonic()
             if wait > 0:
                 self._stop.wait(wait)
@@ -211,6 +237,15 @@ class ReplayNode(Node):
             self.published += 1
             self.lateness.add(time.monotonic() - due)
         reader.join(timeout=5)
+
+    def _silence_cut(self, last, log_time: int) -> int:
+        """How much of a silence before ``log_time`` is left out: its part over max_gap [ns]."""
+        gap, limit = (log_time - last) if last is not None else 0, self.values['max_gap']
+        if not limit or gap <= limit * 1e9:
+            return 0
+        self.get_logger().warning(f'the recording is silent for {gap * 1e-9:.6g} s: replaying '
+                                  f'{limit:g} s of it (max_gap)')
+        return gap - int(limit * 1e9)
 
     def summary(self) -> str:
         late = self.lateness
@@ -247,7 +282,9 @@ def main(args=None) -> int:
 
     def on_exit(_nodes) -> int:
         print(nodes[0].summary(), flush=True)
-        return 1 if nodes[0].damage.damaged else 0   # played, but only the intact part
+        # played, but only the intact part, or not every topic or message
+        node = nodes[0]
+        return 1 if node.damage.damaged or node.unplayable or node.bad_json else 0
 
     return run_nodes(make, args, until=lambda _e: bool(nodes) and nodes[0].done.is_set(),
                      on_exit=on_exit)

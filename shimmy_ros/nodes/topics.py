@@ -121,3 +121,37 @@ def discover(node, pending: list, what: str) -> list:
             continue
         found.append((topic, msg_type, matching_qos(infos)))
     return found
+
+
+def message_from_dict(msg_type, data: dict):
+    """
+    Make a message of ``msg_type`` from a dict (a JSON message, as Foxglove writes them).
+
+    Fields missing from the dict keep their defaults; ``nsec`` is taken for ``nanosec``.
+    ValueError (or TypeError) when a value does not fit its field.
+    """
+    msg = msg_type()
+    for slot, kind in zip(msg.__slots__, msg.SLOT_TYPES):
+        name = slot.lstrip('_')
+        if name == 'check_fields':
+            continue
+        value = data.get(name, data.get('nsec') if name == 'nanosec' else None)
+        if value is None:
+            continue
+        setattr(msg, name, _field_value(kind, value))
+    return msg
+
+
+def _field_value(kind, value):
+    """Return a JSON value as the value of a field of rosidl type ``kind``."""
+    nested = getattr(kind, 'namespaces', None)
+    if nested is not None:   # a message
+        if not isinstance(value, dict):
+            raise ValueError(f'{kind.name} wants an object, got {value!r}')
+        return message_from_dict(import_message_type('/'.join(nested + [kind.name])), value)
+    element = getattr(kind, 'value_type', None)
+    if element is not None and getattr(element, 'namespaces', None) is not None:
+        if not isinstance(value, list):
+            raise ValueError(f'a sequence of {element.name} wants a list, got {value!r}')
+        return [_field_value(element, v) for v in value]
+    return value

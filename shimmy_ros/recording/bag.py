@@ -27,6 +27,7 @@ writer was killed (no summary), up to their last complete chunk.
 """
 from __future__ import annotations
 
+from array import array
 from dataclasses import dataclass, field
 import os
 from pathlib import Path
@@ -35,9 +36,10 @@ from typing import Iterator, Optional
 
 from mcap.records import Channel, Message, Metadata, Schema
 from mcap.writer import CompressionType, Writer
+import numpy as np
 from shimmy_ros import __version__, names
 from shimmy_ros.recording.msgdefs import full_text
-from shimmy_ros.recording.salvage import Damage, read_records
+from shimmy_ros.recording.salvage import Damage, read_records, recording_file
 # the reader walks the file with salvage's reader: a damaged or cut file is read as far as it
 # is intact, and Damage says what was skipped; a file that is no recording raises UnusableFile
 from shimmy_ros.recording.salvage import UnusableFile  # noqa: F401 - for the commands
@@ -299,22 +301,23 @@ class SequenceGaps:
 
     Counted per channel (two channels of one topic are two publishers, each with its own
     count; other writers make one channel per publisher), and only on channels with one
-    publisher (their QoS list has one entry): two publishers' numbers interleave. A number
-    that goes back starts a new series (the publisher restarted). ``lost`` sums a topic's
-    channels.
+    publisher (their QoS list has one entry): two publishers' numbers interleave. The
+    numbers are taken in log-time order, whatever order the file holds them in (MCAP does not
+    require log-time order: a shuffled file is no loss). A number that goes back starts a new
+    series (the publisher restarted); a gap across a skipped part of a damaged file is damage,
+    not a loss in transit. ``lost`` sums a topic's channels.
     """
 
     def __init__(self):
-        self.last: dict = {}      #: channel id -> the last sequence number seen
-        self.lost: dict = {}
-        #: {topic: publisher messages before the first one in the file} (the recorder
-        #: matched that publisher after it had started sending)
-        self.before_first: dict = {}
+        #: channel id -> (topic, log times, sequence numbers, [(from index, damage epoch)])
+        self._seen: dict = {}
         self._judged: dict = {}   #: channel id -> one publisher
+        self._epoch = 0           #: grows at every skip of damaged data
+        self._result = None
 
     def add(self, m: 'RecordedMessage') -> None:
-        if m.after_skip:   # a gap across a skipped chunk is damage, not a loss in transit
-            self.last.clear()
+        if m.after_skip:
+            self._epoch += 1
         judged = self._judged.get(m.channel.id)
         if judged is None:
             qos = parse_qos_yaml(m.channel.metadata.get('offered_qos_profiles', ''))
@@ -322,12 +325,47 @@ class SequenceGaps:
             judged = self._judged[m.channel.id] = len(qos) <= 1 and not shared
         if not m.sequence or not judged:
             return
-        prev = self.last.get(m.channel.id)
-        if prev is None and m.topic not in self.before_first:
-            self.before_first[m.topic] = m.sequence - 1
-        if prev is not None and m.sequence > prev + 1:
-            self.lost[m.topic] = self.lost.get(m.topic, 0) + m.sequence - prev - 1
-        self.last[m.channel.id] = m.sequence
+        seen = self._seen.get(m.channel.id)
+        if seen is None:
+            seen = self._seen[m.channel.id] = (m.topic, array('q'), array('I'), [])
+        if seen[3] and seen[3][-1][1] != self._epoch or not seen[3] and self._epoch:
+            seen[3].append((len(seen[1]), self._epoch))   # from this message on
+        seen[1].append(m.log_time)
+        seen[2].append(m.sequence)
+        self._result = None
+
+    def _compute(self) -> tuple:
+        lost, before_first = {}, {}
+        for topic, log, seq, epochs in self._seen.values():
+            order = np.argsort(np.frombuffer(log, dtype=np.int64), kind='stable')
+            s = np.frombuffer(seq, dtype=np.uint32).astype(np.int64)[order]   # MCAP's u32
+            e = np.zeros(len(log), dtype=np.int64)
+            for start, epoch in epochs:
+                e[start:] = epoch
+            e = e[order]
+            steps = np.diff(s)
+            same = np.diff(e) == 0
+            n = int(np.sum(np.where(same & (steps > 1), steps - 1, 0)))
+            if n:
+                lost[topic] = lost.get(topic, 0) + n
+            first = int(s[0]) - 1
+            before_first[topic] = first if topic not in before_first else \
+                min(before_first[topic], first)
+        return lost, before_first
+
+    @property
+    def lost(self) -> dict:
+        """{topic: messages missing from its publishers' sequence numbers}."""
+        if self._result is None:
+            self._result = self._compute()
+        return self._result[0]
+
+    @property
+    def before_first(self) -> dict:
+        """{topic: messages its publisher sent before the first one in the file}."""
+        if self._result is None:
+            self._result = self._compute()
+        return self._result[1]
 
 
 @dataclass
@@ -416,7 +454,8 @@ def bag_info(path) -> dict:
                                          encoding=ch.message_encoding or 'unknown')
     for topic, lost in gaps.lost.items():
         topics[topic].lost = lost
-    return {'path': str(path), 'size': os.path.getsize(path), 'profile': contents.profile,
+    return {'path': str(path), 'size': os.path.getsize(recording_file(path)),
+            'profile': contents.profile,
             'complete': contents.complete, 'damage': contents.damage, 'messages': n,
             'start_ns': first or 0, 'end_ns': last or 0,
             'duration_s': ((last or 0) - (first or 0)) * 1e-9,

@@ -42,12 +42,35 @@ from shimmy_ros.recording.bag import BagContents, read_messages, UnusableFile
 
 MIN_SPEED, MAX_SPEED = 0.01, 100.0
 TIME_PERIOD_S = 1 / 60      #: the server's time is sent this often while playing [s]
+#: messages the server holds for each client that has not read them yet: a second of a
+#: 1 kHz rig's topics at 100x (the server's default, 1024, is 2.5 ms of that: a client held
+#: up by the others' load on a shared core lost a quarter of a fast playback)
+BACKLOG = 400_000
 
 
 def clamp_speed(speed: float) -> float:
     if math.isnan(speed) or speed < MIN_SPEED:
         return MIN_SPEED
     return min(speed, MAX_SPEED)
+
+
+#: the schema encodings a Foxglove client decodes each message encoding with
+SCHEMA_ENCODINGS = {'cdr': ('ros2msg', 'ros2idl', 'omgidl'), 'ros1': ('ros1msg',),
+                    'protobuf': ('protobuf',), 'flatbuffer': ('flatbuffer',),
+                    'json': ('jsonschema', '')}
+
+
+def unservable(message_encoding: str, schema) -> str:
+    """Say why a channel's messages cannot be decoded by a client ('' if they can)."""
+    fits = SCHEMA_ENCODINGS.get(message_encoding)
+    if fits is None:
+        return f'its message encoding {message_encoding!r} is not one Foxglove reads'
+    if schema is None:
+        return '' if '' in fits else 'its channel has no schema, so no client can decode it'
+    if schema.encoding not in fits:
+        return (f'its {message_encoding} messages come with a {schema.encoding!r} schema, '
+                'which does not describe them')
+    return ''
 
 
 class RecordingSource:
@@ -62,8 +85,17 @@ class RecordingSource:
         contents = BagContents()
         rows = [(m.log_time, m.topic, m.data) for m in read_messages(path, contents=contents)
                 if any(fnmatch.fnmatchcase(m.topic, p) for p in topics)]
-        if not rows:
-            raise UnusableFile('no messages to play')
+        #: topics that cannot be served, and why (no schema, or one that does not fit)
+        self.unplayable = {}
+        for ch in contents.channels.values():
+            why = unservable(ch.message_encoding, contents.schemas.get(ch.schema_id))
+            if why:
+                self.unplayable.setdefault(ch.topic, why)
+        played = [r for r in rows if r[1] not in self.unplayable]
+        if not played:
+            why = '; '.join(f'{t}: {w}' for t, w in self.unplayable.items())
+            raise UnusableFile('no messages to play' + (f' ({why})' if why else ''))
+        rows = played
         rows.sort(key=lambda r: r[0])   # stable: the file's order among equal times
         self.path = path
         self.rows = rows                     #: (log time [ns], topic, CDR bytes)
@@ -87,7 +119,8 @@ class RecordingSource:
             if ch.topic in out or ch.topic not in played:
                 continue
             sch = self.contents.schemas.get(ch.schema_id)
-            schema = Schema(name=sch.name, encoding=sch.encoding, data=sch.data) if sch else None
+            schema = Schema(name=sch.name, encoding=sch.encoding, data=sch.data) if sch else \
+                Schema(name='', encoding='', data=b'')   # a schemaless json channel
             out[ch.topic] = Channel(ch.topic, message_encoding=ch.message_encoding,
                                     schema=schema, context=context)
         return out
@@ -170,7 +203,7 @@ class Playback:
         self.server = foxglove.start_server(
             name=f'shimmy_ros replay {self.source.path}', host=host, port=port,
             capabilities=[Capability.PlaybackControl, Capability.Time],
-            playback_time_range=self.source.time_range,
+            playback_time_range=self.source.time_range, message_backlog_size=BACKLOG,
             server_listener=PlaybackListener(self), context=self.context)
         self.thread.start()
         return self.server

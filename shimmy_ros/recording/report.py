@@ -203,7 +203,7 @@ def assumed_text(run: RunData) -> str:
     assumed = [name for name in run.assumed() if name.split('/')[1] in _SHOWN]
     if not assumed:
         return ''
-    return ('parameters not in the recording, the table\'s defaults assumed: ' +
+    return ("parameters not in the recording, the table's defaults assumed: " +
             ', '.join(assumed))
 
 

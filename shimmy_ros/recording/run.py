@@ -81,7 +81,7 @@ class RunData:
     problems: list = field(default_factory=list)
 
     def assumed(self) -> list:
-        """The loop nodes' parameters the recording does not hold: table defaults are used."""
+        """Return the loop nodes' parameters the recording lacks (the defaults stand in)."""
         return [f'{node}/{row.name}' for (node, _), row in table.BY_NODE.items()
                 if node in names.LOOP_NODES and (node, row.name) not in self.initial]
 
@@ -219,7 +219,7 @@ class _Decoder:
         return self
 
     def problems(self) -> list:
-        """What was left out, in words (one line each)."""
+        """Say what was left out, one line each."""
         lines = [f'{n} messages on {topic} could not be decoded (cut short or malformed): left '
                  'out' for topic, n in sorted(self.undecodable.items())]
         for cid, (topic, why, count) in sorted(self.unreadable.items()):
@@ -238,7 +238,7 @@ class _Decoder:
         return short if short in known else ''   # the rest is not read
 
     def _decode(self, m):
-        """The message as an object with the fields of its type (CDR or JSON)."""
+        """Return the message as an object with the fields of its type (CDR or JSON)."""
         encoding = m.channel.message_encoding
         if encoding == 'json':
             return json.loads(m.data, object_hook=_json_fields)
@@ -311,7 +311,7 @@ class _Fields(SimpleNamespace):
 
 
 def _json_fields(obj: dict):
-    """A JSON message's object as a message object (Foxglove writes ``nsec`` for ``nanosec``)."""
+    """Make a JSON object a message object (Foxglove writes ``nsec`` for ``nanosec``)."""
     if 'nsec' in obj and 'nanosec' not in obj:
         obj = {**obj, 'nanosec': obj['nsec']}
     return _Fields(**{str(k): v for k, v in obj.items()})

@@ -121,11 +121,28 @@ class Damage:
         return out
 
 
+def recording_file(path) -> str:
+    """
+    Return the MCAP file a path names: itself, or the one .mcap of a rosbag2 folder.
+
+    ``ros2 bag`` takes the bag's folder; so does every command here. UnusableFile when a folder
+    holds no .mcap file, or several (a split bag: name the one to read).
+    """
+    p = os.fspath(path)
+    if not os.path.isdir(p):
+        return p
+    found = sorted(f for f in os.listdir(p) if f.endswith('.mcap'))
+    if len(found) == 1:
+        return os.path.join(p, found[0])
+    if not found:
+        raise UnusableFile('is a directory with no MCAP file in it, not an MCAP recording')
+    raise UnusableFile(f'is a folder of {len(found)} MCAP files (a split bag): name the one to '
+                       f'read ({", ".join(found[:4])}{", ..." if len(found) > 4 else ""})')
+
+
 def _open(path) -> tuple:
     """(mmap or bytes, size); raises UnusableFile with the reason."""
-    p = os.fspath(path)
-    if os.path.isdir(p):
-        raise UnusableFile('is a directory, not an MCAP recording')
+    p = recording_file(path)
     try:
         fh = open(p, 'rb')
     except FileNotFoundError:
