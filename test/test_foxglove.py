@@ -225,6 +225,28 @@ def test_replay_seek_to_the_middle_and_play_at_2x(node_modules, rig_file):
     assert 0.7 < span < 1.3, span
 
 
+def test_replay_at_100x_every_message_reaches_a_client_beside_five_that_never_read(
+        node_modules, rig_file):
+    recording, _ = rig_file
+    topics = ['/joint_states', '/fork_rate', '/tyre_force', '/steer_torque']
+    counts = {t: sum(1 for m in read_messages(recording) if m.topic == t) for t in topics}
+    server = shimmy('replay', str(recording), '--foxglove', '--port', '0')
+    try:
+        port = server.wait_for(r'on ws://127\.0\.0\.1:(\d+) with playback').group(1)
+        url = f'ws://127.0.0.1:{port}'
+        idle = [SlowClient(url, topics) for _ in range(5)]   # subscribed, and never read
+        client = run_client(node_modules, url, [
+            {'op': 'subscribe', 'topics': topics}, {'op': 'sleep', 's': 0.5},
+            {'op': 'playback', 'command': 'play', 'speed': 100.0, 'seek': None, 'id': 'go'},
+            {'op': 'sleep', 's': 3.0}, {'op': 'count'}])
+    finally:
+        out = server.stop()
+    got = client.first('counts')['counts']
+    assert got == counts, (got, counts)   # none of it lost to the idle ones' backlog
+    assert 'Callback failed' not in out and 'Traceback' not in out, out
+    assert len(idle) == 5
+
+
 def _delta(data):
     from rclpy.serialization import deserialize_message
     from sensor_msgs.msg import JointState

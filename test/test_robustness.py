@@ -158,3 +158,48 @@ def test_a_storm_of_parameter_calls_while_the_loop_runs(spinner):
     assert plant.published - published0 == steps and steps > 2500
     assert plant.state_resets == 0
     assert np.all(np.isfinite(probe.array()))
+
+
+def _another_valid_value(row):
+    """Return a value of ``row`` other than its default that the table accepts."""
+    d = row.default
+    if row.choices:
+        return next(c for c in row.choices if c != d)
+    if isinstance(d, bool):
+        return not d
+    if isinstance(d, (int, float)):
+        lo = row.min if row.min is not None else d - 1
+        hi = row.max if row.max is not None else d + 1
+        v = type(d)(lo + (hi - lo) * 0.37) if isinstance(d, float) else min(hi, d + 1)
+        return v if v != d else type(d)(lo)
+    return ['x'] if isinstance(d, list) else 'x'
+
+
+@pytest.mark.parametrize('row', ROWS, ids=lambda r: f'{r.node}.{r.name}')
+def test_every_parameter_is_refused_read_only_or_really_taken(nodes, row):
+    """A set that succeeds takes effect in the node; one that cannot, is refused, saying why."""
+    plant, controller, others = nodes
+    node = {'plant': plant, 'controller': controller}.get(row.node) or others[row.node]
+    value = _another_valid_value(row)
+    assert table.validate(row.name, value, row.node) is None, (row.name, value)
+    before = node.get_parameter(row.name).value
+    result = node.set_parameters([Parameter(row.name, value=value)])[0]
+    if row.read_only:
+        assert not result.successful and 'read-only' in result.reason, result
+        assert node.get_parameter(row.name).value == before
+        return
+    try:
+        assert result.successful, result.reason
+        assert node.values[row.name] == value   # what the node uses now
+    finally:
+        node.set_parameters([Parameter(row.name, value=before)])
+    # where the effect is on an object of the node, it is there
+    effects = {('plant', 'k'): lambda: plant.sim.p.k,
+               ('plant', 'delta0'): lambda: plant.sim.delta0,
+               ('plant', 'answer_timeout'): lambda: plant.scheduler.answer_timeout,
+               ('recorder', 'flush_period'): lambda: others['recorder'].writer.flush_period}
+    if (row.node, row.name) in effects:
+        node.set_parameters([Parameter(row.name, value=value)])
+        assert effects[(row.node, row.name)]() == value
+        node.set_parameters([Parameter(row.name, value=before)])
+        assert effects[(row.node, row.name)]() == before

@@ -310,10 +310,13 @@ def test_replay_to_foxglove_serves_or_says_why_and_ends_on_sigterm(corpus, name)
 
 def test_a_shuffled_file_is_replayed_in_log_time_order(corpus, spinner):
     probe = spinner.add(JointProbe('wild_probe'))
-    proc = Proc(SHIMMY + ['replay', str(corpus['shuffled']), '--rate', '10', '--delay', '1.5'])
+    proc = Proc(SHIMMY + ['replay', str(corpus['shuffled']), '--rate', '10', '--delay', '3'])
     with background(spinner):
         out = proc.wait(timeout=120)
         time.sleep(0.5)
+    # every message published (the replay's count), each in log-time order as it arrived
+    # (the first few may go out before discovery has matched this probe: --delay is a wait)
     assert proc.returncode == 0 and 'replayed 3000 messages' in out, out
     stamps = [r[0] for r in probe.rows]
-    assert len(stamps) == 3000 and stamps == sorted(stamps), (len(stamps), out)
+    assert len(stamps) > 2900 and stamps == sorted(stamps), (len(stamps), out)
+    assert stamps[-1] == pytest.approx(T0_NS * 1e-9 + 3.0, abs=1e-3)   # to the last one

@@ -282,9 +282,10 @@ def text(d: dict) -> str:
                          f'{c["ci95"][1]:.5g}]')
     lt = d['derived']['lambda_tuned']
     if not math.isnan(lt['value']):
+        interval = '' if math.isnan(lt['ci95'][0]) else \
+            f', 95% [{lt["ci95"][0]:.5g}, {lt["ci95"][1]:.5g}]'
         lines.append(f'  damping for {lt["factor"]:g} x critical (shimmy analyze tune '
-                     f'--factor {lt["factor"]:g}): lambda = {lt["value"]:.5g}, 95% '
-                     f'[{lt["ci95"][0]:.5g}, {lt["ci95"][1]:.5g}]')
+                     f'--factor {lt["factor"]:g}): lambda = {lt["value"]:.5g}{interval}')
     for w in d['warnings']:
         lines.append(f'  WARNING: {w}')
     return '\n'.join(lines)
@@ -370,11 +371,11 @@ def main(argv=None) -> int:
         print(f'shimmy identify: {a.file}: {exc}', file=sys.stderr)
         return 2
     damaged = say_problems('identify', a.file, run)
+    joints = ', '.join(j.strip() for j in a.joints.split(','))
     if len(run.t) == 0:
-        no_states('identify', a.file, run, 'fit')
+        no_states('identify', a.file, run, 'fit', f'joints {joints} on {a.topic}')
         return 2
     if len(run.t) < 10:
-        joints = ', '.join(j.strip() for j in a.joints.split(','))
         print(f'shimmy identify: {a.file}: {len(run.t)} states of joints {joints} on '
               f'{a.topic}: too few to fit', file=sys.stderr)
         return 2

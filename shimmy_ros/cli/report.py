@@ -54,9 +54,10 @@ def say_problems(command: str, path, run) -> bool:
     return damaged or bool(run.problems)
 
 
-def no_states(command: str, path, run, what: str) -> None:
+def no_states(command: str, path, run, what: str, looked_for: str = '') -> None:
     """Say in one line that a run has no joint states to use, and what kept them out."""
-    why = '; '.join(run.problems) if run.problems else 'none in this recording'
+    why = '; '.join(run.problems) if run.problems else \
+        f'none{" of " + looked_for if looked_for else ""} in this recording'
     print(f'shimmy {command}: {path}: no joint_states to {what}: {why}', file=sys.stderr)
 
 
