@@ -26,6 +26,7 @@ from __future__ import annotations
 import os
 import signal
 import sys
+import threading
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -85,6 +86,18 @@ def set_realtime_priority(priority: int, logger=None) -> bool:
     return True
 
 
+def _interrupt_once(_signum, _frame) -> None:
+    """
+    End the run at the first SIGINT (KeyboardInterrupt); ignore every later one.
+
+    A terminal's Ctrl-C and ``ros2 launch`` both signal a child, a moment apart: the second
+    must not land in the clean-up the first started (that is where a recording gets its
+    summary and indexes). rclpy's own handler shuts the context down, then hands over here.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    raise KeyboardInterrupt
+
+
 def _ignore_sigint() -> None:
     """SIGINT ignored from now on, even if one lands while this is being set up."""
     while True:
@@ -104,6 +117,8 @@ def run_nodes(make_nodes, args=None, until=None, on_exit=None) -> int:
     Ctrl-C), and its return value (an exit code) is returned.
     """
     rc = 0
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, _interrupt_once)   # before rclpy's, which chains to it
     rclpy.init(args=sys.argv if args is None else args)
     nodes = []
     executor = None

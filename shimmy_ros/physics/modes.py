@@ -24,8 +24,9 @@ dominate the first few hundred milliseconds.
 Its cost grows linearly with the signal, whatever its length: non-finite samples are dropped
 (and counted), a gap in the time stamps splits the signal into pieces instead of being
 interpolated across, and each piece is fitted in windows of at most :data:`WINDOW_S` with a
-pencil of at most :data:`MAX_PENCIL` columns; a long single-mode signal gives the median of
-its windows. :func:`measure` also says why there is no measurement when there is none.
+pencil of at most :data:`MAX_PENCIL` columns; a long single-mode signal gives the mean of
+its windows, weighted by their energy. :func:`measure` also says why there is no measurement
+when there is none.
 """
 from __future__ import annotations
 
@@ -52,8 +53,9 @@ class Mode:
     omega: float       #: angular frequency [rad/s]
     amplitude: float   #: initial amplitude of this mode in the signal
     quality: float = float('nan')   #: R^2 of this one mode against the signal (fit_quality)
-    windows: int = 1   #: windows fitted (their median, when more than one)
+    windows: int = 1   #: windows fitted (weighted by their energy, when more than one)
     dropped: int = 0   #: non-finite samples left out
+    energy: float = 0.0   #: mean square of the fitted signal about its mean
 
     @property
     def ok(self) -> bool:
@@ -135,6 +137,7 @@ def _fit_window(t, delta, fit_rate_hz, min_omega, min_rel_amplitude, min_periods
     s, mag = s[significant], mag[significant]
     i = int(np.argmax(s.real))
     mode = Mode(growth=float(s[i].real), omega=float(s[i].imag), amplitude=float(mag[i]))
+    mode.energy = float(np.mean((xu - xu.mean()) ** 2))
     if (t[-1] - t[0]) < min_periods * mode.period:
         return None, (f'{t[-1] - t[0]:.2f} s is under {min_periods:g} periods of the mode '
                       f'({mode.period:.2f} s)')
@@ -143,13 +146,20 @@ def _fit_window(t, delta, fit_rate_hz, min_omega, min_rel_amplitude, min_periods
 
 
 def _combined(modes: list) -> Mode:
-    """One Mode of a signal's windows: the median of the good ones (else of all), in order."""
+    """
+    Make one Mode of a signal's windows: the good ones (else all), weighted by their energy.
+
+    Where a mode decays, its later windows hold little of it and much of anything else;
+    where it grows, its earlier ones: the windows with the most signal speak for it.
+    """
     if len(modes) == 1:
         return modes[0]
     good = [m for m in modes if m.ok] or modes
-    return Mode(growth=float(np.median([m.growth for m in good])),
-                omega=float(np.median([m.omega for m in good])), amplitude=modes[0].amplitude,
-                quality=float(np.median([m.quality for m in good])), windows=len(modes))
+    w = np.array([m.energy for m in good])
+    w = w / w.sum() if w.sum() > 0 else np.full(len(good), 1.0 / len(good))
+    return Mode(growth=float(w @ [m.growth for m in good]),
+                omega=float(w @ [m.omega for m in good]), amplitude=modes[0].amplitude,
+                quality=float(w @ [m.quality for m in good]), windows=len(modes))
 
 
 def measure(t, delta, min_periods: float = 1.5, fit_rate_hz: float = 200.0,
