@@ -13,7 +13,10 @@
     e: 1.0  # King pin to tyre contact point [m]
     f: 0.6  # King pin to fork centre of mass [m]
     C: 40000.0  # Tyre cornering stiffness [N/rad]
-    tyre_model: 'relaxed'  # Tyre model: relaxed (eq. 26) or nonholonomic (no side slip, section 3)
+    tyre_model: 'relaxed'  # Tyre model: relaxed (eq. 26), nonholonomic (no side slip, section 3) or magic_formula (eq. 26 towards Pacejka's Magic Formula: the side force saturates)
+    tyre_peak_force: 2000.0  # Magic Formula: peak side force D, the friction limit (friction coefficient 1 at the 2 kN load) [N]
+    tyre_shape_factor: 1.3  # Magic Formula: shape factor Cm (1 < Cm < 2: the force falls past its peak)
+    tyre_curvature: 0.0  # Magic Formula: curvature factor E (E < 1; below 0 the force peaks sooner)
     delta0: 0.01  # Initial fork angle (start and ~/reset) [rad]
     y0: 0.0  # Initial king-pin displacement (start and ~/reset) [m]
     rate_hz: 1000.0  # Physics step rate (fixed step 1/rate_hz) [Hz]

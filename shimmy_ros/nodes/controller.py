@@ -15,6 +15,9 @@
 """
 Controller node: the damping law T = -lambda * delta_dot of the seed's section 10.
 
+The law itself, with its saturation, is :func:`shimmy_ros.physics.control.damping_torque`: the
+analysis closes the loop with the same function.
+
 Subscribes ``fork_rate`` [rad/s] and publishes ``steer_torque`` [N m] as each sample
 arrives (lowest latency: one hop per sample), from the executor, taking the samples raw
 (no deserialisation). Answering from a wait-set thread of its own was measured cheaper
@@ -34,13 +37,8 @@ from shimmy_ros import names
 from shimmy_ros.nodes.graph import warn_of_same_name
 from shimmy_ros.nodes.ros_params import declare_from_table
 from shimmy_ros.nodes.topics import publisher, subscription
+from shimmy_ros.physics.control import damping_torque
 from shimmy_ros.recording import cdr
-
-
-def damping_torque(delta_dot: float, lam: float, torque_limit: float) -> float:
-    """T = -lam * delta_dot, saturated to +/- torque_limit [N m]."""
-    T = -lam * delta_dot
-    return min(max(T, -torque_limit), torque_limit)
 
 
 class ControllerNode(Node):

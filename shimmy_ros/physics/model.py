@@ -31,6 +31,8 @@ State vector (always this full order, SI units)::
     y [m], y_dot [m/s], delta [rad], delta_dot [rad/s], Y [N]
 
 * ``relaxed`` tyre (eq. 26): ``Y`` is a state with first-order lag, relaxation length sigma.
+* ``magic_formula`` tyre: the same lag, towards Pacejka's Magic Formula of the slip (the force
+  saturates at the friction limit; :mod:`shimmy_ros.physics.tyre`).
 * ``nonholonomic`` tyre (section 3): no side slip, v_lat = 0 (eq. 29). Eq. (30) taken
   literally would make Y decay and never enforce the constraint; here Y is the constraint
   force (a Lagrange multiplier), so the dynamic state is (y, delta, delta_dot) and
@@ -48,7 +50,9 @@ from typing import Sequence
 import numpy as np
 from scipy.linalg import expm
 # the model's parameters (their one table) are ShimmyParams' fields, in physics.parameters
-from shimmy_ros.physics.parameters import NUMERIC, ShimmyParams, TYRE_MODELS
+from shimmy_ros.physics.control import damping_torque
+from shimmy_ros.physics.parameters import NUMERIC, RELAXED_TYRES, ShimmyParams, TYRE_MODELS
+from shimmy_ros.physics.tyre import side_force_rate
 
 #: indices into the full state vector
 Y_POS, Y_DOT, DELTA, DELTA_DOT, Y_FORCE = range(5)
@@ -56,6 +60,7 @@ STATE_NAMES = ('y', 'y_dot', 'delta', 'delta_dot', 'Y')
 #: the dynamic (integrated) components of each tyre model, as indices into the full state
 DYNAMIC_STATES = {
     'relaxed': (Y_POS, Y_DOT, DELTA, DELTA_DOT, Y_FORCE),
+    'magic_formula': (Y_POS, Y_DOT, DELTA, DELTA_DOT, Y_FORCE),
     'nonholonomic': (Y_POS, DELTA, DELTA_DOT),
 }
 #: typical magnitudes of the state components, for finite-difference step sizes
@@ -95,20 +100,22 @@ def _fork_terms(y, delta, delta_dot, T, p: ShimmyParams, xp):
 
 def relaxed_derivatives(x: Sequence, T, p: ShimmyParams, xp=None):
     """
-    Time derivative of the full state for the relaxed tyre (eqs. 23-26, 28).
+    Time derivative of the full state for a relaxed tyre (eqs. 23-26, 28).
 
-    Tyre (eq. 26): sigma / |v_long| * Y_dot + Y = -C v_lat / |v_long|, with
+    Tyre (eq. 26): sigma / |v_long| * Y_dot + Y = F(s), the linear ``-C v_lat / |v_long|``
+    (``relaxed``) or the Magic Formula of the slip (``magic_formula``:
+    :func:`shimmy_ros.physics.tyre.side_force_rate`), with
     v_lat = -v sin(delta) - e delta_dot + y_dot cos(delta) (eq. 20) and
     v_long = v cos(delta) + y_dot sin(delta) (eq. 21).
     """
     y, y_dot, delta, delta_dot, Y = x
-    xp = xp or _xp(y, y_dot, delta, delta_dot, Y, T, p.k, p.v, p.sigma, p.C, p.m)
+    xp = xp or _xp(y, y_dot, delta, delta_dot, Y, T, *(getattr(p, n) for n in NUMERIC))
     s, c, inertia, torque0, lever, lateral0 = _fork_terms(y, delta, delta_dot, T, p, xp)
     delta_ddot = (torque0 - lever * Y) / inertia
     y_ddot = (lateral0 + Y * c + p.m * p.f * c * delta_ddot) / p.m
     v_lat = -p.v * s - p.e * delta_dot + y_dot * c
     v_long = p.v * c + y_dot * s
-    Y_dot = (-p.C * v_lat - abs(v_long) * Y) / p.sigma
+    Y_dot = side_force_rate(v_lat, v_long, Y, p, xp)
     return (y_dot, y_ddot, delta_dot, delta_ddot, Y_dot)
 
 
@@ -121,7 +128,7 @@ def nonholonomic_solution(y, delta, delta_dot, T, p: ShimmyParams, xp=None):
     the three equations (24), (25)+(28) and the constraint for y_ddot, delta_ddot and the
     constraint force Y, solved here in closed form.
     """
-    xp = xp or _xp(y, delta, delta_dot, T, p.k, p.v, p.m)
+    xp = xp or _xp(y, delta, delta_dot, T, *(getattr(p, n) for n in NUMERIC))
     s, c, inertia, torque0, lever, lateral0 = _fork_terms(y, delta, delta_dot, T, p, xp)
     y_dot = (p.v * s + p.e * delta_dot) / c
     r3 = (y_dot * s + p.v * c) * delta_dot
@@ -141,12 +148,16 @@ def nonholonomic_derivatives(x: Sequence, T, p: ShimmyParams, xp=None):
     return (y_dot, delta_dot, delta_ddot)
 
 
-def dynamic_derivatives(x: Sequence, T, p: ShimmyParams):
-    """Return the derivative of the dynamic state of ``p.tyre_model`` (5 or 3 components)."""
-    if p.tyre_model == 'relaxed':
-        return relaxed_derivatives(x, T, p)
+def dynamic_derivatives(x: Sequence, T, p: ShimmyParams, xp=None):
+    """
+    Return the derivative of the dynamic state of ``p.tyre_model`` (5 or 3 components).
+
+    ``xp``: ``math`` or ``np`` when the caller knows which (saves telling them apart).
+    """
+    if p.tyre_model in RELAXED_TYRES:
+        return relaxed_derivatives(x, T, p, xp)
     if p.tyre_model == 'nonholonomic':
-        return nonholonomic_derivatives(x, T, p)
+        return nonholonomic_derivatives(x, T, p, xp)
     raise ValueError(f'unknown tyre_model {p.tyre_model!r}; expected one of {TYRE_MODELS}')
 
 
@@ -161,7 +172,7 @@ def to_full(dyn: Sequence, T, p: ShimmyParams, xp=None) -> np.ndarray:
 
     ``xp=math`` when ``dyn`` holds plain floats: skips the array check.
     """
-    if p.tyre_model == 'relaxed':
+    if p.tyre_model in RELAXED_TYRES:
         return np.asarray(dyn, dtype=float)
     y, delta, delta_dot = dyn
     y_dot, _, _, Y = nonholonomic_solution(y, delta, delta_dot, T, p, xp)
@@ -320,7 +331,7 @@ class Integrator:
         self.n = n
         self._affine = _affine_map(n)
         self._affine2 = _affine_map(2 * n)
-        if p.tyre_model == 'relaxed':
+        if p.tyre_model in RELAXED_TYRES:
             self._f = lambda x, T: relaxed_derivatives(x, T, p, math)  # floats only here
         else:
             self._f = lambda x, T: nonholonomic_derivatives(x, T, p, math)
@@ -363,8 +374,7 @@ def simulate(p: ShimmyParams, duration: float, dt: float = 1e-3, delta0: float =
     xs = np.empty((n + 1, 5))
     t[0], xs[0] = 0.0, sim.state
     for i in range(1, n + 1):
-        T = min(max(-lam * sim.state[DELTA_DOT], -torque_limit), torque_limit)
-        sim.step(T)
+        sim.step(damping_torque(sim.state[DELTA_DOT], lam, torque_limit))
         t[i], xs[i] = sim.time, sim.state
     return t, xs
 

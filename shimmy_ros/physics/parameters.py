@@ -28,7 +28,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field, fields, replace
 from typing import Optional, Sequence
 
-TYRE_MODELS = ('relaxed', 'nonholonomic')
+TYRE_MODELS = ('relaxed', 'nonholonomic', 'magic_formula')
+#: the tyre models whose side force is a state that lags the slip (eq. 26)
+RELAXED_TYRES = ('relaxed', 'magic_formula')
 
 
 @dataclass(frozen=True)
@@ -67,16 +69,28 @@ class ShimmyParams:
     v: float = parameter(10.0, 'm/s', 'Forward speed, held constant by F_x (eq. 28)', 0.1, 100.0,
                          positive=True)
     sigma: float = parameter(0.2, 'm', 'Tyre relaxation length (eq. 26)', 1e-3, 10.0,
-                             positive=True, tyre_models=('relaxed',))
+                             positive=True, tyre_models=RELAXED_TYRES)
     m: float = parameter(200.0, 'kg', 'Fork mass', 1.0, 1e4, positive=True)
     Izz: float = parameter(150.0, 'kg m^2', 'Fork yaw inertia about its centre of mass', 0.1, 1e4,
                            positive=True)
     e: float = parameter(1.0, 'm', 'King pin to tyre contact point', 0.01, 10.0, positive=True)
     f: float = parameter(0.6, 'm', 'King pin to fork centre of mass', 0.0, 10.0)
     C: float = parameter(40000.0, 'N/rad', 'Tyre cornering stiffness', 1.0, 1e8, positive=True,
-                         tyre_models=('relaxed',), search=(10.0, 1e8))
-    tyre_model: str = parameter('relaxed', '', 'Tyre model: relaxed (eq. 26) or nonholonomic '
-                                '(no side slip, section 3)', choices=TYRE_MODELS)
+                         tyre_models=RELAXED_TYRES, search=(10.0, 1e8))
+    tyre_model: str = parameter('relaxed', '', 'Tyre model: relaxed (eq. 26), nonholonomic '
+                                '(no side slip, section 3) or magic_formula (eq. 26 towards '
+                                "Pacejka's Magic Formula: the side force saturates)",
+                                choices=TYRE_MODELS)
+    tyre_peak_force: float = parameter(
+        2000.0, 'N', 'Magic Formula: peak side force D, the friction limit (friction '
+        'coefficient 1 at the 2 kN load)', 1.0, 1e7, positive=True,
+        tyre_models=('magic_formula',), search=(10.0, 1e6))
+    tyre_shape_factor: float = parameter(
+        1.3, '', 'Magic Formula: shape factor Cm (1 < Cm < 2: the force falls past its peak)',
+        0.05, 2.0, positive=True, tyre_models=('magic_formula',))
+    tyre_curvature: float = parameter(
+        0.0, '', 'Magic Formula: curvature factor E (E < 1; below 0 the force peaks sooner)',
+        -10.0, 0.999, tyre_models=('magic_formula',))
 
     def with_(self, **changes) -> 'ShimmyParams':
         """Return a copy with some fields changed."""
