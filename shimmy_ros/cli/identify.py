@@ -178,7 +178,7 @@ def identify_stretch(run, parts, estimated, recorded, sets, tyre_model, lam=0.0,
             fixed[name], source[name] = float(recorded[name]), 'recording'
         else:
             fixed[name], source[name] = defaults[name], 'default'
-    models = TYRE_MODELS if tyre_model == 'auto' else (tyre_model,)
+    models = ident.AUTO_TYRE_MODELS if tyre_model == 'auto' else (tyre_model,)
     fits = {}
     for model in models:
         use = [n for n in estimated if n not in unused_by(model)]
@@ -311,7 +311,11 @@ def _parser() -> argparse.ArgumentParser:
                     help=f'{names.JOINT_STATES.type} topic')
     ap.add_argument('--joints', default=','.join(names.JOINTS), metavar='LATERAL,STEER',
                     help=f'joint names of y and delta (default {",".join(names.JOINTS)})')
-    ap.add_argument('--tyre-model', default=DEFAULTS.tyre_model, choices=TYRE_MODELS + ('auto',))
+    ap.add_argument('--tyre-model', default=DEFAULTS.tyre_model, choices=TYRE_MODELS + ('auto',),
+                    help=f'the tyre of the model fitted (default {DEFAULTS.tyre_model}); auto: '
+                         f'{" and ".join(ident.AUTO_TYRE_MODELS)} both fitted, the data '
+                         'choose (by BIC); magic_formula: the friction-limited tyre, for '
+                         'tyre_peak_force from a run that reaches a limit cycle')
     ap.add_argument('--json', action='store_true')
     ap.add_argument('--plot', metavar='FILE.png')
     return ap
@@ -325,6 +329,13 @@ def _read(a) -> tuple:
         raise ValueError(f'--params {a.params}: not model parameters: '
                          f'{", ".join(bad) or "none given"} (any of '
                          f'{", ".join(ident.IDENTIFIABLE)})')
+    models = ident.AUTO_TYRE_MODELS if a.tyre_model == 'auto' else (a.tyre_model,)
+    idle = [n for n in estimated if all(n in unused_by(m) for m in models)]
+    if idle:
+        having = [m for m in TYRE_MODELS if not any(n in unused_by(m) for n in idle)]
+        raise ValueError(f'--params {a.params}: the {" and ".join(models)} tyre has no '
+                         f'{", ".join(idle)}' + (f' (the {having[0]} tyre has: --tyre-model '
+                                                 f'{having[0]})' if having else ''))
     sets = _parse_sets(a.set)
     joints = tuple(j.strip() for j in a.joints.split(','))
     if len(joints) != 2:

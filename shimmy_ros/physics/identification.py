@@ -48,6 +48,9 @@ from shimmy_ros.physics.stability import crossings, margin, search_range
 #: parameters that can be identified: the model's numeric ones with a positive default (the
 #: fit moves their logarithms, within BOUNDS x the default)
 IDENTIFIABLE = tuple(n for n in parameters.NUMERIC if getattr(parameters.DEFAULTS, n) > 0)
+#: the tyres ``--tyre-model auto`` compares: the seed's two (linear); the friction-limited
+#: one is fitted when asked for by name (it needs a recording that saturates the tyre)
+AUTO_TYRE_MODELS = ('relaxed', 'nonholonomic')
 #: longest RK4 step [s]: with k, sigma and C anywhere within BOUNDS of their defaults the
 #: fastest mode is below 200 1/s (h |lambda| < 1, well inside RK4's stability region); a fit
 #: that also frees v can reach 800 1/s, where RK4 blows up: the residuals' NaN guard then
@@ -209,6 +212,10 @@ class _Problem:
             return np.add.reduceat(x, start) / n
         self.t0 = float(rec.t[0])
         self.t = mean(rec.t) - self.t0
+        # the spread of each block's times: a block's mean of a curved signal is its value
+        # at the mean time plus var(t) / 2 times its curvature (a limit cycle's amplitude
+        # would otherwise come out short by (omega h)^2 / 24 and bias what sets it)
+        self.t_var = np.maximum(mean((rec.t - self.t0) ** 2) - self.t ** 2, 0.0)
         self.y, self.delta = mean(rec.y), mean(rec.delta)
         # the torque between block means: each sample's torque holds over the interval that
         # ends at it (as the plant applies it), so its mean over (t_c[i-1], t_c[i]] is exact
@@ -235,10 +242,18 @@ class _Problem:
         x0 = theta[self.n_p:self.n_p + self.n_dyn]
         off_y, off_d = theta[-2], theta[-1]
         X = simulate_batch(p, x0, self.t, self.torque, self.max_step)
-        ry = (X[self.rows[0]] + off_y[:, None] - self.y[None, :]) * (self.w / self.sd_y)
-        rd = (X[self.rows[1]] + off_d[:, None] - self.delta[None, :]) * (self.w / self.sd_delta)
+        y, d = (self.block_means(X[row]) for row in self.rows)
+        ry = (y + off_y[:, None] - self.y[None, :]) * (self.w / self.sd_y)
+        rd = (d + off_d[:, None] - self.delta[None, :]) * (self.w / self.sd_delta)
         r = np.concatenate([rd, ry], axis=1).T
         return np.where(np.isfinite(r), r, 1e6)
+
+    def block_means(self, x: np.ndarray) -> np.ndarray:
+        """Give the blocks' means of a model signal x (N, blocks) known at their mean times."""
+        if len(self.t) < 3 or not self.t_var.any():
+            return x
+        curvature = np.gradient(np.gradient(x, self.t, axis=-1), self.t, axis=-1)
+        return x + 0.5 * self.t_var * curvature
 
     def theta0(self, values: dict) -> np.ndarray:
         x0 = np.zeros(self.n_dyn)
@@ -328,8 +343,8 @@ class _Joint:
             th = self._part(theta, i)
             X = simulate_batch(q.params(th[:, None]), th[q.n_p:q.n_p + q.n_dyn, None], q.t,
                                q.torque, q.max_step)
-            for c, v in zip(cols, (q.t + q.t0, q.y, X[q.rows[0], 0] + th[-2], q.delta,
-                                   X[q.rows[1], 0] + th[-1])):
+            y, d = (q.block_means(X[row])[0] for row in q.rows)
+            for c, v in zip(cols, (q.t + q.t0, q.y, y + th[-2], q.delta, d + th[-1])):
                 c.append(v)
         return [np.concatenate(c) for c in cols]
 
@@ -570,7 +585,7 @@ def derived(p: ShimmyParams, names, cov_log: np.ndarray) -> dict:
             return found[0].value if found else math.nan
         return at
     figures = {'lambda_critical': lam_crit, 'k_critical': first_crossing('k')}
-    if p.tyre_model == 'relaxed':
+    if 'sigma' not in parameters.unused_by(p.tyre_model):
         figures['sigma_critical'] = first_crossing('sigma')
     for key, fun in figures.items():
         out[key] = with_interval(fun, p, names, cov_log)
