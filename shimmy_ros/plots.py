@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import re
 
+import numpy as np
 from shimmy_ros import params as table
 
 
@@ -243,3 +244,78 @@ def plot_identification(fits, path) -> None:
     ax_d.set_title('shimmy identify: the recording and the identified model')
     fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+def plot_bifurcation(d, path, subtitle: str) -> None:
+    """
+    Draw the bifurcation diagram: orbit amplitude against the parameter.
+
+    Stable orbits solid, unstable dashed.
+
+    The straight run (amplitude 0) solid where stable and dashed where not; Hopf points and
+    folds of cycles marked.
+    """
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(8, 5), constrained_layout=True)
+    v, g = d.values, d.growth
+    for stable, style in ((True, '-'), (False, '--')):
+        zero = np.where((g < 0) == stable, 0.0, np.nan)
+        ax.plot(v, zero, style, color='k', lw=1.5)
+    for i, b in enumerate(d.branches):
+        color = f'C{i}'
+        if not b.orbits:
+            continue
+        born = [b.hopf] if b.hopf else []   # drawn from its Hopf point on, amplitude 0
+        val = np.array([h.value for h in born] + [o.value for o in b.orbits])
+        amp = np.array([0.0 for _ in born] + [o.amplitude_delta for o in b.orbits])
+        st = np.array([b.orbits[0].stable for _ in born] + [o.stable for o in b.orbits])
+        for stable, style in ((True, '-'), (False, '--')):
+            # each run of equal stability, joined to its neighbour so the line is unbroken
+            show = st == stable
+            show[1:] |= show[:-1] & (st[1:] != stable)
+            ax.plot(val, np.where(show, amp, np.nan), style, color=color, lw=1.8,
+                    label=f'branch {i + 1} ({b.start})' if stable == bool(st[0]) else None)
+    for h in d.hopfs:
+        ax.plot(h.value, 0.0, 'o', color='tab:red', ms=8, zorder=5)
+        ax.annotate(f'Hopf ({h.kind})', (h.value, 0.0), textcoords='offset points',
+                    xytext=(5, 8), fontsize=8)
+    for f in d.folds:
+        ax.plot(f.value, f.amplitude_delta, 's', color='tab:purple', ms=7, zorder=5)
+        ax.annotate('fold', (f.value, f.amplitude_delta), textcoords='offset points',
+                    xytext=(5, -12), fontsize=8)
+    ax.set_xlim(d.lo, d.hi)
+    ax.set_xlabel(_label(d.param))
+    ax.set_ylabel('orbit amplitude max |$\\delta$| [rad]')
+    ax.set_title(f'Periodic orbits (stable solid, unstable dashed)\n{subtitle}', fontsize=10)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8, loc='best')
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_basin(m, path, subtitle: str) -> None:
+    """Draw the basin map: each run's final amplitude, the shimmy and linear boundaries."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(8, 6), constrained_layout=True)
+    amp = np.where(np.isfinite(m.amplitude), m.amplitude, np.nan)
+    mesh = ax.pcolormesh(m.x, m.y, amp, shading='auto', cmap='magma')
+    fig.colorbar(mesh, ax=ax).set_label('final max |$\\delta$| [rad] (blank: left the model)')
+    if m.shimmy.any() and not m.shimmy.all():
+        ax.contour(m.x, m.y, m.shimmy.astype(float), levels=[0.5], colors='cyan',
+                   linewidths=1.8)
+    if (m.growth > 0).any() and (m.growth < 0).any():
+        ax.contour(m.x, m.y, m.growth, levels=[0.0], colors='white', linestyles='--',
+                   linewidths=1.2)
+    ax.set_xlabel(_label(m.x_name) if m.x_name not in ('delta0', 'delta_dot0') else
+                  _kick_label(m.x_name))
+    ax.set_ylabel(_label(m.y_name) if m.y_name not in ('delta0', 'delta_dot0') else
+                  _kick_label(m.y_name))
+    ax.set_title('Where a kick ends in shimmy (cyan: the boundary; white dashed: the straight '
+                 f"run's linear stability limit)\n{subtitle}", fontsize=9)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def _kick_label(name: str) -> str:
+    return {'delta0': 'initial fork angle $\\delta_0$ [rad]',
+            'delta_dot0': 'initial fork rate $\\dot\\delta_0$ [rad/s]'}[name]

@@ -13,7 +13,10 @@
 # limitations under the License.
 
 """
-``shimmy analyze eig|sweep|critical|margin|chart|response|tune``: the seed's offline study.
+``shimmy analyze eig|sweep|critical|margin|chart|response|tune|orbits|basin``: the study.
+
+The seed's linear study (eig to tune) and the nonlinear one beyond it (orbits and basin,
+:mod:`shimmy_ros.cli.analyze_nonlinear`).
 
 All commands take the model parameters as options (defaults as the plant), ``--json`` for
 machine-readable output on stdout and ``--plot FILE.png`` for a figure. Bad options give a
@@ -28,42 +31,12 @@ import sys
 
 import numpy as np
 from shimmy_ros import params as table
+from shimmy_ros.cli import analyze_nonlinear as nonlinear
+from shimmy_ros.cli.options import check_values, help_text, parse_range, Parser, unit, UsageError
 from shimmy_ros.physics import parameters as model
 from shimmy_ros.physics import stability as st
 from shimmy_ros.physics.model import DELTA, shimmy_eigenvalue, ShimmyParams, simulate
 from shimmy_ros.physics.modes import measure_shimmy
-
-
-class UsageError(Exception):
-    pass
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):  # one line, exit 2, no usage block
-        raise UsageError(message)
-
-
-def parse_range(text: str, name: str = 'range') -> np.ndarray:
-    """
-    START:STOP:STEP, STOP included when it falls on a step (5000:100000:5000 is 20 values).
-
-    Note the order: MATLAB writes START:STEP:STOP; a range that is empty as given but valid
-    in MATLAB's order gets a hint.
-    """
-    try:
-        start, stop, step = (float(x) for x in text.split(':'))
-    except ValueError:
-        raise UsageError(f'{name}: expected START:STOP:STEP, got {text!r}') from None
-    if step <= 0 or stop < start or not all(map(math.isfinite, (start, stop, step))):
-        hint = ''
-        if 0 < stop and start <= step:  # MATLAB order?
-            hint = f'; MATLAB order START:STEP:STOP? here it is {start:g}:{step:g}:{stop:g}'
-        raise UsageError(f'{name}: empty range {text!r} (need START <= STOP and STEP > 0{hint})')
-    n = int(math.floor((stop - start) / step + 1e-9)) + 1
-    if n > 2_000_000:
-        raise UsageError(f'{name}: {n} points is too many (at most 2,000,000)')
-    return start + step * np.arange(n)
-
 
 #: the linearisation describes the response while |delta| stays below this [rad]
 SMALL_ANGLE = 0.05
@@ -75,14 +48,6 @@ def linear_window(t, delta, min_time: float = 1.0) -> float:
     if len(big) == 0 or t[big[0]] < min_time:
         return float(t[-1])
     return float(t[big[0]])
-
-
-def _check_values(param: str, values) -> None:
-    node = 'controller' if param == 'lambda' else 'plant'
-    for v in (np.min(values), np.max(values)):
-        reason = table.validate(param, float(v), node)
-        if reason:
-            raise UsageError(reason)
 
 
 class RangeArg(str):
@@ -99,31 +64,32 @@ def number(text: str):
 AXES = ('k', 'v', 'sigma', 'lambda')
 
 
-def unit(name: str) -> str:
-    """Return the unit of a parameter (of the model, or lambda) from the parameter table."""
-    return table.BY_NAME[name].unit
-
-
-def _help(name: str, default) -> str:
-    row = table.BY_NAME[name]
-    return f'{row.description} [{row.unit}] (default {default:g})'
-
-
 def _parser() -> argparse.ArgumentParser:
-    common = _Parser(add_help=False)
+    common = Parser(add_help=False)
     for name in model.NUMERIC:
         default = getattr(model.DEFAULTS, name)
-        common.add_argument(f'--{name}', type=number if name in AXES else float,
-                            default=default, help=_help(name, default))
+        spellings = [f'--{name}'] + ([f'--{name.replace("_", "-")}'] if '_' in name else [])
+        common.add_argument(*spellings, dest=name, type=number if name in AXES else float,
+                            default=default, help=help_text(name, default))
     common.add_argument('--lambda', dest='lam', type=number, default=0.0,
-                        help=_help('lambda', 0.0))
+                        help=help_text('lambda', 0.0))
+    limit = table.BY_NODE[('controller', 'torque_limit')].default
+    common.add_argument('--torque-limit', type=float, default=limit,
+                        help=help_text('torque_limit', limit))
     common.add_argument('--tyre-model', default=model.DEFAULTS.tyre_model,
                         choices=model.TYRE_MODELS)
     common.add_argument('--json', action='store_true', help='machine-readable output on stdout')
     common.add_argument('--plot', metavar='FILE.png', help='write a figure')
 
-    ap = _Parser(prog='shimmy analyze', description=__doc__.split('\n')[0])
-    sub = ap.add_subparsers(dest='cmd', required=True, parser_class=_Parser)
+    ap = Parser(prog='shimmy analyze', description=__doc__.split('\n')[0])
+    sub = ap.add_subparsers(dest='cmd', required=True, parser_class=Parser)
+    _linear_commands(sub, common)
+    nonlinear.add_commands(sub, common)
+    return ap
+
+
+def _linear_commands(sub, common) -> None:
+    """Add the linear study's commands (and the nonlinear response), as the seed does them."""
     sub.add_parser('eig', parents=[common], help='eigenvalues of the linearised model')
     p = sub.add_parser('sweep', parents=[common], help='eigenvalues over a range of PARAM')
     p.add_argument('param', choices=st.SWEEPABLE)
@@ -143,14 +109,13 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--duration', type=float, default=4.0, help='[s] (default 4)')
     for name in ('delta0', 'y0'):
         default = table.BY_NODE[('plant', name)].default
-        p.add_argument(f'--{name}', type=float, default=default, help=_help(name, default))
+        p.add_argument(f'--{name}', type=float, default=default, help=help_text(name, default))
     p.add_argument('--dt', type=float, default=1e-3, help='fixed step [s] (default 0.001)')
     p = sub.add_parser('tune', parents=[common], help='lambda for a multiple of the critical '
                        'gain, or for a damping ratio of the shimmy mode')
     g = p.add_mutually_exclusive_group(required=True)
     g.add_argument('--factor', type=float)
     g.add_argument('--zeta', type=float)
-    return ap
 
 
 def _axis_attr(name: str) -> str:
@@ -167,8 +132,9 @@ def _model(a) -> ShimmyParams:
             setattr(a, f'{name}_range', value)
             setattr(a, _axis_attr(name), 0.0 if name == 'lambda' else getattr(d, name))
     for name in model.NUMERIC:
-        _check_values(name, [getattr(a, name)])
-    _check_values('lambda', [a.lam])
+        check_values(name, [getattr(a, name)])
+    check_values('lambda', [a.lam])
+    check_values('torque_limit', [a.torque_limit])
     return ShimmyParams(**{name: getattr(a, name) for name in model.NUMERIC},
                         tyre_model=a.tyre_model)
 
@@ -205,7 +171,7 @@ def cmd_eig(a, p):
 
 def cmd_sweep(a, p):
     values = parse_range(a.range, a.param)
-    _check_values(a.param, values)
+    check_values(a.param, values)
     ev = st.batch_eigenvalues(p, a.lam, a.param, values)
     cross = st.crossings(p, a.param, values[0], values[-1], lam=a.lam) if len(values) > 1 else []
     if a.plot:
@@ -240,7 +206,7 @@ def cmd_critical(a, p):
     hi = a.max if a.max is not None else hi
     if not lo < hi:
         raise UsageError(f'empty range: --min {lo:g} must be below --max {hi:g}')
-    _check_values(a.param, [lo, hi])
+    check_values(a.param, [lo, hi])
     cross = st.crossings(p, a.param, lo, hi, lam=a.lam)
     if a.plot:
         from shimmy_ros.plots import plot_critical
@@ -284,8 +250,8 @@ def cmd_chart(a, p):
         raise UsageError('chart needs at least two values in each range')
     if len(xv) * len(yv) > 1_000_000:
         raise UsageError(f'{len(xv) * len(yv)} grid points is too many (at most 1,000,000)')
-    _check_values(xn, xv)
-    _check_values(yn, yv)
+    check_values(xn, xv)
+    check_values(yn, yv)
     g = st.chart(p, a.lam, xn, xv, yn, yv)
     bx = np.linspace(xv[0], xv[-1], min(len(xv), 60))
     by = np.linspace(yv[0], yv[-1], min(len(yv), 60))
@@ -311,7 +277,8 @@ def cmd_response(a, p):
         reason = table.validate(name, getattr(a, name), 'plant')
         if reason:
             raise UsageError(reason)
-    t, x = simulate(p, a.duration, dt=a.dt, delta0=a.delta0, y0=a.y0, lam=a.lam)
+    t, x = simulate(p, a.duration, dt=a.dt, delta0=a.delta0, y0=a.y0, lam=a.lam,
+                    torque_limit=a.torque_limit)
     t_fit = linear_window(t, x[:, DELTA])
     sel = t <= t_fit
     mode = measure_shimmy(t[sel], x[sel, DELTA])
@@ -361,7 +328,7 @@ def cmd_tune(a, p):
 
 COMMANDS = {'eig': cmd_eig, 'sweep': cmd_sweep, 'critical': cmd_critical,
             'margin': cmd_margin, 'chart': cmd_chart, 'response': cmd_response,
-            'tune': cmd_tune}
+            'tune': cmd_tune, **nonlinear.COMMANDS}
 
 
 def main(argv=None) -> int:

@@ -1,0 +1,104 @@
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+
+"""
+Benchmark: a branch of periodic orbits, and a basin map as one batch.
+
+    .venv/bin/python bench/bench_nonlinear.py [--orbits 50] [--grid 100] [--duration 10]
+
+1. ``shimmy analyze orbits``' continuation: ``--orbits`` orbits of the branch born at the
+   Hopf point in lambda (Magic Formula tyre, torque_limit 10 N m: the saturated damper),
+   each a converged Newton solve with its Floquet multipliers (target, issue 17: 50 in
+   under 10 s). Baseline in the same run: one long solve_ivp (DOP853, rtol 1e-10) that
+   settles on one orbit, which is how one orbit is found by hand.
+2. ``shimmy analyze basin``'s map: ``--grid`` x ``--grid`` runs of ``--duration`` s over
+   (lambda, delta0), one numpy batch (target: 100 x 100 of 10 s in under 60 s). Baseline:
+   single simulations of a few of its points with the plant's own Simulator, one by one.
+"""
+import argparse
+import math
+import time
+
+import numpy as np
+from scipy.integrate import solve_ivp
+from shimmy_ros.physics import basin, orbits
+from shimmy_ros.physics.control import damping_torque
+from shimmy_ros.physics.model import (DELTA_DOT, dynamic_derivatives, ShimmyParams,
+                                      simulate)
+
+MF = ShimmyParams(tyre_model='magic_formula')
+LIMIT = 10.0
+
+
+def branch(count: int) -> tuple:
+    """(seconds, orbits) of ``count`` orbits continued from the Hopf point in lambda."""
+    loop = orbits.Loop(MF, 0.0, LIMIT, 'lambda')
+    t0 = time.perf_counter()
+    (hopf,) = orbits.hopf_points(loop, 100.0, 2000.0)
+    shoot = orbits.Shooting(loop, mu_scale=95.0, period_scale=2 * math.pi / hopf.omega)
+    first = orbits.hopf_start(loop, shoot, hopf)
+    rest, _ = orbits.continue_branch(shoot, first[0], first[1], 100.0, 2000.0, 10.0,
+                                     max_orbits=count - len(first))
+    return time.perf_counter() - t0, first + rest
+
+
+def one_orbit_by_hand() -> float:
+    """Seconds of a 60 s solve_ivp of the same loop at lambda = 300 (settles on an orbit)."""
+    def f(_, x):
+        return dynamic_derivatives(list(x), damping_torque(x[DELTA_DOT], 300.0, LIMIT), MF,
+                                   math)
+    t0 = time.perf_counter()
+    solve_ivp(f, (0.0, 60.0), [0.0, 0.0, 0.03, 0.0, 0.0], method='DOP853', rtol=1e-10,
+              atol=1e-12)
+    return time.perf_counter() - t0
+
+
+def basin_map(n: int, duration: float) -> tuple:
+    lam = np.linspace(60.0, 400.0, n)
+    delta0 = np.linspace(0.002, 0.05, n)
+    m = basin.basin_map(MF, 0.0, LIMIT, 'lambda', lam, 'delta0', delta0, duration=duration)
+    t0 = time.perf_counter()
+    points = 4
+    for i in range(points):
+        simulate(MF, duration, delta0=float(delta0[i * n // points]),
+                 lam=float(lam[i * n // points]), torque_limit=LIMIT)
+    single = (time.perf_counter() - t0) / points
+    return m, single
+
+
+if __name__ == '__main__':
+    ap = argparse.ArgumentParser()
+    ap.add_argument('--orbits', type=int, default=50)
+    ap.add_argument('--grid', type=int, default=100)
+    ap.add_argument('--duration', type=float, default=10.0)
+    a = ap.parse_args()
+    by_hand = one_orbit_by_hand()
+    took, found = branch(a.orbits)
+    print(f'branch of {len(found)} orbits from the Hopf point in lambda (Magic Formula, '
+          f'torque_limit {LIMIT:g}): {took:.2f} s, {1e3 * took / len(found):.0f} ms an orbit  '
+          f'[target: 50 in < 10 s]')
+    print(f'  lambda {found[0].value:.2f} .. {found[-1].value:.2f}, |delta| '
+          f'{found[0].amplitude_delta:.4f} .. {found[-1].amplitude_delta:.4f} rad; '
+          f'{sum(o.stable for o in found)} stable')
+    print(f'  baseline: one orbit by hand, a 60 s solve_ivp (DOP853, rtol 1e-10): '
+          f'{by_hand:.2f} s  (ratio per orbit {took / len(found) / by_hand:.2f})')
+    m, single = basin_map(a.grid, a.duration)
+    runs = m.shimmy.size
+    print(f'basin map {a.grid} x {a.grid} runs of {a.duration:g} s as one batch: '
+          f'{m.seconds:.1f} s  [target: 100 x 100 of 10 s in < 60 s]; '
+          f'{100 * m.shimmy.mean():.0f}% end in shimmy')
+    print(f'  baseline: one single simulation (model.simulate, the plant\'s Simulator): '
+          f'{single:.3f} s, so {single * runs:.0f} s one by one  '
+          f'(the batch is {single * runs / m.seconds:.0f}x faster)')

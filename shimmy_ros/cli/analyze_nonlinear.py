@@ -1,0 +1,198 @@
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+``shimmy analyze orbits`` and ``shimmy analyze basin``: the nonlinear study.
+
+``orbits PARAM START:STOP:STEP``: the periodic orbits of the closed loop the rig runs (plant
+and ``T = -sat(lambda * delta_dot, torque_limit)``), continued from each Hopf point and from
+orbits found by simulation (:mod:`shimmy_ros.physics.orbits`), with their stability, folds
+and the Hopf points' types. ``basin``: the smallest kick that ends in shimmy, or a map over
+two of (a parameter, delta0, delta_dot0) (:mod:`shimmy_ros.physics.basin`).
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from shimmy_ros.cli.options import check_values, parse_range, unit, UsageError
+from shimmy_ros.physics import basin, orbits
+from shimmy_ros.physics.model import simulate
+
+
+def add_commands(sub, common) -> None:
+    p = sub.add_parser('orbits', parents=[common], help='periodic orbits continued in PARAM: '
+                       'their amplitude, period, stability; Hopf points and folds')
+    p.add_argument('param', metavar='PARAM', help=f'one of {", ".join(orbits.FREE)}')
+    p.add_argument('range', metavar='START:STOP:STEP', help='STEP: the most a continuation step '
+                   'moves PARAM')
+    p = sub.add_parser('basin', parents=[common], help='the smallest kick delta0 that ends in '
+                       'shimmy; or a map over two of a parameter, delta0, delta_dot0')
+    p.add_argument('--x', metavar='NAME=START:STOP:STEP', help='an axis of a map')
+    p.add_argument('--y', metavar='NAME=START:STOP:STEP', help='the other axis')
+    p.add_argument('--duration', type=float, default=basin.DURATION,
+                   help=f'of each run [s] (default {basin.DURATION:g})')
+    p.add_argument('--delta0', type=float, default=0.01,
+                   help='kick of a map whose axes do not include it [rad] (default 0.01)')
+    p.add_argument('--delta-dot0', type=float, default=0.0,
+                   help='initial delta_dot [rad/s] (default 0)')
+    p.add_argument('--max-kick', type=float, default=0.5,
+                   help='the largest delta0 the threshold is looked for up to [rad] '
+                        '(default 0.5)')
+
+
+# ---------------------------------------------------------------------- orbits
+
+def cmd_orbits(a, p):
+    if a.param not in orbits.FREE:
+        raise UsageError(f'orbits: {a.param!r} is not a parameter of the loop (one of '
+                         f'{", ".join(orbits.FREE)})')
+    values = parse_range(a.range, a.param)
+    if len(values) < 2:
+        raise UsageError(f'{a.param}: the range needs START < STOP')
+    check_values(a.param, values)
+    step = float(values[1] - values[0])
+    loop = orbits.Loop(p, a.lam, a.torque_limit, a.param)
+    t0 = time.perf_counter()
+    d = orbits.diagram(loop, float(values[0]), float(values[-1]), step)
+    seconds = time.perf_counter() - t0
+    if a.plot:
+        from shimmy_ros.plots import plot_bifurcation
+        plot_bifurcation(d, a.plot, _context(a, p, (a.param,)))
+    if a.json:
+        return {**d.as_dict(), 'seconds': seconds}
+    print(_orbits_text(d, a, p, seconds))
+
+
+def _context(a, p, free=()) -> str:
+    """Say the fixed parameters a figure or table names (not those in ``free``)."""
+    fixed = {'lambda': f'lambda={a.lam:g}', 'torque_limit': f'torque_limit={a.torque_limit:g}',
+             'k': f'k={p.k:g}', 'v': f'v={p.v:g}'}
+    return f'{p.tyre_model} tyre, ' + ', '.join(v for k, v in fixed.items() if k not in free)
+
+
+def _orbits_text(d, a, p, seconds: float) -> str:
+    u = unit(d.param)
+    lines = [f'periodic orbits in {d.param} over [{d.lo:g}, {d.hi:g}] {u} '
+             f'({_context(a, p, (d.param,))}); '
+             f'{sum(len(b.orbits) for b in d.branches)} orbits in {seconds:.1f} s']
+    for h in d.hopfs:
+        lines.append(f'Hopf point: {d.param} = {h.value:.6g} {u}, omega {h.omega:.4f} rad/s '
+                     f'({h.omega / (2 * np.pi):.3f} Hz): {h.kind}')
+    if not d.hopfs:
+        lines.append('no Hopf point of the straight run in the range')
+    for f in d.folds:
+        lines.append(f'fold of cycles: {d.param} = {f.value:.6g} {u} at |delta| '
+                     f'{f.amplitude_delta:.5g} rad (a stable and an unstable orbit meet)')
+    for i, b in enumerate(d.branches, 1):
+        origin = f'from the Hopf point at {b.hopf.value:.6g}' if b.hopf else \
+            'from an orbit found by simulation'
+        lines.append(f'branch {i} ({origin}; {b.end}): {len(b.orbits)} orbits')
+        lines.append(f'  {d.param:>12} {"|delta| [rad]":>14} {"|y| [m]":>10} '
+                     f'{"period [s]":>11} {"|multiplier|":>13}  stable')
+        every = max(1, len(b.orbits) // 15)
+        for o in b.orbits[::every] + ([b.orbits[-1]] if (len(b.orbits) - 1) % every else []):
+            m = f'{abs(o.multipliers[0]):13.5f}' if len(o.multipliers) else f'{"-":>13}'
+            lines.append(f'  {o.value:12.6g} {o.amplitude_delta:14.6g} {o.amplitude_y:10.4g} '
+                         f'{o.period:11.6f} {m}  {"yes" if o.stable else "no"}')
+    unstable = d.values[d.growth >= 0]
+    lines.append('straight run: ' + ('stable over the whole range' if not len(unstable) else
+                                     'unstable over the whole range' if
+                                     len(unstable) == len(d.values) else
+                                     f'unstable at {len(unstable)} of {len(d.values)} sampled '
+                                     f'values ({unstable.min():g} to {unstable.max():g})'))
+    lines.append('|multiplier|: the largest Floquet multiplier but the trivial one (< 1: stable)')
+    return '\n'.join(lines)
+
+
+# ---------------------------------------------------------------------- basin
+
+def _axis(text: str, flag: str) -> tuple:
+    name, eq, rng = (text or '').partition('=')
+    if not eq:
+        raise UsageError(f'{flag}: expected NAME=START:STOP:STEP, got {text!r}')
+    if not basin.axis_ok(name):
+        raise UsageError(f'{flag}: {name!r} is no axis (a model parameter, lambda, '
+                         f'torque_limit, {", ".join(basin.KICK_AXES)})')
+    values = parse_range(rng, name)
+    if name == 'delta0':
+        check_values('delta0', values)
+    elif name != 'delta_dot0':
+        check_values(name, values)
+    if len(values) > 1000:
+        raise UsageError(f'{flag}: {len(values)} values is too many (at most 1000)')
+    return name, values
+
+
+def cmd_basin(a, p):
+    if not 0 < a.duration <= 600:
+        raise UsageError(f'--duration must be in (0, 600] s, got {a.duration:g}')
+    if (a.x is None) != (a.y is None):
+        raise UsageError('a map needs both --x and --y')
+    if a.x is None:
+        return _threshold(a, p)
+    (xn, xv), (yn, yv) = _axis(a.x, '--x'), _axis(a.y, '--y')
+    if xn == yn:
+        raise UsageError(f'--x and --y are both {xn}')
+    if len(xv) * len(yv) > 250_000:
+        raise UsageError(f'{len(xv) * len(yv)} runs is too many (at most 250,000)')
+    m = basin.basin_map(p, a.lam, a.torque_limit, xn, xv, yn, yv, delta0=a.delta0,
+                        delta_dot0=a.delta_dot0, duration=a.duration)
+    single = _single_runs(a, p, m)
+    if a.plot:
+        from shimmy_ros.plots import plot_basin
+        plot_basin(m, a.plot, _context(a, p, (xn, yn)))
+    if a.json:
+        return {**m.as_dict(), 'single_run_seconds': single}
+    print(f'basin map over {xn} x {yn}: {len(xv)} x {len(yv)} runs of {a.duration:g} s as one '
+          f'batch in {m.seconds:.1f} s; one single simulation (model.simulate) of the same '
+          f'takes {single:.2f} s ({single * m.shimmy.size:.0f} s for the map one by one)')
+    print(f'{100 * m.shimmy.mean():.1f}% of the runs end in shimmy; largest final |delta| '
+          f'{np.max(np.where(np.isfinite(m.amplitude), m.amplitude, 0)):.4g} rad'
+          + (f'; {int(np.sum(~np.isfinite(m.amplitude)))} left the model' if
+             not np.all(np.isfinite(m.amplitude)) else ''))
+
+
+def _single_runs(a, p, m, count: int = 2) -> float:
+    """Time the baseline: seconds of one single simulation of a map's point (mean of ``count``)."""
+    t0 = time.perf_counter()
+    for _ in range(count):
+        simulate(p, a.duration, delta0=a.delta0, lam=a.lam, torque_limit=a.torque_limit)
+    return (time.perf_counter() - t0) / count
+
+
+def _threshold(a, p):
+    if not 0 < a.max_kick <= 0.5:
+        raise UsageError(f'--max-kick must be in (0, 0.5] rad, got {a.max_kick:g}')
+    t0 = time.perf_counter()
+    th = basin.kick_threshold(p, a.lam, a.torque_limit, a.delta_dot0, hi=a.max_kick,
+                              duration=a.duration)
+    seconds = time.perf_counter() - t0
+    if a.json:
+        return {**th.as_dict(), 'duration': a.duration, 'seconds': seconds}
+    runs = f'{len(th.tested)} runs of {a.duration:g} s in {seconds:.1f} s'
+    if th.status == 'always':
+        print(f'every kick from {th.bracket[0]:g} to {a.max_kick:g} rad ends in shimmy '
+              f'({runs}): the straight run does not hold')
+    elif th.status == 'never':
+        print(f'no kick up to {a.max_kick:g} rad ends in shimmy ({runs}): the damper holds')
+    else:
+        note = '; NOTE: a larger kick ended at the straight run again (the basin is not ' \
+            'one interval)' if th.status == 'not monotone' else ''
+        print(f'the smallest kick that ends in shimmy: delta0 = {th.value:.5g} rad (from rest, '
+              f'delta_dot0 {a.delta_dot0:g} rad/s; between {th.bracket[0]:.6g} and '
+              f'{th.bracket[1]:.6g}; {runs}){note}')
+
+
+COMMANDS = {'orbits': cmd_orbits, 'basin': cmd_basin}

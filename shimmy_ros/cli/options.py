@@ -1,0 +1,80 @@
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+What the commands of ``shimmy analyze`` share: one-line usage errors, ranges, checks, units.
+
+Names, units, defaults and ranges come from the parameter table (:mod:`shimmy_ros.params`):
+every model parameter, ``lambda`` and ``torque_limit`` (the controller's), ``delta0`` and
+``y0`` (the plant's initial state).
+"""
+from __future__ import annotations
+
+import argparse
+import math
+
+import numpy as np
+from shimmy_ros import params as table
+
+
+class UsageError(Exception):
+    """A bad option: one line on stderr, exit code 2."""
+
+
+class Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, exit 2, no usage block
+        raise UsageError(message)
+
+
+def parse_range(text: str, name: str = 'range') -> np.ndarray:
+    """
+    START:STOP:STEP, STOP included when it falls on a step (5000:100000:5000 is 20 values).
+
+    Note the order: MATLAB writes START:STEP:STOP; a range that is empty as given but valid
+    in MATLAB's order gets a hint.
+    """
+    try:
+        start, stop, step = (float(x) for x in text.split(':'))
+    except ValueError:
+        raise UsageError(f'{name}: expected START:STOP:STEP, got {text!r}') from None
+    if step <= 0 or stop < start or not all(map(math.isfinite, (start, stop, step))):
+        hint = ''
+        if 0 < stop and start <= step:  # MATLAB order?
+            hint = f'; MATLAB order START:STEP:STOP? here it is {start:g}:{step:g}:{stop:g}'
+        raise UsageError(f'{name}: empty range {text!r} (need START <= STOP and STEP > 0{hint})')
+    n = int(math.floor((stop - start) / step + 1e-9)) + 1
+    if n > 2_000_000:
+        raise UsageError(f'{name}: {n} points is too many (at most 2,000,000)')
+    return start + step * np.arange(n)
+
+
+def check_values(param: str, values) -> None:
+    """Refuse values of ``param`` the table does not allow (UsageError with the reason)."""
+    node = table.BY_NAME[param].node
+    for v in (np.min(values), np.max(values)):
+        reason = table.validate(param, float(v), node)
+        if reason:
+            raise UsageError(reason)
+
+
+def unit(name: str) -> str:
+    """Return the unit of a parameter (of the model, lambda, torque_limit) from the table."""
+    return table.BY_NAME[name].unit
+
+
+def help_text(name: str, default) -> str:
+    """Say what an option is: the table's description, unit and the default."""
+    row = table.BY_NAME[name]
+    u = f' [{row.unit}]' if row.unit else ''
+    return f'{row.description}{u} (default {default:g})'

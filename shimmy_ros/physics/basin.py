@@ -1,0 +1,160 @@
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+How large a kick the damper survives: the basin of the straight run (numpy; no ROS).
+
+:func:`kick_threshold` finds the smallest initial fork angle delta0 (from rest, y0 = 0, a
+given delta_dot0) whose run ends on a shimmy orbit rather than at the straight run, by
+batches of runs that narrow the bracket; :func:`basin_map` runs a whole grid over two of (a
+parameter, delta0, delta_dot0) as one batch. Both use :func:`shimmy_ros.physics.batch.run`:
+the plant's equations and integrator and the damper's law, numpy over every run at once.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+from shimmy_ros.physics import batch
+from shimmy_ros.physics.model import eigenvalues
+from shimmy_ros.physics.parameters import NUMERIC
+
+#: the axes a map can have besides the parameters: the kick
+KICK_AXES = ('delta0', 'delta_dot0')
+#: the parameters (besides the model's) an axis can be
+LOOP_AXES = ('lambda', 'torque_limit')
+#: how long each run lasts by default [s]: a run that starts near the threshold lingers by the
+#: unstable orbit before it leaves it either way (seen: 10 s misjudged two of them)
+DURATION = 20.0
+
+
+@dataclass
+class Threshold:
+    status: str                     #: 'threshold' | 'always' | 'never' | 'not monotone'
+    value: Optional[float]          #: the smallest delta0 [rad] that ends in shimmy
+    bracket: tuple                  #: (largest delta0 that did not, smallest that did)
+    tested: np.ndarray              #: every delta0 run
+    shimmy: np.ndarray              #: which of them ended in shimmy
+    amplitude: np.ndarray           #: and their final amplitudes [rad]
+
+    def as_dict(self) -> dict:
+        return {'status': self.status, 'delta0': self.value, 'bracket': list(self.bracket),
+                'runs': len(self.tested)}
+
+
+def _runs(p, lam, tl, delta0, delta_dot0, duration, dt) -> batch.BatchResult:
+    delta0 = np.atleast_1d(np.asarray(delta0, dtype=float))
+    return batch.run(p, lam, tl, batch.initial_states(p, len(delta0), delta0, delta_dot0),
+                     duration, dt)
+
+
+def kick_threshold(p, lam: float, torque_limit: float, delta_dot0: float = 0.0,
+                   lo: float = 1e-4, hi: float = 0.5, duration: float = DURATION,
+                   dt: float = 1e-3, per_round: int = 24, rounds: int = 4) -> Threshold:
+    """
+    Find the smallest kick delta0 in [lo, hi] that ends in shimmy, to about (hi - lo) / 24^rounds.
+
+    Every round runs ``per_round`` kicks as one batch, between the largest that ended at the
+    straight run and the smallest that ended in shimmy. A basin whose kicks do not part
+    cleanly (a larger one that ends at the straight run) is said ('not monotone').
+    """
+    tested, flags, amps = [], [], []
+    a, b = lo, hi
+    status = 'threshold'
+    for r in range(rounds):
+        kicks = np.geomspace(a, b, per_round) if r == 0 and lo > 0 else \
+            np.linspace(a, b, per_round)
+        res = _runs(p, lam, torque_limit, kicks, delta_dot0, duration, dt)
+        tested.extend(kicks)
+        flags.extend(res.shimmy)
+        amps.extend(res.amplitude_delta)
+        shimmy = np.asarray(res.shimmy)
+        if r == 0 and shimmy.all():
+            status = 'always'
+            break
+        if r == 0 and not shimmy.any():
+            status = 'never'
+            break
+        first = int(np.argmax(shimmy))
+        if not shimmy[first:].all():
+            status = 'not monotone'
+        a, b = (kicks[first - 1] if first else a), kicks[first]
+    order = np.argsort(tested)
+    tested, flags, amps = (np.asarray(tested)[order], np.asarray(flags)[order],
+                           np.asarray(amps)[order])
+    value = None if status in ('always', 'never') else float(b)
+    return Threshold(status=status, value=value, bracket=(float(a), float(b)), tested=tested,
+                     shimmy=flags, amplitude=amps)
+
+
+@dataclass
+class BasinMap:
+    x_name: str
+    x: np.ndarray
+    y_name: str
+    y: np.ndarray
+    amplitude: np.ndarray    #: final max |delta| [rad], shape (len(y), len(x)); inf: ran away
+    shimmy: np.ndarray       #: ends in shimmy, same shape
+    growth: np.ndarray       #: the straight run's linear growth rate at each point [1/s]
+    seconds: float           #: wall time of the batch [s]
+
+    def as_dict(self) -> dict:
+        amp = np.where(np.isfinite(self.amplitude), self.amplitude, -1.0)
+        return {'x': {'name': self.x_name, 'values': self.x.tolist()},
+                'y': {'name': self.y_name, 'values': self.y.tolist()},
+                'amplitude_delta': amp.tolist(), 'shimmy': self.shimmy.tolist(),
+                'linear_growth': self.growth.tolist(), 'seconds': self.seconds,
+                'note': 'amplitude -1: the run left the model (|delta| > 1.2 rad or unbounded)'}
+
+
+def axis_ok(name: str) -> bool:
+    return name in NUMERIC or name in LOOP_AXES or name in KICK_AXES
+
+
+def basin_map(p, lam: float, torque_limit: float, x_name: str, x, y_name: str, y,
+              delta0: float = 0.01, delta_dot0: float = 0.0, duration: float = DURATION,
+              dt: float = 1e-3) -> BasinMap:
+    """
+    Run every point of the grid x by y as one batch; the final amplitude and shimmy of each.
+
+    The axes are any two of a model parameter, ``lambda``, ``torque_limit``, ``delta0`` and
+    ``delta_dot0``; the rest as given.
+    """
+    import time
+    for name in (x_name, y_name):
+        if not axis_ok(name):
+            raise ValueError(f'{name!r} is no axis of a basin map')
+    X, Y = np.meshgrid(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
+    size = X.size
+    given = {x_name: X.ravel(), y_name: Y.ravel()}
+    model = {k: v for k, v in given.items() if k in NUMERIC}
+    q = batch.params_batch(p, model, size) if model else p
+    lam_b = given.get('lambda', lam)
+    tl_b = given.get('torque_limit', torque_limit)
+    x0 = batch.initial_states(q, size, given.get('delta0', delta0),
+                              given.get('delta_dot0', delta_dot0))
+    t0 = time.perf_counter()
+    res = batch.run(q, lam_b, tl_b, x0, duration, dt)
+    seconds = time.perf_counter() - t0
+    return BasinMap(x_name=x_name, x=np.asarray(x, float), y_name=y_name, y=np.asarray(y, float),
+                    amplitude=res.amplitude_delta.reshape(X.shape),
+                    shimmy=res.shimmy.reshape(X.shape),
+                    growth=_linear_growth(q, lam_b, size).reshape(X.shape), seconds=seconds)
+
+
+def _linear_growth(q, lam, size: int) -> np.ndarray:
+    """Return the straight run's growth rate [1/s] per run's parameters (batched eigenvalues)."""
+    ev = eigenvalues(q, np.asarray(lam, dtype=float))
+    return np.broadcast_to(ev[..., 0].real, (size,)).copy()

@@ -1,0 +1,189 @@
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Many runs of the rig's closed loop at once: numpy over the batch, no Python loop per run.
+
+The equations are the plant's (:func:`shimmy_ros.physics.model.dynamic_derivatives`), the
+damper's law the controller's (:func:`shimmy_ros.physics.control.damping_torque`, applied
+from each step's state and held over the step, as the rig applies its answer), and the
+integrator the plant's ETD2RK (:class:`shimmy_ros.physics.model.Integrator`) with one set of
+matrices per distinct parameter set in the batch. Each run is reduced to figures as it goes
+(the amplitudes of its last two windows, its peaks): the memory does not grow with the
+duration. A run whose fork angle passes MAX_DELTA or turns non-finite (the unbounded linear
+tyre) is stopped there and counted as shimmy.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+from typing import Optional
+
+import numpy as np
+from scipy.linalg import expm
+from shimmy_ros.physics.control import damping_torque
+from shimmy_ros.physics.model import (DELTA, DELTA_DOT, dynamic_derivatives, DYNAMIC_STATES,
+                                      linearise, nonholonomic_solution, ShimmyParams, Y_DOT,
+                                      Y_FORCE, Y_POS)
+from shimmy_ros.physics.parameters import NUMERIC
+
+#: a fork angle past this [rad] is a run out of the model's range (counted as shimmy)
+MAX_DELTA = 1.2
+#: a run ends in shimmy when the fork angle still swings by this much at the end [rad] and its
+#: last window's swing is at least this share of the one before (not dying away: one that
+#: lingers by an unstable orbit fades by a few percent a second)
+SHIMMY_AMPLITUDE, SUSTAINED = 1e-3, 0.99
+
+
+def _sized(value, size: int) -> np.ndarray:
+    return np.broadcast_to(np.asarray(value, dtype=float), (size,)).copy()
+
+
+class BatchIntegrator:
+    """The plant's ETD2RK step for a batch of runs, each with its own parameters."""
+
+    def __init__(self, p: ShimmyParams, dt: float, size: int):
+        self.p, self.dt, self.size = p, float(dt), size
+        self.idx = DYNAMIC_STATES[p.tyre_model]
+        n = self.n = len(self.idx)
+        A = np.broadcast_to(linearise(p).A, (size, n, n)).reshape(size, n * n)
+        unique, inverse = np.unique(A, axis=0, return_inverse=True)
+        M1, G1, G2 = self._matrices(unique.reshape(-1, n, n))
+        inverse = np.ravel(inverse)
+        self.single = len(unique) == 1
+        pick = (lambda M: M[0]) if self.single else (lambda M: M[inverse])
+        self.M1, self.G1, self.G2 = pick(M1), pick(G1), pick(G2)
+
+    def _matrices(self, A: np.ndarray) -> tuple:
+        """Return h phi1, G1 = h phi1 - h phi2 E, G2 = h phi2 of each A (as Integrator does)."""
+        u, n = A.shape[0], self.n
+        block = np.zeros((u, 3 * n, 3 * n))
+        block[:, :n, :n] = self.dt * A
+        block[:, :n, n:2 * n] = np.eye(n)
+        block[:, n:2 * n, 2 * n:] = np.eye(n)
+        ex = expm(block)
+        E, phi1, phi2 = ex[:, :n, :n], ex[:, :n, n:2 * n], ex[:, :n, 2 * n:]
+        h = self.dt
+        return h * phi1, h * phi1 - h * phi2 @ E, h * phi2
+
+    def _apply(self, M: np.ndarray, v: np.ndarray) -> np.ndarray:
+        return M @ v if self.single else np.einsum('bij,jb->ib', M, v)
+
+    def derivatives(self, X: np.ndarray, T: np.ndarray) -> np.ndarray:
+        d = dynamic_derivatives(X, T, self.p, np)
+        out = np.empty_like(X)
+        for i, c in enumerate(d):
+            out[i] = c
+        return out
+
+    def step(self, X: np.ndarray, T: np.ndarray) -> np.ndarray:
+        """One step of dt from the dynamic states X (n, B), torques T (B,) held."""
+        fx = self.derivatives(X, T)
+        a = X + self._apply(self.M1, fx)
+        fa = self.derivatives(a, T)
+        return X + self._apply(self.G1, fx) + self._apply(self.G2, fa)
+
+
+@dataclass
+class BatchResult:
+    amplitude_delta: np.ndarray      #: max |delta| over the last window [rad] (inf: ran away)
+    amplitude_y: np.ndarray          #: max |y| over the last window [m]
+    previous_delta: np.ndarray       #: max |delta| over the window before [rad]
+    peak_torque: np.ndarray          #: max |T| over the run [N m]
+    peak_tyre_force: np.ndarray      #: max |Y| over the run [N]
+    ran_away: np.ndarray             #: passed MAX_DELTA or turned non-finite
+    final: np.ndarray                #: dynamic states at the end (n, B)
+    last: Optional[np.ndarray] = None   #: (steps, n, B) over the last window, if kept
+    dt: float = 0.0
+
+    @property
+    def shimmy(self) -> np.ndarray:
+        """Each run ends on a sustained oscillation (or ran away), not at the straight run."""
+        sustained = (self.amplitude_delta > SHIMMY_AMPLITUDE) & \
+            (self.amplitude_delta >= SUSTAINED * self.previous_delta)
+        return self.ran_away | sustained
+
+
+def initial_states(p: ShimmyParams, size: int, delta0=0.0, delta_dot0=0.0, y0=0.0) -> np.ndarray:
+    """Dynamic states (n, B) of runs that start from rest at (y0, delta0) with delta_dot0."""
+    idx = DYNAMIC_STATES[p.tyre_model]
+    full = np.zeros((5, size))
+    full[Y_POS], full[DELTA], full[DELTA_DOT] = _sized(y0, size), _sized(delta0, size), \
+        _sized(delta_dot0, size)
+    if len(idx) < 5:   # no side slip: y_dot and Y follow from the constraint
+        y_dot, _, _, Y = nonholonomic_solution(full[Y_POS], full[DELTA], full[DELTA_DOT],
+                                               np.zeros(size), p, np)
+        full[Y_DOT], full[Y_FORCE] = y_dot, Y
+    return full[list(idx)]
+
+
+def run(p: ShimmyParams, lam, torque_limit, x0: np.ndarray, duration: float,
+        dt: float = 1e-3, window: float = 1.0, keep_last: bool = False) -> BatchResult:
+    """
+    Simulate every run of the batch for ``duration`` [s]: the plant's equations, the damper's law.
+
+    ``p``'s numeric fields, ``lam`` and ``torque_limit`` are scalars or arrays (B,); ``x0``
+    the dynamic states (n, B). The amplitudes are those of the last ``window`` seconds and the
+    one before.
+    """
+    size = x0.shape[1]
+    integ = BatchIntegrator(p, dt, size)
+    i_delta, i_rate = integ.idx.index(DELTA), integ.idx.index(DELTA_DOT)
+    i_y = integ.idx.index(Y_POS)
+    lam, tl = _sized(lam, size), _sized(torque_limit, size)
+    steps = int(round(duration / dt))
+    w = max(1, min(steps // 2, int(round(window / dt))))
+    X = np.array(x0, dtype=float)
+    amp, amp_y, prev = np.zeros(size), np.zeros(size), np.zeros(size)
+    peak_T, peak_Y = np.zeros(size), np.zeros(size)
+    away = np.zeros(size, dtype=bool)
+    last = np.empty((w, integ.n, size)) if keep_last else None
+    with np.errstate(all='ignore'):
+        for k in range(steps):
+            T = damping_torque(X[i_rate], lam, tl)
+            X = integ.step(X, T)
+            ad = np.abs(X[i_delta])
+            peak_T = np.maximum(peak_T, np.abs(T))
+            if len(integ.idx) == 5:
+                peak_Y = np.maximum(peak_Y, np.abs(X[integ.idx.index(Y_FORCE)]))
+            if k >= steps - 2 * w:
+                if k >= steps - w:
+                    amp = np.maximum(amp, ad)
+                    amp_y = np.maximum(amp_y, np.abs(X[i_y]))
+                    if last is not None:
+                        last[k - (steps - w)] = X
+                else:
+                    prev = np.maximum(prev, ad)
+            if k % 64 == 0 or k == steps - 1:
+                bad = ~(ad <= MAX_DELTA)   # also NaN
+                if bad.any():
+                    away |= bad
+                    X[:, bad] = 0.0   # stopped: out of the model's range
+    amp[away] = np.inf
+    return BatchResult(amplitude_delta=amp, amplitude_y=amp_y, previous_delta=prev,
+                       peak_torque=peak_T, peak_tyre_force=peak_Y, ran_away=away, final=X,
+                       last=last, dt=dt)
+
+
+def params_batch(p: ShimmyParams, values: dict, size: int) -> ShimmyParams:
+    """Return p with some numeric fields given per run ({name: array (B,)}); the rest shared."""
+    unknown = set(values) - set(NUMERIC)
+    if unknown:
+        raise ValueError(f'not numeric model parameters: {", ".join(sorted(unknown))}')
+    return p.with_(**{k: _sized(v, size) for k, v in values.items()})
+
+
+def seconds_per_run_step(size: int) -> float:
+    """Rough cost estimate [s] of one step of a batch of ``size`` runs (for messages)."""
+    return 2e-5 + 3e-8 * size * math.log(size + 2)
