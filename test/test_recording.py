@@ -233,7 +233,10 @@ def test_report_splits_at_a_live_lambda_change(spinner, tmp_path):
     segs = data['segments']
     assert len(segs) == 2
     assert [s['parameters']['lambda'] for s in segs] == [0.0, 573.9]
-    assert segs[0]['parameters'] == {'k': 60000.0, 'v': 10.0, 'sigma': 0.2, 'lambda': 0.0}
+    assert segs[0]['parameters'] == {'k': 60000.0, 'v': 10.0, 'sigma': 0.2, 'lambda': 0.0,
+                                     'torque_limit': 2000.0, 'tyre_model': 'relaxed'}
+    assert [s['behaviour'] for s in segs] == ['mode', 'mode']
+    assert segs[0]['orbit'] is None and segs[0]['transition'] is None
     p = ShimmyParams()
     for s, lam in zip(segs, (0.0, 573.9)):
         pred = shimmy_eigenvalue(p, lam)

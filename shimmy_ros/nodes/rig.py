@@ -119,10 +119,26 @@ def summary_text(plant: PlantNode, controller: ControllerNode, run: RunData,
     lines.append(f'final amplitudes (last 0.5 s): y {y_end:.4g} m, delta {delta_end:.4g} rad')
     segs = segments(run)
     lines.append(table_text(segs))
-    last = segs[-1]
+    lines.extend(last_segment_lines(segs[-1]))
+    lines.extend(loop_lines(plant.diagnostics()))
+    if lost_text(run.lost, run.states_before_first):
+        lines.append(lost_text(run.lost, run.states_before_first))
+    if run.damage is not None:
+        lines.extend(f'recording: {line}' for line in run.damage.lines(run.first_log_ns))
+    return '\n'.join(lines)
+
+
+def last_segment_lines(last) -> list:
+    """Say how the run ended: the last segment's mode, orbit or transition, against the model."""
     re = last.predicted['re']
     verdict = 'marginally stable' if abs(re) < 1e-3 else \
         'unstable (shimmy grows)' if re > 0 else 'stable (shimmy decays)'
+    straight = f'the straight run is {"stable" if re < 0 else "unstable"} (model {re:+.4f} 1/s)'
+    if last.behaviour == 'orbit':
+        return [f'last segment: {last.behaviour_note}; {straight}']
+    if last.behaviour == 'transition':
+        return [f'last segment: not settled: {last.behaviour_note}; {straight}']
+    lines = []
     if last.measured and last.measured['ok']:
         lines.append(f'last segment: measured growth {last.measured["growth"]:+.4f} 1/s, model '
                      f'{last.predicted["re"]:+.4f} 1/s: {verdict}')
@@ -130,12 +146,7 @@ def summary_text(plant: PlantNode, controller: ControllerNode, run: RunData,
         lines.append(f'last segment: the fork angle is not one mode (fit quality '
                      f'{last.measured["quality"]:.2f}): no growth measured; model '
                      f'{last.predicted["re"]:+.4f} 1/s: {verdict}')
-    lines.extend(loop_lines(plant.diagnostics()))
-    if lost_text(run.lost, run.states_before_first):
-        lines.append(lost_text(run.lost, run.states_before_first))
-    if run.damage is not None:
-        lines.extend(f'recording: {line}' for line in run.damage.lines(run.first_log_ns))
-    return '\n'.join(lines)
+    return lines
 
 
 def recording_path(values: dict) -> Optional[Path]:

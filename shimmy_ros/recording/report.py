@@ -32,12 +32,13 @@ import numpy as np
 from shimmy_ros import names
 from shimmy_ros import params as table
 from shimmy_ros.physics import parameters as model_parameters
+from shimmy_ros.physics.behaviour import Behaviour, classify
 from shimmy_ros.physics.model import shimmy_eigenvalue
-from shimmy_ros.physics.modes import GOOD_FIT, measure
+from shimmy_ros.physics.modes import GOOD_FIT
 from shimmy_ros.recording.run import changes_until, params_at, RunData
 
-#: the parameters a segment reports (the JSON keys of "parameters"): the plant's first, then
-#: the damping gain in force (0 where the torque is absent)
+#: the parameters a segment's table row shows: the plant's first, then the damping gain in
+#: force (0 where the torque is absent); its JSON "parameters" add torque_limit and tyre_model
 REPORTED = ('k', 'v', 'sigma', 'lambda')
 #: the control loop's figures the report's JSON carries over from the plant's diagnostics
 LOOP_KEYS = ('answered', 'missed', 'latency_p50_ms', 'latency_p99_ms', 'latency_max_ms')
@@ -74,6 +75,10 @@ class Segment:
     predicted: dict
     all_parameters: dict
     note: str = ''   #: why the loop differs from the parameters (e.g. controller gone)
+    behaviour: str = 'mode'    #: 'mode' | 'orbit' | 'transition' | 'unmeasured'
+    orbit: Optional[dict] = None        #: a settled orbit: measured, the model's, the errors
+    transition: Optional[dict] = None   #: a transition: its first and last swing, the trend
+    behaviour_note: str = ''   #: what an orbit or transition does, in words (also in note)
 
 
 def loop_lines(d: dict, source: str = '') -> list:
@@ -151,7 +156,8 @@ def segments(run: RunData) -> list:
     """
     Cut the run where a parameter changes and where the controller's torque stops or resumes.
 
-    Each piece measured (with the fit's quality) beside the model's eigenvalue.
+    Each piece measured (one mode with the fit's quality, a periodic orbit, or a transition)
+    beside the model's eigenvalue and, for an orbit, the model's stable orbit.
     """
     if len(run.t) == 0:
         return []
@@ -160,34 +166,43 @@ def segments(run: RunData) -> list:
     cuts = sorted({c.t for c in run.changes if t0 < c.t < t1} |
                   {t for t, _ in torque if t0 < t < t1})
     bounds = [t0] + cuts + [t1]
-    out = []
-    for t_start, t_end in zip(bounds[:-1], bounds[1:]):
-        values = params_at(run.initial, run.changes, changes_until(run.changes, t_start))
-        present = _torque_present(torque, 0.5 * (t_start + t_end))
-        plant = {k: v for (n, k), v in values.items() if n == names.PLANT}
-        ctrl = {k: v for (n, k), v in values.items() if n == names.CONTROLLER}
-        lam = float(ctrl.get('lambda', 0.0)) if ctrl.get('enabled', True) and present else 0.0
-        p = table.model_params(plant)
-        pred = complex(shimmy_eigenvalue(p, lam))
-        sel = (run.t >= t_start) & (run.t <= t_end)
-        if t_end - t_start >= MIN_SEGMENT_S:
-            mode, why = measure(run.t[sel], run.delta[sel])
-        else:
-            mode, why = None, f'{t_end - t_start:.3f} s is under the {MIN_SEGMENT_S:g} s measured'
-        shown = {k: lam if k == 'lambda' else float(plant[k]) for k in REPORTED}
-        measured = None if mode is None else {
-            'growth': mode.growth, 'omega': mode.omega, 'quality': mode.quality, 'ok': mode.ok}
-        notes = [] if present else ['no steer_torque: controller gone, open loop']
-        if mode is None:
-            notes.append(f'not measured: {why}')
-        elif mode.dropped:
-            notes.append(f'{mode.dropped} non-finite samples of delta left out')
-        out.append(Segment(
-            t_start=float(t_start), t_end=float(t_end), parameters=shown, measured=measured,
-            predicted={'re': pred.real, 'im': pred.imag},
-            all_parameters={f'{n}/{k}': v for (n, k), v in sorted(values.items())},
-            note='; '.join(notes)))
-    return out
+    return [_segment(run, float(a), float(b), _torque_present(torque, 0.5 * (a + b)))
+            for a, b in zip(bounds[:-1], bounds[1:])]
+
+
+def _segment(run: RunData, t_start: float, t_end: float, present: bool) -> Segment:
+    """Measure one piece of the run with the parameters in force over it."""
+    values = params_at(run.initial, run.changes, changes_until(run.changes, t_start))
+    plant = {k: v for (n, k), v in values.items() if n == names.PLANT}
+    ctrl = {k: v for (n, k), v in values.items() if n == names.CONTROLLER}
+    lam = float(ctrl.get('lambda', 0.0)) if ctrl.get('enabled', True) and present else 0.0
+    limit = float(ctrl.get('torque_limit', table.BY_NODE[(names.CONTROLLER, 'torque_limit')]
+                           .default))
+    p = table.model_params(plant)
+    pred = complex(shimmy_eigenvalue(p, lam))
+    sel = (run.t >= t_start) & (run.t <= t_end)
+    if t_end - t_start >= MIN_SEGMENT_S:
+        b = classify(run.t[sel], run.delta[sel], run.y[sel], p, lam, limit)
+    else:
+        b = Behaviour('unmeasured',
+                      why=f'{t_end - t_start:.3f} s is under the {MIN_SEGMENT_S:g} s measured')
+    shown = {k: lam if k == 'lambda' else float(plant[k]) for k in REPORTED}
+    shown.update(torque_limit=limit, tyre_model=str(plant.get('tyre_model', p.tyre_model)))
+    mode = b.mode if b.kind == 'mode' else None
+    measured = None if mode is None else {
+        'growth': mode.growth, 'omega': mode.omega, 'quality': mode.quality, 'ok': mode.ok}
+    notes = [] if present else ['no steer_torque: controller gone, open loop']
+    said = b.note()
+    if said:
+        notes.append(said)
+    if mode is not None and mode.dropped:
+        notes.append(f'{mode.dropped} non-finite samples of delta left out')
+    return Segment(t_start=t_start, t_end=t_end, parameters=shown, measured=measured,
+                   predicted={'re': pred.real, 'im': pred.imag},
+                   all_parameters={f'{n}/{k}': v for (n, k), v in sorted(values.items())},
+                   note='; '.join(notes), behaviour=b.kind, orbit=b.orbit_dict(),
+                   transition=b.transition_dict(),
+                   behaviour_note=said if b.kind in ('orbit', 'transition') else '')
 
 
 def _torque_present(events: list, t: float) -> bool:
@@ -218,8 +233,13 @@ def report_dict(path, run: RunData, segs: list) -> dict:
             'assumed_parameters': [n for n in run.assumed() if n.split('/')[1] in _SHOWN],
             'problems': list(run.problems),
             'control_loop': {k: run.loop[k] for k in LOOP_KEYS if k in run.loop},
-            'segments': [{k: v for k, v in asdict(s).items() if k != 'all_parameters'}
+            'segments': [{k: v for k, v in asdict(s).items() if k not in _NOT_IN_JSON}
                          for s in segs]}
+
+
+#: a segment's fields the JSON leaves out: every parameter (it has those shown), and the
+#: words already in its note
+_NOT_IN_JSON = ('all_parameters', 'behaviour_note')
 
 
 def table_text(segs: list) -> str:
@@ -231,7 +251,13 @@ def table_text(segs: list) -> str:
     for i, s in enumerate(segs):
         p, pr, me = s.parameters, s.predicted, s.measured
         fit = f'{"-":>5}'
-        if me is None:
+        if s.behaviour == 'orbit':
+            meas = f'{"orbit":>8} {2 * np.pi / s.orbit["measured"]["period"]:8.3f}'
+            err = f'{"-":>10}'
+        elif s.behaviour == 'transition':
+            meas = f'{"moving":>8} {"-":>8}'
+            err = f'{"-":>10}'
+        elif me is None:
             meas = f'{"-":>8} {"-":>8}'
             err = f'{"-":>10}'
         elif not me['ok']:   # not one mode: no growth printed as if measured
@@ -250,5 +276,9 @@ def table_text(segs: list) -> str:
     lines.append('growth [1/s] and omega [rad/s] measured from the recorded fork angle; '
                  'model = least-damped eigenvalue for the parameters in force; fit = R^2 of '
                  f'that one mode (below {GOOD_FIT} the segment is not one mode: no growth shown)')
+    if any(s.behaviour in ('orbit', 'transition') for s in segs):
+        lines.append('"orbit": the segment ends on a periodic orbit (omega: its frequency; its '
+                     "note sets it beside the model's stable orbit); \"moving\": between the "
+                     'straight run and an orbit, not fitted')
     lines.extend(notes)
     return '\n'.join(lines)
