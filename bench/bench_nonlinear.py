@@ -35,8 +35,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from shimmy_ros.physics import basin, orbits
 from shimmy_ros.physics.control import damping_torque
-from shimmy_ros.physics.model import (DELTA_DOT, dynamic_derivatives, ShimmyParams,
-                                      simulate)
+from shimmy_ros.physics.model import DELTA_DOT, dynamic_derivatives, ShimmyParams, simulate
 
 MF = ShimmyParams(tyre_model='magic_formula')
 LIMIT = 10.0
@@ -99,6 +98,6 @@ if __name__ == '__main__':
     print(f'basin map {a.grid} x {a.grid} runs of {a.duration:g} s as one batch: '
           f'{m.seconds:.1f} s  [target: 100 x 100 of 10 s in < 60 s]; '
           f'{100 * m.shimmy.mean():.0f}% end in shimmy')
-    print(f'  baseline: one single simulation (model.simulate, the plant\'s Simulator): '
+    print('  baseline: one single simulation (model.simulate, the plant Simulator): '
           f'{single:.3f} s, so {single * runs:.0f} s one by one  '
           f'(the batch is {single * runs / m.seconds:.0f}x faster)')

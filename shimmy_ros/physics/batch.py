@@ -44,6 +44,8 @@ MAX_DELTA = 1.2
 #: last window's swing is at least this share of the one before (not dying away: one that
 #: lingers by an unstable orbit fades by a few percent a second)
 SHIMMY_AMPLITUDE, SUSTAINED = 1e-3, 0.99
+#: a last window's swing this much larger than the one before is growing (any amplitude)
+GROWING = 1e-6
 
 
 def _sized(value, size: int) -> np.ndarray:
@@ -109,10 +111,17 @@ class BatchResult:
 
     @property
     def shimmy(self) -> np.ndarray:
-        """Each run ends on a sustained oscillation (or ran away), not at the straight run."""
-        sustained = (self.amplitude_delta > SHIMMY_AMPLITUDE) & \
-            (self.amplitude_delta >= SUSTAINED * self.previous_delta)
-        return self.ran_away | sustained
+        """
+        Each run ends on a sustained oscillation (or ran away), not at the straight run.
+
+        A swing still growing at the end counts however small it is: it is leaving the
+        straight run (a small kick where the straight run is unstable takes longer than a
+        run to grow past SHIMMY_AMPLITUDE).
+        """
+        amp, prev = self.amplitude_delta, self.previous_delta
+        sustained = (amp > SHIMMY_AMPLITUDE) & (amp >= SUSTAINED * prev)
+        growing = (amp > 0) & (amp > (1.0 + GROWING) * prev)
+        return self.ran_away | sustained | growing
 
 
 def initial_states(p: ShimmyParams, size: int, delta0=0.0, delta_dot0=0.0, y0=0.0) -> np.ndarray:

@@ -90,9 +90,11 @@ class Loop:
 
     def value(self) -> float:
         """Return the free parameter's value in the loop as given."""
-        return float(self.at(None)[1] if self.param == 'lambda' else
-                     self.at(None)[2] if self.param == 'torque_limit' else
-                     getattr(self.p, self.param))
+        if self.param == 'lambda':
+            return float(self.lam)
+        if self.param == 'torque_limit':
+            return float(self.torque_limit)
+        return float(getattr(self.p, self.param))
 
     def field(self, mu: float):
         """Return the field x -> dx/dt of one state (a list of floats), the parameter at mu."""
@@ -468,7 +470,7 @@ class Settled:
 
 
 def simulated_runs(loop: Loop, lo: float, hi: float) -> list:
-    """Runs from rest at several kicks and values of the range that settle on orbits."""
+    """Simulate from rest at several kicks and values of the range: the runs that settle."""
     values = np.linspace(lo, hi, SIMULATED_VALUES)
     return settled_runs(loop, np.repeat(values, len(KICKS)), np.tile(KICKS, len(values)))
 
@@ -495,7 +497,7 @@ def settled_runs(loop: Loop, mus: np.ndarray, kicks: np.ndarray) -> list:
 
 
 def refined(shoot: Shooting, run: Settled) -> Optional[Orbit]:
-    """The orbit a run settled near: Newton at its parameter value (None: no convergence)."""
+    """Solve for the orbit a run settled near, by Newton at its value (None: no convergence)."""
     out = shoot.solve(run.u, shoot.fixed_value(run.value))
     return None if out is None else shoot.orbit(out)
 
