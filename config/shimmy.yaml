@@ -61,4 +61,5 @@
     start_offset: 0.0  # Skip this much of the start of the file [s]
     max_gap: 10.0  # A silence in the recording longer than this is cut to it (said in the log); 0 = every silence as recorded [s]
     delay: 1.0  # Wait this long after creating the publishers (discovery) before the first message [s]
+    wait_for_subscribers: false  # Before the first message, wait (as long as it takes) until each replayed topic has a subscriber, then `delay` more: nothing is published before anyone listens
     topics: ['*']  # Topics to republish, as fnmatch patterns (['*'] = all recorded topics)

@@ -186,6 +186,10 @@ TABLE: tuple[Param, ...] = (
     Param('delay', 'replay', 1.0, 's',
           'Wait this long after creating the publishers (discovery) before the first message',
           0.0, 60.0, read_only=True),
+    Param('wait_for_subscribers', 'replay', False, '',
+          'Before the first message, wait (as long as it takes) until each replayed topic '
+          'has a subscriber, then `delay` more: nothing is published before anyone listens',
+          read_only=True),
     Param('topics', 'replay', ['*'], '',
           "Topics to republish, as fnmatch patterns (['*'] = all recorded topics)",
           read_only=True),

@@ -310,12 +310,13 @@ def test_replay_to_foxglove_serves_or_says_why_and_ends_on_sigterm(corpus, name)
 
 def test_a_shuffled_file_is_replayed_in_log_time_order(corpus, spinner):
     probe = spinner.add(JointProbe('wild_probe'))
-    proc = Proc(SHIMMY + ['replay', str(corpus['shuffled']), '--rate', '10', '--delay', '3'])
+    proc = Proc(SHIMMY + ['replay', str(corpus['shuffled']), '--rate', '2',
+                          '--wait-for-subscribers', '--delay', '0.5'])
     with background(spinner):
         out = proc.wait(timeout=120)
         time.sleep(0.5)
     # every message published (the replay's count), each in log-time order as it arrived
-    # (the first few may go out before discovery has matched this probe: --delay is a wait)
+    # (at 2 kHz a loaded machine's Python subscriber may drop a few from its 1 s history)
     assert proc.returncode == 0 and 'replayed 3000 messages' in out, out
     stamps = [r[0] for r in probe.rows]
     assert len(stamps) > 2900 and stamps == sorted(stamps), (len(stamps), out)

@@ -50,6 +50,9 @@ def cli_to_ros_args(argv) -> list:
                          '(default 10; 0 = as recorded)')
     ap.add_argument('--delay', type=float, default=1.0, metavar='S',
                     help='wait S seconds for discovery before the first message (default 1)')
+    ap.add_argument('--wait-for-subscribers', action='store_true',
+                    help='before the first message, wait until each replayed topic has a '
+                         'subscriber (then --delay more), as rosbag play did in ROS 1')
     ap.add_argument('--foxglove', action='store_true',
                     help='serve it to Foxglove with its playback controls instead of '
                          'republishing (options: shimmy replay FILE --foxglove --help)')
@@ -57,7 +60,8 @@ def cli_to_ros_args(argv) -> list:
     topics = '[' + ','.join(f'"{t}"' for t in a.topics) + ']'
     return ['--ros-args', '-p', f'file:={a.file}', '-p', f'rate:={a.rate}',
             '-p', f'loop:={str(a.loop).lower()}', '-p', f'start_offset:={a.start_offset}',
-            '-p', f'topics:={topics}', '-p', f'delay:={a.delay}', '-p', f'max_gap:={a.max_gap}']
+            '-p', f'topics:={topics}', '-p', f'delay:={a.delay}', '-p', f'max_gap:={a.max_gap}',
+            '-p', f'wait_for_subscribers:={str(a.wait_for_subscribers).lower()}']
 
 
 def foxglove_main(argv) -> int:

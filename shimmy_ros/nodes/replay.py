@@ -169,8 +169,23 @@ class ReplayNode(Node):
             self.unplayable[topic] = why
             self.get_logger().warning(f'not replaying {topic}: {why}')
 
+    def _wait_for_subscribers(self) -> None:
+        """Block until each publisher has matched a subscriber (or the node stops)."""
+        said = None
+        while not self._stop.is_set():
+            missing = sorted(t for t, pub in self.publishers_by_topic.items()
+                             if pub.get_subscription_count() < 1)
+            if not missing:
+                return
+            if missing != said:
+                self.get_logger().info(f'waiting for a subscriber on {", ".join(missing)}')
+                said = missing
+            self._stop.wait(0.05)
+
     def _run(self) -> None:
-        time.sleep(self.values['delay'])  # let discovery match the subscribers
+        if self.values['wait_for_subscribers']:
+            self._wait_for_subscribers()
+        time.sleep(self.values['delay'])  # let discovery match the subscribers both ways
         try:
             while not self._stop.is_set():
                 self._play_once()
