@@ -20,7 +20,8 @@
 //   node foxglove_client.js URL 'PLAN'
 //
 // PLAN is a JSON list of steps run in order:
-//   {"op": "subscribe", "topics": [...]}          subscribe to these channels
+//   {"op": "subscribe", "topics": [...]}          subscribe to these channels (once
+//                                                 advertised: at most "s", 30 s)
 //   {"op": "sleep", "s": 5}
 //   {"op": "waitFor", "topic": "/joint_states", "s": 20}   until one of its messages came
 //   {"op": "getParameters", "names": [...], "id": "g1"}
@@ -162,7 +163,7 @@ async function run() {
   for (const step of plan) {
     switch (step.op) {
       case 'subscribe':
-        if (!await waitFor(() => step.topics.every((t) => channels.has(t)), 10)) {
+        if (!await waitFor(() => step.topics.every((t) => channels.has(t)), step.s || 30)) {
           out({ ev: 'error', message: `not advertised: ${step.topics.filter(
             (t) => !channels.has(t))}` });
         }

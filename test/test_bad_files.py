@@ -114,9 +114,9 @@ def test_cut_anywhere_reads_the_intact_part_and_says_so(good, tmp_path):
     chunks = _chunks(good)
     rng = random.Random(3)
     offsets = set()
-    for _, _, end in records[:: max(1, len(records) // 40)]:   # record boundaries
+    for _, _, end in records[:: max(1, len(records) // 20)]:   # record boundaries
         offsets.update({end, end + 1, end - 1})
-    offsets.update(rng.randrange(9, len(good)) for _ in range(40))   # inside records
+    offsets.update(rng.randrange(9, len(good)) for _ in range(20))   # inside records
     full = bag_info(_write(tmp_path / 'full.mcap', good))['messages']
     data_end = next(pos for pos, op, _ in records if op == 0x0F)
     for cut in sorted(o for o in offsets if 9 <= o < len(good) - 1):

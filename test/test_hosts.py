@@ -78,7 +78,8 @@ def test_plant_and_controller_on_two_hosts_close_the_loop(two_hosts, tmp_path):
     ctl = _in(two_hosts[1], ['controller', '--ros-args', '-p', f'lambda:={LAM}'], 'SUBNET')
     time.sleep(2.0)
     plant = _in(two_hosts[0], ['plant', '--ros-args', '-p', 'delta0:=0.05'], 'SUBNET')
-    time.sleep(8.0)
+    plant.wait_for('plant running', timeout=60)   # (its start-up is slow on a loaded machine)
+    time.sleep(10.0)
     outs = stop_all([plant, ctl, rec])
     assert all(p.returncode == 0 for p in (plant, ctl, rec)), outs
     data = report_json(out)

@@ -24,7 +24,7 @@ from shimmy_ros.nodes.plant import PlantNode
 from shimmy_ros.nodes.recorder import RecorderNode
 from shimmy_ros.physics.model import shimmy_eigenvalue, ShimmyParams
 from shimmy_ros.recording.bag import bag_info
-from support import SHIMMY
+from support import Proc, SHIMMY, stop_all
 
 LAM = 573.9
 
@@ -103,15 +103,13 @@ def test_a_signal_ends_every_executable_cleanly(tmp_path, sig):
 
 
 def test_a_second_plant_of_the_same_name_is_told_it_collides():
-    first = subprocess.Popen(SHIMMY + ['plant'], stdout=subprocess.PIPE,
-                             stderr=subprocess.STDOUT, text=True)
-    second = subprocess.Popen(SHIMMY + ['plant'], stdout=subprocess.PIPE,
-                              stderr=subprocess.STDOUT, text=True)
-    time.sleep(5.0)
-    for p in (first, second):
-        p.send_signal(signal.SIGINT)
-    outs = [p.communicate(timeout=30)[0] for p in (first, second)]
-    told = [o for o in outs if 'another node named /plant is running' in o]
+    plants = [Proc(SHIMMY + ['plant']), Proc(SHIMMY + ['plant'])]
+    told_line = 'another node named /plant is running'
+    end = time.monotonic() + 60.0   # discovery of the other: seconds on a loaded machine
+    while time.monotonic() < end and not any(told_line in p.output for p in plants):
+        time.sleep(0.1)
+    outs = stop_all(plants)
+    told = [o for o in outs if told_line in o]
     assert told, outs
     assert 'ROS_DOMAIN_ID' in told[0] and '__ns:=' in told[0]
 

@@ -238,11 +238,12 @@ def test_shimmy_param_says_what_ros2_param_says(ws):
     launch = start(ws, 'launch', 'shimmy_ros', 'rig.launch.py', 'record:=false')
     try:
         assert wait_for_node(ws, '/controller'), launch.stop()
-        for call in CALLS:
-            real = ros2(ws, 'param', *call)
-            ours = subprocess.run(SHIMMY + ['param', *call],
-                                  env=ws['env'], capture_output=True, text=True, timeout=60)
-            assert (ours.returncode, ours.stdout, ours.stderr) == \
-                (real.returncode, real.stdout, real.stderr), call
+        for call in CALLS:   # both at once (each mostly waits on discovery), call by call
+            pair = [subprocess.Popen(cmd + ['param', *call], env=ws['env'], text=True,
+                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+                    for cmd in ([ROS2], SHIMMY)]
+            outs = [p.communicate(timeout=60) for p in pair]
+            real, ours = [(p.returncode, out, err) for p, (out, err) in zip(pair, outs)]
+            assert ours == real, call
     finally:
         launch.stop()
