@@ -319,3 +319,66 @@ def plot_basin(m, path, subtitle: str) -> None:
 def _kick_label(name: str) -> str:
     return {'delta0': 'initial fork angle $\\delta_0$ [rad]',
             'delta_dot0': 'initial fork rate $\\dot\\delta_0$ [rad/s]'}[name]
+
+
+def _axis_label(name: str) -> str:
+    return _kick_label(name) if name in ('delta0', 'delta_dot0') else _label(name)
+
+
+def plot_study_line(name, x, amplitude, shimmy, growth, path, subtitle: str) -> None:
+    """Draw a 1-D study: each run's final amplitude against the parameter, shimmy marked."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(8, 4.5), constrained_layout=True)
+    amp = np.where(np.isfinite(amplitude), amplitude, np.nan)
+    ax.plot(x, amp, color='0.5', lw=1)
+    ax.plot(x[shimmy], amp[shimmy], 'o', color='tab:red', ms=3, label='ends in shimmy')
+    ax.plot(x[~shimmy], amp[~shimmy], 'o', color='tab:blue', ms=3,
+            label='ends at the straight run')
+    unstable = growth > 0
+    if unstable.any():
+        ax.fill_between(x, 0, 1, where=unstable, color='tab:red', alpha=0.08,
+                        transform=ax.get_xaxis_transform(), label='linearly unstable')
+    ax.set_xlabel(_axis_label(name))
+    ax.set_ylabel('final max |$\\delta$| [rad]')
+    ax.legend(fontsize=8)
+    ax.set_title(subtitle, fontsize=9)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_study_samples(cols: dict, names: list, pair, path, subtitle: str) -> None:
+    """Draw a random study: histograms of each varied parameter by outcome, the top pair."""
+    plt = _pyplot()
+    panels = len(names) + 2
+    ncol = min(3, panels)
+    nrow = -(-panels // ncol)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(4 * ncol, 3.2 * nrow), constrained_layout=True,
+                             squeeze=False)
+    axes = axes.ravel()
+    shimmy = cols['shimmy']
+    amp = cols['amplitude_delta']
+    finite = np.isfinite(amp)
+    axes[0].hist([amp[finite & ~shimmy], amp[finite & shimmy]], bins=50, stacked=True,
+                 color=['tab:blue', 'tab:red'], label=['straight run', 'shimmy'])
+    axes[0].set_xlabel('final max |$\\delta$| [rad]')
+    axes[0].legend(fontsize=8)
+    for ax, n in zip(axes[1:], names):
+        ax.hist([cols[n][~shimmy], cols[n][shimmy]], bins=40, stacked=True,
+                color=['tab:blue', 'tab:red'])
+        ax.set_xlabel(_axis_label(n))
+    ax = axes[len(names) + 1]
+    if pair:
+        xn, yn = pair
+        step = max(1, len(shimmy) // 20000)   # at most 20k points drawn
+        ax.scatter(cols[xn][::step], cols[yn][::step], s=2, c=np.where(shimmy[::step],
+                   'tab:red', 'tab:blue'), alpha=0.5, linewidths=0)
+        ax.set_xlabel(_axis_label(xn))
+        ax.set_ylabel(_axis_label(yn))
+        ax.set_title('the two that matter most (red: shimmy)', fontsize=9)
+    for extra in axes[len(names) + 2:]:
+        extra.axis('off')
+    if not pair:
+        ax.axis('off')
+    fig.suptitle(subtitle, fontsize=9)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

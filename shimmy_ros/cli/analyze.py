@@ -25,6 +25,7 @@ one-line error on stderr and exit code 2.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import sys
@@ -32,7 +33,8 @@ import sys
 import numpy as np
 from shimmy_ros import params as table
 from shimmy_ros.cli import analyze_nonlinear as nonlinear
-from shimmy_ros.cli.options import check_values, help_text, parse_range, Parser, unit, UsageError
+from shimmy_ros.cli.options import (add_engine_options, by_rows, check_values, help_text,
+                                    parse_range, Parser, unit, UsageError)
 from shimmy_ros.physics import parameters as model
 from shimmy_ros.physics import stability as st
 from shimmy_ros.physics.model import DELTA, shimmy_eigenvalue, ShimmyParams, simulate
@@ -105,6 +107,7 @@ def _linear_commands(sub, common) -> None:
     for name in AXES:
         p.add_argument(f'--{name}-range', metavar='START:STOP:STEP', help=f'same as --{name} '
                        'START:STOP:STEP')
+    add_engine_options(p)
     p = sub.add_parser('response', parents=[common], help='offline nonlinear simulation')
     p.add_argument('--duration', type=float, default=4.0, help='[s] (default 4)')
     for name in ('delta0', 'y0'):
@@ -252,7 +255,7 @@ def cmd_chart(a, p):
         raise UsageError(f'{len(xv) * len(yv)} grid points is too many (at most 1,000,000)')
     check_values(xn, xv)
     check_values(yn, yv)
-    g = st.chart(p, a.lam, xn, xv, yn, yv)
+    g = np.vstack(by_rows(a, functools.partial(st.chart, p, a.lam, xn, xv, yn), yv))
     bx = np.linspace(xv[0], xv[-1], min(len(xv), 60))
     by = np.linspace(yv[0], yv[-1], min(len(yv), 60))
     boundary = st.chart_boundary(p, a.lam, xn, bx, yn, by)

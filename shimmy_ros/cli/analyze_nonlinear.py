@@ -23,10 +23,12 @@ two of (a parameter, delta0, delta_dot0) (:mod:`shimmy_ros.physics.basin`).
 """
 from __future__ import annotations
 
+import functools
 import time
 
 import numpy as np
-from shimmy_ros.cli.options import check_values, parse_range, unit, UsageError
+from shimmy_ros.cli.options import (add_engine_options, by_rows, check_values, parse_range, unit,
+                                    UsageError)
 from shimmy_ros.physics import basin, orbits
 from shimmy_ros.physics.model import simulate
 
@@ -43,6 +45,7 @@ def add_commands(sub, common) -> None:
     p.add_argument('--y', metavar='NAME=START:STOP:STEP', help='the other axis')
     p.add_argument('--duration', type=float, default=basin.DURATION,
                    help=f'of each run [s] (default {basin.DURATION:g})')
+    add_engine_options(p)
     p.add_argument('--delta0', type=float, default=0.01,
                    help='kick of a map whose axes do not include it [rad] (default 0.01)')
     p.add_argument('--delta-dot0', type=float, default=0.0,
@@ -135,6 +138,21 @@ def _axis(text: str, flag: str) -> tuple:
     return name, values
 
 
+def _basin_map(a, p, xn, xv, yn, yv) -> basin.BasinMap:
+    """Run the map as one batch, or its rows on the engine the options ask for."""
+    t0 = time.perf_counter()
+    parts = by_rows(a, functools.partial(basin.basin_map, p, a.lam, a.torque_limit, xn, xv, yn,
+                                         delta0=a.delta0, delta_dot0=a.delta_dot0,
+                                         duration=a.duration), np.asarray(yv))
+    if len(parts) == 1:
+        return parts[0]
+    return basin.BasinMap(x_name=xn, x=parts[0].x, y_name=yn, y=np.asarray(yv, float),
+                          amplitude=np.vstack([m.amplitude for m in parts]),
+                          shimmy=np.vstack([m.shimmy for m in parts]),
+                          growth=np.vstack([m.growth for m in parts]),
+                          seconds=time.perf_counter() - t0)
+
+
 def cmd_basin(a, p):
     if not 0 < a.duration <= 600:
         raise UsageError(f'--duration must be in (0, 600] s, got {a.duration:g}')
@@ -147,8 +165,7 @@ def cmd_basin(a, p):
         raise UsageError(f'--x and --y are both {xn}')
     if len(xv) * len(yv) > 250_000:
         raise UsageError(f'{len(xv) * len(yv)} runs is too many (at most 250,000)')
-    m = basin.basin_map(p, a.lam, a.torque_limit, xn, xv, yn, yv, delta0=a.delta0,
-                        delta_dot0=a.delta_dot0, duration=a.duration)
+    m = _basin_map(a, p, xn, xv, yn, yv)
     single = _single_runs(a, p, m)
     if a.plot:
         from shimmy_ros.plots import plot_basin

@@ -41,10 +41,12 @@ COMMANDS = {
     'identify': ('shimmy_ros.cli.identify', 'model parameters with confidence from a recording: '
                  'FILE [--params k,sigma,C] [--json]'),
     'analyze': ('shimmy_ros.cli.analyze', 'eig|sweep|critical|margin|chart|response|tune'),
+    'study': ('shimmy_ros.cli.study', 'many nonlinear runs: --grid/--vary/--set, one table '
+              'and a summary [--workers N | --scheduler ADDR]'),
     'param': ('shimmy_ros.cli.param', 'list|get|set|describe parameters, as ros2 param'),
 }
 #: plain command-line tools (argv without the program name); the rest are ROS executables
-TOOLS = {'param', 'report', 'info', 'analyze', 'identify'}
+TOOLS = {'param', 'report', 'info', 'analyze', 'identify', 'study'}
 
 
 def usage() -> str:

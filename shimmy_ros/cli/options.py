@@ -78,3 +78,37 @@ def help_text(name: str, default) -> str:
     row = table.BY_NAME[name]
     u = f' [{row.unit}]' if row.unit else ''
     return f'{row.description}{u} (default {default:g})'
+
+
+def add_engine_options(p) -> None:
+    """--workers and --scheduler: the engine options of every batched command."""
+    p.add_argument('--workers', type=int, metavar='N',
+                   help='run the batches on a local Dask cluster of N worker processes')
+    p.add_argument('--scheduler', metavar='ADDRESS',
+                   help='run the batches on an existing Dask cluster (tcp://HOST:8786)')
+
+
+def by_rows(a, compute, y: np.ndarray) -> list:
+    """
+    ``compute(y_chunk)`` over the rows y, on the engine --workers/--scheduler ask for.
+
+    Without them, one call (one batch here, as before). With them, the rows in chunks (four a
+    worker), each a task of the engine; the results in row order. ``compute`` must pickle
+    (a functools.partial of a module function).
+    """
+    from shimmy_ros.study.engines import make_engine
+    from shimmy_ros.study.spec import StudyError
+    if a.workers is None and not a.scheduler:
+        return [compute(y)]
+    try:
+        engine = make_engine(a.workers, a.scheduler)
+    except StudyError as exc:
+        raise UsageError(str(exc)) from None
+    try:
+        chunks = np.array_split(y, min(len(y), 4 * engine.workers))
+        out = [None] * len(chunks)
+        for i, result in engine.results(compute, [(c,) for c in chunks]):
+            out[i] = result
+        return out
+    finally:
+        engine.close()

@@ -1,0 +1,177 @@
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+r"""
+``shimmy study``: thousands of nonlinear runs of the rig's closed loop, one table.
+
+    shimmy study --grid v=1:50:1 --grid k=10000:150000:2000 \\
+        --set tyre_model=magic_formula lambda=300 torque_limit=50 --delta0 0.035
+    shimmy study --vary k=normal:60000:5% C=normal:40000:5% sigma=normal:0.2:5% \\
+        --samples 100000 --seed 1 --out tolerances.parquet --plot tolerances.png
+    shimmy study STUDY.yaml [more options] [--resume] [--workers N | --scheduler ADDR]
+
+The study is defined by :mod:`shimmy_ros.study.spec`, each batch run by
+:mod:`shimmy_ros.study.runner` on an engine of :mod:`shimmy_ros.study.engines`, saved by
+:mod:`shimmy_ros.study.store` and summarised by :mod:`shimmy_ros.study.summary`.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+import sys
+import time
+
+from shimmy_ros.cli.options import add_engine_options, Parser, UsageError
+from shimmy_ros.study import spec as studyspec
+from shimmy_ros.study.driver import Interrupted, run_study
+from shimmy_ros.study.engines import make_engine
+from shimmy_ros.study.spec import StudyError
+from shimmy_ros.study.summary import summary, summary_lines
+
+
+def _parser() -> Parser:
+    p = Parser(prog='shimmy study', description='Many nonlinear runs of the closed loop: '
+               'grids, random samples, fixed values; one table and a summary')
+    p.add_argument('file', nargs='?', help='a YAML study (keys: grid, vary, samples, seed, '
+                   'set, duration, dt, batch_size); the options below add to it')
+    p.add_argument('--grid', nargs='+', action='extend', default=[], metavar='NAME=RANGE',
+                   help='a grid axis: START:STOP:STEP or a,b,c')
+    p.add_argument('--vary', nargs='+', action='extend', default=[], metavar='NAME=DIST',
+                   help='a random parameter: normal:MEAN:SD (SD may be 5%%) or '
+                        'uniform:LOW:HIGH')
+    p.add_argument('--samples', type=int, help='random samples per grid point (default 1000 '
+                   'with --vary)')
+    p.add_argument('--seed', type=int, help='of the random samples (default 0)')
+    p.add_argument('--set', nargs='+', action='extend', default=[], metavar='NAME=VALUE',
+                   help="a fixed plant or controller parameter (the table's default otherwise)")
+    p.add_argument('--delta0', type=float, help='the kick: initial fork angle [rad] (plant '
+                   'default 0.01)')
+    p.add_argument('--delta-dot0', type=float, help='the kick: initial fork rate [rad/s]')
+    p.add_argument('--duration', type=float, help='of each run [s] (default 5)')
+    p.add_argument('--dt', type=float, help="step [s] (default the plant's, 0.001)")
+    p.add_argument('--batch-size', type=int, help='runs simulated together (default 2000)')
+    p.add_argument('--out', help='the table: .parquet or .csv (default '
+                   'studies/study_DATE_TIME.parquet)')
+    p.add_argument('--resume', action='store_true', help='finish the unfinished study of '
+                   '--out (the same options), without redoing its finished batches')
+    add_engine_options(p)
+    p.add_argument('--processes', type=int, metavar='N', help='worker processes of the local '
+                   'engine (default every core; 1: in this process)')
+    p.add_argument('--plot', metavar='PNG', help='a map (2-D grid), a curve (1-D grid) or '
+                   'histograms and the most sensitive pair (random study)')
+    p.add_argument('--json', action='store_true', help='the summary as JSON')
+    p.add_argument('--no-progress', action='store_true', help='no progress bar')
+    return p
+
+
+def _pairs(items: list, option: str) -> list:
+    return [studyspec.parse_assignment(t, option) for t in items]
+
+
+def _study_dict(a) -> dict:
+    """Return the study file's mapping, with the command line's additions over it."""
+    d = {}
+    if a.file:
+        import yaml
+        try:
+            # (all scalars as text: YAML 1.1 would read a range 4:24:4 as the number 15844)
+            d = yaml.load(Path(a.file).read_text(), Loader=yaml.BaseLoader) or {}
+        except OSError as exc:
+            raise StudyError(f'{a.file}: {exc.strerror or exc}') from None
+        except yaml.YAMLError as exc:
+            raise StudyError(f'{a.file}: not YAML ({str(exc).splitlines()[0]})') from None
+        if not isinstance(d, dict):
+            raise StudyError(f'{a.file}: expected a mapping (grid:, vary:, set:, ...)')
+    for key, items, option in (('grid', a.grid, '--grid'), ('vary', a.vary, '--vary'),
+                               ('set', a.set, '--set')):
+        if items:
+            d[key] = {**(d.get(key) or {}), **dict(_pairs(items, option))}
+    for name, value in (('delta0', a.delta0), ('delta_dot0', a.delta_dot0)):
+        if value is not None:
+            d['set'] = {**(d.get('set') or {}), name: value}
+    for key in ('samples', 'seed', 'duration', 'dt', 'batch_size'):
+        if getattr(a, key) is not None:
+            d[key] = getattr(a, key)
+    return d
+
+
+def _default_out() -> Path:
+    try:
+        import pyarrow  # noqa: F401
+        ext = '.parquet'
+    except ImportError:
+        ext = '.csv'
+    return Path('studies') / (time.strftime('study_%Y%m%d_%H%M%S') + ext)
+
+
+def _describe(spec, engine) -> str:
+    shape = ' x '.join(f'{n} {len(v)}' for n, v in spec.grid)
+    parts = [f'grid {shape}'] if spec.grid else []
+    if spec.vary:
+        parts.append(f'{spec.samples} samples of ' +
+                     ', '.join(f'{n}={d.text()}' for n, d in spec.vary) + f' (seed {spec.seed})')
+    fixed = ', '.join(f'{n}={v:g}' if isinstance(v, float) else f'{n}={v}'
+                      for n, v in spec.fixed)
+    return (f'study: {spec.size} runs ({"; ".join(parts) or "one run"}), {spec.duration:g} s '
+            f'each at {spec.dt * 1e3:g} ms' + (f', {fixed}' if fixed else '') +
+            f'; {engine.name} engine, {engine.workers} worker(s)')
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    try:
+        a = _parser().parse_args(argv)
+        spec = studyspec.from_dict(_study_dict(a))
+        if a.resume and not a.out:
+            raise StudyError('--resume needs --out: the table whose study to finish')
+        out = Path(a.out) if a.out else _default_out()
+        engine = make_engine(a.workers, a.scheduler, a.processes)
+    except (UsageError, StudyError) as exc:
+        print(f'shimmy study: {exc}', file=sys.stderr)
+        return 2
+    try:
+        return _run(a, spec, out, engine)
+    finally:
+        engine.close()
+
+
+def _run(a, spec, out: Path, engine) -> int:
+    print(_describe(spec, engine), file=sys.stderr if a.json else sys.stdout, flush=True)
+    try:
+        outcome = run_study(spec, out, engine, a.resume, False if a.no_progress else None)
+    except StudyError as exc:
+        print(f'shimmy study: {exc}', file=sys.stderr)
+        return 2
+    except Interrupted as exc:
+        print(f'shimmy study: {exc}', file=sys.stderr)
+        return 130
+    s = summary(spec, outcome.columns)
+    if a.plot:
+        from shimmy_ros.study.figures import plot_study
+        plot_study(spec, outcome.columns, s, a.plot)
+    if a.json:
+        print(json.dumps({'study': spec.to_dict(), 'table': str(out), 'engine': engine.name,
+                          'workers': engine.workers, 'seconds': outcome.seconds,
+                          'summary': s}, indent=1))
+        return 0
+    print('\n'.join(summary_lines(spec, s)))
+    print(f'table: {out} ({spec.size} rows; {outcome.batches_run} of {spec.batches} batches '
+          f'of {spec.batch_size} run now, {outcome.seconds:.1f} s)')
+    if a.plot:
+        print(f'figure written to {a.plot}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

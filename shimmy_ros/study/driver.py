@@ -1,0 +1,81 @@
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Running a study to its table.
+
+The batches not yet done go through an engine, each saved as it finishes, with a progress
+bar of the runs done and the time left; then the table is joined.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+import time
+
+from shimmy_ros.study.runner import run_batch
+from shimmy_ros.study.spec import StudySpec
+from shimmy_ros.study.store import PartStore
+
+
+class Interrupted(Exception):
+    """Ctrl-C (or a lost engine) ended the study early; what finished is on disk."""
+
+    def __init__(self, done: int, total: int, parts: Path, why: str):
+        super().__init__(f'{why}: {done} of {total} batches kept in {parts}; run the same '
+                         'command with --resume to finish it')
+        self.done, self.total, self.parts = done, total, parts
+
+
+@dataclass
+class Outcome:
+    columns: dict
+    seconds: float      #: wall time of this invocation [s]
+    batches_run: int    #: batches simulated now (the rest came from an earlier --resume)
+
+
+def _progress(spec: StudySpec, already: int, enabled):
+    from tqdm import tqdm
+    done_runs = min(spec.size, already * spec.batch_size)
+    return tqdm(total=spec.size, initial=done_runs, unit='runs', unit_scale=True,
+                desc='study', disable=enabled, smoothing=0.1)
+
+
+def run_study(spec: StudySpec, out: Path, engine, resume: bool = False,
+              progress=None) -> Outcome:
+    """
+    Run every batch of ``spec`` not yet in ``out``'s parts; write the table ``out``.
+
+    ``progress``: None shows the bar on a terminal only (tqdm's rule), False never.
+    Raises :class:`Interrupted` on Ctrl-C or a failed engine, the finished batches kept.
+    """
+    store = PartStore(out, spec, resume)
+    done = store.done()
+    todo = [i for i in range(spec.batches) if i not in done]
+    t0 = time.perf_counter()
+    bar = _progress(spec, len(done), None if progress is None else not progress)
+    try:
+        for pos, cols in engine.results(run_batch, [(spec, i) for i in todo]):
+            store.save(todo[pos], cols)
+            done.add(todo[pos])
+            bar.update(len(cols['run']))
+    except KeyboardInterrupt:
+        raise Interrupted(len(done), spec.batches, store.dir, 'interrupted') from None
+    except Exception as exc:   # a broken pool, a lost cluster: keep what finished
+        why = f'the {engine.name} engine failed ({type(exc).__name__}: {exc})'
+        raise Interrupted(len(done), spec.batches, store.dir, why) from None
+    finally:
+        bar.close()
+    return Outcome(columns=store.finish(), seconds=time.perf_counter() - t0,
+                   batches_run=len(todo))

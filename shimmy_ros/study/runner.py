@@ -1,0 +1,67 @@
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+One batch of a study, simulated and reduced to figures: the unit of work of every engine.
+
+The runs are the rig's closed loop as :mod:`shimmy_ros.physics.batch` simulates it (the
+plant's equations and integrator, the controller's law), every run of the batch at once.
+A batch depends on the study and its index alone, so any engine gives the same table.
+"""
+from __future__ import annotations
+
+import numpy as np
+from shimmy_ros.physics import batch
+from shimmy_ros.physics.model import shimmy_eigenvalue, ShimmyParams
+from shimmy_ros.physics.parameters import NUMERIC
+from shimmy_ros.study.spec import StudySpec
+
+#: the figures of each run, after its inputs, with their units
+FIGURES = {
+    'amplitude_delta': ('rad', 'max |delta| over the last second (inf: left the model)'),
+    'amplitude_y': ('m', 'max |y| over the last second'),
+    'shimmy': ('', 'ends on a sustained oscillation (or ran away), not at the straight run'),
+    'peak_torque': ('N m', 'max |T| over the run'),
+    'peak_tyre_force': ('N', 'max |Y| over the run (0 for the no-slip tyre)'),
+    'linear_growth': ('1/s', 'real part of the shimmy eigenvalue for the same parameters'),
+}
+
+
+def model_of(spec: StudySpec, given: dict) -> ShimmyParams:
+    """Return the runs' model parameters: per-run arrays where given, fixed values elsewhere."""
+    fixed = {n: spec.value(n) for n in NUMERIC + ('tyre_model',) if n not in given}
+    p = ShimmyParams(**fixed)
+    size = len(next(iter(given.values()))) if given else 1
+    per_run = {n: v for n, v in given.items() if n in NUMERIC}
+    return batch.params_batch(p, per_run, size) if per_run else p
+
+
+def run_batch(spec: StudySpec, index: int) -> dict:
+    """Simulate batch ``index`` of ``spec``: {'run': indices, inputs..., figures...}."""
+    start, stop = spec.batch_range(index)
+    given = spec.inputs(start, stop)
+    size = stop - start
+    q = model_of(spec, given)
+    lam = given.get('lambda', spec.value('lambda'))
+    tl = given.get('torque_limit', spec.value('torque_limit'))
+    x0 = batch.initial_states(q, size, given.get('delta0', spec.value('delta0')),
+                              given.get('delta_dot0', spec.value('delta_dot0')))
+    res = batch.run(q, lam, tl, x0, spec.duration, spec.dt)
+    growth = np.broadcast_to(shimmy_eigenvalue(q, np.asarray(lam, dtype=float)).real, (size,))
+    out = {'run': np.arange(start, stop, dtype=np.int64)}
+    out.update({n: np.asarray(v, dtype=float) for n, v in given.items()})
+    out.update(amplitude_delta=res.amplitude_delta, amplitude_y=res.amplitude_y,
+               shimmy=res.shimmy, peak_torque=res.peak_torque,
+               peak_tyre_force=res.peak_tyre_force, linear_growth=np.array(growth, dtype=float))
+    return out

@@ -1,0 +1,314 @@
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+What a study is: which parameters are swept on a grid, varied at random or held fixed.
+
+Every name is a parameter of the plant or the controller (the parameter table of
+:mod:`shimmy_ros.params`, validated as the nodes validate it), or a kick: ``delta0`` (a
+plant parameter) and ``delta_dot0`` (the initial fork rate [rad/s]). A study of G grid
+points and S samples has G * S runs, run i being grid point i // S and sample i % S; grid
+points count with the last axis fastest.
+
+The samples follow from the seed alone, whatever the batches: each varied parameter has a
+random stream of its own (``SeedSequence([seed, j])``), one uniform draw per run, turned into
+the distribution by its inverse CDF. A batch of runs [start, stop) advances the stream to
+``start`` and draws ``stop - start``: any engine, any batch order, the same values.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import json
+import math
+from typing import Optional
+
+import numpy as np
+from scipy.special import ndtri
+from shimmy_ros import params as table
+from shimmy_ros.physics.parameters import NUMERIC
+
+#: the controller's parameters a run uses (besides every model parameter)
+LOOP = ('lambda', 'torque_limit')
+#: the kick: the initial fork angle [rad] and fork rate [rad/s], from rest otherwise
+KICKS = ('delta0', 'delta_dot0')
+#: names that take a number in a study; tyre_model is the one word (fixed only)
+NUMBERS = NUMERIC + LOOP + KICKS
+DELTA_DOT0_LIMIT = 50.0    #: |delta_dot0| allowed [rad/s]
+DISTRIBUTIONS = ('normal', 'uniform')
+MAX_RUNS = 10_000_000
+
+
+class StudyError(ValueError):
+    """A study that cannot run as given: one line for the user."""
+
+
+@dataclass(frozen=True)
+class Distribution:
+    """``normal`` (mean, standard deviation) or ``uniform`` (low, high) of one parameter."""
+
+    kind: str
+    a: float
+    b: float
+
+    def of_uniform(self, u: np.ndarray) -> np.ndarray:
+        """Map uniform draws in [0, 1) to this distribution (inverse CDF: one draw a value)."""
+        if self.kind == 'uniform':
+            return self.a + (self.b - self.a) * u
+        return self.a + self.b * ndtri(np.clip(u, 1e-300, None))
+
+    def text(self) -> str:
+        return f'{self.kind}:{self.a:g}:{self.b:g}'
+
+
+@dataclass(frozen=True)
+class StudySpec:
+    """A study: grid axes, random variations, fixed values, the kick, the run length."""
+
+    grid: tuple = ()          #: ((name, values), ...), values a tuple of floats
+    vary: tuple = ()          #: ((name, Distribution), ...)
+    samples: int = 1          #: random samples per grid point (1 without ``vary``)
+    seed: int = 0
+    fixed: tuple = ()         #: ((name, value), ...): plant or controller parameters
+    duration: float = 5.0     #: simulated time of each run [s]
+    dt: float = 1e-3          #: step [s] (the plant's at its default rate)
+    batch_size: int = 2000    #: runs simulated together (the unit of work and of resume)
+    names: tuple = field(default=(), compare=False)
+
+    @property
+    def grid_shape(self) -> tuple:
+        return tuple(len(v) for _, v in self.grid)
+
+    @property
+    def size(self) -> int:
+        return int(np.prod(self.grid_shape, dtype=np.int64)) * self.samples
+
+    @property
+    def batches(self) -> int:
+        return -(-self.size // self.batch_size)
+
+    @property
+    def swept(self) -> tuple:
+        """Names that change from run to run (grid axes, then varied ones)."""
+        return tuple(n for n, _ in self.grid) + tuple(n for n, _ in self.vary)
+
+    def value(self, name: str):
+        """Return a fixed value: given with --set, else the table's default."""
+        given = dict(self.fixed)
+        if name in given:
+            return given[name]
+        if name == 'delta_dot0':
+            return 0.0
+        return table.BY_NAME[name].default
+
+    def batch_range(self, index: int) -> tuple:
+        start = index * self.batch_size
+        return start, min(self.size, start + self.batch_size)
+
+    def inputs(self, start: int, stop: int) -> dict:
+        """Return {name: values} of every swept and varied name for the runs [start, stop)."""
+        i = np.arange(start, stop, dtype=np.int64)
+        out = {}
+        if self.grid:
+            point = np.unravel_index(i // self.samples, self.grid_shape)
+            for (name, values), j in zip(self.grid, point):
+                out[name] = np.asarray(values, dtype=float)[j]
+        for j, (name, dist) in enumerate(self.vary):
+            rng = np.random.default_rng(np.random.SeedSequence([self.seed, j]))
+            rng.bit_generator.advance(start)
+            out[name] = dist.of_uniform(rng.random(stop - start))
+        return out
+
+    def to_dict(self) -> dict:
+        return {'grid': {n: list(v) for n, v in self.grid},
+                'vary': {n: d.text() for n, d in self.vary},
+                'samples': self.samples, 'seed': self.seed, 'set': dict(self.fixed),
+                'duration': self.duration, 'dt': self.dt, 'batch_size': self.batch_size,
+                'runs': self.size}
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), sort_keys=True)
+
+
+# ------------------------------------------------------------------------------ parsing
+
+def parse_range(text: str, name: str) -> tuple:
+    """START:STOP:STEP (STOP included when on a step) or a comma list: the grid's values."""
+    if ',' in text or ':' not in text:
+        try:
+            return tuple(float(x) for x in text.split(','))
+        except ValueError:
+            raise StudyError(f'--grid {name}: expected START:STOP:STEP or a list '
+                             f'a,b,c; got {text!r}') from None
+    try:
+        start, stop, step = (float(x) for x in text.split(':'))
+    except ValueError:
+        raise StudyError(f'--grid {name}: expected START:STOP:STEP, got {text!r}') from None
+    if not (step > 0 and stop >= start and all(map(math.isfinite, (start, stop, step)))):
+        raise StudyError(f'--grid {name}: empty range {text!r} (need START <= STOP and STEP > 0)')
+    n = int(math.floor((stop - start) / step + 1e-9)) + 1
+    if n > MAX_RUNS:
+        raise StudyError(f'--grid {name}: {n} values is too many')
+    return tuple((start + step * np.arange(n)).tolist())
+
+
+def parse_distribution(text: str, name: str) -> Distribution:
+    """normal:MEAN:SD (SD may be a percentage of MEAN: 5%) or uniform:LOW:HIGH."""
+    parts = text.split(':')
+    if len(parts) != 3 or parts[0] not in DISTRIBUTIONS:
+        raise StudyError(f'--vary {name}: expected normal:MEAN:SD or uniform:LOW:HIGH, '
+                         f'got {text!r}')
+    kind = parts[0]
+    try:
+        a = float(parts[1])
+        b = a * float(parts[2][:-1]) / 100.0 if parts[2].endswith('%') and kind == 'normal' \
+            else float(parts[2])
+    except ValueError:
+        raise StudyError(f'--vary {name}: not numbers in {text!r}') from None
+    if not (math.isfinite(a) and math.isfinite(b)):
+        raise StudyError(f'--vary {name}: not finite: {text!r}')
+    if kind == 'normal' and b < 0:
+        raise StudyError(f'--vary {name}: a standard deviation is >= 0, got {b:g}')
+    if kind == 'uniform' and not b > a:
+        raise StudyError(f'--vary {name}: uniform needs LOW < HIGH, got {text!r}')
+    return Distribution(kind, a, abs(b))
+
+
+def parse_assignment(text: str, option: str) -> tuple:
+    name, sep, value = text.partition('=')
+    if not sep or not name or not value:
+        raise StudyError(f'{option}: expected NAME=VALUE, got {text!r}')
+    return name.strip(), value.strip()
+
+
+# ------------------------------------------------------------------------------ checking
+
+def _check_name(name: str, option: str, word_ok: bool = False) -> None:
+    if name == 'tyre_model' and not word_ok:
+        raise StudyError(f'{option} tyre_model: one tyre model per study '
+                         '(--set tyre_model=magic_formula)')
+    if name not in NUMBERS and name != 'tyre_model':
+        known = ', '.join(NUMBERS + ('tyre_model',))
+        raise StudyError(f"{option}: unknown parameter '{name}' (a study takes {known})")
+
+
+def _check_value(name: str, value, option: str) -> None:
+    if name == 'delta_dot0':
+        if not (isinstance(value, float) and abs(value) <= DELTA_DOT0_LIMIT):
+            raise StudyError(f'{option}: delta_dot0 must be a number within '
+                             f'+-{DELTA_DOT0_LIMIT:g} rad/s, got {value!r}')
+        return
+    reason = table.validate(name, value, table.BY_NAME[name].node)
+    if reason:
+        raise StudyError(f'{option}: {reason}')
+
+
+def _number(name: str, text, option: str):
+    if name == 'tyre_model':
+        return str(text)
+    try:
+        return float(text)
+    except (TypeError, ValueError):
+        raise StudyError(f'{option} {name}: not a number: {text!r}') from None
+
+
+def _check_samples(spec: StudySpec) -> None:
+    """Every sample of every varied parameter within the table's range (checked in chunks)."""
+    chunk = 1_000_000
+    for start in range(0, spec.size, chunk):
+        drawn = spec.inputs(start, min(spec.size, start + chunk))
+        for name, dist in spec.vary:
+            values = drawn[name]
+            for v in (float(values.min()), float(values.max())):
+                try:
+                    _check_value(name, v, f'--vary {name}={dist.text()}')
+                except StudyError as exc:
+                    raise StudyError(f'{exc} (a sample of {spec.size}: narrow the '
+                                     'distribution)') from None
+
+
+def _check_tyre(spec: StudySpec) -> None:
+    from shimmy_ros.physics.parameters import unused_by
+    tyre = spec.value('tyre_model')
+    idle = [n for n in spec.swept if n in unused_by(tyre)]
+    if idle:
+        raise StudyError(f'{", ".join(idle)} does nothing with tyre_model {tyre} '
+                         '(--set tyre_model=magic_formula)')
+
+
+def build(grid=(), vary=(), fixed=(), samples: Optional[int] = None, seed: int = 0,
+          duration: float = 5.0, dt: Optional[float] = None, batch_size: int = 2000
+          ) -> StudySpec:
+    """
+    Make a checked StudySpec from (name, text) pairs as the command line gives them.
+
+    Raises StudyError with one line naming the option and the reason.
+    """
+    seen = {}
+    for option, pairs in (('--grid', grid), ('--vary', vary), ('--set', fixed)):
+        for name, _ in pairs:
+            _check_name(name, option, word_ok=option == '--set')
+            if name in seen:
+                raise StudyError(f'{name} is given twice ({seen[name]} and {option})')
+            seen[name] = option
+    g = tuple((n, parse_range(str(t), n)) for n, t in grid)
+    for n, values in g:
+        for v in (min(values), max(values)):
+            _check_value(n, v, f'--grid {n}')
+    fx = tuple((n, _number(n, t, '--set')) for n, t in fixed)
+    for n, v in fx:
+        _check_value(n, v, f'--set {n}')
+    vr = tuple((n, parse_distribution(str(t), n)) for n, t in vary)
+    if samples is None:
+        samples = 1000 if vr else 1
+    if samples < 1 or (samples > 1 and not vr):
+        raise StudyError('--samples: a positive number, and more than 1 only with --vary')
+    if not (duration > 0 and math.isfinite(duration)):
+        raise StudyError(f'--duration: must be > 0 s, got {duration:g}')
+    dt = 1.0 / table.BY_NAME['rate_hz'].default if dt is None else dt
+    if not (0 < dt <= 0.01):
+        raise StudyError(f'--dt: must be in (0, 0.01] s, got {dt:g}')
+    if batch_size < 1:
+        raise StudyError(f'--batch-size: must be >= 1, got {batch_size}')
+    spec = StudySpec(grid=g, vary=vr, samples=int(samples), seed=int(seed), fixed=fx,
+                     duration=float(duration), dt=float(dt), batch_size=int(batch_size))
+    if spec.size > MAX_RUNS:
+        raise StudyError(f'{spec.size} runs is too many (at most {MAX_RUNS:,})')
+    _check_tyre(spec)
+    _check_samples(spec)
+    return spec
+
+
+def from_dict(d: dict) -> StudySpec:
+    """Make a checked StudySpec from a study file's mapping (YAML) or from to_dict()."""
+    known = {'grid', 'vary', 'samples', 'seed', 'set', 'duration', 'dt', 'batch_size', 'runs'}
+    unknown = set(d) - known
+    if unknown:
+        raise StudyError(f'unknown key(s) in the study: {", ".join(sorted(unknown))} '
+                         f'(known: {", ".join(sorted(known - {"runs"}))})')
+    for key in ('grid', 'vary', 'set'):
+        if not isinstance(d.get(key) or {}, dict):
+            raise StudyError(f'{key}: expected a mapping NAME: VALUE')
+
+    def pairs(key):
+        return [(str(n), ','.join(map(str, v)) if isinstance(v, list) else v)
+                for n, v in (d.get(key) or {}).items()]
+    try:
+        return build(pairs('grid'), pairs('vary'), pairs('set'), d.get('samples'),
+                     int(d.get('seed', 0)), float(d.get('duration', 5.0)),
+                     None if d.get('dt') is None else float(d['dt']),
+                     int(d.get('batch_size', 2000)))
+    except (TypeError, ValueError) as exc:
+        if isinstance(exc, StudyError):
+            raise
+        raise StudyError(f'the study file: {exc}') from None

@@ -1,0 +1,158 @@
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Where a study's results go: batch files as they finish, then one table.
+
+While a study runs, each finished batch is written at once to ``OUT.parts/`` (one ``.npz``
+per batch, written to a temporary name and renamed, so a Ctrl-C or a lost worker never
+leaves half a batch), beside ``study.json``, the study's definition. ``--resume`` reads
+which batches are there and runs only the others; the definition must be the same. At the
+end the batches are joined in run order into ``OUT``: Parquet (pyarrow) or CSV, by its
+extension, with the study's definition, the units and the project version in the metadata
+(CSV: ``#`` lines before the header), and the parts are removed.
+"""
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+import shutil
+
+import numpy as np
+from shimmy_ros import __version__
+from shimmy_ros import params as table
+from shimmy_ros.study.runner import FIGURES
+from shimmy_ros.study.spec import StudyError, StudySpec
+
+FORMATS = ('.parquet', '.csv')
+
+
+def units(spec: StudySpec) -> dict:
+    """Return the unit of each column of the study's table."""
+    out = {'run': ''}
+    for n in spec.swept:
+        out[n] = 'rad/s' if n == 'delta_dot0' else table.BY_NAME[n].unit
+    out.update({n: u for n, (u, _) in FIGURES.items()})
+    return out
+
+
+def metadata(spec: StudySpec) -> dict:
+    return {'shimmy_study': spec.to_json(), 'shimmy_ros_version': __version__,
+            'shimmy_units': json.dumps(units(spec))}
+
+
+class PartStore:
+    """The batches of one study on disk, beside its output file."""
+
+    def __init__(self, out: Path, spec: StudySpec, resume: bool):
+        self.out, self.spec = Path(out), spec
+        if self.out.suffix not in FORMATS:
+            raise StudyError(f'{out}: the table is .parquet or .csv')
+        if self.out.suffix == '.parquet':
+            try:
+                import pyarrow  # noqa: F401
+            except ImportError:
+                raise StudyError(f"{out}: Parquet needs pyarrow (pip install -e '.[study]'), "
+                                 'or write a .csv') from None
+        self.dir = self.out.with_name(self.out.name + '.parts')
+        self._open(resume)
+
+    def _open(self, resume: bool) -> None:
+        begun = self.dir / 'study.json'
+        if resume:
+            if not begun.exists():
+                raise StudyError(f'--resume: no unfinished study at {self.dir}')
+            if json.loads(begun.read_text()) != self.spec.to_dict():
+                raise StudyError(f'--resume: {self.dir} holds another study (its definition '
+                                 f'is in {begun}): give the same options')
+            return
+        if self.dir.exists():
+            raise StudyError(f'{self.dir} holds an unfinished study: --resume to finish it, '
+                             'or remove it')
+        try:
+            self.dir.mkdir(parents=True)
+            begun.write_text(json.dumps(self.spec.to_dict(), indent=1))
+        except OSError as exc:
+            raise StudyError(f'{self.dir}: {exc.strerror or exc}') from None
+
+    def done(self) -> set:
+        return {int(p.stem.split('_')[1]) for p in self.dir.glob('batch_*.npz')}
+
+    def save(self, index: int, columns: dict) -> None:
+        path = self.dir / f'batch_{index:06d}.npz'
+        tmp = self.dir / f'.batch_{index:06d}.{os.getpid()}.tmp.npz'
+        np.savez(tmp, **columns)
+        os.replace(tmp, path)
+
+    def columns(self) -> dict:
+        parts = sorted(self.dir.glob('batch_*.npz'))
+        loaded = [dict(np.load(p)) for p in parts]
+        return {k: np.concatenate([b[k] for b in loaded]) for k in loaded[0]}
+
+    def finish(self) -> dict:
+        """Join the batches into the output table, remove the parts; return the columns."""
+        cols = self.columns()
+        write_table(self.out, cols, metadata(self.spec))
+        shutil.rmtree(self.dir, ignore_errors=True)
+        return cols
+
+
+def write_table(path: Path, cols: dict, meta: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + '.tmp')
+    if path.suffix == '.parquet':
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+        t = pa.table(cols).replace_schema_metadata(meta)
+        pq.write_table(t, tmp)
+    else:
+        names = list(cols)
+        with open(tmp, 'w') as fh:
+            for k, v in meta.items():
+                fh.write(f'# {k}: {v}\n')
+            fh.write(','.join(names) + '\n')
+            rows = zip(*(_csv_text(cols[n]) for n in names))
+            fh.writelines(','.join(r) + '\n' for r in rows)
+    os.replace(tmp, path)
+
+
+def _csv_text(values: np.ndarray) -> list:
+    if values.dtype == bool:
+        return ['true' if v else 'false' for v in values]
+    if values.dtype.kind in 'iu':
+        return [str(int(v)) for v in values]
+    return [repr(float(v)) for v in values]   # shortest text that reads back bit for bit
+
+
+def read_table(path) -> tuple:
+    """Return (columns, metadata) of a study's table (Parquet or CSV)."""
+    path = Path(path)
+    if path.suffix == '.parquet':
+        import pyarrow.parquet as pq
+        t = pq.read_table(path)
+        meta = {k.decode(): v.decode() for k, v in (t.schema.metadata or {}).items()}
+        return {n: t.column(n).to_numpy() for n in t.column_names}, meta
+    meta, lines = {}, path.read_text().splitlines()
+    while lines and lines[0].startswith('# '):
+        k, _, v = lines.pop(0)[2:].partition(': ')
+        meta[k] = v
+    names = lines[0].split(',')
+    cells = [ln.split(',') for ln in lines[1:]]
+    cols = {}
+    for j, n in enumerate(names):
+        col = [r[j] for r in cells]
+        cols[n] = np.array([c == 'true' for c in col]) if col and col[0] in ('true', 'false') \
+            else np.array(col, dtype=np.int64 if n == 'run' else float)
+    return cols, meta
