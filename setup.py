@@ -41,7 +41,9 @@ setup(
     install_requires=['setuptools', 'numpy', 'scipy', 'PyYAML', 'mcap>=1.5', 'mcap-ros2-support',
                       'zstandard',
                       # the Foxglove WebSocket server of `shimmy foxglove` (Rust, in-process)
-                      'foxglove-sdk>=0.30,<0.31'],
+                      'foxglove-sdk>=0.30,<0.31',
+                      # the progress bar of `shimmy study` (runs done, time left): small, pure
+                      'tqdm'],
     extras_require={
         'ros': ['ros-jazzy-rclpy[fastrtps]', 'ros-jazzy-common-interfaces'],
         'test': ['pytest', 'rosbags', 'colcon-common-extensions', 'hypothesis',
@@ -50,6 +52,9 @@ setup(
                  'flake8-builtins', 'flake8-comprehensions', 'flake8-docstrings',
                  'flake8-import-order', 'flake8-quotes', 'pydocstyle'],
         'plot': ['matplotlib'],
+        # `shimmy study`: Parquet tables (pyarrow), Dask clusters (--workers/--scheduler);
+        # the local engine and CSV tables need neither
+        'study': ['pyarrow', 'dask[distributed]'],
     },
     zip_safe=True,
     maintainer='shimmy_ros developers',
