@@ -59,10 +59,14 @@ def test_every_run_equals_a_single_simulation_by_the_plants_simulator(tmp_path):
 
 
 def test_grid_boundary_is_within_one_step_of_the_charts_exact_boundary(tmp_path):
-    """Linear tyre, lambda = 0: shimmy where the straight run is unstable, to one grid step."""
-    # (from 4 m/s: at 2 m/s the shimmy mode is slower than the 1 s windows that judge a run)
-    v_values, k_step = np.arange(4.0, 30.0, 2.0), 5000.0
-    spec = studyspec.build(grid=[('v', '4:28:2'), ('k', f'5000:120000:{k_step:g}')],
+    """
+    Linear tyre, lambda = 0: shimmy where the straight run is unstable, to one grid step.
+
+    Where it is unstable a run is shimmy by definition; where it is stable only the
+    simulation decides, and a run judged shimmy there must lie by the exact boundary.
+    """
+    v_values, k_step = np.arange(2.0, 30.0, 2.0), 5000.0
+    spec = studyspec.build(grid=[('v', '2:28:2'), ('k', f'5000:120000:{k_step:g}')],
                            duration=3.0)
     cols = run_study(spec, tmp_path / 'g.csv', LocalEngine(2), progress=False).columns
     exact = stability.chart_boundary(ShimmyParams(), 0.0, 'v', v_values, 'k',

@@ -31,7 +31,8 @@ from shimmy_ros.study.spec import StudySpec
 FIGURES = {
     'amplitude_delta': ('rad', 'max |delta| over the last second (inf: left the model)'),
     'amplitude_y': ('m', 'max |y| over the last second'),
-    'shimmy': ('', 'ends on a sustained oscillation (or ran away), not at the straight run'),
+    'shimmy': ('', 'ends on a sustained oscillation (or ran away), not at the straight run; '
+                   'always where the straight run is linearly unstable'),
     'peak_torque': ('N m', 'max |T| over the run'),
     'peak_tyre_force': ('N', 'max |Y| over the run (0 for the no-slip tyre)'),
     'linear_growth': ('1/s', 'real part of the shimmy eigenvalue for the same parameters'),
@@ -59,9 +60,13 @@ def run_batch(spec: StudySpec, index: int) -> dict:
                               given.get('delta_dot0', spec.value('delta_dot0')))
     res = batch.run(q, lam, tl, x0, spec.duration, spec.dt)
     growth = np.broadcast_to(shimmy_eigenvalue(q, np.asarray(lam, dtype=float)).real, (size,))
+    # where the straight run is linearly unstable no run ends there, however its last two
+    # seconds look (a kick's decaying modes still outweighing the growing one, or a large
+    # swing still settling onto its orbit by more than SUSTAINED a second)
+    shimmy = res.shimmy | (growth > 0)
     out = {'run': np.arange(start, stop, dtype=np.int64)}
     out.update({n: np.asarray(v, dtype=float) for n, v in given.items()})
     out.update(amplitude_delta=res.amplitude_delta, amplitude_y=res.amplitude_y,
-               shimmy=res.shimmy, peak_torque=res.peak_torque,
+               shimmy=shimmy, peak_torque=res.peak_torque,
                peak_tyre_force=res.peak_tyre_force, linear_growth=np.array(growth, dtype=float))
     return out
