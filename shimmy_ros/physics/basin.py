@@ -148,10 +148,11 @@ def basin_map(p, lam: float, torque_limit: float, x_name: str, x, y_name: str, y
     t0 = time.perf_counter()
     res = batch.run(q, lam_b, tl_b, x0, duration, dt)
     seconds = time.perf_counter() - t0
+    growth = _linear_growth(q, lam_b, size)
     return BasinMap(x_name=x_name, x=np.asarray(x, float), y_name=y_name, y=np.asarray(y, float),
                     amplitude=res.amplitude_delta.reshape(X.shape),
-                    shimmy=res.shimmy.reshape(X.shape),
-                    growth=_linear_growth(q, lam_b, size).reshape(X.shape), seconds=seconds)
+                    shimmy=batch.ends_in_shimmy(res.shimmy, growth).reshape(X.shape),
+                    growth=growth.reshape(X.shape), seconds=seconds)
 
 
 def _linear_growth(q, lam, size: int) -> np.ndarray:

@@ -124,6 +124,18 @@ class BatchResult:
         return self.ran_away | sustained | growing
 
 
+def ends_in_shimmy(simulated: np.ndarray, linear_growth: np.ndarray) -> np.ndarray:
+    """
+    Return which runs end in shimmy: as simulated, and every run whose straight run is unstable.
+
+    No run ends at a linearly unstable straight run, however its last seconds look (a
+    kick's decaying modes still outweighing the growing one, a large swing still settling
+    onto its orbit by more than SUSTAINED a second); where it is stable the simulation
+    (``BatchResult.shimmy``) alone decides.
+    """
+    return np.asarray(simulated, dtype=bool) | (np.asarray(linear_growth) > 0)
+
+
 def initial_states(p: ShimmyParams, size: int, delta0=0.0, delta_dot0=0.0, y0=0.0) -> np.ndarray:
     """Dynamic states (n, B) of runs that start from rest at (y0, delta0) with delta_dot0."""
     idx = DYNAMIC_STATES[p.tyre_model]

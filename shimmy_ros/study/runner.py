@@ -60,10 +60,7 @@ def run_batch(spec: StudySpec, index: int) -> dict:
                               given.get('delta_dot0', spec.value('delta_dot0')))
     res = batch.run(q, lam, tl, x0, spec.duration, spec.dt)
     growth = np.broadcast_to(shimmy_eigenvalue(q, np.asarray(lam, dtype=float)).real, (size,))
-    # where the straight run is linearly unstable no run ends there, however its last two
-    # seconds look (a kick's decaying modes still outweighing the growing one, or a large
-    # swing still settling onto its orbit by more than SUSTAINED a second)
-    shimmy = res.shimmy | (growth > 0)
+    shimmy = batch.ends_in_shimmy(res.shimmy, growth)
     out = {'run': np.arange(start, stop, dtype=np.int64)}
     out.update({n: np.asarray(v, dtype=float) for n, v in given.items()})
     out.update(amplitude_delta=res.amplitude_delta, amplitude_y=res.amplitude_y,
