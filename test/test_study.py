@@ -200,3 +200,18 @@ def test_analyze_basin_and_chart_on_a_dask_cluster_give_the_same_numbers():
     assert len(dask['shimmy']) == 10 and any(map(any, one['shimmy']))
     chart = ['chart', '--k', '10000:150000:10000', '--v', '1:50:7']
     assert run(*chart, '--workers', '2')['growth'] == run(*chart)['growth']
+
+
+def test_a_study_on_an_existing_dask_scheduler_gives_the_local_table(tmp_path):
+    from dask.distributed import LocalCluster
+    args = ['--grid', 'k=20000:100000:20000', '--vary', 'C=uniform:36000:44000',
+            '--samples', '40', '--duration', '1', '--batch-size', '50', '--no-progress']
+    local = study(*args, '--out', str(tmp_path / 'local.parquet'), '--processes', '1')
+    assert local.returncode == 0, local.stderr
+    with LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=None) as cluster:
+        r = study(*args, '--out', str(tmp_path / 'remote.parquet'), '--scheduler',
+                  cluster.scheduler_address)
+    assert r.returncode == 0, r.stderr
+    assert 'dask engine, 2 worker(s)' in r.stdout, r.stdout
+    assert same_table(read_table(tmp_path / 'local.parquet')[0],
+                      read_table(tmp_path / 'remote.parquet')[0])
