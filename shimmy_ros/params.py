@@ -33,6 +33,7 @@ import math
 import sys
 from typing import Any, Optional, Sequence
 
+import numpy as np
 from shimmy_ros import names
 from shimmy_ros.physics import parameters as model
 from shimmy_ros.physics.model import ShimmyParams
@@ -244,6 +245,38 @@ def validate(name, value, node: Optional[str] = None) -> Optional[str]:
     if param.max is not None and value > param.max:
         return f'{name} = {value} is above the maximum {_fmt(param.max)} {param.unit}'.rstrip()
     return None
+
+
+def refusal(name: str, values) -> Optional[str]:
+    """None if every one of ``values`` of parameter ``name`` is acceptable, else the reason."""
+    node = BY_NAME[name].node
+    for v in (np.min(values), np.max(values)):
+        reason = validate(name, float(v), node)
+        if reason:
+            return reason
+    return None
+
+
+def range_values(text: str, limit: int = 2_000_000) -> np.ndarray:
+    """
+    START:STOP:STEP, STOP included when it falls on a step (5000:100000:5000 is 20 values).
+
+    Raises ValueError with the reason. Note the order: MATLAB writes START:STEP:STOP; a range
+    that is empty as given but valid in MATLAB's order gets a hint.
+    """
+    try:
+        start, stop, step = (float(x) for x in text.split(':'))
+    except ValueError:
+        raise ValueError(f'expected START:STOP:STEP, got {text!r}') from None
+    if step <= 0 or stop < start or not all(map(math.isfinite, (start, stop, step))):
+        hint = ''
+        if 0 < stop and start <= step:  # MATLAB order?
+            hint = f'; MATLAB order START:STEP:STOP? here it is {start:g}:{step:g}:{stop:g}'
+        raise ValueError(f'empty range {text!r} (need START <= STOP and STEP > 0{hint})')
+    n = int(math.floor((stop - start) / step + 1e-9)) + 1
+    if n > limit:
+        raise ValueError(f'{n} points is too many (at most {limit:,})')
+    return start + step * np.arange(n)
 
 
 def model_params(values: dict) -> ShimmyParams:

@@ -306,10 +306,8 @@ def plot_basin(m, path, subtitle: str) -> None:
     if (m.growth > 0).any() and (m.growth < 0).any():
         ax.contour(m.x, m.y, m.growth, levels=[0.0], colors='white', linestyles='--',
                    linewidths=1.2)
-    ax.set_xlabel(_label(m.x_name) if m.x_name not in ('delta0', 'delta_dot0') else
-                  _kick_label(m.x_name))
-    ax.set_ylabel(_label(m.y_name) if m.y_name not in ('delta0', 'delta_dot0') else
-                  _kick_label(m.y_name))
+    ax.set_xlabel(_axis_label(m.x_name))
+    ax.set_ylabel(_axis_label(m.y_name))
     ax.set_title('Where a kick ends in shimmy (cyan: the boundary; white dashed: the straight '
                  f"run's linear stability limit)\n{subtitle}", fontsize=9)
     fig.savefig(path, dpi=120)

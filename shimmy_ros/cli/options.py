@@ -22,7 +22,6 @@ every model parameter, ``lambda`` and ``torque_limit`` (the controller's), ``del
 from __future__ import annotations
 
 import argparse
-import math
 
 import numpy as np
 from shimmy_ros import params as table
@@ -38,34 +37,18 @@ class Parser(argparse.ArgumentParser):
 
 
 def parse_range(text: str, name: str = 'range') -> np.ndarray:
-    """
-    START:STOP:STEP, STOP included when it falls on a step (5000:100000:5000 is 20 values).
-
-    Note the order: MATLAB writes START:STEP:STOP; a range that is empty as given but valid
-    in MATLAB's order gets a hint.
-    """
+    """START:STOP:STEP as :func:`shimmy_ros.params.range_values` reads it; UsageError if not."""
     try:
-        start, stop, step = (float(x) for x in text.split(':'))
-    except ValueError:
-        raise UsageError(f'{name}: expected START:STOP:STEP, got {text!r}') from None
-    if step <= 0 or stop < start or not all(map(math.isfinite, (start, stop, step))):
-        hint = ''
-        if 0 < stop and start <= step:  # MATLAB order?
-            hint = f'; MATLAB order START:STEP:STOP? here it is {start:g}:{step:g}:{stop:g}'
-        raise UsageError(f'{name}: empty range {text!r} (need START <= STOP and STEP > 0{hint})')
-    n = int(math.floor((stop - start) / step + 1e-9)) + 1
-    if n > 2_000_000:
-        raise UsageError(f'{name}: {n} points is too many (at most 2,000,000)')
-    return start + step * np.arange(n)
+        return table.range_values(text)
+    except ValueError as exc:
+        raise UsageError(f'{name}: {exc}') from None
 
 
 def check_values(param: str, values) -> None:
     """Refuse values of ``param`` the table does not allow (UsageError with the reason)."""
-    node = table.BY_NAME[param].node
-    for v in (np.min(values), np.max(values)):
-        reason = table.validate(param, float(v), node)
-        if reason:
-            raise UsageError(reason)
+    reason = table.refusal(param, values)
+    if reason:
+        raise UsageError(reason)
 
 
 def unit(name: str) -> str:

@@ -121,8 +121,7 @@ def _describe(spec, engine) -> str:
     if spec.vary:
         parts.append(f'{spec.samples} samples of ' +
                      ', '.join(f'{n}={d.text()}' for n, d in spec.vary) + f' (seed {spec.seed})')
-    fixed = ', '.join(f'{n}={v:g}' if isinstance(v, float) else f'{n}={v}'
-                      for n, v in spec.fixed)
+    fixed = spec.fixed_text()
     return (f'study: {spec.size} runs ({"; ".join(parts) or "one run"}), {spec.duration:g} s '
             f'each at {spec.dt * 1e3:g} ms' + (f', {fixed}' if fixed else '') +
             f'; {engine.name} engine, {engine.workers} worker(s)')

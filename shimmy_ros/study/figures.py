@@ -22,8 +22,7 @@ from shimmy_ros.study.spec import StudySpec
 
 
 def subtitle(spec: StudySpec) -> str:
-    fixed = ', '.join(f'{n}={v:g}' if isinstance(v, float) else f'{n}={v}'
-                      for n, v in spec.fixed)
+    fixed = spec.fixed_text()
     return f'{spec.size} runs of {spec.duration:g} s' + (f'; {fixed}' if fixed else '')
 
 

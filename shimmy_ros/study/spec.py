@@ -28,7 +28,7 @@ the distribution by its inverse CDF. A batch of runs [start, stop) advances the 
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 import json
 import math
 from typing import Optional
@@ -36,7 +36,7 @@ from typing import Optional
 import numpy as np
 from scipy.special import ndtri
 from shimmy_ros import params as table
-from shimmy_ros.physics.parameters import NUMERIC
+from shimmy_ros.physics.parameters import NUMERIC, unused_by
 
 #: the controller's parameters a run uses (besides every model parameter)
 LOOP = ('lambda', 'torque_limit')
@@ -83,7 +83,6 @@ class StudySpec:
     duration: float = 5.0     #: simulated time of each run [s]
     dt: float = 1e-3          #: step [s] (the plant's at its default rate)
     batch_size: int = 2000    #: runs simulated together (the unit of work and of resume)
-    names: tuple = field(default=(), compare=False)
 
     @property
     def grid_shape(self) -> tuple:
@@ -129,6 +128,11 @@ class StudySpec:
             out[name] = dist.of_uniform(rng.random(stop - start))
         return out
 
+    def fixed_text(self) -> str:
+        """Return the fixed values as a user writes them: tyre_model=magic_formula, lambda=300."""
+        return ', '.join(f'{n}={v:g}' if isinstance(v, float) else f'{n}={v}'
+                         for n, v in self.fixed)
+
     def to_dict(self) -> dict:
         return {'grid': {n: list(v) for n, v in self.grid},
                 'vary': {n: d.text() for n, d in self.vary},
@@ -143,7 +147,7 @@ class StudySpec:
 # ------------------------------------------------------------------------------ parsing
 
 def parse_range(text: str, name: str) -> tuple:
-    """START:STOP:STEP (STOP included when on a step) or a comma list: the grid's values."""
+    """START:STOP:STEP (as :func:`shimmy_ros.params.range_values` reads it) or a list a,b,c."""
     if ',' in text or ':' not in text:
         try:
             return tuple(float(x) for x in text.split(','))
@@ -151,15 +155,9 @@ def parse_range(text: str, name: str) -> tuple:
             raise StudyError(f'--grid {name}: expected START:STOP:STEP or a list '
                              f'a,b,c; got {text!r}') from None
     try:
-        start, stop, step = (float(x) for x in text.split(':'))
-    except ValueError:
-        raise StudyError(f'--grid {name}: expected START:STOP:STEP, got {text!r}') from None
-    if not (step > 0 and stop >= start and all(map(math.isfinite, (start, stop, step)))):
-        raise StudyError(f'--grid {name}: empty range {text!r} (need START <= STOP and STEP > 0)')
-    n = int(math.floor((stop - start) / step + 1e-9)) + 1
-    if n > MAX_RUNS:
-        raise StudyError(f'--grid {name}: {n} values is too many')
-    return tuple((start + step * np.arange(n)).tolist())
+        return tuple(table.range_values(text, MAX_RUNS).tolist())
+    except ValueError as exc:
+        raise StudyError(f'--grid {name}: {exc}') from None
 
 
 def parse_distribution(text: str, name: str) -> Distribution:
@@ -213,6 +211,17 @@ def _check_value(name: str, value, option: str) -> None:
         raise StudyError(f'{option}: {reason}')
 
 
+def _check_values(name: str, values, option: str) -> None:
+    """Refuse a range or samples of ``name`` the table (or the kick's bound) does not allow."""
+    if name == 'delta_dot0':
+        for v in (float(np.min(values)), float(np.max(values))):
+            _check_value(name, v, option)
+        return
+    reason = table.refusal(name, values)
+    if reason:
+        raise StudyError(f'{option}: {reason}')
+
+
 def _number(name: str, text, option: str):
     if name == 'tyre_model':
         return str(text)
@@ -228,17 +237,14 @@ def _check_samples(spec: StudySpec) -> None:
     for start in range(0, spec.size, chunk):
         drawn = spec.inputs(start, min(spec.size, start + chunk))
         for name, dist in spec.vary:
-            values = drawn[name]
-            for v in (float(values.min()), float(values.max())):
-                try:
-                    _check_value(name, v, f'--vary {name}={dist.text()}')
-                except StudyError as exc:
-                    raise StudyError(f'{exc} (a sample of {spec.size}: narrow the '
-                                     'distribution)') from None
+            try:
+                _check_values(name, drawn[name], f'--vary {name}={dist.text()}')
+            except StudyError as exc:
+                raise StudyError(f'{exc} (a sample of {spec.size}: narrow the '
+                                 'distribution)') from None
 
 
 def _check_tyre(spec: StudySpec) -> None:
-    from shimmy_ros.physics.parameters import unused_by
     tyre = spec.value('tyre_model')
     idle = [n for n in spec.swept if n in unused_by(tyre)]
     if idle:
@@ -263,8 +269,7 @@ def build(grid=(), vary=(), fixed=(), samples: Optional[int] = None, seed: int =
             seen[name] = option
     g = tuple((n, parse_range(str(t), n)) for n, t in grid)
     for n, values in g:
-        for v in (min(values), max(values)):
-            _check_value(n, v, f'--grid {n}')
+        _check_values(n, values, f'--grid {n}')
     fx = tuple((n, _number(n, t, '--set')) for n, t in fixed)
     for n, v in fx:
         _check_value(n, v, f'--set {n}')
