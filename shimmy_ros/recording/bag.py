@@ -35,9 +35,9 @@ import time
 from typing import Iterator, Optional
 
 from mcap.records import Channel, Message, Metadata, Schema
-from mcap.writer import CompressionType, Writer
 import numpy as np
 from shimmy_ros import __version__, names
+from shimmy_ros.recording.mcap_writer import McapWriter
 from shimmy_ros.recording.msgdefs import full_text
 from shimmy_ros.recording.salvage import Damage, read_records, recording_file
 # the reader walks the file with salvage's reader: a damaged or cut file is read as far as it
@@ -132,7 +132,11 @@ class _Topic:
     channel_id: int
     qos: list
     type_hash: str
-    count: int = 0
+    counts: dict = field(default_factory=dict)   #: the writer's messages per channel id
+
+    @property
+    def count(self) -> int:
+        return self.counts.get(self.channel_id, 0)
 
 
 class BagWriter:
@@ -142,17 +146,15 @@ class BagWriter:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._fh = open(self.path, 'xb')  # exclusive: never overwrite a run
-        # data CRCs too: the DataEnd record then covers the chunk headers and message
-        # indexes, which the chunks' own CRCs do not, so any damaged byte can be named
-        self._writer = Writer(self._fh, chunk_size=chunk_size,
-                              compression=CompressionType.ZSTD, enable_data_crcs=True)
+        # zstd chunks with their CRCs, and a data CRC: the DataEnd record then covers the
+        # chunk headers and message indexes, which the chunks' own CRCs do not, so any
+        # damaged byte can be named
+        self._writer = McapWriter(self._fh, chunk_size=chunk_size)
         self._writer.start(profile='ros2', library=f'shimmy_ros {__version__}')
         self.flush_period = float(flush_period)
         self._last_flush = time.monotonic()
         self._schemas: dict[str, int] = {}
         self.topics: dict[str, _Topic] = {}
-        self.first_ns: Optional[int] = None
-        self.last_ns: Optional[int] = None
         self.closed = False
         #: messages, and the last log time, safely on disk at the last flush
         self.flushed_count = 0
@@ -170,19 +172,25 @@ class BagWriter:
             topic=name, message_encoding='cdr', schema_id=self._schemas[type_name],
             metadata={'offered_qos_profiles': qos_yaml(qos_profiles),
                       'topic_type_hash': type_hash})
-        self.topics[name] = _Topic(name, type_name, cid, qos_profiles, type_hash)
+        self.topics[name] = _Topic(name, type_name, cid, qos_profiles, type_hash,
+                                   self._writer.counts)
+
+    def channel_writer(self, topic: str):
+        """
+        Return ``write(log_time_ns, data, publish_time_ns, sequence)`` for one topic.
+
+        The fastest way in (about 0.8 us a message): for a writer that knows its topics, as the
+        plant recording its own messages does. Times are ints [ns], sequence a uint32.
+        """
+        add, cid = self._writer.add_message, self.topics[topic].channel_id
+        return lambda log_time_ns, data, publish_time_ns, sequence=0: \
+            add(cid, log_time_ns, data, publish_time_ns, sequence)
 
     def write(self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int,
               sequence: int = 0) -> None:
         t = self.topics[topic]
-        self._writer.add_message(channel_id=t.channel_id, log_time=int(log_time_ns),
-                                 data=data, publish_time=int(publish_time_ns),
-                                 sequence=int(sequence) & 0xFFFFFFFF)
-        t.count += 1
-        if self.first_ns is None or log_time_ns < self.first_ns:
-            self.first_ns = log_time_ns
-        if self.last_ns is None or log_time_ns > self.last_ns:
-            self.last_ns = log_time_ns
+        self._writer.add_message(t.channel_id, int(log_time_ns), data, int(publish_time_ns),
+                                 int(sequence) & 0xFFFFFFFF)
 
     def add_metadata(self, name: str, data: dict) -> None:
         self._writer.add_metadata(name=name, data={k: str(v) for k, v in data.items()})
@@ -236,7 +244,17 @@ class BagWriter:
 
     @property
     def message_count(self) -> int:
-        return sum(t.count for t in self.topics.values())
+        return self._writer.message_count
+
+    @property
+    def first_ns(self) -> Optional[int]:
+        """Return the earliest log time written [ns] (None before any message)."""
+        return self._writer.time_span()[0]
+
+    @property
+    def last_ns(self) -> Optional[int]:
+        """Return the latest log time written [ns] (None before any message)."""
+        return self._writer.time_span()[1]
 
     def rosbag2_metadata(self) -> str:
         start = self.first_ns or 0
