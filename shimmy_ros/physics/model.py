@@ -366,17 +366,32 @@ def simulate(p: ShimmyParams, duration: float, dt: float = 1e-3, delta0: float =
     """
     Offline nonlinear simulation with T = -lam delta_dot (saturated), as fast as possible.
 
-    Uses the plant's own :class:`Simulator`. Returns (t [s], states (N, 5)).
+    The plant's own :class:`Simulator` and its integrator, stepped on the dynamic state as
+    plain floats (what :meth:`Simulator.step` does, less its full state a step: the full
+    states are built once at the end, as arrays). Returns (t [s], states (N, 5)).
     """
     sim = Simulator(p, dt=dt, delta0=delta0, y0=y0)
     n = int(round(duration / dt))
-    t = np.empty(n + 1)
-    xs = np.empty((n + 1, 5))
-    t[0], xs[0] = 0.0, sim.state
-    for i in range(1, n + 1):
-        sim.step(damping_torque(sim.state[DELTA_DOT], lam, torque_limit))
-        t[i], xs[i] = sim.time, sim.state
-    return t, xs
+    comps = DYNAMIC_STATES[p.tyre_model]
+    rate = comps.index(DELTA_DOT)
+    step = sim.integrator.step
+    dyn = [sim.full[i] for i in comps]
+    rows, torques = [dyn], [0.0]
+    for _ in range(n):
+        T = damping_torque(dyn[rate], lam, torque_limit)
+        dyn = step(dyn, T)
+        rows.append(dyn)
+        torques.append(T)
+    return np.arange(n + 1) * sim.dt, full_states(np.array(rows), np.array(torques), p)
+
+
+def full_states(dyn: np.ndarray, T: np.ndarray, p: ShimmyParams) -> np.ndarray:
+    """:func:`to_full` of many dynamic states at once: rows of ``dyn``, torques ``T`` [N m]."""
+    if p.tyre_model in RELAXED_TYRES:
+        return np.array(dyn, dtype=float)
+    y, delta, delta_dot = dyn.T
+    y_dot, _, _, Y = nonholonomic_solution(y, delta, delta_dot, T, p, np)
+    return np.column_stack([y, y_dot, delta, delta_dot, Y])
 
 
 class Simulator:
@@ -393,16 +408,28 @@ class Simulator:
         self.p = p
         self.dt = float(dt)
         self.integrator = Integrator(p, self.dt)
+        self._relaxed = p.tyre_model in RELAXED_TYRES
+        self._dynamic = DYNAMIC_STATES[p.tyre_model]
         self.delta0 = float(delta0)
         self.y0 = float(y0)
         self.steps = 0
         self.torque = 0.0
+        self.full: list = []   #: the full state (y, y_dot, delta, delta_dot, Y) as floats
         self.reset()
 
     @property
     def time(self) -> float:
         """Return the simulated time since start [s] (exact multiple of dt)."""
         return self.steps * self.dt
+
+    @property
+    def state(self) -> np.ndarray:
+        """Return a copy of the full state as an array: y, y_dot, delta, delta_dot, Y."""
+        return np.array(self.full)
+
+    @state.setter
+    def state(self, value: Sequence) -> None:
+        self.full = [float(v) for v in value]
 
     def initial_state(self) -> np.ndarray:
         full = np.array([self.y0, 0.0, self.delta0, 0.0, 0.0])
@@ -416,12 +443,23 @@ class Simulator:
         self.p = p
         self.integrator = Integrator(p, self.dt)
         self.state = to_full(to_dynamic(self.state, p.tyre_model), self.torque, p)
+        self._relaxed = p.tyre_model in RELAXED_TYRES
+        self._dynamic = DYNAMIC_STATES[p.tyre_model]
 
-    def step(self, T: float = 0.0) -> np.ndarray:
-        """Advance one step of dt with torque T [N m] held; returns the new full state."""
+    def step(self, T: float = 0.0) -> list:
+        """
+        Advance one step of dt with torque T [N m] held; returns the new full state.
+
+        As a list of floats (``full``; :attr:`state` is the same as an array): the real-time
+        loop reads it a step at a time, where an array costs more than the physics.
+        """
         self.torque = T = float(T)
-        full = self.state.tolist()
-        dyn = [full[i] for i in DYNAMIC_STATES[self.p.tyre_model]]
-        self.state = to_full(self.integrator.step(dyn, T), T, self.p, math)
+        if self._relaxed:   # the dynamic state is the full state
+            self.full = self.integrator.step(self.full, T)
+        else:
+            full = self.full
+            y, delta, delta_dot = self.integrator.step([full[i] for i in self._dynamic], T)
+            y_dot, _, _, Y = nonholonomic_solution(y, delta, delta_dot, T, self.p, math)
+            self.full = [y, y_dot, delta, delta_dot, Y]
         self.steps += 1
-        return self.state
+        return self.full

@@ -83,7 +83,9 @@ def matrix_pencil(x: np.ndarray, dt: float, max_order: int = 10,
     n = len(x)
     L = min(n // 3, MAX_PENCIL)
     H = np.lib.stride_tricks.sliding_window_view(x, L + 1)  # (n-L, L+1) Hankel
-    _, sv, Vh = np.linalg.svd(H, full_matrices=False)
+    # only the singular values and right vectors are needed: those of H's triangular factor
+    # R (H = QR) are H's, and the SVD of the small (L+1)^2 R costs a fifth of H's
+    _, sv, Vh = np.linalg.svd(np.linalg.qr(H, mode='r'))
     order = int(np.sum(sv > rel_tol * sv[0]))
     order = max(1, min(order, max_order))
     V = Vh[:order].conj().T

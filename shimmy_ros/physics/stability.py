@@ -28,7 +28,6 @@ import math
 from typing import Optional
 
 import numpy as np
-from scipy.optimize import brentq
 from shimmy_ros.physics import parameters
 from shimmy_ros.physics.model import eigenvalues, linearise, ShimmyParams
 
@@ -39,6 +38,12 @@ SWEEPABLE = parameters.NUMERIC + ('lambda',)
 #: in physics.parameters)
 LAMBDA_SEARCH_RANGE = (0.0, 1e4)
 OSC = 1e-6  #: |Im| above this counts as oscillatory [rad/s]
+
+
+def brentq(*args, **kwargs):
+    """Find a root with scipy's brentq, imported when first needed (0.15 s to import)."""
+    from scipy.optimize import brentq as scipy_brentq
+    return scipy_brentq(*args, **kwargs)
 
 
 def batch_eigenvalues(p: ShimmyParams, lam, param: Optional[str] = None, values=None):
