@@ -35,8 +35,7 @@ from shimmy_ros.nodes.recorder import RecorderNode
 from shimmy_ros.nodes.replay import ReplayNode
 from shimmy_ros.nodes.rig import RunMonitor
 from shimmy_ros.recording.bag import BagWriter
-from shimmy_ros.recording.cdr import float64_value
-from std_msgs.msg import Float64
+from shimmy_ros.recording.cdr import float64, float64_value
 
 ROWS = list(table.TABLE)   # every parameter of every node
 VALUES = st.one_of(
@@ -112,12 +111,20 @@ def test_any_message_value_is_used_or_ignored_never_published_non_finite(nodes, 
     assert all(math.isfinite(T) and abs(T) <= controller.values['torque_limit'] for T in sent)
     assert len(sent) == (1 if math.isfinite(x) else 0)
     torque = plant.torque
-    plant._on_torque(Float64(data=x))            # the plant's input
+    plant._on_torque(float64(x))                 # the plant's input (raw bytes)
     assert plant.torque == (x if math.isfinite(x) else torque)
     for _ in range(3):   # a huge finite torque blows the state up: reset, counted, go on
         plant._step()
         assert all(map(math.isfinite, plant.sim.state))
     plant.sim.reset()
+
+
+def test_a_malformed_torque_is_counted_and_ignored(nodes):
+    plant = nodes[0]
+    torque, bad = plant.torque, plant.bad_torque_msgs
+    for data in (b'', b'\x00\x01\x00\x00', bytes(13)):
+        plant._on_torque(data)
+    assert plant.torque == torque and plant.bad_torque_msgs == bad + 3
 
 
 def test_a_storm_of_parameter_calls_while_the_loop_runs(spinner):

@@ -28,6 +28,10 @@ Topics (relative names, so namespaces and remapping work):
   subscribes ``steer_torque`` (std_msgs/Float64, N m)
 Service ``~/reset`` (std_srvs/Trigger): back to (y0, delta0) at rest, the run goes on.
 
+In lockstep the plant can record the run itself (:meth:`PlantNode.record_to`, what the rig
+does there): the bytes it sends and the torques it receives go straight into an MCAP file
+stamped with simulated time (:mod:`shimmy_ros.recording.lockstep`), no recorder process.
+
 Stepping is event-driven, all in the executor's thread: a wall-clock timer takes the steps
 whose slot has come, and the torque callback takes the next one as soon as the answer it
 waited for is in (lockstep runs entirely on answers: one round trip per step).
@@ -36,25 +40,33 @@ from __future__ import annotations
 
 import collections
 import math
+from pathlib import Path
 import sys
 import time
+from typing import Optional
 
 from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import ParameterEvent
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.qos import QoSProfile
+from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from shimmy_ros import names
 from shimmy_ros import params as table
 from shimmy_ros.nodes import wire
 from shimmy_ros.nodes.graph import warn_of_same_name
+from shimmy_ros.nodes.qos import PUBLISHED
 from shimmy_ros.nodes.ros_params import declare_from_table
 from shimmy_ros.nodes.stepping import StepScheduler, window_percentiles
-from shimmy_ros.nodes.topics import publisher, subscription
+from shimmy_ros.nodes.topics import offered_qos, publisher, subscription
 from shimmy_ros.physics import parameters as model
 from shimmy_ros.physics.model import Simulator
 from shimmy_ros.recording import cdr
+from shimmy_ros.recording.lockstep import LockstepRecording, RUN_KEYS
+from shimmy_ros.recording.run import parameter_event
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
@@ -62,14 +74,13 @@ from std_srvs.srv import Trigger
 FREE_RUN_TICK = 1e-3
 #: simulated time between two /clock messages off real time [s]
 CLOCK_PERIOD = 0.01
+#: states between two checks of who listens to the monitor topics (a check costs a third of a
+#: publish with no subscriber): a new subscriber gets its first state within this many
+LISTENERS_EVERY = 50
 #: longest wait for wait_for_matches subscribers before the first step [s]
 MATCH_WAIT_S = 20.0
 #: and then this long, for the other side of each match [s]
 MATCH_SETTLE_S = 0.5
-
-
-def stamp_from_ns(ns: int) -> TimeMsg:
-    return TimeMsg(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
 class PlantNode(Node):
@@ -115,7 +126,11 @@ class PlantNode(Node):
         self.pub_tyre_force = publisher(self, names.TYRE_FORCE)
         self.pub_diagnostics = publisher(self, names.DIAGNOSTICS)
         self.pub_clock = publisher(self, names.CLOCK) if self.lockstep else None
-        self.sub_steer_torque = subscription(self, names.STEER_TORQUE, self._on_torque)
+        # raw: the torque is read from its 12 bytes (a Float64 object costs more than the step),
+        # and a lockstep recording stores the bytes as they came
+        self.sub_steer_torque = subscription(self, names.STEER_TORQUE, self._on_torque,
+                                             raw=True)
+        self.recording: Optional[LockstepRecording] = None
         self.create_service(Trigger, f'~/{names.RESET}', self._on_reset)
         self.wire = cdr.JointStateWire(names.JOINTS)
         if not wire.matches_rclpy(self.wire, names.JOINTS):
@@ -129,13 +144,17 @@ class PlantNode(Node):
         self.torque_timed_out = False
         self.bad_torque_msgs = 0
         self.state_resets = 0        #: non-finite states recovered by a reset
-        self.published = 0           #: joint_states messages published
+        self.published = 0           #: states published (fork_rate; the rest while listened to)
+        self.listening = (True, True, False, False)   #: see publish_state
         self.step_time_total = 0.0   #: CPU time in steps and publishing [s]
         #: ROS time [ns] of simulated time 0: the wall clock at the start in real time, 0 in
         #: lockstep (so two runs stamp their states alike)
         self.start_ns = 0 if self.lockstep else None
         self.end_step = None         #: stop stepping at this step count (None: never)
         self.end_wall = None         #: monotonic time the last step ran [s]
+        self.on_finished = None      #: called once when end_step is reached (run_until)
+        #: parameter changes seen while recording: ParameterEvent (stamp = simulated time)
+        self.parameter_changes = []
         self._last_window = {}
 
     def _make_timers(self, autostart: bool) -> None:
@@ -182,8 +201,16 @@ class PlantNode(Node):
             self.scheduler.answer_timeout = float(changed['answer_timeout'])
 
     # ---------------------------------------------------------------- inputs
-    def _on_torque(self, msg: Float64) -> None:
-        T = msg.data
+    def _on_torque(self, data: bytes) -> None:
+        try:
+            T = cdr.float64_value(data)
+        except ValueError as exc:
+            self.bad_torque_msgs += 1
+            self.get_logger().warning(f'ignoring a malformed steer_torque: {exc}',
+                                      throttle_duration_sec=1.0)
+            return
+        if self.recording is not None:
+            self.recording.message(names.STEER_TORQUE.short, self.stamp_ns(), data)
         if not math.isfinite(T):
             self.bad_torque_msgs += 1
             self.get_logger().warning(
@@ -198,12 +225,79 @@ class PlantNode(Node):
             self._run(now)   # the step that waited for this answer
 
     def _on_reset(self, request, response):
-        self.sim.reset()
+        self.reset()
         response.success = True
         response.message = (f'reset to y0={self.sim.y0} m, delta0={self.sim.delta0} rad at '
                             f't={self.sim.time:.3f} s')
         self.get_logger().info(response.message)
         return response
+
+    def reset(self) -> None:
+        """Back to (y0, delta0) at rest; simulated time goes on (the ``~/reset`` service)."""
+        self.sim.reset()
+
+    def stamp_ns(self) -> int:
+        """Return the stamp of the current state [ns] (simulated time from 0 in lockstep)."""
+        return (self.start_ns or 0) + self.sim.steps * self.dt_ns
+
+    # ---------------------------------------------------------------- recording
+    def record_to(self, path: Path, snapshots: Optional[dict] = None) -> LockstepRecording:
+        """
+        Record this lockstep run in this process, to ``path`` (refused in real time).
+
+        ``snapshots``: {node full name: {parameter: value}} of other nodes in force at the
+        start (the controller's), beside the plant's own. Closed by :meth:`close_recording`.
+        """
+        if not self.lockstep:
+            raise ValueError('the plant records itself in lockstep only: in real time the '
+                             'recorder process records the run')
+        control = offered_qos(PUBLISHED['control'])
+        topics = {pub.topic_name: (names.BY_SHORT[pub.topic_name.rsplit('/', 1)[-1]].type,
+                                   [offered_qos(pub.qos_profile)])
+                  for pub in (self.pub_joint_states, self.pub_fork_rate, self.pub_tyre_force)}
+        topics[self.sub_steer_torque.topic_name] = (names.STEER_TORQUE.type, [control])
+        for topic in (names.PARAMETER_EVENTS, names.DIAGNOSTICS):
+            profile = PUBLISHED[topic.qos]   # 'default': a depth, as rclpy takes it
+            topics[topic.name] = (topic.type, [offered_qos(
+                QoSProfile(depth=profile) if isinstance(profile, int) else profile)])
+        self.recording = LockstepRecording(path, topics)
+        own = {k: p.value for k, p in self.get_parameters_by_prefix('').items()}
+        for node, values in {self.get_fully_qualified_name(): own, **(snapshots or {})}.items():
+            self.recording.snapshot(node, values, self.stamp_ns())
+        self.sub_parameter_events = subscription(self, names.PARAMETER_EVENTS,
+                                                 self._on_parameter_event, raw=True)
+        return self.recording
+
+    def _on_parameter_event(self, data: bytes) -> None:
+        if self.recording is None:
+            return
+        stamp = self.stamp_ns()
+        self.recording.parameter_event(stamp, data)
+        try:
+            event = parameter_event(deserialize_message(data, ParameterEvent))
+        except Exception as exc:  # noqa: BLE001 - a bad message is said, the run goes on
+            self.get_logger().warning(f'unreadable /parameter_events message: {exc}')
+            return
+        event.stamp_ns = stamp
+        self.parameter_changes.append(event)
+
+    def _record_diagnostics(self) -> None:
+        d = self.diagnostics()
+        self.recording.diagnostics(self.stamp_ns(), self.get_name(),
+                                   {k: d[k] for k in RUN_KEYS}, self.loop_problems(d))
+
+    def close_recording(self) -> Optional[Path]:
+        """Finish the plant's own recording (its last counts, summary, indexes); its path."""
+        if self.recording is None:
+            return None
+        self._record_diagnostics()
+        rec, self.recording = self.recording, None
+        rec.close()
+        return rec.path
+
+    def destroy_node(self):
+        self.close_recording()
+        return super().destroy_node()
 
     def applied_torque(self) -> float:
         """
@@ -259,6 +353,22 @@ class PlantNode(Node):
         """Stop stepping once simulated time reaches sim_time [s] (the rig's duration)."""
         self.end_step = int(round(sim_time / self.sim.dt))
 
+    def run_until(self, sim_time: float, on_finished=None) -> None:
+        """
+        Step on until simulated time reaches ``sim_time`` [s], then call ``on_finished()``.
+
+        A stretch of a test (:mod:`shimmy_ros.testing`): the plant starts, or goes on from
+        where the last stretch stopped, with the state and the last torque it had.
+        """
+        self.stop_at(sim_time)
+        self.on_finished = on_finished
+        self.end_wall = None
+        if not self.started:
+            self.start()
+        else:
+            self.timer.reset()
+            self._run(time.monotonic())
+
     @property
     def finished(self) -> bool:
         return self.end_step is not None and self.sim.steps >= self.end_step
@@ -285,6 +395,9 @@ class PlantNode(Node):
                 if self.end_wall is None:
                     self.end_wall = now
                     self._publish_diagnostics()   # the final counts, for the recording
+                    done, self.on_finished = self.on_finished, None
+                    if done is not None:
+                        done()
                 break
             if not sched.may_step(now):
                 break
@@ -295,6 +408,10 @@ class PlantNode(Node):
             if sched.waiting:
                 break   # the torque callback takes the next step
             now = time.monotonic()
+        if self.recording is not None:
+            if self.stamp_ns() >= self.recording.next_diagnostics_ns:
+                self._record_diagnostics()
+            self.recording.maybe_flush()
         self.step_time_total += time.perf_counter() - t_cpu
 
     def _step(self) -> bool:
@@ -321,30 +438,43 @@ class PlantNode(Node):
 
     def publish_state(self) -> None:
         """Publish the current state (start_ns is set: :meth:`_run` runs first)."""
-        y, y_dot, delta, delta_dot, Y = self.sim.state.tolist()
+        y, y_dot, delta, delta_dot, Y = self.sim.full
         stamp_ns = self.start_ns + self.sim.steps * self.dt_ns
-        stamp = stamp_from_ns(stamp_ns)
+        sec, nanosec = divmod(stamp_ns, 1_000_000_000)
         if self.pub_clock is not None and self.sim.steps % self.clock_every == 0:
-            self.pub_clock.publish(ClockMsg(clock=stamp))
+            self.pub_clock.publish(ClockMsg(clock=TimeMsg(sec=sec, nanosec=nanosec)))
         position, velocity = [y, delta], [y_dot, delta_dot]
         effort = [-self.sim.p.k * y, self.sim.torque]
         if self.wire is not None:   # the same bytes rclpy would send, packed directly
-            f64 = cdr.float64
-            joint = self.wire.pack(stamp.sec, stamp.nanosec, position, velocity, effort)
+            rate, tyre = cdr.float64(delta_dot), cdr.float64(Y)
+            joint = self.wire.pack(sec, nanosec, position, velocity, effort)
         else:
-            f64 = lambda value: Float64(data=value)  # noqa: E731
+            rate, tyre = Float64(data=delta_dot), Float64(data=Y)
             joint = JointState(name=list(names.JOINTS), position=position, velocity=velocity,
                                effort=effort)
-            joint.header.stamp = stamp
-        self.pub_fork_rate.publish(f64(delta_dot))   # first: the controller waits on it
-        self.pub_joint_states.publish(joint)
-        self.pub_tyre_force.publish(f64(Y))
-        # readouts of joint_states positions: sent only while someone listens (a check is
-        # 0.7 us, a publish with a subscriber in another process ~25 us)
-        if self.pub_displacement.get_subscription_count():
-            self.pub_displacement.publish(f64(y))
-        if self.pub_fork_angle.get_subscription_count():
-            self.pub_fork_angle.publish(f64(delta))
+            joint.header.stamp = TimeMsg(sec=sec, nanosec=nanosec)
+        self.pub_fork_rate.publish(rate)   # first: the controller waits on it
+        # the monitor topics and the readouts of joint_states positions go out only while
+        # someone listens (a publish costs 2 us with no subscriber, ~25 us with one in
+        # another process; the check 0.7 us, so it is made every LISTENERS_EVERY states);
+        # the plant's own recording has them all
+        if self.published % LISTENERS_EVERY == 0:
+            self.listening = tuple(pub.get_subscription_count() > 0 for pub in (
+                self.pub_joint_states, self.pub_tyre_force, self.pub_displacement,
+                self.pub_fork_angle))
+        to_joint_states, to_tyre_force, to_displacement, to_fork_angle = self.listening
+        if to_joint_states:
+            self.pub_joint_states.publish(joint)
+        if to_tyre_force:
+            self.pub_tyre_force.publish(tyre)
+        if self.recording is not None:
+            if self.wire is None:
+                rate, joint, tyre = map(serialize_message, (rate, joint, tyre))
+            self.recording.state(stamp_ns, rate, joint, tyre)
+        if to_displacement:
+            self.pub_displacement.publish(cdr.float64(y))
+        if to_fork_angle:
+            self.pub_fork_angle.publish(cdr.float64(delta))
         if self.history is not None:
             self.history.append((stamp_ns, y, delta))
         self.published += 1
@@ -369,11 +499,8 @@ class PlantNode(Node):
         })
         return d
 
-    def _publish_diagnostics(self) -> None:
-        w = window_percentiles(self.scheduler.latency.take_window())
-        self._last_window = {'latency_p50_ms': 1e3 * w['p50'], 'latency_p99_ms': 1e3 * w['p99'],
-                             'latency_max_ms': 1e3 * w['max']}
-        d = self.diagnostics()
+    def loop_problems(self, d: dict) -> list:
+        """Say what is wrong with the control loop, from :meth:`diagnostics` (empty: nothing)."""
         problems = []
         if d['missed']:
             problems.append(f'{d["missed"]} states unanswered')
@@ -381,6 +508,14 @@ class PlantNode(Node):
             problems.append(f'{d["slips"]} slips')
         if self.scheduler.late_steps:
             problems.append(f'{self.scheduler.late_steps} steps late')
+        return problems
+
+    def _publish_diagnostics(self) -> None:
+        w = window_percentiles(self.scheduler.latency.take_window())
+        self._last_window = {'latency_p50_ms': 1e3 * w['p50'], 'latency_p99_ms': 1e3 * w['p99'],
+                             'latency_max_ms': 1e3 * w['max']}
+        d = self.diagnostics()
+        problems = self.loop_problems(d)
         status = DiagnosticStatus(
             level=DiagnosticStatus.WARN if problems else DiagnosticStatus.OK,
             name=f'{self.get_name()}: control loop',

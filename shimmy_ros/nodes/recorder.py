@@ -43,9 +43,8 @@ from rclpy.qos import QoSProfile
 from shimmy_ros import names
 from shimmy_ros.nodes.capture import Capture
 from shimmy_ros.nodes.ros_params import declare_from_table
-from shimmy_ros.nodes.topics import discover, publisher, resolve, type_name_of
-from shimmy_ros.recording.bag import (BagWriter, default_output, output_problem, qos_entry,
-                                      unique_path)
+from shimmy_ros.nodes.topics import discover, offered_qos, publisher, resolve, type_name_of
+from shimmy_ros.recording.bag import BagWriter, default_output, output_problem, unique_path
 
 #: the nodes whose parameters are snapshotted at the start of a recording
 SNAPSHOT_NODES = names.LOOP_NODES
@@ -151,12 +150,7 @@ class RecorderNode(Node):
     def _register(self, topic: str, type_name: str) -> None:
         from shimmy_ros.recording.msgdefs import type_hash
         infos = self.get_publishers_info_by_topic(topic)
-        qos = [qos_entry(int(i.qos_profile.history), i.qos_profile.depth,
-                         int(i.qos_profile.reliability), int(i.qos_profile.durability),
-                         i.qos_profile.deadline.nanoseconds, i.qos_profile.lifespan.nanoseconds,
-                         int(i.qos_profile.liveliness),
-                         i.qos_profile.liveliness_lease_duration.nanoseconds,
-                         i.qos_profile.avoid_ros_namespace_conventions) for i in infos]
+        qos = [offered_qos(i.qos_profile) for i in infos]
         hashes = [str(i.topic_type_hash) for i in infos]
         h = hashes[0] if hashes and hashes[0].startswith('RIHS') else type_hash(type_name)
         self.writer.add_topic(topic, type_name, qos, h)

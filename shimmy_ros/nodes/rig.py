@@ -20,9 +20,12 @@ The rig: plant + controller composed in one process and one executor, recorded t
 ends by itself after ``duration`` seconds of simulated time (0: at Ctrl-C) and prints a
 summary: parameters, final amplitudes, and the run report's table (each segment between
 parameter changes: measured growth rate and frequency of the shimmy mode beside the model's
-eigenvalue). With ``record`` (default true) a recorder runs beside the rig in a process of
-its own (so it has a core of its own); the plant starts stepping once the recorder's
-subscriptions have matched, so the file holds the run from its first step. With
+eigenvalue). With ``record`` (default true) the run is recorded: in real time by a recorder
+beside the rig in a process of its own (so it has a core of its own; the plant starts
+stepping once the recorder's subscriptions have matched, so the file holds the run from
+its first step); in lockstep by the plant itself, in this process, stamped with simulated
+time (:mod:`shimmy_ros.recording.lockstep`: a recorder process would cost the loop four
+deliveries to another process a step, most of its speed). With
 ``foxglove:=true`` a Foxglove bridge (:mod:`shimmy_ros.nodes.foxglove_bridge`) runs beside
 it too. Every ROS wire of the composed rig is made in :class:`Rig`; its children are
 :mod:`shimmy_ros.nodes.children`.
@@ -34,7 +37,6 @@ import sys
 import time
 from typing import Optional
 
-import numpy as np
 import rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -49,7 +51,7 @@ from shimmy_ros.physics import parameters as model
 from shimmy_ros.physics.modes import envelope_amplitude
 from shimmy_ros.recording.bag import default_output, output_problem, unique_path, UnusableFile
 from shimmy_ros.recording.report import loop_lines, lost_text, segments, table_text
-from shimmy_ros.recording.run import Change, load_run, parameter_event, RunData
+from shimmy_ros.recording.run import load_run, parameter_event, run_from_states, RunData
 
 #: longest wait for the recorder to match the plant's topics before the first step [s]
 RECORDER_WAIT_S = 20.0
@@ -85,14 +87,7 @@ class RunMonitor(Node):
 
     def run_data(self, initial: dict, rows) -> RunData:
         """Build the RunData the report reads from a file, from rows (stamp ns, y, delta)."""
-        run = RunData(initial=dict(initial))
-        if rows:
-            arr = np.array(rows, dtype=float)
-            run.t0_ns = int(arr[0, 0])
-            run.t = (arr[:, 0] - run.t0_ns) * 1e-9
-            run.y, run.delta = arr[:, 1], arr[:, 2]
-        run.changes = [Change((s - run.t0_ns) * 1e-9, n, v) for s, n, v in sorted(self.events)]
-        return run
+        return run_from_states(initial, rows, self.events)
 
 
 #: the controller's parameters the summary names beside the model's
@@ -182,6 +177,7 @@ class Rig:
         self.plant: Optional[PlantNode] = None
         self.controller: Optional[ControllerNode] = None
         self.recorder: Optional[RecorderProcess] = None
+        self.path: Optional[Path] = None   #: the recording (by the recorder or the plant)
         self.bridge: Optional[BridgeProcess] = None
         self.initial = {}            #: {(node, name): value} at the start
         self.failed = None           #: why the recording stopped during the run
@@ -200,10 +196,14 @@ class Rig:
             node.set_parameters(sim_time)
         if self.monitor.values['foxglove']:
             self.bridge = BridgeProcess(self.args)
-        if path is not None:
-            self.recorder = RecorderProcess(path, self.args, self.plant.lockstep)
+        self.path = path
+        if path is not None and not self.plant.lockstep:
+            self.recorder = RecorderProcess(path, self.args)
             self.recorder_wait_until = time.monotonic() + RECORDER_WAIT_S
         self.controller = ControllerNode(parameter_overrides=sim_time)
+        if path is not None and self.plant.lockstep:
+            self.plant.record_to(path, {self.controller.get_fully_qualified_name(): {
+                k: p.value for k, p in self.controller.get_parameters_by_prefix('').items()}})
         self.loop_wait_until = time.monotonic() + LOOP_MATCH_WAIT_S
         self.initial = {(names.PLANT, k): v for k, v in self.plant.values.items()}
         self.initial.update({(names.CONTROLLER, k): v for k, v in self.controller.values.items()})
@@ -251,9 +251,12 @@ class Rig:
 
     def _recording_failed(self) -> bool:
         """Say if the recording stopped during the run: the run ends here then (exit code 1)."""
-        if self.recorder is None or self.failed is not None:
+        if self.failed is not None:
             return False
-        self.failed = self.recorder.problem()
+        if self.recorder is not None:
+            self.failed = self.recorder.problem()
+        elif self.plant.recording is not None:
+            self.failed = self.plant.recording.failure
         if self.failed:
             self.plant.get_logger().error(self.failed)
         return self.failed is not None
@@ -265,7 +268,9 @@ class Rig:
         if self.plant.end_step != int(round(duration / self.plant.sim.dt)):
             self.plant.stop_at(duration)  # (again if duration was changed live)
         if self.plant.finished and self.drain_until is None:
-            self.drain_until = time.monotonic() + DRAIN_S  # let the last messages arrive
+            # let the last messages reach the recorder's process (the plant's own recording
+            # has them all)
+            self.drain_until = time.monotonic() + (DRAIN_S if self.recorder is not None else 0)
         return self.drain_until is not None and time.monotonic() > self.drain_until
 
     # ------------------------------------------------------------------ end
@@ -280,22 +285,29 @@ class Rig:
         if self.failed:
             print(self.failed, flush=True)
             return 1
-        if self.recorder is not None:
-            path = self.recorder.path
+        if self.path is not None:
+            path = self.path
             print(f'recording: {path}  (shimmy report {path} --plot run.png; '
                   f'shimmy replay {path})', flush=True)
         return 0
 
     def _finished_run(self, signalled: bool) -> tuple:
-        """(RunData, source): the recording read back, else the states kept in memory."""
+        """
+        (RunData, source): the recorder's file read back, else the states kept in memory.
+
+        The plant's own recording (lockstep) holds what memory holds: it is not read back.
+        """
         rec = self.recorder
+        if self.plant.close_recording() is not None:
+            return self.monitor.run_data(self.initial, list(self.plant.history)), \
+                f'this process (recorded to {self.path})'
         if rec is not None and rec.finish(signalled=signalled):
             try:
-                run = load_run(rec.path)
+                run = load_run(self.path)
                 if len(run.t):
-                    return run, str(rec.path)
+                    return run, str(self.path)
             except (UnusableFile, OSError, ValueError) as exc:
-                print(f'cannot read the recording {rec.path}: {exc}', file=sys.stderr)
+                print(f'cannot read the recording {self.path}: {exc}', file=sys.stderr)
         return self.monitor.run_data(self.initial, list(self.plant.history)), 'this process'
 
 

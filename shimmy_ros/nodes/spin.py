@@ -29,7 +29,12 @@ import sys
 import threading
 
 import rclpy
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.task import Future
+
+#: how often ``until`` is asked whether the run is over [s, steady clock]
+UNTIL_PERIOD_S = 0.01
 
 
 def split_ros_args(argv: list) -> tuple[list, list]:
@@ -108,13 +113,33 @@ def _ignore_sigint() -> None:
             continue   # it asked for the end that is already under way
 
 
+def spin_until(executor, nodes: list, until=None) -> None:
+    """
+    Spin until ``until(executor)`` is true (asked from a steady timer of the first node).
+
+    Or until the context is shut down (Ctrl-C).
+    """
+    over = Future()
+    if until is not None and nodes:
+        def ask() -> None:
+            if not over.done() and until(executor):
+                over.set_result(True)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        nodes[0].create_timer(UNTIL_PERIOD_S, ask, clock=steady)
+    while rclpy.ok() and not over.done():
+        executor.spin_until_future_complete(over, timeout_sec=0.5)
+
+
 def run_nodes(make_nodes, args=None, until=None, on_exit=None) -> int:
     """
     rclpy.init(args), spin the nodes ``make_nodes()`` returns, shut down cleanly.
 
-    ``until(executor)``, if given, is called between spins and ends the run when true;
-    ``on_exit(nodes)`` runs after the last spin, before the nodes are destroyed (also on
-    Ctrl-C), and its return value (an exit code) is returned.
+    ``until(executor)``, if given, is asked every :data:`UNTIL_PERIOD_S` (from a steady-clock
+    timer of the first node) and ends the run when true; ``on_exit(nodes)`` runs after the
+    last spin, before the nodes are destroyed (also on Ctrl-C), and its return value (an
+    exit code) is returned. The executor spins until then in one call, not event by event
+    from Python: in lockstep a spin_once per event and the checks around it cost a tenth
+    of the loop.
     """
     rc = 0
     if threading.current_thread() is threading.main_thread():
@@ -135,8 +160,7 @@ def run_nodes(make_nodes, args=None, until=None, on_exit=None) -> int:
                         for node in nodes), default=0)
         if priority and not any(getattr(node, 'lockstep', False) for node in nodes):
             set_realtime_priority(priority, nodes[0].get_logger())
-        while rclpy.ok() and not (until and until(executor)):
-            executor.spin_once(timeout_sec=0.1)
+        spin_until(executor, nodes, until)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except SystemExit as exc:  # a node refused its start-up input: say why, exit 2

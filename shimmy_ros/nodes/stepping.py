@@ -28,7 +28,9 @@ that torque. :class:`StepScheduler` decides when step n+1 may run, from two thin
   a step late for it); off real time (lockstep) it ends ``answer_timeout`` wall seconds
   after the state was published. An answer that does not come in time is *missed*: the step
   runs with the last torque held, and the plant stops waiting until an answer arrives
-  again, so a dead (or not yet started) controller neither hangs nor delays the plant.
+  again, so a dead (or not yet started) controller neither hangs nor delays the plant. In
+  lockstep an answer that comes after its deadline all the same (a controller in the
+  plant's own executor that blocked it meanwhile) is applied but counted missed, and *late*.
 
 An *answer* is the first torque that arrives after a state was published and before the
 next step (``std_msgs/Float64`` carries no stamp, so arrival order is the identity; a
@@ -115,6 +117,7 @@ class StepScheduler:
         self.answered = 0         #: states answered in time
         self.missed = 0           #: states whose answer did not come in time
         self.extra = 0            #: torques that answered no pending state (late or repeated)
+        self.late = 0             #: lockstep: answers applied after their deadline (missed)
         self.latency = LatencyStats()
         self.pending_since = None  #: publication time of the state awaiting its answer
         self.deadline = math.inf
@@ -215,7 +218,11 @@ class StepScheduler:
             self.extra += 1
             return False
         self.latency.add(now - self.pending_since)
-        self.answered += 1
+        if self.lockstep and now > self.deadline:
+            self.missed += 1
+            self.late += 1
+        else:
+            self.answered += 1
         self.pending_since = None
         return True
 
@@ -233,6 +240,7 @@ class StepScheduler:
             'answered': self.answered,
             'missed': self.missed,
             'extra_torques': self.extra,
+            'late_answers': self.late,
             'answered_pct': 100.0 * self.answered / decided if decided else math.nan,
             'latency_p50_ms': 1e3 * lat['p50'],
             'latency_p99_ms': 1e3 * lat['p99'],

@@ -26,6 +26,7 @@ import importlib
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from shimmy_ros import names
 from shimmy_ros.nodes.qos import PUBLISHED, record_qos, RECORDED
+from shimmy_ros.recording.bag import qos_entry
 
 
 @lru_cache(maxsize=None)
@@ -83,6 +84,15 @@ def resolve(node, names) -> tuple:
         else:
             pending.append(full)
     return ready, pending
+
+
+def offered_qos(profile: QoSProfile) -> dict:
+    """One QoS profile as a recording's ``offered_qos_profiles`` entry (rosbag2's YAML shape)."""
+    return qos_entry(int(profile.history), profile.depth, int(profile.reliability),
+                     int(profile.durability), profile.deadline.nanoseconds,
+                     profile.lifespan.nanoseconds, int(profile.liveliness),
+                     profile.liveliness_lease_duration.nanoseconds,
+                     profile.avoid_ros_namespace_conventions)
 
 
 def type_name_of(msg_type) -> str:

@@ -106,6 +106,66 @@ class JointStateWire:
         return bytes(buf)
 
 
+class _Packer:
+    """CDR fields appended in order, each aligned to its size (counted after the header)."""
+
+    def __init__(self):
+        self.body = bytearray()
+
+    def align(self, n: int) -> None:
+        self.body.extend(b'\x00' * (-len(self.body) % n))
+
+    def uint32(self, value: int) -> None:
+        self.align(4)
+        self.body.extend(struct.pack('<I', value))
+
+    def string(self, text: str) -> None:
+        raw = text.encode() + b'\x00'
+        self.uint32(len(raw))
+        self.body.extend(raw)
+
+    def payload(self) -> bytes:
+        self.align(4)   # as Fast DDS pads a payload: zeros up to a multiple of 4
+        return ENCAPSULATION + bytes(self.body)
+
+
+def diagnostic_array(stamp_ns: int, statuses) -> bytes:
+    """
+    diagnostic_msgs/DiagnosticArray with an empty frame_id; deterministic bytes.
+
+    ``statuses``: (level, name, message, hardware_id, [(key, value)]). rclpy's own
+    serialisation leaves its padding uninitialised, so two equal messages could differ.
+    """
+    out = _Packer()
+    sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
+    out.body.extend(struct.pack('<iI', sec, nanosec))
+    out.string('')
+    out.uint32(len(statuses))
+    for level, name, message, hardware_id, values in statuses:
+        out.body.append(level & 0xFF)
+        for text in (name, message, hardware_id):
+            out.string(text)
+        out.uint32(len(values))
+        for key, value in values:
+            out.string(key)
+            out.string(value)
+    return out.payload()
+
+
+def restamped(data: bytes, stamp_ns: int) -> bytes:
+    """
+    Return a serialized message whose first field is a ``builtin_interfaces/Time``, restamped.
+
+    The stamp of rcl_interfaces/ParameterEvent, or of a std_msgs/Header, in either byte order.
+    """
+    if len(data) < 12:
+        raise ValueError(f'{len(data)} bytes hold no stamp')
+    buf = bytearray(data)
+    sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
+    struct.pack_into('<iI' if data[1] & 1 else '>iI', buf, 4, sec, nanosec)
+    return bytes(buf)
+
+
 def _align(pos: int, n: int) -> int:
     """Offset ``pos`` moved up to a multiple of ``n`` counted from the end of the header."""
     return 4 + ((pos - 4 + n - 1) // n) * n

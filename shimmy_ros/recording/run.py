@@ -120,6 +120,23 @@ def parameter_event(msg) -> ParameterEvent:
         changed={p.name: parameter_value(p.value) for p in msg.changed_parameters})
 
 
+def run_from_states(initial: dict, rows, events) -> RunData:
+    """
+    Build the RunData a report reads from a file, from what a process kept in memory.
+
+    ``initial``: {(node, name): value} at the start; ``rows``: (stamp ns, y, delta) of each
+    state; ``events``: (stamp ns, node, {name: value}) of each change of a loop node.
+    """
+    run = RunData(initial=dict(initial))
+    if len(rows):
+        arr = np.array(rows, dtype=float)
+        run.t0_ns = int(arr[0, 0])
+        run.t = (arr[:, 0] - run.t0_ns) * 1e-9
+        run.y, run.delta = arr[:, 1], arr[:, 2]
+    run.changes = [Change((s - run.t0_ns) * 1e-9, n, v) for s, n, v in sorted(events)]
+    return run
+
+
 def params_at(initial: dict, changes: list, upto: int, defaults: bool = True) -> dict:
     """
     All parameters {(node, name): value} in force after the first ``upto`` changes.

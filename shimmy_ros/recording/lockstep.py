@@ -1,0 +1,164 @@
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+A lockstep run recorded by the plant itself, in its own process (no ROS import).
+
+Off real time the recorder's process costs the loop most of its speed: every step pays
+four synchronous deliveries to another process (1.7-3.8x real time recorded against 10-15x
+without). In lockstep nothing needs them: the plant already holds the bytes it sends, and
+simulated time is the only clock that means anything. :class:`LockstepRecording` writes
+them into the same rosbag2-compatible MCAP the recorder writes (:class:`BagWriter`), with
+log time = publish time = the simulated stamp, and per-topic sequence numbers 1, 2, 3, ...:
+
+* ``joint_states``, ``fork_rate``, ``tyre_force``: each state as it is published;
+* ``steer_torque``: each torque as it arrives, at the simulated time of the state it answers;
+* ``/parameter_events``: every event as it reaches the plant, restamped with the
+  simulated time it arrived at (a node's own stamp is wall-clock time, or a /clock sample
+  that lags);
+* ``/diagnostics``: the plant's control-loop counts, every simulated second and at the
+  end, without the figures that measure the machine rather than the run (latency, wall
+  time, step time: the rig's summary and the test fixture report those);
+* the parameters in force at the start, as the recorder's ``shimmy_parameters`` metadata.
+
+So two runs with the same inputs give the same file, byte for byte. ``/rosout`` is not
+recorded: log lines carry wall-clock stamps (the recorder process records them).
+
+A failed write (disk full, file size limit) stops the recording, never the run:
+:attr:`LockstepRecording.failure` says why and what the file kept, as the recorder does.
+"""
+from __future__ import annotations
+
+import errno
+import json
+from pathlib import Path
+
+from shimmy_ros import names
+from shimmy_ros.recording import cdr
+from shimmy_ros.recording.bag import BagWriter
+from shimmy_ros.recording.msgdefs import type_hash
+
+#: the plant's diagnostics keys that depend on the simulated run only (recorded in lockstep)
+RUN_KEYS = ('sim_time_s', 'steps', 'published', 'real_time_factor', 'answered', 'missed',
+            'extra_torques', 'answered_pct', 'slips', 'torque_Nm', 'bad_torque_msgs',
+            'state_resets')
+#: simulated time between two recorded diagnostics [s]
+DIAGNOSTICS_PERIOD_S = 1.0
+
+
+def value_text(value) -> str:
+    """Say a diagnostics value as the plant publishes it (6 significant digits for floats)."""
+    return f'{value:.6g}' if isinstance(value, float) else str(value)
+
+
+class LockstepRecording:
+    """
+    The plant's own recording of a lockstep run.
+
+    ``topics``: {full topic name: (type name, [offered QoS entries])} for the plant's topics,
+    ``steer_torque``, ``/parameter_events`` and ``/diagnostics``.
+    """
+
+    def __init__(self, path: Path, topics: dict, flush_period: float = 0.5):
+        self.bag = BagWriter(path, flush_period=flush_period)
+        self.path = self.bag.path
+        self._write = {}
+        self._sequence = {}
+        for topic, (type_name, qos) in topics.items():
+            self.bag.add_topic(topic, type_name, qos, type_hash(type_name))
+            self._write[topic] = self.bag.channel_writer(topic)
+            self._sequence[topic] = 0
+        self.topic_by_short = {t.rsplit('/', 1)[-1]: t for t in topics}
+        self._state_writers = tuple(self._write[self.topic_by_short[t.short]] for t in
+                                    (names.FORK_RATE, names.JOINT_STATES, names.TYRE_FORCE))
+        self._states = 0
+        self.next_diagnostics_ns = 0
+        #: why the recording stopped during the run (None while it goes on)
+        self.failure = None
+
+    def state(self, stamp_ns: int, fork_rate: bytes, joint_states: bytes,
+              tyre_force: bytes) -> None:
+        """One published state: its three messages, in the order the plant sends them."""
+        if self.failure is not None:
+            return
+        self._states += 1
+        seq = self._states
+        w_rate, w_joint, w_tyre = self._state_writers
+        try:
+            w_rate(stamp_ns, fork_rate, stamp_ns, seq)
+            w_joint(stamp_ns, joint_states, stamp_ns, seq)
+            w_tyre(stamp_ns, tyre_force, stamp_ns, seq)
+        except OSError as exc:
+            self._fail(exc)
+
+    def message(self, short: str, stamp_ns: int, data: bytes) -> None:
+        """One message on the topic named ``short`` (its last part), at ``stamp_ns``."""
+        if self.failure is not None:
+            return
+        topic = self.topic_by_short[short]
+        self._sequence[topic] += 1
+        try:
+            self._write[topic](stamp_ns, data, stamp_ns, self._sequence[topic])
+        except OSError as exc:
+            self._fail(exc)
+
+    def _fail(self, exc: OSError) -> None:
+        """Stop writing after a failed write; keep what is on disk and say why."""
+        self.bag.abandon()
+        reason = exc.strerror or str(exc)
+        if exc.errno is not None and exc.errno in errno.errorcode:
+            reason += f' ({errno.errorcode[exc.errno]})'
+        self.failure = (f'recording stopped: {reason} writing {self.path}; '
+                        f'{self.bag.kept_text()}')
+
+    def parameter_event(self, stamp_ns: int, data: bytes) -> None:
+        """One /parameter_events message as it reached the plant, restamped to ``stamp_ns``."""
+        self.message(names.PARAMETER_EVENTS.short, stamp_ns, cdr.restamped(data, stamp_ns))
+
+    def diagnostics(self, stamp_ns: int, node: str, d: dict, problems: list) -> None:
+        """Write the plant's control-loop counts (the keys of :data:`RUN_KEYS` in ``d``)."""
+        level = 1 if problems else 0
+        values = [(k, value_text(d[k])) for k in RUN_KEYS if k in d]
+        status = (level, f'{node}: control loop',
+                  '; '.join(problems) if problems else 'every state answered',
+                  'shimmy_ros', values)
+        self.message(names.DIAGNOSTICS.short, stamp_ns, cdr.diagnostic_array(stamp_ns, [status]))
+        self.next_diagnostics_ns = stamp_ns + int(DIAGNOSTICS_PERIOD_S * 1e9)
+
+    def snapshot(self, node: str, values: dict, stamp_ns: int = 0) -> None:
+        """Write the parameters of ``node`` (its full name) in force at the start."""
+        self._guarded(self.bag.add_metadata, 'shimmy_parameters', {
+            'node': node, 'time_ns': stamp_ns, 'values': json.dumps(values, default=list)})
+
+    def _guarded(self, write, *args) -> None:
+        if self.failure is None:
+            try:
+                write(*args)
+            except OSError as exc:
+                self._fail(exc)
+
+    def maybe_flush(self) -> None:
+        """Put the open chunk on disk once flush_period (wall clock) has passed."""
+        self._guarded(self.bag.maybe_flush)
+
+    def flush(self) -> None:
+        self._guarded(self.bag.flush)
+
+    @property
+    def message_count(self) -> int:
+        return self.bag.message_count
+
+    def close(self) -> None:
+        """Finish the file: the rosbag2 metadata, the summary and indexes (kept on a failure)."""
+        self._guarded(self.bag.close)
