@@ -16,13 +16,12 @@
 Test session set-up: a ROS domain of its own, loopback-only discovery, rclpy helpers.
 
 The domain id is chosen before rclpy is imported, by taking an exclusive lock on
-/tmp/shimmy_ros_domain_<id>.lock: two test sessions running at once on one machine never
-share a domain, so their nodes never see each other.
+/tmp/shimmy_ros_domain_<id>.lock (:mod:`shimmy_ros.testing.domains`, as the plugin's
+fixture does for each test): two test sessions running at once on one machine never share
+a domain, so their nodes never see each other.
 """
 from contextlib import contextmanager
-import fcntl
 import os
-import random
 import threading
 import time
 
@@ -31,22 +30,14 @@ for _var in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS'):
     os.environ.setdefault(_var, '1')
 
 
-def _claim_domain() -> int:
-    ids = list(range(1, 101))
-    random.Random(os.getpid()).shuffle(ids)
-    for i in ids:
-        fh = open(f'/tmp/shimmy_ros_domain_{i}.lock', 'w')
-        try:
-            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            fh.close()
-            continue
-        globals()['_DOMAIN_LOCK'] = fh  # held until the session ends
-        return i
-    raise RuntimeError('no free ROS_DOMAIN_ID')
+def _claim_domain():
+    from shimmy_ros.testing.domains import claim_domain  # no ROS import
+    return claim_domain()
 
 
-os.environ['ROS_DOMAIN_ID'] = str(_claim_domain())
+#: held until the session ends
+_DOMAIN = _claim_domain()
+os.environ['ROS_DOMAIN_ID'] = str(_DOMAIN.domain_id)
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 os.environ.setdefault('RCUTILS_LOGGING_BUFFERED_STREAM', '1')
 

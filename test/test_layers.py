@@ -16,7 +16,7 @@
 The house rules of the package, read from its source: layers, public names, short functions.
 
 Layers: ``physics`` < ``names``, ``params``, ``plots`` < ``recording``, ``study`` < ``nodes`` <
-``cli``;
+``cli``, ``testing``;
 a module imports only from its own layer and those below. Below ``nodes`` nothing imports
 ROS. No module imports another module's ``_private`` name. No function is over 60 lines.
 """
@@ -25,7 +25,7 @@ from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parents[1] / 'shimmy_ros'
 LAYER = {'physics': 1, 'names': 2, 'params': 2, 'plots': 2, 'recording': 3, 'study': 3,
-         'nodes': 4, 'cli': 5}
+         'nodes': 4, 'cli': 5, 'testing': 5}
 ROS = ('rclpy', 'rcl_interfaces', 'std_msgs', 'sensor_msgs', 'std_srvs', 'diagnostic_msgs',
        'rosgraph_msgs', 'builtin_interfaces')
 MAX_LINES = 60

@@ -1,0 +1,371 @@
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The simulated rig in lockstep around a controller under test, in the test's own process.
+
+:class:`RigHarness` is what the ``shimmy_rig`` fixture gives a test. It owns a plant
+(:class:`shimmy_ros.nodes.plant.PlantNode`, ``real_time_factor`` 0: each step waits for the
+answer to the state before it), an executor, the processes a test starts, and the run's
+recording, written by the plant itself (:mod:`shimmy_ros.recording.lockstep`: simulated time,
+the same bytes from run to run). A test adds its controller (:meth:`RigHarness.add_node` for a
+node object in this process, :meth:`RigHarness.start_process` for an executable), runs
+stretches of simulated time (:meth:`RigHarness.run`), and between them sets parameters
+(:meth:`RigHarness.set_parameters`) or kicks the plant (:meth:`RigHarness.kick`).
+"""
+from __future__ import annotations
+
+import contextlib
+import os
+from pathlib import Path
+import signal
+import subprocess
+import threading
+import time
+from typing import Optional, Union
+
+from rclpy.exceptions import ParameterException
+from rclpy.node import Node
+from rclpy.parameter import Parameter, parameter_value_to_python
+from rclpy.parameter_client import AsyncParameterClient
+from rclpy.task import Future
+from shimmy_ros import names
+from shimmy_ros.nodes.children import interrupt_and_wait
+from shimmy_ros.nodes.plant import PlantNode
+from shimmy_ros.nodes.spin import make_executor
+from shimmy_ros.recording.report import segments
+from shimmy_ros.recording.run import run_from_states
+from shimmy_ros.testing.stretch import Loop, Stretch
+
+#: longest wait for a controller to subscribe to fork_rate and publish steer_torque [s]
+START_TIMEOUT_S = 30.0
+#: after a process's controller has matched, how long its side gets to see the plant [s]
+PROCESS_SETTLE_S = 0.5
+#: longest wait for a parameter change to reach the plant [s]
+PARAMETER_TIMEOUT_S = 10.0
+#: how long a stopped process gets to end on SIGINT before it is killed [s]
+STOP_TIMEOUT_S = 5.0
+
+
+class RigTimeout(AssertionError):
+    """A stretch did not finish within the fixture's timeout (wall clock)."""
+
+
+class RigHarness:
+    """
+    The plant in lockstep and everything a test starts around it.
+
+    ``workdir``: where the recording (``shimmy.mcap``) and the processes' logs go;
+    ``plant_parameters``: the plant's parameters at start-up (any of the table's,
+    read-only ones too: ``rate_hz``, ``tyre_model``, ...); ``timeout``: the longest wall
+    time one :meth:`run` may take [s].
+    """
+
+    def __init__(self, workdir: Path, plant_parameters: Optional[dict] = None,
+                 timeout: float = 60.0):
+        self.workdir = Path(workdir)
+        self.workdir.mkdir(parents=True, exist_ok=True)
+        self.timeout = float(timeout)
+        self.path = self.workdir / 'shimmy.mcap'
+        overrides = dict(plant_parameters or {})
+        overrides.setdefault('real_time_factor', 0.0)
+        if overrides['real_time_factor'] == 1.0:
+            raise ValueError('the shimmy_rig fixture runs in lockstep: real_time_factor 1.0 '
+                             '(real time) is for the rig')
+        self.plant = PlantNode(autostart=False, history=10_000_000, parameter_overrides=[
+            Parameter(k, value=v) for k, v in overrides.items()] + [
+            Parameter('use_sim_time', value=True)])
+        self.executor = make_executor()[0]
+        self.executor.add_node(self.plant)
+        self.nodes: list = []
+        self.processes: list = []
+        self.loop_ready = False
+        self.initial: dict = {}   #: {(node, name): value} when the loop started
+        self._clients: dict = {}  #: parameter clients of nodes in other processes
+        self._logs: list = []
+
+    # ------------------------------------------------------------------ the controller
+    def add_node(self, node: Node, use_sim_time: bool = True) -> Node:
+        """Spin ``node`` (a controller, an observer, ...) with the plant, in this process."""
+        if use_sim_time:
+            node.set_parameters([Parameter('use_sim_time', value=True)])
+        self.executor.add_node(node)
+        self.nodes.append(node)
+        return node
+
+    def start_process(self, cmd: list, env: Optional[dict] = None,
+                      name: Optional[str] = None) -> subprocess.Popen:
+        """
+        Start an executable (``ros2 run pkg node ...`` or any command) in the test's domain.
+
+        Its output goes to ``workdir/NAME.log``; it is stopped (SIGINT, then SIGKILL) with its
+        whole process group when the test ends. Pass ``--ros-args -p use_sim_time:=true`` if
+        the node uses ROS time: in lockstep /clock is simulated time.
+        """
+        name = name or Path(str(cmd[0])).name
+        log = open(self.workdir / f'{name}.log', 'w')
+        self._logs.append(log)
+        full_env = dict(os.environ, **(env or {}))
+        full_env['ROS_DOMAIN_ID'] = str(self.plant.context.get_domain_id())
+        full_env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+        full_env.setdefault('PYTHONUNBUFFERED', '1')
+        proc = subprocess.Popen([str(c) for c in cmd], stdin=subprocess.DEVNULL, stdout=log,
+                                stderr=subprocess.STDOUT, env=full_env, start_new_session=True)
+        proc.log_path = self.workdir / f'{name}.log'
+        self.processes.append(proc)
+        return proc
+
+    # ------------------------------------------------------------------ between stretches
+    def set_parameters(self, node: Union[str, Node] = names.PLANT, values: Optional[dict] = None,
+                       **params) -> None:
+        """
+        Set parameters of the plant (default), a node object, or a node by name.
+
+        ``values`` for names that are Python keywords: ``set_parameters('controller',
+        {'lambda': 300.0})``. Returns once the change has reached the plant (it is then in
+        the recording, and the report's segments are cut there). A refused value raises
+        ValueError with the node's reason.
+        """
+        params = dict(values or {}, **params)
+        before = len(self.plant.parameter_changes)
+        if isinstance(node, str):   # a node of this process by its name, if there is one
+            node = next((n for n in [self.plant] + self.nodes
+                         if node in (n.get_name(), n.get_fully_qualified_name())), node)
+        if isinstance(node, Node):
+            try:
+                results = node.set_parameters([Parameter(k, value=v) for k, v in params.items()])
+            except ParameterException as exc:   # not declared, or of another type
+                raise ValueError(f'{node.get_fully_qualified_name()}: {exc}') from None
+            refused = [f'{k}: {r.reason}' for k, r in zip(params, results) if not r.successful]
+        else:
+            refused = self._set_remote(node, params)
+        if refused:
+            raise ValueError('parameters refused: ' + '; '.join(refused))
+        self._spin_for(lambda: len(self.plant.parameter_changes) > before, PARAMETER_TIMEOUT_S,
+                       f'the change of {", ".join(params)} to reach the plant')
+
+    def _client(self, node: str) -> AsyncParameterClient:
+        """Return the parameter client of a node in another process (made once, on the plant)."""
+        full = node if node.startswith('/') else '/' + node
+        if full not in self._clients:
+            self._clients[full] = AsyncParameterClient(self.plant, full)
+        client = self._clients[full]
+        self._spin_for(client.services_are_ready, PARAMETER_TIMEOUT_S,
+                       f'the parameter services of {full}')
+        return client
+
+    def _set_remote(self, node: str, params: dict) -> list:
+        future = self._client(node).set_parameters(
+            [Parameter(k, value=v) for k, v in params.items()])
+        self._spin_for(future.done, PARAMETER_TIMEOUT_S, f'{node} to set its parameters')
+        return [f'{k}: {r.reason}' for k, r in zip(params, future.result().results)
+                if not r.successful]
+
+    def kick(self, delta0: Optional[float] = None, y0: Optional[float] = None) -> None:
+        """
+        Put the plant back at rest at (y0, delta0) [m, rad], as ``/plant/reset`` does.
+
+        The plant's ``delta0``/``y0`` are set first (the same values when not given), so the
+        recording has a parameter change here and the report starts a segment at the kick.
+        """
+        values = self.plant.values
+        self.set_parameters(names.PLANT, delta0=values['delta0'] if delta0 is None else delta0,
+                            y0=values['y0'] if y0 is None else y0)
+        self.plant.reset()
+
+    # ------------------------------------------------------------------ running
+    def run(self, seconds: float) -> Stretch:
+        """
+        Run ``seconds`` of simulated time and return what happened in them.
+
+        The first stretch waits for the controller (it must subscribe to ``fork_rate`` and
+        publish ``steer_torque``). Fails (:class:`RigTimeout`) when the stretch takes more than
+        the fixture's timeout of wall time.
+        """
+        if not self.loop_ready:
+            self._wait_for_the_loop()
+        t_start = self.plant.sim.time
+        before = self._counts()
+        done = Future()
+        wall = time.monotonic()
+        with self._alarm(t_start + seconds):
+            self.plant.run_until(t_start + seconds, lambda: done.set_result(True))
+            self._spin_future(done, t_start + seconds)
+            self._drain_last_answer()
+        wall = time.monotonic() - wall
+        self.plant.recording.flush()
+        return self._stretch(t_start, before, wall)
+
+    def _wait_for_the_loop(self) -> None:
+        """Wait until plant and controller see each other; then start the recording."""
+        plant = self.plant
+
+        def matched() -> bool:
+            return plant.pub_fork_rate.get_subscription_count() >= 1 and \
+                plant.sub_steer_torque.get_publisher_count() >= 1
+        if not self._spin_until(matched, START_TIMEOUT_S):
+            raise AssertionError(self._no_loop_text())
+        if self.processes:
+            self._spin_until(lambda: False, PROCESS_SETTLE_S)
+        snapshots = {**self._remote_snapshots(), **self._snapshots()}
+        plant.record_to(self.path, snapshots)
+        snapshots[plant.get_fully_qualified_name()] = dict(plant.values)
+        self.initial = {(full.rsplit('/', 1)[-1], k): v for full, values in snapshots.items()
+                        for k, v in values.items()}
+        self.loop_ready = True
+
+    def _no_loop_text(self) -> str:
+        plant = self.plant
+        missing = []
+        if plant.pub_fork_rate.get_subscription_count() < 1:
+            missing.append('nothing subscribes to fork_rate (the plant publishes it best '
+                           'effort: a reliable subscription never matches; use '
+                           'rclpy.qos.qos_profile_sensor_data)')
+        if plant.sub_steer_torque.get_publisher_count() < 1:
+            missing.append('nothing publishes steer_torque (std_msgs/Float64)')
+        dead = [f'{" ".join(p.args)} exited with code {p.returncode} (log {p.log_path}: '
+                f'{_tail(p.log_path)})' for p in self.processes if p.poll() is not None]
+        return (f'no controller in the loop after {START_TIMEOUT_S:g} s: '
+                + '; '.join(missing + dead))
+
+    def _snapshots(self) -> dict:
+        """Return the parameters in force of every node of this process, for the recording."""
+        return {node.get_fully_qualified_name(): {
+            k: p.value for k, p in node.get_parameters_by_prefix('').items()}
+            for node in self.nodes}
+
+    def _remote_snapshots(self) -> dict:
+        """Return the parameters of a loop node (``controller``) in another process, if any."""
+        local = {n.get_fully_qualified_name() for n in self.nodes + [self.plant]}
+        out = {}
+        for name, ns in self.plant.get_node_names_and_namespaces():
+            full = ns.rstrip('/') + '/' + name
+            if name not in names.LOOP_NODES or full in local:
+                continue
+            client = self._client(full)
+            listed = client.list_parameters()
+            self._spin_for(listed.done, PARAMETER_TIMEOUT_S, f'the parameters of {full}')
+            keys = list(listed.result().result.names)
+            got = client.get_parameters(keys)
+            self._spin_for(got.done, PARAMETER_TIMEOUT_S, f'the parameters of {full}')
+            out[full] = {k: parameter_value_to_python(v)
+                         for k, v in zip(keys, got.result().values)}
+        return out
+
+    def _counts(self) -> tuple:
+        s = self.plant.scheduler
+        return s.published, s.answered, s.missed
+
+    def _spin_future(self, done: Future, target: float) -> None:
+        deadline = time.monotonic() + self.timeout
+        while not done.done():
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise RigTimeout(self._timeout_text(target))
+            self.executor.spin_until_future_complete(done, timeout_sec=min(left, 1.0))
+
+    def _drain_last_answer(self) -> None:
+        """Wait (answer_timeout at most) for the answer to the stretch's last state."""
+        sched = self.plant.scheduler
+        self._spin_until(lambda: sched.pending_since is None, sched.answer_timeout)
+
+    def _timeout_text(self, target: float) -> str:
+        sim = self.plant.sim
+        last = self.plant.torque_time
+        answer = 'no answer yet' if last is None else f'the last answer came at t = {last:.3f} s'
+        return (f'the rig did not reach t = {target:.3f} s within the timeout of '
+                f'{self.timeout:g} s wall time: it is at t = {sim.time:.3f} s; {answer}. A '
+                'controller that blocks its callback blocks the loop')
+
+    @contextlib.contextmanager
+    def _alarm(self, target: float):
+        """Interrupt a callback that never returns, at the timeout (main thread only)."""
+        if threading.current_thread() is not threading.main_thread():
+            yield
+            return
+
+        def ring(_signum, _frame):
+            raise RigTimeout(self._timeout_text(target))
+        previous = signal.signal(signal.SIGALRM, ring)
+        signal.setitimer(signal.ITIMER_REAL, self.timeout + 1.0)
+        try:
+            yield
+        finally:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+            signal.signal(signal.SIGALRM, previous)
+
+    def _spin_until(self, predicate, timeout: float) -> bool:
+        end = time.monotonic() + timeout
+        while not predicate():
+            if time.monotonic() > end:
+                return False
+            self.executor.spin_once(timeout_sec=0.01)
+        return True
+
+    def _spin_for(self, predicate, timeout: float, what: str) -> None:
+        if not self._spin_until(predicate, timeout):
+            raise AssertionError(f'waited {timeout:g} s for {what}')
+
+    # ------------------------------------------------------------------ the stretch
+    def _stretch(self, t_start: float, before: tuple, wall: float) -> Stretch:
+        plant = self.plant
+        published, answered, missed = (a - b for a, b in zip(self._counts(), before))
+        lat = plant.scheduler.latency.summary()
+        loop = Loop(published=published, answered=answered, missed=missed,
+                    last_answer_s=plant.torque_time, latency_p50_ms=1e3 * lat['p50'],
+                    latency_p99_ms=1e3 * lat['p99'], latency_max_ms=1e3 * lat['max'],
+                    wall_s=wall, answer_timeout_s=plant.scheduler.answer_timeout)
+        run = self._run_data()
+        t_end = plant.sim.time
+        inside = [s for s in segments(run) if s.t_end > t_start + 1e-9 and s.t_start < t_end]
+        sel = (run.t >= t_start - 1e-9) & (run.t <= t_end + 1e-9)
+        return Stretch(t_start=t_start, t_end=t_end, t=run.t[sel], y=run.y[sel],
+                       delta=run.delta[sel], segments=inside, loop=loop,
+                       plant=dict(plant.values), recording=self.path)
+
+    def _run_data(self):
+        """Return the run so far, as the report reads it from a recording (from memory here)."""
+        events = [(e.stamp_ns, e.node, e.changed) for e in self.plant.parameter_changes
+                  if e.changed and e.node in names.LOOP_NODES]
+        return run_from_states(self.initial, list(self.plant.history), events)
+
+    # ------------------------------------------------------------------ the end
+    def close(self) -> None:
+        """Stop the processes (and their groups), destroy the nodes, finish the recording."""
+        for proc in self.processes:
+            if proc.poll() is None:
+                interrupt_and_wait(proc, STOP_TIMEOUT_S, group=True)
+            else:
+                _kill_group(proc)   # what it left behind
+        for log in self._logs:
+            log.close()
+        self.plant.close_recording()
+        for node in self.nodes:
+            with contextlib.suppress(Exception):
+                self.executor.remove_node(node)
+        self.executor.shutdown()
+        self.plant.destroy_node()
+
+
+def _kill_group(proc: subprocess.Popen) -> None:
+    with contextlib.suppress(ProcessLookupError, PermissionError):
+        os.killpg(proc.pid, signal.SIGKILL)
+
+
+def _tail(path: Path, lines: int = 5) -> str:
+    try:
+        text = Path(path).read_text(errors='replace').strip().splitlines()
+    except OSError:
+        return 'no log'
+    return ' | '.join(text[-lines:]) or 'empty'

@@ -1,0 +1,77 @@
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The pytest plugin (entry point ``pytest11``): the ``shimmy_rig`` fixture, no conftest needed.
+
+Each test that asks for ``shimmy_rig`` gets rclpy initialised in a ROS domain of its own
+(:mod:`shimmy_ros.testing.domains`), loopback-only discovery unless the environment says
+otherwise, a :class:`shimmy_ros.testing.RigHarness` (the plant in lockstep, recording to
+``tmp_path/shimmy.mcap``), and after the test: its processes stopped, its nodes destroyed,
+rclpy shut down. Options:
+
+* ``@pytest.mark.shimmy_rig(k=30000.0, tyre_model='magic_formula', timeout=120)``: the
+  plant's parameters at start-up, and ``timeout``, the longest wall time of one
+  ``run()`` [s];
+* the ini option ``shimmy_rig_timeout`` (default 60 s) for every test.
+
+This module imports nothing of ROS until a test asks for the fixture: installed beside any
+project, it costs that project's sessions nothing.
+"""
+from __future__ import annotations
+
+import os
+
+import pytest
+
+DEFAULT_TIMEOUT_S = 60.0
+
+
+def pytest_addoption(parser) -> None:
+    parser.addini('shimmy_rig_timeout', 'longest wall time of one shimmy_rig.run() [s]',
+                  default=str(DEFAULT_TIMEOUT_S))
+
+
+def pytest_configure(config) -> None:
+    config.addinivalue_line(
+        'markers', 'shimmy_rig(**plant_parameters, timeout=None): the plant of the shimmy_rig '
+        'fixture (e.g. k=30000.0, delta0=0.02) and its run timeout [s]')
+
+
+@pytest.fixture
+def shimmy_rig(request, tmp_path):
+    """Give the test the simulated shimmy rig in lockstep, in a ROS domain of its own."""
+    import rclpy
+    from shimmy_ros.testing.domains import claim_domain
+    from shimmy_ros.testing.harness import RigHarness
+
+    marker = request.node.get_closest_marker('shimmy_rig')
+    plant = dict(marker.kwargs) if marker else {}
+    timeout = plant.pop('timeout', None) or float(request.config.getini('shimmy_rig_timeout'))
+    if rclpy.ok():
+        pytest.fail('rclpy is initialised already in this process: the shimmy_rig fixture '
+                    'initialises it for each test, in a ROS domain of its own; do not call '
+                    'rclpy.init() in tests that use it')
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    domain = claim_domain()
+    rclpy.init(domain_id=domain.domain_id)
+    harness = None
+    try:
+        harness = RigHarness(tmp_path / 'shimmy', plant, timeout=timeout)
+        yield harness
+    finally:
+        if harness is not None:
+            harness.close()
+        rclpy.try_shutdown()
+        domain.release()
