@@ -133,7 +133,8 @@ def run_from_states(initial: dict, rows, events) -> RunData:
         run.t0_ns = int(arr[0, 0])
         run.t = (arr[:, 0] - run.t0_ns) * 1e-9
         run.y, run.delta = arr[:, 1], arr[:, 2]
-    run.changes = [Change((s - run.t0_ns) * 1e-9, n, v) for s, n, v in sorted(events)]
+    run.changes = [Change((s - run.t0_ns) * 1e-9, n, v)
+                   for s, n, v in sorted(events, key=lambda e: e[0])]
     return run
 
 

@@ -77,6 +77,8 @@ class RigHarness:
         self.workdir = Path(workdir)
         self.workdir.mkdir(parents=True, exist_ok=True)
         self.timeout = float(timeout)
+        #: the longest wait for the controller at the first run() [s]
+        self.start_timeout = min(START_TIMEOUT_S, self.timeout)
         self.path = self.workdir / 'shimmy.mcap'
         overrides = dict(plant_parameters or {})
         overrides.setdefault('real_time_factor', 0.0)
@@ -214,7 +216,7 @@ class RigHarness:
         def matched() -> bool:
             return plant.pub_fork_rate.get_subscription_count() >= 1 and \
                 plant.sub_steer_torque.get_publisher_count() >= 1
-        if not self._spin_until(matched, START_TIMEOUT_S):
+        if not self._spin_until(matched, self.start_timeout):
             raise AssertionError(self._no_loop_text())
         if self.processes:
             self._spin_until(lambda: False, PROCESS_SETTLE_S)
@@ -236,7 +238,7 @@ class RigHarness:
             missing.append('nothing publishes steer_torque (std_msgs/Float64)')
         dead = [f'{" ".join(p.args)} exited with code {p.returncode} (log {p.log_path}: '
                 f'{_tail(p.log_path)})' for p in self.processes if p.poll() is not None]
-        return (f'no controller in the loop after {START_TIMEOUT_S:g} s: '
+        return (f'no controller in the loop after {self.start_timeout:g} s: '
                 + '; '.join(missing + dead))
 
     def _snapshots(self) -> dict:

@@ -1,0 +1,224 @@
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The pytest plugin as a user meets it: test files outside this repository, run by pytest.
+
+Every file here is written to a temporary folder and run by pytest in a subprocess, so
+nothing of ``test/`` (no conftest) is imported: the ``shimmy_rig`` fixture comes from the
+installed package's entry point alone. The README's example must pass as it is printed,
+the broken controllers must fail with their reasons, two identical tests must write
+identical recordings (also side by side under ``-n 2``), nothing may be left running, and
+the plugin must work from a clean ``pip install`` in a new venv.
+"""
+from pathlib import Path
+import re
+import subprocess
+import sys
+import venv
+from xml.etree import ElementTree
+
+ROOT = Path(__file__).resolve().parents[1]
+README = ROOT / 'README.md'
+MARKER = 'shimmy-hang-marker'
+
+BROKEN = '''
+"""Controllers that must fail, each with its reason."""
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data
+from std_msgs.msg import Float64
+
+LAM = 573.9
+
+
+class Broken(Node):
+    def __init__(self, gain=LAM, dead_after=None, delay=0.0, hang_after=None):
+        super().__init__('broken_damper')
+        self.gain, self.dead_after = gain, dead_after
+        self.delay, self.hang_after = delay, hang_after
+        self.pub = self.create_publisher(Float64, 'steer_torque', qos_profile_sensor_data)
+        self.create_subscription(Float64, 'fork_rate', self.on_rate, qos_profile_sensor_data)
+
+    def on_rate(self, msg):
+        now = self.get_clock().now().nanoseconds * 1e-9
+        if self.dead_after is not None and now > self.dead_after:
+            return
+        if self.hang_after is not None and now > self.hang_after:
+            time.sleep(3600)
+        if self.delay:
+            time.sleep(self.delay)
+        self.pub.publish(Float64(data=-self.gain * msg.data))
+
+
+def test_wrong_sign(shimmy_rig):
+    shimmy_rig.add_node(Broken(gain=-LAM))
+    shimmy_rig.run(3.0).assert_growth(lam=LAM)
+
+
+def test_dead_after_one_second(shimmy_rig):
+    shimmy_rig.add_node(Broken(dead_after=1.0))
+    shimmy_rig.run(5.0).assert_answered()
+
+
+@pytest.mark.shimmy_rig(answer_timeout=0.005)
+def test_too_slow(shimmy_rig):
+    shimmy_rig.add_node(Broken(delay=0.02))
+    shimmy_rig.run(0.1).assert_answered()
+
+
+@pytest.mark.shimmy_rig(timeout=3)
+def test_hangs(shimmy_rig):
+    shimmy_rig.add_node(Broken(hang_after=0.5))
+    shimmy_rig.run(5.0)
+
+
+HANG = ("import signal, subprocess, sys, time; signal.signal(signal.SIGINT, signal.SIG_IGN); "
+        "subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(600)', "
+        "'MARKER-child']); time.sleep(600)")
+
+
+@pytest.mark.shimmy_rig(timeout=3)
+def test_an_executable_that_never_joins_and_ignores_sigint(shimmy_rig):
+    shimmy_rig.start_process([sys.executable, '-c', HANG, 'MARKER'], name='hang')
+    shimmy_rig.run(1.0)
+'''.replace('MARKER', MARKER)
+
+TWINS = '''
+"""Two identical tests: their recordings must be identical, byte for byte."""
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data
+from std_msgs.msg import Float64
+
+
+class Damper(Node):
+    def __init__(self):
+        super().__init__('controller')
+        self.declare_parameter('lambda', 300.0)
+        self.pub = self.create_publisher(Float64, 'steer_torque', qos_profile_sensor_data)
+        self.create_subscription(Float64, 'fork_rate', self.on_rate, qos_profile_sensor_data)
+
+    def on_rate(self, msg):
+        lam = self.get_parameter('lambda').value
+        self.pub.publish(Float64(data=-lam * msg.data))
+
+
+def twin(rig):
+    rig.add_node(Damper())
+    first = rig.run(2.0)
+    rig.set_parameters('controller', {'lambda': 600.0})
+    rig.kick(delta0=0.02)
+    second = rig.run(2.0)
+    for stretch in (first, second):
+        stretch.assert_answered()
+        assert stretch.loop.published == stretch.loop.answered + stretch.loop.missed
+    second.assert_growth(lam=600.0)
+
+
+def test_twin_a(shimmy_rig):
+    twin(shimmy_rig)
+
+
+def test_twin_b(shimmy_rig):
+    twin(shimmy_rig)
+'''
+
+
+def readme_example() -> str:
+    """Return the README's complete test file, as printed."""
+    text = README.read_text()
+    start = text.index('A complete test file, as you would copy it (`test_my_damper.py`):')
+    block = re.search(r'```python\n(.*?)```', text[start:], re.S)
+    return block.group(1)
+
+
+def run_pytest(python, folder: Path, files: dict, *options) -> dict:
+    """Write ``files`` into ``folder``, run pytest there; {test name: failure text or ''}."""
+    for name, text in files.items():
+        (folder / name).write_text(text)
+    xml = folder / 'report.xml'
+    cmd = [str(python), '-m', 'pytest', '-q', '-p', 'no:cacheprovider', f'--junitxml={xml}',
+           f'--basetemp={folder / "tmp"}', *options, *files]
+    done = subprocess.run(cmd, cwd=folder, capture_output=True, text=True, timeout=600)
+    assert xml.exists(), done.stdout + done.stderr
+    out = {}
+    for case in ElementTree.parse(xml).getroot().iter('testcase'):
+        failure = case.find('failure')
+        if failure is None:
+            failure = case.find('error')
+        out[case.get('name')] = '' if failure is None else failure.get('message', '') + \
+            (failure.text or '')
+    return out
+
+
+def alive(marker: str) -> list:
+    ps = subprocess.run(['ps', '-eo', 'pid,args'], capture_output=True, text=True).stdout
+    return [line for line in ps.splitlines() if marker in line and 'ps -eo' not in line]
+
+
+def test_the_readme_example_passes_as_printed(tmp_path):
+    results = run_pytest(sys.executable, tmp_path, {'test_my_damper.py': readme_example()})
+    assert results == {'test_damps_at_the_models_rate': '',
+                       'test_below_the_critical_gain_shimmy_grows': '',
+                       'test_kicked_again_on_a_softer_spring': '',
+                       'test_an_executable_controller': ''}, results
+
+
+def test_broken_controllers_fail_with_their_reasons_and_leave_nothing_running(tmp_path):
+    results = run_pytest(sys.executable, tmp_path, {'test_broken.py': BROKEN})
+    wrong = results['test_wrong_sign']
+    assert 'the model says -1.36' in wrong and ('grows at +' in wrong or 'about +' in wrong)
+    dead = results['test_dead_after_one_second']
+    assert re.search(r'(39\d\d) of 4999 states unanswered', dead), dead
+    assert 'the last answer came at t = 1.0' in dead
+    slow = results['test_too_slow']
+    assert re.search(r'(\d+) of \1 states unanswered within 5 ms', slow), slow
+    hang = results['test_hangs']
+    assert 'did not reach t = 5.000 s within the timeout of 3 s' in hang, hang
+    assert 'it is at t = 0.5' in hang
+    never = results['test_an_executable_that_never_joins_and_ignores_sigint']
+    assert 'no controller in the loop after 3 s' in never and 'fork_rate' in never, never
+    assert alive(MARKER) == []
+
+
+def test_identical_tests_write_identical_recordings_side_by_side(tmp_path):
+    results = run_pytest(sys.executable, tmp_path, {'test_twins.py': TWINS,
+                                                    'test_my_damper.py': readme_example()},
+                         '-n', '2')
+    assert set(results.values()) == {''}, results
+    a, b = (tmp_path / 'tmp').rglob('test_twin_a0/shimmy/shimmy.mcap'), \
+        (tmp_path / 'tmp').rglob('test_twin_b0/shimmy/shimmy.mcap')
+    a, b = next(a).read_bytes(), next(b).read_bytes()
+    assert len(a) > 50_000 and a == b
+
+
+def test_the_plugin_works_from_a_clean_pip_install(tmp_path):
+    env_dir = tmp_path / 'venv'
+    venv.EnvBuilder(with_pip=True).create(env_dir)
+    python = env_dir / 'bin' / 'python'
+    subprocess.run([str(python), '-m', 'pip', 'install', '-q', f'{ROOT}[ros]', 'pytest'],
+                   check=True, timeout=900, capture_output=True)
+    work = tmp_path / 'elsewhere'
+    work.mkdir()
+    results = run_pytest(python, work, {'test_my_damper.py': readme_example()})
+    assert set(results) == {'test_damps_at_the_models_rate',
+                            'test_below_the_critical_gain_shimmy_grows',
+                            'test_kicked_again_on_a_softer_spring',
+                            'test_an_executable_controller'} and set(results.values()) == {''}, \
+        results
