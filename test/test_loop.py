@@ -267,3 +267,38 @@ def test_rig_lockstep_prints_the_same_report_as_real_time(tmp_path):
     assert 'lockstep, real_time_factor 0' in lock
     assert 'control loop:' in real and 'of their slot' in real
     assert not math.isnan(g_lock)
+
+
+def test_a_lockstep_rig_records_itself_the_same_bytes_every_run(tmp_path):
+    """Two lockstep rigs: identical files, stamped with simulated time, strict CDR, no gaps."""
+    from rosbags.highlevel import AnyReader
+    from shimmy_ros.recording.bag import bag_info
+
+    def run(folder):
+        out = tmp_path / folder / 'run.mcap'
+        proc = subprocess.run(
+            [sys.executable, '-m', 'shimmy_ros.nodes.rig', '--ros-args', '-p', 'duration:=6',
+             '-p', 'real_time_factor:=0.0', '-p', f'output:={out}', '-p', 'lambda:=300.0'],
+            capture_output=True, text=True, timeout=120)
+        assert proc.returncode == 0, proc.stderr
+        assert 'recorded to' in proc.stdout
+        return out
+    first, second = run('a'), run('b')
+    assert first.read_bytes() == second.read_bytes()
+    counts, stamps, diagnostics = {}, [], []
+    with AnyReader([first]) as reader:
+        for conn, ts, raw in reader.messages():
+            msg = reader.deserialize(raw, conn.msgtype)   # strict: raises on a size mismatch
+            counts[conn.topic] = counts.get(conn.topic, 0) + 1
+            if conn.topic == '/joint_states':
+                stamps.append((ts, msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec))
+            if conn.topic == '/diagnostics':
+                diagnostics.append({kv.key: kv.value for kv in msg.status[0].values})
+    assert counts['/joint_states'] == counts['/fork_rate'] == counts['/tyre_force'] == 6000
+    assert counts['/steer_torque'] >= 5999
+    # log time = the state's own stamp = simulated time from 0, one step apart
+    assert stamps[0] == (10**6, 10**6) and all(a == b for a, b in stamps)
+    assert stamps[-1][0] == 6 * 10**9
+    assert diagnostics[-1]['answered'] == '6000' and 'latency_p50_ms' not in diagnostics[-1]
+    info = bag_info(first)   # sequence numbers 1, 2, 3, ... on every topic: nothing lost
+    assert info['complete'] and not any(t.lost for t in info['topics'])

@@ -409,9 +409,10 @@ class PlantNode(Node):
                 break   # the torque callback takes the next step
             now = time.monotonic()
         if self.recording is not None:
-            if self.stamp_ns() >= self.recording.next_diagnostics_ns:
+            stamp = self.stamp_ns()
+            if stamp >= self.recording.next_diagnostics_ns:
                 self._record_diagnostics()
-            self.recording.maybe_flush()
+            self.recording.maybe_flush(stamp)
         self.step_time_total += time.perf_counter() - t_cpu
 
     def _step(self) -> bool:

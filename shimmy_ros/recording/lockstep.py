@@ -32,6 +32,10 @@ log time = publish time = the simulated stamp, and per-topic sequence numbers 1,
   time, step time: the rig's summary and the test fixture report those);
 * the parameters in force at the start, as the recorder's ``shimmy_parameters`` metadata.
 
+Chunks are closed by size and every :data:`FLUSH_EVERY_S` of simulated time (not of wall
+time, which would put the chunk boundaries somewhere else in every run); each flush puts
+the file on disk, so a killed run loses at most that much.
+
 So two runs with the same inputs give the same file, byte for byte. ``/rosout`` is not
 recorded: log lines carry wall-clock stamps (the recorder process records them).
 
@@ -55,6 +59,8 @@ RUN_KEYS = ('sim_time_s', 'steps', 'published', 'real_time_factor', 'answered', 
             'state_resets')
 #: simulated time between two recorded diagnostics [s]
 DIAGNOSTICS_PERIOD_S = 1.0
+#: simulated time between two flushes to disk [s] (at 10-20x real time: under 0.5 s of wall)
+FLUSH_EVERY_S = 5.0
 
 
 def value_text(value) -> str:
@@ -70,8 +76,8 @@ class LockstepRecording:
     ``steer_torque``, ``/parameter_events`` and ``/diagnostics``.
     """
 
-    def __init__(self, path: Path, topics: dict, flush_period: float = 0.5):
-        self.bag = BagWriter(path, flush_period=flush_period)
+    def __init__(self, path: Path, topics: dict):
+        self.bag = BagWriter(path)
         self.path = self.bag.path
         self._write = {}
         self._sequence = {}
@@ -84,6 +90,7 @@ class LockstepRecording:
                                     (names.FORK_RATE, names.JOINT_STATES, names.TYRE_FORCE))
         self._states = 0
         self.next_diagnostics_ns = 0
+        self.next_flush_ns = int(FLUSH_EVERY_S * 1e9)
         #: why the recording stopped during the run (None while it goes on)
         self.failure = None
 
@@ -148,9 +155,11 @@ class LockstepRecording:
             except OSError as exc:
                 self._fail(exc)
 
-    def maybe_flush(self) -> None:
-        """Put the open chunk on disk once flush_period (wall clock) has passed."""
-        self._guarded(self.bag.maybe_flush)
+    def maybe_flush(self, stamp_ns: int) -> None:
+        """Put the open chunk on disk once FLUSH_EVERY_S of simulated time has passed."""
+        if stamp_ns >= self.next_flush_ns:
+            self.next_flush_ns = stamp_ns + int(FLUSH_EVERY_S * 1e9)
+            self.flush()
 
     def flush(self) -> None:
         self._guarded(self.bag.flush)

@@ -93,8 +93,12 @@ def loop_lines(d: dict, source: str = '') -> list:
         return [f'control loop: no report from the plant{where}']
     decided = d['answered'] + d['missed']
     pct = f' ({100.0 * d["answered"] / decided:.2f}%)' if decided else ''
-    lines = [f'control loop{where}: {d["answered"]} of {decided} states answered{pct}, '
-             f'{d["missed"]} missed; latency state -> torque p50 {d["latency_p50_ms"]:.3f} ms, '
+    head = f'control loop{where}: {d["answered"]} of {decided} states answered{pct}, ' \
+        f'{d["missed"]} missed'
+    if 'latency_p50_ms' not in d:   # a lockstep recording by the plant: counts only
+        return [f'{head} (latency and timing are not recorded in lockstep: they measure the '
+                'machine, not the run)']
+    lines = [f'{head}; latency state -> torque p50 {d["latency_p50_ms"]:.3f} ms, '
              f'p99 {d["latency_p99_ms"]:.3f} ms, max {d["latency_max_ms"]:.3f} ms']
     if 'mean_step_us' not in d:   # a report older than the timing figures
         return lines
