@@ -101,13 +101,12 @@ def test_any_value_of_any_parameter_is_taken_or_refused_with_a_reason(nodes, row
 def test_any_message_value_is_used_or_ignored_never_published_non_finite(nodes, x):
     plant, controller, _ = nodes
     sent = []
-    pub = controller.pub_steer_torque
-    controller.pub_steer_torque = type(
-        'P', (), {'publish': lambda self, m: sent.append(float64_value(m))})()
+    publish = controller.publish_steer_torque
+    controller.publish_steer_torque = lambda m: sent.append(float64_value(m))
     try:
         controller.answer(x)     # the controller's input
     finally:
-        controller.pub_steer_torque = pub
+        controller.publish_steer_torque = publish
     assert all(math.isfinite(T) and abs(T) <= controller.values['torque_limit'] for T in sent)
     assert len(sent) == (1 if math.isfinite(x) else 0)
     torque = plant.torque

@@ -35,6 +35,7 @@ import sys
 from rclpy.node import Node
 from shimmy_ros import names
 from shimmy_ros.nodes.graph import warn_of_same_name
+from shimmy_ros.nodes.rclpy_internals import raw_publish
 from shimmy_ros.nodes.ros_params import declare_from_table
 from shimmy_ros.nodes.topics import publisher, subscription
 from shimmy_ros.physics.control import damping_torque
@@ -46,6 +47,7 @@ class ControllerNode(Node):
         super().__init__(node_name, **kwargs)
         self.values = declare_from_table(self, names.CONTROLLER, self._on_params_changed)
         self.pub_steer_torque = publisher(self, names.STEER_TORQUE)
+        self.publish_steer_torque = raw_publish(self.pub_steer_torque)   # bytes only
         self.bad_msgs = 0
         self.sub_fork_rate = subscription(self, names.FORK_RATE, self._on_rate_raw, raw=True)
         warn_of_same_name(self)
@@ -71,7 +73,7 @@ class ControllerNode(Node):
             return
         v = self.values
         T = damping_torque(delta_dot, v['lambda'], v['torque_limit']) if v['enabled'] else 0.0
-        self.pub_steer_torque.publish(cdr.float64(T))
+        self.publish_steer_torque(cdr.float64(T))
 
     def _bad(self, text: str) -> None:
         self.bad_msgs += 1

@@ -59,6 +59,7 @@ from shimmy_ros import params as table
 from shimmy_ros.nodes import wire
 from shimmy_ros.nodes.graph import warn_of_same_name
 from shimmy_ros.nodes.qos import PUBLISHED
+from shimmy_ros.nodes.rclpy_internals import raw_publish
 from shimmy_ros.nodes.ros_params import declare_from_table
 from shimmy_ros.nodes.stepping import StepScheduler, window_percentiles
 from shimmy_ros.nodes.topics import offered_qos, publisher, subscription
@@ -132,11 +133,14 @@ class PlantNode(Node):
                                              raw=True)
         self.recording: Optional[LockstepRecording] = None
         self.create_service(Trigger, f'~/{names.RESET}', self._on_reset)
+        #: the control loop's publish (raw bytes; the wire fallback's objects go the public way)
+        self.publish_fork_rate = raw_publish(self.pub_fork_rate)
         self.wire = cdr.JointStateWire(names.JOINTS)
         if not wire.matches_rclpy(self.wire, names.JOINTS):
             self.get_logger().warning('packed CDR differs from rclpy serialization here: '
                                       'publishing message objects (slower)')
             self.wire = None
+            self.publish_fork_rate = self.pub_fork_rate.publish
 
     def _make_counters(self) -> None:
         self.torque = 0.0            #: last commanded torque [N m]
@@ -210,7 +214,7 @@ class PlantNode(Node):
                                       throttle_duration_sec=1.0)
             return
         if self.recording is not None:
-            self.recording.message(names.STEER_TORQUE.short, self.stamp_ns(), data)
+            self.recording.torque(self.stamp_ns(), data)
         if not math.isfinite(T):
             self.bad_torque_msgs += 1
             self.get_logger().warning(
@@ -454,7 +458,7 @@ class PlantNode(Node):
             joint = JointState(name=list(names.JOINTS), position=position, velocity=velocity,
                                effort=effort)
             joint.header.stamp = TimeMsg(sec=sec, nanosec=nanosec)
-        self.pub_fork_rate.publish(rate)   # first: the controller waits on it
+        self.publish_fork_rate(rate)   # first: the controller waits on it
         # the monitor topics and the readouts of joint_states positions go out only while
         # someone listens (a publish costs 2 us with no subscriber, ~25 us with one in
         # another process; the check 0.7 us, so it is made every LISTENERS_EVERY states);

@@ -24,6 +24,9 @@ and why the public API does not serve:
   ``create_subscription`` puts them on the executor, whose EventsExecutor cannot hand over the
   message info (receive time, source time, sequence number) in 7.1.6. This is what
   ``rclpy.wait_for_message`` does for one message, kept open.
+* :func:`raw_publish`: the C publisher's ``publish_raw`` of a publisher, for the two
+  publishes of the control loop (fork_rate, steer_torque). ``Publisher.publish`` checks the
+  message's type and enters the handle's context each time: 1.5 us of a lockstep step's 45.
 * :func:`startup_overrides`: the node's ``-p``/``--params-file`` values before they are
   declared (``Node._parameter_overrides``), so bad ones are refused with the name and
   reason of each (:mod:`shimmy_ros.nodes.ros_params`) instead of the first failing declare.
@@ -73,6 +76,12 @@ def raw_subscription(node, msg_type, topic: str, qos):
 def wait_set(subscriptions: int, guard_conditions: int, context):
     """Make an rcl wait set for that many subscriptions and guard conditions."""
     return _rclpy.WaitSet(subscriptions, guard_conditions, 0, 0, 0, 0, context.handle)
+
+
+def raw_publish(publisher):
+    """Return ``publish(data: bytes)`` straight to the C publisher (else ``publisher.publish``)."""
+    inner = getattr(publisher, '_Publisher__publisher', None)
+    return getattr(inner, 'publish_raw', None) or publisher.publish
 
 
 def startup_overrides(node) -> dict:

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 from array import array
 from dataclasses import dataclass, field
+import functools
 import os
 from pathlib import Path
 import time
@@ -182,9 +183,16 @@ class BagWriter:
         The fastest way in (about 0.8 us a message): for a writer that knows its topics, as the
         plant recording its own messages does. Times are ints [ns], sequence a uint32.
         """
-        add, cid = self._writer.add_message, self.topics[topic].channel_id
-        return lambda log_time_ns, data, publish_time_ns, sequence=0: \
-            add(cid, log_time_ns, data, publish_time_ns, sequence)
+        return functools.partial(self._writer.add_message, self.topics[topic].channel_id)
+
+    def group_writer(self, topics: tuple):
+        """
+        Return ``write(log_time_ns, datas, publish_time_ns, sequence)``: one message per topic.
+
+        ``datas`` in the order of ``topics``, all at one time (the plant's state: three topics).
+        """
+        return functools.partial(self._writer.add_messages,
+                                 tuple(self.topics[t].channel_id for t in topics))
 
     def write(self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int,
               sequence: int = 0) -> None:

@@ -86,9 +86,12 @@ class LockstepRecording:
             self._write[topic] = self.bag.channel_writer(topic)
             self._sequence[topic] = 0
         self.topic_by_short = {t.rsplit('/', 1)[-1]: t for t in topics}
-        self._state_writers = tuple(self._write[self.topic_by_short[t.short]] for t in
-                                    (names.FORK_RATE, names.JOINT_STATES, names.TYRE_FORCE))
+        self._write_state = self.bag.group_writer(tuple(
+            self.topic_by_short[t.short] for t in
+            (names.FORK_RATE, names.JOINT_STATES, names.TYRE_FORCE)))
         self._states = 0
+        self._write_torque = self._write[self.topic_by_short[names.STEER_TORQUE.short]]
+        self._torques = 0
         self.next_diagnostics_ns = 0
         self.next_flush_ns = int(FLUSH_EVERY_S * 1e9)
         #: why the recording stopped during the run (None while it goes on)
@@ -100,12 +103,19 @@ class LockstepRecording:
         if self.failure is not None:
             return
         self._states += 1
-        seq = self._states
-        w_rate, w_joint, w_tyre = self._state_writers
         try:
-            w_rate(stamp_ns, fork_rate, stamp_ns, seq)
-            w_joint(stamp_ns, joint_states, stamp_ns, seq)
-            w_tyre(stamp_ns, tyre_force, stamp_ns, seq)
+            self._write_state(stamp_ns, (fork_rate, joint_states, tyre_force), stamp_ns,
+                              self._states)
+        except OSError as exc:
+            self._fail(exc)
+
+    def torque(self, stamp_ns: int, data: bytes) -> None:
+        """One steer_torque as it arrived, at the simulated time of the state it answers."""
+        if self.failure is not None:
+            return
+        self._torques += 1
+        try:
+            self._write_torque(stamp_ns, data, stamp_ns, self._torques)
         except OSError as exc:
             self._fail(exc)
 

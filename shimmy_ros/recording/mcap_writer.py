@@ -120,6 +120,36 @@ class McapWriter:
         if len(chunk) > self.chunk_size:
             self._close_chunk()
 
+    def add_messages(self, channel_ids: tuple, log_time: int, datas: tuple, publish_time: int,
+                     sequence: int = 0) -> None:
+        """
+        Append one message on each of ``channel_ids`` (``datas`` in the same order), one time.
+
+        The plant's state (fork_rate, joint_states, tyre_force): one call for three records.
+        """
+        chunk = self._chunk
+        index = self._chunk_index
+        pack = _MESSAGE_HEADER.pack
+        for channel_id, data in zip(channel_ids, datas):
+            entries = index.get(channel_id)
+            if entries is None:
+                entries = index[channel_id] = []
+            entries.append((log_time, len(chunk)))
+            chunk += pack(Opcode.MESSAGE, _MESSAGE_FIXED + len(data), channel_id, sequence,
+                          log_time, publish_time)
+            chunk += data
+            self.counts[channel_id] += 1
+        if self._chunk_messages:
+            if log_time < self._chunk_start:
+                self._chunk_start = log_time
+            if log_time > self._chunk_end:
+                self._chunk_end = log_time
+        else:
+            self._chunk_start = self._chunk_end = log_time
+        self._chunk_messages += len(channel_ids)
+        if len(chunk) > self.chunk_size:
+            self._close_chunk()
+
     def _close_chunk(self) -> None:
         """Write the open chunk and its message indexes (nothing if it holds no message)."""
         if not self._chunk_messages:
