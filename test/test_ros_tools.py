@@ -249,3 +249,22 @@ def test_shimmy_param_says_what_ros2_param_says(ws):
             assert ours == real, call
     finally:
         launch.stop()
+
+
+ROS2_RUN_TEST = """
+def test_a_controller_started_by_ros2_run(shimmy_rig):
+    shimmy_rig.start_process(['ros2', 'run', 'shimmy_ros', 'controller', '--ros-args',
+                              '-p', 'lambda:=573.9', '-p', 'use_sim_time:=true'])
+    run = shimmy_rig.run(4.0)
+    run.assert_answered()
+    run.assert_growth(lam=573.9)
+    assert run.segments[0].parameters['lambda'] == 573.9   # read from the running node
+"""
+
+
+def test_the_pytest_fixture_takes_a_controller_by_ros2_run(ws, tmp_path):
+    (tmp_path / 'test_ros2_run.py').write_text(ROS2_RUN_TEST)
+    r = subprocess.run([sys.executable, '-m', 'pytest', '-q', '-p', 'no:cacheprovider',
+                        'test_ros2_run.py'], cwd=tmp_path, env=ws['env'], capture_output=True,
+                       text=True, timeout=300)
+    assert r.returncode == 0 and '1 passed' in r.stdout, r.stdout[-3000:] + r.stderr[-2000:]
