@@ -19,10 +19,9 @@ from setuptools import find_packages, setup
 
 package_name = 'shimmy_ros'
 
-# The ROS executables (`ros2 run shimmy_ros NAME`) and the umbrella command `shimmy`.
-EXECUTABLES = {name: f'nodes.{name}' for name in ('plant', 'controller', 'rig', 'recorder')}
-EXECUTABLES['foxglove'] = 'nodes.foxglove_bridge'   # name: module
-EXECUTABLES['replay'] = 'cli.replay'   # FILE [--rate R] ... as well as --ros-args
+# The ROS executables (`ros2 run shimmy_ros NAME`; their modules: cli/main.py's COMMANDS)
+# and the umbrella command `shimmy`.
+EXECUTABLES = ('plant', 'controller', 'rig', 'recorder', 'foxglove', 'replay')
 
 setup(
     name=package_name,
@@ -63,9 +62,10 @@ setup(
     license='Apache-2.0',
     tests_require=['pytest'],
     entry_points={
-        'console_scripts': [f'{name} = {package_name}.{module}:main'
-                            for name, module in EXECUTABLES.items()]
-        + [f'shimmy = {package_name}.cli.main:main'],
+        # each ends its process without Python's teardown once its work is done
+        # (nodes.spin.exit_program: 0.3 s of Fast DDS destructors at every exit)
+        'console_scripts': [f'{name} = {package_name}.cli.main:{name}' for name in EXECUTABLES]
+        + [f'shimmy = {package_name}.cli.main:program'],
         # the shimmy_rig fixture, for users' controller tests (no conftest.py needed)
         'pytest11': [f'shimmy_rig = {package_name}.testing.plugin'],
     },

@@ -24,8 +24,9 @@ Benchmark of issue 19's three speeds, each beside a bare baseline measured in th
 2. the ``shimmy_rig`` fixture's 5 s run with a Python controller in the same process (the
    test's ``call`` time from pytest's JUnit report, and the whole pytest command);
    baseline: 5000 bare round trips;
-3. ``shimmy analyze response --duration 20`` beyond its start-up (the 20 s command's wall
-   time less a 0.01 s one's); baseline: a bare loop of 20,000 ``Simulator`` steps.
+3. ``shimmy analyze response --duration 20`` beyond its start-up: the command's ``main`` timed
+   in a process that has imported it (and run it once, 0.1 s); baseline: a bare loop of
+   20,000 ``Simulator`` steps.
 
 The machine is shared and noisy: each figure is the median of ``--repeat`` runs, and the
 ratios to the baselines are what hold. Nothing is asserted.
@@ -68,6 +69,16 @@ while not pa.get_subscription_count():
 t = time.perf_counter(); pa.publish(payload)
 while n[0] < N:
     ex.spin_once(timeout_sec=0.1)
+print(f'RESULT {time.perf_counter() - t:.6f}')
+"""
+
+RESPONSE = r"""
+import contextlib, io, time
+from shimmy_ros.cli import analyze
+with contextlib.redirect_stdout(io.StringIO()):
+    analyze.main(['response', '--duration', '0.1'])
+    t = time.perf_counter()
+    analyze.main(['response', '--duration', '20'])
 print(f'RESULT {time.perf_counter() - t:.6f}')
 """
 
@@ -155,7 +166,7 @@ def main() -> None:
             rows['fix_total'].append(total)
             rows['rt5'].append(result(BARE_ROUND_TRIPS, '5000'))
             shimmy = [PY, '-m', 'shimmy_ros.cli.main', 'analyze', 'response']
-            rows['resp'].append(wall(shimmy + ['--duration', '20']))
+            rows['resp'].append(result(RESPONSE))
             rows['resp0'].append(wall(shimmy + ['--duration', '0.01']))
             rows['sim'].append(result(BARE_SIMULATOR))
             print(f'  run {i + 1}/{a.repeat} done', flush=True)
@@ -167,10 +178,10 @@ def main() -> None:
     print(f'shimmy_rig fixture, 5 s run, in-process controller: {m["fix_call"]:.2f} s '
           f'(whole pytest command {m["fix_total"]:.2f} s)   [target < 1.5 s]   '
           f'5000 bare round trips {m["rt5"]:.2f} s')
-    beyond = m['resp'] - m['resp0']
+    beyond = m['resp']
     print(f'analyze response --duration 20 beyond start-up: {beyond:.3f} s = '
-          f'{20 / beyond:.0f}x real time   [target >= 100x]   start-up {m["resp0"]:.2f} s; '
-          f'bare Simulator loop of 20,000 steps {m["sim"]:.3f} s')
+          f'{20 / beyond:.0f}x real time   [target >= 100x]   start-up (a 0.01 s command) '
+          f'{m["resp0"]:.2f} s; bare Simulator loop of 20,000 steps {m["sim"]:.3f} s')
 
 
 if __name__ == '__main__':

@@ -74,5 +74,30 @@ def main(argv=None) -> int:
         return 0
 
 
+def program() -> None:
+    """Run the shimmy command as the program of this process (quick exit for ROS executables)."""
+    argv = sys.argv[1:]
+    rc = main(argv)
+    if argv and argv[0] in COMMANDS and argv[0] not in TOOLS:
+        from shimmy_ros.nodes.spin import exit_program
+        exit_program(rc)
+    sys.exit(rc)
+
+
+def _executable(name: str):
+    """Return the console script of the ROS executable ``name`` (``ros2 run shimmy_ros NAME``)."""
+    def run() -> None:
+        from shimmy_ros.nodes.spin import exit_program
+        module_name, _, func = COMMANDS[name][0].partition(':')
+        entry = getattr(importlib.import_module(module_name), func or 'main')
+        exit_program(entry())   # as a console script calls it: main() reads sys.argv
+    run.__name__ = name
+    return run
+
+
+plant, controller, rig, recorder, foxglove, replay = (
+    _executable(n) for n in ('plant', 'controller', 'rig', 'recorder', 'foxglove', 'replay'))
+
+
 if __name__ == '__main__':
-    sys.exit(main())
+    program()

@@ -30,7 +30,6 @@ live.
 from __future__ import annotations
 
 import math
-import sys
 
 from rclpy.node import Node
 from shimmy_ros import names
@@ -86,4 +85,5 @@ def main(args=None) -> int:
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    from shimmy_ros.nodes.spin import exit_program
+    exit_program(main())

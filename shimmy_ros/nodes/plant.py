@@ -41,7 +41,6 @@ from __future__ import annotations
 import collections
 import math
 from pathlib import Path
-import sys
 import time
 from typing import Optional
 
@@ -539,4 +538,5 @@ def main(args=None) -> int:
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    from shimmy_ros.nodes.spin import exit_program
+    exit_program(main())

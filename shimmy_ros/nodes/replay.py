@@ -306,4 +306,5 @@ def main(args=None) -> int:
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    from shimmy_ros.nodes.spin import exit_program
+    exit_program(main())

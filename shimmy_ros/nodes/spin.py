@@ -37,6 +37,29 @@ from rclpy.task import Future
 UNTIL_PERIOD_S = 0.01
 
 
+def exit_program(rc) -> None:
+    """
+    End this process with exit code ``rc`` once its work is done, skipping Python's teardown.
+
+    For the executables, after ``run_nodes`` has returned: files are closed, children waited
+    for, rclpy shut down. What is left is the interpreter's finalisation, where Fast DDS's
+    static destructors join a thread that sleeps in 100 ms periods: 0.3 s at every exit
+    (measured on a 20 s lockstep rig: 1.9 s from command to exit, 1.5 s without it). Python's
+    and C's buffered output is flushed first, so no line is lost.
+    """
+    import ctypes
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+    try:
+        ctypes.CDLL(None).fflush(None)   # the C stdio buffers (rcutils' log lines)
+    except (OSError, AttributeError):
+        pass
+    os._exit(rc if isinstance(rc, int) else (0 if rc is None else 1))
+
+
 def split_ros_args(argv: list) -> tuple[list, list]:
     """(arguments before ``--ros-args``, ``--ros-args`` and what follows it)."""
     if '--ros-args' not in argv:

@@ -377,7 +377,12 @@ def simulate(p: ShimmyParams, duration: float, dt: float = 1e-3, delta0: float =
     step = sim.integrator.step
     dyn = [sim.full[i] for i in comps]
     rows, torques = [dyn], [0.0]
-    for _ in range(n):
+    if lam == 0.0:   # no damper: T = 0 throughout (the law's value, without calling it)
+        for _ in range(n):
+            dyn = step(dyn, 0.0)
+            rows.append(dyn)
+        torques = [0.0] * (n + 1)
+    for _ in range(n if lam != 0.0 else 0):
         T = damping_torque(dyn[rate], lam, torque_limit)
         dyn = step(dyn, T)
         rows.append(dyn)
