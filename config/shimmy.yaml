@@ -42,14 +42,14 @@
 /recorder:
   ros__parameters:
     output: ''  # MCAP file to write; '' = runs/shimmy_<date>_<time>.mcap; never overwritten
-    topics: ['joint_states', 'fork_rate', 'tyre_force', 'steer_torque', '/parameter_events', '/rosout', '/diagnostics']  # Topics to record (relative names resolve in the recorder namespace)
+    topics: ['joint_states', 'fork_rate', 'tyre_force', 'steer_torque', '/parameter_events', '/rosout', '/diagnostics', 'robot_description']  # Topics to record (relative names resolve in the recorder namespace)
     realtime_priority: 10  # SCHED_FIFO priority of the recorder process (0 = the normal scheduler): below the loop's (plant and controller, 50), above every normal process, so a busy machine does not starve its DDS receive thread; needs root, CAP_SYS_NICE or an rtprio limit, else a warning
     flush_period: 0.5  # Close the chunk and flush to disk at least this often (data at risk on a crash) [s]
 /foxglove:
   ros__parameters:
     host: '127.0.0.1'  # Address the Foxglove WebSocket server listens on; anything but loopback serves other machines (a warning says so)
     port: 8765  # TCP port of the Foxglove WebSocket server (0 = any free port, said in the log)
-    topics: ['joint_states', 'fork_rate', 'tyre_force', 'steer_torque', 'fork_angle', 'king_pin_displacement', '/parameter_events', '/rosout', '/diagnostics']  # Topics to forward, one channel each (relative names resolve in the bridge namespace)
+    topics: ['joint_states', 'fork_rate', 'tyre_force', 'steer_torque', 'fork_angle', 'king_pin_displacement', '/parameter_events', '/rosout', '/diagnostics', 'robot_description']  # Topics to forward, one channel each (relative names resolve in the bridge namespace)
     max_rate_hz: 0.0  # Forward at most this many messages a second per channel (for slow links); 0 = every message [Hz]
     nodes: ['plant', 'controller']  # Nodes whose parameters the Parameters panel lists and sets
     services: ['plant/reset']  # ROS services offered to the Service Call panel

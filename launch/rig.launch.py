@@ -22,13 +22,14 @@ installed config/shimmy.yaml).
     ros2 launch shimmy_ros rig.launch.py lambda:=573.9 k:=30000 output:=run.mcap
     ros2 launch shimmy_ros rig.launch.py namespace:=rig2     # a second rig beside the first
     ros2 launch shimmy_ros rig.launch.py foxglove:=true      # and watch it in Foxglove
+    ros2 launch shimmy_ros rig.launch.py rviz:=true          # and in RViz (where installed)
     ros2 launch shimmy_ros rig.launch.py --show-args
 """
 import os
 
-from ament_index_python.packages import get_package_share_directory
+from ament_index_python.packages import get_package_share_directory, PackageNotFoundError
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.actions import DeclareLaunchArgument, LogInfo, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 from shimmy_ros import params as table
@@ -69,11 +70,40 @@ def _nodes(context):
         actions.append(Node(package='shimmy_ros', executable='recorder', name='recorder',
                             namespace=ns, parameters=files + [overrides('recorder')],
                             output='screen', emulate_tty=True))
+    if _value(get('rviz')):
+        actions += _rviz(ns)
     if _value(get('foxglove')):
         actions.append(Node(package='shimmy_ros', executable='foxglove', name='foxglove',
                             namespace=ns, parameters=files + [{'port': _value(get('port'))}],
                             output='screen', emulate_tty=True))
     return actions
+
+
+def _installed(package: str) -> bool:
+    try:
+        get_package_share_directory(package)
+        return True
+    except PackageNotFoundError:
+        return False
+
+
+def _rviz(ns: str) -> list:
+    """robot_state_publisher (the URDF, joint_states -> /tf) and RViz, where both are installed."""
+    missing = [p for p in ('robot_state_publisher', 'rviz2') if not _installed(p)]
+    if missing:
+        return [LogInfo(msg=f'rviz:=true: {" and ".join(missing)} not installed here (a full ROS '
+                            'install has them): the rig runs without RViz; Foxglove shows it '
+                            'in 3D too (foxglove:=true)')]
+    share = get_package_share_directory('shimmy_ros')
+    with open(os.path.join(share, 'urdf', 'shimmy_rig.urdf')) as fh:
+        urdf = fh.read()
+    # the plant publishes /robot_description itself: robot_state_publisher's goes elsewhere
+    return [Node(package='robot_state_publisher', executable='robot_state_publisher',
+                 namespace=ns, parameters=[{'robot_description': urdf}],
+                 remappings=[('robot_description', 'robot_state_publisher/robot_description')],
+                 output='screen'),
+            Node(package='rviz2', executable='rviz2', namespace=ns, output='screen',
+                 arguments=['-d', os.path.join(share, 'config', 'rviz', 'shimmy.rviz')])]
 
 
 def generate_launch_description():
@@ -90,6 +120,9 @@ def generate_launch_description():
                               description='Start the Foxglove bridge (shimmy foxglove) too'),
         DeclareLaunchArgument('port', default_value='8765',
                               description='TCP port of the Foxglove bridge'),
+        DeclareLaunchArgument('rviz', default_value='false',
+                              description='Start robot_state_publisher and RViz with the '
+                                          "rig's URDF (where they are installed)"),
     ]
     for r in ARGS:
         args.append(DeclareLaunchArgument(

@@ -45,6 +45,18 @@ LATERAL_JOINT = 'king_pin_lateral'
 STEER_JOINT = 'fork_steer'
 #: the joints of ``joint_states``, in the order the plant sends them
 JOINTS = (LATERAL_JOINT, STEER_JOINT)
+#: fixed: the wheel (its contact point) ``e`` behind the king pin on the fork
+WHEEL_JOINT = 'wheel_mount'
+
+# -------------------------------------------------------------------------------- links
+#: the frames of the rig's URDF (shimmy_ros.description), from the fixed one outwards
+BASE_LINK = 'base'           #: fixed: the rail the carriage slides on (x forward, z up)
+CARRIAGE_LINK = 'carriage'   #: slides on king_pin_lateral; its origin is the king pin
+FORK_LINK = 'fork'           #: swings on fork_steer; x points forward along the fork
+WHEEL_LINK = 'wheel'         #: at the tyre's contact point, e behind the king pin
+LINKS = (BASE_LINK, CARRIAGE_LINK, FORK_LINK, WHEEL_LINK)
+#: (joint, parent, child) of the two joints joint_states carries
+JOINT_FRAMES = ((LATERAL_JOINT, BASE_LINK, CARRIAGE_LINK), (STEER_JOINT, CARRIAGE_LINK, FORK_LINK))
 
 
 # -------------------------------------------------------------------------------- topics
@@ -54,7 +66,8 @@ class Topic:
     type: str  # noqa: A003 - the message type 'pkg/msg/Type', as rosbag2 names it
     #: its QoS class (nodes/qos.py): 'control' (best effort, newest only), 'monitor'
     #: (reliable, deep), 'default' (ROS's own), 'clock' (as rclpy's TimeSource takes it),
-    #: 'events' (as rclpy publishes parameter events)
+    #: 'events' (as rclpy publishes parameter events), 'description' (latched, as
+    #: robot_state_publisher publishes robot_description)
     qos: str
     unit: str          #: of its value, for the README ('' for a structure)
     description: str
@@ -88,12 +101,17 @@ CLOCK = Topic('/clock', 'rosgraph_msgs/msg/Clock', 'clock', '',
               'plant → every node with `use_sim_time`')
 PARAMETER_EVENTS = Topic('/parameter_events', 'rcl_interfaces/msg/ParameterEvent', 'events',
                          '', 'every parameter change of every node', 'every node →')
+ROBOT_DESCRIPTION = Topic(
+    'robot_description', 'std_msgs/msg/String', 'description', '',
+    "the rig's URDF (shimmy_ros.description), from the plant's geometry, as "
+    'robot_state_publisher publishes it (transient local: late subscribers get it)',
+    'plant → robot_state_publisher, RViz, Foxglove')
 ROSOUT = Topic('/rosout', 'rcl_interfaces/msg/Log', 'default', '', 'log messages',
                'every node →')
 
 #: every topic of the rig, the plant's and controller's first
 TOPICS = (JOINT_STATES, KING_PIN_DISPLACEMENT, FORK_ANGLE, FORK_RATE, TYRE_FORCE, STEER_TORQUE,
-          DIAGNOSTICS, CLOCK, PARAMETER_EVENTS, ROSOUT)
+          ROBOT_DESCRIPTION, DIAGNOSTICS, CLOCK, PARAMETER_EVENTS, ROSOUT)
 #: by the last part of the name
 BY_SHORT = {t.short: t for t in TOPICS}
 #: what the recorder records by default: the plant's and controller's topics, then the
@@ -102,7 +120,7 @@ BY_SHORT = {t.short: t for t in TOPICS}
 #: extra topic costs the plant and the recorder ~25 us a step; add them to ``topics`` to
 #: have them (the plant sends them only while someone subscribes)
 RECORDED = (JOINT_STATES, FORK_RATE, TYRE_FORCE, STEER_TORQUE, PARAMETER_EVENTS, ROSOUT,
-            DIAGNOSTICS)
+            DIAGNOSTICS, ROBOT_DESCRIPTION)
 #: what the Foxglove bridge forwards by default: the recorded ones and the two readouts
 FORWARDED = RECORDED[:4] + (FORK_ANGLE, KING_PIN_DISPLACEMENT) + RECORDED[4:]
 #: topics every node publishes on: their publishers' sequence numbers interleave

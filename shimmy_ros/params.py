@@ -402,7 +402,8 @@ def launch_xml_text() -> str:
 
 #: words for the QoS classes of names.Topic, in the README's topic table
 QOS_WORDS = {'control': 'control', 'monitor': 'monitor', 'default': 'default',
-             'clock': 'best effort, keep last 1', 'events': 'reliable, keep last 1000'}
+             'clock': 'best effort, keep last 1', 'events': 'reliable, keep last 1000',
+             'description': 'reliable, transient local, keep last 1'}
 
 
 def topics_table() -> str:
@@ -417,7 +418,14 @@ def topics_table() -> str:
 
 #: what ``write`` regenerates: (path in a checkout, text, the README line it follows or None
 #: for a whole file)
+def default_urdf_text() -> str:
+    """Return urdf/shimmy_rig.urdf: the rig's URDF for the table's default geometry."""
+    from shimmy_ros.description import urdf_text
+    return urdf_text(model_params({}))
+
+
 GENERATED = (('config/shimmy.yaml', yaml_text, None),
+             ('urdf/shimmy_rig.urdf', default_urdf_text, None),
              ('launch/rig.launch.xml', launch_xml_text, None),
              ('README.md', markdown_table, '<!-- parameters table: generated -->'),
              ('README.md', topics_table, '<!-- topics table: generated -->'))

@@ -169,7 +169,9 @@ async function run() {
         }
         for (const topic of step.topics.filter((t) => channels.has(t))) {
           const ch = channels.get(topic);
-          const reader = new MessageReader(parse(ch.schema, { ros2: true }));
+          const reader = ch.encoding === 'json'   // Foxglove's own schemas (the 3D panel's)
+            ? { readMessage: (bytes) => JSON.parse(Buffer.from(bytes).toString()) }
+            : new MessageReader(parse(ch.schema, { ros2: true }));
           readers.set(client.subscribe(ch.id), { topic, reader });
         }
         break;

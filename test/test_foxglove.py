@@ -339,8 +339,14 @@ def test_shipped_layout_shows_the_rig_topics_parameters_and_diagnostics():
             leaves(node['second'])
     assert sorted(leaves(layout['layout'])) == sorted(panels)   # every panel placed, once
     kinds = {k.split('!')[0] for k in panels}
-    assert kinds == {'Plot', 'Parameters', 'DiagnosticSummary', 'CallService'}
+    assert kinds == {'Plot', 'Parameters', 'DiagnosticSummary', 'CallService', '3D'}
+    view = next(c for k, c in panels.items() if k.startswith('3D!'))
+    urdf = next(layer for layer in view['layers'].values()
+                if layer['layerId'] == 'foxglove.Urdf')
+    assert urdf['sourceType'] == 'topic' and urdf['topic'] == '/robot_description'
+    assert view['followTf'] == 'base' and view['topics']['/shimmy/scene']['visible']
     forwarded = {'/' + t.lstrip('/') for t in params.BY_NODE[('foxglove', 'topics')].default}
+    assert '/robot_description' in forwarded
     types = {'/fork_angle': 'std_msgs/msg/Float64',
              '/king_pin_displacement': 'std_msgs/msg/Float64',
              '/steer_torque': 'std_msgs/msg/Float64',
@@ -469,3 +475,92 @@ def test_replay_foxglove_of_a_missing_or_empty_file_is_one_line_and_exit_2(tmp_p
         assert r.returncode == 2 and 'Traceback' not in r.stderr, r.stderr
         assert len(r.stderr.splitlines()) == 1 and str(path) in r.stderr, r.stderr
         assert words in r.stderr, r.stderr
+
+
+def _compose(transforms, child):
+    """Return the pose (4x4) of ``child`` in ``base`` from foxglove.FrameTransforms entries."""
+    by_child = {t['child_frame_id']: t for t in transforms}
+    pose = np.eye(4)
+    while child in by_child:
+        t = by_child[child]
+        q, p = t['rotation'], t['translation']
+        yaw = 2 * np.arctan2(q['z'], q['w'])
+        m = np.eye(4)
+        m[:2, :2] = [[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]]
+        m[:3, 3] = [p['x'], p['y'], p['z']]
+        pose = m @ pose
+        child = t['parent_frame_id']
+    return pose
+
+
+def test_the_3d_panel_gets_the_urdf_and_transforms_equal_to_its_kinematics(
+        node_modules, rig_and_bridge):
+    """Transforms, URDF and scene from a real client: the wheel where the URDF puts it."""
+    import io
+
+    from shimmy_ros.physics.geometry import contact_point
+    import yourdfpy
+    _, _, url = rig_and_bridge
+    client = Client(node_modules, url, [
+        {'op': 'subscribe', 'topics': ['/joint_states', '/tf', '/shimmy/scene',
+                                       '/robot_description']},
+        {'op': 'sleep', 's': 3.0}])
+    client.wait()
+    msgs = client.of('message')
+    states = {int(e['t']): e['msg'] for e in msgs if e['topic'] == '/joint_states'}
+    tfs = [e for e in msgs if e['topic'] == '/tf']
+    scenes = [e for e in msgs if e['topic'] == '/shimmy/scene']
+    urdf = [e['msg']['data'] for e in msgs if e['topic'] == '/robot_description']
+    assert len(urdf) == 1 and len(tfs) > 1000 and len(scenes) > 30
+    robot = yourdfpy.URDF.load(io.StringIO(urdf[0]))
+    compared = 0
+    for e in tfs[::50]:
+        state = states.get(int(e['t']))
+        if state is None:
+            continue
+        y, delta = state['position']
+        robot.update_cfg({'king_pin_lateral': y, 'fork_steer': delta})
+        wheel = _compose(e['msg']['transforms'], 'wheel')
+        assert np.allclose(wheel, robot.get_transform('wheel', 'base'), atol=1e-9)
+        assert np.allclose(wheel[:2, 3], contact_point(y, delta, 1.0), atol=1e-9)
+        compared += 1
+    assert compared > 10
+    scene = next(e for e in reversed(scenes) if int(e['t']) in states)
+    arrow, trace = scene['msg']['entities']
+    pos = arrow['arrows'][0]['pose']['position']
+    state = states[int(scene['t'])]
+    assert np.allclose([pos['x'], pos['y']], contact_point(*state['position'], 1.0), atol=1e-9)
+    assert len(trace['lines'][0]['points']) > 100
+
+
+def test_replay_sends_the_urdf_and_the_transforms_of_the_recorded_states(node_modules, rig_file):
+    """Replay to Foxglove: /robot_description from the file, /tf from its states."""
+    from shimmy_ros.physics.geometry import contact_point
+    recording, _ = rig_file
+    recorded = {m.log_time: m for m in read_messages(recording) if m.topic == '/joint_states'}
+    server = shimmy('replay', str(recording), '--foxglove', '--port', '0')
+    try:
+        port = server.wait_for(r'on ws://127\.0\.0\.1:(\d+) with playback').group(1)
+        client = run_client(node_modules, f'ws://127.0.0.1:{port}', [
+            {'op': 'subscribe', 'topics': ['/robot_description', '/tf', '/shimmy/scene']},
+            {'op': 'sleep', 's': 0.3},   # the URDF, latched, came before the states: seek
+            {'op': 'playback', 'command': 'play', 'speed': 1.0, 'seek': str(min(recorded)),
+             'id': 'go'},
+            {'op': 'sleep', 's': 1.0}])
+    finally:
+        out = server.stop()
+    assert 'Traceback' not in out, out
+    urdf = client.messages('/robot_description')
+    assert urdf and '<robot name="shimmy_rig">' in urdf[0]['msg']['data']
+    tfs = client.messages('/tf')
+    assert len(tfs) > 300 and client.messages('/shimmy/scene')
+    for e in tfs[::40]:
+        state = recorded[int(e['t'])]   # stamped at the state's log time
+        y, delta = _positions(state.data)
+        wheel = _compose(e['msg']['transforms'], 'wheel')
+        assert np.allclose(wheel[:2, 3], contact_point(y, delta, 1.0), atol=1e-9)
+
+
+def _positions(data):
+    from shimmy_ros.recording.cdr import joint_state
+    return tuple(joint_state(data)[2][:2])

@@ -15,8 +15,8 @@
 """
 The house rules of the package, read from its source: layers, public names, short functions.
 
-Layers: ``physics`` < ``names``, ``params``, ``plots`` < ``recording``, ``study`` < ``nodes`` <
-``cli``, ``testing``;
+Layers: ``physics`` < ``names``, ``params``, ``plots``, ``description`` < ``recording``,
+``study``, ``animation`` < ``nodes`` < ``cli``, ``testing``;
 a module imports only from its own layer and those below. Below ``nodes`` nothing imports
 ROS. No module imports another module's ``_private`` name. No function is over 60 lines.
 """
@@ -24,7 +24,8 @@ import ast
 from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parents[1] / 'shimmy_ros'
-LAYER = {'physics': 1, 'names': 2, 'params': 2, 'plots': 2, 'recording': 3, 'study': 3,
+LAYER = {'physics': 1, 'names': 2, 'params': 2, 'plots': 2, 'description': 2, 'recording': 3,
+         'study': 3, 'animation': 3,
          'nodes': 4, 'cli': 5, 'testing': 5}
 ROS = ('rclpy', 'rcl_interfaces', 'std_msgs', 'sensor_msgs', 'std_srvs', 'diagnostic_msgs',
        'rosgraph_msgs', 'builtin_interfaces')

@@ -268,3 +268,36 @@ def test_the_pytest_fixture_takes_a_controller_by_ros2_run(ws, tmp_path):
                         'test_ros2_run.py'], cwd=tmp_path, env=ws['env'], capture_output=True,
                        text=True, timeout=300)
     assert r.returncode == 0 and '1 passed' in r.stdout, r.stdout[-3000:] + r.stderr[-2000:]
+
+
+def _installed(ws, package):
+    r = ros2(ws, 'pkg', 'prefix', package)
+    return r.returncode == 0
+
+
+def test_ros2_launch_rviz_true_without_rviz_says_so_and_the_rig_runs(ws):
+    if _installed(ws, 'rviz2') and _installed(ws, 'robot_state_publisher'):
+        pytest.skip('RViz is installed here: test_ros2_launch_rviz_true_shows_the_rig runs it')
+    launch = start(ws, 'launch', 'shimmy_ros', 'rig.launch.py', 'record:=false', 'rviz:=true')
+    try:
+        for node in ('/plant', '/controller'):
+            assert wait_for_node(ws, node), launch.stop()
+    finally:
+        log = launch.stop()
+    assert launch.returncode == 0 and 'Traceback' not in log, log
+    assert 'rviz:=true:' in log and 'not installed here' in log, log
+    assert (ws['share'] / 'urdf' / 'shimmy_rig.urdf').exists()
+    assert (ws['share'] / 'config' / 'rviz' / 'shimmy.rviz').exists()
+
+
+def test_ros2_launch_rviz_true_shows_the_rig(ws):
+    if not (_installed(ws, 'rviz2') and _installed(ws, 'robot_state_publisher')):
+        pytest.skip('RViz (rviz2) and robot_state_publisher are not installed here (a full ROS '
+                    '2 Jazzy install has them): nothing to show the rig in')
+    launch = start(ws, 'launch', 'shimmy_ros', 'rig.launch.py', 'record:=false', 'rviz:=true')
+    try:
+        assert wait_for_node(ws, '/robot_state_publisher'), launch.stop()
+        r = ros2(ws, 'topic', 'echo', '--once', '/tf', timeout=30)
+        assert 'fork' in r.stdout and 'carriage' in r.stdout, r.stdout + r.stderr
+    finally:
+        launch.stop()

@@ -30,7 +30,10 @@ foxglove:=true``. A Foxglove WebSocket server (the Foxglove SDK's, in-process) w
 - the Services capability: ``/plant/reset`` (``services``) for the Service Call panel;
 - the Time capability: the server's time is the rig's simulated time (the stamp of the
   last ``joint_states``), and every message is logged at that time, so plots line up
-  with the recording (in lockstep too, where stamps count from 0).
+  with the recording (in lockstep too, where stamps count from 0);
+- the 3D panel (:mod:`shimmy_ros.recording.foxglove_scene`): ``/tf`` (the joints' transforms
+  from every ``joint_states``), ``/shimmy/scene`` (the side-force arrow and the contact
+  point's trace) and the URDF on ``/robot_description`` (latched: each new client gets it).
 
 The server's own per-client backlog drops the oldest data for a client that does not read;
 the rig and the other clients go on. Malformed client input is refused by the server
@@ -46,6 +49,7 @@ from __future__ import annotations
 import sys
 import threading
 import time
+from typing import Optional
 
 import foxglove
 from foxglove import Channel, Schema
@@ -57,6 +61,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
+from rclpy.qos import DurabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
 from shimmy_ros import names
 from shimmy_ros.nodes.capture import Capture
@@ -64,6 +69,7 @@ from shimmy_ros.nodes.qos import RECORDED
 from shimmy_ros.nodes.ros_params import declare_from_table
 from shimmy_ros.nodes.topics import discover, import_message_type, resolve, type_name_of
 from shimmy_ros.recording.cdr import header_stamp_ns
+from shimmy_ros.recording.foxglove_scene import GEOMETRY, SceneChannels
 from shimmy_ros.recording.msgdefs import (DefinitionNotFound, full_text, service_texts,
                                           starts_with_header)
 
@@ -177,6 +183,9 @@ class _Forwarded:
         self.sub = None       #: the raw ROS subscription, while someone watches
         self.count = 0        #: messages logged to the server
         self.dropped = 0      #: messages left out by max_rate_hz
+        #: transient local (robot_description): the last message, for each new client
+        self.latched = qos.durability == DurabilityPolicy.TRANSIENT_LOCAL
+        self.last = None
 
 
 class TopicForwarder:
@@ -192,6 +201,9 @@ class TopicForwarder:
         self.server = None                   #: set by start(), once the server runs
         self.capture = None                  #: likewise: nothing is taken before there is a server
         self.time_topic = node.resolve_topic_name(names.JOINT_STATES.name)
+        self.tyre_topic = node.resolve_topic_name(names.TYRE_FORCE.name)
+        #: the 3D part (FoxgloveBridge sets it): fed the states and the side force
+        self.scene: Optional[SceneChannels] = None
         self.forwarded: dict[str, _Forwarded] = {}
         self.by_channel: dict[int, _Forwarded] = {}
         self._lock = threading.Lock()
@@ -222,13 +234,30 @@ class TopicForwarder:
         if topic == self.time_topic:
             fwd.sub = self.capture.subscribe(topic, msg_type, qos)
 
+    def hold(self, topic: str, holder: str, on: bool) -> None:
+        """Take ``topic`` in ROS for ``holder`` (a part of the bridge), as a client would."""
+        with self._lock:
+            fwd = self.forwarded.get(topic)
+        if fwd is not None:
+            self._follow(fwd, holder, on)
+
     def watch(self, channel_id: int, client_id: int, watching: bool) -> None:
         """(server thread) A client subscribed to (or left) a channel: ROS follows."""
+        if self.scene is not None and self.scene.watch(channel_id, client_id, watching):
+            return
         with self._lock:
             fwd = self.by_channel.get(channel_id)
-            if fwd is None:
-                return
-            (fwd.clients.add if watching else fwd.clients.discard)(client_id)
+        if fwd is not None:
+            self._follow(fwd, client_id, watching)
+
+    def _follow(self, fwd: _Forwarded, who, watching: bool) -> None:
+        with self._lock:
+            new = watching and who not in fwd.clients
+            (fwd.clients.add if watching else fwd.clients.discard)(who)
+            if new and fwd.last is not None:   # latched: a new client gets the last one
+                # (from a thread, so the server's subscribe callback returns at once)
+                threading.Thread(target=fwd.channel.log, args=(fwd.last[0],),
+                                 kwargs={'log_time': fwd.last[1]}, daemon=True).start()
             if fwd.topic == self.time_topic:
                 return
             if fwd.clients and fwd.sub is None:
@@ -245,10 +274,17 @@ class TopicForwarder:
         log_time = self._log_time(fwd, data, info['source_timestamp'])
         now = time.monotonic()
         self.clock.broadcast(self.server, now)
+        if self.scene is not None:
+            if topic == self.time_topic:
+                self.scene.on_state(log_time, data)
+            elif topic == self.tyre_topic:
+                self.scene.on_tyre_force(data)
         if not fwd.channel.has_sinks() or self._over_rate(fwd, now):
             return
         fwd.channel.log(data, log_time=log_time)
         fwd.count += 1
+        if fwd.latched:
+            fwd.last = (data, log_time)
 
     def _log_time(self, fwd: _Forwarded, data: bytes, source_ns: int) -> int:
         """Return a message's own stamp (the time topic's moves the clock), else its step's."""
@@ -470,7 +506,10 @@ class FoxgloveBridge(Node):
         self.fx_context = foxglove.Context()    # a server of its own (two bridges, one process)
         self.clock = SimClock()
         self.topics = TopicForwarder(self, self.clock, self.fx_context, v)
+        self.topics.scene = SceneChannels(self.fx_context, lambda on: self.topics.hold(
+            self.topics.tyre_topic, 'scene', on))
         self.parameters = PanelParameters(self, v['nodes'])
+        self._asking = False
         self.offer = ServiceOffer(self, v['services'])
         self.server = self._start_server(v['host'], v['port'])
         self.topics.start(self.server)
@@ -480,7 +519,7 @@ class FoxgloveBridge(Node):
         for topic, msg_type, qos in ready:
             self.topics.forward(topic, msg_type, qos)
         self.create_subscription(import_message_type(names.PARAMETER_EVENTS.type),
-                                 names.PARAMETER_EVENTS.name, self.parameters.on_event,
+                                 names.PARAMETER_EVENTS.name, self._on_parameter_event,
                                  RECORDED[names.PARAMETER_EVENTS.qos])
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(0.5, self._on_discovery_timer, clock=steady)
@@ -509,6 +548,37 @@ class FoxgloveBridge(Node):
         for topic, msg_type, qos in discover(self, self.pending, 'forward'):
             self.topics.forward(topic, msg_type, qos)
         self.offer.offer_new()
+        self._ask_geometry()
+
+    def _ask_geometry(self) -> None:
+        """Ask the plant once for the scene's e and v (changes come by /parameter_events)."""
+        scene = self.topics.scene
+        client = self.parameters.targets.get(self.resolve_node(names.PLANT))
+        if scene.geometry_known or self._asking or client is None or \
+                not client.services_are_ready():
+            return
+        self._asking = True
+        keys = list(GEOMETRY)
+
+        def got(future) -> None:
+            self._asking = False
+            try:
+                values = [parameter_value_to_python(v) for v in future.result().values]
+            except Exception:  # noqa: BLE001 - asked again at the next timer
+                return
+            scene.on_plant_parameters(dict(zip(keys, values)))
+        client.get_parameters(keys).add_done_callback(got)
+
+    def resolve_node(self, name: str) -> str:
+        ns = self.get_namespace().rstrip('/')
+        return name if name.startswith('/') else f'{ns}/{name}'
+
+    def _on_parameter_event(self, msg) -> None:
+        self.parameters.on_event(msg)
+        if msg.node == self.resolve_node(names.PLANT):
+            self.topics.scene.on_plant_parameters(
+                {p.name: parameter_value_to_python(p.value) for p in
+                 list(msg.new_parameters) + list(msg.changed_parameters)})
 
     def summary(self) -> str:
         return self.topics.summary()

@@ -23,8 +23,10 @@ Topics (relative names, so namespaces and remapping work):
   publishes  ``joint_states`` (sensor_msgs/JointState), ``fork_rate`` [rad/s], ``tyre_force``
              [N] (std_msgs/Float64), and while subscribed ``king_pin_displacement`` [m] and
              ``fork_angle`` [rad] (readouts of the joint_states positions),
-             ``/diagnostics`` (timing, answered/missed, latency) at 1 Hz, and off real time
-             ``/clock`` (rosgraph_msgs/Clock, the simulated time)
+             ``/diagnostics`` (timing, answered/missed, latency) at 1 Hz, off real time
+             ``/clock`` (rosgraph_msgs/Clock, the simulated time), and ``robot_description``
+             (std_msgs/String, transient local: the URDF of :mod:`shimmy_ros.description`
+             for its geometry, again when e, f, m or Izz change)
   subscribes ``steer_torque`` (std_msgs/Float64, N m)
 Service ``~/reset`` (std_srvs/Trigger): back to (y0, delta0) at rest, the run goes on.
 
@@ -55,6 +57,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from shimmy_ros import names
 from shimmy_ros import params as table
+from shimmy_ros.description import urdf_text
 from shimmy_ros.nodes import wire
 from shimmy_ros.nodes.graph import warn_of_same_name
 from shimmy_ros.nodes.qos import PUBLISHED
@@ -67,13 +70,15 @@ from shimmy_ros.physics.model import Simulator
 from shimmy_ros.recording import cdr
 from shimmy_ros.recording.lockstep import LockstepRecording, RUN_KEYS
 from shimmy_ros.recording.run import parameter_event
-from std_msgs.msg import Float64
+from std_msgs.msg import Float64, String
 from std_srvs.srv import Trigger
 
 #: wall-clock period of the timer when steps have no slots (real_time_factor 0) [s]
 FREE_RUN_TICK = 1e-3
 #: simulated time between two /clock messages off real time [s]
 CLOCK_PERIOD = 0.01
+#: the parameters the URDF is made from: a change republishes robot_description
+GEOMETRY = ('e', 'f', 'm', 'Izz')
 #: states between two checks of who listens to the monitor topics (a check costs a third of a
 #: publish with no subscriber): a new subscriber gets its first state within this many
 LISTENERS_EVERY = 50
@@ -95,6 +100,7 @@ class PlantNode(Node):
         self._make_topics()
         self._make_counters()
         self._make_timers(autostart)
+        self.publish_robot_description()
         warn_of_same_name(self)
         self._log_start()
 
@@ -125,6 +131,7 @@ class PlantNode(Node):
         self.pub_fork_rate = publisher(self, names.FORK_RATE)
         self.pub_tyre_force = publisher(self, names.TYRE_FORCE)
         self.pub_diagnostics = publisher(self, names.DIAGNOSTICS)
+        self.pub_robot_description = publisher(self, names.ROBOT_DESCRIPTION)
         self.pub_clock = publisher(self, names.CLOCK) if self.lockstep else None
         # raw: the torque is read from its 12 bytes (a Float64 object costs more than the step),
         # and a lockstep recording stores the bytes as they came
@@ -196,6 +203,8 @@ class PlantNode(Node):
         self.values.update(changed)
         if any(k in model.NAMES for k in changed):
             self.sim.set_params(table.model_params(self.values))  # state carries over
+        if any(k in GEOMETRY for k in changed):
+            self.publish_robot_description()
         if 'delta0' in changed or 'y0' in changed:
             self.sim.delta0, self.sim.y0 = self.values['delta0'], self.values['y0']
         if 'max_catchup_steps' in changed:
@@ -257,7 +266,8 @@ class PlantNode(Node):
         control = offered_qos(PUBLISHED['control'])
         topics = {pub.topic_name: (names.BY_SHORT[pub.topic_name.rsplit('/', 1)[-1]].type,
                                    [offered_qos(pub.qos_profile)])
-                  for pub in (self.pub_joint_states, self.pub_fork_rate, self.pub_tyre_force)}
+                  for pub in (self.pub_joint_states, self.pub_fork_rate, self.pub_tyre_force,
+                              self.pub_robot_description)}
         topics[self.sub_steer_torque.topic_name] = (names.STEER_TORQUE.type, [control])
         for topic in (names.PARAMETER_EVENTS, names.DIAGNOSTICS):
             profile = PUBLISHED[topic.qos]   # 'default': a depth, as rclpy takes it
@@ -269,7 +279,16 @@ class PlantNode(Node):
             self.recording.snapshot(node, values, self.stamp_ns())
         self.sub_parameter_events = subscription(self, names.PARAMETER_EVENTS,
                                                  self._on_parameter_event, raw=True)
+        self.publish_robot_description()   # in the file from its start
         return self.recording
+
+    def publish_robot_description(self) -> None:
+        """Publish the URDF for the geometry in force (and record it, when recording)."""
+        msg = String(data=urdf_text(self.sim.p))
+        self.pub_robot_description.publish(msg)
+        if self.recording is not None:
+            self.recording.message(names.ROBOT_DESCRIPTION.short, self.stamp_ns(),
+                                   cdr.string(msg.data))
 
     def _on_parameter_event(self, data: bytes) -> None:
         if self.recording is None:

@@ -58,11 +58,17 @@ CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                        reliability=ReliabilityPolicy.BEST_EFFORT,
                        durability=DurabilityPolicy.VOLATILE)
 
+#: /robot_description as robot_state_publisher publishes it: reliable, transient local (a
+#: subscriber that comes later still gets the one message), keep last 1
+DESCRIPTION_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                             reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
 #: the profile each QoS class of names.Topic is published with ('default': ROS's own, depth 10)
 PUBLISHED = {'control': CONTROL_QOS, 'monitor': MONITOR_QOS, 'default': 10, 'clock': CLOCK_QOS,
-             'events': qos_profile_parameter_events}
+             'events': qos_profile_parameter_events, 'description': DESCRIPTION_QOS}
 #: the profile a recorder subscribes to each class with: it matches the publisher's
 #: reliability (a reliable reader does not match a best-effort writer) and keeps 1 s of it
 RECORDED = {'control': RECORD_QOS_BEST_EFFORT, 'monitor': RECORD_QOS_RELIABLE,
             'default': RECORD_QOS_RELIABLE, 'clock': RECORD_QOS_BEST_EFFORT,
-            'events': RECORD_QOS_RELIABLE}
+            'events': RECORD_QOS_RELIABLE, 'description': DESCRIPTION_QOS}

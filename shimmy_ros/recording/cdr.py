@@ -129,6 +129,13 @@ class _Packer:
         return ENCAPSULATION + bytes(self.body)
 
 
+def string(text: str) -> bytes:
+    """std_msgs/String {data: text}: deterministic bytes (zero padding)."""
+    out = _Packer()
+    out.string(text)
+    return out.payload()
+
+
 def diagnostic_array(stamp_ns: int, statuses) -> bytes:
     """
     diagnostic_msgs/DiagnosticArray with an empty frame_id; deterministic bytes.

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import bisect
 import fnmatch
+import json
 import math
 import threading
 import time
@@ -38,7 +39,9 @@ import foxglove
 from foxglove import Channel, Schema
 from foxglove.websocket import (Capability, PlaybackCommand, PlaybackState, PlaybackStatus,
                                 ServerListener)
+from shimmy_ros import names
 from shimmy_ros.recording.bag import BagContents, read_messages, UnusableFile
+from shimmy_ros.recording.foxglove_scene import SceneChannels
 
 MIN_SPEED, MAX_SPEED = 0.01, 100.0
 TIME_PERIOD_S = 1 / 60      #: the server's time is sent this often while playing [s]
@@ -106,6 +109,15 @@ class RecordingSource:
         self.speed = 1.0
         self.status = PlaybackStatus.Paused
         self._anchor = (time.monotonic(), self.current)   # (wall s, log ns) of the last change
+
+    def plant_geometry(self) -> dict:
+        """Return the plant's recorded e and v (its shimmy_parameters snapshot), else {}."""
+        for md in self.contents.metadata:
+            if md.name == 'shimmy_parameters' and md.metadata.get('node', '').endswith(
+                    '/' + names.PLANT):
+                values = json.loads(md.metadata.get('values', '{}'))
+                return {k: values[k] for k in ('e', 'v') if k in values}
+        return {}
 
     @property
     def time_range(self) -> tuple:
@@ -182,6 +194,10 @@ class PlaybackListener(ServerListener):
     def __init__(self, playback: 'Playback'):
         self.playback = playback
 
+    def on_subscribe(self, client, channel) -> None:
+        """Send a latched topic (the URDF) again to a client that subscribes to it."""
+        self.playback.resend_latched(channel.topic)
+
     def on_playback_control_request(self, request) -> PlaybackState:
         return self.playback.request(request)
 
@@ -193,7 +209,13 @@ class Playback:
         self.source = source
         self.context = foxglove.Context()
         self.channels = source.channels(self.context)
+        #: the 3D panel's /tf and /shimmy/scene, made from the played joint_states
+        self.scene = SceneChannels(self.context, lambda on: None)
+        self.scene.on_plant_parameters(source.plant_geometry())
         self.sent = 0
+        #: robot_description: the last one sent (at first the file's first), for each new client
+        self.latched = {topic: (data, t) for t, topic, data in reversed(source.rows)
+                        if topic.rsplit('/', 1)[-1] == names.ROBOT_DESCRIPTION.short}
         self._cond = threading.Condition()
         self._stop = False
         self.server = None
@@ -226,6 +248,13 @@ class Playback:
             if channel is not None:
                 channel.log(data, log_time=log_time)
                 self.sent += 1
+                short = topic.rsplit('/', 1)[-1]
+                if short == names.JOINT_STATES.short:
+                    self.scene.on_state(log_time, data)
+                elif short == names.TYRE_FORCE.short:
+                    self.scene.on_tyre_force(data)
+                elif short == names.ROBOT_DESCRIPTION.short:
+                    self.latched[topic] = (data, log_time)
             now = time.monotonic()
             if now - last_time_sent >= TIME_PERIOD_S:
                 last_time_sent = now
@@ -247,6 +276,14 @@ class Playback:
                         return source.take_next()
                     self._cond.wait(min(wait, 0.1))   # a request may change the plan
             return None
+
+    def resend_latched(self, topic: str) -> None:
+        """Log the latched message of ``topic`` again (from a thread: the callback returns)."""
+        last = self.latched.get(topic)
+        channel = self.channels.get(topic)
+        if last is not None and channel is not None:
+            threading.Thread(target=channel.log, args=(last[0],), kwargs={'log_time': last[1]},
+                             daemon=True).start()
 
     def stop(self) -> None:
         with self._cond:
