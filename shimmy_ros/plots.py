@@ -21,7 +21,7 @@ import numpy as np
 from shimmy_ros import params as table
 
 
-def _pyplot():
+def pyplot():
     try:
         import matplotlib
     except ImportError as exc:  # pragma: no cover - depends on the install
@@ -33,7 +33,7 @@ def _pyplot():
 
 def plot_run(run, segs, path) -> None:
     """Two panels, y and delta against time, with the segments of the report marked."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, (ax_y, ax_d) = plt.subplots(2, 1, sharex=True, figsize=(10, 6), constrained_layout=True)
     ax_y.plot(run.t, run.y, color='tab:red', lw=0.9)
     ax_d.plot(run.t, run.delta, color='tab:blue', lw=0.9)
@@ -80,7 +80,7 @@ def _label(name: str) -> str:
 
 
 def plot_eig(rows, path, subtitle) -> None:
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 5), constrained_layout=True)
     re = [r['re'] for r in rows]
     im = [r['im'] for r in rows]
@@ -103,7 +103,7 @@ def plot_eig(rows, path, subtitle) -> None:
 def plot_sweep(param, values, ev, crossings, path) -> None:
     """Root-locus scatter coloured by the parameter (seed Figs. 7, 11, 12)."""
     import numpy as np
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(8, 5.5), constrained_layout=True)
     colour = np.repeat(values, ev.shape[1])
     z = ev.ravel()
@@ -127,7 +127,7 @@ def plot_sweep(param, values, ev, crossings, path) -> None:
 
 
 def plot_critical(param, grid, growth, crossings, path) -> None:
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(8, 4.5), constrained_layout=True)
     ax.plot(grid, growth, color='tab:blue')
     ax.axhline(0, color='k', lw=0.8)
@@ -149,7 +149,7 @@ def plot_nyquist(p, m, path) -> None:
     """Nyquist of T -> delta_dot with the critical point and the crossing (Figs. 16-17)."""
     import numpy as np
     from shimmy_ros.physics.stability import open_loop_response
-    plt = _pyplot()
+    plt = pyplot()
     w = np.unique(np.concatenate([np.geomspace(1e-2, 1e4, 20000),
                                   np.linspace(0.5, 2, 4001) * m.omega_crossover]))
     G = open_loop_response(p, w)
@@ -182,7 +182,7 @@ def plot_nyquist(p, m, path) -> None:
 def plot_chart(xn, xv, yn, yv, growth, boundary, path) -> None:
     from matplotlib.colors import TwoSlopeNorm
     import numpy as np
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(8, 6), constrained_layout=True)
     lim = max(abs(float(np.min(growth))), abs(float(np.max(growth))), 1e-9)
     norm = TwoSlopeNorm(vmin=-lim, vcenter=0.0, vmax=lim)
@@ -202,7 +202,7 @@ def plot_chart(xn, xv, yn, yv, growth, boundary, path) -> None:
 
 def plot_response(t, x, p, lam, path) -> None:
     """Draw the seed's two panels: king-pin displacement y and fork angle delta (Figs. 8-19)."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, (ax_y, ax_d) = plt.subplots(2, 1, sharex=True, figsize=(9, 6), constrained_layout=True)
     label = f'k = {p.k:g} N/m, v = {p.v:g} m/s, $\\sigma$ = {p.sigma:g} m, $\\lambda$ = {lam:g}'
     ax_y.plot(t, x[:, 0], color='tab:red', label=label)
@@ -221,7 +221,7 @@ def plot_response(t, x, p, lam, path) -> None:
 
 def plot_identification(fits, path) -> None:
     """Measured and fitted delta(t) and y(t), and their residuals, for each fitted stretch."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, axes = plt.subplots(4, 1, sharex=True, figsize=(10, 9), constrained_layout=True)
     ax_d, ax_rd, ax_y, ax_ry = axes
     for i, f in enumerate(fits):
@@ -255,7 +255,7 @@ def plot_bifurcation(d, path, subtitle: str) -> None:
     The straight run (amplitude 0) solid where stable and dashed where not; Hopf points and
     folds of cycles marked.
     """
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(8, 5), constrained_layout=True)
     v, g = d.values, d.growth
     for stable, style in ((True, '-'), (False, '--')):
@@ -295,7 +295,7 @@ def plot_bifurcation(d, path, subtitle: str) -> None:
 
 def plot_basin(m, path, subtitle: str) -> None:
     """Draw the basin map: each run's final amplitude, the shimmy and linear boundaries."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(8, 6), constrained_layout=True)
     amp = np.where(np.isfinite(m.amplitude), m.amplitude, np.nan)
     mesh = ax.pcolormesh(m.x, m.y, amp, shading='auto', cmap='magma')
@@ -325,7 +325,7 @@ def _axis_label(name: str) -> str:
 
 def plot_study_line(name, x, amplitude, shimmy, growth, path, subtitle: str) -> None:
     """Draw a 1-D study: each run's final amplitude against the parameter, shimmy marked."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(8, 4.5), constrained_layout=True)
     amp = np.where(np.isfinite(amplitude), amplitude, np.nan)
     ax.plot(x, amp, color='0.5', lw=1)
@@ -346,7 +346,7 @@ def plot_study_line(name, x, amplitude, shimmy, growth, path, subtitle: str) -> 
 
 def plot_study_samples(cols: dict, names: list, pair, path, subtitle: str) -> None:
     """Draw a random study: histograms of each varied parameter by outcome, the top pair."""
-    plt = _pyplot()
+    plt = pyplot()
     panels = len(names) + 2
     ncol = min(3, panels)
     nrow = -(-panels // ncol)

@@ -33,8 +33,8 @@ import sys
 import numpy as np
 from shimmy_ros import params as table
 from shimmy_ros.cli import analyze_nonlinear as nonlinear
-from shimmy_ros.cli.options import (add_engine_options, by_rows, check_values, help_text,
-                                    parse_range, Parser, unit, UsageError)
+from shimmy_ros.cli.options import (add_animation_options, add_engine_options, animate, by_rows,
+                                    check_values, help_text, parse_range, Parser, unit, UsageError)
 from shimmy_ros.physics import parameters as model
 from shimmy_ros.physics import stability as st
 from shimmy_ros.physics.model import DELTA, shimmy_eigenvalue, ShimmyParams, simulate
@@ -114,6 +114,7 @@ def _linear_commands(sub, common) -> None:
         default = table.BY_NODE[('plant', name)].default
         p.add_argument(f'--{name}', type=float, default=default, help=help_text(name, default))
     p.add_argument('--dt', type=float, default=1e-3, help='fixed step [s] (default 0.001)')
+    add_animation_options(p)
     p = sub.add_parser('tune', parents=[common], help='lambda for a multiple of the critical '
                        'gain, or for a damping ratio of the shimmy mode')
     g = p.add_mutually_exclusive_group(required=True)
@@ -289,6 +290,14 @@ def cmd_response(a, p):
     if a.plot:
         from shimmy_ros.plots import plot_response
         plot_response(t, x, p, a.lam, a.plot)
+    if a.animate:
+        from shimmy_ros.animation import Motion
+        try:
+            said = animate(a, Motion(t, x[:, 0], x[:, DELTA], x[:, 4], p.e, p.f, p.v),
+                           f'lambda = {a.lam:g}')
+        except (ValueError, OSError) as exc:
+            raise UsageError(f'--animate: {exc}') from None
+        print(said, file=sys.stderr)
     measured = None if mode is None else {'growth': mode.growth, 'omega': mode.omega,
                                           'period_s': mode.period, 'fit_until_s': t_fit}
     predicted = {'re': pred.real, 'im': pred.imag, 'period_s': 2 * math.pi / pred.imag}

@@ -95,3 +95,41 @@ def by_rows(a, compute, y: np.ndarray) -> list:
         return out
     finally:
         engine.close()
+
+
+def add_animation_options(ap) -> None:
+    """--animate FILE.gif|.mp4 and what it takes: --from, --to, --speed, --fps."""
+    ap.add_argument('--animate', metavar='FILE.gif', help='an animation of the run: the rig '
+                    'from above beside delta(t) (.gif; .mp4 where ffmpeg is installed)')
+    ap.add_argument('--from', dest='t_from', type=float, default=0.0, metavar='S',
+                    help='animate from this time [s of the run]')
+    ap.add_argument('--to', dest='t_to', type=float, default=float('inf'), metavar='S',
+                    help='animate up to this time [s]')
+    ap.add_argument('--speed', type=float, default=1.0,
+                    help='simulated seconds per second of animation (0.25: slow motion)')
+    ap.add_argument('--fps', type=float, default=20.0, help='frames per second (default 20)')
+    ap.add_argument('--scale', type=float, default=1.0, help='draw y and delta this many times '
+                    'larger: a swing of 0.03 rad is hard to see (default 1)')
+
+
+def animate(a, motion, title: str) -> str:
+    """Write ``--animate`` of ``motion``; the line that says so ('' and a raise: ValueError)."""
+    from shimmy_ros.animation import write_animation
+    problem = animation_problem(a)
+    if problem:
+        raise ValueError(problem)
+    motion.scale = a.scale
+    frames = write_animation(a.animate, motion, a.t_from, a.t_to, a.speed, a.fps, title=title)
+    return (f'animation written to {a.animate}: {frames} frames at {a.fps:g} fps '
+            f'({frames / a.fps:.1f} s)')
+
+
+def animation_problem(a) -> str:
+    """Say what is wrong with the animation options ('' if nothing)."""
+    if not a.speed > 0:
+        return f'--speed must be above 0, got {a.speed:g}'
+    if not 0 < a.scale <= 100:
+        return f'--scale must be in (0, 100], got {a.scale:g}'
+    if not 1 <= a.fps <= 60:
+        return f'--fps must be in [1, 60], got {a.fps:g}'
+    return ''

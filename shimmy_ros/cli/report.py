@@ -13,7 +13,7 @@
 # limitations under the License.
 
 """
-``shimmy report FILE.mcap [--json] [--plot FILE.png]`` and ``shimmy info FILE.mcap``.
+``shimmy report FILE.mcap [--json] [--plot FILE.png] [--animate FILE.gif]``, ``shimmy info``.
 
 The report (:mod:`shimmy_ros.recording.report`) splits a recorded run at every parameter
 change and compares each piece with the model; info is what ``ros2 bag info`` tells. Exit 0;
@@ -26,6 +26,7 @@ import argparse
 import json
 import sys
 
+from shimmy_ros.cli.options import add_animation_options, animate
 from shimmy_ros.recording.bag import bag_info, info_text, UnusableFile
 from shimmy_ros.recording.report import (assumed_text, lost_text, recorded_loop_lines, report_dict,
                                          segments, table_text)
@@ -70,6 +71,7 @@ def main(argv=None) -> int:
     ap.add_argument('--plot', metavar='FILE.png', help='draw y and delta with the segments')
     ap.add_argument('--channel', type=int, metavar='ID',
                     help='the MCAP channel of the states, where several carry joint_states')
+    add_animation_options(ap)
     a = ap.parse_args(argv)
     try:
         run = load_run(a.file, channel=a.channel)
@@ -90,7 +92,28 @@ def main(argv=None) -> int:
         plot_run(run, segs, a.plot)
         if not a.json:
             print(f'plot written to {a.plot}')
+    if a.animate:
+        if not animate_recording(a, run):
+            return 2
     return 1 if damaged else 0
+
+
+def animate_recording(a, run) -> bool:
+    """Write --animate for a recorded run (its geometry from the recorded parameters)."""
+    from shimmy_ros import params as table
+    from shimmy_ros.animation import Motion
+    from shimmy_ros.recording.run import params_at, side_force_at_states
+    plant = {k: v for (n, k), v in params_at(run.initial, run.changes, 0).items()
+             if n == 'plant'}
+    p = table.model_params(plant)
+    motion = Motion(run.t, run.y, run.delta, side_force_at_states(a.file, run), p.e, p.f, p.v)
+    try:
+        said = animate(a, motion, str(a.file).rsplit('/', 1)[-1])
+    except (ValueError, OSError) as exc:
+        print(f'shimmy report: --animate: {exc}', file=sys.stderr)
+        return False
+    print(said, file=sys.stderr if a.json else sys.stdout)
+    return True
 
 
 def print_report(path, run, segs) -> None:

@@ -32,7 +32,8 @@ from pathlib import Path
 import sys
 import time
 
-from shimmy_ros.cli.options import add_engine_options, Parser, UsageError
+from shimmy_ros.cli.options import (add_animation_options, add_engine_options, animate, Parser,
+                                    UsageError)
 from shimmy_ros.study import spec as studyspec
 from shimmy_ros.study.driver import Interrupted, run_study
 from shimmy_ros.study.engines import make_engine
@@ -72,6 +73,9 @@ def _parser() -> Parser:
                    'histograms and the most sensitive pair (random study)')
     p.add_argument('--json', action='store_true', help='the summary as JSON')
     p.add_argument('--no-progress', action='store_true', help='no progress bar')
+    p.add_argument('--run', type=int, metavar='N', help='with --animate: simulate run N of the '
+                   'study alone (the table\'s "run") and animate it, instead of the study')
+    add_animation_options(p)
     return p
 
 
@@ -135,14 +139,28 @@ def main(argv=None) -> int:
         if a.resume and not a.out:
             raise StudyError('--resume needs --out: the table whose study to finish')
         out = Path(a.out) if a.out else _default_out()
+        if a.animate or a.run is not None:
+            return _animate_run(a, spec)
         engine = make_engine(a.workers, a.scheduler, a.processes)
-    except (UsageError, StudyError) as exc:
+    except (UsageError, StudyError, ValueError, OSError) as exc:
         print(f'shimmy study: {exc}', file=sys.stderr)
         return 2
     try:
         return _run(a, spec, out, engine)
     finally:
         engine.close()
+
+
+def _animate_run(a, spec) -> int:
+    """--run N --animate FILE: one run of the study, simulated alone and animated."""
+    from shimmy_ros.animation import Motion
+    from shimmy_ros.study.runner import one_run
+    if a.run is None or not a.animate:
+        raise UsageError('--run N and --animate FILE.gif go together: they animate run N')
+    t, x, p, lam, limit = one_run(spec, a.run)
+    motion = Motion(t, x[:, 0], x[:, 2], x[:, 4], p.e, p.f, p.v)
+    print(animate(a, motion, f'run {a.run}: lambda = {lam:g}, torque_limit = {limit:g}'))
+    return 0
 
 
 def _run(a, spec, out: Path, engine) -> int:

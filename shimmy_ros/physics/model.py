@@ -362,15 +362,21 @@ def _affine_map(n: int):
 
 
 def simulate(p: ShimmyParams, duration: float, dt: float = 1e-3, delta0: float = 0.01,
-             y0: float = 0.0, lam: float = 0.0, torque_limit: float = math.inf):
+             y0: float = 0.0, lam: float = 0.0, torque_limit: float = math.inf,
+             delta_dot0: float = 0.0):
     """
     Offline nonlinear simulation with T = -lam delta_dot (saturated), as fast as possible.
 
     The plant's own :class:`Simulator` and its integrator, stepped on the dynamic state as
     plain floats (what :meth:`Simulator.step` does, less its full state a step: the full
-    states are built once at the end, as arrays). Returns (t [s], states (N, 5)).
+    states are built once at the end, as arrays). ``delta_dot0`` [rad/s]: a kick with a
+    rate as well (the studies' kick). Returns (t [s], states (N, 5)).
     """
     sim = Simulator(p, dt=dt, delta0=delta0, y0=y0)
+    if delta_dot0:
+        start = sim.state
+        start[DELTA_DOT] = delta_dot0
+        sim.state = to_full(to_dynamic(start, p.tyre_model), 0.0, p)
     n = int(round(duration / dt))
     comps = DYNAMIC_STATES[p.tyre_model]
     rate = comps.index(DELTA_DOT)

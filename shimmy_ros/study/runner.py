@@ -23,9 +23,9 @@ from __future__ import annotations
 
 import numpy as np
 from shimmy_ros.physics import batch
-from shimmy_ros.physics.model import shimmy_eigenvalue, ShimmyParams
+from shimmy_ros.physics.model import shimmy_eigenvalue, ShimmyParams, simulate
 from shimmy_ros.physics.parameters import NUMERIC
-from shimmy_ros.study.spec import StudySpec
+from shimmy_ros.study.spec import StudyError, StudySpec
 
 #: the figures of each run, after its inputs, with their units
 FIGURES = {
@@ -46,6 +46,23 @@ def model_of(spec: StudySpec, given: dict) -> ShimmyParams:
     size = len(next(iter(given.values()))) if given else 1
     per_run = {n: v for n, v in given.items() if n in NUMERIC}
     return batch.params_batch(p, per_run, size) if per_run else p
+
+
+def one_run(spec: StudySpec, index: int) -> tuple:
+    """
+    Simulate run ``index`` of ``spec`` alone, with its whole trajectory (to look at it).
+
+    Returns (t [s], states (N, 5), ShimmyParams, lambda, torque_limit): the plant's
+    :func:`simulate`, which a batch equals (tested).
+    """
+    if not 0 <= index < spec.size:
+        raise StudyError(f'--run {index}: the study has runs 0-{spec.size - 1}')
+    given = {n: float(v[0]) for n, v in spec.inputs(index, index + 1).items()}
+    value = lambda n: given.get(n, spec.value(n))  # noqa: E731
+    p = ShimmyParams(**{n: value(n) for n in NUMERIC}, tyre_model=spec.value('tyre_model'))
+    t, x = simulate(p, spec.duration, spec.dt, delta0=value('delta0'), lam=value('lambda'),
+                    torque_limit=value('torque_limit'), delta_dot0=value('delta_dot0'))
+    return t, x, p, value('lambda'), value('torque_limit')
 
 
 def run_batch(spec: StudySpec, index: int) -> dict:
