@@ -64,6 +64,21 @@ def test_file_size_limit_stops_the_recording_and_the_rig_says_so(tmp_path):
     assert len(load_run(out).t) > 300
 
 
+def test_a_full_file_stops_the_plants_own_lockstep_recording_not_the_process(tmp_path):
+    """In lockstep the plant writes the file: a failed write ends the run with the reason."""
+    out = tmp_path / 'lockstep.mcap'
+    r = subprocess.run(SHIMMY + ['rig', '--ros-args', '-p', 'duration:=30', '-p',
+                                 'real_time_factor:=0.0', '-p', f'output:={out}'],
+                       capture_output=True, text=True, timeout=180,
+                       preexec_fn=_limited(1_500_000))
+    assert r.returncode == 1, r.stdout + r.stderr
+    assert 'recording stopped: File too large (EFBIG)' in r.stdout, r.stdout
+    assert 'Traceback' not in r.stderr, r.stderr
+    kept = int(r.stdout.split('; kept ')[1].split(' messages')[0])
+    assert kept > 10_000                                # flushed every 5 s of simulated time
+    assert bag_info(out)['messages'] >= kept           # and readable up to there
+
+
 @pytest.mark.skipif(os.geteuid() != 0, reason='mounting a tiny tmpfs needs root')
 def test_disk_full_stops_the_recording_and_the_rig_says_so(tmp_path):
     small = tmp_path / 'small'

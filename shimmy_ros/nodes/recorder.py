@@ -29,7 +29,6 @@ later change is in ``/parameter_events``.
 """
 from __future__ import annotations
 
-import errno
 import json
 from pathlib import Path
 import sys
@@ -130,11 +129,7 @@ class RecorderNode(Node):
         ERROR on /diagnostics. The process then ends with exit code 1.
         """
         self.writer.abandon()
-        reason = exc.strerror or str(exc)
-        if exc.errno is not None and exc.errno in errno.errorcode:
-            reason += f' ({errno.errorcode[exc.errno]})'
-        self.failure = (f'recording stopped: {reason} writing {self.path}; '
-                        f'{self.writer.kept_text()}')
+        self.failure = self.writer.stopped_text(exc)
         self.get_logger().error(self.failure)
         print(f'{STOPPED_LINE} {self.failure}', flush=True)
         status = DiagnosticStatus(level=DiagnosticStatus.ERROR,

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 from array import array
 from dataclasses import dataclass, field
+import errno
 import functools
 import os
 from pathlib import Path
@@ -230,6 +231,13 @@ class BagWriter:
             raise OSError(2, 'the file (or its folder) was removed during the run', str(self.path))
         self.flushed_count = self.message_count
         self.flushed_last_ns = self.last_ns
+
+    def stopped_text(self, exc: OSError) -> str:
+        """Say that a failed write stopped the recording: the reason, and what the file kept."""
+        reason = exc.strerror or str(exc)
+        if exc.errno is not None and exc.errno in errno.errorcode:
+            reason += f' ({errno.errorcode[exc.errno]})'
+        return f'recording stopped: {reason} writing {self.path}; {self.kept_text()}'
 
     def kept_text(self) -> str:
         """Say what is safely in the file: messages and span up to the last flush."""

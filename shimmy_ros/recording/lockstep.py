@@ -44,7 +44,6 @@ A failed write (disk full, file size limit) stops the recording, never the run:
 """
 from __future__ import annotations
 
-import errno
 import json
 from pathlib import Path
 
@@ -133,11 +132,7 @@ class LockstepRecording:
     def _fail(self, exc: OSError) -> None:
         """Stop writing after a failed write; keep what is on disk and say why."""
         self.bag.abandon()
-        reason = exc.strerror or str(exc)
-        if exc.errno is not None and exc.errno in errno.errorcode:
-            reason += f' ({errno.errorcode[exc.errno]})'
-        self.failure = (f'recording stopped: {reason} writing {self.path}; '
-                        f'{self.bag.kept_text()}')
+        self.failure = self.bag.stopped_text(exc)
 
     def parameter_event(self, stamp_ns: int, data: bytes) -> None:
         """One /parameter_events message as it reached the plant, restamped to ``stamp_ns``."""

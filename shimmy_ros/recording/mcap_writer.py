@@ -108,15 +108,8 @@ class McapWriter:
         chunk += _MESSAGE_HEADER.pack(Opcode.MESSAGE, _MESSAGE_FIXED + len(data), channel_id,
                                       sequence, log_time, publish_time)
         chunk += data
-        if self._chunk_messages:
-            if log_time < self._chunk_start:
-                self._chunk_start = log_time
-            if log_time > self._chunk_end:
-                self._chunk_end = log_time
-        else:
-            self._chunk_start = self._chunk_end = log_time
-        self._chunk_messages += 1
         self.counts[channel_id] += 1
+        self._note(log_time, 1)
         if len(chunk) > self.chunk_size:
             self._close_chunk()
 
@@ -139,6 +132,12 @@ class McapWriter:
                           log_time, publish_time)
             chunk += data
             self.counts[channel_id] += 1
+        self._note(log_time, len(channel_ids))
+        if len(chunk) > self.chunk_size:
+            self._close_chunk()
+
+    def _note(self, log_time: int, messages: int) -> None:
+        """Count ``messages`` more in the open chunk, at ``log_time`` (its time span grows)."""
         if self._chunk_messages:
             if log_time < self._chunk_start:
                 self._chunk_start = log_time
@@ -146,9 +145,7 @@ class McapWriter:
                 self._chunk_end = log_time
         else:
             self._chunk_start = self._chunk_end = log_time
-        self._chunk_messages += len(channel_ids)
-        if len(chunk) > self.chunk_size:
-            self._close_chunk()
+        self._chunk_messages += messages
 
     def _close_chunk(self) -> None:
         """Write the open chunk and its message indexes (nothing if it holds no message)."""
