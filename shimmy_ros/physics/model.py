@@ -372,11 +372,7 @@ def simulate(p: ShimmyParams, duration: float, dt: float = 1e-3, delta0: float =
     states are built once at the end, as arrays). ``delta_dot0`` [rad/s]: a kick with a
     rate as well (the studies' kick). Returns (t [s], states (N, 5)).
     """
-    sim = Simulator(p, dt=dt, delta0=delta0, y0=y0)
-    if delta_dot0:
-        start = sim.state
-        start[DELTA_DOT] = delta_dot0
-        sim.state = to_full(to_dynamic(start, p.tyre_model), 0.0, p)
+    sim = Simulator(p, dt=dt, delta0=delta0, y0=y0, delta_dot0=delta_dot0)
     n = int(round(duration / dt))
     comps = DYNAMIC_STATES[p.tyre_model]
     rate = comps.index(DELTA_DOT)
@@ -388,11 +384,12 @@ def simulate(p: ShimmyParams, duration: float, dt: float = 1e-3, delta0: float =
             dyn = step(dyn, 0.0)
             rows.append(dyn)
         torques = [0.0] * (n + 1)
-    for _ in range(n if lam != 0.0 else 0):
-        T = damping_torque(dyn[rate], lam, torque_limit)
-        dyn = step(dyn, T)
-        rows.append(dyn)
-        torques.append(T)
+    else:
+        for _ in range(n):
+            T = damping_torque(dyn[rate], lam, torque_limit)
+            dyn = step(dyn, T)
+            rows.append(dyn)
+            torques.append(T)
     return np.arange(n + 1) * sim.dt, full_states(np.array(rows), np.array(torques), p)
 
 
@@ -415,14 +412,13 @@ class Simulator:
     free there).
     """
 
-    def __init__(self, p: ShimmyParams, dt: float, delta0: float = 0.01, y0: float = 0.0):
-        self.p = p
+    def __init__(self, p: ShimmyParams, dt: float, delta0: float = 0.01, y0: float = 0.0,
+                 delta_dot0: float = 0.0):
         self.dt = float(dt)
-        self.integrator = Integrator(p, self.dt)
-        self._relaxed = p.tyre_model in RELAXED_TYRES
-        self._dynamic = DYNAMIC_STATES[p.tyre_model]
+        self._use(p)
         self.delta0 = float(delta0)
         self.y0 = float(y0)
+        self.delta_dot0 = float(delta_dot0)   #: the rate of the start state [rad/s]
         self.steps = 0
         self.torque = 0.0
         self.full: list = []   #: the full state (y, y_dot, delta, delta_dot, Y) as floats
@@ -443,19 +439,23 @@ class Simulator:
         self.full = [float(v) for v in value]
 
     def initial_state(self) -> np.ndarray:
-        full = np.array([self.y0, 0.0, self.delta0, 0.0, 0.0])
+        full = np.array([self.y0, 0.0, self.delta0, self.delta_dot0, 0.0])
         return to_full(to_dynamic(full, self.p.tyre_model), 0.0, self.p)
 
     def reset(self) -> None:
-        """Back to (y0, delta0) at rest; simulated time goes on."""
+        """Back to (y0, delta0) at rest (with delta_dot0, 0 in the plant); time goes on."""
         self.state = self.initial_state()
 
-    def set_params(self, p: ShimmyParams) -> None:
+    def _use(self, p: ShimmyParams) -> None:
+        """Take the parameters ``p``: their integrator and which states are dynamic."""
         self.p = p
         self.integrator = Integrator(p, self.dt)
-        self.state = to_full(to_dynamic(self.state, p.tyre_model), self.torque, p)
         self._relaxed = p.tyre_model in RELAXED_TYRES
         self._dynamic = DYNAMIC_STATES[p.tyre_model]
+
+    def set_params(self, p: ShimmyParams) -> None:
+        self._use(p)
+        self.state = to_full(to_dynamic(self.state, p.tyre_model), self.torque, p)
 
     def step(self, T: float = 0.0) -> list:
         """
