@@ -29,7 +29,6 @@ later change is in ``/parameter_events``.
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
 import sys
 import threading
@@ -182,9 +181,7 @@ class RecorderNode(Node):
         from rclpy.parameter import parameter_value_to_python
         data = {n: parameter_value_to_python(v) for n, v in zip(names, values)}
         with self._write_lock:
-            self.writer.add_metadata('shimmy_parameters', {
-                'node': node, 'time_ns': self.get_clock().now().nanoseconds,
-                'values': json.dumps(data, default=list)})
+            self.writer.add_parameters(node, data, self.get_clock().now().nanoseconds)
 
     def _on_match_timer(self) -> None:
         """

@@ -31,6 +31,7 @@ from array import array
 from dataclasses import dataclass, field
 import errno
 import functools
+import json
 import os
 from pathlib import Path
 import time
@@ -48,6 +49,9 @@ from shimmy_ros.recording.salvage import UnusableFile  # noqa: F401 - for the co
 import yaml
 
 INFINITE_NS = 9223372036854775807
+#: the metadata record of a node's parameters at the start: node (full name), time_ns, values
+#: (JSON); written by the recorder and the lockstep plant, read by the report and the replay
+PARAMETERS_METADATA = 'shimmy_parameters'
 _HISTORY = {0: 'system_default', 1: 'keep_last', 2: 'keep_all', 3: 'unknown'}
 _RELIABILITY = {0: 'system_default', 1: 'reliable', 2: 'best_effort', 3: 'unknown',
                 4: 'best_available'}
@@ -200,6 +204,11 @@ class BagWriter:
         t = self.topics[topic]
         self._writer.add_message(t.channel_id, int(log_time_ns), data, int(publish_time_ns),
                                  int(sequence) & 0xFFFFFFFF)
+
+    def add_parameters(self, node: str, values: dict, time_ns: int) -> None:
+        """Write the parameters of ``node`` (full name) in force at ``time_ns`` [ns]."""
+        self.add_metadata(PARAMETERS_METADATA, {'node': node, 'time_ns': time_ns,
+                                                'values': json.dumps(values, default=list)})
 
     def add_metadata(self, name: str, data: dict) -> None:
         self._writer.add_metadata(name=name, data={k: str(v) for k, v in data.items()})

@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import bisect
 import fnmatch
-import json
 import math
 import threading
 import time
@@ -41,7 +40,8 @@ from foxglove.websocket import (Capability, PlaybackCommand, PlaybackState, Play
                                 ServerListener)
 from shimmy_ros import names
 from shimmy_ros.recording.bag import BagContents, read_messages, UnusableFile
-from shimmy_ros.recording.foxglove_scene import SceneChannels
+from shimmy_ros.recording.foxglove_scene import GEOMETRY, log_soon, SceneChannels
+from shimmy_ros.recording.run import parameter_snapshots
 
 MIN_SPEED, MAX_SPEED = 0.01, 100.0
 TIME_PERIOD_S = 1 / 60      #: the server's time is sent this often while playing [s]
@@ -111,12 +111,10 @@ class RecordingSource:
         self._anchor = (time.monotonic(), self.current)   # (wall s, log ns) of the last change
 
     def plant_geometry(self) -> dict:
-        """Return the plant's recorded e and v (its shimmy_parameters snapshot), else {}."""
-        for md in self.contents.metadata:
-            if md.name == 'shimmy_parameters' and md.metadata.get('node', '').endswith(
-                    '/' + names.PLANT):
-                values = json.loads(md.metadata.get('values', '{}'))
-                return {k: values[k] for k in ('e', 'v') if k in values}
+        """Return the plant's recorded e and v (its parameter snapshot), else {}."""
+        for node, _, values in parameter_snapshots(self.contents.metadata):
+            if node == names.PLANT:
+                return {k: values[k] for k in GEOMETRY if k in values}
         return {}
 
     @property
@@ -282,8 +280,7 @@ class Playback:
         last = self.latched.get(topic)
         channel = self.channels.get(topic)
         if last is not None and channel is not None:
-            threading.Thread(target=channel.log, args=(last[0],), kwargs={'log_time': last[1]},
-                             daemon=True).start()
+            log_soon(channel, *last)
 
     def stop(self) -> None:
         with self._cond:

@@ -28,6 +28,8 @@ through ``/parameter_events``).
 """
 from __future__ import annotations
 
+import threading
+
 from foxglove import Channel, Schema
 from shimmy_ros import names
 from shimmy_ros import params as table
@@ -40,6 +42,16 @@ from shimmy_ros.recording.scene import (ANY_OBJECT, frame_transforms, FRAME_TRAN
 SCENE_HZ = 30.0
 #: the plant's parameters the scene is drawn with
 GEOMETRY = ('e', 'v')
+
+
+def log_soon(channel: Channel, data: bytes, log_time: int) -> None:
+    """
+    Log one message from a thread of its own: a latched one again, for a client that just came.
+
+    From a server callback (a client subscribed) the callback then returns at once.
+    """
+    threading.Thread(target=channel.log, args=(data,), kwargs={'log_time': log_time},
+                     daemon=True).start()
 
 
 def json_channel(topic: str, schema_name: str, context) -> Channel:

@@ -44,7 +44,6 @@ A failed write (disk full, file size limit) stops the recording, never the run:
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 from shimmy_ros import names
@@ -150,8 +149,7 @@ class LockstepRecording:
 
     def snapshot(self, node: str, values: dict, stamp_ns: int = 0) -> None:
         """Write the parameters of ``node`` (its full name) in force at the start."""
-        self._guarded(self.bag.add_metadata, 'shimmy_parameters', {
-            'node': node, 'time_ns': stamp_ns, 'values': json.dumps(values, default=list)})
+        self._guarded(self.bag.add_parameters, node, values, stamp_ns)
 
     def _guarded(self, write, *args) -> None:
         if self.failure is None:
@@ -168,10 +166,6 @@ class LockstepRecording:
 
     def flush(self) -> None:
         self._guarded(self.bag.flush)
-
-    @property
-    def message_count(self) -> int:
-        return self.bag.message_count
 
     def close(self) -> None:
         """Finish the file: the rosbag2 metadata, the summary and indexes (kept on a failure)."""

@@ -37,7 +37,7 @@ from typing import Optional
 import numpy as np
 from shimmy_ros import names
 from shimmy_ros import params as table
-from shimmy_ros.recording.bag import BagContents, read_messages, SequenceGaps
+from shimmy_ros.recording.bag import BagContents, PARAMETERS_METADATA, read_messages, SequenceGaps
 from shimmy_ros.recording.cdr import float64_value, header_stamp_ns, JointStateReader
 from shimmy_ros.recording.salvage import Damage
 
@@ -348,6 +348,13 @@ def loop_values(key_values) -> dict:
     return out
 
 
+def parameter_snapshots(metadata: list) -> list:
+    """Return the recording's parameter snapshots: (node short name, time ns, {name: value})."""
+    return [(md.metadata.get('node', '').rsplit('/', 1)[-1], int(md.metadata.get('time_ns', 0)),
+             json.loads(md.metadata.get('values', '{}')))
+            for md in metadata if md.name == PARAMETERS_METADATA]
+
+
 def _parameter_history(run: RunData, metadata: list, events: list) -> None:
     """
     Fill ``run.initial`` and ``run.changes``.
@@ -356,12 +363,8 @@ def _parameter_history(run: RunData, metadata: list, events: list) -> None:
     snapshot was taken is left to the event that changed it), then the declarations seen in
     /parameter_events; every later set of a loop node's parameter is a change.
     """
-    for md in metadata:
-        if md.name != 'shimmy_parameters':
-            continue
-        node = md.metadata.get('node', '').rsplit('/', 1)[-1]
-        stamp = int(md.metadata.get('time_ns', 0))
-        for k, v in json.loads(md.metadata.get('values', '{}')).items():
+    for node, stamp, values in parameter_snapshots(metadata):
+        for k, v in values.items():
             if not any(e.node == node and k in e.changed and e.stamp_ns < stamp for e in events):
                 run.initial[(node, k)] = v
     for e in sorted(events, key=lambda e: e.stamp_ns):
