@@ -32,6 +32,7 @@ import shutil
 
 import numpy as np
 from shimmy_ros.physics.geometry import centre_of_mass, contact_point, lateral_axis
+from shimmy_ros.physics.model import DELTA, Y_FORCE, Y_POS
 from shimmy_ros.recording.scene import ARROW_M_PER_N, TRACE_S
 
 #: frames per second of the animation file
@@ -50,6 +51,11 @@ class Motion:
     f: float                  #: centre of mass behind the king pin [m]
     v: float                  #: forward speed [m/s], for the trace on the ground
     scale: float = 1.0        #: y and delta drawn this many times larger (small swings)
+
+    @classmethod
+    def of_states(cls, t: np.ndarray, x: np.ndarray, p) -> 'Motion':
+        """Make the Motion of simulated full states ``x`` (N, 5) with the geometry of ``p``."""
+        return cls(t, x[:, Y_POS], x[:, DELTA], x[:, Y_FORCE], p.e, p.f, p.v)
 
 
 def frame_times(motion: Motion, t_from: float, t_to: float, speed: float, fps: float = FPS):

@@ -293,8 +293,7 @@ def cmd_response(a, p):
     if a.animate:
         from shimmy_ros.animation import Motion
         try:
-            said = animate(a, Motion(t, x[:, 0], x[:, DELTA], x[:, 4], p.e, p.f, p.v),
-                           f'lambda = {a.lam:g}')
+            said = animate(a, Motion.of_states(t, x, p), f'lambda = {a.lam:g}')
         except (ValueError, OSError) as exc:
             raise UsageError(f'--animate: {exc}') from None
         print(said, file=sys.stderr)

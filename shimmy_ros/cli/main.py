@@ -63,8 +63,7 @@ def main(argv=None) -> int:
     if name not in COMMANDS:
         sys.stderr.write(f"shimmy: unknown command '{name}'\n" + usage())
         return 2
-    module_name, _, func = COMMANDS[name][0].partition(':')
-    entry = getattr(importlib.import_module(module_name), func or 'main')
+    entry = _entry(name)
     try:
         if name in TOOLS:
             return entry(rest)
@@ -72,6 +71,12 @@ def main(argv=None) -> int:
     except BrokenPipeError:  # `shimmy ... | head`: the reader left, not an error of ours
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
+
+
+def _entry(name: str):
+    """Return the function that runs the command ``name`` (its module's ``main`` by default)."""
+    module_name, _, func = COMMANDS[name][0].partition(':')
+    return getattr(importlib.import_module(module_name), func or 'main')
 
 
 def program() -> None:
@@ -88,9 +93,7 @@ def _executable(name: str):
     """Return the console script of the ROS executable ``name`` (``ros2 run shimmy_ros NAME``)."""
     def run() -> None:
         from shimmy_ros.nodes.spin import exit_program
-        module_name, _, func = COMMANDS[name][0].partition(':')
-        entry = getattr(importlib.import_module(module_name), func or 'main')
-        exit_program(entry())   # as a console script calls it: main() reads sys.argv
+        exit_program(_entry(name)())   # as a console script calls it: main() reads sys.argv
     run.__name__ = name
     return run
 

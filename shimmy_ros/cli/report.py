@@ -26,6 +26,7 @@ import argparse
 import json
 import sys
 
+from shimmy_ros import names
 from shimmy_ros.cli.options import add_animation_options, animate
 from shimmy_ros.recording.bag import bag_info, info_text, UnusableFile
 from shimmy_ros.recording.report import (assumed_text, lost_text, recorded_loop_lines, report_dict,
@@ -104,7 +105,7 @@ def animate_recording(a, run) -> bool:
     from shimmy_ros.animation import Motion
     from shimmy_ros.recording.run import params_at, side_force_at_states
     plant = {k: v for (n, k), v in params_at(run.initial, run.changes, 0).items()
-             if n == 'plant'}
+             if n == names.PLANT}
     p = table.model_params(plant)
     motion = Motion(run.t, run.y, run.delta, side_force_at_states(a.file, run), p.e, p.f, p.v)
     try:

@@ -158,8 +158,8 @@ def _animate_run(a, spec) -> int:
     if a.run is None or not a.animate:
         raise UsageError('--run N and --animate FILE.gif go together: they animate run N')
     t, x, p, lam, limit = one_run(spec, a.run)
-    motion = Motion(t, x[:, 0], x[:, 2], x[:, 4], p.e, p.f, p.v)
-    print(animate(a, motion, f'run {a.run}: lambda = {lam:g}, torque_limit = {limit:g}'))
+    print(animate(a, Motion.of_states(t, x, p),
+                  f'run {a.run}: lambda = {lam:g}, torque_limit = {limit:g}'))
     return 0
 
 

@@ -69,7 +69,7 @@ from shimmy_ros.nodes.qos import RECORDED
 from shimmy_ros.nodes.ros_params import declare_from_table
 from shimmy_ros.nodes.topics import discover, import_message_type, resolve, type_name_of
 from shimmy_ros.recording.cdr import header_stamp_ns
-from shimmy_ros.recording.foxglove_scene import GEOMETRY, SceneChannels
+from shimmy_ros.recording.foxglove_scene import GEOMETRY, log_soon, SceneChannels
 from shimmy_ros.recording.msgdefs import (DefinitionNotFound, full_text, service_texts,
                                           starts_with_header)
 
@@ -77,6 +77,12 @@ from shimmy_ros.recording.msgdefs import (DefinitionNotFound, full_text, service
 ROS_CALL_TIMEOUT_S = 3.0
 #: the server's time is sent at most this often [s of wall time]
 TIME_PERIOD_S = 0.02
+
+
+def node_in_namespace(node: Node, name: str) -> str:
+    """Return the full name of the node ``name`` (relative: in ``node``'s namespace)."""
+    ns = node.get_namespace().rstrip('/')
+    return name if name.startswith('/') else f'{ns}/{name}'
 
 
 def wait_future(future, timeout: float = ROS_CALL_TIMEOUT_S):
@@ -255,9 +261,7 @@ class TopicForwarder:
             new = watching and who not in fwd.clients
             (fwd.clients.add if watching else fwd.clients.discard)(who)
             if new and fwd.last is not None:   # latched: a new client gets the last one
-                # (from a thread, so the server's subscribe callback returns at once)
-                threading.Thread(target=fwd.channel.log, args=(fwd.last[0],),
-                                 kwargs={'log_time': fwd.last[1]}, daemon=True).start()
+                log_soon(fwd.channel, *fwd.last)
             if fwd.topic == self.time_topic:
                 return
             if fwd.clients and fwd.sub is None:
@@ -389,10 +393,9 @@ class PanelParameters:
     def __init__(self, node: Node, node_names):
         self.node = node
         self.server = None                   #: set once the server runs
-        ns = node.get_namespace().rstrip('/')
         self.targets = {}                    #: full node name -> AsyncParameterClient
         for name in node_names:
-            full = name if name.startswith('/') else f'{ns}/{name}'
+            full = node_in_namespace(node, name)
             self.targets[full] = AsyncParameterClient(node, full)
 
     def _split(self, full_names) -> dict:
@@ -553,7 +556,7 @@ class FoxgloveBridge(Node):
     def _ask_geometry(self) -> None:
         """Ask the plant once for the scene's e and v (changes come by /parameter_events)."""
         scene = self.topics.scene
-        client = self.parameters.targets.get(self.resolve_node(names.PLANT))
+        client = self.parameters.targets.get(node_in_namespace(self, names.PLANT))
         if scene.geometry_known or self._asking or client is None or \
                 not client.services_are_ready():
             return
@@ -569,13 +572,9 @@ class FoxgloveBridge(Node):
             scene.on_plant_parameters(dict(zip(keys, values)))
         client.get_parameters(keys).add_done_callback(got)
 
-    def resolve_node(self, name: str) -> str:
-        ns = self.get_namespace().rstrip('/')
-        return name if name.startswith('/') else f'{ns}/{name}'
-
     def _on_parameter_event(self, msg) -> None:
         self.parameters.on_event(msg)
-        if msg.node == self.resolve_node(names.PLANT):
+        if msg.node == node_in_namespace(self, names.PLANT):
             self.topics.scene.on_plant_parameters(
                 {p.name: parameter_value_to_python(p.value) for p in
                  list(msg.new_parameters) + list(msg.changed_parameters)})

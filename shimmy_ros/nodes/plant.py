@@ -62,7 +62,7 @@ from shimmy_ros.nodes import wire
 from shimmy_ros.nodes.graph import warn_of_same_name
 from shimmy_ros.nodes.qos import PUBLISHED
 from shimmy_ros.nodes.rclpy_internals import raw_publish
-from shimmy_ros.nodes.ros_params import declare_from_table
+from shimmy_ros.nodes.ros_params import declare_from_table, parameter_values
 from shimmy_ros.nodes.stepping import StepScheduler, window_percentiles
 from shimmy_ros.nodes.topics import offered_qos, publisher, subscription
 from shimmy_ros.physics import parameters as model
@@ -274,7 +274,7 @@ class PlantNode(Node):
             topics[topic.name] = (topic.type, [offered_qos(
                 QoSProfile(depth=profile) if isinstance(profile, int) else profile)])
         self.recording = LockstepRecording(path, topics)
-        own = {k: p.value for k, p in self.get_parameters_by_prefix('').items()}
+        own = parameter_values(self)
         for node, values in {self.get_fully_qualified_name(): own, **(snapshots or {})}.items():
             self.recording.snapshot(node, values, self.stamp_ns())
         self.sub_parameter_events = subscription(self, names.PARAMETER_EVENTS,

@@ -45,7 +45,7 @@ from shimmy_ros import params as table
 from shimmy_ros.nodes.children import BridgeProcess, RecorderProcess
 from shimmy_ros.nodes.controller import ControllerNode
 from shimmy_ros.nodes.plant import PlantNode
-from shimmy_ros.nodes.ros_params import declare_from_table
+from shimmy_ros.nodes.ros_params import declare_from_table, parameter_values
 from shimmy_ros.nodes.topics import subscription
 from shimmy_ros.physics import parameters as model
 from shimmy_ros.physics.modes import envelope_amplitude
@@ -202,8 +202,8 @@ class Rig:
             self.recorder_wait_until = time.monotonic() + RECORDER_WAIT_S
         self.controller = ControllerNode(parameter_overrides=sim_time)
         if path is not None and self.plant.lockstep:
-            self.plant.record_to(path, {self.controller.get_fully_qualified_name(): {
-                k: p.value for k, p in self.controller.get_parameters_by_prefix('').items()}})
+            self.plant.record_to(path, {self.controller.get_fully_qualified_name():
+                                        parameter_values(self.controller)})
         self.loop_wait_until = time.monotonic() + LOOP_MATCH_WAIT_S
         self.initial = {(names.PLANT, k): v for k, v in self.plant.values.items()}
         self.initial.update({(names.CONTROLLER, k): v for k, v in self.controller.values.items()})

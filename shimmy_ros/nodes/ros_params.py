@@ -143,3 +143,8 @@ def check_startup_values(node, kind: str, rows) -> None:
 
 def _plain(value):
     return list(value) if isinstance(value, (list, tuple)) else value
+
+
+def parameter_values(node) -> dict:
+    """Return every parameter of a node in this process {name: value} (a snapshot's values)."""
+    return {name: p.value for name, p in node.get_parameters_by_prefix('').items()}

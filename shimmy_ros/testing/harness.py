@@ -43,6 +43,7 @@ from rclpy.task import Future
 from shimmy_ros import names
 from shimmy_ros.nodes.children import interrupt_and_wait
 from shimmy_ros.nodes.plant import PlantNode
+from shimmy_ros.nodes.ros_params import parameter_values
 from shimmy_ros.nodes.spin import make_executor
 from shimmy_ros.recording.report import segments
 from shimmy_ros.recording.run import run_from_states
@@ -149,7 +150,7 @@ class RigHarness:
                 results = node.set_parameters([Parameter(k, value=v) for k, v in params.items()])
             except ParameterException as exc:   # not declared, or of another type
                 raise ValueError(f'{node.get_fully_qualified_name()}: {exc}') from None
-            refused = [f'{k}: {r.reason}' for k, r in zip(params, results) if not r.successful]
+            refused = _refusals(params, results)
         else:
             refused = self._set_remote(node, params)
         if refused:
@@ -171,8 +172,7 @@ class RigHarness:
         future = self._client(node).set_parameters(
             [Parameter(k, value=v) for k, v in params.items()])
         self._spin_for(future.done, PARAMETER_TIMEOUT_S, f'{node} to set its parameters')
-        return [f'{k}: {r.reason}' for k, r in zip(params, future.result().results)
-                if not r.successful]
+        return _refusals(params, future.result().results)
 
     def kick(self, delta0: Optional[float] = None, y0: Optional[float] = None) -> None:
         """
@@ -243,9 +243,7 @@ class RigHarness:
 
     def _snapshots(self) -> dict:
         """Return the parameters in force of every node of this process, for the recording."""
-        return {node.get_fully_qualified_name(): {
-            k: p.value for k, p in node.get_parameters_by_prefix('').items()}
-            for node in self.nodes}
+        return {node.get_fully_qualified_name(): parameter_values(node) for node in self.nodes}
 
     def _remote_snapshots(self) -> dict:
         """Return the parameters of a loop node (``controller``) in another process, if any."""
@@ -358,6 +356,11 @@ class RigHarness:
                 self.executor.remove_node(node)
         self.executor.shutdown()
         self.plant.destroy_node()
+
+
+def _refusals(params: dict, results) -> list:
+    """Say each refused parameter with the node's reason, from set_parameters' results."""
+    return [f'{k}: {r.reason}' for k, r in zip(params, results) if not r.successful]
 
 
 def _kill_group(proc: subprocess.Popen) -> None:
