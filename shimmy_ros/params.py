@@ -257,22 +257,34 @@ def refusal(name: str, values) -> Optional[str]:
     return None
 
 
-def range_values(text: str, limit: int = 2_000_000) -> np.ndarray:
+def span(text: str) -> tuple:
     """
-    START:STOP:STEP, STOP included when it falls on a step (5000:100000:5000 is 20 values).
+    (START, STOP, STEP) of a range START:STOP:STEP, as floats; ValueError with the reason.
 
-    Raises ValueError with the reason. Note the order: MATLAB writes START:STEP:STOP; a range
-    that is empty as given but valid in MATLAB's order gets a hint.
+    Note the order: MATLAB writes START:STEP:STOP; a range that is empty as given but valid
+    in MATLAB's order gets a hint.
     """
     try:
         start, stop, step = (float(x) for x in text.split(':'))
     except ValueError:
         raise ValueError(f'expected START:STOP:STEP, got {text!r}') from None
-    if step <= 0 or stop < start or not all(map(math.isfinite, (start, stop, step))):
+    if not all(map(math.isfinite, (start, stop, step))):
+        raise ValueError(f'{text!r}: START, STOP and STEP must be finite numbers')
+    if step <= 0 or stop < start:
         hint = ''
         if 0 < stop and start <= step:  # MATLAB order?
             hint = f'; MATLAB order START:STEP:STOP? here it is {start:g}:{step:g}:{stop:g}'
         raise ValueError(f'empty range {text!r} (need START <= STOP and STEP > 0{hint})')
+    return start, stop, step
+
+
+def range_values(text: str, limit: int = 2_000_000) -> np.ndarray:
+    """
+    START:STOP:STEP, STOP included when it falls on a step (5000:100000:5000 is 20 values).
+
+    Raises ValueError with the reason (:func:`span`).
+    """
+    start, stop, step = span(text)
     n = int(math.floor((stop - start) / step + 1e-9)) + 1
     if n > limit:
         raise ValueError(f'{n} points is too many (at most {limit:,})')

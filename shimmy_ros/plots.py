@@ -31,6 +31,25 @@ def pyplot():
     return plt
 
 
+def save(fig, path, dpi: int = 120) -> None:
+    """
+    Write a figure to ``path`` whole or not at all: into a temporary file beside it, renamed.
+
+    A full disk leaves no half-written figure behind (the error goes up as OSError).
+    """
+    import os
+    from pathlib import Path
+    import matplotlib.pyplot as plt
+    path = Path(path)
+    tmp = path.with_name(f'.{path.name}.{os.getpid()}.tmp')
+    try:
+        fig.savefig(tmp, dpi=dpi, format=path.suffix.lstrip('.').lower() or 'png')
+        os.replace(tmp, path)
+    finally:
+        plt.close(fig)
+        tmp.unlink(missing_ok=True)
+
+
 def plot_run(run, segs, path) -> None:
     """Two panels, y and delta against time, with the segments of the report marked."""
     plt = pyplot()
@@ -56,8 +75,7 @@ def plot_run(run, segs, path) -> None:
     for ax in (ax_y, ax_d):
         ax.grid(True, alpha=0.3)
     ax_y.set_title('Recorded run: segments split at parameter changes')
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save(fig, path, 120)
 
 
 #: axis names in mathtext where the parameter table's description is too long for an axis
@@ -96,8 +114,7 @@ def plot_eig(rows, path, subtitle) -> None:
     ax.set_ylabel('imaginary part [rad/s]')
     ax.set_title(f'Eigenvalues of the linearised model\n{subtitle}', fontsize=10)
     ax.grid(True, alpha=0.3)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save(fig, path, 120)
 
 
 def plot_sweep(param, values, ev, crossings, path) -> None:
@@ -122,8 +139,7 @@ def plot_sweep(param, values, ev, crossings, path) -> None:
     ax.set_title(f'Eigenvalues for various {_name(param)}')
     ax.grid(True, alpha=0.3)
     ax.legend(loc='lower left', fontsize=8)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save(fig, path, 120)
 
 
 def plot_critical(param, grid, growth, crossings, path) -> None:
@@ -141,8 +157,7 @@ def plot_critical(param, grid, growth, crossings, path) -> None:
     ax.set_ylabel('growth rate of the least-damped mode [1/s]')
     ax.set_title(f'Stability crossings in {_name(param)}')
     ax.grid(True, alpha=0.3)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save(fig, path, 120)
 
 
 def plot_nyquist(p, m, path) -> None:
@@ -175,8 +190,7 @@ def plot_nyquist(p, m, path) -> None:
     from matplotlib.ticker import MaxNLocator
     zoom.xaxis.set_major_locator(MaxNLocator(5))
     zoom.legend(fontsize=8, loc='upper left')
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save(fig, path, 120)
 
 
 def plot_chart(xn, xv, yn, yv, growth, boundary, path) -> None:
@@ -196,8 +210,7 @@ def plot_chart(xn, xv, yn, yv, growth, boundary, path) -> None:
     ax.set_xlabel(_label(xn))
     ax.set_ylabel(_label(yn))
     ax.set_title('Stability chart')
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save(fig, path, 120)
 
 
 def plot_response(t, x, p, lam, path) -> None:
@@ -215,8 +228,7 @@ def plot_response(t, x, p, lam, path) -> None:
     for ax in (ax_y, ax_d):
         ax.grid(True, alpha=0.3)
         ax.legend(loc='upper left', fontsize=8)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save(fig, path, 120)
 
 
 def plot_identification(fits, path) -> None:
@@ -242,8 +254,7 @@ def plot_identification(fits, path) -> None:
     for ax in axes:
         ax.grid(True, alpha=0.3)
     ax_d.set_title('shimmy identify: the recording and the identified model')
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save(fig, path, 120)
 
 
 def plot_bifurcation(d, path, subtitle: str) -> None:
@@ -289,8 +300,7 @@ def plot_bifurcation(d, path, subtitle: str) -> None:
     ax.set_title(f'Periodic orbits (stable solid, unstable dashed)\n{subtitle}', fontsize=10)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8, loc='best')
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save(fig, path, 120)
 
 
 def plot_basin(m, path, subtitle: str) -> None:
@@ -310,8 +320,7 @@ def plot_basin(m, path, subtitle: str) -> None:
     ax.set_ylabel(_axis_label(m.y_name))
     ax.set_title('Where a kick ends in shimmy (cyan: the boundary; white dashed: the straight '
                  f"run's linear stability limit)\n{subtitle}", fontsize=9)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save(fig, path, 120)
 
 
 def _kick_label(name: str) -> str:
@@ -340,8 +349,7 @@ def plot_study_line(name, x, amplitude, shimmy, growth, path, subtitle: str) -> 
     ax.set_ylabel('final max |$\\delta$| [rad]')
     ax.legend(fontsize=8)
     ax.set_title(subtitle, fontsize=9)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save(fig, path, 120)
 
 
 def plot_study_samples(cols: dict, names: list, pair, path, subtitle: str) -> None:
@@ -378,5 +386,4 @@ def plot_study_samples(cols: dict, names: list, pair, path, subtitle: str) -> No
     if not pair:
         ax.axis('off')
     fig.suptitle(subtitle, fontsize=9)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save(fig, path, 110)

@@ -38,7 +38,7 @@ from scipy.integrate import solve_ivp
 from shimmy_ros.nodes.controller import ControllerNode
 from shimmy_ros.nodes.plant import PlantNode
 from shimmy_ros.physics import batch, orbits, tyre
-from shimmy_ros.physics.control import damping_torque
+from shimmy_ros.physics.control import Damper, damping_torque
 from shimmy_ros.physics.cycles import settled_cycle
 from shimmy_ros.physics.model import (DELTA, DELTA_DOT, dynamic_derivatives, DYNAMIC_STATES,
                                       eigenvalues, ShimmyParams, simulate, Y_POS)
@@ -235,8 +235,7 @@ def test_subcritical_hopf_and_its_fold_agree_with_simulations():
     # from the orbit at the fold: 1% inside it the run stays on the big orbit, 1% past it,
     # where there is no orbit any more, it dies away; and well on the unstable side a small
     # kick does not settle on a small orbit: it jumps to the big one (one batch of runs)
-    at_fold = min(b['orbits'], key=lambda o: abs(o['value'] - fold['value']))
-    x0 = np.array(list(at_fold['state_at_max_delta'].values()))
+    x0 = np.array(list(fold['state_at_max_delta'].values()))
     lam = np.array([0.97, 0.99, 1.01, 0.0]) * fold['value'] + [0.0, 0.0, 0.0, 80.0]
     start = np.tile(x0[:, None], (1, 4))
     start[:, 3] = batch.initial_states(p, 1, 0.002)[:, 0]
@@ -261,8 +260,7 @@ def test_the_torque_limit_a_damper_needs_is_the_fold_in_torque_limit():
     assert 5 < fold['value'] < 30
     orbits_ = d['branches'][0]['orbits']
     assert {o['stable'] for o in orbits_} == {True, False}
-    at_fold = min(orbits_, key=lambda o: abs(o['value'] - fold['value']))
-    x0 = np.array(list(at_fold['state_at_max_delta'].values()))
+    x0 = np.array(list(fold['state_at_max_delta'].values()))
     limit = np.array([0.97, 1.03]) * fold['value']
     res = batch.run(MF, SAT_LAM, limit, np.tile(x0[:, None], (1, 2)), 60.0)
     assert res.shimmy[0] and not res.shimmy[1] and res.amplitude_delta[1] < 1e-3
@@ -270,14 +268,15 @@ def test_the_torque_limit_a_damper_needs_is_the_fold_in_torque_limit():
 
 @pytest.mark.parametrize('param', orbits.FREE)
 def test_every_parameter_of_the_loop_can_be_the_free_one(param):
-    loop = orbits.Loop(MF, SAT_LAM, SAT_LIMIT, param)
-    value = loop.value()
+    loop = orbits.Loop(MF, Damper(SAT_LAM, SAT_LIMIT), (param,))
+    (value,) = loop.values()
     mu = 1.1 * value if value else 0.5
-    p, lam, limit = loop.at(mu)
-    got = lam if param == 'lambda' else limit if param == 'torque_limit' else getattr(p, param)
+    p, damper = loop.at([mu])
+    got = damper.lam if param == 'lambda' else damper.torque_limit \
+        if param == 'torque_limit' else getattr(p, param)
     assert got == mu
-    assert (lam, limit) == ((mu if param == 'lambda' else SAT_LAM),
-                            (mu if param == 'torque_limit' else SAT_LIMIT))
+    assert (damper.lam, damper.torque_limit) == ((mu if param == 'lambda' else SAT_LAM),
+                                                 (mu if param == 'torque_limit' else SAT_LIMIT))
 
 
 # ---------------------------------------------------------------- the kick a damper survives
@@ -420,7 +419,9 @@ def test_rig_kick_past_the_threshold_and_reset_starts_shimmy_that_stays(loop):
     (('orbits', 'lambda', '200:0:10'), 'empty range'),
     (('orbits', 'lambda', '0:100:10', '--tyre-peak-force', '-5'), 'tyre_peak_force must be > 0'),
     (('orbits', 'lambda', '0:100:10', '--tyre-shape-factor', '2.5'), 'above the maximum 2'),
-    (('orbits', 'tyre_curvature', '0:1.5:0.1'), 'above the maximum 0.999'),
+    (('orbits', 'tyre_curvature', '0:1.5:0.1', '--tyre-model', 'magic_formula'),
+     'above the maximum 0.999'),
+    (('orbits', 'tyre_peak_force', '1000:3000:100'), 'the relaxed tyre has no tyre_peak_force'),
     (('basin', '--x', 'mass=0:1:0.5', '--y', 'delta0=0:0.1:0.05'), "'mass' is no axis"),
     (('basin', '--x', 'lambda=0:100:50'), 'needs both --x and --y'),
     (('basin', '--duration', '0'), '--duration must be in'),

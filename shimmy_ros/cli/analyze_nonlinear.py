@@ -27,10 +27,16 @@ import functools
 import time
 
 import numpy as np
-from shimmy_ros.cli.options import (add_engine_options, by_rows, check_values, parse_range, unit,
-                                    UsageError)
+from shimmy_ros.cli.options import (add_engine_options, by_rows, check_output, check_values,
+                                    parse_range, parse_span, progress_bar, unit, UsageError)
 from shimmy_ros.physics import basin, orbits
+from shimmy_ros.physics.control import Damper
 from shimmy_ros.physics.model import simulate
+from shimmy_ros.physics.parameters import unused_by
+
+
+#: the most STEPs one range of ``orbits`` may hold (a branch has room for four times that)
+MAX_RANGE_STEPS = 5000
 
 
 def add_commands(sub, common) -> None:
@@ -58,24 +64,38 @@ def add_commands(sub, common) -> None:
 # ---------------------------------------------------------------------- orbits
 
 def cmd_orbits(a, p):
-    if a.param not in orbits.FREE:
-        raise UsageError(f'orbits: {a.param!r} is not a parameter of the loop (one of '
-                         f'{", ".join(orbits.FREE)})')
-    values = parse_range(a.range, a.param)
-    if len(values) < 2:
-        raise UsageError(f'{a.param}: the range needs START < STOP')
-    check_values(a.param, values)
-    step = float(values[1] - values[0])
-    loop = orbits.Loop(p, a.lam, a.torque_limit, a.param)
+    lo, hi, step = _orbit_range(a, p)
+    check_output(a.plot)
+    loop = orbits.Loop(p, Damper(a.lam, a.torque_limit), (a.param,))
     t0 = time.perf_counter()
-    d = orbits.diagram(loop, float(values[0]), float(values[-1]), step)
+    with progress_bar(f'orbits in {a.param}', 'orbits') as bar:
+        d = orbits.diagram(loop, lo, hi, step, lambda o: bar.update_to(o.value))
     seconds = time.perf_counter() - t0
     if a.plot:
         from shimmy_ros.plots import plot_bifurcation
         plot_bifurcation(d, a.plot, _context(a, p, (a.param,)))
     if a.json:
         return {**d.as_dict(), 'seconds': seconds}
-    print(_orbits_text(d, a, p, seconds))
+    print(_orbits_text(d, loop, a, p, seconds))
+
+
+def _orbit_range(a, p) -> tuple:
+    """(lo, hi, step) of the orbits' range: STOP itself is the end; refused as the table says."""
+    if a.param not in orbits.FREE:
+        raise UsageError(f'orbits: {a.param!r} is not a parameter of the loop (one of '
+                         f'{", ".join(orbits.FREE)})')
+    if a.param in unused_by(p.tyre_model):
+        raise UsageError(f'orbits: the {p.tyre_model} tyre has no {a.param} (its equations do '
+                         'not contain it: --tyre-model magic_formula has it)')
+    lo, hi, step = parse_span(a.range, a.param)
+    if not hi > lo:
+        raise UsageError(f'{a.param}: the range needs START < STOP')
+    check_values(a.param, [lo, hi])
+    if (hi - lo) / step > MAX_RANGE_STEPS:
+        raise UsageError(f'{a.param} {a.range}: {(hi - lo) / step:.0f} steps of {step:g} '
+                         f'{unit(a.param)}; at most {MAX_RANGE_STEPS} a range (a STEP of '
+                         f'{(hi - lo) / MAX_RANGE_STEPS:.3g} or more)')
+    return lo, hi, step
 
 
 def _context(a, p, free=()) -> str:
@@ -85,7 +105,7 @@ def _context(a, p, free=()) -> str:
     return f'{p.tyre_model} tyre, ' + ', '.join(v for k, v in fixed.items() if k not in free)
 
 
-def _orbits_text(d, a, p, seconds: float) -> str:
+def _orbits_text(d, loop, a, p, seconds: float) -> str:
     u = unit(d.param)
     lines = [f'periodic orbits in {d.param} over [{d.lo:g}, {d.hi:g}] {u} '
              f'({_context(a, p, (d.param,))}); '
@@ -98,6 +118,11 @@ def _orbits_text(d, a, p, seconds: float) -> str:
     for f in d.folds:
         lines.append(f'fold of cycles: {d.param} = {f.value:.6g} {u} at |delta| '
                      f'{f.amplitude_delta:.5g} rad (a stable and an unstable orbit meet)')
+    for c in d.crossings:
+        lines.append(f'{c.kind}: {d.param} = {c.value:.6g} {u} at |delta| '
+                     f'{c.amplitude_delta:.5g} rad (Floquet multiplier {c.multiplier.real:+.4f}'
+                     f'{c.multiplier.imag:+.4f}i)' + (' : quasi-periodic shimmy beyond it'
+                                                      if c.kind == 'torus' else ''))
     for i, b in enumerate(d.branches, 1):
         origin = f'from the Hopf point at {b.hopf.value:.6g}' if b.hopf else \
             'from an orbit found by simulation'
@@ -109,14 +134,20 @@ def _orbits_text(d, a, p, seconds: float) -> str:
             m = f'{abs(o.multipliers[0]):13.5f}' if len(o.multipliers) else f'{"-":>13}'
             lines.append(f'  {o.value:12.6g} {o.amplitude_delta:14.6g} {o.amplitude_y:10.4g} '
                          f'{o.period:11.6f} {m}  {"yes" if o.stable else "no"}')
-    unstable = d.values[d.growth >= 0]
-    lines.append('straight run: ' + ('stable over the whole range' if not len(unstable) else
-                                     'unstable over the whole range' if
-                                     len(unstable) == len(d.values) else
-                                     f'unstable at {len(unstable)} of {len(d.values)} sampled '
-                                     f'values ({unstable.min():g} to {unstable.max():g})'))
+    unstable = orbits.unstable_intervals(loop, d.lo, d.hi)
+    lines.append('straight run: ' + _straight_run_text(unstable, d, u))
     lines.append('|multiplier|: the largest Floquet multiplier but the trivial one (< 1: stable)')
     return '\n'.join(lines)
+
+
+def _straight_run_text(unstable: list, d, u: str) -> str:
+    """Say where the straight run is unstable, from its exact crossings."""
+    if not unstable:
+        return 'stable over the whole range'
+    if unstable == [(d.lo, d.hi)]:
+        return 'unstable over the whole range'
+    return 'unstable ' + ', '.join(f'from {a:.6g} to {b:.6g}' for a, b in unstable) + \
+        f' {u}'.rstrip() + ', stable elsewhere in the range'
 
 
 # ---------------------------------------------------------------------- basin

@@ -22,6 +22,7 @@ every model parameter, ``lambda`` and ``torque_limit`` (the controller's), ``del
 from __future__ import annotations
 
 import argparse
+import re
 
 import numpy as np
 from shimmy_ros import params as table
@@ -31,7 +32,20 @@ class UsageError(Exception):
     """A bad option: one line on stderr, exit code 2."""
 
 
+#: a number or a START:STOP:STEP range that starts with a minus sign: a value, not an option
+NEGATIVE_VALUE = re.compile(r'^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?(:[-+]?[\d.]+([eE][-+]?\d+)?)*$')
+
+
 class Parser(argparse.ArgumentParser):
+    """argparse with one-line errors, and ranges such as -10:0:0.5 read as values."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        # argparse takes '-10:0:0.5' for an unknown option: it knows only plain negative
+        # numbers as values (its own matcher, widened here to ranges; no option of ours
+        # looks like a number)
+        self._negative_number_matcher = NEGATIVE_VALUE
+
     def error(self, message):  # one line, exit 2, no usage block
         raise UsageError(message)
 
@@ -42,6 +56,59 @@ def parse_range(text: str, name: str = 'range') -> np.ndarray:
         return table.range_values(text)
     except ValueError as exc:
         raise UsageError(f'{name}: {exc}') from None
+
+
+def parse_span(text: str, name: str = 'range') -> tuple:
+    """(START, STOP, STEP) of START:STOP:STEP as floats, STOP as given; UsageError if not."""
+    try:
+        return table.span(text)
+    except ValueError as exc:
+        raise UsageError(f'{name}: {exc}') from None
+
+
+def check_output(path, what: str = '--plot') -> None:
+    """
+    Refuse an output file that cannot be written, before any work is done.
+
+    Its folder must exist and be writable, and the path must not be a folder.
+    """
+    if not path:
+        return
+    import os
+    from pathlib import Path
+    target = Path(path)
+    folder = target.parent if str(target.parent) else Path('.')
+    if target.is_dir():
+        raise UsageError(f'{what} {path}: is a folder')
+    if not folder.is_dir():
+        raise UsageError(f'{what} {path}: no folder {folder}')
+    if not os.access(folder, os.W_OK) or (target.exists() and not os.access(target, os.W_OK)):
+        raise UsageError(f'{what} {path}: cannot write there (permission denied)')
+
+
+class _Bar:
+    """A progress bar on stderr (a terminal only): a count, and the value being worked at."""
+
+    def __init__(self, bar):
+        self.bar = bar
+
+    def update_to(self, value: float) -> None:
+        self.bar.update(1)
+        self.bar.set_postfix_str(f'at {value:.6g}', refresh=False)
+
+
+def progress_bar(desc: str, unit_name: str, total=None):
+    """Return a context manager of a progress bar shown on a terminal after a second."""
+    import contextlib
+    import sys
+
+    @contextlib.contextmanager
+    def bar():
+        from tqdm import tqdm
+        with tqdm(total=total, desc=desc, unit=f' {unit_name}', delay=1.0, leave=False,
+                  file=sys.stderr, disable=None) as t:
+            yield _Bar(t)
+    return bar()
 
 
 def check_values(param: str, values) -> None:

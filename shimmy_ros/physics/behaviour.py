@@ -32,6 +32,7 @@ from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
+from shimmy_ros.physics.control import Damper
 from shimmy_ros.physics.cycles import Cycle, settled_cycle, swings
 from shimmy_ros.physics.model import ShimmyParams
 from shimmy_ros.physics.modes import measure, Mode
@@ -123,7 +124,8 @@ def classify(t, delta, y, p: ShimmyParams, lam: float, torque_limit: float) -> B
         cycle, why_not = settled_cycle(tf, df, yf)
         if cycle is not None:
             return Behaviour('orbit', cycle=cycle,
-                             orbit=predicted_orbit(p, lam, torque_limit, cycle.amplitude_delta))
+                             orbit=predicted_orbit(p, Damper(lam, torque_limit),
+                                                   cycle.amplitude_delta))
     mode, why = measure(t, delta)
     if mode is None:
         return Behaviour('unmeasured', why=why)

@@ -22,6 +22,9 @@ run. Floats or numpy arrays (a batch of runs).
 """
 from __future__ import annotations
 
+from dataclasses import dataclass, replace
+from typing import Any
+
 import numpy as np
 
 
@@ -31,3 +34,36 @@ def damping_torque(delta_dot, lam, torque_limit):
     if isinstance(T, np.ndarray) or isinstance(torque_limit, np.ndarray):
         return np.clip(T, -torque_limit, torque_limit)
     return min(max(T, -torque_limit), torque_limit)
+
+
+@dataclass(frozen=True)
+class Damper:
+    """
+    The rig's damper: ``T = -sat(lam * delta_dot, torque_limit)``.
+
+    ``lam`` [N m s/rad] is the gain (the parameter ``lambda``), ``torque_limit`` [N m] the
+    most torque it gives. Either may be a numpy array (a batch of dampers).
+    """
+
+    lam: Any = 0.0
+    torque_limit: Any = 2000.0
+
+    def torque(self, delta_dot):
+        """T [N m] for the fork rate ``delta_dot`` [rad/s] (float or array)."""
+        return damping_torque(delta_dot, self.lam, self.torque_limit)
+
+    @property
+    def linear_gain(self):
+        """
+        The gain of the law about the straight run [N m s/rad]: what the linearisation sees.
+
+        ``lam`` wherever the damper gives any torque at all (torque_limit > 0: a small
+        delta_dot never saturates it); 0 for a damper limited to no torque.
+        """
+        return np.where(np.asarray(self.torque_limit) > 0, self.lam, 0.0) \
+            if isinstance(self.lam, np.ndarray) or isinstance(self.torque_limit, np.ndarray) \
+            else (self.lam if self.torque_limit > 0 else 0.0)
+
+    def with_(self, **changes) -> 'Damper':
+        """Return a copy with some fields changed."""
+        return replace(self, **changes)
