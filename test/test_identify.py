@@ -196,7 +196,7 @@ def test_no_slip_recording_is_told_apart_by_auto(tmp_path):
     assert out.returncode == 0, out.stderr
     seg = json.loads(out.stdout)['segments'][0]
     assert seg['tyre_model'] == 'nonholonomic', seg['tyre_models']
-    assert set(seg['tyre_models']) == {'relaxed', 'nonholonomic'}
+    assert set(seg['tyre_models']) == {'relaxed', 'nonholonomic', 'magic_formula'}
     assert set(seg['estimates']) == {'k'}   # no tyre force: no C, no sigma to estimate
     assert seg['estimates']['k']['value'] == pytest.approx(20000.0, rel=0.02)
 
@@ -265,3 +265,61 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path):
     assert out.returncode == 2 and len(out.stderr.strip().splitlines()) == 1
     out = identify(path, '--params', 'k,lamda')
     assert out.returncode == 2 and 'lamda' in out.stderr
+
+
+# ---------------------------------------------------------------- intervals that hold
+
+def coloured(x, rho, rng, share=0.01):
+    """Add AR(1) noise of ``share`` of half the signal's range, correlation ``rho`` a sample."""
+    from scipy.signal import lfilter
+    e = lfilter([1.0], [1.0, -rho], rng.standard_normal(len(x))) * math.sqrt(1 - rho ** 2)
+    return x + share * 0.5 * np.ptp(x) * e
+
+
+@pytest.mark.parametrize('rho,method', [(0.0, 'jacobian'), (0.8, 'newey-west')])
+def test_intervals_cover_the_truth_at_about_their_rate(rho, method):
+    """
+    Thirty rigs with white and with coloured sensor noise: the 95% interval holds k in about 95%.
+
+    White noise passes the residuals' whiteness test and keeps the Jacobian's interval;
+    AR(1) noise fails it and gets Newey-West's. The Jacobian's interval on the coloured noise
+    covers far less (checked here, so the test tells them apart).
+    """
+    p = ShimmyParams()
+    inside, narrow, methods = 0, 0, []
+    for seed in range(30):
+        t, y, d, T = simulate_run(p, seconds=2.0, noise=0.0, rate=100.0)
+        rng = np.random.default_rng(1000 + seed)
+        f = ident.fit(ident.Stretch(t, coloured(y, rho, rng), coloured(d, rho, rng), T), ['k'],
+                      {}, starts=[{'k': 61000.0}], derive=False)
+        e = f.estimates['k']
+        inside += e.ci95[0] <= p.k <= e.ci95[1]
+        se = e.stderr / f.whiteness.widening     # the Jacobian's own, without Newey-West
+        narrow += abs(e.value - p.k) <= ident.Z95 * se
+        methods.append(f.whiteness.method)
+    assert methods.count(method) >= 27, methods   # a test at 1%: a false alarm or two
+    assert inside >= 26, inside                  # 95% of 30 is 28.5; 26 is 2 sd below
+    if rho:
+        assert narrow <= 22, narrow              # the white-noise interval would not hold
+
+
+def test_a_noise_free_recording_of_the_plant_is_fitted_to_its_last_digit():
+    """
+    Fit a noise-free recording: the truth inside the interval, none too wide.
+
+    With the plant's own integrator the fit finds the plant's parameters to rounding; with
+    RK4 (what a recording that does not name the plant's step gets) only near them.
+    """
+    p = ShimmyParams(tyre_model='magic_formula', tyre_peak_force=2500.0)
+    t, y, d, T = simulate_run(p, seconds=4.0, delta0=0.03, noise=0.0, rate=1000.0)
+    rec = ident.Stretch(t, y, d, T)
+    exact = ident.fit(rec, ['k', 'tyre_peak_force'], {}, 'magic_formula', plant_dt=1e-3,
+                      derive=False)
+    rk4 = ident.fit(rec, ['k', 'tyre_peak_force'], {}, 'magic_formula', derive=False)
+    assert exact.exact and not rk4.exact
+    for name, true in (('k', 60000.0), ('tyre_peak_force', 2500.0)):
+        e = exact.estimates[name]   # residuals below the noise floor: intervals at that floor
+        assert exact.whiteness.floored and e.ci95[0] <= true <= e.ci95[1], (name, e)
+        assert e.stderr < 1e-5 * true
+        assert abs(e.value - true) < 1e-9 * true                   # the plant, to rounding
+        assert abs(rk4.estimates[name].value - true) > 1e-7 * true  # RK4: near it, not it

@@ -356,16 +356,58 @@ def test_report_says_a_segment_still_growing_onto_the_orbit_is_a_transition(free
 
 
 def test_identify_the_peak_force_from_the_limit_cycle(free_rig):
+    """
+    Fit the rig's own noise-free recording: the truth inside every interval.
+
+    The recording names the plant's step, so the fit ends with the plant's own integrator.
+    """
     out, _ = free_rig
     d = cli_json('identify', out, '--tyre-model', 'magic_formula', '--params',
                  'k,tyre_peak_force', '--from', 10)
-    e = d['segments'][0]['estimates']
-    assert d['segments'][0]['tyre_model'] == 'magic_formula'
-    assert e['tyre_peak_force']['value'] == pytest.approx(2000.0, rel=0.002)
-    assert e['k']['value'] == pytest.approx(60000.0, rel=0.002)
+    seg = d['segments'][0]
+    e = seg['estimates']
+    assert seg['tyre_model'] == 'magic_formula' and seg['integrator'] == 'plant'
+    assert seg['residuals']['below_noise_floor']
+    for name, true in (('tyre_peak_force', 2000.0), ('k', 60000.0)):
+        assert e[name]['ci95'][0] <= true <= e[name]['ci95'][1], (name, e[name])
+        assert e[name]['value'] == pytest.approx(true, rel=1e-9)
     r = shimmy_cli('identify', out, '--params', 'k,tyre_peak_force')
     assert r.returncode == 2 and 'relaxed tyre has no tyre_peak_force' in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
+
+
+def test_identify_auto_takes_the_recordings_tyre_and_no_advice_from_a_wrong_one(free_rig):
+    """
+    Fit every tyre model to a Magic Formula recording: auto reports the recording's own.
+
+    Asked for the relaxed tyre on it, the fit is made, but no damper advice is given from it.
+    """
+    out, _ = free_rig
+    auto = cli_json('identify', out, '--tyre-model', 'auto', '--params', 'k', '--from', 23)
+    seg = auto['segments'][0]
+    assert auto['tyre_model'] == seg['tyre_model'] == 'magic_formula'
+    assert set(seg['tyre_models']) == {'relaxed', 'nonholonomic', 'magic_formula'}
+    assert seg['derived']['lambda_critical']['value'] == pytest.approx(LAMBDA_C, abs=0.01)
+    wrong = cli_json('identify', out, '--tyre-model', 'relaxed', '--params', 'k', '--from', 23)
+    seg = wrong['segments'][0]
+    assert seg['derived']['lambda_critical'] is None and seg['derived']['lambda_tuned'] is None
+    assert 'the recording says the plant ran the magic_formula tyre' in \
+        seg['derived']['advice_withheld']
+    text = shimmy_cli('identify', out, '--tyre-model', 'relaxed', '--params', 'k', '--from',
+                      23).stdout
+    assert 'no damper advice' in text and 'lambda_critical' not in text
+
+
+def test_identify_curvature_is_a_parameter_too():
+    """tyre_curvature (E, default 0, may be negative) is fitted as itself, not its logarithm."""
+    from recordings import simulate_run
+    from shimmy_ros.physics import identification as ident
+    p = MF.with_(tyre_curvature=-1.5)
+    t, y, d, T = simulate_run(p, seconds=6.0, delta0=0.03, noise=0.01, rate=200.0)
+    f = ident.fit(ident.Stretch(t, y, d, T), ['tyre_curvature'], {}, 'magic_formula',
+                  derive=False)
+    e = f.estimates['tyre_curvature']
+    assert e.ci95[0] <= -1.5 <= e.ci95[1] and abs(e.value + 1.5) < 0.1, e
 
 
 def test_identify_peak_force_interval_holds_the_truth_in_noise():

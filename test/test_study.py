@@ -33,9 +33,9 @@ from support import SHIMMY
 SAT = [('tyre_model', 'magic_formula'), ('lambda', '300'), ('torque_limit', '50')]
 
 
-def study(*args, timeout=300):
+def study(*args, timeout=300, cwd=None):
     return subprocess.run(SHIMMY + ['study', *args], capture_output=True, text=True,
-                          timeout=timeout)
+                          timeout=timeout, cwd=cwd)
 
 
 def same_table(a: dict, b: dict) -> bool:
@@ -179,6 +179,13 @@ def test_a_yaml_study_and_the_summary_and_plot(tmp_path):
     (['--grid', 'v=1:2:1', '--resume'], '--resume needs --out'),
     (['--grid', 'v=1:2:1', '--scheduler', 'tcp://127.0.0.1:9'], 'cannot reach the Dask'),
     (['missing.yaml'], 'missing.yaml'),
+    (['--grid', 'k=100000,150000', '--set', 'lambda=600', '--duration', '0.01'],
+     'too short to tell shimmy from decay'),
+    (['--grid', 'v=1:2:1', '--duration', '1e300'], 'at most 3600 s'),
+    (['--grid', 'v=1:2:1', '--duration', 'nan'], '--duration: must be a number'),
+    (['--grid', 'v=1:2:1', '--dt', '1e-300'], '--dt: must be in [1e-05, 0.01] s'),
+    (['--grid', 'v=1:2:1', '--batch-size', '10000000'], '--batch-size: must be in [1, 200,000]'),
+    (['--grid', 'v=1:2:1', '--plot', '/nonexistent/x.png'], 'no folder /nonexistent'),
 ])
 def test_bad_input_gets_one_line_and_exit_2(tmp_path, args, says):
     r = subprocess.run(SHIMMY + ['study', *args], capture_output=True, text=True, timeout=60,
@@ -215,3 +222,43 @@ def test_a_study_on_an_existing_dask_scheduler_gives_the_local_table(tmp_path):
     assert 'dask engine, 2 worker(s)' in r.stdout, r.stdout
     assert same_table(read_table(tmp_path / 'local.parquet')[0],
                       read_table(tmp_path / 'remote.parquet')[0])
+
+
+def test_a_finished_table_is_not_replaced_unless_asked(tmp_path):
+    first = study('--grid', 'k=100000,150000', '--out', 'a.csv', '--no-progress', cwd=tmp_path)
+    assert first.returncode == 0, first.stderr
+    before = (tmp_path / 'a.csv').read_bytes()
+    again = study('--grid', 'k=50000,60000', '--out', 'a.csv', cwd=tmp_path)
+    assert again.returncode == 2 and '--overwrite to replace it' in again.stderr
+    assert (tmp_path / 'a.csv').read_bytes() == before
+    forced = study('--grid', 'k=50000,60000', '--out', 'a.csv', '--overwrite', cwd=tmp_path)
+    assert forced.returncode == 0, forced.stderr
+    assert list(read_table(tmp_path / 'a.csv')[0]['k']) == [50000.0, 60000.0]
+
+
+def _file_limit(limit):
+    import resource
+    return lambda: resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+
+@pytest.mark.parametrize('limit', [1_000, 3_500])
+def test_a_full_disk_is_one_line_leaves_nothing_half_written_and_resumes(tmp_path, limit):
+    """
+    A disk that fills while a batch is written (1 kB), or while the table is (3.5 kB).
+
+    One line, exit 1, no temporary file left; the whole batches stay and --resume, with room
+    again, gives the table the uninterrupted study gives.
+    """
+    args = ('--grid', 'k=40000:80000:1000', '--batch-size', '10', '--duration', '2',
+            '--processes', '1', '--no-progress', '--out')
+    r = subprocess.run(SHIMMY + ['study', *args, 'full.csv'], capture_output=True, text=True,
+                       timeout=300, cwd=tmp_path, preexec_fn=_file_limit(limit))
+    assert r.returncode == 1, r.stdout + r.stderr
+    assert 'File too large' in r.stderr and '--resume' in r.stderr, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and 'Traceback' not in r.stderr
+    assert not list(tmp_path.rglob('*.tmp*')) and not (tmp_path / 'full.csv').exists()
+    again = study(*args, 'full.csv', '--resume', cwd=tmp_path)
+    assert again.returncode == 0, again.stderr
+    whole = study(*args, 'whole.csv', cwd=tmp_path)
+    assert whole.returncode == 0, whole.stderr
+    assert same_table(read_table(tmp_path / 'full.csv')[0], read_table(tmp_path / 'whole.csv')[0])

@@ -26,6 +26,7 @@ from pathlib import Path
 import re
 import subprocess
 import sys
+import time
 import venv
 from xml.etree import ElementTree
 
@@ -49,10 +50,10 @@ LAM = 573.9
 
 
 class Broken(Node):
-    def __init__(self, gain=LAM, dead_after=None, delay=0.0, hang_after=None):
+    def __init__(self, gain=LAM, dead_after=None, delay=0.0, hang_after=None, answer=None):
         super().__init__('broken_damper')
         self.gain, self.dead_after = gain, dead_after
-        self.delay, self.hang_after = delay, hang_after
+        self.delay, self.hang_after, self.answer = delay, hang_after, answer
         self.pub = self.create_publisher(Float64, 'steer_torque', qos_profile_sensor_data)
         self.create_subscription(Float64, 'fork_rate', self.on_rate, qos_profile_sensor_data)
 
@@ -64,7 +65,8 @@ class Broken(Node):
             time.sleep(3600)
         if self.delay:
             time.sleep(self.delay)
-        self.pub.publish(Float64(data=-self.gain * msg.data))
+        torque = -self.gain * msg.data if self.answer is None else self.answer
+        self.pub.publish(Float64(data=torque))
 
 
 def test_wrong_sign(shimmy_rig):
@@ -87,6 +89,32 @@ def test_too_slow(shimmy_rig):
 def test_hangs(shimmy_rig):
     shimmy_rig.add_node(Broken(hang_after=0.5))
     shimmy_rig.run(5.0)
+
+
+def test_nan_torque(shimmy_rig):
+    shimmy_rig.add_node(Broken(answer=float('nan')))
+    shimmy_rig.run(1.0).assert_answered()
+
+
+def test_huge_torque(shimmy_rig):
+    shimmy_rig.add_node(Broken(answer=1e300))
+    shimmy_rig.run(1.0).assert_decays()
+
+
+@pytest.mark.parametrize('seconds', [0, -1, float('nan'), 'one'])
+def test_bad_run_length(shimmy_rig, seconds):
+    shimmy_rig.add_node(Broken())
+    shimmy_rig.run(seconds)
+
+
+def test_unknown_parameter(shimmy_rig):
+    shimmy_rig.set_parameters(nope=1.0)
+
+
+@pytest.mark.shimmy_rig(timeout=20)
+def test_an_executable_that_exits_at_once(shimmy_rig):
+    shimmy_rig.start_process([sys.executable, '-c', 'import sys; sys.exit(3)'], name='quits')
+    shimmy_rig.run(1.0)
 
 
 HANG = ("import signal, subprocess, sys, time; signal.signal(signal.SIGINT, signal.SIG_IGN); "
@@ -181,7 +209,11 @@ def test_the_readme_example_passes_as_printed(tmp_path):
 
 
 def test_broken_controllers_fail_with_their_reasons_and_leave_nothing_running(tmp_path):
+    t0 = time.monotonic()
     results = run_pytest(sys.executable, tmp_path, {'test_broken.py': BROKEN})
+    # the one that exits at once is said at once, not after its 20 s wait (with the others'
+    # waits: 3 + 3 + 3 s and a few seconds of start-up each)
+    assert time.monotonic() - t0 < 60
     wrong = results['test_wrong_sign']
     assert 'the model says -1.36' in wrong and ('grows at +' in wrong or 'about +' in wrong)
     dead = results['test_dead_after_one_second']
@@ -195,6 +227,17 @@ def test_broken_controllers_fail_with_their_reasons_and_leave_nothing_running(tm
     never = results['test_an_executable_that_never_joins_and_ignores_sigint']
     assert 'no controller in the loop after 3 s' in never and 'fork_rate' in never, never
     assert alive(MARKER) == []
+    nan = results['test_nan_torque']
+    assert re.search(r'all (\d+) states were answered, but \1 of the answers were not finite '
+                     r'numbers \(NaN or inf\): the plant dropped them', nan), nan
+    huge = results['test_huge_torque']
+    assert re.search(r'the state became non-finite and was reset \d+ times', huge), huge
+    for arg in ('0', '-1', 'nan', 'one'):
+        bad = results[f'test_bad_run_length[{arg}]']
+        assert 'run(seconds): a number of simulated seconds > 0' in bad, (arg, bad)
+    assert "/plant has no parameter 'nope'" in results['test_unknown_parameter']
+    quits = results['test_an_executable_that_exits_at_once']
+    assert 'a process ended before the loop closed' in quits and 'exited with code 3' in quits
 
 
 def test_identical_tests_write_identical_recordings_side_by_side(tmp_path):

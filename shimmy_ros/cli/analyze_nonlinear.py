@@ -29,14 +29,14 @@ import time
 import numpy as np
 from shimmy_ros.cli.options import (add_engine_options, by_rows, check_output, check_values,
                                     parse_range, parse_span, progress_bar, unit, UsageError)
-from shimmy_ros.physics import basin, orbits
+from shimmy_ros.physics import basin, batch, orbits
 from shimmy_ros.physics.control import Damper
 from shimmy_ros.physics.model import simulate
 from shimmy_ros.physics.parameters import unused_by
 
 
 #: the most STEPs one range of ``orbits`` may hold (a branch has room for four times that)
-MAX_RANGE_STEPS = 5000
+MAX_RANGE_STEPS = 50_000
 
 
 def add_commands(sub, common) -> None:
@@ -152,6 +152,22 @@ def _straight_run_text(unstable: list, d, u: str) -> str:
 
 # ---------------------------------------------------------------------- basin
 
+def check_basin_options(a) -> None:
+    """Refuse runs too short to judge or too long, and kicks out of the model's range."""
+    if not (batch.MIN_DURATION <= a.duration <= basin.MAX_DURATION):
+        short = a.duration < batch.MIN_DURATION
+        raise UsageError(f'--duration {a.duration:g} s ' + (
+            f'is too short to tell shimmy from decay: a run is judged by its last two '
+            f'{batch.WINDOW:g} s windows, so it needs at least {batch.MIN_DURATION:g} s'
+            if short else f'is too long (at most {basin.MAX_DURATION:g} s)'))
+    if not abs(a.delta_dot0) <= basin.DELTA_DOT0_LIMIT:   # also NaN
+        raise UsageError(f'--delta-dot0 must be a number within +-{basin.DELTA_DOT0_LIMIT:g} '
+                         f'rad/s, got {a.delta_dot0:g}')
+    check_values('delta0', [a.delta0])
+    if not 0 < a.max_kick <= 0.5:
+        raise UsageError(f'--max-kick must be in (0, 0.5] rad, got {a.max_kick:g}')
+
+
 def _axis(text: str, flag: str) -> tuple:
     name, eq, rng = (text or '').partition('=')
     if not eq:
@@ -185,8 +201,8 @@ def _basin_map(a, p, xn, xv, yn, yv) -> basin.BasinMap:
 
 
 def cmd_basin(a, p):
-    if not 0 < a.duration <= 600:
-        raise UsageError(f'--duration must be in (0, 600] s, got {a.duration:g}')
+    check_basin_options(a)
+    check_output(a.plot)
     if (a.x is None) != (a.y is None):
         raise UsageError('a map needs both --x and --y')
     if a.x is None:
@@ -221,8 +237,6 @@ def _single_runs(a, p, m, count: int = 2) -> float:
 
 
 def _threshold(a, p):
-    if not 0 < a.max_kick <= 0.5:
-        raise UsageError(f'--max-kick must be in (0, 0.5] rad, got {a.max_kick:g}')
     t0 = time.perf_counter()
     th = basin.kick_threshold(p, a.lam, a.torque_limit, a.delta_dot0, hi=a.max_kick,
                               duration=a.duration)

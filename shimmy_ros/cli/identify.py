@@ -29,6 +29,7 @@ import argparse
 import json
 import math
 import sys
+from typing import Optional
 
 import numpy as np
 from shimmy_ros import names
@@ -36,12 +37,17 @@ from shimmy_ros.cli.report import no_states, say_problems
 from shimmy_ros.physics import identification as ident
 from shimmy_ros.physics import modes
 from shimmy_ros.physics.parameters import DEFAULTS, NUMERIC, TYRE_MODELS, unused_by
+from shimmy_ros.physics.residuals import Whiteness
 from shimmy_ros.recording.bag import UnusableFile
 from shimmy_ros.recording.report import segments
 from shimmy_ros.recording.run import changes_until, load_run, params_at
 
 #: the seed's choice in section 10: lambda = 5 x the critical gain (573.9 N m s/rad)
 TUNE_FACTOR = 5.0
+#: a BIC lower by this much is a clear preference (Kass and Raftery: "strong" from 6)
+BIC_CLEARLY = 10.0
+#: --tyre-model auto compares the tyre models on this many seconds of the stretch [s]
+COMPARE_S = 5.0
 
 
 def _parse_sets(items) -> dict:
@@ -158,8 +164,39 @@ def fitted_parts(run, parts, usable: np.ndarray, max_seconds: float) -> tuple:
 
 def identify_stretch(run, parts, estimated, recorded, sets, tyre_model, lam=0.0,
                      usable=None):
-    """Fit ``estimated`` to the stretches ``parts`` [(t0, t1)] together (parameters shared)."""
+    """
+    Fit ``estimated`` to the stretches ``parts`` [(t0, t1)] together (parameters shared).
+
+    ``tyre_model`` 'auto': every tyre model is fitted quickly on the liveliest COMPARE_S
+    seconds and one chosen (:func:`chosen_model`); that one is then fitted in full.
+    Returns (the Fit reported, its tyre model, where each fixed value came from, the quick
+    fits compared {model: Fit} (empty unless auto)).
+    """
     usable = finite_samples(run) if usable is None else usable
+    recs, sources = _records(run, parts, usable)
+    fixed, source = _fixed_values(estimated, sets, recorded)
+    source['torque'] = '+'.join(sorted(sources))
+    fits = {}
+    if tyre_model == 'auto':
+        short = _records(run, fitted_parts(run, parts, usable, COMPARE_S)[0], usable)[0]
+        for model in TYRE_MODELS:
+            use = [n for n in estimated if n not in unused_by(model)]
+            if use:
+                fits[model] = ident.fit(short, use, fixed, model, lam=lam, derive=False,
+                                        quick=True)
+        tyre_model = chosen_model(fits, recorded.get('tyre_model'))
+    use = [n for n in estimated if n not in unused_by(tyre_model)]
+    start = [{n: e.value for n, e in fits[tyre_model].estimates.items()}] \
+        if tyre_model in fits else None
+    final = ident.fit(recs, use, fixed, tyre_model, lam=lam, starts=start,
+                      plant_dt=plant_step(recorded))
+    if tyre_model in fits:
+        final.warnings[:0] = fits[tyre_model].warnings
+    return final, tyre_model, source, fits
+
+
+def _records(run, parts, usable) -> tuple:
+    """([ident.Stretch] of the parts [(t0, t1)], where their torque came from)."""
     recs, sources = [], set()
     for t0, t1 in parts:
         sel = (run.t >= t0) & (run.t <= t1) & usable
@@ -167,6 +204,11 @@ def identify_stretch(run, parts, estimated, recorded, sets, tyre_model, lam=0.0,
         sources.add(source)
         recs.append(ident.Stretch(t=run.t[sel], y=run.y[sel], delta=run.delta[sel],
                                   torque=torque))
+    return recs, sources
+
+
+def _fixed_values(estimated, sets, recorded) -> tuple:
+    """({name: value} of every parameter not estimated, {name: where it came from})."""
     defaults = DEFAULTS.as_dict()
     fixed, source = {}, {}
     for name in NUMERIC:
@@ -178,16 +220,33 @@ def identify_stretch(run, parts, estimated, recorded, sets, tyre_model, lam=0.0,
             fixed[name], source[name] = float(recorded[name]), 'recording'
         else:
             fixed[name], source[name] = defaults[name], 'default'
-    models = ident.AUTO_TYRE_MODELS if tyre_model == 'auto' else (tyre_model,)
-    fits = {}
-    for model in models:
-        use = [n for n in estimated if n not in unused_by(model)]
-        fits[model] = ident.fit(recs, use, fixed, model, lam=lam)
-    # the data's verdict: the lower information criterion (no side slip has two unknowns,
-    # C and sigma, fewer, so a relaxed fit must be clearly better to win)
-    best = min(fits, key=lambda m: ident.bic(fits[m]))
-    source['torque'] = '+'.join(sorted(sources))
-    return fits, best, source
+    return fixed, source
+
+
+def plant_step(recorded: dict) -> Optional[float]:
+    """Return the plant's physics step [s] where the recording says its rate, else None."""
+    rate = recorded.get('rate_hz')
+    return 1.0 / float(rate) if rate else None
+
+
+def chosen_model(fits: dict, recorded: Optional[str]) -> str:
+    """
+    Say which tyre model's fit to report: the recording's own where it says which, else the data's.
+
+    The data's verdict is the lower information criterion (no side slip has two unknowns, C
+    and sigma, fewer, so a relaxed fit must be clearly better to win). Where the recording
+    names the tyre the plant ran and another fits better, a warning says so.
+    """
+    by_data = min(fits, key=lambda m: ident.bic(fits[m]))
+    if recorded not in fits:
+        return by_data
+    if by_data != recorded and \
+            ident.bic(fits[by_data]) < ident.bic(fits[recorded]) - BIC_CLEARLY:
+        fits[recorded].warnings.append(
+            f'the {by_data} tyre fits these data better (BIC {ident.bic(fits[by_data]):.6g} '
+            f'against {ident.bic(fits[recorded]):.6g}) than the {recorded} tyre the '
+            'recording says the plant ran')
+    return recorded
 
 
 def _finite(x):
@@ -201,7 +260,13 @@ def _finite(x):
     return x
 
 
-def segment_dict(parts, fit, source, others) -> dict:
+def segment_dict(parts, fit, source, others, recorded_model: Optional[str] = None) -> dict:
+    """
+    Say one stretch's fit as JSON: estimates, what was fixed, residuals, what follows.
+
+    Damper advice (lambda_critical and the tuned gain) is left out, with the reason, where
+    the recording names another tyre than the fit's: it would be advice from a wrong model.
+    """
     d = {'t_start': parts[0][0], 't_end': parts[-1][1], 'parts': [list(q) for q in parts],
          'tyre_model': fit.tyre_model, 'torque_from': source.get('torque', ''),
          'estimates': {n: {'value': e.value, 'stderr': e.stderr, 'ci95': list(e.ci95)}
@@ -212,13 +277,23 @@ def segment_dict(parts, fit, source, others) -> dict:
                          'matrix': [[None if not math.isfinite(x) else float(x) for x in row]
                                     for row in np.atleast_2d(fit.correlation)]},
          'rms_residual': fit.rms_residual,
-         'derived': dict(fit.derived), 'warnings': fit.warnings}
+         'residuals': fit.whiteness.as_dict() if fit.whiteness else None,
+         'integrator': 'plant' if fit.exact else 'rk4',
+         'derived': dict(fit.derived), 'warnings': list(fit.warnings)}
     lc = fit.derived['lambda_critical']
     d['derived']['lambda_tuned'] = {'factor': TUNE_FACTOR, 'value': TUNE_FACTOR * lc['value'],
                                     'ci95': [TUNE_FACTOR * x for x in lc['ci95']]}
-    if others:
+    if recorded_model and recorded_model != fit.tyre_model:
+        why = (f'no damper advice: the recording says the plant ran the {recorded_model} tyre, '
+               f'not the {fit.tyre_model} tyre fitted')
+        for key in ('lambda_critical', 'lambda_tuned'):
+            d['derived'][key] = None
+        d['derived']['advice_withheld'] = why
+        d['warnings'].append(why)
+    if others:   # the quick fits on the liveliest COMPARE_S seconds
         d['tyre_models'] = {m: {'rms_residual': f.rms_residual, 'bic': ident.bic(f)}
                             for m, f in others.items()}
+        d['tyre_models_compared_on_s'] = COMPARE_S
     return _finite(d)
 
 
@@ -258,6 +333,13 @@ def text(d: dict) -> str:
             for j, b in enumerate(c['names']) if j > i and not math.isnan(c['matrix'][i][j])))
     r = d['rms_residual']
     lines.append(f'  rms residual: delta {r["delta"]:.3g} rad, y {r["y"]:.3g} m')
+    if d.get('residuals'):
+        r = d['residuals']
+        lines.append('  residuals: ' + Whiteness(
+            r['ljung_box_p'], r['lags'], r['white'], r['interval'], r['bandwidth'],
+            r['widening'], r['below_noise_floor']).text()
+            + ('; the model stepped as the plant steps' if d.get('integrator') == 'plant'
+               else ''))
     for m, f in d.get('tyre_models', {}).items():
         lines.append(f'    {m:<12} rms delta {f["rms_residual"]["delta"]:.3g} rad, y '
                      f'{f["rms_residual"]["y"]:.3g} m')
@@ -271,7 +353,7 @@ def text(d: dict) -> str:
     for key, unit in (('lambda_critical', 'N m s/rad'), ('k_critical', 'N/m'),
                       ('sigma_critical', 'm')):
         c = d['derived'].get(key)
-        if c is None:
+        if c is None or (isinstance(c, float) and math.isnan(c)):
             continue
         if math.isnan(c['value']):
             lines.append(f'  {key}: no crossing in the search range')
@@ -281,7 +363,7 @@ def text(d: dict) -> str:
             lines.append(f'  {key} = {c["value"]:.5g} {unit}, 95% [{c["ci95"][0]:.5g}, '
                          f'{c["ci95"][1]:.5g}]')
     lt = d['derived']['lambda_tuned']
-    if not math.isnan(lt['value']):
+    if isinstance(lt, dict) and not math.isnan(lt['value']):
         interval = '' if math.isnan(lt['ci95'][0]) else \
             f', 95% [{lt["ci95"][0]:.5g}, {lt["ci95"][1]:.5g}]'
         lines.append(f'  damping for {lt["factor"]:g} x critical (shimmy analyze tune '
@@ -313,7 +395,8 @@ def _parser() -> argparse.ArgumentParser:
                     help=f'joint names of y and delta (default {",".join(names.JOINTS)})')
     ap.add_argument('--tyre-model', default=DEFAULTS.tyre_model, choices=TYRE_MODELS + ('auto',),
                     help=f'the tyre of the model fitted (default {DEFAULTS.tyre_model}); auto: '
-                         f'{" and ".join(ident.AUTO_TYRE_MODELS)} both fitted, the data '
+                         "every tyre model fitted; the recording's own tyre is reported where it "
+                         'says which (a warning where another fits better), else the data '
                          'choose (by BIC); magic_formula: the friction-limited tyre, for '
                          'tyre_peak_force from a run that reaches a limit cycle')
     ap.add_argument('--json', action='store_true')
@@ -329,7 +412,7 @@ def _read(a) -> tuple:
         raise ValueError(f'--params {a.params}: not model parameters: '
                          f'{", ".join(bad) or "none given"} (any of '
                          f'{", ".join(ident.IDENTIFIABLE)})')
-    models = ident.AUTO_TYRE_MODELS if a.tyre_model == 'auto' else (a.tyre_model,)
+    models = TYRE_MODELS if a.tyre_model == 'auto' else (a.tyre_model,)
     idle = [n for n in estimated if all(n in unused_by(m) for m in models)]
     if idle:
         having = [m for m in TYRE_MODELS if not any(n in unused_by(m) for n in idle)]
@@ -361,16 +444,17 @@ def _fit_all(run, a, estimated, sets) -> tuple:
                                                     if dropped else ''))
             continue
         try:
-            fs, best, source = identify_stretch(run, fit_parts, estimated, recorded, sets,
-                                                a.tyre_model, lam, usable)
+            fit, best, source, compared = identify_stretch(run, fit_parts, estimated, recorded,
+                                                           sets, a.tyre_model, lam, usable)
         except ValueError as exc:
             failed.append(f'{where}: {exc}')
             continue
         if dropped:
             notes.append(f'{dropped} non-finite samples (NaN or inf) of the recording left out')
-        fs[best].warnings = notes + fs[best].warnings
-        dicts.append(segment_dict(fit_parts, fs[best], source, fs if len(fs) > 1 else None))
-        fits.append(fs[best])
+        fit.warnings = notes + fit.warnings
+        dicts.append(segment_dict(fit_parts, fit, source, compared or None,
+                                  recorded.get('tyre_model')))
+        fits.append(fit)
     return dicts, fits, failed
 
 

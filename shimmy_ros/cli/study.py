@@ -32,8 +32,8 @@ from pathlib import Path
 import sys
 import time
 
-from shimmy_ros.cli.options import (add_animation_options, add_engine_options, animate, Parser,
-                                    UsageError)
+from shimmy_ros.cli.options import (add_animation_options, add_engine_options, animate,
+                                    check_output, Parser, UsageError)
 from shimmy_ros.study import spec as studyspec
 from shimmy_ros.study.driver import Interrupted, run_study
 from shimmy_ros.study.engines import make_engine
@@ -66,6 +66,8 @@ def _parser() -> Parser:
                    'studies/study_DATE_TIME.parquet)')
     p.add_argument('--resume', action='store_true', help='finish the unfinished study of '
                    '--out (the same options), without redoing its finished batches')
+    p.add_argument('--overwrite', action='store_true', help='replace the table --out if it '
+                   'exists (a finished study is never replaced otherwise)')
     add_engine_options(p)
     p.add_argument('--processes', type=int, metavar='N', help='worker processes of the local '
                    'engine (default every core; 1: in this process)')
@@ -141,6 +143,7 @@ def main(argv=None) -> int:
         out = Path(a.out) if a.out else _default_out()
         if a.animate or a.run is not None:
             return _animate_run(a, spec)
+        check_outputs(a, out)
         engine = make_engine(a.workers, a.scheduler, a.processes)
     except (UsageError, StudyError, ValueError, OSError) as exc:
         print(f'shimmy study: {exc}', file=sys.stderr)
@@ -163,6 +166,16 @@ def _animate_run(a, spec) -> int:
     return 0
 
 
+def check_outputs(a, out: Path) -> None:
+    """Refuse, before any run, a table that exists (without --overwrite) or a figure path."""
+    if out.exists() and not (a.overwrite or a.resume):
+        raise StudyError(f'{out} exists (a finished study): --overwrite to replace it, or '
+                         'another --out')
+    check_output(a.plot)
+    if out.parent.exists():
+        check_output(out, '--out')
+
+
 def _run(a, spec, out: Path, engine) -> int:
     print(_describe(spec, engine), file=sys.stderr if a.json else sys.stdout, flush=True)
     try:
@@ -172,7 +185,7 @@ def _run(a, spec, out: Path, engine) -> int:
         return 2
     except Interrupted as exc:
         print(f'shimmy study: {exc}', file=sys.stderr)
-        return 130
+        return exc.code
     s = summary(spec, outcome.columns)
     if a.plot:
         from shimmy_ros.study.figures import plot_study

@@ -223,16 +223,18 @@ class PlantNode(Node):
             return
         if self.recording is not None:
             self.recording.torque(self.stamp_ns(), data)
-        if not math.isfinite(T):
+        now = time.monotonic()
+        if not math.isfinite(T):   # an answer all the same: the loop goes on, torque held
             self.bad_torque_msgs += 1
             self.get_logger().warning(
-                f'ignoring non-finite steer_torque {T!r} ({self.bad_torque_msgs} so far)',
-                throttle_duration_sec=1.0)
+                f'ignoring non-finite steer_torque {T!r} ({self.bad_torque_msgs} so far); '
+                'the torque before it is held', throttle_duration_sec=1.0)
+            if self.scheduler.torque_arrived(now) and self.started:
+                self._run(now)
             return
         self.torque = T
         self.torque_time = self.sim.time
         self.torque_timed_out = False
-        now = time.monotonic()
         if self.scheduler.torque_arrived(now) and self.started:
             self._run(now)   # the step that waited for this answer
 
@@ -531,6 +533,11 @@ class PlantNode(Node):
             problems.append(f'{d["slips"]} slips')
         if self.scheduler.late_steps:
             problems.append(f'{self.scheduler.late_steps} steps late')
+        if d['bad_torque_msgs']:
+            problems.append(f'{d["bad_torque_msgs"]} steer_torque messages dropped (malformed '
+                            'or not finite)')
+        if d['state_resets']:
+            problems.append(f'{d["state_resets"]} resets of a state that became non-finite')
         return problems
 
     def _publish_diagnostics(self) -> None:

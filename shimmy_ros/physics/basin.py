@@ -36,8 +36,10 @@ KICK_AXES = ('delta0', 'delta_dot0')
 #: the parameters (besides the model's) an axis can be
 LOOP_AXES = ('lambda', 'torque_limit')
 #: how long each run lasts by default [s]: a run that starts near the threshold lingers by the
-#: unstable orbit before it leaves it either way (seen: 10 s misjudged two of them)
-DURATION = 20.0
+#: unstable orbit before it leaves it either way (seen: 10 s misjudged two of them); the most
+DURATION, MAX_DURATION = 20.0, 600.0
+#: the largest initial fork rate of a kick [rad/s] (the fork at 50 rad/s is past any rig's)
+DELTA_DOT0_LIMIT = 50.0
 
 
 @dataclass

@@ -46,6 +46,10 @@ MAX_DELTA = 1.2
 SHIMMY_AMPLITUDE, SUSTAINED = 1e-3, 0.99
 #: a last window's swing this much larger than the one before is growing (any amplitude)
 GROWING = 1e-6
+#: the windows [s] whose swings are compared: a run is judged by its last two
+WINDOW = 1.0
+#: a run shorter than its two windows cannot be judged [s]
+MIN_DURATION = 2 * WINDOW
 
 
 def _sized(value, size: int) -> np.ndarray:
@@ -150,7 +154,7 @@ def initial_states(p: ShimmyParams, size: int, delta0=0.0, delta_dot0=0.0, y0=0.
 
 
 def run(p: ShimmyParams, lam, torque_limit, x0: np.ndarray, duration: float,
-        dt: float = 1e-3, window: float = 1.0, keep_last: bool = False) -> BatchResult:
+        dt: float = 1e-3, window: float = WINDOW, keep_last: bool = False) -> BatchResult:
     """
     Simulate every run of the batch for ``duration`` [s]: the plant's equations, the damper's law.
 

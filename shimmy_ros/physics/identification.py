@@ -39,18 +39,19 @@ from typing import Optional
 import numpy as np
 from scipy.optimize import least_squares
 from shimmy_ros.physics import parameters
+from shimmy_ros.physics.batch import BatchIntegrator
 from shimmy_ros.physics.model import (DELTA, DELTA_DOT, dynamic_derivatives, DYNAMIC_STATES,
                                       eigenvalues, ShimmyParams, STATE_SCALE, Y_DOT, Y_FORCE,
                                       Y_POS)
 from shimmy_ros.physics.modes import measure_shimmy
+from shimmy_ros.physics.residuals import covariance, Whiteness
 from shimmy_ros.physics.stability import crossings, margin, search_range
 
-#: parameters that can be identified: the model's numeric ones with a positive default (the
-#: fit moves their logarithms, within BOUNDS x the default)
-IDENTIFIABLE = tuple(n for n in parameters.NUMERIC if getattr(parameters.DEFAULTS, n) > 0)
-#: the tyres ``--tyre-model auto`` compares: the seed's two (linear); the friction-limited
-#: one is fitted when asked for by name (it needs a recording that saturates the tyre)
-AUTO_TYRE_MODELS = ('relaxed', 'nonholonomic')
+#: parameters that can be identified: every numeric one of the model
+IDENTIFIABLE = parameters.NUMERIC
+#: those the fit moves as logarithms (positive ones, within BOUNDS x the default); the others
+#: (the Magic Formula's curvature E) move as themselves, within the table's range
+LOGARITHMIC = tuple(n for n in parameters.NUMERIC if getattr(parameters.DEFAULTS, n) > 0)
 #: longest RK4 step [s]: with k, sigma and C anywhere within BOUNDS of their defaults the
 #: fastest mode is below 200 1/s (h |lambda| < 1, well inside RK4's stability region); a fit
 #: that also frees v can reach 800 1/s, where RK4 blows up: the residuals' NaN guard then
@@ -59,7 +60,9 @@ MAX_STEP = 5e-3
 #: the relative standard error above which a parameter counts as not separated
 SEPARABLE_RSE = 0.05
 #: function evaluations from each start, and to refine the best one
-COARSE_NFEV, REFINE_NFEV = 12, 100
+COARSE_NFEV, REFINE_NFEV = 12, 40
+#: and of the quick fits that compare tyre models
+QUICK_NFEV = 20
 #: the least noise assumed, relative to a signal's range: a noise-free recording (the
 #: simulated rig's) is fitted to the integrators' agreement (RK4 here, the plant's ETD2RK
 #: at 1 ms: ~3e-7 of the range), not to rounding
@@ -78,6 +81,9 @@ GOOD_CHI2, COARSE_GOOD_CHI2 = 4.0, 50.0
 F_SCALE = 3.0
 #: relative cost change that ends the polish with the fine steps
 POLISH_FTOL = 1e-6
+#: the last polish, with the plant's own integrator: Gauss-Newton steps (from the RK4
+#: optimum, within 1e-5 of it, one step reaches rounding and the next confirms it)
+EXACT_STEPS = 3
 Z95 = 1.959963984540054
 
 
@@ -119,6 +125,8 @@ class Fit:
     fitted_delta: Optional[np.ndarray] = None
     measured_y: Optional[np.ndarray] = None
     measured_delta: Optional[np.ndarray] = None
+    whiteness: Optional[Whiteness] = None   #: the residuals' test and the intervals' method
+    exact: bool = False                     #: polished with the plant's own integrator
 
 
 def noise_sd(x: np.ndarray) -> float:
@@ -161,18 +169,33 @@ def blocks(t: np.ndarray, max_step: Optional[float] = None) -> np.ndarray:
     return np.array(starts)
 
 
+def to_theta(name: str, value):
+    """Return the fit's coordinate of a parameter value: its logarithm, or itself."""
+    return np.log(value) if name in LOGARITHMIC else value
+
+
+def from_theta(name: str, theta):
+    """Return the parameter value of the fit's coordinate ``theta``."""
+    return np.exp(theta) if name in LOGARITHMIC else theta
+
+
 def simulate_batch(p: ShimmyParams, x0: np.ndarray, t: np.ndarray, torque: np.ndarray,
-                   max_step: Optional[float] = None) -> np.ndarray:
+                   max_step: Optional[float] = None,
+                   plant_dt: Optional[float] = None) -> np.ndarray:
     """
     Integrate a batch of models (array fields of ``p``) over the times ``t``.
 
     ``x0``: (n_dyn, N) initial dynamic states at t[0]; ``torque[i]``: held over (t[i-1],
-    t[i]]. Returns the dynamic states (n_dyn, N, len(t)); NaN where a run blew up.
+    t[i]]. Returns the dynamic states (n_dyn, N, len(t)); NaN where a run blew up. RK4 in
+    steps of at most ``max_step``, or with ``plant_dt`` the plant's own integrator at its own
+    step (:class:`shimmy_ros.physics.batch.BatchIntegrator`): what the plant itself computed.
     """
     max_step = MAX_STEP if max_step is None else max_step
     X = np.array(x0, dtype=float)
     out = np.empty(X.shape + (len(t),))
     out[..., 0] = X
+    if plant_dt:
+        return _plant_steps(p, X, out, t, torque, plant_dt)
 
     def f(x, T):
         return np.array(dynamic_derivatives(x, T, p))
@@ -191,6 +214,25 @@ def simulate_batch(p: ShimmyParams, x0: np.ndarray, t: np.ndarray, torque: np.nd
     return out
 
 
+def _plant_steps(p, X, out, t, torque, dt: float) -> np.ndarray:
+    """Fill ``out`` with the plant's ETD2RK steps of ``dt`` between the samples."""
+    integ = BatchIntegrator(p, dt, X.shape[1])
+    with np.errstate(all='ignore'):
+        for i in range(1, len(t)):
+            T = np.full(X.shape[1], torque[i])
+            for _ in range(max(1, int(round((t[i] - t[i - 1]) / dt)))):
+                X = integ.step(X, T)
+            out[..., i] = X
+    return out
+
+
+def on_plant_grid(t: np.ndarray, dt: float) -> bool:
+    """Say if the samples ``t`` [s] fall on the steps of a plant stepping at ``dt`` [s]."""
+    steps = np.diff(t) / dt
+    return len(t) > 1 and bool(np.all(np.abs(steps - np.round(steps)) < 1e-3)) and \
+        bool(np.all(np.round(steps) >= 1))
+
+
 def _position_rows(tyre_model: str):
     order = DYNAMIC_STATES[tyre_model]
     return order.index(Y_POS), order.index(DELTA)   # y and delta in the dynamic state
@@ -200,8 +242,11 @@ class _Problem:
     """Unknowns theta = [log params..., x0..., offset_y, offset_delta] and their residuals."""
 
     def __init__(self, rec: Stretch, names, fixed: dict, tyre_model: str,
-                 max_step: Optional[float] = None):
-        self.max_step = MAX_STEP if max_step is None else max_step
+                 max_step: Optional[float] = None, plant_dt: Optional[float] = None):
+        #: with the plant's own integrator (plant_dt), each sample is its own block
+        self.plant_dt = plant_dt
+        self.max_step = (0.5 * float(np.min(np.diff(rec.t))) if plant_dt else
+                         MAX_STEP if max_step is None else max_step)
         self.names = list(names)
         self.fixed = dict(fixed)
         self.tyre_model = tyre_model
@@ -225,6 +270,9 @@ class _Problem:
         self.w = np.sqrt(n)
         self.sd_y = max(noise_sd(rec.y), NOISE_FLOOR * np.ptp(rec.y), 1e-12)
         self.sd_delta = max(noise_sd(rec.delta), NOISE_FLOOR * np.ptp(rec.delta), 1e-12)
+        #: the scaled residual of noise at the floor assumed (delta's, y's): at most 1
+        self.floors = (NOISE_FLOOR * np.ptp(rec.delta) / self.sd_delta,
+                       NOISE_FLOOR * np.ptp(rec.y) / self.sd_y)
         self.n_dyn = len(DYNAMIC_STATES[tyre_model])
         self.rows = _position_rows(tyre_model)
         self.n_p = len(self.names)
@@ -233,7 +281,7 @@ class _Problem:
         """Make the batch of models for theta of shape (n_theta, N)."""
         values = dict(self.fixed)
         for i, name in enumerate(self.names):
-            values[name] = np.exp(theta[i])
+            values[name] = from_theta(name, theta[i])
         return ShimmyParams(**{**values, 'tyre_model': self.tyre_model})
 
     def residuals_batch(self, theta: np.ndarray) -> np.ndarray:
@@ -241,8 +289,10 @@ class _Problem:
         p = self.params(theta)
         x0 = theta[self.n_p:self.n_p + self.n_dyn]
         off_y, off_d = theta[-2], theta[-1]
-        X = simulate_batch(p, x0, self.t, self.torque, self.max_step)
+        X = simulate_batch(p, x0, self.t, self.torque, self.max_step, self.plant_dt)
         y, d = (self.block_means(X[row]) for row in self.rows)
+        #: the first column's model signals, kept for :meth:`_Joint.fitted` at the optimum
+        self.first = (np.ascontiguousarray(theta[:, 0]).tobytes(), y[0], d[0])
         ry = (y + off_y[:, None] - self.y[None, :]) * (self.w / self.sd_y)
         rd = (d + off_d[:, None] - self.delta[None, :]) * (self.w / self.sd_delta)
         r = np.concatenate([rd, ry], axis=1).T
@@ -269,7 +319,7 @@ class _Problem:
         start = {Y_POS: self.y[0], Y_DOT: vy, DELTA: self.delta[0], DELTA_DOT: vd, Y_FORCE: Y0}
         for j, s in enumerate(order):
             x0[j] = start[s]
-        logs = [math.log(values[n]) for n in self.names]
+        logs = [float(to_theta(n, values[n])) for n in self.names]
         return np.concatenate([logs, x0, [0.0, 0.0]])
 
     def steps(self, theta: np.ndarray) -> np.ndarray:
@@ -341,9 +391,12 @@ class _Joint:
         cols = [[], [], [], [], []]
         for i, q in enumerate(self.parts):
             th = self._part(theta, i)
-            X = simulate_batch(q.params(th[:, None]), th[q.n_p:q.n_p + q.n_dyn, None], q.t,
-                               q.torque, q.max_step)
-            y, d = (q.block_means(X[row])[0] for row in q.rows)
+            if getattr(q, 'first', (None,))[0] == np.ascontiguousarray(th).tobytes():
+                y, d = q.first[1], q.first[2]      # the last evaluation's: the same model
+            else:
+                X = simulate_batch(q.params(th[:, None]), th[q.n_p:q.n_p + q.n_dyn, None],
+                                   q.t, q.torque, q.max_step, q.plant_dt)
+                y, d = (q.block_means(X[row])[0] for row in q.rows)
             for c, v in zip(cols, (q.t + q.t0, q.y, y + th[-2], q.delta, d + th[-1])):
                 c.append(v)
         return [np.concatenate(c) for c in cols]
@@ -393,6 +446,28 @@ class _Solver:
                                  loss=loss, f_scale=F_SCALE, x_scale='jac', max_nfev=max_nfev,
                                  method='trf', bounds=(self.lo, self.hi), ftol=ftol)
 
+    def gauss_newton(self, theta0, w, steps: int):
+        """
+        Gauss-Newton from near the optimum, weighted by w: at most ``steps`` steps.
+
+        Each step is one evaluation (residuals and Jacobian together); it stops after a step
+        that moved no unknown by more than 1e-9 of its scale. Returns what least_squares
+        does (x, cost, fun) at the end.
+        """
+        from scipy.optimize import OptimizeResult
+        theta = np.clip(np.asarray(theta0, dtype=float), self.lo, self.hi)
+        for _ in range(steps):
+            r, J = self.problem.residuals_and_jacobian(theta)
+            r, J = w * r, np.atleast_2d(w).T * J
+            step = np.linalg.lstsq(J, -r, rcond=None)[0]
+            moved = np.clip(theta + step, self.lo, self.hi)
+            small = np.all(np.abs(moved - theta) <= 1e-9 * (1.0 + np.abs(theta)))
+            theta = moved
+            if small:   # at rounding: the last step's error is its square
+                break
+        r = w * self.problem.residuals_and_jacobian(theta)[0]
+        return OptimizeResult(x=theta, cost=0.5 * float(r @ r), fun=r)
+
     def robust_weights(self, theta) -> np.ndarray:
         """sqrt(rho'(z)) of the soft-L1 loss at theta: an outlier's weight is small."""
         r0 = self.problem.residuals_and_jacobian(theta)[0]
@@ -408,8 +483,11 @@ def _bounds(names, defaults: dict, n_theta: int) -> tuple:
     """
     lo, hi = np.full(n_theta, -np.inf), np.full(n_theta, np.inf)
     for i, name in enumerate(names):
-        lo[i] = math.log(defaults[name] * BOUNDS[0])
-        hi[i] = math.log(defaults[name] * BOUNDS[1])
+        if name in LOGARITHMIC:
+            lo[i] = math.log(defaults[name] * BOUNDS[0])
+            hi[i] = math.log(defaults[name] * BOUNDS[1])
+        else:
+            lo[i], hi[i] = parameters.INFO[name].min, parameters.INFO[name].max
     return lo, hi
 
 
@@ -430,7 +508,8 @@ def _search_starts(coarse: _Solver, starts: list) -> list:
     return tried
 
 
-def _refine(tried: list, coarse: _Solver, fine: _Solver) -> tuple:
+def _refine(tried: list, coarse: _Solver, fine: _Solver, nfev: int = REFINE_NFEV,
+            tries: int = 0) -> tuple:
     """
     Refine the best start, converged with the coarse steps and then polished with the fine.
 
@@ -438,13 +517,14 @@ def _refine(tried: list, coarse: _Solver, fine: _Solver) -> tuple:
     lowest is kept. The polish is least squares weighted by the robust loss's weights where it
     starts (one reweighting step: a robust loss itself crawls here, 23 evaluations against
     4); from near the optimum a cost change of 1e-6 is a parameter change of well under a
-    tenth of its standard error. Returns (result, weights).
+    tenth of its standard error. ``nfev``: evaluations of each solve; ``tries``: at most
+    this many starts refined (0: all). Returns (result, weights).
     """
     best = None
-    for res in sorted(tried, key=lambda r: r.cost):
-        near = coarse.solve(res.x, REFINE_NFEV) if coarse.problem is not fine.problem else res
+    for res in sorted(tried, key=lambda r: r.cost)[:tries or None]:
+        near = coarse.solve(res.x, nfev) if coarse.problem is not fine.problem else res
         w = fine.robust_weights(near.x)
-        final = fine.solve(near.x, REFINE_NFEV, 'linear', POLISH_FTOL, w)
+        final = fine.solve(near.x, nfev, 'linear', POLISH_FTOL, w)
         if best is None or final.cost < best[0].cost:
             best = (final, w)
         if 2.0 * best[0].cost / len(best[0].fun) < GOOD_CHI2:
@@ -452,16 +532,27 @@ def _refine(tried: list, coarse: _Solver, fine: _Solver) -> tuple:
     return best
 
 
-def _covariance(problem: _Joint, theta, w) -> np.ndarray:
-    """Covariance of the unknowns: the weighted Jacobian at the optimum, scaled by the residual."""
+def _covariance(problem: _Joint, theta, w) -> tuple:
+    """
+    (covariance of the unknowns, Whiteness) at the optimum, weighted as the fit was.
+
+    The Jacobian's covariance where the residuals are white, Newey-West's where they are
+    not (:func:`shimmy_ros.physics.residuals.covariance`), each stretch's delta and y
+    residuals two channels on one time base.
+    """
     r, J = problem.residuals_and_jacobian(theta)
     r, J = w * r, np.atleast_2d(w).T * J
-    m, n = J.shape
-    s2 = float(np.sum(r ** 2) / max(1, m - n))
+    stretches, start = [], 0
+    for q in problem.parts:
+        nb = len(q.t)
+        d, y = slice(start, start + nb), slice(start + nb, start + 2 * nb)
+        stretches.append([(r[d], J[d], q.floors[0]), (r[y], J[y], q.floors[1])])
+        start += 2 * nb
     try:
-        return np.linalg.pinv(J.T @ J) * s2
+        return covariance(stretches, problem.n_p)
     except np.linalg.LinAlgError:
-        return np.full((n, n), np.nan)
+        n = J.shape[1]
+        return np.full((n, n), np.nan), Whiteness(math.nan, 0, False, 'none')
 
 
 def _estimates(names, theta, cp: np.ndarray) -> tuple:
@@ -471,11 +562,12 @@ def _estimates(names, theta, cp: np.ndarray) -> tuple:
         corr = cp / np.outer(sd, sd)
     estimates, warnings = {}, []
     for i, name in enumerate(names):
-        value = math.exp(theta[i])
-        se = value * sd[i]   # d(exp u) = exp(u) du
+        value = float(from_theta(name, theta[i]))
+        se = value * sd[i] if name in LOGARITHMIC else sd[i]   # d(exp u) = exp(u) du
         estimates[name] = Estimate(value, se, (value - Z95 * se, value + Z95 * se))
-        if not (sd[i] <= SEPARABLE_RSE):
-            warnings.append(f'{name}: relative standard error {100 * sd[i]:.1f}% '
+        rse = sd[i] if name in LOGARITHMIC else se / max(abs(value), 1.0)
+        if not (rse <= SEPARABLE_RSE):
+            warnings.append(f'{name}: relative standard error {100 * rse:.1f}% '
                             f'(> {100 * SEPARABLE_RSE:g}%): the data do not pin it down')
     if warnings and len(names) > 1:
         warnings.append('parameters this correlated are told apart by a second run at '
@@ -500,10 +592,11 @@ def _check_moved(problem: _Joint, best, starts: list) -> None:
         raise ValueError('the fit did not move from its start: no estimate')
 
 
-def _result(problem: _Joint, best, w, names, fixed: dict, tyre_model: str) -> Fit:
+def _result(problem: _Joint, best, w, names, fixed: dict, tyre_model: str,
+            derive: bool = True) -> Fit:
     """Make the Fit at the optimum: estimates with their intervals, residuals, what follows."""
     theta = best.x
-    cov = _covariance(problem, theta, w)
+    cov, whiteness = _covariance(problem, theta, w)
     cp = cov[:problem.n_p, :problem.n_p]
     estimates, warnings, corr = _estimates(names, theta, cp)
     p = problem.params(theta[:, None])
@@ -517,12 +610,14 @@ def _result(problem: _Joint, best, w, names, fixed: dict, tyre_model: str) -> Fi
               n_unknowns=problem.n_theta, x0=list(theta[problem.n_p:problem.n_p + problem.n_dyn]),
               covariance=cp, warnings=warnings, t=t_all, fitted_y=fy,
               fitted_delta=fd, measured_y=my, measured_delta=md)
-    out.derived = derived(point, names, cp)
+    out.derived = derived(point, names, cp) if derive else {}
+    out.whiteness = whiteness
     return out
 
 
 def fit(rec, names, fixed: dict, tyre_model: str = 'relaxed',
-        starts: Optional[list] = None, lam: float = 0.0) -> Fit:
+        starts: Optional[list] = None, lam: float = 0.0,
+        plant_dt: Optional[float] = None, derive: bool = True, quick: bool = False) -> Fit:
     """
     Least-squares estimate of ``names`` (the rest from ``fixed``) from a recording.
 
@@ -530,6 +625,12 @@ def fit(rec, names, fixed: dict, tyre_model: str = 'relaxed',
     the parameters shared, each stretch with its own initial state and offsets). ``lam``: the
     damping gain the (first) recorded torque came from (0: open loop), for matching the
     starts' linear model to the measured mode; the fit itself uses the recorded torque.
+    ``plant_dt``: the rig's physics step [s] where the recording says it; samples on its
+    grid are then fitted last with the plant's own integrator at that step (the model the
+    rig ran, to the last digit), not RK4's approximation of it. ``derive``: work out what
+    follows from the estimate (eigenvalues, critical gains, with intervals: a second or so).
+    ``quick``: a fit for comparing models (one start refined, QUICK_NFEV evaluations a
+    solve): a model that fits clearly better shows it already, and a wrong one costs little.
     """
     recs = list(rec) if isinstance(rec, (list, tuple)) else [rec]
     names = list(names)
@@ -551,9 +652,19 @@ def fit(rec, names, fixed: dict, tyre_model: str = 'relaxed',
                                lam=lam)
     starts = [{**defaults, **s} for s in starts]
     tried = _search_starts(_Solver(coarse, lo, hi), starts)
-    best, w = _refine(tried, _Solver(coarse, lo, hi), _Solver(fine, lo, hi))
+    best, w = _refine(tried, _Solver(coarse, lo, hi), _Solver(fine, lo, hi),
+                      QUICK_NFEV if quick else REFINE_NFEV, 1 if quick else 0)
     _check_moved(fine, best, starts)
-    return _result(fine, best, w, names, fixed, tyre_model)
+    if plant_dt and all(on_plant_grid(r.t, plant_dt) for r in recs):
+        exact = _Joint([_Problem(r, names, fixed, tyre_model, plant_dt=plant_dt)
+                        for r in recs])
+        solver = _Solver(exact, lo, hi)
+        w = solver.robust_weights(best.x)
+        best = solver.gauss_newton(best.x, w, EXACT_STEPS)
+        out = _result(exact, best, w, names, fixed, tyre_model, derive)
+        out.exact = True
+        return out
+    return _result(fine, best, w, names, fixed, tyre_model, derive)
 
 
 def bic(f: Fit) -> float:
@@ -592,12 +703,17 @@ def derived(p: ShimmyParams, names, cov_log: np.ndarray) -> dict:
     return out
 
 
+def _moved(name: str, value: float, h: float) -> float:
+    """Return a parameter value moved by h in the fit's coordinate (its logarithm, or itself)."""
+    return float(from_theta(name, to_theta(name, value) + h))
+
+
 def eigenvalue_intervals(p: ShimmyParams, ev, names, cov_log: np.ndarray) -> list:
     """Each eigenvalue's real and imaginary part [1/s] with its 95% interval."""
     h = 1e-4
     grads = []
     for name in names:
-        moved = eigenvalues(p.with_(**{name: getattr(p, name) * math.exp(h)}))
+        moved = eigenvalues(p.with_(**{name: _moved(name, getattr(p, name), h)}))
         # each eigenvalue follows to its nearest neighbour after the small step
         grads.append([(moved[np.argmin(np.abs(moved - e))] - e) / h for e in ev])
     G = np.array(grads, dtype=complex).reshape(len(names), len(ev))
@@ -618,7 +734,7 @@ def with_interval(fun, p: ShimmyParams, names, cov_log: np.ndarray) -> dict:
     grad = []
     for name in names:
         h = 1e-4
-        grad.append((fun(p.with_(**{name: getattr(p, name) * math.exp(h)})) - value) / h)
+        grad.append((fun(p.with_(**{name: _moved(name, getattr(p, name), h)})) - value) / h)
     g = np.array(grad)
     se = float(math.sqrt(max(g @ cov_log @ g, 0.0))) if len(g) and np.all(np.isfinite(g)) \
         else (0.0 if not len(g) else math.nan)

@@ -30,12 +30,16 @@ from shimmy_ros.study.store import PartStore
 
 
 class Interrupted(Exception):
-    """Ctrl-C (or a lost engine) ended the study early; what finished is on disk."""
+    """
+    Ctrl-C, a lost engine or a full disk ended the study early; what finished is on disk.
 
-    def __init__(self, done: int, total: int, parts: Path, why: str):
+    ``code``: the exit code: 130 for Ctrl-C, 1 for a failure.
+    """
+
+    def __init__(self, done: int, total: int, parts: Path, why: str, code: int = 1):
         super().__init__(f'{why}: {done} of {total} batches kept in {parts}; run the same '
                          'command with --resume to finish it')
-        self.done, self.total, self.parts = done, total, parts
+        self.done, self.total, self.parts, self.code = done, total, parts, code
 
 
 @dataclass
@@ -70,12 +74,15 @@ def run_study(spec: StudySpec, out: Path, engine, resume: bool = False,
             store.save(todo[pos], cols)
             done.add(todo[pos])
             bar.update(len(cols['run']))
+        columns = store.finish()
     except KeyboardInterrupt:
-        raise Interrupted(len(done), spec.batches, store.dir, 'interrupted') from None
+        raise Interrupted(len(done), spec.batches, store.dir, 'interrupted', 130) from None
+    except OSError as exc:   # a full disk: the finished batches are whole, nothing half
+        why = f'cannot write {exc.filename or out}: {exc.strerror or exc}'
+        raise Interrupted(len(done), spec.batches, store.dir, why) from None
     except Exception as exc:   # a broken pool, a lost cluster: keep what finished
         why = f'the {engine.name} engine failed ({type(exc).__name__}: {exc})'
         raise Interrupted(len(done), spec.batches, store.dir, why) from None
     finally:
         bar.close()
-    return Outcome(columns=store.finish(), seconds=time.perf_counter() - t0,
-                   batches_run=len(todo))
+    return Outcome(columns=columns, seconds=time.perf_counter() - t0, batches_run=len(todo))

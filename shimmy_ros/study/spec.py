@@ -36,6 +36,9 @@ from typing import Optional
 import numpy as np
 from scipy.special import ndtri
 from shimmy_ros import params as table
+from shimmy_ros.physics import batch
+from shimmy_ros.physics.basin import DELTA_DOT0_LIMIT
+from shimmy_ros.physics.batch import MIN_DURATION
 from shimmy_ros.physics.parameters import NUMERIC, unused_by
 
 #: the controller's parameters a run uses (besides every model parameter)
@@ -44,9 +47,33 @@ LOOP = ('lambda', 'torque_limit')
 KICKS = ('delta0', 'delta_dot0')
 #: names that take a number in a study; tyre_model is the one word (fixed only)
 NUMBERS = NUMERIC + LOOP + KICKS
-DELTA_DOT0_LIMIT = 50.0    #: |delta_dot0| allowed [rad/s]
 DISTRIBUTIONS = ('normal', 'uniform')
 MAX_RUNS = 10_000_000
+#: memory of one run while its batch is simulated [bytes] (states, integrator matrices,
+#: its figures), and the most runs in one batch (about 1 GB)
+BYTES_PER_RUN, MAX_BATCH = 5_000, 200_000
+#: the step [s] and length of a run [s], and its steps, allowed
+DT_RANGE, MAX_DURATION, MAX_STEPS = (1e-5, 0.01), 3600.0, 10_000_000
+
+
+def check_run_length(duration: float, dt: float) -> None:
+    """
+    Refuse runs too short to tell shimmy from decay, too long, or with too many steps.
+
+    A run ends in shimmy or not by its last two windows (:data:`batch.WINDOW` each); a run
+    shorter than both cannot be told (StudyError, one line).
+    """
+    if not (isinstance(dt, (int, float)) and DT_RANGE[0] <= dt <= DT_RANGE[1]):
+        raise StudyError(f'--dt: must be in [{DT_RANGE[0]:g}, {DT_RANGE[1]:g}] s, got {dt:g}')
+    if not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration > 0):
+        raise StudyError(f'--duration: must be a number of seconds > 0, got {duration:g}')
+    if duration < MIN_DURATION:
+        raise StudyError(f'--duration {duration:g} s is too short to tell shimmy from decay: '
+                         f'a run is judged by its last two {batch.WINDOW:g} s windows, so it '
+                         f'needs at least {MIN_DURATION:g} s')
+    if duration > MAX_DURATION or duration / dt > MAX_STEPS:
+        raise StudyError(f'--duration {duration:g} s at --dt {dt:g} s is {duration / dt:.3g} '
+                         f'steps a run; at most {MAX_DURATION:g} s and {MAX_STEPS:,} steps')
 
 
 class StudyError(ValueError):
@@ -278,13 +305,11 @@ def build(grid=(), vary=(), fixed=(), samples: Optional[int] = None, seed: int =
         samples = 1000 if vr else 1
     if samples < 1 or (samples > 1 and not vr):
         raise StudyError('--samples: a positive number, and more than 1 only with --vary')
-    if not (duration > 0 and math.isfinite(duration)):
-        raise StudyError(f'--duration: must be > 0 s, got {duration:g}')
     dt = 1.0 / table.BY_NAME['rate_hz'].default if dt is None else dt
-    if not (0 < dt <= 0.01):
-        raise StudyError(f'--dt: must be in (0, 0.01] s, got {dt:g}')
-    if batch_size < 1:
-        raise StudyError(f'--batch-size: must be >= 1, got {batch_size}')
+    check_run_length(duration, dt)
+    if not 1 <= batch_size <= MAX_BATCH:
+        raise StudyError(f'--batch-size: must be in [1, {MAX_BATCH:,}] (runs simulated '
+                         f'together, about {BYTES_PER_RUN / 1e3:g} kB each), got {batch_size}')
     spec = StudySpec(grid=g, vary=vr, samples=int(samples), seed=int(seed), fixed=fx,
                      duration=float(duration), dt=float(dt), batch_size=int(batch_size))
     if spec.size > MAX_RUNS:

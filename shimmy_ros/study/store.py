@@ -85,16 +85,21 @@ class PartStore:
             self.dir.mkdir(parents=True)
             begun.write_text(json.dumps(self.spec.to_dict(), indent=1))
         except OSError as exc:
+            shutil.rmtree(self.dir, ignore_errors=True)   # new: nothing of it is left
             raise StudyError(f'{self.dir}: {exc.strerror or exc}') from None
 
     def done(self) -> set:
         return {int(p.stem.split('_')[1]) for p in self.dir.glob('batch_*.npz')}
 
     def save(self, index: int, columns: dict) -> None:
+        """Write one finished batch, whole or not at all (OSError: nothing half-written)."""
         path = self.dir / f'batch_{index:06d}.npz'
         tmp = self.dir / f'.batch_{index:06d}.{os.getpid()}.tmp.npz'
-        np.savez(tmp, **columns)
-        os.replace(tmp, path)
+        try:
+            np.savez(tmp, **columns)
+            os.replace(tmp, path)
+        finally:
+            tmp.unlink(missing_ok=True)
 
     def columns(self) -> dict:
         parts = sorted(self.dir.glob('batch_*.npz'))
@@ -102,7 +107,11 @@ class PartStore:
         return {k: np.concatenate([b[k] for b in loaded]) for k in loaded[0]}
 
     def finish(self) -> dict:
-        """Join the batches into the output table, remove the parts; return the columns."""
+        """
+        Join the batches into the output table, remove the parts; return the columns.
+
+        Where the table cannot be written (OSError), the parts stay for a --resume.
+        """
         cols = self.columns()
         write_table(self.out, cols, metadata(self.spec))
         shutil.rmtree(self.dir, ignore_errors=True)
@@ -110,22 +119,26 @@ class PartStore:
 
 
 def write_table(path: Path, cols: dict, meta: dict) -> None:
+    """Write the study's table, whole or not at all (a temporary file beside it, renamed)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + '.tmp')
-    if path.suffix == '.parquet':
-        import pyarrow as pa
-        import pyarrow.parquet as pq
-        t = pa.table(cols).replace_schema_metadata(meta)
-        pq.write_table(t, tmp)
-    else:
-        names = list(cols)
-        with open(tmp, 'w') as fh:
-            for k, v in meta.items():
-                fh.write(f'# {k}: {v}\n')
-            fh.write(','.join(names) + '\n')
-            rows = zip(*(_csv_text(cols[n]) for n in names))
-            fh.writelines(','.join(r) + '\n' for r in rows)
-    os.replace(tmp, path)
+    try:
+        if path.suffix == '.parquet':
+            import pyarrow as pa
+            import pyarrow.parquet as pq
+            t = pa.table(cols).replace_schema_metadata(meta)
+            pq.write_table(t, tmp)
+        else:
+            names = list(cols)
+            with open(tmp, 'w') as fh:
+                for k, v in meta.items():
+                    fh.write(f'# {k}: {v}\n')
+                fh.write(','.join(names) + '\n')
+                rows = zip(*(_csv_text(cols[n]) for n in names))
+                fh.writelines(','.join(r) + '\n' for r in rows)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
 
 
 def _csv_text(values: np.ndarray) -> list:

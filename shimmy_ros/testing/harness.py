@@ -146,9 +146,14 @@ class RigHarness:
             node = next((n for n in [self.plant] + self.nodes
                          if node in (n.get_name(), n.get_fully_qualified_name())), node)
         if isinstance(node, Node):
+            unknown = [k for k in params if not node.has_parameter(k)]
+            if unknown:
+                raise ValueError(f'{node.get_fully_qualified_name()} has no parameter '
+                                 f'{", ".join(map(repr, unknown))} (it has: '
+                                 f'{", ".join(sorted(node.get_parameters_by_prefix("")))})')
             try:
                 results = node.set_parameters([Parameter(k, value=v) for k, v in params.items()])
-            except ParameterException as exc:   # not declared, or of another type
+            except ParameterException as exc:   # of another type
                 raise ValueError(f'{node.get_fully_qualified_name()}: {exc}') from None
             refused = _refusals(params, results)
         else:
@@ -195,6 +200,10 @@ class RigHarness:
         publish ``steer_torque``). Fails (:class:`RigTimeout`) when the stretch takes more than
         the fixture's timeout of wall time.
         """
+        if isinstance(seconds, bool) or not isinstance(seconds, (int, float)) or \
+                not 0 < seconds < float('inf'):
+            raise ValueError(f'run(seconds): a number of simulated seconds > 0, got '
+                             f'{seconds!r}')
         if not self.loop_ready:
             self._wait_for_the_loop()
         t_start = self.plant.sim.time
@@ -216,7 +225,8 @@ class RigHarness:
         def matched() -> bool:
             return plant.pub_fork_rate.get_subscription_count() >= 1 and \
                 plant.sub_steer_torque.get_publisher_count() >= 1
-        if not self._spin_until(matched, self.start_timeout):
+        if not self._spin_until(lambda: matched() or self._exited(), self.start_timeout) or \
+                not matched():
             raise AssertionError(self._no_loop_text())
         if self.processes:
             self._spin_until(lambda: False, PROCESS_SETTLE_S)
@@ -226,6 +236,10 @@ class RigHarness:
         self.initial = {(full.rsplit('/', 1)[-1], k): v for full, values in snapshots.items()
                         for k, v in values.items()}
         self.loop_ready = True
+
+    def _exited(self) -> bool:
+        """Say if a process the test started has ended (it will never be the controller)."""
+        return any(p.poll() is not None for p in self.processes)
 
     def _no_loop_text(self) -> str:
         plant = self.plant
@@ -238,8 +252,9 @@ class RigHarness:
             missing.append('nothing publishes steer_torque (std_msgs/Float64)')
         dead = [f'{" ".join(p.args)} exited with code {p.returncode} (log {p.log_path}: '
                 f'{_tail(p.log_path)})' for p in self.processes if p.poll() is not None]
-        return (f'no controller in the loop after {self.start_timeout:g} s: '
-                + '; '.join(missing + dead))
+        when = ': a process ended before the loop closed' if dead else \
+            f' after {self.start_timeout:g} s'
+        return f'no controller in the loop{when}: ' + '; '.join(missing + dead)
 
     def _snapshots(self) -> dict:
         """Return the parameters in force of every node of this process, for the recording."""
@@ -264,8 +279,8 @@ class RigHarness:
         return out
 
     def _counts(self) -> tuple:
-        s = self.plant.scheduler
-        return s.published, s.answered, s.missed
+        s, plant = self.plant.scheduler, self.plant
+        return s.published, s.answered, s.missed, plant.bad_torque_msgs, plant.state_resets
 
     def _spin_future(self, done: Future, target: float) -> None:
         deadline = time.monotonic() + self.timeout
@@ -320,12 +335,14 @@ class RigHarness:
     # ------------------------------------------------------------------ the stretch
     def _stretch(self, t_start: float, before: tuple, wall: float) -> Stretch:
         plant = self.plant
-        published, answered, missed = (a - b for a, b in zip(self._counts(), before))
+        published, answered, missed, dropped, resets = (a - b for a, b in
+                                                        zip(self._counts(), before))
         lat = plant.scheduler.latency.summary()
         loop = Loop(published=published, answered=answered, missed=missed,
                     last_answer_s=plant.torque_time, latency_p50_ms=1e3 * lat['p50'],
                     latency_p99_ms=1e3 * lat['p99'], latency_max_ms=1e3 * lat['max'],
-                    wall_s=wall, answer_timeout_s=plant.scheduler.answer_timeout)
+                    wall_s=wall, answer_timeout_s=plant.scheduler.answer_timeout,
+                    dropped_torques=dropped, state_resets=resets)
         run = self._run_data()
         t_end = plant.sim.time
         inside = [s for s in segments(run) if s.t_end > t_start + 1e-9 and s.t_start < t_end]

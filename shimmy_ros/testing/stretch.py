@@ -44,10 +44,23 @@ class Loop:
     latency_max_ms: float
     wall_s: float             #: wall time of the stretch [s]
     answer_timeout_s: float   #: the plant's wait for each answer [s, wall clock]
+    dropped_torques: int = 0  #: answers the plant dropped: not finite, or malformed
+    state_resets: int = 0     #: times the state became non-finite and was reset
 
     @property
     def decided(self) -> int:
         return self.answered + self.missed
+
+    def health(self) -> str:
+        """Say what the plant had to do about the controller's answers ('' when nothing)."""
+        said = []
+        if self.dropped_torques:
+            said.append(f'the plant dropped {self.dropped_torques} steer_torque answers that '
+                        'were not finite numbers (NaN, inf) or not Float64')
+        if self.state_resets:
+            said.append(f'the state became non-finite and was reset {self.state_resets} times '
+                        '(a torque far beyond any rig, 1e300 N m?)')
+        return '; '.join(said)
 
 
 @dataclass
@@ -94,16 +107,26 @@ class Stretch:
     # ------------------------------------------------------------------ checks
     def _where(self) -> str:
         p = self.plant
+        health = self.loop.health()
         return (f'{self.t_start:.3f}-{self.t_end:.3f} s at k={p["k"]:g} N/m, v={p["v"]:g} m/s, '
-                f'sigma={p["sigma"]:g} m; recording {self.recording}')
+                f'sigma={p["sigma"]:g} m; recording {self.recording}'
+                + (f'; {health}' if health else ''))
 
     def assert_answered(self, fraction: float = 1.0) -> None:
         """Check that at least ``fraction`` of the states got their answer in time."""
         loop = self.loop
         if loop.decided == 0:
             raise AssertionError(f'no state was published in {self._where()}')
-        if loop.answered >= fraction * loop.decided:
+        usable = loop.answered - min(loop.answered, loop.dropped_torques)
+        if usable >= fraction * loop.decided:
             return
+        if loop.answered >= fraction * loop.decided:   # answered, but not with torques
+            said = f'all {loop.decided} states were answered' if not loop.missed else \
+                f'{loop.answered} of {loop.decided} states were answered'
+            raise AssertionError(
+                f'{said}, but {loop.dropped_torques} of the answers were not finite numbers '
+                f'(NaN or inf): the plant dropped them and held the torque before, in '
+                f'{self._where()}')
         last = 'no answer at all' if loop.last_answer_s is None else \
             f'the last answer came at t = {loop.last_answer_s:.3f} s'
         raise AssertionError(
