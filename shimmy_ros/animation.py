@@ -37,6 +37,9 @@ from shimmy_ros.recording.scene import ARROW_M_PER_N, TRACE_S
 
 #: frames per second of the animation file
 FPS = 20
+#: the most frames an animation may have (at 20 fps, 150 s of animation; a frame is drawn
+#: and written one at a time, so memory does not grow with them)
+MAX_FRAMES = 3000
 
 
 @dataclass
@@ -65,8 +68,7 @@ def frame_times(motion: Motion, t_from: float, t_to: float, speed: float, fps: f
     if not t_to > t_from:
         raise ValueError(f'nothing to animate between {t_from:g} s and {t_to:g} s (the run '
                          f'covers {motion.t[0]:g}-{motion.t[-1]:g} s)')
-    n = max(1, int(round((t_to - t_from) / speed * fps)))
-    return t_from + np.arange(n) * speed / fps
+    return t_from + np.arange(frames_of(t_to - t_from, speed, fps)) * speed / fps
 
 
 def frame_geometry(motion: Motion, when: float) -> dict:
@@ -88,16 +90,83 @@ def frame_geometry(motion: Motion, when: float) -> dict:
             'trace': (tx, ty)}
 
 
+def frames_of(span: float, speed: float, fps: float = FPS) -> int:
+    """Return the frames of an animation of ``span`` simulated seconds [s] (frame_times')."""
+    return max(1, int(round(span / speed * fps)))
+
+
+def too_many_frames(span: float, speed: float, fps: float = FPS) -> str:
+    """Say why an animation of ``span`` [s] would have too many frames ('' if it would not)."""
+    n = frames_of(span, speed, fps)
+    if n <= MAX_FRAMES:
+        return ''
+    return (f'--speed {speed:g} on {span:g} s at {fps:g} fps is {n} frames; at most '
+            f'{MAX_FRAMES}: raise --speed, lower --fps or narrow --from/--to')
+
+
+class StreamingGif:
+    """
+    A GIF written a frame at a time (matplotlib's writer interface): memory for one frame.
+
+    The palette is the first frame's (the rig's few colours), every frame mapped to it;
+    matplotlib's PillowWriter keeps every frame in memory until the end instead.
+    """
+
+    def __init__(self, fps: float):
+        self.fps, self.fh, self.palette, self.frames = fps, None, None, 0
+
+    def saving(self, fig, outfile, dpi):
+        import contextlib
+
+        @contextlib.contextmanager
+        def context():
+            self.fig, self.fh = fig, open(outfile, 'wb')
+            try:
+                yield self
+                self.fh.write(b';')   # the GIF trailer
+            finally:
+                self.fh.close()
+        return context()
+
+    def grab_frame(self, **savefig_kwargs) -> None:
+        from PIL import GifImagePlugin, Image
+        self.fig.canvas.draw()
+        rgb = Image.frombuffer('RGBA', self.fig.canvas.get_width_height(),
+                               self.fig.canvas.buffer_rgba()).convert('RGB')
+        if self.palette is None:
+            self.palette = rgb.quantize(colors=255)
+            header, _ = GifImagePlugin.getheader(self.palette, info={'loop': 0})
+            self.fh.write(b''.join(header))
+        frame = rgb.quantize(palette=self.palette, dither=Image.Dither.NONE)
+        self.fh.write(b''.join(GifImagePlugin.getdata(frame, duration=round(1000 / self.fps))))
+        self.frames += 1
+
+
+def write_problem(path) -> str:
+    """Say why an animation cannot be written to ``path`` ('' if it can), before drawing it."""
+    import os
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in ('.gif', '.mp4'):
+        return f'{path}: an animation is a .gif or an .mp4'
+    if suffix == '.mp4' and shutil.which('ffmpeg') is None:
+        return f'{path}: an .mp4 needs ffmpeg, which is not installed here: write a .gif'
+    folder = path.parent if str(path.parent) else Path('.')
+    if not folder.is_dir():
+        return f'{path}: no folder {folder}'
+    if not os.access(folder, os.W_OK):
+        return f'{path}: cannot write there (permission denied)'
+    return ''
+
+
 def _writer(path: Path, fps: float):
     from matplotlib import animation
+    problem = write_problem(path)
+    if problem:
+        raise ValueError(problem)
     if path.suffix.lower() == '.gif':
-        return animation.PillowWriter(fps=fps)
-    if path.suffix.lower() == '.mp4':
-        if shutil.which('ffmpeg') is None:
-            raise ValueError(f'{path}: an .mp4 needs ffmpeg, which is not installed here: '
-                             'write a .gif')
-        return animation.FFMpegWriter(fps=fps)
-    raise ValueError(f'{path}: an animation is a .gif or an .mp4')
+        return StreamingGif(fps)
+    return animation.FFMpegWriter(fps=fps)
 
 
 class Drawing:
@@ -158,14 +227,23 @@ class Drawing:
 def write_animation(path, motion: Motion, t_from: float = 0.0, t_to: float = float('inf'),
                     speed: float = 1.0, fps: float = FPS, title: str = '') -> int:
     """Write the animation of ``motion`` to ``path`` (.gif, or .mp4 with ffmpeg); its frames."""
-    from matplotlib import animation
+    import os
     path = Path(path)
     writer = _writer(path, fps)
     times = frame_times(motion, t_from, t_to, speed, fps)
+    problem = too_many_frames(times[-1] - times[0], speed, fps)
+    if problem:
+        raise ValueError(problem)
     drawing = Drawing(motion, times, title)
-    anim = animation.FuncAnimation(drawing.fig, drawing.update, frames=len(times),
-                                   blit=False, repeat=False)
-    anim.save(str(path), writer=writer)
+    tmp = path.with_name(f'.{path.name}.{os.getpid()}.tmp{path.suffix}')
     import matplotlib.pyplot as plt
-    plt.close(drawing.fig)
+    try:
+        with writer.saving(drawing.fig, str(tmp), dpi=drawing.fig.dpi):
+            for k in range(len(times)):
+                drawing.update(k)
+                writer.grab_frame()
+        os.replace(tmp, path)
+    finally:
+        plt.close(drawing.fig)
+        tmp.unlink(missing_ok=True)
     return len(times)

@@ -236,6 +236,31 @@ def test_replay_waits_for_a_subscriber_before_the_first_message(spinner, rig_fil
     assert got == recorded
 
 
+def test_replay_does_not_wait_on_a_topic_the_file_has_no_message_on(spinner, tmp_path):
+    """A channel with no message (a topic nobody published) is not waited on for ever."""
+    from recordings import RawFile
+    path = tmp_path / 'one_topic.mcap'
+    f = RawFile(path)
+    busy = f.channel('/tyre_force', f.schema('std_msgs/msg/Float64'))
+    f.channel('/silent', f.schema('std_msgs/msg/Float64'))
+    values = [0.5 * i for i in range(20)]
+    for i, v in enumerate(values):
+        f.message(busy, 1_700_000_000_000_000_000 + i * 10_000_000,
+                  b'\x00\x01\x00\x00' + np.float64(v).tobytes(), i + 1)
+    f.close()
+    sink = spinner.add(JointProbe('silent_sink', topic='unused'))
+    got = []
+    sink.create_subscription(Float64, '/tyre_force', lambda m: got.append(m.data), 1000)
+    proc = Proc(SHIMMY + ['replay', str(path), '--wait-for-subscribers', '--delay', '0.5'])
+    try:
+        assert spinner.spin_until(lambda: not proc.alive(), 60.0), proc.output
+        spinner.spin_for(0.3)
+    finally:
+        proc.stop()
+    assert proc.returncode == 0, proc.output
+    assert got == values and 'waiting for a subscriber on /silent' not in proc.output
+
+
 # ------------------------------------------------------------------------------ report
 
 def test_report_splits_at_a_live_lambda_change(spinner, tmp_path):

@@ -33,8 +33,9 @@ import sys
 import numpy as np
 from shimmy_ros import params as table
 from shimmy_ros.cli import analyze_nonlinear as nonlinear
-from shimmy_ros.cli.options import (add_animation_options, add_engine_options, animate, by_rows,
-                                    check_values, help_text, parse_range, Parser, unit, UsageError)
+from shimmy_ros.cli.options import (add_animation_options, add_engine_options, animate,
+                                    animation_problem, by_rows, check_output, check_values,
+                                    help_text, parse_range, Parser, unit, UsageError)
 from shimmy_ros.physics import parameters as model
 from shimmy_ros.physics import stability as st
 from shimmy_ros.physics.model import DELTA, shimmy_eigenvalue, ShimmyParams, simulate
@@ -281,6 +282,9 @@ def cmd_response(a, p):
         reason = table.validate(name, getattr(a, name), 'plant')
         if reason:
             raise UsageError(reason)
+    problem = animation_problem(a, a.duration) if a.animate else ''
+    if problem:
+        raise UsageError(f'--animate: {problem}')
     t, x = simulate(p, a.duration, dt=a.dt, delta0=a.delta0, y0=a.y0, lam=a.lam,
                     torque_limit=a.torque_limit)
     t_fit = linear_window(t, x[:, DELTA])
@@ -347,6 +351,7 @@ def main(argv=None) -> int:
     try:
         a = _parser().parse_args(argv)
         p = _model(a)
+        check_output(a.plot)
         out = COMMANDS[a.cmd](a, p)
     except UsageError as exc:
         print(f'shimmy analyze: error: {exc}', file=sys.stderr)

@@ -33,6 +33,7 @@ from typing import Optional
 
 import numpy as np
 from shimmy_ros import names
+from shimmy_ros.cli.options import output_problem
 from shimmy_ros.cli.report import no_states, say_problems
 from shimmy_ros.physics import identification as ident
 from shimmy_ros.physics import modes
@@ -460,6 +461,10 @@ def _fit_all(run, a, estimated, sets) -> tuple:
 
 def main(argv=None) -> int:
     a = _parser().parse_args(sys.argv[1:] if argv is None else argv)
+    problem = output_problem(a.plot, '--plot')
+    if problem:
+        print(f'shimmy identify: {problem}', file=sys.stderr)
+        return 2
     try:
         estimated, sets, run = _read(a)
     except (UnusableFile, OSError, ValueError) as exc:

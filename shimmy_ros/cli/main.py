@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import importlib
 import os
+import signal
 import sys
 
 #: subcommand -> (module, help); the ROS executables are the same names in setup.py
@@ -63,14 +64,56 @@ def main(argv=None) -> int:
     if name not in COMMANDS:
         sys.stderr.write(f"shimmy: unknown command '{name}'\n" + usage())
         return 2
-    entry = _entry(name)
+    return guarded(name, lambda: _loaded(name)(rest if name in TOOLS else
+                                               [f'shimmy {name}'] + rest))
+
+
+def guarded(name: str, run) -> int:
+    """
+    Run a command's ``main`` (``run()``): its exit code, and one line for what ends it early.
+
+    Ctrl-C (start-up included) is 'interrupted', exit 130; an output that cannot be written
+    (``--json > /dev/full``, a full disk) is one line, exit 1; a reader that left (``| head``)
+    is no error. Never a traceback for these.
+    """
     try:
-        if name in TOOLS:
-            return entry(rest)
-        return entry([f'shimmy {name}'] + rest)
+        rc = run()
+        sys.stdout.flush()
+        return rc
     except BrokenPipeError:  # `shimmy ... | head`: the reader left, not an error of ours
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        _quiet_stdout()
         return 0
+    except KeyboardInterrupt:
+        sys.stderr.write(f'shimmy {name}: interrupted\n')
+        return 130
+    except OSError as exc:
+        _quiet_stdout()
+        where = f' ({exc.filename})' if exc.filename else ' (the output)'
+        sys.stderr.write(f'shimmy {name}: cannot write{where}: {exc.strerror or exc}\n')
+        return 1
+
+
+def _quiet_stdout() -> None:
+    """Send what is left of stdout to /dev/null (Python would fail again at exit)."""
+    os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+
+
+def _loaded(name: str):
+    """
+    Import the command's module, a Ctrl-C meanwhile ending the process at once (exit 130).
+
+    An import that a KeyboardInterrupt cuts short leaves its modules half made, and the
+    next import of them fails with a confusing traceback; nothing has started yet, so there
+    is nothing to stop cleanly.
+    """
+    def interrupted(_signum, _frame):
+        os.write(2, f'shimmy {name}: interrupted\n'.encode())
+        os._exit(130)
+    previous = signal.signal(signal.SIGINT, interrupted)
+    try:
+        return _entry(name)
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def _entry(name: str):
@@ -92,8 +135,9 @@ def program() -> None:
 def _executable(name: str):
     """Return the console script of the ROS executable ``name`` (``ros2 run shimmy_ros NAME``)."""
     def run() -> None:
+        rc = guarded(name, lambda: _loaded(name)())   # as a console script: main() reads argv
         from shimmy_ros.nodes.spin import exit_program
-        exit_program(_entry(name)())   # as a console script calls it: main() reads sys.argv
+        exit_program(rc)
     run.__name__ = name
     return run
 

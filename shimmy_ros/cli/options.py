@@ -66,24 +66,32 @@ def parse_span(text: str, name: str = 'range') -> tuple:
         raise UsageError(f'{name}: {exc}') from None
 
 
-def check_output(path, what: str = '--plot') -> None:
+def output_problem(path, what: str = '--plot') -> str:
     """
-    Refuse an output file that cannot be written, before any work is done.
+    Say why an output file cannot be written ('' if it can), before any work is done.
 
     Its folder must exist and be writable, and the path must not be a folder.
     """
     if not path:
-        return
+        return ''
     import os
     from pathlib import Path
     target = Path(path)
     folder = target.parent if str(target.parent) else Path('.')
     if target.is_dir():
-        raise UsageError(f'{what} {path}: is a folder')
+        return f'{what} {path}: is a folder'
     if not folder.is_dir():
-        raise UsageError(f'{what} {path}: no folder {folder}')
+        return f'{what} {path}: no folder {folder}'
     if not os.access(folder, os.W_OK) or (target.exists() and not os.access(target, os.W_OK)):
-        raise UsageError(f'{what} {path}: cannot write there (permission denied)')
+        return f'{what} {path}: cannot write there (permission denied)'
+    return ''
+
+
+def check_output(path, what: str = '--plot') -> None:
+    """Refuse an output file that cannot be written (:func:`output_problem`): UsageError."""
+    problem = output_problem(path, what)
+    if problem:
+        raise UsageError(problem)
 
 
 class _Bar:
@@ -191,12 +199,25 @@ def animate(a, motion, title: str) -> str:
             f'({frames / a.fps:.1f} s)')
 
 
-def animation_problem(a) -> str:
-    """Say what is wrong with the animation options ('' if nothing)."""
-    if not a.speed > 0:
-        return f'--speed must be above 0, got {a.speed:g}'
+def animation_problem(a, span: float = None) -> str:
+    """
+    Say what is wrong with the animation options ('' if nothing).
+
+    ``span``: the simulated seconds the run covers, where known before the run (the frames
+    are then counted against the cap before any work).
+    """
+    if not 0 < a.speed <= 1000:   # also NaN and inf
+        return f'--speed must be in (0, 1000] simulated seconds a second, got {a.speed:g}'
     if not 0 < a.scale <= 100:
         return f'--scale must be in (0, 100], got {a.scale:g}'
     if not 1 <= a.fps <= 60:
         return f'--fps must be in [1, 60], got {a.fps:g}'
+    if a.animate:
+        from shimmy_ros.animation import too_many_frames, write_problem
+        problem = write_problem(a.animate)
+        if problem:
+            return problem
+        if span is not None:
+            return too_many_frames(max(0.0, min(a.t_to, span) - max(a.t_from, 0.0)), a.speed,
+                                   a.fps)
     return ''

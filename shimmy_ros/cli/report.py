@@ -27,7 +27,8 @@ import json
 import sys
 
 from shimmy_ros import names
-from shimmy_ros.cli.options import add_animation_options, animate
+from shimmy_ros.cli.options import (add_animation_options, animate, animation_problem,
+                                    output_problem)
 from shimmy_ros.recording.bag import bag_info, info_text, UnusableFile
 from shimmy_ros.recording.report import (assumed_text, lost_text, recorded_loop_lines, report_dict,
                                          segments, table_text)
@@ -74,6 +75,10 @@ def main(argv=None) -> int:
                     help='the MCAP channel of the states, where several carry joint_states')
     add_animation_options(ap)
     a = ap.parse_args(argv)
+    problem = output_problem(a.plot, '--plot') or animation_problem(a)
+    if problem:
+        print(f'shimmy report: {problem}', file=sys.stderr)
+        return 2
     try:
         run = load_run(a.file, channel=a.channel)
     except (UnusableFile, OSError, ValueError) as exc:

@@ -33,7 +33,7 @@ import sys
 import time
 
 from shimmy_ros.cli.options import (add_animation_options, add_engine_options, animate,
-                                    check_output, Parser, UsageError)
+                                    animation_problem, check_output, Parser, UsageError)
 from shimmy_ros.study import spec as studyspec
 from shimmy_ros.study.driver import Interrupted, run_study
 from shimmy_ros.study.engines import make_engine
@@ -160,6 +160,9 @@ def _animate_run(a, spec) -> int:
     from shimmy_ros.study.runner import one_run
     if a.run is None or not a.animate:
         raise UsageError('--run N and --animate FILE.gif go together: they animate run N')
+    problem = animation_problem(a, spec.duration)
+    if problem:
+        raise UsageError(f'--animate: {problem}')
     t, x, p, lam, limit = one_run(spec, a.run)
     print(animate(a, Motion.of_states(t, x, p),
                   f'run {a.run}: lambda = {lam:g}, torque_limit = {limit:g}'))

@@ -25,6 +25,7 @@ thread-safe), so parameter services stay responsive.
 """
 from __future__ import annotations
 
+import collections
 import fnmatch
 import json
 import queue
@@ -99,8 +100,11 @@ class ReplayNode(Node):
         """
         contents = BagContents()
         kept, first, latest, self.in_order = [], None, None, True
+        #: messages recorded on each topic (a topic with none is never waited on)
+        self.recorded = collections.Counter()
         try:
             for m in read_messages(self.path, contents=contents):
+                self.recorded[m.topic] += 1
                 first = m.log_time if first is None else min(first, m.log_time)
                 if latest is not None and m.log_time < latest:
                     self.in_order = False
@@ -170,11 +174,15 @@ class ReplayNode(Node):
             self.get_logger().warning(f'not replaying {topic}: {why}')
 
     def _wait_for_subscribers(self) -> None:
-        """Block until each publisher has matched a subscriber (or the node stops)."""
+        """
+        Block until each publisher of a topic with messages has a subscriber (or the node stops).
+
+        A topic the file has a channel for but no message on has nothing to be listened to.
+        """
         said = None
         while not self._stop.is_set():
             missing = sorted(t for t, pub in self.publishers_by_topic.items()
-                             if pub.get_subscription_count() < 1)
+                             if self.recorded[t] and pub.get_subscription_count() < 1)
             if not missing:
                 return
             if missing != said:
