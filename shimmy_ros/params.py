@@ -35,7 +35,7 @@ from typing import Any, Optional, Sequence
 
 import numpy as np
 from shimmy_ros import names
-from shimmy_ros.physics import parameters as model
+from shimmy_ros.physics import control, parameters
 from shimmy_ros.physics.model import ShimmyParams
 
 
@@ -86,19 +86,16 @@ def _fmt(x) -> str:
     return f'{x:g}' if isinstance(x, float) else str(x)
 
 
-def _model_rows() -> tuple:
-    """Make the plant's rows of the model's parameters: ShimmyParams' fields, as declared."""
-    rows = []
-    for name in model.NAMES:
-        i = model.INFO[name]
-        rows.append(Param(name, 'plant', getattr(model.DEFAULTS, name), i.unit, i.description,
-                          i.min, i.max, choices=tuple(i.choices), positive=i.positive))
-    return tuple(rows)
+def _declared_rows(node: str, info: dict, defaults: dict) -> tuple:
+    """Make a node's rows of parameters declared with their ParameterInfo (physics/)."""
+    return tuple(Param(name, node, defaults[name], i.unit, i.description, i.min, i.max,
+                       choices=tuple(i.choices), positive=i.positive)
+                 for name, i in info.items())
 
 
 TABLE: tuple[Param, ...] = (
     # plant: the model (seed Table 1 and section 10), from physics.parameters
-    *_model_rows(),
+    *_declared_rows('plant', parameters.INFO, parameters.DEFAULTS.as_dict()),
     # plant: initial state and timing
     Param('delta0', 'plant', 0.01, 'rad', 'Initial fork angle (start and ~/reset)', -0.5, 0.5),
     Param('y0', 'plant', 0.0, 'm', 'Initial king-pin displacement (start and ~/reset)', -0.5, 0.5),
@@ -125,11 +122,8 @@ TABLE: tuple[Param, ...] = (
           'and a recorder: 2), up to 20 s; 0 = start at once. The rig waits by itself; '
           'rig.launch.py sets it so a recording has every state', 0, 100, read_only=True),
     _loop_priority('plant'),
-    # controller
-    Param('lambda', 'controller', 0.0, 'N m s/rad', 'Damping gain of T = -lambda * delta_dot',
-          0.0, 1e6),
-    Param('torque_limit', 'controller', 2000.0, 'N m', 'Saturation of the damping torque',
-          0.0, 1e6),
+    # controller: the damper (physics.control)
+    *_declared_rows('controller', control.INFO, control.DEFAULT.as_dict()),
     Param('enabled', 'controller', True, '', 'Publish the damping torque (false: publish 0)'),
     _loop_priority('controller'),
     # rig (the composed process)
@@ -293,7 +287,7 @@ def range_values(text: str, limit: int = 2_000_000) -> np.ndarray:
 
 def model_params(values: dict) -> ShimmyParams:
     """Make ShimmyParams from a plant parameter dict (unknown keys ignored)."""
-    return ShimmyParams(**{k: values[k] for k in model.NAMES if k in values})
+    return ShimmyParams(**{k: values[k] for k in parameters.NAMES if k in values})
 
 
 # --------------------------------------------------------------------------------------------

@@ -466,7 +466,11 @@ def test_rig_kick_past_the_threshold_and_reset_starts_shimmy_that_stays(loop):
     (('orbits', 'tyre_peak_force', '1000:3000:100'), 'the relaxed tyre has no tyre_peak_force'),
     (('basin', '--x', 'mass=0:1:0.5', '--y', 'delta0=0:0.1:0.05'), "'mass' is no axis"),
     (('basin', '--x', 'lambda=0:100:50'), 'needs both --x and --y'),
-    (('basin', '--duration', '0'), '--duration must be in'),
+    (('basin', '--duration', '0'), '--duration 0 s is too short to tell shimmy from decay'),
+    (('basin', '--duration', '1e300'), 'is too long (at most 600 s)'),
+    (('basin', '--delta-dot0', 'nan'), '--delta-dot0 must be a number within +-50 rad/s'),
+    (('basin', '--delta-dot0', '1e300'), '--delta-dot0 must be a number within +-50 rad/s'),
+    (('orbits', 'lambda', '0:100:10', '--plot', '/nonexistent/x.png'), 'no folder /nonexistent'),
 ])
 def test_bad_options_get_one_line_and_exit_2(args, says):
     r = shimmy_cli('analyze', *args)

@@ -302,7 +302,9 @@ def test_report_splits_at_a_live_lambda_change(spinner, tmp_path):
     assert png.stat().st_size > 20000
     r = subprocess.run(SHIMMY + ['info', str(out)], capture_output=True, text=True, timeout=60)
     assert r.returncode == 0
-    assert 'Topic: /joint_states | Type: sensor_msgs/msg/JointState | Count: 6' in r.stdout
+    count = next(t.count for t in bag_info(out)['topics'] if t.topic == '/joint_states')
+    assert count > 5000 and f'Topic: /joint_states | Type: sensor_msgs/msg/JointState | Count: ' \
+        f'{count} |' in r.stdout, r.stdout
     assert report_dict(out, load_run(out), segments(load_run(out)))['complete']
 
 

@@ -82,7 +82,7 @@ def test_grid_boundary_is_within_one_step_of_the_charts_exact_boundary(tmp_path)
 def test_local_processes_and_a_dask_local_cluster_give_the_same_table(tmp_path):
     spec = studyspec.build(vary=[('k', 'normal:60000:10%'), ('lambda', 'uniform:60:160')],
                            samples=600, seed=3, fixed=[('tyre_model', 'magic_formula')],
-                           duration=1.5, batch_size=150)
+                           duration=2.0, batch_size=150)
     local = LocalEngine(2)
     try:
         a = run_study(spec, tmp_path / 'local.parquet', local, progress=False).columns
@@ -212,7 +212,7 @@ def test_analyze_basin_and_chart_on_a_dask_cluster_give_the_same_numbers():
 def test_a_study_on_an_existing_dask_scheduler_gives_the_local_table(tmp_path):
     from dask.distributed import LocalCluster
     args = ['--grid', 'k=20000:100000:20000', '--vary', 'C=uniform:36000:44000',
-            '--samples', '40', '--duration', '1', '--batch-size', '50', '--no-progress']
+            '--samples', '40', '--duration', '2', '--batch-size', '50', '--no-progress']
     local = study(*args, '--out', str(tmp_path / 'local.parquet'), '--processes', '1')
     assert local.returncode == 0, local.stderr
     with LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=None) as cluster:

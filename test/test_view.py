@@ -165,7 +165,9 @@ def test_analyze_response_animates_and_bad_options_are_one_line(tmp_path):
     with Image.open(gif) as im:
         assert im.n_frames == 20 and im.info['duration'] == 50
     for bad, said in ((['--animate', str(tmp_path / 'x.png')], 'a .gif or an .mp4'),
-                      (['--animate', str(gif), '--speed', '0'], '--speed must be above 0'),
+                      (['--animate', str(gif), '--speed', '0'], '--speed must be in (0, 1000]'),
+                      (['--animate', str(gif), '--speed', 'inf'], '--speed must be in (0, 1000]'),
+                      (['--animate', str(gif), '--speed', '0.001'], 'frames; at most 3000'),
                       (['--animate', str(gif), '--from', '9'], 'nothing to animate')):
         r = subprocess.run(shimmy + ['--duration', '1'] + bad, capture_output=True, text=True,
                            timeout=60)

@@ -46,6 +46,8 @@ from shimmy_ros.recording.salvage import recording_file
 #: messages read ahead of the pacing thread, and the most kept in memory
 READ_AHEAD = 20000
 PRELOAD_MAX = 1_000_000
+#: longest wait at the end for reliable subscribers to have every message [s]
+ACK_WAIT_S = 5.0
 
 
 def qos_from_recorded(profiles: list) -> QoSProfile:
@@ -200,8 +202,22 @@ class ReplayNode(Node):
                 self.loops += 1
                 if not self.values['loop']:
                     break
+            self._deliver()
         finally:
             self.done.set()
+
+    def _deliver(self) -> None:
+        """
+        Wait (up to ACK_WAIT_S) until every reliable subscriber has the last messages.
+
+        The process ends without Fast DDS's teardown once the replay is done: what a
+        reliable writer has not yet delivered then would be lost with it.
+        """
+        from rclpy.duration import Duration
+        end = time.monotonic() + ACK_WAIT_S
+        for pub in self.publishers_by_topic.values():
+            left = max(0.0, end - time.monotonic())
+            pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
 
     def _messages(self):
         if self.preloaded is not None:

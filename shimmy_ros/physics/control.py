@@ -13,19 +13,22 @@
 # limitations under the License.
 
 """
-The damper's law, as the controller node runs it and as the analysis closes the loop with it.
+The rig's damper: its two parameters, its law, and what the linearisation sees of it.
 
 ``T = -sat(lambda * delta_dot, torque_limit)`` (seed section 10, with the damper's
-saturation): one function for the controller (:mod:`shimmy_ros.nodes.controller`), the
-offline simulation, the batch runs, the orbit continuation and the basin of the straight
-run. Floats or numpy arrays (a batch of runs).
+saturation). One object, :class:`Damper`, for the controller node
+(:mod:`shimmy_ros.nodes.controller`), the offline simulation, the batch runs, the orbit
+continuation and the basin of the straight run. Its fields are the two rows of the
+controller's parameters in the table (:mod:`shimmy_ros.table`), declared here as the model's
+are in :mod:`shimmy_ros.physics.parameters`. Floats or numpy arrays (a batch of dampers).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
-from typing import Any
+from dataclasses import dataclass, fields, replace
+from typing import Any, Dict
 
 import numpy as np
+from shimmy_ros.physics.parameters import parameter, ParameterInfo
 
 
 def damping_torque(delta_dot, lam, torque_limit):
@@ -45,25 +48,72 @@ class Damper:
     most torque it gives. Either may be a numpy array (a batch of dampers).
     """
 
-    lam: Any = 0.0
-    torque_limit: Any = 2000.0
+    lam: Any = parameter(0.0, 'N m s/rad', 'Damping gain of T = -lambda * delta_dot', 0.0, 1e6,
+                         name='lambda', search=(0.0, 1e4))
+    torque_limit: Any = parameter(2000.0, 'N m', 'Saturation of the damping torque', 0.0, 1e6,
+                                  search=(1.0, 1e3))
 
     def torque(self, delta_dot):
-        """T [N m] for the fork rate ``delta_dot`` [rad/s] (float or array)."""
+        """Return T [N m] for the fork rate ``delta_dot`` [rad/s] (float or array)."""
         return damping_torque(delta_dot, self.lam, self.torque_limit)
 
     @property
     def linear_gain(self):
         """
-        The gain of the law about the straight run [N m s/rad]: what the linearisation sees.
+        Return the law's gain about the straight run [N m s/rad]: what the linearisation sees.
 
         ``lam`` wherever the damper gives any torque at all (torque_limit > 0: a small
         delta_dot never saturates it); 0 for a damper limited to no torque.
         """
-        return np.where(np.asarray(self.torque_limit) > 0, self.lam, 0.0) \
-            if isinstance(self.lam, np.ndarray) or isinstance(self.torque_limit, np.ndarray) \
-            else (self.lam if self.torque_limit > 0 else 0.0)
+        if isinstance(self.lam, np.ndarray) or isinstance(self.torque_limit, np.ndarray):
+            return np.where(np.asarray(self.torque_limit) > 0, self.lam, 0.0)
+        return self.lam if self.torque_limit > 0 else 0.0
 
     def with_(self, **changes) -> 'Damper':
-        """Return a copy with some fields changed."""
+        """Return a copy with some fields changed (by field name: lam, torque_limit)."""
         return replace(self, **changes)
+
+    def with_values(self, values: Dict[str, Any]) -> 'Damper':
+        """Return a copy with the parameters of ``values`` changed (by table name: lambda)."""
+        return replace(self, **{FIELD[n]: v for n, v in values.items() if n in FIELD})
+
+    def value(self, name: str):
+        """Return a parameter by its table name ('lambda' or 'torque_limit')."""
+        return getattr(self, FIELD[name])
+
+    def as_dict(self) -> dict:
+        """Return {table name: value} of both parameters."""
+        return {n: getattr(self, f) for n, f in FIELD.items()}
+
+    @classmethod
+    def of(cls, values: Dict[str, Any]) -> 'Damper':
+        """Make the damper of a parameter dict (the controller's; unknown keys ignored)."""
+        return cls().with_values(values)
+
+
+#: the damper's parameters by their table names, and the field each is
+FIELD = {f.metadata['info'].name or f.name: f.name for f in fields(Damper)}
+#: its parameters' names, in the table's order
+NAMES = tuple(FIELD)
+#: what is known of each, by table name
+INFO: Dict[str, ParameterInfo] = {f.metadata['info'].name or f.name: f.metadata['info']
+                                  for f in fields(Damper)}
+DEFAULT = Damper()
+
+
+def with_value(p, damper: Damper, name: str, value) -> tuple:
+    """
+    Return (ShimmyParams, Damper) with the loop's parameter ``name`` at ``value``.
+
+    ``name`` is a model parameter or one of the damper's (NAMES); ``value`` a float or an
+    array (a batch). What every analysis that sweeps, maps or continues "a parameter of the
+    loop" calls, so none of them spells a parameter's name.
+    """
+    if name in FIELD:
+        return p, damper.with_values({name: value})
+    return p.with_(**{name: value}), damper
+
+
+def value_of(p, damper: Damper, name: str):
+    """Return the loop's parameter ``name`` (the model's or the damper's)."""
+    return damper.value(name) if name in FIELD else getattr(p, name)

@@ -47,6 +47,9 @@ class ParameterInfo:
     tyre_models: Optional[Sequence[str]] = None
     #: default range of a search for a stability crossing in it (None: [min, max])
     search: Optional[tuple] = None
+    #: its name in the parameter table and on the command line, where the field's differs
+    #: (the damper's gain ``lam`` is ``lambda``, a Python keyword)
+    name: Optional[str] = None
 
 
 def parameter(default, unit: str, description: str, min=None, max=None,  # noqa: A002
