@@ -34,7 +34,7 @@ setup(
         ('share/' + package_name + '/config/foxglove', glob('config/foxglove/*.json')),
         ('share/' + package_name + '/config/rviz', glob('config/rviz/*.rviz')),
         # the rig's URDF for the default geometry (the plant publishes its own on
-        # /robot_description): python -m shimmy_ros.params write makes it
+        # /robot_description): python -m shimmy_ros.table write makes it
         ('share/' + package_name + '/urdf', glob('urdf/*.urdf')),
         ('share/' + package_name + '/launch', glob('launch/*.launch.*')),
     ],

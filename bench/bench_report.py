@@ -34,11 +34,10 @@ import sys
 import time
 
 import numpy as np
-from shimmy_ros import names
-from shimmy_ros import params as table
+from shimmy_ros import names, table
 from shimmy_ros.physics.model import ShimmyParams, simulate
 from shimmy_ros.recording.bag import BagWriter, qos_entry
-from shimmy_ros.recording.cdr import float64, JointStateWire
+from shimmy_ros.wire.cdr import float64, JointStateWire
 
 K_MARGINAL = 65873.0
 T0_NS = 1_700_000_000_000_000_000

@@ -53,7 +53,7 @@ from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data as Q
 from std_msgs.msg import Float64
 from shimmy_ros.nodes.spin import make_executor
-from shimmy_ros.recording import cdr
+from shimmy_ros.wire import cdr
 rclpy.init(); a, b = Node('bare_a'), Node('bare_b')
 pa, pb = a.create_publisher(Float64, 'x', Q), b.create_publisher(Float64, 'y', Q)
 n, N, payload = [0], int(sys.argv[1]), cdr.float64(1.0)

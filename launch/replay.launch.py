@@ -25,7 +25,7 @@ from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
-from shimmy_ros import params as table
+from shimmy_ros import table
 import yaml
 
 REPLAY = table.for_node('replay')

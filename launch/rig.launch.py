@@ -32,7 +32,7 @@ from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, LogInfo, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
-from shimmy_ros import params as table
+from shimmy_ros import table
 import yaml
 
 #: launch arguments named as the parameters they set (the table's rows)

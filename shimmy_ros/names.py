@@ -19,7 +19,7 @@ Everything the outside sees by name is named here once: the nodes create their p
 subscriptions and services from these entries, the recorder and the Foxglove bridge know the
 rig's topics (type and QoS) from them, the readers of a recording look them up, and the
 README's topic table is generated from :data:`TOPICS`
-(``python -m shimmy_ros.params topics``).
+(``python -m shimmy_ros.table topics``).
 
 Topic names are relative (namespaces and remapping apply) except where ROS fixes them
 (``/diagnostics``, ``/clock``, ``/parameter_events``, ``/rosout``). Message types are
@@ -49,7 +49,7 @@ JOINTS = (LATERAL_JOINT, STEER_JOINT)
 WHEEL_JOINT = 'wheel_mount'
 
 # -------------------------------------------------------------------------------- links
-#: the frames of the rig's URDF (shimmy_ros.description), from the fixed one outwards
+#: the frames of the rig's URDF (shimmy_ros.views.urdf), from the fixed one outwards
 BASE_LINK = 'base'           #: fixed: the rail the carriage slides on (x forward, z up)
 CARRIAGE_LINK = 'carriage'   #: slides on king_pin_lateral; its origin is the king pin
 FORK_LINK = 'fork'           #: swings on fork_steer; x points forward along the fork
@@ -103,7 +103,7 @@ PARAMETER_EVENTS = Topic('/parameter_events', 'rcl_interfaces/msg/ParameterEvent
                          '', 'every parameter change of every node', 'every node →')
 ROBOT_DESCRIPTION = Topic(
     'robot_description', 'std_msgs/msg/String', 'description', '',
-    "the rig's URDF (shimmy_ros.description), from the plant's geometry, as "
+    "the rig's URDF (shimmy_ros.views.urdf), from the plant's geometry, as "
     'robot_state_publisher publishes it (transient local: late subscribers get it)',
     'plant → robot_state_publisher, RViz, Foxglove')
 ROSOUT = Topic('/rosout', 'rcl_interfaces/msg/Log', 'default', '', 'log messages',

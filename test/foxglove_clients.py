@@ -32,7 +32,7 @@ import threading
 import time
 
 import numpy as np
-from shimmy_ros.recording.cdr import header_stamp_ns
+from shimmy_ros.wire.cdr import header_stamp_ns
 
 CLIENT = Path(__file__).resolve().parent / 'foxglove_client.js'
 NPM_PACKAGES = ['@foxglove/ws-protocol@0.8', 'ws@8', '@foxglove/rosmsg@5',

@@ -76,7 +76,7 @@ def joint_state_json(stamp_ns: int, y: float, delta: float, torque: float) -> by
 
 def ros2msg(type_name: str) -> bytes:
     """Return the schema text of a type as rosbag2 embeds it (from the installed .msg)."""
-    from shimmy_ros.recording.msgdefs import full_text
+    from shimmy_ros.wire.msgdefs import full_text
     return full_text(type_name).encode()
 
 

@@ -25,14 +25,15 @@ import math
 import subprocess
 import sys
 
-from hypothesis import given, HealthCheck, settings, strategies as st
+from hypothesis import given, HealthCheck, settings
+from hypothesis import strategies as st
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 from shimmy_ros.physics import basin, orbits
 from shimmy_ros.physics.control import Damper, damping_torque
-from shimmy_ros.physics.model import DELTA, DELTA_DOT, dynamic_derivatives, DYNAMIC_STATES, \
-    ShimmyParams
+from shimmy_ros.physics.model import (DELTA, DELTA_DOT, dynamic_derivatives, DYNAMIC_STATES,
+                                      ShimmyParams)
 from shimmy_ros.physics.parameters import INFO
 
 MF = ShimmyParams(tyre_model='magic_formula')

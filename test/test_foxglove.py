@@ -327,8 +327,8 @@ def test_bad_client_input_is_refused_and_the_bridge_keeps_serving(node_modules, 
 
 
 def test_shipped_layout_shows_the_rig_topics_parameters_and_diagnostics():
-    from shimmy_ros import params
-    from shimmy_ros.recording.msgdefs import full_text
+    from shimmy_ros import table as params
+    from shimmy_ros.wire.msgdefs import full_text
     layout = json.loads((HERE.parent / 'config' / 'foxglove' / 'shimmy.json').read_text())
     assert set(layout) >= {'configById', 'layout', 'globalVariables', 'userNodes',
                            'playbackConfig'}
@@ -562,5 +562,5 @@ def test_replay_sends_the_urdf_and_the_transforms_of_the_recorded_states(node_mo
 
 
 def _positions(data):
-    from shimmy_ros.recording.cdr import joint_state
+    from shimmy_ros.wire.cdr import joint_state
     return tuple(joint_state(data)[2][:2])

@@ -29,7 +29,7 @@ from recordings import simulate_run
 from shimmy_ros.physics import identification as ident
 from shimmy_ros.physics.model import shimmy_eigenvalue, ShimmyParams
 from shimmy_ros.recording.bag import BagWriter, qos_entry
-from shimmy_ros.recording.cdr import JointStateWire
+from shimmy_ros.wire.cdr import JointStateWire
 
 NAMES = ['k', 'sigma', 'C']
 
@@ -219,7 +219,7 @@ def test_stretches_of_one_rig_are_fitted_together_with_their_own_initial_states(
 def test_torque_from_steer_torque_when_the_states_carry_no_effort(tmp_path):
     """A recording by another writer (mcap_ros2): states without effort, torques apart."""
     from mcap_ros2.writer import Writer
-    from shimmy_ros.recording.msgdefs import full_text
+    from shimmy_ros.wire.msgdefs import full_text
     true = {'k': 72000.0, 'sigma': 0.25, 'C': 45000.0}
     t, y, d, T = simulate_run(ShimmyParams(v=12.0, **true), lam=60.0, rate=1000.0, seed=31)
     path = tmp_path / 'other_writer.mcap'

@@ -15,21 +15,32 @@
 """
 The house rules of the package, read from its source: layers, public names, short functions.
 
-Layers: ``physics`` < ``names``, ``params``, ``plots``, ``description`` < ``recording``,
-``study``, ``animation`` < ``nodes`` < ``cli``, ``testing``;
-a module imports only from its own layer and those below. Below ``nodes`` nothing imports
-ROS. No module imports another module's ``_private`` name. No function is over 60 lines.
+The rooms, from the bottom up (a module imports only from its own floor and those below;
+below ``nodes`` nothing imports ROS):
+
+1. ``physics`` (the model and every analysis of it) and ``wire`` (the wire formats: CDR
+   layouts, message definitions);
+2. ``names`` (topics, joints, nodes) and ``table`` (the parameter table);
+3. ``recording`` (MCAP files: writer, readers, runs, the report) and ``study`` (batches of
+   runs, their tables);
+4. ``views`` (figures, animations, the URDF, Foxglove scenes and playback);
+5. ``nodes`` (the ROS nodes);
+6. ``cli`` (the commands and the generated files) and ``testing`` (the pytest plugin).
+
+The wire formats are taken from ``wire`` only, and ``recording`` draws nothing. No module
+imports another module's ``_private`` name. No function is over 60 lines, no class over 300.
 """
 import ast
 from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parents[1] / 'shimmy_ros'
-LAYER = {'physics': 1, 'names': 2, 'params': 2, 'plots': 2, 'description': 2, 'recording': 3,
-         'study': 3, 'animation': 3,
-         'nodes': 4, 'cli': 5, 'testing': 5}
+LAYER = {'physics': 1, 'wire': 1, 'names': 2, 'table': 2, 'recording': 3, 'study': 3,
+         'views': 4, 'nodes': 5, 'cli': 6, 'testing': 6}
 ROS = ('rclpy', 'rcl_interfaces', 'std_msgs', 'sensor_msgs', 'std_srvs', 'diagnostic_msgs',
        'rosgraph_msgs', 'builtin_interfaces')
-MAX_LINES = 60
+MAX_LINES, MAX_CLASS_LINES = 60, 300
+#: the wire formats' modules: imported from shimmy_ros.wire, nowhere else
+WIRE_MODULES = ('cdr', 'msgdefs')
 
 
 def _modules():
@@ -89,3 +100,36 @@ def test_functions_are_short_enough_to_hold_in_view():
             if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef))
             and node.end_lineno - node.lineno + 1 > MAX_LINES]
     assert long == []
+
+
+def test_classes_are_short_enough_to_hold_in_view():
+    long = [f'{path.name}:{node.lineno} class {node.name}: {node.end_lineno - node.lineno + 1} '
+            'lines' for _, path, tree in _modules() for node in ast.walk(tree)
+            if isinstance(node, ast.ClassDef)
+            and node.end_lineno - node.lineno + 1 > MAX_CLASS_LINES]
+    assert long == []
+
+
+def test_the_wire_formats_come_from_their_layer_only():
+    """The CDR layouts and message definitions live in wire/ and are imported from there."""
+    assert sorted(p.stem for p in (PACKAGE / 'wire').glob('*.py') if p.stem != '__init__') == \
+        sorted(WIRE_MODULES)
+    elsewhere = [f'{path.name}:{line} {imported}' for _, path, tree in _modules()
+                 for line, imported, names in _imports(tree)
+                 if imported.startswith('shimmy_ros')
+                 and not imported.startswith('shimmy_ros.wire')
+                 and (imported.rsplit('.', 1)[-1] in WIRE_MODULES or
+                      set(names) & set(WIRE_MODULES))]
+    strays = [str(p) for p in PACKAGE.rglob('*.py') if p.stem in WIRE_MODULES
+              and p.parent.name != 'wire']
+    assert elsewhere == [] and strays == []
+
+
+def test_recording_draws_nothing():
+    """recording/ (files, runs, the report) imports no view: figures and scenes sit above it."""
+    drawn = [f'{path.name}:{line} {imported}' for module, path, tree in _modules()
+             if module.startswith('shimmy_ros.recording')
+             for line, imported, _ in _imports(tree)
+             if imported.startswith('shimmy_ros.views') or imported.split('.')[0] in
+             ('matplotlib', 'foxglove', 'PIL')]
+    assert drawn == []

@@ -19,11 +19,11 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
-from shimmy_ros.params import BY_NAME
 from shimmy_ros.physics.model import (DELTA, DELTA_DOT, eigenvalues, forward_force, linearise,
                                       relaxed_derivatives, shimmy_eigenvalue, ShimmyParams,
                                       simulate, Simulator)
 from shimmy_ros.physics.modes import measure_shimmy
+from shimmy_ros.table import BY_NAME
 
 P = ShimmyParams()
 

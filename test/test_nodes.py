@@ -14,6 +14,7 @@
 
 """Plant and controller spun in-process, talking over real topics and parameter services."""
 import math
+import re
 
 from conftest import JointProbe, spin_sim_for
 import numpy as np
@@ -26,7 +27,7 @@ from shimmy_ros.nodes.plant import PlantNode
 from shimmy_ros.nodes.qos import RECORD_QOS_BEST_EFFORT, RECORD_QOS_RELIABLE
 from shimmy_ros.physics.model import shimmy_eigenvalue, ShimmyParams
 from shimmy_ros.physics.modes import measure_shimmy
-from shimmy_ros.recording.cdr import float64_value
+from shimmy_ros.wire.cdr import float64_value
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
@@ -160,11 +161,12 @@ def test_reset_service_returns_to_the_initial_state_and_time_goes_on(spinner):
     resp = spinner.wait_future(cli.call_async(Trigger.Request()))
     assert resp.success and 'reset' in resp.message
     assert plant.sim.time >= t_before
-    n = len(probe.rows)
-    spinner.spin_until(lambda: len(probe.rows) > n + 50, 5.0)
-    # the first sample after the reset is (close to) delta0 = 0.01
-    deltas = np.array([r[2] for r in probe.rows[n:]])
-    assert np.min(np.abs(deltas - 0.01)) < 1e-4
+    t_reset = float(re.search(r'at t=([\d.]+) s', resp.message).group(1))
+    assert t_reset >= t_before
+    spinner.spin_until(lambda: probe.rows and probe.rows[-1][0] > t_reset + 0.05, 5.0)
+    # the first state stamped after the reset is (close to) delta0 = 0.01, at rest
+    after = [r for r in probe.rows if r[0] > t_reset + 1e-9]
+    assert after and abs(after[0][2] - 0.01) < 1e-4, after[:3]
 
 
 def test_bad_torque_message_is_ignored_with_a_warning(spinner):
@@ -276,7 +278,9 @@ def test_readouts_are_sent_while_subscribed_and_repeat_joint_states(spinner):
     rows = probe.array()
     # each readout is a position of a published joint state, in order
     for topic, col in (('king_pin_displacement', 1), ('fork_angle', 2)):
-        values = got[topic][5:-5]
         positions = list(rows[:, col])
+        values = got[topic][5:]
         i = positions.index(values[0])
-        assert positions[i:i + len(values)] == values, topic
+        # the two subscriptions run side by side: compare what both have received
+        values = values[:len(positions) - i]
+        assert len(values) > 150 and positions[i:i + len(values)] == values, topic

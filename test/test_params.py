@@ -20,8 +20,8 @@ import sys
 import pytest
 import rclpy
 from rclpy.parameter import Parameter
-from shimmy_ros import names
-from shimmy_ros import params as table
+from shimmy_ros import names, table
+from shimmy_ros.cli import generate
 from shimmy_ros.nodes.controller import ControllerNode
 from shimmy_ros.nodes.plant import PlantNode
 from shimmy_ros.physics.model import ShimmyParams
@@ -32,28 +32,28 @@ YAML = ROOT / 'config' / 'shimmy.yaml'
 
 
 def test_yaml_file_is_generated_from_the_table():
-    assert YAML.read_text() == table.yaml_text(), \
-        'config/shimmy.yaml is stale: python -m shimmy_ros.params write'
+    assert YAML.read_text() == generate.yaml_text(), \
+        'config/shimmy.yaml is stale: python -m shimmy_ros.cli.generate write'
     data = yaml.safe_load(YAML.read_text())
     assert data['/plant']['ros__parameters']['k'] == 60000.0
     assert data['/controller']['ros__parameters']['lambda'] == 0.0
 
 
 def test_readme_parameter_table_is_generated_from_the_table():
-    assert table.markdown_table() in (ROOT / 'README.md').read_text(), \
-        'README table is stale: python -m shimmy_ros.params write'
+    assert generate.markdown_table() in (ROOT / 'README.md').read_text(), \
+        'README table is stale: python -m shimmy_ros.cli.generate write'
 
 
 def test_readme_topic_table_is_generated_from_the_names():
     readme = (ROOT / 'README.md').read_text()
-    assert '<!-- topics table: generated -->\n' + table.topics_table() in readme, \
-        'README topic table is stale: python -m shimmy_ros.params write'
+    assert '<!-- topics table: generated -->\n' + generate.topics_table() in readme, \
+        'README topic table is stale: python -m shimmy_ros.cli.generate write'
     for t in names.TOPICS:   # every topic of the rig, with its type
         assert f'| `{t.name}` | {t.type.replace("/msg/", "/")} |' in readme, t.name
 
 
 def test_write_regenerates_every_generated_file_and_nothing_else(tmp_path):
-    files = sorted({name for name, _, _ in table.GENERATED})
+    files = sorted({name for name, _, _ in generate.GENERATED})
     for name in files:
         (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
         text = (ROOT / name).read_text()
@@ -61,7 +61,7 @@ def test_write_regenerates_every_generated_file_and_nothing_else(tmp_path):
             text = text.replace('| `fork_rate` |', '| `fork_rate_old` |')
             text = text.replace('| plant | `k` |', '| plant | `k_old` |')
         (tmp_path / name).write_text(text)
-    written = table.write_generated(tmp_path)
+    written = generate.write_generated(tmp_path)
     assert sorted(written) == sorted(str(tmp_path / n) for n in files)
     for name in files:
         assert (tmp_path / name).read_text() == (ROOT / name).read_text(), name
@@ -153,7 +153,7 @@ def test_start_up_overrides_integer_accepted(ros):
     (['-p', 'lamda:=500.0'], ['lamda: no such parameter', 'k, v, sigma']),
 ])
 def test_bad_start_up_parameters_are_refused_with_name_and_reason(ros, args, words):
-    from shimmy_ros.nodes.ros_params import StartupRefused
+    from shimmy_ros.nodes.descriptors import StartupRefused
     ctx = _context(args)
     try:
         with pytest.raises(StartupRefused) as err:

@@ -397,7 +397,7 @@ def test_messages_lost_in_transit_are_counted_from_sequence_gaps(tmp_path):
     w.add_topic('/tyre_force', 'std_msgs/msg/Float64', [qos_entry(1, 10, 1, 2)])
     w.add_topic('/rosout_like', 'std_msgs/msg/Float64', [qos_entry(1, 10, 1, 2)] * 2)
     w.add_topic('/joint_states', 'sensor_msgs/msg/JointState', [qos_entry(1, 10, 1, 2)])
-    from shimmy_ros.recording.cdr import JointStateWire
+    from shimmy_ros.wire.cdr import JointStateWire
     joints = JointStateWire(['king_pin_lateral', 'fork_steer'])
     t0 = 1_000_000_000_000
     sent = [s for s in range(1, 201) if not 50 <= s < 57 and s != 120]   # 8 lost

@@ -27,7 +27,7 @@ import numpy as np
 import pytest
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
-from shimmy_ros import params as table
+from shimmy_ros import table
 from shimmy_ros.nodes.controller import ControllerNode
 from shimmy_ros.nodes.foxglove_bridge import FoxgloveBridge
 from shimmy_ros.nodes.plant import PlantNode
@@ -35,7 +35,7 @@ from shimmy_ros.nodes.recorder import RecorderNode
 from shimmy_ros.nodes.replay import ReplayNode
 from shimmy_ros.nodes.rig import RunMonitor
 from shimmy_ros.recording.bag import BagWriter
-from shimmy_ros.recording.cdr import float64, float64_value
+from shimmy_ros.wire.cdr import float64, float64_value
 
 ROWS = list(table.TABLE)   # every parameter of every node
 VALUES = st.one_of(

@@ -33,13 +33,13 @@ import pytest
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from shimmy_ros import names
-from shimmy_ros.description import urdf_text
+from shimmy_ros.cli.generate import default_urdf_text
 from shimmy_ros.nodes.plant import PlantNode
 from shimmy_ros.nodes.qos import DESCRIPTION_QOS
-from shimmy_ros.params import default_urdf_text
 from shimmy_ros.physics.geometry import contact_point, contact_velocity
 from shimmy_ros.physics.model import relaxed_derivatives, ShimmyParams
 from shimmy_ros.recording.bag import read_messages
+from shimmy_ros.views.urdf import urdf_text
 from std_msgs.msg import String
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -125,8 +125,8 @@ def lockstep_file(tmp_path_factory):
 def test_animate_has_the_frames_and_duration_asked_and_draws_the_recorded_angle(
         lockstep_file, tmp_path):
     from PIL import Image
-    from shimmy_ros.animation import Drawing, frame_times, Motion
     from shimmy_ros.recording.run import load_run, side_force_at_states
+    from shimmy_ros.views.animation import Drawing, frame_times, Motion
     gif = tmp_path / 'run.gif'
     r = subprocess.run([sys.executable, '-m', 'shimmy_ros.cli.main', 'report',
                         str(lockstep_file), '--animate', str(gif), '--from', '2', '--to', '4',

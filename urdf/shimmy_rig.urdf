@@ -1,5 +1,5 @@
 <?xml version="1.0"?>
-<!-- The shimmy rig (shimmy_ros.description), e=1 m, f=0.6 m, m=200 kg, Izz=150 kg m^2. Generated: do not edit. -->
+<!-- The shimmy rig (shimmy_ros.views.urdf), e=1 m, f=0.6 m, m=200 kg, Izz=150 kg m^2. Generated: do not edit. -->
 <robot name="shimmy_rig">
   <link name="base">
     <visual><origin xyz="0 0 0.7"/><geometry><box size="0.1 2 0.05"/></geometry><material name="c0.5_0.5_0.5_1"><color rgba="0.5 0.5 0.5 1"/></material></visual>

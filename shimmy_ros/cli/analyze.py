@@ -31,7 +31,7 @@ import math
 import sys
 
 import numpy as np
-from shimmy_ros import params as table
+from shimmy_ros import table
 from shimmy_ros.cli import analyze_nonlinear as nonlinear
 from shimmy_ros.cli.options import (add_animation_options, add_engine_options, animate,
                                     animation_problem, by_rows, check_output, check_values,
@@ -159,7 +159,7 @@ def _fmt_ev(d: dict) -> str:
 def cmd_eig(a, p):
     rows = st.eig_table(p, a.lam)
     if a.plot:
-        from shimmy_ros.plots import plot_eig
+        from shimmy_ros.views.figures import plot_eig
         plot_eig(rows, a.plot, f'k={p.k:g} N/m, v={p.v:g} m/s, sigma={p.sigma:g} m, '
                                f'lambda={a.lam:g} N m s/rad')
     if a.json:
@@ -180,7 +180,7 @@ def cmd_sweep(a, p):
     ev = st.batch_eigenvalues(p, a.lam, a.param, values)
     cross = st.crossings(p, a.param, values[0], values[-1], lam=a.lam) if len(values) > 1 else []
     if a.plot:
-        from shimmy_ros.plots import plot_sweep
+        from shimmy_ros.views.figures import plot_sweep
         plot_sweep(a.param, values, ev, cross, a.plot)
     if a.json:
         return {'parameter': a.param, 'records': [
@@ -214,7 +214,7 @@ def cmd_critical(a, p):
     check_values(a.param, [lo, hi])
     cross = st.crossings(p, a.param, lo, hi, lam=a.lam)
     if a.plot:
-        from shimmy_ros.plots import plot_critical
+        from shimmy_ros.views.figures import plot_critical
         grid = st.search_grid(lo, hi, 2001)
         plot_critical(a.param, grid, st.growth_rate(p, a.lam, a.param, grid), cross, a.plot)
     if a.json:
@@ -227,7 +227,7 @@ def cmd_critical(a, p):
 def cmd_margin(a, p):
     m = st.margin(p)
     if a.plot:
-        from shimmy_ros.plots import plot_nyquist
+        from shimmy_ros.views.figures import plot_nyquist
         plot_nyquist(p, m, a.plot)
     poles = _ev_list(m.closed_loop_poles)
     if a.json:
@@ -262,7 +262,7 @@ def cmd_chart(a, p):
     by = np.linspace(yv[0], yv[-1], min(len(yv), 60))
     boundary = st.chart_boundary(p, a.lam, xn, bx, yn, by)
     if a.plot:
-        from shimmy_ros.plots import plot_chart
+        from shimmy_ros.views.figures import plot_chart
         plot_chart(xn, xv, yn, yv, g, boundary, a.plot)
     if a.json:
         return {'x': {'name': xn, 'values': xv.tolist()}, 'y': {'name': yn, 'values': yv.tolist()},
@@ -292,10 +292,10 @@ def cmd_response(a, p):
     mode = measure_shimmy(t[sel], x[sel, DELTA])
     pred = complex(shimmy_eigenvalue(p, a.lam))
     if a.plot:
-        from shimmy_ros.plots import plot_response
+        from shimmy_ros.views.figures import plot_response
         plot_response(t, x, p, a.lam, a.plot)
     if a.animate:
-        from shimmy_ros.animation import Motion
+        from shimmy_ros.views.animation import Motion
         try:
             said = animate(a, Motion.of_states(t, x, p), f'lambda = {a.lam:g}')
         except (ValueError, OSError) as exc:

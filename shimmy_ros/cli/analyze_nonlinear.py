@@ -34,7 +34,6 @@ from shimmy_ros.physics.control import Damper
 from shimmy_ros.physics.model import simulate
 from shimmy_ros.physics.parameters import unused_by
 
-
 #: the most STEPs one range of ``orbits`` may hold (a branch has room for four times that)
 MAX_RANGE_STEPS = 50_000
 
@@ -72,7 +71,7 @@ def cmd_orbits(a, p):
         d = orbits.diagram(loop, lo, hi, step, lambda o: bar.update_to(o.value))
     seconds = time.perf_counter() - t0
     if a.plot:
-        from shimmy_ros.plots import plot_bifurcation
+        from shimmy_ros.views.figures import plot_bifurcation
         plot_bifurcation(d, a.plot, _context(a, p, (a.param,)))
     if a.json:
         return {**d.as_dict(), 'seconds': seconds}
@@ -215,7 +214,7 @@ def cmd_basin(a, p):
     m = _basin_map(a, p, xn, xv, yn, yv)
     single = _single_runs(a, p, m)
     if a.plot:
-        from shimmy_ros.plots import plot_basin
+        from shimmy_ros.views.figures import plot_basin
         plot_basin(m, a.plot, _context(a, p, (xn, yn)))
     if a.json:
         return {**m.as_dict(), 'single_run_seconds': single}

@@ -501,7 +501,7 @@ def main(argv=None) -> int:
         for d in segs:
             print(text(d))
     if a.plot:
-        from shimmy_ros.plots import plot_identification
+        from shimmy_ros.views.figures import plot_identification
         plot_identification(fits, a.plot)
         if not a.json:
             print(f'plot written to {a.plot}')

@@ -15,7 +15,7 @@
 """
 What the commands of ``shimmy analyze`` share: one-line usage errors, ranges, checks, units.
 
-Names, units, defaults and ranges come from the parameter table (:mod:`shimmy_ros.params`):
+Names, units, defaults and ranges come from the parameter table (:mod:`shimmy_ros.table`):
 every model parameter, ``lambda`` and ``torque_limit`` (the controller's), ``delta0`` and
 ``y0`` (the plant's initial state).
 """
@@ -25,7 +25,7 @@ import argparse
 import re
 
 import numpy as np
-from shimmy_ros import params as table
+from shimmy_ros import table
 
 
 class UsageError(Exception):
@@ -51,7 +51,7 @@ class Parser(argparse.ArgumentParser):
 
 
 def parse_range(text: str, name: str = 'range') -> np.ndarray:
-    """START:STOP:STEP as :func:`shimmy_ros.params.range_values` reads it; UsageError if not."""
+    """START:STOP:STEP as :func:`shimmy_ros.table.range_values` reads it; UsageError if not."""
     try:
         return table.range_values(text)
     except ValueError as exc:
@@ -189,7 +189,7 @@ def add_animation_options(ap) -> None:
 
 def animate(a, motion, title: str) -> str:
     """Write ``--animate`` of ``motion``; the line that says so ('' and a raise: ValueError)."""
-    from shimmy_ros.animation import write_animation
+    from shimmy_ros.views.animation import write_animation
     problem = animation_problem(a)
     if problem:
         raise ValueError(problem)
@@ -213,7 +213,7 @@ def animation_problem(a, span: float = None) -> str:
     if not 1 <= a.fps <= 60:
         return f'--fps must be in [1, 60], got {a.fps:g}'
     if a.animate:
-        from shimmy_ros.animation import too_many_frames, write_problem
+        from shimmy_ros.views.animation import too_many_frames, write_problem
         problem = write_problem(a.animate)
         if problem:
             return problem

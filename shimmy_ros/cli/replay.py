@@ -17,7 +17,7 @@
 
 Republishes a recording on its topics (the replay node, :mod:`shimmy_ros.nodes.replay`; the
 options become its parameters), or with ``--foxglove`` serves it to Foxglove with its
-playback controls (:mod:`shimmy_ros.recording.foxglove_playback`; no ROS). Also what
+playback controls (:mod:`shimmy_ros.views.foxglove_playback`; no ROS). Also what
 ``ros2 run shimmy_ros replay`` runs, so both forms work there too: ``replay FILE --rate 4``
 and ``replay --ros-args -p file:=FILE``.
 """
@@ -32,7 +32,7 @@ from shimmy_ros import names
 from shimmy_ros.nodes import replay as replay_node
 from shimmy_ros.nodes.spin import split_ros_args
 from shimmy_ros.recording.bag import UnusableFile
-from shimmy_ros.recording.foxglove_playback import Playback, RecordingSource
+from shimmy_ros.views.foxglove_playback import Playback, RecordingSource
 
 
 def cli_to_ros_args(argv) -> list:

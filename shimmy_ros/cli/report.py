@@ -94,7 +94,7 @@ def main(argv=None) -> int:
     else:
         print_report(a.file, run, segs)
     if a.plot:
-        from shimmy_ros.plots import plot_run
+        from shimmy_ros.views.figures import plot_run
         plot_run(run, segs, a.plot)
         if not a.json:
             print(f'plot written to {a.plot}')
@@ -106,9 +106,9 @@ def main(argv=None) -> int:
 
 def animate_recording(a, run) -> bool:
     """Write --animate for a recorded run (its geometry from the recorded parameters)."""
-    from shimmy_ros import params as table
-    from shimmy_ros.animation import Motion
+    from shimmy_ros import table
     from shimmy_ros.recording.run import params_at, side_force_at_states
+    from shimmy_ros.views.animation import Motion
     plant = {k: v for (n, k), v in params_at(run.initial, run.changes, 0).items()
              if n == names.PLANT}
     p = table.model_params(plant)

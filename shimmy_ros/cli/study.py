@@ -156,8 +156,8 @@ def main(argv=None) -> int:
 
 def _animate_run(a, spec) -> int:
     """--run N --animate FILE: one run of the study, simulated alone and animated."""
-    from shimmy_ros.animation import Motion
     from shimmy_ros.study.runner import one_run
+    from shimmy_ros.views.animation import Motion
     if a.run is None or not a.animate:
         raise UsageError('--run N and --animate FILE.gif go together: they animate run N')
     problem = animation_problem(a, spec.duration)
@@ -191,7 +191,7 @@ def _run(a, spec, out: Path, engine) -> int:
         return exc.code
     s = summary(spec, outcome.columns)
     if a.plot:
-        from shimmy_ros.study.figures import plot_study
+        from shimmy_ros.views.study_figures import plot_study
         plot_study(spec, outcome.columns, s, a.plot)
     if a.json:
         print(json.dumps({'study': spec.to_dict(), 'table': str(out), 'engine': engine.name,

@@ -33,12 +33,12 @@ import math
 
 from rclpy.node import Node
 from shimmy_ros import names
+from shimmy_ros.nodes.descriptors import declare_from_table
 from shimmy_ros.nodes.graph import warn_of_same_name
 from shimmy_ros.nodes.rclpy_internals import raw_publish
-from shimmy_ros.nodes.ros_params import declare_from_table
 from shimmy_ros.nodes.topics import publisher, subscription
 from shimmy_ros.physics.control import damping_torque
-from shimmy_ros.recording import cdr
+from shimmy_ros.wire import cdr
 
 
 class ControllerNode(Node):

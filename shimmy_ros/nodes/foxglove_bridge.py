@@ -31,7 +31,7 @@ foxglove:=true``. A Foxglove WebSocket server (the Foxglove SDK's, in-process) w
 - the Time capability: the server's time is the rig's simulated time (the stamp of the
   last ``joint_states``), and every message is logged at that time, so plots line up
   with the recording (in lockstep too, where stamps count from 0);
-- the 3D panel (:mod:`shimmy_ros.recording.foxglove_scene`): ``/tf`` (the joints' transforms
+- the 3D panel (:mod:`shimmy_ros.views.foxglove_scene`): ``/tf`` (the joints' transforms
   from every ``joint_states``), ``/shimmy/scene`` (the side-force arrow and the contact
   point's trace) and the URDF on ``/robot_description`` (latched: each new client gets it).
 
@@ -65,13 +65,13 @@ from rclpy.qos import DurabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
 from shimmy_ros import names
 from shimmy_ros.nodes.capture import Capture
+from shimmy_ros.nodes.descriptors import declare_from_table
 from shimmy_ros.nodes.qos import RECORDED
-from shimmy_ros.nodes.ros_params import declare_from_table
 from shimmy_ros.nodes.topics import discover, import_message_type, resolve, type_name_of
-from shimmy_ros.recording.cdr import header_stamp_ns
-from shimmy_ros.recording.foxglove_scene import GEOMETRY, log_soon, SceneChannels
-from shimmy_ros.recording.msgdefs import (DefinitionNotFound, full_text, service_texts,
-                                          starts_with_header)
+from shimmy_ros.views.foxglove_scene import GEOMETRY, log_soon, SceneChannels
+from shimmy_ros.wire.cdr import header_stamp_ns
+from shimmy_ros.wire.msgdefs import (DefinitionNotFound, full_text, service_texts,
+                                     starts_with_header)
 
 #: how long a Foxglove request waits for a ROS parameter or service answer [s]
 ROS_CALL_TIMEOUT_S = 3.0

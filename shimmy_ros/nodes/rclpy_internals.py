@@ -29,7 +29,7 @@ and why the public API does not serve:
   message's type and enters the handle's context each time: 1.5 us of a lockstep step's 45.
 * :func:`startup_overrides`: the node's ``-p``/``--params-file`` values before they are
   declared (``Node._parameter_overrides``), so bad ones are refused with the name and
-  reason of each (:mod:`shimmy_ros.nodes.ros_params`) instead of the first failing declare.
+  reason of each (:mod:`shimmy_ros.nodes.descriptors`) instead of the first failing declare.
 
 A newer rclpy may move them: :func:`unchecked_version` says when the running one is not one
 of :data:`CHECKED`, and the suite's tests of the capture and of start-up refusals fail where

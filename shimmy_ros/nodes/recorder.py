@@ -40,7 +40,7 @@ from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import QoSProfile
 from shimmy_ros import names
 from shimmy_ros.nodes.capture import Capture
-from shimmy_ros.nodes.ros_params import declare_from_table
+from shimmy_ros.nodes.descriptors import declare_from_table
 from shimmy_ros.nodes.topics import discover, offered_qos, publisher, resolve, type_name_of
 from shimmy_ros.recording.bag import BagWriter, default_output, output_problem, unique_path
 
@@ -142,7 +142,7 @@ class RecorderNode(Node):
             pass
 
     def _register(self, topic: str, type_name: str) -> None:
-        from shimmy_ros.recording.msgdefs import type_hash
+        from shimmy_ros.wire.msgdefs import type_hash
         infos = self.get_publishers_info_by_topic(topic)
         qos = [offered_qos(i.qos_profile) for i in infos]
         hashes = [str(i.topic_type_hash) for i in infos]

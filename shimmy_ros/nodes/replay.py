@@ -37,7 +37,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 from shimmy_ros import names
-from shimmy_ros.nodes.ros_params import declare_from_table
+from shimmy_ros.nodes.descriptors import declare_from_table
 from shimmy_ros.nodes.stepping import LatencyStats
 from shimmy_ros.nodes.topics import import_message_type, message_from_dict
 from shimmy_ros.recording.bag import BagContents, parse_qos_yaml, read_messages, UnusableFile

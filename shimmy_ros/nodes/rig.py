@@ -40,12 +40,11 @@ from typing import Optional
 import rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from shimmy_ros import names
-from shimmy_ros import params as table
+from shimmy_ros import names, table
 from shimmy_ros.nodes.children import BridgeProcess, RecorderProcess
 from shimmy_ros.nodes.controller import ControllerNode
+from shimmy_ros.nodes.descriptors import declare_from_table, parameter_values
 from shimmy_ros.nodes.plant import PlantNode
-from shimmy_ros.nodes.ros_params import declare_from_table, parameter_values
 from shimmy_ros.nodes.topics import subscription
 from shimmy_ros.physics import parameters as model
 from shimmy_ros.physics.modes import envelope_amplitude

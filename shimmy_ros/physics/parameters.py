@@ -17,7 +17,7 @@ The model's parameters (seed Table 1 and section 10): one field each, with its u
 
 Pure Python; no ROS. Each field of :class:`ShimmyParams` is the one row of its parameter:
 name, default, unit, description, allowed range, and the tyre models that use it. Everything
-else reads them from here: the plant's parameter table (:mod:`shimmy_ros.params`, and from it
+else reads them from here: the plant's parameter table (:mod:`shimmy_ros.table`, and from it
 the ROS descriptors, ``config/shimmy.yaml``, the README table and the launch files), the
 command-line options of ``shimmy analyze`` and ``shimmy identify``, the search ranges of the
 stability study and the units of every printout. Adding a model parameter is one field here

@@ -16,7 +16,7 @@
 MCAP files as rosbag2 (Jazzy) writes and reads them: the writer and reader (no rclpy).
 
 Writer (:class:`BagWriter`): profile ``ros2``; schemas ``pkg/msg/Type`` with encoding
-``ros2msg`` and the text of :func:`shimmy_ros.recording.msgdefs.full_text`; channels with message
+``ros2msg`` and the text of :func:`shimmy_ros.wire.msgdefs.full_text`; channels with message
 encoding ``cdr`` and metadata ``offered_qos_profiles`` (YAML, rosbag2 metadata version 9)
 and ``topic_type_hash``; log time = receive time, publish time = source time; zstd chunks
 closed and flushed at least every ``flush_period`` seconds, so a killed recorder loses at
@@ -41,11 +41,11 @@ from mcap.records import Channel, Message, Metadata, Schema
 import numpy as np
 from shimmy_ros import __version__, names
 from shimmy_ros.recording.mcap_writer import McapWriter
-from shimmy_ros.recording.msgdefs import full_text
 from shimmy_ros.recording.salvage import Damage, read_records, recording_file
 # the reader walks the file with salvage's reader: a damaged or cut file is read as far as it
 # is intact, and Damage says what was skipped; a file that is no recording raises UnusableFile
 from shimmy_ros.recording.salvage import UnusableFile  # noqa: F401 - for the commands
+from shimmy_ros.wire.msgdefs import full_text
 import yaml
 
 INFINITE_NS = 9223372036854775807

@@ -47,9 +47,9 @@ from __future__ import annotations
 from pathlib import Path
 
 from shimmy_ros import names
-from shimmy_ros.recording import cdr
 from shimmy_ros.recording.bag import BagWriter
-from shimmy_ros.recording.msgdefs import type_hash
+from shimmy_ros.wire import cdr
+from shimmy_ros.wire.msgdefs import type_hash
 
 #: the plant's diagnostics keys that depend on the simulated run only (recorded in lockstep)
 RUN_KEYS = ('sim_time_s', 'steps', 'published', 'real_time_factor', 'answered', 'missed',

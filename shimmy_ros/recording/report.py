@@ -29,8 +29,7 @@ from dataclasses import asdict, dataclass
 from typing import Optional
 
 import numpy as np
-from shimmy_ros import names
-from shimmy_ros import params as table
+from shimmy_ros import names, table
 from shimmy_ros.physics import parameters as model_parameters
 from shimmy_ros.physics.behaviour import Behaviour, classify
 from shimmy_ros.physics.model import shimmy_eigenvalue

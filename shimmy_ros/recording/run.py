@@ -35,11 +35,10 @@ from types import SimpleNamespace
 from typing import Optional
 
 import numpy as np
-from shimmy_ros import names
-from shimmy_ros import params as table
+from shimmy_ros import names, table
 from shimmy_ros.recording.bag import BagContents, PARAMETERS_METADATA, read_messages, SequenceGaps
-from shimmy_ros.recording.cdr import float64_value, header_stamp_ns, JointStateReader
 from shimmy_ros.recording.salvage import Damage
+from shimmy_ros.wire.cdr import float64_value, header_stamp_ns, JointStateReader
 
 
 @dataclass
@@ -188,7 +187,7 @@ class _Decoder:
     ``topic`` matches the states' topic by its full name, or a bare name by its last part in
     any namespace. A state whose names are empty is read by position (lateral first); one
     without the joints is skipped. Messages are CDR (the JointStates read by
-    :func:`shimmy_ros.recording.cdr.joint_state`, the rest by mcap_ros2 from the file's
+    :func:`shimmy_ros.wire.cdr.joint_state`, the rest by mcap_ros2 from the file's
     schema) or JSON; a message that cannot be decoded is left out and counted, and a channel
     that cannot be decoded at all (no schema, an unknown encoding) is named in ``problems``.
     """

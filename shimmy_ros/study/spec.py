@@ -16,7 +16,7 @@
 What a study is: which parameters are swept on a grid, varied at random or held fixed.
 
 Every name is a parameter of the plant or the controller (the parameter table of
-:mod:`shimmy_ros.params`, validated as the nodes validate it), or a kick: ``delta0`` (a
+:mod:`shimmy_ros.table`, validated as the nodes validate it), or a kick: ``delta0`` (a
 plant parameter) and ``delta_dot0`` (the initial fork rate [rad/s]). A study of G grid
 points and S samples has G * S runs, run i being grid point i // S and sample i % S; grid
 points count with the last axis fastest.
@@ -35,7 +35,7 @@ from typing import Optional
 
 import numpy as np
 from scipy.special import ndtri
-from shimmy_ros import params as table
+from shimmy_ros import table
 from shimmy_ros.physics import batch
 from shimmy_ros.physics.basin import DELTA_DOT0_LIMIT
 from shimmy_ros.physics.batch import MIN_DURATION
@@ -174,7 +174,7 @@ class StudySpec:
 # ------------------------------------------------------------------------------ parsing
 
 def parse_range(text: str, name: str) -> tuple:
-    """START:STOP:STEP (as :func:`shimmy_ros.params.range_values` reads it) or a list a,b,c."""
+    """START:STOP:STEP (as :func:`shimmy_ros.table.range_values` reads it) or a list a,b,c."""
     if ',' in text or ':' not in text:
         try:
             return tuple(float(x) for x in text.split(','))

@@ -31,8 +31,7 @@ from pathlib import Path
 import shutil
 
 import numpy as np
-from shimmy_ros import __version__
-from shimmy_ros import params as table
+from shimmy_ros import __version__, table
 from shimmy_ros.study.runner import FIGURES
 from shimmy_ros.study.spec import StudyError, StudySpec
 

@@ -33,28 +33,24 @@ import signal
 import subprocess
 import threading
 import time
-from typing import Optional, Union
+from typing import Optional
 
-from rclpy.exceptions import ParameterException
 from rclpy.node import Node
-from rclpy.parameter import Parameter, parameter_value_to_python
-from rclpy.parameter_client import AsyncParameterClient
+from rclpy.parameter import Parameter
 from rclpy.task import Future
 from shimmy_ros import names
 from shimmy_ros.nodes.children import interrupt_and_wait
 from shimmy_ros.nodes.plant import PlantNode
-from shimmy_ros.nodes.ros_params import parameter_values
 from shimmy_ros.nodes.spin import make_executor
 from shimmy_ros.recording.report import segments
 from shimmy_ros.recording.run import run_from_states
+from shimmy_ros.testing.parameters import ParameterAccess
 from shimmy_ros.testing.stretch import Loop, Stretch
 
 #: longest wait for a controller to subscribe to fork_rate and publish steer_torque [s]
 START_TIMEOUT_S = 30.0
 #: after a process's controller has matched, how long its side gets to see the plant [s]
 PROCESS_SETTLE_S = 0.5
-#: longest wait for a parameter change to reach the plant [s]
-PARAMETER_TIMEOUT_S = 10.0
 #: how long a stopped process gets to end on SIGINT before it is killed [s]
 STOP_TIMEOUT_S = 5.0
 
@@ -63,7 +59,7 @@ class RigTimeout(AssertionError):
     """A stretch did not finish within the fixture's timeout (wall clock)."""
 
 
-class RigHarness:
+class RigHarness(ParameterAccess):
     """
     The plant in lockstep and everything a test starts around it.
 
@@ -130,55 +126,6 @@ class RigHarness:
         return proc
 
     # ------------------------------------------------------------------ between stretches
-    def set_parameters(self, node: Union[str, Node] = names.PLANT, values: Optional[dict] = None,
-                       **params) -> None:
-        """
-        Set parameters of the plant (default), a node object, or a node by name.
-
-        ``values`` for names that are Python keywords: ``set_parameters('controller',
-        {'lambda': 300.0})``. Returns once the change has reached the plant (it is then in
-        the recording, and the report's segments are cut there). A refused value raises
-        ValueError with the node's reason.
-        """
-        params = dict(values or {}, **params)
-        before = len(self.plant.parameter_changes)
-        if isinstance(node, str):   # a node of this process by its name, if there is one
-            node = next((n for n in [self.plant] + self.nodes
-                         if node in (n.get_name(), n.get_fully_qualified_name())), node)
-        if isinstance(node, Node):
-            unknown = [k for k in params if not node.has_parameter(k)]
-            if unknown:
-                raise ValueError(f'{node.get_fully_qualified_name()} has no parameter '
-                                 f'{", ".join(map(repr, unknown))} (it has: '
-                                 f'{", ".join(sorted(node.get_parameters_by_prefix("")))})')
-            try:
-                results = node.set_parameters([Parameter(k, value=v) for k, v in params.items()])
-            except ParameterException as exc:   # of another type
-                raise ValueError(f'{node.get_fully_qualified_name()}: {exc}') from None
-            refused = _refusals(params, results)
-        else:
-            refused = self._set_remote(node, params)
-        if refused:
-            raise ValueError('parameters refused: ' + '; '.join(refused))
-        self._spin_for(lambda: len(self.plant.parameter_changes) > before, PARAMETER_TIMEOUT_S,
-                       f'the change of {", ".join(params)} to reach the plant')
-
-    def _client(self, node: str) -> AsyncParameterClient:
-        """Return the parameter client of a node in another process (made once, on the plant)."""
-        full = node if node.startswith('/') else '/' + node
-        if full not in self._clients:
-            self._clients[full] = AsyncParameterClient(self.plant, full)
-        client = self._clients[full]
-        self._spin_for(client.services_are_ready, PARAMETER_TIMEOUT_S,
-                       f'the parameter services of {full}')
-        return client
-
-    def _set_remote(self, node: str, params: dict) -> list:
-        future = self._client(node).set_parameters(
-            [Parameter(k, value=v) for k, v in params.items()])
-        self._spin_for(future.done, PARAMETER_TIMEOUT_S, f'{node} to set its parameters')
-        return _refusals(params, future.result().results)
-
     def kick(self, delta0: Optional[float] = None, y0: Optional[float] = None) -> None:
         """
         Put the plant back at rest at (y0, delta0) [m, rad], as ``/plant/reset`` does.
@@ -255,28 +202,6 @@ class RigHarness:
         when = ': a process ended before the loop closed' if dead else \
             f' after {self.start_timeout:g} s'
         return f'no controller in the loop{when}: ' + '; '.join(missing + dead)
-
-    def _snapshots(self) -> dict:
-        """Return the parameters in force of every node of this process, for the recording."""
-        return {node.get_fully_qualified_name(): parameter_values(node) for node in self.nodes}
-
-    def _remote_snapshots(self) -> dict:
-        """Return the parameters of a loop node (``controller``) in another process, if any."""
-        local = {n.get_fully_qualified_name() for n in self.nodes + [self.plant]}
-        out = {}
-        for name, ns in self.plant.get_node_names_and_namespaces():
-            full = ns.rstrip('/') + '/' + name
-            if name not in names.LOOP_NODES or full in local:
-                continue
-            client = self._client(full)
-            listed = client.list_parameters()
-            self._spin_for(listed.done, PARAMETER_TIMEOUT_S, f'the parameters of {full}')
-            keys = list(listed.result().result.names)
-            got = client.get_parameters(keys)
-            self._spin_for(got.done, PARAMETER_TIMEOUT_S, f'the parameters of {full}')
-            out[full] = {k: parameter_value_to_python(v)
-                         for k, v in zip(keys, got.result().values)}
-        return out
 
     def _counts(self) -> tuple:
         s, plant = self.plant.scheduler, self.plant
@@ -373,11 +298,6 @@ class RigHarness:
                 self.executor.remove_node(node)
         self.executor.shutdown()
         self.plant.destroy_node()
-
-
-def _refusals(params: dict, results) -> list:
-    """Say each refused parameter with the node's reason, from set_parameters' results."""
-    return [f'{k}: {r.reason}' for k, r in zip(params, results) if not r.successful]
 
 
 def _kill_group(proc: subprocess.Popen) -> None:

@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Optional
 
 import numpy as np
-from shimmy_ros import params as table
+from shimmy_ros import table
 from shimmy_ros.physics.model import shimmy_eigenvalue
 
 

@@ -16,9 +16,9 @@
 The 3D part of a Foxglove server: the rig's frames and scene, from the states it sends.
 
 Used by the live bridge (:mod:`shimmy_ros.nodes.foxglove_bridge`) and by the replay of a
-recording (:mod:`shimmy_ros.recording.foxglove_playback`); no ROS import.
+recording (:mod:`shimmy_ros.views.foxglove_playback`); no ROS import.
 
-Two JSON channels (:mod:`shimmy_ros.recording.scene`): ``/tf`` (``foxglove.FrameTransforms``)
+Two JSON channels (:mod:`shimmy_ros.views.scene`): ``/tf`` (``foxglove.FrameTransforms``)
 from every ``joint_states``, and ``/shimmy/scene`` (``foxglove.SceneUpdate``: the side-force
 arrow, the contact point's trace) at :data:`SCENE_HZ` of simulated time. With the URDF on
 ``/robot_description`` (forwarded as any topic) Foxglove's 3D panel shows the rig moving, in
@@ -31,12 +31,11 @@ from __future__ import annotations
 import threading
 
 from foxglove import Channel, Schema
-from shimmy_ros import names
-from shimmy_ros import params as table
-from shimmy_ros.recording.cdr import float64_value, JointStateReader
-from shimmy_ros.recording.scene import (ANY_OBJECT, frame_transforms, FRAME_TRANSFORMS_SCHEMA,
-                                        SCENE_TOPIC, scene_update, SCENE_UPDATE_SCHEMA, TF_TOPIC,
-                                        Trace)
+from shimmy_ros import names, table
+from shimmy_ros.views.scene import (ANY_OBJECT, frame_transforms, FRAME_TRANSFORMS_SCHEMA,
+                                    SCENE_TOPIC, scene_update, SCENE_UPDATE_SCHEMA, TF_TOPIC,
+                                    Trace)
+from shimmy_ros.wire.cdr import float64_value, JointStateReader
 
 #: scene updates per second of simulated time
 SCENE_HZ = 30.0

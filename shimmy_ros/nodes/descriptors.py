@@ -15,12 +15,12 @@
 """
 ROS side of the parameter table: descriptors, declaration and validation callbacks.
 
-Every node declares its rows of :data:`shimmy_ros.params.TABLE` through
+Every node declares its rows of :data:`shimmy_ros.table.TABLE` through
 :func:`declare_from_table`, which gives each a descriptor (type, unit, range, read-only),
 accepts integers for float parameters (``-p k:=30000`` on the command line, ``ros2 param
 set /plant k 30000`` at run time, both of which ROS would otherwise refuse as INTEGER),
 refuses bad values with a reason (the range check is rclpy's own, from the descriptor; the
-rest is :func:`shimmy_ros.params.validate`). Start-up values (``-p``, ``--params-file``)
+rest is :func:`shimmy_ros.table.validate`). Start-up values (``-p``, ``--params-file``)
 that are out of range, of the wrong type or of a name no shimmy node has (a typo) are
 refused before the node runs: :class:`StartupRefused` names each with its reason, and the
 executables exit 2 with that message.
@@ -32,7 +32,7 @@ from typing import Callable, List
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType, SetParametersResult)
 from rclpy.parameter import Parameter
-from shimmy_ros import params as table
+from shimmy_ros import table
 from shimmy_ros.nodes.rclpy_internals import startup_overrides
 
 _ROS_TYPE = {float: ParameterType.PARAMETER_DOUBLE, int: ParameterType.PARAMETER_INTEGER,

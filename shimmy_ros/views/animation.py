@@ -19,7 +19,7 @@ Left, the top view in the frame that moves on with the king pin
 (:mod:`shimmy_ros.physics.geometry`): the rail, the carriage at y, the fork swung by delta, the
 wheel at its contact point ``e`` behind the king pin, the fork's centre of mass, the side
 force Y as an arrow along the wheel's lateral axis, and the contact point's trace on the
-ground over the last :data:`shimmy_ros.recording.scene.TRACE_S`. Right, delta(t) with a
+ground over the last :data:`shimmy_ros.views.scene.TRACE_S`. Right, delta(t) with a
 cursor at the frame's time. :func:`frame_geometry` says what one frame draws (the tests
 compare it with the recording); :func:`write_animation` draws and writes them all
 (matplotlib, extra ``plot``: Pillow for GIF, ffmpeg for MP4).
@@ -33,7 +33,7 @@ import shutil
 import numpy as np
 from shimmy_ros.physics.geometry import centre_of_mass, contact_point, lateral_axis
 from shimmy_ros.physics.model import DELTA, Y_FORCE, Y_POS
-from shimmy_ros.recording.scene import ARROW_M_PER_N, TRACE_S
+from shimmy_ros.views.scene import ARROW_M_PER_N, TRACE_S
 
 #: frames per second of the animation file
 FPS = 20
@@ -173,7 +173,7 @@ class Drawing:
     """The figure of an animation and its artists; :meth:`update` draws one frame."""
 
     def __init__(self, motion: Motion, times: np.ndarray, title: str = ''):
-        from shimmy_ros.plots import pyplot
+        from shimmy_ros.views.figures import pyplot
         plt = pyplot()
         self.motion, self.times = motion, times
         self.fig, (self.top, self.plot) = plt.subplots(

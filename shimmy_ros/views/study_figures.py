@@ -16,9 +16,9 @@
 from __future__ import annotations
 
 import numpy as np
-from shimmy_ros import plots
 from shimmy_ros.physics.basin import BasinMap
 from shimmy_ros.study.spec import StudySpec
+from shimmy_ros.views import figures as plots
 
 
 def subtitle(spec: StudySpec) -> str:

@@ -18,7 +18,7 @@ The rig as Foxglove's 3D panel draws it: frame transforms and scene entities (no
 From a state (stamp, y, delta) and the side force Y:
 
 * :func:`frame_transforms`: a ``foxglove.FrameTransforms`` (JSON) with the transforms of the
-  URDF's joints (:mod:`shimmy_ros.description`): ``base`` -> ``carriage`` by y along y,
+  URDF's joints (:mod:`shimmy_ros.views.urdf`): ``base`` -> ``carriage`` by y along y,
   ``carriage`` -> ``fork`` by delta about z, and the fixed ``fork`` -> ``wheel``, e behind;
 * :class:`Trace` and :func:`scene_update`: a ``foxglove.SceneUpdate`` (JSON) with an arrow at
   the contact point along the wheel's lateral axis, as long as Y is large

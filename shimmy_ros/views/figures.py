@@ -18,7 +18,7 @@ from __future__ import annotations
 import re
 
 import numpy as np
-from shimmy_ros import params as table
+from shimmy_ros import table
 
 
 def pyplot():
@@ -39,6 +39,7 @@ def save(fig, path, dpi: int = 120) -> None:
     """
     import os
     from pathlib import Path
+
     import matplotlib.pyplot as plt
     path = Path(path)
     tmp = path.with_name(f'.{path.name}.{os.getpid()}.tmp')

@@ -40,8 +40,8 @@ from foxglove.websocket import (Capability, PlaybackCommand, PlaybackState, Play
                                 ServerListener)
 from shimmy_ros import names
 from shimmy_ros.recording.bag import BagContents, read_messages, UnusableFile
-from shimmy_ros.recording.foxglove_scene import GEOMETRY, log_soon, SceneChannels
 from shimmy_ros.recording.run import parameter_snapshots
+from shimmy_ros.views.foxglove_scene import GEOMETRY, log_soon, SceneChannels
 
 MIN_SPEED, MAX_SPEED = 0.01, 100.0
 TIME_PERIOD_S = 1 / 60      #: the server's time is sent this often while playing [s]

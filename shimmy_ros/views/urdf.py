@@ -26,7 +26,7 @@ So a URDF library's forward kinematics put the contact point where
 The joint names are the ones ``joint_states`` carries (:data:`shimmy_ros.names.JOINTS`);
 with the plant's ``/robot_description`` a ROS install's ``robot_state_publisher`` and RViz
 show the rig moving with no other work. The shipped ``urdf/shimmy_rig.urdf`` is this text for
-the default parameters (``python -m shimmy_ros.params write``); the plant publishes it for
+the default parameters (``python -m shimmy_ros.table write``); the plant publishes it for
 the parameters it runs with.
 """
 from __future__ import annotations
@@ -60,7 +60,7 @@ def urdf_text(p: ShimmyParams) -> str:
     fork_len = max(e, f)
     return (
         f'<?xml version="1.0"?>\n'
-        f'<!-- The shimmy rig (shimmy_ros.description), e={_f(e)} m, f={_f(f)} m, '
+        f'<!-- The shimmy rig (shimmy_ros.views.urdf), e={_f(e)} m, f={_f(f)} m, '
         f'm={_f(p.m)} kg, Izz={_f(p.Izz)} kg m^2. Generated: do not edit. -->\n'
         f'<robot name="{ROBOT_NAME}">\n'
         f'  <link name="{base}">\n'

@@ -12,12 +12,12 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The plant's packed CDR (:mod:`shimmy_ros.recording.cdr`) checked against rclpy's own."""
+"""The plant's packed CDR (:mod:`shimmy_ros.wire.cdr`) checked against rclpy's own."""
 from __future__ import annotations
 
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
-from shimmy_ros.recording.cdr import float64, JointStateWire
+from shimmy_ros.wire.cdr import float64, JointStateWire
 from std_msgs.msg import Float64
 
 

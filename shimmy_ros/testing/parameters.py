@@ -1,0 +1,115 @@
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The parameters of the nodes around a test's plant (:class:`ParameterAccess`, part of RigHarness).
+
+Set on the plant, on a node object of the test's process, or on a node of another process
+by its name (over the standard parameter services, as ``ros2 param set`` does); and read,
+at the loop's start, from every loop node, for the recording's snapshot of what was in
+force.
+"""
+from __future__ import annotations
+
+from typing import Optional, Union
+
+from rclpy.exceptions import ParameterException
+from rclpy.node import Node
+from rclpy.parameter import Parameter, parameter_value_to_python
+from rclpy.parameter_client import AsyncParameterClient
+from shimmy_ros import names
+from shimmy_ros.nodes.descriptors import parameter_values
+
+#: longest wait for a parameter change to reach the plant [s]
+PARAMETER_TIMEOUT_S = 10.0
+
+
+class ParameterAccess:
+    """Setting and reading parameters of the plant and the nodes a test runs with it."""
+
+    def set_parameters(self, node: Union[str, Node] = names.PLANT, values: Optional[dict] = None,
+                       **params) -> None:
+        """
+        Set parameters of the plant (default), a node object, or a node by name.
+
+        ``values`` for names that are Python keywords: ``set_parameters('controller',
+        {'lambda': 300.0})``. Returns once the change has reached the plant (it is then in
+        the recording, and the report's segments are cut there). A refused value raises
+        ValueError with the node's reason.
+        """
+        params = dict(values or {}, **params)
+        before = len(self.plant.parameter_changes)
+        if isinstance(node, str):   # a node of this process by its name, if there is one
+            node = next((n for n in [self.plant] + self.nodes
+                         if node in (n.get_name(), n.get_fully_qualified_name())), node)
+        if isinstance(node, Node):
+            unknown = [k for k in params if not node.has_parameter(k)]
+            if unknown:
+                raise ValueError(f'{node.get_fully_qualified_name()} has no parameter '
+                                 f'{", ".join(map(repr, unknown))} (it has: '
+                                 f'{", ".join(sorted(node.get_parameters_by_prefix("")))})')
+            try:
+                results = node.set_parameters([Parameter(k, value=v) for k, v in params.items()])
+            except ParameterException as exc:   # of another type
+                raise ValueError(f'{node.get_fully_qualified_name()}: {exc}') from None
+            refused = _refusals(params, results)
+        else:
+            refused = self._set_remote(node, params)
+        if refused:
+            raise ValueError('parameters refused: ' + '; '.join(refused))
+        self._spin_for(lambda: len(self.plant.parameter_changes) > before, PARAMETER_TIMEOUT_S,
+                       f'the change of {", ".join(params)} to reach the plant')
+
+    def _client(self, node: str) -> AsyncParameterClient:
+        """Return the parameter client of a node in another process (made once, on the plant)."""
+        full = node if node.startswith('/') else '/' + node
+        if full not in self._clients:
+            self._clients[full] = AsyncParameterClient(self.plant, full)
+        client = self._clients[full]
+        self._spin_for(client.services_are_ready, PARAMETER_TIMEOUT_S,
+                       f'the parameter services of {full}')
+        return client
+
+    def _set_remote(self, node: str, params: dict) -> list:
+        future = self._client(node).set_parameters(
+            [Parameter(k, value=v) for k, v in params.items()])
+        self._spin_for(future.done, PARAMETER_TIMEOUT_S, f'{node} to set its parameters')
+        return _refusals(params, future.result().results)
+
+    def _snapshots(self) -> dict:
+        """Return the parameters in force of every node of this process, for the recording."""
+        return {node.get_fully_qualified_name(): parameter_values(node) for node in self.nodes}
+
+    def _remote_snapshots(self) -> dict:
+        """Return the parameters of a loop node (``controller``) in another process, if any."""
+        local = {n.get_fully_qualified_name() for n in self.nodes + [self.plant]}
+        out = {}
+        for name, ns in self.plant.get_node_names_and_namespaces():
+            full = ns.rstrip('/') + '/' + name
+            if name not in names.LOOP_NODES or full in local:
+                continue
+            client = self._client(full)
+            listed = client.list_parameters()
+            self._spin_for(listed.done, PARAMETER_TIMEOUT_S, f'the parameters of {full}')
+            keys = list(listed.result().result.names)
+            got = client.get_parameters(keys)
+            self._spin_for(got.done, PARAMETER_TIMEOUT_S, f'the parameters of {full}')
+            out[full] = {k: parameter_value_to_python(v)
+                         for k, v in zip(keys, got.result().values)}
+        return out
+
+
+def _refusals(params: dict, results) -> list:
+    """Say each refused parameter with the node's reason, from set_parameters' results."""
+    return [f'{k}: {r.reason}' for k, r in zip(params, results) if not r.successful]
