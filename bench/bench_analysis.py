@@ -23,6 +23,7 @@ import time
 
 import numpy as np
 from shimmy_ros.physics import stability as st
+from shimmy_ros.physics.control import Damper
 from shimmy_ros.physics.model import ShimmyParams, simulate
 
 P = ShimmyParams()
@@ -39,17 +40,17 @@ def best(f, n=5):
 
 def main():
     ks = np.linspace(10000, 109999, 10000)
-    st.batch_eigenvalues(P, 0.0, 'k', ks[:10])
+    st.batch_eigenvalues(P, Damper(), 'k', ks[:10])
     rows = [
         ('sweep k, 10,000 values (batched eigenvalues)',
-         best(lambda: st.batch_eigenvalues(P, 0.0, 'k', ks))),
+         best(lambda: st.batch_eigenvalues(P, Damper(), 'k', ks))),
         ('sweep lambda, 10,000 values', best(lambda: st.batch_eigenvalues(
-            P, 0.0, 'lambda', np.linspace(0, 1000, 10000)))),
+            P, Damper(), 'lambda', np.linspace(0, 1000, 10000)))),
         ('critical k in [1e3, 1e6] (4001-point grid + Brent)',
-         best(lambda: st.crossings(P, 'k', 1e3, 1e6))),
+         best(lambda: st.crossings(P, Damper(), 'k', 1e3, 1e6))),
         ('margin (20,001 frequencies + Brent + eigen check)', best(lambda: st.margin(P))),
         ('chart k x v, 100 x 100 = 10,000 points', best(lambda: st.chart(
-            P, 0.0, 'k', np.linspace(1e4, 1.5e5, 100), 'v', np.linspace(1, 50, 100)))),
+            P, Damper(), 'k', np.linspace(1e4, 1.5e5, 100), 'v', np.linspace(1, 50, 100)))),
         ('response, 4 s nonlinear at 1 kHz', best(lambda: simulate(P, 4.0), n=3)),
     ]
     for name, t in rows:

@@ -329,7 +329,8 @@ def bench_model(b):
     from shimmy_ros.physics.model import ShimmyParams, simulate
     simulate(ShimmyParams(), 0.1)
     t0 = time.perf_counter()
-    simulate(ShimmyParams(), 10.0, dt=1e-3, lam=200.0)
+    from shimmy_ros.physics.control import Damper
+    simulate(ShimmyParams(), 10.0, dt=1e-3, damper=Damper(200.0))
     el = time.perf_counter() - t0
     row('shimmy analyze response (model alone, dt = 1 ms)', f'{10.0 / el:.0f}x real time',
         '>= 100x', f'batched eigvals of 10,000 systems {1e3 * b["eigvals_s"]:.1f} ms')

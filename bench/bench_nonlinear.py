@@ -66,12 +66,13 @@ def one_orbit_by_hand() -> float:
 def basin_map(n: int, duration: float) -> tuple:
     lam = np.linspace(60.0, 400.0, n)
     delta0 = np.linspace(0.002, 0.05, n)
-    m = basin.basin_map(MF, 0.0, LIMIT, 'lambda', lam, 'delta0', delta0, duration=duration)
+    m = basin.basin_map(MF, Damper(0.0, LIMIT), 'lambda', lam, 'delta0', delta0,
+                        duration=duration)
     t0 = time.perf_counter()
     points = 4
     for i in range(points):
         simulate(MF, duration, delta0=float(delta0[i * n // points]),
-                 lam=float(lam[i * n // points]), torque_limit=LIMIT)
+                 damper=Damper(float(lam[i * n // points]), LIMIT))
     single = (time.perf_counter() - t0) / points
     return m, single
 

@@ -31,6 +31,7 @@ from pathlib import Path
 import tempfile
 import time
 
+from shimmy_ros.physics.control import Damper
 from shimmy_ros.physics.model import ShimmyParams, simulate
 from shimmy_ros.study import spec as studyspec
 from shimmy_ros.study.driver import run_study
@@ -48,7 +49,7 @@ def baseline(spec, n: int) -> float:
     for i in range(n):
         p = ShimmyParams(tyre_model='magic_formula', k=cols['k'][i], C=cols['C'][i],
                          sigma=cols['sigma'][i])
-        simulate(p, spec.duration, delta0=math.radians(2.0), lam=300.0, torque_limit=50.0)
+        simulate(p, spec.duration, delta0=math.radians(2.0), damper=Damper(300.0, 50.0))
     return (time.perf_counter() - t0) / n
 
 

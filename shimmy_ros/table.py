@@ -19,12 +19,11 @@ Each :class:`Param` row gives the name, the node that owns it, type, default, un
 range and description; the plant's model rows are the fields of
 :class:`shimmy_ros.physics.parameters.ShimmyParams`, as declared there. From this table come:
 the ROS parameter descriptors (:mod:`shimmy_ros.nodes.descriptors`), validation with a reason
-(:func:`validate`), the parameters file ``config/shimmy.yaml`` (:func:`yaml_text`), the XML
-launch file (:func:`launch_xml_text`) and the README's parameter table
-(:func:`markdown_table`); the README's topic table comes from :mod:`shimmy_ros.names`
-(:func:`topics_table`). ``python -m shimmy_ros.table yaml|launch-xml|markdown|topics``
-prints one; ``python -m shimmy_ros.table write`` rewrites all four in a checkout, and a test
-checks they are current.
+(:func:`validate`), the launch files' arguments (:func:`launch_arguments`), and the generated
+files: ``config/shimmy.yaml``, ``launch/rig.launch.xml``, ``urdf/shimmy_rig.urdf`` and the
+parameter and topic tables of the user guide's reference (``docs/reference.md``), which
+:mod:`shimmy_ros.cli.generate` writes (``python -m shimmy_ros.cli.generate write`` rewrites all
+five in a checkout, and a test checks they are current).
 """
 from __future__ import annotations
 
@@ -98,7 +97,7 @@ TABLE: tuple[Param, ...] = (
     # plant: initial state and timing
     Param('delta0', 'plant', 0.01, 'rad', 'Initial fork angle (start and ~/reset)', -0.5, 0.5),
     Param('y0', 'plant', 0.0, 'm', 'Initial king-pin displacement (start and ~/reset)', -0.5, 0.5),
-    Param('rate_hz', 'plant', 1000.0, 'Hz', 'Physics step rate (fixed step 1/rate_hz)',
+    Param('rate_hz', 'plant', parameters.RATE_HZ, 'Hz', 'Physics step rate (fixed step 1/rate_hz)',
           10.0, 10000.0, read_only=True, positive=True),
     Param('publish_rate_hz', 'plant', 1000.0, 'Hz',
           'State publish rate; the controller closes the loop at this rate', 1.0, 10000.0,

@@ -20,6 +20,7 @@ import sys
 import numpy as np
 import pytest
 from shimmy_ros.cli.analyze import main
+from shimmy_ros.physics.control import Damper
 from shimmy_ros.physics.model import DELTA, ShimmyParams, simulate
 from shimmy_ros.physics.modes import measure_shimmy
 
@@ -80,7 +81,7 @@ def test_sweep_of_10000_points_is_one_batched_call(capsys):
 
 
 def _growth_nonlinear(p, lam=0.0, duration=3.0):
-    t, x = simulate(p, duration, dt=1e-3, delta0=1e-3, lam=lam)
+    t, x = simulate(p, duration, dt=1e-3, delta0=1e-3, damper=Damper(lam))
     return measure_shimmy(t, x[:, DELTA]).growth
 
 
@@ -99,7 +100,7 @@ def test_critical_exact_and_checked_by_simulation_either_side(capsys, param, ext
     assert below * above < 0
     assert (above > 0) == (c['direction'] == 'destabilising')
     from shimmy_ros.physics.stability import growth_rate
-    g = growth_rate(base, 0.0, param, [c['value'] * (1 - 1e-6), c['value'] * (1 + 1e-6)])
+    g = growth_rate(base, Damper(), param, [c['value'] * (1 - 1e-6), c['value'] * (1 + 1e-6)])
     assert g[0] * g[1] < 0
     assert c['omega'] > 10
 

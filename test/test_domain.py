@@ -31,7 +31,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 from shimmy_ros.physics import basin, orbits
-from shimmy_ros.physics.control import Damper, damping_torque
+from shimmy_ros.physics.control import Damper, damping_torque, value_of, with_value
 from shimmy_ros.physics.model import (DELTA, DELTA_DOT, dynamic_derivatives, DYNAMIC_STATES,
                                       ShimmyParams)
 from shimmy_ros.physics.parameters import INFO
@@ -53,12 +53,7 @@ def orbits_json(*args) -> dict:
 
 def loop_of(d: dict, p: ShimmyParams, damper: Damper, value: float):
     """(ShimmyParams, Damper) of a diagram's loop with its parameter at ``value``."""
-    name = d['parameter']
-    if name == 'lambda':
-        return p, damper.with_(lam=value)
-    if name == 'torque_limit':
-        return p, damper.with_(torque_limit=value)
-    return p.with_(**{name: value}), damper
+    return with_value(p, damper, d['parameter'], value)
 
 
 def field(p: ShimmyParams, damper: Damper):
@@ -212,8 +207,7 @@ def loops(draw):
 def test_orbits_over_random_rigs_and_ranges(loop, param, width):
     """No exception, every orbit above 1e-6 rad and in the range, every fold inside it."""
     p, damper = loop
-    value = orbits.damper_value(damper, param) if param in ('lambda', 'torque_limit') \
-        else getattr(p, param)
+    value = value_of(p, damper, param)
     centre = value if value > 0 else 150.0          # lambda 0: a range about the critical gain
     lo, hi = centre * (1 - width), centre * (1 + width)
     d = orbits.diagram(orbits.Loop(p, damper, (param,)), lo, hi, (hi - lo) / 10)
@@ -226,7 +220,7 @@ def test_orbits_over_random_rigs_and_ranges(loop, param, width):
 def test_basin_over_random_rigs(loop, delta_dot0):
     """No exception; a threshold, where there is one, inside the kicks tried."""
     p, damper = loop
-    th = basin.kick_threshold(p, damper.lam, damper.torque_limit, delta_dot0, duration=6.0,
+    th = basin.kick_threshold(p, damper, delta_dot0, duration=6.0,
                               rounds=2, per_round=12)
     assert th.status in ('threshold', 'always', 'never', 'not monotone')
     if th.value is not None:

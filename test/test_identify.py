@@ -27,6 +27,7 @@ import numpy as np
 import pytest
 from recordings import simulate_run
 from shimmy_ros.physics import identification as ident
+from shimmy_ros.physics.control import Damper
 from shimmy_ros.physics.model import shimmy_eigenvalue, ShimmyParams
 from shimmy_ros.recording.bag import BagWriter, qos_entry
 from shimmy_ros.wire.cdr import JointStateWire
@@ -159,7 +160,7 @@ def test_cli_json_shape_and_what_follows(tmp_path):
                                    'sigma_critical', 'lambda_tuned'}
     kc = seg['derived']['k_critical']
     from shimmy_ros.physics.stability import crossings
-    exact_k = crossings(p, 'k', 1e3, 1e6)[0].value
+    exact_k = crossings(p, Damper(), 'k', 1e3, 1e6)[0].value
     assert kc['ci95'][0] - 0.01 * exact_k <= exact_k <= kc['ci95'][1] + 0.01 * exact_k
     assert set(seg['estimates']) == set(NAMES)
     for n in NAMES:

@@ -129,8 +129,8 @@ def test_linear_eigenvalues_are_the_relaxed_tyres_for_any_peak_force(D, Cm, E):
 def test_a_peak_force_that_never_binds_is_the_relaxed_tyre():
     huge = MF.with_(tyre_peak_force=1e9)
     for lam in (0.0, 573.9):
-        t, relaxed = simulate(ShimmyParams(), 4.0, lam=lam)
-        _, mf = simulate(huge, 4.0, lam=lam)
+        t, relaxed = simulate(ShimmyParams(), 4.0, damper=Damper(lam))
+        _, mf = simulate(huge, 4.0, damper=Damper(lam))
         scale = np.abs(relaxed).max(axis=0)
         assert np.max(np.abs(mf - relaxed) / scale) < 1e-9
     # and the seed's eigenvalues at k = 60000 (its Table 2, from the same equations)
@@ -209,7 +209,7 @@ def test_supercritical_hopf_small_stable_orbits_where_the_straight_run_is_unstab
     assert len(below) == 1 and below[0]['amplitude_delta'] < 0.02
     # a small kick below the Hopf point grows onto that small orbit; above it, dies away
     lam = np.array([95.0, 125.0])
-    res = batch.run(MF, lam, 2000.0, batch.initial_states(MF, 2, 0.002), 80.0)
+    res = batch.run(MF, Damper(lam), batch.initial_states(MF, 2, 0.002), 80.0)
     assert res.amplitude_delta[0] == pytest.approx(below[0]['amplitude_delta'], rel=0.01)
     assert res.amplitude_delta[1] < 1e-3 and not res.shimmy[1]
 
@@ -239,7 +239,7 @@ def test_subcritical_hopf_and_its_fold_agree_with_simulations():
     lam = np.array([0.97, 0.99, 1.01, 0.0]) * fold['value'] + [0.0, 0.0, 0.0, 80.0]
     start = np.tile(x0[:, None], (1, 4))
     start[:, 3] = batch.initial_states(p, 1, 0.002)[:, 0]
-    res = batch.run(p, lam, 2000.0, start, 60.0)
+    res = batch.run(p, Damper(lam), start, 60.0)
     assert res.shimmy[:2].all() and not res.shimmy[2] and res.amplitude_delta[2] < 1e-3
     inside = at_value(d['branches'], lam[0], True)[0]['amplitude_delta']
     assert res.amplitude_delta[0] == pytest.approx(inside, rel=0.01)
@@ -262,7 +262,7 @@ def test_the_torque_limit_a_damper_needs_is_the_fold_in_torque_limit():
     assert {o['stable'] for o in orbits_} == {True, False}
     x0 = np.array(list(fold['state_at_max_delta'].values()))
     limit = np.array([0.97, 1.03]) * fold['value']
-    res = batch.run(MF, SAT_LAM, limit, np.tile(x0[:, None], (1, 2)), 60.0)
+    res = batch.run(MF, Damper(SAT_LAM, limit), np.tile(x0[:, None], (1, 2)), 60.0)
     assert res.shimmy[0] and not res.shimmy[1] and res.amplitude_delta[1] < 1e-3
 
 
@@ -290,7 +290,7 @@ def test_basin_threshold_below_decays_above_ends_on_the_stable_orbit(saturated):
     stable = at_value(saturated['branches'], SAT_LAM, True)[0]['amplitude_delta']
     # the plant's own integrator (the threshold is a property of it: 1 ms ETD2RK)
     for kick, shimmy in ((0.99 * th['delta0'], False), (1.01 * th['delta0'], True)):
-        t, x = simulate(MF, 60.0, delta0=kick, lam=SAT_LAM, torque_limit=SAT_LIMIT)
+        t, x = simulate(MF, 60.0, delta0=kick, damper=Damper(SAT_LAM, SAT_LIMIT))
         end = np.abs(x[t > 55.0, DELTA]).max()
         if shimmy:
             assert end == pytest.approx(stable, rel=0.01), kick
@@ -450,7 +450,7 @@ def test_rig_kick_past_the_threshold_and_reset_starts_shimmy_that_stays(loop):
     cycle, why = settled_cycle(t[after], delta[after], y[after])
     assert cycle is not None, why
     assert cycle.since < t_reset + 15.5                   # on the orbit all that time
-    stable = batch.run(MF, SAT_LAM, SAT_LIMIT, batch.initial_states(MF, 1, 0.03), 60.0)
+    stable = batch.run(MF, Damper(SAT_LAM, SAT_LIMIT), batch.initial_states(MF, 1, 0.03), 60.0)
     assert cycle.amplitude_delta == pytest.approx(stable.amplitude_delta[0], rel=0.03)
 
 

@@ -22,6 +22,7 @@ import time
 import numpy as np
 import pytest
 from shimmy_ros.physics import batch, stability
+from shimmy_ros.physics.control import Damper
 from shimmy_ros.physics.model import DELTA, ShimmyParams, simulate, Y_POS
 from shimmy_ros.study import spec as studyspec
 from shimmy_ros.study.driver import run_study
@@ -49,7 +50,7 @@ def test_every_run_equals_a_single_simulation_by_the_plants_simulator(tmp_path):
     assert len(cols['run']) == 6
     for i in range(6):
         p = ShimmyParams(k=cols['k'][i], tyre_model='magic_formula')
-        t, x = simulate(p, 3.0, delta0=cols['delta0'][i], lam=300.0, torque_limit=50.0)
+        t, x = simulate(p, 3.0, delta0=cols['delta0'][i], damper=Damper(300.0, 50.0))
         last = x[-1000:]   # the last second, as the study's figures
         assert cols['amplitude_delta'][i] == pytest.approx(np.abs(last[:, DELTA]).max(),
                                                            rel=1e-9, abs=1e-15)
@@ -69,7 +70,7 @@ def test_grid_boundary_is_within_one_step_of_the_charts_exact_boundary(tmp_path)
     spec = studyspec.build(grid=[('v', '2:28:2'), ('k', f'5000:120000:{k_step:g}')],
                            duration=3.0)
     cols = run_study(spec, tmp_path / 'g.csv', LocalEngine(2), progress=False).columns
-    exact = stability.chart_boundary(ShimmyParams(), 0.0, 'v', v_values, 'k',
+    exact = stability.chart_boundary(ShimmyParams(), Damper(), 'v', v_values, 'k',
                                      np.arange(5000.0, 120001.0, k_step))
     wrong = np.flatnonzero(cols['shimmy'] != (cols['linear_growth'] > 0))
     for i in wrong:   # a run on the other side of the boundary: one step from it at most

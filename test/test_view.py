@@ -188,8 +188,8 @@ def test_a_study_run_is_animated_from_its_own_simulation(tmp_path):
         assert im.n_frames == 40
     spec = studyspec.build(grid=[('lambda', '0:300:100')],
                            fixed=[('tyre_model', 'magic_formula')], duration=4.0)
-    t, x, p, lam, _ = one_run(spec, 2)
-    assert lam == 200.0 and p.tyre_model == 'magic_formula' and t[-1] == pytest.approx(4.0)
+    t, x, p, damper = one_run(spec, 2)
+    assert damper.lam == 200.0 and p.tyre_model == 'magic_formula' and t[-1] == pytest.approx(4.0)
     r = subprocess.run(study + ['--run', '9', '--animate', str(gif)], capture_output=True,
                        text=True, timeout=60)
     assert r.returncode == 2 and 'the study has runs 0-3' in r.stderr

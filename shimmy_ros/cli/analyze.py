@@ -36,8 +36,9 @@ from shimmy_ros.cli import analyze_nonlinear as nonlinear
 from shimmy_ros.cli.options import (add_animation_options, add_engine_options, animate,
                                     animation_problem, by_rows, check_output, check_values,
                                     help_text, parse_range, Parser, unit, UsageError)
-from shimmy_ros.physics import parameters as model
+from shimmy_ros.physics import control, parameters
 from shimmy_ros.physics import stability as st
+from shimmy_ros.physics.control import Damper, value_of
 from shimmy_ros.physics.model import DELTA, shimmy_eigenvalue, ShimmyParams, simulate
 from shimmy_ros.physics.modes import measure_shimmy
 
@@ -69,18 +70,18 @@ AXES = ('k', 'v', 'sigma', 'lambda')
 
 def _parser() -> argparse.ArgumentParser:
     common = Parser(add_help=False)
-    for name in model.NUMERIC:
-        default = getattr(model.DEFAULTS, name)
+    for name in parameters.NUMERIC:
+        default = getattr(parameters.DEFAULTS, name)
         spellings = [f'--{name}'] + ([f'--{name.replace("_", "-")}'] if '_' in name else [])
         common.add_argument(*spellings, dest=name, type=number if name in AXES else float,
                             default=default, help=help_text(name, default))
-    common.add_argument('--lambda', dest='lam', type=number, default=0.0,
-                        help=help_text('lambda', 0.0))
-    limit = table.BY_NODE[('controller', 'torque_limit')].default
-    common.add_argument('--torque-limit', type=float, default=limit,
-                        help=help_text('torque_limit', limit))
-    common.add_argument('--tyre-model', default=model.DEFAULTS.tyre_model,
-                        choices=model.TYRE_MODELS)
+    for name in control.NAMES:   # the damper's: --lambda, --torque-limit
+        default = control.DEFAULT.value(name)
+        common.add_argument(f'--{name.replace("_", "-")}', dest=control.FIELD[name],
+                            type=number if name in AXES else float, default=default,
+                            help=help_text(name, default))
+    common.add_argument('--tyre-model', default=parameters.DEFAULTS.tyre_model,
+                        choices=parameters.TYRE_MODELS)
     common.add_argument('--json', action='store_true', help='machine-readable output on stdout')
     common.add_argument('--plot', metavar='FILE.png', help='write a figure')
 
@@ -114,7 +115,8 @@ def _linear_commands(sub, common) -> None:
     for name in ('delta0', 'y0'):
         default = table.BY_NODE[('plant', name)].default
         p.add_argument(f'--{name}', type=float, default=default, help=help_text(name, default))
-    p.add_argument('--dt', type=float, default=1e-3, help='fixed step [s] (default 0.001)')
+    p.add_argument('--dt', type=float, default=parameters.STEP,
+                   help=f"fixed step [s] (default the plant's, {parameters.STEP:g})")
     add_animation_options(p)
     p = sub.add_parser('tune', parents=[common], help='lambda for a multiple of the critical '
                        'gain, or for a damping ratio of the shimmy mode')
@@ -124,24 +126,24 @@ def _linear_commands(sub, common) -> None:
 
 
 def _axis_attr(name: str) -> str:
-    return 'lam' if name == 'lambda' else name
+    """Return the attribute of the parsed options that holds a parameter of the loop."""
+    return control.FIELD.get(name, name)
 
 
-def _model(a) -> ShimmyParams:
-    d = model.DEFAULTS
-    for name in AXES:  # a range stands only for an axis of `chart`; the model takes defaults
+def _loop(a) -> tuple:
+    """(ShimmyParams, Damper) of the options, each value refused as the table refuses it."""
+    for name in AXES:  # a range stands only for an axis of `chart`; the loop takes defaults
         value = getattr(a, _axis_attr(name))
         if isinstance(value, RangeArg):
             if a.cmd != 'chart':
                 raise UsageError(f'--{name} takes a number here (START:STOP:STEP is for chart)')
             setattr(a, f'{name}_range', value)
-            setattr(a, _axis_attr(name), 0.0 if name == 'lambda' else getattr(d, name))
-    for name in model.NUMERIC:
-        check_values(name, [getattr(a, name)])
-    check_values('lambda', [a.lam])
-    check_values('torque_limit', [a.torque_limit])
-    return ShimmyParams(**{name: getattr(a, name) for name in model.NUMERIC},
-                        tyre_model=a.tyre_model)
+            setattr(a, _axis_attr(name), value_of(parameters.DEFAULTS, control.DEFAULT, name))
+    for name in parameters.NUMERIC + control.NAMES:
+        check_values(name, [getattr(a, _axis_attr(name))])
+    p = ShimmyParams(**{name: getattr(a, name) for name in parameters.NUMERIC},
+                     tyre_model=a.tyre_model)
+    return p, Damper(**{field: getattr(a, field) for field in control.FIELD.values()})
 
 
 def _ev_list(ev) -> list:
@@ -156,15 +158,15 @@ def _fmt_ev(d: dict) -> str:
 
 # --------------------------------------------------------------------------------------------
 
-def cmd_eig(a, p):
-    rows = st.eig_table(p, a.lam)
+def cmd_eig(a, p, d):
+    rows = st.eig_table(p, d)
     if a.plot:
         from shimmy_ros.views.figures import plot_eig
         plot_eig(rows, a.plot, f'k={p.k:g} N/m, v={p.v:g} m/s, sigma={p.sigma:g} m, '
-                               f'lambda={a.lam:g} N m s/rad')
+                               f'lambda={d.lam:g} N m s/rad')
     if a.json:
         return {'eigenvalues': rows}
-    loop = f'closed loop, lambda = {a.lam:g} N m s/rad' if a.lam else 'open loop'
+    loop = f'closed loop, lambda = {d.lam:g} N m s/rad' if d.lam else 'open loop'
     print(f'eigenvalues ({loop}; {p.tyre_model} tyre; k={p.k:g} N/m, v={p.v:g} m/s, '
           f'sigma={p.sigma:g} m), by real part:')
     print(f'{"re [1/s]":>12} {"im [rad/s]":>13}  {"f [Hz]":>8} {"T [s]":>8} {"zeta":>8}')
@@ -174,11 +176,11 @@ def cmd_eig(a, p):
     print('stable' if g < 0 else 'unstable' if g > 0 else 'marginally stable')
 
 
-def cmd_sweep(a, p):
+def cmd_sweep(a, p, d):
     values = parse_range(a.range, a.param)
     check_values(a.param, values)
-    ev = st.batch_eigenvalues(p, a.lam, a.param, values)
-    cross = st.crossings(p, a.param, values[0], values[-1], lam=a.lam) if len(values) > 1 else []
+    ev = st.batch_eigenvalues(p, d, a.param, values)
+    cross = st.crossings(p, d, a.param, values[0], values[-1]) if len(values) > 1 else []
     if a.plot:
         from shimmy_ros.views.figures import plot_sweep
         plot_sweep(a.param, values, ev, cross, a.plot)
@@ -205,18 +207,18 @@ def _print_crossings(param, cross):
               f'({c.direction})')
 
 
-def cmd_critical(a, p):
+def cmd_critical(a, p, d):
     lo, hi = st.search_range(a.param)
     lo = a.min if a.min is not None else lo
     hi = a.max if a.max is not None else hi
     if not lo < hi:
         raise UsageError(f'empty range: --min {lo:g} must be below --max {hi:g}')
     check_values(a.param, [lo, hi])
-    cross = st.crossings(p, a.param, lo, hi, lam=a.lam)
+    cross = st.crossings(p, d, a.param, lo, hi)
     if a.plot:
         from shimmy_ros.views.figures import plot_critical
         grid = st.search_grid(lo, hi, 2001)
-        plot_critical(a.param, grid, st.growth_rate(p, a.lam, a.param, grid), cross, a.plot)
+        plot_critical(a.param, grid, st.growth_rate(p, d, a.param, grid), cross, a.plot)
     if a.json:
         return {'parameter': a.param, 'range': [lo, hi],
                 'crossings': [c.__dict__ for c in cross]}
@@ -224,7 +226,7 @@ def cmd_critical(a, p):
     _print_crossings(a.param, cross)
 
 
-def cmd_margin(a, p):
+def cmd_margin(a, p, d):
     m = st.margin(p)
     if a.plot:
         from shimmy_ros.views.figures import plot_nyquist
@@ -243,7 +245,7 @@ def cmd_margin(a, p):
         print(f'  {z["re"]:+12.4f} {z["im"]:+12.4f}i')
 
 
-def cmd_chart(a, p):
+def cmd_chart(a, p, d):
     given = [(n, getattr(a, f'{n}_range')) for n in AXES
              if getattr(a, f'{n}_range')]
     if len(given) != 2:
@@ -257,10 +259,10 @@ def cmd_chart(a, p):
         raise UsageError(f'{len(xv) * len(yv)} grid points is too many (at most 1,000,000)')
     check_values(xn, xv)
     check_values(yn, yv)
-    g = np.vstack(by_rows(a, functools.partial(st.chart, p, a.lam, xn, xv, yn), yv))
+    g = np.vstack(by_rows(a, functools.partial(st.chart, p, d, xn, xv, yn), yv))
     bx = np.linspace(xv[0], xv[-1], min(len(xv), 60))
     by = np.linspace(yv[0], yv[-1], min(len(yv), 60))
-    boundary = st.chart_boundary(p, a.lam, xn, bx, yn, by)
+    boundary = st.chart_boundary(p, d, xn, bx, yn, by)
     if a.plot:
         from shimmy_ros.views.figures import plot_chart
         plot_chart(xn, xv, yn, yv, g, boundary, a.plot)
@@ -273,7 +275,7 @@ def cmd_chart(a, p):
           f'{g.min():+.4f} to {g.max():+.4f} 1/s; {len(boundary)} exact boundary points')
 
 
-def cmd_response(a, p):
+def cmd_response(a, p, d):
     if not (0 < a.duration <= 3600):
         raise UsageError(f'--duration must be in (0, 3600] s, got {a.duration:g}')
     if not (1e-5 <= a.dt <= 0.1):
@@ -285,19 +287,18 @@ def cmd_response(a, p):
     problem = animation_problem(a, a.duration) if a.animate else ''
     if problem:
         raise UsageError(f'--animate: {problem}')
-    t, x = simulate(p, a.duration, dt=a.dt, delta0=a.delta0, y0=a.y0, lam=a.lam,
-                    torque_limit=a.torque_limit)
+    t, x = simulate(p, a.duration, dt=a.dt, delta0=a.delta0, y0=a.y0, damper=d)
     t_fit = linear_window(t, x[:, DELTA])
     sel = t <= t_fit
     mode = measure_shimmy(t[sel], x[sel, DELTA])
-    pred = complex(shimmy_eigenvalue(p, a.lam))
+    pred = complex(shimmy_eigenvalue(p, d.linear_gain))
     if a.plot:
         from shimmy_ros.views.figures import plot_response
-        plot_response(t, x, p, a.lam, a.plot)
+        plot_response(t, x, p, d.lam, a.plot)
     if a.animate:
         from shimmy_ros.views.animation import Motion
         try:
-            said = animate(a, Motion.of_states(t, x, p), f'lambda = {a.lam:g}')
+            said = animate(a, Motion.of_states(t, x, p), f'lambda = {d.lam:g}')
         except (ValueError, OSError) as exc:
             raise UsageError(f'--animate: {exc}') from None
         print(said, file=sys.stderr)
@@ -309,7 +310,7 @@ def cmd_response(a, p):
                 'max_abs_delta': float(np.max(np.abs(x[:, DELTA]))),
                 'max_abs_y': float(np.max(np.abs(x[:, 0])))}
     print(f'nonlinear response, {a.duration:g} s from delta0 = {a.delta0:g} rad '
-          f'(k={p.k:g} N/m, v={p.v:g} m/s, sigma={p.sigma:g} m, lambda={a.lam:g})')
+          f'(k={p.k:g} N/m, v={p.v:g} m/s, sigma={p.sigma:g} m, lambda={d.lam:g})')
     if measured:
         window = '' if t_fit >= t[-1] else \
             f' (fitted up to t = {t_fit:.2f} s, while |delta| < {SMALL_ANGLE:g} rad)'
@@ -321,7 +322,7 @@ def cmd_response(a, p):
           f'{np.max(np.abs(x[:, 0])):.4g} m')
 
 
-def cmd_tune(a, p):
+def cmd_tune(a, p, d):
     if a.factor is not None:
         if not a.factor > 0:
             raise UsageError(f'--factor must be > 0, got {a.factor:g}')
@@ -350,9 +351,9 @@ def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     try:
         a = _parser().parse_args(argv)
-        p = _model(a)
+        p, d = _loop(a)
         check_output(a.plot)
-        out = COMMANDS[a.cmd](a, p)
+        out = COMMANDS[a.cmd](a, p, d)
     except UsageError as exc:
         print(f'shimmy analyze: error: {exc}', file=sys.stderr)
         return 2

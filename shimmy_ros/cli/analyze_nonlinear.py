@@ -29,8 +29,8 @@ import time
 import numpy as np
 from shimmy_ros.cli.options import (add_engine_options, by_rows, check_output, check_values,
                                     parse_range, parse_span, progress_bar, unit, UsageError)
-from shimmy_ros.physics import basin, batch, orbits
-from shimmy_ros.physics.control import Damper
+from shimmy_ros.physics import basin, batch, control, orbits
+from shimmy_ros.physics.control import value_of
 from shimmy_ros.physics.model import simulate
 from shimmy_ros.physics.parameters import unused_by
 
@@ -62,20 +62,20 @@ def add_commands(sub, common) -> None:
 
 # ---------------------------------------------------------------------- orbits
 
-def cmd_orbits(a, p):
+def cmd_orbits(a, p, damper):
     lo, hi, step = _orbit_range(a, p)
     check_output(a.plot)
-    loop = orbits.Loop(p, Damper(a.lam, a.torque_limit), (a.param,))
+    loop = orbits.Loop(p, damper, (a.param,))
     t0 = time.perf_counter()
     with progress_bar(f'orbits in {a.param}', 'orbits') as bar:
         d = orbits.diagram(loop, lo, hi, step, lambda o: bar.update_to(o.value))
     seconds = time.perf_counter() - t0
     if a.plot:
         from shimmy_ros.views.figures import plot_bifurcation
-        plot_bifurcation(d, a.plot, _context(a, p, (a.param,)))
+        plot_bifurcation(d, a.plot, _context(damper, p, (a.param,)))
     if a.json:
         return {**d.as_dict(), 'seconds': seconds}
-    print(_orbits_text(d, loop, a, p, seconds))
+    print(_orbits_text(d, loop, seconds))
 
 
 def _orbit_range(a, p) -> tuple:
@@ -97,17 +97,20 @@ def _orbit_range(a, p) -> tuple:
     return lo, hi, step
 
 
-def _context(a, p, free=()) -> str:
+#: the parameters a figure's or a table's heading names, when they are not its axes
+CONTEXT = control.NAMES + ('k', 'v')
+
+
+def _context(damper, p, free=()) -> str:
     """Say the fixed parameters a figure or table names (not those in ``free``)."""
-    fixed = {'lambda': f'lambda={a.lam:g}', 'torque_limit': f'torque_limit={a.torque_limit:g}',
-             'k': f'k={p.k:g}', 'v': f'v={p.v:g}'}
-    return f'{p.tyre_model} tyre, ' + ', '.join(v for k, v in fixed.items() if k not in free)
+    return f'{p.tyre_model} tyre, ' + ', '.join(
+        f'{n}={value_of(p, damper, n):g}' for n in CONTEXT if n not in free)
 
 
-def _orbits_text(d, loop, a, p, seconds: float) -> str:
+def _orbits_text(d, loop, seconds: float) -> str:
     u = unit(d.param)
     lines = [f'periodic orbits in {d.param} over [{d.lo:g}, {d.hi:g}] {u} '
-             f'({_context(a, p, (d.param,))}); '
+             f'({_context(loop.damper, loop.p, (d.param,))}); '
              f'{sum(len(b.orbits) for b in d.branches)} orbits in {seconds:.1f} s']
     for h in d.hopfs:
         lines.append(f'Hopf point: {d.param} = {h.value:.6g} {u}, omega {h.omega:.4f} rad/s '
@@ -184,10 +187,10 @@ def _axis(text: str, flag: str) -> tuple:
     return name, values
 
 
-def _basin_map(a, p, xn, xv, yn, yv) -> basin.BasinMap:
+def _basin_map(a, p, damper, xn, xv, yn, yv) -> basin.BasinMap:
     """Run the map as one batch, or its rows on the engine the options ask for."""
     t0 = time.perf_counter()
-    parts = by_rows(a, functools.partial(basin.basin_map, p, a.lam, a.torque_limit, xn, xv, yn,
+    parts = by_rows(a, functools.partial(basin.basin_map, p, damper, xn, xv, yn,
                                          delta0=a.delta0, delta_dot0=a.delta_dot0,
                                          duration=a.duration), np.asarray(yv))
     if len(parts) == 1:
@@ -199,23 +202,23 @@ def _basin_map(a, p, xn, xv, yn, yv) -> basin.BasinMap:
                           seconds=time.perf_counter() - t0)
 
 
-def cmd_basin(a, p):
+def cmd_basin(a, p, damper):
     check_basin_options(a)
     check_output(a.plot)
     if (a.x is None) != (a.y is None):
         raise UsageError('a map needs both --x and --y')
     if a.x is None:
-        return _threshold(a, p)
+        return _threshold(a, p, damper)
     (xn, xv), (yn, yv) = _axis(a.x, '--x'), _axis(a.y, '--y')
     if xn == yn:
         raise UsageError(f'--x and --y are both {xn}')
     if len(xv) * len(yv) > 250_000:
         raise UsageError(f'{len(xv) * len(yv)} runs is too many (at most 250,000)')
-    m = _basin_map(a, p, xn, xv, yn, yv)
-    single = _single_runs(a, p, m)
+    m = _basin_map(a, p, damper, xn, xv, yn, yv)
+    single = _single_runs(a, p, damper)
     if a.plot:
         from shimmy_ros.views.figures import plot_basin
-        plot_basin(m, a.plot, _context(a, p, (xn, yn)))
+        plot_basin(m, a.plot, _context(damper, p, (xn, yn)))
     if a.json:
         return {**m.as_dict(), 'single_run_seconds': single}
     print(f'basin map over {xn} x {yn}: {len(xv)} x {len(yv)} runs of {a.duration:g} s as one '
@@ -227,17 +230,17 @@ def cmd_basin(a, p):
              not np.all(np.isfinite(m.amplitude)) else ''))
 
 
-def _single_runs(a, p, m, count: int = 2) -> float:
+def _single_runs(a, p, damper, count: int = 2) -> float:
     """Time the baseline: seconds of one single simulation of a map's point (mean of ``count``)."""
     t0 = time.perf_counter()
     for _ in range(count):
-        simulate(p, a.duration, delta0=a.delta0, lam=a.lam, torque_limit=a.torque_limit)
+        simulate(p, a.duration, delta0=a.delta0, damper=damper)
     return (time.perf_counter() - t0) / count
 
 
-def _threshold(a, p):
+def _threshold(a, p, damper):
     t0 = time.perf_counter()
-    th = basin.kick_threshold(p, a.lam, a.torque_limit, a.delta_dot0, hi=a.max_kick,
+    th = basin.kick_threshold(p, damper, a.delta_dot0, hi=a.max_kick,
                               duration=a.duration)
     seconds = time.perf_counter() - t0
     if a.json:

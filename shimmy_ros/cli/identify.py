@@ -37,6 +37,7 @@ from shimmy_ros.cli.options import output_problem
 from shimmy_ros.cli.report import no_states, say_problems
 from shimmy_ros.physics import identification as ident
 from shimmy_ros.physics import modes
+from shimmy_ros.physics.control import Damper
 from shimmy_ros.physics.parameters import DEFAULTS, NUMERIC, TYRE_MODELS, unused_by
 from shimmy_ros.physics.residuals import Whiteness
 from shimmy_ros.recording.bag import UnusableFile
@@ -92,7 +93,7 @@ def _stretches(run, a) -> list:
         if out and out[-1][1] == recorded:
             out[-1][0].append((t0, t1))
         else:
-            out.append(([(t0, t1)], recorded, s.parameters.get('lambda', 0.0)))
+            out.append(([(t0, t1)], recorded, Damper.of(s.parameters).lam))
     return out
 
 

@@ -34,6 +34,7 @@ import time
 
 from shimmy_ros.cli.options import (add_animation_options, add_engine_options, animate,
                                     animation_problem, check_output, Parser, UsageError)
+from shimmy_ros.physics.parameters import STEP
 from shimmy_ros.study import spec as studyspec
 from shimmy_ros.study.driver import Interrupted, run_study
 from shimmy_ros.study.engines import make_engine
@@ -60,7 +61,7 @@ def _parser() -> Parser:
                    'default 0.01)')
     p.add_argument('--delta-dot0', type=float, help='the kick: initial fork rate [rad/s]')
     p.add_argument('--duration', type=float, help='of each run [s] (default 5)')
-    p.add_argument('--dt', type=float, help="step [s] (default the plant's, 0.001)")
+    p.add_argument('--dt', type=float, help=f"step [s] (default the plant's, {STEP:g})")
     p.add_argument('--batch-size', type=int, help='runs simulated together (default 2000)')
     p.add_argument('--out', help='the table: .parquet or .csv (default '
                    'studies/study_DATE_TIME.parquet)')
@@ -163,9 +164,9 @@ def _animate_run(a, spec) -> int:
     problem = animation_problem(a, spec.duration)
     if problem:
         raise UsageError(f'--animate: {problem}')
-    t, x, p, lam, limit = one_run(spec, a.run)
-    print(animate(a, Motion.of_states(t, x, p),
-                  f'run {a.run}: lambda = {lam:g}, torque_limit = {limit:g}'))
+    t, x, p, damper = one_run(spec, a.run)
+    print(animate(a, Motion.of_states(t, x, p), f'run {a.run}: lambda = {damper.lam:g}, '
+                  f'torque_limit = {damper.torque_limit:g}'))
     return 0
 
 

@@ -15,8 +15,8 @@
 """
 Controller node: the damping law T = -lambda * delta_dot of the seed's section 10.
 
-The law itself, with its saturation, is :func:`shimmy_ros.physics.control.damping_torque`: the
-analysis closes the loop with the same function.
+The damper itself, its law with its saturation, is :class:`shimmy_ros.physics.control.Damper`:
+the analysis closes the loop with the same object.
 
 Subscribes ``fork_rate`` [rad/s] and publishes ``steer_torque`` [N m] as each sample
 arrives (lowest latency: one hop per sample), from the executor, taking the samples raw
@@ -37,7 +37,7 @@ from shimmy_ros.nodes.descriptors import declare_from_table
 from shimmy_ros.nodes.graph import warn_of_same_name
 from shimmy_ros.nodes.rclpy_internals import raw_publish
 from shimmy_ros.nodes.topics import publisher, subscription
-from shimmy_ros.physics.control import damping_torque
+from shimmy_ros.physics.control import Damper
 from shimmy_ros.wire import cdr
 
 
@@ -45,6 +45,8 @@ class ControllerNode(Node):
     def __init__(self, node_name: str = names.CONTROLLER, **kwargs):
         super().__init__(node_name, **kwargs)
         self.values = declare_from_table(self, names.CONTROLLER, self._on_params_changed)
+        #: the damper the parameters in force make (``enabled`` false: no torque at all)
+        self.damper = Damper.of(self.values)
         self.pub_steer_torque = publisher(self, names.STEER_TORQUE)
         self.publish_steer_torque = raw_publish(self.pub_steer_torque)   # bytes only
         self.bad_msgs = 0
@@ -54,6 +56,7 @@ class ControllerNode(Node):
 
     def _on_params_changed(self, changed: dict) -> None:
         self.values.update(changed)
+        self.damper = Damper.of(self.values)
         self.get_logger().info('controller: ' + ', '.join(f'{k}={v}' for k, v in changed.items()))
 
     def _on_rate_raw(self, data: bytes) -> None:
@@ -70,8 +73,7 @@ class ControllerNode(Node):
         if not math.isfinite(delta_dot):
             self._bad(f'ignoring non-finite fork_rate {delta_dot!r}')
             return
-        v = self.values
-        T = damping_torque(delta_dot, v['lambda'], v['torque_limit']) if v['enabled'] else 0.0
+        T = self.damper.torque(delta_dot) if self.values['enabled'] else 0.0
         self.publish_steer_torque(cdr.float64(T))
 
     def _bad(self, text: str) -> None:

@@ -64,7 +64,7 @@ from shimmy_ros.wire import cdr
 from std_srvs.srv import Trigger
 
 #: wall-clock period of the timer when steps have no slots (real_time_factor 0) [s]
-FREE_RUN_TICK = 1e-3
+FREE_RUN_TICK = parameters.STEP
 #: simulated time between two /clock messages off real time [s]
 CLOCK_PERIOD = 0.01
 #: the parameters the URDF is made from: a change republishes robot_description
@@ -89,17 +89,17 @@ class PlantNode(PlantStepping, PlantOutputs, PlantRecording, Node):
 
     def _make_physics(self) -> None:
         """Make the simulator, the publish decimation and the step scheduler."""
-        v = self.values
-        self.sim = Simulator(table.model_params(v), dt=1.0 / v['rate_hz'],
-                             delta0=v['delta0'], y0=v['y0'])
-        ratio = v['rate_hz'] / v['publish_rate_hz']
+        values = self.values
+        self.sim = Simulator(table.model_params(values), dt=1.0 / values['rate_hz'],
+                             delta0=values['delta0'], y0=values['y0'])
+        ratio = values['rate_hz'] / values['publish_rate_hz']
         self.publish_every = max(1, int(round(ratio)))
         if abs(ratio - self.publish_every) > 1e-9:
             self.get_logger().warning(
-                f'publish_rate_hz {v["publish_rate_hz"]} does not divide rate_hz '
-                f'{v["rate_hz"]}: publishing every {self.publish_every} steps')
-        self.scheduler = StepScheduler(self.sim.dt, v['real_time_factor'], v['answer_timeout'],
-                                       v['max_catchup_steps'])
+                f'publish_rate_hz {values["publish_rate_hz"]} does not divide rate_hz '
+                f'{values["rate_hz"]}: publishing every {self.publish_every} steps')
+        self.scheduler = StepScheduler(self.sim.dt, values['real_time_factor'],
+                                       values['answer_timeout'], values['max_catchup_steps'])
         self.dt_ns = int(round(self.sim.dt * 1e9))   #: the step in stamp units [ns]
         #: /clock goes out every CLOCK_PERIOD of simulated time (every node that uses sim
         #: time takes each one in a Python callback: at every step that would cost more

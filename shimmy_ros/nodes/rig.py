@@ -46,7 +46,7 @@ from shimmy_ros.nodes.controller import ControllerNode
 from shimmy_ros.nodes.descriptors import declare_from_table, parameter_values
 from shimmy_ros.nodes.plant import PlantNode
 from shimmy_ros.nodes.topics import subscription
-from shimmy_ros.physics import parameters as model
+from shimmy_ros.physics import control, parameters
 from shimmy_ros.physics.modes import envelope_amplitude
 from shimmy_ros.recording.bag import default_output, output_problem, unique_path, UnusableFile
 from shimmy_ros.recording.report import loop_lines, lost_text, segments, table_text
@@ -90,12 +90,12 @@ class RunMonitor(Node):
 
 
 #: the controller's parameters the summary names beside the model's
-CONTROLLER_SHOWN = ('lambda', 'torque_limit')
+CONTROLLER_SHOWN = control.NAMES
 
 
 def parameters_text(plant_values: dict, controller_values: dict) -> str:
     """Name the model's and the damper's parameters in force, with their units."""
-    shown = [(table.BY_NODE[('plant', n)], plant_values[n]) for n in model.NAMES] + \
+    shown = [(table.BY_NODE[('plant', n)], plant_values[n]) for n in parameters.NAMES] + \
         [(table.BY_NODE[('controller', n)], controller_values[n]) for n in CONTROLLER_SHOWN]
     return ', '.join(f'{row.name}={value:g} {row.unit}'.rstrip() if isinstance(value, float)
                      else f'{row.name}={value}' for row, value in shown)

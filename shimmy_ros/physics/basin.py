@@ -27,14 +27,15 @@ from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
-from shimmy_ros.physics import batch
-from shimmy_ros.physics.model import eigenvalues
-from shimmy_ros.physics.parameters import NUMERIC
+from shimmy_ros.physics import batch, control
+from shimmy_ros.physics.control import Damper, with_value
+from shimmy_ros.physics.model import eigenvalues, ShimmyParams
+from shimmy_ros.physics.parameters import NUMERIC, STEP
 
 #: the axes a map can have besides the parameters: the kick
 KICK_AXES = ('delta0', 'delta_dot0')
-#: the parameters (besides the model's) an axis can be
-LOOP_AXES = ('lambda', 'torque_limit')
+#: the parameters (besides the model's) an axis can be: the damper's
+LOOP_AXES = control.NAMES
 #: how long each run lasts by default [s]: a run that starts near the threshold lingers by the
 #: unstable orbit before it leaves it either way (seen: 10 s misjudged two of them); the most
 DURATION, MAX_DURATION = 20.0, 600.0
@@ -56,15 +57,15 @@ class Threshold:
                 'runs': len(self.tested)}
 
 
-def _runs(p, lam, tl, delta0, delta_dot0, duration, dt) -> batch.BatchResult:
+def _runs(p, damper, delta0, delta_dot0, duration, dt) -> batch.BatchResult:
     delta0 = np.atleast_1d(np.asarray(delta0, dtype=float))
-    return batch.run(p, lam, tl, batch.initial_states(p, len(delta0), delta0, delta_dot0),
+    return batch.run(p, damper, batch.initial_states(p, len(delta0), delta0, delta_dot0),
                      duration, dt)
 
 
-def kick_threshold(p, lam: float, torque_limit: float, delta_dot0: float = 0.0,
+def kick_threshold(p: ShimmyParams, damper: Damper, delta_dot0: float = 0.0,
                    lo: float = 1e-4, hi: float = 0.5, duration: float = DURATION,
-                   dt: float = 1e-3, per_round: int = 24, rounds: int = 4) -> Threshold:
+                   dt: float = STEP, per_round: int = 24, rounds: int = 4) -> Threshold:
     """
     Find the smallest kick delta0 in [lo, hi] that ends in shimmy, to about (hi - lo) / 24^rounds.
 
@@ -78,7 +79,7 @@ def kick_threshold(p, lam: float, torque_limit: float, delta_dot0: float = 0.0,
     for r in range(rounds):
         kicks = np.geomspace(a, b, per_round) if r == 0 and lo > 0 else \
             np.linspace(a, b, per_round)
-        res = _runs(p, lam, torque_limit, kicks, delta_dot0, duration, dt)
+        res = _runs(p, damper, kicks, delta_dot0, duration, dt)
         tested.extend(kicks)
         flags.extend(res.shimmy)
         amps.extend(res.amplitude_delta)
@@ -122,17 +123,18 @@ class BasinMap:
 
 
 def axis_ok(name: str) -> bool:
+    """Say if ``name`` can be an axis of a map: a parameter of the loop, or the kick's."""
     return name in NUMERIC or name in LOOP_AXES or name in KICK_AXES
 
 
-def basin_map(p, lam: float, torque_limit: float, x_name: str, x, y_name: str, y,
+def basin_map(p: ShimmyParams, damper: Damper, x_name: str, x, y_name: str, y,
               delta0: float = 0.01, delta_dot0: float = 0.0, duration: float = DURATION,
-              dt: float = 1e-3) -> BasinMap:
+              dt: float = STEP) -> BasinMap:
     """
     Run every point of the grid x by y as one batch; the final amplitude and shimmy of each.
 
-    The axes are any two of a model parameter, ``lambda``, ``torque_limit``, ``delta0`` and
-    ``delta_dot0``; the rest as given.
+    The axes are any two of a parameter of the loop (the model's or the damper's),
+    ``delta0`` and ``delta_dot0``; the rest as given.
     """
     import time
     for name in (x_name, y_name):
@@ -141,23 +143,23 @@ def basin_map(p, lam: float, torque_limit: float, x_name: str, x, y_name: str, y
     X, Y = np.meshgrid(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
     size = X.size
     given = {x_name: X.ravel(), y_name: Y.ravel()}
-    model = {k: v for k, v in given.items() if k in NUMERIC}
-    q = batch.params_batch(p, model, size) if model else p
-    lam_b = given.get('lambda', lam)
-    tl_b = given.get('torque_limit', torque_limit)
+    q, d = p, damper
+    for name, values in given.items():
+        if name not in KICK_AXES:
+            q, d = with_value(q, d, name, values)
     x0 = batch.initial_states(q, size, given.get('delta0', delta0),
                               given.get('delta_dot0', delta_dot0))
     t0 = time.perf_counter()
-    res = batch.run(q, lam_b, tl_b, x0, duration, dt)
+    res = batch.run(q, d, x0, duration, dt)
     seconds = time.perf_counter() - t0
-    growth = _linear_growth(q, lam_b, size)
+    growth = _linear_growth(q, d, size)
     return BasinMap(x_name=x_name, x=np.asarray(x, float), y_name=y_name, y=np.asarray(y, float),
                     amplitude=res.amplitude_delta.reshape(X.shape),
                     shimmy=batch.ends_in_shimmy(res.shimmy, growth).reshape(X.shape),
                     growth=growth.reshape(X.shape), seconds=seconds)
 
 
-def _linear_growth(q, lam, size: int) -> np.ndarray:
+def _linear_growth(q, damper: Damper, size: int) -> np.ndarray:
     """Return the straight run's growth rate [1/s] per run's parameters (batched eigenvalues)."""
-    ev = eigenvalues(q, np.asarray(lam, dtype=float))
+    ev = eigenvalues(q, np.asarray(damper.linear_gain, dtype=float))
     return np.broadcast_to(ev[..., 0].real, (size,)).copy()

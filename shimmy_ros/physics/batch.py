@@ -32,11 +32,11 @@ from typing import Optional
 
 import numpy as np
 from scipy.linalg import expm
-from shimmy_ros.physics.control import damping_torque
+from shimmy_ros.physics.control import Damper
 from shimmy_ros.physics.model import (DELTA, DELTA_DOT, dynamic_derivatives, DYNAMIC_STATES,
                                       linearise, nonholonomic_solution, ShimmyParams, Y_DOT,
                                       Y_FORCE, Y_POS)
-from shimmy_ros.physics.parameters import NUMERIC
+from shimmy_ros.physics.parameters import NUMERIC, STEP
 
 #: a fork angle past this [rad] is a run out of the model's range (counted as shimmy)
 MAX_DELTA = 1.2
@@ -153,20 +153,20 @@ def initial_states(p: ShimmyParams, size: int, delta0=0.0, delta_dot0=0.0, y0=0.
     return full[list(idx)]
 
 
-def run(p: ShimmyParams, lam, torque_limit, x0: np.ndarray, duration: float,
-        dt: float = 1e-3, window: float = WINDOW, keep_last: bool = False) -> BatchResult:
+def run(p: ShimmyParams, damper: Damper, x0: np.ndarray, duration: float,
+        dt: float = STEP, window: float = WINDOW, keep_last: bool = False) -> BatchResult:
     """
     Simulate every run of the batch for ``duration`` [s]: the plant's equations, the damper's law.
 
-    ``p``'s numeric fields, ``lam`` and ``torque_limit`` are scalars or arrays (B,); ``x0``
-    the dynamic states (n, B). The amplitudes are those of the last ``window`` seconds and the
+    ``p``'s numeric fields and the damper's are scalars or arrays (B,); ``x0`` the dynamic
+    states (n, B). The amplitudes are those of the last ``window`` seconds and the
     one before.
     """
     size = x0.shape[1]
     integ = BatchIntegrator(p, dt, size)
     i_delta, i_rate = integ.idx.index(DELTA), integ.idx.index(DELTA_DOT)
     i_y = integ.idx.index(Y_POS)
-    lam, tl = _sized(lam, size), _sized(torque_limit, size)
+    torque = Damper(_sized(damper.lam, size), _sized(damper.torque_limit, size)).torque
     steps = int(round(duration / dt))
     w = max(1, min(steps // 2, int(round(window / dt))))
     X = np.array(x0, dtype=float)
@@ -176,7 +176,7 @@ def run(p: ShimmyParams, lam, torque_limit, x0: np.ndarray, duration: float,
     last = np.empty((w, integ.n, size)) if keep_last else None
     with np.errstate(all='ignore'):
         for k in range(steps):
-            T = damping_torque(X[i_rate], lam, tl)
+            T = torque(X[i_rate])
             X = integ.step(X, T)
             ad = np.abs(X[i_delta])
             peak_T = np.maximum(peak_T, np.abs(T))

@@ -98,16 +98,16 @@ def _orbit_note(c: Cycle, o: Optional[Orbit]) -> str:
             f'{1 / o.period:.4f} Hz ({100 * (c.frequency_hz * o.period - 1):+.2f}%)')
 
 
-def can_cycle(p: ShimmyParams, lam: float, torque_limit: float, t, delta) -> bool:
+def can_cycle(p: ShimmyParams, damper: Damper, t, delta) -> bool:
     """Say if the loop can have a limit cycle: a saturating tyre, or the damper at its limit."""
     if p.tyre_model == 'magic_formula':
         return True
-    if lam <= 0 or len(t) < 3:
+    if damper.lam <= 0 or len(t) < 3:
         return False
-    return bool(lam * np.max(np.abs(np.gradient(delta, t))) >= torque_limit)
+    return bool(damper.lam * np.max(np.abs(np.gradient(delta, t))) >= damper.torque_limit)
 
 
-def classify(t, delta, y, p: ShimmyParams, lam: float, torque_limit: float) -> Behaviour:
+def classify(t, delta, y, p: ShimmyParams, damper: Damper) -> Behaviour:
     """
     Say what the stretch (t [s], delta [rad], y [m]) of a loop at these parameters does.
 
@@ -118,14 +118,13 @@ def classify(t, delta, y, p: ShimmyParams, lam: float, torque_limit: float) -> B
     tf, df, yf = t[finite], delta[finite], y[finite]
     order = np.argsort(tf, kind='stable')
     tf, df, yf = tf[order], df[order], yf[order]
-    nonlinear = can_cycle(p, lam, torque_limit, tf, df)
+    nonlinear = can_cycle(p, damper, tf, df)
     why_not = ''
     if nonlinear:
         cycle, why_not = settled_cycle(tf, df, yf)
         if cycle is not None:
             return Behaviour('orbit', cycle=cycle,
-                             orbit=predicted_orbit(p, Damper(lam, torque_limit),
-                                                   cycle.amplitude_delta))
+                             orbit=predicted_orbit(p, damper, cycle.amplitude_delta))
     mode, why = measure(t, delta)
     if mode is None:
         return Behaviour('unmeasured', why=why)

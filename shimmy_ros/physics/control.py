@@ -51,7 +51,7 @@ class Damper:
     lam: Any = parameter(0.0, 'N m s/rad', 'Damping gain of T = -lambda * delta_dot', 0.0, 1e6,
                          name='lambda', search=(0.0, 1e4))
     torque_limit: Any = parameter(2000.0, 'N m', 'Saturation of the damping torque', 0.0, 1e6,
-                                  search=(1.0, 1e3))
+                                  search=(1.0, 1e3), linear=False)
 
     def torque(self, delta_dot):
         """Return T [N m] for the fork rate ``delta_dot`` [rad/s] (float or array)."""
@@ -99,6 +99,9 @@ NAMES = tuple(FIELD)
 INFO: Dict[str, ParameterInfo] = {f.metadata['info'].name or f.name: f.metadata['info']
                                   for f in fields(Damper)}
 DEFAULT = Damper()
+#: the damper's parameters that the straight run's linearisation sees: its gain alone (a
+#: small swing never reaches the limit)
+LINEAR = tuple(n for n, i in INFO.items() if i.linear)
 
 
 def with_value(p, damper: Damper, name: str, value) -> tuple:

@@ -45,7 +45,7 @@ from shimmy_ros.physics.model import (DELTA, DELTA_DOT, dynamic_derivatives, DYN
                                       Y_POS)
 from shimmy_ros.physics.modes import measure_shimmy
 from shimmy_ros.physics.residuals import covariance, Whiteness
-from shimmy_ros.physics.stability import crossings, margin, search_range
+from shimmy_ros.physics.stability import crossings, margin, NO_DAMPER, search_range
 
 #: parameters that can be identified: every numeric one of the model
 IDENTIFIABLE = parameters.NUMERIC
@@ -692,7 +692,7 @@ def derived(p: ShimmyParams, names, cov_log: np.ndarray) -> dict:
     def first_crossing(param):
         def at(q):
             lo, hi = search_range(param)
-            found = crossings(q, param, lo, hi, n=801)
+            found = crossings(q, NO_DAMPER, param, lo, hi, n=801)
             return found[0].value if found else math.nan
         return at
     figures = {'lambda_critical': lam_crit, 'k_critical': first_crossing('k')}

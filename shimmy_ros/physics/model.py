@@ -50,8 +50,9 @@ from typing import Sequence
 import numpy as np
 from scipy.linalg import expm
 # the model's parameters (their one table) are ShimmyParams' fields, in physics.parameters
-from shimmy_ros.physics.control import damping_torque
-from shimmy_ros.physics.parameters import NUMERIC, RELAXED_TYRES, ShimmyParams, TYRE_MODELS
+from shimmy_ros.physics.control import Damper
+from shimmy_ros.physics.control import DEFAULT as DEFAULT_DAMPER
+from shimmy_ros.physics.parameters import NUMERIC, RELAXED_TYRES, ShimmyParams, STEP, TYRE_MODELS
 from shimmy_ros.physics.tyre import side_force_rate
 
 #: indices into the full state vector
@@ -361,11 +362,13 @@ def _affine_map(n: int):
     return namespace['affine']
 
 
-def simulate(p: ShimmyParams, duration: float, dt: float = 1e-3, delta0: float = 0.01,
-             y0: float = 0.0, lam: float = 0.0, torque_limit: float = math.inf,
-             delta_dot0: float = 0.0):
+def simulate(p: ShimmyParams, duration: float, dt: float = STEP, delta0: float = 0.01,
+             y0: float = 0.0, damper: Damper = DEFAULT_DAMPER, delta_dot0: float = 0.0):
     """
-    Offline nonlinear simulation with T = -lam delta_dot (saturated), as fast as possible.
+    Offline nonlinear simulation with the damper's torque, as fast as possible.
+
+    The damper is the controller's by default (no gain; its torque limit, 2000 N m), as
+    the rig runs it.
 
     The plant's own :class:`Simulator` and its integrator, stepped on the dynamic state as
     plain floats (what :meth:`Simulator.step` does, less its full state a step: the full
@@ -379,14 +382,15 @@ def simulate(p: ShimmyParams, duration: float, dt: float = 1e-3, delta0: float =
     step = sim.integrator.step
     dyn = [sim.full[i] for i in comps]
     rows, torques = [dyn], [0.0]
-    if lam == 0.0:   # no damper: T = 0 throughout (the law's value, without calling it)
+    if damper.lam == 0.0:   # no gain: T = 0 throughout (the law's value, without calling it)
         for _ in range(n):
             dyn = step(dyn, 0.0)
             rows.append(dyn)
         torques = [0.0] * (n + 1)
     else:
+        torque = damper.torque
         for _ in range(n):
-            T = damping_torque(dyn[rate], lam, torque_limit)
+            T = torque(dyn[rate])
             dyn = step(dyn, T)
             rows.append(dyn)
             torques.append(T)

@@ -37,17 +37,16 @@ import math
 from typing import Callable, Optional, Sequence
 
 import numpy as np
-from shimmy_ros.physics import batch
+from shimmy_ros.physics import batch, control, parameters
 from shimmy_ros.physics.control import Damper
 from shimmy_ros.physics.model import ShimmyParams
-from shimmy_ros.physics.shooting import (DAMPER_FIELDS, FREE, Loop, multipliers, Shooting,
-                                         Solution, UNIT_TOL)
+from shimmy_ros.physics.shooting import FREE, Loop, multipliers, Shooting, Solution, UNIT_TOL
 from shimmy_ros.physics.stability import crossings, growth_rate
 
 __all__ = ['FREE', 'Loop', 'Orbit', 'Branch', 'Diagram', 'diagram', 'predicted_orbit']
 
 #: parameters that do not change the straight run's linearisation: no Hopf point in them
-NOT_LINEAR = ('torque_limit', 'tyre_peak_force', 'tyre_shape_factor', 'tyre_curvature')
+NOT_LINEAR = tuple(n for n, i in {**parameters.INFO, **control.INFO}.items() if not i.linear)
 #: the first orbits of a branch from a Hopf point: these amplitudes of delta [rad]
 HOPF_AMPLITUDES = (2e-3, 4e-3)
 #: a branch ends where the fork angle passes this [rad] (the wheel turned across the road)
@@ -120,39 +119,27 @@ class Hopf:
                 'type': self.kind}
 
 
-def _linear_model(loop: Loop):
-    """(parameters, gain, the swept name) of the straight run's linear model: lambda swept."""
-    p, d = loop.p, loop.damper
-    name = loop.free[0]
-    if name == 'lambda':
-        return p, 0.0, 'lambda'
-    return p, d.linear_gain, name
-
-
 def hopf_points(loop: Loop, lo: float, hi: float) -> list:
     """Every Hopf point of the straight run in [lo, hi] (oscillatory crossings only)."""
     if loop.free[0] in NOT_LINEAR:
         return []
-    p, gain, name = _linear_model(loop)
-    found = crossings(p, name, lo, hi, lam=gain)
+    found = crossings(loop.p, loop.damper, loop.free[0], lo, hi)
     return [Hopf(c.value, c.omega, c.direction) for c in found if c.omega > 1e-6]
 
 
 def straight_run_growth(loop: Loop, values) -> np.ndarray:
     """Growth rate [1/s] of the straight run's least-damped mode at each value."""
     values = np.atleast_1d(np.asarray(values, dtype=float))
-    p, gain, name = _linear_model(loop)
     if loop.free[0] in NOT_LINEAR:
-        return np.full(len(values), float(growth_rate(p, gain)[0]))
-    return growth_rate(p, gain, name, values)
+        return np.full(len(values), float(growth_rate(loop.p, loop.damper)[0]))
+    return growth_rate(loop.p, loop.damper, loop.free[0], values)
 
 
 def unstable_intervals(loop: Loop, lo: float, hi: float) -> list:
     """Return the [a, b] stretches of [lo, hi] where the straight run is unstable (exact ends)."""
     if loop.free[0] in NOT_LINEAR:
         return [(lo, hi)] if straight_run_growth(loop, [lo])[0] >= 0 else []
-    p, gain, name = _linear_model(loop)
-    edges = [lo] + [c.value for c in crossings(p, name, lo, hi, lam=gain)] + [hi]
+    edges = [lo] + [c.value for c in crossings(loop.p, loop.damper, loop.free[0], lo, hi)] + [hi]
     mids = [0.5 * (a + b) for a, b in zip(edges, edges[1:])]
     unstable = straight_run_growth(loop, mids) >= 0
     out: list = []
@@ -551,8 +538,8 @@ def settled_runs(loop: Loop, mus: np.ndarray, kicks: np.ndarray) -> list:
     state at its last maximum of delta and the time between its last maxima.
     """
     p, d = loop.at([mus])
-    res = batch.run(p, d.lam, d.torque_limit, batch.initial_states(loop.p, len(mus), kicks),
-                    SIMULATION_S, SIMULATION_DT, window=2.0, keep_last=True)
+    res = batch.run(p, d, batch.initial_states(loop.p, len(mus), kicks), SIMULATION_S,
+                    SIMULATION_DT, window=2.0, keep_last=True)
     found = []
     keep = res.shimmy & ~res.ran_away & (res.amplitude_delta > SEED_AMPLITUDE)
     for j in np.nonzero(keep)[0]:
@@ -595,7 +582,7 @@ def predicted_orbit(p: ShimmyParams, damper: Damper, amplitude: float) -> Option
     Runs from rest at kicks about that amplitude, refined by Newton; None when none of them
     settles on a stable orbit (the straight run holds, or the shimmy grows without bound).
     """
-    loop = Loop(p, damper, ('lambda',))
+    loop = Loop(p, damper, control.LINEAR)
     lam = float(damper.lam)
     cont = Continuation(loop, lam, lam + 1.0, 1.0)
     kicks = np.minimum(amplitude * np.array([0.8, 1.0, 1.25]), 0.5)
@@ -684,8 +671,3 @@ def hopf_type(loop: Loop, first: Orbit) -> str:
     if not first.stable and straight_stable:
         return 'subcritical'
     return 'undetermined'
-
-
-def damper_value(damper: Damper, name: str) -> float:
-    """Return the damper's value of a loop parameter name ('lambda' or 'torque_limit')."""
-    return float(getattr(damper, DAMPER_FIELDS[name]))

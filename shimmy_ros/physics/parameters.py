@@ -18,7 +18,7 @@ The model's parameters (seed Table 1 and section 10): one field each, with its u
 Pure Python; no ROS. Each field of :class:`ShimmyParams` is the one row of its parameter:
 name, default, unit, description, allowed range, and the tyre models that use it. Everything
 else reads them from here: the plant's parameter table (:mod:`shimmy_ros.table`, and from it
-the ROS descriptors, ``config/shimmy.yaml``, the README table and the launch files), the
+the ROS descriptors, ``config/shimmy.yaml``, the reference tables and the launch files), the
 command-line options of ``shimmy analyze`` and ``shimmy identify``, the search ranges of the
 stability study and the units of every printout. Adding a model parameter is one field here
 and its use in the equations.
@@ -29,6 +29,10 @@ from dataclasses import dataclass, field, fields, replace
 from typing import Optional, Sequence
 
 TYRE_MODELS = ('relaxed', 'nonholonomic', 'magic_formula')
+#: the plant's physics rate by default [Hz] (the table's ``rate_hz``), and so the step [s]
+#: every simulation takes unless told otherwise
+RATE_HZ = 1000.0
+STEP = 1.0 / RATE_HZ
 #: the tyre models whose side force is a state that lags the slip (eq. 26)
 RELAXED_TYRES = ('relaxed', 'magic_formula')
 
@@ -50,6 +54,9 @@ class ParameterInfo:
     #: its name in the parameter table and on the command line, where the field's differs
     #: (the damper's gain ``lam`` is ``lambda``, a Python keyword)
     name: Optional[str] = None
+    #: the straight run's linearisation depends on it (the friction limit's shape does not:
+    #: its slope at zero slip is C whatever D, Cm and E are)
+    linear: bool = True
 
 
 def parameter(default, unit: str, description: str, min=None, max=None,  # noqa: A002
@@ -87,13 +94,13 @@ class ShimmyParams:
     tyre_peak_force: float = parameter(
         2000.0, 'N', 'Magic Formula: peak side force D, the friction limit (friction '
         'coefficient 1 at the 2 kN load)', 1.0, 1e7, positive=True,
-        tyre_models=('magic_formula',), search=(10.0, 1e6))
+        tyre_models=('magic_formula',), search=(10.0, 1e6), linear=False)
     tyre_shape_factor: float = parameter(
         1.3, '', 'Magic Formula: shape factor Cm (1 < Cm < 2: the force falls past its peak)',
-        0.05, 2.0, positive=True, tyre_models=('magic_formula',))
+        0.05, 2.0, positive=True, tyre_models=('magic_formula',), linear=False)
     tyre_curvature: float = parameter(
         0.0, '', 'Magic Formula: curvature factor E (E < 1; below 0 the force peaks sooner)',
-        -10.0, 0.999, tyre_models=('magic_formula',))
+        -10.0, 0.999, tyre_models=('magic_formula',), linear=False)
 
     def with_(self, **changes) -> 'ShimmyParams':
         """Return a copy with some fields changed."""

@@ -39,15 +39,13 @@ import math
 from typing import Callable, Optional, Sequence
 
 import numpy as np
-from shimmy_ros.physics import parameters
-from shimmy_ros.physics.control import Damper
+from shimmy_ros.physics import control, parameters
+from shimmy_ros.physics.control import Damper, value_of, with_value
 from shimmy_ros.physics.model import (DELTA, DELTA_DOT, dynamic_derivatives, DYNAMIC_STATES,
                                       linearise, ShimmyParams, STATE_NAMES, STATE_SCALE, Y_POS)
 
-#: the damper's parameters, by the name the table gives them, and its field
-DAMPER_FIELDS = {'lambda': 'lam', 'torque_limit': 'torque_limit'}
 #: the parameters an orbit can be continued in: the model's and the damper's
-FREE = parameters.NUMERIC + tuple(DAMPER_FIELDS)
+FREE = parameters.NUMERIC + control.NAMES
 #: fewest RK4 steps a period, and the largest h |lambda| of the stiffest linear mode (RK4 is
 #: stable to 2.78 on the real axis; at 1 a decaying mode is still followed to 2%)
 MIN_STEPS, MAX_H_LAMBDA = 160, 1.0
@@ -85,20 +83,14 @@ class Loop:
 
     def at(self, mus: Sequence) -> tuple:
         """(ShimmyParams, Damper) with the free parameters at ``mus`` (floats or arrays)."""
-        model, damper = {}, {}
+        p, d = self.p, self.damper
         for name, mu in zip(self.free, mus):
-            if name in DAMPER_FIELDS:
-                damper[DAMPER_FIELDS[name]] = mu
-            else:
-                model[name] = mu
-        return (self.p.with_(**model) if model else self.p,
-                self.damper.with_(**damper) if damper else self.damper)
+            p, d = with_value(p, d, name, mu)
+        return p, d
 
     def values(self) -> tuple:
         """Return the free parameters' values in the loop as given."""
-        p, d = self.p, self.damper
-        return tuple(float(getattr(d, DAMPER_FIELDS[n]) if n in DAMPER_FIELDS else
-                           getattr(p, n)) for n in self.free)
+        return tuple(float(value_of(self.p, self.damper, n)) for n in self.free)
 
     def field(self, mus: Sequence) -> Callable:
         """Return the field x -> dx/dt of one state (a list of floats) at ``mus``."""

@@ -20,6 +20,11 @@ equations the plant integrates, and is vectorised over parameter values: a sweep
 batched eigenvalue call. What the seed does with ``linmod`` + ``eig`` loops, ``margin``
 and ``nyquist`` (sections 6-10), and more: exact crossings by root finding, stability charts
 over a plane of two parameters, and tuning of the damping gain.
+
+The loop is a plant (:class:`ShimmyParams`) and a damper (:class:`Damper`): what its
+linearisation sees of the damper is its gain (:attr:`Damper.linear_gain`). A swept or searched
+"parameter" is any the linearisation sees, the model's or the damper's, set by
+:func:`shimmy_ros.physics.control.with_value`.
 """
 from __future__ import annotations
 
@@ -28,16 +33,16 @@ import math
 from typing import Optional
 
 import numpy as np
-from shimmy_ros.physics import parameters
+from shimmy_ros.physics import control, parameters
+from shimmy_ros.physics.control import Damper, with_value
 from shimmy_ros.physics.model import eigenvalues, linearise, ShimmyParams
 
-#: parameters that can be swept or searched: the model's numeric ones, and 'lambda', the
-#: damping gain of T = -lambda delta_dot [N m s/rad]
-SWEEPABLE = parameters.NUMERIC + ('lambda',)
-#: default search range of `critical` in lambda [N m s/rad] (the model's parameters have theirs
-#: in physics.parameters)
-LAMBDA_SEARCH_RANGE = (0.0, 1e4)
+#: parameters that can be swept or searched: the model's numeric ones and the damper's the
+#: linearisation sees (its gain)
+SWEEPABLE = parameters.NUMERIC + control.LINEAR
 OSC = 1e-6  #: |Im| above this counts as oscillatory [rad/s]
+#: the open loop: no damper at all
+NO_DAMPER = Damper(0.0)
 
 
 def brentq(*args, **kwargs):
@@ -46,22 +51,23 @@ def brentq(*args, **kwargs):
     return scipy_brentq(*args, **kwargs)
 
 
-def batch_eigenvalues(p: ShimmyParams, lam, param: Optional[str] = None, values=None):
+def batch_eigenvalues(p: ShimmyParams, damper: Damper = NO_DAMPER, param: Optional[str] = None,
+                      values=None) -> np.ndarray:
     """
-    Eigenvalues (N, n) of the (closed-loop) linear model for N values of ``param``.
+    Eigenvalues (N, n) of the loop's linear model for N values of ``param``.
 
-    Sorted by descending real part in each row. ``lam`` is the damping gain [N m s/rad]
-    (scalar, or an array broadcast with the values).
+    Sorted by descending real part in each row; one row when ``param`` is None.
     """
     values = np.atleast_1d(np.asarray(0.0 if param is None else values, dtype=float))
-    return _eigenvalues_at(p, lam, {param: values} if param else {}, values.shape)
+    return _eigenvalues_at(p, damper, {param: values} if param else {}, values.shape)
 
 
-def _eigenvalues_at(p: ShimmyParams, lam, arrays: dict, shape) -> np.ndarray:
-    """:func:`model.eigenvalues` with some parameters (maybe 'lambda') given as arrays."""
-    arrays = dict(arrays)
-    lam = np.broadcast_to(np.asarray(arrays.pop('lambda', lam), dtype=float), shape)
-    ev = eigenvalues(p.with_(**arrays) if arrays else p, lam)
+def _eigenvalues_at(p: ShimmyParams, damper: Damper, arrays: dict, shape) -> np.ndarray:
+    """:func:`model.eigenvalues` of the loop with some of its parameters given as arrays."""
+    for name, values in arrays.items():
+        p, damper = with_value(p, damper, name, values)
+    gain = np.broadcast_to(np.asarray(damper.linear_gain, dtype=float), shape)
+    ev = eigenvalues(p, gain)
     return np.broadcast_to(ev, shape + ev.shape[-1:])
 
 
@@ -76,18 +82,21 @@ def describe(ev: complex) -> dict:
             'zeta': -re / mag if mag > 0 else None}
 
 
-def eig_table(p: ShimmyParams, lam: float = 0.0) -> list:
-    return [describe(z) for z in batch_eigenvalues(p, lam)[0]]
+def eig_table(p: ShimmyParams, damper: Damper = NO_DAMPER) -> list:
+    """Return the loop's eigenvalues, each as :func:`describe` says it."""
+    return [describe(z) for z in batch_eigenvalues(p, damper)[0]]
 
 
-def growth_rate(p: ShimmyParams, lam, param: Optional[str] = None, values=None) -> np.ndarray:
+def growth_rate(p: ShimmyParams, damper: Damper = NO_DAMPER, param: Optional[str] = None,
+                values=None) -> np.ndarray:
     """Real part of the least-damped eigenvalue [1/s] for each value (> 0: unstable)."""
-    return batch_eigenvalues(p, lam, param, values)[..., 0].real
+    return batch_eigenvalues(p, damper, param, values)[..., 0].real
 
 
 def search_range(param: str) -> tuple:
     """Return the default range [lo, hi] of a crossing search in ``param`` (wide)."""
-    return LAMBDA_SEARCH_RANGE if param == 'lambda' else parameters.search_range(param)
+    info = control.INFO[param] if param in control.INFO else parameters.INFO[param]
+    return info.search if info.search is not None else (info.min, info.max)
 
 
 def search_grid(lo: float, hi: float, n: int = 4001) -> np.ndarray:
@@ -103,13 +112,13 @@ class Crossing:
     direction: str     #: 'destabilising' (unstable above) | 'stabilising' (stable above)
 
 
-def _scalar_growth(p, lam, param):
+def _scalar_growth(p, damper, param):
     def g(x):
-        return float(growth_rate(p, lam, param, [x])[0])
+        return float(growth_rate(p, damper, param, [x])[0])
     return g
 
 
-def crossings(p: ShimmyParams, param: str, lo: float, hi: float, lam: float = 0.0,
+def crossings(p: ShimmyParams, damper: Damper, param: str, lo: float, hi: float,
               n: int = 4001) -> list:
     """
     Every value of ``param`` in [lo, hi] where an eigenvalue crosses the imaginary axis.
@@ -118,13 +127,13 @@ def crossings(p: ShimmyParams, param: str, lo: float, hi: float, lam: float = 0.
     Brent's method to ~1e-12 relative, far beyond the six significant figures promised.
     """
     grid = search_grid(lo, hi, n)
-    g = growth_rate(p, lam, param, grid)
-    f = _scalar_growth(p, lam, param)
+    g = growth_rate(p, damper, param, grid)
+    f = _scalar_growth(p, damper, param)
     out = []
     for i in np.nonzero(np.sign(g[:-1]) * np.sign(g[1:]) < 0)[0]:
         a, b = grid[i], grid[i + 1]
         x = brentq(f, a, b, xtol=1e-14 * max(abs(a), 1.0), rtol=4e-16 * 8, maxiter=200)
-        ev = batch_eigenvalues(p, lam, param, [x])[0]
+        ev = batch_eigenvalues(p, damper, param, [x])[0]
         k = int(np.argmin(np.abs(ev.real)))
         out.append(Crossing(value=float(x), omega=float(abs(ev[k].imag)),
                             direction='destabilising' if g[i + 1] > g[i] else 'stabilising'))
@@ -177,7 +186,7 @@ def margin(p: ShimmyParams, w_lo: float = 1e-2, w_hi: float = 1e4) -> Margin:
     candidates = []
     for wc, re in found:
         lam = -1.0 / re
-        poles = batch_eigenvalues(p, lam)[0]
+        poles = batch_eigenvalues(p, Damper(lam))[0]
         if abs(poles[0].real) < 1e-6 * max(1.0, abs(poles[0])):
             candidates.append((lam, wc, re, poles))
     if not candidates:
@@ -196,7 +205,7 @@ def tune_factor(p: ShimmyParams, factor: float) -> float:
 
 def shimmy_zeta(p: ShimmyParams, lam) -> np.ndarray:
     """Damping ratio of the least-damped oscillatory mode for each lam."""
-    ev = batch_eigenvalues(p, 0.0, 'lambda', lam)
+    ev = batch_eigenvalues(p, NO_DAMPER, control.LINEAR[0], lam)
     re = np.where(np.abs(ev.imag) > OSC, ev.real, -np.inf)
     i = np.argmax(re, axis=-1)
     z = np.take_along_axis(ev, i[..., None], -1)[..., 0]
@@ -220,22 +229,20 @@ def tune_zeta(p: ShimmyParams, zeta: float, lam_max: float = 1e5) -> float:
 # Stability chart over two parameters
 # --------------------------------------------------------------------------------------------
 
-def chart(p: ShimmyParams, lam: float, x_param: str, x_values, y_param: str, y_values):
+def chart(p: ShimmyParams, damper: Damper, x_param: str, x_values, y_param: str, y_values):
     """Growth rate [1/s] of the least-damped mode on the grid (len(y), len(x)), batched."""
     X, Yv = np.meshgrid(np.asarray(x_values, float), np.asarray(y_values, float))
-    ev = _eigenvalues_at(p, lam, {x_param: X.ravel(), y_param: Yv.ravel()}, X.ravel().shape)
+    ev = _eigenvalues_at(p, damper, {x_param: X.ravel(), y_param: Yv.ravel()},
+                         X.ravel().shape)
     return ev[..., 0].real.reshape(X.shape)
 
 
-def _line_crossings(p, lam, fixed_param, fixed_value, free_param, lo, hi, n):
-    if fixed_param == 'lambda':
-        px, lam_x = p, fixed_value
-    else:
-        px, lam_x = p.with_(**{fixed_param: float(fixed_value)}), lam
-    return [c.value for c in crossings(px, free_param, lo, hi, lam=lam_x, n=n)]
+def _line_crossings(p, damper, fixed_param, fixed_value, free_param, lo, hi, n):
+    px, dx = with_value(p, damper, fixed_param, float(fixed_value))
+    return [c.value for c in crossings(px, dx, free_param, lo, hi, n=n)]
 
 
-def chart_boundary(p: ShimmyParams, lam: float, x_param: str, x_values, y_param: str,
+def chart_boundary(p: ShimmyParams, damper: Damper, x_param: str, x_values, y_param: str,
                    y_values, n: int = 801) -> list:
     """
     Exact boundary points (x, y) of the stable region, found by root finding.
@@ -247,9 +254,9 @@ def chart_boundary(p: ShimmyParams, lam: float, x_param: str, x_values, y_param:
     y_values = np.asarray(y_values, float)
     pts = set()
     for x in x_values:
-        for y in _line_crossings(p, lam, x_param, x, y_param, y_values[0], y_values[-1], n):
+        for y in _line_crossings(p, damper, x_param, x, y_param, y_values[0], y_values[-1], n):
             pts.add((float(x), float(y)))
     for y in y_values:
-        for x in _line_crossings(p, lam, y_param, y, x_param, x_values[0], x_values[-1], n):
+        for x in _line_crossings(p, damper, y_param, y, x_param, x_values[0], x_values[-1], n):
             pts.add((float(x), float(y)))
     return sorted(pts)

@@ -30,15 +30,17 @@ from typing import Optional
 
 import numpy as np
 from shimmy_ros import names, table
+from shimmy_ros.physics import control
 from shimmy_ros.physics import parameters as model_parameters
 from shimmy_ros.physics.behaviour import Behaviour, classify
+from shimmy_ros.physics.control import Damper, value_of
 from shimmy_ros.physics.model import shimmy_eigenvalue
 from shimmy_ros.physics.modes import GOOD_FIT
 from shimmy_ros.recording.run import changes_until, params_at, RunData
 
 #: the parameters a segment's table row shows: the plant's first, then the damping gain in
 #: force (0 where the torque is absent); its JSON "parameters" add torque_limit and tyre_model
-REPORTED = ('k', 'v', 'sigma', 'lambda')
+REPORTED = ('k', 'v', 'sigma') + control.LINEAR
 #: the control loop's figures the report's JSON carries over from the plant's diagnostics
 LOOP_KEYS = ('answered', 'missed', 'latency_p50_ms', 'latency_p99_ms', 'latency_max_ms')
 #: a segment shorter than this after a change is reported but not measured [s]
@@ -178,18 +180,19 @@ def _segment(run: RunData, t_start: float, t_end: float, present: bool) -> Segme
     values = params_at(run.initial, run.changes, changes_until(run.changes, t_start))
     plant = {k: v for (n, k), v in values.items() if n == names.PLANT}
     ctrl = {k: v for (n, k), v in values.items() if n == names.CONTROLLER}
-    lam = float(ctrl.get('lambda', 0.0)) if ctrl.get('enabled', True) and present else 0.0
-    limit = float(ctrl.get('torque_limit', table.BY_NODE[(names.CONTROLLER, 'torque_limit')]
-                           .default))
+    damper = Damper.of(ctrl)
+    if not (ctrl.get('enabled', True) and present):   # no torque on the fork: no damper
+        damper = damper.with_(lam=0.0)
+    limit = float(damper.torque_limit)
     p = table.model_params(plant)
-    pred = complex(shimmy_eigenvalue(p, lam))
+    pred = complex(shimmy_eigenvalue(p, damper.linear_gain))
     sel = (run.t >= t_start) & (run.t <= t_end)
     if t_end - t_start >= MIN_SEGMENT_S:
-        b = classify(run.t[sel], run.delta[sel], run.y[sel], p, lam, limit)
+        b = classify(run.t[sel], run.delta[sel], run.y[sel], p, damper)
     else:
         b = Behaviour('unmeasured',
                       why=f'{t_end - t_start:.3f} s is under the {MIN_SEGMENT_S:g} s measured')
-    shown = {k: lam if k == 'lambda' else float(plant[k]) for k in REPORTED}
+    shown = {k: float(value_of(p, damper, k)) for k in REPORTED}
     shown.update(torque_limit=limit, tyre_model=str(plant.get('tyre_model', p.tyre_model)))
     mode = b.mode if b.kind == 'mode' else None
     measured = None if mode is None else {
@@ -226,7 +229,7 @@ def assumed_text(run: RunData) -> str:
 
 
 #: the parameters whose absence from a recording the report names (those its model uses)
-_SHOWN = set(model_parameters.NAMES) | {'lambda', 'enabled'}
+_SHOWN = set(model_parameters.NAMES) | set(control.LINEAR) | {'enabled'}
 
 
 def report_dict(path, run: RunData, segs: list) -> dict:

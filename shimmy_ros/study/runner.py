@@ -22,7 +22,8 @@ A batch depends on the study and its index alone, so any engine gives the same t
 from __future__ import annotations
 
 import numpy as np
-from shimmy_ros.physics import batch
+from shimmy_ros.physics import batch, control
+from shimmy_ros.physics.control import Damper
 from shimmy_ros.physics.model import shimmy_eigenvalue, ShimmyParams, simulate
 from shimmy_ros.physics.parameters import NUMERIC
 from shimmy_ros.study.spec import StudyError, StudySpec
@@ -48,21 +49,27 @@ def model_of(spec: StudySpec, given: dict) -> ShimmyParams:
     return batch.params_batch(p, per_run, size) if per_run else p
 
 
+def damper_of(spec: StudySpec, given: dict) -> Damper:
+    """Return the runs' damper: per-run arrays where given, fixed values elsewhere."""
+    return Damper.of({n: given.get(n, spec.value(n)) for n in control.NAMES})
+
+
 def one_run(spec: StudySpec, index: int) -> tuple:
     """
     Simulate run ``index`` of ``spec`` alone, with its whole trajectory (to look at it).
 
-    Returns (t [s], states (N, 5), ShimmyParams, lambda, torque_limit): the plant's
-    :func:`simulate`, which a batch equals (tested).
+    Returns (t [s], states (N, 5), ShimmyParams, Damper): the plant's :func:`simulate`,
+    which a batch equals (tested).
     """
     if not 0 <= index < spec.size:
         raise StudyError(f'--run {index}: the study has runs 0-{spec.size - 1}')
     given = {n: float(v[0]) for n, v in spec.inputs(index, index + 1).items()}
     value = lambda n: given.get(n, spec.value(n))  # noqa: E731
     p = ShimmyParams(**{n: value(n) for n in NUMERIC}, tyre_model=spec.value('tyre_model'))
-    t, x = simulate(p, spec.duration, spec.dt, delta0=value('delta0'), lam=value('lambda'),
-                    torque_limit=value('torque_limit'), delta_dot0=value('delta_dot0'))
-    return t, x, p, value('lambda'), value('torque_limit')
+    damper = damper_of(spec, given)
+    t, x = simulate(p, spec.duration, spec.dt, delta0=value('delta0'), damper=damper,
+                    delta_dot0=value('delta_dot0'))
+    return t, x, p, damper
 
 
 def run_batch(spec: StudySpec, index: int) -> dict:
@@ -70,13 +77,12 @@ def run_batch(spec: StudySpec, index: int) -> dict:
     start, stop = spec.batch_range(index)
     given = spec.inputs(start, stop)
     size = stop - start
-    q = model_of(spec, given)
-    lam = given.get('lambda', spec.value('lambda'))
-    tl = given.get('torque_limit', spec.value('torque_limit'))
+    q, damper = model_of(spec, given), damper_of(spec, given)
     x0 = batch.initial_states(q, size, given.get('delta0', spec.value('delta0')),
                               given.get('delta_dot0', spec.value('delta_dot0')))
-    res = batch.run(q, lam, tl, x0, spec.duration, spec.dt)
-    growth = np.broadcast_to(shimmy_eigenvalue(q, np.asarray(lam, dtype=float)).real, (size,))
+    res = batch.run(q, damper, x0, spec.duration, spec.dt)
+    gain = np.asarray(damper.linear_gain, dtype=float)
+    growth = np.broadcast_to(shimmy_eigenvalue(q, gain).real, (size,))
     shimmy = batch.ends_in_shimmy(res.shimmy, growth)
     out = {'run': np.arange(start, stop, dtype=np.int64)}
     out.update({n: np.asarray(v, dtype=float) for n, v in given.items()})

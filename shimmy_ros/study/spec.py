@@ -36,13 +36,13 @@ from typing import Optional
 import numpy as np
 from scipy.special import ndtri
 from shimmy_ros import table
-from shimmy_ros.physics import batch
+from shimmy_ros.physics import batch, control
 from shimmy_ros.physics.basin import DELTA_DOT0_LIMIT
 from shimmy_ros.physics.batch import MIN_DURATION
-from shimmy_ros.physics.parameters import NUMERIC, unused_by
+from shimmy_ros.physics.parameters import NUMERIC, STEP, unused_by
 
 #: the controller's parameters a run uses (besides every model parameter)
-LOOP = ('lambda', 'torque_limit')
+LOOP = control.NAMES
 #: the kick: the initial fork angle [rad] and fork rate [rad/s], from rest otherwise
 KICKS = ('delta0', 'delta_dot0')
 #: names that take a number in a study; tyre_model is the one word (fixed only)
@@ -108,7 +108,7 @@ class StudySpec:
     seed: int = 0
     fixed: tuple = ()         #: ((name, value), ...): plant or controller parameters
     duration: float = 5.0     #: simulated time of each run [s]
-    dt: float = 1e-3          #: step [s] (the plant's at its default rate)
+    dt: float = STEP          #: step [s] (the plant's at its default rate)
     batch_size: int = 2000    #: runs simulated together (the unit of work and of resume)
 
     @property
@@ -305,7 +305,7 @@ def build(grid=(), vary=(), fixed=(), samples: Optional[int] = None, seed: int =
         samples = 1000 if vr else 1
     if samples < 1 or (samples > 1 and not vr):
         raise StudyError('--samples: a positive number, and more than 1 only with --vary')
-    dt = 1.0 / table.BY_NAME['rate_hz'].default if dt is None else dt
+    dt = STEP if dt is None else dt
     check_run_length(duration, dt)
     if not 1 <= batch_size <= MAX_BATCH:
         raise StudyError(f'--batch-size: must be in [1, {MAX_BATCH:,}] (runs simulated '
