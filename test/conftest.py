@@ -49,6 +49,23 @@ from rclpy.node import Node  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from shimmy_ros.nodes.qos import RECORD_QOS_RELIABLE  # noqa: E402
 
+#: tests that measure the rig against the wall clock (rates, latencies, answered states,
+#: windows of real time) or start many ROS processes at once. The README's test command runs
+#: them after the rest, one at a time (``-m realtime``), so that no computation on the other
+#: core competes with them; the rest run on two cores (``-n 2 -m 'not realtime'``).
+REALTIME_MODULES = {'test_cli', 'test_foxglove', 'test_hosts', 'test_loop', 'test_nodes',
+                    'test_processes', 'test_recording', 'test_robustness', 'test_ros_tools',
+                    'test_wild_files', 'test_bad_outputs'}
+#: fixtures that run nodes in this process: their tests are real-time ones wherever they are
+REALTIME_FIXTURES = {'spinner', 'loop', 'single_threaded', 'rig_file'}
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if item.module.__name__ in REALTIME_MODULES or \
+                REALTIME_FIXTURES.intersection(item.fixturenames):
+            item.add_marker(pytest.mark.realtime)
+
 
 @pytest.fixture(scope='session')
 def ros():
@@ -59,10 +76,10 @@ def ros():
 
 
 class Spinner:
-    """An executor (default: single-threaded) spun from the test thread."""
+    """An executor spun from the test thread."""
 
-    def __init__(self, executor=None):
-        self.executor = executor if executor is not None else SingleThreadedExecutor()
+    def __init__(self, executor):
+        self.executor = executor
         self.nodes = []
 
     def add(self, node):
@@ -95,22 +112,35 @@ class Spinner:
 
 @pytest.fixture
 def spinner(ros):
-    s = Spinner()
+    """
+    Spin nodes under the executables' own executor (spin.make_executor: the EventsExecutor).
+
+    It answers every state on a loaded machine, where rclpy's SingleThreadedExecutor, with a
+    plant, a controller and a probe in one process, misses some and the physics drifts.
+    """
+    from shimmy_ros.nodes.spin import make_executor
+    s = Spinner(make_executor()[0])
     yield s
     s.close()
 
 
 @pytest.fixture
-def loop(ros):
+def single_threaded(ros):
     """
-    Spin nodes under the executables' own executor (spin.make_executor: the EventsExecutor).
+    Spin nodes under rclpy's SingleThreadedExecutor.
 
-    It answers every state; the default spinner's single-threaded one misses some.
+    For a storm of service calls within one process: the EventsExecutor of rclpy 7.1.6 takes
+    a burst of requests late enough that the services' keep-last queues drop some.
     """
-    from shimmy_ros.nodes.spin import make_executor
-    lp = Spinner(make_executor()[0])
-    yield lp
-    lp.close()
+    s = Spinner(SingleThreadedExecutor())
+    yield s
+    s.close()
+
+
+@pytest.fixture
+def loop(spinner):
+    """Return the spinner, by the name the loop tests use for it."""
+    return spinner
 
 
 class JointProbe(Node):

@@ -116,9 +116,10 @@ def test_k_set_live_on_plant_turns_growth_into_decay(spinner):
     assert after.omega == pytest.approx(21.83, abs=0.1)
     # no jump in the published state at the switch: each step moves delta by its rate * dt
     near = (data[:, 0] > t_asked - 0.01) & (data[:, 0] < t_applied + 0.01)
+    # (over the time between the samples the probe got: a best-effort probe may miss one)
     d_delta = np.abs(np.diff(data[near, 2]))
     rate = np.maximum(np.abs(data[near, 3][1:]), np.abs(data[near, 3][:-1]))
-    assert np.all(d_delta <= 1.1 * rate * 1e-3 + 1e-9)
+    assert np.all(d_delta <= 1.1 * rate * np.diff(data[near, 0]) + 1e-9)
 
 
 @pytest.mark.parametrize('name, value', [('k', -1.0), ('sigma', 0.0), ('v', 0.0),

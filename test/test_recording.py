@@ -15,6 +15,7 @@
 """Recording to MCAP, read back by two independent readers; replay; killed recorder; report."""
 import os
 from pathlib import Path
+import re
 import signal
 import subprocess
 import time
@@ -45,9 +46,11 @@ def test_rig_records_every_message_at_the_full_rate(rig_file):
     # 3 s at 1 kHz: every published state is in the file, none dropped
     for topic in RIG_TOPICS[:3]:
         assert counts[topic] == 3000, (topic, counts)
-    # every state is answered; the recorder's best-effort copy of the answers may lose a few
-    # (2.5% when the machine is busy)
-    assert counts['/steer_torque'] >= 2850, counts
+    # the loop answers (nearly) every state, by the plant's own count; the recorder's
+    # best-effort copy of the answers may lose some (10% when the machine is busy)
+    answered = re.search(r'control loop: (\d+) of (\d+) states answered', stdout)
+    assert answered and int(answered[1]) >= 0.99 * int(answered[2]), stdout
+    assert counts['/steer_torque'] >= 2400, counts
     # the readouts repeat joint_states: not recorded unless asked for
     assert '/fork_angle' not in counts and '/king_pin_displacement' not in counts
     assert '/diagnostics' in counts and '/rosout' in counts
@@ -149,7 +152,8 @@ def _replay_into_subscriber(spinner, path, rate, topic='/tyre_force'):
 
 
 @pytest.mark.parametrize('rate', [1.0, 4.0])
-def test_replay_same_messages_same_order_timing_scaled(spinner, rig_file, rate):
+def test_replay_same_messages_same_order_timing_scaled(single_threaded, rig_file, rate):
+    spinner = single_threaded   # the sink reads each message's receive time (message info)
     path, _ = rig_file
     recorded = [(float(np.frombuffer(m.data[4:12], '<f8')[0]), m.log_time)
                 for m in read_messages(path, topics={'/tyre_force'})]
@@ -177,7 +181,8 @@ def test_replay_cli_options_map_to_parameters():
 
 # ------------------------------------------------------------------------------ killed recorder
 
-def test_recorder_killed_with_sigkill_still_replays_and_reports(spinner, tmp_path):
+def test_recorder_killed_with_sigkill_still_replays_and_reports(single_threaded, tmp_path):
+    spinner = single_threaded   # the sink reads each message's receive time (message info)
     out = tmp_path / 'killed.mcap'
     proc = subprocess.Popen(SHIMMY + ['recorder', '--ros-args', '-p', f'output:={out}',
                                       '-p', 'flush_period:=0.5'],

@@ -126,7 +126,8 @@ def test_a_malformed_torque_is_counted_and_ignored(nodes):
     assert plant.torque == torque and plant.bad_torque_msgs == bad + 3
 
 
-def test_a_storm_of_parameter_calls_while_the_loop_runs(spinner):
+def test_a_storm_of_parameter_calls_while_the_loop_runs(single_threaded):
+    spinner = single_threaded
     plant = spinner.add(PlantNode())
     controller = spinner.add(ControllerNode())
     probe = spinner.add(JointProbe())
