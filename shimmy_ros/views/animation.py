@@ -114,6 +114,8 @@ class StreamingGif:
 
     def __init__(self, fps: float):
         self.fps, self.fh, self.palette, self.frames = fps, None, None, 0
+        #: draw the whole figure for each frame (False: the caller has drawn it, blitting)
+        self.redraw = True
 
     def saving(self, fig, outfile, dpi):
         import contextlib
@@ -130,7 +132,8 @@ class StreamingGif:
 
     def grab_frame(self, **savefig_kwargs) -> None:
         from PIL import GifImagePlugin, Image
-        self.fig.canvas.draw()
+        if self.redraw:
+            self.fig.canvas.draw()
         rgb = Image.frombuffer('RGBA', self.fig.canvas.get_width_height(),
                                self.fig.canvas.buffer_rgba()).convert('RGB')
         if self.palette is None:
@@ -170,9 +173,15 @@ def _writer(path: Path, fps: float):
 
 
 class Drawing:
-    """The figure of an animation and its artists; :meth:`update` draws one frame."""
+    """
+    The figure of an animation and its artists; :meth:`update` draws one frame.
 
-    def __init__(self, motion: Motion, times: np.ndarray, title: str = ''):
+    With ``blit`` the still parts (axes, the recorded angle, the layout) are drawn once and
+    each frame draws only the moving artists over them (:meth:`render`): a tenth of the time
+    of a whole figure with its layout each frame.
+    """
+
+    def __init__(self, motion: Motion, times: np.ndarray, title: str = '', blit: bool = False):
         from shimmy_ros.views.figures import pyplot
         plt = pyplot()
         self.motion, self.times = motion, times
@@ -204,6 +213,25 @@ class Drawing:
         self.cursor = self.plot.axvline(times[0], color='tab:red', lw=1)
         self.title = title + (f' (y, delta drawn x{k:g})' if k != 1 else '')
         self.label = self.top.set_title(self.title)
+        self.moving = (self.trace, self.fork, self.wheel, self.carriage, self.com, self.arrow,
+                       self.cursor, self.label)
+        self.background = self._still_background() if blit else None
+
+    def _still_background(self):
+        """Draw the still figure once, its layout then fixed; return its pixels."""
+        for artist in self.moving:
+            artist.set_animated(True)
+        self.fig.canvas.draw()
+        self.fig.set_layout_engine('none')
+        return self.fig.canvas.copy_from_bbox(self.fig.bbox)
+
+    def render(self) -> None:
+        """Draw the moving artists over the still background (blitting only)."""
+        if self.background is None:
+            return
+        self.fig.canvas.restore_region(self.background)
+        for artist in self.moving:
+            artist.axes.draw_artist(artist)
 
     def update(self, k: int) -> dict:
         """Draw frame ``k``; return its geometry (what it drew)."""
@@ -234,13 +262,16 @@ def write_animation(path, motion: Motion, t_from: float = 0.0, t_to: float = flo
     problem = too_many_frames(times[-1] - times[0], speed, fps)
     if problem:
         raise ValueError(problem)
-    drawing = Drawing(motion, times, title)
+    blit = isinstance(writer, StreamingGif)   # ffmpeg's writer draws the figure itself
+    drawing = Drawing(motion, times, title, blit=blit)
+    writer.redraw = not blit
     tmp = path.with_name(f'.{path.name}.{os.getpid()}.tmp{path.suffix}')
     import matplotlib.pyplot as plt
     try:
         with writer.saving(drawing.fig, str(tmp), dpi=drawing.fig.dpi):
             for k in range(len(times)):
                 drawing.update(k)
+                drawing.render()
                 writer.grab_frame()
         os.replace(tmp, path)
     finally:
