@@ -28,6 +28,7 @@ from typing import Optional
 
 import numpy as np
 from shimmy_ros.physics import batch, control
+from shimmy_ros.physics.arrays import Values
 from shimmy_ros.physics.control import Damper, with_value
 from shimmy_ros.physics.model import eigenvalues, ShimmyParams
 from shimmy_ros.physics.parameters import NUMERIC, STEP
@@ -73,7 +74,9 @@ def kick_threshold(p: ShimmyParams, damper: Damper, delta_dot0: float = 0.0,
     straight run and the smallest that ended in shimmy. A basin whose kicks do not part
     cleanly (a larger one that ends at the straight run) is said ('not monotone').
     """
-    tested, flags, amps = [], [], []
+    tested: list = []
+    flags: list = []
+    amps: list = []
     a, b = lo, hi
     status = 'threshold'
     for r in range(rounds):
@@ -95,11 +98,10 @@ def kick_threshold(p: ShimmyParams, damper: Damper, delta_dot0: float = 0.0,
             status = 'not monotone'
         a, b = (kicks[first - 1] if first else a), kicks[first]
     order = np.argsort(tested)
-    tested, flags, amps = (np.asarray(tested)[order], np.asarray(flags)[order],
-                           np.asarray(amps)[order])
     value = None if status in ('always', 'never') else float(b)
-    return Threshold(status=status, value=value, bracket=(float(a), float(b)), tested=tested,
-                     shimmy=flags, amplitude=amps)
+    return Threshold(status=status, value=value, bracket=(float(a), float(b)),
+                     tested=np.asarray(tested)[order], shimmy=np.asarray(flags)[order],
+                     amplitude=np.asarray(amps)[order])
 
 
 @dataclass
@@ -127,7 +129,8 @@ def axis_ok(name: str) -> bool:
     return name in NUMERIC or name in LOOP_AXES or name in KICK_AXES
 
 
-def basin_map(p: ShimmyParams, damper: Damper, x_name: str, x, y_name: str, y,
+def basin_map(p: ShimmyParams, damper: Damper, x_name: str, x: Values, y_name: str,
+              y: Values,
               delta0: float = 0.01, delta_dot0: float = 0.0, duration: float = DURATION,
               dt: float = STEP) -> BasinMap:
     """

@@ -32,6 +32,7 @@ from typing import Optional
 
 import numpy as np
 from scipy.linalg import expm
+from shimmy_ros.physics.arrays import Real
 from shimmy_ros.physics.control import Damper
 from shimmy_ros.physics.model import (DELTA, DELTA_DOT, dynamic_derivatives, DYNAMIC_STATES,
                                       linearise, nonholonomic_solution, ShimmyParams, Y_DOT,
@@ -140,7 +141,8 @@ def ends_in_shimmy(simulated: np.ndarray, linear_growth: np.ndarray) -> np.ndarr
     return np.asarray(simulated, dtype=bool) | (np.asarray(linear_growth) > 0)
 
 
-def initial_states(p: ShimmyParams, size: int, delta0=0.0, delta_dot0=0.0, y0=0.0) -> np.ndarray:
+def initial_states(p: ShimmyParams, size: int, delta0: Real = 0.0, delta_dot0: Real = 0.0,
+                   y0: Real = 0.0) -> np.ndarray:
     """Dynamic states (n, B) of runs that start from rest at (y0, delta0) with delta_dot0."""
     idx = DYNAMIC_STATES[p.tyre_model]
     full = np.zeros((5, size))

@@ -74,6 +74,7 @@ class Behaviour:
     def note(self) -> str:
         """Say in words what the stretch does beyond its table row ('' for one clean mode)."""
         if self.kind == 'orbit':
+            assert self.cycle is not None   # an orbit is a measured cycle
             return _orbit_note(self.cycle, self.orbit)
         if self.kind == 'transition':
             first, last = self.swing
@@ -98,7 +99,7 @@ def _orbit_note(c: Cycle, o: Optional[Orbit]) -> str:
             f'{1 / o.period:.4f} Hz ({100 * (c.frequency_hz * o.period - 1):+.2f}%)')
 
 
-def can_cycle(p: ShimmyParams, damper: Damper, t, delta) -> bool:
+def can_cycle(p: ShimmyParams, damper: Damper, t: np.ndarray, delta: np.ndarray) -> bool:
     """Say if the loop can have a limit cycle: a saturating tyre, or the damper at its limit."""
     if p.tyre_model == 'magic_formula':
         return True
@@ -107,7 +108,8 @@ def can_cycle(p: ShimmyParams, damper: Damper, t, delta) -> bool:
     return bool(damper.lam * np.max(np.abs(np.gradient(delta, t))) >= damper.torque_limit)
 
 
-def classify(t, delta, y, p: ShimmyParams, damper: Damper) -> Behaviour:
+def classify(t: np.ndarray, delta: np.ndarray, y: np.ndarray, p: ShimmyParams,
+             damper: Damper) -> Behaviour:
     """
     Say what the stretch (t [s], delta [rad], y [m]) of a loop at these parameters does.
 

@@ -28,10 +28,11 @@ from dataclasses import dataclass, fields, replace
 from typing import Any, Dict
 
 import numpy as np
-from shimmy_ros.physics.parameters import parameter, ParameterInfo
+from shimmy_ros.physics.arrays import Real
+from shimmy_ros.physics.parameters import parameter, ParameterInfo, ShimmyParams
 
 
-def damping_torque(delta_dot, lam, torque_limit):
+def damping_torque(delta_dot: Real, lam: Real, torque_limit: Real) -> Real:
     """T [N m] = -lam * delta_dot [rad/s], saturated to +/- torque_limit [N m]."""
     T = -lam * delta_dot
     if isinstance(T, np.ndarray) or isinstance(torque_limit, np.ndarray):
@@ -53,12 +54,12 @@ class Damper:
     torque_limit: Any = parameter(2000.0, 'N m', 'Saturation of the damping torque', 0.0, 1e6,
                                   search=(1.0, 1e3), linear=False)
 
-    def torque(self, delta_dot):
-        """Return T [N m] for the fork rate ``delta_dot`` [rad/s] (float or array)."""
+    def torque(self, delta_dot: Real) -> Any:
+        """Return T [N m] for the fork rate ``delta_dot`` [rad/s]: a float, or an array."""
         return damping_torque(delta_dot, self.lam, self.torque_limit)
 
     @property
-    def linear_gain(self):
+    def linear_gain(self) -> Real:
         """
         Return the law's gain about the straight run [N m s/rad]: what the linearisation sees.
 
@@ -69,7 +70,7 @@ class Damper:
             return np.where(np.asarray(self.torque_limit) > 0, self.lam, 0.0)
         return self.lam if self.torque_limit > 0 else 0.0
 
-    def with_(self, **changes) -> 'Damper':
+    def with_(self, **changes: Any) -> 'Damper':
         """Return a copy with some fields changed (by field name: lam, torque_limit)."""
         return replace(self, **changes)
 
@@ -77,7 +78,7 @@ class Damper:
         """Return a copy with the parameters of ``values`` changed (by table name: lambda)."""
         return replace(self, **{FIELD[n]: v for n, v in values.items() if n in FIELD})
 
-    def value(self, name: str):
+    def value(self, name: str) -> Real:
         """Return a parameter by its table name ('lambda' or 'torque_limit')."""
         return getattr(self, FIELD[name])
 
@@ -104,7 +105,7 @@ DEFAULT = Damper()
 LINEAR = tuple(n for n, i in INFO.items() if i.linear)
 
 
-def with_value(p, damper: Damper, name: str, value) -> tuple:
+def with_value(p: ShimmyParams, damper: Damper, name: str, value: Real) -> tuple:
     """
     Return (ShimmyParams, Damper) with the loop's parameter ``name`` at ``value``.
 
@@ -117,6 +118,6 @@ def with_value(p, damper: Damper, name: str, value) -> tuple:
     return p.with_(**{name: value}), damper
 
 
-def value_of(p, damper: Damper, name: str):
+def value_of(p: ShimmyParams, damper: Damper, name: str) -> Real:
     """Return the loop's parameter ``name`` (the model's or the damper's)."""
     return damper.value(name) if name in FIELD else getattr(p, name)

@@ -70,7 +70,7 @@ class Cycle:
                 'cycles': self.cycles, 'change': self.change, 'since': self.since}
 
 
-def swings(t, delta) -> Swings:
+def swings(t: np.ndarray, delta: np.ndarray) -> Swings:
     """Cut delta(t) (sorted, finite) into cycles between its upward crossings of zero."""
     t = np.asarray(t, dtype=float)
     d = np.asarray(delta, dtype=float)
@@ -94,7 +94,7 @@ def swings(t, delta) -> Swings:
     return Swings(t=tc[:-1], amplitude=0.5 * (hi - lo), period=np.diff(tc), bounds=starts)
 
 
-def settled_cycle(t, delta, y) -> tuple:
+def settled_cycle(t: np.ndarray, delta: np.ndarray, y: np.ndarray) -> tuple:
     """
     (Cycle, '') when the signal ends on a periodic orbit, else (None, why not).
 

@@ -26,36 +26,37 @@ Floats or numpy arrays.
 from __future__ import annotations
 
 import numpy as np
+from shimmy_ros.physics.arrays import Real
 
 
-def king_pin(y):
+def king_pin(y: Real) -> tuple:
     """(x, y) [m] of the king pin."""
     return np.zeros_like(np.asarray(y, dtype=float)), np.asarray(y, dtype=float)
 
 
-def along_fork(y, delta, distance):
+def along_fork(y: Real, delta: Real, distance: Real) -> tuple:
     """(x, y) [m] of the point ``distance`` [m] behind the king pin along the fork."""
     delta = np.asarray(delta, dtype=float)
     return -distance * np.cos(delta), np.asarray(y, dtype=float) - distance * np.sin(delta)
 
 
-def contact_point(y, delta, e):
+def contact_point(y: Real, delta: Real, e: Real) -> tuple:
     """(x, y) [m] of the tyre's contact point: ``e`` [m] behind the king pin."""
     return along_fork(y, delta, e)
 
 
-def centre_of_mass(y, delta, f):
+def centre_of_mass(y: Real, delta: Real, f: Real) -> tuple:
     """(x, y) [m] of the fork's centre of mass: ``f`` [m] behind the king pin."""
     return along_fork(y, delta, f)
 
 
-def lateral_axis(delta):
+def lateral_axis(delta: Real) -> tuple:
     """Return the unit (x, y) of the wheel's lateral axis: where the side force Y acts."""
     delta = np.asarray(delta, dtype=float)
     return -np.sin(delta), np.cos(delta)
 
 
-def contact_velocity(y_dot, delta, delta_dot, v, e):
+def contact_velocity(y_dot: Real, delta: Real, delta_dot: Real, v: Real, e: Real) -> tuple:
     """(v_long, v_lat) [m/s] of the contact point in the wheel's frame (eqs. 20, 21)."""
     vx = v + e * np.sin(delta) * delta_dot          # ground frame: forward speed + swing
     vy = y_dot - e * np.cos(delta) * delta_dot

@@ -34,11 +34,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 import itertools
 import math
-from typing import Optional
+from typing import Any, Callable, Optional, Sequence
 
 import numpy as np
 from scipy.optimize import least_squares
 from shimmy_ros.physics import parameters
+from shimmy_ros.physics.arrays import Real
 from shimmy_ros.physics.batch import BatchIntegrator
 from shimmy_ros.physics.model import (DELTA, DELTA_DOT, dynamic_derivatives, DYNAMIC_STATES,
                                       eigenvalues, ShimmyParams, STATE_SCALE, Y_DOT, Y_FORCE,
@@ -169,12 +170,12 @@ def blocks(t: np.ndarray, max_step: Optional[float] = None) -> np.ndarray:
     return np.array(starts)
 
 
-def to_theta(name: str, value):
+def to_theta(name: str, value: Real) -> Real:
     """Return the fit's coordinate of a parameter value: its logarithm, or itself."""
     return np.log(value) if name in LOGARITHMIC else value
 
 
-def from_theta(name: str, theta):
+def from_theta(name: str, theta: Real) -> Real:
     """Return the parameter value of the fit's coordinate ``theta``."""
     return np.exp(theta) if name in LOGARITHMIC else theta
 
@@ -348,7 +349,8 @@ class _Joint:
         self.per = self.n_dyn + 2
         self.n_theta = self.n_p + len(parts) * self.per
         self.m = 2 * sum(len(q.t) for q in parts)
-        self._last = None   #: (theta bytes, residuals, Jacobian) of the last evaluation
+        #: (theta bytes, residuals, Jacobian) of the last evaluation
+        self._last: Optional[tuple] = None
 
     def _part(self, theta, i):
         own = slice(self.n_p + i * self.per, self.n_p + (i + 1) * self.per)
@@ -520,7 +522,7 @@ def _refine(tried: list, coarse: _Solver, fine: _Solver, nfev: int = REFINE_NFEV
     tenth of its standard error. ``nfev``: evaluations of each solve; ``tries``: at most
     this many starts refined (0: all). Returns (result, weights).
     """
-    best = None
+    best: Optional[tuple] = None
     for res in sorted(tried, key=lambda r: r.cost)[:tries or None]:
         near = coarse.solve(res.x, nfev) if coarse.problem is not fine.problem else res
         w = fine.robust_weights(near.x)
@@ -529,6 +531,7 @@ def _refine(tried: list, coarse: _Solver, fine: _Solver, nfev: int = REFINE_NFEV
             best = (final, w)
         if 2.0 * best[0].cost / len(best[0].fun) < GOOD_CHI2:
             break
+    assert best is not None, 'no start to refine'   # every fit has a start
     return best
 
 
@@ -600,8 +603,9 @@ def _result(problem: _Joint, best, w, names, fixed: dict, tyre_model: str,
     cp = cov[:problem.n_p, :problem.n_p]
     estimates, warnings, corr = _estimates(names, theta, cp)
     p = problem.params(theta[:, None])
-    point = ShimmyParams(**{k: (float(np.ravel(v)[0]) if k != 'tyre_model' else v)
-                            for k, v in p.as_dict().items()})
+    values: dict[str, Any] = {k: (float(np.ravel(v)[0]) if k != 'tyre_model' else v)
+                              for k, v in p.as_dict().items()}
+    point = ShimmyParams(**values)
     t_all, my, fy, md, fd = problem.fitted(theta)
     out = Fit(tyre_model=tyre_model, estimates=estimates, fixed=fixed, correlation=corr,
               names=names, rms_residual={'delta': float(np.sqrt(np.mean((fd - md) ** 2))),
@@ -615,7 +619,8 @@ def _result(problem: _Joint, best, w, names, fixed: dict, tyre_model: str,
     return out
 
 
-def fit(rec, names, fixed: dict, tyre_model: str = 'relaxed',
+def fit(rec: Stretch | Sequence[Stretch], names: Sequence[str], fixed: dict,
+        tyre_model: str = 'relaxed',
         starts: Optional[list] = None, lam: float = 0.0,
         plant_dt: Optional[float] = None, derive: bool = True, quick: bool = False) -> Fit:
     """
@@ -632,7 +637,7 @@ def fit(rec, names, fixed: dict, tyre_model: str = 'relaxed',
     ``quick``: a fit for comparing models (one start refined, QUICK_NFEV evaluations a
     solve): a model that fits clearly better shows it already, and a wrong one costs little.
     """
-    recs = list(rec) if isinstance(rec, (list, tuple)) else [rec]
+    recs = [rec] if isinstance(rec, Stretch) else list(rec)
     names = list(names)
     defaults = ShimmyParams().as_dict()
     fixed = {k: v for k, v in {**defaults, **fixed}.items()
@@ -672,7 +677,7 @@ def bic(f: Fit) -> float:
     return 2.0 * f.cost + f.n_unknowns * math.log(max(2, f.n_residuals))
 
 
-def derived(p: ShimmyParams, names, cov_log: np.ndarray) -> dict:
+def derived(p: ShimmyParams, names: Sequence[str], cov_log: np.ndarray) -> dict:
     """
     Return what follows from the identified model, each with a 95% interval.
 
@@ -681,7 +686,7 @@ def derived(p: ShimmyParams, names, cov_log: np.ndarray) -> dict:
     loop), the intervals carried from the log-parameters' covariance by the gradient.
     """
     ev = eigenvalues(p)
-    out = {'eigenvalues': eigenvalue_intervals(p, ev, names, cov_log)}
+    out: dict[str, Any] = {'eigenvalues': eigenvalue_intervals(p, ev, names, cov_log)}
 
     def lam_crit(q):
         try:
@@ -708,7 +713,8 @@ def _moved(name: str, value: float, h: float) -> float:
     return float(from_theta(name, to_theta(name, value) + h))
 
 
-def eigenvalue_intervals(p: ShimmyParams, ev, names, cov_log: np.ndarray) -> list:
+def eigenvalue_intervals(p: ShimmyParams, ev: np.ndarray, names: Sequence[str],
+                         cov_log: np.ndarray) -> list:
     """Each eigenvalue's real and imaginary part [1/s] with its 95% interval."""
     h = 1e-4
     grads = []
@@ -719,7 +725,7 @@ def eigenvalue_intervals(p: ShimmyParams, ev, names, cov_log: np.ndarray) -> lis
     G = np.array(grads, dtype=complex).reshape(len(names), len(ev))
     out = []
     for i, e in enumerate(ev):
-        row = {'re': float(e.real), 'im': float(e.imag)}
+        row: dict[str, Any] = {'re': float(e.real), 'im': float(e.imag)}
         for part, g in (('re', G[:, i].real), ('im', G[:, i].imag)):
             se = float(math.sqrt(max(g @ cov_log @ g, 0.0))) if len(g) else 0.0
             value = row[part]
@@ -728,7 +734,8 @@ def eigenvalue_intervals(p: ShimmyParams, ev, names, cov_log: np.ndarray) -> lis
     return out
 
 
-def with_interval(fun, p: ShimmyParams, names, cov_log: np.ndarray) -> dict:
+def with_interval(fun: Callable[[ShimmyParams], float], p: ShimmyParams, names: Sequence[str],
+                  cov_log: np.ndarray) -> dict:
     """fun(p) with its standard error and 95% interval from the log-parameters' covariance."""
     value = fun(p)
     grad = []

@@ -45,10 +45,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
-from typing import Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 from scipy.linalg import expm
+from shimmy_ros.physics.arrays import ArrayModule, Real, Vector
 # the model's parameters (their one table) are ShimmyParams' fields, in physics.parameters
 from shimmy_ros.physics.control import Damper
 from shimmy_ros.physics.control import DEFAULT as DEFAULT_DAMPER
@@ -99,7 +100,8 @@ def _fork_terms(y, delta, delta_dot, T, p: ShimmyParams, xp):
     return s, c, inertia, torque_without_Y, Y_lever, lateral_without_Y
 
 
-def relaxed_derivatives(x: Sequence, T, p: ShimmyParams, xp=None):
+def relaxed_derivatives(x: Vector, T: Real, p: ShimmyParams,
+                        xp: ArrayModule | None = None) -> tuple:
     """
     Time derivative of the full state for a relaxed tyre (eqs. 23-26, 28).
 
@@ -120,7 +122,8 @@ def relaxed_derivatives(x: Sequence, T, p: ShimmyParams, xp=None):
     return (y_dot, y_ddot, delta_dot, delta_ddot, Y_dot)
 
 
-def nonholonomic_solution(y, delta, delta_dot, T, p: ShimmyParams, xp=None):
+def nonholonomic_solution(y: Real, delta: Real, delta_dot: Real, T: Real, p: ShimmyParams,
+                          xp: ArrayModule | None = None) -> tuple:
     """
     No side slip (eq. 29): returns (y_dot, y_ddot, delta_ddot, Y) for the given state.
 
@@ -142,14 +145,16 @@ def nonholonomic_solution(y, delta, delta_dot, T, p: ShimmyParams, xp=None):
     return y_dot, y_ddot, delta_ddot, Y
 
 
-def nonholonomic_derivatives(x: Sequence, T, p: ShimmyParams, xp=None):
+def nonholonomic_derivatives(x: Vector, T: Real, p: ShimmyParams,
+                             xp: ArrayModule | None = None) -> tuple:
     """Time derivative of the dynamic state (y, delta, delta_dot) of the no-slip model."""
     y, delta, delta_dot = x
     y_dot, _, delta_ddot, _ = nonholonomic_solution(y, delta, delta_dot, T, p, xp)
     return (y_dot, delta_dot, delta_ddot)
 
 
-def dynamic_derivatives(x: Sequence, T, p: ShimmyParams, xp=None):
+def dynamic_derivatives(x: Vector, T: Real, p: ShimmyParams,
+                        xp: ArrayModule | None = None) -> tuple:
     """
     Return the derivative of the dynamic state of ``p.tyre_model`` (5 or 3 components).
 
@@ -162,12 +167,12 @@ def dynamic_derivatives(x: Sequence, T, p: ShimmyParams, xp=None):
     raise ValueError(f'unknown tyre_model {p.tyre_model!r}; expected one of {TYRE_MODELS}')
 
 
-def to_dynamic(full: Sequence, tyre_model: str) -> np.ndarray:
+def to_dynamic(full: Vector, tyre_model: str) -> np.ndarray:
     """Return the dynamic components of a full state vector."""
     return np.asarray([full[i] for i in DYNAMIC_STATES[tyre_model]], dtype=float)
 
 
-def to_full(dyn: Sequence, T, p: ShimmyParams, xp=None) -> np.ndarray:
+def to_full(dyn: Vector, T: Real, p: ShimmyParams, xp: ArrayModule | None = None) -> np.ndarray:
     """
     Full state (y, y_dot, delta, delta_dot, Y) from the dynamic state of ``p.tyre_model``.
 
@@ -180,14 +185,14 @@ def to_full(dyn: Sequence, T, p: ShimmyParams, xp=None) -> np.ndarray:
     return np.array([y, y_dot, delta, delta_dot, Y], dtype=float)
 
 
-def fork_steer_accel(full: Sequence, T, p: ShimmyParams) -> float:
+def fork_steer_accel(full: Vector, T: Real, p: ShimmyParams) -> float:
     """delta_ddot [rad/s^2] at a full state (for :func:`forward_force`)."""
     dyn = to_dynamic(full, p.tyre_model)
     d = dynamic_derivatives(dyn, T, p)
     return float(d[DYNAMIC_STATES[p.tyre_model].index(DELTA_DOT)])
 
 
-def forward_force(full: Sequence, T, p: ShimmyParams) -> float:
+def forward_force(full: Vector, T: Real, p: ShimmyParams) -> float:
     """F_x [N] that holds the forward speed at v (eq. 28)."""
     y, y_dot, delta, delta_dot, Y = full
     dd = fork_steer_accel(full, T, p)
@@ -213,13 +218,14 @@ class LinearModel:
     c: np.ndarray
     state_names: tuple
 
-    def closed_loop(self, lam) -> np.ndarray:
+    def closed_loop(self, lam: Real) -> np.ndarray:
         """Return A of the loop closed by T = -lam delta_dot (lam [N m s/rad], scalar or batch)."""
         lam = np.asarray(lam, dtype=float)[..., None, None]
         return self.A - lam * self.B[..., :, None] * self.c[None, :]
 
 
-def jacobian(fun, x0: Sequence, T0=0.0, scales: Sequence | None = None):
+def jacobian(fun: Callable[..., Any], x0: Vector, T0: float = 0.0,
+             scales: Sequence | None = None) -> tuple:
     """
     Central-difference Jacobian of ``fun(x, T) -> tuple`` at (x0, T0).
 
@@ -264,7 +270,7 @@ def linearise(p: ShimmyParams) -> LinearModel:
     return LinearModel(A=A, B=B, c=c, state_names=tuple(STATE_NAMES[i] for i in idx))
 
 
-def eigenvalues(p: ShimmyParams, lam=0.0) -> np.ndarray:
+def eigenvalues(p: ShimmyParams, lam: Real = 0.0) -> np.ndarray:
     """
     Eigenvalues [1/s] of the linearised model, loop closed by T = -lam delta_dot.
 
@@ -277,7 +283,7 @@ def eigenvalues(p: ShimmyParams, lam=0.0) -> np.ndarray:
     return np.take_along_axis(ev, order, -1)
 
 
-def shimmy_eigenvalue(p: ShimmyParams, lam=0.0):
+def shimmy_eigenvalue(p: ShimmyParams, lam: Real = 0.0) -> Any:
     """Return the least-damped oscillatory eigenvalue (Im > 0) [1/s]: the shimmy mode."""
     ev = eigenvalues(p, lam)
     osc = np.where(ev.imag > 1e-6, ev.real, -np.inf)
@@ -337,7 +343,7 @@ class Integrator:
         else:
             self._f = lambda x, T: nonholonomic_derivatives(x, T, p, math)
 
-    def step(self, dyn: Sequence, T: float) -> list:
+    def step(self, dyn: Vector, T: float) -> list:
         """One step of h from the dynamic state ``dyn`` with torque T [N m] held."""
         f = self._f
         fx = f(dyn, T)
@@ -363,7 +369,8 @@ def _affine_map(n: int):
 
 
 def simulate(p: ShimmyParams, duration: float, dt: float = STEP, delta0: float = 0.01,
-             y0: float = 0.0, damper: Damper = DEFAULT_DAMPER, delta_dot0: float = 0.0):
+             y0: float = 0.0, damper: Damper = DEFAULT_DAMPER,
+             delta_dot0: float = 0.0) -> tuple:
     """
     Offline nonlinear simulation with the damper's torque, as fast as possible.
 
@@ -439,7 +446,7 @@ class Simulator:
         return np.array(self.full)
 
     @state.setter
-    def state(self, value: Sequence) -> None:
+    def state(self, value: Vector) -> None:
         self.full = [float(v) for v in value]
 
     def initial_state(self) -> np.ndarray:

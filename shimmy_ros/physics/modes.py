@@ -164,7 +164,7 @@ def _combined(modes: list) -> Mode:
                 quality=float(w @ [m.quality for m in good]), windows=len(modes))
 
 
-def measure(t, delta, min_periods: float = 1.5, fit_rate_hz: float = 200.0,
+def measure(t: np.ndarray, delta: np.ndarray, min_periods: float = 1.5, fit_rate_hz: float = 200.0,
             skip: float = 0.0, min_omega: float = 1.0,
             min_rel_amplitude: float = 0.05) -> tuple:
     """
@@ -205,12 +205,12 @@ def measure(t, delta, min_periods: float = 1.5, fit_rate_hz: float = 200.0,
     return out, ''
 
 
-def measure_shimmy(t, delta, **options) -> Optional[Mode]:
+def measure_shimmy(t: np.ndarray, delta: np.ndarray, **options: float) -> Optional[Mode]:
     """Least-damped oscillatory mode of delta(t), or None (:func:`measure` says why)."""
     return measure(t, delta, **options)[0]
 
 
-def fit_quality(t, x, s: complex, settle: float = 0.15) -> float:
+def fit_quality(t: np.ndarray, x: np.ndarray, s: complex, settle: float = 0.15) -> float:
     """
     R^2 of the best single mode ``Re(c e^{s t}) + offset`` against x(t) after ``settle`` s.
 
@@ -233,7 +233,7 @@ def fit_quality(t, x, s: complex, settle: float = 0.15) -> float:
     return float(1.0 - np.sum(resid ** 2) / total) if total > 0 else float('nan')
 
 
-def envelope_amplitude(t, x, window: float) -> float:
+def envelope_amplitude(t: np.ndarray, x: np.ndarray, window: float) -> float:
     """Largest |x| over the last ``window`` seconds of the signal."""
     t = np.asarray(t, dtype=float)
     x = np.asarray(x, dtype=float)

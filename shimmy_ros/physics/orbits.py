@@ -34,10 +34,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 import math
-from typing import Callable, Optional, Sequence
+from typing import Any, Callable, Optional, Sequence
 
 import numpy as np
 from shimmy_ros.physics import batch, control, parameters
+from shimmy_ros.physics.arrays import Values
 from shimmy_ros.physics.control import Damper
 from shimmy_ros.physics.model import ShimmyParams
 from shimmy_ros.physics.shooting import FREE, Loop, multipliers, Shooting, Solution, UNIT_TOL
@@ -81,9 +82,10 @@ class Orbit:
     multipliers: np.ndarray     #: Floquet multipliers, the trivial one left out, largest first
     stable: bool
     state_names: tuple = ()     #: the names of x0's components (model.STATE_NAMES)
-    z: Optional[np.ndarray] = field(default=None, repr=False)   #: its mesh (of ``shoot``)
-    shoot: Optional[Shooting] = field(default=None, repr=False, compare=False)
-    evaluation: Optional[object] = field(default=None, repr=False, compare=False)
+    # set by the continuation that solved it (Any: None only until then)
+    z: Any = field(default=None, repr=False)   #: its mesh (np.ndarray, of ``shoot``)
+    shoot: Any = field(default=None, repr=False, compare=False)        #: its Shooting
+    evaluation: Any = field(default=None, repr=False, compare=False)   #: its Evaluation
 
     def as_dict(self) -> dict:
         return {'value': self.value, 'amplitude_delta': self.amplitude_delta,
@@ -127,7 +129,7 @@ def hopf_points(loop: Loop, lo: float, hi: float) -> list:
     return [Hopf(c.value, c.omega, c.direction) for c in found if c.omega > 1e-6]
 
 
-def straight_run_growth(loop: Loop, values) -> np.ndarray:
+def straight_run_growth(loop: Loop, values: Values) -> np.ndarray:
     """Growth rate [1/s] of the straight run's least-damped mode at each value."""
     values = np.atleast_1d(np.asarray(values, dtype=float))
     if loop.free[0] in NOT_LINEAR:
@@ -259,7 +261,7 @@ class Continuation:
         """Make the shooting of a branch that starts at ``value``, orbits of about ``period``."""
         return Shooting(self.loop, [value], [self.mu_scale], period)
 
-    def solve(self, shoot: Shooting, z, constraint) -> Optional[Orbit]:
+    def solve(self, shoot: Shooting, z: np.ndarray, constraint: Any) -> Optional[Orbit]:
         """One Newton solve: its orbit, or None (no convergence, or an orbit too small)."""
         sol = shoot.solve(z, [constraint])
         if sol is None:
@@ -275,7 +277,7 @@ class Continuation:
         """Solve for the orbit at ``value`` of the parameter, by Newton from ``orbit``."""
         return self.solve(orbit.shoot, orbit.z, orbit.shoot.fixed(0, value))
 
-    def at_amplitude(self, shoot: Shooting, z, amplitude: float) -> Optional[Orbit]:
+    def at_amplitude(self, shoot: Shooting, z: np.ndarray, amplitude: float) -> Optional[Orbit]:
         return self.solve(shoot, z, shoot.fixed_amplitude(amplitude))
 
     # ------------------------------------------------------------------ starts
@@ -321,7 +323,7 @@ class Continuation:
         out: list = []
         while len(out) < self.max_orbits:
             orbit = self.solve(shoot, last.z + ds * t / shoot.W, shoot.arclength(last.z, t, ds))
-            if not self._acceptable(orbit, last):
+            if orbit is None or not self._acceptable(orbit, last):
                 ds /= 2.0
                 if ds < DS_MIN:
                     return out, self._stuck(last)
@@ -390,7 +392,7 @@ class Continuation:
 
     def both_ways(self, orbit: Orbit, others: Sequence) -> Branch:
         """Follow a branch through an orbit found by simulation, to both sides of it."""
-        sides = []
+        sides: list = []
         for sign in (1.0, -1.0):
             edge = orbit.value >= self.hi if sign > 0 else orbit.value <= self.lo
             t = None if edge else self.tangent(orbit, sign)
@@ -499,7 +501,7 @@ def _scaled_mesh(shoot: Shooting, z: np.ndarray, factor: float) -> np.ndarray:
     return out
 
 
-def on_branch(orbit, branch: Branch, tol: float = 0.02) -> bool:
+def on_branch(orbit: Orbit, branch: Branch, tol: float = 0.02) -> bool:
     """Say if an orbit (or a Settled run) lies on a branch (same value, amplitude within tol)."""
     for a, b in zip(branch.orbits, branch.orbits[1:]):
         lo, hi = sorted((a.value, b.value))
@@ -542,6 +544,7 @@ def settled_runs(loop: Loop, mus: np.ndarray, kicks: np.ndarray) -> list:
                     SIMULATION_DT, window=2.0, keep_last=True)
     found = []
     keep = res.shimmy & ~res.ran_away & (res.amplitude_delta > SEED_AMPLITUDE)
+    assert res.last is not None   # kept: keep_last=True
     for j in np.nonzero(keep)[0]:
         guess = _orbit_guess(loop, res.last[:, :, j], res.dt)
         if guess is not None:

@@ -26,7 +26,7 @@ and its use in the equations.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields, replace
-from typing import Optional, Sequence
+from typing import Any, Optional, Sequence
 
 TYRE_MODELS = ('relaxed', 'nonholonomic', 'magic_formula')
 #: the plant's physics rate by default [Hz] (the table's ``rate_hz``), and so the step [s]
@@ -59,8 +59,8 @@ class ParameterInfo:
     linear: bool = True
 
 
-def parameter(default, unit: str, description: str, min=None, max=None,  # noqa: A002
-              **info):
+def parameter(default: Any, unit: str, description: str, min: Optional[float] = None,  # noqa: A002
+              max: Optional[float] = None, **info: Any) -> Any:  # noqa: A002
     """Declare one model parameter: a dataclass field whose metadata is its ParameterInfo."""
     return field(default=default, metadata={'info': ParameterInfo(unit, description, min, max,
                                                                   **info)})
@@ -102,7 +102,7 @@ class ShimmyParams:
         0.0, '', 'Magic Formula: curvature factor E (E < 1; below 0 the force peaks sooner)',
         -10.0, 0.999, tyre_models=('magic_formula',), linear=False)
 
-    def with_(self, **changes) -> 'ShimmyParams':
+    def with_(self, **changes: Any) -> 'ShimmyParams':
         """Return a copy with some fields changed."""
         return replace(self, **changes)
 

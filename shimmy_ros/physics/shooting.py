@@ -36,7 +36,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
-from typing import Callable, Optional, Sequence
+from typing import Any, Callable, Optional, Sequence
 
 import numpy as np
 from shimmy_ros.physics import control, parameters
@@ -246,7 +246,7 @@ class Evaluation:
             return self._solve_full(rows, rhs)
         return x
 
-    def matrix(self):
+    def matrix(self) -> np.ndarray:
         """Return dG/dz as a matrix: dense up to DENSE_MAX unknowns, else sparse (CSR)."""
         M, n, _ = self.Phi.shape
         values = np.concatenate([self.Phi.ravel(), np.full(M * n, -1.0)]
@@ -293,7 +293,7 @@ class Shooting:
         """(X (M, n), T, mus) of a mesh vector."""
         return z[:self.N].reshape(self.M, self.n), float(z[self.i_T]), z[self.i_T + 1:]
 
-    def mesh(self, x0: Sequence, period: float, mus: Sequence) -> np.ndarray:
+    def mesh(self, x0: Sequence | np.ndarray, period: float, mus: Sequence) -> np.ndarray:
         """Return the mesh vector of the orbit through x0: states by one integration from it."""
         f = self.loop.field(mus)
         steps = self._segment_steps(period, mus)
@@ -459,7 +459,8 @@ def _pattern(M: int, n: int, k: int, i_rate: int) -> _Pattern:
     return _Pattern(np.concatenate(rows), np.concatenate(cols), (M * n + 1, M * n + 1 + k))
 
 
-def solve_linear(J, extra_rows: Sequence[np.ndarray], rhs: np.ndarray) -> Optional[np.ndarray]:
+def solve_linear(J: Any, extra_rows: Sequence[np.ndarray],
+                 rhs: np.ndarray) -> Optional[np.ndarray]:
     """Solve [J; extra_rows] x = rhs (square); None where it is singular or not finite."""
     try:
         if isinstance(J, np.ndarray):

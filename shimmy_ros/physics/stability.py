@@ -30,10 +30,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
-from typing import Optional
+from typing import Any, Optional
 
 import numpy as np
 from shimmy_ros.physics import control, parameters
+from shimmy_ros.physics.arrays import Values
 from shimmy_ros.physics.control import Damper, with_value
 from shimmy_ros.physics.model import eigenvalues, linearise, ShimmyParams
 
@@ -45,14 +46,14 @@ OSC = 1e-6  #: |Im| above this counts as oscillatory [rad/s]
 NO_DAMPER = Damper(0.0)
 
 
-def brentq(*args, **kwargs):
+def brentq(*args: Any, **kwargs: Any) -> float:
     """Find a root with scipy's brentq, imported when first needed (0.15 s to import)."""
     from scipy.optimize import brentq as scipy_brentq
     return scipy_brentq(*args, **kwargs)
 
 
 def batch_eigenvalues(p: ShimmyParams, damper: Damper = NO_DAMPER, param: Optional[str] = None,
-                      values=None) -> np.ndarray:
+                      values: Optional[Values | float] = None) -> np.ndarray:
     """
     Eigenvalues (N, n) of the loop's linear model for N values of ``param``.
 
@@ -88,7 +89,7 @@ def eig_table(p: ShimmyParams, damper: Damper = NO_DAMPER) -> list:
 
 
 def growth_rate(p: ShimmyParams, damper: Damper = NO_DAMPER, param: Optional[str] = None,
-                values=None) -> np.ndarray:
+                values: Optional[Values | float] = None) -> np.ndarray:
     """Real part of the least-damped eigenvalue [1/s] for each value (> 0: unstable)."""
     return batch_eigenvalues(p, damper, param, values)[..., 0].real
 
@@ -144,7 +145,7 @@ def crossings(p: ShimmyParams, damper: Damper, param: str, lo: float, hi: float,
 # Open loop T -> delta_dot: Nyquist and gain margin (section 10)
 # --------------------------------------------------------------------------------------------
 
-def open_loop_response(p: ShimmyParams, omega) -> np.ndarray:
+def open_loop_response(p: ShimmyParams, omega: Values | float) -> np.ndarray:
     """G(j omega) of the open loop from torque T [N m] to delta_dot [rad/s]."""
     lin = linearise(p)
     omega = np.atleast_1d(np.asarray(omega, dtype=float))
@@ -203,7 +204,7 @@ def tune_factor(p: ShimmyParams, factor: float) -> float:
     return factor * margin(p).lambda_critical
 
 
-def shimmy_zeta(p: ShimmyParams, lam) -> np.ndarray:
+def shimmy_zeta(p: ShimmyParams, lam: Values | float) -> np.ndarray:
     """Damping ratio of the least-damped oscillatory mode for each lam."""
     ev = batch_eigenvalues(p, NO_DAMPER, control.LINEAR[0], lam)
     re = np.where(np.abs(ev.imag) > OSC, ev.real, -np.inf)
@@ -229,7 +230,8 @@ def tune_zeta(p: ShimmyParams, zeta: float, lam_max: float = 1e5) -> float:
 # Stability chart over two parameters
 # --------------------------------------------------------------------------------------------
 
-def chart(p: ShimmyParams, damper: Damper, x_param: str, x_values, y_param: str, y_values):
+def chart(p: ShimmyParams, damper: Damper, x_param: str, x_values: Values,
+          y_param: str, y_values: Values) -> np.ndarray:
     """Growth rate [1/s] of the least-damped mode on the grid (len(y), len(x)), batched."""
     X, Yv = np.meshgrid(np.asarray(x_values, float), np.asarray(y_values, float))
     ev = _eigenvalues_at(p, damper, {x_param: X.ravel(), y_param: Yv.ravel()},
@@ -242,8 +244,8 @@ def _line_crossings(p, damper, fixed_param, fixed_value, free_param, lo, hi, n):
     return [c.value for c in crossings(px, dx, free_param, lo, hi, n=n)]
 
 
-def chart_boundary(p: ShimmyParams, damper: Damper, x_param: str, x_values, y_param: str,
-                   y_values, n: int = 801) -> list:
+def chart_boundary(p: ShimmyParams, damper: Damper, x_param: str, x_values: Values,
+                   y_param: str, y_values: Values, n: int = 801) -> list:
     """
     Exact boundary points (x, y) of the stable region, found by root finding.
 

@@ -33,15 +33,18 @@ batch of runs or parameter sets).
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
+from shimmy_ros.physics.arrays import ArrayModule, Real
+from shimmy_ros.physics.parameters import ShimmyParams
 
 #: below this longitudinal speed [m/s] the slip is taken at it (the slip itself is undefined
 #: at standstill, and the force rate there is zero either way)
 V_LONG_MIN = 1e-6
 
 
-def magic_formula(s, p, xp=math):
+def magic_formula(s: Real, p: ShimmyParams, xp: ArrayModule = math) -> Real:
     """Pacejka's steady side force F(s) [N] at lateral slip s [rad] for the tyre of ``p``."""
     atan = np.arctan if xp is np else math.atan
     Bs = p.C / (p.tyre_shape_factor * p.tyre_peak_force) * s
@@ -49,14 +52,16 @@ def magic_formula(s, p, xp=math):
         p.tyre_shape_factor * atan(Bs - p.tyre_curvature * (Bs - atan(Bs))))
 
 
-def side_force_rate(v_lat, v_long, Y, p, xp=math):
+def side_force_rate(v_lat: Real, v_long: Real, Y: Real, p: ShimmyParams,
+                    xp: ArrayModule = math) -> Real:
     """
     dY/dt [N/s] of a relaxed tyre (``relaxed`` or ``magic_formula``).
 
     ``sigma dY/dt = |v_long| (F(s) - Y)``, s = -v_lat / |v_long|, F(s) = C s (relaxed) or the
     Magic Formula; the relaxed form is written ``-C v_lat - |v_long| Y`` (eq. 26 as given).
     """
+    size: Any = abs(v_long)   # a float or an array
     if p.tyre_model == 'relaxed':
-        return (-p.C * v_lat - abs(v_long) * Y) / p.sigma
-    speed = xp.maximum(abs(v_long), V_LONG_MIN) if xp is np else max(abs(v_long), V_LONG_MIN)
+        return (-p.C * v_lat - size * Y) / p.sigma
+    speed = xp.maximum(size, V_LONG_MIN) if xp is np else max(size, V_LONG_MIN)
     return speed * (magic_formula(-v_lat / speed, p, xp) - Y) / p.sigma

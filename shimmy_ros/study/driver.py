@@ -23,7 +23,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 import time
+from typing import Optional
 
+from shimmy_ros.study.engines import Engine
 from shimmy_ros.study.runner import run_batch
 from shimmy_ros.study.spec import StudySpec
 from shimmy_ros.study.store import PartStore
@@ -56,8 +58,8 @@ def _progress(spec: StudySpec, already: int, enabled):
                 desc='study', disable=enabled, smoothing=0.1)
 
 
-def run_study(spec: StudySpec, out: Path, engine, resume: bool = False,
-              progress=None) -> Outcome:
+def run_study(spec: StudySpec, out: Path, engine: Engine, resume: bool = False,
+              progress: Optional[bool] = None) -> Outcome:
     """
     Run every batch of ``spec`` not yet in ``out``'s parts; write the table ``out``.
 

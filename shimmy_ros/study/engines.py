@@ -32,7 +32,7 @@ from concurrent.futures import as_completed, ProcessPoolExecutor
 import multiprocessing
 import os
 import signal
-from typing import Iterable, Optional
+from typing import Any, Callable, Iterable, Iterator, Optional, Protocol
 
 from shimmy_ros.study.spec import StudyError
 
@@ -42,13 +42,26 @@ def ignore_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+class Engine(Protocol):
+    """Where a study's batches run: each engine below is one."""
+
+    name: str
+    workers: int
+
+    def results(self, fn: Callable[..., Any], args: Iterable[tuple]) -> Iterator[Any]:
+        """Yield (index, fn(*args[index])) for every argument tuple, in any order."""
+
+    def close(self) -> None:
+        """Let the workers go."""
+
+
 class InProcessEngine:
     """Every call here, one after another (a single batch, or a debugger)."""
 
     name = 'in-process'
     workers = 1
 
-    def results(self, fn, args: Iterable[tuple]):
+    def results(self, fn: Callable[..., Any], args: Iterable[tuple]) -> Iterator[Any]:
         for i, a in enumerate(args):
             yield i, fn(*a)
 
@@ -70,7 +83,7 @@ class LocalEngine:
                                         mp_context=multiprocessing.get_context('fork'),
                                         initializer=ignore_sigint)
 
-    def results(self, fn, args: Iterable[tuple]):
+    def results(self, fn: Callable[..., Any], args: Iterable[tuple]) -> Iterator[Any]:
         futures = {self.pool.submit(fn, *a): i for i, a in enumerate(args)}
         try:
             for f in as_completed(futures):
@@ -112,7 +125,7 @@ class DaskEngine:
         self.workers = len(self.client.scheduler_info().get('workers', {})) or workers or 1
         self.dashboard = getattr(self.client, 'dashboard_link', None)
 
-    def results(self, fn, args: Iterable[tuple]):
+    def results(self, fn: Callable[..., Any], args: Iterable[tuple]) -> Iterator[Any]:
         from dask.distributed import as_completed as dask_completed
         futures = {}
         for i, a in enumerate(args):
@@ -132,7 +145,7 @@ class DaskEngine:
 
 
 def make_engine(workers: Optional[int] = None, scheduler: Optional[str] = None,
-                processes: Optional[int] = None):
+                processes: Optional[int] = None) -> Engine:
     """Return the engine the options ask for: Dask for --workers or --scheduler, else local."""
     if workers is not None and workers < 1:
         raise StudyError(f'--workers: must be >= 1, got {workers}')

@@ -31,7 +31,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 import json
 import math
-from typing import Optional
+from typing import Any, Optional, Sequence
 
 import numpy as np
 from scipy.special import ndtri
@@ -128,7 +128,7 @@ class StudySpec:
         """Names that change from run to run (grid axes, then varied ones)."""
         return tuple(n for n, _ in self.grid) + tuple(n for n, _ in self.vary)
 
-    def value(self, name: str):
+    def value(self, name: str) -> Any:
         """Return a fixed value: given with --set, else the table's default."""
         given = dict(self.fixed)
         if name in given:
@@ -144,15 +144,15 @@ class StudySpec:
     def inputs(self, start: int, stop: int) -> dict:
         """Return {name: values} of every swept and varied name for the runs [start, stop)."""
         i = np.arange(start, stop, dtype=np.int64)
-        out = {}
+        out: dict = {}
         if self.grid:
             point = np.unravel_index(i // self.samples, self.grid_shape)
             for (name, values), j in zip(self.grid, point):
                 out[name] = np.asarray(values, dtype=float)[j]
-        for j, (name, dist) in enumerate(self.vary):
-            rng = np.random.default_rng(np.random.SeedSequence([self.seed, j]))
-            rng.bit_generator.advance(start)
-            out[name] = dist.of_uniform(rng.random(stop - start))
+        for column, (name, dist) in enumerate(self.vary):
+            bits = np.random.PCG64(np.random.SeedSequence([self.seed, column]))  # default_rng's
+            bits.advance(start)
+            out[name] = dist.of_uniform(np.random.Generator(bits).random(stop - start))
         return out
 
     def fixed_text(self) -> str:
@@ -279,7 +279,8 @@ def _check_tyre(spec: StudySpec) -> None:
                          '(--set tyre_model=magic_formula)')
 
 
-def build(grid=(), vary=(), fixed=(), samples: Optional[int] = None, seed: int = 0,
+def build(grid: Sequence[tuple] = (), vary: Sequence[tuple] = (), fixed: Sequence[tuple] = (),
+          samples: Optional[int] = None, seed: int = 0,
           duration: float = 5.0, dt: Optional[float] = None, batch_size: int = 2000
           ) -> StudySpec:
     """
@@ -287,7 +288,7 @@ def build(grid=(), vary=(), fixed=(), samples: Optional[int] = None, seed: int =
 
     Raises StudyError with one line naming the option and the reason.
     """
-    seen = {}
+    seen: dict = {}
     for option, pairs in (('--grid', grid), ('--vary', vary), ('--set', fixed)):
         for name, _ in pairs:
             _check_name(name, option, word_ok=option == '--set')

@@ -148,7 +148,7 @@ def _csv_text(values: np.ndarray) -> list:
     return [repr(float(v)) for v in values]   # shortest text that reads back bit for bit
 
 
-def read_table(path) -> tuple:
+def read_table(path: Path | str) -> tuple:
     """Return (columns, metadata) of a study's table (Parquet or CSV)."""
     path = Path(path)
     if path.suffix == '.parquet':

@@ -25,6 +25,7 @@ A study's table reduced to what an engineer reads first.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from scipy.stats import spearmanr
@@ -74,7 +75,8 @@ def quantiles(values: np.ndarray) -> dict:
 def summary(spec: StudySpec, cols: dict) -> dict:
     """Return the study's summary as a dict (the --json output's 'summary')."""
     n, k = len(cols['shimmy']), int(np.sum(cols['shimmy']))
-    out = {'runs': n, 'shimmy': k, 'shimmy_share': k / n if n else float('nan')}
+    out: dict[str, Any] = {'runs': n, 'shimmy': k,
+                           'shimmy_share': k / n if n else float('nan')}
     if spec.vary:
         out['shimmy_share_95'] = list(wilson(k, n))
     out['sensitivity'] = sensitivity(spec, cols)

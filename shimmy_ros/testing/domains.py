@@ -26,6 +26,7 @@ import fcntl
 import os
 import random
 import tempfile
+from typing import IO, Optional
 
 #: the ids handed out (0, the ROS default, is left to everything else on the machine)
 DOMAIN_IDS = range(1, 101)
@@ -34,7 +35,7 @@ DOMAIN_IDS = range(1, 101)
 class DomainClaim:
     """A domain id held by a lock file until :meth:`release`."""
 
-    def __init__(self, domain_id: int, handle):
+    def __init__(self, domain_id: int, handle: Optional[IO]):
         self.domain_id = domain_id
         self._handle = handle
 

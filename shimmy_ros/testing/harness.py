@@ -121,7 +121,7 @@ class RigHarness(ParameterAccess):
         full_env.setdefault('PYTHONUNBUFFERED', '1')
         proc = subprocess.Popen([str(c) for c in cmd], stdin=subprocess.DEVNULL, stdout=log,
                                 stderr=subprocess.STDOUT, env=full_env, start_new_session=True)
-        proc.log_path = self.workdir / f'{name}.log'
+        proc.log_path = self.workdir / f'{name}.log'   # type: ignore[attr-defined]  # its log
         self.processes.append(proc)
         return proc
 
@@ -162,6 +162,7 @@ class RigHarness(ParameterAccess):
             self._spin_future(done, t_start + seconds)
             self._drain_last_answer()
         wall = time.monotonic() - wall
+        assert self.plant.recording is not None   # the harness records every run
         self.plant.recording.flush()
         return self._stretch(t_start, before, wall)
 

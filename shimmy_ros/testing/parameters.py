@@ -22,7 +22,7 @@ force.
 """
 from __future__ import annotations
 
-from typing import Optional, Union
+from typing import Any, Callable, Optional, Union
 
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
@@ -38,8 +38,14 @@ PARAMETER_TIMEOUT_S = 10.0
 class ParameterAccess:
     """Setting and reading parameters of the plant and the nodes a test runs with it."""
 
+    # what the harness it is a part of has (declared for the type checker only)
+    plant: Any                          #: the PlantNode
+    nodes: list                         #: the test's nodes in this process
+    _clients: dict                      #: parameter clients by node name
+    _spin_for: Callable[..., None]      #: spin until a predicate holds, or fail saying what
+
     def set_parameters(self, node: Union[str, Node] = names.PLANT, values: Optional[dict] = None,
-                       **params) -> None:
+                       **params: Any) -> None:
         """
         Set parameters of the plant (default), a node object, or a node by name.
 

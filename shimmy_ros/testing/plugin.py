@@ -32,25 +32,27 @@ project, it costs that project's sessions nothing.
 from __future__ import annotations
 
 import os
+from pathlib import Path
+from typing import Any, Iterator
 
 import pytest
 
 DEFAULT_TIMEOUT_S = 60.0
 
 
-def pytest_addoption(parser) -> None:
+def pytest_addoption(parser: pytest.Parser) -> None:
     parser.addini('shimmy_rig_timeout', 'longest wall time of one shimmy_rig.run() [s]',
                   default=str(DEFAULT_TIMEOUT_S))
 
 
-def pytest_configure(config) -> None:
+def pytest_configure(config: pytest.Config) -> None:
     config.addinivalue_line(
         'markers', 'shimmy_rig(**plant_parameters, timeout=None): the plant of the shimmy_rig '
         'fixture (e.g. k=30000.0, delta0=0.02) and its run timeout [s]')
 
 
 @pytest.fixture
-def shimmy_rig(request, tmp_path):
+def shimmy_rig(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[Any]:
     """Give the test the simulated shimmy rig in lockstep, in a ROS domain of its own."""
     import rclpy
     from shimmy_ros.testing.domains import claim_domain
