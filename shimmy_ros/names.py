@@ -18,8 +18,8 @@ The rig's vocabulary: the names of its nodes, joints, topics and services (no RO
 Everything the outside sees by name is named here once: the nodes create their publishers,
 subscriptions and services from these entries, the recorder and the Foxglove bridge know the
 rig's topics (type and QoS) from them, the readers of a recording look them up, and the
-README's topic table is generated from :data:`TOPICS`
-(``python -m shimmy_ros.table topics``).
+user guide's topic table (``docs/reference.md``) is generated from :data:`TOPICS`
+(``python -m shimmy_ros.cli.generate topics``).
 
 Topic names are relative (namespaces and remapping apply) except where ROS fixes them
 (``/diagnostics``, ``/clock``, ``/parameter_events``, ``/rosout``). Message types are
@@ -69,7 +69,7 @@ class Topic:
     #: 'events' (as rclpy publishes parameter events), 'description' (latched, as
     #: robot_state_publisher publishes robot_description)
     qos: str
-    unit: str          #: of its value, for the README ('' for a structure)
+    unit: str          #: of its value, for the topic table ('' for a structure)
     description: str
     route: str         #: who publishes it, and to whom
 
@@ -119,10 +119,10 @@ BY_SHORT = {t.short: t for t in TOPICS}
 #: ``fork_angle`` are left out: they repeat ``joint_states`` positions exactly, and each
 #: extra topic costs the plant and the recorder ~25 us a step; add them to ``topics`` to
 #: have them (the plant sends them only while someone subscribes)
-RECORDED = (JOINT_STATES, FORK_RATE, TYRE_FORCE, STEER_TORQUE, PARAMETER_EVENTS, ROSOUT,
-            DIAGNOSTICS, ROBOT_DESCRIPTION)
+RECORDED_TOPICS = (JOINT_STATES, FORK_RATE, TYRE_FORCE, STEER_TORQUE, PARAMETER_EVENTS,
+                   ROSOUT, DIAGNOSTICS, ROBOT_DESCRIPTION)
 #: what the Foxglove bridge forwards by default: the recorded ones and the two readouts
-FORWARDED = RECORDED[:4] + (FORK_ANGLE, KING_PIN_DISPLACEMENT) + RECORDED[4:]
+FORWARDED_TOPICS = RECORDED_TOPICS[:4] + (FORK_ANGLE, KING_PIN_DISPLACEMENT) + RECORDED_TOPICS[4:]
 #: topics every node publishes on: their publishers' sequence numbers interleave
 SHARED = (PARAMETER_EVENTS, ROSOUT, DIAGNOSTICS)
 

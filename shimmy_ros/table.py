@@ -139,7 +139,7 @@ TABLE: tuple[Param, ...] = (
     Param('output', 'recorder', '', '',
           "MCAP file to write; '' = runs/shimmy_<date>_<time>.mcap; never overwritten",
           read_only=True),
-    Param('topics', 'recorder', [t.name for t in names.RECORDED], '',
+    Param('topics', 'recorder', [t.name for t in names.RECORDED_TOPICS], '',
           'Topics to record (relative names resolve in the recorder namespace)',
           read_only=True),
     Param('realtime_priority', 'recorder', 10, '',
@@ -156,7 +156,7 @@ TABLE: tuple[Param, ...] = (
           'other machines (a warning says so)', read_only=True),
     Param('port', 'foxglove', 8765, '', 'TCP port of the Foxglove WebSocket server (0 = any '
           'free port, said in the log)', 0, 65535, read_only=True),
-    Param('topics', 'foxglove', [t.name for t in names.FORWARDED], '',
+    Param('topics', 'foxglove', [t.name for t in names.FORWARDED_TOPICS], '',
           'Topics to forward, one channel each (relative names resolve in the bridge '
           'namespace)', read_only=True),
     Param('max_rate_hz', 'foxglove', 0.0, 'Hz',

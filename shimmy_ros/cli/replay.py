@@ -28,40 +28,56 @@ import signal
 import sys
 import time
 
-from shimmy_ros import names
+from shimmy_ros import names, table
 from shimmy_ros.nodes import replay as replay_node
 from shimmy_ros.nodes.spin import split_ros_args
 from shimmy_ros.recording.bag import UnusableFile
 from shimmy_ros.views.foxglove_playback import Playback, RecordingSource
 
+#: the replay node's parameters ``shimmy replay`` takes as options (flags: booleans)
+OPTIONS = ('rate', 'loop', 'start_offset', 'topics', 'max_gap', 'delay', 'wait_for_subscribers')
+
+
+def _ros_value(value) -> str:
+    """Return a parameter value as ``-p name:=VALUE`` writes it (YAML)."""
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, list):
+        return '[' + ','.join(f'"{v}"' for v in value) + ']'
+    return str(value)
+
 
 def cli_to_ros_args(argv) -> list:
-    """``shimmy replay FILE --rate 4 ...`` -> ROS arguments for the replay node."""
+    """
+    ``shimmy replay FILE --rate 4 ...`` -> ROS arguments for the replay node.
+
+    Each option is a parameter of the replay node, described (and defaulted) by the table;
+    only the options given are passed, so the node's own defaults hold for the rest.
+    """
+    rows = {p.name: p for p in table.for_node(names.REPLAY)}
     ap = argparse.ArgumentParser(prog='shimmy replay', description='Republish a recording')
     ap.add_argument('file')
-    ap.add_argument('--rate', type=float, default=1.0, help='speed factor (default 1)')
-    ap.add_argument('--loop', action='store_true', help='start again at the end')
-    ap.add_argument('--start-offset', type=float, default=0.0, metavar='S',
-                    help='skip the first S seconds')
-    ap.add_argument('--topics', nargs='+', default=['*'], metavar='PATTERN',
-                    help='topics to republish (fnmatch patterns; default all)')
-    ap.add_argument('--max-gap', type=float, default=10.0, metavar='S',
-                    help='cut a silence in the recording longer than S seconds to S '
-                         '(default 10; 0 = as recorded)')
-    ap.add_argument('--delay', type=float, default=1.0, metavar='S',
-                    help='wait S seconds for discovery before the first message (default 1)')
-    ap.add_argument('--wait-for-subscribers', action='store_true',
-                    help='before the first message, wait until each replayed topic has a '
-                         'subscriber (then --delay more), as rosbag play did in ROS 1')
+    for name in OPTIONS:
+        row = rows[name]
+        flag = '--' + name.replace('_', '-')
+        what = f'{row.description} (default {_ros_value(row.default)})'
+        if isinstance(row.default, bool):
+            ap.add_argument(flag, action='store_true', default=argparse.SUPPRESS, help=what)
+        elif isinstance(row.default, list):
+            ap.add_argument(flag, nargs='+', default=argparse.SUPPRESS, metavar='PATTERN',
+                            help=what)
+        else:
+            ap.add_argument(flag, type=type(row.default), default=argparse.SUPPRESS,
+                            metavar=row.unit.upper() or 'X', help=what)
     ap.add_argument('--foxglove', action='store_true',
                     help='serve it to Foxglove with its playback controls instead of '
                          'republishing (options: shimmy replay FILE --foxglove --help)')
-    a = ap.parse_args(argv)
-    topics = '[' + ','.join(f'"{t}"' for t in a.topics) + ']'
-    return ['--ros-args', '-p', f'file:={a.file}', '-p', f'rate:={a.rate}',
-            '-p', f'loop:={str(a.loop).lower()}', '-p', f'start_offset:={a.start_offset}',
-            '-p', f'topics:={topics}', '-p', f'delay:={a.delay}', '-p', f'max_gap:={a.max_gap}',
-            '-p', f'wait_for_subscribers:={str(a.wait_for_subscribers).lower()}']
+    given = vars(ap.parse_args(argv))
+    out = ['--ros-args', '-p', f'file:={given.pop("file")}']
+    for name in OPTIONS:
+        if name in given:
+            out += ['-p', f'{name}:={_ros_value(given[name])}']
+    return out
 
 
 def foxglove_main(argv) -> int:

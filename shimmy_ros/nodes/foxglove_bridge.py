@@ -66,7 +66,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 from shimmy_ros import names
 from shimmy_ros.nodes.capture import Capture
 from shimmy_ros.nodes.descriptors import declare_from_table
-from shimmy_ros.nodes.qos import RECORDED
+from shimmy_ros.nodes.qos import RECORDING_QOS
 from shimmy_ros.nodes.topics import discover, import_message_type, resolve, type_name_of
 from shimmy_ros.views.foxglove_scene import GEOMETRY, log_soon, SceneChannels
 from shimmy_ros.wire.cdr import header_stamp_ns
@@ -523,7 +523,7 @@ class FoxgloveBridge(Node):
             self.topics.forward(topic, msg_type, qos)
         self.create_subscription(import_message_type(names.PARAMETER_EVENTS.type),
                                  names.PARAMETER_EVENTS.name, self._on_parameter_event,
-                                 RECORDED[names.PARAMETER_EVENTS.qos])
+                                 RECORDING_QOS[names.PARAMETER_EVENTS.qos])
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(0.5, self._on_discovery_timer, clock=steady)
         self.get_logger().info(

@@ -15,9 +15,12 @@
 """
 Plant node: integrates the shimmy model and publishes its state, in real time or lockstep.
 
-Thin adapter around :class:`shimmy_ros.physics.model.Simulator` (the physics) and
-:class:`shimmy_ros.nodes.stepping.StepScheduler` (when the next step may run: its wall-clock slot,
-and the controller's answer to the last state).
+The physics is :class:`shimmy_ros.physics.model.Simulator`; when the next step may run (its
+wall-clock slot, the controller's answer to the last state) is
+:class:`shimmy_ros.nodes.stepping.StepScheduler`. The node itself is its ROS wiring (this
+module: parameters, publishers, the torque subscription, the reset service) and three parts
+of its own: the physics stepping and its monitors (:mod:`.plant_stepping`), what it publishes
+(:mod:`.plant_outputs`) and its own lockstep recording (:mod:`.plant_recording`).
 
 Topics (relative names, so namespaces and remapping work):
   publishes  ``joint_states`` (sensor_msgs/JointState), ``fork_rate`` [rad/s], ``tyre_force``

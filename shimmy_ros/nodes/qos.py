@@ -16,7 +16,7 @@
 QoS profiles of the rig's topics (one place, so every node and the recorder agree).
 
 Each topic of :data:`shimmy_ros.names.TOPICS` names its class; :data:`PUBLISHED` gives the
-profile its publisher offers and :data:`RECORDED` the one a recorder (or any reader that
+profile its publisher offers and :data:`RECORDING_QOS` the one a recorder (or any reader that
 must miss nothing) subscribes with.
 
 * Control loop (``fork_rate``, ``steer_torque``): best effort, keep last 1, volatile, as in
@@ -69,6 +69,6 @@ PUBLISHED = {'control': CONTROL_QOS, 'monitor': MONITOR_QOS, 'default': 10, 'clo
              'events': qos_profile_parameter_events, 'description': DESCRIPTION_QOS}
 #: the profile a recorder subscribes to each class with: it matches the publisher's
 #: reliability (a reliable reader does not match a best-effort writer) and keeps 1 s of it
-RECORDED = {'control': RECORD_QOS_BEST_EFFORT, 'monitor': RECORD_QOS_RELIABLE,
-            'default': RECORD_QOS_RELIABLE, 'clock': RECORD_QOS_BEST_EFFORT,
-            'events': RECORD_QOS_RELIABLE, 'description': DESCRIPTION_QOS}
+RECORDING_QOS = {'control': RECORD_QOS_BEST_EFFORT, 'monitor': RECORD_QOS_RELIABLE,
+                 'default': RECORD_QOS_RELIABLE, 'clock': RECORD_QOS_BEST_EFFORT,
+                 'events': RECORD_QOS_RELIABLE, 'description': DESCRIPTION_QOS}

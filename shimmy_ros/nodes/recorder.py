@@ -15,7 +15,7 @@
 """
 Recorder node: the rig's topics into one rosbag2-compatible MCAP file.
 
-Thin adapter around :class:`shimmy_ros.recording.bag.BagWriter`. Subscribes with
+The file is written by :class:`shimmy_ros.recording.bag.BagWriter`. Subscribes with
 ``raw=True`` so the exact wire bytes are stored (``serialize_message`` pads buffers, which
 strict CDR readers reject). The rig's own topics are subscribed at once with their known
 types and QoS, so nothing is missed while discovery runs; other topics are subscribed when

@@ -25,7 +25,7 @@ import importlib
 
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from shimmy_ros import names
-from shimmy_ros.nodes.qos import PUBLISHED, record_qos, RECORDED
+from shimmy_ros.nodes.qos import PUBLISHED, record_qos, RECORDING_QOS
 from shimmy_ros.recording.bag import qos_entry
 
 
@@ -65,7 +65,7 @@ def subscription(node, topic: names.Topic, callback, **kwargs):
 def known(topic: str):
     """(message type, recording QoS) of one of the rig's topics by its full name, else None."""
     entry = names.BY_SHORT.get(topic.rsplit('/', 1)[-1])
-    return None if entry is None else (message_type(entry), RECORDED[entry.qos])
+    return None if entry is None else (message_type(entry), RECORDING_QOS[entry.qos])
 
 
 def resolve(node, names) -> tuple:
