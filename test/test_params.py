@@ -12,7 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The parameter table, the generated YAML file and README table, and start-up overrides."""
+"""The parameter table, the generated YAML file and reference tables, and start-up overrides."""
 import pathlib
 import subprocess
 import sys
@@ -39,17 +39,17 @@ def test_yaml_file_is_generated_from_the_table():
     assert data['/controller']['ros__parameters']['lambda'] == 0.0
 
 
-def test_readme_parameter_table_is_generated_from_the_table():
-    assert generate.markdown_table() in (ROOT / 'README.md').read_text(), \
-        'README table is stale: python -m shimmy_ros.cli.generate write'
+def test_reference_parameter_table_is_generated_from_the_table():
+    assert generate.markdown_table() in (ROOT / generate.REFERENCE).read_text(), \
+        'the reference parameter table is stale: python -m shimmy_ros.cli.generate write'
 
 
-def test_readme_topic_table_is_generated_from_the_names():
-    readme = (ROOT / 'README.md').read_text()
-    assert '<!-- topics table: generated -->\n' + generate.topics_table() in readme, \
-        'README topic table is stale: python -m shimmy_ros.cli.generate write'
+def test_reference_topic_table_is_generated_from_the_names():
+    reference = (ROOT / generate.REFERENCE).read_text()
+    assert '<!-- topics table: generated -->\n' + generate.topics_table() in reference, \
+        'the reference topic table is stale: python -m shimmy_ros.cli.generate write'
     for t in names.TOPICS:   # every topic of the rig, with its type
-        assert f'| `{t.name}` | {t.type.replace("/msg/", "/")} |' in readme, t.name
+        assert f'| `{t.name}` | {t.type.replace("/msg/", "/")} |' in reference, t.name
 
 
 def test_write_regenerates_every_generated_file_and_nothing_else(tmp_path):
@@ -57,7 +57,7 @@ def test_write_regenerates_every_generated_file_and_nothing_else(tmp_path):
     for name in files:
         (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
         text = (ROOT / name).read_text()
-        if name == 'README.md':   # stale tables: write puts the current ones back
+        if name == generate.REFERENCE:   # stale tables: write puts the current ones back
             text = text.replace('| `fork_rate` |', '| `fork_rate_old` |')
             text = text.replace('| plant | `k` |', '| plant | `k_old` |')
         (tmp_path / name).write_text(text)
@@ -199,5 +199,8 @@ def test_descriptors_carry_units_ranges_and_read_only(ros):
 def test_ci_runs_the_readme_test_command():
     readme = (ROOT / 'README.md').read_text()
     ci = (ROOT / '.ci' / 'run').read_text()
-    test_cmd = next(ln for ln in readme.splitlines() if ln.endswith('-m pytest -q'))
+    test_cmd = next(ln for ln in readme.splitlines()
+                    if ln.startswith('python3 -m venv') and ' -m pytest ' in ln)
     assert test_cmd in ci.splitlines()
+    # the two runs together are the whole suite: the real-time tests alone, the rest on two
+    assert "-n 2 -m 'not realtime'" in test_cmd and test_cmd.endswith('pytest -q -m realtime')

@@ -17,7 +17,7 @@ The pytest plugin as a user meets it: test files outside this repository, run by
 
 Every file here is written to a temporary folder and run by pytest in a subprocess, so
 nothing of ``test/`` (no conftest) is imported: the ``shimmy_rig`` fixture comes from the
-installed package's entry point alone. The README's example must pass as it is printed,
+installed package's entry point alone. The user guide's example must pass as it is printed,
 the broken controllers must fail with their reasons, two identical tests must write
 identical recordings (also side by side under ``-n 2``), nothing may be left running, and
 the plugin must work from a clean ``pip install`` in a new venv.
@@ -31,7 +31,7 @@ import venv
 from xml.etree import ElementTree
 
 ROOT = Path(__file__).resolve().parents[1]
-README = ROOT / 'README.md'
+GUIDE = ROOT / 'docs' / 'testing.md'   # the user guide's chapter on the fixture
 MARKER = 'shimmy-hang-marker'
 
 BROKEN = '''
@@ -168,9 +168,9 @@ def test_twin_b(shimmy_rig):
 '''
 
 
-def readme_example() -> str:
-    """Return the README's complete test file, as printed."""
-    text = README.read_text()
+def guide_example() -> str:
+    """Return the user guide's complete test file, as printed."""
+    text = GUIDE.read_text()
     start = text.index('A complete test file, as you would copy it (`test_my_damper.py`):')
     block = re.search(r'```python\n(.*?)```', text[start:], re.S)
     return block.group(1)
@@ -200,8 +200,8 @@ def alive(marker: str) -> list:
     return [line for line in ps.splitlines() if marker in line and 'ps -eo' not in line]
 
 
-def test_the_readme_example_passes_as_printed(tmp_path):
-    results = run_pytest(sys.executable, tmp_path, {'test_my_damper.py': readme_example()})
+def test_the_guides_example_passes_as_printed(tmp_path):
+    results = run_pytest(sys.executable, tmp_path, {'test_my_damper.py': guide_example()})
     assert results == {'test_damps_at_the_models_rate': '',
                        'test_below_the_critical_gain_shimmy_grows': '',
                        'test_kicked_again_on_a_softer_spring': '',
@@ -242,7 +242,7 @@ def test_broken_controllers_fail_with_their_reasons_and_leave_nothing_running(tm
 
 def test_identical_tests_write_identical_recordings_side_by_side(tmp_path):
     results = run_pytest(sys.executable, tmp_path, {'test_twins.py': TWINS,
-                                                    'test_my_damper.py': readme_example()},
+                                                    'test_my_damper.py': guide_example()},
                          '-n', '2')
     assert set(results.values()) == {''}, results
     a, b = (tmp_path / 'tmp').rglob('test_twin_a0/shimmy/shimmy.mcap'), \
@@ -259,7 +259,7 @@ def test_the_plugin_works_from_a_clean_pip_install(tmp_path):
                    check=True, timeout=900, capture_output=True)
     work = tmp_path / 'elsewhere'
     work.mkdir()
-    results = run_pytest(python, work, {'test_my_damper.py': readme_example()})
+    results = run_pytest(python, work, {'test_my_damper.py': guide_example()})
     assert set(results) == {'test_damps_at_the_models_rate',
                             'test_below_the_critical_gain_shimmy_grows',
                             'test_kicked_again_on_a_softer_spring',

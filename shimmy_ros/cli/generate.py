@@ -111,14 +111,14 @@ def launch_xml_text() -> str:
     return '\n'.join(lines) + '\n'
 
 
-#: words for the QoS classes of names.Topic, in the README's topic table
+#: words for the QoS classes of names.Topic, in the user guide's topic table
 QOS_WORDS = {'control': 'control', 'monitor': 'monitor', 'default': 'default',
              'clock': 'best effort, keep last 1', 'events': 'reliable, keep last 1000',
              'description': 'reliable, transient local, keep last 1'}
 
 
 def topics_table() -> str:
-    """Return the README's topic table, from names.TOPICS."""
+    """Return the reference's topic table (docs/reference.md), from names.TOPICS."""
     rows = ['| topic | type | unit | QoS | from → to |', '|---|---|---|---|---|']
     for t in names.TOPICS:
         what = f'{t.description} [{t.unit}]' if t.unit else t.description
@@ -127,19 +127,20 @@ def topics_table() -> str:
     return '\n'.join(rows) + '\n'
 
 
-#: what ``write`` regenerates: (path in a checkout, text, the README line it follows or None
-#: for a whole file)
 def default_urdf_text() -> str:
     """Return urdf/shimmy_rig.urdf: the rig's URDF for the table's default geometry."""
     from shimmy_ros.views.urdf import urdf_text
     return urdf_text(model_params({}))
 
 
+#: what ``write`` regenerates: (path in a checkout, text, the line it follows or None for a
+#: whole file); the tables are in the user guide's reference chapter
+REFERENCE = 'docs/reference.md'
 GENERATED = (('config/shimmy.yaml', yaml_text, None),
              ('urdf/shimmy_rig.urdf', default_urdf_text, None),
              ('launch/rig.launch.xml', launch_xml_text, None),
-             ('README.md', markdown_table, '<!-- parameters table: generated -->'),
-             ('README.md', topics_table, '<!-- topics table: generated -->'))
+             (REFERENCE, markdown_table, '<!-- parameters table: generated -->'),
+             (REFERENCE, topics_table, '<!-- topics table: generated -->'))
 
 
 def replace_after_marker(text: str, marker: str, block: str) -> str:
@@ -176,9 +177,10 @@ def main(argv=None) -> int:
     elif what == 'write':
         from pathlib import Path
         root = Path(__file__).resolve().parents[2]
-        if not (root / 'README.md').exists():
+        if not (root / REFERENCE).exists():
             print(f'python -m shimmy_ros.cli.generate write: {root} is no checkout of shimmy_ros '
-                  '(it rewrites config/, launch/ and README.md there)', file=sys.stderr)
+                  f'(it rewrites config/, launch/, urdf/ and {REFERENCE} there)',
+                  file=sys.stderr)
             return 2
         print('\n'.join(f'wrote {p}' for p in write_generated(root)))
     else:
