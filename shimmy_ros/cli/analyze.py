@@ -13,7 +13,7 @@
 # limitations under the License.
 
 """
-``shimmy analyze eig|sweep|critical|margin|chart|response|tune|orbits|basin``: the study.
+``shimmy analyze eig|sweep|critical|margin|chart|response|tune|orbits|basin|folds``: the study.
 
 The seed's linear study (eig to tune) and the nonlinear one beyond it (orbits and basin,
 :mod:`shimmy_ros.cli.analyze_nonlinear`).
@@ -32,6 +32,7 @@ import sys
 
 import numpy as np
 from shimmy_ros import table
+from shimmy_ros.cli import analyze_folds
 from shimmy_ros.cli import analyze_nonlinear as nonlinear
 from shimmy_ros.cli.options import (add_animation_options, add_engine_options, animate,
                                     animation_problem, by_rows, check_output, check_values,
@@ -89,6 +90,7 @@ def _parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest='cmd', required=True, parser_class=Parser)
     _linear_commands(sub, common)
     nonlinear.add_commands(sub, common)
+    analyze_folds.add_commands(sub, common)
     return ap
 
 
@@ -344,7 +346,7 @@ def cmd_tune(a, p, d):
 
 COMMANDS = {'eig': cmd_eig, 'sweep': cmd_sweep, 'critical': cmd_critical,
             'margin': cmd_margin, 'chart': cmd_chart, 'response': cmd_response,
-            'tune': cmd_tune, **nonlinear.COMMANDS}
+            'tune': cmd_tune, **nonlinear.COMMANDS, **analyze_folds.COMMANDS}
 
 
 def main(argv=None) -> int:

@@ -63,7 +63,7 @@ def add_commands(sub, common) -> None:
 # ---------------------------------------------------------------------- orbits
 
 def cmd_orbits(a, p, damper):
-    lo, hi, step = _orbit_range(a, p)
+    lo, hi, step = loop_range(a.param, a.range, p)
     check_output(a.plot)
     loop = orbits.Loop(p, damper, (a.param,))
     t0 = time.perf_counter()
@@ -72,27 +72,32 @@ def cmd_orbits(a, p, damper):
     seconds = time.perf_counter() - t0
     if a.plot:
         from shimmy_ros.views.figures import plot_bifurcation
-        plot_bifurcation(d, a.plot, _context(damper, p, (a.param,)))
+        plot_bifurcation(d, a.plot, context(damper, p, (a.param,)))
     if a.json:
         return {**d.as_dict(), 'seconds': seconds}
     print(_orbits_text(d, loop, seconds))
 
 
-def _orbit_range(a, p) -> tuple:
-    """(lo, hi, step) of the orbits' range: STOP itself is the end; refused as the table says."""
-    if a.param not in orbits.FREE:
-        raise UsageError(f'orbits: {a.param!r} is not a parameter of the loop (one of '
+def free_parameter(name: str, p) -> None:
+    """Refuse a parameter the loop does not have, or the tyre model does not use."""
+    if name not in orbits.FREE:
+        raise UsageError(f'{name!r} is not a parameter of the loop (one of '
                          f'{", ".join(orbits.FREE)})')
-    if a.param in unused_by(p.tyre_model):
-        raise UsageError(f'orbits: the {p.tyre_model} tyre has no {a.param} (its equations do '
-                         'not contain it: --tyre-model magic_formula has it)')
-    lo, hi, step = parse_span(a.range, a.param)
+    if name in unused_by(p.tyre_model):
+        raise UsageError(f'the {p.tyre_model} tyre has no {name} (its equations do not '
+                         'contain it: --tyre-model magic_formula has it)')
+
+
+def loop_range(name: str, text: str, p) -> tuple:
+    """(lo, hi, step) of a range of a loop parameter: STOP is the end, as the table allows."""
+    free_parameter(name, p)
+    lo, hi, step = parse_span(text, name)
     if not hi > lo:
-        raise UsageError(f'{a.param}: the range needs START < STOP')
-    check_values(a.param, [lo, hi])
+        raise UsageError(f'{name}: the range needs START < STOP')
+    check_values(name, [lo, hi])
     if (hi - lo) / step > MAX_RANGE_STEPS:
-        raise UsageError(f'{a.param} {a.range}: {(hi - lo) / step:.0f} steps of {step:g} '
-                         f'{unit(a.param)}; at most {MAX_RANGE_STEPS} a range (a STEP of '
+        raise UsageError(f'{name} {text}: {(hi - lo) / step:.0f} steps of {step:g} '
+                         f'{unit(name)}; at most {MAX_RANGE_STEPS} a range (a STEP of '
                          f'{(hi - lo) / MAX_RANGE_STEPS:.3g} or more)')
     return lo, hi, step
 
@@ -101,7 +106,7 @@ def _orbit_range(a, p) -> tuple:
 CONTEXT = control.NAMES + ('k', 'v')
 
 
-def _context(damper, p, free=()) -> str:
+def context(damper, p, free=()) -> str:
     """Say the fixed parameters a figure or table names (not those in ``free``)."""
     return f'{p.tyre_model} tyre, ' + ', '.join(
         f'{n}={value_of(p, damper, n):g}' for n in CONTEXT if n not in free)
@@ -110,7 +115,7 @@ def _context(damper, p, free=()) -> str:
 def _orbits_text(d, loop, seconds: float) -> str:
     u = unit(d.param)
     lines = [f'periodic orbits in {d.param} over [{d.lo:g}, {d.hi:g}] {u} '
-             f'({_context(loop.damper, loop.p, (d.param,))}); '
+             f'({context(loop.damper, loop.p, (d.param,))}); '
              f'{sum(len(b.orbits) for b in d.branches)} orbits in {seconds:.1f} s']
     for h in d.hopfs:
         lines.append(f'Hopf point: {d.param} = {h.value:.6g} {u}, omega {h.omega:.4f} rad/s '
@@ -218,7 +223,7 @@ def cmd_basin(a, p, damper):
     single = _single_runs(a, p, damper)
     if a.plot:
         from shimmy_ros.views.figures import plot_basin
-        plot_basin(m, a.plot, _context(damper, p, (xn, yn)))
+        plot_basin(m, a.plot, context(damper, p, (xn, yn)))
     if a.json:
         return {**m.as_dict(), 'single_run_seconds': single}
     print(f'basin map over {xn} x {yn}: {len(xv)} x {len(yv)} runs of {a.duration:g} s as one '

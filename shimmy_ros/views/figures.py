@@ -258,6 +258,23 @@ def plot_identification(fits, path) -> None:
     save(fig, path, 120)
 
 
+def plot_fold_curves(curves: list, x_name: str, y_name: str, path, subtitle: str) -> None:
+    """Draw the fold-of-cycles curves in the (X, Y) plane, each end marked with why it ended."""
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(8, 5), constrained_layout=True)
+    for i, c in enumerate(curves):
+        x = [pt.x for pt in c.points]
+        y = [pt.y for pt in c.points]
+        ax.plot(x, y, '-o', color=f'C{i}', ms=3, lw=1.8, label=f'curve {i + 1}: ends {c.end}')
+    ax.set_xlabel(_label(x_name))
+    ax.set_ylabel(_label(y_name))
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(f'Folds of cycles: where a stable and an unstable orbit meet\n{subtitle}',
+                 fontsize=10)
+    save(fig, path)
+
+
 def plot_bifurcation(d, path, subtitle: str) -> None:
     """
     Draw the bifurcation diagram: orbit amplitude against the parameter.

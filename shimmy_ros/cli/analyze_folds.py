@@ -1,0 +1,107 @@
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+``shimmy analyze folds X START:STOP:STEP Y``: the fold-of-cycles curve in the (X, Y) plane.
+
+For each X of the range, the Y where a stable and an unstable orbit meet
+(:mod:`shimmy_ros.physics.folds`: the fold itself continued in X, from the folds that
+``orbits Y`` finds at X = START). ``folds lambda 150:1000:50 torque_limit`` is the torque
+limit a damper of each gain needs before no big orbit is left.
+"""
+from __future__ import annotations
+
+import time
+
+from shimmy_ros.cli.analyze_nonlinear import context, free_parameter, loop_range
+from shimmy_ros.cli.options import check_output, parse_span, progress_bar, unit, UsageError
+from shimmy_ros.physics import folds, orbits
+from shimmy_ros.table import range_values
+
+
+def add_commands(sub, common) -> None:
+    p = sub.add_parser('folds', parents=[common], help='the fold-of-cycles curve: for each X '
+                       'of the range, the Y where a stable and an unstable orbit meet')
+    p.add_argument('x', metavar='X', help=f'one of {", ".join(orbits.FREE)}')
+    p.add_argument('range', metavar='START:STOP:STEP', help="X's values")
+    p.add_argument('y', metavar='Y', help='the parameter the orbits fold in')
+    p.add_argument('--y-range', metavar='LO:HI',
+                   help="where to look for the folds in Y at X = START (default: Y's search "
+                        'range in the parameter table)')
+
+
+def _options(a, p) -> tuple:
+    """(X's values, Y's range) of the command line, refused in one line where they are bad."""
+    lo, hi, step = loop_range(a.x, a.range, p)
+    free_parameter(a.y, p)
+    if a.y == a.x:
+        raise UsageError(f'folds: X and Y are both {a.x}: two parameters, please')
+    xs = range_values(a.range)
+    if len(xs) > 2000:
+        raise UsageError(f'{a.x} {a.range}: {len(xs)} values; at most 2000 a fold curve')
+    y_range = None
+    if a.y_range:
+        y_lo, y_hi, _ = parse_span(a.y_range + ':1', '--y-range')
+        if not y_hi > y_lo:
+            raise UsageError('--y-range: needs LO < HI')
+        y_range = (y_lo, y_hi)
+    return xs, y_range
+
+
+def cmd_folds(a, p, damper):
+    xs, y_range = _options(a, p)
+    check_output(a.plot)
+    t0 = time.perf_counter()
+    with progress_bar(f'folds in {a.y} along {a.x}', 'folds', total=None) as bar:
+        start, curves = folds.fold_curves(p, damper, a.x, xs, a.y, y_range,
+                                          progress=lambda pt: bar.update_to(pt.x))
+    seconds = time.perf_counter() - t0
+    lo, hi = y_range or folds.search_range(a.y)
+    if a.plot and curves:
+        from shimmy_ros.views.figures import plot_fold_curves
+        plot_fold_curves(curves, a.x, a.y, a.plot, context(damper, p, (a.x, a.y)))
+    if a.json:
+        return {'x': a.x, 'y': a.y, 'y_range': [lo, hi], 'seconds': seconds,
+                'points': [pt.as_dict(a.x, a.y) for c in curves for pt in c.points],
+                'curves': [c.as_dict(a.x, a.y) for c in curves]}
+    if not curves:
+        print(f'no fold of cycles in {a.y} over [{lo:g}, {hi:g}] {unit(a.y)} at {a.x} = '
+              f'{xs[0]:g} ({context(damper, p, (a.x, a.y))}): no stable and unstable orbit '
+              f'meet there ({seconds:.1f} s)')
+        return None
+    print(_text(a, curves, seconds, context(damper, p, (a.x, a.y))))
+    return None
+
+
+def _text(a, curves: list, seconds: float, where: str) -> str:
+    count = sum(len(c.points) for c in curves)
+    lines = [f'folds of cycles in {a.y} along {a.x} ({where}); {count} folds on {len(curves)} '
+             f'curve(s) in {seconds:.1f} s']
+    for i, c in enumerate(curves, 1):
+        lines.append(f'curve {i} (ends: {c.end}): {len(c.points)} folds')
+        for b in c.crossings:
+            lines.append(f"  {b.kind} of the fold's orbit: {a.x} = {b.value:.6g} (Floquet "
+                         f'multiplier {b.multiplier.real:+.4f}{b.multiplier.imag:+.4f}i)' +
+                         (': quasi-periodic shimmy beyond it' if b.kind == 'torus' else ''))
+        lines.append(f'  {a.x:>12} {a.y:>14} {"|delta| [rad]":>14} {"|y| [m]":>10} '
+                     f'{"period [s]":>11}')
+        for pt in c.points:
+            lines.append(f'  {pt.x:12.6g} {pt.y:14.8g} {pt.amplitude_delta:14.6g} '
+                         f'{pt.amplitude_y:10.4g} {pt.period:11.6f}')
+    lines.append(f'each fold: on one side of it in {a.y} a stable and an unstable orbit, on the '
+                 'other neither')
+    return '\n'.join(lines)
+
+
+COMMANDS = {'folds': cmd_folds}

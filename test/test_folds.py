@@ -1,0 +1,127 @@
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+"""
+Fold-of-cycles curves (``shimmy analyze folds``), checked by other means than their own.
+
+Against AUTO-07p's fold at lambda = 400, against the folds that ``orbits`` finds on its own
+one-parameter branches (golden section on the amplitude, no fold condition), and against long
+simulations by the plant's integrator (ETD2RK at 1 ms, not the shooting's RK4) 2% on either
+side of the fold.
+"""
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from shimmy_ros.physics import batch
+from shimmy_ros.physics.control import Damper
+from shimmy_ros.physics.model import ShimmyParams
+
+MF = ShimmyParams(tyre_model='magic_formula')
+SHIMMY = [sys.executable, '-m', 'shimmy_ros.cli.main']
+
+
+def shimmy(*args, timeout=300):
+    return subprocess.run(SHIMMY + [str(a) for a in args], capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def shimmy_json(*args):
+    r = shimmy(*args, '--json')
+    assert r.returncode == 0, r.stderr
+    return json.loads(r.stdout)
+
+
+@pytest.fixture(scope='module')
+def lambda_curve():
+    """Run folds lambda 150:1000:50 torque_limit: the torque limit a damper needs by gain."""
+    return shimmy_json('analyze', 'folds', 'lambda', '150:1000:50', 'torque_limit',
+                       '--tyre-model', 'magic_formula')
+
+
+def at(curve, x):
+    return next(pt for pt in curve['points'] if pt['lambda'] == x)
+
+
+def test_the_fold_at_lambda_400_is_auto_07ps(lambda_curve):
+    assert at(lambda_curve, 400.0)['torque_limit'] == pytest.approx(18.2586, abs=3e-4)
+
+
+def test_the_curve_is_followed_over_the_whole_range_as_the_json_says(lambda_curve):
+    c = lambda_curve
+    assert c['x'] == 'lambda' and c['y'] == 'torque_limit' and len(c['curves']) == 1
+    assert c['curves'][0]['end'] == 'at the end of the range'
+    assert [pt['lambda'] for pt in c['points']] == list(np.arange(150.0, 1001.0, 50.0))
+    for pt in c['points']:
+        assert set(pt) >= {'lambda', 'torque_limit', 'amplitude_delta', 'amplitude_y', 'period',
+                           'multipliers', 'state_at_max_delta'}
+    limits = [pt['torque_limit'] for pt in c['points']]
+    assert np.all(np.diff(limits) < 0)          # more gain, a little less torque needed
+    assert c['seconds'] < 30.0                   # 18 folds: interactive
+
+
+@pytest.mark.parametrize('lam', [200.0, 700.0])
+def test_a_fold_of_the_curve_is_the_fold_orbits_finds_on_its_own_branch(lambda_curve, lam):
+    y = at(lambda_curve, lam)['torque_limit']
+    d = shimmy_json('analyze', 'orbits', 'torque_limit', f'{y - 1.5}:{y + 1.5}:0.05',
+                    '--lambda', lam, '--tyre-model', 'magic_formula')
+    values = [f['value'] for f in d['folds']]
+    assert len(values) == 1 and values[0] == pytest.approx(y, rel=1e-4)
+
+
+def test_past_the_fold_a_long_run_decays_and_before_it_stays_on_the_orbit(lambda_curve):
+    pt = at(lambda_curve, 700.0)
+    x0 = np.array(list(pt['state_at_max_delta'].values()))[:, None].repeat(2, axis=1)
+    limits = np.array([1.02, 0.98]) * pt['torque_limit']
+    res = batch.run(MF, Damper(700.0, limits), x0, 60.0)
+    past, before = 0, 1
+    assert not res.shimmy[past] and res.amplitude_delta[past] < 1e-3
+    assert res.shimmy[before]
+    assert res.amplitude_delta[before] == pytest.approx(pt['amplitude_delta'], rel=0.3)
+
+
+def test_in_speed_the_needed_torque_grows_and_the_plot_is_written(tmp_path):
+    png = tmp_path / 'folds_v.png'
+    r = shimmy('analyze', 'folds', 'v', '4:20:2', 'torque_limit', '--tyre-model',
+               'magic_formula', '--lambda', '300', '--plot', png)
+    assert r.returncode == 0, r.stderr
+    rows = [ln.split() for ln in r.stdout.splitlines() if ln.strip()[:1].isdigit()]
+    v, limit = (np.array([float(row[i]) for row in rows]) for i in (0, 1))
+    assert list(v) == list(np.arange(4.0, 21.0, 2.0)) and np.all(np.diff(limit) > 0)
+    assert 'at the end of the range' in r.stdout and png.stat().st_size > 10_000
+
+
+@pytest.mark.parametrize('args,says', [
+    (('lambda', '150:300:50', 'lambda'), 'X and Y are both lambda'),
+    (('lambda', '150:300:50', 'tyre_peak_force'), 'the relaxed tyre has no tyre_peak_force'),
+    (('mass', '1:2:1', 'torque_limit'), "'mass' is not a parameter of the loop"),
+    (('lambda', '300:150:50', 'torque_limit'), 'empty range'),
+    (('lambda', '150:300:50', 'torque_limit', '--y-range', '5'), '--y-range'),
+    (('lambda', '150:300:50', 'torque_limit', '--plot', '/nonexistent/x.png'),
+     'no folder /nonexistent'),
+])
+def test_bad_input_is_one_line_and_exit_2(args, says):
+    r = shimmy('analyze', 'folds', *args, '--tyre-model', 'magic_formula'
+               if 'tyre_peak_force' not in args else 'relaxed')
+    assert r.returncode == 2 and says in r.stderr, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and r.stdout == ''
+
+
+def test_a_range_with_no_fold_says_so_in_a_line():
+    r = shimmy('analyze', 'folds', 'lambda', '150:300:50', 'torque_limit', '--tyre-model',
+               'magic_formula', '--y-range', '100:1000')
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.startswith('no fold of cycles in torque_limit over [100, 1000]')
+    assert len(r.stdout.strip().splitlines()) == 1
