@@ -125,3 +125,42 @@ def test_a_range_with_no_fold_says_so_in_a_line():
     assert r.returncode == 0, r.stderr
     assert r.stdout.startswith('no fold of cycles in torque_limit over [100, 1000]')
     assert len(r.stdout.strip().splitlines()) == 1
+
+
+# ---------------------------------------------------------------------- regions
+
+@pytest.fixture(scope='module')
+def plane():
+    """Run regions lambda 50:600:50 torque_limit 5:30:5: the damper's plane, mapped."""
+    return shimmy_json('analyze', 'regions', 'lambda', '50:600:50', 'torque_limit', '5:30:5',
+                       '--tyre-model', 'magic_formula')
+
+
+def region(plane, lam, limit):
+    i = plane['x']['values'].index(lam)
+    j = plane['y']['values'].index(limit)
+    return plane['region'][j][i]
+
+
+def test_the_plane_has_its_three_regions_where_the_boundaries_put_them(plane):
+    assert plane['x']['name'] == 'lambda' and plane['y']['name'] == 'torque_limit'
+    assert {k for row in plane['region'] for k in row} == {'unstable', 'bistable', 'safe'}
+    assert all(region(plane, 50.0, y) == 'unstable' for y in plane['y']['values'])
+    hopf = [pt['lambda'] for pt in plane['boundaries']['hopf']]
+    assert hopf and all(abs(h - 114.7757) < 1e-3 for h in hopf)   # the critical gain, exact
+    folds = plane['boundaries']['folds']
+    assert len(folds) == 1 and len(folds[0]['points']) >= 9
+    assert region(plane, 300.0, 15.0) == 'bistable' and region(plane, 300.0, 25.0) == 'safe'
+    assert len(plane['thresholds']) == 3
+    assert all(0.001 < t['delta0'] < 0.1 for t in plane['thresholds'])
+
+
+def test_each_region_does_what_it_says_in_a_long_simulation(plane):
+    """Bistable: a big kick ends in shimmy, a small one dies; safe: the big one dies too."""
+    cells = [(300.0, 15.0, 0.002), (300.0, 15.0, 0.05), (300.0, 25.0, 0.05)]
+    lam = np.array([c[0] for c in cells])
+    limit = np.array([c[1] for c in cells])
+    x0 = batch.initial_states(MF, len(cells), np.array([c[2] for c in cells]))
+    res = batch.run(MF, Damper(lam, limit), x0, 30.0)
+    assert [region(plane, c[0], c[1]) for c in cells] == ['bistable', 'bistable', 'safe']
+    assert list(res.shimmy) == [False, True, False]

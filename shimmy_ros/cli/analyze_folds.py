@@ -13,12 +13,16 @@
 # limitations under the License.
 
 """
-``shimmy analyze folds X START:STOP:STEP Y``: the fold-of-cycles curve in the (X, Y) plane.
+``shimmy analyze folds`` and ``regions``: the fold-of-cycles curves, and the safe region.
+
+``folds X START:STOP:STEP Y``: the fold-of-cycles curve in the (X, Y) plane.
 
 For each X of the range, the Y where a stable and an unstable orbit meet
 (:mod:`shimmy_ros.physics.folds`: the fold itself continued in X, from the folds that
 ``orbits Y`` finds at X = START). ``folds lambda 150:1000:50 torque_limit`` is the torque
-limit a damper of each gain needs before no big orbit is left.
+limit a damper of each gain needs before no big orbit is left. ``regions X RANGE Y RANGE``:
+the plane in three kinds of region (the straight run unstable; bistable; safe for every
+kick), bounded by the Hopf curve and the fold curves (:mod:`shimmy_ros.physics.regions`).
 """
 from __future__ import annotations
 
@@ -26,7 +30,7 @@ import time
 
 from shimmy_ros.cli.analyze_nonlinear import context, free_parameter, loop_range
 from shimmy_ros.cli.options import check_output, parse_span, progress_bar, unit, UsageError
-from shimmy_ros.physics import folds, orbits
+from shimmy_ros.physics import folds, orbits, regions
 from shimmy_ros.table import range_values
 
 
@@ -39,6 +43,12 @@ def add_commands(sub, common) -> None:
     p.add_argument('--y-range', metavar='LO:HI',
                    help="where to look for the folds in Y at X = START (default: Y's search "
                         'range in the parameter table)')
+    p = sub.add_parser('regions', parents=[common], help='the (X, Y) plane in three regions: '
+                       'straight run unstable, bistable (shimmy after a big kick), safe')
+    p.add_argument('x', metavar='X', help=f'one of {", ".join(orbits.FREE)}')
+    p.add_argument('x_range', metavar='START:STOP:STEP', help="X's values")
+    p.add_argument('y', metavar='Y', help='the other parameter')
+    p.add_argument('y_range', metavar='START:STOP:STEP', help="Y's values")
 
 
 def _options(a, p) -> tuple:
@@ -104,4 +114,50 @@ def _text(a, curves: list, seconds: float, where: str) -> str:
     return '\n'.join(lines)
 
 
-COMMANDS = {'folds': cmd_folds}
+# ---------------------------------------------------------------------- regions
+
+def cmd_regions(a, p, damper):
+    loop_range(a.x, a.x_range, p)
+    loop_range(a.y, a.y_range, p)
+    if a.y == a.x:
+        raise UsageError(f'regions: X and Y are both {a.x}: two parameters, please')
+    xs, ys = range_values(a.x_range), range_values(a.y_range)
+    if len(xs) * len(ys) > 40_000 or len(xs) > 400:
+        raise UsageError(f'regions: {len(xs)} x {len(ys)} cells is too many (at most 400 '
+                         'values of X and 40,000 cells)')
+    check_output(a.plot)
+    r = regions.regions(p, damper, a.x, xs, a.y, ys)
+    if a.plot:
+        from shimmy_ros.views.figures import plot_regions
+        plot_regions(r, a.plot, context(damper, p, (a.x, a.y)))
+    if a.json:
+        return r.as_dict()
+    print(_regions_text(r, context(damper, p, (a.x, a.y))))
+    return None
+
+
+def _regions_text(r, where: str) -> str:
+    cells = [k for row in r.region for k in row]
+    share = {k: cells.count(k) / len(cells) for k in (regions.UNSTABLE, regions.BISTABLE,
+                                                      regions.SAFE)}
+    lines = [f'regions over {r.x_name} x {r.y_name} ({len(r.x)} x {len(r.y)} cells; {where}) '
+             f'in {r.seconds:.1f} s: '
+             + ', '.join(f'{k} {100 * v:.0f}%' for k, v in share.items()),
+             'unstable: the straight run is unstable (shimmy from any disturbance); bistable: '
+             'stable, with a big orbit beside it (shimmy after a kick above the threshold); '
+             'safe: no orbit (every kick dies away)',
+             f'Hopf curve: {len(r.hopf)} exact points; fold curves: {len(r.fold_curves)}'
+             + ''.join(f' (ends {c.end})' for c in r.fold_curves)]
+    for x, y, kick in r.thresholds:
+        lines.append(f'  at {r.x_name} = {x:g}, {r.y_name} = {y:g}: shimmy after a kick of '
+                     f'delta0 >= {kick:.4g} rad')
+    lines.append(f'  {r.y_name:>12} | ' + f'{r.x_name} from {r.x[0]:g} to {r.x[-1]:g} '
+                 '(. safe, b bistable, U unstable)')
+    mark = {regions.SAFE: '.', regions.BISTABLE: 'b', regions.UNSTABLE: 'U'}
+    every = max(1, len(r.y) // 20)
+    for j in range(len(r.y) - 1, -1, -every):
+        lines.append(f'  {r.y[j]:12.6g} | ' + ''.join(mark[k] for k in r.region[j]))
+    return '\n'.join(lines)
+
+
+COMMANDS = {'folds': cmd_folds, 'regions': cmd_regions}

@@ -34,10 +34,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 import math
-from typing import Callable, Optional, Sequence
+from typing import Callable, Optional
 
 import numpy as np
 from shimmy_ros.physics import control, parameters
+from shimmy_ros.physics.arrays import Values
 from shimmy_ros.physics.control import Damper
 from shimmy_ros.physics.model import ShimmyParams
 from shimmy_ros.physics.orbits import diagram, Fold, multiplier_crossings
@@ -226,7 +227,7 @@ def _start(loop: Loop, fold: Fold, x: float) -> tuple:
     return FoldSystem(loop, shoot), shoot.mesh(orbit.x0, orbit.period, [y, x])
 
 
-def follow(loop: Loop, fold: Fold, xs: Sequence[float],
+def follow(loop: Loop, fold: Fold, xs: Values,
            progress: Optional[Callable] = None) -> FoldCurve:
     """
     Follow the fold ``fold`` (found in Y at X = xs[0]) over the values ``xs`` of X.
@@ -282,22 +283,49 @@ def _why_ended(points: list, quadratic: float, x_prev: float, x: float) -> str:
     return f'past {x_prev:.6g}: no fold found towards {x:.6g} (Newton did not converge)'
 
 
-def fold_curves(p: ShimmyParams, damper: Damper, x_name: str, xs: Sequence[float], y_name: str,
+def fold_curves(p: ShimmyParams, damper: Damper, x_name: str, xs: Values, y_name: str,
                 y_range: Optional[tuple] = None, step: Optional[float] = None,
-                progress: Optional[Callable] = None) -> tuple:
+                progress: Optional[Callable] = None, start: int = 0) -> tuple:
     """
-    Every fold curve in the (X, Y) plane over ``xs``, from the folds in Y at X = xs[0].
+    Every fold curve in the (X, Y) plane over ``xs``, from the folds in Y at X = xs[start].
 
     ``y_range``: where to look for folds in Y (default: Y's search range in the table);
-    ``step``: the one-parameter continuation's step (default 1/200 of that range). Returns
-    (the one-parameter diagram at xs[0], [FoldCurve]).
+    ``step``: the one-parameter continuation's step (default 1/40 of that range). From an
+    inner ``start`` each curve is followed both ways. Returns (the one-parameter diagram at
+    xs[start], [FoldCurve]).
     """
     lo, hi = y_range or search_range(y_name)
-    p0, damper0 = with_value(p, damper, x_name, float(xs[0]))
-    start = diagram(Loop(p0, damper0, [y_name]), lo, hi, step or (hi - lo) / 200.0)
+    p0, damper0 = with_value(p, damper, x_name, float(xs[start]))
+    first = diagram(Loop(p0, damper0, [y_name]), lo, hi, step or (hi - lo) / 40.0)
     loop2 = Loop(p0, damper0, [y_name, x_name])
-    curves = [follow(loop2, f, xs, progress) for f in start.folds]
-    return start, curves
+    curves = []
+    for f in first.folds:
+        ahead = follow(loop2, f, xs[start:], progress)
+        if start == 0:
+            curves.append(ahead)
+            continue
+        back = follow(loop2, f, xs[start::-1], progress)
+        curves.append(FoldCurve(back.points[::-1] + ahead.points[1:],
+                                f'{back.end} (towards {float(xs[0]):g}); {ahead.end} '
+                                f'(towards {float(xs[-1]):g})'))
+    return first, curves
+
+
+def first_folds(p: ShimmyParams, damper: Damper, x_name: str, xs: Values,
+                y_name: str, y_range: tuple, tries: int = 5) -> tuple:
+    """
+    Fold curves from the first of a few X spread over ``xs`` where Y has a fold.
+
+    At the range's first X there may be none (the straight run unstable there, say): the
+    curves are then followed both ways from the first X that has one. Returns
+    (the diagram, [FoldCurve]) of the last X tried.
+    """
+    result: tuple = (None, [])
+    for start in np.unique(np.linspace(0, len(xs) - 1, tries).round().astype(int)):
+        result = fold_curves(p, damper, x_name, xs, y_name, y_range, start=int(start))
+        if result[1]:
+            return result
+    return result
 
 
 def search_range(name: str) -> tuple:
@@ -306,6 +334,7 @@ def search_range(name: str) -> tuple:
     return info.search if info.search else (info.min, info.max)
 
 
-def with_value(p: ShimmyParams, damper: Damper, name: str, value: float) -> tuple:
+def with_value(p: ShimmyParams, damper: Damper, name: str,
+               value: float) -> tuple[ShimmyParams, Damper]:
     """Return (p, damper) with ``name`` (a model or damper parameter) at ``value``."""
     return control.with_value(p, damper, name, value)

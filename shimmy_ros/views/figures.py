@@ -275,6 +275,34 @@ def plot_fold_curves(curves: list, x_name: str, y_name: str, path, subtitle: str
     save(fig, path)
 
 
+def plot_regions(r, path, subtitle: str) -> None:
+    """Draw the (X, Y) plane's regions, the Hopf curve, the fold curves and a few thresholds."""
+    plt = pyplot()
+    from matplotlib.colors import ListedColormap
+    kinds = ('safe', 'bistable', 'unstable')
+    codes = np.array([[kinds.index(k) for k in row] for row in r.region])
+    fig, ax = plt.subplots(figsize=(8, 5.5), constrained_layout=True)
+    ax.pcolormesh(r.x, r.y, codes, cmap=ListedColormap(['#c7e9c0', '#fdd49e', '#fcae91']),
+                  vmin=-0.5, vmax=2.5, shading='nearest')
+    if r.hopf:
+        hx, hy = zip(*sorted(r.hopf))
+        ax.plot(hx, hy, 'k-', lw=1.8, label='Hopf curve (straight run loses stability)')
+    for i, c in enumerate(r.fold_curves):
+        ax.plot([pt.x for pt in c.points], [pt.y for pt in c.points], '--', color='tab:purple',
+                lw=1.8, label='fold of cycles (a big orbit is born)' if i == 0 else None)
+    for x, y, kick in r.thresholds:
+        ax.plot(x, y, 'kx')
+        ax.annotate(f'kick {kick:.3g} rad', (x, y), textcoords='offset points', xytext=(4, 4),
+                    fontsize=8)
+    for k, colour in zip(kinds, ('#c7e9c0', '#fdd49e', '#fcae91')):
+        ax.plot([], [], 's', color=colour, ms=10, label=k)
+    ax.set_xlabel(_label(r.x_name))
+    ax.set_ylabel(_label(r.y_name))
+    ax.legend(fontsize=8, loc='best')
+    ax.set_title(f'Where the rig is safe for every kick\n{subtitle}', fontsize=10)
+    save(fig, path)
+
+
 def plot_bifurcation(d, path, subtitle: str) -> None:
     """
     Draw the bifurcation diagram: orbit amplitude against the parameter.

@@ -1,0 +1,140 @@
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The safe region of a damper: the (X, Y) plane in three kinds of region (no ROS).
+
+* ``unstable``: the straight run is unstable (shimmy from any disturbance), bounded by the
+  Hopf curve, exact from the linear model (:func:`shimmy_ros.physics.orbits.hopf_points`);
+* ``bistable``: the straight run is stable, but a big orbit lives beside it (shimmy after a
+  kick above the basin threshold), bounded by the fold-of-cycles curves
+  (:mod:`shimmy_ros.physics.folds`), on the side where the fold's branch has its orbits;
+* ``safe``: no orbit at all: every kick dies away.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+import time
+from typing import Optional
+
+import numpy as np
+from shimmy_ros.physics import basin, folds
+from shimmy_ros.physics.arrays import Values
+from shimmy_ros.physics.control import Damper
+from shimmy_ros.physics.model import ShimmyParams
+from shimmy_ros.physics.orbits import hopf_points, straight_run_growth
+from shimmy_ros.physics.shooting import Loop
+
+UNSTABLE, BISTABLE, SAFE = 'unstable', 'bistable', 'safe'
+#: bistable cells whose basin threshold is printed, and how it is found there: runs of
+#: THRESHOLD_S, kicks up to THRESHOLD_MAX_KICK [rad] in three rounds of 24 (to ~1e-5 rad)
+THRESHOLD_CELLS, THRESHOLD_S, THRESHOLD_MAX_KICK = 3, 10.0, 0.2
+
+
+@dataclass
+class Regions:
+    x_name: str
+    x: np.ndarray
+    y_name: str
+    y: np.ndarray
+    region: list                 #: [[kind of (x[i], y[j]) for i] for j]: rows along y
+    hopf: list                   #: [(x, y)] on the Hopf curve
+    fold_curves: list            #: [FoldCurve]
+    thresholds: list             #: [(x, y, smallest kick [rad] that ends in shimmy)]
+    seconds: float
+
+    def as_dict(self) -> dict:
+        return {'x': {'name': self.x_name, 'values': self.x.tolist()},
+                'y': {'name': self.y_name, 'values': self.y.tolist()},
+                'region': self.region,
+                'boundaries': {
+                    'hopf': [{self.x_name: x, self.y_name: y} for x, y in self.hopf],
+                    'folds': [c.as_dict(self.x_name, self.y_name) for c in self.fold_curves]},
+                'thresholds': [{self.x_name: x, self.y_name: y, 'delta0': k}
+                               for x, y, k in self.thresholds],
+                'seconds': self.seconds}
+
+
+def _orbit_side(start, fold) -> float:
+    """Return +1 where the fold's orbits lie above it in Y, -1 below (its branch's side)."""
+    near = [o for b in start.branches if any(f is fold for f in b.folds) for o in b.orbits]
+    if not near:
+        return -1.0
+    closest = sorted(near, key=lambda o: abs(o.amplitude_delta - fold.amplitude_delta))[:6]
+    return 1.0 if np.mean([o.value for o in closest]) > fold.value else -1.0
+
+
+def _fold_sides(start, curves: list) -> list:
+    return [_orbit_side(start, f) for f in start.folds][:len(curves)]
+
+
+def has_orbit(curves: list, sides: list, x: float, y: float) -> bool:
+    """Say if a fold curve's orbits live at (x, y): on the orbits' side of its fold at x."""
+    for c, side in zip(curves, sides):
+        xs = np.array([pt.x for pt in c.points])
+        if len(xs) == 0 or not xs.min() <= x <= xs.max():
+            continue
+        order = np.argsort(xs)
+        y_fold = float(np.interp(x, xs[order], np.array([pt.y for pt in c.points])[order]))
+        if side * (y - y_fold) > 0:
+            return True
+    return False
+
+
+def regions(p: ShimmyParams, damper: Damper, x_name: str, xs: Values, y_name: str,
+            ys: Values, duration: float = THRESHOLD_S) -> Regions:
+    """Map the (X, Y) plane: the straight run's stability, then the fold curves' side."""
+    t0 = time.perf_counter()
+    xs, ys = np.asarray(xs, dtype=float), np.asarray(ys, dtype=float)
+    growth = np.empty((len(ys), len(xs)))
+    hopf: list = []
+    for i, x in enumerate(xs):
+        loop = Loop(*folds.with_value(p, damper, x_name, float(x)), [y_name])
+        growth[:, i] = straight_run_growth(loop, ys)
+        hopf += [(float(x), h.value) for h in hopf_points(loop, float(ys[0]), float(ys[-1]))]
+    for y in ys:   # the Hopf curve crossed along X too (where Y does not act on it linearly)
+        loop = Loop(*folds.with_value(p, damper, y_name, float(y)), [x_name])
+        hopf += [(h.value, float(y)) for h in hopf_points(loop, float(xs[0]), float(xs[-1]))]
+    start, curves = folds.first_folds(p, damper, x_name, xs, y_name,
+                                      (float(ys[0]), float(ys[-1])))
+    sides = _fold_sides(start, curves) if start is not None else []
+    region = [[UNSTABLE if growth[j, i] >= 0 else
+               BISTABLE if has_orbit(curves, sides, x, y) else SAFE
+               for i, x in enumerate(xs)] for j, y in enumerate(ys)]
+    out = Regions(x_name, xs, y_name, ys, region, hopf, curves, [], 0.0)
+    out.thresholds = _thresholds(p, damper, out, duration)
+    out.seconds = time.perf_counter() - t0
+    return out
+
+
+def _thresholds(p: ShimmyParams, damper: Damper, r: Regions, duration: float,
+                count: int = THRESHOLD_CELLS) -> list:
+    """Return the basin threshold at a few bistable cells, spread over the region."""
+    cells = [(i, j) for j, row in enumerate(r.region) for i, kind in enumerate(row)
+             if kind == BISTABLE]
+    out = []
+    for i, j in cells[::max(1, len(cells) // count)][:count]:
+        pi, di = folds.with_value(p, damper, r.x_name, float(r.x[i]))
+        pi, di = folds.with_value(pi, di, r.y_name, float(r.y[j]))
+        th = basin.kick_threshold(pi, di, hi=THRESHOLD_MAX_KICK, duration=duration, rounds=3)
+        out.append((float(r.x[i]), float(r.y[j]),
+                    th.value if th.value is not None else float('nan')))
+    return out
+
+
+def kind_at(r: Regions, x: float, y: float) -> Optional[str]:
+    """Return the region of the cell nearest (x, y)."""
+    i = int(np.argmin(np.abs(r.x - x)))
+    j = int(np.argmin(np.abs(r.y - y)))
+    return r.region[j][i]
