@@ -69,7 +69,8 @@ def number(text: str):
 AXES = ('k', 'v', 'sigma', 'lambda')
 
 
-def _parser() -> argparse.ArgumentParser:
+def common_options() -> argparse.ArgumentParser:
+    """Return the options every analysis takes: the model's and the damper's, --json, --plot."""
     common = Parser(add_help=False)
     for name in parameters.NUMERIC:
         default = getattr(parameters.DEFAULTS, name)
@@ -85,7 +86,11 @@ def _parser() -> argparse.ArgumentParser:
                         choices=parameters.TYRE_MODELS)
     common.add_argument('--json', action='store_true', help='machine-readable output on stdout')
     common.add_argument('--plot', metavar='FILE.png', help='write a figure')
+    return common
 
+
+def _parser() -> argparse.ArgumentParser:
+    common = common_options()
     ap = Parser(prog='shimmy analyze', description=__doc__.split('\n')[0])
     sub = ap.add_subparsers(dest='cmd', required=True, parser_class=Parser)
     _linear_commands(sub, common)
@@ -132,12 +137,12 @@ def _axis_attr(name: str) -> str:
     return control.FIELD.get(name, name)
 
 
-def _loop(a) -> tuple:
+def model_and_damper(a) -> tuple:
     """(ShimmyParams, Damper) of the options, each value refused as the table refuses it."""
     for name in AXES:  # a range stands only for an axis of `chart`; the loop takes defaults
         value = getattr(a, _axis_attr(name))
         if isinstance(value, RangeArg):
-            if a.cmd != 'chart':
+            if getattr(a, 'cmd', None) != 'chart':
                 raise UsageError(f'--{name} takes a number here (START:STOP:STEP is for chart)')
             setattr(a, f'{name}_range', value)
             setattr(a, _axis_attr(name), value_of(parameters.DEFAULTS, control.DEFAULT, name))
@@ -353,7 +358,7 @@ def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     try:
         a = _parser().parse_args(argv)
-        p, d = _loop(a)
+        p, d = model_and_damper(a)
         check_output(a.plot)
         out = COMMANDS[a.cmd](a, p, d)
     except UsageError as exc:

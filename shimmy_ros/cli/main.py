@@ -41,13 +41,16 @@ COMMANDS = {
     'info': ('shimmy_ros.cli.report:info_main', 'like ros2 bag info: FILE'),
     'identify': ('shimmy_ros.cli.identify', 'model parameters with confidence from a recording: '
                  'FILE [--params k,sigma,C] [--json]'),
-    'analyze': ('shimmy_ros.cli.analyze', 'eig|sweep|critical|margin|chart|response|tune'),
+    'analyze': ('shimmy_ros.cli.analyze', 'eig|sweep|critical|margin|chart|response|tune|'
+                'orbits|basin|folds|regions'),
+    'design': ('shimmy_ros.cli.design', 'the damper safe for every kick over a speed range, '
+               'with tolerances, checked by simulation: --speeds 4:20:2 [--vary ...]'),
     'study': ('shimmy_ros.cli.study', 'many nonlinear runs: --grid/--vary/--set, one table '
               'and a summary [--workers N | --scheduler ADDR]'),
     'param': ('shimmy_ros.cli.param', 'list|get|set|describe parameters, as ros2 param'),
 }
 #: plain command-line tools (argv without the program name); the rest are ROS executables
-TOOLS = {'param', 'report', 'info', 'analyze', 'identify', 'study'}
+TOOLS = {'param', 'report', 'info', 'analyze', 'identify', 'study', 'design'}
 
 
 def usage() -> str:

@@ -275,6 +275,28 @@ def plot_fold_curves(curves: list, x_name: str, y_name: str, path, subtitle: str
     save(fig, path)
 
 
+def plot_design(d, path, subtitle: str) -> None:
+    """Draw the torque limit a damper needs against speed, for a few gains, and the design."""
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(8, 5), constrained_layout=True)
+    for gain, needed in sorted(d.curves.items()):
+        mark = ' : the design' if gain == d.lam else ''
+        ax.plot(d.speeds, needed, '-o', ms=3, lw=1.6,
+                label=f'lambda = {gain:.4g} (nominal rig){mark}')
+    if len(d.needed) > 1:
+        ax.plot(d.speeds, np.nanmax(d.needed, axis=0), 'k--', lw=1.2,
+                label=f'worst of {len(d.needed)} rigs at lambda = {d.lam:.4g}')
+    ax.axhline(d.torque_limit, color='tab:red', lw=1.2,
+               label=f'designed torque_limit {d.torque_limit:.4g} N m')
+    ax.plot(d.worst_speed, d.worst_fold, 'x', color='tab:red', ms=9)
+    ax.set_xlabel(_label('v'))
+    ax.set_ylabel('torque limit needed (the fold of cycles) [N m]')
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(f'The torque limit a damper needs, against speed\n{subtitle}', fontsize=10)
+    save(fig, path)
+
+
 def plot_regions(r, path, subtitle: str) -> None:
     """Draw the (X, Y) plane's regions, the Hopf curve, the fold curves and a few thresholds."""
     plt = pyplot()

@@ -1,0 +1,164 @@
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+``shimmy design``: the damper safe for every kick over a speed range, with tolerances.
+
+The gain above the critical gain at every speed and rig, the least torque limit above
+every fold of cycles (+ ``--margin``), the worst speed; then the answer's own check, a batch
+of simulations of the largest kicks at the worst speed on every sampled rig
+(:mod:`shimmy_ros.physics.design`). Exit 0 when the check passes, 1 when it does not.
+"""
+from __future__ import annotations
+
+import json
+import sys
+import time
+
+import numpy as np
+from shimmy_ros.cli.analyze import common_options, model_and_damper, Parser
+from shimmy_ros.cli.analyze_nonlinear import context
+from shimmy_ros.cli.options import check_output, check_values, progress_bar, UsageError
+from shimmy_ros.physics import design
+from shimmy_ros.physics.model import ShimmyParams
+from shimmy_ros.study.spec import parse_assignment, parse_distribution, StudyError
+from shimmy_ros.table import range_values
+
+#: the parameters --vary may vary: the rig's, not the damper being designed or the speed
+VARIED = ('k', 'sigma', 'C', 'm', 'Izz', 'e', 'f', 'tyre_peak_force', 'tyre_shape_factor',
+          'tyre_curvature')
+
+
+def _parser() -> Parser:
+    ap = Parser(prog='shimmy design', parents=[common_options()],
+                description=__doc__.split('\n')[1])
+    ap.add_argument('--speeds', default='4:20:2', metavar='START:STOP:STEP',
+                    help='the speed range v [m/s] (default 4:20:2)')
+    ap.add_argument('--vary', nargs='+', default=[], metavar='NAME=DIST',
+                    help='tolerances, as shimmy study takes them: k=normal:60000:5%% '
+                         'C=uniform:38000:42000 ...')
+    ap.add_argument('--samples', type=int, default=8,
+                    help='rigs drawn from the tolerances, beside the nominal one (default 8)')
+    ap.add_argument('--seed', type=int, default=0, help='of the draws (default 0)')
+    ap.add_argument('--kick', type=float, default=0.05,
+                    help='the largest kick the rig meets: delta0 [rad] (default 0.05)')
+    ap.add_argument('--margin', type=float, default=design.MARGIN,
+                    help='the torque limit above the worst fold (default 0.02: 2%%)')
+    ap.add_argument('--check-torque-limit', type=float, metavar='T',
+                    help='check this torque limit [N m] instead of the designed one')
+    return ap
+
+
+def _rigs(a, p: ShimmyParams) -> list:
+    """Return the nominal rig and ``--samples`` drawn from ``--vary`` (checked by the table)."""
+    dists = []
+    for text in a.vary:
+        name, dist = parse_assignment(text, '--vary')
+        if name not in VARIED:
+            raise UsageError(f'--vary {name}: not a tolerance of the rig (one of '
+                             f'{", ".join(VARIED)})')
+        if name in (n for n, _ in dists):
+            raise UsageError(f'--vary {name}: given twice')
+        dists.append((name, parse_distribution(dist, name)))
+    if not dists:
+        return [p]
+    if not 1 <= a.samples <= 200:
+        raise UsageError(f'--samples must be in [1, 200], got {a.samples}')
+    rng = np.random.default_rng(a.seed)
+    draws = {name: d.of_uniform(rng.random(a.samples)) for name, d in dists}
+    for name, values in draws.items():
+        check_values(name, values)
+    return [p] + [p.with_(**{n: float(v[i]) for n, v in draws.items()})
+                  for i in range(a.samples)]
+
+
+def _options(a) -> tuple:
+    p, damper = model_and_damper(a)
+    speeds = range_values(a.speeds)
+    check_values('v', speeds)
+    if len(speeds) > 200:
+        raise UsageError(f'--speeds {a.speeds}: {len(speeds)} speeds; at most 200')
+    if not 0 < a.kick <= 0.5:
+        raise UsageError(f'--kick must be in (0, 0.5] rad, got {a.kick:g}')
+    if not 0 <= a.margin <= 1:
+        raise UsageError(f'--margin must be in [0, 1], got {a.margin:g}')
+    if p.tyre_model != 'magic_formula':
+        raise UsageError(f'the {p.tyre_model} tyre has no limit cycle to size a damper '
+                         'against: --tyre-model magic_formula')
+    check_output(a.plot)
+    return p, damper, speeds, _rigs(a, p)
+
+
+def _text(d: design.Design, check: design.Check, where: str, seconds: float, rigs: int,
+          checked: float) -> str:
+    lines = [f'design ({where}; {rigs} rig(s), speeds {d.speeds[0]:g} to {d.speeds[-1]:g} m/s; '
+             f'{seconds:.1f} s):',
+             f'  lambda       = {d.lam:.6g} N m s/rad (any gain above {d.lam_min:.6g} keeps the '
+             'straight run stable at every speed and rig)',
+             f'  torque_limit = {d.torque_limit:.6g} N m (the worst fold {d.worst_fold:.6g} N m, '
+             f'+{100 * d.margin:.1f}%)',
+             f'  worst speed  = {d.worst_speed:g} m/s',
+             '  needed torque limit [N m] by speed (the fold; worst over the rigs):',
+             '    ' + ' '.join(f'{v:>8g}' for v in d.speeds),
+             '    ' + ' '.join(f'{x:8.4g}' for x in np.nanmax(d.needed, axis=0))]
+    verdict = 'PASSED: every run decays' if check.passed else \
+        f'FAILED: {check.shimmy} of {check.runs} runs end in shimmy'
+    lines.append(f'self-check of torque_limit {checked:.6g} N m: {check.runs} runs of '
+                 f'{check.seconds:g} s at v = {check.speed:g} m/s (kicks delta0 '
+                 f'{check.kicks[0]:g} and {check.kicks[1]:g} rad, delta_dot0 '
+                 f'{check.kicks[2]:.3g} rad/s) on {check.rigs} rig(s): {verdict}')
+    return '\n'.join(lines)
+
+
+def run(a) -> int:
+    p, damper, speeds, rigs = _options(a)
+    t0 = time.perf_counter()
+    with progress_bar('design: folds over speed', 'rigs', total=len(rigs)) as bar:
+        lam = damper.lam if damper.lam > 0 else None
+        d = design.design(rigs, speeds, lam, a.margin,
+                          gains=() if lam else (1.5 * design.critical_gain(rigs, speeds),),
+                          progress=lambda rig: bar.update_to(len(rigs)))
+    checked = a.check_torque_limit if a.check_torque_limit is not None else d.torque_limit
+    check = design.self_check(rigs, d.lam, checked, d.worst_speed, a.kick)
+    d.check = check
+    seconds = time.perf_counter() - t0
+    if a.plot:
+        from shimmy_ros.views.figures import plot_design
+        plot_design(d, a.plot, context(damper, p, ('lambda', 'torque_limit', 'v')))
+    if a.json:
+        print(json.dumps({**d.as_dict(), 'checked_torque_limit': checked,
+                          'seconds': seconds}, indent=1))
+    else:
+        print(_text(d, check, context(damper, p, ('lambda', 'torque_limit', 'v')), seconds,
+                    len(rigs), checked))
+        if a.plot:
+            print(f'figure written to {a.plot}')
+    return 0 if check.passed else 1
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    a = _parser().parse_args(argv)
+    try:
+        return run(a)
+    except (UsageError, StudyError) as exc:
+        print(f'shimmy design: error: {exc}', file=sys.stderr)
+        return 2
+    except ValueError as exc:
+        print(f'shimmy design: {exc}', file=sys.stderr)
+        return 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,168 @@
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Sizing the damper: the gain and the least torque limit safe for every kick (no ROS).
+
+Safe for every kick means no big orbit anywhere: the straight run stable (the gain above
+the critical gain, :func:`shimmy_ros.physics.stability.margin`) and the torque limit above
+the fold of cycles (:mod:`shimmy_ros.physics.folds`), at every speed of the range and for
+every rig the tolerances allow (a set of sampled rigs, the nominal one first). The torque
+limit is the worst fold times (1 + margin); :func:`self_check` then simulates the largest
+kicks at the worst speed on every sampled rig with the plant's integrator (not the
+shooting's), and a design passes only where every run decays.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import math
+from typing import Callable, Optional, Sequence
+
+import numpy as np
+from shimmy_ros.physics import batch, folds
+from shimmy_ros.physics.arrays import Values
+from shimmy_ros.physics.control import Damper
+from shimmy_ros.physics.model import ShimmyParams
+from shimmy_ros.physics.stability import margin
+
+#: the torque limit above the worst fold, by default (2%: a torque limit 5% lower fails)
+MARGIN = 0.02
+#: the gain chosen without --lambda: this many times the largest critical gain
+GAIN_FACTOR = 3.0
+#: the self-check's runs [s] (2% past a fold a run takes tens of seconds to decay)
+CHECK_S = 60.0
+
+
+@dataclass
+class Check:
+    """The self-check: runs of the plant's integrator, and how many ended in shimmy."""
+
+    runs: int
+    shimmy: int
+    speed: float
+    kicks: tuple
+    rigs: int
+    seconds: float = CHECK_S
+
+    @property
+    def passed(self) -> bool:
+        return self.runs > 0 and self.shimmy == 0
+
+    def as_dict(self) -> dict:
+        return {'runs': self.runs, 'shimmy': self.shimmy, 'passed': self.passed,
+                'speed': self.speed, 'kicks': list(self.kicks), 'rigs': self.rigs,
+                'duration': self.seconds}
+
+
+@dataclass
+class Design:
+    lam: float                    #: the damper's gain [N m s/rad]
+    lam_min: float                #: the largest critical gain over speeds and rigs
+    torque_limit: float           #: [N m]
+    worst_fold: float             #: the largest fold over speeds and rigs [N m]
+    worst_speed: float            #: [m/s]
+    speeds: np.ndarray
+    needed: np.ndarray            #: the fold (needed torque limit) [rig, speed]; nan: none
+    check: Optional[Check] = None
+    curves: dict = field(default_factory=dict)   #: {gain: needed torque over speed}, nominal
+
+    @property
+    def margin(self) -> float:
+        """Return how far above the worst fold the torque limit is (0.02: 2%)."""
+        return self.torque_limit / self.worst_fold - 1.0
+
+    def as_dict(self) -> dict:
+        return {'lambda': self.lam, 'lambda_range': [self.lam_min, None],
+                'torque_limit': self.torque_limit, 'worst_speed': self.worst_speed,
+                'margin': self.margin, 'worst_fold': self.worst_fold,
+                'speeds': self.speeds.tolist(),
+                'needed_torque_limit': [[None if math.isnan(v) else float(v) for v in row]
+                                        for row in self.needed],
+                'check': self.check.as_dict() if self.check else None,
+                'gains': {f'{g:g}': [None if math.isnan(v) else float(v) for v in row]
+                          for g, row in self.curves.items()}}
+
+
+def critical_gain(rigs: Sequence[ShimmyParams], speeds: Values) -> float:
+    """Return the largest critical gain over every rig at every speed [N m s/rad]."""
+    return max(margin(r.with_(v=float(v))).lambda_critical for r in rigs for v in speeds)
+
+
+def needed_torque(rig: ShimmyParams, lam: float, speeds: Values,
+                  y_range: tuple = (0.5, 400.0), progress: Optional[Callable] = None
+                  ) -> np.ndarray:
+    """Return the fold in torque_limit at each speed (nan where none was found) [N m]."""
+    _, curves = folds.first_folds(rig, Damper(lam), 'v', np.asarray(speeds, float),
+                                  'torque_limit', y_range)
+    out = np.full(len(speeds), np.nan)
+    for c in curves:
+        for pt in c.points:
+            i = int(np.argmin(np.abs(np.asarray(speeds) - pt.x)))
+            out[i] = pt.y if math.isnan(out[i]) else max(out[i], pt.y)
+    if progress:
+        progress(rig)
+    return out
+
+
+def design(rigs: Sequence[ShimmyParams], speeds: Values, lam: Optional[float] = None,
+           margin_: float = MARGIN, gains: Sequence[float] = (),
+           progress: Optional[Callable] = None) -> Design:
+    """
+    Size the damper for every rig in ``rigs`` (the nominal first) at every speed.
+
+    ``lam``: the gain (default GAIN_FACTOR times the largest critical gain); ``gains``: more
+    gains whose needed torque over speed is drawn (nominal rig). Raises ValueError where no
+    fold is found at any speed (the damper needs no torque limit: nothing to size).
+    """
+    speeds = np.asarray(speeds, dtype=float)
+    lam_min = critical_gain(rigs, speeds)
+    lam = GAIN_FACTOR * lam_min if lam is None else float(lam)
+    if lam <= lam_min:
+        raise ValueError(f'lambda {lam:g} is not above the critical gain {lam_min:.6g} N m s/rad '
+                         'at every speed and rig: the straight run would shimmy by itself')
+    needed = np.array([needed_torque(r, lam, speeds, progress=progress) for r in rigs])
+    if np.all(np.isnan(needed)):
+        raise ValueError('no fold of cycles in torque_limit at any speed: no big orbit to '
+                         'size the damper against')
+    worst = np.unravel_index(int(np.nanargmax(needed)), needed.shape)
+    worst_fold = float(needed[worst])
+    d = Design(lam=lam, lam_min=lam_min, torque_limit=worst_fold * (1.0 + margin_),
+               worst_fold=worst_fold, worst_speed=float(speeds[worst[1]]), speeds=speeds,
+               needed=needed)
+    d.curves = {float(g): needed_torque(rigs[0], g, speeds) for g in gains if g > lam_min}
+    d.curves[lam] = needed[0]
+    return d
+
+
+def self_check(rigs: Sequence[ShimmyParams], lam: float, torque_limit: float, speed: float,
+               kick: float, duration: float = CHECK_S) -> Check:
+    """
+    Simulate the largest kicks at ``speed`` on every rig, to see that every run decays.
+
+    Kicks: ``kick`` and half of it in the fork angle, from rest, and a rate kick of the
+    same size in the fork's angular velocity (kick times the shimmy frequency, 17 rad/s).
+    """
+    kicks = (kick, 0.5 * kick)
+    rate = 17.0 * kick
+    starts = [(d0, 0.0) for d0 in kicks] + [(0.0, rate)]
+    cases = [(r, d0, dd0) for r in rigs for d0, dd0 in starts]
+    values = {name: np.array([float(getattr(r, name)) for r, _, _ in cases])
+              for name in ('k', 'sigma', 'C', 'm', 'Izz', 'e', 'f', 'tyre_peak_force',
+                           'tyre_shape_factor', 'tyre_curvature')}
+    p = rigs[0].with_(v=speed, **values)
+    x0 = batch.initial_states(p, len(cases), np.array([c[1] for c in cases]),
+                              np.array([c[2] for c in cases]))
+    res = batch.run(p, Damper(lam, torque_limit), x0, duration)
+    return Check(runs=len(cases), shimmy=int(np.sum(res.shimmy)), speed=speed,
+                 kicks=(kick, 0.5 * kick, rate), rigs=len(rigs), seconds=duration)

@@ -1,0 +1,94 @@
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+"""
+``shimmy design``: a damper sized for a speed range and tolerances, and its own check.
+
+The design survives its check (every largest kick at the worst speed, on every sampled rig,
+decays in a run of the plant's integrator) and fails it with the torque limit 5% lower.
+"""
+import json
+import subprocess
+import sys
+
+import pytest
+from shimmy_ros.physics.model import ShimmyParams
+from shimmy_ros.physics.stability import margin
+
+SHIMMY = [sys.executable, '-m', 'shimmy_ros.cli.main', 'design']
+ARGS = ['--tyre-model', 'magic_formula', '--speeds', '8:16:4', '--vary',
+        'k=normal:60000:3%', 'C=normal:40000:3%', '--samples', '2', '--seed', '3']
+
+
+def design(*extra):
+    return subprocess.run(SHIMMY + ARGS + [str(a) for a in extra], capture_output=True,
+                          text=True, timeout=600)
+
+
+@pytest.fixture(scope='module')
+def designed(tmp_path_factory):
+    png = tmp_path_factory.mktemp('design') / 'design.png'
+    r = design('--json', '--plot', png)
+    assert r.returncode == 0, r.stderr
+    return json.loads(r.stdout), png
+
+
+def test_the_design_passes_its_own_check_and_says_what_it_is(designed):
+    d, png = designed
+    assert d['check']['passed'] and d['check']['runs'] == 9 and d['check']['shimmy'] == 0
+    assert d['margin'] == pytest.approx(0.02)
+    assert d['torque_limit'] == pytest.approx(1.02 * d['worst_fold'])
+    assert d['worst_speed'] in (8.0, 12.0, 16.0) and d['worst_speed'] == d['check']['speed']
+    worst = max(v for row in d['needed_torque_limit'] for v in row if v is not None)
+    assert worst == pytest.approx(d['worst_fold'])
+    # the gain: above the critical gain of the nominal rig at every speed
+    nominal = ShimmyParams(tyre_model='magic_formula')
+    assert d['lambda_range'][0] >= max(margin(nominal.with_(v=v)).lambda_critical
+                                       for v in (8.0, 12.0, 16.0))
+    assert d['lambda'] > d['lambda_range'][0]
+    assert png.stat().st_size > 10_000
+
+
+def test_five_percent_less_torque_fails_the_check(designed):
+    d, _ = designed
+    r = design('--lambda', d['lambda'], '--check-torque-limit', 0.95 * d['torque_limit'])
+    assert r.returncode == 1, r.stdout + r.stderr
+    assert 'FAILED' in r.stdout and 'end in shimmy' in r.stdout
+
+
+def test_a_fixed_gain_sizes_the_torque_limit_alone(designed):
+    d, _ = designed
+    r = design('--lambda', 400, '--json')
+    assert r.returncode == 0, r.stderr
+    fixed = json.loads(r.stdout)
+    assert fixed['lambda'] == 400.0 and fixed['check']['passed']
+    assert fixed['torque_limit'] != pytest.approx(d['torque_limit'], rel=1e-6)
+
+
+@pytest.mark.parametrize('extra,says', [
+    (('--vary', 'lambda=normal:300:5%'), '--vary lambda: not a tolerance of the rig'),
+    (('--vary', 'k=normal:60000:5%', 'k=normal:60000:5%'), '--vary k: given twice'),
+    (('--kick', '0'), '--kick must be in (0, 0.5] rad'),
+    (('--lambda', '50'), 'is not above the critical gain'),
+    (('--plot', '/nonexistent/d.png'), 'no folder /nonexistent'),
+])
+def test_bad_input_is_one_line(extra, says):
+    r = design(*extra)
+    assert r.returncode in (1, 2) and says in r.stderr, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and r.stdout == ''
+
+
+def test_the_relaxed_tyre_has_nothing_to_size():
+    r = subprocess.run(SHIMMY + ['--speeds', '8:16:4'], capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode == 2 and 'has no limit cycle to size a damper against' in r.stderr
