@@ -14,16 +14,20 @@
 
 
 """
-Benchmark: a branch of periodic orbits, and a basin map as one batch.
+Benchmark: a branch of periodic orbits, a fold curve, and a basin map as one batch.
 
-    .venv/bin/python bench/bench_nonlinear.py [--orbits 50] [--grid 100] [--duration 10]
+    .venv/bin/python bench/bench_nonlinear.py [--orbits 50] [--folds 20] [--grid 100]
 
 1. ``shimmy analyze orbits``' continuation: ``--orbits`` orbits of the branch born at the
    Hopf point in lambda (Magic Formula tyre, torque_limit 10 N m: the saturated damper),
    each a converged Newton solve with its Floquet multipliers (target, issue 27: at
    most 30 ms an orbit). Baseline in the same run: one long solve_ivp (DOP853, rtol 1e-10) that
    settles on one orbit, which is how one orbit is found by hand.
-2. ``shimmy analyze basin``'s map: ``--grid`` x ``--grid`` runs of ``--duration`` s over
+2. ``shimmy analyze folds``: ``--folds`` folds of cycles in torque_limit along lambda
+   (target, issue 27: 20 folds in under 30 s), beside the one-parameter branch of the same
+   system that the curve starts from (``orbits torque_limit`` at the first lambda, timed
+   in the same run: the baseline a fold costs against).
+3. ``shimmy analyze basin``'s map: ``--grid`` x ``--grid`` runs of ``--duration`` s over
    (lambda, delta0), one numpy batch (target: 100 x 100 of 10 s in under 60 s). Baseline:
    single simulations of a few of its points with the plant's own Simulator, one by one.
 """
@@ -33,7 +37,7 @@ import time
 
 import numpy as np
 from scipy.integrate import solve_ivp
-from shimmy_ros.physics import basin, orbits
+from shimmy_ros.physics import basin, folds, orbits
 from shimmy_ros.physics.control import Damper, damping_torque
 from shimmy_ros.physics.model import DELTA_DOT, dynamic_derivatives, ShimmyParams, simulate
 
@@ -50,6 +54,19 @@ def branch(count: int) -> tuple:
     cont.max_orbits = count - len(orbits.HOPF_AMPLITUDES)
     found = cont.hopf_branch(hopf, []).orbits
     return time.perf_counter() - t0, found
+
+
+def fold_curve(count: int) -> tuple:
+    """(seconds of the curve, seconds of its starting branch, folds) over ``count`` gains."""
+    lams = np.linspace(150.0, 1000.0, count)
+    loop = orbits.Loop(MF, Damper(float(lams[0]), LIMIT), ('torque_limit',))
+    t0 = time.perf_counter()
+    start = orbits.diagram(loop, 1.0, 1000.0, (1000.0 - 1.0) / 40.0)
+    t_branch = time.perf_counter() - t0
+    loop2 = orbits.Loop(MF, Damper(float(lams[0]), LIMIT), ('torque_limit', 'lambda'))
+    t0 = time.perf_counter()
+    curve = folds.follow(loop2, start.folds[0], lams)
+    return time.perf_counter() - t0, t_branch, start, curve
 
 
 def one_orbit_by_hand() -> float:
@@ -80,6 +97,7 @@ def basin_map(n: int, duration: float) -> tuple:
 if __name__ == '__main__':
     ap = argparse.ArgumentParser()
     ap.add_argument('--orbits', type=int, default=50)
+    ap.add_argument('--folds', type=int, default=20)
     ap.add_argument('--grid', type=int, default=100)
     ap.add_argument('--duration', type=float, default=10.0)
     a = ap.parse_args()
@@ -93,6 +111,14 @@ if __name__ == '__main__':
           f'{sum(o.stable for o in found)} stable')
     print(f'  baseline: one orbit by hand, a 60 s solve_ivp (DOP853, rtol 1e-10): '
           f'{by_hand:.2f} s  (ratio per orbit {took / len(found) / by_hand:.2f})')
+    took, t_branch, start, curve = fold_curve(a.folds)
+    n_orbits = sum(len(b.orbits) for b in start.branches)
+    print(f'fold curve of {len(curve.points)} folds in torque_limit along lambda 150..1000: '
+          f'{took:.2f} s, {took / len(curve.points):.2f} s a fold  [target: 20 in < 30 s]; '
+          f'ends {curve.end}')
+    print(f'  baseline: the branch in torque_limit it starts from, {n_orbits} orbits: '
+          f'{t_branch:.2f} s ({1e3 * t_branch / max(n_orbits, 1):.1f} ms an orbit; a fold '
+          f'costs {took / len(curve.points) / (t_branch / max(n_orbits, 1)):.0f} orbits)')
     m, single = basin_map(a.grid, a.duration)
     runs = m.shimmy.size
     print(f'basin map {a.grid} x {a.grid} runs of {a.duration:g} s as one batch: '
