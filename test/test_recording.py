@@ -175,8 +175,11 @@ def test_replay_cli_options_map_to_parameters():
     args = cli_to_ros_args(['r.mcap', '--rate', '4', '--loop', '--start-offset', '1.5',
                             '--topics', '/fork_*'])
     assert args == ['--ros-args', '-p', 'file:=r.mcap', '-p', 'rate:=4.0', '-p', 'loop:=true',
-                    '-p', 'start_offset:=1.5', '-p', 'topics:=["/fork_*"]', '-p', 'delay:=1.0',
-                    '-p', 'max_gap:=10.0', '-p', 'wait_for_subscribers:=false']
+                    '-p', 'start_offset:=1.5', '-p', 'topics:=["/fork_*"]']
+    # only the options given: the replay node's own defaults (the table's) hold for the rest
+    assert cli_to_ros_args(['r.mcap']) == ['--ros-args', '-p', 'file:=r.mcap']
+    assert cli_to_ros_args(['r.mcap', '--wait-for-subscribers', '--delay', '0.5'])[3:] == \
+        ['-p', 'delay:=0.5', '-p', 'wait_for_subscribers:=true']
 
 
 # ------------------------------------------------------------------------------ killed recorder
