@@ -103,8 +103,11 @@ def test_local_processes_and_a_dask_local_cluster_give_the_same_table(tmp_path):
 
 
 def test_an_interrupted_study_resumed_gives_the_uninterrupted_table(tmp_path):
+    # runs of 4 s: the 17 batches after the third take seconds, so the signal lands
+    # mid-study even when this process is starved on a busy machine (with 2 s runs it once
+    # came after the last batch)
     args = ['--vary', 'k=normal:60000:5%', 'C=uniform:36000:44000', '--samples', '4000',
-            '--seed', '7', '--duration', '2', '--batch-size', '200', '--no-progress']
+            '--seed', '7', '--duration', '4', '--batch-size', '200', '--no-progress']
     out = tmp_path / 'cut.csv'
     proc = subprocess.Popen(SHIMMY + ['study', *args, '--out', str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
