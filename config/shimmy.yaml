@@ -8,16 +8,17 @@
   ros__parameters:
     k: 60000.0  # Lateral king-pin spring stiffness [N/m]
     v: 10.0  # Forward speed, held constant by F_x (eq. 28) [m/s]
-    sigma: 0.2  # Tyre relaxation length (eq. 26) [m]
+    sigma: 0.2  # Tyre relaxation length (eq. 26; the string tyre: of the string outside the contact patch) [m]
     m: 200.0  # Fork mass [kg]
     Izz: 150.0  # Fork yaw inertia about its centre of mass [kg m^2]
     e: 1.0  # King pin to tyre contact point [m]
     f: 0.6  # King pin to fork centre of mass [m]
     C: 40000.0  # Tyre cornering stiffness [N/rad]
-    tyre_model: 'relaxed'  # Tyre model: relaxed (eq. 26), nonholonomic (no side slip, section 3) or magic_formula (eq. 26 towards Pacejka's Magic Formula: the side force saturates)
+    tyre_model: 'relaxed'  # Tyre model: relaxed (eq. 26), nonholonomic (no side slip, section 3), magic_formula (eq. 26 towards Pacejka's Magic Formula: the side force saturates) or stretched_string (a contact patch that remembers the road)
     tyre_peak_force: 2000.0  # Magic Formula: peak side force D, the friction limit (friction coefficient 1 at the 2 kN load) [N]
     tyre_shape_factor: 1.3  # Magic Formula: shape factor Cm (1 < Cm < 2: the force falls past its peak)
     tyre_curvature: 0.0  # Magic Formula: curvature factor E (E < 1; below 0 the force peaks sooner)
+    tyre_contact_half_length: 0.1  # Stretched string: half length a of the contact patch (its memory of the road lasts 2 a / v) [m]
     delta0: 0.01  # Initial fork angle (start and ~/reset) [rad]
     y0: 0.0  # Initial king-pin displacement (start and ~/reset) [m]
     rate_hz: 1000.0  # Physics step rate (fixed step 1/rate_hz) [Hz]

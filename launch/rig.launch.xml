@@ -8,16 +8,17 @@
   <arg name="record" default="true" description="Start the recorder beside plant and controller"/>
   <arg name="k" default="60000.0" description="plant: Lateral king-pin spring stiffness [N/m]; &gt; 0, in [1, 1e+07]"/>
   <arg name="v" default="10.0" description="plant: Forward speed, held constant by F_x (eq. 28) [m/s]; &gt; 0, in [0.1, 100]"/>
-  <arg name="sigma" default="0.2" description="plant: Tyre relaxation length (eq. 26) [m]; &gt; 0, in [0.001, 10]"/>
+  <arg name="sigma" default="0.2" description="plant: Tyre relaxation length (eq. 26; the string tyre: of the string outside the contact patch) [m]; &gt; 0, in [0.001, 10]"/>
   <arg name="m" default="200.0" description="plant: Fork mass [kg]; &gt; 0, in [1, 10000]"/>
   <arg name="Izz" default="150.0" description="plant: Fork yaw inertia about its centre of mass [kg m^2]; &gt; 0, in [0.1, 10000]"/>
   <arg name="e" default="1.0" description="plant: King pin to tyre contact point [m]; &gt; 0, in [0.01, 10]"/>
   <arg name="f" default="0.6" description="plant: King pin to fork centre of mass [m]; in [0, 10]"/>
   <arg name="C" default="40000.0" description="plant: Tyre cornering stiffness [N/rad]; &gt; 0, in [1, 1e+08]"/>
-  <arg name="tyre_model" default="relaxed" description="plant: Tyre model: relaxed (eq. 26), nonholonomic (no side slip, section 3) or magic_formula (eq. 26 towards Pacejka's Magic Formula: the side force saturates); one of: relaxed, nonholonomic, magic_formula"/>
+  <arg name="tyre_model" default="relaxed" description="plant: Tyre model: relaxed (eq. 26), nonholonomic (no side slip, section 3), magic_formula (eq. 26 towards Pacejka's Magic Formula: the side force saturates) or stretched_string (a contact patch that remembers the road); one of: relaxed, nonholonomic, magic_formula, stretched_string"/>
   <arg name="tyre_peak_force" default="2000.0" description="plant: Magic Formula: peak side force D, the friction limit (friction coefficient 1 at the 2 kN load) [N]; &gt; 0, in [1, 1e+07]"/>
   <arg name="tyre_shape_factor" default="1.3" description="plant: Magic Formula: shape factor Cm (1 &lt; Cm &lt; 2: the force falls past its peak); &gt; 0, in [0.05, 2]"/>
   <arg name="tyre_curvature" default="0.0" description="plant: Magic Formula: curvature factor E (E &lt; 1; below 0 the force peaks sooner); in [-10, 0.999]"/>
+  <arg name="tyre_contact_half_length" default="0.1" description="plant: Stretched string: half length a of the contact patch (its memory of the road lasts 2 a / v) [m]; &gt; 0, in [0, 1]"/>
   <arg name="delta0" default="0.01" description="plant: Initial fork angle (start and ~/reset) [rad]; in [-0.5, 0.5]"/>
   <arg name="y0" default="0.0" description="plant: Initial king-pin displacement (start and ~/reset) [m]; in [-0.5, 0.5]"/>
   <arg name="rate_hz" default="1000.0" description="plant: Physics step rate (fixed step 1/rate_hz) [Hz]; &gt; 0, in [10, 10000], read-only (set at start-up)"/>
@@ -45,6 +46,7 @@
     <param name="tyre_peak_force" value="$(var tyre_peak_force)"/>
     <param name="tyre_shape_factor" value="$(var tyre_shape_factor)"/>
     <param name="tyre_curvature" value="$(var tyre_curvature)"/>
+    <param name="tyre_contact_half_length" value="$(var tyre_contact_half_length)"/>
     <param name="delta0" value="$(var delta0)"/>
     <param name="y0" value="$(var y0)"/>
     <param name="rate_hz" value="$(var rate_hz)"/>

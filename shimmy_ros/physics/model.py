@@ -33,6 +33,10 @@ State vector (always this full order, SI units)::
 * ``relaxed`` tyre (eq. 26): ``Y`` is a state with first-order lag, relaxation length sigma.
 * ``magic_formula`` tyre: the same lag, towards Pacejka's Magic Formula of the slip (the force
   saturates at the friction limit; :mod:`shimmy_ros.physics.tyre`).
+* ``stretched_string`` tyre: a contact patch of length 2a whose points stay where they were
+  laid on the road (:mod:`shimmy_ros.physics.string_tyre`); the dynamic state is
+  (y, y_dot, delta, delta_dot, eta1, x): the leading edge's deflection and the king pin's
+  travel, and the patch's road points are memory beside it (the equations carry a delay).
 * ``nonholonomic`` tyre (section 3): no side slip, v_lat = 0 (eq. 29). Eq. (30) taken
   literally would make Y decay and never enforce the constraint; here Y is the constraint
   force (a Lagrange multiplier), so the dynamic state is (y, delta, delta_dot) and
@@ -53,20 +57,28 @@ from shimmy_ros.physics.arrays import ArrayModule, Real, Vector
 # the model's parameters (their one table) are ShimmyParams' fields, in physics.parameters
 from shimmy_ros.physics.control import Damper
 from shimmy_ros.physics.control import DEFAULT as DEFAULT_DAMPER
-from shimmy_ros.physics.parameters import NUMERIC, RELAXED_TYRES, ShimmyParams, STEP, TYRE_MODELS
+from shimmy_ros.physics.parameters import (NUMERIC, RELAXED_TYRES, ShimmyParams, STEP,
+                                           STRING_TYRES, TYRE_MODELS)
+from shimmy_ros.physics.string_tyre import leading_edge_rate, Patch
 from shimmy_ros.physics.tyre import side_force_rate
 
 #: indices into the full state vector
 Y_POS, Y_DOT, DELTA, DELTA_DOT, Y_FORCE = range(5)
 STATE_NAMES = ('y', 'y_dot', 'delta', 'delta_dot', 'Y')
+#: the string tyre's dynamic states beyond the full state: the leading edge's deflection
+#: eta1 [m] and the king pin's travel x [m] (indices past the full state's five)
+ETA1, TRAVEL = 5, 6
+DYNAMIC_NAMES = STATE_NAMES + ('eta1', 'x')
 #: the dynamic (integrated) components of each tyre model, as indices into the full state
 DYNAMIC_STATES = {
     'relaxed': (Y_POS, Y_DOT, DELTA, DELTA_DOT, Y_FORCE),
     'magic_formula': (Y_POS, Y_DOT, DELTA, DELTA_DOT, Y_FORCE),
     'nonholonomic': (Y_POS, DELTA, DELTA_DOT),
+    'stretched_string': (Y_POS, Y_DOT, DELTA, DELTA_DOT, ETA1, TRAVEL),
 }
 #: typical magnitudes of the state components, for finite-difference step sizes
-STATE_SCALE = {Y_POS: 1e-2, Y_DOT: 1e-1, DELTA: 1e-2, DELTA_DOT: 1e-1, Y_FORCE: 1e2}
+STATE_SCALE = {Y_POS: 1e-2, Y_DOT: 1e-1, DELTA: 1e-2, DELTA_DOT: 1e-1, Y_FORCE: 1e2,
+               ETA1: 1e-3, TRAVEL: 1.0}
 
 
 def _xp(*values):
@@ -113,13 +125,54 @@ def relaxed_derivatives(x: Vector, T: Real, p: ShimmyParams,
     """
     y, y_dot, delta, delta_dot, Y = x
     xp = xp or _xp(y, y_dot, delta, delta_dot, Y, T, *(getattr(p, n) for n in NUMERIC))
+    y_ddot, delta_ddot, v_lat, v_long = fork_motion(y, y_dot, delta, delta_dot, Y, T, p, xp)
+    Y_dot = side_force_rate(v_lat, v_long, Y, p, xp)
+    return (y_dot, y_ddot, delta_dot, delta_ddot, Y_dot)
+
+
+def fork_motion(y: Real, y_dot: Real, delta: Real, delta_dot: Real, Y: Real, T: Real,
+                p: ShimmyParams, xp: ArrayModule) -> tuple:
+    """
+    (y_ddot, delta_ddot, v_lat, v_long) of the fork under side force Y [N] and torque T [N m].
+
+    v_lat = -v sin(delta) - e delta_dot + y_dot cos(delta) (eq. 20) and v_long = v cos(delta) +
+    y_dot sin(delta) (eq. 21) are the contact point's velocity along e_theta and e_r.
+    """
     s, c, inertia, torque0, lever, lateral0 = _fork_terms(y, delta, delta_dot, T, p, xp)
     delta_ddot = (torque0 - lever * Y) / inertia
     y_ddot = (lateral0 + Y * c + p.m * p.f * c * delta_ddot) / p.m
     v_lat = -p.v * s - p.e * delta_dot + y_dot * c
     v_long = p.v * c + y_dot * s
-    Y_dot = side_force_rate(v_lat, v_long, Y, p, xp)
-    return (y_dot, y_ddot, delta_dot, delta_ddot, Y_dot)
+    return y_ddot, delta_ddot, v_lat, v_long
+
+
+def string_fork_derivatives(u: Vector, T: Real, Y: Real, Mz: Real, p: ShimmyParams,
+                            xp: ArrayModule = np) -> tuple:
+    """
+    d/dt of (y, y_dot, delta, delta_dot, eta1) of the string tyre, its forces (Y, M_z) given.
+
+    The aligning moment M_z [N m] turns the fork as the damper's torque T does.
+    """
+    y, y_dot, delta, delta_dot, eta1 = u
+    y_ddot, delta_ddot, v_lat, v_long = fork_motion(y, y_dot, delta, delta_dot, Y, T + Mz, p, xp)
+    return (y_dot, y_ddot, delta_dot, delta_ddot,
+            leading_edge_rate(v_lat, v_long, delta_dot, eta1, p))
+
+
+def string_derivatives(x: Vector, T: Real, p: ShimmyParams, patch: Patch,
+                       xp: ArrayModule = np) -> tuple:
+    """
+    Time derivative of the string tyre's dynamic state (y, y_dot, delta, delta_dot, eta1, x).
+
+    The patch's road points are held as they are (they change only as points are laid,
+    between steps): the side force and aligning moment come from them and the pose.
+    """
+    y, y_dot, delta, delta_dot, eta1, travel = x
+    Y, Mz = patch.forces(travel, y, delta, eta1, p)
+    if xp is math:
+        Y, Mz = float(Y), float(Mz)
+    d = string_fork_derivatives((y, y_dot, delta, delta_dot, eta1), T, Y, Mz, p, xp)
+    return d + (p.v + 0.0 * travel,)
 
 
 def nonholonomic_solution(y: Real, delta: Real, delta_dot: Real, T: Real, p: ShimmyParams,
@@ -154,22 +207,32 @@ def nonholonomic_derivatives(x: Vector, T: Real, p: ShimmyParams,
 
 
 def dynamic_derivatives(x: Vector, T: Real, p: ShimmyParams,
-                        xp: ArrayModule | None = None) -> tuple:
+                        xp: ArrayModule | None = None, patch: Patch | None = None) -> tuple:
     """
-    Return the derivative of the dynamic state of ``p.tyre_model`` (5 or 3 components).
+    Return the derivative of the dynamic state of ``p.tyre_model`` (5, 3 or 6 components).
 
     ``xp``: ``math`` or ``np`` when the caller knows which (saves telling them apart).
+    ``patch``: the string tyre's road points (that tyre only; it has no derivative without).
     """
     if p.tyre_model in RELAXED_TYRES:
         return relaxed_derivatives(x, T, p, xp)
     if p.tyre_model == 'nonholonomic':
         return nonholonomic_derivatives(x, T, p, xp)
+    if p.tyre_model in STRING_TYRES:
+        if patch is None:
+            raise ValueError('the stretched_string tyre needs its patch of road points')
+        return string_derivatives(x, T, p, patch, xp or np)
     raise ValueError(f'unknown tyre_model {p.tyre_model!r}; expected one of {TYRE_MODELS}')
 
 
 def to_dynamic(full: Vector, tyre_model: str) -> np.ndarray:
-    """Return the dynamic components of a full state vector."""
-    return np.asarray([full[i] for i in DYNAMIC_STATES[tyre_model]], dtype=float)
+    """
+    Return the dynamic components of a full state vector.
+
+    The string tyre's eta1 and travel are not in it: 0 (an undeformed patch, at the start).
+    """
+    return np.asarray([full[i] if i < len(STATE_NAMES) else 0.0
+                       for i in DYNAMIC_STATES[tyre_model]], dtype=float)
 
 
 def to_full(dyn: Vector, T: Real, p: ShimmyParams, xp: ArrayModule | None = None) -> np.ndarray:
@@ -180,22 +243,34 @@ def to_full(dyn: Vector, T: Real, p: ShimmyParams, xp: ArrayModule | None = None
     """
     if p.tyre_model in RELAXED_TYRES:
         return np.asarray(dyn, dtype=float)
+    if p.tyre_model in STRING_TYRES:
+        if any(dyn[4:5]):
+            raise ValueError("the string tyre's side force needs its patch: "
+                             'Simulator.full has it')
+        return np.array([*dyn[:4], 0.0], dtype=float)   # an undeformed patch: no force
     y, delta, delta_dot = dyn
     y_dot, _, _, Y = nonholonomic_solution(y, delta, delta_dot, T, p, xp)
     return np.array([y, y_dot, delta, delta_dot, Y], dtype=float)
 
 
-def fork_steer_accel(full: Vector, T: Real, p: ShimmyParams) -> float:
-    """delta_ddot [rad/s^2] at a full state (for :func:`forward_force`)."""
+def fork_steer_accel(full: Vector, T: Real, p: ShimmyParams, Mz: Real = 0.0) -> float:
+    """
+    delta_ddot [rad/s^2] at a full state (for :func:`forward_force`).
+
+    ``Mz`` [N m]: the string tyre's aligning moment (its side force is the state's Y).
+    """
+    if p.tyre_model in STRING_TYRES:
+        y, y_dot, delta, delta_dot, Y = full
+        return float(fork_motion(y, y_dot, delta, delta_dot, Y, T + Mz, p, math)[1])
     dyn = to_dynamic(full, p.tyre_model)
     d = dynamic_derivatives(dyn, T, p)
     return float(d[DYNAMIC_STATES[p.tyre_model].index(DELTA_DOT)])
 
 
-def forward_force(full: Vector, T: Real, p: ShimmyParams) -> float:
+def forward_force(full: Vector, T: Real, p: ShimmyParams, Mz: Real = 0.0) -> float:
     """F_x [N] that holds the forward speed at v (eq. 28)."""
     y, y_dot, delta, delta_dot, Y = full
-    dd = fork_steer_accel(full, T, p)
+    dd = fork_steer_accel(full, T, p, Mz)
     return (p.m * p.f * (dd * math.sin(delta) + delta_dot ** 2 * math.cos(delta))
             + Y * math.sin(delta))
 
@@ -256,8 +331,12 @@ def linearise(p: ShimmyParams) -> LinearModel:
     """
     Linear model about the straight run (all states zero, T = 0) of ``p.tyre_model``.
 
-    Parameters in ``p`` may be arrays: A then has shape (N, n, n).
+    Parameters in ``p`` may be arrays: A then has shape (N, n, n). The string tyre's is the
+    pseudospectral model of its delay equations (:mod:`shimmy_ros.physics.string_linear`).
     """
+    if p.tyre_model in STRING_TYRES:
+        from shimmy_ros.physics import string_linear  # it builds on this module
+        return string_linear.linearise(p)
     idx = DYNAMIC_STATES[p.tyre_model]
     x0 = [0.0] * len(idx)
     scales = [STATE_SCALE[i] for i in idx]
@@ -275,8 +354,12 @@ def eigenvalues(p: ShimmyParams, lam: Real = 0.0) -> np.ndarray:
     Eigenvalues [1/s] of the linearised model, loop closed by T = -lam delta_dot.
 
     Sorted by descending real part (of a conjugate pair, +Im first); batch shape (..., n)
-    when parameters or ``lam`` are arrays.
+    when parameters or ``lam`` are arrays. The string tyre's are the rightmost roots of its
+    characteristic equation, refined on the exact characteristic matrix.
     """
+    if p.tyre_model in STRING_TYRES:
+        from shimmy_ros.physics import string_linear  # it builds on this module
+        return string_linear.eigenvalues(p, lam)
     lin = linearise(p)
     ev = np.linalg.eigvals(lin.closed_loop(lam))
     order = np.argsort(-ev.real - 1e-9 * ev.imag, axis=-1)
@@ -294,6 +377,23 @@ def shimmy_eigenvalue(p: ShimmyParams, lam: Real = 0.0) -> Any:
 # --------------------------------------------------------------------------------------------
 # Integrator
 # --------------------------------------------------------------------------------------------
+
+def integration_matrix(p: ShimmyParams) -> np.ndarray:
+    """
+    Return the linear part A the exponential integrator splits off (the straight run's Jacobian).
+
+    For the string tyre, of its derivative with the patch's road points held (an undeformed
+    patch): what changes within a step; the patch's memory is the rest.
+    """
+    if p.tyre_model not in STRING_TYRES:
+        return linearise(p).A
+    idx = DYNAMIC_STATES[p.tyre_model]
+    batch = np.broadcast_shapes(*(np.shape(getattr(p, n)) for n in NUMERIC))
+    patch = Patch(p, 0.0, 0.0, 0.0, batch)
+    A, _ = jacobian(lambda x, T: string_derivatives(x, T, p, patch, np), [0.0] * len(idx),
+                    0.0, [STATE_SCALE[i] for i in idx])
+    return A
+
 
 class Integrator:
     """
@@ -317,11 +417,10 @@ class Integrator:
     are recomputed only when the parameters change).
     """
 
-    def __init__(self, p: ShimmyParams, h: float):
+    def __init__(self, p: ShimmyParams, h: float, patch: Patch | None = None):
         self.p = p
         self.h = float(h)
-        lin = linearise(p)
-        A = lin.A
+        A = integration_matrix(p)
         n = A.shape[0]
         # exp([[hA, I, 0], [0, 0, I], [0, 0, 0]]) = [[E, phi1, phi2], [0, I, I], [0, 0, I]]
         block = np.zeros((3 * n, 3 * n))
@@ -338,17 +437,53 @@ class Integrator:
         self.n = n
         self._affine = _affine_map(n)
         self._affine2 = _affine_map(2 * n)
+        #: the string tyre's road points (None for the other tyres): laid after each step
+        self.patch: Any = patch
+        self._last: list = []
+        self.last_forces = (0.0, 0.0)   #: the string tyre's (Y, M_z) after the last step
         if p.tyre_model in RELAXED_TYRES:
             self._f = lambda x, T: relaxed_derivatives(x, T, p, math)  # floats only here
+        elif p.tyre_model in STRING_TYRES:
+            self.patch = patch if patch is not None else Patch(p, 0.0, 0.0, 0.0)
+            self._f = lambda x, T: string_derivatives(x, T, p, self.patch, math)
         else:
             self._f = lambda x, T: nonholonomic_derivatives(x, T, p, math)
 
     def step(self, dyn: Vector, T: float) -> list:
-        """One step of h from the dynamic state ``dyn`` with torque T [N m] held."""
+        """
+        One step of h from the dynamic state ``dyn`` with torque T [N m] held.
+
+        The string tyre's patch then takes the road points its touchdown point passed.
+        """
+        if self.patch is not None:
+            return self._string_step(dyn, T)
         f = self._f
         fx = f(dyn, T)
         fa = f(self._affine(dyn, self.M1, fx), T)
         return self._affine2(dyn, self.G, fx + fa)
+
+    def _string_step(self, dyn: Vector, T: float) -> list:
+        """Step the string tyre, its forces at the step's start kept from the last step."""
+        p, f = self.p, self._string_f
+        start = self.last_forces if list(dyn) == self._last else self.forces(dyn)
+        fx = f(dyn, T, start)
+        a = self._affine(dyn, self.M1, fx)
+        fa = f(a, T, self.forces(a))
+        new = self._affine2(dyn, self.G, fx + fa)
+        y, _, delta, _, eta1, travel = new
+        self.patch.lay(travel, y, delta, eta1, p)
+        self._last, self.last_forces = new, self.forces(new)
+        return new
+
+    def _string_f(self, x: Vector, T: float, forces: tuple) -> tuple:
+        Y, Mz = forces
+        return string_fork_derivatives(x[:5], T, Y, Mz, self.p, math) + (self.p.v,)
+
+    def forces(self, dyn: Vector) -> tuple:
+        """Return the string tyre's (Y [N], M_z [N m]) at its dynamic state ``dyn``."""
+        y, _, delta, _, eta1, travel = dyn
+        Y, Mz = self.patch.forces(travel, y, delta, eta1, self.p)
+        return float(Y), float(Mz)
 
 
 def _affine_map(n: int):
@@ -384,6 +519,14 @@ def simulate(p: ShimmyParams, duration: float, dt: float = STEP, delta0: float =
     """
     sim = Simulator(p, dt=dt, delta0=delta0, y0=y0, delta_dot0=delta_dot0)
     n = int(round(duration / dt))
+    if p.tyre_model in STRING_TYRES:   # the patch's force is not a state: the plant's steps
+        torque = damper.torque
+        rows, torques = [list(sim.full)], [0.0]
+        for _ in range(n):
+            T = torque(sim.full[DELTA_DOT]) if damper.lam != 0.0 else 0.0
+            rows.append(list(sim.step(T)))
+            torques.append(T)
+        return np.arange(n + 1) * sim.dt, np.array(rows)
     comps = DYNAMIC_STATES[p.tyre_model]
     rate = comps.index(DELTA_DOT)
     step = sim.integrator.step
@@ -433,6 +576,9 @@ class Simulator:
         self.steps = 0
         self.torque = 0.0
         self.full: list = []   #: the full state (y, y_dot, delta, delta_dot, Y) as floats
+        #: the string tyre's leading-edge deflection [m], king pin travel [m], aligning moment
+        #: [N m] (0 for the other tyres)
+        self.eta1 = self.travel = self.Mz = 0.0
         self.reset()
 
     @property
@@ -447,7 +593,22 @@ class Simulator:
 
     @state.setter
     def state(self, value: Vector) -> None:
+        """Set the full state; the string tyre's patch starts undeformed at its pose."""
         self.full = [float(v) for v in value]
+        if self.p.tyre_model in STRING_TYRES:
+            self._lay_new_patch()
+
+    def _lay_new_patch(self) -> None:
+        y, _, delta = self.full[:3]
+        self.integrator.patch = Patch(self.p, self.travel, y, delta)
+        self.eta1 = self.Mz = self.full[Y_FORCE] = 0.0
+
+    @property
+    def dynamic(self) -> list:
+        """Return the dynamic state as floats (the string tyre's: with eta1 and the travel)."""
+        if self.p.tyre_model in STRING_TYRES:
+            return self.full[:4] + [self.eta1, self.travel]
+        return [self.full[i] for i in self._dynamic]
 
     def initial_state(self) -> np.ndarray:
         full = np.array([self.y0, 0.0, self.delta0, self.delta_dot0, 0.0])
@@ -465,7 +626,20 @@ class Simulator:
         self._dynamic = DYNAMIC_STATES[p.tyre_model]
 
     def set_params(self, p: ShimmyParams) -> None:
+        """
+        Take new parameters between steps; the state goes on.
+
+        The string tyre keeps its patch and leading edge through changes of its parameters
+        (a new ``a`` lays at the new spacing from now on); it starts undeformed when the
+        tyre model changes to it.
+        """
+        was_string = self.p.tyre_model in STRING_TYRES
+        patch = self.integrator.patch
         self._use(p)
+        if p.tyre_model in STRING_TYRES and was_string:
+            self.integrator.patch = patch
+            self.full[Y_FORCE], self.Mz = self.integrator.forces(self.dynamic)
+            return
         self.state = to_full(to_dynamic(self.state, p.tyre_model), self.torque, p)
 
     def step(self, T: float = 0.0) -> list:
@@ -478,6 +652,11 @@ class Simulator:
         self.torque = T = float(T)
         if self._relaxed:   # the dynamic state is the full state
             self.full = self.integrator.step(self.full, T)
+        elif self.integrator.patch is not None:
+            new = self.integrator.step(self.full[:4] + [self.eta1, self.travel], T)
+            self.eta1, self.travel = new[4], new[5]
+            Y, self.Mz = self.integrator.last_forces
+            self.full = new[:4] + [Y]
         else:
             full = self.full
             y, delta, delta_dot = self.integrator.step([full[i] for i in self._dynamic], T)

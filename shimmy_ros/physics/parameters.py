@@ -28,13 +28,17 @@ from __future__ import annotations
 from dataclasses import dataclass, field, fields, replace
 from typing import Any, Optional, Sequence
 
-TYRE_MODELS = ('relaxed', 'nonholonomic', 'magic_formula')
+TYRE_MODELS = ('relaxed', 'nonholonomic', 'magic_formula', 'stretched_string')
 #: the plant's physics rate by default [Hz] (the table's ``rate_hz``), and so the step [s]
 #: every simulation takes unless told otherwise
 RATE_HZ = 1000.0
 STEP = 1.0 / RATE_HZ
 #: the tyre models whose side force is a state that lags the slip (eq. 26)
 RELAXED_TYRES = ('relaxed', 'magic_formula')
+#: the tyre models whose contact patch remembers the road (a delay in the equations)
+STRING_TYRES = ('stretched_string',)
+#: the tyre models with a lateral stiffness: a relaxation length sigma and cornering stiffness C
+ELASTIC_TYRES = RELAXED_TYRES + ('stretched_string',)
 
 
 @dataclass(frozen=True)
@@ -78,18 +82,20 @@ class ShimmyParams:
                          positive=True, search=(1e3, 1e6))
     v: float = parameter(10.0, 'm/s', 'Forward speed, held constant by F_x (eq. 28)', 0.1, 100.0,
                          positive=True)
-    sigma: float = parameter(0.2, 'm', 'Tyre relaxation length (eq. 26)', 1e-3, 10.0,
-                             positive=True, tyre_models=RELAXED_TYRES)
+    sigma: float = parameter(0.2, 'm', 'Tyre relaxation length (eq. 26; the string tyre: of '
+                             'the string outside the contact patch)', 1e-3, 10.0,
+                             positive=True, tyre_models=ELASTIC_TYRES)
     m: float = parameter(200.0, 'kg', 'Fork mass', 1.0, 1e4, positive=True)
     Izz: float = parameter(150.0, 'kg m^2', 'Fork yaw inertia about its centre of mass', 0.1, 1e4,
                            positive=True)
     e: float = parameter(1.0, 'm', 'King pin to tyre contact point', 0.01, 10.0, positive=True)
     f: float = parameter(0.6, 'm', 'King pin to fork centre of mass', 0.0, 10.0)
     C: float = parameter(40000.0, 'N/rad', 'Tyre cornering stiffness', 1.0, 1e8, positive=True,
-                         tyre_models=RELAXED_TYRES, search=(10.0, 1e8))
+                         tyre_models=ELASTIC_TYRES, search=(10.0, 1e8))
     tyre_model: str = parameter('relaxed', '', 'Tyre model: relaxed (eq. 26), nonholonomic '
-                                '(no side slip, section 3) or magic_formula (eq. 26 towards '
-                                "Pacejka's Magic Formula: the side force saturates)",
+                                '(no side slip, section 3), magic_formula (eq. 26 towards '
+                                "Pacejka's Magic Formula: the side force saturates) or "
+                                'stretched_string (a contact patch that remembers the road)',
                                 choices=TYRE_MODELS)
     tyre_peak_force: float = parameter(
         2000.0, 'N', 'Magic Formula: peak side force D, the friction limit (friction '
@@ -101,6 +107,10 @@ class ShimmyParams:
     tyre_curvature: float = parameter(
         0.0, '', 'Magic Formula: curvature factor E (E < 1; below 0 the force peaks sooner)',
         -10.0, 0.999, tyre_models=('magic_formula',), linear=False)
+    tyre_contact_half_length: float = parameter(
+        0.1, 'm', 'Stretched string: half length a of the contact patch (its memory of the '
+        'road lasts 2 a / v)', 0.0, 1.0, positive=True, tyre_models=('stretched_string',),
+        search=(1e-3, 1.0))
 
     def with_(self, **changes: Any) -> 'ShimmyParams':
         """Return a copy with some fields changed."""

@@ -33,7 +33,7 @@ import math
 from typing import Any, Optional
 
 import numpy as np
-from shimmy_ros.physics import control, parameters
+from shimmy_ros.physics import control, parameters, string_linear
 from shimmy_ros.physics.arrays import Values
 from shimmy_ros.physics.control import Damper, with_value
 from shimmy_ros.physics.model import eigenvalues, linearise, ShimmyParams
@@ -146,7 +146,13 @@ def crossings(p: ShimmyParams, damper: Damper, param: str, lo: float, hi: float,
 # --------------------------------------------------------------------------------------------
 
 def open_loop_response(p: ShimmyParams, omega: Values | float) -> np.ndarray:
-    """G(j omega) of the open loop from torque T [N m] to delta_dot [rad/s]."""
+    """
+    G(j omega) of the open loop from torque T [N m] to delta_dot [rad/s].
+
+    The string tyre's exactly, from its characteristic matrix (its delay in closed form).
+    """
+    if p.tyre_model in parameters.STRING_TYRES:
+        return string_linear.open_loop_response(p, omega)
     lin = linearise(p)
     omega = np.atleast_1d(np.asarray(omega, dtype=float))
     n = lin.A.shape[-1]

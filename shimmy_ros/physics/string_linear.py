@@ -1,0 +1,420 @@
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The string tyre's straight run, exactly: a linear system with a distributed delay (numpy).
+
+About the straight run the patch's memory is the lateral road position ``p`` of the points
+laid over the last ``tau = 2 a / v`` seconds: the point laid ``theta`` ago sits at ``xi = a -
+v theta``. With ``u = (y, y_dot, delta, delta_dot, eta1)``::
+
+    u' = A_u u + b_Y Y + b_M M_z + B T,       p = c_p . u  (the touchdown point's lateral)
+    Y, M_z from (I0, I1, eta1, eta2):  I0 = v int_0^tau p(t - theta) dtheta + (pose terms)
+                                       I1 = v int_0^tau (a - v theta) p(t - theta) dtheta + ...
+                                       eta2 = p(t - tau) + ...
+
+Every coefficient is the numerical Jacobian of the plant's own functions
+(:func:`~shimmy_ros.physics.model.string_fork_derivatives`, :func:`.string_tyre.patch_forces`,
+:func:`.string_tyre.touchdown`, :func:`.string_tyre.wheel_frame`) at the straight run; the
+equations are not typed a second time. Two views of the same system:
+
+* :func:`characteristic_matrix`: exact, in the Laplace domain (the integrals in closed form
+  in ``exp(-s tau)``): its determinant's zeros are the roots, infinitely many;
+* :func:`linearise`: a pseudospectral model (the history of ``p`` on ``n`` Chebyshev nodes
+  over ``[0, tau]``, Breda-Maset-Vermiglio), a matrix whose rightmost eigenvalues converge
+  spectrally to the rightmost roots.
+
+:func:`eigenvalues` takes the pseudospectral model's rightmost eigenvalues and refines each by
+Newton's method on the exact determinant; :func:`convergence` compares them with those of a
+model twice as fine (a root the coarse one missed shows there as a mismatch).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+from typing import Any
+
+import numpy as np
+from shimmy_ros.physics.arrays import Real
+from shimmy_ros.physics.model import (DELTA, DELTA_DOT, ETA1, jacobian, LinearModel, STATE_SCALE,
+                                      string_fork_derivatives, Y_DOT, Y_POS)
+from shimmy_ros.physics.parameters import NUMERIC, ShimmyParams
+from shimmy_ros.physics.string_tyre import patch_forces, touchdown, wheel_frame
+
+#: the rightmost roots given (conjugate pairs counted twice), and the pseudospectral model's
+#: eigenvalues each is chosen from (the model's fastest ones are artefacts of its nodes: Newton
+#: does not settle from them, and they are dropped)
+ROOTS, CANDIDATES = 10, 24
+#: a root settled when the exact M(s) is this near singular (smallest / largest singular value)
+SETTLED = 1e-9
+#: the fewest and most Chebyshev nodes of the delay's history (a multiple of NODES_STEP)
+NODES_MIN, NODES_MAX, NODES_STEP = 16, 160, 8
+#: the motion [rad/s] the history's nodes resolve well enough to start Newton's method from
+#: (the fork's modes lie below; Newton makes the roots exact)
+OMEGA_RESOLVED = 40.0
+#: the roots whose decay rate is below this [1/s] are the ones the convergence check compares
+#: (faster ones die out within a few hundredths of a second)
+CHECKED_DECAY = 50.0
+NEWTON_STEPS = 12
+U_STATES = (Y_POS, Y_DOT, DELTA, DELTA_DOT, ETA1)
+U_NAMES = ('y', 'y_dot', 'delta', 'delta_dot', 'eta1')
+
+
+def _shape(p: ShimmyParams) -> tuple:
+    return np.broadcast_shapes(*(np.shape(getattr(p, n)) for n in NUMERIC))
+
+
+@dataclass
+class DelaySystem:
+    """
+    The straight run's linear delay system, its coefficients batched (..., ).
+
+    ``A`` (..., 5, 5), ``B``, ``bY``, ``bM`` (..., 5): the fork and the leading edge;
+    ``rY``, ``rM`` (..., 4, 5): how Y and M_z take (I0, I1, eta1, eta2) (rows are
+    d/d(I0, I1, eta1, eta2), so ``force = k . (I0, I1, eta1, eta2)``); ``cp`` (..., 5) the
+    touchdown's lateral; ``pose0``, ``pose1`` (..., 5): the pose terms of I0 and I1,
+    ``rear`` (..., 5) of eta2; ``kY``, ``kM`` (..., 4).
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    bY: np.ndarray
+    bM: np.ndarray
+    kY: np.ndarray
+    kM: np.ndarray
+    cp: np.ndarray
+    pose0: np.ndarray
+    pose1: np.ndarray
+    rear: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    tau: np.ndarray
+
+
+def delay_system(p: ShimmyParams) -> DelaySystem:
+    """Build the linear delay system about the straight run from the plant's own functions."""
+    shape = _shape(p)
+    # the fork and the leading edge: d/d(u, Y, M_z) and d/dT of string_fork_derivatives
+    scales = [STATE_SCALE[i] for i in U_STATES] + [1e2, 1e1]
+    J, B = jacobian(lambda x, T: string_fork_derivatives(x[:5], T, x[5], x[6], p, np),
+                    [0.0] * 7, 0.0, scales)
+    J = np.broadcast_to(J, shape + (5, 7))
+    B = np.broadcast_to(B, shape + (5,))
+    A, bY, bM = J[..., :5], J[..., 5], J[..., 6]
+    # the force law is linear in (I0, I1, eta1, eta2): its coefficients exactly
+    unit = [patch_forces(*np.eye(4)[i], p=p) for i in range(4)]   # type: ignore[misc]
+    kY = np.stack([np.broadcast_to(f[0], shape) for f in unit], -1)
+    kM = np.stack([np.broadcast_to(f[1], shape) for f in unit], -1)
+    a = np.broadcast_to(np.asarray(p.tyre_contact_half_length, dtype=float), shape)
+    v = np.broadcast_to(np.asarray(p.v, dtype=float), shape)
+    cp, pose0, pose1, rear = _kinematics(p, shape, a)
+    return DelaySystem(A=A, B=B, bY=bY, bM=bM, kY=kY, kM=kM, cp=cp, pose0=pose0,
+                       pose1=pose1, rear=rear, v=v, a=a, tau=2 * a / v)
+
+
+def _kinematics(p: ShimmyParams, shape: tuple, a: np.ndarray) -> tuple:
+    """
+    Linearise the patch's geometry: the touchdown's lateral and the deflection's pose terms.
+
+    Derivatives (central differences) of :func:`touchdown` and :func:`wheel_frame` at the
+    straight run in (y, delta, eta1); the deflection of a road point at ``xi`` takes the pose
+    as ``g_y y + g_delta(xi) delta`` (g_delta linear in xi: a rigid turn).
+    """
+    h = 1e-7
+
+    def d(fun, i):
+        z = [0.0, 0.0, 0.0]
+        zp, zm = list(z), list(z)
+        zp[i], zm[i] = h, -h
+        return np.broadcast_to((fun(*zp) - fun(*zm)) / (2 * h), shape)
+
+    def lateral(y, delta, eta1):
+        return touchdown(0.0, y, delta, eta1, p)[1]
+
+    def eta_at(xi):
+        X = -p.e + xi   # the road point at xi behind the straight run's contact centre
+        return lambda y, delta, eta1: wheel_frame(X, 0.0, 0.0, y, delta, p)[1]
+
+    zero = np.zeros(shape)
+    # u = (y, y_dot, delta, delta_dot, eta1)
+    cp = np.stack([d(lateral, 0), zero, d(lateral, 1), zero, d(lateral, 2)], -1)
+    gy = d(eta_at(0.0), 0)
+    g_front, g_rear = d(eta_at(a), 1), d(eta_at(-a), 1)
+    pose0 = np.stack([2 * a * gy, zero, a * (g_front + g_rear), zero, zero], -1)
+    slope = (g_front - g_rear) / (2 * a)
+    pose1 = np.stack([zero, zero, 2 * a ** 3 / 3 * slope, zero, zero], -1)
+    rear = np.stack([gy, zero, g_rear, zero, zero], -1)
+    return cp, pose0, pose1, rear
+
+
+def _kernels(s: np.ndarray, tau: np.ndarray, a: np.ndarray, v: np.ndarray) -> tuple:
+    """
+    Return E0, E1 and e^{-s tau}: the history's integrals in closed form.
+
+    E0 = int_0^tau e^{-s theta} dtheta, E1 = int_0^tau (a - v theta) e^{-s theta} dtheta.
+
+    Written with expm1 and a series near s tau = 0, where the closed forms cancel.
+    """
+    z = s * tau
+    small = np.abs(z) < 1e-3
+    zs = np.where(small, 1.0, z)
+    ez = np.exp(-z)
+    e0 = np.where(small, 1 - z / 2 + z * z / 6, -np.expm1(-zs) / zs)          # E0 / tau
+    h = np.where(small, 0.5 - z / 3 + z * z / 8, (1 - ez * (1 + zs)) / (zs * zs))  # / tau^2
+    E0 = tau * e0
+    E1 = a * E0 - v * tau * tau * h
+    return E0, E1, ez
+
+
+def characteristic_matrix(s: Any, sys: DelaySystem, gain: Any = 0.0) -> np.ndarray:
+    """
+    M(s) (..., 5, 5) with M(s) U = 0 at a root s: the loop closed by T = -gain delta_dot.
+
+    ``s`` broadcasts against the system's batch (a trailing axis of roots: shape (..., K)).
+    """
+    s = np.asarray(s, dtype=complex)
+    extra = s.ndim - sys.v.ndim
+    ex = (lambda x: x.reshape(x.shape[:sys.v.ndim] + (1,) * extra + x.shape[sys.v.ndim:]))
+    tau, a, v = (ex(np.asarray(x)) for x in (sys.tau, sys.a, sys.v))
+    E0, E1, ez = _kernels(s, tau, a, v)
+    cp = ex(sys.cp)
+    # (I0, I1, eta1, eta2) as rows over u
+    I0 = (v * E0)[..., None] * cp + ex(sys.pose0)
+    I1 = (v * E1)[..., None] * cp + ex(sys.pose1)
+    e1 = np.zeros(5)
+    e1[4] = 1.0
+    eta1 = np.broadcast_to(e1, I0.shape)
+    eta2 = ez[..., None] * cp + ex(sys.rear)
+    R = np.stack([I0, I1, eta1, eta2], -2)                     # (..., 4, 5)
+    rY = np.einsum('...i,...ij->...j', ex(sys.kY), R)
+    rM = np.einsum('...i,...ij->...j', ex(sys.kM), R)
+    gain = ex(np.broadcast_to(np.asarray(gain, dtype=float), sys.v.shape))
+    A = ex(sys.A) - (gain[..., None, None] * ex(sys.B)[..., :, None]
+                     * _pick(DELTA_DOT)[None, :])
+    A = A + ex(sys.bY)[..., :, None] * rY[..., None, :] + ex(sys.bM)[..., :, None] * \
+        rM[..., None, :]
+    return s[..., None, None] * np.eye(5) - A
+
+
+def _pick(state: int) -> np.ndarray:
+    c = np.zeros(5)
+    c[U_STATES.index(state)] = 1.0
+    return c
+
+
+def chebyshev(n: int) -> tuple:
+    """Nodes x_j = cos(j pi / n), the differentiation matrix and Clenshaw-Curtis weights."""
+    j = np.arange(n + 1)
+    x = np.cos(np.pi * j / n)
+    c = np.where((j == 0) | (j == n), 2.0, 1.0) * (-1.0) ** j
+    X = x[:, None] - x[None, :]
+    D = np.outer(c, 1 / c) / (X + np.eye(n + 1))
+    D -= np.diag(D.sum(axis=1))
+    # Clenshaw-Curtis weights (Trefethen, Spectral Methods in MATLAB, clencurt)
+    theta = np.pi * j / n
+    w = np.zeros(n + 1)
+    inner = np.arange(1, n)
+    vv = np.ones(n - 1)
+    if n % 2 == 0:
+        w[0] = w[n] = 1.0 / (n * n - 1)
+        for k in range(1, n // 2):
+            vv -= 2 * np.cos(2 * k * theta[inner]) / (4 * k * k - 1)
+        vv -= np.cos(n * theta[inner]) / (n * n - 1)
+    else:
+        w[0] = w[n] = 1.0 / (n * n)
+        for k in range(1, (n - 1) // 2 + 1):
+            vv -= 2 * np.cos(2 * k * theta[inner]) / (4 * k * k - 1)
+    w[inner] = 2 * vv / n
+    return x, D, w
+
+
+def nodes_for(tau: Any) -> Any:
+    """Chebyshev nodes enough for the history of a delay ``tau`` [s] (each of a batch)."""
+    want = np.ceil((12 + OMEGA_RESOLVED * np.asarray(tau, dtype=float)) / NODES_STEP)
+    return np.clip(want * NODES_STEP, NODES_MIN, NODES_MAX).astype(int)
+
+
+def linearise(p: ShimmyParams, nodes: int | None = None) -> LinearModel:
+    """
+    Return the pseudospectral model: state (u, p at the nodes theta_1..theta_n), size 5 + n.
+
+    The history q(theta) = p(t - theta) is carried by transport, dq/dt = -dq/dtheta, on the
+    Chebyshev nodes of [0, tau]; q(0) is the touchdown's lateral c_p . u; the integrals are
+    Clenshaw-Curtis sums.
+    """
+    sys = delay_system(p)
+    n = nodes or int(np.max(nodes_for(sys.tau)))
+    x, D, w = chebyshev(n)
+    tau = sys.tau[..., None]
+    theta = tau * (1 - x) / 2                  # (..., n+1): theta_0 = 0 .. theta_n = tau
+    Dt = -(2 / tau[..., None]) * D             # d/dtheta on the nodes
+    wt = tau * w / 2
+    v, a = sys.v[..., None], sys.a[..., None]
+    shape = sys.v.shape
+    size = 5 + n
+    M = np.zeros(shape + (size, size))
+    # rows over the full state z = (u, q_1..q_n): q_0 = cp . u
+    def over_z(q_coeffs, u_coeffs):           # noqa: E306 - a row on z from q_0..q_n and u
+        row = np.zeros(shape + (size,))
+        row[..., :5] = u_coeffs + q_coeffs[..., :1] * sys.cp
+        row[..., 5:] = q_coeffs[..., 1:]
+        return row
+    zero_q = np.zeros(shape + (n + 1,))
+    last = np.zeros(n + 1)
+    last[n] = 1.0
+    I0 = over_z(v * wt, sys.pose0)
+    I1 = over_z(v * wt * (a - v * theta), sys.pose1)
+    e1 = np.zeros(5)
+    e1[4] = 1.0
+    eta1 = over_z(zero_q, np.broadcast_to(e1, shape + (5,)))
+    eta2 = over_z(zero_q + last, sys.rear)
+    R = np.stack([I0, I1, eta1, eta2], -2)              # (..., 4, size)
+    rY = np.einsum('...i,...ij->...j', sys.kY, R)
+    rM = np.einsum('...i,...ij->...j', sys.kM, R)
+    M[..., :5, :5] = sys.A
+    M[..., :5, :] += sys.bY[..., :, None] * rY[..., None, :] + sys.bM[..., :, None] * \
+        rM[..., None, :]
+    # transport: dq_j/dt = -sum_k Dt_jk q_k, j >= 1 (q_0 through u)
+    M[..., 5:, 5:] = -Dt[..., 1:, 1:]
+    M[..., 5:, :5] = -Dt[..., 1:, :1] * sys.cp[..., None, :]
+    Bz = np.zeros(shape + (size,))
+    Bz[..., :5] = sys.B
+    c = np.zeros(size)
+    c[U_STATES.index(DELTA_DOT)] = 1.0
+    names = U_NAMES + tuple(f'p(t-theta_{j})' for j in range(1, n + 1))
+    return LinearModel(A=M, B=Bz, c=c, state_names=names)
+
+
+def refine(roots: np.ndarray, sys: DelaySystem, gain: Any = 0.0) -> np.ndarray:
+    """
+    Newton's method on det M(s) (the step 1 / trace(M^-1 M')) from each of ``roots`` (..., K).
+
+    A root that does not settle keeps its start (the pseudospectral value).
+    """
+    s = np.array(roots, dtype=complex)
+    with np.errstate(all='ignore'):
+        for _ in range(NEWTON_STEPS):
+            h = 1e-6 * (1.0 + np.abs(s))
+            M = characteristic_matrix(s, sys, gain)
+            dM = (characteristic_matrix(s + h, sys, gain)
+                  - characteristic_matrix(s - h, sys, gain)) / (2 * h[..., None, None])
+            try:
+                tr = np.trace(np.linalg.solve(M, dM), axis1=-2, axis2=-1)
+            except np.linalg.LinAlgError:
+                break
+            step = np.where(np.isfinite(tr) & (tr != 0), 1.0 / tr, 0.0)
+            step = np.where(np.abs(step) < 0.1 * (1.0 + np.abs(s)), step, 0.0)
+            s = s - step
+            if np.all(np.abs(step) <= 1e-13 * (1.0 + np.abs(s))):
+                break
+    return np.where(np.isfinite(s), s, roots)
+
+
+def _rightmost(ev: np.ndarray, count: int) -> np.ndarray:
+    order = np.argsort(-ev.real - 1e-9 * ev.imag, axis=-1)
+    return np.take_along_axis(ev, order, -1)[..., :count]
+
+
+def eigenvalues(p: ShimmyParams, lam: Real = 0.0, nodes: int | None = None) -> np.ndarray:
+    """
+    Return the ROOTS rightmost roots [1/s] of the characteristic equation.
+
+    The loop is closed by T = -lam delta_dot.
+
+    Sorted by descending real part (+Im first of a pair), batch shape (..., ROOTS).
+    """
+    sys = delay_system(p)
+    lam_arr = np.asarray(lam, dtype=float)
+    shape = np.broadcast_shapes(sys.v.shape, lam_arr.shape)
+    sys = _broadcast(sys, shape)
+    gain = np.broadcast_to(lam_arr, shape)
+    count = np.broadcast_to(nodes_for(sys.tau) if nodes is None else nodes, shape)
+    start = np.empty(shape + (CANDIDATES,), dtype=complex)
+    for n in np.unique(count):    # each size of model once: a batch of short delays stays small
+        pick = count == n
+        sub = _take(p, shape, pick)
+        lin = linearise(sub, int(n))
+        A = lin.closed_loop(gain[pick]) if shape else lin.closed_loop(gain)
+        ev = _rightmost(np.linalg.eigvals(A), CANDIDATES)
+        # a small model has fewer: the leftmost repeated (a repeat is sorted last)
+        start[pick] = np.concatenate([ev] + [ev[..., -1:]] * (CANDIDATES - ev.shape[-1]), -1)
+    roots = refine(start, sys, gain)
+    return _settled_first(roots, sys, gain)[..., :ROOTS]
+
+
+def _settled_first(roots: np.ndarray, sys: DelaySystem, gain: Any) -> np.ndarray:
+    """Sort the roots rightmost first, those that did not settle (or repeat one) last."""
+    with np.errstate(all='ignore'):
+        sv = np.linalg.svd(characteristic_matrix(roots, sys, gain), compute_uv=False)
+        settled = sv[..., -1] <= SETTLED * sv[..., 0]
+    gap = np.abs(roots[..., :, None] - roots[..., None, :])
+    near = gap <= 1e-7 * (1 + np.abs(roots[..., :, None]))
+    earlier = np.tril(np.ones(roots.shape[-1:] * 2, dtype=bool), -1)
+    repeat = np.any(near & earlier & settled[..., None, :], axis=-1)
+    good = settled & ~repeat
+    key = np.where(good, -roots.real - 1e-9 * roots.imag, np.inf)
+    order = np.argsort(key, axis=-1, kind='stable')
+    return np.take_along_axis(roots, order, -1)
+
+
+def _take(p: ShimmyParams, shape: tuple, pick: np.ndarray) -> ShimmyParams:
+    """Return the parameter sets of a batch where ``pick`` holds (one run: itself)."""
+    if not shape:
+        return p
+    return p.with_(**{n: np.broadcast_to(np.asarray(getattr(p, n), dtype=float), shape)[pick]
+                      for n in NUMERIC})
+
+
+def _broadcast(sys: DelaySystem, shape: tuple) -> DelaySystem:
+    def b(x, tail):
+        return np.broadcast_to(x, shape + x.shape[x.ndim - tail:])
+    return DelaySystem(A=b(sys.A, 2), B=b(sys.B, 1), bY=b(sys.bY, 1), bM=b(sys.bM, 1),
+                       kY=b(sys.kY, 1), kM=b(sys.kM, 1), cp=b(sys.cp, 1),
+                       pose0=b(sys.pose0, 1), pose1=b(sys.pose1, 1), rear=b(sys.rear, 1),
+                       v=b(sys.v, 0), a=b(sys.a, 0), tau=b(sys.tau, 0))
+
+
+def convergence(p: ShimmyParams, lam: float = 0.0) -> dict:
+    """
+    How we know no root is missed: the roots from n and from 2n nodes, refined, compared.
+
+    Over the roots that decay slower than CHECKED_DECAY (Re s > -CHECKED_DECAY): both models
+    must find as many, at the same places. ``agree``: the largest |difference| / (1 + |s|)
+    (inf when the counts differ); ``residual``: the largest smallest singular value of the
+    exact M(s), relative to its largest, at the roots given (0 at an exact root).
+    """
+    n = int(nodes_for(delay_system(p).tau))
+    coarse = eigenvalues(p, lam, n)
+    fine = eigenvalues(p, lam, 2 * n)
+    # down to the slower of the two lists' last roots, and no further than CHECKED_DECAY
+    floor = max(-CHECKED_DECAY, float(coarse[-1].real), float(fine[-1].real)) + 1e-9
+    keep_c = coarse[coarse.real > floor]
+    keep_f = fine[fine.real > floor]
+    if len(keep_c) != len(keep_f):
+        agree = math.inf
+    else:
+        agree = float(np.max(np.abs(keep_c - keep_f) / (1.0 + np.abs(keep_f)), initial=0.0))
+    sv = np.linalg.svd(characteristic_matrix(keep_c, delay_system(p), lam), compute_uv=False)
+    residual = float(np.max(sv[..., -1] / sv[..., 0], initial=0.0))
+    return {'nodes': n, 'nodes_fine': 2 * n, 'roots_checked': len(keep_c), 'agree': agree,
+            'residual': residual, 'checked_above': floor}
+
+
+def open_loop_response(p: ShimmyParams, omega: Any) -> np.ndarray:
+    """G(j omega) from T [N m] to delta_dot [rad/s], exactly: c M(j omega)^-1 B."""
+    sys = delay_system(p)
+    omega = np.atleast_1d(np.asarray(omega, dtype=float))
+    M = characteristic_matrix(1j * omega, sys)
+    x = np.linalg.solve(M, np.broadcast_to(sys.B, M.shape[:-1]).astype(complex)[..., None])
+    return x[..., 0] @ _pick(DELTA_DOT)

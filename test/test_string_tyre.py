@@ -1,0 +1,249 @@
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The stretched-string tyre: its patch, its exact roots, checked by two independent methods.
+
+The independent equations here are typed from the model's statement (the issue's and
+Pacejka's), not taken from the package: the linear equations about the straight run with
+the patch's integrals over the delay, integrated in time by Runge-Kutta over a history
+buffer, and their characteristic function in the Laplace domain in closed form.
+"""
+import math
+
+import numpy as np
+import pytest
+from shimmy_ros.physics import stability, string_linear
+from shimmy_ros.physics.model import eigenvalues, simulate
+from shimmy_ros.physics.parameters import ShimmyParams
+from shimmy_ros.physics.string_tyre import (Patch, patch_integrals, patch_integrals_of_one,
+                                            PATCH_SEGMENTS, SPARE, wheel_frame)
+
+STRING = ShimmyParams(tyre_model='stretched_string')
+#: cases not in the docs (the docs use the defaults, v = 2 and a = 0.2)
+CASES = [{'k': 45000.0, 'v': 6.0, 'tyre_contact_half_length': 0.15, 'sigma': 0.25},
+         {'k': 80000.0, 'v': 4.0, 'tyre_contact_half_length': 0.3, 'sigma': 0.15, 'e': 0.8}]
+
+
+def hand_typed(p):
+    """Return (a, sigma, v, c_c) of the rig, typed from the model's statement."""
+    a, sigma, v = p.tyre_contact_half_length, p.sigma, p.v
+    c_c = p.C / (2 * (sigma + a) ** 2)
+    return a, sigma, v, c_c
+
+
+def hand_char(s, p):
+    """
+    Return det M(s) of the hand-typed linear equations (over y, delta, eta1's transforms).
+
+    Izz delta'' = -f k y - (e - f) Y + M_z;  m y'' = -k y + Y + m f delta''
+    eta1' = -(y' - v delta - e delta') - a delta' - v eta1 / sigma
+    p = y - (e - a) delta + eta1;  eta(xi) = p(t - (a - xi)/v) - y + e delta - xi delta
+    """
+    a, sigma, v, c_c = hand_typed(p)
+    tau = 2 * a / v
+    E0 = (1 - np.exp(-s * tau)) / s
+    E1 = a * E0 - v * (1 - np.exp(-s * tau) * (1 + s * tau)) / s ** 2
+    # rows over (y, delta, eta1): p, I0, I1, eta1, eta2
+    P = np.array([1.0, -(p.e - a), 1.0], dtype=complex)
+    I0 = v * E0 * P + np.array([-2 * a, 2 * a * p.e, 0.0])
+    I1 = v * E1 * P + np.array([0.0, -2 * a ** 3 / 3, 0.0])
+    eta1 = np.array([0.0, 0.0, 1.0])
+    eta2 = np.exp(-s * tau) * P + np.array([-1.0, p.e + a, 0.0])
+    Y = c_c * (I0 + sigma * (eta1 + eta2))
+    Mz = c_c * (I1 + sigma * (sigma + a) * (eta1 - eta2))
+    # the equations as rows of M(s) over (y, delta, eta1)
+    r_delta = p.Izz * s ** 2 * np.array([0, 1, 0]) + np.array([p.f * p.k, 0, 0]) \
+        + (p.e - p.f) * Y - Mz
+    r_y = p.m * s ** 2 * np.array([1, 0, 0]) + np.array([p.k, 0, 0]) - Y \
+        - p.m * p.f * s ** 2 * np.array([0, 1, 0])
+    r_eta = np.array([s, -v - p.e * s + a * s, s + v / sigma])
+    return np.linalg.det(np.array([r_y, r_delta, r_eta]))
+
+
+def simulate_hand_typed(p, duration, dt=2e-4, delta0=1e-3):
+    """RK4 of the hand-typed linear equations, the history p on a buffer of every step."""
+    a, sigma, v, c_c = hand_typed(p)
+    tau = 2 * a / v
+    lag = int(round(tau / dt))
+    assert abs(lag * dt - tau) < 1e-12, 'pick a, v so that the delay is a whole number of steps'
+    theta = np.arange(lag + 1) * dt
+    xi = a - v * theta
+    w = np.full(lag + 1, dt)
+    w[0] = w[-1] = dt / 2      # trapezoids over the history
+    hist = np.zeros(lag + 1)   # p(t - theta_j); the straight run before t = 0
+
+    def f(u, past):
+        y, yd, d, dd, e1 = u
+        ph = np.concatenate([[y - (p.e - a) * d + e1], past[1:]])
+        eta = ph - y + p.e * d - xi * d
+        I0, I1 = v * 0 + np.sum(w * eta) * v, np.sum(w * xi * eta) * v
+        eta2 = eta[-1]
+        Y = c_c * (I0 + sigma * (e1 + eta2))
+        Mz = c_c * (I1 + sigma * (sigma + a) * (e1 - eta2))
+        ddd = (-p.f * p.k * y - (p.e - p.f) * Y + Mz) / p.Izz
+        ydd = (-p.k * y + Y + p.m * p.f * ddd) / p.m
+        v_lat = yd - v * d - p.e * dd
+        return np.array([yd, ydd, dd, ddd, -v_lat - a * dd - v * e1 / sigma])
+
+    u = np.array([0.0, 0.0, delta0, 0.0, 0.0])
+    hist[0] = -(p.e - a) * delta0
+    n = int(round(duration / dt))
+    out = np.empty(n)
+    for i in range(n):
+        k1 = f(u, hist)
+        k2 = f(u + dt / 2 * k1, hist)
+        k3 = f(u + dt / 2 * k2, hist)
+        k4 = f(u + dt * k3, hist)
+        u = u + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        hist = np.concatenate([[u[0] - (p.e - a) * u[2] + u[4]], hist[:-1]])
+        out[i] = u[2]
+    return np.arange(1, n + 1) * dt, out
+
+
+def fitted_root(t, x, after):
+    """Growth [1/s] and frequency [rad/s] of the signal's dominant mode, from its peaks."""
+    keep = t > after
+    t, x = t[keep], x[keep]
+    i = np.nonzero((x[1:-1] > x[:-2]) & (x[1:-1] >= x[2:]))[0] + 1
+    # each peak to parabolic accuracy
+    y0, y1, y2 = x[i - 1], x[i], x[i + 1]
+    off = 0.5 * (y0 - y2) / (y0 - 2 * y1 + y2)
+    tp = t[i] + off * (t[1] - t[0])
+    xp = y1 - 0.25 * (y0 - y2) * off
+    growth = np.polyfit(tp, np.log(xp), 1)[0]
+    omega = 2 * math.pi / np.mean(np.diff(tp))
+    return complex(growth, omega)
+
+
+def test_the_limit_of_a_short_patch_is_the_relaxed_tyre():
+    relaxed = eigenvalues(ShimmyParams())
+    short = eigenvalues(STRING.with_(tyre_contact_half_length=1e-7))[:5]
+    assert np.max(np.abs(short - relaxed) / np.abs(relaxed)) < 1e-6
+    assert stability.margin(STRING.with_(tyre_contact_half_length=1e-7)).lambda_critical \
+        == pytest.approx(stability.margin(ShimmyParams()).lambda_critical, rel=1e-6)
+
+
+@pytest.mark.parametrize('case', CASES)
+def test_every_root_is_a_root_of_the_hand_typed_characteristic_function(case):
+    p = STRING.with_(**case)
+    roots = eigenvalues(p)
+    near = [s for s in roots if s.real > -60]
+    assert len(near) >= 5
+    for s in near:
+        scale = abs(hand_char(s * (1 + 1e-3), p))   # the function's size just beside it
+        assert abs(hand_char(s, p)) < 1e-6 * scale, s
+
+
+@pytest.mark.parametrize('case', CASES)
+def test_no_root_is_missed_the_argument_principle_counts_them(case):
+    """Roots of the hand-typed function in a box, counted by its winding: those we list."""
+    p = STRING.with_(**case)
+    roots = eigenvalues(p)
+    lo, hi = -12.0, 5.0
+    top = 60.0
+    inside = [s for s in roots if lo < s.real < hi and abs(s.imag) < top]
+    edge = np.concatenate([np.linspace(lo, hi, 2000) - 1j * top,      # anticlockwise
+                           hi + 1j * np.linspace(-top, top, 4000),
+                           np.linspace(hi, lo, 2000) + 1j * top,
+                           lo + 1j * np.linspace(top, -top, 4000)])
+    values = np.array([hand_char(z, p) for z in edge])
+    winding = np.sum(np.angle(values[1:] / values[:-1])) / (2 * math.pi)
+    # M(s) is entire (E0, E1 have removable singularities at 0): the winding counts its zeros
+    assert round(winding) == len(inside)
+    assert len(inside) >= 2
+
+
+@pytest.mark.parametrize('case', CASES)
+def test_a_time_domain_simulation_of_the_linear_equations_gives_the_rightmost_root(case):
+    p = STRING.with_(**case)
+    root = eigenvalues(p)[0]
+    t, delta = simulate_hand_typed(p, 5.0)
+    fitted = fitted_root(t, delta, after=2.0)
+    assert abs(fitted - root) < 0.005 * abs(root), (fitted, root)
+
+
+def test_the_pseudospectral_model_alone_converges_to_the_refined_roots():
+    p = STRING.with_(**CASES[0])
+    refined = eigenvalues(p)[:5]
+    lin = string_linear.linearise(p, 64)
+    raw = np.linalg.eigvals(lin.A)
+    for s in refined:
+        assert np.min(np.abs(raw - s)) < 1e-6 * abs(s)
+    check = string_linear.convergence(p)
+    assert check['agree'] < 1e-9 and check['residual'] < 1e-9
+
+
+def test_at_a_long_patch_speed_has_a_stable_window_that_the_relaxed_tyre_misses():
+    p = STRING.with_(tyre_contact_half_length=0.2)
+    found = stability.crossings(p, stability.NO_DAMPER, 'v', 1.0, 5.0, n=401)
+    assert [c.direction for c in found] == ['stabilising', 'destabilising']
+    low, high = found[0].value, found[1].value
+    assert low < 2.0 < high
+    assert stability.growth_rate(p, param='v', values=[2.0])[0] < 0
+    assert stability.growth_rate(ShimmyParams(), param='v', values=[2.0])[0] > 0
+
+
+def test_the_steady_side_force_of_a_sideslip_is_the_cornering_stiffness_times_the_slip():
+    """Drive the nonlinear patch straight at a small slip angle: Y -> C slip."""
+    slip = 1e-3
+    p = STRING.with_(v=5.0)
+    patch = Patch(p, 0.0, 0.0, 0.0)
+    # the wheel heads along x while its path drifts sideways: the slip is -v_lat / v
+    dt = 1e-3
+    eta1 = 0.0
+    for i in range(1, 3000):
+        travel, y = p.v * i * dt, -slip * p.v * i * dt
+        eta1 += dt * (-(-slip * p.v) - p.v * eta1 / p.sigma)
+        patch.lay(travel, y, 0.0, eta1, p)
+    Y, Mz = patch.forces(travel, y, 0.0, eta1, p)
+    assert Y == pytest.approx(p.C * slip, rel=1e-3)
+
+
+def test_the_one_run_integrals_are_the_batch_integrals():
+    rng = np.random.default_rng(3)
+    p = STRING.with_(tyre_contact_half_length=0.12)
+    a = p.tyre_contact_half_length
+    for _ in range(20):
+        patch = Patch(p, 0.0, 0.0, 0.0)
+        # road points from just behind the patch to its front, as laid (newest first)
+        spacing = 2 * a / PATCH_SEGMENTS * rng.uniform(0.7, 1.3, PATCH_SEGMENTS + SPARE)
+        X = 0.01 - p.e + a - rng.uniform(0, 0.01) - np.cumsum(spacing)
+        L = rng.normal(0, 1e-3, X.size)
+        patch.X.clear()
+        patch.L.clear()
+        patch.X.extend(X)
+        patch.L.extend(L)
+        pose = (0.01, 0.002, 0.02)
+        eta1 = 3e-4
+        one = patch.integrals(*pose, eta1, p)
+        xi, eta = wheel_frame(X, L, *pose, p)
+        batch = patch_integrals(np.concatenate([[a], xi]), np.concatenate([[eta1], eta]), a)
+        assert np.allclose(one[:2], batch[:2], rtol=1e-12, atol=1e-18)
+        assert one[3] == pytest.approx(float(batch[2]), rel=1e-12, abs=1e-18)
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        direct = patch_integrals_of_one(a, eta1, X, L, c, s, pose[0] - p.e * c,
+                                        pose[1] - p.e * s)
+        assert direct[0] == pytest.approx(one[0])
+
+
+def test_the_patch_memory_is_bounded_whatever_the_speed():
+    for v in (0.1, 10.0, 100.0):
+        p = STRING.with_(v=v, tyre_contact_half_length=1.0 if v < 1 else 0.01)
+        t, X = simulate(p, 0.3)
+        assert np.all(np.isfinite(X))
+    patch = Patch(STRING, 0.0, 0.0, 0.0)
+    for i in range(1000):
+        patch.lay(0.05 * i, 0.0, 0.0, 0.0, STRING)
+    assert len(patch.X) == PATCH_SEGMENTS + SPARE
