@@ -34,7 +34,7 @@ import numpy as np
 from shimmy_ros import table
 from shimmy_ros.cli import analyze_folds
 from shimmy_ros.cli import analyze_nonlinear as nonlinear
-from shimmy_ros.cli.options import (add_animation_options, add_engine_options, animate,
+from shimmy_ros.cli.options import (acting, add_animation_options, add_engine_options, animate,
                                     animation_problem, by_rows, check_output, check_values,
                                     help_text, parse_range, Parser, unit, UsageError)
 from shimmy_ros.physics import control, parameters
@@ -184,6 +184,7 @@ def cmd_eig(a, p, d):
 
 
 def cmd_sweep(a, p, d):
+    acting(a.param, p)
     values = parse_range(a.range, a.param)
     check_values(a.param, values)
     ev = st.batch_eigenvalues(p, d, a.param, values)
@@ -215,6 +216,7 @@ def _print_crossings(param, cross):
 
 
 def cmd_critical(a, p, d):
+    acting(a.param, p)
     lo, hi = st.search_range(a.param)
     lo = a.min if a.min is not None else lo
     hi = a.max if a.max is not None else hi
@@ -349,6 +351,18 @@ def cmd_tune(a, p, d):
     print(f'set it live: shimmy param set /controller lambda {lam:.6g}')
 
 
+#: the commands whose solvers have no memory of the road: not for the string tyre yet
+MEMORYLESS = ('orbits', 'basin', 'folds', 'regions')
+
+
+def tyre_taken(cmd: str, p) -> None:
+    """Refuse the string tyre where the solver cannot carry its patch's memory."""
+    if cmd in MEMORYLESS and p.tyre_model in parameters.STRING_TYRES:
+        raise UsageError(f'{cmd} does not take the {p.tyre_model} tyre yet: its orbits would '
+                         "need the patch's memory of the road in the solver, and a linear "
+                         'string has no limit cycle of its own (--tyre-model magic_formula)')
+
+
 COMMANDS = {'eig': cmd_eig, 'sweep': cmd_sweep, 'critical': cmd_critical,
             'margin': cmd_margin, 'chart': cmd_chart, 'response': cmd_response,
             'tune': cmd_tune, **nonlinear.COMMANDS, **analyze_folds.COMMANDS}
@@ -359,6 +373,7 @@ def main(argv=None) -> int:
     try:
         a = _parser().parse_args(argv)
         p, d = model_and_damper(a)
+        tyre_taken(a.cmd, p)
         check_output(a.plot)
         out = COMMANDS[a.cmd](a, p, d)
     except UsageError as exc:

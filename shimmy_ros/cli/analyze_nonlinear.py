@@ -27,12 +27,12 @@ import functools
 import time
 
 import numpy as np
-from shimmy_ros.cli.options import (add_engine_options, by_rows, check_output, check_values,
-                                    parse_range, parse_span, progress_bar, unit, UsageError)
+from shimmy_ros.cli.options import (acting, add_engine_options, by_rows, check_output,
+                                    check_values, parse_range, parse_span, progress_bar, unit,
+                                    UsageError)
 from shimmy_ros.physics import basin, batch, control, orbits
 from shimmy_ros.physics.control import value_of
 from shimmy_ros.physics.model import simulate
-from shimmy_ros.physics.parameters import unused_by
 
 #: the most STEPs one range of ``orbits`` may hold (a branch has room for four times that)
 MAX_RANGE_STEPS = 50_000
@@ -83,9 +83,7 @@ def free_parameter(name: str, p) -> None:
     if name not in orbits.FREE:
         raise UsageError(f'{name!r} is not a parameter of the loop (one of '
                          f'{", ".join(orbits.FREE)})')
-    if name in unused_by(p.tyre_model):
-        raise UsageError(f'the {p.tyre_model} tyre has no {name} (its equations do not '
-                         'contain it: --tyre-model magic_formula has it)')
+    acting(name, p)
 
 
 def loop_range(name: str, text: str, p) -> tuple:

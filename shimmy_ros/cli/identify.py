@@ -38,7 +38,7 @@ from shimmy_ros.cli.report import no_states, say_problems
 from shimmy_ros.physics import identification as ident
 from shimmy_ros.physics import modes
 from shimmy_ros.physics.control import Damper
-from shimmy_ros.physics.parameters import DEFAULTS, NUMERIC, TYRE_MODELS, unused_by
+from shimmy_ros.physics.parameters import DEFAULTS, NUMERIC, STRING_TYRES, TYRE_MODELS, unused_by
 from shimmy_ros.physics.residuals import Whiteness
 from shimmy_ros.recording.bag import UnusableFile
 from shimmy_ros.recording.report import segments
@@ -181,7 +181,7 @@ def identify_stretch(run, parts, estimated, recorded, sets, tyre_model, lam=0.0,
     fits = {}
     if tyre_model == 'auto':
         short = _records(run, fitted_parts(run, parts, usable, COMPARE_S)[0], usable)[0]
-        for model in TYRE_MODELS:
+        for model in auto_models(recorded.get('tyre_model')):
             use = [n for n in estimated if n not in unused_by(model)]
             if use:
                 fits[model] = ident.fit(short, use, fixed, model, lam=lam, derive=False,
@@ -195,6 +195,16 @@ def identify_stretch(run, parts, estimated, recorded, sets, tyre_model, lam=0.0,
     if tyre_model in fits:
         final.warnings[:0] = fits[tyre_model].warnings
     return final, tyre_model, source, fits
+
+
+def auto_models(recorded_tyre=None) -> tuple:
+    """
+    Return the tyre models ``--tyre-model auto`` compares.
+
+    The memoryless ones, and the stretched string where the recording says it ran (its fits
+    step the plant's integrator over the patch's memory: several times slower).
+    """
+    return tuple(m for m in TYRE_MODELS if m not in STRING_TYRES or m == recorded_tyre)
 
 
 def _records(run, parts, usable) -> tuple:
@@ -414,7 +424,7 @@ def _read(a) -> tuple:
         raise ValueError(f'--params {a.params}: not model parameters: '
                          f'{", ".join(bad) or "none given"} (any of '
                          f'{", ".join(ident.IDENTIFIABLE)})')
-    models = TYRE_MODELS if a.tyre_model == 'auto' else (a.tyre_model,)
+    models = auto_models() if a.tyre_model == 'auto' else (a.tyre_model,)
     idle = [n for n in estimated if all(n in unused_by(m) for m in models)]
     if idle:
         having = [m for m in TYRE_MODELS if not any(n in unused_by(m) for n in idle)]

@@ -26,6 +26,7 @@ import re
 
 import numpy as np
 from shimmy_ros import table
+from shimmy_ros.physics.parameters import idle_under
 
 
 class UsageError(Exception):
@@ -122,6 +123,13 @@ def progress_bar(desc: str, unit_name: str, total=None):
 def check_values(param: str, values) -> None:
     """Refuse values of ``param`` the table does not allow (UsageError with the reason)."""
     reason = table.refusal(param, values)
+    if reason:
+        raise UsageError(reason)
+
+
+def acting(name: str, p) -> None:
+    """Refuse a parameter the tyre model of ``p`` does not use (sweeping it changes nothing)."""
+    reason = idle_under(name, p.tyre_model)
     if reason:
         raise UsageError(reason)
 

@@ -28,16 +28,17 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
-from typing import Optional
+from typing import Any, Optional
 
 import numpy as np
 from scipy.linalg import expm
 from shimmy_ros.physics.arrays import Real
 from shimmy_ros.physics.control import Damper
-from shimmy_ros.physics.model import (DELTA, DELTA_DOT, dynamic_derivatives, DYNAMIC_STATES,
-                                      linearise, nonholonomic_solution, ShimmyParams, Y_DOT,
-                                      Y_FORCE, Y_POS)
-from shimmy_ros.physics.parameters import NUMERIC, STEP
+from shimmy_ros.physics.model import (DELTA, DELTA_DOT, dynamic_derivatives, DYNAMIC_STATES, ETA1,
+                                      integration_matrix, nonholonomic_solution, ShimmyParams,
+                                      string_fork_derivatives, TRAVEL, Y_DOT, Y_FORCE, Y_POS)
+from shimmy_ros.physics.parameters import NUMERIC, STEP, STRING_TYRES
+from shimmy_ros.physics.string_tyre import Patch
 
 #: a fork angle past this [rad] is a run out of the model's range (counted as shimmy)
 MAX_DELTA = 1.2
@@ -53,18 +54,32 @@ WINDOW = 1.0
 MIN_DURATION = 2 * WINDOW
 
 
+#: the string tyre's rows of eta1 and the travel in its dynamic state
+ETA1_ROW, TRAVEL_ROW = DYNAMIC_STATES['stretched_string'].index(ETA1), \
+    DYNAMIC_STATES['stretched_string'].index(TRAVEL)
+
+
 def _sized(value, size: int) -> np.ndarray:
     return np.broadcast_to(np.asarray(value, dtype=float), (size,)).copy()
 
 
 class BatchIntegrator:
-    """The plant's ETD2RK step for a batch of runs, each with its own parameters."""
+    """
+    The plant's ETD2RK step for a batch of runs, each with its own parameters.
+
+    The string tyre's runs each have their patch of road points (:attr:`patch`, made at the
+    first step from its states: the patch deflected as the leading edge is, all along).
+    """
 
     def __init__(self, p: ShimmyParams, dt: float, size: int):
         self.p, self.dt, self.size = p, float(dt), size
         self.idx = DYNAMIC_STATES[p.tyre_model]
         n = self.n = len(self.idx)
-        A = np.broadcast_to(linearise(p).A, (size, n, n)).reshape(size, n * n)
+        self.string = p.tyre_model in STRING_TYRES
+        self.patch: Any = None   #: a Patch of the batch (the string tyre), from the first step
+        #: the side force [N] at the start of the last step (the string tyre's: from its patch)
+        self.last_Y: Optional[np.ndarray] = None
+        A = np.broadcast_to(integration_matrix(p), (size, n, n)).reshape(size, n * n)
         unique, inverse = np.unique(A, axis=0, return_inverse=True)
         M1, G1, G2 = self._matrices(unique.reshape(-1, n, n))
         inverse = np.ravel(inverse)
@@ -88,7 +103,12 @@ class BatchIntegrator:
         return M @ v if self.single else np.einsum('bij,jb->ib', M, v)
 
     def derivatives(self, X: np.ndarray, T: np.ndarray) -> np.ndarray:
-        d = dynamic_derivatives(X, T, self.p, np)
+        if self.string:   # its side force kept: the run's figures take it
+            Y, Mz = self.patch.forces(X[TRAVEL_ROW], X[Y_POS], X[DELTA], X[ETA1_ROW], self.p)
+            self.last_Y = Y
+            d = string_fork_derivatives(X[:5], T, Y, Mz, self.p, np) + (self.p.v,)
+        else:
+            d = dynamic_derivatives(X, T, self.p, np)
         out = np.empty_like(X)
         for i, c in enumerate(d):
             out[i] = c
@@ -96,10 +116,18 @@ class BatchIntegrator:
 
     def step(self, X: np.ndarray, T: np.ndarray) -> np.ndarray:
         """One step of dt from the dynamic states X (n, B), torques T (B,) held."""
+        if self.string and self.patch is None:
+            self.patch = Patch(self.p, X[TRAVEL_ROW], X[Y_POS], X[DELTA], (self.size,),
+                               eta1=X[ETA1_ROW])
         fx = self.derivatives(X, T)
+        Y = self.last_Y
         a = X + self._apply(self.M1, fx)
         fa = self.derivatives(a, T)
-        return X + self._apply(self.G1, fx) + self._apply(self.G2, fa)
+        self.last_Y = Y
+        new = X + self._apply(self.G1, fx) + self._apply(self.G2, fa)
+        if self.string:
+            self.patch.lay(new[TRAVEL_ROW], new[Y_POS], new[DELTA], new[ETA1_ROW], self.p)
+        return new
 
 
 @dataclass
@@ -145,7 +173,7 @@ def initial_states(p: ShimmyParams, size: int, delta0: Real = 0.0, delta_dot0: R
                    y0: Real = 0.0) -> np.ndarray:
     """Dynamic states (n, B) of runs that start from rest at (y0, delta0) with delta_dot0."""
     idx = DYNAMIC_STATES[p.tyre_model]
-    full = np.zeros((5, size))
+    full = np.zeros((max(idx) + 1, size))   # the string tyre's eta1 and travel start at 0
     full[Y_POS], full[DELTA], full[DELTA_DOT] = _sized(y0, size), _sized(delta0, size), \
         _sized(delta_dot0, size)
     if len(idx) < 5:   # no side slip: y_dot and Y follow from the constraint
@@ -182,7 +210,9 @@ def run(p: ShimmyParams, damper: Damper, x0: np.ndarray, duration: float,
             X = integ.step(X, T)
             ad = np.abs(X[i_delta])
             peak_T = np.maximum(peak_T, np.abs(T))
-            if len(integ.idx) == 5:
+            if integ.last_Y is not None:
+                peak_Y = np.maximum(peak_Y, np.abs(integ.last_Y))
+            elif len(integ.idx) == 5:
                 peak_Y = np.maximum(peak_Y, np.abs(X[integ.idx.index(Y_FORCE)]))
             if k >= steps - 2 * w:
                 if k >= steps - w:

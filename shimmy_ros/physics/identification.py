@@ -42,8 +42,8 @@ from shimmy_ros.physics import parameters
 from shimmy_ros.physics.arrays import Real
 from shimmy_ros.physics.batch import BatchIntegrator
 from shimmy_ros.physics.model import (DELTA, DELTA_DOT, dynamic_derivatives, DYNAMIC_STATES,
-                                      eigenvalues, ShimmyParams, STATE_SCALE, Y_DOT, Y_FORCE,
-                                      Y_POS)
+                                      eigenvalues, ETA1, ShimmyParams, STATE_SCALE, TRAVEL, Y_DOT,
+                                      Y_FORCE, Y_POS)
 from shimmy_ros.physics.modes import measure_shimmy
 from shimmy_ros.physics.residuals import covariance, Whiteness
 from shimmy_ros.physics.stability import crossings, margin, NO_DAMPER, search_range
@@ -70,7 +70,8 @@ QUICK_NFEV = 20
 NOISE_FLOOR = 1e-5
 #: forward-difference steps of the initial state, relative to the model's typical
 #: magnitude of each component (model.STATE_SCALE)
-X0_STEP = {Y_POS: 1e-5, Y_DOT: 1e-5, DELTA: 1e-5, DELTA_DOT: 1e-5, Y_FORCE: 1e-4}
+X0_STEP = {Y_POS: 1e-5, Y_DOT: 1e-5, DELTA: 1e-5, DELTA_DOT: 1e-5, Y_FORCE: 1e-4, ETA1: 1e-4}
+
 #: RK4 step [s] while the starts are compared
 COARSE_STEP = 0.01
 #: the range searched, relative to each parameter's default (Table 1)
@@ -86,6 +87,11 @@ POLISH_FTOL = 1e-6
 #: optimum, within 1e-5 of it, one step reaches rounding and the next confirms it)
 EXACT_STEPS = 3
 Z95 = 1.959963984540054
+
+
+def fitted_states(tyre_model: str) -> tuple:
+    """Return the dynamic states whose start a fit finds (not the string tyre's travel)."""
+    return tuple(s for s in DYNAMIC_STATES[tyre_model] if s != TRAVEL)
 
 
 @dataclass
@@ -193,6 +199,10 @@ def simulate_batch(p: ShimmyParams, x0: np.ndarray, t: np.ndarray, torque: np.nd
     """
     max_step = MAX_STEP if max_step is None else max_step
     X = np.array(x0, dtype=float)
+    if p.tyre_model in parameters.STRING_TYRES:
+        # no RK4 over a memory of the road: the plant's integrator, its patch, at the step
+        X = np.concatenate([X, np.zeros((1,) + X.shape[1:])])   # travel, last, from 0
+        plant_dt = plant_dt or max_step
     out = np.empty(X.shape + (len(t),))
     out[..., 0] = X
     if plant_dt:
@@ -274,7 +284,7 @@ class _Problem:
         #: the scaled residual of noise at the floor assumed (delta's, y's): at most 1
         self.floors = (NOISE_FLOOR * np.ptp(rec.delta) / self.sd_delta,
                        NOISE_FLOOR * np.ptp(rec.y) / self.sd_y)
-        self.n_dyn = len(DYNAMIC_STATES[tyre_model])
+        self.n_dyn = len(fitted_states(tyre_model))
         self.rows = _position_rows(tyre_model)
         self.n_p = len(self.names)
 
@@ -308,7 +318,7 @@ class _Problem:
 
     def theta0(self, values: dict) -> np.ndarray:
         x0 = np.zeros(self.n_dyn)
-        order = DYNAMIC_STATES[self.tyre_model]
+        order = fitted_states(self.tyre_model)
         k = min(len(self.t), 5)
         vy = np.polyfit(self.t[:k], self.y[:k], 1)[0] if k >= 2 else 0.0
         vd = np.polyfit(self.t[:k], self.delta[:k], 1)[0] if k >= 2 else 0.0
@@ -317,7 +327,10 @@ class _Problem:
         p = {**self.fixed, **values}
         v_lat = -p['v'] * math.sin(self.delta[0]) - p['e'] * vd + vy * math.cos(self.delta[0])
         Y0 = -p['C'] * v_lat / max(abs(p['v']), 1e-6)
-        start = {Y_POS: self.y[0], Y_DOT: vy, DELTA: self.delta[0], DELTA_DOT: vd, Y_FORCE: Y0}
+        # the string tyre's leading edge deflected as a uniform string with that force is
+        eta1 = Y0 * (p['sigma'] + p['tyre_contact_half_length']) / p['C']
+        start = {Y_POS: self.y[0], Y_DOT: vy, DELTA: self.delta[0], DELTA_DOT: vd, Y_FORCE: Y0,
+                 ETA1: eta1}
         for j, s in enumerate(order):
             x0[j] = start[s]
         logs = [float(to_theta(n, values[n])) for n in self.names]
@@ -327,7 +340,7 @@ class _Problem:
         """Forward-difference steps for each unknown."""
         h = np.empty_like(theta)
         h[:self.n_p] = 1e-6
-        order = DYNAMIC_STATES[self.tyre_model]
+        order = fitted_states(self.tyre_model)
         h[self.n_p:self.n_p + self.n_dyn] = [STATE_SCALE[s] * X0_STEP[s] for s in order]
         h[-2:] = [1e-7, 1e-7]
         return h

@@ -143,3 +143,17 @@ def unused_by(tyre_model: str) -> tuple:
     """Return the numeric parameters that the equations of ``tyre_model`` do not contain."""
     return tuple(n for n in NUMERIC if INFO[n].tyre_models is not None and
                  tyre_model not in INFO[n].tyre_models)
+
+
+def idle_under(name: str, tyre_model: str) -> Optional[str]:
+    """
+    Say why ``name`` does nothing with ``tyre_model`` (None when its equations use it).
+
+    The sentence names the tyre models that have it: what a sweep, a study or a fit of it
+    should be given instead.
+    """
+    if name not in unused_by(tyre_model):
+        return None
+    having = ', '.join(INFO[name].tyre_models or ())
+    return (f'the {tyre_model} tyre has no {name}: it does nothing with tyre_model '
+            f'{tyre_model} (tyre_model {having} has it)')

@@ -115,26 +115,27 @@ def patch_integrals(xi: np.ndarray, eta: np.ndarray, a: Any) -> tuple:
     """
     (I0, I1, eta2) of the piecewise-linear string through (xi, eta), cut to -a <= xi <= a.
 
-    ``xi``, ``eta``: the front node first, then the laid points newest first (axis 0). The
-    string behind the oldest point, if the patch reaches past it, keeps its deflection.
+    ``xi``, ``eta``: the front node (at xi = a) first, then the laid points newest first
+    (axis 0), each behind the one before. The string behind the oldest point, if the patch
+    reaches past it, keeps its deflection.
     """
     xa, xb = xi[:-1], xi[1:]
     ea, eb = eta[:-1], eta[1:]
-    hi = np.minimum(xa, a)
-    lo = np.maximum(xb, -a)
-    width = np.maximum(hi - lo, 0.0)
-    e_hi = _between(xa, ea, xb, eb, hi)
-    e_lo = _between(xa, ea, xb, eb, lo)
-    I0 = np.sum(width * (e_hi + e_lo), axis=0) / 2.0
-    I1 = np.sum(width * (hi * (2 * e_hi + e_lo) + lo * (e_hi + 2 * e_lo)), axis=0) / 6.0
-    rear = (xb < -a) & (xa >= -a)
-    eta2 = np.sum(np.where(rear, e_lo, 0.0), axis=0)
-    # the patch reaches past the oldest point (just after its length grew): a straight tail
-    short = ~np.any(rear, axis=0) & (xi[-1] > -a)
-    tail = np.maximum(xi[-1] + a, 0.0)
-    I0 = I0 + np.where(short, tail * eta[-1], 0.0)
-    I1 = I1 + np.where(short, eta[-1] * (xi[-1] ** 2 - a * a) / 2.0, 0.0)
-    eta2 = np.where(short, eta[-1], eta2)
+    lo = np.maximum(xb, -a)                     # each piece cut at the rear edge
+    width = np.maximum(xa - lo, 0.0)
+    span = xa - xb
+    # the deflection at lo: eb on the pieces inside, the rear edge's on the one across it
+    e_lo = eb + np.divide(lo - xb, span, out=np.zeros_like(span), where=span > 0) * (ea - eb)
+    I0 = np.einsum('i...,i...->...', width, ea + e_lo) / 2.0
+    I1 = np.einsum('i...,i...->...', width, xa * (ea + ea + e_lo) + lo * (ea + e_lo + e_lo)) / 6.0
+    across = (xb < -a) & (xa >= -a)
+    eta2 = np.einsum('i...,i...->...', across, e_lo)
+    short = xi[-1] > -a
+    if np.any(short):   # the patch reaches past the oldest point (just after its length grew)
+        tail = np.maximum(xi[-1] + a, 0.0)
+        I0 = I0 + np.where(short, tail * eta[-1], 0.0)
+        I1 = I1 + np.where(short, eta[-1] * (xi[-1] ** 2 - a * a) / 2.0, 0.0)
+        eta2 = np.where(short, eta[-1], eta2)
     return I0, I1, eta2
 
 
@@ -180,19 +181,20 @@ class Patch:
 
     One run (``batch=()``): two deques of floats, stepped in plain Python as the real-time
     plant needs. A batch: arrays of shape (points, *batch), numpy over the batch. Made
-    undeformed (every point on the wheel's centre line behind the touchdown point);
-    :meth:`lay` adds the points the touchdown point passed over a step.
+    with the string deflected as its leading edge is (``eta1``; 0: undeformed, every point on
+    the wheel's centre line behind the touchdown point); :meth:`lay` adds the points the
+    touchdown point passed over a step.
     """
 
     def __init__(self, p: ShimmyParams, travel: Any, y: Any, delta: Any,
-                 batch: tuple = ()) -> None:
+                 batch: tuple = (), eta1: Any = 0.0) -> None:
         self.size = PATCH_SEGMENTS + SPARE
         self.batch = tuple(batch)
         self.X: Any
         self.L: Any
         self.front: Any
         spacing = self.spacing(p)
-        X0, L0 = touchdown(travel, y, delta, 0.0, p)
+        X0, L0 = touchdown(travel, y, delta, eta1, p)
         steps = np.arange(self.size, dtype=float).reshape((-1,) + (1,) * len(self.batch))
         c, s = np.cos(delta), np.sin(delta)
         shape = (self.size,) + self.batch
@@ -200,6 +202,8 @@ class Patch:
         L = np.broadcast_to(L0 - steps * spacing * s, shape)
         if self.batch:
             self.X, self.L = X.copy(), L.copy()
+            self._nodes = (np.empty((self.size + 1,) + self.batch),
+                           np.empty((self.size + 1,) + self.batch))
             self.front = (np.broadcast_to(X0, self.batch).copy(),
                           np.broadcast_to(L0, self.batch).copy())
         else:
@@ -219,11 +223,15 @@ class Patch:
         if not self.batch:
             I0, I1, _, eta2 = self.integrals(travel, y, delta, eta1, p)
             return patch_forces(I0, I1, eta1, eta2, p)
-        xi, eta = wheel_frame(self.X, self.L, travel, y, delta, p)
-        front = np.broadcast_to(np.asarray(a, dtype=float), xi.shape[1:])
-        xi = np.concatenate([front[None], xi])
-        eta = np.concatenate([np.broadcast_to(np.asarray(eta1, dtype=float),
-                                              xi.shape[1:])[None], eta])
+        c, s = np.cos(delta), np.sin(delta)
+        dX = self.X - (travel - p.e * c)
+        dL = self.L - (y - p.e * s)
+        xi, eta = self._nodes
+        xi[0], eta[0] = a, eta1            # the front node, then the laid points
+        np.multiply(dX, c, out=xi[1:])
+        xi[1:] += dL * s
+        np.multiply(dL, c, out=eta[1:])
+        eta[1:] -= dX * s
         I0, I1, eta2 = patch_integrals(xi, eta, a)
         return patch_forces(I0, I1, eta1, eta2, p)
 
@@ -251,9 +259,9 @@ class Patch:
 
     def lay(self, travel: Any, y: Any, delta: Any, eta1: Any, p: ShimmyParams) -> None:
         """Lay the points the touchdown point passed since the last call (at the spacing)."""
-        if not self.batch:
+        if not self.batch:   # plain floats (numpy's scalars would slow every later step)
             X1, L1 = touchdown(travel, y, delta, eta1, p)
-            self._lay_one(X1, L1, self.spacing(p))
+            self._lay_one(float(X1), float(L1), float(self.spacing(p)))
             return
         X1, L1 = touchdown(travel, y, delta, eta1, p)
         X0, L0 = self.front
@@ -263,6 +271,14 @@ class Patch:
         count = np.where(np.isfinite(count), np.clip(count, 0, self.size), 0).astype(int)
         most = int(np.max(count)) if count.size else 0
         safe = np.where(run > 0, run, 1.0)
+        if most and np.all(count == most):   # the usual batch: every run lays as many
+            Xj = self.X[0] + spacing * np.arange(most, 0, -1).reshape((-1,) + (1,) * len(
+                self.batch))
+            Lj = L0 + np.where(run > 0, (Xj - X0) / safe, 1.0) * (L1 - L0)
+            self.X[most:] = self.X[:-most].copy()
+            self.L[most:] = self.L[:-most].copy()
+            self.X[:most], self.L[:most] = Xj, Lj
+            most = 0
         for j in range(1, most + 1):
             due = count >= j
             Xj = self.X[0] + spacing   # the next point's road distance, on the path X0 -> X1

@@ -39,7 +39,7 @@ from shimmy_ros import table
 from shimmy_ros.physics import batch, control
 from shimmy_ros.physics.basin import DELTA_DOT0_LIMIT
 from shimmy_ros.physics.batch import MIN_DURATION
-from shimmy_ros.physics.parameters import NUMERIC, STEP, unused_by
+from shimmy_ros.physics.parameters import idle_under, NUMERIC, STEP
 
 #: the controller's parameters a run uses (besides every model parameter)
 LOOP = control.NAMES
@@ -273,10 +273,10 @@ def _check_samples(spec: StudySpec) -> None:
 
 def _check_tyre(spec: StudySpec) -> None:
     tyre = spec.value('tyre_model')
-    idle = [n for n in spec.swept if n in unused_by(tyre)]
-    if idle:
-        raise StudyError(f'{", ".join(idle)} does nothing with tyre_model {tyre} '
-                         '(--set tyre_model=magic_formula)')
+    for name in spec.swept:
+        reason = idle_under(name, tyre)
+        if reason:
+            raise StudyError(reason)
 
 
 def build(grid: Sequence[tuple] = (), vary: Sequence[tuple] = (), fixed: Sequence[tuple] = (),
