@@ -124,7 +124,10 @@ def test_k_set_live_on_plant_turns_growth_into_decay(spinner):
 
 @pytest.mark.parametrize('name, value', [('k', -1.0), ('sigma', 0.0), ('v', 0.0),
                                          ('k', 'stiff'), ('tyre_model', 'pneumatic'),
-                                         ('rate_hz', 500.0), ('lambda', -1.0)])
+                                         ('rate_hz', 500.0), ('lambda', -1.0),
+                                         ('tyre_contact_half_length', -0.1),
+                                         ('tyre_contact_half_length', float('nan')),
+                                         ('tyre_contact_half_length', 5.0)])
 def test_bad_values_are_refused_with_a_reason_and_the_node_goes_on(spinner, name, value):
     plant, controller, probe, client = _rig(spinner)
     target = controller if name == 'lambda' else plant

@@ -86,6 +86,9 @@ def test_defaults_are_the_model_defaults():
     ('v', 0.0, 'v must be > 0'), ('k', 'stiff', 'must be a number'),
     ('tyre_model', 'pneumatic', 'must be one of'), ('k', float('nan'), 'finite'),
     ('k', 2e7, 'above the maximum'), ('enabled', 1, 'type bool'),
+    ('tyre_contact_half_length', -0.1, 'must be > 0'),
+    ('tyre_contact_half_length', float('nan'), 'finite'),
+    ('tyre_contact_half_length', 5.0, 'above the maximum'),
 ])
 def test_validate_gives_a_reason(name, value, words):
     reason = table.validate(name, value)

@@ -20,15 +20,18 @@ Pacejka's), not taken from the package: the linear equations about the straight 
 the patch's integrals over the delay, integrated in time by Runge-Kutta over a history
 buffer, and their characteristic function in the Laplace domain in closed form.
 """
+import json
 import math
 
 import numpy as np
 import pytest
+from shimmy_ros.cli.analyze import main as analyze_main
 from shimmy_ros.physics import stability, string_linear
-from shimmy_ros.physics.model import eigenvalues, simulate
+from shimmy_ros.physics.model import eigenvalues, simulate, Simulator
 from shimmy_ros.physics.parameters import ShimmyParams
 from shimmy_ros.physics.string_tyre import (Patch, patch_integrals, patch_integrals_of_one,
                                             PATCH_SEGMENTS, SPARE, wheel_frame)
+from shimmy_ros.views.scene import PatchTrace, scene_update, Trace
 
 STRING = ShimmyParams(tyre_model='stretched_string')
 #: cases not in the docs (the docs use the defaults, v = 2 and a = 0.2)
@@ -247,3 +250,73 @@ def test_the_patch_memory_is_bounded_whatever_the_speed():
     for i in range(1000):
         patch.lay(0.05 * i, 0.0, 0.0, 0.0, STRING)
     assert len(patch.X) == PATCH_SEGMENTS + SPARE
+
+
+# -------------------------------------------------------------------------------- commands
+
+def run_analyze(capsys, *argv):
+    code = analyze_main([str(a) for a in argv])
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def test_compare_tyres_marks_the_window_where_only_the_string_is_stable(capsys):
+    code, out, err = run_analyze(capsys, 'compare-tyres', '--tyre-contact-half-length', 0.2,
+                                 '--speeds', '1:4:0.05', '--json')
+    assert code == 0, err
+    d = json.loads(out)
+    assert set(d['growth']) == {'stretched_string', 'relaxed_sigma', 'relaxed_sigma_plus_a'}
+    (window,) = d['disagree']
+    assert window['stable'] == {'stretched_string': True, 'relaxed_sigma': False,
+                                'relaxed_sigma_plus_a': False}
+    string = [c['value'] for c in d['crossings']['stretched_string']]
+    assert window['v_min'] == pytest.approx(string[0]) and \
+        window['v_max'] == pytest.approx(string[1])
+    code, out, _ = run_analyze(capsys, 'compare-tyres', '--tyre-contact-half-length', 0.2,
+                               '--speeds', '1:4:0.05')
+    assert code == 0 and 'they disagree for v in' in out
+
+
+@pytest.mark.parametrize('argv, words', [
+    (('orbits', 'v', '1:10:1'), 'orbits does not take the stretched_string tyre'),
+    (('basin',), 'basin does not take the stretched_string tyre'),
+    (('eig', '--tyre-contact-half-length', '-0.1'), 'must be > 0'),
+    (('eig', '--tyre-contact-half-length', 'nan'), 'finite'),
+    (('eig', '--tyre-contact-half-length', '5'), 'above the maximum'),
+])
+def test_what_the_string_tyre_cannot_take_is_one_line_and_exit_2(capsys, argv, words):
+    code, out, err = run_analyze(capsys, *argv, '--tyre-model', 'stretched_string')
+    assert code == 2 and words in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_sweeping_the_patch_length_under_another_tyre_is_refused(capsys):
+    code, _, err = run_analyze(capsys, 'sweep', 'tyre_contact_half_length', '0.1:0.3:0.1')
+    assert code == 2 and 'the relaxed tyre has no tyre_contact_half_length' in err
+
+
+def test_eig_of_the_string_tyre_says_its_roots_converged(capsys):
+    code, out, _ = run_analyze(capsys, 'eig', '--tyre-model', 'stretched_string', '--json')
+    d = json.loads(out)
+    assert code == 0 and d['convergence']['agree'] < 1e-9
+    assert len(d['eigenvalues']) == string_linear.ROOTS
+
+
+def test_the_scene_draws_the_patch_the_plant_holds():
+    """Rebuilt from the states alone, the drawn string is the plant's to 2% of its size."""
+    p = STRING.with_(v=3.0, tyre_contact_half_length=0.2)
+    sim = Simulator(p, 1e-3, delta0=0.02)
+    view = PatchTrace()
+    view.use(p.as_dict())
+    for i in range(1500):
+        y, y_dot, delta, delta_dot, Y = sim.step(0.0)
+        view.add((i + 1) * 1_000_000, y, y_dot, delta, delta_dot)
+    xi, eta = sim.integrator.patch.shape(sim.travel, y, delta, sim.eta1, p)
+    xv, ev = view.patch.shape(view.travel, y, delta, view.eta1, p)
+    drawn = np.interp(xi[::-1], xv[::-1], ev[::-1])[::-1]
+    assert np.max(np.abs(drawn - eta)) < 0.02 * np.max(np.abs(eta))
+    msg = json.loads(scene_update(1, y, delta, Y, p.e, p.v, Trace(), view.on_ground(y, delta)))
+    (patch,) = [e for e in msg['entities'] if e['id'] == 'tyre_patch']
+    assert len(patch['lines'][0]['points']) == len(xi)
+    relaxed = PatchTrace()
+    relaxed.add(0, 0.0, 0.0, 0.0, 0.0)
+    assert relaxed.on_ground(0.0, 0.0) == []   # no patch for the other tyres

@@ -39,6 +39,7 @@ from shimmy_ros.cli.options import (acting, add_animation_options, add_engine_op
                                     help_text, parse_range, Parser, unit, UsageError)
 from shimmy_ros.physics import control, parameters
 from shimmy_ros.physics import stability as st
+from shimmy_ros.physics import string_linear
 from shimmy_ros.physics.control import Damper, value_of
 from shimmy_ros.physics.model import DELTA, shimmy_eigenvalue, ShimmyParams, simulate
 from shimmy_ros.physics.modes import measure_shimmy
@@ -130,6 +131,11 @@ def _linear_commands(sub, common) -> None:
     g = p.add_mutually_exclusive_group(required=True)
     g.add_argument('--factor', type=float)
     g.add_argument('--zeta', type=float)
+    p = sub.add_parser('compare-tyres', parents=[common],
+                       help='the string tyre beside the relaxed tyre (sigma, sigma + a) over '
+                            'speed: where the relaxed approximation fails')
+    p.add_argument('--speeds', default=COMPARE_SPEEDS, metavar='START:STOP:STEP',
+                   help=f'forward speeds [m/s] (default {COMPARE_SPEEDS})')
 
 
 def _axis_attr(name: str) -> str:
@@ -171,14 +177,24 @@ def cmd_eig(a, p, d):
         from shimmy_ros.views.figures import plot_eig
         plot_eig(rows, a.plot, f'k={p.k:g} N/m, v={p.v:g} m/s, sigma={p.sigma:g} m, '
                                f'lambda={d.lam:g} N m s/rad')
+    check = string_linear.convergence(p, d.linear_gain) \
+        if p.tyre_model in parameters.STRING_TYRES else None
     if a.json:
-        return {'eigenvalues': rows}
+        return {'eigenvalues': rows, **({'convergence': check} if check else {})}
     loop = f'closed loop, lambda = {d.lam:g} N m s/rad' if d.lam else 'open loop'
+    patch = (f', a={p.tyre_contact_half_length:g} m' if check else '')
     print(f'eigenvalues ({loop}; {p.tyre_model} tyre; k={p.k:g} N/m, v={p.v:g} m/s, '
-          f'sigma={p.sigma:g} m), by real part:')
+          f'sigma={p.sigma:g} m{patch}), by real part:')
     print(f'{"re [1/s]":>12} {"im [rad/s]":>13}  {"f [Hz]":>8} {"T [s]":>8} {"zeta":>8}')
-    for d in rows:
-        print(_fmt_ev(d))
+    for row in rows:
+        print(_fmt_ev(row))
+    if check:
+        delay = 2 * p.tyre_contact_half_length / p.v
+        print(f'the {string_linear.ROOTS} rightmost roots of the characteristic equation '
+              f"(infinitely many: the patch's delay 2a/v = {delay:.4g} s); "
+              f"{check['nodes']} and {check['nodes_fine']} Chebyshev nodes give the same "
+              f"{check['roots_checked']} above {check['checked_above']:.3g} 1/s to "
+              f"{check['agree']:.1e}")
     g = rows[0]['re']
     print('stable' if g < 0 else 'unstable' if g > 0 else 'marginally stable')
 
@@ -351,6 +367,53 @@ def cmd_tune(a, p, d):
     print(f'set it live: shimmy param set /controller lambda {lam:.6g}')
 
 
+COMPARE_SPEEDS = '0.5:20:0.1'
+#: how each compared tyre is named in print
+COMPARED_LABELS = {'stretched_string': 'string (a, sigma)', 'relaxed_sigma': 'relaxed (sigma)',
+                   'relaxed_sigma_plus_a': 'relaxed (sigma + a)'}
+
+
+def cmd_compare_tyres(a, p, d):
+    speeds = parse_range(a.speeds, 'v')
+    if len(speeds) < 2 or len(speeds) > 5000:
+        raise UsageError(f'--speeds {a.speeds}: {len(speeds)} speeds; 2 to 5000')
+    check_values('v', speeds)
+    cmp = st.compare_tyres(p, d, speeds)
+    title = (f'a = {p.tyre_contact_half_length:g} m, sigma = {p.sigma:g} m, k = {p.k:g} N/m, '
+             f'lambda = {d.lam:g} N m s/rad')
+    if a.plot:
+        from shimmy_ros.views.figures import plot_compare_tyres
+        plot_compare_tyres(cmp, COMPARED_LABELS, a.plot, title)
+    if a.json:
+        return {'speeds': cmp.speeds.tolist(),
+                'growth': {k: v.tolist() for k, v in cmp.growth.items()},
+                'omega': {k: v.tolist() for k, v in cmp.omega.items()},
+                'crossings': {k: [c.__dict__ for c in v] for k, v in cmp.crossings.items()},
+                'disagree': [{'v_min': lo, 'v_max': hi, 'stable': verdict}
+                             for lo, hi, verdict in cmp.disagree]}
+    _print_comparison(cmp, title)
+
+
+def _print_comparison(cmp, title: str) -> None:
+    names = st.COMPARED
+    print(f'rightmost root, growth [1/s] ({title})')
+    print(f'{"v [m/s]":>9} ' + ' '.join(f'{COMPARED_LABELS[n]:>22}' for n in names))
+    step = max(1, len(cmp.speeds) // 30)
+    for i in range(0, len(cmp.speeds), step):
+        print(f'{cmp.speeds[i]:9.4g} ' + ' '.join(
+            f'{cmp.growth[n][i]:+14.4f} {"stable" if cmp.growth[n][i] < 0 else "SHIMMY":>7}'
+            for n in names))
+    for n in names:
+        where = ', '.join(f'{c.value:.5g}' for c in cmp.crossings[n]) or 'none'
+        print(f'{COMPARED_LABELS[n]}: critical speeds {where} m/s')
+    if not cmp.disagree:
+        print('the three agree on stability at every speed in the range')
+    for lo, hi, verdict in cmp.disagree:
+        says = '; '.join(f'{COMPARED_LABELS[n]} {"stable" if verdict[n] else "shimmies"}'
+                         for n in names)
+        print(f'they disagree for v in [{lo:.5g}, {hi:.5g}] m/s: {says}')
+
+
 #: the commands whose solvers have no memory of the road: not for the string tyre yet
 MEMORYLESS = ('orbits', 'basin', 'folds', 'regions')
 
@@ -365,7 +428,8 @@ def tyre_taken(cmd: str, p) -> None:
 
 COMMANDS = {'eig': cmd_eig, 'sweep': cmd_sweep, 'critical': cmd_critical,
             'margin': cmd_margin, 'chart': cmd_chart, 'response': cmd_response,
-            'tune': cmd_tune, **nonlinear.COMMANDS, **analyze_folds.COMMANDS}
+            'tune': cmd_tune, 'compare-tyres': cmd_compare_tyres, **nonlinear.COMMANDS,
+            **analyze_folds.COMMANDS}
 
 
 def main(argv=None) -> int:

@@ -268,3 +268,61 @@ def chart_boundary(p: ShimmyParams, damper: Damper, x_param: str, x_values: Valu
         for x in _line_crossings(p, damper, y_param, y, x_param, x_values[0], x_values[-1], n):
             pts.add((float(x), float(y)))
     return sorted(pts)
+
+
+# --------------------------------------------------------------------------------------------
+# Where the relaxed approximation of the string tyre fails
+# --------------------------------------------------------------------------------------------
+
+#: the three tyres compared: the string, and the relaxed tyre with sigma or with sigma + a
+#: (Pacejka's usual match of the string's relaxation length)
+COMPARED = ('stretched_string', 'relaxed_sigma', 'relaxed_sigma_plus_a')
+
+
+@dataclass
+class TyreComparison:
+    speeds: np.ndarray        #: [m/s]
+    growth: dict              #: {COMPARED name: growth rate of the rightmost root [1/s]}
+    omega: dict               #: {COMPARED name: its frequency [rad/s]}
+    crossings: dict           #: {COMPARED name: [Crossing in v]}
+    disagree: list            #: [(v_lo, v_hi, {name: stable})] where the verdicts differ
+
+
+def compared_tyres(p: ShimmyParams) -> dict:
+    """Return the three models compared ({COMPARED name: ShimmyParams}), from ``p``'s a, sigma."""
+    a = p.tyre_contact_half_length
+    return {'stretched_string': p.with_(tyre_model='stretched_string'),
+            'relaxed_sigma': p.with_(tyre_model='relaxed'),
+            'relaxed_sigma_plus_a': p.with_(tyre_model='relaxed', sigma=p.sigma + a)}
+
+
+def compare_tyres(p: ShimmyParams, damper: Damper, speeds: Values) -> TyreComparison:
+    """
+    Set the string tyre's rightmost root beside the relaxed tyre's (sigma, sigma + a) over v.
+
+    The stability boundaries are each model's exact crossings in v; ``disagree`` lists the
+    speed intervals between consecutive boundaries where the three verdicts are not the same.
+    """
+    speeds = np.asarray(speeds, dtype=float)
+    growth, omega, found = {}, {}, {}
+    for name, q in compared_tyres(p).items():
+        ev = batch_eigenvalues(q, damper, 'v', speeds)
+        osc = np.where(np.abs(ev.imag) > OSC, ev.real, -np.inf)
+        growth[name] = ev[:, 0].real
+        top = np.take_along_axis(ev, np.argmax(osc, axis=-1)[:, None], -1)[:, 0]
+        omega[name] = np.abs(top.imag)
+        grid = max(4 * len(speeds), 401)
+        found[name] = crossings(q, damper, 'v', speeds[0], speeds[-1], n=grid)
+    edges = sorted({speeds[0], speeds[-1], *(c.value for cs in found.values() for c in cs)})
+    disagree: list = []
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        mid = 0.5 * (lo + hi)
+        verdict = {name: bool(growth_rate(q, damper, 'v', [mid])[0] < 0)
+                   for name, q in compared_tyres(p).items()}
+        if len(set(verdict.values())) > 1:
+            if disagree and disagree[-1][1] == lo and disagree[-1][2] == verdict:
+                disagree[-1] = (disagree[-1][0], hi, verdict)
+            else:
+                disagree.append((lo, hi, verdict))
+    return TyreComparison(speeds=speeds, growth=growth, omega=omega, crossings=found,
+                          disagree=disagree)

@@ -50,6 +50,7 @@ from typing import Any
 
 import numpy as np
 from shimmy_ros.physics.arrays import Real
+from shimmy_ros.physics.geometry import contact_point
 from shimmy_ros.physics.parameters import ShimmyParams
 
 #: the contact patch is resolved by this many road points' spacings
@@ -84,7 +85,8 @@ def leading_edge_rate(v_lat: Any, v_long: Any, delta_dot: Any, eta1: Any,
 
 def contact_centre(travel: Any, y: Any, delta: Any, p: ShimmyParams) -> tuple:
     """Road position (X, L) [m] of the contact centre P = K - e e_r; K = (travel, y)."""
-    return travel - p.e * np.cos(delta), y - p.e * np.sin(delta)
+    x, lateral = contact_point(y, delta, p.e)   # in the frame moving with the king pin
+    return travel + x, lateral
 
 
 def touchdown(travel: Any, y: Any, delta: Any, eta1: Any, p: ShimmyParams) -> tuple:

@@ -143,6 +143,27 @@ def plot_sweep(param, values, ev, crossings, path) -> None:
     save(fig, path, 120)
 
 
+def plot_compare_tyres(cmp, labels: dict, path, title: str) -> None:
+    """Draw the string tyre's growth beside the relaxed tyre's over speed, disagreements shaded."""
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(8, 4.8), constrained_layout=True)
+    styles = {'stretched_string': ('k', '-'), 'relaxed_sigma': ('tab:red', '--'),
+              'relaxed_sigma_plus_a': ('tab:blue', ':')}
+    for name, growth in cmp.growth.items():
+        colour, line = styles.get(name, ('tab:grey', '-'))
+        ax.plot(cmp.speeds, growth, color=colour, ls=line, lw=1.6, label=labels[name])
+    for i, (lo, hi, _) in enumerate(cmp.disagree):
+        ax.axvspan(lo, hi, color='gold', alpha=0.35, lw=0,
+                   label='they disagree on stability' if i == 0 else None)
+    ax.axhline(0, color='k', lw=0.8)
+    ax.set_xlabel('forward speed v [m/s]')
+    ax.set_ylabel('growth rate of the rightmost root [1/s]')
+    ax.set_title(f'Stretched string against the relaxed tyre ({title})', fontsize=9)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    save(fig, path, 120)
+
+
 def plot_critical(param, grid, growth, crossings, path) -> None:
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(8, 4.5), constrained_layout=True)

@@ -33,14 +33,15 @@ import threading
 from foxglove import Channel, Schema
 from shimmy_ros import names, table
 from shimmy_ros.views.scene import (ANY_OBJECT, frame_transforms, FRAME_TRANSFORMS_SCHEMA,
-                                    SCENE_TOPIC, scene_update, SCENE_UPDATE_SCHEMA, TF_TOPIC,
-                                    Trace)
+                                    PatchTrace, SCENE_TOPIC, scene_update, SCENE_UPDATE_SCHEMA,
+                                    TF_TOPIC, Trace)
 from shimmy_ros.wire.cdr import float64_value, JointStateReader
 
 #: scene updates per second of simulated time
 SCENE_HZ = 30.0
 #: the plant's parameters the scene is drawn with
-GEOMETRY = ('e', 'v')
+#: the plant's parameters the scene draws with (the string tyre's patch: the last three)
+GEOMETRY = ('e', 'v', 'tyre_model', 'sigma', 'tyre_contact_half_length')
 
 
 def log_soon(channel: Channel, data: bytes, log_time: int) -> None:
@@ -67,8 +68,10 @@ class SceneChannels:
         self.hold_tyre_force = hold_tyre_force   #: (bool) take tyre_force in ROS, or not
         self.reader = JointStateReader()
         self.trace = Trace()
+        self.patch = PatchTrace()
         self.Y = 0.0
         self.geometry = {k: table.BY_NODE[(names.PLANT, k)].default for k in GEOMETRY}
+        self.patch.use(self.geometry)
         self.geometry_known = False
         self.next_scene_ns = 0
         self.watchers: set = set()
@@ -79,9 +82,10 @@ class SceneChannels:
         if not (self.tf.has_sinks() or self.scene.has_sinks()):
             return
         try:
-            _, joints, position = self.reader.read(data)[:3]
-            y = position[joints.index(names.LATERAL_JOINT)]
-            delta = position[joints.index(names.STEER_JOINT)]
+            _, joints, position, velocity = self.reader.read(data)[:4]
+            i, j = joints.index(names.LATERAL_JOINT), joints.index(names.STEER_JOINT)
+            y, delta = position[i], position[j]
+            rates = (velocity[i], velocity[j]) if len(velocity) == len(joints) else (0.0, 0.0)
         except (ValueError, IndexError):
             return   # the forwarder logged the message as it came; nothing to draw
         e = self.geometry['e']
@@ -89,10 +93,12 @@ class SceneChannels:
             self.tf.log(frame_transforms(stamp_ns, y, delta, e), log_time=stamp_ns)
             self.sent += 1
         self.trace.add(stamp_ns, y, delta, e)
+        self.patch.add(stamp_ns, y, rates[0], delta, rates[1])
         if self.scene.has_sinks() and stamp_ns >= self.next_scene_ns:
             self.next_scene_ns = stamp_ns + int(1e9 / SCENE_HZ)
             self.scene.log(scene_update(stamp_ns, y, delta, self.Y, e, self.geometry['v'],
-                                        self.trace), log_time=stamp_ns)
+                                        self.trace, self.patch.on_ground(y, delta)),
+                           log_time=stamp_ns)
 
     def on_tyre_force(self, data: bytes) -> None:
         try:
@@ -109,6 +115,8 @@ class SceneChannels:
         return True
 
     def on_plant_parameters(self, values: dict) -> None:
-        """Take the plant's e and v, asked or changed (other parameters are left out)."""
-        self.geometry.update({k: float(v) for k, v in values.items() if k in GEOMETRY})
+        """Take the plant's geometry and tyre, asked or changed (other parameters left out)."""
+        self.geometry.update({k: v if k == 'tyre_model' else float(v)
+                              for k, v in values.items() if k in GEOMETRY})
+        self.patch.use(self.geometry)
         self.geometry_known = True

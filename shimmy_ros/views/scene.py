@@ -23,7 +23,12 @@ From a state (stamp, y, delta) and the side force Y:
 * :class:`Trace` and :func:`scene_update`: a ``foxglove.SceneUpdate`` (JSON) with an arrow at
   the contact point along the wheel's lateral axis, as long as Y is large
   (:data:`ARROW_M_PER_N`), and the contact point's trace on the ground: where the tyre has
-  been over the last :data:`TRACE_S`, as seen from the rig that moves on at v.
+  been over the last :data:`TRACE_S`, as seen from the rig that moves on at v;
+* :class:`PatchTrace`: the stretched-string tyre's contact patch, the string's shape under
+  the wheel (its deflection drawn :data:`PATCH_SCALE` times larger). It is rebuilt from the
+  states as the plant built it: the leading edge's equation over each state's interval, the
+  same :class:`~shimmy_ros.physics.string_tyre.Patch` of road points, so a recording draws
+  it as the live rig does, with no topic of its own.
 
 Foxglove takes JSON messages of its schemas by schema name (``foxglove.FrameTransforms``,
 ``foxglove.SceneUpdate``); the bridge (live and in replay) and the tests use these.
@@ -35,7 +40,9 @@ import json
 import math
 
 from shimmy_ros import names
-from shimmy_ros.physics.geometry import contact_point, lateral_axis
+from shimmy_ros.physics.geometry import contact_point, contact_velocity, lateral_axis
+from shimmy_ros.physics.parameters import ShimmyParams, STRING_TYRES
+from shimmy_ros.physics.string_tyre import leading_edge_rate, Patch
 
 FRAME_TRANSFORMS_SCHEMA = 'foxglove.FrameTransforms'
 SCENE_UPDATE_SCHEMA = 'foxglove.SceneUpdate'
@@ -46,6 +53,10 @@ SCENE_TOPIC = '/shimmy/scene'
 ARROW_M_PER_N = 5e-4
 #: how long a stretch of the contact point's trace is kept [s of simulated time]
 TRACE_S = 2.0
+#: how many times larger the scene draws the string's deflection than it is (millimetres)
+PATCH_SCALE = 20.0
+#: a gap between states longer than this [s] starts the drawn patch afresh (a seek)
+PATCH_GAP_S = 0.1
 #: a JSON schema Foxglove accepts for its own schemas (it goes by the schema's name)
 ANY_OBJECT = b'{"type": "object"}'
 
@@ -90,9 +101,67 @@ class Trace:
         return [(x - v * (now_ns - t) * 1e-9, yc) for t, x, yc in self.points]
 
 
+class PatchTrace:
+    """
+    The string tyre's patch, rebuilt from the states the scene is given.
+
+    ``values``: the plant's parameters (e, v, sigma, tyre_contact_half_length, tyre_model);
+    nothing is drawn unless the tyre is the stretched string.
+    """
+
+    def __init__(self) -> None:
+        self.p = ShimmyParams()
+        self.patch: Patch | None = None
+        self.eta1 = self.travel = 0.0
+        self.last_ns: int | None = None
+
+    def use(self, values: dict) -> None:
+        """Take the plant's parameters (as the scene learns them); the patch goes on."""
+        known = {k: v for k, v in values.items() if k in ShimmyParams.__dataclass_fields__}
+        self.p = self.p.with_(**known)
+        if self.p.tyre_model not in STRING_TYRES:
+            self.patch = None
+
+    def add(self, stamp_ns: int, y: float, y_dot: float, delta: float, delta_dot: float) -> None:
+        """One state: the leading edge over the interval since the last, then the laying."""
+        p = self.p
+        if p.tyre_model not in STRING_TYRES:
+            return
+        dt = 0.0 if self.last_ns is None else (stamp_ns - self.last_ns) * 1e-9
+        self.last_ns = stamp_ns
+        if self.patch is None or not 0.0 <= dt <= PATCH_GAP_S:
+            self.eta1 = 0.0
+            self.patch = Patch(p, self.travel, y, delta)
+            return
+        v_long, v_lat = contact_velocity(y_dot, delta, delta_dot, p.v, p.e)
+        # d(eta1)/dt = f - r eta1 with the state held over the interval: its exact solution
+        r = float(v_long) / p.sigma
+        f = float(leading_edge_rate(v_lat, v_long, delta_dot, 0.0, p))
+        decay = math.exp(-r * dt)
+        self.eta1 = self.eta1 * decay + (f / r * (1.0 - decay) if r > 0 else f * dt)
+        self.travel += p.v * dt
+        self.patch.lay(self.travel, y, delta, self.eta1, p)
+
+    def on_ground(self, y: float, delta: float) -> list:
+        """Return the string's points (x, y) [m] in the rig's frame, deflection scaled."""
+        if self.patch is None:
+            return []
+        xi, eta = self.patch.shape(self.travel, y, delta, self.eta1, self.p)
+        x0, y0 = contact_point(y, delta, self.p.e)
+        (rx, ry), (lx, ly) = (math.cos(delta), math.sin(delta)), lateral_axis(delta)
+        k = PATCH_SCALE
+        return [(float(x0 + a * rx + k * b * lx), float(y0 + a * ry + k * b * ly))
+                for a, b in zip(xi, eta)]
+
+
 def scene_update(stamp_ns: int, y: float, delta: float, Y: float, e: float, v: float,
-                 trace: Trace) -> bytes:
-    """``foxglove.SceneUpdate`` JSON: the side-force arrow and the contact point's trace."""
+                 trace: Trace, patch: list = ()) -> bytes:
+    """
+    ``foxglove.SceneUpdate`` JSON: the side-force arrow and the contact point's trace.
+
+    ``patch``: the string tyre's points on the ground (:meth:`PatchTrace.on_ground`), drawn
+    as a line beside the arrow where given.
+    """
     x, yc = contact_point(y, delta, e)
     ax, ay = lateral_axis(delta)
     sign = 1.0 if Y >= 0 else -1.0
@@ -115,5 +184,10 @@ def scene_update(stamp_ns: int, y: float, delta: float, Y: float, e: float, v: f
                 'lifetime': {'sec': 0, 'nsec': 0}, 'frame_locked': False, 'metadata': [],
                 'arrows': [], 'cubes': [], 'spheres': [], 'cylinders': [], 'lines': [],
                 'triangles': [], 'texts': [], 'models': [], **shapes}
-    return json.dumps({'deletions': [], 'entities': [
-        entity('tyre_force', arrows=[arrow]), entity('contact_trace', lines=[line])]}).encode()
+    entities = [entity('tyre_force', arrows=[arrow]), entity('contact_trace', lines=[line])]
+    if patch:
+        points = [{'x': px, 'y': py, 'z': 0.02} for px, py in patch]
+        string = {**line, 'thickness': 0.03, 'points': points,
+                  'color': {'r': 0.1, 'g': 0.3, 'b': 0.9, 'a': 1.0}}
+        entities.append(entity('tyre_patch', lines=[string]))
+    return json.dumps({'deletions': [], 'entities': entities}).encode()
