@@ -40,6 +40,7 @@ ELSEWHERE = {
     r'^shimmy foxglove': 'beside a running rig: test_foxglove',
     r'^shimmy replay \S+ --foxglove': 'until Ctrl-C: test_foxglove (replay seek and play)',
     r'^shimmy identify other\.mcap': "another rig's recording: test_identify (topics and joints)",
+    r'^shimmy identify string\.mcap': 'the string tyre, 45 s: test_string_tyre (it finds a)',
     r'^ros2 ': 'the ROS command line on the colcon build: test_ros_tools',
     r'^colcon ': 'test_packaging, test_ros_tools',
     r'^python3? -m venv': 'the set-up commands: .ci/run',
@@ -53,6 +54,8 @@ ELSEWHERE = {
 RECORDINGS = {
     'run.mcap': ['-p', 'duration:=5'],
     'mf.mcap': ['-p', 'duration:=12', '-p', 'tyre_model:=magic_formula'],
+    'string.mcap': ['-p', 'duration:=3', '-p', 'tyre_model:=stretched_string',
+                    '-p', 'tyre_contact_half_length:=0.15', '-p', 'v:=6.0'],
 }
 
 

@@ -22,6 +22,8 @@ buffer, and their characteristic function in the Laplace domain in closed form.
 """
 import json
 import math
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -32,6 +34,8 @@ from shimmy_ros.physics.parameters import ShimmyParams
 from shimmy_ros.physics.string_tyre import (Patch, patch_integrals, patch_integrals_of_one,
                                             PATCH_SEGMENTS, SPARE, wheel_frame)
 from shimmy_ros.views.scene import PatchTrace, scene_update, Trace
+
+from cli_runs import run_tool
 
 STRING = ShimmyParams(tyre_model='stretched_string')
 #: cases not in the docs (the docs use the defaults, v = 2 and a = 0.2)
@@ -320,3 +324,64 @@ def test_the_scene_draws_the_patch_the_plant_holds():
     relaxed = PatchTrace()
     relaxed.add(0, 0.0, 0.0, 0.0, 0.0)
     assert relaxed.on_ground(0.0, 0.0) == []   # no patch for the other tyres
+
+
+# -------------------------------------------------------------------------------- the rig
+
+@pytest.fixture(scope='module')
+def string_recording(tmp_path_factory):
+    """3 s of the lockstep rig with the string tyre (a = 0.15 m, v = 6 m/s), small swings."""
+    out = tmp_path_factory.mktemp('string') / 'run.mcap'
+    r = subprocess.run([sys.executable, '-m', 'shimmy_ros.nodes.rig', '--ros-args',
+                        '-p', 'duration:=3', '-p', 'real_time_factor:=0.0',
+                        '-p', 'tyre_model:=stretched_string',
+                        '-p', 'tyre_contact_half_length:=0.15', '-p', 'v:=6.0',
+                        '-p', f'output:={out}'], capture_output=True, text=True, timeout=180)
+    assert r.returncode == 0, r.stderr
+    return out
+
+
+def test_the_rigs_recording_measured_as_report_does_gives_the_models_root(string_recording):
+    code, out, err = run_tool('report', string_recording, '--json')
+    assert code == 0, err
+    (segment,) = json.loads(out)['segments']
+    assert segment['parameters']['tyre_contact_half_length'] == 0.15
+    root = eigenvalues(STRING.with_(tyre_contact_half_length=0.15, v=6.0))[0]
+    measured = segment['measured']
+    assert measured['growth'] == pytest.approx(root.real, rel=0.05)
+    assert measured['omega'] == pytest.approx(root.imag, rel=0.01)
+
+
+def test_identify_finds_the_patch_length_from_a_rig_recording(string_recording):
+    code, out, err = run_tool('identify', string_recording, '--tyre-model', 'stretched_string',
+                              '--params', 'tyre_contact_half_length', '--json')
+    assert code == 0, err
+    (fit,) = json.loads(out)['segments']
+    a = fit['estimates']['tyre_contact_half_length']
+    assert a['value'] == pytest.approx(0.15, rel=0.05)
+    assert a['ci95'][0] <= 0.15 <= a['ci95'][1]
+
+
+def test_live_changes_of_a_sigma_and_v_keep_the_motion_continuous():
+    """Change each of the string's parameters mid-run: no jump, then the new model's mode."""
+    p = STRING.with_(v=6.0)
+    sim = Simulator(p, 1e-3, delta0=0.01)
+    changes = {1000: {'tyre_contact_half_length': 0.2}, 1500: {'sigma': 0.25},
+               2000: {'v': 5.0}}
+    rows = []
+    for i in range(6000):
+        if i in changes:
+            before = list(sim.full)
+            p = p.with_(**changes[i])
+            sim.set_params(p)
+            assert sim.full[:4] == before[:4]   # the state carries over as it was
+        rows.append(sim.step(0.0))
+    X = np.array(rows)
+    steps = np.abs(np.diff(X[:, 2]))
+    rate = np.maximum(np.abs(X[1:, 3]), np.abs(X[:-1, 3]))
+    assert np.all(steps <= 1.1 * rate * 1e-3 + 1e-9)   # delta moves by its rate, no jump
+    assert np.all(np.isfinite(X))
+    t = np.arange(1, len(X) + 1) * 1e-3
+    fitted = fitted_root(t, X[:, 2], after=4.0)
+    root = eigenvalues(p)[0]
+    assert abs(fitted - root) < 0.02 * abs(root), (fitted, root)

@@ -194,6 +194,8 @@ def _segment(run: RunData, t_start: float, t_end: float, present: bool) -> Segme
                       why=f'{t_end - t_start:.3f} s is under the {MIN_SEGMENT_S:g} s measured')
     shown = {k: float(value_of(p, damper, k)) for k in REPORTED}
     shown.update(torque_limit=limit, tyre_model=str(plant.get('tyre_model', p.tyre_model)))
+    if shown['tyre_model'] in model_parameters.STRING_TYRES:
+        shown['tyre_contact_half_length'] = float(p.tyre_contact_half_length)
     mode = b.mode if b.kind == 'mode' else None
     measured = None if mode is None else {
         'growth': mode.growth, 'omega': mode.omega, 'quality': mode.quality, 'ok': mode.ok}
