@@ -25,6 +25,7 @@ import math
 import subprocess
 import sys
 
+from cli_runs import run_tool
 import numpy as np
 import pytest
 from shimmy_ros.cli.analyze import main as analyze_main
@@ -34,8 +35,6 @@ from shimmy_ros.physics.parameters import ShimmyParams
 from shimmy_ros.physics.string_tyre import (Patch, patch_integrals, patch_integrals_of_one,
                                             PATCH_SEGMENTS, SPARE, wheel_frame)
 from shimmy_ros.views.scene import PatchTrace, scene_update, Trace
-
-from cli_runs import run_tool
 
 STRING = ShimmyParams(tyre_model='stretched_string')
 #: cases not in the docs (the docs use the defaults, v = 2 and a = 0.2)
