@@ -343,7 +343,9 @@ def string_recording(tmp_path_factory):
 def test_the_rigs_recording_measured_as_report_does_gives_the_models_root(string_recording):
     code, out, err = run_tool('report', string_recording, '--json')
     assert code == 0, err
-    (segment,) = json.loads(out)['segments']
+    report = json.loads(out)
+    assert report['control_loop'] == {'answered': 3000, 'missed': 0}   # lockstep: every one
+    (segment,) = report['segments']
     assert segment['parameters']['tyre_contact_half_length'] == 0.15
     root = eigenvalues(STRING.with_(tyre_contact_half_length=0.15, v=6.0))[0]
     measured = segment['measured']

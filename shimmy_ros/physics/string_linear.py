@@ -55,7 +55,7 @@ from shimmy_ros.physics.string_tyre import patch_forces, touchdown, wheel_frame
 #: the rightmost roots given (conjugate pairs counted twice), and the pseudospectral model's
 #: eigenvalues each is chosen from (the model's fastest ones are artefacts of its nodes: Newton
 #: does not settle from them, and they are dropped)
-ROOTS, CANDIDATES = 10, 24
+ROOTS, CANDIDATES = 10, 16
 #: a root settled when the exact M(s) is this near singular (smallest / largest singular value)
 SETTLED = 1e-9
 #: the fewest and most Chebyshev nodes of the delay's history (a multiple of NODES_STEP)
@@ -245,15 +245,16 @@ def nodes_for(tau: Any) -> Any:
     return np.clip(want * NODES_STEP, NODES_MIN, NODES_MAX).astype(int)
 
 
-def linearise(p: ShimmyParams, nodes: int | None = None) -> LinearModel:
+def linearise(p: ShimmyParams, nodes: int | None = None,
+              sys: DelaySystem | None = None) -> LinearModel:
     """
     Return the pseudospectral model: state (u, p at the nodes theta_1..theta_n), size 5 + n.
 
     The history q(theta) = p(t - theta) is carried by transport, dq/dt = -dq/dtheta, on the
     Chebyshev nodes of [0, tau]; q(0) is the touchdown's lateral c_p . u; the integrals are
-    Clenshaw-Curtis sums.
+    Clenshaw-Curtis sums. ``sys``: :func:`delay_system` of ``p``, when the caller has it.
     """
-    sys = delay_system(p)
+    sys = sys if sys is not None else delay_system(p)
     n = nodes or int(np.max(nodes_for(sys.tau)))
     x, D, w = chebyshev(n)
     tau = sys.tau[..., None]
@@ -305,10 +306,10 @@ def refine(roots: np.ndarray, sys: DelaySystem, gain: Any = 0.0) -> np.ndarray:
     s = np.array(roots, dtype=complex)
     with np.errstate(all='ignore'):
         for _ in range(NEWTON_STEPS):
-            h = 1e-6 * (1.0 + np.abs(s))
+            # M' by a forward difference: Newton needs its direction, not its last digits
+            h = 1e-7 * (1.0 + np.abs(s))
             M = characteristic_matrix(s, sys, gain)
-            dM = (characteristic_matrix(s + h, sys, gain)
-                  - characteristic_matrix(s - h, sys, gain)) / (2 * h[..., None, None])
+            dM = (characteristic_matrix(s + h, sys, gain) - M) / h[..., None, None]
             try:
                 tr = np.trace(np.linalg.solve(M, dM), axis1=-2, axis2=-1)
             except np.linalg.LinAlgError:
@@ -344,7 +345,7 @@ def eigenvalues(p: ShimmyParams, lam: Real = 0.0, nodes: int | None = None) -> n
     for n in np.unique(count):    # each size of model once: a batch of short delays stays small
         pick = count == n
         sub = _take(p, shape, pick)
-        lin = linearise(sub, int(n))
+        lin = linearise(sub, int(n), None if shape else sys)
         A = lin.closed_loop(gain[pick]) if shape else lin.closed_loop(gain)
         ev = _rightmost(np.linalg.eigvals(A), CANDIDATES)
         # a small model has fewer: the leftmost repeated (a repeat is sorted last)
