@@ -207,4 +207,4 @@ def test_ci_runs_the_readme_test_command():
     assert test_cmd in ci.splitlines()
     # the two runs together are the whole suite: the real-time tests alone, the rest on two
     assert "-n 2 -m 'not realtime'" in test_cmd
-    assert test_cmd.endswith('pytest -q -m realtime --reruns 2')
+    assert test_cmd.endswith('pytest -q -m realtime --reruns 2 --reruns-delay 10')
