@@ -444,8 +444,8 @@ class Integrator:
         if p.tyre_model in RELAXED_TYRES:
             self._f = lambda x, T: relaxed_derivatives(x, T, p, math)  # floats only here
         elif p.tyre_model in STRING_TYRES:
+            # its steps are _string_step's: the forces at a step's start kept from the last
             self.patch = patch if patch is not None else Patch(p, 0.0, 0.0, 0.0)
-            self._f = lambda x, T: string_derivatives(x, T, p, self.patch, math)
         else:
             self._f = lambda x, T: nonholonomic_derivatives(x, T, p, math)
 
