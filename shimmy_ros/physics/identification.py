@@ -209,7 +209,7 @@ def simulate_batch(p: ShimmyParams, x0: np.ndarray, t: np.ndarray, torque: np.nd
         return _plant_steps(p, X, out, t, torque, plant_dt)
 
     def f(x, T):
-        return np.array(dynamic_derivatives(x, T, p))
+        return np.array(dynamic_derivatives(x, T, p, np))
     with np.errstate(all='ignore'):
         for i in range(1, len(t)):
             span = t[i] - t[i - 1]

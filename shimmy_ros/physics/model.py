@@ -52,7 +52,6 @@ import math
 from typing import Any, Callable, Sequence
 
 import numpy as np
-from scipy.linalg import expm
 from shimmy_ros.physics.arrays import ArrayModule, Real, Vector
 # the model's parameters (their one table) are ShimmyParams' fields, in physics.parameters
 from shimmy_ros.physics.control import Damper
@@ -105,10 +104,13 @@ def _fork_terms(y, delta, delta_dot, T, p: ShimmyParams, xp):
     """
     s = xp.sin(delta)
     c = xp.cos(delta)
-    inertia = p.Izz + p.m * p.f * p.f * s * s
-    torque_without_Y = -p.f * p.k * y * c - p.m * p.f * p.f * delta_dot * delta_dot * s * c + T
-    Y_lever = p.f * s * s + (p.e - p.f)
-    lateral_without_Y = -p.k * y - p.m * p.f * delta_dot * delta_dot * s
+    s2 = s * s
+    mf = p.m * p.f
+    # the lateral force of the spring and of the fork's swing, whose moment is f cos times it
+    lateral_without_Y = -p.k * y - mf * (delta_dot * delta_dot) * s
+    inertia = p.Izz + (mf * p.f) * s2
+    torque_without_Y = p.f * c * lateral_without_Y + T
+    Y_lever = p.f * s2 + (p.e - p.f)
     return s, c, inertia, torque_without_Y, Y_lever, lateral_without_Y
 
 
@@ -427,6 +429,9 @@ class Integrator:
         block[:n, :n] = self.h * A
         block[:n, n:2 * n] = np.eye(n)
         block[n:2 * n, 2 * n:] = np.eye(n)
+        # scipy here, not at the top: the controller, recorder and replay import this module
+        # (for the parameters' table) and never step it; scipy.linalg is half their start-up
+        from scipy.linalg import expm
         ex = expm(block)
         E, phi1, phi2 = ex[:n, :n], ex[:n, n:2 * n], ex[:n, 2 * n:]
         # the matrices as tuples of row tuples: the step is pure Python float arithmetic
