@@ -103,11 +103,11 @@ def test_local_processes_and_a_dask_local_cluster_give_the_same_table(tmp_path):
 
 
 def test_an_interrupted_study_resumed_gives_the_uninterrupted_table(tmp_path):
-    # runs of 4 s: the 17 batches after the third take seconds, so the signal lands
-    # mid-study even when this process is starved on a busy machine (with 2 s runs it once
-    # came after the last batch)
-    args = ['--vary', 'k=normal:60000:5%', 'C=uniform:36000:44000', '--samples', '4000',
-            '--seed', '7', '--duration', '4', '--batch-size', '200', '--no-progress']
+    # 20 batches: the 17 after the third take seconds, so the signal lands mid-study even
+    # when this process is starved on a busy machine (a step's cost is mostly the batch's,
+    # not its runs': 100 runs of 2 s cost a third of 200 runs of 4 s)
+    args = ['--vary', 'k=normal:60000:5%', 'C=uniform:36000:44000', '--samples', '2000',
+            '--seed', '7', '--duration', '2', '--batch-size', '100', '--no-progress']
     out = tmp_path / 'cut.csv'
     proc = subprocess.Popen(SHIMMY + ['study', *args, '--out', str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -216,7 +216,7 @@ def test_analyze_basin_and_chart_on_a_dask_cluster_give_the_same_numbers():
 def test_a_study_on_an_existing_dask_scheduler_gives_the_local_table(tmp_path):
     from dask.distributed import LocalCluster
     args = ['--grid', 'k=20000:100000:20000', '--vary', 'C=uniform:36000:44000',
-            '--samples', '40', '--duration', '2', '--batch-size', '50', '--no-progress']
+            '--samples', '40', '--duration', '2', '--batch-size', '100', '--no-progress']
     local = study(*args, '--out', str(tmp_path / 'local.parquet'), '--processes', '1')
     assert local.returncode == 0, local.stderr
     with LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=None) as cluster:

@@ -81,6 +81,10 @@ BOUNDS = (0.25, 4.0)
 GOOD_CHI2, COARSE_GOOD_CHI2 = 4.0, 50.0
 #: residual (in noise units) beyond which the soft-L1 loss treats it as an outlier
 F_SCALE = 3.0
+#: searches that end this close (relative, in the fit's coordinates) ended at one minimum
+SAME_END = 1e-4
+#: a median residual this many times F_SCALE: the robust loss sees only outliers
+ALL_OUTLIERS = 10.0
 #: relative cost change that ends the polish with the fine steps
 POLISH_FTOL = 1e-6
 #: the last polish, with the plant's own integrator: Gauss-Newton steps (from the RK4
@@ -536,8 +540,13 @@ def _refine(tried: list, coarse: _Solver, fine: _Solver, nfev: int = REFINE_NFEV
     this many starts refined (0: all). Returns (result, weights).
     """
     best: Optional[tuple] = None
+    refined: list = []   # the search's ends already refined: one refinement a minimum
     for res in sorted(tried, key=lambda r: r.cost)[:tries or None]:
-        near = coarse.solve(res.x, nfev) if coarse.problem is not fine.problem else res
+        if any(np.all(np.abs(res.x - x) <= SAME_END * (1.0 + np.abs(x))) for x in refined):
+            continue
+        refined.append(res.x)
+        near = res if coarse.problem is fine.problem or _all_outliers(res) else \
+            coarse.solve(res.x, nfev)
         w = fine.robust_weights(near.x)
         final = fine.solve(near.x, nfev, 'linear', POLISH_FTOL, w)
         if best is None or final.cost < best[0].cost:
@@ -546,6 +555,17 @@ def _refine(tried: list, coarse: _Solver, fine: _Solver, nfev: int = REFINE_NFEV
             break
     assert best is not None, 'no start to refine'   # every fit has a start
     return best
+
+
+def _all_outliers(res) -> bool:
+    """
+    Say if a converged search's residuals are nearly all far past the robust loss's scale.
+
+    There (a noise-free recording: the noise floor is far below the coarse steps' bias) the
+    robust loss takes every residual for an outlier and crawls (40 evaluations, no better
+    fit): the coarse robust refinement is skipped; the fine polish still reweights.
+    """
+    return res.status > 0 and float(np.median(np.abs(res.fun))) > ALL_OUTLIERS * F_SCALE
 
 
 def _covariance(problem: _Joint, theta, w) -> tuple:
