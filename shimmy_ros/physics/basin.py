@@ -23,7 +23,7 @@ the plant's equations and integrator and the damper's law, numpy over every run 
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Optional
 
 import numpy as np
@@ -74,34 +74,85 @@ def kick_threshold(p: ShimmyParams, damper: Damper, delta_dot0: float = 0.0,
     straight run and the smallest that ended in shimmy. A basin whose kicks do not part
     cleanly (a larger one that ends at the straight run) is said ('not monotone').
     """
-    tested: list = []
-    flags: list = []
-    amps: list = []
-    a, b = lo, hi
-    status = 'threshold'
+    return kick_thresholds([(p, damper)], delta_dot0, lo, hi, duration, dt, per_round,
+                           rounds)[0]
+
+
+class _Bracket:
+    """One loop's search for its threshold: the kicks of each round and what they did."""
+
+    def __init__(self, lo: float, hi: float):
+        self.lo, self.a, self.b = lo, lo, hi
+        self.status = 'threshold'
+        self.done = False
+        self.tested: list = []
+        self.flags: list = []
+        self.amps: list = []
+
+    def kicks(self, first: bool, per_round: int) -> np.ndarray:
+        return np.geomspace(self.a, self.b, per_round) if first and self.lo > 0 else \
+            np.linspace(self.a, self.b, per_round)
+
+    def take(self, first: bool, kicks: np.ndarray, shimmy: np.ndarray,
+             amplitude: np.ndarray) -> None:
+        """Narrow the bracket to the round's kicks either side of the first shimmy."""
+        self.tested.extend(kicks)
+        self.flags.extend(shimmy)
+        self.amps.extend(amplitude)
+        if first and (shimmy.all() or not shimmy.any()):
+            self.status, self.done = ('always' if shimmy.all() else 'never'), True
+            return
+        i = int(np.argmax(shimmy))
+        if not shimmy[i:].all():
+            self.status = 'not monotone'
+        self.a, self.b = (kicks[i - 1] if i else self.a), kicks[i]
+
+    def threshold(self) -> Threshold:
+        order = np.argsort(self.tested)
+        value = None if self.status in ('always', 'never') else float(self.b)
+        return Threshold(status=self.status, value=value,
+                         bracket=(float(self.a), float(self.b)),
+                         tested=np.asarray(self.tested)[order],
+                         shimmy=np.asarray(self.flags)[order],
+                         amplitude=np.asarray(self.amps)[order])
+
+
+def kick_thresholds(loops: list, delta_dot0: float = 0.0, lo: float = 1e-4, hi: float = 0.5,
+                    duration: float = DURATION, dt: float = STEP, per_round: int = 24,
+                    rounds: int = 4) -> list:
+    """
+    Return :func:`kick_threshold` of each (ShimmyParams, Damper) of ``loops``, searched together.
+
+    Each round of every loop still searching is one batch: a batch's step costs little more
+    for three loops' kicks than for one's (numpy's cost per call, not per run, dominates).
+    """
+    brackets = [_Bracket(lo, hi) for _ in loops]
     for r in range(rounds):
-        kicks = np.geomspace(a, b, per_round) if r == 0 and lo > 0 else \
-            np.linspace(a, b, per_round)
-        res = _runs(p, damper, kicks, delta_dot0, duration, dt)
-        tested.extend(kicks)
-        flags.extend(res.shimmy)
-        amps.extend(res.amplitude_delta)
+        searching = [i for i, b in enumerate(brackets) if not b.done]
+        if not searching:
+            break
+        kicks = [brackets[i].kicks(r == 0, per_round) for i in searching]
+        p, damper = _stacked([loops[i] for i in searching], per_round)
+        res = _runs(p, damper, np.concatenate(kicks), delta_dot0, duration, dt)
         shimmy = np.asarray(res.shimmy)
-        if r == 0 and shimmy.all():
-            status = 'always'
-            break
-        if r == 0 and not shimmy.any():
-            status = 'never'
-            break
-        first = int(np.argmax(shimmy))
-        if not shimmy[first:].all():
-            status = 'not monotone'
-        a, b = (kicks[first - 1] if first else a), kicks[first]
-    order = np.argsort(tested)
-    value = None if status in ('always', 'never') else float(b)
-    return Threshold(status=status, value=value, bracket=(float(a), float(b)),
-                     tested=np.asarray(tested)[order], shimmy=np.asarray(flags)[order],
-                     amplitude=np.asarray(amps)[order])
+        for k, i in enumerate(searching):
+            part = slice(k * per_round, (k + 1) * per_round)
+            brackets[i].take(r == 0, kicks[k], shimmy[part], res.amplitude_delta[part])
+    return [b.threshold() for b in brackets]
+
+
+def _stacked(loops: list, each: int) -> tuple:
+    """Return one batch's (ShimmyParams, Damper): each loop's values repeated ``each`` times."""
+    p0, d0 = loops[0]
+
+    def column(values: list):
+        if len(loops) == 1:
+            return values[0]
+        return np.repeat(np.asarray(values, dtype=float), each)
+    p = p0.with_(**{n: column([getattr(q, n) for q, _ in loops]) for n in NUMERIC})
+    damper = d0.with_(**{f.name: column([getattr(d, f.name) for _, d in loops])
+                         for f in fields(Damper)})
+    return p, damper
 
 
 @dataclass

@@ -123,14 +123,14 @@ def _thresholds(p: ShimmyParams, damper: Damper, r: Regions, duration: float,
     """Return the basin threshold at a few bistable cells, spread over the region."""
     cells = [(i, j) for j, row in enumerate(r.region) for i, kind in enumerate(row)
              if kind == BISTABLE]
-    out = []
-    for i, j in cells[::max(1, len(cells) // count)][:count]:
+    chosen = cells[::max(1, len(cells) // count)][:count]
+    loops = []
+    for i, j in chosen:
         pi, di = folds.with_value(p, damper, r.x_name, float(r.x[i]))
-        pi, di = folds.with_value(pi, di, r.y_name, float(r.y[j]))
-        th = basin.kick_threshold(pi, di, hi=THRESHOLD_MAX_KICK, duration=duration, rounds=3)
-        out.append((float(r.x[i]), float(r.y[j]),
-                    th.value if th.value is not None else float('nan')))
-    return out
+        loops.append(folds.with_value(pi, di, r.y_name, float(r.y[j])))
+    found = basin.kick_thresholds(loops, hi=THRESHOLD_MAX_KICK, duration=duration, rounds=3)
+    return [(float(r.x[i]), float(r.y[j]), th.value if th.value is not None else float('nan'))
+            for (i, j), th in zip(chosen, found)]
 
 
 def kind_at(r: Regions, x: float, y: float) -> Optional[str]:
