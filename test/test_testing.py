@@ -255,7 +255,10 @@ def test_the_plugin_works_from_a_clean_pip_install(tmp_path):
     env_dir = tmp_path / 'venv'
     venv.EnvBuilder(with_pip=True).create(env_dir)
     python = env_dir / 'bin' / 'python'
-    subprocess.run([str(python), '-m', 'pip', 'install', '-q', f'{ROOT}[ros]', 'pytest'],
+    # --no-compile: byte-compiling every installed module is 30 of the install's 80 s, and
+    # not what is tested (the modules a test imports are compiled as they are imported)
+    subprocess.run([str(python), '-m', 'pip', 'install', '-q', '--no-compile', f'{ROOT}[ros]',
+                    'pytest'],
                    check=True, timeout=900, capture_output=True)
     work = tmp_path / 'elsewhere'
     work.mkdir()
