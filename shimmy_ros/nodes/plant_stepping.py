@@ -110,8 +110,6 @@ class PlantStepping:
         t_cpu = time.perf_counter()
         for _ in range(sched.max_catchup):
             if self.finished:
-                if not sched.settled(now):
-                    break   # its answer (or the end of the wait for it) ends the run
                 self.timer.cancel()
                 if self.end_wall is None:
                     self.end_wall = now

@@ -206,22 +206,6 @@ class StepScheduler:
         else:   # real time: half a step past the next step's slot (or past now, when late)
             self.deadline = max(self.slot(self.done + 1), now) + 0.5 * self.wall_dt
 
-    def settled(self, now: float) -> bool:
-        """
-        Say if the last state is decided: answered, or its wait over (then counted missed).
-
-        The run's final counts wait for it: a tick between the last state and its answer
-        would otherwise report that state as neither.
-        """
-        if not self.waiting:
-            return True
-        if now < self.deadline:
-            return False
-        self.missed += 1
-        self.pending_since = None
-        self.free_run = True
-        return True
-
     @property
     def waiting(self) -> bool:
         """Say if the next step waits for the answer to the last state (not after a miss)."""
