@@ -26,6 +26,7 @@ from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 from shimmy_ros import table
+from shimmy_ros.nodes.launch_signals import signal_children_without_reaping
 import yaml
 
 REPLAY = table.for_node('replay')
@@ -46,6 +47,9 @@ def _nodes(context):
 
 
 def generate_launch_description():
+    # on Python < 3.13, launch's second SIGINT after a terminal's Ctrl-C would reap a node
+    # that had ended already and report it 'died, exit code 255' (CPython gh-87744)
+    signal_children_without_reaping()
     args = [DeclareLaunchArgument(r.name, default_value='',
                                   description=f'replay: {r.full_description()} (default '
                                               f'{r.default!r})')

@@ -33,6 +33,7 @@ from launch.actions import DeclareLaunchArgument, LogInfo, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 from shimmy_ros import table
+from shimmy_ros.nodes.launch_signals import signal_children_without_reaping
 import yaml
 
 #: launch arguments named as the parameters they set (the table's rows)
@@ -107,6 +108,9 @@ def _rviz(ns: str) -> list:
 
 
 def generate_launch_description():
+    # on Python < 3.13, launch's second SIGINT after a terminal's Ctrl-C would reap a node
+    # that had ended already and report it 'died, exit code 255' (CPython gh-87744)
+    signal_children_without_reaping()
     share = get_package_share_directory('shimmy_ros')
     args = [
         DeclareLaunchArgument('params_file', default_value=os.path.join(share, 'config',

@@ -13,13 +13,18 @@
 # limitations under the License.
 
 """Processes come and go: a controller killed and restarted, SIGTERM, a second plant."""
+import asyncio
+from pathlib import Path
 import signal
 import subprocess
+import sys
 import time
+import warnings
 
 from conftest import report_json
 import pytest
 from rclpy.parameter import Parameter
+from shimmy_ros.nodes.launch_signals import signal_children_without_reaping
 from shimmy_ros.nodes.plant import PlantNode
 from shimmy_ros.nodes.recorder import RecorderNode
 from shimmy_ros.physics.model import shimmy_eigenvalue, ShimmyParams
@@ -74,6 +79,57 @@ def test_controller_killed_and_restarted_open_loop_between_and_the_report_shows_
     r = subprocess.run(SHIMMY + ['report', str(out)], capture_output=True, text=True,
                        timeout=60)
     assert f'segment {i + 2}: no steer_torque: controller gone, open loop' in r.stdout
+
+
+def _exit_code_when_signalled_after_its_end() -> int:
+    """
+    Return the exit code asyncio reports for a child signalled after it ended by itself.
+
+    A terminal's Ctrl-C under ``ros2 launch``, made certain: the child has ended (a zombie)
+    and its watcher has not yet reaped it when the signal is sent. A SafeChildWatcher reaps
+    from the event loop, so the loop is kept from running until then.
+    """
+    async def run() -> int:
+        loop = asyncio.get_running_loop()
+        watcher = asyncio.SafeChildWatcher()
+        watcher.attach_loop(loop)
+        asyncio.set_child_watcher(watcher)
+        try:
+            ended = loop.create_future()
+
+            class Child(asyncio.SubprocessProtocol):
+                def process_exited(self):
+                    ended.set_result(None)
+
+            transport, _ = await loop.subprocess_exec(Child, sys.executable, '-c', 'pass')
+            stat = Path(f'/proc/{transport.get_pid()}/stat')
+            deadline = time.monotonic() + 30.0
+            while stat.read_text().rsplit(')', 1)[1].split()[0] != 'Z':
+                assert time.monotonic() < deadline, 'the child did not end'
+                time.sleep(0.01)   # not awaited: the watcher must not reap it yet
+            transport.send_signal(signal.SIGINT)
+            await asyncio.wait_for(ended, 30.0)
+            code = transport.get_returncode()
+            transport.close()
+            return code
+        finally:
+            asyncio.set_child_watcher(None)
+            watcher.close()
+    with warnings.catch_warnings():
+        warnings.simplefilter('ignore', DeprecationWarning)   # the watchers, from 3.12 on
+        return asyncio.run(run())
+
+
+@pytest.mark.skipif(sys.platform != 'linux', reason='reads /proc for the zombie state')
+def test_ros2_launch_signalling_a_node_that_ended_reports_its_exit_code(monkeypatch):
+    transport = asyncio.base_subprocess.BaseSubprocessTransport
+    for name in ('send_signal', 'terminate', 'kill'):   # restored after the test
+        monkeypatch.setattr(transport, name, getattr(transport, name))
+    if sys.version_info < (3, 13):
+        # the bug the fix is for (CPython gh-87744): the poll in Popen.send_signal reaps it
+        assert _exit_code_when_signalled_after_its_end() == 255
+    assert signal_children_without_reaping() == (sys.version_info < (3, 13))
+    assert _exit_code_when_signalled_after_its_end() == 0
 
 
 @pytest.mark.parametrize('sig', [signal.SIGTERM, signal.SIGINT])
