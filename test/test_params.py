@@ -185,6 +185,22 @@ def test_a_bad_parameters_file_is_refused_by_the_executable(tmp_path):
         r.stdout + r.stderr
 
 
+@pytest.mark.parametrize('exe', ['rig', 'plant', 'controller', 'recorder', 'foxglove'])
+def test_an_executable_asked_for_help_lists_its_parameters_and_runs_nothing(exe, tmp_path):
+    """``shimmy rig --help`` once ran a 10 s rig and recorded it: ROS nodes take no options."""
+    r = subprocess.run([sys.executable, '-m', 'shimmy_ros.cli.main', exe, '--help'],
+                       capture_output=True, text=True, timeout=60, cwd=tmp_path)
+    assert r.returncode == 0 and r.stderr == '', r.stderr
+    assert r.stdout.startswith(f'usage: shimmy {exe} [--ros-args')
+    assert list(tmp_path.iterdir()) == []   # no recording, nothing run
+    nodes = {'rig': ('rig', 'plant', 'controller')}.get(exe, (exe,))
+    for node in nodes:
+        for row in table.for_node(node):
+            assert f'    {row.name} ' in r.stdout and row.full_description() in r.stdout, row.name
+    if exe == 'rig':
+        assert 'k                          60000.0      Lateral king-pin spring' in r.stdout
+
+
 def test_descriptors_carry_units_ranges_and_read_only(ros):
     ctx = _context([])
     try:

@@ -51,6 +51,11 @@ COMMANDS = {
 }
 #: plain command-line tools (argv without the program name); the rest are ROS executables
 TOOLS = {'param', 'report', 'info', 'analyze', 'identify', 'study', 'design'}
+#: the ROS executables whose --help lists their nodes' parameters (as in names.NODES; replay
+#: has options of its own), and the nodes each one runs
+NODES_OF = {'plant': ('plant',), 'controller': ('controller',),
+            'rig': ('rig', 'plant', 'controller'), 'recorder': ('recorder',),
+            'foxglove': ('foxglove',)}
 
 
 def usage() -> str:
@@ -67,8 +72,39 @@ def main(argv=None) -> int:
     if name not in COMMANDS:
         sys.stderr.write(f"shimmy: unknown command '{name}'\n" + usage())
         return 2
+    if asks_for_help(name, rest):
+        sys.stdout.write(executable_help(name))
+        return 0
     return guarded(name, lambda: _loaded(name)(rest if name in TOOLS else
                                                [f'shimmy {name}'] + rest))
+
+
+def asks_for_help(name: str, args: list) -> bool:
+    """Say if a ROS executable's arguments (before any ``--ros-args``) ask for its help."""
+    if name not in NODES_OF:
+        return False
+    head = args[:args.index('--ros-args')] if '--ros-args' in args else args
+    return any(a in ('-h', '--help') for a in head)
+
+
+def executable_help(name: str) -> str:
+    """
+    Return the help of the ROS executable ``name``: what it runs and its nodes' parameters.
+
+    A node takes no options but ROS arguments; without this, ``shimmy rig --help`` would run
+    a rig for its default 10 s and record it.
+    """
+    from shimmy_ros import table  # the table (numpy, the model) only when asked
+    lines = [f'usage: shimmy {name} [--ros-args -p NAME:=VALUE ... | --params-file FILE]',
+             f'       ros2 run shimmy_ros {name} [the same]', '', COMMANDS[name][1], '',
+             'parameters (-p NAME:=VALUE at start; live: shimmy param set / ros2 param set):']
+    for node in NODES_OF[name]:
+        lines.append(f'  {node}:')
+        for row in table.for_node(node):
+            limits = row.constraint_text()
+            lines.append(f'    {row.name:<26} {row.default!r:<12} {row.full_description()}'
+                         + (f'; {limits}' if limits else ''))
+    return '\n'.join(lines) + '\n'
 
 
 def guarded(name: str, run) -> int:
@@ -138,6 +174,9 @@ def program() -> None:
 def _executable(name: str):
     """Return the console script of the ROS executable ``name`` (``ros2 run shimmy_ros NAME``)."""
     def run() -> None:
+        if asks_for_help(name, sys.argv[1:]):
+            sys.stdout.write(executable_help(name))
+            sys.exit(0)
         rc = guarded(name, lambda: _loaded(name)())   # as a console script: main() reads argv
         from shimmy_ros.nodes.spin import exit_program
         exit_program(rc)

@@ -31,7 +31,6 @@ import math
 from typing import Any, Optional
 
 import numpy as np
-from scipy.linalg import expm
 from shimmy_ros.physics.arrays import Real
 from shimmy_ros.physics.control import Damper
 from shimmy_ros.physics.model import (DELTA, DELTA_DOT, dynamic_derivatives, DYNAMIC_STATES, ETA1,
@@ -97,6 +96,9 @@ class BatchIntegrator:
         block[:, :n, :n] = self.dt * A
         block[:, :n, n:2 * n] = np.eye(n)
         block[:, n:2 * n, 2 * n:] = np.eye(n)
+        # scipy here, not at the top: the report (and every rig's summary, every `shimmy
+        # report`) imports this module through cycles and never integrates a batch
+        from scipy.linalg import expm
         ex = expm(block)
         E, phi1, phi2 = ex[:, :n, :n], ex[:, :n, n:2 * n], ex[:, :n, 2 * n:]
         h = self.dt

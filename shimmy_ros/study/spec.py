@@ -34,7 +34,6 @@ import math
 from typing import Any, Optional, Sequence
 
 import numpy as np
-from scipy.special import ndtri
 from shimmy_ros import table
 from shimmy_ros.physics import batch, control
 from shimmy_ros.physics.basin import DELTA_DOT0_LIMIT
@@ -92,6 +91,7 @@ class Distribution:
         """Map uniform draws in [0, 1) to this distribution (inverse CDF: one draw a value)."""
         if self.kind == 'uniform':
             return self.a + (self.b - self.a) * u
+        from scipy.special import ndtri  # here: half a second of start-up otherwise
         return self.a + self.b * ndtri(np.clip(u, 1e-300, None))
 
     def text(self) -> str:

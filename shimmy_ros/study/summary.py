@@ -28,7 +28,6 @@ import math
 from typing import Any
 
 import numpy as np
-from scipy.stats import spearmanr
 from shimmy_ros.study.spec import StudySpec
 
 Z95 = 1.959963984540054
@@ -48,6 +47,9 @@ def wilson(k: int, n: int, z: float = Z95) -> tuple:
 def _rank_correlation(x: np.ndarray, y: np.ndarray) -> float:
     if np.ptp(x) == 0 or np.ptp(y) == 0:
         return float('nan')
+    # scipy.stats here, not at the top: its import is 1.3 s of every `shimmy study` start-up,
+    # also of those refused at their options
+    from scipy.stats import spearmanr
     return float(spearmanr(x, y).statistic)
 
 
