@@ -55,7 +55,7 @@ from shimmy_ros.nodes.qos import RECORD_QOS_RELIABLE  # noqa: E402
 #: core competes with them; the rest run on two cores (``-n 2 -m 'not realtime'``).
 REALTIME_MODULES = {'test_cli', 'test_foxglove', 'test_hosts', 'test_loop', 'test_nodes',
                     'test_processes', 'test_recording', 'test_robustness', 'test_ros_tools',
-                    'test_wild_files', 'test_bad_outputs',
+                    'test_wild_replays', 'test_bad_outputs',
                     # lockstep, but each step's answer is waited for 100 ms of wall time, and
                     # two of its tests run two rigs side by side (-n 2) themselves
                     'test_testing'}

@@ -19,7 +19,7 @@ Recordings made by the plant's own code and written by writers that are not ours
 controller's torque applied a step later), with 1% sensor noise. The writers are the `mcap`
 library's raw Writer, `mcap_ros2`'s Writer and `rosbags`' rosbag2 Writer (MCAP storage),
 with CDR from `rosbags`' serializer: independent of this package's writer and packer. The
-corpus of odd files the readers must survive is built from these in ``test_wild_files.py``.
+corpus of odd files the readers must survive is built from these in ``wild_corpus.py``.
 """
 import json
 
