@@ -22,6 +22,7 @@ Needs the `ros2` command line: from ../shared/ros2-jazzy-tools (`.ci/run` instal
 the venv when that folder is there) or a ROS 2 Jazzy install. Skipped, with that reason,
 where neither exists.
 """
+from concurrent.futures import ThreadPoolExecutor
 import json
 import os
 from pathlib import Path
@@ -227,12 +228,26 @@ def test_ros2_launch_xml_front_end_and_show_args(ws):
     assert launch.returncode == 0 and 'Traceback' not in log, log
 
 
-CALLS = [('get', '/controller', 'lambda'), ('set', '/controller', 'lambda', '300.0'),
-         ('get', '/controller', 'lambda'), ('set', '/plant', 'sigma', '0.0'),
-         ('set', '/plant', 'rate_hz', '500.0'), ('set', '/controller', 'lambda', 'abc'),
-         ('get', '/plant', 'nope'), ('describe', '/plant', 'k'),
-         ('describe', '/plant', 'tyre_model'), ('list', '/controller'),
-         ('get', '/nobody', 'k')]
+#: the calls, stage by stage: those of a stage change nothing another of it reads (refused
+#: sets change nothing), so they run at once; a stage starts when the one before has ended
+CALLS = [[('get', '/controller', 'lambda'), ('set', '/plant', 'sigma', '0.0'),
+          ('set', '/plant', 'rate_hz', '500.0'), ('set', '/controller', 'lambda', 'abc'),
+          ('get', '/plant', 'nope'), ('describe', '/plant', 'k'),
+          ('describe', '/plant', 'tyre_model'), ('list', '/controller'),
+          ('get', '/nobody', 'k')],
+         [('set', '/controller', 'lambda', '300.0')],
+         [('get', '/controller', 'lambda')]]
+#: pairs of calls (ros2 param, shimmy param) running at once: each is a process start-up
+PAIRS_AT_ONCE = 3
+
+
+def _both(ws, call) -> tuple:
+    """(ros2 param's, shimmy param's) (exit code, stdout, stderr) of one call, run at once."""
+    pair = [subprocess.Popen(cmd + ['param', *call], env=ws['env'], text=True,
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+            for cmd in ([ROS2], SHIMMY)]
+    outs = [p.communicate(timeout=60) for p in pair]
+    return tuple((p.returncode, out, err) for p, (out, err) in zip(pair, outs))
 
 
 def test_shimmy_param_says_what_ros2_param_says(ws):
@@ -240,13 +255,10 @@ def test_shimmy_param_says_what_ros2_param_says(ws):
     launch = start(ws, 'launch', 'shimmy_ros', 'rig.launch.py', 'record:=false')
     try:
         assert wait_for_node(ws, '/controller'), launch.stop()
-        for call in CALLS:   # both at once (each mostly waits on discovery), call by call
-            pair = [subprocess.Popen(cmd + ['param', *call], env=ws['env'], text=True,
-                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-                    for cmd in ([ROS2], SHIMMY)]
-            outs = [p.communicate(timeout=60) for p in pair]
-            real, ours = [(p.returncode, out, err) for p, (out, err) in zip(pair, outs)]
-            assert ours == real, call
+        with ThreadPoolExecutor(PAIRS_AT_ONCE) as pool:
+            for stage in CALLS:
+                for call, (real, ours) in zip(stage, pool.map(lambda c: _both(ws, c), stage)):
+                    assert ours == real, call
     finally:
         launch.stop()
 
