@@ -441,7 +441,8 @@ def test_rig_kick_past_the_threshold_and_reset_starts_shimmy_that_stays(loop):
     assert reset.wait_for_service(timeout_sec=5.0)
     answer = loop.wait_future(reset.call_async(Trigger.Request()))
     t_reset = float(re.search(r'at t=([\d.]+) s', answer.message).group(1))
-    assert loop.spin_until(lambda: plant.sim.time >= t_reset + 30.0, 120.0)
+    # on the orbit from ~13 s after the kick: 7 s of it (~19 cycles) past 15 s tell it stays
+    assert loop.spin_until(lambda: plant.sim.time >= t_reset + 22.0, 120.0)
     data = probe.array()
     t, y, delta = data[:, 0] - data[0, 0], data[:, 1], data[:, 2]
     before = (t > 8.0) & (t < t_reset - 0.01)
