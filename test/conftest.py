@@ -192,18 +192,27 @@ def background(spinner):
         th.join(5)
 
 
-@pytest.fixture(scope='session')
-def rig_file(tmp_path_factory):
+def record_rig(folder) -> tuple:
     """Record a 3 s run of the rig as a user makes it: `shimmy rig` (recorder in a process)."""
     import subprocess
     import sys
-    out = tmp_path_factory.mktemp('rig') / 'run.mcap'
+    out = folder / 'run.mcap'
     r = subprocess.run([sys.executable, '-m', 'shimmy_ros.cli.main', 'rig', '--ros-args',
                         '-p', 'duration:=3', '-p', f'output:={out}'],
                        capture_output=True, text=True, timeout=180)
     assert r.returncode == 0, r.stderr
     assert out.exists(), r.stdout + r.stderr
     return out, r.stdout
+
+
+@pytest.fixture(scope='session')
+def rig_file(tmp_path_factory):
+    """(path, stdout) of one recorded 3 s rig run, shared by the tests that read a recording.
+
+    A test of the run's own timing records one of its own (:func:`record_rig`): a rerun of
+    it then measures a new run, where this one would hand it the same run again.
+    """
+    return record_rig(tmp_path_factory.mktemp('rig'))
 
 
 def report_json(path) -> dict:

@@ -20,7 +20,7 @@ import signal
 import subprocess
 import time
 
-from conftest import JointProbe, report_json, spin_sim_for
+from conftest import JointProbe, record_rig, report_json, spin_sim_for
 from mcap.reader import make_reader
 import numpy as np
 import pytest
@@ -40,8 +40,8 @@ import yaml
 RIG_TOPICS = ['/joint_states', '/fork_rate', '/tyre_force', '/steer_torque']
 
 
-def test_rig_records_every_message_at_the_full_rate(rig_file):
-    path, stdout = rig_file
+def test_rig_records_every_message_at_the_full_rate(tmp_path):
+    path, stdout = record_rig(tmp_path)   # its own run: a rerun measures a new one
     counts = {t.topic: t.count for t in bag_info(path)['topics']}
     # 3 s at 1 kHz: every published state is in the file, none dropped
     for topic in RIG_TOPICS[:3]:
