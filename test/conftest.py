@@ -207,7 +207,8 @@ def record_rig(folder) -> tuple:
 
 @pytest.fixture(scope='session')
 def rig_file(tmp_path_factory):
-    """(path, stdout) of one recorded 3 s rig run, shared by the tests that read a recording.
+    """
+    Record one 3 s rig run, shared by the tests that read a recording: (path, stdout).
 
     A test of the run's own timing records one of its own (:func:`record_rig`): a rerun of
     it then measures a new run, where this one would hand it the same run again.

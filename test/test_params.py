@@ -223,4 +223,5 @@ def test_ci_runs_the_readme_test_command():
     assert test_cmd in ci.splitlines()
     # the two runs together are the whole suite: the real-time tests alone, the rest on two
     assert "-n 2 -m 'not realtime' --durations=15" in test_cmd   # the slowest named
-    assert test_cmd.endswith('pytest -q -m realtime --reruns 2 --reruns-delay 10 -rfER --durations=15')
+    assert test_cmd.endswith('pytest -q -m realtime --reruns 2 --reruns-delay 10 -rfER '
+                             '--durations=15')
