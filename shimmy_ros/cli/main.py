@@ -26,6 +26,8 @@ import os
 import signal
 import sys
 
+from shimmy_ros import names
+
 #: subcommand -> (module, help); the ROS executables are the same names in setup.py
 COMMANDS = {
     'plant': ('shimmy_ros.nodes.plant', 'real-time shimmy plant node'),
@@ -51,11 +53,11 @@ COMMANDS = {
 }
 #: plain command-line tools (argv without the program name); the rest are ROS executables
 TOOLS = {'param', 'report', 'info', 'analyze', 'identify', 'study', 'design'}
-#: the ROS executables whose --help lists their nodes' parameters (as in names.NODES; replay
-#: has options of its own), and the nodes each one runs
-NODES_OF = {'plant': ('plant',), 'controller': ('controller',),
-            'rig': ('rig', 'plant', 'controller'), 'recorder': ('recorder',),
-            'foxglove': ('foxglove',)}
+#: the ROS executables whose --help lists their nodes' parameters (replay has options of its
+#: own), and the nodes each one runs
+NODES_OF = {names.PLANT: (names.PLANT,), names.CONTROLLER: (names.CONTROLLER,),
+            names.RIG: (names.RIG, names.PLANT, names.CONTROLLER),
+            names.RECORDER: (names.RECORDER,), names.FOXGLOVE: (names.FOXGLOVE,)}
 
 
 def usage() -> str:
@@ -72,19 +74,25 @@ def main(argv=None) -> int:
     if name not in COMMANDS:
         sys.stderr.write(f"shimmy: unknown command '{name}'\n" + usage())
         return 2
-    if asks_for_help(name, rest):
-        sys.stdout.write(executable_help(name))
+    if answered_help(name, rest):
         return 0
     return guarded(name, lambda: _loaded(name)(rest if name in TOOLS else
                                                [f'shimmy {name}'] + rest))
 
 
-def asks_for_help(name: str, args: list) -> bool:
-    """Say if a ROS executable's arguments (before any ``--ros-args``) ask for its help."""
+def answered_help(name: str, args: list) -> bool:
+    """
+    Print a ROS executable's help if its arguments (before ``--ros-args``) ask for it.
+
+    Returns True if it did (the command then runs nothing).
+    """
     if name not in NODES_OF:
         return False
     head = args[:args.index('--ros-args')] if '--ros-args' in args else args
-    return any(a in ('-h', '--help') for a in head)
+    if not any(a in ('-h', '--help') for a in head):
+        return False
+    sys.stdout.write(executable_help(name))
+    return True
 
 
 def executable_help(name: str) -> str:
@@ -174,8 +182,7 @@ def program() -> None:
 def _executable(name: str):
     """Return the console script of the ROS executable ``name`` (``ros2 run shimmy_ros NAME``)."""
     def run() -> None:
-        if asks_for_help(name, sys.argv[1:]):
-            sys.stdout.write(executable_help(name))
+        if answered_help(name, sys.argv[1:]):
             sys.exit(0)
         rc = guarded(name, lambda: _loaded(name)())   # as a console script: main() reads argv
         from shimmy_ros.nodes.spin import exit_program
