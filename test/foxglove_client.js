@@ -32,7 +32,9 @@
 //   {"op": "playback", "command": "play"|"pause", "speed": 2, "seek": "NS"|null, "id": "p1"}
 //   {"op": "stall"} / {"op": "resume"}              stop (start again) reading the socket
 //   {"op": "sendHuge", "mb": 80}                    one text message of that size
-//   {"op": "quiet", "topics": [...]}                count these topics' messages, print none
+//   {"op": "quiet", "topics": [...]}                count these topics' messages, print none:
+//                                                 "done" then has, per topic, the number of
+//                                                 each step between log times ("steps", ns)
 //   {"op": "count"}                                 print the messages received per topic
 // Each event is one JSON line on stdout: {"ev": "message", "topic", "t", "msg"} (t: the log
 // time in ns, as a string), "advertise", "parameterValues", "status", "serviceResponse",
@@ -59,6 +61,7 @@ const channels = new Map();      // topic -> channel
 const readers = new Map();       // subscription id -> {topic, reader}
 const services = new Map();      // name -> service
 const counts = {};
+const steps = {};                // quiet topic -> {last: log time, step (ns): how many}
 let callId = 1;
 const serviceNames = new Map();  // call id -> service name
 
@@ -90,6 +93,12 @@ client.on('message', ({ subscriptionId, timestamp, data }) => {
   }
   counts[sub.topic] = (counts[sub.topic] || 0) + 1;
   if (quiet.has(sub.topic)) {
+    const s = steps[sub.topic] || (steps[sub.topic] = { last: null, of: {} });
+    if (s.last !== null) {
+      const step = (timestamp - s.last).toString();
+      s.of[step] = (s.of[step] || 0) + 1;
+    }
+    s.last = timestamp;
     return;
   }
   const bytes = new Uint8Array(data.buffer, data.byteOffset, data.byteLength);
@@ -238,7 +247,8 @@ async function run() {
         out({ ev: 'error', message: `unknown step ${step.op}` });
     }
   }
-  out({ ev: 'done', counts });
+  out({ ev: 'done', counts, steps: Object.fromEntries(
+    Object.entries(steps).map(([topic, s]) => [topic, s.of])) });
   ws.close();
   // exit once stdout has taken every line: to a pipe that a busy reader has let fill, the
   // writes are queued, and an exit before they drain cuts the last lines off

@@ -36,7 +36,7 @@ from rclpy.parameter_client import AsyncParameterClient
 from shimmy_ros.physics.model import shimmy_eigenvalue, ShimmyParams
 from shimmy_ros.physics.modes import measure_shimmy
 from shimmy_ros.recording.bag import read_messages
-from support import SHIMMY, shimmy
+from support import assert_the_loop_kept_up, SHIMMY, shimmy
 
 HERE = Path(__file__).resolve().parent
 LAM = 573.9
@@ -266,8 +266,11 @@ def test_ten_clients_one_slow_the_rest_and_the_loop_keep_full_rate(node_modules,
         pytest.skip(f'tcp_wmem max {wmem_max} B: the slow client would need {stall:.0f} s')
     t0 = time.monotonic()
     time.sleep(1.0)
+    # (quiet: each client counts its messages and the steps between their log times, and
+    # prints only that, so that nine clients printing 2000 messages a second to this process
+    # do not load the machine the loop runs on; the decoded messages are checked above)
     others = [Client(node_modules, url, [
-        {'op': 'quiet', 'topics': ['/fork_rate']},
+        {'op': 'quiet', 'topics': ['/joint_states', '/fork_rate']},
         {'op': 'subscribe', 'topics': ['/joint_states', '/fork_rate']},
         {'op': 'sleep', 's': 5.0}]) for _ in range(9)]
     for c in others:
@@ -277,16 +280,17 @@ def test_ten_clients_one_slow_the_rest_and_the_loop_keep_full_rate(node_modules,
     out = bridge.stop()
     for c in others:
         assert not c.of('error'), c.of('error')
-        stamps, steps = _steps_without_gaps(c.messages('/joint_states'))
-        assert len(stamps) > 4500 and np.all(steps == 1_000_000), np.unique(steps)
-        assert c.of('counts') == [] and c.first('done')['counts']['/fork_rate'] > 4500
+        done = c.first('done')
+        # 5 s of every step, 1 ms apart, none skipped
+        steps = done['steps']['/joint_states']
+        assert list(steps) == ['1000000'] and steps['1000000'] > 4500, steps
+        assert done['counts']['/joint_states'] == steps['1000000'] + 1
+        assert c.of('counts') == [] and done['counts']['/fork_rate'] > 4500
     # the slow one was not waited for: what it reads now skips what its backlog dropped
     assert len(late) > 0 and np.max(np.diff(late)) > 10_000_000, np.diff(late).max()
     assert 'Traceback' not in out
-    # the rig answered every state meanwhile
-    log = rig.stop()
-    m = re.search(r'control loop: (\d+) of (\d+) states answered', log)
-    assert m and int(m.group(1)) >= 0.99 * int(m.group(2)), log[-2000:]
+    # the rig answered its states meanwhile, missing only where the machine stalled it
+    assert_the_loop_kept_up(rig.stop())
 
 
 def test_bad_client_input_is_refused_and_the_bridge_keeps_serving(node_modules, rig_and_bridge):

@@ -15,7 +15,6 @@
 """Recording to MCAP, read back by two independent readers; replay; killed recorder; report."""
 import os
 from pathlib import Path
-import re
 import signal
 import subprocess
 import time
@@ -34,7 +33,7 @@ from shimmy_ros.recording.bag import bag_info, BagWriter, info_text, read_messag
 from shimmy_ros.recording.report import report_dict, segments
 from shimmy_ros.recording.run import load_run
 from std_msgs.msg import Float64
-from support import Proc, SHIMMY
+from support import assert_the_loop_kept_up, Proc, SHIMMY
 import yaml
 
 RIG_TOPICS = ['/joint_states', '/fork_rate', '/tyre_force', '/steer_torque']
@@ -46,10 +45,10 @@ def test_rig_records_every_message_at_the_full_rate(tmp_path):
     # 3 s at 1 kHz: every published state is in the file, none dropped
     for topic in RIG_TOPICS[:3]:
         assert counts[topic] == 3000, (topic, counts)
-    # the loop answers (nearly) every state, by the plant's own count; the recorder's
-    # best-effort copy of the answers may lose some (10% when the machine is busy)
-    answered = re.search(r'control loop: (\d+) of (\d+) states answered', stdout)
-    assert answered and int(answered[1]) >= 0.99 * int(answered[2]), stdout
+    # the loop answers its states, by the plant's own count, missing only where the machine
+    # stalled it; the recorder's best-effort copy of the answers may lose some (10% when the
+    # machine is busy)
+    assert_the_loop_kept_up(stdout)
     assert counts['/steer_torque'] >= 2400, counts
     # the readouts repeat joint_states: not recorded unless asked for
     assert '/fork_angle' not in counts and '/king_pin_displacement' not in counts
