@@ -150,10 +150,11 @@ def test_real_time_every_state_answered_and_applied_in_the_next_step(loop):
     plant = loop.add(PlantNode(autostart=False))
     controller = loop.add(ControllerNode(parameter_overrides=[Parameter('lambda', value=LAM)]))
     _, rows = _probe(loop)
+    plant.stop_at(2.0)   # the counts and the probe's rows then cover the same 2000 steps
     _start_matched(loop, plant, controller)
-    assert loop.spin_until(lambda: plant.sim.time >= 2.0, 10.0)
+    assert loop.spin_until(lambda: plant.finished, 10.0)
     s = plant.scheduler
-    assert s.answered + s.missed >= 1900
+    assert s.answered + s.missed >= 1990
     # a state goes unanswered only when the machine stalled the loop past its slots (this VM
     # stalls up to 64 ms a few times a minute; the plant then catches up without waiting,
     # CI once: 64 missed of 2000): never while the loop keeps its wall-clock slots
@@ -167,7 +168,11 @@ def test_real_time_every_state_answered_and_applied_in_the_next_step(loop):
     # the torque applied in step n+1 (its effort) is the damping law on state n's delta_dot
     T_next, rate = data[1:, 3], data[:-1, 2]
     matched = np.abs(T_next + LAM * rate) <= 1e-9 * (1 + np.abs(T_next))
-    assert matched.mean() > answered - 0.01
+    # every answer is applied in the next step, but the torque carries no stamp: after a miss
+    # the late answer to state n counts as the answer to state n + 1 (applied, it matches
+    # neither), so each miss may cost one match beside its own
+    assert len(data) == 2000 and matched.sum() >= s.answered - s.missed - 2, \
+        (matched.sum(), s.answered, s.missed)
     d = plant.diagnostics()
     assert d['answered'] == s.answered and d['missed'] == s.missed
     # every step is timed against its wall-clock slot, and the share is what the counts say
