@@ -27,6 +27,8 @@
 //   {"op": "getParameters", "names": [...], "id": "g1"}
 //   {"op": "setParameters", "parameters": [{"name": ..., "value": ..., "type": ...}], "id": "s1"}
 //   {"op": "subscribeParameterUpdates", "names": [...]}
+//   {"op": "waitForParameter", "name": "/plant.k", "value": 65000, "s": 30}   until an update
+//                                                 with that value was pushed
 //   {"op": "callService", "name": "/plant/reset", "request": {}}   (or "hex": CDR bytes)
 //   {"op": "sendText", "text": "..."} / {"op": "sendBinary", "hex": "..."}
 //   {"op": "playback", "command": "play"|"pause", "speed": 2, "seek": "NS"|null, "id": "p1"}
@@ -61,6 +63,7 @@ const channels = new Map();      // topic -> channel
 const readers = new Map();       // subscription id -> {topic, reader}
 const services = new Map();      // name -> service
 const counts = {};
+const pushed = new Map();        // parameter -> the last value pushed to this client
 const steps = {};                // quiet topic -> {last: log time, step (ns): how many}
 let callId = 1;
 const serviceNames = new Map();  // call id -> service name
@@ -111,8 +114,14 @@ client.on('message', ({ subscriptionId, timestamp, data }) => {
   }
   out({ ev: 'message', topic: sub.topic, t: timestamp, msg });
 });
-client.on('parameterValues', (e) => out({ ev: 'parameterValues', id: e.id,
-  parameters: e.parameters }));
+client.on('parameterValues', (e) => {
+  if (e.id === undefined) {
+    for (const p of e.parameters) {
+      pushed.set(p.name, p.value);
+    }
+  }
+  out({ ev: 'parameterValues', id: e.id, parameters: e.parameters });
+});
 client.on('status', (e) => out({ ev: 'status', level: e.level, message: e.message }));
 client.on('time', (e) => out({ ev: 'time', t: e.timestamp }));
 client.on('serviceCallResponse', (e) => {
@@ -194,6 +203,9 @@ async function run() {
         }
         break;
       }
+      case 'waitForParameter':
+        await waitFor(() => pushed.get(step.name) === step.value, step.s);
+        break;
       case 'getParameters':
         client.getParameters(step.names || [], step.id);
         break;

@@ -136,8 +136,8 @@ def test_lambda_set_from_foxglove_damps_sigma_refused_reset_called(
          'parameters': [{'name': '/plant.sigma', 'value': 0.0, 'type': 'float64'}]},
         {'op': 'callService', 'name': '/plant/reset', 'request': {}},
         {'op': 'callService', 'name': '/plant/reset', 'hex': '00'},   # not CDR: refused
-        {'op': 'sleep', 's': 1.5},   # k set by `ros2 param set`-like client meanwhile
-        {'op': 'sleep', 's': 1.5}])
+        # k set by a `ros2 param set`-like client meanwhile, pushed to this one
+        {'op': 'waitForParameter', 'name': '/plant.k', 'value': 65000.0, 's': 30.0}])
     # a change made elsewhere (as `ros2 param set` makes it) shows up in the panel
     client.first('serviceResponse', timeout=60)
     helper = spinner.add(JointProbe('test_param_client', topic='unused'))
