@@ -50,9 +50,10 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from shimmy_ros.nodes.qos import RECORD_QOS_RELIABLE  # noqa: E402
 
 #: tests that measure the rig against the wall clock (rates, latencies, answered states,
-#: windows of real time) or start many ROS processes at once. The README's test command runs
-#: them after the rest, one at a time (``-m realtime``), so that no computation on the other
-#: core competes with them; the rest run on two cores (``-n 2 -m 'not realtime'``).
+#: windows of real time) or start many ROS processes at once. Under pytest-xdist they are
+#: one group (``--dist loadgroup``): one worker runs them one after another, each one rerun
+#: up to twice if it fails (a stall of this shared VM), while the other workers run the rest
+#: at idle priority (SCHED_IDLE), on whatever CPU the real-time tests leave.
 REALTIME_MODULES = {'test_cli', 'test_foxglove', 'test_hosts', 'test_loop', 'test_nodes',
                     'test_processes', 'test_recording', 'test_robustness', 'test_ros_tools',
                     'test_wild_replays', 'test_bad_outputs',
@@ -68,6 +69,24 @@ def pytest_collection_modifyitems(config, items):
         if item.module.__name__ in REALTIME_MODULES or \
                 REALTIME_FIXTURES.intersection(item.fixturenames):
             item.add_marker(pytest.mark.realtime)
+            item.add_marker(pytest.mark.xdist_group('realtime'))
+            item.add_marker(pytest.mark.flaky(reruns=2, reruns_delay=10))
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_runtest_protocol(item, nextitem):
+    """
+    Under xdist, run a computing test at idle priority and a real-time test at normal.
+
+    An idle-priority process runs only when no other wants the CPU, and gives it up at once
+    when one wakes (SCHED_IDLE: the plant's 1 ms slots, a lockstep answer's wait): the
+    computing tests fill the CPU the real-time ones leave, and never delay them. The policy
+    is the thread's; the processes and threads a test starts inherit it.
+    """
+    if os.environ.get('PYTEST_XDIST_WORKER'):
+        realtime = item.get_closest_marker('realtime') is not None
+        os.sched_setscheduler(0, os.SCHED_OTHER if realtime else os.SCHED_IDLE,
+                              os.sched_param(0))
 
 
 @pytest.fixture(scope='session')

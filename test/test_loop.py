@@ -19,6 +19,7 @@ The nodes spin under the executor the executables use (``spin.make_executor``: r
 EventsExecutor here). Figures are checked with wide margins; speed lives in bench/.
 """
 import math
+import os
 import subprocess
 import sys
 import time
@@ -308,3 +309,18 @@ def test_a_lockstep_rig_records_itself_the_same_bytes_every_run(tmp_path):
     assert diagnostics[-1]['answered'] == '6000' and 'latency_p50_ms' not in diagnostics[-1]
     info = bag_info(first)   # sequence numbers 1, 2, 3, ... on every topic: nothing lost
     assert info['complete'] and not any(t.lost for t in info['topics'])
+
+
+@pytest.mark.parametrize('started_at, taken', [('SCHED_OTHER', True), ('SCHED_IDLE', False)])
+def test_realtime_priority_is_taken_unless_the_process_was_started_in_the_background(
+        started_at, taken):
+    code = ('import os, sys; from shimmy_ros.nodes.spin import set_realtime_priority\n'
+            f'os.sched_setscheduler(0, os.{started_at}, os.sched_param(0))\n'
+            'print(set_realtime_priority(10), os.sched_getscheduler(0) & 0xff)')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         timeout=60)
+    assert out.returncode == 0, out.stderr
+    if taken and out.stdout.split()[0] == 'False':
+        pytest.skip('this user may not take SCHED_FIFO (no root, CAP_SYS_NICE or rtprio)')
+    policy = os.SCHED_FIFO if taken else os.SCHED_IDLE
+    assert out.stdout.split() == [str(taken), str(policy)], out.stdout

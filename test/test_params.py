@@ -221,7 +221,6 @@ def test_ci_runs_the_readme_test_command():
     test_cmd = next(ln for ln in readme.splitlines()
                     if ln.startswith('python3 -m venv') and ' -m pytest ' in ln)
     assert test_cmd in ci.splitlines()
-    # the two runs together are the whole suite: the real-time tests alone, the rest on two
-    assert "-n 2 -m 'not realtime' --durations=15" in test_cmd   # the slowest named
-    assert test_cmd.endswith('pytest -q -m realtime --reruns 2 --reruns-delay 10 -rfER '
-                             '--durations=15')
+    # one run of the whole suite: the real-time tests one group on one worker (conftest), the
+    # rest on two more at idle priority; reruns named (-rfER), the slowest tests named
+    assert test_cmd.endswith('pytest -q -n 3 --dist loadgroup -rfER --durations=15')

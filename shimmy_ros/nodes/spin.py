@@ -92,9 +92,17 @@ def set_realtime_priority(priority: int, logger=None) -> bool:
     As ros2/demos pendulum_control does: on a busy machine a normal-priority 1 kHz loop is
     late by milliseconds whenever another process holds the core. Child processes (the rig's
     recorder) start back at normal priority (SCHED_RESET_ON_FORK). Refused without root,
-    CAP_SYS_NICE or an rtprio limit: then a warning, and the run goes on.
+    CAP_SYS_NICE or an rtprio limit: then a warning, and the run goes on. A process started
+    in the background on purpose (``chrt --idle`` or ``--batch``, as the suite's computing
+    tests run) stays there.
     """
     if priority <= 0 or not hasattr(os, 'sched_setscheduler'):
+        return False
+    background = (getattr(os, 'SCHED_IDLE', None), getattr(os, 'SCHED_BATCH', None))
+    if os.sched_getscheduler(0) in background:
+        if logger is not None:
+            logger.info(f'realtime_priority {priority} not taken: this process was started '
+                        'at idle or batch priority, and stays there')
         return False
     policy = os.SCHED_FIFO | getattr(os, 'SCHED_RESET_ON_FORK', 0)
     try:
