@@ -28,13 +28,13 @@
     real_time_factor: 1.0  # Simulated seconds per wall second: 1 = real time; off 1 the plant publishes /clock and each step waits for the answer to the last state (lockstep); 0 = as fast as the loop goes
     answer_timeout: 0.1  # Lockstep: longest wall-clock wait for the answer to a state before the step runs with the torque held (a miss); in real time the wait ends half a step past the step's slot [s]
     wait_for_matches: 0  # Hold the first step until fork_rate has this many subscribers (the controller, and a recorder: 2), up to 20 s; 0 = start at once. The rig waits by itself; rig.launch.py sets it so a recording has every state
-    realtime_priority: 50  # SCHED_FIFO priority of the process running this node (1-98; 0 = the normal scheduler). Set at start by `shimmy plant`, `ros2 run` and the rig; needs root, CAP_SYS_NICE or an rtprio limit, else a warning and normal scheduling
+    realtime_priority: 50  # SCHED_FIFO priority of the process running this node (1-98; 0 = the normal scheduler). Set at start by `shimmy plant`, `ros2 run` and the rig; needs root, CAP_SYS_NICE or an rtprio limit, else a warning and normal scheduling; a process started at idle or batch priority (chrt) keeps it
 /controller:
   ros__parameters:
     lambda: 0.0  # Damping gain of T = -lambda * delta_dot [N m s/rad]
     torque_limit: 2000.0  # Saturation of the damping torque [N m]
     enabled: true  # Publish the damping torque (false: publish 0)
-    realtime_priority: 50  # SCHED_FIFO priority of the process running this node (1-98; 0 = the normal scheduler). Set at start by `shimmy controller`, `ros2 run` and the rig; needs root, CAP_SYS_NICE or an rtprio limit, else a warning and normal scheduling
+    realtime_priority: 50  # SCHED_FIFO priority of the process running this node (1-98; 0 = the normal scheduler). Set at start by `shimmy controller`, `ros2 run` and the rig; needs root, CAP_SYS_NICE or an rtprio limit, else a warning and normal scheduling; a process started at idle or batch priority (chrt) keeps it
 /rig:
   ros__parameters:
     duration: 10.0  # Length of the run in simulated time; 0 = until Ctrl-C [s]
@@ -45,7 +45,7 @@
   ros__parameters:
     output: ''  # MCAP file to write; '' = runs/shimmy_<date>_<time>.mcap; never overwritten
     topics: ['joint_states', 'fork_rate', 'tyre_force', 'steer_torque', '/parameter_events', '/rosout', '/diagnostics', 'robot_description']  # Topics to record (relative names resolve in the recorder namespace)
-    realtime_priority: 10  # SCHED_FIFO priority of the recorder process (0 = the normal scheduler): below the loop's (plant and controller, 50), above every normal process, so a busy machine does not starve its DDS receive thread; needs root, CAP_SYS_NICE or an rtprio limit, else a warning
+    realtime_priority: 10  # SCHED_FIFO priority of the recorder process (0 = the normal scheduler): below the loop's (plant and controller, 50), above every normal process, so a busy machine does not starve its DDS receive thread; needs root, CAP_SYS_NICE or an rtprio limit, else a warning; a process started at idle or batch priority (chrt) keeps it
     flush_period: 0.5  # Close the chunk and flush to disk at least this often (data at risk on a crash) [s]
 /foxglove:
   ros__parameters:

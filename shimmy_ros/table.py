@@ -76,7 +76,8 @@ def _loop_priority(node: str) -> 'Param':
     return Param('realtime_priority', node, 50, '',
                  'SCHED_FIFO priority of the process running this node (1-98; 0 = the normal '
                  f'scheduler). Set at start by `shimmy {node}`, `ros2 run` and the rig; needs '
-                 'root, CAP_SYS_NICE or an rtprio limit, else a warning and normal scheduling',
+                 'root, CAP_SYS_NICE or an rtprio limit, else a warning and normal scheduling; '
+                 'a process started at idle or batch priority (chrt) keeps it',
                  0, 98, read_only=True)
 
 
@@ -146,7 +147,8 @@ TABLE: tuple[Param, ...] = (
           'SCHED_FIFO priority of the recorder process (0 = the normal scheduler): below '
           "the loop's (plant and controller, 50), above every normal process, so a busy "
           'machine does not starve its DDS receive thread; needs root, CAP_SYS_NICE or an '
-          'rtprio limit, else a warning', 0, 98, read_only=True),
+          'rtprio limit, else a warning; a process started at idle or batch priority (chrt) '
+          'keeps it', 0, 98, read_only=True),
     Param('flush_period', 'recorder', 0.5, 's',
           'Close the chunk and flush to disk at least this often (data at risk on a crash)',
           0.05, 60.0),
