@@ -64,7 +64,7 @@ const readers = new Map();       // subscription id -> {topic, reader}
 const services = new Map();      // name -> service
 const counts = {};
 const pushed = new Map();        // parameter -> the last value pushed to this client
-const steps = {};                // quiet topic -> {last: log time, step (ns): how many}
+const steps = {};                // quiet topic -> {last: log time, of: {step (ns): how many}}
 let callId = 1;
 const serviceNames = new Map();  // call id -> service name
 
