@@ -141,15 +141,16 @@ def assert_the_loop_kept_up(log: str) -> None:
     Check a real-time rig's control loop by the summary it printed, as test_loop does in-process.
 
     A state goes unanswered only when the machine stalled the loop past its slots (the plant
-    then catches up without waiting): never more misses than late steps, and most answered.
+    then catches up without waiting): never more misses than late steps (the exact count the
+    timing line prints), and most answered.
     How many are answered on a quiet machine is a speed figure: ``bench/bench_loop.py``
     prints it beside a bare baseline (99.8% alone here; 91.9% on a busy CI machine).
     """
     loop = re.search(r'control loop: (\d+) of (\d+) states answered \([\d.]+%\), (\d+) missed',
                      log)
-    timing = re.search(r'timing: ([\d.]+)% of steps within 1 ms of their slot', log)
+    timing = re.search(r'timing: [\d.]+% of steps within 1 ms of their slot \((\d+) late\)',
+                       log)
     assert loop and timing, log[-2000:]
     answered, decided, missed = (int(g) for g in loop.groups())
-    late = (1.0 - float(timing[1]) / 100.0) * decided   # (the share is printed to 0.01%)
-    assert missed <= late + 1, (missed, late, log[-2000:])
+    assert missed <= int(timing[1]), (missed, timing[0], log[-2000:])
     assert answered > 0.85 * decided, log[-2000:]

@@ -104,7 +104,8 @@ def loop_lines(d: dict, source: str = '') -> list:
     if 'mean_step_us' not in d:   # a report older than the timing figures
         return lines
     if d['real_time_factor'] == 1.0:
-        lines.append(f'timing: {d["on_time_pct"]:.2f}% of steps within 1 ms of their slot; '
+        late = f' ({d["steps_late"]} late)' if 'steps_late' in d else ''
+        lines.append(f'timing: {d["on_time_pct"]:.2f}% of steps within 1 ms of their slot{late}; '
                      f'mean lateness {d["mean_lateness_ms"]:.3f} ms, max '
                      f'{d["max_lateness_ms"]:.1f} ms; {d["slips"]} slips; mean step + publish '
                      f'{d["mean_step_us"]:.0f} us')
