@@ -84,9 +84,14 @@ def qos_yaml(profiles: list[dict]) -> str:
     return yaml.safe_dump(profiles, sort_keys=False, default_flow_style=False)
 
 
+#: libyaml's safe loader where PyYAML has it (ten times the pure-Python one's speed: each
+#: channel's QoS text was an eighth of a ``shimmy info``), else the pure-Python one
+_SAFE_LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
+
+
 def parse_qos_yaml(text: str) -> list[dict]:
     try:
-        data = yaml.safe_load(text) if text else []
+        data = yaml.load(text, Loader=_SAFE_LOADER) if text else []  # noqa: S506 - a safe one
     except yaml.YAMLError:
         return []
     return data if isinstance(data, list) else []
