@@ -62,6 +62,12 @@ REALTIME_MODULES = {'test_cli', 'test_foxglove', 'test_hosts', 'test_loop', 'tes
                     'test_testing'}
 #: fixtures that run nodes in this process: their tests are real-time ones wherever they are
 REALTIME_FIXTURES = {'spinner', 'loop', 'single_threaded', 'rig_file'}
+#: module fixtures that cost seconds to tens of seconds of computing (a design and its
+#: self-check, the damper's plane, orbits, the guide's recordings): under xdist each worker
+#: that runs a test taking one makes it again, so a module's computing tests that take one
+#: are a group of their own, run by one worker (a design was made twice a run: 45 CPU-s)
+SHARED_FIXTURES = {'designed', 'plane', 'lambda_curve', 'workdir', 'free_orbits', 'saturated',
+                   'free_rig'}
 
 
 def pytest_collection_modifyitems(config, items):
@@ -71,6 +77,8 @@ def pytest_collection_modifyitems(config, items):
             item.add_marker(pytest.mark.realtime)
             item.add_marker(pytest.mark.xdist_group('realtime'))
             item.add_marker(pytest.mark.flaky(reruns=2, reruns_delay=10))
+        elif SHARED_FIXTURES.intersection(item.fixturenames):
+            item.add_marker(pytest.mark.xdist_group(f'shares-{item.module.__name__}'))
 
 
 @pytest.hookimpl(tryfirst=True)
