@@ -17,19 +17,17 @@ The README (a front page) and the user guide (docs/, Sphinx with MyST): built, l
 The guide is built as a reader builds it, with warnings as errors. Every command example in a
 ``bash`` block of the README or the guide is run here as printed (in a folder of its own,
 with the recordings it reads made first by the rig), or is named below with the test that
-runs it instead (a rig until Ctrl-C, the ROS command line, a recording of another rig).
+runs it instead (a rig until Ctrl-C, the ROS command line, a recording of another rig; an
+example whose numbers a test checks, which that test runs as printed with ``--json``).
 """
-from pathlib import Path
 import re
 import shlex
 import subprocess
 import sys
 
+from guide_examples import DOCS, examples, PAGES, ROOT
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-DOCS = ROOT / 'docs'
-PAGES = sorted(DOCS.glob('*.md'))
 MAX_README_LINES = 400
 
 #: examples not run here as printed, each with where it is run (regex on the command line)
@@ -49,6 +47,11 @@ ELSEWHERE = {
     r'^pip install ': 'the set-up commands: .ci/run',
     r'^(\.\./shared/|source |mkdir |cd |git clone )': 'workspaces: test_packaging, test_ros_tools',
     r'^python -m pytest ': 'test_testing (the fixture example, -n 2)',
+    # run as printed with --json, by the tests that check their numbers
+    r'^shimmy analyze basin --tyre-model magic_formula --lambda 300 --torque-limit 10$':
+        'test_nonlinear (each side of the threshold in a long run)',
+    r'^shimmy analyze folds lambda 150:1000:50 ': "test_folds (the fold at 400 is AUTO-07p's)",
+    r'^shimmy analyze regions ': 'test_folds (each region in a long simulation)',
 }
 #: the recordings the examples read, made as the guide makes them (lockstep: seconds)
 RECORDINGS = {
@@ -57,30 +60,6 @@ RECORDINGS = {
     'string.mcap': ['-p', 'duration:=3', '-p', 'tyre_model:=stretched_string',
                     '-p', 'tyre_contact_half_length:=0.15', '-p', 'v:=6.0'],
 }
-
-
-def bash_lines(path: Path) -> list:
-    """Return the command lines of the ``bash`` blocks of a Markdown file (comments cut)."""
-    lines = []
-    for block in re.findall(r'```bash\n(.*?)```', path.read_text(), re.S):
-        for line in block.splitlines():
-            line = line.split('  #')[0].strip()
-            if line and not line.startswith(('#', 'export ', 'cd ', 'source ')):
-                lines.append(line)
-    return lines
-
-
-def examples() -> list:
-    """Return every command example of the README and the guide, without ``.venv/bin/``."""
-    found = []
-    for path in [ROOT / 'README.md', *PAGES]:
-        for line in bash_lines(path):
-            for part in line.split(' && '):
-                part = re.sub(r'^([A-Z_]+=\S+ )+', '', part.strip())   # the environment
-                part = part.removeprefix('.venv/bin/').replace(' &', '')
-                if part not in found:
-                    found.append(part)
-    return found
 
 
 def run_here(line: str) -> bool:

@@ -23,6 +23,7 @@ import json
 import subprocess
 import sys
 
+from guide_examples import run_with_json
 import numpy as np
 import pytest
 from shimmy_ros.physics import batch
@@ -45,10 +46,10 @@ def shimmy_json(*args):
 
 
 @pytest.fixture(scope='module')
-def lambda_curve():
-    """Run folds lambda 150:1000:50 torque_limit: the torque limit a damper needs by gain."""
-    return shimmy_json('analyze', 'folds', 'lambda', '150:1000:50', 'torque_limit',
-                       '--tyre-model', 'magic_formula')
+def lambda_curve(tmp_path_factory):
+    """Run the guide's folds lambda 150:1000:50 torque_limit: the torque limit a damper needs."""
+    return run_with_json(r'^shimmy analyze folds lambda 150:1000:50 ',
+                         tmp_path_factory.mktemp('folds'))
 
 
 def at(curve, x):
@@ -130,10 +131,9 @@ def test_a_range_with_no_fold_says_so_in_a_line():
 # ---------------------------------------------------------------------- regions
 
 @pytest.fixture(scope='module')
-def plane():
-    """Run regions lambda 50:600:50 torque_limit 5:30:5: the damper's plane, mapped."""
-    return shimmy_json('analyze', 'regions', 'lambda', '50:600:50', 'torque_limit', '5:30:5',
-                       '--tyre-model', 'magic_formula')
+def plane(tmp_path_factory):
+    """Run the guide's regions lambda 50:600:25 torque_limit 5:30:1: the damper's plane."""
+    return run_with_json(r'^shimmy analyze regions ', tmp_path_factory.mktemp('regions'))
 
 
 def region(plane, lam, limit):

@@ -30,6 +30,7 @@ import subprocess
 import sys
 
 from conftest import JointProbe
+from guide_examples import run_with_json
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
@@ -281,9 +282,10 @@ def test_every_parameter_of_the_loop_can_be_the_free_one(param):
 
 # ---------------------------------------------------------------- the kick a damper survives
 
-def test_basin_threshold_below_decays_above_ends_on_the_stable_orbit(saturated):
-    th = cli_json('analyze', 'basin', '--tyre-model', 'magic_formula', '--lambda', SAT_LAM,
-                  '--torque-limit', SAT_LIMIT)
+def test_basin_threshold_below_decays_above_ends_on_the_stable_orbit(saturated, tmp_path):
+    # the guide's example: at SAT_LAM and SAT_LIMIT
+    th = run_with_json(r'^shimmy analyze basin --tyre-model magic_formula --lambda 300 '
+                       r'--torque-limit 10$', tmp_path)
     assert th['status'] == 'threshold' and 0.005 < th['delta0'] < 0.05
     lo, hi = th['bracket']
     assert hi - lo < 1e-4 * th['delta0'] and lo < th['delta0'] <= hi
