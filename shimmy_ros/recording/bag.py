@@ -478,14 +478,11 @@ def bag_info(path) -> dict:
     """Tell what ``ros2 bag info`` tells: duration, start/end, messages, topics with counts."""
     contents = BagContents()
     topics: dict[str, TopicInfo] = {}
-    first = last = None
     n = 0
     gaps = SequenceGaps()
     for m in read_messages(path, contents=contents):
         n += 1
         gaps.add(m)
-        first = m.log_time if first is None else min(first, m.log_time)
-        last = m.log_time if last is None else max(last, m.log_time)
         t = topics.get(m.topic)
         if t is None:
             t = topics[m.topic] = TopicInfo(
@@ -493,8 +490,13 @@ def bag_info(path) -> dict:
                 parse_qos_yaml(m.channel.metadata.get('offered_qos_profiles', '')),
                 encoding=m.channel.message_encoding or 'unknown')
         t.count += 1
-        t.first_ns = min(t.first_ns, m.log_time)
-        t.last_ns = max(t.last_ns, m.log_time)
+        # (comparisons, not min() and max(): a fifth of the loop's own time)
+        if m.log_time < t.first_ns:
+            t.first_ns = m.log_time
+        elif m.log_time > t.last_ns:
+            t.last_ns = m.log_time
+    first = min((t.first_ns for t in topics.values()), default=None)
+    last = max((t.last_ns for t in topics.values()), default=None)
     for ch in contents.channels.values():  # topics without messages
         if ch.topic not in topics:
             sch = contents.schemas.get(ch.schema_id)
