@@ -21,7 +21,11 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
+from shimmy_ros.physics import batch
+from shimmy_ros.physics import design as design_module
+from shimmy_ros.physics.control import Damper
 from shimmy_ros.physics.model import ShimmyParams
 from shimmy_ros.physics.stability import margin
 
@@ -46,6 +50,8 @@ def designed(tmp_path_factory):
 def test_the_design_passes_its_own_check_and_says_what_it_is(designed):
     d, png = designed
     assert d['check']['passed'] and d['check']['runs'] == 9 and d['check']['shimmy'] == 0
+    # every run had settled at the straight run well before the 60 s: the check stopped there
+    assert 0 < d['check']['settled_after'] < d['check']['duration']
     assert d['margin'] == pytest.approx(0.02)
     assert d['torque_limit'] == pytest.approx(1.02 * d['worst_fold'])
     assert d['worst_speed'] in (8.0, 12.0, 16.0) and d['worst_speed'] == d['check']['speed']
@@ -64,6 +70,7 @@ def test_five_percent_less_torque_fails_the_check(designed):
     r = design('--lambda', d['lambda'], '--check-torque-limit', 0.95 * d['torque_limit'])
     assert r.returncode == 1, r.stdout + r.stderr
     assert 'FAILED' in r.stdout and 'end in shimmy' in r.stdout
+    assert ' runs of 60 s ' in r.stdout   # a run that does not settle: the check runs it all
 
 
 def test_a_fixed_gain_sizes_the_torque_limit_alone(designed):
@@ -73,6 +80,18 @@ def test_a_fixed_gain_sizes_the_torque_limit_alone(designed):
     fixed = json.loads(r.stdout)
     assert fixed['lambda'] == 400.0 and fixed['check']['passed']
     assert fixed['torque_limit'] != pytest.approx(d['torque_limit'], rel=1e-6)
+
+
+def test_a_check_stopped_once_every_run_settled_has_the_verdict_of_the_whole_runs():
+    """The check's early stop against one run of the whole duration (a strong damper)."""
+    rig, lam, limit, v = ShimmyParams(tyre_model='magic_formula'), 900.0, 200.0, 16.0
+    check = design_module.self_check([rig], lam, limit, v, 0.05, duration=20.0)
+    assert check.passed and check.runs == 3 and check.settled_after == 10.0
+    # the same kicks (delta0 0.05, 0.025; delta_dot0 17 x 0.05) over all 20 s in one run
+    x0 = batch.initial_states(rig.with_(v=v), 3, np.array([0.05, 0.025, 0.0]),
+                              np.array([0.0, 0.0, 0.85]))
+    whole = batch.run(rig.with_(v=v), Damper(lam, limit), x0, 20.0)
+    assert not whole.shimmy.any() and whole.amplitude_delta.max() < design_module.SETTLED
 
 
 @pytest.mark.parametrize('extra,says', [

@@ -114,8 +114,10 @@ def _text(d: design.Design, check: design.Check, where: str, seconds: float, rig
              '    ' + ' '.join(f'{x:8.4g}' for x in np.nanmax(d.needed, axis=0))]
     verdict = 'PASSED: every run decays' if check.passed else \
         f'FAILED: {check.shimmy} of {check.runs} runs end in shimmy'
+    length = f'{check.seconds:g} s' if check.settled_after is None else \
+        f'up to {check.seconds:g} s (all settled at the straight run by {check.settled_after:g} s)'
     lines.append(f'self-check of torque_limit {checked:.6g} N m: {check.runs} runs of '
-                 f'{check.seconds:g} s at v = {check.speed:g} m/s (kicks delta0 '
+                 f'{length} at v = {check.speed:g} m/s (kicks delta0 '
                  f'{check.kicks[0]:g} and {check.kicks[1]:g} rad, delta_dot0 '
                  f'{check.kicks[2]:.3g} rad/s) on {check.rigs} rig(s): {verdict}')
     return '\n'.join(lines)

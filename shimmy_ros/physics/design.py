@@ -33,7 +33,7 @@ import numpy as np
 from shimmy_ros.physics import batch, folds
 from shimmy_ros.physics.arrays import Values
 from shimmy_ros.physics.control import Damper
-from shimmy_ros.physics.model import ShimmyParams
+from shimmy_ros.physics.model import eigenvalues, ShimmyParams
 from shimmy_ros.physics.stability import margin
 
 #: the torque limit above the worst fold, by default (2%: a torque limit 5% lower fails)
@@ -42,6 +42,15 @@ MARGIN = 0.02
 GAIN_FACTOR = 3.0
 #: the self-check's runs [s] (2% past a fold a run takes tens of seconds to decay)
 CHECK_S = 60.0
+#: a run whose fork angle [rad] and king-pin displacement [m] swing less than this over a
+#: window, and less than over the window before, while the straight run is linearly stable,
+#: has settled there for good: at that size the tyre's slip and the damper are linear (the
+#: torque limit far off), so the rest of the check cannot change its verdict, and the check
+#: stops once every run has settled
+SETTLED = 1e-6
+#: the check is simulated in pieces of about this [s], each from where the last one ended
+#: (the plant's integrator is one-step: the pieces are one run), to stop once all settled
+CHECK_PIECE = 5.0
 
 
 @dataclass
@@ -54,6 +63,9 @@ class Check:
     kicks: tuple
     rigs: int
     seconds: float = CHECK_S
+    #: the time [s] by which every run had settled at the straight run (SETTLED), where the
+    #: check stopped; None: it ran all ``seconds``
+    settled_after: Optional[float] = None
 
     @property
     def passed(self) -> bool:
@@ -62,7 +74,7 @@ class Check:
     def as_dict(self) -> dict:
         return {'runs': self.runs, 'shimmy': self.shimmy, 'passed': self.passed,
                 'speed': self.speed, 'kicks': list(self.kicks), 'rigs': self.rigs,
-                'duration': self.seconds}
+                'duration': self.seconds, 'settled_after': self.settled_after}
 
 
 @dataclass
@@ -163,6 +175,31 @@ def self_check(rigs: Sequence[ShimmyParams], lam: float, torque_limit: float, sp
     p = rigs[0].with_(v=speed, **values)
     x0 = batch.initial_states(p, len(cases), np.array([c[1] for c in cases]),
                               np.array([c[2] for c in cases]))
-    res = batch.run(p, Damper(lam, torque_limit), x0, duration)
-    return Check(runs=len(cases), shimmy=int(np.sum(res.shimmy)), speed=speed,
-                 kicks=(kick, 0.5 * kick, rate), rigs=len(rigs), seconds=duration)
+    shimmy, settled_after = _simulate_check(p, Damper(lam, torque_limit), x0, duration)
+    return Check(runs=len(cases), shimmy=int(np.sum(shimmy)), speed=speed,
+                 kicks=(kick, 0.5 * kick, rate), rigs=len(rigs), seconds=duration,
+                 settled_after=settled_after)
+
+
+def _simulate_check(p: ShimmyParams, damper: Damper, x0: np.ndarray, duration: float) -> tuple:
+    """
+    Return which runs end in shimmy after ``duration`` [s], and when all settled (or None).
+
+    The verdict is the one run of ``duration`` gives (its last two windows, or ran away on the
+    way); the pieces only let the check stop once every run has settled (SETTLED).
+    """
+    stable = bool(np.all(eigenvalues(p, damper.linear_gain)[..., 0].real < 0))
+    pieces = max(1, int(round(duration / CHECK_PIECE)))
+    away = np.zeros(x0.shape[1], dtype=bool)
+    X = x0
+    for i in range(pieces):
+        res = batch.run(p, damper, X, duration / pieces)
+        X, away = res.final, away | res.ran_away   # a run out of range is zeroed: keep it
+        if stable and i < pieces - 1 and _all_settled(res):
+            return away, duration * (i + 1) / pieces
+    return res.shimmy | away, None
+
+
+def _all_settled(res: batch.BatchResult) -> bool:
+    return bool(np.all(res.amplitude_delta < SETTLED) and np.all(res.amplitude_y < SETTLED)
+                and np.all(res.amplitude_delta <= res.previous_delta) and not res.ran_away.any())
