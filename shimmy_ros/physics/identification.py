@@ -37,7 +37,6 @@ import math
 from typing import Any, Callable, Optional, Sequence
 
 import numpy as np
-from scipy.optimize import least_squares
 from shimmy_ros.physics import parameters
 from shimmy_ros.physics.arrays import Real
 from shimmy_ros.physics.batch import BatchIntegrator
@@ -457,6 +456,9 @@ class _Solver:
         self.problem, self.lo, self.hi = problem, lo, hi
 
     def solve(self, theta0, max_nfev: int, loss: str = 'soft_l1', ftol: float = 1e-8, w=1.0):
+        # scipy.optimize here, not at the top: its import is most of a second, and every
+        # `shimmy identify` that stops at its input (a missing file, a bad option) paid it
+        from scipy.optimize import least_squares
         rj = self.problem.residuals_and_jacobian
         theta0 = np.clip(theta0, self.lo + 1e-9, self.hi - 1e-9)
         with np.errstate(over='ignore', invalid='ignore'):
