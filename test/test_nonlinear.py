@@ -395,9 +395,10 @@ def test_identify_auto_takes_the_recordings_tyre_and_no_advice_from_a_wrong_one(
     assert seg['derived']['lambda_critical'] is None and seg['derived']['lambda_tuned'] is None
     assert 'the recording says the plant ran the magic_formula tyre' in \
         seg['derived']['advice_withheld']
-    text = shimmy_cli('identify', out, '--tyre-model', 'relaxed', '--params', 'k', '--from',
-                      23).stdout
-    assert 'no damper advice' in text and 'lambda_critical' not in text
+    # the words the command prints for that segment (the same fit, not made again)
+    from shimmy_ros.cli.identify import text as segment_text
+    words = segment_text(seg)
+    assert 'no damper advice' in words and 'lambda_critical' not in words
 
 
 def test_identify_curvature_is_a_parameter_too():
