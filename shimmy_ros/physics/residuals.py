@@ -172,7 +172,7 @@ def covariance(stretches: Sequence[list], n_params: int) -> tuple:
     S = np.zeros((n, n))
     bandwidth = 0
     for stretch in stretches:
-        g = sum(Jc * rc[:, None] for rc, Jc, _ in stretch)
+        g = np.sum([Jc * rc[:, None] for rc, Jc, _ in stretch], axis=0)
         S_part, L = prewhitened_covariance(g)
         bandwidth = max(bandwidth, L)
         S += S_part
