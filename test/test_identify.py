@@ -288,8 +288,8 @@ def test_intervals_cover_the_truth_at_about_their_rate(rho, method):
     """
     p = ShimmyParams()
     inside, narrow, methods = 0, 0, []
+    t, y, d, T = simulate_run(p, seconds=2.0, noise=0.0, rate=100.0)   # one run, 30 noises
     for seed in range(30):
-        t, y, d, T = simulate_run(p, seconds=2.0, noise=0.0, rate=100.0)
         rng = np.random.default_rng(1000 + seed)
         f = ident.fit(ident.Stretch(t, coloured(y, rho, rng), coloured(d, rho, rng), T), ['k'],
                       {}, starts=[{'k': 61000.0}], derive=False)
