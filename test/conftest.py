@@ -97,6 +97,23 @@ def pytest_runtest_protocol(item, nextitem):
                               os.sched_param(0))
 
 
+def pytest_terminal_summary(terminalreporter):
+    """
+    Say where and why each rerun test failed before its rerun.
+
+    pytest-rerunfailures names a rerun test only; a failure that a rerun hides would
+    otherwise leave no trace to tell a stall of the machine from a race of the test.
+    """
+    reruns = terminalreporter.stats.get('rerun', [])
+    if reruns:
+        terminalreporter.section('why the rerun tests failed first')
+    for report in reruns:
+        crash = getattr(report.longrepr, 'reprcrash', None)
+        where = f'{crash.path}:{crash.lineno}: ' if crash else ''
+        said = crash.message if crash else (str(report.longrepr).splitlines() or [''])[-1]
+        terminalreporter.write_line(f'{report.nodeid}: {where}{said}'[:2000])
+
+
 @pytest.fixture(scope='session')
 def ros():
     """Initialise rclpy once for the session."""

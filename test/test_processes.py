@@ -47,14 +47,14 @@ def test_controller_killed_and_restarted_open_loop_between_and_the_report_shows_
     plant = spinner.add(PlantNode(parameter_overrides=[Parameter('delta0', value=0.05)]))
     ctl = _controller()
     try:
-        assert spinner.spin_until(lambda: plant.scheduler.answered > 100, 30.0)
+        assert spinner.spin_until(lambda: plant.scheduler.answered > 100, 30.0), 'no answers'
         spinner.spin_for(3.0)
         ctl.send_signal(signal.SIGKILL)   # gone without a word: the torque times out
         ctl.wait(10)
         spinner.spin_for(2.5)
         assert plant.torque_timed_out and plant.applied_torque() == 0.0
         ctl = _controller()
-        assert spinner.spin_until(lambda: not plant.torque_timed_out, 30.0)
+        assert spinner.spin_until(lambda: not plant.torque_timed_out, 30.0), 'not back'
         spinner.spin_for(3.5)
     finally:
         ctl.kill()
@@ -74,7 +74,7 @@ def test_controller_killed_and_restarted_open_loop_between_and_the_report_shows_
         pytest.approx(open_.real, abs=1e-9)
     assert 2.0 < gone['t_end'] - gone['t_start'] < 6.0
     for s in (first, back):
-        assert s['measured']['ok'] and s['measured']['quality'] > 0.95
+        assert s['measured']['ok'] and s['measured']['quality'] > 0.95, s
         assert s['measured']['growth'] == pytest.approx(closed.real, rel=0.05), s
     r = subprocess.run(SHIMMY + ['report', str(out)], capture_output=True, text=True,
                        timeout=60)
