@@ -53,8 +53,10 @@ def test_controller_killed_and_restarted_open_loop_between_and_the_report_shows_
         ctl.wait(10)
         spinner.spin_for(2.5)
         assert plant.torque_timed_out and plant.applied_torque() == 0.0
+        last_answer = plant.torque_time   # [s] simulated: the killed controller's last
         ctl = _controller()
         assert spinner.spin_until(lambda: not plant.torque_timed_out, 30.0), 'not back'
+        first_answer = plant.torque_time   # [s] the restarted one's first
         spinner.spin_for(3.5)
     finally:
         ctl.kill()
@@ -72,7 +74,12 @@ def test_controller_killed_and_restarted_open_loop_between_and_the_report_shows_
     first, gone, back = segs[i:i + 3]
     assert 'controller gone' in gone['note'] and gone['predicted']['re'] == \
         pytest.approx(open_.real, abs=1e-9)
-    assert 2.0 < gone['t_end'] - gone['t_start'] < 6.0
+    # from the last answer to the first of the restarted controller, as the plant saw them
+    # (how long a process takes to start and be discovered is the machine's, not asserted);
+    # the recorder stamps on arrival, the plant in simulated time: they differ by the loop's
+    # lateness, far less than the torque_timeout (0.5 s) a boundary at the timeout would be off
+    assert gone['t_end'] - gone['t_start'] == pytest.approx(first_answer - last_answer, abs=0.1)
+    assert gone['t_end'] - gone['t_start'] > 2.0
     for s in (first, back):
         assert s['measured']['ok'] and s['measured']['quality'] > 0.95, s
         assert s['measured']['growth'] == pytest.approx(closed.real, rel=0.05), s
