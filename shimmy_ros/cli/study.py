@@ -193,7 +193,9 @@ def _run(a, spec, out: Path, engine) -> int:
     s = summary(spec, outcome.columns)
     if a.plot:
         from shimmy_ros.views.study_figures import plot_study
-        plot_study(spec, outcome.columns, s, a.plot)
+        fixed = spec.fixed_text()
+        plot_study(spec.grid, spec.swept, bool(spec.vary), outcome.columns, s, a.plot,
+                   f'{spec.size} runs of {spec.duration:g} s' + (f'; {fixed}' if fixed else ''))
     if a.json:
         print(json.dumps({'study': spec.to_dict(), 'table': str(out), 'engine': engine.name,
                           'workers': engine.workers, 'seconds': outcome.seconds,

@@ -17,18 +17,12 @@ from __future__ import annotations
 
 import numpy as np
 from shimmy_ros.physics.basin import BasinMap
-from shimmy_ros.study.spec import StudySpec
 from shimmy_ros.views import figures as plots
 
 
-def subtitle(spec: StudySpec) -> str:
-    fixed = spec.fixed_text()
-    return f'{spec.size} runs of {spec.duration:g} s' + (f'; {fixed}' if fixed else '')
-
-
-def study_map(spec: StudySpec, cols: dict) -> BasinMap:
+def study_map(grid: list, cols: dict) -> BasinMap:
     """Return a 2-D grid study (one sample a point) as a map: x the first axis, y the second."""
-    (xn, xv), (yn, yv) = spec.grid
+    (xn, xv), (yn, yv) = grid
     shape = (len(xv), len(yv))
 
     def grid(c):
@@ -38,15 +32,20 @@ def study_map(spec: StudySpec, cols: dict) -> BasinMap:
                     growth=grid('linear_growth'), seconds=0.0)
 
 
-def plot_study(spec: StudySpec, cols: dict, summary: dict, path) -> None:
-    if len(spec.grid) == 2 and not spec.vary:
-        plots.plot_basin(study_map(spec, cols), path, subtitle(spec))
-    elif len(spec.grid) == 1 and not spec.vary:
-        (name, _), = spec.grid
+def plot_study(grid: list, swept: list, sampled: bool, cols: dict, summary: dict, path,
+               subtitle: str) -> None:
+    """
+    Draw a study: ``grid`` [(name, values)], ``swept`` every name that varies.
+
+    ``sampled``: random samples (``--vary``) beside or instead of a grid.
+    """
+    if len(grid) == 2 and not sampled:
+        plots.plot_basin(study_map(grid, cols), path, subtitle)
+    elif len(grid) == 1 and not sampled:
+        (name, _), = grid
         plots.plot_study_line(name, cols[name], cols['amplitude_delta'], cols['shimmy'],
-                              cols['linear_growth'], path, subtitle(spec))
+                              cols['linear_growth'], path, subtitle)
     else:
-        names = list(spec.swept)
         ranked = [r['name'] for r in summary['sensitivity']]
         pair = tuple(ranked[:2]) if len(ranked) >= 2 else None
-        plots.plot_study_samples(cols, names, pair, path, subtitle(spec))
+        plots.plot_study_samples(cols, list(swept), pair, path, subtitle)
