@@ -17,7 +17,7 @@ Where the suite's CPU goes: the README's test command, each test's CPU seconds r
 
     .venv/bin/python bench/suite_cpu.py [--top 30] [--rows FILE] [pytest arguments ...]
 
-Runs ``pytest -q -n 3 --dist loadgroup`` (or the arguments given) with this file as a plugin:
+Runs pytest with the README's test command's arguments (or the ones given), this file a plugin:
 each test's CPU seconds, its worker's own and those of the processes it started and waited
 for (the executables a test runs), from before its set-up to after its tear-down (a module
 fixture counts where it is made). Prints them summed by test file, the most costly tests,
@@ -30,6 +30,7 @@ import argparse
 import os
 from pathlib import Path
 import resource
+import shlex
 import subprocess
 import sys
 import tempfile
@@ -41,6 +42,15 @@ import pytest
 OUT = 'SHIMMY_SUITE_CPU_OUT'
 #: the xdist worker a test runs on (gw0, gw1, ...), set by pytest-xdist
 WORKER = 'PYTEST_XDIST_WORKER'
+README = Path(__file__).resolve().parents[1] / 'README.md'
+
+
+def readme_pytest_args() -> list:
+    """Return the arguments the README's test command gives pytest (it is the one measured)."""
+    for line in README.read_text().splitlines():
+        if ' -m pytest ' in line:
+            return shlex.split(line.split(' -m pytest ', 1)[1])
+    raise SystemExit(f'no pytest command in {README}')
 
 
 def _cpu() -> tuple:
@@ -110,7 +120,7 @@ def main() -> int:
     ap.add_argument('--top', type=int, default=30, help='how many tests to list')
     ap.add_argument('--rows', type=Path, help='keep the rows of the tests (TSV) in this file')
     a, pytest_args = ap.parse_known_args()
-    pytest_args = pytest_args or ['-q', '-n', '3', '--dist', 'loadgroup']
+    pytest_args = pytest_args or readme_pytest_args()
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / 'cpu.tsv'
         env = {**os.environ, OUT: str(out),
