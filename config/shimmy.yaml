@@ -26,7 +26,7 @@
     torque_timeout: 0.5  # steer_torque older than this (simulated time) is dropped to 0 (0 = hold forever) [s]
     max_catchup_steps: 50  # Most physics steps one late callback may run to catch up
     real_time_factor: 1.0  # Simulated seconds per wall second: 1 = real time; off 1 the plant publishes /clock and each step waits for the answer to the last state (lockstep); 0 = as fast as the loop goes
-    answer_timeout: 0.1  # Lockstep: longest wall-clock wait for the answer to a state before the step runs with the torque held (a miss); in real time the wait ends half a step past the step's slot [s]
+    answer_timeout: 0.1  # Lockstep: longest wall-clock wait for the answer to a state before the step runs with the torque held (a miss; a stop of the whole process does not count); in real time the wait ends half a step past the step's slot [s]
     wait_for_matches: 0  # Hold the first step until fork_rate has this many subscribers (the controller, and a recorder: 2), up to 20 s; 0 = start at once. The rig waits by itself; rig.launch.py sets it so a recording has every state
     realtime_priority: 50  # SCHED_FIFO priority of the process running this node (1-98; 0 = the normal scheduler). Set at start by `shimmy plant`, `ros2 run` and the rig; needs root, CAP_SYS_NICE or an rtprio limit, else a warning and normal scheduling; a process started at idle or batch priority (chrt) keeps it
 /controller:

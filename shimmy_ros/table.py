@@ -114,8 +114,8 @@ TABLE: tuple[Param, ...] = (
           'the loop goes', 0.0, 1000.0, read_only=True),
     Param('answer_timeout', 'plant', 0.1, 's',
           'Lockstep: longest wall-clock wait for the answer to a state before the step runs '
-          'with the torque held (a miss); in real time the wait ends half a step past the '
-          "step's slot", 1e-4, 10.0),
+          'with the torque held (a miss; a stop of the whole process does not count); in '
+          "real time the wait ends half a step past the step's slot", 1e-4, 10.0),
     Param('wait_for_matches', 'plant', 0, '',
           'Hold the first step until fork_rate has this many subscribers (the controller, '
           'and a recorder: 2), up to 20 s; 0 = start at once. The rig waits by itself; '

@@ -18,8 +18,10 @@ The closed loop: every state answered, latency counted, lockstep, /clock, determ
 The nodes spin under the executor the executables use (``spin.make_executor``: rclpy's
 EventsExecutor here). Figures are checked with wide margins; speed lives in bench/.
 """
+import contextlib
 import math
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -72,7 +74,7 @@ def test_lockstep_waits_answer_timeout_then_stops_waiting_until_an_answer_comes(
     assert s.may_step(0.0)                  # no slots: due at once
     s.stepped(0.0)
     s.state_published(0.0)
-    assert not s.may_step(0.049)
+    assert not any(s.may_step(i * 1e-3) for i in range(1, 50))   # the timer looks every ms
     assert s.may_step(0.051) and s.missed == 1
     s.stepped(0.051)
     s.state_published(0.051)                # free run: no waiting, the state counts missed
@@ -84,6 +86,27 @@ def test_lockstep_waits_answer_timeout_then_stops_waiting_until_an_answer_comes(
     s.stepped(0.052)
     s.state_published(0.052)
     assert not s.may_step(0.053) and s.answered == 1
+
+
+def test_lockstep_stopped_with_its_process_still_waits_but_not_for_a_dead_controller():
+    # the whole process stopped 0.3 s (a busy machine) just after publishing: no miss
+    s = StepScheduler(dt=1e-3, real_time_factor=0.0, answer_timeout=0.05)
+    s.start(0.0)
+    s.stepped(0.0)
+    s.state_published(0.0)
+    assert not s.may_step(0.3)
+    assert s.torque_arrived(0.301) and s.answered == 1 and s.missed == 0 and s.late == 0
+    # the same answer after a stop, seen first by the torque callback: in time, not late
+    s.stepped(0.301)
+    s.state_published(0.301)
+    assert s.torque_arrived(0.6) and s.answered == 2 and s.late == 0
+    # a dead controller in a process that only runs every 30 ms: each look counts 10 ms,
+    # so the wait is over after five looks, not never
+    s.stepped(0.6)
+    s.state_published(0.6)
+    looks = [0.6 + 0.03 * i for i in range(1, 10)]
+    first = next(i for i, t in enumerate(looks, 1) if s.may_step(t))
+    assert first == 5 and s.missed == 1
 
 
 def test_latency_percentiles_are_exact_to_the_microsecond():
@@ -277,20 +300,35 @@ def test_rig_lockstep_prints_the_same_report_as_real_time(tmp_path):
 
 
 def test_a_lockstep_rig_records_itself_the_same_bytes_every_run(tmp_path):
-    """Two lockstep rigs: identical files, stamped with simulated time, strict CDR, no gaps."""
+    """
+    Two lockstep rigs: identical files, stamped with simulated time, strict CDR, no gaps.
+
+    The second one is stopped for 0.3 s again and again (SIGSTOP: a busy machine that takes
+    the whole process away), through its start, its steps and its end: the same bytes.
+    """
     from rosbags.highlevel import AnyReader
     from shimmy_ros.recording.bag import bag_info
 
-    def run(folder):
+    def run(folder, stops=False):
         out = tmp_path / folder / 'run.mcap'
-        proc = subprocess.run(
+        proc = subprocess.Popen(
             [sys.executable, '-m', 'shimmy_ros.nodes.rig', '--ros-args', '-p', 'duration:=6',
              '-p', 'real_time_factor:=0.0', '-p', f'output:={out}', '-p', 'lambda:=300.0'],
-            capture_output=True, text=True, timeout=120)
-        assert proc.returncode == 0, proc.stderr
-        assert 'recorded to' in proc.stdout
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        stopped = 0
+        while stops and proc.poll() is None:
+            time.sleep(0.15)
+            with contextlib.suppress(ProcessLookupError):
+                proc.send_signal(signal.SIGSTOP)
+                time.sleep(0.3)
+                proc.send_signal(signal.SIGCONT)
+                stopped += 1
+        stdout, stderr = proc.communicate(timeout=120)
+        assert proc.returncode == 0, stderr
+        assert 'recorded to' in stdout
+        assert not stops or stopped >= 5, stopped   # its steps alone take 1 s
         return out
-    first, second = run('a'), run('b')
+    first, second = run('a'), run('b', stops=True)
     assert first.read_bytes() == second.read_bytes()
     counts, stamps, diagnostics = {}, [], []
     with AnyReader([first]) as reader:
@@ -302,7 +340,7 @@ def test_a_lockstep_rig_records_itself_the_same_bytes_every_run(tmp_path):
             if conn.topic == '/diagnostics':
                 diagnostics.append({kv.key: kv.value for kv in msg.status[0].values})
     assert counts['/joint_states'] == counts['/fork_rate'] == counts['/tyre_force'] == 6000
-    assert counts['/steer_torque'] >= 5999
+    assert counts['/steer_torque'] == 6000
     # log time = the state's own stamp = simulated time from 0, one step apart
     assert stamps[0] == (10**6, 10**6) and all(a == b for a, b in stamps)
     assert stamps[-1][0] == 6 * 10**9

@@ -344,10 +344,9 @@ def test_the_rigs_recording_measured_as_report_does_gives_the_models_root(string
     code, out, err = run_tool('report', string_recording, '--json')
     assert code == 0, err
     report = json.loads(out)
-    # lockstep: none missed; the last state's answer can come after the plant's final counts
-    # (a timer tick between them ends the run: seen once in CI, left open in the plant)
+    # lockstep: every state answered, the last one too (the run ends after its answer)
     loop = report['control_loop']
-    assert loop['missed'] == 0 and loop['answered'] in (2999, 3000), loop
+    assert loop == {'answered': 3000, 'missed': 0}, loop
     (segment,) = report['segments']
     assert segment['parameters']['tyre_contact_half_length'] == 0.15
     root = eigenvalues(STRING.with_(tyre_contact_half_length=0.15, v=6.0))[0]

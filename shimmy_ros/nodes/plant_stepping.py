@@ -92,6 +92,10 @@ class PlantStepping:
     def finished(self) -> bool:
         return self.end_step is not None and self.sim.steps >= self.end_step
 
+    def last_answer_awaited(self) -> bool:
+        """Say if the answer to the last state published is still awaited (and not given up)."""
+        return self.scheduler.awaiting_answer(time.monotonic())
+
     def _run(self, now: float) -> None:
         """
         Take every step that may run now.

@@ -270,7 +270,10 @@ class Rig:
             # let the last messages reach the recorder's process (the plant's own recording
             # has them all)
             self.drain_until = time.monotonic() + (DRAIN_S if self.recorder is not None else 0)
-        return self.drain_until is not None and time.monotonic() > self.drain_until
+        # and the last state's answer come (or its wait end), so the run's last torque and
+        # counts do not depend on whether a poll came between it and its state
+        return self.drain_until is not None and time.monotonic() > self.drain_until and \
+            not self.plant.last_answer_awaited()
 
     # ------------------------------------------------------------------ end
     def on_exit(self, _nodes) -> int:

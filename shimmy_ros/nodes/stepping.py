@@ -31,6 +31,12 @@ that torque. :class:`StepScheduler` decides when step n+1 may run, from two thin
   again, so a dead (or not yet started) controller neither hangs nor delays the plant. In
   lockstep an answer that comes after its deadline all the same (a controller in the
   plant's own executor that blocked it meanwhile) is applied but counted missed, and *late*.
+  The lockstep wait counts only time the plant was there to see an answer: a gap between
+  two of its looks (the timer ticks every step) longer than :data:`LOOK_GAP_S` is counted
+  as that long. A busy machine that stops the whole process for a moment (the controller in
+  its executor with it) delays the run but does not make it miss, so a lockstep run stays
+  the same run under load; a dead controller is still given up on, after at most
+  ``answer_timeout / LOOK_GAP_S`` looks.
 
 An *answer* is the first torque that arrives after a state was published and before the
 next step (``std_msgs/Float64`` carries no stamp, so arrival order is the identity; a
@@ -42,6 +48,11 @@ Times are seconds on one monotonic clock, passed in by the caller (testable with
 from __future__ import annotations
 
 import math
+
+#: lockstep: the longest gap between two looks of the plant at its pending answer that
+#: counts in full towards answer_timeout [s]; a longer gap (this process stopped: a busy
+#: machine, a long callback) counts this long
+LOOK_GAP_S = 0.01
 
 
 class LatencyStats:
@@ -121,6 +132,7 @@ class StepScheduler:
         self.latency = LatencyStats()
         self.pending_since = None  #: publication time of the state awaiting its answer
         self.deadline = math.inf
+        self.last_look = math.nan  #: lockstep: when the plant last looked for its answer [s]
         self.free_run = False     #: after a miss: no waiting until an answer comes again
         # timeliness
         self.on_time = 0          #: steps started within 1 ms of their slot
@@ -175,6 +187,7 @@ class StepScheduler:
         if due <= 0:
             return False
         if self.pending_since is not None:
+            self._look(now)
             if now < self.deadline and not self.free_run:
                 return False
             self.missed += 1
@@ -203,13 +216,27 @@ class StepScheduler:
         self.pending_since = now
         if self.lockstep:
             self.deadline = now + self.answer_timeout
+            self.last_look = now
         else:   # real time: half a step past the next step's slot (or past now, when late)
             self.deadline = max(self.slot(self.done + 1), now) + 0.5 * self.wall_dt
+
+    def _look(self, now: float) -> None:
+        """Lockstep: the plant looks for its answer; a gap since its last look is credited."""
+        if self.lockstep:
+            self.deadline += max(0.0, now - self.last_look - LOOK_GAP_S)
+            self.last_look = now
 
     @property
     def waiting(self) -> bool:
         """Say if the next step waits for the answer to the last state (not after a miss)."""
         return self.pending_since is not None and not self.free_run
+
+    def awaiting_answer(self, now: float) -> bool:
+        """Say if the answer to the last state is still awaited now (a look, as may_step's)."""
+        if not self.waiting:
+            return False
+        self._look(now)
+        return now < self.deadline
 
     def torque_arrived(self, now: float) -> bool:
         """Note that a torque has arrived; True if it answers the pending state."""
@@ -217,6 +244,7 @@ class StepScheduler:
         if self.pending_since is None:
             self.extra += 1
             return False
+        self._look(now)
         self.latency.add(now - self.pending_since)
         if self.lockstep and now > self.deadline:
             self.missed += 1
