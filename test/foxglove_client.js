@@ -30,6 +30,7 @@
 //   {"op": "waitForParameter", "name": "/plant.k", "value": 65000, "s": 30}   until an update
 //                                                 with that value was pushed
 //   {"op": "callService", "name": "/plant/reset", "request": {}}   (or "hex": CDR bytes)
+//   {"op": "waitForResponse", "name": "/plant/reset", "s": 10}   until a call of it answered
 //   {"op": "sendText", "text": "..."} / {"op": "sendBinary", "hex": "..."}
 //   {"op": "playback", "command": "play"|"pause", "speed": 2, "seek": "NS"|null, "id": "p1"}
 //   {"op": "stall"} / {"op": "resume"}              stop (start again) reading the socket
@@ -67,6 +68,7 @@ const pushed = new Map();        // parameter -> the last value pushed to this c
 const steps = {};                // quiet topic -> {last: log time, of: {step (ns): how many}}
 let callId = 1;
 const serviceNames = new Map();  // call id -> service name
+const answered = new Map();      // service name -> responses received
 
 client.on('error', (e) => {
   const message = String(e && e.message || e);
@@ -135,6 +137,7 @@ client.on('serviceCallResponse', (e) => {
   } catch (err) {
     msg = { decodeError: String(err) };
   }
+  answered.set(name, (answered.get(name) || 0) + 1);
   out({ ev: 'serviceResponse', name, encoding: e.encoding, msg });
 });
 client.on('serviceCallFailure', (e) => out({ ev: 'serviceFailure',
@@ -203,6 +206,9 @@ async function run() {
         }
         break;
       }
+      case 'waitForResponse':
+        await waitFor(() => answered.get(step.name), step.s);
+        break;
       case 'waitForParameter':
         await waitFor(() => pushed.get(step.name) === step.value, step.s);
         break;

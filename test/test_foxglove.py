@@ -128,18 +128,22 @@ def test_lambda_set_from_foxglove_damps_sigma_refused_reset_called(
         {'op': 'subscribe', 'topics': ['/fork_angle', '/steer_torque']},
         {'op': 'getParameters', 'names': [], 'id': 'all'},
         {'op': 'subscribeParameterUpdates', 'names': watched},
+        # back to the initial kick, 2 s for the shimmy mode to stand out, then damped (the
+        # undamped rig grows 0.35 1/s from its start: on a busy machine, past a radian by now)
+        {'op': 'callService', 'name': '/plant/reset', 'request': {}},
+        {'op': 'waitForResponse', 'name': '/plant/reset', 's': 10.0},
         {'op': 'sleep', 's': 2.0},
         {'op': 'setParameters', 'id': 'lam',
          'parameters': [{'name': '/controller.lambda', 'value': LAM, 'type': 'float64'}]},
         {'op': 'sleep', 's': 3.0},
         {'op': 'setParameters', 'id': 'sigma',
          'parameters': [{'name': '/plant.sigma', 'value': 0.0, 'type': 'float64'}]},
-        {'op': 'callService', 'name': '/plant/reset', 'request': {}},
         {'op': 'callService', 'name': '/plant/reset', 'hex': '00'},   # not CDR: refused
         # k set by a `ros2 param set`-like client meanwhile, pushed to this one
         {'op': 'waitForParameter', 'name': '/plant.k', 'value': 65000.0, 's': 30.0}])
-    # a change made elsewhere (as `ros2 param set` makes it) shows up in the panel
-    client.first('serviceResponse', timeout=60)
+    # a change made elsewhere (as `ros2 param set` makes it) shows up in the panel: made
+    # once the refused sigma says the damped stretch is over
+    client.first('parameterValues', timeout=60, id='sigma')
     helper = spinner.add(JointProbe('test_param_client', topic='unused'))
     pc = AsyncParameterClient(helper, '/plant')
     assert spinner.spin_until(pc.services_are_ready, 10.0)
