@@ -38,7 +38,7 @@ from shimmy_ros.nodes.controller import ControllerNode
 from shimmy_ros.nodes.plant import PlantNode
 from shimmy_ros.nodes.qos import RECORD_QOS_BEST_EFFORT, RECORD_QOS_RELIABLE
 from shimmy_ros.nodes.spin import make_executor
-from shimmy_ros.nodes.stepping import LatencyStats, StepScheduler, window_percentiles
+from shimmy_ros.nodes.stepping import LatencyStats, StallClock, StepScheduler, window_percentiles
 from shimmy_ros.physics.model import shimmy_eigenvalue, ShimmyParams
 
 LAM = 573.9
@@ -74,7 +74,7 @@ def test_lockstep_waits_answer_timeout_then_stops_waiting_until_an_answer_comes(
     assert s.may_step(0.0)                  # no slots: due at once
     s.stepped(0.0)
     s.state_published(0.0)
-    assert not any(s.may_step(i * 1e-3) for i in range(1, 50))   # the timer looks every ms
+    assert not s.may_step(0.049)
     assert s.may_step(0.051) and s.missed == 1
     s.stepped(0.051)
     s.state_published(0.051)                # free run: no waiting, the state counts missed
@@ -88,25 +88,48 @@ def test_lockstep_waits_answer_timeout_then_stops_waiting_until_an_answer_comes(
     assert not s.may_step(0.053) and s.answered == 1
 
 
-def test_lockstep_stopped_with_its_process_still_waits_but_not_for_a_dead_controller():
-    # the whole process stopped 0.3 s (a busy machine) just after publishing: no miss
-    s = StepScheduler(dt=1e-3, real_time_factor=0.0, answer_timeout=0.05)
+def test_lockstep_stopped_with_its_process_still_waits_but_not_for_a_slow_controller():
+    stops = []   # (end, length) of the process's stops, as the plant's StallClock sees them
+    s = StepScheduler(dt=1e-3, real_time_factor=0.0, answer_timeout=0.05,
+                      stopped_since=lambda t: sum(n for end, n in stops if end > t))
     s.start(0.0)
     s.stepped(0.0)
     s.state_published(0.0)
-    assert not s.may_step(0.3)
+    stops.append((0.3, 0.3))             # the whole process stopped 0.3 s (a busy machine)
+    assert not s.may_step(0.3)           # the wait goes on: its deadline moved to 0.35 s
     assert s.torque_arrived(0.301) and s.answered == 1 and s.missed == 0 and s.late == 0
-    # the same answer after a stop, seen first by the torque callback: in time, not late
-    s.stepped(0.301)
+    s.stepped(0.301)                     # the same, seen first by the torque callback
     s.state_published(0.301)
+    stops.append((0.6, 0.29))
     assert s.torque_arrived(0.6) and s.answered == 2 and s.late == 0
-    # a dead controller in a process that only runs every 30 ms: each look counts 10 ms,
-    # so the wait is over after five looks, not never
-    s.stepped(0.6)
-    s.state_published(0.6)
-    looks = [0.6 + 0.03 * i for i in range(1, 10)]
-    first = next(i for i, t in enumerate(looks, 1) if s.may_step(t))
-    assert first == 5 and s.missed == 1
+    s.stepped(0.6)                       # a controller that blocks the executor 0.1 s: the
+    s.state_published(0.6)               # process ran meanwhile, so it is late as ever
+    assert s.torque_arrived(0.7) and s.late == 1 and s.missed == 1
+    s.stepped(0.7)                       # and a dead one is given up at answer_timeout
+    s.state_published(0.7)
+    assert not s.may_step(0.749) and s.may_step(0.751) and s.missed == 2
+
+
+def test_the_stall_clock_counts_a_stop_of_the_process_not_a_sleeping_thread():
+    clock = StallClock()
+    t0 = time.monotonic()
+    try:
+        time.sleep(0.2)                  # this thread blocked: the clock's thread runs
+        assert clock.since(t0) < 0.01
+        # every other thread held off 0.3 s (the GIL not handed over): as a stop
+        interval = sys.getswitchinterval()
+        sys.setswitchinterval(5.0)
+        try:
+            end = time.monotonic() + 0.3
+            while time.monotonic() < end:
+                pass
+        finally:
+            sys.setswitchinterval(interval)
+        time.sleep(0.05)
+        assert 0.2 < clock.since(t0) < 0.4, clock.since(t0)
+        assert clock.since(time.monotonic()) == 0.0
+    finally:
+        clock.close()
 
 
 def test_latency_percentiles_are_exact_to_the_microsecond():

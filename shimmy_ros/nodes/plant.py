@@ -58,7 +58,7 @@ from shimmy_ros.nodes.plant_outputs import PlantOutputs
 from shimmy_ros.nodes.plant_recording import PlantRecording
 from shimmy_ros.nodes.plant_stepping import MATCH_WAIT_S, PlantStepping
 from shimmy_ros.nodes.rclpy_internals import raw_publish
-from shimmy_ros.nodes.stepping import StepScheduler
+from shimmy_ros.nodes.stepping import StallClock, StepScheduler
 from shimmy_ros.nodes.topics import publisher, subscription
 from shimmy_ros.physics import parameters
 from shimmy_ros.physics.model import Simulator
@@ -103,6 +103,10 @@ class PlantNode(PlantStepping, PlantOutputs, PlantRecording, Node):
                 f'{values["rate_hz"]}: publishing every {self.publish_every} steps')
         self.scheduler = StepScheduler(self.sim.dt, values['real_time_factor'],
                                        values['answer_timeout'], values['max_catchup_steps'])
+        # lockstep: a stop of the whole process (a busy machine) does not count as the
+        # controller's lateness
+        self.stall_clock = StallClock() if self.scheduler.lockstep else None
+        self.scheduler.stopped_since = self.stall_clock.since if self.stall_clock else None
         self.dt_ns = int(round(self.sim.dt * 1e9))   #: the step in stamp units [ns]
         #: /clock goes out every CLOCK_PERIOD of simulated time (every node that uses sim
         #: time takes each one in a Python callback: at every step that would cost more
@@ -242,6 +246,8 @@ class PlantNode(PlantStepping, PlantOutputs, PlantRecording, Node):
 
     def destroy_node(self):
         self.close_recording()
+        if self.stall_clock is not None:
+            self.stall_clock.close()
         return super().destroy_node()
 
     def applied_torque(self) -> float:

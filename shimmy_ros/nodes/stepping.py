@@ -31,12 +31,13 @@ that torque. :class:`StepScheduler` decides when step n+1 may run, from two thin
   again, so a dead (or not yet started) controller neither hangs nor delays the plant. In
   lockstep an answer that comes after its deadline all the same (a controller in the
   plant's own executor that blocked it meanwhile) is applied but counted missed, and *late*.
-  The lockstep wait counts only time the plant was there to see an answer: a gap between
-  two of its looks (the timer ticks every step) longer than :data:`LOOK_GAP_S` is counted
-  as that long. A busy machine that stops the whole process for a moment (the controller in
-  its executor with it) delays the run but does not make it miss, so a lockstep run stays
-  the same run under load; a dead controller is still given up on, after at most
-  ``answer_timeout / LOOK_GAP_S`` looks.
+  The lockstep wait counts only time this process ran: where the plant is given a
+  :class:`StallClock` (the plant node makes one in lockstep), the seconds it saw the whole
+  process stopped since the state went out (a busy machine that takes every thread away,
+  SIGSTOP) are added to the deadline. The run is delayed but not changed, so a lockstep
+  run stays the same run under load, while a controller that blocks the executor
+  (computing, sleeping, waiting for hardware) is as late as ever: the clock's thread runs
+  meanwhile.
 
 An *answer* is the first torque that arrives after a state was published and before the
 next step (``std_msgs/Float64`` carries no stamp, so arrival order is the identity; a
@@ -47,12 +48,61 @@ Times are seconds on one monotonic clock, passed in by the caller (testable with
 """
 from __future__ import annotations
 
+from collections import deque
 import math
+import threading
+import time
+from typing import Callable, Optional
 
-#: lockstep: the longest gap between two looks of the plant at its pending answer that
-#: counts in full towards answer_timeout [s]; a longer gap (this process stopped: a busy
-#: machine, a long callback) counts this long
-LOOK_GAP_S = 0.01
+#: the stall clock's tick [s], and the gap past its tick that counts as a stop [s]: longer
+#: than the interpreter's switch interval (5 ms), the longest the tick waits for the GIL
+#: while the executor's thread computes
+STALL_TICK_S, STALL_GAP_S = 0.002, 0.02
+
+
+class StallClock:
+    """
+    When this whole process was stopped, seen by a thread of its own.
+
+    The thread sleeps :data:`STALL_TICK_S` at a time; a wake more than :data:`STALL_GAP_S`
+    late means no thread of the process ran meanwhile: a stop, kept with its end. A callback
+    that blocks another thread (a slow controller) does not stop this one. A stop not yet
+    over for the thread (the process just resumed, the thread not yet run) counts too, so a
+    look right after a stop sees it.
+    """
+
+    def __init__(self) -> None:
+        self.last = time.monotonic()   #: the thread's last tick [s]
+        self._stops: deque = deque(maxlen=256)   #: (end [s], length [s]), the latest
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._watch, name='shimmy-stall-clock',
+                                        daemon=True)
+        self._thread.start()
+
+    @staticmethod
+    def _stop_in(gap: float) -> float:
+        late = gap - STALL_TICK_S
+        return late if late > STALL_GAP_S else 0.0
+
+    def since(self, t: float) -> float:
+        """Return the seconds [s] this process was stopped after time ``t`` (monotonic clock)."""
+        with self._lock:
+            done = sum(length for end, length in self._stops if end > t)
+            return done + self._stop_in(time.monotonic() - max(self.last, t))
+
+    def _watch(self) -> None:
+        while not self._stop.wait(STALL_TICK_S):
+            with self._lock:
+                now = time.monotonic()
+                stopped = self._stop_in(now - self.last)
+                if stopped:
+                    self._stops.append((now, stopped))
+                self.last = now
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=1.0)
 
 
 class LatencyStats:
@@ -115,7 +165,8 @@ def window_percentiles(values: list) -> dict:
 
 class StepScheduler:
     def __init__(self, dt: float, real_time_factor: float = 1.0, answer_timeout: float = 0.1,
-                 max_catchup: int = 50, max_backlog_s: float = 0.5):
+                 max_catchup: int = 50, max_backlog_s: float = 0.5,
+                 stopped_since: Optional[Callable[[float], float]] = None):
         self.dt = float(dt)                     #: simulated step [s]
         self.real_time_factor = float(real_time_factor)
         self.answer_timeout = float(answer_timeout)
@@ -132,7 +183,8 @@ class StepScheduler:
         self.latency = LatencyStats()
         self.pending_since = None  #: publication time of the state awaiting its answer
         self.deadline = math.inf
-        self.last_look = math.nan  #: lockstep: when the plant last looked for its answer [s]
+        #: lockstep: the seconds this process was stopped after a time (StallClock.since)
+        self.stopped_since = stopped_since
         self.free_run = False     #: after a miss: no waiting until an answer comes again
         # timeliness
         self.on_time = 0          #: steps started within 1 ms of their slot
@@ -187,7 +239,7 @@ class StepScheduler:
         if due <= 0:
             return False
         if self.pending_since is not None:
-            self._look(now)
+            self._look()
             if now < self.deadline and not self.free_run:
                 return False
             self.missed += 1
@@ -216,15 +268,14 @@ class StepScheduler:
         self.pending_since = now
         if self.lockstep:
             self.deadline = now + self.answer_timeout
-            self.last_look = now
         else:   # real time: half a step past the next step's slot (or past now, when late)
             self.deadline = max(self.slot(self.done + 1), now) + 0.5 * self.wall_dt
 
-    def _look(self, now: float) -> None:
-        """Lockstep: the plant looks for its answer; a gap since its last look is credited."""
-        if self.lockstep:
-            self.deadline += max(0.0, now - self.last_look - LOOK_GAP_S)
-            self.last_look = now
+    def _look(self) -> None:
+        """Lockstep: the plant looks for its answer; its wait is the time this process ran."""
+        if self.lockstep and self.stopped_since is not None:
+            self.deadline = self.pending_since + self.answer_timeout + \
+                self.stopped_since(self.pending_since)
 
     @property
     def waiting(self) -> bool:
@@ -235,7 +286,7 @@ class StepScheduler:
         """Say if the answer to the last state is still awaited now (a look, as may_step's)."""
         if not self.waiting:
             return False
-        self._look(now)
+        self._look()
         return now < self.deadline
 
     def torque_arrived(self, now: float) -> bool:
@@ -244,7 +295,7 @@ class StepScheduler:
         if self.pending_since is None:
             self.extra += 1
             return False
-        self._look(now)
+        self._look()
         self.latency.add(now - self.pending_since)
         if self.lockstep and now > self.deadline:
             self.missed += 1
