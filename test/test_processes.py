@@ -139,6 +139,13 @@ def test_ros2_launch_signalling_a_node_that_ended_reports_its_exit_code(monkeypa
     assert _exit_code_when_signalled_after_its_end() == 0
 
 
+def crashed(stderr: str) -> bool:
+    """Say if a process's stderr shows an exception: its own, or one the executor logged."""
+    # the executor logs an exception raised inside a callback as
+    # "[FATAL] ... Exception in 'timers' callback:" and "Error occurred at: File ..."
+    return any(s in stderr for s in ('Traceback', 'FATAL', 'Exception in', 'Error occurred'))
+
+
 @pytest.mark.parametrize('sig', [signal.SIGTERM, signal.SIGINT])
 def test_a_signal_ends_every_executable_cleanly(tmp_path, sig):
     out = tmp_path / 'term.mcap'
@@ -152,7 +159,7 @@ def test_a_signal_ends_every_executable_cleanly(tmp_path, sig):
         p.send_signal(sig)
     for name, p in procs.items():
         stdout, stderr = p.communicate(timeout=30)
-        assert p.returncode == 0 and 'Traceback' not in stderr, (name, stderr)
+        assert p.returncode == 0 and not crashed(stderr), (name, stderr)
     info = bag_info(out)
     assert info['complete'] and info['messages'] > 1000
     rig = subprocess.Popen(SHIMMY + ['rig', '--ros-args', '-p', 'duration:=0', '-p',
@@ -161,7 +168,7 @@ def test_a_signal_ends_every_executable_cleanly(tmp_path, sig):
     time.sleep(5.0)
     rig.send_signal(sig)
     stdout, stderr = rig.communicate(timeout=60)
-    assert rig.returncode == 0 and 'growth err' in stdout and 'Traceback' not in stderr, stderr
+    assert rig.returncode == 0 and 'growth err' in stdout and not crashed(stderr), stderr
     assert bag_info(tmp_path / 'rig.mcap')['complete']
 
 

@@ -279,7 +279,8 @@ class Rig:
     def on_exit(self, _nodes) -> int:
         """Stop the children, read the recording back and print the summary; the exit code."""
         # a Ctrl-C reaches the children too (same process group): they end by themselves
-        signalled = not rclpy.ok()
+        from shimmy_ros.nodes.spin import ended_by_signal
+        signalled = ended_by_signal() or not rclpy.ok()
         if self.bridge is not None:
             self.bridge.finish(signalled=signalled)
         run, source = self._finished_run(signalled)

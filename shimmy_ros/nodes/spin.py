@@ -27,10 +27,12 @@ import os
 import signal
 import sys
 import threading
+from typing import Optional
 
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
 #: how often ``until`` is asked whether the run is over [s, steady clock]
@@ -122,16 +124,39 @@ def set_realtime_priority(priority: int, logger=None) -> bool:
     return True
 
 
-def _interrupt_once(_signum, _frame) -> None:
-    """
-    End the run at the first SIGINT (KeyboardInterrupt); ignore every later one.
+class _EndRequest:
+    """The end of the run a signal asked for: which signal, and the spin it ends."""
 
-    A terminal's Ctrl-C and ``ros2 launch`` both signal a child, a moment apart: the second
-    must not land in the clean-up the first started (that is where a recording gets its
-    summary and indexes). rclpy's own handler shuts the context down, then hands over here.
+    signum: Optional[int] = None
+    over: Optional[Future] = None
+
+
+_END = _EndRequest()
+
+
+def _end_at_signal(signum, _frame) -> None:
+    """
+    End the run at the first SIGINT or SIGTERM, between two callbacks; ignore later SIGINTs.
+
+    The spin's future is completed, so the executor returns once the callback running now
+    (the handler runs inside it) is done. Not an exception: raised inside that callback,
+    the executor would log it as a FATAL one with its traceback, at every Ctrl-C. Not
+    rclpy's own handler either (rclpy.init is told to install none): it shuts the context
+    down at once, and every publish of the callbacks still to run fails. A terminal's
+    Ctrl-C and ``ros2 launch`` both signal a child, a moment apart: the second must not
+    land in the clean-up the first started (that is where a recording gets its summary and
+    indexes).
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    raise KeyboardInterrupt
+    if _END.signum is None:
+        _END.signum = signum
+    if _END.over is not None and not _END.over.done():
+        _END.over.set_result(False)
+
+
+def ended_by_signal() -> bool:
+    """Say if a SIGINT or SIGTERM ended this process's run (:func:`run_nodes`)."""
+    return _END.signum is not None
 
 
 def _ignore_sigint() -> None:
@@ -148,9 +173,12 @@ def spin_until(executor, nodes: list, until=None) -> None:
     """
     Spin until ``until(executor)`` is true (asked from a steady timer of the first node).
 
-    Or until the context is shut down (Ctrl-C).
+    Or until a SIGINT or SIGTERM asks for the end (:func:`run_nodes` handles them), or the
+    context is shut down.
     """
-    over = Future()
+    over = _END.over = Future()
+    if _END.signum is not None:
+        return   # signalled while the nodes were being made
     if until is not None and nodes:
         def ask() -> None:
             if not over.done() and until(executor):
@@ -173,9 +201,12 @@ def run_nodes(make_nodes, args=None, until=None, on_exit=None) -> int:
     of the loop.
     """
     rc = 0
+    options = None   # rclpy's handlers, where signals cannot be handled (not the main thread)
     if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGINT, _interrupt_once)   # before rclpy's, which chains to it
-    rclpy.init(args=sys.argv if args is None else args)
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(signum, _end_at_signal)
+        options = SignalHandlerOptions.NO
+    rclpy.init(args=sys.argv if args is None else args, signal_handler_options=options)
     nodes = []
     executor = None
     try:
@@ -201,8 +232,8 @@ def run_nodes(make_nodes, args=None, until=None, on_exit=None) -> int:
         else:
             raise
     except Exception:
-        # SIGINT/SIGTERM shut the context down under a running callback (e.g. "publisher's
-        # context is invalid"): that is a normal end of the run, not a crash
+        # the context shut down under a running callback (e.g. "publisher's context is
+        # invalid": rclpy's handlers, off the main thread): a normal end, not a crash
         if rclpy.ok():
             raise
     finally:
