@@ -16,7 +16,8 @@ The README (a front page) and the user guide (docs/, Sphinx with MyST): built, l
 
 The guide is built as a reader builds it, with warnings as errors. Every command example in a
 ``bash`` block of the README or the guide is run here as printed (in a folder of its own,
-with the recordings it reads made first by the rig), or is named below with the test that
+with the recordings it reads made first: by the examples that make them, once, or by the
+rig), or is named below with the test that
 runs it instead (a rig until Ctrl-C, the ROS command line, a recording of another rig; an
 example whose numbers a test checks, which that test runs as printed with ``--json``).
 """
@@ -53,12 +54,12 @@ ELSEWHERE = {
     r'^shimmy analyze folds lambda 150:1000:50 ': "test_folds (the fold at 400 is AUTO-07p's)",
     r'^shimmy analyze regions ': 'test_folds (each region in a long simulation)',
 }
-#: the recordings the examples read, made as the guide makes them (lockstep: seconds)
+#: the recordings the examples read; each one the guide makes (``output:=NAME``) is made by
+#: that example, run as printed once; the others by the rig in lockstep (seconds)
 RECORDINGS = {
     'run.mcap': ['-p', 'duration:=5'],
-    'mf.mcap': ['-p', 'duration:=12', '-p', 'tyre_model:=magic_formula'],
-    'string.mcap': ['-p', 'duration:=3', '-p', 'tyre_model:=stretched_string',
-                    '-p', 'tyre_contact_half_length:=0.15', '-p', 'v:=6.0'],
+    'mf.mcap': None,
+    'string.mcap': None,
 }
 
 
@@ -67,6 +68,9 @@ def run_here(line: str) -> bool:
 
 
 RUN_HERE = [line for line in examples() if run_here(line)]
+#: the example that makes each recording the guide makes
+MAKES = {name: next(line for line in RUN_HERE if line.endswith(f' -p output:={name}'))
+         for name, args in RECORDINGS.items() if args is None}
 
 
 def test_readme_is_a_front_page_and_links_every_chapter():
@@ -102,15 +106,19 @@ def workdir(tmp_path_factory):
     (work / 'docs').mkdir()
     (work / 'runs').mkdir()
     for name, args in RECORDINGS.items():
-        r = subprocess.run([sys.executable, '-m', 'shimmy_ros.cli.main', 'rig', '--ros-args',
-                            '-p', 'real_time_factor:=0', '-p', f'output:={name}', *args],
+        command = shlex.split(MAKES[name])[1:] if args is None else \
+            ['rig', '--ros-args', '-p', 'real_time_factor:=0', '-p', f'output:={name}', *args]
+        r = subprocess.run([sys.executable, '-m', 'shimmy_ros.cli.main', *command],
                            cwd=work, capture_output=True, text=True, timeout=120)
         assert r.returncode == 0, r.stdout + r.stderr
+        assert (work / name).stat().st_size > 0, name
     return work
 
 
 @pytest.mark.parametrize('line', RUN_HERE)
 def test_example_runs_as_printed(workdir, line):
+    if line in MAKES.values():   # run as printed by workdir, which checked its file
+        return
     args = shlex.split(line)[1:]
     if args[0] == 'rig':   # a recording of its own, beside none of the others
         workdir = workdir / f'rig{RUN_HERE.index(line)}'
