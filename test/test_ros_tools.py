@@ -142,7 +142,10 @@ def test_ros2_run_plant_with_a_parameters_file_and_the_topic_service_param_tools
         r = ros2(ws, 'topic', 'echo', '--once', '/joint_states', 'sensor_msgs/msg/JointState')
         assert r.returncode == 0 and 'fork_steer' in r.stdout, r.stdout + r.stderr
         hz = start(ws, 'topic', 'hz', '/fork_rate')
-        time.sleep(6.0)
+        # its third report (one a second, once it has messages), not a fixed wait
+        end = time.monotonic() + 30.0
+        while time.monotonic() < end and hz.output.count('average rate') < 3:
+            time.sleep(0.1)
         rates = [float(x) for x in re.findall(r'average rate: ([\d.]+)', hz.stop())]
         assert rates and 900 < rates[-1] < 1100, rates
         r = ros2(ws, 'service', 'call', '/plant/reset', 'std_srvs/srv/Trigger')
