@@ -24,6 +24,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 from conftest import Spinner
@@ -130,6 +131,15 @@ def test_the_stall_clock_counts_a_stop_of_the_process_not_a_sleeping_thread():
         assert clock.since(time.monotonic()) == 0.0
     finally:
         clock.close()
+
+    def threads():
+        return {t for t in threading.enumerate() if t.name == 'shimmy-stall-clock'}
+    before = threads()   # other tests' plants, if any are still alive
+    dropped = StallClock()   # never closed: its thread ends with it
+    (thread,) = threads() - before
+    del dropped
+    thread.join(timeout=1.0)
+    assert not thread.is_alive()
 
 
 def test_latency_percentiles_are_exact_to_the_microsecond():

@@ -53,6 +53,7 @@ import math
 import threading
 import time
 from typing import Callable, Optional
+import weakref
 
 #: the stall clock's tick [s], and the gap past its tick that counts as a stop [s]: longer
 #: than the interpreter's switch interval (5 ms), the longest the tick waits for the GIL
@@ -76,8 +77,9 @@ class StallClock:
         self._stops: deque = deque(maxlen=256)   #: (end [s], length [s]), the latest
         self._lock = threading.Lock()
         self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._watch, name='shimmy-stall-clock',
-                                        daemon=True)
+        # the thread holds the clock weakly: a clock dropped without close() ends it too
+        self._thread = threading.Thread(target=_watch, args=(weakref.ref(self), self._stop),
+                                        name='shimmy-stall-clock', daemon=True)
         self._thread.start()
 
     @staticmethod
@@ -91,18 +93,28 @@ class StallClock:
             done = sum(length for end, length in self._stops if end > t)
             return done + self._stop_in(time.monotonic() - max(self.last, t))
 
-    def _watch(self) -> None:
-        while not self._stop.wait(STALL_TICK_S):
-            with self._lock:
-                now = time.monotonic()
-                stopped = self._stop_in(now - self.last)
-                if stopped:
-                    self._stops.append((now, stopped))
-                self.last = now
+    def tick(self) -> None:
+        """Tick (the thread's): keep the stop since the last tick, if there was one."""
+        with self._lock:
+            now = time.monotonic()
+            stopped = self._stop_in(now - self.last)
+            if stopped:
+                self._stops.append((now, stopped))
+            self.last = now
 
     def close(self) -> None:
         self._stop.set()
         self._thread.join(timeout=1.0)
+
+
+def _watch(clock_ref, stop: threading.Event) -> None:
+    """Tick the stall clock every STALL_TICK_S until it is closed or dropped (its thread)."""
+    while not stop.wait(STALL_TICK_S):
+        clock = clock_ref()
+        if clock is None:
+            return
+        clock.tick()
+        del clock
 
 
 class LatencyStats:
