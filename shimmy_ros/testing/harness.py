@@ -298,6 +298,12 @@ class RigHarness(ParameterAccess):
             with contextlib.suppress(Exception):
                 self.executor.remove_node(node)
         self.executor.shutdown()
+        # the test's nodes too, not only the plant: a node left alive keeps its DDS
+        # participant, and the next test (in the domain just given back, often the same)
+        # would find its controller there and close its loop with it
+        for node in self.nodes:
+            with contextlib.suppress(Exception):
+                node.destroy_node()
         self.plant.destroy_node()
 
 
