@@ -90,7 +90,11 @@ class StallClock:
     def since(self, t: float) -> float:
         """Return the seconds [s] this process was stopped after time ``t`` (monotonic clock)."""
         with self._lock:
-            done = sum(length for end, length in self._stops if end > t)
+            done = 0.0
+            for end, length in reversed(self._stops):   # in order of their ends: the
+                if end <= t:                            # ones after t only (every look
+                    break                               # of the plant asks)
+                done += length
             return done + self._stop_in(time.monotonic() - max(self.last, t))
 
     def tick(self) -> None:
