@@ -618,7 +618,8 @@ def _check_moved(problem: _Joint, best, starts: list) -> None:
     Refuse a fit that never left its start: its figures would be the start, with no error.
 
     That is a fit whose residuals do not depend on a parameter at all (its Jacobian column is
-    zero: no finite residual moves with it), or that ended exactly where it began.
+    zero: no finite residual moves with it), or that ended exactly at one of ``starts`` (the
+    fit's own guesses; not a start given as an earlier fit's estimate).
     """
     r, J = problem.residuals_and_jacobian(best.x)
     n_p = problem.n_p
@@ -669,8 +670,10 @@ def fit(rec: Stretch | Sequence[Stretch], names: Sequence[str], fixed: dict,
     grid are then fitted last with the plant's own integrator at that step (the model the
     rig ran, to the last digit), not RK4's approximation of it. ``derive``: work out what
     follows from the estimate (eigenvalues, critical gains, with intervals: a second or so).
-    ``quick``: a fit for comparing models (one start refined, QUICK_NFEV evaluations a
-    solve): a model that fits clearly better shows it already, and a wrong one costs little.
+    ``starts``: [{name: value}] to search from (an earlier fit's estimate; default: the
+    fit's own guesses from the measured mode). ``quick``: a fit for comparing models (one
+    start refined, QUICK_NFEV evaluations a solve): a model that fits clearly better shows
+    it already, and a wrong one costs little.
     """
     recs = [rec] if isinstance(rec, Stretch) else list(rec)
     names = list(names)
@@ -688,13 +691,16 @@ def fit(rec: Stretch | Sequence[Stretch], names: Sequence[str], fixed: dict,
         coarse = fine
     lo, hi = _bounds(names, defaults, fine.n_theta)
     longest = max(range(len(recs)), key=lambda i: recs[i].t[-1] - recs[i].t[0])
+    # a start given is an earlier fit's estimate (identify's auto: the quick fit of the
+    # chosen tyre); one that is already the optimum is the answer, not a fit that never moved
+    own_starts = not starts
     starts = starts or _starts(fine.parts[longest], {**defaults, **fixed}, recs[longest],
                                lam=lam)
     starts = [{**defaults, **s} for s in starts]
     tried = _search_starts(_Solver(coarse, lo, hi), starts)
     best, w = _refine(tried, _Solver(coarse, lo, hi), _Solver(fine, lo, hi),
                       QUICK_NFEV if quick else REFINE_NFEV, 1 if quick else 0)
-    _check_moved(fine, best, starts)
+    _check_moved(fine, best, starts if own_starts else [])
     if plant_dt and all(on_plant_grid(r.t, plant_dt) for r in recs):
         exact = _Joint([_Problem(r, names, fixed, tyre_model, plant_dt=plant_dt)
                         for r in recs])
