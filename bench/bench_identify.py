@@ -19,7 +19,9 @@ Benchmark: shimmy identify's fit on a 10 s recording at 1 kHz, three parameters.
 The recording comes from the plant's Simulator (1 kHz, k=72000, sigma=0.25, C=45000,
 v=12, a growing shimmy) with 1% noise. Printed beside a bare scipy solve_ivp of the same
 run (RK45, the same model function), measured in the same process: the ratio holds on a
-noisy machine. Target (issue 10): under 5 s.
+noisy machine. Target (issue 10): under 5 s. Then the same fit with every batch of models
+integrated by numpy over the batch (``BY_COLUMN = 0``), and how long one RK4 pass takes
+either way at a few batch sizes: where ``identification.BY_COLUMN`` is set.
 """
 import argparse
 import math
@@ -69,3 +71,25 @@ if __name__ == '__main__':
     for n, e in f.estimates.items():
         print(f'    {n} = {e.value:.6g} +/- {e.stderr:.3g} (true {true[n]:g}, '
               f'error {100 * (e.value / true[n] - 1):+.3f}%)')
+    by_column = ident.BY_COLUMN
+    ident.BY_COLUMN = 0
+    t0 = time.perf_counter()
+    ident.fit(rec, list(true), {'v': 12.0})
+    batched = time.perf_counter() - t0
+    ident.BY_COLUMN = by_column
+    print(f'  the same fit, every batch by numpy over its models: {batched:.2f} s '
+          f'(one model at a time in floats up to {by_column} models: x{batched / took:.2f})')
+    t = rec.t[::5]
+    for size in (1, 4, 8, 12, 16, 24):
+        ps = p.with_(k=np.full(size, 72000.0))
+        x0 = np.zeros((5, size))
+        x0[2] = rec.delta[0]
+        took = {}
+        for by in (0, size):
+            ident.BY_COLUMN = by
+            t0 = time.perf_counter()
+            ident.simulate_batch(ps, x0, t, np.zeros(len(t)))
+            took[by] = time.perf_counter() - t0
+        ident.BY_COLUMN = by_column
+        print(f'    RK4 over {len(t)} samples, {size:2d} models: numpy {took[0] * 1e3:6.1f} ms, '
+              f'floats {took[size] * 1e3:6.1f} ms')

@@ -57,6 +57,9 @@ LOGARITHMIC = tuple(n for n in parameters.NUMERIC if getattr(parameters.DEFAULTS
 #: that also frees v can reach 800 1/s, where RK4 blows up: the residuals' NaN guard then
 #: turns the search away from there
 MAX_STEP = 5e-3
+#: a batch of at most this many models is integrated one model at a time in floats (a fit's
+#: Jacobian: one column an unknown); a larger one by numpy over the batch (bench_identify)
+BY_COLUMN = 12
 #: the relative standard error above which a parameter counts as not separated
 SEPARABLE_RSE = 0.05
 #: function evaluations from each start, and to refine the best one
@@ -197,8 +200,9 @@ def simulate_batch(p: ShimmyParams, x0: np.ndarray, t: np.ndarray, torque: np.nd
 
     ``x0``: (n_dyn, N) initial dynamic states at t[0]; ``torque[i]``: held over (t[i-1],
     t[i]]. Returns the dynamic states (n_dyn, N, len(t)); NaN where a run blew up. RK4 in
-    steps of at most ``max_step``, or with ``plant_dt`` the plant's own integrator at its own
-    step (:class:`shimmy_ros.physics.batch.BatchIntegrator`): what the plant itself computed.
+    steps of at most ``max_step`` (up to BY_COLUMN models one at a time, in floats), or
+    with ``plant_dt`` the plant's own integrator at its own step
+    (:class:`shimmy_ros.physics.batch.BatchIntegrator`): what the plant itself computed.
     """
     max_step = MAX_STEP if max_step is None else max_step
     X = np.array(x0, dtype=float)
@@ -210,14 +214,14 @@ def simulate_batch(p: ShimmyParams, x0: np.ndarray, t: np.ndarray, torque: np.nd
     out[..., 0] = X
     if plant_dt:
         return _plant_steps(p, X, out, t, torque, plant_dt)
+    if X.shape[1] <= BY_COLUMN:
+        return _rk4_by_column(p, out, t, torque, max_step)
 
     def f(x, T):
         return np.array(dynamic_derivatives(x, T, p, np))
     with np.errstate(all='ignore'):
-        for i in range(1, len(t)):
-            span = t[i] - t[i - 1]
-            n = max(1, int(math.ceil(span / max_step - 1e-9)))
-            h, T = span / n, torque[i]
+        for i, h, n in _substeps(t, max_step):
+            T = torque[i]
             for _ in range(n):
                 k1 = f(X, T)
                 k2 = f(X + 0.5 * h * k1, T)
@@ -226,6 +230,59 @@ def simulate_batch(p: ShimmyParams, x0: np.ndarray, t: np.ndarray, torque: np.nd
                 X = X + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
             out[..., i] = X
     return out
+
+
+def _substeps(t: np.ndarray, max_step: float) -> list:
+    """Return (index, step h [s], steps) of each interval of ``t``: steps of at most max_step."""
+    spans = np.diff(t)
+    counts = np.maximum(1, np.ceil(spans / max_step - 1e-9)).astype(int)
+    return [(i + 1, float(span / n), int(n)) for i, (span, n) in enumerate(zip(spans, counts))]
+
+
+def _column(p: ShimmyParams, j: int, size: int) -> ShimmyParams:
+    """Return the j-th of a batch of ``size`` models (array fields of ``p``) in floats."""
+    return p.with_(**{name: float(np.broadcast_to(getattr(p, name), (size,))[j])
+                      for name in parameters.NUMERIC if np.ndim(getattr(p, name))})
+
+
+def _rk4_by_column(p: ShimmyParams, out: np.ndarray, t: np.ndarray, torque: np.ndarray,
+                   max_step: float) -> np.ndarray:
+    """
+    Fill ``out`` (n_dyn, N, len(t)) by RK4, each model of a small batch in floats in turn.
+
+    The same equations and steps as the batched RK4 of :func:`simulate_batch`, with
+    ``math`` for ``np``: at a few columns numpy's fixed cost an operation outweighs the
+    arithmetic (a fit's Jacobian has one column an unknown), and the plant's own
+    float path is two to three times faster. A model that overflows or leaves the equations'
+    domain is NaN from there on, as the batch's are.
+    """
+    plan = _substeps(t, max_step)
+    n_dyn, N = out.shape[0], out.shape[1]
+    for j in range(N):
+        pj = _column(p, j, N)
+        x = [float(c) for c in out[:, j, 0]]
+        rows = []
+        try:
+            for i, h, n in plan:
+                T = float(torque[i])
+                for _ in range(n):
+                    x = _rk4_step(x, T, h, pj)
+                rows.append(x)
+        except (ArithmeticError, ValueError):   # overflow, a division by zero, sin(inf)
+            rows.extend([[math.nan] * n_dyn] * (len(t) - 1 - len(rows)))
+        if rows:
+            out[:, j, 1:] = np.array(rows).T
+    return out
+
+
+def _rk4_step(x: list, T: float, h: float, p: ShimmyParams) -> list:
+    """One classical RK4 step of h [s] of one model's dynamic state x (floats), T held."""
+    k1 = dynamic_derivatives(x, T, p, math)
+    k2 = dynamic_derivatives([a + 0.5 * h * b for a, b in zip(x, k1)], T, p, math)
+    k3 = dynamic_derivatives([a + 0.5 * h * b for a, b in zip(x, k2)], T, p, math)
+    k4 = dynamic_derivatives([a + h * b for a, b in zip(x, k3)], T, p, math)
+    h6 = h / 6.0
+    return [a + h6 * (b + 2.0 * c + 2.0 * d + e) for a, b, c, d, e in zip(x, k1, k2, k3, k4)]
 
 
 def _plant_steps(p, X, out, t, torque, dt: float) -> np.ndarray:
