@@ -52,12 +52,14 @@ def autocorrelation(x: np.ndarray, lags: int) -> np.ndarray:
 
 def ljung_box(x: np.ndarray, lags: int = LAGS) -> tuple:
     """(Q, p-value, lags) of the Ljung-Box test of white noise on the series x."""
-    from scipy.stats import chi2
+    # chi-squared's survival function from scipy.special (scipy.stats.chi2.sf calls it):
+    # importing scipy.stats costs every `shimmy identify` half a second of start-up
+    from scipy.special import chdtrc
     n = len(x)
     h = max(1, min(lags, n // 5))
     rho = autocorrelation(x, h)
     q = n * (n + 2) * float(np.sum(rho ** 2 / (n - np.arange(1, h + 1))))
-    return q, float(chi2.sf(q, h)), h
+    return q, float(chdtrc(h, q)), h
 
 
 def andrews_bandwidth(scores: np.ndarray) -> int:
