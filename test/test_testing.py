@@ -17,10 +17,10 @@ The pytest plugin as a user meets it: test files outside this repository, run by
 
 Every file here is written to a temporary folder and run by pytest in a subprocess, so
 nothing of ``test/`` (no conftest) is imported: the ``shimmy_rig`` fixture comes from the
-installed package's entry point alone. The user guide's example must pass as it is printed,
-the broken controllers must fail with their reasons, two identical tests must write
-identical recordings (also side by side under ``-n 2``), nothing may be left running, and
-the plugin must work from a clean ``pip install`` in a new venv.
+installed package's entry point alone. The user guide's example must pass as it is printed
+from a clean ``pip install`` in a new venv, the broken controllers must fail with their
+reasons, two identical tests must write identical recordings (also side by side under
+``-n 2``), and nothing may be left running.
 """
 from pathlib import Path
 import re
@@ -200,14 +200,6 @@ def alive(marker: str) -> list:
     return [line for line in ps.splitlines() if marker in line and 'ps -eo' not in line]
 
 
-def test_the_guides_example_passes_as_printed(tmp_path):
-    results = run_pytest(sys.executable, tmp_path, {'test_my_damper.py': guide_example()})
-    assert results == {'test_damps_at_the_models_rate': '',
-                       'test_below_the_critical_gain_shimmy_grows': '',
-                       'test_kicked_again_on_a_softer_spring': '',
-                       'test_an_executable_controller': ''}, results
-
-
 def test_broken_controllers_fail_with_their_reasons_and_leave_nothing_running(tmp_path):
     t0 = time.monotonic()
     results = run_pytest(sys.executable, tmp_path, {'test_broken.py': BROKEN})
@@ -252,6 +244,7 @@ def test_identical_tests_write_identical_recordings_side_by_side(tmp_path):
 
 
 def test_the_plugin_works_from_a_clean_pip_install(tmp_path):
+    """The guide's test file, as printed, passes where the package is only pip-installed."""
     env_dir = tmp_path / 'venv'
     venv.EnvBuilder(with_pip=True).create(env_dir)
     python = env_dir / 'bin' / 'python'
