@@ -12,13 +12,20 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""colcon build of the package, and an installed executable run from the install tree."""
+"""
+The package as built and installed, by colcon and by pip.
+
+colcon: an executable run from the install tree; pip into a new venv: what it holds (the
+package, its commands, the pytest plugin).
+"""
 import os
 import pathlib
+from pathlib import Path
 import shutil
 import subprocess
 import sys
 
+from clean_install import clean_venv
 import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -52,3 +59,31 @@ def test_colcon_build_installs_executables_and_ament_marker(tmp_path):
                        env=run_env)
     assert r.returncode == 0, r.stderr
     assert 'shimmy rig: 1.000 s simulated' in r.stdout
+
+
+def test_a_clean_pip_install_holds_the_package_its_commands_and_the_pytest_plugin(
+        tmp_path_factory):
+    """What `pip install .[ros]` into a new venv gives a user (test_testing runs the plugin)."""
+    python = clean_venv(tmp_path_factory)
+    prefix = python.parents[1]
+    elsewhere = tmp_path_factory.mktemp('elsewhere')   # not this checkout's folder
+    r = subprocess.run([str(python), '-c', PLUGIN_AND_PACKAGE], capture_output=True,
+                       text=True, timeout=120, cwd=elsewhere)
+    assert r.returncode == 0, r.stderr
+    plugins, where = r.stdout.split()
+    assert 'shimmy_ros.testing.plugin' in plugins.split(',')
+    assert Path(where).is_relative_to(prefix), where   # installed there, not this checkout
+    assert (prefix / 'share' / 'shimmy_ros' / 'package.xml').exists()
+    assert (prefix / 'share' / 'shimmy_ros' / 'config' / 'shimmy.yaml').exists()
+    for exe in ('shimmy', 'rig', 'plant', 'controller', 'recorder', 'replay', 'foxglove'):
+        assert os.access(prefix / 'bin' / exe, os.X_OK) or \
+            os.access(prefix / 'lib' / 'shimmy_ros' / exe, os.X_OK), exe
+    r = subprocess.run([str(prefix / 'bin' / 'shimmy'), 'analyze', 'margin'],
+                       capture_output=True, text=True, timeout=120, cwd=elsewhere)
+    assert r.returncode == 0 and '114.7' in r.stdout, r.stdout + r.stderr
+
+
+#: the installed pytest11 entry points, and where shimmy_ros is imported from
+PLUGIN_AND_PACKAGE = ('import importlib.metadata as m, shimmy_ros; '
+                      "print(','.join(e.value for e in m.entry_points(group='pytest11')), "
+                      'shimmy_ros.__file__)')

@@ -27,8 +27,9 @@ import re
 import subprocess
 import sys
 import time
-import venv
 from xml.etree import ElementTree
+
+from clean_install import clean_venv
 
 ROOT = Path(__file__).resolve().parents[1]
 GUIDE = ROOT / 'docs' / 'testing.md'   # the user guide's chapter on the fixture
@@ -243,16 +244,9 @@ def test_identical_tests_write_identical_recordings_side_by_side(tmp_path):
     assert len(a) > 50_000 and a == b
 
 
-def test_the_plugin_works_from_a_clean_pip_install(tmp_path):
+def test_the_plugin_works_from_a_clean_pip_install(tmp_path, tmp_path_factory):
     """The guide's test file, as printed, passes where the package is only pip-installed."""
-    env_dir = tmp_path / 'venv'
-    venv.EnvBuilder(with_pip=True).create(env_dir)
-    python = env_dir / 'bin' / 'python'
-    # --no-compile: byte-compiling every installed module is 30 of the install's 80 s, and
-    # not what is tested (the modules a test imports are compiled as they are imported)
-    subprocess.run([str(python), '-m', 'pip', 'install', '-q', '--no-compile', f'{ROOT}[ros]',
-                    'pytest'],
-                   check=True, timeout=900, capture_output=True)
+    python = clean_venv(tmp_path_factory)
     work = tmp_path / 'elsewhere'
     work.mkdir()
     results = run_pytest(python, work, {'test_my_damper.py': guide_example()})
