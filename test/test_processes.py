@@ -27,6 +27,7 @@ from rclpy.parameter import Parameter
 from shimmy_ros.nodes.launch_signals import signal_children_without_reaping
 from shimmy_ros.nodes.plant import PlantNode
 from shimmy_ros.nodes.recorder import RecorderNode
+from shimmy_ros.nodes.rig import FIRST_STEP
 from shimmy_ros.physics.model import shimmy_eigenvalue, ShimmyParams
 from shimmy_ros.recording.bag import bag_info
 from support import Proc, SHIMMY, stop_all
@@ -162,13 +163,13 @@ def test_a_signal_ends_every_executable_cleanly(tmp_path, sig):
         assert p.returncode == 0 and not crashed(stderr), (name, stderr)
     info = bag_info(out)
     assert info['complete'] and info['messages'] > 1000
-    rig = subprocess.Popen(SHIMMY + ['rig', '--ros-args', '-p', 'duration:=0', '-p',
-                                     f'output:={tmp_path / "rig.mcap"}'],
-                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(5.0)
-    rig.send_signal(sig)
-    stdout, stderr = rig.communicate(timeout=60)
-    assert rig.returncode == 0 and 'growth err' in stdout and not crashed(stderr), stderr
+    rig = Proc(SHIMMY + ['rig', '--ros-args', '-p', 'duration:=0', '-p',
+                         f'output:={tmp_path / "rig.mcap"}'])
+    rig.wait_for(FIRST_STEP, timeout=60)
+    time.sleep(2.0)   # two seconds of the loop: a segment whose growth is measured
+    rig.signal(sig)
+    output = rig.wait(timeout=60)
+    assert rig.returncode == 0 and 'growth err' in output and not crashed(output), output
     assert bag_info(tmp_path / 'rig.mcap')['complete']
 
 

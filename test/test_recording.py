@@ -13,7 +13,6 @@
 # limitations under the License.
 
 """Recording to MCAP, read back by two independent readers; replay; killed recorder; report."""
-import os
 from pathlib import Path
 import signal
 import subprocess
@@ -28,6 +27,7 @@ from rclpy.parameter_client import AsyncParameterClient
 from shimmy_ros.nodes.controller import ControllerNode
 from shimmy_ros.nodes.plant import PlantNode
 from shimmy_ros.nodes.recorder import RecorderNode
+from shimmy_ros.nodes.rig import FIRST_STEP
 from shimmy_ros.physics.model import shimmy_eigenvalue, ShimmyParams
 from shimmy_ros.recording.bag import bag_info, BagWriter, info_text, read_messages
 from shimmy_ros.recording.report import report_dict, segments
@@ -323,13 +323,12 @@ def test_report_on_a_missing_file_is_a_clear_error(tmp_path):
 
 def test_rig_stopped_with_ctrl_c_still_finishes_its_recording(tmp_path):
     out = tmp_path / 'ctrlc.mcap'
-    proc = subprocess.Popen(SHIMMY + ['rig', '--ros-args', '-p', 'duration:=0',
-                                      '-p', f'output:={out}'],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            start_new_session=True)
-    time.sleep(6.0)
-    os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C in a terminal does: the whole group
-    text, _ = proc.communicate(timeout=60)
+    proc = Proc(SHIMMY + ['rig', '--ros-args', '-p', 'duration:=0', '-p', f'output:={out}'],
+                group=True)
+    proc.wait_for(FIRST_STEP, timeout=60)
+    time.sleep(1.0)   # a second of the loop: ~6000 messages
+    proc.signal(signal.SIGINT)  # what Ctrl-C in a terminal does: the whole group
+    text = proc.wait(timeout=60)
     assert proc.returncode == 0 and 'Traceback' not in text, text
     info = bag_info(out)
     assert info['complete'] and info['messages'] > 1000

@@ -56,6 +56,8 @@ from shimmy_ros.recording.run import load_run, parameter_event, run_from_states,
 RECORDER_WAIT_S = 20.0
 #: longest wait for plant and controller to see each other before the first step [s]
 LOOP_MATCH_WAIT_S = 20.0
+#: the words of the line logged when the plant takes its first step (a test waits for it)
+FIRST_STEP = 'first step'
 #: after the last step, how long the last messages get to arrive [s]
 DRAIN_S = 0.1
 #: states the rig keeps in memory for its summary when it does not record (10 min at 1 kHz)
@@ -245,6 +247,9 @@ class Rig:
         if not self.plant.started:
             if self.loop_ready() and self.recorder_ready():
                 self.plant.start()
+                # the start-up's end, said: until here nothing is simulated or recorded
+                self.plant.get_logger().info(f'{FIRST_STEP}: the waits for the controller '
+                                             'and the recorder are over')
             return False
         return self._duration_over()
 
