@@ -67,6 +67,8 @@ setup(
         # the user guide (docs/): Sphinx with MyST Markdown, as ROS 2's rosdoc2 builds it
         'docs': ['sphinx', 'myst-parser'],
     },
+    # the Fast DDS profile the executables use (shimmy_ros/nodes/discovery.py)
+    package_data={package_name: ['nodes/fastdds_profile.xml']},
     zip_safe=True,
     maintainer='shimmy_ros developers',
     maintainer_email='shimmy_ros@example.com',

@@ -35,11 +35,17 @@ def _claim_domain():
     return claim_domain()
 
 
+def _announce_often():
+    from shimmy_ros.nodes.discovery import announce_often  # no ROS import
+    announce_often()
+
+
 #: held until the session ends
 _DOMAIN = _claim_domain()
 os.environ['ROS_DOMAIN_ID'] = str(_DOMAIN.domain_id)
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 os.environ.setdefault('RCUTILS_LOGGING_BUFFERED_STREAM', '1')
+_announce_often()   # as the executables do: Fast DDS participants announced every 0.5 s
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402

@@ -14,6 +14,7 @@
 
 """The executables through `shimmy`, and `shimmy param` as `ros2 param` does it."""
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -22,7 +23,9 @@ import time
 from conftest import background
 import pytest
 from shimmy_ros.nodes.controller import ControllerNode
+from shimmy_ros.nodes.discovery import PROFILE_VARIABLES
 from shimmy_ros.nodes.plant import PlantNode
+from shimmy_ros.nodes.rig import FIRST_STEP
 
 SHIMMY = [shutil.which('shimmy')] if shutil.which('shimmy') else \
     [sys.executable, '-m', 'shimmy_ros.cli.main']
@@ -103,6 +106,24 @@ def test_rig_runs_for_duration_and_prints_a_summary():
     growth = float(line.split('measured growth')[1].split()[0])
     assert growth == pytest.approx(-1.367, rel=0.1)
     assert 'model -1.3673 1/s: stable' in line
+
+
+def test_a_rigs_recorder_is_discovered_in_well_under_fast_dds_default_3_s(tmp_path):
+    """
+    The rig steps once its recorder has matched its topics: ~0.5 s later, not ~3 s later.
+
+    Run without this suite's profile in the environment: the executable sets its own
+    (:mod:`shimmy_ros.nodes.discovery`; without it 6 of 6 start-ups here took 2.9 s).
+    """
+    env = {k: v for k, v in os.environ.items() if k not in PROFILE_VARIABLES}
+    for _ in range(2):
+        r = subprocess.run(SHIMMY + ['rig', '--ros-args', '-p', 'duration:=0.2', '-p',
+                                     f'output:={tmp_path / "first.mcap"}'],
+                           capture_output=True, text=True, timeout=120, env=env)
+        assert r.returncode == 0, r.stderr
+        stamps = {what: float(m.group(1)) for what in ('recording', FIRST_STEP)
+                  for m in [re.search(rf'\[(\d+\.\d+)\] \[\w+\]: {what}', r.stderr)]}
+        assert stamps[FIRST_STEP] - stamps['recording'] < 2.0, r.stderr
 
 
 def test_unknown_command_is_a_usage_error():

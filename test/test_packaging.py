@@ -24,9 +24,11 @@ from pathlib import Path
 import shutil
 import subprocess
 import sys
+from xml.etree import ElementTree
 
 from clean_install import clean_venv
 import pytest
+from shimmy_ros.nodes.discovery import announce_often, PROFILE
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 COLCON = shutil.which('colcon') or str(pathlib.Path(sys.executable).with_name('colcon'))
@@ -73,6 +75,7 @@ def test_a_clean_pip_install_holds_the_package_its_commands_and_the_pytest_plugi
     plugins, where = r.stdout.split()
     assert 'shimmy_ros.testing.plugin' in plugins.split(',')
     assert Path(where).is_relative_to(prefix), where   # installed there, not this checkout
+    assert (Path(where).parent / 'nodes' / 'fastdds_profile.xml').exists()   # package data
     assert (prefix / 'share' / 'shimmy_ros' / 'package.xml').exists()
     assert (prefix / 'share' / 'shimmy_ros' / 'config' / 'shimmy.yaml').exists()
     for exe in ('shimmy', 'rig', 'plant', 'controller', 'recorder', 'replay', 'foxglove'):
@@ -87,3 +90,19 @@ def test_a_clean_pip_install_holds_the_package_its_commands_and_the_pytest_plugi
 PLUGIN_AND_PACKAGE = ('import importlib.metadata as m, shimmy_ros; '
                       "print(','.join(e.value for e in m.entry_points(group='pytest11')), "
                       'shimmy_ros.__file__)')
+
+
+def test_the_fast_dds_profile_is_set_only_where_no_other_rmw_or_profile_is_given():
+    env = {}
+    assert announce_often(env) and env['FASTRTPS_DEFAULT_PROFILES_FILE'] == str(PROFILE)
+    mine = {'FASTRTPS_DEFAULT_PROFILES_FILE': '/my/profiles.xml'}
+    assert not announce_often(mine) and mine == {'FASTRTPS_DEFAULT_PROFILES_FILE':
+                                                 '/my/profiles.xml'}
+    assert not announce_often({'FASTDDS_DEFAULT_PROFILES_FILE': '/my/profiles.xml'})
+    cyclone = {'RMW_IMPLEMENTATION': 'rmw_cyclonedds_cpp'}
+    assert not announce_often(cyclone) and 'FASTRTPS_DEFAULT_PROFILES_FILE' not in cyclone
+    assert announce_often({'RMW_IMPLEMENTATION': 'rmw_fastrtps_dynamic_cpp'})
+    ns = {'d': 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'}
+    period = ElementTree.parse(PROFILE).find('.//d:leaseAnnouncement', ns)
+    assert (period.find('d:sec', ns).text, period.find('d:nanosec', ns).text) == \
+        ('0', '500000000')

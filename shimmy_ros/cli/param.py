@@ -32,6 +32,7 @@ from rcl_interfaces.msg import ParameterType
 import rclpy
 from rclpy.parameter import get_parameter_value
 from rclpy.parameter_client import AsyncParameterClient
+from shimmy_ros.nodes.discovery import announce_often
 from shimmy_ros.nodes.spin import split_ros_args
 
 _TYPE_STRING = {
@@ -261,6 +262,7 @@ def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     argv, ros_args = split_ros_args(argv)
     args = _parser().parse_args(argv)
+    announce_often()   # found by the running nodes in ~0.5 s, not at their next 3 s
     rclpy.init(args=['shimmy_param'] + ros_args)
     node = rclpy.create_node(f'shimmy_param_{int(time.time() * 1e3) % 100000000}',
                              start_parameter_services=False)

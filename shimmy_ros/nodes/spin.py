@@ -34,6 +34,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
+from shimmy_ros.nodes.discovery import announce_often
 
 #: how often ``until`` is asked whether the run is over [s, steady clock]
 UNTIL_PERIOD_S = 0.01
@@ -189,6 +190,17 @@ def spin_until(executor, nodes: list, until=None) -> None:
         executor.spin_until_future_complete(over, timeout_sec=0.5)
 
 
+def _init(args: list) -> None:
+    """rclpy.init(args) with our signal handling (on the main thread) and discovery profile."""
+    options = None   # rclpy's handlers, where signals cannot be handled (not the main thread)
+    if threading.current_thread() is threading.main_thread():
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(signum, _end_at_signal)
+        options = SignalHandlerOptions.NO
+    announce_often()   # before the participant is made; the children inherit it
+    rclpy.init(args=args, signal_handler_options=options)
+
+
 def run_nodes(make_nodes, args=None, until=None, on_exit=None) -> int:
     """
     rclpy.init(args), spin the nodes ``make_nodes()`` returns, shut down cleanly.
@@ -201,12 +213,7 @@ def run_nodes(make_nodes, args=None, until=None, on_exit=None) -> int:
     of the loop.
     """
     rc = 0
-    options = None   # rclpy's handlers, where signals cannot be handled (not the main thread)
-    if threading.current_thread() is threading.main_thread():
-        for signum in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(signum, _end_at_signal)
-        options = SignalHandlerOptions.NO
-    rclpy.init(args=sys.argv if args is None else args, signal_handler_options=options)
+    _init(sys.argv if args is None else args)
     nodes = []
     executor = None
     try:

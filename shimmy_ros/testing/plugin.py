@@ -55,6 +55,7 @@ def pytest_configure(config: pytest.Config) -> None:
 def shimmy_rig(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[Any]:
     """Give the test the simulated shimmy rig in lockstep, in a ROS domain of its own."""
     import rclpy
+    from shimmy_ros.nodes.discovery import announce_often
     from shimmy_ros.testing.domains import claim_domain
     from shimmy_ros.testing.harness import RigHarness
 
@@ -66,6 +67,7 @@ def shimmy_rig(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[Any]:
                     'initialises it for each test, in a ROS domain of its own; do not call '
                     'rclpy.init() in tests that use it')
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    announce_often()   # the rig's executables and these nodes find each other in ~0.5 s
     domain = claim_domain()
     rclpy.init(domain_id=domain.domain_id)
     harness = None
