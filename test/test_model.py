@@ -202,3 +202,18 @@ def test_integrator_stable_and_accurate_at_the_corners_of_the_allowed_parameters
     A = linearise(p).A
     x_exact = expm(A * t[-1]) @ x[0]
     assert np.allclose(x[-1], x_exact, rtol=1e-4, atol=1e-9 * (1 + np.max(np.abs(x_exact))))
+
+
+def test_the_mode_fit_drops_a_pole_whose_powers_overflow_instead_of_hanging(monkeypatch):
+    """A spurious pole far outside the unit circle: z^489 is inf, LAPACK hung on it in CI."""
+    from shimmy_ros.physics import modes
+    t = np.arange(490) * 0.005
+    x = 0.02 * np.exp(-1.37 * t) * np.sin(17.0 * t)
+    true_eigvals = np.linalg.eigvals
+    monkeypatch.setattr(np.linalg, 'eigvals',
+                        lambda a: np.append(true_eigvals(a), [1e3, np.nan]))
+    s, a = modes.matrix_pencil(x, 0.005)
+    assert np.all(np.isfinite(s)) and np.all(np.isfinite(a)) and len(s) == len(a)
+    best = s[np.argmax(np.abs(a))]
+    assert best.real == pytest.approx(-1.37, abs=1e-6) and \
+        abs(best.imag) == pytest.approx(17.0, abs=1e-6)

@@ -76,6 +76,23 @@ def uniform(t: np.ndarray, x: np.ndarray, dt: float) -> tuple[np.ndarray, np.nda
     return grid, np.interp(grid, t, x)
 
 
+#: the largest log |z|^k kept: z^k of the window's samples k stays a finite float
+LOG_MAX_POWER = 700.0
+
+
+def _representable(z: np.ndarray, n: int) -> np.ndarray:
+    """
+    Return the poles z whose powers up to z^(n-1) are finite floats (and not ~0).
+
+    A spurious pole far outside the unit circle makes z^k overflow to inf, and LAPACK's
+    least squares over such a matrix did not return (a test of the Foxglove bridge hung in
+    it for minutes in CI): no mode of a window's own samples grows past the float range.
+    """
+    z = z[np.isfinite(z)]
+    z = z[np.abs(z) > 1e-12]
+    return z[np.log(np.abs(z)) * max(n - 1, 1) < LOG_MAX_POWER]
+
+
 def matrix_pencil(x: np.ndarray, dt: float, max_order: int = 10,
                   rel_tol: float = 1e-7) -> tuple[np.ndarray, np.ndarray]:
     """Continuous-time poles s_i [1/s] and complex amplitudes of x[n] ~ sum a_i exp(s_i n dt)."""
@@ -90,8 +107,7 @@ def matrix_pencil(x: np.ndarray, dt: float, max_order: int = 10,
     order = max(1, min(order, max_order))
     V = Vh[:order].conj().T
     V1, V2 = V[:-1], V[1:]
-    z = np.linalg.eigvals(np.linalg.pinv(V1) @ V2)
-    z = z[np.abs(z) > 1e-12]
+    z = _representable(np.linalg.eigvals(np.linalg.pinv(V1) @ V2), n)
     s = np.log(z.astype(complex)) / dt
     Z = np.power.outer(z, np.arange(n)).T  # (n, order)
     amps, *_ = np.linalg.lstsq(Z, x.astype(complex), rcond=None)
