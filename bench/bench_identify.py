@@ -84,12 +84,12 @@ if __name__ == '__main__':
         ps = p.with_(k=np.full(size, 72000.0))
         x0 = np.zeros((5, size))
         x0[2] = rec.delta[0]
-        took = {}
+        pass_s = {}   # one RK4 pass [s], by BY_COLUMN (0: numpy over the batch)
         for by in (0, size):
             ident.BY_COLUMN = by
             t0 = time.perf_counter()
             ident.simulate_batch(ps, x0, t, np.zeros(len(t)))
-            took[by] = time.perf_counter() - t0
+            pass_s[by] = time.perf_counter() - t0
         ident.BY_COLUMN = by_column
-        print(f'    RK4 over {len(t)} samples, {size:2d} models: numpy {took[0] * 1e3:6.1f} ms, '
-              f'floats {took[size] * 1e3:6.1f} ms')
+        print(f'    RK4 over {len(t)} samples, {size:2d} models: numpy '
+              f'{pass_s[0] * 1e3:6.1f} ms, floats {pass_s[size] * 1e3:6.1f} ms')

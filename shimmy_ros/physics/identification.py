@@ -252,9 +252,9 @@ def _rk4_by_column(p: ShimmyParams, out: np.ndarray, t: np.ndarray, torque: np.n
 
     The same equations and steps as the batched RK4 of :func:`simulate_batch`, with
     ``math`` for ``np``: at a few columns numpy's fixed cost an operation outweighs the
-    arithmetic (a fit's Jacobian has one column an unknown), and the plant's own
-    float path is two to three times faster. A model that overflows or leaves the equations'
-    domain is NaN from there on, as the batch's are.
+    arithmetic (a fit's Jacobian has one column an unknown). bench_identify measured one
+    pass at 1 model ten times faster, at 8 models 1.4 times, even at about 12. A model that
+    overflows or leaves the equations' domain is NaN from there on, as the batch's are.
     """
     plan = _substeps(t, max_step)
     n_dyn, N = out.shape[0], out.shape[1]
