@@ -59,7 +59,7 @@ LOGARITHMIC = tuple(n for n in parameters.NUMERIC if getattr(parameters.DEFAULTS
 MAX_STEP = 5e-3
 #: a batch of at most this many models is integrated one model at a time in floats (a fit's
 #: Jacobian: one column an unknown); a larger one by numpy over the batch (bench_identify)
-BY_COLUMN = 12
+BY_COLUMN = 16
 #: the relative standard error above which a parameter counts as not separated
 SEPARABLE_RSE = 0.05
 #: function evaluations from each start, and to refine the best one
@@ -253,11 +253,12 @@ def _rk4_by_column(p: ShimmyParams, out: np.ndarray, t: np.ndarray, torque: np.n
     The same equations and steps as the batched RK4 of :func:`simulate_batch`, with
     ``math`` for ``np``: at a few columns numpy's fixed cost an operation outweighs the
     arithmetic (a fit's Jacobian has one column an unknown). bench_identify measured one
-    pass at 1 model ten times faster, at 8 models 1.4 times, even at about 12. A model that
+    pass at 1 model 15 times faster, at 8 models twice, even at about 18. A model that
     overflows or leaves the equations' domain is NaN from there on, as the batch's are.
     """
     plan = _substeps(t, max_step)
     n_dyn, N = out.shape[0], out.shape[1]
+    step = {5: _rk4_step_5, 3: _rk4_step_3}.get(n_dyn, _rk4_step)
     for j in range(N):
         pj = _column(p, j, N)
         x = [float(c) for c in out[:, j, 0]]
@@ -266,7 +267,7 @@ def _rk4_by_column(p: ShimmyParams, out: np.ndarray, t: np.ndarray, torque: np.n
             for i, h, n in plan:
                 T = float(torque[i])
                 for _ in range(n):
-                    x = _rk4_step(x, T, h, pj)
+                    x = step(x, T, h, pj)
                 rows.append(x)
         except (ArithmeticError, ValueError):   # overflow, a division by zero, sin(inf)
             rows.extend([[math.nan] * n_dyn] * (len(t) - 1 - len(rows)))
@@ -275,7 +276,7 @@ def _rk4_by_column(p: ShimmyParams, out: np.ndarray, t: np.ndarray, torque: np.n
     return out
 
 
-def _rk4_step(x: list, T: float, h: float, p: ShimmyParams) -> list:
+def _rk4_step(x, T: float, h: float, p: ShimmyParams):
     """One classical RK4 step of h [s] of one model's dynamic state x (floats), T held."""
     k1 = dynamic_derivatives(x, T, p, math)
     k2 = dynamic_derivatives([a + 0.5 * h * b for a, b in zip(x, k1)], T, p, math)
@@ -283,6 +284,42 @@ def _rk4_step(x: list, T: float, h: float, p: ShimmyParams) -> list:
     k4 = dynamic_derivatives([a + h * b for a, b in zip(x, k3)], T, p, math)
     h6 = h / 6.0
     return [a + h6 * (b + 2.0 * c + 2.0 * d + e) for a, b, c, d, e in zip(x, k1, k2, k3, k4)]
+
+
+# The two RK4 steps below are _rk4_step's arithmetic written out for the relaxed tyres' five
+# states and the no-slip model's three, in the same order (the same rounding): a fit's time
+# goes here, and the loops over zip() above were 40% of it (a step 8.7 us against 5.5).
+
+def _rk4_step_5(x, T: float, h: float, p: ShimmyParams) -> tuple:
+    """_rk4_step of a five-component state (y, y_dot, delta, delta_dot, Y [N])."""
+    f = dynamic_derivatives
+    x0, x1, x2, x3, x4 = x
+    g = 0.5 * h
+    a0, a1, a2, a3, a4 = f(x, T, p, math)
+    b0, b1, b2, b3, b4 = f((x0 + g * a0, x1 + g * a1, x2 + g * a2, x3 + g * a3, x4 + g * a4),
+                           T, p, math)
+    c0, c1, c2, c3, c4 = f((x0 + g * b0, x1 + g * b1, x2 + g * b2, x3 + g * b3, x4 + g * b4),
+                           T, p, math)
+    d0, d1, d2, d3, d4 = f((x0 + h * c0, x1 + h * c1, x2 + h * c2, x3 + h * c3, x4 + h * c4),
+                           T, p, math)
+    h6 = h / 6.0
+    return (x0 + h6 * (a0 + 2.0 * b0 + 2.0 * c0 + d0), x1 + h6 * (a1 + 2.0 * b1 + 2.0 * c1 + d1),
+            x2 + h6 * (a2 + 2.0 * b2 + 2.0 * c2 + d2), x3 + h6 * (a3 + 2.0 * b3 + 2.0 * c3 + d3),
+            x4 + h6 * (a4 + 2.0 * b4 + 2.0 * c4 + d4))
+
+
+def _rk4_step_3(x, T: float, h: float, p: ShimmyParams) -> tuple:
+    """_rk4_step of a three-component state (y, delta, delta_dot)."""
+    f = dynamic_derivatives
+    x0, x1, x2 = x
+    g = 0.5 * h
+    a0, a1, a2 = f(x, T, p, math)
+    b0, b1, b2 = f((x0 + g * a0, x1 + g * a1, x2 + g * a2), T, p, math)
+    c0, c1, c2 = f((x0 + g * b0, x1 + g * b1, x2 + g * b2), T, p, math)
+    d0, d1, d2 = f((x0 + h * c0, x1 + h * c1, x2 + h * c2), T, p, math)
+    h6 = h / 6.0
+    return (x0 + h6 * (a0 + 2.0 * b0 + 2.0 * c0 + d0), x1 + h6 * (a1 + 2.0 * b1 + 2.0 * c1 + d1),
+            x2 + h6 * (a2 + 2.0 * b2 + 2.0 * c2 + d2))
 
 
 def _plant_steps(p, X, out, t, torque, dt: float) -> np.ndarray:
