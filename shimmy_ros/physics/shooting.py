@@ -220,31 +220,49 @@ class Evaluation:
             E[i] = np.asarray(row[:N]).reshape(M, n)
             E_p[i] = row[N:]
         r = rhs[:N].reshape(M, n)
-        P, Q, s_ = np.eye(n), np.zeros((n, q)), np.zeros(n)
-        A_rows, B_rows, c_rows = E[:, 0] @ P, E_p.copy(), np.zeros(len(E))
-        for j in range(M):
-            if j:
-                A_rows += E[:, j] @ P
-                B_rows += E[:, j] @ Q
-                c_rows += E[:, j] @ s_
-            P, Q, s_ = self.Phi[j] @ P, self.Phi[j] @ Q + self.C[j], self.Phi[j] @ s_ - r[j]
-        K = np.block([[P - np.eye(n), Q], [A_rows, B_rows]])
-        b = np.concatenate([-s_, rhs[N:] - c_rows])
+        Z = self._condensed(r)
+        # A, B, c: sum over j of E[:, j] @ (P_j, Q_j, s_j), all segments in one product
+        ABc = np.einsum('kjn,jnm->km', E, Z[:M])
+        P, Q, s_ = Z[M, :, :n], Z[M, :, n:n + q], Z[M, :, n + q]
+        K = np.block([[P - np.eye(n), Q], [ABc[:, :n], E_p + ABc[:, n:n + q]]])
+        b = np.concatenate([-s_, rhs[N:] - ABc[:, n + q]])
         try:
             with np.errstate(all='ignore'):
                 head = np.linalg.solve(K, b)
         except np.linalg.LinAlgError:
             return self._solve_full(rows, rhs)
+        # each segment's state step: dX_j = P_j dX_0 + Q_j (dT, dmu) + s_j
+        with np.errstate(all='ignore'):
+            dX = Z @ np.concatenate([head, [1.0]])
         x = np.empty(N + q)
+        x[:N] = dX[:M].ravel()
         x[N:] = head[n:]
-        dX = head[:n]
-        for j in range(M):
-            x[j * n:(j + 1) * n] = dX
-            dX = self.Phi[j] @ dX + self.C[j] @ head[n:] - r[j]
-        closes = np.allclose(dX, head[:n], rtol=1e-6, atol=1e-9 * (1 + np.abs(x).max()))
+        closes = np.allclose(dX[M], head[:n], rtol=1e-6, atol=1e-9 * (1 + np.abs(x).max()))
         if not (np.all(np.isfinite(x)) and closes):
             return self._solve_full(rows, rhs)
         return x
+
+    def _condensed(self, r: np.ndarray) -> np.ndarray:
+        """
+        Return Z (M + 1, n, n + q + 1): Z_j = [P_j | Q_j | s_j], how X_j's step follows.
+
+        P_j = Phi_{j-1} .. Phi_0, Q_j the period's and parameters' columns carried along,
+        s_j the residuals ``r`` carried along: Z_0 = [I | 0 | 0], Z_{j+1} = Phi_j Z_j +
+        [0 | C_j | -r_j]. One product a segment (this loop is most of a Newton step's time).
+        """
+        M, n, _ = self.Phi.shape
+        q = self.C.shape[2]
+        D = np.zeros((M, n, n + q + 1))
+        D[:, :, n:n + q] = self.C
+        D[:, :, n + q] = -r
+        Z = np.empty((M + 1, n, n + q + 1))
+        Z[0] = 0.0
+        Z[0, :, :n] = np.eye(n)
+        with np.errstate(all='ignore'):
+            for j in range(M):
+                np.matmul(self.Phi[j], Z[j], out=Z[j + 1])
+                Z[j + 1] += D[j]
+        return Z
 
     def matrix(self) -> np.ndarray:
         """Return dG/dz as a matrix: dense up to DENSE_MAX unknowns, else sparse (CSR)."""
