@@ -48,8 +48,10 @@ def magic_formula(s: Real, p: ShimmyParams, xp: ArrayModule = math) -> Real:
     """Pacejka's steady side force F(s) [N] at lateral slip s [rad] for the tyre of ``p``."""
     atan = np.arctan if xp is np else math.atan
     Bs = p.C / (p.tyre_shape_factor * p.tyre_peak_force) * s
-    return p.tyre_peak_force * xp.sin(
-        p.tyre_shape_factor * atan(Bs - p.tyre_curvature * (Bs - atan(Bs))))
+    E = p.tyre_curvature
+    # E = 0 (the default) leaves Bs as it is: its arctan not taken (a tenth of a batch's step)
+    phi = Bs if type(E) is float and E == 0.0 else Bs - E * (Bs - atan(Bs))
+    return p.tyre_peak_force * xp.sin(p.tyre_shape_factor * atan(phi))
 
 
 def side_force_rate(v_lat: Real, v_long: Real, Y: Real, p: ShimmyParams,
