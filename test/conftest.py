@@ -22,12 +22,20 @@ a domain, so their nodes never see each other.
 """
 from contextlib import contextmanager
 import os
+import sys
 import threading
 import time
 
 # before numpy is imported by anything: one BLAS thread (see shimmy_ros/__init__.py)
 for _var in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS'):
     os.environ.setdefault(_var, '1')
+# bytecode cached as Python caches it by default (__pycache__, ignored by git), in this
+# process and the ones the tests start: with PYTHONDONTWRITEBYTECODE set (as on this
+# machine) each of the suite's several hundred Python processes (the rig, the shimmy
+# command, ros2, pytest in pytest) compiled this package, the ROS command line and the test
+# files from source again: 4.5% of the suite's CPU, by py-spy over the whole run
+sys.dont_write_bytecode = False
+os.environ.pop('PYTHONDONTWRITEBYTECODE', None)
 
 
 def _claim_domain():
