@@ -103,9 +103,10 @@ def test_local_processes_and_a_dask_local_cluster_give_the_same_table(tmp_path):
 
 
 def test_an_interrupted_study_resumed_gives_the_uninterrupted_table(tmp_path):
-    # 20 batches: the 17 after the third take seconds, so the signal lands mid-study even
-    # when this process is starved on a busy machine (a step's cost is mostly the batch's,
-    # not its runs': 100 runs of 2 s cost a third of 200 runs of 4 s)
+    # 20 batches; Ctrl-C lands once three are kept. The 17 after them take ~1.6 s alone, and
+    # a busy machine can starve this process longer than that: the study is stopped while the
+    # signal is sent (SIGSTOP, SIGINT, SIGCONT), so it meets Ctrl-C with no more than the
+    # batches its workers already hold, however slow this process is
     args = ['--vary', 'k=normal:60000:5%', 'C=uniform:36000:44000', '--samples', '2000',
             '--seed', '7', '--duration', '2', '--batch-size', '100', '--no-progress']
     out = tmp_path / 'cut.csv'
@@ -115,7 +116,8 @@ def test_an_interrupted_study_resumed_gives_the_uninterrupted_table(tmp_path):
     end = time.monotonic() + 120
     while time.monotonic() < end and len(list(parts.glob('batch_*.npz'))) < 3:
         time.sleep(0.05)
-    proc.send_signal(signal.SIGINT)
+    for sig in (signal.SIGSTOP, signal.SIGINT, signal.SIGCONT):
+        proc.send_signal(sig)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
     kept = len(list(parts.glob('batch_*.npz')))
