@@ -44,7 +44,7 @@ def test_rig_records_every_message_at_the_full_rate(tmp_path):
     counts = {t.topic: t.count for t in bag_info(path)['topics']}
     # 3 s at 1 kHz: every published state is in the file, none dropped
     for topic in RIG_TOPICS[:3]:
-        assert counts[topic] == 3000, (topic, counts)
+        assert counts[topic] == 3000, (topic, counts, where_lost(path, topic))
     # the loop answers its states, by the plant's own count, missing only where the machine
     # stalled it; the recorder's best-effort copy of the answers may lose some (10% when the
     # machine is busy)
@@ -55,6 +55,14 @@ def test_rig_records_every_message_at_the_full_rate(tmp_path):
     assert '/diagnostics' in counts and '/rosout' in counts
     assert f'3000 joint states in {path}' in stdout
     assert 'growth err' in stdout  # the report table is printed at the end
+
+
+def where_lost(path, topic: str) -> str:
+    """Say which of a topic's samples a recording lacks, by the publisher's sequence numbers."""
+    seqs = sorted(m.sequence for m in read_messages(path, {topic}))
+    runs = [(a + 1, b - a - 1) for a, b in zip(seqs, seqs[1:]) if b - a > 1]
+    return (f'{len(seqs)} samples, sequence {seqs[:1]}..{seqs[-1:]}; missing (first, how '
+            f'many): {runs[:10]}')
 
 
 def test_file_read_with_mcap_crc_validation(rig_file):
