@@ -61,6 +61,24 @@ def periods(p, seconds):
     return seconds * s.imag / (2 * math.pi)
 
 
+@pytest.mark.parametrize('tyre_model, n_dyn', [('relaxed', 5), ('magic_formula', 5),
+                                               ('nonholonomic', 3)])
+def test_a_small_batch_in_floats_steps_as_the_batch_by_numpy(tyre_model, n_dyn):
+    # up to BY_COLUMN models are stepped one at a time by RK4 written out for 5 and 3 states,
+    # more by numpy over the batch: the same steps, to the last bits of sin and arctan
+    N = ident.BY_COLUMN + 1
+    p = ShimmyParams().with_(tyre_model=tyre_model, k=np.linspace(40000.0, 90000.0, N))
+    x0 = np.zeros((n_dyn, N))
+    x0[n_dyn // 2] = 0.05   # delta [rad]
+    t = np.linspace(0.0, 1.0, 1001)
+    torque = 50.0 * np.sin(20.0 * t)
+    by_numpy = ident.simulate_batch(p, x0, t, torque)
+    small = ident.simulate_batch(p.with_(k=p.k[:-1]), x0[:, :-1], t, torque)
+    scale = np.abs(by_numpy).max(axis=(1, 2))[:, None, None]
+    assert np.all(np.abs(small - by_numpy[:, :-1]) <= 1e-12 * scale)
+    assert np.abs(by_numpy[n_dyn // 2]).max() > 0.01   # the fork swings: not a trivial match
+
+
 def test_randomised_rigs_true_values_in_their_intervals_and_within_2_percent():
     rng = np.random.default_rng(20261213)
     inside, trials = dict.fromkeys(NAMES, 0), 0
