@@ -35,6 +35,7 @@ from shimmy_ros.nodes.recorder import RecorderNode
 from shimmy_ros.nodes.replay import ReplayNode
 from shimmy_ros.nodes.rig import RunMonitor
 from shimmy_ros.recording.bag import BagWriter
+from shimmy_ros.recording.report import loop_lines
 from shimmy_ros.wire.cdr import float64, float64_value
 
 ROWS = list(table.TABLE)   # every parameter of every node
@@ -210,3 +211,31 @@ def test_every_parameter_is_refused_read_only_or_really_taken(nodes, row):
         assert effects[(row.node, row.name)]() == value
         node.set_parameters([Parameter(row.name, value=before)])
         assert effects[(row.node, row.name)]() == before
+
+
+def test_a_string_tyre_blown_up_by_live_changes_is_reset_to_a_finite_state(ros):
+    """Issue 36: a NaN travel made every reset non-finite again, a reset every step."""
+    start = {'tyre_model': 'stretched_string', 'v': 2.0, 'tyre_contact_half_length': 0.2}
+    plant = PlantNode(autostart=False,
+                      parameter_overrides=[Parameter(n, value=v) for n, v in start.items()])
+    plant.start_ns = 0
+    try:
+        def steps(n):
+            for _ in range(n):
+                plant._step()
+
+        steps(500)
+        for name, value in (('tyre_contact_half_length', 1.0), ('v', 100.0), ('sigma', 0.001)):
+            assert plant.set_parameters([Parameter(name, value=value)])[0].successful
+        steps(4000)
+        assert plant.set_parameters([Parameter('v', value=0.1)])[0].successful
+        steps(4000)
+        assert all(map(math.isfinite, plant.sim.state)), plant.sim.state
+        assert math.isfinite(plant.sim.travel)
+        # a handful of resets, then a finite run again (it was one reset every step)
+        assert 1 <= plant.state_resets < 20, plant.state_resets
+        lines = loop_lines(plant.diagnostics())
+        assert any(f'reset to the initial state {plant.state_resets} times' in line
+                   for line in lines), lines
+    finally:
+        plant.destroy_node()

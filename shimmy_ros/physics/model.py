@@ -620,7 +620,15 @@ class Simulator:
         return to_full(to_dynamic(full, self.p.tyre_model), 0.0, self.p)
 
     def reset(self) -> None:
-        """Back to (y0, delta0) at rest (with delta_dot0, 0 in the plant); time goes on."""
+        """
+        Back to (y0, delta0) at rest (with delta_dot0, 0 in the plant); time goes on.
+
+        Every part of the state is finite after it, for every tyre: the string tyre's
+        travel, which a blown-up step can leave non-finite, starts again at 0 (the patch is
+        laid anew at it; the road has no origin the physics depends on).
+        """
+        if not math.isfinite(self.travel):
+            self.travel = 0.0
         self.state = self.initial_state()
 
     def _use(self, p: ShimmyParams) -> None:

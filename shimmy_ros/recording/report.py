@@ -98,9 +98,10 @@ def loop_lines(d: dict, source: str = '') -> list:
         f'{d["missed"]} missed'
     if 'latency_p50_ms' not in d:   # a lockstep recording by the plant: counts only
         return [f'{head} (latency and timing are not recorded in lockstep: they measure the '
-                'machine, not the run)']
+                'machine, not the run)'] + reset_lines(d)
     lines = [f'{head}; latency state -> torque p50 {d["latency_p50_ms"]:.3f} ms, '
              f'p99 {d["latency_p99_ms"]:.3f} ms, max {d["latency_max_ms"]:.3f} ms']
+    lines.extend(reset_lines(d))
     if 'mean_step_us' not in d:   # a report older than the timing figures
         return lines
     if d['real_time_factor'] == 1.0:
@@ -115,6 +116,14 @@ def loop_lines(d: dict, source: str = '') -> list:
                      f'({d["speed"]:.1f}x real time); mean step + publish '
                      f'{d["mean_step_us"]:.0f} us')
     return lines
+
+
+def reset_lines(d: dict) -> list:
+    """Count the plant's resets of a state that became non-finite (none: no line)."""
+    if not d.get('state_resets'):
+        return []
+    return [f'state: reset to the initial state {d["state_resets"]} times, each time it became '
+            'non-finite (the run went on from each reset; the log says when)']
 
 
 def recorded_loop_lines(loop: dict) -> list:
