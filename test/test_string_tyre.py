@@ -300,8 +300,46 @@ def test_sweeping_the_patch_length_under_another_tyre_is_refused(capsys):
 def test_eig_of_the_string_tyre_says_its_roots_converged(capsys):
     code, out, _ = run_analyze(capsys, 'eig', '--tyre-model', 'stretched_string', '--json')
     d = json.loads(out)
-    assert code == 0 and d['convergence']['agree'] < 1e-9
-    assert len(d['eigenvalues']) == string_linear.ROOTS
+    check = d['convergence']
+    assert code == 0 and check['agree'] < 1e-9 and check['none_missed']
+    assert check['roots_checked'] == check['counted'] == len(d['eigenvalues'])
+    assert string_linear.ROOTS - 1 <= len(d['eigenvalues']) <= string_linear.ROOTS
+
+
+def test_every_listed_root_settles_on_the_hand_typed_equation_in_whole_pairs(capsys):
+    """Issue 36: -174.63 +1367.90i was listed, out of order, without a conjugate, no root."""
+    code, out, _ = run_analyze(capsys, 'eig', '--tyre-model', 'stretched_string', '--json')
+    roots = np.array([complex(r['re'], r['im']) for r in json.loads(out)['eigenvalues']])
+    assert code == 0 and len(roots) >= 5
+    assert np.all(np.diff(roots.real) <= 1e-9)                     # by real part
+    for s in roots:
+        assert np.min(np.abs(roots - s.conjugate())) < 1e-3 * abs(s)   # its conjugate listed
+        scale = abs(hand_char(s * (1 + 1e-3), STRING))
+        assert abs(hand_char(s, STRING)) < 1e-5 * scale, s         # a root of the equation
+    code, out, _ = run_analyze(capsys, 'eig', '--tyre-model', 'stretched_string')
+    assert code == 0 and 'none missed there' in out and '174.63' not in out
+
+
+def test_a_singular_matrix_in_a_batch_does_not_stop_newton_for_the_rest():
+    """Issue 36: the batch's roots depended on which other parameter sets it held."""
+    p = STRING.with_(tyre_contact_half_length=1e-9)
+    sigmas = np.array([7.585775750291836, 0.01513561248436208])
+    batch = eigenvalues(p.with_(sigma=sigmas))
+    for row, sigma in zip(batch, sigmas):
+        alone = eigenvalues(p.with_(sigma=float(sigma)))
+        ok = np.isfinite(alone)
+        assert np.array_equal(ok, np.isfinite(row))
+        assert np.max(np.abs(row[ok] - alone[ok]) / np.abs(alone[ok])) < 1e-12
+
+
+def test_critical_sigma_of_a_very_short_patch_answers_as_the_relaxed_tyre(capsys):
+    """Issue 36: scipy's 'f(a) and f(b) must have different signs' was the answer."""
+    answers = [run_analyze(capsys, 'critical', 'sigma', *tyre)
+               for tyre in ((), ('--tyre-model', 'stretched_string',
+                                 '--tyre-contact-half-length', '1e-8'))]
+    for code, out, err in answers:
+        assert code == 0 and 'f(a)' not in out + err, (out, err)
+    assert answers[0][1].splitlines()[-1] == answers[1][1].splitlines()[-1]
 
 
 def test_the_scene_draws_the_patch_the_plant_holds():

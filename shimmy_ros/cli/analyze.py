@@ -171,6 +171,29 @@ def _fmt_ev(d: dict) -> str:
 
 # --------------------------------------------------------------------------------------------
 
+def root_check_text(check: dict, delay: float) -> str:
+    """Say how the listed roots of a delay equation were checked, and how far that holds."""
+    n = check['roots_checked']
+    lines = [f'the {n} rightmost roots of the characteristic equation (infinitely many: the '
+             f'delay {delay:.4g} s), each settled on the exact equation (M(s) singular to '
+             f"{check['residual']:.1e})"]
+    if check['agreed'] == n:
+        lines.append(f"{check['nodes']} and {check['nodes_fine']} Chebyshev nodes give the same "
+                     f"{n} to {check['agree']:.1e}")
+    else:
+        lines.append(f"{check['nodes']} and {check['nodes_fine']} Chebyshev nodes agree on the "
+                     f"first {check['agreed']} of them only")
+    if check['none_missed']:
+        lines.append(f"{check['count_note']}: none missed there")
+    elif check['complete_to']:
+        lines.append(f"{check['count_note']}: the list is complete down to its "
+                     f"{check['complete_to']}th root; past it, roots may be missed")
+    else:
+        lines.append(f"no count of the roots could check the list ({check['count_note']}): "
+                     'roots may be missed')
+    return ';\n'.join(lines)
+
+
 def cmd_eig(a, p, d):
     rows = st.eig_table(p, d)
     if a.plot:
@@ -189,12 +212,7 @@ def cmd_eig(a, p, d):
     for row in rows:
         print(_fmt_ev(row))
     if check:
-        delay = 2 * p.tyre_contact_half_length / p.v
-        print(f'the {string_linear.ROOTS} rightmost roots of the characteristic equation '
-              f"(infinitely many: the patch's delay 2a/v = {delay:.4g} s); "
-              f"{check['nodes']} and {check['nodes_fine']} Chebyshev nodes give the same "
-              f"{check['roots_checked']} above {check['checked_above']:.3g} 1/s to "
-              f"{check['agree']:.1e}")
+        print(root_check_text(check, 2 * p.tyre_contact_half_length / p.v))
     g = rows[0]['re']
     print('stable' if g < 0 else 'unstable' if g > 0 else 'marginally stable')
 

@@ -84,8 +84,8 @@ def describe(ev: complex) -> dict:
 
 
 def eig_table(p: ShimmyParams, damper: Damper = NO_DAMPER) -> list:
-    """Return the loop's eigenvalues, each as :func:`describe` says it."""
-    return [describe(z) for z in batch_eigenvalues(p, damper)[0]]
+    """Return the loop's eigenvalues, each as :func:`describe` says it (roots found only)."""
+    return [describe(z) for z in batch_eigenvalues(p, damper)[0] if np.isfinite(z)]
 
 
 def growth_rate(p: ShimmyParams, damper: Damper = NO_DAMPER, param: Optional[str] = None,
@@ -133,9 +133,16 @@ def crossings(p: ShimmyParams, damper: Damper, param: str, lo: float, hi: float,
     out = []
     for i in np.nonzero(np.sign(g[:-1]) * np.sign(g[1:]) < 0)[0]:
         a, b = grid[i], grid[i + 1]
+        ends = f(a), f(b)
+        if not ends[0] * ends[1] < 0:   # the batch and a single set disagree: say so
+            raise ValueError(
+                f'the growth rate changes sign between {param} = {a:.6g} and {b:.6g} in the '
+                f'batch ({g[i]:+.4g}, {g[i + 1]:+.4g} 1/s) but not when each is solved alone '
+                f'({ends[0]:+.4g}, {ends[1]:+.4g} 1/s): the rightmost root is not resolved '
+                'there')
         x = brentq(f, a, b, xtol=1e-14 * max(abs(a), 1.0), rtol=4e-16 * 8, maxiter=200)
         ev = batch_eigenvalues(p, damper, param, [x])[0]
-        k = int(np.argmin(np.abs(ev.real)))
+        k = int(np.nanargmin(np.abs(ev.real)))
         out.append(Crossing(value=float(x), omega=float(abs(ev[k].imag)),
                             direction='destabilising' if g[i + 1] > g[i] else 'stabilising'))
     return out

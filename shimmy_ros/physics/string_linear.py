@@ -50,6 +50,7 @@ from shimmy_ros.physics.arrays import Real
 from shimmy_ros.physics.model import (DELTA, DELTA_DOT, ETA1, jacobian, LinearModel, STATE_SCALE,
                                       string_fork_derivatives, Y_DOT, Y_POS)
 from shimmy_ros.physics.parameters import NUMERIC, ShimmyParams
+from shimmy_ros.physics.root_count import count_zeros, CountFailed, strip_bound
 from shimmy_ros.physics.string_tyre import patch_forces, touchdown, wheel_frame
 
 #: the rightmost roots given (conjugate pairs counted twice), and the pseudospectral model's
@@ -57,16 +58,22 @@ from shimmy_ros.physics.string_tyre import patch_forces, touchdown, wheel_frame
 #: does not settle from them, and they are dropped)
 ROOTS, CANDIDATES = 10, 16
 #: a root settled when the exact M(s) is this near singular (smallest / largest singular value)
-SETTLED = 1e-9
+SETTLED = 1e-12
 #: the fewest and most Chebyshev nodes of the delay's history (a multiple of NODES_STEP)
 NODES_MIN, NODES_MAX, NODES_STEP = 16, 160, 8
 #: the motion [rad/s] the history's nodes resolve well enough to start Newton's method from
 #: (the fork's modes lie below; Newton makes the roots exact)
 OMEGA_RESOLVED = 40.0
-#: the roots whose decay rate is below this [1/s] are the ones the convergence check compares
-#: (faster ones die out within a few hundredths of a second)
-CHECKED_DECAY = 50.0
 NEWTON_STEPS = 12
+#: the pseudospectral model resolves its eigenvalues with |s| tau below this many per node;
+#: beyond, its artefacts sit (at |s| tau of 1.7-2 per node), and Newton does not start there
+RESOLVED_PER_NODE = 1.0
+#: |Im s| above which a root is one of a conjugate pair [rad/s]
+PAIR_IM = 1e-6
+#: two models' roots agree when |difference| / (1 + |s|) is below this
+AGREE = 1e-8
+#: the boxes the argument principle tries, each one root's real part further right
+COUNT_TRIES = 4
 U_STATES = (Y_POS, Y_DOT, DELTA, DELTA_DOT, ETA1)
 U_NAMES = ('y', 'y_dot', 'delta', 'delta_dot', 'eta1')
 
@@ -310,10 +317,7 @@ def refine(roots: np.ndarray, sys: DelaySystem, gain: Any = 0.0) -> np.ndarray:
             h = 1e-7 * (1.0 + np.abs(s))
             M = characteristic_matrix(s, sys, gain)
             dM = (characteristic_matrix(s + h, sys, gain) - M) / h[..., None, None]
-            try:
-                tr = np.trace(np.linalg.solve(M, dM), axis1=-2, axis2=-1)
-            except np.linalg.LinAlgError:
-                break
+            tr = _newton_trace(M, dM)
             step = np.where(np.isfinite(tr) & (tr != 0), 1.0 / tr, 0.0)
             step = np.where(np.abs(step) < 0.1 * (1.0 + np.abs(s)), step, 0.0)
             s = s - step
@@ -322,51 +326,106 @@ def refine(roots: np.ndarray, sys: DelaySystem, gain: Any = 0.0) -> np.ndarray:
     return np.where(np.isfinite(s), s, roots)
 
 
+def _newton_trace(M: np.ndarray, dM: np.ndarray) -> np.ndarray:
+    """
+    trace(M^-1 M') of each matrix of a batch (..., n, n); inf where M is singular.
+
+    A matrix exactly singular sits at a root already (Newton's step 1 / trace is 0 there); it
+    must not end the steps of the rest of the batch, so a batch that numpy cannot solve at
+    once is solved one matrix at a time.
+    """
+    try:
+        return np.trace(np.linalg.solve(M, dM), axis1=-2, axis2=-1)
+    except np.linalg.LinAlgError:
+        pass
+    # LAPACK refuses a batch with an exactly zero pivot: its determinant is exactly 0
+    ok = np.isfinite(M).all(axis=(-2, -1)) & (np.linalg.det(M) != 0)
+    tr = np.full(M.shape[:-2], np.inf, dtype=complex)
+    tr[ok] = np.trace(np.linalg.solve(M[ok], dM[ok]), axis1=-2, axis2=-1)
+    return tr
+
+
 def _rightmost(ev: np.ndarray, count: int) -> np.ndarray:
     order = np.argsort(-ev.real - 1e-9 * ev.imag, axis=-1)
     return np.take_along_axis(ev, order, -1)[..., :count]
 
 
-def eigenvalues(p: ShimmyParams, lam: Real = 0.0, nodes: int | None = None) -> np.ndarray:
+def eigenvalues(p: ShimmyParams, lam: Real = 0.0, nodes: int | None = None,
+                count: int = ROOTS) -> np.ndarray:
     """
-    Return the ROOTS rightmost roots [1/s] of the characteristic equation.
+    Return the ``count`` rightmost roots [1/s] of the characteristic equation.
 
-    The loop is closed by T = -lam delta_dot.
+    The loop is closed by T = -lam delta_dot. Every root given settled on the exact
+    equation (:data:`SETTLED`); a conjugate pair is given whole or not at all. Where fewer
+    settled, the rest of the row is NaN (a batch keeps its shape): nothing that is no root is
+    listed. Sorted by descending real part (+Im first of a pair), batch shape (..., count).
 
-    Sorted by descending real part (+Im first of a pair), batch shape (..., ROOTS).
+    ``nodes``: the pseudospectral model's size; by default :func:`nodes_for` the delay.
     """
+    return solve(p, lam, nodes, count)[0]
+
+
+def solve(p: ShimmyParams, lam: Real = 0.0, nodes: int | None = None,
+          count: int = ROOTS) -> tuple:
+    """:func:`eigenvalues` and the nodes each parameter set took: (roots, nodes)."""
     sys = delay_system(p)
     lam_arr = np.asarray(lam, dtype=float)
     shape = np.broadcast_shapes(sys.v.shape, lam_arr.shape)
     sys = _broadcast(sys, shape)
     gain = np.broadcast_to(lam_arr, shape)
-    count = np.broadcast_to(nodes_for(sys.tau) if nodes is None else nodes, shape)
-    start = np.empty(shape + (CANDIDATES,), dtype=complex)
-    for n in np.unique(count):    # each size of model once: a batch of short delays stays small
-        pick = count == n
-        sub = _take(p, shape, pick)
-        lin = linearise(sub, int(n), None if shape else sys)
-        A = lin.closed_loop(gain[pick]) if shape else lin.closed_loop(gain)
-        ev = _rightmost(np.linalg.eigvals(A), CANDIDATES)
-        # a small model has fewer: the leftmost repeated (a repeat is sorted last)
-        start[pick] = np.concatenate([ev] + [ev[..., -1:]] * (CANDIDATES - ev.shape[-1]), -1)
-    roots = refine(start, sys, gain)
-    return _settled_first(roots, sys, gain)[..., :ROOTS]
+    sizes = np.array(np.broadcast_to(nodes_for(sys.tau) if nodes is None else nodes, shape))
+    roots = np.full(shape + (count,), np.nan, dtype=complex)
+    for n in np.unique(sizes):   # each size of model once: a batch of short delays stays small
+        pick = sizes == n
+        roots[pick] = _roots_of(p, shape, pick, sys, gain, int(n), count)
+    return roots, sizes
 
 
-def _settled_first(roots: np.ndarray, sys: DelaySystem, gain: Any) -> np.ndarray:
-    """Sort the roots rightmost first, those that did not settle (or repeat one) last."""
+def _roots_of(p: ShimmyParams, shape: tuple, pick: np.ndarray, sys: DelaySystem,
+              gain: np.ndarray, n: int, count: int) -> np.ndarray:
+    """Settle the roots of the model of ``n`` nodes, for the sets where ``pick`` holds."""
+    sub = _take(p, shape, pick)
+    sub_sys = _take_system(sys, shape, pick)
+    sub_gain = gain[pick] if shape else gain
+    lin = linearise(sub, n, sub_sys)
+    ev = np.linalg.eigvals(lin.closed_loop(sub_gain))
+    # the model's eigenvalues beyond what its nodes resolve are its artefacts: not a start
+    resolved = np.abs(ev) * sub_sys.tau[..., None] <= RESOLVED_PER_NODE * n
+    ev = np.where(resolved & np.isfinite(ev), ev, np.nan)
+    start = _rightmost(ev, CANDIDATES)
+    return _settled(refine(start, sub_sys, sub_gain), sub_sys, sub_gain, count)
+
+
+def _settled(roots: np.ndarray, sys: DelaySystem, gain: Any, count: int) -> np.ndarray:
+    """
+    Keep the roots that settled, rightmost first, no repeats, ``count`` of them (NaN after).
+
+    A root whose conjugate would fall past ``count`` is dropped with it.
+    """
+    finite = np.isfinite(roots)
+    safe = np.where(finite, roots, 0.0)
     with np.errstate(all='ignore'):
-        sv = np.linalg.svd(characteristic_matrix(roots, sys, gain), compute_uv=False)
-        settled = sv[..., -1] <= SETTLED * sv[..., 0]
-    gap = np.abs(roots[..., :, None] - roots[..., None, :])
-    near = gap <= 1e-7 * (1 + np.abs(roots[..., :, None]))
+        sv = np.linalg.svd(characteristic_matrix(safe, sys, gain), compute_uv=False)
+        settled = finite & (sv[..., -1] <= SETTLED * sv[..., 0])
+    gap = np.abs(safe[..., :, None] - safe[..., None, :])
+    near = gap <= 1e-7 * (1 + np.abs(safe[..., :, None]))
     earlier = np.tril(np.ones(roots.shape[-1:] * 2, dtype=bool), -1)
     repeat = np.any(near & earlier & settled[..., None, :], axis=-1)
     good = settled & ~repeat
-    key = np.where(good, -roots.real - 1e-9 * roots.imag, np.inf)
+    key = np.where(good, -safe.real - 1e-9 * safe.imag, np.inf)
     order = np.argsort(key, axis=-1, kind='stable')
-    return np.take_along_axis(roots, order, -1)
+    out = np.where(np.take_along_axis(good, order, -1), np.take_along_axis(safe, order, -1),
+                   np.nan)
+    width = roots.shape[-1]
+    if width < count:
+        out = np.concatenate([out, np.full(out.shape[:-1] + (count - width,), np.nan)], -1)
+    out = out[..., :count].copy()
+    # a pair split at the end: its +Im half is last, its conjugate was not kept
+    last = out[..., -1]
+    split = (last.imag > PAIR_IM) & np.isfinite(last)
+    if count > 0:
+        out[..., -1] = np.where(split, np.nan, last)
+    return out
 
 
 def _take(p: ShimmyParams, shape: tuple, pick: np.ndarray) -> ShimmyParams:
@@ -375,6 +434,13 @@ def _take(p: ShimmyParams, shape: tuple, pick: np.ndarray) -> ShimmyParams:
         return p
     return p.with_(**{n: np.broadcast_to(np.asarray(getattr(p, n), dtype=float), shape)[pick]
                       for n in NUMERIC})
+
+
+def _take_system(sys: DelaySystem, shape: tuple, pick: np.ndarray) -> DelaySystem:
+    """Return the delay systems of a batch where ``pick`` holds (one run: itself)."""
+    if not shape:
+        return sys
+    return DelaySystem(**{name: getattr(sys, name)[pick] for name in DelaySystem.__annotations__})
 
 
 def _broadcast(sys: DelaySystem, shape: tuple) -> DelaySystem:
@@ -388,28 +454,94 @@ def _broadcast(sys: DelaySystem, shape: tuple) -> DelaySystem:
 
 def convergence(p: ShimmyParams, lam: float = 0.0) -> dict:
     """
-    How we know no root is missed: the roots from n and from 2n nodes, refined, compared.
+    How we know no root is missed, by two methods that share nothing with the first answer.
 
-    Over the roots that decay slower than CHECKED_DECAY (Re s > -CHECKED_DECAY): both models
-    must find as many, at the same places. ``agree``: the largest |difference| / (1 + |s|)
-    (inf when the counts differ); ``residual``: the largest smallest singular value of the
-    exact M(s), relative to its largest, at the roots given (0 at an exact root).
+    1. The roots from the model of n nodes (the one :func:`eigenvalues` took) and from one of
+       2n, each settled on the exact equation, compared: ``agree`` is the largest
+       |difference| / (1 + |s|) over every root listed (inf when the lists differ), and
+       ``agreed`` how many of them, from the rightmost, agree to :data:`AGREE`.
+    2. The argument principle on the exact ``det M(s)`` (:mod:`.root_count`): its zeros in
+       the box from just left of the last root listed (``checked_above``) to the right, as
+       high as no root can lie (:func:`strip_bound`), must be exactly the roots listed
+       (``counted`` against ``roots_checked``; ``none_missed``).
+
+    ``residual``: the largest smallest singular value of the exact M(s), relative to its
+    largest, at the roots listed (0 at an exact root).
     """
-    n = int(nodes_for(delay_system(p).tau))
-    coarse = eigenvalues(p, lam, n)
-    fine = eigenvalues(p, lam, 2 * n)
-    # down to the slower of the two lists' last roots, and no further than CHECKED_DECAY
-    floor = max(-CHECKED_DECAY, float(coarse[-1].real), float(fine[-1].real)) + 1e-9
-    keep_c = coarse[coarse.real > floor]
-    keep_f = fine[fine.real > floor]
-    if len(keep_c) != len(keep_f):
-        agree = math.inf
-    else:
-        agree = float(np.max(np.abs(keep_c - keep_f) / (1.0 + np.abs(keep_f)), initial=0.0))
-    sv = np.linalg.svd(characteristic_matrix(keep_c, delay_system(p), lam), compute_uv=False)
+    sys = delay_system(p)
+    coarse_all, n_used = solve(p, lam)
+    n = int(n_used)
+    coarse = coarse_all[np.isfinite(coarse_all)]
+    fine_all = eigenvalues(p, lam, 2 * n, ROOTS + 4)
+    fine = fine_all[np.isfinite(fine_all)]
+    same = fine[:len(coarse)]
+    m = len(same)
+    diff = np.abs(coarse[:m] - same) / (1.0 + np.abs(same))
+    agree = float(np.max(diff, initial=0.0)) if m == len(coarse) else math.inf
+    # how many of the list, from its right, the two models give alike
+    agreed = int(np.argmax(diff > AGREE)) if np.any(diff > AGREE) else m
+    sv = np.linalg.svd(characteristic_matrix(coarse, sys, lam), compute_uv=False)
     residual = float(np.max(sv[..., -1] / sv[..., 0], initial=0.0))
-    return {'nodes': n, 'nodes_fine': 2 * n, 'roots_checked': len(keep_c), 'agree': agree,
-            'residual': residual, 'checked_above': floor}
+    out = {'nodes': n, 'nodes_fine': 2 * n, 'roots_checked': len(coarse), 'agree': agree,
+           'agreed': agreed, 'residual': residual}
+    out.update(_count_check(sys, lam, coarse, fine[len(coarse):]))
+    return out
+
+
+def _count_check(sys: DelaySystem, lam: float, listed: np.ndarray, beyond: np.ndarray) -> dict:
+    """
+    Count the zeros right of the roots ``listed`` by the argument principle; the verdict.
+
+    The box's left edge goes midway between the last root listed and the next one (from
+    ``beyond``); where the count there is not the number listed (or cannot be made), it moves
+    right past one root's real part at a time (at most :data:`COUNT_TRIES` boxes), so the
+    answer says how far down the list is complete: ``checked_above`` and ``counted``.
+    """
+    levels = np.unique(np.round(listed.real, 9))[::-1]      # distinct real parts, rightmost first
+    if not len(levels):
+        return {'checked_above': None, 'counted': None, 'none_missed': False,
+                'complete_to': 0, 'count_note': 'no root settled'}
+    further = beyond.real[beyond.real < levels[-1] - 1e-9]
+    below = np.append(levels[1:], float(np.max(further)) if len(further) else levels[-1] - 1.0)
+    note = ''
+    for k in range(len(levels) - 1, max(len(levels) - 1 - COUNT_TRIES, -1), -1):
+        left = float(levels[k] + below[k]) / 2
+        expected = int(np.sum(listed.real > left))
+        top = strip_bound(_K_bound(sys, lam, left)) + 1.0
+        right = max(top, float(levels[0]) + 1.0)
+        try:
+            count = count_zeros(lambda z: np.linalg.det(characteristic_matrix(z, sys, lam)),
+                                left, right, top, float(sys.tau))
+        except CountFailed as exc:
+            note = note or str(exc)
+            continue
+        if count.zeros == expected:
+            return {'checked_above': left, 'counted': count.zeros, 'box_top': top,
+                    'none_missed': expected == len(listed), 'complete_to': expected,
+                    'count_note': count.says()}
+        note = note or (f'{count.says()}, where {expected} are listed')
+    return {'checked_above': None, 'counted': None, 'none_missed': False, 'complete_to': 0,
+            'count_note': note}
+
+
+def _K_bound(sys: DelaySystem, lam: float, left: float) -> np.ndarray:
+    """
+    Entrywise bound on |K(s)| for Re s >= ``left``, where M(s) = s I - K(s) (one system).
+
+    Over that half plane |E0(s)| <= E0(left), |E1(s)| <= a E0(left) (|a - v theta| <= a on
+    the patch) and |exp(-s tau)| <= exp(-left tau).
+    """
+    E0, _, ez = _kernels(np.asarray(left, dtype=complex), sys.tau, sys.a, sys.v)
+    E0, ez = abs(complex(E0)), abs(complex(ez))
+    cp = np.abs(sys.cp)
+    e1 = np.zeros(5)
+    e1[4] = 1.0
+    R = np.stack([sys.v * E0 * cp + np.abs(sys.pose0), sys.v * sys.a * E0 * cp +
+                  np.abs(sys.pose1), e1, ez * cp + np.abs(sys.rear)])
+    rY, rM = np.abs(sys.kY) @ R, np.abs(sys.kM) @ R
+    A = sys.A - lam * sys.B[:, None] * _pick(DELTA_DOT)[None, :]
+    return np.abs(A) + np.abs(sys.bY)[:, None] * rY[None, :] + \
+        np.abs(sys.bM)[:, None] * rM[None, :]
 
 
 def open_loop_response(p: ShimmyParams, omega: Any) -> np.ndarray:
