@@ -128,6 +128,53 @@ def test_a_range_with_no_fold_says_so_in_a_line():
     assert len(r.stdout.strip().splitlines()) == 1
 
 
+def test_a_fold_curve_stays_in_range_on_one_fold_and_says_whose_fold_it_is():
+    """
+    Issue 36: along e the curve went to -571 N m and switched folds without a word.
+
+    At e = 1 it gave 49.30 N m (a fold of the large motion) where ``orbits torque_limit``
+    finds 18.3177; numpy's RuntimeWarning was printed with its site-packages path.
+    """
+    r = shimmy('analyze', 'folds', 'e', '0.5:1.0:0.1', 'torque_limit', '--lambda', 300,
+               '--tyre-model', 'magic_formula', '--json')
+    assert r.returncode == 0 and 'Warning' not in r.stderr, r.stderr
+    d = json.loads(r.stdout)
+    assert d['curves']
+    for c in d['curves']:
+        assert c['branch'] in ('hopf', 'simulation') and c['end']
+        points = c['points']
+        assert all(0.0 <= pt['torque_limit'] <= 2000.0 for pt in points), points
+        for a, b in zip(points, points[1:]):   # one fold followed: its orbit moves smoothly
+            assert abs(b['amplitude_delta'] - a['amplitude_delta']) <= 0.5 * a['amplitude_delta']
+    at_1 = [pt['torque_limit'] for c in d['curves'] for pt in c['points'] if pt['e'] == 1.0]
+    assert at_1 == [pytest.approx(18.3177, abs=2e-4)]
+
+
+def test_a_fold_that_is_a_corner_of_the_saturation_is_still_followed():
+    """Issue 36: 'folds torque_limit 10:16:1 lambda' said '0 folds on 1 curve(s)'."""
+    d = shimmy_json('analyze', 'folds', 'torque_limit', '10:13:1', 'lambda',
+                    '--tyre-model', 'magic_formula')
+    points = [pt for c in d['curves'] for pt in c['points']]
+    assert [pt['torque_limit'] for pt in points] == [10.0, 11.0, 12.0, 13.0]
+    assert points[0]['lambda'] == pytest.approx(111.598, abs=2e-3)   # orbits lambda finds
+    y = points[2]['lambda']
+    alone = shimmy_json('analyze', 'orbits', 'lambda', f'{y - 5}:{y + 8}:0.25',
+                        '--torque-limit', 12, '--tyre-model', 'magic_formula')
+    assert [f['value'] for f in alone['folds']] == [pytest.approx(y, rel=1e-4)]
+
+
+def test_folds_start_where_the_first_fold_exists_and_say_so():
+    """Issue 36: 'folds lambda 50:300:25 torque_limit' stopped at 'no fold at lambda = 50'."""
+    r = shimmy('analyze', 'folds', 'lambda', '50:300:50', 'torque_limit', '--tyre-model',
+               'magic_formula')
+    assert r.returncode == 0, r.stderr
+    assert 'no fold in torque_limit at lambda = 50: the curves are followed from the first ' \
+        'value with one' in r.stdout
+    rows = {float(ln.split()[0]): float(ln.split()[1]) for ln in r.stdout.splitlines()
+            if ln.strip()[:1].isdigit()}
+    assert rows[300.0] == pytest.approx(18.3177, abs=2e-4) and min(rows) == 100.0
+
+
 # ---------------------------------------------------------------------- regions
 
 @pytest.fixture(scope='module')

@@ -74,32 +74,45 @@ def cmd_folds(a, p, damper):
     check_output(a.plot)
     t0 = time.perf_counter()
     with progress_bar(f'folds in {a.y} along {a.x}', 'folds', total=None) as bar:
-        start, curves = folds.fold_curves(p, damper, a.x, xs, a.y, y_range,
-                                          progress=lambda pt: bar.update_to(pt.x))
+        found = folds.all_fold_curves(p, damper, a.x, xs, a.y, y_range,
+                                      progress=lambda pt: bar.update_to(pt.x))
+    curves = found.curves
     seconds = time.perf_counter() - t0
     lo, hi = y_range or folds.search_range(a.y)
     if a.plot and curves:
         from shimmy_ros.views.figures import plot_fold_curves
         plot_fold_curves(curves, a.x, a.y, a.plot, context(damper, p, (a.x, a.y)))
+    searched = [x for x, _ in found.starts]
     if a.json:
         return {'x': a.x, 'y': a.y, 'y_range': [lo, hi], 'seconds': seconds,
+                'searched_at': searched,
                 'points': [pt.as_dict(a.x, a.y) for c in curves for pt in c.points],
                 'curves': [c.as_dict(a.x, a.y) for c in curves]}
     if not curves:
-        print(f'no fold of cycles in {a.y} over [{lo:g}, {hi:g}] {unit(a.y)} at {a.x} = '
-              f'{xs[0]:g} ({context(damper, p, (a.x, a.y))}): no stable and unstable orbit '
-              f'meet there ({seconds:.1f} s)')
+        print(f'no fold of cycles in {a.y} over [{lo:g}, {hi:g}] {unit(a.y)} at '
+              f'{a.x} = {", ".join(f"{x:g}" for x in searched)} '
+              f'({context(damper, p, (a.x, a.y))}): no stable and unstable orbit meet there '
+              f'({seconds:.1f} s)')
         return None
-    print(_text(a, curves, seconds, context(damper, p, (a.x, a.y))))
+    print(_text(a, found, seconds, context(damper, p, (a.x, a.y))))
     return None
 
 
-def _text(a, curves: list, seconds: float, where: str) -> str:
+def _text(a, found, seconds: float, where: str) -> str:
+    curves = found.curves
     count = sum(len(c.points) for c in curves)
     lines = [f'folds of cycles in {a.y} along {a.x} ({where}); {count} folds on {len(curves)} '
              f'curve(s) in {seconds:.1f} s']
+    empty = [x for x, diagram in found.starts if diagram is not None and not diagram.folds]
+    if empty:
+        lines.append(f'no fold in {a.y} at {a.x} = {", ".join(f"{x:g}" for x in empty)}: the '
+                     'curves are followed from the first value with one, both ways')
     for i, c in enumerate(curves, 1):
-        lines.append(f'curve {i} (ends: {c.end}): {len(c.points)} folds')
+        span = (f'{a.x} {min(pt.x for pt in c.points):g} to {max(pt.x for pt in c.points):g}, '
+                f'|delta| {min(pt.amplitude_delta for pt in c.points):.3g} to '
+                f'{max(pt.amplitude_delta for pt in c.points):.3g} rad')
+        lines.append(f'curve {i}: {c.branch_text()}; {span}; {len(c.points)} folds')
+        lines.append(f'  ends: {c.end}')
         for b in c.crossings:
             lines.append(f"  {b.kind} of the fold's orbit: {a.x} = {b.value:.6g} (Floquet "
                          f'multiplier {b.multiplier.real:+.4f}{b.multiplier.imag:+.4f}i)' +

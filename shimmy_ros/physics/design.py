@@ -115,8 +115,8 @@ def needed_torque(rig: ShimmyParams, lam: float, speeds: Values,
                   y_range: tuple = (0.5, 400.0), progress: Optional[Callable] = None
                   ) -> np.ndarray:
     """Return the fold in torque_limit at each speed (nan where none was found) [N m]."""
-    _, curves = folds.first_folds(rig, Damper(lam), 'v', np.asarray(speeds, float),
-                                  'torque_limit', y_range)
+    curves = folds.all_fold_curves(rig, Damper(lam), 'v', np.asarray(speeds, float),
+                                   'torque_limit', y_range).curves
     out = np.full(len(speeds), np.nan)
     for c in curves:
         for pt in c.points:

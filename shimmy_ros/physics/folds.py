@@ -41,7 +41,8 @@ from shimmy_ros.physics import control, parameters
 from shimmy_ros.physics.arrays import Values
 from shimmy_ros.physics.control import Damper
 from shimmy_ros.physics.model import ShimmyParams
-from shimmy_ros.physics.orbits import diagram, Fold, multiplier_crossings
+from shimmy_ros.physics.orbits import (Continuation, diagram, Fold, FOLD_STEPS,
+                                      multiplier_crossings)
 from shimmy_ros.physics.shooting import (Evaluation, Loop, multipliers, NEWTON_TOL, Shooting,
                                          solve_linear)
 
@@ -57,6 +58,14 @@ EPS_TRIES = (3e-3, 1e-2, 3e-4)
 HOPF_AMPLITUDE = 2e-3
 #: halvings of an X step before the curve is said to end
 HALVINGS = 5
+#: a fold whose orbit's amplitude or period moves by more than this (relative) within one
+#: step of X is another branch's fold: the step is halved, and the curve not continued on it
+JUMP = 0.25
+#: the located-by-amplitude fold is looked for within this relative span of the last fold's
+#: amplitude
+FALLBACK_SPAN = 0.3
+#: the searches for folds along X (:func:`all_fold_curves`): the first, and those after it
+RESTARTS = 6
 
 
 @dataclass
@@ -97,12 +106,23 @@ class FoldCurve:
     #: period doublings and torus bifurcations of the fold's orbit along the curve
     #: (:func:`shimmy_ros.physics.orbits.multiplier_crossings`; their value is X)
     crossings: list = field(default_factory=list)
+    #: the branch of orbits whose fold it is, at the start: 'hopf' (born at the Hopf point)
+    #: or 'simulation' (found by simulation, not reached from the Hopf point)
+    branch: str = 'hopf'
+    #: +1 where the fold's orbits lie above it in Y, -1 below (the side of its branch)
+    side: float = -1.0
 
     def __post_init__(self):
         self.crossings = self.crossings or multiplier_crossings(self.points)
 
+    def branch_text(self) -> str:
+        """Say whose fold this is, in words."""
+        return ('the fold of the branch born at the Hopf point' if self.branch == 'hopf' else
+                'the fold of a branch found by simulation (not born at a Hopf point)')
+
     def as_dict(self, x_name: str, y_name: str) -> dict:
-        return {'end': self.end, 'points': [p.as_dict(x_name, y_name) for p in self.points],
+        return {'end': self.end, 'branch': self.branch,
+                'points': [p.as_dict(x_name, y_name) for p in self.points],
                 'bifurcations': [{**c.as_dict(), x_name: c.value} for c in self.crossings]}
 
 
@@ -233,49 +253,169 @@ def follow(loop: Loop, fold: Fold, xs: Values,
     Follow the fold ``fold`` (found in Y at X = xs[0]) over the values ``xs`` of X.
 
     Each X's fold is corrected from the last one (its step halved up to HALVINGS times where
-    Newton fails). Ends at the range's end, at a cusp, at the Hopf curve, or where no fold is
-    found near the last.
+    Newton fails, or where what it finds is not the same fold: its orbit's amplitude or
+    period moved by more than JUMP, or Y left its allowed range). Where Newton on the fold
+    condition cannot converge (the damper's saturation makes some folds corners), the fold
+    at that X is located as the one-parameter diagram locates it: the extreme Y over the
+    orbits of fixed amplitude near the last fold's. Ends at the range's end, at a cusp, at
+    the Hopf curve, at the edge of Y's range, or where no fold of the same branch is found
+    near the last.
     """
     system, z = _start(loop, fold, float(xs[0]))
     points: list = []
     last_quadratic = math.nan
     x_prev = float(xs[0])
+    prev = _Near(fold.orbit.amplitude_delta, fold.orbit.period, float(fold.value),
+                 fold.orbit.x0)
     for x in map(float, xs):
-        found = _step(system, z, x_prev, x)
-        if found is None:
-            return FoldCurve(points, _why_ended(points, last_quadratic, x_prev, x))
-        z, ev, quadratic = found
-        point = system.point(z, ev, quadratic)
+        found = _step(system, z, x_prev, x, prev)
+        if isinstance(found, str):
+            return FoldCurve(points, _why_ended(points, last_quadratic, x_prev, x, found))
+        z, point = found
         points.append(point)
+        prev = _Near(point.amplitude_delta, point.period, point.y, point.x0)
         if progress:
             progress(point)
         if point.amplitude_delta < HOPF_AMPLITUDE:
             return FoldCurve(points, f'at the Hopf curve, near {loop.free[1]} = {x:.6g}')
-        if points[:-1] and quadratic * last_quadratic < 0:
+        if points[:-1] and point.quadratic * last_quadratic < 0:
             return FoldCurve(points, f'at a cusp, near {loop.free[1]} = {x:.6g} (two folds '
                                      'meet)')
-        last_quadratic, x_prev = quadratic, x
+        last_quadratic, x_prev = point.quadratic, x
     return FoldCurve(points, 'at the end of the range')
 
 
-def _step(system: FoldSystem, z: np.ndarray, x_prev: float, x: float) -> Optional[tuple]:
-    """Correct the fold at x from z (at x_prev), through halved steps where Newton fails."""
+@dataclass
+class _Near:
+    """What the next fold of a curve is compared with: the last one's orbit and Y."""
+
+    amplitude_delta: float
+    period: float
+    y: float
+    x0: np.ndarray
+
+
+def _step(system: 'FoldSystem', z: np.ndarray, x_prev: float, x: float,
+          prev: _Near) -> tuple | str:
+    """
+    Find the fold at x from z (at x_prev): (z, FoldPoint), or why not (a word).
+
+    Through halved steps where Newton fails or finds another fold than this curve's.
+    """
+    why = 'newton'
     for halving in range(HALVINGS + 1):
         frac = 0.5 ** halving
         target = x_prev + frac * (x - x_prev)
         found = system.correct(z, target)
-        if found is None:
+        point = system.point(*found) if found is not None else None
+        verdict = _same_fold(system, prev, point) if point is not None else 'newton'
+        if verdict:   # Newton failed, or found another fold: the fold located by amplitude
+            point = _fold_by_amplitude(system, target, prev)
+            verdict = _same_fold(system, prev, point) if point is not None else verdict
+            if point is not None:
+                found = (system.shoot.mesh(point.x0, point.period, [point.y, target]),)
+        if verdict:
+            why = verdict if verdict != 'newton' else why
             continue
+        assert found is not None and point is not None
         if frac == 1.0:
-            return found
+            return found[0], point
         # the rest of the way from the nearer fold
-        return _step(system, found[0], target, x)
+        return _step(system, found[0], target, x,
+                     _Near(point.amplitude_delta, point.period, point.y, point.x0))
+    return why
+
+
+def _solvable_end(y_at: Callable, amp0: float, side: float) -> Optional[tuple]:
+    """(amplitude, Y) of an orbit FALLBACK_SPAN beside amp0, or nearer where none is found."""
+    span = FALLBACK_SPAN
+    for _ in range(5):
+        amp = amp0 * (1.0 + side * span)
+        y = y_at(amp)
+        if math.isfinite(y):
+            return amp, y
+        span /= 2
     return None
 
 
-def _why_ended(points: list, quadratic: float, x_prev: float, x: float) -> str:
+def _same_fold(system: 'FoldSystem', prev: _Near, point: FoldPoint) -> str:
+    """'' when ``point`` continues the fold ``prev``; else 'range' or 'jump'."""
+    lo, hi = allowed_range(system.loop.free[0])
+    if not lo <= point.y <= hi:
+        return 'range'
+    if abs(point.amplitude_delta - prev.amplitude_delta) > JUMP * prev.amplitude_delta or \
+            abs(point.period - prev.period) > JUMP * prev.period:
+        return 'jump'
+    return ''
+
+
+def _fold_by_amplitude(system: 'FoldSystem', x: float, prev: _Near) -> Optional[FoldPoint]:
+    """
+    The fold in Y at X = x located without its condition: the extreme Y over amplitude.
+
+    Orbits of fixed amplitude of delta about the last fold's, each solved with Y free at
+    this X; the fold is the one where Y turns (golden section, as
+    :meth:`shimmy_ros.physics.orbits.Continuation.refine_fold`). None where Y does not turn
+    within :data:`FALLBACK_SPAN` of the last fold's amplitude.
+    """
+    y_name, x_name = system.loop.free
+    loop = Loop(*system.loop.at([prev.y, x]), [y_name])
+    cont = Continuation(loop, *allowed_range(y_name), max(abs(prev.y), 1.0))
+    shoot = cont.shooting(prev.y, prev.period)
+    known: list = []
+
+    def y_at(amp: float) -> float:
+        near = min(known, key=lambda o: abs(o.amplitude_delta - amp)) if known else None
+        z = near.z if near is not None else shoot.mesh(prev.x0, prev.period, [prev.y])
+        orbit = cont.at_amplitude(near.shoot if near is not None else shoot, z, amp)
+        if orbit is None:
+            return math.nan
+        known.append(orbit)
+        return orbit.value
+
+    amp0 = prev.amplitude_delta
+    y_mid = y_at(amp0)         # first, from the last fold's mesh; then the bracket's ends
+    ends = [_solvable_end(y_at, amp0, side) for side in (-1.0, 1.0)]
+    if not math.isfinite(y_mid) or None in ends:
+        return None
+    (lo, y_lo), (hi, y_hi) = ends
+    sign = 1.0 if y_mid >= max(y_lo, y_hi) else -1.0 if y_mid <= min(y_lo, y_hi) else 0.0
+    if sign == 0.0:
+        return None                       # Y does not turn over the bracket: no fold in it
+    g = (math.sqrt(5.0) - 1.0) / 2.0
+    x1, x2 = hi - g * (hi - lo), lo + g * (hi - lo)
+    f1, f2 = sign * y_at(x1), sign * y_at(x2)
+    for _ in range(FOLD_STEPS):
+        if not (math.isfinite(f1) and math.isfinite(f2)):
+            return None
+        if f1 >= f2:
+            hi, x2, f2 = x2, x1, f1
+            x1 = hi - g * (hi - lo)
+            f1 = sign * y_at(x1)
+        else:
+            lo, x1, f1 = x1, x2, f2
+            x2 = lo + g * (hi - lo)
+            f2 = sign * y_at(x2)
+    best = max(known, key=lambda o: sign * o.value)
+    mult = np.asarray(best.multipliers)
+    fold = int(np.argmin(np.abs(mult - 1.0))) if len(mult) else None
+    return FoldPoint(x=x, y=float(best.value), amplitude_delta=best.amplitude_delta,
+                     amplitude_y=best.amplitude_y, period=best.period,
+                     multipliers=np.delete(mult, fold) if fold is not None else mult,
+                     quadratic=math.nan, x0=np.asarray(best.x0).copy(),
+                     state_names=system.loop.state_names)
+
+
+def _why_ended(points: list, quadratic: float, x_prev: float, x: float, why: str) -> str:
     if not points:
         return 'at once: the fold was not found again at the start of the range'
+    if why == 'range':
+        return (f"past {x_prev:.6g}: the only fold found towards {x:.6g} lies outside the "
+                "folding parameter's allowed range: this curve is not followed further")
+    if why == 'jump':
+        return (f'past {x_prev:.6g}: towards {x:.6g} the only fold found is not this one '
+                "(its orbit's amplitude or period jumps): this fold meets another there (a "
+                'cusp), or its curve turns back')
     if points[-1].amplitude_delta < 5 * HOPF_AMPLITUDE:
         return f'near the Hopf curve, between {x_prev:.6g} and {x:.6g}'
     if len(points) > 2 and abs(quadratic) < 0.2 * abs(points[-3].quadratic):
@@ -299,33 +439,103 @@ def fold_curves(p: ShimmyParams, damper: Damper, x_name: str, xs: Values, y_name
     first = diagram(Loop(p0, damper0, [y_name]), lo, hi, step or (hi - lo) / 40.0)
     loop2 = Loop(p0, damper0, [y_name, x_name])
     curves = []
-    for f in first.folds:
+    for f, branch in distinct_folds(first):
         ahead = follow(loop2, f, xs[start:], progress)
+        ahead.branch, ahead.side = branch, orbit_side(first, f)
         if start == 0:
             curves.append(ahead)
             continue
         back = follow(loop2, f, xs[start::-1], progress)
         curves.append(FoldCurve(back.points[::-1] + ahead.points[1:],
                                 f'{back.end} (towards {float(xs[0]):g}); {ahead.end} '
-                                f'(towards {float(xs[-1]):g})'))
+                                f'(towards {float(xs[-1]):g})', branch=branch,
+                                side=ahead.side))
     return first, curves
 
 
-def first_folds(p: ShimmyParams, damper: Damper, x_name: str, xs: Values,
-                y_name: str, y_range: tuple, tries: int = 5) -> tuple:
-    """
-    Fold curves from the first of a few X spread over ``xs`` where Y has a fold.
+def orbit_side(first, fold) -> float:
+    """Return +1 where the fold's orbits lie above it in Y, -1 below (its branch's side)."""
+    near = [o for b in first.branches if any(f is fold for f in b.folds) for o in b.orbits]
+    if not near:
+        return -1.0
+    closest = sorted(near, key=lambda o: abs(o.amplitude_delta - fold.amplitude_delta))[:6]
+    return 1.0 if np.mean([o.value for o in closest]) > fold.value else -1.0
 
-    At the range's first X there may be none (the straight run unstable there, say): the
-    curves are then followed both ways from the first X that has one. Returns
-    (the diagram, [FoldCurve]) of the last X tried.
+
+def distinct_folds(first) -> list:
     """
-    result: tuple = (None, [])
-    for start in np.unique(np.linspace(0, len(xs) - 1, tries).round().astype(int)):
-        result = fold_curves(p, damper, x_name, xs, y_name, y_range, start=int(start))
-        if result[1]:
-            return result
-    return result
+    Return the diagram's folds, each once, with the start of its branch: [(Fold, start)].
+
+    Two branches of one diagram can meet the same fold (a branch found by simulation that
+    is the Hopf branch's other half): the one fold is followed once, as the Hopf branch's.
+    """
+    out: list = []
+    for b in sorted(first.branches, key=lambda b: b.start != 'hopf'):
+        for f in b.folds:
+            same = any(abs(f.value - g.value) <= 1e-6 * max(1.0, abs(g.value)) and
+                       abs(f.amplitude_delta - g.amplitude_delta) <= 1e-3 * g.amplitude_delta
+                       for g, _ in out)
+            if not same:
+                out.append((f, b.start))
+    return out
+
+
+@dataclass
+class FoldMap:
+    """Every fold curve found over a range of X, and where each search for folds began."""
+
+    curves: list                 #: [FoldCurve]
+    starts: list                 #: [(X, the one-parameter diagram in Y there)]
+
+    @property
+    def first(self):
+        """Return the first start's diagram (None when none was made)."""
+        return self.starts[0][1] if self.starts else None
+
+
+def all_fold_curves(p: ShimmyParams, damper: Damper, x_name: str, xs: Values, y_name: str,
+                    y_range: Optional[tuple] = None, progress: Optional[Callable] = None,
+                    restarts: int = RESTARTS) -> FoldMap:
+    """
+    The fold curves over all of ``xs``, not only those through the first X's folds.
+
+    A curve ends where its fold meets another, turns back in X or leaves Y's range, and a
+    fold can be born further on (at a cusp): so after the first X where Y has a fold, the
+    folds are looked for again at the first X no curve reached, and followed both ways from
+    there, up to ``restarts`` times. Where an X has no fold (the straight run unstable
+    there, say), the next try skips a fifth of the range.
+    """
+    xs = np.asarray(xs, dtype=float)
+    curves: list = []
+    starts: list = []
+    stride = max(1, len(xs) // 5)
+    i = 0
+    while len(starts) < restarts and i < len(xs):
+        first, new = fold_curves(p, damper, x_name, xs, y_name, y_range, progress=progress,
+                                 start=i)
+        starts.append((float(xs[i]), first))
+        curves += [c for c in new if c.points and not any(_overlaps(c, o) for o in curves)]
+        covered = {round(float(pt.x), 12) for c in curves for pt in c.points}
+        later = [j for j in range(i + 1, len(xs)) if round(float(xs[j]), 12) not in covered]
+        if not later:
+            break
+        i = later[0] if new else max(later[0], i + stride)
+    return FoldMap(curves, starts)
+
+
+def _overlaps(c: FoldCurve, other: FoldCurve) -> bool:
+    """Say if two curves share a fold (the same X and Y): one curve found twice."""
+    return any(abs(a.x - b.x) <= 1e-12 * max(1.0, abs(b.x)) and
+               abs(a.y - b.y) <= 1e-6 * max(1.0, abs(b.y)) and
+               abs(a.amplitude_delta - b.amplitude_delta) <= 1e-3 * b.amplitude_delta
+               for a in c.points for b in other.points)
+
+
+def allowed_range(name: str) -> tuple:
+    """Return the values a model or damper parameter may take: its table range [min, max]."""
+    info = {**parameters.INFO, **control.INFO}[name]
+    return (info.min if info.min is not None else -math.inf,
+            info.max if info.max is not None else math.inf)
 
 
 def search_range(name: str) -> tuple:

@@ -66,22 +66,10 @@ class Regions:
                 'seconds': self.seconds}
 
 
-def _orbit_side(start, fold) -> float:
-    """Return +1 where the fold's orbits lie above it in Y, -1 below (its branch's side)."""
-    near = [o for b in start.branches if any(f is fold for f in b.folds) for o in b.orbits]
-    if not near:
-        return -1.0
-    closest = sorted(near, key=lambda o: abs(o.amplitude_delta - fold.amplitude_delta))[:6]
-    return 1.0 if np.mean([o.value for o in closest]) > fold.value else -1.0
-
-
-def _fold_sides(start, curves: list) -> list:
-    return [_orbit_side(start, f) for f in start.folds][:len(curves)]
-
-
-def has_orbit(curves: list, sides: list, x: float, y: float) -> bool:
+def has_orbit(curves: list, x: float, y: float) -> bool:
     """Say if a fold curve's orbits live at (x, y): on the orbits' side of its fold at x."""
-    for c, side in zip(curves, sides):
+    for c in curves:
+        side = c.side
         xs = np.array([pt.x for pt in c.points])
         if len(xs) == 0 or not xs.min() <= x <= xs.max():
             continue
@@ -106,11 +94,10 @@ def regions(p: ShimmyParams, damper: Damper, x_name: str, xs: Values, y_name: st
     for y in ys:   # the Hopf curve crossed along X too (where Y does not act on it linearly)
         loop = Loop(*folds.with_value(p, damper, y_name, float(y)), [x_name])
         hopf += [(h.value, float(y)) for h in hopf_points(loop, float(xs[0]), float(xs[-1]))]
-    start, curves = folds.first_folds(p, damper, x_name, xs, y_name,
-                                      (float(ys[0]), float(ys[-1])))
-    sides = _fold_sides(start, curves) if start is not None else []
+    curves = folds.all_fold_curves(p, damper, x_name, xs, y_name,
+                                   (float(ys[0]), float(ys[-1]))).curves
     region = [[UNSTABLE if growth[j, i] >= 0 else
-               BISTABLE if has_orbit(curves, sides, x, y) else SAFE
+               BISTABLE if has_orbit(curves, x, y) else SAFE
                for i, x in enumerate(xs)] for j, y in enumerate(ys)]
     out = Regions(x_name, xs, y_name, ys, region, hopf, curves, [], 0.0)
     out.thresholds = _thresholds(p, damper, out, duration)

@@ -237,8 +237,9 @@ class Evaluation:
         x = np.empty(N + q)
         x[:N] = dX[:M].ravel()
         x[N:] = head[n:]
-        closes = np.allclose(dX[M], head[:n], rtol=1e-6, atol=1e-9 * (1 + np.abs(x).max()))
-        if not (np.all(np.isfinite(x)) and closes):
+        if not np.all(np.isfinite(x)):   # the condensed system lost it: the full one
+            return self._solve_full(rows, rhs)
+        if not np.allclose(dX[M], head[:n], rtol=1e-6, atol=1e-9 * (1 + np.abs(x).max())):
             return self._solve_full(rows, rhs)
         return x
 
