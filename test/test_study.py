@@ -171,6 +171,22 @@ def test_a_yaml_study_and_the_summary_and_plot(tmp_path):
     assert json.loads(meta['shimmy_study'])['set']['delta0'] == 0.035
 
 
+def test_a_study_file_that_varies_gives_the_command_lines_table(tmp_path):
+    """Issue 36: 'samples: 40' in a file was text: '<' not supported between str and int."""
+    f = tmp_path / 's.yaml'
+    f.write_text('vary: {k: normal:60000:3000}\nsamples: 40\nduration: 2\n')
+    by_file = study(str(f), '--out', str(tmp_path / 'file.csv'))
+    by_line = study('--vary', 'k=normal:60000:3000', '--samples', '40', '--duration', '2',
+                    '--out', str(tmp_path / 'line.csv'))
+    assert by_file.returncode == 0 and by_line.returncode == 0, by_file.stderr
+    assert 'study: 40 runs' in by_file.stdout
+    assert same_table(read_table(tmp_path / 'file.csv')[0], read_table(tmp_path / 'line.csv')[0])
+    f.write_text('vary: {k: normal:60000:3000}\nsamples: forty\n')
+    bad = study(str(f))
+    assert bad.returncode == 2 and bad.stderr.strip().endswith(
+        "samples: expected a whole number, got 'forty'"), bad.stderr
+
+
 @pytest.mark.parametrize('args, says', [
     (['--grid', 'nope=1:2:1'], "unknown parameter 'nope'"),
     (['--vary', 'k=gauss:60000:5%'], 'expected normal:MEAN:SD or uniform:LOW:HIGH'),

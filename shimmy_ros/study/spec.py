@@ -334,12 +334,23 @@ def from_dict(d: dict) -> StudySpec:
     def pairs(key):
         return [(str(n), ','.join(map(str, v)) if isinstance(v, list) else v)
                 for n, v in (d.get(key) or {}).items()]
+    # a study file's scalars are text (YAML read without its 1.1 guesses): each key's number
+    samples = _file_number(d, 'samples', int)
+    return build(pairs('grid'), pairs('vary'), pairs('set'), samples,
+                 _file_number(d, 'seed', int, 0), _file_number(d, 'duration', float, 5.0),
+                 _file_number(d, 'dt', float), _file_number(d, 'batch_size', int, 2000))
+
+
+def _file_number(d: dict, key: str, kind: type, default: Any = None) -> Any:
+    """Return the study's ``key`` as an int or float (``default`` when absent); or say why not."""
+    value = d.get(key)
+    if value is None:
+        return default
     try:
-        return build(pairs('grid'), pairs('vary'), pairs('set'), d.get('samples'),
-                     int(d.get('seed', 0)), float(d.get('duration', 5.0)),
-                     None if d.get('dt') is None else float(d['dt']),
-                     int(d.get('batch_size', 2000)))
-    except (TypeError, ValueError) as exc:
-        if isinstance(exc, StudyError):
-            raise
-        raise StudyError(f'the study file: {exc}') from None
+        number = float(value)
+        if kind is int and not number.is_integer():
+            raise ValueError
+        return kind(number)
+    except (TypeError, ValueError, OverflowError):
+        what = 'a whole number' if kind is int else 'a number'
+        raise StudyError(f'{key}: expected {what}, got {value!r}') from None
