@@ -171,6 +171,33 @@ def test_a_yaml_study_and_the_summary_and_plot(tmp_path):
     assert json.loads(meta['shimmy_study'])['set']['delta0'] == 0.035
 
 
+def test_a_csv_table_reads_as_it_is_and_its_study_is_beside_it(tmp_path):
+    """Issue 36: '#' metadata lines made pandas.read_csv read a frame of garbage."""
+    import csv
+
+    from pyarrow import csv as arrow_csv
+    r = study('--grid', 'k=40000,60000', 'v=5,10', '--duration', '2', '--out', 't.csv',
+              '--no-progress', cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    cols, meta = read_table(tmp_path / 't.csv')
+    with open(tmp_path / 't.csv', newline='') as fh:
+        rows = list(csv.reader(fh))
+    assert rows[0] == list(cols) and len(rows) == 5           # the header, then a row a run
+    assert [float(row[1]) for row in rows[1:]] == list(cols['k'])
+    arrow = arrow_csv.read_csv(tmp_path / 't.csv')             # another reader, no options
+    assert arrow.column_names == list(cols)
+    assert arrow.column('amplitude_delta').to_pylist() == list(cols['amplitude_delta'])
+    assert arrow.column('shimmy').to_pylist() == list(cols['shimmy'])
+    side = json.loads((tmp_path / 't.csv-metadata.json').read_text())
+    assert side['url'] == 't.csv' and side['shimmy_study']['runs'] == 4
+    assert json.loads(meta['shimmy_study']) == side['shimmy_study']
+    again = study('--resume', '--out', 't.csv', cwd=tmp_path)  # the study read from beside it
+    assert again.returncode == 0, again.stderr
+    assert 'study: 4 runs (grid k 2 x v 2)' in again.stdout and '0 of 1 batches' in again.stdout
+    other = study('--grid', 'k=1000,2000', '--resume', '--out', 't.csv', cwd=tmp_path)
+    assert other.returncode == 2 and 'a finished table of another study' in other.stderr
+
+
 def test_a_study_file_that_varies_gives_the_command_lines_table(tmp_path):
     """Issue 36: 'samples: 40' in a file was text: '<' not supported between str and int."""
     f = tmp_path / 's.yaml'

@@ -39,6 +39,7 @@ from shimmy_ros.study import spec as studyspec
 from shimmy_ros.study.driver import Interrupted, run_study
 from shimmy_ros.study.engines import make_engine
 from shimmy_ros.study.spec import StudyError
+from shimmy_ros.study.store import sidecar, stored_study
 from shimmy_ros.study.summary import summary, summary_lines
 
 
@@ -113,6 +114,20 @@ def _study_dict(a) -> dict:
     return d
 
 
+def _resumed(a) -> dict | None:
+    """--resume --out T with no study given: T's own study (its parts' or its metadata)."""
+    given = a.file or a.grid or a.vary or a.set or any(
+        getattr(a, k) is not None for k in ('samples', 'seed', 'duration', 'dt', 'batch_size',
+                                            'delta0', 'delta_dot0'))
+    if not a.resume or given:
+        return None
+    stored = stored_study(Path(a.out))
+    if stored is None:
+        raise StudyError(f'--resume: no study at {a.out} (neither its unfinished parts nor a '
+                         'finished table with its metadata)')
+    return stored
+
+
 def _default_out() -> Path:
     try:
         import pyarrow  # noqa: F401
@@ -138,9 +153,9 @@ def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     try:
         a = _parser().parse_args(argv)
-        spec = studyspec.from_dict(_study_dict(a))
         if a.resume and not a.out:
             raise StudyError('--resume needs --out: the table whose study to finish')
+        spec = studyspec.from_dict(_resumed(a) or _study_dict(a))
         out = Path(a.out) if a.out else _default_out()
         if a.animate or a.run is not None:
             return _animate_run(a, spec)
@@ -202,8 +217,9 @@ def _run(a, spec, out: Path, engine) -> int:
                           'summary': s}, indent=1))
         return 0
     print('\n'.join(summary_lines(spec, s)))
+    metadata = f', its metadata in {sidecar(out)}' if out.suffix == '.csv' else ''
     print(f'table: {out} ({spec.size} rows; {outcome.batches_run} of {spec.batches} batches '
-          f'of {spec.batch_size} run now, {outcome.seconds:.1f} s)')
+          f'of {spec.batch_size} run now, {outcome.seconds:.1f} s{metadata})')
     if a.plot:
         print(f'figure written to {a.plot}')
     return 0

@@ -27,8 +27,8 @@ from typing import Optional
 
 from shimmy_ros.study.engines import Engine
 from shimmy_ros.study.runner import run_batch
-from shimmy_ros.study.spec import StudySpec
-from shimmy_ros.study.store import PartStore
+from shimmy_ros.study.spec import StudyError, StudySpec
+from shimmy_ros.study.store import PartStore, read_table, stored_study
 
 
 class Interrupted(Exception):
@@ -66,6 +66,8 @@ def run_study(spec: StudySpec, out: Path, engine: Engine, resume: bool = False,
     ``progress``: None shows the bar on a terminal only (tqdm's rule), False never.
     Raises :class:`Interrupted` on Ctrl-C or a failed engine, the finished batches kept.
     """
+    if resume and finished(out):
+        return _finished_outcome(spec, out)
     store = PartStore(out, spec, resume)
     done = store.done()
     todo = [i for i in range(spec.batches) if i not in done]
@@ -88,3 +90,17 @@ def run_study(spec: StudySpec, out: Path, engine: Engine, resume: bool = False,
     finally:
         bar.close()
     return Outcome(columns=columns, seconds=time.perf_counter() - t0, batches_run=len(todo))
+
+
+def finished(out: Path) -> bool:
+    """Say if ``out`` is a finished table (it exists, and no unfinished parts beside it)."""
+    out = Path(out)
+    return out.exists() and not out.with_name(out.name + '.parts').exists()
+
+
+def _finished_outcome(spec: StudySpec, out: Path) -> Outcome:
+    """--resume of a finished table: nothing to run; its columns, if it is this study's."""
+    if stored_study(out) != spec.to_dict():
+        raise StudyError(f'--resume: {out} is a finished table of another study (its '
+                         'definition is in its metadata): give the same options, or none')
+    return Outcome(columns=read_table(out)[0], seconds=0.0, batches_run=0)

@@ -20,8 +20,12 @@ per batch, written to a temporary name and renamed, so a Ctrl-C or a lost worker
 leaves half a batch), beside ``study.json``, the study's definition. ``--resume`` reads
 which batches are there and runs only the others; the definition must be the same. At the
 end the batches are joined in run order into ``OUT``: Parquet (pyarrow) or CSV, by its
-extension, with the study's definition, the units and the project version in the metadata
-(CSV: ``#`` lines before the header), and the parts are removed.
+extension, with the study's definition, the units and the project version in the metadata,
+and the parts are removed. A Parquet table keeps its metadata in its schema; a CSV table is
+plain CSV (a header row, then one row a run: pandas, the csv module and a spreadsheet read it
+as it is), its metadata beside it in ``OUT-metadata.json``, where the W3C's CSV on the Web
+looks for a table's description (:func:`sidecar`). ``--resume`` and the summary of a
+finished table read the study from there.
 """
 from __future__ import annotations
 
@@ -36,6 +40,8 @@ from shimmy_ros.study.runner import FIGURES
 from shimmy_ros.study.spec import StudyError, StudySpec
 
 FORMATS = ('.parquet', '.csv')
+#: the metadata whose values are JSON text in a Parquet schema (objects in a CSV's sidecar)
+JSON_KEYS = ('shimmy_study', 'shimmy_units')
 
 
 def units(spec: StudySpec) -> dict:
@@ -117,10 +123,22 @@ class PartStore:
         return cols
 
 
+def sidecar(path: Path) -> Path:
+    """Return where a CSV table's metadata lives: ``NAME.csv-metadata.json`` beside it."""
+    path = Path(path)
+    return path.with_name(path.name + '-metadata.json')
+
+
 def write_table(path: Path, cols: dict, meta: dict) -> None:
-    """Write the study's table, whole or not at all (a temporary file beside it, renamed)."""
+    """
+    Write the study's table, whole or not at all (temporary files beside it, renamed).
+
+    A CSV table's metadata goes to its :func:`sidecar`, renamed into place before the table.
+    """
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + '.tmp')
+    side = sidecar(path)
+    side_tmp = side.with_name(side.name + '.tmp')
     try:
         if path.suffix == '.parquet':
             import pyarrow as pa
@@ -129,15 +147,26 @@ def write_table(path: Path, cols: dict, meta: dict) -> None:
             pq.write_table(t, tmp)
         else:
             names = list(cols)
-            with open(tmp, 'w') as fh:
-                for k, v in meta.items():
-                    fh.write(f'# {k}: {v}\n')
+            side_tmp.write_text(json.dumps(_csv_description(path, cols, meta), indent=1))
+            with open(tmp, 'w', newline='') as fh:
                 fh.write(','.join(names) + '\n')
                 rows = zip(*(_csv_text(cols[n]) for n in names))
                 fh.writelines(','.join(r) + '\n' for r in rows)
+            os.replace(side_tmp, side)
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
+        side_tmp.unlink(missing_ok=True)
+
+
+def _csv_description(path: Path, cols: dict, meta: dict) -> dict:
+    """The sidecar of a CSV table: CSV on the Web's skeleton, and the study's metadata."""
+    kinds = {'b': 'boolean', 'i': 'integer', 'u': 'integer'}
+    columns = [{'name': n, 'datatype': kinds.get(np.asarray(v).dtype.kind, 'double')}
+               for n, v in cols.items()]
+    readable = {k: json.loads(v) if k in JSON_KEYS else v for k, v in meta.items()}
+    return {'@context': 'http://www.w3.org/ns/csvw', 'url': path.name,
+            'tableSchema': {'columns': columns}, **readable}
 
 
 def _csv_text(values: np.ndarray) -> list:
@@ -156,8 +185,8 @@ def read_table(path: Path | str) -> tuple:
         t = pq.read_table(path)
         meta = {k.decode(): v.decode() for k, v in (t.schema.metadata or {}).items()}
         return {n: t.column(n).to_numpy() for n in t.column_names}, meta
-    meta, lines = {}, path.read_text().splitlines()
-    while lines and lines[0].startswith('# '):
+    meta, lines = _csv_metadata(path), path.read_text().splitlines()
+    while lines and lines[0].startswith('# '):   # a table of an earlier version: # lines
         k, _, v = lines.pop(0)[2:].partition(': ')
         meta[k] = v
     names = lines[0].split(',')
@@ -168,3 +197,32 @@ def read_table(path: Path | str) -> tuple:
         cols[n] = np.array([c == 'true' for c in col]) if col and col[0] in ('true', 'false') \
             else np.array(col, dtype=np.int64 if n == 'run' else float)
     return cols, meta
+
+
+def _csv_metadata(path: Path) -> dict:
+    """A CSV table's metadata from its sidecar, as the Parquet schema holds it (text values)."""
+    side = sidecar(path)
+    if not side.exists():
+        return {}
+    d = json.loads(side.read_text())
+    return {k: json.dumps(v) if k in JSON_KEYS else v for k, v in d.items()
+            if k.startswith('shimmy_')}
+
+
+def stored_study(out: Path) -> dict | None:
+    """
+    The study definition of ``out``: its unfinished parts', or its finished table's.
+
+    None where neither is there (``to_dict``'s mapping otherwise, which from_dict reads).
+    """
+    out = Path(out)
+    begun = out.with_name(out.name + '.parts') / 'study.json'
+    if begun.exists():
+        return json.loads(begun.read_text())
+    if not out.exists():
+        return None
+    try:
+        meta = read_table(out)[1]
+    except (OSError, ValueError, IndexError):
+        return None
+    return json.loads(meta['shimmy_study']) if 'shimmy_study' in meta else None
