@@ -17,11 +17,16 @@ Benchmark: the analysis commands' own work (no plotting), best of 5.
 
     .venv/bin/python bench/bench_analysis.py
 
-Target (issue): a 10,000-point eigenvalue sweep in well under a second.
+Target (issue): a 10,000-point eigenvalue sweep in well under a second; its ``--json``
+(issue 36) encoded in well under 0.5 s, printed beside ``json.dumps(indent=1)`` (the encoder
+it replaced) in the same run.
 """
+import json
 import time
 
 import numpy as np
+from shimmy_ros.cli.analyze import _ev_records
+from shimmy_ros.cli.options import json_text
 from shimmy_ros.physics import stability as st
 from shimmy_ros.physics.control import Damper
 from shimmy_ros.physics.model import ShimmyParams, simulate
@@ -52,6 +57,13 @@ def main():
         ('chart k x v, 100 x 100 = 10,000 points', best(lambda: st.chart(
             P, Damper(), 'k', np.linspace(1e4, 1.5e5, 100), 'v', np.linspace(1, 50, 100)))),
         ('response, 4 s nonlinear at 1 kHz', best(lambda: simulate(P, 4.0), n=3)),
+    ]
+    ev = st.batch_eigenvalues(P, Damper(), 'k', ks)
+    out = {'parameter': 'k', 'records': _ev_records(ks, ev), 'crossings': []}
+    rows += [
+        ('sweep --json: its records built', best(lambda: _ev_records(ks, ev), n=3)),
+        ('sweep --json: encoded (json_text)', best(lambda: json_text(out), n=3)),
+        ('  baseline: json.dumps(indent=1)', best(lambda: json.dumps(out, indent=1), n=3)),
     ]
     for name, t in rows:
         print(f'{name:55s} {t * 1e3:8.1f} ms')

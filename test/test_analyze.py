@@ -80,6 +80,23 @@ def test_sweep_of_10000_points_is_one_batched_call(capsys):
     assert time.perf_counter() - t0 < 10  # generous: the figure is measured in bench/
 
 
+def test_sweep_json_is_json_dumps_content_a_record_a_line_without_nan(capsys):
+    """Issue 36: the pure-Python indenting encoder was most of a big sweep's time (bench/)."""
+    from shimmy_ros.cli.options import json_text
+    obj = {'a': [{'x': 1.5, 'y': [1, 2, {'z': None}]}, {'x': -0.0, 'y': []}], 'b': 'q"\n',
+           'c': {}, 'd': [], 'e': {'f': [True, 3e300]}}
+    assert json.loads(json_text(obj)) == obj
+    assert main(['sweep', 'v', '1:2:0.25', '--json']) == 0
+    text = capsys.readouterr().out
+    records = [ln for ln in text.splitlines() if '"eigenvalues": [' in ln]
+    assert len(records) == 5                                    # a record a line
+    out = json.loads(text)
+    assert [r['value'] for r in out['records']] == [1.0, 1.25, 1.5, 1.75, 2.0]
+    # the string tyre's rows of a batch hold NaN past their roots: never in the JSON
+    assert main(['eig', '--tyre-model', 'stretched_string', '--json']) == 0
+    json.loads(capsys.readouterr().out, parse_constant=lambda c: pytest.fail(f'{c} in JSON'))
+
+
 def _growth_nonlinear(p, lam=0.0, duration=3.0):
     t, x = simulate(p, duration, dt=1e-3, delta0=1e-3, damper=Damper(lam))
     return measure_shimmy(t, x[:, DELTA]).growth

@@ -22,7 +22,9 @@ every model parameter, ``lambda`` and ``torque_limit`` (the controller's), ``del
 from __future__ import annotations
 
 import argparse
+import json
 import re
+from typing import Any
 
 import numpy as np
 from shimmy_ros import table
@@ -229,3 +231,26 @@ def animation_problem(a, span: float = None) -> str:
             return too_many_frames(max(0.0, min(a.t_to, span) - max(a.t_from, 0.0)), a.speed,
                                    a.fps)
     return ''
+
+
+#: json's C encoder (it runs only where no indent is asked for)
+_COMPACT = json.JSONEncoder(separators=(', ', ': '))
+
+
+def json_text(obj: Any, levels: int = 2, pad: str = '') -> str:
+    """
+    Return the JSON of ``obj``: its outer ``levels`` of objects and arrays an item a line.
+
+    Below them, each item is one compact line. The same JSON as ``json.dumps(obj,
+    indent=1)`` to any reader, several times faster for a sweep's 10,000 records (json
+    encodes in C only without an indent) and no harder to read.
+    """
+    inner = pad + ' '
+    if levels > 0 and isinstance(obj, dict) and obj:
+        items = [f'{inner}{json.dumps(str(k))}: {json_text(v, levels - 1, inner)}'
+                 for k, v in obj.items()]
+        return '{\n' + ',\n'.join(items) + '\n' + pad + '}'
+    if levels > 0 and isinstance(obj, (list, tuple)) and obj:
+        items = [inner + json_text(v, levels - 1, inner) for v in obj]
+        return '[\n' + ',\n'.join(items) + '\n' + pad + ']'
+    return _COMPACT.encode(obj)
