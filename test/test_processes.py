@@ -209,3 +209,39 @@ def test_a_recorder_restarted_on_a_new_file_both_files_whole_and_the_late_start_
     r = subprocess.run(SHIMMY + ['report', str(files[1])], capture_output=True, text=True,
                        timeout=60)
     assert 'before the recorder matched the plant' in r.stdout
+
+
+def _group_left(pgid: int) -> list:
+    """Return the processes of a group still running (zombies waiting to be reaped left out)."""
+    left = []
+    for stat in Path('/proc').glob('[0-9]*/stat'):
+        try:
+            fields = stat.read_text().rsplit(')', 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[2]) == pgid and fields[0] != 'Z':
+            left.append(int(stat.parent.name))
+    return left
+
+
+def test_a_rig_killed_with_sigkill_takes_its_recorder_and_its_file_holds_one_run(tmp_path):
+    """Issue 36: the orphaned recorder went on, and recorded the next rig into the file."""
+    killed, after = tmp_path / 'killed.mcap', tmp_path / 'after.mcap'
+    rig = Proc(SHIMMY + ['rig', '--ros-args', '-p', 'duration:=0', '-p', f'output:={killed}'],
+               group=True)
+    rig.wait_for(FIRST_STEP, timeout=60)
+    time.sleep(2.0)
+    assert len(_group_left(rig.proc.pid)) == 2           # the rig and its recorder
+    rig.proc.kill()                                       # SIGKILL, as the OOM killer sends
+    rig.proc.wait(timeout=10)
+    end = time.monotonic() + 5.0
+    while _group_left(rig.proc.pid) and time.monotonic() < end:
+        time.sleep(0.1)
+    assert not _group_left(rig.proc.pid), rig.output
+    assert 'is gone: ending as at Ctrl-C' in rig.output
+    size = killed.stat().st_size
+    second = Proc(SHIMMY + ['rig', '--ros-args', '-p', 'duration:=2', '-p', f'output:={after}'])
+    assert 'recording: ' in second.wait(timeout=90)
+    assert killed.stat().st_size == size                  # nothing of the second run in it
+    data = report_json(killed)
+    assert data['plant_runs'] == 1 and len(data['segments']) == 1, data['segments']

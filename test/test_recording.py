@@ -431,3 +431,28 @@ def test_messages_lost_in_transit_are_counted_from_sequence_gaps(tmp_path):
     assert r.returncode == 0 and 'lost between publisher and recording' in r.stdout and \
         '/tyre_force 8' in r.stdout, r.stdout + r.stderr
     assert report_json(path)['lost_messages'] == {'/tyre_force': 8}
+
+
+def test_a_file_with_two_runs_of_the_plant_is_read_one_run_at_a_time(tmp_path):
+    """Issue 36: a second rig recorded into a file was read as one run with the first's."""
+    from recordings import joint_state_cdr, RawFile, simulate_run, T0_NS, typestore
+    t, y, delta, torque = simulate_run(ShimmyParams(), seconds=3.0)
+    ts, path = typestore(), tmp_path / 'two.mcap'
+    f = RawFile(path)
+    ch = f.channel('/joint_states', f.schema('sensor_msgs/msg/JointState'))
+    for start_s, count in ((0.0, len(t)), (10.0, len(t) // 2)):   # a new writer counts from 1
+        for i in range(count):
+            ns = T0_NS + int(round((start_s + t[i]) * 1e9))
+            f.message(ch, ns, joint_state_cdr(ts, ns, y[i], delta[i], torque[i]), i + 1)
+    f.close()
+    first, second = (load_run(path, run_number=n) for n in (1, 2))
+    assert len(first.plant_runs) == 2
+    assert len(first.t) == len(t) and len(second.t) == len(t) // 2
+    assert second.t[0] == 0.0 and second.t[-1] == pytest.approx(t[len(t) // 2 - 1] - t[0])
+    r = subprocess.run(SHIMMY + ['report', str(path)], capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode == 0 and 'this recording holds 2 runs of the plant' in r.stdout
+    assert 'controller gone' not in r.stdout and len(segments(first)) == 1
+    r = subprocess.run(SHIMMY + ['report', str(path), '--run', '3'], capture_output=True,
+                       text=True, timeout=60)
+    assert r.returncode == 2 and 'holds 2 run(s) of the plant' in r.stderr

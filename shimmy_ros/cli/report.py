@@ -44,16 +44,21 @@ def say_damage(command: str, path, damage, first_ns) -> bool:
     return damage.damaged
 
 
-def say_problems(command: str, path, run) -> bool:
+def say_problems(command: str, path, run, several: bool = True) -> bool:
     """
     say_damage, and a line for each thing of the run that could not be read; True if any.
 
     A run without states says nothing of them here: :func:`no_states` says it in its one line.
+    ``several``: say here too that the file holds several runs of the plant (the text
+    report says it in its own lines).
     """
     damaged = say_damage(command, path, run.damage, run.first_log_ns)
     if len(run.t):
         for line in run.problems:
             print(f'shimmy {command}: {path}: {line}', file=sys.stderr)
+    said = run.plant_runs.text(run.run_number, run.first_log_ns or 0) if several else ''
+    if said:
+        print(f'shimmy {command}: {path}: {said}', file=sys.stderr)
     return damaged or bool(run.problems)
 
 
@@ -73,6 +78,9 @@ def main(argv=None) -> int:
     ap.add_argument('--plot', metavar='FILE.png', help='draw y and delta with the segments')
     ap.add_argument('--channel', type=int, metavar='ID',
                     help='the MCAP channel of the states, where several carry joint_states')
+    ap.add_argument('--run', type=int, default=1, metavar='N',
+                    help='where the file holds several runs of the plant (another rig '
+                         'recorded into it), the one to report (default 1)')
     add_animation_options(ap)
     a = ap.parse_args(argv)
     problem = output_problem(a.plot, '--plot') or animation_problem(a)
@@ -80,11 +88,11 @@ def main(argv=None) -> int:
         print(f'shimmy report: {problem}', file=sys.stderr)
         return 2
     try:
-        run = load_run(a.file, channel=a.channel)
+        run = load_run(a.file, channel=a.channel, run_number=a.run)
     except (UnusableFile, OSError, ValueError) as exc:
         print(f'shimmy report: {a.file}: {exc}', file=sys.stderr)
         return 2
-    damaged = say_problems('report', a.file, run)
+    damaged = say_problems('report', a.file, run, several=a.json)
     if len(run.t) == 0:
         no_states('report', a.file, run, 'report')
         return 2
@@ -127,6 +135,9 @@ def print_report(path, run, segs) -> None:
     note = '' if run.complete else ' (unfinished file: read up to the last complete chunk)'
     print(f'{path}{note}: {len(run.t)} joint states, {len(run.changes)} parameter '
           f'changes, {len(segs)} segments')
+    several = run.plant_runs.text(run.run_number, run.first_log_ns or 0)
+    if several:
+        print(several)
     print(table_text(segs))
     if assumed_text(run):
         print(assumed_text(run))

@@ -30,7 +30,7 @@ import threading
 from typing import Optional
 
 from shimmy_ros.nodes.recorder import READY_LINE, STOPPED_LINE
-from shimmy_ros.nodes.spin import split_ros_args
+from shimmy_ros.nodes.spin import child_environment, split_ros_args
 
 #: after a signal, how long a child may take to stop on its own before it is told [s]
 OWN_STOP_S = 3.0
@@ -86,8 +86,9 @@ class RecorderProcess:
         self.failure = None   #: the recorder's words when its recording stopped early
         cmd = [sys.executable, '-m', 'shimmy_ros.nodes.recorder'] + ros_args_for_child(args) + \
             ['-p', f'output:={self.path}'] + (['-p', 'use_sim_time:=true'] if use_sim_time else [])
+        # it ends with the rig, even one killed with SIGKILL (spin.watch_parent)
         self.proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                                     text=True)
+                                     text=True, env=child_environment())
         self.ready = threading.Event()
         threading.Thread(target=self._watch, daemon=True).start()
 
@@ -129,7 +130,7 @@ class BridgeProcess:
     def __init__(self, args: list):
         cmd = [sys.executable, '-m', 'shimmy_ros.nodes.foxglove_bridge'] + \
             ros_args_for_child(args)
-        self.proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL)
+        self.proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, env=child_environment())
 
     def finish(self, timeout: float = 10.0, signalled: bool = False) -> None:
         """SIGINT the bridge and wait for it (as :meth:`RecorderProcess.finish`)."""

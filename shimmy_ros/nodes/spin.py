@@ -27,6 +27,7 @@ import os
 import signal
 import sys
 import threading
+import time
 from typing import Optional
 
 import rclpy
@@ -38,6 +39,42 @@ from shimmy_ros.nodes.discovery import announce_often
 
 #: how often ``until`` is asked whether the run is over [s, steady clock]
 UNTIL_PERIOD_S = 0.01
+#: set by a process for the children whose run must end with it (the rig's recorder and
+#: Foxglove bridge): its pid
+PARENT_PID_ENV = 'SHIMMY_PARENT_PID'
+#: how often such a child looks whether that process is still its parent [s]
+PARENT_POLL_S = 0.2
+
+
+def child_environment() -> dict:
+    """Return the environment for a child that must end when this process does."""
+    return {**os.environ, PARENT_PID_ENV: str(os.getpid())}
+
+
+def watch_parent() -> None:
+    """
+    End this process's run, as a SIGTERM would, once the process that started it is gone.
+
+    Only where :func:`child_environment` made it (the variable is then removed, so no child
+    of this one inherits it). A rig killed with SIGKILL (by the OOM killer, say) runs no
+    clean-up of its own; its recorder would record the next rig on the domain into the same
+    file. Polled (the parent's death is seen within PARENT_POLL_S), not a parent-death
+    signal: that needs ``preexec_fn``, unsafe in a process with DDS threads.
+    """
+    text = os.environ.pop(PARENT_PID_ENV, '')
+    if not text.isdigit():
+        return
+    parent = int(text)
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(PARENT_POLL_S)
+        name = os.path.splitext(os.path.basename(sys.argv[0]))[0]
+        print(f'{name}: the process that started this one (pid '
+              f'{parent}) is gone: ending as at Ctrl-C', file=sys.stderr, flush=True)
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    threading.Thread(target=watch, name='parent-watch', daemon=True).start()
 
 
 def exit_program(rc) -> None:
@@ -214,6 +251,7 @@ def run_nodes(make_nodes, args=None, until=None, on_exit=None) -> int:
     """
     rc = 0
     _init(sys.argv if args is None else args)
+    watch_parent()
     nodes = []
     executor = None
     try:

@@ -34,15 +34,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 import math
-from typing import Callable, Optional
+from typing import Any, Callable, Optional
 
 import numpy as np
 from shimmy_ros.physics import control, parameters
 from shimmy_ros.physics.arrays import Values
 from shimmy_ros.physics.control import Damper
 from shimmy_ros.physics.model import ShimmyParams
-from shimmy_ros.physics.orbits import (Continuation, diagram, Fold, FOLD_STEPS,
-                                      multiplier_crossings)
+from shimmy_ros.physics.orbits import (Continuation, Diagram, diagram, Fold, FOLD_STEPS,
+                                       multiplier_crossings)
 from shimmy_ros.physics.shooting import (Evaluation, Loop, multipliers, NEWTON_TOL, Shooting,
                                          solve_linear)
 
@@ -351,16 +351,17 @@ def _same_fold(system: 'FoldSystem', prev: _Near, point: FoldPoint) -> str:
 
 def _fold_by_amplitude(system: 'FoldSystem', x: float, prev: _Near) -> Optional[FoldPoint]:
     """
-    The fold in Y at X = x located without its condition: the extreme Y over amplitude.
+    Locate the fold in Y at X = x without its condition: the extreme Y over amplitude.
 
     Orbits of fixed amplitude of delta about the last fold's, each solved with Y free at
     this X; the fold is the one where Y turns (golden section, as
     :meth:`shimmy_ros.physics.orbits.Continuation.refine_fold`). None where Y does not turn
     within :data:`FALLBACK_SPAN` of the last fold's amplitude.
     """
-    y_name, x_name = system.loop.free
-    loop = Loop(*system.loop.at([prev.y, x]), [y_name])
-    cont = Continuation(loop, *allowed_range(y_name), max(abs(prev.y), 1.0))
+    y_name = system.loop.free[0]
+    p, damper = system.loop.at([prev.y, x])
+    lo, hi = allowed_range(y_name)
+    cont = Continuation(Loop(p, damper, [y_name]), lo, hi, max(abs(prev.y), 1.0))
     shoot = cont.shooting(prev.y, prev.period)
     known: list = []
 
@@ -375,10 +376,10 @@ def _fold_by_amplitude(system: 'FoldSystem', x: float, prev: _Near) -> Optional[
 
     amp0 = prev.amplitude_delta
     y_mid = y_at(amp0)         # first, from the last fold's mesh; then the bracket's ends
-    ends = [_solvable_end(y_at, amp0, side) for side in (-1.0, 1.0)]
-    if not math.isfinite(y_mid) or None in ends:
+    below, above = (_solvable_end(y_at, amp0, side) for side in (-1.0, 1.0))
+    if not math.isfinite(y_mid) or below is None or above is None:
         return None
-    (lo, y_lo), (hi, y_hi) = ends
+    (lo, y_lo), (hi, y_hi) = below, above
     sign = 1.0 if y_mid >= max(y_lo, y_hi) else -1.0 if y_mid <= min(y_lo, y_hi) else 0.0
     if sign == 0.0:
         return None                       # Y does not turn over the bracket: no fold in it
@@ -410,7 +411,7 @@ def _why_ended(points: list, quadratic: float, x_prev: float, x: float, why: str
     if not points:
         return 'at once: the fold was not found again at the start of the range'
     if why == 'range':
-        return (f"past {x_prev:.6g}: the only fold found towards {x:.6g} lies outside the "
+        return (f'past {x_prev:.6g}: the only fold found towards {x:.6g} lies outside the '
                 "folding parameter's allowed range: this curve is not followed further")
     if why == 'jump':
         return (f'past {x_prev:.6g}: towards {x:.6g} the only fold found is not this one '
@@ -453,7 +454,7 @@ def fold_curves(p: ShimmyParams, damper: Damper, x_name: str, xs: Values, y_name
     return first, curves
 
 
-def orbit_side(first, fold) -> float:
+def orbit_side(first: Diagram, fold: Fold) -> float:
     """Return +1 where the fold's orbits lie above it in Y, -1 below (its branch's side)."""
     near = [o for b in first.branches if any(f is fold for f in b.folds) for o in b.orbits]
     if not near:
@@ -462,7 +463,7 @@ def orbit_side(first, fold) -> float:
     return 1.0 if np.mean([o.value for o in closest]) > fold.value else -1.0
 
 
-def distinct_folds(first) -> list:
+def distinct_folds(first: Diagram) -> list:
     """
     Return the diagram's folds, each once, with the start of its branch: [(Fold, start)].
 
@@ -488,7 +489,7 @@ class FoldMap:
     starts: list                 #: [(X, the one-parameter diagram in Y there)]
 
     @property
-    def first(self):
+    def first(self) -> Any:
         """Return the first start's diagram (None when none was made)."""
         return self.starts[0][1] if self.starts else None
 
@@ -497,7 +498,7 @@ def all_fold_curves(p: ShimmyParams, damper: Damper, x_name: str, xs: Values, y_
                     y_range: Optional[tuple] = None, progress: Optional[Callable] = None,
                     restarts: int = RESTARTS) -> FoldMap:
     """
-    The fold curves over all of ``xs``, not only those through the first X's folds.
+    Find the fold curves over all of ``xs``, not only those through the first X's folds.
 
     A curve ends where its fold meets another, turns back in X or leaves Y's range, and a
     fold can be born further on (at a cusp): so after the first X where Y has a fold, the

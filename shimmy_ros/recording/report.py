@@ -93,7 +93,10 @@ def loop_lines(d: dict, source: str = '') -> list:
     if 'answered' not in d:
         return [f'control loop: no report from the plant{where}']
     decided = d['answered'] + d['missed']
-    pct = f' ({100.0 * d["answered"] / decided:.2f}%)' if decided else ''
+    if not decided:
+        return [f'control loop{where}: no state answered or missed yet at its report'] + \
+            reset_lines(d)
+    pct = f' ({100.0 * d["answered"] / decided:.2f}%)'
     head = f'control loop{where}: {d["answered"]} of {decided} states answered{pct}, ' \
         f'{d["missed"]} missed'
     if 'latency_p50_ms' not in d:   # a lockstep recording by the plant: counts only
@@ -250,6 +253,7 @@ def report_dict(path, run: RunData, segs: list) -> dict:
             'states_before_first': run.states_before_first,
             'assumed_parameters': [n for n in run.assumed() if n.split('/')[1] in _SHOWN],
             'problems': list(run.problems),
+            'plant_runs': max(1, len(run.plant_runs)), 'run': run.run_number,
             'control_loop': {k: run.loop[k] for k in LOOP_KEYS if k in run.loop},
             'segments': [{k: v for k, v in asdict(s).items() if k not in _NOT_IN_JSON}
                          for s in segs]}

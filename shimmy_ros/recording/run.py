@@ -37,6 +37,7 @@ from typing import Optional
 import numpy as np
 from shimmy_ros import names, table
 from shimmy_ros.recording.bag import BagContents, PARAMETERS_METADATA, read_messages, SequenceGaps
+from shimmy_ros.recording.plant_runs import plant_runs, PlantRuns
 from shimmy_ros.recording.salvage import Damage
 from shimmy_ros.wire.cdr import float64_value, header_stamp_ns, JointStateReader
 
@@ -78,6 +79,10 @@ class RunData:
     topic: str = ''                            #: the joint_states topic read
     #: what could not be read, in words (undecodable messages, channels without a schema)
     problems: list = field(default_factory=list)
+    #: where each run of the plant in the file begins (more than one: another rig recorded
+    #: into it), and which of them this is (1-based)
+    plant_runs: PlantRuns = field(default_factory=lambda: PlantRuns(()))
+    run_number: int = 1
 
     def assumed(self) -> list:
         """Return the loop nodes' parameters the recording lacks (the defaults stand in)."""
@@ -93,6 +98,7 @@ class ParameterEvent:
     node: str          #: the node's short name
     new: dict          #: {name: value} declared
     changed: dict      #: {name: value} set
+    log_ns: int = 0    #: when a recorder received it [ns] (0: not from a file)
 
 
 #: ParameterValue.type -> the field that holds the value (rcl_interfaces/msg/ParameterType)
@@ -168,6 +174,7 @@ class _States:
         self.delta = array('d')
         self.log = array('q')       #: log time [ns]
         self.effort = array('d')
+        self.seq = array('q')       #: the publisher's sequence numbers
 
     def __len__(self) -> int:
         return len(self.stamp)
@@ -176,8 +183,22 @@ class _States:
         return min(self.stamp), max(self.stamp)
 
     def extend(self, other: '_States') -> None:
-        for name in ('stamp', 'y', 'delta', 'log', 'effort'):
+        for name in FIELDS:
             getattr(self, name).extend(getattr(other, name))
+
+    def within(self, lo: float, hi: float) -> '_States':
+        """Return the states received in [lo, hi) of log time [ns]."""
+        log = np.frombuffer(self.log, dtype=np.int64)
+        keep = np.nonzero((log >= lo) & (log < hi))[0]
+        out = _States()
+        for name in FIELDS:
+            mine = getattr(self, name)
+            getattr(out, name).extend(np.frombuffer(mine, dtype=mine.typecode)[keep].tolist())
+        return out
+
+
+#: the arrays a _States holds
+FIELDS = ('stamp', 'y', 'delta', 'log', 'effort', 'seq')
 
 
 class _Decoder:
@@ -202,7 +223,7 @@ class _Decoder:
         self.states = {}      #: channel id -> _States
         self.torques = (array('q'), array('q'), array('d'))   #: log time, sequence, torque
         self.events = []      #: [ParameterEvent]
-        self.loop = {}
+        self.loop_reports = []   #: [(log time ns, the plant's control-loop report)]
         self.first_log = None
         self.undecodable = {}   #: topic -> messages that could not be decoded
         self.unreadable = {}    #: channel id -> why none of its messages can be decoded
@@ -309,14 +330,22 @@ class _Decoder:
             st.delta.append(float(position[j]))
             st.log.append(m.log_time)
             st.effort.append(float(effort[j]) if len(effort) > j else math.nan)
+            st.seq.append(m.sequence or 0)
 
     def _parameter_event(self, m) -> None:
-        self.events.append(parameter_event(self._decode(m)))
+        event = parameter_event(self._decode(m))
+        event.log_ns = m.log_time
+        self.events.append(event)
 
     def _diagnostics(self, m) -> None:
         for status in self._decode(m).status:
             if status.name.endswith('control loop'):
-                self.loop = loop_values(status.values)
+                self.loop_reports.append((m.log_time, loop_values(status.values)))
+
+    def loop_in(self, lo: float, hi: float) -> dict:
+        """Return the plant's last control-loop report received in [lo, hi) of log time."""
+        within = [r for r in self.loop_reports if lo <= r[0] < hi]
+        return max(within, key=lambda r: r[0])[1] if within else {}
 
 
 class _Unreadable(Exception):
@@ -354,13 +383,16 @@ def parameter_snapshots(metadata: list) -> list:
             for md in metadata if md.name == PARAMETERS_METADATA]
 
 
-def _parameter_history(run: RunData, metadata: list, events: list) -> None:
+def _parameter_history(run: RunData, metadata: list, events: list,
+                       since_ns: float = -math.inf) -> None:
     """
     Fill ``run.initial`` and ``run.changes``.
 
     Initial values are the recorder's snapshot of each loop node (a value changed before the
     snapshot was taken is left to the event that changed it), then the declarations seen in
-    /parameter_events; every later set of a loop node's parameter is a change.
+    /parameter_events; every later set of a loop node's parameter is a change. ``events``
+    end where the run read does; a set received before ``since_ns`` (log time: an earlier
+    run of the plant in the file) is part of the start, not a change.
     """
     for node, stamp, values in parameter_snapshots(metadata):
         for k, v in values.items():
@@ -369,7 +401,9 @@ def _parameter_history(run: RunData, metadata: list, events: list) -> None:
     for e in sorted(events, key=lambda e: e.stamp_ns):
         for k, v in e.new.items():
             run.initial[(e.node, k)] = v
-        if e.changed and e.node in names.LOOP_NODES:
+        if e.changed and e.node in names.LOOP_NODES and e.log_ns < since_ns:
+            run.initial.update({(e.node, k): v for k, v in e.changed.items()})
+        elif e.changed and e.node in names.LOOP_NODES:
             run.changes.append(Change((e.stamp_ns - run.t0_ns) * 1e-9, e.node, e.changed))
 
 
@@ -434,33 +468,56 @@ def _align(run: RunData, st: _States, torques: tuple, has_torque_topic: bool) ->
 
 
 def load_run(path, topic: str = names.JOINT_STATES.name, joints=names.JOINTS,
-             channel: Optional[int] = None) -> RunData:
+             channel: Optional[int] = None, run_number: int = 1) -> RunData:
     """
     Read a recorded run: the states of ``joints`` (lateral, steer) on ``topic``, and more.
 
     ``topic`` matches the recorded topic's full name or its last part; ``channel`` picks one
     of several channels that carry it (ValueError, saying so, when they overlap and none is
-    picked). What could not be decoded is in ``problems``.
+    picked). A file that holds several runs of the plant (:mod:`.plant_runs`) is read one
+    run at a time: ``run_number`` (1-based). What could not be decoded is in ``problems``.
     """
     d = _Decoder(topic, joints).read(path)
-    run = RunData(complete=d.contents.complete, loop=d.loop, lost=dict(d.gaps.lost),
+    run = RunData(complete=d.contents.complete, lost=dict(d.gaps.lost),
                   damage=d.contents.damage, first_log_ns=d.first_log, problems=d.problems())
     run.states_before_first = next((n for t, n in d.gaps.before_first.items()
                                     if t.rsplit('/', 1)[-1] == names.JOINT_STATES.short), 0)
     states = _chosen_states(d, channel)
+    lo, hi = -math.inf, math.inf
+    if states:
+        run.plant_runs = plant_runs(np.frombuffer(states.log, dtype=np.int64),
+                                    np.frombuffer(states.seq, dtype=np.int64))
+        run.run_number = run_number
+        lo, hi = run.plant_runs.window(run_number)
+        if len(run.plant_runs) > 1:
+            states = states.within(lo, hi)
+            lo = lo if run_number > 1 else -math.inf   # what came before run 1 is run 1's
+    elif run_number != 1:
+        raise ValueError(f'--run {run_number}: the recording holds no run of the plant')
+    run.loop = d.loop_in(lo, hi)
     if states is not None and len(states) > 1 and min(states.stamp) == max(states.stamp):
         raise ValueError(f'its {len(states)} joint states are all stamped '
                          f'{states.stamp[0] * 1e-9:.9f} s: their stamps give no time base')
     # times from the first state: stamps and parameter events share the plant's clock (the
     # wall clock in real time, simulated time from 0 in lockstep); log times are wall
     run.t0_ns = min(states.stamp) if states else (d.first_log or 0)
-    _parameter_history(run, d.contents.metadata, d.events)
+    _parameter_history(run, d.contents.metadata, [e for e in d.events if e.log_ns < hi], lo)
     if states:
         run.topic = topic
         has_torque = any(ch.topic.rsplit('/', 1)[-1] == names.STEER_TORQUE.short
                          for ch in d.contents.channels.values())
-        _align(run, states, d.torques, has_torque)
+        _align(run, states, _torques_within(d.torques, lo, hi), has_torque)
     return run
+
+
+def _torques_within(torques: tuple, lo: float, hi: float) -> tuple:
+    """Return the (log times, sequence numbers, torques) received in [lo, hi) of log time."""
+    log = np.frombuffer(torques[0], dtype=np.int64)
+    if not len(log) or (lo == -math.inf and hi == math.inf):
+        return torques
+    keep = (log >= lo) & (log < hi)
+    return tuple(array(a.typecode, np.frombuffer(a, dtype=a.typecode)[keep].tolist())
+                 for a in torques)
 
 
 def side_force_at_states(path, run: RunData) -> np.ndarray:

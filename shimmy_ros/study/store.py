@@ -160,7 +160,7 @@ def write_table(path: Path, cols: dict, meta: dict) -> None:
 
 
 def _csv_description(path: Path, cols: dict, meta: dict) -> dict:
-    """The sidecar of a CSV table: CSV on the Web's skeleton, and the study's metadata."""
+    """Describe a CSV table for its sidecar: CSV on the Web's skeleton, the study's metadata."""
     kinds = {'b': 'boolean', 'i': 'integer', 'u': 'integer'}
     columns = [{'name': n, 'datatype': kinds.get(np.asarray(v).dtype.kind, 'double')}
                for n, v in cols.items()]
@@ -200,7 +200,7 @@ def read_table(path: Path | str) -> tuple:
 
 
 def _csv_metadata(path: Path) -> dict:
-    """A CSV table's metadata from its sidecar, as the Parquet schema holds it (text values)."""
+    """Read a CSV table's metadata from its sidecar, as a Parquet schema holds it (as text)."""
     side = sidecar(path)
     if not side.exists():
         return {}
@@ -211,7 +211,7 @@ def _csv_metadata(path: Path) -> dict:
 
 def stored_study(out: Path) -> dict | None:
     """
-    The study definition of ``out``: its unfinished parts', or its finished table's.
+    Return the study definition of ``out``: its unfinished parts', or its finished table's.
 
     None where neither is there (``to_dict``'s mapping otherwise, which from_dict reads).
     """

@@ -1,0 +1,78 @@
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Where one recording holds more than one run of the plant, and which part is which (numpy).
+
+A recorder that outlived its rig (killed with SIGKILL, say) records whatever rig comes next
+on its domain into the same file. Each plant is a new DDS writer of joint_states, which
+counts its messages from 1: a recorded sequence number that goes back to a new count is a
+new plant's start. A report of such a file reads one run at a time: :class:`PlantRuns` says
+where each begins, by log time.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+#: a new writer's first number the recorder may see (it may match a few messages late)
+NEW_COUNT = 100
+#: more restarts than this are two writers interleaving on one channel, not restarts
+MOST_RESTARTS = 20
+
+
+@dataclass(frozen=True)
+class PlantRuns:
+    """The log times [ns] at which each run of the plant begins, in order (one: one run)."""
+
+    starts: tuple
+
+    def __len__(self) -> int:
+        return len(self.starts)
+
+    def window(self, number: int) -> tuple:
+        """Return [from, to) in log time [ns] of run ``number`` (1-based); to is inf at the end."""
+        if not 1 <= number <= len(self.starts):
+            raise ValueError(f'--run {number}: the recording holds {len(self.starts)} run(s) '
+                             'of the plant')
+        end = self.starts[number] if number < len(self.starts) else math.inf
+        return self.starts[number - 1], end
+
+    def text(self, number: int, first_log_ns: int) -> str:
+        """Say that the file holds several runs, and which one is read ('' for one run)."""
+        if len(self.starts) < 2:
+            return ''
+        at = ', '.join(f'{(s - first_log_ns) * 1e-9:.3f} s' for s in self.starts[1:])
+        return (f'this recording holds {len(self.starts)} runs of the plant (its joint_states '
+                f'start counting again at {at} into the file: another rig was recorded into '
+                f'it); this is run {number} of {len(self.starts)} (--run N for another)')
+
+
+def plant_runs(log_ns: np.ndarray, sequence: np.ndarray) -> PlantRuns:
+    """Find the plant's starts from its states' log times [ns] and sequence numbers."""
+    log_ns = np.asarray(log_ns, dtype=np.int64)
+    if not len(log_ns):
+        return PlantRuns(())
+    order = np.argsort(log_ns, kind='stable')
+    seq = np.asarray(sequence, dtype=np.int64)[order]
+    first = int(log_ns[order[0]])
+    if not seq.any():   # a writer that stores no sequence numbers: nothing to tell by
+        return PlantRuns((first,))
+    back = np.nonzero(seq[1:] < seq[:-1])[0] + 1
+    if len(back) > MOST_RESTARTS:
+        return PlantRuns((first,))
+    return PlantRuns((first,) + tuple(int(log_ns[order[i]]) for i in back
+                                      if seq[i] <= NEW_COUNT))
