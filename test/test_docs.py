@@ -129,3 +129,17 @@ def test_example_runs_as_printed(workdir, line):
     for option in ('--plot', '--animate', '--out'):
         if option in args:
             assert (workdir / args[args.index(option) + 1]).stat().st_size > 0, option
+
+
+def test_a_parameter_the_guide_calls_read_only_is_read_only_in_the_table():
+    """Issue 36: docs/testing.md called tyre_model and answer_timeout read-only; they are live."""
+    from shimmy_ros import table
+    said = []
+    for page in PAGES:
+        text = ' '.join(page.read_text().split())
+        for m in re.finditer(r'read-only ones too: ((?:`\w+`[,;]? ?)+)', text):
+            said += [(page.name, n) for n in re.findall(r'`(\w+)`', m.group(1))]
+    assert said                          # the check reads the sentence it guards
+    live = [(page, n) for page, n in said
+            if not any(row.read_only for row in table.TABLE if row.name == n)]
+    assert live == []

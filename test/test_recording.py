@@ -456,3 +456,19 @@ def test_a_file_with_two_runs_of_the_plant_is_read_one_run_at_a_time(tmp_path):
     r = subprocess.run(SHIMMY + ['report', str(path), '--run', '3'], capture_output=True,
                        text=True, timeout=60)
     assert r.returncode == 2 and 'holds 2 run(s) of the plant' in r.stderr
+
+
+def test_the_report_names_every_parameter_changed_at_a_cut():
+    """Issue 36: a live switch to magic_formula cut the run into two identical-looking rows."""
+    from recordings import simulate_run, T0_NS
+    from shimmy_ros.recording.report import table_text
+    from shimmy_ros.recording.run import run_from_states
+    t, y, delta, _ = simulate_run(ShimmyParams(), seconds=3.0)
+    rows = [(T0_NS + int(round(ti * 1e9)), yi, di) for ti, yi, di in zip(t, y, delta)]
+    events = [(T0_NS + int(1.5e9), 'plant', {'tyre_model': 'magic_formula', 'k': 61000.0})]
+    segs = segments(run_from_states({('plant', 'tyre_model'): 'relaxed'}, rows, events))
+    assert len(segs) == 2 and segs[0].changed == {}
+    assert segs[1].changed == {'plant/k': [60000.0, 61000.0],
+                               'plant/tyre_model': ['relaxed', 'magic_formula']}
+    assert 'segment 2 starts where plant/k 60000 -> 61000, plant/tyre_model relaxed -> ' \
+        'magic_formula' in table_text(segs)

@@ -25,7 +25,7 @@ first joint state (its stamp). No rclpy.
 """
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from typing import Optional
 
 import numpy as np
@@ -80,6 +80,8 @@ class Segment:
     orbit: Optional[dict] = None        #: a settled orbit: measured, the model's, the errors
     transition: Optional[dict] = None   #: a transition: its first and last swing, the trend
     behaviour_note: str = ''   #: what an orbit or transition does, in words (also in note)
+    #: every parameter whose value differs from the segment before's: {node/name: [old, new]}
+    changed: dict = field(default_factory=dict)
 
 
 def loop_lines(d: dict, source: str = '') -> list:
@@ -184,8 +186,23 @@ def segments(run: RunData) -> list:
     cuts = sorted({c.t for c in run.changes if t0 < c.t < t1} |
                   {t for t, _ in torque if t0 < t < t1})
     bounds = [t0] + cuts + [t1]
-    return [_segment(run, float(a), float(b), _torque_present(torque, 0.5 * (a + b)))
+    segs = [_segment(run, float(a), float(b), _torque_present(torque, 0.5 * (a + b)))
             for a, b in zip(bounds[:-1], bounds[1:])]
+    for before, seg in zip(segs, segs[1:]):
+        seg.changed = {k: [before.all_parameters.get(k), v]
+                       for k, v in seg.all_parameters.items()
+                       if before.all_parameters.get(k) != v}
+    return segs
+
+
+def cut_text(seg: Segment) -> str:
+    """Say what changed where a segment starts ('' where nothing of the parameters did)."""
+    return ', '.join(f'{name} {_said(old)} -> {_said(new)}'
+                     for name, (old, new) in sorted(seg.changed.items()))
+
+
+def _said(value) -> str:
+    return f'{value:g}' if isinstance(value, float) else str(value)
 
 
 def _segment(run: RunData, t_start: float, t_end: float, present: bool) -> Segment:
@@ -290,6 +307,8 @@ def table_text(segs: list) -> str:
             meas = f'{me["growth"]:+8.4f} {me["omega"]:8.3f}'
             err = f'{me["growth"] - pr["re"]:+10.4f}'
             fit = f'{me["quality"]:5.2f}'
+        if cut_text(s):
+            notes.append(f'segment {i + 1} starts where {cut_text(s)}')
         if s.note:
             notes.append(f'segment {i + 1}: {s.note}')
         lines.append(f'{i + 1:7d} {s.t_start:8.3f} {s.t_end:8.3f} {p["k"]:8.0f} {p["v"]:6.2f} '
