@@ -37,6 +37,9 @@ NODES = (PLANT, CONTROLLER, RIG, RECORDER, FOXGLOVE, REPLAY)
 #: the nodes of the control loop: their parameters are the run's (snapshotted at the start of
 #: a recording, followed through /parameter_events, and what a report's segments are cut by)
 LOOP_NODES = (PLANT, CONTROLLER)
+#: the package's nodes beside the loop: their parameter changes do not cut a run's report
+#: (any other node's do: the loop's, a user's controller's)
+BESIDE_LOOP = (RIG, RECORDER, FOXGLOVE, REPLAY)
 
 # -------------------------------------------------------------------------------- joints
 #: prismatic: the king pin's lateral displacement y [m] against the spring k

@@ -169,6 +169,87 @@ def test_twin_b(shimmy_rig):
 '''
 
 
+BETWEEN = '''
+"""Issue 36: the fixture between stretches, and a refusal that must not poison the session."""
+import os
+import signal
+import sys
+
+import pytest
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data
+from std_msgs.msg import Float64
+
+LAM = 573.9
+CONTROLLER = (
+    "import rclpy; from rclpy.node import Node; from std_msgs.msg import Float64; "
+    "from rclpy.qos import qos_profile_sensor_data as q; rclpy.init(); n = Node('controller'); "
+    "pub = n.create_publisher(Float64, 'steer_torque', q); "
+    "n.create_subscription(Float64, 'fork_rate', lambda m: pub.publish(Float64(data=-573.9 * "
+    "m.data)), q); rclpy.spin(n)")
+
+
+class MyDamper(Node):
+    def __init__(self):
+        super().__init__('my_damper')
+        self.declare_parameter('gain', 0.0)
+        self.pub = self.create_publisher(Float64, 'steer_torque', qos_profile_sensor_data)
+        self.create_subscription(Float64, 'fork_rate', self.on_rate, qos_profile_sensor_data)
+
+    def on_rate(self, msg):
+        self.pub.publish(Float64(data=-self.get_parameter('gain').value * msg.data))
+
+
+@pytest.mark.shimmy_rig(kk=1.0)
+def test_a_refused_marker(shimmy_rig):
+    pass
+
+
+@pytest.mark.shimmy_rig(k=-5.0)
+def test_a_refused_value(shimmy_rig):
+    pass
+
+
+def test_each_stretch_is_measured_alone_and_a_users_node_cuts(shimmy_rig):
+    node = shimmy_rig.add_node(MyDamper())
+    first = shimmy_rig.run(3.0)
+    first.assert_growth(lam=0.0)
+    shimmy_rig.set_parameters(node, gain=LAM)
+    second = shimmy_rig.run(3.0)
+    assert second.segments[0].t_start == pytest.approx(3.0, abs=2e-3)
+    assert second.segments[0].changed == {'my_damper/gain': [0.0, LAM]}
+    second.assert_growth(lam=LAM)
+    third = shimmy_rig.run(3.0)              # no change: still its own seconds only
+    assert third.segments[0].t_start == pytest.approx(6.0, abs=2e-3)
+    third.assert_growth(lam=LAM)
+
+
+def test_parameters_and_a_kick_before_the_first_run(shimmy_rig):
+    shimmy_rig.set_parameters(k=70000.0)
+    shimmy_rig.kick(delta0=0.02)
+    node = shimmy_rig.add_node(MyDamper())
+    shimmy_rig.set_parameters(node, gain=LAM)
+    stretch = shimmy_rig.run(3.0)
+    assert stretch.plant['k'] == 70000.0 and abs(stretch.delta[0]) > 0.015
+    stretch.assert_growth(lam=LAM)
+
+
+@pytest.mark.shimmy_rig(timeout=20)
+def test_a_controller_process_killed_mid_test(shimmy_rig):
+    proc = shimmy_rig.start_process([sys.executable, '-c', CONTROLLER], name='ctl')
+    shimmy_rig.run(1.0).assert_answered()
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    shimmy_rig.run(1.0).assert_answered()
+
+
+@pytest.mark.shimmy_rig(timeout=5)
+def test_a_stretch_longer_than_the_timeout(shimmy_rig):
+    shimmy_rig.add_node(MyDamper())
+    shimmy_rig.run(100000.0)
+'''
+
+
 def guide_example() -> str:
     """Return the user guide's complete test file, as printed."""
     text = GUIDE.read_text()
@@ -231,6 +312,23 @@ def test_broken_controllers_fail_with_their_reasons_and_leave_nothing_running(tm
     assert "/plant has no parameter 'nope'" in results['test_unknown_parameter']
     quits = results['test_an_executable_that_exits_at_once']
     assert 'a process ended before the loop closed' in quits and 'exited with code 3' in quits
+
+
+def test_the_fixture_between_stretches_and_after_a_refusal(tmp_path):
+    """Issue 36: each refusal fails its own test only; stretches, early sets, failure texts."""
+    results = run_pytest(sys.executable, tmp_path, {'test_between.py': BETWEEN})
+    assert 'kk' in results['test_a_refused_marker'], results
+    assert 'k must be > 0 [N/m], got -5.0' in results['test_a_refused_value'], results
+    for name in ('test_each_stretch_is_measured_alone_and_a_users_node_cuts',
+                 'test_parameters_and_a_kick_before_the_first_run'):
+        assert results[name] == '', (name, results[name])
+    killed = results['test_a_controller_process_killed_mid_test']
+    assert 'exited with code -9 (log ' in killed and 'ctl.log' in killed, killed
+    assert 'states unanswered' in killed
+    longer = results['test_a_stretch_longer_than_the_timeout']
+    assert 'the controller answered up to the last step: the stretch is longer than the ' \
+        'timeout allows' in longer, longer
+    assert 'blocks its callback' not in longer
 
 
 def test_identical_tests_write_identical_recordings_side_by_side(tmp_path):

@@ -188,11 +188,21 @@ def segments(run: RunData) -> list:
     bounds = [t0] + cuts + [t1]
     segs = [_segment(run, float(a), float(b), _torque_present(torque, 0.5 * (a + b)))
             for a, b in zip(bounds[:-1], bounds[1:])]
-    for before, seg in zip(segs, segs[1:]):
-        seg.changed = {k: [before.all_parameters.get(k), v]
-                       for k, v in seg.all_parameters.items()
-                       if before.all_parameters.get(k) != v}
+    previous = [s.all_parameters for s in segs[:-1]]
+    if run.before is not None and segs:   # a part of a longer run: what changed at its start
+        previous.insert(0, _shown_parameters(params_at(run.before, [], 0)))
+    else:
+        segs = segs or []
+        previous.insert(0, segs[0].all_parameters if segs else {})
+    for before, seg in zip(previous, segs):
+        seg.changed = {k: [before.get(k), v] for k, v in seg.all_parameters.items()
+                       if before.get(k) != v}
     return segs
+
+
+def _shown_parameters(values: dict) -> dict:
+    """Return {(node, name): value} as a segment's all_parameters holds them: node/name keys."""
+    return {f'{n}/{k}': v for (n, k), v in sorted(values.items())}
 
 
 def cut_text(seg: Segment) -> str:
@@ -237,7 +247,7 @@ def _segment(run: RunData, t_start: float, t_end: float, present: bool) -> Segme
         notes.append(f'{mode.dropped} non-finite samples of delta left out')
     return Segment(t_start=t_start, t_end=t_end, parameters=shown, measured=measured,
                    predicted={'re': pred.real, 'im': pred.imag},
-                   all_parameters={f'{n}/{k}': v for (n, k), v in sorted(values.items())},
+                   all_parameters=_shown_parameters(values),
                    note='; '.join(notes), behaviour=b.kind, orbit=b.orbit_dict(),
                    transition=b.transition_dict(),
                    behaviour_note=said if b.kind in ('orbit', 'transition') else '')

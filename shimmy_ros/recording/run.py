@@ -83,6 +83,9 @@ class RunData:
     #: into it), and which of them this is (1-based)
     plant_runs: PlantRuns = field(default_factory=lambda: PlantRuns(()))
     run_number: int = 1
+    #: a part of a longer run (:func:`clipped`): the parameters {(node, name): value} in
+    #: force just before it, so its first segment says what changed at its start
+    before: Optional[dict] = None
 
     def assumed(self) -> list:
         """Return the loop nodes' parameters the recording lacks (the defaults stand in)."""
@@ -141,6 +144,30 @@ def run_from_states(initial: dict, rows, events) -> RunData:
     run.changes = [Change((s - run.t0_ns) * 1e-9, n, v)
                    for s, n, v in sorted(events, key=lambda e: e[0])]
     return run
+
+
+def clipped(run: RunData, t_start: float, t_end: float,
+            earlier: Optional[int] = None) -> RunData:
+    """
+    Return the part of ``run`` in [t_start, t_end] [s], on the same time base.
+
+    Its start holds the parameters in force at t_start; the changes are the ones inside it.
+    What is measured in it is measured over it alone (a stretch of a test). ``earlier``: how
+    many of the changes came before it (default: those stamped before t_start); the rest up
+    to t_start are what changed at its start.
+    """
+    sel = (run.t >= t_start - 1e-9) & (run.t <= t_end + 1e-9)
+    upto = changes_until(run.changes, t_start)
+    if earlier is None:
+        earlier = sum(1 for c in run.changes if c.t < t_start - 1e-9)
+    part = RunData(t0_ns=run.t0_ns, t=run.t[sel], y=run.y[sel], delta=run.delta[sel],
+                   initial=params_at(run.initial, run.changes, upto, defaults=False),
+                   changes=[c for c in run.changes[upto:] if c.t <= t_end],
+                   complete=run.complete, loop=run.loop, topic=run.topic,
+                   before=params_at(run.initial, run.changes, earlier, defaults=False))
+    if len(run.effort) == len(run.t):
+        part.effort = run.effort[sel]
+    return part
 
 
 def params_at(initial: dict, changes: list, upto: int, defaults: bool = True) -> dict:
@@ -390,7 +417,8 @@ def _parameter_history(run: RunData, metadata: list, events: list,
 
     Initial values are the recorder's snapshot of each loop node (a value changed before the
     snapshot was taken is left to the event that changed it), then the declarations seen in
-    /parameter_events; every later set of a loop node's parameter is a change. ``events``
+    /parameter_events; every later set of a parameter is a change (of any node but the
+    package's own beside the loop: names.BESIDE_LOOP: a user's controller's too). ``events``
     end where the run read does; a set received before ``since_ns`` (log time: an earlier
     run of the plant in the file) is part of the start, not a change.
     """
@@ -401,9 +429,9 @@ def _parameter_history(run: RunData, metadata: list, events: list,
     for e in sorted(events, key=lambda e: e.stamp_ns):
         for k, v in e.new.items():
             run.initial[(e.node, k)] = v
-        if e.changed and e.node in names.LOOP_NODES and e.log_ns < since_ns:
+        if e.changed and e.node not in names.BESIDE_LOOP and e.log_ns < since_ns:
             run.initial.update({(e.node, k): v for k, v in e.changed.items()})
-        elif e.changed and e.node in names.LOOP_NODES:
+        elif e.changed and e.node not in names.BESIDE_LOOP:
             run.changes.append(Change((e.stamp_ns - run.t0_ns) * 1e-9, e.node, e.changed))
 
 

@@ -43,7 +43,7 @@ from shimmy_ros.nodes.children import interrupt_and_wait
 from shimmy_ros.nodes.plant import PlantNode
 from shimmy_ros.nodes.spin import make_executor
 from shimmy_ros.recording.report import segments
-from shimmy_ros.recording.run import run_from_states
+from shimmy_ros.recording.run import clipped, run_from_states
 from shimmy_ros.testing.parameters import ParameterAccess
 from shimmy_ros.testing.stretch import Loop, Stretch
 
@@ -93,6 +93,9 @@ class RigHarness(ParameterAccess):
         self.initial: dict = {}   #: {(node, name): value} when the loop started
         self._clients: dict = {}  #: parameter clients of nodes in other processes
         self._logs: list = []
+        self._wall_start = time.monotonic()   #: when the stretch running now began (wall)
+        self._stretch_start = 0.0             #: and where (simulated time) [s]
+        self._changes_seen = 0                #: parameter changes up to the last stretch
 
     # ------------------------------------------------------------------ the controller
     def add_node(self, node: Node, use_sim_time: bool = True) -> Node:
@@ -156,7 +159,8 @@ class RigHarness(ParameterAccess):
         t_start = self.plant.sim.time
         before = self._counts()
         done = Future()
-        wall = time.monotonic()
+        wall = self._wall_start = time.monotonic()
+        self._stretch_start = t_start
         with self._alarm(t_start + seconds):
             self.plant.run_until(t_start + seconds, lambda: done.set_result(True))
             self._spin_future(done, t_start + seconds)
@@ -225,9 +229,21 @@ class RigHarness(ParameterAccess):
         sim = self.plant.sim
         last = self.plant.torque_time
         answer = 'no answer yet' if last is None else f'the last answer came at t = {last:.3f} s'
-        return (f'the rig did not reach t = {target:.3f} s within the timeout of '
-                f'{self.timeout:g} s wall time: it is at t = {sim.time:.3f} s; {answer}. A '
-                'controller that blocks its callback blocks the loop')
+        head = (f'the rig did not reach t = {target:.3f} s within the timeout of '
+                f'{self.timeout:g} s wall time: it is at t = {sim.time:.3f} s; {answer}')
+        wall = time.monotonic() - self._wall_start
+        ran = sim.time - self._stretch_start
+        if last is not None and sim.time - last <= max(0.01, 10 * sim.dt) and ran > 0:
+            # the controller kept answering: the stretch is longer than the timeout allows
+            speed = ran / max(wall, 1e-9)
+            need = (target - self._stretch_start) / speed
+            return (f'{head}, so the controller answered up to the last step: the stretch is '
+                    f'longer than the timeout allows (at {speed:.1f} simulated s per wall s '
+                    f'it needs about {need:.0f} s of wall time); give '
+                    '@pytest.mark.shimmy_rig(timeout=...) or the ini option '
+                    'shimmy_rig_timeout more, or run a shorter stretch')
+        return f'{head}. A controller that blocks its callback blocks the loop' + \
+            ''.join(f'; {said}' for said in self._exits())
 
     @contextlib.contextmanager
     def _alarm(self, target: float):
@@ -269,19 +285,28 @@ class RigHarness(ParameterAccess):
                     latency_p99_ms=1e3 * lat['p99'], latency_max_ms=1e3 * lat['max'],
                     wall_s=wall, answer_timeout_s=plant.scheduler.answer_timeout,
                     dropped_torques=dropped, state_resets=resets)
-        run = self._run_data()
         t_end = plant.sim.time
-        inside = [s for s in segments(run) if s.t_end > t_start + 1e-9 and s.t_start < t_end]
-        sel = (run.t >= t_start - 1e-9) & (run.t <= t_end + 1e-9)
-        return Stretch(t_start=t_start, t_end=t_end, t=run.t[sel], y=run.y[sel],
-                       delta=run.delta[sel], segments=inside, loop=loop,
-                       plant=dict(plant.values), recording=self.path)
+        # measured over the stretch alone: a segment that began in an earlier stretch is cut
+        # at this one's start
+        run = self._run_data()
+        # the changes since the last stretch ended are what changed at this one's start
+        part = clipped(run, t_start, t_end, earlier=self._changes_seen)
+        self._changes_seen = len(run.changes)
+        return Stretch(t_start=t_start, t_end=t_end, t=part.t, y=part.y, delta=part.delta,
+                       segments=segments(part), loop=loop, plant=dict(plant.values),
+                       recording=self.path, notes=self._exits())
 
     def _run_data(self):
         """Return the run so far, as the report reads it from a recording (from memory here)."""
         events = [(e.stamp_ns, e.node, e.changed) for e in self.plant.parameter_changes
-                  if e.changed and e.node in names.LOOP_NODES]
+                  if e.changed and e.node not in names.BESIDE_LOOP]   # as the report cuts
         return run_from_states(self.initial, list(self.plant.history), events)
+
+    def _exits(self) -> list:
+        """Say each process the test started that has ended, with its exit code and log."""
+        return [f'{" ".join(map(str, p.args))} exited with code {p.returncode} (log '
+                f'{p.log_path}: {_tail(p.log_path)})' for p in self.processes
+                if p.poll() is not None]
 
     # ------------------------------------------------------------------ the end
     def close(self) -> None:

@@ -43,6 +43,7 @@ class ParameterAccess:
     nodes: list                         #: the test's nodes in this process
     _clients: dict                      #: parameter clients by node name
     _spin_for: Callable[..., None]      #: spin until a predicate holds, or fail saying what
+    loop_ready: bool                    #: the loop is closed and recorded (the first run())
 
     def set_parameters(self, node: Union[str, Node] = names.PLANT, values: Optional[dict] = None,
                        **params: Any) -> None:
@@ -51,7 +52,9 @@ class ParameterAccess:
 
         ``values`` for names that are Python keywords: ``set_parameters('controller',
         {'lambda': 300.0})``. Returns once the change has reached the plant (it is then in
-        the recording, and the report's segments are cut there). A refused value raises
+        the recording, and the report's segments are cut there: a change of any node but
+        the package's own beside the loop). Before the first :meth:`run`, once it is
+        set: the recording starts with the values then in force. A refused value raises
         ValueError with the node's reason.
         """
         params = dict(values or {}, **params)
@@ -74,6 +77,8 @@ class ParameterAccess:
             refused = self._set_remote(node, params)
         if refused:
             raise ValueError('parameters refused: ' + '; '.join(refused))
+        if not self.loop_ready:   # nothing records changes yet: the start will hold them
+            return
         self._spin_for(lambda: len(self.plant.parameter_changes) > before, PARAMETER_TIMEOUT_S,
                        f'the change of {", ".join(params)} to reach the plant')
 

@@ -72,7 +72,12 @@ def shimmy_rig(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[Any]:
     rclpy.init(domain_id=domain.domain_id)
     harness = None
     try:
-        harness = RigHarness(tmp_path / 'shimmy', plant, timeout=timeout)
+        try:
+            harness = RigHarness(tmp_path / 'shimmy', plant, timeout=timeout)
+        except SystemExit as exc:   # the plant refused its start-up parameters (StartupRefused)
+            # a SystemExit out of a fixture's setup breaks pytest's fixture state, and every
+            # later test of the session fails at its teardown: fail this test alone instead
+            pytest.fail(f'@pytest.mark.shimmy_rig: {exc}', pytrace=False)
         yield harness
     finally:
         if harness is not None:

@@ -76,6 +76,7 @@ class Stretch:
     loop: Loop
     plant: dict               #: the plant's parameters at the end {name: value}
     recording: Path           #: the MCAP file of the whole test run (flushed up to here)
+    #: what else happened: each process of the test that ended, its exit code and its log
     notes: list = field(default_factory=list)
 
     @property
@@ -110,7 +111,7 @@ class Stretch:
         health = self.loop.health()
         return (f'{self.t_start:.3f}-{self.t_end:.3f} s at k={p["k"]:g} N/m, v={p["v"]:g} m/s, '
                 f'sigma={p["sigma"]:g} m; recording {self.recording}'
-                + (f'; {health}' if health else ''))
+                + (f'; {health}' if health else '') + ''.join(f'; {n}' for n in self.notes))
 
     def assert_answered(self, fraction: float = 1.0) -> None:
         """Check that at least ``fraction`` of the states got their answer in time."""
@@ -129,8 +130,9 @@ class Stretch:
                 f'{self._where()}')
         last = 'no answer at all' if loop.last_answer_s is None else \
             f'the last answer came at t = {loop.last_answer_s:.3f} s'
+        gone = f'{self.notes[0]}: ' if self.notes else ''   # the controller's process, say
         raise AssertionError(
-            f'{loop.missed} of {loop.decided} states unanswered within '
+            f'{gone}{loop.missed} of {loop.decided} states unanswered within '
             f'{loop.answer_timeout_s * 1e3:g} ms ({last}; latency p99 {loop.latency_p99_ms:.3f} '
             f'ms, max {loop.latency_max_ms:.3f} ms) in {self._where()}')
 
