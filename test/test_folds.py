@@ -165,14 +165,15 @@ def test_a_fold_that_is_a_corner_of_the_saturation_is_still_followed():
 
 def test_folds_start_where_the_first_fold_exists_and_say_so():
     """Issue 36: 'folds lambda 50:300:25 torque_limit' stopped at 'no fold at lambda = 50'."""
-    r = shimmy('analyze', 'folds', 'lambda', '50:300:50', 'torque_limit', '--tyre-model',
+    r = shimmy('analyze', 'folds', 'lambda', '50:150:50', 'torque_limit', '--tyre-model',
                'magic_formula')
     assert r.returncode == 0, r.stderr
     assert 'no fold in torque_limit at lambda = 50: the curves are followed from the first ' \
         'value with one' in r.stdout
     rows = {float(ln.split()[0]): float(ln.split()[1]) for ln in r.stdout.splitlines()
             if ln.strip()[:1].isdigit()}
-    assert rows[300.0] == pytest.approx(18.3177, abs=2e-4) and min(rows) == 100.0
+    # the guide's curve (folds lambda 150:1000:50, whose folds a test holds to orbits')
+    assert rows[150.0] == pytest.approx(18.776574, abs=2e-4) and min(rows) == 100.0
 
 
 # ---------------------------------------------------------------------- regions

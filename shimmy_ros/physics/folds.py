@@ -309,7 +309,9 @@ def _step(system: 'FoldSystem', z: np.ndarray, x_prev: float, x: float,
         found = system.correct(z, target)
         point = system.point(*found) if found is not None else None
         verdict = _same_fold(system, prev, point) if point is not None else 'newton'
-        if verdict:   # Newton failed, or found another fold: the fold located by amplitude
+        # Newton failed, or found another fold: the fold located by amplitude, at the whole
+        # step and at the smallest (each try costs a few dozen orbits)
+        if verdict and halving in (0, HALVINGS):
             point = _fold_by_amplitude(system, target, prev)
             verdict = _same_fold(system, prev, point) if point is not None else verdict
             if point is not None:
@@ -329,7 +331,7 @@ def _step(system: 'FoldSystem', z: np.ndarray, x_prev: float, x: float,
 def _solvable_end(y_at: Callable, amp0: float, side: float) -> Optional[tuple]:
     """(amplitude, Y) of an orbit FALLBACK_SPAN beside amp0, or nearer where none is found."""
     span = FALLBACK_SPAN
-    for _ in range(5):
+    for _ in range(3):
         amp = amp0 * (1.0 + side * span)
         y = y_at(amp)
         if math.isfinite(y):

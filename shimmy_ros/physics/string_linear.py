@@ -308,21 +308,37 @@ def refine(roots: np.ndarray, sys: DelaySystem, gain: Any = 0.0) -> np.ndarray:
     """
     Newton's method on det M(s) (the step 1 / trace(M^-1 M')) from each of ``roots`` (..., K).
 
-    A root that does not settle keeps its start (the pseudospectral value).
+    A root that does not settle keeps its start (the pseudospectral value). ``sys`` holds
+    the batch's systems (shape ``roots.shape[:-1]``); a candidate stops once its step is
+    below 1e-13 of it, and a set whose candidates all stopped is not computed again.
     """
     s = np.array(roots, dtype=complex)
+    shape = s.shape[:-1]
+    gain = np.broadcast_to(np.asarray(gain, dtype=float), shape)
+    done = ~np.isfinite(s)
     with np.errstate(all='ignore'):
         for _ in range(NEWTON_STEPS):
+            rows = ~np.all(done, axis=-1)
+            if not np.any(rows):
+                break
+            if shape:
+                sub_sys, sub_gain, sub, sub_done = (_take_system(sys, shape, rows), gain[rows],
+                                                    s[rows], done[rows])
+            else:
+                sub_sys, sub_gain, sub, sub_done = sys, gain, s, done
             # M' by a forward difference: Newton needs its direction, not its last digits
-            h = 1e-7 * (1.0 + np.abs(s))
-            M = characteristic_matrix(s, sys, gain)
-            dM = (characteristic_matrix(s + h, sys, gain) - M) / h[..., None, None]
+            h = 1e-7 * (1.0 + np.abs(sub))
+            M = characteristic_matrix(sub, sub_sys, sub_gain)
+            dM = (characteristic_matrix(sub + h, sub_sys, sub_gain) - M) / h[..., None, None]
             tr = _newton_trace(M, dM)
             step = np.where(np.isfinite(tr) & (tr != 0), 1.0 / tr, 0.0)
-            step = np.where(np.abs(step) < 0.1 * (1.0 + np.abs(s)), step, 0.0)
-            s = s - step
-            if np.all(np.abs(step) <= 1e-13 * (1.0 + np.abs(s))):
-                break
+            step = np.where((np.abs(step) < 0.1 * (1.0 + np.abs(sub))) & ~sub_done, step, 0.0)
+            new = sub - step
+            stopped = sub_done | (np.abs(step) <= 1e-13 * (1.0 + np.abs(new)))
+            if shape:
+                s[rows], done[rows] = new, stopped
+            else:
+                s, done = new, stopped
     return np.where(np.isfinite(s), s, roots)
 
 
@@ -375,9 +391,17 @@ def solve(p: ShimmyParams, lam: Real = 0.0, nodes: int | None = None,
     gain = np.broadcast_to(lam_arr, shape)
     sizes = np.array(np.broadcast_to(nodes_for(sys.tau) if nodes is None else nodes, shape))
     roots = np.full(shape + (count,), np.nan, dtype=complex)
-    for n in np.unique(sizes):   # each size of model once: a batch of short delays stays small
-        pick = sizes == n
-        roots[pick] = _roots_of(p, shape, pick, sys, gain, int(n), count)
+    todo = np.ones(shape, dtype=bool)
+    for attempt in range(2 if nodes is None else 1):
+        finer = np.zeros(shape, dtype=bool)
+        for n in np.unique(sizes[todo]):   # each size of model once
+            pick = todo & (sizes == n)
+            roots[pick], finer[pick] = _roots_of(p, shape, pick, sys, gain, int(n), count)
+        # a list cut short by eigenvalues its nodes do not resolve: twice the nodes, once
+        todo = finer & (sizes < NODES_MAX)
+        if not np.any(todo):
+            break
+        sizes = np.where(todo, np.minimum(2 * sizes, NODES_MAX), sizes)
     return roots, sizes
 
 
@@ -391,9 +415,14 @@ def _roots_of(p: ShimmyParams, shape: tuple, pick: np.ndarray, sys: DelaySystem,
     ev = np.linalg.eigvals(lin.closed_loop(sub_gain))
     # the model's eigenvalues beyond what its nodes resolve are its artefacts: not a start
     resolved = np.abs(ev) * sub_sys.tau[..., None] <= RESOLVED_PER_NODE * n
-    ev = np.where(resolved & np.isfinite(ev), ev, np.nan)
-    start = _rightmost(ev, CANDIDATES)
-    return _settled(refine(start, sub_sys, sub_gain), sub_sys, sub_gain, count)
+    start = _rightmost(np.where(resolved & np.isfinite(ev), ev, np.nan), CANDIDATES)
+    roots = _settled(refine(start, sub_sys, sub_gain), sub_sys, sub_gain, count)
+    # short of count, with an unresolved eigenvalue right of its last root: more nodes
+    last = np.min(np.where(np.isfinite(roots), roots.real, np.inf), axis=-1)
+    unresolved = np.any(~resolved & (ev.real > np.where(np.isfinite(last), last, -np.inf)[
+        ..., None]), axis=-1)
+    short = np.sum(np.isfinite(roots), axis=-1) < count - 1
+    return roots, short & unresolved
 
 
 def _settled(roots: np.ndarray, sys: DelaySystem, gain: Any, count: int) -> np.ndarray:
