@@ -392,7 +392,7 @@ def solve(p: ShimmyParams, lam: Real = 0.0, nodes: int | None = None,
     sizes = np.array(np.broadcast_to(nodes_for(sys.tau) if nodes is None else nodes, shape))
     roots = np.full(shape + (count,), np.nan, dtype=complex)
     todo = np.ones(shape, dtype=bool)
-    for attempt in range(2 if nodes is None else 1):
+    for _ in range(2 if nodes is None else 1):
         finer = np.zeros(shape, dtype=bool)
         for n in np.unique(sizes[todo]):   # each size of model once
             pick = todo & (sizes == n)
@@ -406,8 +406,13 @@ def solve(p: ShimmyParams, lam: Real = 0.0, nodes: int | None = None,
 
 
 def _roots_of(p: ShimmyParams, shape: tuple, pick: np.ndarray, sys: DelaySystem,
-              gain: np.ndarray, n: int, count: int) -> np.ndarray:
-    """Settle the roots of the model of ``n`` nodes, for the sets where ``pick`` holds."""
+              gain: np.ndarray, n: int, count: int) -> tuple:
+    """
+    Settle the roots of the model of ``n`` nodes, for the sets where ``pick`` holds.
+
+    Returns (roots, finer): ``finer`` where a set's list is short with an eigenvalue its nodes
+    do not resolve right of its last root (more nodes would find more).
+    """
     sub = _take(p, shape, pick)
     sub_sys = _take_system(sys, shape, pick)
     sub_gain = gain[pick] if shape else gain
