@@ -50,7 +50,8 @@ setup(
     extras_require={
         'ros': ['ros-jazzy-rclpy[fastrtps]', 'ros-jazzy-common-interfaces'],
         # yourdfpy: an independent URDF reader whose forward kinematics check the rig's URDF
-        # mypy: the type hints of physics/, study/ and testing/ checked (test/test_types.py);
+        # mypy: the type hints of model/, linear/, nonlinear/, identification/, study/ and
+        # testing/ checked (test/test_types.py);
         # its minor version pinned, as each release adds checks that can fail a clean CI
         # pytest-rerunfailures: the real-time pass reruns a failed test up to twice (a VM
         # that stalls the loop past a wall-clock wait is not a failure of the rig)

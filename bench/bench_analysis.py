@@ -27,9 +27,10 @@ import time
 import numpy as np
 from shimmy_ros.cli.analyze import _ev_records
 from shimmy_ros.cli.options import json_text
-from shimmy_ros.physics import stability as st
-from shimmy_ros.physics.control import Damper
-from shimmy_ros.physics.model import ShimmyParams, simulate
+from shimmy_ros.linear import stability as st
+from shimmy_ros.model.control import Damper
+from shimmy_ros.model.parameters import ShimmyParams
+from shimmy_ros.model.simulator import simulate
 
 P = ShimmyParams()
 

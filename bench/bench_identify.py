@@ -21,7 +21,7 @@ v=12, a growing shimmy) with 1% noise. Printed beside a bare scipy solve_ivp of 
 run (RK45, the same model function), measured in the same process: the ratio holds on a
 noisy machine. Target (issue 10): under 5 s. Then the same fit with every batch of models
 integrated by numpy over the batch (``BY_COLUMN = 0``), and how long one RK4 pass takes
-either way at a few batch sizes: where ``identification.BY_COLUMN`` is set.
+either way at a few batch sizes: where ``identification.models.BY_COLUMN`` is set.
 """
 import argparse
 import math
@@ -29,9 +29,11 @@ import time
 
 import numpy as np
 from scipy.integrate import solve_ivp
-from shimmy_ros.physics import identification as ident
-from shimmy_ros.physics.model import (relaxed_derivatives, shimmy_eigenvalue, ShimmyParams,
-                                      Simulator)
+from shimmy_ros.identification import fit, models, problem
+from shimmy_ros.linear.linearise import shimmy_eigenvalue
+from shimmy_ros.model.equations import relaxed_derivatives
+from shimmy_ros.model.parameters import ShimmyParams
+from shimmy_ros.model.simulator import Simulator
 
 
 def recording(p, seconds, noise=0.01, seed=1):
@@ -45,7 +47,7 @@ def recording(p, seconds, noise=0.01, seed=1):
     rng = np.random.default_rng(seed)
     y = a[:, 1] + noise * 0.5 * np.ptp(a[:, 1]) * rng.standard_normal(len(a))
     d = a[:, 2] + noise * 0.5 * np.ptp(a[:, 2]) * rng.standard_normal(len(a))
-    return ident.Stretch(a[:, 0], y, d, np.zeros(len(a))), sim
+    return problem.Stretch(a[:, 0], y, d, np.zeros(len(a))), sim
 
 
 if __name__ == '__main__':
@@ -61,7 +63,7 @@ if __name__ == '__main__':
                     t_eval=rec.t)
     bare = time.perf_counter() - t0
     t0 = time.perf_counter()
-    f = ident.fit(rec, list(true), {'v': 12.0})
+    f = fit.fit(rec, list(true), {'v': 12.0})
     took = time.perf_counter() - t0
     print(f'recording: {a.seconds:g} s at 1 kHz ({len(rec.t)} states), 1% noise')
     print(f'  bare solve_ivp of the same run (RK45, rtol 1e-8): {bare:.2f} s '
@@ -71,12 +73,12 @@ if __name__ == '__main__':
     for n, e in f.estimates.items():
         print(f'    {n} = {e.value:.6g} +/- {e.stderr:.3g} (true {true[n]:g}, '
               f'error {100 * (e.value / true[n] - 1):+.3f}%)')
-    by_column = ident.BY_COLUMN
-    ident.BY_COLUMN = 0
+    by_column = models.BY_COLUMN
+    models.BY_COLUMN = 0
     t0 = time.perf_counter()
-    ident.fit(rec, list(true), {'v': 12.0})
+    fit.fit(rec, list(true), {'v': 12.0})
     batched = time.perf_counter() - t0
-    ident.BY_COLUMN = by_column
+    models.BY_COLUMN = by_column
     print(f'  the same fit, every batch by numpy over its models: {batched:.2f} s '
           f'(one model at a time in floats up to {by_column} models: x{batched / took:.2f})')
     t = rec.t[::5]
@@ -86,10 +88,10 @@ if __name__ == '__main__':
         x0[2] = rec.delta[0]
         pass_s = {}   # one RK4 pass [s], by BY_COLUMN (0: numpy over the batch)
         for by in (0, size):
-            ident.BY_COLUMN = by
+            models.BY_COLUMN = by
             t0 = time.perf_counter()
-            ident.simulate_batch(ps, x0, t, np.zeros(len(t)))
+            models.simulate_batch(ps, x0, t, np.zeros(len(t)))
             pass_s[by] = time.perf_counter() - t0
-        ident.BY_COLUMN = by_column
+        models.BY_COLUMN = by_column
         print(f'    RK4 over {len(t)} samples, {size:2d} models: numpy '
               f'{pass_s[0] * 1e3:6.1f} ms, floats {pass_s[size] * 1e3:6.1f} ms')

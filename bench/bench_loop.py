@@ -160,7 +160,8 @@ def bench_bare(seconds):
           f'{100 * b["cross"]["echo_cpu"]:.1f}%; answering from a wait-set thread '
           f'{100 * b["cross_ws"]["echo_cpu"]:.1f}%')
     print(f'  back-to-back round trips, one process: {b["pingpong"]["rate"]:.0f}/s')
-    from shimmy_ros.physics.model import linearise, ShimmyParams
+    from shimmy_ros.linear.linearise import linearise
+    from shimmy_ros.model.parameters import ShimmyParams
     A = linearise(ShimmyParams(k=np.linspace(5000, 100000, 10000))).A
     np.linalg.eigvals(A[:10])
     t0 = time.perf_counter()
@@ -326,10 +327,11 @@ def bench_lockstep(seconds, b):
 
 
 def bench_model(b):
-    from shimmy_ros.physics.model import ShimmyParams, simulate
+    from shimmy_ros.model.parameters import ShimmyParams
+    from shimmy_ros.model.simulator import simulate
     simulate(ShimmyParams(), 0.1)
     t0 = time.perf_counter()
-    from shimmy_ros.physics.control import Damper
+    from shimmy_ros.model.control import Damper
     simulate(ShimmyParams(), 10.0, dt=1e-3, damper=Damper(200.0))
     el = time.perf_counter() - t0
     row('shimmy analyze response (model alone, dt = 1 ms)', f'{10.0 / el:.0f}x real time',

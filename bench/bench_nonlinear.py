@@ -37,9 +37,11 @@ import time
 
 import numpy as np
 from scipy.integrate import solve_ivp
-from shimmy_ros.physics import basin, folds, orbits
-from shimmy_ros.physics.control import Damper, damping_torque
-from shimmy_ros.physics.model import DELTA_DOT, dynamic_derivatives, ShimmyParams, simulate
+from shimmy_ros.model.control import Damper, damping_torque
+from shimmy_ros.model.equations import DELTA_DOT, dynamic_derivatives
+from shimmy_ros.model.parameters import ShimmyParams
+from shimmy_ros.model.simulator import simulate
+from shimmy_ros.nonlinear import basin, continuation, diagram, folds, orbits, shooting
 
 MF = ShimmyParams(tyre_model='magic_formula')
 LIMIT = 10.0
@@ -47,11 +49,11 @@ LIMIT = 10.0
 
 def branch(count: int) -> tuple:
     """(seconds, orbits) of ``count`` orbits continued from the Hopf point in lambda."""
-    loop = orbits.Loop(MF, Damper(0.0, LIMIT), ('lambda',))
+    loop = shooting.Loop(MF, Damper(0.0, LIMIT), ('lambda',))
     (hopf,) = orbits.hopf_points(loop, 100.0, 2000.0)   # the linear crossing: not timed
     t0 = time.perf_counter()
-    cont = orbits.Continuation(loop, 100.0, 2000.0, 10.0)
-    cont.max_orbits = count - len(orbits.HOPF_AMPLITUDES)
+    cont = continuation.Continuation(loop, 100.0, 2000.0, 10.0)
+    cont.max_orbits = count - len(continuation.HOPF_AMPLITUDES)
     found = cont.hopf_branch(hopf, []).orbits
     return time.perf_counter() - t0, found
 
@@ -59,11 +61,11 @@ def branch(count: int) -> tuple:
 def fold_curve(count: int) -> tuple:
     """(seconds of the curve, seconds of its starting branch, folds) over ``count`` gains."""
     lams = np.linspace(150.0, 1000.0, count)
-    loop = orbits.Loop(MF, Damper(float(lams[0]), LIMIT), ('torque_limit',))
+    loop = shooting.Loop(MF, Damper(float(lams[0]), LIMIT), ('torque_limit',))
     t0 = time.perf_counter()
-    start = orbits.diagram(loop, 1.0, 1000.0, (1000.0 - 1.0) / 40.0)
+    start = diagram.diagram(loop, 1.0, 1000.0, (1000.0 - 1.0) / 40.0)
     t_branch = time.perf_counter() - t0
-    loop2 = orbits.Loop(MF, Damper(float(lams[0]), LIMIT), ('torque_limit', 'lambda'))
+    loop2 = shooting.Loop(MF, Damper(float(lams[0]), LIMIT), ('torque_limit', 'lambda'))
     t0 = time.perf_counter()
     curve = folds.follow(loop2, start.folds[0], lams)
     return time.perf_counter() - t0, t_branch, start, curve

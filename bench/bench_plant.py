@@ -28,7 +28,9 @@ import time
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
 import numpy as np  # noqa: E402
-from shimmy_ros.physics.model import eigenvalues, ShimmyParams, simulate, Simulator  # noqa: E402
+from shimmy_ros.linear.linearise import eigenvalues  # noqa: E402
+from shimmy_ros.model.parameters import ShimmyParams  # noqa: E402
+from shimmy_ros.model.simulator import simulate, Simulator  # noqa: E402
 
 
 def bench_step():

@@ -28,7 +28,8 @@ import tempfile
 import time
 import tracemalloc
 
-from shimmy_ros.recording.bag import bag_info, BagWriter, qos_entry
+from shimmy_ros.recording.bag import BagWriter, qos_entry
+from shimmy_ros.recording.bag_reader import bag_info
 
 JS = (b'\x00\x01\x00\x00' + b'\x00' * 8 + b'\x01\x00\x00\x00\x00' + b'\x00' * 3 +
       b'\x02\x00\x00\x00' + b'\x11\x00\x00\x00king_pin_lateral\x00' + b'\x00' * 3 +

@@ -35,7 +35,8 @@ import time
 
 import numpy as np
 from shimmy_ros import names, table
-from shimmy_ros.physics.model import ShimmyParams, simulate
+from shimmy_ros.model.parameters import ShimmyParams
+from shimmy_ros.model.simulator import simulate
 from shimmy_ros.recording.bag import BagWriter, qos_entry
 from shimmy_ros.wire.cdr import float64, JointStateWire
 
@@ -90,7 +91,8 @@ def main():
         write_recording(path, a.seconds)
         print(f'wrote {path} ({a.seconds:g} s, {path.stat().st_size / 2**20:.0f} MiB) in '
               f'{time.perf_counter() - t0:.0f} s')
-    bare = [sys.executable, '-c', 'import sys; from shimmy_ros.recording.bag import bag_info; '
+    bare = [sys.executable, '-c', 'import sys; '
+            'from shimmy_ros.recording.bag_reader import bag_info; '
             'print(bag_info(sys.argv[1])["messages"], "messages")', str(path)]
     shimmy = [sys.executable, '-m', 'shimmy_ros.cli.main']
     rows = []

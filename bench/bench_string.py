@@ -31,8 +31,10 @@ import argparse
 import time
 
 import numpy as np
-from shimmy_ros.physics import string_linear
-from shimmy_ros.physics.model import eigenvalues, ShimmyParams, Simulator
+from shimmy_ros.linear import string_check
+from shimmy_ros.linear.linearise import eigenvalues
+from shimmy_ros.model.parameters import ShimmyParams
+from shimmy_ros.model.simulator import Simulator
 
 
 def sweep(p: ShimmyParams, speeds: np.ndarray) -> tuple:
@@ -62,7 +64,7 @@ def main() -> None:
     t_string, ev = sweep(string, speeds)
     t_relaxed, _ = sweep(ShimmyParams(), speeds)
     t0 = time.perf_counter()
-    check = string_linear.convergence(string.with_(v=float(speeds[0])))
+    check = string_check.convergence(string.with_(v=float(speeds[0])))
     t_check = time.perf_counter() - t0
     unstable = np.count_nonzero(ev[:, 0].real > 0)
     print(f'sweep of {a.speeds} speeds (0.5..20 m/s), a = {a.a:g} m: string tyre '

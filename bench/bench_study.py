@@ -31,8 +31,9 @@ from pathlib import Path
 import tempfile
 import time
 
-from shimmy_ros.physics.control import Damper
-from shimmy_ros.physics.model import ShimmyParams, simulate
+from shimmy_ros.model.control import Damper
+from shimmy_ros.model.parameters import ShimmyParams
+from shimmy_ros.model.simulator import simulate
 from shimmy_ros.study import spec as studyspec
 from shimmy_ros.study.driver import run_study
 from shimmy_ros.study.engines import DaskEngine, LocalEngine

@@ -84,8 +84,8 @@ print(f'RESULT {time.perf_counter() - t:.6f}')
 
 BARE_SIMULATOR = r"""
 import time
-from shimmy_ros.physics.model import Simulator
-from shimmy_ros.physics.parameters import ShimmyParams
+from shimmy_ros.model.equations import Simulator
+from shimmy_ros.model.parameters import ShimmyParams
 sim = Simulator(ShimmyParams(), 1e-3)
 t = time.perf_counter()
 for _ in range(20000):

@@ -17,7 +17,7 @@ The one table of node parameters, and everything derived from it (no ROS import)
 
 Each :class:`Param` row gives the name, the node that owns it, type, default, unit, allowed
 range and description; the plant's model rows are the fields of
-:class:`shimmy_ros.physics.parameters.ShimmyParams`, as declared there. From this table come:
+:class:`shimmy_ros.model.parameters.ShimmyParams`, as declared there. From this table come:
 the ROS parameter descriptors (:mod:`shimmy_ros.nodes.descriptors`), validation with a reason
 (:func:`validate`), the launch files' arguments (:func:`launch_arguments`), and the generated
 files: ``config/shimmy.yaml``, ``launch/rig.launch.xml``, ``urdf/shimmy_rig.urdf`` and the
@@ -33,8 +33,8 @@ from typing import Any, Optional, Sequence
 
 import numpy as np
 from shimmy_ros import names
-from shimmy_ros.physics import control, parameters
-from shimmy_ros.physics.model import ShimmyParams
+from shimmy_ros.model import control, parameters
+from shimmy_ros.model.parameters import ShimmyParams
 
 
 @dataclass(frozen=True)
@@ -86,14 +86,14 @@ def _fmt(x) -> str:
 
 
 def _declared_rows(node: str, info: dict, defaults: dict) -> tuple:
-    """Make a node's rows of parameters declared with their ParameterInfo (physics/)."""
+    """Make a node's rows of parameters declared with their ParameterInfo (model/)."""
     return tuple(Param(name, node, defaults[name], i.unit, i.description, i.min, i.max,
                        choices=tuple(i.choices), positive=i.positive)
                  for name, i in info.items())
 
 
 TABLE: tuple[Param, ...] = (
-    # plant: the model (seed Table 1 and section 10), from physics.parameters
+    # plant: the model (seed Table 1 and section 10), from model.parameters
     *_declared_rows('plant', parameters.INFO, parameters.DEFAULTS.as_dict()),
     # plant: initial state and timing
     Param('delta0', 'plant', 0.01, 'rad', 'Initial fork angle (start and ~/reset)', -0.5, 0.5),
@@ -121,7 +121,7 @@ TABLE: tuple[Param, ...] = (
           'and a recorder: 2), up to 20 s; 0 = start at once. The rig waits by itself; '
           'rig.launch.py sets it so a recording has every state', 0, 100, read_only=True),
     _loop_priority('plant'),
-    # controller: the damper (physics.control)
+    # controller: the damper (model.control)
     *_declared_rows('controller', control.INFO, control.DEFAULT.as_dict()),
     Param('enabled', 'controller', True, '', 'Publish the damping torque (false: publish 0)'),
     _loop_priority('controller'),

@@ -24,7 +24,7 @@ corpus of odd files the readers must survive is built from these in ``wild_corpu
 import json
 
 import numpy as np
-from shimmy_ros.physics.model import Simulator
+from shimmy_ros.model.simulator import Simulator
 
 T0_NS = 1_700_000_000_000_000_000
 JOINTS = ('king_pin_lateral', 'fork_steer')

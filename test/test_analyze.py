@@ -14,15 +14,18 @@
 
 """`shimmy analyze`: the seed's numbers from every command, boundaries checked by simulation."""
 import json
+import re
 import subprocess
 import sys
 
 import numpy as np
 import pytest
 from shimmy_ros.cli.analyze import main
-from shimmy_ros.physics.control import Damper
-from shimmy_ros.physics.model import DELTA, ShimmyParams, simulate
-from shimmy_ros.physics.modes import measure_shimmy
+from shimmy_ros.linear.modes import measure_shimmy
+from shimmy_ros.model.control import Damper
+from shimmy_ros.model.equations import DELTA
+from shimmy_ros.model.parameters import ShimmyParams
+from shimmy_ros.model.simulator import simulate
 
 
 def run_json(capsys, *argv):
@@ -116,7 +119,7 @@ def test_critical_exact_and_checked_by_simulation_either_side(capsys, param, ext
     above = _growth_nonlinear(base.with_(**{param: c['value'] * (1 + 1e-2)}))
     assert below * above < 0
     assert (above > 0) == (c['direction'] == 'destabilising')
-    from shimmy_ros.physics.stability import growth_rate
+    from shimmy_ros.linear.stability import growth_rate
     g = growth_rate(base, Damper(), param, [c['value'] * (1 - 1e-6), c['value'] * (1 + 1e-6)])
     assert g[0] * g[1] < 0
     assert c['omega'] > 10
@@ -210,3 +213,18 @@ def test_nonholonomic_critical_gain_matches_routh(capsys):
     out = run_json(capsys, 'critical', 'lambda', '--tyre-model', 'nonholonomic', '--v', '20')
     assert out['crossings'][0]['value'] == pytest.approx(J * 20 / p.e - (p.e - p.f) * p.m * 20,
                                                          rel=1e-9)
+
+
+def test_help_lists_one_spelling_of_each_option_the_dashed_one(capsys):
+    """Issue 37: --help listed --tyre_peak_force and --tyre-peak-force, and --lambda LAM."""
+    for cmd in ('eig', 'orbits', 'folds', 'basin'):
+        with pytest.raises(SystemExit):
+            main([cmd, '--help'])
+        text = capsys.readouterr().out
+        assert re.findall(r'--[a-z]+_[a-z_]+', text) == [], (cmd, text)
+        assert '--tyre-peak-force TYRE_PEAK_FORCE' in text and '--lambda LAMBDA' in text
+        assert ' LAM ' not in text and ' LAM\n' not in text
+    # the table's own spelling is still taken
+    a = run_json(capsys, 'eig', '--tyre_peak_force', '3000', '--tyre-model', 'magic_formula')
+    b = run_json(capsys, 'eig', '--tyre-peak-force', '3000', '--tyre-model', 'magic_formula')
+    assert a == b

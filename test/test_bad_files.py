@@ -29,7 +29,7 @@ import subprocess
 import pytest
 from shimmy_ros.cli.report import info_main
 from shimmy_ros.cli.report import main as report_main
-from shimmy_ros.recording.bag import bag_info
+from shimmy_ros.recording.bag_reader import bag_info
 from shimmy_ros.recording.salvage import MAGIC
 from support import SHIMMY
 

@@ -27,7 +27,7 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import pytest
 from shimmy_ros.nodes.plant import PlantNode
-from shimmy_ros.recording.bag import bag_info
+from shimmy_ros.recording.bag_reader import bag_info
 from shimmy_ros.recording.run import load_run
 from support import SHIMMY
 

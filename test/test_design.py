@@ -23,11 +23,11 @@ import sys
 
 import numpy as np
 import pytest
-from shimmy_ros.physics import batch
-from shimmy_ros.physics import design as design_module
-from shimmy_ros.physics.control import Damper
-from shimmy_ros.physics.model import ShimmyParams
-from shimmy_ros.physics.stability import margin
+from shimmy_ros.linear.stability import margin
+from shimmy_ros.model import batch
+from shimmy_ros.model.control import Damper
+from shimmy_ros.model.parameters import ShimmyParams
+from shimmy_ros.nonlinear import design as design_module
 
 SHIMMY = [sys.executable, '-m', 'shimmy_ros.cli.main', 'design']
 ARGS = ['--tyre-model', 'magic_formula', '--speeds', '8:16:4', '--vary',

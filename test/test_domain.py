@@ -30,11 +30,10 @@ from hypothesis import strategies as st
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
-from shimmy_ros.physics import basin, orbits
-from shimmy_ros.physics.control import Damper, damping_torque, value_of, with_value
-from shimmy_ros.physics.model import (DELTA, DELTA_DOT, dynamic_derivatives, DYNAMIC_STATES,
-                                      ShimmyParams)
-from shimmy_ros.physics.parameters import INFO
+from shimmy_ros.model.control import Damper, damping_torque, value_of, with_value
+from shimmy_ros.model.equations import DELTA, DELTA_DOT, dynamic_derivatives, DYNAMIC_STATES
+from shimmy_ros.model.parameters import INFO, ShimmyParams
+from shimmy_ros.nonlinear import basin, diagram, shooting
 
 MF = ShimmyParams(tyre_model='magic_formula')
 
@@ -147,7 +146,7 @@ def test_a_range_over_decades_finds_the_orbit_in_it():
     """tyre_peak_force 1 N to 1e7 N: the orbit at D = 2000 (the default tyre's) is on it."""
     d = orbits_json('tyre_peak_force', '1:1e7:1e5', '--tyre-model', 'magic_formula')
     check_diagram(d, MF, Damper(0.0, 2000.0))
-    free = orbits.predicted_orbit(MF, Damper(0.0, 2000.0), 0.03)
+    free = diagram.predicted_orbit(MF, Damper(0.0, 2000.0), 0.03)
     near = [(a, b) for br in d['branches'] for a, b in zip(br['orbits'], br['orbits'][1:])
             if min(a['value'], b['value']) <= 2000.0 <= max(a['value'], b['value'])]
     assert near, 'no branch passes D = 2000'
@@ -210,7 +209,7 @@ def test_orbits_over_random_rigs_and_ranges(loop, param, width):
     value = value_of(p, damper, param)
     centre = value if value > 0 else 150.0          # lambda 0: a range about the critical gain
     lo, hi = centre * (1 - width), centre * (1 + width)
-    d = orbits.diagram(orbits.Loop(p, damper, (param,)), lo, hi, (hi - lo) / 10)
+    d = diagram.diagram(shooting.Loop(p, damper, (param,)), lo, hi, (hi - lo) / 10)
     check_diagram(d.as_dict(), p, damper)
 
 

@@ -26,9 +26,9 @@ import sys
 from guide_examples import run_with_json
 import numpy as np
 import pytest
-from shimmy_ros.physics import batch
-from shimmy_ros.physics.control import Damper
-from shimmy_ros.physics.model import ShimmyParams
+from shimmy_ros.model import batch
+from shimmy_ros.model.control import Damper
+from shimmy_ros.model.parameters import ShimmyParams
 
 MF = ShimmyParams(tyre_model='magic_formula')
 SHIMMY = [sys.executable, '-m', 'shimmy_ros.cli.main']

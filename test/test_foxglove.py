@@ -33,9 +33,10 @@ import numpy as np
 import pytest
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
-from shimmy_ros.physics.model import shimmy_eigenvalue, ShimmyParams
-from shimmy_ros.physics.modes import measure_shimmy
-from shimmy_ros.recording.bag import read_messages
+from shimmy_ros.linear.linearise import shimmy_eigenvalue
+from shimmy_ros.linear.modes import measure_shimmy
+from shimmy_ros.model.parameters import ShimmyParams
+from shimmy_ros.recording.bag_reader import read_messages
 from support import assert_the_loop_kept_up, SHIMMY, shimmy
 
 HERE = Path(__file__).resolve().parent
@@ -506,7 +507,7 @@ def test_the_3d_panel_gets_the_urdf_and_transforms_equal_to_its_kinematics(
     """Transforms, URDF and scene from a real client: the wheel where the URDF puts it."""
     import io
 
-    from shimmy_ros.physics.geometry import contact_point
+    from shimmy_ros.model.geometry import contact_point
     import yourdfpy
     _, _, url = rig_and_bridge
     client = Client(node_modules, url, [
@@ -543,7 +544,7 @@ def test_the_3d_panel_gets_the_urdf_and_transforms_equal_to_its_kinematics(
 
 def test_replay_sends_the_urdf_and_the_transforms_of_the_recorded_states(node_modules, rig_file):
     """Replay to Foxglove: /robot_description from the file, /tf from its states."""
-    from shimmy_ros.physics.geometry import contact_point
+    from shimmy_ros.model.geometry import contact_point
     recording, _ = rig_file
     recorded = {m.log_time: m for m in read_messages(recording) if m.topic == '/joint_states'}
     server = shimmy('replay', str(recording), '--foxglove', '--port', '0')

@@ -27,7 +27,8 @@ import time
 
 from conftest import report_json
 import pytest
-from shimmy_ros.physics.model import shimmy_eigenvalue, ShimmyParams
+from shimmy_ros.linear.linearise import shimmy_eigenvalue
+from shimmy_ros.model.parameters import ShimmyParams
 from support import Proc, SHIMMY, stop_all
 
 LAM = 573.9

@@ -14,7 +14,7 @@
 """
 shimmy identify: parameters with confidence from recordings made by the plant's own code.
 
-Recordings come from :class:`shimmy_ros.physics.model.Simulator` (what the plant node steps) at
+Recordings come from :class:`shimmy_ros.model.simulator.Simulator` (what the plant node steps) at
 1 kHz, with Gaussian noise of 1% of each signal's amplitude added to the positions, as a
 rig's sensors would give them; the CLI tests write them as MCAP with the project's writer.
 """
@@ -26,9 +26,10 @@ import sys
 import numpy as np
 import pytest
 from recordings import simulate_run
-from shimmy_ros.physics import identification as ident
-from shimmy_ros.physics.control import Damper
-from shimmy_ros.physics.model import shimmy_eigenvalue, ShimmyParams
+from shimmy_ros.identification import fit, intervals, models, problem
+from shimmy_ros.linear.linearise import shimmy_eigenvalue
+from shimmy_ros.model.control import Damper
+from shimmy_ros.model.parameters import ShimmyParams
 from shimmy_ros.recording.bag import BagWriter, qos_entry
 from shimmy_ros.wire.cdr import JointStateWire
 
@@ -66,14 +67,14 @@ def periods(p, seconds):
 def test_a_small_batch_in_floats_steps_as_the_batch_by_numpy(tyre_model, n_dyn):
     # up to BY_COLUMN models are stepped one at a time by RK4 written out for 5 and 3 states,
     # more by numpy over the batch: the same steps, to the last bits of sin and arctan
-    N = ident.BY_COLUMN + 1
+    N = models.BY_COLUMN + 1
     p = ShimmyParams().with_(tyre_model=tyre_model, k=np.linspace(40000.0, 90000.0, N))
     x0 = np.zeros((n_dyn, N))
     x0[n_dyn // 2] = 0.05   # delta [rad]
     t = np.linspace(0.0, 1.0, 1001)
     torque = 50.0 * np.sin(20.0 * t)
-    by_numpy = ident.simulate_batch(p, x0, t, torque)
-    small = ident.simulate_batch(p.with_(k=p.k[:-1]), x0[:, :-1], t, torque)
+    by_numpy = models.simulate_batch(p, x0, t, torque)
+    small = models.simulate_batch(p.with_(k=p.k[:-1]), x0[:, :-1], t, torque)
     scale = np.abs(by_numpy).max(axis=(1, 2))[:, None, None]
     assert np.all(np.abs(small - by_numpy[:, :-1]) <= 1e-12 * scale)
     assert np.abs(by_numpy[n_dyn // 2]).max() > 0.01   # the fork swings: not a trivial match
@@ -90,7 +91,7 @@ def test_randomised_rigs_true_values_in_their_intervals_and_within_2_percent():
         growth = complex(shimmy_eigenvalue(p)).real
         delta0 = min(0.02, 0.05 * math.exp(-4.0 * growth))
         t, y, d, T = simulate_run(p, delta0=delta0, seed=trial, rate=1000.0)   # plant rate
-        f = ident.fit(ident.Stretch(t, y, d, T), NAMES, {})
+        f = fit.fit(problem.Stretch(t, y, d, T), NAMES, {})
         trials += 1
         for n in NAMES:
             e = f.estimates[n]
@@ -106,7 +107,7 @@ def test_the_issue_case_found_from_no_initial_guess():
     # a plain start from the defaults fits the wrong frequency here
     true = {'k': 72000.0, 'sigma': 0.25, 'C': 45000.0}
     t, y, d, T = simulate_run(ShimmyParams(v=12.0, **true))
-    f = ident.fit(ident.Stretch(t, y, d, T), NAMES, {'v': 12.0})
+    f = fit.fit(problem.Stretch(t, y, d, T), NAMES, {'v': 12.0})
     for n in NAMES:
         assert f.estimates[n].value == pytest.approx(true[n], rel=0.002)
     assert np.min(np.abs(f.correlation[np.triu_indices(3, 1)])) > 0.95
@@ -120,7 +121,7 @@ def test_resampled_with_a_gap_and_starting_mid_oscillation():
     t, y, d, T = t[keep], y[keep], d[keep], T[keep]
     grid = np.arange(t[0], t[-1], 1 / 250.0)               # resampled to 250 Hz
     grid = grid[~((grid > 3.0) & (grid < 3.2))]
-    f = ident.fit(ident.Stretch(grid, np.interp(grid, t, y), np.interp(grid, t, d),
+    f = fit.fit(problem.Stretch(grid, np.interp(grid, t, y), np.interp(grid, t, d),
                                 np.interp(grid, t, T)), NAMES, {})
     for n in NAMES:
         e = f.estimates[n]
@@ -133,7 +134,7 @@ def test_any_sample_rate_from_100_hz_to_10_khz(rate):
     true = {'k': 72000.0, 'sigma': 0.25, 'C': 45000.0}
     t, y, d, T = simulate_run(ShimmyParams(v=12.0, **true), rate=rate, plant_rate=max(rate, 1e3),
                               seed=41)
-    f = ident.fit(ident.Stretch(t, y, d, T), NAMES, {'v': 12.0})
+    f = fit.fit(problem.Stretch(t, y, d, T), NAMES, {'v': 12.0})
     for n in NAMES:
         assert f.estimates[n].value == pytest.approx(true[n], rel=0.01), (rate, n)
 
@@ -144,7 +145,7 @@ def test_a_few_outliers_and_constant_offsets_do_not_pull_the_fit():
     y, d = y + 0.002, d - 0.003                     # sensors zeroed off the straight run
     spikes = np.random.default_rng(1).choice(len(t), 12, replace=False)
     d[spikes] += 20 * np.ptp(d)                     # a few wild samples
-    f = ident.fit(ident.Stretch(t, y, d, T), NAMES, {'v': 12.0})
+    f = fit.fit(problem.Stretch(t, y, d, T), NAMES, {'v': 12.0})
     for n in NAMES:
         assert f.estimates[n].value == pytest.approx(true[n], rel=0.01), n
 
@@ -153,14 +154,14 @@ def test_little_signal_gives_wide_intervals_and_the_warning_not_false_precision(
     p = ShimmyParams()
     # damped at 5 x the critical gain it decays in ~0.2 s; 0.5 s of it, noisy
     t, y, d, T = simulate_run(p, seconds=0.5, lam=573.9, seed=5, noise=0.1, rate=1000.0)
-    f = ident.fit(ident.Stretch(t, y, d, T), NAMES, {}, lam=573.9)
+    f = fit.fit(problem.Stretch(t, y, d, T), NAMES, {}, lam=573.9)
     assert f.warnings, 'no separability warning'
     rse = {n: e.stderr / e.value for n, e in f.estimates.items()}
-    assert max(rse.values()) > ident.SEPARABLE_RSE, rse
+    assert max(rse.values()) > fit.SEPARABLE_RSE, rse
     for n in NAMES:   # wide, but honest: the truth inside
         e = f.estimates[n]
         assert e.ci95[0] <= getattr(p, n) <= e.ci95[1], (n, e)
-        assert (rse[n] > ident.SEPARABLE_RSE) == any(w.startswith(f'{n}:') for w in f.warnings)
+        assert (rse[n] > fit.SEPARABLE_RSE) == any(w.startswith(f'{n}:') for w in f.warnings)
 
 
 def test_cli_json_shape_and_what_follows(tmp_path):
@@ -177,7 +178,7 @@ def test_cli_json_shape_and_what_follows(tmp_path):
     assert set(seg['derived']) >= {'eigenvalues', 'lambda_critical', 'k_critical',
                                    'sigma_critical', 'lambda_tuned'}
     kc = seg['derived']['k_critical']
-    from shimmy_ros.physics.stability import crossings
+    from shimmy_ros.linear.stability import crossings
     exact_k = crossings(p, Damper(), 'k', 1e3, 1e6)[0].value
     assert kc['ci95'][0] - 0.01 * exact_k <= exact_k <= kc['ci95'][1] + 0.01 * exact_k
     assert set(seg['estimates']) == set(NAMES)
@@ -190,7 +191,7 @@ def test_cli_json_shape_and_what_follows(tmp_path):
     assert np.array(seg['correlation']['matrix']).shape == (3, 3)
     assert set(seg['rms_residual']) == {'delta', 'y'}
     lc = seg['derived']['lambda_critical']
-    from shimmy_ros.physics.stability import margin
+    from shimmy_ros.linear.stability import margin
     exact = margin(p).lambda_critical
     assert lc['ci95'][0] - 0.01 * exact <= exact <= lc['ci95'][1] + 0.01 * exact
     assert lc['value'] == pytest.approx(exact, rel=0.02)
@@ -223,12 +224,12 @@ def test_no_slip_recording_is_told_apart_by_auto(tmp_path):
 def test_stretches_of_one_rig_are_fitted_together_with_their_own_initial_states():
     true = {'k': 72000.0, 'sigma': 0.25, 'C': 45000.0}
     p = ShimmyParams(v=12.0, **true)
-    a = ident.Stretch(*simulate_run(p, seconds=2.0, rate=1000.0, seed=21))
-    b = ident.Stretch(*simulate_run(p, seconds=2.0, delta0=-0.015, lam=20.0, rate=1000.0,
-                                    seed=22))
+    a = problem.Stretch(*simulate_run(p, seconds=2.0, rate=1000.0, seed=21))
+    b = problem.Stretch(*simulate_run(p, seconds=2.0, delta0=-0.015, lam=20.0, rate=1000.0,
+                                      seed=22))
     b.t = b.t + 2.5                                   # later in the run, damped a little
-    f = ident.fit([a, b], NAMES, {'v': 12.0})
-    alone = ident.fit(a, NAMES, {'v': 12.0})
+    f = fit.fit([a, b], NAMES, {'v': 12.0})
+    alone = fit.fit(a, NAMES, {'v': 12.0})
     for n in NAMES:
         assert f.estimates[n].value == pytest.approx(true[n], rel=0.01), n
         assert f.estimates[n].stderr < alone.estimates[n].stderr   # more data, surer
@@ -309,12 +310,12 @@ def test_intervals_cover_the_truth_at_about_their_rate(rho, method):
     t, y, d, T = simulate_run(p, seconds=2.0, noise=0.0, rate=100.0)   # one run, 30 noises
     for seed in range(30):
         rng = np.random.default_rng(1000 + seed)
-        f = ident.fit(ident.Stretch(t, coloured(y, rho, rng), coloured(d, rho, rng), T), ['k'],
-                      {}, starts=[{'k': 61000.0}], derive=False)
+        f = fit.fit(problem.Stretch(t, coloured(y, rho, rng), coloured(d, rho, rng), T), ['k'],
+                    {}, starts=[{'k': 61000.0}], derive=False)
         e = f.estimates['k']
         inside += e.ci95[0] <= p.k <= e.ci95[1]
         se = e.stderr / f.whiteness.widening     # the Jacobian's own, without Newey-West
-        narrow += abs(e.value - p.k) <= ident.Z95 * se
+        narrow += abs(e.value - p.k) <= intervals.Z95 * se
         methods.append(f.whiteness.method)
     assert methods.count(method) >= 27, methods   # a test at 1%: a false alarm or two
     assert inside >= 26, inside                  # 95% of 30 is 28.5; 26 is 2 sd below
@@ -331,10 +332,10 @@ def test_a_noise_free_recording_of_the_plant_is_fitted_to_its_last_digit():
     """
     p = ShimmyParams(tyre_model='magic_formula', tyre_peak_force=2500.0)
     t, y, d, T = simulate_run(p, seconds=4.0, delta0=0.03, noise=0.0, rate=1000.0)
-    rec = ident.Stretch(t, y, d, T)
-    exact = ident.fit(rec, ['k', 'tyre_peak_force'], {}, 'magic_formula', plant_dt=1e-3,
-                      derive=False)
-    rk4 = ident.fit(rec, ['k', 'tyre_peak_force'], {}, 'magic_formula', derive=False)
+    rec = problem.Stretch(t, y, d, T)
+    exact = fit.fit(rec, ['k', 'tyre_peak_force'], {}, 'magic_formula', plant_dt=1e-3,
+                    derive=False)
+    rk4 = fit.fit(rec, ['k', 'tyre_peak_force'], {}, 'magic_formula', derive=False)
     assert exact.exact and not rk4.exact
     for name, true in (('k', 60000.0), ('tyre_peak_force', 2500.0)):
         e = exact.estimates[name]   # residuals below the noise floor: intervals at that floor

@@ -18,27 +18,35 @@ The house rules of the package, read from its source: layers, public names, shor
 The rooms, from the bottom up (a module imports only from its own floor and those below;
 below ``nodes`` nothing imports ROS):
 
-1. ``physics`` (the model and every analysis of it) and ``wire`` (the wire formats: CDR
-   layouts, message definitions);
-2. ``names`` (topics, joints, nodes) and ``table`` (the parameter table);
-3. ``recording`` (MCAP files: writer, readers, runs, the report) and ``study`` (batches of
+1. ``model`` (parameters, tyres, damper, equations, integrator, batches) and ``wire`` (the
+   wire formats: CDR layouts, message definitions);
+2. ``linear`` (the linear analysis: eigenvalues, sweeps, margins, modes, the string tyre's
+   exact roots);
+3. ``nonlinear`` (orbits, folds, regions, basins, the damper's design);
+4. ``identification`` (parameters from a recording, with their intervals);
+5. ``names`` (topics, joints, nodes) and ``table`` (the parameter table);
+6. ``recording`` (MCAP files: writer, readers, runs, the report) and ``study`` (batches of
    runs, their tables);
-4. ``views`` (figures, animations, the URDF, Foxglove scenes and playback);
-5. ``nodes`` (the ROS nodes);
-6. ``cli`` (the commands and the generated files) and ``testing`` (the pytest plugin).
+7. ``views`` (figures, animations, the URDF, Foxglove scenes and playback);
+8. ``nodes`` (the ROS nodes);
+9. ``cli`` (the commands and the generated files) and ``testing`` (the pytest plugin).
 
 The wire formats are taken from ``wire`` only, and ``recording`` draws nothing. No module
-imports another module's ``_private`` name. No function is over 60 lines, no class over 300.
+imports another module's ``_private`` name, and no imports go round in a circle. No module
+is over 500 lines, no function over 60, no class over 300.
 """
 import ast
 from pathlib import Path
 
+import pytest
+
 PACKAGE = Path(__file__).resolve().parents[1] / 'shimmy_ros'
-LAYER = {'physics': 1, 'wire': 1, 'names': 2, 'table': 2, 'recording': 3, 'study': 3,
-         'views': 4, 'nodes': 5, 'cli': 6, 'testing': 6}
+LAYER = {'model': 1, 'wire': 1, 'linear': 2, 'nonlinear': 3, 'identification': 4,
+         'names': 5, 'table': 5, 'recording': 6, 'study': 6, 'views': 7, 'nodes': 8, 'cli': 9,
+         'testing': 9}
 ROS = ('rclpy', 'rcl_interfaces', 'std_msgs', 'sensor_msgs', 'std_srvs', 'diagnostic_msgs',
        'rosgraph_msgs', 'builtin_interfaces')
-MAX_LINES, MAX_CLASS_LINES = 60, 300
+MAX_LINES, MAX_CLASS_LINES, MAX_MODULE_LINES = 60, 300, 500
 #: the wire formats' modules: imported from shimmy_ros.wire, nowhere else
 WIRE_MODULES = ('cdr', 'msgdefs')
 
@@ -68,15 +76,74 @@ def test_every_module_has_a_layer():
     assert [m for m, _, _ in _modules() if m != 'shimmy_ros.__init__' and not _layer(m)] == []
 
 
-def test_no_module_imports_from_a_layer_above_its_own():
-    upward = []
-    for module, path, tree in _modules():
+def upward(modules) -> list:
+    """Say every import of ``modules`` [(name, path, tree)] from a floor above its own."""
+    found = []
+    for module, path, tree in modules:
         for line, imported, names in _imports(tree):
             targets = [imported] + [f'{imported}.{n}' for n in names]
             layer = max(_layer(t) for t in targets)
             if imported.startswith('shimmy_ros') and layer > _layer(module):
-                upward.append(f'{path.name}:{line} {module} imports {imported}')
-    assert upward == []
+                found.append(f'{path.name}:{line} {module} imports {imported}')
+    return found
+
+
+def test_no_module_imports_from_a_layer_above_its_own():
+    assert upward(_modules()) == []
+
+
+@pytest.mark.parametrize('module, source', [
+    ('shimmy_ros.model.equations', 'from shimmy_ros.linear import string_roots\n'),
+    ('shimmy_ros.linear.stability', 'def f():\n    from shimmy_ros.nonlinear import orbits\n'),
+    ('shimmy_ros.nonlinear.folds', 'import shimmy_ros.identification.fit\n'),
+    ('shimmy_ros.identification.fit', 'from shimmy_ros import table\n'),
+    ('shimmy_ros.model.batch', 'from shimmy_ros import names\n'),
+])
+def test_the_check_finds_an_upward_import_it_is_given(module, source):
+    """The floors' check fails on an upward import, also a lazy one inside a function."""
+    found = upward([(module, Path('given.py'), ast.parse(source))])
+    assert len(found) == 1 and module in found[0], found
+
+
+def _graph() -> dict:
+    """Return {module: the package's modules it imports} (those inside functions too)."""
+    known = {m for m, _, _ in _modules()}
+    graph = {}
+    for module, _, tree in _modules():
+        out = set()
+        for _, imported, names in _imports(tree):
+            out |= {t for t in [imported] + [f'{imported}.{n}' for n in names] if t in known}
+        graph[module] = out - {module}
+    return graph
+
+
+def circles(graph: dict) -> list:
+    """Return each import circle of ``graph`` once (as a sorted tuple of its modules)."""
+    found, state = set(), {}
+
+    def visit(node, path):
+        state[node] = 'open'
+        for nxt in sorted(graph.get(node, ())):
+            if state.get(nxt) == 'open':
+                found.add(tuple(sorted(path[path.index(nxt):])))
+            elif nxt not in state:
+                visit(nxt, path + [nxt])
+        state[node] = 'done'
+    for node in sorted(graph):
+        if node not in state:
+            visit(node, [node])
+    return sorted(found)
+
+
+def test_no_imports_go_round_in_a_circle():
+    assert circles({'a': {'b'}, 'b': {'a'}, 'c': {'a'}}) == [('a', 'b')]   # the check works
+    assert circles(_graph()) == []
+
+
+def test_modules_are_short_enough_to_find_your_way_in():
+    long = [f'{path.relative_to(PACKAGE)}: {len(path.read_text().splitlines())} lines'
+            for _, path, _ in _modules() if len(path.read_text().splitlines()) > MAX_MODULE_LINES]
+    assert long == []
 
 
 def test_below_the_nodes_nothing_imports_ros():

@@ -35,12 +35,13 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
+from shimmy_ros.linear.linearise import shimmy_eigenvalue
+from shimmy_ros.model.parameters import ShimmyParams
 from shimmy_ros.nodes.controller import ControllerNode
 from shimmy_ros.nodes.plant import PlantNode
 from shimmy_ros.nodes.qos import RECORD_QOS_BEST_EFFORT, RECORD_QOS_RELIABLE
 from shimmy_ros.nodes.spin import make_executor
 from shimmy_ros.nodes.stepping import LatencyStats, StallClock, StepScheduler, window_percentiles
-from shimmy_ros.physics.model import shimmy_eigenvalue, ShimmyParams
 
 LAM = 573.9
 
@@ -263,7 +264,7 @@ def test_lockstep_publishes_clock_and_waits_for_every_answer(loop):
     # /clock carries the simulated time, in step with the stamps
     assert clocks and clocks == sorted(clocks) and 1.9 <= clocks[-1] <= 2.0
     # and the decay is the model's
-    from shimmy_ros.physics.modes import measure_shimmy
+    from shimmy_ros.linear.modes import measure_shimmy
     mode = measure_shimmy(data[:, 0], data[:, 1])
     assert mode.growth == pytest.approx(shimmy_eigenvalue(ShimmyParams(), LAM).real, rel=0.02)
 
@@ -340,7 +341,7 @@ def test_a_lockstep_rig_records_itself_the_same_bytes_every_run(tmp_path):
     the whole process away), through its start, its steps and its end: the same bytes.
     """
     from rosbags.highlevel import AnyReader
-    from shimmy_ros.recording.bag import bag_info
+    from shimmy_ros.recording.bag_reader import bag_info
 
     def run(folder, stops=False):
         out = tmp_path / folder / 'run.mcap'

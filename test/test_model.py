@@ -19,10 +19,11 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
-from shimmy_ros.physics.model import (DELTA, DELTA_DOT, eigenvalues, forward_force, linearise,
-                                      relaxed_derivatives, shimmy_eigenvalue, ShimmyParams,
-                                      simulate, Simulator)
-from shimmy_ros.physics.modes import measure_shimmy
+from shimmy_ros.linear.linearise import eigenvalues, linearise, shimmy_eigenvalue
+from shimmy_ros.linear.modes import measure_shimmy
+from shimmy_ros.model.equations import DELTA, DELTA_DOT, forward_force, relaxed_derivatives
+from shimmy_ros.model.parameters import ShimmyParams
+from shimmy_ros.model.simulator import simulate, Simulator
 from shimmy_ros.table import BY_NAME
 
 P = ShimmyParams()
@@ -206,7 +207,7 @@ def test_integrator_stable_and_accurate_at_the_corners_of_the_allowed_parameters
 
 def test_the_mode_fit_drops_a_pole_whose_powers_overflow_instead_of_hanging(monkeypatch):
     """A spurious pole far outside the unit circle: z^489 is inf, LAPACK hung on it in CI."""
-    from shimmy_ros.physics import modes
+    from shimmy_ros.linear import modes
     t = np.arange(490) * 0.005
     x = 0.02 * np.exp(-1.37 * t) * np.sin(17.0 * t)
     true_eigvals = np.linalg.eigvals

@@ -21,12 +21,13 @@ import numpy as np
 import pytest
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
+from shimmy_ros.linear.linearise import shimmy_eigenvalue
+from shimmy_ros.linear.modes import measure_shimmy
+from shimmy_ros.model.parameters import ShimmyParams
 from shimmy_ros.nodes.capture import Capture
 from shimmy_ros.nodes.controller import ControllerNode
 from shimmy_ros.nodes.plant import PlantNode
 from shimmy_ros.nodes.qos import RECORD_QOS_BEST_EFFORT, RECORD_QOS_RELIABLE
-from shimmy_ros.physics.model import shimmy_eigenvalue, ShimmyParams
-from shimmy_ros.physics.modes import measure_shimmy
 from shimmy_ros.wire.cdr import float64_value
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger

@@ -36,13 +36,16 @@ import pytest
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from scipy.integrate import solve_ivp
+from shimmy_ros.linear.linearise import eigenvalues
+from shimmy_ros.model import batch, tyre
+from shimmy_ros.model.control import Damper, damping_torque
+from shimmy_ros.model.equations import DELTA, DELTA_DOT, dynamic_derivatives, DYNAMIC_STATES, Y_POS
+from shimmy_ros.model.parameters import ShimmyParams
+from shimmy_ros.model.simulator import simulate
 from shimmy_ros.nodes.controller import ControllerNode
 from shimmy_ros.nodes.plant import PlantNode
-from shimmy_ros.physics import batch, orbits, tyre
-from shimmy_ros.physics.control import Damper, damping_torque
-from shimmy_ros.physics.cycles import settled_cycle
-from shimmy_ros.physics.model import (DELTA, DELTA_DOT, dynamic_derivatives, DYNAMIC_STATES,
-                                      eigenvalues, ShimmyParams, simulate, Y_POS)
+from shimmy_ros.nonlinear import shooting
+from shimmy_ros.nonlinear.cycles import settled_cycle
 from std_srvs.srv import Trigger
 
 MF = ShimmyParams(tyre_model='magic_formula')
@@ -267,9 +270,9 @@ def test_the_torque_limit_a_damper_needs_is_the_fold_in_torque_limit():
     assert res.shimmy[0] and not res.shimmy[1] and res.amplitude_delta[1] < 1e-3
 
 
-@pytest.mark.parametrize('param', orbits.FREE)
+@pytest.mark.parametrize('param', shooting.FREE)
 def test_every_parameter_of_the_loop_can_be_the_free_one(param):
-    loop = orbits.Loop(MF, Damper(SAT_LAM, SAT_LIMIT), (param,))
+    loop = shooting.Loop(MF, Damper(SAT_LAM, SAT_LIMIT), (param,))
     (value,) = loop.values()
     mu = 1.1 * value if value else 0.5
     p, damper = loop.at([mu])
@@ -404,23 +407,23 @@ def test_identify_auto_takes_the_recordings_tyre_and_no_advice_from_a_wrong_one(
 def test_identify_curvature_is_a_parameter_too():
     """tyre_curvature (E, default 0, may be negative) is fitted as itself, not its logarithm."""
     from recordings import simulate_run
-    from shimmy_ros.physics import identification as ident
+    from shimmy_ros.identification import fit, problem
     p = MF.with_(tyre_curvature=-1.5)
     t, y, d, T = simulate_run(p, seconds=6.0, delta0=0.03, noise=0.01, rate=200.0)
-    f = ident.fit(ident.Stretch(t, y, d, T), ['tyre_curvature'], {}, 'magic_formula',
-                  derive=False)
+    f = fit.fit(problem.Stretch(t, y, d, T), ['tyre_curvature'], {}, 'magic_formula',
+                derive=False)
     e = f.estimates['tyre_curvature']
     assert e.ci95[0] <= -1.5 <= e.ci95[1] and abs(e.value + 1.5) < 0.1, e
 
 
 def test_identify_peak_force_interval_holds_the_truth_in_noise():
     from recordings import simulate_run
-    from shimmy_ros.physics import identification as ident
+    from shimmy_ros.identification import fit, problem
     p = MF.with_(tyre_peak_force=1800.0, k=62000.0)
     t, y, d, T = simulate_run(p, seconds=20.0, noise=0.01, rate=1000.0)
     keep = t >= 12.0
-    f = ident.fit(ident.Stretch(t[keep], y[keep], d[keep], T[keep]), ['k', 'tyre_peak_force'],
-                  {}, 'magic_formula')
+    f = fit.fit(problem.Stretch(t[keep], y[keep], d[keep], T[keep]), ['k', 'tyre_peak_force'],
+                {}, 'magic_formula')
     for name, true in (('k', 62000.0), ('tyre_peak_force', 1800.0)):
         e = f.estimates[name]
         assert e.ci95[0] <= true <= e.ci95[1], (name, e)

@@ -22,9 +22,9 @@ import rclpy
 from rclpy.parameter import Parameter
 from shimmy_ros import names, table
 from shimmy_ros.cli import generate
+from shimmy_ros.model.parameters import ShimmyParams
 from shimmy_ros.nodes.controller import ControllerNode
 from shimmy_ros.nodes.plant import PlantNode
-from shimmy_ros.physics.model import ShimmyParams
 import yaml
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]

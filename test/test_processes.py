@@ -24,12 +24,13 @@ import warnings
 from conftest import report_json
 import pytest
 from rclpy.parameter import Parameter
+from shimmy_ros.linear.linearise import shimmy_eigenvalue
+from shimmy_ros.model.parameters import ShimmyParams
 from shimmy_ros.nodes.launch_signals import signal_children_without_reaping
 from shimmy_ros.nodes.plant import PlantNode
 from shimmy_ros.nodes.recorder import RecorderNode
 from shimmy_ros.nodes.rig import FIRST_STEP
-from shimmy_ros.physics.model import shimmy_eigenvalue, ShimmyParams
-from shimmy_ros.recording.bag import bag_info
+from shimmy_ros.recording.bag_reader import bag_info
 from support import Proc, SHIMMY, stop_all
 
 LAM = 573.9

@@ -24,12 +24,14 @@ import numpy as np
 import pytest
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
+from shimmy_ros.linear.linearise import shimmy_eigenvalue
+from shimmy_ros.model.parameters import ShimmyParams
 from shimmy_ros.nodes.controller import ControllerNode
 from shimmy_ros.nodes.plant import PlantNode
 from shimmy_ros.nodes.recorder import RecorderNode
 from shimmy_ros.nodes.rig import FIRST_STEP
-from shimmy_ros.physics.model import shimmy_eigenvalue, ShimmyParams
-from shimmy_ros.recording.bag import bag_info, BagWriter, info_text, read_messages
+from shimmy_ros.recording.bag import BagWriter
+from shimmy_ros.recording.bag_reader import bag_info, info_text, read_messages
 from shimmy_ros.recording.report import report_dict, segments
 from shimmy_ros.recording.run import load_run
 from std_msgs.msg import Float64
@@ -462,7 +464,7 @@ def test_the_report_names_every_parameter_changed_at_a_cut():
     """Issue 36: a live switch to magic_formula cut the run into two identical-looking rows."""
     from recordings import simulate_run, T0_NS
     from shimmy_ros.recording.report import table_text
-    from shimmy_ros.recording.run import run_from_states
+    from shimmy_ros.recording.run_data import run_from_states
     t, y, delta, _ = simulate_run(ShimmyParams(), seconds=3.0)
     rows = [(T0_NS + int(round(ti * 1e9)), yi, di) for ti, yi, di in zip(t, y, delta)]
     events = [(T0_NS + int(1.5e9), 'plant', {'tyre_model': 'magic_formula', 'k': 61000.0})]

@@ -29,11 +29,12 @@ from cli_runs import run_tool
 import numpy as np
 import pytest
 from shimmy_ros.cli.analyze import main as analyze_main
-from shimmy_ros.physics import stability, string_linear
-from shimmy_ros.physics.model import eigenvalues, simulate, Simulator
-from shimmy_ros.physics.parameters import ShimmyParams
-from shimmy_ros.physics.string_tyre import (Patch, patch_integrals, patch_integrals_of_one,
-                                            PATCH_SEGMENTS, SPARE, wheel_frame)
+from shimmy_ros.linear import stability, string_check, string_roots
+from shimmy_ros.linear.linearise import eigenvalues
+from shimmy_ros.model.parameters import ShimmyParams
+from shimmy_ros.model.simulator import simulate, Simulator
+from shimmy_ros.model.string_tyre import (Patch, patch_integrals, patch_integrals_of_one,
+                                          PATCH_SEGMENTS, SPARE, wheel_frame)
 from shimmy_ros.views.scene import PatchTrace, scene_update, Trace
 
 STRING = ShimmyParams(tyre_model='stretched_string')
@@ -183,11 +184,11 @@ def test_a_time_domain_simulation_of_the_linear_equations_gives_the_rightmost_ro
 def test_the_pseudospectral_model_alone_converges_to_the_refined_roots():
     p = STRING.with_(**CASES[0])
     refined = eigenvalues(p)[:5]
-    lin = string_linear.linearise(p, 64)
+    lin = string_roots.linearise(p, 64)
     raw = np.linalg.eigvals(lin.A)
     for s in refined:
         assert np.min(np.abs(raw - s)) < 1e-6 * abs(s)
-    check = string_linear.convergence(p)
+    check = string_check.convergence(p)
     assert check['agree'] < 1e-9 and check['residual'] < 1e-9
 
 
@@ -303,7 +304,7 @@ def test_eig_of_the_string_tyre_says_its_roots_converged(capsys):
     check = d['convergence']
     assert code == 0 and check['agree'] < 1e-9 and check['none_missed']
     assert check['roots_checked'] == check['counted'] == len(d['eigenvalues'])
-    assert string_linear.ROOTS - 1 <= len(d['eigenvalues']) <= string_linear.ROOTS
+    assert string_roots.ROOTS - 1 <= len(d['eigenvalues']) <= string_roots.ROOTS
 
 
 def test_every_listed_root_settles_on_the_hand_typed_equation_in_whole_pairs(capsys):

@@ -21,9 +21,12 @@ import time
 
 import numpy as np
 import pytest
-from shimmy_ros.physics import batch, stability
-from shimmy_ros.physics.control import Damper
-from shimmy_ros.physics.model import DELTA, ShimmyParams, simulate, Y_POS
+from shimmy_ros.linear import stability
+from shimmy_ros.model import batch
+from shimmy_ros.model.control import Damper
+from shimmy_ros.model.equations import DELTA, Y_POS
+from shimmy_ros.model.parameters import ShimmyParams
+from shimmy_ros.model.simulator import simulate
 from shimmy_ros.study import spec as studyspec
 from shimmy_ros.study.driver import run_study
 from shimmy_ros.study.engines import DaskEngine, InProcessEngine, LocalEngine

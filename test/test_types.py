@@ -12,7 +12,9 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 """
-Type hints: the public API of physics/, study/ and testing/ is annotated, and mypy agrees.
+Type hints: the public API of the physics' four rooms, study/ and testing/ is annotated.
+
+model/, linear/, nonlinear/ and identification/, with study/ and testing/; and mypy agrees.
 
 mypy runs from the project's own configuration (``[mypy]`` in setup.cfg), as a contributor
 runs it: ``.venv/bin/mypy``.
@@ -23,7 +25,7 @@ import subprocess
 import sys
 
 ROOT = Path(__file__).resolve().parents[1]
-TYPED = ('physics', 'study', 'testing')
+TYPED = ('model', 'linear', 'nonlinear', 'identification', 'study', 'testing')
 
 
 def unannotated(path: Path) -> list:

@@ -34,11 +34,12 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from shimmy_ros import names
 from shimmy_ros.cli.generate import default_urdf_text
+from shimmy_ros.model.equations import relaxed_derivatives
+from shimmy_ros.model.geometry import contact_point, contact_velocity
+from shimmy_ros.model.parameters import ShimmyParams
 from shimmy_ros.nodes.plant import PlantNode
 from shimmy_ros.nodes.qos import DESCRIPTION_QOS
-from shimmy_ros.physics.geometry import contact_point, contact_velocity
-from shimmy_ros.physics.model import relaxed_derivatives, ShimmyParams
-from shimmy_ros.recording.bag import read_messages
+from shimmy_ros.recording.bag_reader import read_messages
 from shimmy_ros.views.urdf import urdf_text
 from std_msgs.msg import String
 

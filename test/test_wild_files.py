@@ -25,7 +25,7 @@ import json
 
 from cli_runs import run_tool
 import pytest
-from shimmy_ros.physics.model import shimmy_eigenvalue
+from shimmy_ros.linear.linearise import shimmy_eigenvalue
 from wild_corpus import build_corpus, CORPUS, P, rig_run, TYRE
 
 

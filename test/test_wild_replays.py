@@ -25,7 +25,7 @@ import time
 from conftest import background, JointProbe
 import pytest
 from recordings import T0_NS
-from shimmy_ros.recording.bag import bag_info
+from shimmy_ros.recording.bag_reader import bag_info
 from support import Proc, SHIMMY
 from wild_corpus import build_corpus, CORPUS, rig_run
 

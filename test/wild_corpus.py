@@ -27,7 +27,7 @@ import random
 import numpy as np
 from recordings import (joint_state_cdr, joint_state_json, RawFile, simulate_run, T0_NS, typestore,
                         write_rosbag2, write_run)
-from shimmy_ros.physics.model import ShimmyParams
+from shimmy_ros.model.parameters import ShimmyParams
 
 #: the rig of issue 21's first item
 P = ShimmyParams(k=72000.0, sigma=0.25, C=45000.0)

@@ -36,12 +36,15 @@ from shimmy_ros.cli import analyze_nonlinear as nonlinear
 from shimmy_ros.cli.options import (acting, add_animation_options, add_engine_options, animate,
                                     animation_problem, by_rows, check_output, check_values,
                                     help_text, json_text, parse_range, Parser, unit, UsageError)
-from shimmy_ros.physics import control, parameters
-from shimmy_ros.physics import stability as st
-from shimmy_ros.physics import string_linear
-from shimmy_ros.physics.control import Damper, value_of
-from shimmy_ros.physics.model import DELTA, shimmy_eigenvalue, ShimmyParams, simulate
-from shimmy_ros.physics.modes import measure_shimmy
+from shimmy_ros.linear import stability as st
+from shimmy_ros.linear import string_check
+from shimmy_ros.linear.linearise import shimmy_eigenvalue
+from shimmy_ros.linear.modes import measure_shimmy
+from shimmy_ros.model import control, parameters
+from shimmy_ros.model.control import Damper, value_of
+from shimmy_ros.model.equations import DELTA
+from shimmy_ros.model.parameters import ShimmyParams
+from shimmy_ros.model.simulator import simulate
 
 #: the linearisation describes the response while |delta| stays below this [rad]
 SMALL_ANGLE = 0.05
@@ -72,21 +75,27 @@ AXES = ('k', 'v', 'sigma', 'lambda')
 def common_options() -> argparse.ArgumentParser:
     """Return the options every analysis takes: the model's and the damper's, --json, --plot."""
     common = Parser(add_help=False)
+    # one spelling listed, the dashed one (--tyre-peak-force), as argparse users expect; the
+    # table's own (--tyre_peak_force) is taken too, unlisted
     for name in parameters.NUMERIC:
-        default = getattr(parameters.DEFAULTS, name)
-        spellings = [f'--{name}'] + ([f'--{name.replace("_", "-")}'] if '_' in name else [])
-        common.add_argument(*spellings, dest=name, type=number if name in AXES else float,
-                            default=default, help=help_text(name, default))
+        _number_option(common, name, name, getattr(parameters.DEFAULTS, name))
     for name in control.NAMES:   # the damper's: --lambda, --torque-limit
-        default = control.DEFAULT.value(name)
-        common.add_argument(f'--{name.replace("_", "-")}', dest=control.FIELD[name],
-                            type=number if name in AXES else float, default=default,
-                            help=help_text(name, default))
+        _number_option(common, name, control.FIELD[name], control.DEFAULT.value(name))
     common.add_argument('--tyre-model', default=parameters.DEFAULTS.tyre_model,
                         choices=parameters.TYRE_MODELS)
     common.add_argument('--json', action='store_true', help='machine-readable output on stdout')
     common.add_argument('--plot', metavar='FILE.png', help='write a figure')
     return common
+
+
+def _number_option(parser: argparse.ArgumentParser, name: str, dest: str, default) -> None:
+    """Add --NAME-WITH-DASHES (and, unlisted, --name_with_underscores) for a parameter."""
+    kind = number if name in AXES else float
+    parser.add_argument(f'--{name.replace("_", "-")}', dest=dest, type=kind, default=default,
+                        metavar=name.upper(), help=help_text(name, default))
+    if '_' in name:
+        parser.add_argument(f'--{name}', dest=dest, type=kind, default=default,
+                            help=argparse.SUPPRESS)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -209,7 +218,7 @@ def cmd_eig(a, p, d):
         from shimmy_ros.views.figures import plot_eig
         plot_eig(rows, a.plot, f'k={p.k:g} N/m, v={p.v:g} m/s, sigma={p.sigma:g} m, '
                                f'lambda={d.lam:g} N m s/rad')
-    check = string_linear.convergence(p, d.linear_gain) \
+    check = string_check.convergence(p, d.linear_gain) \
         if p.tyre_model in parameters.STRING_TYRES else None
     if a.json:
         return {'eigenvalues': rows, **({'convergence': check} if check else {})}

@@ -18,11 +18,11 @@
 ``folds X START:STOP:STEP Y``: the fold-of-cycles curve in the (X, Y) plane.
 
 For each X of the range, the Y where a stable and an unstable orbit meet
-(:mod:`shimmy_ros.physics.folds`: the fold itself continued in X, from the folds that
+(:mod:`shimmy_ros.nonlinear.folds`: the fold itself continued in X, from the folds that
 ``orbits Y`` finds at X = START). ``folds lambda 150:1000:50 torque_limit`` is the torque
 limit a damper of each gain needs before no big orbit is left. ``regions X RANGE Y RANGE``:
 the plane in three kinds of region (the straight run unstable; bistable; safe for every
-kick), bounded by the Hopf curve and the fold curves (:mod:`shimmy_ros.physics.regions`).
+kick), bounded by the Hopf curve and the fold curves (:mod:`shimmy_ros.nonlinear.regions`).
 """
 from __future__ import annotations
 
@@ -30,14 +30,14 @@ import time
 
 from shimmy_ros.cli.analyze_nonlinear import context, free_parameter, loop_range
 from shimmy_ros.cli.options import check_output, parse_span, progress_bar, unit, UsageError
-from shimmy_ros.physics import folds, orbits, regions
+from shimmy_ros.nonlinear import folds, regions, shooting
 from shimmy_ros.table import range_values
 
 
 def add_commands(sub, common) -> None:
     p = sub.add_parser('folds', parents=[common], help='the fold-of-cycles curve: for each X '
                        'of the range, the Y where a stable and an unstable orbit meet')
-    p.add_argument('x', metavar='X', help=f'one of {", ".join(orbits.FREE)}')
+    p.add_argument('x', metavar='X', help=f'one of {", ".join(shooting.FREE)}')
     p.add_argument('range', metavar='START:STOP:STEP', help="X's values")
     p.add_argument('y', metavar='Y', help='the parameter the orbits fold in')
     p.add_argument('--y-range', metavar='LO:HI',
@@ -45,7 +45,7 @@ def add_commands(sub, common) -> None:
                         'range in the parameter table)')
     p = sub.add_parser('regions', parents=[common], help='the (X, Y) plane in three regions: '
                        'straight run unstable, bistable (shimmy after a big kick), safe')
-    p.add_argument('x', metavar='X', help=f'one of {", ".join(orbits.FREE)}')
+    p.add_argument('x', metavar='X', help=f'one of {", ".join(shooting.FREE)}')
     p.add_argument('x_range', metavar='START:STOP:STEP', help="X's values")
     p.add_argument('y', metavar='Y', help='the other parameter')
     p.add_argument('y_range', metavar='START:STOP:STEP', help="Y's values")

@@ -17,9 +17,9 @@
 
 ``orbits PARAM START:STOP:STEP``: the periodic orbits of the closed loop the rig runs (plant
 and ``T = -sat(lambda * delta_dot, torque_limit)``), continued from each Hopf point and from
-orbits found by simulation (:mod:`shimmy_ros.physics.orbits`), with their stability, folds
+orbits found by simulation (:mod:`shimmy_ros.nonlinear.orbits`), with their stability, folds
 and the Hopf points' types. ``basin``: the smallest kick that ends in shimmy, or a map over
-two of (a parameter, delta0, delta_dot0) (:mod:`shimmy_ros.physics.basin`).
+two of (a parameter, delta0, delta_dot0) (:mod:`shimmy_ros.nonlinear.basin`).
 """
 from __future__ import annotations
 
@@ -30,9 +30,10 @@ import numpy as np
 from shimmy_ros.cli.options import (acting, add_engine_options, by_rows, check_output,
                                     check_values, parse_range, parse_span, progress_bar, unit,
                                     UsageError)
-from shimmy_ros.physics import basin, batch, control, orbits
-from shimmy_ros.physics.control import value_of
-from shimmy_ros.physics.model import simulate
+from shimmy_ros.model import batch, control
+from shimmy_ros.model.control import value_of
+from shimmy_ros.model.simulator import simulate
+from shimmy_ros.nonlinear import basin, diagram, orbits, shooting
 
 #: the most STEPs one range of ``orbits`` may hold (a branch has room for four times that)
 MAX_RANGE_STEPS = 50_000
@@ -41,7 +42,7 @@ MAX_RANGE_STEPS = 50_000
 def add_commands(sub, common) -> None:
     p = sub.add_parser('orbits', parents=[common], help='periodic orbits continued in PARAM: '
                        'their amplitude, period, stability; Hopf points and folds')
-    p.add_argument('param', metavar='PARAM', help=f'one of {", ".join(orbits.FREE)}')
+    p.add_argument('param', metavar='PARAM', help=f'one of {", ".join(shooting.FREE)}')
     p.add_argument('range', metavar='START:STOP:STEP', help='STEP: the most a continuation step '
                    'moves PARAM')
     p = sub.add_parser('basin', parents=[common], help='the smallest kick delta0 that ends in '
@@ -65,10 +66,10 @@ def add_commands(sub, common) -> None:
 def cmd_orbits(a, p, damper):
     lo, hi, step = loop_range(a.param, a.range, p)
     check_output(a.plot)
-    loop = orbits.Loop(p, damper, (a.param,))
+    loop = shooting.Loop(p, damper, (a.param,))
     t0 = time.perf_counter()
     with progress_bar(f'orbits in {a.param}', 'orbits') as bar:
-        d = orbits.diagram(loop, lo, hi, step, lambda o: bar.update_to(o.value))
+        d = diagram.diagram(loop, lo, hi, step, lambda o: bar.update_to(o.value))
     seconds = time.perf_counter() - t0
     if a.plot:
         from shimmy_ros.views.figures import plot_bifurcation
@@ -80,9 +81,9 @@ def cmd_orbits(a, p, damper):
 
 def free_parameter(name: str, p) -> None:
     """Refuse a parameter the loop does not have, or the tyre model does not use."""
-    if name not in orbits.FREE:
+    if name not in shooting.FREE:
         raise UsageError(f'{name!r} is not a parameter of the loop (one of '
-                         f'{", ".join(orbits.FREE)})')
+                         f'{", ".join(shooting.FREE)})')
     acting(name, p)
 
 

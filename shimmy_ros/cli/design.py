@@ -18,7 +18,7 @@
 The gain above the critical gain at every speed and rig, the least torque limit above
 every fold of cycles (+ ``--margin``), the worst speed; then the answer's own check, a batch
 of simulations of the largest kicks at the worst speed on every sampled rig
-(:mod:`shimmy_ros.physics.design`). Exit 0 when the check passes, 1 when it does not.
+(:mod:`shimmy_ros.nonlinear.design`). Exit 0 when the check passes, 1 when it does not.
 """
 from __future__ import annotations
 
@@ -30,8 +30,8 @@ import numpy as np
 from shimmy_ros.cli.analyze import common_options, model_and_damper, Parser
 from shimmy_ros.cli.analyze_nonlinear import context
 from shimmy_ros.cli.options import check_output, check_values, progress_bar, UsageError
-from shimmy_ros.physics import design
-from shimmy_ros.physics.model import ShimmyParams
+from shimmy_ros.model.parameters import ShimmyParams
+from shimmy_ros.nonlinear import design
 from shimmy_ros.study.spec import parse_assignment, parse_distribution, StudyError
 from shimmy_ros.table import range_values
 

@@ -17,7 +17,7 @@
 
 Reads the states (``joint_states``, or ``--topic`` with ``--joints``), the torque input
 (the steer joint's effort; zero where the states carry none), and the parameters the
-recording holds; fits :mod:`shimmy_ros.physics.identification` to each report segment (or to the
+recording holds; fits :mod:`shimmy_ros.identification.fit` to each report segment (or to the
 stretch asked for) and prints each estimate with its standard error, 95% interval and
 correlations, and what follows from the identified model. Exit 0; 1 for a damaged file
 (the intact part was used); 2 when nothing can be fitted (no file, no such joints, too few
@@ -27,27 +27,41 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from typing import Optional
 
 import numpy as np
 from shimmy_ros import names
+from shimmy_ros.cli.identify_output import segment_dict, text
 from shimmy_ros.cli.options import output_problem
 from shimmy_ros.cli.report import no_states, say_problems
-from shimmy_ros.physics import identification as ident
-from shimmy_ros.physics import modes
-from shimmy_ros.physics.control import Damper
-from shimmy_ros.physics.parameters import DEFAULTS, NUMERIC, STRING_TYRES, TYRE_MODELS, unused_by
-from shimmy_ros.physics.residuals import Whiteness
-from shimmy_ros.recording.bag import UnusableFile
+from shimmy_ros.identification import fit as fitting
+from shimmy_ros.identification.models import IDENTIFIABLE
+from shimmy_ros.identification.problem import Stretch
+from shimmy_ros.linear import modes
+from shimmy_ros.model.control import Damper
+from shimmy_ros.model.parameters import DEFAULTS, NUMERIC, STRING_TYRES, TYRE_MODELS, unused_by
 from shimmy_ros.recording.report import segments
-from shimmy_ros.recording.run import changes_until, load_run, params_at
+from shimmy_ros.recording.run import load_run
+from shimmy_ros.recording.run_data import changes_until, params_at
+from shimmy_ros.recording.salvage import UnusableFile
 
 #: the seed's choice in section 10: lambda = 5 x the critical gain (573.9 N m s/rad)
 TUNE_FACTOR = 5.0
 #: a BIC lower by this much is a clear preference (Kass and Raftery: "strong" from 6)
 BIC_CLEARLY = 10.0
+#: --tyre-model auto compares the tyre models on this many seconds of the stretch [s]
+COMPARE_S = 5.0
+
+
+#: the seed's choice in section 10: lambda = 5 x the critical gain (573.9 N m s/rad)
+TUNE_FACTOR = 5.0
+
+
+#: a BIC lower by this much is a clear preference (Kass and Raftery: "strong" from 6)
+BIC_CLEARLY = 10.0
+
+
 #: --tyre-model auto compares the tyre models on this many seconds of the stretch [s]
 COMPARE_S = 5.0
 
@@ -119,6 +133,8 @@ def torque_input(run, sel) -> tuple:
 #: the most seconds of a stretch fitted by default (--max-seconds): a long recording is fitted
 #: on its stretches with the most motion, so the cost does not grow with its length
 MAX_FIT_S = 20.0
+
+
 #: a piece between gaps with fewer samples than this is not fitted
 MIN_PIECE_SAMPLES = 50
 
@@ -184,14 +200,14 @@ def identify_stretch(run, parts, estimated, recorded, sets, tyre_model, lam=0.0,
         for model in auto_models(recorded.get('tyre_model')):
             use = [n for n in estimated if n not in unused_by(model)]
             if use:
-                fits[model] = ident.fit(short, use, fixed, model, lam=lam, derive=False,
-                                        quick=True)
+                fits[model] = fitting.fit(short, use, fixed, model, lam=lam,
+                                          derive=False, quick=True)
         tyre_model = chosen_model(fits, recorded.get('tyre_model'))
     use = [n for n in estimated if n not in unused_by(tyre_model)]
     start = [{n: e.value for n, e in fits[tyre_model].estimates.items()}] \
         if tyre_model in fits else None
-    final = ident.fit(recs, use, fixed, tyre_model, lam=lam, starts=start,
-                      plant_dt=plant_step(recorded))
+    final = fitting.fit(recs, use, fixed, tyre_model, lam=lam, starts=start,
+                        plant_dt=plant_step(recorded))
     if tyre_model in fits:
         final.warnings[:0] = fits[tyre_model].warnings
     return final, tyre_model, source, fits
@@ -208,14 +224,14 @@ def auto_models(recorded_tyre=None) -> tuple:
 
 
 def _records(run, parts, usable) -> tuple:
-    """([ident.Stretch] of the parts [(t0, t1)], where their torque came from)."""
+    """([Stretch] of the parts [(t0, t1)], where their torque came from)."""
     recs, sources = [], set()
     for t0, t1 in parts:
         sel = (run.t >= t0) & (run.t <= t1) & usable
         torque, source = torque_input(run, sel)
         sources.add(source)
-        recs.append(ident.Stretch(t=run.t[sel], y=run.y[sel], delta=run.delta[sel],
-                                  torque=torque))
+        recs.append(Stretch(t=run.t[sel], y=run.y[sel], delta=run.delta[sel],
+                            torque=torque))
     return recs, sources
 
 
@@ -249,140 +265,16 @@ def chosen_model(fits: dict, recorded: Optional[str]) -> str:
     and sigma, fewer, so a relaxed fit must be clearly better to win). Where the recording
     names the tyre the plant ran and another fits better, a warning says so.
     """
-    by_data = min(fits, key=lambda m: ident.bic(fits[m]))
+    by_data = min(fits, key=lambda m: fitting.bic(fits[m]))
     if recorded not in fits:
         return by_data
     if by_data != recorded and \
-            ident.bic(fits[by_data]) < ident.bic(fits[recorded]) - BIC_CLEARLY:
+            fitting.bic(fits[by_data]) < fitting.bic(fits[recorded]) - BIC_CLEARLY:
         fits[recorded].warnings.append(
-            f'the {by_data} tyre fits these data better (BIC {ident.bic(fits[by_data]):.6g} '
-            f'against {ident.bic(fits[recorded]):.6g}) than the {recorded} tyre the '
+            f'the {by_data} tyre fits these data better (BIC {fitting.bic(fits[by_data]):.6g} '
+            f'against {fitting.bic(fits[recorded]):.6g}) than the {recorded} tyre the '
             'recording says the plant ran')
     return recorded
-
-
-def _finite(x):
-    """Return the same structure with NaN and infinities as None (JSON has no NaN)."""
-    if isinstance(x, dict):
-        return {k: _finite(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_finite(v) for v in x]
-    if isinstance(x, (float, np.floating)):
-        return float(x) if math.isfinite(x) else None
-    return x
-
-
-def segment_dict(parts, fit, source, others, recorded_model: Optional[str] = None) -> dict:
-    """
-    Say one stretch's fit as JSON: estimates, what was fixed, residuals, what follows.
-
-    Damper advice (lambda_critical and the tuned gain) is left out, with the reason, where
-    the recording names another tyre than the fit's: it would be advice from a wrong model.
-    """
-    d = {'t_start': parts[0][0], 't_end': parts[-1][1], 'parts': [list(q) for q in parts],
-         'tyre_model': fit.tyre_model, 'torque_from': source.get('torque', ''),
-         'estimates': {n: {'value': e.value, 'stderr': e.stderr, 'ci95': list(e.ci95)}
-                       for n, e in fit.estimates.items()},
-         'fixed': {n: v for n, v in fit.fixed.items() if n in NUMERIC},
-         'fixed_from': {n: source[n] for n in fit.fixed if n in source and n != 'torque'},
-         'correlation': {'names': fit.names,
-                         'matrix': [[None if not math.isfinite(x) else float(x) for x in row]
-                                    for row in np.atleast_2d(fit.correlation)]},
-         'rms_residual': fit.rms_residual,
-         'residuals': fit.whiteness.as_dict() if fit.whiteness else None,
-         'integrator': 'plant' if fit.exact else 'rk4',
-         'derived': dict(fit.derived), 'warnings': list(fit.warnings)}
-    lc = fit.derived['lambda_critical']
-    d['derived']['lambda_tuned'] = {'factor': TUNE_FACTOR, 'value': TUNE_FACTOR * lc['value'],
-                                    'ci95': [TUNE_FACTOR * x for x in lc['ci95']]}
-    if recorded_model and recorded_model != fit.tyre_model:
-        why = (f'no damper advice: the recording says the plant ran the {recorded_model} tyre, '
-               f'not the {fit.tyre_model} tyre fitted')
-        for key in ('lambda_critical', 'lambda_tuned'):
-            d['derived'][key] = None
-        d['derived']['advice_withheld'] = why
-        d['warnings'].append(why)
-    if others:   # the quick fits on the liveliest COMPARE_S seconds
-        d['tyre_models'] = {m: {'rms_residual': f.rms_residual, 'bic': ident.bic(f)}
-                            for m, f in others.items()}
-        d['tyre_models_compared_on_s'] = COMPARE_S
-    return _finite(d)
-
-
-def _num(x, spec: str) -> str:
-    """Format a figure; '-' for one that does not exist (None: NaN in the JSON)."""
-    return '-' if x is None else format(x, spec)
-
-
-def _nan(x):
-    """Return the same structure with None (NaN in the JSON) back as NaN (prints 'nan')."""
-    if isinstance(x, dict):
-        return {k: _nan(v) for k, v in x.items()}
-    if isinstance(x, list):
-        return [_nan(v) for v in x]
-    return math.nan if x is None else x
-
-
-def text(d: dict) -> str:
-    """Say a segment's fit in words (a figure that does not exist prints as '-' or nan)."""
-    estimates, d = d['estimates'], _nan(d)
-    d['estimates'] = estimates
-    parts = ', '.join(f'{a:.3f}-{b:.3f}' for a, b in d['parts'])
-    shared = f' (segments {parts} s fitted together)' if len(d['parts']) > 1 else ''
-    lines = [f'{d["t_start"]:.3f}-{d["t_end"]:.3f} s{shared}, {d["tyre_model"]} tyre, torque '
-             f'from {d["torque_from"]}:']
-    for n, e in d['estimates'].items():
-        rse = e['stderr'] / e['value'] if e['value'] and e['stderr'] is not None else None
-        lines.append(f'  {n:<6} = {_num(e["value"], ".6g")} +/- {_num(e["stderr"], ".3g")} '
-                     f'({_num(rse and 100 * rse, ".2f")}%), 95% [{_num(e["ci95"][0], ".6g")}, '
-                     f'{_num(e["ci95"][1], ".6g")}]')
-    fixed = ', '.join(f'{n}={v:g} ({d["fixed_from"].get(n, "")})' for n, v in d['fixed'].items())
-    lines.append(f'  fixed: {fixed}')
-    c = d['correlation']
-    if len(c['names']) > 1:
-        lines.append('  correlation: ' + '; '.join(
-            f'{a}-{b} {c["matrix"][i][j]:+.3f}' for i, a in enumerate(c['names'])
-            for j, b in enumerate(c['names']) if j > i and not math.isnan(c['matrix'][i][j])))
-    r = d['rms_residual']
-    lines.append(f'  rms residual: delta {r["delta"]:.3g} rad, y {r["y"]:.3g} m')
-    if d.get('residuals'):
-        r = d['residuals']
-        lines.append('  residuals: ' + Whiteness(
-            r['ljung_box_p'], r['lags'], r['white'], r['interval'], r['bandwidth'],
-            r['widening'], r['below_noise_floor']).text()
-            + ('; the model stepped as the plant steps' if d.get('integrator') == 'plant'
-               else ''))
-    for m, f in d.get('tyre_models', {}).items():
-        lines.append(f'    {m:<12} rms delta {f["rms_residual"]["delta"]:.3g} rad, y '
-                     f'{f["rms_residual"]["y"]:.3g} m')
-    osc = [e for e in d['derived']['eigenvalues'] if e['im'] > 0]
-    if osc:
-        s = max(osc, key=lambda e: e['re'])
-        lines.append(f'  shimmy mode {s["re"]:+.4f} {s["im"]:+.4f}i 1/s '
-                     f'({s["im"] / (2 * math.pi):.3f} Hz), 95% re [{s["re_ci95"][0]:+.4f}, '
-                     f'{s["re_ci95"][1]:+.4f}], im [{s["im_ci95"][0]:.4f}, '
-                     f'{s["im_ci95"][1]:.4f}]')
-    for key, unit in (('lambda_critical', 'N m s/rad'), ('k_critical', 'N/m'),
-                      ('sigma_critical', 'm')):
-        c = d['derived'].get(key)
-        if c is None or (isinstance(c, float) and math.isnan(c)):
-            continue
-        if math.isnan(c['value']):
-            lines.append(f'  {key}: no crossing in the search range')
-        elif math.isnan(c['ci95'][0]):
-            lines.append(f'  {key} = {c["value"]:.5g} {unit}')
-        else:
-            lines.append(f'  {key} = {c["value"]:.5g} {unit}, 95% [{c["ci95"][0]:.5g}, '
-                         f'{c["ci95"][1]:.5g}]')
-    lt = d['derived']['lambda_tuned']
-    if isinstance(lt, dict) and not math.isnan(lt['value']):
-        interval = '' if math.isnan(lt['ci95'][0]) else \
-            f', 95% [{lt["ci95"][0]:.5g}, {lt["ci95"][1]:.5g}]'
-        lines.append(f'  damping for {lt["factor"]:g} x critical (shimmy analyze tune '
-                     f'--factor {lt["factor"]:g}): lambda = {lt["value"]:.5g}{interval}')
-    for w in d['warnings']:
-        lines.append(f'  WARNING: {w}')
-    return '\n'.join(lines)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -390,7 +282,7 @@ def _parser() -> argparse.ArgumentParser:
                                  'confidence, from a recording')
     ap.add_argument('file')
     ap.add_argument('--params', default='k,sigma,C', help='parameters to estimate '
-                    f'(default k,sigma,C; any of {",".join(ident.IDENTIFIABLE)})')
+                    f'(default k,sigma,C; any of {",".join(IDENTIFIABLE)})')
     ap.add_argument('--set', action='append', metavar='NAME=VALUE',
                     help="a parameter not estimated (over the recording's and the default)")
     ap.add_argument('--from', dest='t_from', type=float, help='start of the stretch [s]')
@@ -419,11 +311,11 @@ def _parser() -> argparse.ArgumentParser:
 def _read(a) -> tuple:
     """(parameters to estimate, --set values, the run) as asked; ValueError if asked wrong."""
     estimated = [n.strip() for n in a.params.split(',') if n.strip()]
-    bad = [n for n in estimated if n not in ident.IDENTIFIABLE]
+    bad = [n for n in estimated if n not in IDENTIFIABLE]
     if bad or not estimated:
         raise ValueError(f'--params {a.params}: not model parameters: '
                          f'{", ".join(bad) or "none given"} (any of '
-                         f'{", ".join(ident.IDENTIFIABLE)})')
+                         f'{", ".join(IDENTIFIABLE)})')
     models = auto_models() if a.tyre_model == 'auto' else (a.tyre_model,)
     idle = [n for n in estimated if all(n in unused_by(m) for m in models)]
     if idle:

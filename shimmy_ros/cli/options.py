@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 from shimmy_ros import table
-from shimmy_ros.physics.parameters import idle_under
+from shimmy_ros.model.parameters import idle_under
 
 
 class UsageError(Exception):

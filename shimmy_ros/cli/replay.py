@@ -31,7 +31,7 @@ import time
 from shimmy_ros import names, table
 from shimmy_ros.nodes import replay as replay_node
 from shimmy_ros.nodes.spin import split_ros_args
-from shimmy_ros.recording.bag import UnusableFile
+from shimmy_ros.recording.salvage import UnusableFile
 from shimmy_ros.views.foxglove_playback import Playback, RecordingSource
 
 #: the replay node's parameters ``shimmy replay`` takes as options (flags: booleans)

@@ -29,10 +29,11 @@ import sys
 from shimmy_ros import names
 from shimmy_ros.cli.options import (add_animation_options, animate, animation_problem,
                                     output_problem)
-from shimmy_ros.recording.bag import bag_info, info_text, UnusableFile
+from shimmy_ros.recording.bag_reader import bag_info, info_text
 from shimmy_ros.recording.report import (assumed_text, lost_text, recorded_loop_lines, report_dict,
                                          segments, table_text)
 from shimmy_ros.recording.run import load_run
+from shimmy_ros.recording.salvage import UnusableFile
 
 
 def say_damage(command: str, path, damage, first_ns) -> bool:
@@ -115,7 +116,8 @@ def main(argv=None) -> int:
 def animate_recording(a, run) -> bool:
     """Write --animate for a recorded run (its geometry from the recorded parameters)."""
     from shimmy_ros import table
-    from shimmy_ros.recording.run import params_at, side_force_at_states
+    from shimmy_ros.recording.run import side_force_at_states
+    from shimmy_ros.recording.run_data import params_at
     from shimmy_ros.views.animation import Motion
     plant = {k: v for (n, k), v in params_at(run.initial, run.changes, 0).items()
              if n == names.PLANT}

@@ -34,7 +34,7 @@ import time
 
 from shimmy_ros.cli.options import (add_animation_options, add_engine_options, animate,
                                     animation_problem, check_output, Parser, UsageError)
-from shimmy_ros.physics.parameters import STEP
+from shimmy_ros.model.parameters import STEP
 from shimmy_ros.study import spec as studyspec
 from shimmy_ros.study.driver import Interrupted, run_study
 from shimmy_ros.study.engines import make_engine

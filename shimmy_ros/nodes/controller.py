@@ -15,7 +15,7 @@
 """
 Controller node: the damping law T = -lambda * delta_dot of the seed's section 10.
 
-The damper itself, its law with its saturation, is :class:`shimmy_ros.physics.control.Damper`:
+The damper itself, its law with its saturation, is :class:`shimmy_ros.model.control.Damper`:
 the analysis closes the loop with the same object.
 
 Subscribes ``fork_rate`` [rad/s] and publishes ``steer_torque`` [N m] as each sample
@@ -33,11 +33,11 @@ import math
 
 from rclpy.node import Node
 from shimmy_ros import names
+from shimmy_ros.model.control import Damper
 from shimmy_ros.nodes.descriptors import declare_from_table
 from shimmy_ros.nodes.graph import warn_of_same_name
 from shimmy_ros.nodes.rclpy_internals import raw_publish
 from shimmy_ros.nodes.topics import publisher, subscription
-from shimmy_ros.physics.control import Damper
 from shimmy_ros.wire import cdr
 
 

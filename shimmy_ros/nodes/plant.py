@@ -15,7 +15,7 @@
 """
 Plant node: integrates the shimmy model and publishes its state, in real time or lockstep.
 
-The physics is :class:`shimmy_ros.physics.model.Simulator`; when the next step may run (its
+The physics is :class:`shimmy_ros.model.simulator.Simulator`; when the next step may run (its
 wall-clock slot, the controller's answer to the last state) is
 :class:`shimmy_ros.nodes.stepping.StepScheduler`. The node itself is its ROS wiring (this
 module: parameters, publishers, the torque subscription, the reset service) and three parts
@@ -51,6 +51,8 @@ from typing import Optional
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from shimmy_ros import names, table
+from shimmy_ros.model import parameters
+from shimmy_ros.model.simulator import Simulator
 from shimmy_ros.nodes import cdr_check
 from shimmy_ros.nodes.descriptors import declare_from_table
 from shimmy_ros.nodes.graph import warn_of_same_name
@@ -60,8 +62,6 @@ from shimmy_ros.nodes.plant_stepping import MATCH_WAIT_S, PlantStepping
 from shimmy_ros.nodes.rclpy_internals import raw_publish
 from shimmy_ros.nodes.stepping import StallClock, StepScheduler
 from shimmy_ros.nodes.topics import publisher, subscription
-from shimmy_ros.physics import parameters
-from shimmy_ros.physics.model import Simulator
 from shimmy_ros.recording.lockstep import LockstepRecording
 from shimmy_ros.wire import cdr
 from std_srvs.srv import Trigger

@@ -33,7 +33,7 @@ from shimmy_ros.nodes.descriptors import parameter_values
 from shimmy_ros.nodes.qos import PUBLISHED
 from shimmy_ros.nodes.topics import offered_qos, subscription
 from shimmy_ros.recording.lockstep import LockstepRecording, RUN_KEYS
-from shimmy_ros.recording.run import parameter_event
+from shimmy_ros.recording.run_data import parameter_event
 
 
 class PlantRecording:

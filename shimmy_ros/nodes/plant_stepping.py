@@ -18,7 +18,7 @@ When the plant steps (:class:`PlantStepping`, a part of PlantNode): its loop, ev
 All in the executor's thread: a wall-clock timer takes the steps whose slot has come
 (:class:`shimmy_ros.nodes.stepping.StepScheduler` says which), and the torque callback takes
 the next one as soon as the answer it waited for is in; lockstep runs entirely on answers.
-A step integrates the physics (:class:`shimmy_ros.physics.model.Simulator`) with the torque
+A step integrates the physics (:class:`shimmy_ros.model.simulator.Simulator`) with the torque
 applied, resets a state that became non-finite, and publishes every publish_every-th.
 """
 from __future__ import annotations

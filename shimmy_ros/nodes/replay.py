@@ -40,8 +40,9 @@ from shimmy_ros import names
 from shimmy_ros.nodes.descriptors import declare_from_table
 from shimmy_ros.nodes.stepping import LatencyStats
 from shimmy_ros.nodes.topics import import_message_type, message_from_dict
-from shimmy_ros.recording.bag import BagContents, parse_qos_yaml, read_messages, UnusableFile
-from shimmy_ros.recording.salvage import recording_file
+from shimmy_ros.recording.bag import parse_qos_yaml
+from shimmy_ros.recording.bag_reader import BagContents, read_messages
+from shimmy_ros.recording.salvage import recording_file, UnusableFile
 
 #: messages read ahead of the pacing thread, and the most kept in memory
 READ_AHEAD = 20000

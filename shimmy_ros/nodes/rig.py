@@ -41,16 +41,18 @@ import rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from shimmy_ros import names, table
+from shimmy_ros.linear.modes import envelope_amplitude
+from shimmy_ros.model import control, parameters
 from shimmy_ros.nodes.children import BridgeProcess, RecorderProcess
 from shimmy_ros.nodes.controller import ControllerNode
 from shimmy_ros.nodes.descriptors import declare_from_table, parameter_values
 from shimmy_ros.nodes.plant import PlantNode
 from shimmy_ros.nodes.topics import subscription
-from shimmy_ros.physics import control, parameters
-from shimmy_ros.physics.modes import envelope_amplitude
-from shimmy_ros.recording.bag import default_output, output_problem, unique_path, UnusableFile
+from shimmy_ros.recording.bag import default_output, output_problem, unique_path
 from shimmy_ros.recording.report import loop_lines, lost_text, segments, table_text
-from shimmy_ros.recording.run import load_run, parameter_event, run_from_states, RunData
+from shimmy_ros.recording.run import load_run
+from shimmy_ros.recording.run_data import parameter_event, run_from_states, RunData
+from shimmy_ros.recording.salvage import UnusableFile
 
 #: longest wait for the recorder to match the plant's topics before the first step [s]
 RECORDER_WAIT_S = 20.0

@@ -19,7 +19,7 @@ What ``shimmy report FILE.mcap`` prints (:mod:`shimmy_ros.cli.report`), and the 
 For each segment between parameter changes (of /plant or /controller, from
 ``/parameter_events``) and the controller's comings and goings: the parameters in force, the
 measured growth rate and frequency of the shimmy mode from the recorded fork angle
-(:func:`shimmy_ros.physics.modes.measure_shimmy` on the ``joint_states`` samples, stamped with
+(:func:`shimmy_ros.linear.modes.measure_shimmy` on the ``joint_states`` samples, stamped with
 simulated time), and the model's eigenvalue for those parameters. Times are seconds from the
 first joint state (its stamp). No rclpy.
 """
@@ -30,13 +30,13 @@ from typing import Optional
 
 import numpy as np
 from shimmy_ros import names, table
-from shimmy_ros.physics import control
-from shimmy_ros.physics import parameters as model_parameters
-from shimmy_ros.physics.behaviour import Behaviour, classify
-from shimmy_ros.physics.control import Damper, value_of
-from shimmy_ros.physics.model import shimmy_eigenvalue
-from shimmy_ros.physics.modes import GOOD_FIT
-from shimmy_ros.recording.run import changes_until, params_at, RunData
+from shimmy_ros.linear.linearise import shimmy_eigenvalue
+from shimmy_ros.linear.modes import GOOD_FIT
+from shimmy_ros.model import control
+from shimmy_ros.model import parameters as model_parameters
+from shimmy_ros.model.control import Damper, value_of
+from shimmy_ros.nonlinear.behaviour import Behaviour, classify
+from shimmy_ros.recording.run_data import changes_until, params_at, RunData
 
 #: the parameters a segment's table row shows: the plant's first, then the damping gain in
 #: force (0 where the torque is absent); its JSON "parameters" add torque_limit and tyre_model

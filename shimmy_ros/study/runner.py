@@ -15,17 +15,18 @@
 """
 One batch of a study, simulated and reduced to figures: the unit of work of every engine.
 
-The runs are the rig's closed loop as :mod:`shimmy_ros.physics.batch` simulates it (the
+The runs are the rig's closed loop as :mod:`shimmy_ros.model.batch` simulates it (the
 plant's equations and integrator, the controller's law), every run of the batch at once.
 A batch depends on the study and its index alone, so any engine gives the same table.
 """
 from __future__ import annotations
 
 import numpy as np
-from shimmy_ros.physics import batch, control
-from shimmy_ros.physics.control import Damper
-from shimmy_ros.physics.model import shimmy_eigenvalue, ShimmyParams, simulate
-from shimmy_ros.physics.parameters import NUMERIC
+from shimmy_ros.linear.linearise import shimmy_eigenvalue
+from shimmy_ros.model import batch, control
+from shimmy_ros.model.control import Damper
+from shimmy_ros.model.parameters import NUMERIC, ShimmyParams
+from shimmy_ros.model.simulator import simulate
 from shimmy_ros.study.spec import StudyError, StudySpec
 
 #: the figures of each run, after its inputs, with their units

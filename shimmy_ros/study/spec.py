@@ -35,10 +35,10 @@ from typing import Any, Optional, Sequence
 
 import numpy as np
 from shimmy_ros import table
-from shimmy_ros.physics import batch, control
-from shimmy_ros.physics.basin import DELTA_DOT0_LIMIT
-from shimmy_ros.physics.batch import MIN_DURATION
-from shimmy_ros.physics.parameters import idle_under, NUMERIC, STEP
+from shimmy_ros.model import batch, control
+from shimmy_ros.model.batch import MIN_DURATION
+from shimmy_ros.model.parameters import idle_under, NUMERIC, STEP
+from shimmy_ros.nonlinear.basin import DELTA_DOT0_LIMIT
 
 #: the controller's parameters a run uses (besides every model parameter)
 LOOP = control.NAMES

@@ -43,7 +43,7 @@ from shimmy_ros.nodes.children import interrupt_and_wait
 from shimmy_ros.nodes.plant import PlantNode
 from shimmy_ros.nodes.spin import make_executor
 from shimmy_ros.recording.report import segments
-from shimmy_ros.recording.run import clipped, run_from_states
+from shimmy_ros.recording.run_data import clipped, run_from_states
 from shimmy_ros.testing.parameters import ParameterAccess
 from shimmy_ros.testing.stretch import Loop, Stretch
 

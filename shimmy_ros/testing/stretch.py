@@ -28,7 +28,7 @@ from typing import Optional
 
 import numpy as np
 from shimmy_ros import table
-from shimmy_ros.physics.model import shimmy_eigenvalue
+from shimmy_ros.linear.linearise import shimmy_eigenvalue
 
 
 @dataclass

@@ -16,7 +16,7 @@
 Animations of a run: the rig seen from above beside its delta(t), as a GIF (or MP4).
 
 Left, the top view in the frame that moves on with the king pin
-(:mod:`shimmy_ros.physics.geometry`): the rail, the carriage at y, the fork swung by delta, the
+(:mod:`shimmy_ros.model.geometry`): the rail, the carriage at y, the fork swung by delta, the
 wheel at its contact point ``e`` behind the king pin, the fork's centre of mass, the side
 force Y as an arrow along the wheel's lateral axis, and the contact point's trace on the
 ground over the last :data:`shimmy_ros.views.scene.TRACE_S`. Right, delta(t) with a
@@ -31,8 +31,8 @@ from pathlib import Path
 import shutil
 
 import numpy as np
-from shimmy_ros.physics.geometry import centre_of_mass, contact_point, lateral_axis
-from shimmy_ros.physics.model import DELTA, Y_FORCE, Y_POS
+from shimmy_ros.model.equations import DELTA, Y_FORCE, Y_POS
+from shimmy_ros.model.geometry import centre_of_mass, contact_point, lateral_axis
 from shimmy_ros.views.scene import ARROW_M_PER_N, TRACE_S
 
 #: frames per second of the animation file

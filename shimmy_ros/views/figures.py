@@ -185,7 +185,7 @@ def plot_critical(param, grid, growth, crossings, path) -> None:
 def plot_nyquist(p, m, path) -> None:
     """Nyquist of T -> delta_dot with the critical point and the crossing (Figs. 16-17)."""
     import numpy as np
-    from shimmy_ros.physics.stability import open_loop_response
+    from shimmy_ros.linear.stability import open_loop_response
     plt = pyplot()
     w = np.unique(np.concatenate([np.geomspace(1e-2, 1e4, 20000),
                                   np.linspace(0.5, 2, 4001) * m.omega_crossover]))

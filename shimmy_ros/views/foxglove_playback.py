@@ -39,8 +39,9 @@ from foxglove import Channel, Schema
 from foxglove.websocket import (Capability, PlaybackCommand, PlaybackState, PlaybackStatus,
                                 ServerListener)
 from shimmy_ros import names
-from shimmy_ros.recording.bag import BagContents, read_messages, UnusableFile
+from shimmy_ros.recording.bag_reader import BagContents, read_messages
 from shimmy_ros.recording.run import parameter_snapshots
+from shimmy_ros.recording.salvage import UnusableFile
 from shimmy_ros.views.foxglove_scene import GEOMETRY, log_soon, SceneChannels
 
 MIN_SPEED, MAX_SPEED = 0.01, 100.0

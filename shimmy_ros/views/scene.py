@@ -27,7 +27,7 @@ From a state (stamp, y, delta) and the side force Y:
 * :class:`PatchTrace`: the stretched-string tyre's contact patch, the string's shape under
   the wheel (its deflection drawn :data:`PATCH_SCALE` times larger). It is rebuilt from the
   states as the plant built it: the leading edge's equation over each state's interval, the
-  same :class:`~shimmy_ros.physics.string_tyre.Patch` of road points, so a recording draws
+  same :class:`~shimmy_ros.model.string_tyre.Patch` of road points, so a recording draws
   it as the live rig does, with no topic of its own.
 
 Foxglove takes JSON messages of its schemas by schema name (``foxglove.FrameTransforms``,
@@ -40,9 +40,9 @@ import json
 import math
 
 from shimmy_ros import names
-from shimmy_ros.physics.geometry import contact_point, contact_velocity, lateral_axis
-from shimmy_ros.physics.parameters import ShimmyParams, STRING_TYRES
-from shimmy_ros.physics.string_tyre import leading_edge_rate, Patch
+from shimmy_ros.model.geometry import contact_point, contact_velocity, lateral_axis
+from shimmy_ros.model.parameters import ShimmyParams, STRING_TYRES
+from shimmy_ros.model.string_tyre import leading_edge_rate, Patch
 
 FRAME_TRANSFORMS_SCHEMA = 'foxglove.FrameTransforms'
 SCENE_UPDATE_SCHEMA = 'foxglove.SceneUpdate'

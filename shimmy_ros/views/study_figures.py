@@ -16,7 +16,7 @@
 from __future__ import annotations
 
 import numpy as np
-from shimmy_ros.physics.basin import BasinMap
+from shimmy_ros.nonlinear.basin import BasinMap
 from shimmy_ros.views import figures as plots
 
 

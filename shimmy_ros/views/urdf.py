@@ -21,7 +21,7 @@ vertical king pin: delta) -> ``fork`` -> ``wheel_mount`` (fixed, ``e`` behind th
 -> ``wheel``, whose origin is the tyre's contact point on the ground. The fork's inertial
 is the model's: mass ``m`` at ``f`` behind the king pin, ``Izz`` about its vertical axis.
 So a URDF library's forward kinematics put the contact point where
-:mod:`shimmy_ros.physics.geometry` (and the equations) put it: (-e cos delta, y - e sin delta).
+:mod:`shimmy_ros.model.geometry` (and the equations) put it: (-e cos delta, y - e sin delta).
 
 The joint names are the ones ``joint_states`` carries (:data:`shimmy_ros.names.JOINTS`);
 with the plant's ``/robot_description`` a ROS install's ``robot_state_publisher`` and RViz
@@ -32,7 +32,7 @@ the parameters it runs with.
 from __future__ import annotations
 
 from shimmy_ros import names
-from shimmy_ros.physics.parameters import ShimmyParams
+from shimmy_ros.model.parameters import ShimmyParams
 
 #: drawing sizes [m] (the model has no such dimensions: they only have to look right)
 WHEEL_RADIUS = 0.3

@@ -12,4 +12,11 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Model and analysis, no ROS: parameters, equations, linear study, modes, identification."""
+"""
+The identification (floor 4): the rig's parameters from a recording, with their intervals.
+
+The models a fit integrates (:mod:`.models`), the fit itself (:mod:`.fit`), the intervals
+of what follows from it (:mod:`.intervals`) and the residuals' whiteness (:mod:`.residuals`).
+
+It may use the model, the linear and the nonlinear analysis.
+"""

@@ -16,8 +16,8 @@
 Sizing the damper: the gain and the least torque limit safe for every kick (no ROS).
 
 Safe for every kick means no big orbit anywhere: the straight run stable (the gain above
-the critical gain, :func:`shimmy_ros.physics.stability.margin`) and the torque limit above
-the fold of cycles (:mod:`shimmy_ros.physics.folds`), at every speed of the range and for
+the critical gain, :func:`shimmy_ros.linear.stability.margin`) and the torque limit above
+the fold of cycles (:mod:`shimmy_ros.nonlinear.folds`), at every speed of the range and for
 every rig the tolerances allow (a set of sampled rigs, the nominal one first). The torque
 limit is the worst fold times (1 + margin); :func:`self_check` then simulates the largest
 kicks at the worst speed on every sampled rig with the plant's integrator (not the
@@ -30,11 +30,13 @@ import math
 from typing import Callable, Optional, Sequence
 
 import numpy as np
-from shimmy_ros.physics import batch, folds
-from shimmy_ros.physics.arrays import Values
-from shimmy_ros.physics.control import Damper
-from shimmy_ros.physics.model import eigenvalues, ShimmyParams
-from shimmy_ros.physics.stability import margin
+from shimmy_ros.linear.linearise import eigenvalues
+from shimmy_ros.linear.stability import margin
+from shimmy_ros.model import batch
+from shimmy_ros.model.arrays import Values
+from shimmy_ros.model.control import Damper
+from shimmy_ros.model.parameters import ShimmyParams
+from shimmy_ros.nonlinear import folds
 
 #: the torque limit above the worst fold, by default (2%: a torque limit 5% lower fails)
 MARGIN = 0.02

@@ -16,10 +16,10 @@
 The safe region of a damper: the (X, Y) plane in three kinds of region (no ROS).
 
 * ``unstable``: the straight run is unstable (shimmy from any disturbance), bounded by the
-  Hopf curve, exact from the linear model (:func:`shimmy_ros.physics.orbits.hopf_points`);
+  Hopf curve, exact from the linear model (:func:`shimmy_ros.nonlinear.orbits.hopf_points`);
 * ``bistable``: the straight run is stable, but a big orbit lives beside it (shimmy after a
   kick above the basin threshold), bounded by the fold-of-cycles curves
-  (:mod:`shimmy_ros.physics.folds`), on the side where the fold's branch has its orbits;
+  (:mod:`shimmy_ros.nonlinear.folds`), on the side where the fold's branch has its orbits;
 * ``safe``: no orbit at all: every kick dies away.
 """
 from __future__ import annotations
@@ -29,12 +29,12 @@ import time
 from typing import Optional
 
 import numpy as np
-from shimmy_ros.physics import basin, folds
-from shimmy_ros.physics.arrays import Values
-from shimmy_ros.physics.control import Damper
-from shimmy_ros.physics.model import ShimmyParams
-from shimmy_ros.physics.orbits import hopf_points, straight_run_growth
-from shimmy_ros.physics.shooting import Loop
+from shimmy_ros.model.arrays import Values
+from shimmy_ros.model.control import Damper
+from shimmy_ros.model.parameters import ShimmyParams
+from shimmy_ros.nonlinear import basin, folds
+from shimmy_ros.nonlinear.orbits import hopf_points, straight_run_growth
+from shimmy_ros.nonlinear.shooting import Loop
 
 UNSTABLE, BISTABLE, SAFE = 'unstable', 'bistable', 'safe'
 #: bistable cells whose basin threshold is printed, and how it is found there: runs of

@@ -20,7 +20,7 @@ saturation). One object, :class:`Damper`, for the controller node
 (:mod:`shimmy_ros.nodes.controller`), the offline simulation, the batch runs, the orbit
 continuation and the basin of the straight run. Its fields are the two rows of the
 controller's parameters in the table (:mod:`shimmy_ros.table`), declared here as the model's
-are in :mod:`shimmy_ros.physics.parameters`. Floats or numpy arrays (a batch of dampers).
+are in :mod:`shimmy_ros.model.parameters`. Floats or numpy arrays (a batch of dampers).
 """
 from __future__ import annotations
 
@@ -28,8 +28,8 @@ from dataclasses import dataclass, fields, replace
 from typing import Any, Dict
 
 import numpy as np
-from shimmy_ros.physics.arrays import Real
-from shimmy_ros.physics.parameters import parameter, ParameterInfo, ShimmyParams
+from shimmy_ros.model.arrays import Real
+from shimmy_ros.model.parameters import parameter, ParameterInfo, ShimmyParams
 
 
 def damping_torque(delta_dot: Real, lam: Real, torque_limit: Real) -> Real:

@@ -15,7 +15,7 @@
 """
 Stability analysis of the linearised shimmy model (pure numpy/scipy; no ROS).
 
-Everything here comes from :func:`shimmy_ros.physics.model.linearise`, the Jacobian of the very
+Everything here comes from :func:`shimmy_ros.linear.linearise.linearise`, the Jacobian of the very
 equations the plant integrates, and is vectorised over parameter values: a sweep is one
 batched eigenvalue call. What the seed does with ``linmod`` + ``eig`` loops, ``margin``
 and ``nyquist`` (sections 6-10), and more: exact crossings by root finding, stability charts
@@ -24,7 +24,7 @@ over a plane of two parameters, and tuning of the damping gain.
 The loop is a plant (:class:`ShimmyParams`) and a damper (:class:`Damper`): what its
 linearisation sees of the damper is its gain (:attr:`Damper.linear_gain`). A swept or searched
 "parameter" is any the linearisation sees, the model's or the damper's, set by
-:func:`shimmy_ros.physics.control.with_value`.
+:func:`shimmy_ros.model.control.with_value`.
 """
 from __future__ import annotations
 
@@ -33,10 +33,12 @@ import math
 from typing import Any, Optional
 
 import numpy as np
-from shimmy_ros.physics import control, parameters, string_linear
-from shimmy_ros.physics.arrays import Values
-from shimmy_ros.physics.control import Damper, with_value
-from shimmy_ros.physics.model import eigenvalues, linearise, ShimmyParams
+from shimmy_ros.linear import string_delay
+from shimmy_ros.linear.linearise import eigenvalues, linearise
+from shimmy_ros.model import control, parameters
+from shimmy_ros.model.arrays import Values
+from shimmy_ros.model.control import Damper, with_value
+from shimmy_ros.model.parameters import ShimmyParams
 
 #: parameters that can be swept or searched: the model's numeric ones and the damper's the
 #: linearisation sees (its gain)
@@ -159,7 +161,7 @@ def open_loop_response(p: ShimmyParams, omega: Values | float) -> np.ndarray:
     The string tyre's exactly, from its characteristic matrix (its delay in closed form).
     """
     if p.tyre_model in parameters.STRING_TYRES:
-        return string_linear.open_loop_response(p, omega)
+        return string_delay.open_loop_response(p, omega)
     lin = linearise(p)
     omega = np.atleast_1d(np.asarray(omega, dtype=float))
     n = lin.A.shape[-1]

@@ -15,86 +15,51 @@
 """
 Folds of cycles continued in a second parameter: the curve where a big orbit is born (no ROS).
 
-At a fold of cycles in the parameter Y (a stable and an unstable orbit meet and vanish) the
-branch of orbits in Y turns: its tangent has no Y component. That is the fold condition
-``g = 0`` added to the shooting system of :mod:`shimmy_ros.physics.shooting`, with X free
-beside Y (AUTO-07p's and MatCont's LPC continuation, by shooting instead of collocation):
-
-* the tangent of the Y-branch, ``B t = e`` with ``B = [dG/d(mesh, T, Y); c]`` (c picks the
-  fork angle at the mesh's first state, which moves along a fold), and ``g = t_Y``;
-* its gradient, ``dg/dz = -w^T (d/dz dG/d(mesh, T, Y)) t`` with ``B^T w = e_Y``: the Jacobian
-  taken again at z +/- eps t (two more integrations of the mesh, not one per unknown);
-* Newton on ``(G, g, X - x) = 0`` at each X of the range, from the fold at the last X.
-
-The curve ends where Newton no longer finds the fold: leaving the range, at a cusp (the
-fold's quadratic coefficient ``w^T G''[t, t]`` through zero: the two folds of a hysteresis
-loop meet), or at the Hopf curve (the fold's orbit shrinks to the straight run).
+:func:`follow` corrects the fold (:mod:`shimmy_ros.nonlinear.fold_system`) at each X of a
+range from the fold at the last. The curve ends where Newton no longer finds the fold:
+leaving the range, at a cusp (the fold's quadratic coefficient ``w^T G''[t, t]`` through
+zero: the two folds of a hysteresis loop meet), at the Hopf curve (the fold's orbit shrinks
+to the straight run), or where the only fold near is another branch's.
+:func:`all_fold_curves` covers a whole range of X, starting again where curves end.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 import math
 from typing import Any, Callable, Optional
 
 import numpy as np
-from shimmy_ros.physics import control, parameters
-from shimmy_ros.physics.arrays import Values
-from shimmy_ros.physics.control import Damper
-from shimmy_ros.physics.model import ShimmyParams
-from shimmy_ros.physics.orbits import (Continuation, Diagram, diagram, Fold, FOLD_STEPS,
-                                       multiplier_crossings)
-from shimmy_ros.physics.shooting import (Evaluation, Loop, multipliers, NEWTON_TOL, Shooting,
-                                         solve_linear)
+from shimmy_ros.model import control, parameters
+from shimmy_ros.model.arrays import Values
+from shimmy_ros.model.control import Damper
+from shimmy_ros.model.parameters import ShimmyParams
+from shimmy_ros.nonlinear.continuation import Continuation, FOLD_STEPS
+from shimmy_ros.nonlinear.diagram import Diagram, diagram
+from shimmy_ros.nonlinear.fold_system import fold_start, FoldPoint, FoldSystem
+from shimmy_ros.nonlinear.orbits import Fold, multiplier_crossings
+from shimmy_ros.nonlinear.shooting import Loop
 
-#: Newton iterations at each X (the fold condition's gradient is a difference: it converges
-#: linearly near the end, so more than the orbits' 12)
-ITERATIONS = 25
-#: the steps along the branch's tangent for the fold condition's gradient (scaled units),
-#: tried in turn: the damper's saturation is a kink the plant's fixed-step RK4 steps over,
-#: so the Jacobian moves in small jumps, and a stencil across one gives a poor gradient
-#: (the fold found does not depend on it: only Newton's way there)
-EPS_TRIES = (3e-3, 1e-2, 3e-4)
+
 #: a fold whose orbit is below this [rad] has met the Hopf curve
 HOPF_AMPLITUDE = 2e-3
+
+
 #: halvings of an X step before the curve is said to end
 HALVINGS = 5
+
+
 #: a fold whose orbit's amplitude or period moves by more than this (relative) within one
 #: step of X is another branch's fold: the step is halved, and the curve not continued on it
 JUMP = 0.25
+
+
 #: the located-by-amplitude fold is looked for within this relative span of the last fold's
 #: amplitude
 FALLBACK_SPAN = 0.3
+
+
 #: the searches for folds along X (:func:`all_fold_curves`): the first, and those after it
 RESTARTS = 6
-
-
-@dataclass
-class FoldPoint:
-    """A fold of cycles at (x, y): the orbit there and the fold's quadratic coefficient."""
-
-    x: float
-    y: float
-    amplitude_delta: float       #: max |delta| of the orbit at the fold [rad]
-    amplitude_y: float           #: max |y| [m]
-    period: float                #: [s]
-    multipliers: np.ndarray      #: Floquet multipliers, the trivial one and the fold's 1 out
-    quadratic: float             #: w^T G''[t, t]: through zero at a cusp
-    x0: np.ndarray               #: the orbit's state at its first mesh point (delta_dot = 0)
-    state_names: tuple           #: the names of x0's components
-    z: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0))
-
-    @property
-    def value(self) -> float:
-        """Return X: where along the curve it is (as an Orbit's value is along its branch)."""
-        return self.x
-
-    def as_dict(self, x_name: str, y_name: str) -> dict:
-        return {x_name: self.x, y_name: self.y, 'amplitude_delta': self.amplitude_delta,
-                'amplitude_y': self.amplitude_y, 'period': self.period,
-                'frequency_hz': 1.0 / self.period,
-                'multipliers': [{'re': float(m.real), 'im': float(m.imag), 'abs': float(abs(m))}
-                                for m in self.multipliers],
-                'state_at_max_delta': dict(zip(self.state_names, map(float, self.x0)))}
 
 
 @dataclass
@@ -104,7 +69,7 @@ class FoldCurve:
     points: list                 #: [FoldPoint], in the order followed
     end: str                     #: 'at the end of the range', 'at a cusp, ...', ...
     #: period doublings and torus bifurcations of the fold's orbit along the curve
-    #: (:func:`shimmy_ros.physics.orbits.multiplier_crossings`; their value is X)
+    #: (:func:`shimmy_ros.nonlinear.orbits.multiplier_crossings`; their value is X)
     crossings: list = field(default_factory=list)
     #: the branch of orbits whose fold it is, at the start: 'hopf' (born at the Hopf point)
     #: or 'simulation' (found by simulation, not reached from the Hopf point)
@@ -126,127 +91,6 @@ class FoldCurve:
                 'bifurcations': [{**c.as_dict(), x_name: c.value} for c in self.crossings]}
 
 
-class FoldSystem:
-    """The shooting system of one loop with Y and X free, and the fold condition on it."""
-
-    def __init__(self, loop: Loop, shoot: Shooting):
-        self.loop, self.shoot = loop, shoot
-        s = shoot
-        self.i_y, self.i_x = s.i_T + 1, s.i_T + 2       #: Y's and X's places in z
-        #: the border row c of B: the fork angle at the mesh's first state
-        self.c = np.zeros(s.N + 2)
-        self.c[loop.i_delta] = 1.0
-
-    def _branch_part(self, ev: Evaluation) -> Evaluation:
-        """Return the evaluation with only the period's and Y's columns (the Y-branch's)."""
-        return replace(ev, C=ev.C[:, :, :2])
-
-    def condition(self, z: np.ndarray, ev: Evaluation, eps: float) -> Optional[tuple]:
-        """
-        Return (g, dg/dz, quadratic coefficient) at z, or None where a solve fails.
-
-        ``g``: the Y component of the Y-branch's tangent (normalised: its delta at the
-        mesh's first state is 1); zero at a fold. ``eps``: the gradient's step (scaled).
-        """
-        s = self.shoot
-        branch = self._branch_part(ev)
-        rhs = np.zeros(s.N + 2)
-        rhs[-1] = 1.0
-        t = branch.solve([self.c], rhs)
-        if t is None:
-            return None
-        B = _bordered(branch.matrix(), self.c)
-        e_y = np.zeros(s.N + 2)
-        e_y[s.N + 1] = 1.0
-        w = _solve_transposed(B, e_y)
-        if w is None:
-            return None
-        w_G = w[:s.N + 1]
-        along = np.concatenate([t, [0.0]])                 # X does not move along the branch
-        eps = eps / max(float(np.max(np.abs(along * s.S))), 1e-300)
-        plus, minus = s.evaluate(z + eps * along), s.evaluate(z - eps * along)
-        if plus is None or minus is None:
-            return None
-        grad = -(transposed_product(plus, w_G) - transposed_product(minus, w_G)) / (2 * eps)
-        quadratic = float(w_G @ (plus.G + minus.G - 2.0 * ev.G)) / eps ** 2
-        return float(t[s.N + 1]), grad, quadratic
-
-    def correct(self, z0: np.ndarray, x: float) -> Optional[tuple]:
-        """Newton for the fold at X = x from z0: (z, evaluation, quadratic), or None."""
-        for eps in EPS_TRIES:
-            found = self._newton(z0, x, eps)
-            if found is not None:
-                return found
-        return None
-
-    def _newton(self, z0: np.ndarray, x: float, eps: float) -> Optional[tuple]:
-        s = self.shoot
-        z = np.array(z0, dtype=float)
-        z[self.i_x] = x
-        e_x = np.zeros(len(z))
-        e_x[self.i_x] = 1.0
-        for _ in range(ITERATIONS):
-            ev = s.evaluate(z)
-            if ev is None:
-                return None
-            cond = self.condition(z, ev, eps)
-            if cond is None:
-                return None
-            g, grad, quadratic = cond
-            dz = ev.solve([grad, e_x], -np.concatenate([ev.G, [g, z[self.i_x] - x]]))
-            if dz is None or not np.all(np.isfinite(dz)):
-                return None
-            z = z + dz
-            if not z[s.i_T] > 0:
-                return None
-            if float(np.max(np.abs(dz * s.S))) < NEWTON_TOL:
-                ev = s.evaluate(z)
-                return None if ev is None else (z, ev, quadratic)
-        return None
-
-    def point(self, z: np.ndarray, ev: Evaluation, quadratic: float) -> FoldPoint:
-        mult = multipliers(ev)
-        fold = int(np.argmin(np.abs(mult - 1.0)))          # the fold's own multiplier 1
-        return FoldPoint(x=float(z[self.i_x]), y=float(z[self.i_y]),
-                         amplitude_delta=ev.amplitude_delta, amplitude_y=ev.amplitude_y,
-                         period=float(z[self.shoot.i_T]), multipliers=np.delete(mult, fold),
-                         quadratic=quadratic, x0=z[:self.loop.n].copy(),
-                         state_names=self.loop.state_names, z=z)
-
-
-def transposed_product(ev: Evaluation, w: np.ndarray) -> np.ndarray:
-    """Return dG/dz^T w for the shooting Jacobian of ``ev`` (by blocks, nothing assembled)."""
-    M, n, _ = ev.Phi.shape
-    W = w[:M * n].reshape(M, n)
-    states = np.einsum('jab,ja->jb', ev.Phi, W) - np.roll(W, 1, axis=0)
-    states[0, ev.i_rate] += w[M * n]                        # the phase condition
-    columns = np.einsum('jaq,ja->q', ev.C, W)               # the period, each parameter
-    return np.concatenate([states.ravel(), columns])
-
-
-def _bordered(J, c: np.ndarray):
-    if isinstance(J, np.ndarray):
-        return np.vstack([J, c])
-    from scipy import sparse
-    return sparse.vstack([J, sparse.csr_matrix(c)], format='csc')
-
-
-def _solve_transposed(B, rhs: np.ndarray) -> Optional[np.ndarray]:
-    """Solve B^T w = rhs; None where B is singular."""
-    if isinstance(B, np.ndarray):
-        return solve_linear(B.T, [], rhs)
-    return solve_linear(B.T.tocsr(), [], rhs)
-
-
-def _start(loop: Loop, fold: Fold, x: float) -> tuple:
-    """Return the fold system and mesh of the loop with (Y, X) free, from a one-parameter fold."""
-    orbit = fold.orbit
-    y = float(orbit.value)
-    scales = [max(abs(y), 1e-3), max(abs(x), 1e-3)]
-    shoot = Shooting(loop, (y, x), scales, orbit.period)
-    return FoldSystem(loop, shoot), shoot.mesh(orbit.x0, orbit.period, [y, x])
-
-
 def follow(loop: Loop, fold: Fold, xs: Values,
            progress: Optional[Callable] = None) -> FoldCurve:
     """
@@ -261,7 +105,7 @@ def follow(loop: Loop, fold: Fold, xs: Values,
     the Hopf curve, at the edge of Y's range, or where no fold of the same branch is found
     near the last.
     """
-    system, z = _start(loop, fold, float(xs[0]))
+    system, z = fold_start(loop, fold, float(xs[0]))
     points: list = []
     last_quadratic = math.nan
     x_prev = float(xs[0])
@@ -357,7 +201,7 @@ def _fold_by_amplitude(system: 'FoldSystem', x: float, prev: _Near) -> Optional[
 
     Orbits of fixed amplitude of delta about the last fold's, each solved with Y free at
     this X; the fold is the one where Y turns (golden section, as
-    :meth:`shimmy_ros.physics.orbits.Continuation.refine_fold`). None where Y does not turn
+    :meth:`shimmy_ros.nonlinear.continuation.Continuation.refine_fold`). None where Y does not turn
     within :data:`FALLBACK_SPAN` of the last fold's amplitude.
     """
     y_name = system.loop.free[0]

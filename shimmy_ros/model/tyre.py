@@ -25,7 +25,7 @@ Three models (``ShimmyParams.tyre_model``):
   ``s = 0`` is the cornering stiffness C (so the linear eigenvalues are the relaxed tyre's),
   its peak is D, the friction limit. For ``D -> infinity`` it is the relaxed tyre.
 * ``nonholonomic`` (section 3): no side slip; Y is the constraint force, solved with the
-  mechanics (:func:`shimmy_ros.physics.model.nonholonomic_solution`), not here.
+  mechanics (:func:`shimmy_ros.model.equations.nonholonomic_solution`), not here.
 
 Every function takes floats (``xp=math``, the real-time loop) or numpy arrays (``xp=np``, a
 batch of runs or parameter sets).
@@ -36,8 +36,8 @@ import math
 from typing import Any
 
 import numpy as np
-from shimmy_ros.physics.arrays import ArrayModule, Real
-from shimmy_ros.physics.parameters import ShimmyParams
+from shimmy_ros.model.arrays import ArrayModule, Real
+from shimmy_ros.model.parameters import ShimmyParams
 
 #: below this longitudinal speed [m/s] the slip is taken at it (the slip itself is undefined
 #: at standstill, and the force rate there is zero either way)

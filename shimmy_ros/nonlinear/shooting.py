@@ -16,8 +16,8 @@
 Periodic orbits of the rig's closed loop by multiple shooting (numpy/scipy; no ROS).
 
 The system is the loop the rig runs: the plant's own equations
-(:func:`shimmy_ros.physics.model.dynamic_derivatives`) closed by the damper
-(:class:`shimmy_ros.physics.control.Damper`, its saturation a kink, not smoothed), with one
+(:func:`shimmy_ros.model.equations.dynamic_derivatives`) closed by the damper
+(:class:`shimmy_ros.model.control.Damper`, its saturation a kink, not smoothed), with one
 or two of its parameters free (:class:`Loop`).
 
 An orbit of period T is M states ``X_0 .. X_{M-1}`` along it (a mesh), the period and the
@@ -39,10 +39,12 @@ import math
 from typing import Any, Callable, Optional, Sequence
 
 import numpy as np
-from shimmy_ros.physics import control, parameters
-from shimmy_ros.physics.control import Damper, value_of, with_value
-from shimmy_ros.physics.model import (DELTA, DELTA_DOT, dynamic_derivatives, DYNAMIC_STATES,
-                                      linearise, ShimmyParams, STATE_NAMES, STATE_SCALE, Y_POS)
+from shimmy_ros.linear.linearise import linearise
+from shimmy_ros.model import control, parameters
+from shimmy_ros.model.control import Damper, value_of, with_value
+from shimmy_ros.model.equations import (DELTA, DELTA_DOT, dynamic_derivatives, DYNAMIC_STATES,
+                                        STATE_NAMES, STATE_SCALE, Y_POS)
+from shimmy_ros.model.parameters import ShimmyParams
 
 #: the parameters an orbit can be continued in: the model's and the damper's
 FREE = parameters.NUMERIC + control.NAMES

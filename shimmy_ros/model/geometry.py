@@ -26,7 +26,7 @@ Floats or numpy arrays.
 from __future__ import annotations
 
 import numpy as np
-from shimmy_ros.physics.arrays import Real
+from shimmy_ros.model.arrays import Real
 
 
 def king_pin(y: Real) -> tuple:

@@ -49,9 +49,9 @@ import math
 from typing import Any
 
 import numpy as np
-from shimmy_ros.physics.arrays import Real
-from shimmy_ros.physics.geometry import contact_point
-from shimmy_ros.physics.parameters import ShimmyParams
+from shimmy_ros.model.arrays import Real
+from shimmy_ros.model.geometry import contact_point
+from shimmy_ros.model.parameters import ShimmyParams
 
 #: the contact patch is resolved by this many road points' spacings
 PATCH_SEGMENTS = 32

@@ -17,12 +17,12 @@
 What a stretch of recorded fork angle does: one mode, a periodic orbit, or neither (no ROS).
 
 A linear loop (the seed's tyres, the damper below its limit) grows or decays as one mode:
-its growth rate and frequency are measured (:func:`shimmy_ros.physics.modes.measure`) and
+its growth rate and frequency are measured (:func:`shimmy_ros.linear.modes.measure`) and
 set beside the model's eigenvalue. A loop that can saturate (the ``magic_formula`` tyre, or
 a damper at its ``torque_limit``) may instead settle on a limit cycle: then the stretch's
-last cycles repeat (:func:`shimmy_ros.physics.cycles.settled_cycle`) and their amplitudes
+last cycles repeat (:func:`shimmy_ros.nonlinear.cycles.settled_cycle`) and their amplitudes
 and frequency are set beside the stable orbit the model has at those parameters
-(:func:`shimmy_ros.physics.orbits.predicted_orbit`). A stretch of such a loop that is
+(:func:`shimmy_ros.nonlinear.diagram.predicted_orbit`). A stretch of such a loop that is
 neither one mode nor settled is moving from one to the other: a transition, said as such
 and not fitted.
 """
@@ -32,11 +32,12 @@ from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
-from shimmy_ros.physics.control import Damper
-from shimmy_ros.physics.cycles import Cycle, settled_cycle, swings
-from shimmy_ros.physics.model import ShimmyParams
-from shimmy_ros.physics.modes import measure, Mode
-from shimmy_ros.physics.orbits import Orbit, predicted_orbit
+from shimmy_ros.linear.modes import measure, Mode
+from shimmy_ros.model.control import Damper
+from shimmy_ros.model.parameters import ShimmyParams
+from shimmy_ros.nonlinear.cycles import Cycle, settled_cycle, swings
+from shimmy_ros.nonlinear.diagram import predicted_orbit
+from shimmy_ros.nonlinear.orbits import Orbit
 
 #: the kinds of behaviour, as the report's JSON names them
 KINDS = ('mode', 'orbit', 'transition', 'unmeasured')

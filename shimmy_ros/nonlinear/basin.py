@@ -18,7 +18,7 @@ How large a kick the damper survives: the basin of the straight run (numpy; no R
 :func:`kick_threshold` finds the smallest initial fork angle delta0 (from rest, y0 = 0, a
 given delta_dot0) whose run ends on a shimmy orbit rather than at the straight run, by
 batches of runs that narrow the bracket; :func:`basin_map` runs a whole grid over two of (a
-parameter, delta0, delta_dot0) as one batch. Both use :func:`shimmy_ros.physics.batch.run`:
+parameter, delta0, delta_dot0) as one batch. Both use :func:`shimmy_ros.model.batch.run`:
 the plant's equations and integrator and the damper's law, numpy over every run at once.
 """
 from __future__ import annotations
@@ -27,11 +27,11 @@ from dataclasses import dataclass, fields
 from typing import Optional
 
 import numpy as np
-from shimmy_ros.physics import batch, control
-from shimmy_ros.physics.arrays import Values
-from shimmy_ros.physics.control import Damper, with_value
-from shimmy_ros.physics.model import eigenvalues, ShimmyParams
-from shimmy_ros.physics.parameters import NUMERIC, STEP
+from shimmy_ros.linear.linearise import eigenvalues
+from shimmy_ros.model import batch, control
+from shimmy_ros.model.arrays import Values
+from shimmy_ros.model.control import Damper, with_value
+from shimmy_ros.model.parameters import NUMERIC, ShimmyParams, STEP
 
 #: the axes a map can have besides the parameters: the kick
 KICK_AXES = ('delta0', 'delta_dot0')

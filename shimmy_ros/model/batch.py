@@ -15,10 +15,10 @@
 """
 Many runs of the rig's closed loop at once: numpy over the batch, no Python loop per run.
 
-The equations are the plant's (:func:`shimmy_ros.physics.model.dynamic_derivatives`), the
-damper's law the controller's (:func:`shimmy_ros.physics.control.damping_torque`, applied
+The equations are the plant's (:func:`shimmy_ros.model.equations.dynamic_derivatives`), the
+damper's law the controller's (:func:`shimmy_ros.model.control.damping_torque`, applied
 from each step's state and held over the step, as the rig applies its answer), and the
-integrator the plant's ETD2RK (:class:`shimmy_ros.physics.model.Integrator`) with one set of
+integrator the plant's ETD2RK (:class:`shimmy_ros.model.integrator.Integrator`) with one set of
 matrices per distinct parameter set in the batch. Each run is reduced to figures as it goes
 (the amplitudes of its last two windows, its peaks): the memory does not grow with the
 duration. A run whose fork angle passes MAX_DELTA or turns non-finite (the unbounded linear
@@ -31,13 +31,14 @@ import math
 from typing import Any, Optional
 
 import numpy as np
-from shimmy_ros.physics.arrays import Real
-from shimmy_ros.physics.control import Damper
-from shimmy_ros.physics.model import (DELTA, DELTA_DOT, dynamic_derivatives, DYNAMIC_STATES, ETA1,
-                                      integration_matrix, nonholonomic_solution, ShimmyParams,
-                                      string_fork_derivatives, TRAVEL, Y_DOT, Y_FORCE, Y_POS)
-from shimmy_ros.physics.parameters import NUMERIC, STEP, STRING_TYRES
-from shimmy_ros.physics.string_tyre import Patch
+from shimmy_ros.model.arrays import Real
+from shimmy_ros.model.control import Damper
+from shimmy_ros.model.equations import (DELTA, DELTA_DOT, dynamic_derivatives, DYNAMIC_STATES,
+                                        ETA1, nonholonomic_solution, string_fork_derivatives,
+                                        TRAVEL, Y_DOT, Y_FORCE, Y_POS)
+from shimmy_ros.model.integrator import integration_matrix
+from shimmy_ros.model.parameters import NUMERIC, ShimmyParams, STEP, STRING_TYRES
+from shimmy_ros.model.string_tyre import Patch
 
 #: a fork angle past this [rad] is a run out of the model's range (counted as shimmy)
 MAX_DELTA = 1.2

@@ -29,7 +29,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from shimmy_ros.physics.batch import SHIMMY_AMPLITUDE
+from shimmy_ros.model.batch import SHIMMY_AMPLITUDE
 
 #: the last this many cycles are compared; at least MIN_CYCLES must be there
 CYCLES, MIN_CYCLES = 8, 4
