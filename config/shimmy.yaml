@@ -19,8 +19,11 @@
     tyre_shape_factor: 1.3  # Magic Formula: shape factor Cm (1 < Cm < 2: the force falls past its peak)
     tyre_curvature: 0.0  # Magic Formula: curvature factor E (E < 1; below 0 the force peaks sooner)
     tyre_contact_half_length: 0.1  # Stretched string: half length a of the contact patch (its memory of the road lasts 2 a / v) [m]
-    delta0: 0.01  # Initial fork angle (start and ~/reset) [rad]
     y0: 0.0  # Initial king-pin displacement (start and ~/reset) [m]
+    y_dot0: 0.0  # Initial king-pin velocity (start and ~/reset; the no-slip tyre: from its constraint) [m/s]
+    delta0: 0.01  # Initial fork angle (start and ~/reset) [rad]
+    delta_dot0: 0.0  # Initial fork rate (start and ~/reset) [rad/s]
+    Y0: 0.0  # Initial tyre side force (start and ~/reset; the no-slip tyre: from its constraint; the string tyre: its patch starts undeformed) [N]
     rate_hz: 1000.0  # Physics step rate (fixed step 1/rate_hz) [Hz]
     publish_rate_hz: 1000.0  # State publish rate; the controller closes the loop at this rate [Hz]
     torque_timeout: 0.5  # steer_torque older than this (simulated time) is dropped to 0 (0 = hold forever) [s]

@@ -19,8 +19,11 @@
   <arg name="tyre_shape_factor" default="1.3" description="plant: Magic Formula: shape factor Cm (1 &lt; Cm &lt; 2: the force falls past its peak); &gt; 0, in [0.05, 2]"/>
   <arg name="tyre_curvature" default="0.0" description="plant: Magic Formula: curvature factor E (E &lt; 1; below 0 the force peaks sooner); in [-10, 0.999]"/>
   <arg name="tyre_contact_half_length" default="0.1" description="plant: Stretched string: half length a of the contact patch (its memory of the road lasts 2 a / v) [m]; &gt; 0, in [0, 1]"/>
-  <arg name="delta0" default="0.01" description="plant: Initial fork angle (start and ~/reset) [rad]; in [-0.5, 0.5]"/>
-  <arg name="y0" default="0.0" description="plant: Initial king-pin displacement (start and ~/reset) [m]; in [-0.5, 0.5]"/>
+  <arg name="y0" default="0.0" description="plant: Initial king-pin displacement (start and ~/reset) [m]; in [-2, 2]"/>
+  <arg name="y_dot0" default="0.0" description="plant: Initial king-pin velocity (start and ~/reset; the no-slip tyre: from its constraint) [m/s]; in [-50, 50]"/>
+  <arg name="delta0" default="0.01" description="plant: Initial fork angle (start and ~/reset) [rad]; in [-1.5, 1.5]"/>
+  <arg name="delta_dot0" default="0.0" description="plant: Initial fork rate (start and ~/reset) [rad/s]; in [-50, 50]"/>
+  <arg name="Y0" default="0.0" description="plant: Initial tyre side force (start and ~/reset; the no-slip tyre: from its constraint; the string tyre: its patch starts undeformed) [N]; in [-1e+06, 1e+06]"/>
   <arg name="rate_hz" default="1000.0" description="plant: Physics step rate (fixed step 1/rate_hz) [Hz]; &gt; 0, in [10, 10000], read-only (set at start-up)"/>
   <arg name="publish_rate_hz" default="1000.0" description="plant: State publish rate; the controller closes the loop at this rate [Hz]; &gt; 0, in [1, 10000], read-only (set at start-up)"/>
   <arg name="torque_timeout" default="0.5" description="plant: steer_torque older than this (simulated time) is dropped to 0 (0 = hold forever) [s]; in [0, 60]"/>
@@ -47,8 +50,11 @@
     <param name="tyre_shape_factor" value="$(var tyre_shape_factor)"/>
     <param name="tyre_curvature" value="$(var tyre_curvature)"/>
     <param name="tyre_contact_half_length" value="$(var tyre_contact_half_length)"/>
-    <param name="delta0" value="$(var delta0)"/>
     <param name="y0" value="$(var y0)"/>
+    <param name="y_dot0" value="$(var y_dot0)"/>
+    <param name="delta0" value="$(var delta0)"/>
+    <param name="delta_dot0" value="$(var delta_dot0)"/>
+    <param name="Y0" value="$(var Y0)"/>
     <param name="rate_hz" value="$(var rate_hz)"/>
     <param name="publish_rate_hz" value="$(var publish_rate_hz)"/>
     <param name="torque_timeout" value="$(var torque_timeout)"/>

@@ -96,8 +96,15 @@ TABLE: tuple[Param, ...] = (
     # plant: the model (seed Table 1 and section 10), from model.parameters
     *_declared_rows('plant', parameters.INFO, parameters.DEFAULTS.as_dict()),
     # plant: initial state and timing
-    Param('delta0', 'plant', 0.01, 'rad', 'Initial fork angle (start and ~/reset)', -0.5, 0.5),
-    Param('y0', 'plant', 0.0, 'm', 'Initial king-pin displacement (start and ~/reset)', -0.5, 0.5),
+    # plant: the start state, any full state (model.start)
+    Param('y0', 'plant', 0.0, 'm', 'Initial king-pin displacement (start and ~/reset)', -2.0, 2.0),
+    Param('y_dot0', 'plant', 0.0, 'm/s', 'Initial king-pin velocity (start and ~/reset; the '
+          'no-slip tyre: from its constraint)', -50.0, 50.0),
+    Param('delta0', 'plant', 0.01, 'rad', 'Initial fork angle (start and ~/reset)', -1.5, 1.5),
+    Param('delta_dot0', 'plant', 0.0, 'rad/s', 'Initial fork rate (start and ~/reset)', -50.0,
+          50.0),
+    Param('Y0', 'plant', 0.0, 'N', 'Initial tyre side force (start and ~/reset; the no-slip '
+          'tyre: from its constraint; the string tyre: its patch starts undeformed)', -1e6, 1e6),
     Param('rate_hz', 'plant', parameters.RATE_HZ, 'Hz', 'Physics step rate (fixed step 1/rate_hz)',
           10.0, 10000.0, read_only=True, positive=True),
     Param('publish_rate_hz', 'plant', 1000.0, 'Hz',

@@ -192,23 +192,36 @@ def region(plane, lam, limit):
 
 def test_the_plane_has_its_three_regions_where_the_boundaries_put_them(plane):
     assert plane['x']['name'] == 'lambda' and plane['y']['name'] == 'torque_limit'
-    assert {k for row in plane['region'] for k in row} == {'unstable', 'bistable', 'safe'}
+    kinds = {k for row in plane['region'] for k in row}
+    assert {'unstable', 'bistable'} <= kinds <= {'unstable', 'bistable', 'safe', 'isolated',
+                                                 'outside'}
     assert all(region(plane, 50.0, y) == 'unstable' for y in plane['y']['values'])
     hopf = [pt['lambda'] for pt in plane['boundaries']['hopf']]
     assert hopf and all(abs(h - 114.7757) < 1e-3 for h in hopf)   # the critical gain, exact
     folds = plane['boundaries']['folds']
     assert len(folds) == 1 and len(folds[0]['points']) >= 9
-    assert region(plane, 300.0, 15.0) == 'bistable' and region(plane, 300.0, 25.0) == 'safe'
+    # above the Hopf branch's fold the search finds a start that does not die away (issue 38)
+    assert region(plane, 300.0, 15.0) == 'bistable' and region(plane, 300.0, 25.0) != 'safe'
+    assert plane['search']['box']['samples'] == 32
     assert len(plane['thresholds']) == 3
     assert all(0.001 < t['delta0'] < 0.1 for t in plane['thresholds'])
 
 
 def test_each_region_does_what_it_says_in_a_long_simulation(plane):
-    """Bistable: a big kick ends in shimmy, a small one dies; safe: the big one dies too."""
+    """
+    Bistable: a big kick ends in shimmy, a small one dies; above the fold the big one dies.
+
+    There, the start the search names does not die away (what made the cell not safe).
+    """
     cells = [(300.0, 15.0, 0.002), (300.0, 15.0, 0.05), (300.0, 25.0, 0.05)]
     lam = np.array([c[0] for c in cells])
     limit = np.array([c[1] for c in cells])
     x0 = batch.initial_states(MF, len(cells), np.array([c[2] for c in cells]))
     res = batch.run(MF, Damper(lam, limit), x0, 30.0)
-    assert [region(plane, c[0], c[1]) for c in cells] == ['bistable', 'bistable', 'safe']
+    assert [region(plane, c[0], c[1]) for c in cells][:2] == ['bistable', 'bistable']
     assert list(res.shimmy) == [False, True, False]
+    named = [m for m in plane['search']['motions'] if m['value'] == [300.0, 25.0]]
+    o = named[0]['origin']
+    x0 = batch.initial_states(MF, 1, o['delta0'], 0.0, o['y0'], o['y_dot0'], o['Y0'])
+    res = batch.run(MF, Damper(300.0, 25.0), x0, 30.0)
+    assert res.ran_away[0] or res.amplitude_delta[0] > 1e-3

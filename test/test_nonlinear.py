@@ -475,8 +475,9 @@ def test_rig_kick_past_the_threshold_and_reset_starts_shimmy_that_stays(loop):
     (('basin', '--x', 'lambda=0:100:50'), 'needs both --x and --y'),
     (('basin', '--duration', '0'), '--duration 0 s is too short to tell shimmy from decay'),
     (('basin', '--duration', '1e300'), 'is too long (at most 600 s)'),
-    (('basin', '--delta-dot0', 'nan'), '--delta-dot0 must be a number within +-50 rad/s'),
-    (('basin', '--delta-dot0', '1e300'), '--delta-dot0 must be a number within +-50 rad/s'),
+    (('basin', '--delta-dot0', 'nan'), 'delta_dot0 must be finite, got nan'),
+    (('basin', '--delta-dot0', '1e300'), 'delta_dot0 = 1e+300 is above the maximum 50 rad/s'),
+    (('basin', '--Y0', '-2e6'), 'Y0 = -2000000.0 is below the minimum -1e+06 N'),
     (('orbits', 'lambda', '0:100:10', '--plot', '/nonexistent/x.png'), 'no folder /nonexistent'),
 ])
 def test_bad_options_get_one_line_and_exit_2(args, says):

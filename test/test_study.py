@@ -43,7 +43,11 @@ def study(*args, timeout=300, cwd=None):
 
 
 def same_table(a: dict, b: dict) -> bool:
-    return list(a) == list(b) and all(np.array_equal(a[k], b[k]) for k in a)
+    """Equal columns, a NaN (domain_exit_s of a run that stayed in the domain) equal to a NaN."""
+    def same(x, y) -> bool:
+        nan = np.asarray(x).dtype.kind == 'f'
+        return np.array_equal(x, y, equal_nan=nan)
+    return list(a) == list(b) and all(same(a[k], b[k]) for k in a)
 
 
 def test_every_run_equals_a_single_simulation_by_the_plants_simulator(tmp_path):

@@ -28,7 +28,8 @@ from __future__ import annotations
 
 import time
 
-from shimmy_ros.cli.analyze_nonlinear import context, free_parameter, loop_range
+from shimmy_ros.cli.analyze_nonlinear import (add_search_options, context, free_parameter,
+                                              loop_range, search_box)
 from shimmy_ros.cli.options import check_output, parse_span, progress_bar, unit, UsageError
 from shimmy_ros.nonlinear import folds, regions, shooting
 from shimmy_ros.table import range_values
@@ -43,12 +44,14 @@ def add_commands(sub, common) -> None:
     p.add_argument('--y-range', metavar='LO:HI',
                    help="where to look for the folds in Y at X = START (default: Y's search "
                         'range in the parameter table)')
+    add_search_options(p)
     p = sub.add_parser('regions', parents=[common], help='the (X, Y) plane in three regions: '
                        'straight run unstable, bistable (shimmy after a big kick), safe')
     p.add_argument('x', metavar='X', help=f'one of {", ".join(shooting.FREE)}')
     p.add_argument('x_range', metavar='START:STOP:STEP', help="X's values")
     p.add_argument('y', metavar='Y', help='the other parameter')
     p.add_argument('y_range', metavar='START:STOP:STEP', help="Y's values")
+    add_search_options(p, on=True, samples=regions.CELL_SAMPLES)
 
 
 def _options(a, p) -> tuple:
@@ -75,7 +78,8 @@ def cmd_folds(a, p, damper):
     t0 = time.perf_counter()
     with progress_bar(f'folds in {a.y} along {a.x}', 'folds', total=None) as bar:
         found = folds.all_fold_curves(p, damper, a.x, xs, a.y, y_range,
-                                      progress=lambda pt: bar.update_to(pt.x))
+                                      progress=lambda pt: bar.update_to(pt.x),
+                                      box=search_box(a, p))
     curves = found.curves
     seconds = time.perf_counter() - t0
     lo, hi = y_range or folds.search_range(a.y)
@@ -84,8 +88,9 @@ def cmd_folds(a, p, damper):
         plot_fold_curves(curves, a.x, a.y, a.plot, context(damper, p, (a.x, a.y)))
     searched = [x for x, _ in found.starts]
     if a.json:
+        box = search_box(a, p)
         return {'x': a.x, 'y': a.y, 'y_range': [lo, hi], 'seconds': seconds,
-                'searched_at': searched,
+                'searched_at': searched, 'search_box': box.as_dict() if box else None,
                 'points': [pt.as_dict(a.x, a.y) for c in curves for pt in c.points],
                 'curves': [c.as_dict(a.x, a.y) for c in curves]}
     if not curves:
@@ -113,17 +118,21 @@ def _text(a, found, seconds: float, where: str) -> str:
                 f'{max(pt.amplitude_delta for pt in c.points):.3g} rad')
         lines.append(f'curve {i}: {c.branch_text()}; {span}; {len(c.points)} folds')
         lines.append(f'  ends: {c.end}')
+        lines.append(f'  domain: {c.domain_text()}')
         for b in c.crossings:
             lines.append(f"  {b.kind} of the fold's orbit: {a.x} = {b.value:.6g} (Floquet "
                          f'multiplier {b.multiplier.real:+.4f}{b.multiplier.imag:+.4f}i)' +
                          (': quasi-periodic shimmy beyond it' if b.kind == 'torus' else ''))
         lines.append(f'  {a.x:>12} {a.y:>14} {"|delta| [rad]":>14} {"|y| [m]":>10} '
-                     f'{"period [s]":>11}')
+                     f'{"period [s]":>11} {"v_long min":>11}')
         for pt in c.points:
+            flag = '' if pt.in_domain is not False else '  OUTSIDE the domain'
             lines.append(f'  {pt.x:12.6g} {pt.y:14.8g} {pt.amplitude_delta:14.6g} '
-                         f'{pt.amplitude_y:10.4g} {pt.period:11.6f}')
+                         f'{pt.amplitude_y:10.4g} {pt.period:11.6f} {pt.least_v_long:11.4g}'
+                         f'{flag}')
     lines.append(f'each fold: on one side of it in {a.y} a stable and an unstable orbit, on the '
-                 'other neither')
+                 'other neither (of that branch: another branch may live there, see '
+                 '--search)')
     return '\n'.join(lines)
 
 
@@ -139,7 +148,7 @@ def cmd_regions(a, p, damper):
         raise UsageError(f'regions: {len(xs)} x {len(ys)} cells is too many (at most 400 '
                          'values of X and 40,000 cells)')
     check_output(a.plot)
-    r = regions.regions(p, damper, a.x, xs, a.y, ys)
+    r = regions.regions(p, damper, a.x, xs, a.y, ys, box=search_box(a, p))
     if a.plot:
         from shimmy_ros.views.figures import plot_regions
         plot_regions(r, a.plot, context(damper, p, (a.x, a.y)))
@@ -149,28 +158,62 @@ def cmd_regions(a, p, damper):
     return None
 
 
+#: each kind of cell in the text's map
+MARKS = {regions.SAFE: '.', regions.BISTABLE: 'b', regions.UNSTABLE: 'U',
+         regions.ISOLATED: 'i', regions.OUTSIDE: 'o', regions.UNSEARCHED: '?'}
+#: the named cells the text lists, at most
+NAMED = 12
+
+
 def _regions_text(r, where: str) -> str:
     cells = [k for row in r.region for k in row]
-    share = {k: cells.count(k) / len(cells) for k in (regions.UNSTABLE, regions.BISTABLE,
-                                                      regions.SAFE)}
+    share = {k: cells.count(k) / len(cells) for k in regions.KINDS if k in cells}
     lines = [f'regions over {r.x_name} x {r.y_name} ({len(r.x)} x {len(r.y)} cells; {where}) '
              f'in {r.seconds:.1f} s: '
              + ', '.join(f'{k} {100 * v:.0f}%' for k, v in share.items()),
              'unstable: the straight run is unstable (shimmy from any disturbance); bistable: '
-             'stable, with a big orbit beside it (shimmy after a kick above the threshold); '
-             'safe: no orbit (every kick dies away)',
+             "stable, with the Hopf branch's big orbit beside it (shimmy after a kick above the "
+             'threshold); isolated: a large motion no Hopf branch reaches (or a start that '
+             'swings the wheel across the road); outside: all the search found there leaves '
+             "the model's domain; " + _safe_text(r),
              f'Hopf curve: {len(r.hopf)} exact points; fold curves: {len(r.fold_curves)}'
              + ''.join(f' (ends {c.end})' for c in r.fold_curves)]
+    out = sum(1 for row in r.domain for d in row if d is False)
+    if out:
+        lines.append(f"WARNING: at {out} cells a motion found leaves the model's domain (the "
+                     "contact point moves backwards): what happens there is the model's, not "
+                     "the rig's")
     for x, y, kick in r.thresholds:
         lines.append(f'  at {r.x_name} = {x:g}, {r.y_name} = {y:g}: shimmy after a kick of '
                      f'delta0 >= {kick:.4g} rad')
-    lines.append(f'  {r.y_name:>12} | ' + f'{r.x_name} from {r.x[0]:g} to {r.x[-1]:g} '
-                 '(. safe, b bistable, U unstable)')
-    mark = {regions.SAFE: '.', regions.BISTABLE: 'b', regions.UNSTABLE: 'U'}
+    lines += _named_lines(r)
+    lines.append(f'  {r.y_name:>12} | ' + f'{r.x_name} from {r.x[0]:g} to {r.x[-1]:g} ('
+                 + ', '.join(f'{MARKS[k]} {k}' for k in regions.KINDS if k in cells) + ')')
     every = max(1, len(r.y) // 20)
     for j in range(len(r.y) - 1, -1, -every):
-        lines.append(f'  {r.y[j]:12.6g} | ' + ''.join(mark[k] for k in r.region[j]))
+        lines.append(f'  {r.y[j]:12.6g} | ' + ''.join(MARKS[k] for k in r.region[j]))
     return '\n'.join(lines)
+
+
+def _safe_text(r) -> str:
+    """Say what safe means here: what the search covered, or that it was not made."""
+    if r.search is None:
+        return ('unsearched: no orbit from the Hopf point, not searched further (a local '
+                'claim: --search-box to search)')
+    return f'safe: every start died away ({r.search.box.text()} at each cell)'
+
+
+def _named_lines(r) -> list:
+    """Name what the search found at the isolated and outside cells (up to NAMED of them)."""
+    lines: list = []
+    named = [(x, y, m) for j, y in enumerate(r.y) for i, x in enumerate(r.x)
+             if r.region[j][i] in (regions.ISOLATED, regions.OUTSIDE)
+             for m in r.found_at(float(x), float(y))[:1]]
+    for x, y, m in named[:NAMED]:
+        lines.append(f'  found: {m.text(f"{r.x_name}, {r.y_name}")}')
+    if len(named) > NAMED:
+        lines.append(f'  ... and at {len(named) - NAMED} more cells (--json lists them all)')
+    return lines
 
 
 COMMANDS = {'folds': cmd_folds, 'regions': cmd_regions}

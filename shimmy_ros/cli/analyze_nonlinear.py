@@ -23,8 +23,10 @@ two of (a parameter, delta0, delta_dot0) (:mod:`shimmy_ros.nonlinear.basin`).
 """
 from __future__ import annotations
 
+from dataclasses import replace
 import functools
 import time
+from typing import Optional
 
 import numpy as np
 from shimmy_ros.cli.options import (acting, add_engine_options, by_rows, check_output,
@@ -33,7 +35,9 @@ from shimmy_ros.cli.options import (acting, add_engine_options, by_rows, check_o
 from shimmy_ros.model import batch, control
 from shimmy_ros.model.control import value_of
 from shimmy_ros.model.simulator import simulate
+from shimmy_ros.model.start import START
 from shimmy_ros.nonlinear import basin, diagram, orbits, shooting
+from shimmy_ros.nonlinear.search import SAMPLES, SearchBox
 
 #: the most STEPs one range of ``orbits`` may hold (a branch has room for four times that)
 MAX_RANGE_STEPS = 50_000
@@ -45,6 +49,7 @@ def add_commands(sub, common) -> None:
     p.add_argument('param', metavar='PARAM', help=f'one of {", ".join(shooting.FREE)}')
     p.add_argument('range', metavar='START:STOP:STEP', help='STEP: the most a continuation step '
                    'moves PARAM')
+    add_search_options(p)
     p = sub.add_parser('basin', parents=[common], help='the smallest kick delta0 that ends in '
                        'shimmy; or a map over two of a parameter, delta0, delta_dot0')
     p.add_argument('--x', metavar='NAME=START:STOP:STEP', help='an axis of a map')
@@ -56,6 +61,9 @@ def add_commands(sub, common) -> None:
                    help='kick of a map whose axes do not include it [rad] (default 0.01)')
     p.add_argument('--delta-dot0', type=float, default=0.0,
                    help='initial delta_dot [rad/s] (default 0)')
+    p.add_argument('--y0', type=float, default=0.0, help='initial y [m] (default 0)')
+    p.add_argument('--y-dot0', type=float, default=0.0, help='initial y_dot [m/s] (default 0)')
+    p.add_argument('--Y0', type=float, default=0.0, help='initial side force Y [N] (default 0)')
     p.add_argument('--max-kick', type=float, default=0.5,
                    help='the largest delta0 the threshold is looked for up to [rad] '
                         '(default 0.5)')
@@ -63,13 +71,42 @@ def add_commands(sub, common) -> None:
 
 # ---------------------------------------------------------------------- orbits
 
+def add_search_options(p, on: bool = False, samples: int = SAMPLES) -> None:
+    """Add the global search's options (``on``: it runs unless --no-search; its samples)."""
+    if on:
+        p.add_argument('--no-search', dest='search', action='store_false',
+                       help='no global search: only the branches from the Hopf points and '
+                            'from runs started at rest (its claims then say so)')
+    else:
+        p.add_argument('--search', action='store_true', help='also the global search: runs '
+                       'from a box of starting states at a few values, each motion that does '
+                       'not die away converged and continued (the box: --search-box)')
+    p.add_argument('--search-box', metavar='NAME=HALF,...', default='',
+                   help='the search box: half-widths y [m], y_dot [m/s], delta [rad], '
+                        'and samples, seconds, seed (default: |y| <= 0.6 e, |y_dot| <= v/10, '
+                        f'|delta| <= 1; {samples} starts of 10 s)')
+    p.set_defaults(search_samples=samples)
+
+
+def search_box(a, p) -> Optional[SearchBox]:
+    """Return the search box the options ask for (None: no search); refused in one line."""
+    if not (getattr(a, 'search', False) or a.search_box):
+        return None
+    try:
+        box = replace(SearchBox.default(p), samples=getattr(a, 'search_samples', SAMPLES))
+        return box.parsed(a.search_box)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+
+
 def cmd_orbits(a, p, damper):
     lo, hi, step = loop_range(a.param, a.range, p)
     check_output(a.plot)
     loop = shooting.Loop(p, damper, (a.param,))
+    box = search_box(a, p)
     t0 = time.perf_counter()
     with progress_bar(f'orbits in {a.param}', 'orbits') as bar:
-        d = diagram.diagram(loop, lo, hi, step, lambda o: bar.update_to(o.value))
+        d = diagram.diagram(loop, lo, hi, step, lambda o: bar.update_to(o.value), box=box)
     seconds = time.perf_counter() - t0
     if a.plot:
         from shimmy_ros.views.figures import plot_bifurcation
@@ -131,8 +168,10 @@ def _orbits_text(d, loop, seconds: float) -> str:
                                                       if c.kind == 'torus' else ''))
     for i, b in enumerate(d.branches, 1):
         origin = f'from the Hopf point at {b.hopf.value:.6g}' if b.hopf else \
+            'from an orbit the global search found' if b.start == 'search' else \
             'from an orbit found by simulation'
-        lines.append(f'branch {i} ({origin}; {b.end}): {len(b.orbits)} orbits')
+        lines.append(f'branch {i} ({origin}; {b.end}): {len(b.orbits)} orbits; '
+                     f'{b.domain_text()}')
         lines.append(f'  {d.param:>12} {"|delta| [rad]":>14} {"|y| [m]":>10} '
                      f'{"period [s]":>11} {"|multiplier|":>13}  stable')
         every = max(1, len(b.orbits) // 15)
@@ -140,10 +179,21 @@ def _orbits_text(d, loop, seconds: float) -> str:
             m = f'{abs(o.multipliers[0]):13.5f}' if len(o.multipliers) else f'{"-":>13}'
             lines.append(f'  {o.value:12.6g} {o.amplitude_delta:14.6g} {o.amplitude_y:10.4g} '
                          f'{o.period:11.6f} {m}  {"yes" if o.stable else "no"}')
+    lines.extend(search_lines(d.search, d.param))
     unstable = orbits.unstable_intervals(loop, d.lo, d.hi)
     lines.append('straight run: ' + _straight_run_text(unstable, d, u))
     lines.append('|multiplier|: the largest Floquet multiplier but the trivial one (< 1: stable)')
     return '\n'.join(lines)
+
+
+def search_lines(found, name: str) -> list:
+    """Say what the global search covered and every motion it found (none: no lines)."""
+    if found is None:
+        return []
+    lines = [f'global search ({found.seconds:.1f} s): {found.scope(name)}: '
+             f'{len(found.motions)} kinds of motion that did not die away']
+    lines += [f'  {m.text(name)}' for m in found.motions]
+    return lines
 
 
 def _straight_run_text(unstable: list, d, u: str) -> str:
@@ -166,10 +216,8 @@ def check_basin_options(a) -> None:
             f'is too short to tell shimmy from decay: a run is judged by its last two '
             f'{batch.WINDOW:g} s windows, so it needs at least {batch.MIN_DURATION:g} s'
             if short else f'is too long (at most {basin.MAX_DURATION:g} s)'))
-    if not abs(a.delta_dot0) <= basin.DELTA_DOT0_LIMIT:   # also NaN
-        raise UsageError(f'--delta-dot0 must be a number within +-{basin.DELTA_DOT0_LIMIT:g} '
-                         f'rad/s, got {a.delta_dot0:g}')
-    check_values('delta0', [a.delta0])
+    for name in START:   # the start state: the table's ranges
+        check_values(name, [getattr(a, name)])
     if not 0 < a.max_kick <= 0.5:
         raise UsageError(f'--max-kick must be in (0, 0.5] rad, got {a.max_kick:g}')
 
@@ -182,10 +230,7 @@ def _axis(text: str, flag: str) -> tuple:
         raise UsageError(f'{flag}: {name!r} is no axis (a model parameter, lambda, '
                          f'torque_limit, {", ".join(basin.KICK_AXES)})')
     values = parse_range(rng, name)
-    if name == 'delta0':
-        check_values('delta0', values)
-    elif name != 'delta_dot0':
-        check_values(name, values)
+    check_values(name, values)
     if len(values) > 1000:
         raise UsageError(f'{flag}: {len(values)} values is too many (at most 1000)')
     return name, values
@@ -196,14 +241,17 @@ def _basin_map(a, p, damper, xn, xv, yn, yv) -> basin.BasinMap:
     t0 = time.perf_counter()
     parts = by_rows(a, functools.partial(basin.basin_map, p, damper, xn, xv, yn,
                                          delta0=a.delta0, delta_dot0=a.delta_dot0,
-                                         duration=a.duration), np.asarray(yv))
+                                         duration=a.duration,
+                                         start={n: getattr(a, n) for n in START}),
+                    np.asarray(yv))
     if len(parts) == 1:
         return parts[0]
     return basin.BasinMap(x_name=xn, x=parts[0].x, y_name=yn, y=np.asarray(yv, float),
                           amplitude=np.vstack([m.amplitude for m in parts]),
                           shimmy=np.vstack([m.shimmy for m in parts]),
                           growth=np.vstack([m.growth for m in parts]),
-                          seconds=time.perf_counter() - t0)
+                          seconds=time.perf_counter() - t0,
+                          left_domain=np.vstack([m.left_domain for m in parts]))
 
 
 def cmd_basin(a, p, damper):
@@ -232,6 +280,11 @@ def cmd_basin(a, p, damper):
           f'{np.max(np.where(np.isfinite(m.amplitude), m.amplitude, 0)):.4g} rad'
           + (f'; {int(np.sum(~np.isfinite(m.amplitude)))} left the model' if
              not np.all(np.isfinite(m.amplitude)) else ''))
+    outside = int(np.sum(m.left_domain)) if m.left_domain is not None else 0
+    if outside:
+        print(f"WARNING: {outside} of the runs left the model's domain (the contact point stood "
+              "or moved backwards): their cells are 'outside' (state in --json), their shimmy "
+              "or decay the model's, not a rig's")
 
 
 def _single_runs(a, p, damper, count: int = 2) -> float:

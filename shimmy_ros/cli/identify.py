@@ -41,7 +41,7 @@ from shimmy_ros.identification.problem import Stretch
 from shimmy_ros.linear import modes
 from shimmy_ros.model.control import Damper
 from shimmy_ros.model.parameters import DEFAULTS, NUMERIC, STRING_TYRES, TYRE_MODELS, unused_by
-from shimmy_ros.recording.report import segments
+from shimmy_ros.recording.report import segment_domain, segments
 from shimmy_ros.recording.run import load_run
 from shimmy_ros.recording.run_data import changes_until, params_at
 from shimmy_ros.recording.salvage import UnusableFile
@@ -330,6 +330,19 @@ def _read(a) -> tuple:
     return estimated, sets, load_run(a.file, topic=a.topic, joints=joints, channel=a.channel)
 
 
+def _domain_notes(run, parts: list, recorded: dict) -> list:
+    """Say where the stretch fitted leaves the tyre model's domain (none: it stays)."""
+    sel = np.zeros(len(run.t), dtype=bool)
+    for t0, t1 in parts:
+        sel |= (run.t >= t0) & (run.t <= t1)
+    p = DEFAULTS.with_(v=float(recorded.get('v', DEFAULTS.v)))
+    out = segment_domain(run, sel, p)
+    if out is None:
+        return []
+    return [f"the recording leaves the model's domain here: {out.text()}; the fit there is "
+            'of the model outside it']
+
+
 def _fit_all(run, a, estimated, sets) -> tuple:
     """
     Fit every stretch: (its JSON dicts, the fits, why each that could not be fitted was not).
@@ -355,6 +368,7 @@ def _fit_all(run, a, estimated, sets) -> tuple:
             continue
         if dropped:
             notes.append(f'{dropped} non-finite samples (NaN or inf) of the recording left out')
+        notes += _domain_notes(run, fit_parts, recorded)
         fit.warnings = notes + fit.warnings
         dicts.append(segment_dict(fit_parts, fit, source, compared or None,
                                   recorded.get('tyre_model')))

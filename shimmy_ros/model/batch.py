@@ -33,9 +33,10 @@ from typing import Any, Optional
 import numpy as np
 from shimmy_ros.model.arrays import Real
 from shimmy_ros.model.control import Damper
+from shimmy_ros.model.domain import outside
 from shimmy_ros.model.equations import (DELTA, DELTA_DOT, dynamic_derivatives, DYNAMIC_STATES,
-                                        ETA1, nonholonomic_solution, string_fork_derivatives,
-                                        TRAVEL, Y_DOT, Y_FORCE, Y_POS)
+                                        ETA1, longitudinal_speed, nonholonomic_solution,
+                                        string_fork_derivatives, TRAVEL, Y_DOT, Y_FORCE, Y_POS)
 from shimmy_ros.model.integrator import integration_matrix
 from shimmy_ros.model.parameters import NUMERIC, ShimmyParams, STEP, STRING_TYRES
 from shimmy_ros.model.string_tyre import Patch
@@ -145,8 +146,20 @@ class BatchResult:
     peak_tyre_force: np.ndarray      #: max |Y| over the run [N]
     ran_away: np.ndarray             #: passed MAX_DELTA or turned non-finite
     final: np.ndarray                #: dynamic states at the end (n, B)
+    #: the least longitudinal speed of the contact point over the run [m/s]
+    #: (:mod:`shimmy_ros.model.domain`: at or below 0 the run left the model's domain)
+    least_v_long: Optional[np.ndarray] = None
+    #: when each run first left the domain [s] (NaN: it never did)
+    domain_exit_s: Optional[np.ndarray] = None
     last: Optional[np.ndarray] = None   #: (steps, n, B) over the last window, if kept
     dt: float = 0.0
+
+    @property
+    def left_domain(self) -> np.ndarray:
+        """Say which runs left the model's domain: the contact point stood or went back."""
+        if self.domain_exit_s is None:
+            return np.zeros(len(self.amplitude_delta), dtype=bool)
+        return np.isfinite(self.domain_exit_s)
 
     @property
     def shimmy(self) -> np.ndarray:
@@ -176,12 +189,20 @@ def ends_in_shimmy(simulated: np.ndarray, linear_growth: np.ndarray) -> np.ndarr
 
 
 def initial_states(p: ShimmyParams, size: int, delta0: Real = 0.0, delta_dot0: Real = 0.0,
-                   y0: Real = 0.0) -> np.ndarray:
-    """Dynamic states (n, B) of runs that start from rest at (y0, delta0) with delta_dot0."""
+                   y0: Real = 0.0, y_dot0: Real = 0.0, Y0: Real = 0.0) -> np.ndarray:
+    """
+    Return the dynamic states (n, B) of runs that start at (y0, y_dot0, delta0, delta_dot0, Y0).
+
+    Any full state (:mod:`shimmy_ros.model.start`); the no-slip tyre's y_dot and Y follow from
+    its constraint, and the string tyre's patch starts undeformed (its Y0 is not a state).
+    """
     idx = DYNAMIC_STATES[p.tyre_model]
     full = np.zeros((max(idx) + 1, size))   # the string tyre's eta1 and travel start at 0
     full[Y_POS], full[DELTA], full[DELTA_DOT] = _sized(y0, size), _sized(delta0, size), \
         _sized(delta_dot0, size)
+    full[Y_DOT], full[Y_FORCE] = _sized(y_dot0, size), _sized(Y0, size)
+    if p.tyre_model in STRING_TYRES:
+        full[Y_FORCE] = 0.0
     if len(idx) < 5:   # no side slip: y_dot and Y follow from the constraint
         y_dot, _, _, Y = nonholonomic_solution(full[Y_POS], full[DELTA], full[DELTA_DOT],
                                                np.zeros(size), p, np)
@@ -206,6 +227,8 @@ def run(p: ShimmyParams, damper: Damper, x0: np.ndarray, duration: float,
     steps = int(round(duration / dt))
     w = max(1, min(steps // 2, int(round(window / dt))))
     X = np.array(x0, dtype=float)
+    domain = _DomainWatch(p, integ.idx, size)
+    domain.watch(X, 0.0)
     amp, amp_y, prev = np.zeros(size), np.zeros(size), np.zeros(size)
     peak_T, peak_Y = np.zeros(size), np.zeros(size)
     away = np.zeros(size, dtype=bool)
@@ -214,6 +237,7 @@ def run(p: ShimmyParams, damper: Damper, x0: np.ndarray, duration: float,
         for k in range(steps):
             T = torque(X[i_rate])
             X = integ.step(X, T)
+            domain.watch(X, (k + 1) * dt)
             ad = np.abs(X[i_delta])
             peak_T = np.maximum(peak_T, np.abs(T))
             if integ.last_Y is not None:
@@ -236,7 +260,32 @@ def run(p: ShimmyParams, damper: Damper, x0: np.ndarray, duration: float,
     amp[away] = np.inf
     return BatchResult(amplitude_delta=amp, amplitude_y=amp_y, previous_delta=prev,
                        peak_torque=peak_T, peak_tyre_force=peak_Y, ran_away=away, final=X,
-                       last=last, dt=dt)
+                       last=last, dt=dt, least_v_long=domain.least,
+                       domain_exit_s=domain.first)
+
+
+class _DomainWatch:
+    """The least v_long of each run of a batch, and when it first left the domain."""
+
+    def __init__(self, p: ShimmyParams, idx: tuple, size: int):
+        self.p, self.idx = p, idx
+        self.least = np.full(size, np.inf)
+        self.first = np.full(size, np.nan)
+        self.i_delta = idx.index(DELTA)
+        self.i_y_dot = idx.index(Y_DOT) if Y_DOT in idx else None
+        self.i_rate = idx.index(DELTA_DOT)
+
+    def watch(self, X: np.ndarray, t: float) -> None:
+        delta = X[self.i_delta]
+        if self.i_y_dot is not None:
+            y_dot = X[self.i_y_dot]
+        else:   # no side slip: y_dot from the constraint v_lat = 0 (eq. 29)
+            y_dot = (self.p.v * np.sin(delta) + self.p.e * X[self.i_rate]) / np.cos(delta)
+        v_long = longitudinal_speed(y_dot, delta, self.p, np)
+        self.least = np.fmin(self.least, v_long)
+        new = outside(v_long) & np.isnan(self.first)
+        if new.any():
+            self.first[new] = t
 
 
 def params_batch(p: ShimmyParams, values: dict, size: int) -> ShimmyParams:

@@ -153,6 +153,16 @@ def fork_motion(y: Real, y_dot: Real, delta: Real, delta_dot: Real, Y: Real, T: 
     return y_ddot, delta_ddot, v_lat, v_long
 
 
+def longitudinal_speed(y_dot: Real, delta: Real, p: ShimmyParams, xp: ArrayModule = np) -> Real:
+    """
+    v_long [m/s]: the contact point's speed along the wheel (eq. 21), as :func:`fork_motion`.
+
+    ``v cos(delta) + y_dot sin(delta)``; the model's domain is where it is positive
+    (:mod:`shimmy_ros.model.domain`).
+    """
+    return p.v * xp.cos(delta) + y_dot * xp.sin(delta)
+
+
 def string_fork_derivatives(u: Vector, T: Real, Y: Real, Mz: Real, p: ShimmyParams,
                             xp: ArrayModule = np) -> tuple:
     """

@@ -35,7 +35,7 @@ from shimmy_ros.model.string_tyre import Patch
 
 def simulate(p: ShimmyParams, duration: float, dt: float = STEP, delta0: float = 0.01,
              y0: float = 0.0, damper: Damper = DEFAULT_DAMPER,
-             delta_dot0: float = 0.0) -> tuple:
+             delta_dot0: float = 0.0, y_dot0: float = 0.0, Y0: float = 0.0) -> tuple:
     """
     Offline nonlinear simulation with the damper's torque, as fast as possible.
 
@@ -47,7 +47,7 @@ def simulate(p: ShimmyParams, duration: float, dt: float = STEP, delta0: float =
     states are built once at the end, as arrays). ``delta_dot0`` [rad/s]: a kick with a
     rate as well (the studies' kick). Returns (t [s], states (N, 5)).
     """
-    sim = Simulator(p, dt=dt, delta0=delta0, y0=y0, delta_dot0=delta_dot0)
+    sim = Simulator(p, dt=dt, delta0=delta0, y0=y0, delta_dot0=delta_dot0, y_dot0=y_dot0, Y0=Y0)
     n = int(round(duration / dt))
     if p.tyre_model in STRING_TYRES:   # the patch's force is not a state: the plant's steps
         torque = damper.torque
@@ -88,12 +88,12 @@ class Simulator:
     """
 
     def __init__(self, p: ShimmyParams, dt: float, delta0: float = 0.01, y0: float = 0.0,
-                 delta_dot0: float = 0.0):
+                 delta_dot0: float = 0.0, y_dot0: float = 0.0, Y0: float = 0.0):
         self.dt = float(dt)
         self._use(p)
-        self.delta0 = float(delta0)
-        self.y0 = float(y0)
-        self.delta_dot0 = float(delta_dot0)   #: the rate of the start state [rad/s]
+        #: the start state (model.start.START): its full state [m, m/s, rad, rad/s, N]
+        self.y0, self.y_dot0, self.delta0 = float(y0), float(y_dot0), float(delta0)
+        self.delta_dot0, self.Y0 = float(delta_dot0), float(Y0)
         self.steps = 0
         self.torque = 0.0
         self.full: list = []   #: the full state (y, y_dot, delta, delta_dot, Y) as floats
@@ -132,12 +132,12 @@ class Simulator:
         return [self.full[i] for i in self._dynamic]
 
     def initial_state(self) -> np.ndarray:
-        full = np.array([self.y0, 0.0, self.delta0, self.delta_dot0, 0.0])
+        full = np.array([self.y0, self.y_dot0, self.delta0, self.delta_dot0, self.Y0])
         return to_full(to_dynamic(full, self.p.tyre_model), 0.0, self.p)
 
     def reset(self) -> None:
         """
-        Back to (y0, delta0) at rest (with delta_dot0, 0 in the plant); time goes on.
+        Back to the start state (y0, y_dot0, delta0, delta_dot0, Y0); time goes on.
 
         Every part of the state is finite after it, for every tyre: the string tyre's
         travel, which a blown-up step can leave non-finite, starts again at 0 (the patch is

@@ -67,3 +67,15 @@ def side_force_rate(v_lat: Real, v_long: Real, Y: Real, p: ShimmyParams,
         return (-p.C * v_lat - size * Y) / p.sigma
     speed = xp.maximum(size, V_LONG_MIN) if xp is np else max(size, V_LONG_MIN)
     return speed * (magic_formula(-v_lat / speed, p, xp) - Y) / p.sigma
+
+
+def steady_side_force(slip: Real, p: ShimmyParams, xp: ArrayModule = math) -> Real:
+    """
+    Give the side force [N] a relaxed tyre settles to at a constant slip [rad]: ``C s``, or F(s).
+
+    What :func:`side_force_rate` relaxes towards: the linear tyre's ``C s`` (unbounded), the
+    Magic Formula's saturating F(s).
+    """
+    if p.tyre_model == 'magic_formula':
+        return magic_formula(slip, p, xp)
+    return p.C * slip

@@ -31,7 +31,8 @@ Topics (relative names, so namespaces and remapping work):
              (std_msgs/String, transient local: the URDF of :mod:`shimmy_ros.views.urdf`
              for its geometry, again when e, f, m or Izz change)
   subscribes ``steer_torque`` (std_msgs/Float64, N m)
-Service ``~/reset`` (std_srvs/Trigger): back to (y0, delta0) at rest, the run goes on.
+Service ``~/reset`` (std_srvs/Trigger): back to the start state (y0, y_dot0, delta0,
+delta_dot0, Y0), the run goes on.
 
 In lockstep the plant can record the run itself (:meth:`PlantNode.record_to`, what the rig
 does there): the bytes it sends and the torques it receives go straight into an MCAP file
@@ -53,6 +54,7 @@ from rclpy.node import Node
 from shimmy_ros import names, table
 from shimmy_ros.model import parameters
 from shimmy_ros.model.simulator import Simulator
+from shimmy_ros.model.start import START, START_UNITS
 from shimmy_ros.nodes import cdr_check
 from shimmy_ros.nodes.descriptors import declare_from_table
 from shimmy_ros.nodes.graph import warn_of_same_name
@@ -78,7 +80,7 @@ class PlantNode(PlantStepping, PlantOutputs, PlantRecording, Node):
     def __init__(self, node_name: str = names.PLANT, autostart: bool = True, history: int = 0,
                  **kwargs):
         super().__init__(node_name, **kwargs)
-        #: (stamp ns, y, delta) of the last `history` published states, for an in-process
+        #: (stamp ns, y, delta, y_dot) of the last `history` published states, for an in-process
         #: summary without a subscription (the rig); 0 = keep none
         self.history = collections.deque(maxlen=history) if history else None
         self.values = declare_from_table(self, names.PLANT, self._on_params_changed)
@@ -94,7 +96,7 @@ class PlantNode(PlantStepping, PlantOutputs, PlantRecording, Node):
         """Make the simulator, the publish decimation and the step scheduler."""
         values = self.values
         self.sim = Simulator(table.model_params(values), dt=1.0 / values['rate_hz'],
-                             delta0=values['delta0'], y0=values['y0'])
+                             **{name: values[name] for name in START})
         ratio = values['rate_hz'] / values['publish_rate_hz']
         self.publish_every = max(1, int(round(ratio)))
         if abs(ratio - self.publish_every) > 1e-9:
@@ -195,8 +197,9 @@ class PlantNode(PlantStepping, PlantOutputs, PlantRecording, Node):
             self.sim.set_params(table.model_params(self.values))  # state carries over
         if any(k in GEOMETRY for k in changed):
             self.publish_robot_description()
-        if 'delta0' in changed or 'y0' in changed:
-            self.sim.delta0, self.sim.y0 = self.values['delta0'], self.values['y0']
+        for name in START:   # the start state: taken at the next reset
+            if name in changed:
+                setattr(self.sim, name, float(self.values[name]))
         if 'max_catchup_steps' in changed:
             self.scheduler.max_catchup = int(changed['max_catchup_steps'])
         if 'answer_timeout' in changed:
@@ -232,12 +235,12 @@ class PlantNode(PlantStepping, PlantOutputs, PlantRecording, Node):
         self.reset()
         response.success = True
         response.message = (f'reset to y0={self.sim.y0} m, delta0={self.sim.delta0} rad at '
-                            f't={self.sim.time:.3f} s')
+                            f't={self.sim.time:.3f} s' + start_text(self.sim))
         self.get_logger().info(response.message)
         return response
 
     def reset(self) -> None:
-        """Back to (y0, delta0) at rest; simulated time goes on (the ``~/reset`` service)."""
+        """Back to the start state; simulated time goes on (the ``~/reset`` service)."""
         self.sim.reset()
 
     def stamp_ns(self) -> int:
@@ -270,6 +273,13 @@ class PlantNode(PlantStepping, PlantOutputs, PlantRecording, Node):
 def main(args=None) -> int:
     from shimmy_ros.nodes.spin import run_nodes
     return run_nodes(lambda: [PlantNode()], args)
+
+
+def start_text(sim: Simulator) -> str:
+    """Name the parts of the start state beyond y0 and delta0 that are not 0 ('' if none)."""
+    rest = [f'{name}={getattr(sim, name):g} {START_UNITS[name]}' for name in START
+            if name not in ('y0', 'delta0') and getattr(sim, name)]
+    return f' (with {", ".join(rest)})' if rest else ''
 
 
 if __name__ == '__main__':

@@ -92,7 +92,7 @@ class PlantOutputs:
         if to_fork_angle:
             self.pub_fork_angle.publish(cdr.float64(delta))
         if self.history is not None:
-            self.history.append((stamp_ns, y, delta))
+            self.history.append((stamp_ns, y, delta, y_dot))
         self.published += 1
 
     def diagnostics(self) -> dict:

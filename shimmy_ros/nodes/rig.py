@@ -49,7 +49,7 @@ from shimmy_ros.nodes.descriptors import declare_from_table, parameter_values
 from shimmy_ros.nodes.plant import PlantNode
 from shimmy_ros.nodes.topics import subscription
 from shimmy_ros.recording.bag import default_output, output_problem, unique_path
-from shimmy_ros.recording.report import loop_lines, lost_text, segments, table_text
+from shimmy_ros.recording.report import domain_lines, loop_lines, lost_text, segments, table_text
 from shimmy_ros.recording.run import load_run
 from shimmy_ros.recording.run_data import parameter_event, run_from_states, RunData
 from shimmy_ros.recording.salvage import UnusableFile
@@ -121,6 +121,7 @@ def summary_text(plant: PlantNode, controller: ControllerNode, run: RunData,
     lines.extend(loop_lines(plant.diagnostics()))
     if lost_text(run.lost, run.states_before_first):
         lines.append(lost_text(run.lost, run.states_before_first))
+    lines.extend(domain_lines(run, segs))
     if run.damage is not None:
         lines.extend(f'recording: {line}' for line in run.damage.lines(run.first_log_ns))
     return '\n'.join(lines)

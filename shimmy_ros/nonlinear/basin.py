@@ -32,16 +32,18 @@ from shimmy_ros.model import batch, control
 from shimmy_ros.model.arrays import Values
 from shimmy_ros.model.control import Damper, with_value
 from shimmy_ros.model.parameters import NUMERIC, ShimmyParams, STEP
+from shimmy_ros.model.start import START
 
-#: the axes a map can have besides the parameters: the kick
-KICK_AXES = ('delta0', 'delta_dot0')
+#: the axes a map can have besides the parameters: the start state (any part of it)
+KICK_AXES = START
+#: a cell of a map: the run ended in shimmy, died away, or left the model's domain (the
+#: contact point stood or moved backwards: what it did after is the model's, not a rig's)
+SHIMMY, DECAYS, OUTSIDE = 'shimmy', 'decays', 'outside'
 #: the parameters (besides the model's) an axis can be: the damper's
 LOOP_AXES = control.NAMES
 #: how long each run lasts by default [s]: a run that starts near the threshold lingers by the
 #: unstable orbit before it leaves it either way (seen: 10 s misjudged two of them); the most
 DURATION, MAX_DURATION = 20.0, 600.0
-#: the largest initial fork rate of a kick [rad/s] (the fork at 50 rad/s is past any rig's)
-DELTA_DOT0_LIMIT = 50.0
 
 
 @dataclass
@@ -165,14 +167,28 @@ class BasinMap:
     shimmy: np.ndarray       #: ends in shimmy, same shape
     growth: np.ndarray       #: the straight run's linear growth rate at each point [1/s]
     seconds: float           #: wall time of the batch [s]
+    left_domain: Optional[np.ndarray] = None   #: left the model's domain, same shape
+
+    @property
+    def state(self) -> np.ndarray:
+        """Return each cell's state: SHIMMY, DECAYS or OUTSIDE (left the domain)."""
+        out = np.where(self.shimmy, SHIMMY, DECAYS).astype(object)
+        if self.left_domain is not None:
+            out[self.left_domain] = OUTSIDE
+        return out
 
     def as_dict(self) -> dict:
         amp = np.where(np.isfinite(self.amplitude), self.amplitude, -1.0)
         return {'x': {'name': self.x_name, 'values': self.x.tolist()},
                 'y': {'name': self.y_name, 'values': self.y.tolist()},
                 'amplitude_delta': amp.tolist(), 'shimmy': self.shimmy.tolist(),
+                'state': self.state.tolist(),
+                'left_domain': (self.left_domain.tolist() if self.left_domain is not None
+                                else None),
                 'linear_growth': self.growth.tolist(), 'seconds': self.seconds,
-                'note': 'amplitude -1: the run left the model (|delta| > 1.2 rad or unbounded)'}
+                'note': 'amplitude -1: the run left the model (|delta| > 1.2 rad or unbounded);'
+                        " state 'outside': it left the model's domain (the contact point "
+                        "stood or moved backwards), its shimmy or decay is the model's there"}
 
 
 def axis_ok(name: str) -> bool:
@@ -183,12 +199,13 @@ def axis_ok(name: str) -> bool:
 def basin_map(p: ShimmyParams, damper: Damper, x_name: str, x: Values, y_name: str,
               y: Values,
               delta0: float = 0.01, delta_dot0: float = 0.0, duration: float = DURATION,
-              dt: float = STEP) -> BasinMap:
+              dt: float = STEP, start: Optional[dict] = None) -> BasinMap:
     """
     Run every point of the grid x by y as one batch; the final amplitude and shimmy of each.
 
-    The axes are any two of a parameter of the loop (the model's or the damper's),
-    ``delta0`` and ``delta_dot0``; the rest as given.
+    The axes are any two of a parameter of the loop (the model's or the damper's) and the
+    parts of the start state (``y0, y_dot0, delta0, delta_dot0, Y0``); the rest as given
+    (``start``: the other parts of the start, from rest by default).
     """
     import time
     for name in (x_name, y_name):
@@ -201,8 +218,8 @@ def basin_map(p: ShimmyParams, damper: Damper, x_name: str, x: Values, y_name: s
     for name, values in given.items():
         if name not in KICK_AXES:
             q, d = with_value(q, d, name, values)
-    x0 = batch.initial_states(q, size, given.get('delta0', delta0),
-                              given.get('delta_dot0', delta_dot0))
+    state0 = {**{'delta0': delta0, 'delta_dot0': delta_dot0}, **(start or {})}
+    x0 = batch.initial_states(q, size, **{n: given.get(n, state0.get(n, 0.0)) for n in START})
     t0 = time.perf_counter()
     res = batch.run(q, d, x0, duration, dt)
     seconds = time.perf_counter() - t0
@@ -210,7 +227,8 @@ def basin_map(p: ShimmyParams, damper: Damper, x_name: str, x: Values, y_name: s
     return BasinMap(x_name=x_name, x=np.asarray(x, float), y_name=y_name, y=np.asarray(y, float),
                     amplitude=res.amplitude_delta.reshape(X.shape),
                     shimmy=batch.ends_in_shimmy(res.shimmy, growth).reshape(X.shape),
-                    growth=growth.reshape(X.shape), seconds=seconds)
+                    growth=growth.reshape(X.shape), seconds=seconds,
+                    left_domain=res.left_domain.reshape(X.shape))
 
 
 def _linear_growth(q, damper: Damper, size: int) -> np.ndarray:

@@ -34,6 +34,7 @@ from shimmy_ros.model.parameters import ShimmyParams
 from shimmy_ros.nonlinear.continuation import Continuation
 from shimmy_ros.nonlinear.orbits import (hopf_points, multiplier_crossings, on_branch, Orbit,
                                          sample_values, straight_run_growth)
+from shimmy_ros.nonlinear.search import domain_of, search, search_values, SearchBox, SearchResult
 from shimmy_ros.nonlinear.shooting import Loop
 
 
@@ -136,6 +137,8 @@ class Diagram:
     hopfs: list               #: [Hopf]
     values: np.ndarray        #: the straight run, sampled: parameter values
     growth: np.ndarray        #: and its growth rate there [1/s] (< 0: stable)
+    #: the global search's box, values and what it found (None: no search was made)
+    search: Optional[SearchResult] = None
 
     @property
     def folds(self) -> list:
@@ -152,16 +155,20 @@ class Diagram:
                 'bifurcations': [c.as_dict() for c in self.crossings],
                 'straight_run': [{'value': float(v), 'growth': float(g), 'stable': bool(g < 0)}
                                  for v, g in zip(self.values, self.growth)],
-                'branches': [b.as_dict() for b in self.branches]}
+                'branches': [b.as_dict() for b in self.branches],
+                'search': self.search.as_dict() if self.search is not None else None}
 
 
 def diagram(loop: Loop, lo: float, hi: float, step: float,
-            progress: Optional[Callable] = None) -> Diagram:
+            progress: Optional[Callable] = None, box: Optional[SearchBox] = None) -> Diagram:
     """
     Every branch of orbits in [lo, hi]: from each Hopf point, then from simulations.
 
     ``step``: the most a continuation step moves the parameter (and the straight run's
-    sampling). ``progress(orbit)`` is called for every orbit solved.
+    sampling). ``progress(orbit)`` is called for every orbit solved. ``box``: the global
+    search (:mod:`shimmy_ros.nonlinear.search`) too, from those starting states at a few
+    values of the range: each orbit it finds on no branch yet starts a branch of its own.
+    Every orbit's domain is looked at.
     """
     hopfs = hopf_points(loop, lo, hi)
     cont = Continuation(loop, lo, hi, step, progress)
@@ -178,9 +185,19 @@ def diagram(loop: Loop, lo: float, hi: float, step: float,
         orbit = refined(cont, run)
         if orbit is not None and not any(cont.lies_on(orbit, b) for b in branches):
             branches.append(cont.both_ways(orbit, branches))
+    found = None
+    if box is not None:
+        found = search(loop, cont, search_values(lo, hi), box)
+        for m in found.motions:
+            if m.orbit is not None and not any(cont.lies_on(m.orbit, b) for b in branches):
+                branch = cont.both_ways(m.orbit, branches)
+                branch.start = 'search'
+                branches.append(branch)
     for b in branches:
         b.folds = cont.folds(b.orbits)
         b.crossings = multiplier_crossings(b.orbits)
+    domain_of(loop, [o for b in branches for o in b.orbits] +
+              [f.orbit for b in branches for f in b.folds])
     grid = np.linspace(lo, hi, max(2, int(math.ceil((hi - lo) / step - 1e-9)) + 1))
     return Diagram(param=loop.free[0], lo=lo, hi=hi, branches=branches, hopfs=hopfs,
-                   values=grid, growth=straight_run_growth(loop, grid))
+                   values=grid, growth=straight_run_growth(loop, grid), search=found)

@@ -31,9 +31,11 @@ beside Y (AUTO-07p's and MatCont's LPC continuation, by shooting instead of coll
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+import math
 from typing import Optional
 
 import numpy as np
+from shimmy_ros.model.domain import outside
 from shimmy_ros.nonlinear.orbits import Fold
 from shimmy_ros.nonlinear.shooting import (Evaluation, Loop, multipliers, NEWTON_TOL, Shooting,
                                            solve_linear)
@@ -65,6 +67,14 @@ class FoldPoint:
     x0: np.ndarray               #: the orbit's state at its first mesh point (delta_dot = 0)
     state_names: tuple           #: the names of x0's components
     z: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0))
+    #: the contact point's least longitudinal speed over the orbit [m/s] (NaN: not looked
+    #: at; at or below 0 the orbit leaves the model's domain, :mod:`shimmy_ros.model.domain`)
+    least_v_long: float = math.nan
+
+    @property
+    def in_domain(self) -> Optional[bool]:
+        """Say if the fold's orbit stays in the model's domain (None: not looked at)."""
+        return None if math.isnan(self.least_v_long) else not bool(outside(self.least_v_long))
 
     @property
     def value(self) -> float:
@@ -77,7 +87,8 @@ class FoldPoint:
                 'frequency_hz': 1.0 / self.period,
                 'multipliers': [{'re': float(m.real), 'im': float(m.imag), 'abs': float(abs(m))}
                                 for m in self.multipliers],
-                'state_at_max_delta': dict(zip(self.state_names, map(float, self.x0)))}
+                'state_at_max_delta': dict(zip(self.state_names, map(float, self.x0))),
+                'least_v_long': self.least_v_long, 'in_domain': self.in_domain}
 
 
 class FoldSystem:

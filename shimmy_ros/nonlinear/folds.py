@@ -37,6 +37,7 @@ from shimmy_ros.nonlinear.continuation import Continuation, FOLD_STEPS
 from shimmy_ros.nonlinear.diagram import Diagram, diagram
 from shimmy_ros.nonlinear.fold_system import fold_start, FoldPoint, FoldSystem
 from shimmy_ros.nonlinear.orbits import Fold, multiplier_crossings
+from shimmy_ros.nonlinear.search import least_v_long, SearchBox
 from shimmy_ros.nonlinear.shooting import Loop
 
 
@@ -83,10 +84,26 @@ class FoldCurve:
     def branch_text(self) -> str:
         """Say whose fold this is, in words."""
         return ('the fold of the branch born at the Hopf point' if self.branch == 'hopf' else
+                'the fold of a branch the global search found (not born at a Hopf point)'
+                if self.branch == 'search' else
                 'the fold of a branch found by simulation (not born at a Hopf point)')
+
+    def domain_text(self) -> str:
+        """Say where along the curve the fold's orbit leaves the model's domain."""
+        out = [pt for pt in self.points if pt.in_domain is False]
+        if not any(pt.in_domain is not None for pt in self.points):
+            return 'the domain not looked at'
+        if not out:
+            return "its orbits stay in the model's domain (the contact point rolls forwards)"
+        least = min(pt.least_v_long for pt in out)
+        xs = [pt.x for pt in out]
+        return (f"its orbit leaves the model's domain at {len(out)} of {len(self.points)} "
+                f'points, X from {min(xs):.6g} to {max(xs):.6g} (v_long down to {least:.3g} '
+                "m/s): the model's there, not the rig's")
 
     def as_dict(self, x_name: str, y_name: str) -> dict:
         return {'end': self.end, 'branch': self.branch,
+                'in_domain': all(pt.in_domain is not False for pt in self.points),
                 'points': [p.as_dict(x_name, y_name) for p in self.points],
                 'bifurcations': [{**c.as_dict(), x_name: c.value} for c in self.crossings]}
 
@@ -272,18 +289,21 @@ def _why_ended(points: list, quadratic: float, x_prev: float, x: float, why: str
 
 def fold_curves(p: ShimmyParams, damper: Damper, x_name: str, xs: Values, y_name: str,
                 y_range: Optional[tuple] = None, step: Optional[float] = None,
-                progress: Optional[Callable] = None, start: int = 0) -> tuple:
+                progress: Optional[Callable] = None, start: int = 0,
+                box: Optional[SearchBox] = None) -> tuple:
     """
     Every fold curve in the (X, Y) plane over ``xs``, from the folds in Y at X = xs[start].
 
     ``y_range``: where to look for folds in Y (default: Y's search range in the table);
     ``step``: the one-parameter continuation's step (default 1/40 of that range). From an
-    inner ``start`` each curve is followed both ways. Returns (the one-parameter diagram at
-    xs[start], [FoldCurve]).
+    inner ``start`` each curve is followed both ways. ``box``: the one-parameter diagram's
+    global search too (:mod:`shimmy_ros.nonlinear.search`): the folds of the isolated branches
+    it finds are followed as well. Returns (the one-parameter diagram at xs[start],
+    [FoldCurve]).
     """
     lo, hi = y_range or search_range(y_name)
     p0, damper0 = with_value(p, damper, x_name, float(xs[start]))
-    first = diagram(Loop(p0, damper0, [y_name]), lo, hi, step or (hi - lo) / 40.0)
+    first = diagram(Loop(p0, damper0, [y_name]), lo, hi, step or (hi - lo) / 40.0, box=box)
     loop2 = Loop(p0, damper0, [y_name, x_name])
     curves = []
     for f, branch in distinct_folds(first):
@@ -342,7 +362,7 @@ class FoldMap:
 
 def all_fold_curves(p: ShimmyParams, damper: Damper, x_name: str, xs: Values, y_name: str,
                     y_range: Optional[tuple] = None, progress: Optional[Callable] = None,
-                    restarts: int = RESTARTS) -> FoldMap:
+                    restarts: int = RESTARTS, box: Optional[SearchBox] = None) -> FoldMap:
     """
     Find the fold curves over all of ``xs``, not only those through the first X's folds.
 
@@ -350,7 +370,8 @@ def all_fold_curves(p: ShimmyParams, damper: Damper, x_name: str, xs: Values, y_
     fold can be born further on (at a cusp): so after the first X where Y has a fold, the
     folds are looked for again at the first X no curve reached, and followed both ways from
     there, up to ``restarts`` times. Where an X has no fold (the straight run unstable
-    there, say), the next try skips a fifth of the range.
+    there, say), the next try skips a fifth of the range. ``box``: each one-parameter diagram
+    searches that box too (:func:`fold_curves`). Every fold's orbit has its domain looked at.
     """
     xs = np.asarray(xs, dtype=float)
     curves: list = []
@@ -359,7 +380,7 @@ def all_fold_curves(p: ShimmyParams, damper: Damper, x_name: str, xs: Values, y_
     i = 0
     while len(starts) < restarts and i < len(xs):
         first, new = fold_curves(p, damper, x_name, xs, y_name, y_range, progress=progress,
-                                 start=i)
+                                 start=i, box=box)
         starts.append((float(xs[i]), first))
         curves += [c for c in new if c.points and not any(_overlaps(c, o) for o in curves)]
         covered = {round(float(pt.x), 12) for c in curves for pt in c.points}
@@ -367,7 +388,20 @@ def all_fold_curves(p: ShimmyParams, damper: Damper, x_name: str, xs: Values, y_
         if not later:
             break
         i = later[0] if new else max(later[0], i + stride)
+    fold_domain(Loop(p, damper, [y_name, x_name]), [pt for c in curves for pt in c.points])
     return FoldMap(curves, starts)
+
+
+def fold_domain(loop2: Loop, points: list) -> None:
+    """Set each fold point's least_v_long, its orbit run over a period (one batch)."""
+    if not points:
+        return
+    X0 = np.stack([np.asarray(pt.x0, dtype=float) for pt in points], axis=1)
+    least = least_v_long(loop2, [np.array([pt.y for pt in points]),
+                                 np.array([pt.x for pt in points])], X0,
+                         [pt.period for pt in points])
+    for pt, v in zip(points, least):
+        pt.least_v_long = float(v)
 
 
 def _overlaps(c: FoldCurve, other: FoldCurve) -> bool:

@@ -26,12 +26,14 @@ the unit circle): :func:`multiplier_crossings`.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+import math
 from typing import Any, Optional
 
 import numpy as np
 from shimmy_ros.linear.stability import crossings, growth_rate
 from shimmy_ros.model import control, parameters
 from shimmy_ros.model.arrays import Values
+from shimmy_ros.model.domain import outside
 from shimmy_ros.nonlinear.shooting import Loop, multipliers, Shooting, Solution, UNIT_TOL
 
 #: parameters that do not change the straight run's linearisation: no Hopf point in them
@@ -52,10 +54,20 @@ class Orbit:
     multipliers: np.ndarray     #: Floquet multipliers, the trivial one left out, largest first
     stable: bool
     state_names: tuple = ()     #: the names of x0's components (model.STATE_NAMES)
+    #: the least longitudinal speed of the contact point around the orbit [m/s]: at or below
+    #: 0 the orbit leaves the model's domain (model.domain); NaN: not looked at
+    least_v_long: float = math.nan
     # set by the continuation that solved it (Any: None only until then)
     z: Any = field(default=None, repr=False)   #: its mesh (np.ndarray, of ``shoot``)
     shoot: Any = field(default=None, repr=False, compare=False)        #: its Shooting
     evaluation: Any = field(default=None, repr=False, compare=False)   #: its Evaluation
+
+    @property
+    def in_domain(self) -> Optional[bool]:
+        """Say if the orbit stays in the model's domain (None: not looked at)."""
+        if math.isnan(self.least_v_long):
+            return None
+        return not bool(outside(self.least_v_long))
 
     def as_dict(self) -> dict:
         return {'value': self.value, 'amplitude_delta': self.amplitude_delta,
@@ -63,6 +75,7 @@ class Orbit:
                 'frequency_hz': 1.0 / self.period,
                 'multipliers': [{'re': float(m.real), 'im': float(m.imag), 'abs': float(abs(m))}
                                 for m in self.multipliers], 'stable': self.stable,
+                'least_v_long': self.least_v_long, 'in_domain': self.in_domain,
                 'state_at_max_delta': dict(zip(self.state_names, map(float, self.x0)))}
 
 
@@ -141,6 +154,7 @@ class Fold:
         o = self.orbit
         return {'value': o.value, 'amplitude_delta': o.amplitude_delta,
                 'amplitude_y': o.amplitude_y, 'period': o.period,
+                'least_v_long': o.least_v_long, 'in_domain': o.in_domain,
                 'state_at_max_delta': dict(zip(o.state_names, map(float, o.x0)))}
 
 
@@ -161,14 +175,32 @@ class Crossing:
 @dataclass
 class Branch:
     orbits: list                       #: [Orbit], in the order continued
-    start: str                         #: 'hopf' or 'simulation'
+    #: where it was found: 'hopf' (born at a Hopf point), 'simulation' (runs from rest) or
+    #: 'search' (the global search's box of starting states)
+    start: str
     hopf: Optional[Hopf] = None
     folds: list = field(default_factory=list)   #: [Fold]
     crossings: list = field(default_factory=list)   #: [Crossing]
     end: str = ''                      #: why the continuation stopped
 
+    def domain_text(self) -> str:
+        """Say where along the branch its orbits leave the model's domain."""
+        looked = [o for o in self.orbits if o.in_domain is not None]
+        out = [o for o in looked if not o.in_domain]
+        if not looked:
+            return 'the domain not looked at'
+        if not out:
+            return "every orbit in the model's domain (the contact point rolls forwards)"
+        lo, hi = min(o.value for o in out), max(o.value for o in out)
+        least = min(o.least_v_long for o in out)
+        return (f"OUTSIDE the model's domain from {lo:.6g} to {hi:.6g} (the contact point "
+                f"moves backwards, v_long down to {least:.3g} m/s): the model's orbits there, "
+                "not the rig's")
+
     def as_dict(self) -> dict:
+        looked = [o.in_domain for o in self.orbits if o.in_domain is not None]
         return {'start': self.start, 'hopf': self.hopf.as_dict() if self.hopf else None,
+                'domain': self.domain_text(), 'in_domain': all(looked) if looked else None,
                 'end': self.end, 'folds': [f.as_dict() for f in self.folds],
                 'bifurcations': [c.as_dict() for c in self.crossings],
                 'orbits': [o.as_dict() for o in self.orbits]}

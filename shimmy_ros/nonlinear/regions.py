@@ -13,18 +13,25 @@
 # limitations under the License.
 
 """
-The safe region of a damper: the (X, Y) plane in three kinds of region (no ROS).
+The safe region of a damper: the (X, Y) plane in kinds of region (no ROS).
 
 * ``unstable``: the straight run is unstable (shimmy from any disturbance), bounded by the
   Hopf curve, exact from the linear model (:func:`shimmy_ros.nonlinear.orbits.hopf_points`);
 * ``bistable``: the straight run is stable, but a big orbit lives beside it (shimmy after a
   kick above the basin threshold), bounded by the fold-of-cycles curves
   (:mod:`shimmy_ros.nonlinear.folds`), on the side where the fold's branch has its orbits;
-* ``safe``: no orbit at all: every kick dies away.
+* the cells left, where no branch from the Hopf point lives, are searched (one batch of
+  every such cell's box of starting states, :mod:`shimmy_ros.nonlinear.search`):
+  ``isolated`` where a motion that does not die away is found in the model's domain (a large
+  motion the Hopf branch never reaches, or a start that swings the wheel across the road,
+  past the model's range), ``outside`` where all that is found leaves the domain (the
+  contact point moving backwards), ``safe`` where nothing is found:
+  every start of the box dies away. Not searched, they are ``unsearched``: no orbit from the
+  Hopf point, a local claim only.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 import time
 from typing import Optional
 
@@ -34,9 +41,14 @@ from shimmy_ros.model.control import Damper
 from shimmy_ros.model.parameters import ShimmyParams
 from shimmy_ros.nonlinear import basin, folds
 from shimmy_ros.nonlinear.orbits import hopf_points, straight_run_growth
+from shimmy_ros.nonlinear.search import search, SearchBox, SearchResult
 from shimmy_ros.nonlinear.shooting import Loop
 
 UNSTABLE, BISTABLE, SAFE = 'unstable', 'bistable', 'safe'
+ISOLATED, OUTSIDE, UNSEARCHED = 'isolated', 'outside', 'unsearched'
+KINDS = (SAFE, BISTABLE, UNSTABLE, ISOLATED, OUTSIDE, UNSEARCHED)
+#: the starts per searched cell, by default (a cell's box is the orbits search's, smaller)
+CELL_SAMPLES = 32
 #: bistable cells whose basin threshold is printed, and how it is found there: runs of
 #: THRESHOLD_S, kicks up to THRESHOLD_MAX_KICK [rad] in three rounds of 24 (to ~1e-5 rad)
 THRESHOLD_CELLS, THRESHOLD_S, THRESHOLD_MAX_KICK = 3, 10.0, 0.2
@@ -53,11 +65,23 @@ class Regions:
     fold_curves: list            #: [FoldCurve]
     thresholds: list             #: [(x, y, smallest kick [rad] that ends in shimmy)]
     seconds: float
+    #: the search of the cells no Hopf branch reaches (None: not searched)
+    search: Optional[SearchResult] = None
+    #: [[True: its orbits stay in the model's domain, False: they leave it, None: no orbit]]
+    domain: list = field(default_factory=list)
+
+    def found_at(self, x: float, y: float) -> list:
+        """Return the motions the search found at the cell (x, y)."""
+        if self.search is None:
+            return []
+        found = [m for m in self.search.motions if m.values == (x, y)]
+        return sorted(found, key=lambda m: (not m.in_domain, m.kind == 'left the range'))
 
     def as_dict(self) -> dict:
         return {'x': {'name': self.x_name, 'values': self.x.tolist()},
                 'y': {'name': self.y_name, 'values': self.y.tolist()},
-                'region': self.region,
+                'region': self.region, 'domain': self.domain,
+                'search': self.search.as_dict() if self.search is not None else None,
                 'boundaries': {
                     'hopf': [{self.x_name: x, self.y_name: y} for x, y in self.hopf],
                     'folds': [c.as_dict(self.x_name, self.y_name) for c in self.fold_curves]},
@@ -81,10 +105,35 @@ def has_orbit(curves: list, x: float, y: float) -> bool:
 
 
 def regions(p: ShimmyParams, damper: Damper, x_name: str, xs: Values, y_name: str,
-            ys: Values, duration: float = THRESHOLD_S) -> Regions:
-    """Map the (X, Y) plane: the straight run's stability, then the fold curves' side."""
+            ys: Values, duration: float = THRESHOLD_S,
+            box: Optional[SearchBox] = None) -> Regions:
+    """
+    Map the (X, Y) plane: the straight run's stability, the fold curves' side, the search.
+
+    ``box``: the starting states each cell no Hopf branch reaches is searched from (None:
+    not searched, those cells ``unsearched``).
+    """
     t0 = time.perf_counter()
     xs, ys = np.asarray(xs, dtype=float), np.asarray(ys, dtype=float)
+    growth, hopf = _linear(p, damper, x_name, xs, y_name, ys)
+    curves = folds.all_fold_curves(p, damper, x_name, xs, y_name,
+                                   (float(ys[0]), float(ys[-1]))).curves
+    region = [[UNSTABLE if growth[j, i] >= 0 else
+               BISTABLE if has_orbit(curves, x, y) else UNSEARCHED
+               for i, x in enumerate(xs)] for j, y in enumerate(ys)]
+    out = Regions(x_name, xs, y_name, ys, region, hopf, curves, [], 0.0)
+    out.domain = [[_fold_domain(curves, x) if kind == BISTABLE else None
+                   for x, kind in zip(xs, row)] for row in region]
+    if box is not None:
+        _searched(out, Loop(p, damper, [x_name, y_name]), box)
+    out.thresholds = _thresholds(p, damper, out, duration)
+    out.seconds = time.perf_counter() - t0
+    return out
+
+
+def _linear(p: ShimmyParams, damper: Damper, x_name: str, xs: np.ndarray, y_name: str,
+            ys: np.ndarray) -> tuple:
+    """Return the straight run's growth rate (Y, X) [1/s] and the Hopf curve's points."""
     growth = np.empty((len(ys), len(xs)))
     hopf: list = []
     for i, x in enumerate(xs):
@@ -94,15 +143,29 @@ def regions(p: ShimmyParams, damper: Damper, x_name: str, xs: Values, y_name: st
     for y in ys:   # the Hopf curve crossed along X too (where Y does not act on it linearly)
         loop = Loop(*folds.with_value(p, damper, y_name, float(y)), [x_name])
         hopf += [(h.value, float(y)) for h in hopf_points(loop, float(xs[0]), float(xs[-1]))]
-    curves = folds.all_fold_curves(p, damper, x_name, xs, y_name,
-                                   (float(ys[0]), float(ys[-1]))).curves
-    region = [[UNSTABLE if growth[j, i] >= 0 else
-               BISTABLE if has_orbit(curves, x, y) else SAFE
-               for i, x in enumerate(xs)] for j, y in enumerate(ys)]
-    out = Regions(x_name, xs, y_name, ys, region, hopf, curves, [], 0.0)
-    out.thresholds = _thresholds(p, damper, out, duration)
-    out.seconds = time.perf_counter() - t0
-    return out
+    return growth, hopf
+
+
+def _fold_domain(curves: list, x: float) -> Optional[bool]:
+    """Say if the fold orbits nearest ``x`` stay in the domain (None: not looked at)."""
+    near = [min(c.points, key=lambda pt: abs(pt.x - x)) for c in curves if c.points]
+    looked = [pt.in_domain for pt in near if pt.in_domain is not None]
+    return all(looked) if looked else None
+
+
+def _searched(r: Regions, loop2: Loop, box: SearchBox) -> None:
+    """Search every cell still unsearched, in one batch, and name what it finds there."""
+    cells = [(i, j) for j, row in enumerate(r.region) for i, kind in enumerate(row)
+             if kind == UNSEARCHED]
+    if not cells:
+        r.search = SearchResult(box=box, values=[])
+        return
+    r.search = search(loop2, None, [(float(r.x[i]), float(r.y[j])) for i, j in cells], box)
+    for i, j in cells:
+        found = r.found_at(float(r.x[i]), float(r.y[j]))
+        inside = [m for m in found if m.in_domain]
+        r.region[j][i] = ISOLATED if inside else OUTSIDE if found else SAFE
+        r.domain[j][i] = None if not found else all(m.in_domain for m in found)
 
 
 def _thresholds(p: ShimmyParams, damper: Damper, r: Regions, duration: float,

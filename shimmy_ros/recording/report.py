@@ -35,6 +35,8 @@ from shimmy_ros.linear.modes import GOOD_FIT
 from shimmy_ros.model import control
 from shimmy_ros.model import parameters as model_parameters
 from shimmy_ros.model.control import Damper, value_of
+from shimmy_ros.model.domain import domain_exit, DomainExit
+from shimmy_ros.model.equations import longitudinal_speed
 from shimmy_ros.nonlinear.behaviour import Behaviour, classify
 from shimmy_ros.recording.run_data import changes_until, params_at, RunData
 
@@ -82,6 +84,8 @@ class Segment:
     behaviour_note: str = ''   #: what an orbit or transition does, in words (also in note)
     #: every parameter whose value differs from the segment before's: {node/name: [old, new]}
     changed: dict = field(default_factory=dict)
+    #: how its states left the model's domain (DomainExit.as_dict; None: they did not)
+    domain: Optional[dict] = None
 
 
 def loop_lines(d: dict, source: str = '') -> list:
@@ -245,12 +249,47 @@ def _segment(run: RunData, t_start: float, t_end: float, present: bool) -> Segme
         notes.append(said)
     if mode is not None and mode.dropped:
         notes.append(f'{mode.dropped} non-finite samples of delta left out')
+    left = segment_domain(run, sel, p)
+    if left is not None:
+        notes.append(left.text())
     return Segment(t_start=t_start, t_end=t_end, parameters=shown, measured=measured,
                    predicted={'re': pred.real, 'im': pred.imag},
                    all_parameters=_shown_parameters(values),
                    note='; '.join(notes), behaviour=b.kind, orbit=b.orbit_dict(),
                    transition=b.transition_dict(),
-                   behaviour_note=said if b.kind in ('orbit', 'transition') else '')
+                   behaviour_note=said if b.kind in ('orbit', 'transition') else '',
+                   domain=left.as_dict() if left is not None else None)
+
+
+def segment_domain(run: RunData, sel: np.ndarray, p) -> Optional[DomainExit]:
+    """Return how the states ``sel`` of ``run`` left the model's domain (None: they did not)."""
+    if len(run.y_dot) != len(run.t) or not np.any(np.isfinite(run.y_dot[sel])):
+        return None
+    return domain_exit(run.t[sel], longitudinal_speed(run.y_dot[sel], run.delta[sel], p))
+
+
+def _run_domain(segs: list) -> Optional[dict]:
+    """Sum the run's exits from the domain over its segments, for the JSON (None: it stayed)."""
+    out = [s.domain for s in segs if s.domain]
+    if not out:
+        return None
+    return DomainExit(min(d['first_s'] for d in out), sum(d['total_s'] for d in out),
+                      sum(d['times'] for d in out), min(d['least_v_long'] for d in out)).as_dict()
+
+
+def domain_lines(run: RunData, segs: list) -> list:
+    """Say whether the run stayed in the tyre model's domain (the contact point rolling on)."""
+    if len(run.t) and (len(run.y_dot) != len(run.t) or not np.any(np.isfinite(run.y_dot))):
+        return ["domain: not checked (the states carry no lateral velocity: the contact point's "
+                'longitudinal speed is not known)']
+    out = [s for s in segs if s.domain]
+    if not out:
+        return []
+    first = min(s.domain['first_s'] for s in out)
+    total = sum(s.domain['total_s'] for s in out)
+    least = min(s.domain['least_v_long'] for s in out)
+    times = sum(s.domain['times'] for s in out)
+    return ['WARNING: ' + DomainExit(first, total, times, least).text()]
 
 
 def _torque_present(events: list, t: float) -> bool:
@@ -280,6 +319,7 @@ def report_dict(path, run: RunData, segs: list) -> dict:
             'states_before_first': run.states_before_first,
             'assumed_parameters': [n for n in run.assumed() if n.split('/')[1] in _SHOWN],
             'problems': list(run.problems),
+            'domain': _run_domain(segs),
             'plant_runs': max(1, len(run.plant_runs)), 'run': run.run_number,
             'control_loop': {k: run.loop[k] for k in LOOP_KEYS if k in run.loop},
             'segments': [{k: v for k, v in asdict(s).items() if k not in _NOT_IN_JSON}

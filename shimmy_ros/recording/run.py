@@ -47,6 +47,7 @@ class _States:
         self.stamp = array('q')     #: [ns]
         self.y = array('d')
         self.delta = array('d')
+        self.y_dot = array('d')     #: [m/s] (NaN where a state carries no velocity)
         self.log = array('q')       #: log time [ns]
         self.effort = array('d')
         self.seq = array('q')       #: the publisher's sequence numbers
@@ -73,7 +74,7 @@ class _States:
 
 
 #: the arrays a _States holds
-FIELDS = ('stamp', 'y', 'delta', 'log', 'effort', 'seq')
+FIELDS = ('stamp', 'y', 'delta', 'y_dot', 'log', 'effort', 'seq')
 
 
 class _Decoder:
@@ -185,11 +186,12 @@ class _Decoder:
     def _joint_state(self, m) -> None:
         if m.channel.message_encoding == 'cdr' and m.schema is not None and \
                 m.schema.name.replace('/msg/', '/') == 'sensor_msgs/JointState':
-            stamp, names_in, position, _, effort = self.joint_states.read(m.data)
+            stamp, names_in, position, velocity, effort = self.joint_states.read(m.data)
         else:
             msg = self._decode(m)
             stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
             names_in, position, effort = tuple(msg.name), msg.position, msg.effort
+            velocity = getattr(msg, 'velocity', ())
         if names_in:
             if self.joints[0] not in names_in or self.joints[1] not in names_in:
                 return
@@ -203,6 +205,7 @@ class _Decoder:
             st.stamp.append(int(stamp))
             st.y.append(float(position[i]))
             st.delta.append(float(position[j]))
+            st.y_dot.append(float(velocity[i]) if len(velocity) > i else math.nan)
             st.log.append(m.log_time)
             st.effort.append(float(effort[j]) if len(effort) > j else math.nan)
             st.seq.append(m.sequence or 0)
@@ -327,6 +330,7 @@ def _align(run: RunData, st: _States, torques: tuple, has_torque_topic: bool) ->
     run.t = (stamp[order] - run.t0_ns) * 1e-9
     run.y = np.frombuffer(st.y)[order]
     run.delta = np.frombuffer(st.delta)[order]
+    run.y_dot = np.frombuffer(st.y_dot)[order]
     run.effort = np.frombuffer(st.effort)[order]
     if not has_torque_topic:
         return

@@ -47,6 +47,8 @@ class RunData:
     t: np.ndarray = field(default_factory=lambda: np.zeros(0))       #: [s] from t0
     y: np.ndarray = field(default_factory=lambda: np.zeros(0))       #: [m]
     delta: np.ndarray = field(default_factory=lambda: np.zeros(0))   #: [rad]
+    #: [m/s], the king pin's lateral velocity (NaN where the states carry none)
+    y_dot: np.ndarray = field(default_factory=lambda: np.zeros(0))
     initial: dict = field(default_factory=dict)    #: {(node, name): value} at the start
     changes: list = field(default_factory=list)    #: [Change], in time order
     complete: bool = True
@@ -122,8 +124,8 @@ def run_from_states(initial: dict, rows, events) -> RunData:
     """
     Build the RunData a report reads from a file, from what a process kept in memory.
 
-    ``initial``: {(node, name): value} at the start; ``rows``: (stamp ns, y, delta) of each
-    state; ``events``: (stamp ns, node, {name: value}) of each change of a loop node.
+    ``initial``: {(node, name): value} at the start; ``rows``: (stamp ns, y, delta[, y_dot])
+    of each state; ``events``: (stamp ns, node, {name: value}) of each change of a loop node.
     """
     run = RunData(initial=dict(initial))
     if len(rows):
@@ -131,6 +133,7 @@ def run_from_states(initial: dict, rows, events) -> RunData:
         run.t0_ns = int(arr[0, 0])
         run.t = (arr[:, 0] - run.t0_ns) * 1e-9
         run.y, run.delta = arr[:, 1], arr[:, 2]
+        run.y_dot = arr[:, 3] if arr.shape[1] > 3 else np.full(len(arr), np.nan)
     run.changes = [Change((s - run.t0_ns) * 1e-9, n, v)
                    for s, n, v in sorted(events, key=lambda e: e[0])]
     return run
@@ -151,6 +154,7 @@ def clipped(run: RunData, t_start: float, t_end: float,
     if earlier is None:
         earlier = sum(1 for c in run.changes if c.t < t_start - 1e-9)
     part = RunData(t0_ns=run.t0_ns, t=run.t[sel], y=run.y[sel], delta=run.delta[sel],
+                   y_dot=run.y_dot[sel] if len(run.y_dot) == len(run.t) else run.y_dot,
                    initial=params_at(run.initial, run.changes, upto, defaults=False),
                    changes=[c for c in run.changes[upto:] if c.t <= t_end],
                    complete=run.complete, loop=run.loop, topic=run.topic,

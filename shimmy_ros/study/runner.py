@@ -27,6 +27,7 @@ from shimmy_ros.model import batch, control
 from shimmy_ros.model.control import Damper
 from shimmy_ros.model.parameters import NUMERIC, ShimmyParams
 from shimmy_ros.model.simulator import simulate
+from shimmy_ros.model.start import START
 from shimmy_ros.study.spec import StudyError, StudySpec
 
 #: the figures of each run, after its inputs, with their units
@@ -38,6 +39,11 @@ FIGURES = {
     'peak_torque': ('N m', 'max |T| over the run'),
     'peak_tyre_force': ('N', 'max |Y| over the run (0 for the no-slip tyre)'),
     'linear_growth': ('1/s', 'real part of the shimmy eigenvalue for the same parameters'),
+    'left_domain': ('', "left the tyre model's domain (the contact point stood or moved "
+                        "backwards, model.domain): its other figures are the model's there, "
+                        "not a rig's"),
+    'least_v_long': ('m/s', "the contact point's least longitudinal speed over the run"),
+    'domain_exit_s': ('s', 'when the run first left the domain (NaN: it never did)'),
 }
 
 
@@ -68,8 +74,8 @@ def one_run(spec: StudySpec, index: int) -> tuple:
     value = lambda n: given.get(n, spec.value(n))  # noqa: E731
     p = ShimmyParams(**{n: value(n) for n in NUMERIC}, tyre_model=spec.value('tyre_model'))
     damper = damper_of(spec, given)
-    t, x = simulate(p, spec.duration, spec.dt, delta0=value('delta0'), damper=damper,
-                    delta_dot0=value('delta_dot0'))
+    t, x = simulate(p, spec.duration, spec.dt, damper=damper,
+                    **{name: value(name) for name in START})
     return t, x, p, damper
 
 
@@ -79,8 +85,8 @@ def run_batch(spec: StudySpec, index: int) -> dict:
     given = spec.inputs(start, stop)
     size = stop - start
     q, damper = model_of(spec, given), damper_of(spec, given)
-    x0 = batch.initial_states(q, size, given.get('delta0', spec.value('delta0')),
-                              given.get('delta_dot0', spec.value('delta_dot0')))
+    state0 = {name: given.get(name, spec.value(name)) for name in START}
+    x0 = batch.initial_states(q, size, **state0)
     res = batch.run(q, damper, x0, spec.duration, spec.dt)
     gain = np.asarray(damper.linear_gain, dtype=float)
     growth = np.broadcast_to(shimmy_eigenvalue(q, gain).real, (size,))
@@ -89,5 +95,7 @@ def run_batch(spec: StudySpec, index: int) -> dict:
     out.update({n: np.asarray(v, dtype=float) for n, v in given.items()})
     out.update(amplitude_delta=res.amplitude_delta, amplitude_y=res.amplitude_y,
                shimmy=shimmy, peak_torque=res.peak_torque,
-               peak_tyre_force=res.peak_tyre_force, linear_growth=np.array(growth, dtype=float))
+               peak_tyre_force=res.peak_tyre_force, linear_growth=np.array(growth, dtype=float),
+               left_domain=res.left_domain, least_v_long=np.asarray(res.least_v_long),
+               domain_exit_s=np.asarray(res.domain_exit_s))
     return out

@@ -16,8 +16,9 @@
 What a study is: which parameters are swept on a grid, varied at random or held fixed.
 
 Every name is a parameter of the plant or the controller (the parameter table of
-:mod:`shimmy_ros.table`, validated as the nodes validate it), or a kick: ``delta0`` (a
-plant parameter) and ``delta_dot0`` (the initial fork rate [rad/s]). A study of G grid
+:mod:`shimmy_ros.table`, validated as the nodes validate it), the start state among them
+(any full state: ``y0, y_dot0, delta0, delta_dot0, Y0``, :mod:`shimmy_ros.model.start`). A
+study of G grid
 points and S samples has G * S runs, run i being grid point i // S and sample i % S; grid
 points count with the last axis fastest.
 
@@ -38,12 +39,13 @@ from shimmy_ros import table
 from shimmy_ros.model import batch, control
 from shimmy_ros.model.batch import MIN_DURATION
 from shimmy_ros.model.parameters import idle_under, NUMERIC, STEP
-from shimmy_ros.nonlinear.basin import DELTA_DOT0_LIMIT
+from shimmy_ros.model.start import START
 
 #: the controller's parameters a run uses (besides every model parameter)
 LOOP = control.NAMES
-#: the kick: the initial fork angle [rad] and fork rate [rad/s], from rest otherwise
-KICKS = ('delta0', 'delta_dot0')
+#: the start: any full state (model.start: y0, y_dot0, delta0, delta_dot0, Y0), the
+#: plant's parameters of those names
+KICKS = START
 #: names that take a number in a study; tyre_model is the one word (fixed only)
 NUMBERS = NUMERIC + LOOP + KICKS
 DISTRIBUTIONS = ('normal', 'uniform')
@@ -133,8 +135,6 @@ class StudySpec:
         given = dict(self.fixed)
         if name in given:
             return given[name]
-        if name == 'delta_dot0':
-            return 0.0
         return table.BY_NAME[name].default
 
     def batch_range(self, index: int) -> tuple:
@@ -228,22 +228,13 @@ def _check_name(name: str, option: str, word_ok: bool = False) -> None:
 
 
 def _check_value(name: str, value, option: str) -> None:
-    if name == 'delta_dot0':
-        if not (isinstance(value, float) and abs(value) <= DELTA_DOT0_LIMIT):
-            raise StudyError(f'{option}: delta_dot0 must be a number within '
-                             f'+-{DELTA_DOT0_LIMIT:g} rad/s, got {value!r}')
-        return
     reason = table.validate(name, value, table.BY_NAME[name].node)
     if reason:
         raise StudyError(f'{option}: {reason}')
 
 
 def _check_values(name: str, values, option: str) -> None:
-    """Refuse a range or samples of ``name`` the table (or the kick's bound) does not allow."""
-    if name == 'delta_dot0':
-        for v in (float(np.min(values)), float(np.max(values))):
-            _check_value(name, v, option)
-        return
+    """Refuse a range or samples of ``name`` the table does not allow."""
     reason = table.refusal(name, values)
     if reason:
         raise StudyError(f'{option}: {reason}')

@@ -48,7 +48,7 @@ def units(spec: StudySpec) -> dict:
     """Return the unit of each column of the study's table."""
     out = {'run': ''}
     for n in spec.swept:
-        out[n] = 'rad/s' if n == 'delta_dot0' else table.BY_NAME[n].unit
+        out[n] = table.BY_NAME[n].unit
     out.update({n: u for n, (u, _) in FIGURES.items()})
     return out
 

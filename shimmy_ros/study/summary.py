@@ -16,7 +16,8 @@
 A study's table reduced to what an engineer reads first.
 
 - the share of runs that end in shimmy, with its 95% Wilson interval for random studies
-  (Wilson 1927: it stays inside [0, 1] and holds for shares near 0 or 1);
+  (Wilson 1927: it stays inside [0, 1] and holds for shares near 0 or 1), of the runs that
+  stayed in the model's domain (those that left it are counted apart);
 - which parameters matter most: Spearman's rank correlation of shimmy (0/1) and of the
   final amplitude with each swept or varied parameter (a rank correlation: any monotonic
   effect counts, whatever its shape);
@@ -75,15 +76,24 @@ def quantiles(values: np.ndarray) -> dict:
 
 
 def summary(spec: StudySpec, cols: dict) -> dict:
-    """Return the study's summary as a dict (the --json output's 'summary')."""
-    n, k = len(cols['shimmy']), int(np.sum(cols['shimmy']))
-    out: dict[str, Any] = {'runs': n, 'shimmy': k,
+    """
+    Return the study's summary as a dict (the --json output's 'summary').
+
+    A run that left the model's domain (``left_domain``) is counted apart: its shimmy or
+    decay is the model's outside its domain, not a rig's, so the shimmy share is of the runs
+    in the domain.
+    """
+    total = len(cols['shimmy'])
+    left = np.asarray(cols.get('left_domain', np.zeros(total, dtype=bool)), dtype=bool)
+    n, k = int(np.sum(~left)), int(np.sum(cols['shimmy'] & ~left))
+    out: dict[str, Any] = {'runs': total, 'left_domain': int(np.sum(left)),
+                           'runs_in_domain': n, 'shimmy': k,
                            'shimmy_share': k / n if n else float('nan')}
     if spec.vary:
         out['shimmy_share_95'] = list(wilson(k, n))
     out['sensitivity'] = sensitivity(spec, cols)
     out['amplitude_delta'] = quantiles(cols['amplitude_delta'])
-    shimmying = cols['amplitude_delta'][cols['shimmy']]
+    shimmying = cols['amplitude_delta'][cols['shimmy'] & ~left]
     out['amplitude_delta_of_shimmy'] = quantiles(shimmying)
     out['peak_torque_max'] = float(np.max(cols['peak_torque'])) if n else None
     return out
@@ -106,7 +116,12 @@ def summary_lines(spec: StudySpec, s: dict) -> list:
     if 'shimmy_share_95' in s:
         lo, hi = s['shimmy_share_95']
         share += f' (95% interval {100 * lo:.2f}% to {100 * hi:.2f}%, Wilson)'
-    lines = [f"shimmy: {s['shimmy']} of {s['runs']} runs, {share}"]
+    lines = [f"shimmy: {s['shimmy']} of {s['runs_in_domain']} runs, {share}"
+             if s['runs_in_domain'] else "shimmy: no run stayed in the model's domain to tell"]
+    if s.get('left_domain'):
+        lines.append(f"left the model's domain: {s['left_domain']} of {s['runs']} runs (the "
+                     'contact point stood or moved backwards: their shimmy or decay is the '
+                     "model's, counted apart; the table's left_domain column)")
     for r in s['sensitivity']:
         rho, arho = r['shimmy_rho'], r['amplitude_rho']
         lines.append(f"  {r['name']:<18} rank correlation with shimmy {_rho(rho)}, "
@@ -118,5 +133,6 @@ def summary_lines(spec: StudySpec, s: dict) -> list:
         else:
             lines.append('shimmy is the same in every run: no parameter moves it here')
     lines.append(f"final max |delta|: {_q(s['amplitude_delta'], 'rad')}")
-    lines.append(f"  of the runs that shimmy: {_q(s['amplitude_delta_of_shimmy'], 'rad')}")
+    lines.append(f'  of the runs that shimmy in the domain: '
+                 f"{_q(s['amplitude_delta_of_shimmy'], 'rad')}")
     return lines

@@ -39,6 +39,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.task import Future
 from shimmy_ros import names
+from shimmy_ros.model.start import START
 from shimmy_ros.nodes.children import interrupt_and_wait
 from shimmy_ros.nodes.plant import PlantNode
 from shimmy_ros.nodes.spin import make_executor
@@ -129,16 +130,25 @@ class RigHarness(ParameterAccess):
         return proc
 
     # ------------------------------------------------------------------ between stretches
-    def kick(self, delta0: Optional[float] = None, y0: Optional[float] = None) -> None:
+    def kick(self, delta0: Optional[float] = None, y0: Optional[float] = None,
+             **start: float) -> None:
         """
-        Put the plant back at rest at (y0, delta0) [m, rad], as ``/plant/reset`` does.
+        Put the plant back at a start state, as ``/plant/reset`` does: any full state.
 
-        The plant's ``delta0``/``y0`` are set first (the same values when not given), so the
-        recording has a parameter change here and the report starts a segment at the kick.
+        ``delta0`` [rad], ``y0`` [m], and ``y_dot0`` [m/s], ``delta_dot0`` [rad/s], ``Y0`` [N]
+        (:mod:`shimmy_ros.model.start`); those not given keep the plant's values. They are
+        set as the plant's parameters first, so the recording has a parameter change here
+        and the report starts a segment at the kick.
         """
+        unknown = set(start) - set(START)
+        if unknown:
+            raise ValueError(f'kick: {", ".join(sorted(unknown))} is not a part of the start '
+                             f'state (one of {", ".join(START)})')
+        given = {**start, **({'delta0': delta0} if delta0 is not None else {}),
+                 **({'y0': y0} if y0 is not None else {})}
         values = self.plant.values
-        self.set_parameters(names.PLANT, delta0=values['delta0'] if delta0 is None else delta0,
-                            y0=values['y0'] if y0 is None else y0)
+        self.set_parameters(names.PLANT, {name: float(given.get(name, values[name]))
+                                          for name in START})
         self.plant.reset()
 
     # ------------------------------------------------------------------ running

@@ -322,11 +322,12 @@ def plot_regions(r, path, subtitle: str) -> None:
     """Draw the (X, Y) plane's regions, the Hopf curve, the fold curves and a few thresholds."""
     plt = pyplot()
     from matplotlib.colors import ListedColormap
-    kinds = ('safe', 'bistable', 'unstable')
+    kinds = ('safe', 'bistable', 'unstable', 'isolated', 'outside', 'unsearched')
+    colours = ('#c7e9c0', '#fdd49e', '#fcae91', '#9e9ac8', '#bdbdbd', '#f7f7f7')
     codes = np.array([[kinds.index(k) for k in row] for row in r.region])
     fig, ax = plt.subplots(figsize=(8, 5.5), constrained_layout=True)
-    ax.pcolormesh(r.x, r.y, codes, cmap=ListedColormap(['#c7e9c0', '#fdd49e', '#fcae91']),
-                  vmin=-0.5, vmax=2.5, shading='nearest')
+    ax.pcolormesh(r.x, r.y, codes, cmap=ListedColormap(list(colours)),
+                  vmin=-0.5, vmax=len(kinds) - 0.5, shading='nearest')
     if r.hopf:
         hx, hy = zip(*sorted(r.hopf))
         ax.plot(hx, hy, 'k-', lw=1.8, label='Hopf curve (straight run loses stability)')
@@ -337,12 +338,16 @@ def plot_regions(r, path, subtitle: str) -> None:
         ax.plot(x, y, 'kx')
         ax.annotate(f'kick {kick:.3g} rad', (x, y), textcoords='offset points', xytext=(4, 4),
                     fontsize=8)
-    for k, colour in zip(kinds, ('#c7e9c0', '#fdd49e', '#fcae91')):
-        ax.plot([], [], 's', color=colour, ms=10, label=k)
+    present = {k for row in r.region for k in row}
+    for k, colour in zip(kinds, colours):
+        if k in present or k in kinds[:3]:
+            ax.plot([], [], 's', color=colour, ms=10, label=k)
     ax.set_xlabel(_label(r.x_name))
     ax.set_ylabel(_label(r.y_name))
     ax.legend(fontsize=8, loc='best')
-    ax.set_title(f'Where the rig is safe for every kick\n{subtitle}', fontsize=10)
+    scope = 'the search box' if r.search is not None else 'the Hopf branch (not searched)'
+    ax.set_title(f'Where the rig is safe: every start of {scope} dies away\n{subtitle}',
+                 fontsize=10)
     save(fig, path)
 
 
