@@ -30,6 +30,10 @@ Benchmark: a branch of periodic orbits, a fold curve, and a basin map as one bat
 3. ``shimmy analyze basin``'s map: ``--grid`` x ``--grid`` runs of ``--duration`` s over
    (lambda, delta0), one numpy batch (target: 100 x 100 of 10 s in under 60 s). Baseline:
    single simulations of a few of its points with the plant's own Simulator, one by one.
+4. ``orbits --search``' global search over the default box (256 starts of 10 s, the runs
+   that do not die away watched on, each motion's Newton solve) at one value, torque_limit
+   33.75 N m at lambda 300 (target, issue 38: under 10 s), beside the Hopf branch's
+   continuation of the same loop over torque_limit 5:120 in the same run.
 """
 import argparse
 import math
@@ -41,7 +45,7 @@ from shimmy_ros.model.control import Damper, damping_torque
 from shimmy_ros.model.equations import DELTA_DOT, dynamic_derivatives
 from shimmy_ros.model.parameters import ShimmyParams
 from shimmy_ros.model.simulator import simulate
-from shimmy_ros.nonlinear import basin, continuation, diagram, folds, orbits, shooting
+from shimmy_ros.nonlinear import basin, continuation, diagram, folds, orbits, search, shooting
 
 MF = ShimmyParams(tyre_model='magic_formula')
 LIMIT = 10.0
@@ -80,6 +84,18 @@ def one_orbit_by_hand() -> float:
     solve_ivp(f, (0.0, 60.0), [0.0, 0.0, 0.03, 0.0, 0.0], method='DOP853', rtol=1e-10,
               atol=1e-12)
     return time.perf_counter() - t0
+
+
+def global_search() -> tuple:
+    """(seconds of the search at one value, what it found, seconds of the Hopf branch)."""
+    loop = shooting.Loop(MF, Damper(300.0, 30.0), ('torque_limit',))
+    t0 = time.perf_counter()
+    d = diagram.diagram(loop, 5.0, 120.0, 1.0)   # no box: the Hopf and runs-from-rest branches
+    t_branch = time.perf_counter() - t0
+    cont = continuation.Continuation(loop, 5.0, 120.0, 1.0)
+    t0 = time.perf_counter()
+    found = search.search(loop, cont, [33.75], search.SearchBox.default(MF))
+    return time.perf_counter() - t0, found, t_branch, d
 
 
 def basin_map(n: int, duration: float) -> tuple:
@@ -129,3 +145,11 @@ if __name__ == '__main__':
     print('  baseline: one single simulation (model.simulate, the plant Simulator): '
           f'{single:.3f} s, so {single * runs:.0f} s one by one  '
           f'(the batch is {single * runs / m.seconds:.0f}x faster)')
+    took, found, t_branch, d = global_search()
+    print(f'global search at torque_limit 33.75 (lambda 300): {found.runs} starts, {took:.2f} s  '
+          f'[target: < 10 s]; {len(found.motions)} kinds of motion that do not die away')
+    for m in found.motions:
+        print(f'  {m.text("torque_limit")}')
+    n_orbits = sum(len(b.orbits) for b in d.branches)
+    print(f'  baseline: the branches from the Hopf point and from rest over torque_limit 5:120, '
+          f'{n_orbits} orbits: {t_branch:.2f} s (the search costs {took / t_branch:.1f}x that)')

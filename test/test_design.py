@@ -30,8 +30,10 @@ from shimmy_ros.model.parameters import ShimmyParams
 from shimmy_ros.nonlinear import design as design_module
 
 SHIMMY = [sys.executable, '-m', 'shimmy_ros.cli.main', 'design']
+#: the Hopf branch's sizing alone (--no-search): the global search's part is test_safe.py's
 ARGS = ['--tyre-model', 'magic_formula', '--speeds', '8:16:4', '--vary',
-        'k=normal:60000:3%', 'C=normal:40000:3%', '--samples', '2', '--seed', '3']
+        'k=normal:60000:3%', 'C=normal:40000:3%', '--samples', '2', '--seed', '3',
+        '--no-search']
 
 
 def design(*extra):
@@ -50,6 +52,7 @@ def designed(tmp_path_factory):
 def test_the_design_passes_its_own_check_and_says_what_it_is(designed):
     d, png = designed
     assert d['check']['passed'] and d['check']['runs'] == 9 and d['check']['shimmy'] == 0
+    assert d['search'] is None and d['hopf_torque_limit'] == d['torque_limit']
     # every run had settled at the straight run well before the 60 s: the check stopped there
     assert 0 < d['check']['settled_after'] < d['check']['duration']
     assert d['margin'] == pytest.approx(0.02)

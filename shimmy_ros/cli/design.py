@@ -13,12 +13,17 @@
 # limitations under the License.
 
 """
-``shimmy design``: the damper safe for every kick over a speed range, with tolerances.
+``shimmy design``: the damper safe over a box of starts, over a speed range, with tolerances.
 
 The gain above the critical gain at every speed and rig, the least torque limit above
-every fold of cycles (+ ``--margin``), the worst speed; then the answer's own check, a batch
-of simulations of the largest kicks at the worst speed on every sampled rig
-(:mod:`shimmy_ros.nonlinear.design`). Exit 0 when the check passes, 1 when it does not.
+every fold of cycles of the Hopf branch and of every branch the global search finds in the
+model's domain (+ ``--margin``), the worst speed; what the search finds outside the domain,
+apart; then the answer's own check, a batch of simulations of the largest kicks at the
+worst speed on every sampled rig, the box's corners and a start on every motion found
+(:mod:`shimmy_ros.nonlinear.design`). Exit 0 when the check passes and no large motion is
+left in the domain, 1 when not. Starts of the box that swing the wheel past the model's
+range whatever the torque limit are named with the scope (a limit of the box, not of the
+torque limit) and do not fail it.
 """
 from __future__ import annotations
 
@@ -28,13 +33,17 @@ import time
 
 import numpy as np
 from shimmy_ros.cli.analyze import common_options, model_and_damper, Parser
-from shimmy_ros.cli.analyze_nonlinear import context
+from shimmy_ros.cli.analyze_nonlinear import add_search_options, context, search_box
 from shimmy_ros.cli.options import check_output, check_values, progress_bar, UsageError
+from shimmy_ros.model import batch
 from shimmy_ros.model.parameters import ShimmyParams
 from shimmy_ros.nonlinear import design
+from shimmy_ros.nonlinear.large_motions import needed
 from shimmy_ros.study.spec import parse_assignment, parse_distribution, StudyError
 from shimmy_ros.table import range_values
 
+#: the global search's starts per speed, by default
+SAMPLES = 64
 #: the parameters --vary may vary: the rig's, not the damper being designed or the speed
 VARIED = ('k', 'sigma', 'C', 'm', 'Izz', 'e', 'f', 'tyre_peak_force', 'tyre_shape_factor',
           'tyre_curvature')
@@ -57,6 +66,7 @@ def _parser() -> Parser:
                     help='the torque limit above the worst fold (default 0.02: 2%%)')
     ap.add_argument('--check-torque-limit', type=float, metavar='T',
                     help='check this torque limit [N m] instead of the designed one')
+    add_search_options(ap, on=True, samples=SAMPLES)
     return ap
 
 
@@ -108,19 +118,85 @@ def _text(d: design.Design, check: design.Check, where: str, seconds: float, rig
              'straight run stable at every speed and rig)',
              f'  torque_limit = {d.torque_limit:.6g} N m (the worst fold {d.worst_fold:.6g} N m, '
              f'+{100 * d.margin:.1f}%)',
-             f'  worst speed  = {d.worst_speed:g} m/s',
-             '  needed torque limit [N m] by speed (the fold; worst over the rigs):',
-             '    ' + ' '.join(f'{v:>8g}' for v in d.speeds),
-             '    ' + ' '.join(f'{x:8.4g}' for x in np.nanmax(d.needed, axis=0))]
-    verdict = 'PASSED: every run decays' if check.passed else \
-        f'FAILED: {check.shimmy} of {check.runs} runs end in shimmy'
+             f'  worst speed  = {d.worst_speed:g} m/s']
+    lines += _search_lines(d)
+    lines += ["  needed torque limit [N m] by speed (the Hopf branch's fold; worst over the "
+              'rigs):',
+              '    ' + ' '.join(f'{v:>8g}' for v in d.speeds),
+              '    ' + ' '.join(f'{x:8.4g}' for x in np.nanmax(d.needed, axis=0))]
+    lines.append(_check_line(check, checked))
+    return '\n'.join(lines)
+
+
+def _search_lines(d: design.Design) -> list:
+    """Say what the torque limit is safe over: the search's box, what it left, what is out."""
+    if d.box is None:
+        return ["  scope: the Hopf branch's folds only (--no-search): large motions on other "
+                'branches were not looked for']
+    where = f'{d.box.text()} at every speed (nominal rig)'
+    if d.left_in_domain:
+        lines = [f'  scope: NOT the box: large motions in the domain are left (below); {where}']
+    elif d.too_big:
+        count = sum(m.motion.starts for m in d.too_big)
+        lines = [f'  scope: no large motion found in the domain from {where}, but {count} '
+                 'starts that swing the wheel past the range (below)']
+    else:
+        lines = [f'  scope: no large motion found in the domain from {where}']
+    if d.torque_limit > d.hopf_torque_limit:
+        lines.append(f"  (the Hopf branch alone needs {d.hopf_torque_limit:.6g} N m; the search's "
+                     'branches need more)')
+    removed = [m for m in d.motions if m.in_domain and m not in d.final and
+               m.removed_at is not None and m.removed_at <= d.torque_limit]
+    for m in removed:
+        lines.append(f'  removed by this torque limit: {m.text()}')
+    for m in d.left_in_domain:
+        lines.append(f'  LEFT IN THE DOMAIN: {m.text()}')
+    if d.too_big:
+        lines.append('  WARNING: past the range in the domain: ' + _past_range(d.too_big))
+    out = d.outside
+    if out:
+        need = needed(out, False)
+        what = f'{need:.4g} N m' if np.isfinite(need) else 'none up to the largest searched'
+        lines.append(f"  outside the model's domain (the contact point moves backwards; the "
+                     f"model's, not the rig's; the torque limit that removes these too: {what}):")
+        past = [m for m in out if m.motion.kind == 'left the range']
+        lines += [f'    {m.text()}' for m in out if m not in past]
+        if past:
+            lines.append('    ' + _past_range(past))
+    return lines
+
+
+def _past_range(motions: list) -> str:
+    """Say in a line the starts that swung the wheel past the model's range, over speeds."""
+    speeds = ', '.join(f'{m.speed:g}' for m in motions)
+    starts = sum(m.motion.starts for m in motions)
+    bounds = [m.removed_at for m in motions]
+    gone = ('no torque limit up to the largest searched removes them all' if None in bounds
+            else f'all gone from the box by torque_limit {max(bounds):.4g} N m')
+    o = motions[0].motion.origin
+    first = ', '.join(f'{k} {o[k]:.3g}' for k in ('y0', 'y_dot0', 'delta0', 'Y0') if k in o)
+    return (f'{starts} starts at v = {speeds} m/s swing the wheel past '
+            f'{batch.MAX_DELTA:g} rad (across the road) at torque_limit '
+            f'{motions[0].torque_limit:.6g} N m (one from {first}); {gone} (searched again '
+            'at larger ones)')
+
+
+def _check_line(check: design.Check, checked: float) -> str:
+    verdict = 'PASSED: every run in the domain decays' if check.passed else \
+        f'FAILED: {check.shimmy} of {check.runs} runs end in shimmy in the domain'
     length = f'{check.seconds:g} s' if check.settled_after is None else \
         f'up to {check.seconds:g} s (all settled at the straight run by {check.settled_after:g} s)'
-    lines.append(f'self-check of torque_limit {checked:.6g} N m: {check.runs} runs of '
-                 f'{length} at v = {check.speed:g} m/s (kicks delta0 '
-                 f'{check.kicks[0]:g} and {check.kicks[1]:g} rad, delta_dot0 '
-                 f'{check.kicks[2]:.3g} rad/s) on {check.rigs} rig(s): {verdict}')
-    return '\n'.join(lines)
+    extra = ''
+    if check.edges or check.on_orbits:
+        extra = (f", {check.edges} kicks to the search box's faces over the speeds and "
+                 f'{check.on_orbits} starts on the motions found')
+    outside = '' if not check.outside else \
+        (f'; {check.outside} runs left the domain ({check.outside_shimmy} of them did not '
+         "decay: the model's, counted apart)")
+    return (f'self-check of torque_limit {checked:.6g} N m: {check.runs} runs of {length} '
+            f'(at v = {check.speed:g} m/s kicks delta0 {check.kicks[0]:g} and '
+            f'{check.kicks[1]:g} rad, delta_dot0 {check.kicks[2]:.3g} rad/s on {check.rigs} '
+            f'rig(s){extra}): {verdict}{outside}')
 
 
 def run(a) -> int:
@@ -131,8 +207,12 @@ def run(a) -> int:
         d = design.design(rigs, speeds, lam, a.margin,
                           gains=() if lam else (1.5 * design.critical_gain(rigs, speeds),),
                           progress=lambda rig: bar.update_to(len(rigs)))
+    box = search_box(a, p.with_(v=float(np.max(speeds))))
+    if box is not None:
+        design.searched(d, rigs[0], box, a.margin)
     checked = a.check_torque_limit if a.check_torque_limit is not None else d.torque_limit
-    check = design.self_check(rigs, d.lam, checked, d.worst_speed, a.kick)
+    check = design.self_check(rigs, d.lam, checked, d.worst_speed, a.kick, box=box,
+                              speeds=speeds, motions=d.motions)
     d.check = check
     seconds = time.perf_counter() - t0
     if a.plot:
@@ -146,7 +226,7 @@ def run(a) -> int:
                     len(rigs), checked))
         if a.plot:
             print(f'figure written to {a.plot}')
-    return 0 if check.passed else 1
+    return 0 if check.passed and not d.left_in_domain else 1
 
 
 def main(argv=None) -> int:

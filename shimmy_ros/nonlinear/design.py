@@ -13,15 +13,22 @@
 # limitations under the License.
 
 """
-Sizing the damper: the gain and the least torque limit safe for every kick (no ROS).
+Sizing the damper: the gain and the least torque limit safe over a box of starts (no ROS).
 
-Safe for every kick means no big orbit anywhere: the straight run stable (the gain above
-the critical gain, :func:`shimmy_ros.linear.stability.margin`) and the torque limit above
-the fold of cycles (:mod:`shimmy_ros.nonlinear.folds`), at every speed of the range and for
-every rig the tolerances allow (a set of sampled rigs, the nominal one first). The torque
-limit is the worst fold times (1 + margin); :func:`self_check` then simulates the largest
-kicks at the worst speed on every sampled rig with the plant's integrator (not the
-shooting's), and a design passes only where every run decays.
+Safe means no big orbit in the model's domain: the straight run stable (the gain above the
+critical gain, :func:`shimmy_ros.linear.stability.margin`), the torque limit above the fold
+of cycles of the Hopf branch (:mod:`shimmy_ros.nonlinear.folds`), at every speed of the
+range and for every rig the tolerances allow (a set of sampled rigs, the nominal one first),
+and above the folds of every other branch the global search finds from a box of starting
+states on the nominal rig (:mod:`shimmy_ros.nonlinear.large_motions`; :func:`searched`):
+large motions the Hopf branch never reaches. The torque limit is the worst fold times
+(1 + margin); the search is made again there, up to SEARCH_ROUNDS times, until it finds
+nothing in the domain. What it finds outside the domain (the contact point moving
+backwards) is listed apart, with the torque limit that would remove it too.
+:func:`self_check` then simulates the largest kicks at the worst speed on every sampled
+rig, a kick to each face of the box at every speed and a start on every motion found, with
+the plant's integrator (not the shooting's); a design passes only where every run in the
+domain decays.
 """
 from __future__ import annotations
 
@@ -37,6 +44,8 @@ from shimmy_ros.model.arrays import Values
 from shimmy_ros.model.control import Damper
 from shimmy_ros.model.parameters import ShimmyParams
 from shimmy_ros.nonlinear import folds
+from shimmy_ros.nonlinear.large_motions import laddered, large_motions, needed
+from shimmy_ros.nonlinear.search import SearchBox
 
 #: the torque limit above the worst fold, by default (2%: a torque limit 5% lower fails)
 MARGIN = 0.02
@@ -50,6 +59,8 @@ CHECK_S = 60.0
 #: torque limit far off), so the rest of the check cannot change its verdict, and the check
 #: stops once every run has settled
 SETTLED = 1e-6
+#: the global search's rounds at most: each searches at the torque limit the last one raised
+SEARCH_ROUNDS = 3
 #: the check is simulated in pieces of about this [s], each from where the last one ended
 #: (the plant's integrator is one-step: the pieces are one run), to stop once all settled
 CHECK_PIECE = 5.0
@@ -68,6 +79,10 @@ class Check:
     #: the time [s] by which every run had settled at the straight run (SETTLED), where the
     #: check stopped; None: it ran all ``seconds``
     settled_after: Optional[float] = None
+    outside: int = 0             #: runs that left the model's domain (not in ``shimmy``)
+    outside_shimmy: int = 0      #: of those, how many did not decay (the model's, not a rig's)
+    edges: int = 0               #: runs kicked to the search box's faces
+    on_orbits: int = 0           #: runs started on the large motions found
 
     @property
     def passed(self) -> bool:
@@ -76,7 +91,9 @@ class Check:
     def as_dict(self) -> dict:
         return {'runs': self.runs, 'shimmy': self.shimmy, 'passed': self.passed,
                 'speed': self.speed, 'kicks': list(self.kicks), 'rigs': self.rigs,
-                'duration': self.seconds, 'settled_after': self.settled_after}
+                'duration': self.seconds, 'settled_after': self.settled_after,
+                'outside_domain': self.outside, 'outside_domain_shimmy': self.outside_shimmy,
+                'box_edges': self.edges, 'on_orbits': self.on_orbits}
 
 
 @dataclass
@@ -90,6 +107,38 @@ class Design:
     needed: np.ndarray            #: the fold (needed torque limit) [rig, speed]; nan: none
     check: Optional[Check] = None
     curves: dict = field(default_factory=dict)   #: {gain: needed torque over speed}, nominal
+    #: the torque limit the Hopf branch's folds alone need (with the margin) [N m]
+    hopf_torque_limit: float = math.nan
+    box: Optional[SearchBox] = None   #: the global search's box (None: not searched)
+    #: [(torque limit searched [N m], [LargeMotion] found there)], one per round
+    rounds: list = field(default_factory=list)
+
+    @property
+    def motions(self) -> list:
+        """Return every large motion the rounds found, each round's."""
+        return [m for _, found in self.rounds for m in found]
+
+    @property
+    def final(self) -> list:
+        """Return the motions found at the final torque limit (none: not searched there)."""
+        if not self.rounds or self.rounds[-1][0] != self.torque_limit:
+            return []
+        return self.rounds[-1][1]
+
+    @property
+    def left_in_domain(self) -> list:
+        """Return the motions in the domain that live on at the final torque limit."""
+        return [m for m in self.final if m.in_domain and m.motion.kind != 'left the range']
+
+    @property
+    def too_big(self) -> list:
+        """Return the starts that swing past the model's range in the domain, at the end."""
+        return [m for m in self.final if m.in_domain and m.motion.kind == 'left the range']
+
+    @property
+    def outside(self) -> list:
+        """Return what the search finds outside the model's domain at the final torque limit."""
+        return [m for m in self.final if not m.in_domain]
 
     @property
     def margin(self) -> float:
@@ -104,6 +153,15 @@ class Design:
                 'needed_torque_limit': [[None if math.isnan(v) else float(v) for v in row]
                                         for row in self.needed],
                 'check': self.check.as_dict() if self.check else None,
+                'hopf_torque_limit': self.hopf_torque_limit,
+                'search': None if self.box is None else {
+                    'box': self.box.as_dict(), 'rig': 'nominal',
+                    'rounds': [{'torque_limit': t, 'motions': [m.as_dict() for m in found]}
+                               for t, found in self.rounds],
+                    'left_in_domain': [m.as_dict() for m in self.left_in_domain],
+                    'past_the_range_in_domain': [m.as_dict() for m in self.too_big],
+                    'outside_domain': [m.as_dict() for m in self.outside],
+                    'outside_needs': needed(self.outside, False)},
                 'gains': {f'{g:g}': [None if math.isnan(v) else float(v) for v in row]
                           for g, row in self.curves.items()}}
 
@@ -156,36 +214,97 @@ def design(rigs: Sequence[ShimmyParams], speeds: Values, lam: Optional[float] = 
                needed=needed)
     d.curves = {float(g): needed_torque(rigs[0], g, speeds) for g in gains if g > lam_min}
     d.curves[lam] = needed[0]
+    d.hopf_torque_limit = d.torque_limit
+    return d
+
+
+def searched(d: Design, rig: ShimmyParams, box: SearchBox, margin_: float = MARGIN,
+             rounds: int = SEARCH_ROUNDS) -> Design:
+    """
+    Raise the design's torque limit above every large motion in the domain the search finds.
+
+    Each round searches ``box`` at the torque limit at every speed (nominal ``rig``); where
+    it finds motions in the domain whose branches end at a fold, the torque limit becomes
+    the largest such fold times (1 + margin), and the next round searches there. A motion no
+    torque limit up to TORQUE_MAX removes is named and left (:attr:`Design.left_in_domain`).
+    """
+    d.box = box
+    for _ in range(rounds):
+        _, found = large_motions(rig, d.lam, d.torque_limit, [float(v) for v in d.speeds], box,
+                                 ladder=False)
+        d.rounds.append((d.torque_limit, found))
+        ends = [m for m in found if m.in_domain and m.removed_at is not None]
+        if not ends or max(m.removed_at for m in ends) * (1.0 + margin_) <= d.torque_limit:
+            break
+        worst = max(ends, key=lambda m: m.removed_at)
+        d.torque_limit = worst.removed_at * (1.0 + margin_)
+        d.worst_fold, d.worst_speed = worst.removed_at, worst.speed
+    if d.final:
+        laddered(rig, d.lam, d.final, box)
     return d
 
 
 def self_check(rigs: Sequence[ShimmyParams], lam: float, torque_limit: float, speed: float,
-               kick: float, duration: float = CHECK_S) -> Check:
+               kick: float, duration: float = CHECK_S, box: Optional[SearchBox] = None,
+               speeds: Sequence[float] = (), motions: Sequence = ()) -> Check:
     """
-    Simulate the largest kicks at ``speed`` on every rig, to see that every run decays.
+    Simulate the largest kicks, to see that every run in the domain decays.
 
-    Kicks: ``kick`` and half of it in the fork angle, from rest, and a rate kick of the
-    same size in the fork's angular velocity (kick times the shimmy frequency, 17 rad/s).
+    Kicks at ``speed`` on every rig: ``kick`` and half of it in the fork angle, from rest,
+    and a rate kick of the same size in the fork's angular velocity (kick times the shimmy
+    frequency, 17 rad/s). With ``box``: a kick to each of its faces at every one of
+    ``speeds`` too (:meth:`SearchBox.edges`), and a
+    start on every one of ``motions`` (LargeMotion: at its speed, from its orbit's state), on
+    the nominal rig. A run that leaves the model's domain is counted apart.
     """
     kicks = (kick, 0.5 * kick)
     rate = 17.0 * kick
-    starts = [(d0, 0.0) for d0 in kicks] + [(0.0, rate)]
-    cases = [(r, d0, dd0) for r in rigs for d0, dd0 in starts]
-    values = {name: np.array([float(getattr(r, name)) for r, _, _ in cases])
+    starts = [Start(r, speed, delta0=d0) for r in rigs for d0 in kicks] + \
+        [Start(r, speed, delta_dot0=rate) for r in rigs]
+    if box is not None:
+        starts += [Start(rigs[0], float(v), **edge) for v in speeds
+                   for edge in box.edges(rigs[0])]
+        starts += [Start(rigs[0], m.speed, state=m.motion.start[0]) for m in motions
+                   if m.motion.start is not None]
+    p = _stacked(rigs[0], starts)
+    x0 = np.stack([s.state if s.state is not None else
+                   batch.initial_states(p, 1, s.delta0, s.delta_dot0, s.y0, s.y_dot0,
+                                        s.Y0)[:, 0] for s in starts], axis=1)
+    shimmy, left, settled_after = _simulate_check(p, Damper(lam, torque_limit), x0, duration)
+    return Check(runs=len(starts), shimmy=int(np.sum(shimmy & ~left)), speed=speed,
+                 kicks=(kick, 0.5 * kick, rate), rigs=len(rigs), seconds=duration,
+                 settled_after=settled_after, outside=int(np.sum(left)),
+                 outside_shimmy=int(np.sum(shimmy & left)),
+                 edges=len(box.edges(rigs[0])) * len(speeds) if box is not None else 0,
+                 on_orbits=sum(1 for m in motions if m.motion.start is not None)
+                 if box is not None else 0)
+
+
+@dataclass
+class Start:
+    """One start of the self-check: a rig at a speed, from a state (or the start's values)."""
+
+    rig: ShimmyParams
+    speed: float                 #: [m/s]
+    delta0: float = 0.0
+    delta_dot0: float = 0.0
+    y0: float = 0.0
+    y_dot0: float = 0.0
+    Y0: float = 0.0
+    state: Optional[np.ndarray] = None   #: the dynamic state, where one is given
+
+
+def _stacked(nominal: ShimmyParams, starts: list) -> ShimmyParams:
+    """Return the parameters of every start's rig and speed, one column each."""
+    values = {name: np.array([float(getattr(s.rig, name)) for s in starts])
               for name in ('k', 'sigma', 'C', 'm', 'Izz', 'e', 'f', 'tyre_peak_force',
                            'tyre_shape_factor', 'tyre_curvature')}
-    p = rigs[0].with_(v=speed, **values)
-    x0 = batch.initial_states(p, len(cases), np.array([c[1] for c in cases]),
-                              np.array([c[2] for c in cases]))
-    shimmy, settled_after = _simulate_check(p, Damper(lam, torque_limit), x0, duration)
-    return Check(runs=len(cases), shimmy=int(np.sum(shimmy)), speed=speed,
-                 kicks=(kick, 0.5 * kick, rate), rigs=len(rigs), seconds=duration,
-                 settled_after=settled_after)
+    return nominal.with_(v=np.array([s.speed for s in starts]), **values)
 
 
 def _simulate_check(p: ShimmyParams, damper: Damper, x0: np.ndarray, duration: float) -> tuple:
     """
-    Return which runs end in shimmy after ``duration`` [s], and when all settled (or None).
+    Return which runs end in shimmy, which left the domain, and when all settled (or None).
 
     The verdict is the one run of ``duration`` gives (its last two windows, or ran away on the
     way); the pieces only let the check stop once every run has settled (SETTLED).
@@ -193,13 +312,15 @@ def _simulate_check(p: ShimmyParams, damper: Damper, x0: np.ndarray, duration: f
     stable = bool(np.all(eigenvalues(p, damper.linear_gain)[..., 0].real < 0))
     pieces = max(1, int(round(duration / CHECK_PIECE)))
     away = np.zeros(x0.shape[1], dtype=bool)
+    left = np.zeros(x0.shape[1], dtype=bool)
     X = x0
     for i in range(pieces):
         res = batch.run(p, damper, X, duration / pieces)
         X, away = res.final, away | res.ran_away   # a run out of range is zeroed: keep it
+        left |= res.left_domain
         if stable and i < pieces - 1 and _all_settled(res):
-            return away, duration * (i + 1) / pieces
-    return res.shimmy | away, None
+            return away, left, duration * (i + 1) / pieces
+    return res.shimmy | away, left, None
 
 
 def _all_settled(res: batch.BatchResult) -> bool:
