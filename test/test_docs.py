@@ -53,6 +53,8 @@ ELSEWHERE = {
         'test_nonlinear (each side of the threshold in a long run)',
     r'^shimmy analyze folds lambda 150:1000:50 ': "test_folds (the fold at 400 is AUTO-07p's)",
     r'^shimmy analyze regions ': 'test_folds (each region in a long simulation)',
+    r'^shimmy analyze orbits torque_limit 30:60:1 ': 'test_safe (the isolated branch outside '
+                                                     'the domain, against DOP853)',
 }
 #: the recordings the examples read; each one the guide makes (``output:=NAME``) is made by
 #: that example, run as printed once; the others by the rig in lockstep (seconds)

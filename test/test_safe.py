@@ -159,7 +159,7 @@ def test_regions_name_what_they_found_in_a_cell_that_is_not_safe():
     assert res.ran_away[0] or res.amplitude_delta[0] > 1e-3
     text = shimmy('analyze', 'regions', 'lambda', '275:325:25', 'torque_limit', '25:35:5',
                   '--tyre-model', 'magic_formula').stdout
-    assert 'found: lambda = 300, torque_limit = 30:' in text
+    assert 'found at ' in text and 'the first: lambda = ' in text and '(from y0 ' in text
     assert 'safe: every start died away (32 starts in' in text
     # a box too small to find it says so: safe over that box, and only that box
     small = shimmy('analyze', 'regions', 'lambda', '275:325:25', 'torque_limit', '25:35:5',

@@ -20,9 +20,11 @@
 For each X of the range, the Y where a stable and an unstable orbit meet
 (:mod:`shimmy_ros.nonlinear.folds`: the fold itself continued in X, from the folds that
 ``orbits Y`` finds at X = START). ``folds lambda 150:1000:50 torque_limit`` is the torque
-limit a damper of each gain needs before no big orbit is left. ``regions X RANGE Y RANGE``:
-the plane in three kinds of region (the straight run unstable; bistable; safe for every
-kick), bounded by the Hopf curve and the fold curves (:mod:`shimmy_ros.nonlinear.regions`).
+limit a damper of each gain needs before no orbit of that branch is left (``--search``: the
+isolated branches' folds too). ``regions X RANGE Y RANGE``: the plane in kinds of region
+(the straight run unstable; bistable; isolated or outside the domain, or safe over the
+search's box), bounded by the Hopf curve and the fold curves
+(:mod:`shimmy_ros.nonlinear.regions`).
 """
 from __future__ import annotations
 
@@ -45,8 +47,9 @@ def add_commands(sub, common) -> None:
                    help="where to look for the folds in Y at X = START (default: Y's search "
                         'range in the parameter table)')
     add_search_options(p)
-    p = sub.add_parser('regions', parents=[common], help='the (X, Y) plane in three regions: '
-                       'straight run unstable, bistable (shimmy after a big kick), safe')
+    p = sub.add_parser('regions', parents=[common], help='the (X, Y) plane in regions: '
+                       'straight run unstable, bistable (shimmy after a big kick), isolated '
+                       'or outside the domain (found by the global search), safe over its box')
     p.add_argument('x', metavar='X', help=f'one of {", ".join(shooting.FREE)}')
     p.add_argument('x_range', metavar='START:STOP:STEP', help="X's values")
     p.add_argument('y', metavar='Y', help='the other parameter')
@@ -161,8 +164,6 @@ def cmd_regions(a, p, damper):
 #: each kind of cell in the text's map
 MARKS = {regions.SAFE: '.', regions.BISTABLE: 'b', regions.UNSTABLE: 'U',
          regions.ISOLATED: 'i', regions.OUTSIDE: 'o', regions.UNSEARCHED: '?'}
-#: the named cells the text lists, at most
-NAMED = 12
 
 
 def _regions_text(r, where: str) -> str:
@@ -204,15 +205,22 @@ def _safe_text(r) -> str:
 
 
 def _named_lines(r) -> list:
-    """Name what the search found at the isolated and outside cells (up to NAMED of them)."""
-    lines: list = []
-    named = [(x, y, m) for j, y in enumerate(r.y) for i, x in enumerate(r.x)
-             if r.region[j][i] in (regions.ISOLATED, regions.OUTSIDE)
-             for m in r.found_at(float(x), float(y))[:1]]
-    for x, y, m in named[:NAMED]:
-        lines.append(f'  found: {m.text(f"{r.x_name}, {r.y_name}")}')
-    if len(named) > NAMED:
-        lines.append(f'  ... and at {len(named) - NAMED} more cells (--json lists them all)')
+    """Name what the search found at the isolated and outside cells, one line a kind."""
+    kinds: dict = {}
+    for j, y in enumerate(r.y):
+        for i, x in enumerate(r.x):
+            if r.region[j][i] in (regions.ISOLATED, regions.OUTSIDE):
+                for m in r.found_at(float(x), float(y))[:1]:
+                    kinds.setdefault((m.kind, m.in_domain), []).append(m)
+    lines = []
+    for found in kinds.values():
+        xs = [m.values[0] for m in found]
+        ys = [m.values[1] for m in found]
+        o = found[0].origin
+        start = ', '.join(f'{k} {o[k]:.3g}' for k in ('y0', 'y_dot0', 'delta0', 'Y0') if k in o)
+        lines.append(f'  found at {len(found)} cell(s), {r.x_name} {min(xs):g} to {max(xs):g}, '
+                     f'{r.y_name} {min(ys):g} to {max(ys):g}; the first: '
+                     f'{found[0].text(f"{r.x_name}, {r.y_name}")} (from {start})')
     return lines
 
 

@@ -45,7 +45,7 @@ COMMANDS = {
                  'FILE [--params k,sigma,C] [--json]'),
     'analyze': ('shimmy_ros.cli.analyze', 'eig|sweep|critical|margin|chart|response|tune|'
                 'orbits|basin|folds|regions'),
-    'design': ('shimmy_ros.cli.design', 'the damper safe for every kick over a speed range, '
+    'design': ('shimmy_ros.cli.design', 'the damper safe over a box of starts and a speed range, '
                'with tolerances, checked by simulation: --speeds 4:20:2 [--vary ...]'),
     'study': ('shimmy_ros.cli.study', 'many nonlinear runs: --grid/--vary/--set, one table '
               'and a summary [--workers N | --scheduler ADDR]'),
