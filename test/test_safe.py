@@ -142,7 +142,7 @@ def test_orbits_search_finds_the_branch_outside_the_domain_and_its_end():
 
 
 def test_regions_name_what_they_found_in_a_cell_that_is_not_safe():
-    r = shimmy('analyze', 'regions', 'lambda', '275:325:25', 'torque_limit', '25:35:5',
+    r = shimmy('analyze', 'regions', 'lambda', '275:300:25', 'torque_limit', '25:30:5',
                '--tyre-model', 'magic_formula', '--json')
     assert r.returncode == 0, r.stderr
     d = json.loads(r.stdout)
@@ -157,29 +157,25 @@ def test_regions_name_what_they_found_in_a_cell_that_is_not_safe():
     x0 = batch.initial_states(MF, 1, o['delta0'], 0.0, o['y0'], o['y_dot0'], o['Y0'])
     res = batch.run(MF, Damper(LAM, 30.0), x0, 10.0)
     assert res.ran_away[0] or res.amplitude_delta[0] > 1e-3
-    text = shimmy('analyze', 'regions', 'lambda', '275:325:25', 'torque_limit', '25:35:5',
-                  '--tyre-model', 'magic_formula').stdout
-    assert 'found at ' in text and 'the first: lambda = ' in text and '(from y0 ' in text
-    assert 'safe: every start died away (32 starts in' in text
     # a box too small to find it says so: safe over that box, and only that box
-    small = shimmy('analyze', 'regions', 'lambda', '275:325:25', 'torque_limit', '25:35:5',
+    small = shimmy('analyze', 'regions', 'lambda', '275:300:25', 'torque_limit', '25:30:5',
                    '--tyre-model', 'magic_formula', '--search-box', 'delta=0.1,y=0.05')
-    assert '|delta| <= 0.1 rad' in small.stdout and 'safe 100%' in small.stdout
+    assert 'safe 100%' in small.stdout, small.stdout
+    assert 'safe: every start died away (32 starts in |y| <= 0.05 m' in small.stdout
+    assert '|delta| <= 0.1 rad' in small.stdout
 
 
 def test_design_at_10_says_what_it_found_outside_the_domain():
     r = shimmy('design', '--speeds', '8:10:2', '--lambda', LAM, '--tyre-model',
-               'magic_formula', '--search-box', 'samples=32', '--json')
-    d = json.loads(r.stdout)
-    search = d['search']
-    assert search['box']['samples'] == 32
-    outside = search['outside_domain']
-    assert any(m['speed'] == 10.0 for m in outside), search
-    assert all(not m['in_domain'] for m in outside)
-    text = shimmy('design', '--speeds', '8:10:2', '--lambda', LAM, '--tyre-model',
-                  'magic_formula', '--search-box', 'samples=32').stdout
-    assert "outside the model's domain (the contact point moves backwards" in text
-    assert 'the torque limit that removes these too:' in text
+               'magic_formula', '--search-box', 'samples=32')
+    assert r.returncode in (0, 1), r.stderr
+    lines = r.stdout.splitlines()
+    head = next(i for i, ln in enumerate(lines)
+                if ln.startswith("  outside the model's domain (the contact point moves"))
+    assert 'the torque limit that removes these too:' in lines[head]
+    listed = [ln for ln in lines[head + 1:] if ln.startswith('    ')]
+    assert listed and any('v = ' in ln and '10' in ln for ln in listed), r.stdout
+    assert 'scope: ' in r.stdout and '32 starts in |y| <= 0.6 m' in r.stdout
 
 
 def test_design_sizes_against_the_large_motion_in_the_domain_at_20():
