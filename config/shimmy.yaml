@@ -27,11 +27,15 @@
     rate_hz: 1000.0  # Physics step rate (fixed step 1/rate_hz) [Hz]
     publish_rate_hz: 1000.0  # State publish rate; the controller closes the loop at this rate [Hz]
     torque_timeout: 0.5  # steer_torque older than this (simulated time) is dropped to 0 (0 = hold forever) [s]
+    loop_seed: 0  # Seed of the loop delay's jitter and of the lost answers (loop_delay_jitter, answer_loss): the same seed, the same faults
     max_catchup_steps: 50  # Most physics steps one late callback may run to catch up
     real_time_factor: 1.0  # Simulated seconds per wall second: 1 = real time; off 1 the plant publishes /clock and each step waits for the answer to the last state (lockstep); 0 = as fast as the loop goes
     answer_timeout: 0.1  # Lockstep: longest wall-clock wait for the answer to a state before the step runs with the torque held (a miss; a stop of the whole process does not count); in real time the wait ends half a step past the step's slot [s]
     wait_for_matches: 0  # Hold the first step until fork_rate has this many subscribers (the controller, and a recorder: 2), up to 20 s; 0 = start at once. The rig waits by itself; rig.launch.py sets it so a recording has every state
     realtime_priority: 50  # SCHED_FIFO priority of the process running this node (1-98; 0 = the normal scheduler). Set at start by `shimmy plant`, `ros2 run` and the rig; needs root, CAP_SYS_NICE or an rtprio limit, else a warning and normal scheduling; a process started at idle or batch priority (chrt) keeps it
+    loop_delay: 0.0  # The loop's delay: each step the plant applies the answer to the state it published this long before, in whole steps (the nearest; half a step rounds up); in real time it adds to the loop's own latency [s]
+    loop_delay_jitter: 0.0  # The loop delay's jitter, for testing a controller: each answer is applied up to this much earlier or later than loop_delay, uniformly in whole steps (seeded by loop_seed; never before its state) [s]
+    answer_loss: 0.0  # The share of answers lost, for testing a controller: each is dropped with this chance and the last torque held (seeded by loop_seed)
 /controller:
   ros__parameters:
     lambda: 0.0  # Damping gain of T = -lambda * delta_dot [N m s/rad]

@@ -27,12 +27,16 @@
   <arg name="rate_hz" default="1000.0" description="plant: Physics step rate (fixed step 1/rate_hz) [Hz]; &gt; 0, in [10, 10000], read-only (set at start-up)"/>
   <arg name="publish_rate_hz" default="1000.0" description="plant: State publish rate; the controller closes the loop at this rate [Hz]; &gt; 0, in [1, 10000], read-only (set at start-up)"/>
   <arg name="torque_timeout" default="0.5" description="plant: steer_torque older than this (simulated time) is dropped to 0 (0 = hold forever) [s]; in [0, 60]"/>
+  <arg name="loop_seed" default="0" description="plant: Seed of the loop delay's jitter and of the lost answers (loop_delay_jitter, answer_loss): the same seed, the same faults; in [0, 2147483647]"/>
   <arg name="max_catchup_steps" default="50" description="plant: Most physics steps one late callback may run to catch up; in [1, 10000]"/>
   <arg name="real_time_factor" default="1.0" description="plant: Simulated seconds per wall second: 1 = real time; off 1 the plant publishes /clock and each step waits for the answer to the last state (lockstep); 0 = as fast as the loop goes; in [0, 1000], read-only (set at start-up)"/>
   <arg name="answer_timeout" default="0.1" description="plant: Lockstep: longest wall-clock wait for the answer to a state before the step runs with the torque held (a miss; a stop of the whole process does not count); in real time the wait ends half a step past the step's slot [s]; in [0.0001, 10]"/>
   <arg name="realtime_priority" default="50" description="plant/controller: SCHED_FIFO priority of the process running this node (1-98; 0 = the normal scheduler). Set at start by `shimmy plant`, `ros2 run` and the rig; needs root, CAP_SYS_NICE or an rtprio limit, else a warning and normal scheduling; a process started at idle or batch priority (chrt) keeps it; in [0, 98], read-only (set at start-up)"/>
   <arg name="lambda" default="0.0" description="controller: Damping gain of T = -lambda * delta_dot [N m s/rad]; in [0, 1e+06]"/>
   <arg name="torque_limit" default="2000.0" description="controller: Saturation of the damping torque [N m]; in [0, 1e+06]"/>
+  <arg name="loop_delay" default="0.0" description="plant: The loop's delay: each step the plant applies the answer to the state it published this long before, in whole steps (the nearest; half a step rounds up); in real time it adds to the loop's own latency [s]; in [0, 1]"/>
+  <arg name="loop_delay_jitter" default="0.0" description="plant: The loop delay's jitter, for testing a controller: each answer is applied up to this much earlier or later than loop_delay, uniformly in whole steps (seeded by loop_seed; never before its state) [s]; in [0, 1]"/>
+  <arg name="answer_loss" default="0.0" description="plant: The share of answers lost, for testing a controller: each is dropped with this chance and the last torque held (seeded by loop_seed); in [0, 1]"/>
   <arg name="enabled" default="true" description="controller: Publish the damping torque (false: publish 0)"/>
   <arg name="output" default="" description="recorder: MCAP file to write; '' = runs/shimmy_&lt;date&gt;_&lt;time&gt;.mcap; never overwritten; read-only (set at start-up)"/>
   <node pkg="shimmy_ros" exec="plant" name="plant" namespace="$(var namespace)" output="screen">
@@ -58,10 +62,14 @@
     <param name="rate_hz" value="$(var rate_hz)"/>
     <param name="publish_rate_hz" value="$(var publish_rate_hz)"/>
     <param name="torque_timeout" value="$(var torque_timeout)"/>
+    <param name="loop_seed" value="$(var loop_seed)"/>
     <param name="max_catchup_steps" value="$(var max_catchup_steps)"/>
     <param name="real_time_factor" value="$(var real_time_factor)"/>
     <param name="answer_timeout" value="$(var answer_timeout)"/>
     <param name="realtime_priority" value="$(var realtime_priority)"/>
+    <param name="loop_delay" value="$(var loop_delay)"/>
+    <param name="loop_delay_jitter" value="$(var loop_delay_jitter)"/>
+    <param name="answer_loss" value="$(var answer_loss)"/>
     <!-- the first step waits for controller and recorder -->
     <param name="wait_for_matches" value="$(eval '1 + int(&quot;$(var record)&quot; == &quot;true&quot;)')"/>
   </node>

@@ -87,8 +87,8 @@ def _fmt(x) -> str:
 
 def _declared_rows(node: str, info: dict, defaults: dict) -> tuple:
     """Make a node's rows of parameters declared with their ParameterInfo (model/)."""
-    return tuple(Param(name, node, defaults[name], i.unit, i.description, i.min, i.max,
-                       choices=tuple(i.choices), positive=i.positive)
+    return tuple(Param(name, i.node or node, defaults[name], i.unit, i.description, i.min,
+                       i.max, choices=tuple(i.choices), positive=i.positive)
                  for name, i in info.items())
 
 
@@ -113,6 +113,8 @@ TABLE: tuple[Param, ...] = (
     Param('torque_timeout', 'plant', 0.5, 's',
           'steer_torque older than this (simulated time) is dropped to 0 (0 = hold forever)',
           0.0, 60.0),
+    Param('loop_seed', 'plant', 0, '', "Seed of the loop delay's jitter and of the lost answers "
+          '(loop_delay_jitter, answer_loss): the same seed, the same faults', 0, 2**31 - 1),
     Param('max_catchup_steps', 'plant', 50, '',
           'Most physics steps one late callback may run to catch up', 1, 10000),
     Param('real_time_factor', 'plant', 1.0, '',

@@ -314,9 +314,49 @@ def test_broken_controllers_fail_with_their_reasons_and_leave_nothing_running(tm
     assert 'a process ended before the loop closed' in quits and 'exited with code 3' in quits
 
 
+DELAYED = '''
+"""Issue 39: a user's controller with the loop's delay, and with lost answers."""
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data
+from std_msgs.msg import Float64
+
+LAM = 573.9
+
+
+class MyDamper(Node):
+    def __init__(self):
+        super().__init__('my_damper')
+        self.pub = self.create_publisher(Float64, 'steer_torque', qos_profile_sensor_data)
+        self.create_subscription(Float64, 'fork_rate', self.on_rate, qos_profile_sensor_data)
+
+    def on_rate(self, msg):
+        self.pub.publish(Float64(data=-LAM * msg.data))
+
+
+def test_with_a_delay(shimmy_rig):
+    shimmy_rig.add_node(MyDamper())
+    shimmy_rig.set_parameters(loop_delay=0.06)
+    run = shimmy_rig.run(4.0)
+    run.assert_growth(lam=LAM, rel=0.01)
+    assert run.injected() == 'injected: loop_delay 60 ms'
+
+
+def test_with_lost_answers(shimmy_rig):
+    shimmy_rig.add_node(MyDamper())
+    shimmy_rig.set_parameters(loop_delay=0.06, answer_loss=0.6, loop_seed=3)
+    shimmy_rig.run(4.0).assert_growth(lam=LAM, rel=0.001, abs_=0.0001)
+'''
+
+
 def test_the_fixture_between_stretches_and_after_a_refusal(tmp_path):
     """Issue 36: each refusal fails its own test only; stretches, early sets, failure texts."""
-    results = run_pytest(sys.executable, tmp_path, {'test_between.py': BETWEEN})
+    results = run_pytest(sys.executable, tmp_path, {'test_between.py': BETWEEN,
+                                                    'test_delayed.py': DELAYED})
+    # issue 39: the delay is in the model the growth is checked against; what was injected
+    # is in the failure text
+    assert results['test_with_a_delay'] == '', results['test_with_a_delay']
+    lost = results['test_with_lost_answers']
+    assert 'injected: loop_delay 60 ms, 60% of the answers lost (loop_seed 3)' in lost, lost
     assert 'kk' in results['test_a_refused_marker'], results
     assert 'k must be > 0 [N/m], got -5.0' in results['test_a_refused_value'], results
     for name in ('test_each_stretch_is_measured_alone_and_a_users_node_cuts',

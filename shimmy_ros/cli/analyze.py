@@ -31,8 +31,9 @@ import sys
 
 import numpy as np
 from shimmy_ros import table
-from shimmy_ros.cli import analyze_folds
+from shimmy_ros.cli import analyze_delay, analyze_folds
 from shimmy_ros.cli import analyze_nonlinear as nonlinear
+from shimmy_ros.cli import analyze_tyres as tyres
 from shimmy_ros.cli.options import (acting, add_animation_options, add_engine_options, animate,
                                     animation_problem, by_rows, check_output, check_values,
                                     help_text, json_text, parse_range, Parser, unit, UsageError)
@@ -69,7 +70,7 @@ def number(text: str):
     return float(text)
 
 
-AXES = ('k', 'v', 'sigma', 'lambda')
+AXES = ('k', 'v', 'sigma', 'lambda', 'loop_delay')
 
 
 def common_options() -> argparse.ArgumentParser:
@@ -115,7 +116,7 @@ def _linear_commands(sub, common) -> None:
     p.add_argument('param', choices=st.SWEEPABLE)
     p.add_argument('range', metavar='START:STOP:STEP')
     p = sub.add_parser('critical', parents=[common], help='exact stability crossings in PARAM')
-    p.add_argument('param', choices=st.SWEEPABLE)
+    p.add_argument('param', choices=st.SWEEPABLE + ('loop_delay',))
     p.add_argument('--min', type=float)
     p.add_argument('--max', type=float)
     sub.add_parser('margin', parents=[common], help='gain margin of T -> delta_dot; Nyquist')
@@ -139,11 +140,15 @@ def _linear_commands(sub, common) -> None:
     g = p.add_mutually_exclusive_group(required=True)
     g.add_argument('--factor', type=float)
     g.add_argument('--zeta', type=float)
+    g.add_argument('--max-delay-margin', action='store_true',
+                   help='the gain whose loop survives the longest delay')
+    g.add_argument('--for-delay', type=float, metavar='TAU',
+                   help='the gain whose loop decays fastest with a delay of TAU [s]')
     p = sub.add_parser('compare-tyres', parents=[common],
                        help='the string tyre beside the relaxed tyre (sigma, sigma + a) over '
                             'speed: where the relaxed approximation fails')
-    p.add_argument('--speeds', default=COMPARE_SPEEDS, metavar='START:STOP:STEP',
-                   help=f'forward speeds [m/s] (default {COMPARE_SPEEDS})')
+    p.add_argument('--speeds', default=tyres.COMPARE_SPEEDS, metavar='START:STOP:STEP',
+                   help=f'forward speeds [m/s] (default {tyres.COMPARE_SPEEDS})')
 
 
 def _axis_attr(name: str) -> str:
@@ -213,6 +218,8 @@ def root_check_text(check: dict, delay: float) -> str:
 
 
 def cmd_eig(a, p, d):
+    if d.delay > 0:
+        return analyze_delay.eig(a, p, d)
     rows = st.eig_table(p, d)
     if a.plot:
         from shimmy_ros.views.figures import plot_eig
@@ -274,6 +281,8 @@ def cmd_critical(a, p, d):
     if not lo < hi:
         raise UsageError(f'empty range: --min {lo:g} must be below --max {hi:g}')
     check_values(a.param, [lo, hi])
+    if a.param == 'loop_delay':
+        return analyze_delay.critical(a, p, d, lo, hi)
     cross = st.crossings(p, d, a.param, lo, hi)
     if a.plot:
         from shimmy_ros.views.figures import plot_critical
@@ -292,9 +301,11 @@ def cmd_margin(a, p, d):
         from shimmy_ros.views.figures import plot_nyquist
         plot_nyquist(p, m, a.plot)
     poles = _ev_list(m.closed_loop_poles)
+    delay_lines, delay = analyze_delay.margin_part(p, d)
     if a.json:
         return {'lambda_critical': m.lambda_critical, 'omega_crossover': m.omega_crossover,
-                'real_axis_crossing': m.real_axis_crossing, 'closed_loop_poles': poles}
+                'real_axis_crossing': m.real_axis_crossing, 'closed_loop_poles': poles,
+                'delay_margin': delay}
     print('open loop T -> delta_dot (torque on the fork [N m] to fork rate [rad/s])')
     print(f'Nyquist crosses the negative real axis at {m.real_axis_crossing:.6g} '
           f'(omega = {m.omega_crossover:.6f} rad/s)')
@@ -303,6 +314,8 @@ def cmd_margin(a, p, d):
     print('closed-loop poles at that gain:')
     for z in poles:
         print(f'  {z["re"]:+12.4f} {z["im"]:+12.4f}i')
+    for line in delay_lines:
+        print(line)
 
 
 def cmd_chart(a, p, d):
@@ -313,6 +326,14 @@ def cmd_chart(a, p, d):
                          'START:STOP:STEP (e.g. --k 10000:150000:2000 --v 1:50:1)')
     (xn, xr), (yn, yr) = given
     xv, yv = parse_range(xr, xn), parse_range(yr, yn)
+    if 'loop_delay' in (xn, yn):
+        if {xn, yn} != {'lambda', 'loop_delay'}:
+            raise UsageError('chart with loop_delay: its other axis is lambda (--lambda '
+                             'START:STOP:STEP --loop-delay START:STOP:STEP)')
+        lams, taus = (xv, yv) if xn == 'lambda' else (yv, xv)
+        check_values('lambda', lams)
+        check_values('loop_delay', taus)
+        return analyze_delay.chart(a, p, d, lams, taus)
     if len(xv) < 2 or len(yv) < 2:
         raise UsageError('chart needs at least two values in each range')
     if len(xv) * len(yv) > 1_000_000:
@@ -383,6 +404,8 @@ def cmd_response(a, p, d):
 
 
 def cmd_tune(a, p, d):
+    if a.max_delay_margin or a.for_delay is not None:
+        return analyze_delay.tune(a, p, d)
     if a.factor is not None:
         if not a.factor > 0:
             raise UsageError(f'--factor must be > 0, got {a.factor:g}')
@@ -402,59 +425,20 @@ def cmd_tune(a, p, d):
     print(f'set it live: shimmy param set /controller lambda {lam:.6g}')
 
 
-COMPARE_SPEEDS = '0.5:20:0.1'
-#: how each compared tyre is named in print
-COMPARED_LABELS = {'stretched_string': 'string (a, sigma)', 'relaxed_sigma': 'relaxed (sigma)',
-                   'relaxed_sigma_plus_a': 'relaxed (sigma + a)'}
-
-
-def cmd_compare_tyres(a, p, d):
-    speeds = parse_range(a.speeds, 'v')
-    if len(speeds) < 2 or len(speeds) > 5000:
-        raise UsageError(f'--speeds {a.speeds}: {len(speeds)} speeds; 2 to 5000')
-    check_values('v', speeds)
-    cmp = st.compare_tyres(p, d, speeds)
-    title = (f'a = {p.tyre_contact_half_length:g} m, sigma = {p.sigma:g} m, k = {p.k:g} N/m, '
-             f'lambda = {d.lam:g} N m s/rad')
-    if a.plot:
-        from shimmy_ros.views.figures import plot_compare_tyres
-        plot_compare_tyres(cmp, COMPARED_LABELS, a.plot, title)
-    if a.json:
-        return {'speeds': cmp.speeds.tolist(),
-                'growth': {k: v.tolist() for k, v in cmp.growth.items()},
-                'omega': {k: v.tolist() for k, v in cmp.omega.items()},
-                'crossings': {k: [c.__dict__ for c in v] for k, v in cmp.crossings.items()},
-                'disagree': [{'v_min': lo, 'v_max': hi, 'stable': verdict}
-                             for lo, hi, verdict in cmp.disagree]}
-    _print_comparison(cmp, title)
-
-
-def _print_comparison(cmp, title: str) -> None:
-    names = st.COMPARED
-    print(f'rightmost root, growth [1/s] ({title})')
-    print(f'{"v [m/s]":>9} ' + ' '.join(f'{COMPARED_LABELS[n]:>22}' for n in names))
-    step = max(1, len(cmp.speeds) // 30)
-    for i in range(0, len(cmp.speeds), step):
-        print(f'{cmp.speeds[i]:9.4g} ' + ' '.join(
-            f'{cmp.growth[n][i]:+14.4f} {"stable" if cmp.growth[n][i] < 0 else "SHIMMY":>7}'
-            for n in names))
-    for n in names:
-        where = ', '.join(f'{c.value:.5g}' for c in cmp.crossings[n]) or 'none'
-        print(f'{COMPARED_LABELS[n]}: critical speeds {where} m/s')
-    if not cmp.disagree:
-        print('the three agree on stability at every speed in the range')
-    for lo, hi, verdict in cmp.disagree:
-        says = '; '.join(f'{COMPARED_LABELS[n]} {"stable" if verdict[n] else "shimmies"}'
-                         for n in names)
-        print(f'they disagree for v in [{lo:.5g}, {hi:.5g}] m/s: {says}')
-
-
 #: the commands whose solvers have no memory of the road: not for the string tyre yet
 MEMORYLESS = ('orbits', 'basin', 'folds', 'regions')
 
 
-def tyre_taken(cmd: str, p) -> None:
-    """Refuse the string tyre where the solver cannot carry its patch's memory."""
+#: the commands whose solvers take no loop delay (their runs or roots would be the undelayed)
+UNDELAYED = ('sweep', 'orbits', 'folds', 'regions')
+
+
+def tyre_taken(cmd: str, p, d=None) -> None:
+    """Refuse the string tyre, or a loop delay, where the solver cannot carry the memory."""
+    if d is not None and cmd in UNDELAYED and np.any(np.asarray(d.delay) > 0):
+        raise UsageError(f'{cmd} does not take a loop delay: its solver has no buffer of '
+                         'torques (margin, critical loop_delay, chart --loop-delay, eig '
+                         '--loop-delay, basin and study do)')
     if cmd in MEMORYLESS and p.tyre_model in parameters.STRING_TYRES:
         raise UsageError(f'{cmd} does not take the {p.tyre_model} tyre yet: its orbits would '
                          "need the patch's memory of the road in the solver, and a linear "
@@ -463,7 +447,7 @@ def tyre_taken(cmd: str, p) -> None:
 
 COMMANDS = {'eig': cmd_eig, 'sweep': cmd_sweep, 'critical': cmd_critical,
             'margin': cmd_margin, 'chart': cmd_chart, 'response': cmd_response,
-            'tune': cmd_tune, 'compare-tyres': cmd_compare_tyres, **nonlinear.COMMANDS,
+            'tune': cmd_tune, 'compare-tyres': tyres.cmd_compare_tyres, **nonlinear.COMMANDS,
             **analyze_folds.COMMANDS}
 
 
@@ -472,7 +456,7 @@ def main(argv=None) -> int:
     try:
         a = _parser().parse_args(argv)
         p, d = model_and_damper(a)
-        tyre_taken(a.cmd, p)
+        tyre_taken(a.cmd, p, d)
         check_output(a.plot)
         out = COMMANDS[a.cmd](a, p, d)
     except UsageError as exc:

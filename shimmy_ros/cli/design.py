@@ -103,6 +103,9 @@ def _options(a) -> tuple:
         raise UsageError(f'--kick must be in (0, 0.5] rad, got {a.kick:g}')
     if not 0 <= a.margin <= 1:
         raise UsageError(f'--margin must be in [0, 1], got {a.margin:g}')
+    if np.any(np.asarray(damper.delay) > 0):
+        raise UsageError('design does not take a loop delay: its orbits and folds have no '
+                         'buffer of torques (analyze margin gives the delay a gain survives)')
     if p.tyre_model != 'magic_formula':
         raise UsageError(f'the {p.tyre_model} tyre has no limit cycle to size a damper '
                          'against: --tyre-model magic_formula')

@@ -30,6 +30,7 @@ from shimmy_ros import names
 from shimmy_ros.cli.options import (add_animation_options, animate, animation_problem,
                                     output_problem)
 from shimmy_ros.recording.bag_reader import bag_info, info_text
+from shimmy_ros.recording.delay_report import delay_lines
 from shimmy_ros.recording.report import (assumed_text, domain_lines, lost_text,
                                          recorded_loop_lines, report_dict, segments, table_text)
 from shimmy_ros.recording.run import load_run
@@ -146,7 +147,7 @@ def print_report(path, run, segs) -> None:
     print('\n'.join(recorded_loop_lines(run.loop)))
     if lost_text(run.lost, run.states_before_first):
         print(lost_text(run.lost, run.states_before_first))
-    for line in domain_lines(run, segs):
+    for line in domain_lines(run, segs) + delay_lines(run, segs):
         print(line)
 
 

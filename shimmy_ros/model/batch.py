@@ -211,9 +211,13 @@ def initial_states(p: ShimmyParams, size: int, delta0: Real = 0.0, delta_dot0: R
 
 
 def run(p: ShimmyParams, damper: Damper, x0: np.ndarray, duration: float,
-        dt: float = STEP, window: float = WINDOW, keep_last: bool = False) -> BatchResult:
+        dt: float = STEP, window: float = WINDOW, keep_last: bool = False,
+        seed: int = 0) -> BatchResult:
     """
     Simulate every run of the batch for ``duration`` [s]: the plant's equations, the damper's law.
+
+    The damper's loop delay, its jitter and lost answers as the plant applies them
+    (:class:`_TorqueLine`; ``seed`` draws the faults).
 
     ``p``'s numeric fields and the damper's are scalars or arrays (B,); ``x0`` the dynamic
     states (n, B). The amplitudes are those of the last ``window`` seconds and the
@@ -224,6 +228,9 @@ def run(p: ShimmyParams, damper: Damper, x0: np.ndarray, duration: float,
     i_delta, i_rate = integ.idx.index(DELTA), integ.idx.index(DELTA_DOT)
     i_y = integ.idx.index(Y_POS)
     torque = Damper(_sized(damper.lam, size), _sized(damper.torque_limit, size)).torque
+    line = _TorqueLine(Damper(delay=_sized(damper.delay, size)).delay_steps(dt), size,
+                       Damper(delay=_sized(damper.jitter, size)).delay_steps(dt),
+                       _sized(damper.loss, size), seed)
     steps = int(round(duration / dt))
     w = max(1, min(steps // 2, int(round(window / dt))))
     X = np.array(x0, dtype=float)
@@ -235,7 +242,7 @@ def run(p: ShimmyParams, damper: Damper, x0: np.ndarray, duration: float,
     last = np.empty((w, integ.n, size)) if keep_last else None
     with np.errstate(all='ignore'):
         for k in range(steps):
-            T = torque(X[i_rate])
+            T = line.push(torque(X[i_rate]))
             X = integ.step(X, T)
             domain.watch(X, (k + 1) * dt)
             ad = np.abs(X[i_delta])
@@ -262,6 +269,50 @@ def run(p: ShimmyParams, damper: Damper, x0: np.ndarray, duration: float,
                        peak_torque=peak_T, peak_tyre_force=peak_Y, ran_away=away, final=X,
                        last=last, dt=dt, least_v_long=domain.least,
                        domain_exit_s=domain.first)
+
+
+class _TorqueLine:
+    """
+    The loop's delay of a batch: each run's answers held its own number of steps (numpy).
+
+    As :class:`shimmy_ros.model.control.DelayLine` for each column: what comes out at step k
+    is what went in at step k - d (0 N m before the loop had answered that often); with
+    ``jitter`` steps each read moves up to that many either way, and ``loss`` drops that
+    share of the answers (the last one held), drawn from ``seed``.
+    """
+
+    def __init__(self, steps: np.ndarray, size: int, jitter: Any = 0, loss: Any = 0.0,
+                 seed: int = 0):
+        self.d = np.broadcast_to(np.asarray(steps, dtype=int), (size,))
+        self.j = np.broadcast_to(np.asarray(jitter, dtype=int), (size,))
+        self.loss = np.broadcast_to(np.asarray(loss, dtype=float), (size,))
+        self.faults = bool(np.any(self.j > 0) or np.any(self.loss > 0))
+        self.n = int(np.max(self.d + self.j)) + 1 if size else 1
+        self.ring = np.zeros((self.n, size))
+        self.k = 0
+        self.cols = np.arange(size)
+        self.rng = np.random.default_rng(seed)
+
+    def push(self, T: np.ndarray) -> np.ndarray:
+        if self.n == 1 and not self.faults:
+            return T
+        if self.faults:
+            return self._faulty(T)
+        self.ring[self.k % self.n] = T
+        out = self.ring[(self.k - self.d) % self.n, self.cols]
+        self.k += 1
+        return out
+
+    def _faulty(self, T: np.ndarray) -> np.ndarray:
+        k, n = self.k, self.n
+        if k:
+            lost = self.rng.random(len(T)) < self.loss
+            T = np.where(lost, self.ring[(k - 1) % n], T)
+        self.ring[k % n] = T
+        depth = np.maximum(0, self.d + self.rng.integers(-self.j, self.j + 1))
+        out = np.where(depth <= k, self.ring[(k - depth) % n, self.cols], 0.0)
+        self.k += 1
+        return out
 
 
 class _DomainWatch:

@@ -13,19 +13,28 @@
 # limitations under the License.
 
 """
-The rig's damper: its two parameters, its law, and what the linearisation sees of it.
+The rig's damper: its parameters, its law, the loop's delay, and what the linearisation sees.
 
-``T = -sat(lambda * delta_dot, torque_limit)`` (seed section 10, with the damper's
-saturation). One object, :class:`Damper`, for the controller node
-(:mod:`shimmy_ros.nodes.controller`), the offline simulation, the batch runs, the orbit
-continuation and the basin of the straight run. Its fields are the two rows of the
-controller's parameters in the table (:mod:`shimmy_ros.table`), declared here as the model's
-are in :mod:`shimmy_ros.model.parameters`. Floats or numpy arrays (a batch of dampers).
+``T(t) = -sat(lambda * delta_dot(t - loop_delay), torque_limit)`` (seed section 10, with the
+damper's saturation and the loop's delay). One object, :class:`Damper`, for the controller
+node (:mod:`shimmy_ros.nodes.controller`), the offline simulation, the batch runs, the orbit
+continuation and the basin of the straight run. Its fields are rows of the parameter table
+(:mod:`shimmy_ros.table`), declared here as the model's are in
+:mod:`shimmy_ros.model.parameters`: ``lambda`` and ``torque_limit`` the controller's,
+``loop_delay`` the plant's (the plant applies each answer that late). Floats or numpy arrays
+(a batch of dampers).
+
+The delay is taken in whole steps of the plant: ``round(loop_delay / dt)``, half a step
+rounding up (:meth:`Damper.delay_steps`). At 0 the plant applies, over each step, the answer
+to the state that began it (held over the step: worth half a step of delay by itself); at
+``d`` steps, the answer to the state ``d`` steps before that.
 """
 from __future__ import annotations
 
+import collections
 from dataclasses import dataclass, fields, replace
-from typing import Any, Dict
+import random
+from typing import Any, Dict, Optional
 
 import numpy as np
 from shimmy_ros.model.arrays import Real
@@ -43,16 +52,35 @@ def damping_torque(delta_dot: Real, lam: Real, torque_limit: Real) -> Real:
 @dataclass(frozen=True)
 class Damper:
     """
-    The rig's damper: ``T = -sat(lam * delta_dot, torque_limit)``.
+    The rig's damper: ``T = -sat(lam * delta_dot(t - delay), torque_limit)``.
 
     ``lam`` [N m s/rad] is the gain (the parameter ``lambda``), ``torque_limit`` [N m] the
-    most torque it gives. Either may be a numpy array (a batch of dampers).
+    most torque it gives, ``delay`` [s] the loop's delay (``loop_delay``). Any may be a numpy
+    array (a batch of dampers).
     """
 
     lam: Any = parameter(0.0, 'N m s/rad', 'Damping gain of T = -lambda * delta_dot', 0.0, 1e6,
                          name='lambda', search=(0.0, 1e4))
     torque_limit: Any = parameter(2000.0, 'N m', 'Saturation of the damping torque', 0.0, 1e6,
                                   search=(1.0, 1e3), linear=False)
+    delay: Any = parameter(0.0, 's', "The loop's delay: each step the plant applies the answer "
+                           'to the state it published this long before, in whole steps (the '
+                           'nearest; half a step rounds up); in real time it adds to the '
+                           "loop's own latency", 0.0, 1.0, name='loop_delay', search=(0.0, 0.5),
+                           linear=False, node='plant')
+    jitter: Any = parameter(0.0, 's', "The loop delay's jitter, for testing a controller: each "
+                            'answer is applied up to this much earlier or later than '
+                            'loop_delay, uniformly in whole steps (seeded by loop_seed; never '
+                            'before its state)', 0.0, 1.0, name='loop_delay_jitter',
+                            linear=False, node='plant')
+    loss: Any = parameter(0.0, '', 'The share of answers lost, for testing a controller: each '
+                          'is dropped with this chance and the last torque held (seeded by '
+                          'loop_seed)', 0.0, 1.0, name='answer_loss', linear=False, node='plant')
+
+    def delay_steps(self, dt: float) -> Any:
+        """Return the delay in whole steps of ``dt`` [s] (the nearest, half rounding up)."""
+        steps = np.floor(np.asarray(self.delay, dtype=float) / dt + 0.5 + 1e-9).astype(int)
+        return int(steps) if steps.ndim == 0 else steps
 
     def torque(self, delta_dot: Real) -> Any:
         """Return T [N m] for the fork rate ``delta_dot`` [rad/s]: a float, or an array."""
@@ -71,7 +99,7 @@ class Damper:
         return self.lam if self.torque_limit > 0 else 0.0
 
     def with_(self, **changes: Any) -> 'Damper':
-        """Return a copy with some fields changed (by field name: lam, torque_limit)."""
+        """Return a copy with some fields changed (by field name: lam, torque_limit, delay)."""
         return replace(self, **changes)
 
     def with_values(self, values: Dict[str, Any]) -> 'Damper':
@@ -79,16 +107,16 @@ class Damper:
         return replace(self, **{FIELD[n]: v for n, v in values.items() if n in FIELD})
 
     def value(self, name: str) -> Real:
-        """Return a parameter by its table name ('lambda' or 'torque_limit')."""
+        """Return a parameter by its table name ('lambda', 'torque_limit', 'loop_delay')."""
         return getattr(self, FIELD[name])
 
     def as_dict(self) -> dict:
-        """Return {table name: value} of both parameters."""
+        """Return {table name: value} of its parameters."""
         return {n: getattr(self, f) for n, f in FIELD.items()}
 
     @classmethod
     def of(cls, values: Dict[str, Any]) -> 'Damper':
-        """Make the damper of a parameter dict (the controller's; unknown keys ignored)."""
+        """Make the damper of a parameter dict (the loop's; unknown keys ignored)."""
         return cls().with_values(values)
 
 
@@ -96,6 +124,9 @@ class Damper:
 FIELD = {f.metadata['info'].name or f.name: f.name for f in fields(Damper)}
 #: its parameters' names, in the table's order
 NAMES = tuple(FIELD)
+#: the law's own parameters (the controller's), without the loop's delay (the plant's)
+LAW = tuple(f.metadata['info'].name or f.name for f in fields(Damper)
+            if f.metadata['info'].node is None)
 #: what is known of each, by table name
 INFO: Dict[str, ParameterInfo] = {f.metadata['info'].name or f.name: f.metadata['info']
                                   for f in fields(Damper)}
@@ -103,6 +134,55 @@ DEFAULT = Damper()
 #: the damper's parameters that the straight run's linearisation sees: its gain alone (a
 #: small swing never reaches the limit)
 LINEAR = tuple(n for n, i in INFO.items() if i.linear)
+
+
+class DelayLine:
+    """
+    The answers of the loop, held ``steps`` steps before the plant applies them.
+
+    Each step the plant pushes the answer now in force (the last that arrived, or the held
+    one) and applies what comes out: the one pushed ``steps`` steps before. Before that
+    many answers were pushed, 0 N m comes out (the loop had answered nothing yet). A change
+    of ``steps`` keeps the newest answers. For testing a controller, ``jitter`` steps move
+    each read up to that many steps either way (never before its state), and ``loss``
+    drops that share of the answers pushed (the last one is pushed again), both drawn from
+    ``seed``.
+    """
+
+    def __init__(self, steps: int = 0, jitter: int = 0, loss: float = 0.0, seed: int = 0):
+        self.steps, self.jitter, self.loss = int(steps), int(jitter), float(loss)
+        self.line: collections.deque = collections.deque(maxlen=self.steps + self.jitter + 1)
+        self.rng = random.Random(seed)
+        self.pushed = 0
+        self.lost = 0                #: answers dropped so far
+
+    def resize(self, steps: int, jitter: Optional[int] = None,
+               loss: Optional[float] = None) -> None:
+        """Make the delay ``steps`` steps (and the jitter, the loss), the newest answers kept."""
+        self.steps = int(steps)
+        self.jitter = self.jitter if jitter is None else int(jitter)
+        self.loss = self.loss if loss is None else float(loss)
+        size = self.steps + self.jitter + 1
+        old = list(self.line)[-size:]
+        self.line = collections.deque(old, maxlen=size)
+
+    def push(self, answer: float) -> float:
+        """Push the answer in force now and return the one to apply [N m]."""
+        if self.loss and self.line and self.rng.random() < self.loss:
+            answer = self.line[-1]   # lost: the last one held
+            self.lost += 1
+        self.line.append(answer)
+        self.pushed += 1
+        depth = self.steps
+        if self.jitter:
+            depth = max(0, depth + self.rng.randint(-self.jitter, self.jitter))
+        if depth >= len(self.line) or depth >= self.pushed:
+            return 0.0
+        return self.line[-1 - depth]
+
+    def clear(self) -> None:
+        """Forget every answer (a reset: the loop starts again)."""
+        self.line.clear()
 
 
 def with_value(p: ShimmyParams, damper: Damper, name: str, value: Real) -> tuple:

@@ -61,6 +61,9 @@ class ParameterInfo:
     #: the straight run's linearisation depends on it (the friction limit's shape does not:
     #: its slope at zero slip is C whatever D, Cm and E are)
     linear: bool = True
+    #: the node whose parameter it is, where not the one its group's rows go to (the loop's
+    #: delay is the plant's, though the damper's law carries it)
+    node: Optional[str] = None
 
 
 def parameter(default: Any, unit: str, description: str, min: Optional[float] = None,  # noqa: A002

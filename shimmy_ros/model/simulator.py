@@ -24,7 +24,7 @@ import math
 
 import numpy as np
 from shimmy_ros.model.arrays import Vector
-from shimmy_ros.model.control import Damper
+from shimmy_ros.model.control import Damper, DelayLine
 from shimmy_ros.model.control import DEFAULT as DEFAULT_DAMPER
 from shimmy_ros.model.equations import (DELTA_DOT, DYNAMIC_STATES, full_states,
                                         nonholonomic_solution, to_dynamic, to_full, Y_FORCE)
@@ -49,11 +49,12 @@ def simulate(p: ShimmyParams, duration: float, dt: float = STEP, delta0: float =
     """
     sim = Simulator(p, dt=dt, delta0=delta0, y0=y0, delta_dot0=delta_dot0, y_dot0=y_dot0, Y0=Y0)
     n = int(round(duration / dt))
+    line = DelayLine(damper.delay_steps(dt))   # the loop's delay: each answer held so long
     if p.tyre_model in STRING_TYRES:   # the patch's force is not a state: the plant's steps
         torque = damper.torque
         rows, torques = [list(sim.full)], [0.0]
         for _ in range(n):
-            T = torque(sim.full[DELTA_DOT]) if damper.lam != 0.0 else 0.0
+            T = line.push(torque(sim.full[DELTA_DOT])) if damper.lam != 0.0 else 0.0
             rows.append(list(sim.step(T)))
             torques.append(T)
         return np.arange(n + 1) * sim.dt, np.array(rows)
@@ -70,7 +71,7 @@ def simulate(p: ShimmyParams, duration: float, dt: float = STEP, delta0: float =
     else:
         torque = damper.torque
         for _ in range(n):
-            T = torque(dyn[rate])
+            T = line.push(torque(dyn[rate]))
             dyn = step(dyn, T)
             rows.append(dyn)
             torques.append(T)

@@ -53,6 +53,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from shimmy_ros import names, table
 from shimmy_ros.model import parameters
+from shimmy_ros.model.control import Damper, DelayLine
 from shimmy_ros.model.simulator import Simulator
 from shimmy_ros.model.start import START, START_UNITS
 from shimmy_ros.nodes import cdr_check
@@ -74,6 +75,8 @@ FREE_RUN_TICK = parameters.STEP
 CLOCK_PERIOD = 0.01
 #: the parameters the URDF is made from: a change republishes robot_description
 GEOMETRY = ('e', 'f', 'm', 'Izz')
+#: the loop's faults the plant injects: a change resizes its line of answers
+LOOP_FAULTS = ('loop_delay', 'loop_delay_jitter', 'answer_loss')
 
 
 class PlantNode(PlantStepping, PlantOutputs, PlantRecording, Node):
@@ -103,6 +106,7 @@ class PlantNode(PlantStepping, PlantOutputs, PlantRecording, Node):
             self.get_logger().warning(
                 f'publish_rate_hz {values["publish_rate_hz"]} does not divide rate_hz '
                 f'{values["rate_hz"]}: publishing every {self.publish_every} steps')
+        self.delay_line = DelayLine(*self._loop_faults(values), seed=int(values['loop_seed']))
         self.scheduler = StepScheduler(self.sim.dt, values['real_time_factor'],
                                        values['answer_timeout'], values['max_catchup_steps'])
         # lockstep: a stop of the whole process (a busy machine) does not count as the
@@ -204,6 +208,27 @@ class PlantNode(PlantStepping, PlantOutputs, PlantRecording, Node):
             self.scheduler.max_catchup = int(changed['max_catchup_steps'])
         if 'answer_timeout' in changed:
             self.scheduler.answer_timeout = float(changed['answer_timeout'])
+        if any(k in changed for k in LOOP_FAULTS):
+            self._set_loop_delay()
+        if 'loop_seed' in changed:
+            self.delay_line.rng.seed(int(changed['loop_seed']))
+
+    def _loop_faults(self, values: dict) -> tuple:
+        """Return (delay, jitter) in whole steps and the share of answers lost."""
+        dt = self.sim.dt
+        return (Damper(delay=values['loop_delay']).delay_steps(dt),
+                Damper(delay=values['loop_delay_jitter']).delay_steps(dt),
+                float(values['answer_loss']))
+
+    def _set_loop_delay(self) -> None:
+        """Hold each answer loop_delay longer, in whole steps, and say how it was taken."""
+        steps, jitter, loss = self._loop_faults(self.values)
+        self.delay_line.resize(steps, jitter, loss)
+        extra = (f', jitter +-{jitter} steps' if jitter else '') + \
+            (f', {100 * loss:g}% of the answers lost' if loss else '')
+        self.get_logger().info(f'loop_delay {self.values["loop_delay"]:g} s: each answer '
+                               f'applied {steps} steps ({steps * self.sim.dt * 1e3:g} ms) '
+                               f'later{extra}')
 
     # ---------------------------------------------------------------- inputs
     def _on_torque(self, data: bytes) -> None:
@@ -257,8 +282,13 @@ class PlantNode(PlantStepping, PlantOutputs, PlantRecording, Node):
         """
         Return the torque for the next step [N m].
 
-        The last one, or 0 once it is older than torque_timeout of simulated time.
+        The answer in force loop_delay ago (:class:`shimmy_ros.model.control.DelayLine`): the
+        last one then, or 0 once it was older than torque_timeout of simulated time.
         """
+        return self.delay_line.push(self._answer_now())
+
+    def _answer_now(self) -> float:
+        """Return the answer in force now: the last, or 0 once older than torque_timeout."""
         timeout = self.values['torque_timeout']
         if self.torque_time is not None and timeout > 0 and \
                 self.sim.time - self.torque_time > timeout:

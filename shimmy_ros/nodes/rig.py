@@ -49,6 +49,7 @@ from shimmy_ros.nodes.descriptors import declare_from_table, parameter_values
 from shimmy_ros.nodes.plant import PlantNode
 from shimmy_ros.nodes.topics import subscription
 from shimmy_ros.recording.bag import default_output, output_problem, unique_path
+from shimmy_ros.recording.delay_report import delay_lines
 from shimmy_ros.recording.report import domain_lines, loop_lines, lost_text, segments, table_text
 from shimmy_ros.recording.run import load_run
 from shimmy_ros.recording.run_data import parameter_event, run_from_states, RunData
@@ -94,12 +95,15 @@ class RunMonitor(Node):
 
 
 #: the controller's parameters the summary names beside the model's
-CONTROLLER_SHOWN = control.NAMES
+CONTROLLER_SHOWN = tuple(n for n in control.NAMES if ('controller', n) in table.BY_NODE)
+#: the loop's parameters the plant holds (loop_delay), shown beside the model's
+PLANT_LOOP_SHOWN = tuple(n for n in control.NAMES if ('plant', n) in table.BY_NODE)
 
 
 def parameters_text(plant_values: dict, controller_values: dict) -> str:
     """Name the model's and the damper's parameters in force, with their units."""
-    shown = [(table.BY_NODE[('plant', n)], plant_values[n]) for n in parameters.NAMES] + \
+    shown = [(table.BY_NODE[('plant', n)], plant_values[n])
+             for n in parameters.NAMES + PLANT_LOOP_SHOWN] + \
         [(table.BY_NODE[('controller', n)], controller_values[n]) for n in CONTROLLER_SHOWN]
     return ', '.join(f'{row.name}={value:g} {row.unit}'.rstrip() if isinstance(value, float)
                      else f'{row.name}={value}' for row, value in shown)
@@ -122,6 +126,7 @@ def summary_text(plant: PlantNode, controller: ControllerNode, run: RunData,
     if lost_text(run.lost, run.states_before_first):
         lines.append(lost_text(run.lost, run.states_before_first))
     lines.extend(domain_lines(run, segs))
+    lines.extend(delay_lines(run, segs, plant.diagnostics()))
     if run.damage is not None:
         lines.extend(f'recording: {line}' for line in run.damage.lines(run.first_log_ns))
     return '\n'.join(lines)

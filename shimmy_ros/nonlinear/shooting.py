@@ -47,7 +47,7 @@ from shimmy_ros.model.equations import (DELTA, DELTA_DOT, dynamic_derivatives, D
 from shimmy_ros.model.parameters import ShimmyParams
 
 #: the parameters an orbit can be continued in: the model's and the damper's
-FREE = parameters.NUMERIC + control.NAMES
+FREE = parameters.NUMERIC + control.LAW   # no loop delay: no buffer in the shooting
 #: fewest RK4 steps a period, and the largest h |lambda| of the stiffest linear mode (RK4 is
 #: stable to 2.78 on the real axis; at 1 a decaying mode is still followed to 2%)
 MIN_STEPS, MAX_H_LAMBDA = 160, 1.0

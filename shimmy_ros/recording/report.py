@@ -37,7 +37,9 @@ from shimmy_ros.model import parameters as model_parameters
 from shimmy_ros.model.control import Damper, value_of
 from shimmy_ros.model.domain import domain_exit, DomainExit
 from shimmy_ros.model.equations import longitudinal_speed
+from shimmy_ros.model.parameters import RATE_HZ
 from shimmy_ros.nonlinear.behaviour import Behaviour, classify
+from shimmy_ros.recording.delay_report import segment_delay
 from shimmy_ros.recording.run_data import changes_until, params_at, RunData
 
 #: the parameters a segment's table row shows: the plant's first, then the damping gain in
@@ -86,6 +88,9 @@ class Segment:
     changed: dict = field(default_factory=dict)
     #: how its states left the model's domain (DomainExit.as_dict; None: they did not)
     domain: Optional[dict] = None
+    #: the loop's delay in force and the delay margin of its parameters
+    #: (:func:`shimmy_ros.recording.delay_report.segment_delay`; None: no gain, no loop)
+    delay: Optional[dict] = None
 
 
 def loop_lines(d: dict, source: str = '') -> list:
@@ -224,12 +229,16 @@ def _segment(run: RunData, t_start: float, t_end: float, present: bool) -> Segme
     values = params_at(run.initial, run.changes, changes_until(run.changes, t_start))
     plant = {k: v for (n, k), v in values.items() if n == names.PLANT}
     ctrl = {k: v for (n, k), v in values.items() if n == names.CONTROLLER}
-    damper = Damper.of(ctrl)
+    damper = Damper.of(ctrl).with_(delay=float(plant.get('loop_delay', 0.0)),
+                                   jitter=float(plant.get('loop_delay_jitter', 0.0)),
+                                   loss=float(plant.get('answer_loss', 0.0)))
     if not (ctrl.get('enabled', True) and present):   # no torque on the fork: no damper
         damper = damper.with_(lam=0.0)
     limit = float(damper.torque_limit)
     p = table.model_params(plant)
-    pred = complex(shimmy_eigenvalue(p, damper.linear_gain))
+    delay = segment_delay(p, damper, float(plant.get('rate_hz', RATE_HZ)))
+    pred = complex(shimmy_eigenvalue(p, damper.linear_gain)) if delay is None or \
+        not delay['loop_delay'] else complex(delay['shimmy_re'], delay['shimmy_im'])
     sel = (run.t >= t_start) & (run.t <= t_end)
     if t_end - t_start >= MIN_SEGMENT_S:
         b = classify(run.t[sel], run.delta[sel], run.y[sel], p, damper)
@@ -237,7 +246,8 @@ def _segment(run: RunData, t_start: float, t_end: float, present: bool) -> Segme
         b = Behaviour('unmeasured',
                       why=f'{t_end - t_start:.3f} s is under the {MIN_SEGMENT_S:g} s measured')
     shown = {k: float(value_of(p, damper, k)) for k in REPORTED}
-    shown.update(torque_limit=limit, tyre_model=str(plant.get('tyre_model', p.tyre_model)))
+    shown.update(torque_limit=limit, tyre_model=str(plant.get('tyre_model', p.tyre_model)),
+                 loop_delay=float(damper.delay))
     if shown['tyre_model'] in model_parameters.STRING_TYRES:
         shown['tyre_contact_half_length'] = float(p.tyre_contact_half_length)
     mode = b.mode if b.kind == 'mode' else None
@@ -258,7 +268,7 @@ def _segment(run: RunData, t_start: float, t_end: float, present: bool) -> Segme
                    note='; '.join(notes), behaviour=b.kind, orbit=b.orbit_dict(),
                    transition=b.transition_dict(),
                    behaviour_note=said if b.kind in ('orbit', 'transition') else '',
-                   domain=left.as_dict() if left is not None else None)
+                   domain=left.as_dict() if left is not None else None, delay=delay)
 
 
 def segment_domain(run: RunData, sel: np.ndarray, p) -> Optional[DomainExit]:

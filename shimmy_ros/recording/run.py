@@ -48,6 +48,7 @@ class _States:
         self.y = array('d')
         self.delta = array('d')
         self.y_dot = array('d')     #: [m/s] (NaN where a state carries no velocity)
+        self.delta_dot = array('d')   #: [rad/s] (NaN likewise)
         self.log = array('q')       #: log time [ns]
         self.effort = array('d')
         self.seq = array('q')       #: the publisher's sequence numbers
@@ -74,7 +75,7 @@ class _States:
 
 
 #: the arrays a _States holds
-FIELDS = ('stamp', 'y', 'delta', 'y_dot', 'log', 'effort', 'seq')
+FIELDS = ('stamp', 'y', 'delta', 'y_dot', 'delta_dot', 'log', 'effort', 'seq')
 
 
 class _Decoder:
@@ -206,6 +207,7 @@ class _Decoder:
             st.y.append(float(position[i]))
             st.delta.append(float(position[j]))
             st.y_dot.append(float(velocity[i]) if len(velocity) > i else math.nan)
+            st.delta_dot.append(float(velocity[j]) if len(velocity) > j else math.nan)
             st.log.append(m.log_time)
             st.effort.append(float(effort[j]) if len(effort) > j else math.nan)
             st.seq.append(m.sequence or 0)
@@ -331,6 +333,7 @@ def _align(run: RunData, st: _States, torques: tuple, has_torque_topic: bool) ->
     run.y = np.frombuffer(st.y)[order]
     run.delta = np.frombuffer(st.delta)[order]
     run.y_dot = np.frombuffer(st.y_dot)[order]
+    run.delta_dot = np.frombuffer(st.delta_dot)[order]
     run.effort = np.frombuffer(st.effort)[order]
     if not has_torque_topic:
         return

@@ -49,6 +49,8 @@ class RunData:
     delta: np.ndarray = field(default_factory=lambda: np.zeros(0))   #: [rad]
     #: [m/s], the king pin's lateral velocity (NaN where the states carry none)
     y_dot: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    #: [rad/s], the fork rate (NaN where the states carry none)
+    delta_dot: np.ndarray = field(default_factory=lambda: np.zeros(0))
     initial: dict = field(default_factory=dict)    #: {(node, name): value} at the start
     changes: list = field(default_factory=list)    #: [Change], in time order
     complete: bool = True
@@ -161,6 +163,8 @@ def clipped(run: RunData, t_start: float, t_end: float,
                    before=params_at(run.initial, run.changes, earlier, defaults=False))
     if len(run.effort) == len(run.t):
         part.effort = run.effort[sel]
+    if len(run.delta_dot) == len(run.t):
+        part.delta_dot = run.delta_dot[sel]
     return part
 
 

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 from shimmy_ros.linear.linearise import shimmy_eigenvalue
+from shimmy_ros.linear.sampled_loop import batch_shimmy_growth
 from shimmy_ros.model import batch, control
 from shimmy_ros.model.control import Damper
 from shimmy_ros.model.parameters import NUMERIC, ShimmyParams
@@ -38,7 +39,9 @@ FIGURES = {
                    'always where the straight run is linearly unstable'),
     'peak_torque': ('N m', 'max |T| over the run'),
     'peak_tyre_force': ('N', 'max |Y| over the run (0 for the no-slip tyre)'),
-    'linear_growth': ('1/s', 'real part of the shimmy eigenvalue for the same parameters'),
+    'linear_growth': ('1/s', 'real part of the shimmy eigenvalue for the same parameters (with '
+                      "a loop_delay: the delayed loop's as the batch steps it, "
+                      'linear.loop_delay.sampled_roots)'),
     'left_domain': ('', "left the tyre model's domain (the contact point stood or moved "
                         "backwards, model.domain): its other figures are the model's there, "
                         "not a rig's"),
@@ -87,9 +90,11 @@ def run_batch(spec: StudySpec, index: int) -> dict:
     q, damper = model_of(spec, given), damper_of(spec, given)
     state0 = {name: given.get(name, spec.value(name)) for name in START}
     x0 = batch.initial_states(q, size, **state0)
-    res = batch.run(q, damper, x0, spec.duration, spec.dt)
+    res = batch.run(q, damper, x0, spec.duration, spec.dt, seed=spec.seed * 100_003 + index)
     gain = np.asarray(damper.linear_gain, dtype=float)
     growth = np.broadcast_to(shimmy_eigenvalue(q, gain).real, (size,))
+    if np.any(np.asarray(damper.delay) > 0):   # the delayed loop's own roots
+        growth = batch_shimmy_growth(q, gain, damper.delay, size, spec.dt)
     shimmy = batch.ends_in_shimmy(res.shimmy, growth)
     out = {'run': np.arange(start, stop, dtype=np.int64)}
     out.update({n: np.asarray(v, dtype=float) for n, v in given.items()})

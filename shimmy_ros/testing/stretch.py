@@ -29,6 +29,9 @@ from typing import Optional
 import numpy as np
 from shimmy_ros import table
 from shimmy_ros.linear.linearise import shimmy_eigenvalue
+from shimmy_ros.linear.sampled_loop import sampled_roots
+from shimmy_ros.model.control import Damper
+from shimmy_ros.model.parameters import STRING_TYRES
 
 
 @dataclass
@@ -102,15 +105,44 @@ class Stretch:
         return max(segs, key=lambda s: s.t_end - s.t_start).measured['growth']
 
     def model_growth(self, lam: float) -> float:
-        """Return the model's growth rate [1/s] with T = -lam delta_dot, this plant's values."""
-        return float(complex(shimmy_eigenvalue(table.model_params(self.plant), lam)).real)
+        """
+        Return the model's growth rate [1/s] with T = -lam delta_dot, this plant's values.
+
+        With a loop_delay injected, the delayed loop's as the plant steps it (the delay in
+        whole steps, :func:`shimmy_ros.linear.loop_delay.sampled_roots`); its jitter and lost
+        answers are not in the model.
+        """
+        p = table.model_params(self.plant)
+        dt = 1.0 / float(self.plant.get('rate_hz', 1000.0))
+        steps = Damper(delay=float(self.plant.get('loop_delay', 0.0))).delay_steps(dt)
+        if steps and lam > 0 and p.tyre_model not in STRING_TYRES:
+            return float(sampled_roots(p, lam, steps, dt, count=12).shimmy.real)
+        return float(complex(shimmy_eigenvalue(p, lam)).real)
+
+    def injected(self) -> str:
+        """Say what faults of the loop the plant injects; empty where none."""
+        p = self.plant
+        parts = []
+        if p.get('loop_delay'):
+            parts.append(f'loop_delay {1e3 * p["loop_delay"]:g} ms')
+        if p.get('loop_delay_jitter'):
+            parts.append(f'its jitter +-{1e3 * p["loop_delay_jitter"]:g} ms')
+        if p.get('answer_loss'):
+            parts.append(f'{100 * p["answer_loss"]:g}% of the answers lost')
+        if not parts:
+            return ''
+        seed = f' (loop_seed {p.get("loop_seed", 0)})' if len(parts) > 1 or \
+            not p.get('loop_delay') else ''
+        return 'injected: ' + ', '.join(parts) + seed
 
     # ------------------------------------------------------------------ checks
     def _where(self) -> str:
         p = self.plant
         health = self.loop.health()
+        injected = self.injected()
         return (f'{self.t_start:.3f}-{self.t_end:.3f} s at k={p["k"]:g} N/m, v={p["v"]:g} m/s, '
                 f'sigma={p["sigma"]:g} m; recording {self.recording}'
+                + (f'; {injected}' if injected else '')
                 + (f'; {health}' if health else '') + ''.join(f'; {n}' for n in self.notes))
 
     def assert_answered(self, fraction: float = 1.0) -> None:

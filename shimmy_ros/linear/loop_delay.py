@@ -1,0 +1,388 @@
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The loop's delay, exactly: the straight run with ``T(t) = -lambda delta_dot(t - tau)`` (numpy).
+
+The torque the plant applies answers an earlier state. About the straight run the loop is
+``x' = A x + B T``, ``T(t) = -lambda c x(t - tau)``, and since the damper acts through one
+input its characteristic function is a quasi-polynomial::
+
+    chi(s) = P(s) + lambda exp(-s tau) Q(s),   P = det(s I - A),   Q = det(s I - A + B c) - P
+
+(the matrix determinant lemma; ``Q / P = G``, the open loop from T to delta_dot of the seed's
+section 10). ``A``, ``B`` are the Jacobians of the plant's own equations
+(:func:`shimmy_ros.linear.linearise.linearise`): nothing is typed twice.
+
+- :func:`delay_margin`: on the imaginary axis ``chi`` vanishes where ``|lambda G(j w)| = 1``
+  (the loop gain's crossover frequencies) and ``-w tau + arg(lambda G) = pi (mod 2 pi)``;
+  each crossover gives a ladder of delays where a pair of roots crosses, always in the same
+  direction. Counting the unstable roots from ``tau = 0`` (the closed loop's eigenvalues)
+  through every crossing gives each interval of delay where the loop is stable: the delay
+  margin is the end of the first, and a loop can regain stability at longer delays. Any
+  tyre: the open loop of the string tyre is exact too.
+- :func:`rightmost_roots`: the rightmost roots of ``chi`` for a delay: a pseudospectral model
+  of the delay equation (Breda, Maset and Vermiglio: the history on Chebyshev nodes) gives the
+  candidates, Newton on ``chi`` settles them; only those that settle are listed. None is
+  missed in the box the argument principle counts on ``chi`` itself
+  (:mod:`shimmy_ros.linear.root_count`), up to the height past which ``|P|`` outgrows the
+  delayed term (a Cauchy bound).
+- the rig as it runs, stepped at ``dt`` with the delay in whole steps:
+  :mod:`shimmy_ros.linear.sampled_loop`.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import math
+from typing import Any, Optional, Sequence
+
+import numpy as np
+from scipy.optimize import brentq
+from shimmy_ros.linear import stability
+from shimmy_ros.linear.linearise import eigenvalues, linearise
+from shimmy_ros.linear.root_count import count_zeros, CountFailed
+from shimmy_ros.model.parameters import ShimmyParams, STRING_TYRES
+
+#: the crossover frequencies are looked for over [W_LO, W_HI] rad/s
+W_LO, W_HI, W_SAMPLES = 1e-2, 1e4, 20001
+#: the longest delay whose stability intervals are listed, by default [s]
+TAU_MAX = 1.0
+#: rightmost roots listed (conjugates counted twice)
+ROOTS = 8
+#: Chebyshev nodes of the history in the pseudospectral model
+NODES = 48
+#: a root settled when |chi| is this small against the size of its terms
+SETTLED = 1e-10
+NEWTON_STEPS = 30
+
+
+@dataclass(frozen=True)
+class Crossing:
+    """A delay at which a pair of roots crosses the imaginary axis."""
+
+    tau: float               #: [s]
+    omega: float             #: the crossover frequency [rad/s]
+    direction: int           #: +1: into the right half plane as tau grows, -1: out of it
+
+
+@dataclass
+class DelayMargin:
+    """The delays a loop survives: every interval of stability up to ``tau_max``."""
+
+    lam: float                       #: the gain [N m s/rad]
+    margin: float                    #: the longest delay from 0 that keeps it stable [s]
+    omega: float                     #: the crossover frequency where it is lost [rad/s]
+    stable_intervals: list           #: [(tau_from, tau_to)] [s], the first from 0
+    crossings: list                  #: [Crossing] up to tau_max, in order
+    crossovers: list                 #: the loop gain's crossover frequencies [rad/s]
+    unstable_at_zero: int            #: roots right of the axis without delay
+    tau_max: float = TAU_MAX
+
+    def text(self) -> str:
+        """Say the margin and the intervals in words."""
+        if self.unstable_at_zero:
+            head = (f'the loop is unstable without delay ({self.unstable_at_zero} roots right '
+                    f'of the axis at lambda {self.lam:g})')
+        elif math.isinf(self.margin):
+            head = (f'no delay up to {self.tau_max:g} s destabilises it: the loop gain stays '
+                    'below 1 at every frequency')
+        else:
+            head = (f'delay margin {1e3 * self.margin:.4g} ms at lambda {self.lam:g} (the loop '
+                    f'gain crosses 1 at {self.omega:.4g} rad/s, {self.omega / 2 / math.pi:.4g} '
+                    'Hz)')
+        later = [iv for iv in self.stable_intervals if iv[0] > 0]
+        if later:
+            head += '; stable again for ' + ', '.join(
+                f'{1e3 * a:.4g} to {1e3 * b:.4g} ms' for a, b in later)
+        return head
+
+    def as_dict(self) -> dict:
+        return {'lambda': self.lam, 'delay_margin': _finite(self.margin),
+                'omega_crossover': _finite(self.omega),
+                'stable_intervals': [[a, _finite(b)] for a, b in self.stable_intervals],
+                'crossings': [{'tau': c.tau, 'omega': c.omega, 'direction': c.direction}
+                              for c in self.crossings],
+                'crossover_frequencies': self.crossovers,
+                'unstable_at_zero_delay': self.unstable_at_zero, 'tau_max': self.tau_max}
+
+
+def _finite(x: float) -> Optional[float]:
+    return None if not math.isfinite(x) else float(x)
+
+
+def open_loop(p: ShimmyParams, omega: Any) -> np.ndarray:
+    """Return G(j omega), T -> delta_dot (any tyre; the string tyre's exactly)."""
+    return stability.open_loop_response(p, np.asarray(omega, dtype=float))
+
+
+def crossover_frequencies(p: ShimmyParams, lam: float, w_lo: float = W_LO,
+                          w_hi: float = W_HI) -> list:
+    """Return every omega [rad/s] in [w_lo, w_hi] where |lambda G(j omega)| = 1, ascending."""
+    w = np.geomspace(w_lo, w_hi, W_SAMPLES)
+    g = np.log(lam * np.abs(open_loop(p, w)))
+    out = []
+    for i in np.nonzero(np.sign(g[:-1]) * np.sign(g[1:]) < 0)[0]:
+        out.append(float(brentq(lambda x: math.log(lam * abs(open_loop(p, [x])[0])),
+                                w[i], w[i + 1], xtol=1e-13 * w[i], rtol=1e-15, maxiter=200)))
+    return out
+
+
+def delay_margin(p: ShimmyParams, lam: float, tau_max: float = TAU_MAX) -> DelayMargin:
+    """
+    Return the delay margin of the loop closed by ``lam`` and every stable interval of delay.
+
+    The crossings in delay come from the crossover frequencies; which way each pair goes
+    comes from the sign of Re(ds/dtau) on the axis (:func:`_direction`), and the count of
+    roots right of the axis at ``tau = 0`` from the closed loop's eigenvalues.
+    """
+    lam = float(lam)
+    unstable = int(np.sum(np.asarray(eigenvalues(p, lam)).real > 0)) if lam > 0 else \
+        int(np.sum(np.asarray(eigenvalues(p, 0.0)).real > 0))
+    omegas = crossover_frequencies(p, lam) if lam > 0 else []
+    crossings = []
+    for w in omegas:
+        phase = float(np.angle(lam * open_loop(p, [w])[0]))
+        first = ((phase - math.pi) % (2 * math.pi)) / w
+        direction = _direction(p, lam, w, first)
+        k = 0
+        while first + 2 * math.pi * k / w <= tau_max:
+            crossings.append(Crossing(first + 2 * math.pi * k / w, w, direction))
+            k += 1
+    crossings.sort(key=lambda c: c.tau)
+    intervals, count, start = [], unstable, 0.0 if unstable == 0 else None
+    for c in crossings:
+        count += 2 * c.direction
+        if count > 0 and start is not None:
+            intervals.append((start, c.tau))
+            start = None
+        elif count <= 0 and start is None:
+            start = c.tau
+    if start is not None:   # stable on past tau_max (for ever, with no crossover at all)
+        intervals.append((start, tau_max if omegas else math.inf))
+    # stable at 0, the first crossing of all is the one that loses it (none goes below 0)
+    firsts = [((float(np.angle(lam * open_loop(p, [w])[0])) - math.pi) % (2 * math.pi)) / w
+              for w in omegas]
+    margin = 0.0 if unstable else (min(firsts) if firsts else math.inf)
+    lost = omegas[int(np.argmin(firsts))] if firsts and not unstable else math.nan
+    return DelayMargin(lam=lam, margin=margin, omega=lost, stable_intervals=intervals,
+                       crossings=crossings, crossovers=omegas, unstable_at_zero=unstable,
+                       tau_max=tau_max)
+
+
+def _direction(p: ShimmyParams, lam: float, omega: float, tau: float) -> int:
+    """
+    Return which way the pair on the axis at j omega goes as the delay grows (+1: right).
+
+    ``chi(s, tau) = 1 + lambda exp(-s tau) G(s)`` divided through by P: ``ds/dtau =
+    -(d chi/d tau) / (d chi/d s)``, with dG/ds by a central difference along the axis (G is
+    analytic there).
+    """
+    s = 1j * omega
+    h = 1e-6 * max(1.0, omega)
+    G = open_loop(p, [omega])[0]
+    dG = (open_loop(p, [omega + h])[0] - open_loop(p, [omega - h])[0]) / (2j * h)
+    e = np.exp(-s * tau)
+    dchi_dtau = -lam * s * e * G
+    dchi_ds = lam * e * (dG - tau * G)
+    rate = -dchi_dtau / dchi_ds
+    return 1 if rate.real > 0 else -1
+
+
+# ---------------------------------------------------------------- the quasi-polynomial
+
+@dataclass
+class DelayedLoop:
+    """``chi(s) = P(s) + lambda exp(-s tau) Q(s)`` of a loop with a finite-state tyre."""
+
+    P: np.ndarray            #: det(s I - A), highest power first
+    Q: np.ndarray            #: det(s I - A + B c) - P, the same length
+    lam: float
+    tau: float
+    A: np.ndarray = field(repr=False, default_factory=lambda: np.zeros((0, 0)))
+    A1: np.ndarray = field(repr=False, default_factory=lambda: np.zeros((0, 0)))
+
+    def __call__(self, s: Any) -> Any:
+        s = np.asarray(s, dtype=complex)
+        return np.polyval(self.P, s) + self.lam * np.exp(-s * self.tau) * np.polyval(self.Q, s)
+
+    def derivative(self, s: Any) -> Any:
+        s = np.asarray(s, dtype=complex)
+        dP, dQ = np.polyder(self.P), np.polyder(self.Q)
+        e = np.exp(-s * self.tau)
+        return np.polyval(dP, s) + self.lam * e * (np.polyval(dQ, s) -
+                                                   self.tau * np.polyval(self.Q, s))
+
+    def size(self, s: Any) -> Any:
+        """Return the size of chi's terms at s: what |chi| is small against."""
+        s = np.asarray(s, dtype=complex)
+        return np.abs(np.polyval(self.P, s)) + abs(self.lam) * np.abs(
+            np.exp(-s * self.tau) * np.polyval(self.Q, s)) + 1e-300
+
+
+def delayed_loop(p: ShimmyParams, lam: float, tau: float) -> DelayedLoop:
+    """Return the loop's quasi-polynomial (the relaxed, no-slip and Magic Formula tyres)."""
+    if p.tyre_model in STRING_TYRES:
+        raise ValueError('the stretched_string tyre with a loop delay: its roots are not '
+                         'found here (its delay margin is: analyze margin)')
+    lin = linearise(p)
+    A, B, c = np.asarray(lin.A, float), np.asarray(lin.B, float), np.asarray(lin.c, float)
+    P = np.real(np.poly(A))
+    Q = np.real(np.poly(A - np.outer(B, c))) - P
+    Q[np.abs(Q) < 1e-12 * np.max(np.abs(Q))] = 0.0
+    return DelayedLoop(P=P, Q=Q, lam=float(lam), tau=float(tau), A=A,
+                       A1=-float(lam) * np.outer(B, c))
+
+
+@dataclass
+class DelayRoots:
+    """The rightmost roots of a delayed loop, and how we know none is missed."""
+
+    roots: np.ndarray        #: settled on chi, by descending real part
+    count: Optional[int]     #: the argument principle's count in the box (None: not made)
+    box: tuple               #: (left, right, top)
+    listed_in_box: int       #: of the roots listed, how many lie in the box
+    note: str = ''
+
+    @property
+    def none_missed(self) -> bool:
+        return self.count is not None and self.count == self.listed_in_box
+
+    def says(self) -> str:
+        left, right, top = self.box
+        if self.count is None:
+            return f'not counted: {self.note}'
+        verdict = 'none missed' if self.none_missed else \
+            f'{self.count - self.listed_in_box} MISSED'
+        return (f'the argument principle on the exact equation counts {self.count} in '
+                f'{left:.4g} < Re s < {right:.4g} 1/s, |Im s| < {top:.4g} rad/s: {verdict}')
+
+
+def rightmost_roots(p: ShimmyParams, lam: float, tau: float, count: int = ROOTS,
+                    nodes: int = NODES) -> DelayRoots:
+    """Return the ``count`` rightmost roots, settled on chi, with the check that none is missed."""
+    return rightmost_of(delayed_loop(p, lam, tau), count, nodes)
+
+
+def rightmost_of(loop: DelayedLoop, count: int = ROOTS, nodes: int = NODES) -> DelayRoots:
+    """Return the ``count`` rightmost roots of any delayed loop (its A and A1 given), checked."""
+    if loop.tau <= 0:
+        ev = np.linalg.eigvals(loop.A + loop.A1)
+        roots = ev[np.argsort(-ev.real - 1e-9 * ev.imag)][:count]
+        return DelayRoots(roots=roots, count=None, box=(0.0, 0.0, 0.0), listed_in_box=0,
+                          note='no delay: the eigenvalues of the closed loop')
+    settled = _settle(loop, _pseudospectral(loop, nodes))
+    while count < len(settled) and settled[count].imag != 0 and \
+            abs(settled[count] - settled[count - 1].conjugate()) < 1e-7 * abs(settled[count]):
+        count += 1   # not a pair cut in two
+    return _checked(loop, settled[:count], settled[count:])
+
+
+def _pseudospectral(loop: DelayedLoop, nodes: int) -> np.ndarray:
+    """Return the eigenvalues of the loop's history on Chebyshev nodes over [-tau, 0]."""
+    from shimmy_ros.linear.string_roots import chebyshev
+    n = loop.A.shape[0]
+    x, D, _ = chebyshev(nodes)
+    D = D * (2.0 / loop.tau)            # theta = tau (x - 1) / 2: d/dtheta = (2 / tau) d/dx
+    size = n * (nodes + 1)
+    M = np.zeros((size, size))
+    M[:n, :n] = loop.A                  # x'(t) = A x(t) + A1 x(t - tau): node 0 is theta = 0
+    M[:n, n * nodes:] = loop.A1         # node N is theta = -tau
+    M[n:, :] = np.kron(D[1:, :], np.eye(n))   # the history moves: dq/dt = dq/dtheta
+    ev = np.linalg.eigvals(M)
+    keep = np.abs(ev) * loop.tau < 0.6 * nodes   # the resolved ones
+    ev = ev[keep]
+    return ev[np.argsort(-ev.real)]
+
+
+def _settle(loop: DelayedLoop, candidates: np.ndarray) -> np.ndarray:
+    """Newton on chi from each candidate; keep those that settle, once each."""
+    out: list = []
+    for s0 in candidates:
+        s = complex(s0)
+        for _ in range(NEWTON_STEPS):
+            step = complex(loop(s) / loop.derivative(s))
+            s -= step
+            if abs(step) < 1e-13 * max(1.0, abs(s)):
+                break
+        if not np.isfinite(s) or abs(loop(s)) > SETTLED * loop.size(s):
+            continue
+        if abs(s.imag) < 1e-9 * max(1.0, abs(s)):
+            s = complex(s.real, 0.0)
+        if not any(abs(s - r) < 1e-7 * max(1.0, abs(r)) for r in out):
+            out.append(s)
+    roots = np.array(out, dtype=complex)
+    return roots[np.argsort(-roots.real - 1e-9 * roots.imag)] if len(roots) else roots
+
+
+def _checked(loop: DelayedLoop, roots: np.ndarray, beyond: np.ndarray) -> DelayRoots:
+    """
+    Count the zeros of chi right of the last root listed, up to the Cauchy height.
+
+    The box's left edge lies halfway to the next root found (``beyond``, not listed), or a
+    little left of the last listed where none was found.
+    """
+    if not len(roots):
+        return DelayRoots(roots=roots, count=None, box=(0.0, 0.0, 0.0), listed_in_box=0,
+                          note='no root settled')
+    last = float(roots.real.min())
+    nxt = float(beyond.real.max()) if len(beyond) else -math.inf
+    left = 0.5 * (last + nxt) if nxt > -math.inf and last - nxt > 1e-6 * (1 + abs(last)) \
+        else last - 0.05 * (1.0 + abs(last))
+    right = float(roots.real.max()) + 1.0 + 0.1 * abs(float(roots.real.max()))
+    top = _height(loop, left)
+    inside = int(np.sum((roots.real > left) & (roots.real < right) & (np.abs(roots.imag) < top)))
+    try:
+        got = count_zeros(lambda s: loop(s) / (s + 1.0 - left) ** (len(loop.P) - 1),
+                          left, right, top, delay=loop.tau)
+    except CountFailed as exc:
+        return DelayRoots(roots=roots, count=None, box=(left, right, top),
+                          listed_in_box=inside, note=str(exc))
+    return DelayRoots(roots=roots, count=got.zeros, box=(left, right, top),
+                      listed_in_box=inside)
+
+
+def _height(loop: DelayedLoop, left: float) -> float:
+    """
+    Return |Im s| past which chi has no zero with Re s > left (a Cauchy bound).
+
+    A zero has ``|P(s)| = lambda |exp(-s tau)| |Q(s)|`` and ``|exp(-s tau)| <= exp(-left
+    tau)``; with P monic of degree n, ``|s|^n <= sum_i (|p_i| + lambda e |q_i|) |s|^(n-i)``
+    holds only below the positive root of the polynomial of those moduli.
+    """
+    e = math.exp(-left * loop.tau)
+    coeffs = np.abs(loop.P[1:]) + abs(loop.lam) * e * np.abs(loop.Q[1:])
+    bound = np.concatenate(([1.0], -coeffs))
+    radius = float(np.max(np.abs(np.roots(bound))))   # its one positive root is the largest
+    return 1.05 * radius + 1.0
+
+
+def shimmy_growth(p: ShimmyParams, lam: float, tau: float, nodes: int = 24) -> complex:
+    """
+    Return the delayed loop's least damped oscillatory root [1/s] (its shimmy mode).
+
+    The pseudospectral candidates settled by Newton on chi, without the argument principle's
+    count (what a study's column takes, run by run; :func:`rightmost_roots` checks).
+    """
+    loop = delayed_loop(p, lam, tau)
+    if tau <= 0:
+        ev = np.linalg.eigvals(loop.A + loop.A1)
+    else:
+        ev = _settle(loop, _pseudospectral(loop, max(nodes, int(8 + 3 * 40 * tau)))[:8])
+    osc = ev[ev.imag > 1e-6]
+    return complex(osc[np.argmax(osc.real)]) if len(osc) else complex('nan')
+
+
+def margins_over(p: ShimmyParams, lam: float, name: str, values: Sequence[float]) -> list:
+    """Return the delay margin [s] at each value of a model parameter (inf: none lost)."""
+    return [delay_margin(p.with_(**{name: float(v)}), lam).margin for v in values]

@@ -1,0 +1,146 @@
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The rig's loop as it runs: steps of ``dt``, the torque held over a step, the delay in steps.
+
+The plant steps at ``dt`` and holds each torque over a step; a delay of ``d`` whole steps
+makes the loop ``x[k+1] = Phi x[k] + Gamma T[k]``, ``T[k] = -lambda c x[k - d]``, with
+``Phi``, ``Gamma`` the Jacobians of the plant's own step (its ETD2RK integrator,
+:class:`shimmy_ros.model.batch.BatchIntegrator`: exact for the linearised loop). Its roots
+are those of ``z^d P_Phi(z) + lambda Q_Phi(z)``, exactly, taken as the eigenvalues of the
+loop's step on (x, the answers in flight); ``s = log(z) / dt``. The continuous loop
+(:mod:`shimmy_ros.linear.loop_delay`) lies within half a step of delay of it: the hold over
+a step is worth half a step.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+from typing import Any, Optional
+
+import numpy as np
+from shimmy_ros.linear.linearise import linearise
+from shimmy_ros.model.batch import BatchIntegrator
+from shimmy_ros.model.parameters import NUMERIC, ShimmyParams, STEP, STRING_TYRES
+
+#: the roots listed (conjugates counted twice)
+ROOTS = 8
+
+
+def step_jacobians(p: ShimmyParams, dt: float = STEP) -> tuple:
+    """Return (Phi, Gamma): the plant's one step, linearised at the straight run (central)."""
+    n = len(BatchIntegrator(p, dt, 1).idx)
+    eps = 1e-6
+    X = np.zeros((n, 2 * (n + 1)))
+    T = np.zeros(2 * (n + 1))
+    for i in range(n):
+        X[i, 2 * i], X[i, 2 * i + 1] = eps, -eps
+    T[2 * n], T[2 * n + 1] = eps, -eps
+    out = BatchIntegrator(p, dt, 2 * (n + 1)).step(X, T)
+    J = (out[:, 0::2] - out[:, 1::2]) / (2 * eps)
+    return J[:, :n], J[:, n]
+
+
+@dataclass
+class SampledRoots:
+    """The roots of the loop as the rig runs it: steps of dt, the delay in whole steps."""
+
+    steps: int               #: the delay in steps
+    dt: float                #: [s]
+    z: np.ndarray            #: the roots in z, by descending |z|
+    s: np.ndarray            #: log(z) / dt [1/s], the same order
+
+    @property
+    def shimmy(self) -> complex:
+        """Return the least damped oscillatory root in s (Im > 0) [1/s]."""
+        osc = self.s[self.s.imag > 1e-6]
+        return complex(osc[np.argmax(osc.real)]) if len(osc) else complex('nan')
+
+
+def sampled_roots(p: ShimmyParams, lam: float, steps: int, dt: float = STEP,
+                  count: int = ROOTS) -> SampledRoots:
+    """Return the rightmost roots of the sampled loop with ``steps`` steps of delay."""
+    if p.tyre_model in STRING_TYRES:
+        raise ValueError('the stretched_string tyre: its sampled loop is not made here')
+    Phi, Gamma = step_jacobians(p, dt)
+    c = np.asarray(linearise(p).c, dtype=float)
+    z = np.linalg.eigvals(_sampled_matrix(Phi, Gamma, c, float(lam), int(steps)))
+    z = z[np.argsort(-np.abs(z) - 1e-12 * z.imag)][:count]
+    s = np.log(z.astype(complex)) / dt
+    return SampledRoots(steps=int(steps), dt=float(dt), z=z, s=s)
+
+
+def _sampled_matrix(Phi: np.ndarray, Gamma: np.ndarray, c: np.ndarray, lam: float,
+                    d: int) -> np.ndarray:
+    """
+    Return the sampled loop's step on (x[k], T[k-1], ..., T[k-d]): size n + d.
+
+    ``x[k+1] = Phi x[k] + Gamma T[k-d]``, ``T[k] = -lam c x[k]``; its eigenvalues are the
+    roots of ``z^d P_Phi(z) + lam Q_Phi(z)`` (taken so, not from that polynomial: its roots
+    crowd near z = 1, where its coefficients lose them).
+    """
+    n = len(c)
+    if d == 0:
+        return Phi - lam * np.outer(Gamma, c)
+    M = np.zeros((n + d, n + d))
+    M[:n, :n] = Phi
+    M[:n, n + d - 1] = Gamma            # the answer d steps old is applied
+    M[n, :n] = -lam * c                 # the newest answer
+    M[n + 1:, n:n + d - 1] = np.eye(d - 1)   # the older ones move down the line
+    return M
+
+
+def sampled_margin(p: ShimmyParams, lam: float, dt: float = STEP,
+                   most: int = 2000) -> Optional[int]:
+    """Return the most whole steps of delay the sampled loop survives (None: not even 0)."""
+    if abs(sampled_roots(p, lam, 0, dt, 1).z[0]) >= 1:
+        return None
+    lo, hi = 0, 1
+    while hi <= most and abs(sampled_roots(p, lam, hi, dt, 1).z[0]) < 1:
+        lo, hi = hi, hi * 2
+    hi = min(hi, most + 1)
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if abs(sampled_roots(p, lam, mid, dt, 1).z[0]) < 1:
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+def batch_shimmy_growth(p: ShimmyParams, lam: Any, tau: Any, size: int,
+                        dt: float = STEP) -> np.ndarray:
+    """
+    Return the shimmy mode's growth [1/s] of each run of a batch, its own delay each.
+
+    The loop as the batch runs it: steps of ``dt``, the torque held over a step, the delay
+    in whole steps (:func:`sampled_roots`, exact for the batch's linearised step; the
+    continuous loop's root lies within half a step of delay of it). NaN for the string tyre.
+    """
+    lam = np.broadcast_to(np.asarray(lam, dtype=float), (size,))
+    tau = np.broadcast_to(np.asarray(tau, dtype=float), (size,))
+    columns = {n: np.broadcast_to(np.asarray(getattr(p, n), dtype=float), (size,))
+               for n in NUMERIC}
+    out = np.empty(size)
+    seen: dict = {}
+    for i in range(size):
+        key = tuple(float(columns[n][i]) for n in NUMERIC) + (float(lam[i]), float(tau[i]))
+        if key not in seen:
+            one = p.with_(**{n: float(columns[n][i]) for n in NUMERIC})
+            steps = int(np.floor(float(tau[i]) / dt + 0.5 + 1e-9))
+            seen[key] = math.nan if p.tyre_model in STRING_TYRES else \
+                sampled_roots(one, float(lam[i]), steps, dt, count=12).shimmy.real
+        out[i] = seen[key]
+    return out
