@@ -62,6 +62,7 @@ RECORDINGS = {
     'run.mcap': ['-p', 'duration:=5'],
     'mf.mcap': None,
     'string.mcap': None,
+    'delay.mcap': None,
 }
 
 

@@ -45,7 +45,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 import math
-from typing import Any, Optional, Sequence
+from typing import Any, Callable, Optional, Sequence
 
 import numpy as np
 from scipy.optimize import brentq
@@ -126,16 +126,42 @@ def open_loop(p: ShimmyParams, omega: Any) -> np.ndarray:
     return stability.open_loop_response(p, np.asarray(omega, dtype=float))
 
 
-def crossover_frequencies(p: ShimmyParams, lam: float, w_lo: float = W_LO,
+def open_loop_of(p: ShimmyParams) -> Callable:
+    """
+    Return G: omega [rad/s] (array) -> G(j omega), made once for ``p``.
+
+    The finite-state tyres' G = Q / P from their polynomials (one linearisation); the string
+    tyre's from its exact characteristic matrix at each call.
+    """
+    if p.tyre_model in STRING_TYRES:
+        return lambda w: open_loop(p, w)
+    loop = delayed_loop(p, 0.0, 0.0)
+    P, Q = loop.P, loop.Q
+
+    def G(w: Any) -> np.ndarray:
+        s = 1j * np.asarray(w, dtype=float)
+        return np.polyval(Q, s) / np.polyval(P, s)
+    return G
+
+
+def crossover_frequencies(G: Callable, lam: float, w_lo: float = W_LO,
                           w_hi: float = W_HI) -> list:
     """Return every omega [rad/s] in [w_lo, w_hi] where |lambda G(j omega)| = 1, ascending."""
     w = np.geomspace(w_lo, w_hi, W_SAMPLES)
-    g = np.log(lam * np.abs(open_loop(p, w)))
+    g = np.log(lam * np.abs(G(w)))
     out = []
     for i in np.nonzero(np.sign(g[:-1]) * np.sign(g[1:]) < 0)[0]:
-        out.append(float(brentq(lambda x: math.log(lam * abs(open_loop(p, [x])[0])),
+        out.append(float(brentq(lambda x: math.log(lam * abs(G(np.array([x]))[0])),
                                 w[i], w[i + 1], xtol=1e-13 * w[i], rtol=1e-15, maxiter=200)))
     return out
+
+
+def _unstable_at_zero(p: ShimmyParams, lam: float) -> int:
+    """Count the roots right of the axis without delay."""
+    if p.tyre_model in STRING_TYRES:
+        return int(np.sum(np.asarray(eigenvalues(p, lam)).real > 0))
+    loop = delayed_loop(p, lam, 0.0)
+    return int(np.sum(np.linalg.eigvals(loop.A + loop.A1).real > 0))
 
 
 def delay_margin(p: ShimmyParams, lam: float, tau_max: float = TAU_MAX) -> DelayMargin:
@@ -147,14 +173,15 @@ def delay_margin(p: ShimmyParams, lam: float, tau_max: float = TAU_MAX) -> Delay
     roots right of the axis at ``tau = 0`` from the closed loop's eigenvalues.
     """
     lam = float(lam)
-    unstable = int(np.sum(np.asarray(eigenvalues(p, lam)).real > 0)) if lam > 0 else \
-        int(np.sum(np.asarray(eigenvalues(p, 0.0)).real > 0))
-    omegas = crossover_frequencies(p, lam) if lam > 0 else []
-    crossings = []
+    unstable = _unstable_at_zero(p, max(lam, 0.0))
+    G = open_loop_of(p)
+    omegas = crossover_frequencies(G, lam) if lam > 0 else []
+    crossings, firsts = [], []
     for w in omegas:
-        phase = float(np.angle(lam * open_loop(p, [w])[0]))
+        phase = float(np.angle(lam * G(np.array([w]))[0]))
         first = ((phase - math.pi) % (2 * math.pi)) / w
-        direction = _direction(p, lam, w, first)
+        firsts.append(first)
+        direction = _direction(G, lam, w, first)
         k = 0
         while first + 2 * math.pi * k / w <= tau_max:
             crossings.append(Crossing(first + 2 * math.pi * k / w, w, direction))
@@ -171,8 +198,6 @@ def delay_margin(p: ShimmyParams, lam: float, tau_max: float = TAU_MAX) -> Delay
     if start is not None:   # stable on past tau_max (for ever, with no crossover at all)
         intervals.append((start, tau_max if omegas else math.inf))
     # stable at 0, the first crossing of all is the one that loses it (none goes below 0)
-    firsts = [((float(np.angle(lam * open_loop(p, [w])[0])) - math.pi) % (2 * math.pi)) / w
-              for w in omegas]
     margin = 0.0 if unstable else (min(firsts) if firsts else math.inf)
     lost = omegas[int(np.argmin(firsts))] if firsts and not unstable else math.nan
     return DelayMargin(lam=lam, margin=margin, omega=lost, stable_intervals=intervals,
@@ -180,7 +205,7 @@ def delay_margin(p: ShimmyParams, lam: float, tau_max: float = TAU_MAX) -> Delay
                        tau_max=tau_max)
 
 
-def _direction(p: ShimmyParams, lam: float, omega: float, tau: float) -> int:
+def _direction(G: Callable, lam: float, omega: float, tau: float) -> int:
     """
     Return which way the pair on the axis at j omega goes as the delay grows (+1: right).
 
@@ -190,11 +215,11 @@ def _direction(p: ShimmyParams, lam: float, omega: float, tau: float) -> int:
     """
     s = 1j * omega
     h = 1e-6 * max(1.0, omega)
-    G = open_loop(p, [omega])[0]
-    dG = (open_loop(p, [omega + h])[0] - open_loop(p, [omega - h])[0]) / (2j * h)
+    g, above, below = G(np.array([omega, omega + h, omega - h]))
+    dG = (above - below) / (2j * h)
     e = np.exp(-s * tau)
-    dchi_dtau = -lam * s * e * G
-    dchi_ds = lam * e * (dG - tau * G)
+    dchi_dtau = -lam * s * e * g
+    dchi_ds = lam * e * (dG - tau * g)
     rate = -dchi_dtau / dchi_ds
     return 1 if rate.real > 0 else -1
 
