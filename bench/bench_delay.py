@@ -64,7 +64,7 @@ def chart(n: int) -> tuple:
 
 
 def rig_speed(steps: int, seconds: float) -> float:
-    """The lockstep rig's simulated seconds per wall second, from its own summary."""
+    """Return the lockstep rig's simulated seconds per wall second, from its own summary."""
     r = subprocess.run([sys.executable, '-m', 'shimmy_ros.cli.main', 'rig', '--ros-args', '-p',
                         f'duration:={seconds}', '-p', 'real_time_factor:=0.0', '-p',
                         'record:=false', '-p', f'lambda:={LAM}', '-p',
