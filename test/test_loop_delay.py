@@ -218,6 +218,10 @@ def test_the_lockstep_rig_grows_as_the_sampled_roots_say(tmp_path, steps):
     found = re.search(r'so a loop delay of ([\d.]+) ms', text)
     assert found and abs(float(found.group(1)) - steps) <= 1.0, text
     assert f'injected loop_delay {steps} ms ({steps} steps)' in text
+    if steps == 60:   # identify fits it too, with its interval
+        fit = json.loads(shimmy('identify', out, '--params', 'k', '--json').stdout)
+        lo, hi = fit['loop_delay']['interval']
+        assert abs(fit['loop_delay']['loop_delay'] - 0.06) <= 1e-3 and lo <= 0.06 <= hi
 
 
 def test_a_study_varying_loop_delay_has_the_delayed_loops_growth(tmp_path):

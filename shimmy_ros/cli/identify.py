@@ -36,6 +36,7 @@ from shimmy_ros.cli.identify_output import segment_dict, text
 from shimmy_ros.cli.options import output_problem
 from shimmy_ros.cli.report import no_states, say_problems
 from shimmy_ros.identification import fit as fitting
+from shimmy_ros.identification.loop_lag import loop_lag
 from shimmy_ros.identification.models import IDENTIFIABLE
 from shimmy_ros.identification.problem import Stretch
 from shimmy_ros.linear import modes
@@ -330,6 +331,22 @@ def _read(a) -> tuple:
     return estimated, sets, load_run(a.file, topic=a.topic, joints=joints, channel=a.channel)
 
 
+def _loop_lag(run) -> Optional[dict]:
+    """
+    Return the loop's delay read from the recording, with its interval (None: not there).
+
+    The lag of the torque the plant applied (the steer joint's effort) behind the fork rate
+    it answers (:mod:`shimmy_ros.identification.loop_lag`), less the plant's one step.
+    """
+    if len(run.delta_dot) != len(run.t) or len(run.effort) != len(run.t):
+        return None
+    lag = loop_lag(run.t, run.delta_dot, run.effort)
+    if lag is None or not lag.r2 > 0.9:
+        return None
+    return {'loop_delay': lag.lag - lag.dt, 'interval': [lag.low - lag.dt, lag.high - lag.dt],
+            'lag': lag.as_dict()}
+
+
 def _domain_notes(run, parts: list, recorded: dict) -> list:
     """Say where the stretch fitted leaves the tyre model's domain (none: it stays)."""
     sel = np.zeros(len(run.t), dtype=bool)
@@ -411,12 +428,19 @@ def main(argv=None) -> int:
     out = {'file': str(a.file), 'tyre_model': a.tyre_model, 'segments': segs}
     if a.tyre_model == 'auto':
         out['tyre_model'] = segs[0]['tyre_model']
+    lag = _loop_lag(run)
+    out['loop_delay'] = lag
     if a.json:
         print(json.dumps(out, indent=2))
     else:
         print(f'{a.file}: {len(run.t)} states; estimating {", ".join(estimated)}')
         for d in segs:
             print(text(d))
+        if lag is not None:
+            lo, hi = lag['interval']
+            print(f"loop_delay = {1e3 * lag['loop_delay']:.3f} ms (95% {1e3 * lo:.3f} to "
+                  f"{1e3 * hi:.3f} ms): the applied torque's lag behind the fork rate, less the "
+                  "plant's step")
     if a.plot:
         from shimmy_ros.views.figures import plot_identification
         plot_identification(fits, a.plot)
