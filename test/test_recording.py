@@ -300,7 +300,8 @@ def test_report_splits_at_a_live_lambda_change(spinner, tmp_path):
     assert len(segs) == 2
     assert [s['parameters']['lambda'] for s in segs] == [0.0, 573.9]
     assert segs[0]['parameters'] == {'k': 60000.0, 'v': 10.0, 'sigma': 0.2, 'lambda': 0.0,
-                                     'torque_limit': 2000.0, 'tyre_model': 'relaxed'}
+                                     'torque_limit': 2000.0, 'tyre_model': 'relaxed',
+                                     'loop_delay': 0.0}
     assert [s['behaviour'] for s in segs] == ['mode', 'mode']
     assert segs[0]['orbit'] is None and segs[0]['transition'] is None
     p = ShimmyParams()
