@@ -275,7 +275,9 @@ def segment_domain(run: RunData, sel: np.ndarray, p) -> Optional[DomainExit]:
     """Return how the states ``sel`` of ``run`` left the model's domain (None: they did not)."""
     if len(run.y_dot) != len(run.t) or not np.any(np.isfinite(run.y_dot[sel])):
         return None
-    return domain_exit(run.t[sel], longitudinal_speed(run.y_dot[sel], run.delta[sel], p))
+    with np.errstate(invalid='ignore'):   # a wild file's inf angle: NaN, not a warning
+        v_long = longitudinal_speed(run.y_dot[sel], run.delta[sel], p)
+    return domain_exit(run.t[sel], v_long)
 
 
 def _run_domain(segs: list) -> Optional[dict]:
