@@ -54,6 +54,9 @@ START_TIMEOUT_S = 30.0
 PROCESS_SETTLE_S = 0.5
 #: how long a stopped process gets to end on SIGINT before it is killed [s]
 STOP_TIMEOUT_S = 5.0
+#: how long past the timeout the alarm waits for a callback that never returns [s]: the
+#: spin loop itself stops at the timeout, and a loaded host's callback may run a second over
+ALARM_SLACK_S = 3.0
 
 
 class RigTimeout(AssertionError):
@@ -262,12 +265,23 @@ class RigHarness(ParameterAccess):
             yield
             return
 
+        rang = []
+
         def ring(_signum, _frame):
-            raise RigTimeout(self._timeout_text(target))
+            rang.append(self._timeout_text(target))
+            raise RigTimeout(rang[0])
         previous = signal.signal(signal.SIGALRM, ring)
-        signal.setitimer(signal.ITIMER_REAL, self.timeout + 1.0)
+        signal.setitimer(signal.ITIMER_REAL, self.timeout + ALARM_SLACK_S)
         try:
             yield
+        except RigTimeout:
+            raise
+        except Exception as exc:
+            # rclpy's C++ turns an exception raised while it converts a callback's
+            # argument into "RuntimeError: Unable to convert call argument": still ours
+            if rang:
+                raise RigTimeout(rang[0]) from exc
+            raise
         finally:
             signal.setitimer(signal.ITIMER_REAL, 0)
             signal.signal(signal.SIGALRM, previous)
