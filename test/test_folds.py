@@ -180,7 +180,7 @@ def test_folds_start_where_the_first_fold_exists_and_say_so():
 
 @pytest.fixture(scope='module')
 def plane(tmp_path_factory):
-    """Run the guide's regions lambda 50:600:25 torque_limit 5:30:1: the damper's plane."""
+    """Run the guide's regions lambda 50:600:50 torque_limit 5:30:2.5: the damper's plane."""
     return run_with_json(r'^shimmy analyze regions ', tmp_path_factory.mktemp('regions'))
 
 

@@ -139,7 +139,7 @@ def loop_range(name: str, text: str, p) -> tuple:
 
 
 #: the parameters a figure's or a table's heading names, when they are not its axes
-CONTEXT = control.NAMES + ('k', 'v')
+CONTEXT = control.LAW + ('k', 'v')   # the nonlinear tools refuse a loop delay
 
 
 def context(damper, p, free=()) -> str:
