@@ -30,6 +30,8 @@ import time
 from xml.etree import ElementTree
 
 from clean_install import clean_venv
+import pytest
+from shimmy_ros.testing import harness
 
 ROOT = Path(__file__).resolve().parents[1]
 GUIDE = ROOT / 'docs' / 'testing.md'   # the user guide's chapter on the fixture
@@ -393,3 +395,25 @@ def test_the_plugin_works_from_a_clean_pip_install(tmp_path, tmp_path_factory):
                             'test_kicked_again_on_a_softer_spring',
                             'test_an_executable_controller'} and set(results.values()) == {''}, \
         results
+
+
+def test_the_timeout_alarm_is_the_timeout_when_rclpy_wraps_it(monkeypatch):
+    """
+    An alarm that rings inside rclpy's C++ comes back as pybind11's RuntimeError: a timeout.
+
+    Seen under load: "RuntimeError: Unable to convert call argument '0' to Python object"
+    instead of the fixture's timeout text.
+    """
+    monkeypatch.setattr(harness, 'ALARM_SLACK_S', 0.05)
+
+    class Rig:
+        timeout = 0.0
+
+        def _timeout_text(self, target):
+            return f'waited for {target:g} s'
+    with pytest.raises(harness.RigTimeout, match='waited for 3 s'):
+        with harness.RigHarness._alarm(Rig(), 3.0):
+            try:
+                time.sleep(5.0)
+            except harness.RigTimeout:   # what pybind11 makes of it
+                raise RuntimeError('Unable to convert call argument') from None
