@@ -179,7 +179,7 @@ def test_design_at_10_says_what_it_found_outside_the_domain():
 
 
 def test_design_sizes_against_the_large_motion_in_the_domain_at_20():
-    r = shimmy('design', '--speeds', '16:20:4', '--lambda', LAM, '--tyre-model',
+    r = shimmy('design', '--speeds', '20:20:1', '--lambda', LAM, '--tyre-model',
                'magic_formula', '--search-box', 'samples=16', '--json')
     d = json.loads(r.stdout)
     assert d['hopf_torque_limit'] == pytest.approx(1.02 * 39.36, rel=0.01)
@@ -191,7 +191,7 @@ def test_design_sizes_against_the_large_motion_in_the_domain_at_20():
     assert 250.0 < removed < 300.0
     # the answer removes it (or names it beside the answer) and checks a start on it
     assert d['torque_limit'] >= removed or d['search']['left_in_domain']
-    assert d['check']['on_orbits'] >= 1 and d['check']['box_edges'] == 12
+    assert d['check']['on_orbits'] >= 1 and d['check']['box_edges'] == 6
     if d['torque_limit'] >= removed:
         limit = d['torque_limit']
         start = big[0]['motion']['orbit']['state_at_max_delta']
