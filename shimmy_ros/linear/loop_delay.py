@@ -48,7 +48,6 @@ import math
 from typing import Any, Callable, Optional, Sequence
 
 import numpy as np
-from scipy.optimize import brentq
 from shimmy_ros.linear import stability
 from shimmy_ros.linear.linearise import eigenvalues, linearise
 from shimmy_ros.linear.root_count import count_zeros, CountFailed
@@ -151,9 +150,36 @@ def crossover_frequencies(G: Callable, lam: float, w_lo: float = W_LO,
     g = np.log(lam * np.abs(G(w)))
     out = []
     for i in np.nonzero(np.sign(g[:-1]) * np.sign(g[1:]) < 0)[0]:
-        out.append(float(brentq(lambda x: math.log(lam * abs(G(np.array([x]))[0])),
-                                w[i], w[i + 1], xtol=1e-13 * w[i], rtol=1e-15, maxiter=200)))
+        out.append(bracketed_root(lambda x: math.log(lam * abs(G(np.array([x]))[0])),
+                                  float(w[i]), float(w[i + 1]), 1e-13 * w[i]))
     return out
+
+
+def bracketed_root(f: Callable, a: float, b: float, xtol: float, maxiter: int = 200) -> float:
+    """
+    Return x in [a, b] with f(x) = 0, f(a) and f(b) of opposite signs (Illinois regula falsi).
+
+    Here, not scipy's brentq: every run's report computes a delay margin, and importing
+    scipy.optimize would add half a second to each (the rig's summary, ``shimmy report``).
+    """
+    fa, fb = f(a), f(b)
+    side = 0
+    for _ in range(maxiter):
+        x = (a * fb - b * fa) / (fb - fa)
+        fx = f(x)
+        if fx == 0.0 or abs(b - a) <= xtol:
+            return x
+        if (fx > 0) == (fb > 0):
+            b, fb = x, fx
+            if side == -1:
+                fa *= 0.5
+            side = -1
+        else:
+            a, fa = x, fx
+            if side == 1:
+                fb *= 0.5
+            side = 1
+    return 0.5 * (a + b)
 
 
 def _unstable_at_zero(p: ShimmyParams, lam: float) -> int:
