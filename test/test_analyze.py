@@ -228,3 +228,17 @@ def test_help_lists_one_spelling_of_each_option_the_dashed_one(capsys):
     a = run_json(capsys, 'eig', '--tyre_peak_force', '3000', '--tyre-model', 'magic_formula')
     b = run_json(capsys, 'eig', '--tyre-peak-force', '3000', '--tyre-model', 'magic_formula')
     assert a == b
+
+
+@pytest.mark.parametrize('module', ['shimmy_ros.recording.report', 'shimmy_ros.cli.analyze'])
+def test_every_report_and_analyze_command_starts_without_scipy_optimize(module):
+    """
+    scipy.optimize takes half a second to import: only the commands that use it pay for it.
+
+    Every rig's summary and every ``shimmy report`` import the report, every ``shimmy
+    analyze`` the analyze command (issue 39 had put it on both paths at the top).
+    """
+    code = f'import sys, {module}; print(sorted(m for m in sys.modules ' \
+        'if m.startswith("scipy.optimize")))'
+    r = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0 and r.stdout.strip() == '[]', r.stdout + r.stderr

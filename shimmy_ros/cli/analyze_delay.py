@@ -29,7 +29,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.optimize import minimize_scalar
 from shimmy_ros.cli.options import UsageError
 from shimmy_ros.linear import loop_delay as ld
 from shimmy_ros.linear import sampled_loop as sl
@@ -156,6 +155,7 @@ def tune(a, p, d) -> dict | None:
     values = [score(float(lam)) for lam in lams]
     i = int(np.argmax(values))
     lo, hi = lams[max(i - 1, 0)], lams[min(i + 1, len(lams) - 1)]
+    from scipy.optimize import minimize_scalar   # here: every analyze command imports this
     best = minimize_scalar(lambda x: -score(math.exp(x)), bounds=(math.log(lo), math.log(hi)),
                            method='bounded', options={'xatol': 1e-6})
     lam = float(math.exp(best.x))
