@@ -161,6 +161,37 @@ def test_no_module_imports_a_private_name_of_another():
     assert private == []
 
 
+def _module_aliases(tree) -> set:
+    """Return the names a module binds to our modules (``from shimmy_ros.x import y as z``)."""
+    out = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and (node.module or '').startswith('shimmy_ros'):
+            out |= {a.asname or a.name for a in node.names if not a.name.startswith('_')}
+        elif isinstance(node, ast.Import):
+            out |= {a.asname for a in node.names if a.asname and a.name.startswith('shimmy_ros')}
+    return out
+
+
+def _private_uses(tree) -> list:
+    """Return (line, 'alias._name') where a module reads a private name through an alias."""
+    aliases = _module_aliases(tree)
+    return [(node.lineno, f'{node.value.id}.{node.attr}') for node in ast.walk(tree)
+            if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name)
+            and node.value.id in aliases and node.attr.startswith('_')
+            and not node.attr.startswith('__')]
+
+
+def test_no_module_reads_a_private_name_of_another_through_its_module():
+    private = [f'{path.name}:{line} {used}' for _, path, tree in _modules()
+               for line, used in _private_uses(tree)]
+    assert private == []
+
+
+def test_the_private_read_check_finds_one_it_is_given():
+    tree = ast.parse('from shimmy_ros.linear import loop_delay as ld\nx = ld._finite(1.0)\n')
+    assert _private_uses(tree) == [(2, 'ld._finite')]
+
+
 def test_functions_are_short_enough_to_hold_in_view():
     long = [f'{path.name}:{node.lineno} {node.name}: {node.end_lineno - node.lineno + 1} lines'
             for _, path, tree in _modules() for node in ast.walk(tree)

@@ -97,7 +97,7 @@ def critical(a, p, d, lo: float, hi: float) -> dict | None:
                 'crossings': [{'value': c.tau, 'omega': c.omega,
                                'direction': 'unstable' if c.direction > 0 else 'stable'}
                               for c in cross],
-                'stable_intervals': [[x, ld._finite(y)] for x, y in m.stable_intervals]}
+                'stable_intervals': [[x, ld.finite_or_none(y)] for x, y in m.stable_intervals]}
     print(f'searching loop_delay in [{lo:g}, {hi:g}] s at lambda = {d.lam:g} N m s/rad')
     if not cross:
         print('no crossing of the imaginary axis: the stability does not change with '
@@ -162,7 +162,7 @@ def tune(a, p, d) -> dict | None:
     m = ld.delay_margin(p, lam)
     roots = ld.rightmost_roots(p, lam, a.for_delay or 0.0, 2).roots
     if a.json:
-        return {'lambda': lam, 'criterion': how, 'delay_margin': ld._finite(m.margin),
+        return {'lambda': lam, 'criterion': how, 'delay_margin': ld.finite_or_none(m.margin),
                 'rightmost': _roots_rows(roots[:1])}
     print(f'lambda = {lam:.6g} N m s/rad ({how}, over {TUNE_FROM:g} to {TUNE_TO:g} x the '
           f'critical gain {crit:.6g})')

@@ -107,16 +107,17 @@ class DelayMargin:
         return head
 
     def as_dict(self) -> dict:
-        return {'lambda': self.lam, 'delay_margin': _finite(self.margin),
-                'omega_crossover': _finite(self.omega),
-                'stable_intervals': [[a, _finite(b)] for a, b in self.stable_intervals],
+        return {'lambda': self.lam, 'delay_margin': finite_or_none(self.margin),
+                'omega_crossover': finite_or_none(self.omega),
+                'stable_intervals': [[a, finite_or_none(b)] for a, b in self.stable_intervals],
                 'crossings': [{'tau': c.tau, 'omega': c.omega, 'direction': c.direction}
                               for c in self.crossings],
                 'crossover_frequencies': self.crossovers,
                 'unstable_at_zero_delay': self.unstable_at_zero, 'tau_max': self.tau_max}
 
 
-def _finite(x: float) -> Optional[float]:
+def finite_or_none(x: float) -> Optional[float]:
+    """Return x as a float, or None where it is not finite (for JSON, which has no inf)."""
     return None if not math.isfinite(x) else float(x)
 
 

@@ -50,8 +50,8 @@ def segment_delay(p: ShimmyParams, damper, rate_hz: float) -> Optional[dict]:
            'delay_margin': None, 'omega': None}
     try:
         m = ld.delay_margin(p, lam)
-        out['delay_margin'] = ld._finite(m.margin) if m.unstable_at_zero == 0 else 0.0
-        out['omega'] = ld._finite(m.omega)
+        out['delay_margin'] = ld.finite_or_none(m.margin) if m.unstable_at_zero == 0 else 0.0
+        out['omega'] = ld.finite_or_none(m.omega)
         if steps and p.tyre_model not in STRING_TYRES:
             z = sl.sampled_roots(p, lam, steps, dt, count=12).shimmy
             out['shimmy_re'], out['shimmy_im'] = z.real, z.imag
