@@ -228,9 +228,7 @@ def run(p: ShimmyParams, damper: Damper, x0: np.ndarray, duration: float,
     i_delta, i_rate = integ.idx.index(DELTA), integ.idx.index(DELTA_DOT)
     i_y = integ.idx.index(Y_POS)
     torque = Damper(_sized(damper.lam, size), _sized(damper.torque_limit, size)).torque
-    line = _TorqueLine(Damper(delay=_sized(damper.delay, size)).delay_steps(dt), size,
-                       Damper(delay=_sized(damper.jitter, size)).delay_steps(dt),
-                       _sized(damper.loss, size), seed)
+    line = _TorqueLine(damper.delay_steps(dt), size, damper.jitter_steps(dt), damper.loss, seed)
     steps = int(round(duration / dt))
     w = max(1, min(steps // 2, int(round(window / dt))))
     X = np.array(x0, dtype=float)

@@ -49,6 +49,12 @@ def damping_torque(delta_dot: Real, lam: Real, torque_limit: Real) -> Real:
     return min(max(T, -torque_limit), torque_limit)
 
 
+def whole_steps(seconds: Real, dt: float) -> Any:
+    """Return ``seconds`` [s] in whole steps of ``dt`` (the nearest, half rounding up)."""
+    steps = np.floor(np.asarray(seconds, dtype=float) / dt + 0.5 + 1e-9).astype(int)
+    return int(steps) if steps.ndim == 0 else steps
+
+
 @dataclass(frozen=True)
 class Damper:
     """
@@ -79,8 +85,11 @@ class Damper:
 
     def delay_steps(self, dt: float) -> Any:
         """Return the delay in whole steps of ``dt`` [s] (the nearest, half rounding up)."""
-        steps = np.floor(np.asarray(self.delay, dtype=float) / dt + 0.5 + 1e-9).astype(int)
-        return int(steps) if steps.ndim == 0 else steps
+        return whole_steps(self.delay, dt)
+
+    def jitter_steps(self, dt: float) -> Any:
+        """Return the delay's jitter in whole steps of ``dt`` [s], as :meth:`delay_steps`."""
+        return whole_steps(self.jitter, dt)
 
     def torque(self, delta_dot: Real) -> Any:
         """Return T [N m] for the fork rate ``delta_dot`` [rad/s]: a float, or an array."""

@@ -215,10 +215,8 @@ class PlantNode(PlantStepping, PlantOutputs, PlantRecording, Node):
 
     def _loop_faults(self, values: dict) -> tuple:
         """Return (delay, jitter) in whole steps and the share of answers lost."""
-        dt = self.sim.dt
-        return (Damper(delay=values['loop_delay']).delay_steps(dt),
-                Damper(delay=values['loop_delay_jitter']).delay_steps(dt),
-                float(values['answer_loss']))
+        damper, dt = Damper.of(values), self.sim.dt
+        return damper.delay_steps(dt), damper.jitter_steps(dt), float(damper.loss)
 
     def _set_loop_delay(self) -> None:
         """Hold each answer loop_delay longer, in whole steps, and say how it was taken."""

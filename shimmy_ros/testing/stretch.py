@@ -30,7 +30,7 @@ import numpy as np
 from shimmy_ros import table
 from shimmy_ros.linear.linearise import shimmy_eigenvalue
 from shimmy_ros.linear.sampled_loop import sampled_roots
-from shimmy_ros.model.control import Damper
+from shimmy_ros.model.control import whole_steps
 from shimmy_ros.model.parameters import STRING_TYRES
 
 
@@ -109,12 +109,12 @@ class Stretch:
         Return the model's growth rate [1/s] with T = -lam delta_dot, this plant's values.
 
         With a loop_delay injected, the delayed loop's as the plant steps it (the delay in
-        whole steps, :func:`shimmy_ros.linear.loop_delay.sampled_roots`); its jitter and lost
+        whole steps, :func:`shimmy_ros.linear.sampled_loop.sampled_roots`); its jitter and lost
         answers are not in the model.
         """
         p = table.model_params(self.plant)
         dt = 1.0 / float(self.plant.get('rate_hz', 1000.0))
-        steps = Damper(delay=float(self.plant.get('loop_delay', 0.0))).delay_steps(dt)
+        steps = whole_steps(float(self.plant.get('loop_delay', 0.0)), dt)
         if steps and lam > 0 and p.tyre_model not in STRING_TYRES:
             return float(sampled_roots(p, lam, steps, dt, count=12).shimmy.real)
         return float(complex(shimmy_eigenvalue(p, lam)).real)
