@@ -28,11 +28,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
-from typing import Any, Optional
+from typing import Any, NamedTuple, Optional
 
 import numpy as np
 from shimmy_ros.linear.linearise import linearise
 from shimmy_ros.model.batch import BatchIntegrator
+from shimmy_ros.model.control import whole_steps
+from shimmy_ros.model.equations import DYNAMIC_STATES
 from shimmy_ros.model.parameters import NUMERIC, ShimmyParams, STEP, STRING_TYRES
 
 #: the roots listed (conjugates counted twice)
@@ -41,7 +43,7 @@ ROOTS = 8
 
 def step_jacobians(p: ShimmyParams, dt: float = STEP) -> tuple:
     """Return (Phi, Gamma): the plant's one step, linearised at the straight run (central)."""
-    n = len(BatchIntegrator(p, dt, 1).idx)
+    n = len(DYNAMIC_STATES[p.tyre_model])
     eps = 1e-6
     X = np.zeros((n, 2 * (n + 1)))
     T = np.zeros(2 * (n + 1))
@@ -72,11 +74,29 @@ class SampledRoots:
 def sampled_roots(p: ShimmyParams, lam: float, steps: int, dt: float = STEP,
                   count: int = ROOTS) -> SampledRoots:
     """Return the rightmost roots of the sampled loop with ``steps`` steps of delay."""
+    return _roots(_step_model(p, dt), lam, steps, dt, count)
+
+
+class StepModel(NamedTuple):
+    """The sampled loop's plant: x[k+1] = Phi x[k] + Gamma T[k], fed back by delta_dot = c x."""
+
+    Phi: np.ndarray
+    Gamma: np.ndarray
+    c: np.ndarray
+
+
+def _step_model(p: ShimmyParams, dt: float) -> StepModel:
+    """Return the plant's step, linearised, and the rate it feeds back."""
     if p.tyre_model in STRING_TYRES:
         raise ValueError('the stretched_string tyre: its sampled loop is not made here')
     Phi, Gamma = step_jacobians(p, dt)
-    c = np.asarray(linearise(p).c, dtype=float)
-    z = np.linalg.eigvals(_sampled_matrix(Phi, Gamma, c, float(lam), int(steps)))
+    return StepModel(Phi, Gamma, np.asarray(linearise(p).c, dtype=float))
+
+
+def _roots(model: StepModel, lam: float, steps: int, dt: float, count: int) -> SampledRoots:
+    """Return the ``count`` roots of largest |z| of the step ``model`` closed with a delay."""
+    z = np.linalg.eigvals(_sampled_matrix(model.Phi, model.Gamma, model.c, float(lam),
+                                          int(steps)))
     z = z[np.argsort(-np.abs(z) - 1e-12 * z.imag)][:count]
     s = np.log(z.astype(complex)) / dt
     return SampledRoots(steps=int(steps), dt=float(dt), z=z, s=s)
@@ -105,15 +125,19 @@ def _sampled_matrix(Phi: np.ndarray, Gamma: np.ndarray, c: np.ndarray, lam: floa
 def sampled_margin(p: ShimmyParams, lam: float, dt: float = STEP,
                    most: int = 2000) -> Optional[int]:
     """Return the most whole steps of delay the sampled loop survives (None: not even 0)."""
-    if abs(sampled_roots(p, lam, 0, dt, 1).z[0]) >= 1:
+    model = _step_model(p, dt)   # the same step at every delay tried
+
+    def stable(steps: int) -> bool:
+        return bool(abs(_roots(model, lam, steps, dt, 1).z[0]) < 1)
+    if not stable(0):
         return None
     lo, hi = 0, 1
-    while hi <= most and abs(sampled_roots(p, lam, hi, dt, 1).z[0]) < 1:
+    while hi <= most and stable(hi):
         lo, hi = hi, hi * 2
     hi = min(hi, most + 1)
     while hi - lo > 1:
         mid = (lo + hi) // 2
-        if abs(sampled_roots(p, lam, mid, dt, 1).z[0]) < 1:
+        if stable(mid):
             lo = mid
         else:
             hi = mid
@@ -139,7 +163,7 @@ def batch_shimmy_growth(p: ShimmyParams, lam: Any, tau: Any, size: int,
         key = tuple(float(columns[n][i]) for n in NUMERIC) + (float(lam[i]), float(tau[i]))
         if key not in seen:
             one = p.with_(**{n: float(columns[n][i]) for n in NUMERIC})
-            steps = int(np.floor(float(tau[i]) / dt + 0.5 + 1e-9))
+            steps = whole_steps(float(tau[i]), dt)
             seen[key] = math.nan if p.tyre_model in STRING_TYRES else \
                 sampled_roots(one, float(lam[i]), steps, dt, count=12).shimmy.real
         out[i] = seen[key]
