@@ -36,12 +36,12 @@ from shimmy_ros.cli.identify_output import segment_dict, text
 from shimmy_ros.cli.options import output_problem
 from shimmy_ros.cli.report import no_states, say_problems
 from shimmy_ros.identification import fit as fitting
-from shimmy_ros.identification.loop_lag import loop_lag
 from shimmy_ros.identification.models import IDENTIFIABLE
 from shimmy_ros.identification.problem import Stretch
 from shimmy_ros.linear import modes
 from shimmy_ros.model.control import Damper
 from shimmy_ros.model.parameters import DEFAULTS, NUMERIC, STRING_TYRES, TYRE_MODELS, unused_by
+from shimmy_ros.recording.delay_report import recorded_lag
 from shimmy_ros.recording.report import segment_domain, segments
 from shimmy_ros.recording.run import load_run
 from shimmy_ros.recording.run_data import changes_until, params_at
@@ -338,9 +338,7 @@ def _loop_lag(run) -> Optional[dict]:
     The lag of the torque the plant applied (the steer joint's effort) behind the fork rate
     it answers (:mod:`shimmy_ros.identification.loop_lag`), less the plant's one step.
     """
-    if len(run.delta_dot) != len(run.t) or len(run.effort) != len(run.t):
-        return None
-    lag = loop_lag(run.t, run.delta_dot, run.effort)
+    lag = recorded_lag(run)
     if lag is None or not lag.r2 > 0.9:
         return None
     return {'loop_delay': lag.lag - lag.dt, 'interval': [lag.low - lag.dt, lag.high - lag.dt],

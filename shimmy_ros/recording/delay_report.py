@@ -77,7 +77,7 @@ def delay_lines(run, segs: list, loop: Optional[dict] = None) -> list:
             ([f"the delay's jitter +-{1e3 * d['jitter']:g} ms"] if d['jitter'] else []) +
             ([f"{100 * d['answer_loss']:g}% of the answers lost (the last torque held)"]
              if d['answer_loss'] else [])) + ": the model column is the nominal delay's")
-    lag = _lag(run, d['dt'])
+    lag = recorded_lag(run)
     if lag is not None:
         injected = lag.lag - d['dt']
         lines.append(f'loop delay from the data: {lag.text()}: the plant applies each answer '
@@ -120,7 +120,7 @@ def _margin_line(seg, d: dict, loop: dict) -> str:
     return text
 
 
-def _lag(run, dt: float):
+def recorded_lag(run):
     """Return the lag of the applied torque behind the fork rate in the recording, or None."""
     rate, effort = getattr(run, 'delta_dot', None), getattr(run, 'effort', None)
     if rate is None or effort is None or len(rate) != len(run.t) or len(effort) != len(run.t):
