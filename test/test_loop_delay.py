@@ -200,9 +200,14 @@ def test_the_lockstep_rig_grows_as_the_sampled_roots_say(tmp_path, steps):
     out = tmp_path / f'd{steps}.mcap'
     r = shimmy('rig', '--ros-args', '-p', 'duration:=6.0', '-p', 'real_time_factor:=0.0',
                '-p', f'output:={out}', '-p', 'lambda:=573.9', '-p', f'loop_delay:={steps / 1000}',
-               '-p', 'delta0:=0.001')
+               '-p', 'delta0:=0.001', '-p', 'answer_timeout:=5.0')
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
-    seg = json.loads(shimmy('report', out, '--json').stdout)['segments'][0]
+    report = json.loads(shimmy('report', out, '--json').stdout)
+    # a missed answer (the torque held a step) changes the run; under a loaded suite this
+    # test once measured +0.2285 (alone: the sampled +0.2215), most likely a 0.1 s wait run
+    # out: it waits up to 5 s, and says so if an answer was missed all the same
+    assert report['control_loop']['missed'] == 0, report['control_loop']
+    seg = report['segments'][0]
     measured = seg['measured']
     sampled = sl.sampled_roots(P, 573.9, steps).shimmy
     assert measured['growth'] == pytest.approx(sampled.real, rel=0.01)
