@@ -48,7 +48,7 @@ ROS = ('rclpy', 'rcl_interfaces', 'std_msgs', 'sensor_msgs', 'std_srvs', 'diagno
        'rosgraph_msgs', 'builtin_interfaces')
 MAX_LINES, MAX_CLASS_LINES, MAX_MODULE_LINES = 60, 300, 500
 #: the wire formats' modules: imported from shimmy_ros.wire, nowhere else
-WIRE_MODULES = ('cdr', 'msgdefs')
+WIRE_MODULES = ('cdr', 'msgdefs', 'strict_json')
 
 
 def _modules():
@@ -231,3 +231,25 @@ def test_recording_draws_nothing():
              if imported.startswith('shimmy_ros.views') or imported.split('.')[0] in
              ('matplotlib', 'foxglove', 'PIL')]
     assert drawn == []
+
+
+def test_every_json_the_package_writes_is_strict():
+    """JSON is written through wire/strict_json (NaN and Infinity as null), never json.dumps."""
+    loose = [f'{path.name}:{node.lineno}' for module, path, tree in _modules()
+             if module != 'shimmy_ros.wire.strict_json' for node in ast.walk(tree)
+             if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name)
+             and node.value.id == 'json' and node.attr in ('dumps', 'dump', 'JSONEncoder')]
+    assert loose == []
+
+
+def test_strict_json_refuses_what_strict_parsers_reject():
+    """A NaN or an Infinity, bare or in numpy, is written null; the check is shown one to catch."""
+    import json
+    import numpy as np
+    from shimmy_ros.wire import strict_json
+    text = strict_json.dumps({'a': float('nan'), 'b': [np.float64('-inf'), 1.5],
+                              'c': np.array([np.nan, 2.0]), 'd': np.int64(3)})
+    assert json.loads(text, parse_constant=lambda c: pytest.fail(c)) == \
+        {'a': None, 'b': [None, 1.5], 'c': [None, 2.0], 'd': 3}
+    with pytest.raises(ValueError):
+        strict_json.encoder().encode(float('nan'))

@@ -27,7 +27,6 @@ torque limit) and do not fail it.
 """
 from __future__ import annotations
 
-import json
 import sys
 import time
 
@@ -41,6 +40,7 @@ from shimmy_ros.nonlinear import design
 from shimmy_ros.nonlinear.large_motions import needed
 from shimmy_ros.study.spec import parse_assignment, parse_distribution, StudyError
 from shimmy_ros.table import range_values
+from shimmy_ros.wire import strict_json
 
 #: the global search's starts per speed, by default
 SAMPLES = 64
@@ -222,8 +222,8 @@ def run(a) -> int:
         from shimmy_ros.views.figures import plot_design
         plot_design(d, a.plot, context(damper, p, ('lambda', 'torque_limit', 'v')))
     if a.json:
-        print(json.dumps({**d.as_dict(), 'checked_torque_limit': checked,
-                          'seconds': seconds}, indent=1))
+        print(strict_json.dumps({**d.as_dict(), 'checked_torque_limit': checked,
+                                 'seconds': seconds}, indent=1))
     else:
         print(_text(d, check, context(damper, p, ('lambda', 'torque_limit', 'v')), seconds,
                     len(rigs), checked))

@@ -26,7 +26,6 @@ samples), with one line saying why.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from typing import Optional
 
@@ -46,6 +45,7 @@ from shimmy_ros.recording.report import segment_domain, segments
 from shimmy_ros.recording.run import load_run
 from shimmy_ros.recording.run_data import changes_until, params_at
 from shimmy_ros.recording.salvage import UnusableFile
+from shimmy_ros.wire import strict_json
 
 #: the seed's choice in section 10: lambda = 5 x the critical gain (573.9 N m s/rad)
 TUNE_FACTOR = 5.0
@@ -429,7 +429,7 @@ def main(argv=None) -> int:
     lag = _loop_lag(run)
     out['loop_delay'] = lag
     if a.json:
-        print(json.dumps(out, indent=2))
+        print(strict_json.dumps(out, indent=2))
     else:
         print(f'{a.file}: {len(run.t)} states; estimating {", ".join(estimated)}')
         for d in segs:

@@ -22,13 +22,13 @@ every model parameter, ``lambda`` and ``torque_limit`` (the controller's), ``del
 from __future__ import annotations
 
 import argparse
-import json
 import re
 from typing import Any
 
 import numpy as np
 from shimmy_ros import table
 from shimmy_ros.model.parameters import idle_under
+from shimmy_ros.wire import strict_json
 
 
 class UsageError(Exception):
@@ -233,8 +233,8 @@ def animation_problem(a, span: float = None) -> str:
     return ''
 
 
-#: json's C encoder (it runs only where no indent is asked for)
-_COMPACT = json.JSONEncoder(separators=(', ', ': '))
+#: json's C encoder (it runs only where no indent is asked for), strict: no NaN, no Infinity
+_COMPACT = strict_json.encoder(separators=(', ', ': '))
 
 
 def json_text(obj: Any, levels: int = 2, pad: str = '') -> str:
@@ -243,11 +243,14 @@ def json_text(obj: Any, levels: int = 2, pad: str = '') -> str:
 
     Below them, each item is one compact line. The same JSON as ``json.dumps(obj,
     indent=1)`` to any reader, several times faster for a sweep's 10,000 records (json
-    encodes in C only without an indent) and no harder to read.
+    encodes in C only without an indent) and no harder to read. Strict JSON: a number that
+    is not finite is written ``null``.
     """
+    if not pad:
+        obj = strict_json.finite(obj)
     inner = pad + ' '
     if levels > 0 and isinstance(obj, dict) and obj:
-        items = [f'{inner}{json.dumps(str(k))}: {json_text(v, levels - 1, inner)}'
+        items = [f'{inner}{strict_json.dumps(str(k))}: {json_text(v, levels - 1, inner)}'
                  for k, v in obj.items()]
         return '{\n' + ',\n'.join(items) + '\n' + pad + '}'
     if levels > 0 and isinstance(obj, (list, tuple)) and obj:

@@ -23,7 +23,6 @@ change and compares each piece with the model; info is what ``ros2 bag info`` te
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 
 from shimmy_ros import names
@@ -35,6 +34,7 @@ from shimmy_ros.recording.report import (assumed_text, domain_lines, lost_text,
                                          recorded_loop_lines, report_dict, segments, table_text)
 from shimmy_ros.recording.run import load_run
 from shimmy_ros.recording.salvage import UnusableFile
+from shimmy_ros.wire import strict_json
 
 
 def say_damage(command: str, path, damage, first_ns) -> bool:
@@ -100,7 +100,7 @@ def main(argv=None) -> int:
         return 2
     segs = segments(run)
     if a.json:
-        print(json.dumps(report_dict(a.file, run, segs), indent=2))
+        print(strict_json.dumps(report_dict(a.file, run, segs), indent=2))
     else:
         print_report(a.file, run, segs)
     if a.plot:

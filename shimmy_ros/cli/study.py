@@ -27,7 +27,6 @@ The study is defined by :mod:`shimmy_ros.study.spec`, each batch run by
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
 import sys
 import time
@@ -41,6 +40,7 @@ from shimmy_ros.study.engines import make_engine
 from shimmy_ros.study.spec import StudyError
 from shimmy_ros.study.store import sidecar, stored_study
 from shimmy_ros.study.summary import summary, summary_lines
+from shimmy_ros.wire import strict_json
 
 
 def _parser() -> Parser:
@@ -212,9 +212,9 @@ def _run(a, spec, out: Path, engine) -> int:
         plot_study(spec.grid, spec.swept, bool(spec.vary), outcome.columns, s, a.plot,
                    f'{spec.size} runs of {spec.duration:g} s' + (f'; {fixed}' if fixed else ''))
     if a.json:
-        print(json.dumps({'study': spec.to_dict(), 'table': str(out), 'engine': engine.name,
-                          'workers': engine.workers, 'seconds': outcome.seconds,
-                          'summary': s}, indent=1))
+        print(strict_json.dumps({'study': spec.to_dict(), 'table': str(out),
+                                 'engine': engine.name, 'workers': engine.workers,
+                                 'seconds': outcome.seconds, 'summary': s}, indent=1))
         return 0
     print('\n'.join(summary_lines(spec, s)))
     metadata = f', its metadata in {sidecar(out)}' if out.suffix == '.csv' else ''

@@ -29,7 +29,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 import errno
 import functools
-import json
 import os
 from pathlib import Path
 import time
@@ -37,6 +36,7 @@ from typing import Optional
 
 from shimmy_ros import __version__
 from shimmy_ros.recording.mcap_writer import McapWriter
+from shimmy_ros.wire import strict_json
 from shimmy_ros.wire.msgdefs import full_text
 import yaml
 
@@ -216,7 +216,7 @@ class BagWriter:
     def add_parameters(self, node: str, values: dict, time_ns: int) -> None:
         """Write the parameters of ``node`` (full name) in force at ``time_ns`` [ns]."""
         self.add_metadata(PARAMETERS_METADATA, {'node': node, 'time_ns': time_ns,
-                                                'values': json.dumps(values, default=list)})
+                                                'values': strict_json.dumps(values, default=list)})
 
     def add_metadata(self, name: str, data: dict) -> None:
         self._writer.add_metadata(name=name, data={k: str(v) for k, v in data.items()})

@@ -30,7 +30,6 @@ the distribution by its inverse CDF. A batch of runs [start, stop) advances the 
 from __future__ import annotations
 
 from dataclasses import dataclass
-import json
 import math
 from typing import Any, Optional, Sequence
 
@@ -40,6 +39,7 @@ from shimmy_ros.model import batch, control
 from shimmy_ros.model.batch import MIN_DURATION
 from shimmy_ros.model.parameters import idle_under, NUMERIC, STEP
 from shimmy_ros.model.start import START
+from shimmy_ros.wire import strict_json
 
 #: the controller's parameters a run uses (besides every model parameter)
 LOOP = control.NAMES
@@ -168,7 +168,7 @@ class StudySpec:
                 'runs': self.size}
 
     def to_json(self) -> str:
-        return json.dumps(self.to_dict(), sort_keys=True)
+        return strict_json.dumps(self.to_dict(), sort_keys=True)
 
 
 # ------------------------------------------------------------------------------ parsing

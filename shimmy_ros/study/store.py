@@ -38,6 +38,7 @@ import numpy as np
 from shimmy_ros import __version__, table
 from shimmy_ros.study.runner import FIGURES
 from shimmy_ros.study.spec import StudyError, StudySpec
+from shimmy_ros.wire import strict_json
 
 FORMATS = ('.parquet', '.csv')
 #: the metadata whose values are JSON text in a Parquet schema (objects in a CSV's sidecar)
@@ -55,7 +56,7 @@ def units(spec: StudySpec) -> dict:
 
 def metadata(spec: StudySpec) -> dict:
     return {'shimmy_study': spec.to_json(), 'shimmy_ros_version': __version__,
-            'shimmy_units': json.dumps(units(spec))}
+            'shimmy_units': strict_json.dumps(units(spec))}
 
 
 class PartStore:
@@ -88,7 +89,7 @@ class PartStore:
                              'or remove it')
         try:
             self.dir.mkdir(parents=True)
-            begun.write_text(json.dumps(self.spec.to_dict(), indent=1))
+            begun.write_text(strict_json.dumps(self.spec.to_dict(), indent=1))
         except OSError as exc:
             shutil.rmtree(self.dir, ignore_errors=True)   # new: nothing of it is left
             raise StudyError(f'{self.dir}: {exc.strerror or exc}') from None
@@ -147,7 +148,7 @@ def write_table(path: Path, cols: dict, meta: dict) -> None:
             pq.write_table(t, tmp)
         else:
             names = list(cols)
-            side_tmp.write_text(json.dumps(_csv_description(path, cols, meta), indent=1))
+            side_tmp.write_text(strict_json.dumps(_csv_description(path, cols, meta), indent=1))
             with open(tmp, 'w', newline='') as fh:
                 fh.write(','.join(names) + '\n')
                 rows = zip(*(_csv_text(cols[n]) for n in names))
@@ -205,7 +206,7 @@ def _csv_metadata(path: Path) -> dict:
     if not side.exists():
         return {}
     d = json.loads(side.read_text())
-    return {k: json.dumps(v) if k in JSON_KEYS else v for k, v in d.items()
+    return {k: strict_json.dumps(v) if k in JSON_KEYS else v for k, v in d.items()
             if k.startswith('shimmy_')}
 
 

@@ -36,13 +36,13 @@ Foxglove takes JSON messages of its schemas by schema name (``foxglove.FrameTran
 from __future__ import annotations
 
 import collections
-import json
 import math
 
 from shimmy_ros import names
 from shimmy_ros.model.geometry import contact_point, contact_velocity, lateral_axis
 from shimmy_ros.model.parameters import ShimmyParams, STRING_TYRES
 from shimmy_ros.model.string_tyre import leading_edge_rate, Patch
+from shimmy_ros.wire import strict_json
 
 FRAME_TRANSFORMS_SCHEMA = 'foxglove.FrameTransforms'
 SCENE_UPDATE_SCHEMA = 'foxglove.SceneUpdate'
@@ -80,7 +80,7 @@ def transforms(stamp_ns: int, y: float, delta: float, e: float) -> list:
 
 def frame_transforms(stamp_ns: int, y: float, delta: float, e: float) -> bytes:
     """``foxglove.FrameTransforms`` JSON of one state."""
-    return json.dumps({'transforms': transforms(stamp_ns, y, delta, e)}).encode()
+    return strict_json.dumps({'transforms': transforms(stamp_ns, y, delta, e)}).encode()
 
 
 class Trace:
@@ -190,4 +190,4 @@ def scene_update(stamp_ns: int, y: float, delta: float, Y: float, e: float, v: f
         string = {**line, 'thickness': 0.03, 'points': points,
                   'color': {'r': 0.1, 'g': 0.3, 'b': 0.9, 'a': 1.0}}
         entities.append(entity('tyre_patch', lines=[string]))
-    return json.dumps({'deletions': [], 'entities': entities}).encode()
+    return strict_json.dumps({'deletions': [], 'entities': entities}).encode()
