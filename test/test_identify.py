@@ -36,11 +36,15 @@ from shimmy_ros.wire.cdr import JointStateWire
 NAMES = ['k', 'sigma', 'C']
 
 
-def write_mcap(path, t, y, delta, torque, names=('king_pin_lateral', 'fork_steer')):
+def write_mcap(path, t, y, delta, torque, names=('king_pin_lateral', 'fork_steer'),
+               plant=None):
+    """Write the states as MCAP; ``plant``: the plant's parameters snapshot to record."""
     w = BagWriter(path)
     w.add_topic('/joint_states', 'sensor_msgs/msg/JointState', [qos_entry(1, 1000, 1, 2)])
     wire = JointStateWire(list(names))
     t0 = 1_700_000_000_000_000_000
+    if plant:
+        w.add_parameters('/plant', plant, t0)
     for ti, yi, di, Ti in zip(t, y, delta, torque):
         ns = t0 + int(round(ti * 1e9))
         data = wire.pack(ns // 10**9, ns % 10**9, [yi, di], [0.0, 0.0], [0.0, Ti])
@@ -219,6 +223,40 @@ def test_no_slip_recording_is_told_apart_by_auto(tmp_path):
     assert set(seg['tyre_models']) == {'relaxed', 'nonholonomic', 'magic_formula'}
     assert set(seg['estimates']) == {'k'}   # no tyre force: no C, no sigma to estimate
     assert seg['estimates']['k']['value'] == pytest.approx(20000.0, rel=0.02)
+
+
+@pytest.mark.parametrize('tyre, k, v, delta0', [('nonholonomic', 20000.0, 5.0, 0.002),
+                                                 ('magic_formula', 60000.0, 10.0, 0.05)])
+def test_a_segment_is_fitted_with_the_tyre_the_recording_says_the_plant_ran(tmp_path, tyre, k,
+                                                                           v, delta0):
+    """
+    No --tyre-model: the segment's own tyre is fitted, and the output says it is the recording's.
+
+    (The relaxed tyre fitted to the no-slip run gave sigma = 0.24, C = 160000 with no word.)
+    """
+    p = ShimmyParams(tyre_model=tyre, k=k, v=v)
+    path = tmp_path / f'{tyre}.mcap'
+    write_mcap(path, *simulate_run(p, seconds=2.5, delta0=delta0, seed=11),
+               plant={'tyre_model': tyre, 'k': k, 'v': v})
+    out = identify(path, '--segment', 1, '--json')
+    assert out.returncode == 0, out.stderr
+    d = json.loads(out.stdout)
+    seg = d['segments'][0]
+    assert d['tyre_model'] == seg['tyre_model'] == tyre
+    assert seg['tyre_model_from'] == 'recording'
+    assert seg['estimates']['k']['value'] == pytest.approx(k, rel=0.02)
+    if tyre == 'nonholonomic':   # no tyre force: sigma and C are said, not fitted or listed
+        assert set(seg['estimates']) == {'k'} and not {'sigma', 'C'} & set(seg['fixed'])
+        assert any('sigma, C not estimated' in w for w in seg['warnings']), seg['warnings']
+    else:
+        assert seg['estimates']['sigma']['value'] == pytest.approx(0.2, rel=0.02)
+        assert seg['estimates']['C']['value'] == pytest.approx(40000.0, rel=0.02)
+    words = identify(path, '--segment', 1)
+    assert f"{tyre} tyre (the recording's" in words.stdout, words.stdout
+    asked = identify(path, '--tyre-model', 'relaxed', '--json')   # what is asked is fitted
+    seg = json.loads(asked.stdout)['segments'][0]
+    assert seg['tyre_model'] == 'relaxed' and seg['tyre_model_from'] == '--tyre-model'
+    assert any(f'ran the {tyre} tyre' in w for w in seg['warnings']), seg['warnings']
 
 
 def test_stretches_of_one_rig_are_fitted_together_with_their_own_initial_states():

@@ -205,6 +205,9 @@ def identify_stretch(run, parts, estimated, recorded, sets, tyre_model, lam=0.0,
                                           derive=False, quick=True)
         tyre_model = chosen_model(fits, recorded.get('tyre_model'))
     use = [n for n in estimated if n not in unused_by(tyre_model)]
+    if not use:
+        raise ValueError(f'the {tyre_model} tyre has no {", ".join(estimated)} to estimate '
+                         '(--params, or --tyre-model)')
     start = [{n: e.value for n, e in fits[tyre_model].estimates.items()}] \
         if tyre_model in fits else None
     final = fitting.fit(recs, use, fixed, tyre_model, lam=lam, starts=start,
@@ -298,8 +301,9 @@ def _parser() -> argparse.ArgumentParser:
                     help=f'{names.JOINT_STATES.type} topic')
     ap.add_argument('--joints', default=','.join(names.JOINTS), metavar='LATERAL,STEER',
                     help=f'joint names of y and delta (default {",".join(names.JOINTS)})')
-    ap.add_argument('--tyre-model', default=DEFAULTS.tyre_model, choices=TYRE_MODELS + ('auto',),
-                    help=f'the tyre of the model fitted (default {DEFAULTS.tyre_model}); auto: '
+    ap.add_argument('--tyre-model', choices=TYRE_MODELS + ('auto',),
+                    help='the tyre of the model fitted (default: the tyre the recording says '
+                         f'the plant ran in each segment, else {DEFAULTS.tyre_model}); auto: '
                          "every tyre model fitted; the recording's own tyre is reported where it "
                          'says which (a warning where another fits better), else the data '
                          'choose (by BIC); magic_formula: the friction-limited tyre, for '
@@ -317,7 +321,8 @@ def _read(a) -> tuple:
         raise ValueError(f'--params {a.params}: not model parameters: '
                          f'{", ".join(bad) or "none given"} (any of '
                          f'{", ".join(IDENTIFIABLE)})')
-    models = auto_models() if a.tyre_model == 'auto' else (a.tyre_model,)
+    models = auto_models() if a.tyre_model == 'auto' else \
+        (a.tyre_model,) if a.tyre_model else TYRE_MODELS   # (none: the recording's, any)
     idle = [n for n in estimated if all(n in unused_by(m) for m in models)]
     if idle:
         having = [m for m in TYRE_MODELS if not any(n in unused_by(m) for n in idle)]
@@ -358,6 +363,31 @@ def _domain_notes(run, parts: list, recorded: dict) -> list:
             'of the model outside it']
 
 
+def stretch_tyre(asked: Optional[str], recorded: dict) -> tuple:
+    """
+    Return (the tyre model to fit on a stretch, why that one) from --tyre-model and the recording.
+
+    No --tyre-model: the tyre the recording says the plant ran there ('recording'), else the
+    Table 1 default ('default: the recording does not say'); else what was asked
+    ('--tyre-model', or 'auto').
+    """
+    if asked is not None:
+        return asked, 'auto' if asked == 'auto' else '--tyre-model'
+    said = recorded.get('tyre_model')
+    if said in TYRE_MODELS:
+        return str(said), 'recording'
+    return DEFAULTS.tyre_model, 'default'
+
+
+def not_estimated(estimated, tyre_model: str) -> list:
+    """Say which of the parameters asked for the fitted tyre has not (none: [])."""
+    idle = [n for n in estimated if n in unused_by(tyre_model)]
+    if not idle:
+        return []
+    return [f'{", ".join(idle)} not estimated: the {tyre_model} tyre has no '
+            f'{" and no ".join(idle)}']
+
+
 def _fit_all(run, a, estimated, sets) -> tuple:
     """
     Fit every stretch: (its JSON dicts, the fits, why each that could not be fitted was not).
@@ -375,18 +405,21 @@ def _fit_all(run, a, estimated, sets) -> tuple:
                           f'between gaps to fit' + (f' ({dropped} non-finite samples)'
                                                     if dropped else ''))
             continue
+        tyre, tyre_from = stretch_tyre(a.tyre_model, recorded)
         try:
             fit, best, source, compared = identify_stretch(run, fit_parts, estimated, recorded,
-                                                           sets, a.tyre_model, lam, usable)
+                                                           sets, tyre, lam, usable)
         except ValueError as exc:
             failed.append(f'{where}: {exc}')
             continue
         if dropped:
             notes.append(f'{dropped} non-finite samples (NaN or inf) of the recording left out')
         notes += _domain_notes(run, fit_parts, recorded)
+        notes += not_estimated(estimated, fit.tyre_model)
         fit.warnings = notes + fit.warnings
-        dicts.append(segment_dict(fit_parts, fit, source, compared or None,
-                                  recorded.get('tyre_model')))
+        d = segment_dict(fit_parts, fit, source, compared or None, recorded.get('tyre_model'))
+        d['tyre_model_from'] = tyre_from
+        dicts.append(d)
         fits.append(fit)
     return dicts, fits, failed
 
@@ -424,8 +457,9 @@ def main(argv=None) -> int:
     for line in failed:
         print(f'shimmy identify: {a.file}: {line}', file=sys.stderr)
     out = {'file': str(a.file), 'tyre_model': a.tyre_model, 'segments': segs}
-    if a.tyre_model == 'auto':
-        out['tyre_model'] = segs[0]['tyre_model']
+    if a.tyre_model in ('auto', None):   # the tyre fitted, where every segment's is the same
+        fitted = {d['tyre_model'] for d in segs}
+        out['tyre_model'] = fitted.pop() if len(fitted) == 1 else 'per segment'
     lag = _loop_lag(run)
     out['loop_delay'] = lag
     if a.json:

@@ -37,6 +37,11 @@ BIC_CLEARLY = 10.0
 COMPARE_S = 5.0
 
 
+#: why the tyre fitted is that one, as the header says it
+TYRE_FROM = {'recording': " (the recording's: the plant ran it here)",
+             'default': ' (the default: the recording does not say which tyre the plant ran)'}
+
+
 def _finite(x):
     """Return the same structure with NaN and infinities as None (JSON has no NaN)."""
     if isinstance(x, dict):
@@ -59,7 +64,7 @@ def segment_dict(parts, fit, source, others, recorded_model: Optional[str] = Non
          'tyre_model': fit.tyre_model, 'torque_from': source.get('torque', ''),
          'estimates': {n: {'value': e.value, 'stderr': e.stderr, 'ci95': list(e.ci95)}
                        for n, e in fit.estimates.items()},
-         'fixed': {n: v for n, v in fit.fixed.items() if n in NUMERIC},
+         'fixed': {n: v for n, v in fit.fixed.items() if n in NUMERIC and n in source},
          'fixed_from': {n: source[n] for n in fit.fixed if n in source and n != 'torque'},
          'correlation': {'names': fit.names,
                          'matrix': [[None if not math.isfinite(x) else float(x) for x in row]
@@ -105,8 +110,8 @@ def text(d: dict) -> str:
     d['estimates'] = estimates
     parts = ', '.join(f'{a:.3f}-{b:.3f}' for a, b in d['parts'])
     shared = f' (segments {parts} s fitted together)' if len(d['parts']) > 1 else ''
-    lines = [f'{d["t_start"]:.3f}-{d["t_end"]:.3f} s{shared}, {d["tyre_model"]} tyre, torque '
-             f'from {d["torque_from"]}:']
+    lines = [f'{d["t_start"]:.3f}-{d["t_end"]:.3f} s{shared}, {d["tyre_model"]} tyre'
+             f'{TYRE_FROM.get(d.get("tyre_model_from"), "")}, torque from {d["torque_from"]}:']
     for n, e in d['estimates'].items():
         rse = e['stderr'] / e['value'] if e['value'] and e['stderr'] is not None else None
         lines.append(f'  {n:<6} = {_num(e["value"], ".6g")} +/- {_num(e["stderr"], ".3g")} '
