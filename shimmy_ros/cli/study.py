@@ -35,7 +35,7 @@ from shimmy_ros.cli.options import (add_animation_options, add_engine_options, a
                                     animation_problem, check_output, Parser, UsageError)
 from shimmy_ros.model.parameters import STEP
 from shimmy_ros.study import spec as studyspec
-from shimmy_ros.study.driver import Interrupted, run_study
+from shimmy_ros.study.driver import finished, Interrupted, run_study
 from shimmy_ros.study.engines import make_engine
 from shimmy_ros.study.spec import StudyError
 from shimmy_ros.study.store import sidecar, stored_study
@@ -87,20 +87,42 @@ def _pairs(items: list, option: str) -> list:
     return [studyspec.parse_assignment(t, option) for t in items]
 
 
+def read_study_file(path: str) -> dict:
+    """
+    Return a YAML study file's mapping, its scalars as text; or say why it is none.
+
+    Refused: a file that is not YAML, is empty (no study in it: not one default run), is
+    not a mapping, or gives a key twice (YAML would keep one of the two without a word).
+    """
+    import yaml
+
+    class Loader(yaml.BaseLoader):   # (all scalars as text: YAML 1.1 reads 4:24:4 as 15844)
+        def construct_mapping(self, node, deep=False):
+            seen: set = set()
+            for key_node, _ in node.value:
+                key = self.construct_object(key_node, deep=deep)
+                if key in seen:
+                    line = key_node.start_mark.line + 1
+                    raise StudyError(f'{path} line {line}: {key!r} is given twice')
+                seen.add(key)
+            return super().construct_mapping(node, deep=deep)
+    try:
+        text = Path(path).read_text()
+        d = yaml.load(text, Loader=Loader)
+    except OSError as exc:
+        raise StudyError(f'{path}: {exc.strerror or exc}') from None
+    except yaml.YAMLError as exc:
+        raise StudyError(f'{path}: not YAML ({str(exc).splitlines()[0]})') from None
+    if d is None or d == '':
+        raise StudyError(f'{path}: empty: no study in it (grid:, vary:, set:, ...)')
+    if not isinstance(d, dict):
+        raise StudyError(f'{path}: expected a mapping (grid:, vary:, set:, ...)')
+    return d
+
+
 def _study_dict(a) -> dict:
     """Return the study file's mapping, with the command line's additions over it."""
-    d = {}
-    if a.file:
-        import yaml
-        try:
-            # (all scalars as text: YAML 1.1 would read a range 4:24:4 as the number 15844)
-            d = yaml.load(Path(a.file).read_text(), Loader=yaml.BaseLoader) or {}
-        except OSError as exc:
-            raise StudyError(f'{a.file}: {exc.strerror or exc}') from None
-        except yaml.YAMLError as exc:
-            raise StudyError(f'{a.file}: not YAML ({str(exc).splitlines()[0]})') from None
-        if not isinstance(d, dict):
-            raise StudyError(f'{a.file}: expected a mapping (grid:, vary:, set:, ...)')
+    d = read_study_file(a.file) if a.file else {}
     for key, items, option in (('grid', a.grid, '--grid'), ('vary', a.vary, '--vary'),
                                ('set', a.set, '--set')):
         if items:
@@ -137,7 +159,7 @@ def _default_out() -> Path:
     return Path('studies') / (time.strftime('study_%Y%m%d_%H%M%S') + ext)
 
 
-def _describe(spec, engine) -> str:
+def _describe(spec, engine, finished_table: bool = False) -> str:
     shape = ' x '.join(f'{n} {len(v)}' for n, v in spec.grid)
     parts = [f'grid {shape}'] if spec.grid else []
     if spec.vary:
@@ -146,7 +168,8 @@ def _describe(spec, engine) -> str:
     fixed = spec.fixed_text()
     return (f'study: {spec.size} runs ({"; ".join(parts) or "one run"}), {spec.duration:g} s '
             f'each at {spec.dt * 1e3:g} ms' + (f', {fixed}' if fixed else '') +
-            f'; {engine.name} engine, {engine.workers} worker(s)')
+            ('; a finished table: nothing to run' if finished_table else
+             f'; {engine.name} engine, {engine.workers} worker(s)'))
 
 
 def main(argv=None) -> int:
@@ -196,9 +219,11 @@ def check_outputs(a, out: Path) -> None:
 
 
 def _run(a, spec, out: Path, engine) -> int:
-    print(_describe(spec, engine), file=sys.stderr if a.json else sys.stdout, flush=True)
+    print(_describe(spec, engine, a.resume and finished(out)),
+          file=sys.stderr if a.json else sys.stdout, flush=True)
     try:
-        outcome = run_study(spec, out, engine, a.resume, False if a.no_progress else None)
+        outcome = run_study(spec, out, engine, a.resume, False if a.no_progress else None,
+                            say=lambda note: print(f'shimmy study: {note}', file=sys.stderr))
     except StudyError as exc:
         print(f'shimmy study: {exc}', file=sys.stderr)
         return 2
@@ -213,8 +238,10 @@ def _run(a, spec, out: Path, engine) -> int:
                    f'{spec.size} runs of {spec.duration:g} s' + (f'; {fixed}' if fixed else ''))
     if a.json:
         print(strict_json.dumps({'study': spec.to_dict(), 'table': str(out),
-                                 'engine': engine.name, 'workers': engine.workers,
-                                 'seconds': outcome.seconds, 'summary': s}, indent=1))
+                                 'engine': engine.name if outcome.batches_run else None,
+                                 'workers': engine.workers if outcome.batches_run else 0,
+                                 'seconds': outcome.seconds, 'notes': outcome.notes,
+                                 'summary': s}, indent=1))
         return 0
     print('\n'.join(summary_lines(spec, s)))
     metadata = f', its metadata in {sidecar(out)}' if out.suffix == '.csv' else ''

@@ -20,11 +20,12 @@ bar of the runs done and the time left; then the table is joined.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 import time
 from typing import Optional
 
+from shimmy_ros.study.checks import table_problem
 from shimmy_ros.study.engines import Engine
 from shimmy_ros.study.runner import run_batch
 from shimmy_ros.study.spec import StudyError, StudySpec
@@ -49,6 +50,8 @@ class Outcome:
     columns: dict
     seconds: float      #: wall time of this invocation [s]
     batches_run: int    #: batches simulated now (the rest came from an earlier --resume)
+    #: what was found wrong on disk and done about it (a damaged part rerun), in words
+    notes: list = field(default_factory=list)
 
 
 def _progress(spec: StudySpec, already: int, enabled):
@@ -59,17 +62,20 @@ def _progress(spec: StudySpec, already: int, enabled):
 
 
 def run_study(spec: StudySpec, out: Path, engine: Engine, resume: bool = False,
-              progress: Optional[bool] = None) -> Outcome:
+              progress: Optional[bool] = None, say=None) -> Outcome:
     """
     Run every batch of ``spec`` not yet in ``out``'s parts; write the table ``out``.
 
-    ``progress``: None shows the bar on a terminal only (tqdm's rule), False never.
+    ``progress``: None shows the bar on a terminal only (tqdm's rule), False never. ``say``:
+    called with each note on what was found on disk (a damaged part rerun) before the runs.
     Raises :class:`Interrupted` on Ctrl-C or a failed engine, the finished batches kept.
     """
     if resume and finished(out):
         return _finished_outcome(spec, out)
     store = PartStore(out, spec, resume)
     done = store.done()
+    for note in store.notes if say else ():
+        say(note)
     todo = [i for i in range(spec.batches) if i not in done]
     t0 = time.perf_counter()
     bar = _progress(spec, len(done), None if progress is None else not progress)
@@ -89,7 +95,8 @@ def run_study(spec: StudySpec, out: Path, engine: Engine, resume: bool = False,
         raise Interrupted(len(done), spec.batches, store.dir, why) from None
     finally:
         bar.close()
-    return Outcome(columns=columns, seconds=time.perf_counter() - t0, batches_run=len(todo))
+    return Outcome(columns=columns, seconds=time.perf_counter() - t0, batches_run=len(todo),
+                   notes=store.notes)
 
 
 def finished(out: Path) -> bool:
@@ -99,8 +106,25 @@ def finished(out: Path) -> bool:
 
 
 def _finished_outcome(spec: StudySpec, out: Path) -> Outcome:
-    """--resume of a finished table: nothing to run; its columns, if it is this study's."""
-    if stored_study(out) != spec.to_dict():
+    """
+    --resume of a finished table: nothing to run; its columns, if it is this study's.
+
+    The table, its metadata and the study given must agree (:func:`table_problem`), or a
+    StudyError says which disagrees.
+    """
+    stored = stored_study(out)
+    if stored is None:
+        raise StudyError(f'--resume: no study at {out}')
+    if _without_runs(stored) != _without_runs(spec.to_dict()):   # (a count: checked below)
         raise StudyError(f'--resume: {out} is a finished table of another study (its '
                          'definition is in its metadata): give the same options, or none')
-    return Outcome(columns=read_table(out)[0], seconds=0.0, batches_run=0)
+    cols, meta = read_table(out)
+    problem = table_problem(spec, stored, cols, meta, str(out))
+    if problem:
+        raise StudyError(f'--resume: {problem}')
+    return Outcome(columns=cols, seconds=0.0, batches_run=0)
+
+
+def _without_runs(d: dict) -> dict:
+    """Return a study's definition without its run count (which follows from the rest)."""
+    return {k: v for k, v in d.items() if k != 'runs'}

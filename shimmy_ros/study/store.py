@@ -36,6 +36,8 @@ import shutil
 
 import numpy as np
 from shimmy_ros import __version__, table
+from shimmy_ros.study.checks import (DIGEST_KEY, digest, PART_DIGEST, PartProblem,
+                                     read_part)
 from shimmy_ros.study.runner import FIGURES
 from shimmy_ros.study.spec import StudyError, StudySpec
 from shimmy_ros.wire import strict_json
@@ -55,8 +57,8 @@ def units(spec: StudySpec) -> dict:
 
 
 def metadata(spec: StudySpec) -> dict:
-    return {'shimmy_study': spec.to_json(), 'shimmy_ros_version': __version__,
-            'shimmy_units': strict_json.dumps(units(spec))}
+    return {'shimmy_study': spec.to_json(), DIGEST_KEY: digest(spec.to_dict()),
+            'shimmy_ros_version': __version__, 'shimmy_units': strict_json.dumps(units(spec))}
 
 
 class PartStore:
@@ -73,14 +75,23 @@ class PartStore:
                 raise StudyError(f"{out}: Parquet needs pyarrow (pip install -e '.[study]'), "
                                  'or write a .csv') from None
         self.dir = self.out.with_name(self.out.name + '.parts')
+        #: what was found wrong on disk and done about it (a damaged part rerun), in words
+        self.notes: list = []
+        #: the study.json written again from the study given (None: it was there)
+        self._rewritten: Path | None = None
         self._open(resume)
 
     def _open(self, resume: bool) -> None:
         begun = self.dir / 'study.json'
         if resume:
-            if not begun.exists():
+            if not self.dir.exists():
                 raise StudyError(f'--resume: no unfinished study at {self.dir}')
-            if json.loads(begun.read_text()) != self.spec.to_dict():
+            if not begun.exists():   # each part carries its study's digest: checked by done()
+                self._write_definition(begun)
+                self._rewritten = begun
+                self.notes.append(f'{begun} was missing: written again from the study given; '
+                                  'each part is checked against it by its digest')
+            if parts_study(self.dir) != self.spec.to_dict():
                 raise StudyError(f'--resume: {self.dir} holds another study (its definition '
                                  f'is in {begun}): give the same options')
             return
@@ -89,27 +100,63 @@ class PartStore:
                              'or remove it')
         try:
             self.dir.mkdir(parents=True)
-            begun.write_text(strict_json.dumps(self.spec.to_dict(), indent=1))
+            self._write_definition(begun)
         except OSError as exc:
             shutil.rmtree(self.dir, ignore_errors=True)   # new: nothing of it is left
             raise StudyError(f'{self.dir}: {exc.strerror or exc}') from None
 
+    def _write_definition(self, begun: Path) -> None:
+        begun.write_text(strict_json.dumps(self.spec.to_dict(), indent=1))
+
+    def path(self, index: int) -> Path:
+        return self.dir / f'batch_{index:06d}.npz'
+
     def done(self) -> set:
-        return {int(p.stem.split('_')[1]) for p in self.dir.glob('batch_*.npz')}
+        """
+        Return the batches on disk, each read whole and checked against the study.
+
+        A damaged one (unreadable, cut short, not its runs) is removed, to be rerun, and a
+        note says so; a part of another study, or a file of no batch, is a StudyError.
+        """
+        out = set()
+        for p in sorted(self.dir.glob('batch_*.npz')):
+            index = batch_index(p, self.spec)
+            try:
+                read_part(p, self.spec, index)
+            except PartProblem as exc:
+                if not exc.damaged:
+                    if self._rewritten:   # not this study's folder: leave it as it was
+                        self._rewritten.unlink(missing_ok=True)
+                        self.notes.clear()
+                    raise StudyError(f'--resume: {exc}; remove {self.dir} to start '
+                                     'again') from None
+                p.unlink(missing_ok=True)
+                self.notes.append(f'{exc}: removed, its runs are run again')
+                continue
+            out.add(index)
+        return out
 
     def save(self, index: int, columns: dict) -> None:
         """Write one finished batch, whole or not at all (OSError: nothing half-written)."""
-        path = self.dir / f'batch_{index:06d}.npz'
         tmp = self.dir / f'.batch_{index:06d}.{os.getpid()}.tmp.npz'
         try:
-            np.savez(tmp, **columns)
-            os.replace(tmp, path)
+            with open(tmp, 'wb') as fh:
+                np.savez(fh, **columns, **{PART_DIGEST: np.array(digest(self.spec.to_dict()))})
+                fh.flush()
+                os.fsync(fh.fileno())   # on disk before its name says it is there
+            os.replace(tmp, self.path(index))
         finally:
             tmp.unlink(missing_ok=True)
 
     def columns(self) -> dict:
-        parts = sorted(self.dir.glob('batch_*.npz'))
-        loaded = [dict(np.load(p)) for p in parts]
+        """Join every batch in run order, each checked whole (StudyError naming a bad one)."""
+        loaded = []
+        for index in range(self.spec.batches):
+            try:
+                loaded.append(read_part(self.path(index), self.spec, index))
+            except PartProblem as exc:
+                raise StudyError(f'{exc}: run the same command with --resume to redo '
+                                 'it') from None
         return {k: np.concatenate([b[k] for b in loaded]) for k in loaded[0]}
 
     def finish(self) -> dict:
@@ -122,6 +169,33 @@ class PartStore:
         write_table(self.out, cols, metadata(self.spec))
         shutil.rmtree(self.dir, ignore_errors=True)
         return cols
+
+
+def batch_index(path: Path, spec: StudySpec) -> int:
+    """Return the batch index a part's name says (StudyError: a file of no batch of spec)."""
+    digits = path.stem.split('_', 1)[1]
+    if not digits.isdigit() or not int(digits) < spec.batches:
+        raise StudyError(f'--resume: {path} is no batch of this study (batches 0 to '
+                         f'{spec.batches - 1}); remove it')
+    return int(digits)
+
+
+def parts_study(folder: Path) -> dict:
+    """Return the study an unfinished study's folder defines (its study.json), or say why not."""
+    begun = folder / 'study.json'
+    try:
+        d = json.loads(begun.read_text())
+    except FileNotFoundError:
+        raise StudyError(f'{folder} holds no study.json (the definition of its parts): its '
+                         'parts cannot be told apart; remove the folder to start '
+                         'again') from None
+    except OSError as exc:
+        raise StudyError(f'{begun}: {exc.strerror or exc}') from None
+    except ValueError as exc:
+        raise StudyError(f'{begun}: not JSON ({exc}); remove {folder} to start again') from None
+    if not isinstance(d, dict):
+        raise StudyError(f'{begun}: not a study definition (a JSON object)')
+    return d
 
 
 def sidecar(path: Path) -> Path:
@@ -175,7 +249,8 @@ def _csv_text(values: np.ndarray) -> list:
         return ['true' if v else 'false' for v in values]
     if values.dtype.kind in 'iu':
         return [str(int(v)) for v in values]
-    return [repr(float(v)) for v in values]   # shortest text that reads back bit for bit
+    # the shortest text that reads back bit for bit; NaN (no value) as an empty cell
+    return ['' if v != v else repr(float(v)) for v in values]
 
 
 def read_table(path: Path | str) -> tuple:
@@ -190,14 +265,33 @@ def read_table(path: Path | str) -> tuple:
     while lines and lines[0].startswith('# '):   # a table of an earlier version: # lines
         k, _, v = lines.pop(0)[2:].partition(': ')
         meta[k] = v
+    if not lines:
+        raise StudyError(f'{path} is empty (no header row, no runs)')
     names = lines[0].split(',')
     cells = [ln.split(',') for ln in lines[1:]]
-    cols = {}
-    for j, n in enumerate(names):
-        col = [r[j] for r in cells]
-        cols[n] = np.array([c == 'true' for c in col]) if col and col[0] in ('true', 'false') \
-            else np.array(col, dtype=np.int64 if n == 'run' else float)
-    return cols, meta
+    for i, row in enumerate(cells):
+        if len(row) != len(names):
+            raise StudyError(f'{path} line {i + 2}: {len(row)} cells, the header has '
+                             f'{len(names)}')
+    return {n: _csv_column(path, n, [r[j] for r in cells]) for j, n in enumerate(names)}, meta
+
+
+def _csv_column(path: Path, name: str, col: list) -> np.ndarray:
+    """One column of a CSV table as numbers (an empty cell: NaN), or say which cell is not."""
+    if col and col[0] in ('true', 'false'):
+        return np.array([c == 'true' for c in col])
+    try:
+        if name == 'run':
+            return np.array(col, dtype=np.int64)
+        return np.array([c if c else 'nan' for c in col], dtype=float)
+    except ValueError:
+        kind = int if name == 'run' else float
+        for i, c in enumerate(col):
+            try:
+                kind(c or 'nan')
+            except ValueError:
+                raise StudyError(f'{path} line {i + 2}: {name} is not a number: {c!r}') from None
+        raise
 
 
 def _csv_metadata(path: Path) -> dict:
@@ -205,7 +299,12 @@ def _csv_metadata(path: Path) -> dict:
     side = sidecar(path)
     if not side.exists():
         return {}
-    d = json.loads(side.read_text())
+    try:
+        d = json.loads(side.read_text())
+    except ValueError as exc:
+        raise StudyError(f'{side}: not JSON ({exc})') from None
+    if not isinstance(d, dict):
+        raise StudyError(f'{side}: not a table description (a JSON object)')
     return {k: strict_json.dumps(v) if k in JSON_KEYS else v for k, v in d.items()
             if k.startswith('shimmy_')}
 
@@ -214,16 +313,32 @@ def stored_study(out: Path) -> dict | None:
     """
     Return the study definition of ``out``: its unfinished parts', or its finished table's.
 
-    None where neither is there (``to_dict``'s mapping otherwise, which from_dict reads).
+    None where neither is there (``to_dict``'s mapping otherwise, which from_dict reads); a
+    StudyError saying what is wrong where one is there but its study cannot be read.
     """
     out = Path(out)
-    begun = out.with_name(out.name + '.parts') / 'study.json'
-    if begun.exists():
-        return json.loads(begun.read_text())
+    folder = out.with_name(out.name + '.parts')
+    if folder.exists():
+        return parts_study(folder)
     if not out.exists():
         return None
     try:
         meta = read_table(out)[1]
-    except (OSError, ValueError, IndexError):
-        return None
-    return json.loads(meta['shimmy_study']) if 'shimmy_study' in meta else None
+    except OSError as exc:
+        raise StudyError(f'{out}: {exc.strerror or exc}') from None
+    except StudyError:   # says what is wrong already
+        raise
+    except (ValueError, IndexError, KeyError) as exc:
+        raise StudyError(f'{out}: not a study table ({exc})') from None
+    if 'shimmy_study' not in meta:
+        where = f'no {sidecar(out)} beside it' if out.suffix == '.csv' else \
+            'no shimmy_study in its metadata'
+        raise StudyError(f'{out} has no study definition ({where}): which study it is '
+                         'cannot be told')
+    try:
+        d = json.loads(meta['shimmy_study'])
+    except ValueError as exc:
+        raise StudyError(f"{out}: its metadata's shimmy_study is not JSON ({exc})") from None
+    if not isinstance(d, dict):
+        raise StudyError(f"{out}: its metadata's shimmy_study is not a study definition")
+    return d

@@ -29,6 +29,7 @@ import math
 from typing import Any
 
 import numpy as np
+from shimmy_ros.model.batch import MAX_DELTA
 from shimmy_ros.study.spec import StudySpec
 
 Z95 = 1.959963984540054
@@ -100,10 +101,13 @@ def summary(spec: StudySpec, cols: dict) -> dict:
 
 
 def _q(d: dict, unit: str) -> str:
+    """Say the quantiles of the runs with a final amplitude, and how many ran away."""
+    away = d['left_the_model']
+    gone = f'ran away (past {MAX_DELTA:g} rad: no final amplitude)'
     if d['q50'] is None:
-        return 'none'
+        return f'all {away} {gone}' if away else 'no runs'
     s = f"5% {d['q05']:.4g}, median {d['q50']:.4g}, 95% {d['q95']:.4g} {unit}"
-    return s + (f"; {d['left_the_model']} left the model" if d['left_the_model'] else '')
+    return s + (f'; {away} more {gone}' if away else '')
 
 
 def _rho(value: float) -> str:
@@ -133,6 +137,7 @@ def summary_lines(spec: StudySpec, s: dict) -> list:
         else:
             lines.append('shimmy is the same in every run: no parameter moves it here')
     lines.append(f"final max |delta|: {_q(s['amplitude_delta'], 'rad')}")
-    lines.append(f'  of the runs that shimmy in the domain: '
-                 f"{_q(s['amplitude_delta_of_shimmy'], 'rad')}")
+    if s['shimmy']:   # (none: the first line says so)
+        lines.append(f"  of the {s['shimmy']} that shimmy in the domain: "
+                     f"{_q(s['amplitude_delta_of_shimmy'], 'rad')}")
     return lines
