@@ -225,10 +225,12 @@ def test_no_slip_recording_is_told_apart_by_auto(tmp_path):
     assert seg['estimates']['k']['value'] == pytest.approx(20000.0, rel=0.02)
 
 
-@pytest.mark.parametrize('tyre, k, v, delta0', [('nonholonomic', 20000.0, 5.0, 0.002),
-                                                 ('magic_formula', 60000.0, 10.0, 0.05)])
-def test_a_segment_is_fitted_with_the_tyre_the_recording_says_the_plant_ran(tmp_path, tyre, k,
-                                                                           v, delta0):
+TYRE_RUNS = [('nonholonomic', 20000.0, 5.0, 0.002), ('magic_formula', 60000.0, 10.0, 0.05)]
+
+
+@pytest.mark.parametrize('tyre, k, v, delta0', TYRE_RUNS)
+def test_a_segment_is_fitted_with_the_tyre_the_recording_says_the_plant_ran(
+        tmp_path, tyre, k, v, delta0):
     """
     No --tyre-model: the segment's own tyre is fitted, and the output says it is the recording's.
 

@@ -13,9 +13,10 @@
 # limitations under the License.
 
 """
-A study's files after a crash or an edit (issue 45): every number in a table belongs to the
-study it is labelled with, nothing is counted that was not computed, and each bad file is
-named with its own cause.
+A study's files after a crash or an edit (issue 45): each bad file named with its cause.
+
+Every number in a table belongs to the study it is labelled with, and nothing is counted
+that was not computed.
 """
 import json
 import math
@@ -62,7 +63,7 @@ def same(a: dict, b: dict) -> bool:
 
 @pytest.fixture(scope='module')
 def whole(tmp_path_factory):
-    """The uninterrupted study's table (CSV), made once."""
+    """Make the uninterrupted study's table (CSV), once."""
     out = tmp_path_factory.mktemp('whole') / 't.csv'
     run_study(spec_at(), out, InProcessEngine(), progress=False)
     return out
@@ -153,8 +154,8 @@ def _text_in_a_number(t, side):
     (_text_in_a_number, "line 2: k is not a number: 'forty'"),
     (lambda t, side: t.write_text(''), 't.csv is empty'),
 ])
-def test_a_finished_table_that_disagrees_with_its_study_says_which(tmp_path, whole, damage,
-                                                                  says):
+def test_a_finished_table_that_disagrees_with_its_study_says_which(
+        tmp_path, whole, damage, says):
     t, side = tmp_path / 't.csv', tmp_path / 't.csv-metadata.json'
     shutil.copy(whole, t)
     shutil.copy(whole.with_name('t.csv-metadata.json'), side)

@@ -30,6 +30,7 @@ to the study it is labelled with, and nothing counted that was not computed. So:
 from __future__ import annotations
 
 import hashlib
+from pathlib import Path
 import zipfile
 
 import numpy as np
@@ -62,7 +63,7 @@ class PartProblem(Exception):
         self.damaged = damaged
 
 
-def read_part(path, spec: StudySpec, index: int) -> dict:
+def read_part(path: Path, spec: StudySpec, index: int) -> dict:
     """
     Return the columns of batch file ``path`` (batch ``index`` of ``spec``), checked whole.
 
@@ -84,7 +85,7 @@ def read_part(path, spec: StudySpec, index: int) -> dict:
     odd = columns_of(spec) ^ set(cols)   # missing, or not the study's
     start, stop = spec.batch_range(index)
     if odd:
-        raise PartProblem(f'{path} is damaged (columns missing or not the study\'s: '
+        raise PartProblem(f"{path} is damaged (columns missing or not the study's: "
                           f'{", ".join(sorted(odd))})', True)
     if any(np.shape(v) != (stop - start,) for v in cols.values()) or \
             not np.array_equal(cols['run'], np.arange(start, stop)):

@@ -23,7 +23,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 import time
-from typing import Optional
+from typing import Callable, Optional
 
 from shimmy_ros.study.checks import table_problem
 from shimmy_ros.study.engines import Engine
@@ -62,7 +62,8 @@ def _progress(spec: StudySpec, already: int, enabled):
 
 
 def run_study(spec: StudySpec, out: Path, engine: Engine, resume: bool = False,
-              progress: Optional[bool] = None, say=None) -> Outcome:
+              progress: Optional[bool] = None,
+              say: Optional[Callable[[str], None]] = None) -> Outcome:
     """
     Run every batch of ``spec`` not yet in ``out``'s parts; write the table ``out``.
 
@@ -74,8 +75,9 @@ def run_study(spec: StudySpec, out: Path, engine: Engine, resume: bool = False,
         return _finished_outcome(spec, out)
     store = PartStore(out, spec, resume)
     done = store.done()
-    for note in store.notes if say else ():
-        say(note)
+    if say is not None:
+        for note in store.notes:
+            say(note)
     todo = [i for i in range(spec.batches) if i not in done]
     t0 = time.perf_counter()
     bar = _progress(spec, len(done), None if progress is None else not progress)

@@ -36,7 +36,7 @@ import shutil
 
 import numpy as np
 from shimmy_ros import __version__, table
-from shimmy_ros.study.checks import (DIGEST_KEY, digest, PART_DIGEST, PartProblem,
+from shimmy_ros.study.checks import (digest, DIGEST_KEY, PART_DIGEST, PartProblem,
                                      read_part)
 from shimmy_ros.study.runner import FIGURES
 from shimmy_ros.study.spec import StudyError, StudySpec
@@ -140,8 +140,9 @@ class PartStore:
         """Write one finished batch, whole or not at all (OSError: nothing half-written)."""
         tmp = self.dir / f'.batch_{index:06d}.{os.getpid()}.tmp.npz'
         try:
+            stamped: dict = {**columns, PART_DIGEST: np.array(digest(self.spec.to_dict()))}
             with open(tmp, 'wb') as fh:
-                np.savez(fh, **columns, **{PART_DIGEST: np.array(digest(self.spec.to_dict()))})
+                np.savez(fh, **stamped)
                 fh.flush()
                 os.fsync(fh.fileno())   # on disk before its name says it is there
             os.replace(tmp, self.path(index))
