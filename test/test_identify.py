@@ -261,6 +261,22 @@ def test_a_segment_is_fitted_with_the_tyre_the_recording_says_the_plant_ran(
     assert any(f'ran the {tyre} tyre' in w for w in seg['warnings']), seg['warnings']
 
 
+def test_a_string_tyre_segment_is_fitted_as_the_string_it_ran(tmp_path):
+    """The relaxed tyre fitted to it gave k = 63400 +/- 150 for 60000; the string finds it."""
+    p = ShimmyParams(tyre_model='stretched_string', k=60000.0)
+    path = tmp_path / 'string.mcap'   # as the rig records it: every step of the plant
+    write_mcap(path, *simulate_run(p, seconds=1.5, delta0=0.05, seed=3, rate=1000.0),
+               plant={'tyre_model': 'stretched_string', 'k': 60000.0, 'rate_hz': 1000.0})
+    out = identify(path, '--segment', 1, '--json')
+    assert out.returncode == 0, out.stderr
+    seg = json.loads(out.stdout)['segments'][0]
+    assert (seg['tyre_model'], seg['tyre_model_from']) == ('stretched_string', 'recording')
+    for name, true in (('k', 60000.0), ('sigma', 0.2), ('C', 40000.0)):
+        e = seg['estimates'][name]
+        assert e['value'] == pytest.approx(true, rel=0.01) and e['ci95'][0] <= true <= \
+            e['ci95'][1], (name, e)
+
+
 def test_stretches_of_one_rig_are_fitted_together_with_their_own_initial_states():
     true = {'k': 72000.0, 'sigma': 0.25, 'C': 45000.0}
     p = ShimmyParams(v=12.0, **true)

@@ -209,3 +209,34 @@ def test_the_summary_says_shimmy_once_and_the_runs_that_ran_away():
     lines = summary_lines(spec, summary(spec, cols))
     assert lines[0].startswith('shimmy: 0 of 89 runs')
     assert not [ln for ln in lines if 'that shimmy' in ln], lines
+
+
+class DamagingEngine:
+    """Run the batches here, cutting the first part short once the last batch is done."""
+
+    name, workers = 'damaging', 1
+
+    def __init__(self, parts):
+        self.parts = parts
+
+    def results(self, fn, args):
+        args = list(args)
+        for pos, a in enumerate(args):
+            result = fn(*a)
+            if pos == len(args) - 1:
+                first = self.parts / 'batch_000000.npz'
+                first.write_bytes(first.read_bytes()[:100])
+            yield pos, result
+
+    def close(self):
+        pass
+
+
+def test_a_part_damaged_while_the_study_runs_is_named_not_blamed_on_the_engine(tmp_path):
+    out = tmp_path / 't.csv'
+    engine = DamagingEngine(out.with_name('t.csv.parts'))
+    with pytest.raises(StudyError, match='batch_000000.npz is damaged.*--resume to redo it'):
+        run_study(spec_at(), out, engine, progress=False)
+    assert not out.exists()
+    again = run_study(spec_at(), out, InProcessEngine(), resume=True, progress=False)
+    assert again.batches_run == 1 and 'batch_000000.npz is damaged' in again.notes[0]

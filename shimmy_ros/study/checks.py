@@ -41,6 +41,8 @@ from shimmy_ros.study.spec import StudySpec
 DIGEST_KEY = 'shimmy_study_digest'
 #: the array of a batch file that holds the digest of the study it was computed for
 PART_DIGEST = 'study_digest'
+#: runs whose inputs are drawn again at once to check a table's columns against its study
+CHUNK = 1_000_000
 
 
 def digest(spec_dict: dict) -> str:
@@ -126,9 +128,10 @@ def table_problem(spec: StudySpec, stored: dict, cols: dict, meta: dict,
     missing = columns_of(spec) - set(cols)
     if missing:
         return f'{where}: columns {", ".join(sorted(missing))} are missing'
-    given = spec.inputs(0, spec.size) if spec.size <= 1_000_000 else {}
-    for name, values in given.items():
-        if not np.array_equal(np.asarray(cols[name], dtype=float), values):
-            return (f"{where}: its {name} column is not its study's {name} values (the table "
-                    'or its metadata was changed)')
+    for start in range(0, spec.size, CHUNK):   # (in chunks: a study of millions of runs)
+        stop = min(spec.size, start + CHUNK)
+        for name, values in spec.inputs(start, stop).items():
+            if not np.array_equal(np.asarray(cols[name][start:stop], dtype=float), values):
+                return (f"{where}: its {name} column is not its study's {name} values (the "
+                        'table or its metadata was changed)')
     return None

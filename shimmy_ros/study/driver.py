@@ -87,6 +87,8 @@ def run_study(spec: StudySpec, out: Path, engine: Engine, resume: bool = False,
             done.add(todo[pos])
             bar.update(len(cols['run']))
         columns = store.finish()
+    except StudyError:   # a part found damaged as the table is joined: it says which
+        raise
     except KeyboardInterrupt:
         raise Interrupted(len(done), spec.batches, store.dir, 'interrupted', 130) from None
     except OSError as exc:   # a full disk: the finished batches are whole, nothing half
