@@ -73,7 +73,7 @@ REALTIME_MODULES = {'test_cli', 'test_foxglove', 'test_hosts', 'test_loop', 'tes
                     'test_wild_replays', 'test_bad_outputs',
                     # lockstep, but each step's answer is waited for 100 ms of wall time, and
                     # two of its tests run two rigs side by side (-n 2) themselves
-                    'test_testing'}
+                    'test_testing', 'test_fixture_limits'}
 #: fixtures that run nodes in this process: their tests are real-time ones wherever they are
 REALTIME_FIXTURES = {'spinner', 'loop', 'single_threaded', 'rig_file'}
 #: module fixtures that cost seconds to tens of seconds of computing (a design and its

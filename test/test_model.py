@@ -22,7 +22,7 @@ from scipy.optimize import brentq
 from shimmy_ros.linear.linearise import eigenvalues, linearise, shimmy_eigenvalue
 from shimmy_ros.linear.modes import measure_shimmy
 from shimmy_ros.model.equations import DELTA, DELTA_DOT, forward_force, relaxed_derivatives
-from shimmy_ros.model.parameters import ShimmyParams
+from shimmy_ros.model.parameters import ShimmyParams, TYRE_MODELS
 from shimmy_ros.model.simulator import simulate, Simulator
 from shimmy_ros.table import BY_NAME
 
@@ -218,3 +218,15 @@ def test_the_mode_fit_drops_a_pole_whose_powers_overflow_instead_of_hanging(monk
     best = s[np.argmax(np.abs(a))]
     assert best.real == pytest.approx(-1.37, abs=1e-6) and \
         abs(best.imag) == pytest.approx(17.0, abs=1e-6)
+
+
+@pytest.mark.parametrize('tyre_model', TYRE_MODELS)
+def test_a_blown_up_step_advances_time_and_resets_finite_for_every_tyre(tyre_model):
+    """Issue 45: the no-slip tyre's step at 1e300 N m raised and left time where it was."""
+    sim = Simulator(ShimmyParams(tyre_model=tyre_model), 1e-3)
+    state = sim.step(1e300)
+    assert sim.steps == 1 and sim.time == pytest.approx(1e-3)
+    assert not all(np.isfinite(state))
+    sim.reset()
+    assert sim.steps == 1 and np.all(np.isfinite(sim.state))
+    assert np.all(np.isfinite(sim.step(0.0))) and sim.steps == 2

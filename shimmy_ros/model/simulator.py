@@ -177,9 +177,22 @@ class Simulator:
         Advance one step of dt with torque T [N m] held; returns the new full state.
 
         As a list of floats (``full``; :attr:`state` is the same as an array): the real-time
-        loop reads it a step at a time, where an array costs more than the physics.
+        loop reads it a step at a time, where an array costs more than the physics. A step
+        that blows up (a torque far beyond any rig, 1e300 N m) gives a non-finite state and
+        still advances time, for every tyre: :meth:`reset` takes it from there.
         """
         self.torque = T = float(T)
+        try:
+            self._advance(T)
+        except (ValueError, OverflowError, ZeroDivisionError):
+            # blown up inside the step (the no-slip tyre's sqrt of a negative, math.sin(inf)):
+            # a non-finite state like the other tyres', and the step is taken all the same
+            self.full = [math.nan] * 5
+        self.steps += 1
+        return self.full
+
+    def _advance(self, T: float) -> None:
+        """Integrate one step with torque T [N m] held, into ``full`` (may raise)."""
         if self._relaxed:   # the dynamic state is the full state
             self.full = self.integrator.step(self.full, T)
         elif self.integrator.patch is not None:
@@ -192,5 +205,3 @@ class Simulator:
             y, delta, delta_dot = self.integrator.step([full[i] for i in self._dynamic], T)
             y_dot, _, _, Y = nonholonomic_solution(y, delta, delta_dot, T, self.p, math)
             self.full = [y, y_dot, delta, delta_dot, Y]
-        self.steps += 1
-        return self.full

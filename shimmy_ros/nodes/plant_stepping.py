@@ -145,15 +145,13 @@ class PlantStepping:
         True if its state was published (every publish_every-th). No pacing, no waiting:
         :meth:`_run` decides when.
         """
-        try:
-            state = self.sim.step(self.applied_torque())
-        except (ValueError, OverflowError, ZeroDivisionError):
-            state = (math.nan,)   # blew up inside the step (math.sin(inf)): as non-finite
+        state = self.sim.step(self.applied_torque())   # a blown-up step: non-finite
         if not all(map(math.isfinite, state)):
             self.state_resets += 1
+            # one line a second at most: a torque of 1e300 N m blows up every step
             self.get_logger().error(
                 f'state became non-finite at t={self.sim.time:.3f} s; reset to initial '
-                f'state ({self.state_resets} so far)')
+                f'state ({self.state_resets} so far)', throttle_duration_sec=1.0)
             self.sim.reset()
         if self.sim.steps % self.publish_every:
             return False

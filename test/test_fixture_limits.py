@@ -1,0 +1,76 @@
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The fixture's harness at its limits, in this process (issue 45, part 2).
+
+A plant in lockstep (:class:`shimmy_ros.testing.harness.RigHarness`, what the ``shimmy_rig``
+fixture gives a test) with a controller node beside it: the resets a torque of 1e300 N m
+forces, one cut per call, the stretch's stamps, the timeout and ``run()``'s arguments.
+"""
+import numpy as np
+import pytest
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data
+from std_msgs.msg import Float64
+
+LAM = 573.9
+
+
+class Damper(Node):
+    """T = -gain delta_dot; from ``huge_after`` [s] of simulated time on, 1e300 N m."""
+
+    def __init__(self, gain: float = LAM, huge_after: float = None):
+        super().__init__('my_damper')
+        self.gain, self.huge_after = gain, huge_after
+        self.pub = self.create_publisher(Float64, 'steer_torque', qos_profile_sensor_data)
+        self.create_subscription(Float64, 'fork_rate', self.on_rate, qos_profile_sensor_data)
+
+    def on_rate(self, msg):
+        now = self.get_clock().now().nanoseconds * 1e-9
+        huge = self.huge_after is not None and now >= self.huge_after
+        self.pub.publish(Float64(data=1e300 if huge else -self.gain * msg.data))
+
+
+@pytest.fixture
+def make_rig(ros, tmp_path):
+    """Make RigHarness(workdir, plant parameters, timeout) objects; close them after."""
+    from shimmy_ros.testing.harness import RigHarness
+    made = []
+
+    def make(plant=None, timeout=20.0, **node):
+        rig = RigHarness(tmp_path / f'rig{len(made)}', plant, timeout=timeout)
+        made.append(rig)
+        rig.add_node(Damper(**node))
+        return rig
+    yield make
+    for rig in made:
+        rig.close()
+
+
+def stamps(rig) -> np.ndarray:
+    """Return the stamps of the plant's published states [s]."""
+    return np.array([row[0] for row in rig.plant.history]) * 1e-9
+
+
+def test_resets_advance_time_for_the_no_slip_tyre_and_are_said_once_a_second(make_rig, capfd):
+    rig = make_rig({'tyre_model': 'nonholonomic'}, timeout=15.0, huge_after=0.5)
+    run = rig.run(1.0)
+    t = stamps(rig)
+    assert run.t_end == pytest.approx(1.0) and len(t) == 1000
+    assert np.all(np.diff(t) > 0.5e-3), 'a state stamped twice'
+    assert 480 <= run.loop.state_resets <= 501, run.loop.state_resets
+    assert run.loop.published == 1000
+    lines = [line for line in capfd.readouterr().err.splitlines() if 'non-finite at' in line]
+    assert 1 <= len(lines) <= 3, lines
