@@ -74,3 +74,42 @@ def test_resets_advance_time_for_the_no_slip_tyre_and_are_said_once_a_second(mak
     assert run.loop.published == 1000
     lines = [line for line in capfd.readouterr().err.splitlines() if 'non-finite at' in line]
     assert 1 <= len(lines) <= 3, lines
+
+
+def plant_events(rig) -> list:
+    """Return (stamp [s], {name: value}) of each of the plant's recorded changes."""
+    return [(round(e.stamp_ns * 1e-9, 6), e.changed) for e in rig.plant.parameter_changes
+            if e.node == 'plant']
+
+
+def test_one_call_is_one_cut_naming_what_changed(make_rig):
+    rig = make_rig()
+    rig.run(0.3)
+    rig.set_parameters(k=60000.0, v=9.0)     # k is 60000 already: no change
+    rig.set_parameters(k=60000.0)            # nothing changes: nothing is cut
+    second = rig.run(0.3)
+    assert plant_events(rig) == [(0.3, {'v': 9.0})]
+    assert len(second.segments) == 1 and second.segments[0].changed == {'plant/v': [10.0, 9.0]}
+    rig.kick(delta0=0.02, y0=0.001)
+    third = rig.run(0.3)
+    kick = plant_events(rig)[1]
+    assert kick[0] == 0.6 and set(kick[1]) == {'y0', 'y_dot0', 'delta0', 'delta_dot0', 'Y0'}
+    assert len(third.segments) == 1
+    assert third.segments[0].changed == {'plant/delta0': [0.01, 0.02], 'plant/y0': [0.0, 0.001]}
+
+
+def test_a_stretch_pairs_each_state_with_its_recorded_stamp(make_rig):
+    from shimmy_ros.model.parameters import ShimmyParams
+    from shimmy_ros.model.simulator import Simulator
+    rig = make_rig()
+    first = rig.run(0.3)
+    # the first step has no answer yet (T = 0): the state the recording stamps 0.001
+    alone = Simulator(ShimmyParams(), 1e-3, delta0=0.01)
+    assert first.t[0] == pytest.approx(0.001, abs=1e-9)
+    assert first.delta[0] == alone.step(0.0)[2] and first.t[-1] == pytest.approx(0.3)
+    rig.kick(delta0=0.02)
+    second = rig.run(0.3)
+    history = {round(row[0] * 1e-9, 6): row[2] for row in rig.plant.history}
+    assert second.t[0] == pytest.approx(0.301, abs=1e-9) and len(second.t) == 300
+    assert list(second.delta) == [history[round(t, 6)] for t in second.t]
+    assert abs(second.delta[0] - 0.02) < 1e-3     # after the kick, not the state before it

@@ -122,17 +122,20 @@ def parameter_event(msg) -> ParameterEvent:
         changed={p.name: parameter_value(p.value) for p in msg.changed_parameters})
 
 
-def run_from_states(initial: dict, rows, events) -> RunData:
+def run_from_states(initial: dict, rows, events, t0_ns: Optional[int] = None) -> RunData:
     """
     Build the RunData a report reads from a file, from what a process kept in memory.
 
     ``initial``: {(node, name): value} at the start; ``rows``: (stamp ns, y, delta[, y_dot])
-    of each state; ``events``: (stamp ns, node, {name: value}) of each change of a loop node.
+    of each state; ``events``: (stamp ns, node, {name: value}) of each change of a loop node;
+    ``t0_ns``: the stamp of t = 0 (default: the first state's, as a report reads a file).
     """
     run = RunData(initial=dict(initial))
+    if t0_ns is not None:
+        run.t0_ns = int(t0_ns)
     if len(rows):
         arr = np.array(rows, dtype=float)
-        run.t0_ns = int(arr[0, 0])
+        run.t0_ns = int(arr[0, 0]) if t0_ns is None else int(t0_ns)
         run.t = (arr[:, 0] - run.t0_ns) * 1e-9
         run.y, run.delta = arr[:, 1], arr[:, 2]
         run.y_dot = arr[:, 3] if arr.shape[1] > 3 else np.full(len(arr), np.nan)

@@ -140,8 +140,9 @@ class RigHarness(ParameterAccess):
 
         ``delta0`` [rad], ``y0`` [m], and ``y_dot0`` [m/s], ``delta_dot0`` [rad/s], ``Y0`` [N]
         (:mod:`shimmy_ros.model.start`); those not given keep the plant's values. They are
-        set as the plant's parameters first, so the recording has a parameter change here
-        and the report starts a segment at the kick.
+        set as the plant's parameters first, all five in one set, so the recording has one
+        parameter change here, at the stamp of the kick, and the report starts one segment
+        at the kick (naming the values that changed; none, for a kick to the same state).
         """
         unknown = set(start) - set(START)
         if unknown:
@@ -150,8 +151,10 @@ class RigHarness(ParameterAccess):
         given = {**start, **({'delta0': delta0} if delta0 is not None else {}),
                  **({'y0': y0} if y0 is not None else {})}
         values = self.plant.values
-        self.set_parameters(names.PLANT, {name: float(given.get(name, values[name]))
-                                          for name in START})
+        # the whole start state in one set: one cut, at the kick's stamp, even where no
+        # value changed (the state did)
+        self.set_parameters_at_once(names.PLANT, {name: float(given.get(name, values[name]))
+                                                  for name in START}, changed_only=False)
         self.plant.reset()
 
     # ------------------------------------------------------------------ running
@@ -313,8 +316,10 @@ class RigHarness(ParameterAccess):
         # measured over the stretch alone: a segment that began in an earlier stretch is cut
         # at this one's start
         run = self._run_data()
-        # the changes since the last stretch ended are what changed at this one's start
-        part = clipped(run, t_start, t_end, earlier=self._changes_seen)
+        # the changes since the last stretch ended are what changed at this one's start; its
+        # states are those stamped after t_start (the one stamped t_start is the last of the
+        # stretch before, and a kick between them changed the state after it was published)
+        part = clipped(run, t_start + 0.5 * plant.sim.dt, t_end, earlier=self._changes_seen)
         self._changes_seen = len(run.changes)
         return Stretch(t_start=t_start, t_end=t_end, t=part.t, y=part.y, delta=part.delta,
                        segments=segments(part), loop=loop, plant=dict(plant.values),
@@ -324,7 +329,9 @@ class RigHarness(ParameterAccess):
         """Return the run so far, as the report reads it from a recording (from memory here)."""
         events = [(e.stamp_ns, e.node, e.changed) for e in self.plant.parameter_changes
                   if e.changed and e.node not in names.BESIDE_LOOP]   # as the report cuts
-        return run_from_states(self.initial, list(self.plant.history), events)
+        # t = 0 at simulated time 0 (lockstep stamps from 0): t is the recording's stamps
+        return run_from_states(self.initial, list(self.plant.history), events,
+                               t0_ns=self.plant.start_ns or 0)
 
     def _exits(self) -> list:
         """Say each process the test started that has ended, with its exit code and log."""

@@ -51,35 +51,62 @@ class ParameterAccess:
         Set parameters of the plant (default), a node object, or a node by name.
 
         ``values`` for names that are Python keywords: ``set_parameters('controller',
-        {'lambda': 300.0})``. Returns once the change has reached the plant (it is then in
-        the recording, and the report's segments are cut there: a change of any node but
-        the package's own beside the loop). Before the first :meth:`run`, once it is
-        set: the recording starts with the values then in force. A refused value raises
-        ValueError with the node's reason.
+        {'lambda': 300.0})``. All of one call are set at once (atomically: one change, one
+        cut of the report's segments, at one stamp, naming what changed); a value set to
+        what it already is is no change, and a call that changes nothing cuts nothing.
+        Returns once the change has reached the plant (it is then in the recording, and
+        the report's segments are cut there: a change of any node but the package's own
+        beside the loop). Before the first :meth:`run`, once it is set: the recording
+        starts with the values then in force. A refused value raises ValueError with the
+        node's reason.
         """
-        params = dict(values or {}, **params)
+        self.set_parameters_at_once(node, dict(values or {}, **params), changed_only=True)
+
+    def set_parameters_at_once(self, node: Union[str, Node], params: dict,
+                               changed_only: bool = True) -> None:
+        """
+        Set ``params`` {name: value} of ``node`` in one atomic set; wait for it to be recorded.
+
+        ``changed_only``: leave out the values that are what they already are (with none
+        left, nothing is set). A kick sets its start state whole, so it always cuts.
+        """
         before = len(self.plant.parameter_changes)
         if isinstance(node, str):   # a node of this process by its name, if there is one
             node = next((n for n in [self.plant] + self.nodes
                          if node in (n.get_name(), n.get_fully_qualified_name())), node)
         if isinstance(node, Node):
+            short = node.get_name()
             unknown = [k for k in params if not node.has_parameter(k)]
             if unknown:
                 raise ValueError(f'{node.get_fully_qualified_name()} has no parameter '
                                  f'{", ".join(map(repr, unknown))} (it has: '
                                  f'{", ".join(sorted(node.get_parameters_by_prefix("")))})')
+            if changed_only:
+                params = _changes({k: node.get_parameter(k).value for k in params}, params)
+            if not params:
+                return
             try:
-                results = node.set_parameters([Parameter(k, value=v) for k, v in params.items()])
+                result = node.set_parameters_atomically(
+                    [Parameter(k, value=v) for k, v in params.items()])
             except ParameterException as exc:   # of another type
                 raise ValueError(f'{node.get_fully_qualified_name()}: {exc}') from None
-            refused = _refusals(params, results)
+            refused = _refusals(params, result)
         else:
+            short = node.rsplit('/', 1)[-1]
+            if changed_only:
+                params = _changes(self._get_remote(node, list(params)), params)
+            if not params:
+                return
             refused = self._set_remote(node, params)
         if refused:
-            raise ValueError('parameters refused: ' + '; '.join(refused))
+            raise ValueError('parameters refused: ' + refused)
         if not self.loop_ready:   # nothing records changes yet: the start will hold them
             return
-        self._spin_for(lambda: len(self.plant.parameter_changes) > before, PARAMETER_TIMEOUT_S,
+
+        def recorded() -> bool:   # this change's event (not another node's)
+            return any(e.node == short and set(params) <= set(e.changed)
+                       for e in self.plant.parameter_changes[before:])
+        self._spin_for(recorded, PARAMETER_TIMEOUT_S,
                        f'the change of {", ".join(params)} to reach the plant')
 
     def _client(self, node: str) -> AsyncParameterClient:
@@ -92,11 +119,17 @@ class ParameterAccess:
                        f'the parameter services of {full}')
         return client
 
-    def _set_remote(self, node: str, params: dict) -> list:
-        future = self._client(node).set_parameters(
+    def _set_remote(self, node: str, params: dict) -> str:
+        future = self._client(node).set_parameters_atomically(
             [Parameter(k, value=v) for k, v in params.items()])
         self._spin_for(future.done, PARAMETER_TIMEOUT_S, f'{node} to set its parameters')
-        return _refusals(params, future.result().results)
+        return _refusals(params, future.result().result)
+
+    def _get_remote(self, node: str, keys: list) -> dict:
+        """Return {name: value} of parameters of a node in another process (None: not set)."""
+        future = self._client(node).get_parameters(keys)
+        self._spin_for(future.done, PARAMETER_TIMEOUT_S, f'the parameters of {node}')
+        return {k: parameter_value_to_python(v) for k, v in zip(keys, future.result().values)}
 
     def _snapshots(self) -> dict:
         """Return the parameters in force of every node of this process, for the recording."""
@@ -121,6 +154,22 @@ class ParameterAccess:
         return out
 
 
-def _refusals(params: dict, results) -> list:
-    """Say each refused parameter with the node's reason, from set_parameters' results."""
-    return [f'{k}: {r.reason}' for k, r in zip(params, results) if not r.successful]
+def _refusals(params: dict, result) -> str:
+    """Say why an atomic set was refused, with the node's reason ('' when it was not)."""
+    if result.successful:
+        return ''
+    return f'{", ".join(params)}: {result.reason}'
+
+
+def _changes(now: dict, params: dict) -> dict:
+    """Return the part of ``params`` that differs from ``now`` (both {name: value})."""
+    return {k: v for k, v in params.items() if not _same(now.get(k), v)}
+
+
+def _same(old: Any, new: Any) -> bool:
+    """Say if a parameter's value ``new`` is the one it has (50000 is 50000.0, True not 1)."""
+    if isinstance(old, bool) or isinstance(new, bool):
+        return type(old) is type(new) and old == new
+    if isinstance(old, (int, float)) and isinstance(new, (int, float)):
+        return float(old) == float(new)
+    return type(old) is type(new) and old == new
