@@ -19,6 +19,8 @@ A plant in lockstep (:class:`shimmy_ros.testing.harness.RigHarness`, what the ``
 fixture gives a test) with a controller node beside it: the resets a torque of 1e300 N m
 forces, one cut per call, the stretch's stamps, the timeout and ``run()``'s arguments.
 """
+import time
+
 import numpy as np
 import pytest
 from rclpy.node import Node
@@ -113,3 +115,19 @@ def test_a_stretch_pairs_each_state_with_its_recorded_stamp(make_rig):
     assert second.t[0] == pytest.approx(0.301, abs=1e-9) and len(second.t) == 300
     assert list(second.delta) == [history[round(t, 6)] for t in second.t]
     assert abs(second.delta[0] - 0.02) < 1e-3     # after the kick, not the state before it
+
+
+def test_the_timeout_holds_in_lockstep_and_says_what_it_was(make_rig, capfd):
+    from shimmy_ros.testing.harness import RigTimeout
+    rig = make_rig(timeout=2.0)
+    rig.run(0.01)
+    t0 = time.monotonic()
+    with pytest.raises(RigTimeout, match='within the timeout of 2 s') as failed:
+        rig.run(1e7)
+    wall = time.monotonic() - t0
+    assert 1.9 < wall < 2.6, wall
+    assert 'the stretch is longer than the timeout allows' in str(failed.value)
+    assert 'FATAL' not in capfd.readouterr().err
+    rig._spin_until(lambda: False, 0.3)          # a late answer takes no step
+    stopped = rig.plant.sim.time
+    assert rig.run(0.01).t_end == pytest.approx(stopped + 0.01)   # and the next goes on

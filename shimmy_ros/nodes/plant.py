@@ -157,6 +157,7 @@ class PlantNode(PlantStepping, PlantOutputs, PlantRecording, Node):
         #: lockstep (so two runs stamp their states alike)
         self.start_ns = 0 if self.lockstep else None
         self.end_step = None         #: stop stepping at this step count (None: never)
+        self.wall_deadline = None    #: and at this time.monotonic() [s] (run_until; None: never)
         self.end_wall = None         #: monotonic time the last step ran [s]
         self.on_finished = None      #: called once when end_step is reached (run_until)
         #: parameter changes seen while recording: ParameterEvent (stamp = simulated time)

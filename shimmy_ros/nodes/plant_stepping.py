@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 import time
+from typing import Optional
 
 #: longest wait for wait_for_matches subscribers before the first step [s]
 MATCH_WAIT_S = 20.0
@@ -72,15 +73,21 @@ class PlantStepping:
         """Stop stepping once simulated time reaches sim_time [s] (the rig's duration)."""
         self.end_step = int(round(sim_time / self.sim.dt))
 
-    def run_until(self, sim_time: float, on_finished=None) -> None:
+    def run_until(self, sim_time: float, on_finished=None,
+                  wall_deadline: Optional[float] = None) -> None:
         """
         Step on until simulated time reaches ``sim_time`` [s], then call ``on_finished()``.
 
         A stretch of a test (:mod:`shimmy_ros.testing`): the plant starts, or goes on from
         where the last stretch stopped, with the state and the last torque it had.
+        ``wall_deadline``: a ``time.monotonic()`` [s] past which no step is taken; the plant
+        then stops where it is and calls ``on_finished()`` all the same (:attr:`finished`
+        says which): in lockstep the steps run in the answers' callbacks, one after the
+        other, and nothing else would end them.
         """
         self.stop_at(sim_time)
         self.on_finished = on_finished
+        self.wall_deadline = wall_deadline
         self.end_wall = None
         if not self.started:
             self.start()
@@ -113,6 +120,9 @@ class PlantStepping:
                 self.start_ns = self.get_clock().now().nanoseconds
         t_cpu = time.perf_counter()
         for _ in range(sched.max_catchup):
+            if self.wall_deadline is not None and now > self.wall_deadline:
+                self._stop_at_deadline()
+                break
             if self.finished:
                 self.timer.cancel()
                 if self.end_wall is None:
@@ -137,6 +147,13 @@ class PlantStepping:
                 self._record_diagnostics()
             self.recording.maybe_flush(stamp)
         self.step_time_total += time.perf_counter() - t_cpu
+
+    def _stop_at_deadline(self) -> None:
+        """Stop stepping at the wall deadline of run_until; say so to its on_finished."""
+        self.timer.cancel()   # and no answer that comes later steps on: the deadline stays
+        done, self.on_finished = self.on_finished, None
+        if done is not None:
+            done()
 
     def _step(self) -> bool:
         """

@@ -55,8 +55,9 @@ PROCESS_SETTLE_S = 0.5
 #: how long a stopped process gets to end on SIGINT before it is killed [s]
 STOP_TIMEOUT_S = 5.0
 #: how long past the timeout the alarm waits for a callback that never returns [s]: the
-#: spin loop itself stops at the timeout, and a loaded host's callback may run a second over
-ALARM_SLACK_S = 3.0
+#: plant takes no step past the timeout and the spin loop stops there; only a callback
+#: that blocks (the controller's) is still running then
+ALARM_SLACK_S = 0.5
 
 
 class RigTimeout(AssertionError):
@@ -178,8 +179,11 @@ class RigHarness(ParameterAccess):
         wall = self._wall_start = time.monotonic()
         self._stretch_start = t_start
         with self._alarm(t_start + seconds):
-            self.plant.run_until(t_start + seconds, lambda: done.set_result(True))
+            self.plant.run_until(t_start + seconds, lambda: done.set_result(True),
+                                 wall_deadline=wall + self.timeout)
             self._spin_future(done, t_start + seconds)
+            if not self.plant.finished:   # stopped at the deadline
+                raise RigTimeout(self._timeout_text(t_start + seconds))
             self._drain_last_answer()
         wall = time.monotonic() - wall
         assert self.plant.recording is not None   # the harness records every run
