@@ -131,3 +131,32 @@ def test_the_timeout_holds_in_lockstep_and_says_what_it_was(make_rig, capfd):
     rig._spin_until(lambda: False, 0.3)          # a late answer takes no step
     stopped = rig.plant.sim.time
     assert rig.run(0.01).t_end == pytest.approx(stopped + 0.01)   # and the next goes on
+
+
+def test_run_takes_numpy_numbers_and_refuses_what_has_no_step_count(make_rig):
+    rig = make_rig()
+    assert rig.run(np.int64(1)).t_end == pytest.approx(1.0)
+    assert rig.run(np.float32(0.5)).t_end == pytest.approx(1.5)
+    with pytest.raises(ValueError, match=r'run\(seconds\): at most 1e\+09 simulated seconds '
+                       r'\(31.7 years\) in one stretch, got 1e\+308'):
+        rig.run(1e308)
+    for bad in (np.bool_(True), True, np.nan, -np.float64(1.0), 'one'):
+        with pytest.raises(ValueError, match='a number of simulated seconds > 0'):
+            rig.run(bad)
+    assert rig.plant.sim.time == pytest.approx(1.5)
+
+
+@pytest.mark.parametrize('timeout, said', [
+    (0, 'must be > 0 and at most 1e+06 s of wall time, got 0'), (-5, 'got -5'),
+    (float('nan'), 'got nan'), (float('inf'), 'got inf'), ('abc', "a number, got 'abc'"),
+    (True, 'a number, got True')])
+def test_each_timeout_is_refused_with_its_reason(timeout, said):
+    from shimmy_ros.testing import limits
+    with pytest.raises(ValueError, match=r'^@pytest\.mark\.shimmy_rig\(timeout=\.\.\.\): ') as e:
+        limits.marker_options((), {'timeout': timeout}, 60.0)
+    assert said in str(e.value)
+    assert limits.marker_options((), {'k': 1.0, 'timeout': np.int64(3)}, 60.0) == \
+        ({'k': 1.0}, 3.0)
+    assert limits.marker_options((), {'timeout': None}, 60.0) == ({}, 60.0)
+    with pytest.raises(ValueError, match='the ini option shimmy_rig_timeout: .* got \'abc\''):
+        limits.ini_timeout('abc')

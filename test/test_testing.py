@@ -212,6 +212,17 @@ def test_a_refused_value(shimmy_rig):
     pass
 
 
+@pytest.mark.parametrize('timeout', [pytest.param(t, marks=pytest.mark.shimmy_rig(timeout=t))
+                                     for t in (0, -5, float('nan'), 'abc')])
+def test_a_refused_timeout(shimmy_rig, timeout):
+    pass
+
+
+@pytest.mark.shimmy_rig(30000.0)
+def test_a_positional_marker_argument(shimmy_rig):
+    pass
+
+
 def test_each_stretch_is_measured_alone_and_a_users_node_cuts(shimmy_rig):
     node = shimmy_rig.add_node(MyDamper())
     first = shimmy_rig.run(3.0)
@@ -361,6 +372,15 @@ def test_the_fixture_between_stretches_and_after_a_refusal(tmp_path):
     assert 'injected: loop_delay 60 ms, 60% of the answers lost (loop_seed 3)' in lost, lost
     assert 'kk' in results['test_a_refused_marker'], results
     assert 'k must be > 0 [N/m], got -5.0' in results['test_a_refused_value'], results
+    # issue 45: each timeout refused with its reason, where it was given (not 60 s, not
+    # setitimer's error); a positional argument is not ignored
+    for arg, said in (('0', 'got 0'), ('-5', 'got -5'), ('nan', 'got nan'),
+                      ('abc', "a number, got 'abc'")):
+        refused = results[f'test_a_refused_timeout[{arg}]']
+        assert f'@pytest.mark.shimmy_rig(timeout=...): the timeout' in refused and \
+            said in refused and 'itimer' not in refused, (arg, refused)
+    positional = results['test_a_positional_marker_argument']
+    assert 'takes keyword arguments only' in positional and '30000.0' in positional, positional
     for name in ('test_each_stretch_is_measured_alone_and_a_users_node_cuts',
                  'test_parameters_and_a_kick_before_the_first_run'):
         assert results[name] == '', (name, results[name])

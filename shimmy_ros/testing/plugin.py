@@ -22,8 +22,8 @@ otherwise, a :class:`shimmy_ros.testing.RigHarness` (the plant in lockstep, reco
 rclpy shut down. Options:
 
 * ``@pytest.mark.shimmy_rig(k=30000.0, tyre_model='magic_formula', timeout=120)``: the
-  plant's parameters at start-up, and ``timeout``, the longest wall time of one
-  ``run()`` [s];
+  plant's parameters at start-up (keyword arguments only), and ``timeout``, the longest
+  wall time of one ``run()`` [s] (> 0; :mod:`shimmy_ros.testing.limits`);
 * the ini option ``shimmy_rig_timeout`` (default 60 s) for every test.
 
 This module imports nothing of ROS until a test asks for the fixture: installed beside any
@@ -36,6 +36,7 @@ from pathlib import Path
 from typing import Any, Iterator
 
 import pytest
+from shimmy_ros.testing import limits
 
 DEFAULT_TIMEOUT_S = 60.0
 
@@ -60,8 +61,12 @@ def shimmy_rig(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[Any]:
     from shimmy_ros.testing.harness import RigHarness
 
     marker = request.node.get_closest_marker('shimmy_rig')
-    plant = dict(marker.kwargs) if marker else {}
-    timeout = plant.pop('timeout', None) or float(request.config.getini('shimmy_rig_timeout'))
+    try:
+        plant, timeout = limits.marker_options(
+            marker.args if marker else (), marker.kwargs if marker else {},
+            limits.ini_timeout(request.config.getini('shimmy_rig_timeout')))
+    except ValueError as exc:
+        pytest.fail(str(exc), pytrace=False)
     if rclpy.ok():
         pytest.fail('rclpy is initialised already in this process: the shimmy_rig fixture '
                     'initialises it for each test, in a ROS domain of its own; do not call '
