@@ -45,6 +45,7 @@ from shimmy_ros.nodes.plant import PlantNode
 from shimmy_ros.nodes.spin import make_executor
 from shimmy_ros.recording.report import segments
 from shimmy_ros.recording.run_data import clipped, run_from_states
+from shimmy_ros.testing import limits
 from shimmy_ros.testing.parameters import ParameterAccess
 from shimmy_ros.testing.stretch import Loop, Stretch
 
@@ -78,7 +79,7 @@ class RigHarness(ParameterAccess):
                  timeout: float = 60.0):
         self.workdir = Path(workdir)
         self.workdir.mkdir(parents=True, exist_ok=True)
-        self.timeout = float(timeout)
+        self.timeout = limits.timeout_seconds(timeout, 'RigHarness(timeout=...)')
         #: the longest wait for the controller at the first run() [s]
         self.start_timeout = min(START_TIMEOUT_S, self.timeout)
         self.path = self.workdir / 'shimmy.mcap'
@@ -167,10 +168,7 @@ class RigHarness(ParameterAccess):
         publish ``steer_torque``). Fails (:class:`RigTimeout`) when the stretch takes more than
         the fixture's timeout of wall time.
         """
-        if isinstance(seconds, bool) or not isinstance(seconds, (int, float)) or \
-                not 0 < seconds < float('inf'):
-            raise ValueError(f'run(seconds): a number of simulated seconds > 0, got '
-                             f'{seconds!r}')
+        seconds = limits.run_seconds(seconds)   # numpy's numbers too; 1e308 refused
         if not self.loop_ready:
             self._wait_for_the_loop()
         t_start = self.plant.sim.time
