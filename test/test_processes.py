@@ -246,3 +246,20 @@ def test_a_rig_killed_with_sigkill_takes_its_recorder_and_its_file_holds_one_run
     assert killed.stat().st_size == size                  # nothing of the second run in it
     data = report_json(killed)
     assert data['plant_runs'] == 1 and len(data['segments']) == 1, data['segments']
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
+def test_a_signal_to_the_rigs_pid_alone_ends_it_and_its_recorder_at_once(tmp_path, sig):
+    """Issue 45: to the pid alone (not the group) it took 3.1 s; SIGHUP gave rc -1, no summary."""
+    out = tmp_path / 'alone.mcap'
+    rig = Proc(SHIMMY + ['rig', '--ros-args', '-p', 'duration:=0', '-p', f'output:={out}'],
+               group=True)
+    rig.wait_for(FIRST_STEP, timeout=60)
+    time.sleep(1.5)
+    t0 = time.monotonic()
+    rig.proc.send_signal(sig)                 # the rig's pid alone: its recorder is not told
+    output = rig.wait(timeout=60)
+    took = time.monotonic() - t0
+    assert rig.returncode == 0 and 'growth err' in output and not crashed(output), output
+    assert took < 2.5, f'{took:.2f} s to end'   # 3.1 s when the recorder waited for its own
+    assert bag_info(out)['complete'] and not _group_left(rig.proc.pid)

@@ -30,7 +30,7 @@ import threading
 from typing import Optional
 
 from shimmy_ros.nodes.recorder import READY_LINE, STOPPED_LINE
-from shimmy_ros.nodes.spin import child_environment, split_ros_args
+from shimmy_ros.nodes.spin import child_environment, pass_signals_to, split_ros_args
 
 #: after a signal, how long a child may take to stop on its own before it is told [s]
 OWN_STOP_S = 3.0
@@ -89,6 +89,7 @@ class RecorderProcess:
         # it ends with the rig, even one killed with SIGKILL (spin.watch_parent)
         self.proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                                      text=True, env=child_environment())
+        pass_signals_to(self.proc.pid)   # a SIGTERM to the rig alone ends its recording at once
         self.ready = threading.Event()
         threading.Thread(target=self._watch, daemon=True).start()
 
@@ -131,6 +132,7 @@ class BridgeProcess:
         cmd = [sys.executable, '-m', 'shimmy_ros.nodes.foxglove_bridge'] + \
             ros_args_for_child(args)
         self.proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, env=child_environment())
+        pass_signals_to(self.proc.pid)
 
     def finish(self, timeout: float = 10.0, signalled: bool = False) -> None:
         """SIGINT the bridge and wait for it (as :meth:`RecorderProcess.finish`)."""

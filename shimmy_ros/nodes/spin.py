@@ -23,6 +23,7 @@ says so. ``SHIMMY_EXECUTOR=single`` forces the standard one (for comparisons).
 """
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import sys
@@ -162,19 +163,38 @@ def set_realtime_priority(priority: int, logger=None) -> bool:
     return True
 
 
+#: the signals that end a run cleanly (summary, recording closed): SIGHUP (the terminal
+#: closed, a supervisor's stop) as SIGTERM
+END_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+
 class _EndRequest:
-    """The end of the run a signal asked for: which signal, and the spin it ends."""
+    """The end of the run a signal asked for: which signal, the spin it ends, who is told."""
 
     signum: Optional[int] = None
     over: Optional[Future] = None
+    #: child processes (pids) the signal is passed on to (the rig's recorder and bridge)
+    children: list = []
 
 
 _END = _EndRequest()
 
 
+def pass_signals_to(pid: int) -> None:
+    """
+    Pass a signal that ends this run on to the child process ``pid`` (its own run ends too).
+
+    A signal sent to this process alone (``kill PID``, a supervisor's stop) reaches no
+    child; one that reached the whole group reaches it twice, and our nodes' handler
+    ignores the second (:func:`_end_at_signal`).
+    """
+    _END.children.append(pid)
+
+
 def _end_at_signal(signum, _frame) -> None:
     """
-    End the run at the first SIGINT or SIGTERM, between two callbacks; ignore later SIGINTs.
+    End the run at the first SIGINT, SIGTERM or SIGHUP, between two callbacks; ignore later
+    SIGINTs. The first is passed on to the children of :func:`pass_signals_to`.
 
     The spin's future is completed, so the executor returns once the callback running now
     (the handler runs inside it) is done. Not an exception: raised inside that callback,
@@ -186,14 +206,18 @@ def _end_at_signal(signum, _frame) -> None:
     indexes).
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    if _END.signum is None:
+    first = _END.signum is None
+    if first:
         _END.signum = signum
+        for pid in _END.children:
+            with contextlib.suppress(ProcessLookupError, PermissionError):
+                os.kill(pid, signum)
     if _END.over is not None and not _END.over.done():
         _END.over.set_result(False)
 
 
 def ended_by_signal() -> bool:
-    """Say if a SIGINT or SIGTERM ended this process's run (:func:`run_nodes`)."""
+    """Say if a SIGINT, SIGTERM or SIGHUP ended this process's run (:func:`run_nodes`)."""
     return _END.signum is not None
 
 
@@ -231,7 +255,7 @@ def _init(args: list) -> None:
     """rclpy.init(args) with our signal handling (on the main thread) and discovery profile."""
     options = None   # rclpy's handlers, where signals cannot be handled (not the main thread)
     if threading.current_thread() is threading.main_thread():
-        for signum in (signal.SIGINT, signal.SIGTERM):
+        for signum in END_SIGNALS:
             signal.signal(signum, _end_at_signal)
         options = SignalHandlerOptions.NO
     announce_often()   # before the participant is made; the children inherit it
