@@ -25,7 +25,7 @@
     delta_dot0: 0.0  # Initial fork rate (start and ~/reset) [rad/s]
     Y0: 0.0  # Initial tyre side force (start and ~/reset; the no-slip tyre: from its constraint; the string tyre: its patch starts undeformed) [N]
     rate_hz: 1000.0  # Physics step rate (fixed step 1/rate_hz) [Hz]
-    publish_rate_hz: 1000.0  # State publish rate; the controller closes the loop at this rate [Hz]
+    publish_rate_hz: 1000.0  # State publish rate; the controller closes the loop at this rate. It must divide rate_hz (a state every n steps: rate_hz / n) [Hz]
     torque_timeout: 0.5  # steer_torque older than this (simulated time) is dropped to 0 (0 = hold forever) [s]
     loop_seed: 0  # Seed of the loop delay's jitter and of the lost answers (loop_delay_jitter, answer_loss): the same seed, the same faults
     max_catchup_steps: 50  # Most physics steps one late callback may run to catch up

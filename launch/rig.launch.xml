@@ -25,7 +25,7 @@
   <arg name="delta_dot0" default="0.0" description="plant: Initial fork rate (start and ~/reset) [rad/s]; in [-50, 50]"/>
   <arg name="Y0" default="0.0" description="plant: Initial tyre side force (start and ~/reset; the no-slip tyre: from its constraint; the string tyre: its patch starts undeformed) [N]; in [-1e+06, 1e+06]"/>
   <arg name="rate_hz" default="1000.0" description="plant: Physics step rate (fixed step 1/rate_hz) [Hz]; &gt; 0, in [10, 10000], read-only (set at start-up)"/>
-  <arg name="publish_rate_hz" default="1000.0" description="plant: State publish rate; the controller closes the loop at this rate [Hz]; &gt; 0, in [1, 10000], read-only (set at start-up)"/>
+  <arg name="publish_rate_hz" default="1000.0" description="plant: State publish rate; the controller closes the loop at this rate. It must divide rate_hz (a state every n steps: rate_hz / n) [Hz]; &gt; 0, in [1, 10000], read-only (set at start-up)"/>
   <arg name="torque_timeout" default="0.5" description="plant: steer_torque older than this (simulated time) is dropped to 0 (0 = hold forever) [s]; in [0, 60]"/>
   <arg name="loop_seed" default="0" description="plant: Seed of the loop delay's jitter and of the lost answers (loop_delay_jitter, answer_loss): the same seed, the same faults; in [0, 2147483647]"/>
   <arg name="max_catchup_steps" default="50" description="plant: Most physics steps one late callback may run to catch up; in [1, 10000]"/>

@@ -108,7 +108,8 @@ TABLE: tuple[Param, ...] = (
     Param('rate_hz', 'plant', parameters.RATE_HZ, 'Hz', 'Physics step rate (fixed step 1/rate_hz)',
           10.0, 10000.0, read_only=True, positive=True),
     Param('publish_rate_hz', 'plant', 1000.0, 'Hz',
-          'State publish rate; the controller closes the loop at this rate', 1.0, 10000.0,
+          'State publish rate; the controller closes the loop at this rate. It must divide '
+          'rate_hz (a state every n steps: rate_hz / n)', 1.0, 10000.0,
           read_only=True, positive=True),
     Param('torque_timeout', 'plant', 0.5, 's',
           'steer_torque older than this (simulated time) is dropped to 0 (0 = hold forever)',
@@ -292,6 +293,32 @@ def range_values(text: str, limit: int = 2_000_000) -> np.ndarray:
     if n > limit:
         raise ValueError(f'{n} points is too many (at most {limit:,})')
     return start + step * np.arange(n)
+
+
+#: how close rate_hz / publish_rate_hz must be to a whole number (relative): 333.333 Hz
+#: at 1000 Hz is every 3 steps
+PUBLISH_RATIO_TOLERANCE = 1e-5
+
+
+def publish_every(rate_hz: float, publish_rate_hz: float) -> int:
+    """
+    Return the steps between two published states: rate_hz / publish_rate_hz, a whole number.
+
+    ValueError where publish_rate_hz does not divide rate_hz [Hz], naming the nearest rates
+    that do (a state every n steps publishes at rate_hz / n).
+    """
+    ratio = rate_hz / publish_rate_hz
+    n = max(1, round(ratio))
+    if abs(ratio - n) <= PUBLISH_RATIO_TOLERANCE * ratio:
+        return n
+    if ratio < 1:
+        nearest = f'at most rate_hz itself, {rate_hz:g} Hz (a state every step)'
+    else:
+        lo, hi = math.floor(ratio), math.ceil(ratio)
+        nearest = (f'the nearest that do are {rate_hz / hi:g} Hz (every {hi} steps) and '
+                   f'{rate_hz / lo:g} Hz (every {lo})')
+    raise ValueError(f'publish_rate_hz {publish_rate_hz:g} does not divide rate_hz '
+                     f'{rate_hz:g} (a state every n steps: rate_hz / n Hz); {nearest}')
 
 
 def model_params(values: dict) -> ShimmyParams:

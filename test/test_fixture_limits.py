@@ -160,3 +160,26 @@ def test_each_timeout_is_refused_with_its_reason(timeout, said):
     assert limits.marker_options((), {'timeout': None}, 60.0) == ({}, 60.0)
     with pytest.raises(ValueError, match='the ini option shimmy_rig_timeout: .* got \'abc\''):
         limits.ini_timeout('abc')
+
+
+def test_a_publish_rate_that_does_not_divide_the_step_rate_is_refused(ros):
+    """Issue 45: publish_rate_hz 300 published 333 states a second, with no word."""
+    from rclpy.parameter import Parameter
+    from shimmy_ros.nodes.descriptors import StartupRefused
+    from shimmy_ros.nodes.plant import PlantNode
+
+    def plant(**values):
+        return PlantNode(autostart=False, parameter_overrides=[
+            Parameter(k, value=v) for k, v in values.items()])
+    with pytest.raises(StartupRefused, match=r'publish_rate_hz 300 does not divide rate_hz '
+                       r'1000 .*; the nearest that do are 250 Hz \(every 4 steps\) and '
+                       r'333\.333 Hz \(every 3\)'):
+        plant(publish_rate_hz=300.0)
+    with pytest.raises(StartupRefused, match=r'at most rate_hz itself, 500 Hz'):
+        plant(rate_hz=500.0, publish_rate_hz=1000.0)
+    for rate, publish, every in ((1000.0, 250.0, 4), (1000.0, 333.333, 3), (2000.0, 1.0, 2000)):
+        node = plant(rate_hz=rate, publish_rate_hz=publish)
+        try:
+            assert node.publish_every == every
+        finally:
+            node.destroy_node()

@@ -57,7 +57,7 @@ from shimmy_ros.model.control import Damper, DelayLine
 from shimmy_ros.model.simulator import Simulator
 from shimmy_ros.model.start import START, START_UNITS
 from shimmy_ros.nodes import cdr_check
-from shimmy_ros.nodes.descriptors import declare_from_table
+from shimmy_ros.nodes.descriptors import declare_from_table, StartupRefused
 from shimmy_ros.nodes.graph import warn_of_same_name
 from shimmy_ros.nodes.plant_outputs import PlantOutputs
 from shimmy_ros.nodes.plant_recording import PlantRecording
@@ -100,12 +100,11 @@ class PlantNode(PlantStepping, PlantOutputs, PlantRecording, Node):
         values = self.values
         self.sim = Simulator(table.model_params(values), dt=1.0 / values['rate_hz'],
                              **{name: values[name] for name in START})
-        ratio = values['rate_hz'] / values['publish_rate_hz']
-        self.publish_every = max(1, int(round(ratio)))
-        if abs(ratio - self.publish_every) > 1e-9:
-            self.get_logger().warning(
-                f'publish_rate_hz {values["publish_rate_hz"]} does not divide rate_hz '
-                f'{values["rate_hz"]}: publishing every {self.publish_every} steps')
+        try:
+            self.publish_every = table.publish_every(values['rate_hz'], values['publish_rate_hz'])
+        except ValueError as exc:   # 300 Hz published 333 states a second
+            raise StartupRefused(f'{self.get_fully_qualified_name()}: refused start-up '
+                                 f'parameters: {exc}') from None
         self.delay_line = DelayLine(*self._loop_faults(values), seed=int(values['loop_seed']))
         self.scheduler = StepScheduler(self.sim.dt, values['real_time_factor'],
                                        values['answer_timeout'], values['max_catchup_steps'])
