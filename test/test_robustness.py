@@ -239,3 +239,20 @@ def test_a_string_tyre_blown_up_by_live_changes_is_reset_to_a_finite_state(ros):
                    for line in lines), lines
     finally:
         plant.destroy_node()
+
+
+def test_the_no_slip_tyre_blown_up_every_step_advances_and_stamps_each_state_once(ros):
+    """Issue 45: its reset did not advance time: '4000 steps; 4218 joint states' in real time."""
+    plant = PlantNode(autostart=False, history=1000,
+                      parameter_overrides=[Parameter('tyre_model', value='nonholonomic')])
+    plant.start_ns = 0
+    try:
+        plant.torque = 1e300          # a torque far beyond any rig: every step blows up
+        for _ in range(200):
+            plant._step()
+        stamps = [row[0] for row in plant.history]
+        assert plant.sim.steps == 200 and plant.state_resets == 200
+        assert len(stamps) == len(set(stamps)) == 200 and stamps[-1] == 200 * plant.dt_ns
+        assert all(map(math.isfinite, plant.sim.state))
+    finally:
+        plant.destroy_node()
