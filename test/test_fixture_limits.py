@@ -158,7 +158,7 @@ def test_each_timeout_is_refused_with_its_reason(timeout, said):
     assert limits.marker_options((), {'k': 1.0, 'timeout': np.int64(3)}, 60.0) == \
         ({'k': 1.0}, 3.0)
     assert limits.marker_options((), {'timeout': None}, 60.0) == ({}, 60.0)
-    with pytest.raises(ValueError, match='the ini option shimmy_rig_timeout: .* got \'abc\''):
+    with pytest.raises(ValueError, match="the ini option shimmy_rig_timeout: .* got 'abc'"):
         limits.ini_timeout('abc')
 
 

@@ -377,7 +377,7 @@ def test_the_fixture_between_stretches_and_after_a_refusal(tmp_path):
     for arg, said in (('0', 'got 0'), ('-5', 'got -5'), ('nan', 'got nan'),
                       ('abc', "a number, got 'abc'")):
         refused = results[f'test_a_refused_timeout[{arg}]']
-        assert f'@pytest.mark.shimmy_rig(timeout=...): the timeout' in refused and \
+        assert '@pytest.mark.shimmy_rig(timeout=...): the timeout' in refused and \
             said in refused and 'itimer' not in refused, (arg, refused)
     positional = results['test_a_positional_marker_argument']
     assert 'takes keyword arguments only' in positional and '30000.0' in positional, positional

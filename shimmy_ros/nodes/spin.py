@@ -193,8 +193,10 @@ def pass_signals_to(pid: int) -> None:
 
 def _end_at_signal(signum, _frame) -> None:
     """
-    End the run at the first SIGINT, SIGTERM or SIGHUP, between two callbacks; ignore later
-    SIGINTs. The first is passed on to the children of :func:`pass_signals_to`.
+    End the run at the first SIGINT, SIGTERM or SIGHUP, between two callbacks.
+
+    Later SIGINTs are ignored; the first signal is passed on to the children of
+    :func:`pass_signals_to`.
 
     The spin's future is completed, so the executor returns once the callback running now
     (the handler runs inside it) is done. Not an exception: raised inside that callback,

@@ -72,8 +72,8 @@ def marker_options(args: tuple, kwargs: dict, default_timeout: float) -> tuple:
     """
     where = '@pytest.mark.shimmy_rig'
     if args:
-        raise ValueError(f'{where} takes keyword arguments only (the plant\'s parameters by '
-                         f'name, e.g. k=30000.0, and timeout=...): got the positional '
+        raise ValueError(f'{where} takes keyword arguments only (the parameters of the plant '
+                         f'by name, e.g. k=30000.0, and timeout=...): got the positional '
                          f'{", ".join(map(repr, args))}')
     plant = dict(kwargs)
     timeout: Optional[Any] = plant.pop('timeout', None)
