@@ -143,6 +143,8 @@ def test_run_takes_numpy_numbers_and_refuses_what_has_no_step_count(make_rig):
     for bad in (np.bool_(True), True, np.nan, -np.float64(1.0), 'one'):
         with pytest.raises(ValueError, match='a number of simulated seconds > 0'):
             rig.run(bad)
+    with pytest.raises(ValueError, match=r'at least one step of the plant, 0.001 s, got 0.0001'):
+        rig.run(1e-4)                          # it ran no step, and returned no state
     assert rig.plant.sim.time == pytest.approx(1.5)
 
 

@@ -168,7 +168,8 @@ class RigHarness(ParameterAccess):
         publish ``steer_torque``). Fails (:class:`RigTimeout`) when the stretch takes more than
         the fixture's timeout of wall time.
         """
-        seconds = limits.run_seconds(seconds)   # numpy's numbers too; 1e308 refused
+        # numpy's numbers too; 1e308 refused, and less than a step
+        seconds = limits.run_seconds(seconds, self.plant.sim.dt)
         if not self.loop_ready:
             self._wait_for_the_loop()
         t_start = self.plant.sim.time

@@ -81,10 +81,18 @@ def marker_options(args: tuple, kwargs: dict, default_timeout: float) -> tuple:
         timeout, f'{where}(timeout=...)')
 
 
-def run_seconds(seconds: Any) -> float:
-    """Return run()'s ``seconds`` of simulated time as a float, or refuse them in a sentence."""
+def run_seconds(seconds: Any, dt: float) -> float:
+    """
+    Return run()'s ``seconds`` of simulated time as a float, or refuse them in a sentence.
+
+    ``dt``: the plant's step [s]. A stretch runs whole steps (the nearest number of them):
+    one shorter than half a step would run none.
+    """
     if not _real(seconds) or not 0 < float(seconds) < math.inf:
         raise ValueError(f'run(seconds): a number of simulated seconds > 0, got {seconds!r}')
+    if float(seconds) < 0.5 * dt:
+        raise ValueError(f'run(seconds): at least one step of the plant, {dt:g} s, got '
+                         f'{seconds!r} (a stretch runs whole steps)')
     if float(seconds) > MAX_RUN_S:
         raise ValueError(f'run(seconds): at most {MAX_RUN_S:g} simulated seconds (31.7 years) '
                          f'in one stretch, got {seconds!r}; a stretch ends at the timeout '
