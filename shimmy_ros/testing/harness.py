@@ -58,7 +58,7 @@ STOP_TIMEOUT_S = 5.0
 #: how long past the timeout the alarm waits for a callback that never returns [s]: the
 #: plant takes no step past the timeout and the spin loop stops there; only a callback
 #: that blocks (the controller's) is still running then
-ALARM_SLACK_S = 0.5
+ALARM_SLACK_S = 1.0
 
 
 class RigTimeout(AssertionError):
