@@ -89,7 +89,7 @@ class RecorderProcess:
         # it ends with the rig, even one killed with SIGKILL (spin.watch_parent)
         self.proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                                      text=True, env=child_environment())
-        pass_signals_to(self.proc.pid)   # a SIGTERM to the rig alone ends its recording at once
+        pass_signals_to(self.proc)   # a SIGTERM to the rig alone ends its recording at once
         self.ready = threading.Event()
         threading.Thread(target=self._watch, daemon=True).start()
 
@@ -132,7 +132,7 @@ class BridgeProcess:
         cmd = [sys.executable, '-m', 'shimmy_ros.nodes.foxglove_bridge'] + \
             ros_args_for_child(args)
         self.proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, env=child_environment())
-        pass_signals_to(self.proc.pid)
+        pass_signals_to(self.proc)
 
     def finish(self, timeout: float = 10.0, signalled: bool = False) -> None:
         """SIGINT the bridge and wait for it (as :meth:`RecorderProcess.finish`)."""

@@ -173,22 +173,24 @@ class _EndRequest:
 
     signum: Optional[int] = None
     over: Optional[Future] = None
-    #: child processes (pids) the signal is passed on to (the rig's recorder and bridge)
+    #: child processes (subprocess.Popen) the signal is passed on to (the rig's recorder and
+    #: bridge)
     children: list = []
 
 
 _END = _EndRequest()
 
 
-def pass_signals_to(pid: int) -> None:
+def pass_signals_to(proc) -> None:
     """
-    Pass a signal that ends this run on to the child process ``pid`` (its own run ends too).
+    Pass a signal that ends this run on to the child process ``proc`` (its run ends too).
 
     A signal sent to this process alone (``kill PID``, a supervisor's stop) reaches no
     child; one that reached the whole group reaches it twice, and our nodes' handler
-    ignores the second (:func:`_end_at_signal`).
+    ignores the second (:func:`_end_at_signal`). ``proc`` is a ``subprocess.Popen``: one
+    that has ended is not signalled (its pid may be another process's by then).
     """
-    _END.children.append(pid)
+    _END.children.append(proc)
 
 
 def _end_at_signal(signum, _frame) -> None:
@@ -211,9 +213,9 @@ def _end_at_signal(signum, _frame) -> None:
     first = _END.signum is None
     if first:
         _END.signum = signum
-        for pid in _END.children:
-            with contextlib.suppress(ProcessLookupError, PermissionError):
-                os.kill(pid, signum)
+        for proc in _END.children:
+            with contextlib.suppress(OSError):
+                proc.send_signal(signum)   # not if it has ended (and been reaped)
     if _END.over is not None and not _END.over.done():
         _END.over.set_result(False)
 
