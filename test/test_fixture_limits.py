@@ -68,6 +68,16 @@ def stamps(rig) -> np.ndarray:
 
 def test_resets_advance_time_for_the_no_slip_tyre_and_are_said_once_a_second(make_rig, capfd):
     rig = make_rig({'tyre_model': 'nonholonomic'}, timeout=15.0, huge_after=0.5)
+    logger, errors = rig.plant.get_logger(), []
+
+    class Counted:   # the plant's logger, its error calls counted
+        def __getattr__(self, name):
+            return getattr(logger, name)
+
+        def error(self, *args, **kwargs):
+            errors.append(args)
+            return logger.error(*args, **kwargs)
+    rig.plant.get_logger = Counted
     run = rig.run(1.0)
     t = stamps(rig)
     assert run.t_end == pytest.approx(1.0) and len(t) == 1000
@@ -76,6 +86,9 @@ def test_resets_advance_time_for_the_no_slip_tyre_and_are_said_once_a_second(mak
     assert run.loop.published == 1000
     lines = [line for line in capfd.readouterr().err.splitlines() if 'non-finite at' in line]
     assert 1 <= len(lines) <= 3, lines
+    # and not asked 500 times for rclpy to throttle: each such call costs 1 ms (it looks up
+    # its caller's source line), twenty blown-up steps' worth
+    assert 1 <= len(errors) <= 3, len(errors)
 
 
 def plant_events(rig) -> list:

@@ -256,3 +256,24 @@ def test_the_no_slip_tyre_blown_up_every_step_advances_and_stamps_each_state_onc
         assert all(map(math.isfinite, plant.sim.state))
     finally:
         plant.destroy_node()
+
+
+def test_bad_answers_every_step_are_said_once_a_second_without_rclpys_throttle(ros):
+    """Issue 45: rclpy's throttle_duration_sec costs 2 ms a call, throttled or not."""
+    plant = PlantNode(autostart=False)
+    logger, calls = plant.get_logger(), []
+
+    class Counted:   # the plant's logger, its calls counted
+        def __getattr__(self, name):
+            def log(*args, **kwargs):
+                calls.append((name, kwargs))
+                return getattr(logger, name)(*args, **kwargs)
+            return log
+    plant.get_logger = Counted
+    try:
+        for data in [float64(math.nan), float64(math.inf), b'', bytes(13)] * 200:
+            plant._on_torque(data)
+        assert plant.bad_torque_msgs == 800
+        assert len(calls) == 2 and not any(kwargs for _, kwargs in calls), calls
+    finally:
+        plant.destroy_node()

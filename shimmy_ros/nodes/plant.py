@@ -64,6 +64,7 @@ from shimmy_ros.nodes.plant_recording import PlantRecording
 from shimmy_ros.nodes.plant_stepping import MATCH_WAIT_S, PlantStepping
 from shimmy_ros.nodes.rclpy_internals import raw_publish
 from shimmy_ros.nodes.stepping import StallClock, StepScheduler
+from shimmy_ros.nodes.throttle import LogThrottle
 from shimmy_ros.nodes.topics import publisher, subscription
 from shimmy_ros.recording.lockstep import LockstepRecording
 from shimmy_ros.wire import cdr
@@ -149,6 +150,7 @@ class PlantNode(PlantStepping, PlantOutputs, PlantRecording, Node):
         self.torque_timed_out = False
         self.bad_torque_msgs = 0
         self.state_resets = 0        #: non-finite states recovered by a reset
+        self.log_throttle = LogThrottle()   #: a line a second about bad answers and resets
         self.published = 0           #: states published (fork_rate; the rest while listened to)
         self.listening = (True, True, False, False)   #: see publish_state
         self.step_time_total = 0.0   #: CPU time in steps and publishing [s]
@@ -234,17 +236,18 @@ class PlantNode(PlantStepping, PlantOutputs, PlantRecording, Node):
             T = cdr.float64_value(data)
         except ValueError as exc:
             self.bad_torque_msgs += 1
-            self.get_logger().warning(f'ignoring a malformed steer_torque: {exc}',
-                                      throttle_duration_sec=1.0)
+            if self.log_throttle.due('malformed'):
+                self.get_logger().warning(f'ignoring a malformed steer_torque: {exc}')
             return
         if self.recording is not None:
             self.recording.torque(self.stamp_ns(), data)
         now = time.monotonic()
         if not math.isfinite(T):   # an answer all the same: the loop goes on, torque held
             self.bad_torque_msgs += 1
-            self.get_logger().warning(
-                f'ignoring non-finite steer_torque {T!r} ({self.bad_torque_msgs} so far); '
-                'the torque before it is held', throttle_duration_sec=1.0)
+            if self.log_throttle.due('non-finite'):   # one line a second: rclpy's costs 2 ms
+                self.get_logger().warning(
+                    f'ignoring non-finite steer_torque {T!r} ({self.bad_torque_msgs} so far); '
+                    'the torque before it is held')
             if self.scheduler.torque_arrived(now) and self.started:
                 self._run(now)
             return

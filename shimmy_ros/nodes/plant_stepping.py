@@ -148,6 +148,19 @@ class PlantStepping:
             self.recording.maybe_flush(stamp)
         self.step_time_total += time.perf_counter() - t_cpu
 
+    def _say_reset(self) -> None:
+        """
+        Log the reset of a non-finite state: one line a second at most (wall clock).
+
+        A torque of 1e300 N m blows up every step: throttled before rclpy is asked
+        (:mod:`shimmy_ros.nodes.throttle`; rclpy's own throttle costs 2 ms a call).
+        """
+        if not self.log_throttle.due('reset'):
+            return
+        self.get_logger().error(
+            f'state became non-finite at t={self.sim.time:.3f} s; reset to initial '
+            f'state ({self.state_resets} so far)')
+
     def _stop_at_deadline(self) -> None:
         """Stop stepping at the wall deadline of run_until; say so to its on_finished."""
         self.timer.cancel()   # and no answer that comes later steps on: the deadline stays
@@ -165,10 +178,7 @@ class PlantStepping:
         state = self.sim.step(self.applied_torque())   # a blown-up step: non-finite
         if not all(map(math.isfinite, state)):
             self.state_resets += 1
-            # one line a second at most: a torque of 1e300 N m blows up every step
-            self.get_logger().error(
-                f'state became non-finite at t={self.sim.time:.3f} s; reset to initial '
-                f'state ({self.state_resets} so far)', throttle_duration_sec=1.0)
+            self._say_reset()
             self.sim.reset()
         if self.sim.steps % self.publish_every:
             return False
