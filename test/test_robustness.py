@@ -239,3 +239,41 @@ def test_a_string_tyre_blown_up_by_live_changes_is_reset_to_a_finite_state(ros):
                    for line in lines), lines
     finally:
         plant.destroy_node()
+
+
+def test_the_no_slip_tyre_blown_up_every_step_advances_and_stamps_each_state_once(ros):
+    """Issue 45: its reset did not advance time: '4000 steps; 4218 joint states' in real time."""
+    plant = PlantNode(autostart=False, history=1000,
+                      parameter_overrides=[Parameter('tyre_model', value='nonholonomic')])
+    plant.start_ns = 0
+    try:
+        plant.torque = 1e300          # a torque far beyond any rig: every step blows up
+        for _ in range(200):
+            plant._step()
+        stamps = [row[0] for row in plant.history]
+        assert plant.sim.steps == 200 and plant.state_resets == 200
+        assert len(stamps) == len(set(stamps)) == 200 and stamps[-1] == 200 * plant.dt_ns
+        assert all(map(math.isfinite, plant.sim.state))
+    finally:
+        plant.destroy_node()
+
+
+def test_bad_answers_every_step_are_said_once_a_second_without_rclpys_throttle(ros):
+    """Issue 45: rclpy's throttle_duration_sec costs 2 ms a call, throttled or not."""
+    plant = PlantNode(autostart=False)
+    logger, calls = plant.get_logger(), []
+
+    class Counted:   # the plant's logger, its calls counted
+        def __getattr__(self, name):
+            def log(*args, **kwargs):
+                calls.append((name, kwargs))
+                return getattr(logger, name)(*args, **kwargs)
+            return log
+    plant.get_logger = Counted
+    try:
+        for data in [float64(math.nan), float64(math.inf), b'', bytes(13)] * 200:
+            plant._on_torque(data)
+        assert plant.bad_torque_msgs == 800
+        assert len(calls) == 2 and not any(kwargs for _, kwargs in calls), calls
+    finally:
+        plant.destroy_node()

@@ -57,13 +57,14 @@ from shimmy_ros.model.control import Damper, DelayLine
 from shimmy_ros.model.simulator import Simulator
 from shimmy_ros.model.start import START, START_UNITS
 from shimmy_ros.nodes import cdr_check
-from shimmy_ros.nodes.descriptors import declare_from_table
+from shimmy_ros.nodes.descriptors import declare_from_table, StartupRefused
 from shimmy_ros.nodes.graph import warn_of_same_name
 from shimmy_ros.nodes.plant_outputs import PlantOutputs
 from shimmy_ros.nodes.plant_recording import PlantRecording
 from shimmy_ros.nodes.plant_stepping import MATCH_WAIT_S, PlantStepping
 from shimmy_ros.nodes.rclpy_internals import raw_publish
 from shimmy_ros.nodes.stepping import StallClock, StepScheduler
+from shimmy_ros.nodes.throttle import LogThrottle
 from shimmy_ros.nodes.topics import publisher, subscription
 from shimmy_ros.recording.lockstep import LockstepRecording
 from shimmy_ros.wire import cdr
@@ -100,12 +101,11 @@ class PlantNode(PlantStepping, PlantOutputs, PlantRecording, Node):
         values = self.values
         self.sim = Simulator(table.model_params(values), dt=1.0 / values['rate_hz'],
                              **{name: values[name] for name in START})
-        ratio = values['rate_hz'] / values['publish_rate_hz']
-        self.publish_every = max(1, int(round(ratio)))
-        if abs(ratio - self.publish_every) > 1e-9:
-            self.get_logger().warning(
-                f'publish_rate_hz {values["publish_rate_hz"]} does not divide rate_hz '
-                f'{values["rate_hz"]}: publishing every {self.publish_every} steps')
+        try:
+            self.publish_every = table.publish_every(values['rate_hz'], values['publish_rate_hz'])
+        except ValueError as exc:   # 300 Hz published 333 states a second
+            raise StartupRefused(f'{self.get_fully_qualified_name()}: refused start-up '
+                                 f'parameters: {exc}') from None
         self.delay_line = DelayLine(*self._loop_faults(values), seed=int(values['loop_seed']))
         self.scheduler = StepScheduler(self.sim.dt, values['real_time_factor'],
                                        values['answer_timeout'], values['max_catchup_steps'])
@@ -150,6 +150,7 @@ class PlantNode(PlantStepping, PlantOutputs, PlantRecording, Node):
         self.torque_timed_out = False
         self.bad_torque_msgs = 0
         self.state_resets = 0        #: non-finite states recovered by a reset
+        self.log_throttle = LogThrottle()   #: a line a second about bad answers and resets
         self.published = 0           #: states published (fork_rate; the rest while listened to)
         self.listening = (True, True, False, False)   #: see publish_state
         self.step_time_total = 0.0   #: CPU time in steps and publishing [s]
@@ -157,6 +158,7 @@ class PlantNode(PlantStepping, PlantOutputs, PlantRecording, Node):
         #: lockstep (so two runs stamp their states alike)
         self.start_ns = 0 if self.lockstep else None
         self.end_step = None         #: stop stepping at this step count (None: never)
+        self.wall_deadline = None    #: and at this time.monotonic() [s] (run_until; None: never)
         self.end_wall = None         #: monotonic time the last step ran [s]
         self.on_finished = None      #: called once when end_step is reached (run_until)
         #: parameter changes seen while recording: ParameterEvent (stamp = simulated time)
@@ -234,17 +236,18 @@ class PlantNode(PlantStepping, PlantOutputs, PlantRecording, Node):
             T = cdr.float64_value(data)
         except ValueError as exc:
             self.bad_torque_msgs += 1
-            self.get_logger().warning(f'ignoring a malformed steer_torque: {exc}',
-                                      throttle_duration_sec=1.0)
+            if self.log_throttle.due('malformed'):
+                self.get_logger().warning(f'ignoring a malformed steer_torque: {exc}')
             return
         if self.recording is not None:
             self.recording.torque(self.stamp_ns(), data)
         now = time.monotonic()
         if not math.isfinite(T):   # an answer all the same: the loop goes on, torque held
             self.bad_torque_msgs += 1
-            self.get_logger().warning(
-                f'ignoring non-finite steer_torque {T!r} ({self.bad_torque_msgs} so far); '
-                'the torque before it is held', throttle_duration_sec=1.0)
+            if self.log_throttle.due('non-finite'):   # one line a second: rclpy's costs 2 ms
+                self.get_logger().warning(
+                    f'ignoring non-finite steer_torque {T!r} ({self.bad_torque_msgs} so far); '
+                    'the torque before it is held')
             if self.scheduler.torque_arrived(now) and self.started:
                 self._run(now)
             return

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 import time
+from typing import Optional
 
 #: longest wait for wait_for_matches subscribers before the first step [s]
 MATCH_WAIT_S = 20.0
@@ -72,15 +73,21 @@ class PlantStepping:
         """Stop stepping once simulated time reaches sim_time [s] (the rig's duration)."""
         self.end_step = int(round(sim_time / self.sim.dt))
 
-    def run_until(self, sim_time: float, on_finished=None) -> None:
+    def run_until(self, sim_time: float, on_finished=None,
+                  wall_deadline: Optional[float] = None) -> None:
         """
         Step on until simulated time reaches ``sim_time`` [s], then call ``on_finished()``.
 
         A stretch of a test (:mod:`shimmy_ros.testing`): the plant starts, or goes on from
         where the last stretch stopped, with the state and the last torque it had.
+        ``wall_deadline``: a ``time.monotonic()`` [s] past which no step is taken; the plant
+        then stops where it is and calls ``on_finished()`` all the same (:attr:`finished`
+        says which): in lockstep the steps run in the answers' callbacks, one after the
+        other, and nothing else would end them.
         """
         self.stop_at(sim_time)
         self.on_finished = on_finished
+        self.wall_deadline = wall_deadline
         self.end_wall = None
         if not self.started:
             self.start()
@@ -113,6 +120,9 @@ class PlantStepping:
                 self.start_ns = self.get_clock().now().nanoseconds
         t_cpu = time.perf_counter()
         for _ in range(sched.max_catchup):
+            if self.wall_deadline is not None and now > self.wall_deadline:
+                self._stop_at_deadline()
+                break
             if self.finished:
                 self.timer.cancel()
                 if self.end_wall is None:
@@ -138,6 +148,26 @@ class PlantStepping:
             self.recording.maybe_flush(stamp)
         self.step_time_total += time.perf_counter() - t_cpu
 
+    def _say_reset(self) -> None:
+        """
+        Log the reset of a non-finite state: one line a second at most (wall clock).
+
+        A torque of 1e300 N m blows up every step: throttled before rclpy is asked
+        (:mod:`shimmy_ros.nodes.throttle`; rclpy's own throttle costs 2 ms a call).
+        """
+        if not self.log_throttle.due('reset'):
+            return
+        self.get_logger().error(
+            f'state became non-finite at t={self.sim.time:.3f} s; reset to initial '
+            f'state ({self.state_resets} so far)')
+
+    def _stop_at_deadline(self) -> None:
+        """Stop stepping at the wall deadline of run_until; say so to its on_finished."""
+        self.timer.cancel()   # and no answer that comes later steps on: the deadline stays
+        done, self.on_finished = self.on_finished, None
+        if done is not None:
+            done()
+
     def _step(self) -> bool:
         """
         One physics step with the applied torque.
@@ -145,15 +175,10 @@ class PlantStepping:
         True if its state was published (every publish_every-th). No pacing, no waiting:
         :meth:`_run` decides when.
         """
-        try:
-            state = self.sim.step(self.applied_torque())
-        except (ValueError, OverflowError, ZeroDivisionError):
-            state = (math.nan,)   # blew up inside the step (math.sin(inf)): as non-finite
+        state = self.sim.step(self.applied_torque())   # a blown-up step: non-finite
         if not all(map(math.isfinite, state)):
             self.state_resets += 1
-            self.get_logger().error(
-                f'state became non-finite at t={self.sim.time:.3f} s; reset to initial '
-                f'state ({self.state_resets} so far)')
+            self._say_reset()
             self.sim.reset()
         if self.sim.steps % self.publish_every:
             return False

@@ -45,6 +45,7 @@ from shimmy_ros.nodes.plant import PlantNode
 from shimmy_ros.nodes.spin import make_executor
 from shimmy_ros.recording.report import segments
 from shimmy_ros.recording.run_data import clipped, run_from_states
+from shimmy_ros.testing import limits
 from shimmy_ros.testing.parameters import ParameterAccess
 from shimmy_ros.testing.stretch import Loop, Stretch
 
@@ -55,8 +56,9 @@ PROCESS_SETTLE_S = 0.5
 #: how long a stopped process gets to end on SIGINT before it is killed [s]
 STOP_TIMEOUT_S = 5.0
 #: how long past the timeout the alarm waits for a callback that never returns [s]: the
-#: spin loop itself stops at the timeout, and a loaded host's callback may run a second over
-ALARM_SLACK_S = 3.0
+#: plant takes no step past the timeout and the spin loop stops there; only a callback
+#: that blocks (the controller's) is still running then
+ALARM_SLACK_S = 1.0
 
 
 class RigTimeout(AssertionError):
@@ -77,7 +79,7 @@ class RigHarness(ParameterAccess):
                  timeout: float = 60.0):
         self.workdir = Path(workdir)
         self.workdir.mkdir(parents=True, exist_ok=True)
-        self.timeout = float(timeout)
+        self.timeout = limits.timeout_seconds(timeout, 'RigHarness(timeout=...)')
         #: the longest wait for the controller at the first run() [s]
         self.start_timeout = min(START_TIMEOUT_S, self.timeout)
         self.path = self.workdir / 'shimmy.mcap'
@@ -140,8 +142,9 @@ class RigHarness(ParameterAccess):
 
         ``delta0`` [rad], ``y0`` [m], and ``y_dot0`` [m/s], ``delta_dot0`` [rad/s], ``Y0`` [N]
         (:mod:`shimmy_ros.model.start`); those not given keep the plant's values. They are
-        set as the plant's parameters first, so the recording has a parameter change here
-        and the report starts a segment at the kick.
+        set as the plant's parameters first, all five in one set, so the recording has one
+        parameter change here, at the stamp of the kick, and the report starts one segment
+        at the kick (naming the values that changed; none, for a kick to the same state).
         """
         unknown = set(start) - set(START)
         if unknown:
@@ -150,8 +153,10 @@ class RigHarness(ParameterAccess):
         given = {**start, **({'delta0': delta0} if delta0 is not None else {}),
                  **({'y0': y0} if y0 is not None else {})}
         values = self.plant.values
-        self.set_parameters(names.PLANT, {name: float(given.get(name, values[name]))
-                                          for name in START})
+        # the whole start state in one set: one cut, at the kick's stamp, even where no
+        # value changed (the state did)
+        self.set_parameters_at_once(names.PLANT, {name: float(given.get(name, values[name]))
+                                                  for name in START}, changed_only=False)
         self.plant.reset()
 
     # ------------------------------------------------------------------ running
@@ -163,10 +168,8 @@ class RigHarness(ParameterAccess):
         publish ``steer_torque``). Fails (:class:`RigTimeout`) when the stretch takes more than
         the fixture's timeout of wall time.
         """
-        if isinstance(seconds, bool) or not isinstance(seconds, (int, float)) or \
-                not 0 < seconds < float('inf'):
-            raise ValueError(f'run(seconds): a number of simulated seconds > 0, got '
-                             f'{seconds!r}')
+        # numpy's numbers too; 1e308 refused, and less than a step
+        seconds = limits.run_seconds(seconds, self.plant.sim.dt)
         if not self.loop_ready:
             self._wait_for_the_loop()
         t_start = self.plant.sim.time
@@ -175,8 +178,11 @@ class RigHarness(ParameterAccess):
         wall = self._wall_start = time.monotonic()
         self._stretch_start = t_start
         with self._alarm(t_start + seconds):
-            self.plant.run_until(t_start + seconds, lambda: done.set_result(True))
+            self.plant.run_until(t_start + seconds, lambda: done.set_result(True),
+                                 wall_deadline=wall + self.timeout)
             self._spin_future(done, t_start + seconds)
+            if not self.plant.finished:   # stopped at the deadline
+                raise RigTimeout(self._timeout_text(t_start + seconds))
             self._drain_last_answer()
         wall = time.monotonic() - wall
         assert self.plant.recording is not None   # the harness records every run
@@ -313,8 +319,10 @@ class RigHarness(ParameterAccess):
         # measured over the stretch alone: a segment that began in an earlier stretch is cut
         # at this one's start
         run = self._run_data()
-        # the changes since the last stretch ended are what changed at this one's start
-        part = clipped(run, t_start, t_end, earlier=self._changes_seen)
+        # the changes since the last stretch ended are what changed at this one's start; its
+        # states are those stamped after t_start (the one stamped t_start is the last of the
+        # stretch before, and a kick between them changed the state after it was published)
+        part = clipped(run, t_start + 0.5 * plant.sim.dt, t_end, earlier=self._changes_seen)
         self._changes_seen = len(run.changes)
         return Stretch(t_start=t_start, t_end=t_end, t=part.t, y=part.y, delta=part.delta,
                        segments=segments(part), loop=loop, plant=dict(plant.values),
@@ -324,7 +332,9 @@ class RigHarness(ParameterAccess):
         """Return the run so far, as the report reads it from a recording (from memory here)."""
         events = [(e.stamp_ns, e.node, e.changed) for e in self.plant.parameter_changes
                   if e.changed and e.node not in names.BESIDE_LOOP]   # as the report cuts
-        return run_from_states(self.initial, list(self.plant.history), events)
+        # t = 0 at simulated time 0 (lockstep stamps from 0): t is the recording's stamps
+        return run_from_states(self.initial, list(self.plant.history), events,
+                               t0_ns=self.plant.start_ns or 0)
 
     def _exits(self) -> list:
         """Say each process the test started that has ended, with its exit code and log."""
