@@ -40,7 +40,7 @@ from shimmy_ros.identification.problem import Stretch
 from shimmy_ros.linear import modes
 from shimmy_ros.model.control import Damper
 from shimmy_ros.model.parameters import DEFAULTS, NUMERIC, STRING_TYRES, TYRE_MODELS, unused_by
-from shimmy_ros.recording.delay_report import recorded_lag
+from shimmy_ros.recording.delay_report import delay_read, recorded_lag
 from shimmy_ros.recording.report import segment_domain, segments
 from shimmy_ros.recording.run import load_run
 from shimmy_ros.recording.run_data import changes_until, params_at
@@ -331,18 +331,43 @@ def _read(a) -> tuple:
     return estimated, sets, load_run(a.file, topic=a.topic, joints=joints, channel=a.channel)
 
 
-def _loop_lag(run) -> Optional[dict]:
+def stretch_lag(run, parts: list, recorded: dict) -> Optional[dict]:
     """
-    Return the loop's delay read from the recording, with its interval (None: not there).
+    Return the loop's delay read from the stretch ``parts`` [(t0, t1)] (None: not there).
 
     The lag of the torque the plant applied (the steer joint's effort) behind the fork rate
-    it answers (:mod:`shimmy_ros.identification.loop_lag`), less the plant's one step.
+    it answers (:mod:`shimmy_ros.identification.loop_lag`) over those states alone, less the
+    plant's one step; read as the report reads it
+    (:func:`shimmy_ros.recording.delay_report.delay_read`: ``loop_delay`` None, with a
+    ``reason``, where the lag explains the torque poorly).
     """
-    lag = recorded_lag(run)
-    if lag is None or not lag.r2 > 0.9:
-        return None
-    return {'loop_delay': lag.lag - lag.dt, 'interval': [lag.low - lag.dt, lag.high - lag.dt],
-            'lag': lag.as_dict()}
+    lag = recorded_lag(run, parts)
+    return None if lag is None else delay_read(lag, plant_step(recorded) or lag.dt)
+
+
+def lag_text(lag: dict) -> str:
+    """Say a stretch's loop delay from the data, as identify prints it."""
+    if lag['loop_delay'] is None:
+        return f"loop_delay: {lag['text']}"
+    lo, hi = lag['interval']
+    said = (f"loop_delay = {1e3 * lag['loop_delay']:.3f} ms (95% {1e3 * lo:.3f} to "
+            f"{1e3 * hi:.3f} ms): the applied torque's lag behind the fork rate, less the "
+            "plant's step")
+    return said + ('; clipped at 0 (an answer is never applied before its state)'
+                   if lag['clipped'] else '')
+
+
+def top_lag(segs: list) -> dict:
+    """
+    Return the JSON's top ``loop_delay``: the one stretch's, else None with the reason.
+
+    Each stretch fitted carries its own (its ``loop_delay``): a delay read over stretches
+    with different loop delays would be none of them.
+    """
+    if len(segs) == 1:
+        return {'loop_delay': segs[0]['loop_delay']}
+    return {'loop_delay': None, 'loop_delay_reason': f'{len(segs)} stretches fitted: each '
+            "segment's loop_delay is read over it alone"}
 
 
 def _domain_notes(run, parts: list, recorded: dict) -> list:
@@ -387,6 +412,7 @@ def _fit_all(run, a, estimated, sets) -> tuple:
         fit.warnings = notes + fit.warnings
         dicts.append(segment_dict(fit_parts, fit, source, compared or None,
                                   recorded.get('tyre_model')))
+        dicts[-1]['loop_delay'] = stretch_lag(run, parts, recorded)
         fits.append(fit)
     return dicts, fits, failed
 
@@ -426,19 +452,15 @@ def main(argv=None) -> int:
     out = {'file': str(a.file), 'tyre_model': a.tyre_model, 'segments': segs}
     if a.tyre_model == 'auto':
         out['tyre_model'] = segs[0]['tyre_model']
-    lag = _loop_lag(run)
-    out['loop_delay'] = lag
+    out.update(top_lag(segs))
     if a.json:
         print(strict_json.dumps(out, indent=2))
     else:
         print(f'{a.file}: {len(run.t)} states; estimating {", ".join(estimated)}')
         for d in segs:
             print(text(d))
-        if lag is not None:
-            lo, hi = lag['interval']
-            print(f"loop_delay = {1e3 * lag['loop_delay']:.3f} ms (95% {1e3 * lo:.3f} to "
-                  f"{1e3 * hi:.3f} ms): the applied torque's lag behind the fork rate, less the "
-                  "plant's step")
+            if d['loop_delay'] is not None:
+                print(lag_text(d['loop_delay']))
     if a.plot:
         from shimmy_ros.views.figures import plot_identification
         plot_identification(fits, a.plot)

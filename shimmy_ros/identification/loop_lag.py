@@ -40,6 +40,11 @@ import numpy as np
 MAX_LAG_S, MIN_SAMPLES = 0.5, 200
 #: the share of the largest |T| above which a sample may be saturated (left out)
 LINEAR_SHARE = 0.9
+#: the least R^2 at which the lag is said to explain the torque: below it (jitter, lost
+#: answers, another law than T = -g delta_dot) no delay is read from the data
+MIN_R2 = 0.9
+#: a step between two samples longer than this many of their interval parts the pieces
+GAP_SAMPLES = 1.5
 
 
 @dataclass(frozen=True)
@@ -54,56 +59,126 @@ class LoopLag:
     dt: float                #: the samples' interval [s]
     samples: int
 
+    @property
+    def explains(self) -> bool:
+        """Say if the lag explains the torque well enough to read a delay from (R^2 > MIN_R2)."""
+        return bool(self.r2 > MIN_R2)
+
+    def why_not(self) -> str:
+        """Say why no delay is read from it ('' where one is)."""
+        if self.explains:
+            return ''
+        return (f'the best lag ({1e3 * self.lag:.3f} ms) explains the torque poorly (R^2 '
+                f'{self.r2:.4f}, at most {MIN_R2:g}): the torque is not one delayed answer to '
+                'the fork rate (jitter, lost answers, another law)')
+
     def text(self) -> str:
         return (f'the torque lags the fork rate it answers by {1e3 * self.lag:.3f} ms (95% '
                 f'{1e3 * self.low:.3f} to {1e3 * self.high:.3f} ms; gain {self.gain:.5g} N m '
                 f's/rad, R^2 {self.r2:.4f}, {self.samples} samples)')
+
+    def delay(self, step: float) -> 'LoopDelay':
+        """
+        Return the loop's delay: the lag less the plant's ``step`` [s], at least 0.
+
+        The plant applies each answer a step after the state it answers, so a lag under a
+        step is no delay at all: the value and the interval are clipped at 0 (and say so).
+        """
+        raw = (self.lag - step, self.low - step, self.high - step)
+        return LoopDelay(*(max(0.0, x) for x in raw), step=step, clipped=min(raw) < 0)
 
     def as_dict(self) -> dict:
         return {'lag': self.lag, 'interval': [self.low, self.high], 'gain': self.gain,
                 'r2': self.r2, 'dt': self.dt, 'samples': self.samples}
 
 
+@dataclass(frozen=True)
+class LoopDelay:
+    """The loop's delay read from a lag: the lag less the plant's step, clipped at 0."""
+
+    value: float             #: [s]
+    low: float               #: its 95% interval [s]
+    high: float
+    step: float              #: the plant's step taken off [s]
+    clipped: bool            #: the value or the interval fell below 0 and was clipped
+
+    def text(self) -> str:
+        said = (f'a loop delay of {1e3 * self.value:.3f} ms (95% {1e3 * self.low:.3f} to '
+                f'{1e3 * self.high:.3f} ms)')
+        if self.clipped:
+            said += (f'; clipped at 0: the lag less the step ({1e3 * self.step:g} ms) went below '
+                     '0, and an answer is never applied before its state')
+        return said
+
+
 def loop_lag(t: np.ndarray, rate: np.ndarray, torque: np.ndarray,
-             max_lag: float = MAX_LAG_S) -> Optional[LoopLag]:
-    """Return the lag of ``torque`` behind ``rate`` (sampled alike at ``t``), or None."""
+             max_lag: float = MAX_LAG_S, pieces: Optional[np.ndarray] = None
+             ) -> Optional[LoopLag]:
+    """
+    Return the lag of ``torque`` behind ``rate`` (sampled alike at ``t``), or None.
+
+    ``pieces``: a label per sample (default one piece): a sample is paired only with one of
+    its own piece, each piece has its own gain and offset (another segment's lambda), and
+    the lag is shared. Non-finite samples and gaps in ``t`` part the pieces too.
+    """
     t, rate, torque = (np.asarray(x, dtype=float) for x in (t, rate, torque))
     ok = np.isfinite(t) & np.isfinite(rate) & np.isfinite(torque)
-    if np.count_nonzero(ok) < MIN_SAMPLES or not np.all(ok):
-        ok_run = _longest_run(ok)
-        t, rate, torque = t[ok_run], rate[ok_run], torque[ok_run]
-    if len(t) < MIN_SAMPLES:
+    label = _labels(t, ok, pieces)
+    if np.count_nonzero(ok) < MIN_SAMPLES:
         return None
-    dt = float(np.median(np.diff(t)))
-    if not dt > 0 or not np.max(np.abs(torque)) > 0:
+    dt = float(np.median(np.diff(t[ok])))
+    peak = float(np.max(np.abs(torque[ok])))
+    if not dt > 0 or not peak > 0:
         return None
+    use = ok & (np.abs(np.where(ok, torque, 0.0)) < LINEAR_SHARE * peak)
+    rate, torque = np.where(ok, rate, 0.0), np.where(ok, torque, 0.0)
     lags = np.arange(0, min(int(max_lag / dt), len(t) // 2) + 1)
-    linear = np.abs(torque) < LINEAR_SHARE * np.max(np.abs(torque))
-    ssr = np.array([_fit(rate, torque, linear, int(k))[0] for k in lags])
-    k = int(np.argmin(ssr))
+    fits = [_fit(rate, torque, use, label, int(k)) for k in lags]
+    ssr = np.array([f[0] for f in fits])
+    if not np.any(np.isfinite(ssr)):
+        return None
+    k = int(np.nanargmin(ssr))
     frac = _vertex(ssr, k)
-    sse, gain, n = _fit(rate, torque, linear, k)
+    sse, gain, n, total = fits[k]
     var = sse / max(n - 2, 1)
-    bound = ssr[k] + 3.84 * var
-    inside = lags[ssr <= bound]
-    total = float(np.sum((torque[k:][linear[k:]] - np.mean(torque[k:][linear[k:]])) ** 2))
+    inside = lags[ssr <= ssr[k] + 3.84 * var]
     return LoopLag(lag=(k + frac) * dt, low=max(0.0, (inside.min() - 0.5) * dt),
                    high=(inside.max() + 0.5) * dt, gain=gain,
                    r2=1.0 - sse / total if total > 0 else math.nan, dt=dt, samples=n)
 
 
-def _fit(rate: np.ndarray, torque: np.ndarray, linear: np.ndarray, k: int) -> tuple:
-    """Return (residual sum of squares, g, samples) of T[i] = -g rate[i - k] + b."""
-    T = torque[k:]
-    r = rate[:len(rate) - k] if k else rate
-    use = linear[k:]
-    T, r = T[use], r[use]
+def _labels(t: np.ndarray, ok: np.ndarray, pieces: Optional[np.ndarray]) -> np.ndarray:
+    """Return each sample's piece: the given label, parted again at bad samples and gaps."""
+    given = np.zeros(len(t), dtype=int) if pieces is None else np.asarray(pieces)
+    step = np.diff(t)
+    dt = float(np.median(step[np.isfinite(step)])) if np.any(np.isfinite(step)) else 0.0
+    with np.errstate(invalid='ignore'):
+        gap = ~(step <= GAP_SAMPLES * dt) if dt > 0 else np.zeros(len(step), dtype=bool)
+    new = np.concatenate(([True], (given[1:] != given[:-1]) | gap | ~ok[1:] | ~ok[:-1]))
+    return np.cumsum(new)
+
+
+def _fit(rate: np.ndarray, torque: np.ndarray, use: np.ndarray, label: np.ndarray,
+         k: int) -> tuple:
+    """
+    Return (residual sum of squares, g, samples, total) of T[i] = -g_j rate[i - k] + b_j.
+
+    Each piece j its own g_j and b_j (g: the mean over the pieces, by samples); only pairs
+    within a piece; ``total``: the sum of squares of T about each piece's mean.
+    """
+    n = len(rate)
+    pair = use[k:] & (label[k:] == label[:n - k])
+    T, r, j = torque[k:][pair], rate[:n - k][pair], label[k:][pair]
     if len(T) < 3:
-        return math.inf, math.nan, len(T)
-    X = np.column_stack([-r, np.ones_like(r)])
-    coef, *_ = np.linalg.lstsq(X, T, rcond=None)
-    res = T - X @ coef
-    return float(res @ res), float(coef[0]), len(T)
+        return math.inf, math.nan, len(T), 0.0
+    _, j = np.unique(j, return_inverse=True)
+    w = np.bincount(j).astype(float)
+    mr, mT = np.bincount(j, r) / w, np.bincount(j, T) / w
+    dr, dT = r - mr[j], T - mT[j]
+    sxx, sxy, syy = (np.bincount(j, a * b) for a, b in ((dr, dr), (dr, dT), (dT, dT)))
+    slope = np.divide(sxy, sxx, out=np.zeros_like(sxy), where=sxx > 0)
+    sse = float(np.sum(syy - slope * sxy))
+    return max(sse, 0.0), float(-np.sum(w * slope) / np.sum(w)), len(T), float(np.sum(syy))
 
 
 def _vertex(ssr: np.ndarray, k: int) -> float:
@@ -113,16 +188,3 @@ def _vertex(ssr: np.ndarray, k: int) -> float:
     a, b, c = ssr[k - 1], ssr[k], ssr[k + 1]
     den = a - 2 * b + c
     return float(np.clip(0.5 * (a - c) / den, -0.5, 0.5)) if den > 0 else 0.0
-
-
-def _longest_run(ok: np.ndarray) -> np.ndarray:
-    """Return the indices of the longest stretch of True."""
-    best, start, out = 0, None, np.zeros(0, dtype=int)
-    for i, flag in enumerate(np.append(ok, False)):
-        if flag and start is None:
-            start = i
-        elif not flag and start is not None:
-            if i - start > best:
-                best, out = i - start, np.arange(start, i)
-            start = None
-    return out

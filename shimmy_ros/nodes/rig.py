@@ -32,6 +32,7 @@ it too. Every ROS wire of the composed rig is made in :class:`Rig`; its children
 """
 from __future__ import annotations
 
+import math
 from pathlib import Path
 import sys
 import time
@@ -49,7 +50,7 @@ from shimmy_ros.nodes.descriptors import declare_from_table, parameter_values
 from shimmy_ros.nodes.plant import PlantNode
 from shimmy_ros.nodes.topics import subscription
 from shimmy_ros.recording.bag import default_output, output_problem, unique_path
-from shimmy_ros.recording.delay_report import delay_lines
+from shimmy_ros.recording.delay_report import delay_lines, model_faults
 from shimmy_ros.recording.report import domain_lines, loop_lines, lost_text, segments, table_text
 from shimmy_ros.recording.run import load_run
 from shimmy_ros.recording.run_data import parameter_event, run_from_states, RunData
@@ -132,25 +133,52 @@ def summary_text(plant: PlantNode, controller: ControllerNode, run: RunData,
     return '\n'.join(lines)
 
 
-def last_segment_lines(last) -> list:
-    """Say how the run ended: the last segment's mode, orbit or transition, against the model."""
+def growth_verdict(growth: float) -> str:
+    """Say what a shimmy growth rate [1/s] means for the straight run."""
+    return 'marginally stable' if abs(growth) < 1e-3 else \
+        'unstable (shimmy grows)' if growth > 0 else 'stable (shimmy decays)'
+
+
+def model_text(last) -> str:
+    """Say the model's root beside a measurement, and whether it describes the run."""
     re = last.predicted['re']
-    verdict = 'marginally stable' if abs(re) < 1e-3 else \
-        'unstable (shimmy grows)' if re > 0 else 'stable (shimmy decays)'
-    straight = f'the straight run is {"stable" if re < 0 else "unstable"} (model {re:+.4f} 1/s)'
+    if not math.isfinite(re):
+        return next((n for n in last.note.split('; ') if n.startswith('no model root')),
+                    'no model root')
+    said = f'model {re:+.4f} 1/s'
+    faults = model_faults(last.delay)
+    if faults:
+        return f"{said}, the nominal loop's, which does not describe this run: {faults}"
+    if last.measured and last.measured['ok'] and \
+            growth_verdict(re) != growth_verdict(last.measured['growth']):
+        return f'{said}: the model disagrees ({growth_verdict(re)})'
+    return said
+
+
+def last_segment_lines(last) -> list:
+    """
+    Say how the run ended: the last segment's mode, orbit or transition, against the model.
+
+    The verdict is the measurement's, over the segment it was measured on; where nothing was
+    measured it is unknown. The model stands beside it, and says where it does not describe
+    the run (answers lost, jitter) or disagrees.
+    """
+    re = last.predicted['re']
+    straight = f'the straight run is {"stable" if re < 0 else "unstable"} (model {re:+.4f} 1/s)' \
+        if math.isfinite(re) else 'no model root for the straight run'
     if last.behaviour == 'orbit':
         return [f'last segment: {last.behaviour_note}; {straight}']
     if last.behaviour == 'transition':
         return [f'last segment: not settled: {last.behaviour_note}; {straight}']
-    lines = []
     if last.measured and last.measured['ok']:
-        lines.append(f'last segment: measured growth {last.measured["growth"]:+.4f} 1/s, model '
-                     f'{last.predicted["re"]:+.4f} 1/s: {verdict}')
-    elif last.measured:
-        lines.append(f'last segment: the fork angle is not one mode (fit quality '
-                     f'{last.measured["quality"]:.2f}): no growth measured; model '
-                     f'{last.predicted["re"]:+.4f} 1/s: {verdict}')
-    return lines
+        growth = last.measured['growth']
+        return [f'last segment: measured growth {growth:+.4f} 1/s over {last.t_start:.3f} to '
+                f'{last.t_end:.3f} s: {growth_verdict(growth)}; {model_text(last)}']
+    if last.measured:
+        return [f'last segment: the fork angle is not one mode (fit quality '
+                f'{last.measured["quality"]:.2f}): no growth measured, verdict unknown; '
+                f'{model_text(last)}']
+    return []
 
 
 def recording_path(values: dict) -> Optional[Path]:

@@ -39,7 +39,7 @@ from shimmy_ros.model.domain import domain_exit, DomainExit
 from shimmy_ros.model.equations import longitudinal_speed
 from shimmy_ros.model.parameters import RATE_HZ
 from shimmy_ros.nonlinear.behaviour import Behaviour, classify
-from shimmy_ros.recording.delay_report import segment_delay
+from shimmy_ros.recording.delay_report import delay_read, recorded_lag, segment_delay
 from shimmy_ros.recording.run_data import changes_until, params_at, RunData
 
 #: the parameters a segment's table row shows: the plant's first, then the damping gain in
@@ -237,8 +237,9 @@ def _segment(run: RunData, t_start: float, t_end: float, present: bool) -> Segme
     limit = float(damper.torque_limit)
     p = table.model_params(plant)
     delay = segment_delay(p, damper, float(plant.get('rate_hz', RATE_HZ)))
-    pred = complex(shimmy_eigenvalue(p, damper.linear_gain)) if delay is None or \
-        not delay['loop_delay'] else complex(delay['shimmy_re'], delay['shimmy_im'])
+    pred, unmodelled = model_root(p, damper, delay)
+    if delay is not None:
+        delay['from_data'] = delay_read(recorded_lag(run, [(t_start, t_end)]), delay['dt'])
     sel = (run.t >= t_start) & (run.t <= t_end)
     if t_end - t_start >= MIN_SEGMENT_S:
         b = classify(run.t[sel], run.delta[sel], run.y[sel], p, damper)
@@ -254,6 +255,7 @@ def _segment(run: RunData, t_start: float, t_end: float, present: bool) -> Segme
     measured = None if mode is None else {
         'growth': mode.growth, 'omega': mode.omega, 'quality': mode.quality, 'ok': mode.ok}
     notes = [] if present else ['no steer_torque: controller gone, open loop']
+    notes += [unmodelled] if unmodelled else []
     said = b.note()
     if said:
         notes.append(said)
@@ -269,6 +271,22 @@ def _segment(run: RunData, t_start: float, t_end: float, present: bool) -> Segme
                    transition=b.transition_dict(),
                    behaviour_note=said if b.kind in ('orbit', 'transition') else '',
                    domain=left.as_dict() if left is not None else None, delay=delay)
+
+
+def model_root(p, damper, delay: Optional[dict]) -> tuple:
+    """
+    Return (the model's shimmy root [1/s], why there is none ('' where there is one)).
+
+    The loop as the plant steps it where a delay of whole steps is injected (the sampled
+    loop's root, :func:`shimmy_ros.recording.delay_report.segment_delay`), else the
+    eigenvalue without delay; NaN where the delayed loop's root is not made (the string tyre).
+    """
+    if delay is None or not delay['steps']:
+        return complex(shimmy_eigenvalue(p, damper.linear_gain)), ''
+    if 'shimmy_re' in delay:
+        return complex(delay['shimmy_re'], delay['shimmy_im']), ''
+    return complex(np.nan, np.nan), (f'no model root: the loop of the {p.tyre_model} tyre with '
+                                     'a delay is not stepped here (its delay margin is)')
 
 
 def segment_domain(run: RunData, sel: np.ndarray, p) -> Optional[DomainExit]:
