@@ -105,7 +105,8 @@ def test_rig_runs_for_duration_and_prints_a_summary():
     line = next(ln for ln in out.splitlines() if ln.startswith('last segment'))
     growth = float(line.split('measured growth')[1].split()[0])
     assert growth == pytest.approx(-1.367, rel=0.1)
-    assert 'model -1.3673 1/s: stable' in line
+    # the verdict is the measurement's, over the segment measured; the model beside it
+    assert ': stable (shimmy decays); model -1.3673 1/s' in line and ' over 0.000 to ' in line
 
 
 def test_a_rigs_recorder_is_discovered_in_well_under_fast_dds_default_3_s(tmp_path):

@@ -342,15 +342,20 @@ def stretch_lag(run, parts: list, recorded: dict) -> Optional[dict]:
     ``reason``, where the lag explains the torque poorly).
     """
     lag = recorded_lag(run, parts)
-    return None if lag is None else delay_read(lag, plant_step(recorded) or lag.dt)
+    if lag is None:
+        return None
+    out = delay_read(lag, plant_step(recorded) or lag.dt)
+    out['over'] = [[float(t0), float(t1)] for t0, t1 in parts]
+    return out
 
 
 def lag_text(lag: dict) -> str:
     """Say a stretch's loop delay from the data, as identify prints it."""
+    over = ', '.join(f'{a:.3f}-{b:.3f}' for a, b in lag['over'])
     if lag['loop_delay'] is None:
-        return f"loop_delay: {lag['text']}"
+        return f"loop_delay over {over} s: {lag['text']}"
     lo, hi = lag['interval']
-    said = (f"loop_delay = {1e3 * lag['loop_delay']:.3f} ms (95% {1e3 * lo:.3f} to "
+    said = (f"loop_delay over {over} s = {1e3 * lag['loop_delay']:.3f} ms (95% {1e3 * lo:.3f} to "
             f"{1e3 * hi:.3f} ms): the applied torque's lag behind the fork rate, less the "
             "plant's step")
     return said + ('; clipped at 0 (an answer is never applied before its state)'
