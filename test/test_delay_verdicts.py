@@ -63,7 +63,8 @@ def test_the_rigs_verdict_is_the_measurements_where_every_answer_is_lost(tmp_pat
     text, _ = lockstep_rig(tmp_path, 'lost', 4, 'loop_delay:=0.02', 'answer_loss:=1.0',
                            'loop_seed:=3')
     line = next(x for x in text.splitlines() if x.startswith('last segment:'))
-    found = re.search(r'measured growth ([-+][\d.]+) 1/s over ([\d.]+) to ([\d.]+) s: (.*?);', line)
+    found = re.search(r'measured growth ([-+][\d.]+) 1/s over ([\d.]+) to ([\d.]+) s: (.*?);',
+                      line)
     assert found, line
     # no torque ever applied: the open loop, whose root is the seed's +0.3462 at k = 60000
     assert float(found.group(1)) == pytest.approx(shimmy_eigenvalue(P, 0.0).real, abs=2e-3)

@@ -84,8 +84,9 @@ class LoopLag:
         The plant applies each answer a step after the state it answers, so a lag under a
         step is no delay at all: the value and the interval are clipped at 0 (and say so).
         """
-        raw = (self.lag - step, self.low - step, self.high - step)
-        return LoopDelay(*(max(0.0, x) for x in raw), step=step, clipped=min(raw) < 0)
+        value, low, high = self.lag - step, self.low - step, self.high - step
+        return LoopDelay(value=max(0.0, value), low=max(0.0, low), high=max(0.0, high),
+                         step=step, clipped=min(value, low, high) < 0)
 
     def as_dict(self) -> dict:
         return {'lag': self.lag, 'interval': [self.low, self.high], 'gain': self.gain,
