@@ -125,11 +125,15 @@ def test_a_delay_under_a_step_and_the_string_tyres_delay_are_reported(tmp_path):
     text, _ = lockstep_rig(tmp_path, 'x', 1, 'record:=false', 'loop_delay:=0.0004')
     line = next(x for x in text.splitlines() if x.startswith('last segment:'))
     assert f'model {shimmy_eigenvalue(P, LAM).real:+.4f} 1/s' in line, line
-    text, _ = lockstep_rig(tmp_path, 'y', 1, 'record:=false', 'loop_delay:=0.02',
-                           'tyre_model:=stretched_string')
+    text, out = lockstep_rig(tmp_path, 'y', 1, 'loop_delay:=0.02',
+                             'tyre_model:=stretched_string')
     line = next(x for x in text.splitlines() if x.startswith('last segment:'))
     assert 'no model root: the loop of the stretched_string tyre with a delay' in line, line
     assert 'measured growth' in line and 'delay margin 72.61 ms' in text
+    row = next(x for x in text.splitlines() if x.strip().startswith('1 '))
+    assert 'nan' not in row and row.split('|')[2].split() == ['-', '-'], row
+    seg = json.loads(shimmy('report', out, '--json').stdout)['segments'][0]
+    assert seg['predicted']['re'] is None and 'no model root' in seg['predicted']['reason']
 
 
 def live_change_recording(shimmy_rig):

@@ -62,9 +62,12 @@ def segment_delay(p: ShimmyParams, damper, rate_hz: float) -> Optional[dict]:
            'sampled_stable': None}
     try:
         m = ld.delay_margin(p, lam, tau_max=max(ld.TAU_MAX, 2.0 * (steps + 1) * dt))
+        out['tau_max'] = m.tau_max
         out['delay_margin'] = ld.finite_or_none(m.margin) if m.unstable_at_zero == 0 else 0.0
         out['omega'] = ld.finite_or_none(m.omega)
-        out['stable_intervals'] = [[a, ld.finite_or_none(b)] for a, b in m.stable_intervals]
+        # an interval cut at tau_max goes on past it: its end is not known (None)
+        out['stable_intervals'] = [[a, b if b < m.tau_max else None]
+                                   for a, b in m.stable_intervals]
         if p.tyre_model not in STRING_TYRES:
             roots = sl.sampled_roots(p, lam, steps, dt, count=12)
             out['sampled_stable'] = bool(np.max(np.abs(roots.z)) < 1.0)
@@ -126,19 +129,20 @@ def _margin_line(seg, d: dict, loop: dict) -> str:
     if d['delay_margin'] is None:
         return f'delay margin at lambda {lam:g}: none lost (the loop gain stays below 1)'
     margin = d['delay_margin']
-    if margin == 0.0:
-        return f'delay margin at lambda {lam:g}: none (the loop is unstable without delay)'
-    head = f'delay margin {1e3 * margin:.4g} ms at lambda {lam:g}'
     used = d['steps'] * d['dt'] + 0.5 * d['dt']
     start, end = _interval_of(d, used)
+    head = f'delay margin {1e3 * margin:.4g} ms at lambda {lam:g}' if margin > 0 else \
+        f'delay margin at lambda {lam:g}: none (the loop is unstable without delay)'
+    if margin == 0.0 and start is None and not d.get('sampled_stable'):
+        return head   # and no delay makes it stable again
     left = (end if end is not None else math.inf) - used if start is not None else -math.inf
     spent = (f'injected loop_delay {1e3 * d["loop_delay"]:g} ms ({d["steps"]} steps) and the '
              f'step\'s hold ({1e3 * 0.5 * d["dt"]:g} ms)' if d['steps'] else
              f'the step\'s hold ({1e3 * 0.5 * d["dt"]:g} ms)')
     if start is None:
-        said = f'{head}; {spent} make {1e3 * used:.4g} ms, {_band_text(d, used)}'
+        said = f'{head}; {spent} make {1e3 * used:.5g} ms, {_band_text(d, used)}'
     elif start > 0:
-        said = (f'{head}; {spent} make {1e3 * used:.4g} ms, inside the delays where the loop '
+        said = (f'{head}; {spent} make {1e3 * used:.5g} ms, inside the delays where the loop '
                 f'is stable again ({1e3 * start:.4g} to {_ms(end)}): {_ms(left)} left to its '
                 f'end, {1e3 * (used - start):.4g} ms past its start')
     else:
@@ -165,7 +169,8 @@ def _band_text(d: dict, used: float) -> str:
     """Say the band of unstable delays ``used`` lies in, between two stable intervals."""
     ends = [b for _, b in d.get('stable_intervals') or [] if b is not None and b <= used]
     starts = [a for a, _ in d.get('stable_intervals') or [] if a > used]
-    upper = f'{1e3 * min(starts):.4g} ms' if starts else 'the longest delay looked at'
+    upper = f'{1e3 * min(starts):.4g} ms' if starts else \
+        f"{1e3 * d.get('tau_max', ld.TAU_MAX):.5g} ms, the longest delay looked at"
     return (f'where the loop is unstable (from {1e3 * max(ends or [0.0]):.4g} ms to {upper}; '
             'the stable intervals are those of analyze margin)')
 

@@ -265,7 +265,8 @@ def _segment(run: RunData, t_start: float, t_end: float, present: bool) -> Segme
     if left is not None:
         notes.append(left.text())
     return Segment(t_start=t_start, t_end=t_end, parameters=shown, measured=measured,
-                   predicted={'re': pred.real, 'im': pred.imag},
+                   predicted={'re': pred.real, 'im': pred.imag,
+                              **({'reason': unmodelled} if unmodelled else {})},
                    all_parameters=_shown_parameters(values),
                    note='; '.join(notes), behaviour=b.kind, orbit=b.orbit_dict(),
                    transition=b.transition_dict(),
@@ -287,6 +288,13 @@ def model_root(p, damper, delay: Optional[dict]) -> tuple:
         return complex(delay['shimmy_re'], delay['shimmy_im']), ''
     return complex(np.nan, np.nan), (f'no model root: the loop of the {p.tyre_model} tyre with '
                                      'a delay is not stepped here (its delay margin is)')
+
+
+def model_cells(pr: dict) -> str:
+    """Return the table's model re and im cells ('-' where the model has no root)."""
+    if not np.isfinite(pr['re']):
+        return f'{"-":>8} {"-":>8}'
+    return f'{pr["re"]:+8.4f} {pr["im"]:8.3f}'
 
 
 def segment_domain(run: RunData, sel: np.ndarray, p) -> Optional[DomainExit]:
@@ -385,15 +393,15 @@ def table_text(segs: list) -> str:
             fit = f'{me["quality"]:5.2f}'
         else:
             meas = f'{me["growth"]:+8.4f} {me["omega"]:8.3f}'
-            err = f'{me["growth"] - pr["re"]:+10.4f}'
+            err = f'{me["growth"] - pr["re"]:+10.4f}' if np.isfinite(pr['re']) else f'{"-":>10}'
             fit = f'{me["quality"]:5.2f}'
         if cut_text(s):
             notes.append(f'segment {i + 1} starts where {cut_text(s)}')
         if s.note:
             notes.append(f'segment {i + 1}: {s.note}')
         lines.append(f'{i + 1:7d} {s.t_start:8.3f} {s.t_end:8.3f} {p["k"]:8.0f} {p["v"]:6.2f} '
-                     f'{p["sigma"]:6.3f} {p["lambda"]:8.2f} | {meas} | {pr["re"]:+8.4f} '
-                     f'{pr["im"]:8.3f} | {err} {fit}')
+                     f'{p["sigma"]:6.3f} {p["lambda"]:8.2f} | {meas} | {model_cells(pr)} '
+                     f'| {err} {fit}')
     lines.append('growth [1/s] and omega [rad/s] measured from the recorded fork angle; '
                  'model = least-damped eigenvalue for the parameters in force; fit = R^2 of '
                  f'that one mode (below {GOOD_FIT} the segment is not one mode: no growth shown)')
