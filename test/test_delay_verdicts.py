@@ -208,3 +208,19 @@ def test_the_lag_of_pieces_pairs_no_sample_across_a_gap():
     # a lag under the plant's step is no delay: clipped at 0, and said
     d = loop_lag(t, rate, -300.0 * rate).delay(1e-3)
     assert d.value == 0.0 and d.low == 0.0 and d.clipped and 'clipped at 0' in d.text()
+
+
+def test_the_verdict_line_says_where_the_model_disagrees_or_nothing_was_measured():
+    from shimmy_ros.nodes.rig import last_segment_lines
+    from shimmy_ros.recording.report import Segment
+    seg = Segment(t_start=1.0, t_end=5.0, parameters={}, all_parameters={},
+                  measured={'growth': 0.05, 'omega': 17.0, 'quality': 0.99, 'ok': True},
+                  predicted={'re': -0.5, 'im': 17.0})
+    line, = last_segment_lines(seg)
+    assert line.startswith('last segment: measured growth +0.0500 1/s over 1.000 to 5.000 s: '
+                           'unstable (shimmy grows); model -0.5000 1/s: the model disagrees '
+                           '(stable (shimmy decays))'), line
+    seg.measured = {'growth': -1.0, 'omega': 17.0, 'quality': 0.5, 'ok': False}
+    line, = last_segment_lines(seg)
+    assert 'no growth measured, verdict unknown; model -0.5000 1/s' in line
+    assert 'stable (shimmy' not in line
