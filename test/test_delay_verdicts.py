@@ -224,3 +224,27 @@ def test_the_verdict_line_says_where_the_model_disagrees_or_nothing_was_measured
     line, = last_segment_lines(seg)
     assert 'no growth measured, verdict unknown; model -0.5000 1/s' in line
     assert 'stable (shimmy' not in line
+
+
+def test_the_lag_profile_by_fft_is_the_direct_fits_and_a_long_recording_is_quick():
+    import time
+    from shimmy_ros.identification.loop_lag import fit_at, ssr_profile
+    rng = np.random.default_rng(2)
+    n = 5000
+    t = np.arange(n) * 1e-3
+    rate = np.convolve(rng.standard_normal(n), np.ones(30) / 30, mode='same')
+    torque = np.r_[np.zeros(12), -500.0 * rate[:-12]] + 0.5 * rng.standard_normal(n)
+    use = np.abs(torque) < 0.9 * np.abs(torque).max()
+    label = np.cumsum(np.r_[True, (t[1:] > 3.0) != (t[:-1] > 3.0)])   # two pieces
+    profile = ssr_profile(rate, torque, use, label, 200)
+    direct = np.array([fit_at(rate, torque, use, label, k)[0] for k in range(201)])
+    assert np.max(np.abs(profile - direct)) <= 1e-10 * direct.max()
+    assert int(np.argmin(direct)) == 12
+    # ten minutes at 1 kHz: once 72 s a segment (500 least-squares fits of 600,000 samples)
+    n = 600_000
+    t = np.arange(n) * 1e-3
+    rate = np.convolve(rng.standard_normal(n), np.ones(20) / 20, mode='same')
+    start = time.perf_counter()
+    lag = loop_lag(t, rate, np.r_[np.zeros(7), -300.0 * rate[:-7]])
+    assert time.perf_counter() - start < 15.0
+    assert lag.lag == pytest.approx(7e-3, abs=1e-6) and lag.gain == pytest.approx(300.0)

@@ -134,11 +134,10 @@ def loop_lag(t: np.ndarray, rate: np.ndarray, torque: np.ndarray,
     use = ok & (np.abs(np.where(ok, torque, 0.0)) < LINEAR_SHARE * peak)
     rate, torque = np.where(ok, rate, 0.0), np.where(ok, torque, 0.0)
     lags = np.arange(0, min(int(max_lag / dt), len(t) // 2) + 1)
-    fits = [_fit(rate, torque, use, label, int(k)) for k in lags]
-    ssr = np.array([f[0] for f in fits])
+    ssr = ssr_profile(rate, torque, use, label, int(lags[-1]))
     if not np.any(np.isfinite(ssr)):
         return None
-    k = int(np.nanargmin(ssr))
+    k, fits = _settled(ssr, lambda j: fit_at(rate, torque, use, label, j))
     frac = _vertex(ssr, k)
     sse, gain, n, total = fits[k]
     var = sse / max(n - 2, 1)
@@ -146,6 +145,27 @@ def loop_lag(t: np.ndarray, rate: np.ndarray, torque: np.ndarray,
     return LoopLag(lag=(k + frac) * dt, low=max(0.0, (inside.min() - 0.5) * dt),
                    high=(inside.max() + 0.5) * dt, gain=gain,
                    r2=1.0 - sse / total if total > 0 else math.nan, dt=dt, samples=n)
+
+
+def _settled(ssr: np.ndarray, fit) -> tuple:
+    """
+    Return (the lag of least residual, {lag: its direct fit}), ``ssr`` corrected in place.
+
+    The profile's least, then the direct fits at it and its neighbours (the profile is
+    summed by FFT, to rounding of its largest terms), walked downhill on those.
+    """
+    k = int(np.nanargmin(ssr))
+    fits: dict = {}
+    for _ in range(len(ssr)):
+        for j in (k - 1, k, k + 1):
+            if 0 <= j < len(ssr) and j not in fits:
+                fits[j] = fit(j)
+                ssr[j] = fits[j][0]
+        best = min((j for j in fits if abs(j - k) <= 1), key=lambda j: ssr[j])
+        if best == k:
+            return k, fits
+        k = best
+    return k, fits
 
 
 def _labels(t: np.ndarray, ok: np.ndarray, pieces: Optional[np.ndarray]) -> np.ndarray:
@@ -159,8 +179,45 @@ def _labels(t: np.ndarray, ok: np.ndarray, pieces: Optional[np.ndarray]) -> np.n
     return np.cumsum(new)
 
 
-def _fit(rate: np.ndarray, torque: np.ndarray, use: np.ndarray, label: np.ndarray,
-         k: int) -> tuple:
+def ssr_profile(rate: np.ndarray, torque: np.ndarray, use: np.ndarray, label: np.ndarray,
+                most: int) -> np.ndarray:
+    """
+    Return the residual sum of squares of :func:`fit_at` at every lag 0 to ``most``.
+
+    All lags at once: each piece's sums over its pairs (i, i - k) are correlations, taken by
+    FFT (a 10-minute recording's 500 lags in a fraction of a second, not a minute).
+    """
+    out = np.zeros(most + 1)
+    pairs = np.zeros(most + 1)
+    starts = np.concatenate(([0], np.nonzero(np.diff(label))[0] + 1, [len(label)]))
+    for a, b in zip(starts[:-1], starts[1:]):
+        m = b - a
+        top = min(most, m - 1)
+        u = use[a:b].astype(float)
+        r, T = rate[a:b], torque[a:b] * u
+        size = 1 << int(m + top).bit_length()
+        Fr, Fr2 = np.fft.rfft(r, size), np.fft.rfft(r * r, size)
+        Fu, FT = np.fft.rfft(u, size), np.fft.rfft(T, size)
+
+        def corr(F: np.ndarray, G: np.ndarray) -> np.ndarray:   # sum_i f_i g_(i-k)
+            return np.fft.irfft(F * np.conj(G), size)[:top + 1]
+        n = np.cumsum(u[::-1])[::-1][:top + 1]
+        sy = np.cumsum(T[::-1])[::-1][:top + 1]
+        syy = np.cumsum((T * T)[::-1])[::-1][:top + 1]
+        sx, sxx, sxy = corr(Fu, Fr), corr(Fu, Fr2), corr(FT, Fr)
+        with np.errstate(invalid='ignore', divide='ignore'):
+            cxx = np.where(n > 0, sxx - sx * sx / n, 0.0)
+            cxy = np.where(n > 0, sxy - sx * sy / n, 0.0)
+            cyy = np.where(n > 0, syy - sy * sy / n, 0.0)
+            sse = np.where(cxx > 1e-12 * np.maximum(sxx, 1e-300), cyy - cxy * cxy / cxx, cyy)
+        out[:top + 1] += np.maximum(sse, 0.0)
+        pairs[:top + 1] += np.round(n)
+    out[pairs < 3] = math.inf
+    return out
+
+
+def fit_at(rate: np.ndarray, torque: np.ndarray, use: np.ndarray, label: np.ndarray,
+           k: int) -> tuple:
     """
     Return (residual sum of squares, g, samples, total) of T[i] = -g_j rate[i - k] + b_j.
 
@@ -172,9 +229,10 @@ def _fit(rate: np.ndarray, torque: np.ndarray, use: np.ndarray, label: np.ndarra
     T, r, j = torque[k:][pair], rate[:n - k][pair], label[k:][pair]
     if len(T) < 3:
         return math.inf, math.nan, len(T), 0.0
-    _, j = np.unique(j, return_inverse=True)
-    w = np.bincount(j).astype(float)
+    w = np.bincount(j).astype(float)   # the labels count from 1: a piece's index is its own
+    w[w == 0] = np.inf                 # (no pair in it: no weight)
     mr, mT = np.bincount(j, r) / w, np.bincount(j, T) / w
+    w[np.isinf(w)] = 0.0
     dr, dT = r - mr[j], T - mT[j]
     sxx, sxy, syy = (np.bincount(j, a * b) for a, b in ((dr, dr), (dr, dT), (dT, dT)))
     slope = np.divide(sxy, sxx, out=np.zeros_like(sxy), where=sxx > 0)
