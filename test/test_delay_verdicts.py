@@ -90,6 +90,7 @@ def test_a_delay_is_judged_by_the_stable_intervals_and_the_sampled_loop(tmp_path
     assert any(a <= steps / 1000 < b for a, b in intervals) == inside
     report = shimmy('report', out).stdout
     for said in (text, report):
+        assert "with a loop_delay the model is the delayed loop's root as the plant steps" in said
         line = next(x for x in said.splitlines() if 'delay margin 69.16 ms' in x)
         if inside:
             assert 'past its margin' not in line and 'WARNING' not in line, line

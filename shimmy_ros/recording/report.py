@@ -405,6 +405,10 @@ def table_text(segs: list) -> str:
     lines.append('growth [1/s] and omega [rad/s] measured from the recorded fork angle; '
                  'model = least-damped eigenvalue for the parameters in force; fit = R^2 of '
                  f'that one mode (below {GOOD_FIT} the segment is not one mode: no growth shown)')
+    if any(s.delay and s.delay['steps'] for s in segs):
+        lines.append("with a loop_delay the model is the delayed loop's root as the plant steps "
+                     'it (the delay in whole steps, the torque held a step); jitter and lost '
+                     'answers are not in it')
     if any(s.behaviour in ('orbit', 'transition') for s in segs):
         lines.append('"orbit": the segment ends on a periodic orbit (omega: its frequency; its '
                      "note sets it beside the model's stable orbit); \"moving\": between the "
