@@ -249,3 +249,10 @@ def test_the_lag_profile_by_fft_is_the_direct_fits_and_a_long_recording_is_quick
     lag = loop_lag(t, rate, np.r_[np.zeros(7), -300.0 * rate[:-7]])
     assert time.perf_counter() - start < 15.0
     assert lag.lag == pytest.approx(7e-3, abs=1e-6) and lag.gain == pytest.approx(300.0)
+
+
+def test_identify_says_why_there_is_no_loop_delay_where_no_torque_was_applied(tmp_path):
+    _, out = lockstep_rig(tmp_path, 'open', 2, 'answer_loss:=1.0')
+    fit = json.loads(shimmy('identify', out, '--params', 'k', '--max-seconds', '1',
+                            '--json').stdout)
+    assert fit['loop_delay'] is None and 'no torque applied' in fit['loop_delay_reason']

@@ -369,6 +369,9 @@ def top_lag(segs: list) -> dict:
     Each stretch fitted carries its own (its ``loop_delay``): a delay read over stretches
     with different loop delays would be none of them.
     """
+    if len(segs) == 1 and segs[0]['loop_delay'] is None:
+        return {'loop_delay': None, 'loop_delay_reason': 'the stretch has no fork rate, or no '
+                'torque applied, to read a lag from (or too few samples)'}
     if len(segs) == 1:
         return {'loop_delay': segs[0]['loop_delay']}
     return {'loop_delay': None, 'loop_delay_reason': f'{len(segs)} stretches fitted: each '
