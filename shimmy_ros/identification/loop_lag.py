@@ -24,9 +24,16 @@ where the profile stays within the chi-square bound of one parameter (3.84 times
 variance) of its least. The saturated damper is left out: only samples below the torque's
 largest tenth are used, where the law is linear.
 
+The profile over every lag at once is a set of correlations, taken by FFT
+(:func:`ssr_profile`), and settled on direct fits at its least (:func:`fit_at`). Samples
+come in pieces (a segment each, parted again at gaps and non-finite samples): a sample is
+paired only within its piece, each piece has its own gain.
+
 With the plant's own recording the lag is the loop's delay plus the plant's one step (the
 answer to state k is applied from state k to k + 1, and shows in state k + 1's effort):
-``loop_delay = L - dt``.
+``loop_delay = L - dt``, never below 0 (:meth:`LoopLag.delay`). Where the lag explains the
+torque poorly (R^2 at most :data:`MIN_R2`: jitter, lost answers) no delay is read from it
+(:attr:`LoopLag.explains`: the one rule the report and ``shimmy identify`` share).
 """
 from __future__ import annotations
 
