@@ -229,7 +229,7 @@ def test_the_verdict_line_says_where_the_model_disagrees_or_nothing_was_measured
 
 def test_the_lag_profile_by_fft_is_the_direct_fits_and_a_long_recording_is_quick():
     import time
-    from shimmy_ros.identification.loop_lag import fit_at, ssr_profile
+    from shimmy_ros.identification.loop_lag import fit_at, residual_profile
     rng = np.random.default_rng(2)
     n = 5000
     t = np.arange(n) * 1e-3
@@ -237,8 +237,9 @@ def test_the_lag_profile_by_fft_is_the_direct_fits_and_a_long_recording_is_quick
     torque = np.r_[np.zeros(12), -500.0 * rate[:-12]] + 0.5 * rng.standard_normal(n)
     use = np.abs(torque) < 0.9 * np.abs(torque).max()
     label = np.cumsum(np.r_[True, (t[1:] > 3.0) != (t[:-1] > 3.0)])   # two pieces
-    profile = ssr_profile(rate, torque, use, label, 200)
-    direct = np.array([fit_at(rate, torque, use, label, k)[0] for k in range(201)])
+    profile = residual_profile(rate, torque, use, label, 200)
+    direct = np.array([f[0] / f[4] for f in (fit_at(rate, torque, use, label, k)
+                                              for k in range(201))])
     assert np.max(np.abs(profile - direct)) <= 1e-10 * direct.max()
     assert int(np.argmin(direct)) == 12
     # ten minutes at 1 kHz: once 72 s a segment (500 least-squares fits of 600,000 samples)
@@ -256,3 +257,16 @@ def test_identify_says_why_there_is_no_loop_delay_where_no_torque_was_applied(tm
     fit = json.loads(shimmy('identify', out, '--params', 'k', '--max-seconds', '1',
                             '--json').stdout)
     assert fit['loop_delay'] is None and 'no torque applied' in fit['loop_delay_reason']
+
+
+def test_a_bad_sample_every_few_does_not_pull_the_lag_to_the_pieces_length():
+    """Pieces of 24 samples: the longer the lag, the fewer pairs, the smaller the raw sum."""
+    rng = np.random.default_rng(3)
+    n = 20000
+    t = np.arange(n) * 1e-3
+    rate = np.convolve(rng.standard_normal(n), np.ones(20) / 20, mode='same')
+    torque = np.r_[np.zeros(7), -300.0 * rate[:-7]] + 0.01 * rng.standard_normal(n)
+    rate[::25] = np.nan
+    lag = loop_lag(t, rate, torque)
+    assert lag.lag == pytest.approx(7e-3, abs=2e-4) and lag.r2 > 0.99, lag
+    assert lag.gain == pytest.approx(300.0, rel=0.01)

@@ -25,7 +25,7 @@ variance) of its least. The saturated damper is left out: only samples below the
 largest tenth are used, where the law is linear.
 
 The profile over every lag at once is a set of correlations, taken by FFT
-(:func:`ssr_profile`), and settled on direct fits at its least (:func:`fit_at`). Samples
+(:func:`residual_profile`), and settled on direct fits at its least (:func:`fit_at`). Samples
 come in pieces (a segment each, parted again at gaps and non-finite samples): a sample is
 paired only within its piece, each piece has its own gain.
 
@@ -52,6 +52,8 @@ LINEAR_SHARE = 0.9
 MIN_R2 = 0.9
 #: a step between two samples longer than this many of their interval parts the pieces
 GAP_SAMPLES = 1.5
+#: a piece with fewer samples than this is left out (a file with a bad sample every few)
+MIN_PIECE = 20
 
 
 @dataclass(frozen=True)
@@ -139,36 +141,40 @@ def loop_lag(t: np.ndarray, rate: np.ndarray, torque: np.ndarray,
     if not dt > 0 or not peak > 0:
         return None
     use = ok & (np.abs(np.where(ok, torque, 0.0)) < LINEAR_SHARE * peak)
+    use &= np.bincount(label)[label] >= MIN_PIECE   # crumbs between bad samples: left out
     rate, torque = np.where(ok, rate, 0.0), np.where(ok, torque, 0.0)
     lags = np.arange(0, min(int(max_lag / dt), len(t) // 2) + 1)
-    ssr = ssr_profile(rate, torque, use, label, int(lags[-1]))
-    if not np.any(np.isfinite(ssr)):
+    msr = residual_profile(rate, torque, use, label, int(lags[-1]))
+    if not np.any(np.isfinite(msr)):
         return None
-    k, fits = _settled(ssr, lambda j: fit_at(rate, torque, use, label, j))
-    frac = _vertex(ssr, k)
-    sse, gain, n, total = fits[k]
-    var = sse / max(n - 2, 1)
-    inside = lags[ssr <= ssr[k] + 3.84 * var]
+    k, fits = _settled(msr, lambda j: fit_at(rate, torque, use, label, j))
+    frac = _vertex(msr, k)
+    sse, gain, n, total, dof = fits[k]
+    if not dof >= 1:
+        return None
+    var = sse / dof
+    # the chi-square bound on the sum, 3.84 var, is 3.84 var / dof on the variance
+    inside = lags[msr <= msr[k] + 3.84 * var / dof]
     return LoopLag(lag=(k + frac) * dt, low=max(0.0, (inside.min() - 0.5) * dt),
                    high=(inside.max() + 0.5) * dt, gain=gain,
                    r2=1.0 - sse / total if total > 0 else math.nan, dt=dt, samples=n)
 
 
-def _settled(ssr: np.ndarray, fit) -> tuple:
+def _settled(msr: np.ndarray, fit) -> tuple:
     """
-    Return (the lag of least residual, {lag: its direct fit}), ``ssr`` corrected in place.
+    Return (the lag of least residual, {lag: its direct fit}), ``msr`` corrected in place.
 
     The profile's least, then the direct fits at it and its neighbours (the profile is
     summed by FFT, to rounding of its largest terms), walked downhill on those.
     """
-    k = int(np.nanargmin(ssr))
+    k = int(np.nanargmin(msr))
     fits: dict = {}
-    for _ in range(len(ssr)):
+    for _ in range(len(msr)):
         for j in (k - 1, k, k + 1):
-            if 0 <= j < len(ssr) and j not in fits:
+            if 0 <= j < len(msr) and j not in fits:
                 fits[j] = fit(j)
-                ssr[j] = fits[j][0]
-        best = min((j for j in fits if abs(j - k) <= 1), key=lambda j: ssr[j])
+                msr[j] = fits[j][0] / fits[j][4] if fits[j][4] >= 1 else math.inf
+        best = min((j for j in fits if abs(j - k) <= 1), key=lambda j: msr[j])
         if best == k:
             return k, fits
         k = best
@@ -186,20 +192,26 @@ def _labels(t: np.ndarray, ok: np.ndarray, pieces: Optional[np.ndarray]) -> np.n
     return np.cumsum(new)
 
 
-def ssr_profile(rate: np.ndarray, torque: np.ndarray, use: np.ndarray, label: np.ndarray,
-                most: int) -> np.ndarray:
+def residual_profile(rate: np.ndarray, torque: np.ndarray, use: np.ndarray,
+                     label: np.ndarray, most: int) -> np.ndarray:
     """
-    Return the residual sum of squares of :func:`fit_at` at every lag 0 to ``most``.
+    Return the residual variance of :func:`fit_at` at every lag 0 to ``most``.
+
+    Its sum over the degrees of freedom left (the pairs less two for each piece's gain and
+    offset), not the sum: a longer lag has fewer pairs in each piece, and so a smaller sum,
+    that does not fit better (the more so with many short pieces).
 
     All lags at once: each piece's sums over its pairs (i, i - k) are correlations, taken by
     FFT (a 10-minute recording's 500 lags in a fraction of a second, not a minute).
     """
     out = np.zeros(most + 1)
-    pairs = np.zeros(most + 1)
+    dof = np.zeros(most + 1)   # pairs less two (gain, offset) for each piece counted
     starts = np.concatenate(([0], np.nonzero(np.diff(label))[0] + 1, [len(label)]))
     for a, b in zip(starts[:-1], starts[1:]):
         m = b - a
         top = min(most, m - 1)
+        if not use[a:b].any():
+            continue
         u = use[a:b].astype(float)
         r, T = rate[a:b], torque[a:b] * u
         size = 1 << int(m + top).bit_length()
@@ -217,25 +229,32 @@ def ssr_profile(rate: np.ndarray, torque: np.ndarray, use: np.ndarray, label: np
             cxy = np.where(n > 0, sxy - sx * sy / n, 0.0)
             cyy = np.where(n > 0, syy - sy * sy / n, 0.0)
             sse = np.where(cxx > 1e-12 * np.maximum(sxx, 1e-300), cyy - cxy * cxy / cxx, cyy)
-        out[:top + 1] += np.maximum(sse, 0.0)
-        pairs[:top + 1] += np.round(n)
-    out[pairs < 3] = math.inf
+        counted = np.round(n) >= 3   # 2 pairs or fewer fit its gain and offset exactly
+        out[:top + 1] += np.where(counted, np.maximum(sse, 0.0), 0.0)
+        dof[:top + 1] += np.where(counted, np.round(n) - 2, 0.0)
+    with np.errstate(invalid='ignore', divide='ignore'):
+        out = out / dof
+    out[dof < 1] = math.inf
     return out
 
 
 def fit_at(rate: np.ndarray, torque: np.ndarray, use: np.ndarray, label: np.ndarray,
            k: int) -> tuple:
     """
-    Return (residual sum of squares, g, samples, total) of T[i] = -g_j rate[i - k] + b_j.
+    Return (residual sum of squares, g, pairs, total, dof) of T[i] = -g_j rate[i - k] + b_j.
 
-    Each piece j its own g_j and b_j (g: the mean over the pieces, by samples); only pairs
-    within a piece; ``total``: the sum of squares of T about each piece's mean.
+    Each piece j its own g_j and b_j (g: the mean over the pieces, by pairs); only pairs
+    within a piece, and only pieces with 3 pairs or more; ``total``: the sum of squares of T
+    about each piece's mean; ``dof``: the pairs less two for each piece.
     """
     n = len(rate)
     pair = use[k:] & (label[k:] == label[:n - k])
     T, r, j = torque[k:][pair], rate[:n - k][pair], label[k:][pair]
-    if len(T) < 3:
-        return math.inf, math.nan, len(T), 0.0
+    keep = np.bincount(j)[j] >= 3
+    T, r, j = T[keep], r[keep], j[keep]
+    pieces = len(np.unique(j))
+    if len(T) - 2 * pieces < 1:
+        return math.inf, math.nan, len(T), 0.0, 0
     w = np.bincount(j).astype(float)   # the labels count from 1: a piece's index is its own
     w[w == 0] = np.inf                 # (no pair in it: no weight)
     mr, mT = np.bincount(j, r) / w, np.bincount(j, T) / w
@@ -244,13 +263,14 @@ def fit_at(rate: np.ndarray, torque: np.ndarray, use: np.ndarray, label: np.ndar
     sxx, sxy, syy = (np.bincount(j, a * b) for a, b in ((dr, dr), (dr, dT), (dT, dT)))
     slope = np.divide(sxy, sxx, out=np.zeros_like(sxy), where=sxx > 0)
     sse = float(np.sum(syy - slope * sxy))
-    return max(sse, 0.0), float(-np.sum(w * slope) / np.sum(w)), len(T), float(np.sum(syy))
+    return (max(sse, 0.0), float(-np.sum(w * slope) / np.sum(w)), len(T), float(np.sum(syy)),
+            len(T) - 2 * pieces)
 
 
-def _vertex(ssr: np.ndarray, k: int) -> float:
+def _vertex(msr: np.ndarray, k: int) -> float:
     """Return the parabola's vertex through (k-1, k, k+1), in samples from k (0 at an end)."""
-    if k == 0 or k == len(ssr) - 1:
+    if k == 0 or k == len(msr) - 1 or not np.all(np.isfinite(msr[k - 1:k + 2])):
         return 0.0
-    a, b, c = ssr[k - 1], ssr[k], ssr[k + 1]
+    a, b, c = msr[k - 1], msr[k], msr[k + 1]
     den = a - 2 * b + c
     return float(np.clip(0.5 * (a - c) / den, -0.5, 0.5)) if den > 0 else 0.0
