@@ -238,8 +238,8 @@ def test_the_lag_profile_by_fft_is_the_direct_fits_and_a_long_recording_is_quick
     use = np.abs(torque) < 0.9 * np.abs(torque).max()
     label = np.cumsum(np.r_[True, (t[1:] > 3.0) != (t[:-1] > 3.0)])   # two pieces
     profile = residual_profile(rate, torque, use, label, 200)
-    direct = np.array([f[0] / f[4] for f in (fit_at(rate, torque, use, label, k)
-                                              for k in range(201))])
+    fits = [fit_at(rate, torque, use, label, k) for k in range(201)]
+    direct = np.array([f[0] / f[4] for f in fits])   # the residual variance of each
     assert np.max(np.abs(profile - direct)) <= 1e-10 * direct.max()
     assert int(np.argmin(direct)) == 12
     # ten minutes at 1 kHz: once 72 s a segment (500 least-squares fits of 600,000 samples)
