@@ -39,7 +39,7 @@ from shimmy_ros.model.domain import domain_exit, DomainExit
 from shimmy_ros.model.equations import longitudinal_speed
 from shimmy_ros.model.parameters import RATE_HZ
 from shimmy_ros.nonlinear.behaviour import Behaviour, classify
-from shimmy_ros.recording.delay_report import segment_delay
+from shimmy_ros.recording.delay_report import delay_read, recorded_lag, segment_delay
 from shimmy_ros.recording.run_data import changes_until, params_at, RunData
 
 #: the parameters a segment's table row shows: the plant's first, then the damping gain in
@@ -237,8 +237,9 @@ def _segment(run: RunData, t_start: float, t_end: float, present: bool) -> Segme
     limit = float(damper.torque_limit)
     p = table.model_params(plant)
     delay = segment_delay(p, damper, float(plant.get('rate_hz', RATE_HZ)))
-    pred = complex(shimmy_eigenvalue(p, damper.linear_gain)) if delay is None or \
-        not delay['loop_delay'] else complex(delay['shimmy_re'], delay['shimmy_im'])
+    pred, unmodelled = model_root(p, damper, delay)
+    if delay is not None:
+        delay['from_data'] = delay_read(recorded_lag(run, [(t_start, t_end)]), delay['dt'])
     sel = (run.t >= t_start) & (run.t <= t_end)
     if t_end - t_start >= MIN_SEGMENT_S:
         b = classify(run.t[sel], run.delta[sel], run.y[sel], p, damper)
@@ -254,6 +255,7 @@ def _segment(run: RunData, t_start: float, t_end: float, present: bool) -> Segme
     measured = None if mode is None else {
         'growth': mode.growth, 'omega': mode.omega, 'quality': mode.quality, 'ok': mode.ok}
     notes = [] if present else ['no steer_torque: controller gone, open loop']
+    notes += [unmodelled] if unmodelled else []
     said = b.note()
     if said:
         notes.append(said)
@@ -263,12 +265,36 @@ def _segment(run: RunData, t_start: float, t_end: float, present: bool) -> Segme
     if left is not None:
         notes.append(left.text())
     return Segment(t_start=t_start, t_end=t_end, parameters=shown, measured=measured,
-                   predicted={'re': pred.real, 'im': pred.imag},
+                   predicted={'re': pred.real, 'im': pred.imag,
+                              **({'reason': unmodelled} if unmodelled else {})},
                    all_parameters=_shown_parameters(values),
                    note='; '.join(notes), behaviour=b.kind, orbit=b.orbit_dict(),
                    transition=b.transition_dict(),
                    behaviour_note=said if b.kind in ('orbit', 'transition') else '',
                    domain=left.as_dict() if left is not None else None, delay=delay)
+
+
+def model_root(p, damper, delay: Optional[dict]) -> tuple:
+    """
+    Return (the model's shimmy root [1/s], why there is none ('' where there is one)).
+
+    The loop as the plant steps it where a delay of whole steps is injected (the sampled
+    loop's root, :func:`shimmy_ros.recording.delay_report.segment_delay`), else the
+    eigenvalue without delay; NaN where the delayed loop's root is not made (the string tyre).
+    """
+    if delay is None or not delay['steps']:
+        return complex(shimmy_eigenvalue(p, damper.linear_gain)), ''
+    if 'shimmy_re' in delay:
+        return complex(delay['shimmy_re'], delay['shimmy_im']), ''
+    return complex(np.nan, np.nan), (f'no model root: the loop of the {p.tyre_model} tyre with '
+                                     'a delay is not stepped here (its delay margin is)')
+
+
+def model_cells(pr: dict) -> str:
+    """Return the table's model re and im cells ('-' where the model has no root)."""
+    if not np.isfinite(pr['re']):
+        return f'{"-":>8} {"-":>8}'
+    return f'{pr["re"]:+8.4f} {pr["im"]:8.3f}'
 
 
 def segment_domain(run: RunData, sel: np.ndarray, p) -> Optional[DomainExit]:
@@ -367,18 +393,22 @@ def table_text(segs: list) -> str:
             fit = f'{me["quality"]:5.2f}'
         else:
             meas = f'{me["growth"]:+8.4f} {me["omega"]:8.3f}'
-            err = f'{me["growth"] - pr["re"]:+10.4f}'
+            err = f'{me["growth"] - pr["re"]:+10.4f}' if np.isfinite(pr['re']) else f'{"-":>10}'
             fit = f'{me["quality"]:5.2f}'
         if cut_text(s):
             notes.append(f'segment {i + 1} starts where {cut_text(s)}')
         if s.note:
             notes.append(f'segment {i + 1}: {s.note}')
         lines.append(f'{i + 1:7d} {s.t_start:8.3f} {s.t_end:8.3f} {p["k"]:8.0f} {p["v"]:6.2f} '
-                     f'{p["sigma"]:6.3f} {p["lambda"]:8.2f} | {meas} | {pr["re"]:+8.4f} '
-                     f'{pr["im"]:8.3f} | {err} {fit}')
+                     f'{p["sigma"]:6.3f} {p["lambda"]:8.2f} | {meas} | {model_cells(pr)} '
+                     f'| {err} {fit}')
     lines.append('growth [1/s] and omega [rad/s] measured from the recorded fork angle; '
                  'model = least-damped eigenvalue for the parameters in force; fit = R^2 of '
                  f'that one mode (below {GOOD_FIT} the segment is not one mode: no growth shown)')
+    if any(s.delay and s.delay['steps'] for s in segs):
+        lines.append("with a loop_delay the model is the delayed loop's root as the plant steps "
+                     'it (the delay in whole steps, the torque held a step); jitter and lost '
+                     'answers are not in it')
     if any(s.behaviour in ('orbit', 'transition') for s in segs):
         lines.append('"orbit": the segment ends on a periodic orbit (omega: its frequency; its '
                      "note sets it beside the model's stable orbit); \"moving\": between the "
