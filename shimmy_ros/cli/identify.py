@@ -31,7 +31,7 @@ from typing import Optional
 
 import numpy as np
 from shimmy_ros import names
-from shimmy_ros.cli.identify_output import segment_dict, text
+from shimmy_ros.cli.identify_output import lag_text, segment_dict, text, top_lag
 from shimmy_ros.cli.options import output_problem
 from shimmy_ros.cli.report import no_states, say_problems
 from shimmy_ros.identification import fit as fitting
@@ -352,35 +352,6 @@ def stretch_lag(run, parts: list, recorded: dict) -> Optional[dict]:
     out = delay_read(lag, plant_step(recorded) or lag.dt)
     out['over'] = [[float(t0), float(t1)] for t0, t1 in parts]
     return out
-
-
-def lag_text(lag: dict) -> str:
-    """Say a stretch's loop delay from the data, as identify prints it."""
-    over = ', '.join(f'{a:.3f}-{b:.3f}' for a, b in lag['over'])
-    if lag['loop_delay'] is None:
-        return f"loop_delay over {over} s: {lag['text']}"
-    lo, hi = lag['interval']
-    said = (f"loop_delay over {over} s = {1e3 * lag['loop_delay']:.3f} ms (95% {1e3 * lo:.3f} to "
-            f"{1e3 * hi:.3f} ms): the applied torque's lag behind the fork rate, less the "
-            "plant's step")
-    return said + ('; clipped at 0 (an answer is never applied before its state)'
-                   if lag['clipped'] else '')
-
-
-def top_lag(segs: list) -> dict:
-    """
-    Return the JSON's top ``loop_delay``: the one stretch's, else None with the reason.
-
-    Each stretch fitted carries its own (its ``loop_delay``): a delay read over stretches
-    with different loop delays would be none of them.
-    """
-    if len(segs) == 1 and segs[0]['loop_delay'] is None:
-        return {'loop_delay': None, 'loop_delay_reason': 'the stretch has no fork rate, or no '
-                'torque applied, to read a lag from (or too few samples)'}
-    if len(segs) == 1:
-        return {'loop_delay': segs[0]['loop_delay']}
-    return {'loop_delay': None, 'loop_delay_reason': f'{len(segs)} stretches fitted: each '
-            "segment's loop_delay is read over it alone"}
 
 
 def _domain_notes(run, parts: list, recorded: dict) -> list:
