@@ -49,6 +49,7 @@ from typing import Any, Callable, Optional, Sequence
 
 import numpy as np
 from shimmy_ros.linear import stability
+from shimmy_ros.linear.brackets import bracketed_root
 from shimmy_ros.linear.linearise import eigenvalues, linearise
 from shimmy_ros.linear.root_count import count_zeros, CountFailed
 from shimmy_ros.model.parameters import ShimmyParams, STRING_TYRES
@@ -154,33 +155,6 @@ def crossover_frequencies(G: Callable, lam: float, w_lo: float = W_LO,
         out.append(bracketed_root(lambda x: math.log(lam * abs(G(np.array([x]))[0])),
                                   float(w[i]), float(w[i + 1]), 1e-13 * w[i]))
     return out
-
-
-def bracketed_root(f: Callable, a: float, b: float, xtol: float, maxiter: int = 200) -> float:
-    """
-    Return x in [a, b] with f(x) = 0, f(a) and f(b) of opposite signs (Illinois regula falsi).
-
-    Here, not scipy's brentq: every run's report computes a delay margin, and importing
-    scipy.optimize would add half a second to each (the rig's summary, ``shimmy report``).
-    """
-    fa, fb = f(a), f(b)
-    side = 0
-    for _ in range(maxiter):
-        x = (a * fb - b * fa) / (fb - fa)
-        fx = f(x)
-        if fx == 0.0 or abs(b - a) <= xtol:
-            return x
-        if (fx > 0) == (fb > 0):
-            b, fb = x, fx
-            if side == -1:
-                fa *= 0.5
-            side = -1
-        else:
-            a, fa = x, fx
-            if side == 1:
-                fb *= 0.5
-            side = 1
-    return 0.5 * (a + b)
 
 
 def _unstable_at_zero(p: ShimmyParams, lam: float) -> int:

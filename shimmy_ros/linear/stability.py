@@ -34,6 +34,7 @@ from typing import Any, Optional
 
 import numpy as np
 from shimmy_ros.linear import string_delay
+from shimmy_ros.linear.brackets import bracketed_root
 from shimmy_ros.linear.linearise import eigenvalues, linearise
 from shimmy_ros.model import control, parameters
 from shimmy_ros.model.arrays import Values
@@ -127,7 +128,8 @@ def crossings(p: ShimmyParams, damper: Damper, param: str, lo: float, hi: float,
     Every value of ``param`` in [lo, hi] where an eigenvalue crosses the imaginary axis.
 
     A batched grid finds the sign changes of the largest real part; each is refined by
-    Brent's method to ~1e-12 relative, far beyond the six significant figures promised.
+    regula falsi (:func:`bracketed_root`, no scipy.optimize to import on a sweep's path) to
+    ~1e-14 relative, far beyond the six significant figures promised.
     """
     grid = search_grid(lo, hi, n)
     g = growth_rate(p, damper, param, grid)
@@ -142,7 +144,7 @@ def crossings(p: ShimmyParams, damper: Damper, param: str, lo: float, hi: float,
                 f'batch ({g[i]:+.4g}, {g[i + 1]:+.4g} 1/s) but not when each is solved alone '
                 f'({ends[0]:+.4g}, {ends[1]:+.4g} 1/s): the rightmost root is not resolved '
                 'there')
-        x = brentq(f, a, b, xtol=1e-14 * max(abs(a), 1.0), rtol=4e-16 * 8, maxiter=200)
+        x = bracketed_root(f, float(a), float(b), xtol=1e-14 * max(abs(a), 1.0))
         ev = batch_eigenvalues(p, damper, param, [x])[0]
         k = int(np.nanargmin(np.abs(ev.real)))
         out.append(Crossing(value=float(x), omega=float(abs(ev[k].imag)),
