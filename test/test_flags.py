@@ -61,3 +61,64 @@ def test_bracketed_root_agrees_with_brent():
                     (lambda x: math.exp(x) - 1e6, 0.0, 20.0), (lambda x: x - 1e-9, -1.0, 1.0)]:
         got = bracketed_root(f, a, b, xtol=1e-14)
         assert got == pytest.approx(brentq(f, a, b, xtol=1e-15), abs=1e-13)
+
+
+# ------------------------------------------------------------------ the loop's delay taken
+
+def _measured_growth(k: float, lam: float, tau: float) -> float:
+    """The growth rate [1/s] of a small run of the plant's integrator with the delay (simulated)."""
+    from shimmy_ros.linear.modes import measure_shimmy
+    from shimmy_ros.model.control import Damper
+    from shimmy_ros.model.equations import DELTA
+    from shimmy_ros.model.parameters import ShimmyParams
+    from shimmy_ros.model.simulator import simulate
+    t, x = simulate(ShimmyParams(k=k), 6.0, delta0=1e-4, damper=Damper(lam, delay=tau))
+    sel = t > 1.0
+    return measure_shimmy(t[sel], x[sel, DELTA]).growth
+
+
+def test_critical_k_takes_the_loop_delay(capsys):
+    """Issue 42: 33835.89 N/m was the answer with no delay; with 50 ms it is near 40042."""
+    out = run_json(capsys, 'critical', 'k', '--lambda', '573.9', '--loop-delay', '0.05')
+    assert out['loop_delay'] == 0.05
+    [c] = out['crossings']
+    assert c['value'] == pytest.approx(40042.1, abs=0.5) and c['direction'] == 'stabilising'
+    assert abs(c['root_on_axis']['re']) < 1e-8
+    # the plant's own integrator, a small run either side (the rig's half-step hold aside)
+    assert _measured_growth(0.9 * c['value'], 573.9, 0.05) > 0
+    assert _measured_growth(1.1 * c['value'], 573.9, 0.05) < 0
+
+
+def test_critical_lambda_takes_the_loop_delay(capsys):
+    """At 50 ms the loop is stable only for lambda in [199.64, 3713.79]: two crossings."""
+    out = run_json(capsys, 'critical', 'lambda', '--loop-delay', '0.05', '--min', '50',
+                   '--max', '5000')
+    values = [c['value'] for c in out['crossings']]
+    assert values == pytest.approx([199.643, 3713.79], abs=0.01)
+    assert [c['direction'] for c in out['crossings']] == ['stabilising', 'destabilising']
+    # independent: the delay margin at each gain is the delay itself
+    from shimmy_ros.linear.loop_delay import delay_margin
+    from shimmy_ros.model.parameters import ShimmyParams
+    for lam in values:
+        assert delay_margin(ShimmyParams(), lam).margin == pytest.approx(0.05, abs=1e-9)
+
+
+def test_critical_loop_delay_refuses_a_delay_given_too(capsys):
+    code, _, err = run(capsys, 'critical', 'loop_delay', '--lambda', '573.9',
+                       '--loop-delay', '0.05')
+    assert code == 2 and len(err.strip().splitlines()) == 1
+
+
+def test_chart_takes_the_loop_delay(capsys):
+    """Issue 42: the chart with --loop-delay 0.09 was byte-identical to the one without."""
+    argv = ['chart', '--k', '20000:100000:20000', '--v', '5:15:5', '--lambda', '573.9']
+    plain = run_json(capsys, *argv)
+    delayed = run_json(capsys, *argv, '--loop-delay', '0.09')
+    assert delayed['growth'] != plain['growth'] and delayed['disagree'] == []
+    g = np.array(delayed['growth'])
+    assert np.array_equal(np.array(delayed['stable']), g < 0)
+    # the rightmost root at v = 10 m/s (the model's default), against the plant's integrator
+    row = delayed['y']['values'].index(10.0)
+    i = int(np.argmax(g[row]))
+    k = delayed['x']['values'][i]
+    assert _measured_growth(k, 573.9, 0.09) == pytest.approx(g[row][i], abs=0.1)

@@ -282,7 +282,12 @@ def cmd_critical(a, p, d):
         raise UsageError(f'empty range: --min {lo:g} must be below --max {hi:g}')
     check_values(a.param, [lo, hi])
     if a.param == 'loop_delay':
+        if d.delay > 0:
+            raise UsageError('critical loop_delay searches the delay itself: --loop-delay is '
+                             'not taken here')
         return analyze_delay.critical(a, p, d, lo, hi)
+    if d.delay > 0:
+        return analyze_delay.critical_in(a, p, d, lo, hi)
     cross = st.crossings(p, d, a.param, lo, hi)
     if a.plot:
         from shimmy_ros.views.figures import plot_critical
@@ -340,6 +345,8 @@ def cmd_chart(a, p, d):
         raise UsageError(f'{len(xv) * len(yv)} grid points is too many (at most 1,000,000)')
     check_values(xn, xv)
     check_values(yn, yv)
+    if d.delay > 0:
+        return analyze_delay.chart_in(a, p, d, xn, xv, yn, yv)
     g = np.vstack(by_rows(a, functools.partial(st.chart, p, d, xn, xv, yn), yv))
     bx = np.linspace(xv[0], xv[-1], min(len(xv), 60))
     by = np.linspace(yv[0], yv[-1], min(len(yv), 60))

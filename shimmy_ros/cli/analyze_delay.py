@@ -29,7 +29,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from shimmy_ros.cli.options import UsageError
+from shimmy_ros.cli.options import UsageError, unit
+from shimmy_ros.linear import delay_crossings as dc
 from shimmy_ros.linear import loop_delay as ld
 from shimmy_ros.linear import sampled_loop as sl
 from shimmy_ros.linear import stability as st
@@ -107,6 +108,56 @@ def critical(a, p, d, lo: float, hi: float) -> dict | None:
         print(f'crossing at loop_delay = {c.tau:.9g} s ({1e3 * c.tau:.6g} ms), omega = '
               f'{c.omega:.6g} rad/s ({way})')
     print(m.text())
+    return None
+
+
+def critical_in(a, p, d, lo: float, hi: float) -> dict | None:
+    """Every crossing in a parameter of the loop (not the delay) with the damper's delay held."""
+    cross = dc.delayed_crossings(p, d, a.param, lo, hi)
+    if a.plot:
+        from shimmy_ros.views.figures import plot_critical
+        grid = st.search_grid(lo, hi, 101)
+        plot_critical(a.param, grid, dc.delayed_growth(p, d, a.param, grid), cross, a.plot)
+    if a.json:
+        return {'parameter': a.param, 'range': [lo, hi], 'loop_delay': float(d.delay),
+                'grid': dc.GRID, 'crossings': [c.as_dict() for c in cross]}
+    gain = '' if a.param == 'lambda' else f', lambda = {d.lam:g} N m s/rad'
+    print(f'searching {a.param} in [{lo:g}, {hi:g}] {unit(a.param)} with a loop delay of '
+          f'{1e3 * d.delay:g} ms{gain} (the verdict of its delay margin at {dc.GRID} values)')
+    if not cross:
+        print(f'no crossing of the imaginary axis: the stability does not change with '
+              f'{a.param} in this range')
+    for c in cross:
+        print(f'crossing at {a.param} = {c.value:.9g} {unit(a.param)}, omega = {c.omega:.6g} '
+              f'rad/s ({c.direction}; a root of the exact equation there: '
+              f'{c.root.real:+.1e} {c.root.imag:+.6g}i 1/s)')
+    return None
+
+
+def chart_in(a, p, d, xn: str, xv: np.ndarray, yn: str, yv: np.ndarray) -> dict | None:
+    """Map the delayed loop over two of its parameters (not the delay), each point checked."""
+    if len(xv) * len(yv) > dc.MAX_CHART_POINTS:
+        raise UsageError(f'{len(xv) * len(yv)} grid points is too many with a loop delay (at '
+                         f'most {dc.MAX_CHART_POINTS}: each point is its rightmost roots)')
+    c = dc.delayed_chart(p, d, xn, xv, yn, yv)
+    if a.plot:
+        from shimmy_ros.views.figures import plot_chart
+        plot_chart(xn, xv, yn, yv, c.growth, c.boundary, a.plot)
+    if a.json:
+        return {'x': {'name': xn, 'values': xv.tolist()}, 'y': {'name': yn, 'values': yv.tolist()},
+                'loop_delay': c.tau, 'growth': c.growth.tolist(), 'stable': c.stable.tolist(),
+                'boundary': [{'x': x, 'y': y} for x, y in c.boundary],
+                'disagree': [{'x': x, 'y': y} for x, y in c.disagree]}
+    print(f'stability chart over {xn} x {yn} with a loop delay of {1e3 * c.tau:g} ms: '
+          f'{len(xv)} x {len(yv)} points, {100 * float(np.mean(c.stable)):.1f}% stable; growth '
+          f'rate of the rightmost root from {c.growth.min():+.4f} to {c.growth.max():+.4f} '
+          f'1/s; {len(c.boundary)} exact boundary points')
+    if c.disagree:
+        print(f'verdict unknown at {len(c.disagree)} points: the rightmost root and the delay '
+              'margin disagree there')
+    else:
+        print('at every point the rightmost root of the exact equation and the delay margin '
+              'agree')
     return None
 
 
