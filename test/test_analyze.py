@@ -225,9 +225,12 @@ def test_help_lists_one_spelling_of_each_option_the_dashed_one(capsys):
         assert '--tyre-peak-force TYRE_PEAK_FORCE' in text and '--lambda LAMBDA' in text
         assert ' LAM ' not in text and ' LAM\n' not in text
     # the table's own spelling is still taken
-    a = run_json(capsys, 'eig', '--tyre_peak_force', '3000', '--tyre-model', 'magic_formula')
-    b = run_json(capsys, 'eig', '--tyre-peak-force', '3000', '--tyre-model', 'magic_formula')
-    assert a == b
+    # (response: the linear analyses refuse the Magic Formula's peak, they do not see it)
+    argv = ('response', '--duration', '0.5', '--tyre-model', 'magic_formula')
+    a = run_json(capsys, *argv, '--tyre_peak_force', '3000')
+    b = run_json(capsys, *argv, '--tyre-peak-force', '3000')
+    c = run_json(capsys, *argv)
+    assert a == b != c
 
 
 @pytest.mark.parametrize('module', ['shimmy_ros.recording.report', 'shimmy_ros.cli.analyze'])

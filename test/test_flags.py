@@ -122,3 +122,64 @@ def test_chart_takes_the_loop_delay(capsys):
     i = int(np.argmax(g[row]))
     k = delayed['x']['values'][i]
     assert _measured_growth(k, 573.9, 0.09) == pytest.approx(g[row][i], abs=0.1)
+
+
+# ------------------------------------------------------------------ every option taken or refused
+
+#: a command, and a second value of each option it shares with the others
+BASES = {'eig': ['eig', '--lambda', '300'], 'margin': ['margin', '--lambda', '300'],
+         'tune': ['tune', '--factor', '2'],
+         'chart': ['chart', '--k', '20000:100000:40000', '--v', '5:15:10', '--lambda', '50'],
+         'compare-tyres': ['compare-tyres', '--speeds', '1:20:2', '--lambda', '50']}
+SECOND = {'lambda': '120', 'torque_limit': '30', 'loop_delay': '0.02',
+          'loop_delay_jitter': '0.005', 'answer_loss': '0.3'}
+
+
+def _options():
+    from shimmy_ros.model import control, parameters
+    out = [(n, str(getattr(parameters.DEFAULTS, n) * 1.1 or 0.1)) for n in parameters.NUMERIC]
+    out += [(n, SECOND[n]) for n in control.NAMES]
+    return out + [('tyre_model', t) for t in parameters.TYRE_MODELS if t != 'relaxed']
+
+
+@pytest.mark.parametrize('cmd', sorted(BASES))
+def test_every_shared_option_changes_the_answer_or_is_refused(capsys, cmd):
+    """Issue 42: a flag taken and ignored (the delay in chart, the torque limit in eig, ...)."""
+    code, base, err = run(capsys, *BASES[cmd])
+    assert code == 0, err
+    ignored = []
+    for name, value in _options():
+        argv = list(BASES[cmd])
+        option = '--' + name.replace('_', '-')
+        if option in argv:
+            argv[argv.index(option) + 1] = value
+        else:
+            argv += [option, value]
+        code, out, err = run(capsys, *argv)
+        if code == 0 and out == base:
+            ignored.append(f'{option} {value}')
+        if code == 2:
+            assert len(err.strip().splitlines()) == 1, err
+    assert not ignored, f'{cmd} took and ignored: {", ".join(ignored)}'
+
+
+@pytest.mark.parametrize('argv', [
+    ['sweep', 'k', '20000:100000:5000', '--k', '66000'],
+    ['critical', 'lambda', '--lambda', '50'],
+    ['critical', 'k', '--torque-limit', '30'],
+    ['critical', 'k', '--answer-loss', '0.3'],
+    ['sweep', 'k', '20000:100000:5000', '--loop-delay-jitter', '0.005'],
+    ['sweep', 'k', '20000:100000:5000', '--tyre-model', 'magic_formula'],
+    ['eig', '--tyre-contact-half-length', '0.11'],
+    ['compare-tyres', '--tyre-model', 'nonholonomic'],
+    ['compare-tyres', '--loop-delay', '0.05'],
+    ['compare-tyres', '--v', '11'],
+    ['orbits', 'lambda', '0:400:10', '--lambda', '50'],
+    ['orbits', 'lambda', '0:400:10', '--answer-loss', '0.3'],
+    ['folds', 'lambda', '150:1000:50', 'torque_limit', '--loop-delay-jitter', '0.005'],
+    ['basin', '--x', 'lambda=60:400:100', '--y', 'delta0=0.01:0.05:0.02', '--lambda', '50'],
+])
+def test_an_option_not_seen_is_refused_in_one_line(capsys, argv):
+    code, out, err = run(capsys, *argv)
+    assert code == 2 and out == '' and len(err.strip().splitlines()) == 1, (code, err)
+    assert 'Traceback' not in err

@@ -34,6 +34,7 @@ from shimmy_ros import table
 from shimmy_ros.cli import analyze_delay, analyze_folds
 from shimmy_ros.cli import analyze_nonlinear as nonlinear
 from shimmy_ros.cli import analyze_tyres as tyres
+from shimmy_ros.cli import taken
 from shimmy_ros.cli.options import (acting, add_animation_options, add_engine_options, animate,
                                     animation_problem, by_rows, check_output, check_values,
                                     help_text, json_text, parse_range, Parser, unit, UsageError)
@@ -464,6 +465,7 @@ def main(argv=None) -> int:
         a = _parser().parse_args(argv)
         p, d = model_and_damper(a)
         tyre_taken(a.cmd, p, d)
+        taken.refuse_ignored(a.cmd, a, p, d)
         check_output(a.plot)
         out = COMMANDS[a.cmd](a, p, d)
     except UsageError as exc:
