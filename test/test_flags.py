@@ -66,7 +66,7 @@ def test_bracketed_root_agrees_with_brent():
 # ------------------------------------------------------------------ the loop's delay taken
 
 def _measured_growth(k: float, lam: float, tau: float) -> float:
-    """The growth rate [1/s] of a small run of the plant's integrator with the delay (simulated)."""
+    """Return the growth rate [1/s] of a small run of the plant's own integrator, delayed."""
     from shimmy_ros.linear.modes import measure_shimmy
     from shimmy_ros.model.control import Damper
     from shimmy_ros.model.equations import DELTA
@@ -183,3 +183,54 @@ def test_an_option_not_seen_is_refused_in_one_line(capsys, argv):
     code, out, err = run(capsys, *argv)
     assert code == 2 and out == '' and len(err.strip().splitlines()) == 1, (code, err)
     assert 'Traceback' not in err
+
+
+# ------------------------------------------------------------------ response
+
+def test_response_takes_the_lost_answers(capsys):
+    """Issue 42: --answer-loss 1.0 gave the damped decay; no answer at all is the open loop."""
+    lost = run_json(capsys, 'response', '--lambda', '300', '--answer-loss', '1.0')
+    assert lost['measured']['growth'] == pytest.approx(0.3462, abs=2e-3)   # the seed's k=60000
+    assert lost['predicted'] is None and 'lost' in lost['predicted_note']
+    some = run_json(capsys, 'response', '--lambda', '300', '--answer-loss', '0.5')
+    plain = run_json(capsys, 'response', '--lambda', '300')
+    assert plain['measured']['growth'] < 0 and some['measured'] != plain['measured']
+
+
+def test_response_takes_the_jitter_and_its_seed(capsys):
+    argv = ('response', '--lambda', '300', '--loop-delay', '0.075', '--loop-delay-jitter', '0.01')
+    a, b = run_json(capsys, *argv), run_json(capsys, *argv, '--loop-seed', '3')
+    c = run_json(capsys, 'response', '--lambda', '300', '--loop-delay', '0.075')
+    assert a['measured'] != b['measured'] and a['measured'] != c['measured']
+    assert a['predicted'] is None and 'jitter' in a['predicted_note']
+    code, _, err = run(capsys, 'response', '--loop-seed', '3')
+    assert code == 2 and len(err.strip().splitlines()) == 1
+
+
+def test_response_model_line_takes_the_delay(capsys):
+    """Issue 42: with 75 ms the model line said -1.3673 beside a measured +0.22."""
+    out = run_json(capsys, 'response', '--lambda', '300', '--loop-delay', '0.075')
+    measured, model = out['measured']['growth'], out['predicted']['re']
+    assert measured > 0 and model > 0
+    # the rig holds each torque over a step and rounds the delay to steps: within 0.02 1/s
+    assert model == pytest.approx(measured, abs=0.02)
+    assert out['predicted']['im'] == pytest.approx(out['measured']['omega'], abs=0.01)
+
+
+def test_response_says_where_the_run_leaves_the_domain(capsys):
+    """Issue 42: max|delta| 1.22 and no word of the domain; the batch (study) says 0.514 s."""
+    from shimmy_ros.model import batch
+    from shimmy_ros.model.control import Damper
+    from shimmy_ros.model.parameters import ShimmyParams
+    argv = ['response', '--tyre-model', 'magic_formula', '--v', '10', '--lambda', '300',
+            '--torque-limit', '30', '--y0', '0.6', '--duration', '10']
+    out = run_json(capsys, *argv)
+    assert out['domain']['left'] and out['domain']['first_s'] == pytest.approx(0.514, abs=2e-3)
+    p = ShimmyParams(tyre_model='magic_formula', v=10.0)
+    res = batch.run(p, Damper(300.0, 30.0), batch.initial_states(p, 1, 0.01, y0=0.6), 10.0)
+    assert res.domain_exit_s[0] == pytest.approx(out['domain']['first_s'], abs=2e-3)
+    assert out['measured'] is None or out['measured']['fit_until_s'] <= out['domain']['first_s']
+    code, text, _ = run(capsys, *argv)
+    assert 'outside the domain from t = 0.514 s' in text and 'WARNING: the contact point' in text
+    plain = run_json(capsys, 'response')
+    assert plain['domain'] == {'left': False}

@@ -41,23 +41,13 @@ from shimmy_ros.cli.options import (acting, add_animation_options, add_engine_op
 from shimmy_ros.linear import stability as st
 from shimmy_ros.linear import string_check
 from shimmy_ros.linear.linearise import shimmy_eigenvalue
-from shimmy_ros.linear.modes import measure_shimmy
 from shimmy_ros.model import control, parameters
 from shimmy_ros.model.control import Damper, value_of
-from shimmy_ros.model.equations import DELTA
 from shimmy_ros.model.parameters import ShimmyParams
-from shimmy_ros.model.simulator import simulate
+from shimmy_ros.nonlinear import response as nl_response
 
-#: the linearisation describes the response while |delta| stays below this [rad]
-SMALL_ANGLE = 0.05
-
-
-def linear_window(t, delta, min_time: float = 1.0) -> float:
-    """End [s] of the part of a response where the eigenvalues apply (small angles)."""
-    big = np.nonzero(np.abs(delta) > SMALL_ANGLE)[0]
-    if len(big) == 0 or t[big[0]] < min_time:
-        return float(t[-1])
-    return float(t[big[0]])
+#: the faults' seed of the plant (``loop_seed``)
+LOOP_SEED = table.BY_NODE[('plant', 'loop_seed')].default
 
 
 class RangeArg(str):
@@ -135,6 +125,8 @@ def _linear_commands(sub, common) -> None:
         p.add_argument(f'--{name}', type=float, default=default, help=help_text(name, default))
     p.add_argument('--dt', type=float, default=parameters.STEP,
                    help=f"fixed step [s] (default the plant's, {parameters.STEP:g})")
+    p.add_argument('--loop-seed', type=int, default=LOOP_SEED,
+                   help=help_text('loop_seed', LOOP_SEED))
     add_animation_options(p)
     p = sub.add_parser('tune', parents=[common], help='lambda for a multiple of the critical '
                        'gain, or for a damping ratio of the shimmy mode')
@@ -369,46 +361,53 @@ def cmd_response(a, p, d):
         raise UsageError(f'--duration must be in (0, 3600] s, got {a.duration:g}')
     if not (1e-5 <= a.dt <= 0.1):
         raise UsageError(f'--dt must be in [1e-5, 0.1] s, got {a.dt:g}')
-    for name in ('delta0', 'y0'):
+    for name in ('delta0', 'y0', 'loop_seed'):
         reason = table.validate(name, getattr(a, name), 'plant')
         if reason:
             raise UsageError(reason)
+    if a.loop_seed != LOOP_SEED and not (d.jitter or d.loss):
+        raise UsageError('--loop-seed draws the faults: it needs --loop-delay-jitter or '
+                         '--answer-loss')
     problem = animation_problem(a, a.duration) if a.animate else ''
     if problem:
         raise UsageError(f'--animate: {problem}')
-    t, x = simulate(p, a.duration, dt=a.dt, delta0=a.delta0, y0=a.y0, damper=d)
-    t_fit = linear_window(t, x[:, DELTA])
-    sel = t <= t_fit
-    mode = measure_shimmy(t[sel], x[sel, DELTA])
-    pred = complex(shimmy_eigenvalue(p, d.linear_gain))
+    r = nl_response.response(p, d, a.duration, a.dt, a.delta0, a.y0, a.loop_seed)
     if a.plot:
         from shimmy_ros.views.figures import plot_response
-        plot_response(t, x, p, d.lam, a.plot)
+        plot_response(r.t, r.x, p, d.lam, a.plot)
     if a.animate:
         from shimmy_ros.views.animation import Motion
         try:
-            said = animate(a, Motion.of_states(t, x, p), f'lambda = {d.lam:g}')
+            said = animate(a, Motion.of_states(r.t, r.x, p), f'lambda = {d.lam:g}')
         except (ValueError, OSError) as exc:
             raise UsageError(f'--animate: {exc}') from None
         print(said, file=sys.stderr)
-    measured = None if mode is None else {'growth': mode.growth, 'omega': mode.omega,
-                                          'period_s': mode.period, 'fit_until_s': t_fit}
-    predicted = {'re': pred.real, 'im': pred.imag, 'period_s': 2 * math.pi / pred.imag}
     if a.json:
-        return {'measured': measured, 'predicted': predicted,
-                'max_abs_delta': float(np.max(np.abs(x[:, DELTA]))),
-                'max_abs_y': float(np.max(np.abs(x[:, 0])))}
+        return r.as_dict()
+    _print_response(a, p, d, r)
+
+
+def _print_response(a, p, d, r) -> None:
+    """Say the run: the mode measured, the model's beside it, the domain."""
     print(f'nonlinear response, {a.duration:g} s from delta0 = {a.delta0:g} rad '
           f'(k={p.k:g} N/m, v={p.v:g} m/s, sigma={p.sigma:g} m, lambda={d.lam:g})')
-    if measured:
-        window = '' if t_fit >= t[-1] else \
-            f' (fitted up to t = {t_fit:.2f} s, while |delta| < {SMALL_ANGLE:g} rad)'
-        print(f'measured: period {measured["period_s"]:.4f} s, growth {measured["growth"]:+.4f} '
-              f'1/s, omega {measured["omega"]:.4f} rad/s{window}')
-    print(f'model:    period {predicted["period_s"]:.4f} s, growth {pred.real:+.4f} 1/s, '
-          f'omega {pred.imag:.4f} rad/s')
-    print(f'max |delta| {np.max(np.abs(x[:, DELTA])):.4g} rad, max |y| '
-          f'{np.max(np.abs(x[:, 0])):.4g} m')
+    m = r.measured
+    if m:
+        window = '' if r.fit_until_s >= r.t[-1] else \
+            f' (fitted up to t = {r.fit_until_s:.2f} s, while |delta| < ' \
+            f'{nl_response.SMALL_ANGLE:g} rad' + (' and in the domain)' if r.domain else ')')
+        print(f'measured: period {m.period:.4f} s, growth {m.growth:+.4f} '
+              f'1/s, omega {m.omega:.4f} rad/s{window}')
+    z = r.model
+    if z is None:
+        print(f'model:    {r.model_note}')
+    else:
+        print(f'model:    period {2 * math.pi / z.imag:.4f} s, growth {z.real:+.4f} 1/s, '
+              f'omega {z.imag:.4f} rad/s ({r.model_note})')
+    print(f'max |delta| {r.max_abs_delta:.4g} rad, max |y| {r.max_abs_y:.4g} m' +
+          (f' (outside the domain from t = {r.domain.first_s:.3f} s)' if r.domain else ''))
+    if r.domain:
+        print(f'WARNING: {r.domain.text()}')
 
 
 def cmd_tune(a, p, d):

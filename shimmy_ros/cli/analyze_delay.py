@@ -29,7 +29,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from shimmy_ros.cli.options import UsageError, unit
+from shimmy_ros.cli.options import unit, UsageError
 from shimmy_ros.linear import delay_crossings as dc
 from shimmy_ros.linear import loop_delay as ld
 from shimmy_ros.linear import sampled_loop as sl

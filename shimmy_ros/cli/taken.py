@@ -88,8 +88,8 @@ def _linear(cmd: str, given: list, p: ShimmyParams, d: control.Damper) -> None:
     """Refuse what the straight run's linearisation does not see."""
     for name in given:
         if name in parameters.NUMERIC and not parameters.INFO[name].linear:
-            raise UsageError(f'{cmd} does not take {flag(name)}: the straight run\'s '
-                             'linearisation does not see it (the Magic Formula\'s large slips: '
+            raise UsageError(f"{cmd} does not take {flag(name)}: the straight run's "
+                             "linearisation does not see it (the Magic Formula's large slips: "
                              'response, orbits, basin do)')
     if 'torque_limit' in given and d.torque_limit > 0:
         raise UsageError(f'{cmd} does not take {flag("torque_limit")} {d.torque_limit:g}: about '
@@ -100,6 +100,6 @@ def _linear(cmd: str, given: list, p: ShimmyParams, d: control.Damper) -> None:
                          'tyres (the string, the relaxed with sigma and with sigma + a)')
     if p.tyre_model == 'magic_formula':
         raise UsageError(f"{cmd} does not take --tyre-model magic_formula: its straight run's "
-                         'linearisation is the relaxed tyre\'s (the same slope C at zero slip; '
+                         "linearisation is the relaxed tyre's (the same slope C at zero slip; "
                          '--tyre-model relaxed); the Magic Formula acts in response, orbits, '
                          'basin')

@@ -35,7 +35,8 @@ from shimmy_ros.model.string_tyre import Patch
 
 def simulate(p: ShimmyParams, duration: float, dt: float = STEP, delta0: float = 0.01,
              y0: float = 0.0, damper: Damper = DEFAULT_DAMPER,
-             delta_dot0: float = 0.0, y_dot0: float = 0.0, Y0: float = 0.0) -> tuple:
+             delta_dot0: float = 0.0, y_dot0: float = 0.0, Y0: float = 0.0,
+             seed: int = 0) -> tuple:
     """
     Offline nonlinear simulation with the damper's torque, as fast as possible.
 
@@ -45,11 +46,14 @@ def simulate(p: ShimmyParams, duration: float, dt: float = STEP, delta0: float =
     The plant's own :class:`Simulator` and its integrator, stepped on the dynamic state as
     plain floats (what :meth:`Simulator.step` does, less its full state a step: the full
     states are built once at the end, as arrays). ``delta_dot0`` [rad/s]: a kick with a
-    rate as well (the studies' kick). Returns (t [s], states (N, 5)).
+    rate as well (the studies' kick). The damper's loop delay, its jitter and lost answers
+    as the plant applies them (:class:`DelayLine`, the faults drawn from ``seed``, the
+    plant's ``loop_seed``). Returns (t [s], states (N, 5)).
     """
     sim = Simulator(p, dt=dt, delta0=delta0, y0=y0, delta_dot0=delta_dot0, y_dot0=y_dot0, Y0=Y0)
     n = int(round(duration / dt))
-    line = DelayLine(damper.delay_steps(dt))   # the loop's delay: each answer held so long
+    line = DelayLine(damper.delay_steps(dt), damper.jitter_steps(dt), float(damper.loss),
+                     seed)   # the loop's delay (each answer held so long) and its faults
     if p.tyre_model in STRING_TYRES:   # the patch's force is not a state: the plant's steps
         torque = damper.torque
         rows, torques = [list(sim.full)], [0.0]
