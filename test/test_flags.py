@@ -234,3 +234,61 @@ def test_response_says_where_the_run_leaves_the_domain(capsys):
     assert 'outside the domain from t = 0.514 s' in text and 'WARNING: the contact point' in text
     plain = run_json(capsys, 'response')
     assert plain['domain'] == {'left': False}
+
+
+# ------------------------------------------------------------------ basin
+
+BASIN = ('basin', '--v', '20', '--lambda', '300', '--torque-limit', '300', '--duration', '4')
+
+
+def test_basin_threshold_takes_the_rest_of_the_start(capsys):
+    """Issue 42: the threshold mode ignored --y0, --y-dot0 and --Y0."""
+    plain = run_json(capsys, *BASIN)
+    assert plain['status'] == 'threshold'
+    for option, value in (('--y0', '0.05'), ('--y-dot0', '0.5'), ('--Y0', '500')):
+        moved = run_json(capsys, *BASIN, option, value)
+        assert moved['delta0'] != plain['delta0'], option
+
+
+def test_basin_threshold_says_when_the_kicks_leave_the_domain(capsys):
+    """Issue 42: 'every kick ... ends in shimmy' where every run leaves the domain."""
+    from shimmy_ros.model.control import Damper
+    from shimmy_ros.model.domain import domain_exit
+    from shimmy_ros.model.equations import DELTA, longitudinal_speed, Y_DOT
+    from shimmy_ros.model.parameters import ShimmyParams
+    from shimmy_ros.model.simulator import simulate
+    out = run_json(capsys, *BASIN, '--delta-dot0', '8')
+    assert out['status'] == 'unknown' and out['delta0'] is None and 'domain' in out['reason']
+    assert out['linear_growth'] < 0   # the straight run is stable: its verdict would not do
+    code, text, _ = run(capsys, *BASIN, '--delta-dot0', '8')
+    assert text.startswith('verdict unknown') and 'ends in shimmy' not in text
+    # the plant's single run of the smallest kick, watched on: it leaves the domain
+    p = ShimmyParams(v=20.0)
+    t, x = simulate(p, 4.0, delta0=out['first_kick_outside'], delta_dot0=8.0,
+                    damper=Damper(300.0, 300.0))
+    assert domain_exit(t, longitudinal_speed(x[:, Y_DOT], x[:, DELTA], p)) is not None
+
+
+def test_basin_threshold_refuses_what_only_a_map_takes(capsys):
+    for extra in (['--delta0', '0.02'], ['--workers', '2'], ['--plot', '/tmp/basin.png']):
+        code, _, err = run(capsys, *BASIN, *extra)
+        assert code == 2 and len(err.strip().splitlines()) == 1, extra
+    code, _, err = run(capsys, 'basin', '--x', 'lambda=60:400:100', '--y',
+                       'delta0=0.01:0.05:0.02', '--max-kick', '0.3')
+    assert code == 2 and len(err.strip().splitlines()) == 1
+
+
+def test_basin_map_with_a_delay_judges_by_the_delayed_loop():
+    """The map's linear verdict is the delayed loop's (it was the undelayed one's)."""
+    from shimmy_ros.linear.loop_delay import delay_margin
+    from shimmy_ros.model.control import Damper
+    from shimmy_ros.model.parameters import ShimmyParams
+    from shimmy_ros.nonlinear import basin
+    p = ShimmyParams()
+    m = basin.basin_map(p, Damper(573.9, delay=0.09), 'lambda', [573.9, 1000.0], 'delta0',
+                        [0.001], duration=4.0)
+    for lam, g in zip((573.9, 1000.0), m.growth[0]):
+        # independent: the delay margin's intervals say the same
+        stable = any(a <= 0.09 < b for a, b in delay_margin(p, lam).stable_intervals)
+        assert (g < 0) == stable
+    assert m.growth[0][0] > 0 and m.shimmy[0][0]   # 90 ms is past 573.9's delay margin

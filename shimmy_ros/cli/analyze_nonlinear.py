@@ -35,12 +35,14 @@ from shimmy_ros.cli.options import (acting, add_engine_options, by_rows, check_o
 from shimmy_ros.model import batch, control
 from shimmy_ros.model.control import value_of
 from shimmy_ros.model.simulator import simulate
-from shimmy_ros.model.start import START
+from shimmy_ros.model.start import DEFAULT_START, START
 from shimmy_ros.nonlinear import basin, diagram, orbits, shooting
 from shimmy_ros.nonlinear.search import SAMPLES, SearchBox
 
 #: the most STEPs one range of ``orbits`` may hold (a branch has room for four times that)
 MAX_RANGE_STEPS = 50_000
+#: the largest kick the threshold is looked for up to, by default [rad]
+MAX_KICK = 0.5
 
 
 def add_commands(sub, common) -> None:
@@ -64,7 +66,7 @@ def add_commands(sub, common) -> None:
     p.add_argument('--y0', type=float, default=0.0, help='initial y [m] (default 0)')
     p.add_argument('--y-dot0', type=float, default=0.0, help='initial y_dot [m/s] (default 0)')
     p.add_argument('--Y0', type=float, default=0.0, help='initial side force Y [N] (default 0)')
-    p.add_argument('--max-kick', type=float, default=0.5,
+    p.add_argument('--max-kick', type=float, default=MAX_KICK,
                    help='the largest delta0 the threshold is looked for up to [rad] '
                         '(default 0.5)')
 
@@ -256,6 +258,7 @@ def _basin_map(a, p, damper, xn, xv, yn, yv) -> basin.BasinMap:
 
 def cmd_basin(a, p, damper):
     check_basin_options(a)
+    basin_mode_options(a)
     check_output(a.plot)
     if (a.x is None) != (a.y is None):
         raise UsageError('a map needs both --x and --y')
@@ -295,15 +298,36 @@ def _single_runs(a, p, damper, count: int = 2) -> float:
     return (time.perf_counter() - t0) / count
 
 
+def basin_mode_options(a) -> None:
+    """Refuse what the mode asked for does not take: a map's options, the threshold's."""
+    if a.x is None:   # the threshold: it searches delta0, draws nothing, one batch a round
+        for name, given in (('--delta0', a.delta0 != DEFAULT_START['delta0']),
+                            ('--plot', a.plot), ('--workers', a.workers is not None),
+                            ('--scheduler', a.scheduler is not None)):
+            if given:
+                raise UsageError(f'basin without --x/--y searches the smallest delta0: it '
+                                 f'does not take {name} (a map does)')
+        return
+    if a.max_kick != MAX_KICK:
+        raise UsageError('a basin map does not take --max-kick (the threshold does: no --x/--y)')
+    for axis in (a.x, a.y):
+        name = str(axis).partition('=')[0]
+        if name in START and getattr(a, name) != DEFAULT_START[name]:
+            raise UsageError(f'--{name.replace("_", "-")}: {name} is an axis of the map here '
+                             '(its values are the range)')
+
+
 def _threshold(a, p, damper):
     t0 = time.perf_counter()
-    th = basin.kick_threshold(p, damper, a.delta_dot0, hi=a.max_kick,
-                              duration=a.duration)
+    th = basin.kick_threshold(p, damper, a.delta_dot0, hi=a.max_kick, duration=a.duration,
+                              start={n: getattr(a, n) for n in ('y0', 'y_dot0', 'Y0')})
     seconds = time.perf_counter() - t0
     if a.json:
         return {**th.as_dict(), 'duration': a.duration, 'seconds': seconds}
     runs = f'{len(th.tested)} runs of {a.duration:g} s in {seconds:.1f} s'
-    if th.status == 'always':
+    if not th.known:
+        print(f'verdict unknown ({runs}): {basin.unknown_reason(th)}')
+    elif th.status == 'always':
         print(f'every kick from {th.bracket[0]:g} to {a.max_kick:g} rad ends in shimmy '
               f'({runs}): the straight run does not hold')
     elif th.status == 'never':
@@ -311,9 +335,18 @@ def _threshold(a, p, damper):
     else:
         note = '; NOTE: a larger kick ended at the straight run again (the basin is not ' \
             'one interval)' if th.status == 'not monotone' else ''
-        print(f'the smallest kick that ends in shimmy: delta0 = {th.value:.5g} rad (from rest, '
-              f'delta_dot0 {a.delta_dot0:g} rad/s; between {th.bracket[0]:.6g} and '
-              f'{th.bracket[1]:.6g}; {runs}){note}')
+        print(f'the smallest kick that ends in shimmy: delta0 = {th.value:.5g} rad '
+              f'({start_text(a)}; between {th.bracket[0]:.6g} and {th.bracket[1]:.6g}; '
+              f'{runs}){note}')
+        if th.first_outside is not None:
+            print(f'NOTE: {basin.unknown_reason(th)}; none below the threshold')
+
+
+def start_text(a) -> str:
+    """Say the rest of the threshold's start (from rest, or the parts given)."""
+    parts = [f'{n} {getattr(a, n):g}' for n in ('y0', 'y_dot0', 'delta_dot0', 'Y0')
+             if getattr(a, n)]
+    return 'from rest' if not parts else 'with ' + ', '.join(parts)
 
 
 COMMANDS = {'orbits': cmd_orbits, 'basin': cmd_basin}

@@ -24,9 +24,11 @@ the plant's equations and integrator and the damper's law, numpy over every run 
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
+import math
 from typing import Optional
 
 import numpy as np
+from shimmy_ros.linear import loop_delay as ld
 from shimmy_ros.linear.linearise import eigenvalues
 from shimmy_ros.model import batch, control
 from shimmy_ros.model.arrays import Values
@@ -44,6 +46,8 @@ LOOP_AXES = control.NAMES
 #: how long each run lasts by default [s]: a run that starts near the threshold lingers by the
 #: unstable orbit before it leaves it either way (seen: 10 s misjudged two of them); the most
 DURATION, MAX_DURATION = 20.0, 600.0
+#: the most distinct loops of a map with a loop delay (each its delayed roots, ~20 ms)
+MAX_DELAYED_LOOPS = 2000
 
 
 @dataclass
@@ -54,30 +58,88 @@ class Threshold:
     tested: np.ndarray              #: every delta0 run
     shimmy: np.ndarray              #: which of them ended in shimmy
     amplitude: np.ndarray           #: and their final amplitudes [rad]
+    #: which of them left the model's domain (the contact point stood or moved backwards)
+    #: or its range (|delta| past batch.MAX_DELTA, where a batch stops a run)
+    outside: Optional[np.ndarray] = None
+    #: the straight run's linear growth rate [1/s] (its delay's too; NaN: faults, none)
+    linear_growth: float = math.nan
+
+    @property
+    def first_outside(self) -> Optional[float]:
+        """Return the smallest kick [rad] whose run left the model's domain (None: none did)."""
+        if self.outside is None or not np.any(self.outside):
+            return None
+        return float(np.min(np.asarray(self.tested)[self.outside]))
+
+    @property
+    def known(self) -> bool:
+        """
+        Say if the verdict holds: no run it rests on left the model's domain.
+
+        'always' and 'never' rest on every kick; a threshold on the kicks up to it.
+        """
+        first = self.first_outside
+        if self.status == 'always' and self.linear_growth > 0:
+            return True   # the straight run is linearly unstable: every kick grows
+        return first is None or (self.value is not None and self.value < first)
 
     def as_dict(self) -> dict:
-        return {'status': self.status, 'delta0': self.value, 'bracket': list(self.bracket),
-                'runs': len(self.tested)}
+        outside = int(np.sum(self.outside)) if self.outside is not None else 0
+        return {'status': self.status if self.known else 'unknown',
+                'linear_growth': self.linear_growth,
+                'delta0': self.value if self.known else None, 'bracket': list(self.bracket),
+                'runs': len(self.tested), 'outside': outside,
+                **({} if math.isfinite(self.linear_growth) else {
+                    'linear_growth_note': 'no linear model has lost answers or a jittered '
+                                          'delay'}),
+                'first_kick_outside': self.first_outside,
+                **({} if self.known else {'reason': unknown_reason(self)})}
 
 
-def _runs(p, damper, delta0, delta_dot0, duration, dt) -> batch.BatchResult:
+def unknown_reason(th: Threshold) -> str:
+    """Say why a threshold's verdict is unknown: runs it rests on left the domain."""
+    return (f"{int(np.sum(th.outside))} of the {len(th.tested)} kicks left the model's domain "
+            f'(the contact point stood or moved backwards) or its range (|delta| past '
+            f'{batch.MAX_DELTA:g} rad, where a run is stopped), the smallest delta0 = '
+            f"{th.first_outside:.5g} rad: what they did after is the model's, not a rig's")
+
+
+def _runs(p, damper, delta0, delta_dot0, duration, dt, start=None) -> batch.BatchResult:
     delta0 = np.atleast_1d(np.asarray(delta0, dtype=float))
-    return batch.run(p, damper, batch.initial_states(p, len(delta0), delta0, delta_dot0),
-                     duration, dt)
+    rest = {n: v for n, v in (start or {}).items() if n not in ('delta0', 'delta_dot0')}
+    return batch.run(p, damper, batch.initial_states(p, len(delta0), delta0, delta_dot0,
+                                                     **rest), duration, dt)
 
 
 def kick_threshold(p: ShimmyParams, damper: Damper, delta_dot0: float = 0.0,
                    lo: float = 1e-4, hi: float = 0.5, duration: float = DURATION,
-                   dt: float = STEP, per_round: int = 24, rounds: int = 4) -> Threshold:
+                   dt: float = STEP, per_round: int = 24, rounds: int = 4,
+                   start: Optional[dict] = None) -> Threshold:
     """
     Find the smallest kick delta0 in [lo, hi] that ends in shimmy, to about (hi - lo) / 24^rounds.
+
+    ``start``: the rest of the start state (y0 [m], y_dot0 [m/s], Y0 [N]; at rest by default).
 
     Every round runs ``per_round`` kicks as one batch, between the largest that ended at the
     straight run and the smallest that ended in shimmy. A basin whose kicks do not part
     cleanly (a larger one that ends at the straight run) is said ('not monotone').
     """
-    return kick_thresholds([(p, damper)], delta_dot0, lo, hi, duration, dt, per_round,
-                           rounds)[0]
+    th = kick_thresholds([(p, damper)], delta_dot0, lo, hi, duration, dt, per_round,
+                         rounds, start)[0]
+    th.linear_growth = straight_run_growth(p, damper)
+    return th
+
+
+def straight_run_growth(p: ShimmyParams, damper: Damper) -> float:
+    """
+    Return the straight run's linear growth rate [1/s]: its rightmost root, with the delay.
+
+    NaN where the loop has lost answers or a jittered delay (no linear model has them).
+    """
+    if float(damper.loss) > 0 or float(damper.jitter) > 0:
+        return math.nan
+    roots = ld.rightmost_roots(p, float(damper.linear_gain), float(damper.delay), 2).roots
+    return float(roots[0].real)
 
 
 class _Bracket:
@@ -90,17 +152,19 @@ class _Bracket:
         self.tested: list = []
         self.flags: list = []
         self.amps: list = []
+        self.outside: list = []
 
     def kicks(self, first: bool, per_round: int) -> np.ndarray:
         return np.geomspace(self.a, self.b, per_round) if first and self.lo > 0 else \
             np.linspace(self.a, self.b, per_round)
 
     def take(self, first: bool, kicks: np.ndarray, shimmy: np.ndarray,
-             amplitude: np.ndarray) -> None:
+             amplitude: np.ndarray, outside: np.ndarray) -> None:
         """Narrow the bracket to the round's kicks either side of the first shimmy."""
         self.tested.extend(kicks)
         self.flags.extend(shimmy)
         self.amps.extend(amplitude)
+        self.outside.extend(outside)
         if first and (shimmy.all() or not shimmy.any()):
             self.status, self.done = ('always' if shimmy.all() else 'never'), True
             return
@@ -116,12 +180,13 @@ class _Bracket:
                          bracket=(float(self.a), float(self.b)),
                          tested=np.asarray(self.tested)[order],
                          shimmy=np.asarray(self.flags)[order],
-                         amplitude=np.asarray(self.amps)[order])
+                         amplitude=np.asarray(self.amps)[order],
+                         outside=np.asarray(self.outside, dtype=bool)[order])
 
 
 def kick_thresholds(loops: list, delta_dot0: float = 0.0, lo: float = 1e-4, hi: float = 0.5,
                     duration: float = DURATION, dt: float = STEP, per_round: int = 24,
-                    rounds: int = 4) -> list:
+                    rounds: int = 4, start: Optional[dict] = None) -> list:
     """
     Return :func:`kick_threshold` of each (ShimmyParams, Damper) of ``loops``, searched together.
 
@@ -135,11 +200,12 @@ def kick_thresholds(loops: list, delta_dot0: float = 0.0, lo: float = 1e-4, hi: 
             break
         kicks = [brackets[i].kicks(r == 0, per_round) for i in searching]
         p, damper = _stacked([loops[i] for i in searching], per_round)
-        res = _runs(p, damper, np.concatenate(kicks), delta_dot0, duration, dt)
+        res = _runs(p, damper, np.concatenate(kicks), delta_dot0, duration, dt, start)
         shimmy = np.asarray(res.shimmy)
         for k, i in enumerate(searching):
             part = slice(k * per_round, (k + 1) * per_round)
-            brackets[i].take(r == 0, kicks[k], shimmy[part], res.amplitude_delta[part])
+            brackets[i].take(r == 0, kicks[k], shimmy[part], res.amplitude_delta[part],
+                             res.left_domain[part] | res.ran_away[part])
     return [b.threshold() for b in brackets]
 
 
@@ -188,7 +254,9 @@ class BasinMap:
                 'linear_growth': self.growth.tolist(), 'seconds': self.seconds,
                 'note': 'amplitude -1: the run left the model (|delta| > 1.2 rad or unbounded);'
                         " state 'outside': it left the model's domain (the contact point "
-                        "stood or moved backwards), its shimmy or decay is the model's there"}
+                        "stood or moved backwards), its shimmy or decay is the model's there; "
+                        'linear_growth null: lost answers or a jittered delay, which no linear '
+                        'model has (the runs alone decide)'}
 
 
 def axis_ok(name: str) -> bool:
@@ -232,6 +300,24 @@ def basin_map(p: ShimmyParams, damper: Damper, x_name: str, x: Values, y_name: s
 
 
 def _linear_growth(q, damper: Damper, size: int) -> np.ndarray:
-    """Return the straight run's growth rate [1/s] per run's parameters (batched eigenvalues)."""
-    ev = eigenvalues(q, np.asarray(damper.linear_gain, dtype=float))
-    return np.broadcast_to(ev[..., 0].real, (size,)).copy()
+    """
+    Return the straight run's growth rate [1/s] per run's parameters (batched eigenvalues).
+
+    With a loop delay, the rightmost root of the delayed loop for each distinct loop of the
+    batch; NaN with faults (lost answers, jitter: the simulation alone decides there).
+    """
+    if np.any(np.asarray(damper.loss) > 0) or np.any(np.asarray(damper.jitter) > 0):
+        return np.full(size, np.nan)
+    if not np.any(np.asarray(damper.delay) > 0):
+        ev = eigenvalues(q, np.asarray(damper.linear_gain, dtype=float))
+        return np.broadcast_to(ev[..., 0].real, (size,)).copy()
+    columns = [np.broadcast_to(np.asarray(getattr(q, n), dtype=float), (size,)) for n in NUMERIC]
+    columns += [np.broadcast_to(np.asarray(v, dtype=float), (size,))
+                for v in (damper.linear_gain, damper.delay)]
+    loops, which = np.unique(np.stack(columns, axis=1), axis=0, return_inverse=True)
+    if len(loops) > MAX_DELAYED_LOOPS:
+        raise ValueError(f'{len(loops)} distinct loops with a loop delay: at most '
+                         f'{MAX_DELAYED_LOOPS} (each its rightmost roots)')
+    growth = [float(ld.rightmost_roots(q.with_(**dict(zip(NUMERIC, row[:-2].tolist()))),
+                                       row[-2], row[-1], 2).roots[0].real) for row in loops]
+    return np.asarray(growth)[np.ravel(which)]
