@@ -178,6 +178,10 @@ def test_every_shared_option_changes_the_answer_or_is_refused(capsys, cmd):
     ['orbits', 'lambda', '0:400:10', '--answer-loss', '0.3'],
     ['folds', 'lambda', '150:1000:50', 'torque_limit', '--loop-delay-jitter', '0.005'],
     ['basin', '--x', 'lambda=60:400:100', '--y', 'delta0=0.01:0.05:0.02', '--lambda', '50'],
+    ['eig', '--loop-delay', '0.05'],   # no gain: nothing to delay
+    ['response', '--loop-delay', '0.05', '--lambda', '300', '--torque-limit', '0'],
+    ['tune', '--factor', '2', '--plot', 'tune.png'],
+    ['critical', 'loop_delay', '--lambda', '573.9', '--plot', 'critical.png'],
 ])
 def test_an_option_not_seen_is_refused_in_one_line(capsys, argv):
     code, out, err = run(capsys, *argv)
@@ -292,3 +296,18 @@ def test_basin_map_with_a_delay_judges_by_the_delayed_loop():
         stable = any(a <= 0.09 < b for a, b in delay_margin(p, lam).stable_intervals)
         assert (g < 0) == stable
     assert m.growth[0][0] > 0 and m.shimmy[0][0]   # 90 ms is past 573.9's delay margin
+
+
+def test_eig_with_a_delay_draws_its_roots(capsys, tmp_path):
+    path = tmp_path / 'eig.png'
+    code, out, err = run(capsys, 'eig', '--lambda', '300', '--loop-delay', '0.05', '--plot',
+                         str(path))
+    assert code == 0 and path.stat().st_size > 1000, err
+
+
+def test_delayed_chart_through_no_gain(capsys):
+    """A row of the chart at lambda = 0: the open loop's crossing in k (the seed's 65873)."""
+    out = run_json(capsys, 'chart', '--k', '20000:100000:20000', '--lambda', '0:600:300',
+                   '--loop-delay', '0.05')
+    at_zero = [b['x'] for b in out['boundary'] if b['y'] == 0.0]
+    assert at_zero == pytest.approx([65873.0159], abs=1e-3) and out['disagree'] == []

@@ -411,6 +411,8 @@ def _print_response(a, p, d, r) -> None:
 
 
 def cmd_tune(a, p, d):
+    if a.plot:
+        raise UsageError('tune draws nothing (margin --plot draws the Nyquist plot)')
     if a.max_delay_margin or a.for_delay is not None:
         return analyze_delay.tune(a, p, d)
     if a.factor is not None:

@@ -49,6 +49,11 @@ def eig(a, p, d) -> dict | None:
     found = ld.rightmost_roots(p, d.linear_gain, float(d.delay))
     steps = d.delay_steps(STEP)
     sampled = sl.sampled_roots(p, d.linear_gain, steps, STEP)
+    if a.plot:
+        from shimmy_ros.views.figures import plot_eig
+        plot_eig([st.describe(z) for z in found.roots], a.plot,
+                 f'k={p.k:g} N/m, v={p.v:g} m/s, sigma={p.sigma:g} m, lambda={d.lam:g} N m s/rad, '
+                 f'loop delay {1e3 * d.delay:g} ms')
     if a.json:
         return {'loop_delay': float(d.delay), 'roots': _roots_rows(found.roots),
                 'none_missed': found.none_missed, 'check': found.says(),
@@ -91,6 +96,9 @@ def critical(a, p, d, lo: float, hi: float) -> dict | None:
     if not d.linear_gain > 0:
         raise UsageError('critical loop_delay: needs a gain (--lambda): without one the loop '
                          'has no delay')
+    if a.plot:
+        raise UsageError('critical loop_delay draws nothing: chart --lambda START:STOP:STEP '
+                         '--loop-delay START:STOP:STEP draws the gain-delay chart')
     m = ld.delay_margin(p, d.linear_gain, tau_max=hi)
     cross = [c for c in m.crossings if lo <= c.tau <= hi]
     if a.json:

@@ -57,6 +57,9 @@ def varied(cmd: str, a) -> list:
         return [a.x, a.y]
     if cmd == 'basin':
         return [str(axis).partition('=')[0] for axis in (a.x, a.y) if axis]
+    if cmd == 'chart':
+        return [n for n in ('k', 'v', 'sigma', 'lambda', 'loop_delay')
+                if getattr(a, f'{n}_range', None)]
     return []
 
 
@@ -72,6 +75,10 @@ def refuse_ignored(cmd: str, a, p: ShimmyParams, d: control.Damper) -> None:
         reason = NOT_TAKEN.get(cmd, {}).get(name)
         if reason:
             raise UsageError(f'{cmd} does not take {flag(name)}: {reason}')
+    if 'loop_delay' in given and not d.linear_gain > 0 and \
+            not {'lambda', 'torque_limit'} & set(varied(cmd, a)):
+        raise UsageError(f'{cmd}: --loop-delay with no gain (lambda {d.lam:g}, torque_limit '
+                         f'{d.torque_limit:g}): the loop has no torque to delay (--lambda)')
     tyres = COMPARED if cmd == 'compare-tyres' else (p.tyre_model,)
     for name in given:
         if name in parameters.NUMERIC and all(name in parameters.unused_by(t) for t in tyres):

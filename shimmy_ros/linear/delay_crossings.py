@@ -72,8 +72,18 @@ def stable_at(p: ShimmyParams, damper: Damper) -> bool:
 
 
 def rightmost(p: ShimmyParams, damper: Damper, count: int = 2) -> ld.DelayRoots:
-    """Return the rightmost roots of the loop with the damper's delay (checked, as listed)."""
-    return ld.rightmost_roots(p, float(damper.linear_gain), float(damper.delay), count)
+    """
+    Return the rightmost roots of the loop with the damper's delay (checked, as listed).
+
+    Without a gain the delay delays nothing: the open loop's eigenvalues. ValueError where no
+    root settles.
+    """
+    gain = float(damper.linear_gain)
+    found = ld.rightmost_roots(p, gain, float(damper.delay) if gain > 0 else 0.0, count)
+    if not len(found.roots):
+        raise ValueError(f'no root of the delayed loop settled at lambda {gain:g}, delay '
+                         f'{float(damper.delay):g} s ({found.note})')
+    return found
 
 
 @dataclass(frozen=True)
@@ -137,12 +147,19 @@ def check_on_axis(p: ShimmyParams, damper: Damper, param: str = '', x: float = m
     a root of the exact equation (pseudospectral, settled by Newton) must be at j omega.
     """
     tau, lam = float(damper.delay), float(damper.linear_gain)
+    roots = rightmost(p, damper, 8).roots
+    if not lam > 0:   # no torque to delay: an eigenvalue of the open loop crosses
+        z = complex(roots[int(np.argmin(np.abs(roots.real)))])
+        if not abs(z.real) < ON_AXIS * (1.0 + abs(z)):
+            raise ValueError(f'the stability changes at {param} = {x:.9g} but no eigenvalue '
+                             f'is on the axis there (nearest {z:.6g})')
+        return abs(z.imag), z
     m = ld.delay_margin(p, lam, tau_max=2.0 * tau + 0.1)
     if not m.crossings:
-        raise ValueError(f'no crossing of the delay margin at {param} = {x:.9g}')
+        raise ValueError(f'the stability with the loop delay changes at {param} = {x:.9g} but '
+                         'its delay margin has no crossing there: no crossing is given')
     c = min(m.crossings, key=lambda c: abs(c.tau - tau))
-    roots = rightmost(p, damper, 8).roots
-    z = complex(roots[int(np.argmin(np.abs(roots - 1j * c.omega)))]) if len(roots) else math.nan
+    z = complex(roots[int(np.argmin(np.abs(roots - 1j * c.omega)))])
     if not abs(z - 1j * c.omega) < ON_AXIS * (1.0 + c.omega):
         raise ValueError(f'the stability with the loop delay changes at {param} = {x:.9g} by '
                          f'its delay margin (crossover {c.omega:.6g} rad/s) but no root of the '

@@ -138,8 +138,9 @@ def straight_run_growth(p: ShimmyParams, damper: Damper) -> float:
     """
     if float(damper.loss) > 0 or float(damper.jitter) > 0:
         return math.nan
-    roots = ld.rightmost_roots(p, float(damper.linear_gain), float(damper.delay), 2).roots
-    return float(roots[0].real)
+    gain = float(damper.linear_gain)
+    roots = ld.rightmost_roots(p, gain, float(damper.delay) if gain > 0 else 0.0, 2).roots
+    return float(roots[0].real) if len(roots) else math.nan
 
 
 class _Bracket:
@@ -318,6 +319,6 @@ def _linear_growth(q, damper: Damper, size: int) -> np.ndarray:
     if len(loops) > MAX_DELAYED_LOOPS:
         raise ValueError(f'{len(loops)} distinct loops with a loop delay: at most '
                          f'{MAX_DELAYED_LOOPS} (each its rightmost roots)')
-    growth = [float(ld.rightmost_roots(q.with_(**dict(zip(NUMERIC, row[:-2].tolist()))),
-                                       row[-2], row[-1], 2).roots[0].real) for row in loops]
+    growth = [straight_run_growth(q.with_(**dict(zip(NUMERIC, row[:-2].tolist()))),
+                                  Damper(row[-2], delay=row[-1])) for row in loops]
     return np.asarray(growth)[np.ravel(which)]
