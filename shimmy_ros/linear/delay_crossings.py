@@ -133,7 +133,8 @@ def delayed_crossings(p: ShimmyParams, damper: Damper, param: str, lo: float, hi
             else:
                 b = mid
         x = 0.5 * (a + b)
-        omega, root = check_on_axis(*with_value(p, damper, param, x), param, x)
+        px, dx = with_value(p, damper, param, x)
+        omega, root = check_on_axis(px, dx, param, x)
         out.append(DelayedCrossing(value=x, omega=omega, root=root,
                                    direction='stabilising' if flags[i + 1] else 'destabilising'))
     return out
@@ -203,7 +204,8 @@ def delayed_chart(p: ShimmyParams, damper: Damper, x_param: str, x_values: Value
     disagree = []
     for j, y in enumerate(ys):
         for i, x in enumerate(xs):
-            q, d = with_value(*with_value(p, damper, x_param, float(x)), y_param, float(y))
+            q, d = with_value(p, damper, x_param, float(x))
+            q, d = with_value(q, d, y_param, float(y))
             growth[j, i] = float(rightmost(q, d).roots[0].real)
             stable[j, i] = stable_at(q, d)
             if stable[j, i] != (growth[j, i] < 0):

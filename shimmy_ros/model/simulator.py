@@ -21,6 +21,7 @@ parameter changes, resets. :func:`simulate` runs it as fast as possible. No ROS.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from shimmy_ros.model.arrays import Vector
@@ -36,7 +37,7 @@ from shimmy_ros.model.string_tyre import Patch
 def simulate(p: ShimmyParams, duration: float, dt: float = STEP, delta0: float = 0.01,
              y0: float = 0.0, damper: Damper = DEFAULT_DAMPER,
              delta_dot0: float = 0.0, y_dot0: float = 0.0, Y0: float = 0.0,
-             seed: int = 0) -> tuple:
+             seed: Any = 0) -> tuple:
     """
     Offline nonlinear simulation with the damper's torque, as fast as possible.
 
@@ -48,7 +49,7 @@ def simulate(p: ShimmyParams, duration: float, dt: float = STEP, delta0: float =
     states are built once at the end, as arrays). ``delta_dot0`` [rad/s]: a kick with a
     rate as well (the studies' kick). The damper's loop delay, its jitter and lost answers
     as the plant applies them (:class:`DelayLine`, the faults drawn from ``seed``, the
-    plant's ``loop_seed``). Returns (t [s], states (N, 5)).
+    plant's ``loop_seed``, an int). Returns (t [s], states (N, 5)).
     """
     sim = Simulator(p, dt=dt, delta0=delta0, y0=y0, delta_dot0=delta_dot0, y_dot0=y_dot0, Y0=Y0)
     n = int(round(duration / dt))

@@ -98,7 +98,8 @@ class Threshold:
 
 def unknown_reason(th: Threshold) -> str:
     """Say why a threshold's verdict is unknown: runs it rests on left the domain."""
-    return (f"{int(np.sum(th.outside))} of the {len(th.tested)} kicks left the model's domain "
+    outside = 0 if th.outside is None else int(np.sum(th.outside))
+    return (f"{outside} of the {len(th.tested)} kicks left the model's domain "
             f'(the contact point stood or moved backwards) or its range (|delta| past '
             f'{batch.MAX_DELTA:g} rad, where a run is stopped), the smallest delta0 = '
             f"{th.first_outside:.5g} rad: what they did after is the model's, not a rig's")

@@ -113,7 +113,7 @@ def response(p: ShimmyParams, damper: Damper, duration: float, dt: float = STEP,
              delta0: float = 0.01, y0: float = 0.0, seed: int = 0) -> Response:
     """Run the loop from the kick (delta0 [rad], y0 [m]) for ``duration`` [s] at ``dt`` [s]."""
     t, x = simulate(p, duration, dt=dt, delta0=delta0, y0=y0, damper=damper, seed=seed)
-    domain = domain_exit(t, longitudinal_speed(x[:, Y_DOT], x[:, DELTA], p))
+    domain = domain_exit(t, np.asarray(longitudinal_speed(x[:, Y_DOT], x[:, DELTA], p)))
     t_fit = linear_window(t, x[:, DELTA])
     if domain is not None:   # the mode is measured in the model's domain only
         t_fit = min(t_fit, domain.first_s)
