@@ -211,14 +211,15 @@ def test_response_takes_the_jitter_and_its_seed(capsys):
     assert code == 2 and len(err.strip().splitlines()) == 1
 
 
-def test_response_model_line_takes_the_delay(capsys):
+@pytest.mark.parametrize('dt', ['0.001', '0.01'])
+def test_response_model_line_takes_the_delay(capsys, dt):
     """Issue 42: with 75 ms the model line said -1.3673 beside a measured +0.22."""
-    out = run_json(capsys, 'response', '--lambda', '300', '--loop-delay', '0.075')
+    out = run_json(capsys, 'response', '--lambda', '300', '--loop-delay', '0.075', '--dt', dt)
     measured, model = out['measured']['growth'], out['predicted']['re']
     assert measured > 0 and model > 0
-    # the rig holds each torque over a step and rounds the delay to steps: within 0.02 1/s
-    assert model == pytest.approx(measured, abs=0.02)
-    assert out['predicted']['im'] == pytest.approx(out['measured']['omega'], abs=0.01)
+    # the run's delay: whole steps (8 of 10 ms at 0.01) and half a step for the hold
+    assert model == pytest.approx(measured, abs=2e-3)
+    assert out['predicted']['im'] == pytest.approx(out['measured']['omega'], abs=2e-3)
 
 
 def test_response_says_where_the_run_leaves_the_domain(capsys):

@@ -83,13 +83,13 @@ class Response:
                               if self.domain else {})}}
 
 
-def model_mode(p: ShimmyParams, damper: Damper) -> tuple:
+def model_mode(p: ShimmyParams, damper: Damper, dt: float = STEP) -> tuple:
     """
     Return (the linear model's shimmy mode [1/s] or None, what it is or why there is none).
 
     Lost answers and a jittered delay have no linear model; a delay's is the rightmost
-    oscillatory root of the exact equation (the rig's whole steps and its hold over a step
-    differ from it by up to a step of delay).
+    oscillatory root of the exact equation with the delay the run has: its whole steps of
+    ``dt`` [s], and half a step more for the torque held over each step.
     """
     gain = float(damper.linear_gain)
     if float(damper.loss) > 0:
@@ -98,14 +98,16 @@ def model_mode(p: ShimmyParams, damper: Damper) -> tuple:
     if float(damper.jitter) > 0:
         return None, (f'none: the delay jitters by up to {1e3 * float(damper.jitter):g} ms, '
                       'which no linear model describes')
-    tau = float(damper.delay)
-    if tau > 0 and gain > 0:
+    steps = int(damper.delay_steps(dt))
+    tau = steps * dt + 0.5 * dt
+    if steps > 0 and gain > 0:
         if p.tyre_model in STRING_TYRES:
             return None, (f"none: the {p.tyre_model} tyre's roots with a loop delay are not "
                           'found here')
         z = ld.shimmy_growth(p, gain, tau)
         return (complex(z) if np.isfinite(z) else None), (
-            f"the delayed loop's rightmost oscillatory root (delay {1e3 * tau:g} ms)")
+            f"the delayed loop's rightmost oscillatory root, delay {1e3 * tau:g} ms: "
+            f'{steps} steps of {1e3 * dt:g} ms and the hold over a step')
     return complex(shimmy_eigenvalue(p, gain)), "the linearised loop's shimmy eigenvalue"
 
 
@@ -118,6 +120,6 @@ def response(p: ShimmyParams, damper: Damper, duration: float, dt: float = STEP,
     if domain is not None:   # the mode is measured in the model's domain only
         t_fit = min(t_fit, domain.first_s)
     sel = t <= t_fit
-    model, note = model_mode(p, damper)
+    model, note = model_mode(p, damper, dt)
     return Response(t=t, x=x, measured=measure_shimmy(t[sel], x[sel, DELTA]), fit_until_s=t_fit,
                     model=model, model_note=note, domain=domain)
