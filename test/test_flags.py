@@ -138,7 +138,7 @@ SECOND = {'lambda': '120', 'torque_limit': '30', 'loop_delay': '0.02',
 def _options():
     from shimmy_ros.model import control, parameters
     out = [(n, str(getattr(parameters.DEFAULTS, n) * 1.1 or 0.1)) for n in parameters.NUMERIC]
-    out += [(n, SECOND[n]) for n in control.NAMES]
+    out += [(n, SECOND[n]) for n in control.NAMES] + [('torque_limit', '0')]
     return out + [('tyre_model', t) for t in parameters.TYRE_MODELS if t != 'relaxed']
 
 
@@ -181,6 +181,7 @@ def test_every_shared_option_changes_the_answer_or_is_refused(capsys, cmd):
     ['eig', '--loop-delay', '0.05'],   # no gain: nothing to delay
     ['response', '--loop-delay', '0.05', '--lambda', '300', '--torque-limit', '0'],
     ['tune', '--factor', '2', '--plot', 'tune.png'],
+    ['tune', '--zeta', '0.1', '--torque-limit', '0'],
     ['critical', 'loop_delay', '--lambda', '573.9', '--plot', 'critical.png'],
 ])
 def test_an_option_not_seen_is_refused_in_one_line(capsys, argv):

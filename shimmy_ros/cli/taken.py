@@ -38,7 +38,8 @@ NOT_TAKEN = {
     'margin': {'loop_delay': 'margin gives the delay margin itself (the gains stable at a '
                              'delay: critical lambda --loop-delay TAU)'},
     'tune': {'lambda': 'tune finds the gain', 'loop_delay': 'tune --for-delay TAU takes the '
-             'delay; --factor and --zeta are of the loop without delay'},
+             'delay; --factor and --zeta are of the loop without delay',
+             'torque_limit': 'tune finds the gain of a damper that gives torque'},
     'compare-tyres': {'loop_delay': "the string tyre's roots with a loop delay are not found "
                                     'here (margin takes it)',
                       'v': 'the speeds are --speeds'},
