@@ -156,13 +156,14 @@ def chart_in(a, p, d, xn: str, xv: np.ndarray, yn: str, yv: np.ndarray) -> dict 
                 'loop_delay': c.tau, 'growth': c.growth.tolist(), 'stable': c.stable.tolist(),
                 'boundary': [{'x': x, 'y': y} for x, y in c.boundary],
                 'disagree': [{'x': x, 'y': y} for x, y in c.disagree]}
+    agreed = c.stable & (c.growth < 0)   # stable by both methods
     print(f'stability chart over {xn} x {yn} with a loop delay of {1e3 * c.tau:g} ms: '
-          f'{len(xv)} x {len(yv)} points, {100 * float(np.mean(c.stable)):.1f}% stable; growth '
+          f'{len(xv)} x {len(yv)} points, {100 * float(np.mean(agreed)):.1f}% stable; growth '
           f'rate of the rightmost root from {c.growth.min():+.4f} to {c.growth.max():+.4f} '
           f'1/s; {len(c.boundary)} exact boundary points')
     if c.disagree:
-        print(f'verdict unknown at {len(c.disagree)} points: the rightmost root and the delay '
-              'margin disagree there')
+        print(f'verdict unknown at {len(c.disagree)} points (counted neither stable nor '
+              'unstable): the rightmost root and the delay margin disagree there')
     else:
         print('at every point the rightmost root of the exact equation and the delay margin '
               'agree')
