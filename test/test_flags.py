@@ -129,8 +129,7 @@ def test_chart_takes_the_loop_delay(capsys):
 #: a command, and a second value of each option it shares with the others
 BASES = {'eig': ['eig', '--lambda', '300'], 'margin': ['margin', '--lambda', '300'],
          'tune': ['tune', '--factor', '2'],
-         'chart': ['chart', '--k', '20000:100000:40000', '--v', '5:15:10', '--lambda', '50'],
-         'compare-tyres': ['compare-tyres', '--speeds', '1:20:2', '--lambda', '50']}
+         'chart': ['chart', '--k', '20000:100000:80000', '--v', '5:15:10', '--lambda', '50']}
 SECOND = {'lambda': '120', 'torque_limit': '30', 'loop_delay': '0.02',
           'loop_delay_jitter': '0.005', 'answer_loss': '0.3'}
 
@@ -174,6 +173,9 @@ def test_every_shared_option_changes_the_answer_or_is_refused(capsys, cmd):
     ['compare-tyres', '--tyre-model', 'nonholonomic'],
     ['compare-tyres', '--loop-delay', '0.05'],
     ['compare-tyres', '--v', '11'],
+    ['compare-tyres', '--torque-limit', '30'],
+    ['compare-tyres', '--answer-loss', '0.3'],
+    ['compare-tyres', '--tyre-peak-force', '3000'],
     ['orbits', 'lambda', '0:400:10', '--lambda', '50'],
     ['orbits', 'lambda', '0:400:10', '--answer-loss', '0.3'],
     ['folds', 'lambda', '150:1000:50', 'torque_limit', '--loop-delay-jitter', '0.005'],
