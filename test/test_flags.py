@@ -181,6 +181,7 @@ def test_every_shared_option_changes_the_answer_or_is_refused(capsys, cmd):
     ['folds', 'lambda', '150:1000:50', 'torque_limit', '--loop-delay-jitter', '0.005'],
     ['basin', '--x', 'lambda=60:400:100', '--y', 'delta0=0.01:0.05:0.02', '--lambda', '50'],
     ['eig', '--loop-delay', '0.05'],   # no gain: nothing to delay
+    ['response', '--answer-loss', '0.5'],   # nor to lose
     ['response', '--loop-delay', '0.05', '--lambda', '300', '--torque-limit', '0'],
     ['tune', '--factor', '2', '--plot', 'tune.png'],
     ['tune', '--zeta', '0.1', '--torque-limit', '0'],

@@ -76,10 +76,11 @@ def refuse_ignored(cmd: str, a, p: ShimmyParams, d: control.Damper) -> None:
         reason = NOT_TAKEN.get(cmd, {}).get(name)
         if reason:
             raise UsageError(f'{cmd} does not take {flag(name)}: {reason}')
-    if 'loop_delay' in given and not d.linear_gain > 0 and \
-            not {'lambda', 'torque_limit'} & set(varied(cmd, a)):
-        raise UsageError(f'{cmd}: --loop-delay with no gain (lambda {d.lam:g}, torque_limit '
-                         f'{d.torque_limit:g}): the loop has no torque to delay (--lambda)')
+    loop = [n for n in ('loop_delay', 'loop_delay_jitter', 'answer_loss') if n in given]
+    if loop and not d.linear_gain > 0 and not {'lambda', 'torque_limit'} & set(varied(cmd, a)):
+        raise UsageError(f'{cmd}: {flag(loop[0])} with no gain (lambda {d.lam:g}, torque_limit '
+                         f'{d.torque_limit:g}): the loop has no torque to delay or lose '
+                         '(--lambda)')
     tyres = COMPARED if cmd == 'compare-tyres' else (p.tyre_model,)
     for name in given:
         if name in parameters.NUMERIC and all(name in parameters.unused_by(t) for t in tyres):
