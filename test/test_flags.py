@@ -185,6 +185,8 @@ def test_every_shared_option_changes_the_answer_or_is_refused(capsys, cmd):
     ['response', '--loop-delay', '0.05', '--lambda', '300', '--torque-limit', '0'],
     ['tune', '--factor', '2', '--plot', 'tune.png'],
     ['tune', '--zeta', '0.1', '--torque-limit', '0'],
+    ['critical', 'k', '--lambda', '300', '--loop-delay', '0.05', '--tyre-model',
+     'stretched_string'],
     ['critical', 'loop_delay', '--lambda', '573.9', '--plot', 'critical.png'],
 ])
 def test_an_option_not_seen_is_refused_in_one_line(capsys, argv):

@@ -119,8 +119,17 @@ def critical(a, p, d, lo: float, hi: float) -> dict | None:
     return None
 
 
+def string_refused(p, what: str) -> None:
+    """Refuse the string tyre with a loop delay where its roots are needed (a usage error)."""
+    try:
+        dc.refuse_string(p, what)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+
+
 def critical_in(a, p, d, lo: float, hi: float) -> dict | None:
     """Every crossing in a parameter of the loop (not the delay) with the damper's delay held."""
+    string_refused(p, f'critical {a.param}')
     cross = dc.delayed_crossings(p, d, a.param, lo, hi)
     if a.plot:
         from shimmy_ros.views.figures import plot_critical
@@ -144,6 +153,7 @@ def critical_in(a, p, d, lo: float, hi: float) -> dict | None:
 
 def chart_in(a, p, d, xn: str, xv: np.ndarray, yn: str, yv: np.ndarray) -> dict | None:
     """Map the delayed loop over two of its parameters (not the delay), each point checked."""
+    string_refused(p, 'chart')
     if len(xv) * len(yv) > dc.MAX_CHART_POINTS:
         raise UsageError(f'{len(xv) * len(yv)} grid points is too many with a loop delay (at '
                          f'most {dc.MAX_CHART_POINTS}: each point is its rightmost roots)')
