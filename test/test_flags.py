@@ -318,3 +318,14 @@ def test_delayed_chart_through_no_gain(capsys):
                    '--loop-delay', '0.05')
     at_zero = [b['x'] for b in out['boundary'] if b['y'] == 0.0]
     assert at_zero == pytest.approx([65873.0159], abs=1e-3) and out['disagree'] == []
+
+
+def test_response_says_whether_the_torque_limit_was_reached(capsys):
+    """--torque-limit changes a response's answer: the limit reached, or not (the run said)."""
+    low = run_json(capsys, 'response', '--lambda', '50', '--duration', '2', '--torque-limit', '3')
+    high = run_json(capsys, 'response', '--lambda', '50', '--duration', '2',
+                    '--torque-limit', '30')
+    assert low['saturated'] and not high['saturated']
+    # the law's demand: lambda times the largest fork rate of the run (5.28 N m here)
+    assert high['peak_torque_demand'] == pytest.approx(5.276, abs=0.01)
+    assert low['measured'] != high['measured']

@@ -406,6 +406,10 @@ def _print_response(a, p, d, r) -> None:
               f'omega {z.imag:.4f} rad/s ({r.model_note})')
     print(f'max |delta| {r.max_abs_delta:.4g} rad, max |y| {r.max_abs_y:.4g} m' +
           (f' (outside the domain from t = {r.domain.first_s:.3f} s)' if r.domain else ''))
+    if d.lam:
+        print(f'the damper asks for at most {r.peak_demand:.4g} N m (its limit '
+              f'{r.torque_limit:g} N m: ' + ('reached: saturated there, where no linear model holds)'
+                                             if r.saturated else 'not reached)'))
     if r.domain:
         print(f'WARNING: {r.domain.text()}')
 

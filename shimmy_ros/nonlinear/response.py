@@ -33,7 +33,7 @@ from shimmy_ros.linear.linearise import shimmy_eigenvalue
 from shimmy_ros.linear.modes import measure_shimmy, Mode
 from shimmy_ros.model.control import Damper
 from shimmy_ros.model.domain import domain_exit, DomainExit
-from shimmy_ros.model.equations import DELTA, longitudinal_speed, Y_DOT
+from shimmy_ros.model.equations import DELTA, DELTA_DOT, longitudinal_speed, Y_DOT
 from shimmy_ros.model.parameters import ShimmyParams, STEP, STRING_TYRES
 from shimmy_ros.model.simulator import simulate
 
@@ -60,6 +60,14 @@ class Response:
     model: Optional[complex]         #: the model's shimmy mode [1/s] (None: see model_note)
     model_note: str                  #: what the model is, or why there is none
     domain: Optional[DomainExit]     #: how the run left the model's domain (None: never)
+    #: the most torque the damper's law asks for over the run, lambda |delta_dot| [N m]
+    peak_demand: float = 0.0
+    torque_limit: float = math.inf   #: [N m]
+
+    @property
+    def saturated(self) -> bool:
+        """Say if the damper reached its torque limit in the run (the linear model ends there)."""
+        return self.peak_demand >= self.torque_limit
 
     @property
     def max_abs_delta(self) -> float:
@@ -78,6 +86,7 @@ class Response:
                     're': z.real, 'im': z.imag, 'period_s': 2 * math.pi / z.imag},
                 'predicted_note': self.model_note,
                 'max_abs_delta': self.max_abs_delta, 'max_abs_y': self.max_abs_y,
+                'peak_torque_demand': self.peak_demand, 'saturated': self.saturated,
                 'domain': {'left': self.domain is not None,
                            **({'text': self.domain.text(), **self.domain.as_dict()}
                               if self.domain else {})}}
@@ -122,4 +131,6 @@ def response(p: ShimmyParams, damper: Damper, duration: float, dt: float = STEP,
     sel = t <= t_fit
     model, note = model_mode(p, damper, dt)
     return Response(t=t, x=x, measured=measure_shimmy(t[sel], x[sel, DELTA]), fit_until_s=t_fit,
-                    model=model, model_note=note, domain=domain)
+                    model=model, model_note=note, domain=domain,
+                    peak_demand=float(np.max(np.abs(float(damper.lam) * x[:, DELTA_DOT]))),
+                    torque_limit=float(damper.torque_limit))
