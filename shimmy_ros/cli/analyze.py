@@ -407,9 +407,10 @@ def _print_response(a, p, d, r) -> None:
     print(f'max |delta| {r.max_abs_delta:.4g} rad, max |y| {r.max_abs_y:.4g} m' +
           (f' (outside the domain from t = {r.domain.first_s:.3f} s)' if r.domain else ''))
     if d.lam:
+        reached = 'reached: saturated there, where no linear model holds' if r.saturated \
+            else 'not reached'
         print(f'the damper asks for at most {r.peak_demand:.4g} N m (its limit '
-              f'{r.torque_limit:g} N m: ' + ('reached: saturated there, where no linear model holds)'
-                                             if r.saturated else 'not reached)'))
+              f'{r.torque_limit:g} N m: {reached})')
     if r.domain:
         print(f'WARNING: {r.domain.text()}')
 
