@@ -149,6 +149,9 @@ def check_on_axis(p: ShimmyParams, damper: Damper, param: str = '', x: float = m
     """
     tau, lam = float(damper.delay), float(damper.linear_gain)
     roots = rightmost(p, damper, 8).roots
+    through_zero = roots[(roots.imag == 0) & (np.abs(roots) < ON_AXIS)]
+    if len(through_zero):   # a real root through s = 0: chi(0) holds no delay
+        return 0.0, complex(through_zero[0])
     if not lam > 0:   # no torque to delay: an eigenvalue of the open loop crosses
         z = complex(roots[int(np.argmin(np.abs(roots.real)))])
         if not abs(z.real) < ON_AXIS * (1.0 + abs(z)):
