@@ -34,6 +34,7 @@ import sys
 import numpy as np
 import pytest
 from scipy.optimize import brentq
+from shimmy_ros.linear import delay_roots as dr
 from shimmy_ros.linear import loop_delay as ld
 from shimmy_ros.linear import sampled_loop as sl
 from shimmy_ros.model.parameters import ShimmyParams
@@ -100,14 +101,14 @@ def test_the_issues_margins_and_the_growth_past_one():
     said = {150.0: 35.7, 573.9: 69.2, 2000.0: 63.3, 10000.0: 22.3}
     for lam, ms in said.items():
         assert 1e3 * ld.delay_margin(P, lam).margin == pytest.approx(ms, abs=0.05)
-    roots = ld.rightmost_roots(P, 573.9, 0.075)
+    roots = dr.rightmost_roots(P, 573.9, 0.075)
     assert roots.none_missed and roots.roots[0].real == pytest.approx(0.2, abs=0.01)
     # a loop that regains stability at longer delays: 573.9 is stable again from 311 ms
     m = ld.delay_margin(P, 573.9)
     later = [iv for iv in m.stable_intervals if iv[0] > 0]
     assert later and 0.30 < later[0][0] < 0.32
     mid = 0.5 * (later[0][0] + later[0][1])
-    inside = ld.rightmost_roots(P, 573.9, mid)
+    inside = dr.rightmost_roots(P, 573.9, mid)
     assert inside.none_missed and inside.roots[0].real < 0
 
 
@@ -176,7 +177,7 @@ def chart_stable(a: float, b: float) -> bool:
 @pytest.mark.parametrize('a,b', [(5.0, -1.0), (5.0, 1.0), (9.0, 1.5), (12.0, 1.5),
                                  (20.0, 2.0), (30.0, -3.0), (2.0, 0.5)])
 def test_the_delayed_oscillator_against_its_chart_and_a_run(a, b):
-    roots = ld.rightmost_of(oscillator(a, b))
+    roots = dr.rightmost_of(oscillator(a, b))
     assert roots.none_missed, roots.says()
     lead = roots.roots[0]
     assert (lead.real < 0) == chart_stable(a, b), (a, b, lead)
@@ -190,8 +191,8 @@ def test_the_oscillators_chart_lines_are_where_roots_cross():
         a = k * k * math.pi ** 2 - (-1) ** k * b
         assert abs(oscillator(a, b)(1j * k * math.pi)) < 1e-12
         # just either side of the line the leading root crosses
-        left = ld.rightmost_of(oscillator(a - 0.05, b)).roots[0].real
-        right = ld.rightmost_of(oscillator(a + 0.05, b)).roots[0].real
+        left = dr.rightmost_of(oscillator(a - 0.05, b)).roots[0].real
+        right = dr.rightmost_of(oscillator(a + 0.05, b)).roots[0].real
         assert left * right < 0
 
 
@@ -214,8 +215,8 @@ def test_the_lockstep_rig_grows_as_the_sampled_roots_say(tmp_path, steps):
     assert measured['omega'] == pytest.approx(sampled.imag, rel=0.01)
     assert seg['predicted']['re'] == pytest.approx(sampled.real, rel=1e-9)   # the model column
     # the continuous loop's roots: the rig's delay lies between its steps and one more
-    whole = ld.rightmost_roots(P, 573.9, steps / 1000).roots[0].real
-    more = ld.rightmost_roots(P, 573.9, (steps + 1) / 1000).roots[0].real
+    whole = dr.rightmost_roots(P, 573.9, steps / 1000).roots[0].real
+    more = dr.rightmost_roots(P, 573.9, (steps + 1) / 1000).roots[0].real
     assert min(whole, more) <= measured['growth'] <= max(whole, more)
     assert seg['parameters']['loop_delay'] == steps / 1000
     # and the report reads the delay back from the data, within a step

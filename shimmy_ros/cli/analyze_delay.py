@@ -30,6 +30,7 @@ import math
 
 import numpy as np
 from shimmy_ros.cli.options import UsageError
+from shimmy_ros.linear import delay_roots as dr
 from shimmy_ros.linear import loop_delay as ld
 from shimmy_ros.linear import sampled_loop as sl
 from shimmy_ros.linear import stability as st
@@ -43,28 +44,38 @@ def _roots_rows(roots) -> list:
     return [{'re': float(z.real), 'im': float(z.imag)} for z in roots]
 
 
+def _sampled_rows(sampled) -> list:
+    """The sampled loop's roots in s, null with the reason where z = 0 (s = -infinity)."""
+    rows = []
+    for s, z in zip(sampled.s, sampled.z):
+        if z == 0:
+            rows.append({'re': None, 'im': None, 'reason': 'z = 0: an answer in flight that '
+                         'nothing feeds back, s = -infinity'})
+        else:
+            rows.append({'re': float(s.real), 'im': float(s.imag)})
+    return rows
+
+
 def eig(a, p, d) -> dict | None:
     """Print the delayed loop's rightmost roots, and the sampled loop's beside them."""
-    found = ld.rightmost_roots(p, d.linear_gain, float(d.delay))
+    found = dr.rightmost_roots(p, d.linear_gain, float(d.delay))
     steps = d.delay_steps(STEP)
     sampled = sl.sampled_roots(p, d.linear_gain, steps, STEP)
     if a.json:
-        return {'loop_delay': float(d.delay), 'roots': _roots_rows(found.roots),
-                'none_missed': found.none_missed, 'check': found.says(),
-                'sampled': {'steps': steps, 'dt': STEP, 'roots': _roots_rows(sampled.s),
+        return {'loop_delay': float(d.delay), **found.as_dict(),
+                'sampled': {'steps': steps, 'dt': STEP, 'roots': _sampled_rows(sampled),
                             'z': _roots_rows(sampled.z)}}
     print(f'roots of the loop with a delay of {1e3 * d.delay:g} ms (lambda = {d.lam:g} N m s/rad; '
           f'{p.tyre_model} tyre; k={p.k:g} N/m, v={p.v:g} m/s, sigma={p.sigma:g} m), by real '
           'part, each settled on the exact characteristic function:')
     print(f'{"re [1/s]":>12} {"im [rad/s]":>13}    the rig at {1 / STEP:g} Hz, {steps} steps '
-          f'of delay, the torque held over a step:')
-    for i, z in enumerate(found.roots):
-        rig = sampled.s[i] if i < len(sampled.s) else None
+          f'of delay, the torque held over a step (the nearest root):')
+    for z, rig in sl.paired(found.roots, sampled.s[sampled.z != 0]):
+        exact = f'{z.real:+12.5f} {z.imag:+12.5f}i' if z is not None else ' ' * 26
         beside = f'{rig.real:+12.5f} {rig.imag:+12.5f}i' if rig is not None else ''
-        print(f'{z.real:+12.5f} {z.imag:+12.5f}i    {beside}')
+        print(f'{exact}    {beside}'.rstrip())
     print(found.says())
-    g = found.roots[0].real if len(found.roots) else math.nan
-    print('stable' if g < 0 else 'unstable' if g > 0 else 'marginally stable')
+    print(found.verdict_text())
     return None
 
 
@@ -145,7 +156,7 @@ def tune(a, p, d) -> dict | None:
             raise UsageError(f'--for-delay must be in [0, 1] s, got {a.for_delay:g}')
 
         def score(lam):
-            return -float(ld.rightmost_roots(p, lam, a.for_delay, 2).roots[0].real)
+            return -float(dr.rightmost_roots(p, lam, a.for_delay, 2).roots[0].real)
         how = f'the fastest decay with a loop delay of {1e3 * a.for_delay:g} ms'
     else:
 
@@ -160,7 +171,7 @@ def tune(a, p, d) -> dict | None:
                            method='bounded', options={'xatol': 1e-6})
     lam = float(math.exp(best.x))
     m = ld.delay_margin(p, lam)
-    roots = ld.rightmost_roots(p, lam, a.for_delay or 0.0, 2).roots
+    roots = dr.rightmost_roots(p, lam, a.for_delay or 0.0, 2).roots
     if a.json:
         return {'lambda': lam, 'criterion': how, 'delay_margin': ld.finite_or_none(m.margin),
                 'rightmost': _roots_rows(roots[:1])}

@@ -32,12 +32,8 @@ section 10). ``A``, ``B`` are the Jacobians of the plant's own equations
   through every crossing gives each interval of delay where the loop is stable: the delay
   margin is the end of the first, and a loop can regain stability at longer delays. Any
   tyre: the open loop of the string tyre is exact too.
-- :func:`rightmost_roots`: the rightmost roots of ``chi`` for a delay: a pseudospectral model
-  of the delay equation (Breda, Maset and Vermiglio: the history on Chebyshev nodes) gives the
-  candidates, Newton on ``chi`` settles them; only those that settle are listed. None is
-  missed in the box the argument principle counts on ``chi`` itself
-  (:mod:`shimmy_ros.linear.root_count`), up to the height past which ``|P|`` outgrows the
-  delayed term (a Cauchy bound).
+- :class:`DelayedLoop`: ``chi`` itself; its rightmost roots, checked by the argument
+  principle, are :mod:`shimmy_ros.linear.delay_roots`'.
 - the rig as it runs, stepped at ``dt`` with the delay in whole steps:
   :mod:`shimmy_ros.linear.sampled_loop`.
 """
@@ -50,20 +46,12 @@ from typing import Any, Callable, Optional, Sequence
 import numpy as np
 from shimmy_ros.linear import stability
 from shimmy_ros.linear.linearise import eigenvalues, linearise
-from shimmy_ros.linear.root_count import count_zeros, CountFailed
 from shimmy_ros.model.parameters import ShimmyParams, STRING_TYRES
 
 #: the crossover frequencies are looked for over [W_LO, W_HI] rad/s
 W_LO, W_HI, W_SAMPLES = 1e-2, 1e4, 20001
 #: the longest delay whose stability intervals are listed, by default [s]
 TAU_MAX = 1.0
-#: rightmost roots listed (conjugates counted twice)
-ROOTS = 8
-#: Chebyshev nodes of the history in the pseudospectral model
-NODES = 48
-#: a root settled when |chi| is this small against the size of its terms
-SETTLED = 1e-10
-NEWTON_STEPS = 30
 
 
 @dataclass(frozen=True)
@@ -276,10 +264,11 @@ class DelayedLoop:
                                                    self.tau * np.polyval(self.Q, s))
 
     def size(self, s: Any) -> Any:
-        """Return the size of chi's terms at s: what |chi| is small against."""
+        """Return the sum of the moduli of chi's terms at s: what |chi| is small against."""
         s = np.asarray(s, dtype=complex)
-        return np.abs(np.polyval(self.P, s)) + abs(self.lam) * np.abs(
-            np.exp(-s * self.tau) * np.polyval(self.Q, s)) + 1e-300
+        r, e = np.abs(s), np.exp(-s.real * self.tau)
+        return np.polyval(np.abs(self.P), r) + abs(self.lam) * e * np.polyval(
+            np.abs(self.Q), r) + 1e-300
 
 
 def delayed_loop(p: ShimmyParams, lam: float, tau: float) -> DelayedLoop:
@@ -294,145 +283,6 @@ def delayed_loop(p: ShimmyParams, lam: float, tau: float) -> DelayedLoop:
     Q[np.abs(Q) < 1e-12 * np.max(np.abs(Q))] = 0.0
     return DelayedLoop(P=P, Q=Q, lam=float(lam), tau=float(tau), A=A,
                        A1=-float(lam) * np.outer(B, c))
-
-
-@dataclass
-class DelayRoots:
-    """The rightmost roots of a delayed loop, and how we know none is missed."""
-
-    roots: np.ndarray        #: settled on chi, by descending real part
-    count: Optional[int]     #: the argument principle's count in the box (None: not made)
-    box: tuple               #: (left, right, top)
-    listed_in_box: int       #: of the roots listed, how many lie in the box
-    note: str = ''
-
-    @property
-    def none_missed(self) -> bool:
-        return self.count is not None and self.count == self.listed_in_box
-
-    def says(self) -> str:
-        left, right, top = self.box
-        if self.count is None:
-            return f'not counted: {self.note}'
-        verdict = 'none missed' if self.none_missed else \
-            f'{self.count - self.listed_in_box} MISSED'
-        return (f'the argument principle on the exact equation counts {self.count} in '
-                f'{left:.4g} < Re s < {right:.4g} 1/s, |Im s| < {top:.4g} rad/s: {verdict}')
-
-
-def rightmost_roots(p: ShimmyParams, lam: float, tau: float, count: int = ROOTS,
-                    nodes: int = NODES) -> DelayRoots:
-    """Return the ``count`` rightmost roots, settled on chi, with the check that none is missed."""
-    return rightmost_of(delayed_loop(p, lam, tau), count, nodes)
-
-
-def rightmost_of(loop: DelayedLoop, count: int = ROOTS, nodes: int = NODES) -> DelayRoots:
-    """Return the ``count`` rightmost roots of any delayed loop (its A and A1 given), checked."""
-    if loop.tau <= 0:
-        ev = np.linalg.eigvals(loop.A + loop.A1)
-        roots = ev[np.argsort(-ev.real - 1e-9 * ev.imag)][:count]
-        return DelayRoots(roots=roots, count=None, box=(0.0, 0.0, 0.0), listed_in_box=0,
-                          note='no delay: the eigenvalues of the closed loop')
-    settled = _settle(loop, _pseudospectral(loop, nodes))
-    while count < len(settled) and settled[count].imag != 0 and \
-            abs(settled[count] - settled[count - 1].conjugate()) < 1e-7 * abs(settled[count]):
-        count += 1   # not a pair cut in two
-    return _checked(loop, settled[:count], settled[count:])
-
-
-def _pseudospectral(loop: DelayedLoop, nodes: int) -> np.ndarray:
-    """Return the eigenvalues of the loop's history on Chebyshev nodes over [-tau, 0]."""
-    from shimmy_ros.linear.string_roots import chebyshev
-    n = loop.A.shape[0]
-    x, D, _ = chebyshev(nodes)
-    D = D * (2.0 / loop.tau)            # theta = tau (x - 1) / 2: d/dtheta = (2 / tau) d/dx
-    size = n * (nodes + 1)
-    M = np.zeros((size, size))
-    M[:n, :n] = loop.A                  # x'(t) = A x(t) + A1 x(t - tau): node 0 is theta = 0
-    M[:n, n * nodes:] = loop.A1         # node N is theta = -tau
-    M[n:, :] = np.kron(D[1:, :], np.eye(n))   # the history moves: dq/dt = dq/dtheta
-    ev = np.linalg.eigvals(M)
-    keep = np.abs(ev) * loop.tau < 0.6 * nodes   # the resolved ones
-    ev = ev[keep]
-    return ev[np.argsort(-ev.real)]
-
-
-def _settle(loop: DelayedLoop, candidates: np.ndarray) -> np.ndarray:
-    """Newton on chi from each candidate; keep those that settle, once each."""
-    out: list = []
-    for s0 in candidates:
-        s = complex(s0)
-        for _ in range(NEWTON_STEPS):
-            step = complex(loop(s) / loop.derivative(s))
-            s -= step
-            if abs(step) < 1e-13 * max(1.0, abs(s)):
-                break
-        if not np.isfinite(s) or abs(loop(s)) > SETTLED * loop.size(s):
-            continue
-        if abs(s.imag) < 1e-9 * max(1.0, abs(s)):
-            s = complex(s.real, 0.0)
-        if not any(abs(s - r) < 1e-7 * max(1.0, abs(r)) for r in out):
-            out.append(s)
-    roots = np.array(out, dtype=complex)
-    return roots[np.argsort(-roots.real - 1e-9 * roots.imag)] if len(roots) else roots
-
-
-def _checked(loop: DelayedLoop, roots: np.ndarray, beyond: np.ndarray) -> DelayRoots:
-    """
-    Count the zeros of chi right of the last root listed, up to the Cauchy height.
-
-    The box's left edge lies halfway to the next root found (``beyond``, not listed), or a
-    little left of the last listed where none was found.
-    """
-    if not len(roots):
-        return DelayRoots(roots=roots, count=None, box=(0.0, 0.0, 0.0), listed_in_box=0,
-                          note='no root settled')
-    last = float(roots.real.min())
-    nxt = float(beyond.real.max()) if len(beyond) else -math.inf
-    left = 0.5 * (last + nxt) if nxt > -math.inf and last - nxt > 1e-6 * (1 + abs(last)) \
-        else last - 0.05 * (1.0 + abs(last))
-    right = float(roots.real.max()) + 1.0 + 0.1 * abs(float(roots.real.max()))
-    top = _height(loop, left)
-    inside = int(np.sum((roots.real > left) & (roots.real < right) & (np.abs(roots.imag) < top)))
-    try:
-        got = count_zeros(lambda s: loop(s) / (s + 1.0 - left) ** (len(loop.P) - 1),
-                          left, right, top, delay=loop.tau)
-    except CountFailed as exc:
-        return DelayRoots(roots=roots, count=None, box=(left, right, top),
-                          listed_in_box=inside, note=str(exc))
-    return DelayRoots(roots=roots, count=got.zeros, box=(left, right, top),
-                      listed_in_box=inside)
-
-
-def _height(loop: DelayedLoop, left: float) -> float:
-    """
-    Return |Im s| past which chi has no zero with Re s > left (a Cauchy bound).
-
-    A zero has ``|P(s)| = lambda |exp(-s tau)| |Q(s)|`` and ``|exp(-s tau)| <= exp(-left
-    tau)``; with P monic of degree n, ``|s|^n <= sum_i (|p_i| + lambda e |q_i|) |s|^(n-i)``
-    holds only below the positive root of the polynomial of those moduli.
-    """
-    e = math.exp(-left * loop.tau)
-    coeffs = np.abs(loop.P[1:]) + abs(loop.lam) * e * np.abs(loop.Q[1:])
-    bound = np.concatenate(([1.0], -coeffs))
-    radius = float(np.max(np.abs(np.roots(bound))))   # its one positive root is the largest
-    return 1.05 * radius + 1.0
-
-
-def shimmy_growth(p: ShimmyParams, lam: float, tau: float, nodes: int = 24) -> complex:
-    """
-    Return the delayed loop's least damped oscillatory root [1/s] (its shimmy mode).
-
-    The pseudospectral candidates settled by Newton on chi, without the argument principle's
-    count (what a study's column takes, run by run; :func:`rightmost_roots` checks).
-    """
-    loop = delayed_loop(p, lam, tau)
-    if tau <= 0:
-        ev = np.linalg.eigvals(loop.A + loop.A1)
-    else:
-        ev = _settle(loop, _pseudospectral(loop, max(nodes, int(8 + 3 * 40 * tau)))[:8])
-    osc = ev[ev.imag > 1e-6]
-    return complex(osc[np.argmax(osc.real)]) if len(osc) else complex('nan')
 
 
 def margins_over(p: ShimmyParams, lam: float, name: str, values: Sequence[float]) -> list:

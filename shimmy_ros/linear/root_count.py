@@ -128,3 +128,58 @@ def strip_bound(K_abs: np.ndarray) -> float:
     entrywise (Perron-Frobenius): ``rho(K(s)) <= rho(K_abs)``, the bound returned.
     """
     return float(np.max(np.abs(np.linalg.eigvals(np.asarray(K_abs, dtype=float)))))
+
+
+#: the samples an edge starts with when the derivative bounds the step
+BOUNDED_START = 64
+
+
+def count_zeros_bounded(f: Callable[[np.ndarray], np.ndarray],
+                        slope: Callable[[np.ndarray, np.ndarray], np.ndarray],
+                        left: float, right: float, top: float,
+                        most: int = MOST_SAMPLES) -> RootCount:
+    """
+    Count the zeros of an entire ``f`` in the rectangle, no turn of its argument skipped.
+
+    ``slope(a, b)`` bounds ``|f'|`` on each segment ``a -> b`` (arrays). Where ``|f|`` at
+    an end of a segment of length h exceeds ``slope * h``, f stays in a disc about that value
+    that holds no zero, so the argument turns by less than pi/2 along the segment and its
+    principal value is its turn: a segment is bisected until that holds for it. Provable,
+    not a heuristic of the step (:func:`count_zeros`), up to the rounding of f.
+    """
+    corners = [complex(left, -top), complex(right, -top), complex(right, top),
+               complex(left, top), complex(left, -top)]
+    total, samples = 0.0, 0
+    for a, b in zip(corners[:-1], corners[1:]):
+        turn, n = _turn_bounded(f, slope, a, b, most - samples)
+        total += turn
+        samples += n
+    winding = total / (2 * math.pi)
+    if abs(winding - round(winding)) > 1e-6:
+        raise CountFailed(f'the winding number {winding:.6f} is not a whole number')
+    return RootCount(zeros=int(round(winding)), left=left, right=right, top=top,
+                     samples=samples)
+
+
+def _turn_bounded(f: Callable, slope: Callable, a: complex, b: complex, budget: int) -> tuple:
+    """Return the argument's change along a -> b, each step proved below pi/2, and samples."""
+    t = np.linspace(0.0, 1.0, BOUNDED_START + 1)
+    values = _values(f, a + (b - a) * t)
+    length = abs(b - a)
+    while True:
+        s = a + (b - a) * t
+        reach = slope(s[:-1], s[1:]) * length * np.diff(t)
+        near = np.maximum(np.abs(values[:-1]), np.abs(values[1:]))
+        coarse = ~(reach < 0.9 * near)
+        if not coarse.any():
+            return float(np.sum(np.angle(values[1:] / values[:-1]))), len(t)
+        if len(t) + int(coarse.sum()) > budget:
+            raise CountFailed(f'the argument of the characteristic function cannot be '
+                              f'followed within {MOST_SAMPLES} samples (a root on the contour?)')
+        if np.min(np.diff(t)[coarse]) < 1e-14:
+            raise CountFailed('a root lies on the contour')
+        mid = (t[:-1][coarse] + t[1:][coarse]) / 2
+        t_new = np.concatenate([t, mid])
+        v_new = np.concatenate([values, _values(f, a + (b - a) * mid)])
+        order = np.argsort(t_new, kind='stable')
+        t, values = t_new[order], v_new[order]

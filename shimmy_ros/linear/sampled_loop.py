@@ -98,7 +98,8 @@ def _roots(model: StepModel, lam: float, steps: int, dt: float, count: int) -> S
     z = np.linalg.eigvals(_sampled_matrix(model.Phi, model.Gamma, model.c, float(lam),
                                           int(steps)))
     z = z[np.argsort(-np.abs(z) - 1e-12 * z.imag)][:count]
-    s = np.log(z.astype(complex)) / dt
+    with np.errstate(divide='ignore', invalid='ignore'):   # z = 0: s = -infinity
+        s = np.where(z == 0, complex(-math.inf, 0.0), np.log(z.astype(complex)) / dt)
     return SampledRoots(steps=int(steps), dt=float(dt), z=z, s=s)
 
 
@@ -168,3 +169,25 @@ def batch_shimmy_growth(p: ShimmyParams, lam: Any, tau: Any, size: int,
                 sampled_roots(one, float(lam[i]), steps, dt, count=12).shimmy.real
         out[i] = seen[key]
     return out
+
+
+def paired(exact: Any, sampled: Any) -> list:
+    """
+    Pair two lists of roots, each with its nearest in the other: [(exact, sampled)].
+
+    Greedy on the distance (the closest pair first); a root with no partner within a
+    quarter of its modulus (and 5 1/s) is paired with None. In the exact list's order, the
+    sampled roots left unpaired after them.
+    """
+    exact, sampled = list(exact), list(sampled)
+    pairs = sorted(((abs(x - y), i, j) for i, x in enumerate(exact)
+                    for j, y in enumerate(sampled)), key=lambda t: t[0])
+    mate: dict = {}
+    taken: set = set()
+    for dist, i, j in pairs:
+        if i in mate or j in taken or dist > max(5.0, 0.25 * abs(exact[i])):
+            continue
+        mate[i] = j
+        taken.add(j)
+    out = [(x, sampled[mate[i]] if i in mate else None) for i, x in enumerate(exact)]
+    return out + [(None, y) for j, y in enumerate(sampled) if j not in taken]
