@@ -39,6 +39,7 @@ from shimmy_ros.cli.options import (acting, add_animation_options, add_engine_op
                                     help_text, json_text, parse_range, Parser, unit, UsageError)
 from shimmy_ros.linear import stability as st
 from shimmy_ros.linear import string_check
+from shimmy_ros.linear.gain_margin import gain_margin
 from shimmy_ros.linear.linearise import shimmy_eigenvalue
 from shimmy_ros.linear.modes import measure_shimmy
 from shimmy_ros.model import control, parameters
@@ -296,25 +297,28 @@ def cmd_critical(a, p, d):
 
 
 def cmd_margin(a, p, d):
-    m = st.margin(p)
-    if a.plot:
+    g = gain_margin(p)
+    m = g.margin
+    if a.plot and m is not None:
         from shimmy_ros.views.figures import plot_nyquist
         plot_nyquist(p, m, a.plot)
-    poles = _ev_list(m.closed_loop_poles)
+    elif a.plot:
+        raise UsageError('margin --plot: the Nyquist figure marks the critical gain, and '
+                         'there is none (gain margin infinite)')
     delay_lines, delay = analyze_delay.margin_part(p, d)
     if a.json:
-        return {'lambda_critical': m.lambda_critical, 'omega_crossover': m.omega_crossover,
-                'real_axis_crossing': m.real_axis_crossing, 'closed_loop_poles': poles,
-                'delay_margin': delay}
+        poles = _ev_list(m.closed_loop_poles) if m is not None else None
+        return {**g.as_dict(), 'closed_loop_poles': poles, 'delay_margin': delay}
     print('open loop T -> delta_dot (torque on the fork [N m] to fork rate [rad/s])')
-    print(f'Nyquist crosses the negative real axis at {m.real_axis_crossing:.6g} '
-          f'(omega = {m.omega_crossover:.6f} rad/s)')
-    print(f'critical gain lambda = 1/|a| = {m.lambda_critical:.6f} N m s/rad '
-          '(the loop T = -lambda delta_dot is on the stability limit)')
-    print('closed-loop poles at that gain:')
-    for z in poles:
-        print(f'  {z["re"]:+12.4f} {z["im"]:+12.4f}i')
-    for line in delay_lines:
+    if m is not None:
+        print(f'Nyquist crosses the negative real axis at {m.real_axis_crossing:.6g} '
+              f'(omega = {m.omega_crossover:.6f} rad/s)')
+        print(f'critical gain lambda = 1/|a| = {m.lambda_critical:.6f} N m s/rad '
+              '(the loop T = -lambda delta_dot is on the stability limit)')
+        print('closed-loop poles at that gain:')
+        for z in _ev_list(m.closed_loop_poles):
+            print(f'  {z["re"]:+12.4f} {z["im"]:+12.4f}i')
+    for line in g.text() + delay_lines:
         print(line)
 
 

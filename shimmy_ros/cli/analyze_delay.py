@@ -83,16 +83,13 @@ def margin_part(p, d) -> tuple:
     """Return (the delay margin's lines, its dict) at the damper's gain (none without gain)."""
     if not d.linear_gain > 0:
         return [], None
-    m = ld.delay_margin(p, d.linear_gain)
-    lines = [m.text()]
-    out = m.as_dict()
+    check = dr.checked_margin(p, d.linear_gain)
+    lines = [check.margin.text(), check.text()]
+    out = {**check.margin.as_dict(), 'check': check.as_dict()}
     if p.tyre_model not in ('stretched_string',):
-        steps = sl.sampled_margin(p, d.linear_gain, STEP)
-        if steps is not None:
-            lines.append(f'the rig as it runs (steps of {1e3 * STEP:g} ms, the torque held over '
-                         f'a step): stable up to {steps} whole steps of delay '
-                         f'({1e3 * steps * STEP:g} ms)')
-        out['sampled'] = {'dt': STEP, 'most_steps': steps}
+        rig = sl.sampled_stability(p, d.linear_gain, STEP)
+        lines.append(rig.text())
+        out['sampled'] = rig.as_dict()
     return lines, out
 
 

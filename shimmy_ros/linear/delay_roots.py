@@ -40,9 +40,9 @@ import math
 from typing import Any, Optional
 
 import numpy as np
-from shimmy_ros.linear.loop_delay import DelayedLoop, delayed_loop
+from shimmy_ros.linear.loop_delay import delay_margin, DelayMargin, DelayedLoop, delayed_loop, TAU_MAX
 from shimmy_ros.linear.root_count import count_zeros_bounded, CountFailed
-from shimmy_ros.model.parameters import ShimmyParams
+from shimmy_ros.model.parameters import ShimmyParams, STRING_TYRES
 
 #: rightmost roots listed (conjugates counted twice)
 ROOTS = 8
@@ -291,3 +291,72 @@ def shimmy_growth(p: ShimmyParams, lam: float, tau: float, nodes: int = 24) -> c
         ev = settle(loop, pseudospectral(loop, max(nodes, int(8 + 3 * 40 * tau)))[:8])
     osc = ev[ev.imag > 1e-6]
     return complex(osc[np.argmax(osc.real)]) if len(osc) else complex('nan')
+
+
+#: the margin is checked on the roots this far (relative) either side of it
+EITHER_SIDE = 1e-3
+
+
+@dataclass
+class MarginCheck:
+    """A delay margin checked on the roots: stable just before it, unstable just after."""
+
+    margin: DelayMargin                  #: from the crossover frequencies
+    before: Optional[DelayRoots] = None  #: the roots at (1 - EITHER_SIDE) x the margin
+    after: Optional[DelayRoots] = None   #: at (1 + EITHER_SIDE) x it, or at tau_max
+    note: str = ''                       #: why no check was made, where none was
+
+    @property
+    def agrees(self) -> bool:
+        """True where the roots say what the margin says, each by a count that agreed."""
+        m = self.margin
+        if self.before is None and self.after is None:
+            return False
+        if m.unstable_at_zero:
+            return self.after is not None and self.after.verdict == 'unstable'
+        if math.isinf(m.margin):
+            return self.after is not None and self.after.verdict == 'stable'
+        return self.before is not None and self.after is not None and \
+            self.before.verdict == 'stable' and self.after.verdict == 'unstable'
+
+    def text(self) -> str:
+        """Say what the roots say of the margin, in words."""
+        if self.note:
+            return f'not checked on the roots: {self.note}'
+        parts, m = [], self.margin
+        late = 'with no delay' if m.unstable_at_zero else \
+            f'at {m.tau_max:g} s' if math.isinf(m.margin) else 'just after it'
+        for name, r in (('just before it', self.before), (late, self.after)):
+            if r is not None:
+                z = r.rightmost
+                parts.append(f'{name} ({1e3 * r.tau:.6g} ms) the rightmost root is '
+                             f'{z.real:+.3g} {z.imag:+.5g}i 1/s: '
+                             f'{r.verdict or "verdict unknown: " + r.unknown_reason}')
+        how = 'checked on the roots' if self.agrees else 'the roots DISAGREE with it'
+        return f'{how}: ' + '; '.join(parts)
+
+    def as_dict(self) -> dict:
+        return {'agrees': self.agrees, 'text': self.text(),
+                'before': None if self.before is None else self.before.as_dict(),
+                'after': None if self.after is None else self.after.as_dict()}
+
+
+def checked_margin(p: ShimmyParams, lam: float, tau_max: float = TAU_MAX) -> MarginCheck:
+    """
+    Return the delay margin of the loop closed by ``lam``, checked on the delayed loop's roots.
+
+    The margin comes from the crossover frequencies (:func:`delay_margin`); the check is the
+    rightmost root, counted, just either side of it: the sign of its real part must change
+    there. Where no delay up to ``tau_max`` destabilises, the roots at ``tau_max``; where the
+    loop is unstable without delay, the roots at no delay.
+    """
+    m = delay_margin(p, lam, tau_max=tau_max)
+    if p.tyre_model in STRING_TYRES:
+        return MarginCheck(margin=m, note='the string tyre\'s roots with a loop delay are not '
+                           'found here')
+    if m.unstable_at_zero:
+        return MarginCheck(margin=m, after=rightmost_roots(p, lam, 0.0))
+    if math.isinf(m.margin):
+        return MarginCheck(margin=m, after=rightmost_roots(p, lam, tau_max))
+    return MarginCheck(margin=m, before=rightmost_roots(p, lam, m.margin * (1 - EITHER_SIDE)),
+                       after=rightmost_roots(p, lam, m.margin * (1 + EITHER_SIDE)))

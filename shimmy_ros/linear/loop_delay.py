@@ -91,7 +91,9 @@ class DelayMargin:
         later = [iv for iv in self.stable_intervals if iv[0] > 0]
         if later:
             head += '; stable again for ' + ', '.join(
-                f'{1e3 * a:.4g} to {1e3 * b:.4g} ms' for a, b in later)
+                f'{1e3 * a:.4g} to {1e3 * b:.4g} ms' if b < self.tau_max else
+                f'{1e3 * a:.4g} ms to past {1e3 * b:.4g} ms (the end of the range)'
+                for a, b in later)
         return head
 
     def as_dict(self) -> dict:

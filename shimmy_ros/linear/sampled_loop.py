@@ -39,6 +39,8 @@ from shimmy_ros.model.parameters import NUMERIC, ShimmyParams, STEP, STRING_TYRE
 
 #: the roots listed (conjugates counted twice)
 ROOTS = 8
+#: the most whole steps of delay a margin tries
+MOST_STEPS = 2000
 
 
 def step_jacobians(p: ShimmyParams, dt: float = STEP) -> tuple:
@@ -124,7 +126,7 @@ def _sampled_matrix(Phi: np.ndarray, Gamma: np.ndarray, c: np.ndarray, lam: floa
 
 
 def sampled_margin(p: ShimmyParams, lam: float, dt: float = STEP,
-                   most: int = 2000) -> Optional[int]:
+                   most: int = MOST_STEPS) -> Optional[int]:
     """Return the most whole steps of delay the sampled loop survives (None: not even 0)."""
     model = _step_model(p, dt)   # the same step at every delay tried
 
@@ -191,3 +193,39 @@ def paired(exact: Any, sampled: Any) -> list:
         taken.add(j)
     out = [(x, sampled[mate[i]] if i in mate else None) for i, x in enumerate(exact)]
     return out + [(None, y) for j, y in enumerate(sampled) if j not in taken]
+
+
+@dataclass
+class SampledMargin:
+    """The most whole steps of delay the rig's sampled loop survives, or why it survives none."""
+
+    lam: float               #: [N m s/rad]
+    dt: float                #: [s]
+    most_steps: Optional[int]   #: None: unstable with no delay at all
+    at_zero: complex         #: the sampled loop's rightmost root with no delay [1/s]
+
+    def text(self) -> str:
+        head = f'the rig as it runs (steps of {1e3 * self.dt:g} ms, the torque held over a step)'
+        if self.most_steps is None:
+            z = self.at_zero
+            return (f'{head}: UNSTABLE with no delay at lambda {self.lam:g}: its rightmost root '
+                    f'is {z.real:+.4g} {z.imag:+.4g}i 1/s (the step and its hold alone '
+                    'destabilise a gain this high; the continuous margin does not hold for '
+                    'the rig)')
+        most = 'at least ' if self.most_steps >= MOST_STEPS else ''
+        return (f'{head}: stable up to {most}{self.most_steps} whole steps of delay '
+                f'({1e3 * self.most_steps * self.dt:g} ms{", the most tried" if most else ""})')
+
+    def as_dict(self) -> dict:
+        z = self.at_zero
+        return {'dt': self.dt, 'most_steps': self.most_steps,
+                'rightmost_at_zero_delay': {'re': z.real, 'im': z.imag},
+                **({'most_steps_reason': 'the sampled loop is unstable with no delay'}
+                   if self.most_steps is None else {})}
+
+
+def sampled_stability(p: ShimmyParams, lam: float, dt: float = STEP) -> SampledMargin:
+    """Return the sampled loop's margin in whole steps, with its rightmost root at no delay."""
+    z = sampled_roots(p, lam, 0, dt, 1).s[0]
+    return SampledMargin(lam=float(lam), dt=float(dt), most_steps=sampled_margin(p, lam, dt),
+                         at_zero=complex(z))
