@@ -31,14 +31,11 @@ import math
 import numpy as np
 from shimmy_ros.cli.options import UsageError
 from shimmy_ros.linear import delay_roots as dr
+from shimmy_ros.linear import delay_tuning as tuning
 from shimmy_ros.linear import loop_delay as ld
 from shimmy_ros.linear import sampled_loop as sl
 from shimmy_ros.linear import stability as st
 from shimmy_ros.model.parameters import STEP
-
-#: the gains ``tune`` looks over, as multiples of the critical gain
-TUNE_FROM, TUNE_TO, TUNE_SAMPLES = 1.02, 200.0, 60
-
 
 def _roots_rows(roots) -> list:
     return [{'re': float(z.real), 'im': float(z.imag)} for z in roots]
@@ -146,36 +143,14 @@ def chart(a, p, d, lams: np.ndarray, taus: np.ndarray) -> dict | None:
 
 def tune(a, p, d) -> dict | None:
     """Find the gain with the largest delay margin, or with the fastest decay at a delay."""
-    crit = st.margin(p).lambda_critical
-    lams = np.geomspace(TUNE_FROM * crit, TUNE_TO * crit, TUNE_SAMPLES)
     if a.for_delay is not None:
         if not 0 <= a.for_delay <= 1:
             raise UsageError(f'--for-delay must be in [0, 1] s, got {a.for_delay:g}')
-
-        def score(lam):
-            return -float(dr.rightmost_roots(p, lam, a.for_delay, 2).roots[0].real)
-        how = f'the fastest decay with a loop delay of {1e3 * a.for_delay:g} ms'
+        found = tuning.tune_for_delay(p, float(a.for_delay))
     else:
-
-        def score(lam):
-            return ld.delay_margin(p, lam, tau_max=0.5).margin
-        how = 'the largest delay margin'
-    values = [score(float(lam)) for lam in lams]
-    i = int(np.argmax(values))
-    lo, hi = lams[max(i - 1, 0)], lams[min(i + 1, len(lams) - 1)]
-    from scipy.optimize import minimize_scalar   # here: every analyze command imports this
-    best = minimize_scalar(lambda x: -score(math.exp(x)), bounds=(math.log(lo), math.log(hi)),
-                           method='bounded', options={'xatol': 1e-6})
-    lam = float(math.exp(best.x))
-    m = ld.delay_margin(p, lam)
-    roots = dr.rightmost_roots(p, lam, a.for_delay or 0.0, 2).roots
+        found = tuning.tune_max_delay_margin(p)
     if a.json:
-        return {'lambda': lam, 'criterion': how, 'delay_margin': ld.finite_or_none(m.margin),
-                'rightmost': _roots_rows(roots[:1])}
-    print(f'lambda = {lam:.6g} N m s/rad ({how}, over {TUNE_FROM:g} to {TUNE_TO:g} x the '
-          f'critical gain {crit:.6g})')
-    print(m.text())
-    print(f'rightmost root{" with the delay" if a.for_delay else ""}: {roots[0].real:+.4f} '
-          f'{roots[0].imag:+.4f}i 1/s')
-    print(f'set it live: shimmy param set /controller lambda {lam:.6g}')
+        return found.as_dict()
+    for line in found.lines():
+        print(line)
     return None
