@@ -47,7 +47,7 @@ from shimmy_ros.model.parameters import ShimmyParams, STRING_TYRES
 #: rightmost roots listed (conjugates counted twice)
 ROOTS = 8
 #: Chebyshev nodes of the history in the pseudospectral model, the least and the most tried
-NODES, MOST_NODES = 48, 400
+NODES, MOST_NODES = 48, 192
 #: a root settled when |chi| is this small against the moduli of its terms
 SETTLED = 1e-10
 NEWTON_STEPS = 40
@@ -147,7 +147,7 @@ def rightmost_of(loop: DelayedLoop, count: int = ROOTS) -> DelayRoots:
     while True:
         found = _attempt(loop, count, nodes)
         if found.none_missed or loop.tau <= 0 or 2 * nodes > MOST_NODES or \
-                (found.count is not None and found.count < found.listed_in_box):
+                found.count is None or found.count < found.listed_in_box:
             return found
         nodes *= 2
 

@@ -39,8 +39,8 @@ from shimmy_ros.model.parameters import NUMERIC, ShimmyParams, STEP, STRING_TYRE
 
 #: the roots listed (conjugates counted twice)
 ROOTS = 8
-#: the most whole steps of delay a margin tries
-MOST_STEPS = 2000
+#: the most whole steps of delay a margin tries, each in turn
+MOST_STEPS = 300
 
 
 def step_jacobians(p: ShimmyParams, dt: float = STEP) -> tuple:
@@ -127,24 +127,17 @@ def _sampled_matrix(Phi: np.ndarray, Gamma: np.ndarray, c: np.ndarray, lam: floa
 
 def sampled_margin(p: ShimmyParams, lam: float, dt: float = STEP,
                    most: int = MOST_STEPS) -> Optional[int]:
-    """Return the most whole steps of delay the sampled loop survives (None: not even 0)."""
-    model = _step_model(p, dt)   # the same step at every delay tried
+    """
+    Return the most whole steps of delay the sampled loop survives (None: not even 0).
 
-    def stable(steps: int) -> bool:
-        return bool(abs(_roots(model, lam, steps, dt, 1).z[0]) < 1)
-    if not stable(0):
-        return None
-    lo, hi = 0, 1
-    while hi <= most and stable(hi):
-        lo, hi = hi, hi * 2
-    hi = min(hi, most + 1)
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        if stable(mid):
-            lo = mid
-        else:
-            hi = mid
-    return lo
+    Every number of steps from 0 is tried in turn, up to the first unstable (at most
+    ``most``): a loop can be stable again at longer delays, so no step may be skipped.
+    """
+    model = _step_model(p, dt)   # the same step at every delay tried
+    for steps in range(most + 1):
+        if not abs(_roots(model, lam, steps, dt, 1).z[0]) < 1:
+            return steps - 1 if steps else None
+    return most
 
 
 def batch_shimmy_growth(p: ShimmyParams, lam: Any, tau: Any, size: int,
@@ -203,9 +196,13 @@ class SampledMargin:
     dt: float                #: [s]
     most_steps: Optional[int]   #: None: unstable with no delay at all
     at_zero: complex         #: the sampled loop's rightmost root with no delay [1/s]
+    every_delay: bool = False   #: stable with no delay and |lambda G(z)| < 1 on |z| = 1
 
     def text(self) -> str:
         head = f'the rig as it runs (steps of {1e3 * self.dt:g} ms, the torque held over a step)'
+        if self.every_delay:
+            return (f'{head}: stable with any whole number of steps of delay (stable with '
+                    'none, and its loop gain stays below 1 on the unit circle)')
         if self.most_steps is None:
             z = self.at_zero
             return (f'{head}: UNSTABLE with no delay at lambda {self.lam:g}: its rightmost root '
@@ -218,14 +215,35 @@ class SampledMargin:
 
     def as_dict(self) -> dict:
         z = self.at_zero
-        return {'dt': self.dt, 'most_steps': self.most_steps,
+        return {'dt': self.dt, 'most_steps': self.most_steps, 'every_delay': self.every_delay,
                 'rightmost_at_zero_delay': {'re': z.real, 'im': z.imag},
                 **({'most_steps_reason': 'the sampled loop is unstable with no delay'}
-                   if self.most_steps is None else {})}
+                   if self.most_steps is None and not self.every_delay else {}),
+                **({'most_steps_reason': 'stable with every delay'} if self.every_delay
+                   else {})}
 
 
 def sampled_stability(p: ShimmyParams, lam: float, dt: float = STEP) -> SampledMargin:
     """Return the sampled loop's margin in whole steps, with its rightmost root at no delay."""
-    z = sampled_roots(p, lam, 0, dt, 1).s[0]
+    model = _step_model(p, dt)
+    z = _roots(model, lam, 0, dt, 1).s[0]
+    if z.real < 0 and below_one(model, lam, dt):
+        return SampledMargin(lam=float(lam), dt=float(dt), most_steps=None, at_zero=complex(z),
+                             every_delay=True)
     return SampledMargin(lam=float(lam), dt=float(dt), most_steps=sampled_margin(p, lam, dt),
                          at_zero=complex(z))
+
+
+def below_one(model: StepModel, lam: float, dt: float, samples: int = 20001) -> bool:
+    """
+    Say whether the sampled loop gain ``|lambda c (z I - Phi)^-1 Gamma|`` is below 1 on |z| = 1.
+
+    Then no whole number of steps of delay (``z^-d``, of modulus 1 there) can put a root on
+    the unit circle: a loop stable with no delay is stable with every delay (small gain).
+    """
+    w = np.linspace(0.0, math.pi, samples)
+    z = np.exp(1j * w)
+    n = len(model.c)
+    M = z[:, None, None] * np.eye(n) - model.Phi[None, :, :]
+    g = np.linalg.solve(M, np.broadcast_to(model.Gamma, (samples, n))[..., None])[..., 0]
+    return bool(np.max(np.abs(lam * (g @ model.c))) < 1.0)
