@@ -29,6 +29,7 @@ import pytest
 from scipy.linalg import expm
 from scipy.special import lambertw
 from shimmy_ros.cli.analyze import main
+from shimmy_ros.linear import delay_check
 from shimmy_ros.linear import delay_roots as dr
 from shimmy_ros.linear import delay_tuning as tuning
 from shimmy_ros.linear import loop_delay as ld
@@ -73,13 +74,17 @@ def test_no_gain_with_a_delay_is_the_seeds_unstable_rig(capsys, lam):
 
 
 def test_the_box_reaches_a_root_the_candidates_missed(monkeypatch, capsys):
-    """Drop the rightmost candidates: the count must see them and no verdict be printed."""
+    """Drop the rightmost candidates: the count sees them, the split box finds them."""
     honest = dr.pseudospectral
 
     def blind(loop, nodes):
         ev = honest(loop, nodes)
         return ev[ev.real < 0]
     monkeypatch.setattr(dr, 'pseudospectral', blind)
+    found = dr.rightmost_roots(P, 0.001, 0.05)
+    assert found.verdict == 'unstable' and near(found.roots, SEED[0], 1e-3)
+    # and with the search of the split box blinded too, no verdict
+    monkeypatch.setattr(dr, 'fill', lambda loop, found: np.zeros(0, dtype=complex))
     found = dr.rightmost_roots(P, 0.001, 0.05)
     assert found.count is not None and found.count > found.listed_in_box
     assert found.box[1] > 0.3462         # the box reaches the missed pair
@@ -130,8 +135,8 @@ def test_the_issues_aliased_counts_agree_with_a_finer_model(capsys, kw, lam, tau
                      dr.pseudospectral(ld.delayed_loop(p, lam, tau), 4 * found.nodes))
     left = found.box[0]
     assert len(fine[fine.real > left]) == 8
-    assert np.allclose(np.sort_complex(fine[fine.real > left]), np.sort_complex(found.roots),
-                       rtol=1e-9, atol=1e-9)
+    for z in found.roots:
+        assert near(fine, z, 1e-9 * abs(z) + 1e-11)
     args = ['eig', '--lambda', lam, '--loop-delay', tau]
     for name, value in kw.items():
         args += [f'--{name}', value]
@@ -215,7 +220,7 @@ def test_a_loop_stable_at_every_delay(capsys):
 
 def test_the_delay_margin_is_where_the_counted_roots_cross(capsys):
     for lam in (150.0, 573.9, 2000.0):
-        check = dr.checked_margin(P, lam)
+        check = delay_check.checked_margin(P, lam)
         assert check.agrees, check.text()
         crit = strict(run(capsys, 'critical', 'loop_delay', '--lambda', lam, '--json'))
         assert crit['crossings'][0]['value'] == check.margin.margin

@@ -30,6 +30,7 @@ import math
 
 import numpy as np
 from shimmy_ros.cli.options import UsageError
+from shimmy_ros.linear import delay_check
 from shimmy_ros.linear import delay_roots as dr
 from shimmy_ros.linear import delay_tuning as tuning
 from shimmy_ros.linear import loop_delay as ld
@@ -80,7 +81,7 @@ def margin_part(p, d) -> tuple:
     """Return (the delay margin's lines, its dict) at the damper's gain (none without gain)."""
     if not d.linear_gain > 0:
         return [], None
-    check = dr.checked_margin(p, d.linear_gain)
+    check = delay_check.checked_margin(p, d.linear_gain)
     lines = [check.margin.text(), check.text()]
     out = {**check.margin.as_dict(), 'check': check.as_dict()}
     if p.tyre_model not in ('stretched_string',):

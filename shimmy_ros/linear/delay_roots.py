@@ -27,8 +27,10 @@ The rightmost roots of the delayed loop, and the check that none is missed (nump
    ``left`` lies in the box ``left < Re s < R``, ``|Im s| < R``, and the argument principle
    counts them there, each step of the argument proved below pi/2 from a bound of ``|chi'|``
    (:func:`shimmy_ros.linear.root_count.count_zeros_bounded`).
-3. Where the count exceeds the roots listed in the box, the model is made finer (more nodes)
-   and tried again; where it still does not agree, the result says so and carries no verdict.
+3. Where the count exceeds the roots listed in the box, the box is split and each part
+   counted until the parts that hold the missing roots are small enough for Newton from
+   their corners (:func:`fill`); where the count still does not agree, the result says so
+   and carries no verdict.
 
 The verdict (:attr:`DelayRoots.verdict`) is the sign of the rightmost root, and is given only
 when the count agreed: then no root lies right of the ones listed.
@@ -40,17 +42,21 @@ import math
 from typing import Any, Optional
 
 import numpy as np
-from shimmy_ros.linear.loop_delay import delay_margin, DelayMargin, DelayedLoop, delayed_loop, TAU_MAX
+from shimmy_ros.linear.loop_delay import DelayedLoop, delayed_loop
 from shimmy_ros.linear.root_count import count_zeros_bounded, CountFailed
-from shimmy_ros.model.parameters import ShimmyParams, STRING_TYRES
+from shimmy_ros.model.parameters import ShimmyParams
 
 #: rightmost roots listed (conjugates counted twice)
 ROOTS = 8
-#: Chebyshev nodes of the history in the pseudospectral model, the least and the most tried
-NODES, MOST_NODES = 48, 192
+#: Chebyshev nodes of the history in the pseudospectral model, the least
+NODES = 48
 #: a root settled when |chi| is this small against the moduli of its terms
 SETTLED = 1e-10
 NEWTON_STEPS = 40
+#: the chain's candidates reach as high as a root right of -CHAIN_LEFT / tau could lie
+CHAIN_LEFT = 5.0
+#: how often the roots the count saw and the list missed are looked for; off the middle
+FILLS, SPLIT = 4, 0.0137
 #: a root this close to the axis (relative to |s|) gives no verdict of either sign
 ON_AXIS = 1e-9
 
@@ -140,25 +146,29 @@ def rightmost_of(loop: DelayedLoop, count: int = ROOTS) -> DelayRoots:
     """
     Return the ``count`` rightmost roots of any delayed loop (its A and A1 given), checked.
 
-    The model starts with enough nodes to resolve roots up to ``|s| tau`` of about 50, and
-    doubles them while the count finds more roots than were listed.
+    The model starts with enough nodes to resolve roots up to ``|s| tau`` of about 50, the
+    chain's candidates (:func:`chain`) reach as high as a root right of ``-CHAIN_LEFT / tau``
+    can lie; while the count finds more roots than were listed, :func:`fill` finds them.
     """
     nodes = max(NODES, int(24 + 40 * loop.tau))
-    while True:
-        found = _attempt(loop, count, nodes)
-        if found.none_missed or loop.tau <= 0 or 2 * nodes > MOST_NODES or \
-                found.count is None or found.count < found.listed_in_box:
-            return found
-        nodes *= 2
-
-
-def _attempt(loop: DelayedLoop, count: int, nodes: int) -> DelayRoots:
-    """List the rightmost roots from one model of ``nodes`` nodes, and count them."""
+    top = reach(loop, -CHAIN_LEFT / loop.tau) if loop.tau > 0 else 0.0
     if loop.tau <= 0:
-        candidates = np.linalg.eigvals(loop.A + loop.A1)
-    else:
-        candidates = pseudospectral(loop, nodes)
-    settled = settle(loop, candidates)
+        return _attempt(loop, count, nodes, np.linalg.eigvals(loop.A + loop.A1))
+    candidates = np.concatenate([pseudospectral(loop, nodes), chain(loop, top)])
+    for _ in range(FILLS):
+        found = _attempt(loop, count, nodes, candidates)
+        if found.none_missed or found.count is None or found.count < found.listed_in_box:
+            return found
+        more = fill(loop, found)     # the count saw roots the candidates missed: find them
+        if not len(more):
+            return found
+        candidates = np.concatenate([found.roots, more, candidates])
+    return found
+
+
+def _attempt(loop: DelayedLoop, count: int, nodes: int, candidates: np.ndarray) -> DelayRoots:
+    """List the rightmost roots settled from the candidates, and count them."""
+    settled = settle(loop, candidates, keep=count + 40)
     while count < len(settled) and abs(settled[count].real - settled[count - 1].real) <= \
             1e-7 * max(1.0, abs(settled[count])):
         count += 1   # not a pair cut in two, nor two roots of one real part parted
@@ -196,26 +206,95 @@ def residual(loop: DelayedLoop, s: Any) -> Any:
     return np.abs(loop(s)) / moduli(loop, s)
 
 
-def settle(loop: DelayedLoop, candidates: np.ndarray) -> np.ndarray:
-    """Newton on chi from each candidate; keep those that settle, once each, rightmost first."""
-    out: list = []
-    for s0 in candidates:
-        s = complex(s0)
+def settle(loop: DelayedLoop, candidates: np.ndarray, keep: int = 10 ** 9) -> np.ndarray:
+    """
+    Newton on chi from each candidate (all at once); those that settle, once each.
+
+    Rightmost first, at most ``keep`` of them (the rightmost are those the count needs).
+    """
+    s = np.array(candidates, dtype=complex)
+    with np.errstate(all='ignore'):
         for _ in range(NEWTON_STEPS):
-            step = complex(loop(s) / loop.derivative(s))
-            if not np.isfinite(step):
+            step = loop(s) / loop.derivative(s)
+            step = np.where(np.isfinite(step), step, 0.0)
+            s = s - step
+            if np.all(np.abs(step) < 1e-14 * np.maximum(1.0, np.abs(s))):
                 break
-            s -= step
-            if abs(step) < 1e-14 * max(1.0, abs(s)):
+        s = s[np.isfinite(s)]
+        s = s[residual(loop, s) <= SETTLED]
+    s = np.where(np.abs(s.imag) < 1e-9 * np.maximum(1.0, np.abs(s)), s.real + 0j, s)
+    s = s[np.argsort(-s.real - 1e-9 * s.imag)]
+    out: list = []
+    for z in s:
+        tol = 1e-7 * max(1.0, abs(z))
+        same = (r for r in reversed(out) if r.real - z.real <= tol)   # sorted: only these
+        if not any(abs(z - r) < 1e-7 * max(1.0, abs(r)) for r in same):
+            out.append(complex(z))
+            if len(out) >= keep:
                 break
-        if not np.isfinite(s) or residual(loop, s) > SETTLED:
+    return np.array(out, dtype=complex)
+
+
+def fill(loop: DelayedLoop, found: DelayRoots, most_boxes: int = 400) -> np.ndarray:
+    """
+    Return roots the count saw in the box and the list has not, found box by box.
+
+    The upper half of the box (chi is real on the real axis: a root's conjugate is one) is
+    split in four while a part counts more roots than are known in it; Newton from the
+    centre and the corners of a part settles them. Each part's count is the argument
+    principle's, as the box's; a part whose contour meets a root is given up.
+    """
+    left, right, top = found.box
+    known = list(found.roots)
+    out: list = []
+    boxes = [(left, right, -SPLIT * (1 + abs(left)), top)]
+    while boxes and most_boxes > 0:
+        most_boxes -= 1
+        a, b, lo, hi = boxes.pop()
+        try:
+            n = count_zeros_bounded(loop, lambda x, y: slope(loop, x, y), a, b, hi,
+                                    most=20000, bottom=lo).zeros
+        except CountFailed:
             continue
-        if abs(s.imag) < 1e-9 * max(1.0, abs(s)):
-            s = complex(s.real, 0.0)
-        if not any(abs(s - r) < 1e-7 * max(1.0, abs(r)) for r in out):
-            out.append(s)
-    roots = np.array(out, dtype=complex)
-    return roots[np.argsort(-roots.real - 1e-9 * roots.imag)] if len(roots) else roots
+        inside = [z for z in known if a < z.real < b and lo < z.imag < hi]
+        if n <= len(inside):
+            continue
+        starts = np.array([complex(x, y) for x in (a, 0.5 * (a + b), b)
+                           for y in (lo, 0.5 * (lo + hi), hi)])
+        for z in settle(loop, starts):
+            if a < z.real < b and lo < z.imag < hi and \
+                    not any(abs(z - r) < 1e-7 * max(1.0, abs(r)) for r in known):
+                known += [z, z.conjugate()]
+                out += [z, z.conjugate()]
+        inside = [z for z in known if a < z.real < b and lo < z.imag < hi]
+        if n > len(inside) and max(b - a, hi - lo) > 1e-9 * (1 + abs(b) + abs(hi)):
+            xm, ym = a + (0.5 + SPLIT) * (b - a), lo + (0.5 + SPLIT) * (hi - lo)
+            boxes += [(a, xm, lo, ym), (xm, b, lo, ym), (a, xm, ym, hi), (xm, b, ym, hi)]
+    return np.array(out, dtype=complex)
+
+
+def chain(loop: DelayedLoop, top: float, most: int = 20000) -> np.ndarray:
+    """
+    Return candidates on the chain of roots far from the origin, up to ``|Im s| < top``.
+
+    There ``P ~ s^n`` and ``Q ~ q s^m`` (their leading terms), so ``s^d = -lambda q exp(-s
+    tau)`` with ``d = n - m``: ``s = (d / tau) W_k(c tau / d)`` for each d-th root c of
+    ``-lambda q`` and every branch k of Lambert's W (what a pseudospectral model of a given
+    size cannot resolve: the roots high up the chain).
+    """
+    nz = np.nonzero(loop.Q)[0]
+    if loop.tau <= 0 or loop.lam == 0 or not len(nz):
+        return np.zeros(0, dtype=complex)
+    from scipy.special import lambertw   # here: scipy.special takes a while to import
+    d = int(nz[0])                       # Q's leading term is s^(n - d)
+    q = complex(-loop.lam * loop.Q[nz[0]])
+    K = min(most, int(top * loop.tau / (2 * math.pi * d)) + 3)
+    out = []
+    for j in range(d):
+        c = abs(q) ** (1.0 / d) * np.exp(1j * (np.angle(q) + 2 * math.pi * j) / d)
+        for k in range(-K, K + 1):
+            out.append(d / loop.tau * complex(lambertw(c * loop.tau / d, k)))
+    return np.array(out, dtype=complex)
 
 
 def _checked(loop: DelayedLoop, roots: np.ndarray, beyond: np.ndarray,
@@ -291,72 +370,3 @@ def shimmy_growth(p: ShimmyParams, lam: float, tau: float, nodes: int = 24) -> c
         ev = settle(loop, pseudospectral(loop, max(nodes, int(8 + 3 * 40 * tau)))[:8])
     osc = ev[ev.imag > 1e-6]
     return complex(osc[np.argmax(osc.real)]) if len(osc) else complex('nan')
-
-
-#: the margin is checked on the roots this far (relative) either side of it
-EITHER_SIDE = 1e-3
-
-
-@dataclass
-class MarginCheck:
-    """A delay margin checked on the roots: stable just before it, unstable just after."""
-
-    margin: DelayMargin                  #: from the crossover frequencies
-    before: Optional[DelayRoots] = None  #: the roots at (1 - EITHER_SIDE) x the margin
-    after: Optional[DelayRoots] = None   #: at (1 + EITHER_SIDE) x it, or at tau_max
-    note: str = ''                       #: why no check was made, where none was
-
-    @property
-    def agrees(self) -> bool:
-        """True where the roots say what the margin says, each by a count that agreed."""
-        m = self.margin
-        if self.before is None and self.after is None:
-            return False
-        if m.unstable_at_zero:
-            return self.after is not None and self.after.verdict == 'unstable'
-        if math.isinf(m.margin):
-            return self.after is not None and self.after.verdict == 'stable'
-        return self.before is not None and self.after is not None and \
-            self.before.verdict == 'stable' and self.after.verdict == 'unstable'
-
-    def text(self) -> str:
-        """Say what the roots say of the margin, in words."""
-        if self.note:
-            return f'not checked on the roots: {self.note}'
-        parts, m = [], self.margin
-        late = 'with no delay' if m.unstable_at_zero else \
-            f'at {m.tau_max:g} s' if math.isinf(m.margin) else 'just after it'
-        for name, r in (('just before it', self.before), (late, self.after)):
-            if r is not None:
-                z = r.rightmost
-                parts.append(f'{name} ({1e3 * r.tau:.6g} ms) the rightmost root is '
-                             f'{z.real:+.3g} {z.imag:+.5g}i 1/s: '
-                             f'{r.verdict or "verdict unknown: " + r.unknown_reason}')
-        how = 'checked on the roots' if self.agrees else 'the roots DISAGREE with it'
-        return f'{how}: ' + '; '.join(parts)
-
-    def as_dict(self) -> dict:
-        return {'agrees': self.agrees, 'text': self.text(),
-                'before': None if self.before is None else self.before.as_dict(),
-                'after': None if self.after is None else self.after.as_dict()}
-
-
-def checked_margin(p: ShimmyParams, lam: float, tau_max: float = TAU_MAX) -> MarginCheck:
-    """
-    Return the delay margin of the loop closed by ``lam``, checked on the delayed loop's roots.
-
-    The margin comes from the crossover frequencies (:func:`delay_margin`); the check is the
-    rightmost root, counted, just either side of it: the sign of its real part must change
-    there. Where no delay up to ``tau_max`` destabilises, the roots at ``tau_max``; where the
-    loop is unstable without delay, the roots at no delay.
-    """
-    m = delay_margin(p, lam, tau_max=tau_max)
-    if p.tyre_model in STRING_TYRES:
-        return MarginCheck(margin=m, note='the string tyre\'s roots with a loop delay are not '
-                           'found here')
-    if m.unstable_at_zero:
-        return MarginCheck(margin=m, after=rightmost_roots(p, lam, 0.0))
-    if math.isinf(m.margin):
-        return MarginCheck(margin=m, after=rightmost_roots(p, lam, tau_max))
-    return MarginCheck(margin=m, before=rightmost_roots(p, lam, m.margin * (1 - EITHER_SIDE)),
-                       after=rightmost_roots(p, lam, m.margin * (1 + EITHER_SIDE)))

@@ -30,7 +30,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
-from typing import Callable
+from typing import Callable, Optional
 
 import numpy as np
 
@@ -137,7 +137,7 @@ BOUNDED_START = 64
 def count_zeros_bounded(f: Callable[[np.ndarray], np.ndarray],
                         slope: Callable[[np.ndarray, np.ndarray], np.ndarray],
                         left: float, right: float, top: float,
-                        most: int = MOST_SAMPLES) -> RootCount:
+                        most: int = MOST_SAMPLES, bottom: Optional[float] = None) -> RootCount:
     """
     Count the zeros of an entire ``f`` in the rectangle, no turn of its argument skipped.
 
@@ -145,10 +145,12 @@ def count_zeros_bounded(f: Callable[[np.ndarray], np.ndarray],
     an end of a segment of length h exceeds ``slope * h``, f stays in a disc about that value
     that holds no zero, so the argument turns by less than pi/2 along the segment and its
     principal value is its turn: a segment is bisected until that holds for it. Provable,
-    not a heuristic of the step (:func:`count_zeros`), up to the rounding of f.
+    not a heuristic of the step (:func:`count_zeros`), up to the rounding of f. The box is
+    ``bottom < Im s < top`` where ``bottom`` is given (by default ``-top``).
     """
-    corners = [complex(left, -top), complex(right, -top), complex(right, top),
-               complex(left, top), complex(left, -top)]
+    low = -top if bottom is None else bottom
+    corners = [complex(left, low), complex(right, low), complex(right, top),
+               complex(left, top), complex(left, low)]
     total, samples = 0.0, 0
     for a, b in zip(corners[:-1], corners[1:]):
         turn, n = _turn_bounded(f, slope, a, b, most - samples)
