@@ -110,7 +110,7 @@ def test_a_count_that_cannot_be_made_gives_no_verdict(monkeypatch, capsys):
 @pytest.mark.parametrize('a,tau,left,top', [(2.0, 1.0, -6.0, 400.0), (50.0, 0.05, -200.0, 3000.0),
                                             (-3.0, 0.5, -9.0, 800.0)])
 def test_the_count_against_lambert_w(a, tau, left, top):
-    """s - a exp(-s tau) = 0 has the roots W_k(a tau) / tau, every branch k: a known total."""
+    """Count s - a exp(-s tau): its roots are W_k(a tau) / tau, every branch k (a known total)."""
     loop = ld.DelayedLoop(P=np.array([1.0, 0.0]), Q=np.array([0.0, 1.0]), lam=-a, tau=tau)
     roots = np.array([complex(lambertw(a * tau, k)) / tau for k in range(-400, 401)])
     right = 2 * abs(a) + 5
@@ -157,7 +157,7 @@ def test_long_delays_list_the_pair(lam, tau, pair):
 # ------------------------------------------------------------ margin
 
 def exact_hold_growth(p, lam, dt=1e-3):
-    """The rightmost root of the loop held over a step, from scipy's expm of (A, B)."""
+    """Return the rightmost root of the loop held over a step, from scipy's expm of (A, B)."""
     lin = linearise(p)
     A, B, c = np.asarray(lin.A), np.asarray(lin.B), np.asarray(lin.c)
     n = len(B)
@@ -271,7 +271,7 @@ def test_eig_json_is_strict_without_gain(capsys):
 
 
 def exact_hold_delayed(p, lam, d, dt=1e-3):
-    """The largest |z| of the loop held over a step with d steps of delay, from scipy's expm."""
+    """Return the largest |z| of the loop held over a step, d steps of delay (scipy's expm)."""
     lin = linearise(p)
     A, B, c = np.asarray(lin.A), np.asarray(lin.B), np.asarray(lin.c)
     n = len(B)

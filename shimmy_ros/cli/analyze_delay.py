@@ -26,8 +26,6 @@ the one whose loop decays fastest with that delay.
 """
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from shimmy_ros.cli.options import UsageError
 from shimmy_ros.linear import delay_check
@@ -35,15 +33,15 @@ from shimmy_ros.linear import delay_roots as dr
 from shimmy_ros.linear import delay_tuning as tuning
 from shimmy_ros.linear import loop_delay as ld
 from shimmy_ros.linear import sampled_loop as sl
-from shimmy_ros.linear import stability as st
 from shimmy_ros.model.parameters import STEP
+
 
 def _roots_rows(roots) -> list:
     return [{'re': float(z.real), 'im': float(z.imag)} for z in roots]
 
 
 def _sampled_rows(sampled) -> list:
-    """The sampled loop's roots in s, null with the reason where z = 0 (s = -infinity)."""
+    """Return the sampled loop's roots in s, null with the reason where z = 0 (s = -inf)."""
     rows = []
     for s, z in zip(sampled.s, sampled.z):
         if z == 0:

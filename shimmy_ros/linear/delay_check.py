@@ -47,7 +47,7 @@ class MarginCheck:
 
     @property
     def agrees(self) -> bool:
-        """True where the roots say what the margin says, each by a count that agreed."""
+        """Say whether the roots say what the margin says, each by a count that agreed."""
         m = self.margin
         if self.before is None and self.after is None:
             return False
@@ -91,7 +91,7 @@ def checked_margin(p: ShimmyParams, lam: float, tau_max: float = TAU_MAX) -> Mar
     """
     m = delay_margin(p, lam, tau_max=tau_max)
     if p.tyre_model in STRING_TYRES:
-        return MarginCheck(margin=m, note='the string tyre\'s roots with a loop delay are not '
+        return MarginCheck(margin=m, note="the string tyre's roots with a loop delay are not "
                            'found here')
     if m.unstable_at_zero:
         return MarginCheck(margin=m, after=rightmost_roots(p, lam, 0.0))

@@ -42,7 +42,7 @@ import math
 from typing import Any, Optional
 
 import numpy as np
-from shimmy_ros.linear.loop_delay import DelayedLoop, delayed_loop
+from shimmy_ros.linear.loop_delay import delayed_loop, DelayedLoop
 from shimmy_ros.linear.root_count import count_zeros_bounded, CountFailed
 from shimmy_ros.model.parameters import ShimmyParams
 
@@ -76,7 +76,7 @@ class DelayRoots:
 
     @property
     def none_missed(self) -> bool:
-        """True where the count was made and equals the roots listed in its box."""
+        """Say whether the count was made and equals the roots listed in its box."""
         return self.count is not None and self.count == self.listed_in_box and \
             len(self.roots) > 0
 
@@ -316,8 +316,8 @@ def _checked(loop: DelayedLoop, roots: np.ndarray, beyond: np.ndarray,
     top = reach(loop, left)
     right = top
     inside = int(np.sum((roots.real > left) & (roots.real < right) & (np.abs(roots.imag) < top)))
-    common = dict(roots=roots, residuals=residual(loop, roots), box=(left, right, top),
-                  listed_in_box=inside, tau=loop.tau, nodes=nodes)
+    common = {'roots': roots, 'residuals': residual(loop, roots), 'box': (left, right, top),
+              'listed_in_box': inside, 'tau': loop.tau, 'nodes': nodes}
     try:
         got = count_zeros_bounded(loop, lambda a, b: slope(loop, a, b), left, right, top)
     except CountFailed as exc:
@@ -352,8 +352,8 @@ def slope(loop: DelayedLoop, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     e = np.exp(-loop.tau * np.minimum(a.real, b.real))
     dP, dQ = np.abs(np.polyder(loop.P)), np.abs(np.polyder(loop.Q))
     Q = np.abs(loop.Q)
-    return np.polyval(dP, r) + abs(loop.lam) * e * (np.polyval(dQ, r) +
-                                                     loop.tau * np.polyval(Q, r))
+    delayed = np.polyval(dQ, r) + loop.tau * np.polyval(Q, r)
+    return np.polyval(dP, r) + abs(loop.lam) * e * delayed
 
 
 def shimmy_growth(p: ShimmyParams, lam: float, tau: float, nodes: int = 24) -> complex:

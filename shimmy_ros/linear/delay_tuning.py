@@ -61,7 +61,7 @@ class DelayTuning:
 
     @property
     def recommended(self) -> bool:
-        """True where the gain is an answer: stable with its delay by a count that agreed."""
+        """Say whether the gain is an answer: stable with its delay by a count that agreed."""
         return self.lam is not None and self.roots is not None and \
             self.roots.verdict == 'stable'
 
