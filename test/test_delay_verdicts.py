@@ -295,3 +295,10 @@ def test_the_rigs_margin_in_steps_skips_no_step():
     assert abs(most - 1e3 * ld.delay_margin(p, 1200.0).margin) < 2       # 66.36 ms
     assert exact_hold_delayed(p, 1200.0, most) < 1 < exact_hold_delayed(p, 1200.0, most + 1)
     assert all(exact_hold_delayed(p, 1200.0, d) < 1 for d in range(0, most, 7))
+
+
+def test_the_string_tyres_delayed_roots_are_refused_in_one_line(capsys):
+    code = main(['eig', '--tyre-model', 'stretched_string', '--loop-delay', '0.05',
+                 '--lambda', '500'])
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.strip().splitlines()) == 1 and 'not found here' in err

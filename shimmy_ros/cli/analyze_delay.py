@@ -33,7 +33,7 @@ from shimmy_ros.linear import delay_roots as dr
 from shimmy_ros.linear import delay_tuning as tuning
 from shimmy_ros.linear import loop_delay as ld
 from shimmy_ros.linear import sampled_loop as sl
-from shimmy_ros.model.parameters import STEP
+from shimmy_ros.model.parameters import STEP, STRING_TYRES
 
 
 def _roots_rows(roots) -> list:
@@ -54,6 +54,10 @@ def _sampled_rows(sampled) -> list:
 
 def eig(a, p, d) -> dict | None:
     """Print the delayed loop's rightmost roots, and the sampled loop's beside them."""
+    if p.tyre_model in STRING_TYRES:
+        raise UsageError('eig --loop-delay: the stretched_string tyre with a loop delay has two '
+                         'delays, and its roots are not found here (its delay margin is: '
+                         'analyze margin)')
     found = dr.rightmost_roots(p, d.linear_gain, float(d.delay))
     steps = d.delay_steps(STEP)
     sampled = sl.sampled_roots(p, d.linear_gain, steps, STEP)
@@ -82,7 +86,7 @@ def margin_part(p, d) -> tuple:
     check = delay_check.checked_margin(p, d.linear_gain)
     lines = [check.margin.text(), check.text()]
     out = {**check.margin.as_dict(), 'check': check.as_dict()}
-    if p.tyre_model not in ('stretched_string',):
+    if p.tyre_model not in STRING_TYRES:
         rig = sl.sampled_stability(p, d.linear_gain, STEP)
         lines.append(rig.text())
         out['sampled'] = rig.as_dict()
