@@ -302,3 +302,20 @@ def test_the_string_tyres_delayed_roots_are_refused_in_one_line(capsys):
                  '--lambda', '500'])
     err = capsys.readouterr().err
     assert code == 2 and len(err.strip().splitlines()) == 1 and 'not found here' in err
+
+
+def test_a_crossover_past_the_frequency_grid_is_found():
+    """The loop gain crossing 1 at 15461 rad/s, past the grid's 1e4: it said 2109 ms."""
+    p = P.with_(k=13381.79, v=12.6037, sigma=0.8112, m=62.3946, Izz=0.5612, e=0.4898,
+                C=90803.5, f=0.0782)
+    check = delay_check.checked_margin(p, 8675.78)
+    assert check.agrees, check.text()
+    assert 1e3 * check.margin.margin == pytest.approx(0.1016, abs=1e-4)
+    # the crossover against the loop typed by hand from the seed's equations 24-26
+    from test_loop_delay import hand_A
+    A, B = hand_A(p)
+    w = check.margin.omega
+    G = np.linalg.solve(1j * w * np.eye(5) - A, B)[3]
+    assert 8675.78 * abs(G) == pytest.approx(1.0, abs=1e-7)
+    tau = ((np.angle(8675.78 * G) - math.pi) % (2 * math.pi)) / w
+    assert tau == pytest.approx(check.margin.margin, rel=1e-6)

@@ -146,6 +146,39 @@ def crossover_frequencies(G: Callable, lam: float, w_lo: float = W_LO,
     return out
 
 
+def polynomial_crossovers(loop: 'DelayedLoop', G: Callable) -> list:
+    """
+    Return every omega > 0 [rad/s] where |lambda G(j omega)| = 1, exactly, ascending.
+
+    ``|P(j w)|^2 - lambda^2 |Q(j w)|^2`` is the polynomial ``E(s) = P(s) P(-s) - lambda^2
+    Q(s) Q(-s)`` at ``s = j w``, even in s: its roots in ``u = s^2`` that are real and
+    negative are the crossovers ``w = sqrt(-u)``, every one (no grid to fall between, however
+    narrow a resonance). Each is polished on ``log |lambda G|`` where it changes sign; a root
+    where it only touches 1 (no crossing) is left out.
+    """
+    lam = loop.lam
+
+    def mirrored(c: np.ndarray) -> np.ndarray:   # c(-s), highest power first
+        return c * (-1.0) ** np.arange(len(c) - 1, -1, -1)
+    E = np.polysub(np.polymul(loop.P, mirrored(loop.P)),
+                   lam * lam * np.polymul(loop.Q, mirrored(loop.Q)))
+    even = np.trim_zeros(E[::-1][::2][::-1], 'f')   # E's terms in s^0, s^2, ...: in u
+    out = []
+    for u in np.roots(even) if len(even) > 1 else []:
+        if u.real >= 0 or abs(u.imag) > 1e-6 * abs(u):
+            continue
+        w = math.sqrt(-u.real)
+
+        def g(x: float) -> float:
+            return math.log(lam * abs(G(np.array([x]))[0]))
+        for width in (1e-7, 1e-5, 1e-3):
+            a, b = w * (1 - width), w * (1 + width)
+            if g(a) * g(b) < 0:
+                out.append(bracketed_root(g, a, b, 1e-15 * w))
+                break
+    return sorted(out)
+
+
 def bracketed_root(f: Callable, a: float, b: float, xtol: float, maxiter: int = 200) -> float:
     """
     Return x in [a, b] with f(x) = 0, f(a) and f(b) of opposite signs (Illinois regula falsi).
@@ -192,7 +225,12 @@ def delay_margin(p: ShimmyParams, lam: float, tau_max: float = TAU_MAX) -> Delay
     lam = float(lam)
     unstable = _unstable_at_zero(p, max(lam, 0.0))
     G = open_loop_of(p)
-    omegas = crossover_frequencies(G, lam) if lam > 0 else []
+    if lam <= 0:
+        omegas: list = []
+    elif p.tyre_model in STRING_TYRES:
+        omegas = crossover_frequencies(G, lam)
+    else:
+        omegas = polynomial_crossovers(delayed_loop(p, lam, 0.0), G)
     crossings, firsts = [], []
     for w in omegas:
         phase = float(np.angle(lam * G(np.array([w]))[0]))
