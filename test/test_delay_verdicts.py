@@ -319,3 +319,17 @@ def test_a_crossover_past_the_frequency_grid_is_found():
     assert 8675.78 * abs(G) == pytest.approx(1.0, abs=1e-7)
     tau = ((np.angle(8675.78 * G) - math.pi) % (2 * math.pi)) / w
     assert tau == pytest.approx(check.margin.margin, rel=1e-6)
+
+
+def test_a_margin_the_roots_disagree_with_is_unknown(monkeypatch, capsys):
+    """Put the roots' check out of step: the margin must not be printed as known."""
+    honest = delay_check.rightmost_roots
+    monkeypatch.setattr(delay_check, 'rightmost_roots',
+                        lambda p, lam, tau: honest(p, lam, 0.5 * tau))   # both stable
+    check = delay_check.checked_margin(P, 573.9)
+    assert not check.agrees and check.lines()[0].startswith('delay margin unknown')
+    out = run(capsys, 'margin', '--lambda', 573.9)
+    assert 'delay margin unknown: the crossover frequencies say' in out
+    assert '\ndelay margin 69.16' not in out
+    js = strict(run(capsys, 'margin', '--lambda', 573.9, '--json'))['delay_margin']
+    assert js['delay_margin'] is None and 'unknown' in js['delay_margin_reason']

@@ -84,8 +84,11 @@ def margin_part(p, d) -> tuple:
     if not d.linear_gain > 0:
         return [], None
     check = delay_check.checked_margin(p, d.linear_gain)
-    lines = [check.margin.text(), check.text()]
+    lines = check.lines()
     out = {**check.margin.as_dict(), 'check': check.as_dict()}
+    if not check.note and not check.agrees:
+        out['delay_margin'] = None
+        out['delay_margin_reason'] = lines[0]
     if p.tyre_model not in STRING_TYRES:
         rig = sl.sampled_stability(p, d.linear_gain, STEP)
         lines.append(rig.text())

@@ -58,6 +58,13 @@ class MarginCheck:
         return self.before is not None and self.after is not None and \
             self.before.verdict == 'stable' and self.after.verdict == 'unstable'
 
+    def lines(self) -> list:
+        """Say the margin and its check; where the roots disagree, the margin is unknown."""
+        if self.note or self.agrees:
+            return [self.margin.text(), self.text()]
+        return [f'delay margin unknown: the crossover frequencies say '
+                f'{self.margin.text()}, and the counted roots do not', self.text()]
+
     def text(self) -> str:
         """Say what the roots say of the margin, in words."""
         if self.note:
@@ -75,7 +82,7 @@ class MarginCheck:
         return f'{how}: ' + '; '.join(parts)
 
     def as_dict(self) -> dict:
-        return {'agrees': self.agrees, 'text': self.text(),
+        return {'agrees': None if self.note else self.agrees, 'text': self.text(),
                 'before': None if self.before is None else self.before.as_dict(),
                 'after': None if self.after is None else self.after.as_dict()}
 
