@@ -174,8 +174,8 @@ def tune_for_delay(p: ShimmyParams, tau: float) -> DelayTuning:
     if g.margin is None and g.every_gain != 'stable':
         return DelayTuning(criterion=how, lam=None, searched=(lo, hi), scale=scale, tau=tau,
                            note='no gain stabilises the loop: ' + ' '.join(g.text()))
-    if g.margin is None:
-        lo = lo / TUNE_TO   # stable without the damper: from well below the small gain
+    if g.margin is None:   # stable without the damper: from well below the small gain
+        lo, scale = lo / TUNE_TO, scale.replace('1 to', f'{1 / TUNE_TO:g} to', 1)
 
     def score(lam: float) -> float:
         roots = dr.rightmost_roots(p, lam, tau, 2)
