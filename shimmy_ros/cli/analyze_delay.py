@@ -26,27 +26,41 @@ the one whose loop decays fastest with that delay.
 """
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from shimmy_ros.cli.options import unit, UsageError
+from shimmy_ros.linear import delay_check
 from shimmy_ros.linear import delay_crossings as dc
+from shimmy_ros.linear import delay_roots as dr
+from shimmy_ros.linear import delay_tuning as tuning
 from shimmy_ros.linear import loop_delay as ld
 from shimmy_ros.linear import sampled_loop as sl
 from shimmy_ros.linear import stability as st
-from shimmy_ros.model.parameters import STEP
-
-#: the gains ``tune`` looks over, as multiples of the critical gain
-TUNE_FROM, TUNE_TO, TUNE_SAMPLES = 1.02, 200.0, 60
+from shimmy_ros.model.parameters import STEP, STRING_TYRES
 
 
 def _roots_rows(roots) -> list:
     return [{'re': float(z.real), 'im': float(z.imag)} for z in roots]
 
 
+def _sampled_rows(sampled) -> list:
+    """Return the sampled loop's roots in s, null with the reason where z = 0 (s = -inf)."""
+    rows = []
+    for s, z in zip(sampled.s, sampled.z):
+        if z == 0:
+            rows.append({'re': None, 'im': None, 'reason': 'z = 0: an answer in flight that '
+                         'nothing feeds back, s = -infinity'})
+        else:
+            rows.append({'re': float(s.real), 'im': float(s.imag)})
+    return rows
+
+
 def eig(a, p, d) -> dict | None:
     """Print the delayed loop's rightmost roots, and the sampled loop's beside them."""
-    found = ld.rightmost_roots(p, d.linear_gain, float(d.delay))
+    if p.tyre_model in STRING_TYRES:
+        raise UsageError('eig --loop-delay: the stretched_string tyre with a loop delay has two '
+                         'delays, and its roots are not found here (its delay margin is: '
+                         'analyze margin)')
+    found = dr.rightmost_roots(p, d.linear_gain, float(d.delay))
     steps = d.delay_steps(STEP)
     sampled = sl.sampled_roots(p, d.linear_gain, steps, STEP)
     if a.plot:
@@ -55,22 +69,20 @@ def eig(a, p, d) -> dict | None:
                  f'k={p.k:g} N/m, v={p.v:g} m/s, sigma={p.sigma:g} m, lambda={d.lam:g} N m s/rad, '
                  f'loop delay {1e3 * d.delay:g} ms')
     if a.json:
-        return {'loop_delay': float(d.delay), 'roots': _roots_rows(found.roots),
-                'none_missed': found.none_missed, 'check': found.says(),
-                'sampled': {'steps': steps, 'dt': STEP, 'roots': _roots_rows(sampled.s),
+        return {'loop_delay': float(d.delay), **found.as_dict(),
+                'sampled': {'steps': steps, 'dt': STEP, 'roots': _sampled_rows(sampled),
                             'z': _roots_rows(sampled.z)}}
     print(f'roots of the loop with a delay of {1e3 * d.delay:g} ms (lambda = {d.lam:g} N m s/rad; '
           f'{p.tyre_model} tyre; k={p.k:g} N/m, v={p.v:g} m/s, sigma={p.sigma:g} m), by real '
           'part, each settled on the exact characteristic function:')
     print(f'{"re [1/s]":>12} {"im [rad/s]":>13}    the rig at {1 / STEP:g} Hz, {steps} steps '
-          f'of delay, the torque held over a step:')
-    for i, z in enumerate(found.roots):
-        rig = sampled.s[i] if i < len(sampled.s) else None
+          f'of delay, the torque held over a step (the nearest root):')
+    for z, rig in sl.paired(found.roots, sampled.s[sampled.z != 0]):
+        exact = f'{z.real:+12.5f} {z.imag:+12.5f}i' if z is not None else ' ' * 26
         beside = f'{rig.real:+12.5f} {rig.imag:+12.5f}i' if rig is not None else ''
-        print(f'{z.real:+12.5f} {z.imag:+12.5f}i    {beside}')
+        print(f'{exact}    {beside}'.rstrip())
     print(found.says())
-    g = found.roots[0].real if len(found.roots) else math.nan
-    print('stable' if g < 0 else 'unstable' if g > 0 else 'marginally stable')
+    print(found.verdict_text())
     return None
 
 
@@ -78,16 +90,16 @@ def margin_part(p, d) -> tuple:
     """Return (the delay margin's lines, its dict) at the damper's gain (none without gain)."""
     if not d.linear_gain > 0:
         return [], None
-    m = ld.delay_margin(p, d.linear_gain)
-    lines = [m.text()]
-    out = m.as_dict()
-    if p.tyre_model not in ('stretched_string',):
-        steps = sl.sampled_margin(p, d.linear_gain, STEP)
-        if steps is not None:
-            lines.append(f'the rig as it runs (steps of {1e3 * STEP:g} ms, the torque held over '
-                         f'a step): stable up to {steps} whole steps of delay '
-                         f'({1e3 * steps * STEP:g} ms)')
-        out['sampled'] = {'dt': STEP, 'most_steps': steps}
+    check = delay_check.checked_margin(p, d.linear_gain)
+    lines = check.lines()
+    out = {**check.margin.as_dict(), 'check': check.as_dict()}
+    if not check.note and not check.agrees:
+        out['delay_margin'] = None
+        out['delay_margin_reason'] = lines[0]
+    if p.tyre_model not in STRING_TYRES:
+        rig = sl.sampled_stability(p, d.linear_gain, STEP)
+        lines.append(rig.text())
+        out['sampled'] = rig.as_dict()
     return lines, out
 
 
@@ -208,36 +220,14 @@ def chart(a, p, d, lams: np.ndarray, taus: np.ndarray) -> dict | None:
 
 def tune(a, p, d) -> dict | None:
     """Find the gain with the largest delay margin, or with the fastest decay at a delay."""
-    crit = st.margin(p).lambda_critical
-    lams = np.geomspace(TUNE_FROM * crit, TUNE_TO * crit, TUNE_SAMPLES)
     if a.for_delay is not None:
         if not 0 <= a.for_delay <= 1:
             raise UsageError(f'--for-delay must be in [0, 1] s, got {a.for_delay:g}')
-
-        def score(lam):
-            return -float(ld.rightmost_roots(p, lam, a.for_delay, 2).roots[0].real)
-        how = f'the fastest decay with a loop delay of {1e3 * a.for_delay:g} ms'
+        found = tuning.tune_for_delay(p, float(a.for_delay))
     else:
-
-        def score(lam):
-            return ld.delay_margin(p, lam, tau_max=0.5).margin
-        how = 'the largest delay margin'
-    values = [score(float(lam)) for lam in lams]
-    i = int(np.argmax(values))
-    lo, hi = lams[max(i - 1, 0)], lams[min(i + 1, len(lams) - 1)]
-    from scipy.optimize import minimize_scalar   # here: every analyze command imports this
-    best = minimize_scalar(lambda x: -score(math.exp(x)), bounds=(math.log(lo), math.log(hi)),
-                           method='bounded', options={'xatol': 1e-6})
-    lam = float(math.exp(best.x))
-    m = ld.delay_margin(p, lam)
-    roots = ld.rightmost_roots(p, lam, a.for_delay or 0.0, 2).roots
+        found = tuning.tune_max_delay_margin(p)
     if a.json:
-        return {'lambda': lam, 'criterion': how, 'delay_margin': ld.finite_or_none(m.margin),
-                'rightmost': _roots_rows(roots[:1])}
-    print(f'lambda = {lam:.6g} N m s/rad ({how}, over {TUNE_FROM:g} to {TUNE_TO:g} x the '
-          f'critical gain {crit:.6g})')
-    print(m.text())
-    print(f'rightmost root{" with the delay" if a.for_delay else ""}: {roots[0].real:+.4f} '
-          f'{roots[0].imag:+.4f}i 1/s')
-    print(f'set it live: shimmy param set /controller lambda {lam:.6g}')
+        return found.as_dict()
+    for line in found.lines():
+        print(line)
     return None

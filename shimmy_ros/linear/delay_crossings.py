@@ -26,7 +26,7 @@ nothing but the linearisation decide the stability:
   a crossing in the parameter is where that verdict changes, found on a grid and refined by
   bisection on the verdict;
 - each crossing is then checked on the rightmost roots of the exact equation
-  (:func:`shimmy_ros.linear.loop_delay.rightmost_roots`: pseudospectral candidates settled
+  (:func:`shimmy_ros.linear.delay_roots.rightmost_roots`: pseudospectral candidates settled
   by Newton on ``chi``): one of them must lie on the imaginary axis at the crossover
   frequency. A chart's growth rate is that rightmost root's real part, and its sign is
   checked against the verdict at every point.
@@ -40,6 +40,7 @@ import math
 from typing import Any, Optional
 
 import numpy as np
+from shimmy_ros.linear import delay_roots as dr
 from shimmy_ros.linear import loop_delay as ld
 from shimmy_ros.linear.stability import search_grid
 from shimmy_ros.model.arrays import Values
@@ -71,7 +72,7 @@ def stable_at(p: ShimmyParams, damper: Damper) -> bool:
     return any(a <= tau < b for a, b in m.stable_intervals)
 
 
-def rightmost(p: ShimmyParams, damper: Damper, count: int = 2) -> ld.DelayRoots:
+def rightmost(p: ShimmyParams, damper: Damper, count: int = 2) -> dr.DelayRoots:
     """
     Return the rightmost roots of the loop with the damper's delay (checked, as listed).
 
@@ -79,7 +80,7 @@ def rightmost(p: ShimmyParams, damper: Damper, count: int = 2) -> ld.DelayRoots:
     root settles.
     """
     gain = float(damper.linear_gain)
-    found = ld.rightmost_roots(p, gain, float(damper.delay) if gain > 0 else 0.0, count)
+    found = dr.rightmost_roots(p, gain, float(damper.delay) if gain > 0 else 0.0, count)
     if not len(found.roots):
         raise ValueError(f'no root of the delayed loop settled at lambda {gain:g}, delay '
                          f'{float(damper.delay):g} s ({found.note})')

@@ -39,6 +39,8 @@ from shimmy_ros.model.parameters import NUMERIC, ShimmyParams, STEP, STRING_TYRE
 
 #: the roots listed (conjugates counted twice)
 ROOTS = 8
+#: the most whole steps of delay a margin tries, each in turn
+MOST_STEPS = 300
 
 
 def step_jacobians(p: ShimmyParams, dt: float = STEP) -> tuple:
@@ -98,7 +100,8 @@ def _roots(model: StepModel, lam: float, steps: int, dt: float, count: int) -> S
     z = np.linalg.eigvals(_sampled_matrix(model.Phi, model.Gamma, model.c, float(lam),
                                           int(steps)))
     z = z[np.argsort(-np.abs(z) - 1e-12 * z.imag)][:count]
-    s = np.log(z.astype(complex)) / dt
+    with np.errstate(divide='ignore', invalid='ignore'):   # z = 0: s = -infinity
+        s = np.where(z == 0, complex(-math.inf, 0.0), np.log(z.astype(complex)) / dt)
     return SampledRoots(steps=int(steps), dt=float(dt), z=z, s=s)
 
 
@@ -123,25 +126,18 @@ def _sampled_matrix(Phi: np.ndarray, Gamma: np.ndarray, c: np.ndarray, lam: floa
 
 
 def sampled_margin(p: ShimmyParams, lam: float, dt: float = STEP,
-                   most: int = 2000) -> Optional[int]:
-    """Return the most whole steps of delay the sampled loop survives (None: not even 0)."""
-    model = _step_model(p, dt)   # the same step at every delay tried
+                   most: int = MOST_STEPS) -> Optional[int]:
+    """
+    Return the most whole steps of delay the sampled loop survives (None: not even 0).
 
-    def stable(steps: int) -> bool:
-        return bool(abs(_roots(model, lam, steps, dt, 1).z[0]) < 1)
-    if not stable(0):
-        return None
-    lo, hi = 0, 1
-    while hi <= most and stable(hi):
-        lo, hi = hi, hi * 2
-    hi = min(hi, most + 1)
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        if stable(mid):
-            lo = mid
-        else:
-            hi = mid
-    return lo
+    Every number of steps from 0 is tried in turn, up to the first unstable (at most
+    ``most``): a loop can be stable again at longer delays, so no step may be skipped.
+    """
+    model = _step_model(p, dt)   # the same step at every delay tried
+    for steps in range(most + 1):
+        if not abs(_roots(model, lam, steps, dt, 1).z[0]) < 1:
+            return steps - 1 if steps else None
+    return most
 
 
 def batch_shimmy_growth(p: ShimmyParams, lam: Any, tau: Any, size: int,
@@ -168,3 +164,86 @@ def batch_shimmy_growth(p: ShimmyParams, lam: Any, tau: Any, size: int,
                 sampled_roots(one, float(lam[i]), steps, dt, count=12).shimmy.real
         out[i] = seen[key]
     return out
+
+
+def paired(exact: Any, sampled: Any) -> list:
+    """
+    Pair two lists of roots, each with its nearest in the other: [(exact, sampled)].
+
+    Greedy on the distance (the closest pair first); a root with no partner within a
+    quarter of its modulus (and 5 1/s) is paired with None. In the exact list's order, the
+    sampled roots left unpaired after them.
+    """
+    exact, sampled = list(exact), list(sampled)
+    pairs = sorted(((abs(x - y), i, j) for i, x in enumerate(exact)
+                    for j, y in enumerate(sampled)), key=lambda t: t[0])
+    mate: dict = {}
+    taken: set = set()
+    for dist, i, j in pairs:
+        if i in mate or j in taken or dist > max(5.0, 0.25 * abs(exact[i])):
+            continue
+        mate[i] = j
+        taken.add(j)
+    out = [(x, sampled[mate[i]] if i in mate else None) for i, x in enumerate(exact)]
+    return out + [(None, y) for j, y in enumerate(sampled) if j not in taken]
+
+
+@dataclass
+class SampledMargin:
+    """The most whole steps of delay the rig's sampled loop survives, or why it survives none."""
+
+    lam: float               #: [N m s/rad]
+    dt: float                #: [s]
+    most_steps: Optional[int]   #: None: unstable with no delay at all
+    at_zero: complex         #: the sampled loop's rightmost root with no delay [1/s]
+    every_delay: bool = False   #: stable with no delay and |lambda G(z)| < 1 on |z| = 1
+
+    def text(self) -> str:
+        head = f'the rig as it runs (steps of {1e3 * self.dt:g} ms, the torque held over a step)'
+        if self.every_delay:
+            return (f'{head}: stable with any whole number of steps of delay (stable with '
+                    'none, and its loop gain stays below 1 on the unit circle)')
+        if self.most_steps is None:
+            z = self.at_zero
+            return (f'{head}: UNSTABLE with no delay at lambda {self.lam:g}: its rightmost root '
+                    f'is {z.real:+.4g} {z.imag:+.4g}i 1/s (the step and its hold alone '
+                    'destabilise a gain this high; the continuous margin does not hold for '
+                    'the rig)')
+        most = 'at least ' if self.most_steps >= MOST_STEPS else ''
+        return (f'{head}: stable up to {most}{self.most_steps} whole steps of delay '
+                f'({1e3 * self.most_steps * self.dt:g} ms{", the most tried" if most else ""})')
+
+    def as_dict(self) -> dict:
+        z = self.at_zero
+        return {'dt': self.dt, 'most_steps': self.most_steps, 'every_delay': self.every_delay,
+                'rightmost_at_zero_delay': {'re': z.real, 'im': z.imag},
+                **({'most_steps_reason': 'the sampled loop is unstable with no delay'}
+                   if self.most_steps is None and not self.every_delay else {}),
+                **({'most_steps_reason': 'stable with every delay'} if self.every_delay
+                   else {})}
+
+
+def sampled_stability(p: ShimmyParams, lam: float, dt: float = STEP) -> SampledMargin:
+    """Return the sampled loop's margin in whole steps, with its rightmost root at no delay."""
+    model = _step_model(p, dt)
+    z = _roots(model, lam, 0, dt, 1).s[0]
+    if z.real < 0 and below_one(model, lam, dt):
+        return SampledMargin(lam=float(lam), dt=float(dt), most_steps=None, at_zero=complex(z),
+                             every_delay=True)
+    return SampledMargin(lam=float(lam), dt=float(dt), most_steps=sampled_margin(p, lam, dt),
+                         at_zero=complex(z))
+
+
+def below_one(model: StepModel, lam: float, dt: float, samples: int = 20001) -> bool:
+    """
+    Say whether the sampled loop gain ``|lambda c (z I - Phi)^-1 Gamma|`` is below 1 on |z| = 1.
+
+    Then no whole number of steps of delay (``z^-d``, of modulus 1 there) can put a root on
+    the unit circle: a loop stable with no delay is stable with every delay (small gain).
+    """
+    w = np.linspace(0.0, math.pi, samples)
+    z = np.exp(1j * w)
+    n = len(model.c)
+    M = z[:, None, None] * np.eye(n) - model.Phi[None, :, :]
+    g = np.linalg.solve(M, np.broadcast_to(model.Gamma, (samples, n))[..., None])[..., 0]
+    return bool(np.max(np.abs(lam * (g @ model.c))) < 1.0)

@@ -28,6 +28,7 @@ import math
 from typing import Optional
 
 import numpy as np
+from shimmy_ros.linear import delay_roots as dr
 from shimmy_ros.linear import loop_delay as ld
 from shimmy_ros.linear.linearise import eigenvalues
 from shimmy_ros.model import batch, control
@@ -140,7 +141,7 @@ def straight_run_growth(p: ShimmyParams, damper: Damper) -> float:
     if float(damper.loss) > 0 or float(damper.jitter) > 0:
         return math.nan
     gain = float(damper.linear_gain)
-    roots = ld.rightmost_roots(p, gain, float(damper.delay) if gain > 0 else 0.0, 2).roots
+    roots = dr.rightmost_roots(p, gain, float(damper.delay) if gain > 0 else 0.0, 2).roots
     return float(roots[0].real) if len(roots) else math.nan
 
 
