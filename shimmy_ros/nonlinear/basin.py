@@ -29,7 +29,6 @@ from typing import Optional
 
 import numpy as np
 from shimmy_ros.linear import delay_roots as dr
-from shimmy_ros.linear import loop_delay as ld
 from shimmy_ros.linear.linearise import eigenvalues
 from shimmy_ros.model import batch, control
 from shimmy_ros.model.arrays import Values

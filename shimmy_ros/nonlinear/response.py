@@ -28,7 +28,7 @@ import math
 from typing import Optional
 
 import numpy as np
-from shimmy_ros.linear import loop_delay as ld
+from shimmy_ros.linear import delay_roots as dr
 from shimmy_ros.linear.linearise import shimmy_eigenvalue
 from shimmy_ros.linear.modes import measure_shimmy, Mode
 from shimmy_ros.model.control import Damper
@@ -113,7 +113,7 @@ def model_mode(p: ShimmyParams, damper: Damper, dt: float = STEP) -> tuple:
         if p.tyre_model in STRING_TYRES:
             return None, (f"none: the {p.tyre_model} tyre's roots with a loop delay are not "
                           'found here')
-        z = ld.shimmy_growth(p, gain, tau)
+        z = dr.shimmy_growth(p, gain, tau)
         return (complex(z) if np.isfinite(z) else None), (
             f"the delayed loop's rightmost oscillatory root, delay {1e3 * tau:g} ms: "
             f'{steps} steps of {1e3 * dt:g} ms and the hold over a step')
