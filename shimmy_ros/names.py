@@ -70,7 +70,8 @@ class Topic:
     #: its QoS class (nodes/qos.py): 'control' (best effort, newest only), 'monitor'
     #: (reliable, deep), 'default' (ROS's own), 'clock' (as rclpy's TimeSource takes it),
     #: 'events' (as rclpy publishes parameter events), 'description' (latched, as
-    #: robot_state_publisher publishes robot_description)
+    #: robot_state_publisher publishes robot_description), 'latched' (latched, a message
+    #: from each of several writers)
     qos: str
     unit: str          #: of its value, for the topic table ('' for a structure)
     description: str
@@ -109,21 +110,28 @@ ROBOT_DESCRIPTION = Topic(
     "the rig's URDF (shimmy_ros.views.urdf), from the plant's geometry, as "
     'robot_state_publisher publishes it (transient local: late subscribers get it)',
     'plant → robot_state_publisher, RViz, Foxglove')
+START_PARAMETERS = Topic(
+    'start_parameters', 'rcl_interfaces/msg/ParameterEvent', 'latched', '',
+    "every parameter of the node at its start (``new_parameters``; stamp: the node's clock "
+    'then), once; transient local, so a recorder that starts later, or one that outlives a '
+    "plant and records the next, has each node's start",
+    'plant, controller, replay →')
 ROSOUT = Topic('/rosout', 'rcl_interfaces/msg/Log', 'default', '', 'log messages',
                'every node →')
 
 #: every topic of the rig, the plant's and controller's first
 TOPICS = (JOINT_STATES, KING_PIN_DISPLACEMENT, FORK_ANGLE, FORK_RATE, TYRE_FORCE, STEER_TORQUE,
-          ROBOT_DESCRIPTION, DIAGNOSTICS, CLOCK, PARAMETER_EVENTS, ROSOUT)
+          ROBOT_DESCRIPTION, START_PARAMETERS, DIAGNOSTICS, CLOCK, PARAMETER_EVENTS, ROSOUT)
 #: by the last part of the name
 BY_SHORT = {t.short: t for t in TOPICS}
 #: what the recorder records by default: the plant's and controller's topics, then the
-#: standard ones (parameter changes, logs, diagnostics). ``king_pin_displacement`` and
+#: standard ones (parameter changes, logs, diagnostics), and each loop node's parameters at
+#: its start (a run's parameters, whenever the recorder started). ``king_pin_displacement`` and
 #: ``fork_angle`` are left out: they repeat ``joint_states`` positions exactly, and each
 #: extra topic costs the plant and the recorder ~25 us a step; add them to ``topics`` to
 #: have them (the plant sends them only while someone subscribes)
 RECORDED_TOPICS = (JOINT_STATES, FORK_RATE, TYRE_FORCE, STEER_TORQUE, PARAMETER_EVENTS,
-                   ROSOUT, DIAGNOSTICS, ROBOT_DESCRIPTION)
+                   ROSOUT, DIAGNOSTICS, ROBOT_DESCRIPTION, START_PARAMETERS)
 #: what the Foxglove bridge forwards by default: the recorded ones and the two readouts
 FORWARDED_TOPICS = RECORDED_TOPICS[:4] + (FORK_ANGLE, KING_PIN_DISPLACEMENT) + RECORDED_TOPICS[4:]
 #: topics every node publishes on: their publishers' sequence numbers interleave

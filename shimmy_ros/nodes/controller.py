@@ -25,7 +25,7 @@ arrives (lowest latency: one hop per sample), from the executor, taking the samp
 one process it must win the GIL from the plant for every sample (p50 latency 0.07 ->
 0.20 ms), and under ros2 launch its closed-loop decay came out 10-25% short in some runs.
 Parameters ``lambda`` [N m s/rad], ``torque_limit`` [N m] (saturation), ``enabled``; all
-live.
+live. Its parameters at the start go out once on the latched ``start_parameters``.
 """
 from __future__ import annotations
 
@@ -37,6 +37,7 @@ from shimmy_ros.model.control import Damper
 from shimmy_ros.nodes.descriptors import declare_from_table
 from shimmy_ros.nodes.graph import warn_of_same_name
 from shimmy_ros.nodes.rclpy_internals import raw_publish
+from shimmy_ros.nodes.start_parameters import publish_start_parameters
 from shimmy_ros.nodes.topics import publisher, subscription
 from shimmy_ros.wire import cdr
 
@@ -51,6 +52,8 @@ class ControllerNode(Node):
         self.publish_steer_torque = raw_publish(self.pub_steer_torque)   # bytes only
         self.bad_msgs = 0
         self.sub_fork_rate = subscription(self, names.FORK_RATE, self._on_rate_raw, raw=True)
+        #: this start's parameters, latched (``start_parameters``)
+        self.pub_start_parameters = publish_start_parameters(self)
         warn_of_same_name(self)
         self.get_logger().info(f'controller running: lambda={self.values["lambda"]:g} N m s/rad')
 

@@ -29,7 +29,8 @@ Topics (relative names, so namespaces and remapping work):
              ``/diagnostics`` (timing, answered/missed, latency) at 1 Hz, off real time
              ``/clock`` (rosgraph_msgs/Clock, the simulated time), and ``robot_description``
              (std_msgs/String, transient local: the URDF of :mod:`shimmy_ros.views.urdf`
-             for its geometry, again when e, f, m or Izz change)
+             for its geometry, again when e, f, m or Izz change), ``start_parameters``
+             (rcl_interfaces/ParameterEvent, transient local: every parameter at the start)
   subscribes ``steer_torque`` (std_msgs/Float64, N m)
 Service ``~/reset`` (std_srvs/Trigger): back to the start state (y0, y_dot0, delta0,
 delta_dot0, Y0), the run goes on.
@@ -63,6 +64,7 @@ from shimmy_ros.nodes.plant_outputs import PlantOutputs
 from shimmy_ros.nodes.plant_recording import PlantRecording
 from shimmy_ros.nodes.plant_stepping import MATCH_WAIT_S, PlantStepping
 from shimmy_ros.nodes.rclpy_internals import raw_publish
+from shimmy_ros.nodes.start_parameters import publish_start_parameters
 from shimmy_ros.nodes.stepping import StallClock, StepScheduler
 from shimmy_ros.nodes.topics import publisher, subscription
 from shimmy_ros.recording.lockstep import LockstepRecording
@@ -92,6 +94,8 @@ class PlantNode(PlantStepping, PlantOutputs, PlantRecording, Node):
         self._make_counters()
         self._make_timers(autostart)
         self.publish_robot_description()
+        #: this start's parameters, latched: a recorder has them whenever it starts
+        self.pub_start_parameters = publish_start_parameters(self)
         warn_of_same_name(self)
         self._log_start()
 

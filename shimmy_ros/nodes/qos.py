@@ -64,11 +64,26 @@ DESCRIPTION_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                              reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
+#: the loop nodes' parameters at their start (names.START_PARAMETERS): reliable, transient
+#: local, keep last 1 per writer. Latched, not on /parameter_events: that topic is volatile
+#: (rclpy's profile), so what a node declares before a reader has discovered it is lost to
+#: that reader, and a recorder that outlived a plant recorded none of the next plant's
+#: parameters. A transient-local writer hands its one message to every reader that matches
+#: it later, whichever of the two starts first.
+LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
 #: the profile each QoS class of names.Topic is published with ('default': ROS's own, depth 10)
 PUBLISHED = {'control': CONTROL_QOS, 'monitor': MONITOR_QOS, 'default': 10, 'clock': CLOCK_QOS,
-             'events': qos_profile_parameter_events, 'description': DESCRIPTION_QOS}
+             'events': qos_profile_parameter_events, 'description': DESCRIPTION_QOS,
+             'latched': LATCHED_QOS}
 #: the profile a recorder subscribes to each class with: it matches the publisher's
 #: reliability (a reliable reader does not match a best-effort writer) and keeps 1 s of it
 RECORDING_QOS = {'control': RECORD_QOS_BEST_EFFORT, 'monitor': RECORD_QOS_RELIABLE,
                  'default': RECORD_QOS_RELIABLE, 'clock': RECORD_QOS_BEST_EFFORT,
-                 'events': RECORD_QOS_RELIABLE, 'description': DESCRIPTION_QOS}
+                 'events': RECORD_QOS_RELIABLE, 'description': DESCRIPTION_QOS,
+                 # several writers (plant, controller): a reader's depth 1 would keep only
+                 # the last of theirs to arrive
+                 'latched': record_qos(ReliabilityPolicy.RELIABLE,
+                                       DurabilityPolicy.TRANSIENT_LOCAL)}

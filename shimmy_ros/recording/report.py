@@ -317,7 +317,8 @@ def assumed_text(run: RunData) -> str:
     assumed = [name for name in run.assumed() if name.split('/')[1] in _SHOWN]
     if not assumed:
         return ''
-    return ("parameters not in the recording, the table's defaults assumed: " +
+    said = f'{run.parameters_note}: ' if run.parameters_note else ''
+    return (f"{said}parameters not in the recording, the table's defaults assumed: " +
             ', '.join(assumed))
 
 
@@ -330,6 +331,7 @@ def report_dict(path, run: RunData, segs: list) -> dict:
     return {'file': str(path), 'complete': run.complete, 'lost_messages': dict(run.lost),
             'states_before_first': run.states_before_first,
             'assumed_parameters': [n for n in run.assumed() if n.split('/')[1] in _SHOWN],
+            'parameters_unknown': run.parameters_note or None,
             'problems': list(run.problems),
             'domain': _run_domain(segs),
             'plant_runs': max(1, len(run.plant_runs)), 'run': run.run_number,

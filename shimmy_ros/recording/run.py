@@ -17,9 +17,9 @@ A recorded run read back: its states, the torque's arrivals, its parameter histo
 
 :func:`load_run` reads a recording (messages decoded with mcap_ros2 from the schemas embedded
 in the file) in three steps: decode the messages of interest (:class:`_Decoder`), put the
-parameter history together (:func:`_parameter_history`: the recorder's snapshot, then
-``/parameter_events``), and align the states and the torque's arrivals on one time base
-(:func:`_align`). Times are seconds from the first joint state (its stamp). The run is a
+parameter history together (:mod:`.run_params`: the recorder's snapshot, each node's
+``start_parameters``, then ``/parameter_events``, one run of the plant at a time), and
+align the states and the torque's arrivals on one time base (:func:`_align`). Times are seconds from the first joint state (its stamp). The run is a
 :class:`shimmy_ros.recording.run_data.RunData`.
 """
 from __future__ import annotations
@@ -36,8 +36,14 @@ from shimmy_ros import names
 from shimmy_ros.recording.bag import PARAMETERS_METADATA
 from shimmy_ros.recording.bag_reader import BagContents, read_messages, SequenceGaps
 from shimmy_ros.recording.plant_runs import plant_runs
-from shimmy_ros.recording.run_data import Change, parameter_event, RunData
+from shimmy_ros.recording.run_data import parameter_event, RunData
+from shimmy_ros.recording.run_params import history, RunSpan
 from shimmy_ros.wire.cdr import float64_value, header_stamp_ns, JointStateReader
+
+
+#: the plant reports its loop once a second: a run's last report comes at most this long
+#: after its last state [ns]
+LOOP_REPORT_SLACK_NS = 1_500_000_000
 
 
 class _States:
@@ -100,6 +106,7 @@ class _Decoder:
         self.states = {}      #: channel id -> _States
         self.torques = (array('q'), array('q'), array('d'))   #: log time, sequence, torque
         self.events = []      #: [ParameterEvent]
+        self.starts = []      #: [ParameterEvent] of start_parameters (each node's start)
         self.loop_reports = []   #: [(log time ns, the plant's control-loop report)]
         self.first_log = None
         self.undecodable = {}   #: topic -> messages that could not be decoded
@@ -110,6 +117,7 @@ class _Decoder:
     def read(self, path) -> '_Decoder':
         handlers = {names.JOINT_STATES.short: self._joint_state,
                     names.PARAMETER_EVENTS.short: self._parameter_event,
+                    names.START_PARAMETERS.short: self._start_parameters,
                     names.DIAGNOSTICS.short: self._diagnostics}
         torque, kinds = names.STEER_TORQUE.short, self.kinds
         for m in read_messages(path, contents=self.contents):
@@ -149,7 +157,8 @@ class _Decoder:
             return names.JOINT_STATES.short
         if short == names.JOINT_STATES.short:
             return ''   # another joint_states topic than the one asked for
-        known = (names.STEER_TORQUE.short, names.PARAMETER_EVENTS.short, names.DIAGNOSTICS.short)
+        known = (names.STEER_TORQUE.short, names.PARAMETER_EVENTS.short, names.DIAGNOSTICS.short,
+                 names.START_PARAMETERS.short)
         return short if short in known else ''   # the rest is not read
 
     def _decode(self, m):
@@ -217,15 +226,33 @@ class _Decoder:
         event.log_ns = m.log_time
         self.events.append(event)
 
+    def _start_parameters(self, m) -> None:
+        event = parameter_event(self._decode(m))
+        event.log_ns = m.log_time
+        self.starts.append(event)
+
     def _diagnostics(self, m) -> None:
         for status in self._decode(m).status:
             if status.name.endswith('control loop'):
                 self.loop_reports.append((m.log_time, loop_values(status.values)))
 
-    def loop_in(self, lo: float, hi: float) -> dict:
-        """Return the plant's last control-loop report received in [lo, hi) of log time."""
-        within = [r for r in self.loop_reports if lo <= r[0] < hi]
-        return max(within, key=lambda r: r[0])[1] if within else {}
+    def loop_in(self, lo: float, hi: float, last_state: float = math.inf) -> dict:
+        """
+        Return the plant's last control-loop report of a run: received in [lo, hi) of log time.
+
+        Of a run that another follows (``last_state``: its last state's log time), a report
+        received more than a report's period after its last state is the next plant's, and
+        so is one whose step count went down (a new plant counts from 0 again).
+        """
+        upto = min(hi, last_state + LOOP_REPORT_SLACK_NS)
+        within = sorted((r for r in self.loop_reports if lo <= r[0] < upto),
+                        key=lambda r: r[0])
+        kept = []
+        for report in within:
+            if kept and report[1].get('steps', 0) < kept[-1][1].get('steps', 0):
+                break
+            kept.append(report)
+        return kept[-1][1] if kept else {}
 
 
 class _Unreadable(Exception):
@@ -261,31 +288,6 @@ def parameter_snapshots(metadata: list) -> list:
     return [(md.metadata.get('node', '').rsplit('/', 1)[-1], int(md.metadata.get('time_ns', 0)),
              json.loads(md.metadata.get('values', '{}')))
             for md in metadata if md.name == PARAMETERS_METADATA]
-
-
-def _parameter_history(run: RunData, metadata: list, events: list,
-                       since_ns: float = -math.inf) -> None:
-    """
-    Fill ``run.initial`` and ``run.changes``.
-
-    Initial values are the recorder's snapshot of each loop node (a value changed before the
-    snapshot was taken is left to the event that changed it), then the declarations seen in
-    /parameter_events; every later set of a parameter is a change (of any node but the
-    package's own beside the loop: names.BESIDE_LOOP: a user's controller's too). ``events``
-    end where the run read does; a set received before ``since_ns`` (log time: an earlier
-    run of the plant in the file) is part of the start, not a change.
-    """
-    for node, stamp, values in parameter_snapshots(metadata):
-        for k, v in values.items():
-            if not any(e.node == node and k in e.changed and e.stamp_ns < stamp for e in events):
-                run.initial[(node, k)] = v
-    for e in sorted(events, key=lambda e: e.stamp_ns):
-        for k, v in e.new.items():
-            run.initial[(e.node, k)] = v
-        if e.changed and e.node not in names.BESIDE_LOOP and e.log_ns < since_ns:
-            run.initial.update({(e.node, k): v for k, v in e.changed.items()})
-        elif e.changed and e.node not in names.BESIDE_LOOP:
-            run.changes.append(Change((e.stamp_ns - run.t0_ns) * 1e-9, e.node, e.changed))
 
 
 def _chosen_states(d: _Decoder, channel: Optional[int]) -> Optional[_States]:
@@ -366,31 +368,54 @@ def load_run(path, topic: str = names.JOINT_STATES.name, joints=names.JOINTS,
     run.states_before_first = next((n for t, n in d.gaps.before_first.items()
                                     if t.rsplit('/', 1)[-1] == names.JOINT_STATES.short), 0)
     states = _chosen_states(d, channel)
-    lo, hi = -math.inf, math.inf
+    lo, hi, span = -math.inf, math.inf, RunSpan()
     if states:
-        run.plant_runs = plant_runs(np.frombuffer(states.log, dtype=np.int64),
-                                    np.frombuffer(states.seq, dtype=np.int64))
-        run.run_number = run_number
-        lo, hi = run.plant_runs.window(run_number)
-        if len(run.plant_runs) > 1:
-            states = states.within(lo, hi)
-            lo = lo if run_number > 1 else -math.inf   # what came before run 1 is run 1's
+        states, lo, hi, span = _one_run(run, states, run_number)
     elif run_number != 1:
         raise ValueError(f'--run {run_number}: the recording holds no run of the plant')
-    run.loop = d.loop_in(lo, hi)
+    run.loop = d.loop_in(lo, hi, span.last_log)
     if states is not None and len(states) > 1 and min(states.stamp) == max(states.stamp):
         raise ValueError(f'its {len(states)} joint states are all stamped '
                          f'{states.stamp[0] * 1e-9:.9f} s: their stamps give no time base')
     # times from the first state: stamps and parameter events share the plant's clock (the
     # wall clock in real time, simulated time from 0 in lockstep); log times are wall
     run.t0_ns = min(states.stamp) if states else (d.first_log or 0)
-    _parameter_history(run, d.contents.metadata, [e for e in d.events if e.log_ns < hi], lo)
+    params = history(parameter_snapshots(d.contents.metadata), d.starts, d.events, span,
+                     run.t0_ns)
+    run.initial, run.changes = params.initial, params.changes
+    if params.unknown_plant:
+        run.parameters_note = (
+            f'run {run_number} of {len(run.plant_runs)}: its plant said nothing of its '
+            'parameters (no start_parameters, no snapshot, no declaration after run '
+            f'{run_number - 1} ended), so they are unknown')
     if states:
         run.topic = topic
         has_torque = any(ch.topic.rsplit('/', 1)[-1] == names.STEER_TORQUE.short
                          for ch in d.contents.channels.values())
         _align(run, states, _torques_within(d.torques, lo, hi), has_torque)
     return run
+
+
+def _one_run(run: RunData, states: _States, number: int) -> tuple:
+    """
+    Find the plant's runs and keep run ``number``'s states: (states, lo, hi, RunSpan).
+
+    [lo, hi) is the run's window of log time (lo -inf for run 1: what came before it is its
+    own); the span says when its states came, and when the run before it ended.
+    """
+    log = np.frombuffer(states.log, dtype=np.int64)
+    run.plant_runs = plant_runs(log, np.frombuffer(states.seq, dtype=np.int64))
+    run.run_number = number
+    lo, hi = run.plant_runs.window(number)
+    if len(run.plant_runs) < 2:
+        return states, -math.inf, math.inf, RunSpan(first_log=int(log.min()))
+    previous = -math.inf
+    if number > 1:
+        p_lo, p_hi = run.plant_runs.window(number - 1)
+        previous = int(log[(log >= p_lo) & (log < p_hi)].max())
+    mine = log[(log >= lo) & (log < hi)]
+    span = RunSpan(int(mine.min()), int(mine.max()) if hi < math.inf else math.inf, previous)
+    return states.within(lo, hi), (lo if number > 1 else -math.inf), hi, span
 
 
 def _torques_within(torques: tuple, lo: float, hi: float) -> tuple:

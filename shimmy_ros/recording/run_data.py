@@ -79,6 +79,8 @@ class RunData:
     #: into it), and which of them this is (1-based)
     plant_runs: PlantRuns = field(default_factory=lambda: PlantRuns(()))
     run_number: int = 1
+    #: why the recording does not say the run's parameters ('' where it does)
+    parameters_note: str = ''
     #: a part of a longer run (:func:`clipped`): the parameters {(node, name): value} in
     #: force just before it, so its first segment says what changed at its start
     before: Optional[dict] = None

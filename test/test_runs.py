@@ -1,0 +1,145 @@
+# Copyright 2026 The shimmy_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Issue 45: every run in a file is reported with its own parameters and its own loop figures.
+
+The files here are built message by message (the recorder's layout: a parameter snapshot,
+``start_parameters``, ``/diagnostics``, joint states whose sequence numbers start again at
+a new plant), so each case is exact and fast; the nodes' part is in the process tests.
+"""
+import json
+import subprocess
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+import numpy as np
+import pytest
+from rclpy.serialization import serialize_message
+from recordings import joint_state_cdr, simulate_run, T0_NS, typestore
+from shimmy_ros.linear.linearise import shimmy_eigenvalue
+from shimmy_ros.model.control import Damper
+from shimmy_ros.model.parameters import ShimmyParams
+from shimmy_ros.nodes.start_parameters import start_event
+from shimmy_ros.recording.bag import BagWriter, qos_entry
+from shimmy_ros.recording.report import segments
+from shimmy_ros.recording.run import load_run
+from support import SHIMMY
+
+S = 1_000_000_000
+#: the issue's runs: the defaults, then k 30000 on the friction-limited tyre; lambda 300
+RUN_1 = {'k': 60000.0, 'tyre_model': 'relaxed', 'delta0': 0.01}
+RUN_2 = {'k': 30000.0, 'tyre_model': 'magic_formula', 'delta0': 0.05}
+LAMBDA = 300.0
+
+
+def loop_report(stamp_ns: int, steps: int) -> bytes:
+    """The plant's /diagnostics control-loop report after ``steps`` steps (none missed)."""
+    values = {'steps': steps, 'published': steps, 'answered': steps, 'missed': 0,
+              'latency_p50_ms': 0.1 if steps else float('nan'),
+              'latency_p99_ms': 0.2 if steps else float('nan'),
+              'latency_max_ms': 0.3 if steps else float('nan')}
+    status = DiagnosticStatus(name='plant: control loop', hardware_id='shimmy_ros',
+                              values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
+    msg = DiagnosticArray(status=[status])
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, S)
+    return serialize_message(msg)
+
+
+class TwoRuns:
+    """A recorder that stayed up while one plant was killed and another started (the issue)."""
+
+    def __init__(self, path, second_says=True, seconds=3.0):
+        self.w = BagWriter(path)
+        qos = [qos_entry(1, 10, 1, 2)]
+        for topic, kind in (('/joint_states', 'sensor_msgs/msg/JointState'),
+                            ('/start_parameters', 'rcl_interfaces/msg/ParameterEvent'),
+                            ('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray')):
+            self.w.add_topic(topic, kind, qos)
+        self.ts, self.seq = typestore(), {}
+        self.w.add_parameters('/plant', RUN_1, T0_NS - S // 2)
+        self.w.add_parameters('/controller', {'lambda': LAMBDA}, T0_NS - S // 2)
+        self.starts = [T0_NS, T0_NS + int((seconds + 2.0) * S)]
+        self.run(self.starts[0], RUN_1, seconds, says=True)
+        self.run(self.starts[1], RUN_2, seconds, says=second_says)
+        self.w.close()
+
+    def send(self, topic: str, log_ns: int, data: bytes, seq: int) -> None:
+        self.w.write(topic, data, log_ns, log_ns, seq)
+
+    def run(self, start_ns: int, values: dict, seconds: float, says: bool) -> None:
+        """One plant: its start message, a report before its first step, states, reports."""
+        p = ShimmyParams(k=values['k'], tyre_model=values['tyre_model'])
+        t, y, delta, torque = simulate_run(p, seconds=seconds, lam=LAMBDA, noise=0.002)
+        if says:
+            self.send('/start_parameters', start_ns - S // 5,
+                      serialize_message(start_event('/plant', values, start_ns - S // 5)), 1)
+        self.send('/diagnostics', start_ns - S // 10, loop_report(start_ns - S // 10, 0), 1)
+        reports = 0
+        for i, ti in enumerate(t):
+            ns = start_ns + int(round(ti * S))
+            self.send('/joint_states', ns, joint_state_cdr(self.ts, ns, y[i], delta[i],
+                                                           torque[i]), i + 1)
+            if int(ti) > reports:   # once a second
+                reports = int(ti)
+                self.send('/diagnostics', ns, loop_report(ns, int(round(ti * 1000))), reports + 1)
+
+
+def model_re(values: dict) -> float:
+    p = ShimmyParams(k=values['k'], tyre_model=values['tyre_model'])
+    return float(shimmy_eigenvalue(p, Damper(LAMBDA).linear_gain).real)
+
+
+def test_each_run_is_compared_with_its_own_plants_parameters(tmp_path):
+    """Issue 45: run 2 was compared with k 60000 and the relaxed tyre, with no note."""
+    TwoRuns(tmp_path / 'two.mcap')
+    for number, values in ((1, RUN_1), (2, RUN_2)):
+        run = load_run(tmp_path / 'two.mcap', run_number=number)
+        for name, value in values.items():
+            assert run.initial[('plant', name)] == value, (number, name, run.initial)
+        assert run.initial[('controller', 'lambda')] == LAMBDA   # it stayed up: the same
+        assert run.changes == [] and not run.parameters_note
+        seg, = segments(run)
+        # the model's eigenvalue of this run's parameters, and what the states did: the
+        # seed's exact linearisation against a matrix-pencil fit of the recorded signal
+        assert seg.predicted['re'] == pytest.approx(model_re(values), abs=1e-9)
+        assert seg.measured['ok'] and seg.measured['growth'] == \
+            pytest.approx(seg.predicted['re'], abs=0.05), (number, seg.measured, seg.predicted)
+    assert model_re(RUN_1) < -0.3 and model_re(RUN_2) > 0.3   # they differ: it shows
+
+
+def test_each_run_has_its_own_loop_report(tmp_path):
+    """Issue 45: run 1 took run 2's first report ('no state answered or missed yet')."""
+    TwoRuns(tmp_path / 'two.mcap')
+    first, second = (load_run(tmp_path / 'two.mcap', run_number=n) for n in (1, 2))
+    assert first.loop['steps'] == 3000 and first.loop['latency_p99_ms'] == 0.2, first.loop
+    assert second.loop['steps'] == 3000, second.loop
+    r = subprocess.run(SHIMMY + ['report', str(tmp_path / 'two.mcap'), '--run', '1'],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0 and 'no state answered' not in r.stdout, r.stdout + r.stderr
+    assert '3000 of 3000 states answered' in r.stdout and 'nan' not in r.stdout
+
+
+def test_a_later_run_whose_plant_said_nothing_has_unknown_parameters(tmp_path):
+    """Issue 45: without the second plant's parameters, run 2 took run 1's silently."""
+    TwoRuns(tmp_path / 'two.mcap', second_says=False)
+    run = load_run(tmp_path / 'two.mcap', run_number=2)
+    assert ('plant', 'k') not in run.initial and 'plant/k' in run.assumed()
+    assert run.initial[('controller', 'lambda')] == LAMBDA
+    assert 'its plant said nothing of its parameters' in run.parameters_note
+    r = subprocess.run(SHIMMY + ['report', str(tmp_path / 'two.mcap'), '--run', '2', '--json'],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    data = json.loads(r.stdout)
+    assert 'plant/k' in data['assumed_parameters'] and data['parameters_unknown']
+    assert not load_run(tmp_path / 'two.mcap', run_number=1).parameters_note
