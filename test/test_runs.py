@@ -143,3 +143,21 @@ def test_a_later_run_whose_plant_said_nothing_has_unknown_parameters(tmp_path):
     data = json.loads(r.stdout)
     assert 'plant/k' in data['assumed_parameters'] and data['parameters_unknown']
     assert not load_run(tmp_path / 'two.mcap', run_number=1).parameters_note
+
+
+def test_identify_fits_the_run_asked_for_and_says_the_file_holds_two(tmp_path):
+    """Issue 45: identify fitted run 1 only, said nothing of run 2, and had no --run."""
+    TwoRuns(tmp_path / 'two.mcap')
+    for number, values in ((1, RUN_1), (2, RUN_2)):
+        r = subprocess.run(SHIMMY + ['identify', str(tmp_path / 'two.mcap'), '--run',
+                                     str(number), '--params', 'k', '--json'],
+                           capture_output=True, text=True, timeout=60)
+        assert r.returncode == 0, r.stderr
+        assert 'this recording holds 2 runs of the plant' in r.stderr and \
+            f'this is run {number} of 2' in r.stderr, r.stderr
+        k = json.loads(r.stdout)['segments'][0]['estimates']['k']['value']
+        assert k == pytest.approx(values['k'], rel=0.01), (number, k)   # what it ran with
+    r = subprocess.run(SHIMMY + ['identify', str(tmp_path / 'two.mcap'), '--run', '3'],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and r.stderr.count('\n') == 1 and \
+        'holds 2 run(s) of the plant' in r.stderr, r.stderr

@@ -294,6 +294,9 @@ def _parser() -> argparse.ArgumentParser:
                          f'(default {MAX_FIT_S:g}; 0 = all of it)')
     ap.add_argument('--channel', type=int, metavar='ID',
                     help='the MCAP channel of the states, where several carry the topic')
+    ap.add_argument('--run', type=int, default=1, metavar='N',
+                    help='where the file holds several runs of the plant (another plant '
+                         'recorded into it), the one to fit (default 1)')
     ap.add_argument('--topic', default=names.JOINT_STATES.name,
                     help=f'{names.JOINT_STATES.type} topic')
     ap.add_argument('--joints', default=','.join(names.JOINTS), metavar='LATERAL,STEER',
@@ -328,7 +331,8 @@ def _read(a) -> tuple:
     joints = tuple(j.strip() for j in a.joints.split(','))
     if len(joints) != 2:
         raise ValueError(f'--joints {a.joints}: expected LATERAL,STEER')
-    return estimated, sets, load_run(a.file, topic=a.topic, joints=joints, channel=a.channel)
+    return estimated, sets, load_run(a.file, topic=a.topic, joints=joints, channel=a.channel,
+                                     run_number=a.run)
 
 
 def _loop_lag(run) -> Optional[dict]:
