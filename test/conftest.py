@@ -274,13 +274,13 @@ def rig_file(tmp_path_factory):
     return record_rig(tmp_path_factory.mktemp('rig'))
 
 
-def report_json(path) -> dict:
-    """`shimmy report FILE --json` run as a user runs it (exit 0 asserted), parsed."""
+def report_json(path, *args) -> dict:
+    """`shimmy report FILE --json [ARGS]` run as a user runs it (exit 0 asserted), parsed."""
     import json
     import subprocess
     import sys
     r = subprocess.run([sys.executable, '-m', 'shimmy_ros.cli.main', 'report', str(path),
-                        '--json'],
+                        '--json', *args],
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 0, r.stderr
     return json.loads(r.stdout)

@@ -246,3 +246,45 @@ def test_a_rig_killed_with_sigkill_takes_its_recorder_and_its_file_holds_one_run
     assert killed.stat().st_size == size                  # nothing of the second run in it
     data = report_json(killed)
     assert data['plant_runs'] == 1 and len(data['segments']) == 1, data['segments']
+
+
+def _plant(*params) -> Proc:
+    """A plant that waits for its controller and the recorder (every state in the file)."""
+    args = ['-p', 'wait_for_matches:=2'] + [a for p in params for a in ('-p', p)]
+    return Proc(SHIMMY + ['plant', '--ros-args'] + args)
+
+
+def test_a_plant_restarted_beside_a_recorder_that_stayed_has_its_own_parameters(tmp_path):
+    """Issue 45: run 2 was reported with run 1's parameters (k 60000, the relaxed tyre)."""
+    from shimmy_ros.recording.run import load_run
+    out = tmp_path / 'two.mcap'
+    rec = Proc(SHIMMY + ['recorder', '--ros-args', '-p', f'output:={out}'])
+    ctl = Proc(SHIMMY + ['controller', '--ros-args', '-p', 'lambda:=300.0'])
+    plant = _plant()
+    try:
+        plant.wait_for('plant running', timeout=30)
+        time.sleep(3.0)
+        plant.proc.kill()   # SIGKILL: the recorder and the controller stay up
+        plant.proc.wait(timeout=10)
+        time.sleep(1.5)
+        plant = _plant('k:=30000.0', 'tyre_model:=magic_formula', 'delta0:=0.05')
+        plant.wait_for('plant running', timeout=30)
+        time.sleep(2.5)
+    finally:
+        stop_all([plant, ctl, rec])
+    first, second = (load_run(out, run_number=n) for n in (1, 2))
+    assert len(first.plant_runs) == 2, first.plant_runs
+    assert (first.initial[('plant', 'k')], first.initial[('plant', 'tyre_model')]) == \
+        (60000.0, 'relaxed')
+    assert (second.initial[('plant', 'k')], second.initial[('plant', 'tyre_model')],
+            second.initial[('plant', 'delta0')]) == (30000.0, 'magic_formula', 0.05)
+    assert first.initial[('controller', 'lambda')] == second.initial[('controller', 'lambda')] \
+        == 300.0 and not second.parameters_note
+    # each run's loop line is its own plant's last report: states answered, a latency
+    assert first.loop['answered'] > 1000 and second.loop['answered'] > 500, \
+        (first.loop, second.loop)
+    assert first.loop['steps'] > second.loop['steps'] > 0
+    data = report_json(out, '--run', '2')
+    p = ShimmyParams(k=30000.0, tyre_model='magic_formula')
+    assert data['segments'][0]['predicted']['re'] == \
+        pytest.approx(shimmy_eigenvalue(p, 300.0).real, abs=1e-6)
