@@ -475,3 +475,36 @@ def test_the_report_names_every_parameter_changed_at_a_cut():
                                'plant/tyre_model': ['relaxed', 'magic_formula']}
     assert 'segment 2 starts where plant/k 60000 -> 61000, plant/tyre_model relaxed -> ' \
         'magic_formula' in table_text(segs)
+
+
+def test_a_recording_of_a_replay_has_the_runs_parameters(tmp_path):
+    """Issue 45: the new file had no parameters: 24 of 32 columns used lambda 0, not 573.9."""
+    from recordings import joint_state_cdr, simulate_run, T0_NS, typestore
+    from shimmy_ros.recording.bag import qos_entry
+    t, y, delta, torque = simulate_run(ShimmyParams(), seconds=2.0, lam=573.9, delta0=0.05)
+    old, new, ts = tmp_path / 'old.mcap', tmp_path / 'new.mcap', typestore()
+    w = BagWriter(old)
+    w.add_topic('/joint_states', 'sensor_msgs/msg/JointState', [qos_entry(1, 10, 1, 2)])
+    w.add_parameters('/plant', {'k': 60000.0, 'v': 10.0}, T0_NS - 10 ** 9)
+    w.add_parameters('/controller', {'lambda': 573.9}, T0_NS - 10 ** 9)
+    for i, ti in enumerate(t):
+        ns = T0_NS + int(round(ti * 1e9))
+        w.write('/joint_states', joint_state_cdr(ts, ns, y[i], delta[i], torque[i]), ns, ns,
+                i + 1)
+    w.close()
+    rec = Proc(SHIMMY + ['recorder', '--ros-args', '-p', f'output:={new}'])
+    try:
+        replay = Proc(SHIMMY + ['replay', str(old), '--wait-for-subscribers', '--delay', '0.5'])
+        out = replay.wait(timeout=60)
+        assert replay.returncode == 0, out
+        time.sleep(0.3)
+    finally:
+        rec.stop()
+    data = report_json(new)
+    seg, = data['segments']
+    assert seg['parameters']['lambda'] == 573.9 and 'controller/lambda' not in \
+        data['assumed_parameters'], data
+    model = shimmy_eigenvalue(ShimmyParams(), 573.9)
+    assert seg['predicted']['re'] == pytest.approx(model.real, abs=1e-9)
+    assert seg['measured']['growth'] == pytest.approx(model.real, abs=0.05), seg
+    assert 'the parameter snapshots of 2 nodes sent first on /start_parameters' in out, out

@@ -21,7 +21,9 @@ Replay node: republish a recording onto its topics, paced by the recorded log ti
 Raw CDR bytes are republished with their original types and QoS (reliability, durability
 and depth of the first offered profile). Files whose recorder was killed are replayed up to
 their last complete chunk. Messages go out from a pacing thread (``publish`` is
-thread-safe), so parameter services stay responsive.
+thread-safe), so parameter services stay responsive. The file's parameter snapshots (its
+metadata) go out first, as each node's ``start_parameters``: a recording of the replay has
+the run's parameters.
 """
 from __future__ import annotations
 
@@ -38,10 +40,13 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.serialization import serialize_message
 from shimmy_ros import names
 from shimmy_ros.nodes.descriptors import declare_from_table
+from shimmy_ros.nodes.qos import RECORDING_QOS
+from shimmy_ros.nodes.start_parameters import start_event
 from shimmy_ros.nodes.stepping import LatencyStats
 from shimmy_ros.nodes.topics import import_message_type, message_from_dict
 from shimmy_ros.recording.bag import parse_qos_yaml
 from shimmy_ros.recording.bag_reader import BagContents, read_messages
+from shimmy_ros.recording.run import parameter_snapshots
 from shimmy_ros.recording.salvage import recording_file, UnusableFile
 
 #: messages read ahead of the pacing thread, and the most kept in memory
@@ -122,6 +127,7 @@ class ReplayNode(Node):
         for line in contents.damage.lines(first):
             self.get_logger().warning(f'{self.path}: {line}')
         self._make_publishers(contents)
+        self._make_start_parameters(contents)
         if kept is not None:
             self.preloaded = [r for r in map(self._playable, kept) if r is not None]
             self.preloaded.sort(key=lambda r: r[0])   # stable: file order among equal times
@@ -154,6 +160,29 @@ class ReplayNode(Node):
                 continue
             qos = qos_from_recorded(parse_qos_yaml(ch.metadata.get('offered_qos_profiles', '')))
             self.publishers_by_topic[ch.topic] = self.create_publisher(msg_type, ch.topic, qos)
+
+    def _make_start_parameters(self, contents: BagContents) -> None:
+        """
+        Make the file's parameter snapshots messages of ``start_parameters``, sent first.
+
+        The recorder's snapshot of each loop node is file metadata, which no topic carries:
+        a recording of this replay would hold no parameters, and its report would assume
+        the defaults. Sent as each node's start (latched, so a recorder that comes later
+        has them too), stamped when the snapshot was taken.
+        """
+        #: (topic, CDR bytes) of each snapshot, published once before the first message
+        self.start_rows = []
+        for node, stamp_ns, values in parameter_snapshots(contents.metadata):
+            namespace = node.rsplit('/', 1)[0] if node.startswith('/') else ''
+            topic = f'{namespace}/{names.START_PARAMETERS.short}'
+            if not self._selected(topic):
+                continue
+            if topic not in self.publishers_by_topic:
+                self.publishers_by_topic[topic] = self.create_publisher(
+                    import_message_type(names.START_PARAMETERS.type), topic,
+                    RECORDING_QOS[names.START_PARAMETERS.qos])
+            self.start_rows.append((topic, serialize_message(start_event(node, values,
+                                                                         stamp_ns))))
 
     def _playable(self, row: tuple):
         """Return the row (log time, topic, CDR bytes) as published; None if it cannot be."""
@@ -197,6 +226,8 @@ class ReplayNode(Node):
         if self.values['wait_for_subscribers']:
             self._wait_for_subscribers()
         time.sleep(self.values['delay'])  # let discovery match the subscribers both ways
+        for topic, data in self.start_rows:   # latched: later subscribers get them too
+            self.publishers_by_topic[topic].publish(data)
         try:
             while not self._stop.is_set():
                 self._play_once()
@@ -291,6 +322,9 @@ class ReplayNode(Node):
         late = self.lateness
         left = f'; {self.skipped} messages of {", ".join(sorted(self.unplayable))} not ' \
             'replayed (no type)' if self.unplayable else ''
+        if self.start_rows:
+            left += f'; the parameter snapshots of {len(self.start_rows)} nodes sent first on ' \
+                f'{", ".join(sorted({topic for topic, _ in self.start_rows}))}'
         if late.count == 0:
             return f'replayed 0 messages of {self.path}{left}'
         return (f'replayed {self.published} messages of {self.path} in {self.loops} pass(es); '
