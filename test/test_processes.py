@@ -288,3 +288,23 @@ def test_a_plant_restarted_beside_a_recorder_that_stayed_has_its_own_parameters(
     p = ShimmyParams(k=30000.0, tyre_model='magic_formula')
     assert data['segments'][0]['predicted']['re'] == \
         pytest.approx(shimmy_eigenvalue(p, 300.0).real, abs=1e-6)
+
+
+def test_a_second_rig_in_the_domain_is_refused_in_one_line_and_the_first_runs_on(tmp_path):
+    """Issue 45: rig B beside rig A: both ran, each plant took both controllers' torques."""
+    a, b = tmp_path / 'a.mcap', tmp_path / 'b.mcap'
+    first = Proc(SHIMMY + ['rig', '--ros-args', '-p', 'duration:=4', '-p', f'output:={a}'])
+    time.sleep(1.5)   # as in the issue: B starts 1.5 s after A
+    second = Proc(SHIMMY + ['rig', '--ros-args', '-p', 'duration:=2', '-p', f'output:={b}',
+                            '-p', 'k:=30000.0'])
+    out = second.wait(timeout=60)
+    assert second.returncode == 2 and len(out.splitlines()) == 1, out
+    assert 'another rig is running in ROS domain' in out and '/plant' in out and \
+        'ROS_DOMAIN_ID=' in out and 'Traceback' not in out, out
+    assert not b.exists()   # refused before anything was begun
+    assert 'recording: ' in first.wait(timeout=90) and first.returncode == 0, first.output
+    data = report_json(a)
+    assert data['plant_runs'] == 1 and data['lost_messages'] == {}, data
+    counts = {t.topic: t.count for t in bag_info(a)['topics']}
+    # one controller's answers: at most one torque per state (12093 against 6747 in the issue)
+    assert counts['/steer_torque'] <= counts['/joint_states'] == 4000, counts

@@ -16,8 +16,23 @@
 from __future__ import annotations
 
 import os
+import time
 
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
+from rclpy.executors import SingleThreadedExecutor
+from shimmy_ros import names
+from shimmy_ros.nodes.qos import PUBLISHED
+from shimmy_ros.nodes.topics import message_type
+
+#: how long a rig looks for another one in its domain before it makes its plant [s]: its
+#: participant is found by the others, and their nodes by it, within 0.01 to 0.45 s on
+#: loopback with the package's discovery profile (:mod:`.discovery`)
+RIG_LOOK_S = 1.0
+#: how long it then listens for the other rig's plant [s]: a live one reports its loop on
+#: /diagnostics once a second; one killed (SIGKILL) stays in the graph until its lease ends
+#: (20 s), silent
+RIG_LISTEN_S = 1.5
 
 #: when, after start-up, a node looks for another node of its own name [s]: discovery of
 #: the others takes a moment
@@ -56,3 +71,62 @@ def warn_of_same_name(node) -> None:
             state['timers'][i].cancel()   # one-shot
             check()
         state['timers'].append(node.create_timer(delay, once, clock=steady))
+
+
+def rig_nodes_present(node) -> list:
+    """Return the full names of another rig's nodes (rig, plant, controller) in this namespace."""
+    ns = node.get_namespace()
+    mine = (node.get_name(), ns)
+    found = [(n, n_ns) for n, n_ns in node.get_node_names_and_namespaces()
+             if n_ns == ns and n in (names.RIG, names.PLANT, names.CONTROLLER)]
+    if mine in found:   # itself, once
+        found.remove(mine)
+    return sorted(f'{n_ns.rstrip("/")}/{n}' for n, n_ns in found)
+
+
+def _plant_is_live(node, wait_s: float) -> bool:
+    """Listen up to ``wait_s`` for a plant's states or loop report: True if one comes."""
+    heard = []
+    subs = [node.create_subscription(message_type(names.JOINT_STATES), names.JOINT_STATES.name,
+                                     heard.append, PUBLISHED[names.JOINT_STATES.qos]),
+            node.create_subscription(DiagnosticArray, names.DIAGNOSTICS.name,
+                                     lambda m: heard.extend(
+                                         s for s in m.status if s.name.endswith('control loop')),
+                                     10)]
+    executor = SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+    try:
+        end = time.monotonic() + wait_s
+        while not heard and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+    finally:
+        executor.remove_node(node)
+        executor.shutdown()
+        for sub in subs:
+            node.destroy_subscription(sub)
+    return bool(heard)
+
+
+def refuse_second_rig(node, look_s: float = RIG_LOOK_S, listen_s: float = RIG_LISTEN_S) -> None:
+    """
+    Refuse to start (SystemExit: one line, exit 2) where another rig runs in this domain.
+
+    ``node``: the rig's own node, made first, before its plant and controller. Two rigs in one
+    domain take each other's torques and states (each plant answered by both controllers, a
+    recorder writing both plants' states as one run). A rig's nodes left in the graph by a
+    process that was killed, and send nothing, do not count.
+    """
+    end = time.monotonic() + look_s
+    found = rig_nodes_present(node)
+    while not found and time.monotonic() < end:
+        time.sleep(0.02)
+        found = rig_nodes_present(node)
+    if not found or not _plant_is_live(node, listen_s):
+        return
+    domain = os.environ.get('ROS_DOMAIN_ID', '0')
+    other = int(domain) + 1 if domain.isdigit() else 1
+    raise SystemExit(
+        f'shimmy rig: another rig is running in ROS domain {domain} ({", ".join(found)}): '
+        'refused, as two rigs in one domain take each other\'s torques and states; run this '
+        f'one with another ROS_DOMAIN_ID (ROS_DOMAIN_ID={other} shimmy rig ...) or in a '
+        'namespace of its own (--ros-args -r __ns:=/rig2)')

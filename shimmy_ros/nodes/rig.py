@@ -46,6 +46,7 @@ from shimmy_ros.model import control, parameters
 from shimmy_ros.nodes.children import BridgeProcess, RecorderProcess
 from shimmy_ros.nodes.controller import ControllerNode
 from shimmy_ros.nodes.descriptors import declare_from_table, parameter_values
+from shimmy_ros.nodes.graph import refuse_second_rig
 from shimmy_ros.nodes.plant import PlantNode
 from shimmy_ros.nodes.topics import subscription
 from shimmy_ros.recording.bag import default_output, output_problem, unique_path
@@ -198,6 +199,7 @@ class Rig:
         """Make the rig's nodes and its children beside them: every ROS wire of the rig is here."""
         self.monitor = RunMonitor()
         path = recording_path(self.monitor.values)
+        refuse_second_rig(self.monitor)   # before its plant is in the graph, or a file begun
         self.plant = PlantNode(autostart=False, history=HISTORY)
         # off real time every node runs on /clock, the recorder too
         sim_time = [Parameter('use_sim_time', value=True)] if self.plant.lockstep else []
