@@ -161,3 +161,44 @@ def test_identify_fits_the_run_asked_for_and_says_the_file_holds_two(tmp_path):
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and r.stderr.count('\n') == 1 and \
         'holds 2 run(s) of the plant' in r.stderr, r.stderr
+
+
+class OneRun(TwoRuns):
+    """One plant's run; during it, other nodes start (``during``: (s, node, values))."""
+
+    def __init__(self, path, during=(), seconds=3.0):
+        self.w = BagWriter(path)
+        for topic, kind in (('/joint_states', 'sensor_msgs/msg/JointState'),
+                            ('/start_parameters', 'rcl_interfaces/msg/ParameterEvent'),
+                            ('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray')):
+            self.w.add_topic(topic, kind, [qos_entry(1, 10, 1, 2)])
+        self.ts = typestore()
+        self.send('/start_parameters', T0_NS - S // 5, serialize_message(
+            start_event('/controller', {'lambda': LAMBDA}, T0_NS - S // 5)), 1)
+        for i, (at, node, values) in enumerate(during):
+            ns = T0_NS + int(at * S)
+            self.send('/start_parameters', ns, serialize_message(start_event(node, values, ns)),
+                      i + 2)
+        self.run(T0_NS, RUN_1, seconds, says=True)
+        self.w.close()
+
+
+def test_a_plant_that_starts_during_a_run_is_not_that_runs(tmp_path):
+    """Another plant's start in the domain (k 30000) did not become this run's parameters."""
+    OneRun(tmp_path / 'one.mcap', during=[(1.5, '/plant', RUN_2)])
+    run = load_run(tmp_path / 'one.mcap')
+    assert run.initial[('plant', 'k')] == 60000.0 and run.changes == []
+    assert len(segments(run)) == 1
+
+
+def test_a_controller_restarted_with_another_gain_during_a_run_cuts_it(tmp_path):
+    """A controller that came back with lambda 500 was taken as the run's from its start."""
+    OneRun(tmp_path / 'one.mcap', during=[(1.5, '/controller', {'lambda': 500.0})])
+    run = load_run(tmp_path / 'one.mcap')
+    assert run.initial[('controller', 'lambda')] == LAMBDA
+    change, = run.changes
+    assert (change.node, change.values) == ('controller', {'lambda': 500.0})
+    assert change.t == pytest.approx(1.5, abs=0.01)
+    first, second = segments(run)
+    assert (first.parameters['lambda'], second.parameters['lambda']) == (LAMBDA, 500.0)
+    assert second.changed == {'controller/lambda': [LAMBDA, 500.0]}

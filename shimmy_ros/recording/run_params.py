@@ -28,7 +28,8 @@ Of a run (:class:`RunSpan`: when its plant's first and last states were received
 came before its first state (and up to :data:`START_SLACK_NS` after, where the recorder
 joined the nodes late) is its start, the latest stamp winning for each parameter; a set
 during the run is a change, and so is a start of a node during the run (a controller
-restarted with other values). A plant makes a new run: from run 2 of a file on, the
+restarted with other values), but not of a plant: a run is one plant's, and another that
+starts meanwhile (a second one in the domain) is not this run's. A plant makes a new run: from run 2 of a file on, the
 plant's own values must come from after the run before it ended, else they are not
 known (:attr:`History.unknown_plant`) and the defaults stand in, said so.
 """
@@ -120,8 +121,8 @@ def _sorted_sources(snapshots: list, starts: list, events: list, span: RunSpan) 
     for e in list(starts) + [e for e in events if e.new]:
         if e.log_ns <= span.start_until:
             sources.append(_Source(e.stamp_ns, e.log_ns, e.node, e.new, False))
-        elif e.log_ns <= span.last_log and e.node not in names.BESIDE_LOOP:
-            late.append(e)
+        elif e.log_ns <= span.last_log and e.node not in names.BESIDE_LOOP + (names.PLANT,):
+            late.append(e)   # a plant that starts during a run is another one's, not a change
     for e in events:
         if not e.changed or e.log_ns > span.last_log:
             continue
