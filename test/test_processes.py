@@ -22,6 +22,7 @@ import time
 import warnings
 
 from conftest import report_json
+import numpy as np
 import pytest
 from rclpy.parameter import Parameter
 from shimmy_ros.linear.linearise import shimmy_eigenvalue
@@ -308,3 +309,33 @@ def test_a_second_rig_in_the_domain_is_refused_in_one_line_and_the_first_runs_on
     counts = {t.topic: t.count for t in bag_info(a)['topics']}
     # one controller's answers: at most one torque per state (12093 against 6747 in the issue)
     assert counts['/steer_torque'] <= counts['/joint_states'] == 4000, counts
+
+
+def test_two_plants_at_once_are_two_channels_never_one_run(tmp_path):
+    """Issue 45: both plants' states were read as one run, and 'lost' 3567035 fork_rates."""
+    from mcap.reader import make_reader
+    from shimmy_ros.recording.run import load_run
+    out = tmp_path / 'both.mcap'
+    rec = Proc(SHIMMY + ['recorder', '--ros-args', '-p', f'output:={out}'])
+    plants = [Proc(SHIMMY + ['plant']), Proc(SHIMMY + ['plant', '--ros-args', '-p', 'k:=30000.0'])]
+    try:
+        for p in plants:
+            p.wait_for('plant running', timeout=30)
+        time.sleep(3.0)
+    finally:
+        stop_all(plants + [rec])
+    with open(out, 'rb') as fh:
+        summary = make_reader(fh).get_summary()
+    channels = [ch for ch in summary.channels.values() if ch.topic == '/joint_states']
+    assert len(channels) == 2 and len({ch.metadata['publisher_gid'] for ch in channels}) == 2
+    r = subprocess.run(SHIMMY + ['report', str(out)], capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode == 2 and 'channels of joint states at the same time' in r.stderr and \
+        '--channel ID' in r.stderr, r.stdout + r.stderr
+    ks = set()
+    for ch in channels:
+        run = load_run(out, channel=ch.id)
+        assert len(run.plant_runs) == 1 and run.lost == {}, (run.plant_runs, run.lost)
+        assert np.all(np.diff(run.t) > 0)   # one plant's states, never interleaved
+        ks.add(run.initial[('plant', 'k')])
+    assert ks == {60000.0, 30000.0}

@@ -25,8 +25,9 @@ the arrival by milliseconds (tens after a flush) and bunches up messages that ca
 rebuilds its wait set for every message. Here one persistent wait set over the raw
 subscriptions wakes once per batch, and every ready message is taken with its info: the
 DDS receive time (log time), the source time (publish time) and the publication sequence
-number, as rosbag2 records them. This is what ``rclpy.wait_for_message`` does for one
-message, kept open.
+number, as rosbag2 records them, and the publisher's GID (so a recorder can tell two
+publishers of a topic apart; :class:`shimmy_ros.nodes.rclpy_internals.GidTaker`). This is
+what ``rclpy.wait_for_message`` does for one message, kept open.
 
 The subscriptions are the owner node's own (rcl subscriptions on its handle: its namespace
 and remappings apply, and ``ros2 node info`` lists them), but not in the node's list of
@@ -61,6 +62,8 @@ class Capture:
         self._lock = threading.Lock()
         self._changed = GuardCondition(None, None, context=owner.context)
         self._stop = False
+        #: takes each message with its publisher's GID too (None: rclpy's take, without)
+        self._taker = rclpy_internals.gid_taker()
         unchecked = rclpy_internals.unchecked_version()
         if unchecked:
             owner.get_logger().warning(
@@ -126,8 +129,7 @@ class Capture:
             if sub.pointer not in ready:
                 continue
             while True:   # the whole batch: one wake for everything that arrived
-                with sub:
-                    taken = sub.take_message(msg_type, True)
+                taken = self._take(sub, msg_type)
                 if taken is None:
                     break
                 if batch is None:
@@ -142,6 +144,13 @@ class Capture:
             self.on_idle()
         return subs, wait_set
 
+    def _take(self, sub, msg_type):
+        """Return (bytes, info) of the next message (with ``publisher_gid`` where it can)."""
+        if self._taker is not None:
+            return self._taker.take(sub)
+        with sub:
+            return sub.take_message(msg_type, True)
+
     def stop(self) -> None:
         """End the thread (the last batch is handled) and destroy the subscriptions; once."""
         if self._stop:
@@ -155,3 +164,5 @@ class Capture:
         for sub in [entry[0] for entry in self._subs] + self._retired:
             sub.destroy_when_not_in_use()
         self._subs, self._retired = [], []
+        if self._taker is not None and not self.thread.is_alive():
+            self._taker.close()

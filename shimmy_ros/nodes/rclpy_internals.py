@@ -31,12 +31,21 @@ and why the public API does not serve:
   declared (``Node._parameter_overrides``), so bad ones are refused with the name and
   reason of each (:mod:`shimmy_ros.nodes.descriptors`) instead of the first failing declare.
 
+* :class:`GidTaker`: a raw take that also gives the publisher's GID of each message
+  (``rcl_take_serialized_message`` by ctypes on the subscription's ``pointer``). rclpy's
+  ``take_message`` hands over the message info without it, and a recorder needs it to
+  write each publisher of a topic to a channel of its own (two plants in one domain, a
+  plant restarted beside a recorder that stayed). The structures are rmw's and rcutils'
+  of Jazzy (``RMW_GID_STORAGE_SIZE`` 16); where the libraries or symbols are not there,
+  :func:`gid_taker` gives None and the capture takes the rclpy way, without GIDs.
+
 A newer rclpy may move them: :func:`unchecked_version` says when the running one is not one
 of :data:`CHECKED`, and the suite's tests of the capture and of start-up refusals fail where
 one of them no longer works.
 """
 from __future__ import annotations
 
+import ctypes
 from importlib import metadata
 from typing import Optional
 
@@ -87,3 +96,79 @@ def raw_publish(publisher):
 def startup_overrides(node) -> dict:
     """Return the node's start-up parameter overrides {name: Parameter} (editable in place)."""
     return node._parameter_overrides
+
+
+class _Allocator(ctypes.Structure):
+    _fields_ = [('allocate', ctypes.c_void_p), ('deallocate', ctypes.c_void_p),
+                ('reallocate', ctypes.c_void_p), ('zero_allocate', ctypes.c_void_p),
+                ('state', ctypes.c_void_p)]
+
+
+class _Uint8Array(ctypes.Structure):   # rcutils_uint8_array_t = rcl_serialized_message_t
+    _fields_ = [('buffer', ctypes.POINTER(ctypes.c_uint8)), ('buffer_length', ctypes.c_size_t),
+                ('buffer_capacity', ctypes.c_size_t), ('allocator', _Allocator)]
+
+
+class _Gid(ctypes.Structure):
+    _fields_ = [('implementation_identifier', ctypes.c_char_p), ('data', ctypes.c_uint8 * 16)]
+
+
+class _MessageInfo(ctypes.Structure):
+    _fields_ = [('source_timestamp', ctypes.c_int64), ('received_timestamp', ctypes.c_int64),
+                ('publication_sequence_number', ctypes.c_uint64),
+                ('reception_sequence_number', ctypes.c_uint64), ('publisher_gid', _Gid),
+                ('from_intra_process', ctypes.c_bool)]
+
+
+#: rcl's return codes the take tells apart
+_RCL_RET_OK, _RCL_RET_TAKE_FAILED = 0, 401
+
+
+class GidTaker:
+    """Take serialized messages with their info and the publisher's GID (one thread's)."""
+
+    def __init__(self, rcl, rcutils, capacity: int = 4096):
+        self._take = rcl.rcl_take_serialized_message
+        self._take.argtypes = [ctypes.c_void_p, ctypes.POINTER(_Uint8Array),
+                               ctypes.POINTER(_MessageInfo), ctypes.c_void_p]
+        self._take.restype = ctypes.c_int
+        rcutils.rcutils_get_default_allocator.restype = _Allocator
+        self._fini = rcutils.rcutils_uint8_array_fini
+        self._fini.argtypes = [ctypes.POINTER(_Uint8Array)]
+        init = rcutils.rcutils_uint8_array_init
+        init.argtypes = [ctypes.POINTER(_Uint8Array), ctypes.c_size_t, ctypes.POINTER(_Allocator)]
+        self._allocator = rcutils.rcutils_get_default_allocator()
+        self._buffer = _Uint8Array()
+        if init(ctypes.byref(self._buffer), capacity, ctypes.byref(self._allocator)) != 0:
+            raise OSError('rcutils_uint8_array_init failed')
+        self._info = _MessageInfo()
+
+    def take(self, sub):
+        """Return (bytes, info dict with ``publisher_gid``) of the next message, else None."""
+        with sub:
+            ret = self._take(sub.pointer, ctypes.byref(self._buffer), ctypes.byref(self._info),
+                             None)
+        if ret == _RCL_RET_TAKE_FAILED:
+            return None
+        if ret != _RCL_RET_OK:
+            raise RuntimeError(f'rcl_take_serialized_message: {ret}')
+        info = self._info
+        data = ctypes.string_at(self._buffer.buffer, self._buffer.buffer_length)
+        return data, {'source_timestamp': info.source_timestamp,
+                      'received_timestamp': info.received_timestamp,
+                      'publication_sequence_number': info.publication_sequence_number,
+                      'publisher_gid': bytes(info.publisher_gid.data)}
+
+    def close(self) -> None:
+        if self._buffer.buffer:
+            self._fini(ctypes.byref(self._buffer))
+
+
+def gid_taker() -> Optional[GidTaker]:
+    """Return a :class:`GidTaker` where rcl and rcutils are loaded and known, else None."""
+    if unchecked_version():
+        return None
+    try:
+        return GidTaker(ctypes.CDLL('librcl.so'), ctypes.CDLL('librcutils.so'))
+    except (OSError, AttributeError):
+        return None

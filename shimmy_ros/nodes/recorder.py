@@ -47,6 +47,8 @@ from shimmy_ros.recording.bag import BagWriter, default_output, output_problem, 
 #: the nodes whose parameters are snapshotted at the start of a recording
 SNAPSHOT_NODES = names.LOOP_NODES
 READY_LINE = 'shimmy recorder: matched all'
+#: the topics every node publishes on: one channel each, whoever publishes
+SHARED_SHORT = {t.short for t in names.SHARED}
 STOPPED_LINE = 'shimmy recorder: stopped:'
 
 
@@ -71,6 +73,8 @@ class RecorderNode(Node):
         self.path = path
         self.subscriptions_by_topic = {}
         self._type_names = {}
+        #: (topic, publisher GID or None) -> its channel in the file
+        self._channels = {}
         self.capture = Capture(self, self._on_message, self._on_capture_idle)
         ready, self.pending = resolve(self, self.values['topics'])   # pending: for discovery
         for topic, msg_type, qos in ready:
@@ -103,13 +107,44 @@ class RecorderNode(Node):
             if self.writer.closed:
                 return
             try:
-                if topic not in self.writer.topics:
-                    self._register(topic, self._type_names[topic])
-                self.writer.write(topic, data, info['received_timestamp'],
-                                  info['source_timestamp'],
-                                  info.get('publication_sequence_number') or 0)
+                self.writer.write_channel(self._channel(topic, info.get('publisher_gid')), data,
+                                          info['received_timestamp'], info['source_timestamp'],
+                                          info.get('publication_sequence_number') or 0)
             except OSError as exc:
                 self._fail(exc)
+
+    def _channel(self, topic: str, gid) -> int:
+        """
+        Return the channel of a topic's message: one per publisher (its GID), as DDS sees them.
+
+        Two plants in one domain, or a plant restarted beside this recorder, are two writers
+        of joint_states: each counts its own sequence numbers, and a reader must not mix
+        their states. The topics every node publishes on (names.SHARED) are one channel.
+        """
+        if gid is None or topic.rsplit('/', 1)[-1] in SHARED_SHORT:
+            gid = None
+        key = (topic, gid)
+        cid = self._channels.get(key)
+        if cid is None:
+            if topic not in self.writer.topics:
+                self._register(topic, self._type_names[topic], gid)
+                cid = self.writer.topics[topic].channel_id
+            else:
+                cid = self.writer.add_publisher(topic, self._offered(topic, gid)[0], gid.hex())
+            self._channels[key] = cid
+        return cid
+
+    def _offered(self, topic: str, gid) -> tuple:
+        """([offered QoS], type hash) of a topic's publishers: the one of ``gid`` where known."""
+        from shimmy_ros.wire.msgdefs import type_hash
+        infos = self.get_publishers_info_by_topic(topic)
+        own = [i for i in infos if gid is not None and bytes(i.endpoint_gid)[:len(gid)] == gid]
+        infos = own or infos
+        qos = [offered_qos(i.qos_profile) for i in infos]
+        hashes = [str(i.topic_type_hash) for i in infos]
+        h = hashes[0] if hashes and hashes[0].startswith('RIHS') else \
+            type_hash(self._type_names[topic])
+        return qos, h
 
     def _on_capture_idle(self) -> None:
         """(capture thread) after each batch: close the chunk if flush_period has passed."""
@@ -141,13 +176,9 @@ class RecorderNode(Node):
         except Exception:  # noqa: BLE001 - shutting down: the log and stdout have it
             pass
 
-    def _register(self, topic: str, type_name: str) -> None:
-        from shimmy_ros.wire.msgdefs import type_hash
-        infos = self.get_publishers_info_by_topic(topic)
-        qos = [offered_qos(i.qos_profile) for i in infos]
-        hashes = [str(i.topic_type_hash) for i in infos]
-        h = hashes[0] if hashes and hashes[0].startswith('RIHS') else type_hash(type_name)
-        self.writer.add_topic(topic, type_name, qos, h)
+    def _register(self, topic: str, type_name: str, gid=None) -> None:
+        qos, h = self._offered(topic, gid)
+        self.writer.add_topic(topic, type_name, qos, h, gid.hex() if gid else '')
 
     def _on_discovery_timer(self) -> None:
         for topic, msg_type, qos in discover(self, self.pending, 'record'):

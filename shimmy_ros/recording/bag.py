@@ -147,10 +147,12 @@ class _Topic:
     qos: list
     type_hash: str
     counts: dict = field(default_factory=dict)   #: the writer's messages per channel id
+    #: the channels of its further publishers, one each (:meth:`BagWriter.add_publisher`)
+    more_channels: list = field(default_factory=list)
 
     @property
     def count(self) -> int:
-        return self.counts.get(self.channel_id, 0)
+        return sum(self.counts.get(cid, 0) for cid in [self.channel_id] + self.more_channels)
 
 
 class BagWriter:
@@ -176,18 +178,44 @@ class BagWriter:
         self._inode = os.fstat(self._fh.fileno()).st_ino
 
     def add_topic(self, name: str, type_name: str, qos_profiles: list[dict],
-                  type_hash: str = '') -> None:
+                  type_hash: str = '', publisher: str = '') -> None:
+        """Register a topic's channel (``publisher``: the GID, in hex, of its one writer)."""
         if name in self.topics:
             return
         if type_name not in self._schemas:
             self._schemas[type_name] = self._writer.register_schema(
                 name=type_name, encoding='ros2msg', data=full_text(type_name).encode())
-        cid = self._writer.register_channel(
-            topic=name, message_encoding='cdr', schema_id=self._schemas[type_name],
-            metadata={'offered_qos_profiles': qos_yaml(qos_profiles),
-                      'topic_type_hash': type_hash})
+        cid = self._register_channel(name, type_name, qos_profiles, type_hash, publisher)
         self.topics[name] = _Topic(name, type_name, cid, qos_profiles, type_hash,
                                    self._writer.counts)
+
+    def _register_channel(self, name: str, type_name: str, qos_profiles: list,
+                          type_hash: str, publisher: str) -> int:
+        metadata = {'offered_qos_profiles': qos_yaml(qos_profiles), 'topic_type_hash': type_hash}
+        if publisher:
+            metadata['publisher_gid'] = publisher
+        return self._writer.register_channel(topic=name, message_encoding='cdr',
+                                             schema_id=self._schemas[type_name],
+                                             metadata=metadata)
+
+    def add_publisher(self, name: str, qos_profiles: list[dict], publisher: str) -> int:
+        """
+        Register one more channel of topic ``name`` (added before), for another publisher.
+
+        Each DDS writer counts its own sequence numbers: one channel each keeps them apart
+        (a reader counts gaps per channel, and tells two plants' states apart). Returns
+        the channel id, for :meth:`write_channel`.
+        """
+        t = self.topics[name]
+        cid = self._register_channel(name, t.type, qos_profiles, t.type_hash, publisher)
+        t.more_channels.append(cid)
+        return cid
+
+    def write_channel(self, channel_id: int, data: bytes, log_time_ns: int,
+                      publish_time_ns: int, sequence: int = 0) -> None:
+        """Write a message to a channel by its id (:meth:`add_publisher`'s)."""
+        self._writer.add_message(channel_id, int(log_time_ns), data, int(publish_time_ns),
+                                 int(sequence) & 0xFFFFFFFF)
 
     def channel_writer(self, topic: str):
         """

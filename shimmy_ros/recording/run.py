@@ -229,6 +229,7 @@ class _Decoder:
     def _start_parameters(self, m) -> None:
         event = parameter_event(self._decode(m))
         event.log_ns = m.log_time
+        event.writer = m.channel.metadata.get('publisher_gid', '')
         self.starts.append(event)
 
     def _diagnostics(self, m) -> None:
@@ -380,8 +381,8 @@ def load_run(path, topic: str = names.JOINT_STATES.name, joints=names.JOINTS,
     # times from the first state: stamps and parameter events share the plant's clock (the
     # wall clock in real time, simulated time from 0 in lockstep); log times are wall
     run.t0_ns = min(states.stamp) if states else (d.first_log or 0)
-    params = history(parameter_snapshots(d.contents.metadata), d.starts, d.events, span,
-                     run.t0_ns)
+    params = history(parameter_snapshots(d.contents.metadata), _of_these_plants(d, channel),
+                     d.events, span, run.t0_ns)
     run.initial, run.changes = params.initial, params.changes
     if params.unknown_plant:
         run.parameters_note = (
@@ -394,6 +395,22 @@ def load_run(path, topic: str = names.JOINT_STATES.name, joints=names.JOINTS,
                          for ch in d.contents.channels.values())
         _align(run, states, _torques_within(d.torques, lo, hi), has_torque)
     return run
+
+
+def _of_these_plants(d: _Decoder, channel: Optional[int]) -> list:
+    """
+    Return the start messages, less those of a plant whose states are not the ones read.
+
+    Where the recorder wrote each publisher to a channel of its own with its GID, a plant's
+    start message and its states come from one DDS participant (the GID's first 12 bytes):
+    of two plants at once, each channel of states has its own plant's parameters.
+    """
+    chans = [channel] if channel is not None else list(d.states)
+    prefixes = {d.contents.channels[cid].metadata.get('publisher_gid', '')[:24] for cid in chans}
+    if not chans or '' in prefixes:
+        return d.starts
+    return [e for e in d.starts if e.node != names.PLANT or not e.writer or
+            e.writer[:24] in prefixes]
 
 
 def _one_run(run: RunData, states: _States, number: int) -> tuple:

@@ -98,6 +98,8 @@ class ParameterEvent:
     new: dict          #: {name: value} declared
     changed: dict      #: {name: value} set
     log_ns: int = 0    #: when a recorder received it [ns] (0: not from a file)
+    #: the GID (hex) of the publisher that sent it, where the file says ('' where not)
+    writer: str = ''
 
 
 #: ParameterValue.type -> the field that holds the value (rcl_interfaces/msg/ParameterType)
