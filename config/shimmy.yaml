@@ -51,7 +51,7 @@
 /recorder:
   ros__parameters:
     output: ''  # MCAP file to write; '' = runs/shimmy_<date>_<time>.mcap; never overwritten
-    topics: ['joint_states', 'fork_rate', 'tyre_force', 'steer_torque', '/parameter_events', '/rosout', '/diagnostics', 'robot_description']  # Topics to record (relative names resolve in the recorder namespace)
+    topics: ['joint_states', 'fork_rate', 'tyre_force', 'steer_torque', '/parameter_events', '/rosout', '/diagnostics', 'robot_description', 'start_parameters']  # Topics to record (relative names resolve in the recorder namespace)
     realtime_priority: 10  # SCHED_FIFO priority of the recorder process (0 = the normal scheduler): below the loop's (plant and controller, 50), above every normal process, so a busy machine does not starve its DDS receive thread; needs root, CAP_SYS_NICE or an rtprio limit, else a warning; a process started at idle or batch priority (chrt) keeps it
     flush_period: 0.5  # Close the chunk and flush to disk at least this often (data at risk on a crash) [s]
 /foxglove:

@@ -112,7 +112,7 @@ ROBOT_DESCRIPTION = Topic(
     'plant → robot_state_publisher, RViz, Foxglove')
 START_PARAMETERS = Topic(
     'start_parameters', 'rcl_interfaces/msg/ParameterEvent', 'latched', '',
-    "every parameter of the node at its start (``new_parameters``; stamp: the node's clock "
+    "every parameter of the node at its start (`new_parameters`; stamp: the node's clock "
     'then), once; transient local, so a recorder that starts later, or one that outlives a '
     "plant and records the next, has each node's start",
     'plant, controller, replay →')
@@ -132,8 +132,10 @@ BY_SHORT = {t.short: t for t in TOPICS}
 #: have them (the plant sends them only while someone subscribes)
 RECORDED_TOPICS = (JOINT_STATES, FORK_RATE, TYRE_FORCE, STEER_TORQUE, PARAMETER_EVENTS,
                    ROSOUT, DIAGNOSTICS, ROBOT_DESCRIPTION, START_PARAMETERS)
-#: what the Foxglove bridge forwards by default: the recorded ones and the two readouts
-FORWARDED_TOPICS = RECORDED_TOPICS[:4] + (FORK_ANGLE, KING_PIN_DISPLACEMENT) + RECORDED_TOPICS[4:]
+#: what the Foxglove bridge forwards by default: the recorded ones (but the start
+#: parameters: its Parameters panel reads the nodes) and the two readouts
+FORWARDED_TOPICS = RECORDED_TOPICS[:4] + (FORK_ANGLE, KING_PIN_DISPLACEMENT) + \
+    tuple(t for t in RECORDED_TOPICS[4:] if t is not START_PARAMETERS)
 #: topics every node publishes on: their publishers' sequence numbers interleave
 SHARED = (PARAMETER_EVENTS, ROSOUT, DIAGNOSTICS)
 

@@ -114,7 +114,8 @@ def launch_xml_text() -> str:
 #: words for the QoS classes of names.Topic, in the user guide's topic table
 QOS_WORDS = {'control': 'control', 'monitor': 'monitor', 'default': 'default',
              'clock': 'best effort, keep last 1', 'events': 'reliable, keep last 1000',
-             'description': 'reliable, transient local, keep last 1'}
+             'description': 'reliable, transient local, keep last 1',
+             'latched': 'reliable, transient local, keep last 1 (each publisher)'}
 
 
 def topics_table() -> str:
