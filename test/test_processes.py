@@ -250,7 +250,7 @@ def test_a_rig_killed_with_sigkill_takes_its_recorder_and_its_file_holds_one_run
 
 
 def _plant(*params) -> Proc:
-    """A plant that waits for its controller and the recorder (every state in the file)."""
+    """Start a plant that waits for its controller and the recorder (every state in the file)."""
     args = ['-p', 'wait_for_matches:=2'] + [a for p in params for a in ('-p', p)]
     return Proc(SHIMMY + ['plant', '--ros-args'] + args)
 

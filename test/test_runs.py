@@ -23,7 +23,6 @@ import json
 import subprocess
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-import numpy as np
 import pytest
 from rclpy.serialization import serialize_message
 from recordings import joint_state_cdr, simulate_run, T0_NS, typestore
@@ -44,7 +43,7 @@ LAMBDA = 300.0
 
 
 def loop_report(stamp_ns: int, steps: int) -> bytes:
-    """The plant's /diagnostics control-loop report after ``steps`` steps (none missed)."""
+    """Return the plant's /diagnostics control-loop report after ``steps`` steps (none missed)."""
     values = {'steps': steps, 'published': steps, 'answered': steps, 'missed': 0,
               'latency_p50_ms': 0.1 if steps else float('nan'),
               'latency_p99_ms': 0.2 if steps else float('nan'),

@@ -127,6 +127,6 @@ def refuse_second_rig(node, look_s: float = RIG_LOOK_S, listen_s: float = RIG_LI
     other = int(domain) + 1 if domain.isdigit() else 1
     raise SystemExit(
         f'shimmy rig: another rig is running in ROS domain {domain} ({", ".join(found)}): '
-        'refused, as two rigs in one domain take each other\'s torques and states; run this '
+        "refused, as two rigs in one domain take each other's torques and states; run this "
         f'one with another ROS_DOMAIN_ID (ROS_DOMAIN_ID={other} shimmy rig ...) or in a '
         'namespace of its own (--ros-args -r __ns:=/rig2)')

@@ -19,7 +19,8 @@ A recorded run read back: its states, the torque's arrivals, its parameter histo
 in the file) in three steps: decode the messages of interest (:class:`_Decoder`), put the
 parameter history together (:mod:`.run_params`: the recorder's snapshot, each node's
 ``start_parameters``, then ``/parameter_events``, one run of the plant at a time), and
-align the states and the torque's arrivals on one time base (:func:`_align`). Times are seconds from the first joint state (its stamp). The run is a
+align the states and the torque's arrivals on one time base (:func:`_align`). Times are
+seconds from the first joint state (its stamp). The run is a
 :class:`shimmy_ros.recording.run_data.RunData`.
 """
 from __future__ import annotations

@@ -13,7 +13,7 @@
 # limitations under the License.
 
 """
-The parameters a recorded run started with and every change of them, one run of the plant at a time.
+A recorded run's parameters at its start and every change of them, one plant's run each.
 
 Four sources say what the loop's nodes ran with (no rclpy):
 
@@ -24,14 +24,14 @@ Four sources say what the loop's nodes ran with (no rclpy):
 * declarations on ``/parameter_events`` (``new_parameters``);
 * sets on ``/parameter_events`` (``changed_parameters``).
 
-Of a run (:class:`RunSpan`: when its plant's first and last states were received), what
-came before its first state (and up to :data:`START_SLACK_NS` after, where the recorder
-joined the nodes late) is its start, the latest stamp winning for each parameter; a set
-during the run is a change, and so is a start of a node during the run (a controller
-restarted with other values), but not of a plant: a run is one plant's, and another that
-starts meanwhile (a second one in the domain) is not this run's. A plant makes a new run: from run 2 of a file on, the
-plant's own values must come from after the run before it ended, else they are not
-known (:attr:`History.unknown_plant`) and the defaults stand in, said so.
+Of a run (:class:`RunSpan`: when its plant's first and last states were received), what came
+before its first state (and up to :data:`START_SLACK_NS` after, where the recorder joined
+the nodes late) is its start, the latest stamp winning for each parameter; a set during the
+run is a change, and so is a start of a node during the run (a controller restarted with
+other values), but not of a plant: a run is one plant's, and another that starts meanwhile
+(a second one in the domain) is not this run's. A plant makes a new run: from run 2 of a
+file on, the plant's own values must come from after the run before it ended, else they are
+not known (:attr:`History.unknown_plant`) and the defaults stand in, said so.
 """
 from __future__ import annotations
 
@@ -134,7 +134,7 @@ def _sorted_sources(snapshots: list, starts: list, events: list, span: RunSpan) 
 
 
 def _add_restarts(out: History, late: list, t0_ns: int) -> None:
-    """A node that started during the run: a change of what differs from the values before."""
+    """Make each node that started during the run a change of what differs from before."""
     for e in sorted(late, key=lambda e: e.stamp_ns):
         t = (e.stamp_ns - t0_ns) * 1e-9
         before = params_at(out.initial, out.changes,
