@@ -201,3 +201,22 @@ def test_a_controller_restarted_with_another_gain_during_a_run_cuts_it(tmp_path)
     first, second = segments(run)
     assert (first.parameters['lambda'], second.parameters['lambda']) == (LAMBDA, 500.0)
     assert second.changed == {'controller/lambda': [LAMBDA, 500.0]}
+
+
+def test_each_run_counts_its_own_losses(tmp_path):
+    """Run 2 was reported with run 1's messages lost in transit."""
+    from shimmy_ros.recording.bag_reader import read_messages
+    path, lossy = tmp_path / 'two.mcap', tmp_path / 'lossy.mcap'
+    TwoRuns(path)
+    w = BagWriter(lossy)
+    for topic, kind in (('/joint_states', 'sensor_msgs/msg/JointState'),
+                        ('/start_parameters', 'rcl_interfaces/msg/ParameterEvent')):
+        w.add_topic(topic, kind, [qos_entry(1, 10, 1, 2)])
+    for m in read_messages(path):   # the same, less 7 of run 1's states
+        if m.topic == '/joint_states' and m.log_time < T0_NS + 2 * S and 100 <= m.sequence < 107:
+            continue
+        if m.topic in w.topics:
+            w.write(m.topic, m.data, m.log_time, m.publish_time, m.sequence)
+    w.close()
+    first, second = (load_run(lossy, run_number=n) for n in (1, 2))
+    assert first.lost == {'/joint_states': 7} and second.lost == {}, (first.lost, second.lost)

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 from array import array
 from dataclasses import dataclass, field
+import math
 import os
 import time
 from typing import Iterator, Optional
@@ -96,15 +97,21 @@ class SequenceGaps:
         seen[2].append(m.sequence)
         self._result = None
 
-    def _compute(self) -> tuple:
+    def _compute(self, lo: float = -math.inf, hi: float = math.inf) -> tuple:
+        """({topic: lost}, {topic: sent before the first}) of what was received in [lo, hi)."""
         lost, before_first = {}, {}
         for topic, log, seq, epochs in self._seen.values():
-            order = np.argsort(np.frombuffer(log, dtype=np.int64), kind='stable')
+            log_ns = np.frombuffer(log, dtype=np.int64)
+            order = np.argsort(log_ns, kind='stable')
             s = np.frombuffer(seq, dtype=np.uint32).astype(np.int64)[order]   # MCAP's u32
             e = np.zeros(len(log), dtype=np.int64)
             for start, epoch in epochs:
                 e[start:] = epoch
             e = e[order]
+            inside = (log_ns[order] >= lo) & (log_ns[order] < hi)
+            if not inside.any():
+                continue
+            s, e = s[inside], e[inside]
             steps = np.diff(s)
             same = np.diff(e) == 0
             n = int(np.sum(np.where(same & (steps > 1), steps - 1, 0)))
@@ -114,6 +121,10 @@ class SequenceGaps:
             before_first[topic] = first if topic not in before_first else \
                 min(before_first[topic], first)
         return lost, before_first
+
+    def within(self, lo: float, hi: float) -> tuple:
+        """({topic: lost}, {topic: sent before the first}) of one window [lo, hi) of log time."""
+        return self._compute(lo, hi)
 
     @property
     def lost(self) -> dict:

@@ -373,6 +373,11 @@ def load_run(path, topic: str = names.JOINT_STATES.name, joints=names.JOINTS,
     lo, hi, span = -math.inf, math.inf, RunSpan()
     if states:
         states, lo, hi, span = _one_run(run, states, run_number)
+        if len(run.plant_runs) > 1:   # what this run lost, not the whole file
+            run.lost, before = d.gaps.within(lo, hi)
+            run.states_before_first = next(
+                (n for t, n in before.items() if t.rsplit('/', 1)[-1] ==
+                 names.JOINT_STATES.short), 0)
     elif run_number != 1:
         raise ValueError(f'--run {run_number}: the recording holds no run of the plant')
     run.loop = d.loop_in(lo, hi, span.last_log)
