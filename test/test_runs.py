@@ -220,3 +220,29 @@ def test_each_run_counts_its_own_losses(tmp_path):
     w.close()
     first, second = (load_run(lossy, run_number=n) for n in (1, 2))
     assert first.lost == {'/joint_states': 7} and second.lost == {}, (first.lost, second.lost)
+
+
+def test_answers_that_never_reached_the_plant_are_an_open_loop(tmp_path):
+    """A plant restarted at once got none of the controller's answers, reported as closed."""
+    from std_msgs.msg import Float64
+    path, ts = tmp_path / 'deaf.mcap', typestore()
+    p = ShimmyParams(k=30000.0)
+    t, y, delta, applied = simulate_run(p, seconds=3.0, lam=0.0, noise=0.002)   # open loop
+    w = BagWriter(path)
+    for topic, kind in (('/joint_states', 'sensor_msgs/msg/JointState'),
+                        ('/steer_torque', 'std_msgs/msg/Float64')):
+        w.add_topic(topic, kind, [qos_entry(1, 10, 1, 2)])
+    w.add_parameters('/plant', {'k': 30000.0}, T0_NS)
+    w.add_parameters('/controller', {'lambda': LAMBDA}, T0_NS)
+    for i, ti in enumerate(t):   # the controller answers every state; the plant applies 0
+        ns = T0_NS + int(round(ti * S))
+        w.write('/joint_states', joint_state_cdr(ts, ns, y[i], delta[i], applied[i]), ns, ns,
+                i + 1)
+        w.write('/steer_torque', serialize_message(Float64(data=-LAMBDA * 0.01)), ns + 10 ** 5,
+                ns + 10 ** 5, i + 1)
+    w.close()
+    seg, = segments(load_run(path))
+    assert seg.parameters['lambda'] == 0.0 and 'the plant applied none' in seg.note, seg.note
+    open_loop = shimmy_eigenvalue(p, 0.0)
+    assert seg.predicted['re'] == pytest.approx(open_loop.real, abs=1e-9)
+    assert seg.measured['growth'] == pytest.approx(open_loop.real, abs=0.05)   # what it did

@@ -195,7 +195,7 @@ def segments(run: RunData) -> list:
     cuts = sorted({c.t for c in run.changes if t0 < c.t < t1} |
                   {t for t, _ in torque if t0 < t < t1})
     bounds = [t0] + cuts + [t1]
-    segs = [_segment(run, float(a), float(b), _torque_present(torque, 0.5 * (a + b)))
+    segs = [_segment(run, float(a), float(b), *_torque_state(run, torque, float(a), float(b)))
             for a, b in zip(bounds[:-1], bounds[1:])]
     previous = [s.all_parameters for s in segs[:-1]]
     if run.before is not None and segs:   # a part of a longer run: what changed at its start
@@ -224,7 +224,40 @@ def _said(value) -> str:
     return f'{value:g}' if isinstance(value, float) else str(value)
 
 
-def _segment(run: RunData, t_start: float, t_end: float, present: bool) -> Segment:
+#: the note of a segment without the controller's torque, by why
+GONE = 'no steer_torque: controller gone, open loop'
+NOT_APPLIED = ('steer_torque recorded, but the plant applied none (its steer effort is 0 N m '
+               'in every state: the answers did not reach it): open loop')
+
+
+def _torque_state(run: RunData, torque: list, t_start: float, t_end: float) -> tuple:
+    """Return (torque on the fork, the note where not) of [t_start, t_end] [s]."""
+    if not _torque_present(torque, 0.5 * (t_start + t_end)):
+        return False, GONE
+    if torque_not_applied(run, t_start, t_end):
+        return False, NOT_APPLIED
+    return True, ''
+
+
+def torque_not_applied(run: RunData, t_start: float, t_end: float) -> bool:
+    """
+    Say if torques were recorded in [t_start, t_end] [s] that the plant did not apply.
+
+    The plant's states carry the torque it applied (the steer joint's effort): where every
+    one is exactly 0 N m while the recorded answers are not, the loop was open (a
+    controller whose answers reach the recorder but not the plant), whatever was sent.
+    """
+    if run.torque_t is None or run.torque_value is None or len(run.effort) != len(run.t):
+        return False
+    effort = run.effort[(run.t >= t_start) & (run.t <= t_end)]
+    if not len(effort) or not np.all(np.isfinite(effort)) or np.any(effort != 0.0):
+        return False
+    sent = run.torque_value[(run.torque_t >= t_start) & (run.torque_t <= t_end)]
+    return bool(np.any(np.isfinite(sent) & (sent != 0.0)))
+
+
+def _segment(run: RunData, t_start: float, t_end: float, present: bool,
+             absent: str = GONE) -> Segment:
     """Measure one piece of the run with the parameters in force over it."""
     values = params_at(run.initial, run.changes, changes_until(run.changes, t_start))
     plant = {k: v for (n, k), v in values.items() if n == names.PLANT}
@@ -253,7 +286,7 @@ def _segment(run: RunData, t_start: float, t_end: float, present: bool) -> Segme
     mode = b.mode if b.kind == 'mode' else None
     measured = None if mode is None else {
         'growth': mode.growth, 'omega': mode.omega, 'quality': mode.quality, 'ok': mode.ok}
-    notes = [] if present else ['no steer_torque: controller gone, open loop']
+    notes = [] if present else [absent]
     said = b.note()
     if said:
         notes.append(said)
