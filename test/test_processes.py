@@ -293,6 +293,7 @@ def test_a_plant_restarted_beside_a_recorder_that_stayed_has_its_own_parameters(
 
 def test_a_second_rig_in_the_domain_is_refused_in_one_line_and_the_first_runs_on(tmp_path):
     """Issue 45: rig B beside rig A: both ran, each plant took both controllers' torques."""
+    from shimmy_ros.recording.run import load_run
     a, b = tmp_path / 'a.mcap', tmp_path / 'b.mcap'
     first = Proc(SHIMMY + ['rig', '--ros-args', '-p', 'duration:=4', '-p', f'output:={a}'])
     time.sleep(1.5)   # as in the issue: B starts 1.5 s after A
@@ -307,8 +308,11 @@ def test_a_second_rig_in_the_domain_is_refused_in_one_line_and_the_first_runs_on
     data = report_json(a)
     assert data['plant_runs'] == 1 and data['lost_messages'] == {}, data
     counts = {t.topic: t.count for t in bag_info(a)['topics']}
-    # one controller's answers: at most one torque per state (12093 against 6747 in the issue)
-    assert counts['/steer_torque'] <= counts['/joint_states'] == 4000, counts
+    # one controller's answers: one torque per fork rate (12093 against 6747 states in the
+    # issue), and none came to the plant unasked (the other controller's)
+    assert counts['/steer_torque'] <= counts['/fork_rate'], counts
+    loop = load_run(a).loop
+    assert loop['answered'] > 0 and loop['extra_torques'] == 0, loop
 
 
 def test_two_plants_at_once_are_two_channels_never_one_run(tmp_path):

@@ -53,7 +53,7 @@ class ControllerNode(Node):
         self.bad_msgs = 0
         self.sub_fork_rate = subscription(self, names.FORK_RATE, self._on_rate_raw, raw=True)
         #: this start's parameters, latched (``start_parameters``)
-        self.pub_start_parameters = publish_start_parameters(self)
+        self.pub_start_parameters, _ = publish_start_parameters(self)
         warn_of_same_name(self)
         self.get_logger().info(f'controller running: lambda={self.values["lambda"]:g} N m s/rad')
 

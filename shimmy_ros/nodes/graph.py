@@ -22,17 +22,18 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import SingleThreadedExecutor
 from shimmy_ros import names
-from shimmy_ros.nodes.qos import PUBLISHED
+from shimmy_ros.nodes.qos import RECORDING_QOS
 from shimmy_ros.nodes.topics import message_type
 
 #: how long a rig looks for another one in its domain before it makes its plant [s]: its
 #: participant is found by the others, and their nodes by it, within 0.01 to 0.45 s on
 #: loopback with the package's discovery profile (:mod:`.discovery`)
 RIG_LOOK_S = 1.0
-#: how long it then listens for the other rig's plant [s]: a live one reports its loop on
-#: /diagnostics once a second; one killed (SIGKILL) stays in the graph until its lease ends
-#: (20 s), silent
-RIG_LISTEN_S = 1.5
+#: how long it then listens for a sign of life of the other rig [s], only where it saw one:
+#: its latched start message, once the two have matched their endpoints (1.65 s measured
+#: on this loaded machine), or its plant's loop report (once a second); a rig killed
+#: (SIGKILL) stays in the graph until its lease ends (20 s), silent
+RIG_LISTEN_S = 3.0
 
 #: when, after start-up, a node looks for another node of its own name [s]: discovery of
 #: the others takes a moment
@@ -84,15 +85,32 @@ def rig_nodes_present(node) -> list:
     return sorted(f'{n_ns.rstrip("/")}/{n}' for n, n_ns in found)
 
 
-def _plant_is_live(node, wait_s: float) -> bool:
-    """Listen up to ``wait_s`` for a plant's states or loop report: True if one comes."""
+def _rig_is_live(node, own, wait_s: float) -> bool:
+    """
+    Listen up to ``wait_s`` for another rig's sign of life: True if one comes.
+
+    A plant's loop report, or the latched start message (``start_parameters``) of
+    another rig's node in this namespace: a rig starting at the same moment has no plant
+    yet, but its own node's message reaches every reader that matches it. A killed process
+    sends nothing. ``own``: this rig's own start message (its node has the other's name).
+    """
     heard = []
-    subs = [node.create_subscription(message_type(names.JOINT_STATES), names.JOINT_STATES.name,
-                                     heard.append, PUBLISHED[names.JOINT_STATES.qos]),
-            node.create_subscription(DiagnosticArray, names.DIAGNOSTICS.name,
+    ns = node.get_namespace().rstrip('/')
+    rig_nodes = {f'{ns}/{n}' for n in (names.RIG, names.PLANT, names.CONTROLLER)}
+
+    def started(msg):
+        if msg.node in rig_nodes and (msg.stamp, msg.node) != (own.stamp, own.node):
+            heard.append(msg)
+
+    # not the plant's topics: a subscriber of them would count, for the other rig, as its
+    # recorder matched (it starts its plant once its topics have subscribers)
+    subs = [node.create_subscription(DiagnosticArray, names.DIAGNOSTICS.name,
                                      lambda m: heard.extend(
                                          s for s in m.status if s.name.endswith('control loop')),
-                                     10)]
+                                     10),
+            node.create_subscription(message_type(names.START_PARAMETERS),
+                                     names.START_PARAMETERS.name, started,
+                                     RECORDING_QOS[names.START_PARAMETERS.qos])]
     executor = SingleThreadedExecutor(context=node.context)
     executor.add_node(node)
     try:
@@ -107,11 +125,13 @@ def _plant_is_live(node, wait_s: float) -> bool:
     return bool(heard)
 
 
-def refuse_second_rig(node, look_s: float = RIG_LOOK_S, listen_s: float = RIG_LISTEN_S) -> None:
+def refuse_second_rig(node, own, look_s: float = RIG_LOOK_S,
+                      listen_s: float = RIG_LISTEN_S) -> None:
     """
     Refuse to start (SystemExit: one line, exit 2) where another rig runs in this domain.
 
-    ``node``: the rig's own node, made first, before its plant and controller. Two rigs in one
+    ``node``: the rig's own node, made first, before its plant and controller; ``own``: the
+    start message it published (``start_parameters``). Two rigs in one
     domain take each other's torques and states (each plant answered by both controllers, a
     recorder writing both plants' states as one run). A rig's nodes left in the graph by a
     process that was killed, and send nothing, do not count.
@@ -121,7 +141,7 @@ def refuse_second_rig(node, look_s: float = RIG_LOOK_S, listen_s: float = RIG_LI
     while not found and time.monotonic() < end:
         time.sleep(0.02)
         found = rig_nodes_present(node)
-    if not found or not _plant_is_live(node, listen_s):
+    if not found or not _rig_is_live(node, own, listen_s):
         return
     domain = os.environ.get('ROS_DOMAIN_ID', '0')
     other = int(domain) + 1 if domain.isdigit() else 1

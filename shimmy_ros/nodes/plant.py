@@ -95,7 +95,7 @@ class PlantNode(PlantStepping, PlantOutputs, PlantRecording, Node):
         self._make_timers(autostart)
         self.publish_robot_description()
         #: this start's parameters, latched: a recorder has them whenever it starts
-        self.pub_start_parameters = publish_start_parameters(self)
+        self.pub_start_parameters, _ = publish_start_parameters(self)
         warn_of_same_name(self)
         self._log_start()
 

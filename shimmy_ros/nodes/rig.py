@@ -48,6 +48,7 @@ from shimmy_ros.nodes.controller import ControllerNode
 from shimmy_ros.nodes.descriptors import declare_from_table, parameter_values
 from shimmy_ros.nodes.graph import refuse_second_rig
 from shimmy_ros.nodes.plant import PlantNode
+from shimmy_ros.nodes.start_parameters import publish_start_parameters
 from shimmy_ros.nodes.topics import subscription
 from shimmy_ros.recording.bag import default_output, output_problem, unique_path
 from shimmy_ros.recording.delay_report import delay_lines
@@ -81,6 +82,8 @@ class RunMonitor(Node):
         self.values = declare_from_table(self, names.RIG, self._on_params_changed)
         self.events = []    # (stamp ns, node, {name: value})
         subscription(self, names.PARAMETER_EVENTS, self._on_event)
+        #: latched: a rig that starts beside this one knows it is alive (graph.refuse_second_rig)
+        self.pub_start_parameters, self.start_event = publish_start_parameters(self)
 
     def _on_params_changed(self, changed: dict) -> None:
         self.values.update(changed)
@@ -199,7 +202,7 @@ class Rig:
         """Make the rig's nodes and its children beside them: every ROS wire of the rig is here."""
         self.monitor = RunMonitor()
         path = recording_path(self.monitor.values)
-        refuse_second_rig(self.monitor)   # before its plant is in the graph, or a file begun
+        refuse_second_rig(self.monitor, self.monitor.start_event)   # before its plant is in the graph, or a file begun
         self.plant = PlantNode(autostart=False, history=HISTORY)
         # off real time every node runs on /clock, the recorder too
         sim_time = [Parameter('use_sim_time', value=True)] if self.plant.lockstep else []

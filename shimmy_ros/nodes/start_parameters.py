@@ -47,10 +47,11 @@ def start_event(node: str, values: dict, stamp_ns: int) -> ParameterEvent:
     return msg
 
 
-def publish_start_parameters(node):
-    """Publish every parameter of ``node`` now, latched; returns the publisher (keep it)."""
+def publish_start_parameters(node) -> tuple:
+    """Publish every parameter of ``node`` now, latched: (the publisher, keep it; the event)."""
     pub = publisher(node, names.START_PARAMETERS)
     values = {name: p.value for name, p in node.get_parameters_by_prefix('').items()}
-    pub.publish(start_event(node.get_fully_qualified_name(), values,
-                            node.get_clock().now().nanoseconds))
-    return pub
+    event = start_event(node.get_fully_qualified_name(), values,
+                        node.get_clock().now().nanoseconds)
+    pub.publish(event)
+    return pub, event

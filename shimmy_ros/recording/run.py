@@ -387,8 +387,10 @@ def load_run(path, topic: str = names.JOINT_STATES.name, joints=names.JOINTS,
     # times from the first state: stamps and parameter events share the plant's clock (the
     # wall clock in real time, simulated time from 0 in lockstep); log times are wall
     run.t0_ns = min(states.stamp) if states else (d.first_log or 0)
-    params = history(parameter_snapshots(d.contents.metadata), _of_these_plants(d, channel),
-                     d.events, span, run.t0_ns)
+    starts, several = _of_these_plants(d, channel)
+    snapshots = [s for s in parameter_snapshots(d.contents.metadata)
+                 if not several or s[0] != names.PLANT]   # of which plant? either
+    params = history(snapshots, starts, d.events, span, run.t0_ns)
     run.initial, run.changes = params.initial, params.changes
     if params.unknown_plant:
         run.parameters_note = (
@@ -403,20 +405,22 @@ def load_run(path, topic: str = names.JOINT_STATES.name, joints=names.JOINTS,
     return run
 
 
-def _of_these_plants(d: _Decoder, channel: Optional[int]) -> list:
+def _of_these_plants(d: _Decoder, channel: Optional[int]) -> tuple:
     """
-    Return the start messages, less those of a plant whose states are not the ones read.
+    Return (the start messages, less those of another plant; whether there were several).
 
     Where the recorder wrote each publisher to a channel of its own with its GID, a plant's
     start message and its states come from one DDS participant (the GID's first 12 bytes):
-    of two plants at once, each channel of states has its own plant's parameters.
+    of two plants at once, each channel of states has its own plant's parameters (and the
+    recorder's snapshot of a node named plant may be either's).
     """
+    plants = {e.writer[:24] for e in d.starts if e.node == names.PLANT and e.writer}
     chans = [channel] if channel is not None else list(d.states)
     prefixes = {d.contents.channels[cid].metadata.get('publisher_gid', '')[:24] for cid in chans}
     if not chans or '' in prefixes:
-        return d.starts
+        return d.starts, False
     return [e for e in d.starts if e.node != names.PLANT or not e.writer or
-            e.writer[:24] in prefixes]
+            e.writer[:24] in prefixes], len(plants - prefixes) > 0 and len(plants) > 1
 
 
 def _one_run(run: RunData, states: _States, number: int) -> tuple:
