@@ -246,3 +246,28 @@ def test_answers_that_never_reached_the_plant_are_an_open_loop(tmp_path):
     open_loop = shimmy_eigenvalue(p, 0.0)
     assert seg.predicted['re'] == pytest.approx(open_loop.real, abs=1e-9)
     assert seg.measured['growth'] == pytest.approx(open_loop.real, abs=0.05)   # what it did
+
+
+def test_two_writers_interleaved_on_one_channel_are_neither_a_run_nor_a_loss(tmp_path):
+    """Issue 45: an old recording of two plants at once: one run, 'lost' 3567035 fork_rates."""
+    from shimmy_ros.recording.bag_reader import bag_info
+    from std_msgs.msg import Float64
+    path, ts = tmp_path / 'mixed.mcap', typestore()
+    w = BagWriter(path)
+    for topic, kind in (('/joint_states', 'sensor_msgs/msg/JointState'),
+                        ('/fork_rate', 'std_msgs/msg/Float64')):
+        w.add_topic(topic, kind, [qos_entry(1, 10, 1, 2)])   # one publisher when registered
+    runs = [simulate_run(ShimmyParams(k=k), seconds=2.0, noise=0.0) for k in (60000.0, 30000.0)]
+    for i in range(len(runs[0][0])):
+        for j, (first_seq, (t, y, delta, torque)) in enumerate(zip((5000, 1), runs)):
+            ns = T0_NS + int(round(t[i] * S)) + j * 1000
+            w.write('/joint_states', joint_state_cdr(ts, ns, y[i], delta[i], torque[i]), ns, ns,
+                    first_seq + i)
+            w.write('/fork_rate', serialize_message(Float64(data=0.0)), ns, ns, first_seq + i)
+    w.close()
+    assert {t.topic: t.lost for t in bag_info(path)['topics']} == \
+        {'/joint_states': 0, '/fork_rate': 0}
+    r = subprocess.run(SHIMMY + ['report', str(path)], capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode == 2 and r.stderr.count('\n') == 1 and \
+        "two publishers' joint states interleave on one channel" in r.stderr, r.stderr

@@ -56,6 +56,11 @@ class RecordedMessage:
 SHARED_TOPICS = tuple(t.short for t in names.SHARED)
 
 
+#: a channel whose numbers go back more often than this holds two writers interleaved (a
+#: recorder that wrote one channel for both): its gaps are not losses
+INTERLEAVED = 20
+
+
 class SequenceGaps:
     """
     Messages lost between publisher and file, from gaps in the publication sequence numbers.
@@ -113,6 +118,8 @@ class SequenceGaps:
                 continue
             s, e = s[inside], e[inside]
             steps = np.diff(s)
+            if np.count_nonzero(steps < 0) > INTERLEAVED:   # two writers' numbers: no count
+                continue
             same = np.diff(e) == 0
             n = int(np.sum(np.where(same & (steps > 1), steps - 1, 0)))
             if n:

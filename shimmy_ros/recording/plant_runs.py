@@ -39,6 +39,9 @@ class PlantRuns:
     """The log times [ns] at which each run of the plant begins, in order (one: one run)."""
 
     starts: tuple
+    #: where two writers' numbers interleave on one channel: how often they went back (0:
+    #: they do not; the states are then two publishers', not one run)
+    interleaved: int = 0
 
     def __len__(self) -> int:
         return len(self.starts)
@@ -73,6 +76,6 @@ def plant_runs(log_ns: np.ndarray, sequence: np.ndarray) -> PlantRuns:
         return PlantRuns((first,))
     back = np.nonzero(seq[1:] < seq[:-1])[0] + 1
     if len(back) > MOST_RESTARTS:
-        return PlantRuns((first,))
+        return PlantRuns((first,), interleaved=len(back))
     return PlantRuns((first,) + tuple(int(log_ns[order[i]]) for i in back
                                       if seq[i] <= NEW_COUNT))

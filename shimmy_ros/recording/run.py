@@ -432,6 +432,11 @@ def _one_run(run: RunData, states: _States, number: int) -> tuple:
     """
     log = np.frombuffer(states.log, dtype=np.int64)
     run.plant_runs = plant_runs(log, np.frombuffer(states.seq, dtype=np.int64))
+    if run.plant_runs.interleaved:
+        raise ValueError(
+            f"two publishers' joint states interleave on one channel (their sequence numbers "
+            f'go back {run.plant_runs.interleaved} times: two plants at once, recorded with '
+            'one channel for both): they cannot be told apart, so none is read as a run')
     run.run_number = number
     lo, hi = run.plant_runs.window(number)
     if len(run.plant_runs) < 2:
