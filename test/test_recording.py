@@ -508,3 +508,34 @@ def test_a_recording_of_a_replay_has_the_runs_parameters(tmp_path):
     assert seg['predicted']['re'] == pytest.approx(model.real, abs=1e-9)
     assert seg['measured']['growth'] == pytest.approx(model.real, abs=0.05), seg
     assert 'the parameter snapshots of 2 nodes sent first on /start_parameters' in out, out
+
+
+def test_a_replay_keeps_each_recorded_publisher_a_writer_of_its_own(tmp_path):
+    """A replayed file of two runs (a channel each) was one writer: re-recorded as one run."""
+    from test_runs import RUN_2, TwoRuns
+    from shimmy_ros.recording.bag import qos_entry
+
+    class TwoChannels(TwoRuns):   # as this recorder writes it: each plant's own channel
+        def send(self, topic, log_ns, data, seq):
+            if topic == '/joint_states' and log_ns >= self.starts[1] - 10 ** 9:
+                if not hasattr(self, 'second'):
+                    self.second = self.w.add_publisher(topic, [qos_entry(1, 10, 1, 2)], 'b' * 32)
+                self.w.write_channel(self.second, data, log_ns, log_ns, seq)
+                return
+            super().send(topic, log_ns, data, seq)
+
+    old, new = tmp_path / 'two.mcap', tmp_path / 'again.mcap'
+    TwoChannels(old)
+    assert len(load_run(old).plant_runs) == 2
+    rec = Proc(SHIMMY + ['recorder', '--ros-args', '-p', f'output:={new}'])
+    try:
+        replay = Proc(SHIMMY + ['replay', str(old), '--rate', '4', '--wait-for-subscribers',
+                                '--delay', '0.5', '--topics', '/joint_states',
+                                '/start_parameters'])
+        assert 'replayed' in replay.wait(timeout=60) and replay.returncode == 0, replay.output
+        time.sleep(0.3)
+    finally:
+        rec.stop()
+    second = load_run(new, run_number=2)
+    assert len(second.plant_runs) == 2
+    assert second.initial[('plant', 'k')] == RUN_2['k'], second.initial

@@ -76,6 +76,9 @@ class ReplayNode(Node):
         if not self.path:
             raise SystemExit('replay: parameter file is empty (-p file:=run.mcap)')
         self.publishers_by_topic = {}
+        #: channel id -> its own publisher: each publisher of a topic recorded apart (two
+        #: plants, a plant and the next) is again a writer of its own, with its own numbers
+        self.publishers_by_channel = {}
         self.unplayable = {}     #: topic -> why it is not replayed
         self.from_json = {}      #: topic -> its message type, for a json channel
         self.bad_json = 0        #: json messages that did not fit their type
@@ -118,7 +121,7 @@ class ReplayNode(Node):
                     self.in_order = False
                 latest = m.log_time if latest is None else max(latest, m.log_time)
                 if kept is not None and self._selected(m.topic):
-                    kept.append((m.log_time, m.topic, m.data))
+                    kept.append((m.log_time, m.topic, m.data, m.channel.id))
                     if len(kept) > PRELOAD_MAX:
                         kept = None
         except UnusableFile as exc:
@@ -141,7 +144,7 @@ class ReplayNode(Node):
     def _make_publishers(self, contents: BagContents) -> None:
         """Make a publisher per selected topic whose type can be had; name the others."""
         for ch in contents.channels.values():
-            if not self._selected(ch.topic) or ch.topic in self.publishers_by_topic:
+            if not self._selected(ch.topic):
                 continue
             schema = contents.schemas.get(ch.schema_id)
             if schema is None:
@@ -159,7 +162,10 @@ class ReplayNode(Node):
                                  'or json')
                 continue
             qos = qos_from_recorded(parse_qos_yaml(ch.metadata.get('offered_qos_profiles', '')))
-            self.publishers_by_topic[ch.topic] = self.create_publisher(msg_type, ch.topic, qos)
+            if ch.topic.rsplit('/', 1)[-1] == names.START_PARAMETERS.short:
+                qos = RECORDING_QOS[names.START_PARAMETERS.qos]   # latched, whatever the file says
+            pub = self.publishers_by_channel[ch.id] = self.create_publisher(msg_type, ch.topic, qos)
+            self.publishers_by_topic.setdefault(ch.topic, pub)
 
     def _make_start_parameters(self, contents: BagContents) -> None:
         """
@@ -185,7 +191,7 @@ class ReplayNode(Node):
                                                                          stamp_ns))))
 
     def _playable(self, row: tuple):
-        """Return the row (log time, topic, CDR bytes) as published; None if it cannot be."""
+        """Return the row (log time, topic, CDR bytes, channel) as published; None if not."""
         if row[1] not in self.publishers_by_topic:
             return None
         msg_type = self.from_json.get(row[1])
@@ -198,7 +204,7 @@ class ReplayNode(Node):
             self.get_logger().warning(f'a json message on {row[1]} does not fit '
                                       f'{msg_type.__name__}: {exc}', throttle_duration_sec=1.0)
             return None
-        return row[0], row[1], data
+        return row[0], row[1], data, row[3]
 
     def _unplayable(self, topic: str, why: str) -> None:
         if topic not in self.unplayable:
@@ -247,7 +253,7 @@ class ReplayNode(Node):
         """
         from rclpy.duration import Duration
         end = time.monotonic() + ACK_WAIT_S
-        for pub in self.publishers_by_topic.values():
+        for pub in set(self.publishers_by_topic.values()) | set(self.publishers_by_channel.values()):
             left = max(0.0, end - time.monotonic())
             pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
 
@@ -259,11 +265,12 @@ class ReplayNode(Node):
         if not self.in_order and self.damage.finished:   # through the index, in log-time order
             from mcap.reader import make_reader
             with open(recording_file(self.path), 'rb') as fh:
-                rows = ((m.log_time, ch.topic, m.data) for _, ch, m in
+                rows = ((m.log_time, ch.topic, m.data, ch.id) for _, ch, m in
                         make_reader(fh).iter_messages(topics=topics, log_time_order=True))
                 yield from filter(None, map(self._playable, rows))
             return
-        rows = ((m.log_time, m.topic, m.data) for m in read_messages(self.path, topics=topics))
+        rows = ((m.log_time, m.topic, m.data, m.channel.id)
+                for m in read_messages(self.path, topics=topics))
         yield from filter(None, map(self._playable, rows))
 
     def _read_ahead(self, out: queue.Queue) -> None:
@@ -291,7 +298,7 @@ class ReplayNode(Node):
             item = pending.get()
             if item is None:
                 break
-            log_time, topic, data = item
+            log_time, topic, data, channel = item
             if first is None:
                 first = log_time + int(self.values['start_offset'] * 1e9)
             if log_time < first:
@@ -304,7 +311,7 @@ class ReplayNode(Node):
             wait = due - time.monotonic()
             if wait > 0:
                 self._stop.wait(wait)
-            self.publishers_by_topic[topic].publish(data)
+            self.publishers_by_channel.get(channel, self.publishers_by_topic[topic]).publish(data)
             self.published += 1
             self.lateness.add(time.monotonic() - due)
         reader.join(timeout=5)
