@@ -25,10 +25,11 @@ from shimmy_ros import names
 from shimmy_ros.nodes.qos import RECORDING_QOS
 from shimmy_ros.nodes.topics import message_type
 
-#: how long a rig looks for another one in its domain before it makes its plant [s]: its
+#: how long a rig looks for another one in its domain before it makes its plant [s]: a new
 #: participant is found by the others, and their nodes by it, within 0.01 to 0.45 s on
-#: loopback with the package's discovery profile (:mod:`.discovery`)
-RIG_LOOK_S = 1.0
+#: loopback with the package's discovery profile (:mod:`.discovery`); every rig's start
+#: waits this long
+RIG_LOOK_S = 0.5
 #: how long it then listens for a sign of life of the other rig [s], only where it saw one:
 #: its latched start message, once the two have matched their endpoints (1.65 s measured
 #: on this loaded machine), or its plant's loop report (once a second); a rig killed
