@@ -164,7 +164,8 @@ class ReplayNode(Node):
             qos = qos_from_recorded(parse_qos_yaml(ch.metadata.get('offered_qos_profiles', '')))
             if ch.topic.rsplit('/', 1)[-1] == names.START_PARAMETERS.short:
                 qos = RECORDING_QOS[names.START_PARAMETERS.qos]   # latched, whatever the file says
-            pub = self.publishers_by_channel[ch.id] = self.create_publisher(msg_type, ch.topic, qos)
+            pub = self.create_publisher(msg_type, ch.topic, qos)
+            self.publishers_by_channel[ch.id] = pub
             self.publishers_by_topic.setdefault(ch.topic, pub)
 
     def _make_start_parameters(self, contents: BagContents) -> None:
@@ -253,7 +254,8 @@ class ReplayNode(Node):
         """
         from rclpy.duration import Duration
         end = time.monotonic() + ACK_WAIT_S
-        for pub in set(self.publishers_by_topic.values()) | set(self.publishers_by_channel.values()):
+        every = set(self.publishers_by_topic.values()) | set(self.publishers_by_channel.values())
+        for pub in every:
             left = max(0.0, end - time.monotonic())
             pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
 

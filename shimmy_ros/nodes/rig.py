@@ -202,7 +202,8 @@ class Rig:
         """Make the rig's nodes and its children beside them: every ROS wire of the rig is here."""
         self.monitor = RunMonitor()
         path = recording_path(self.monitor.values)
-        refuse_second_rig(self.monitor, self.monitor.start_event)   # before its plant is in the graph, or a file begun
+        # before its plant is in the graph, or a file begun
+        refuse_second_rig(self.monitor, self.monitor.start_event)
         self.plant = PlantNode(autostart=False, history=HISTORY)
         # off real time every node runs on /clock, the recorder too
         sim_time = [Parameter('use_sim_time', value=True)] if self.plant.lockstep else []
