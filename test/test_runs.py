@@ -271,3 +271,16 @@ def test_two_writers_interleaved_on_one_channel_are_neither_a_run_nor_a_loss(tmp
                        timeout=60)
     assert r.returncode == 2 and r.stderr.count('\n') == 1 and \
         "two publishers' joint states interleave on one channel" in r.stderr, r.stderr
+
+
+def test_a_snapshot_that_does_not_read_is_left_out(tmp_path):
+    """Another writer's shimmy_parameters record that is not JSON crashed the readers."""
+    from shimmy_ros.recording.run import parameter_snapshots
+    from types import SimpleNamespace as Md
+    records = [Md(name='shimmy_parameters', metadata={'node': '/rig2/plant', 'time_ns': '5',
+                                                      'values': '{"k": 30000.0}'}),
+               Md(name='shimmy_parameters', metadata={'node': '/plant', 'values': '{k: 1'}),
+               Md(name='shimmy_parameters', metadata={'node': '/plant', 'values': '[1, 2]'}),
+               Md(name='shimmy_parameters', metadata={'node': '/plant', 'time_ns': 'soon'})]
+    assert parameter_snapshots(records) == [('plant', 5, {'k': 30000.0})]
+    assert parameter_snapshots(records, full_names=True) == [('/rig2/plant', 5, {'k': 30000.0})]

@@ -179,7 +179,7 @@ class ReplayNode(Node):
         """
         #: (topic, CDR bytes) of each snapshot, published once before the first message
         self.start_rows = []
-        for node, stamp_ns, values in parameter_snapshots(contents.metadata):
+        for node, stamp_ns, values in parameter_snapshots(contents.metadata, full_names=True):
             namespace = node.rsplit('/', 1)[0] if node.startswith('/') else ''
             topic = f'{namespace}/{names.START_PARAMETERS.short}'
             if not self._selected(topic):

@@ -285,11 +285,26 @@ def loop_values(key_values) -> dict:
     return out
 
 
-def parameter_snapshots(metadata: list) -> list:
-    """Return the recording's parameter snapshots: (node short name, time ns, {name: value})."""
-    return [(md.metadata.get('node', '').rsplit('/', 1)[-1], int(md.metadata.get('time_ns', 0)),
-             json.loads(md.metadata.get('values', '{}')))
-            for md in metadata if md.name == PARAMETERS_METADATA]
+def parameter_snapshots(metadata: list, full_names: bool = False) -> list:
+    """
+    Return the recording's parameter snapshots: (node short name, time ns, {name: value}).
+
+    ``full_names``: the node's full name as recorded. A snapshot that does not read (not a
+    JSON object of values, a time that is no integer: another writer's) is left out.
+    """
+    out = []
+    for md in metadata:
+        if md.name != PARAMETERS_METADATA:
+            continue
+        node = md.metadata.get('node', '')
+        try:
+            values = json.loads(md.metadata.get('values', '{}'))
+            stamp = int(md.metadata.get('time_ns', 0))
+        except ValueError:
+            continue
+        if isinstance(values, dict):
+            out.append((node if full_names else node.rsplit('/', 1)[-1], stamp, values))
+    return out
 
 
 def _chosen_states(d: _Decoder, channel: Optional[int]) -> Optional[_States]:
