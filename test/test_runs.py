@@ -284,3 +284,12 @@ def test_a_snapshot_that_does_not_read_is_left_out(tmp_path):
                Md(name='shimmy_parameters', metadata={'node': '/plant', 'time_ns': 'soon'})]
     assert parameter_snapshots(records) == [('plant', 5, {'k': 30000.0})]
     assert parameter_snapshots(records, full_names=True) == [('/rig2/plant', 5, {'k': 30000.0})]
+
+
+def test_a_start_value_of_no_type_says_nothing():
+    """A start message whose k is PARAMETER_NOT_SET made k None, and the model fail."""
+    from shimmy_ros.recording.run_data import ParameterEvent
+    from shimmy_ros.recording.run_params import history, RunSpan
+    starts = [ParameterEvent(T0_NS - S, 'plant', {'k': None, 'v': 12.0}, {}, T0_NS - S)]
+    out = history([('plant', T0_NS - 2 * S, {'k': 50000.0})], starts, [], RunSpan(T0_NS), T0_NS)
+    assert out.initial == {('plant', 'k'): 50000.0, ('plant', 'v'): 12.0}

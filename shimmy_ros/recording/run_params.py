@@ -102,6 +102,8 @@ def history(snapshots: list, starts: list, events: list, span: RunSpan,
             changed_before[key] = min(changed_before.get(key, e.stamp_ns), e.stamp_ns)
     for s in sorted(sources, key=lambda s: s.stamp):
         for k, v in s.values.items():
+            if v is None:   # a value of no type (PARAMETER_NOT_SET): says nothing
+                continue
             # a value set in the run before the snapshot was taken is left to that set
             if s.snapshot and changed_before.get((s.node, k), math.inf) < s.stamp:
                 continue
