@@ -115,7 +115,7 @@ START_PARAMETERS = Topic(
     "every parameter of the node at its start (`new_parameters`; stamp: the node's clock "
     'then), once; transient local, so a recorder that starts later, or one that outlives a '
     "plant and records the next, has each node's start",
-    'plant, controller, replay →')
+    'plant, controller, rig, replay →')
 ROSOUT = Topic('/rosout', 'rcl_interfaces/msg/Log', 'default', '', 'log messages',
                'every node →')
 
