@@ -22,6 +22,7 @@ import time
 import warnings
 
 from conftest import report_json
+import numpy as np
 import pytest
 from rclpy.parameter import Parameter
 from shimmy_ros.linear.linearise import shimmy_eigenvalue
@@ -263,3 +264,101 @@ def test_a_signal_to_the_rigs_pid_alone_ends_it_and_its_recorder_at_once(tmp_pat
     assert rig.returncode == 0 and 'growth err' in output and not crashed(output), output
     assert took < 2.5, f'{took:.2f} s to end'   # 3.1 s when the recorder waited for its own
     assert bag_info(out)['complete'] and not _group_left(rig.proc.pid)
+
+
+def _plant(*params) -> Proc:
+    """Start a plant that waits for its controller and the recorder (every state in the file)."""
+    args = ['-p', 'wait_for_matches:=2'] + [a for p in params for a in ('-p', p)]
+    return Proc(SHIMMY + ['plant', '--ros-args'] + args)
+
+
+def test_a_plant_restarted_beside_a_recorder_that_stayed_has_its_own_parameters(tmp_path):
+    """Issue 45: run 2 was reported with run 1's parameters (k 60000, the relaxed tyre)."""
+    from shimmy_ros.recording.run import load_run
+    out = tmp_path / 'two.mcap'
+    rec = Proc(SHIMMY + ['recorder', '--ros-args', '-p', f'output:={out}'])
+    ctl = Proc(SHIMMY + ['controller', '--ros-args', '-p', 'lambda:=300.0'])
+    plant = _plant()
+    try:
+        plant.wait_for('plant running', timeout=30)
+        time.sleep(3.0)
+        plant.proc.kill()   # SIGKILL: the recorder and the controller stay up
+        plant.proc.wait(timeout=10)
+        time.sleep(1.5)
+        plant = _plant('k:=30000.0', 'tyre_model:=magic_formula', 'delta0:=0.05')
+        plant.wait_for('plant running', timeout=30)
+        time.sleep(2.5)
+    finally:
+        stop_all([plant, ctl, rec])
+    first, second = (load_run(out, run_number=n) for n in (1, 2))
+    assert len(first.plant_runs) == 2, first.plant_runs
+    assert (first.initial[('plant', 'k')], first.initial[('plant', 'tyre_model')]) == \
+        (60000.0, 'relaxed')
+    assert (second.initial[('plant', 'k')], second.initial[('plant', 'tyre_model')],
+            second.initial[('plant', 'delta0')]) == (30000.0, 'magic_formula', 0.05)
+    assert first.initial[('controller', 'lambda')] == second.initial[('controller', 'lambda')] \
+        == 300.0 and not second.parameters_note
+    # each run's loop line is its own plant's last report: states answered, a latency
+    assert first.loop['answered'] > 1000 and second.loop['answered'] > 500, \
+        (first.loop, second.loop)
+    assert first.loop['steps'] > second.loop['steps'] > 0
+    data = report_json(out, '--run', '2')
+    p = ShimmyParams(k=30000.0, tyre_model='magic_formula')
+    assert data['segments'][0]['predicted']['re'] == \
+        pytest.approx(shimmy_eigenvalue(p, 300.0).real, abs=1e-6)
+
+
+def test_a_second_rig_in_the_domain_is_refused_in_one_line_and_the_first_runs_on(tmp_path):
+    """Issue 45: rig B beside rig A: both ran, each plant took both controllers' torques."""
+    from shimmy_ros.recording.run import load_run
+    a, b = tmp_path / 'a.mcap', tmp_path / 'b.mcap'
+    first = Proc(SHIMMY + ['rig', '--ros-args', '-p', 'duration:=4', '-p', f'output:={a}'])
+    first.wait_for('plant running', timeout=60)   # A's nodes are up (1.5 s in the issue)
+    second = Proc(SHIMMY + ['rig', '--ros-args', '-p', 'duration:=2', '-p', f'output:={b}',
+                            '-p', 'k:=30000.0'])
+    out = second.wait(timeout=60)
+    assert second.returncode == 2 and len(out.splitlines()) == 1, out
+    assert 'another rig is running in ROS domain' in out and '/plant' in out and \
+        'ROS_DOMAIN_ID=' in out and 'Traceback' not in out, out
+    assert not b.exists()   # refused before anything was begun
+    assert 'recording: ' in first.wait(timeout=90) and first.returncode == 0, first.output
+    data = report_json(a)
+    # losses are real ones (best effort under load), not two writers' numbers: 3567035
+    assert data['plant_runs'] == 1 and all(n < 400 for n in data['lost_messages'].values()), \
+        data
+    counts = {t.topic: t.count for t in bag_info(a)['topics']}
+    # one controller's answers: one torque per fork rate (12093 against 6747 states in the
+    # issue), and none came to the plant unasked (the other controller's)
+    assert counts['/steer_torque'] <= counts['/fork_rate'], counts
+    loop = load_run(a).loop
+    assert loop['answered'] > 0 and loop['extra_torques'] == 0, loop
+
+
+def test_two_plants_at_once_are_two_channels_never_one_run(tmp_path):
+    """Issue 45: both plants' states were read as one run, and 'lost' 3567035 fork_rates."""
+    from mcap.reader import make_reader
+    from shimmy_ros.recording.run import load_run
+    out = tmp_path / 'both.mcap'
+    rec = Proc(SHIMMY + ['recorder', '--ros-args', '-p', f'output:={out}'])
+    plants = [Proc(SHIMMY + ['plant']), Proc(SHIMMY + ['plant', '--ros-args', '-p', 'k:=30000.0'])]
+    try:
+        for p in plants:
+            p.wait_for('plant running', timeout=30)
+        time.sleep(3.0)
+    finally:
+        stop_all(plants + [rec])
+    with open(out, 'rb') as fh:
+        summary = make_reader(fh).get_summary()
+    channels = [ch for ch in summary.channels.values() if ch.topic == '/joint_states']
+    assert len(channels) == 2 and len({ch.metadata['publisher_gid'] for ch in channels}) == 2
+    r = subprocess.run(SHIMMY + ['report', str(out)], capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode == 2 and 'channels of joint states at the same time' in r.stderr and \
+        '--channel ID' in r.stderr, r.stdout + r.stderr
+    ks = set()
+    for ch in channels:
+        run = load_run(out, channel=ch.id)
+        assert len(run.plant_runs) == 1 and run.lost == {}, (run.plant_runs, run.lost)
+        assert np.all(np.diff(run.t) > 0)   # one plant's states, never interleaved
+        ks.add(run.initial[('plant', 'k')])
+    assert ks == {60000.0, 30000.0}

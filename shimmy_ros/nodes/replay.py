@@ -21,7 +21,9 @@ Replay node: republish a recording onto its topics, paced by the recorded log ti
 Raw CDR bytes are republished with their original types and QoS (reliability, durability
 and depth of the first offered profile). Files whose recorder was killed are replayed up to
 their last complete chunk. Messages go out from a pacing thread (``publish`` is
-thread-safe), so parameter services stay responsive.
+thread-safe), so parameter services stay responsive. The file's parameter snapshots (its
+metadata) go out first, as each node's ``start_parameters``: a recording of the replay has
+the run's parameters.
 """
 from __future__ import annotations
 
@@ -38,10 +40,13 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.serialization import serialize_message
 from shimmy_ros import names
 from shimmy_ros.nodes.descriptors import declare_from_table
+from shimmy_ros.nodes.qos import RECORDING_QOS
+from shimmy_ros.nodes.start_parameters import start_event
 from shimmy_ros.nodes.stepping import LatencyStats
 from shimmy_ros.nodes.topics import import_message_type, message_from_dict
 from shimmy_ros.recording.bag import parse_qos_yaml
 from shimmy_ros.recording.bag_reader import BagContents, read_messages
+from shimmy_ros.recording.run import parameter_snapshots
 from shimmy_ros.recording.salvage import recording_file, UnusableFile
 
 #: messages read ahead of the pacing thread, and the most kept in memory
@@ -71,6 +76,9 @@ class ReplayNode(Node):
         if not self.path:
             raise SystemExit('replay: parameter file is empty (-p file:=run.mcap)')
         self.publishers_by_topic = {}
+        #: channel id -> its own publisher: each publisher of a topic recorded apart (two
+        #: plants, a plant and the next) is again a writer of its own, with its own numbers
+        self.publishers_by_channel = {}
         self.unplayable = {}     #: topic -> why it is not replayed
         self.from_json = {}      #: topic -> its message type, for a json channel
         self.bad_json = 0        #: json messages that did not fit their type
@@ -113,7 +121,7 @@ class ReplayNode(Node):
                     self.in_order = False
                 latest = m.log_time if latest is None else max(latest, m.log_time)
                 if kept is not None and self._selected(m.topic):
-                    kept.append((m.log_time, m.topic, m.data))
+                    kept.append((m.log_time, m.topic, m.data, m.channel.id))
                     if len(kept) > PRELOAD_MAX:
                         kept = None
         except UnusableFile as exc:
@@ -122,6 +130,7 @@ class ReplayNode(Node):
         for line in contents.damage.lines(first):
             self.get_logger().warning(f'{self.path}: {line}')
         self._make_publishers(contents)
+        self._make_start_parameters(contents)
         if kept is not None:
             self.preloaded = [r for r in map(self._playable, kept) if r is not None]
             self.preloaded.sort(key=lambda r: r[0])   # stable: file order among equal times
@@ -135,7 +144,7 @@ class ReplayNode(Node):
     def _make_publishers(self, contents: BagContents) -> None:
         """Make a publisher per selected topic whose type can be had; name the others."""
         for ch in contents.channels.values():
-            if not self._selected(ch.topic) or ch.topic in self.publishers_by_topic:
+            if not self._selected(ch.topic):
                 continue
             schema = contents.schemas.get(ch.schema_id)
             if schema is None:
@@ -153,10 +162,37 @@ class ReplayNode(Node):
                                  'or json')
                 continue
             qos = qos_from_recorded(parse_qos_yaml(ch.metadata.get('offered_qos_profiles', '')))
-            self.publishers_by_topic[ch.topic] = self.create_publisher(msg_type, ch.topic, qos)
+            if ch.topic.rsplit('/', 1)[-1] == names.START_PARAMETERS.short:
+                qos = RECORDING_QOS[names.START_PARAMETERS.qos]   # latched, whatever the file says
+            pub = self.create_publisher(msg_type, ch.topic, qos)
+            self.publishers_by_channel[ch.id] = pub
+            self.publishers_by_topic.setdefault(ch.topic, pub)
+
+    def _make_start_parameters(self, contents: BagContents) -> None:
+        """
+        Make the file's parameter snapshots messages of ``start_parameters``, sent first.
+
+        The recorder's snapshot of each loop node is file metadata, which no topic carries:
+        a recording of this replay would hold no parameters, and its report would assume
+        the defaults. Sent as each node's start (latched, so a recorder that comes later
+        has them too), stamped when the snapshot was taken.
+        """
+        #: (topic, CDR bytes) of each snapshot, published once before the first message
+        self.start_rows = []
+        for node, stamp_ns, values in parameter_snapshots(contents.metadata, full_names=True):
+            namespace = node.rsplit('/', 1)[0] if node.startswith('/') else ''
+            topic = f'{namespace}/{names.START_PARAMETERS.short}'
+            if not self._selected(topic):
+                continue
+            if topic not in self.publishers_by_topic:
+                self.publishers_by_topic[topic] = self.create_publisher(
+                    import_message_type(names.START_PARAMETERS.type), topic,
+                    RECORDING_QOS[names.START_PARAMETERS.qos])
+            self.start_rows.append((topic, serialize_message(start_event(node, values,
+                                                                         stamp_ns))))
 
     def _playable(self, row: tuple):
-        """Return the row (log time, topic, CDR bytes) as published; None if it cannot be."""
+        """Return the row (log time, topic, CDR bytes, channel) as published; None if not."""
         if row[1] not in self.publishers_by_topic:
             return None
         msg_type = self.from_json.get(row[1])
@@ -169,7 +205,7 @@ class ReplayNode(Node):
             self.get_logger().warning(f'a json message on {row[1]} does not fit '
                                       f'{msg_type.__name__}: {exc}', throttle_duration_sec=1.0)
             return None
-        return row[0], row[1], data
+        return row[0], row[1], data, row[3]
 
     def _unplayable(self, topic: str, why: str) -> None:
         if topic not in self.unplayable:
@@ -197,6 +233,8 @@ class ReplayNode(Node):
         if self.values['wait_for_subscribers']:
             self._wait_for_subscribers()
         time.sleep(self.values['delay'])  # let discovery match the subscribers both ways
+        for topic, data in self.start_rows:   # latched: later subscribers get them too
+            self.publishers_by_topic[topic].publish(data)
         try:
             while not self._stop.is_set():
                 self._play_once()
@@ -216,7 +254,8 @@ class ReplayNode(Node):
         """
         from rclpy.duration import Duration
         end = time.monotonic() + ACK_WAIT_S
-        for pub in self.publishers_by_topic.values():
+        every = set(self.publishers_by_topic.values()) | set(self.publishers_by_channel.values())
+        for pub in every:
             left = max(0.0, end - time.monotonic())
             pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
 
@@ -228,11 +267,12 @@ class ReplayNode(Node):
         if not self.in_order and self.damage.finished:   # through the index, in log-time order
             from mcap.reader import make_reader
             with open(recording_file(self.path), 'rb') as fh:
-                rows = ((m.log_time, ch.topic, m.data) for _, ch, m in
+                rows = ((m.log_time, ch.topic, m.data, ch.id) for _, ch, m in
                         make_reader(fh).iter_messages(topics=topics, log_time_order=True))
                 yield from filter(None, map(self._playable, rows))
             return
-        rows = ((m.log_time, m.topic, m.data) for m in read_messages(self.path, topics=topics))
+        rows = ((m.log_time, m.topic, m.data, m.channel.id)
+                for m in read_messages(self.path, topics=topics))
         yield from filter(None, map(self._playable, rows))
 
     def _read_ahead(self, out: queue.Queue) -> None:
@@ -260,7 +300,7 @@ class ReplayNode(Node):
             item = pending.get()
             if item is None:
                 break
-            log_time, topic, data = item
+            log_time, topic, data, channel = item
             if first is None:
                 first = log_time + int(self.values['start_offset'] * 1e9)
             if log_time < first:
@@ -273,7 +313,7 @@ class ReplayNode(Node):
             wait = due - time.monotonic()
             if wait > 0:
                 self._stop.wait(wait)
-            self.publishers_by_topic[topic].publish(data)
+            self.publishers_by_channel.get(channel, self.publishers_by_topic[topic]).publish(data)
             self.published += 1
             self.lateness.add(time.monotonic() - due)
         reader.join(timeout=5)
@@ -291,6 +331,9 @@ class ReplayNode(Node):
         late = self.lateness
         left = f'; {self.skipped} messages of {", ".join(sorted(self.unplayable))} not ' \
             'replayed (no type)' if self.unplayable else ''
+        if self.start_rows:
+            left += f'; the parameter snapshots of {len(self.start_rows)} nodes sent first on ' \
+                f'{", ".join(sorted({topic for topic, _ in self.start_rows}))}'
         if late.count == 0:
             return f'replayed 0 messages of {self.path}{left}'
         return (f'replayed {self.published} messages of {self.path} in {self.loops} pass(es); '
