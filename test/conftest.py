@@ -75,7 +75,7 @@ REALTIME_MODULES = {'test_cli', 'test_foxglove', 'test_hosts', 'test_loop', 'tes
                     # two of its tests run two rigs side by side (-n 2) themselves
                     'test_testing', 'test_fixture_limits'}
 #: fixtures that run nodes in this process: their tests are real-time ones wherever they are
-REALTIME_FIXTURES = {'spinner', 'loop', 'single_threaded', 'rig_file'}
+REALTIME_FIXTURES = {'spinner', 'loop', 'single_threaded', 'rig_file', 'shimmy_rig'}
 #: module fixtures that cost seconds to tens of seconds of computing (a design and its
 #: self-check, the damper's plane, orbits, the guide's recordings): under xdist each worker
 #: that runs a test taking one makes it again, so a module's computing tests that take one

@@ -275,7 +275,7 @@ def test_two_writers_interleaved_on_one_channel_are_neither_a_run_nor_a_loss(tmp
 
 def test_a_snapshot_that_does_not_read_is_left_out(tmp_path):
     """Another writer's shimmy_parameters record that is not JSON crashed the readers."""
-    from shimmy_ros.recording.run import parameter_snapshots
+    from shimmy_ros.recording.run_params import parameter_snapshots
     from types import SimpleNamespace as Md
     records = [Md(name='shimmy_parameters', metadata={'node': '/rig2/plant', 'time_ns': '5',
                                                       'values': '{"k": 30000.0}'}),

@@ -46,7 +46,7 @@ from shimmy_ros.nodes.stepping import LatencyStats
 from shimmy_ros.nodes.topics import import_message_type, message_from_dict
 from shimmy_ros.recording.bag import parse_qos_yaml
 from shimmy_ros.recording.bag_reader import BagContents, read_messages
-from shimmy_ros.recording.run import parameter_snapshots
+from shimmy_ros.recording.run_params import parameter_snapshots
 from shimmy_ros.recording.salvage import recording_file, UnusableFile
 
 #: messages read ahead of the pacing thread, and the most kept in memory

@@ -34,11 +34,10 @@ from typing import Optional
 
 import numpy as np
 from shimmy_ros import names
-from shimmy_ros.recording.bag import PARAMETERS_METADATA
 from shimmy_ros.recording.bag_reader import BagContents, read_messages, SequenceGaps
 from shimmy_ros.recording.plant_runs import plant_runs
 from shimmy_ros.recording.run_data import parameter_event, RunData
-from shimmy_ros.recording.run_params import history, RunSpan
+from shimmy_ros.recording.run_params import history, loop_values, parameter_snapshots, RunSpan
 from shimmy_ros.wire.cdr import float64_value, header_stamp_ns, JointStateReader
 
 
@@ -270,41 +269,6 @@ def _json_fields(obj: dict):
     if 'nsec' in obj and 'nanosec' not in obj:
         obj = {**obj, 'nanosec': obj['nsec']}
     return _Fields(**{str(k): v for k, v in obj.items()})
-
-
-def loop_values(key_values) -> dict:
-    """Read a diagnostic status's key-values as the plant wrote them: counts, figures, words."""
-    out = {}
-    for kv in key_values:
-        for kind in (int, float, str):
-            try:
-                out[kv.key] = kind(kv.value)
-                break
-            except ValueError:
-                continue
-    return out
-
-
-def parameter_snapshots(metadata: list, full_names: bool = False) -> list:
-    """
-    Return the recording's parameter snapshots: (node short name, time ns, {name: value}).
-
-    ``full_names``: the node's full name as recorded. A snapshot that does not read (not a
-    JSON object of values, a time that is no integer: another writer's) is left out.
-    """
-    out = []
-    for md in metadata:
-        if md.name != PARAMETERS_METADATA:
-            continue
-        node = md.metadata.get('node', '')
-        try:
-            values = json.loads(md.metadata.get('values', '{}'))
-            stamp = int(md.metadata.get('time_ns', 0))
-        except ValueError:
-            continue
-        if isinstance(values, dict):
-            out.append((node if full_names else node.rsplit('/', 1)[-1], stamp, values))
-    return out
 
 
 def _chosen_states(d: _Decoder, channel: Optional[int]) -> Optional[_States]:

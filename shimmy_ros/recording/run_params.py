@@ -36,9 +36,11 @@ not known (:attr:`History.unknown_plant`) and the defaults stand in, said so.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+import json
 import math
 
 from shimmy_ros import names
+from shimmy_ros.recording.bag import PARAMETERS_METADATA
 from shimmy_ros.recording.run_data import Change, params_at
 
 #: how long after a run's first state a start message still counts as its start [ns] (a
@@ -145,3 +147,38 @@ def _add_restarts(out: History, late: list, t0_ns: int) -> None:
         if differ:
             out.changes.append(Change(t, e.node, differ))
             out.changes.sort(key=lambda c: c.t)
+
+
+def loop_values(key_values) -> dict:
+    """Read a diagnostic status's key-values as the plant wrote them: counts, figures, words."""
+    out = {}
+    for kv in key_values:
+        for kind in (int, float, str):
+            try:
+                out[kv.key] = kind(kv.value)
+                break
+            except ValueError:
+                continue
+    return out
+
+
+def parameter_snapshots(metadata: list, full_names: bool = False) -> list:
+    """
+    Return the recording's parameter snapshots: (node short name, time ns, {name: value}).
+
+    ``full_names``: the node's full name as recorded. A snapshot that does not read (not a
+    JSON object of values, a time that is no integer: another writer's) is left out.
+    """
+    out = []
+    for md in metadata:
+        if md.name != PARAMETERS_METADATA:
+            continue
+        node = md.metadata.get('node', '')
+        try:
+            values = json.loads(md.metadata.get('values', '{}'))
+            stamp = int(md.metadata.get('time_ns', 0))
+        except ValueError:
+            continue
+        if isinstance(values, dict):
+            out.append((node if full_names else node.rsplit('/', 1)[-1], stamp, values))
+    return out

@@ -40,7 +40,7 @@ from foxglove.websocket import (Capability, PlaybackCommand, PlaybackState, Play
                                 ServerListener)
 from shimmy_ros import names
 from shimmy_ros.recording.bag_reader import BagContents, read_messages
-from shimmy_ros.recording.run import parameter_snapshots
+from shimmy_ros.recording.run_params import parameter_snapshots
 from shimmy_ros.recording.salvage import UnusableFile
 from shimmy_ros.views.foxglove_scene import GEOMETRY, log_soon, SceneChannels
 
