@@ -110,6 +110,35 @@ def test_bad_input_is_one_line(extra, says):
     assert len(r.stderr.strip().splitlines()) == 1 and r.stdout == ''
 
 
+@pytest.mark.parametrize('extra,says', [
+    (('--check-torque-limit', 'nan'), '--check-torque-limit must be a finite torque > 0'),
+    (('--check-torque-limit', 'inf'), '--check-torque-limit must be a finite torque > 0'),
+    (('--check-torque-limit', '-5'), '--check-torque-limit must be a finite torque > 0'),
+    (('--speeds', '20:4:4'), '--speeds 20:4:4: empty range'),
+    (('--search-box', 'samples=1e12'), 'samples in [1, 20000]'),
+    (('--search-box', 'seed=1.7'), '--search-box seed: a whole number, got 1.7'),
+    (('--search-box', 'y=1e308,y_dot=1e308'), '--search-box y: y0 = 1e+308 is above'),
+    (('--search-box', 'y_dot=60'), '--search-box y_dot: y_dot0 = 60.0 is above the maximum'),
+    (('--search-box', 'seconds=1e9'), 'seconds in [2, 600]'),
+])
+def test_absurd_input_is_a_usage_error(extra, says):
+    """Non-finite, negative, reversed or absurd inputs: exit 2 with a one-line reason."""
+    r = subprocess.run(SHIMMY + ['--tyre-model', 'magic_formula'] + list(extra),
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and says in r.stderr, r.stdout + r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and 'Traceback' not in r.stderr
+
+
+def test_a_run_that_turns_non_finite_fails_the_check():
+    """A non-finite run is a failure, never a run that "left the domain"."""
+    rig = ShimmyParams(tyre_model='magic_formula')
+    bad = design_module.Start(rig, 16.0, state=np.full(5, np.nan))
+    check = design_module.self_check([rig], 900.0, 200.0, 16.0, 0.05, duration=10.0,
+                                     extra_starts=[bad])
+    assert not check.passed and check.nonfinite == 1 and check.shimmy == 1
+    assert check.outside == 0 and check.runs == 4 and check.extra == 1
+
+
 def test_the_relaxed_tyre_has_nothing_to_size():
     r = subprocess.run(SHIMMY + ['--speeds', '8:16:4'], capture_output=True, text=True,
                        timeout=60)

@@ -29,6 +29,7 @@ import time
 from typing import Optional
 
 import numpy as np
+from shimmy_ros import table
 from shimmy_ros.cli.options import (acting, add_engine_options, by_rows, check_output,
                                     check_values, parse_range, parse_span, progress_bar, unit,
                                     UsageError)
@@ -94,9 +95,14 @@ def search_box(a, p) -> Optional[SearchBox]:
         return None
     try:
         box = replace(SearchBox.default(p), samples=getattr(a, 'search_samples', SAMPLES))
-        return box.parsed(a.search_box)
+        box = box.parsed(a.search_box)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
+    for name, half in (('y0', box.y), ('y_dot0', box.y_dot)):   # the start's own ranges
+        reason = table.refusal(name, [half])
+        if reason:
+            raise UsageError(f'--search-box {name[:-1]}: {reason}')
+    return box
 
 
 def cmd_orbits(a, p, damper):

@@ -27,6 +27,7 @@ torque limit) and do not fail it.
 """
 from __future__ import annotations
 
+import math
 import sys
 import time
 
@@ -95,8 +96,16 @@ def _rigs(a, p: ShimmyParams) -> list:
 
 def _options(a) -> tuple:
     p, damper = model_and_damper(a)
-    speeds = range_values(a.speeds)
+    try:
+        speeds = range_values(a.speeds)
+    except ValueError as exc:
+        raise UsageError(f'--speeds {a.speeds}: {exc}') from None
     check_values('v', speeds)
+    if a.check_torque_limit is not None:
+        if not (math.isfinite(a.check_torque_limit) and a.check_torque_limit > 0):
+            raise UsageError('--check-torque-limit must be a finite torque > 0 N m, got '
+                             f'{a.check_torque_limit:g}')
+        check_values('torque_limit', [a.check_torque_limit])
     if len(speeds) > 200:
         raise UsageError(f'--speeds {a.speeds}: {len(speeds)} speeds; at most 200')
     if not 0 < a.kick <= 0.5:
@@ -186,7 +195,8 @@ def _past_range(motions: list) -> str:
 
 def _check_line(check: design.Check, checked: float) -> str:
     verdict = 'PASSED: every run in the domain decays' if check.passed else \
-        f'FAILED: {check.shimmy} of {check.runs} runs end in shimmy in the domain'
+        f'FAILED: {check.shimmy} of {check.runs} runs end in shimmy in the domain' + \
+        (f' ({check.nonfinite} of them turned non-finite)' if check.nonfinite else '')
     length = f'{check.seconds:g} s' if check.settled_after is None else \
         f'up to {check.seconds:g} s (all settled at the straight run by {check.settled_after:g} s)'
     extra = ''

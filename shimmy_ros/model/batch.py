@@ -153,6 +153,9 @@ class BatchResult:
     domain_exit_s: Optional[np.ndarray] = None
     last: Optional[np.ndarray] = None   #: (steps, n, B) over the last window, if kept
     dt: float = 0.0
+    #: runs whose state turned non-finite (NaN or inf; among ran_away): a failed run, never
+    #: "outside the domain"
+    nonfinite: Optional[np.ndarray] = None
 
     @property
     def left_domain(self) -> np.ndarray:
@@ -237,6 +240,7 @@ def run(p: ShimmyParams, damper: Damper, x0: np.ndarray, duration: float,
     amp, amp_y, prev = np.zeros(size), np.zeros(size), np.zeros(size)
     peak_T, peak_Y = np.zeros(size), np.zeros(size)
     away = np.zeros(size, dtype=bool)
+    nonfinite = np.zeros(size, dtype=bool)
     last = np.empty((w, integ.n, size)) if keep_last else None
     with np.errstate(all='ignore'):
         for k in range(steps):
@@ -260,13 +264,14 @@ def run(p: ShimmyParams, damper: Damper, x0: np.ndarray, duration: float,
             if k % 64 == 0 or k == steps - 1:
                 bad = ~(ad <= MAX_DELTA)   # also NaN
                 if bad.any():
+                    nonfinite |= bad & ~np.all(np.isfinite(X), axis=0)
                     away |= bad
                     X[:, bad] = 0.0   # stopped: out of the model's range
     amp[away] = np.inf
     return BatchResult(amplitude_delta=amp, amplitude_y=amp_y, previous_delta=prev,
                        peak_torque=peak_T, peak_tyre_force=peak_Y, ran_away=away, final=X,
                        last=last, dt=dt, least_v_long=domain.least,
-                       domain_exit_s=domain.first)
+                       domain_exit_s=domain.first, nonfinite=nonfinite)
 
 
 class _TorqueLine:

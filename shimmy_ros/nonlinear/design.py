@@ -83,17 +83,21 @@ class Check:
     outside_shimmy: int = 0      #: of those, how many did not decay (the model's, not a rig's)
     edges: int = 0               #: runs kicked to the search box's faces
     on_orbits: int = 0           #: runs started on the large motions found
+    #: runs whose state turned non-finite: failures (counted in ``shimmy`` too), never outside
+    nonfinite: int = 0
+    extra: int = 0               #: runs from the starts the caller added (extra_starts)
 
     @property
     def passed(self) -> bool:
-        return self.runs > 0 and self.shimmy == 0
+        return self.runs > 0 and self.shimmy == 0 and self.nonfinite == 0
 
     def as_dict(self) -> dict:
         return {'runs': self.runs, 'shimmy': self.shimmy, 'passed': self.passed,
                 'speed': self.speed, 'kicks': list(self.kicks), 'rigs': self.rigs,
                 'duration': self.seconds, 'settled_after': self.settled_after,
                 'outside_domain': self.outside, 'outside_domain_shimmy': self.outside_shimmy,
-                'box_edges': self.edges, 'on_orbits': self.on_orbits}
+                'box_edges': self.edges, 'on_orbits': self.on_orbits,
+                'nonfinite': self.nonfinite, 'extra_starts': self.extra}
 
 
 @dataclass
@@ -246,7 +250,8 @@ def searched(d: Design, rig: ShimmyParams, box: SearchBox, margin_: float = MARG
 
 def self_check(rigs: Sequence[ShimmyParams], lam: float, torque_limit: float, speed: float,
                kick: float, duration: float = CHECK_S, box: Optional[SearchBox] = None,
-               speeds: Sequence[float] = (), motions: Sequence = ()) -> Check:
+               speeds: Sequence[float] = (), motions: Sequence = (),
+               extra_starts: Sequence['Start'] = ()) -> Check:
     """
     Simulate the largest kicks, to see that every run in the domain decays.
 
@@ -255,7 +260,9 @@ def self_check(rigs: Sequence[ShimmyParams], lam: float, torque_limit: float, sp
     frequency, 17 rad/s). With ``box``: a kick to each of its faces at every one of
     ``speeds`` too (:meth:`SearchBox.edges`), and a
     start on every one of ``motions`` (LargeMotion: at its speed, from its orbit's state), on
-    the nominal rig. A run that leaves the model's domain is counted apart.
+    the rig it was found on; and every one of ``extra_starts`` (:class:`Start`; a test plants
+    one known to persist, to see the check fail). A run that leaves the model's domain is
+    counted apart; one whose state turns non-finite is a failure.
     """
     kicks = (kick, 0.5 * kick)
     rate = 17.0 * kick
@@ -264,20 +271,24 @@ def self_check(rigs: Sequence[ShimmyParams], lam: float, torque_limit: float, sp
     if box is not None:
         starts += [Start(rigs[0], float(v), **edge) for v in speeds
                    for edge in box.edges(rigs[0])]
-        starts += [Start(rigs[0], m.speed, state=m.motion.start[0]) for m in motions
+        starts += [Start(m.rig or rigs[0], m.speed, state=m.motion.start[0]) for m in motions
                    if m.motion.start is not None]
+    starts += list(extra_starts)
     p = _stacked(rigs[0], starts)
     x0 = np.stack([s.state if s.state is not None else
                    batch.initial_states(p, 1, s.delta0, s.delta_dot0, s.y0, s.y_dot0,
                                         s.Y0)[:, 0] for s in starts], axis=1)
-    shimmy, left, settled_after = _simulate_check(p, Damper(lam, torque_limit), x0, duration)
-    return Check(runs=len(starts), shimmy=int(np.sum(shimmy & ~left)), speed=speed,
+    shimmy, left, bad, settled_after = _simulate_check(p, Damper(lam, torque_limit), x0,
+                                                       duration)
+    left &= ~bad
+    return Check(runs=len(starts), shimmy=int(np.sum((shimmy & ~left) | bad)), speed=speed,
                  kicks=(kick, 0.5 * kick, rate), rigs=len(rigs), seconds=duration,
                  settled_after=settled_after, outside=int(np.sum(left)),
                  outside_shimmy=int(np.sum(shimmy & left)),
                  edges=len(box.edges(rigs[0])) * len(speeds) if box is not None else 0,
                  on_orbits=sum(1 for m in motions if m.motion.start is not None)
-                 if box is not None else 0)
+                 if box is not None else 0, nonfinite=int(np.sum(bad)),
+                 extra=len(extra_starts))
 
 
 @dataclass
@@ -304,7 +315,7 @@ def _stacked(nominal: ShimmyParams, starts: list) -> ShimmyParams:
 
 def _simulate_check(p: ShimmyParams, damper: Damper, x0: np.ndarray, duration: float) -> tuple:
     """
-    Return which runs end in shimmy, which left the domain, and when all settled (or None).
+    Return which runs end in shimmy, left the domain, turned non-finite; when all settled.
 
     The verdict is the one run of ``duration`` gives (its last two windows, or ran away on the
     way); the pieces only let the check stop once every run has settled (SETTLED).
@@ -313,14 +324,16 @@ def _simulate_check(p: ShimmyParams, damper: Damper, x0: np.ndarray, duration: f
     pieces = max(1, int(round(duration / CHECK_PIECE)))
     away = np.zeros(x0.shape[1], dtype=bool)
     left = np.zeros(x0.shape[1], dtype=bool)
+    bad = ~np.all(np.isfinite(x0), axis=0)
     X = x0
     for i in range(pieces):
         res = batch.run(p, damper, X, duration / pieces)
         X, away = res.final, away | res.ran_away   # a run out of range is zeroed: keep it
         left |= res.left_domain
-        if stable and i < pieces - 1 and _all_settled(res):
-            return away, left, duration * (i + 1) / pieces
-    return res.shimmy | away, left, None
+        bad |= res.nonfinite if res.nonfinite is not None else False
+        if stable and i < pieces - 1 and _all_settled(res) and not bad.any():
+            return away, left, bad, duration * (i + 1) / pieces
+    return res.shimmy | away, left, bad, None
 
 
 def _all_settled(res: batch.BatchResult) -> bool:

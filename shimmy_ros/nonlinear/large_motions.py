@@ -56,6 +56,7 @@ class LargeMotion:
     removed_at: Optional[float] = None
     #: True where removed_at is a bound from the LADDER's searches, not a fold
     bound: bool = False
+    rig: Optional[ShimmyParams] = None   #: the rig it was found on (None: the nominal one)
 
     @property
     def in_domain(self) -> bool:

@@ -71,6 +71,8 @@ SHRINKING = 0.02
 RECURRENCE = 0.05
 #: the default box's fork angle [rad], and its king pin's reach as a share of e
 DELTA_BOX, Y_SHARE = 1.0, 0.6
+#: the most starts a box takes a value, and the longest runs [s] (its memory and time)
+MAX_SAMPLES, MAX_SECONDS = 20000, 600.0
 
 
 @dataclass(frozen=True)
@@ -104,11 +106,15 @@ class SearchBox:
                 raise ValueError(f'--search-box {name}: not a number: {value!r}') from None
             if not (math.isfinite(number) and number >= 0):
                 raise ValueError(f'--search-box {name}: a finite number >= 0, got {value}')
+            if name in ('samples', 'seed') and number != int(number):
+                raise ValueError(f'--search-box {name}: a whole number, got {value}')
             changes[name] = int(number) if name in ('samples', 'seed') else number
         box = replace(self, **changes)
-        if box.samples < 1 or box.seconds < batch.MIN_DURATION or box.delta > batch.MAX_DELTA:
-            raise ValueError(f'--search-box: samples >= 1, seconds >= {batch.MIN_DURATION:g} '
-                             f'and delta <= {batch.MAX_DELTA:g} rad')
+        if not (1 <= box.samples <= MAX_SAMPLES and batch.MIN_DURATION <= box.seconds <=
+                MAX_SECONDS and box.delta <= batch.MAX_DELTA and box.seed < 2 ** 32):
+            raise ValueError(f'--search-box: samples in [1, {MAX_SAMPLES}], seconds in '
+                             f'[{batch.MIN_DURATION:g}, {MAX_SECONDS:g}], delta <= '
+                             f'{batch.MAX_DELTA:g} rad and seed < 2^32')
         return box
 
     def text(self) -> str:
