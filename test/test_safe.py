@@ -48,6 +48,29 @@ def shimmy(*args, timeout=600):
                           timeout=timeout)
 
 
+#: keys whose null is an object's absence (no orbit, no branch, no Hopf point, not looked at)
+OBJECTS = ('orbit', 'branch', 'hopf', 'in_domain', 'check', 'search', 'settled_after')
+
+
+def strict(text: str):
+    """Parse JSON as a strict parser does, and see a reason beside every numeric null."""
+    def refuse(name):
+        raise ValueError(f'not JSON: {name}')
+    d = json.loads(text, parse_constant=refuse)
+
+    def walk(o, path):
+        if isinstance(o, dict):
+            for k, v in o.items():
+                if (v is None or (isinstance(v, list) and None in v)) and k not in OBJECTS:
+                    assert f'{k}_reason' in o, f'{path}.{k} is null with no reason beside it'
+                walk(v, f'{path}.{k}')
+        elif isinstance(o, list):
+            for v in o:
+                walk(v, path + '[]')
+    walk(d, '')
+    return d
+
+
 def first_exit(p: ShimmyParams, damper: Damper, start: dict, seconds: float) -> float:
     """When the contact point first stops rolling forwards, by DOP853 (rtol 1e-9) [s]."""
     x0 = batch.initial_states(p, 1, start['delta0'], start['delta_dot0'], start['y0'],
@@ -121,7 +144,7 @@ def test_orbits_search_finds_the_branch_outside_the_domain_and_its_end():
     r = shimmy('analyze', 'orbits', 'torque_limit', '30:60:1', '--lambda', LAM,
                '--tyre-model', 'magic_formula', '--search', '--json')
     assert r.returncode == 0, r.stderr
-    d = json.loads(r.stdout)
+    d = strict(r.stdout)
     found = [b for b in d['branches'] if b['start'] == 'search']
     assert found, d['search']
     b = found[0]
@@ -181,7 +204,7 @@ def test_design_at_10_says_what_it_found_outside_the_domain():
 def test_design_sizes_against_the_large_motion_in_the_domain_at_20():
     r = shimmy('design', '--speeds', '20:20:1', '--lambda', LAM, '--tyre-model',
                'magic_formula', '--search-box', 'samples=16', '--json')
-    d = json.loads(r.stdout)
+    d = strict(r.stdout)
     assert d['hopf_torque_limit'] == pytest.approx(1.02 * 39.36, rel=0.01)
     first = d['search']['rounds'][0]
     big = [m for m in first['motions'] if m['speed'] == 20.0 and m['in_domain'] and

@@ -151,11 +151,15 @@ class Design:
 
     def as_dict(self) -> dict:
         return {'lambda': self.lam, 'lambda_range': [self.lam_min, None],
+                'lambda_range_reason': 'no upper end: every gain above the lower one keeps '
+                'the straight run stable at every speed and rig',
                 'torque_limit': self.torque_limit, 'worst_speed': self.worst_speed,
                 'margin': self.margin, 'worst_fold': self.worst_fold,
                 'speeds': self.speeds.tolist(),
                 'needed_torque_limit': [[None if math.isnan(v) else float(v) for v in row]
                                         for row in self.needed],
+                'needed_torque_limit_reason': "null: no fold of the Hopf branch's orbits in "
+                'torque_limit at that rig and speed',
                 'check': self.check.as_dict() if self.check else None,
                 'hopf_torque_limit': self.hopf_torque_limit,
                 'search': None if self.box is None else {
@@ -165,9 +169,18 @@ class Design:
                     'left_in_domain': [m.as_dict() for m in self.left_in_domain],
                     'past_the_range_in_domain': [m.as_dict() for m in self.too_big],
                     'outside_domain': [m.as_dict() for m in self.outside],
-                    'outside_needs': needed(self.outside, False)},
+                    'outside_needs': needed(self.outside, False),
+                    **_needs_reason(needed(self.outside, False))},
                 'gains': {f'{g:g}': [None if math.isnan(v) else float(v) for v in row]
                           for g, row in self.curves.items()}}
+
+
+def _needs_reason(value: float) -> dict:
+    """Say why ``outside_needs`` is null in JSON: nothing outside, or none removes it."""
+    if math.isfinite(value):
+        return {}
+    return {'outside_needs_reason': 'nothing found outside the domain' if math.isnan(value)
+            else 'not removed by any torque limit searched (see outside_domain)'}
 
 
 def critical_gain(rigs: Sequence[ShimmyParams], speeds: Values) -> float:

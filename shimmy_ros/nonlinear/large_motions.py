@@ -81,6 +81,7 @@ class LargeMotion:
         return {'speed': self.speed, 'torque_limit': self.torque_limit,
                 'motion': self.motion.as_dict(), 'in_domain': self.in_domain,
                 'removed_at': self.removed_at, 'removed_at_is_bound': self.bound,
+                **({} if self.removed_at is not None else {'removed_at_reason': self.text()}),
                 'branch': self.branch.as_dict() if self.branch is not None else None}
 
 

@@ -76,7 +76,15 @@ class Orbit:
                 'multipliers': [{'re': float(m.real), 'im': float(m.imag), 'abs': float(abs(m))}
                                 for m in self.multipliers], 'stable': self.stable,
                 'least_v_long': self.least_v_long, 'in_domain': self.in_domain,
+                **domain_reason(self),
                 'state_at_max_delta': dict(zip(self.state_names, map(float, self.x0)))}
+
+
+def domain_reason(o: 'Orbit') -> dict:
+    """Say why an orbit's least_v_long is null in JSON (not looked at), beside it."""
+    if math.isfinite(o.least_v_long):
+        return {}
+    return {'least_v_long_reason': 'not looked at: its run over a period was not made'}
 
 
 def orbit_of(shoot: Shooting, sol: Solution, q: int = 0) -> Orbit:
@@ -154,7 +162,7 @@ class Fold:
         o = self.orbit
         return {'value': o.value, 'amplitude_delta': o.amplitude_delta,
                 'amplitude_y': o.amplitude_y, 'period': o.period,
-                'least_v_long': o.least_v_long, 'in_domain': o.in_domain,
+                'least_v_long': o.least_v_long, 'in_domain': o.in_domain, **domain_reason(o),
                 'state_at_max_delta': dict(zip(o.state_names, map(float, o.x0)))}
 
 

@@ -212,9 +212,22 @@ class Motion:
         return (f'{at}: {what}, delta from {self.delta_range[0]:.3g} to '
                 f'{self.delta_range[1]:.3g} rad, {self.starts} starts, {where}')
 
+    def reasons(self) -> dict:
+        """Say why each null of :meth:`as_dict` is null (a key ``NAME_reason`` beside it)."""
+        out = {}
+        if not math.isfinite(self.period):
+            out['period_reason'] = (
+                f'not periodic: its runs swung the wheel past {batch.MAX_DELTA:g} rad and '
+                'were stopped' if self.kind == 'left the range' else
+                'not periodic: no two big maxima of delta in the window watched')
+        if not math.isfinite(self.least_v_long):
+            out['least_v_long_reason'] = 'not measured: the runs kept no contact-point speed'
+        return out
+
     def as_dict(self) -> dict:
         return {'value': list(self.values) if len(self.values) > 1 else self.value,
-                'kind': self.kind, 'period': self.period, 'origin': self.origin,
+                'kind': self.kind, 'period': self.period, **self.reasons(),
+                'origin': self.origin,
                 'delta_range': list(self.delta_range),
                 'amplitude_delta': self.amplitude, 'starts': self.starts,
                 'least_v_long': self.least_v_long, 'in_domain': self.in_domain,
