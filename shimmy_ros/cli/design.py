@@ -38,7 +38,7 @@ from shimmy_ros.cli.options import check_output, check_values, progress_bar, Usa
 from shimmy_ros.model import batch
 from shimmy_ros.model.parameters import ShimmyParams
 from shimmy_ros.nonlinear import design
-from shimmy_ros.nonlinear.large_motions import needed
+from shimmy_ros.nonlinear.large_motions import needed, RIG_PARAMETERS
 from shimmy_ros.study.spec import parse_assignment, parse_distribution, StudyError
 from shimmy_ros.table import range_values
 from shimmy_ros.wire import strict_json
@@ -46,8 +46,7 @@ from shimmy_ros.wire import strict_json
 #: the global search's starts per speed, by default
 SAMPLES = 64
 #: the parameters --vary may vary: the rig's, not the damper being designed or the speed
-VARIED = ('k', 'sigma', 'C', 'm', 'Izz', 'e', 'f', 'tyre_peak_force', 'tyre_shape_factor',
-          'tyre_curvature')
+VARIED = RIG_PARAMETERS
 
 
 def _parser() -> Parser:
@@ -128,16 +127,21 @@ def _text(d: design.Design, check: design.Check, where: str, seconds: float, rig
              f'{seconds:.1f} s):',
              f'  lambda       = {d.lam:.6g} N m s/rad (any gain above {d.lam_min:.6g} keeps the '
              'straight run stable at every speed and rig)',
-             f'  torque_limit = {d.torque_limit:.6g} N m (the worst fold {d.worst_fold:.6g} N m, '
-             f'+{100 * d.margin:.1f}%)',
+             f'  torque_limit = {d.torque_limit:.6g} N m (where the last stable motion found '
+             f'ends, {d.worst_fold:.6g} N m, +{100 * d.margin:.1f}%)',
              f'  worst speed  = {d.worst_speed:g} m/s']
     lines += _search_lines(d)
     lines += ["  needed torque limit [N m] by speed (the Hopf branch's fold; worst over the "
               'rigs):',
               '    ' + ' '.join(f'{v:>8g}' for v in d.speeds),
-              '    ' + ' '.join(f'{x:8.4g}' for x in np.nanmax(d.needed, axis=0))]
+              '    ' + ' '.join(_needed(col) for col in d.needed.T)]
     lines.append(_check_line(check, checked))
     return '\n'.join(lines)
+
+
+def _needed(column: np.ndarray) -> str:
+    """Say the worst fold over the rigs at a speed, or that there is none."""
+    return f'{np.nanmax(column):8.4g}' if np.any(np.isfinite(column)) else f'{"none":>8}'
 
 
 def _search_lines(d: design.Design) -> list:
@@ -145,7 +149,9 @@ def _search_lines(d: design.Design) -> list:
     if d.box is None:
         return ["  scope: the Hopf branch's folds only (--no-search): large motions on other "
                 'branches were not looked for']
-    where = f'{d.box.text()} at every speed (nominal rig)'
+    where = f'{d.box.text()} at every speed on every one of the {d.rigs} rig(s)' + \
+        (f', and from {d.carried} start(s) on the motions found carried to every speed and rig'
+         if d.carried else '')
     if d.left_in_domain:
         lines = [f'  scope: NOT the box: large motions in the domain are left (below); {where}']
     elif d.too_big:
@@ -154,7 +160,10 @@ def _search_lines(d: design.Design) -> list:
                  'starts that swing the wheel past the range (below)']
     else:
         lines = [f'  scope: no large motion found in the domain from {where}']
-    if d.torque_limit > d.hopf_torque_limit:
+    if not np.isfinite(d.hopf_torque_limit):
+        lines.append('  (the Hopf branch has no fold of cycles in torque_limit at any speed: '
+                     "the search's motions size it)")
+    elif d.torque_limit > d.hopf_torque_limit:
         lines.append(f"  (the Hopf branch alone needs {d.hopf_torque_limit:.6g} N m; the search's "
                      'branches need more)')
     removed = [m for m in d.motions if m.in_domain and m not in d.final and
@@ -180,17 +189,18 @@ def _search_lines(d: design.Design) -> list:
 
 def _past_range(motions: list) -> str:
     """Say in a line the starts that swung the wheel past the model's range, over speeds."""
-    speeds = ', '.join(f'{m.speed:g}' for m in motions)
+    speeds = ', '.join(f'{v:g}' for v in sorted({m.speed for m in motions}))
+    rigs = len({tuple(m.motion.values[2:]) for m in motions})
     starts = sum(m.motion.starts for m in motions)
     bounds = [m.removed_at for m in motions]
-    gone = ('no torque limit up to the largest searched removes them all' if None in bounds
-            else f'all gone from the box by torque_limit {max(bounds):.4g} N m')
+    gone = ('the named start of some still does so at every torque limit tried' if None in bounds
+            else f'the named start of each dies away from torque_limit {max(bounds):.4g} N m on')
     o = motions[0].motion.origin
     first = ', '.join(f'{k} {o[k]:.3g}' for k in ('y0', 'y_dot0', 'delta0', 'Y0') if k in o)
-    return (f'{starts} starts at v = {speeds} m/s swing the wheel past '
+    return (f'{starts} starts at v = {speeds} m/s on {rigs} rig(s) swing the wheel past '
             f'{batch.MAX_DELTA:g} rad (across the road) at torque_limit '
-            f'{motions[0].torque_limit:.6g} N m (one from {first}); {gone} (searched again '
-            'at larger ones)')
+            f'{motions[0].torque_limit:.6g} N m (one from {first or "a motion found"}); {gone} '
+            '(run again at larger ones)')
 
 
 def _check_line(check: design.Check, checked: float) -> str:
@@ -215,14 +225,15 @@ def _check_line(check: design.Check, checked: float) -> str:
 def run(a) -> int:
     p, damper, speeds, rigs = _options(a)
     t0 = time.perf_counter()
+    box = search_box(a, p.with_(v=float(np.max(speeds))))
     with progress_bar('design: folds over speed', 'rigs', total=len(rigs)) as bar:
         lam = damper.lam if damper.lam > 0 else None
         d = design.design(rigs, speeds, lam, a.margin,
                           gains=() if lam else (1.5 * design.critical_gain(rigs, speeds),),
-                          progress=lambda rig: bar.update_to(len(rigs)))
-    box = search_box(a, p.with_(v=float(np.max(speeds))))
+                          progress=lambda rig: bar.update_to(len(rigs)),
+                          searching=box is not None)
     if box is not None:
-        design.searched(d, rigs[0], box, a.margin)
+        design.searched(d, rigs, box, a.margin)
     checked = a.check_torque_limit if a.check_torque_limit is not None else d.torque_limit
     check = design.self_check(rigs, d.lam, checked, d.worst_speed, a.kick, box=box,
                               speeds=speeds, motions=d.motions)

@@ -44,7 +44,8 @@ from shimmy_ros.model.arrays import Values
 from shimmy_ros.model.control import Damper
 from shimmy_ros.model.parameters import ShimmyParams
 from shimmy_ros.nonlinear import folds
-from shimmy_ros.nonlinear.large_motions import laddered, large_motions, needed
+from shimmy_ros.nonlinear.large_motions import (carried_states, carry_on, laddered,
+                                                large_motions, needed)
 from shimmy_ros.nonlinear.search import SearchBox
 
 #: the torque limit above the worst fold, by default (2%: a torque limit 5% lower fails)
@@ -61,6 +62,8 @@ CHECK_S = 60.0
 SETTLED = 1e-6
 #: the global search's rounds at most: each searches at the torque limit the last one raised
 SEARCH_ROUNDS = 3
+#: the torque limits [N m] the first round searches at where the Hopf branch has no fold
+FIRST_TORQUES = (5.0, 20.0, 50.0)
 #: the check is simulated in pieces of about this [s], each from where the last one ended
 #: (the plant's integrator is one-step: the pieces are one run), to stop once all settled
 CHECK_PIECE = 5.0
@@ -116,6 +119,10 @@ class Design:
     box: Optional[SearchBox] = None   #: the global search's box (None: not searched)
     #: [(torque limit searched [N m], [LargeMotion] found there)], one per round
     rounds: list = field(default_factory=list)
+    rigs: int = 1                 #: the rigs searched (the nominal and the sampled)
+    carried: int = 0              #: starts on motions found, carried to every point (most)
+    #: the motions with no orbit that decayed when run on (slow decays, not motions)
+    slow: list = field(default_factory=list)
 
     @property
     def motions(self) -> list:
@@ -162,10 +169,16 @@ class Design:
                 'torque_limit at that rig and speed',
                 'check': self.check.as_dict() if self.check else None,
                 'hopf_torque_limit': self.hopf_torque_limit,
+                **({} if math.isfinite(self.hopf_torque_limit) else {
+                    'hopf_torque_limit_reason': "no fold of the Hopf branch's orbits in "
+                    'torque_limit at any speed and rig'}),
                 'search': None if self.box is None else {
-                    'box': self.box.as_dict(), 'rig': 'nominal',
-                    'rounds': [{'torque_limit': t, 'motions': [m.as_dict() for m in found]}
-                               for t, found in self.rounds],
+                    'box': self.box.as_dict(), 'rigs': self.rigs,
+                    'slow_decays': [m.as_dict() for m in self.slow],
+                    'rounds': [{'torque_limit': t, **({} if math.isfinite(t) else {
+                        'torque_limit_reason': 'no fold of the Hopf branch: searched at '
+                        f'torque limits {_listed(FIRST_TORQUES)} N m'}),
+                        'motions': [m.as_dict() for m in found]} for t, found in self.rounds],
                     'left_in_domain': [m.as_dict() for m in self.left_in_domain],
                     'past_the_range_in_domain': [m.as_dict() for m in self.too_big],
                     'outside_domain': [m.as_dict() for m in self.outside],
@@ -184,8 +197,25 @@ def _needs_reason(value: float) -> dict:
 
 
 def critical_gain(rigs: Sequence[ShimmyParams], speeds: Values) -> float:
-    """Return the largest critical gain over every rig at every speed [N m s/rad]."""
-    return max(margin(r.with_(v=float(v))).lambda_critical for r in rigs for v in speeds)
+    """
+    Return the largest critical gain over every rig at every speed [N m s/rad].
+
+    Where no gain puts the closed loop on the stability limit (no phase crossover) and the
+    straight run is stable without damping, every gain keeps it stable there: 0. Where it is
+    unstable without damping and no gain reaches the limit, ValueError (no gain helps).
+    """
+    return max(_critical(r.with_(v=float(v))) for r in rigs for v in speeds)
+
+
+def _critical(p: ShimmyParams) -> float:
+    try:
+        return margin(p).lambda_critical
+    except ValueError:
+        if np.all(eigenvalues(p, 0.0)[..., 0].real < 0):
+            return 0.0
+        raise ValueError(f'at v = {float(p.v):g} m/s the straight run is unstable without '
+                         'damping and no gain puts the closed loop on the stability limit: '
+                         'no damper gain makes it stable') from None
 
 
 def needed_torque(rig: ShimmyParams, lam: float, speeds: Values,
@@ -206,28 +236,34 @@ def needed_torque(rig: ShimmyParams, lam: float, speeds: Values,
 
 def design(rigs: Sequence[ShimmyParams], speeds: Values, lam: Optional[float] = None,
            margin_: float = MARGIN, gains: Sequence[float] = (),
-           progress: Optional[Callable] = None) -> Design:
+           progress: Optional[Callable] = None, searching: bool = False) -> Design:
     """
     Size the damper for every rig in ``rigs`` (the nominal first) at every speed.
 
     ``lam``: the gain (default GAIN_FACTOR times the largest critical gain); ``gains``: more
-    gains whose needed torque over speed is drawn (nominal rig). Raises ValueError where no
-    fold is found at any speed (the damper needs no torque limit: nothing to size).
+    gains whose needed torque over speed is drawn (nominal rig). Where no fold of the Hopf
+    branch is found at any speed, the torque limit is NaN until the search (``searching``,
+    :func:`searched`) sizes it; without it, ValueError (nothing to size against).
     """
     speeds = np.asarray(speeds, dtype=float)
     lam_min = critical_gain(rigs, speeds)
+    if lam is None and lam_min == 0:
+        raise ValueError('the straight run is stable without damping at every speed and rig: '
+                         'no gain to choose from its critical gain (give --lambda)')
     lam = GAIN_FACTOR * lam_min if lam is None else float(lam)
     if lam <= lam_min:
         raise ValueError(f'lambda {lam:g} is not above the critical gain {lam_min:.6g} N m s/rad '
                          'at every speed and rig: the straight run would shimmy by itself')
     needed = np.array([needed_torque(r, lam, speeds, progress=progress) for r in rigs])
-    if np.all(np.isnan(needed)):
-        raise ValueError('no fold of cycles in torque_limit at any speed: no big orbit to '
-                         'size the damper against')
-    worst = np.unravel_index(int(np.nanargmax(needed)), needed.shape)
-    worst_fold = float(needed[worst])
+    if np.all(np.isnan(needed)) and not searching:
+        raise ValueError('no fold of cycles in torque_limit at any speed, and no search '
+                         '(--no-search): no big orbit to size the damper against')
+    worst_fold, worst_speed = math.nan, math.nan
+    if not np.all(np.isnan(needed)):
+        worst = np.unravel_index(int(np.nanargmax(needed)), needed.shape)
+        worst_fold, worst_speed = float(needed[worst]), float(speeds[worst[1]])
     d = Design(lam=lam, lam_min=lam_min, torque_limit=worst_fold * (1.0 + margin_),
-               worst_fold=worst_fold, worst_speed=float(speeds[worst[1]]), speeds=speeds,
+               worst_fold=worst_fold, worst_speed=worst_speed, speeds=speeds,
                needed=needed)
     d.curves = {float(g): needed_torque(rigs[0], g, speeds) for g in gains if g > lam_min}
     d.curves[lam] = needed[0]
@@ -235,30 +271,62 @@ def design(rigs: Sequence[ShimmyParams], speeds: Values, lam: Optional[float] = 
     return d
 
 
-def searched(d: Design, rig: ShimmyParams, box: SearchBox, margin_: float = MARGIN,
-             rounds: int = SEARCH_ROUNDS) -> Design:
+def searched(d: Design, rigs: Sequence[ShimmyParams], box: SearchBox,
+             margin_: float = MARGIN, rounds: int = SEARCH_ROUNDS,
+             extra_starts: Optional[np.ndarray] = None) -> Design:
     """
     Raise the design's torque limit above every large motion in the domain the search finds.
 
-    Each round searches ``box`` at the torque limit at every speed (nominal ``rig``); where
-    it finds motions in the domain whose branches end at a fold, the torque limit becomes
-    the largest such fold times (1 + margin), and the next round searches there. A motion no
-    torque limit up to TORQUE_MAX removes is named and left (:attr:`Design.left_in_domain`).
+    Each round searches ``box`` at the torque limit at every speed on every one of ``rigs``
+    (one batch, each motion found carried to every speed and rig; ``extra_starts``: dynamic
+    states (n, S) run at each too, as a test plants one); where it finds motions in the
+    domain, the torque limit becomes the largest at which one's branch still has a stable
+    orbit, times (1 + margin), and the next round searches there. With no fold of the Hopf
+    branch the first round searches at FIRST_TORQUES. A motion no torque limit up to
+    TORQUE_MAX removes is named and left (:attr:`Design.left_in_domain`). ValueError where
+    there is nothing to size against at all.
     """
-    d.box = box
+    d.box, d.rigs = box, len(rigs)
+    extra = extra_starts
     for _ in range(rounds):
-        _, found = large_motions(rig, d.lam, d.torque_limit, [float(v) for v in d.speeds], box,
-                                 ladder=False)
+        torques = [d.torque_limit] if math.isfinite(d.torque_limit) else list(FIRST_TORQUES)
+        result, found, slow = large_motions(rigs, d.lam, torques, [float(v) for v in d.speeds],
+                                            box, ladder=False, extra_starts=extra, carry=False)
         d.rounds.append((d.torque_limit, found))
-        ends = [m for m in found if m.in_domain and m.removed_at is not None]
-        if not ends or max(m.removed_at for m in ends) * (1.0 + margin_) <= d.torque_limit:
-            break
-        worst = max(ends, key=lambda m: m.removed_at)
-        d.torque_limit = worst.removed_at * (1.0 + margin_)
-        d.worst_fold, d.worst_speed = worst.removed_at, worst.speed
+        d.slow += slow
+        if not _raised(d, found, margin_):   # the last round: carry its motions here too
+            more, slow = carry_on(rigs, d.lam, result, extra)
+            found += more
+            d.slow += slow
+            d.carried = max(d.carried, result.extra[1])
+            if not _raised(d, found, margin_):
+                break
+        # the next round starts every motion found here at every point, with the box
+        states = carried_states(rigs, d.lam, result)
+        extra = states if extra_starts is None else np.concatenate([extra_starts, states], 1)
+        d.carried = max(d.carried, states.shape[1])
+    if not math.isfinite(d.torque_limit):
+        raise ValueError('no fold of cycles of the Hopf branch, and the search finds no large '
+                         f'motion in the domain at torque limits {_listed(FIRST_TORQUES)} N m: '
+                         'nothing to size the torque limit against')
     if d.final:
-        laddered(rig, d.lam, d.final, box)
+        laddered(rigs, d.lam, d.final, box)
     return d
+
+
+def _raised(d: Design, found: list, margin_: float) -> bool:
+    """Raise the torque limit above the motions found in the domain; say if it was raised."""
+    ends = [m for m in found if m.in_domain and m.removed_at is not None]
+    if not ends or max(m.removed_at for m in ends) * (1.0 + margin_) <= d.torque_limit:
+        return False
+    worst = max(ends, key=lambda m: m.removed_at)
+    d.torque_limit = worst.removed_at * (1.0 + margin_)
+    d.worst_fold, d.worst_speed = worst.removed_at, worst.speed
+    return True
+
+
+def _listed(values: Sequence[float]) -> str:
+    return ', '.join(f'{v:g}' for v in values)
 
 
 def self_check(rigs: Sequence[ShimmyParams], lam: float, torque_limit: float, speed: float,

@@ -17,10 +17,14 @@ The large motions a designed damper leaves: the global search at its torque limi
 
 The fold of the Hopf branch sizes a damper against the orbit born at the Hopf point. Other
 branches live beside it (an isolated branch of large motions, found by the global search of
-:mod:`shimmy_ros.nonlinear.search`). :func:`large_motions` searches the box at a torque limit
-at every speed of the range (one batch), converges each motion that settles to its orbit
-and continues that orbit in ``torque_limit`` to the fold where its branch ends: the torque
-limit that removes it. Each one says whether it stays in the model's domain.
+:mod:`shimmy_ros.nonlinear.search`). :func:`large_motions` searches the box at torque limits
+at every speed of the range and on every rig (one batch, each motion found at one point
+carried to the others: :mod:`shimmy_ros.nonlinear.across`), converges each motion that
+settles to its orbit and continues that orbit in ``torque_limit`` on its rig: the torque
+limit that removes it is where the branch's last stable orbit ends (its Floquet
+multipliers; a fold where a stable and an unstable orbit meet, or where a multiplier
+leaves the unit circle). A motion with no orbit is one only where it is shown not to decay
+(:func:`decaying`). Each one says whether it stays in the model's domain.
 """
 from __future__ import annotations
 
@@ -28,19 +32,29 @@ from dataclasses import dataclass
 import math
 from typing import Optional, Sequence
 
+import numpy as np
+from shimmy_ros.model import batch
 from shimmy_ros.model.control import Damper
 from shimmy_ros.model.parameters import ShimmyParams
-from shimmy_ros.nonlinear.orbits import Branch
-from shimmy_ros.nonlinear.search import continued, Motion, search, SearchBox
+from shimmy_ros.nonlinear.across import carried, carried_starts, search_across
+from shimmy_ros.nonlinear.orbits import Branch, multiplier_crossings
+from shimmy_ros.nonlinear.search import continued, Motion, SearchBox, SearchResult
 from shimmy_ros.nonlinear.shooting import Loop
 
+#: the rig's parameters a design's tolerances may vary (not the damper, not the speed)
+RIG_PARAMETERS = ('k', 'sigma', 'C', 'm', 'Izz', 'e', 'f', 'tyre_peak_force',
+                  'tyre_shape_factor', 'tyre_curvature')
 #: the highest torque limit a large motion's branch is continued to [N m]
 TORQUE_MAX = 1000.0
-#: the continuation's steps over [torque limit, TORQUE_MAX]
-STEPS = 60
+#: the continuation's steps over [torque limit, TORQUE_MAX], and how far below the torque
+#: limit it was found at a branch is followed (its end is above it)
+STEPS, LOWER = 60, 0.9
 #: a motion with no orbit to continue is searched again at these multiples of its torque
 #: limit (one batch), up to TORQUE_MAX: the first where nothing like it is found bounds it
 LADDER = (1.5, 2.0, 3.0, 5.0, 8.0, 13.0, 25.0)
+#: a motion with no orbit is run on this much more [s] from where it was seen; one whose
+#: swing falls below DECAYED of the one seen is a slow decay, not a motion
+DECAY_S, DECAYED = 60.0, 0.5
 
 
 @dataclass
@@ -51,12 +65,15 @@ class LargeMotion:
     torque_limit: float          #: where it was found [N m]
     motion: Motion
     branch: Optional[Branch] = None   #: its orbit continued in torque_limit (None: no orbit)
-    #: the torque limit [N m] above which its branch has no orbit (its largest fold); None:
-    #: not found (not periodic, or the branch runs on past TORQUE_MAX)
+    #: the torque limit [N m] above which its branch has no stable orbit; None: not found
+    #: (not periodic, or the branch runs on past TORQUE_MAX)
     removed_at: Optional[float] = None
-    #: True where removed_at is a bound from the LADDER's searches, not a fold
+    #: True where removed_at is a bound from the LADDER's searches, not the branch's
     bound: bool = False
     rig: Optional[ShimmyParams] = None   #: the rig it was found on (None: the nominal one)
+    names: str = 'v, torque_limit'       #: the names of ``motion.values``
+    #: how its branch's last stable orbit ends: 'fold' or a multiplier crossing's kind
+    ends_by: str = 'fold'
 
     @property
     def in_domain(self) -> bool:
@@ -65,77 +82,216 @@ class LargeMotion:
 
     def text(self) -> str:
         """Say the motion and what removes it, in a line."""
-        found = self.motion.text('v, torque_limit')
+        found = self.motion.text(self.names)
         if self.removed_at is not None and self.bound:
-            return (f'{found}; gone from the box by torque_limit {self.removed_at:.4g} N m '
-                    '(searched again at larger ones)')
+            return (f'{found}; its start dies away from torque_limit {self.removed_at:.4g} N m '
+                    'on (run again at larger ones)')
+        if self.removed_at is not None and self.ends_by == 'branch fold':
+            return (f'{found}; its branch ends at torque_limit {self.removed_at:.4g} N m (its '
+                    'last fold; no stable orbit of it above where it was seen)')
+        if self.removed_at is not None and self.ends_by == 'fold':
+            return (f'{found}; its last stable orbit ends at torque_limit '
+                    f'{self.removed_at:.4g} N m (a fold: a stable and an unstable orbit meet)')
         if self.removed_at is not None:
-            return f'{found}; its branch ends at torque_limit {self.removed_at:.4g} N m (a fold)'
+            return (f'{found}; its last stable orbit ends at torque_limit '
+                    f'{self.removed_at:.4g} N m (a {self.ends_by}: a Floquet multiplier '
+                    'leaves the unit circle)')
         if self.branch is not None:
             return (f'{found}; its branch runs on past torque_limit {TORQUE_MAX:g} N m '
                     f'({self.branch.end})')
-        return (f'{found}; still found at every torque limit searched, up to '
-                f'{min(TORQUE_MAX, LADDER[-1] * self.torque_limit):g} N m')
+        return (f'{found}; its start still does not die away at every torque limit tried, up '
+                f'to {min(TORQUE_MAX, LADDER[-1] * self.torque_limit):g} N m')
 
     def as_dict(self) -> dict:
         return {'speed': self.speed, 'torque_limit': self.torque_limit,
                 'motion': self.motion.as_dict(), 'in_domain': self.in_domain,
                 'removed_at': self.removed_at, 'removed_at_is_bound': self.bound,
+                'removed_by': self.ends_by if self.removed_at is not None and not self.bound
+                else None,
                 **({} if self.removed_at is not None else {'removed_at_reason': self.text()}),
+                'rig': rig_values(self.rig, self.names),
                 'branch': self.branch.as_dict() if self.branch is not None else None}
 
 
-def large_motions(rig: ShimmyParams, lam: float, torque_limit: float, speeds: Sequence[float],
-                  box: SearchBox, ladder: bool = True) -> tuple:
-    """
-    Return (the search, [LargeMotion]) at ``torque_limit`` over ``speeds``, on ``rig``.
+def rig_values(rig: Optional[ShimmyParams], names: str) -> dict:
+    """Return the varied parameters of the rig a motion was found on {name: value}."""
+    if rig is None:
+        return {}
+    return {n: float(getattr(rig, n)) for n in names.split(', ')[2:]}
 
-    One batch: the box's starts at every speed. Each distinct motion at a speed is converged
-    and continued in torque_limit (:func:`removal`); ``ladder``: those with no orbit are
-    searched again up the LADDER (:func:`laddered`).
+
+def varied(rigs: Sequence[ShimmyParams]) -> list:
+    """Return the rig parameters that differ among ``rigs``."""
+    return [n for n in RIG_PARAMETERS
+            if any(float(getattr(r, n)) != float(getattr(rigs[0], n)) for r in rigs)]
+
+
+def large_motions(rigs: Sequence[ShimmyParams], lam: float, torques: Sequence[float],
+                  speeds: Sequence[float], box: SearchBox, ladder: bool = True,
+                  extra_starts: Optional[np.ndarray] = None, carry: bool = True) -> tuple:
     """
-    loop2 = Loop(rig, Damper(lam, torque_limit), ['v', 'torque_limit'])
-    found = search(loop2, None, [(float(v), float(torque_limit)) for v in speeds], box)
-    out = [removal(rig, lam, m) for m in found.motions]
+    Return (the search, [LargeMotion], [slow decays]) at ``torques`` over ``speeds`` and rigs.
+
+    One batch: the box's starts (and ``extra_starts``, dynamic states (n, S)) at every
+    speed, torque limit and rig; with ``carry``, each motion found carried to every other
+    point (:func:`shimmy_ros.nonlinear.across.search_across`; :func:`carry_on` later
+    otherwise). Each distinct motion is converged and continued in torque_limit on its rig
+    (:func:`removal`); those with no orbit are kept only where they do not decay
+    (:func:`decaying`), and with ``ladder`` their start is run again up the LADDER
+    (:func:`laddered`).
+    """
+    names = ['v', 'torque_limit'] + varied(rigs)
+    loop = Loop(rigs[0], Damper(lam, float(torques[0])), names)
+    points = [(float(v), float(t)) + tuple(float(getattr(r, n)) for n in names[2:])
+              for r in rigs for v in speeds for t in torques]
+    found = search_across(loop, sorted(set(points), key=points.index), box, extra_starts,
+                          carry)
+    out, slow = settled(rigs[0], lam, loop, found.motions)
     if ladder:
-        laddered(rig, lam, out, box)
-    return found, out
+        laddered(rigs, lam, out, box)
+    return found, out, slow
 
 
-def laddered(rig: ShimmyParams, lam: float, motions: list, box: SearchBox) -> None:
-    """Bound the torque limit that removes each motion with no orbit: searches up a ladder."""
+def carry_on(rigs: Sequence[ShimmyParams], lam: float, found: SearchResult,
+             skip: Optional[np.ndarray] = None) -> tuple:
+    """Carry what a search without ``carry`` found to its other points: (new, slow decays)."""
+    names = ['v', 'torque_limit'] + varied(rigs)
+    loop = Loop(rigs[0], Damper(lam, float(found.values[0][1])), names)
+    return settled(rigs[0], lam, loop, carried(loop, found, skip))
+
+
+def carried_states(rigs: Sequence[ShimmyParams], lam: float, found: SearchResult) -> np.ndarray:
+    """Return the states (n, S) on the motions a search found, to start elsewhere."""
+    names = ['v', 'torque_limit'] + varied(rigs)
+    return carried_starts(Loop(rigs[0], Damper(lam), names), found.motions)
+
+
+def settled(nominal: ShimmyParams, lam: float, loop: Loop, motions: Sequence[Motion]) -> tuple:
+    """Return ([LargeMotion] of ``motions`` continued on their rigs, [slow decays] dropped)."""
+    names = list(loop.free)
+    out = [removal(rig_of(nominal, names, m.values), lam, m, ', '.join(names))
+           for m in motions]
+    slow = decaying(loop, out)
+    return [m for m in out if m not in slow], slow
+
+
+def rig_of(nominal: ShimmyParams, names: Sequence[str], values: tuple) -> ShimmyParams:
+    """Return the rig of a point (v, torque_limit, varied parameters...)."""
+    return nominal.with_(**dict(zip(names[2:], values[2:])))
+
+
+def decaying(loop: Loop, motions: Sequence[LargeMotion]) -> list:
+    """
+    Return the motions with no orbit that decay: run on DECAY_S from where each was seen.
+
+    A motion is one the shooting converges as periodic, or one shown not to decay: a slow
+    decay (a torque-limited damper taking a minute over it) still swings after the
+    search's runs. One batch; a run that swings past the range is kept (not a decay).
+    """
+    tried = [m for m in motions if m.branch is None and m.motion.kind != 'left the range'
+             and m.motion.start is not None]
+    if not tried:
+        return []
+    p, damper = loop.at([np.array([m.motion.values[i] for m in tried])
+                         for i in range(len(loop.free))])
+    X0 = np.stack([np.asarray(m.motion.start[0], dtype=float) for m in tried], axis=1)
+    res = batch.run(p, damper, X0, DECAY_S)
+    return [m for m, amp, away, shimmy in zip(tried, res.amplitude_delta, res.ran_away,
+                                              res.shimmy)
+            if not away and (not shimmy or amp < DECAYED * m.motion.amplitude)]
+
+
+def laddered(rigs: Sequence[ShimmyParams], lam: float, motions: list, box: SearchBox) -> None:
+    """
+    Bound the torque limit that removes each motion with no orbit: its start up a ladder.
+
+    The start the search named for each (its state on the motion, or the box's start it
+    came from) is run again at each multiple of LADDER of its torque limit on its rig and
+    speed (one batch, ``box.seconds`` each): the least rung from which on it dies away
+    bounds it (:attr:`LargeMotion.bound`; said as its start's, not the box's).
+    """
     open_ = [m for m in motions if m.removed_at is None and m.branch is None]
     if not open_:
         return
-    points = sorted({(m.speed, min(TORQUE_MAX, f * m.torque_limit))
-                     for m in open_ for f in LADDER})
-    loop2 = Loop(rig, Damper(lam, open_[0].torque_limit), ['v', 'torque_limit'])
-    found = search(loop2, None, points, box).motions
+    names = open_[0].names.split(', ')
+    loop = Loop(rigs[0], Damper(lam, open_[0].torque_limit), names)
+    rungs = [(m, min(TORQUE_MAX, f * m.torque_limit)) for m in open_ for f in LADDER]
+    mus = [np.array([(m.motion.values[:1] + (t,) + m.motion.values[2:])[i] for m, t in rungs])
+           for i in range(len(names))]
+    X0 = np.stack([start_state(loop, m.motion) for m, _ in rungs], axis=1)
+    p, damper = loop.at(mus)
+    res = batch.run(p, damper, X0, box.seconds)
+    still = res.shimmy | res.ran_away
     for m in open_:
-        like = [(f.values[1]) for f in found if f.values[0] == m.speed and
-                (f.kind == 'left the range') == (m.motion.kind == 'left the range') and
-                f.in_domain == m.in_domain]
-        clear = [t for v, t in points if v == m.speed and t > m.torque_limit and
-                 not any(x >= t for x in like)]
+        mine = [(t, bool(s)) for (k, t), s in zip(rungs, still) if k is m]
+        clear = [t for t, _ in mine if t > m.torque_limit and
+                 not any(s for u, s in mine if u >= t)]
         if clear:
             m.removed_at, m.bound = min(clear), True
 
 
-def removal(rig: ShimmyParams, lam: float, m: Motion) -> LargeMotion:
-    """Continue the motion ``m`` (found at (v, torque_limit)) to its branch's last fold."""
-    v, torque = m.values
-    out = LargeMotion(speed=v, torque_limit=torque, motion=m)
+def start_state(loop: Loop, m: Motion) -> np.ndarray:
+    """Return the dynamic state a motion's run can start from: on it, or the box's start."""
+    if m.start is not None:
+        return np.asarray(m.start[0], dtype=float)
+    o = m.origin
+    if 'state' in o:
+        return np.array(list(o['state'].values()), dtype=float)
+    p = loop.p
+    return batch.initial_states(p, 1, o['delta0'], o['delta_dot0'], o['y0'], o['y_dot0'],
+                                o['Y0'])[:, 0]
+
+
+def removal(rig: ShimmyParams, lam: float, m: Motion, names: str = 'v, torque_limit'
+            ) -> LargeMotion:
+    """Continue the motion ``m`` (found at (v, torque_limit, ...) on ``rig``) to its end."""
+    v, torque = m.values[:2]
+    out = LargeMotion(speed=v, torque_limit=torque, motion=m, rig=rig, names=names)
     if m.kind == 'left the range':
         return out
     loop = Loop(rig.with_(v=v), Damper(lam, torque), ['torque_limit'])
-    lo = max(1e-3, 0.5 * torque)
+    lo = max(1e-3, LOWER * torque)   # its end lies above: little of the branch below
     out.branch = continued(loop, m, torque, lo, TORQUE_MAX, (TORQUE_MAX - lo) / STEPS)
     if out.branch is not None:
         m.orbit = min(out.branch.orbits, key=lambda o: abs(o.value - torque))
         m.kind, m.period = 'orbit', m.orbit.period
-        ends = [f.value for f in out.branch.folds if f.value > torque]
-        out.removed_at = max(ends) if ends else None
+        end = stable_end(out.branch)
+        if end is not None and end[0] >= torque:
+            out.removed_at, out.ends_by = end
+        else:   # no stable end of its branch at or above where it was seen: its last fold
+            ends = [f.value for f in out.branch.folds if f.value > torque]
+            out.removed_at, out.ends_by = (max(ends) if ends else None), 'branch fold'
     return out
+
+
+def stable_end(branch: Branch) -> Optional[tuple]:
+    """
+    Return (the largest torque limit where the branch has a stable orbit [N m], how it ends).
+
+    Along the branch, between a stable orbit and an unstable neighbour the stability ends at
+    the multiplier crossing between them (a torus or a period doubling, interpolated), or at
+    the fold between them (a stable and an unstable orbit meet: its refined value), or else
+    at the larger of the two (a real multiplier through +1 with no fold located). None: no
+    orbit of the branch is stable, or its stable orbits run on to its end.
+    """
+    best: Optional[tuple] = None
+    for a, b in zip(branch.orbits, branch.orbits[1:]):
+        if a.stable == b.stable:
+            if a.stable and (best is None or max(a.value, b.value) > best[0]):
+                best = (max(a.value, b.value), None)
+            continue
+        crossed = multiplier_crossings([a, b])
+        lo, hi = sorted((a.amplitude_delta, b.amplitude_delta))
+        folds = [f.value for f in branch.folds
+                 if lo * (1 - 1e-6) <= f.amplitude_delta <= hi * (1 + 1e-6)]
+        here = ((crossed[0].value, crossed[0].kind) if crossed else
+                (max(folds), 'fold') if folds else
+                (max(a.value, b.value), 'real multiplier through +1'))
+        if best is None or here[0] >= best[0]:
+            best = here
+    if best is None or best[1] is None:
+        return None
+    return best
 
 
 def needed(motions: list, inside: bool) -> float:

@@ -45,13 +45,16 @@ from shimmy_ros.model import batch
 from shimmy_ros.model.domain import outside
 from shimmy_ros.model.equations import longitudinal_speed, Y_DOT
 from shimmy_ros.model.parameters import ShimmyParams
-from shimmy_ros.model.tyre import steady_side_force
 from shimmy_ros.nonlinear.continuation import Continuation
 from shimmy_ros.nonlinear.orbits import Branch, Orbit
+from shimmy_ros.nonlinear.search_box import SAMPLES, SearchBox
 from shimmy_ros.nonlinear.shooting import Loop
 
-#: the box's starting states per value, the runs' length [s], and the values searched
-SAMPLES, SECONDS, VALUES = 256, 10.0, 5
+__all__ = ['SAMPLES', 'SearchBox', 'Motion', 'SearchResult', 'search', 'search_values',
+           'settle_longer', 'continued', 'domain_of', 'least_v_long']
+
+#: the values searched
+VALUES = 5
 #: how long a run that did not die away is watched on, every state kept [s]
 LOOK_S = 5.0
 #: the most runs watched in one batch (LOOK_S of every state of each is held: 80 MB)
@@ -69,95 +72,6 @@ PEAK_SHARE = 0.02
 SHRINKING = 0.02
 #: an earlier maximum this near the last (a share of the motion's size) is a period back
 RECURRENCE = 0.05
-#: the default box's fork angle [rad], and its king pin's reach as a share of e
-DELTA_BOX, Y_SHARE = 1.0, 0.6
-#: the most starts a box takes a value, and the longest runs [s] (its memory and time)
-MAX_SAMPLES, MAX_SECONDS = 20000, 600.0
-
-
-@dataclass(frozen=True)
-class SearchBox:
-    """Half-widths of the starting states tried (delta_dot = 0 at each), and how many."""
-
-    y: float          #: |y| [m]
-    y_dot: float      #: |y_dot| [m/s]
-    delta: float      #: |delta| [rad]
-    samples: int = SAMPLES
-    seconds: float = SECONDS
-    seed: int = 0
-
-    @classmethod
-    def default(cls, p: ShimmyParams) -> 'SearchBox':
-        """Return the physically meaningful box of ``p`` (the module says which)."""
-        return cls(y=Y_SHARE * float(np.max(p.e)), y_dot=0.1 * float(np.max(p.v)),
-                   delta=DELTA_BOX)
-
-    def parsed(self, text: str) -> 'SearchBox':
-        """Return this box with ``NAME=HALF_WIDTH,...`` (y, y_dot, delta, samples, seconds)."""
-        changes: dict = {}
-        for part in filter(None, (s.strip() for s in text.split(','))):
-            name, _, value = part.partition('=')
-            if name not in ('y', 'y_dot', 'delta', 'samples', 'seconds', 'seed'):
-                raise ValueError(f'--search-box: {name!r} is not one of y, y_dot, delta, '
-                                 'samples, seconds, seed')
-            try:
-                number = float(value)
-            except ValueError:
-                raise ValueError(f'--search-box {name}: not a number: {value!r}') from None
-            if not (math.isfinite(number) and number >= 0):
-                raise ValueError(f'--search-box {name}: a finite number >= 0, got {value}')
-            if name in ('samples', 'seed') and number != int(number):
-                raise ValueError(f'--search-box {name}: a whole number, got {value}')
-            changes[name] = int(number) if name in ('samples', 'seed') else number
-        box = replace(self, **changes)
-        if not (1 <= box.samples <= MAX_SAMPLES and batch.MIN_DURATION <= box.seconds <=
-                MAX_SECONDS and box.delta <= batch.MAX_DELTA and box.seed < 2 ** 32):
-            raise ValueError(f'--search-box: samples in [1, {MAX_SAMPLES}], seconds in '
-                             f'[{batch.MIN_DURATION:g}, {MAX_SECONDS:g}], delta <= '
-                             f'{batch.MAX_DELTA:g} rad and seed < 2^32')
-        return box
-
-    def text(self) -> str:
-        """Say the box in words."""
-        return (f'{self.samples} starts in |y| <= {self.y:g} m, |y_dot| <= {self.y_dot:g} m/s, '
-                f"|delta| <= {self.delta:g} rad, delta_dot = 0, Y the tyre's steady force at "
-                f'the slip tan(delta), {self.seconds:g} s each')
-
-    def as_dict(self) -> dict:
-        return {'y': self.y, 'y_dot': self.y_dot, 'delta': self.delta, 'delta_dot': 0.0,
-                'Y': 'steady force at the slip tan(delta)', 'samples': self.samples,
-                'seconds': self.seconds, 'seed': self.seed}
-
-    def edges(self, p: ShimmyParams) -> list:
-        """
-        Return a kick to each of the box's six faces: [{y0, y_dot0, delta0, Y0}].
-
-        One half-width at a time, +-, the others at zero (delta_dot0 = 0; Y0 the steady
-        force at the kick's fork angle): the largest kick of each kind the box holds.
-        """
-        out = []
-        for name, half in (('y0', self.y), ('y_dot0', self.y_dot), ('delta0', self.delta)):
-            for sign in (-1.0, 1.0):
-                kick = {'y0': 0.0, 'y_dot0': 0.0, 'delta0': 0.0, name: sign * half}
-                kick['Y0'] = float(steady_side_force(math.tan(kick['delta0']), p))
-                out.append(kick)
-        return out
-
-    def starts(self, p: ShimmyParams) -> dict:
-        """Return the box's starts {y0, y_dot0, delta0, Y0: (samples,)} (Sobol, seeded)."""
-        from scipy.stats import qmc
-        u = qmc.Sobol(3, scramble=True, seed=self.seed).random(self.samples)
-        w = 2.0 * u - 1.0
-        delta = self.delta * w[:, 2]
-        return {'y0': self.y * w[:, 0], 'y_dot0': self.y_dot * w[:, 1], 'delta0': delta,
-                'Y0': steady_side_force(np.tan(delta), p, np)}
-
-    def initial(self, p: ShimmyParams, copies: int) -> np.ndarray:
-        """Return the dynamic states (n, copies * samples) of the box's starts, repeated."""
-        st = self.starts(p)
-        return batch.initial_states(p, copies * self.samples, np.tile(st['delta0'], copies),
-                                    0.0, np.tile(st['y0'], copies),
-                                    np.tile(st['y_dot0'], copies), np.tile(st['Y0'], copies))
 
 
 @dataclass
@@ -243,17 +157,25 @@ class SearchResult:
     motions: list = field(default_factory=list)   #: [Motion]
     runs: int = 0
     seconds: float = 0.0
+    #: starts beside the box's run at every value: (the caller's, motions' carried from
+    #: other values) (:mod:`shimmy_ros.nonlinear.across`)
+    extra: tuple = (0, 0)
 
     def scope(self, name: str) -> str:
         """Say what the search covered: the claim's scope."""
+        given, carried = self.extra
+        more = (f', and from {carried} start(s) on the motions found at the other points'
+                if carried else '') + (f', and {given} start(s) given' if given else '')
         if len(self.values) > 6 or any(isinstance(v, tuple) for v in self.values):
-            return f'searched from {self.box.text()} at {len(self.values)} points of {name}'
+            return (f'searched from {self.box.text()} at {len(self.values)} points of '
+                    f'{name}{more}')
         vals = ', '.join(f'{v:g}' for v in self.values)
-        return f'searched from {self.box.text()} at {name} = {vals}'
+        return f'searched from {self.box.text()} at {name} = {vals}{more}'
 
     def as_dict(self) -> dict:
         values = [list(v) if isinstance(v, tuple) else v for v in self.values]
         return {'box': self.box.as_dict(), 'values': values, 'runs': self.runs,
+                'extra_starts': self.extra[0], 'carried_starts': self.extra[1],
                 'seconds': self.seconds, 'motions': [m.as_dict() for m in self.motions]}
 
 
@@ -265,9 +187,14 @@ def search_values(lo: float, hi: float, count: int = VALUES) -> list:
 
 
 def search(loop: Loop, cont: Optional[Continuation], values: list,
-           box: SearchBox) -> SearchResult:
+           box: SearchBox, extra: Optional[np.ndarray] = None,
+           with_box: bool = True) -> SearchResult:
     """
     Run the box's starts at each of ``values`` of ``loop``'s free parameters, as one batch.
+
+    ``extra``: more starts, dynamic states (n, S), run at every value beside the box's (the
+    states of motions found elsewhere, or a start a test plants); a motion found from one
+    has ``origin`` ``{'state': {name: value}}``. ``with_box`` False: those alone.
 
     ``values``: floats (one free parameter) or tuples (one value per free parameter). The runs
     that did not die away run on for LOOK_S more, watched (a second batch), and each distinct
@@ -276,13 +203,16 @@ def search(loop: Loop, cont: Optional[Continuation], values: list,
     motion found, with what was searched.
     """
     t0 = time.perf_counter()
-    n = box.samples
+    extra = np.zeros((loop.n, 0)) if extra is None else np.asarray(extra, dtype=float)
+    own = box.samples if with_box else 0
+    n = own + extra.shape[1]
     points = [v if isinstance(v, tuple) else (float(v),) for v in values]
     which = np.repeat(np.arange(len(points)), n)
     mus = [np.array([pt[i] for pt in points], dtype=float)[which] for i in range(len(loop.free))]
     p, damper = loop.at(mus)
-    res = batch.run(p, damper, box.initial(loop.p, len(points)), box.seconds)
-    out = SearchResult(box=box, values=list(values), runs=len(which))
+    x0 = np.concatenate([box.initial(loop.p, 1)[:, :own], extra], axis=1)
+    res = batch.run(p, damper, np.tile(x0, (1, len(points))), box.seconds)
+    out = SearchResult(box=box, values=list(values), runs=len(which), extra=(extra.shape[1], 0))
     away = res.ran_away
     settled = np.nonzero(~away & (res.amplitude_delta > SETTLED_AMPLITUDE) & res.shimmy)[0]
     endings = _still_shrinking(loop, [m[settled] for m in mus],
@@ -290,9 +220,12 @@ def search(loop: Loop, cont: Optional[Continuation], values: list,
     starts = box.starts(loop.p)
 
     def origin(j: int) -> dict:
-        return {'y0': float(starts['y0'][j % n]), 'y_dot0': float(starts['y_dot0'][j % n]),
-                'delta0': float(starts['delta0'][j % n]), 'delta_dot0': 0.0,
-                'Y0': float(starts['Y0'][j % n])}
+        k = j % n
+        if k >= own:
+            return {'state': dict(zip(loop.state_names, map(float, x0[:, k])))}
+        return {'y0': float(starts['y0'][k]), 'y_dot0': float(starts['y_dot0'][k]),
+                'delta0': float(starts['delta0'][k]), 'delta_dot0': 0.0,
+                'Y0': float(starts['Y0'][k])}
     for i, value in enumerate(values):
         gone = (which == i) & away
         if gone.any():
@@ -371,20 +304,25 @@ def _endings(loop: Loop, mus: list, X: np.ndarray, seconds: float = 2 * LOOK_S) 
 
 def _still_shrinking(loop: Loop, mus: list, endings: list) -> list:
     """
-    Watch the runs still shrinking on for SETTLE_MORE_S (one batch); drop those that still do.
+    Watch the runs still shrinking on for SETTLE_MORE_S; drop those that still do.
 
     A slow decay (the straight run barely stable) still swings after the box's runs: it dies
     away, and is not a motion. A run that stops shrinking (it reached its orbit) is kept.
+    Watched in pieces of 2 LOOK_S (one batch each): a run that has died away, or stopped
+    shrinking, leaves the batch there.
     """
-    slow = [k for k, e in enumerate(endings) if e.shrink < 1.0 - SHRINKING]
-    if not slow:
-        return endings
-    later = _endings(loop, [m[slow] for m in mus],
-                     np.stack([endings[k].final for k in slow], axis=1),
-                     SETTLE_MORE_S + 2 * LOOK_S)
     out = list(endings)
-    for k, e in zip(slow, later):
-        out[k] = replace(e, run=k) if e.shrink >= 1.0 - SHRINKING else None
+    slow = [k for k, e in enumerate(endings) if e.shrink < 1.0 - SHRINKING]
+    for _ in range(int(round((SETTLE_MORE_S + 2 * LOOK_S) / (2 * LOOK_S)))):
+        if not slow:
+            break
+        later = _endings(loop, [m[slow] for m in mus],
+                         np.stack([out[k].final for k in slow], axis=1), 2 * LOOK_S)
+        for k, e in zip(slow, later):
+            out[k] = None if e.amplitude <= SETTLED_AMPLITUDE else replace(e, run=k)
+        slow = [k for k in slow if out[k] is not None and out[k].shrink < 1.0 - SHRINKING]
+    for k in slow:   # still shrinking at the end: a slow decay
+        out[k] = None
     return [e for e in out if e is not None]
 
 
