@@ -184,7 +184,7 @@ def test_regions_name_what_they_found_in_a_cell_that_is_not_safe():
     small = shimmy('analyze', 'regions', 'lambda', '275:300:25', 'torque_limit', '25:30:5',
                    '--tyre-model', 'magic_formula', '--search-box', 'delta=0.1,y=0.05')
     assert 'safe 100%' in small.stdout, small.stdout
-    assert 'safe: every start died away (32 starts in |y| <= 0.05 m' in small.stdout
+    assert 'safe: every start tried died away (32 starts in |y| <= 0.05 m' in small.stdout
     assert '|delta| <= 0.1 rad' in small.stdout
 
 

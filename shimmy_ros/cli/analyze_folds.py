@@ -201,7 +201,11 @@ def _safe_text(r) -> str:
     if r.search is None:
         return ('unsearched: no orbit from the Hopf point, not searched further (a local '
                 'claim: --search-box to search)')
-    return f'safe: every start died away ({r.search.box.text()} at each cell)'
+    given, carried = r.search.extra
+    more = (f', and a start on each of the {carried} motion(s) found at any cell' if carried
+            else '') + (f', and {given} start(s) given' if given else '')
+    return (f'safe: every start tried died away ({r.search.box.text()} at each cell{more}; '
+            'safe over those starts only, not every start)')
 
 
 def _named_lines(r) -> list:
@@ -217,7 +221,8 @@ def _named_lines(r) -> list:
         xs = [m.values[0] for m in found]
         ys = [m.values[1] for m in found]
         o = found[0].origin
-        start = ', '.join(f'{k} {o[k]:.3g}' for k in ('y0', 'y_dot0', 'delta0', 'Y0') if k in o)
+        start = ', '.join(f'{k} {o[k]:.3g}' for k in ('y0', 'y_dot0', 'delta0', 'Y0') if k in o) \
+            or 'a start on a motion found at another cell'
         lines.append(f'  found at {len(found)} cell(s), {r.x_name} {min(xs):g} to {max(xs):g}, '
                      f'{r.y_name} {min(ys):g} to {max(ys):g}; the first: '
                      f'{found[0].text(f"{r.x_name}, {r.y_name}")} (from {start})')

@@ -164,14 +164,16 @@ def _orbits_text(d, loop, seconds: float) -> str:
                      f'({h.omega / (2 * np.pi):.3f} Hz): {h.kind}')
     if not d.hopfs:
         lines.append('no Hopf point of the straight run in the range')
-    for f in d.folds:
-        lines.append(f'fold of cycles: {d.param} = {f.value:.6g} {u} at |delta| '
-                     f'{f.amplitude_delta:.5g} rad (a stable and an unstable orbit meet)')
+    for b in d.branches:
+        for f in b.folds:
+            lines.append(f'fold of cycles: {d.param} = {f.value:.6g} {u} at |delta| '
+                         f'{f.amplitude_delta:.5g} rad ({orbits.fold_meets(b, f)})')
     for c in d.crossings:
         lines.append(f'{c.kind}: {d.param} = {c.value:.6g} {u} at |delta| '
                      f'{c.amplitude_delta:.5g} rad (Floquet multiplier {c.multiplier.real:+.4f}'
-                     f'{c.multiplier.imag:+.4f}i)' + (' : quasi-periodic shimmy beyond it'
-                                                      if c.kind == 'torus' else ''))
+                     f'{c.multiplier.imag:+.4f}i)' + (
+                         ': the orbit changes stability here; a torus of quasi-periodic motion'
+                         ' may branch off (not followed)' if c.kind == 'torus' else ''))
     for i, b in enumerate(d.branches, 1):
         origin = f'from the Hopf point at {b.hopf.value:.6g}' if b.hopf else \
             'from an orbit the global search found' if b.start == 'search' else \

@@ -37,7 +37,7 @@ from shimmy_ros.cli.analyze_nonlinear import add_search_options, context, search
 from shimmy_ros.cli.options import check_output, check_values, progress_bar, UsageError
 from shimmy_ros.model import batch
 from shimmy_ros.model.parameters import ShimmyParams
-from shimmy_ros.nonlinear import design
+from shimmy_ros.nonlinear import design, large_motions
 from shimmy_ros.nonlinear.large_motions import needed, RIG_PARAMETERS
 from shimmy_ros.study.spec import parse_assignment, parse_distribution, StudyError
 from shimmy_ros.table import range_values
@@ -152,7 +152,9 @@ def _search_lines(d: design.Design) -> list:
     where = f'{d.box.text()} at every speed on every one of the {d.rigs} rig(s)' + \
         (f', and from {d.carried} start(s) on the motions found carried to every speed and rig'
          if d.carried else '')
-    if d.left_in_domain:
+    if d.rounds and d.rounds[-1][0] != d.torque_limit:
+        lines = [f'  scope: NOT searched at this torque limit (below); {where}']
+    elif d.left_in_domain:
         lines = [f'  scope: NOT the box: large motions in the domain are left (below); {where}']
     elif d.too_big:
         count = sum(m.motion.starts for m in d.too_big)
@@ -172,6 +174,13 @@ def _search_lines(d: design.Design) -> list:
         lines.append(f'  removed by this torque limit: {m.text()}')
     for m in d.left_in_domain:
         lines.append(f'  LEFT IN THE DOMAIN: {m.text()}')
+    if d.slow:
+        lines.append(f'  not motions: {len(d.slow)} run(s) still swinging after the search, '
+                     'with no periodic orbit, that decayed when run on '
+                     f'{large_motions.DECAY_S:g} s more (slow decays)')
+    if d.rounds and d.rounds[-1][0] != d.torque_limit:
+        lines.append(f'  verdict unknown: the search was not made again at {d.torque_limit:.6g} '
+                     f'N m (its {len(d.rounds)} rounds each raised the torque limit)')
     if d.too_big:
         lines.append('  WARNING: past the range in the domain: ' + _past_range(d.too_big))
     out = d.outside
@@ -206,7 +215,9 @@ def _past_range(motions: list) -> str:
 def _check_line(check: design.Check, checked: float) -> str:
     verdict = 'PASSED: every run in the domain decays' if check.passed else \
         f'FAILED: {check.shimmy} of {check.runs} runs end in shimmy in the domain' + \
-        (f' ({check.nonfinite} of them turned non-finite)' if check.nonfinite else '')
+        (f' ({check.nonfinite} of them turned non-finite)' if check.nonfinite else '') + \
+        (f' ({check.past_range} of them swing the wheel past {batch.MAX_DELTA:g} rad)'
+         if check.past_range else '')
     length = f'{check.seconds:g} s' if check.settled_after is None else \
         f'up to {check.seconds:g} s (all settled at the straight run by {check.settled_after:g} s)'
     extra = ''
@@ -250,7 +261,8 @@ def run(a) -> int:
                     len(rigs), checked))
         if a.plot:
             print(f'figure written to {a.plot}')
-    return 0 if check.passed and not d.left_in_domain else 1
+    unsearched = bool(d.rounds) and d.rounds[-1][0] != d.torque_limit
+    return 0 if check.passed and not d.left_in_domain and not unsearched else 1
 
 
 def main(argv=None) -> int:

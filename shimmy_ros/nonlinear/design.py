@@ -16,14 +16,16 @@
 Sizing the damper: the gain and the least torque limit safe over a box of starts (no ROS).
 
 Safe means no big orbit in the model's domain: the straight run stable (the gain above the
-critical gain, :func:`shimmy_ros.linear.stability.margin`), the torque limit above the fold
-of cycles of the Hopf branch (:mod:`shimmy_ros.nonlinear.folds`), at every speed of the
-range and for every rig the tolerances allow (a set of sampled rigs, the nominal one first),
-and above the folds of every other branch the global search finds from a box of starting
-states on the nominal rig (:mod:`shimmy_ros.nonlinear.large_motions`; :func:`searched`):
-large motions the Hopf branch never reaches. The torque limit is the worst fold times
-(1 + margin); the search is made again there, up to SEARCH_ROUNDS times, until it finds
-nothing in the domain. What it finds outside the domain (the contact point moving
+critical gain, :func:`shimmy_ros.linear.stability.margin`; every gain where no gain puts it
+on the limit and it is stable undamped), the torque limit above the fold of cycles of the
+Hopf branch (:mod:`shimmy_ros.nonlinear.folds`), at every speed of the range and for every
+rig the tolerances allow (a set of sampled rigs, the nominal one first), and above where
+the last stable motion ends of every other branch the global search finds from a box of
+starting states at every speed on every one of those rigs (one batch, each motion found
+carried to every speed and rig: :mod:`shimmy_ros.nonlinear.large_motions`;
+:func:`searched`): large motions the Hopf branch never reaches. The torque limit is the
+worst such end times (1 + margin); the search is made again there, up to SEARCH_ROUNDS
+times, until it finds nothing in the domain. What it finds outside the domain (the contact point moving
 backwards) is listed apart, with the torque limit that would remove it too.
 :func:`self_check` then simulates the largest kicks at the worst speed on every sampled
 rig, a kick to each face of the box at every speed and a start on every motion found, with
@@ -89,6 +91,8 @@ class Check:
     #: runs whose state turned non-finite: failures (counted in ``shimmy`` too), never outside
     nonfinite: int = 0
     extra: int = 0               #: runs from the starts the caller added (extra_starts)
+    #: of ``shimmy``, the runs that swung the wheel past the model's range (in the domain)
+    past_range: int = 0
 
     @property
     def passed(self) -> bool:
@@ -100,7 +104,8 @@ class Check:
                 'duration': self.seconds, 'settled_after': self.settled_after,
                 'outside_domain': self.outside, 'outside_domain_shimmy': self.outside_shimmy,
                 'box_edges': self.edges, 'on_orbits': self.on_orbits,
-                'nonfinite': self.nonfinite, 'extra_starts': self.extra}
+                'nonfinite': self.nonfinite, 'extra_starts': self.extra,
+                'past_the_range': self.past_range}
 
 
 @dataclass
@@ -294,8 +299,10 @@ def searched(d: Design, rigs: Sequence[ShimmyParams], box: SearchBox,
                                             box, ladder=False, extra_starts=extra, carry=False)
         d.rounds.append((d.torque_limit, found))
         d.slow += slow
+        laddered(rigs, d.lam, _sized(found), box)
         if not _raised(d, found, margin_):   # the last round: carry its motions here too
             more, slow = carry_on(rigs, d.lam, result, extra)
+            laddered(rigs, d.lam, _sized(more), box)
             found += more
             d.slow += slow
             d.carried = max(d.carried, result.extra[1])
@@ -316,13 +323,18 @@ def searched(d: Design, rigs: Sequence[ShimmyParams], box: SearchBox,
 
 def _raised(d: Design, found: list, margin_: float) -> bool:
     """Raise the torque limit above the motions found in the domain; say if it was raised."""
-    ends = [m for m in found if m.in_domain and m.removed_at is not None]
+    ends = [m for m in _sized(found) if m.removed_at is not None]
     if not ends or max(m.removed_at for m in ends) * (1.0 + margin_) <= d.torque_limit:
         return False
     worst = max(ends, key=lambda m: m.removed_at)
     d.torque_limit = worst.removed_at * (1.0 + margin_)
     d.worst_fold, d.worst_speed = worst.removed_at, worst.speed
     return True
+
+
+def _sized(found: list) -> list:
+    """Return the motions a torque limit is sized against: in the domain, in the range."""
+    return [m for m in found if m.in_domain and m.motion.kind != 'left the range']
 
 
 def _listed(values: Sequence[float]) -> str:
@@ -359,8 +371,8 @@ def self_check(rigs: Sequence[ShimmyParams], lam: float, torque_limit: float, sp
     x0 = np.stack([s.state if s.state is not None else
                    batch.initial_states(p, 1, s.delta0, s.delta_dot0, s.y0, s.y_dot0,
                                         s.Y0)[:, 0] for s in starts], axis=1)
-    shimmy, left, bad, settled_after = _simulate_check(p, Damper(lam, torque_limit), x0,
-                                                       duration)
+    shimmy, left, bad, away, settled_after = _simulate_check(p, Damper(lam, torque_limit), x0,
+                                                             duration)
     left &= ~bad
     return Check(runs=len(starts), shimmy=int(np.sum((shimmy & ~left) | bad)), speed=speed,
                  kicks=(kick, 0.5 * kick, rate), rigs=len(rigs), seconds=duration,
@@ -369,7 +381,7 @@ def self_check(rigs: Sequence[ShimmyParams], lam: float, torque_limit: float, sp
                  edges=len(box.edges(rigs[0])) * len(speeds) if box is not None else 0,
                  on_orbits=sum(1 for m in motions if m.motion.start is not None)
                  if box is not None else 0, nonfinite=int(np.sum(bad)),
-                 extra=len(extra_starts))
+                 extra=len(extra_starts), past_range=int(np.sum(away & ~left & ~bad)))
 
 
 @dataclass
@@ -396,7 +408,7 @@ def _stacked(nominal: ShimmyParams, starts: list) -> ShimmyParams:
 
 def _simulate_check(p: ShimmyParams, damper: Damper, x0: np.ndarray, duration: float) -> tuple:
     """
-    Return which runs end in shimmy, left the domain, turned non-finite; when all settled.
+    Return the runs in shimmy, out of the domain, non-finite, past the range; when all settled.
 
     The verdict is the one run of ``duration`` gives (its last two windows, or ran away on the
     way); the pieces only let the check stop once every run has settled (SETTLED).
@@ -413,8 +425,8 @@ def _simulate_check(p: ShimmyParams, damper: Damper, x0: np.ndarray, duration: f
         left |= res.left_domain
         bad |= res.nonfinite if res.nonfinite is not None else False
         if stable and i < pieces - 1 and _all_settled(res) and not bad.any():
-            return away, left, bad, duration * (i + 1) / pieces
-    return res.shimmy | away, left, bad, None
+            return away, left, bad, away, duration * (i + 1) / pieces
+    return res.shimmy | away, left, bad, away, None
 
 
 def _all_settled(res: batch.BatchResult) -> bool:

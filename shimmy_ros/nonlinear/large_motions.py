@@ -49,9 +49,12 @@ TORQUE_MAX = 1000.0
 #: the continuation's steps over [torque limit, TORQUE_MAX], and how far below the torque
 #: limit it was found at a branch is followed (its end is above it)
 STEPS, LOWER = 60, 0.9
-#: a motion with no orbit to continue is searched again at these multiples of its torque
-#: limit (one batch), up to TORQUE_MAX: the first where nothing like it is found bounds it
-LADDER = (1.5, 2.0, 3.0, 5.0, 8.0, 13.0, 25.0)
+#: a motion with no stable orbit to continue (none, or its branch unstable from where it was
+#: found: a quasi-periodic motion about it) has its start run again at these multiples of
+#: its torque limit (one batch), up to TORQUE_MAX: the rung from which on it dies away
+#: bounds it; each run LADDER_S [s]
+LADDER = (1.01, 1.02, 1.04, 1.07, 1.1, 1.15, 1.25, 1.5, 2.0, 3.0, 5.0, 8.0, 13.0, 25.0)
+LADDER_S = 30.0
 #: a motion with no orbit is run on this much more [s] from where it was seen; one whose
 #: swing falls below DECAYED of the one seen is a slow decay, not a motion
 DECAY_S, DECAYED = 60.0, 0.5
@@ -86,9 +89,6 @@ class LargeMotion:
         if self.removed_at is not None and self.bound:
             return (f'{found}; its start dies away from torque_limit {self.removed_at:.4g} N m '
                     'on (run again at larger ones)')
-        if self.removed_at is not None and self.ends_by == 'branch fold':
-            return (f'{found}; its branch ends at torque_limit {self.removed_at:.4g} N m (its '
-                    'last fold; no stable orbit of it above where it was seen)')
         if self.removed_at is not None and self.ends_by == 'fold':
             return (f'{found}; its last stable orbit ends at torque_limit '
                     f'{self.removed_at:.4g} N m (a fold: a stable and an unstable orbit meet)')
@@ -96,7 +96,8 @@ class LargeMotion:
             return (f'{found}; its last stable orbit ends at torque_limit '
                     f'{self.removed_at:.4g} N m (a {self.ends_by}: a Floquet multiplier '
                     'leaves the unit circle)')
-        if self.branch is not None:
+        if self.branch is not None and stable_end(self.branch) is None and \
+                any(o.stable for o in self.branch.orbits):
             return (f'{found}; its branch runs on past torque_limit {TORQUE_MAX:g} N m '
                     f'({self.branch.end})')
         return (f'{found}; its start still does not die away at every torque limit tried, up '
@@ -106,8 +107,8 @@ class LargeMotion:
         return {'speed': self.speed, 'torque_limit': self.torque_limit,
                 'motion': self.motion.as_dict(), 'in_domain': self.in_domain,
                 'removed_at': self.removed_at, 'removed_at_is_bound': self.bound,
-                'removed_by': self.ends_by if self.removed_at is not None and not self.bound
-                else None,
+                'removed_by': 'not removed' if self.removed_at is None else
+                'its start run again up the ladder' if self.bound else self.ends_by,
                 **({} if self.removed_at is not None else {'removed_at_reason': self.text()}),
                 'rig': rig_values(self.rig, self.names),
                 'branch': self.branch.as_dict() if self.branch is not None else None}
@@ -210,7 +211,7 @@ def laddered(rigs: Sequence[ShimmyParams], lam: float, motions: list, box: Searc
     speed (one batch, ``box.seconds`` each): the least rung from which on it dies away
     bounds it (:attr:`LargeMotion.bound`; said as its start's, not the box's).
     """
-    open_ = [m for m in motions if m.removed_at is None and m.branch is None]
+    open_ = [m for m in motions if m.removed_at is None]
     if not open_:
         return
     names = open_[0].names.split(', ')
@@ -220,7 +221,7 @@ def laddered(rigs: Sequence[ShimmyParams], lam: float, motions: list, box: Searc
            for i in range(len(names))]
     X0 = np.stack([start_state(loop, m.motion) for m, _ in rungs], axis=1)
     p, damper = loop.at(mus)
-    res = batch.run(p, damper, X0, box.seconds)
+    res = batch.run(p, damper, X0, max(box.seconds, LADDER_S))
     still = res.shimmy | res.ran_away
     for m in open_:
         mine = [(t, bool(s)) for (k, t), s in zip(rungs, still) if k is m]
@@ -258,9 +259,8 @@ def removal(rig: ShimmyParams, lam: float, m: Motion, names: str = 'v, torque_li
         end = stable_end(out.branch)
         if end is not None and end[0] >= torque:
             out.removed_at, out.ends_by = end
-        else:   # no stable end of its branch at or above where it was seen: its last fold
-            ends = [f.value for f in out.branch.folds if f.value > torque]
-            out.removed_at, out.ends_by = (max(ends) if ends else None), 'branch fold'
+        # else no stable orbit of its branch at or above where it was seen (a motion about
+        # an unstable orbit): its start up the ladder bounds it (:func:`laddered`)
     return out
 
 

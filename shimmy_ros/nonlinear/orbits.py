@@ -252,6 +252,29 @@ def multiplier_crossings(orbits: list) -> list:
     return out
 
 
+def fold_meets(branch: Branch, fold: Fold) -> str:
+    """
+    Say what meets at a fold, as the branch's Floquet multipliers show it.
+
+    The branch's orbits nearest the fold on either side of its amplitude (within the
+    branch's orbits passing near its value): 'a stable and an unstable orbit meet' only
+    where the two differ in stability.
+    """
+    amp = fold.amplitude_delta
+    near = sorted(branch.orbits, key=lambda o: abs(o.value - fold.value))[:6]
+    below = [o for o in near if o.amplitude_delta < amp]
+    above = [o for o in near if o.amplitude_delta > amp]
+    if not below or not above:
+        return 'its orbits on one side only were computed: what meets there is not known'
+    a = max(below, key=lambda o: o.amplitude_delta)
+    b = min(above, key=lambda o: o.amplitude_delta)
+    if a.stable != b.stable:
+        return 'a stable and an unstable orbit meet'
+    if not a.stable:
+        return 'two unstable orbits meet (their Floquet multipliers: no stable orbit there)'
+    return 'two orbits both found stable meet (their multipliers do not show the turn)'
+
+
 def on_branch(orbit: Orbit, branch: Branch, tol: float = 0.02) -> bool:
     """Say if an orbit (or a Settled run) lies on a branch (same value, amplitude within tol)."""
     for a, b in zip(branch.orbits, branch.orbits[1:]):

@@ -21,13 +21,15 @@ The safe region of a damper: the (X, Y) plane in kinds of region (no ROS).
   kick above the basin threshold), bounded by the fold-of-cycles curves
   (:mod:`shimmy_ros.nonlinear.folds`), on the side where the fold's branch has its orbits;
 * the cells left, where no branch from the Hopf point lives, are searched (one batch of
-  every such cell's box of starting states, :mod:`shimmy_ros.nonlinear.search`):
+  every such cell's box of starting states, :mod:`shimmy_ros.nonlinear.search`, then every
+  motion found at any cell started at every such cell: :mod:`shimmy_ros.nonlinear.across`):
   ``isolated`` where a motion that does not die away is found in the model's domain (a large
   motion the Hopf branch never reaches, or a start that swings the wheel across the road,
   past the model's range), ``outside`` where all that is found leaves the domain (the
-  contact point moving backwards), ``safe`` where nothing is found:
-  every start of the box dies away. Not searched, they are ``unsearched``: no orbit from the
-  Hopf point, a local claim only.
+  contact point moving backwards), ``safe`` where nothing is found: every start tried
+  there dies away (the box's few dozen, and a start on each motion found anywhere in the
+  grid: safe over those starts, not every start). Not searched, they are ``unsearched``:
+  no orbit from the Hopf point, a local claim only.
 """
 from __future__ import annotations
 
@@ -40,8 +42,9 @@ from shimmy_ros.model.arrays import Values
 from shimmy_ros.model.control import Damper
 from shimmy_ros.model.parameters import ShimmyParams
 from shimmy_ros.nonlinear import basin, folds
+from shimmy_ros.nonlinear.across import search_across
 from shimmy_ros.nonlinear.orbits import hopf_points, straight_run_growth
-from shimmy_ros.nonlinear.search import search, SearchBox, SearchResult
+from shimmy_ros.nonlinear.search import SearchBox, SearchResult
 from shimmy_ros.nonlinear.shooting import Loop
 
 UNSTABLE, BISTABLE, SAFE = 'unstable', 'bistable', 'safe'
@@ -106,12 +109,15 @@ def has_orbit(curves: list, x: float, y: float) -> bool:
 
 def regions(p: ShimmyParams, damper: Damper, x_name: str, xs: Values, y_name: str,
             ys: Values, duration: float = THRESHOLD_S,
-            box: Optional[SearchBox] = None) -> Regions:
+            box: Optional[SearchBox] = None, extra_starts: Optional[np.ndarray] = None
+            ) -> Regions:
     """
     Map the (X, Y) plane: the straight run's stability, the fold curves' side, the search.
 
     ``box``: the starting states each cell no Hopf branch reaches is searched from (None:
-    not searched, those cells ``unsearched``).
+    not searched, those cells ``unsearched``); every motion found at one such cell is
+    started at all. ``extra_starts``: dynamic states (n, S) tried at each such cell too (a
+    test plants a start known to persist, to see ``safe`` fail).
     """
     t0 = time.perf_counter()
     xs, ys = np.asarray(xs, dtype=float), np.asarray(ys, dtype=float)
@@ -125,7 +131,7 @@ def regions(p: ShimmyParams, damper: Damper, x_name: str, xs: Values, y_name: st
     out.domain = [[_fold_domain(curves, x) if kind == BISTABLE else None
                    for x, kind in zip(xs, row)] for row in region]
     if box is not None:
-        _searched(out, Loop(p, damper, [x_name, y_name]), box)
+        _searched(out, Loop(p, damper, [x_name, y_name]), box, extra_starts)
     out.thresholds = _thresholds(p, damper, out, duration)
     out.seconds = time.perf_counter() - t0
     return out
@@ -153,14 +159,16 @@ def _fold_domain(curves: list, x: float) -> Optional[bool]:
     return all(looked) if looked else None
 
 
-def _searched(r: Regions, loop2: Loop, box: SearchBox) -> None:
-    """Search every cell still unsearched, in one batch, and name what it finds there."""
+def _searched(r: Regions, loop2: Loop, box: SearchBox,
+              extra_starts: Optional[np.ndarray] = None) -> None:
+    """Search every cell still unsearched (one batch, motions carried), name what it finds."""
     cells = [(i, j) for j, row in enumerate(r.region) for i, kind in enumerate(row)
              if kind == UNSEARCHED]
     if not cells:
         r.search = SearchResult(box=box, values=[])
         return
-    r.search = search(loop2, None, [(float(r.x[i]), float(r.y[j])) for i, j in cells], box)
+    r.search = search_across(loop2, [(float(r.x[i]), float(r.y[j])) for i, j in cells], box,
+                             extra_starts)
     for i, j in cells:
         found = r.found_at(float(r.x[i]), float(r.y[j]))
         inside = [m for m in found if m.in_domain]
