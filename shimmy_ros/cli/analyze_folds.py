@@ -201,11 +201,8 @@ def _safe_text(r) -> str:
     if r.search is None:
         return ('unsearched: no orbit from the Hopf point, not searched further (a local '
                 'claim: --search-box to search)')
-    given, carried = r.search.extra
-    more = (f', and a start on each of the {carried} motion(s) found at any cell' if carried
-            else '') + (f', and {given} start(s) given' if given else '')
-    return (f'safe: every start tried died away ({r.search.box.text()} at each cell{more}; '
-            'safe over those starts only, not every start)')
+    return (f'safe: every start tried died away ({r.search.starts_text()}; safe over those '
+            'starts only, not every start)')
 
 
 def _named_lines(r) -> list:

@@ -37,33 +37,39 @@ SAME_START = 0.05
 
 
 def search_across(loop: Loop, points: Sequence[tuple], box: SearchBox,
-                  extra_starts: Optional[np.ndarray] = None, carry: bool = True
-                  ) -> SearchResult:
+                  extra_starts: Optional[np.ndarray] = None, carry: bool = True,
+                  spread: bool = False) -> SearchResult:
     """
     Search ``box`` at every one of ``points`` (tuples of ``loop``'s free parameters' values).
 
     ``extra_starts``: dynamic states (n, S) run at every point beside the box's (a test
     plants a start known to persist there, to see a claim fail; or the motions another
     search found). Then (``carry``) every motion found at a point is started at every point
-    (:func:`carried`). Returns every motion found, with what was searched (``extra``: the
-    starts given, the starts carried).
+    (:func:`carried`). ``spread``: each point its own set of the box's starts, the points
+    together trying that many times as many (a motion found from any carried to all).
+    Returns every motion found, with what was searched (``extra``: the starts given, the
+    starts carried).
     """
     points = [tuple(float(v) for v in pt) for pt in points]
-    first = search(loop, None, points, box, extra_starts)
+    first = search(loop, None, points, box, extra_starts, spread=spread)
     if carry:
         carried(loop, first)
     return first
 
 
-def carried(loop: Loop, found: SearchResult, skip: Optional[np.ndarray] = None) -> list:
+def carried(loop: Loop, found: SearchResult, skip: Optional[np.ndarray] = None,
+            inside: bool = False, motions: Optional[Sequence[Motion]] = None) -> list:
     """
     Start every motion ``found`` found at a point at every point it searched (one batch).
 
     What persists from one where it was not found is added to ``found`` (returned too):
     a branch found at one point is a branch at its neighbours where it is stable there.
-    ``skip``: states run at every point already (not carried again).
+    ``skip``: states run at every point already (not carried again). ``inside``: only the
+    motions in the model's domain are carried (what a design is sized against); ``motions``:
+    only these of them (not the slow decays a caller dropped).
     """
-    starts = carried_starts(loop, found.motions, skip)
+    chosen = found.motions if motions is None else motions
+    starts = carried_starts(loop, [m for m in chosen if m.in_domain or not inside], skip)
     if starts.shape[1] == 0:
         return []
     second = search(loop, None, found.values, found.box, starts, with_box=False)

@@ -25,8 +25,8 @@ starting states at every speed on every one of those rigs (one batch, each motio
 carried to every speed and rig: :mod:`shimmy_ros.nonlinear.large_motions`;
 :func:`searched`): large motions the Hopf branch never reaches. The torque limit is the
 worst such end times (1 + margin); the search is made again there, up to SEARCH_ROUNDS
-times, until it finds nothing in the domain. What it finds outside the domain (the contact point moving
-backwards) is listed apart, with the torque limit that would remove it too.
+times, until it finds nothing in the domain. What it finds outside the domain (the contact
+point moving backwards) is listed apart, with the torque limit that would remove it too.
 :func:`self_check` then simulates the largest kicks at the worst speed on every sampled
 rig, a kick to each face of the box at every speed and a start on every motion found, with
 the plant's integrator (not the shooting's); a design passes only where every run in the
@@ -301,7 +301,7 @@ def searched(d: Design, rigs: Sequence[ShimmyParams], box: SearchBox,
         d.slow += slow
         laddered(rigs, d.lam, _sized(found), box)
         if not _raised(d, found, margin_):   # the last round: carry its motions here too
-            more, slow = carry_on(rigs, d.lam, result, extra)
+            more, slow = carry_on(rigs, d.lam, result, found, extra)
             laddered(rigs, d.lam, _sized(more), box)
             found += more
             d.slow += slow
@@ -309,7 +309,7 @@ def searched(d: Design, rigs: Sequence[ShimmyParams], box: SearchBox,
             if not _raised(d, found, margin_):
                 break
         # the next round starts every motion found here at every point, with the box
-        states = carried_states(rigs, d.lam, result)
+        states = carried_states(rigs, d.lam, found)
         extra = states if extra_starts is None else np.concatenate([extra_starts, states], 1)
         d.carried = max(d.carried, states.shape[1])
     if not math.isfinite(d.torque_limit):
@@ -364,8 +364,8 @@ def self_check(rigs: Sequence[ShimmyParams], lam: float, torque_limit: float, sp
     if box is not None:
         starts += [Start(rigs[0], float(v), **edge) for v in speeds
                    for edge in box.edges(rigs[0])]
-        starts += [Start(m.rig or rigs[0], m.speed, state=m.motion.start[0]) for m in motions
-                   if m.motion.start is not None]
+        starts += [Start(m.rig or rigs[0], m.speed, state=start_on(m, torque_limit))
+                   for m in motions if m.motion.start is not None]
     starts += list(extra_starts)
     p = _stacked(rigs[0], starts)
     x0 = np.stack([s.state if s.state is not None else
@@ -382,6 +382,21 @@ def self_check(rigs: Sequence[ShimmyParams], lam: float, torque_limit: float, sp
                  on_orbits=sum(1 for m in motions if m.motion.start is not None)
                  if box is not None else 0, nonfinite=int(np.sum(bad)),
                  extra=len(extra_starts), past_range=int(np.sum(away & ~left & ~bad)))
+
+
+def start_on(m, torque_limit: float) -> np.ndarray:
+    """
+    Return the state a check starts a LargeMotion from, at ``torque_limit`` [N m].
+
+    On its branch's stable orbit nearest below the torque limit checked (where its branch
+    still has a stable orbit there, a start on it persists: the check fails), else where the
+    search saw it.
+    """
+    below = [o for o in (m.branch.orbits if m.branch is not None else [])
+             if o.stable and o.value <= torque_limit]
+    if below:
+        return np.asarray(max(below, key=lambda o: o.value).x0, dtype=float)
+    return np.asarray(m.motion.start[0], dtype=float)
 
 
 @dataclass

@@ -58,6 +58,8 @@ LADDER_S = 30.0
 #: a motion with no orbit is run on this much more [s] from where it was seen; one whose
 #: swing falls below DECAYED of the one seen is a slow decay, not a motion
 DECAY_S, DECAYED = 60.0, 0.5
+#: the runs on are made in pieces of this [s] (one batch each), to stop once all decayed
+DECAY_PIECE = 10.0
 
 
 @dataclass
@@ -154,17 +156,20 @@ def large_motions(rigs: Sequence[ShimmyParams], lam: float, torques: Sequence[fl
 
 
 def carry_on(rigs: Sequence[ShimmyParams], lam: float, found: SearchResult,
-             skip: Optional[np.ndarray] = None) -> tuple:
-    """Carry what a search without ``carry`` found to its other points: (new, slow decays)."""
+             kept: Sequence[LargeMotion], skip: Optional[np.ndarray] = None) -> tuple:
+    """Carry the motions ``kept`` of a search made without ``carry`` to its other points."""
     names = ['v', 'torque_limit'] + varied(rigs)
     loop = Loop(rigs[0], Damper(lam, float(found.values[0][1])), names)
-    return settled(rigs[0], lam, loop, carried(loop, found, skip))
+    return settled(rigs[0], lam, loop, carried(loop, found, skip, inside=True,
+                                               motions=[m.motion for m in kept]))
 
 
-def carried_states(rigs: Sequence[ShimmyParams], lam: float, found: SearchResult) -> np.ndarray:
-    """Return the states (n, S) on the motions a search found, to start elsewhere."""
+def carried_states(rigs: Sequence[ShimmyParams], lam: float,
+                   kept: Sequence[LargeMotion]) -> np.ndarray:
+    """Return the states (n, S) on the motions ``kept`` in the domain, to carry elsewhere."""
     names = ['v', 'torque_limit'] + varied(rigs)
-    return carried_starts(Loop(rigs[0], Damper(lam), names), found.motions)
+    return carried_starts(Loop(rigs[0], Damper(lam), names),
+                          [m.motion for m in kept if m.in_domain])
 
 
 def settled(nominal: ShimmyParams, lam: float, loop: Loop, motions: Sequence[Motion]) -> tuple:
@@ -183,23 +188,29 @@ def rig_of(nominal: ShimmyParams, names: Sequence[str], values: tuple) -> Shimmy
 
 def decaying(loop: Loop, motions: Sequence[LargeMotion]) -> list:
     """
-    Return the motions with no orbit that decay: run on DECAY_S from where each was seen.
+    Return the motions in the domain with no orbit that decay: run on DECAY_S from there.
 
     A motion is one the shooting converges as periodic, or one shown not to decay: a slow
     decay (a torque-limited damper taking a minute over it) still swings after the
-    search's runs. One batch; a run that swings past the range is kept (not a decay).
+    search's runs. One batch; a run that swings past the range is kept (not a decay). Those
+    outside the domain (listed apart, never sized against) are not run on.
     """
     tried = [m for m in motions if m.branch is None and m.motion.kind != 'left the range'
-             and m.motion.start is not None]
+             and m.motion.start is not None and m.in_domain]
     if not tried:
         return []
     p, damper = loop.at([np.array([m.motion.values[i] for m in tried])
                          for i in range(len(loop.free))])
-    X0 = np.stack([np.asarray(m.motion.start[0], dtype=float) for m in tried], axis=1)
-    res = batch.run(p, damper, X0, DECAY_S)
-    return [m for m, amp, away, shimmy in zip(tried, res.amplitude_delta, res.ran_away,
-                                              res.shimmy)
-            if not away and (not shimmy or amp < DECAYED * m.motion.amplitude)]
+    X = np.stack([np.asarray(m.motion.start[0], dtype=float) for m in tried], axis=1)
+    seen = np.array([m.motion.amplitude for m in tried])
+    decayed = np.zeros(len(tried), dtype=bool)
+    for _ in range(int(round(DECAY_S / DECAY_PIECE))):   # stops once every one decayed
+        res = batch.run(p, damper, X, DECAY_PIECE)
+        X = res.final
+        decayed |= ~res.ran_away & (res.amplitude_delta < DECAYED * seen)
+        if decayed.all() or res.ran_away.any() and (decayed | res.ran_away).all():
+            break
+    return [m for m, gone in zip(tried, decayed) if gone]
 
 
 def laddered(rigs: Sequence[ShimmyParams], lam: float, motions: list, box: SearchBox) -> None:

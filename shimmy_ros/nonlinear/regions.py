@@ -168,7 +168,7 @@ def _searched(r: Regions, loop2: Loop, box: SearchBox,
         r.search = SearchResult(box=box, values=[])
         return
     r.search = search_across(loop2, [(float(r.x[i]), float(r.y[j])) for i, j in cells], box,
-                             extra_starts)
+                             extra_starts, spread=True)
     for i, j in cells:
         found = r.found_at(float(r.x[i]), float(r.y[j]))
         inside = [m for m in found if m.in_domain]

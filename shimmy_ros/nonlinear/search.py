@@ -160,6 +160,16 @@ class SearchResult:
     #: starts beside the box's run at every value: (the caller's, motions' carried from
     #: other values) (:mod:`shimmy_ros.nonlinear.across`)
     extra: tuple = (0, 0)
+    spread: bool = False         #: each value its own set of the box's starts
+
+    def starts_text(self) -> str:
+        """Say the starts tried at each value: the box's, their sets, the others."""
+        given, carried = self.extra
+        sets = (f' (a set of its own at each point: {self.box.samples * len(self.values)} '
+                'starts in all)' if self.spread and len(self.values) > 1 else '')
+        return (f'{self.box.text()}{sets}' +
+                (f', and a start on each of the {carried} motion(s) found at any point'
+                 if carried else '') + (f', and {given} start(s) given' if given else ''))
 
     def scope(self, name: str) -> str:
         """Say what the search covered: the claim's scope."""
@@ -176,6 +186,7 @@ class SearchResult:
         values = [list(v) if isinstance(v, tuple) else v for v in self.values]
         return {'box': self.box.as_dict(), 'values': values, 'runs': self.runs,
                 'extra_starts': self.extra[0], 'carried_starts': self.extra[1],
+                'own_starts_each_point': self.spread,
                 'seconds': self.seconds, 'motions': [m.as_dict() for m in self.motions]}
 
 
@@ -188,13 +199,15 @@ def search_values(lo: float, hi: float, count: int = VALUES) -> list:
 
 def search(loop: Loop, cont: Optional[Continuation], values: list,
            box: SearchBox, extra: Optional[np.ndarray] = None,
-           with_box: bool = True) -> SearchResult:
+           with_box: bool = True, spread: bool = False) -> SearchResult:
     """
     Run the box's starts at each of ``values`` of ``loop``'s free parameters, as one batch.
 
     ``extra``: more starts, dynamic states (n, S), run at every value beside the box's (the
     states of motions found elsewhere, or a start a test plants); a motion found from one
     has ``origin`` ``{'state': {name: value}}``. ``with_box`` False: those alone.
+    ``spread``: each value its own set of the box's starts (one Sobol sequence on), so the
+    values together try ``samples`` times as many (:meth:`SearchBox.starts`).
 
     ``values``: floats (one free parameter) or tuples (one value per free parameter). The runs
     that did not die away run on for LOOK_S more, watched (a second batch), and each distinct
@@ -210,19 +223,20 @@ def search(loop: Loop, cont: Optional[Continuation], values: list,
     which = np.repeat(np.arange(len(points)), n)
     mus = [np.array([pt[i] for pt in points], dtype=float)[which] for i in range(len(loop.free))]
     p, damper = loop.at(mus)
-    x0 = np.concatenate([box.initial(loop.p, 1)[:, :own], extra], axis=1)
-    res = batch.run(p, damper, np.tile(x0, (1, len(points))), box.seconds)
-    out = SearchResult(box=box, values=list(values), runs=len(which), extra=(extra.shape[1], 0))
+    sets = len(points) if spread else 1
+    starts, x0 = _starts(loop, box, own, extra, len(points), sets)
+    res = batch.run(p, damper, x0, box.seconds)
+    out = SearchResult(box=box, values=list(values), runs=len(which), extra=(extra.shape[1], 0),
+                       spread=spread)
     away = res.ran_away
     settled = np.nonzero(~away & (res.amplitude_delta > SETTLED_AMPLITUDE) & res.shimmy)[0]
     endings = _still_shrinking(loop, [m[settled] for m in mus],
                                _endings(loop, [m[settled] for m in mus], res.final[:, settled]))
-    starts = box.starts(loop.p)
 
     def origin(j: int) -> dict:
-        k = j % n
-        if k >= own:
-            return {'state': dict(zip(loop.state_names, map(float, x0[:, k])))}
+        if j % n >= own:
+            return {'state': dict(zip(loop.state_names, map(float, x0[:, j])))}
+        k = (j // n % sets) * own + j % n
         return {'y0': float(starts['y0'][k]), 'y_dot0': float(starts['y_dot0'][k]),
                 'delta0': float(starts['delta0'][k]), 'delta_dot0': 0.0,
                 'Y0': float(starts['Y0'][k])}
@@ -242,6 +256,18 @@ def search(loop: Loop, cont: Optional[Continuation], values: list,
         settle_longer(loop, cont, [m for m in out.motions if m.kind == 'not periodic'])
     out.seconds = time.perf_counter() - t0
     return out
+
+
+def _starts(loop: Loop, box: SearchBox, own: int, extra: np.ndarray, count: int,
+            sets: int) -> tuple:
+    """Return (the box's starts, the states (n, count * (own + S))) of a search's runs."""
+    starts = box.starts(loop.p, sets)
+    cut = own * sets
+    boxed = batch.initial_states(loop.p, cut, starts['delta0'][:cut], 0.0, starts['y0'][:cut],
+                                 starts['y_dot0'][:cut], starts['Y0'][:cut])
+    x0 = np.concatenate([np.concatenate([boxed[:, (i % sets) * own:(i % sets + 1) * own],
+                                         extra], axis=1) for i in range(count)], axis=1)
+    return starts, x0
 
 
 def settle_longer(loop: Loop, cont: Continuation, motions: list) -> None:

@@ -105,10 +105,17 @@ class SearchBox:
                 out.append(kick)
         return out
 
-    def starts(self, p: ShimmyParams) -> dict:
-        """Return the box's starts {y0, y_dot0, delta0, Y0: (samples,)} (Sobol, seeded)."""
+    def starts(self, p: ShimmyParams, sets: int = 1) -> dict:
+        """
+        Return the box's starts {y0, y_dot0, delta0, Y0: (sets * samples,)} (Sobol, seeded).
+
+        ``sets`` > 1: that many sets of ``samples``, one Sobol sequence on (each point of a
+        search its own; the first set is the one of ``sets = 1``).
+        """
         from scipy.stats import qmc
-        u = qmc.Sobol(3, scramble=True, seed=self.seed).random(self.samples)
+        count = self.samples * sets   # drawn as a power of 2 (Sobol's balance), the first kept
+        u = qmc.Sobol(3, scramble=True, seed=self.seed).random_base2(
+            max(0, math.ceil(math.log2(count))))[:count]
         w = 2.0 * u - 1.0
         delta = self.delta * w[:, 2]
         return {'y0': self.y * w[:, 0], 'y_dot0': self.y_dot * w[:, 1], 'delta0': delta,
