@@ -57,9 +57,9 @@ def _parser() -> Parser:
     ap.add_argument('--vary', nargs='+', default=[], metavar='NAME=DIST',
                     help='tolerances, as shimmy study takes them: k=normal:60000:5%% '
                          'C=uniform:38000:42000 ...')
-    ap.add_argument('--samples', type=int, default=8,
+    ap.add_argument('--samples', type=int, default=None,
                     help='rigs drawn from the tolerances, beside the nominal one (default 8)')
-    ap.add_argument('--seed', type=int, default=0, help='of the draws (default 0)')
+    ap.add_argument('--seed', type=int, default=None, help='of the draws (default 0)')
     ap.add_argument('--kick', type=float, default=0.05,
                     help='the largest kick the rig meets: delta0 [rad] (default 0.05)')
     ap.add_argument('--margin', type=float, default=design.MARGIN,
@@ -82,15 +82,20 @@ def _rigs(a, p: ShimmyParams) -> list:
             raise UsageError(f'--vary {name}: given twice')
         dists.append((name, parse_distribution(dist, name)))
     if not dists:
+        if a.samples is not None or a.seed is not None:
+            raise UsageError('--samples and --seed draw rigs from --vary: give --vary too')
         return [p]
-    if not 1 <= a.samples <= 200:
-        raise UsageError(f'--samples must be in [1, 200], got {a.samples}')
-    rng = np.random.default_rng(a.seed)
-    draws = {name: d.of_uniform(rng.random(a.samples)) for name, d in dists}
+    samples = 8 if a.samples is None else a.samples
+    if not 1 <= samples <= 200:
+        raise UsageError(f'--samples must be in [1, 200], got {samples}')
+    if a.seed is not None and not 0 <= a.seed < 2 ** 32:
+        raise UsageError(f'--seed must be a whole number in [0, 2^32), got {a.seed}')
+    rng = np.random.default_rng(0 if a.seed is None else a.seed)
+    draws = {name: d.of_uniform(rng.random(samples)) for name, d in dists}
     for name, values in draws.items():
         check_values(name, values)
     return [p] + [p.with_(**{n: float(v[i]) for n, v in draws.items()})
-                  for i in range(a.samples)]
+                  for i in range(samples)]
 
 
 def _options(a) -> tuple:
