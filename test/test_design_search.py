@@ -13,8 +13,7 @@
 # limitations under the License.
 
 """
-Issue 42, part 4: ``design`` and ``regions`` safe over what they claim, every verdict from an
-independent method.
+Issue 42, part 4: ``design`` and ``regions`` safe over what they claim, each checked apart.
 
 The design searches every rig it draws (the 4th rig of the README's example needs 344 N m,
 not the 264 the nominal rig's search gave), sizes the stiff rig whose straight run needs no
@@ -87,7 +86,7 @@ def test_a_design_searches_every_rig_it_covers():
 
 
 def test_the_stiff_rig_has_a_torque_limit_to_size():
-    """k = 80000: stable undamped (no crossover), yet a big start persists at 20 N m."""
+    """The stiff rig (k 80000): stable undamped (no crossover), a big start persists at 20."""
     stiff = MF.with_(k=80000.0)
     d = design.design([stiff], [20.0], 300.0, searching=True)
     assert d.lam_min == 0.0 and np.isnan(d.hopf_torque_limit)
@@ -119,8 +118,8 @@ def test_a_slow_decay_is_not_a_motion():
     stiff = MF.with_(k=80000.0, v=20.0)
     run = batch.run(stiff, Damper(300.0, 20.0),
                     state({'y0': 0.5, 'delta0': 0.9, 'Y0': 1900.0}, stiff)[:, None], 20.0)
-    big = Motion((20.0, 20.0), 'settled', (-1.1, 1.1), 1, start=(run.final[:, 0], 2.0,
-                                                                  (0.0, 1.1)))
+    big = Motion((20.0, 20.0), 'settled', (-1.1, 1.1), 1,
+                 start=(run.final[:, 0], 2.0, (0.0, 1.1)))
     keep = large_motions.LargeMotion(20.0, 20.0, big)
     loop = Loop(MF.with_(k=80000.0), Damper(300.0, 20.0), ['v', 'torque_limit'])
     assert large_motions.decaying(loop, [keep]) == []
@@ -202,3 +201,15 @@ def test_a_fold_says_what_meets_there_from_the_multipliers():
     both = orbits.Branch(orbits=[orbit(9.0, 0.4, False), orbit(9.5, 0.6, False)], start='search')
     assert orbits.fold_meets(mixed, fold) == 'a stable and an unstable orbit meet'
     assert 'two unstable orbits meet' in orbits.fold_meets(both, fold)
+
+
+def test_a_kick_no_torque_limit_holds_is_the_gains_not_the_torque_limits():
+    """The stiff rig at 20 m/s, lambda 300: y0 = 0.6 m swings past 1.2 rad at 1000 N m too."""
+    stiff = MF.with_(k=80000.0)
+    p = stiff.with_(v=20.0)
+    x0 = state({'y0': 0.6}, p)
+    at_max = batch.run(p, Damper(300.0, large_motions.TORQUE_MAX), x0[:, None], 20.0)
+    assert at_max.ran_away[0] and not at_max.left_domain[0]
+    check = design.self_check([stiff], 300.0, 160.0, 20.0, 0.05, duration=20.0,
+                              extra_starts=[design.Start(stiff, 20.0, state=x0)])
+    assert check.past_any_torque == 1 and check.past_range == 0 and check.passed

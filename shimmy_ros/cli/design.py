@@ -218,7 +218,9 @@ def _past_range(motions: list) -> str:
 
 
 def _check_line(check: design.Check, checked: float) -> str:
-    verdict = 'PASSED: every run in the domain decays' if check.passed else \
+    verdict = ('PASSED: every run in the domain decays' + (
+        ' but those no torque limit holds (below)' if check.past_any_torque else '')) \
+        if check.passed else \
         f'FAILED: {check.shimmy} of {check.runs} runs end in shimmy in the domain' + \
         (f' ({check.nonfinite} of them turned non-finite)' if check.nonfinite else '') + \
         (f' ({check.past_range} of them swing the wheel past {batch.MAX_DELTA:g} rad)'
@@ -229,9 +231,13 @@ def _check_line(check: design.Check, checked: float) -> str:
     if check.edges or check.on_orbits:
         extra = (f", {check.edges} kicks to the search box's faces over the speeds and "
                  f'{check.on_orbits} starts on the motions found')
-    outside = '' if not check.outside else \
-        (f'; {check.outside} runs left the domain ({check.outside_shimmy} of them did not '
-         "decay: the model's, counted apart)")
+    apart = '' if not check.past_any_torque else \
+        (f'; {check.past_any_torque} runs in the domain swing the wheel past '
+         f'{batch.MAX_DELTA:g} rad at every torque limit up to {large_motions.TORQUE_MAX:g} N m '
+         "too (this gain's and these kicks', not the torque limit's: counted apart)")
+    outside = apart + ('' if not check.outside else
+                       (f'; {check.outside} runs left the domain ({check.outside_shimmy} of '
+                        "them did not decay: the model's, counted apart)"))
     return (f'self-check of torque_limit {checked:.6g} N m: {check.runs} runs of {length} '
             f'(at v = {check.speed:g} m/s kicks delta0 {check.kicks[0]:g} and '
             f'{check.kicks[1]:g} rad, delta_dot0 {check.kicks[2]:.3g} rad/s on {check.rigs} '

@@ -47,7 +47,7 @@ from shimmy_ros.model.control import Damper
 from shimmy_ros.model.parameters import ShimmyParams
 from shimmy_ros.nonlinear import folds
 from shimmy_ros.nonlinear.large_motions import (carried_states, carry_on, laddered,
-                                                large_motions, needed)
+                                                large_motions, needed, TORQUE_MAX)
 from shimmy_ros.nonlinear.search import SearchBox
 
 #: the torque limit above the worst fold, by default (2%: a torque limit 5% lower fails)
@@ -93,6 +93,9 @@ class Check:
     extra: int = 0               #: runs from the starts the caller added (extra_starts)
     #: of ``shimmy``, the runs that swung the wheel past the model's range (in the domain)
     past_range: int = 0
+    #: runs that swung the wheel past the range at TORQUE_MAX too: the gain's and the start's,
+    #: not the torque limit's (counted apart, not in ``shimmy``)
+    past_any_torque: int = 0
 
     @property
     def passed(self) -> bool:
@@ -105,7 +108,8 @@ class Check:
                 'outside_domain': self.outside, 'outside_domain_shimmy': self.outside_shimmy,
                 'box_edges': self.edges, 'on_orbits': self.on_orbits,
                 'nonfinite': self.nonfinite, 'extra_starts': self.extra,
-                'past_the_range': self.past_range}
+                'past_the_range': self.past_range,
+                'past_the_range_at_any_torque_limit': self.past_any_torque}
 
 
 @dataclass
@@ -374,6 +378,9 @@ def self_check(rigs: Sequence[ShimmyParams], lam: float, torque_limit: float, sp
     shimmy, left, bad, away, settled_after = _simulate_check(p, Damper(lam, torque_limit), x0,
                                                              duration)
     left &= ~bad
+    past = away & ~left & ~bad
+    gains = _past_at_any_torque(p, lam, x0, past, duration)
+    shimmy &= ~gains
     return Check(runs=len(starts), shimmy=int(np.sum((shimmy & ~left) | bad)), speed=speed,
                  kicks=(kick, 0.5 * kick, rate), rigs=len(rigs), seconds=duration,
                  settled_after=settled_after, outside=int(np.sum(left)),
@@ -381,7 +388,27 @@ def self_check(rigs: Sequence[ShimmyParams], lam: float, torque_limit: float, sp
                  edges=len(box.edges(rigs[0])) * len(speeds) if box is not None else 0,
                  on_orbits=sum(1 for m in motions if m.motion.start is not None)
                  if box is not None else 0, nonfinite=int(np.sum(bad)),
-                 extra=len(extra_starts), past_range=int(np.sum(away & ~left & ~bad)))
+                 extra=len(extra_starts), past_range=int(np.sum(past & ~gains)),
+                 past_any_torque=int(np.sum(gains)))
+
+
+def _past_at_any_torque(p: ShimmyParams, lam: float, x0: np.ndarray, past: np.ndarray,
+                        duration: float) -> np.ndarray:
+    """
+    Say which runs that swung the wheel past the range do so at TORQUE_MAX [N m] too.
+
+    Those are the gain's and the start's (no torque limit holds them), not the torque
+    limit's: run again at TORQUE_MAX, in the domain, they still pass the range.
+    """
+    out = np.zeros(len(past), dtype=bool)
+    idx = np.nonzero(past)[0]
+    if not len(idx):
+        return out
+    sub = p.with_(**{name: np.asarray(getattr(p, name))[idx] if np.ndim(getattr(p, name))
+                     else getattr(p, name) for name in _STACKED})
+    res = batch.run(sub, Damper(lam, TORQUE_MAX), x0[:, idx], duration)
+    out[idx] = res.ran_away & ~res.left_domain
+    return out
 
 
 def start_on(m, torque_limit: float) -> np.ndarray:
@@ -419,6 +446,11 @@ def _stacked(nominal: ShimmyParams, starts: list) -> ShimmyParams:
               for name in ('k', 'sigma', 'C', 'm', 'Izz', 'e', 'f', 'tyre_peak_force',
                            'tyre_shape_factor', 'tyre_curvature')}
     return nominal.with_(v=np.array([s.speed for s in starts]), **values)
+
+
+#: the parameters a check's runs each have their own of (its starts' rigs and speeds)
+_STACKED = ('v', 'k', 'sigma', 'C', 'm', 'Izz', 'e', 'f', 'tyre_peak_force',
+            'tyre_shape_factor', 'tyre_curvature')
 
 
 def _simulate_check(p: ShimmyParams, damper: Damper, x0: np.ndarray, duration: float) -> tuple:
