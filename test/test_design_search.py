@@ -23,6 +23,7 @@ damping, tells a slow decay from a motion, and sizes where the last stable motio
 scipy's DOP853 on the plant's equations (not the plant's integrator), and a start planted
 where it persists makes "safe" fail.
 """
+import copy
 import json
 import subprocess
 import sys
@@ -90,7 +91,7 @@ def test_the_stiff_rig_has_a_torque_limit_to_size():
     stiff = MF.with_(k=80000.0)
     d = design.design([stiff], [20.0], 300.0, searching=True)
     assert d.lam_min == 0.0 and np.isnan(d.hopf_torque_limit)
-    design.searched(d, [stiff], SearchBox.default(stiff.with_(v=20.0)))
+    design.searched(d, [stiff], SearchBox(y=0.6, y_dot=2.0, delta=1.0, samples=32))
     assert 100.0 < d.torque_limit < 1000.0 and not d.left_in_domain
     # the issue's start, by DOP853: it persists at 20 N m, and dies away at the answer
     p = stiff.with_(v=20.0)
@@ -108,7 +109,9 @@ def test_a_slow_decay_is_not_a_motion():
     assert 2e-3 < res.amplitude_delta[0] < 0.05   # still swinging: what the search saw
     x0 = res.final[:, 0]
     motion = Motion((12.0, 23.22), 'settled', (-res.amplitude_delta[0], res.amplitude_delta[0]),
-                    1, start=(x0, 0.4, (0.0, res.amplitude_delta[0])))
+                    1, least_v_long=float(res.least_v_long[0]),
+                    start=(x0, 0.4, (0.0, res.amplitude_delta[0])))
+    assert motion.in_domain
     lm = large_motions.LargeMotion(12.0, 23.22, motion)
     loop = Loop(MF, damper, ['v', 'torque_limit'])
     assert large_motions.decaying(loop, [lm]) == [lm]
@@ -118,7 +121,7 @@ def test_a_slow_decay_is_not_a_motion():
     stiff = MF.with_(k=80000.0, v=20.0)
     run = batch.run(stiff, Damper(300.0, 20.0),
                     state({'y0': 0.5, 'delta0': 0.9, 'Y0': 1900.0}, stiff)[:, None], 20.0)
-    big = Motion((20.0, 20.0), 'settled', (-1.1, 1.1), 1,
+    big = Motion((20.0, 20.0), 'settled', (-1.1, 1.1), 1, least_v_long=2.0,
                  start=(run.final[:, 0], 2.0, (0.0, 1.1)))
     keep = large_motions.LargeMotion(20.0, 20.0, big)
     loop = Loop(MF.with_(k=80000.0), Damper(300.0, 20.0), ['v', 'torque_limit'])
@@ -130,9 +133,9 @@ def test_a_planted_persisting_start_makes_the_design_size_against_it():
     tiny = SearchBox(y=0.01, y_dot=0.01, delta=0.01, samples=8)
     p = MF.with_(v=20.0)
     plant = state({'y0': 0.3, 'delta0': 0.6, 'Y0': 1880.0}, p)[:, None]
-    alone = design.searched(design.design([MF], [20.0], 300.0, searching=True), [MF], tiny)
-    planted = design.searched(design.design([MF], [20.0], 300.0, searching=True), [MF], tiny,
-                              extra_starts=plant)
+    sized = design.design([MF], [20.0], 300.0, searching=True)
+    alone = design.searched(copy.deepcopy(sized), [MF], tiny)
+    planted = design.searched(sized, [MF], tiny, extra_starts=plant)
     assert alone.torque_limit < 50.0 and not alone.motions
     assert planted.torque_limit > 250.0, [m.text() for m in planted.motions]
     check = design.self_check([MF], 300.0, alone.torque_limit, 20.0, 0.05, duration=20.0,
@@ -169,18 +172,26 @@ def test_the_torque_limit_is_where_the_last_stable_motion_ends(torus):
 
 
 def test_regions_carry_a_motion_to_every_cell_and_say_what_safe_rests_on():
-    """(lambda 300, 250 N m) at 20 m/s is not safe: the issue's start persists there."""
-    r = subprocess.run(SHIMMY + ['analyze', 'regions', 'lambda', '300:500:100', 'torque_limit',
-                                 '240:290:10', '--v', '20', '--tyre-model', 'magic_formula'],
-                       capture_output=True, text=True, timeout=600)
-    assert r.returncode == 0, r.stderr
-    row = next(ln for ln in r.stdout.splitlines() if ln.strip().startswith('250 |'))
-    assert row.split('|')[1].strip()[0] != '.', r.stdout   # '.' marks safe
+    """At 20 m/s, lambda 300: 250 and 260 N m are not safe; DOP853 keeps what they found."""
+    args = ['analyze', 'regions', 'lambda', '300:500:100', 'torque_limit', '240:290:10', '--v',
+            '20', '--tyre-model', 'magic_formula']
+    r = subprocess.run(SHIMMY + args, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0 and r.stderr == '', r.stderr
     assert 'safe over those starts only, not every start' in r.stdout
+    d = json.loads(subprocess.run(SHIMMY + args + ['--json'], capture_output=True, text=True,
+                                  timeout=600).stdout)
+    assert d['search']['carried_starts'] >= 1
     p = MF.with_(v=20.0)
-    kept, v_long = swing(p, Damper(300.0, 250.0),
-                         state({'y0': 0.3, 'delta0': 0.6, 'Y0': 1880.0}, p), 60.0)
-    assert kept > 0.5 and v_long > 0, (kept, v_long)
+    for limit in (250.0, 260.0):
+        j = d['y']['values'].index(limit)
+        assert d['region'][j][0] == 'isolated', (limit, d['region'])
+        found = [m for m in d['search']['motions'] if m['value'] == [300.0, limit] and
+                 m['in_domain'] and m['kind'] != 'left the range']
+        assert found, limit
+        o = found[0]['origin']
+        x0 = np.array(list(o['state'].values())) if 'state' in o else state(o, p)
+        kept, v_long = swing(p, Damper(300.0, limit), x0, 60.0)
+        assert kept > 0.5 and v_long > 0, (limit, kept, v_long)
 
 
 def test_a_planted_persisting_start_makes_a_safe_cell_unsafe():
