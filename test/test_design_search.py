@@ -38,6 +38,8 @@ from shimmy_ros.model.parameters import ShimmyParams
 from shimmy_ros.nonlinear import design, large_motions, orbits, regions
 from shimmy_ros.nonlinear.search import Motion, SearchBox
 from shimmy_ros.nonlinear.shooting import Loop
+from shimmy_ros.wire import strict_json
+from test_safe import strict
 
 SHIMMY = [sys.executable, '-m', 'shimmy_ros.cli.main']
 MF = ShimmyParams(tyre_model='magic_formula')
@@ -93,6 +95,7 @@ def test_the_stiff_rig_has_a_torque_limit_to_size():
     assert d.lam_min == 0.0 and np.isnan(d.hopf_torque_limit)
     design.searched(d, [stiff], SearchBox(y=0.6, y_dot=2.0, delta=1.0, samples=32))
     assert 100.0 < d.torque_limit < 1000.0 and not d.left_in_domain
+    strict(strict_json.dumps(d.as_dict()))   # its NaNs (no Hopf fold) null, with reasons
     # the start, by DOP853: it persists at 20 N m, and dies away at the answer
     p = stiff.with_(v=20.0)
     x0 = state({'y0': 0.5, 'delta0': 0.9, 'Y0': 1900.0}, p)

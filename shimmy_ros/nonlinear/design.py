@@ -193,8 +193,17 @@ class Design:
                     'outside_domain': [m.as_dict() for m in self.outside],
                     'outside_needs': needed(self.outside, False),
                     **_needs_reason(needed(self.outside, False))},
-                'gains': {f'{g:g}': [None if math.isnan(v) else float(v) for v in row]
-                          for g, row in self.curves.items()}}
+                'gains': _gains(self.curves)}
+
+
+def _gains(curves: dict) -> dict:
+    """Return {gain: needed torque over speed}, a reason beside a row with a null."""
+    out: dict = {}
+    for g, row in curves.items():
+        out[f'{g:g}'] = [None if math.isnan(v) else float(v) for v in row]
+        if np.any(np.isnan(row)):
+            out[f'{g:g}_reason'] = "null: no fold of the Hopf branch's orbits at that speed"
+    return out
 
 
 def _needs_reason(value: float) -> dict:
