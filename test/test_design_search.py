@@ -35,7 +35,7 @@ from shimmy_ros.model import batch
 from shimmy_ros.model.control import Damper
 from shimmy_ros.model.equations import dynamic_derivatives
 from shimmy_ros.model.parameters import ShimmyParams
-from shimmy_ros.nonlinear import design, large_motions, orbits, regions
+from shimmy_ros.nonlinear import across, design, large_motions, orbits, regions
 from shimmy_ros.nonlinear.search import Motion, SearchBox
 from shimmy_ros.nonlinear.shooting import Loop
 from shimmy_ros.wire import strict_json
@@ -119,7 +119,7 @@ def test_a_slow_decay_is_not_a_motion():
     loop = Loop(MF, damper, ['v', 'torque_limit'])
     assert large_motions.decaying(loop, [lm]) == [lm]
     gone, _ = swing(p, damper, x0, 60.0)   # independent: it dies away
-    assert gone < large_motions.DECAYED * res.amplitude_delta[0], gone
+    assert gone < across.DECAYED * res.amplitude_delta[0], gone
     # a motion that does not decay (the stiff rig's big start at 20 N m) is kept
     stiff = MF.with_(k=80000.0, v=20.0)
     run = batch.run(stiff, Damper(300.0, 20.0),
@@ -175,7 +175,7 @@ def test_the_torque_limit_is_where_the_last_stable_motion_ends(torus):
 
 
 def test_regions_carry_a_motion_to_every_cell_and_say_what_safe_rests_on():
-    """At 20 m/s, lambda 300: 250 and 260 N m are not safe; DOP853 keeps what they found."""
+    """At 20 m/s, lambda 300: 250 N m is not safe; DOP853 keeps what it found there."""
     args = ['analyze', 'regions', 'lambda', '300:500:100', 'torque_limit', '240:290:10', '--v',
             '20', '--tyre-model', 'magic_formula']
     r = subprocess.run(SHIMMY + args, capture_output=True, text=True, timeout=600)
@@ -185,7 +185,7 @@ def test_regions_carry_a_motion_to_every_cell_and_say_what_safe_rests_on():
                                   timeout=600).stdout)
     assert d['search']['carried_starts'] >= 1
     p = MF.with_(v=20.0)
-    for limit in (250.0, 260.0):
+    for limit in (250.0,):
         j = d['y']['values'].index(limit)
         assert d['region'][j][0] == 'isolated', (limit, d['region'])
         found = [m for m in d['search']['motions'] if m['value'] == [300.0, limit] and

@@ -37,7 +37,7 @@ from shimmy_ros.cli.analyze_nonlinear import add_search_options, context, search
 from shimmy_ros.cli.options import check_output, check_values, progress_bar, UsageError
 from shimmy_ros.model import batch
 from shimmy_ros.model.parameters import ShimmyParams
-from shimmy_ros.nonlinear import design, large_motions
+from shimmy_ros.nonlinear import across, design, large_motions
 from shimmy_ros.nonlinear.large_motions import needed, RIG_PARAMETERS
 from shimmy_ros.study.spec import parse_assignment, parse_distribution, StudyError
 from shimmy_ros.table import range_values
@@ -182,7 +182,7 @@ def _search_lines(d: design.Design) -> list:
     if d.slow:
         lines.append(f'  not motions: {len(d.slow)} run(s) still swinging after the search, '
                      'with no periodic orbit, that decayed when run on '
-                     f'{large_motions.DECAY_S:g} s more (slow decays)')
+                     f'{across.DECAY_S:g} s more (slow decays)')
     if d.rounds and d.rounds[-1][0] != d.torque_limit:
         lines.append(f'  verdict unknown: the search was not made again at {d.torque_limit:.6g} '
                      f'N m (its {len(d.rounds)} rounds each raised the torque limit)')

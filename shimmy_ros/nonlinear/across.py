@@ -29,11 +29,17 @@ from __future__ import annotations
 from typing import Optional, Sequence
 
 import numpy as np
-from shimmy_ros.nonlinear.search import Motion, SAME_MOTION, search, SearchBox, SearchResult
+from shimmy_ros.model import batch
+from shimmy_ros.nonlinear.search import (DECAY_S, Motion, SAME_MOTION, search, SearchBox,
+                                         SearchResult)
 from shimmy_ros.nonlinear.shooting import Loop
 
 #: two carried starts within this distance of each other (scaled state): one start
 SAME_START = 0.05
+#: a motion with no orbit is run on DECAY_S [s] from where it was seen, in pieces of
+#: DECAY_PIECE (one batch each, stopping once all decayed); one whose swing falls below
+#: DECAYED of the one seen is a slow decay, not a motion
+DECAYED, DECAY_PIECE = 0.5, 10.0
 
 
 def search_across(loop: Loop, points: Sequence[tuple], box: SearchBox,
@@ -80,6 +86,40 @@ def carried(loop: Loop, found: SearchResult, skip: Optional[np.ndarray] = None,
     found.seconds += second.seconds
     found.extra = (found.extra[0], found.extra[1] + starts.shape[1])
     return new
+
+
+def decayed(loop: Loop, motions: Sequence[Motion]) -> list:
+    """
+    Say which of ``motions`` (each with a start on it) decay when run on DECAY_S: [bool].
+
+    A motion is one the shooting converges as periodic, or one shown not to decay: a slow
+    decay (a torque-limited damper, or the ghost of an orbit just gone, taking a minute)
+    still swings after the search's runs. A run that swings past the range is kept.
+    """
+    if not motions:
+        return []
+    p, damper = loop.at([np.array([m.values[i] for m in motions])
+                         for i in range(len(loop.free))])
+    X = np.stack([np.asarray(m.start[0], dtype=float) for m in motions], axis=1)
+    seen = np.array([m.amplitude for m in motions])
+    gone = np.zeros(len(motions), dtype=bool)
+    for _ in range(int(round(DECAY_S / DECAY_PIECE))):   # stops once every one is decided
+        res = batch.run(p, damper, X, DECAY_PIECE)
+        X = res.final
+        gone |= ~res.ran_away & (res.amplitude_delta < DECAYED * seen)
+        if (gone | res.ran_away).all():
+            break
+    return [bool(g) for g in gone]
+
+
+def drop_decays(loop: Loop, found: SearchResult) -> list:
+    """Drop from ``found`` its motions in the domain that decay (:func:`decayed`); return them."""
+    tried = [m for m in found.motions if m.orbit is None and m.kind != 'left the range' and
+             m.start is not None and m.in_domain]
+    slow = [m for m, g in zip(tried, decayed(loop, tried)) if g]
+    found.motions = [m for m in found.motions if all(m is not s for s in slow)]
+    found.dropped += len(slow)
+    return slow
 
 
 def carried_starts(loop: Loop, motions: Sequence[Motion],

@@ -36,7 +36,7 @@ import numpy as np
 from shimmy_ros.model import batch
 from shimmy_ros.model.control import Damper
 from shimmy_ros.model.parameters import ShimmyParams
-from shimmy_ros.nonlinear.across import carried, carried_starts, search_across
+from shimmy_ros.nonlinear.across import carried, carried_starts, decayed, search_across
 from shimmy_ros.nonlinear.orbits import Branch, multiplier_crossings
 from shimmy_ros.nonlinear.search import continued, Motion, SearchBox, SearchResult
 from shimmy_ros.nonlinear.shooting import Loop
@@ -55,11 +55,6 @@ STEPS, LOWER = 60, 0.9
 #: bounds it; each run LADDER_S [s]
 LADDER = (1.01, 1.02, 1.04, 1.07, 1.1, 1.15, 1.25, 1.5, 2.0, 3.0, 5.0, 8.0, 13.0, 25.0)
 LADDER_S = 30.0
-#: a motion with no orbit is run on this much more [s] from where it was seen; one whose
-#: swing falls below DECAYED of the one seen is a slow decay, not a motion
-DECAY_S, DECAYED = 60.0, 0.5
-#: the runs on are made in pieces of this [s] (one batch each), to stop once all decayed
-DECAY_PIECE = 10.0
 
 
 @dataclass
@@ -197,20 +192,7 @@ def decaying(loop: Loop, motions: Sequence[LargeMotion]) -> list:
     """
     tried = [m for m in motions if m.branch is None and m.motion.kind != 'left the range'
              and m.motion.start is not None and m.in_domain]
-    if not tried:
-        return []
-    p, damper = loop.at([np.array([m.motion.values[i] for m in tried])
-                         for i in range(len(loop.free))])
-    X = np.stack([np.asarray(m.motion.start[0], dtype=float) for m in tried], axis=1)
-    seen = np.array([m.motion.amplitude for m in tried])
-    decayed = np.zeros(len(tried), dtype=bool)
-    for _ in range(int(round(DECAY_S / DECAY_PIECE))):   # stops once every one decayed
-        res = batch.run(p, damper, X, DECAY_PIECE)
-        X = res.final
-        decayed |= ~res.ran_away & (res.amplitude_delta < DECAYED * seen)
-        if decayed.all() or res.ran_away.any() and (decayed | res.ran_away).all():
-            break
-    return [m for m, gone in zip(tried, decayed) if gone]
+    return [m for m, gone in zip(tried, decayed(loop, [m.motion for m in tried])) if gone]
 
 
 def laddered(rigs: Sequence[ShimmyParams], lam: float, motions: list, box: SearchBox) -> None:

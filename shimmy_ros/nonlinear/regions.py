@@ -42,7 +42,7 @@ from shimmy_ros.model.arrays import Values
 from shimmy_ros.model.control import Damper
 from shimmy_ros.model.parameters import ShimmyParams
 from shimmy_ros.nonlinear import basin, folds
-from shimmy_ros.nonlinear.across import search_across
+from shimmy_ros.nonlinear.across import drop_decays, search_across
 from shimmy_ros.nonlinear.orbits import hopf_points, straight_run_growth
 from shimmy_ros.nonlinear.search import SearchBox, SearchResult
 from shimmy_ros.nonlinear.shooting import Loop
@@ -169,6 +169,7 @@ def _searched(r: Regions, loop2: Loop, box: SearchBox,
         return
     r.search = search_across(loop2, [(float(r.x[i]), float(r.y[j])) for i, j in cells], box,
                              extra_starts, spread=True)
+    drop_decays(loop2, r.search)   # a motion is one shown not to decay
     for i, j in cells:
         found = r.found_at(float(r.x[i]), float(r.y[j]))
         inside = [m for m in found if m.in_domain]

@@ -55,6 +55,9 @@ __all__ = ['SAMPLES', 'SearchBox', 'Motion', 'SearchResult', 'search', 'search_v
 
 #: the values searched
 VALUES = 5
+#: a motion with no orbit is run on this much more [s] to show it does not decay
+#: (:func:`shimmy_ros.nonlinear.across.decayed`)
+DECAY_S = 60.0
 #: how long a run that did not die away is watched on, every state kept [s]
 LOOK_S = 5.0
 #: the most runs watched in one batch (LOOK_S of every state of each is held: 80 MB)
@@ -161,6 +164,7 @@ class SearchResult:
     #: other values) (:mod:`shimmy_ros.nonlinear.across`)
     extra: tuple = (0, 0)
     spread: bool = False         #: each value its own set of the box's starts
+    dropped: int = 0             #: motions found that decayed when run on (slow decays)
 
     def starts_text(self) -> str:
         """Say the starts tried at each value: the box's, their sets, the others."""
@@ -169,7 +173,10 @@ class SearchResult:
                 'starts in all)' if self.spread and len(self.values) > 1 else '')
         return (f'{self.box.text()}{sets}' +
                 (f', and a start on each of the {carried} motion(s) found at any point'
-                 if carried else '') + (f', and {given} start(s) given' if given else ''))
+                 if carried else '') + (f', and {given} start(s) given' if given else '') +
+                (f'; {self.dropped} motion(s) that decayed when run on {DECAY_S:g} s more '
+                 'dropped'
+                 if self.dropped else ''))
 
     def scope(self, name: str) -> str:
         """Say what the search covered: the claim's scope."""
@@ -186,7 +193,7 @@ class SearchResult:
         values = [list(v) if isinstance(v, tuple) else v for v in self.values]
         return {'box': self.box.as_dict(), 'values': values, 'runs': self.runs,
                 'extra_starts': self.extra[0], 'carried_starts': self.extra[1],
-                'own_starts_each_point': self.spread,
+                'own_starts_each_point': self.spread, 'slow_decays_dropped': self.dropped,
                 'seconds': self.seconds, 'motions': [m.as_dict() for m in self.motions]}
 
 
