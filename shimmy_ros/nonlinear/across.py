@@ -100,7 +100,8 @@ def decayed(loop: Loop, motions: Sequence[Motion]) -> list:
         return []
     p, damper = loop.at([np.array([m.values[i] for m in motions])
                          for i in range(len(loop.free))])
-    X = np.stack([np.asarray(m.start[0], dtype=float) for m in motions], axis=1)
+    X = np.stack([np.array(m.start[0], dtype=float) for m in motions
+                  if m.start is not None], axis=1)
     seen = np.array([m.amplitude for m in motions])
     gone = np.zeros(len(motions), dtype=bool)
     for _ in range(int(round(DECAY_S / DECAY_PIECE))):   # stops once every one is decided
@@ -129,16 +130,21 @@ def carried_starts(loop: Loop, motions: Sequence[Motion],
 
     Not those near one of ``skip`` (n, K): states run at every point already.
     """
-    done = [] if skip is None else [np.asarray(x, dtype=float) for x in np.asarray(skip).T]
+    done: list = [] if skip is None else [np.array(x, dtype=float) for x in np.asarray(skip).T]
     out: list = []
     for m in motions:
         if m.start is None or m.kind == 'left the range':
             continue
-        x = np.asarray(m.start[0], dtype=float)
-        if all(np.linalg.norm((x - y) / loop.scale) > SAME_START * max(1.0, np.linalg.norm(
-                y / loop.scale)) for y in out + done):
+        x = np.array(m.start[0], dtype=float)
+        if all(_distance(x, y, loop) > SAME_START * max(1.0, _distance(y, 0.0 * y, loop))
+               for y in out + done):
             out.append(x)
     return np.stack(out, axis=1) if out else np.zeros((loop.n, 0))
+
+
+def _distance(a: np.ndarray, b: np.ndarray, loop: Loop) -> float:
+    """Return the scaled distance between two dynamic states."""
+    return float(np.linalg.norm((a - b) / loop.scale))
 
 
 def _known(motions: Sequence[Motion], m: Motion) -> bool:

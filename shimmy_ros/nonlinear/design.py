@@ -47,7 +47,8 @@ from shimmy_ros.model.control import Damper
 from shimmy_ros.model.parameters import ShimmyParams
 from shimmy_ros.nonlinear import folds
 from shimmy_ros.nonlinear.large_motions import (carried_states, carry_on, laddered,
-                                                large_motions, needed, TORQUE_MAX)
+                                                large_motions, LargeMotion, needed,
+                                                TORQUE_MAX)
 from shimmy_ros.nonlinear.search import SearchBox
 
 #: the torque limit above the worst fold, by default (2%: a torque limit 5% lower fails)
@@ -420,7 +421,7 @@ def _past_at_any_torque(p: ShimmyParams, lam: float, x0: np.ndarray, past: np.nd
     return out
 
 
-def start_on(m, torque_limit: float) -> np.ndarray:
+def start_on(m: LargeMotion, torque_limit: float) -> np.ndarray:
     """
     Return the state a check starts a LargeMotion from, at ``torque_limit`` [N m].
 
@@ -432,7 +433,8 @@ def start_on(m, torque_limit: float) -> np.ndarray:
              if o.stable and o.value <= torque_limit]
     if below:
         return np.asarray(max(below, key=lambda o: o.value).x0, dtype=float)
-    return np.asarray(m.motion.start[0], dtype=float)
+    assert m.motion.start is not None, 'a check starts only motions with a start'
+    return np.array(m.motion.start[0], dtype=float)
 
 
 @dataclass
