@@ -121,6 +121,7 @@ def test_bad_input_is_one_line(extra, says):
     (('--search-box', 'y_dot=60'), '--search-box y_dot: y_dot0 = 60.0 is above the maximum'),
     (('--search-box', 'seconds=1e9'), 'seconds in [2, 600]'),
     (('--samples', '3'), '--samples and --seed draw rigs from --vary: give --vary too'),
+    (('--k', '80000', '--speeds', '10:20:5'), 'stable without damping at every speed and rig'),
 ])
 def test_absurd_input_is_a_usage_error(extra, says):
     """Non-finite, negative, reversed or absurd inputs: exit 2 with a one-line reason."""

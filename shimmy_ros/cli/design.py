@@ -281,7 +281,7 @@ def main(argv=None) -> int:
     a = _parser().parse_args(argv)
     try:
         return run(a)
-    except (UsageError, StudyError) as exc:
+    except (UsageError, StudyError, design.NeedsGain) as exc:
         print(f'shimmy design: error: {exc}', file=sys.stderr)
         return 2
     except ValueError as exc:

@@ -197,6 +197,10 @@ class Design:
                 'gains': _gains(self.curves)}
 
 
+class NeedsGain(ValueError):
+    """No gain follows from the critical gain (every gain keeps the straight run stable)."""
+
+
 def _gains(curves: dict) -> dict:
     """Return {gain: needed torque over speed}, a reason beside a row with a null."""
     out: dict = {}
@@ -267,7 +271,7 @@ def design(rigs: Sequence[ShimmyParams], speeds: Values, lam: Optional[float] = 
     speeds = np.asarray(speeds, dtype=float)
     lam_min = critical_gain(rigs, speeds)
     if lam is None and lam_min == 0:
-        raise ValueError('the straight run is stable without damping at every speed and rig: '
+        raise NeedsGain('the straight run is stable without damping at every speed and rig: '
                          'no gain to choose from its critical gain (give --lambda)')
     lam = GAIN_FACTOR * lam_min if lam is None else float(lam)
     if lam <= lam_min:
