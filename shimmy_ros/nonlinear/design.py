@@ -272,7 +272,7 @@ def design(rigs: Sequence[ShimmyParams], speeds: Values, lam: Optional[float] = 
     lam_min = critical_gain(rigs, speeds)
     if lam is None and lam_min == 0:
         raise NeedsGain('the straight run is stable without damping at every speed and rig: '
-                         'no gain to choose from its critical gain (give --lambda)')
+                        'no gain to choose from its critical gain (give --lambda)')
     lam = GAIN_FACTOR * lam_min if lam is None else float(lam)
     if lam <= lam_min:
         raise ValueError(f'lambda {lam:g} is not above the critical gain {lam_min:.6g} N m s/rad '
