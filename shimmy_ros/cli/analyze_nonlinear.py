@@ -29,6 +29,7 @@ import time
 from typing import Optional
 
 import numpy as np
+from shimmy_ros import table
 from shimmy_ros.cli.options import (acting, add_engine_options, by_rows, check_output,
                                     check_values, parse_range, parse_span, progress_bar, unit,
                                     UsageError)
@@ -96,9 +97,14 @@ def search_box(a, p) -> Optional[SearchBox]:
         return None
     try:
         box = replace(SearchBox.default(p), samples=getattr(a, 'search_samples', SAMPLES))
-        return box.parsed(a.search_box)
+        box = box.parsed(a.search_box)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
+    for name, half in (('y0', box.y), ('y_dot0', box.y_dot)):   # the start's own ranges
+        reason = table.refusal(name, [half])
+        if reason:
+            raise UsageError(f'--search-box {name[:-1]}: {reason}')
+    return box
 
 
 def cmd_orbits(a, p, damper):
@@ -160,14 +166,16 @@ def _orbits_text(d, loop, seconds: float) -> str:
                      f'({h.omega / (2 * np.pi):.3f} Hz): {h.kind}')
     if not d.hopfs:
         lines.append('no Hopf point of the straight run in the range')
-    for f in d.folds:
-        lines.append(f'fold of cycles: {d.param} = {f.value:.6g} {u} at |delta| '
-                     f'{f.amplitude_delta:.5g} rad (a stable and an unstable orbit meet)')
+    for b in d.branches:
+        for f in b.folds:
+            lines.append(f'fold of cycles: {d.param} = {f.value:.6g} {u} at |delta| '
+                         f'{f.amplitude_delta:.5g} rad ({orbits.fold_meets(b, f)})')
     for c in d.crossings:
         lines.append(f'{c.kind}: {d.param} = {c.value:.6g} {u} at |delta| '
                      f'{c.amplitude_delta:.5g} rad (Floquet multiplier {c.multiplier.real:+.4f}'
-                     f'{c.multiplier.imag:+.4f}i)' + (' : quasi-periodic shimmy beyond it'
-                                                      if c.kind == 'torus' else ''))
+                     f'{c.multiplier.imag:+.4f}i)' + (
+                         ': the orbit changes stability here; a torus of quasi-periodic motion'
+                         ' may branch off (not followed)' if c.kind == 'torus' else ''))
     for i, b in enumerate(d.branches, 1):
         origin = f'from the Hopf point at {b.hopf.value:.6g}' if b.hopf else \
             'from an orbit the global search found' if b.start == 'search' else \

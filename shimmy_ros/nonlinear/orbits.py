@@ -76,7 +76,15 @@ class Orbit:
                 'multipliers': [{'re': float(m.real), 'im': float(m.imag), 'abs': float(abs(m))}
                                 for m in self.multipliers], 'stable': self.stable,
                 'least_v_long': self.least_v_long, 'in_domain': self.in_domain,
+                **domain_reason(self),
                 'state_at_max_delta': dict(zip(self.state_names, map(float, self.x0)))}
+
+
+def domain_reason(o: 'Orbit') -> dict:
+    """Say why an orbit's least_v_long is null in JSON (not looked at), beside it."""
+    if math.isfinite(o.least_v_long):
+        return {}
+    return {'least_v_long_reason': 'not looked at: its run over a period was not made'}
 
 
 def orbit_of(shoot: Shooting, sol: Solution, q: int = 0) -> Orbit:
@@ -154,7 +162,7 @@ class Fold:
         o = self.orbit
         return {'value': o.value, 'amplitude_delta': o.amplitude_delta,
                 'amplitude_y': o.amplitude_y, 'period': o.period,
-                'least_v_long': o.least_v_long, 'in_domain': o.in_domain,
+                'least_v_long': o.least_v_long, 'in_domain': o.in_domain, **domain_reason(o),
                 'state_at_max_delta': dict(zip(o.state_names, map(float, o.x0)))}
 
 
@@ -242,6 +250,29 @@ def multiplier_crossings(orbits: list) -> list:
                                 a.amplitude_delta + w * (b.amplitude_delta - a.amplitude_delta),
                                 complex(mb)))
     return out
+
+
+def fold_meets(branch: Branch, fold: Fold) -> str:
+    """
+    Say what meets at a fold, as the branch's Floquet multipliers show it.
+
+    The branch's orbits nearest the fold on either side of its amplitude (within the
+    branch's orbits passing near its value): 'a stable and an unstable orbit meet' only
+    where the two differ in stability.
+    """
+    amp = fold.amplitude_delta
+    near = sorted(branch.orbits, key=lambda o: abs(o.value - fold.value))[:6]
+    below = [o for o in near if o.amplitude_delta < amp]
+    above = [o for o in near if o.amplitude_delta > amp]
+    if not below or not above:
+        return 'its orbits on one side only were computed: what meets there is not known'
+    a = max(below, key=lambda o: o.amplitude_delta)
+    b = min(above, key=lambda o: o.amplitude_delta)
+    if a.stable != b.stable:
+        return 'a stable and an unstable orbit meet'
+    if not a.stable:
+        return 'two unstable orbits meet (their Floquet multipliers: no stable orbit there)'
+    return 'two orbits both found stable meet (their multipliers do not show the turn)'
 
 
 def on_branch(orbit: Orbit, branch: Branch, tol: float = 0.02) -> bool:
