@@ -55,7 +55,7 @@ os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 os.environ.setdefault('RCUTILS_LOGGING_BUFFERED_STREAM', '1')
 _announce_often()   # as the executables do: Fast DDS participants announced every 0.5 s
 
-from hypothesis import HealthCheck, settings  # noqa: E402
+from hypothesis import HealthCheck, Phase, settings  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 import rclpy  # noqa: E402
@@ -87,10 +87,13 @@ SHARED_FIXTURES = {'designed', 'plane', 'lambda_curve', 'workdir', 'free_orbits'
 
 #: Hypothesis's profiles (HYPOTHESIS_PROFILE=long for a long run): ``ci``, the default, a few
 #: examples each, drawn the same way every run (a failure reproduces; the suite keeps its
-#: time; the regression cases are the tests' @example); ``long``, many, new ones each run.
-#: A test sets only what differs (a share of max_examples where its examples are dear).
+#: time; the regression cases are the tests' @example), a failure reported as found, not
+#: shrunk (shrinking a failure of a command taking 0.3 s took minutes); ``long``, many, new
+#: ones each run, shrunk to the simplest (keep it as an @example). A test sets only what
+#: differs (a share of max_examples where its examples are dear).
 settings.register_profile('ci', max_examples=10, deadline=None, derandomize=True,
-                          print_blob=True, suppress_health_check=[HealthCheck.too_slow])
+                          print_blob=True, suppress_health_check=[HealthCheck.too_slow],
+                          phases=(Phase.explicit, Phase.reuse, Phase.generate))
 settings.register_profile('long', max_examples=400, deadline=None, derandomize=False,
                           print_blob=True, suppress_health_check=[HealthCheck.too_slow])
 settings.load_profile(os.environ.get('HYPOTHESIS_PROFILE', 'ci'))

@@ -118,7 +118,9 @@ def check_eig(rig: dict, lam: float, tau: float) -> None:
     assert (said == 'unstable') == (unstable > 0), \
         f'says {said}; {unstable} roots right of the axis by the argument principle'
     assert (rightmost > 0) == (unstable > 0), f'rightmost listed {rightmost}, {unstable} unstable'
-    assert int(np.sum(roots.real > 0)) == unstable, 'not every unstable root is listed'
+    assert int(np.sum(roots.real > 0)) == min(unstable, len(roots)), \
+        f'{unstable} roots right of the axis; the list of the rightmost has ' \
+        f'{int(np.sum(roots.real > 0))} of its {len(roots)} there'
     left = _left_edge(loop, roots)       # the count agrees with the list
     assert loop.count(left) == int(np.sum(roots.real > left)), \
         f'"none missed", but right of Re s = {left:.4g} the list has ' \
