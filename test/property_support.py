@@ -113,7 +113,7 @@ class Loop:
         return float(np.linalg.norm(self.A, 2) + self.lam * math.exp(-left * self.tau) * bc)
 
     def count(self, left: float, right: float = None) -> int:
-        """The zeros of det M in left < Re s < right (right: past every root), |Im s| < R."""
+        """Count the zeros of det M in left < Re s < right (default: past every root)."""
         R = self.radius(left) * 1.05 + 1.0
         right = R if right is None else right
         corners = [complex(left, -R), complex(right, -R), complex(right, R), complex(left, R)]
@@ -126,7 +126,7 @@ class Loop:
 def phase_change(f, a: complex, b: complex, start: int = 4001, rounds: int = 40,
                  most: int = 3_000_000) -> float:
     """
-    The change of arg f along the segment a -> b, sampled until each step turns < 0.2 rad.
+    Return the change of arg f along a -> b, sampled until each step turns < 0.2 rad.
 
     Where two neighbouring samples differ by more, the interval between them is split in
     16; a zero on the segment (f = 0) is an assertion.

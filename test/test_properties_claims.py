@@ -75,7 +75,7 @@ def test_the_planted_start_persists_by_an_independent_integrator(planted_run):
 
 
 def _planted_check(planted: bool) -> design.Check:
-    """The design's self-check at the planted point, with the start among its starts or not."""
+    """Run the design's self-check at the planted point, the start among its starts or not."""
     box = SearchBox.default(RIG)
     taken = inspect.signature(design.self_check).parameters
     kwargs: dict = {}
@@ -113,7 +113,7 @@ DESIGN = ['--tyre-model', 'magic_formula', '--lambda', '300', '--speeds', '18:20
 
 @pytest.mark.parametrize('value', ['nan', 'inf'])   # -5: the library's test above
 def test_design_refuses_a_check_torque_limit_that_is_none(value):
-    """design --check-torque-limit nan: exit 2 in one line, never "PASSED" (issue 42)."""
+    """Refuse `design --check-torque-limit nan` in one line, exit 2; never "PASSED"."""
     rc, out, err = run('design', *DESIGN, '--check-torque-limit', value)
     assert 'PASSED' not in out, out
     assert usage_refusal(rc, err), f'exit {rc}: {err!r}'
@@ -129,6 +129,7 @@ def test_a_safe_region_is_falsified_by_a_planted_start():
     """A cell with the planted start among its starts is not "safe" (issue 42, regions)."""
     box = SearchBox.default(RIG)
     small = replace(box, samples=2, seconds=10.0)   # too few to find the motion by chance
-    r = regions.regions(RIG, Damper(LAM, LIMIT), 'lambda', [300.0, 400.0], 'torque_limit', [250.0, 260.0], box=small,
+    r = regions.regions(RIG, Damper(LAM, LIMIT), 'lambda', [300.0, 400.0], 'torque_limit',
+                        [250.0, 260.0], box=small,
                         extra_starts=PLANTED[:, None])
     assert regions.kind_at(r, 300.0, 250.0) != regions.SAFE, r.region

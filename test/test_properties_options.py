@@ -118,14 +118,19 @@ SUBPARSERS = _subparsers()
 
 
 def options_of(cmd: str) -> list:
-    """Return the listed optional actions of a subcommand (not -h, not the hidden aliases)."""
+    """
+    Return the listed optional actions of a subcommand.
+
+    Not -h, not the hidden aliases, not a flag the base run gives already.
+    """
     return [a for a in SUBPARSERS[cmd]._actions
             if a.option_strings and a.help != argparse.SUPPRESS and
-            not isinstance(a, argparse._HelpAction)]
+            not isinstance(a, argparse._HelpAction) and
+            not (a.nargs == 0 and a.option_strings[0] in BASE[cmd])]
 
 
 def _row_values(action) -> st.SearchStrategy:
-    """A value in the table's range of the option's parameter, not its default."""
+    """Draw a value in the table's range of the option's parameter, not its default."""
     name = next((n for n, r in table.BY_NAME.items() if n.replace('_', '-') ==
                  action.option_strings[0][2:]), None)
     row = table.BY_NAME[name]
@@ -147,12 +152,19 @@ def value_for(action) -> st.SearchStrategy:
     values = SPECIAL.get(action.dest)
     if values is None:
         values = _row_values(action)
-    return values.filter(lambda v: v != action.default).map(
+    return values.filter(functools.partial(_apart, action.default)).map(
         lambda v: [flag, f'{v:.6g}' if isinstance(v, float) else str(v)])
 
 
+def _apart(default, v) -> bool:
+    """Say if a drawn number is clearly not the default (1e-122 is 0 to any answer)."""
+    if not isinstance(v, (int, float)) or not isinstance(default, (int, float)):
+        return v != default
+    return abs(v - default) > (1e-3 if default == 0 else 0.02 * abs(default))
+
+
 def _strip(obj, drop: set):
-    """The answer less the keys in ``drop`` (at any depth)."""
+    """Return the answer less the keys in ``drop`` (at any depth)."""
     if isinstance(obj, dict):
         return {k: _strip(v, drop) for k, v in obj.items() if k not in drop}
     if isinstance(obj, list):
@@ -161,7 +173,7 @@ def _strip(obj, drop: set):
 
 
 def _varying(a, b, path=()) -> set:
-    """The keys whose values differ between two runs of one command (timings)."""
+    """Return the keys whose values differ between two runs of one command (timings)."""
     if isinstance(a, dict) and isinstance(b, dict):
         out = set()
         for k in a:
@@ -184,14 +196,14 @@ def answer(cmd: str, extra: list) -> tuple:
 
 @functools.lru_cache(maxsize=None)
 def base_answer(cmd: str) -> tuple:
-    """The base run's answer, and the keys that vary from run to run (it is run twice)."""
+    """Return the base run's answer and the keys that vary run to run (it is run twice)."""
     first, second = answer(cmd, []), answer(cmd, [])
     assert first[0] == 0, f'the base run of {cmd} fails: {first[2]}'
     return first, _varying(first[1], second[1])
 
 
 def check_option(cmd: str, action, argv: list) -> None:
-    """The option changes the answer, or is refused in one line."""
+    """Check that the option changes the answer, or is refused in one line."""
     (rc0, data0, err0), varying = base_answer(cmd)
     rc, data, err = answer(cmd, argv)
     if rc == 2:

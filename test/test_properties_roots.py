@@ -49,7 +49,7 @@ def _log_uniform(name: str, lo: float = None, hi: float = None):
 
 
 def _near(name: str, factor: float):
-    """A value within ``factor`` of the default, in the table's range, log-uniform."""
+    """Draw a value within ``factor`` of the default, in the table's range, log-uniform."""
     row = table.BY_NAME[name]
     lo, hi = row.default / factor, row.default * factor
     return _log_uniform(name, max(lo, row.min or lo), min(hi, row.max or hi))
@@ -57,7 +57,7 @@ def _near(name: str, factor: float):
 
 @st.composite
 def rigs(draw) -> dict:
-    """A rig: mostly within 3x of Table 1, a quarter of the time anywhere in the table."""
+    """Draw a rig: mostly within 3x of Table 1, a quarter of the time anywhere in the table."""
     wide = draw(st.integers(0, 3)) == 0
     out = {}
     for name in ('k', 'v', 'sigma', 'm', 'Izz', 'e', 'C'):
@@ -67,7 +67,8 @@ def rigs(draw) -> dict:
     return out
 
 
-GAINS = st.one_of(st.just(0.0), _log_uniform('lambda', 1e-3, 1e6), _log_uniform('lambda', 50, 5000))
+GAINS = st.one_of(st.just(0.0), _log_uniform('lambda', 1e-3, 1e6),
+                  _log_uniform('lambda', 50, 5000))
 DELAYS = _log_uniform('loop_delay', 1e-3, 1.0)
 
 
@@ -149,7 +150,7 @@ def test_eig_with_delay_roots_count_and_verdict(rig, lam, tau):
 
 
 def _first_loss(out: dict) -> float:
-    """The first crossing of critical loop_delay that goes unstable (inf: none)."""
+    """Return the first crossing of critical loop_delay that goes unstable (inf: none)."""
     ups = [c['value'] for c in out['crossings'] if c['direction'] == 'unstable']
     return min(ups) if ups else math.inf
 
@@ -161,7 +162,7 @@ def _first_loss(out: dict) -> float:
 @example({'k': 120000.0, 'v': 22.0, 'sigma': 0.15, 'tyre_model': 'relaxed'}, 1200.0)  # exit 1
 @example({'f': 1.2, 'tyre_model': 'relaxed'}, 900.0)   # stable at every delay
 def test_delay_margin_is_the_first_crossing_and_where_eig_crosses(rig, lam):
-    """margin's delay margin = critical loop_delay's first loss = where eig's root crosses."""
+    """Check: margin's delay margin = critical loop_delay's first loss = eig's crossing."""
     argv = ['--lambda', repr(lam)] + params_argv(rig)
     margin = analyze_json('margin', *argv)['delay_margin']
     first = _first_loss(analyze_json('critical', 'loop_delay', '--max', '1', *argv))
