@@ -141,18 +141,23 @@ def _row_values(action) -> st.SearchStrategy:
     return st.floats(lo, hi)
 
 
-def value_for(action) -> st.SearchStrategy:
-    """Return the strategy of the argv items that give ``action`` a non-default value."""
+def value_for(cmd: str, action) -> st.SearchStrategy:
+    """Return the argv items that give ``action`` a value other than the base run's."""
     flag = action.option_strings[0]
     if action.nargs == 0:
         return st.just([flag])
+    base = BASE[cmd]
+    given = base[base.index(flag) + 1] if flag in base else None
     if action.choices:
-        return st.sampled_from([c for c in action.choices if c != action.default]).map(
-            lambda c: [flag, c])
+        return st.sampled_from([c for c in action.choices if c not in (action.default, given)]
+                               ).map(lambda c: [flag, c])
     values = SPECIAL.get(action.dest)
     if values is None:
         values = _row_values(action)
-    return values.filter(functools.partial(_apart, action.default)).map(
+    was = action.default
+    if given is not None and action.type in (float, int):
+        was = action.type(given)
+    return values.filter(functools.partial(_apart, was)).map(
         lambda v: [flag, f'{v:.6g}' if isinstance(v, float) else str(v)])
 
 
@@ -233,7 +238,7 @@ def _action(cmd: str, flag: str):
 def test_every_option_changes_the_answer_or_is_refused(cmd, flag, data):
     """Each option of the fast subcommands, at a drawn non-default value."""
     action = _action(cmd, flag)
-    check_option(cmd, action, data.draw(value_for(action), label=flag))
+    check_option(cmd, action, data.draw(value_for(cmd, action), label=flag))
 
 
 @pytest.mark.parametrize('cmd', DEAR)
@@ -245,7 +250,7 @@ def test_every_option_of_the_nonlinear_commands(cmd, data):
              ALLOWED and (cmd, a.option_strings[0]) not in ALLOWED_AT]
     flag = data.draw(st.sampled_from(flags), label='option')
     action = _action(cmd, flag)
-    check_option(cmd, action, data.draw(value_for(action), label=flag))
+    check_option(cmd, action, data.draw(value_for(cmd, action), label=flag))
 
 
 NUMERIC_PAIRS = [(cmd, a.option_strings[0]) for cmd in BASE for a in options_of(cmd)
