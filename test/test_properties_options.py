@@ -281,3 +281,22 @@ def test_every_json_parses_strictly(cmd, lam, tau, tyre):
     assert rc == 0 or not out.strip(), f'exit {rc} with output: {err}'
     if out.strip():
         strict_loads(out)
+
+
+@pytest.mark.parametrize('cmd', DEAR)
+@pytest.mark.parametrize('tyre', ['nonholonomic', 'stretched_string'])
+def test_every_tyre_is_answered_or_refused_by_the_nonlinear_commands(cmd, tyre):
+    """
+    No traceback with a tyre other than the base's: an answer, or a refusal in one line.
+
+    Found by the options property: ``orbits lambda 200:300:50 --tyre-model nonholonomic``
+    (and basin, folds, regions) raised IndexError in model/batch.py initial_states (the
+    no-slip tyre's state has no Y).
+    """
+    rc, out, err = run('analyze', cmd, *BASE[cmd], '--tyre-model', tyre, '--json')
+    assert 'Traceback' not in err, err
+    if rc == 2:
+        assert usage_refusal(rc, err), err
+        return
+    assert rc == 0, err
+    strict_loads(out)
