@@ -203,3 +203,29 @@ def test_eig_rightmost_root_against_a_simulation(rig, lam, tau):
         f'simulated growth {growth:+.4f} 1/s; eig says {said!r}'
     top = max(r['re'] for r in analyze_json(*argv)['roots'])
     assert abs(top - growth) < 0.03 + 0.02 * abs(growth), f'eig {top}, simulated {growth}'
+
+
+@settings(max_examples=max(3, settings().max_examples // 2))
+@given(st.fixed_dictionaries({'k': _near('k', 1.5), 'v': _near('v', 2.0),
+                              'tyre_model': st.sampled_from(TYRES[:2])}),
+       st.floats(50.0, 2000.0), st.floats(0.0, 0.1))
+@example({'tyre_model': 'relaxed'}, 573.9, 0.075)   # the model line said -1.3673: +0.2214
+def test_response_growth_is_the_delayed_loops_root(rig, lam, tau):
+    """A small response's measured growth (the plant's integrator) = the model it prints."""
+    argv = ['response', '--lambda', f'{lam:.6g}', '--loop-delay', f'{tau:.6g}', '--delta0',
+            '0.001', '--duration', '6'] + params_argv(rig)
+    out = analyze_json(*argv)
+    measured, predicted = out['measured'], out['predicted']
+    if predicted is None:                  # the model cannot describe the run: says so
+        assert out.get('predicted_note'), 'no model and no word why'
+        return
+    assume(measured is not None and predicted['re'] > -3.0)   # the mode shows in 6 s
+    assume(not out.get('saturated'))       # the torque limit reached: no linear model holds
+    # the same mode measured (at lambda 1847, tau 78 ms, k 40000, v 7.39 the fit picks the
+    # -10.6 + 1.57i mode of a run the +0.52 + 20.3i one takes over: not this property's)
+    assume(abs(measured['omega'] - predicted['im']) < 0.2 * predicted['im'])
+    # to 0.1 1/s: the fit runs to |delta| 0.05 rad, where the Magic Formula already bends
+    # (lambda 50, tau 62.5 ms, v 17.7: +0.772 measured beside +0.837)
+    assert abs(measured['growth'] - predicted['re']) < 0.1 + 0.05 * abs(predicted['re']), \
+        f"measured growth {measured['growth']:+.4f} beside the model's {predicted['re']:+.4f}"
+    assert abs(measured['omega'] - predicted['im']) < 0.01 * predicted['im']
