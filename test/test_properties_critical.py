@@ -72,4 +72,4 @@ def test_critical_crossings_are_roots_on_the_axis_and_none_is_missed(rig, name, 
         change += after - before
     ends = _unstable(rig, name, hi, lam, tau) - _unstable(rig, name, lo, lam, tau)
     assert change == ends, f'the crossings change the unstable count by {change}, the ' \
-        f'range\'s ends by {ends}: a crossing is missed'
+        f"range's ends by {ends}: a crossing is missed"
