@@ -331,7 +331,10 @@ def _threshold(a, p, damper):
         print(f'every kick from {th.bracket[0]:g} to {a.max_kick:g} rad ends in shimmy '
               f'({runs}): the straight run does not hold')
     elif th.status == 'never':
-        print(f'no kick up to {a.max_kick:g} rad ends in shimmy ({runs}): the damper holds')
+        print(f'none of the {len(th.tested)} kicks tried from {th.tested[0]:g} to '
+              f'{a.max_kick:g} rad ({start_text(a)}) ends in shimmy ({runs}): over those kicks the '
+              'damper holds (a window of kicks between them that ends in shimmy is not '
+              'ruled out)')
     else:
         note = '; NOTE: a larger kick ended at the straight run again (the basin is not ' \
             'one interval)' if th.status == 'not monotone' else ''
