@@ -14,6 +14,7 @@
 
 """Issue 42, hostile pass: verdicts that claimed more than their checks covered."""
 import numpy as np
+import pytest
 from shimmy_ros.cli.analyze import main
 
 
@@ -47,3 +48,36 @@ def test_basin_never_is_said_over_the_kicks_tried(capsys):
     assert 'no kick up to' not in text   # the claim the window falsifies
     assert 'none of the 24 kicks tried from 0.0001 to 0.5 rad' in text
     assert 'not ruled out' in text
+
+
+def test_critical_lambda_with_a_delay_finds_a_window_between_its_grid_values(capsys):
+    """
+    At 69.936 ms the loop is stable only for lambda in [778.56, 784.01]: between two of the
+    401 grid values (every 25), once said "no crossing: the stability does not change".
+
+    Reference (independent): the rightmost root of my own chi(s) = det(s I - A + lambda
+    exp(-s tau) B c) from the seed's equations by hand, by Newton from a dense grid:
+    +2.1e-5 at lambda 775, -3.8e-6 at 780, +4.1e-6 at 785.
+    """
+    code, text = run(capsys, 'critical', 'lambda', '--loop-delay', '0.069936')
+    assert code == 0
+    values = [float(line.split('lambda = ')[1].split()[0]) for line in text.splitlines()
+              if line.startswith('crossing at')]
+    assert values == [pytest.approx(778.563, abs=0.01), pytest.approx(784.012, abs=0.01)]
+    assert 'stabilising' in text.splitlines()[1] and 'destabilising' in text.splitlines()[2]
+
+
+def test_gains_on_axis_put_a_root_on_the_axis():
+    """Each gain the exact D-subdivision gives has a root of chi at j omega (a dense check)."""
+    from shimmy_ros.linear import loop_delay as ld
+    from shimmy_ros.linear.delay_crossings import gains_on_axis
+    from shimmy_ros.model.parameters import ShimmyParams
+    p = ShimmyParams()
+    gains = gains_on_axis(p, 0.05, 0.0, 10000.0)
+    assert gains == [pytest.approx(199.642824, abs=1e-5), pytest.approx(3713.78791, abs=1e-4)]
+    loop = ld.delayed_loop(p, 0.0, 0.0)
+    w = np.linspace(0.01, 200.0, 400001)
+    for g in gains:
+        chi = np.polyval(loop.P, 1j * w) + g * np.exp(-0.05j * w) * np.polyval(loop.Q, 1j * w)
+        size = np.abs(np.polyval(loop.P, 1j * w))
+        assert np.min(np.abs(chi) / size) < 1e-3

@@ -139,11 +139,15 @@ def critical_in(a, p, d, lo: float, hi: float) -> dict | None:
         return {'parameter': a.param, 'range': [lo, hi], 'loop_delay': float(d.delay),
                 'grid': dc.GRID, 'crossings': [c.as_dict() for c in cross]}
     gain = '' if a.param == 'lambda' else f', lambda = {d.lam:g} N m s/rad'
+    exact = ' and either side of each gain with a root on the imaginary axis' \
+        if a.param == 'lambda' else ''
     print(f'searching {a.param} in [{lo:g}, {hi:g}] {unit(a.param)} with a loop delay of '
-          f'{1e3 * d.delay:g} ms{gain} (the verdict of its delay margin at {dc.GRID} values)')
+          f'{1e3 * d.delay:g} ms{gain} (the verdict of its delay margin at {dc.GRID} '
+          f'values{exact})')
     if not cross:
         print(f'no crossing of the imaginary axis: the stability does not change with '
-              f'{a.param} in this range')
+              f'{a.param} in this range' + ('' if exact else f' (at the {dc.GRID} values: '
+                                            'a change and back within one cell is not seen)'))
     for c in cross:
         print(f'crossing at {a.param} = {c.value:.9g} {unit(a.param)}, omega = {c.omega:.6g} '
               f'rad/s ({c.direction}; a root of the exact equation there: '

@@ -117,6 +117,9 @@ def delayed_crossings(p: ShimmyParams, damper: Damper, param: str, lo: float, hi
     """
     refuse_string(p, f'critical {param}')
     grid = search_grid(lo, hi, n)
+    if param == 'lambda':   # the gains with a root on the axis, exactly: none between cells
+        grid = np.union1d(grid, [x for c in gains_on_axis(p, float(damper.delay), lo, hi)
+                                 for x in (c * (1 - 1e-9), c * (1 + 1e-9)) if lo <= x <= hi])
     stable = _verdict(p, damper, param)
     flags = [stable(x) for x in grid]
     out = []
@@ -138,6 +141,44 @@ def delayed_crossings(p: ShimmyParams, damper: Damper, param: str, lo: float, hi
         out.append(DelayedCrossing(value=x, omega=omega, root=root,
                                    direction='stabilising' if flags[i + 1] else 'destabilising'))
     return out
+
+
+def gains_on_axis(p: ShimmyParams, tau: float, lo: float, hi: float) -> list:
+    """
+    Return every gain lambda in [lo, hi] at which the loop with the delay ``tau`` [s] has a root
+    on the imaginary axis (where its stability can change), ascending.
+
+    On the axis ``chi(j w) = P(j w) + lambda exp(-j w tau) Q(j w) = 0`` gives
+    ``lambda = h(w) = -P(j w) exp(j w tau) / Q(j w)``: a gain where h is real and in [lo, hi]
+    (at s = 0, ``-P(0) / Q(0)``). The sign changes of sin(arg h) are looked for on a grid
+    fine against the phase's turn ``tau`` per rad/s and geometric near 0, up to the
+    frequency past which ``|h|`` stays above ``hi``, then settled by bisection.
+    """
+    loop = ld.delayed_loop(p, 0.0, 0.0)
+    P, Q = loop.P, loop.Q
+
+    def h(w: Any) -> Any:
+        jw = 1j * np.asarray(w, dtype=float)
+        return -np.polyval(P, jw) * np.exp(jw * tau) / np.polyval(Q, jw)
+
+    out = [-P[-1] / Q[-1]] if Q[-1] != 0 else []
+    w = np.geomspace(ld.W_LO * 1e-2, ld.W_HI, ld.W_SAMPLES)
+    with np.errstate(divide='ignore', invalid='ignore'):
+        near = w[np.abs(h(w)) <= 4.0 * hi]
+        top = min(ld.W_HI, 2.0 * float(near[-1])) if len(near) else 0.0
+        step = min(0.005, 0.1 / max(tau, 1e-9))
+        w = np.union1d(w[w <= top], np.arange(0.0, top, step)[1:])
+        sin = np.sin(np.angle(h(w)))
+    for i in np.nonzero(np.sign(sin[:-1]) * np.sign(sin[1:]) < 0)[0]:
+        a, b = float(w[i]), float(w[i + 1])
+        for _ in range(60):
+            mid = 0.5 * (a + b)
+            if np.sign(np.sin(np.angle(h(mid)))) == np.sign(sin[i]):
+                a = mid
+            else:
+                b = mid
+        out.append(float(np.real(h(0.5 * (a + b)))))
+    return sorted(g for g in out if np.isfinite(g) and lo <= g <= hi)
 
 
 def check_on_axis(p: ShimmyParams, damper: Damper, param: str = '', x: float = math.nan) -> tuple:
