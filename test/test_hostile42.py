@@ -81,3 +81,20 @@ def test_gains_on_axis_put_a_root_on_the_axis():
         chi = np.polyval(loop.P, 1j * w) + g * np.exp(-0.05j * w) * np.polyval(loop.Q, 1j * w)
         size = np.abs(np.polyval(loop.P, 1j * w))
         assert np.min(np.abs(chi) / size) < 1e-3
+
+
+def test_response_model_line_holds_the_torque_over_a_step_without_a_delay(capsys):
+    """
+    With no loop delay the run still holds each torque over its step: at --dt 0.01 the model
+    line gave the undelayed -5.4100 +17.2726i beside a measured -5.5193 +17.7562i.
+
+    Reference: my own chi (see above) with tau = dt / 2 = 5 ms: -5.5277 +17.7642i.
+    """
+    import json
+    assert main(['response', '--lambda', '2000', '--duration', '6', '--dt', '0.01',
+                 '--json']) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out['predicted']['re'] == pytest.approx(-5.5277, abs=2e-3)
+    assert out['predicted']['im'] == pytest.approx(17.7642, abs=2e-3)
+    assert abs(out['predicted']['re'] - out['measured']['growth']) < 0.02
+    assert abs(out['predicted']['im'] - out['measured']['omega']) < 0.02

@@ -96,9 +96,10 @@ def model_mode(p: ShimmyParams, damper: Damper, dt: float = STEP) -> tuple:
     """
     Return (the linear model's shimmy mode [1/s] or None, what it is or why there is none).
 
-    Lost answers and a jittered delay have no linear model; a delay's is the rightmost
+    Lost answers and a jittered delay have no linear model; the loop's is the rightmost
     oscillatory root of the exact equation with the delay the run has: its whole steps of
-    ``dt`` [s], and half a step more for the torque held over each step.
+    ``dt`` [s], and half a step more for the torque held over each step (with no loop delay
+    too: at ``dt`` 0.01 the undelayed eigenvalue is 0.11 1/s off the run's growth).
     """
     gain = float(damper.linear_gain)
     if float(damper.loss) > 0:
@@ -109,14 +110,15 @@ def model_mode(p: ShimmyParams, damper: Damper, dt: float = STEP) -> tuple:
                       'which no linear model describes')
     steps = int(damper.delay_steps(dt))
     tau = steps * dt + 0.5 * dt
-    if steps > 0 and gain > 0:
-        if p.tyre_model in STRING_TYRES:
-            return None, (f"none: the {p.tyre_model} tyre's roots with a loop delay are not "
-                          'found here')
+    if steps > 0 and gain > 0 and p.tyre_model in STRING_TYRES:
+        return None, (f"none: the {p.tyre_model} tyre's roots with a loop delay are not "
+                      'found here')
+    if gain > 0 and p.tyre_model not in STRING_TYRES:   # no delay still holds over a step
         z = ld.shimmy_growth(p, gain, tau)
+        spent = f'{steps} steps of {1e3 * dt:g} ms and the hold over a step' if steps else \
+            f'the torque held over each step of {1e3 * dt:g} ms'
         return (complex(z) if np.isfinite(z) else None), (
-            f"the delayed loop's rightmost oscillatory root, delay {1e3 * tau:g} ms: "
-            f'{steps} steps of {1e3 * dt:g} ms and the hold over a step')
+            f"the delayed loop's rightmost oscillatory root, delay {1e3 * tau:g} ms: {spent}")
     return complex(shimmy_eigenvalue(p, gain)), "the linearised loop's shimmy eigenvalue"
 
 
