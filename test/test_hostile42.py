@@ -98,3 +98,20 @@ def test_response_model_line_holds_the_torque_over_a_step_without_a_delay(capsys
     assert out['predicted']['im'] == pytest.approx(17.7642, abs=2e-3)
     assert abs(out['predicted']['re'] - out['measured']['growth']) < 0.02
     assert abs(out['predicted']['im'] - out['measured']['omega']) < 0.02
+
+
+@pytest.mark.parametrize('option', [('--from', '1'), ('--to', '1'), ('--speed', '0.5'),
+                                    ('--fps', '5'), ('--scale', '3')])
+def test_animation_options_without_animate_are_refused(capsys, option):
+    """response took --from/--to/--speed/--fps/--scale without --animate and ignored them."""
+    code = main(['response', '--lambda', '573.9', '--duration', '0.5', *option])
+    err = capsys.readouterr().err
+    assert code == 2 and f'{option[0]} is an option of --animate' in err
+
+
+def test_report_and_study_refuse_animation_options_without_animate(capsys):
+    from shimmy_ros.cli import report, study
+    assert report.main(['/nonexistent.mcap', '--fps', '5']) == 2
+    assert '--fps is an option of --animate' in capsys.readouterr().err
+    assert study.main(['--scale', '3']) == 2
+    assert '--scale is an option of --animate' in capsys.readouterr().err

@@ -368,9 +368,9 @@ def cmd_response(a, p, d):
     if a.loop_seed != LOOP_SEED and not (d.jitter or d.loss):
         raise UsageError('--loop-seed draws the faults: it needs --loop-delay-jitter or '
                          '--answer-loss')
-    problem = animation_problem(a, a.duration) if a.animate else ''
+    problem = animation_problem(a, a.duration)
     if problem:
-        raise UsageError(f'--animate: {problem}')
+        raise UsageError(problem if not a.animate else f'--animate: {problem}')
     r = nl_response.response(p, d, a.duration, a.dt, a.delta0, a.y0, a.loop_seed)
     if a.plot:
         from shimmy_ros.views.figures import plot_response

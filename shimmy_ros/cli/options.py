@@ -216,6 +216,12 @@ def animation_problem(a, span: float = None) -> str:
     ``span``: the simulated seconds the run covers, where known before the run (the frames
     are then counted against the cap before any work).
     """
+    if not a.animate:   # what only an animation sees is refused without one
+        for flag, given in (('--from', a.t_from != 0.0), ('--to', a.t_to != float('inf')),
+                            ('--speed', a.speed != 1.0), ('--fps', a.fps != 20.0),
+                            ('--scale', a.scale != 1.0)):
+            if given:
+                return f'{flag} is an option of --animate FILE.gif, not given'
     if not 0 < a.speed <= 1000:   # also NaN and inf
         return f'--speed must be in (0, 1000] simulated seconds a second, got {a.speed:g}'
     if not 0 < a.scale <= 100:

@@ -182,6 +182,8 @@ def main(argv=None) -> int:
         out = Path(a.out) if a.out else _default_out()
         if a.animate or a.run is not None:
             return _animate_run(a, spec)
+        if animation_problem(a):   # --fps and the rest without --animate
+            raise UsageError(animation_problem(a))
         check_outputs(a, out)
         engine = make_engine(a.workers, a.scheduler, a.processes)
     except (UsageError, StudyError, ValueError, OSError) as exc:
