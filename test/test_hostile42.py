@@ -115,3 +115,23 @@ def test_report_and_study_refuse_animation_options_without_animate(capsys):
     assert '--fps is an option of --animate' in capsys.readouterr().err
     assert study.main(['--scale', '3']) == 2
     assert '--scale is an option of --animate' in capsys.readouterr().err
+
+
+def test_basin_runs_the_no_slip_tyre(capsys):
+    """basin --tyre-model nonholonomic gave a traceback (initial_states: index 4 of 4)."""
+    code, text = run(capsys, 'basin', '--lambda', '300', '--torque-limit', '30',
+                     '--tyre-model', 'nonholonomic', '--duration', '2')
+    assert code == 0 and 'ends in shimmy' in text
+    from shimmy_ros.linear.linearise import eigenvalues
+    from shimmy_ros.model.parameters import ShimmyParams
+    assert eigenvalues(ShimmyParams(tyre_model='nonholonomic'), 300.0)[0].real > 0   # always
+
+
+@pytest.mark.parametrize('argv', [['--Y0', '100'], ['--y-dot0', '0.5'],
+                                  ['--x', 'lambda=60:400:100', '--y', 'Y0=0:500:250']])
+def test_basin_refuses_the_start_the_no_slip_tyre_does_not_take(capsys, argv):
+    """Its y_dot and Y follow from the constraint: --Y0 100 was taken and ignored."""
+    code = main(['basin', '--tyre-model', 'nonholonomic', '--duration', '2', *argv])
+    err = capsys.readouterr().err
+    assert code == 2 and 'the nonholonomic tyre does not take it' in err
+    assert len(err.strip().splitlines()) == 1

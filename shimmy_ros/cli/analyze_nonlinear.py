@@ -35,7 +35,7 @@ from shimmy_ros.cli.options import (acting, add_engine_options, by_rows, check_o
 from shimmy_ros.model import batch, control
 from shimmy_ros.model.control import value_of
 from shimmy_ros.model.simulator import simulate
-from shimmy_ros.model.start import DEFAULT_START, START
+from shimmy_ros.model.start import DEFAULT_START, START, unused_start
 from shimmy_ros.nonlinear import basin, diagram, orbits, shooting
 from shimmy_ros.nonlinear.search import SAMPLES, SearchBox
 
@@ -259,6 +259,11 @@ def _basin_map(a, p, damper, xn, xv, yn, yv) -> basin.BasinMap:
 def cmd_basin(a, p, damper):
     check_basin_options(a)
     basin_mode_options(a)
+    axes = [str(axis).partition('=')[0] for axis in (a.x, a.y) if axis]
+    for name in unused_start(p.tyre_model):
+        if getattr(a, name) != DEFAULT_START[name] or name in axes:
+            raise UsageError(f'--{name.replace("_", "-")}: the {p.tyre_model} tyre does not '
+                             f'take it (it follows from the rest of its start)')
     check_output(a.plot)
     if (a.x is None) != (a.y is None):
         raise UsageError('a map needs both --x and --y')

@@ -197,7 +197,8 @@ def initial_states(p: ShimmyParams, size: int, delta0: Real = 0.0, delta_dot0: R
     its constraint, and the string tyre's patch starts undeformed (its Y0 is not a state).
     """
     idx = DYNAMIC_STATES[p.tyre_model]
-    full = np.zeros((max(idx) + 1, size))   # the string tyre's eta1 and travel start at 0
+    # every full state (the no-slip tyre has 4 dynamic ones); the string's eta1, travel at 0
+    full = np.zeros((max(max(idx), Y_FORCE) + 1, size))
     full[Y_POS], full[DELTA], full[DELTA_DOT] = _sized(y0, size), _sized(delta0, size), \
         _sized(delta_dot0, size)
     full[Y_DOT], full[Y_FORCE] = _sized(y_dot0, size), _sized(Y0, size)

@@ -37,3 +37,8 @@ def start_vector(values: dict) -> list:
     """Return the full state [y, y_dot, delta, delta_dot, Y] of a start given by ``values``."""
     given: dict[str, Any] = {**DEFAULT_START, **{k: v for k, v in values.items() if k in START}}
     return [given[name] for name in START]
+
+
+def unused_start(tyre_model: str) -> tuple:
+    """Return the parts of a start ``tyre_model`` does not take (they follow from its state)."""
+    return {'nonholonomic': ('y_dot0', 'Y0'), 'stretched_string': ('Y0',)}.get(tyre_model, ())
