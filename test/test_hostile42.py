@@ -135,3 +135,20 @@ def test_basin_refuses_the_start_the_no_slip_tyre_does_not_take(capsys, argv):
     err = capsys.readouterr().err
     assert code == 2 and 'the nonholonomic tyre does not take it' in err
     assert len(err.strip().splitlines()) == 1
+
+
+def test_gain_delay_chart_judges_its_last_row(capsys):
+    """
+    The chart's last delay was the delay margin's tau_max, where its stable interval was cut
+    (tau < tau_max): lambda 400 at 400 ms was marked unstable inside 307.2-409.6 ms.
+
+    Reference: my own chi's rightmost root there, -0.2453 +18.3254i (Newton from a dense
+    grid; the argument principle, 4e5 samples an edge, counts 0 right of the axis).
+    """
+    import json
+    assert main(['chart', '--lambda', '100:700:300', '--loop-delay', '0.36:0.4:0.02',
+                 '--json']) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out['y']['values'] == pytest.approx([0.36, 0.38, 0.4])
+    assert [row[1] for row in out['stable']] == [True, True, True]   # lambda 400
+    assert all(b['y'] <= 0.4 + 1e-12 for b in out['boundary'])

@@ -192,10 +192,11 @@ def chart(a, p, d, lams: np.ndarray, taus: np.ndarray) -> dict | None:
         if not lam > 0:
             stable[:, i] = bool(np.all(np.asarray(ld.eigenvalues(p, 0.0)).real < 0))
             continue
-        m = ld.delay_margin(p, float(lam), tau_max=float(taus[-1]))
+        # looked at past the last row: an interval cut at tau_max would leave that row out
+        m = ld.delay_margin(p, float(lam), tau_max=2.0 * float(taus[-1]) + 0.1)
         for x, y in m.stable_intervals:
             stable[:, i] |= (taus >= x) & (taus < y)
-        lobes += [(float(lam), c.tau) for c in m.crossings]
+        lobes += [(float(lam), c.tau) for c in m.crossings if c.tau <= taus[-1]]
     if a.plot:
         from shimmy_ros.views.delay_figures import plot_delay_chart
         plot_delay_chart(lams, taus, stable, lobes, a.plot, p)
