@@ -52,8 +52,10 @@ def test_basin_never_is_said_over_the_kicks_tried(capsys):
 
 def test_critical_lambda_with_a_delay_finds_a_window_between_its_grid_values(capsys):
     """
-    At 69.936 ms the loop is stable only for lambda in [778.56, 784.01]: between two of the
-    401 grid values (every 25), once said "no crossing: the stability does not change".
+    At 69.936 ms the loop is stable only for lambda in [778.56, 784.01].
+
+    That lies between two of the 401 grid values (every 25): it once said "no crossing: the
+    stability does not change".
 
     Reference (independent): the rightmost root of my own chi(s) = det(s I - A + lambda
     exp(-s tau) B c) from the seed's equations by hand, by Newton from a dense grid:
@@ -85,8 +87,10 @@ def test_gains_on_axis_put_a_root_on_the_axis():
 
 def test_response_model_line_holds_the_torque_over_a_step_without_a_delay(capsys):
     """
-    With no loop delay the run still holds each torque over its step: at --dt 0.01 the model
-    line gave the undelayed -5.4100 +17.2726i beside a measured -5.5193 +17.7562i.
+    With no loop delay the run still holds each torque over its step.
+
+    At --dt 0.01 the model line gave the undelayed -5.4100 +17.2726i beside a measured
+    -5.5193 +17.7562i.
 
     Reference: my own chi (see above) with tau = dt / 2 = 5 ms: -5.5277 +17.7642i.
     """
@@ -103,7 +107,7 @@ def test_response_model_line_holds_the_torque_over_a_step_without_a_delay(capsys
 @pytest.mark.parametrize('option', [('--from', '1'), ('--to', '1'), ('--speed', '0.5'),
                                     ('--fps', '5'), ('--scale', '3')])
 def test_animation_options_without_animate_are_refused(capsys, option):
-    """response took --from/--to/--speed/--fps/--scale without --animate and ignored them."""
+    """The response took --from/--to/--speed/--fps/--scale without --animate and ignored them."""
     code = main(['response', '--lambda', '573.9', '--duration', '0.5', *option])
     err = capsys.readouterr().err
     assert code == 2 and f'{option[0]} is an option of --animate' in err
@@ -118,7 +122,7 @@ def test_report_and_study_refuse_animation_options_without_animate(capsys):
 
 
 def test_basin_runs_the_no_slip_tyre(capsys):
-    """basin --tyre-model nonholonomic gave a traceback (initial_states: index 4 of 4)."""
+    """The basin of the no-slip tyre gave a traceback (initial_states: index 4 of 4)."""
     code, text = run(capsys, 'basin', '--lambda', '300', '--torque-limit', '30',
                      '--tyre-model', 'nonholonomic', '--duration', '2')
     assert code == 0 and 'ends in shimmy' in text
@@ -139,7 +143,8 @@ def test_basin_refuses_the_start_the_no_slip_tyre_does_not_take(capsys, argv):
 
 def test_gain_delay_chart_judges_its_last_row(capsys):
     """
-    The chart's last delay was the delay margin's tau_max, where its stable interval was cut
+    The chart's last delay was the delay margin's tau_max, where its stable interval was cut.
+
     (tau < tau_max): lambda 400 at 400 ms was marked unstable inside 307.2-409.6 ms.
 
     Reference: my own chi's rightmost root there, -0.2453 +18.3254i (Newton from a dense

@@ -337,8 +337,8 @@ def _threshold(a, p, damper):
               f'({runs}): the straight run does not hold')
     elif th.status == 'never':
         print(f'none of the {len(th.tested)} kicks tried from {th.tested[0]:g} to '
-              f'{a.max_kick:g} rad ({start_text(a)}) ends in shimmy ({runs}): over those kicks the '
-              'damper holds (a window of kicks between them that ends in shimmy is not '
+              f'{a.max_kick:g} rad ({start_text(a)}) ends in shimmy ({runs}): over those kicks '
+              'the damper holds (a window of kicks between them that ends in shimmy is not '
               'ruled out)')
     else:
         note = '; NOTE: a larger kick ended at the straight run again (the basin is not ' \

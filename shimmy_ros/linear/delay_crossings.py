@@ -145,8 +145,9 @@ def delayed_crossings(p: ShimmyParams, damper: Damper, param: str, lo: float, hi
 
 def gains_on_axis(p: ShimmyParams, tau: float, lo: float, hi: float) -> list:
     """
-    Return every gain lambda in [lo, hi] at which the loop with the delay ``tau`` [s] has a root
-    on the imaginary axis (where its stability can change), ascending.
+    Return every gain lambda in [lo, hi] that puts a root of the delayed loop on the axis.
+
+    ``tau`` [s]: the loop delay; there the stability can change; ascending.
 
     On the axis ``chi(j w) = P(j w) + lambda exp(-j w tau) Q(j w) = 0`` gives
     ``lambda = h(w) = -P(j w) exp(j w tau) / Q(j w)``: a gain where h is real and in [lo, hi]
