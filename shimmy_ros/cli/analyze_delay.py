@@ -139,7 +139,7 @@ def critical_in(a, p, d, lo: float, hi: float) -> dict | None:
         return {'parameter': a.param, 'range': [lo, hi], 'loop_delay': float(d.delay),
                 'grid': dc.GRID, 'crossings': [c.as_dict() for c in cross]}
     gain = '' if a.param == 'lambda' else f', lambda = {d.lam:g} N m s/rad'
-    exact = ' and either side of each gain with a root on the imaginary axis' \
+    exact = ' and between each two gains with a root on the imaginary axis' \
         if a.param == 'lambda' else ''
     print(f'searching {a.param} in [{lo:g}, {hi:g}] {unit(a.param)} with a loop delay of '
           f'{1e3 * d.delay:g} ms{gain} (the verdict of its delay margin at {dc.GRID} '

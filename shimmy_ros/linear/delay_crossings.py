@@ -117,9 +117,10 @@ def delayed_crossings(p: ShimmyParams, damper: Damper, param: str, lo: float, hi
     """
     refuse_string(p, f'critical {param}')
     grid = search_grid(lo, hi, n)
-    if param == 'lambda':   # the gains with a root on the axis, exactly: none between cells
-        grid = np.union1d(grid, [x for c in gains_on_axis(p, float(damper.delay), lo, hi)
-                                 for x in (c * (1 - 1e-9), c * (1 + 1e-9)) if lo <= x <= hi])
+    if param == 'lambda':   # the gains with a root on the axis, exactly: the verdict changes
+        # only there, so once between each two of them is enough (none missed between cells)
+        ends = [lo] + gains_on_axis(p, float(damper.delay), lo, hi) + [hi]
+        grid = np.union1d(grid, [0.5 * (a + b) for a, b in zip(ends[:-1], ends[1:])])
     stable = _verdict(p, damper, param)
     flags = [stable(x) for x in grid]
     out = []
