@@ -151,11 +151,15 @@ def critical_in(a, p, d, lo: float, hi: float) -> dict | None:
         return {'parameter': a.param, 'range': [lo, hi], 'loop_delay': float(d.delay),
                 'grid': dc.GRID, 'crossings': [c.as_dict() for c in cross]}
     gain = '' if a.param == 'lambda' else f', lambda = {d.lam:g} N m s/rad'
+    exact = ' and between each two gains with a root on the imaginary axis' \
+        if a.param == 'lambda' else ''
     print(f'searching {a.param} in [{lo:g}, {hi:g}] {unit(a.param)} with a loop delay of '
-          f'{1e3 * d.delay:g} ms{gain} (the verdict of its delay margin at {dc.GRID} values)')
+          f'{1e3 * d.delay:g} ms{gain} (the verdict of its delay margin at {dc.GRID} '
+          f'values{exact})')
     if not cross:
         print(f'no crossing of the imaginary axis: the stability does not change with '
-              f'{a.param} in this range')
+              f'{a.param} in this range' + ('' if exact else f' (at the {dc.GRID} values: '
+                                            'a change and back within one cell is not seen)'))
     for c in cross:
         print(f'crossing at {a.param} = {c.value:.9g} {unit(a.param)}, omega = {c.omega:.6g} '
               f'rad/s ({c.direction}; a root of the exact equation there: '
@@ -200,10 +204,11 @@ def chart(a, p, d, lams: np.ndarray, taus: np.ndarray) -> dict | None:
         if not lam > 0:
             stable[:, i] = bool(np.all(np.asarray(ld.eigenvalues(p, 0.0)).real < 0))
             continue
-        m = ld.delay_margin(p, float(lam), tau_max=float(taus[-1]))
+        # looked at past the last row: an interval cut at tau_max would leave that row out
+        m = ld.delay_margin(p, float(lam), tau_max=2.0 * float(taus[-1]) + 0.1)
         for x, y in m.stable_intervals:
             stable[:, i] |= (taus >= x) & (taus < y)
-        lobes += [(float(lam), c.tau) for c in m.crossings]
+        lobes += [(float(lam), c.tau) for c in m.crossings if c.tau <= taus[-1]]
     if a.plot:
         from shimmy_ros.views.delay_figures import plot_delay_chart
         plot_delay_chart(lams, taus, stable, lobes, a.plot, p)
