@@ -14,11 +14,11 @@
     e: 1.0  # King pin to tyre contact point [m]
     f: 0.6  # King pin to fork centre of mass [m]
     C: 40000.0  # Tyre cornering stiffness [N/rad]
-    tyre_model: 'relaxed'  # Tyre model: relaxed (eq. 26), nonholonomic (no side slip, section 3), magic_formula (eq. 26 towards Pacejka's Magic Formula: the side force saturates) or stretched_string (a contact patch that remembers the road)
-    tyre_peak_force: 2000.0  # Magic Formula: peak side force D, the friction limit (friction coefficient 1 at the 2 kN load) [N]
+    tyre_model: 'relaxed'  # Tyre model: relaxed (eq. 26), nonholonomic (no side slip, section 3), magic_formula (eq. 26 towards Pacejka's Magic Formula: the side force saturates) or stretched_string (a contact patch that remembers the road) or brush (a patch of bristles that stick and slide at the friction limit of a parabolic pressure)
+    tyre_peak_force: 2000.0  # Magic Formula: peak side force D, the friction limit (friction coefficient 1 at the 2 kN load); brush: the friction limit mu F_z [N]
     tyre_shape_factor: 1.3  # Magic Formula: shape factor Cm (1 < Cm < 2: the force falls past its peak)
     tyre_curvature: 0.0  # Magic Formula: curvature factor E (E < 1; below 0 the force peaks sooner)
-    tyre_contact_half_length: 0.1  # Stretched string: half length a of the contact patch (its memory of the road lasts 2 a / v) [m]
+    tyre_contact_half_length: 0.1  # Stretched string: half length a of the contact patch (its memory of the road lasts 2 a / v); brush: of its patch [m]
     y0: 0.0  # Initial king-pin displacement (start and ~/reset) [m]
     y_dot0: 0.0  # Initial king-pin velocity (start and ~/reset; the no-slip tyre: from its constraint) [m/s]
     delta0: 0.01  # Initial fork angle (start and ~/reset) [rad]

@@ -14,11 +14,11 @@
   <arg name="e" default="1.0" description="plant: King pin to tyre contact point [m]; &gt; 0, in [0.01, 10]"/>
   <arg name="f" default="0.6" description="plant: King pin to fork centre of mass [m]; in [0, 10]"/>
   <arg name="C" default="40000.0" description="plant: Tyre cornering stiffness [N/rad]; &gt; 0, in [1, 1e+08]"/>
-  <arg name="tyre_model" default="relaxed" description="plant: Tyre model: relaxed (eq. 26), nonholonomic (no side slip, section 3), magic_formula (eq. 26 towards Pacejka's Magic Formula: the side force saturates) or stretched_string (a contact patch that remembers the road); one of: relaxed, nonholonomic, magic_formula, stretched_string"/>
-  <arg name="tyre_peak_force" default="2000.0" description="plant: Magic Formula: peak side force D, the friction limit (friction coefficient 1 at the 2 kN load) [N]; &gt; 0, in [1, 1e+07]"/>
+  <arg name="tyre_model" default="relaxed" description="plant: Tyre model: relaxed (eq. 26), nonholonomic (no side slip, section 3), magic_formula (eq. 26 towards Pacejka's Magic Formula: the side force saturates) or stretched_string (a contact patch that remembers the road) or brush (a patch of bristles that stick and slide at the friction limit of a parabolic pressure); one of: relaxed, nonholonomic, magic_formula, stretched_string, brush"/>
+  <arg name="tyre_peak_force" default="2000.0" description="plant: Magic Formula: peak side force D, the friction limit (friction coefficient 1 at the 2 kN load); brush: the friction limit mu F_z [N]; &gt; 0, in [1, 1e+07]"/>
   <arg name="tyre_shape_factor" default="1.3" description="plant: Magic Formula: shape factor Cm (1 &lt; Cm &lt; 2: the force falls past its peak); &gt; 0, in [0.05, 2]"/>
   <arg name="tyre_curvature" default="0.0" description="plant: Magic Formula: curvature factor E (E &lt; 1; below 0 the force peaks sooner); in [-10, 0.999]"/>
-  <arg name="tyre_contact_half_length" default="0.1" description="plant: Stretched string: half length a of the contact patch (its memory of the road lasts 2 a / v) [m]; &gt; 0, in [0, 1]"/>
+  <arg name="tyre_contact_half_length" default="0.1" description="plant: Stretched string: half length a of the contact patch (its memory of the road lasts 2 a / v); brush: of its patch [m]; &gt; 0, in [0, 1]"/>
   <arg name="y0" default="0.0" description="plant: Initial king-pin displacement (start and ~/reset) [m]; in [-2, 2]"/>
   <arg name="y_dot0" default="0.0" description="plant: Initial king-pin velocity (start and ~/reset; the no-slip tyre: from its constraint) [m/s]; in [-50, 50]"/>
   <arg name="delta0" default="0.01" description="plant: Initial fork angle (start and ~/reset) [rad]; in [-1.5, 1.5]"/>

@@ -81,6 +81,8 @@ DYNAMIC_STATES = {
     'magic_formula': (Y_POS, Y_DOT, DELTA, DELTA_DOT, Y_FORCE),
     'nonholonomic': (Y_POS, DELTA, DELTA_DOT),
     'stretched_string': (Y_POS, Y_DOT, DELTA, DELTA_DOT, ETA1, TRAVEL),
+    # the string with sigma -> 0 and a friction limit: the same states, eta1 held at 0
+    'brush': (Y_POS, Y_DOT, DELTA, DELTA_DOT, ETA1, TRAVEL),
 }
 
 

@@ -28,7 +28,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, fields, replace
 from typing import Any, Optional, Sequence
 
-TYRE_MODELS = ('relaxed', 'nonholonomic', 'magic_formula', 'stretched_string')
+TYRE_MODELS = ('relaxed', 'nonholonomic', 'magic_formula', 'stretched_string', 'brush')
 #: the plant's physics rate by default [Hz] (the table's ``rate_hz``), and so the step [s]
 #: every simulation takes unless told otherwise
 RATE_HZ = 1000.0
@@ -36,7 +36,7 @@ STEP = 1.0 / RATE_HZ
 #: the tyre models whose side force is a state that lags the slip (eq. 26)
 RELAXED_TYRES = ('relaxed', 'magic_formula')
 #: the tyre models whose contact patch remembers the road (a delay in the equations)
-STRING_TYRES = ('stretched_string',)
+STRING_TYRES = ('stretched_string', 'brush')
 #: the tyre models with a lateral stiffness: a relaxation length sigma and cornering stiffness C
 ELASTIC_TYRES = RELAXED_TYRES + ('stretched_string',)
 
@@ -94,16 +94,19 @@ class ShimmyParams:
     e: float = parameter(1.0, 'm', 'King pin to tyre contact point', 0.01, 10.0, positive=True)
     f: float = parameter(0.6, 'm', 'King pin to fork centre of mass', 0.0, 10.0)
     C: float = parameter(40000.0, 'N/rad', 'Tyre cornering stiffness', 1.0, 1e8, positive=True,
-                         tyre_models=ELASTIC_TYRES, search=(10.0, 1e8))
+                         tyre_models=ELASTIC_TYRES + ('brush',), search=(10.0, 1e8))
     tyre_model: str = parameter('relaxed', '', 'Tyre model: relaxed (eq. 26), nonholonomic '
                                 '(no side slip, section 3), magic_formula (eq. 26 towards '
                                 "Pacejka's Magic Formula: the side force saturates) or "
-                                'stretched_string (a contact patch that remembers the road)',
+                                'stretched_string (a contact patch that remembers the road) or '
+                                'brush (a patch of bristles that stick and slide at the '
+                                'friction limit of a parabolic pressure)',
                                 choices=TYRE_MODELS)
     tyre_peak_force: float = parameter(
         2000.0, 'N', 'Magic Formula: peak side force D, the friction limit (friction '
-        'coefficient 1 at the 2 kN load)', 1.0, 1e7, positive=True,
-        tyre_models=('magic_formula',), search=(10.0, 1e6), linear=False)
+        'coefficient 1 at the 2 kN load); brush: the friction limit mu F_z', 1.0, 1e7,
+        positive=True, tyre_models=('magic_formula', 'brush'), search=(10.0, 1e6),
+        linear=False)
     tyre_shape_factor: float = parameter(
         1.3, '', 'Magic Formula: shape factor Cm (1 < Cm < 2: the force falls past its peak)',
         0.05, 2.0, positive=True, tyre_models=('magic_formula',), linear=False)
@@ -112,7 +115,8 @@ class ShimmyParams:
         -10.0, 0.999, tyre_models=('magic_formula',), linear=False)
     tyre_contact_half_length: float = parameter(
         0.1, 'm', 'Stretched string: half length a of the contact patch (its memory of the '
-        'road lasts 2 a / v)', 0.0, 1.0, positive=True, tyre_models=('stretched_string',),
+        'road lasts 2 a / v); brush: of its patch', 0.0, 1.0, positive=True,
+        tyre_models=STRING_TYRES,
         search=(1e-3, 1.0))
 
     def with_(self, **changes: Any) -> 'ShimmyParams':

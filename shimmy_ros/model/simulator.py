@@ -161,12 +161,12 @@ class Simulator:
 
         The string tyre keeps its patch and leading edge through changes of its parameters
         (a new ``a`` lays at the new spacing from now on); it starts undeformed when the
-        tyre model changes to it.
+        tyre model changes to it (the brush tyre's too, from the string tyre and back).
         """
-        was_string = self.p.tyre_model in STRING_TYRES
+        same_patch = self.p.tyre_model == p.tyre_model   # string <-> brush: laid anew
         patch = self.integrator.patch
         self._use(p)
-        if p.tyre_model in STRING_TYRES and was_string:
+        if p.tyre_model in STRING_TYRES and same_patch:
             self.integrator.patch = patch
             self.full[Y_FORCE], self.Mz = self.integrator.forces(self.dynamic)
             return

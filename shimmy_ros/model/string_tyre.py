@@ -50,18 +50,32 @@ from typing import Any
 
 import numpy as np
 from shimmy_ros.model.arrays import Real
+from shimmy_ros.model.brush_tyre import (BRUSH, brush_integrals, brush_integrals_of_one,
+                                         limit_scale, slide_many)
 from shimmy_ros.model.geometry import contact_point
 from shimmy_ros.model.parameters import ShimmyParams
 
 #: the contact patch is resolved by this many road points' spacings
 PATCH_SEGMENTS = 32
+#: the brush tyre's patch (as fine as the string's: its integrals are exact in the steady state)
+BRUSH_SEGMENTS = 32
 #: points kept beyond the patch's length (the one behind the rear edge, and slack)
 SPARE = 4
 
 
+def segments(p: ShimmyParams) -> int:
+    """Return the number of road points' spacings over the patch of ``p.tyre_model``."""
+    return BRUSH_SEGMENTS if p.tyre_model == BRUSH else PATCH_SEGMENTS
+
+
+def string_sigma(p: ShimmyParams) -> Real:
+    """Return sigma [m] of the string outside the patch: the brush tyre's is 0 (none there)."""
+    return 0.0 if p.tyre_model == BRUSH else p.sigma
+
+
 def string_stiffness(p: ShimmyParams) -> Real:
     """c_c [N/m^2]: the string's lateral stiffness per length, C / (2 (sigma + a)^2)."""
-    return p.C / (2.0 * (p.sigma + p.tyre_contact_half_length) ** 2)
+    return p.C / (2.0 * (string_sigma(p) + p.tyre_contact_half_length) ** 2)
 
 
 def patch_forces(I0: Any, I1: Any, eta1: Any, eta2: Any, p: ShimmyParams) -> tuple:
@@ -71,7 +85,7 @@ def patch_forces(I0: Any, I1: Any, eta1: Any, eta2: Any, p: ShimmyParams) -> tup
     ``I0`` = integral of eta dxi [m^2], ``I1`` = integral of xi eta dxi [m^3], ``eta1`` and
     ``eta2`` the deflections at the leading and the rear edge [m].
     """
-    c_c, sigma = string_stiffness(p), p.sigma
+    c_c, sigma = string_stiffness(p), string_sigma(p)
     Y = c_c * (I0 + sigma * (eta1 + eta2))
     Mz = c_c * (I1 + sigma * (sigma + p.tyre_contact_half_length) * (eta1 - eta2))
     return Y, Mz
@@ -79,7 +93,13 @@ def patch_forces(I0: Any, I1: Any, eta1: Any, eta2: Any, p: ShimmyParams) -> tup
 
 def leading_edge_rate(v_lat: Any, v_long: Any, delta_dot: Any, eta1: Any,
                       p: ShimmyParams) -> Any:
-    """d(eta1)/dt [m/s]: the leading edge follows the wheel's lateral motion over sigma."""
+    """
+    d(eta1)/dt [m/s]: the leading edge follows the wheel's lateral motion over sigma.
+
+    The brush tyre's (sigma -> 0) is 0: its bristles enter undeflected, eta1 = 0.
+    """
+    if p.tyre_model == BRUSH:
+        return 0.0 * v_lat
     return -v_lat - p.tyre_contact_half_length * delta_dot - v_long * eta1 / p.sigma
 
 
@@ -190,7 +210,9 @@ class Patch:
 
     def __init__(self, p: ShimmyParams, travel: Any, y: Any, delta: Any,
                  batch: tuple = (), eta1: Any = 0.0) -> None:
-        self.size = PATCH_SEGMENTS + SPARE
+        self.size = segments(p) + SPARE
+        #: the brush tyre's last slid pose (travel, y, delta, p) and its integrals (one run)
+        self._slid: Any = None
         self.batch = tuple(batch)
         self.X: Any
         self.L: Any
@@ -216,8 +238,8 @@ class Patch:
 
     @staticmethod
     def spacing(p: ShimmyParams) -> Any:
-        """Return the road distance between laid points [m]: 2 a / PATCH_SEGMENTS."""
-        return 2.0 * p.tyre_contact_half_length / PATCH_SEGMENTS
+        """Return the road distance between laid points [m]: 2 a / segments(p)."""
+        return 2.0 * p.tyre_contact_half_length / segments(p)
 
     def forces(self, travel: Any, y: Any, delta: Any, eta1: Any, p: ShimmyParams) -> tuple:
         """(Y, M_z) with the fork at (travel, y, delta) and the leading edge at eta1."""
@@ -234,13 +256,23 @@ class Patch:
         xi[1:] += dL * s
         np.multiply(dL, c, out=eta[1:])
         eta[1:] -= dX * s
-        I0, I1, eta2 = patch_integrals(xi, eta, a)
+        if p.tyre_model == BRUSH:
+            I0, I1, eta2 = brush_integrals(xi, eta, p, self.spacing(p))
+        else:
+            I0, I1, eta2 = patch_integrals(xi, eta, a)
         return patch_forces(I0, I1, eta1, eta2, p)
 
     def integrals(self, travel: float, y: float, delta: float, eta1: float,
                   p: ShimmyParams) -> tuple:
         """(I0, I1, eta1, eta2) of one run, in plain floats."""
         c, s = math.cos(delta), math.sin(delta)
+        if p.tyre_model == BRUSH:
+            if self._slid is not None and self._slid[0] == (travel, y, delta, p):
+                return self._slid[1]      # the pose just slid at (Patch.lay)
+            I0, I1, eta2 = brush_integrals_of_one(
+                p.tyre_contact_half_length, limit_scale(p), self.spacing(p), self.X, self.L,
+                c, s, travel - p.e * c, y - p.e * s)
+            return I0, I1, eta1, eta2
         I0, I1, eta2 = patch_integrals_of_one(p.tyre_contact_half_length, eta1, self.X,
                                               self.L, c, s, travel - p.e * c, y - p.e * s)
         return I0, I1, eta1, eta2
@@ -260,11 +292,28 @@ class Patch:
         return np.concatenate([xi[:last], [-a]]), np.concatenate([eta[:last], [rear]])
 
     def lay(self, travel: Any, y: Any, delta: Any, eta1: Any, p: ShimmyParams) -> None:
-        """Lay the points the touchdown point passed since the last call (at the spacing)."""
+        """
+        Lay the points the touchdown point passed since the last call (at the spacing).
+
+        The brush tyre's points past the friction limit then slide onto it.
+        """
         if not self.batch:   # plain floats (numpy's scalars would slow every later step)
             X1, L1 = touchdown(travel, y, delta, eta1, p)
             self._lay_one(float(X1), float(L1), float(self.spacing(p)))
+            if p.tyre_model == BRUSH:   # slide, and keep the integrals of the same pass
+                c, s = math.cos(delta), math.sin(delta)
+                I0, I1, eta2 = brush_integrals_of_one(
+                    p.tyre_contact_half_length, limit_scale(p), self.spacing(p), self.X,
+                    self.L, c, s, travel - p.e * c, y - p.e * s, slide=True)
+                self._slid = ((travel, y, delta, p), (I0, I1, 0.0, eta2))
             return
+        self._lay_many(travel, y, delta, eta1, p)
+        if p.tyre_model == BRUSH:
+            c, s = np.cos(delta), np.sin(delta)
+            slide_many(self.X, self.L, c, s, travel - p.e * c, y - p.e * s, p,
+                       self.spacing(p))
+
+    def _lay_many(self, travel: Any, y: Any, delta: Any, eta1: Any, p: ShimmyParams) -> None:
         X1, L1 = touchdown(travel, y, delta, eta1, p)
         X0, L0 = self.front
         spacing = np.broadcast_to(np.asarray(self.spacing(p), dtype=float), self.batch)
