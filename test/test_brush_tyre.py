@@ -20,13 +20,17 @@ the characteristic equation (not the patch's discretisation), the closed-form br
 (Pacejka ch. 3), brute-force quadrature; the discretisation's convergence by halving the
 cells.
 """
+import json
 import math
 
+from hypothesis import given, settings
+from hypothesis import strategies as st
 import numpy as np
 import pytest
+from shimmy_ros.cli.analyze import main as analyze_main
 from shimmy_ros.linear.linearise import eigenvalues
 from shimmy_ros.linear.modes import measure
-from shimmy_ros.model import brush_tyre, string_tyre
+from shimmy_ros.model import brush_tyre, steady_tyre, string_tyre
 from shimmy_ros.model.parameters import ShimmyParams
 from shimmy_ros.model.simulator import Simulator
 from shimmy_ros.nonlinear.cycles import swings
@@ -122,3 +126,53 @@ def test_live_changes_in_and_out_of_brush_keep_the_run_and_relay_the_patch():
         before = after
         for _ in range(100):
             assert all(math.isfinite(v) for v in sim.step(0.0))
+
+
+def pacejka_brush(s, C, D, a):
+    """Return the brush curve with parabolic pressure, typed from Pacejka ch. 3 (not ours)."""
+    theta = C / (3.0 * D)          # 2 c_p a^2 / (3 mu F_z) with C = 2 c_p a^2
+    u = abs(theta * s)
+    if u >= 1.0:
+        return D * math.copysign(1.0, s), 0.0, 1.0
+    Y = 3.0 * D * theta * s * (1.0 - u + u * u / 3.0)
+    Mz = -D * a * theta * s * (1.0 - 3.0 * u + 3.0 * u * u - u ** 3)
+    return Y, Mz, u
+
+
+@settings(max_examples=40, deadline=None)
+@given(slip=st.floats(-0.6, 0.6), a=st.floats(0.02, 0.5), C=st.floats(2e3, 5e5),
+       D=st.floats(200.0, 2e4))
+def test_steady_brush_curve_is_the_closed_form_at_slips_no_test_chose(slip, a, C, D):
+    """The plant's own patch laid at a constant slip: Y, M_z and the share, Pacejka's to 1e-3."""
+    p = ShimmyParams(tyre_model='brush', tyre_contact_half_length=a, C=C, tyre_peak_force=D)
+    curve = steady_tyre.steady_curve(p, np.array([slip]))
+    Y, Mz, share = pacejka_brush(slip, C, D, a)
+    assert abs(curve.Y[0] - Y) < 1e-3 * D
+    assert abs(curve.Mz[0] - Mz) < 1e-3 * D * a
+    assert abs(curve.sliding[0] - share) < 1.0 / 32   # within a cell (the rear edge's)
+    assert steady_tyre.check_curve(curve, p).passed
+
+
+def test_analyze_tyre_every_model_and_its_refusals(capsys):
+    """`analyze tyre` for each tyre (JSON strict, checked where it can be); bad input exit 2."""
+    for model in ('relaxed', 'magic_formula', 'stretched_string', 'brush'):
+        assert analyze_main(['tyre', '--tyre-model', model, '--slip', '-0.2:0.2:0.1',
+                             '--json']) == 0
+        out = json.loads(capsys.readouterr().out)
+        assert len(out['Y']) == 5 and out['Y'][2] == 0.0
+        if model in ('stretched_string', 'brush'):
+            assert out['check']['passed'] is True
+        else:
+            assert out['check'] is None and out['check_reason']
+        if model == 'magic_formula':
+            assert abs(out['Y'][4]) < 2000.0 + 1e-9
+    assert analyze_main(['tyre', '--tyre-model', 'brush', '--tyre-peak-force', '1000',
+                         '--slip', '0.5:0.5:1', '--json']) == 0
+    assert json.loads(capsys.readouterr().out)['Y'] == [pytest.approx(1000.0)]
+    for bad in (['--tyre-model', 'brush', '--sigma', '0.3'], ['--tyre-model', 'relaxed',
+                '--sigma', '0.3'], ['--tyre-model', 'nonholonomic'], ['--slip', '0:20:1'],
+                ['--tyre-model', 'brush', '--tyre-peak-force', 'nan'], ['--k', '3'],
+                ['--all-tyres'], ['--tyre-model', 'brush', '--tyre-shape-factor', '1.5']):
+        assert analyze_main(['tyre'] + bad) == 2, bad
+        err = capsys.readouterr().err
+        assert err.count('\n') == 1 and 'Traceback' not in err

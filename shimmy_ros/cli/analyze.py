@@ -31,7 +31,7 @@ import sys
 
 import numpy as np
 from shimmy_ros import table
-from shimmy_ros.cli import analyze_delay, analyze_folds
+from shimmy_ros.cli import analyze_delay, analyze_folds, analyze_tyre
 from shimmy_ros.cli import analyze_nonlinear as nonlinear
 from shimmy_ros.cli import analyze_tyres as tyres
 from shimmy_ros.cli.options import (acting, add_animation_options, add_engine_options, animate,
@@ -106,6 +106,7 @@ def _parser() -> argparse.ArgumentParser:
     _linear_commands(sub, common)
     nonlinear.add_commands(sub, common)
     analyze_folds.add_commands(sub, common)
+    analyze_tyre.add_commands(sub)
     return ap
 
 
@@ -448,7 +449,7 @@ def tyre_taken(cmd: str, p, d=None) -> None:
 COMMANDS = {'eig': cmd_eig, 'sweep': cmd_sweep, 'critical': cmd_critical,
             'margin': cmd_margin, 'chart': cmd_chart, 'response': cmd_response,
             'tune': cmd_tune, 'compare-tyres': tyres.cmd_compare_tyres, **nonlinear.COMMANDS,
-            **analyze_folds.COMMANDS}
+            **analyze_folds.COMMANDS, **analyze_tyre.COMMANDS}
 
 
 def main(argv=None) -> int:

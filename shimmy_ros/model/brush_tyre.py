@@ -32,6 +32,7 @@ it and integrate the limit's parabola exactly on a piece whose two ends both sli
 """
 from __future__ import annotations
 
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -171,7 +172,29 @@ def clipped_line_of_one(xa: float, ea: float, xb: float, eb: float, lo: float, a
     return r0, r1
 
 
-def brush_integrals(xi: np.ndarray, eta: np.ndarray, p: ShimmyParams, spacing: Any) -> tuple:
+def limit_integrals(lo: Any, hi: Any, a: Any, q: Any) -> tuple:
+    """Return (int l dxi, int xi l dxi) over [lo, hi] of the limit l = q (1 - xi^2 / a^2)."""
+    a2 = a * a
+    return (q * ((hi - lo) - (hi ** 3 - lo ** 3) / (3.0 * a2)),
+            q * ((hi * hi - lo * lo) / 2.0 - (hi ** 4 - lo ** 4) / (4.0 * a2)))
+
+
+def over_length(xa: Any, ea: Any, xb: Any, eb: Any, lo: Any, a: Any, q: Any) -> Any:
+    """Return the length [m] of [lo, xa] where the line of :func:`clipped_line` is on the limit."""
+    k = q / (a * a)
+    m = (ea - eb) / (xa - xb)
+    c = ea - m * xa
+    out = 0.0
+    for mm, cc in ((m, c - q), (-m, -c - q)):      # e - l > 0, -e - l > 0: convex quadratics
+        root = np.sqrt(np.maximum(mm * mm - 4.0 * k * cc, 0.0))
+        r1 = np.clip((-mm - root) / (2.0 * k), lo, xa)
+        r2 = np.clip((-mm + root) / (2.0 * k), lo, xa)
+        out = out + (xa - lo) - (r2 - r1)
+    return out
+
+
+def brush_integrals(xi: np.ndarray, eta: np.ndarray, p: ShimmyParams, spacing: Any,
+                    share: bool = False) -> tuple:
     """
     Return (I0, I1, eta2) of the brush's patch through the nodes (xi, eta).
 
@@ -182,52 +205,106 @@ def brush_integrals(xi: np.ndarray, eta: np.ndarray, p: ShimmyParams, spacing: A
     same side follows the limit's parabola (its area above the chord added exactly); in the
     rear zone, the last ``spacing`` before ``xi = -a`` where the limit falls to 0, the road's
     line between the nodes is held within the limit exactly (:func:`clipped_line`): a node's
-    clamp there would cost the profile a spacing's worth of area.
+    clamp there would cost the profile a spacing's worth of area. ``share``: also return the
+    share of the patch's length on the limit (the same profile's).
     """
-    a = p.tyre_contact_half_length
-    q = limit_scale(p)
+    n = _nodes(xi, eta, p, spacing)
+    I0, I1 = _patch_pieces(n)
+    r0, r1 = _rear_zone(n, p)
+    I0, I1 = I0 + r0, I1 + r1
+    short = xi[-1] > -n.a   # the patch reaches past the oldest point: a straight tail, held
+    if np.any(short):
+        t0, t1 = clipped_line(xi[-1], n.val[-1], xi[-1] - 1.0, n.val[-1],
+                              -n.a + 0.0 * xi[-1], n.a, n.q)
+        I0, I1 = I0 + np.where(short, t0, 0.0), I1 + np.where(short, t1, 0.0)
+    if not share:
+        return I0, I1, np.zeros_like(I0)
+    return I0, I1, np.zeros_like(I0), _sliding_length(n) / (2.0 * n.a)
+
+
+def _nodes(xi: np.ndarray, eta: np.ndarray, p: ShimmyParams, spacing: Any) -> SimpleNamespace:
+    """Classify the nodes: clamped values, which are on the limit and on which side."""
+    a, q = p.tyre_contact_half_length, limit_scale(p)
     rear = xi < -a + spacing
     inside = (np.abs(xi) <= a) & ~rear
     lim = np.where(inside, limit(xi, p), np.inf)
     val = np.clip(eta, -lim, lim)
     on = inside & (np.abs(eta) >= lim - TOUCH * q)
     side = np.sign(val)
-    side[0] = side[1]                      # the front node (a, 0) is on the limit either way
+    for _ in range(2):   # a node at the front (limit 0, as the front node (a, 0)) is on the
+        side[:-1] = np.where(side[:-1] == 0, side[1:], side[:-1])   # limit either way
     on[0] = True
     xa, xb, ea, eb = xi[:-1], xi[1:], val[:-1], val[1:]
     ahead = xb < xa
     plain = ahead & ~rear[1:]
-    w = np.where(plain, xa - xb, 0.0)
+    return SimpleNamespace(a=a, q=q, val=val, on=on, side=side, xa=xa, xb=xb, ea=ea, eb=eb,
+                           ahead=ahead, plain=plain, rear=rear,
+                           w=np.where(plain, xa - xb, 0.0))
+
+
+def _patch_pieces(n: SimpleNamespace) -> tuple:
+    """(I0, I1) of the pieces before the rear zone: sticking, sliding, where sliding starts."""
+    a, q, xa, xb, ea, eb, w = n.a, n.q, n.xa, n.xb, n.ea, n.eb, n.w
     I0 = np.sum(w * (ea + eb), axis=0) / 2.0
     I1 = np.sum(w * (xa * (2 * ea + eb) + xb * (ea + 2 * eb)), axis=0) / 6.0
     # a piece from a sticking node to a sliding one behind it: the sticking line (the piece
     # in front's) runs on until it meets the limit (exact in the steady state)
-    slope = np.zeros_like(xa)
-    slope[1:] = (ea[:-1] - ea[1:]) / np.where(ahead[:-1], xa[:-1] - xa[1:], 1.0)
-    led = np.zeros_like(ahead)
-    led[1:] = ahead[:-1]
-    onset = plain & ~on[:-1] & on[1:] & led & (slope != 0)
-    t0, t1 = clipped_line(xa, ea, xa - 1.0, ea - slope, np.where(onset, xb, xa), a, q)
-    tw = np.where(onset, w, 0.0)
-    I0 = I0 + np.sum(np.where(onset, t0, 0.0) - tw * (ea + eb) / 2.0, axis=0)
-    I1 = I1 + np.sum(np.where(onset, t1, 0.0)
+    n.slope = np.zeros_like(xa)
+    n.slope[1:] = (ea[:-1] - ea[1:]) / np.where(n.ahead[:-1], xa[:-1] - xa[1:], 1.0)
+    led = np.zeros_like(n.ahead)
+    led[1:] = n.ahead[:-1]
+    n.onset = n.plain & ~n.on[:-1] & n.on[1:] & led & (n.slope != 0)
+    t0, t1 = clipped_line(xa, ea, xa - 1.0, ea - n.slope, np.where(n.onset, xb, xa), a, q)
+    tw = np.where(n.onset, w, 0.0)
+    I0 = I0 + np.sum(np.where(n.onset, t0, 0.0) - tw * (ea + eb) / 2.0, axis=0)
+    I1 = I1 + np.sum(np.where(n.onset, t1, 0.0)
                      - tw * (xa * (2 * ea + eb) + xb * (ea + 2 * eb)) / 6.0, axis=0)
-    both = plain & on[:-1] & on[1:] & (side[:-1] == side[1:]) & (side[1:] != 0)
-    bump = np.where(both, side[:-1] * q / (a * a) * w ** 3 / 6.0, 0.0)
-    I0 = I0 + np.sum(bump, axis=0)
-    I1 = I1 + np.sum(bump * (xa + xb) / 2.0, axis=0)
-    zone = ahead & rear[1:] & (xa > -a)
-    lo = np.maximum(xb, -a)
+    side = n.side
+    n.both = n.plain & n.on[:-1] & n.on[1:] & (side[:-1] == side[1:]) & (side[1:] != 0)
+    bump = np.where(n.both, side[:-1] * q / (a * a) * w ** 3 / 6.0, 0.0)
+    return I0 + np.sum(bump, axis=0), I1 + np.sum(bump * (xa + xb) / 2.0, axis=0)
+
+
+def _rear_zone(n: SimpleNamespace, p: ShimmyParams) -> tuple:
+    """(I0, I1) of the rear zone: the road's line held within the limit, or sliding whole."""
+    a, q, xa, xb, ea, eb, side = n.a, n.q, n.xa, n.xb, n.ea, n.eb, n.side
+    zone = n.zone = n.ahead & n.rear[1:] & (xa > -a)
+    lo = n.lo = np.maximum(xb, -a)
     r0, r1 = clipped_line(xa, ea, np.where(zone, xb, xa - 1.0), eb, np.where(zone, lo, xa),
                           a, q)
-    I0 = I0 + np.sum(np.where(zone, r0, 0.0), axis=0)
-    I1 = I1 + np.sum(np.where(zone, r1, 0.0), axis=0)
-    short = xi[-1] > -a   # the patch reaches past the oldest point: a straight tail, held
-    if np.any(short):
-        t0, t1 = clipped_line(xi[-1], val[-1], xi[-1] - 1.0, val[-1],
-                              -a + 0.0 * xi[-1], a, q)
-        I0, I1 = I0 + np.where(short, t0, 0.0), I1 + np.where(short, t1, 0.0)
-    return I0, I1, np.zeros_like(I0)
+    # a zone piece from a sliding node to one the road holds past the limit slides whole
+    full = zone & n.on[:-1] & (side[:-1] * eb >= limit(lo, p))
+    rows = np.nonzero(np.any(zone.reshape(len(xa), -1), axis=1))[0]
+    for i in rows[rows > 0]:   # and so on along the zone (its nodes are not clamped)
+        full[i] |= zone[i] & full[i - 1] & (side[i] * eb[i] >= limit(lo[i], p))
+        side[i] = np.where(full[i - 1], side[i - 1], side[i])
+    n.full = full
+    f0, f1 = limit_integrals(lo, np.where(zone, xa, lo), a, q)
+    r0, r1 = np.where(full, side[:-1] * f0, r0), np.where(full, side[:-1] * f1, r1)
+    return np.sum(np.where(zone, r0, 0.0), axis=0), np.sum(np.where(zone, r1, 0.0), axis=0)
+
+
+def _sliding_length(n: SimpleNamespace) -> Any:
+    """Return the length [m] of the profile on the limit (the integrals' profile)."""
+    a, q, xa, xb, ea, eb = n.a, n.q, n.xa, n.xb, n.ea, n.eb
+    length = np.sum(np.where(n.both, n.w, 0.0), axis=0)
+    length = length + np.sum(np.where(n.onset, over_length(
+        xa, ea, xa - 1.0, ea - n.slope, np.where(n.onset, xb, xa), a, q), 0.0), axis=0)
+    length = length + np.sum(np.where(n.zone & ~n.full, over_length(
+        xa, ea, np.where(n.zone, xb, xa - 1.0), eb, np.where(n.zone, n.lo, xa), a, q), 0.0),
+        axis=0)
+    return length + np.sum(np.where(n.full, xa - n.lo, 0.0), axis=0)
+
+
+def _zone_piece(xa: float, ea: float, xb: float, eb: float, slid: int, a: float,
+                q: float) -> tuple:
+    """(I0, I1, slid) of a rear-zone piece of one run: sliding whole, or the line held."""
+    lo = xb if xb > -a else -a
+    if slid and slid != 2 and slid * eb >= q * (1.0 - lo * lo / (a * a)):
+        r0, r1 = limit_integrals(lo, xa, a, q)     # from a sliding node: it all slides
+        return slid * r0, slid * r1, slid
+    r0, r1 = clipped_line_of_one(xa, ea, xb, eb, lo, a, q)
+    return r0, r1, 0
 
 
 def brush_integrals_of_one(a: float, q: float, spacing: float, X: Any, L: Any, c: float,
@@ -242,7 +319,7 @@ def brush_integrals_of_one(a: float, q: float, spacing: float, X: Any, L: Any, c
     onto it (:func:`slide_one` in the same pass: the plant's step does both).
     """
     k, tq = q / (a * a), TOUCH * q
-    I0 = I1 = B0 = B1 = R0 = R1 = 0.0
+    I0 = I1 = B0 = B1 = R0 = R1 = 0.0    # trapezoids, parabolas' bumps, clipped pieces
     xa, ea, slid = a, 0.0, 2          # 2: the front node is on the limit on either side
     zone, m, i = spacing - a, 0.0, -1  # m: the slope of the last sticking piece
     for Xi, Li in zip(X, L):
@@ -253,40 +330,30 @@ def brush_integrals_of_one(a: float, q: float, spacing: float, X: Any, L: Any, c
             continue
         eb = dL * c - dX * s
         if xb < zone:                 # the rear zone: the line held within the limit
-            r0, r1 = clipped_line_of_one(xa, ea, xb, eb, xb if xb > -a else -a, a, q)
-            R0 += r0
-            R1 += r1
+            r0, r1, slid = _zone_piece(xa, ea, xb, eb, slid, a, q)
+            R0, R1 = R0 + r0, R1 + r1
             if xb <= -a:
                 return I0 * 0.5 + B0 / 6.0 + R0, I1 / 6.0 + B1 / 12.0 + R1, 0.0
             xa, ea = xb, eb
             continue
         lim = q - k * xb * xb
         w = xa - xb
-        if -lim + tq < eb < lim - tq:     # sticking
-            m = (ea - eb) / w
-            I0 += w * (ea + eb)
-            I1 += w * (xa * (ea + ea + eb) + xb * (ea + eb + eb))
-            xa, ea, slid = xb, eb, 0
-            continue
-        on = 1 if eb > 0.0 else -1
-        if slide and xb <= a:
-            d = on * lim - eb
-            X[i] = Xi - d * s
-            L[i] = Li + d * c
-        eb = on * lim
-        if not slid and m:     # sliding starts: the sticking line runs on to the limit
-            r0, r1 = clipped_line_of_one(xa, ea, xa - 1.0, ea - m, xb, a, q)
-            R0 += r0
-            R1 += r1
-            xa, ea, slid = xb, eb, on
-            continue
+        on = 0 if -lim + tq < eb < lim - tq else 1 if eb > 0.0 else -1
+        if on:                        # on the limit: slides
+            if slide and xb <= a:
+                X[i], L[i] = Xi - (on * lim - eb) * s, Li + (on * lim - eb) * c
+            eb = on * lim
+            if not slid and m:     # sliding starts: the sticking line runs on to the limit
+                r0, r1 = clipped_line_of_one(xa, ea, xa - 1.0, ea - m, xb, a, q)
+                R0, R1 = R0 + r0, R1 + r1
+                xa, ea, slid = xb, eb, on
+                continue
+            if on == slid or slid == 2:
+                bump = on * k * w * w * w
+                B0, B1 = B0 + bump, B1 + bump * (xa + xb)
         m = (ea - eb) / w
         I0 += w * (ea + eb)
         I1 += w * (xa * (ea + ea + eb) + xb * (ea + eb + eb))
-        if on == slid or slid == 2:
-            bump = on * k * w * w * w
-            B0 += bump
-            B1 += bump * (xa + xb)
         xa, ea, slid = xb, eb, on
     r0, r1 = clipped_line_of_one(xa, ea, xa - 1.0, ea, -a, a, q)   # past the oldest point
     return I0 * 0.5 + B0 / 6.0 + R0 + r0, I1 / 6.0 + B1 / 12.0 + R1 + r1, 0.0

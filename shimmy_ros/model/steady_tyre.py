@@ -27,9 +27,10 @@ Dynamics*, ch. 3) the brush tyre is checked against.
 from __future__ import annotations
 
 from dataclasses import dataclass
+import math
 
 import numpy as np
-from shimmy_ros.model.brush_tyre import BRUSH, limit
+from shimmy_ros.model.brush_tyre import BRUSH, brush_integrals
 from shimmy_ros.model.parameters import ShimmyParams, STRING_TYRES
 from shimmy_ros.model.string_tyre import Patch, segments, SPARE, string_sigma
 from shimmy_ros.model.tyre import steady_side_force
@@ -86,16 +87,11 @@ def _patch_steady(p: ShimmyParams, slip: np.ndarray) -> tuple:
 
 
 def _sliding_share(patch: Patch, travel: np.ndarray, y: np.ndarray, p: ShimmyParams) -> tuple:
-    """Return the share of the patch's length whose bristles are on the friction limit."""
+    """Return the share of the patch's length on the friction limit (the integrals' profile)."""
     a = p.tyre_contact_half_length
-    xi = patch.X - (travel - p.e)                # delta = 0: the wheel frame is the road's
-    eta = patch.L - (y - 0.0)
-    lim = limit(xi, p)
-    on = (np.abs(eta) >= lim * (1.0 - 1e-9)) & (np.abs(xi) < a)
-    xa = np.concatenate([np.full((1,) + xi.shape[1:], a), xi[:-1]])
-    w = np.clip(xa, -a, a) - np.clip(xi, -a, a)
-    prev = np.concatenate([np.zeros((1,) + on.shape[1:], bool), on[:-1]])
-    return np.sum(w * (on.astype(float) + prev) / 2.0, axis=0) / (2.0 * a)
+    xi = np.concatenate([np.full((1,) + travel.shape, a), patch.X - (travel - p.e)])
+    eta = np.concatenate([np.zeros((1,) + travel.shape), patch.L - y])   # delta = 0
+    return brush_integrals(xi, eta, p, Patch.spacing(p), share=True)[3]
 
 
 def brush_closed_form(p: ShimmyParams, slip: np.ndarray) -> tuple:
@@ -115,3 +111,51 @@ def brush_closed_form(p: ShimmyParams, slip: np.ndarray) -> tuple:
     Y = np.where(np.abs(ts) < 1.0, 3.0 * D * ts * (1.0 - u + u * u / 3.0), D * np.sign(ts))
     Mz = np.where(np.abs(ts) < 1.0, -D * a * ts * (1.0 - 3 * u + 3 * u * u - u ** 3), 0.0)
     return Y, Mz, u
+
+
+def string_closed_form(p: ShimmyParams, slip: np.ndarray) -> tuple:
+    """
+    Return the stretched string's steady (Y [N], M_z [N m]) in closed form, the model's terms.
+
+    The steady deflection is ``s (sigma + a - xi)`` in the patch (eta1 = s sigma, eta2 =
+    s (sigma + 2 a)): ``Y = C s``, ``M_z = -C s a (a^2 / 3 + sigma (sigma + a)) / (sigma + a)^2``.
+    """
+    slip = np.asarray(slip, dtype=float)
+    a, sigma = p.tyre_contact_half_length, p.sigma
+    return p.C * slip, -p.C * slip * a * (a * a / 3.0 + sigma * (sigma + a)) / (sigma + a) ** 2
+
+
+@dataclass
+class CurveCheck:
+    """The steady curve against a second method: what, its largest differences, over what."""
+
+    method: str               #: the second method, in words ('' where there is none)
+    dY: float                 #: largest |Y - Y_other| [N] (NaN: no check)
+    dMz: float                #: largest |M_z - M_z_other| [N m]
+    dshare: float             #: largest difference of the sliding share (NaN: none checked)
+    scale: float              #: the force the differences are measured against [N]
+    passed: bool              #: dY and dMz / a within TOLERANCE of scale
+
+
+#: the steady curve must equal the closed form to this share of the friction limit (issue 43)
+TOLERANCE = 1e-3
+
+
+def check_curve(curve: SteadyCurve, p: ShimmyParams) -> CurveCheck:
+    """Check a steady curve against the closed form of its tyre (where there is one)."""
+    if p.tyre_model == BRUSH:
+        Y, Mz, share = brush_closed_form(p, curve.slip)
+        method, scale = 'the closed-form brush curve, parabolic pressure (Pacejka ch. 3)', \
+            float(p.tyre_peak_force)
+        dshare = float(np.max(np.abs(curve.sliding - share)))
+    elif p.tyre_model == 'stretched_string':
+        Y, Mz = string_closed_form(p, curve.slip)
+        method, scale, dshare = "the string's steady deflection in closed form", \
+            float(np.max(np.abs(Y))) or 1.0, math.nan
+    else:
+        return CurveCheck('', math.nan, math.nan, math.nan, math.nan, False)
+    dY = float(np.max(np.abs(curve.Y - Y)))
+    dMz = float(np.max(np.abs(curve.Mz - Mz)))
+    a = p.tyre_contact_half_length
+    ok = bool(dY <= TOLERANCE * scale and dMz <= TOLERANCE * scale * a)
+    return CurveCheck(method, dY, dMz, dshare, scale, ok)
