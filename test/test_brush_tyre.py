@@ -31,8 +31,9 @@ from shimmy_ros.cli.analyze import main as analyze_main
 from shimmy_ros.linear.linearise import eigenvalues
 from shimmy_ros.linear.modes import measure
 from shimmy_ros.model import brush_tyre, steady_tyre, string_tyre
+from shimmy_ros.model.control import Damper
 from shimmy_ros.model.parameters import ShimmyParams
-from shimmy_ros.model.simulator import Simulator
+from shimmy_ros.model.simulator import simulate, Simulator
 from shimmy_ros.nonlinear.cycles import swings
 
 BRUSH = ShimmyParams(tyre_model='brush')
@@ -176,3 +177,45 @@ def test_analyze_tyre_every_model_and_its_refusals(capsys):
         assert analyze_main(['tyre'] + bad) == 2, bad
         err = capsys.readouterr().err
         assert err.count('\n') == 1 and 'Traceback' not in err
+
+
+def test_linear_roots_are_the_sigma_to_zero_string_roots_to_1e6():
+    """The sticking patch's roots: the string tyre's with sigma -> 0, over v, a and a gain."""
+    v = np.array([0.7, 2.0, 5.0, 10.0, 30.0])
+    a = np.array([0.05, 0.1, 0.2, 0.1, 0.3])
+    brush = eigenvalues(ShimmyParams(tyre_model='brush', v=v, tyre_contact_half_length=a), 50.0)
+    string = eigenvalues(ShimmyParams(tyre_model='stretched_string', sigma=1e-11, v=v,
+                                      tyre_contact_half_length=a), 50.0)
+    assert np.all(np.isfinite(brush[:, :8]))
+    assert np.max(np.abs(brush[:, :8] - string[:, :8])) < 1e-6
+
+
+def test_linear_commands_take_the_brush_tyre_and_the_plant_agrees(capsys):
+    """Take eig (argument principle: none missed), critical, margin: the plant's step checks."""
+    assert analyze_main(['eig', '--tyre-model', 'brush', '--json']) == 0
+    check = json.loads(capsys.readouterr().out)['convergence']
+    assert check['none_missed'] is True and check['agree'] < 1e-10
+    assert analyze_main(['margin', '--tyre-model', 'brush', '--json']) == 0
+    lam = json.loads(capsys.readouterr().out)['lambda_critical']
+    assert analyze_main(['critical', 'k', '--tyre-model', 'brush', '--json']) == 0
+    k = json.loads(capsys.readouterr().out)['crossings'][0]['value']
+    # the plant's own step at a tiny amplitude (the patch sticks): no growth at either limit
+    for p, damper in ((BRUSH.with_(k=k), 0.0), (BRUSH, lam)):
+        sim = Simulator(p, 1e-3, delta0=1e-6)
+        delta = []
+        for _ in range(3000):
+            delta.append(sim.step(-damper * sim.full[3])[2])
+        mode = measure(np.arange(1, 3001) * 1e-3, np.array(delta), skip=0.5)[0]
+        assert abs(mode.growth) < 2e-3, (p.k, damper, mode.growth)
+    assert analyze_main(['margin', '--tyre-model', 'brush', '--lambda', '200', '--json']) == 0
+    tau = json.loads(capsys.readouterr().out)['delay_margin']['delay_margin']
+    assert 0.03 < tau < 0.05
+    # the plant's loop with the delay 6 ms either side of the margin (its step adds ~0.5 ms)
+    for delay, grows in ((tau - 0.006, False), (tau + 0.006, True)):
+        t, X = simulate(BRUSH, 4.0, delta0=1e-6, damper=Damper(200.0, delay=delay))
+        mode = measure(t, X[:, 2], skip=1.0)[0]
+        assert (mode.growth > 0) == grows, (delay, mode.growth)
+    assert analyze_main(['compare-tyres', '--tyre-model', 'brush', '--speeds', '1:3:1',
+                         '--json']) == 0
+    assert set(json.loads(capsys.readouterr().out)['growth']) == {'brush', 'stretched_string',
+                                                                  'relaxed_a'}

@@ -33,7 +33,7 @@ from shimmy_ros.cli.options import UsageError
 from shimmy_ros.linear import loop_delay as ld
 from shimmy_ros.linear import sampled_loop as sl
 from shimmy_ros.linear import stability as st
-from shimmy_ros.model.parameters import STEP
+from shimmy_ros.model.parameters import STEP, STRING_TYRES
 
 #: the gains ``tune`` looks over, as multiples of the critical gain
 TUNE_FROM, TUNE_TO, TUNE_SAMPLES = 1.02, 200.0, 60
@@ -75,7 +75,7 @@ def margin_part(p, d) -> tuple:
     m = ld.delay_margin(p, d.linear_gain)
     lines = [m.text()]
     out = m.as_dict()
-    if p.tyre_model not in ('stretched_string',):
+    if p.tyre_model not in STRING_TYRES:
         steps = sl.sampled_margin(p, d.linear_gain, STEP)
         if steps is not None:
             lines.append(f'the rig as it runs (steps of {1e3 * STEP:g} ms, the torque held over '

@@ -26,7 +26,8 @@ from shimmy_ros.linear import stability as st
 COMPARE_SPEEDS = '0.5:20:0.1'
 #: how each compared tyre is named in print
 COMPARED_LABELS = {'stretched_string': 'string (a, sigma)', 'relaxed_sigma': 'relaxed (sigma)',
-                   'relaxed_sigma_plus_a': 'relaxed (sigma + a)'}
+                   'relaxed_sigma_plus_a': 'relaxed (sigma + a)', 'brush': 'brush (a)',
+                   'relaxed_a': 'relaxed (sigma = a)'}
 
 
 def cmd_compare_tyres(a, p, d):
@@ -51,7 +52,7 @@ def cmd_compare_tyres(a, p, d):
 
 
 def _print_comparison(cmp, title: str) -> None:
-    names = st.COMPARED
+    names = tuple(cmp.growth)
     print(f'rightmost root, growth [1/s] ({title})')
     print(f'{"v [m/s]":>9} ' + ' '.join(f'{COMPARED_LABELS[n]:>22}' for n in names))
     step = max(1, len(cmp.speeds) // 30)

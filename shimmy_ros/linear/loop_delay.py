@@ -285,7 +285,7 @@ class DelayedLoop:
 def delayed_loop(p: ShimmyParams, lam: float, tau: float) -> DelayedLoop:
     """Return the loop's quasi-polynomial (the relaxed, no-slip and Magic Formula tyres)."""
     if p.tyre_model in STRING_TYRES:
-        raise ValueError('the stretched_string tyre with a loop delay: its roots are not '
+        raise ValueError(f'the {p.tyre_model} tyre with a loop delay: its roots are not '
                          'found here (its delay margin is: analyze margin)')
     lin = linearise(p)
     A, B, c = np.asarray(lin.A, float), np.asarray(lin.B, float), np.asarray(lin.c, float)

@@ -88,7 +88,7 @@ class StepModel(NamedTuple):
 def _step_model(p: ShimmyParams, dt: float) -> StepModel:
     """Return the plant's step, linearised, and the rate it feeds back."""
     if p.tyre_model in STRING_TYRES:
-        raise ValueError('the stretched_string tyre: its sampled loop is not made here')
+        raise ValueError(f'the {p.tyre_model} tyre: its sampled loop is not made here')
     Phi, Gamma = step_jacobians(p, dt)
     return StepModel(Phi, Gamma, np.asarray(linearise(p).c, dtype=float))
 

@@ -297,9 +297,17 @@ class TyreComparison:
     disagree: list            #: [(v_lo, v_hi, {name: stable})] where the verdicts differ
 
 
+#: with the brush tyre: it, the string (sigma) and the relaxed tyre with sigma = a (the
+#: brush's relaxation length)
+COMPARED_BRUSH = ('brush', 'stretched_string', 'relaxed_a')
+
+
 def compared_tyres(p: ShimmyParams) -> dict:
     """Return the three models compared ({COMPARED name: ShimmyParams}), from ``p``'s a, sigma."""
     a = p.tyre_contact_half_length
+    if p.tyre_model == 'brush':
+        return {'brush': p, 'stretched_string': p.with_(tyre_model='stretched_string'),
+                'relaxed_a': p.with_(tyre_model='relaxed', sigma=a)}
     return {'stretched_string': p.with_(tyre_model='stretched_string'),
             'relaxed_sigma': p.with_(tyre_model='relaxed'),
             'relaxed_sigma_plus_a': p.with_(tyre_model='relaxed', sigma=p.sigma + a)}

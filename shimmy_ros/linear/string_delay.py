@@ -38,6 +38,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from shimmy_ros.model.brush_tyre import BRUSH
 from shimmy_ros.model.equations import (DELTA, DELTA_DOT, ETA1, jacobian, STATE_SCALE,
                                         string_fork_derivatives, Y_DOT, Y_POS)
 from shimmy_ros.model.parameters import NUMERIC, ShimmyParams
@@ -79,6 +80,9 @@ class DelaySystem:
     v: np.ndarray
     a: np.ndarray
     tau: np.ndarray
+    #: the brush tyre (sigma -> 0): eta1 is held at 0, not a state (its row and column the
+    #: identity's in M(s), so det M(s) is the 4 x 4 system's)
+    held: np.ndarray
 
 
 def delay_system(p: ShimmyParams) -> DelaySystem:
@@ -98,8 +102,12 @@ def delay_system(p: ShimmyParams) -> DelaySystem:
     a = np.broadcast_to(np.asarray(p.tyre_contact_half_length, dtype=float), shape)
     v = np.broadcast_to(np.asarray(p.v, dtype=float), shape)
     cp, pose0, pose1, rear = _kinematics(p, shape, a)
+    held = np.broadcast_to(np.asarray(p.tyre_model == BRUSH), shape)
+    if p.tyre_model == BRUSH:   # the bristle enters undeflected: the touchdown has no eta1
+        cp = cp.copy()
+        cp[..., 4] = 0.0
     return DelaySystem(A=A, B=B, bY=bY, bM=bM, kY=kY, kM=kM, cp=cp, pose0=pose0,
-                       pose1=pose1, rear=rear, v=v, a=a, tau=2 * a / v)
+                       pose1=pose1, rear=rear, v=v, a=a, tau=2 * a / v, held=held)
 
 
 def _kinematics(p: ShimmyParams, shape: tuple, a: np.ndarray) -> tuple:
@@ -183,7 +191,15 @@ def characteristic_matrix(s: Any, sys: DelaySystem, gain: Any = 0.0) -> np.ndarr
                      * pick(DELTA_DOT)[None, :])
     A = A + ex(sys.bY)[..., :, None] * rY[..., None, :] + ex(sys.bM)[..., :, None] * \
         rM[..., None, :]
-    return s[..., None, None] * np.eye(5) - A
+    M = s[..., None, None] * np.eye(5) - A
+    if np.any(sys.held):   # eta1 held at 0: its row and column the identity's
+        held = np.broadcast_to(ex(np.asarray(sys.held)), M.shape[:-2])[..., None, None]
+        Mh = M.copy()
+        Mh[..., 4, :] = 0.0
+        Mh[..., :, 4] = 0.0
+        Mh[..., 4, 4] = 1.0
+        M = np.where(held, Mh, M)
+    return M
 
 
 def pick(state: int) -> np.ndarray:
@@ -205,7 +221,8 @@ def broadcast_system(sys: DelaySystem, shape: tuple) -> DelaySystem:
     return DelaySystem(A=b(sys.A, 2), B=b(sys.B, 1), bY=b(sys.bY, 1), bM=b(sys.bM, 1),
                        kY=b(sys.kY, 1), kM=b(sys.kM, 1), cp=b(sys.cp, 1),
                        pose0=b(sys.pose0, 1), pose1=b(sys.pose1, 1), rear=b(sys.rear, 1),
-                       v=b(sys.v, 0), a=b(sys.a, 0), tau=b(sys.tau, 0))
+                       v=b(sys.v, 0), a=b(sys.a, 0), tau=b(sys.tau, 0),
+                       held=b(sys.held, 0))
 
 
 def open_loop_response(p: ShimmyParams, omega: Any) -> np.ndarray:

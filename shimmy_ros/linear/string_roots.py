@@ -62,6 +62,10 @@ NEWTON_STEPS = 12
 RESOLVED_PER_NODE = 1.0
 
 
+#: where the brush tyre's held eta1 puts its (decoupled) eigenvalue of the model [1/s]
+HELD_POLE = 1e12
+
+
 #: |Im s| above which a root is one of a conjugate pair [rad/s]
 PAIR_IM = 1e-6
 
@@ -142,6 +146,8 @@ def linearise(p: ShimmyParams, nodes: int | None = None,
     # transport: dq_j/dt = -sum_k Dt_jk q_k, j >= 1 (q_0 through u)
     M[..., 5:, 5:] = -Dt[..., 1:, 1:]
     M[..., 5:, :5] = -Dt[..., 1:, :1] * sys.cp[..., None, :]
+    # the brush tyre's eta1, held at 0: its eigenvalue sent past every one the nodes resolve
+    M[..., 4, 4] = np.where(sys.held, -HELD_POLE, M[..., 4, 4])
     Bz = np.zeros(shape + (size,))
     Bz[..., :5] = sys.B
     c = np.zeros(size)

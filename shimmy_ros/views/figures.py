@@ -147,8 +147,10 @@ def plot_compare_tyres(cmp, labels: dict, path, title: str) -> None:
     """Draw the string tyre's growth beside the relaxed tyre's over speed, disagreements shaded."""
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(8, 4.8), constrained_layout=True)
-    styles = {'stretched_string': ('k', '-'), 'relaxed_sigma': ('tab:red', '--'),
-              'relaxed_sigma_plus_a': ('tab:blue', ':')}
+    brush = 'brush' in cmp.growth   # the string then beside it, not first
+    styles = {'stretched_string': ('tab:green', '-.') if brush else ('k', '-'),
+              'relaxed_sigma': ('tab:red', '--'), 'relaxed_sigma_plus_a': ('tab:blue', ':'),
+              'brush': ('k', '-'), 'relaxed_a': ('tab:red', '--')}
     for name, growth in cmp.growth.items():
         colour, line = styles.get(name, ('tab:grey', '-'))
         ax.plot(cmp.speeds, growth, color=colour, ls=line, lw=1.6, label=labels[name])
@@ -158,7 +160,8 @@ def plot_compare_tyres(cmp, labels: dict, path, title: str) -> None:
     ax.axhline(0, color='k', lw=0.8)
     ax.set_xlabel('forward speed v [m/s]')
     ax.set_ylabel('growth rate of the rightmost root [1/s]')
-    ax.set_title(f'Stretched string against the relaxed tyre ({title})', fontsize=9)
+    first = 'Brush tyre' if 'brush' in cmp.growth else 'Stretched string'
+    ax.set_title(f'{first} against the relaxed tyre ({title})', fontsize=9)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
     save(fig, path, 120)
