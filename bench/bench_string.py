@@ -26,6 +26,8 @@ Benchmark: the stretched-string tyre's exact roots over speed, and its step in t
 2. The plant's step (``Simulator.step``: the integrator, the patch's forces, the laying) with
    the string tyre, beside the relaxed tyre's step in the same run (the bare baseline); the
    real-time loop has 1 ms a step for all of its work.
+3. The brush tyre's step (the same patch, its sliding) beside the string tyre's, each in a
+   shimmy that slides (delta0 = 0.02 rad at the defaults; target, issue 43: at most twice).
 """
 import argparse
 import time
@@ -44,9 +46,9 @@ def sweep(p: ShimmyParams, speeds: np.ndarray) -> tuple:
     return time.perf_counter() - t0, ev
 
 
-def step_time(p: ShimmyParams, steps: int) -> float:
+def step_time(p: ShimmyParams, steps: int, delta0: float = 0.01) -> float:
     """Mean seconds of one plant step."""
-    sim = Simulator(p, 1e-3)
+    sim = Simulator(p, 1e-3, delta0=delta0)
     t0 = time.perf_counter()
     for _ in range(steps):
         sim.step(0.0)
@@ -77,6 +79,10 @@ def main() -> None:
     s_relaxed = step_time(ShimmyParams(), a.steps)
     print(f'plant step: string tyre {s_string * 1e6:.0f} us, relaxed tyre '
           f'{s_relaxed * 1e6:.0f} us (ratio {s_string / s_relaxed:.1f}x; the loop has 1000 us)')
+    s_string = step_time(ShimmyParams(tyre_model='stretched_string'), a.steps, 0.02)
+    s_brush = step_time(ShimmyParams(tyre_model='brush'), a.steps, 0.02)
+    print(f'plant step in a sliding shimmy: brush tyre {s_brush * 1e6:.0f} us, string tyre '
+          f'{s_string * 1e6:.0f} us (ratio {s_brush / s_string:.2f}x; target at most 2x)')
 
 
 if __name__ == '__main__':
