@@ -22,7 +22,10 @@ cells.
 """
 import json
 import math
+import subprocess
+import sys
 
+from cli_runs import run_tool
 from hypothesis import given, settings
 from hypothesis import strategies as st
 import numpy as np
@@ -35,6 +38,10 @@ from shimmy_ros.model.control import Damper
 from shimmy_ros.model.parameters import ShimmyParams
 from shimmy_ros.model.simulator import simulate, Simulator
 from shimmy_ros.nonlinear.cycles import swings
+from shimmy_ros.study import spec as studyspec
+from shimmy_ros.study.driver import run_study
+from shimmy_ros.study.engines import InProcessEngine
+from shimmy_ros.views.scene import PatchTrace
 
 BRUSH = ShimmyParams(tyre_model='brush')
 
@@ -219,3 +226,97 @@ def test_linear_commands_take_the_brush_tyre_and_the_plant_agrees(capsys):
                          '--json']) == 0
     assert set(json.loads(capsys.readouterr().out)['growth']) == {'brush', 'stretched_string',
                                                                   'relaxed_a'}
+
+
+# -------------------------------------------------------------------------------- the rig
+
+@pytest.fixture(scope='module')
+def brush_recording(tmp_path_factory):
+    """3 s of the lockstep rig with the brush tyre from a small kick (the patch sticks)."""
+    out = tmp_path_factory.mktemp('brush') / 'run.mcap'
+    r = subprocess.run([sys.executable, '-m', 'shimmy_ros.nodes.rig', '--ros-args',
+                        '-p', 'duration:=3', '-p', 'real_time_factor:=0.0',
+                        '-p', 'tyre_model:=brush', '-p', 'delta0:=0.001',
+                        '-p', f'output:={out}'], capture_output=True, text=True, timeout=180)
+    assert r.returncode == 0, r.stderr
+    return out
+
+
+def test_the_rigs_brush_recording_reports_the_sticking_patchs_root(brush_recording):
+    """Recorded by the rig, read by report: every answer, the growth of the exact root."""
+    code, out, err = run_tool('report', brush_recording, '--json')
+    assert code == 0, err
+    report = json.loads(out)
+    assert report['control_loop'] == {'answered': 3000, 'missed': 0}
+    (segment,) = report['segments']
+    assert segment['parameters']['tyre_model'] == 'brush'
+    root = eigenvalues(BRUSH)[0]
+    assert segment['measured']['growth'] == pytest.approx(root.real, rel=0.05)
+    assert segment['measured']['omega'] == pytest.approx(root.imag, rel=0.01)
+
+
+def test_the_scene_draws_the_brush_patch_the_plant_holds():
+    """Rebuilt from the states alone (Foxglove, replays), the drawn patch is the plant's."""
+    p = BRUSH
+    sim = Simulator(p, 1e-3, delta0=0.03)
+    view = PatchTrace()
+    view.use(p.as_dict())
+    for i in range(1500):
+        y, y_dot, delta, delta_dot, Y = sim.step(0.0)
+        view.add((i + 1) * 1_000_000, y, y_dot, delta, delta_dot)
+    xi, eta = sim.integrator.patch.shape(sim.travel, y, delta, sim.eta1, p)
+    xv, ev = view.patch.shape(view.travel, y, delta, view.eta1, p)
+    drawn = np.interp(xi[::-1], xv[::-1], ev[::-1])[::-1]
+    # its nodes are laid at other instants: where the limit falls steeply to the rear edge
+    # the same profile differs between them by a node's shift; its area (the force) agrees
+    assert np.max(np.abs(drawn - eta)) < 0.1 * np.max(np.abs(eta))
+    area = -np.trapezoid(eta, xi)
+    assert abs(-np.trapezoid(ev, xv) - area) < 0.01 * abs(area)
+    assert view.on_ground(y, delta)
+
+
+def test_a_study_batch_of_brush_runs_equals_the_plants_simulator(tmp_path):
+    """A study over the kick (numpy over the batch, each run its patch) = one-run simulations."""
+    spec = studyspec.build(grid=[('delta0', '0.002,0.05')], fixed=[('tyre_model', 'brush')],
+                           duration=2.0)
+    cols = run_study(spec, tmp_path / 's.parquet', InProcessEngine(), progress=False).columns
+    for i in range(2):
+        t, x = simulate(BRUSH, 2.0, delta0=cols['delta0'][i])
+        assert cols['amplitude_delta'][i] == pytest.approx(np.abs(x[-1000:, 2]).max(),
+                                                           rel=1e-7)
+
+
+FIXTURE_USER = """
+import pytest
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data
+from std_msgs.msg import Float64
+
+
+class MyDamper(Node):
+    def __init__(self):
+        super().__init__('my_damper')
+        self.pub = self.create_publisher(Float64, 'steer_torque', qos_profile_sensor_data)
+        self.create_subscription(Float64, 'fork_rate', self.on_rate, qos_profile_sensor_data)
+
+    def on_rate(self, msg):
+        self.pub.publish(Float64(data=-200.0 * msg.data))
+
+
+@pytest.mark.shimmy_rig(tyre_model='brush', delta0=0.001)
+def test_brush(shimmy_rig):
+    shimmy_rig.add_node(MyDamper())
+    run = shimmy_rig.run(3.0)
+    run.assert_answered()
+    run.assert_growth(lam=200.0)
+    assert run.plant['tyre_model'] == 'brush'
+"""
+
+
+def test_the_fixture_runs_a_users_controller_on_the_brush_tyre(tmp_path):
+    """A user's test with the shimmy_rig fixture on the brush tyre: its growth the model's."""
+    (tmp_path / 'test_user.py').write_text(FIXTURE_USER)
+    done = subprocess.run([sys.executable, '-m', 'pytest', '-q', '-p', 'no:cacheprovider',
+                           f'--basetemp={tmp_path / "tmp"}', 'test_user.py'], cwd=tmp_path,
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stdout + done.stderr

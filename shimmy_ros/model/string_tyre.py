@@ -51,7 +51,7 @@ from typing import Any
 import numpy as np
 from shimmy_ros.model.arrays import Real
 from shimmy_ros.model.brush_tyre import (BRUSH, brush_integrals, brush_integrals_of_one,
-                                         limit_scale, slide_many)
+                                         limit, limit_scale, slide_many)
 from shimmy_ros.model.geometry import contact_point
 from shimmy_ros.model.parameters import ShimmyParams
 
@@ -284,6 +284,9 @@ class Patch:
         a = p.tyre_contact_half_length
         xi = np.concatenate([[a], np.ravel(xi)])
         eta = np.concatenate([[eta1], np.ravel(eta)])
+        if p.tyre_model == BRUSH:   # as its forces take it: held within the friction limit
+            lim = limit(np.clip(xi, -a, a), p)
+            eta = np.clip(eta, -lim, lim)
         inside = xi >= -a
         if inside.all():
             return np.concatenate([xi, [-a]]), np.concatenate([eta, [eta[-1]]])
