@@ -320,3 +320,13 @@ def test_the_fixture_runs_a_users_controller_on_the_brush_tyre(tmp_path):
                            f'--basetemp={tmp_path / "tmp"}', 'test_user.py'], cwd=tmp_path,
                           capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stdout + done.stderr
+
+
+@pytest.mark.parametrize('argv', [['orbits', 'lambda', '0:100:50'], ['basin'],
+                                  ['folds', 'lambda', '150:300:50', 'torque_limit'],
+                                  ['regions', 'lambda', '50:100:50', 'torque_limit', '5:10:5']])
+def test_the_orbit_solvers_refuse_the_brush_tyre_in_one_line_saying_why(capsys, argv):
+    """Not built yet (issue 43 step 5): refused, exit 2, not a verdict on its orbits."""
+    assert analyze_main(argv + ['--tyre-model', 'brush']) == 2
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and 'brush tyre yet' in err and 'no limit cycle' not in err

@@ -440,6 +440,10 @@ def tyre_taken(cmd: str, p, d=None) -> None:
         raise UsageError(f'{cmd} does not take a loop delay: its solver has no buffer of '
                          'torques (margin, critical loop_delay, chart --loop-delay, eig '
                          '--loop-delay, basin and study do)')
+    if cmd in MEMORYLESS and p.tyre_model == 'brush':
+        raise UsageError(f'{cmd} does not take the brush tyre yet: its orbits need the '
+                         "patch's memory of the road in the shooting solver (not built; "
+                         'simulate it: analyze response, study, the rig)')
     if cmd in MEMORYLESS and p.tyre_model in parameters.STRING_TYRES:
         raise UsageError(f'{cmd} does not take the {p.tyre_model} tyre yet: its orbits would '
                          "need the patch's memory of the road in the solver, and a linear "

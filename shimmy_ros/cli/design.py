@@ -106,6 +106,9 @@ def _options(a) -> tuple:
     if np.any(np.asarray(damper.delay) > 0):
         raise UsageError('design does not take a loop delay: its orbits and folds have no '
                          'buffer of torques (analyze margin gives the delay a gain survives)')
+    if p.tyre_model == 'brush':
+        raise UsageError("design does not take the brush tyre yet: its orbits need the patch's "
+                         'memory of the road in the shooting solver (not built)')
     if p.tyre_model != 'magic_formula':
         raise UsageError(f'the {p.tyre_model} tyre has no limit cycle to size a damper '
                          'against: --tyre-model magic_formula')
