@@ -169,7 +169,7 @@ def _print_curve(curve, check, p) -> None:
     if math.isfinite(check.dshare):
         what += f', sliding share to {check.dshare:.1e}'
     verdict = 'agrees' if check.passed else 'DISAGREES'
-    print(f'{verdict} with {check.method} at these {len(curve.slip)} slips, within '
+    print(f'{verdict} with {check.method} at these {len(curve.slip)} slip(s), within '
           f'{steady.TOLERANCE:g}: {what}')
 
 
