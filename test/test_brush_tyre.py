@@ -31,13 +31,13 @@ from hypothesis import strategies as st
 import numpy as np
 import pytest
 from shimmy_ros.cli.analyze import main as analyze_main
-from shimmy_ros.linear.linearise import eigenvalues
+from shimmy_ros.linear.linearise import eigenvalues, shimmy_eigenvalue
 from shimmy_ros.linear.modes import measure
 from shimmy_ros.model import brush_tyre, steady_tyre, string_tyre
 from shimmy_ros.model.control import Damper
 from shimmy_ros.model.parameters import ShimmyParams
 from shimmy_ros.model.simulator import simulate, Simulator
-from shimmy_ros.nonlinear.cycles import swings
+from shimmy_ros.nonlinear.cycles import settled_cycle, swings
 from shimmy_ros.study import spec as studyspec
 from shimmy_ros.study.driver import run_study
 from shimmy_ros.study.engines import InProcessEngine
@@ -330,3 +330,35 @@ def test_the_orbit_solvers_refuse_the_brush_tyre_in_one_line_saying_why(capsys, 
     assert analyze_main(argv + ['--tyre-model', 'brush']) == 2
     err = capsys.readouterr().err
     assert err.count('\n') == 1 and 'brush tyre yet' in err and 'no limit cycle' not in err
+
+
+# ------------------------------------------------------------- the bistable speed range
+
+BISTABLE = BRUSH.with_(k=150000.0, tyre_contact_half_length=0.4)
+
+
+def swing_at_end(p, delta0, seconds=12.0, dt=1e-3):
+    """(the last 1.5 s's max |delta| [rad], the settled cycle or None) of the plant's step."""
+    t, X = simulate(p, seconds, dt=dt, delta0=delta0)
+    n = int(round(4.0 / dt))
+    cycle, _ = settled_cycle(t[-n:], X[-n:, 2], X[-n:, 0])
+    return float(np.abs(X[-int(1.5 / dt):, 2]).max()), cycle
+
+
+def test_bistable_speed_a_small_kick_decays_a_large_one_stays():
+    """k = 150 kN/m, a = 0.4 m, v = 2 m/s: the straight run is stable, and so is a shimmy."""
+    p = BISTABLE.with_(v=2.0)
+    assert shimmy_eigenvalue(p).real < -0.2           # the exact root: stable
+    small, none = swing_at_end(p, 0.01)
+    large, cycle = swing_at_end(p, 0.2)
+    assert small < 1e-4 and none is None
+    assert cycle is not None and 0.025 < cycle.amplitude_delta < 0.04
+    # the orbit again with half the step (a second discretisation): within 1%
+    again, cycle2 = swing_at_end(p, 0.2, dt=5e-4)
+    assert cycle2.amplitude_delta == pytest.approx(cycle.amplitude_delta, rel=0.01)
+    assert cycle2.period == pytest.approx(cycle.period, rel=0.01)
+    # outside the range: below its fold the large kick dies too; past the exact critical
+    # speed (2.0962 m/s) the small kick grows
+    assert swing_at_end(p.with_(v=1.8), 0.2, 8.0)[0] < 1e-3
+    t, X = simulate(p.with_(v=2.15), 5.0, delta0=1e-4)
+    assert measure(t, X[:, 2], skip=1.0)[0].growth > 0.05
