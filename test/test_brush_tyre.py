@@ -255,6 +255,14 @@ def test_the_rigs_brush_recording_reports_the_sticking_patchs_root(brush_recordi
     assert segment['measured']['omega'] == pytest.approx(root.imag, rel=0.01)
 
 
+def test_identify_refuses_the_brush_tyre_rather_than_print_an_unchecked_fit(brush_recording):
+    """Issue 43 step 6 is not built: one line, exit 2, no estimate (asked or recorded)."""
+    for argv in (['--tyre-model', 'brush', '--params', 'C'], ['--params', 'C']):
+        code, out, err = run_tool('identify', brush_recording, *argv)
+        assert code == 2 and 'not built yet' in err and err.count('\n') == 1, (out, err)
+        assert '+/-' not in out
+
+
 def test_the_scene_draws_the_brush_patch_the_plant_holds():
     """Rebuilt from the states alone (Foxglove, replays), the drawn patch is the plant's."""
     p = BRUSH
@@ -338,7 +346,7 @@ BISTABLE = BRUSH.with_(k=150000.0, tyre_contact_half_length=0.4)
 
 
 def swing_at_end(p, delta0, seconds=12.0, dt=1e-3):
-    """(the last 1.5 s's max |delta| [rad], the settled cycle or None) of the plant's step."""
+    """Return the last 1.5 s's max |delta| [rad] and the settled cycle (or None): plant's step."""
     t, X = simulate(p, seconds, dt=dt, delta0=delta0)
     n = int(round(4.0 / dt))
     cycle, _ = settled_cycle(t[-n:], X[-n:, 2], X[-n:, 0])
@@ -346,7 +354,7 @@ def swing_at_end(p, delta0, seconds=12.0, dt=1e-3):
 
 
 def test_bistable_speed_a_small_kick_decays_a_large_one_stays():
-    """k = 150 kN/m, a = 0.4 m, v = 2 m/s: the straight run is stable, and so is a shimmy."""
+    """At k = 150 kN/m, a = 0.4 m, v = 2 m/s the straight run is stable, and so is a shimmy."""
     p = BISTABLE.with_(v=2.0)
     assert shimmy_eigenvalue(p).real < -0.2           # the exact root: stable
     small, none = swing_at_end(p, 0.01)

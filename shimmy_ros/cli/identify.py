@@ -67,6 +67,12 @@ BIC_CLEARLY = 10.0
 COMPARE_S = 5.0
 
 
+#: the tyre models identify does not fit yet, and why (issue 43 step 6: a fit of the brush
+#: tyre's a, C and friction limit converged to a wrong minimum in trials: no numbers, then)
+UNFITTED = {'brush': 'identify --tyre-model brush is not built yet: its fit of a, C and the '
+            'friction limit is not checked (it found a wrong minimum in trials)'}
+
+
 def _parse_sets(items) -> dict:
     out = {}
     for item in items or []:
@@ -196,6 +202,8 @@ def identify_stretch(run, parts, estimated, recorded, sets, tyre_model, lam=0.0,
     fixed, source = _fixed_values(estimated, sets, recorded)
     source['torque'] = '+'.join(sorted(sources))
     fits = {}
+    if tyre_model in UNFITTED:
+        raise ValueError(UNFITTED[tyre_model])
     if tyre_model == 'auto':
         short = _records(run, fitted_parts(run, parts, usable, COMPARE_S)[0], usable)[0]
         for model in auto_models(recorded.get('tyre_model')):
@@ -224,7 +232,8 @@ def auto_models(recorded_tyre=None) -> tuple:
     The memoryless ones, and the stretched string where the recording says it ran (its fits
     step the plant's integrator over the patch's memory: several times slower).
     """
-    return tuple(m for m in TYRE_MODELS if m not in STRING_TYRES or m == recorded_tyre)
+    return tuple(m for m in TYRE_MODELS
+                 if m not in STRING_TYRES or (m == recorded_tyre and m not in UNFITTED))
 
 
 def _records(run, parts, usable) -> tuple:
@@ -321,6 +330,8 @@ def _read(a) -> tuple:
         raise ValueError(f'--params {a.params}: not model parameters: '
                          f'{", ".join(bad) or "none given"} (any of '
                          f'{", ".join(IDENTIFIABLE)})')
+    if a.tyre_model in UNFITTED:
+        raise ValueError(UNFITTED[a.tyre_model])
     models = auto_models() if a.tyre_model == 'auto' else \
         (a.tyre_model,) if a.tyre_model else TYRE_MODELS   # (none: the recording's, any)
     idle = [n for n in estimated if all(n in unused_by(m) for m in models)]
