@@ -204,7 +204,8 @@ def test_linear_commands_take_the_brush_tyre_and_the_plant_agrees(capsys):
     assert check['none_missed'] is True and check['agree'] < 1e-10
     assert analyze_main(['margin', '--tyre-model', 'brush', '--json']) == 0
     lam = json.loads(capsys.readouterr().out)['lambda_critical']
-    assert analyze_main(['critical', 'k', '--tyre-model', 'brush', '--json']) == 0
+    assert analyze_main(['critical', 'k', '--tyre-model', 'brush', '--min', '50000', '--max',
+                         '90000', '--json']) == 0
     k = json.loads(capsys.readouterr().out)['crossings'][0]['value']
     # the plant's own step at a tiny amplitude (the patch sticks): no growth at either limit
     for p, damper in ((BRUSH.with_(k=k), 0.0), (BRUSH, lam)):
