@@ -31,7 +31,7 @@ import sys
 
 import numpy as np
 from shimmy_ros import table
-from shimmy_ros.cli import analyze_delay, analyze_folds
+from shimmy_ros.cli import analyze_delay, analyze_folds, analyze_tyre
 from shimmy_ros.cli import analyze_nonlinear as nonlinear
 from shimmy_ros.cli import analyze_tyres as tyres
 from shimmy_ros.cli import taken
@@ -98,6 +98,7 @@ def _parser() -> argparse.ArgumentParser:
     _linear_commands(sub, common)
     nonlinear.add_commands(sub, common)
     analyze_folds.add_commands(sub, common)
+    analyze_tyre.add_commands(sub)
     return ap
 
 
@@ -457,6 +458,10 @@ def tyre_taken(cmd: str, p, d=None) -> None:
         raise UsageError(f'{cmd} does not take a loop delay: its solver has no buffer of '
                          'torques (margin, critical loop_delay, chart --loop-delay, eig '
                          '--loop-delay, basin and study do)')
+    if cmd in MEMORYLESS and p.tyre_model == 'brush':
+        raise UsageError(f'{cmd} does not take the brush tyre yet: its orbits need the '
+                         "patch's memory of the road in the shooting solver (not built; "
+                         'simulate it: analyze response, study, the rig)')
     if cmd in MEMORYLESS and p.tyre_model in parameters.STRING_TYRES:
         raise UsageError(f'{cmd} does not take the {p.tyre_model} tyre yet: its orbits would '
                          "need the patch's memory of the road in the solver, and a linear "
@@ -466,7 +471,7 @@ def tyre_taken(cmd: str, p, d=None) -> None:
 COMMANDS = {'eig': cmd_eig, 'sweep': cmd_sweep, 'critical': cmd_critical,
             'margin': cmd_margin, 'chart': cmd_chart, 'response': cmd_response,
             'tune': cmd_tune, 'compare-tyres': tyres.cmd_compare_tyres, **nonlinear.COMMANDS,
-            **analyze_folds.COMMANDS}
+            **analyze_folds.COMMANDS, **analyze_tyre.COMMANDS}
 
 
 def main(argv=None) -> int:
