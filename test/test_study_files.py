@@ -144,6 +144,13 @@ def _text_in_a_number(t, side):
     t.write_text(t.read_text().replace(',40000.0,', ',forty,', 1))
 
 
+def _empty_first_flag(t, side):
+    lines = t.read_text().splitlines(keepends=True)
+    cells = lines[1].split(',')
+    cells[lines[0].split(',').index('shimmy')] = ''
+    t.write_text(''.join(lines[:1] + [','.join(cells)] + lines[2:]))
+
+
 @pytest.mark.parametrize('damage, says', [
     (_delete_row, '8 rows, but its study has 9 runs'),
     (_duplicate_row, '10 rows, but its study has 9 runs'),
@@ -152,6 +159,11 @@ def _text_in_a_number(t, side):
     (lambda t, side: side.unlink(), 'no t.csv-metadata.json beside it'),
     (lambda t, side: side.write_text('{"shimmy_study": '), 't.csv-metadata.json: not JSON'),
     (_text_in_a_number, "line 2: k is not a number: 'forty'"),
+    # a text in a boolean column was read as false (shimmy: 2 of 8, not 3), and an empty
+    # first cell was blamed on the next row's 'true' as "not a number"
+    (lambda t, side: t.write_text(t.read_text().replace(',true,', ',maybe,', 1)),
+     "shimmy is not true or false: 'maybe'"),
+    (_empty_first_flag, "line 2: shimmy is not true or false: ''"),
     (lambda t, side: t.write_text(''), 't.csv is empty'),
 ])
 def test_a_finished_table_that_disagrees_with_its_study_says_which(

@@ -279,7 +279,10 @@ def read_table(path: Path | str) -> tuple:
 
 def _csv_column(path: Path, name: str, col: list) -> np.ndarray:
     """One column of a CSV table as numbers (an empty cell: NaN), or say which cell is not."""
-    if col and col[0] in ('true', 'false'):
+    if any(c in ('true', 'false') for c in col):   # a boolean column: no cell else
+        for i, c in enumerate(col):
+            if c not in ('true', 'false'):   # 'maybe' or '' was read as false
+                raise StudyError(f'{path} line {i + 2}: {name} is not true or false: {c!r}')
         return np.array([c == 'true' for c in col])
     try:
         if name == 'run':
