@@ -198,3 +198,16 @@ def test_a_publish_rate_that_does_not_divide_the_step_rate_is_refused(ros):
             assert node.publish_every == every
         finally:
             node.destroy_node()
+
+
+def test_set_parameters_and_kick_take_numpy_numbers(make_rig):
+    """As run() does: np.int64(9) for v was a raw TypeError of rclpy's ('not one of the ...')."""
+    rig = make_rig()
+    rig.run(0.1)
+    rig.set_parameters(v=np.int64(9), k=np.float32(50000.0))
+    rig.kick(delta0=np.float32(0.02), y0=np.int64(0))
+    rig.run(0.1)
+    assert plant_events(rig)[0] == (0.1, {'v': 9.0, 'k': 50000.0})
+    assert rig.plant.values['v'] == 9.0 and type(rig.plant.values['v']) is float
+    rig.set_parameters(v=np.float64(9.0), k=np.int64(50000))   # what it is: no change
+    assert len(plant_events(rig)) == 2

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 from typing import Any, Callable, Optional, Union
 
+import numpy as np
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.parameter import Parameter, parameter_value_to_python
@@ -71,6 +72,8 @@ class ParameterAccess:
         left, nothing is set). A kick sets its start state whole, so it always cuts.
         """
         before = len(self.plant.parameter_changes)
+        # numpy's numbers as Python's (rclpy refused np.int64(9) with a raw TypeError)
+        params = {k: v.item() if isinstance(v, np.generic) else v for k, v in params.items()}
         if isinstance(node, str):   # a node of this process by its name, if there is one
             node = next((n for n in [self.plant] + self.nodes
                          if node in (n.get_name(), n.get_fully_qualified_name())), node)
