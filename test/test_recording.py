@@ -136,6 +136,35 @@ def test_recorder_output_that_exists_goes_to_a_new_name(ros, tmp_path):
     assert p.read_bytes() == b'old run' and (tmp_path / 'run_1.mcap').exists()
 
 
+
+def test_an_output_that_is_a_folder_or_a_device_is_refused_not_renamed_beside_it(ros, tmp_path):
+    """
+    output:=runs (a folder) recorded to runs_1 beside it, output:=/dev/null to /dev/null_1.
+
+    The refusals the guide lists (docs/run.md): each before anything starts, saying why.
+    """
+    from shimmy_ros.nodes.rig import recording_path
+
+    def refusal(out):
+        with pytest.raises(SystemExit) as e:
+            recording_path({'record': True, 'output': str(out)})
+        return str(e.value)
+    assert refusal(tmp_path).endswith('a folder: give the file to write in it '
+                                      '(output:=FOLDER/run.mcap)')
+    assert not (tmp_path.parent / f'{tmp_path.name}_1').exists()
+    assert 'not a regular file' in refusal('/dev/null') and not Path('/dev/null_1').exists()
+    (tmp_path / 'f').write_text('a file')
+    # was 'the file exists (a recording is never overwritten)': the folder is the file
+    assert refusal(tmp_path / 'f' / 'x.mcap').endswith(f'{tmp_path / "f"} is a file, not a folder')
+    assert 'Not a directory' in refusal(tmp_path / 'f' / 'sub' / 'x.mcap')
+    assert refusal('/proc/x.mcap').startswith('shimmy rig: cannot record to /proc/x.mcap: ')
+    (tmp_path / 'run.mcap').write_bytes(b'old run')    # a file: never overwritten
+    assert recording_path({'record': True, 'output': str(tmp_path / 'run.mcap')}) == \
+        tmp_path / 'run_1.mcap'
+    with pytest.raises(SystemExit, match='cannot write .*: a folder'):
+        RecorderNode(parameter_overrides=[Parameter('output', value=str(tmp_path))])
+
+
 # ------------------------------------------------------------------------------ replay
 
 def _replay_into_subscriber(spinner, path, rate, topic='/tyre_force'):

@@ -101,8 +101,14 @@ def parse_qos_yaml(text: str) -> list[dict]:
 
 
 def unique_path(path: Path) -> Path:
-    """``path``, or ``path`` with _1, _2 ... before the suffix if it exists: never overwrite."""
-    if not path.exists():
+    """
+    ``path``, or ``path`` with _1, _2 ... before the suffix if it exists: never overwrite.
+
+    Only a file is renamed so: a folder or a device given as the output is itself
+    (:func:`output_problem` refuses it), not ``runs_1`` beside the folder ``runs`` or
+    ``/dev/null_1``.
+    """
+    if not path.is_file():
         return path
     i = 1
     while True:
@@ -119,6 +125,10 @@ def output_problem(path: Path) -> Optional[str]:
     Tries for real: makes the missing folders and creates and removes the file, since permission
     bits say nothing to root and nothing about /proc, a read-only mount or a full disk.
     """
+    if path.is_dir():
+        return 'a folder: give the file to write in it (output:=FOLDER/run.mcap)'
+    if path.exists() and not path.is_file():
+        return 'not a regular file (a device, a pipe or a socket): give a file to write'
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         with open(path, 'xb') as fh:
@@ -126,7 +136,9 @@ def output_problem(path: Path) -> Optional[str]:
             fh.flush()
             os.fsync(fh.fileno())
         path.unlink()
-    except FileExistsError:
+    except FileExistsError as exc:
+        if exc.filename is not None and str(exc.filename) != str(path):
+            return f'{exc.filename} is a file, not a folder'   # f/x.mcap with f a file
         return 'the file exists (a recording is never overwritten)'
     except OSError as exc:
         where = f' ({exc.filename})' if exc.filename and str(exc.filename) != str(path) else ''
