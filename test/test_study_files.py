@@ -252,3 +252,31 @@ def test_a_part_damaged_while_the_study_runs_is_named_not_blamed_on_the_engine(t
     assert not out.exists()
     again = run_study(spec_at(), out, InProcessEngine(), resume=True, progress=False)
     assert again.batches_run == 1 and 'batch_000000.npz is damaged' in again.notes[0]
+
+
+@pytest.mark.parametrize('column, kind, says', [
+    ('shimmy', float, 'its shimmy column holds float64 values, not true or false'),
+    ('k', str, 'its k column holds object values, not numbers')])
+def test_a_parquet_table_saved_again_with_a_column_of_another_kind_is_named(
+        tmp_path, column, kind, says):
+    """Its shimmy column as floats, or k as text (pandas, saved again): a numpy traceback."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    out = tmp_path / 't.parquet'
+    spec = studyspec.build(grid=[('k', '40000,60000')], fixed=[('lambda', '200')],
+                           duration=2.0, batch_size=3)
+    run_study(spec, out, InProcessEngine(), progress=False)
+    t = pq.read_table(out)
+    cols = {n: t.column(n).to_numpy() for n in t.column_names}
+    cols[column] = cols[column].astype(kind)
+    pq.write_table(pa.table(cols).replace_schema_metadata(t.schema.metadata), out)
+    r = study('--resume', '--out', 't.parquet', cwd=tmp_path)
+    assert r.returncode == 2 and says in r.stderr and 'Traceback' not in r.stderr, r.stderr
+    assert 'shimmy:' not in r.stdout
+
+
+def test_the_flags_are_the_boolean_figures_a_batch_gives():
+    """checks.kind_problem's FLAGS are the figures run_batch gives as booleans, no other."""
+    from shimmy_ros.study.runner import FLAGS
+    cols = run_batch(studyspec.build(grid=[('k', '40000')], duration=2.0), 0)
+    assert sorted(n for n, v in cols.items() if v.dtype == bool) == sorted(FLAGS)

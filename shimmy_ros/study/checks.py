@@ -34,7 +34,7 @@ from pathlib import Path
 import zipfile
 
 import numpy as np
-from shimmy_ros.study.runner import FIGURES
+from shimmy_ros.study.runner import FIGURES, FLAGS
 from shimmy_ros.study.spec import StudySpec
 
 #: the metadata key of the definition's digest (a Parquet schema's, a CSV sidecar's)
@@ -128,10 +128,29 @@ def table_problem(spec: StudySpec, stored: dict, cols: dict, meta: dict,
     missing = columns_of(spec) - set(cols)
     if missing:
         return f'{where}: columns {", ".join(sorted(missing))} are missing'
+    wrong = kind_problem(cols)
+    if wrong:
+        return f'{where}: {wrong}'
     for start in range(0, spec.size, CHUNK):   # (in chunks: a study of millions of runs)
         stop = min(spec.size, start + CHUNK)
         for name, values in spec.inputs(start, stop).items():
             if not np.array_equal(np.asarray(cols[name][start:stop], dtype=float), values):
                 return (f"{where}: its {name} column is not its study's {name} values (the "
                         'table or its metadata was changed)')
+    return None
+
+
+def kind_problem(cols: dict) -> str | None:
+    """
+    Say which of a table's columns holds values of the wrong kind (None: none does).
+
+    The flags (:data:`FLAGS`) are true or false, the rest are numbers: a Parquet table saved
+    again with its shimmy column as floats, or k as text, gave a numpy traceback.
+    """
+    for name, values in cols.items():
+        kind = np.asarray(values).dtype
+        if name in FLAGS and kind.kind != 'b':
+            return f'its {name} column holds {kind} values, not true or false'
+        if name not in FLAGS and kind.kind not in 'iuf':
+            return f'its {name} column holds {kind} values, not numbers'
     return None

@@ -48,6 +48,8 @@ FIGURES = {
     'least_v_long': ('m/s', "the contact point's least longitudinal speed over the run"),
     'domain_exit_s': ('s', 'when the run first left the domain (NaN: it never did)'),
 }
+#: the figures that are true or false (a table's boolean columns); the others are numbers
+FLAGS = ('shimmy', 'left_domain')
 
 
 def model_of(spec: StudySpec, given: dict) -> ShimmyParams:
