@@ -277,6 +277,26 @@ def test_a_string_tyre_segment_is_fitted_as_the_string_it_ran(tmp_path):
             e['ci95'][1], (name, e)
 
 
+
+@pytest.mark.parametrize('plant_dt', [None, 1e-3])
+def test_a_string_tyre_away_from_the_default_k_is_found_at_the_plants_step(plant_dt):
+    """
+    k = 40000 was fitted as 59985, 95% [47680, 72291], 30 times the noise off (--params k).
+
+    The string was stepped at the fine problem's 5 ms, where a run at the true k is 0.026
+    rad off the plant's; the test above starts at its true k = 60000, the default, so a fit
+    that never moved passed it. No rate in the recording: the plant's default step.
+    """
+    p = ShimmyParams(tyre_model='stretched_string', k=40000.0, v=8.0,
+                     tyre_contact_half_length=0.15)
+    run = problem.Stretch(*simulate_run(p, seconds=1.5, delta0=0.01, seed=3))
+    f = fit.fit(run, ['k'], {'v': 8.0, 'tyre_contact_half_length': 0.15},
+                tyre_model='stretched_string', plant_dt=plant_dt, derive=False)
+    e = f.estimates['k']
+    assert e.value == pytest.approx(40000.0, rel=0.005)
+    assert e.value - 2.5 * e.stderr <= 40000.0 <= e.value + 2.5 * e.stderr, (e.value, e.stderr)
+
+
 def test_stretches_of_one_rig_are_fitted_together_with_their_own_initial_states():
     true = {'k': 72000.0, 'sigma': 0.25, 'C': 45000.0}
     p = ShimmyParams(v=12.0, **true)

@@ -352,6 +352,14 @@ def fit(rec: Stretch | Sequence[Stretch], names: Sequence[str], fixed: dict,
     coarse = JointProblem([Problem(r, names, fixed, tyre_model, COARSE_STEP) for r in recs])
     if coarse.m < 6 * coarse.n_theta:
         coarse = fine
+    string_step = plant_dt or parameters.STEP
+    if tyre_model in parameters.STRING_TYRES and \
+            all(on_plant_grid(r.t, string_step) for r in recs):
+        # the patch remembers the road a step apart: at the fine problem's 5 ms a run at
+        # the true k was 0.026 rad off the plant's (3e-5 at its step) and k = 40000 was
+        # fitted as 59985, 95% [47680, 72291]: every stage at the plant's step
+        fine = coarse = JointProblem([Problem(r, names, fixed, tyre_model, plant_dt=string_step)
+                                      for r in recs])
     lo, hi = _bounds(names, defaults, fine.n_theta)
     longest = max(range(len(recs)), key=lambda i: recs[i].t[-1] - recs[i].t[0])
     # a start given is an earlier fit's estimate (identify's auto: the quick fit of the
