@@ -211,3 +211,15 @@ def test_set_parameters_and_kick_take_numpy_numbers(make_rig):
     assert rig.plant.values['v'] == 9.0 and type(rig.plant.values['v']) is float
     rig.set_parameters(v=np.float64(9.0), k=np.int64(50000))   # what it is: no change
     assert len(plant_events(rig)) == 2
+
+
+def test_a_stretch_runs_the_nearest_whole_steps_wherever_it_starts(make_rig):
+    """run(0.0005) ran no step (and returned no state); run(0.0025) ran 2 or 3 by its start."""
+    rig = make_rig()
+    steps = []
+    for seconds in (0.0005, 0.0025, 0.0025, 0.0015, 0.0035, 0.0025):
+        before = rig.plant.sim.steps
+        run = rig.run(seconds)
+        steps.append(rig.plant.sim.steps - before)
+        assert len(run.t) == steps[-1] and run.t_end == pytest.approx(rig.plant.sim.time)
+    assert steps == [1, 3, 3, 2, 4, 3]

@@ -83,10 +83,12 @@ def marker_options(args: tuple, kwargs: dict, default_timeout: float) -> tuple:
 
 def run_seconds(seconds: Any, dt: float) -> float:
     """
-    Return run()'s ``seconds`` of simulated time as a float, or refuse them in a sentence.
+    Return run()'s ``seconds`` of simulated time, as whole steps [s], or refuse them.
 
-    ``dt``: the plant's step [s]. A stretch runs whole steps (the nearest number of them):
-    one shorter than half a step would run none.
+    ``dt``: the plant's step [s]. A stretch runs whole steps, the nearest number of them
+    (a half rounds up), counted from its own length: run(0.0005) ran no step, and
+    run(0.0025) two or three by where the stretch began, when the end time was rounded.
+    One shorter than half a step is refused (it would run none).
     """
     if not _real(seconds) or not 0 < float(seconds) < math.inf:
         raise ValueError(f'run(seconds): a number of simulated seconds > 0, got {seconds!r}')
@@ -97,4 +99,4 @@ def run_seconds(seconds: Any, dt: float) -> float:
         raise ValueError(f'run(seconds): at most {MAX_RUN_S:g} simulated seconds (31.7 years) '
                          f'in one stretch, got {seconds!r}; a stretch ends at the timeout '
                          'long before')
-    return float(seconds)
+    return math.floor(float(seconds) / dt + 0.5) * dt
