@@ -280,3 +280,20 @@ def test_the_flags_are_the_boolean_figures_a_batch_gives():
     from shimmy_ros.study.runner import FLAGS
     cols = run_batch(studyspec.build(grid=[('k', '40000')], duration=2.0), 0)
     assert sorted(n for n, v in cols.items() if v.dtype == bool) == sorted(FLAGS)
+
+
+def test_a_seed_is_refused_where_the_study_draws_nothing_from_it(tmp_path):
+    """--seed 5 on a grid was taken and changed nothing (--samples 2 there is refused)."""
+    r = study('--grid', 'k=40000,60000', '--seed', '5', '--duration', '2', '--out', 't.csv',
+              cwd=tmp_path)
+    assert r.returncode == 2 and r.stderr.strip() == (
+        'shimmy study: --seed 5: this study draws nothing at random (no --vary, and no '
+        'answer_loss or loop_delay_jitter): the seed would change nothing'), r.stderr
+    assert not (tmp_path / 't.csv').exists()
+    # where the loop loses answers the seed draws which: it changes the runs, and is taken
+    lossy = [studyspec.build(grid=[('k', '60000')], fixed=[('answer_loss', '0.5'),
+                                                           ('lambda', '300')],
+                             seed=seed, duration=2.0) for seed in (1, 2)]
+    a, b = (run_batch(spec, 0)['amplitude_delta'] for spec in lossy)
+    assert a[0] != b[0]
+    studyspec.check_seed_used(lossy[0])

@@ -178,7 +178,10 @@ def main(argv=None) -> int:
         a = _parser().parse_args(argv)
         if a.resume and not a.out:
             raise StudyError('--resume needs --out: the table whose study to finish')
-        spec = studyspec.from_dict(_resumed(a) or _study_dict(a))
+        given = _resumed(a) or _study_dict(a)
+        spec = studyspec.from_dict(given)
+        if given.get('seed') is not None and _resumed(a) is None:
+            studyspec.check_seed_used(spec)   # --seed 5 on a grid was taken and changed nothing
         out = Path(a.out) if a.out else _default_out()
         if a.animate or a.run is not None:
             return _animate_run(a, spec)

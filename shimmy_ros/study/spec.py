@@ -262,6 +262,18 @@ def _check_samples(spec: StudySpec) -> None:
                                  'distribution)') from None
 
 
+#: the parameters that draw from the seed in each run (the loop's faults, model.control)
+SEEDED = ('answer_loss', 'loop_delay_jitter')
+
+
+def check_seed_used(spec: StudySpec) -> None:
+    """Refuse a seed given to a study that draws nothing from it (no --vary, no loop fault)."""
+    if spec.vary or any(n in spec.swept or spec.value(n) for n in SEEDED):
+        return
+    raise StudyError(f'--seed {spec.seed}: this study draws nothing at random (no --vary, '
+                     f'and no {" or ".join(SEEDED)}): the seed would change nothing')
+
+
 def _check_tyre(spec: StudySpec) -> None:
     tyre = spec.value('tyre_model')
     for name in spec.swept:
