@@ -256,7 +256,7 @@ def test_analyze_basin_and_chart_on_a_dask_cluster_give_the_same_numbers():
                            text=True, timeout=300)
         assert r.returncode == 0, r.stderr
         return json.loads(r.stdout)
-    basin = ['basin', '--tyre-model', 'magic_formula', '--lambda', '300', '--torque-limit', '10',
+    basin = ['basin', '--tyre-model', 'magic_formula', '--torque-limit', '10',
              '--x', 'lambda=100:400:50', '--y', 'delta0=0.005:0.05:0.005', '--duration', '3']
     one, dask = run(*basin), run(*basin, '--workers', '2')
     assert dask['amplitude_delta'] == one['amplitude_delta'] and dask['shimmy'] == one['shimmy']
