@@ -277,11 +277,10 @@ def test_a_string_tyre_segment_is_fitted_as_the_string_it_ran(tmp_path):
             e['ci95'][1], (name, e)
 
 
-
 @pytest.mark.parametrize('plant_dt', [None, 1e-3])
 def test_a_string_tyre_away_from_the_default_k_is_found_at_the_plants_step(plant_dt):
     """
-    k = 40000 was fitted as 59985, 95% [47680, 72291], 30 times the noise off (--params k).
+    The true k = 40000 was fitted as 59985, 95% [47680, 72291], far off (--params k).
 
     The string was stepped at the fine problem's 5 ms, where a run at the true k is 0.026
     rad off the plant's; the test above starts at its true k = 60000, the default, so a fit

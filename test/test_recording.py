@@ -136,7 +136,6 @@ def test_recorder_output_that_exists_goes_to_a_new_name(ros, tmp_path):
     assert p.read_bytes() == b'old run' and (tmp_path / 'run_1.mcap').exists()
 
 
-
 def test_an_output_that_is_a_folder_or_a_device_is_refused_not_renamed_beside_it(ros, tmp_path):
     """
     output:=runs (a folder) recorded to runs_1 beside it, output:=/dev/null to /dev/null_1.

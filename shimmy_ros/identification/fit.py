@@ -352,14 +352,9 @@ def fit(rec: Stretch | Sequence[Stretch], names: Sequence[str], fixed: dict,
     coarse = JointProblem([Problem(r, names, fixed, tyre_model, COARSE_STEP) for r in recs])
     if coarse.m < 6 * coarse.n_theta:
         coarse = fine
-    string_step = plant_dt or parameters.STEP
-    if tyre_model in parameters.STRING_TYRES and \
-            all(on_plant_grid(r.t, string_step) for r in recs):
-        # the patch remembers the road a step apart: at the fine problem's 5 ms a run at
-        # the true k was 0.026 rad off the plant's (3e-5 at its step) and k = 40000 was
-        # fitted as 59985, 95% [47680, 72291]: every stage at the plant's step
-        fine = coarse = JointProblem([Problem(r, names, fixed, tyre_model, plant_dt=string_step)
-                                      for r in recs])
+    string = _at_the_plants_step(recs, names, fixed, tyre_model, plant_dt)
+    if string is not None:
+        fine = coarse = string
     lo, hi = _bounds(names, defaults, fine.n_theta)
     longest = max(range(len(recs)), key=lambda i: recs[i].t[-1] - recs[i].t[0])
     # a start given is an earlier fit's estimate (identify's auto: the quick fit of the
@@ -382,6 +377,22 @@ def fit(rec: Stretch | Sequence[Stretch], names: Sequence[str], fixed: dict,
         out.exact = True
         return out
     return _result(fine, best, w, names, fixed, tyre_model, derive)
+
+
+def _at_the_plants_step(recs: list, names: list, fixed: dict, tyre_model: str,
+                        plant_dt: Optional[float]) -> Optional[JointProblem]:
+    """
+    Return the string tyre's problem at the plant's step (the recording's, else the default).
+
+    None for the other tyres, or samples off the plant's grid. The patch remembers the road
+    a step apart: at the fine problem's 5 ms a run at the true k was 0.026 rad off the
+    plant's (3e-5 at its step) and k = 40000 was fitted as 59985, 95% [47680, 72291].
+    """
+    step = plant_dt or parameters.STEP
+    if tyre_model not in parameters.STRING_TYRES or \
+            not all(on_plant_grid(r.t, step) for r in recs):
+        return None
+    return JointProblem([Problem(r, names, fixed, tyre_model, plant_dt=step) for r in recs])
 
 
 def bic(f: Fit) -> float:

@@ -128,9 +128,9 @@ def table_problem(spec: StudySpec, stored: dict, cols: dict, meta: dict,
     missing = columns_of(spec) - set(cols)
     if missing:
         return f'{where}: columns {", ".join(sorted(missing))} are missing'
-    wrong = kind_problem(cols)
-    if wrong:
-        return f'{where}: {wrong}'
+    kind = kind_problem(cols)
+    if kind:
+        return f'{where}: {kind}'
     for start in range(0, spec.size, CHUNK):   # (in chunks: a study of millions of runs)
         stop = min(spec.size, start + CHUNK)
         for name, values in spec.inputs(start, stop).items():
