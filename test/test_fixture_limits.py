@@ -198,3 +198,28 @@ def test_a_publish_rate_that_does_not_divide_the_step_rate_is_refused(ros):
             assert node.publish_every == every
         finally:
             node.destroy_node()
+
+
+def test_set_parameters_and_kick_take_numpy_numbers(make_rig):
+    """As run() does: np.int64(9) for v was a raw TypeError of rclpy's ('not one of the ...')."""
+    rig = make_rig()
+    rig.run(0.1)
+    rig.set_parameters(v=np.int64(9), k=np.float32(50000.0))
+    rig.kick(delta0=np.float32(0.02), y0=np.int64(0))
+    rig.run(0.1)
+    assert plant_events(rig)[0] == (0.1, {'v': 9.0, 'k': 50000.0})
+    assert rig.plant.values['v'] == 9.0 and type(rig.plant.values['v']) is float
+    rig.set_parameters(v=np.float64(9.0), k=np.int64(50000))   # what it is: no change
+    assert len(plant_events(rig)) == 2
+
+
+def test_a_stretch_runs_the_nearest_whole_steps_wherever_it_starts(make_rig):
+    """run(0.0005) ran no step (and returned no state); run(0.0025) ran 2 or 3 by its start."""
+    rig = make_rig()
+    steps = []
+    for seconds in (0.0005, 0.0025, 0.0025, 0.0015, 0.0035, 0.0025):
+        before = rig.plant.sim.steps
+        run = rig.run(seconds)
+        steps.append(rig.plant.sim.steps - before)
+        assert len(run.t) == steps[-1] and run.t_end == pytest.approx(rig.plant.sim.time)
+    assert steps == [1, 3, 3, 2, 4, 3]

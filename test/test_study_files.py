@@ -144,6 +144,13 @@ def _text_in_a_number(t, side):
     t.write_text(t.read_text().replace(',40000.0,', ',forty,', 1))
 
 
+def _empty_first_flag(t, side):
+    lines = t.read_text().splitlines(keepends=True)
+    cells = lines[1].split(',')
+    cells[lines[0].split(',').index('shimmy')] = ''
+    t.write_text(''.join(lines[:1] + [','.join(cells)] + lines[2:]))
+
+
 @pytest.mark.parametrize('damage, says', [
     (_delete_row, '8 rows, but its study has 9 runs'),
     (_duplicate_row, '10 rows, but its study has 9 runs'),
@@ -152,6 +159,11 @@ def _text_in_a_number(t, side):
     (lambda t, side: side.unlink(), 'no t.csv-metadata.json beside it'),
     (lambda t, side: side.write_text('{"shimmy_study": '), 't.csv-metadata.json: not JSON'),
     (_text_in_a_number, "line 2: k is not a number: 'forty'"),
+    # a text in a boolean column was read as false (shimmy: 2 of 8, not 3), and an empty
+    # first cell was blamed on the next row's 'true' as "not a number"
+    (lambda t, side: t.write_text(t.read_text().replace(',true,', ',maybe,', 1)),
+     "shimmy is not true or false: 'maybe'"),
+    (_empty_first_flag, "line 2: shimmy is not true or false: ''"),
     (lambda t, side: t.write_text(''), 't.csv is empty'),
 ])
 def test_a_finished_table_that_disagrees_with_its_study_says_which(
@@ -240,3 +252,48 @@ def test_a_part_damaged_while_the_study_runs_is_named_not_blamed_on_the_engine(t
     assert not out.exists()
     again = run_study(spec_at(), out, InProcessEngine(), resume=True, progress=False)
     assert again.batches_run == 1 and 'batch_000000.npz is damaged' in again.notes[0]
+
+
+@pytest.mark.parametrize('column, kind, says', [
+    ('shimmy', float, 'its shimmy column holds float64 values, not true or false'),
+    ('k', str, 'its k column holds object values, not numbers')])
+def test_a_parquet_table_saved_again_with_a_column_of_another_kind_is_named(
+        tmp_path, column, kind, says):
+    """Its shimmy column as floats, or k as text (pandas, saved again): a numpy traceback."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    out = tmp_path / 't.parquet'
+    spec = studyspec.build(grid=[('k', '40000,60000')], fixed=[('lambda', '200')],
+                           duration=2.0, batch_size=3)
+    run_study(spec, out, InProcessEngine(), progress=False)
+    t = pq.read_table(out)
+    cols = {n: t.column(n).to_numpy() for n in t.column_names}
+    cols[column] = cols[column].astype(kind)
+    pq.write_table(pa.table(cols).replace_schema_metadata(t.schema.metadata), out)
+    r = study('--resume', '--out', 't.parquet', cwd=tmp_path)
+    assert r.returncode == 2 and says in r.stderr and 'Traceback' not in r.stderr, r.stderr
+    assert 'shimmy:' not in r.stdout
+
+
+def test_the_flags_are_the_boolean_figures_a_batch_gives():
+    """checks.kind_problem's FLAGS are the figures run_batch gives as booleans, no other."""
+    from shimmy_ros.study.runner import FLAGS
+    cols = run_batch(studyspec.build(grid=[('k', '40000')], duration=2.0), 0)
+    assert sorted(n for n, v in cols.items() if v.dtype == bool) == sorted(FLAGS)
+
+
+def test_a_seed_is_refused_where_the_study_draws_nothing_from_it(tmp_path):
+    """--seed 5 on a grid was taken and changed nothing (--samples 2 there is refused)."""
+    r = study('--grid', 'k=40000,60000', '--seed', '5', '--duration', '2', '--out', 't.csv',
+              cwd=tmp_path)
+    assert r.returncode == 2 and r.stderr.strip() == (
+        'shimmy study: --seed 5: this study draws nothing at random (no --vary, and no '
+        'answer_loss or loop_delay_jitter): the seed would change nothing'), r.stderr
+    assert not (tmp_path / 't.csv').exists()
+    # where the loop loses answers the seed draws which: it changes the runs, and is taken
+    lossy = [studyspec.build(grid=[('k', '60000')], fixed=[('answer_loss', '0.5'),
+                                                           ('lambda', '300')],
+                             seed=seed, duration=2.0) for seed in (1, 2)]
+    a, b = (run_batch(spec, 0)['amplitude_delta'] for spec in lossy)
+    assert a[0] != b[0]
+    studyspec.check_seed_used(lossy[0])
