@@ -240,10 +240,17 @@ def below_one(model: StepModel, lam: float, dt: float, samples: int = 20001) -> 
 
     Then no whole number of steps of delay (``z^-d``, of modulus 1 there) can put a root on
     the unit circle: a loop stable with no delay is stable with every delay (small gain).
+    The grid holds the angle of each pole of ``Phi`` and a fine band about it, where a
+    lightly damped pole's peak lies (far narrower than the grid's spacing near the
+    stability limit of the open loop).
     """
-    w = np.linspace(0.0, math.pi, samples)
+    poles = np.linalg.eigvals(model.Phi)
+    width = np.maximum(np.abs(1.0 - np.abs(poles)), 1e-12)
+    band = np.concatenate([np.linspace(-1.0, 1.0, 201) * 50 * h + math.atan2(abs(z.imag), z.real)
+                           for z, h in zip(poles, width)])
+    w = np.concatenate([np.linspace(0.0, math.pi, samples), np.clip(band, 0.0, math.pi)])
     z = np.exp(1j * w)
-    n = len(model.c)
+    samples, n = len(w), len(model.c)
     M = z[:, None, None] * np.eye(n) - model.Phi[None, :, :]
     g = np.linalg.solve(M, np.broadcast_to(model.Gamma, (samples, n))[..., None])[..., 0]
     return bool(np.max(np.abs(lam * (g @ model.c))) < 1.0)
