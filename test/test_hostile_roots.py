@@ -12,7 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The delayed loop's verdicts against references of our own: scipy's expm, det(s I - A - A1 e^-s tau)."""
+"""The delayed loop's verdicts against references of our own (scipy's expm of the plant)."""
 import math
 
 import numpy as np
