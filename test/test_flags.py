@@ -329,3 +329,16 @@ def test_response_says_whether_the_torque_limit_was_reached(capsys):
     # the law's demand: lambda times the largest fork rate of the run (5.28 N m here)
     assert high['peak_torque_demand'] == pytest.approx(5.276, abs=0.01)
     assert low['measured'] != high['measured']
+
+
+@pytest.mark.parametrize('argv, says', [
+    (['tune', '--factor', 'inf'], '--factor must be a finite number > 0'),
+    (['tune', '--factor', 'nan'], '--factor must be a finite number > 0'),
+    (['chart', '--k', '20000:100000:20000', '--v', '5:15:5', '--k-range', '20000:90000:35000'],
+     'give the same axis twice'),
+])
+def test_a_value_it_cannot_use_is_refused_in_one_line(capsys, argv, says):
+    """Property tests found these: an infinite factor failed in numpy; a second --k-range was dropped."""
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert says in err and 'Traceback' not in err and len(err.strip().splitlines()) == 1, err

@@ -158,6 +158,9 @@ def model_and_damper(a) -> tuple:
         if isinstance(value, RangeArg):
             if getattr(a, 'cmd', None) != 'chart':
                 raise UsageError(f'--{name} takes a number here (START:STOP:STEP is for chart)')
+            if getattr(a, f'{name}_range', None):
+                raise UsageError(f'--{name} and --{name}-range give the same axis twice: give '
+                                 'one')
             setattr(a, f'{name}_range', value)
             setattr(a, _axis_attr(name), value_of(parameters.DEFAULTS, control.DEFAULT, name))
     for name in parameters.NUMERIC + control.NAMES:
@@ -426,8 +429,8 @@ def cmd_tune(a, p, d):
     if a.max_delay_margin or a.for_delay is not None:
         return analyze_delay.tune(a, p, d)
     if a.factor is not None:
-        if not a.factor > 0:
-            raise UsageError(f'--factor must be > 0, got {a.factor:g}')
+        if not 0 < a.factor < math.inf:
+            raise UsageError(f'--factor must be a finite number > 0, got {a.factor:g}')
         lam = st.tune_factor(p, a.factor)
         how = f'{a.factor:g} x the critical gain'
     else:
