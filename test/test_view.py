@@ -126,7 +126,8 @@ def lockstep_file(tmp_path_factory):
 def test_animate_has_the_frames_and_duration_asked_and_draws_the_recorded_angle(
         lockstep_file, tmp_path):
     from PIL import Image
-    from shimmy_ros.recording.run import load_run, side_force_at_states
+    from shimmy_ros.recording.run import load_run
+    from shimmy_ros.recording.side_force import side_force_at_states
     from shimmy_ros.views.animation import Drawing, frame_times, Motion
     gif = tmp_path / 'run.gif'
     r = subprocess.run([sys.executable, '-m', 'shimmy_ros.cli.main', 'report',

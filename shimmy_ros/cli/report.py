@@ -117,7 +117,7 @@ def main(argv=None) -> int:
 def animate_recording(a, run) -> bool:
     """Write --animate for a recorded run (its geometry from the recorded parameters)."""
     from shimmy_ros import table
-    from shimmy_ros.recording.run import side_force_at_states
+    from shimmy_ros.recording.side_force import side_force_at_states
     from shimmy_ros.recording.run_data import params_at
     from shimmy_ros.views.animation import Motion
     plant = {k: v for (n, k), v in params_at(run.initial, run.changes, 0).items()
