@@ -293,3 +293,40 @@ def test_a_start_value_of_no_type_says_nothing():
     starts = [ParameterEvent(T0_NS - S, 'plant', {'k': None, 'v': 12.0}, {}, T0_NS - S)]
     out = history([('plant', T0_NS - 2 * S, {'k': 50000.0})], starts, [], RunSpan(T0_NS), T0_NS)
     assert out.initial == {('plant', 'k'): 50000.0, ('plant', 'v'): 12.0}
+
+
+def test_a_plant_the_recorder_discovered_late_is_a_run_of_its_own(tmp_path):
+    """
+    A second plant first seen at number 450 (0.45 s of discovery at 1 kHz) was run 1's.
+
+    The recorder writes each publisher to a channel of its own: a later channel of joint
+    states is another plant, whatever number the recorder first saw it with. Before, only a
+    number back to 100 or below made a run, so run 2 was read as run 1's, with k 60000.
+    """
+    from shimmy_ros.recording.bag_reader import read_messages
+    path, late = tmp_path / 'two.mcap', tmp_path / 'late.mcap'
+    TwoRuns(path)
+    w = BagWriter(late)
+    for topic, kind in (('/joint_states', 'sensor_msgs/msg/JointState'),
+                        ('/start_parameters', 'rcl_interfaces/msg/ParameterEvent'),
+                        ('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray')):
+        w.add_topic(topic, kind, [qos_entry(1, 10, 1, 2)],
+                    publisher='aa' * 16 if topic == '/joint_states' else '')
+    second = w.add_publisher('/joint_states', [qos_entry(1, 10, 1, 2)], 'bb' * 16)
+    w.add_parameters('/plant', RUN_1, T0_NS - S // 2)
+    w.add_parameters('/controller', {'lambda': LAMBDA}, T0_NS - S // 2)
+    for m in read_messages(path):
+        if m.topic != '/joint_states':
+            w.write(m.topic, m.data, m.log_time, m.publish_time, m.sequence)
+        elif m.log_time < T0_NS + 4 * S:
+            w.write('/joint_states', m.data, m.log_time, m.publish_time, m.sequence)
+        elif m.sequence >= 450:   # the recorder matched the second plant late
+            w.write_channel(second, m.data, m.log_time, m.publish_time, m.sequence)
+    w.close()
+    first, run2 = (load_run(late, run_number=n) for n in (1, 2))
+    assert len(first.plant_runs) == 2, first.plant_runs
+    assert first.initial[('plant', 'k')] == 60000.0 and first.t[-1] < 3.0
+    assert (run2.initial[('plant', 'k')], run2.initial[('plant', 'tyre_model')]) == \
+        (30000.0, 'magic_formula') and not run2.parameters_note
+    seg, = segments(run2)
+    assert seg.predicted['re'] == pytest.approx(model_re(RUN_2), abs=1e-9)

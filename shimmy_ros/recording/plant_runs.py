@@ -64,18 +64,27 @@ class PlantRuns:
                 f'it); this is run {number} of {len(self.starts)} (--run N for another)')
 
 
-def plant_runs(log_ns: np.ndarray, sequence: np.ndarray) -> PlantRuns:
-    """Find the plant's starts from its states' log times [ns] and sequence numbers."""
+def plant_runs(log_ns: np.ndarray, sequence: np.ndarray, channel=None) -> PlantRuns:
+    """
+    Find the plant's starts from its states' log times [ns] and sequence numbers.
+
+    ``channel``: each state's channel id. A recorder that writes each publisher to a channel
+    of its own makes a later channel a new plant's, whatever number it was first seen with
+    (a recorder that discovers a new plant late, 0.45 s at 1 kHz, sees it from about 450).
+    """
     log_ns = np.asarray(log_ns, dtype=np.int64)
     if not len(log_ns):
         return PlantRuns(())
     order = np.argsort(log_ns, kind='stable')
     seq = np.asarray(sequence, dtype=np.int64)[order]
     first = int(log_ns[order[0]])
-    if not seq.any():   # a writer that stores no sequence numbers: nothing to tell by
-        return PlantRuns((first,))
-    back = np.nonzero(seq[1:] < seq[:-1])[0] + 1
-    if len(back) > MOST_RESTARTS:
-        return PlantRuns((first,), interleaved=len(back))
-    return PlantRuns((first,) + tuple(int(log_ns[order[i]]) for i in back
-                                      if seq[i] <= NEW_COUNT))
+    new = set()
+    if channel is not None:
+        ch = np.asarray(channel, dtype=np.int64)[order]
+        new = {int(i) for i in np.nonzero(ch[1:] != ch[:-1])[0] + 1}
+    if seq.any():   # a writer that stores no sequence numbers: nothing to tell by
+        back = np.nonzero(seq[1:] < seq[:-1])[0] + 1
+        if len(back) > MOST_RESTARTS:
+            return PlantRuns((first,), interleaved=len(back))
+        new |= {int(i) for i in back if seq[i] <= NEW_COUNT}
+    return PlantRuns((first,) + tuple(int(log_ns[order[i]]) for i in sorted(new)))

@@ -59,6 +59,7 @@ class _States:
         self.log = array('q')       #: log time [ns]
         self.effort = array('d')
         self.seq = array('q')       #: the publisher's sequence numbers
+        self.channel = array('q')   #: the channel (with the recorder's, the publisher) of each
 
     def __len__(self) -> int:
         return len(self.stamp)
@@ -82,7 +83,7 @@ class _States:
 
 
 #: the arrays a _States holds
-FIELDS = ('stamp', 'y', 'delta', 'y_dot', 'delta_dot', 'log', 'effort', 'seq')
+FIELDS = ('stamp', 'y', 'delta', 'y_dot', 'delta_dot', 'log', 'effort', 'seq', 'channel')
 
 
 class _Decoder:
@@ -221,6 +222,7 @@ class _Decoder:
             st.log.append(m.log_time)
             st.effort.append(float(effort[j]) if len(effort) > j else math.nan)
             st.seq.append(m.sequence or 0)
+            st.channel.append(m.channel.id)
 
     def _parameter_event(self, m) -> None:
         event = parameter_event(self._decode(m))
@@ -446,7 +448,8 @@ def _one_run(run: RunData, states: _States, number: int) -> tuple:
     own); the span says when its states came, and when the run before it ended.
     """
     log = np.frombuffer(states.log, dtype=np.int64)
-    run.plant_runs = plant_runs(log, np.frombuffer(states.seq, dtype=np.int64))
+    run.plant_runs = plant_runs(log, np.frombuffer(states.seq, dtype=np.int64),
+                                np.frombuffer(states.channel, dtype=np.int64))
     if run.plant_runs.interleaved:
         raise ValueError(
             f"two publishers' joint states interleave on one channel (their sequence numbers "
