@@ -23,6 +23,7 @@ import json
 import subprocess
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+import numpy as np
 import pytest
 from rclpy.serialization import serialize_message
 from recordings import joint_state_cdr, simulate_run, T0_NS, typestore
@@ -330,3 +331,45 @@ def test_a_plant_the_recorder_discovered_late_is_a_run_of_its_own(tmp_path):
         (30000.0, 'magic_formula') and not run2.parameters_note
     seg, = segments(run2)
     assert seg.predicted['re'] == pytest.approx(model_re(RUN_2), abs=1e-9)
+
+
+def test_a_rosbag2_recording_of_two_runs_is_read_one_run_at_a_time(tmp_path):
+    """
+    rosbag2 (here rosbags' writer) stores no sequence numbers: two plants one after the other
+    on its one channel were one 8 s run with run 1's parameters (model -0.555, measured
+    +0.756, no note). A plant's start message in a silence of the states begins a run.
+    """
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    folder, ts, start = tmp_path / 'bag', typestore(), T0_NS
+    with Writer(folder, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        js = w.add_connection('/joint_states', 'sensor_msgs/msg/JointState', typestore=ts)
+        sp = w.add_connection('/start_parameters', 'rcl_interfaces/msg/ParameterEvent',
+                              typestore=ts)
+        w.write(sp, start - S, serialize_message(start_event('/controller', {'lambda': LAMBDA},
+                                                             start - S)))
+        for values in (RUN_1, RUN_2):
+            w.write(sp, start - S // 5, serialize_message(start_event('/plant', values,
+                                                                      start - S // 5)))
+            p = ShimmyParams(k=values['k'], tyre_model=values['tyre_model'])
+            t, y, delta, torque = simulate_run(p, seconds=3.0, lam=LAMBDA, noise=0.002)
+            for i, ti in enumerate(t):
+                ns = start + int(round(ti * S))
+                w.write(js, ns, joint_state_cdr(ts, ns, y[i], delta[i], torque[i]))
+            start += 5 * S
+    for number, values in ((1, RUN_1), (2, RUN_2)):
+        run = load_run(folder, run_number=number)
+        assert len(run.plant_runs) == 2 and run.t[-1] < 3.0, (run.plant_runs, run.t[-1])
+        assert run.initial[('plant', 'k')] == values['k']
+        seg, = segments(run)
+        assert seg.predicted['re'] == pytest.approx(model_re(values), abs=1e-9)
+        assert seg.measured['growth'] == pytest.approx(seg.predicted['re'], abs=0.05)
+
+
+def test_a_plant_starting_beside_a_running_one_is_no_new_run():
+    """The silence rule: a start while the states go on (a second rig) begins no run."""
+    from shimmy_ros.recording.plant_runs import plant_runs
+    log = T0_NS + np.arange(3000) * 1_000_000
+    log[1500:] += 2 * S   # a 2 s silence at 1.5 s
+    assert plant_runs(log, np.zeros(3000), plant_starts=[T0_NS + S]).starts == (T0_NS,)
+    assert plant_runs(log, np.zeros(3000), plant_starts=[T0_NS + 2 * S]).starts == \
+        (T0_NS, int(log[1500]))

@@ -30,6 +30,8 @@ import numpy as np
 
 #: a new writer's first number the recorder may see (it may match a few messages late)
 NEW_COUNT = 100
+#: a gap of the states this many times their median interval is a silence (a plant gone)
+SILENCE = 20
 #: more restarts than this are two writers interleaving on one channel, not restarts
 MOST_RESTARTS = 20
 
@@ -59,18 +61,22 @@ class PlantRuns:
         if len(self.starts) < 2:
             return ''
         at = ', '.join(f'{(s - first_log_ns) * 1e-9:.3f} s' for s in self.starts[1:])
-        return (f'this recording holds {len(self.starts)} runs of the plant (its joint_states '
-                f'start counting again at {at} into the file: another rig was recorded into '
+        return (f'this recording holds {len(self.starts)} runs of the plant (a new plant\'s '
+                f'joint_states begin at {at} into the file: another rig was recorded into '
                 f'it); this is run {number} of {len(self.starts)} (--run N for another)')
 
 
-def plant_runs(log_ns: np.ndarray, sequence: np.ndarray, channel=None) -> PlantRuns:
+def plant_runs(log_ns: np.ndarray, sequence: np.ndarray, channel=None,
+               plant_starts=()) -> PlantRuns:
     """
     Find the plant's starts from its states' log times [ns] and sequence numbers.
 
     ``channel``: each state's channel id. A recorder that writes each publisher to a channel
     of its own makes a later channel a new plant's, whatever number it was first seen with
     (a recorder that discovers a new plant late, 0.45 s at 1 kHz, sees it from about 450).
+    ``plant_starts``: the log times [ns] of the plant's start messages. Where a writer
+    stores no sequence numbers (rosbag2, rosbags), a plant that started in a silence of the
+    states (:func:`started_in_silence`) begins a run at the state after it.
     """
     log_ns = np.asarray(log_ns, dtype=np.int64)
     if not len(log_ns):
@@ -87,4 +93,25 @@ def plant_runs(log_ns: np.ndarray, sequence: np.ndarray, channel=None) -> PlantR
         if len(back) > MOST_RESTARTS:
             return PlantRuns((first,), interleaved=len(back))
         new |= {int(i) for i in back if seq[i] <= NEW_COUNT}
+    else:
+        new |= started_in_silence(log_ns[order], plant_starts)
     return PlantRuns((first,) + tuple(int(log_ns[order[i]]) for i in sorted(new)))
+
+
+def started_in_silence(log_ns: np.ndarray, plant_starts) -> set:
+    """
+    Return the indices of the states (log order) that follow a plant's start in a silence.
+
+    A silence: a gap between two states longer than :data:`SILENCE` times their median
+    interval (a plant killed, another started). A plant that starts while the states go on
+    is another one beside this (a second rig), not a new run of this one.
+    """
+    if len(log_ns) < 3 or not len(plant_starts):
+        return set()
+    step = float(np.median(np.diff(log_ns)))
+    out = set()
+    for s in plant_starts:
+        i = int(np.searchsorted(log_ns, s))
+        if 0 < i < len(log_ns) and log_ns[i] - log_ns[i - 1] > SILENCE * max(step, 1.0):
+            out.add(i)
+    return out

@@ -389,7 +389,8 @@ def load_run(path, topic: str = names.JOINT_STATES.name, joints=names.JOINTS,
     states = _chosen_states(d, channel)
     lo, hi, span = -math.inf, math.inf, RunSpan()
     if states:
-        states, lo, hi, span = _one_run(run, states, run_number)
+        states, lo, hi, span = _one_run(run, states, run_number, [
+            e.log_ns for e in d.starts + d.events if e.node == names.PLANT and e.new])
         if len(run.plant_runs) > 1:   # what this run lost, not the whole file
             run.lost, before = d.gaps.within(lo, hi)
             run.states_before_first = next(
@@ -440,7 +441,7 @@ def _of_these_plants(d: _Decoder, channel: Optional[int]) -> tuple:
             e.writer[:24] in prefixes], len(plants - prefixes) > 0 and len(plants) > 1
 
 
-def _one_run(run: RunData, states: _States, number: int) -> tuple:
+def _one_run(run: RunData, states: _States, number: int, plant_starts=()) -> tuple:
     """
     Find the plant's runs and keep run ``number``'s states: (states, lo, hi, RunSpan).
 
@@ -449,7 +450,7 @@ def _one_run(run: RunData, states: _States, number: int) -> tuple:
     """
     log = np.frombuffer(states.log, dtype=np.int64)
     run.plant_runs = plant_runs(log, np.frombuffer(states.seq, dtype=np.int64),
-                                np.frombuffer(states.channel, dtype=np.int64))
+                                np.frombuffer(states.channel, dtype=np.int64), plant_starts)
     if run.plant_runs.interleaved:
         raise ValueError(
             f"two publishers' joint states interleave on one channel (their sequence numbers "
