@@ -373,3 +373,30 @@ def test_a_plant_starting_beside_a_running_one_is_no_new_run():
     assert plant_runs(log, np.zeros(3000), plant_starts=[T0_NS + S]).starts == (T0_NS,)
     assert plant_runs(log, np.zeros(3000), plant_starts=[T0_NS + 2 * S]).starts == \
         (T0_NS, int(log[1500]))
+
+
+def test_a_latency_that_was_not_measured_is_not_printed(tmp_path):
+    """
+    A run killed before its plant's first report printed 'p99 nan ms, max nan ms, infx
+    inside what is left'; a file with no loop report said the loop was lockstep.
+    """
+    from shimmy_ros.recording.bag_reader import read_messages
+    path, silent = tmp_path / 'short.mcap', tmp_path / 'silent.mcap'
+    TwoRuns(path, seconds=0.8)   # no report but the one before the first step
+    w = BagWriter(silent)
+    for topic, kind in (('/joint_states', 'sensor_msgs/msg/JointState'),
+                        ('/start_parameters', 'rcl_interfaces/msg/ParameterEvent')):
+        w.add_topic(topic, kind, [qos_entry(1, 10, 1, 2)])
+    w.add_parameters('/controller', {'lambda': LAMBDA}, T0_NS - S // 2)
+    for m in read_messages(path):   # the same, less /diagnostics
+        if m.topic in w.topics:
+            w.write(m.topic, m.data, m.log_time, m.publish_time, m.sequence)
+    w.close()
+    for file, why in ((path, "no state was answered by the plant's last report"),
+                      (silent, 'the plant reported no loop')):
+        r = subprocess.run(SHIMMY + ['report', str(file), '--run', '1'], capture_output=True,
+                           text=True, timeout=60)
+        assert r.returncode == 0, r.stderr
+        line, = [x for x in r.stdout.splitlines() if x.startswith('delay margin')]
+        assert line.endswith(f"this run's latency is unknown: {why}"), line
+        assert 'nan' not in line and 'inf' not in line and 'lockstep' not in line, line

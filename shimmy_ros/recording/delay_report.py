@@ -181,11 +181,16 @@ def _ms(x: Optional[float]) -> str:
 
 def _latency_text(said: str, left: float, loop: dict) -> str:
     """Say the run's latency against what is left of the delay's interval."""
+    if 'answered' not in loop:   # no report of the loop: neither lockstep nor real time known
+        return f"{said}; this run's latency is unknown: the plant reported no loop"
     if 'latency_p99_ms' not in loop or loop.get('real_time_factor', 1.0) != 1.0:
         missed = loop.get('missed', 0)
         return (f"{said}; this run's loop is lockstep: its latency is the machine's, not the "
                 f"loop's" + (f'; {missed} answers missed (the torque held)' if missed else ''))
     p99, worst = loop['latency_p99_ms'] * 1e-3, loop['latency_max_ms'] * 1e-3
+    if not (math.isfinite(p99) and math.isfinite(worst)):   # nothing answered by the report
+        return (f"{said}; this run's latency is unknown: no state was answered by the "
+                "plant's last report")
     times = left / worst if worst > 0 else math.inf
     missed = loop.get('missed', 0)
     text = (f"{said}; this run's loop: p99 {1e3 * p99:.3g} ms, max {1e3 * worst:.3g} ms, "
