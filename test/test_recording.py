@@ -539,3 +539,46 @@ def test_a_replay_keeps_each_recorded_publisher_a_writer_of_its_own(tmp_path):
     second = load_run(new, run_number=2)
     assert len(second.plant_runs) == 2
     assert second.initial[('plant', 'k')] == RUN_2['k'], second.initial
+
+
+def test_a_recording_of_a_replay_from_an_offset_has_the_parameters_in_force_there(tmp_path):
+    """
+    Replayed from 1.5 s of a run whose lambda was set from 0 to 573.9 at 1 s, the new file
+    was reported with lambda 0: the set before the offset was skipped with the states.
+    """
+    from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterEvent, ParameterValue
+    from recordings import joint_state_cdr, simulate_run, T0_NS, typestore
+    from rclpy.serialization import serialize_message
+    from shimmy_ros.recording.bag import qos_entry
+    t, y, delta, torque = simulate_run(ShimmyParams(), seconds=3.0, lam=573.9, delta0=0.05)
+    old, new, ts = tmp_path / 'old.mcap', tmp_path / 'new.mcap', typestore()
+    w = BagWriter(old)
+    w.add_topic('/joint_states', 'sensor_msgs/msg/JointState', [qos_entry(1, 10, 1, 2)])
+    w.add_topic('/parameter_events', 'rcl_interfaces/msg/ParameterEvent',
+                [qos_entry(1, 1000, 1, 2)])
+    w.add_parameters('/plant', {'k': 60000.0, 'v': 10.0}, T0_NS - 10 ** 9)
+    w.add_parameters('/controller', {'lambda': 0.0}, T0_NS - 10 ** 9)
+    event = ParameterEvent(node='/controller', changed_parameters=[ParameterMsg(
+        name='lambda', value=ParameterValue(type=3, double_value=573.9))])
+    event.stamp.sec, event.stamp.nanosec = divmod(T0_NS + 10 ** 9, 10 ** 9)
+    w.write('/parameter_events', serialize_message(event), T0_NS + 10 ** 9, T0_NS + 10 ** 9, 1)
+    for i, ti in enumerate(t):
+        ns = T0_NS + int(round(ti * 1e9))
+        w.write('/joint_states', joint_state_cdr(ts, ns, y[i], delta[i], torque[i]), ns, ns,
+                i + 1)
+    w.close()
+    first = segments(load_run(old))
+    assert [s.parameters['lambda'] for s in first] == [0.0, 573.9]   # as recorded
+    rec = Proc(SHIMMY + ['recorder', '--ros-args', '-p', f'output:={new}'])
+    try:
+        replay = Proc(SHIMMY + ['replay', str(old), '--start-offset', '1.5',
+                                '--wait-for-subscribers', '--delay', '0.5'])
+        out = replay.wait(timeout=60)
+        assert replay.returncode == 0, out
+        time.sleep(0.3)
+    finally:
+        rec.stop()
+    seg, = segments(load_run(new))
+    assert seg.parameters['lambda'] == 573.9, seg.parameters
+    assert seg.predicted['re'] == pytest.approx(shimmy_eigenvalue(ShimmyParams(), 573.9).real,
+                                                abs=1e-9)

@@ -23,7 +23,8 @@ and depth of the first offered profile). Files whose recorder was killed are rep
 their last complete chunk. Messages go out from a pacing thread (``publish`` is
 thread-safe), so parameter services stay responsive. The file's parameter snapshots (its
 metadata) go out first, as each node's ``start_parameters``: a recording of the replay has
-the run's parameters.
+the run's parameters. With ``start_offset``, the parameter events and start messages before
+the offset go out at once, not paced: a recording of it has the parameters in force there.
 """
 from __future__ import annotations
 
@@ -54,6 +55,12 @@ READ_AHEAD = 20000
 PRELOAD_MAX = 1_000_000
 #: longest wait at the end for reliable subscribers to have every message [s]
 ACK_WAIT_S = 5.0
+
+
+#: the topics whose messages before ``start_offset`` are sent at once, not skipped: the
+#: parameters set before the offset are still in force at it (a recording of a replay from
+#: 4 s of a run whose lambda was raised at 3 s had lambda 0)
+PARAMETER_TOPICS = (names.PARAMETER_EVENTS.short, names.START_PARAMETERS.short)
 
 
 def qos_from_recorded(profiles: list) -> QoSProfile:
@@ -303,7 +310,11 @@ class ReplayNode(Node):
             log_time, topic, data, channel = item
             if first is None:
                 first = log_time + int(self.values['start_offset'] * 1e9)
-            if log_time < first:
+            if log_time < first:   # skipped; but what set the parameters still holds there
+                if topic.rsplit('/', 1)[-1] in PARAMETER_TOPICS:
+                    self.publishers_by_channel.get(channel,
+                                                   self.publishers_by_topic[topic]).publish(data)
+                    self.published += 1
                 continue
             if t0 is None:
                 t0 = time.monotonic()
