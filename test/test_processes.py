@@ -362,3 +362,27 @@ def test_two_plants_at_once_are_two_channels_never_one_run(tmp_path):
         assert np.all(np.diff(run.t) > 0)   # one plant's states, never interleaved
         ks.add(run.initial[('plant', 'k')])
     assert ks == {60000.0, 30000.0}
+
+
+def test_of_two_rigs_that_start_at_once_the_later_gives_way(ros):
+    """
+    Two rigs started at the same instant each heard the other's start message: both were
+    refused ('another rig is running') where neither ran (1 of 3 tries). The later gives way.
+    """
+    import rclpy
+    from rclpy.node import Node
+    from shimmy_ros.nodes.graph import refuse_second_rig
+    from shimmy_ros.nodes.start_parameters import publish_start_parameters
+    first = Node('rig')
+    first_pub, first_event = publish_start_parameters(first)
+    time.sleep(0.01)
+    second = Node('rig')
+    second_pub, second_event = publish_start_parameters(second)
+    try:
+        refuse_second_rig(first, first_event, listen_s=2.0)   # the other is later: it runs
+        with pytest.raises(SystemExit, match='another rig is running'):
+            refuse_second_rig(second, second_event, listen_s=5.0)
+    finally:
+        for node in (first, second):
+            node.destroy_node()
+    assert rclpy.ok()

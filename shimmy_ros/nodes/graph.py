@@ -94,13 +94,16 @@ def _rig_is_live(node, own, wait_s: float) -> bool:
     another rig's node in this namespace: a rig starting at the same moment has no plant
     yet, but its own node's message reaches every reader that matches it. A killed process
     sends nothing. ``own``: this rig's own start message (its node has the other's name).
+    Of two rigs that start at once, only the one that started first counts: the later one
+    gives way to it, so one of them runs (each heard the other, and both were refused).
     """
     heard = []
     ns = node.get_namespace().rstrip('/')
     rig_nodes = {f'{ns}/{n}' for n in (names.RIG, names.PLANT, names.CONTROLLER)}
+    mine = _stamp_ns(own.stamp)
 
     def started(msg):
-        if msg.node in rig_nodes and (msg.stamp, msg.node) != (own.stamp, own.node):
+        if msg.node in rig_nodes and _stamp_ns(msg.stamp) < mine:   # not itself, not later
             heard.append(msg)
 
     # not the plant's topics: a subscriber of them would count, for the other rig, as its
@@ -124,6 +127,10 @@ def _rig_is_live(node, own, wait_s: float) -> bool:
         for sub in subs:
             node.destroy_subscription(sub)
     return bool(heard)
+
+
+def _stamp_ns(stamp) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
 def refuse_second_rig(node, own, look_s: float = RIG_LOOK_S,
