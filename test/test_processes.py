@@ -355,13 +355,16 @@ def test_two_plants_at_once_are_two_channels_never_one_run(tmp_path):
                        timeout=60)
     assert r.returncode == 2 and 'channels of joint states at the same time' in r.stderr and \
         '--channel ID' in r.stderr, r.stdout + r.stderr
-    ks = set()
+    ks, loops = set(), []
     for ch in channels:
         run = load_run(out, channel=ch.id)
         assert len(run.plant_runs) == 1 and run.lost == {}, (run.plant_runs, run.lost)
         assert np.all(np.diff(run.t) > 0)   # one plant's states, never interleaved
         ks.add(run.initial[('plant', 'k')])
+        loops.append(run.loop['steps'])
     assert ks == {60000.0, 30000.0}
+    # each its own plant's loop report (/diagnostics a channel per publisher), not one for both
+    assert len(set(loops)) == 2 and min(loops) > 0, loops
 
 
 def test_of_two_rigs_that_start_at_once_the_later_gives_way(ros):

@@ -400,3 +400,38 @@ def test_a_latency_that_was_not_measured_is_not_printed(tmp_path):
         line, = [x for x in r.stdout.splitlines() if x.startswith('delay margin')]
         assert line.endswith(f"this run's latency is unknown: {why}"), line
         assert 'nan' not in line and 'inf' not in line and 'lockstep' not in line, line
+
+
+def test_two_plants_at_once_each_channel_has_its_own_plants_loop_report(tmp_path):
+    """
+    A plant started alone beside a rig: read with --channel, either plant's states took the
+    same loop line (the last report on the one /diagnostics channel, either plant's).
+    """
+    path, ts = tmp_path / 'both.mcap', typestore()
+    w = BagWriter(path)
+    qos = [qos_entry(1, 10, 1, 2)]
+    gids = {'a': 'aa' * 12 + '01' * 4, 'b': 'bb' * 12 + '01' * 4}   # joint_states' writers
+    w.add_topic('/joint_states', 'sensor_msgs/msg/JointState', qos, publisher=gids['a'])
+    w.add_topic('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', qos,
+                publisher='aa' * 12 + '02' * 4)   # the same participant's, another writer
+    chans = {'a': (w.topics['/joint_states'].channel_id, w.topics['/diagnostics'].channel_id),
+             'b': (w.add_publisher('/joint_states', qos, gids['b']),
+                   w.add_publisher('/diagnostics', qos, 'bb' * 12 + '02' * 4))}
+    w.add_parameters('/controller', {'lambda': LAMBDA}, T0_NS - S)
+    steps = {'a': 0, 'b': 0}
+    for plant, start, k in (('a', T0_NS, 60000.0), ('b', T0_NS + S // 2, 30000.0)):
+        t, y, delta, torque = simulate_run(ShimmyParams(k=k), seconds=3.0, lam=LAMBDA,
+                                           noise=0.002)
+        states, diags = chans[plant]
+        for i, ti in enumerate(t):
+            ns = start + int(round(ti * S))
+            w.write_channel(states, joint_state_cdr(ts, ns, y[i], delta[i], torque[i]), ns, ns,
+                            i + 1)
+            if i and i % 250 == 0:   # once a second; b has made fewer steps at the end
+                steps[plant] = i * (4 if plant == 'a' else 3)
+                w.write_channel(diags, loop_report(ns, steps[plant]), ns, ns, i // 250)
+    w.close()
+    assert steps['a'] != steps['b']
+    for plant, (states, _) in chans.items():
+        run = load_run(path, channel=states)
+        assert run.loop['steps'] == steps[plant], (plant, run.loop, steps)

@@ -47,8 +47,9 @@ from shimmy_ros.recording.bag import BagWriter, default_output, output_problem, 
 #: the nodes whose parameters are snapshotted at the start of a recording
 SNAPSHOT_NODES = names.LOOP_NODES
 READY_LINE = 'shimmy recorder: matched all'
-#: the topics every node publishes on: one channel each, whoever publishes
-SHARED_SHORT = {t.short for t in names.SHARED}
+#: the topics every node publishes on: one channel each, whoever publishes (not
+#: /diagnostics: a plant's loop reports are told from another plant's by their channel)
+SHARED_SHORT = {t.short for t in names.SHARED if t is not names.DIAGNOSTICS}
 STOPPED_LINE = 'shimmy recorder: stopped:'
 
 
@@ -119,7 +120,7 @@ class RecorderNode(Node):
 
         Two plants in one domain, or a plant restarted beside this recorder, are two writers
         of joint_states: each counts its own sequence numbers, and a reader must not mix
-        their states. The topics every node publishes on (names.SHARED) are one channel.
+        their states. The topics every node publishes on (SHARED_SHORT) are one channel.
         """
         if gid is None or topic.rsplit('/', 1)[-1] in SHARED_SHORT:
             gid = None

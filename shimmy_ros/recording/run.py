@@ -109,7 +109,8 @@ class _Decoder:
         self.torques = (array('q'), array('q'), array('d'))   #: log time, sequence, torque
         self.events = []      #: [ParameterEvent]
         self.starts = []      #: [ParameterEvent] of start_parameters (each node's start)
-        self.loop_reports = []   #: [(log time ns, the plant's control-loop report)]
+        #: [(log time ns, the plant's control-loop report, its writer's participant)]
+        self.loop_reports = []
         self.first_log = None
         self.undecodable = {}   #: topic -> messages that could not be decoded
         self.unreadable = {}    #: channel id -> why none of its messages can be decoded
@@ -238,19 +239,23 @@ class _Decoder:
     def _diagnostics(self, m) -> None:
         for status in self._decode(m).status:
             if status.name.endswith('control loop'):
-                self.loop_reports.append((m.log_time, loop_values(status.values)))
+                self.loop_reports.append((m.log_time, loop_values(status.values),
+                                          m.channel.metadata.get('publisher_gid', '')[:24]))
 
-    def loop_in(self, lo: float, hi: float, last_state: float = math.inf) -> dict:
+    def loop_in(self, lo: float, hi: float, last_state: float = math.inf,
+                plants: frozenset = frozenset()) -> dict:
         """
         Return the plant's last control-loop report of a run: received in [lo, hi) of log time.
 
         Of a run that another follows (``last_state``: its last state's log time), a report
         received more than a report's period after its last state is the next plant's, and
-        so is one whose step count went down (a new plant counts from 0 again).
+        so is one whose step count went down (a new plant counts from 0 again). ``plants``:
+        the participants (GID prefixes) of the run's states; a report on a channel of
+        another participant is another plant's (one beside it), left out.
         """
         upto = min(hi, last_state + LOOP_REPORT_SLACK_NS)
-        within = sorted((r for r in self.loop_reports if lo <= r[0] < upto),
-                        key=lambda r: r[0])
+        within = sorted((r for r in self.loop_reports if lo <= r[0] < upto and
+                         (not r[2] or not plants or r[2] in plants)), key=lambda r: r[0])
         kept = []
         for report in within:
             if kept and report[1].get('steps', 0) < kept[-1][1].get('steps', 0):
@@ -398,7 +403,9 @@ def load_run(path, topic: str = names.JOINT_STATES.name, joints=names.JOINTS,
                  names.JOINT_STATES.short), 0)
     elif run_number != 1:
         raise ValueError(f'--run {run_number}: the recording holds no run of the plant')
-    run.loop = d.loop_in(lo, hi, span.last_log)
+    plants = frozenset(d.contents.channels[c].metadata.get('publisher_gid', '')[:24]
+                       for c in set(states.channel)) if states else frozenset()
+    run.loop = d.loop_in(lo, hi, span.last_log, frozenset() if '' in plants else plants)
     if states is not None and len(states) > 1 and min(states.stamp) == max(states.stamp):
         raise ValueError(f'its {len(states)} joint states are all stamped '
                          f'{states.stamp[0] * 1e-9:.9f} s: their stamps give no time base')
