@@ -435,3 +435,33 @@ def test_two_plants_at_once_each_channel_has_its_own_plants_loop_report(tmp_path
     for plant, (states, _) in chans.items():
         run = load_run(path, channel=states)
         assert run.loop['steps'] == steps[plant], (plant, run.loop, steps)
+
+
+def test_a_recording_of_a_looped_replay_is_one_run_a_pass(tmp_path):
+    """
+    A recording of `replay --loop` (one publisher, its numbers going on, the same stamps each
+    pass) was one run of 5360 states over 2 s: 'not measured: 11 samples over 0.000 s'.
+    """
+    path, ts = tmp_path / 'looped.mcap', typestore()
+    w = BagWriter(path)
+    w.add_topic('/joint_states', 'sensor_msgs/msg/JointState', [qos_entry(1, 10, 1, 2)])
+    w.add_parameters('/controller', {'lambda': LAMBDA}, T0_NS - S)
+    t, y, delta, torque = simulate_run(ShimmyParams(), seconds=2.0, lam=LAMBDA, noise=0.002)
+    seq = 0
+    for n in range(3):
+        for i, ti in enumerate(t):
+            ns = T0_NS + int(round(ti * S))
+            seq += 1
+            w.write('/joint_states', joint_state_cdr(ts, ns, y[i], delta[i], torque[i]),
+                    ns + n * 3 * S, ns + n * 3 * S, seq)
+    w.close()
+    for number in (1, 2, 3):
+        run = load_run(path, run_number=number)
+        assert len(run.plant_runs) == 3 and len(run.t) == len(t), (run.plant_runs, len(run.t))
+        seg, = segments(run)
+        assert seg.measured['ok'] and seg.measured['growth'] == \
+            pytest.approx(model_re(RUN_1), abs=0.05), seg.measured
+    r = subprocess.run(SHIMMY + ['report', str(path), '--run', '2'], capture_output=True,
+                       text=True, timeout=60)
+    assert r.returncode == 0 and 'Warning' not in r.stderr, r.stderr
+    assert 'the next pass of a looped replay' in r.stdout + r.stderr, r.stdout

@@ -61,13 +61,14 @@ class PlantRuns:
         if len(self.starts) < 2:
             return ''
         at = ', '.join(f'{(s - first_log_ns) * 1e-9:.3f} s' for s in self.starts[1:])
-        return (f'this recording holds {len(self.starts)} runs of the plant (a new plant\'s '
-                f'joint_states begin at {at} into the file: another rig was recorded into '
-                f'it); this is run {number} of {len(self.starts)} (--run N for another)')
+        return (f'this recording holds {len(self.starts)} runs of the plant (its joint_states '
+                f'start again at {at} into the file: another plant, or the next pass of a '
+                f'looped replay); this is run {number} of {len(self.starts)} (--run N for '
+                'another)')
 
 
 def plant_runs(log_ns: np.ndarray, sequence: np.ndarray, channel=None,
-               plant_starts=()) -> PlantRuns:
+               plant_starts=(), stamp_ns=None) -> PlantRuns:
     """
     Find the plant's starts from its states' log times [ns] and sequence numbers.
 
@@ -76,7 +77,9 @@ def plant_runs(log_ns: np.ndarray, sequence: np.ndarray, channel=None,
     (a recorder that discovers a new plant late, 0.45 s at 1 kHz, sees it from about 450).
     ``plant_starts``: the log times [ns] of the plant's start messages. Where a writer
     stores no sequence numbers (rosbag2, rosbags), a plant that started in a silence of the
-    states (:func:`started_in_silence`) begins a run at the state after it.
+    states (:func:`started_in_silence`) begins a run at the state after it. ``stamp_ns``:
+    the states' stamps; where they go back in the order they came (a recording of
+    ``replay --loop``: each pass the same states again), the states from there are a run.
     """
     log_ns = np.asarray(log_ns, dtype=np.int64)
     if not len(log_ns):
@@ -88,6 +91,9 @@ def plant_runs(log_ns: np.ndarray, sequence: np.ndarray, channel=None,
     if channel is not None:
         ch = np.asarray(channel, dtype=np.int64)[order]
         new = {int(i) for i in np.nonzero(ch[1:] != ch[:-1])[0] + 1}
+    if stamp_ns is not None:
+        stamp = np.asarray(stamp_ns, dtype=np.int64)[order]
+        new |= {int(i) for i in np.nonzero(stamp[1:] < stamp[:-1])[0] + 1}
     if seq.any():   # a writer that stores no sequence numbers: nothing to tell by
         back = np.nonzero(seq[1:] < seq[:-1])[0] + 1
         if len(back) > MOST_RESTARTS:

@@ -457,7 +457,8 @@ def _one_run(run: RunData, states: _States, number: int, plant_starts=()) -> tup
     """
     log = np.frombuffer(states.log, dtype=np.int64)
     run.plant_runs = plant_runs(log, np.frombuffer(states.seq, dtype=np.int64),
-                                np.frombuffer(states.channel, dtype=np.int64), plant_starts)
+                                np.frombuffer(states.channel, dtype=np.int64), plant_starts,
+                                np.frombuffer(states.stamp, dtype=np.int64))
     if run.plant_runs.interleaved:
         raise ValueError(
             f"two publishers' joint states interleave on one channel (their sequence numbers "
