@@ -369,7 +369,9 @@ def test_two_plants_at_once_are_two_channels_never_one_run(tmp_path):
 
 def test_of_two_rigs_that_start_at_once_the_later_gives_way(ros):
     """
-    Two rigs started at the same instant each heard the other's start message: both were
+    Of two rigs started at the same instant, one runs.
+
+    Each heard the other's start message: both were
     refused ('another rig is running') where neither ran (1 of 3 tries). The later gives way.
     """
     import rclpy

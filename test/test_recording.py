@@ -543,6 +543,8 @@ def test_a_replay_keeps_each_recorded_publisher_a_writer_of_its_own(tmp_path):
 
 def test_a_recording_of_a_replay_from_an_offset_has_the_parameters_in_force_there(tmp_path):
     """
+    A replay from an offset carries the parameters set before it.
+
     Replayed from 1.5 s of a run whose lambda was set from 0 to 573.9 at 1 s, the new file
     was reported with lambda 0: the set before the offset was skipped with the states.
     """

@@ -335,6 +335,8 @@ def test_a_plant_the_recorder_discovered_late_is_a_run_of_its_own(tmp_path):
 
 def test_a_rosbag2_recording_of_two_runs_is_read_one_run_at_a_time(tmp_path):
     """
+    A rosbag2 file of two runs is read one run at a time.
+
     rosbag2 (here rosbags' writer) stores no sequence numbers: two plants one after the other
     on its one channel were one 8 s run with run 1's parameters (model -0.555, measured
     +0.756, no note). A plant's start message in a silence of the states begins a run.
@@ -377,6 +379,8 @@ def test_a_plant_starting_beside_a_running_one_is_no_new_run():
 
 def test_a_latency_that_was_not_measured_is_not_printed(tmp_path):
     """
+    A latency that was not measured is not printed.
+
     A run killed before its plant's first report printed 'p99 nan ms, max nan ms, infx
     inside what is left'; a file with no loop report said the loop was lockstep.
     """
@@ -404,6 +408,8 @@ def test_a_latency_that_was_not_measured_is_not_printed(tmp_path):
 
 def test_two_plants_at_once_each_channel_has_its_own_plants_loop_report(tmp_path):
     """
+    Each of two plants at once has its own loop report.
+
     A plant started alone beside a rig: read with --channel, either plant's states took the
     same loop line (the last report on the one /diagnostics channel, either plant's).
     """
@@ -439,6 +445,8 @@ def test_two_plants_at_once_each_channel_has_its_own_plants_loop_report(tmp_path
 
 def test_a_recording_of_a_looped_replay_is_one_run_a_pass(tmp_path):
     """
+    Each pass of a looped replay, recorded, is a run.
+
     A recording of `replay --loop` (one publisher, its numbers going on, the same stamps each
     pass) was one run of 5360 states over 2 s: 'not measured: 11 samples over 0.000 s'.
     """
