@@ -355,10 +355,39 @@ def test_two_plants_at_once_are_two_channels_never_one_run(tmp_path):
                        timeout=60)
     assert r.returncode == 2 and 'channels of joint states at the same time' in r.stderr and \
         '--channel ID' in r.stderr, r.stdout + r.stderr
-    ks = set()
+    ks, loops = set(), []
     for ch in channels:
         run = load_run(out, channel=ch.id)
         assert len(run.plant_runs) == 1 and run.lost == {}, (run.plant_runs, run.lost)
         assert np.all(np.diff(run.t) > 0)   # one plant's states, never interleaved
         ks.add(run.initial[('plant', 'k')])
+        loops.append(run.loop['steps'])
     assert ks == {60000.0, 30000.0}
+    # each its own plant's loop report (/diagnostics a channel per publisher), not one for both
+    assert len(set(loops)) == 2 and min(loops) > 0, loops
+
+
+def test_of_two_rigs_that_start_at_once_the_later_gives_way(ros):
+    """
+    Of two rigs started at the same instant, one runs.
+
+    Each heard the other's start message: both were
+    refused ('another rig is running') where neither ran (1 of 3 tries). The later gives way.
+    """
+    import rclpy
+    from rclpy.node import Node
+    from shimmy_ros.nodes.graph import refuse_second_rig
+    from shimmy_ros.nodes.start_parameters import publish_start_parameters
+    first = Node('rig')
+    first_pub, first_event = publish_start_parameters(first)
+    time.sleep(0.01)
+    second = Node('rig')
+    second_pub, second_event = publish_start_parameters(second)
+    try:
+        refuse_second_rig(first, first_event, listen_s=2.0)   # the other is later: it runs
+        with pytest.raises(SystemExit, match='another rig is running'):
+            refuse_second_rig(second, second_event, listen_s=5.0)
+    finally:
+        for node in (first, second):
+            node.destroy_node()
+    assert rclpy.ok()

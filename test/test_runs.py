@@ -23,6 +23,7 @@ import json
 import subprocess
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+import numpy as np
 import pytest
 from rclpy.serialization import serialize_message
 from recordings import joint_state_cdr, simulate_run, T0_NS, typestore
@@ -293,3 +294,182 @@ def test_a_start_value_of_no_type_says_nothing():
     starts = [ParameterEvent(T0_NS - S, 'plant', {'k': None, 'v': 12.0}, {}, T0_NS - S)]
     out = history([('plant', T0_NS - 2 * S, {'k': 50000.0})], starts, [], RunSpan(T0_NS), T0_NS)
     assert out.initial == {('plant', 'k'): 50000.0, ('plant', 'v'): 12.0}
+
+
+def test_a_plant_the_recorder_discovered_late_is_a_run_of_its_own(tmp_path):
+    """
+    A second plant first seen at number 450 (0.45 s of discovery at 1 kHz) was run 1's.
+
+    The recorder writes each publisher to a channel of its own: a later channel of joint
+    states is another plant, whatever number the recorder first saw it with. Before, only a
+    number back to 100 or below made a run, so run 2 was read as run 1's, with k 60000.
+    """
+    from shimmy_ros.recording.bag_reader import read_messages
+    path, late = tmp_path / 'two.mcap', tmp_path / 'late.mcap'
+    TwoRuns(path)
+    w = BagWriter(late)
+    for topic, kind in (('/joint_states', 'sensor_msgs/msg/JointState'),
+                        ('/start_parameters', 'rcl_interfaces/msg/ParameterEvent'),
+                        ('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray')):
+        w.add_topic(topic, kind, [qos_entry(1, 10, 1, 2)],
+                    publisher='aa' * 16 if topic == '/joint_states' else '')
+    second = w.add_publisher('/joint_states', [qos_entry(1, 10, 1, 2)], 'bb' * 16)
+    w.add_parameters('/plant', RUN_1, T0_NS - S // 2)
+    w.add_parameters('/controller', {'lambda': LAMBDA}, T0_NS - S // 2)
+    for m in read_messages(path):
+        if m.topic != '/joint_states':
+            w.write(m.topic, m.data, m.log_time, m.publish_time, m.sequence)
+        elif m.log_time < T0_NS + 4 * S:
+            w.write('/joint_states', m.data, m.log_time, m.publish_time, m.sequence)
+        elif m.sequence >= 450:   # the recorder matched the second plant late
+            w.write_channel(second, m.data, m.log_time, m.publish_time, m.sequence)
+    w.close()
+    first, run2 = (load_run(late, run_number=n) for n in (1, 2))
+    assert len(first.plant_runs) == 2, first.plant_runs
+    assert first.initial[('plant', 'k')] == 60000.0 and first.t[-1] < 3.0
+    assert (run2.initial[('plant', 'k')], run2.initial[('plant', 'tyre_model')]) == \
+        (30000.0, 'magic_formula') and not run2.parameters_note
+    seg, = segments(run2)
+    assert seg.predicted['re'] == pytest.approx(model_re(RUN_2), abs=1e-9)
+
+
+def test_a_rosbag2_recording_of_two_runs_is_read_one_run_at_a_time(tmp_path):
+    """
+    A rosbag2 file of two runs is read one run at a time.
+
+    rosbag2 (here rosbags' writer) stores no sequence numbers: two plants one after the other
+    on its one channel were one 8 s run with run 1's parameters (model -0.555, measured
+    +0.756, no note). A plant's start message in a silence of the states begins a run.
+    """
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    folder, ts, start = tmp_path / 'bag', typestore(), T0_NS
+    with Writer(folder, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        js = w.add_connection('/joint_states', 'sensor_msgs/msg/JointState', typestore=ts)
+        sp = w.add_connection('/start_parameters', 'rcl_interfaces/msg/ParameterEvent',
+                              typestore=ts)
+        w.write(sp, start - S, serialize_message(start_event('/controller', {'lambda': LAMBDA},
+                                                             start - S)))
+        for values in (RUN_1, RUN_2):
+            w.write(sp, start - S // 5, serialize_message(start_event('/plant', values,
+                                                                      start - S // 5)))
+            p = ShimmyParams(k=values['k'], tyre_model=values['tyre_model'])
+            t, y, delta, torque = simulate_run(p, seconds=3.0, lam=LAMBDA, noise=0.002)
+            for i, ti in enumerate(t):
+                ns = start + int(round(ti * S))
+                w.write(js, ns, joint_state_cdr(ts, ns, y[i], delta[i], torque[i]))
+            start += 5 * S
+    for number, values in ((1, RUN_1), (2, RUN_2)):
+        run = load_run(folder, run_number=number)
+        assert len(run.plant_runs) == 2 and run.t[-1] < 3.0, (run.plant_runs, run.t[-1])
+        assert run.initial[('plant', 'k')] == values['k']
+        seg, = segments(run)
+        assert seg.predicted['re'] == pytest.approx(model_re(values), abs=1e-9)
+        assert seg.measured['growth'] == pytest.approx(seg.predicted['re'], abs=0.05)
+
+
+def test_a_plant_starting_beside_a_running_one_is_no_new_run():
+    """The silence rule: a start while the states go on (a second rig) begins no run."""
+    from shimmy_ros.recording.plant_runs import plant_runs
+    log = T0_NS + np.arange(3000) * 1_000_000
+    log[1500:] += 2 * S   # a 2 s silence at 1.5 s
+    assert plant_runs(log, np.zeros(3000), plant_starts=[T0_NS + S]).starts == (T0_NS,)
+    assert plant_runs(log, np.zeros(3000), plant_starts=[T0_NS + 2 * S]).starts == \
+        (T0_NS, int(log[1500]))
+
+
+def test_a_latency_that_was_not_measured_is_not_printed(tmp_path):
+    """
+    A latency that was not measured is not printed.
+
+    A run killed before its plant's first report printed 'p99 nan ms, max nan ms, infx
+    inside what is left'; a file with no loop report said the loop was lockstep.
+    """
+    from shimmy_ros.recording.bag_reader import read_messages
+    path, silent = tmp_path / 'short.mcap', tmp_path / 'silent.mcap'
+    TwoRuns(path, seconds=0.8)   # no report but the one before the first step
+    w = BagWriter(silent)
+    for topic, kind in (('/joint_states', 'sensor_msgs/msg/JointState'),
+                        ('/start_parameters', 'rcl_interfaces/msg/ParameterEvent')):
+        w.add_topic(topic, kind, [qos_entry(1, 10, 1, 2)])
+    w.add_parameters('/controller', {'lambda': LAMBDA}, T0_NS - S // 2)
+    for m in read_messages(path):   # the same, less /diagnostics
+        if m.topic in w.topics:
+            w.write(m.topic, m.data, m.log_time, m.publish_time, m.sequence)
+    w.close()
+    for file, why in ((path, "no state was answered by the plant's last report"),
+                      (silent, 'the plant reported no loop')):
+        r = subprocess.run(SHIMMY + ['report', str(file), '--run', '1'], capture_output=True,
+                           text=True, timeout=60)
+        assert r.returncode == 0, r.stderr
+        line, = [x for x in r.stdout.splitlines() if x.startswith('delay margin')]
+        assert line.endswith(f"this run's latency is unknown: {why}"), line
+        assert 'nan' not in line and 'inf' not in line and 'lockstep' not in line, line
+
+
+def test_two_plants_at_once_each_channel_has_its_own_plants_loop_report(tmp_path):
+    """
+    Each of two plants at once has its own loop report.
+
+    A plant started alone beside a rig: read with --channel, either plant's states took the
+    same loop line (the last report on the one /diagnostics channel, either plant's).
+    """
+    path, ts = tmp_path / 'both.mcap', typestore()
+    w = BagWriter(path)
+    qos = [qos_entry(1, 10, 1, 2)]
+    gids = {'a': 'aa' * 12 + '01' * 4, 'b': 'bb' * 12 + '01' * 4}   # joint_states' writers
+    w.add_topic('/joint_states', 'sensor_msgs/msg/JointState', qos, publisher=gids['a'])
+    w.add_topic('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', qos,
+                publisher='aa' * 12 + '02' * 4)   # the same participant's, another writer
+    chans = {'a': (w.topics['/joint_states'].channel_id, w.topics['/diagnostics'].channel_id),
+             'b': (w.add_publisher('/joint_states', qos, gids['b']),
+                   w.add_publisher('/diagnostics', qos, 'bb' * 12 + '02' * 4))}
+    w.add_parameters('/controller', {'lambda': LAMBDA}, T0_NS - S)
+    steps = {'a': 0, 'b': 0}
+    for plant, start, k in (('a', T0_NS, 60000.0), ('b', T0_NS + S // 2, 30000.0)):
+        t, y, delta, torque = simulate_run(ShimmyParams(k=k), seconds=3.0, lam=LAMBDA,
+                                           noise=0.002)
+        states, diags = chans[plant]
+        for i, ti in enumerate(t):
+            ns = start + int(round(ti * S))
+            w.write_channel(states, joint_state_cdr(ts, ns, y[i], delta[i], torque[i]), ns, ns,
+                            i + 1)
+            if i and i % 250 == 0:   # once a second; b has made fewer steps at the end
+                steps[plant] = i * (4 if plant == 'a' else 3)
+                w.write_channel(diags, loop_report(ns, steps[plant]), ns, ns, i // 250)
+    w.close()
+    assert steps['a'] != steps['b']
+    for plant, (states, _) in chans.items():
+        run = load_run(path, channel=states)
+        assert run.loop['steps'] == steps[plant], (plant, run.loop, steps)
+
+
+def test_a_recording_of_a_looped_replay_is_one_run_a_pass(tmp_path):
+    """
+    Each pass of a looped replay, recorded, is a run.
+
+    A recording of `replay --loop` (one publisher, its numbers going on, the same stamps each
+    pass) was one run of 5360 states over 2 s: 'not measured: 11 samples over 0.000 s'.
+    """
+    path, ts = tmp_path / 'looped.mcap', typestore()
+    w = BagWriter(path)
+    w.add_topic('/joint_states', 'sensor_msgs/msg/JointState', [qos_entry(1, 10, 1, 2)])
+    w.add_parameters('/controller', {'lambda': LAMBDA}, T0_NS - S)
+    t, y, delta, torque = simulate_run(ShimmyParams(), seconds=2.0, lam=LAMBDA, noise=0.002)
+    seq = 0
+    for n in range(3):
+        for i, ti in enumerate(t):
+            ns = T0_NS + int(round(ti * S))
+            seq += 1
+            w.write('/joint_states', joint_state_cdr(ts, ns, y[i], delta[i], torque[i]),
+                    ns + n * 3 * S, ns + n * 3 * S, seq)
+    w.close()
+    for number in (1, 2, 3):
+        run = load_run(path, run_number=number)
+        assert len(run.plant_runs) == 3 and len(run.t) == len(t), (run.plant_runs, len(run.t))
+        seg, = segments(run)
+        assert seg.measured['ok'] and seg.measured['growth'] == \
+            pytest.approx(model_re(RUN_1), abs=0.05), seg.measured
+    r = subprocess.run(SHIMMY + ['report', str(path), '--run', '2'], capture_output=True,
+                       text=True, timeout=60)
+    assert r.returncode == 0 and 'Warning' not in r.stderr, r.stderr
+    assert 'the next pass of a looped replay' in r.stdout + r.stderr, r.stdout

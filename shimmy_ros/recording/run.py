@@ -38,7 +38,7 @@ from shimmy_ros.recording.bag_reader import BagContents, read_messages, Sequence
 from shimmy_ros.recording.plant_runs import plant_runs
 from shimmy_ros.recording.run_data import parameter_event, RunData
 from shimmy_ros.recording.run_params import history, loop_values, parameter_snapshots, RunSpan
-from shimmy_ros.wire.cdr import float64_value, header_stamp_ns, JointStateReader
+from shimmy_ros.wire.cdr import float64_value, JointStateReader
 
 
 #: the plant reports its loop once a second: a run's last report comes at most this long
@@ -58,6 +58,7 @@ class _States:
         self.log = array('q')       #: log time [ns]
         self.effort = array('d')
         self.seq = array('q')       #: the publisher's sequence numbers
+        self.channel = array('q')   #: the channel (with the recorder's, the publisher) of each
 
     def __len__(self) -> int:
         return len(self.stamp)
@@ -81,7 +82,7 @@ class _States:
 
 
 #: the arrays a _States holds
-FIELDS = ('stamp', 'y', 'delta', 'y_dot', 'delta_dot', 'log', 'effort', 'seq')
+FIELDS = ('stamp', 'y', 'delta', 'y_dot', 'delta_dot', 'log', 'effort', 'seq', 'channel')
 
 
 class _Decoder:
@@ -107,7 +108,8 @@ class _Decoder:
         self.torques = (array('q'), array('q'), array('d'))   #: log time, sequence, torque
         self.events = []      #: [ParameterEvent]
         self.starts = []      #: [ParameterEvent] of start_parameters (each node's start)
-        self.loop_reports = []   #: [(log time ns, the plant's control-loop report)]
+        #: [(log time ns, the plant's control-loop report, its writer's participant)]
+        self.loop_reports = []
         self.first_log = None
         self.undecodable = {}   #: topic -> messages that could not be decoded
         self.unreadable = {}    #: channel id -> why none of its messages can be decoded
@@ -220,6 +222,7 @@ class _Decoder:
             st.log.append(m.log_time)
             st.effort.append(float(effort[j]) if len(effort) > j else math.nan)
             st.seq.append(m.sequence or 0)
+            st.channel.append(m.channel.id)
 
     def _parameter_event(self, m) -> None:
         event = parameter_event(self._decode(m))
@@ -235,19 +238,23 @@ class _Decoder:
     def _diagnostics(self, m) -> None:
         for status in self._decode(m).status:
             if status.name.endswith('control loop'):
-                self.loop_reports.append((m.log_time, loop_values(status.values)))
+                self.loop_reports.append((m.log_time, loop_values(status.values),
+                                          m.channel.metadata.get('publisher_gid', '')[:24]))
 
-    def loop_in(self, lo: float, hi: float, last_state: float = math.inf) -> dict:
+    def loop_in(self, lo: float, hi: float, last_state: float = math.inf,
+                plants: frozenset = frozenset()) -> dict:
         """
         Return the plant's last control-loop report of a run: received in [lo, hi) of log time.
 
         Of a run that another follows (``last_state``: its last state's log time), a report
         received more than a report's period after its last state is the next plant's, and
-        so is one whose step count went down (a new plant counts from 0 again).
+        so is one whose step count went down (a new plant counts from 0 again). ``plants``:
+        the participants (GID prefixes) of the run's states; a report on a channel of
+        another participant is another plant's (one beside it), left out.
         """
         upto = min(hi, last_state + LOOP_REPORT_SLACK_NS)
-        within = sorted((r for r in self.loop_reports if lo <= r[0] < upto),
-                        key=lambda r: r[0])
+        within = sorted((r for r in self.loop_reports if lo <= r[0] < upto and
+                         (not r[2] or not plants or r[2] in plants)), key=lambda r: r[0])
         kept = []
         for report in within:
             if kept and report[1].get('steps', 0) < kept[-1][1].get('steps', 0):
@@ -351,7 +358,8 @@ def load_run(path, topic: str = names.JOINT_STATES.name, joints=names.JOINTS,
     states = _chosen_states(d, channel)
     lo, hi, span = -math.inf, math.inf, RunSpan()
     if states:
-        states, lo, hi, span = _one_run(run, states, run_number)
+        states, lo, hi, span = _one_run(run, states, run_number, [
+            e.log_ns for e in d.starts + d.events if e.node == names.PLANT and e.new])
         if len(run.plant_runs) > 1:   # what this run lost, not the whole file
             run.lost, before = d.gaps.within(lo, hi)
             run.states_before_first = next(
@@ -359,7 +367,9 @@ def load_run(path, topic: str = names.JOINT_STATES.name, joints=names.JOINTS,
                  names.JOINT_STATES.short), 0)
     elif run_number != 1:
         raise ValueError(f'--run {run_number}: the recording holds no run of the plant')
-    run.loop = d.loop_in(lo, hi, span.last_log)
+    plants = frozenset(d.contents.channels[c].metadata.get('publisher_gid', '')[:24]
+                       for c in set(states.channel)) if states else frozenset()
+    run.loop = d.loop_in(lo, hi, span.last_log, frozenset() if '' in plants else plants)
     if states is not None and len(states) > 1 and min(states.stamp) == max(states.stamp):
         raise ValueError(f'its {len(states)} joint states are all stamped '
                          f'{states.stamp[0] * 1e-9:.9f} s: their stamps give no time base')
@@ -402,7 +412,7 @@ def _of_these_plants(d: _Decoder, channel: Optional[int]) -> tuple:
             e.writer[:24] in prefixes], len(plants - prefixes) > 0 and len(plants) > 1
 
 
-def _one_run(run: RunData, states: _States, number: int) -> tuple:
+def _one_run(run: RunData, states: _States, number: int, plant_starts=()) -> tuple:
     """
     Find the plant's runs and keep run ``number``'s states: (states, lo, hi, RunSpan).
 
@@ -410,7 +420,9 @@ def _one_run(run: RunData, states: _States, number: int) -> tuple:
     own); the span says when its states came, and when the run before it ended.
     """
     log = np.frombuffer(states.log, dtype=np.int64)
-    run.plant_runs = plant_runs(log, np.frombuffer(states.seq, dtype=np.int64))
+    run.plant_runs = plant_runs(log, np.frombuffer(states.seq, dtype=np.int64),
+                                np.frombuffer(states.channel, dtype=np.int64), plant_starts,
+                                np.frombuffer(states.stamp, dtype=np.int64))
     if run.plant_runs.interleaved:
         raise ValueError(
             f"two publishers' joint states interleave on one channel (their sequence numbers "
@@ -437,39 +449,3 @@ def _torques_within(torques: tuple, lo: float, hi: float) -> tuple:
     keep = (log >= lo) & (log < hi)
     return tuple(array(a.typecode, np.frombuffer(a, dtype=a.typecode)[keep].tolist())
                  for a in torques)
-
-
-def side_force_at_states(path, run: RunData) -> np.ndarray:
-    """
-    Return Y [N] at each state of ``run`` from the recording's ``tyre_force`` (NaN: none).
-
-    A tyre_force and its joint_states go out in the same step: each state takes the
-    tyre_force published nearest in time (publish time: the plant's clock, in lockstep the
-    stamp itself). A second read of the file, for animations.
-    """
-    state_pub, state_stamp, force_pub, force = [], [], [], []
-    for m in read_messages(path):
-        short = m.topic.rsplit('/', 1)[-1]
-        try:
-            if short == names.JOINT_STATES.short and m.channel.message_encoding == 'cdr':
-                state_stamp.append(header_stamp_ns(m.data))
-                state_pub.append(m.publish_time)
-            elif short == names.TYRE_FORCE.short and m.channel.message_encoding == 'cdr':
-                force.append(float64_value(m.data))
-                force_pub.append(m.publish_time)
-        except ValueError:
-            continue
-    out = np.full(len(run.t), np.nan)
-    if not force or not state_pub:
-        return out
-    order = np.argsort(force_pub)
-    fp, fv = np.asarray(force_pub, dtype=float)[order], np.asarray(force)[order]
-    sp = np.asarray(state_pub, dtype=float)
-    if len(fp) > 1:   # the nearer of the two around each state
-        j = np.clip(np.searchsorted(fp, sp), 1, len(fp) - 1)
-        j = np.where(np.abs(fp[j - 1] - sp) < np.abs(fp[j] - sp), j - 1, j)
-    else:
-        j = np.zeros(len(sp), dtype=int)
-    by_stamp = dict(zip(state_stamp, fv[j]))
-    stamps = np.round(run.t * 1e9).astype(np.int64) + run.t0_ns
-    return np.array([by_stamp.get(int(s), np.nan) for s in stamps])
