@@ -338,7 +338,7 @@ def test_response_says_whether_the_torque_limit_was_reached(capsys):
      'give the same axis twice'),
 ])
 def test_a_value_it_cannot_use_is_refused_in_one_line(capsys, argv, says):
-    """Property tests found these: an infinite factor failed in numpy; a second --k-range was dropped."""
+    """Property tests found these: an infinite factor failed in numpy; --k-range was dropped."""
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert says in err and 'Traceback' not in err and len(err.strip().splitlines()) == 1, err

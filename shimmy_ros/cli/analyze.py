@@ -38,6 +38,7 @@ from shimmy_ros.cli import taken
 from shimmy_ros.cli.options import (acting, add_animation_options, add_engine_options, animate,
                                     animation_problem, by_rows, check_output, check_values,
                                     help_text, json_text, parse_range, Parser, unit, UsageError)
+from shimmy_ros.cli.response_text import print_response
 from shimmy_ros.linear import stability as st
 from shimmy_ros.linear import string_check
 from shimmy_ros.linear.gain_margin import gain_margin
@@ -392,35 +393,7 @@ def cmd_response(a, p, d):
         print(said, file=sys.stderr)
     if a.json:
         return r.as_dict()
-    _print_response(a, p, d, r)
-
-
-def _print_response(a, p, d, r) -> None:
-    """Say the run: the mode measured, the model's beside it, the domain."""
-    print(f'nonlinear response, {a.duration:g} s from delta0 = {a.delta0:g} rad '
-          f'(k={p.k:g} N/m, v={p.v:g} m/s, sigma={p.sigma:g} m, lambda={d.lam:g})')
-    m = r.measured
-    if m:
-        window = '' if r.fit_until_s >= r.t[-1] else \
-            f' (fitted up to t = {r.fit_until_s:.2f} s, while |delta| < ' \
-            f'{nl_response.SMALL_ANGLE:g} rad' + (' and in the domain)' if r.domain else ')')
-        print(f'measured: period {m.period:.4f} s, growth {m.growth:+.4f} '
-              f'1/s, omega {m.omega:.4f} rad/s{window}')
-    z = r.model
-    if z is None:
-        print(f'model:    {r.model_note}')
-    else:
-        print(f'model:    period {2 * math.pi / z.imag:.4f} s, growth {z.real:+.4f} 1/s, '
-              f'omega {z.imag:.4f} rad/s ({r.model_note})')
-    print(f'max |delta| {r.max_abs_delta:.4g} rad, max |y| {r.max_abs_y:.4g} m' +
-          (f' (outside the domain from t = {r.domain.first_s:.3f} s)' if r.domain else ''))
-    if d.lam:
-        reached = 'reached: saturated there, where no linear model holds' if r.saturated \
-            else 'not reached'
-        print(f'the damper asks for at most {r.peak_demand:.4g} N m (its limit '
-              f'{r.torque_limit:g} N m: {reached})')
-    if r.domain:
-        print(f'WARNING: {r.domain.text()}')
+    print_response(a, p, d, r)
 
 
 def cmd_tune(a, p, d):

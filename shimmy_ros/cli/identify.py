@@ -31,7 +31,8 @@ from typing import Optional
 
 import numpy as np
 from shimmy_ros import names
-from shimmy_ros.cli.identify_output import lag_text, segment_dict, text, top_lag
+from shimmy_ros.cli.identify_output import (BIC_CLEARLY, COMPARE_S, lag_text, segment_dict,
+                                            text, top_lag)
 from shimmy_ros.cli.options import output_problem
 from shimmy_ros.cli.report import no_states, say_problems
 from shimmy_ros.identification import fit as fitting
@@ -46,26 +47,6 @@ from shimmy_ros.recording.run import load_run
 from shimmy_ros.recording.run_data import changes_until, params_at
 from shimmy_ros.recording.salvage import UnusableFile
 from shimmy_ros.wire import strict_json
-
-#: the seed's choice in section 10: lambda = 5 x the critical gain (573.9 N m s/rad)
-TUNE_FACTOR = 5.0
-#: a BIC lower by this much is a clear preference (Kass and Raftery: "strong" from 6)
-BIC_CLEARLY = 10.0
-#: --tyre-model auto compares the tyre models on this many seconds of the stretch [s]
-COMPARE_S = 5.0
-
-
-#: the seed's choice in section 10: lambda = 5 x the critical gain (573.9 N m s/rad)
-TUNE_FACTOR = 5.0
-
-
-#: a BIC lower by this much is a clear preference (Kass and Raftery: "strong" from 6)
-BIC_CLEARLY = 10.0
-
-
-#: --tyre-model auto compares the tyre models on this many seconds of the stretch [s]
-COMPARE_S = 5.0
-
 
 #: the tyre models identify does not fit yet, and why (issue 43 step 6: a fit of the brush
 #: tyre's a, C and friction limit converged to a wrong minimum in trials: no numbers, then)
