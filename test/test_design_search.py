@@ -24,6 +24,7 @@ scipy's DOP853 on the plant's equations (not the plant's integrator), and a star
 where it persists makes "safe" fail.
 """
 import copy
+from dataclasses import replace
 import json
 import subprocess
 import sys
@@ -178,12 +179,19 @@ def test_regions_carry_a_motion_to_every_cell_and_say_what_safe_rests_on():
     """At 20 m/s, lambda 300: 250 N m is not safe; DOP853 keeps what it found there."""
     args = ['analyze', 'regions', 'lambda', '300:500:100', 'torque_limit', '240:290:10', '--v',
             '20', '--tyre-model', 'magic_formula']
-    r = subprocess.run(SHIMMY + args, capture_output=True, text=True, timeout=600)
+    r = subprocess.run(SHIMMY + args + ['--json'], capture_output=True, text=True,
+                       timeout=600)   # once: the text's wording is test_safe's small run's
     assert r.returncode == 0 and r.stderr == '', r.stderr
-    assert 'safe over those starts only, not every start' in r.stdout
-    d = json.loads(subprocess.run(SHIMMY + args + ['--json'], capture_output=True, text=True,
-                                  timeout=600).stdout)
+    d = strict(r.stdout)
     assert d['search']['carried_starts'] >= 1
+    # the safe cells next to a cell with a motion in the domain, counted here apart
+    reg, dom = d['region'], d['domain']
+    ny, nx = len(reg), len(reg[0])
+    weak = sum(reg[j][i] == 'safe' and any(
+        0 <= i + a < nx and 0 <= j + b < ny and reg[j + b][i + a] in ('isolated', 'bistable')
+        and dom[j + b][i + a] is not False for a, b in ((1, 0), (-1, 0), (0, 1), (0, -1)))
+        for j in range(ny) for i in range(nx))
+    assert weak >= 1 and d['safe_beside_motion'] == weak, (weak, reg)
     p = MF.with_(v=20.0)
     for limit in (250.0,):
         j = d['y']['values'].index(limit)
@@ -195,6 +203,39 @@ def test_regions_carry_a_motion_to_every_cell_and_say_what_safe_rests_on():
         x0 = np.array(list(o['state'].values())) if 'state' in o else state(o, p)
         kept, v_long = swing(p, Damper(300.0, limit), x0, 60.0)
         assert kept > 0.5 and v_long > 0, (limit, kept, v_long)
+
+
+#: the stable 1.1 rad orbit at v 20, lambda 300, 260 N m (its state at the big maximum of
+#: delta, from ``orbits torque_limit 250:270:10 --search``; multiplier 0.87)
+ORBIT_11 = (0.2771483, -2.0417334, 1.1006956, 0.0, 1819.1353)
+
+
+@pytest.fixture(scope='module')
+def beside_orbit():
+    """The regions of lambda 300 x 260, 270 N m at 20 m/s: the box's 32 starts a cell."""
+    p = MF.with_(v=20.0)
+    box = replace(SearchBox.default(p), samples=regions.CELL_SAMPLES)
+    return regions.regions(p, Damper(300.0, 260.0), 'lambda', [300.0], 'torque_limit',
+                           [260.0, 270.0], box=box)
+
+
+def test_a_safe_cell_beside_a_motion_says_its_claim_is_the_weakest(beside_orbit):
+    """(300, 260 N m) is called safe, yet DOP853 keeps the 1.1 rad orbit there: the text says."""
+    p = MF.with_(v=20.0)
+    kept, v_long = swing(p, Damper(300.0, 260.0), ORBIT_11, 60.0)
+    assert kept > 1.0 and v_long > 0, (kept, v_long)   # it persists, in the domain
+    assert beside_orbit.region[1] == ['isolated'], beside_orbit.region
+    weak = 1 if beside_orbit.region[0] == ['safe'] else 0
+    assert regions.safe_beside_motion(beside_orbit) == weak
+    assert beside_orbit.as_dict()['safe_beside_motion'] == weak
+
+
+@pytest.mark.xfail(strict=True, reason='the 1.1 rad orbit at lambda 300, 260 N m, 20 m/s has '
+                   'a basin none of the 32 box starts hits, and no cell of this grid finds it '
+                   'to carry: regions still calls the cell safe (DOP853 keeps 1.10 rad for 60 '
+                   's); finding it needs a continuation of branches into the grid, not starts')
+def test_a_cell_where_a_stable_orbit_lives_is_not_safe(beside_orbit):
+    assert beside_orbit.region[0] != ['safe']
 
 
 def test_a_planted_persisting_start_makes_a_safe_cell_unsafe():

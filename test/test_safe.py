@@ -185,6 +185,7 @@ def test_regions_name_what_they_found_in_a_cell_that_is_not_safe():
                    '--tyre-model', 'magic_formula', '--search-box', 'delta=0.1,y=0.05')
     assert 'safe 100%' in small.stdout, small.stdout
     assert 'safe: every start tried died away (32 starts in |y| <= 0.05 m' in small.stdout
+    assert 'safe over those starts only, not every start' in small.stdout
     assert '|delta| <= 0.1 rad' in small.stdout
 
 

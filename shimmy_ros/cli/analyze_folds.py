@@ -201,8 +201,11 @@ def _safe_text(r) -> str:
     if r.search is None:
         return ('unsearched: no orbit from the Hopf point, not searched further (a local '
                 'claim: --search-box to search)')
+    near = regions.safe_beside_motion(r)
+    beside = (f'; {near} safe cell(s) border a cell where a motion persists: a branch found '
+              'there may live on with a basin no start hit (not excluded)' if near else '')
     return (f'safe: every start tried died away ({r.search.starts_text()}; safe over those '
-            'starts only, not every start)')
+            f'starts only, not every start{beside})')
 
 
 def _named_lines(r) -> list:

@@ -90,6 +90,7 @@ class Regions:
                     'folds': [c.as_dict(self.x_name, self.y_name) for c in self.fold_curves]},
                 'thresholds': [{self.x_name: x, self.y_name: y, 'delta0': k}
                                for x, y, k in self.thresholds],
+                'safe_beside_motion': safe_beside_motion(self),
                 'seconds': self.seconds}
 
 
@@ -190,6 +191,27 @@ def _thresholds(p: ShimmyParams, damper: Damper, r: Regions, duration: float,
     found = basin.kick_thresholds(loops, hi=THRESHOLD_MAX_KICK, duration=duration, rounds=3)
     return [(float(r.x[i]), float(r.y[j]), th.value if th.value is not None else float('nan'))
             for (i, j), th in zip(chosen, found)]
+
+
+def safe_beside_motion(r: Regions) -> int:
+    """
+    Count the safe cells next to (along X or Y) a cell where a motion in the domain persists.
+
+    A cell is safe over the starts tried only: a branch found beside it may live on there
+    with a basin none of its starts hit (at 20 m/s, lambda 300, 260 N m, the 1.1 rad orbit
+    does: DOP853 keeps it 60 s). Those cells' claim is the weakest; the text says how many.
+    """
+    ny, nx = len(r.y), len(r.x)
+    count = 0
+    for j in range(ny):
+        for i in range(nx):
+            if r.region[j][i] != SAFE:
+                continue
+            near = [(i + a, j + b) for a, b in ((1, 0), (-1, 0), (0, 1), (0, -1))
+                    if 0 <= i + a < nx and 0 <= j + b < ny]
+            count += any(r.region[b][a] in (ISOLATED, BISTABLE) and
+                         r.domain[b][a] is not False for a, b in near)
+    return count
 
 
 def kind_at(r: Regions, x: float, y: float) -> Optional[str]:
