@@ -122,6 +122,7 @@ def test_bad_input_is_one_line(extra, says):
     (('--search-box', 'seconds=1e9'), 'seconds in [2, 600]'),
     (('--samples', '3'), '--samples and --seed draw rigs from --vary: give --vary too'),
     (('--k', '80000', '--speeds', '10:20:5'), 'stable without damping at every speed and rig'),
+    (('--no-search', '--search-box', 'samples=8'), '--no-search and --search-box: a box for'),
 ])
 def test_absurd_input_is_a_usage_error(extra, says):
     """Non-finite, negative, reversed or absurd inputs: exit 2 with a one-line reason."""

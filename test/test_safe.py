@@ -189,6 +189,15 @@ def test_regions_name_what_they_found_in_a_cell_that_is_not_safe():
     assert '|delta| <= 0.1 rad' in small.stdout
 
 
+def test_regions_refuse_a_box_with_no_search():
+    """--no-search with --search-box: the box was used and --no-search ignored; refused."""
+    r = shimmy('analyze', 'regions', 'lambda', '300:400:100', 'torque_limit', '250:260:10',
+               '--tyre-model', 'magic_formula', '--no-search', '--search-box', 'samples=8',
+               timeout=60)
+    assert r.returncode == 2 and r.stdout == '', r.stdout
+    assert '--no-search and --search-box' in r.stderr and len(r.stderr.splitlines()) == 1
+
+
 def test_design_at_10_says_what_it_found_outside_the_domain():
     r = shimmy('design', '--speeds', '8:10:2', '--lambda', LAM, '--tyre-model',
                'magic_formula', '--search-box', 'samples=32')

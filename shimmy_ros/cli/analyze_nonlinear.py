@@ -88,11 +88,14 @@ def add_search_options(p, on: bool = False, samples: int = SAMPLES) -> None:
                    help='the search box: half-widths y [m], y_dot [m/s], delta [rad], '
                         'and samples, seconds, seed (default: |y| <= 0.6 e, |y_dot| <= v/10, '
                         f'|delta| <= 1; {samples} starts of 10 s)')
-    p.set_defaults(search_samples=samples)
+    p.set_defaults(search_samples=samples, search_on=on)
 
 
 def search_box(a, p) -> Optional[SearchBox]:
     """Return the search box the options ask for (None: no search); refused in one line."""
+    if getattr(a, 'search_on', False) and not a.search and a.search_box:
+        raise UsageError('--no-search and --search-box: a box for a search not made; give '
+                         'one of them')
     if not (getattr(a, 'search', False) or a.search_box):
         return None
     try:
