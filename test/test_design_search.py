@@ -212,7 +212,7 @@ ORBIT_11 = (0.2771483, -2.0417334, 1.1006956, 0.0, 1819.1353)
 
 @pytest.fixture(scope='module')
 def beside_orbit():
-    """The regions of lambda 300 x 260, 270 N m at 20 m/s: the box's 32 starts a cell."""
+    """Map lambda 300 x 260, 270 N m at 20 m/s: the box's 32 starts a cell."""
     p = MF.with_(v=20.0)
     box = replace(SearchBox.default(p), samples=regions.CELL_SAMPLES)
     return regions.regions(p, Damper(300.0, 260.0), 'lambda', [300.0], 'torque_limit',
