@@ -185,7 +185,17 @@ def test_regions_name_what_they_found_in_a_cell_that_is_not_safe():
                    '--tyre-model', 'magic_formula', '--search-box', 'delta=0.1,y=0.05')
     assert 'safe 100%' in small.stdout, small.stdout
     assert 'safe: every start tried died away (32 starts in |y| <= 0.05 m' in small.stdout
+    assert 'safe over those starts only, not every start' in small.stdout
     assert '|delta| <= 0.1 rad' in small.stdout
+
+
+def test_regions_refuse_a_box_with_no_search():
+    """--no-search with --search-box: the box was used and --no-search ignored; refused."""
+    r = shimmy('analyze', 'regions', 'lambda', '300:400:100', 'torque_limit', '250:260:10',
+               '--tyre-model', 'magic_formula', '--no-search', '--search-box', 'samples=8',
+               timeout=60)
+    assert r.returncode == 2 and r.stdout == '', r.stdout
+    assert '--no-search and --search-box' in r.stderr and len(r.stderr.splitlines()) == 1
 
 
 def test_design_at_10_says_what_it_found_outside_the_domain():
