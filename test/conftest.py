@@ -151,6 +151,23 @@ def ros():
     rclpy.try_shutdown()
 
 
+@pytest.fixture(autouse=True)
+def _rclpy_down_for_the_shimmy_rig(request):
+    """
+    Put the worker's session rclpy (:func:`ros`) down for a test of the shimmy_rig fixture.
+
+    The fixture initialises rclpy itself, in a domain of its own, and refuses to start where
+    it is up already (as in a user's suite); under xdist a worker may have run a test of
+    ``ros`` before. It is brought up again after, for the tests that follow.
+    """
+    was_up = 'shimmy_rig' in request.fixturenames and rclpy.ok()
+    if was_up:
+        rclpy.shutdown()
+    yield
+    if was_up and not rclpy.ok():
+        rclpy.init()
+
+
 class Spinner:
     """An executor spun from the test thread."""
 

@@ -69,9 +69,18 @@ def usage_refusal(rc: int, err: str) -> bool:
 
 
 def params_argv(params: dict) -> list:
-    """Return ``--name value`` options of a dict of model parameters (table names)."""
+    """
+    Return ``--name value`` options of a dict of model parameters (table names).
+
+    A row the dict's tyre does not use is left out: the commands refuse an option that
+    changes nothing (the no-slip tyre's sigma).
+    """
+    from shimmy_ros.model.parameters import unused_by
+    idle = unused_by(params.get('tyre_model', 'relaxed'))
     out = []
     for name, value in params.items():
+        if name in idle:
+            continue
         out += [f'--{name.replace("_", "-")}', repr(value) if isinstance(value, float)
                 else str(value)]
     return out

@@ -376,9 +376,13 @@ def test_identify_the_peak_force_from_the_limit_cycle(free_rig):
     for name, true in (('tyre_peak_force', 2000.0), ('k', 60000.0)):
         assert e[name]['ci95'][0] <= true <= e[name]['ci95'][1], (name, e[name])
         assert e[name]['value'] == pytest.approx(true, rel=1e-9)
-    r = shimmy_cli('identify', out, '--params', 'k,tyre_peak_force')
+    # the relaxed tyre asked for has no peak force: refused in one line
+    r = shimmy_cli('identify', out, '--tyre-model', 'relaxed', '--params', 'k,tyre_peak_force')
     assert r.returncode == 2 and 'relaxed tyre has no tyre_peak_force' in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
+    # none asked for: the recording's own tyre is fitted, and said (issue 45)
+    d = cli_json('identify', out, '--params', 'k,tyre_peak_force', '--from', 10)
+    assert d['segments'][0]['tyre_model'] == 'magic_formula'
 
 
 def test_identify_auto_takes_the_recordings_tyre_and_no_advice_from_a_wrong_one(free_rig):

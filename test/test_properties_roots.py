@@ -31,8 +31,9 @@ from property_support import analyze_json, Loop, params_argv, run, simulate_grow
 import pytest
 from shimmy_ros import table
 
-#: the finite-state tyres (the string tyre's delayed roots are not found: refused)
-TYRES = ('relaxed', 'magic_formula', 'nonholonomic')
+#: the tyres whose delayed loop eig takes (the Magic Formula's linearisation is the relaxed
+#: tyre's: the linear commands refuse it as an option that changes nothing)
+TYRES = ('relaxed', 'nonholonomic')
 #: a listed root settles on M(s) when sigma_min / sigma_max of M(s) is below this
 SETTLED = 1e-7
 #: a root this near the axis has no sign to check (relative to its size)
@@ -98,6 +99,10 @@ def _left_edge(loop: Loop, roots: np.ndarray) -> float:
 def check_eig(rig: dict, lam: float, tau: float) -> None:
     """Every property of ``eig --loop-delay`` at one point (the text and the JSON)."""
     argv = ['eig', '--lambda', repr(lam), '--loop-delay', repr(tau)] + params_argv(rig)
+    if lam == 0 and tau > 0:             # no torque to delay: refused, never a verdict
+        rc, text, err = run('analyze', *argv)
+        assert rc == 2 and 'no torque to delay' in err and not text, (rc, err, text)
+        return
     out = analyze_json(*argv)
     rc, text, err = run('analyze', *argv)
     assert rc == 0, err
@@ -188,7 +193,7 @@ def test_delay_margin_is_the_first_crossing_and_where_eig_crosses(rig, lam):
 
 
 #: (rig, lambda, tau): rightmost roots well apart from the next (the growth rate shows)
-SIMULATED = [(DEFAULT, 0.0, 0.05), (DEFAULT, 573.9, 0.075), (DEFAULT, 573.9, 0.05),
+SIMULATED = [(DEFAULT, 1e-6, 0.05), (DEFAULT, 573.9, 0.075), (DEFAULT, 573.9, 0.05),
              (DEFAULT, 573.9, 0.36), ({'k': 30000.0, 'tyre_model': 'relaxed'}, 300.0, 0.02)]
 
 

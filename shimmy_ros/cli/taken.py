@@ -31,8 +31,10 @@ from shimmy_ros.model.parameters import ShimmyParams
 LINEAR = ('eig', 'sweep', 'critical', 'margin', 'chart', 'tune', 'compare-tyres')
 #: the commands that run the loop as the plant does, with its faults (jitter, lost answers)
 FAULTS = ('response', 'basin')
-#: the tyres compare-tyres runs, whatever --tyre-model says
+#: the tyres compare-tyres runs (with --tyre-model brush: the brush, the string, the relaxed
+#: with sigma = a, whose sigma is the patch's a)
 COMPARED = ('stretched_string', 'relaxed')
+COMPARED_BRUSH = ('brush', 'stretched_string')
 #: what each command does not see of the damper's options, and what to use instead
 NOT_TAKEN = {
     'margin': {'loop_delay': 'margin gives the delay margin itself (the gains stable at a '
@@ -81,7 +83,8 @@ def refuse_ignored(cmd: str, a, p: ShimmyParams, d: control.Damper) -> None:
         raise UsageError(f'{cmd}: {flag(loop[0])} with no gain (lambda {d.lam:g}, torque_limit '
                          f'{d.torque_limit:g}): the loop has no torque to delay or lose '
                          '(--lambda)')
-    tyres = COMPARED if cmd == 'compare-tyres' else (p.tyre_model,)
+    tyres = (COMPARED_BRUSH if p.tyre_model == 'brush' else COMPARED) \
+        if cmd == 'compare-tyres' else (p.tyre_model,)
     for name in given:
         if name in parameters.NUMERIC and all(name in parameters.unused_by(t) for t in tyres):
             raise UsageError(f'{flag(name)}: ' + str(parameters.idle_under(name, tyres[-1])))
@@ -104,9 +107,10 @@ def _linear(cmd: str, given: list, p: ShimmyParams, d: control.Damper) -> None:
         raise UsageError(f'{cmd} does not take {flag("torque_limit")} {d.torque_limit:g}: about '
                          'the straight run the damper never saturates (response, orbits, '
                          'basin see the limit)')
-    if cmd == 'compare-tyres' and p.tyre_model != parameters.DEFAULTS.tyre_model:
-        raise UsageError('compare-tyres does not take --tyre-model: it compares its own three '
-                         'tyres (the string, the relaxed with sigma and with sigma + a)')
+    if cmd == 'compare-tyres' and p.tyre_model not in (parameters.DEFAULTS.tyre_model, 'brush'):
+        raise UsageError('compare-tyres takes --tyre-model brush alone (the brush tyre beside the '
+                         'string and the relaxed with sigma = a); without it, it compares its '
+                         'own three tyres (the string, the relaxed with sigma and with sigma + a)')
     if p.tyre_model == 'magic_formula':
         raise UsageError(f"{cmd} does not take --tyre-model magic_formula: its straight run's "
                          "linearisation is the relaxed tyre's (the same slope C at zero slip; "
