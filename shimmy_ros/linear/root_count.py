@@ -28,7 +28,7 @@ it holds every root right of its left edge.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import math
 from typing import Callable, Optional
 
@@ -82,11 +82,16 @@ def count_zeros(f: Callable[[np.ndarray], np.ndarray], left: float, right: float
         turn, n = _turn_along(f, a, b, first, MOST_SAMPLES - samples)
         total += turn
         samples += n
+    return _whole_winding(total, 0.05, RootCount(zeros=0, left=left, right=right, top=top,
+                                                 samples=samples))
+
+
+def _whole_winding(total: float, tolerance: float, box: 'RootCount') -> 'RootCount':
+    """Return ``box`` with the zeros the argument's total change counts (a whole number)."""
     winding = total / (2 * math.pi)
-    if abs(winding - round(winding)) > 0.05:
-        raise CountFailed(f'the winding number {winding:.3f} is not a whole number')
-    return RootCount(zeros=int(round(winding)), left=left, right=right, top=top,
-                     samples=samples)
+    if abs(winding - round(winding)) > tolerance:
+        raise CountFailed(f'the winding number {winding:.6g} is not a whole number')
+    return replace(box, zeros=int(round(winding)))
 
 
 def _turn_along(f: Callable, a: complex, b: complex, first: int, budget: int) -> tuple:
@@ -156,11 +161,8 @@ def count_zeros_bounded(f: Callable[[np.ndarray], np.ndarray],
         turn, n = _turn_bounded(f, slope, a, b, most - samples)
         total += turn
         samples += n
-    winding = total / (2 * math.pi)
-    if abs(winding - round(winding)) > 1e-6:
-        raise CountFailed(f'the winding number {winding:.6f} is not a whole number')
-    return RootCount(zeros=int(round(winding)), left=left, right=right, top=top,
-                     samples=samples)
+    return _whole_winding(total, 1e-6, RootCount(zeros=0, left=left, right=right, top=top,
+                                                 samples=samples))
 
 
 def _turn_bounded(f: Callable, slope: Callable, a: complex, b: complex, budget: int) -> tuple:
